@@ -1,0 +1,28 @@
+# The README's two commands: `make demo` and `make test`. Both set everything up themselves.
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.nyud-installed
+DEMO_DIR ?= demo-output
+
+.PHONY: demo test bench lint setup clean
+
+$(STAMP): pyproject.toml setup.py scripts/setup.sh
+	bash scripts/setup.sh
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	NYUD_DEMO_DIR=$(DEMO_DIR) bash demo/run.sh
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) -m pytest -q bench --benchmark-only --benchmark-columns=min,median,mean,max,rounds -p no:cacheprovider
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf $(DEMO_DIR) build dist *.egg-info

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# `make demo`: the whole nyud pipeline on the embedded synthetic default.
+# Each stage is one script in demo/stages/, run in name order with these variables set:
+#   NYUD        the nyud command (from .venv)
+#   DEMO        the output folder (default demo-output/), wiped at the start
+#   DATASETS    the dataset store root inside it
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export DEMO="${NYUD_DEMO_DIR:-demo-output}"
+mkdir -p "$DEMO"
+DEMO="$(cd "$DEMO" && pwd)"
+export NYUD="$PWD/.venv/bin/nyud"
+export PY="$PWD/.venv/bin/python"
+export DATASETS="$DEMO/datasets"
+export NYUD_HOME="$DATASETS"
+rm -rf "${DEMO:?}"/*
+start=$(date +%s)
+for stage in demo/stages/[0-9]*.sh; do
+    [ -e "$stage" ] || continue
+    echo "== demo stage: $(basename "$stage" .sh)"
+    t0=$(date +%s)
+    bash -euo pipefail "$stage"
+    echo "   ($(( $(date +%s) - t0 )) s)"
+done
+echo
+echo "demo finished in $(( $(date +%s) - start )) s; outputs are in $DEMO"
+if [ -f "$DEMO/OUTPUTS.txt" ]; then cat "$DEMO/OUTPUTS.txt"; fi

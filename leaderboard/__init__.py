@@ -1,0 +1,1 @@
+"""nyud.leaderboard: results store, regenerated benchmark tables and plots, static page."""

@@ -1,0 +1,1 @@
+"""nyud.metrics: the metrics the benchmark is judged by, and submission scoring."""

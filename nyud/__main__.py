@@ -1,0 +1,5 @@
+import sys
+
+from nyud.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per ``nyud`` subcommand (see :mod:`nyud.cli` for the protocol)."""
