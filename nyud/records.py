@@ -82,8 +82,12 @@ class Frame:
     rgb
         ``(H, W, 3)`` uint8 RGB image.
     depth
-        ``(H, W)`` float32 depth in metres, NaN where missing. Registered to ``rgb`` unless the
-        frame comes straight from a raw dump (then it is in the depth camera's image plane).
+        ``(H, W)`` float32 measured depth in metres, NaN where missing (NYU's ``rawDepths``).
+        Registered to ``rgb`` unless the frame comes straight from a raw dump (then it is in
+        the depth camera's image plane).
+    filled_depth
+        Optional ``(H, W)`` float32 hole-filled depth in metres, finite everywhere (NYU's
+        ``depths``), produced by :mod:`nyud.capture.fill`.
     raw_depth
         Optional ``(H, W)`` uint16 raw Kinect depth (11-bit disparity, 2047 = none).
     accel
@@ -100,6 +104,7 @@ class Frame:
 
     rgb: np.ndarray
     depth: np.ndarray
+    filled_depth: np.ndarray | None = None
     raw_depth: np.ndarray | None = None
     accel: AccelSample | None = None
     rgb_time: float | None = None
@@ -129,6 +134,15 @@ class Frame:
                                   field="depth", expected="> 0 or NaN", got=float(finite.min()), **where)
         if np.isinf(depth).any():
             raise ValidationError("depth contains inf", field="depth", expected="finite or NaN", got="inf", **where)
+        if self.filled_depth is not None:
+            filled = self.filled_depth
+            if filled.shape != depth.shape or filled.dtype != np.float32:
+                raise ValidationError("filled_depth must be float32 with the depth's shape",
+                                      field="filled_depth", expected=f"float32 {depth.shape}",
+                                      got=f"{filled.dtype} {filled.shape}", **where)
+            if not np.isfinite(filled).all():
+                raise ValidationError("filled_depth must be finite everywhere", field="filled_depth",
+                                      expected="finite", got="NaN or inf", **where)
         if self.raw_depth is not None:
             raw = self.raw_depth
             if raw.dtype != np.uint16 or raw.ndim != 2:
