@@ -1,0 +1,112 @@
+"""How one frame and its annotation are laid out in the version's HDF5 file.
+
+``data.h5`` holds one group per frame at ``/frames/<frame_id>`` (frame ids contain one ``/``,
+so scenes become sub-groups). Each frame group has datasets, chunked by row bands and
+gzip-compressed (level 1, with byte shuffling) so one frame is read without touching the others:
+
+=================  ==========  ========================================================
+dataset            dtype       content
+=================  ==========  ========================================================
+``rgb``            uint8       (H, W, 3)
+``depth``          float32     (H, W) measured metres, NaN = none
+``filled_depth``   float32     (H, W), optional
+``raw_depth``      uint16      (H, W), optional
+``labels``         uint16      (H, W), only for annotated frames
+``instances``      uint16      (H, W), only for annotated frames
+``support``        int32       (N, 5) rows ``[label, instance, supporter label, supporter
+                               instance, type]``; supporter ``(-1, -1)`` = hidden floor
+=================  ==========  ========================================================
+
+and a ``meta`` attribute: canonical JSON of scene id/type, timestamps and accelerometer sample.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from nyud.records import AccelSample, Annotation, Frame, RegionKey, SupportRelation, SupportType
+from nyud.store.hashing import canonical_json
+
+FRAME_ARRAYS = ("rgb", "depth", "filled_depth", "raw_depth")
+ANNOTATION_ARRAYS = ("labels", "instances", "support")
+
+
+@dataclass(frozen=True)
+class EncodedFrame:
+    """A frame flattened to named arrays plus JSON metadata (what is stored and hashed)."""
+
+    arrays: dict[str, np.ndarray]
+    meta: dict
+
+
+def frame_meta(frame: Frame) -> dict:
+    accel = None
+    if frame.accel is not None:
+        a = frame.accel
+        accel = [int(a.x), int(a.y), int(a.z), int(a.tilt_angle), int(a.tilt_status)]
+    return {
+        "scene_id": frame.scene_id,
+        "scene_type": frame.scene_type,
+        "rgb_time": frame.rgb_time,
+        "depth_time": frame.depth_time,
+        "accel_time": frame.accel_time,
+        "accel": accel,
+    }
+
+
+def support_rows(relations: tuple[SupportRelation, ...]) -> np.ndarray:
+    rows = np.zeros((len(relations), 5), dtype=np.int32)
+    for i, rel in enumerate(relations):
+        supporter = rel.supporter if rel.supporter is not None else RegionKey(-1, -1)
+        rows[i] = [rel.supported.label, rel.supported.instance, supporter.label, supporter.instance, int(rel.type)]
+    return rows
+
+
+def relations_from_rows(rows: np.ndarray) -> tuple[SupportRelation, ...]:
+    relations = []
+    for label, instance, s_label, s_instance, kind in np.asarray(rows, dtype=np.int64).tolist():
+        supporter = None if s_label < 0 else RegionKey(s_label, s_instance)
+        relations.append(SupportRelation(RegionKey(label, instance), supporter, SupportType(kind)))
+    return tuple(relations)
+
+
+def encode(frame: Frame, annotation: Annotation | None) -> EncodedFrame:
+    arrays: dict[str, np.ndarray] = {"rgb": frame.rgb, "depth": frame.depth}
+    if frame.filled_depth is not None:
+        arrays["filled_depth"] = frame.filled_depth
+    if frame.raw_depth is not None:
+        arrays["raw_depth"] = frame.raw_depth
+    if annotation is not None:
+        arrays["labels"] = annotation.labels
+        arrays["instances"] = annotation.instances
+        arrays["support"] = support_rows(annotation.support)
+    return EncodedFrame(arrays={k: np.ascontiguousarray(v) for k, v in arrays.items()}, meta=frame_meta(frame))
+
+
+def decode_frame(frame_id: str, arrays: dict[str, np.ndarray], meta: dict) -> Frame:
+    accel = AccelSample(*meta["accel"]) if meta.get("accel") else None
+    return Frame(
+        rgb=arrays["rgb"], depth=arrays["depth"], filled_depth=arrays.get("filled_depth"),
+        raw_depth=arrays.get("raw_depth"), accel=accel, rgb_time=meta.get("rgb_time"),
+        depth_time=meta.get("depth_time"), accel_time=meta.get("accel_time"), frame_id=frame_id,
+        scene_id=meta.get("scene_id", ""), scene_type=meta.get("scene_type", ""),
+    )
+
+
+def decode_annotation(frame_id: str, arrays: dict[str, np.ndarray], names: tuple[str, ...]) -> Annotation | None:
+    if "labels" not in arrays:
+        return None
+    return Annotation(labels=arrays["labels"], instances=arrays["instances"], names=names,
+                      support=relations_from_rows(arrays.get("support", np.zeros((0, 5), np.int32))),
+                      frame_id=frame_id)
+
+
+def meta_to_attr(meta: dict) -> str:
+    return canonical_json(meta)
+
+
+def meta_from_attr(text: str | bytes) -> dict:
+    return json.loads(text.decode() if isinstance(text, bytes) else text)

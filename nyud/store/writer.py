@@ -1,0 +1,180 @@
+"""Writing a new dataset version atomically: :class:`VersionWriter`.
+
+A version is written into a hidden temporary folder beside its target
+(``<root>/<name>/.tmp-<version>-<random>``); only when everything is written and fsync'ed is
+the folder renamed to ``<root>/<name>/<version>``. An exception, Ctrl-C or a kill before that
+leaves no visible version and never touches an existing one. Leftover temporary folders of
+killed writers are invisible to readers and removed by :meth:`DatasetStore.clean`.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from nyud import __version__
+from nyud.camera import CameraParams
+from nyud.errors import DatasetError, ValidationError
+from nyud.records import Annotation, Frame
+from nyud.store import encoding
+from nyud.store.hashing import hash_array, hash_file, hash_json
+from nyud.store.version import (
+    CHANGELOG,
+    DATA_FILE,
+    FORMAT,
+    MANIFEST,
+    content_hash_of,
+    frame_hash_of,
+)
+
+_COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+
+
+def _chunks(shape: tuple[int, ...]) -> tuple[int, ...] | None:
+    if len(shape) < 2 or 0 in shape:
+        return None
+    rows = max(1, min(shape[0], 120))
+    return (rows, *shape[1:])
+
+
+class VersionWriter:
+    """Collects frames, splits and metadata of one version; see :meth:`DatasetStore.create`."""
+
+    def __init__(self, target: Path, temp: Path, *, name: str, version: str, names: tuple[str, ...],
+                 camera: CameraParams, parent: str | None, config: dict | None, changelog: str) -> None:
+        import h5py
+
+        self.target, self.temp = target, temp
+        self.name, self.version, self.parent = name, version, parent
+        self.names = tuple(names)
+        self.camera = camera
+        self.config = dict(config or {})
+        self.changelog = changelog
+        self.splits: dict[str, dict[str, list[str]]] = {}
+        self.frames: dict[str, dict] = {}
+        self.scenes: set[str] = set()
+        self.annotated = 0
+        self.relations = 0
+        self._h5 = h5py.File(temp / DATA_FILE, "w", track_order=True)
+        self._h5.create_group("frames", track_order=True)
+
+    def add_frame(self, frame: Frame, annotation: Annotation | None = None) -> None:
+        """Store one frame (and its annotation) under ``frame.frame_id``."""
+        fid = frame.frame_id
+        if not fid:
+            raise ValidationError("a stored frame needs a frame_id", field="frame_id")
+        if fid in self.frames:
+            raise ValidationError("frame added twice", frame=fid, field="frame_id")
+        if annotation is not None:
+            if annotation.names != self.names:
+                raise ValidationError("annotation vocabulary differs from the dataset's", frame=fid,
+                                      field="names", expected=f"{len(self.names)} names",
+                                      got=f"{len(annotation.names)} names")
+            if annotation.shape != (frame.height, frame.width):
+                raise ValidationError("annotation size differs from the frame's", frame=fid,
+                                      field="labels", expected=(frame.height, frame.width), got=annotation.shape)
+        encoded = encoding.encode(frame, annotation)
+        group = self._h5.create_group(f"frames/{fid}")
+        hashes = {}
+        for key, array in encoded.arrays.items():
+            group.create_dataset(key, data=array, chunks=_chunks(array.shape),
+                                 track_times=False, **(_COMPRESSION if array.ndim >= 2 and array.size else {}))
+            hashes[key] = hash_array(array)
+        group.attrs["meta"] = encoding.meta_to_attr(encoded.meta)
+        entry = {"arrays": hashes, "meta": hash_json(encoded.meta), "scene_id": frame.scene_id,
+                 "annotated": annotation is not None}
+        entry["hash"] = frame_hash_of(entry)
+        self.frames[fid] = entry
+        self.scenes.add(frame.scene_id)
+        if annotation is not None:
+            self.annotated += 1
+            self.relations += len(annotation.support)
+
+    def set_splits(self, splits: dict[str, dict[str, list[str]]]) -> None:
+        """Named split sets, e.g. ``{"default": {"train": [...], "test": [...]}}``."""
+        clean: dict[str, dict[str, list[str]]] = {}
+        for set_name, parts in splits.items():
+            clean[str(set_name)] = {str(part): [str(f) for f in ids] for part, ids in parts.items()}
+        self.splits = clean
+
+    def _check_splits(self) -> None:
+        for set_name, parts in self.splits.items():
+            for part, ids in parts.items():
+                unknown = [f for f in ids if f not in self.frames]
+                if unknown:
+                    raise ValidationError("split names frames that are not in the version",
+                                          field=f"splits.{set_name}.{part}", got=unknown[:5])
+
+    def _finish(self) -> Path:
+        self._check_splits()
+        self._h5.close()
+        changelog = self.changelog or f"- First version of {self.name}.\n"
+        (self.temp / CHANGELOG).write_text(
+            f"# {self.name} {self.version}\n\n"
+            f"Parent version: {self.parent or 'none'}\n\n{changelog.rstrip()}\n")
+        files = {}
+        for file in (DATA_FILE, CHANGELOG):
+            path = self.temp / file
+            files[file] = {"sha256": hash_file(path), "size": path.stat().st_size}
+        manifest = {
+            "format": FORMAT,
+            "name": self.name,
+            "version": self.version,
+            "parent": self.parent,
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "nyud_version": __version__,
+            "config": self.config,
+            "counts": {"frames": len(self.frames), "annotated": self.annotated,
+                       "scenes": len(self.scenes), "support_relations": self.relations},
+            "names": list(self.names),
+            "camera": _jsonable(self.camera.to_dict()),
+            "splits": self.splits,
+            "frames": self.frames,
+            "files": files,
+        }
+        manifest["content_hash"] = content_hash_of(manifest)
+        import json
+
+        from nyud.io import atomic_write_text
+
+        atomic_write_text(self.temp / MANIFEST, json.dumps(manifest, indent=1) + "\n")
+        for file in (DATA_FILE, CHANGELOG, MANIFEST):
+            path = self.temp / file
+            with open(path, "rb") as handle:
+                os.fsync(handle.fileno())
+            os.chmod(path, 0o444)
+        try:
+            os.rename(self.temp, self.target)
+        except OSError:
+            raise DatasetError("version already exists (versions are immutable)", path=self.target) from None
+        _fsync_dir(self.target.parent)
+        return self.target
+
+    def _abort(self) -> None:
+        try:
+            self._h5.close()
+        except Exception:  # noqa: BLE001 - best effort while already failing
+            pass
+        shutil.rmtree(self.temp, ignore_errors=True)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
