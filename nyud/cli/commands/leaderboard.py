@@ -1,0 +1,153 @@
+"""``nyud leaderboard``: the results store, benchmark tables, plots and the static page.
+
+Subcommands::
+
+    nyud leaderboard add RESULT.json [...] [--db DB] [--store DATASETS]
+    nyud leaderboard list [--task T] [--dataset NAME[@VERSION]] [--json] [--db DB]
+    nyud leaderboard remove ID [--db DB]
+    nyud leaderboard tables [--db DB] -o DIR [--dataset D] [--split test]
+    nyud leaderboard plots  [--db DB] -o DIR [--dataset D] [--split test]
+    nyud leaderboard html   [--db DB] -o DIR [--dataset D] [--split test]
+
+See docs/leaderboard.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from nyud.cli.common import add_store_argument, store_root
+from nyud.errors import InputFormatError, UserError
+
+TASKS = ("semantic", "instance", "support", "structure", "extent")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "leaderboard", help="results store, benchmark tables, plots and static page",
+        description="Record scored results (nyud score -o result.json) in a SQLite store and "
+                    "regenerate the thesis's benchmark tables, plots and a static web page from it.")
+    sub = parser.add_subparsers(dest="leaderboard_command", metavar="SUBCOMMAND")
+    sub.required = True
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--db", type=Path, default=None,
+                        help="results store file (default: $NYUD_HOME/leaderboard.sqlite)")
+
+    add = sub.add_parser("add", parents=[common], help="record result JSON files",
+                         description="Validate result JSON files (schema nyud.result/1) and add them; "
+                                     "a result whose dataset version/content hash is not in the "
+                                     "dataset store is refused.")
+    add.add_argument("results", nargs="+", type=Path, metavar="RESULT.json")
+    add_store_argument(add)
+    add.set_defaults(func=run_add)
+
+    listing = sub.add_parser("list", parents=[common], help="list recorded results",
+                             description="List the recorded results, oldest first.")
+    listing.add_argument("--task", choices=TASKS, help="only this task")
+    listing.add_argument("--dataset", metavar="NAME[@VERSION]", help="only this dataset (version)")
+    listing.add_argument("--method", help="only this method")
+    listing.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    listing.set_defaults(func=run_list)
+
+    remove = sub.add_parser("remove", parents=[common], help="delete a recorded result",
+                            description="Delete one result (and its metrics) by id.")
+    remove.add_argument("id", type=int, metavar="ID")
+    remove.set_defaults(func=run_remove)
+
+    for name, what in (("tables", "benchmark tables of the thesis as Markdown, LaTeX and CSV"),
+                       ("plots", "benchmark plots (PNG and SVG)"),
+                       ("html", "a static web page: leaderboards per task, tables, plots")):
+        cmd = sub.add_parser(name, parents=[common], help=what, description=f"Write the {what}.")
+        cmd.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+        cmd.add_argument("--dataset", metavar="NAME[@VERSION]",
+                         help="only results on this dataset (default: every dataset version)")
+        cmd.add_argument("--split", default="test", help="evaluation split (default: test)")
+        cmd.set_defaults(func={"tables": run_tables, "plots": run_plots, "html": run_html}[name])
+
+
+def _open(args, *, datasets=None):
+    from nyud.leaderboard.store import ResultsStore
+
+    if args.leaderboard_command != "add" and args.db is not None and not args.db.exists():
+        raise UserError("no results store here", path=args.db, expected="an existing .sqlite file",
+                        got="missing")
+    return ResultsStore(args.db, datasets=datasets)
+
+
+def run_add(args) -> int:
+    with _open(args, datasets=store_root(args)) as store:
+        for path in args.results:
+            try:
+                result = json.loads(path.read_text(encoding="utf-8"))
+            except FileNotFoundError:
+                raise UserError("result file not found", path=path) from None
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise InputFormatError(f"not valid JSON: {exc}", path=path) from None
+            result_id = store.add(result, source=path)
+            print(f"{result_id}\t{result.get('method')}\t{path}")
+    return 0
+
+
+def run_list(args) -> int:
+    from nyud.leaderboard.schema import scalar_metrics
+
+    with _open(args) as store:
+        results = store.results(task=args.task, dataset=args.dataset, method=args.method)
+        if args.json:
+            print(json.dumps([{"id": r.id, **r.to_result()} for r in results], indent=2))
+            return 0
+        if not results:
+            print("no results", file=sys.stderr)
+            return 0
+        import pandas as pd
+
+        rows = [{"id": r.id, "method": r.method, "task": r.task, "dataset": r.dataset,
+                 "split": r.split, "split_set": r.split_set, "scored_at": r.scored_at,
+                 **{key: round(value, 4) for key, value in scalar_metrics(r.metrics).items()}}
+                for r in results]
+        print(pd.DataFrame(rows).fillna("").to_string(index=False))
+    return 0
+
+
+def run_remove(args) -> int:
+    with _open(args) as store:
+        store.remove(args.id)
+    print(f"removed result {args.id}")
+    return 0
+
+
+def run_tables(args) -> int:
+    from nyud.leaderboard.tables import write_tables
+
+    with _open(args) as store:
+        report = write_tables(store, args.output, dataset=args.dataset, split=args.split)
+    for line in report.lines():
+        print(line)
+    return 0
+
+
+def run_plots(args) -> int:
+    from nyud.leaderboard.plots import write_plots
+
+    with _open(args) as store:
+        report = write_plots(store, args.output, dataset=args.dataset, split=args.split)
+    for line in report.lines():
+        print(line)
+    return 0
+
+
+def run_html(args) -> int:
+    from nyud.leaderboard.site import write_site
+
+    with _open(args) as store:
+        index = write_site(store, args.output, dataset=args.dataset, split=args.split)
+    print(index)
+    return 0
+
+
+def run(args) -> int:  # the protocol's entry point; each subcommand sets its own func
+    return args.func(args)
