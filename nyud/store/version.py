@@ -44,7 +44,7 @@ def frame_hash_of(entry: dict) -> str:
     return combine({**{f"array:{k}": v for k, v in entry["arrays"].items()}, "meta": entry["meta"]})
 
 
-def load_manifest(directory: Path) -> dict:
+def load_manifest(directory: Path, *, check_files: bool = True) -> dict:
     path = directory / MANIFEST
     try:
         manifest = json.loads(path.read_text())
@@ -69,7 +69,7 @@ def load_manifest(directory: Path) -> dict:
         raise DatasetError("manifest content hash does not match its contents (edited manifest?)",
                            path=path, field="content_hash",
                            expected=manifest["content_hash"], got=content_hash_of(manifest))
-    for name, info in manifest["files"].items():
+    for name, info in manifest["files"].items() if check_files else ():
         file = directory / name
         if not file.is_file():
             raise DatasetError("file listed in the manifest is missing", path=file)
@@ -218,13 +218,15 @@ def verify_version(directory: str | Path) -> VerifyReport:
     directory = Path(directory)
     report = VerifyReport(directory)
     try:
-        manifest = load_manifest(directory)
+        manifest = load_manifest(directory, check_files=False)
     except DatasetError as exc:
         report.problems.append(str(exc))
         return report
     for name, info in manifest["files"].items():
         report.checked_files += 1
-        if hash_file(directory / name) != info["sha256"]:
+        if not (directory / name).is_file():
+            report.problems.append(f"{directory / name}: missing")
+        elif hash_file(directory / name) != info["sha256"]:
             report.problems.append(f"{directory / name}: file bytes differ from the manifest's sha256")
     extra = sorted(p.name for p in directory.iterdir()
                    if p.name not in manifest["files"] and p.name != MANIFEST)
