@@ -36,9 +36,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from nyud.leaderboard.schema import SCHEMA, validate_result
-
 from nyud.errors import DatasetError, DependencyError, NyudError, UserError
+from nyud.leaderboard.schema import SCHEMA, validate_result
 
 #: the top-level fields of a result that have their own columns; any other field is kept in
 #: ``results.extra`` (JSON) and given back unchanged

@@ -9,12 +9,12 @@ import os
 import sqlite3
 
 import pytest
-from nyud.leaderboard import store as store_module
-from nyud.leaderboard.schema import validate_result
-from nyud.leaderboard.store import MIGRATIONS, SCHEMA_VERSION, ResultsStore
 from test_leaderboard_fixtures import FIXTURE_HASH, FakeDatasetStore, make_result
 
 from nyud.errors import DatasetError, UserError, ValidationError
+from nyud.leaderboard import store as store_module
+from nyud.leaderboard.schema import validate_result
+from nyud.leaderboard.store import MIGRATIONS, SCHEMA_VERSION, ResultsStore
 
 
 @pytest.fixture

@@ -1,0 +1,462 @@
+"""The thesis's results tables, regenerated from the results store.
+
+Each table is *data*: a :class:`TableSpec` says which task, method names, metric keys and
+config filters go into which row and column (:data:`TABLES`). :func:`compute_table` turns a
+spec and the stored results into a :class:`Table` of numbers (no formatting);
+:mod:`nyud.leaderboard.render` writes it as Markdown, LaTeX and CSV.
+
+Aggregation (one rule for every table)
+--------------------------------------
+For each cell the candidate results are those of the cell's method and task on the chosen
+dataset version and split whose ``config`` matches the column's filter (a missing config key
+takes :data:`CONFIG_DEFAULTS`, e.g. ``regions = ground_truth``). Of those, the latest recorded
+result of each ``split_set`` is taken, and the cell is the mean over split sets; its spread is
+the sample standard deviation (``ddof = 1``) over split sets, shown as ``mean ± std`` in the
+tables that report it (4.1–4.3: thesis section 4.6, "10 different train/test splits"). Cells
+marked ``per_image`` (5.2's "Average Number of Regions") are the mean ± std over images of the
+per-image values instead. Fractions are shown in per cent, as in the thesis.
+
+A row with no result at all is left out and named in the table's notes; a row with some cells
+missing shows "—" there. Nothing is ever filled in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: config values assumed for results that do not state them
+CONFIG_DEFAULTS: dict[str, Any] = {"regions": "ground_truth"}
+
+GT = {"regions": "ground_truth"}
+SEG = {"regions": "segmentation"}
+
+
+@dataclass(frozen=True)
+class ColumnSpec:
+    """One value column.
+
+    Attributes
+    ----------
+    header
+        Column title; ``group`` is the title spanning several columns (e.g. "Ground Truth").
+    metric
+        The result's metric key (``metrics[metric]``; ``per_image[frame][metric]`` when
+        ``per_image``).
+    config
+        Config filter: only results whose ``config`` has these values.
+    percent
+        The metric is a fraction shown in per cent.
+    per_image
+        Mean ± std over the per-image values rather than over split sets.
+    best
+        ``"max"``/``"min"``: mark the best value of the column (bold), as the thesis does.
+    """
+
+    header: str
+    metric: str
+    group: str = ""
+    config: dict[str, Any] = field(default_factory=dict)
+    percent: bool = True
+    per_image: bool = False
+    best: str | None = "max"
+
+    @property
+    def title(self) -> str:
+        return f"{self.group}: {self.header}" if self.group else self.header
+
+
+@dataclass(frozen=True)
+class RowSpec:
+    """One row: its label cells and the method each column reads (``methods[i]`` for column i)."""
+
+    labels: tuple[str, ...]
+    methods: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """One thesis table."""
+
+    id: str
+    title: str
+    section: str
+    task: str
+    label_headers: tuple[str, ...]
+    columns: tuple[ColumnSpec, ...]
+    rows: tuple[RowSpec, ...]
+    show_std: bool = False
+    caption: str = ""
+
+    @property
+    def methods(self) -> list[str]:
+        seen: dict[str, None] = {}
+        for row in self.rows:
+            for method in row.methods:
+                seen.setdefault(method, None)
+        return list(seen)
+
+    @property
+    def slug(self) -> str:
+        return "table-" + self.id
+
+
+def _same(labels: str | tuple[str, ...], method: str, n: int) -> RowSpec:
+    labels = (labels,) if isinstance(labels, str) else labels
+    return RowSpec(labels, (method,) * n)
+
+
+def _unary_crf(label: str, stem: str) -> RowSpec:
+    return RowSpec((label,), (f"{stem}-unary", f"{stem}-crf"))
+
+
+_CLASS_ACC = "class_accuracy"
+_UNARY_CRF = (ColumnSpec("Unary Only", _CLASS_ACC), ColumnSpec("CRF", _CLASS_ACC))
+
+#: every regenerated table of the thesis (numbering as in the thesis)
+TABLES: tuple[TableSpec, ...] = (
+    TableSpec(
+        "4.1", "A comparison of unary appearance terms", "4.6", "semantic", ("Descriptor",), _UNARY_CRF,
+        (_unary_crf("RGB-SIFT (S_RGB)", "semantic-rgb-sift-srgb"),
+         _unary_crf("RGB-SIFT (S_RGBD)", "semantic-rgb-sift"),
+         _unary_crf("Depth-SIFT", "semantic-depth-sift"),
+         _unary_crf("Depth-SPIN", "semantic-depth-spin"),
+         _unary_crf("RGBD-SIFT", "semantic-rgbd-sift"),
+         _unary_crf("RGB-SIFT/D-SPIN", "semantic-rgb-sift-depth-spin")),
+        show_std=True,
+        caption="Mean per-pixel class accuracy (mean diagonal of the confusion matrix, %), mean ± std "
+                "over split sets. All rows use S_RGBD super-pixels apart from the first."),
+    TableSpec(
+        "4.2", "A comparison of location priors", "4.6", "semantic", ("Descriptor",), _UNARY_CRF,
+        (_unary_crf("RGB-SIFT", "semantic-rgb-sift-srgb"),
+         _unary_crf("RGB-SIFT+2D Priors", "semantic-rgb-sift-2d-prior"),
+         _unary_crf("RGBD-SIFT", "semantic-rgbd-sift"),
+         _unary_crf("RGBD-SIFT+2D Priors", "semantic-rgbd-sift-2d-prior"),
+         _unary_crf("RGBD-SIFT+3D Priors", "semantic-rgbd-sift-3d-prior"),
+         _unary_crf("RGBD-SIFT+3D Priors (abs)", "semantic-rgbd-sift-3d-prior-abs")),
+        show_std=True,
+        caption="Mean per-pixel class accuracy (%), mean ± std over split sets; no spatial "
+                "transition potential."),
+    TableSpec(
+        "4.3", "A comparison of spatial transition potentials", "4.6", "semantic", ("Type",),
+        (ColumnSpec("CRF", _CLASS_ACC),),
+        tuple(_same(label, method, 1) for label, method in (
+            ("None", "semantic-rgbd-sift-3d-prior-crf"),
+            ("RGB Edges", "semantic-rgbd-sift-3d-prior-crf-rgb-edges"),
+            ("Depth Edges", "semantic-rgbd-sift-3d-prior-crf-depth-edges"),
+            ("RGB + Depth Edges", "semantic-rgbd-sift-3d-prior-crf-rgb-depth-edges"),
+            ("Super-Pixel Edges", "semantic-rgbd-sift-3d-prior-crf-sp-edges"),
+            ("Super-Pixel + RGB Edges", "semantic-rgbd-sift-3d-prior-crf-sp-rgb-edges"),
+            ("Super-Pixel + Depth Edges", "semantic-rgbd-sift-3d-prior-crf-sp-depth-edges"))),
+        show_std=True,
+        caption="Mean per-pixel class accuracy (%), mean ± std over split sets; RGBD-SIFT + 3D "
+                "prior unaries on S_RGBD super-pixels."),
+    TableSpec(
+        "5.2", "Segmentation results on the testing set (coverage upper bound of region proposals)",
+        "5.9.2", "instance", ("Input", "Algorithm"),
+        (ColumnSpec("Weighted CUB", "weighted_cub"),
+         ColumnSpec("Average Number of Regions", "num_regions", percent=False, per_image=True, best=None)),
+        tuple(_same(labels, method, 2) for labels, method in (
+            (("RGB", "Hoiem et al. [17]"), "proposals-hoiem"),
+            (("RGB", "Zhile and Shakhnarovich [34]"), "proposals-zhile-shakhnarovich"),
+            (("RGB", "Isola et al."), "proposals-isola"),
+            (("RGB+D", "Tree from Greedy Tree Inference"), "proposals-greedy-tree"),
+            (("RGB+D", "Gupta et al. [15]"), "proposals-gupta"))),
+        caption="Weighted coverage upper bound (%) of each proposal tree and the number of regions "
+                "it proposes per image (mean ± std over images)."),
+    TableSpec(
+        "5.4", "Segmentation results (weighted coverage)", "5.9.4", "instance", ("Algorithm",),
+        (ColumnSpec("Weighted Coverage", "weighted_coverage"),),
+        tuple(_same(label, method, 1) for label, method in (
+            ("Greedy Tree Inference", "instance-greedy-rgbd"),
+            ("Jia et al. [19]", "instance-jia"),
+            ("Global Tree Inference - SEG Trees, SIFT Features", "instance-global-seg-sift"),
+            ("Global Tree Inference - SEG Trees, CNN Features", "instance-global-seg-cnn"),
+            ("Global Tree Inference - SEG + GT Trees, CNN Features", "instance-global-seg-gt-cnn"),
+            ("Global Tree Inference - GT-SEG Trees, CNN Features", "instance-global-gtseg-cnn"))),
+        caption="Weighted coverage (%)."),
+    TableSpec(
+        "5.5", "Evaluating the use of the Coverage Loss", "5.9.4", "instance", ("Loss Function",),
+        (ColumnSpec("Weighted Coverage", "weighted_coverage"),),
+        (_same("Hamming Loss", "instance-global-seg-cnn-hamming", 1),
+         _same("Weighted Coverage Loss", "instance-global-seg-cnn", 1)),
+        caption="Weighted coverage (%) of the same model trained with each loss."),
+    TableSpec(
+        "6.3", "Evaluating subselection models", "6.5.1", "instance", ("Model",),
+        (ColumnSpec("Weighted Coverage", "weighted_coverage"),
+         ColumnSpec("Unweighted Coverage", "unweighted_coverage"),
+         ColumnSpec("Purity", "purity")),
+        tuple(_same(label, method, 3) for label, method in (
+            ("Tree Cutting, Complete (Section 5.5)", "instance-global-seg-gt-cnn"),
+            ("Tree Cutting, Incomplete", "instance-global-seg-gt-cnn-incomplete"),
+            ("Subselection Model", "instance-exemplar-subselection"))),
+        caption="Coverage and purity (%)."),
+    TableSpec(
+        "6.4", "Evaluating Pixel and Superpixel Assignment", "6.5.2", "instance", ("Model",),
+        (ColumnSpec("Weighted Cov.", "weighted_coverage", group="Input"),
+         ColumnSpec("Unweighted Cov.", "unweighted_coverage", group="Input"),
+         ColumnSpec("Weighted Cov.", "weighted_coverage", group="Predictions"),
+         ColumnSpec("Unweighted Cov.", "unweighted_coverage", group="Predictions")),
+        (RowSpec(("Pixels",), ("instance-exemplar-pixels-input",) * 2 + ("instance-exemplar-pixels",) * 2),
+         RowSpec(("Superpixels",), ("instance-exemplar-superpixels-input",) * 2
+                 + ("instance-exemplar-superpixels",) * 2)),
+        caption="Coverage (%) of the stage-2 input regions and of the assigned regions."),
+    TableSpec(
+        "6.5", "Evaluating exemplar-based models using weighted and unweighted coverage scores",
+        "6.5.3", "instance", ("Model",),
+        (ColumnSpec("Weighted", "weighted_coverage"), ColumnSpec("Unweighted", "unweighted_coverage")),
+        tuple(_same(label, method, 2) for label, method in (
+            ("Tree Cutting model: Greedy Inference", "instance-greedy-rgbd"),
+            ("Tree Cutting Model: Global Inference", "instance-global-seg-gt-cnn"),
+            ("Two-Stage Exemplar Model", "instance-exemplar-two-stage"),
+            ("Joint Model, Unary and Agreement Potentials", "instance-exemplar-joint-ua"),
+            ("Joint Model, Unary, Agreement and Pairwise Potentials", "instance-exemplar-joint-uap"))),
+        caption="Weighted and unweighted coverage (%)."),
+    TableSpec(
+        "7.3", "Results of the various approaches to support inference", "7.3.1", "support",
+        ("Algorithm",),
+        (ColumnSpec("Type Agnostic", "support_type_agnostic", group="Ground Truth", config=GT),
+         ColumnSpec("Type Aware", "support_type_aware", group="Ground Truth", config=GT),
+         ColumnSpec("Type Agnostic", "support_type_agnostic", group="Segmentation", config=SEG),
+         ColumnSpec("Type Aware", "support_type_aware", group="Segmentation", config=SEG)),
+        tuple(_same(label, method, 4) for label, method in (
+            ("Image Plane Rules", "support-image-plane-rules"),
+            ("Structure Class Rules", "support-structure-class-rules"),
+            ("Support Classifier", "support-classifier"),
+            ("Energy Min (LP)", "support-lp"))),
+        caption="Support accuracy (%): regions whose support is correctly inferred / labelled "
+                "regions, on ground-truth regions and on segmented regions (config regions)."),
+    TableSpec(
+        "7.4", "Predicting structure classes", "7.3.2", "structure", ("Algorithm",),
+        (ColumnSpec("G. T.", "structure_accuracy", group="Overall", config=GT),
+         ColumnSpec("Seg.", "structure_accuracy", group="Overall", config=SEG),
+         ColumnSpec("G. T.", "structure_mean_class_accuracy", group="Mean Class", config=GT),
+         ColumnSpec("Seg.", "structure_mean_class_accuracy", group="Mean Class", config=SEG)),
+        (_same("Classifier", "structure-classifier", 4), _same("Energy Min (LP)", "structure-lp", 4)),
+        caption="Structure-class accuracy (%): overall and mean of the confusion-matrix diagonal."),
+    TableSpec(
+        "8.1", "Evaluating single frame scene completion", "8.5.2", "extent", ("Algorithm",),
+        (ColumnSpec("Accuracy", "completion_accuracy"),),
+        (_same("Ruiqi and Hoiem", "completion-guo-hoiem", 1), _same("Our method", "completion-ccrf", 1)),
+        caption="Occupancy accuracy (%) at the false-positive rate of our method."),
+)
+
+TABLES_BY_ID = {spec.id: spec for spec in TABLES}
+
+
+@dataclass
+class Cell:
+    """One computed value (in display units: per cent for fractions)."""
+
+    mean: float
+    std: float | None
+    n: int
+    method: str
+    metric: str
+    result_ids: tuple[int, ...]
+    best: bool = False
+
+
+@dataclass
+class TableRow:
+    labels: tuple[str, ...]
+    methods: tuple[str, ...]
+    cells: list[Cell | None]
+
+
+@dataclass
+class Table:
+    """A computed table: the spec, the dataset it is on, its rows and its notes."""
+
+    spec: TableSpec
+    dataset: str | None
+    dataset_hash: str | None
+    split: str
+    rows: list[TableRow]
+    missing_methods: list[str]
+    notes: list[str]
+
+    @property
+    def is_empty(self) -> bool:
+        return not self.rows
+
+
+def _config_matches(config: dict, wanted: dict) -> bool:
+    return all(config.get(key, CONFIG_DEFAULTS.get(key)) == value for key, value in wanted.items())
+
+
+def _latest_per_split_set(results: Iterable) -> list:
+    latest: dict[str, Any] = {}
+    for result in results:  # results come oldest first: later ones replace earlier ones
+        latest[result.split_set] = result
+    return [latest[key] for key in sorted(latest)]
+
+
+def mean_std(values: Sequence[float]) -> tuple[float, float | None]:
+    """Mean and sample standard deviation (``ddof = 1``; ``None`` for fewer than 2 values)."""
+    array = np.asarray(values, dtype=np.float64)
+    if array.size >= 2:
+        return float(array.mean()), float(array.std(ddof=1))
+    return float(array.mean()), None
+
+
+def _cell(column: ColumnSpec, method: str, candidates: list, per_image_of) -> Cell | None:
+    chosen = _latest_per_split_set(candidates)
+    if not chosen:
+        return None
+    if column.per_image:
+        values = [v for r in chosen for frame in per_image_of(r.id).values()
+                  if isinstance(v := frame.get(column.metric), int | float) and math.isfinite(v)]
+        if not values:  # no per-image values: fall back to the aggregates
+            values = [r.metrics[column.metric] for r in chosen
+                      if isinstance(r.metrics.get(column.metric), int | float)]
+    else:
+        values = [r.metrics[column.metric] for r in chosen
+                  if isinstance(r.metrics.get(column.metric), int | float)
+                  and math.isfinite(r.metrics[column.metric])]
+    if not values:
+        return None
+    scale = 100.0 if column.percent else 1.0
+    mean, std = mean_std([v * scale for v in values])
+    return Cell(mean, std, len(values), method, column.metric, tuple(r.id for r in chosen))
+
+
+def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = None,
+                  dataset_hash: str | None = None, split: str = "test", per_image_of=None) -> Table:
+    """Fill a table spec from stored results.
+
+    Parameters
+    ----------
+    spec
+        The table.
+    results
+        :class:`~nyud.leaderboard.store.StoredResult` objects, oldest first, all on one dataset
+        version and split (the caller filters).
+    per_image_of
+        ``result_id -> {frame: {metric: value}}`` (e.g. ``ResultsStore.per_image``), needed only
+        by ``per_image`` columns.
+    """
+    per_image_of = per_image_of or (lambda _id: {})
+    by_method: dict[str, list] = {}
+    for result in results:
+        if result.task == spec.task:
+            by_method.setdefault(result.method, []).append(result)
+    rows: list[TableRow] = []
+    notes: list[str] = []
+    missing: list[str] = []
+    absent_rows: list[str] = []
+    gaps: dict[int, list[str]] = {}
+    for row in spec.rows:
+        cells = []
+        for column, method in zip(spec.columns, row.methods):
+            candidates = [r for r in by_method.get(method, []) if _config_matches(r.config, column.config)]
+            cells.append(_cell(column, method, candidates, per_image_of))
+        for method in dict.fromkeys(row.methods):
+            if method not in by_method and method not in missing:
+                missing.append(method)
+        if all(cell is None for cell in cells):
+            absent_rows.append(" / ".join(row.labels))
+            continue
+        for index, (method, cell) in enumerate(zip(row.methods, cells)):
+            if cell is None and method in by_method:
+                gaps.setdefault(index, []).append(method)
+        rows.append(TableRow(row.labels, row.methods, cells))
+    for index, methods in gaps.items():
+        column = spec.columns[index]
+        filters = "".join(f", {k}={v}" for k, v in column.config.items())
+        notes.append(f"Column '{column.title}' (metric '{column.metric}'{filters}) has no value "
+                     f"for: {', '.join(methods)}.")
+    _mark_best(spec, rows)
+    if absent_rows:
+        notes.insert(0, f"Rows without results (left out): {'; '.join(absent_rows)}.")
+    if missing:
+        notes.insert(0, "No results yet for: " + ", ".join(missing) + ".")
+    counts = {cell.n for row in rows for cell, column in zip(row.cells, spec.columns)
+              if cell is not None and not column.per_image}
+    if counts and counts != {1}:
+        notes.append(f"Values are means over {', '.join(map(str, sorted(counts)))} split sets.")
+    return Table(spec, dataset, dataset_hash, split, rows, missing, notes)
+
+
+def _mark_best(spec: TableSpec, rows: list[TableRow]) -> None:
+    for index, column in enumerate(spec.columns):
+        cells = [row.cells[index] for row in rows if row.cells[index] is not None]
+        if column.best is None or len(cells) < 2:
+            continue
+        pick = max if column.best == "max" else min
+        best = pick(cell.mean for cell in cells)
+        for cell in cells:
+            cell.best = round(cell.mean, 1) == round(best, 1)
+
+
+@dataclass
+class TablesReport:
+    """What :func:`write_tables` wrote."""
+
+    files: list[Path] = field(default_factory=list)
+    tables: list[Table] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        return [str(path) for path in self.files] + [f"note: {note}" for note in self.notes]
+
+
+def dataset_versions(store, *, dataset: str | None = None, split: str = "test") -> list[tuple[str, str]]:
+    """``[(NAME@VERSION, content hash)]`` of the stored results (filtered), in first-seen order."""
+    seen: dict[str, str] = {}
+    for result in store.results(dataset=dataset, split=split):
+        seen.setdefault(result.dataset, result.dataset_hash)
+    return list(seen.items())
+
+
+def compute_tables(store, *, dataset: str | None = None, split: str = "test",
+                   specs: Sequence[TableSpec] = TABLES) -> list[Table]:
+    """Every table for every dataset version in the store (or the one asked for)."""
+    tables = []
+    for name_version, content_hash in dataset_versions(store, dataset=dataset, split=split):
+        results = store.results(dataset=name_version, split=split)
+        for spec in specs:
+            tables.append(compute_table(spec, results, dataset=name_version, dataset_hash=content_hash,
+                                        split=split, per_image_of=store.per_image))
+    return tables
+
+
+def write_tables(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
+                 specs: Sequence[TableSpec] = TABLES) -> TablesReport:
+    """Write every table as ``OUT/<name>@<version>/table-<id>.{md,tex,csv}`` plus a combined
+    ``tables.md`` per dataset version and ``OUT/README.md``."""
+    from nyud.io import atomic_write_text
+    from nyud.leaderboard import render
+
+    out_dir = Path(out_dir)
+    report = TablesReport()
+    report.tables = compute_tables(store, dataset=dataset, split=split, specs=specs)
+    by_dataset: dict[str, list[Table]] = {}
+    for table in report.tables:
+        by_dataset.setdefault(table.dataset or "", []).append(table)
+    for name_version, tables in by_dataset.items():
+        folder = out_dir / name_version
+        for table in tables:
+            for suffix, text in (("md", render.markdown(table)), ("tex", render.latex(table)),
+                                 ("csv", render.csv(table))):
+                path = folder / f"{table.spec.slug}.{suffix}"
+                atomic_write_text(path, text)
+                report.files.append(path)
+        combined = folder / "tables.md"
+        atomic_write_text(combined, render.markdown_document(tables))
+        report.files.append(combined)
+        empty = [t.spec.id for t in tables if t.is_empty]
+        if empty:
+            report.notes.append(f"{name_version}: no results yet for tables {', '.join(empty)}")
+    if not by_dataset:
+        report.notes.append("the results store holds no results"
+                            + (f" for {dataset}" if dataset else "") + f" on split {split!r}")
+    readme = out_dir / "README.md"
+    atomic_write_text(readme, render.index_document(by_dataset, report.notes))
+    report.files.append(readme)
+    return report

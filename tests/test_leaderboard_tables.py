@@ -1,0 +1,191 @@
+"""Benchmark tables: specs, aggregation on hand-computed cases, rendering, CLI."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import pandas as pd
+import pytest
+from test_leaderboard_fixtures import FIXTURE_HASH, FakeDatasetStore, make_result
+
+from nyud.cli import main
+from nyud.leaderboard import render
+from nyud.leaderboard.store import ResultsStore
+from nyud.leaderboard.tables import TABLES, TABLES_BY_ID, compute_table, mean_std, write_tables
+
+OTHER_HASH = "sha256:" + "cd" * 32
+
+
+@pytest.fixture
+def store(tmp_path):
+    datasets = FakeDatasetStore({("fixture", "1.0.0"): FIXTURE_HASH, ("fixture", "2.0.0"): OTHER_HASH})
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        yield db
+
+
+def semantic(method, value, split_set, **kw):
+    return make_result(method, "semantic", metrics={"class_accuracy": value}, split_set=split_set,
+                       per_image={}, **kw)
+
+
+def test_every_thesis_table_is_specified_with_its_shape():
+    shapes = {spec.id: (len(spec.rows), len(spec.columns)) for spec in TABLES}
+    assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (5, 2), "5.4": (6, 1),
+                      "5.5": (2, 1), "6.3": (3, 3), "6.4": (2, 4), "6.5": (5, 2), "7.3": (4, 4),
+                      "7.4": (2, 4), "8.1": (2, 1)}
+    assert TABLES_BY_ID["7.3"].methods == ["support-image-plane-rules", "support-structure-class-rules",
+                                           "support-classifier", "support-lp"]
+    assert TABLES_BY_ID["7.4"].methods == ["structure-classifier", "structure-lp"]
+    for spec in TABLES:
+        assert all(len(row.methods) == len(spec.columns) for row in spec.rows), spec.id
+        assert all(len(row.labels) == len(spec.label_headers) for row in spec.rows), spec.id
+
+
+def test_mean_std_is_sample_std():
+    assert mean_std([0.4, 0.42, 0.44]) == pytest.approx((0.42, 0.02))
+    assert mean_std([0.5]) == (0.5, None)
+
+
+def test_table_4_1_mean_and_std_over_split_sets_latest_result_wins(store):
+    store.add(semantic("semantic-rgb-sift-srgb-unary", 0.10, "split-0"))  # replaced below
+    for i, value in enumerate([0.40, 0.42, 0.44]):
+        store.add(semantic("semantic-rgb-sift-srgb-unary", value, f"split-{i}",
+                           scored_at=f"2026-01-0{i + 3}T00:00:00Z"))
+    store.add(semantic("semantic-rgb-sift-srgb-crf", 0.5, "split-0"))
+    table = compute_table(TABLES_BY_ID["4.1"], store.results(), dataset="fixture@1.0.0")
+    (row,) = table.rows
+    assert row.labels == ("RGB-SIFT (S_RGB)",)
+    unary, crf = row.cells
+    assert (unary.mean, unary.std, unary.n) == (pytest.approx(42.0), pytest.approx(2.0), 3)
+    assert (crf.mean, crf.std, crf.n) == (pytest.approx(50.0), None, 1)
+    text = render.markdown(table)
+    assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 | 50.0 |" in text
+    # every missing method is named; nothing else is in the table
+    assert "semantic-depth-spin-unary" in text and "semantic-rgbd-sift-crf" in text
+    assert "Depth-SIFT |" not in text
+    assert text.count("\n| ") == 2  # header + the one row
+
+
+def test_rows_with_partial_results_show_a_dash_and_a_note(store):
+    store.add(make_result("support-lp", metrics={"support_type_agnostic": 0.759, "support_type_aware": 0.726}))
+    store.add(make_result("support-lp", config={"regions": "segmentation"},
+                          metrics={"support_type_agnostic": 0.551, "support_type_aware": 0.545}))
+    store.add(make_result("support-classifier", config={"regions": "ground_truth"},
+                          metrics={"support_type_agnostic": 0.701, "support_type_aware": 0.634}))
+    table = compute_table(TABLES_BY_ID["7.3"], store.results(), dataset="fixture@1.0.0")
+    assert [row.labels[0] for row in table.rows] == ["Support Classifier", "Energy Min (LP)"]
+    classifier, lp = table.rows
+    assert [c.mean if c else None for c in lp.cells] == pytest.approx([75.9, 72.6, 55.1, 54.5])
+    assert classifier.cells[2] is None and classifier.cells[3] is None
+    assert table.missing_methods == ["support-image-plane-rules", "support-structure-class-rules"]
+    text = render.markdown(table)
+    assert "| Support Classifier | 70.1 | 63.4 | — | — |" in text
+    assert "| Energy Min (LP) | **75.9** | **72.6** | 55.1 | 54.5 |"  # best of >= 2 values only in text
+    assert "Column 'Segmentation: Type Agnostic' (metric 'support_type_agnostic', regions=segmentation) " \
+           "has no value for: support-classifier." in text
+
+
+def test_6_4_reads_input_and_prediction_columns_from_different_methods(store):
+    cov = {"weighted_coverage": 0.676, "unweighted_coverage": 0.583}
+    store.add(make_result("instance-exemplar-pixels-input", "instance", metrics=cov))
+    store.add(make_result("instance-exemplar-pixels", "instance",
+                          metrics={"weighted_coverage": 0.74, "unweighted_coverage": 0.605}))
+    table = compute_table(TABLES_BY_ID["6.4"], store.results())
+    (row,) = table.rows
+    assert [c.mean for c in row.cells] == pytest.approx([67.6, 58.3, 74.0, 60.5])
+    tex = render.latex(table)
+    assert r"\multicolumn{2}{c}{Input} & \multicolumn{2}{c}{Predictions}" in tex
+    assert r"\cmidrule(lr){2-3} \cmidrule(lr){4-5}" in tex
+
+
+def test_5_2_regions_column_is_mean_std_over_images(store):
+    per_image = {"a/d-1": {"num_regions": 100.0, "weighted_cub": 0.5},
+                 "a/d-2": {"num_regions": 200.0, "weighted_cub": 0.7},
+                 "a/d-3": {"num_regions": 150.0, "weighted_cub": 0.6}}
+    store.add(make_result("proposals-gupta", "instance", metrics={"weighted_cub": 0.6, "num_regions": 150.0},
+                          per_image=per_image))
+    table = compute_table(TABLES_BY_ID["5.2"], store.results(), per_image_of=store.per_image)
+    (row,) = table.rows
+    assert row.labels == ("RGB+D", "Gupta et al. [15]")
+    cub, regions = row.cells
+    assert (cub.mean, cub.std) == (pytest.approx(60.0), None)
+    assert (regions.mean, regions.std, regions.n) == (pytest.approx(150.0), pytest.approx(50.0), 3)
+    assert "| RGB+D | Gupta et al. [15] | 60.0 | 150.0 ± 50.0 |" in render.markdown(table)
+
+
+def test_empty_table_has_no_rows_and_says_so():
+    table = compute_table(TABLES_BY_ID["8.1"], [])
+    assert table.is_empty
+    assert "*No results for this table yet.*" in render.markdown(table)
+    assert "completion-guo-hoiem, completion-ccrf" in render.markdown(table)
+    frame = pd.read_csv(io.StringIO(render.csv(table)))
+    assert list(frame.columns) == ["Algorithm", "Accuracy", "methods"] and frame.empty
+
+
+def test_csv_holds_numbers_and_latex_escapes(store):
+    for i, value in enumerate([0.5, 0.6]):
+        store.add(semantic("semantic-rgbd-sift-3d-prior-crf", value, f"s{i}"))
+    table = compute_table(TABLES_BY_ID["4.3"], store.results())
+    frame = pd.read_csv(io.StringIO(render.csv(table)), keep_default_na=False, na_values=[""])
+    assert frame.loc[0, "Type"] == "None"
+    assert frame.loc[0, "CRF"] == pytest.approx(55.0)
+    assert frame.loc[0, "CRF std"] == pytest.approx(7.0710678, rel=1e-5)
+    assert frame.loc[0, "CRF n"] == 2
+    tex = render.latex(table)
+    assert r"55.0 $\pm$ 7.1" in tex and r"\%" in tex and "\\begin{tabular}{lr}" in tex
+
+
+def test_write_tables_one_folder_per_dataset_version(store, tmp_path):
+    store.add(make_result("support-lp"))
+    store.add(make_result("structure-lp", "structure", version="2.0.0", content_hash=OTHER_HASH,
+                          metrics={"structure_accuracy": 0.8, "structure_mean_class_accuracy": 0.7}))
+    report = write_tables(store, tmp_path / "out")
+    names = {p.relative_to(tmp_path / "out").as_posix() for p in report.files}
+    for version in ("fixture@1.0.0", "fixture@2.0.0"):
+        for spec in TABLES:
+            for suffix in ("md", "tex", "csv"):
+                assert f"{version}/table-{spec.id}.{suffix}" in names
+        assert f"{version}/tables.md" in names
+    one = (tmp_path / "out" / "fixture@1.0.0" / "table-7.3.md").read_text()
+    two = (tmp_path / "out" / "fixture@2.0.0" / "table-7.3.md").read_text()
+    assert "Energy Min (LP) | 50.0 | 25.0" in one and "*No results for this table yet.*" in two
+    assert "| Energy Min (LP) | 80.0 | — | 70.0 | — |" in (tmp_path / "out" / "fixture@2.0.0" / "table-7.4.md").read_text()
+
+
+def test_cli_tables(store, tmp_path, capsys):
+    store.add(make_result("support-lp"))
+    store.close()
+    out = tmp_path / "tables"
+    assert main(["--quiet", "leaderboard", "tables", "--db", str(tmp_path / "lb.sqlite"), "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert str(out / "fixture@1.0.0" / "table-7.3.csv") in printed
+    assert "note: fixture@1.0.0: no results yet for tables 4.1" in printed
+    assert main(["leaderboard", "tables", "--db", str(tmp_path / "missing.sqlite"), "-o", str(out)]) == 2
+
+
+def test_cli_add_list_remove(tmp_path, capsys, monkeypatch):
+    import nyud.leaderboard.store as store_module
+
+    monkeypatch.setattr(store_module.ResultsStore, "_dataset_store", lambda self: FakeDatasetStore())
+    db = tmp_path / "cli.sqlite"
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(make_result("support-lp")))
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(make_result(content_hash="sha256:" + "11" * 32)))
+    assert main(["leaderboard", "add", str(good), "--db", str(db)]) == 0
+    assert capsys.readouterr().out.startswith("1\tsupport-lp\t")
+    assert main(["leaderboard", "add", str(bad), "--db", str(db)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.json" in err and "dataset.content_hash" in err
+    broken = tmp_path / "broken.json"
+    broken.write_text("{nope")
+    assert main(["leaderboard", "add", str(broken), "--db", str(db)]) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    assert main(["leaderboard", "list", "--db", str(db), "--task", "support"]) == 0
+    listing = capsys.readouterr().out
+    assert "support-lp" in listing and "support_type_aware" in listing
+    assert main(["leaderboard", "list", "--db", str(db), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)[0]["id"] == 1
+    assert main(["leaderboard", "remove", "1", "--db", str(db)]) == 0
+    assert main(["leaderboard", "remove", "1", "--db", str(db)]) == 2
