@@ -1,0 +1,152 @@
+"""Joint histograms of two integer label images: the one primitive every overlap metric uses.
+
+Every region-overlap quantity (intersection, union, IoU, purity, confusion counts) is read off
+the joint histogram ``H[i, j] = |{p : a_p = A_i, b_p = B_j}|`` of two label images, computed
+with a single ``numpy.bincount`` over paired codes ``code_p = i(a_p) * n_b + j(b_p)``. There is
+never a boolean mask per region: the cost is a few linear passes over the pixels, whatever the
+number of regions.
+
+Region ids may be any integers (negative, non-contiguous, huge): they are re-indexed to
+``0..n-1`` with an offset when their range is small (the common case, O(N)), and with
+``numpy.unique`` otherwise (O(N log N)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# a direct 2-D table of (range_a x range_b) cells is used while it stays this small
+_DIRECT_CELLS = 1 << 22
+# an offset lookup table per image is used while the id range is at most this many times N
+_LOOKUP_FACTOR = 4
+
+
+@dataclass(frozen=True)
+class JointHistogram:
+    """Pixel counts of every pair of ids present in two aligned label images.
+
+    Attributes
+    ----------
+    counts
+        ``(n_a, n_b)`` int64: ``counts[i, j]`` = number of pixels with ``a == a_ids[i]`` and
+        ``b == b_ids[j]``.
+    a_ids, b_ids
+        Sorted int64 ids present in ``a`` and ``b`` (every row/column has at least one pixel).
+    """
+
+    counts: np.ndarray
+    a_ids: np.ndarray
+    b_ids: np.ndarray
+
+    @property
+    def a_sizes(self) -> np.ndarray:
+        """Pixels per ``a`` id (row sums)."""
+        return self.counts.sum(axis=1)
+
+    @property
+    def b_sizes(self) -> np.ndarray:
+        """Pixels per ``b`` id (column sums)."""
+        return self.counts.sum(axis=0)
+
+    def row(self, a_id: int) -> int | None:
+        """Row index of id ``a_id``, or None if absent."""
+        k = int(np.searchsorted(self.a_ids, a_id))
+        return k if k < self.a_ids.size and self.a_ids[k] == a_id else None
+
+    def col(self, b_id: int) -> int | None:
+        """Column index of id ``b_id``, or None if absent."""
+        k = int(np.searchsorted(self.b_ids, b_id))
+        return k if k < self.b_ids.size and self.b_ids[k] == b_id else None
+
+
+def _as_int_flat(x: np.ndarray, name: str) -> np.ndarray:
+    x = np.asarray(x)
+    if x.dtype.kind == "b":
+        x = x.view(np.uint8)
+    if x.dtype.kind not in "iu":
+        raise TypeError(f"{name} must be an integer label image, got dtype {x.dtype}")
+    if x.dtype == np.uint64:
+        if x.size and int(x.max()) > np.iinfo(np.int64).max:
+            raise ValueError(f"{name} has ids beyond the int64 range")
+        x = x.astype(np.int64)
+    return x.ravel()
+
+
+def _compact(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Re-index ``x`` to ``0..n-1`` in id order; returns ``(index, ids)``."""
+    if x.size == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.int64)
+    lo, hi = int(x.min()), int(x.max())
+    span = hi - lo + 1
+    if span <= max(_LOOKUP_FACTOR * x.size, 1 << 16):
+        shifted = x.astype(np.intp) - lo if lo else x.astype(np.intp, copy=False)
+        present = np.bincount(shifted, minlength=span) > 0
+        table = np.cumsum(present, dtype=np.intp) - 1
+        ids = np.flatnonzero(present).astype(np.int64) + lo
+        return table[shifted], ids
+    ids, index = np.unique(x.astype(np.int64, copy=False), return_inverse=True)
+    return index.astype(np.intp, copy=False), ids
+
+
+def joint_histogram(a: np.ndarray, b: np.ndarray) -> JointHistogram:
+    """Joint pixel histogram of two label images of the same shape (see the module docstring).
+
+    Parameters
+    ----------
+    a, b
+        Integer (or boolean) arrays of equal shape; any integer ids.
+
+    Returns
+    -------
+    JointHistogram
+        Rows are the ids of ``a``, columns those of ``b``, both sorted.
+    """
+    if np.shape(a) != np.shape(b):
+        raise ValueError(f"label images differ in shape: {np.shape(a)} vs {np.shape(b)}")
+    fa, fb = _as_int_flat(a, "a"), _as_int_flat(b, "b")
+    if fa.size == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return JointHistogram(np.zeros((0, 0), dtype=np.int64), z, z)
+    lo_a, hi_a = int(fa.min()), int(fa.max())
+    lo_b, hi_b = int(fb.min()), int(fb.max())
+    span_a, span_b = hi_a - lo_a + 1, hi_b - lo_b + 1
+    if span_a * span_b <= max(_DIRECT_CELLS, 2 * fa.size):
+        # fast path: one table indexed by the shifted ids, empty rows/columns dropped after
+        code = fa.astype(np.intp)
+        if lo_a:
+            code -= lo_a
+        code *= span_b
+        code += fb
+        if lo_b:
+            code -= lo_b
+        table = np.bincount(code, minlength=span_a * span_b).reshape(span_a, span_b)
+        rows = np.flatnonzero(table.any(axis=1))
+        cols = np.flatnonzero(table.any(axis=0))
+        counts = table[np.ix_(rows, cols)] if (rows.size < span_a or cols.size < span_b) else table
+        return JointHistogram(counts.astype(np.int64, copy=False),
+                              rows.astype(np.int64) + lo_a, cols.astype(np.int64) + lo_b)
+    ia, a_ids = _compact(fa)
+    ib, b_ids = _compact(fb)
+    n_a, n_b = a_ids.size, b_ids.size
+    if n_a * n_b <= max(_DIRECT_CELLS, 2 * fa.size):
+        counts = np.bincount(ia * n_b + ib, minlength=n_a * n_b).reshape(n_a, n_b)
+        return JointHistogram(counts.astype(np.int64, copy=False), a_ids, b_ids)
+    # very many regions on both sides: count only the pairs that occur
+    pairs, pair_counts = np.unique(ia.astype(np.int64) * n_b + ib, return_counts=True)
+    counts = np.zeros((n_a, n_b), dtype=np.int64)
+    counts[pairs // n_b, pairs % n_b] = pair_counts
+    return JointHistogram(counts, a_ids, b_ids)
+
+
+def iou_matrix(hist: JointHistogram) -> np.ndarray:
+    """Overlap (thesis eq. 5.14) of every row region with every column region.
+
+    ``IoU[i, j] = |A_i ∩ B_j| / (|A_i| + |B_j| - |A_i ∩ B_j|)``, float64.
+    """
+    inter = hist.counts.astype(np.float64)
+    union = hist.a_sizes[:, None] + hist.b_sizes[None, :] - hist.counts
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(union > 0, inter / np.maximum(union, 1), 0.0)
+    return out

@@ -1,0 +1,165 @@
+"""Coverage, purity, losses: hand-computed cases, properties, slow per-region-mask reference."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from nyud.metrics.coverage import (
+    CoverageAccumulator,
+    coverage,
+    coverage_loss,
+    gt_region_ids,
+    purity,
+    surrogate_loss,
+)
+from nyud.metrics.overlap import joint_histogram
+from nyud.regions import region_map
+
+
+def slow_coverage(pred, gt, target_void=0, prediction_void=0):
+    """The straightforward implementation: one boolean mask per region pair."""
+    g_ids = [g for g in np.unique(gt) if target_void is None or g != target_void]
+    s_ids = [s for s in np.unique(pred) if prediction_void is None or s != prediction_void]
+    best = []
+    for g in g_ids:
+        rg = gt == g
+        o = 0.0
+        for s in s_ids:
+            rs = pred == s
+            o = max(o, (rg & rs).sum() / (rg | rs).sum())
+        best.append((rg.sum(), o))
+    if not best:
+        return None, None
+    total = sum(n for n, _ in best)
+    return sum(n * o for n, o in best) / total, sum(o for _, o in best) / len(best)
+
+
+def test_hand_computed():
+    gt = np.array([[1, 1, 2, 2], [0, 0, 2, 2]])
+    pred = np.array([[7, 7, 7, 3], [7, 7, 3, 3]])
+    r = coverage(pred, gt)
+    # region 1 vs 7: 2 / 5 (the 7-pixels over unlabelled count in the union); region 2 vs 3: 3 / 4
+    assert r.best_overlap.tolist() == pytest.approx([2 / 5, 3 / 4])
+    assert r.best_match.tolist() == [7, 3]
+    assert r.weighted == pytest.approx((2 * 0.4 + 4 * 0.75) / 6)
+    assert r.unweighted == pytest.approx((0.4 + 0.75) / 2)
+    b = coverage(pred, gt, convention="bsds")  # whole image: unlabelled 0 is a region too
+    assert b.num_regions == 3
+
+
+def test_prediction_void_is_no_region():
+    gt = np.array([[1, 1, 1, 1]])
+    r = coverage(np.array([[0, 0, 5, 5]]), gt)
+    assert r.weighted == pytest.approx(0.5)
+    r = coverage(np.array([[0, 0, 0, 0]]), gt)
+    assert r.weighted == 0.0
+
+
+def test_noncontiguous_negative_and_huge_ids():
+    gt = np.array([[1, 1, 2, 2]])
+    pred = np.array([[-5, -5, 10**12, 10**12]])
+    assert coverage(pred, gt).weighted == 1.0
+    wide = np.array([[3, 3, 900_000_000, 900_000_000]])
+    assert coverage(wide, gt).weighted == 1.0
+    h = joint_histogram(np.array([0, 0, 70000]), np.array([-1, 2**40, -1]))
+    assert h.counts.tolist() == [[1, 1], [1, 0]]
+
+
+def test_gt_region_ids_follow_nyu_order():
+    labels = np.array([[3, 3, 1, 0]], dtype=np.uint16)
+    inst = np.array([[2, 1, 1, 0]], dtype=np.uint16)
+    ids = gt_region_ids(labels, inst)
+    regions, keys = region_map(labels, inst)
+    assert ids[0, 3] == 0
+    # same partition, same order as nyud.regions.region_map
+    assert np.array_equal(np.argsort(ids.ravel()[:3]), np.argsort(regions.ravel()[:3]))
+    assert coverage(regions, ids).weighted == 1.0
+
+
+def test_purity_and_losses():
+    gt = np.array([[1, 1, 2, 2], [1, 1, 2, 0]])
+    pred = np.array([[4, 4, 4, 9], [4, 4, 9, 9]])
+    p = purity(pred, gt)
+    assert p.ids.tolist() == [4, 9]
+    assert p.purity.tolist() == pytest.approx([4 / 5, 2 / 3])
+    assert p.dominant.tolist() == [1, 2]
+    assert purity(pred, gt, count_unlabelled=False).purity.tolist() == pytest.approx([4 / 5, 1.0])
+    cov = coverage(pred, gt)
+    assert coverage_loss(pred, gt) == pytest.approx(1 - cov.weighted)
+    # eq. 5.16: (1/|I|) Σ |r_g| (1 - best): region 1 (4 px) best 4/5 (with 4), region 2 (3 px)
+    # best 2/4 (with 9: 2 common pixels, union 4)
+    assert cov.best_overlap.tolist() == pytest.approx([0.8, 0.5])
+    assert coverage_loss(pred, gt, normalize="image") == pytest.approx(
+        (4 * (1 - 0.8) + 3 * (1 - 0.5)) / 8)
+    assert surrogate_loss(pred, gt, pred) == 0.0
+    assert surrogate_loss(gt, gt, pred) == pytest.approx(-coverage_loss(pred, gt))
+
+
+label_images = arrays(np.int64, st.tuples(st.integers(1, 5), st.integers(1, 6)),
+                      elements=st.integers(-2, 5))
+
+
+@settings(max_examples=200, deadline=None)
+@given(label_images, st.data())
+def test_against_slow_reference(gt, data):
+    pred = data.draw(arrays(np.int64, gt.shape, elements=st.sampled_from([-7, 0, 1, 3, 10**9])))
+    for tv, pv in ((0, 0), (None, None), (0, None)):
+        r = coverage(pred, gt, target_void=tv, prediction_void=pv)
+        w, u = slow_coverage(pred, gt, tv, pv)
+        if w is None:
+            assert math.isnan(r.weighted) and r.num_regions == 0
+        else:
+            assert r.weighted == pytest.approx(w, abs=1e-12)
+            assert r.unweighted == pytest.approx(u, abs=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(label_images, st.permutations(list(range(8))))
+def test_properties(gt, perm):
+    # perfect prediction -> 1; permuted / shifted ids -> unchanged
+    assert coverage(gt + 100, gt + 100, target_void=None).weighted == 1.0
+    pred = (gt * 3) % 8
+    relabelled = np.asarray(perm)[pred] * 1000 - 7
+    a = coverage(pred, gt, target_void=None, prediction_void=None)
+    b = coverage(relabelled, gt, target_void=None, prediction_void=None)
+    assert a.weighted == b.weighted and a.unweighted == b.unweighted
+    # refining a prediction by intersecting it with the ground truth never hurts:
+    # IoU(g, s ∩ g) = |s ∩ g| / |g| >= |s ∩ g| / |s ∪ g| = IoU(g, s)
+    refined = pred * 100 + (gt + 2)
+    c = coverage(refined, gt, target_void=None, prediction_void=None)
+    assert np.all(c.best_overlap >= a.best_overlap - 1e-12)
+    assert c.weighted >= a.weighted - 1e-12
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(arrays(np.int64, (3, 4), elements=st.integers(0, 3)),
+                          arrays(np.int64, (3, 4), elements=st.integers(0, 5))), min_size=1, max_size=8),
+       st.integers(0, 8), st.sampled_from(["nyu", "bsds"]))
+def test_accumulator_merge_is_order_independent(images, split, convention):
+    whole = CoverageAccumulator(convention)
+    parts = [CoverageAccumulator(convention), CoverageAccumulator(convention)]
+    for i, (gt, pred) in enumerate(images):
+        whole.update(pred, gt)
+        parts[i < split].update(pred, gt)
+    merged = parts[0].merge(parts[1])
+    assert merged.compute() == whole.compute()  # bit for bit (math.fsum)
+
+
+def test_dataset_conventions():
+    a_gt, a_pred = np.array([[1, 1]]), np.array([[1, 1]])          # coverage 1
+    b_gt, b_pred = np.array([[1, 1, 1, 1, 2, 2]]), np.array([[1, 1, 1, 1, 1, 1]])
+    nyu = CoverageAccumulator()
+    nyu.update(a_pred, a_gt)
+    rb = nyu.update(b_pred, b_gt)
+    assert nyu.compute()["weighted_coverage"] == pytest.approx((1 + rb.weighted) / 2)  # mean of images
+    bsds = CoverageAccumulator("bsds")
+    bsds.update(a_pred, a_gt)
+    bsds.update(b_pred, b_gt)
+    pooled = (2 * 1 + 4 * (4 / 6) + 2 * (2 / 6)) / 8
+    assert bsds.compute()["weighted_coverage"] == pytest.approx(pooled)

@@ -1,0 +1,126 @@
+"""CUB: the integer program's optimum equals brute force over every cut of random small trees."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from nyud.errors import ValidationError
+from nyud.metrics.coverage import coverage, surrogate_loss
+from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
+
+
+@st.composite
+def trees(draw, max_leaves=6, shape=(4, 5)):
+    """A random tree: random leaves over a small image, merged in random groups of 2-3."""
+    n_leaves = draw(st.integers(1, max_leaves))
+    leaf_map = np.array(draw(st.lists(st.integers(0, n_leaves - 1), min_size=shape[0] * shape[1],
+                                      max_size=shape[0] * shape[1]))).reshape(shape)
+    parent = [-1] * n_leaves
+    active = list(range(n_leaves))
+    while len(active) > 1 and draw(st.integers(0, 5)) > 0:  # sometimes a forest
+        k = draw(st.integers(2, min(3, len(active))))
+        picked = [active.pop(draw(st.integers(0, len(active) - 1))) for _ in range(k)]
+        parent.append(-1)
+        for p in picked:
+            parent[p] = len(parent) - 1
+        active.append(len(parent) - 1)
+    return SegmentationTree(leaf_map, np.array(parent))
+
+
+def all_cuts(tree, complete):
+    """Every cut, by recursion: a node alone, or (incomplete) nothing, or a cut of each child."""
+    children = {i: [] for i in range(tree.num_nodes)}
+    for i, p in enumerate(tree.parent):
+        if p >= 0:
+            children[int(p)].append(i)
+
+    def cuts(node):
+        options = [[node]] + ([] if complete else [[]])
+        if children[node]:
+            for combo in itertools.product(*(cuts(c) for c in children[node])):
+                options.append([x for part in combo for x in part])
+        return options
+
+    result = [[]]
+    for root in np.flatnonzero(tree.parent < 0):
+        result = [a + b for a in result for b in cuts(int(root))]
+    return result
+
+
+def cut_image(tree, cut):
+    out = np.full(tree.leaf_map.shape, -1)
+    for node in cut:
+        out[tree.region_map(node)] = node
+    return out
+
+
+def brute_force(tree, gt, complete, weighted=True):
+    best = -1.0
+    for cut in all_cuts(tree, complete):
+        r = coverage(cut_image(tree, cut), gt, prediction_void=-1)
+        best = max(best, r.weighted if weighted else r.unweighted)
+    return best
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trees(), st.data(), st.booleans(), st.booleans())
+def test_optimum_equals_brute_force(tree, data, complete, weighted):
+    gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=20, max_size=20))).reshape(4, 5)
+    if not np.any(gt):
+        gt[0, 0] = 1
+    result = coverage_upper_bound(tree, gt, complete=complete, weighted=weighted)
+    assert result.status == "OPTIMAL"
+    assert result.score == pytest.approx(brute_force(tree, gt, complete, weighted), abs=1e-9)
+    # the returned cut is a valid cut and reaches the returned score
+    on_path = [sum(int(n in set(result.cut.tolist())) for n in tree.path(int(leaf)))
+               for leaf in tree.leaves]
+    assert all(c == 1 for c in on_path) if complete else all(c <= 1 for c in on_path)
+    assert np.array_equal(result.cut_map, cut_image(tree, result.cut.tolist()))
+    again = coverage(result.cut_map, gt, prediction_void=-1)
+    assert again.weighted == result.weighted
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trees(max_leaves=5), st.data())
+def test_scip_agrees(tree, data):
+    gt = np.array(data.draw(st.lists(st.integers(1, 3), min_size=20, max_size=20))).reshape(4, 5)
+    a = coverage_upper_bound(tree, gt)
+    b = coverage_upper_bound(tree, gt, solver="scip")
+    assert b.score == pytest.approx(a.score, abs=1e-9)
+
+
+def test_hand_built_tree_and_surrogate_loss():
+    # leaves 0 | 1 | 2 over a 1x6 image; node 3 = {0, 1}; node 4 = root {0, 1, 2}
+    leaf_map = np.array([[0, 0, 1, 1, 2, 2]])
+    tree = SegmentationTree(leaf_map, np.array([3, 3, 4, 4, -1]))
+    gt = np.array([[1, 1, 1, 1, 2, 2]])
+    r = coverage_upper_bound(tree, gt)
+    assert r.cut.tolist() == [2, 3] and r.weighted == 1.0
+    assert r.best_region.tolist() == [3, 2]
+    assert surrogate_loss(r.cut_map, gt, r.cut_map) == 0.0
+    assert surrogate_loss(np.zeros_like(gt), gt, r.cut_map) > 0
+    # incomplete cuts may leave pixels out, and are never worse than complete ones
+    gt2 = np.array([[1, 1, 0, 0, 0, 0]])
+    inc = coverage_upper_bound(tree, gt2, complete=False)
+    assert inc.score == 1.0 and -1 not in inc.cut_map[0, :2]
+
+
+def test_from_levels_and_validation():
+    fine = np.array([[1, 2, 3, 4]])
+    mid = np.array([[1, 1, 3, 4]])
+    coarse = np.array([[0, 0, 0, 0]])
+    tree = SegmentationTree.from_levels([fine, mid, mid.copy(), coarse])
+    # 4 leaves, {1,2}, root; the duplicate mid level and single-child copies are merged away
+    assert tree.num_nodes == 6
+    assert coverage_upper_bound(tree, np.array([[5, 5, 6, 7]])).weighted == 1.0
+    with pytest.raises(ValidationError, match="nested"):
+        SegmentationTree.from_levels([np.array([[1, 2]]), np.array([[1, 1]]), np.array([[1, 2]])])
+    with pytest.raises(ValidationError, match="cycle"):
+        SegmentationTree(np.array([[0]]), np.array([1, 2, 1]))
+    with pytest.raises(ValidationError, match="children"):
+        SegmentationTree(np.array([[1]]), np.array([1, -1]))
