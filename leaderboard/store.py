@@ -308,7 +308,8 @@ class ResultsStore:
 
     def _dataset_store(self) -> Any:
         datasets = self._datasets
-        if datasets is not None and hasattr(datasets, "open"):
+        # a store object (anything with open(name, version)); note a Path also has .open
+        if datasets is not None and not isinstance(datasets, str | Path):
             return datasets
         try:
             from nyud.store import DatasetStore

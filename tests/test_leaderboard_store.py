@@ -231,3 +231,31 @@ def test_concurrent_writers_do_not_corrupt(tmp_path):
         assert len(results) == 32
         assert sorted({r.method for r in results}) == [f"method-{w}" for w in range(4)]
         assert store._conn.execute("SELECT COUNT(*) FROM per_image").fetchone()[0] == 32 * 50
+
+
+# -- against the real dataset store ------------------------------------------------------------
+def _real_store(root):
+    import numpy as np
+
+    from nyud.records import Frame
+    from nyud.store import DatasetStore
+
+    store = DatasetStore(root)
+    frame = Frame(rgb=np.zeros((4, 5, 3), np.uint8), depth=np.full((4, 5), 2.0, np.float32),
+                  frame_id="room_0001/d-1.0-1", scene_id="room_0001", scene_type="room")
+    with store.create("tiny", "1.0.0", names=("wall",)) as writer:
+        writer.add_frame(frame)
+        writer.set_splits({"default": {"train": [], "test": [frame.frame_id]}})
+    return store
+
+
+def test_checks_hash_against_real_dataset_store(tmp_path):
+    datasets = _real_store(tmp_path / "datasets")
+    real_hash = datasets.open("tiny", "1.0.0").content_hash
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=tmp_path / "datasets") as store:
+        assert store.add(make_result(dataset="tiny", content_hash=real_hash)) == 1
+        with pytest.raises(DatasetError, match="different build"):
+            store.add(make_result(dataset="tiny", content_hash="sha256:" + "00" * 32))
+        with pytest.raises(DatasetError, match=r"known versions of 'tiny': 1\.0\.0"):
+            store.add(make_result(dataset="tiny", version="2.0.0", content_hash=real_hash))
+        assert store.count() == 1

@@ -1,0 +1,416 @@
+"""Benchmark plots from the results store (matplotlib, PNG + SVG).
+
+One function per figure, each taking the stored results of one dataset version and returning a
+:class:`matplotlib.figure.Figure` or raising :class:`NoData` with the reason it cannot be drawn
+(the plot is then skipped and the reason reported: nothing is ever faked).
+
+=========================  =======================================================  ==========
+plot                       data it needs                                            thesis
+=========================  =======================================================  ==========
+per-class-improvement      ``per_class_accuracy`` of semantic-rgb-sift-srgb-crf and  Fig. 4.5
+                           of semantic-rgbd-sift-crf / semantic-rgbd-sift-3d-prior-crf
+per-class-accuracy         ``per_class_accuracy`` of any semantic method
+confusion-<method>         ``confusion`` of a semantic method (row-normalised)
+coverage-features          ``weighted/unweighted_coverage`` of instance-greedy-rgb,  Fig. 5.3
+                           -depth, -rgbd
+cub-per-stage              ``cub_by_stage`` (and ``weighted_coverage_by_stage``)      Fig. 5.4
+cub-vs-regions             ``weighted_cub`` and ``num_regions`` per method            Table 5.2
+boundary-band-error        ``boundary_band_error`` {band width px: error}             Fig. 8.4
+<task>-summary             the task's headline metrics per method                    Tables 7.3/7.4
+support-drawings           ``nyud.annotations.drawing`` and the dataset store         Fig. 3.4
+=========================  =======================================================  ==========
+
+Values from several split sets are averaged (latest result per split set, as the tables do).
+Class names come from a result's optional top-level ``class_names`` list; without it classes
+are numbered.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nyud.leaderboard.tables import _config_matches, _latest_per_split_set, dataset_versions
+
+BASELINE_45 = "semantic-rgb-sift-srgb-crf"
+IMPROVED_45 = ("semantic-rgbd-sift-crf", "semantic-rgbd-sift-3d-prior-crf")
+FEATURES_53 = (("RGB", "instance-greedy-rgb"), ("Depth", "instance-greedy-depth"),
+               ("RGBD", "instance-greedy-rgbd"))
+#: headline metrics of each task's summary plot (label, metric key)
+SUMMARY_METRICS = {
+    "semantic": (("class accuracy", "class_accuracy"), ("pixel accuracy", "pixel_accuracy"),
+                 ("mean IoU", "mean_iou")),
+    "instance": (("weighted coverage", "weighted_coverage"), ("unweighted coverage", "unweighted_coverage")),
+    "support": (("type agnostic", "support_type_agnostic"), ("type aware", "support_type_aware")),
+    "structure": (("overall", "structure_accuracy"), ("mean class", "structure_mean_class_accuracy")),
+    "extent": (("completion accuracy", "completion_accuracy"),),
+}
+MAX_BARS_METHODS = 8
+MAX_CONFUSIONS = 6
+
+
+class NoData(Exception):
+    """A plot cannot be drawn from the stored results; the message says what is missing."""
+
+
+@dataclass
+class Plot:
+    name: str
+    title: str
+    caption: str
+    files: list[Path] = field(default_factory=list)
+
+
+@dataclass
+class PlotsReport:
+    plots: list[Plot] = field(default_factory=list)
+    skipped: list[tuple[str, str]] = field(default_factory=list)  # (plot name, reason)
+    dataset: str | None = None
+
+    def lines(self) -> list[str]:
+        out = [str(path) for plot in self.plots for path in plot.files]
+        return out + [f"skipped {name}: {reason}" for name, reason in self.skipped]
+
+
+# -- selecting values --------------------------------------------------------------------------
+def _chosen(results: Sequence, method: str, task: str, config: dict | None = None) -> list:
+    return _latest_per_split_set(r for r in results if r.method == method and r.task == task
+                                 and _config_matches(r.config, config or {"regions": "ground_truth"}))
+
+
+def _scalar(results: Sequence, method: str, task: str, metric: str) -> float | None:
+    values = [r.metrics[metric] for r in _chosen(results, method, task)
+              if isinstance(r.metrics.get(metric), int | float) and math.isfinite(r.metrics[metric])]
+    return float(np.mean(values)) if values else None
+
+
+def _vector(results: Sequence, method: str, metric: str, task: str = "semantic") -> np.ndarray | None:
+    rows = [np.array([np.nan if v is None else v for v in r.metrics[metric]], dtype=float)
+            for r in _chosen(results, method, task) if isinstance(r.metrics.get(metric), list)]
+    if not rows or len({len(row) for row in rows}) != 1:
+        return None
+    with np.errstate(all="ignore"):
+        return np.nanmean(np.vstack(rows), axis=0) if len(rows) > 1 else rows[0]
+
+
+def _curve(results: Sequence, method: str, task: str, metric: str) -> tuple[np.ndarray, np.ndarray] | None:
+    curves = []
+    for r in _chosen(results, method, task):
+        value = r.metrics.get(metric)
+        if isinstance(value, dict) and value:
+            items = sorted((float(k), float(v)) for k, v in value.items())
+        elif isinstance(value, list) and value:
+            items = [(float(i + 1), float(v)) for i, v in enumerate(value)]
+        else:
+            continue
+        curves.append(items)
+    if not curves:
+        return None
+    xs = sorted({x for curve in curves for x, _ in curve})
+    table = np.full((len(curves), len(xs)), np.nan)
+    for i, curve in enumerate(curves):
+        for x, y in curve:
+            table[i, xs.index(x)] = y
+    with np.errstate(all="ignore"):
+        return np.array(xs), np.nanmean(table, axis=0)
+
+
+def _class_names(results: Sequence, method: str, count: int) -> list[str]:
+    for r in reversed(_chosen(results, method, "semantic")):
+        names = r.extra.get("class_names")
+        if isinstance(names, list) and len(names) == count:
+            return [str(n) for n in names]
+    return [f"class {k}" for k in range(1, count + 1)]
+
+
+def _methods(results: Sequence, task: str, metric: str) -> list[str]:
+    return list(dict.fromkeys(r.method for r in results if r.task == task and metric in r.metrics))
+
+
+# -- figures -----------------------------------------------------------------------------------
+def _figure(width: float = 8.0, height: float = 4.5):
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(width, height), layout="constrained")
+    return figure, figure.add_subplot()
+
+
+def _bars(ax, labels: Sequence[str], series: Sequence[tuple[str, Sequence[float]]]) -> None:
+    count = max(len(series), 1)
+    width = 0.8 / count
+    x = np.arange(len(labels))
+    for i, (name, values) in enumerate(series):
+        ax.bar(x + (i - (count - 1) / 2) * width, values, width, label=name)
+    ax.set_xticks(x, labels, rotation=45 if len(labels) > 6 else 0, ha="right" if len(labels) > 6 else "center")
+    ax.grid(axis="y", alpha=0.3)
+
+
+def plot_per_class_improvement(results: Sequence):
+    """Fig. 4.5: per-class accuracy gain over RGB-SIFT (S_RGB) + CRF, in percentage points."""
+    base = _vector(results, BASELINE_45, "per_class_accuracy")
+    if base is None:
+        raise NoData(f"needs per_class_accuracy of {BASELINE_45}")
+    series = [(m, (v - base) * 100) for m in IMPROVED_45
+              if (v := _vector(results, m, "per_class_accuracy")) is not None and len(v) == len(base)]
+    if not series:
+        raise NoData(f"needs per_class_accuracy of {' or '.join(IMPROVED_45)}")
+    figure, ax = _figure()
+    _bars(ax, _class_names(results, BASELINE_45, len(base)), series)
+    ax.axhline(0, color="black", linewidth=0.8)
+    ax.set_title("Per-class improvement over RGB-SIFT (S_RGB) + CRF (thesis Fig. 4.5)")
+    ax.set_xlabel("class")
+    ax.set_ylabel("class accuracy gain (percentage points)")
+    ax.legend()
+    return figure
+
+
+def plot_per_class_accuracy(results: Sequence):
+    """Per-class accuracy (%) of the semantic methods (the best few by class accuracy)."""
+    methods = [m for m in _methods(results, "semantic", "per_class_accuracy")
+               if _vector(results, m, "per_class_accuracy") is not None]
+    if not methods:
+        raise NoData("no semantic result has per_class_accuracy")
+    methods.sort(key=lambda m: -(_scalar(results, m, "semantic", "class_accuracy") or 0.0))
+    methods = methods[:MAX_BARS_METHODS]
+    size = len(_vector(results, methods[0], "per_class_accuracy"))
+    methods = [m for m in methods if len(_vector(results, m, "per_class_accuracy")) == size]
+    figure, ax = _figure(max(8.0, 0.5 * size + 3), 4.5)
+    _bars(ax, _class_names(results, methods[0], size),
+          [(m, _vector(results, m, "per_class_accuracy") * 100) for m in methods])
+    ax.set_ylim(0, 100)
+    ax.set_title("Per-class accuracy of semantic segmentation methods")
+    ax.set_xlabel("class")
+    ax.set_ylabel("class accuracy (%)")
+    ax.legend(fontsize="small")
+    return figure
+
+
+def plot_confusion(results: Sequence, method: str):
+    """Row-normalised confusion matrix (% of each ground-truth class), summed over split sets."""
+    matrices = [np.asarray(r.metrics["confusion"], dtype=float) for r in _chosen(results, method, "semantic")
+                if isinstance(r.metrics.get("confusion"), list)]
+    if not matrices or len({m.shape for m in matrices}) != 1:
+        raise NoData(f"no confusion matrix for {method}")
+    counts = np.sum(matrices, axis=0)
+    totals = counts.sum(axis=1, keepdims=True)
+    with np.errstate(all="ignore"):
+        percent = np.where(totals > 0, counts / totals * 100, 0.0)
+    size = counts.shape[0]
+    names = _class_names(results, method, size)
+    figure, ax = _figure(max(5.0, 0.45 * size + 3), max(4.5, 0.45 * size + 2))
+    image = ax.imshow(percent, cmap="viridis", vmin=0, vmax=100)
+    ax.set_xticks(range(size), names, rotation=90)
+    ax.set_yticks(range(size), names)
+    if size <= 15:
+        for i in range(size):
+            for j in range(size):
+                ax.text(j, i, f"{percent[i, j]:.0f}", ha="center", va="center", fontsize=7,
+                        color="white" if percent[i, j] < 50 else "black")
+    ax.set_title(f"Confusion matrix: {method}")
+    ax.set_xlabel("predicted class")
+    ax.set_ylabel("ground-truth class")
+    figure.colorbar(image, ax=ax, label="% of ground-truth pixels")
+    return figure
+
+
+def plot_coverage_features(results: Sequence):
+    """Fig. 5.3: weighted and unweighted coverage of greedy tree inference, RGB / Depth / RGBD."""
+    rows = [(label, _scalar(results, m, "instance", "weighted_coverage"),
+             _scalar(results, m, "instance", "unweighted_coverage")) for label, m in FEATURES_53]
+    rows = [row for row in rows if row[1] is not None or row[2] is not None]
+    if not rows:
+        raise NoData("needs weighted/unweighted_coverage of " + ", ".join(m for _, m in FEATURES_53))
+    figure, ax = _figure(6.5, 4.5)
+    _bars(ax, [r[0] for r in rows],
+          [("weighted", [np.nan if r[1] is None else r[1] * 100 for r in rows]),
+           ("unweighted", [np.nan if r[2] is None else r[2] * 100 for r in rows])])
+    ax.set_ylim(0, 100)
+    ax.set_title("Greedy tree inference by feature set (thesis Fig. 5.3)")
+    ax.set_xlabel("features")
+    ax.set_ylabel("coverage (%)")
+    ax.legend(title="coverage")
+    return figure
+
+
+def plot_cub_per_stage(results: Sequence):
+    """Fig. 5.4: coverage upper bound (and coverage) after each merging stage."""
+    methods = _methods(results, "instance", "cub_by_stage")
+    if not methods:
+        raise NoData("no instance result has cub_by_stage")
+    figure, ax = _figure(7.0, 4.5)
+    for method in methods:
+        curve = _curve(results, method, "instance", "cub_by_stage")
+        if curve is not None:
+            ax.plot(curve[0], curve[1] * 100, marker="o", label=f"{method}: CUB")
+        coverage = _curve(results, method, "instance", "weighted_coverage_by_stage")
+        if coverage is not None:
+            ax.plot(coverage[0], coverage[1] * 100, marker="s", linestyle="--",
+                    label=f"{method}: weighted coverage")
+    ax.set_title("Coverage upper bound per merging stage (thesis Fig. 5.4)")
+    ax.set_xlabel("merging stage")
+    ax.set_ylabel("weighted score (%)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    return figure
+
+
+def plot_cub_vs_regions(results: Sequence, per_image_of: Callable[[int], dict]):
+    """Weighted CUB against the number of proposed regions per image (Table 5.2 as a plot)."""
+    points = []
+    for method in _methods(results, "instance", "weighted_cub"):
+        chosen = _chosen(results, method, "instance")
+        cub = _scalar(results, method, "instance", "weighted_cub")
+        counts = [v for r in chosen for frame in per_image_of(r.id).values()
+                  if isinstance(v := frame.get("num_regions"), int | float)]
+        if not counts:
+            counts = [r.metrics["num_regions"] for r in chosen
+                      if isinstance(r.metrics.get("num_regions"), int | float)]
+        if cub is not None and counts:
+            points.append((method, float(np.mean(counts)),
+                           float(np.std(counts, ddof=1)) if len(counts) > 1 else 0.0, cub * 100))
+    if not points:
+        raise NoData("no instance result has both weighted_cub and num_regions")
+    figure, ax = _figure(7.0, 4.5)
+    for method, mean, std, cub in points:
+        ax.errorbar(mean, cub, xerr=std, fmt="o", capsize=4, label=method)
+    ax.set_title("Coverage upper bound vs number of regions")
+    ax.set_xlabel("regions per image (mean ± std)")
+    ax.set_ylabel("weighted CUB (%)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    return figure
+
+
+def plot_boundary_band_error(results: Sequence):
+    """Fig. 8.4: pixel error inside the band around the true boundary vs the band's width."""
+    methods = _methods(results, "extent", "boundary_band_error")
+    curves = [(m, c) for m in methods if (c := _curve(results, m, "extent", "boundary_band_error"))]
+    if not curves:
+        raise NoData("no extent result has boundary_band_error")
+    figure, ax = _figure(7.0, 4.5)
+    for method, (x, y) in curves:
+        ax.plot(x, y * 100, marker="o", label=method)
+    ax.set_title("Boundary-band error vs band width (thesis Fig. 8.4)")
+    ax.set_xlabel("width of the evaluation band (pixels)")
+    ax.set_ylabel("pixel classification error (%)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return figure
+
+
+def plot_task_summary(results: Sequence, task: str):
+    """Headline metrics (%) of every method of a task, on ground-truth and segmented regions."""
+    metrics = SUMMARY_METRICS[task]
+    variants = [("", {"regions": "ground_truth"}), (" (segmentation)", {"regions": "segmentation"})]
+    labels, series_values = [], {label: [] for label, _ in metrics}
+    for method in dict.fromkeys(r.method for r in results if r.task == task):
+        for suffix, config in variants:
+            chosen = _chosen(results, method, task, config)
+            values = {label: [r.metrics[key] for r in chosen if isinstance(r.metrics.get(key), int | float)]
+                      for label, key in metrics}
+            if not any(values.values()):
+                continue
+            labels.append(method + suffix)
+            for label, _ in metrics:
+                series_values[label].append(np.mean(values[label]) * 100 if values[label] else np.nan)
+    if not labels:
+        raise NoData(f"no {task} result has " + " or ".join(key for _, key in metrics))
+    figure, ax = _figure(max(6.5, 1.1 * len(labels) + 3), 4.8)
+    _bars(ax, labels, [(label, values) for label, values in series_values.items()])
+    if len(labels) <= 6:
+        ax.tick_params(axis="x", labelrotation=20)
+    ax.set_ylim(0, 100)
+    ax.set_title(f"{task.capitalize()} results per method")
+    ax.set_xlabel("method")
+    ax.set_ylabel("accuracy / score (%)")
+    ax.legend(title="metric")
+    return figure
+
+
+def _no_data(reason: str):
+    raise NoData(reason)
+
+
+# -- writing -----------------------------------------------------------------------------------
+def save_figure(figure, stem: Path) -> list[Path]:
+    """Write ``stem.png`` and ``stem.svg`` atomically; returns the paths."""
+    from nyud.io import atomic_write_bytes
+
+    paths = []
+    for fmt, metadata in (("png", {"Software": None}), ("svg", {"Date": None, "Creator": None})):
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format=fmt, dpi=110, metadata=metadata)
+        path = stem.with_suffix("." + fmt)
+        atomic_write_bytes(path, buffer.getvalue())
+        paths.append(path)
+    return paths
+
+
+def _plans(results: Sequence, per_image_of) -> list[tuple[str, str, Callable[[], Any]]]:
+    """(name, caption, draw) for every plot that could apply to these results."""
+    plans: list[tuple[str, str, Callable[[], Any]]] = [
+        ("per-class-improvement", "Per-class accuracy gain over RGB-SIFT (S_RGB) + CRF for models adding "
+         "depth and 3D location priors (thesis Fig. 4.5).", lambda: plot_per_class_improvement(results)),
+        ("per-class-accuracy", "Per-class accuracy of the best semantic methods.",
+         lambda: plot_per_class_accuracy(results)),
+    ]
+    semantic = _methods(results, "semantic", "confusion")
+    semantic.sort(key=lambda m: -(_scalar(results, m, "semantic", "class_accuracy") or 0.0))
+    if not semantic:
+        plans.append(("confusion", "Confusion matrices.",
+                      lambda: _no_data("no semantic result has a confusion matrix")))
+    for method in semantic[:MAX_CONFUSIONS]:
+        plans.append((f"confusion-{method}", f"Row-normalised confusion matrix of {method}.",
+                      lambda m=method: plot_confusion(results, m)))
+    plans += [
+        ("coverage-features", "Weighted and unweighted coverage of greedy tree inference with RGB, "
+         "depth and RGBD features (thesis Fig. 5.3).", lambda: plot_coverage_features(results)),
+        ("cub-per-stage", "Coverage upper bound after each merging stage (thesis Fig. 5.4).",
+         lambda: plot_cub_per_stage(results)),
+        ("cub-vs-regions", "Weighted CUB against regions per image (thesis Table 5.2).",
+         lambda: plot_cub_vs_regions(results, per_image_of)),
+        ("boundary-band-error", "Pixel error in a band around the true boundary vs band width "
+         "(thesis Fig. 8.4).", lambda: plot_boundary_band_error(results)),
+    ]
+    for task in SUMMARY_METRICS:
+        plans.append((f"{task}-summary", f"Headline {task} metrics per method.",
+                      lambda t=task: plot_task_summary(results, t)))
+    return plans
+
+
+def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
+                datasets_root: str | Path | None = None) -> PlotsReport:
+    """Draw every plot that has data into ``OUT/<name>@<version>/<plot>.{png,svg}``.
+
+    Returns a report with the plots written and, for each plot that was not drawn, why.
+    """
+    from nyud.leaderboard import drawings
+
+    out_dir = Path(out_dir)
+    report = PlotsReport(dataset=dataset)
+    versions = dataset_versions(store, dataset=dataset, split=split)
+    if not versions:
+        report.skipped.append(("all plots", "the results store holds no results"
+                               + (f" for {dataset}" if dataset else "") + f" on split {split!r}"))
+    for name_version, _hash in versions:
+        results = store.results(dataset=name_version, split=split)
+        folder = out_dir / name_version
+        for name, caption, draw in _plans(results, store.per_image):
+            try:
+                figure = draw()
+            except NoData as reason:
+                report.skipped.append((f"{name_version}/{name}", str(reason)))
+                continue
+            title = figure.axes[0].get_title()
+            report.plots.append(Plot(f"{name_version}/{name}", title, caption,
+                                     save_figure(figure, folder / name)))
+        drawn, skipped = drawings.support_drawings(results, folder, datasets_root=datasets_root)
+        report.plots.extend(drawn)
+        report.skipped.extend((f"{name_version}/{n}", why) for n, why in skipped)
+    return report

@@ -1,0 +1,101 @@
+"""Plots: drawn from the right numbers, labelled, saved as PNG + SVG, skipped without data."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from test_leaderboard_fixtures import FakeDatasetStore, make_result
+
+from nyud.cli import main
+from nyud.leaderboard import plots
+from nyud.leaderboard.store import ResultsStore
+
+
+@pytest.fixture
+def store(tmp_path):
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=FakeDatasetStore()) as db:
+        yield db
+
+
+def semantic(method, per_class, split_set="default", confusion=None):
+    metrics = {"class_accuracy": float(np.mean(per_class)), "per_class_accuracy": per_class}
+    if confusion is not None:
+        metrics["confusion"] = confusion
+    return make_result(method, "semantic", metrics=metrics, split_set=split_set, per_image={},
+                       class_names=["wall", "floor", "bed"])
+
+
+def bar_heights(ax):
+    return [round(p.get_height(), 6) for p in ax.patches]
+
+
+def test_per_class_improvement_is_difference_in_points_averaged_over_splits(store):
+    store.add(semantic("semantic-rgb-sift-srgb-crf", [0.5, 0.4, 0.3], "s0"))
+    store.add(semantic("semantic-rgb-sift-srgb-crf", [0.7, 0.4, 0.1], "s1"))  # mean 0.6 0.4 0.2
+    store.add(semantic("semantic-rgbd-sift-3d-prior-crf", [0.7, 0.5, 0.2], "s0"))
+    figure = plots.plot_per_class_improvement(store.results())
+    ax = figure.axes[0]
+    assert bar_heights(ax) == pytest.approx([10.0, 10.0, 0.0])
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["wall", "floor", "bed"]
+    assert "percentage points" in ax.get_ylabel() and "Fig. 4.5" in ax.get_title()
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["semantic-rgbd-sift-3d-prior-crf"]
+
+
+def test_per_class_improvement_needs_the_baseline(store):
+    store.add(semantic("semantic-rgbd-sift-crf", [0.7, 0.5, 0.2]))
+    with pytest.raises(plots.NoData, match="semantic-rgb-sift-srgb-crf"):
+        plots.plot_per_class_improvement(store.results())
+
+
+def test_confusion_is_row_normalised(store):
+    store.add(semantic("semantic-a", [0.75, 1.0, 0.0], confusion=[[3, 1, 0], [0, 2, 0], [0, 0, 0]]))
+    figure = plots.plot_confusion(store.results(), "semantic-a")
+    image = figure.axes[0].get_images()[0].get_array()
+    assert np.asarray(image) == pytest.approx(np.array([[75, 25, 0], [0, 100, 0], [0, 0, 0]]))
+    assert figure.axes[0].get_ylabel() == "ground-truth class"
+
+
+def test_boundary_band_error_curve_sorted_by_numeric_width(store):
+    store.add(make_result("extent-ccrf", "extent", per_image={},
+                          metrics={"boundary_band_error": {"10": 0.2, "2": 0.1, "5": 0.15}}))
+    figure = plots.plot_boundary_band_error(store.results())
+    (line,) = figure.axes[0].get_lines()
+    assert list(line.get_xdata()) == [2.0, 5.0, 10.0]
+    assert list(line.get_ydata()) == pytest.approx([10.0, 15.0, 20.0])
+    assert "pixels" in figure.axes[0].get_xlabel()
+
+
+def test_cub_vs_regions_uses_per_image_counts(store):
+    per_image = {"a": {"num_regions": 100.0}, "b": {"num_regions": 300.0}}
+    store.add(make_result("proposals-gupta", "instance", metrics={"weighted_cub": 0.7}, per_image=per_image))
+    figure = plots.plot_cub_vs_regions(store.results(), store.per_image)
+    (container,) = figure.axes[0].containers
+    line = container.lines[0]
+    assert list(line.get_xdata()) == [200.0] and list(line.get_ydata()) == pytest.approx([70.0])
+
+
+def test_write_plots_png_svg_and_skips_with_reasons(store, tmp_path):
+    store.add(make_result("support-lp", metrics={"support_type_agnostic": 0.8, "support_type_aware": 0.6}))
+    store.add(make_result("support-classifier", metrics={"support_type_agnostic": 0.7, "support_type_aware": 0.5}))
+    store.add(make_result("instance-greedy-rgb", "instance", per_image={},
+                          metrics={"weighted_coverage": 0.52, "unweighted_coverage": 0.4,
+                                   "cub_by_stage": [0.8, 0.7, 0.65], "weighted_coverage_by_stage": [0.3, 0.45, 0.5]}))
+    report = plots.write_plots(store, tmp_path / "plots")
+    names = {plot.name.split("/", 1)[1] for plot in report.plots}
+    assert {"support-summary", "coverage-features", "cub-per-stage", "instance-summary"} <= names
+    skipped = dict((name.split("/", 1)[1], why) for name, why in report.skipped)
+    assert "boundary-band-error" in skipped and "per-class-improvement" in skipped
+    assert "semantic-summary" in skipped and "support-drawings" in skipped
+    for plot in report.plots:
+        png, svg = plot.files
+        image = cv2.imread(str(png))
+        assert image is not None and image.shape[0] > 100 and image.shape[1] > 100
+        assert svg.read_text().lstrip().startswith("<?xml") and plot.title
+    assert "Support results per method" in (tmp_path / "plots" / "fixture@1.0.0" / "support-summary.svg").read_text()
+
+
+def test_plots_cli_on_empty_store_says_why(tmp_path, capsys):
+    ResultsStore(tmp_path / "empty.sqlite").close()
+    assert main(["leaderboard", "plots", "--db", str(tmp_path / "empty.sqlite"), "-o", str(tmp_path / "p")]) == 0
+    assert "skipped all plots: the results store holds no results" in capsys.readouterr().out
