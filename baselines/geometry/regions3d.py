@@ -1,0 +1,169 @@
+"""Per-region 3D geometry: boxes, heights above the floor, footprints (thesis section 7.2).
+
+For region ``i`` the support model needs its lowest and highest points above the ground
+(``H_i^b``, ``H_i^t`` of equation 7.6), its 3D extent, its footprint on the floor plane (the
+convex hull of its points projected along gravity; Table 7.1 G5) and the footprint of its
+horizontal points only (G6). All quantities are in the room frame of :mod:`.alignment` (z up,
+metres above the floor). Extremes are robust percentiles (``low``/``high``, default 2 and 98)
+so single noisy depth pixels do not move a box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+#: a normal within this angle of up counts as horizontal surface, within it of 90 degrees as vertical
+SURFACE_ANGLE_DEG = 20.0
+
+
+def split_regions(regions: np.ndarray, n_regions: int | None = None) -> list[np.ndarray]:
+    """Flat pixel indices of each region ``1..R`` of a region map (0 = none), in one sort."""
+    flat = regions.ravel()
+    n = int(flat.max()) if n_regions is None else n_regions
+    order = np.argsort(flat, kind="stable")
+    counts = np.bincount(flat, minlength=n + 1)
+    bounds = np.cumsum(counts)
+    return [order[bounds[r - 1]:bounds[r]] for r in range(1, n + 1)]
+
+
+def convex_hull_2d(xy: np.ndarray) -> np.ndarray:
+    """Convex hull ``(K, 2)`` of 2-D points (OpenCV), or the points themselves if fewer than 3."""
+    if len(xy) < 3:
+        return xy.astype(np.float32)
+    hull = cv2.convexHull(xy.astype(np.float32))
+    return hull.reshape(-1, 2)
+
+
+@dataclass
+class RegionGeometry:
+    """3D summary of one image region.
+
+    Attributes
+    ----------
+    region
+        Region id (1-based, as in the region map).
+    n_pixels, n_valid
+        Pixels in the region, and those with depth.
+    bbox2d
+        ``(row_min, col_min, row_max, col_max)`` in the image.
+    box_min, box_max
+        Robust room-frame box corners (x, y horizontal; z = height above the floor).
+    centroid
+        Mean room-frame point (z above the floor).
+    bottom, top
+        ``H^b`` and ``H^t``: lowest and highest height above the floor.
+    n_horizontal, n_vertical
+        Pixels whose normal is within 20 degrees of up (horizontal surface) / of horizontal.
+    footprint
+        Convex hull ``(K, 2)`` of the region's points projected on the floor plane.
+    horizontal_footprint
+        The same for its horizontal points only (empty if none).
+    sample_xy
+        Up to 64 of its floor-plane points (for containment tests).
+    depths
+        Up to 256 of its depths, sorted (for "farther than" fractions).
+    """
+
+    region: int
+    n_pixels: int
+    n_valid: int
+    bbox2d: tuple[int, int, int, int]
+    box_min: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    box_max: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    centroid: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    n_horizontal: int = 0
+    n_vertical: int = 0
+    footprint: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+    horizontal_footprint: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+    sample_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+    depths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+
+    @property
+    def bottom(self) -> float:
+        return float(self.box_min[2])
+
+    @property
+    def top(self) -> float:
+        return float(self.box_max[2])
+
+    @property
+    def has_depth(self) -> bool:
+        return self.n_valid > 0
+
+    @property
+    def median_depth(self) -> float:
+        return float(np.median(self.depths)) if self.depths.size else float("nan")
+
+
+def region_geometry(index: np.ndarray, region: int, *, shape: tuple[int, int], room_points: np.ndarray,
+                    room_normals: np.ndarray, depth: np.ndarray, low: float = 2.0, high: float = 98.0,
+                    rng: np.random.Generator | None = None) -> RegionGeometry:
+    """Summarise one region given its flat pixel ``index`` (see :func:`split_regions`).
+
+    ``room_points`` / ``room_normals`` are ``(H*W, 3)`` room-frame arrays whose z is already the
+    height above the floor; ``depth`` is ``(H*W,)`` metres (NaN = none).
+    """
+    rng = np.random.default_rng(region) if rng is None else rng
+    rows, cols = np.divmod(index, shape[1])
+    bbox = (int(rows.min()), int(cols.min()), int(rows.max()), int(cols.max())) if index.size else (0, 0, -1, -1)
+    pts = room_points[index]
+    ok = np.isfinite(pts).all(axis=1)
+    geo = RegionGeometry(region=region, n_pixels=int(index.size), n_valid=int(ok.sum()), bbox2d=bbox)
+    if not ok.any():
+        return geo
+    pts = pts[ok]
+    geo.box_min = np.percentile(pts, low, axis=0)
+    geo.box_max = np.percentile(pts, high, axis=0)
+    geo.centroid = pts.mean(axis=0)
+    nz = room_normals[index][ok, 2]
+    cos_t = np.cos(np.radians(SURFACE_ANGLE_DEG))
+    horizontal = nz > cos_t
+    geo.n_horizontal = int(horizontal.sum())
+    geo.n_vertical = int((np.abs(nz) < np.sin(np.radians(SURFACE_ANGLE_DEG))).sum())
+    xy = pts[:, :2]
+    hull_on = xy if len(xy) <= 2000 else xy[rng.choice(len(xy), 2000, replace=False)]
+    geo.footprint = convex_hull_2d(hull_on)
+    if horizontal.any():
+        hxy = xy[horizontal]
+        hxy = hxy if len(hxy) <= 2000 else hxy[rng.choice(len(hxy), 2000, replace=False)]
+        geo.horizontal_footprint = convex_hull_2d(hxy)
+    geo.sample_xy = (xy if len(xy) <= 64 else xy[rng.choice(len(xy), 64, replace=False)]).astype(np.float32)
+    d = depth[index][ok]
+    geo.depths = np.sort(d if len(d) <= 256 else d[rng.choice(len(d), 256, replace=False)]).astype(np.float32)
+    return geo
+
+
+def fraction_inside(points_xy: np.ndarray, hull: np.ndarray) -> float:
+    """Fraction of ``(N, 2)`` points inside (or on) a convex polygon ``(K, 2)``; 0 if degenerate.
+
+    Vectorised half-plane test: a point is inside a counter-clockwise or clockwise convex polygon
+    when the cross products with every edge share one sign.
+    """
+    if len(points_xy) == 0 or len(hull) < 3:
+        return 0.0
+    a = hull
+    b = np.roll(hull, -1, axis=0)
+    edge = b - a
+    rel = points_xy[:, None, :] - a[None, :, :]
+    cross = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]
+    eps = 1e-9
+    inside = (cross >= -eps).all(axis=1) | (cross <= eps).all(axis=1)
+    return float(inside.mean())
+
+
+def box_gaps(box_min: np.ndarray, box_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairwise minimum vertical and horizontal distances between axis-aligned room boxes.
+
+    ``box_min``/``box_max`` are ``(R, 3)``; returns ``(R, R)`` vertical gaps (0 if the height
+    intervals overlap) and horizontal gaps (Euclidean distance between the boxes' floor-plane
+    rectangles, 0 if they overlap): Table 7.1 G1 and ``V(i, j)`` of equation 7.6.
+    """
+    lo_i, hi_i = box_min[:, None, :], box_max[:, None, :]
+    lo_j, hi_j = box_min[None, :, :], box_max[None, :, :]
+    gap = np.maximum(0.0, np.maximum(lo_j - hi_i, lo_i - hi_j))
+    vertical = gap[..., 2]
+    horizontal = np.hypot(gap[..., 0], gap[..., 1])
+    return vertical, horizontal

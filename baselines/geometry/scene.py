@@ -1,0 +1,177 @@
+"""The full geometry pass on one frame: points, normals, room alignment, planes, floor, walls.
+
+:func:`analyse_scene` is what every baseline calls first (thesis Figure 7.1, left half):
+
+1. back-project the registered depth (``filled_depth`` if present) with the RGB intrinsics;
+2. estimate normals (:mod:`.normals`);
+3. align to the room, seeded by the accelerometer (:mod:`.alignment`);
+4. RANSAC planes on a subsample of points with normals (:mod:`.planes`);
+5. the floor: the lowest large horizontal plane near the bottom of the point cloud (else the
+   1st height percentile); heights are measured from it;
+6. walls: large vertical planes;
+7. relative depth (thesis section 4.2): each column's depth divided by that column's maximum,
+   so the room's boundary has relative depth 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nyud.baselines.geometry.alignment import RoomAlignment, align_to_room
+from nyud.baselines.geometry.normals import estimate_normals
+from nyud.baselines.geometry.planes import Plane, ransac_planes
+from nyud.baselines.geometry.pointcloud import backproject, frame_depth
+from nyud.baselines.geometry.regions3d import RegionGeometry, region_geometry, split_regions
+from nyud.camera import Intrinsics
+from nyud.records import Frame
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    """Parameters of the geometry pass (defaults suit 640x480 Kinect frames)."""
+
+    normal_window: int = 9
+    plane_distance: float = 0.03
+    plane_angle_deg: float = 25.0
+    max_planes: int = 8
+    #: smallest plane, as a fraction of the frame's valid points
+    min_plane_fraction: float = 0.02
+    #: points used for RANSAC (the planes' final inliers are counted on all points)
+    ransac_points: int = 60000
+    #: a floor plane must lie within this height of the lowest points (metres)
+    floor_tolerance: float = 0.25
+    #: smallest wall plane, as a fraction of the valid points
+    min_wall_fraction: float = 0.04
+    seed: int = 0
+
+
+@dataclass
+class SceneGeometry:
+    """Everything the geometry pass computes for one frame (arrays are ``(H, W, ...)``).
+
+    ``room_points[..., 2]`` is the height above the floor; ``plane_map`` is the index of the
+    RANSAC plane each pixel belongs to (-1 none); ``walls`` holds room-frame
+    ``(normal, offset)`` pairs of the wall planes.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    depth: np.ndarray
+    alignment: RoomAlignment
+    room_points: np.ndarray
+    room_normals: np.ndarray
+    floor_height: float
+    floor_found: bool
+    planes: list[Plane]
+    plane_map: np.ndarray
+    walls: list[tuple[np.ndarray, float]] = field(default_factory=list)
+    relative_depth: np.ndarray | None = None
+    room_size: float = 0.0
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape
+
+    @property
+    def valid(self) -> np.ndarray:
+        return np.isfinite(self.depth)
+
+    def wall_distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance of ``(N, 3)`` room points to the nearest wall plane (inf if no wall)."""
+        if not self.walls:
+            return np.full(len(points), np.inf)
+        d = np.stack([np.abs(points @ n + o) for n, o in self.walls], axis=1)
+        return d.min(axis=1)
+
+    def regions(self, regions: np.ndarray) -> tuple[list[RegionGeometry], list[np.ndarray]]:
+        """3D summaries of every region ``1..R`` of a region map, and their flat pixel indices."""
+        n = int(regions.max()) if regions.size else 0
+        index = split_regions(regions, n)
+        flat_pts = self.room_points.reshape(-1, 3)
+        flat_n = self.room_normals.reshape(-1, 3)
+        flat_d = self.depth.ravel()
+        geos = [region_geometry(idx, r + 1, shape=self.shape, room_points=flat_pts, room_normals=flat_n,
+                                depth=flat_d) for r, idx in enumerate(index)]
+        return geos, index
+
+
+def relative_depth(depth: np.ndarray) -> np.ndarray:
+    """Thesis section 4.2: depth divided by the farthest depth of its image column (NaN kept)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        col_max = np.nanmax(np.where(np.isfinite(depth), depth, -np.inf), axis=0)
+        col_max = np.where(col_max > 0, col_max, np.nan)
+        return depth / col_max[None, :]
+
+
+def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
+                  config: GeometryConfig | None = None) -> SceneGeometry:
+    """Run the geometry pass on a depth map (see the module docstring).
+
+    Parameters
+    ----------
+    depth
+        ``(H, W)`` registered depth, metres, NaN = missing.
+    intrinsics
+        RGB-camera intrinsics (registered depth is in the RGB image plane).
+    accel
+        :class:`nyud.records.AccelSample` or ``None``.
+    """
+    config = config or GeometryConfig()
+    rng = np.random.default_rng(config.seed)
+    points = backproject(depth, intrinsics)
+    normals = estimate_normals(points, config.normal_window)
+    alignment = align_to_room(normals, accel, rng=rng)
+    room_points = alignment.to_room(points).astype(np.float32)
+    room_normals = alignment.to_room(normals).astype(np.float32)
+
+    flat_pts = room_points.reshape(-1, 3)
+    flat_n = room_normals.reshape(-1, 3)
+    usable = np.flatnonzero(np.isfinite(flat_pts).all(axis=1) & np.isfinite(flat_n).all(axis=1))
+    n_valid = int(np.isfinite(depth).sum())
+    ransac_on = usable if usable.size <= config.ransac_points else rng.choice(usable, config.ransac_points, replace=False)
+    scale = ransac_on.size / max(usable.size, 1)
+    min_inliers = max(50, int(config.min_plane_fraction * n_valid * scale))
+    found = ransac_planes(flat_pts[ransac_on], flat_n[ransac_on], max_planes=config.max_planes,
+                          distance=config.plane_distance, max_angle_deg=config.plane_angle_deg,
+                          min_inliers=min_inliers, rng=rng)
+    # recount each plane's inliers on all pixels (first plane wins a pixel)
+    plane_map = np.full(flat_pts.shape[0], -1, dtype=np.int16)
+    cos_t = np.cos(np.radians(config.plane_angle_deg))
+    planes: list[Plane] = []
+    for k, p in enumerate(found):
+        free = usable[plane_map[usable] == -1]
+        close = (np.abs(flat_pts[free] @ p.normal + p.offset) < config.plane_distance) & \
+                (np.abs(flat_n[free] @ p.normal) > cos_t)
+        plane_map[free[close]] = k
+        planes.append(Plane(normal=p.normal, offset=p.offset, inliers=free[close]))
+
+    z = flat_pts[usable, 2] if usable.size else np.zeros(1)
+    z_low = float(np.percentile(z, 1.0))
+    floor_height, floor_found = z_low, False
+    horizontal = [p for p in planes if p.normal[2] ** 2 > cos_t ** 2]
+    candidates = [-p.offset / p.normal[2] for p in horizontal]
+    candidates = [h for h in candidates if h <= z_low + config.floor_tolerance]
+    if candidates:
+        floor_height, floor_found = float(min(candidates)), True
+    room_points[..., 2] -= floor_height
+
+    walls = []
+    for p in planes:
+        if abs(p.normal[2]) < np.sin(np.radians(config.plane_angle_deg)) and \
+                p.size >= config.min_wall_fraction * n_valid:
+            # the offset moves with the floor shift: n.(p - f e_z) + o' = 0
+            walls.append((p.normal.copy(), float(p.offset + p.normal[2] * floor_height)))
+    extent = np.nanpercentile(flat_pts[usable, :2], [2, 98], axis=0) if usable.size else np.zeros((2, 2))
+    room_size = float(np.hypot(*(extent[1] - extent[0])))
+    return SceneGeometry(points=points, normals=normals, depth=depth, alignment=alignment,
+                         room_points=room_points, room_normals=room_normals,
+                         floor_height=floor_height, floor_found=floor_found, planes=planes,
+                         plane_map=plane_map.reshape(depth.shape), walls=walls,
+                         relative_depth=relative_depth(depth), room_size=room_size)
+
+
+def analyse_frame(frame: Frame, intrinsics: Intrinsics, config: GeometryConfig | None = None) -> SceneGeometry:
+    """:func:`analyse_scene` on a :class:`~nyud.records.Frame` (its filled depth if present)."""
+    return analyse_scene(frame_depth(frame), intrinsics, frame.accel, config)

@@ -1,0 +1,326 @@
+"""Energy minimisation for support and structure (thesis equations 7.3-7.16).
+
+The energy (7.3)-(7.8) of support ``S``, types ``T`` and structure classes ``M`` is written as
+the integer program (7.9)-(7.15) over indicators
+
+- ``s[i, k]``, ``k`` in ``[below by 1..R, h | behind by 1..R, h | ground]`` (``2R' + 1`` options,
+  ``R' = R + 1``; section 7.2.2's ordering),
+- ``m[i, u]``, ``u`` in the four structure classes,
+- ``w[i, k, u, v]`` = ``s[i, k] m[i, u] m[j(k), v]`` (for the hidden supporter ``v`` is ground, for
+  the ground option there is no supporter and only ``u`` is indexed),
+
+with coefficients
+
+- ``theta_s[i, k] = -log D_s(k | i) + alpha * psi_SC(i, k)``, ``psi_SC`` of (7.6):
+  ``(H_i^b - H_j^t)^2`` from below, ``V(i, j)^2`` from behind (hidden floor: ``(H_i^b)^2`` from
+  below, 0 from behind);
+- ``theta_m[i, u] = -log D_m(u | i)``, plus ``kappa * #{j : H_i^b > H_j^b + margin}`` for
+  ``u = ground`` (global ground consistency, 7.8);
+- ``theta_w[i, k, u, v] = beta * psi_TC(u, v, T(k))`` (7.5).
+
+Constraints: one support and one class per region (7.10), ground consistency
+``s[i, ground] = m[i, ground]`` (7.12, the hard term 7.7), marginalisation
+``sum_{u,v} w[i, k, u, v] = s[i, k]`` (7.13), consistency with the supported region's class
+``sum_{k,v} w[i, k, u, v] <= m[i, u]`` (7.14), and, the symmetric constraint the printed IP
+leaves out but the meaning of ``w`` requires, consistency with the supporter's class
+``sum_{t,u} w[i, (j, t), u, v] <= m[j, v]`` (7.14'). (7.11 follows from 7.10 and 7.13.) A region
+never supports itself (``s[i, i] = 0``).
+
+The integrality constraints (7.15) are relaxed to ``[0, 1]`` (7.16) and the LP is solved with
+OR-Tools GLOP, built directly from a sparse matrix. Rounding (section 7.2.2): each region takes
+its most likely structure class; a ground region takes ``S = g``; any other its most likely
+non-ground support option. The relaxation is *tight* when the LP optimum is already integral.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from nyud.baselines.support import GROUND, STRUCTURE_CLASSES
+from nyud.errors import DependencyError, NyudError
+
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class EnergyWeights:
+    """Weights of the prior terms (the thesis gives none; all default to 1)."""
+
+    support_consistency: float = 1.0
+    transition: float = 1.0
+    global_ground: float = 1.0
+    ground_margin: float = 0.1
+
+
+@dataclass
+class SupportProblem:
+    """Inputs of the energy for one frame (``R`` regions).
+
+    ``support_prob`` is ``(R, 2R + 3)`` over the options ``[below 1..R, h | behind 1..R, h |
+    ground]``; ``structure_prob`` ``(R, 4)``; ``bottom``/``top`` heights (NaN = no depth);
+    ``horizontal_gap`` ``(R, R)``; ``transition`` ``(2, 4, 4)`` costs of (7.5).
+    """
+
+    support_prob: np.ndarray
+    structure_prob: np.ndarray
+    bottom: np.ndarray
+    top: np.ndarray
+    horizontal_gap: np.ndarray
+    transition: np.ndarray
+
+    @property
+    def n_regions(self) -> int:
+        return int(self.structure_prob.shape[0])
+
+
+@dataclass
+class Labelling:
+    """An assignment: ``option[i]`` indexes the ``2R + 3`` support options, ``structure[i]`` 1..4."""
+
+    option: np.ndarray
+    structure: np.ndarray
+
+    def support_rows(self) -> list[tuple[int, int]]:
+        """Per region, ``(supporter, type)`` in the submission convention (1-based region ids,
+        ``-1`` hidden, ``(0, 0)`` ground)."""
+        n = len(self.structure)
+        return [decode_option(int(k), n) for k in self.option]
+
+
+def decode_option(k: int, n: int) -> tuple[int, int]:
+    """Option index -> ``(supporter id | -1 hidden | 0 ground, type 1 | 2 | 0)``."""
+    if k == 2 * (n + 1):
+        return (0, 0)
+    t, j = divmod(k, n + 1)
+    return (-1 if j == n else j + 1, t + 1)
+
+
+def encode_option(supporter: int, kind: int, n: int) -> int:
+    """Inverse of :func:`decode_option`."""
+    if (supporter, kind) == (0, 0):
+        return 2 * (n + 1)
+    j = n if supporter == -1 else supporter - 1
+    return (kind - 1) * (n + 1) + j
+
+
+@dataclass
+class Coefficients:
+    theta_s: np.ndarray      # (R, K)
+    theta_m: np.ndarray      # (R, 4)
+    theta_w_vis: np.ndarray  # (2, 4, 4) per (t, u, v), shared by every visible pair
+    theta_w_hid: np.ndarray  # (2, 4) per (t, u)
+
+
+def coefficients(problem: SupportProblem, weights: EnergyWeights) -> Coefficients:
+    """The objective coefficients of (7.9) (see the module docstring)."""
+    n = problem.n_regions
+    bottom, top = problem.bottom, problem.top
+    sc_below = np.zeros((n, n + 1))
+    sc_behind = np.zeros((n, n + 1))
+    with np.errstate(invalid="ignore"):
+        sc_below[:, :n] = (bottom[:, None] - top[None, :]) ** 2
+        sc_below[:, n] = bottom ** 2
+        sc_behind[:, :n] = problem.horizontal_gap ** 2
+    sc_below = np.nan_to_num(sc_below, nan=0.0)
+    sc_behind = np.nan_to_num(sc_behind, nan=0.0)
+    sc = np.concatenate([sc_below, sc_behind, np.zeros((n, 1))], axis=1)
+    theta_s = -np.log(np.maximum(problem.support_prob, _EPS)) + weights.support_consistency * sc
+    theta_m = -np.log(np.maximum(problem.structure_prob, _EPS))
+    with np.errstate(invalid="ignore"):
+        higher = (bottom[:, None] > bottom[None, :] + weights.ground_margin)
+    theta_m[:, GROUND - 1] += weights.global_ground * higher.sum(axis=1)
+    theta_w_vis = weights.transition * problem.transition
+    theta_w_hid = weights.transition * problem.transition[:, :, GROUND - 1]
+    return Coefficients(theta_s=theta_s, theta_m=theta_m, theta_w_vis=theta_w_vis, theta_w_hid=theta_w_hid)
+
+
+def energy(labelling: Labelling, coef: Coefficients) -> float:
+    """Energy (7.9) of an integral labelling (infinite if it breaks a hard constraint)."""
+    n = len(labelling.structure)
+    total = 0.0
+    for i in range(n):
+        k = int(labelling.option[i])
+        u = int(labelling.structure[i]) - 1
+        supporter, t = decode_option(k, n)
+        if (supporter == 0) != (u == GROUND - 1) or supporter == i + 1:
+            return float("inf")
+        total += coef.theta_s[i, k] + coef.theta_m[i, u]
+        if supporter > 0:
+            total += coef.theta_w_vis[t - 1, u, int(labelling.structure[supporter - 1]) - 1]
+        elif supporter == -1:
+            total += coef.theta_w_hid[t - 1, u]
+    return float(total)
+
+
+@dataclass
+class LinearProgram:
+    """The LP (7.9)-(7.14', 7.16) in matrix form: ``min c.x`` s.t. ``lo <= A x <= hi``, ``0 <= x <= ub``."""
+
+    c: np.ndarray
+    a: sp.csr_matrix
+    lo: np.ndarray
+    hi: np.ndarray
+    ub: np.ndarray
+    n_regions: int
+
+    # variable blocks (offsets into x)
+    @property
+    def n_options(self) -> int:
+        return 2 * self.n_regions + 3
+
+    @property
+    def m_offset(self) -> int:
+        return self.n_regions * self.n_options
+
+    @property
+    def w_offset(self) -> int:
+        return self.m_offset + 4 * self.n_regions
+
+
+def build_lp(coef: Coefficients) -> LinearProgram:
+    """Assemble the sparse LP of the module docstring (vectorised; no per-variable API calls)."""
+    n = coef.theta_s.shape[0]
+    k_opts = 2 * n + 3
+    ground_k = 2 * (n + 1)
+    # --- variable indices ----------------------------------------------------------------
+    s_idx = np.arange(n * k_opts).reshape(n, k_opts)
+    m_idx = n * k_opts + np.arange(4 * n).reshape(n, 4)
+    base = n * k_opts + 4 * n
+    # visible supporters: (i, t, j, u, v)
+    wv_idx = base + np.arange(n * 2 * n * 16).reshape(n, 2, n, 4, 4)
+    base += wv_idx.size
+    wh_idx = base + np.arange(n * 2 * 4).reshape(n, 2, 4)        # hidden: (i, t, u)
+    base += wh_idx.size
+    wg_idx = base + np.arange(n * 4).reshape(n, 4)              # ground: (i, u)
+    n_vars = base + wg_idx.size
+
+    c = np.zeros(n_vars)
+    c[s_idx.ravel()] = coef.theta_s.ravel()
+    c[m_idx.ravel()] = coef.theta_m.ravel()
+    c[wv_idx.ravel()] = np.broadcast_to(coef.theta_w_vis[None, :, None, :, :], wv_idx.shape).ravel()
+    c[wh_idx.ravel()] = np.broadcast_to(coef.theta_w_hid[None, :, :], wh_idx.shape).ravel()
+    ub = np.ones(n_vars)
+    own = np.arange(n)
+    ub[s_idx[own, own]] = 0.0                 # not supported by itself from below ...
+    ub[s_idx[own, n + 1 + own]] = 0.0         # ... or from behind
+    ub[wv_idx[own, :, own].ravel()] = 0.0
+    ub[wg_idx[:, [u - 1 for u in STRUCTURE_CLASSES if u != GROUND]].ravel()] = 0.0
+
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    row = 0
+
+    def add(r, cidx, v):
+        rows.append(np.asarray(r).ravel())
+        cols.append(np.asarray(cidx).ravel())
+        vals.append(np.broadcast_to(v, np.asarray(cidx).shape).ravel().astype(float))
+
+    # (7.10) one support option and one class per region
+    add(np.repeat(row + own, k_opts), s_idx, 1.0)
+    row += n
+    add(np.repeat(row + own, 4), m_idx, 1.0)
+    row += n
+    lo += [np.ones(2 * n)]
+    hi += [np.ones(2 * n)]
+    # (7.12) s[i, ground] = m[i, ground]
+    add(row + own, s_idx[:, ground_k], 1.0)
+    add(row + own, m_idx[:, GROUND - 1], -1.0)
+    row += n
+    lo += [np.zeros(n)]
+    hi += [np.zeros(n)]
+    # (7.13) sum_{u,v} w[i,k,u,v] = s[i,k] for every option k
+    r13 = row + np.arange(n * k_opts).reshape(n, k_opts)
+    vis_k = np.concatenate([np.arange(n), n + 1 + np.arange(n)])          # (2n,) option of (t, j)
+    r_vis = r13[:, vis_k].reshape(n, 2, n)
+    add(np.broadcast_to(r_vis[..., None, None], wv_idx.shape), wv_idx, 1.0)
+    r_hid = r13[:, [n, 2 * n + 1]]                                          # (n, 2)
+    add(np.broadcast_to(r_hid[..., None], wh_idx.shape), wh_idx, 1.0)
+    add(np.broadcast_to(r13[:, ground_k][:, None], wg_idx.shape), wg_idx, 1.0)
+    add(r13, s_idx, -1.0)
+    row += n * k_opts
+    lo += [np.zeros(n * k_opts)]
+    hi += [np.zeros(n * k_opts)]
+    # (7.14) sum_{k,v} w[i,k,u,v] <= m[i,u]
+    r14 = row + np.arange(n * 4).reshape(n, 4)
+    add(np.broadcast_to(r14[:, None, None, :, None], wv_idx.shape), wv_idx, 1.0)
+    add(np.broadcast_to(r14[:, None, :], wh_idx.shape), wh_idx, 1.0)
+    add(r14, wg_idx, 1.0)
+    add(r14, m_idx, -1.0)
+    row += 4 * n
+    lo += [np.full(4 * n, -np.inf)]
+    hi += [np.zeros(4 * n)]
+    # (7.14') sum_{t,u} w[i,(j,t),u,v] <= m[j,v]
+    r14b = row + np.arange(n * n * 4).reshape(n, n, 4)                    # (i, j, v)
+    add(np.broadcast_to(r14b[:, None, :, None, :], wv_idx.shape), wv_idx, 1.0)
+    add(r14b, np.broadcast_to(m_idx[None, :, :], (n, n, 4)), -1.0)
+    row += n * n * 4
+    lo += [np.full(n * n * 4, -np.inf)]
+    hi += [np.zeros(n * n * 4)]
+
+    a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(row, n_vars))
+    return LinearProgram(c=c, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi), ub=ub, n_regions=n)
+
+
+@dataclass
+class LPResult:
+    """Solution of one frame's LP and its rounding."""
+
+    labelling: Labelling
+    x: np.ndarray
+    objective: float
+    tight: bool
+    max_fractionality: float
+    n_variables: int
+    n_constraints: int
+    seconds: float
+
+
+def solve_lp(lp: LinearProgram, solver: str = "glop") -> tuple[np.ndarray, float]:
+    """Solve the LP with OR-Tools (``glop`` or ``pdlp``); return ``x`` and the objective."""
+    from ortools.linear_solver.python import model_builder_helper as mbh
+
+    model = mbh.ModelBuilderHelper()
+    model.fill_model_from_sparse_data(np.zeros(lp.c.size), lp.ub, lp.c, lp.lo, lp.hi, lp.a)
+    engine = mbh.ModelSolverHelper(solver)
+    if not engine.solver_is_supported():
+        raise DependencyError(f"OR-Tools was built without the {solver!r} LP solver", field="solver",
+                              expected="glop or pdlp", got=solver)
+    engine.solve(model)
+    status = engine.status()
+    if status != mbh.SolveStatus.OPTIMAL:
+        raise NyudError(f"the support LP was not solved to optimality ({status})", field="solver",
+                        expected="OPTIMAL", got=str(status))
+    return np.asarray(engine.variable_values()), float(engine.objective_value())
+
+
+def round_solution(lp: LinearProgram, x: np.ndarray) -> Labelling:
+    """Section 7.2.2's rounding: most likely class; ground regions ``S = g``, others their most
+    likely non-ground support option."""
+    n = lp.n_regions
+    s = x[: lp.m_offset].reshape(n, lp.n_options)
+    m = x[lp.m_offset: lp.w_offset].reshape(n, 4)
+    structure = np.argmax(m, axis=1) + 1
+    option = np.argmax(s[:, :-1], axis=1)
+    option[structure == GROUND] = lp.n_options - 1
+    return Labelling(option=option, structure=structure)
+
+
+def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solver: str = "glop",
+          tolerance: float = 1e-6) -> LPResult:
+    """Minimise the energy of one frame by LP relaxation and rounding."""
+    weights = weights or EnergyWeights()
+    t0 = time.perf_counter()
+    coef = coefficients(problem, weights)
+    if problem.n_regions == 0:
+        return LPResult(Labelling(np.zeros(0, int), np.zeros(0, int)), np.zeros(0), 0.0, True, 0.0, 0, 0, 0.0)
+    lp = build_lp(coef)
+    x, objective = solve_lp(lp, solver)
+    labelling = round_solution(lp, x)
+    frac = float(np.max(np.minimum(np.abs(x), np.abs(1 - x)))) if x.size else 0.0
+    return LPResult(labelling=labelling, x=x, objective=objective, tight=frac <= tolerance,
+                    max_fractionality=frac, n_variables=int(lp.c.size), n_constraints=int(lp.a.shape[0]),
+                    seconds=time.perf_counter() - t0)

@@ -1,0 +1,319 @@
+"""Region features (thesis Table 7.2) and pairwise support features (Table 7.1).
+
+:func:`frame_features` computes, once per frame and region map, everything the support
+methods need; it is what the feature cache stores. The SIFT part of Table 7.2 (A1) is kept as
+raw descriptors per region and pooled after a dictionary is learned (:mod:`.sift`).
+
+Non-SIFT structure features of a region (128 dims, Table 7.2 without A1):
+
+====  ====  ============================================================================
+C1    30    10-bin histogram of each RGB channel, normalised by the region's pixel count
+C2    6     mean and standard deviation of each channel (/255)
+A2    2     2D bounding box height and width, relative to the image
+A3    3     3D box: larger and smaller horizontal extent, vertical extent (metres)
+A4    78    normal-histogram pyramid: 6 direction bins (+-x, +-y, +-z of the room frame) over
+            1 + 2x2 + 2x4 cells of the region's 2D box, each normalised by the region's size
+A5    3     mean, median and max (98th percentile) |residual| of a least-squares plane fit
+N1    2     distance from the region's centroid to the nearest wall: metres, and / room size
+N2    2     mean and variance of relative depth (section 4.2)
+N3    2     lowest and highest height above the floor (``H^b``, ``H^t``)
+====  ====  ============================================================================
+
+Pairwise features of "region ``i`` supported by candidate ``j``" (19 dims, Table 7.1 without
+the two 128-d region blocks, which :func:`support_design` appends):
+
+====  ====  ============================================================================
+G1    2     ``H_i^b - H_j^t`` (signed vertical gap) and the horizontal box gap ``V(i, j)``
+G2    1     distance between the 3D centroids
+G3    2     ``H_i^b`` and ``H_j^t``
+G4    1     fraction of ``j``'s depths farther from the viewer than ``i``'s median depth
+G5    1     fraction of ``i``'s floor-plane points inside the convex hull of ``j``'s footprint
+G6    1     the same for the hull of ``j``'s horizontal points
+H1    2     log(1 + #horizontal pixels of j) and their fraction of j
+H2    2     the same for ``i``
+H3    2     log(1 + #vertical pixels of i) and their fraction of i
+H4    1     chi-squared distance between the two regions' 6-bin normal histograms
+E1    1     log(#pixels i / #pixels j)
+E2    1     number of image-plane neighbours of ``i``
+E3    1     whether ``i`` and ``j`` are image-plane neighbours
+E4    1     whether ``j`` is the hidden region
+====  ====  ============================================================================
+
+The hidden region (thesis 7.2.3: "we hallucinate hidden region features that would be
+extracted from a floor region not visible in the image plane") is a horizontal floor at height 0
+under everything: ``H^t = 0``, ``V = 0``, containment 1, all-up normals; its 128 region features
+are the mean features of the training set's ground regions (set by :func:`support_design`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from nyud.baselines.geometry.planes import fit_plane
+from nyud.baselines.geometry.regions3d import box_gaps, fraction_inside
+from nyud.baselines.geometry.scene import SceneGeometry
+from nyud.baselines.support.sift import region_descriptors
+
+N_STRUCTURE = 128
+N_PAIR = 19
+#: the 1 + 2x2 + 2x4 cells of the normal-histogram pyramid
+PYRAMID = ((1, 1), (2, 2), (2, 4))
+
+
+@dataclass
+class FrameFeatures:
+    """Everything the support baselines use from one frame with a fixed region map.
+
+    Per-region arrays have length ``R`` (index ``r - 1`` for region ``r``); ``pair[i, j]`` is the
+    feature of "region i+1 supported by region j+1", ``pair[i, R]`` by the hidden region.
+    """
+
+    n_regions: int
+    structure: np.ndarray
+    sift_owner: np.ndarray
+    sift_desc: np.ndarray
+    pair: np.ndarray
+    n_pixels: np.ndarray
+    has_depth: np.ndarray
+    bottom: np.ndarray
+    top: np.ndarray
+    box_min: np.ndarray
+    box_max: np.ndarray
+    horizontal_gap: np.ndarray
+    adjacency: np.ndarray
+    below: np.ndarray
+    surrounded_by: np.ndarray
+
+
+def normal_bins(normals: np.ndarray) -> np.ndarray:
+    """Direction bin 0..5 (+x, -x, +y, -y, +z, -z) of unit normals ``(N, 3)``; -1 if undefined."""
+    finite = np.isfinite(normals).all(axis=1)
+    safe = np.where(finite[:, None], normals, 0.0)
+    axis = np.argmax(np.abs(safe), axis=1)
+    sign = safe[np.arange(len(safe)), axis] < 0
+    bins = axis * 2 + sign
+    bins[~finite] = -1
+    return bins
+
+
+def normal_pyramid(bins: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                   bbox: tuple[int, int, int, int]) -> np.ndarray:
+    """Table 7.2 A4: 6-bin normal histograms over the pyramid cells of the region's 2D box (78)."""
+    r0, c0, r1, c1 = bbox
+    total = max(len(bins), 1)
+    parts = []
+    ok = bins >= 0
+    fr = (rows - r0) / max(r1 - r0 + 1, 1)
+    fc = (cols - c0) / max(c1 - c0 + 1, 1)
+    for ny, nx in PYRAMID:
+        cell = np.minimum((fr * ny).astype(int), ny - 1) * nx + np.minimum((fc * nx).astype(int), nx - 1)
+        hist = np.bincount(cell[ok] * 6 + bins[ok], minlength=ny * nx * 6)[: ny * nx * 6]
+        parts.append(hist / total)
+    return np.concatenate(parts)
+
+
+def _region_structure_features(rgb_flat, idx, rg, scene: SceneGeometry, shape, bins_flat) -> np.ndarray:
+    out = np.zeros(N_STRUCTURE, np.float32)
+    colours = rgb_flat[idx].astype(np.float32)
+    n = max(len(idx), 1)
+    hist = [np.bincount(np.minimum(colours[:, c].astype(int) // 26, 9), minlength=10) / n for c in range(3)]
+    out[0:30] = np.concatenate(hist)
+    out[30:33] = colours.mean(axis=0) / 255.0
+    out[33:36] = colours.std(axis=0) / 255.0
+    r0, c0, r1, c1 = rg.bbox2d
+    out[36] = (r1 - r0 + 1) / shape[0]
+    out[37] = (c1 - c0 + 1) / shape[1]
+    rows, cols = np.divmod(idx, shape[1])
+    out[41:119] = normal_pyramid(bins_flat[idx], rows, cols, rg.bbox2d)
+    if rg.has_depth:
+        ext = rg.box_max - rg.box_min
+        out[38:40] = sorted(ext[:2], reverse=True)
+        out[40] = ext[2]
+        pts = scene.points.reshape(-1, 3)[idx]
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if len(pts) >= 3:
+            sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000, replace=False)]
+            _, _, res = fit_plane(sample.astype(np.float64))
+            res = np.abs(res)
+            out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
+        wall = float(scene.wall_distance(rg.centroid[None, :])[0])
+        if not np.isfinite(wall):
+            wall = scene.room_size  # no wall found: as far as the room is wide
+        out[122] = wall
+        out[123] = wall / max(scene.room_size, 1e-3)
+        rel = scene.relative_depth.ravel()[idx]
+        rel = rel[np.isfinite(rel)]
+        if rel.size:
+            out[124] = rel.mean()
+            out[125] = rel.var()
+        out[126] = rg.bottom
+        out[127] = rg.top
+    return out
+
+
+def adjacency_matrix(regions: np.ndarray, n: int, reach: int = 3) -> np.ndarray:
+    """``(R, R)`` image-plane neighbours: regions within ``reach`` pixels horizontally or vertically."""
+    adj = np.zeros((n + 1, n + 1), bool)
+    for d in range(1, reach + 1):
+        for a, b in ((regions[:, :-d], regions[:, d:]), (regions[:-d, :], regions[d:, :])):
+            pair = (a != b) & (a > 0) & (b > 0)
+            adj[a[pair], b[pair]] = True
+    adj = adj | adj.T
+    return adj[1:, 1:]
+
+
+def below_regions(regions: np.ndarray, n: int) -> np.ndarray:
+    """For each region, the region directly beneath it in the image plane (0 = none).
+
+    For every pixel, the first labelled pixel below it in its column (unlabelled gaps skipped)
+    is found in one upward sweep; a region's bottom-boundary pixels vote for the region that
+    comes next below them, and the majority wins.
+    """
+    h, _ = regions.shape
+    next_below = np.zeros_like(regions)
+    current = np.zeros(regions.shape[1], dtype=regions.dtype)
+    for r in range(h - 1, -1, -1):
+        next_below[r] = current
+        row = regions[r]
+        current = np.where(row > 0, row, current)
+    boundary = (regions > 0) & (next_below != regions) & (next_below > 0)
+    votes = np.zeros((n + 1, n + 1), np.int64)
+    np.add.at(votes, (regions[boundary], next_below[boundary]), 1)
+    votes[np.arange(n + 1), np.arange(n + 1)] = 0
+    best = votes.argmax(axis=1)
+    best[votes.max(axis=1) == 0] = 0
+    return best[1:]
+
+
+def surrounding_regions(regions: np.ndarray, index: list[np.ndarray], n_pixels: np.ndarray, *,
+                        ring: int = 3, fraction: float = 0.9) -> np.ndarray:
+    """For each region, the larger region that completely surrounds it in the image (0 = none).
+
+    "Completely surrounded" (Table 7.3, image-plane rules): at least ``fraction`` of the labelled
+    pixels of a ``ring``-pixel band around the region belong to one other, larger region, and
+    the band is taken inside the image (a picture cut by the image border can still be
+    surrounded by its wall).
+    """
+    h, w = regions.shape
+    out = np.zeros(len(index), np.int64)
+    kernel = np.ones((2 * ring + 1, 2 * ring + 1), np.uint8)
+    for r, idx in enumerate(index, start=1):
+        if idx.size == 0:
+            continue
+        rows, cols = np.divmod(idx, w)
+        r0, r1, c0, c1 = rows.min(), rows.max(), cols.min(), cols.max()
+        a0, a1 = max(r0 - ring, 0), min(r1 + ring + 1, h)
+        b0, b1 = max(c0 - ring, 0), min(c1 + ring + 1, w)
+        crop = regions[a0:a1, b0:b1]
+        mask = (crop == r).astype(np.uint8)
+        band = (cv2.dilate(mask, kernel) > 0) & (mask == 0)
+        around = crop[band]
+        around = around[around > 0]
+        if around.size == 0:
+            continue
+        counts = np.bincount(around)
+        j = int(counts.argmax())
+        if counts[j] >= fraction * around.size and n_pixels[j - 1] > n_pixels[r - 1]:
+            out[r - 1] = j
+    return out
+
+
+def chi2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Chi-squared distance ``0.5 sum (a - b)^2 / (a + b)`` along the last axis."""
+    s = a + b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        term = np.where(s > 0, (a - b) ** 2 / s, 0.0)
+    return 0.5 * term.sum(axis=-1)
+
+
+def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *,
+                   sift_step: int = 8, sift_size: int = 16) -> FrameFeatures:
+    """Compute the :class:`FrameFeatures` of one frame and region map (1..R, 0 = none)."""
+    shape = regions.shape
+    n = int(regions.max()) if regions.size else 0
+    geos, index = scene.regions(regions)
+    rgb_flat = rgb.reshape(-1, 3)
+    bins_flat = normal_bins(scene.room_normals.reshape(-1, 3))
+    structure = np.stack([_region_structure_features(rgb_flat, idx, g, scene, shape, bins_flat)
+                          for idx, g in zip(index, geos)]) if n else np.zeros((0, N_STRUCTURE), np.float32)
+    owner, desc = region_descriptors(rgb, regions, step=sift_step, size=sift_size)
+
+    n_pixels = np.array([g.n_pixels for g in geos], dtype=np.float64)
+    n_valid = np.array([g.n_valid for g in geos], dtype=np.float64)
+    has_depth = n_valid > 0
+    box_min = np.array([g.box_min for g in geos]).reshape(n, 3)
+    box_max = np.array([g.box_max for g in geos]).reshape(n, 3)
+    centroid = np.array([g.centroid for g in geos]).reshape(n, 3)
+    bottom, top = box_min[:, 2], box_max[:, 2]
+    _, hgap = box_gaps(np.nan_to_num(box_min), np.nan_to_num(box_max))
+    hgap[~has_depth, :] = 0.0
+    hgap[:, ~has_depth] = 0.0
+    n_h = np.array([g.n_horizontal for g in geos], dtype=np.float64)
+    n_v = np.array([g.n_vertical for g in geos], dtype=np.float64)
+    frac_h = n_h / np.maximum(n_valid, 1)
+    frac_v = n_v / np.maximum(n_valid, 1)
+    hist6 = np.zeros((n, 6))
+    for r, idx in enumerate(index):
+        b = bins_flat[idx]
+        b = b[b >= 0]
+        if b.size:
+            hist6[r] = np.bincount(b, minlength=6) / b.size
+    adjacency = adjacency_matrix(regions, n)
+    n_neigh = adjacency.sum(axis=1).astype(np.float64)
+    median_depth = np.array([g.median_depth for g in geos])
+
+    pair = np.zeros((n, n + 1, N_PAIR), np.float32)
+    bot = np.nan_to_num(bottom)
+    tp = np.nan_to_num(top)
+    pair[:, :n, 0] = bot[:, None] - tp[None, :]
+    pair[:, :n, 1] = hgap
+    cen = np.nan_to_num(centroid)
+    pair[:, :n, 2] = np.linalg.norm(cen[:, None, :] - cen[None, :, :], axis=-1)
+    pair[:, :n, 3] = bot[:, None]
+    pair[:, :n, 4] = tp[None, :]
+    for j, g in enumerate(geos):
+        if g.depths.size:
+            farther = 1.0 - np.searchsorted(g.depths, np.nan_to_num(median_depth, nan=np.inf), side="right") / g.depths.size
+            pair[:, j, 5] = farther
+        for i, gi in enumerate(geos):
+            if i == j or gi.sample_xy.size == 0:
+                continue
+            pair[i, j, 6] = fraction_inside(gi.sample_xy, g.footprint)
+            pair[i, j, 7] = fraction_inside(gi.sample_xy, g.horizontal_footprint)
+    pair[:, :n, 8] = np.log1p(n_h)[None, :]
+    pair[:, :n, 9] = frac_h[None, :]
+    pair[:, :, 10] = np.log1p(n_h)[:, None]
+    pair[:, :, 11] = frac_h[:, None]
+    pair[:, :, 12] = np.log1p(n_v)[:, None]
+    pair[:, :, 13] = frac_v[:, None]
+    pair[:, :n, 14] = chi2(hist6[:, None, :], hist6[None, :, :])
+    pair[:, :n, 15] = np.log(np.maximum(n_pixels, 1)[:, None] / np.maximum(n_pixels, 1)[None, :])
+    pair[:, :, 16] = n_neigh[:, None]
+    pair[:, :n, 17] = adjacency
+    # the hallucinated hidden floor (column n): height 0, under and around everything
+    pair[:, n, 0] = bot
+    pair[:, n, 1] = 0.0
+    pair[:, n, 2] = np.abs(cen[:, 2])
+    pair[:, n, 3] = bot
+    pair[:, n, 4] = 0.0
+    pair[:, n, 5] = 1.0
+    pair[:, n, 6] = 1.0
+    pair[:, n, 7] = 1.0
+    pair[:, n, 8] = 0.0
+    pair[:, n, 9] = 1.0
+    up = np.zeros(6)
+    up[4] = 1.0
+    pair[:, n, 14] = chi2(hist6, up[None, :])
+    pair[:, n, 15] = 0.0
+    pair[:, n, 17] = 0.0
+    pair[:, n, 18] = 1.0
+    for i in range(n):
+        pair[i, i, :] = 0.0
+    surrounded = surrounding_regions(regions, index, n_pixels)
+    return FrameFeatures(n_regions=n, structure=structure, sift_owner=owner, sift_desc=desc, pair=pair,
+                         n_pixels=n_pixels, has_depth=has_depth, bottom=bottom, top=top, box_min=box_min,
+                         box_max=box_max, horizontal_gap=hgap, adjacency=adjacency,
+                         below=below_regions(regions, n), surrounded_by=surrounded)

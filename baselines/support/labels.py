@@ -1,0 +1,80 @@
+"""Ground truth of a frame's regions for training and checking support inference.
+
+Regions are numbered by :func:`nyud.regions.region_map` (``1..R``). A region's structure class
+comes from its class name through :func:`nyud.annotations.vocab.structure_class`; a name the
+vocabulary does not know gets class 0 (unknown: not used for training). Support targets follow
+NYU's ``support_labels`` convention: ``(supporter, type)`` with supporter ``-1`` for the hidden
+floor, and floor regions marked ground.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nyud.baselines.support import GROUND
+from nyud.errors import NyudError
+from nyud.records import Annotation, RegionKey
+from nyud.regions import region_map
+
+#: support target meaning "this region is the ground"
+IS_GROUND = (0, 0)
+HIDDEN = -1
+
+
+def structure_class_of(name: str) -> int:
+    """Structure class 1..4 of a class name, 0 if the vocabulary does not know it."""
+    from nyud.annotations.vocab import structure_class
+
+    try:
+        return int(structure_class(name))
+    except (NyudError, KeyError, ValueError):
+        return 0
+
+
+@dataclass
+class RegionTruth:
+    """Per-region ground truth of one frame.
+
+    Attributes
+    ----------
+    regions
+        ``(H, W)`` int32 region map (0 = none).
+    keys
+        ``keys[r - 1]`` is region ``r``'s ``(label, instance)``.
+    structure
+        ``(R,)`` structure class per region (0 = unknown).
+    support
+        Region id -> ``(supporter id | -1 hidden | 0 ground, type 1 | 2 | 0 ground)``; the first
+        relation listed for a region (NYU's evaluation matches the first row's type).
+    """
+
+    regions: np.ndarray
+    keys: list[RegionKey]
+    structure: np.ndarray
+    support: dict[int, tuple[int, int]]
+
+    @property
+    def n_regions(self) -> int:
+        return len(self.keys)
+
+
+def region_truth(annotation: Annotation) -> RegionTruth:
+    """Region map, structure classes and support targets of an annotated frame."""
+    regions, keys = region_map(annotation.labels, annotation.instances)
+    index = {k: r + 1 for r, k in enumerate(keys)}
+    structure = np.array([structure_class_of(annotation.names[k.label - 1]) for k in keys], dtype=np.int64)
+    support: dict[int, tuple[int, int]] = {}
+    for r, cls in enumerate(structure, start=1):
+        if cls == GROUND:
+            support[r] = IS_GROUND
+    for rel in annotation.support:
+        i = index.get(rel.supported)
+        if i is None or i in support:
+            continue
+        j = HIDDEN if rel.supporter is None else index.get(rel.supporter)
+        if j is None:
+            continue
+        support[i] = (j, int(rel.type))
+    return RegionTruth(regions=regions, keys=keys, structure=structure, support=support)

@@ -1,0 +1,104 @@
+"""Bag of sparse-coded SIFT for region classification (thesis Table 7.2, A1).
+
+Dense SIFT descriptors (OpenCV ``SIFT.compute`` on a regular grid of keypoints, ``step`` pixels
+apart, ``size`` pixels wide) are assigned to the region under each keypoint. A dictionary ``D``
+of ``atoms`` unit vectors is learned from training descriptors with scikit-learn's
+``MiniBatchDictionaryLearning``; each descriptor ``x`` is sparse-coded with orthogonal matching
+pursuit (``min ||x - D a||`` s.t. ``||a||_0 <= nonzero``), and a region's feature is the max
+pooling of ``|a|`` over its descriptors, L2-normalised (Yang et al., CVPR 2009). The thesis uses
+1000 atoms; the default here is smaller so training fits the demo's time budget.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+def dense_sift(gray: np.ndarray, *, step: int = 8, size: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """Dense SIFT of a uint8 grey image: ``(N, 2)`` int keypoint ``(row, col)`` and ``(N, 128)`` uint8."""
+    h, w = gray.shape
+    half = size // 2
+    rows = np.arange(half, h - half + 1, step)
+    cols = np.arange(half, w - half + 1, step)
+    if rows.size == 0 or cols.size == 0:
+        return np.zeros((0, 2), int), np.zeros((0, 128), np.uint8)
+    rr, cc = np.meshgrid(rows, cols, indexing="ij")
+    keypoints = [cv2.KeyPoint(float(c), float(r), float(size)) for r, c in zip(rr.ravel(), cc.ravel())]
+    sift = cv2.SIFT_create()
+    keypoints, desc = sift.compute(gray, keypoints)
+    if desc is None:
+        return np.zeros((0, 2), int), np.zeros((0, 128), np.uint8)
+    pos = np.array([[int(round(k.pt[1])), int(round(k.pt[0]))] for k in keypoints], dtype=int)
+    return pos, np.clip(np.round(desc), 0, 255).astype(np.uint8)
+
+
+def region_descriptors(rgb: np.ndarray, regions: np.ndarray, *, step: int = 8,
+                       size: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """Dense SIFT of a frame with the region id under each keypoint (0 = none dropped)."""
+    gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    pos, desc = dense_sift(gray, step=step, size=size)
+    owner = regions[pos[:, 0], pos[:, 1]] if len(pos) else np.zeros(0, int)
+    keep = owner > 0
+    return owner[keep].astype(np.int32), desc[keep]
+
+
+def _normalise(desc: np.ndarray) -> np.ndarray:
+    x = desc.astype(np.float32)
+    n = np.linalg.norm(x, axis=1, keepdims=True)
+    return x / np.maximum(n, 1e-6)
+
+
+@dataclass
+class SiftCodebook:
+    """A learned SIFT dictionary and the region pooling that uses it."""
+
+    atoms: np.ndarray
+    nonzero: int = 3
+
+    @property
+    def size(self) -> int:
+        return int(self.atoms.shape[0])
+
+    @classmethod
+    def learn(cls, descriptors: np.ndarray, *, atoms: int = 64, nonzero: int = 3, max_samples: int = 8000,
+              seed: int = 0) -> SiftCodebook:
+        """Learn ``atoms`` dictionary atoms from ``(N, 128)`` descriptors (a random subsample)."""
+        from sklearn.decomposition import MiniBatchDictionaryLearning
+
+        rng = np.random.default_rng(seed)
+        x = _normalise(descriptors)
+        if len(x) > max_samples:
+            x = x[rng.choice(len(x), max_samples, replace=False)]
+        n_atoms = max(1, min(atoms, len(x)))
+        learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=0.5, batch_size=256, max_iter=5,
+                                              transform_algorithm="omp", random_state=seed)
+        learner.fit(x)
+        book = learner.components_.astype(np.float32)
+        if n_atoms < atoms:  # too few descriptors: pad with zero atoms so feature sizes are fixed
+            book = np.vstack([book, np.zeros((atoms - n_atoms, book.shape[1]), np.float32)])
+        return cls(atoms=book, nonzero=nonzero)
+
+    def encode(self, descriptors: np.ndarray) -> np.ndarray:
+        """Sparse codes ``(N, atoms)`` by orthogonal matching pursuit."""
+        from sklearn.decomposition import sparse_encode
+
+        if len(descriptors) == 0:
+            return np.zeros((0, self.size), np.float32)
+        live = np.linalg.norm(self.atoms, axis=1) > 0
+        codes = np.zeros((len(descriptors), self.size), np.float32)
+        codes[:, live] = sparse_encode(_normalise(descriptors), self.atoms[live], algorithm="omp",
+                                       n_nonzero_coefs=min(self.nonzero, int(live.sum())))
+        return codes
+
+    def pool(self, owner: np.ndarray, descriptors: np.ndarray, n_regions: int) -> np.ndarray:
+        """``(R, atoms)`` max-pooled ``|code|`` per region (rows for regions without keypoints are 0)."""
+        out = np.zeros((n_regions, self.size), np.float32)
+        if len(descriptors) == 0:
+            return out
+        codes = np.abs(self.encode(descriptors))
+        np.maximum.at(out, owner - 1, codes)
+        norm = np.linalg.norm(out, axis=1, keepdims=True)
+        return out / np.maximum(norm, 1e-9)
