@@ -270,8 +270,8 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
     """Errors of a calibration against the true parameters.
 
     Per camera: absolute errors of ``fx fy cx cy`` (pixels) and of ``k1 k2 p1 p2 k3``, and the
-    maximum displacement (pixels) the distortion error causes over the image (both models
-    applied to the same undistorted grid, evaluated with ``cv2.projectPoints``); for the
+    maximum and RMS displacement (pixels) the whole model error causes over the image (both
+    models applied to the same rays, with ``cv2.projectPoints``); for the
     extrinsics: the angle of ``R_est R_trueᵀ`` (degrees) and ``||T_est - T_true||`` (mm).
     """
     out: dict = {}
@@ -279,7 +279,7 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
         est, tru = getattr(camera, name), getattr(truth, name)
         errs = {key: abs(getattr(est, key) - getattr(tru, key))
                 for key in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")}
-        errs["max_pixel_displacement"] = _max_model_displacement(est, tru)
+        errs["max_pixel_displacement"], errs["rms_pixel_displacement"] = _model_displacement(est, tru)
         out[name] = errs
     out["extrinsics"] = {
         "rotation_deg": _rotation_angle_deg(camera.rotation, truth.rotation),
@@ -288,8 +288,9 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
     return out
 
 
-def _max_model_displacement(est: Intrinsics, tru: Intrinsics) -> float:
-    """Max over a grid of the true image of ``|π_est(ray) - π_true(ray)|`` in pixels."""
+def _model_displacement(est: Intrinsics, tru: Intrinsics) -> tuple[float, float]:
+    """Max and RMS over a 17x13 grid spanning the whole image of ``|π_est(ray) - π_true(ray)|``
+    (pixels): where the estimated model puts the rays the true model sends to the grid."""
     import cv2
 
     xs, ys = np.meshgrid(np.linspace(0, tru.width - 1, 17), np.linspace(0, tru.height - 1, 13))
@@ -299,4 +300,5 @@ def _max_model_displacement(est: Intrinsics, tru: Intrinsics) -> float:
     zero = np.zeros(3)
     p_est, _ = cv2.projectPoints(pts, zero, zero, est.matrix, est.distortion)
     p_tru, _ = cv2.projectPoints(pts, zero, zero, tru.matrix, tru.distortion)
-    return float(np.max(np.linalg.norm(p_est.reshape(-1, 2) - p_tru.reshape(-1, 2), axis=1)))
+    dist = np.linalg.norm(p_est.reshape(-1, 2) - p_tru.reshape(-1, 2), axis=1)
+    return float(dist.max()), float(np.sqrt(np.mean(dist**2)))
