@@ -1,0 +1,335 @@
+"""``nyud build``: extracted frames + annotations + splits -> a new dataset version in the store.
+
+Inputs are the frames folder of ``nyud extract`` / ``nyud fill``
+(:mod:`nyud.capture.frames`) and an annotation folder of ``nyud labelme import``
+(:mod:`nyud.annotations.io`; support relations travel inside the annotations). By default the
+version holds the frames that have annotations (the labelled set, as NYU's labelled files do);
+``all_frames=True`` adds the unlabelled ones.
+
+Semantic-version rules, checked against the parent version (the ``--parent``, else the
+latest version of the dataset, if any):
+
+=========  ===================================================================================
+bump       when
+=========  ===================================================================================
+major      the schema changed: the store format, the kinds of arrays stored per frame (e.g.
+           ``filled_depth`` dropped), or the meaning of existing label ids (vocabulary names
+           removed or reordered); also frames removed (users' references break)
+minor      new frames or new annotations (incl. names appended to the vocabulary)
+patch      corrected labels, support relations, images or depth of existing frames, or
+           changed splits / camera parameters
+=========  ===================================================================================
+
+The version must be exactly the next one for the largest change found (``1.2.3`` + minor =
+``1.3.0``); a wrong bump is refused naming the expected version, and a build that changes
+nothing is refused. The CHANGELOG is the store's diff (:func:`nyud.store.diff`) of the parent
+and the new version, computed before the version becomes visible, so a refused build leaves
+nothing behind.
+
+Builds are reproducible: frames are added in frame-id order, splits depend only on the seed
+and the frame ids, and the content hash (:mod:`nyud.store.hashing`) covers only content, so the
+same inputs and configuration give the same content hash.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from nyud.camera import CameraParams
+from nyud.errors import DatasetError, InputFormatError
+from nyud.records import Annotation, Frame
+from nyud.splits import SplitConfig, load_config, make_splits, summarise
+from nyud.store import DatasetStore, DiffReport, diff, parse_version
+from nyud.store.version import FORMAT
+
+BUMPS = ("major", "minor", "patch")
+
+
+# -- version rules (pure) ---------------------------------------------------------------------
+
+def schema_of(frames: dict, names: tuple[str, ...], fmt: str = FORMAT) -> dict:
+    """What a version's *schema* is: store format and the array kinds its frames carry."""
+    kinds = sorted({k for entry in frames.values() for k in entry["arrays"]})
+    return {"format": fmt, "arrays": kinds}
+
+
+def required_bump(report: DiffReport, *, parent_schema: dict, schema: dict,
+                  parent_names: tuple[str, ...], names: tuple[str, ...]) -> str:
+    """The semantic-version part a change calls for: ``major``, ``minor``, ``patch`` or ``none``.
+
+    See the module docstring for the rules; :meth:`DiffReport.kind` decides minor vs patch.
+    """
+    renumbered = tuple(names[: len(parent_names)]) != tuple(parent_names)
+    if parent_schema != schema or report.removed_frames or report.vocabulary_removed or renumbered:
+        return "major"
+    return report.kind()
+
+
+def expected_version(parent: str, bump: str) -> str:
+    """``expected_version("1.2.3", "minor") == "1.3.0"``."""
+    return str(parse_version(parent).bump(bump))
+
+
+def check_version(parent: str, version: str, bump: str) -> None:
+    """Refuse ``version`` unless it is the next version of ``parent`` for a ``bump`` change.
+
+    Raises
+    ------
+    DatasetError
+        Naming the change found and the version expected.
+    """
+    if bump == "none":
+        raise DatasetError(f"nothing changed from {parent}; no new version is needed",
+                           field="version", got=version)
+    wanted = expected_version(parent, bump)
+    if version != wanted:
+        raise DatasetError(f"wrong version bump: the changes since {parent} are a {bump} change",
+                           field="version", expected=wanted, got=version)
+
+
+def plausible_successor(parent: str, version: str) -> None:
+    """Cheap check before any work: ``version`` must be one of the three possible bumps."""
+    options = [expected_version(parent, b) for b in BUMPS]
+    if version not in options:
+        raise DatasetError(f"version must follow its parent {parent}", field="version",
+                           expected=" | ".join(f"{v} ({b})" for v, b in zip(options, BUMPS)),
+                           got=version)
+
+
+# -- inputs -----------------------------------------------------------------------------------
+
+@dataclass
+class BuildInputs:
+    """What a build reads, checked before anything is written."""
+
+    frames_dir: Path
+    annotations_dir: Path
+    frame_ids: list[str]
+    names: tuple[str, ...]
+    annotated: set[str]
+    scene_of: dict[str, str]
+    sidecars: dict[str, dict]
+    camera: CameraParams
+    unannotated: list[str] = field(default_factory=list)
+
+
+def gather_inputs(frames_dir: str | Path, annotations_dir: str | Path, *,
+                  all_frames: bool = False) -> BuildInputs:
+    """List frames and annotations and check they fit together (no pixels read yet)."""
+    from nyud.annotations import io as ann_io
+    from nyud.capture import frames as frames_io
+
+    frames_dir, annotations_dir = Path(frames_dir), Path(annotations_dir)
+    if not annotations_dir.is_dir():
+        raise InputFormatError("annotation folder not found", path=annotations_dir)
+    frame_ids = frames_io.list_frame_ids(frames_dir)
+    names = ann_io.read_vocabulary(annotations_dir)
+    annotated = set(ann_io.frame_ids(annotations_dir))
+    have = set(frame_ids)
+    orphans = sorted(annotated - have)
+    if orphans:
+        raise InputFormatError(f"{len(orphans)} annotation(s) have no extracted frame (wrong "
+                               "frames folder, or frames not extracted yet)",
+                               path=annotations_dir, frame=orphans[0],
+                               expected=f"a frame in {frames_dir}", got="no such frame")
+    chosen = sorted(have) if all_frames else sorted(annotated)
+    if not chosen:
+        raise InputFormatError("nothing to build: no annotated frames", path=annotations_dir,
+                               expected="at least one annotation", got=0)
+    sidecars = {fid: frames_io.read_frame_meta(frames_dir, fid) for fid in chosen}
+    scene_of = {fid: sidecars[fid].get("scene_id") or fid.partition("/")[0] for fid in chosen}
+    camera_file = frames_dir / frames_io.CAMERA_FILE
+    camera = frames_io.read_camera(frames_dir) if camera_file.is_file() else CameraParams.nyu_v2()
+    return BuildInputs(frames_dir, annotations_dir, chosen, names, annotated & set(chosen),
+                       scene_of, sidecars, camera,
+                       unannotated=sorted(have - annotated) if not all_frames else [])
+
+
+def raw_filenames(sidecars: dict[str, dict]) -> dict[str, dict[str, str]]:
+    """Raw dump file names per frame (``<scene>/r-...ppm``) from the extract sidecars.
+
+    Kept as provenance in the build config so that the nyu-mat export can fill
+    ``rawRgbFilenames`` / ``rawDepthFilenames`` as the official file does.
+    """
+    out: dict[str, dict[str, str]] = {"rawRgbFilenames": {}, "rawDepthFilenames": {}}
+    for fid, meta in sidecars.items():
+        sources = meta.get("sources") or {}
+        scene = meta.get("scene_id") or fid.partition("/")[0]
+        for kind, key in (("rgb", "rawRgbFilenames"), ("depth", "rawDepthFilenames")):
+            entry = sources.get(kind)
+            name = entry[0] if isinstance(entry, list | tuple) and entry else entry
+            if isinstance(name, str) and name:
+                full = f"{scene}/{Path(name).name}"
+                if key == "rawDepthFilenames" and full == f"{fid}.pgm":
+                    continue  # the default the exporter derives from the frame id
+                out[key][fid] = full
+    return {k: v for k, v in out.items() if v}
+
+
+def iter_inputs(inputs: BuildInputs) -> Iterator[tuple[Frame, Annotation | None]]:
+    """Frames with their annotations, one at a time, in frame-id order."""
+    from nyud.annotations import io as ann_io
+    from nyud.capture import frames as frames_io
+
+    for fid in inputs.frame_ids:
+        frame = frames_io.read_extracted_frame(inputs.frames_dir, fid)
+        annotation = (ann_io.read_annotation(inputs.annotations_dir, fid, inputs.names)
+                      if fid in inputs.annotated else None)
+        yield frame, annotation
+
+
+# -- the pending version, for diffing before it exists ----------------------------------------
+
+class _PendingVersion:
+    """The version being written, seen through the attributes :func:`nyud.store.diff` reads."""
+
+    def __init__(self, writer, inputs: BuildInputs) -> None:
+        self._writer, self._inputs = writer, inputs
+        camera = json.loads(json.dumps(writer.camera.to_dict(), default=_plain))
+        self.manifest = {"frames": writer.frames, "camera": camera}
+        self.names = tuple(writer.names)
+        self.splits = writer.splits
+        self.ref = f"{writer.name}@{writer.version}"
+
+    def read_annotation(self, frame_id: str) -> Annotation | None:
+        from nyud.annotations import io as ann_io
+
+        if frame_id not in self._inputs.annotated:
+            return None
+        return ann_io.read_annotation(self._inputs.annotations_dir, frame_id, self._inputs.names)
+
+
+def _plain(value):
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(type(value).__name__)
+
+
+# -- build ------------------------------------------------------------------------------------
+
+@dataclass
+class BuildResult:
+    """What ``nyud build`` made."""
+
+    name: str
+    version: str
+    parent: str | None
+    bump: str
+    content_hash: str
+    frames: int
+    annotated: int
+    changelog: str
+    splits: list[dict]
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("name", "version", "parent", "bump", "content_hash",
+                                               "frames", "annotated", "changelog", "splits",
+                                               "notes")}
+
+
+def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, version: str,
+          store: DatasetStore, parent: str | None = None,
+          splits: SplitConfig | str | Path | None = None, all_frames: bool = False,
+          allow_scene_overlap: bool = False, camera: CameraParams | None = None) -> BuildResult:
+    """Build dataset version ``name@version`` from frames and annotations.
+
+    Parameters
+    ----------
+    frames_dir
+        Output of ``nyud extract`` / ``nyud fill``.
+    annotations_dir
+        Output of ``nyud labelme import`` (vocabulary + per-frame labels and support).
+    parent
+        The version this one derives from; default: the latest existing version, if any.
+    splits
+        A split configuration (:class:`nyud.splits.SplitConfig`, a JSON file, a preset name)
+        or ``None`` for the default scene-disjoint 60/40 split.
+    all_frames
+        Also store frames that have no annotation.
+    allow_scene_overlap
+        Accept split sets that put one scene in two parts.
+    camera
+        Camera parameters to record (default: ``FRAMES/camera.json``, else NYU V2's).
+
+    Raises
+    ------
+    DatasetError
+        Wrong version bump, nothing changed, missing parent, existing version.
+    InputFormatError, ValidationError
+        Bad inputs, naming the file and frame.
+    """
+    from nyud.progress import track
+
+    config = splits if isinstance(splits, SplitConfig) else load_config(splits)
+    if allow_scene_overlap:
+        config.allow_scene_overlap = True
+    parse_version(version)
+    existing = store.versions(name)
+    notes: list[str] = []
+    if parent is None and existing:
+        parent = existing[-1]
+        notes.append(f"parent defaults to the latest version, {parent}")
+    if parent is not None:
+        if parent not in existing:
+            raise DatasetError("parent version does not exist", path=store.root / name,
+                               field="parent", expected=f"one of {existing}", got=parent)
+        plausible_successor(parent, version)
+    inputs = gather_inputs(frames_dir, annotations_dir, all_frames=all_frames)
+    if camera is not None:
+        inputs.camera = camera
+    split_sets = make_splits(config, inputs.frame_ids, inputs.scene_of)
+    if inputs.unannotated:
+        notes.append(f"{len(inputs.unannotated)} frame(s) without annotation left out "
+                     "(use --all-frames to keep them)")
+    build_config = {
+        "builder": "nyud build",
+        "inputs": {"frames": str(frames_dir), "annotations": str(annotations_dir)},
+        "all_frames": all_frames,
+        "splits": config.to_dict(),
+    }
+    provenance = raw_filenames(inputs.sidecars)
+    if provenance:
+        build_config["nyu_mat"] = provenance
+    bump = "initial"
+    changelog = ""
+    parent_ds = store.open(name, parent) if parent is not None else None
+    try:
+        with store.create(name, version, names=inputs.names, camera=inputs.camera, parent=parent,
+                          config=build_config) as writer:
+            for frame, annotation in track(iter_inputs(inputs), total=len(inputs.frame_ids),
+                                           desc="build"):
+                writer.add_frame(frame, annotation)
+            writer.set_splits(split_sets)
+            if parent_ds is not None:
+                pending = _PendingVersion(writer, inputs)
+                report = diff(parent_ds, pending)
+                bump = required_bump(
+                    report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
+                                                    parent_ds.manifest["format"]),
+                    schema=schema_of(writer.frames, writer.names),
+                    parent_names=parent_ds.names, names=writer.names)
+                check_version(parent, version, bump)
+                changelog = (f"A {bump} change from {parent} (rules: docs/building-and-exporting.md)."
+                             f"\n\n{report.to_markdown()}\n")
+            else:
+                changelog = (f"- First version of {name}: {len(inputs.frame_ids)} frames, "
+                             f"{len(inputs.annotated)} annotated, {len(inputs.names)} class names, "
+                             f"split sets {', '.join(split_sets) or 'none'}.\n")
+            writer.changelog = changelog
+    finally:
+        if parent_ds is not None:
+            parent_ds.close()
+    with store.open(name, version) as ds:
+        content_hash = ds.content_hash
+    return BuildResult(name=name, version=version, parent=parent, bump=bump,
+                       content_hash=content_hash, frames=len(inputs.frame_ids),
+                       annotated=len(inputs.annotated), changelog=changelog,
+                       splits=summarise(split_sets, inputs.scene_of), notes=notes)
