@@ -210,7 +210,7 @@ def _run_on_dask(scenes: list[Path], out: Path, options: ExtractOptions, workers
             raise UserError("--workers must be at least 1", field="workers", expected=">= 1",
                             got=workers)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
         futures = [client.submit(extract_scene, str(s), str(out), options, pure=False,
