@@ -1,0 +1,164 @@
+"""Static site: ranking, escaping, and a real headless Chromium check of the pages."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from test_leaderboard_fixtures import FakeDatasetStore, make_result
+
+from nyud.cli import main
+from nyud.leaderboard.site import leaderboard_entries, write_site
+from nyud.leaderboard.store import ResultsStore
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMEDRIVER = Path("/usr/bin/chromedriver")
+
+
+def support(method, agnostic, aware, **kw):
+    return make_result(method, metrics={"support_type_agnostic": agnostic, "support_type_aware": aware}, **kw)
+
+
+@pytest.fixture
+def store(tmp_path):
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=FakeDatasetStore()) as db:
+        yield db
+
+
+def fill(db):
+    """Fabricated fixture results over several tasks (test data only)."""
+    db.add(support("support-image-plane-rules", 0.64, 0.51))
+    db.add(support("support-structure-class-rules", 0.72, 0.58))
+    db.add(support("support-classifier", 0.70, 0.63))
+    db.add(support("support-lp", 0.76, 0.73))
+    db.add(support("support-lp", 0.55, 0.54, config={"regions": "segmentation"}))
+    db.add(make_result("structure-lp", "structure",
+                       metrics={"structure_accuracy": 0.8, "structure_mean_class_accuracy": 0.79}))
+    db.add(make_result("extent-ccrf", "extent", metrics={"boundary_band_error": {"1": 0.2, "5": 0.1}}))
+    db.add(make_result("extent-graphcut-4", "extent", metrics={"boundary_band_error": {"1": 0.3, "5": 0.2}}))
+    for i, offset in enumerate((0.0, 0.02)):
+        db.add(make_result("semantic-rgb-sift-srgb-crf", "semantic", split_set=f"split-{i}", per_image={},
+                           metrics={"class_accuracy": 0.43 + offset, "per_class_accuracy": [0.5, 0.4, 0.3],
+                                    "confusion": [[5, 1, 0], [1, 4, 1], [0, 2, 3]]},
+                           class_names=["wall", "floor", "bed"]))
+        db.add(make_result("semantic-rgbd-sift-3d-prior-crf", "semantic", split_set=f"split-{i}", per_image={},
+                           metrics={"class_accuracy": 0.53 + offset, "per_class_accuracy": [0.6, 0.5, 0.5]},
+                           class_names=["wall", "floor", "bed"]))
+
+
+def test_ranking_ties_means_and_lower_is_better(store):
+    store.add(support("a", 0.5, 0.6))
+    store.add(support("b", 0.7, 0.6))
+    store.add(support("c", 0.1, 0.2, split_set="s0"))
+    store.add(support("c", 0.1, 0.9, split_set="s1"))  # mean 0.55
+    entries = leaderboard_entries(store.results(), "support")
+    assert [(e.method, e.rank) for e in entries] == [("a", 1), ("b", 1), ("c", 3)]
+    assert entries[2].metrics["support_type_aware"] == pytest.approx(0.55)
+    assert entries[2].metrics["splits"] == 2
+    store.add(make_result("x", "extent", metrics={"boundary_band_error": {"1": 0.4, "3": 0.2}}))
+    store.add(make_result("y", "extent", metrics={"boundary_band_error": {"1": 0.1, "3": 0.1}}))
+    extent = leaderboard_entries(store.results(), "extent")
+    assert [e.method for e in extent] == ["y", "x"]
+    assert extent[1].metrics["mean_boundary_band_error"] == pytest.approx(0.3)
+    assert extent[1].metrics["boundary_band_error[3]"] == pytest.approx(0.2)
+
+
+def test_site_pages_escape_and_link(store, tmp_path):
+    fill(store)
+    store.add(support("<script>alert(1)</script>", 0.1, 0.1))
+    index = write_site(store, tmp_path / "site")
+    assert index == tmp_path / "site" / "index.html"
+    page = (tmp_path / "site" / "task-support.html").read_text()
+    assert "<script>alert(1)" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+    assert 'href="method-support-lp.html"' in page and "regions=&quot;segmentation&quot;" in page
+    method = (tmp_path / "site" / "method-support-lp.html").read_text()
+    assert "fixture@1.0.0" in method and "dataset content hash" in method and "scored at" in method
+    for name in ("tables.html", "plots.html", "task-semantic.html", "task-extent.html", "static/sort.js"):
+        assert (tmp_path / "site" / name).is_file()
+    html_text = "".join(p.read_text() for p in (tmp_path / "site").glob("*.html"))
+    assert "http://" not in html_text and "https://" not in html_text  # nothing from the network
+    tables = (tmp_path / "site" / "tables.html").read_text()
+    assert "Energy Min (LP)" in tables and "No results yet for: semantic-rgb-sift-srgb-unary" in tables
+
+
+def test_html_cli_prints_index(store, tmp_path, capsys):
+    fill(store)
+    store.close()
+    assert main(["--quiet", "leaderboard", "html", "--db", str(tmp_path / "lb.sqlite"), "-o", str(tmp_path / "s")]) == 0
+    assert capsys.readouterr().out.strip() == str(tmp_path / "s" / "index.html")
+
+
+# -- real browser ------------------------------------------------------------------------------
+@pytest.fixture
+def browser(tmp_path):
+    if not CHROMIUM.exists() or not CHROMEDRIVER.exists():
+        pytest.skip(f"needs Debian chromium + chromium-driver ({CHROMIUM}, {CHROMEDRIVER}); "
+                    "install them with apt-get (make test's set-up does, as root)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = str(CHROMIUM)
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
+                "--window-size=1280,1000", f"--user-data-dir={tmp_path / 'chromium-profile'}"):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(service=Service(executable_path=str(CHROMEDRIVER)), options=options)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+def _console_errors(driver):
+    return [entry for entry in driver.get_log("browser") if entry["level"] in ("SEVERE", "ERROR")]
+
+
+def _images_loaded(driver):
+    return driver.execute_script(
+        "return Array.from(document.images).map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0]);")
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_pages_in_headless_chromium(store, tmp_path, browser):
+    from selenium.webdriver.common.by import By
+
+    fill(store)
+    index = write_site(store, tmp_path / "site")
+    site = index.parent
+    for page in ["index.html", "tables.html", "plots.html", "method-support-lp.html",
+                 *(p.name for p in sorted(site.glob("task-*.html")))]:
+        browser.get((site / page).as_uri())
+        assert browser.execute_script("return document.readyState") == "complete"
+        assert _console_errors(browser) == [], page
+        images = _images_loaded(browser)
+        assert all(ok for _src, ok in images), (page, images)
+    browser.get((site / "plots.html").as_uri())
+    assert len(_images_loaded(browser)) >= 5  # plots really are on the page
+
+    browser.get((site / "task-support.html").as_uri())
+    table = browser.find_element(By.ID, "leaderboard-support")
+
+    def column(name):
+        headers = [h.text.replace("▲", "").replace("▼", "").strip() for h in table.find_elements(By.CSS_SELECTOR, "thead th")]
+        index = headers.index(name)
+        return [row.find_elements(By.TAG_NAME, "td")[index].text for row in table.find_elements(By.CSS_SELECTOR, "tbody tr")]
+
+    assert column("method")[0] == "support-lp"  # ranked by type-aware accuracy
+    header = next(h for h in table.find_elements(By.CSS_SELECTOR, "thead th") if h.text.startswith("support_type_agnostic"))
+    header.click()
+    assert header.get_attribute("aria-sort") == "ascending"
+    values = [float(v) for v in column("support_type_agnostic (%)")]
+    assert values == sorted(values) and values[0] == 55.0
+    header.click()
+    assert header.get_attribute("aria-sort") == "descending"
+    assert [float(v) for v in column("support_type_agnostic (%)")] == sorted(values, reverse=True)
+    method_header = next(h for h in table.find_elements(By.CSS_SELECTOR, "thead th") if h.text.startswith("method"))
+    method_header.click()
+    assert column("method") == sorted(column("method"))
+    assert _console_errors(browser) == []
+    screenshot = tmp_path / "task-support.png"
+    assert browser.save_screenshot(str(screenshot)) and screenshot.stat().st_size > 1000
+    print(f"screenshot: {screenshot}")  # pytest keeps tmp_path of the last runs
