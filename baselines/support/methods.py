@@ -1,0 +1,329 @@
+"""The six registered support/structure baselines (thesis Tables 7.3 and 7.4).
+
+=================================  =========  ============================================
+name                               task       method
+=================================  =========  ============================================
+``support-image-plane-rules``      support    floor classifier + image-plane rules
+``support-structure-class-rules``  support    D_m + structure-class rules
+``support-classifier``             support    D_s alone (most likely option per region)
+``support-lp``                     support    energy (7.3)-(7.8) by LP relaxation, rounded
+``structure-classifier``           structure  D_m alone
+``structure-lp``                   structure  the LP's structure classes
+=================================  =========  ============================================
+
+All share one feature pipeline (:func:`SupportPipeline.features`), optionally cached on disk so
+the six methods extract each frame's features once (``nyud baseline ... --cache DIR``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from nyud.baselines.geometry.scene import GeometryConfig, analyse_frame
+from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
+from nyud.baselines.support import GROUND
+from nyud.baselines.support.cache import FeatureCache, feature_key
+from nyud.baselines.support.classifiers import (
+    FloorClassifier,
+    StructureClassifier,
+    SupportClassifier,
+    TransitionPrior,
+    support_design,
+    support_targets,
+)
+from nyud.baselines.support.energy import (
+    EnergyWeights,
+    SupportProblem,
+    decode_option,
+    infer,
+)
+from nyud.baselines.support.features import N_STRUCTURE, FrameFeatures, frame_features
+from nyud.baselines.support.labels import RegionTruth, region_truth
+from nyud.baselines.support.rules import image_plane_rules, structure_class_rules
+from nyud.baselines.support.sift import SiftCodebook
+from nyud.camera import CameraParams
+from nyud.errors import UserError, ValidationError
+from nyud.progress import track
+from nyud.records import Frame
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Feature extraction shared by the support methods."""
+
+    normal_window: int = 9
+    sift_step: int = 8
+    sift_size: int = 16
+    #: dictionary atoms of the sparse-coded SIFT (the thesis uses 1000)
+    sift_atoms: int = 64
+    sift_nonzero: int = 3
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class StructureConfig(FeatureConfig):
+    c_structure: float = 1.0
+
+
+@dataclass(frozen=True)
+class SupportClassifierConfig(FeatureConfig):
+    c_support: float = 1.0
+
+
+@dataclass(frozen=True)
+class LPConfig(FeatureConfig):
+    c_structure: float = 1.0
+    c_support: float = 1.0
+    transition_alpha: float = 1.0
+    w_support_consistency: float = 1.0
+    w_transition: float = 1.0
+    w_global_ground: float = 1.0
+    ground_margin: float = 0.1
+    solver: str = "glop"
+
+
+class SupportPipeline(Baseline):
+    """Feature extraction, caching and training-set assembly shared by the six methods."""
+
+    #: set by the caller (the CLI) to share features between methods
+    cache: FeatureCache | None = None
+
+    def features(self, frame: Frame, camera: CameraParams, regions: np.ndarray) -> FrameFeatures:
+        if regions is None:
+            raise UserError(f"{self.name} needs the ground-truth region map", frame=frame.frame_id,
+                            field="regions", expected="(H, W) region map", got=None)
+        if regions.shape != frame.rgb.shape[:2]:
+            raise ValidationError("region map and frame differ in size", frame=frame.frame_id, field="regions",
+                                  expected=frame.rgb.shape[:2], got=regions.shape)
+        cfg = self.config
+        params = {"normal_window": cfg.normal_window, "sift_step": cfg.sift_step, "sift_size": cfg.sift_size,
+                  "intrinsics": asdict(camera.rgb),
+                  "accel": None if frame.accel is None else [frame.accel.x, frame.accel.y, frame.accel.z]}
+        depth = frame.filled_depth if frame.filled_depth is not None else frame.depth
+        cache = self.cache or FeatureCache(None)
+        key = feature_key([frame.rgb, depth, regions.astype(np.int32)], params)
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+        scene = analyse_frame(frame, camera.rgb, GeometryConfig(normal_window=cfg.normal_window, seed=cfg.seed))
+        ff = frame_features(frame.rgb, regions, scene, sift_step=cfg.sift_step, sift_size=cfg.sift_size)
+        cache.put(key, ff)
+        return ff
+
+    def training_features(self, train: TrainingSet) -> list[tuple[FrameFeatures, RegionTruth]]:
+        out = []
+        for sample in track(train, total=len(train), desc=f"{self.name}: features"):
+            if sample.annotation is None:
+                continue
+            truth = region_truth(sample.annotation)
+            if truth.n_regions == 0:
+                continue
+            out.append((self.features(sample.frame, train.camera, truth.regions), truth))
+        if not out:
+            raise UserError("no annotated frames with regions to train on", field="train",
+                            expected=">= 1 annotated frame", got=f"{len(train)} frames")
+        self.trained_on = train.info
+        return out
+
+    # -- shared model parts ----------------------------------------------------------------------
+    def _learn_codebook(self, data) -> SiftCodebook:
+        rng = np.random.default_rng(self.config.seed)
+        per_frame = max(200, 20000 // max(len(data), 1))
+        parts = []
+        for ff, _ in data:
+            d = ff.sift_desc
+            parts.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
+        desc = np.vstack(parts) if parts else np.zeros((0, 128), np.uint8)
+        if len(desc) == 0:
+            return SiftCodebook(atoms=np.zeros((self.config.sift_atoms, 128), np.float32))
+        return SiftCodebook.learn(desc, atoms=self.config.sift_atoms, nonzero=self.config.sift_nonzero,
+                                  seed=self.config.seed)
+
+    @staticmethod
+    def _structure_x(ff: FrameFeatures, book: SiftCodebook) -> np.ndarray:
+        return np.hstack([ff.structure, book.pool(ff.sift_owner, ff.sift_desc, ff.n_regions)])
+
+    def _fit_structure(self, data, c: float) -> tuple[SiftCodebook, StructureClassifier]:
+        book = self._learn_codebook(data)
+        x = np.vstack([self._structure_x(ff, book) for ff, _ in data])
+        y = np.concatenate([t.structure for _, t in data])
+        return book, StructureClassifier(c=c, seed=self.config.seed).fit(x, y)
+
+    def _fit_support(self, data, c: float) -> SupportClassifier:
+        ground = [ff.structure[t.structure == GROUND] for ff, t in data]
+        ground = np.vstack(ground) if ground else np.zeros((0, N_STRUCTURE))
+        hidden = ground.mean(axis=0) if len(ground) else np.zeros(N_STRUCTURE)
+        xs, ys = [], []
+        for ff, truth in data:
+            y = support_targets(truth).ravel()
+            keep = y > 0
+            if keep.any():
+                xs.append(support_design(ff, hidden).reshape(y.size, -1)[keep])
+                ys.append(y[keep])
+        if not xs:
+            raise UserError("no support labels in the training frames", field="support",
+                            expected="annotated support relations", got="none")
+        return SupportClassifier(c=c, seed=self.config.seed).fit(np.vstack(xs), np.concatenate(ys), hidden)
+
+    @staticmethod
+    def _rows(pairs: list[tuple[int, int]]) -> list[list[int]]:
+        return [[i + 1, int(s), int(t)] for i, (s, t) in enumerate(pairs)]
+
+
+# ---------------------------------------------------------------------------------------------
+class StructureClassifierBaseline(SupportPipeline):
+    """D_m alone: each region's most likely structure class (Table 7.4, "Classifier")."""
+
+    name = "structure-classifier"
+    task = "structure"
+    summary = "logistic regression on Table 7.2 region features (D_m)"
+    Config = StructureConfig
+
+    def fit(self, train: TrainingSet) -> None:
+        data = self.training_features(train)
+        self.book, self.dm = self._fit_structure(data, self.config.c_structure)
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        ff = self.features(frame, camera, regions)
+        if ff.n_regions == 0:
+            return FramePrediction(structure={})
+        cls = np.argmax(self.dm.proba(self._structure_x(ff, self.book)), axis=1) + 1
+        return FramePrediction(structure={r + 1: int(c) for r, c in enumerate(cls)})
+
+    def state(self) -> dict:
+        return {"book": self.book, "dm": self.dm}
+
+    def set_state(self, state: dict) -> None:
+        self.book, self.dm = state["book"], state["dm"]
+
+
+class ImagePlaneRules(SupportPipeline):
+    """Table 7.3 "Image Plane Rules": floor classifier, then surrounded / directly-below rules."""
+
+    name = "support-image-plane-rules"
+    task = "support"
+    summary = "floor classifier + image-plane surrounded/below rules"
+    Config = StructureConfig
+
+    def fit(self, train: TrainingSet) -> None:
+        data = self.training_features(train)
+        self.book = self._learn_codebook(data)
+        x = np.vstack([self._structure_x(ff, self.book) for ff, _ in data])
+        y = np.concatenate([t.structure for _, t in data])
+        self.floor = FloorClassifier(c=self.config.c_structure, seed=self.config.seed).fit(x, y)
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        ff = self.features(frame, camera, regions)
+        if ff.n_regions == 0:
+            return FramePrediction(support=[])
+        p = self.floor.proba(self._structure_x(ff, self.book))
+        return FramePrediction(support=self._rows(image_plane_rules(ff, p)))
+
+    def state(self) -> dict:
+        return {"book": self.book, "floor": self.floor}
+
+    def set_state(self, state: dict) -> None:
+        self.book, self.floor = state["book"], state["floor"]
+
+
+class StructureClassRules(StructureClassifierBaseline):
+    """Table 7.3 "Structure Class Rules": D_m's classes, then floor / nearest-floor / below rules."""
+
+    name = "support-structure-class-rules"
+    task = "support"
+    summary = "D_m structure classes + structure-class support rules"
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        ff = self.features(frame, camera, regions)
+        if ff.n_regions == 0:
+            return FramePrediction(support=[])
+        cls = np.argmax(self.dm.proba(self._structure_x(ff, self.book)), axis=1) + 1
+        return FramePrediction(support=self._rows(structure_class_rules(ff, cls)))
+
+
+class SupportClassifierBaseline(SupportPipeline):
+    """Table 7.3 "Support Classifier": each region's most likely option under D_s."""
+
+    name = "support-classifier"
+    task = "support"
+    summary = "logistic regression on Table 7.1 pairwise features (D_s), argmax per region"
+    Config = SupportClassifierConfig
+
+    def fit(self, train: TrainingSet) -> None:
+        data = self.training_features(train)
+        self.ds = self._fit_support(data, self.config.c_support)
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        ff = self.features(frame, camera, regions)
+        n = ff.n_regions
+        if n == 0:
+            return FramePrediction(support=[])
+        best = np.argmax(self.ds.options(ff), axis=1)
+        return FramePrediction(support=self._rows([decode_option(int(k), n) for k in best]))
+
+    def state(self) -> dict:
+        return {"ds": self.ds}
+
+    def set_state(self, state: dict) -> None:
+        self.ds = state["ds"]
+
+
+class SupportLP(SupportPipeline):
+    """Table 7.3/7.4 "Energy Min (LP)": D_s, D_m and the priors of (7.4) by LP relaxation."""
+
+    name = "support-lp"
+    task = "support"
+    summary = "energy 7.3-7.8 minimised as the LP relaxation of IP 7.9-7.15 (OR-Tools GLOP)"
+    Config = LPConfig
+
+    def fit(self, train: TrainingSet) -> None:
+        data = self.training_features(train)
+        self.book, self.dm = self._fit_structure(data, self.config.c_structure)
+        self.ds = self._fit_support(data, self.config.c_support)
+        self.prior = TransitionPrior(alpha=self.config.transition_alpha)
+        for _, truth in data:
+            self.prior.add(truth)
+
+    def solve(self, ff: FrameFeatures):
+        cfg = self.config
+        problem = SupportProblem(
+            support_prob=self.ds.options(ff),
+            structure_prob=self.dm.proba(self._structure_x(ff, self.book)),
+            bottom=np.where(ff.has_depth, ff.bottom, np.nan),
+            top=np.where(ff.has_depth, ff.top, np.nan),
+            horizontal_gap=ff.horizontal_gap,
+            transition=self.prior.cost,
+        )
+        weights = EnergyWeights(support_consistency=cfg.w_support_consistency, transition=cfg.w_transition,
+                                global_ground=cfg.w_global_ground, ground_margin=cfg.ground_margin)
+        return infer(problem, weights, solver=cfg.solver)
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        ff = self.features(frame, camera, regions)
+        if ff.n_regions == 0:
+            return FramePrediction(support=[], structure={}, info={"tight": True})
+        result = self.solve(ff)
+        lab = result.labelling
+        return FramePrediction(
+            support=self._rows(lab.support_rows()),
+            structure={r + 1: int(c) for r, c in enumerate(lab.structure)},
+            info={"tight": bool(result.tight), "max_fractionality": result.max_fractionality,
+                  "lp_seconds": result.seconds, "n_variables": result.n_variables,
+                  "n_constraints": result.n_constraints, "n_regions": ff.n_regions},
+        )
+
+    def state(self) -> dict:
+        return {"book": self.book, "dm": self.dm, "ds": self.ds, "prior": self.prior}
+
+    def set_state(self, state: dict) -> None:
+        self.book, self.dm, self.ds, self.prior = state["book"], state["dm"], state["ds"], state["prior"]
+
+
+class StructureLP(SupportLP):
+    """Table 7.4 "Energy Min (LP)": the structure classes of the LP solution."""
+
+    name = "structure-lp"
+    task = "structure"
+    summary = "structure classes from the support LP (Table 7.4)"
