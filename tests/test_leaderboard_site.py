@@ -162,3 +162,46 @@ def test_pages_in_headless_chromium(store, tmp_path, browser):
     screenshot = tmp_path / "task-support.png"
     assert browser.save_screenshot(str(screenshot)) and screenshot.stat().st_size > 1000
     print(f"screenshot: {screenshot}")  # pytest keeps tmp_path of the last runs
+
+
+# -- demo stage --------------------------------------------------------------------------------
+REPO = Path(__file__).resolve().parents[1]
+STAGE = REPO / "demo" / "stages" / "90_leaderboard.sh"
+
+
+def _run_stage(demo: Path):
+    import os
+    import subprocess
+    import sys
+
+    nyud = Path(sys.executable).with_name("nyud")
+    env = {**os.environ, "DEMO": str(demo), "NYUD": str(nyud), "PY": sys.executable,
+           "DATASETS": str(demo / "datasets"), "NYUD_HOME": str(demo / "datasets")}
+    return subprocess.run(["bash", "-euo", "pipefail", str(STAGE)], env=env, cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.slow
+def test_demo_stage_on_fixture_results(tmp_path):
+    demo = tmp_path / "demo"
+    with ResultsStore(demo / "leaderboard.sqlite", datasets=FakeDatasetStore()) as db:
+        fill(db)  # test fixtures only: the real demo uses what stage 50 scored
+    done = _run_stage(demo)
+    assert done.returncode == 0, done.stderr
+    index = demo / "leaderboard" / "index.html"
+    assert f"leaderboard index page: {index}" in done.stdout
+    outputs = (demo / "OUTPUTS.txt").read_text()
+    assert f"leaderboard page:        {index}" in outputs
+    assert (demo / "leaderboard" / "tables" / "fixture@1.0.0" / "table-7.3.tex").is_file()
+    assert (demo / "leaderboard" / "plots" / "fixture@1.0.0" / "support-summary.svg").is_file()
+    assert "plot not drawn:" in done.stdout and "tables: fixture@1.0.0: no results yet" in done.stdout
+
+
+def test_demo_stage_without_results_says_so(tmp_path):
+    demo = tmp_path / "demo"
+    demo.mkdir()
+    done = _run_stage(demo)
+    assert done.returncode == 0, done.stderr
+    assert "no results were recorded" in done.stdout
+    assert "skipped, no results recorded" in (demo / "OUTPUTS.txt").read_text()
+    assert not (demo / "leaderboard.sqlite").exists()
