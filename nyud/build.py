@@ -184,22 +184,38 @@ def iter_inputs(inputs: BuildInputs) -> Iterator[tuple[Frame, Annotation | None]
 # -- the pending version, for diffing before it exists ----------------------------------------
 
 class _PendingVersion:
-    """The version being written, seen through the attributes :func:`nyud.store.diff` reads."""
+    """The version being written, seen through the attributes :func:`nyud.store.diff` reads.
 
-    def __init__(self, writer, inputs: BuildInputs) -> None:
-        self._writer, self._inputs = writer, inputs
+    ``read_annotation`` re-reads an annotation from the build's source (diff reads pixels only
+    for frames whose hashes differ).
+    """
+
+    def __init__(self, writer, read_annotation) -> None:
         camera = json.loads(json.dumps(writer.camera.to_dict(), default=_plain))
         self.manifest = {"frames": writer.frames, "camera": camera}
         self.names = tuple(writer.names)
         self.splits = writer.splits
         self.ref = f"{writer.name}@{writer.version}"
+        self._read = read_annotation
 
     def read_annotation(self, frame_id: str) -> Annotation | None:
-        from nyud.annotations import io as ann_io
-
-        if frame_id not in self._inputs.annotated:
+        if not self.manifest["frames"].get(frame_id, {}).get("annotated"):
             return None
-        return ann_io.read_annotation(self._inputs.annotations_dir, frame_id, self._inputs.names)
+        return self._read(frame_id)
+
+
+def _check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
+    """Diff the pending version against its parent; refuse a wrong bump; the changelog text."""
+    report = diff(parent_ds, _PendingVersion(writer, read_annotation))
+    bump = required_bump(
+        report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
+                                        parent_ds.manifest["format"]),
+        schema=schema_of(writer.frames, writer.names),
+        parent_names=parent_ds.names, names=tuple(writer.names))
+    check_version(parent_ds.version, writer.version, bump)
+    changelog = (f"A {bump} change from {parent_ds.version} (rules: "
+                 f"docs/building-and-exporting.md).\n\n{report.to_markdown()}\n")
+    return bump, changelog
 
 
 def _plain(value):
@@ -309,16 +325,11 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
                 writer.add_frame(frame, annotation)
             writer.set_splits(split_sets)
             if parent_ds is not None:
-                pending = _PendingVersion(writer, inputs)
-                report = diff(parent_ds, pending)
-                bump = required_bump(
-                    report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
-                                                    parent_ds.manifest["format"]),
-                    schema=schema_of(writer.frames, writer.names),
-                    parent_names=parent_ds.names, names=writer.names)
-                check_version(parent, version, bump)
-                changelog = (f"A {bump} change from {parent} (rules: docs/building-and-exporting.md)."
-                             f"\n\n{report.to_markdown()}\n")
+                from nyud.annotations import io as ann_io
+
+                bump, changelog = _check_against_parent(
+                    writer, parent_ds,
+                    lambda fid: ann_io.read_annotation(inputs.annotations_dir, fid, inputs.names))
             else:
                 changelog = (f"- First version of {name}: {len(inputs.frame_ids)} frames, "
                              f"{len(inputs.annotated)} annotated, {len(inputs.names)} class names, "
@@ -333,3 +344,34 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
                        content_hash=content_hash, frames=len(inputs.frame_ids),
                        annotated=len(inputs.annotated), changelog=changelog,
                        splits=summarise(split_sets, inputs.scene_of), notes=notes)
+
+
+def resplit(store: DatasetStore, name: str, version: str, new_version: str,
+            config: SplitConfig) -> BuildResult:
+    """A new version of ``name@version`` with the split sets of ``config`` (``nyud split``).
+
+    Frames and annotations are copied unchanged, so this is a patch change (checked like any
+    build); the CHANGELOG lists the split changes.
+    """
+    from nyud.progress import track
+
+    with store.open(name, version) as src:
+        plausible_successor(src.version, new_version)
+        scene_of = {f: e.get("scene_id") or f.partition("/")[0]
+                    for f, e in src.manifest["frames"].items()}
+        made = make_splits(config, src.frame_ids, scene_of)
+        build_config = dict(src.config)
+        build_config["splits"] = config.to_dict()
+        build_config["resplit_from"] = src.version
+        with store.create(name, new_version, names=src.names, camera=src.camera,
+                          parent=src.version, config=build_config) as writer:
+            for fid in track(src.frame_ids, total=len(src), desc="copy"):
+                writer.add_frame(src.read_frame(fid), src.read_annotation(fid))
+            writer.set_splits(made)
+            bump, writer.changelog = _check_against_parent(writer, src, src.read_annotation)
+        annotated = writer.annotated
+    with store.open(name, new_version) as ds:
+        content_hash = ds.content_hash
+    return BuildResult(name=name, version=new_version, parent=version, bump=bump,
+                       content_hash=content_hash, frames=len(scene_of), annotated=annotated,
+                       changelog=writer.changelog, splits=summarise(made, scene_of))
