@@ -1,0 +1,114 @@
+"""Run a baseline over a split and write a submission for ``nyud score``.
+
+The layout is docs/ARCHITECTURE.md's "Submissions": ``manifest.json`` plus ``support.json``
+(``{frame_id: [[supported, supporter, type], ...]}``), ``structure.json``
+(``{frame_id: {"<region id>": class}}``) or one 16-bit PNG per frame for pixel tasks, in a
+folder or a ``.zip``. Diagnostics (e.g. LP tightness per frame) go to ``diagnostics.json``.
+The submission is assembled in a temporary folder and moved into place in one rename.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
+from nyud.errors import UserError
+from nyud.progress import track
+from nyud.regions import region_map
+
+REGION_TASKS = ("support", "structure")
+
+
+def predict_split(model: Baseline, split: TrainingSet) -> dict[str, FramePrediction]:
+    """Predict every frame of ``split`` (region tasks on each frame's ground-truth regions)."""
+    out = {}
+    for sample in track(split, total=len(split), desc=f"{model.name}: predict"):
+        regions = None
+        if model.task in REGION_TASKS:
+            if sample.annotation is None:
+                raise UserError("region tasks need annotated frames (ground-truth regions)",
+                                frame=sample.frame.frame_id, field="annotation", expected="an annotation",
+                                got=None)
+            regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
+        out[sample.frame.frame_id] = model.predict(sample.frame, camera=split.camera, regions=regions)
+    return out
+
+
+def _json(value) -> bytes:
+    return (json.dumps(value, indent=None, sort_keys=True, separators=(",", ":")) + "\n").encode()
+
+
+def submission_files(model: Baseline, split: TrainingSet, predictions: dict[str, FramePrediction]) -> dict[str, bytes]:
+    """The submission's files as ``{relative path: bytes}``, plus a summary of diagnostics."""
+    import dataclasses
+
+    import cv2
+
+    manifest = {"method": model.name, "task": model.task, "dataset": split.info.ref, "split": split.info.split,
+                "split_set": split.info.split_set, "config": dataclasses.asdict(model.config)}
+    files = {"manifest.json": json.dumps(manifest, indent=2, sort_keys=True).encode() + b"\n"}
+    if model.task == "support":
+        files["support.json"] = _json({fid: p.support for fid, p in predictions.items()})
+    elif model.task == "structure":
+        files["structure.json"] = _json({fid: {str(r): int(c) for r, c in p.structure.items()}
+                                         for fid, p in predictions.items()})
+    else:
+        for fid, p in predictions.items():
+            ok, png = cv2.imencode(".png", np.asarray(p.labels, dtype=np.uint16))
+            files[f"{fid}.png"] = png.tobytes()
+    diagnostics = {fid: p.info for fid, p in predictions.items() if p.info}
+    if diagnostics:
+        files["diagnostics.json"] = json.dumps(diagnostics, indent=1, sort_keys=True).encode() + b"\n"
+    return files
+
+
+def summarise(predictions: dict[str, FramePrediction]) -> dict:
+    summary = {"frames": len(predictions)}
+    tight = [p.info["tight"] for p in predictions.values() if "tight" in p.info]
+    if tight:
+        summary["lp_tight_frames"] = int(sum(tight))
+        summary["lp_tight_fraction"] = float(np.mean(tight))
+    return summary
+
+
+def write_submission(path: str | Path, model: Baseline, split: TrainingSet,
+                     predictions: dict[str, FramePrediction]) -> dict:
+    """Write the submission (folder, or zip if ``path`` ends in ``.zip``) atomically; return a summary."""
+    path = Path(path)
+    files = submission_files(model, split, predictions)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".zip":
+        import io
+
+        from nyud.io import atomic_write_bytes
+
+        buffer = io.BytesIO()
+        with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+            for name, data in files.items():
+                archive.writestr(name, data)
+        atomic_write_bytes(path, buffer.getvalue())
+    else:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+        try:
+            for name, data in files.items():
+                target = tmp / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
+            old = None
+            if path.exists():
+                old = path.with_name(f".{path.name}.old")
+                shutil.rmtree(old, ignore_errors=True)
+                path.rename(old)
+            tmp.rename(path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    return summarise(predictions)

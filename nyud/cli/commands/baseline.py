@@ -1,0 +1,144 @@
+"""``nyud baseline``: list, train and run the registered baselines.
+
+    nyud baseline list
+    nyud baseline fit NAME --dataset D@V [--split train] [--split-set default] [--set K=V ...] -o MODEL
+    nyud baseline predict NAME --model MODEL --dataset D@V [--split test] -o SUBMISSION
+    nyud baseline info MODEL
+
+``predict`` writes a submission for ``nyud score`` (docs/ARCHITECTURE.md, "Submissions").
+Region tasks (support, structure) are predicted on the ground-truth regions of each frame
+(``nyud.regions.region_map(labels, instances)``). ``--cache DIR`` (default ``$NYUD_CACHE``)
+shares per-frame features between methods.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from nyud.cli.common import add_store_argument, parse_dataset_ref, store_root
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "baseline", help="list, train and run baselines (thesis methods)",
+        description="List, train (fit) and run (predict) the registered baselines. "
+                    "Methods come from the 'nyud.baselines' entry-point group.")
+    sub = parser.add_subparsers(dest="baseline_command", metavar="ACTION")
+    sub.required = True
+
+    p = sub.add_parser("list", help="list registered baselines", description="List registered baselines.")
+    p.add_argument("--verbose", "-v", action="store_true", help="show each method's config defaults")
+    p.set_defaults(func=run_list)
+
+    p = sub.add_parser("fit", help="train a baseline on a dataset split",
+                       description="Train a baseline and save a versioned model artifact.")
+    p.add_argument("name", help="baseline name (see 'nyud baseline list')")
+    p.add_argument("--dataset", required=True, help="NAME@VERSION in the dataset store")
+    p.add_argument("--split", default="train", help="split part to train on (default: train)")
+    p.add_argument("--split-set", default="default", help="named split set (default: default)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field (repeatable)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="model artifact to write (.zip)")
+    _common(p)
+    p.set_defaults(func=run_fit)
+
+    p = sub.add_parser("predict", help="run a trained baseline and write a submission",
+                       description="Predict every frame of a split and write a submission for 'nyud score'.")
+    p.add_argument("name", help="baseline name")
+    p.add_argument("--model", type=Path, required=True, help="model artifact from 'nyud baseline fit'")
+    p.add_argument("--dataset", required=True, help="NAME@VERSION in the dataset store")
+    p.add_argument("--split", default="test", help="split part to predict (default: test)")
+    p.add_argument("--split-set", default="default", help="named split set (default: default)")
+    p.add_argument("-o", "--output", type=Path, required=True,
+                   help="submission folder (or .zip) to write")
+    _common(p)
+    p.set_defaults(func=run_predict)
+
+    p = sub.add_parser("info", help="show what a model artifact was trained on",
+                       description="Print a model artifact's method, config and training dataset.")
+    p.add_argument("model", type=Path)
+    p.set_defaults(func=run_info)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    add_store_argument(p)
+    p.add_argument("--cache", type=Path, default=os.environ.get("NYUD_CACHE") or None,
+                   help="feature cache folder shared between methods (default: $NYUD_CACHE, none)")
+
+
+def run_list(args) -> int:
+    import dataclasses
+
+    from nyud.baselines import registry
+
+    for name in registry.available():
+        cls = registry.get(name)
+        print(f"{name:32s} {cls.task:10s} {cls.summary}")
+        if args.verbose:
+            for f in dataclasses.fields(cls.Config):
+                print(f"    {f.name} = {getattr(cls.Config(), f.name)!r}")
+    return 0
+
+
+def _attach_cache(model, args) -> None:
+    from nyud.baselines.support.cache import FeatureCache
+
+    if getattr(args, "cache", None) is not None and hasattr(model, "cache"):
+        model.cache = FeatureCache(args.cache)
+
+
+def run_fit(args) -> int:
+    import sys
+    import time
+
+    from nyud.baselines import artifacts, registry
+    from nyud.baselines.data import open_split
+    from nyud.baselines.interface import parse_config
+
+    cls = registry.get(args.name)
+    ref = parse_dataset_ref(args.dataset)
+    train = open_split(store_root(args), ref.name, ref.version, args.split, args.split_set)
+    model = cls(parse_config(cls.Config, args.overrides))
+    _attach_cache(model, args)
+    t0 = time.perf_counter()
+    model.fit(train)
+    artifacts.save(model, args.output)
+    print(f"nyud baseline: trained {cls.name} on {train.info.ref} {args.split_set}/{args.split} "
+          f"({len(train)} frames, {time.perf_counter() - t0:.1f} s) -> {args.output}", file=sys.stderr)
+    return 0
+
+
+def run_predict(args) -> int:
+    import sys
+    import time
+
+    from nyud.baselines import artifacts, registry
+    from nyud.baselines.data import open_split
+    from nyud.baselines.submission import predict_split, write_submission
+
+    cls = registry.get(args.name)
+    model = artifacts.load(args.model, expected=cls)
+    _attach_cache(model, args)
+    ref = parse_dataset_ref(args.dataset)
+    split = open_split(store_root(args), ref.name, ref.version, args.split, args.split_set)
+    t0 = time.perf_counter()
+    predictions = predict_split(model, split)
+    summary = write_submission(args.output, model, split, predictions)
+    extra = ""
+    if "lp_tight_fraction" in summary:
+        extra = f"; LP relaxation tight in {summary['lp_tight_frames']}/{summary['frames']} frames"
+    print(f"nyud baseline: {cls.name} predicted {len(predictions)} frames of {split.info.ref} "
+          f"{args.split_set}/{args.split} in {time.perf_counter() - t0:.1f} s{extra} -> {args.output}",
+          file=sys.stderr)
+    return 0
+
+
+def run_info(args) -> int:
+    import json
+
+    from nyud.baselines import artifacts
+
+    print(json.dumps(artifacts.read_meta(args.model), indent=2, sort_keys=True))
+    return 0
