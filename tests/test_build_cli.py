@@ -45,7 +45,7 @@ def test_build_split_export_import_round_trip(tmp_path, capsys):
     assert json.loads((tmp_path / "splits.json").read_text())["splits"] == ds.splits
     capsys.readouterr()
     for fmt in ("nyu-mat", "png", "coco"):
-        extra = ["--no-support"] if fmt == "nyu-mat" else []
+        extra = []
         assert nyud("export", "demo@1.0.1", "--format", fmt, "-o", tmp_path / fmt,
                     "--store", store, *extra) == 0, capsys.readouterr().err
     mat = tmp_path / "nyu-mat" / "nyu_depth_v2_labeled.mat"

@@ -50,7 +50,7 @@ def test_header_block():
 
 def test_export_is_read_by_public_loaders(tmp_path):
     _, ds = make_dataset(tmp_path / "store")
-    report = nyu_mat.export_nyu_mat(ds, tmp_path / "out", support=False)
+    report = nyu_mat.export_nyu_mat(ds, tmp_path / "out")
     path = tmp_path / "out" / nyu_mat.LABELED_FILE
     assert nyu_mat.is_mat73(path)
     ids = [f for f in ds.frame_ids if ds.manifest["frames"][f]["annotated"]]
@@ -243,3 +243,27 @@ def test_accel_vector_round_trip():
     assert nyu_mat.accel_from_vector(nyu_mat.accel_vector(a)) == a
     assert nyu_mat.accel_from_vector(np.array([0.1, 2, 3, 4])) is None
     assert nyu_mat.accel_from_vector(np.full(4, np.nan)) is None
+
+
+def test_support_labels_exported_in_nyu_numbering_and_imported_back(tmp_path):
+    _, ds = make_dataset(tmp_path / "store", n=3, unannotated=0)
+    report = nyu_mat.export_nyu_mat(ds, tmp_path / "out")
+    assert not report.notes
+    cells = scipy.io.loadmat(tmp_path / "out" / nyu_mat.SUPPORT_FILE)["supportLabels"]
+    assert cells.shape == (3, 1)
+    # regions in NYU order: wall 1, floor 2, table 3, cup 4, chair#1 5, chair#2 6
+    np.testing.assert_array_equal(cells[0, 0], [[4, 3, 1], [3, 2, 1], [5, -1, 1], [6, 1, 2],
+                                                [2, 0, 0]])
+    store = DatasetStore(tmp_path / "store")
+    nyu_mat.import_nyu_mat(tmp_path / "out" / nyu_mat.LABELED_FILE, store, "back", "1.0.0",
+                           support=tmp_path / "out" / nyu_mat.SUPPORT_FILE)
+    back = store.open("back", "1.0.0")
+    for fid in ds.frame_ids:
+        assert set(back.read_annotation(fid).support) == set(ds.read_annotation(fid).support)
+    bad = tmp_path / "bad_support.mat"
+    cell = np.empty((2, 1), dtype=object)
+    cell[0, 0], cell[1, 0] = np.zeros((0, 3)), np.zeros((0, 3))
+    scipy.io.savemat(bad, {"supportLabels": cell})
+    with pytest.raises(InputFormatError, match="one cell per frame"):
+        nyu_mat.import_nyu_mat(tmp_path / "out" / nyu_mat.LABELED_FILE, store, "back2", "1.0.0",
+                               support=bad)

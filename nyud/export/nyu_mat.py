@@ -542,55 +542,23 @@ def read_splits_mat(path: str | Path, frame_order: Sequence[str]) -> dict[str, l
     return index_list_split(frame_order, lists)
 
 
-def _support(annotation: Annotation | None) -> np.ndarray:
-    """Support rows in NYU numbering ``[supported, supporter, type]`` (float64 N x 3)."""
+def _nyu_crop(shape: tuple[int, int]) -> bool:
+    # the NYU support numbering is defined on the 427 x 561 crop of 480 x 640 images; other
+    # sizes (synthetic data) are numbered uncropped
+    from nyud.annotations.support import NYU_IMAGE_SHAPE
+
+    return tuple(shape) == NYU_IMAGE_SHAPE
+
+
+def support_rows(annotation: Annotation | None) -> tuple[np.ndarray, int]:
+    """NYU ``[supported, supporter, type]`` rows of one frame and the count of relations that
+    have no NYU region id (cropped away or under 10 pixels): :func:`nyud.annotations.support.to_nyu_rows`."""
     if annotation is None:
-        return np.zeros((0, 3))
+        return np.zeros((0, 3)), 0
     from nyud.annotations import support as nyu_support
 
-    return np.asarray(nyu_support.to_nyu_rows(annotation), dtype=np.float64).reshape(-1, 3)
-
-
-def write_support_mat(path: str | Path, rows: Sequence[np.ndarray]) -> None:
-    """``support_labels.mat`` (MATLAB v5): ``supportLabels`` N x 1 cell of k x 3 double."""
-    import io
-
-    import scipy.io
-
-    from nyud.io import atomic_write_bytes
-
-    cell = np.empty((len(rows), 1), dtype=object)
-    for i, r in enumerate(rows):
-        cell[i, 0] = np.asarray(r, dtype=np.float64).reshape(-1, 3)
-    buffer = io.BytesIO()
-    scipy.io.savemat(buffer, {"supportLabels": cell}, format="5", do_compression=True)
-    atomic_write_bytes(path, buffer.getvalue())
-
-
-def read_support_mat(path: str | Path) -> list[np.ndarray]:
-    """``supportLabels`` of a ``support_labels.mat`` as one (k, 3) array per image."""
-    import scipy.io
-
-    try:
-        mat = scipy.io.loadmat(path)
-    except FileNotFoundError:
-        raise InputFormatError("support labels file not found", path=path) from None
-    except Exception as exc:  # noqa: BLE001
-        raise InputFormatError(f"not a readable MATLAB file ({exc})", path=path) from None
-    if "supportLabels" not in mat:
-        raise InputFormatError("variable missing", path=path, field="supportLabels")
-    cell = mat["supportLabels"].ravel()
-    out = []
-    for i, rows in enumerate(cell):
-        arr = np.asarray(rows, dtype=np.float64)
-        if arr.size == 0:
-            arr = np.zeros((0, 3))
-        if arr.ndim != 2 or arr.shape[1] != 3:
-            raise InputFormatError("support rows must be N x 3 [supported supporter type]",
-                                   path=path, field=f"supportLabels{{{i + 1}}}", expected="N x 3",
-                                   got=arr.shape)
-        out.append(arr)
-    return out
+    rows, dropped = nyu_support.to_nyu_rows(annotation, crop=_nyu_crop(annotation.shape))
+    return rows, len(dropped)
 
 
 # -- export ----------------------------------------------------------------------------------
@@ -629,7 +597,8 @@ def export_nyu_mat(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "de
             created = _dt.datetime.fromisoformat(ds.manifest["created"])
         except (KeyError, ValueError):
             created = None
-    support_rows: list[np.ndarray] = []
+    rows_per_image: list[np.ndarray] = []
+    dropped = 0
     mat_path = out_dir / LABELED_FILE
     from nyud.progress import track
 
@@ -641,7 +610,9 @@ def export_nyu_mat(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "de
             writer.write(i, frame_to_record(frame, annotation, allow_unfilled=allow_unfilled,
                                             provenance=provenance))
             if support:
-                support_rows.append(_support(annotation))
+                rows, lost = support_rows(annotation)
+                rows_per_image.append(rows)
+                dropped += lost
     report.frames = len(ids)
     report.files.append(mat_path)
     if split_set in ds.splits:
@@ -650,8 +621,13 @@ def export_nyu_mat(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "de
     else:
         report.notes.append(f"no split set '{split_set}': splits.mat not written")
     if support:
-        write_support_mat(out_dir / SUPPORT_FILE, support_rows)
+        from nyud.annotations.support import write_support_mat
+
+        write_support_mat(out_dir / SUPPORT_FILE, rows_per_image)
         report.files.append(out_dir / SUPPORT_FILE)
+        if dropped:
+            report.notes.append(f"{dropped} support relation(s) have no NYU region id (region "
+                                "cropped away or under 10 pixels) and are not in support_labels.mat")
     return report
 
 
@@ -695,11 +671,16 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
 
     notes: list[str] = []
     provenance: dict[str, dict] = {"rawRgbFilenames": {}, "rawDepthFilenames": {}, "accel": {}}
-    support_rows = read_support_mat(support) if support else None
+    if support:
+        from nyud.annotations.support import read_support_mat
+
+        support_cells = read_support_mat(support)
+    else:
+        support_cells = None
     with NyuMatFile(path) as mat:
-        if support_rows is not None and len(support_rows) != mat.n:
+        if support_cells is not None and len(support_cells) != mat.n:
             raise InputFormatError("support labels must have one cell per frame", path=support,
-                                   field="supportLabels", expected=mat.n, got=len(support_rows))
+                                   field="supportLabels", expected=mat.n, got=len(support_cells))
         strings = {v: mat.strings(v) for v in STRING_VARIABLES}
         accel = mat.accel()
         ids: list[str] = []
@@ -727,8 +708,8 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
                     provenance["rawRgbFilenames"][ids[i]] = rec.raw_rgb_filename
                 if rec.raw_depth_filename != f"{ids[i]}.pgm":
                     provenance["rawDepthFilenames"][ids[i]] = rec.raw_depth_filename
-                if support_rows is not None:
-                    annotation = _with_support(annotation, support_rows[i])
+                if support_cells is not None:
+                    annotation = _with_support(annotation, support_cells[i])
                 writer.add_frame(frame, annotation)
             # file provenance the records have no field for (raw RGB file names, non-count
             # accelData): kept in the config, which the content hash does not cover
@@ -748,7 +729,9 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
 def _with_support(annotation: Annotation, rows: np.ndarray) -> Annotation:
     from nyud.annotations import support as nyu_support
 
-    relations = nyu_support.from_nyu_rows(annotation, rows)
+    relations = nyu_support.from_nyu_rows(rows, annotation.labels, annotation.instances,
+                                          crop=_nyu_crop(annotation.shape),
+                                          frame=annotation.frame_id, names=annotation.names)
     return Annotation(labels=annotation.labels, instances=annotation.instances,
                       names=annotation.names, support=tuple(relations),
                       frame_id=annotation.frame_id)
