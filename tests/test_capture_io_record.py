@@ -1,0 +1,130 @@
+"""nyud record: sources, limits, disk check, and a dump that survives kill -9."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nyud import rawdump
+from nyud.capture import recorder
+from nyud.capture.reader import read_raw_frame, scan_scene
+from nyud.capture.sources import KinectSource, ReplaySource, SyntheticSource, open_source
+from nyud.capture.sync import synchronise
+from nyud.cli import main
+from nyud.errors import DependencyError, UserError
+from nyud.records import AccelSample
+
+
+def make_dump(folder, n, *, size=(480, 640), rate=10.0):
+    rng = np.random.default_rng(3)
+    h, w = size
+    with rawdump.RawDumpWriter(folder) as wr:
+        for i in range(n):
+            t = 1000.0 + i / rate
+            wr.write_accel(t, i, AccelSample(i, -819, 3))
+            wr.write_depth(t + 0.001, i, rng.integers(500, 1100, (h, w)).astype(np.uint16))
+            wr.write_rgb(t + 0.002, i, rng.integers(0, 255, (h, w, 3)).astype(np.uint8))
+    return folder
+
+
+def test_replay_round_trip_is_byte_identical(tmp_path):
+    src = make_dump(tmp_path / "src", 4, size=(24, 32))
+    rep = recorder.record(ReplaySource(src), tmp_path / "copy", check_space=False)
+    assert (rep.depth, rep.rgb, rep.accel, rep.frames) == (4, 4, 4, 4)
+    assert rep.stopped == "source ended"
+    assert (tmp_path / "copy" / "INDEX.txt").read_bytes() == (src / "INDEX.txt").read_bytes()
+    for name in rawdump.parse_index((src / "INDEX.txt").read_text()):
+        assert (tmp_path / "copy" / name).read_bytes() == (src / name).read_bytes()
+
+
+def test_limits_and_restamp(tmp_path):
+    src = make_dump(tmp_path / "src", 6, size=(24, 32))
+    rep = recorder.record(ReplaySource(src, restamp=True), tmp_path / "a", max_frames=2,
+                          check_space=False)
+    assert rep.stopped == "max-frames" and rep.depth == 2 and rep.rgb == 2
+    first = rawdump.parse_filename(rawdump.parse_index((tmp_path / "a" / "INDEX.txt").read_text())[0])
+    assert abs(first.host_time - time.time()) < 60
+    # paced replay at 10 Hz for 0.25 s stops on the duration, with about 3 frames
+    rep = recorder.record(ReplaySource(src, speed=1.0), tmp_path / "b", duration=0.25,
+                          check_space=False)
+    assert rep.stopped == "duration" and 1 <= rep.depth <= 4
+    with pytest.raises(UserError, match="not empty"):
+        recorder.record(ReplaySource(src), tmp_path / "a", check_space=False)
+    with pytest.raises(UserError):
+        recorder.record(ReplaySource(src), tmp_path / "c", max_frames=0)
+
+
+def test_disk_space_check(tmp_path):
+    assert recorder.estimate_bytes(None, 10) == 10 * recorder.BYTES_PER_FRAME + recorder.MARGIN_BYTES
+    assert recorder.estimate_bytes(1.0, 1000) == 31 * recorder.BYTES_PER_FRAME + recorder.MARGIN_BYTES
+    assert recorder.estimate_bytes(None, None) == recorder.OPEN_ENDED_BYTES
+    with pytest.raises(UserError, match="free disk space"):
+        recorder.check_disk_space(tmp_path / "new" / "scene", 1 << 62)
+    assert recorder.check_disk_space(tmp_path / "new", 1) > 0
+
+
+def test_kinect_missing_is_a_clear_dependency_error(tmp_path, capsys):
+    try:
+        import freenect  # noqa: F401
+        pytest.skip("freenect bindings are installed here")
+    except ImportError:
+        pass
+    with pytest.raises(DependencyError, match="pip install 'nyud\\[kinect\\]'"):
+        KinectSource().open()
+    assert main(["record", "--source", "kinect", "-o", str(tmp_path / "k")]) == 2
+    assert "libfreenect" in capsys.readouterr().err
+    assert not (tmp_path / "k").exists()
+
+
+def test_open_source(tmp_path):
+    make_dump(tmp_path / "synth" / "scenes" / "bedroom_0001", 1, size=(8, 8))
+    assert isinstance(open_source(f"synthetic:{tmp_path / 'synth'}"), SyntheticSource)
+    assert isinstance(open_source(f"replay:{tmp_path / 'synth/scenes'}"), ReplaySource)
+    assert isinstance(open_source("kinect"), KinectSource)
+    for bad in ("synthetic", "replay:/nonexistent", "webcam"):
+        with pytest.raises(UserError):
+            open_source(bad)
+
+
+@pytest.mark.slow
+def test_kill_minus_nine_leaves_a_valid_dump(tmp_path):
+    src = make_dump(tmp_path / "src", 40, rate=20.0)  # 2 s of 640x480 frames at 20 Hz
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "nyud", "--quiet", "record", "--source", f"replay:{src}",
+           "--speed", "1", "-o", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 30
+    while time.time() < deadline:  # wait until a few frames are on disk, then kill mid-run
+        index = out / "INDEX.txt"
+        if index.exists() and index.read_text().count("\n") >= 12:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+    scan = scan_scene(out)
+    assert set(scan.counts()) <= {"temporary", "unlisted"}
+    listed = rawdump.parse_index((out / "INDEX.txt").read_text())
+    assert 12 <= len(listed) < 120
+    sync = synchronise(scan.names)
+    assert len(sync.frames) >= 4
+    for f in sync.frames:  # every frame up to the last complete one decodes
+        raw = read_raw_frame(out, f.depth, f.rgb, f.accel)
+        assert raw.raw_depth.shape == (480, 640)
+        assert (Path(out) / f.depth).read_bytes() == (src / f.depth).read_bytes()
+
+
+def test_cli_record_replay(tmp_path, capsys):
+    src = make_dump(tmp_path / "src", 3, size=(16, 16))
+    assert main(["--quiet", "record", "--source", f"replay:{src}", "--max-frames", "2",
+                 "-o", str(tmp_path / "out")]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["frames"] == 2 and report["stopped"] == "max-frames"
