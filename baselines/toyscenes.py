@@ -25,6 +25,10 @@ from nyud.records import (
 )
 
 
+#: one vocabulary covering every box name used here
+VOCABULARY = ("floor", "wall", "table", "cup", "picture", "bed")
+
+
 @dataclass(frozen=True)
 class Box:
     """An axis-aligned box ``lo``..``hi`` (room frame) with a class name and colour."""
@@ -67,10 +71,12 @@ def camera_axes(pitch_deg: float) -> np.ndarray:
 
 def render(boxes: list[Box], *, width: int = 640, height: int = 480, camera_height: float = 1.3,
            camera_x: float = 0.0, pitch_deg: float = 20.0, noise: float = 0.0, seed: int = 0,
-           frame_id: str = "toy_0001/d-0.0-0") -> tuple[Frame, Annotation, Intrinsics]:
+           frame_id: str = "toy_0001/d-0.0-0",
+           names: tuple[str, ...] | None = None) -> tuple[Frame, Annotation, Intrinsics]:
     """Ray-cast ``boxes`` into a frame, its annotation and the intrinsics used.
 
-    The accelerometer sample is the camera's up direction in the device convention of
+    ``names`` fixes the class vocabulary (default: the boxes' names in order of appearance);
+    use :data:`VOCABULARY` to give several scenes one vocabulary. The accelerometer sample is the camera's up direction in the device convention of
     :func:`nyud.baselines.geometry.alignment.gravity_seed`.
     """
     rng = np.random.default_rng(seed)
@@ -97,7 +103,7 @@ def render(boxes: list[Box], *, width: int = 640, height: int = 480, camera_heig
     depth[~np.isfinite(depth)] = np.nan
     if noise:
         depth = depth + rng.normal(0, noise, depth.shape).astype(np.float32) * depth ** 2
-    names = tuple(dict.fromkeys(b.name for b in boxes))
+    names = tuple(dict.fromkeys(b.name for b in boxes)) if names is None else tuple(names)
     labels = np.zeros((height, width), np.uint16)
     instances = np.zeros((height, width), np.uint16)
     rgb = np.zeros((height, width, 3), np.uint8)
