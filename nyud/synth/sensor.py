@@ -1,0 +1,156 @@
+"""Sensor models: the Kinect's raw 11-bit depth and the webcam's RGB.
+
+Depth (thesis section 3.2.1 and 3.2.4; nyu-formats.md section 3). The true depth ``Z`` along the
+IR camera's axis becomes the raw value through the inverse of the toolbox's conversion
+``Z = 351.3 / (1092.5 - raw)``::
+
+    raw = round(1092.5 - 351.3 / Z + n),   n ~ N(0, sigma_raw)
+
+so quantisation and noise live in the disparity domain: one raw step is ``Z^2 / 351.3`` metres
+(about 1 mm at 0.6 m, 4.6 cm at 4 m) and the depth noise grows with ``Z^2``. Raw 2047 ("no
+measurement") is written outside the range limits, where the projector cannot see the surface
+(shadows on the left of objects, the projector being 7.5 cm to the right), on transparent,
+dark (low albedo) and mirror-like specular surfaces, at grazing incidence, in the sensor's
+invalid 8 right-most columns and in sparse speckle. Flying pixels (a mix of foreground and
+background depth) appear at depth edges.
+
+RGB: exposure, a gamma response, motion blur along the image motion during the exposure,
+vignetting and signal-dependent noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nyud.records import RAW_DEPTH_INVALID
+from nyud.synth.render import Hits, SceneRenderer
+
+
+@dataclass(frozen=True)
+class DepthModel:
+    """Parameters of the raw-depth simulation (``noise=False`` gives the pure quantiser)."""
+
+    param1: float = 351.3
+    param2: float = 1092.5
+    min_range: float = 0.5
+    max_range: float = 8.0
+    sigma_raw: float = 0.45
+    noise: bool = True
+    shadows: bool = True
+    material_holes: bool = True
+    flying_pixels: bool = True
+    flying_rate: float = 0.35
+    grazing_cos: float = 0.08
+    invalid_right_columns: int = 8
+    speckle_rate: float = 0.002
+
+    def quantise(self, z: np.ndarray, noise: np.ndarray | float = 0.0) -> np.ndarray:
+        """``round(param2 - param1 / Z + noise)`` as float (before range checks)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.round(self.param2 - self.param1 / z + noise)
+
+
+def _blobs(rng: np.random.Generator, shape: tuple[int, int], cell: int = 8) -> np.ndarray:
+    """A smooth random field in [0, 1] (clumpy holes rather than salt-and-pepper)."""
+    import cv2
+
+    coarse = rng.random((shape[0] // cell + 2, shape[1] // cell + 2)).astype(np.float32)
+    big = cv2.resize(coarse, (coarse.shape[1] * cell, coarse.shape[0] * cell), interpolation=cv2.INTER_LINEAR)
+    return big[cell: cell + shape[0], cell: cell + shape[1]]
+
+
+def raw_depth(renderer: SceneRenderer, hits: Hits, projector: np.ndarray, rng: np.random.Generator,
+              model: DepthModel = DepthModel()) -> np.ndarray:
+    """Simulate the raw 11-bit depth image of the IR camera from its ray-cast ``hits``.
+
+    Parameters
+    ----------
+    hits
+        Hits of the raw (distorted) IR camera rays.
+    projector
+        World position of the IR projector.
+    """
+    import cv2
+
+    z = hits.z.astype(np.float64)
+    hit = np.isfinite(z)
+    shape = z.shape
+    if model.flying_pixels:
+        zf = np.where(hit, z, 50.0).astype(np.float32)
+        k = np.ones((3, 3), np.uint8)
+        zmax, zmin = cv2.dilate(zf, k), cv2.erode(zf, k)
+        edge = hit & ((zmax - zmin) > 0.05 * zf) & (zmax < 49)
+        fly = edge & (rng.random(shape) < model.flying_rate)
+        mixw = rng.uniform(0.2, 0.8, shape)
+        z = np.where(fly, zmin + mixw * (zmax - zmin), z)
+    noise = rng.normal(0.0, model.sigma_raw, shape) if model.noise else 0.0
+    raw = model.quantise(z, noise)
+    invalid = ~hit | (z < model.min_range) | (z > model.max_range) | ~(raw >= 0) | (raw >= model.param2 - 1)
+    if model.shadows:
+        invalid |= renderer.occluded_from(hits.points, hits.normals, projector, hit & ~invalid)
+    ids = hits.object_ids
+    if model.material_holes:
+        invalid |= renderer.transparent[ids]
+        dark = renderer.dark[ids]
+        if dark.any():
+            invalid |= dark & (_blobs(rng, shape) < 0.8)
+        spec = renderer.specular[ids]
+        invalid |= spec >= 0.9  # mirrors reflect the pattern away
+        shiny = (spec >= 0.5) & (spec < 0.9)
+        if shiny.any():
+            invalid |= shiny & ((hits.cos_incidence > 0.97) | (_blobs(rng, shape, 16) < 0.25))
+        invalid |= hits.cos_incidence < model.grazing_cos
+        invalid |= rng.random(shape) < model.speckle_rate
+    if model.invalid_right_columns:
+        invalid[:, -model.invalid_right_columns:] = True
+    out = np.where(invalid, RAW_DEPTH_INVALID, raw)
+    return out.astype(np.uint16)
+
+
+@dataclass(frozen=True)
+class RgbModel:
+    """Webcam response: exposure scale, gamma, noise levels, vignetting strength."""
+
+    exposure: float = 1.0
+    gamma: float = 2.2
+    read_noise: float = 1.5
+    shot_noise: float = 0.25
+    vignetting: float = 0.25
+    noise: bool = True
+
+
+def motion_blur_kernel(dx: float, dy: float) -> np.ndarray | None:
+    """Normalised line kernel for an image motion of ``(dx, dy)`` pixels, or None below 1.5 px."""
+    length = float(np.hypot(dx, dy))
+    if length < 1.5:
+        return None
+    import cv2
+
+    size = int(np.ceil(length)) | 1
+    kernel = np.zeros((size, size), np.float32)
+    c = size // 2
+    ux, uy = dx / length, dy / length
+    cv2.line(kernel, (int(round(c - ux * length / 2)), int(round(c - uy * length / 2))),
+             (int(round(c + ux * length / 2)), int(round(c + uy * length / 2))), 1.0, 1, cv2.LINE_AA)
+    return kernel / kernel.sum()
+
+
+def rgb_image(radiance: np.ndarray, rng: np.random.Generator, model: RgbModel = RgbModel(),
+              blur: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Camera response: exposure, vignetting, motion blur, gamma, noise; returns uint8 RGB."""
+    import cv2
+
+    h, w = radiance.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+    img = radiance * (model.exposure * (1 - model.vignetting * r2))[..., None]
+    kernel = motion_blur_kernel(*blur)
+    if kernel is not None:
+        img = cv2.filter2D(img.astype(np.float32), -1, kernel, borderType=cv2.BORDER_REFLECT)
+    img = np.clip(img, 0, 1) ** (1 / model.gamma) * 255.0
+    if model.noise:
+        sigma = model.read_noise + model.shot_noise * np.sqrt(img)
+        img = img + rng.standard_normal(img.shape).astype(np.float32) * sigma
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
