@@ -13,6 +13,8 @@ import importlib
 from collections.abc import Sequence
 from pathlib import Path
 
+from nyud.io import atomic_write_bytes
+
 EXAMPLES = 2
 
 
@@ -35,9 +37,9 @@ def support_drawings(results: Sequence, folder: Path, *, datasets_root=None):
     if not support:
         return [], [("support-drawings", "no support results")]
     drawing = _drawing_module()
-    draw = getattr(drawing, "draw_support", None) if drawing else None
-    if draw is None:
-        return [], [("support-drawings", "nyud.annotations.drawing (draw_support) is not available "
+    render = getattr(drawing, "render_support", None) if drawing else None
+    if render is None:
+        return [], [("support-drawings", "nyud.annotations.drawing.render_support is not available "
                                          "in this installation")]
     try:
         from nyud.cli.common import default_store_root
@@ -54,29 +56,14 @@ def support_drawings(results: Sequence, folder: Path, *, datasets_root=None):
         annotation = ds.read_annotation(frame_id)
         if annotation is None or not annotation.support:
             continue
-        image = draw(ds.read_frame(frame_id), annotation)
-        stem = folder / ("support-" + frame_id.replace("/", "__"))
-        plots.append(Plot(f"{support[0].dataset}/{stem.name}", f"Support relations: {frame_id}",
-                          f"Ground-truth support relations of test frame {frame_id} "
-                          f"(dataset {support[0].dataset}).", _save_image(image, stem)))
+        title = f"Ground-truth support relations: {frame_id}"
+        png = render(annotation, ds.read_frame(frame_id).rgb, title)
+        path = folder / ("support-" + frame_id.replace("/", "__") + ".png")
+        atomic_write_bytes(path, png)
+        plots.append(Plot(f"{support[0].dataset}/{path.stem}", title,
+                          f"Ground-truth support relations of test frame {frame_id} (dataset "
+                          f"{support[0].dataset}): arrows from the supported region to its supporter; "
+                          "solid green = from below, dashed orange = from behind.", [path]))
     if not plots:
         return [], [("support-drawings", f"no test frame of {support[0].dataset} has support relations")]
     return plots, []
-
-
-def _save_image(image, stem: Path) -> list[Path]:
-    """Save an RGB uint8 array (or a matplotlib Figure) as PNG (+ SVG for figures)."""
-    import numpy as np
-
-    if hasattr(image, "savefig"):
-        from nyud.leaderboard.plots import save_figure
-
-        return save_figure(image, stem)
-    import cv2
-
-    from nyud.io import atomic_write_bytes
-
-    ok, data = cv2.imencode(".png", np.ascontiguousarray(image[..., ::-1]))
-    path = stem.with_suffix(".png")
-    atomic_write_bytes(path, data.tobytes())
-    return [path]

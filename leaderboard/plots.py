@@ -11,6 +11,7 @@ per-class-improvement      ``per_class_accuracy`` of semantic-rgb-sift-srgb-crf 
                            of semantic-rgbd-sift-crf / semantic-rgbd-sift-3d-prior-crf
 per-class-accuracy         ``per_class_accuracy`` of any semantic method
 confusion-<method>         ``confusion`` of a semantic method (row-normalised)
+structure-confusion-<m>    ``structure_confusion`` of a structure method             Fig. 7.3
 coverage-features          ``weighted/unweighted_coverage`` of instance-greedy-rgb,  Fig. 5.3
                            -depth, -rgbd
 cub-per-stage              ``cub_by_stage`` (and ``weighted_coverage_by_stage``)      Fig. 5.4
@@ -49,8 +50,11 @@ SUMMARY_METRICS = {
     "instance": (("weighted coverage", "weighted_coverage"), ("unweighted coverage", "unweighted_coverage")),
     "support": (("type agnostic", "support_type_agnostic"), ("type aware", "support_type_aware")),
     "structure": (("overall", "structure_accuracy"), ("mean class", "structure_mean_class_accuracy")),
-    "extent": (("completion accuracy", "completion_accuracy"),),
+    "extent": (("completion accuracy (binary)", "completion_binary_accuracy"),
+               ("completion accuracy (score map at matched FPR)", "completion_scores_accuracy")),
 }
+#: structure classes in NYU's mapToNYUSuperClass numbering 1..4 (docs/ARCHITECTURE.md)
+STRUCTURE_CLASSES = ("ground", "structure", "furniture", "prop")
 MAX_BARS_METHODS = 8
 MAX_CONFUSIONS = 6
 
@@ -104,9 +108,9 @@ def _curve(results: Sequence, method: str, task: str, metric: str) -> tuple[np.n
     for r in _chosen(results, method, task):
         value = r.metrics.get(metric)
         if isinstance(value, dict) and value:
-            items = sorted((float(k), float(v)) for k, v in value.items())
+            items = sorted((float(k), float(v)) for k, v in value.items() if v is not None)
         elif isinstance(value, list) and value:
-            items = [(float(i + 1), float(v)) for i, v in enumerate(value)]
+            items = [(float(i + 1), float(v)) for i, v in enumerate(value) if v is not None]
         else:
             continue
         curves.append(items)
@@ -191,18 +195,24 @@ def plot_per_class_accuracy(results: Sequence):
     return figure
 
 
-def plot_confusion(results: Sequence, method: str):
-    """Row-normalised confusion matrix (% of each ground-truth class), summed over split sets."""
-    matrices = [np.asarray(r.metrics["confusion"], dtype=float) for r in _chosen(results, method, "semantic")
-                if isinstance(r.metrics.get("confusion"), list)]
-    if not matrices or len({m.shape for m in matrices}) != 1:
-        raise NoData(f"no confusion matrix for {method}")
+def plot_confusion(results: Sequence, method: str, *, task: str = "semantic", key: str = "confusion",
+                   names: Sequence[str] | None = None):
+    """Row-normalised confusion matrix (% of each ground-truth class), summed over split sets.
+
+    ``task="structure", key="structure_confusion"`` draws the structure-class confusion
+    (classes ground, structure, furniture, prop).
+    """
+    matrices = [np.asarray(r.metrics[key], dtype=float) for r in _chosen(results, method, task)
+                if isinstance(r.metrics.get(key), list)]
+    if not matrices or len({m.shape for m in matrices}) != 1 or matrices[0].ndim != 2 \
+            or matrices[0].shape[0] != matrices[0].shape[1]:
+        raise NoData(f"no square {key} matrix for {method}")
     counts = np.sum(matrices, axis=0)
     totals = counts.sum(axis=1, keepdims=True)
     with np.errstate(all="ignore"):
         percent = np.where(totals > 0, counts / totals * 100, 0.0)
     size = counts.shape[0]
-    names = _class_names(results, method, size)
+    names = list(names) if names is not None and len(names) == size else _class_names(results, method, size)
     figure, ax = _figure(max(5.0, 0.45 * size + 3), max(4.5, 0.45 * size + 2))
     image = ax.imshow(percent, cmap="viridis", vmin=0, vmax=100)
     ax.set_xticks(range(size), names, rotation=90)
@@ -212,7 +222,7 @@ def plot_confusion(results: Sequence, method: str):
             for j in range(size):
                 ax.text(j, i, f"{percent[i, j]:.0f}", ha="center", va="center", fontsize=7,
                         color="white" if percent[i, j] < 50 else "black")
-    ax.set_title(f"Confusion matrix: {method}")
+    ax.set_title(f"{'Structure-class c' if task == 'structure' else 'C'}onfusion matrix: {method}")
     ax.set_xlabel("predicted class")
     ax.set_ylabel("ground-truth class")
     figure.colorbar(image, ax=ax, label="% of ground-truth pixels")
@@ -368,6 +378,11 @@ def _plans(results: Sequence, per_image_of) -> list[tuple[str, str, Callable[[],
     for method in semantic[:MAX_CONFUSIONS]:
         plans.append((f"confusion-{method}", f"Row-normalised confusion matrix of {method}.",
                       lambda m=method: plot_confusion(results, m)))
+    structure = _methods(results, "structure", "structure_confusion")
+    for method in structure[:MAX_CONFUSIONS]:
+        plans.append((f"structure-confusion-{method}", f"Row-normalised structure-class confusion of {method}.",
+                      lambda m=method: plot_confusion(results, m, task="structure", key="structure_confusion",
+                                                      names=STRUCTURE_CLASSES)))
     plans += [
         ("coverage-features", "Weighted and unweighted coverage of greedy tree inference with RGB, "
          "depth and RGBD features (thesis Fig. 5.3).", lambda: plot_coverage_features(results)),

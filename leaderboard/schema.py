@@ -34,7 +34,7 @@ FRACTION_METRICS = frozenset({
     "weighted_coverage", "unweighted_coverage", "weighted_cub", "unweighted_cub", "purity",
     "support_type_agnostic", "support_type_aware",
     "structure_accuracy", "structure_mean_class_accuracy",
-    "completion_accuracy",
+    "completion_accuracy", "completion_binary_accuracy", "completion_scores_accuracy",
 })
 #: metric keys holding a list of per-class values (NaN/None allowed for absent classes)
 LIST_METRICS = frozenset({"per_class_accuracy", "per_class_iou"})
@@ -146,19 +146,22 @@ def _check_metric(key: str, value: Any, source: Any) -> None:
         if not isinstance(value, dict) and not isinstance(value, list):
             _fail("must map x (band width / stage) to a value", field, "{x: number} or [number, ...]", value, source)
         items = value.values() if isinstance(value, dict) else value
-        if not all(_finite_number(v) for v in items):
-            _fail("curve values must be finite numbers", field, "finite numbers", value, source)
+        if not all(v is None or _finite_number(v) for v in items):
+            _fail("curve values must be finite numbers (null where undefined)", field,
+                  "finite numbers or null", value, source)
         if isinstance(value, dict):
             for x in value:
                 try:
                     float(x)
                 except ValueError:
                     _fail("curve keys must be numbers", field, "numeric keys", x, source)
+    elif value is None:
+        pass  # undefined for this submission (e.g. no labelled region): stored as null
     elif _is_number(value):
-        if not math.isfinite(value):
-            _fail("aggregate metric must be finite", field, "a finite number", value, source)
-        if key in FRACTION_METRICS and not 0.0 <= value <= 1.0:
-            _fail("is a fraction", field, "0 <= value <= 1", value, source)
+        if key in FRACTION_METRICS and not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            _fail("is a fraction", field, "0 <= value <= 1 (or null)", value, source)
+        if math.isnan(value):
+            _fail("aggregate metric is NaN", field, "a number, or null when undefined", value, source)
     elif isinstance(value, list | dict):
         pass  # an unknown structured metric: stored as JSON, shown only where a spec asks for it
     else:

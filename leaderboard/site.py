@@ -49,7 +49,7 @@ TASK_PLOTS = {
     "semantic": ("per-class", "confusion", "semantic-summary"),
     "instance": ("coverage-features", "cub-", "instance-summary"),
     "support": ("support-",),
-    "structure": ("structure-summary",),
+    "structure": ("structure-summary", "structure-confusion"),
     "extent": ("boundary-band-error", "extent-summary"),
 }
 MAX_PER_IMAGE_ROWS = 300
@@ -116,9 +116,11 @@ def _flat_metrics(metrics: dict) -> dict[str, float]:
             if math.isfinite(value):
                 out[key] = float(value)
         elif key == "boundary_band_error" and isinstance(value, dict) and value:
-            for x, y in sorted(value.items(), key=lambda item: float(item[0])):
-                out[f"boundary_band_error[{x}]"] = float(y)
-            out["mean_boundary_band_error"] = float(np.mean([float(v) for v in value.values()]))
+            defined = {x: float(y) for x, y in value.items() if isinstance(y, int | float)}
+            for x, y in sorted(defined.items(), key=lambda item: float(item[0])):
+                out[f"boundary_band_error[{x}]"] = y
+            if defined:
+                out["mean_boundary_band_error"] = float(np.mean(list(defined.values())))
     return out
 
 

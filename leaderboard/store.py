@@ -136,14 +136,12 @@ def result_digest(result: dict) -> str:
 
 
 def _encode(value: Any) -> tuple[float | None, str | None]:
-    """A metric value as ``(number column, JSON column)``; NaN/None number -> NULL."""
+    """A metric value as ``(number column, JSON column)``: NaN -> NULL, None -> JSON null."""
     if isinstance(value, bool):
         return float(value), None
     if isinstance(value, int | float):
         return (None if math.isnan(value) else float(value)), None
-    if value is None:
-        return None, None
-    return None, json.dumps(value, allow_nan=True)
+    return None, json.dumps(value, allow_nan=True)  # lists, dicts, and None (as "null")
 
 
 def _decode(number: float | None, text: str | None) -> Any:

@@ -73,10 +73,18 @@ class ColumnSpec:
 
 @dataclass(frozen=True)
 class RowSpec:
-    """One row: its label cells and the method each column reads (``methods[i]`` for column i)."""
+    """One row: its label cells and the method each column reads (``methods[i]`` for column i).
+
+    ``metrics[i]``, when given and not ``None``, replaces column i's metric key for this row
+    (Table 8.1 reads both of its rows from one matched-FPR comparison).
+    """
 
     labels: tuple[str, ...]
     methods: tuple[str, ...]
+    metrics: tuple[str | None, ...] = ()
+
+    def metric(self, index: int, column: ColumnSpec) -> str:
+        return (self.metrics[index] if index < len(self.metrics) else None) or column.metric
 
 
 @dataclass(frozen=True)
@@ -242,8 +250,10 @@ TABLES: tuple[TableSpec, ...] = (
     TableSpec(
         "8.1", "Evaluating single frame scene completion", "8.5.2", "extent", ("Algorithm",),
         (ColumnSpec("Accuracy", "completion_accuracy"),),
-        (_same("Ruiqi and Hoiem", "completion-guo-hoiem", 1), _same("Our method", "completion-ccrf", 1)),
-        caption="Occupancy accuracy (%) at the false-positive rate of our method."),
+        (RowSpec(("Ruiqi and Hoiem",), ("completion-ccrf",), ("completion_scores_accuracy",)),
+         RowSpec(("Our method",), ("completion-ccrf",), ("completion_binary_accuracy",))),
+        caption="Occupancy accuracy (%) of our binary completion and of the compared score map "
+                "thresholded at our false-positive rate (one matched-FPR evaluation)."),
 )
 
 TABLES_BY_ID = {spec.id: spec for spec in TABLES}
@@ -305,25 +315,25 @@ def mean_std(values: Sequence[float]) -> tuple[float, float | None]:
     return float(array.mean()), None
 
 
-def _cell(column: ColumnSpec, method: str, candidates: list, per_image_of) -> Cell | None:
+def _cell(column: ColumnSpec, method: str, metric: str, candidates: list, per_image_of) -> Cell | None:
     chosen = _latest_per_split_set(candidates)
     if not chosen:
         return None
     if column.per_image:
         values = [v for r in chosen for frame in per_image_of(r.id).values()
-                  if isinstance(v := frame.get(column.metric), int | float) and math.isfinite(v)]
+                  if isinstance(v := frame.get(metric), int | float) and math.isfinite(v)]
         if not values:  # no per-image values: fall back to the aggregates
-            values = [r.metrics[column.metric] for r in chosen
-                      if isinstance(r.metrics.get(column.metric), int | float)]
+            values = [r.metrics[metric] for r in chosen
+                      if isinstance(r.metrics.get(metric), int | float)]
     else:
-        values = [r.metrics[column.metric] for r in chosen
-                  if isinstance(r.metrics.get(column.metric), int | float)
-                  and math.isfinite(r.metrics[column.metric])]
+        values = [r.metrics[metric] for r in chosen
+                  if isinstance(r.metrics.get(metric), int | float)
+                  and math.isfinite(r.metrics[metric])]
     if not values:
         return None
     scale = 100.0 if column.percent else 1.0
     mean, std = mean_std([v * scale for v in values])
-    return Cell(mean, std, len(values), method, column.metric, tuple(r.id for r in chosen))
+    return Cell(mean, std, len(values), method, metric, tuple(r.id for r in chosen))
 
 
 def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = None,
@@ -350,30 +360,33 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
     notes: list[str] = []
     missing: list[str] = []
     absent_rows: list[str] = []
-    gaps: dict[int, list[str]] = {}
+    gaps: dict[tuple[int, str], list[str]] = {}
     for row in spec.rows:
         cells = []
-        for column, method in zip(spec.columns, row.methods):
+        for index, (column, method) in enumerate(zip(spec.columns, row.methods)):
             candidates = [r for r in by_method.get(method, []) if _config_matches(r.config, column.config)]
-            cells.append(_cell(column, method, candidates, per_image_of))
+            cells.append(_cell(column, method, row.metric(index, column), candidates, per_image_of))
         for method in dict.fromkeys(row.methods):
             if method not in by_method and method not in missing:
                 missing.append(method)
         if all(cell is None for cell in cells):
-            absent_rows.append(" / ".join(row.labels))
+            present = [m for m in dict.fromkeys(row.methods) if m in by_method]
+            if present:  # results exist, but none with a value this table shows
+                absent_rows.append(f"{' / '.join(row.labels)} ({', '.join(present)})")
             continue
         for index, (method, cell) in enumerate(zip(row.methods, cells)):
             if cell is None and method in by_method:
-                gaps.setdefault(index, []).append(method)
+                gaps.setdefault((index, row.metric(index, spec.columns[index])), []).append(method)
         rows.append(TableRow(row.labels, row.methods, cells))
-    for index, methods in gaps.items():
+    for (index, metric), methods in gaps.items():
         column = spec.columns[index]
         filters = "".join(f", {k}={v}" for k, v in column.config.items())
-        notes.append(f"Column '{column.title}' (metric '{column.metric}'{filters}) has no value "
+        notes.append(f"Column '{column.title}' (metric '{metric}'{filters}) has no value "
                      f"for: {', '.join(methods)}.")
     _mark_best(spec, rows)
     if absent_rows:
-        notes.insert(0, f"Rows without results (left out): {'; '.join(absent_rows)}.")
+        notes.insert(0, "Left out, their results have no value for this table's metrics or "
+                        f"config filters: {'; '.join(absent_rows)}.")
     if missing:
         notes.insert(0, "No results yet for: " + ", ".join(missing) + ".")
     counts = {cell.n for row in rows for cell, column in zip(row.cells, spec.columns)

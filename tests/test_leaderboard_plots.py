@@ -99,3 +99,41 @@ def test_plots_cli_on_empty_store_says_why(tmp_path, capsys):
     ResultsStore(tmp_path / "empty.sqlite").close()
     assert main(["leaderboard", "plots", "--db", str(tmp_path / "empty.sqlite"), "-o", str(tmp_path / "p")]) == 0
     assert "skipped all plots: the results store holds no results" in capsys.readouterr().out
+
+
+def test_structure_confusion_uses_structure_class_names(store):
+    store.add(make_result("structure-lp", "structure", per_image={}, metrics={
+        "structure_accuracy": 0.5, "structure_mean_class_accuracy": 0.5,
+        "structure_confusion": [[1, 1, 0, 0], [0, 2, 0, 0], [0, 0, 0, 0], [0, 0, 1, 1]]}))
+    figure = plots.plot_confusion(store.results(), "structure-lp", task="structure", key="structure_confusion",
+                                  names=plots.STRUCTURE_CLASSES)
+    ax = figure.axes[0]
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["ground", "structure", "furniture", "prop"]
+    assert np.asarray(ax.get_images()[0].get_array())[0] == pytest.approx([50, 50, 0, 0])
+
+
+def test_support_drawings_from_the_real_dataset_store(tmp_path):
+    from nyud.records import Annotation, Frame, SupportRelation
+    from nyud.store import DatasetStore
+
+    labels = np.zeros((60, 80), np.uint16)
+    labels[40:, :] = 1          # floor
+    labels[20:40, 20:60] = 2    # table on the floor
+    labels[12:20, 30:40] = 3    # cup on the table
+    instances = (labels > 0).astype(np.uint16)
+    annotation = Annotation(labels, instances, ("floor", "table", "cup"), support=(
+        SupportRelation((2, 1), (1, 1), 1), SupportRelation((3, 1), (2, 1), 1)), frame_id="room_0001/d-1.0-1")
+    frame = Frame(rgb=np.full((60, 80, 3), 90, np.uint8), depth=np.full((60, 80), 2.0, np.float32),
+                  frame_id="room_0001/d-1.0-1", scene_id="room_0001", scene_type="room")
+    datasets = DatasetStore(tmp_path / "datasets")
+    with datasets.create("tiny", "1.0.0", names=("floor", "table", "cup")) as writer:
+        writer.add_frame(frame, annotation)
+        writer.set_splits({"default": {"train": [], "test": [frame.frame_id]}})
+    content_hash = datasets.open("tiny", "1.0.0").content_hash
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(make_result("support-lp", dataset="tiny", content_hash=content_hash))
+        report = plots.write_plots(db, tmp_path / "plots", datasets_root=tmp_path / "datasets")
+    (drawing,) = [p for p in report.plots if "support-room_0001" in p.name]
+    image = cv2.imread(str(drawing.files[0]))
+    assert image is not None and image.shape[1] >= 80
+    assert "support-drawings" not in {name.split("/", 1)[1] for name, _ in report.skipped}

@@ -118,7 +118,7 @@ def test_empty_table_has_no_rows_and_says_so():
     table = compute_table(TABLES_BY_ID["8.1"], [])
     assert table.is_empty
     assert "*No results for this table yet.*" in render.markdown(table)
-    assert "completion-guo-hoiem, completion-ccrf" in render.markdown(table)
+    assert "No results yet for: completion-ccrf." in render.markdown(table)
     frame = pd.read_csv(io.StringIO(render.csv(table)))
     assert list(frame.columns) == ["Algorithm", "Accuracy", "methods"] and frame.empty
 
@@ -189,3 +189,22 @@ def test_cli_add_list_remove(tmp_path, capsys, monkeypatch):
     assert json.loads(capsys.readouterr().out)[0]["id"] == 1
     assert main(["leaderboard", "remove", "1", "--db", str(db)]) == 0
     assert main(["leaderboard", "remove", "1", "--db", str(db)]) == 2
+
+
+def test_8_1_reads_both_rows_from_one_matched_fpr_result(store):
+    store.add(make_result("completion-ccrf", "extent", per_image={}, metrics={
+        "completion_binary_accuracy": 0.606, "completion_scores_accuracy": 0.626, "completion_fpr": 0.1,
+        "completion_scores_threshold": float("inf"), "boundary_band_error": {"1": 0.3, "3": None}}))
+    table = compute_table(TABLES_BY_ID["8.1"], store.results())
+    assert [(row.labels[0], round(row.cells[0].mean, 1)) for row in table.rows] == [
+        ("Ruiqi and Hoiem", 62.6), ("Our method", 60.6)]
+
+
+def test_undefined_metrics_are_null_and_left_out(store):
+    store.add(make_result("support-lp", metrics={"support_type_agnostic": None, "support_type_aware": None}))
+    (stored,) = store.results()
+    assert stored.metrics == {"support_type_agnostic": None, "support_type_aware": None}
+    table = compute_table(TABLES_BY_ID["7.3"], store.results())
+    assert table.is_empty
+    assert table.notes[1] == ("Left out, their results have no value for this table's metrics or config "
+                              "filters: Energy Min (LP) (support-lp).")
