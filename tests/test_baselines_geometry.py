@@ -11,7 +11,12 @@ from nyud.baselines.geometry.alignment import align_to_room, gravity_seed, refin
 from nyud.baselines.geometry.normals import estimate_normals
 from nyud.baselines.geometry.planes import fit_plane, ransac_planes
 from nyud.baselines.geometry.pointcloud import backproject, project
-from nyud.baselines.geometry.regions3d import box_gaps, convex_hull_2d, fraction_inside, split_regions
+from nyud.baselines.geometry.regions3d import (
+    box_gaps,
+    convex_hull_2d,
+    fraction_inside,
+    split_regions,
+)
 from nyud.baselines.geometry.scene import analyse_frame, relative_depth
 from nyud.baselines.toyscenes import camera_axes, default_boxes, render
 from nyud.camera import Intrinsics
