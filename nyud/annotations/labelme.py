@@ -17,7 +17,8 @@ Rasterisation (:func:`shape_mask`) uses OpenCV. Coordinates are truncated to int
 ``cv2.fillPoly`` (8-connected edges) then covers every pixel PIL covers plus, on some edges, a
 one-pixel rim (measured on the real sample 2011_000003: +0.4 % to +0.7 % of each polygon's
 area; see tests/test_labelme_import.py). Lines and line strips are drawn 10 px wide and points as
-discs of radius 5, labelme's ``shape_to_mask`` defaults. Self-intersecting polygons are filled
+discs of radius 5, labelme's ``shape_to_mask`` defaults (OpenCV's thick lines have round caps,
+PIL's flat ones: a line gains about a half disc at each end). Self-intersecting polygons are filled
 by the even-odd rule (both OpenCV and PIL do) and reported as a warning.
 
 Overlap (:func:`composite`): ``"later"`` (default) paints shapes in file order, so the later one
@@ -402,7 +403,8 @@ def _check_shapes(parsed: ParsedFile) -> None:
                 parsed.problem("shape lies entirely outside the image", shape.where)
                 continue
         if shape.kind == "polygon":
-            if abs(_shoelace(shape.points)) == 0.0:
+            centred = shape.points - shape.points.mean(axis=0)
+            if np.linalg.matrix_rank(centred, tol=1e-9) < 2:
                 parsed.problem("polygon has zero area (all points on a line)", shape.where,
                                severity="warning")
             crossing = first_self_intersection(shape.points)
@@ -416,12 +418,6 @@ def _check_shapes(parsed: ParsedFile) -> None:
 def _bbox_overlaps(points: np.ndarray, width: int, height: int) -> bool:
     return bool(points[:, 0].max() >= 0 and points[:, 0].min() <= width
                 and points[:, 1].max() >= 0 and points[:, 1].min() <= height)
-
-
-def _shoelace(points: np.ndarray) -> float:
-    """Signed polygon area ``1/2 sum(x_i y_{i+1} - x_{i+1} y_i)``."""
-    x, y = points[:, 0], points[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def first_self_intersection(points: np.ndarray) -> tuple[int, int] | None:

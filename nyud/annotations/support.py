@@ -280,6 +280,10 @@ def read_support_mat(path: str | Path) -> list[np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise InputFormatError("file not found", path=path)
+    import h5py
+
+    if h5py.is_hdf5(path):  # MATLAB v7.3
+        return _read_support_h5(path)
     try:
         import scipy.io
 
@@ -290,9 +294,8 @@ def read_support_mat(path: str | Path) -> list[np.ndarray]:
                                    expected="supportLabels", got=sorted(k for k in doc if not k.startswith("__")))
         return [np.asarray(item, dtype=np.float64).reshape(-1, 3) if np.size(item) else
                 np.zeros((0, 3)) for item in cell.ravel()]
-    except NotImplementedError:  # MATLAB v7.3 = HDF5
-        return _read_support_h5(path)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, IndexError, TypeError) as exc:
+        # scipy raises these (MatReadError is a ValueError) on truncated or foreign files
         raise InputFormatError(f"not a readable .mat file ({exc})", path=path) from None
 
 

@@ -1,0 +1,175 @@
+"""Every bad-input case of LabelMe import: a clear message naming file and object, the rest
+imports, ``--strict`` makes it fatal."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from nyud.annotations import vocab
+from nyud.annotations.importer import import_labelme, import_labelme_folder
+from nyud.annotations.labelme import first_self_intersection, labelme_xml, parse_file
+from nyud.cli import main
+from nyud.errors import InputFormatError, UserError
+
+SQUARE = np.array([[2, 2], [12, 2], [12, 12], [2, 12]], float)
+
+
+def _xml(path, objects, height=20, width=30):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(labelme_xml(objects, height, width, filename=path.stem + ".jpg"))
+    return path
+
+
+def _messages(report, path):
+    return [(p.object, p.severity, p.message) for p in report.problems if p.path == str(path)]
+
+
+@pytest.fixture
+def bad_folder(tmp_path):
+    root = tmp_path / "labelme"
+    scene = root / "office_0001"
+    good = _xml(scene / "good.xml", [("table", SQUARE), ("cup2", SQUARE / 2 + 1)])
+    few = _xml(scene / "few.xml", [("table", SQUARE[:2]), ("chair", SQUARE)])
+    outside = _xml(scene / "outside.xml", [("table", SQUARE + [25, 0])])
+    nonnum = scene / "nonnum.xml"
+    nonnum.write_text(_xml(scene / "tmp.xml", [("table", SQUARE)]).read_text()
+                      .replace("<x>12</x>", "<x>twelve</x>", 1))
+    (scene / "tmp.xml").unlink()
+    bowtie = _xml(scene / "bowtie.xml", [("table", np.array([[0, 0], [10, 10], [10, 0], [0, 10]], float))])
+    (scene / "malformed.xml").write_text("<annotation><object><name>cup</name>")
+    (scene / "empty.xml").write_text("")
+    (scene / "malformed.json").write_text('{"shapes": [')
+    # declared size 20x30 but the image next to it is 40x50
+    mism = _xml(scene / "mismatch.xml", [("table", SQUARE)])
+    cv2.imwrite(str(scene / "mismatch.jpg"), np.zeros((40, 50, 3), np.uint8))
+    unknown = _xml(scene / "unknown.xml", [("flux capacitor", SQUARE)])
+    return root, {"good": good, "few": few, "outside": outside, "nonnum": nonnum,
+                  "bowtie": bowtie, "mismatch": mism, "unknown": unknown,
+                  "malformed": scene / "malformed.xml", "empty": scene / "empty.xml",
+                  "malformed_json": scene / "malformed.json"}
+
+
+def test_each_problem_is_reported_and_the_rest_imports(bad_folder):
+    root, f = bad_folder
+    anns, report = import_labelme(root)
+    table, chair, cup = (vocab.names_to_ids[n] for n in ("table", "chair", "cup"))
+    assert _messages(report, f["good"]) == []
+    good = anns["office_0001/good"]
+    assert sorted(good.region_keys()) == sorted([(table, 1), (cup, 2)])
+
+    [(obj, sev, msg)] = _messages(report, f["few"])
+    assert obj == 'object 0 "table"' and sev == "error" and "at least 3 points, got 2" in msg
+    assert anns["office_0001/few"].region_keys() == [(chair, 1)]  # the other object stays
+
+    [(obj, sev, msg)] = _messages(report, f["outside"])
+    assert obj == 'object 0 "table"' and sev == "warning" and "outside the 30x20 image" in msg
+    assert "clipped" in msg
+    assert anns["office_0001/outside"].labels[2:13, 27:30].all()  # clipped, still drawn
+
+    [(obj, sev, msg)] = _messages(report, f["nonnum"])
+    assert obj == 'object 0 "table"' and sev == "error" and "not numeric" in msg and "twelve" in msg
+
+    [(obj, sev, msg)] = _messages(report, f["bowtie"])
+    assert sev == "warning" and "self-intersecting" in msg and "even-odd" in msg
+    bow = anns["office_0001/bowtie"].labels > 0
+    assert bow[5, 1] and bow[5, 9] and not bow[1, 5]  # the two triangles, not the gaps
+
+    for key, text in (("malformed", "malformed XML"), ("empty", "empty file"),
+                      ("malformed_json", "malformed JSON")):
+        [(obj, sev, msg)] = _messages(report, f[key])
+        assert obj is None and sev == "error" and text in msg
+        assert f"office_0001/{f[key].stem}" not in anns
+
+    [(obj, sev, msg)] = _messages(report, f["mismatch"])
+    assert "image size mismatch" in msg and "20x30" in msg and "40x50" in msg
+    assert anns["office_0001/mismatch"].shape == (40, 50)  # the image wins
+
+    [(obj, sev, msg)] = _messages(report, f["unknown"])
+    assert obj == 'object 0 "flux capacitor"' and "unknown name" in msg
+    assert report.unknown_names["flux capacitor"][0].startswith(str(f["unknown"]))
+    assert not anns["office_0001/unknown"].labels.any()  # not dropped silently: reported
+    assert report.skipped == 3 and report.imported == 7
+
+
+def test_strict_makes_the_first_problem_fatal(bad_folder):
+    root, f = bad_folder
+    with pytest.raises(InputFormatError, match="--strict"):
+        import_labelme(root, strict=True)
+    clean = root.parent / "clean"
+    _xml(clean / "s_1" / "a.xml", [("table", SQUARE)])
+    anns, report = import_labelme(clean, strict=True)
+    assert list(anns) == ["s_1/a"] and not report.problems
+
+
+def test_extend_vocabulary_appends_unknown_names(bad_folder):
+    root, f = bad_folder
+    anns, report = import_labelme(root, extend_vocabulary=True)
+    names = anns["office_0001/good"].names
+    assert len(names) == 895 and names[-1] == "flux capacitor"
+    assert report.appended_names == ["flux capacitor"]
+    assert anns["office_0001/unknown"].region_keys() == [(895, 1)]
+    assert all(a.names == names for a in anns.values())
+
+
+def test_cli_writes_folder_and_report_and_exits_2_on_strict(bad_folder, tmp_path, capsys):
+    root, f = bad_folder
+    out = tmp_path / "ann"
+    assert main(["--quiet", "labelme", "import", str(root), "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "imported 7 file(s), skipped 3" in captured.out
+    assert str(f["few"]) in captured.err
+    report = json.loads((out / "import-report.json").read_text())
+    assert report["skipped"] == 3 and len(report["problems"]) >= 9
+    assert (out / "office_0001" / "good.npz").is_file()
+    assert not (out / "office_0001" / "empty.npz").exists()
+    assert main(["--quiet", "labelme", "import", str(root), "-o", str(tmp_path / "x"), "--strict"]) == 2
+    assert main(["--quiet", "labelme", "import", str(tmp_path / "nope"), "-o", str(tmp_path / "y")]) == 2
+
+
+def test_inputs_are_never_modified(bad_folder, tmp_path):
+    root, f = bad_folder
+    before = {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    import_labelme_folder(root, tmp_path / "out")
+    assert before == {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def test_more_xml_variants(tmp_path):
+    # imagesize missing, image next to the file; <deleted>1</deleted>; no <name>; <type> tag
+    path = tmp_path / "s_1" / "v.xml"
+    path.parent.mkdir()
+    cv2.imwrite(str(path.with_suffix(".png")), np.zeros((16, 24, 3), np.uint8))
+    path.write_text(
+        "<annotation><filename>v.png</filename>"
+        "<object><name>cup</name><deleted>1</deleted><polygon><pt><x>1</x><y>1</y></pt></polygon></object>"
+        "<object><name></name><polygon><pt><x>1</x><y>1</y></pt></polygon></object>"
+        "<object><name>Cups</name><type>polygon</type><occluded>yes</occluded><polygon>"
+        "<pt><x>1.5</x><y>1.5</y></pt><pt><x>9</x><y>1</y></pt><pt><x>9</x><y>9</y></pt></polygon></object>"
+        "<object><name>plate</name></object></annotation>")
+    parsed = parse_file(path)
+    assert (parsed.height, parsed.width) == (16, 24) and parsed.deleted == 1
+    assert [p.message for p in parsed.problems] == ["object has no <name>",
+                                                    "object has neither <polygon> nor <segm>"]
+    assert [s.name for s in parsed.shapes] == ["Cups"]
+    # no size at all
+    path.with_suffix(".png").unlink()
+    assert "no image size" in parse_file(path).problems[-1].message
+
+
+def test_self_intersection_detector():
+    assert first_self_intersection(SQUARE) is None
+    assert first_self_intersection(np.array([[0, 0], [10, 10], [10, 0], [0, 10]])) == (0, 2)
+    # touching at a vertex (figure-of-eight through a shared point) is not a proper crossing
+    assert first_self_intersection(np.array([[0, 0], [4, 4], [8, 0], [8, 8], [4, 4], [0, 8]])) is None
+    star = np.array([[25, 2], [39, 47], [2, 17], [47, 17], [11, 47]])
+    assert first_self_intersection(star) is not None
+
+
+def test_missing_folder_is_a_user_error(tmp_path):
+    with pytest.raises(UserError, match="not found"):
+        import_labelme(tmp_path / "missing")
+    with pytest.raises(UserError, match="overlap"):
+        import_labelme(tmp_path, overlap="biggest")
