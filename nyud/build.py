@@ -83,7 +83,8 @@ def check_version(parent: str, version: str, bump: str) -> None:
     """
     if bump == "none":
         raise DatasetError(f"nothing changed from {parent}; no new version is needed",
-                           field="version", got=version)
+                           field="version", expected=f"changes since {parent}",
+                           got=f"{version} with identical content")
     wanted = expected_version(parent, bump)
     if version != wanted:
         raise DatasetError(f"wrong version bump: the changes since {parent} are a {bump} change",

@@ -33,7 +33,7 @@ def test_build_split_export_import_round_trip(tmp_path, capsys):
     assert nyud("build", "--frames", frames, "--annotations", ann, "--name", "demo",
                 "--version", "1.0.0", "--splits", "thirds", "--store", store) == 0
     out = capsys.readouterr().out
-    assert "built demo@1.0.0" in out and "split thirds/val" in out
+    assert "built demo@1.0.0" in out and "split thirds: train" in out and "val 3 frames" in out
     # a wrong bump is a user error (exit 2) naming the expected version
     assert nyud("split", "demo@1.0.0", "--splits", "nyu-v1", "--new-version", "1.1.0",
                 "--store", store) == 2

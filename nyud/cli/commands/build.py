@@ -48,9 +48,15 @@ def run(args) -> int:
     print(f"built {result.name}@{result.version} ({result.bump}"
           f"{', parent ' + result.parent if result.parent else ''}): {result.frames} frames, "
           f"{result.annotated} annotated, content hash {result.content_hash[:16]}")
+    by_set: dict[str, list[str]] = {}
     for row in result.splits:
-        print(f"  split {row['split_set']}/{row['part']}: {row['frames']} frames, "
-              f"{row['scenes']} scenes")
+        by_set.setdefault(row["split_set"], []).append(
+            f"{row['part']} {row['frames']} frames / {row['scenes']} scenes")
+    for k, (set_name, parts) in enumerate(by_set.items()):
+        if k == 4 and len(by_set) > 5:
+            print(f"  ... and {len(by_set) - 4} more split sets ({', '.join(list(by_set)[4:])})")
+            break
+        print(f"  split {set_name}: {', '.join(parts)}")
     for note in result.notes:
         print(f"  note: {note}")
     return 0
