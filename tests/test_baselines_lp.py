@@ -142,7 +142,7 @@ def test_lp_on_the_obvious_cup_table_scene():
 def test_global_ground_consistency_moves_the_floor_label_down():
     problem = obvious_problem()
     # the classifier now prefers "ground" for the picture, high on the wall
-    problem.structure_prob[4] = [0.5, 0.1, 0.1, 0.3]
+    problem.structure_prob[4] = [0.7, 0.1, 0.1, 0.1]
     problem.support_prob[4, encode_option(0, 0, 5)] = 0.5
     problem.support_prob[4] /= problem.support_prob[4].sum()
     no_ggc = infer(problem, EnergyWeights(global_ground=0.0))
