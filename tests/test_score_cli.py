@@ -1,0 +1,87 @@
+"""`nyud score` end to end on a real dataset store (and --record into the leaderboard store)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from nyud.cli import main
+from nyud.records import Frame
+from nyud.store import DatasetStore
+from tests.test_score_submission import NAMES, SHAPE, make_annotation
+
+
+def build_store(root: Path) -> list[str]:
+    store = DatasetStore(root)
+    ids = []
+    with store.create("toy", "1.0.0", names=NAMES) as writer:
+        for i in range(4):
+            ann = make_annotation(i)
+            rng = np.random.default_rng(i)
+            frame = Frame(rgb=rng.integers(0, 255, (*SHAPE, 3), dtype=np.uint8),
+                          depth=rng.uniform(1, 4, SHAPE).astype(np.float32),
+                          frame_id=ann.frame_id, scene_id="room_0001", scene_type="room")
+            writer.add_frame(frame, ann)
+            ids.append(ann.frame_id)
+        writer.set_splits({"default": {"train": ids[:2], "test": ids[2:]}})
+    return ids
+
+
+def write_submission(folder: Path, ids, labels_of, dataset="toy@1.0.0") -> Path:
+    folder.mkdir()
+    (folder / "manifest.json").write_text(json.dumps(
+        {"method": "copy-gt", "task": "semantic", "dataset": dataset, "split": "test"}))
+    for fid in ids:
+        path = folder / f"{fid}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(path), labels_of(fid).astype(np.uint16))
+    return folder
+
+
+def test_score_command(tmp_path, capsys):
+    ids = build_store(tmp_path / "datasets")
+    anns = {a.frame_id: a for a in (make_annotation(i) for i in range(4))}
+    sub = write_submission(tmp_path / "sub", ids[2:], lambda f: anns[f].labels)
+    out = tmp_path / "results" / "r.json"
+    code = main(["--quiet", "score", str(sub), "--store", str(tmp_path / "datasets"), "-o", str(out)])
+    assert code == 0
+    table = capsys.readouterr().out
+    assert "class accuracy" in table and "100.00" in table
+    result = json.loads(out.read_text())
+    assert result["metrics"]["pixel_accuracy"] == 1.0 and result["split"] == "test"
+    ds = DatasetStore(tmp_path / "datasets").open("toy", "1.0.0")
+    assert result["dataset"]["content_hash"] == ds.content_hash
+
+    db = tmp_path / "lb.sqlite"
+    code = main(["--quiet", "score", str(sub), "--store", str(tmp_path / "datasets"), "--json",
+                 "--record", "--db", str(db)])
+    assert code == 0
+    printed = json.loads(capsys.readouterr().out)
+    from nyud.leaderboard.store import ResultsStore
+
+    assert db.exists() and ResultsStore(db, datasets=tmp_path / "datasets")
+    assert printed["method"] == "copy-gt"
+
+
+def test_bad_submission_exits_2_listing_problems(tmp_path, capsys):
+    ids = build_store(tmp_path / "datasets")
+    sub = write_submission(tmp_path / "sub", ids[3:], lambda f: np.full(SHAPE, 7))
+    code = main(["--quiet", "score", str(sub), "--store", str(tmp_path / "datasets")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "2 problems" in err and "missing prediction" in err and "label out of range" in err
+    wrong = write_submission(tmp_path / "wrong", ids[2:], lambda f: np.zeros(SHAPE), dataset="toy@9.9.9")
+    assert main(["--quiet", "score", str(wrong), "--store", str(tmp_path / "datasets")]) == 2
+    assert "toy@9.9.9" in capsys.readouterr().err
+    assert main(["--quiet", "score", str(tmp_path / "nope")]) == 2
+
+
+@pytest.mark.parametrize("args", [["score", "--help"]])
+def test_help(args, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    assert info.value.code == 0 and "submission" in capsys.readouterr().out

@@ -1,0 +1,292 @@
+"""Scoring submissions: every task against direct metric calls, every problem listed, safe zips,
+dask equals one process, and the `nyud score` command on a real dataset store."""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from nyud.errors import SubmissionError
+from nyud.metrics.coverage import coverage
+from nyud.metrics.scoring import ScoreOptions, score_submission
+from nyud.metrics.semantic import semantic_scores
+from nyud.metrics.submission import Limits, open_submission
+from nyud.records import Annotation, SupportRelation, SupportType
+from nyud.regions import region_map
+
+NAMES = ("wall", "floor", "table", "cup")
+SHAPE = (24, 32)
+
+
+def make_annotation(i: int) -> Annotation:
+    h, w = SHAPE
+    labels = np.zeros(SHAPE, np.uint16)
+    labels[: h // 3] = 1                      # wall
+    labels[-h // 4:] = 2                      # floor
+    labels[h // 3: h // 3 + 6, 4 + i: 20] = 3  # table
+    labels[h // 3 - 3: h // 3, 8:12] = 4      # cup (instance 1)
+    labels[h // 3 - 3: h // 3, 14:16] = 4     # cup (instance 2)
+    instances = (labels > 0).astype(np.uint16)
+    instances[h // 3 - 3: h // 3, 14:16] = 2
+    support = (SupportRelation((4, 1), (3, 1), SupportType.FROM_BELOW),
+               SupportRelation((4, 2), (3, 1), SupportType.FROM_BELOW),
+               SupportRelation((3, 1), (2, 1), SupportType.FROM_BELOW),
+               SupportRelation((1, 1), None, SupportType.FROM_BEHIND))
+    return Annotation(labels, instances, NAMES, support=support, frame_id=f"room_0001/d-{i}.5-{i}")
+
+
+@dataclass
+class MemoryGroundTruth:
+    """The scorer's ground-truth protocol, in memory."""
+
+    name: str = "toy"
+    version: str = "1.0.0"
+    content_hash: str = "sha256:toy"
+    annotations: dict = field(default_factory=dict)
+    splits: dict = field(default_factory=dict)
+    names: tuple = NAMES
+
+    @property
+    def frame_ids(self):
+        return list(self.annotations)
+
+    def read_annotation(self, frame_id):
+        return self.annotations.get(frame_id)
+
+    def read_extent(self, frame_id):
+        ann = self.annotations[frame_id]
+        return (ann.labels == 3).astype(np.uint8)
+
+
+@pytest.fixture
+def gt():
+    anns = {a.frame_id: a for a in (make_annotation(i) for i in range(6))}
+    ids = list(anns)
+    return MemoryGroundTruth(annotations=anns, splits={"default": {"train": ids[:2], "test": ids[2:]}})
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    assert cv2.imwrite(str(path), image.astype(np.uint16))
+
+
+def make_submission(tmp: Path, gt, task: str, predict, *, name="sub") -> Path:
+    root = tmp / name
+    root.mkdir()
+    (root / "manifest.json").write_text(json.dumps({
+        "method": "toy-method", "task": task, "dataset": "toy@1.0.0", "split": "test",
+        "split_set": "default", "config": {"seed": 1}}))
+    payload = {}
+    for fid in gt.splits["default"]["test"]:
+        pred = predict(gt.annotations[fid])
+        if task in ("semantic", "instance", "extent"):
+            write_png(root / f"{fid}.png", pred)
+        else:
+            payload[fid] = pred
+    if task in ("support", "structure"):
+        (root / f"{task}.json").write_text(json.dumps(payload))
+    return root
+
+
+def noisy(labels, seed):
+    rng = np.random.default_rng(seed)
+    out = labels.copy()
+    flip = rng.random(labels.shape) < 0.2
+    out[flip] = rng.integers(0, 5, int(flip.sum()))
+    return out
+
+
+def test_semantic_matches_direct_computation(tmp_path, gt):
+    sub = make_submission(tmp_path, gt, "semantic", lambda a: noisy(a.labels, a.labels.sum()))
+    before = {p: p.read_bytes() for p in sub.rglob("*") if p.is_file()}
+    result = score_submission(sub, gt)
+    assert result["schema"] == "nyud.result/1" and result["task"] == "semantic"
+    assert result["dataset"] == {"name": "toy", "version": "1.0.0", "content_hash": "sha256:toy"}
+    conf = None
+    for fid in gt.splits["default"]["test"]:
+        pred = cv2.imread(str(sub / f"{fid}.png"), cv2.IMREAD_UNCHANGED)
+        s = semantic_scores(pred, gt.annotations[fid].labels, 4)
+        conf = s.confusion if conf is None else conf + s.confusion
+        assert result["per_image"][fid]["pixel_accuracy"] == s.pixel_accuracy
+    from nyud.metrics.semantic import scores_from_confusion
+
+    pooled = scores_from_confusion(conf)
+    assert result["metrics"]["class_accuracy"] == pooled.class_accuracy
+    assert result["metrics"]["confusion"] == conf[1:, 1:].tolist()
+    assert result["metrics"]["class_names"] == list(NAMES)
+    assert before == {p: p.read_bytes() for p in sub.rglob("*") if p.is_file()}  # never modified
+
+
+def test_instance_support_structure_extent(tmp_path, gt):
+    def inst(a):
+        regions, _ = region_map(a.labels, a.instances)
+        out = regions.astype(np.int64) * 7 + 100  # any ids
+        out[:, :3] = 0  # "no region"
+        return out
+
+    result = score_submission(make_submission(tmp_path, gt, "instance", inst, name="i"), gt)
+    fid = gt.splits["default"]["test"][0]
+    a = gt.annotations[fid]
+    direct = coverage(inst(a), region_map(a.labels, a.instances)[0])
+    assert result["per_image"][fid]["weighted_coverage"] == direct.weighted
+    per = [result["per_image"][f]["weighted_coverage"] for f in gt.splits["default"]["test"]]
+    assert result["metrics"]["weighted_coverage"] == pytest.approx(np.mean(per), abs=1e-15)
+
+    # support: region numbering (1,1) wall=1, (2,1) floor=2, (3,1) table=3, (4,1)=4, (4,2)=5
+    def support(a):
+        return [[1, -1, 2], [2, 0, 0], [3, 2, 2], [4, 3, 1], [5, 1, 1]]
+
+    result = score_submission(make_submission(tmp_path, gt, "support", support, name="s"), gt)
+    m = result["metrics"]
+    # 5 labelled regions per image (floor via its [2, 0, 0] row): wall, floor, table correct
+    # type-agnostic, table's type wrong, cup 2's supporter wrong
+    assert m["support_labelled"] == 4 * 5
+    assert m["support_type_agnostic"] == pytest.approx(4 / 5)
+    assert m["support_type_aware"] == pytest.approx(3 / 5)
+
+    def structure(a):
+        return {"1": 2, "2": 1, "3": 3, "4": 4}  # region 5 (a cup) left unpredicted
+
+    result = score_submission(make_submission(tmp_path, gt, "structure", structure, name="c"), gt)
+    assert result["metrics"]["structure_accuracy"] == pytest.approx(4 / 5)
+    assert result["metrics"]["structure_mean_class_accuracy"] == pytest.approx((1 + 1 + 1 + 0.5) / 4)
+
+    def extent(a):
+        e = (a.labels == 3).astype(np.uint16)
+        e[:, 0] = 1
+        return e
+
+    result = score_submission(make_submission(tmp_path, gt, "extent", extent, name="e"), gt)
+    curve = result["metrics"]["boundary_band_error"]
+    assert set(curve) <= {str(w) for w in ScoreOptions().widths} and all(0 <= v <= 1 for v in curve.values())
+
+
+def test_every_problem_is_listed(tmp_path, gt):
+    test_ids = gt.splits["default"]["test"]
+    sub = make_submission(tmp_path, gt, "semantic", lambda a: a.labels)
+    manifest = json.loads((sub / "manifest.json").read_text())
+    manifest["dataset"] = "toy@2.0.0"
+    (sub / "manifest.json").write_text(json.dumps(manifest))
+    (sub / f"{test_ids[0]}.png").unlink()                                       # missing
+    write_png(sub / "room_0001/d-99.5-99.png", np.zeros(SHAPE))                 # extra
+    write_png(sub / f"{test_ids[1]}.png", np.zeros((10, 10)))                   # wrong size
+    cv2.imwrite(str(sub / f"{test_ids[2]}.png"), np.zeros(SHAPE, np.uint8))     # wrong dtype
+    bad = np.zeros(SHAPE, np.uint16)
+    bad[0, 0] = 9
+    write_png(sub / f"{test_ids[3]}.png", bad)                                  # out of range
+    (sub / "notes.bin").write_bytes(b"?")                                       # unexpected
+    with pytest.raises(SubmissionError) as info:
+        score_submission(sub, gt)
+    text = "\n".join(info.value.problems)
+    assert len(info.value.problems) == 7, text
+    for needle in ("another dataset version", "missing prediction", "extra frame", "wrong image size",
+                   "wrong pixel format", "label out of range", "unexpected file"):
+        assert needle in text
+    assert "toy@2.0.0" in str(info.value) and str(sub) in str(info.value)
+
+    # truncated PNG, duplicate frame (case), malformed JSON manifest
+    sub2 = make_submission(tmp_path, gt, "semantic", lambda a: a.labels, name="sub2")
+    data = (sub2 / f"{test_ids[0]}.png").read_bytes()
+    (sub2 / f"{test_ids[0]}.png").write_bytes(data[:60])
+    os.link(sub2 / f"{test_ids[1]}.png", sub2 / f"{test_ids[1]}.PNG")
+    with pytest.raises(SubmissionError) as info:
+        score_submission(sub2, gt)
+    text = "\n".join(info.value.problems)
+    assert "unreadable PNG" in text and "duplicate frame" in text
+    (sub2 / "manifest.json").write_text('{"method": "x", "task": "semantic", "dataset": NaN}')
+    with pytest.raises(SubmissionError, match="malformed JSON"):
+        score_submission(sub2, gt)
+
+
+def test_json_task_problems(tmp_path, gt):
+    test_ids = gt.splits["default"]["test"]
+    sub = make_submission(tmp_path, gt, "support", lambda a: [[1, -1, 2]], name="s")
+    payload = json.loads((sub / "support.json").read_text())
+    payload[test_ids[0]] = [[1, 2, 1], [1, 3, 1]]        # duplicate prediction for region 1
+    payload[test_ids[1]] = [[9, 1, 1]]                   # region id out of range
+    payload[test_ids[2]] = [[2, 1, 1.5]]                 # not an integer
+    del payload[test_ids[3]]                             # missing
+    payload["other/d-1.0-1"] = []                        # extra
+    (sub / "support.json").write_text(json.dumps(payload))
+    with pytest.raises(SubmissionError) as info:
+        score_submission(sub, gt)
+    text = "\n".join(info.value.problems)
+    assert len(info.value.problems) == 5, text
+    for needle in ("one prediction per region", "out of range", "integers", "missing prediction", "extra frame"):
+        assert needle in text
+    sub2 = make_submission(tmp_path, gt, "structure", lambda a: {"1": 2}, name="c")
+    text = (sub2 / "structure.json").read_text().replace("2}", "NaN}", 1)
+    (sub2 / "structure.json").write_text(text)
+    with pytest.raises(SubmissionError, match="NaN is not valid JSON"):
+        score_submission(sub2, gt)
+
+
+def zip_folder(folder: Path, target: Path, extra=()) -> Path:
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
+        for p in sorted(folder.rglob("*")):
+            if p.is_file():
+                z.write(p, p.relative_to(folder).as_posix())
+        for name, data in extra:
+            z.writestr(name, data)
+    return target
+
+
+def test_zip_equals_folder_and_is_read_safely(tmp_path, gt):
+    sub = make_submission(tmp_path, gt, "semantic", lambda a: noisy(a.labels, 3))
+    from_folder = score_submission(sub, gt)
+    archive = zip_folder(sub, tmp_path / "sub.zip")
+    from_zip = score_submission(archive, gt)
+    assert from_zip["metrics"] == from_folder["metrics"]
+    # a zip of the folder itself (one top-level directory) works too
+    nested = tmp_path / "nested.zip"
+    with zipfile.ZipFile(nested, "w") as z:
+        for p in sorted(sub.rglob("*")):
+            if p.is_file():
+                z.write(p, "sub/" + p.relative_to(sub).as_posix())
+    assert score_submission(nested, gt)["metrics"] == from_folder["metrics"]
+
+    evil = zip_folder(sub, tmp_path / "evil.zip", extra=[("../../escape.png", b"x"),
+                                                         ("/abs/x.png", b"x")])
+    bomb_info = zipfile.ZipInfo("room_0001/bomb.png")
+    with zipfile.ZipFile(evil, "a", zipfile.ZIP_DEFLATED) as z:
+        z.writestr(bomb_info, b"\0" * (8 << 20), compress_type=zipfile.ZIP_DEFLATED)
+        link = zipfile.ZipInfo("room_0001/link.png")
+        link.external_attr = (0o120777 << 16)
+        z.writestr(link, "/etc/passwd")
+    with pytest.raises(SubmissionError) as info:
+        score_submission(evil, gt)
+    text = "\n".join(info.value.problems)
+    assert "'..'" in text and "absolute path" in text and "zip bomb" in text and "symbolic link" in text
+    assert not (tmp_path.parent / "escape.png").exists()
+    with pytest.raises(SubmissionError, match="too many files"):
+        open_submission(archive, limits=Limits(max_files=3))
+    with pytest.raises(SubmissionError, match="not a readable zip"):
+        score_submission(tmp_path / "sub" / "manifest.json", gt)
+
+
+def test_dask_equals_single_process_bit_for_bit(tmp_path, gt):
+    sub = make_submission(tmp_path, gt, "instance",
+                          lambda a: region_map(a.labels, a.instances)[0] % 3)
+    options = ScoreOptions(chunk_size=1)
+    one = score_submission(sub, gt, options=options)
+    threaded = score_submission(sub, gt, options=options, scheduler="threads")
+    assert threaded["metrics"] == one["metrics"] and threaded["per_image"] == one["per_image"]
+    sem = make_submission(tmp_path, gt, "semantic", lambda a: noisy(a.labels, 5), name="sem")
+    a = score_submission(sem, gt, options=options)
+    b = score_submission(sem, gt, options=options, scheduler="synchronous")
+    assert a["metrics"] == b["metrics"]
+
+
+@pytest.mark.slow
+def test_dask_processes(tmp_path, gt):
+    sub = make_submission(tmp_path, gt, "semantic", lambda a: noisy(a.labels, 7))
+    options = ScoreOptions(chunk_size=2)
+    assert score_submission(sub, gt, options=options, scheduler="processes")["metrics"] == \
+        score_submission(sub, gt, options=options)["metrics"]
