@@ -52,7 +52,7 @@ class SynthConfig:
 
     scenes: int = 12
     seed: int = 0
-    duration: float = 1.5
+    duration: float = 1.0
     labelled_per_scene: int = 3
     calibration_views: int = 12
     nthreads: int = 1

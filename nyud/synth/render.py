@@ -71,7 +71,8 @@ class SceneRenderer:
     def cast(self, rays_cam: np.ndarray, r_wc: np.ndarray, centre: np.ndarray) -> Hits:
         """Cast camera-frame rays (z = 1) from a camera at ``centre`` with world rotation ``r_wc``."""
         o3d = self.o3d
-        dirs = rays_cam @ r_wc.T
+        dirs = rays_cam @ r_wc.T.astype(np.float32)
+        centre = np.asarray(centre, np.float32)
         rays = np.empty(dirs.shape[:-1] + (6,), np.float32)
         rays[..., :3] = centre
         rays[..., 3:] = dirs
@@ -81,8 +82,8 @@ class SceneRenderer:
         hit = np.isfinite(z)
         ids = np.where(hit, gid.astype(np.int64) + 1, 0).astype(np.int32)
         normals = ans["primitive_normals"].numpy()
-        unit = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)
-        facing = np.sum(normals * unit, axis=-1)
+        unit = dirs / np.sqrt(np.einsum('...i,...i->...', dirs, dirs))[..., None]
+        facing = np.einsum('...i,...i->...', normals, unit)
         normals = np.where((facing > 0)[..., None], -normals, normals)
         zz = np.where(hit, z, 0.0)
         points = centre + dirs * zz[..., None]
