@@ -14,16 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from nyud.camera import Intrinsics
+from nyud.capture.gravity import accel_sample_for
 from nyud.records import (
-    ACCEL_COUNTS_PER_G,
-    AccelSample,
     Annotation,
     Frame,
     RegionKey,
     SupportRelation,
     SupportType,
 )
-
 
 #: one vocabulary covering every box name used here
 VOCABULARY = ("floor", "wall", "table", "cup", "picture", "bed")
@@ -125,9 +123,8 @@ def render(boxes: list[Box], *, width: int = 640, height: int = 480, camera_heig
         sup, kind = box.support
         supporter = keys[sup] if sup is not None and sup in visible else None
         relations.append(SupportRelation(keys[k], supporter, SupportType(kind)))
-    up_cam = axes @ np.array([0.0, 0.0, 1.0])  # up in camera coordinates
-    counts = np.array([up_cam[0], -up_cam[1], up_cam[2]]) * ACCEL_COUNTS_PER_G
-    accel = AccelSample(*(int(round(c)) for c in counts))
+    down_cam = axes @ np.array([0.0, 0.0, -1.0])  # gravity in camera coordinates
+    accel = accel_sample_for(down_cam)
     scene = frame_id.split("/")[0]
     frame = Frame(rgb=rgb, depth=depth, accel=accel, frame_id=frame_id, scene_id=scene, scene_type="toy")
     ann = Annotation(labels=labels, instances=instances, names=names, support=tuple(relations),

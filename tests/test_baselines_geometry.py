@@ -54,9 +54,16 @@ def test_normals_of_a_tilted_plane_match_the_analytic_normal():
 
 
 def test_gravity_seed_convention_and_fallbacks():
+    # nyud.capture.gravity's convention: a level Kinect reads (0, +819, 0)
     up, used = gravity_seed(AccelSample(0, 819, 0))
     np.testing.assert_allclose(up, [0, -1, 0], atol=1e-12)
     assert used
+    # pitched down by 20 degrees: up leans towards the camera (negative z)
+    from nyud.capture.gravity import accel_sample_for
+
+    p = np.radians(20)
+    up, used = gravity_seed(accel_sample_for(np.array([0, np.cos(p), np.sin(p)])))
+    assert used and angle_deg(up, [0, -np.cos(p), -np.sin(p)]) < 0.2
     up, used = gravity_seed(None)
     assert not used and up.tolist() == [0, -1, 0]
     up, used = gravity_seed(AccelSample(0, 0, 0))

@@ -2,7 +2,8 @@
 
 Thesis Figure 7.1: "we compute surface normals and align them to the room by finding three
 dominant orthogonal directions". The up direction is refined from the accelerometer's gravity
-as in Gupta et al. (CVPR 2013), which the NYU follow-up work uses: with ``g`` the current
+as in Gupta et al. (CVPR 2013), which the NYU follow-up work uses. The seed is the accelerometer's
+gravity from :mod:`nyud.capture.gravity`. With ``g`` the current
 estimate, collect the normals nearly parallel (``N_par``, angle < t) and nearly perpendicular
 (``N_perp``, angle within t of 90 degrees) to ``g`` and set::
 
@@ -24,32 +25,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nyud.camera import CameraParams
 from nyud.records import AccelSample
 
 #: the camera's up direction when the camera is level (camera y points down)
 CAMERA_UP = np.array([0.0, -1.0, 0.0])
 
 
-def gravity_seed(accel: AccelSample | None, *, max_tilt_deg: float = 60.0) -> tuple[np.ndarray, bool]:
-    """Up direction in camera coordinates from the accelerometer, and whether it was used.
+def gravity_seed(accel: AccelSample | None, camera: CameraParams | None = None, *,
+                 max_tilt_deg: float = 60.0) -> tuple[np.ndarray, bool]:
+    """Up direction in RGB-camera coordinates from the accelerometer, and whether it was used.
 
-    The Kinect's accelerometer measures the reaction to gravity, i.e. it points *up*, in the
-    device frame (x right, y up, z forward along the optical axis, libfreenect counts at
-    819 per g). The camera frame has y down, so ``up_camera = normalise(a_x, -a_y, a_z)``.
-    (``nyud.capture`` has no gravity module yet; this is the baselines' own convention.)
+    The accelerometer's gravity comes from :mod:`nyud.capture.gravity` (its axis convention and
+    the depth-to-RGB rotation of ``camera``; without ``camera`` the depth camera's frame is used,
+    which differs from the RGB camera's by well under a degree on a Kinect).
 
-    A missing reading, a zero vector, or a seed tilted more than ``max_tilt_deg`` from the level
-    camera's up (an implausible hand-held pose, or a different axis convention) falls back to
-    the level camera's up ``(0, -1, 0)``; the normal-based refinement corrects moderate tilt.
+    A missing or zero reading, or a seed tilted more than ``max_tilt_deg`` from the level
+    camera's up (an implausible pose, or a different axis convention), falls back to the level
+    camera's up ``(0, -1, 0)``; the normal-based refinement corrects moderate tilt either way.
     """
-    if accel is None:
+    from nyud.capture.gravity import down_in_depth_camera, down_in_rgb_camera
+
+    if accel is None or (accel.x, accel.y, accel.z) == (0, 0, 0):
         return CAMERA_UP.copy(), False
-    a = accel.acceleration
-    up = np.array([a[0], -a[1], a[2]])
-    norm = np.linalg.norm(up)
-    if not np.isfinite(norm) or norm == 0:
-        return CAMERA_UP.copy(), False
-    up = up / norm
+    down = down_in_depth_camera(accel)
+    if camera is not None:
+        down = down_in_rgb_camera(down, camera)
+    up = -down
     if up @ CAMERA_UP < np.cos(np.radians(max_tilt_deg)):
         return CAMERA_UP.copy(), False
     return up, True
@@ -143,7 +145,8 @@ def horizontal_axes(normals: np.ndarray, up: np.ndarray, *, vertical_tol_deg: fl
 
 
 def align_to_room(normals: np.ndarray, accel: AccelSample | None = None, *,
-                  max_normals: int = 20000, rng: np.random.Generator | None = None) -> RoomAlignment:
+                  camera: CameraParams | None = None, max_normals: int = 20000,
+                  rng: np.random.Generator | None = None) -> RoomAlignment:
     """Room alignment of a frame from its camera-frame normals (any shape ``(..., 3)``, NaN allowed).
 
     Parameters
@@ -152,6 +155,8 @@ def align_to_room(normals: np.ndarray, accel: AccelSample | None = None, *,
         Unit surface normals in camera coordinates.
     accel
         The frame's accelerometer sample (seed); ``None`` seeds with the level camera's up.
+    camera
+        Camera parameters (for the depth-to-RGB rotation of the accelerometer's gravity).
     max_normals
         Random subsample size used for the estimate (the estimate is a 3x3 eigenproblem; more
         normals add time, not accuracy).
@@ -161,7 +166,7 @@ def align_to_room(normals: np.ndarray, accel: AccelSample | None = None, *,
     flat = flat[np.isfinite(flat).all(axis=1)]
     if len(flat) > max_normals:
         flat = flat[rng.choice(len(flat), max_normals, replace=False)]
-    seed, used = gravity_seed(accel)
+    seed, used = gravity_seed(accel, camera)
     up, n_par, n_perp = refine_up(flat, seed) if len(flat) else (seed, 0, 0)
     x = horizontal_axes(flat, up)
     y = np.cross(up, x)

@@ -24,7 +24,7 @@ from nyud.baselines.geometry.normals import estimate_normals
 from nyud.baselines.geometry.planes import Plane, ransac_planes
 from nyud.baselines.geometry.pointcloud import backproject, frame_depth
 from nyud.baselines.geometry.regions3d import RegionGeometry, region_geometry, split_regions
-from nyud.camera import Intrinsics
+from nyud.camera import CameraParams, Intrinsics
 from nyud.records import Frame
 
 
@@ -106,7 +106,7 @@ def relative_depth(depth: np.ndarray) -> np.ndarray:
 
 
 def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
-                  config: GeometryConfig | None = None) -> SceneGeometry:
+                  config: GeometryConfig | None = None, camera: CameraParams | None = None) -> SceneGeometry:
     """Run the geometry pass on a depth map (see the module docstring).
 
     Parameters
@@ -117,12 +117,14 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
         RGB-camera intrinsics (registered depth is in the RGB image plane).
     accel
         :class:`nyud.records.AccelSample` or ``None``.
+    camera
+        Full camera parameters, for referring the accelerometer's gravity to the RGB camera.
     """
     config = config or GeometryConfig()
     rng = np.random.default_rng(config.seed)
     points = backproject(depth, intrinsics)
     normals = estimate_normals(points, config.normal_window)
-    alignment = align_to_room(normals, accel, rng=rng)
+    alignment = align_to_room(normals, accel, camera=camera, rng=rng)
     room_points = alignment.to_room(points).astype(np.float32)
     room_normals = alignment.to_room(normals).astype(np.float32)
 
@@ -172,6 +174,13 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
                          relative_depth=relative_depth(depth), room_size=room_size)
 
 
-def analyse_frame(frame: Frame, intrinsics: Intrinsics, config: GeometryConfig | None = None) -> SceneGeometry:
-    """:func:`analyse_scene` on a :class:`~nyud.records.Frame` (its filled depth if present)."""
-    return analyse_scene(frame_depth(frame), intrinsics, frame.accel, config)
+def analyse_frame(frame: Frame, camera: CameraParams | Intrinsics,
+                  config: GeometryConfig | None = None) -> SceneGeometry:
+    """:func:`analyse_scene` on a :class:`~nyud.records.Frame` (its filled depth if present).
+
+    ``camera``: the dataset's :class:`~nyud.camera.CameraParams` (its RGB intrinsics are used),
+    or bare RGB intrinsics.
+    """
+    if isinstance(camera, CameraParams):
+        return analyse_scene(frame_depth(frame), camera.rgb, frame.accel, config, camera)
+    return analyse_scene(frame_depth(frame), camera, frame.accel, config)

@@ -107,7 +107,7 @@ class SupportPipeline(Baseline):
         hit = cache.get(key)
         if hit is not None:
             return hit
-        scene = analyse_frame(frame, camera.rgb, GeometryConfig(normal_window=cfg.normal_window, seed=cfg.seed))
+        scene = analyse_frame(frame, camera, GeometryConfig(normal_window=cfg.normal_window, seed=cfg.seed))
         ff = frame_features(frame.rgb, regions, scene, sift_step=cfg.sift_step, sift_size=cfg.sift_size)
         cache.put(key, ff)
         return ff
