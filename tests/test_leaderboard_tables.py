@@ -175,9 +175,13 @@ def test_cli_add_list_remove(tmp_path, capsys, monkeypatch):
     bad.write_text(json.dumps(make_result(content_hash="sha256:" + "11" * 32)))
     assert main(["leaderboard", "add", str(good), "--db", str(db)]) == 0
     assert capsys.readouterr().out.startswith("1\tsupport-lp\t")
-    assert main(["leaderboard", "add", str(bad), "--db", str(db)]) == 2
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(make_result("support-classifier")))
+    assert main(["leaderboard", "add", str(other), str(bad), "--db", str(db)]) == 2
     err = capsys.readouterr().err
     assert "bad.json" in err and "dataset.content_hash" in err
+    with ResultsStore(db, datasets=FakeDatasetStore()) as check:
+        assert [r.method for r in check.results()] == ["support-lp"]  # nothing of the bad batch
     broken = tmp_path / "broken.json"
     broken.write_text("{nope")
     assert main(["leaderboard", "add", str(broken), "--db", str(db)]) == 2

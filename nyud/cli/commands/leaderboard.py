@@ -6,8 +6,8 @@ Subcommands::
     nyud leaderboard list [--task T] [--dataset NAME[@VERSION]] [--json] [--db DB]
     nyud leaderboard remove ID [--db DB]
     nyud leaderboard tables [--db DB] -o DIR [--dataset D] [--split test]
-    nyud leaderboard plots  [--db DB] -o DIR [--dataset D] [--split test]
-    nyud leaderboard html   [--db DB] -o DIR [--dataset D] [--split test]
+    nyud leaderboard plots  [--db DB] -o DIR [--dataset D] [--split test] [--store DATASETS]
+    nyud leaderboard html   [--db DB] -o DIR [--dataset D] [--split test] [--store DATASETS]
 
 See docs/leaderboard.md.
 """
@@ -66,6 +66,8 @@ def register(subparsers) -> None:
         cmd.add_argument("--dataset", metavar="NAME[@VERSION]",
                          help="only results on this dataset (default: every dataset version)")
         cmd.add_argument("--split", default="test", help="evaluation split (default: test)")
+        if name != "tables":
+            add_store_argument(cmd)  # the dataset store the support drawings read frames from
         cmd.set_defaults(func={"tables": run_tables, "plots": run_plots, "html": run_html}[name])
 
 
@@ -79,14 +81,22 @@ def _open(args, *, datasets=None):
 
 
 def run_add(args) -> int:
+    from nyud.leaderboard.schema import validate_result
+
+    results = []
+    for path in args.results:
+        try:
+            result = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise UserError("result file not found", path=path) from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputFormatError(f"not valid JSON: {exc}", path=path) from None
+        results.append((path, result))
     with _open(args, datasets=store_root(args)) as store:
-        for path in args.results:
-            try:
-                result = json.loads(path.read_text(encoding="utf-8"))
-            except FileNotFoundError:
-                raise UserError("result file not found", path=path) from None
-            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-                raise InputFormatError(f"not valid JSON: {exc}", path=path) from None
+        # check every file before recording any, so one bad file does not leave half a batch
+        for path, result in results:
+            store.check_dataset(validate_result(result, source=path), source=path)
+        for path, result in results:
             result_id = store.add(result, source=path)
             print(f"{result_id}\t{result.get('method')}\t{path}")
     return 0
@@ -134,7 +144,8 @@ def run_plots(args) -> int:
     from nyud.leaderboard.plots import write_plots
 
     with _open(args) as store:
-        report = write_plots(store, args.output, dataset=args.dataset, split=args.split)
+        report = write_plots(store, args.output, dataset=args.dataset, split=args.split,
+                             datasets_root=store_root(args))
     for line in report.lines():
         print(line)
     return 0
@@ -144,7 +155,8 @@ def run_html(args) -> int:
     from nyud.leaderboard.site import write_site
 
     with _open(args) as store:
-        index = write_site(store, args.output, dataset=args.dataset, split=args.split)
+        index = write_site(store, args.output, dataset=args.dataset, split=args.split,
+                           datasets_root=store_root(args))
     print(index)
     return 0
 
