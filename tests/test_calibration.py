@@ -92,12 +92,19 @@ def calib_dir(tmp_path_factory):
         R_rgb, t_rgb = cam.rotation @ R_ir, cam.rotation @ t_ir + cam.translation
         cv2.imwrite(str(root / "rgb" / f"view{i:02d}.png"), render_board(cam.rgb, R_rgb, t_rgb, BOARD))
         ir = render_board(cam.depth, R_ir, t_ir, BOARD).astype(np.uint16) * 4  # 10-bit IR
-        cv2.imwrite(str(root / "ir" / f"view{i:02d}.png"), ir)
+        cv2.imwrite(str(root / "ir" / f"ir_{i:04d}.png"), ir)
     cv2.imwrite(str(root / "ir" / "blank.png"), np.full((H, W), 128, np.uint8))
     (root / "board.json").write_text(json.dumps({"pattern": list(BOARD.pattern),
                                                  "square_size": BOARD.square_size}))
     (root / "truth.json").write_text(json.dumps(cam.to_dict()))
     return root
+
+
+def test_pair_key():
+    from pathlib import Path
+
+    assert cal.pair_key(Path("rgb_0003.ppm")) == cal.pair_key(Path("ir_3.pgm")) == "3"
+    assert cal.pair_key(Path("view.png")) == "view"
 
 
 def test_object_points_order():
@@ -139,8 +146,13 @@ def test_calibration_recovers_truth(calib_dir):
     assert err["extrinsics"]["rotation_deg"] < 0.1
     assert err["extrinsics"]["translation_mm"] < 1.0
     # a wrong answer is detected: the NYU default is far from this truth
-    bad = cal.compare_to_truth(CameraParams.nyu_v2(), truth)
-    assert bad["extrinsics"]["rotation_deg"] > 90
+    # the NYU file's det -1 rotation is compared in its equivalent proper form (-R, -T)
+    nyu = CameraParams.nyu_v2()
+    flipped = CameraParams(rgb=nyu.rgb, depth=nyu.depth, rotation=-nyu.rotation,
+                           translation=-nyu.translation)
+    ex = cal.compare_to_truth(flipped, nyu)["extrinsics"]
+    assert ex["rotation_deg"] < 1e-6 and ex["translation_mm"] < 1e-9
+    assert cal.compare_to_truth(nyu, truth)["extrinsics"]["rotation_deg"] > 0.3
     same = cal.compare_to_truth(truth, truth)
     assert same["rgb"]["max_pixel_displacement"] < 1e-6 and same["extrinsics"]["translation_mm"] == 0
     import dataclasses

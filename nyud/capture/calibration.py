@@ -15,7 +15,8 @@ the 5-parameter distortion model ``k1 k2 p1 p2 k3``; nyu-formats.md §2). We do 
    swapped order).
 
 Input layout (``CALIB_DIR``): ``rgb/`` and ``ir/`` folders of images (PNG, PGM/PPM, JPEG;
-8- or 16-bit), paired by file stem, and optionally ``board.json``
+8- or 16-bit), paired by the last number in the file name (``rgb_0003.ppm`` with
+``ir_0003.pgm``; :func:`pair_key`), and optionally ``board.json``
 ``{"pattern": [columns, rows], "square_size": metres}`` giving the board's *inner* corner
 counts and square size (or pass them explicitly). The raw-to-metres constants
 (``depth_param1/2``) are not observable from checkerboards and are kept at the NYU values
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -137,6 +139,13 @@ def detect_folder(folder: Path, board: Board) -> list[Detection]:
     return out
 
 
+def pair_key(path: Path) -> str:
+    """What pairs an RGB image with its IR image: the last number in the file stem
+    (``rgb_0003.ppm`` <-> ``ir_0003.pgm``), or the whole stem if it has no digits."""
+    numbers = re.findall(r"\d+", path.stem)
+    return str(int(numbers[-1])) if numbers else path.stem
+
+
 @dataclass
 class CameraCalibration:
     """One camera's calibration and its fit."""
@@ -181,8 +190,9 @@ def calibrate_stereo(ir: list[Detection], rgb: list[Detection], board: Board,
     """
     import cv2
 
-    by_stem = {d.path.stem: d for d in rgb if d.corners is not None}
-    pairs = [(d, by_stem[d.path.stem]) for d in ir if d.corners is not None and d.path.stem in by_stem]
+    by_key = {pair_key(d.path): d for d in rgb if d.corners is not None}
+    pairs = [(d, by_key[pair_key(d.path)]) for d in ir
+             if d.corners is not None and pair_key(d.path) in by_key]
     if len(pairs) < 1:
         raise UserError("no view where both the RGB and the IR camera saw the checkerboard",
                         field="pairs", expected="images with the same name in rgb/ and ir/",
@@ -260,6 +270,18 @@ def calibrate_folder(calib_dir: str | Path, *, pattern: tuple[int, int] | None =
     return CalibrationResult(camera, rgb, ir, rms, pairs, rejected)
 
 
+def _proper(camera: CameraParams) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, T)`` with ``det R = +1`` that projects exactly like the camera's ``(R, T)``.
+
+    The published NYU calibration has ``det R = -1`` (``R ≈ -I``, nyu-formats.md §2); since the
+    pinhole projection is invariant to ``P -> -P``, ``(R, T)`` and ``(-R, -T)`` map every depth
+    pixel to the same RGB pixel, so the comparison is made on the proper-rotation form.
+    """
+    if np.linalg.det(camera.rotation) < 0:
+        return -camera.rotation, -camera.translation
+    return camera.rotation, camera.translation
+
+
 def _rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     """Angle of the rotation ``a @ b.T`` in degrees (0 = identical)."""
     cos = (np.trace(a @ b.T) - 1.0) / 2.0
@@ -272,7 +294,8 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
     Per camera: absolute errors of ``fx fy cx cy`` (pixels) and of ``k1 k2 p1 p2 k3``, and the
     maximum and RMS displacement (pixels) the whole model error causes over the image (both
     models applied to the same rays, with ``cv2.projectPoints``); for the
-    extrinsics: the angle of ``R_est R_trueᵀ`` (degrees) and ``||T_est - T_true||`` (mm).
+    extrinsics: the angle of ``R_est R_trueᵀ`` (degrees) and ``||T_est - T_true||`` (mm), both
+    after bringing each ``(R, T)`` to its proper-rotation equivalent (:func:`_proper`).
     """
     out: dict = {}
     for name in ("rgb", "depth"):
@@ -281,9 +304,11 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
                 for key in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")}
         errs["max_pixel_displacement"], errs["rms_pixel_displacement"] = _model_displacement(est, tru)
         out[name] = errs
+    r_est, t_est = _proper(camera)
+    r_tru, t_tru = _proper(truth)
     out["extrinsics"] = {
-        "rotation_deg": _rotation_angle_deg(camera.rotation, truth.rotation),
-        "translation_mm": float(np.linalg.norm(camera.translation - truth.translation) * 1000.0),
+        "rotation_deg": _rotation_angle_deg(r_est, r_tru),
+        "translation_mm": float(np.linalg.norm(t_est - t_tru) * 1000.0),
     }
     return out
 
