@@ -7,6 +7,8 @@ import json
 
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_leaderboard_fixtures import FIXTURE_HASH, FakeDatasetStore, make_result
 
 from nyud.cli import main
@@ -212,3 +214,30 @@ def test_undefined_metrics_are_null_and_left_out(store):
     assert table.is_empty
     assert table.notes[1] == ("Left out, their results have no value for this table's metrics or config "
                               "filters: Energy Min (LP) (support-lp).")
+
+
+# -- against an obvious implementation ---------------------------------------------------------
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["s0", "s1", "s2", "s3"]), st.floats(0, 1)), min_size=1, max_size=12))
+def test_cell_is_mean_of_latest_value_per_split_set(additions):
+    from nyud.leaderboard.store import StoredResult
+
+    results = [StoredResult(id=i, method="semantic-rgbd-sift-3d-prior-crf", config={}, task="semantic",
+                            dataset_name="d", dataset_version="1", dataset_hash="h", split="test",
+                            split_set=split_set, nyud_version="0", scored_at="t", recorded_at="t",
+                            metrics={"class_accuracy": value})
+               for i, (split_set, value) in enumerate(additions)]
+    latest = {}
+    for split_set, value in additions:
+        latest[split_set] = value * 100
+    values = list(latest.values())
+    expected_mean = sum(values) / len(values)
+    expected_std = (None if len(values) < 2 else
+                    (sum((v - expected_mean) ** 2 for v in values) / (len(values) - 1)) ** 0.5)
+    (row,) = compute_table(TABLES_BY_ID["4.3"], results).rows
+    cell = row.cells[0]
+    assert cell.n == len(values)
+    assert cell.mean == pytest.approx(expected_mean, abs=1e-9)
+    assert cell.std == (None if expected_std is None else pytest.approx(expected_std, abs=1e-9))
