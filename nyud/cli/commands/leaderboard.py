@@ -72,12 +72,15 @@ def register(subparsers) -> None:
 
 
 def _open(args, *, datasets=None):
-    from nyud.leaderboard.store import ResultsStore
+    from nyud.leaderboard.store import ResultsStore, default_db_path
 
-    if args.leaderboard_command != "add" and args.db is not None and not args.db.exists():
-        raise UserError("no results store here", path=args.db, expected="an existing .sqlite file",
-                        got="missing")
-    return ResultsStore(args.db, datasets=datasets)
+    path = args.db if args.db is not None else default_db_path()
+    # only `add` creates a store; reading commands never leave an empty file behind
+    if args.leaderboard_command != "add" and not path.exists():
+        raise UserError("no results store here (record results with `nyud score --record` or "
+                        "`nyud leaderboard add`, or pass --db)", path=path,
+                        expected="an existing .sqlite file", got="missing")
+    return ResultsStore(path, datasets=datasets)
 
 
 def run_add(args) -> int:
