@@ -1,0 +1,208 @@
+"""Depth in-painting (NYU ``depths`` from ``rawDepths``): the two toolbox methods and baselines.
+
+Thesis section 3.2.4 and nyu-formats.md sections 6-7. Depth is float32 metres with NaN holes in
+and out (nyud's convention); the toolbox's "0 or 10 m = noise" convention is applied only inside
+``mode="toolbox"``:
+
+========================  ============================================  ========================
+function                  method                                        modes
+========================  ============================================  ========================
+fill_depth_colorization   Levin et al. colorization (labelled ``depths``)  toolbox, default
+fill_depth_cross_bf       multi-scale cross-bilateral filter (``cbf.cpp``)  toolbox, default
+fill_nearest              nearest measured pixel (baseline)             -
+fill_opencv_inpaint       OpenCV ``inpaint`` Telea / Navier-Stokes (baseline)  -
+========================  ============================================  ========================
+
+``mode="toolbox"`` reproduces the toolbox: holes are NaN *and* exactly ``max_depth`` (10 m,
+what the toolbox's registration clips far readings to); the cross-bilateral fill quantises
+depth to 8 bits (``uint8(depth / max * 255)``) before filtering and truncates its result to 8
+bits. ``mode="default"`` treats only NaN as missing (a 10 m reading is a measurement) and the
+cross-bilateral filter works on float depth (no quantisation; see docs/registration-and-filling.md
+for the measured gain). Colorization has no quantisation in either mode.
+
+The toolbox's cross-bilateral filter leaves pixels farther than its coarsest window from any
+measurement unfilled (0); these are NaN here, and :func:`fill_depth` (used by ``nyud fill``)
+completes them - and nothing else - with the nearest filled value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nyud.capture.fill_colorization import colorize_depth
+from nyud.capture.fill_colorization import rgb2gray as _rgb2gray_float
+from nyud.capture.fill_cross_bf import cross_bilateral_fill
+from nyud.errors import ValidationError
+
+MODES = ("toolbox", "default")
+METHODS = ("colorization", "cross-bf")
+#: the toolbox's clip value, treated as "noise" by its filling code
+TOOLBOX_MAX_DEPTH = 10.0
+
+
+@dataclass(frozen=True)
+class FillResult:
+    """A filled depth map and what it took.
+
+    Attributes
+    ----------
+    depth
+        ``(H, W)`` float32 metres, finite everywhere.
+    holes
+        ``(H, W)`` bool, the pixels that were treated as missing.
+    completed
+        ``(H, W)`` bool, pixels the method could not reach, set to the nearest filled value.
+    """
+
+    depth: np.ndarray
+    holes: np.ndarray
+    completed: np.ndarray
+
+
+# -- edges: validation and the toolbox conventions ------------------------------------------------
+def _check_inputs(rgb: np.ndarray, depth: np.ndarray, mode: str) -> None:
+    if mode not in MODES:
+        raise ValidationError("unknown fill mode", field="mode", expected=" | ".join(MODES), got=mode)
+    if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValidationError("rgb must be an H x W x 3 uint8 array", field="rgb", expected="uint8 (H, W, 3)",
+                              got=f"{getattr(rgb, 'dtype', type(rgb).__name__)} {getattr(rgb, 'shape', '')}")
+    if not isinstance(depth, np.ndarray) or depth.shape != rgb.shape[:2]:
+        raise ValidationError("depth must have the rgb image's height and width", field="depth",
+                              expected=rgb.shape[:2], got=getattr(depth, "shape", None))
+
+
+def missing_mask(depth: np.ndarray, mode: str = "default", max_depth: float = TOOLBOX_MAX_DEPTH) -> np.ndarray:
+    """Pixels to fill: NaN (and, in toolbox mode, exactly ``max_depth``, the toolbox's noise)."""
+    missing = ~np.isfinite(depth)
+    if mode == "toolbox":
+        missing |= depth == max_depth
+    return missing
+
+
+def _measured(depth: np.ndarray, missing: np.ndarray) -> float:
+    if missing.all():
+        raise ValidationError("the frame has no measured depth to fill from", field="depth",
+                              expected="at least one measured pixel", got="all missing")
+    return float(np.max(depth[~missing]))
+
+
+def matlab_uint8(values: np.ndarray) -> np.ndarray:
+    """MATLAB ``uint8(double)``: round half away from zero, saturate (inputs >= 0 here)."""
+    return np.clip(np.floor(np.asarray(values, dtype=np.float64) + 0.5), 0, 255).astype(np.uint8)
+
+
+def rgb2gray_uint8(rgb: np.ndarray) -> np.ndarray:
+    """MATLAB ``rgb2gray`` of a uint8 image (computed in double, rounded to uint8)."""
+    return matlab_uint8(_rgb2gray_float(rgb.astype(np.float64)))
+
+
+# -- the two methods --------------------------------------------------------------------------------
+def fill_depth_colorization(rgb: np.ndarray, depth: np.ndarray, alpha: float = 1.0,
+                            mode: str = "toolbox") -> np.ndarray:
+    """Fill holes by colorization (toolbox ``fill_depth_colorization.m``, nyu-formats.md 6).
+
+    Parameters
+    ----------
+    rgb
+        ``(H, W, 3)`` uint8; scaled to [0, 1] as the toolbox requires.
+    depth
+        ``(H, W)`` metres, NaN = missing.
+    alpha
+        Weight of the measured values (soft constraints), 1 in the toolbox.
+    mode
+        ``"toolbox"`` (holes: NaN or exactly 10 m) or ``"default"`` (holes: NaN).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(H, W)`` float32 metres, finite everywhere (measured pixels are smoothed slightly,
+        as in the toolbox).
+    """
+    _check_inputs(rgb, depth, mode)
+    missing = missing_mask(depth, mode)
+    _measured(depth, missing)
+    gray = _rgb2gray_float(rgb.astype(np.float64) / 255.0)
+    filled = colorize_depth(gray, np.where(missing, 0.0, depth.astype(np.float64)), ~missing, alpha)
+    return filled.astype(np.float32)
+
+
+def fill_depth_cross_bf(rgb: np.ndarray, depth: np.ndarray, space_sigmas=(12.0, 5.0, 8.0),
+                        range_sigmas=(0.2, 0.08, 0.02), mode: str = "toolbox") -> np.ndarray:
+    """Fill holes with the multi-scale cross-bilateral filter (``fill_depth_cross_bf.m``, section 7).
+
+    Parameters
+    ----------
+    rgb
+        ``(H, W, 3)`` uint8; the guide is its MATLAB ``rgb2gray`` (uint8).
+    depth
+        ``(H, W)`` metres, NaN = missing.
+    space_sigmas, range_sigmas
+        Per scale, finest first (toolbox defaults).
+    mode
+        ``"toolbox"``: 8-bit depth as the toolbox; ``"default"``: float depth, NaN-only holes.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(H, W)`` float32 metres; NaN where the filter could not reach (see :func:`fill_depth`).
+    """
+    _check_inputs(rgb, depth, mode)
+    missing = missing_mask(depth, mode)
+    max_obs = _measured(depth, missing)
+    gray01 = (rgb2gray_uint8(rgb) / 255.0).astype(np.float32)
+    ratio = np.where(missing, 0.0, np.minimum(depth.astype(np.float64) / max_obs, 1.0))
+    if mode == "toolbox":
+        depth8 = matlab_uint8(ratio * 255)
+        filled01, unfilled = cross_bilateral_fill((depth8 / 255.0).astype(np.float32), gray01, missing,
+                                                  space_sigmas, range_sigmas)
+        # cbf.cpp: result = static_cast<uint8_t>(value * 255) at missing pixels
+        out8 = np.where(missing, (filled01 * np.float32(255)).astype(np.uint8), depth8)
+        metres = out8 / 255.0 * max_obs
+    else:
+        filled01, unfilled = cross_bilateral_fill(ratio.astype(np.float32), gray01, missing,
+                                                  space_sigmas, range_sigmas)
+        metres = np.where(missing, filled01 * max_obs, depth)
+    metres = metres.astype(np.float32)
+    metres[unfilled] = np.nan
+    return metres
+
+
+# -- baselines --------------------------------------------------------------------------------------
+def fill_nearest(depth: np.ndarray) -> np.ndarray:
+    """Every missing (NaN) pixel takes the value of the nearest measured pixel (Euclidean)."""
+    from scipy.ndimage import distance_transform_edt
+
+    missing = ~np.isfinite(depth)
+    _measured(depth, missing)
+    _, (rows, cols) = distance_transform_edt(missing, return_indices=True)
+    return depth[rows, cols].astype(np.float32)
+
+
+def fill_opencv_inpaint(depth: np.ndarray, radius: float = 5.0, method: str = "telea") -> np.ndarray:
+    """OpenCV ``inpaint`` (Telea or Navier-Stokes) of the NaN pixels of a float depth map."""
+    import cv2
+
+    missing = ~np.isfinite(depth)
+    _measured(depth, missing)
+    flag = {"telea": cv2.INPAINT_TELEA, "ns": cv2.INPAINT_NS}.get(method)
+    if flag is None:
+        raise ValidationError("unknown inpaint method", field="method", expected="telea | ns", got=method)
+    src = np.where(missing, 0, depth).astype(np.float32)
+    return cv2.inpaint(src, missing.astype(np.uint8), float(radius), flag).astype(np.float32)
+
+
+# -- what nyud fill uses -----------------------------------------------------------------------------
+def fill_depth(rgb: np.ndarray, depth: np.ndarray, method: str = "colorization", mode: str = "toolbox") -> FillResult:
+    """Fill with ``method`` and complete any unreachable pixel with the nearest filled value."""
+    if method == "colorization":
+        filled = fill_depth_colorization(rgb, depth, mode=mode)
+    elif method == "cross-bf":
+        filled = fill_depth_cross_bf(rgb, depth, mode=mode)
+    else:
+        raise ValidationError("unknown fill method", field="method", expected=" | ".join(METHODS), got=method)
+    completed = ~np.isfinite(filled)
+    if completed.any():
+        filled = fill_nearest(filled)
+    return FillResult(depth=filled, holes=missing_mask(depth, mode), completed=completed)

@@ -1,0 +1,154 @@
+"""Depth filling by colorization (Levin, Lischinski & Weiss 2004), as the NYU toolbox does it.
+
+The labelled NYU V2 set's ``depths`` are the ``rawDepths`` in-painted with the toolbox's
+``fill_depth_colorization.m`` (nyu-formats.md section 6): depth is propagated from the measured
+pixels to the holes so that each pixel is a weighted average of its 3 x 3 neighbours, with
+weights that are large between pixels of similar intensity (thesis section 3.2.4: filling
+"respecting the edges in intensity").
+
+The system (exact, per pixel ``p`` with gray value ``g_p`` and neighbours ``N(p)``, 8 or fewer
+at the border):
+
+.. math::
+
+   \\sigma_p^2 &= \\max\\bigl(0.6\\,\\mathrm{var}(\\{g_q\\}_{q\\in N(p)\\cup\\{p\\}}),\\;
+                 \\min_{q\\in N(p)} (g_q - g_p)^2 / \\ln 100,\\; 2\\cdot10^{-6}\\bigr)
+
+   w_{pq} &= \\exp\\bigl(-(g_q - g_p)^2 / \\sigma_p^2\\bigr) \\Big/ \\sum_{q'} \\exp(\\dots)
+
+   x_p - \\sum_{q \\in N(p)} w_{pq} x_q + \\alpha m_p x_p &= \\alpha m_p d_p
+
+with ``var`` the population variance, ``m_p`` = 1 where depth is measured, ``d`` the depth
+divided by its maximum measured value (and clipped to 1), gray = MATLAB ``rgb2gray`` of the RGB
+scaled to [0, 1]. The solution times the maximum is the filled depth; measured pixels are soft
+constraints (they are smoothed too).
+
+The matrix is built with array operations (no loop over pixels) and solved with GMRES
+preconditioned by an exact sparse LU (SuperLU) of the hole block and a Jacobi step on the
+measured block; see :func:`solve_colorization_system`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from nyud.errors import ValidationError
+
+#: MATLAB ``rgb2gray`` weights (first row of the inverse NTSC matrix; 0.2989, 0.5870, 0.1140)
+RGB2GRAY = np.array([0.298936021293775, 0.587043074451121, 0.114020904255103])
+
+# the 8 neighbour offsets (di, dj) of the 3 x 3 window, in the toolbox's order (ii outer, jj inner)
+_OFFSETS = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+
+
+def rgb2gray(rgb01: np.ndarray) -> np.ndarray:
+    """MATLAB ``rgb2gray`` of a float RGB image (no rounding)."""
+    return np.asarray(rgb01, dtype=np.float64) @ RGB2GRAY
+
+
+def neighbour_weights(gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The normalised affinities ``w_pq`` of every pixel to its 8 neighbours.
+
+    Returns
+    -------
+    weights
+        ``(8, H, W)`` float64, 0 for neighbours outside the image.
+    inside
+        ``(8, H, W)`` bool, whether the neighbour exists.
+    """
+    height, width = gray.shape
+    padded = np.pad(gray, 1, mode="constant", constant_values=np.nan)
+    nbrs = np.stack([padded[1 + di:1 + di + height, 1 + dj:1 + dj + width] for di, dj in _OFFSETS])
+    inside = ~np.isnan(nbrs)
+    count = inside.sum(axis=0)
+    nbr0 = np.where(inside, nbrs, 0.0)
+    mean = (nbr0.sum(axis=0) + gray) / (count + 1)
+    var = (np.where(inside, (nbrs - mean) ** 2, 0.0).sum(axis=0) + (gray - mean) ** 2) / (count + 1)
+    diff2 = np.where(inside, (nbr0 - gray) ** 2, 0.0)
+    min_diff2 = np.where(inside, diff2, np.inf).min(axis=0)
+    csig = np.maximum(var * 0.6, -min_diff2 / np.log(0.01))  # toolbox: if csig < -mgv/log(0.01)
+    csig = np.maximum(csig, 2e-6)
+    weights = np.where(inside, np.exp(-diff2 / csig), 0.0)
+    weights /= weights.sum(axis=0)
+    return weights, inside
+
+
+def colorization_system(gray: np.ndarray, known: np.ndarray, depth01: np.ndarray,
+                        alpha: float = 1.0) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The sparse system ``(A + G) x = b`` of the module docstring, pixels in row-major order."""
+    height, width = gray.shape
+    n = height * width
+    weights, inside = neighbour_weights(gray)
+    # one diagonal per neighbour offset: entry (p, p + di*W + dj) = -w
+    offsets = [di * width + dj for di, dj in _OFFSETS]
+    data = np.zeros((len(offsets) + 1, n))
+    for k, off in enumerate(offsets):
+        # dia_matrix stores A[i, i + off] at data[k, i + off]
+        column = -weights[k].ravel()
+        if off >= 0:
+            data[k, off:] = column[: n - off]
+        else:
+            data[k, : n + off] = column[-off:]
+    data[-1] = 1.0 + alpha * known.ravel()
+    matrix = sp.dia_matrix((data, offsets + [0]), shape=(n, n)).tocsr()
+    matrix.eliminate_zeros()
+    b = alpha * known.ravel() * depth01.ravel()
+    return matrix, b
+
+
+def solve_colorization_system(matrix: sp.csr_matrix, b: np.ndarray, known: np.ndarray,
+                              rtol: float = 1e-10) -> np.ndarray:
+    """Solve the colorization system to (near) machine precision.
+
+    The unknowns split into holes ``U`` and measured pixels ``K``. Rows of ``K`` are strongly
+    diagonally dominant (diagonal ``1 + alpha``, off-diagonal sum 1), so the system is
+    preconditioned by the block lower-triangular ``[[A_UU, 0], [A_KU, D_K]]``: an exact sparse
+    LU of the (much smaller) hole block, where depth diffuses over long distances, and a Jacobi
+    step on the measured block. GMRES then converges in a few tens of iterations regardless of
+    hole size, much faster than a direct LU of the whole 9-point grid.
+    """
+    known = known.ravel()
+    holes = np.flatnonzero(~known)
+    measured = np.flatnonzero(known)
+    if holes.size == 0 or measured.size == 0 or holes.size > 0.6 * known.size:
+        return spla.spsolve(matrix.tocsc(), b, permc_spec="MMD_AT_PLUS_A")
+    a_uu = matrix[holes][:, holes].tocsc()
+    a_ku = matrix[measured][:, holes].tocsr()
+    d_k = matrix.diagonal()[measured]
+    try:
+        lu = spla.splu(a_uu, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except RuntimeError:  # singular hole block (weights underflowed): let SuperLU pivot
+        return spla.spsolve(matrix.tocsc(), b, permc_spec="MMD_AT_PLUS_A")
+
+    def precondition(r: np.ndarray) -> np.ndarray:
+        z = np.empty_like(r)
+        z_u = lu.solve(r[holes])
+        z[holes] = z_u
+        z[measured] = (r[measured] - a_ku @ z_u) / d_k
+        return z
+
+    m = spla.LinearOperator(matrix.shape, matvec=precondition, dtype=np.float64)
+    x0 = precondition(b)
+    x, info = spla.gmres(matrix, b, x0=x0, M=m, rtol=rtol, atol=0.0, restart=60, maxiter=20)
+    if info != 0:  # not converged (should not happen): fall back to a direct solve
+        return spla.spsolve(matrix.tocsc(), b, permc_spec="MMD_AT_PLUS_A")
+    return x
+
+
+def colorize_depth(gray: np.ndarray, depth: np.ndarray, known: np.ndarray, alpha: float = 1.0) -> np.ndarray:
+    """The toolbox algorithm on arrays: ``depth`` in metres, ``known`` the measured mask.
+
+    Returns float64 metres (every pixel, measured ones smoothed).
+    """
+    if not known.any():
+        raise ValidationError("no measured depth to fill from", field="depth",
+                              expected="at least one measured pixel", got="none")
+    max_depth = float(depth[known].max())
+    depth01 = np.where(known, depth, 0.0) / max_depth
+    depth01[depth01 > 1] = 1.0
+    matrix, b = colorization_system(gray, known, depth01, alpha)
+    x = solve_colorization_system(matrix, b, known)
+    return x.reshape(gray.shape) * max_depth
