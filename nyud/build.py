@@ -205,7 +205,7 @@ class _PendingVersion:
         return self._read(frame_id)
 
 
-def _check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
+def check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
     """Diff the pending version against its parent; refuse a wrong bump; the changelog text."""
     report = diff(parent_ds, _PendingVersion(writer, read_annotation))
     bump = required_bump(
@@ -328,7 +328,7 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
             if parent_ds is not None:
                 from nyud.annotations import io as ann_io
 
-                bump, changelog = _check_against_parent(
+                bump, changelog = check_against_parent(
                     writer, parent_ds,
                     lambda fid: ann_io.read_annotation(inputs.annotations_dir, fid, inputs.names))
             else:
@@ -369,7 +369,7 @@ def resplit(store: DatasetStore, name: str, version: str, new_version: str,
             for fid in track(src.frame_ids, total=len(src), desc="copy"):
                 writer.add_frame(src.read_frame(fid), src.read_annotation(fid))
             writer.set_splits(made)
-            bump, writer.changelog = _check_against_parent(writer, src, src.read_annotation)
+            bump, writer.changelog = check_against_parent(writer, src, src.read_annotation)
         annotated = writer.annotated
     with store.open(name, new_version) as ds:
         content_hash = ds.content_hash

@@ -267,3 +267,18 @@ def test_support_labels_exported_in_nyu_numbering_and_imported_back(tmp_path):
     with pytest.raises(InputFormatError, match="one cell per frame"):
         nyu_mat.import_nyu_mat(tmp_path / "out" / nyu_mat.LABELED_FILE, store, "back2", "1.0.0",
                                support=bad)
+
+
+def test_import_new_version_follows_the_version_rules(tmp_path):
+    data = official_like_arrays(5, seed=1)
+    store = DatasetStore(tmp_path / "store")
+    nyu_mat.import_nyu_mat(write_official_like(tmp_path / "a.mat", data), store, "nyu", "1.0.0")
+    data["labels"][2][0, :7] = 3  # a corrected label
+    fixed = write_official_like(tmp_path / "b.mat", data)
+    with pytest.raises(DatasetError, match="patch change") as info:
+        nyu_mat.import_nyu_mat(fixed, store, "nyu", "1.1.0")
+    assert info.value.expected == "1.0.1" and store.versions("nyu") == ["1.0.0"]
+    report = nyu_mat.import_nyu_mat(fixed, store, "nyu", "1.0.1")
+    assert any("latest version, 1.0.0" in n for n in report.notes)
+    log = (store.path("nyu", "1.0.1") / "CHANGELOG.md").read_text()
+    assert "changed labels" in log and "7 px" in log

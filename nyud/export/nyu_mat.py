@@ -666,6 +666,9 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
     support
         Optional ``support_labels.mat``, converted from NYU region numbering to our
         ``(label, instance)`` relations.
+    parent
+        Optional parent version: the semantic-version rules of :mod:`nyud.build` are checked
+        against it and the CHANGELOG is the diff.
     """
     from nyud.progress import track
 
@@ -696,6 +699,22 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
                              "splits": str(Path(splits).name) if splits else None,
                              "support": str(Path(support).name) if support else None}}
         stray = 0
+        parent_ds = None
+        if parent is None and store.versions(name):
+            parent = store.versions(name)[-1]
+            notes.append(f"parent defaults to the latest version, {parent}")
+        if parent is not None:
+            from nyud.build import plausible_successor
+
+            plausible_successor(parent, version)
+            parent_ds = store.open(name, parent)
+
+        def annotation_of(fid: str) -> Annotation:
+            # re-read one frame's annotation (the version check diffs changed frames only)
+            i = ids.index(fid)
+            _, ann, _ = record_to_frame(mat.read(i, strings, accel), mat.names, fid)
+            return _with_support(ann, support_cells[i]) if support_cells is not None else ann
+
         with store.create(name, version, names=mat.names, camera=camera, parent=parent,
                           config=config) as writer:
             for i in track(range(mat.n), total=mat.n, desc="import"):
@@ -720,10 +739,18 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
                 scene_of = {f: writer.frames[f]["scene_id"] for f in writer.frames}
                 validate_splits(split_sets, scene_of, allow_scene_overlap=allow_scene_overlap)
                 writer.set_splits(split_sets)
+            if parent_ds is not None:
+                from nyud.build import check_against_parent
+
+                with parent_ds:
+                    _, writer.changelog = check_against_parent(writer, parent_ds, annotation_of)
+            else:
+                writer.changelog = (f"- Imported from {Path(path).name}: {mat.n} frames, "
+                                    f"{len(mat.names)} class names.\n")
         if stray:
             notes.append(f"{stray} pixels had an instance on label 0; set to 0")
-    ds = store.open(name, version)
-    return ImportReport(name, version, len(ids), ds.content_hash, notes)
+    with store.open(name, version) as ds:
+        return ImportReport(name, version, len(ids), ds.content_hash, notes)
 
 
 def _with_support(annotation: Annotation, rows: np.ndarray) -> Annotation:
