@@ -1,0 +1,69 @@
+"""End to end with the real parts: dataset store -> nyud score --record -> tables and page."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from nyud.cli import main
+from nyud.leaderboard.store import ResultsStore
+
+
+@pytest.fixture
+def tiny_dataset(tmp_path):
+    from nyud.records import Annotation, Frame, SupportRelation
+    from nyud.store import DatasetStore
+
+    labels = np.zeros((60, 80), np.uint16)
+    labels[40:, :] = 1          # floor
+    labels[20:40, 20:60] = 2    # table, on the floor
+    labels[12:20, 30:40] = 3    # cup, on the table
+    instances = (labels > 0).astype(np.uint16)
+    annotation = Annotation(labels, instances, ("floor", "table", "cup"), support=(
+        SupportRelation((2, 1), (1, 1), 1), SupportRelation((3, 1), (2, 1), 1)), frame_id="room_0001/d-1.0-1")
+    frame = Frame(rgb=np.full((60, 80, 3), 90, np.uint8), depth=np.full((60, 80), 2.0, np.float32),
+                  frame_id="room_0001/d-1.0-1", scene_id="room_0001", scene_type="room")
+    store = DatasetStore(tmp_path / "datasets")
+    with store.create("tiny", "1.0.0", names=("floor", "table", "cup")) as writer:
+        writer.add_frame(frame, annotation)
+        writer.set_splits({"default": {"train": [], "test": [frame.frame_id]}})
+    return tmp_path / "datasets"
+
+
+def _submission(folder, method, rows):
+    folder.mkdir()
+    (folder / "manifest.json").write_text(json.dumps({
+        "method": method, "task": "support", "dataset": "tiny@1.0.0", "split": "test",
+        "split_set": "default", "config": {}}))
+    (folder / "support.json").write_text(json.dumps({"room_0001/d-1.0-1": rows}))
+
+
+def test_score_record_then_tables_and_page(tiny_dataset, tmp_path, capsys):
+    db = tmp_path / "lb.sqlite"
+    # region ids of region_map: 1 floor, 2 table, 3 cup
+    _submission(tmp_path / "lp", "support-lp", [[1, 0, 0], [2, 1, 1], [3, 2, 1]])
+    _submission(tmp_path / "rules", "support-image-plane-rules", [[1, 0, 0], [2, 1, 1], [3, 1, 2]])
+    for name in ("lp", "rules"):
+        assert main(["--quiet", "score", str(tmp_path / name), "--record", "--db", str(db),
+                     "--store", str(tiny_dataset), "-o", str(tmp_path / f"{name}.json")]) == 0
+    recorded = {m: json.loads((tmp_path / f"{m}.json").read_text())["metrics"] for m in ("lp", "rules")}
+    with ResultsStore(db, datasets=tiny_dataset) as store:
+        assert [r.method for r in store.results()] == ["support-lp", "support-image-plane-rules"]
+    capsys.readouterr()
+    assert main(["--quiet", "leaderboard", "html", "--db", str(db), "-o", str(tmp_path / "site"),
+                 "--store", str(tiny_dataset)]) == 0
+    table = (tmp_path / "site" / "tables" / "tiny@1.0.0" / "table-7.3.md").read_text()
+    lp = recorded["lp"]
+    rules = recorded["rules"]
+    assert (f"| Energy Min (LP) | **{lp['support_type_agnostic'] * 100:.1f}** | "
+            f"**{lp['support_type_aware'] * 100:.1f}** | — | — |") in table
+    assert f"| Image Plane Rules | {rules['support_type_agnostic'] * 100:.1f} |" in table
+    assert "No results yet for: support-structure-class-rules, support-classifier." in table
+    page = (tmp_path / "site" / "task-support.html").read_text()
+    assert 'href="method-support-lp.html"' in page and "tiny@1.0.0" in page
+    assert (tmp_path / "site" / "plots" / "tiny@1.0.0" / "support-room_0001__d-1.0-1.png").is_file()
+    # re-recording the very same result file is idempotent
+    assert main(["leaderboard", "add", str(tmp_path / "lp.json"), "--db", str(db), "--store", str(tiny_dataset)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("1\tsupport-lp\t")
