@@ -336,6 +336,10 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
                              f"{len(inputs.annotated)} annotated, {len(inputs.names)} class names, "
                              f"split sets {', '.join(split_sets) or 'none'}.\n")
             writer.changelog = changelog
+            unfilled = [f for f, e in writer.frames.items() if "filled_depth" not in e["arrays"]]
+            if unfilled:
+                notes.append(f"{len(unfilled)} frame(s) have no filled depth (run `nyud fill` "
+                             f"first for NYU's in-painted 'depths'), e.g. {unfilled[0]}")
     finally:
         if parent_ds is not None:
             parent_ds.close()

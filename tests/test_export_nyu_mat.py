@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 import tracemalloc
 
 import h5py
@@ -87,6 +88,7 @@ def test_export_is_read_by_public_loaders(tmp_path):
         assert got["scene"] == frame.scene_id and got["scene_type"] == frame.scene_type
         assert got["depth_file"] == fid + ".pgm"
     splits = scipy.io.loadmat(tmp_path / "out" / nyu_mat.SPLITS_FILE)
+    assert splits["__header__"].startswith(b"MATLAB 5.0 MAT-file, Platform: GLNXA64, Created on")
     assert splits["trainNdxs"].dtype == np.uint16 and splits["trainNdxs"].shape[1] == 1
     train = [ids[k - 1] for k in splits["trainNdxs"].ravel()]
     test = [ids[k - 1] for k in splits["testNdxs"].ravel()]
@@ -282,3 +284,12 @@ def test_import_new_version_follows_the_version_rules(tmp_path):
     assert any("latest version, 1.0.0" in n for n in report.notes)
     log = (store.path("nyu", "1.0.1") / "CHANGELOG.md").read_text()
     assert "changed labels" in log and "7 px" in log
+
+
+def test_export_is_byte_reproducible(tmp_path):
+    _, ds = make_dataset(tmp_path / "store", n=3, unannotated=0)
+    nyu_mat.export_nyu_mat(ds, tmp_path / "a")
+    time.sleep(1.1)  # header times come from the dataset, not the clock
+    nyu_mat.export_nyu_mat(ds, tmp_path / "b")
+    for name in (nyu_mat.LABELED_FILE, nyu_mat.SPLITS_FILE):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name

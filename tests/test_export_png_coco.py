@@ -84,3 +84,19 @@ def test_unknown_format(tmp_path):
     _, ds = make_dataset(tmp_path / "store", n=2, unannotated=0)
     with pytest.raises(DatasetError, match="unknown export format"):
         export(ds, "tiff", tmp_path / "x")
+
+
+def test_coco_eval_of_the_ground_truth_against_itself_is_perfect(tmp_path):
+    from pycocotools.cocoeval import COCOeval
+
+    _, ds = make_dataset(tmp_path / "store")
+    export(ds, "coco", tmp_path / "coco", images=False)
+    gt = COCO(str(tmp_path / "coco" / "annotations" / "instances_all.json"))
+    results = [{"image_id": a["image_id"], "category_id": a["category_id"],
+                "segmentation": a["segmentation"], "score": 1.0} for a in gt.dataset["annotations"]]
+    evaluation = COCOeval(gt, gt.loadRes(results), "segm")
+    evaluation.evaluate()
+    evaluation.accumulate()
+    evaluation.summarize()
+    assert evaluation.stats[0] == pytest.approx(1.0)  # AP@[.5:.95] of perfect masks
+    assert not (tmp_path / "coco" / "images").exists()

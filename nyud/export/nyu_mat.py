@@ -499,11 +499,21 @@ def frame_to_record(frame: Frame, annotation: Annotation | None, *, allow_unfill
 
 # -- splits.mat and support_labels.mat -------------------------------------------------------
 
+def mat5_text_header(created: _dt.datetime | None = None) -> bytes:
+    """The 116-byte descriptive text of a MATLAB v5 header (as in NYU's own splits.mat)."""
+    created = created or _dt.datetime.now(_dt.UTC)
+    text = (f"MATLAB 5.0 MAT-file, Platform: GLNXA64, Created on: "
+            f"{created.strftime('%a %b %d %H:%M:%S %Y')}").encode("ascii")
+    return text.ljust(116, b" ")[:116]
+
+
 def write_splits_mat(path: str | Path, split: Mapping[str, Sequence[str]],
-                     frame_order: Sequence[str]) -> dict[str, np.ndarray]:
+                     frame_order: Sequence[str], created: _dt.datetime | None = None,
+                     ) -> dict[str, np.ndarray]:
     """``splits.mat`` (MATLAB v5): ``<part>Ndxs`` uint16 (n, 1), 1-based into ``frame_order``.
 
-    Frames of the split that are not in ``frame_order`` (not exported) are left out.
+    Frames of the split that are not in ``frame_order`` (not exported) are left out. The
+    header's creation time is ``created`` (the dataset's), so exports are byte-reproducible.
     """
     import io
 
@@ -518,7 +528,8 @@ def write_splits_mat(path: str | Path, split: Mapping[str, Sequence[str]],
     buffer = io.BytesIO()
     scipy.io.savemat(buffer, {f"{part}Ndxs": idx for part, idx in lists.items()},
                      format="5", do_compression=False, oned_as="column")
-    atomic_write_bytes(path, buffer.getvalue())
+    data = mat5_text_header(created) + buffer.getvalue()[116:]
+    atomic_write_bytes(path, data)
     return lists
 
 
@@ -616,7 +627,7 @@ def export_nyu_mat(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "de
     report.frames = len(ids)
     report.files.append(mat_path)
     if split_set in ds.splits:
-        write_splits_mat(out_dir / SPLITS_FILE, ds.splits[split_set], ids)
+        write_splits_mat(out_dir / SPLITS_FILE, ds.splits[split_set], ids, created)
         report.files.append(out_dir / SPLITS_FILE)
     else:
         report.notes.append(f"no split set '{split_set}': splits.mat not written")
