@@ -206,3 +206,98 @@ def fill_depth(rgb: np.ndarray, depth: np.ndarray, method: str = "colorization",
     if completed.any():
         filled = fill_nearest(filled)
     return FillResult(depth=filled, holes=missing_mask(depth, mode), completed=completed)
+
+
+# -- a whole frames folder (nyud fill) --------------------------------------------------------------
+FILL_REPORT = "fill-report.json"
+
+
+def fill_frames(frames_dir, output_dir, method: str = "colorization", mode: str = "toolbox") -> dict:
+    """Fill every extracted frame of ``frames_dir`` into ``output_dir`` (``nyud fill``).
+
+    Each frame is read with :func:`nyud.capture.frames.read_extracted_frames`' reader, gets
+    ``filled_depth`` (:func:`fill_depth`) and is written with ``write_extracted_frame`` under the
+    same frame id, keeping the input sidecar's extra keys and adding ``fill`` (method, mode,
+    input hash, hole and completed pixel counts). ``camera.json`` is copied. The input folder
+    is never written to. A frame already in ``output_dir`` from the same input with the same
+    method and mode, whose arrays verify, is skipped (re-runs resume). Returns the report also
+    written to ``output_dir/fill-report.json``.
+    """
+    import dataclasses
+    import json
+    import time
+    from pathlib import Path
+
+    from nyud import __version__, progress
+    from nyud.capture import frames as frames_io
+    from nyud.errors import NyudError, UserError
+    from nyud.io import atomic_write_text
+
+    frames_dir, output_dir = Path(frames_dir), Path(output_dir)
+    if method not in METHODS:
+        raise ValidationError("unknown fill method", field="method", expected=" | ".join(METHODS), got=method)
+    if mode not in MODES:
+        raise ValidationError("unknown fill mode", field="mode", expected=" | ".join(MODES), got=mode)
+    if not frames_dir.is_dir():
+        raise UserError("the frames folder does not exist", path=frames_dir)
+    if output_dir.resolve() == frames_dir.resolve() or frames_dir.resolve() in output_dir.resolve().parents:
+        raise UserError("the output folder must be outside the input frames folder (inputs are never "
+                        "modified)", path=output_dir, expected=f"a folder outside {frames_dir}", got=str(output_dir))
+    ids = frames_io.list_frame_ids(frames_dir)
+    if not ids:
+        raise UserError("no extracted frames found (expected <scene>/<stem>.npz + .json)", path=frames_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    camera_file = frames_dir / frames_io.CAMERA_FILE
+    if camera_file.is_file():
+        from nyud.io import atomic_write_bytes
+
+        atomic_write_bytes(output_dir / frames_io.CAMERA_FILE, camera_file.read_bytes())
+
+    entries = []
+    start = time.perf_counter()
+    for frame_id in progress.track(ids, total=len(ids), desc=f"fill ({method})"):
+        meta_in = frames_io.read_frame_meta(frames_dir, frame_id)
+        settings = {"method": method, "mode": mode, "input_npz_sha256": meta_in.get("npz_sha256")}
+        if _already_filled(frames_io, output_dir, frame_id, settings):
+            entries.append({"frame": frame_id, "status": "skipped (already filled)"})
+            continue
+        frame = frames_io.read_extracted_frame(frames_dir, frame_id, verify=True)
+        t0 = time.perf_counter()
+        try:
+            result = fill_depth(frame.rgb, frame.depth, method=method, mode=mode)
+        except NyudError as exc:
+            raise type(exc)(exc.message, path=frames_io.frame_paths(frames_dir, frame_id).npz,
+                            frame=frame_id, field=exc.field, expected=exc.expected, got=exc.got) from None
+        seconds = time.perf_counter() - t0
+        frame = dataclasses.replace(frame, filled_depth=result.depth)
+        info = dict(settings, holes=int(result.holes.sum()), completed=int(result.completed.sum()),
+                    seconds=round(seconds, 4), nyud_version=__version__)
+        extra = {k: v for k, v in meta_in.items()
+                 if k not in ("schema", "frame_id", "scene_id", "scene_type", "depth_time", "rgb_time",
+                              "accel_time", "accel", "arrays", "npz_sha256")}
+        extra["fill"] = info
+        frames_io.write_extracted_frame(output_dir, frame, meta=extra)
+        entries.append({"frame": frame_id, "status": "filled", **{k: info[k] for k in ("holes", "completed", "seconds")}})
+    report = {
+        "schema": "nyud.fill-report/1", "input": str(frames_dir), "method": method, "mode": mode,
+        "frames": entries,
+        "totals": {"frames": len(entries),
+                   "filled": sum(e["status"] == "filled" for e in entries),
+                   "skipped": sum(e["status"] != "filled" for e in entries),
+                   "completed_pixels": sum(e.get("completed", 0) for e in entries),
+                   "seconds": round(time.perf_counter() - start, 3)},
+    }
+    atomic_write_text(output_dir / FILL_REPORT, json.dumps(report, indent=1) + "\n")
+    return report
+
+
+def _already_filled(frames_io, output_dir, frame_id: str, settings: dict) -> bool:
+    from nyud.errors import NyudError
+
+    try:
+        meta = frames_io.read_frame_meta(output_dir, frame_id)
+    except NyudError:
+        return False
+    fill_info = meta.get("fill") or {}
+    same = all(fill_info.get(k) == v for k, v in settings.items()) and settings["input_npz_sha256"] is not None
+    return same and "filled_depth" in meta.get("arrays", []) and frames_io.verify_frame(output_dir, frame_id)
