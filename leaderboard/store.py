@@ -179,15 +179,19 @@ class ResultsStore:
             raise UserError("the results store must be a file, not a folder", path=self.path,
                             expected="a .sqlite file", got="a directory")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
         try:
-            self._conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
             self._conn.execute(f"PRAGMA busy_timeout = {int(timeout * 1000)}")
             self._conn.execute("PRAGMA journal_mode = WAL")
             self._conn.execute("PRAGMA synchronous = FULL")
             self._conn.execute("PRAGMA foreign_keys = ON")
             self._migrate()
         except sqlite3.DatabaseError as exc:
+            self._conn.close()
             raise UserError(f"not a usable results store: {exc}", path=self.path) from None
+        except BaseException:
+            self._conn.close()
+            raise
 
     # -- lifecycle -------------------------------------------------------------------------
     def close(self) -> None:
@@ -203,12 +207,13 @@ class ResultsStore:
     def schema_version(self) -> int:
         return int(self._conn.execute("PRAGMA user_version").fetchone()[0])
 
-    def _migrate(self, target: int = SCHEMA_VERSION) -> None:
+    def _migrate(self, target: int | None = None) -> None:
+        target = SCHEMA_VERSION if target is None else target
         current = self.schema_version
         if current > SCHEMA_VERSION:
             raise UserError("results store written by a newer nyud", path=self.path,
                             field="schema version", expected=f"<= {SCHEMA_VERSION}", got=current)
-        for version, _what, sql in MIGRATIONS:
+        for version, what, sql in MIGRATIONS:
             if version > target:
                 break
             if version <= current:
@@ -223,6 +228,11 @@ class ResultsStore:
                     self._conn.execute(statement)
                 self._conn.execute(f"PRAGMA user_version = {version}")
                 self._conn.execute("COMMIT")
+            except sqlite3.DatabaseError as exc:
+                self._conn.execute("ROLLBACK")
+                raise NyudError(f"schema migration to version {version} ({what}) failed and was "
+                                f"rolled back; the store is unchanged at version {current}: {exc}",
+                                path=self.path) from None
             except BaseException:
                 self._conn.execute("ROLLBACK")
                 raise

@@ -11,7 +11,7 @@ import sqlite3
 import pytest
 from test_leaderboard_fixtures import FIXTURE_HASH, FakeDatasetStore, make_result
 
-from nyud.errors import DatasetError, UserError, ValidationError
+from nyud.errors import DatasetError, NyudError, UserError, ValidationError
 from nyud.leaderboard import store as store_module
 from nyud.leaderboard.schema import validate_result
 from nyud.leaderboard.store import MIGRATIONS, SCHEMA_VERSION, ResultsStore
@@ -259,3 +259,20 @@ def test_checks_hash_against_real_dataset_store(tmp_path):
         with pytest.raises(DatasetError, match=r"known versions of 'tiny': 1\.0\.0"):
             store.add(make_result(dataset="tiny", version="2.0.0", content_hash=real_hash))
         assert store.count() == 1
+
+
+def test_a_failing_migration_is_rolled_back(tmp_path, monkeypatch):
+    path = tmp_path / "lb.sqlite"
+    with ResultsStore(path, datasets=FakeDatasetStore()) as store:
+        store.add(make_result())
+    broken = [*MIGRATIONS, (SCHEMA_VERSION + 1, "half-done",
+                            "ALTER TABLE results ADD COLUMN note TEXT; SELECT no_such_function()")]
+    monkeypatch.setattr(store_module, "MIGRATIONS", broken)
+    monkeypatch.setattr(store_module, "SCHEMA_VERSION", SCHEMA_VERSION + 1)
+    with pytest.raises(NyudError, match="migration to version 3 .*rolled back.*unchanged at version 2"):
+        ResultsStore(path)
+    monkeypatch.undo()
+    with ResultsStore(path, datasets=FakeDatasetStore()) as store:
+        assert store.schema_version == SCHEMA_VERSION and store.count() == 1
+        columns = [row[1] for row in store._conn.execute("PRAGMA table_info(results)")]
+        assert "note" not in columns
