@@ -72,3 +72,30 @@ def test_composite_matches_painting_one_by_one(rects, overlap):
         expect_l[masks[k]], expect_i[masks[k]] = keys[k]
     np.testing.assert_array_equal(labels, expect_l)
     np.testing.assert_array_equal(instances, expect_i)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(polygons, st.integers(1, 3), st.integers(1, 4)), min_size=1, max_size=6),
+       st.sampled_from(["later", "smaller"]))
+def test_rasterize_equals_compositing_the_shape_masks(items, overlap):
+    from nyud.annotations.labelme import rasterize
+
+    shapes = [Shape("x", "polygon", np.array(p, float), f"s{k}") for k, (p, _, _) in enumerate(items)]
+    keys = [(label, inst) for _, label, inst in items]
+    fast = rasterize(shapes, keys, H, W, overlap)
+    slow = composite([shape_mask(s, H, W) for s in shapes], keys, H, W, overlap)
+    np.testing.assert_array_equal(fast[0], slow[0])
+    np.testing.assert_array_equal(fast[1], slow[1])
+
+
+def test_rasterize_with_labels_beyond_int16():
+    from nyud.annotations.labelme import rasterize
+
+    square = Shape("x", "polygon", np.array([[1, 1], [6, 1], [6, 6], [1, 6]], float), "a")
+    tri = Shape("y", "polygon", np.array([[4, 4], [12, 4], [4, 12]], float), "b")
+    for keys in ([(40000, 65535), (3, 7)], [(2, 1), (3, 7)]):
+        fast = rasterize([square, tri], keys, H, W)
+        slow = composite([shape_mask(square, H, W), shape_mask(tri, H, W)], keys, H, W)
+        np.testing.assert_array_equal(fast[0], slow[0])
+        np.testing.assert_array_equal(fast[1], slow[1])
+        assert fast[0][2, 2] == keys[0][0] and fast[1][5, 5] == 7

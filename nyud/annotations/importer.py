@@ -35,9 +35,8 @@ from nyud.annotations.labelme import (
     OVERLAP_RULES,
     ParsedFile,
     Problem,
-    composite,
     parse_file,
-    shape_mask,
+    rasterize,
 )
 from nyud.annotations.names import NameMatch, clean, normalize_name
 from nyud.errors import InputFormatError, UserError
@@ -215,8 +214,7 @@ def _annotate(parsed: ParsedFile, frame_id: str, vocabulary: Vocabulary, report:
                               _group_of(shape, match, shape.where, file_report, path)))
     instances = assign_instances(labels_groups)
     keys = [(lab, inst) for (lab, _), inst in zip(labels_groups, instances)]
-    masks = [shape_mask(s, parsed.height, parsed.width) for s in parsed.shapes]
-    labels, inst_map = composite(masks, keys, parsed.height, parsed.width, overlap)
+    labels, inst_map = rasterize(parsed.shapes, keys, parsed.height, parsed.width, overlap)
     by_name: dict[str, RegionKey] = {}
     for shape, key in zip(parsed.shapes, keys):
         if key[0]:

@@ -21,7 +21,7 @@ discs of radius 5, labelme's ``shape_to_mask`` defaults (OpenCV's thick lines ha
 PIL's flat ones: a line gains about a half disc at each end). Self-intersecting polygons are filled
 by the even-odd rule (both OpenCV and PIL do) and reported as a warning.
 
-Overlap (:func:`composite`): ``"later"`` (default) paints shapes in file order, so the later one
+Overlap (:func:`rasterize`): ``"later"`` (default) paints shapes in file order, so the later one
 is on top, as LabelMe draws them; ``"smaller"`` paints larger shapes first, so the smaller one
 is on top (ties keep file order). Pixels no shape covers are 0 (unlabelled).
 """
@@ -34,6 +34,7 @@ import json
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import cv2
@@ -197,15 +198,18 @@ def _parse_xml(data: bytes, parsed: ParsedFile) -> None:
 
 
 def _xml_points(polygon: ET.Element, where: str, parsed: ParsedFile) -> np.ndarray | None:
-    points = []
-    for k, pt in enumerate(polygon.findall("pt")):
-        x, y = _text(pt, "x"), _text(pt, "y")
-        try:
-            points.append((float(x), float(y)))
-        except (TypeError, ValueError):
-            parsed.problem(f"point {k} is not numeric (x={x!r}, y={y!r})", where)
-            return None
-    array = np.array(points, dtype=np.float64).reshape(-1, 2)
+    texts = [(pt.findtext("x"), pt.findtext("y")) for pt in polygon.iter("pt")]
+    try:
+        array = np.array(texts, dtype=np.float64).reshape(-1, 2)  # numpy parses the strings
+    except (TypeError, ValueError):
+        for k, (x, y) in enumerate(texts):  # find the culprit for the message
+            try:
+                float(x), float(y)
+            except (TypeError, ValueError):
+                parsed.problem(f"point {k} is not numeric (x={x!r}, y={y!r})", where)
+                return None
+        parsed.problem("points are not numeric", where)
+        return None
     if not np.isfinite(array).all():
         parsed.problem("point coordinates must be finite numbers", where)
         return None
@@ -403,8 +407,7 @@ def _check_shapes(parsed: ParsedFile) -> None:
                 parsed.problem("shape lies entirely outside the image", shape.where)
                 continue
         if shape.kind == "polygon":
-            centred = shape.points - shape.points.mean(axis=0)
-            if np.linalg.matrix_rank(centred, tol=1e-9) < 2:
+            if _collinear(shape.points):
                 parsed.problem("polygon has zero area (all points on a line)", shape.where,
                                severity="warning")
             crossing = first_self_intersection(shape.points)
@@ -415,84 +418,114 @@ def _check_shapes(parsed: ParsedFile) -> None:
     parsed.shapes = kept
 
 
+def _collinear(points: np.ndarray) -> bool:
+    """All points on one line (or one point): the polygon has no interior."""
+    rel = points - points[0]
+    ref = rel[int(np.argmax(np.abs(rel).sum(axis=1)))]
+    scale = max(float(np.abs(ref).sum()), 1e-12)
+    return bool(np.all(np.abs(rel[:, 0] * ref[1] - rel[:, 1] * ref[0]) <= 1e-9 * scale * scale))
+
+
 def _bbox_overlaps(points: np.ndarray, width: int, height: int) -> bool:
     return bool(points[:, 0].max() >= 0 and points[:, 0].min() <= width
                 and points[:, 1].max() >= 0 and points[:, 1].min() <= height)
 
 
 def first_self_intersection(points: np.ndarray) -> tuple[int, int] | None:
-    """The first pair of non-adjacent polygon edges ``(i, j)`` that properly cross, or None.
+    """The first pair of non-adjacent polygon edges ``(i, j)``, ``i < j``, that properly cross.
 
     Edge ``i`` joins point ``i`` to point ``i + 1`` (the last edge closes the polygon). Two
     segments properly cross when each one's endpoints lie strictly on opposite sides of the
     other's line (orientation test); touching endpoints and collinear overlaps are not counted.
-    Vectorised over all edge pairs (O(n^2) memory; LabelMe polygons have tens of points).
+    All pairs at once: with ``d_i = b_i - a_i`` the orientation of point ``q`` against edge ``i``
+    is ``d_i x q - d_i x a_i``, so the four orientation matrices are outer products.
     """
     p = np.asarray(points, dtype=np.float64)
     n = len(p)
     if n < 4:
         return None
-    a, b = p, np.roll(p, -1, axis=0)
-
-    def orient(o, u, q):
-        # sign of the cross product (u - o) x (q - o), broadcast over edge pairs
-        return np.sign((u[..., 0] - o[..., 0]) * (q[..., 1] - o[..., 1])
-                       - (u[..., 1] - o[..., 1]) * (q[..., 0] - o[..., 0]))
-
-    ai, bi = a[:, None, :], b[:, None, :]
-    aj, bj = a[None, :, :], b[None, :, :]
-    o1 = orient(ai, bi, aj)
-    o2 = orient(ai, bi, bj)
-    o3 = orient(aj, bj, ai)
-    o4 = orient(aj, bj, bi)
-    cross = (o1 * o2 < 0) & (o3 * o4 < 0)
-    i, j = np.triu_indices(n, k=2)
-    keep = ~((i == 0) & (j == n - 1))  # first and last edges share point 0
-    hits = cross[i[keep], j[keep]]
-    if not hits.any():
+    ax, ay = p[:, 0], p[:, 1]
+    q = np.concatenate([p[1:], p[:1]])
+    bx, by = q[:, 0], q[:, 1]
+    dx, dy = (bx - ax)[:, None], (by - ay)[:, None]
+    c = dx * ay[:, None] - dy * ax[:, None]  # d_i x a_i
+    side_a = dx * ay - dy * ax - c  # a_j against edge i
+    side_b = dx * by - dy * bx - c  # b_j against edge i
+    cross = (side_a * side_b < 0) & (side_a.T * side_b.T < 0) & _pair_mask(n)
+    if not cross.any():
         return None
-    k = int(np.argmax(hits))
-    return int(i[keep][k]), int(j[keep][k])
+    i, j = np.unravel_index(int(np.argmax(cross)), cross.shape)
+    return int(i), int(j)
+
+
+@lru_cache(maxsize=256)
+def _pair_mask(n: int) -> np.ndarray:
+    # non-adjacent edge pairs i < j (edges 0 and n-1 share point 0)
+    mask = np.triu(np.ones((n, n), dtype=bool), k=2)
+    mask[0, n - 1] = False
+    return mask
 
 
 # ----------------------------------------------------------------------------- rasterisation
 
 
-def shape_mask(shape: Shape, height: int, width: int) -> np.ndarray:
-    """Boolean ``(height, width)`` mask of one shape (see the module docstring for the rules)."""
-    canvas = np.zeros((height, width), dtype=np.uint8)
+def draw_shape(canvas: np.ndarray, shape: Shape, value: int) -> None:
+    """Paint one shape into ``canvas`` (uint8 or int32 ``(H, W)``) with ``value``, in place.
+
+    The rules are the module docstring's; drawing straight into an index canvas avoids one
+    full-size mask per shape.
+    """
+    height, width = canvas.shape
     if shape.kind == "mask":
         mask = shape.mask
         if mask.shape == (height, width):
-            return mask.copy()
+            canvas[mask] = value
+            return
         x0, y0 = (int(math.floor(v)) for v in shape.points[0])
         h, w = mask.shape
         ys, xs = slice(max(y0, 0), min(y0 + h, height)), slice(max(x0, 0), min(x0 + w, width))
         if ys.start < ys.stop and xs.start < xs.stop:
-            canvas[ys, xs] = mask[ys.start - y0: ys.stop - y0, xs.start - x0: xs.stop - x0]
-        return canvas.astype(bool)
+            part = mask[ys.start - y0: ys.stop - y0, xs.start - x0: xs.stop - x0]
+            canvas[ys, xs][part] = value
+        return
     # truncate like PIL (labelme's reference rasteriser); clip far-away points to keep OpenCV's
-    # fixed-point arithmetic in range (clipping a polygon's vertices changes nothing inside it
-    # only if they lie within the canvas margin, hence the generous margin)
+    # fixed-point arithmetic in range (a margin of 4 image sizes leaves the visible part intact
+    # for all but absurdly long, thin shapes)
     margin = 4 * max(height, width)
     pts = np.clip(np.floor(shape.points), -margin, margin).astype(np.int32)
+    colour = int(value)
     if shape.kind == "polygon":
-        cv2.fillPoly(canvas, [pts], 1, lineType=cv2.LINE_8)
+        cv2.fillPoly(canvas, [pts], colour, lineType=cv2.LINE_8)
     elif shape.kind == "rectangle":
         (x1, y1), (x2, y2) = pts[0], pts[-1]
-        cv2.rectangle(canvas, (int(x1), int(y1)), (int(x2), int(y2)), 1, thickness=cv2.FILLED)
+        cv2.rectangle(canvas, (int(x1), int(y1)), (int(x2), int(y2)), colour, thickness=cv2.FILLED)
     elif shape.kind == "circle":
         centre = shape.points[0]
         radius = float(np.hypot(*(shape.points[1] - centre)))
-        cv2.circle(canvas, (int(pts[0][0]), int(pts[0][1])), int(round(radius)), 1, thickness=cv2.FILLED)
+        cv2.circle(canvas, (int(pts[0][0]), int(pts[0][1])), int(round(radius)), colour,
+                   thickness=cv2.FILLED)
     elif shape.kind in ("line", "linestrip"):
-        cv2.polylines(canvas, [pts], False, 1, thickness=LINE_WIDTH)
+        cv2.polylines(canvas, [pts], False, colour, thickness=LINE_WIDTH)
     elif shape.kind == "point":
-        cv2.circle(canvas, (int(pts[0][0]), int(pts[0][1])), POINT_RADIUS, 1, thickness=cv2.FILLED)
+        cv2.circle(canvas, (int(pts[0][0]), int(pts[0][1])), POINT_RADIUS, colour,
+                   thickness=cv2.FILLED)
+
+
+def shape_mask(shape: Shape, height: int, width: int) -> np.ndarray:
+    """Boolean ``(height, width)`` mask of one shape (see the module docstring for the rules)."""
+    canvas = np.zeros((height, width), dtype=np.uint8)
+    draw_shape(canvas, shape, 1)
     return canvas.astype(bool)
 
 
-def paint_order(masks: list[np.ndarray], overlap: str = "later") -> list[int]:
+def shape_area(shape: Shape, height: int, width: int) -> int:
+    """Pixels a shape covers inside the image (what ``"smaller"`` compares)."""
+    canvas = np.zeros((height, width), dtype=np.uint8)
+    draw_shape(canvas, shape, 1)
+    return int(np.count_nonzero(canvas))
+
+
+def paint_order(areas: list[int], overlap: str = "later") -> list[int]:
     """Indices of shapes in painting order (the last painted is on top).
 
     ``"later"``: file order. ``"smaller"``: by decreasing pixel area (stable, so equal areas keep
@@ -500,27 +533,48 @@ def paint_order(masks: list[np.ndarray], overlap: str = "later") -> list[int]:
     """
     if overlap not in OVERLAP_RULES:
         raise ValueError(f"overlap must be one of {OVERLAP_RULES}, got {overlap!r}")
-    order = list(range(len(masks)))
+    order = list(range(len(areas)))
     if overlap == "smaller":
-        areas = [int(m.sum()) for m in masks]
         order.sort(key=lambda k: -areas[k])
     return order
 
 
+def _lookup(index: np.ndarray, keys: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    table = np.zeros((2, len(keys) + 1), dtype=np.uint16)
+    if keys:
+        table[:, 1:] = np.asarray(keys, dtype=np.uint16).reshape(-1, 2).T
+    # 1-D takes from contiguous tables (much faster than 2-D fancy indexing)
+    return np.take(table[0], index), np.take(table[1], index)
+
+
+def rasterize(shapes: list[Shape], keys: list[tuple[int, int]], height: int, width: int,
+              overlap: str = "later") -> tuple[np.ndarray, np.ndarray]:
+    """Label and instance maps (uint16) of shapes with ``keys[k] = (label, instance)``.
+
+    Each shape is drawn into an int32 canvas of shape indices in painting order
+    (:func:`paint_order`), then indices are looked up in the key table. ``(0, 0)`` paints
+    unlabelled: ignored or unknown objects still cover what lies below them.
+    """
+    areas = [shape_area(s, height, width) for s in shapes] if overlap == "smaller" else [0] * len(shapes)
+    order = paint_order(areas, overlap)
+    index = np.zeros((height, width), dtype=np.int32)
+    if all(label < 32768 for label, _ in keys):
+        # paint label * 65536 + instance directly (fits int32), split with two shifts/masks
+        for k in order:
+            draw_shape(index, shapes[k], (keys[k][0] << 16) | keys[k][1])
+        return (index >> 16).astype(np.uint16), (index & 0xFFFF).astype(np.uint16)
+    for k in order:
+        draw_shape(index, shapes[k], k + 1)
+    return _lookup(index, keys)
+
+
 def composite(masks: list[np.ndarray], keys: list[tuple[int, int]], height: int, width: int,
               overlap: str = "later") -> tuple[np.ndarray, np.ndarray]:
-    """Paint shape masks into uint16 label and instance maps.
-
-    ``keys[k] = (label, instance)`` of shape ``k``; ``(0, 0)`` paints unlabelled (ignored or
-    unknown objects still cover what lies below them).
-    """
+    """Like :func:`rasterize`, for shapes already given as boolean masks."""
     index = np.zeros((height, width), dtype=np.int32)
-    for k in paint_order(masks, overlap):
+    for k in paint_order([int(m.sum()) for m in masks], overlap):
         index[masks[k]] = k + 1
-    table = np.zeros((len(keys) + 1, 2), dtype=np.uint16)
-    if keys:
-        table[1:] = np.asarray(keys, dtype=np.uint16).reshape(-1, 2)
-    return table[index, 0], table[index, 1]
+    return _lookup(index, keys)
 
 
 # ----------------------------------------------------------------------------- writing
