@@ -3,7 +3,8 @@
 The layout is docs/ARCHITECTURE.md's "Submissions": ``manifest.json`` plus ``support.json``
 (``{frame_id: [[supported, supporter, type], ...]}``), ``structure.json``
 (``{frame_id: {"<region id>": class}}``) or one 16-bit PNG per frame for pixel tasks, in a
-folder or a ``.zip``. Diagnostics (e.g. LP tightness per frame) go to ``diagnostics.json``.
+folder or a ``.zip``. Diagnostics (e.g. LP tightness per frame) are not part of a submission
+(``nyud score`` accepts only the task's files); :func:`write_diagnostics` writes them apart.
 The submission is assembled in a temporary folder and moved into place in one rename.
 """
 
@@ -62,10 +63,15 @@ def submission_files(model: Baseline, split: TrainingSet, predictions: dict[str,
         for fid, p in predictions.items():
             ok, png = cv2.imencode(".png", np.asarray(p.labels, dtype=np.uint16))
             files[f"{fid}.png"] = png.tobytes()
-    diagnostics = {fid: p.info for fid, p in predictions.items() if p.info}
-    if diagnostics:
-        files["diagnostics.json"] = json.dumps(diagnostics, indent=1, sort_keys=True).encode() + b"\n"
     return files
+
+
+def write_diagnostics(path: str | Path, predictions: dict[str, FramePrediction]) -> None:
+    """Per-frame diagnostics (``FramePrediction.info``) and their summary, as JSON."""
+    from nyud.io import atomic_write_text
+
+    body = {"summary": summarise(predictions), "frames": {fid: p.info for fid, p in predictions.items()}}
+    atomic_write_text(path, json.dumps(body, indent=1, sort_keys=True) + "\n")
 
 
 def summarise(predictions: dict[str, FramePrediction]) -> dict:

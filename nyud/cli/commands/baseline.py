@@ -53,6 +53,8 @@ def register(subparsers) -> None:
     p.add_argument("--split-set", default="default", help="named split set (default: default)")
     p.add_argument("-o", "--output", type=Path, required=True,
                    help="submission folder (or .zip) to write")
+    p.add_argument("--diagnostics", type=Path, default=None,
+                   help="also write per-frame diagnostics (e.g. LP tightness) to this JSON file")
     _common(p)
     p.set_defaults(func=run_predict)
 
@@ -116,7 +118,7 @@ def run_predict(args) -> int:
 
     from nyud.baselines import artifacts, registry
     from nyud.baselines.data import open_split
-    from nyud.baselines.submission import predict_split, write_submission
+    from nyud.baselines.submission import predict_split, write_diagnostics, write_submission
 
     cls = registry.get(args.name)
     model = artifacts.load(args.model, expected=cls)
@@ -126,6 +128,8 @@ def run_predict(args) -> int:
     t0 = time.perf_counter()
     predictions = predict_split(model, split)
     summary = write_submission(args.output, model, split, predictions)
+    if args.diagnostics:
+        write_diagnostics(args.diagnostics, predictions)
     extra = ""
     if "lp_tight_fraction" in summary:
         extra = f"; LP relaxation tight in {summary['lp_tight_frames']}/{summary['frames']} frames"

@@ -1,0 +1,181 @@
+"""The plugin interface, artifacts and `nyud baseline` end to end through the dataset store."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from nyud.baselines import artifacts, registry
+from nyud.baselines.interface import Baseline, FramePrediction, Sample, TrainingSet, parse_config
+from nyud.baselines.support.methods import LPConfig
+from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
+from nyud.camera import CameraParams
+from nyud.cli import main
+from nyud.errors import InputFormatError, UserError
+
+BUILTIN = ("support-image-plane-rules", "support-structure-class-rules", "support-classifier", "support-lp",
+           "structure-classifier", "structure-lp")
+
+
+def toy_samples(n: int, seed: int = 0, size=(160, 120)):
+    rng = np.random.default_rng(seed)
+    out, intr = [], None
+    for k in range(n):
+        frame, ann, intr = render(random_scene(rng), width=size[0], height=size[1], names=VOCABULARY,
+                                  pitch_deg=float(rng.uniform(8, 25)), camera_x=float(rng.uniform(-0.4, 0.4)),
+                                  frame_id=f"toy_{k:04d}/d-{k}.0-{k}", seed=k)
+        out.append(Sample(frame, ann))
+    return out, CameraParams(rgb=intr, depth=intr)
+
+
+def test_registry_lists_the_builtin_methods_through_entry_points():
+    names = registry.available()
+    for name in BUILTIN:
+        assert name in names
+        cls = registry.get(name)
+        assert issubclass(cls, Baseline) and cls.name == name
+        assert cls.task in ("support", "structure")
+    with pytest.raises(UserError, match="no such baseline"):
+        registry.get("no-such-method")
+
+
+def test_parse_config_converts_and_rejects():
+    cfg = parse_config(LPConfig, ["w_transition=2.5", "sift_atoms=16", "solver=pdlp"])
+    assert cfg.w_transition == 2.5 and cfg.sift_atoms == 16 and cfg.solver == "pdlp"
+    assert parse_config(LPConfig, None) == LPConfig()
+    with pytest.raises(UserError, match="unknown config key"):
+        parse_config(LPConfig, ["nope=1"])
+    with pytest.raises(UserError, match="wrong type"):
+        parse_config(LPConfig, ["sift_atoms=many"])
+    with pytest.raises(UserError, match="KEY=VALUE"):
+        parse_config(LPConfig, ["sift_atoms"])
+
+
+@dataclass(frozen=True)
+class _Cfg:
+    k: int = 1
+
+
+class _Constant(Baseline):
+    name = "constant-structure"
+    task = "structure"
+    Config = _Cfg
+
+    def fit(self, train):
+        self.value = 4
+        self.trained_on = train.info
+
+    def predict(self, frame, *, camera, regions=None):
+        return FramePrediction(structure={r: self.value for r in np.unique(regions) if r > 0})
+
+    def state(self):
+        return {"value": self.value}
+
+    def set_state(self, state):
+        self.value = state["value"]
+
+
+def test_artifact_round_trip_records_dataset_and_config(tmp_path):
+    samples, camera = toy_samples(1)
+    model = _Constant(_Cfg(k=3))
+    with pytest.raises(UserError, match="not been trained"):
+        artifacts.save(model, tmp_path / "m.zip")
+    model.fit(TrainingSet.from_samples(samples, camera, name="toy", version="1.2.3"))
+    artifacts.save(model, tmp_path / "m.zip")
+    meta = artifacts.read_meta(tmp_path / "m.zip")
+    assert meta["schema"] == artifacts.SCHEMA and meta["method"] == "constant-structure"
+    assert meta["dataset"]["name"] == "toy" and meta["dataset"]["version"] == "1.2.3"
+    assert meta["config"] == {"k": 3}
+    loaded = artifacts.load(tmp_path / "m.zip", expected=_Constant)
+    assert loaded.value == 4 and loaded.config.k == 3 and loaded.trained_on.version == "1.2.3"
+    with pytest.raises(UserError, match="another method"):
+        artifacts.load(tmp_path / "m.zip", expected=registry.get("structure-lp"))
+    (tmp_path / "bad.zip").write_bytes(b"not a zip")
+    with pytest.raises(InputFormatError, match="not a nyud model artifact"):
+        artifacts.read_meta(tmp_path / "bad.zip")
+    with pytest.raises(InputFormatError, match="not found"):
+        artifacts.read_meta(tmp_path / "missing.zip")
+
+
+def test_lp_baseline_gets_the_obvious_scene_right_after_training():
+    samples, camera = toy_samples(10, seed=1, size=(240, 180))
+    model = registry.get("support-lp")(parse_config(LPConfig, ["sift_atoms=16"]))
+    model.fit(TrainingSet.from_samples(samples[:8], camera))
+    from nyud.baselines.support.labels import region_truth
+    from nyud.baselines.toyscenes import default_boxes
+
+    frame, ann, intr = render(default_boxes(), width=240, height=180, names=VOCABULARY, pitch_deg=12)
+    truth = region_truth(ann)
+    pred = model.predict(frame, camera=CameraParams(rgb=intr, depth=intr), regions=truth.regions)
+    got = {i: (s, t) for i, s, t in pred.support}
+    assert got == truth.support                  # cup-table-floor, picture on the wall, walls on the floor
+    assert [pred.structure[r] for r in sorted(pred.structure)] == truth.structure.tolist()
+    assert pred.info["tight"] in (True, False) and pred.info["n_regions"] == truth.n_regions
+
+
+@pytest.fixture(scope="module")
+def toy_store(tmp_path_factory):
+    from nyud.store import DatasetStore
+
+    root = tmp_path_factory.mktemp("store")
+    samples, camera = toy_samples(8, seed=2)
+    with DatasetStore(root).create("toy", "1.0.0", names=VOCABULARY, camera=camera) as writer:
+        for s in samples:
+            writer.add_frame(s.frame, s.annotation)
+        ids = [s.frame.frame_id for s in samples]
+        writer.set_splits({"default": {"train": ids[:5], "test": ids[5:]}})
+    return root
+
+
+@pytest.mark.slow
+def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, capsys):
+    cache = tmp_path / "cache"
+    for name in BUILTIN:
+        model = tmp_path / f"{name}.zip"
+        sub = tmp_path / f"{name}-sub"
+        common = ["--store", str(toy_store), "--cache", str(cache)]
+        assert main(["--quiet", "baseline", "fit", name, "--dataset", "toy@1.0.0", "--set", "sift_atoms=8",
+                     "-o", str(model), *common]) == 0
+        assert main(["--quiet", "baseline", "predict", name, "--model", str(model), "--dataset", "toy@1.0.0",
+                     "-o", str(sub), "--diagnostics", str(tmp_path / f"{name}-diag.json"), *common]) == 0
+        manifest = json.loads((sub / "manifest.json").read_text())
+        assert manifest["method"] == name and manifest["dataset"] == "toy@1.0.0" and manifest["split"] == "test"
+        task = registry.get(name).task
+        body = json.loads((sub / f"{task}.json").read_text())
+        assert len(body) == 3
+        result_path = tmp_path / f"{name}.json"
+        assert main(["--quiet", "score", str(sub), "--store", str(toy_store), "-o", str(result_path)]) == 0
+        result = json.loads(result_path.read_text())
+        assert result["method"] == name and result["task"] == task
+        keys = ("support_type_agnostic", "support_type_aware") if task == "support" else \
+            ("structure_accuracy", "structure_mean_class_accuracy")
+        for key in keys:
+            assert 0.0 <= result["metrics"][key] <= 1.0
+    # the LP writes its tightness per frame
+    diag = json.loads((tmp_path / "support-lp-diag.json").read_text())
+    assert len(diag["frames"]) == 3 and all("tight" in d for d in diag["frames"].values())
+    assert 0 <= diag["summary"]["lp_tight_fraction"] <= 1
+    assert main(["--quiet", "baseline", "info", str(tmp_path / "support-lp.zip")]) == 0
+    assert '"toy"' in capsys.readouterr().out
+
+
+def test_cli_errors_are_user_errors(toy_store, tmp_path, capsys):
+    assert main(["--quiet", "baseline", "fit", "nope", "--dataset", "toy@1.0.0", "-o", str(tmp_path / "m.zip"),
+                 "--store", str(toy_store)]) == 2
+    assert "no such baseline" in capsys.readouterr().err
+    assert main(["--quiet", "baseline", "fit", "support-lp", "--dataset", "toy@9.9.9",
+                 "-o", str(tmp_path / "m.zip"), "--store", str(toy_store)]) == 2
+    assert main(["--quiet", "baseline", "fit", "support-lp", "--dataset", "toy@1.0.0", "--split-set", "other",
+                 "-o", str(tmp_path / "m.zip"), "--store", str(toy_store)]) == 2
+    assert "no such split" in capsys.readouterr().err
+    bad = tmp_path / "bad.zip"
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("artifact.json", json.dumps({"schema": "other/9"}))
+    assert main(["--quiet", "baseline", "predict", "support-lp", "--model", str(bad), "--dataset", "toy@1.0.0",
+                 "-o", str(tmp_path / "sub"), "--store", str(toy_store)]) == 2
+    assert "schema" in capsys.readouterr().err
+    assert not (tmp_path / "sub").exists()
