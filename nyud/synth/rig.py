@@ -82,7 +82,7 @@ def look_rotation(yaw: float, pitch: float, roll: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class HandheldPath:
-    """A smooth hand-carried pan: position drift, yaw sweep, small pitch/roll wobble.
+    """A steady hand-carried pan: position drift, yaw sweep, small pitch/roll wobble (hand shake).
 
     ``pose(t)`` returns the depth camera's ``(R_wd, C_d)`` at time ``t`` seconds after the start.
     """
@@ -99,17 +99,18 @@ class HandheldPath:
     def random(cls, rng: np.random.Generator, stand: tuple[float, float], view_yaw: float,
                duration: float) -> HandheldPath:
         height = rng.uniform(1.2, 1.55)
-        sweep = rng.uniform(0.6, 1.1) * (1 if rng.random() < 0.5 else -1)
+        # a damped rig: pans of 0.6-1.1 rad/s, drifts below 0.25 m/s, millimetre hand shake at 0.5-1.5 Hz
+        sweep = rng.uniform(0.6, 1.1) * duration * (1 if rng.random() < 0.5 else -1)
         side = np.array([np.cos(view_yaw), 0.0, -np.sin(view_yaw)])
-        drift = side * rng.uniform(-0.4, 0.4) + np.array([0, rng.uniform(-0.05, 0.05), 0])
-        wobble = tuple(float(v) for v in np.concatenate([rng.uniform(0.003, 0.008, 3), rng.uniform(0.8, 2.5, 3),
+        drift = side * rng.uniform(-0.25, 0.25) * duration + np.array([0, rng.uniform(-0.03, 0.03) * duration, 0])
+        wobble = tuple(float(v) for v in np.concatenate([rng.uniform(0.001, 0.003, 3), rng.uniform(0.5, 1.5, 3),
                                                          rng.uniform(0, 2 * np.pi, 3)]))
         return cls(start=(stand[0], height, stand[1]), drift=tuple(float(v) for v in drift), yaw0=view_yaw - sweep / 2,
                    yaw_sweep=float(sweep), pitch0=float(rng.uniform(-0.35, -0.12)), duration=duration, wobble=wobble)
 
     def _state(self, t: float) -> tuple[np.ndarray, float, float, float]:
         u = np.clip(t / self.duration, 0.0, 1.0)
-        ease = u * u * (3 - 2 * u)  # smoothstep: starts and ends at rest
+        ease = u  # a steady pan already under way when the clip starts (operators keep moving)
         amp, freq, phase = self.wobble[0:3], self.wobble[3:6], self.wobble[6:9]
         shake = [a * np.sin(2 * np.pi * f * t + p) for a, f, p in zip(amp, freq, phase)]
         pos = np.asarray(self.start) + ease * np.asarray(self.drift) + np.array([shake[0], shake[1], shake[2]])

@@ -1,0 +1,278 @@
+"""Tests of the synthetic capture generator (nyud.synth) on tiny captures."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from nyud.camera import CameraParams
+from nyud.rawdump import (
+    parse_filename,
+    parse_index,
+    read_accel_dump,
+    read_depth_pgm,
+    read_rgb_ppm,
+)
+from nyud.synth import SynthConfig, generate
+from nyud.synth.generator import synced_pairs
+from nyud.synth.rig import pixel_rays, rgb_extrinsics
+from nyud.synth.scene import build_scene
+from nyud.synth.sensor import DepthModel
+from nyud.synth.vocabulary import CLASS_NAMES, STRUCTURE_CLASS
+
+TINY = SynthConfig(scenes=2, seed=7, duration=0.25, labelled_per_scene=3, calibration_views=1)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("synth")
+    generate(out, TINY, workers=1)
+    return out
+
+
+def _tree_digest(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_layout(tiny):
+    summary = json.loads((tiny / "scenes.json").read_text())
+    assert len(summary["scenes"]) == 2
+    assert (tiny / "calibration" / "truth.json").is_file()
+    truth = CameraParams.load(tiny / "calibration" / "truth.json")
+    assert truth.to_dict() == CameraParams.nyu_v2().to_dict()
+    for s in summary["scenes"]:
+        scene_dir = tiny / "scenes" / s["id"]
+        assert (scene_dir / "INDEX.txt").is_file()
+        assert 1 <= len(s["labelled"]) <= 3
+        for fid in s["labelled"]:
+            scene, stem = fid.split("/")
+            assert scene == s["id"] and (scene_dir / f"{stem}.pgm").is_file()
+            for rel in (f"labelme/{scene}/{stem}.xml", f"labelme/{scene}/{stem}.jpg",
+                        f"support/{scene}/{stem}.json", f"truth/{scene}/{stem}.npz"):
+                assert (tiny / rel).is_file(), rel
+
+
+@pytest.mark.slow
+def test_deterministic_and_worker_independent(tiny, tmp_path):
+    again = tmp_path / "again"
+    generate(again, TINY, workers=2)
+    assert _tree_digest(again) == _tree_digest(tiny)
+
+
+def test_every_dump_file_reads_back(tiny):
+    for scene_dir in sorted((tiny / "scenes").iterdir()):
+        listed = parse_index((scene_dir / "INDEX.txt").read_text())
+        files = sorted(p.name for p in scene_dir.iterdir() if p.name != "INDEX.txt")
+        assert sorted(listed) == files  # index complete, no temporary files left
+        hosts = [parse_filename(n).host_time for n in listed]
+        assert hosts == sorted(hosts) and len(set(hosts)) == len(hosts)  # written in host-time order
+        kinds = [n[0] for n in listed]
+        assert kinds.count("a") > kinds.count("d")  # accelerometer samples outnumber frames
+        for name in listed:
+            path = scene_dir / name
+            if name.startswith("d"):
+                raw = read_depth_pgm(path)
+                ocv = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+                np.testing.assert_array_equal(ocv.byteswap(), raw)  # independent reader, big-endian PGM
+                assert raw.shape == (480, 640) and (raw[:, -8:] == 2047).all()
+                assert 0.3 < (raw < 2047).mean() < 0.999
+            elif name.startswith("r"):
+                rgb = read_rgb_ppm(path)
+                np.testing.assert_array_equal(cv2.imread(str(path))[:, :, ::-1], rgb)
+            else:
+                sample = read_accel_dump(path)
+                g = np.linalg.norm([sample.x, sample.y, sample.z]) / 819
+                assert 0.9 < g < 1.1
+                assert sample.y > 700  # rig roughly level: gravity reaction along the sensor's +y
+
+
+def test_anchor_and_synthetic_frames_share_the_reader(anchors, tiny):
+    real = read_depth_pgm(anchors / "nyu" / "open3d" / "NYU_depth.pgm")
+    synthetic = read_depth_pgm(next((tiny / "scenes").rglob("d-*.pgm")))
+    camera = CameraParams.nyu_v2()
+    for raw in (real, synthetic):
+        metres = camera.raw_to_metres(raw)
+        valid = np.isfinite(metres)
+        assert raw.dtype == np.uint16 and raw.max() == 2047
+        assert 0.4 < float(np.nanmin(metres)) and float(np.nanmax(metres)) <= 10.0
+        assert valid.mean() > 0.5
+
+
+def test_accel_matches_true_gravity(tiny):
+    scene = sorted((tiny / "scenes").iterdir())[0]
+    poses = json.loads((tiny / "truth" / scene.name / "poses.json").read_text())
+    for name, entry in poses.items():
+        if name.startswith("a"):
+            sample = read_accel_dump(scene / name)
+            r_wd = np.asarray(entry["rotation"])
+            up_sensor = (r_wd.T @ [0, 1, 0]) * [1, -1, -1]
+            meas = np.array([sample.x, sample.y, sample.z], float)
+            cos = meas @ up_sensor / np.linalg.norm(meas)
+            assert cos > 0.99
+
+
+def test_quantisation_follows_raw_conversion():
+    model = DepthModel(noise=False)
+    z = np.linspace(0.6, 7.5, 4000)
+    raw = model.quantise(z)
+    np.testing.assert_array_equal(raw, np.round(1092.5 - 351.3 / z))
+    levels = np.unique(raw)
+    metres = CameraParams.nyu_v2().raw_to_metres(levels.astype(np.uint16)).astype(np.float64)
+    steps = np.diff(metres)
+    expected = 351.3 / (1092.5 - levels[1:]) - 351.3 / (1092.5 - levels[:-1])
+    np.testing.assert_allclose(steps, expected, rtol=1e-4)
+    # one raw step is Z^2 / 351.3 metres: ~1 mm at 0.6 m, ~15 cm at 7.5 m
+    assert steps[0] < 0.0015 and steps[-1] > 0.1
+    # the error of the quantised depth never exceeds half a step
+    back = 351.3 / (1092.5 - raw)
+    assert np.all(np.abs(back - z) <= 0.5 * z**2 / 351.3 * 1.05 + 1e-9)
+
+
+def _render_depth_scene(shadows: bool):
+    """A wall 3 m ahead and a pole 1.5 m ahead of the IR camera; raw depth with or without shadows."""
+    from nyud.synth.geometry import Box, Quad
+    from nyud.synth.render import SceneRenderer
+    from nyud.synth.scene import Light, Material, Room, Scene, SceneObject
+    from nyud.synth.sensor import raw_depth
+
+    def obj(i, name, parts):
+        return SceneObject(i, name, 1, STRUCTURE_CLASS[name], parts, 0.0, None, None, Material((0.5, 0.5, 0.5)))
+
+    wall = obj(1, "wall", [Quad(((-5, -5, 3), (5, -5, 3), (5, 5, 3), (-5, 5, 3)))])
+    pole = obj(2, "cabinet", [Box((0.0, 0.0, 1.5), (0.2, 3.0, 0.2))])
+    scene = Scene("t_0001", "office", 0, Room([(0, 0, 1, 1)], [(0, 0), (1, 0), (1, 1), (0, 1)], 3), [wall, pole],
+                  Light((0, 0, 0), (1, 1, 1), 1, 0.1), (0, 0), 0.0)
+    renderer = SceneRenderer(scene)
+    cam = CameraParams.nyu_v2().depth
+    rays = pixel_rays(cam, distorted=False).astype(np.float32)
+    # camera frame = world frame here (y down is fine for this test)
+    hits = renderer.cast(rays, np.eye(3), np.zeros(3))
+    model = DepthModel(noise=False, flying_pixels=False, shadows=shadows, material_holes=False,
+                       invalid_right_columns=0)
+    raw = raw_depth(renderer, hits, np.array([0.075, 0.0, 0.0]), np.random.default_rng(0), model)
+    return raw, hits
+
+
+def test_projector_shadow_on_the_left_of_objects():
+    raw, hits = _render_depth_scene(True)
+    no_shadow, _ = _render_depth_scene(False)
+    row = 240
+    pole_cols = np.flatnonzero(hits.object_ids[row] == 2)
+    left, right = pole_cols.min(), pole_cols.max()
+    holes = np.flatnonzero((raw[row] == 2047) & (no_shadow[row] != 2047))
+    assert holes.size > 0
+    assert holes.max() < left and holes.min() > left - 60  # shadow just left of the pole
+    assert not np.any((holes > right))  # nothing on the right
+    # width predicted by the geometry: baseline * f * (1/z_pole - 1/z_wall)
+    f = CameraParams.nyu_v2().depth.fx
+    expected = 0.075 * f * (1 / 1.4 - 1 / 3.0)
+    assert abs(holes.size - expected) <= 3
+    # away from the shadow, the pure quantiser gives round(1092.5 - 351.3 / Z)
+    centre = raw[row, (left + right) // 2]
+    assert centre == round(1092.5 - 351.3 / float(hits.z[row, (left + right) // 2]))
+
+
+def test_support_relations_hold_in_3d():
+    for k, stype in enumerate(["bedroom", "kitchen", "living_room", "office", "dining_room", "study"]):
+        scene = build_scene(f"{stype}_0001", stype, 100 + k)
+        for obj in scene.objects:
+            if obj.supporter is None:
+                assert obj.name == "floor"
+                continue
+            sup = scene.object(obj.supporter)
+            pts = np.concatenate([p.corners() for p in obj.parts])
+            if obj.support_type == 1:
+                bottom = pts[:, 1].min()
+                tops = [p.top for p in sup.parts]
+                assert min(abs(bottom - t) for t in tops) < 2e-3, (obj.name, sup.name)
+                # the supported object's footprint centre lies over the supporter's footprint
+                cx, cz = pts[:, 0].mean(), pts[:, 2].mean()
+                sup_pts = np.concatenate([p.corners() for p in sup.parts])
+                assert sup_pts[:, 0].min() - 1e-3 <= cx <= sup_pts[:, 0].max() + 1e-3
+                assert sup_pts[:, 2].min() - 1e-3 <= cz <= sup_pts[:, 2].max() + 1e-3
+            else:
+                plane = sup.parts[0].planes()[0]
+                n, d = np.asarray(plane["normal"]), plane["offset"]
+                dist = pts @ n - d
+                assert np.min(np.abs(dist)) < 2e-3, (obj.name, sup.name)  # touches the wall plane
+                assert np.all(np.abs(dist) < 0.5)
+
+
+def test_vocabulary_matches_nyu_table(anchors):
+    table = anchors.parent / "docs" / "nyu_class_mapping_894.tsv"
+    rows = [line.split("\t") for line in table.read_text().splitlines() if line and line[0].isdigit()]
+    nyu = {r[1]: int(r[7] or r[6]) for r in rows}
+    for name, cls in STRUCTURE_CLASS.items():
+        assert nyu[name] == cls, name
+    assert list(CLASS_NAMES) == sorted(CLASS_NAMES)
+
+
+def test_labelme_polygons_rasterise_to_true_masks(tiny):
+    checked = 0
+    for xml_path in sorted((tiny / "labelme").rglob("*.xml")):
+        scene, stem = xml_path.parent.name, xml_path.stem
+        root = ET.parse(xml_path).getroot()
+        assert root.find("filename").text == f"{stem}.jpg"
+        jpg = cv2.imread(str(xml_path.with_suffix(".jpg")))
+        assert jpg.shape == (480, 640, 3)
+        truth = np.load(tiny / "truth" / scene / f"{stem}.npz")
+        meta = json.loads((tiny / "truth" / scene / f"{stem}.json").read_text())
+        ids = truth["object_ids"]
+        painted = np.zeros(ids.shape, np.int32)
+        for obj in root.findall("object"):
+            if obj.find("deleted").text == "1":
+                continue
+            name = obj.find("name").text
+            pts = np.array([[float(p.find("x").text), float(p.find("y").text)]
+                            for p in obj.find("polygon").findall("pt")])
+            assert 3 <= len(pts) <= 200
+            cv2.fillPoly(painted, [np.round(pts).astype(np.int32)], meta["objects"][name]["object_id"])
+        labelled = ids > 0
+        agreement = (painted == ids)[labelled].mean()
+        assert agreement > 0.85
+        for name, info in meta["objects"].items():
+            if info["pixels"] >= 2000:
+                mine, true = painted == info["object_id"], ids == info["object_id"]
+                iou = (mine & true).sum() / (mine | true).sum()
+                assert iou > 0.6, (xml_path, name, iou)
+        checked += 1
+    assert checked >= 2
+
+
+def test_support_json_names_labelme_objects(tiny):
+    for path in sorted((tiny / "support").rglob("*.json")):
+        data = json.loads(path.read_text())
+        assert data["frame_id"] == f"{path.parent.name}/{path.stem}"
+        root = ET.parse(tiny / "labelme" / path.parent.name / f"{path.stem}.xml").getroot()
+        names = {o.find("name").text for o in root.findall("object") if o.find("deleted").text == "0"}
+        assert data["relations"]
+        for rel in data["relations"]:
+            assert rel["supported"] in names and rel["type"] in (1, 2)
+            assert rel["supporter"] is None or rel["supporter"] in names
+            assert not rel["supported"].startswith("floor")
+
+
+def test_synced_pairs_follows_toolbox_rule():
+    names = ["d-10.000000-1.pgm", "d-10.040000-2.pgm", "r-9.990000-1.ppm", "r-10.020000-2.ppm",
+             "r-10.041000-3.ppm", "a-10.001000-1.dump"]
+    assert synced_pairs(names) == {"d-10.000000-1.pgm": "r-9.990000-1.ppm",
+                                   "d-10.040000-2.pgm": "r-10.041000-3.ppm"}
+
+
+def test_registration_geometry_matches_toolbox_mapping():
+    """A point seen by our RGB camera projects where the toolbox's R P + T mapping sends it."""
+    camera = CameraParams.nyu_v2()
+    q, c = rgb_extrinsics(camera)
+    rng = np.random.default_rng(0)
+    p_depth = rng.uniform([-1, -1, 1], [1, 1, 5], (100, 3))
+    ours = (p_depth - c) @ q.T
+    toolbox = p_depth @ camera.rotation.T + camera.translation
+    np.testing.assert_allclose(ours[:, :2] / ours[:, 2:], toolbox[:, :2] / toolbox[:, 2:], atol=1e-12)
+    assert np.linalg.det(q) > 0 and 0.02 < c[0] < 0.03  # RGB camera ~2.5 cm to the right
