@@ -247,7 +247,11 @@ def _table_html(table, root: Path, tables_dir: Path) -> str:
 
 
 def _method_page(method: str, results: Sequence, store) -> str:
-    parts = []
+    summary = "".join(
+        f'<li><a href="#result-{r.id}">result {r.id}</a>: <a href="task-{_e(r.task)}.html">{_e(r.task)}</a> '
+        f"on {_e(r.dataset)}, {_e(r.split)} / {_e(r.split_set)}, config {_e(_config_text(r.config))}, "
+        f"scored {_e(r.scored_at)}</li>" for r in results)
+    parts = [f"<p>{len(results)} recorded result(s) of <code>{_e(method)}</code>:</p><ul>{summary}</ul>"]
     for result in results:
         per_image = store.per_image(result.id)
         provenance = [("result id", result.id), ("task", result.task), ("dataset", result.dataset),
