@@ -9,6 +9,10 @@ number of regions.
 Region ids may be any integers (negative, non-contiguous, huge): they are re-indexed to
 ``0..n-1`` with an offset when their range is small (the common case, O(N)), and with
 ``numpy.unique`` otherwise (O(N log N)).
+
+The histogram of the codes is counted by OpenCV's ``calcHist`` when the codes fit in 16 bits
+(several times faster than ``numpy.bincount`` on 16-bit data; counts are exact while the image
+has fewer than 2^24 pixels, the float32 mantissa), and by ``numpy.bincount`` otherwise.
 """
 
 from __future__ import annotations
@@ -21,6 +25,48 @@ import numpy as np
 _DIRECT_CELLS = 1 << 22
 # an offset lookup table per image is used while the id range is at most this many times N
 _LOOKUP_FACTOR = 4
+# calcHist counts in float32: exact below 2^24 per bin
+_CALCHIST_MAX_PIXELS = 1 << 24
+
+
+def count_codes(code: np.ndarray, nbins: int) -> np.ndarray:
+    """Histogram ``counts[k] = |{p : code_p = k}|`` (int64) of non-negative integer codes < nbins."""
+    if code.dtype == np.uint16 and nbins <= 65536 and code.size < _CALCHIST_MAX_PIXELS and code.size:
+        import cv2
+
+        image = code if code.ndim == 2 else code.reshape(-1, 1)
+        hist = cv2.calcHist([image], [0], None, [int(nbins)], [0, int(nbins)])
+        return hist.ravel().astype(np.int64)
+    return np.bincount(code.ravel(), minlength=nbins).astype(np.int64, copy=False)
+
+
+def pair_counts(a: np.ndarray, b: np.ndarray, span_a: int, span_b: int,
+                lo_a: int = 0, lo_b: int = 0) -> np.ndarray:
+    """``(span_a, span_b)`` int64 table of pixel counts of ``(a - lo_a, b - lo_b)`` pairs.
+
+    Values must lie in ``[lo_a, lo_a + span_a)`` and ``[lo_b, lo_b + span_b)``. The paired code
+    ``(a - lo_a) * span_b + (b - lo_b)`` is computed in 16-bit arithmetic when it fits (modular
+    arithmetic gives the exact code because the true code is below 2^16), else in ``intp``.
+    """
+    n = span_a * span_b
+    if n <= 65536:
+        code = a.astype(np.uint16)  # wraps modulo 2^16 for other integer types: still exact
+        if lo_a:
+            code -= np.uint16(lo_a % 65536)
+        if span_b != 1:
+            code *= np.uint16(span_b % 65536)
+        code += b.astype(np.uint16, copy=False)
+        if lo_b:
+            code -= np.uint16(lo_b % 65536)
+    else:
+        code = a.astype(np.intp)
+        if lo_a:
+            code -= lo_a
+        code *= span_b
+        code += b.astype(np.intp, copy=False)
+        if lo_b:
+            code -= lo_b
+    return count_codes(code, n).reshape(span_a, span_b)
 
 
 @dataclass(frozen=True)
@@ -61,7 +107,7 @@ class JointHistogram:
         return k if k < self.b_ids.size and self.b_ids[k] == b_id else None
 
 
-def _as_int_flat(x: np.ndarray, name: str) -> np.ndarray:
+def _as_int(x: np.ndarray, name: str) -> np.ndarray:
     x = np.asarray(x)
     if x.dtype.kind == "b":
         x = x.view(np.uint8)
@@ -71,7 +117,7 @@ def _as_int_flat(x: np.ndarray, name: str) -> np.ndarray:
         if x.size and int(x.max()) > np.iinfo(np.int64).max:
             raise ValueError(f"{name} has ids beyond the int64 range")
         x = x.astype(np.int64)
-    return x.ravel()
+    return x
 
 
 def _compact(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,7 +151,7 @@ def joint_histogram(a: np.ndarray, b: np.ndarray) -> JointHistogram:
     """
     if np.shape(a) != np.shape(b):
         raise ValueError(f"label images differ in shape: {np.shape(a)} vs {np.shape(b)}")
-    fa, fb = _as_int_flat(a, "a"), _as_int_flat(b, "b")
+    fa, fb = _as_int(a, "a"), _as_int(b, "b")
     if fa.size == 0:
         z = np.zeros(0, dtype=np.int64)
         return JointHistogram(np.zeros((0, 0), dtype=np.int64), z, z)
@@ -114,29 +160,22 @@ def joint_histogram(a: np.ndarray, b: np.ndarray) -> JointHistogram:
     span_a, span_b = hi_a - lo_a + 1, hi_b - lo_b + 1
     if span_a * span_b <= max(_DIRECT_CELLS, 2 * fa.size):
         # fast path: one table indexed by the shifted ids, empty rows/columns dropped after
-        code = fa.astype(np.intp)
-        if lo_a:
-            code -= lo_a
-        code *= span_b
-        code += fb
-        if lo_b:
-            code -= lo_b
-        table = np.bincount(code, minlength=span_a * span_b).reshape(span_a, span_b)
+        table = pair_counts(fa, fb, span_a, span_b, lo_a, lo_b)
         rows = np.flatnonzero(table.any(axis=1))
         cols = np.flatnonzero(table.any(axis=0))
         counts = table[np.ix_(rows, cols)] if (rows.size < span_a or cols.size < span_b) else table
         return JointHistogram(counts.astype(np.int64, copy=False),
                               rows.astype(np.int64) + lo_a, cols.astype(np.int64) + lo_b)
-    ia, a_ids = _compact(fa)
-    ib, b_ids = _compact(fb)
+    ia, a_ids = _compact(fa.ravel())
+    ib, b_ids = _compact(fb.ravel())
     n_a, n_b = a_ids.size, b_ids.size
     if n_a * n_b <= max(_DIRECT_CELLS, 2 * fa.size):
-        counts = np.bincount(ia * n_b + ib, minlength=n_a * n_b).reshape(n_a, n_b)
-        return JointHistogram(counts.astype(np.int64, copy=False), a_ids, b_ids)
+        counts = pair_counts(ia, ib, n_a, n_b)
+        return JointHistogram(counts, a_ids, b_ids)
     # very many regions on both sides: count only the pairs that occur
-    pairs, pair_counts = np.unique(ia.astype(np.int64) * n_b + ib, return_counts=True)
+    pairs, seen = np.unique(ia.astype(np.int64) * n_b + ib, return_counts=True)
     counts = np.zeros((n_a, n_b), dtype=np.int64)
-    counts[pairs // n_b, pairs % n_b] = pair_counts
+    counts[pairs // n_b, pairs % n_b] = seen
     return JointHistogram(counts, a_ids, b_ids)
 
 

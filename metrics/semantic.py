@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nyud.errors import ValidationError
+from nyud.metrics.overlap import pair_counts
 
 UNPREDICTED_MODES = ("error", "drop")
 
@@ -71,10 +72,7 @@ def confusion_matrix(prediction: np.ndarray, target: np.ndarray, num_classes: in
         if array.size and (low < 0 or int(array.max()) >= k1):
             raise ValidationError("label out of range", field=name, expected=f"0..{k1 - 1}",
                                   got=f"{int(array.min())}..{int(array.max())}")
-    code = target.ravel().astype(np.intp)
-    code *= k1
-    code += prediction.ravel()
-    conf = np.bincount(code, minlength=k1 * k1).reshape(k1, k1).astype(np.int64, copy=False)
+    conf = pair_counts(target, prediction, k1, k1)  # one joint histogram
     conf[0, :] = 0  # unlabelled ground truth is ignored
     return conf
 

@@ -1,0 +1,149 @@
+"""Speed of the metrics (``make bench``; figures reported in docs/metrics.md).
+
+1. Coverage + class accuracy over 1449 frames of 640x480 (NYU V2's labelled set), one core:
+   the vectorised path (one joint histogram per metric) against the straightforward
+   per-region-mask implementation, measured in the same run on a subset and scaled.
+2. CUB on segmentation trees of ~200 regions with ~40 ground-truth regions: median seconds per
+   image, exact optimum (CP-SAT proves optimality; SCIP agrees on the value).
+
+Run: ``.venv/bin/python -m pytest -q bench/bench_metrics.py --benchmark-only -s``
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import cv2
+import numpy as np
+import pytest
+from scipy.cluster.hierarchy import linkage
+from scipy.spatial import cKDTree
+
+from nyud.metrics.coverage import CoverageAccumulator
+from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
+from nyud.metrics.semantic import SemanticAccumulator
+
+H, W = 480, 640
+FRAMES = 1449
+DISTINCT = 12          # distinct synthetic frames, cycled to make 1449
+SLOW_SUBSET = 6        # frames timed with the slow implementation (then scaled)
+NUM_CLASSES = 40
+
+
+def voronoi(rng, n, pixels):
+    seeds = rng.integers(0, [H, W], size=(n, 2))
+    return cKDTree(seeds).query(pixels)[1].reshape(H, W), seeds
+
+
+@pytest.fixture(scope="module")
+def frames():
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:H, 0:W]
+    pixels = np.c_[yy.ravel(), xx.ravel()]
+    out = []
+    for _ in range(DISTINCT):
+        g, _ = voronoi(rng, 40, pixels)
+        gt_labels = rng.integers(1, NUM_CLASSES + 1, 40)[g].astype(np.uint16)
+        gt_regions = (g + 1).astype(np.uint16)
+        gt_labels[:30], gt_regions[:30] = 0, 0           # an unlabelled band
+        p, _ = voronoi(rng, 120, pixels)
+        pred_regions = (p * 3 + 5).astype(np.uint16)      # non-contiguous ids
+        pred_labels = rng.integers(0, NUM_CLASSES + 1, 120)[p].astype(np.uint16)
+        out.append((gt_labels, gt_regions, pred_labels, pred_regions))
+    return out
+
+
+def fast_pass(frames, n):
+    sem = SemanticAccumulator(NUM_CLASSES)
+    cov = CoverageAccumulator()
+    for k in range(n):
+        gt_labels, gt_regions, pred_labels, pred_regions = frames[k % len(frames)]
+        sem.update(pred_labels, gt_labels)
+        cov.update(pred_regions, gt_regions)
+    return sem.compute(), cov.compute()
+
+
+def slow_frame(gt_labels, gt_regions, pred_labels, pred_regions):
+    """The straightforward implementation: a boolean mask per class and per region pair."""
+    correct = np.zeros(NUM_CLASSES)
+    total = np.zeros(NUM_CLASSES)
+    for c in range(1, NUM_CLASSES + 1):
+        m = gt_labels == c
+        total[c - 1] = m.sum()
+        correct[c - 1] = (m & (pred_labels == c)).sum()
+    best = []
+    for g in np.unique(gt_regions):
+        if g == 0:
+            continue
+        rg = gt_regions == g
+        o = 0.0
+        for s in np.unique(pred_regions[rg]):  # only the predicted regions touching g
+            rs = pred_regions == s
+            o = max(o, (rg & rs).sum() / (rg | rs).sum())
+        best.append((rg.sum(), o))
+    weighted = sum(n * o for n, o in best) / sum(n for n, _ in best)
+    return correct, total, weighted
+
+
+def test_coverage_and_class_accuracy_speed(benchmark, frames):
+    cv2.setNumThreads(1)  # one core: OpenCV's calcHist must not use a thread pool
+    sem, cov = benchmark.pedantic(fast_pass, args=(frames, FRAMES), rounds=3, iterations=1)
+    fast_seconds = benchmark.stats.stats.median
+    # the slow implementation on a subset, in the same run, scaled to 1449 frames
+    t0 = time.perf_counter()
+    slow = [slow_frame(*frames[k]) for k in range(SLOW_SUBSET)]
+    slow_seconds = (time.perf_counter() - t0) / SLOW_SUBSET * FRAMES
+    # both compute the same thing
+    one = CoverageAccumulator()
+    for k in range(SLOW_SUBSET):
+        r = one.update(frames[k][3], frames[k][1])
+        assert r.weighted == pytest.approx(slow[k][2], abs=1e-12)
+    mpix = FRAMES * H * W / 1e6
+    info = {"frames": FRAMES, "mpixel_per_s": round(mpix / fast_seconds, 1),
+            "fast_seconds": round(fast_seconds, 3), "slow_seconds_scaled": round(slow_seconds, 1),
+            "speedup": round(slow_seconds / fast_seconds, 1)}
+    benchmark.extra_info.update(info)
+    print(f"\ncoverage + class accuracy, {FRAMES} frames 640x480: {info}")
+    assert 0 <= sem.class_accuracy <= 1 and 0 <= cov["weighted_coverage"] <= 1
+
+
+def make_tree_case(seed: int, n_leaves: int = 110, n_gt: int = 40):
+    """A spatially coherent binary tree (Ward clustering of leaf seeds): 2 * 110 - 1 = 219 regions."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:H, 0:W]
+    pixels = np.c_[yy.ravel(), xx.ravel()]
+    leaf_map, seeds = voronoi(rng, n_leaves, pixels)
+    merges = linkage(seeds.astype(float), method="ward")
+    parent = np.full(2 * n_leaves - 1, -1, dtype=np.int64)
+    for k, (a, b, _, _) in enumerate(merges):
+        parent[int(a)] = parent[int(b)] = n_leaves + k
+    gt, _ = voronoi(rng, n_gt, pixels)
+    gt = gt + 1
+    gt[:20] = 0
+    return SegmentationTree(leaf_map, parent), gt
+
+
+def test_cub_speed(benchmark):
+    cases = [make_tree_case(s) for s in range(12)]
+    times = []
+
+    def solve_all():
+        times.clear()
+        results = []
+        for tree, gt in cases:
+            t0 = time.perf_counter()
+            results.append(coverage_upper_bound(tree, gt))
+            times.append(time.perf_counter() - t0)
+        return results
+
+    results = benchmark.pedantic(solve_all, rounds=1, iterations=1)
+    assert all(r.status == "OPTIMAL" for r in results)
+    # exactness cross-check: SCIP proves the same optimum on a few of them
+    for (tree, gt), r in list(zip(cases, results))[:3]:
+        assert coverage_upper_bound(tree, gt, solver="scip").score == pytest.approx(r.score, abs=1e-9)
+    info = {"trees": len(cases), "regions": int(cases[0][0].num_nodes), "gt_regions": 40,
+            "median_s": round(statistics.median(times), 4), "max_s": round(max(times), 4),
+            "mean_cub": round(float(np.mean([r.score for r in results])), 4)}
+    benchmark.extra_info.update(info)
+    print(f"\nCUB: {info}")
