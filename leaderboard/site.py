@@ -303,9 +303,16 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
 
     root = Path(out_dir)
     root.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def write(path: Path, text: str) -> None:
+        atomic_write_text(path, text)
+        written.append(path)
+
     static = resources.files("nyud.leaderboard.static")
     for name in ("style.css", "sort.js"):
         atomic_write_bytes(root / "static" / name, static.joinpath(name).read_bytes())
+        written.append(root / "static" / name)
     tables_report = write_tables(store, root / "tables", dataset=dataset, split=split)
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
                                datasets_root=datasets_root)
@@ -323,7 +330,7 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         figures = [p for p in plots_report.plots if p.name.split("/", 1)[-1].startswith(prefixes)]
         if figures:
             body.append("<h2>Plots</h2>" + "".join(_figure_html(p, root) for p in figures))
-        atomic_write_text(root / f"task-{task}.html", _page(f"{task.capitalize()} leaderboard", "\n".join(body),
+        write(root / f"task-{task}.html", _page(f"{task.capitalize()} leaderboard", "\n".join(body),
                                                             tasks=tasks))
 
     # tables page
@@ -332,21 +339,21 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
     body += [_table_html(t, root, root / "tables") for t in tables_report.tables]
     if not tables_report.tables:
         body.append('<p class="note">The results store holds no results yet.</p>')
-    atomic_write_text(root / "tables.html", _page("Benchmark tables", "\n".join(body), tasks=tasks))
+    write(root / "tables.html", _page("Benchmark tables", "\n".join(body), tasks=tasks))
 
     # plots page
     body = ["".join(_figure_html(p, root) for p in plots_report.plots) or "<p>No plots.</p>"]
     if plots_report.skipped:
         body.append("<h2>Not drawn</h2><ul>" + "".join(f"<li><b>{_e(n)}</b>: {_e(why)}</li>"
                                                       for n, why in plots_report.skipped) + "</ul>")
-    atomic_write_text(root / "plots.html", _page("Plots", "\n".join(body), tasks=tasks))
+    write(root / "plots.html", _page("Plots", "\n".join(body), tasks=tasks))
 
     # method pages
     by_method: dict[str, list] = {}
     for result in results:
         by_method.setdefault(result.method, []).append(result)
     for method, members in by_method.items():
-        atomic_write_text(root / method_slug(method),
+        write(root / method_slug(method),
                           _page(f"Method {method}", _method_page(method, members, store), tasks=tasks))
 
     # index
@@ -368,5 +375,23 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
     body.append('<h2>More</h2><ul><li><a href="tables.html">benchmark tables of the thesis</a></li>'
                 '<li><a href="plots.html">plots</a></li></ul>')
     index = root / "index.html"
-    atomic_write_text(index, _page("nyud leaderboard", "\n".join(body), tasks=tasks))
+    write(index, _page("nyud leaderboard", "\n".join(body), tasks=tasks))
+    written += tables_report.files + [path for plot in plots_report.plots for path in plot.files]
+    _forget_stale(root, written)
     return index
+
+
+MANIFEST = ".nyud-site-files"
+
+
+def _forget_stale(root: Path, written: list[Path]) -> None:
+    """Delete files an earlier run of this function wrote into ``root`` that this run did not
+    (pages of removed results, plots that no longer have data); nothing else is touched."""
+    now = {path.resolve().relative_to(root.resolve()).as_posix() for path in written}
+    manifest = root / MANIFEST
+    before = set(manifest.read_text(encoding="utf-8").split("\n")) if manifest.is_file() else set()
+    for name in sorted(before - now):
+        stale = root / name
+        if name and ".." not in Path(name).parts and stale.is_file():
+            stale.unlink()
+    atomic_write_text(manifest, "\n".join(sorted(now)) + "\n")

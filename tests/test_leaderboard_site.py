@@ -205,3 +205,18 @@ def test_demo_stage_without_results_says_so(tmp_path):
     assert "no results were recorded" in done.stdout
     assert "skipped, no results recorded" in (demo / "OUTPUTS.txt").read_text()
     assert not (demo / "leaderboard.sqlite").exists()
+
+
+def test_regenerating_drops_pages_of_removed_results_only(store, tmp_path):
+    fill(store)
+    site = tmp_path / "site"
+    write_site(store, site)
+    mine = site / "notes-by-a-human.txt"
+    mine.write_text("keep me")
+    assert (site / "method-extent-ccrf.html").is_file()
+    for result in store.results(task="extent"):
+        store.remove(result.id)
+    write_site(store, site)
+    assert not (site / "method-extent-ccrf.html").exists() and not (site / "task-extent.html").exists()
+    assert not list((site / "plots").rglob("boundary-band-error.*"))
+    assert mine.read_text() == "keep me" and (site / "method-support-lp.html").is_file()
