@@ -173,3 +173,37 @@ def test_missing_folder_is_a_user_error(tmp_path):
         import_labelme(tmp_path / "missing")
     with pytest.raises(UserError, match="overlap"):
         import_labelme(tmp_path, overlap="biggest")
+
+
+def test_strict_folder_import_takes_back_what_it_wrote(bad_folder, tmp_path):
+    root, f = bad_folder
+    out = tmp_path / "strict"
+    keep = out / "other_0001" / "kept.npz"
+    keep.parent.mkdir(parents=True)
+    keep.write_bytes(b"from an earlier run")
+    with pytest.raises(InputFormatError, match="--strict"):
+        import_labelme_folder(root, out, strict=True)
+    assert [p for p in out.rglob("*") if p.is_file()] == [keep]  # only what was there before
+    assert keep.read_bytes() == b"from an earlier run"
+
+
+def test_json_rectangle_with_four_corners_and_bad_shapes(tmp_path):
+    doc = {"imageHeight": 20, "imageWidth": 30, "shapes": [
+        {"label": "table", "shape_type": "rectangle", "group_id": None,
+         "points": [[2, 3], [10, 3], [10, 8], [2, 8]]},
+        {"label": "cup", "shape_type": "hexagon", "points": [[1, 1]]},
+        {"label": "cup", "points": "nonsense"},
+        {"label": "", "points": [[1, 1], [2, 2], [3, 1]]},
+        {"label": "cup", "shape_type": "polygon", "points": [[1, 1], [float("nan"), 2], [3, 1]]}]}
+    path = tmp_path / "s_1" / "r.json"
+    path.parent.mkdir()
+    path.write_text(json.dumps(doc).replace("NaN", '"x"'))
+    anns, report = import_labelme(tmp_path)
+    labels = anns["s_1/r"].labels
+    assert (labels > 0).sum() == 9 * 6 and labels[3:9, 2:11].all()
+    msgs = [(p.object, p.message) for p in report.problems]
+    assert ('shape 1 "cup"', "unknown shape_type 'hexagon' (expected one of polygon, rectangle, "
+            "circle, line, linestrip, point, mask)") in msgs
+    assert any(o == 'shape 2 "cup"' and "points" in m for o, m in msgs)
+    assert any(o == 'shape 3 ""' and "no label" in m for o, m in msgs)
+    assert any(o == 'shape 4 "cup"' and "not numeric" in m for o, m in msgs)

@@ -122,3 +122,26 @@ def test_smaller_on_top_changes_what_is_visible(synth_like):
     # later: book1 (drawn after cup1) hides the bottom of cup1; smaller: cup1 is on top
     cup1 = lambda x: ((x.labels == CUP) & (x.instances == 1)).sum()  # noqa: E731
     assert cup1(b) > cup1(a)
+
+
+def test_support_file_problems(synth_like):
+    path = synth_like / "support" / "bedroom_0001" / "d-1.0-1.json"
+    doc = json.loads(path.read_text())
+    doc["frame_id"] = "bedroom_0001/another"
+    doc["relations"].append({"supported": 7, "type": 1})
+    doc["relations"].append({"supported": "cup2", "supporter": 5, "type": 1})
+    path.write_text(json.dumps(doc))
+    (synth_like / "support" / "bedroom_0001" / "d-2.0-2.json").write_text("{broken")
+    (synth_like / "support" / "kitchen_0002" / "d-3.0-3.json").write_text("")
+    anns, report = import_labelme(synth_like / "labelme", support_dir=synth_like / "support")
+    by_path = {}
+    for p in report.problems:
+        by_path.setdefault(p.path.rsplit("/", 1)[-1], []).append((p.object, p.message))
+    first = by_path["d-1.0-1.json"]
+    assert any("differs from 'bedroom_0001/d-1.0-1'" in m for _, m in first)
+    assert ("relation 7", "relation needs a 'supported' name") in first
+    assert any(o == "relation 8" and "'supporter' must be a name or null" in m for o, m in first)
+    assert len(anns["bedroom_0001/d-1.0-1"].support) == 7  # the good relations are kept
+    assert any("malformed JSON" in m for _, m in by_path["d-2.0-2.json"])
+    assert any("empty support file" in m for _, m in by_path["d-3.0-3.json"])
+    assert anns["bedroom_0001/d-2.0-2"].support == ()

@@ -79,8 +79,10 @@ def render_support(annotation: Annotation, image: np.ndarray | None = None,
         raise ValueError(f"image is {image.shape[1]}x{image.shape[0]}, annotation {width}x{height}")
     anchors = region_anchors(annotation)
     floor = floor_labels(annotation.names)
-    fig = Figure(figsize=(width / dpi, height / dpi + 0.6), dpi=dpi)
-    ax = fig.add_axes((0, 0.6 / (height / dpi + 0.6), 1, height / (height + 0.6 * dpi)))
+    strip = 0.75  # inches below the image for the title and the legend
+    total = height / dpi + strip
+    fig = Figure(figsize=(width / dpi, total), dpi=dpi)
+    ax = fig.add_axes((0, strip / total, 1, (height / dpi) / total))
     ax.imshow(_tint(image, annotation))
     ax.set_axis_off()
     for key, (x, y) in anchors.items():
@@ -108,7 +110,7 @@ def render_support(annotation: Annotation, image: np.ndarray | None = None,
     handles = [Line2D([0], [0], color=c, linestyle=s, lw=2, label=t) for c, s, t in STYLES.values()]
     fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
     if title:
-        fig.suptitle(title, fontsize=8, y=0.999, va="top")
+        fig.text(0.5, (strip - 0.12) / total, title, fontsize=8, ha="center", va="top")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from nyud import progress
 from nyud.annotations import vocab
-from nyud.annotations.io import write_annotation, write_vocabulary
+from nyud.annotations.io import frame_path, write_annotation, write_vocabulary
 from nyud.annotations.labelme import (
     IGNORE_NAMES,
     OVERLAP_RULES,
@@ -224,8 +224,11 @@ def _annotate(parsed: ParsedFile, frame_id: str, vocabulary: Vocabulary, report:
     return _Resolved(annotation, by_name)
 
 
-def read_support_file(path: Path) -> tuple[list[dict], list[Problem]]:
-    """The relation entries of a support JSON ``{"frame_id", "relations": [...]}``."""
+def read_support_file(path: Path, frame_id: str | None = None) -> tuple[list[dict], list[Problem]]:
+    """The relation entries of a support JSON ``{"frame_id", "relations": [...]}``.
+
+    A ``frame_id`` inside the file that differs from the one its path gives is reported.
+    """
     problems: list[Problem] = []
     try:
         text = path.read_text(encoding="utf-8")
@@ -240,6 +243,11 @@ def read_support_file(path: Path) -> tuple[list[dict], list[Problem]]:
     relations = doc.get("relations") if isinstance(doc, dict) else None
     if not isinstance(relations, list):
         return [], [Problem(str(path), "expected an object with a 'relations' list")]
+    stored = doc.get("frame_id")
+    if frame_id is not None and stored is not None and stored != frame_id:
+        problems.append(Problem(str(path), f"frame_id {stored!r} inside the file differs from "
+                                f"{frame_id!r} given by its path; using the path's",
+                                severity="warning"))
     entries = []
     for k, rel in enumerate(relations):
         where = f"relation {k}"
@@ -279,7 +287,7 @@ def attach_support(resolved: _Resolved, support_path: Path, vocabulary: Vocabula
     """Add the relations of a support file to an annotation; bad relations are reported, dropped."""
     from nyud.annotations.support import validate_support
 
-    entries, problems = read_support_file(support_path)
+    entries, problems = read_support_file(support_path, resolved.annotation.frame_id)
     file_report.problems.extend(problems)
     relations = []
     for entry in entries:
@@ -418,11 +426,23 @@ def import_labelme_folder(labelme_dir: str | Path, out_dir: str | Path,
     out_dir = Path(out_dir)
     report = ImportReport()
     base = options.get("vocabulary")
+    vocabulary_path = out_dir / "vocabulary.json"
+    created = [] if vocabulary_path.exists() else [vocabulary_path]
     write_vocabulary(out_dir, list(vocab.names if base is None else base))
     names: Sequence[str] = ()
-    for annotation in iter_import(labelme_dir, report=report, **options):
-        write_annotation(out_dir, annotation)
-        names = annotation.names
+    try:
+        for annotation in iter_import(labelme_dir, report=report, **options):
+            target = frame_path(out_dir, annotation.frame_id)
+            existed = target.exists()
+            write_annotation(out_dir, annotation)
+            if not existed:
+                created.append(target)
+            names = annotation.names
+    except UserError:
+        # --strict (or a bad folder): take back what this run created, keep what was there before
+        for path in reversed(created):
+            path.unlink(missing_ok=True)
+        raise
     if names:
         write_vocabulary(out_dir, names)  # only ever extends the vocabulary written first
     atomic_write_text(out_dir / REPORT_FILE, json.dumps(report.to_dict(), indent=1) + "\n")

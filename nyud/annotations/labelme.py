@@ -497,7 +497,8 @@ def draw_shape(canvas: np.ndarray, shape: Shape, value: int) -> None:
     if shape.kind == "polygon":
         cv2.fillPoly(canvas, [pts], colour, lineType=cv2.LINE_8)
     elif shape.kind == "rectangle":
-        (x1, y1), (x2, y2) = pts[0], pts[-1]
+        # two opposite corners (labelme), or four corners in some exporters: their bounding box
+        (x1, y1), (x2, y2) = pts.min(axis=0), pts.max(axis=0)
         cv2.rectangle(canvas, (int(x1), int(y1)), (int(x2), int(y2)), colour, thickness=cv2.FILLED)
     elif shape.kind == "circle":
         centre = shape.points[0]
