@@ -69,6 +69,7 @@ def test_committed_tables_are_what_the_generator_makes(meta):
     data = resources.files("nyud.annotations.data")
     assert data.joinpath("nyu894_classes.tsv").read_text() == classes_text
     assert data.joinpath("class_sets.tsv").read_text() == sets_text
+    assert vocab.TABLE_VERSION == make_tables.TABLE_VERSION
 
 
 def test_structure_class_examples():

@@ -207,3 +207,11 @@ def test_json_rectangle_with_four_corners_and_bad_shapes(tmp_path):
     assert any(o == 'shape 2 "cup"' and "points" in m for o, m in msgs)
     assert any(o == 'shape 3 ""' and "no label" in m for o, m in msgs)
     assert any(o == 'shape 4 "cup"' and "not numeric" in m for o, m in msgs)
+
+
+def test_implausible_declared_size_is_refused_not_allocated(tmp_path):
+    path = tmp_path / "s_1" / "huge.xml"
+    path.parent.mkdir()
+    path.write_bytes(labelme_xml([("table", SQUARE)], 10**6, 10**6))
+    _, report = import_labelme(tmp_path)
+    assert report.skipped == 1 and "implausible image size" in report.problems[0].message

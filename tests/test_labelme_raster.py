@@ -11,44 +11,53 @@ from nyud.annotations.labelme import Shape, composite, shape_mask
 H, W = 24, 32
 
 
-def even_odd_inside(points: np.ndarray, x: float, y: float) -> bool:
-    """Ray casting: a point is inside if a ray to +x crosses the boundary an odd number of times."""
-    inside = False
+def even_odd_inside(points: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Ray casting: a point is inside if a ray to +x crosses the boundary an odd number of times
+    (edge by edge, over arrays of points)."""
+    inside = np.zeros(np.broadcast(x, y).shape, dtype=bool)
     n = len(points)
     for i in range(n):
         (x1, y1), (x2, y2) = points[i], points[(i + 1) % n]
-        if (y1 > y) != (y2 > y):
-            if x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-                inside = not inside
+        if y1 == y2:
+            continue  # a horizontal edge is never crossed by a horizontal ray
+        straddles = (y1 > y) != (y2 > y)
+        crossing_x = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+        inside ^= straddles & (x < crossing_x)
     return inside
 
 
-def distance_to_boundary(points: np.ndarray, x: float, y: float) -> float:
-    best = np.inf
-    p = np.array([x, y], float)
+def distance_to_boundary(points: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Euclidean distance of each point to the closed polyline."""
+    best = np.full(np.broadcast(x, y).shape, np.inf)
     for i in range(len(points)):
-        a, b = points[i].astype(float), points[(i + 1) % len(points)].astype(float)
-        ab = b - a
-        t = 0.0 if not ab.any() else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0, 1))
-        best = min(best, float(np.hypot(*(p - a - t * ab))))
+        (ax, ay), (bx, by) = points[i].astype(float), points[(i + 1) % len(points)].astype(float)
+        dx, dy = bx - ax, by - ay
+        length2 = dx * dx + dy * dy
+        t = np.zeros_like(best) if length2 == 0 else np.clip(((x - ax) * dx + (y - ay) * dy) / length2, 0, 1)
+        best = np.minimum(best, np.hypot(x - ax - t * dx, y - ay - t * dy))
     return best
+
+
+def test_reference_helpers_on_a_hand_case():
+    square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], float)
+    assert even_odd_inside(square, np.array(2.0), np.array(2.0))
+    assert not even_odd_inside(square, np.array(5.0), np.array(2.0))
+    assert distance_to_boundary(square, np.array(2.0), np.array(1.0)) == 1.0
 
 
 polygons = st.lists(st.tuples(st.integers(0, W - 1), st.integers(0, H - 1)), min_size=3, max_size=8)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(polygons)
 def test_fill_is_the_even_odd_interior_plus_boundary_pixels(points):
     pts = np.array(points, float)
     mask = shape_mask(Shape("x", "polygon", pts, "p"), H, W)
-    for y in range(H):
-        for x in range(W):
-            near_edge = distance_to_boundary(pts, x, y) <= 1.0
-            if even_odd_inside(pts, x, y) and not near_edge:
-                assert mask[y, x], (x, y)  # every interior pixel centre is filled
-            if mask[y, x] and not even_odd_inside(pts, x, y):
-                assert near_edge, (x, y)  # anything else filled touches the outline
+    y, x = np.mgrid[0:H, 0:W].astype(float)
+    inside = even_odd_inside(pts, x, y)
+    near_edge = distance_to_boundary(pts, x, y) <= 1.0
+    assert mask[inside & ~near_edge].all()  # every interior pixel centre is filled
+    assert near_edge[mask & ~inside].all()  # anything else filled touches the outline
 
 
 @settings(max_examples=40, deadline=None)

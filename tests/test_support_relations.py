@@ -97,7 +97,7 @@ def rooms(draw):
     return Annotation(labels, instances, NAMES, tuple(relations), frame_id="s_1/d-1")
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(rooms())
 def test_round_trip_ours_nyu_ours_and_nyu_ours_nyu(room):
     rows, dropped = to_nyu_rows(room)

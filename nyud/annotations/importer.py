@@ -27,6 +27,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
+
 from nyud import progress
 from nyud.annotations import vocab
 from nyud.annotations.io import frame_path, write_annotation, write_vocabulary
@@ -370,14 +372,18 @@ def iter_import(labelme_dir: str | Path, *, support_dir: str | Path | None = Non
             file_report.deleted = parsed.deleted
             if parsed.height is not None:
                 seen[frame_id] = str(path)
-                resolved = _annotate(parsed, frame_id, names, report, file_report, overlap)
-                annotation = resolved.annotation
-                support_path = None
-                if support_dir is not None:
-                    support_path = support_dir / frame_id.split("/")[0] / (path.stem + ".json")
-                    if support_path.is_file():
-                        annotation = attach_support(resolved, support_path, names, file_report)
-                file_report.imported = True
+                try:
+                    resolved = _annotate(parsed, frame_id, names, report, file_report, overlap)
+                    annotation = resolved.annotation
+                    if support_dir is not None:
+                        support_path = support_dir / frame_id.split("/")[0] / (path.stem + ".json")
+                        if support_path.is_file():
+                            annotation = attach_support(resolved, support_path, names, file_report)
+                    file_report.imported = True
+                except (cv2.error, ValueError, OverflowError, MemoryError) as exc:
+                    # content no check above anticipated must not stop the other files
+                    file_report.problems.append(Problem(str(path), f"cannot rasterise ({exc}); "
+                                                        "file skipped"))
         if strict and file_report.problems:
             raise InputFormatError(f"--strict: {file_report.problems[0]}", path=path)
         if file_report.imported:

@@ -49,6 +49,8 @@ IGNORE_NAMES = frozenset({"__ignore__", "_background_", "background", "unlabeled
 SHAPE_KINDS = ("polygon", "rectangle", "circle", "line", "linestrip", "point", "mask")
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".ppm", ".bmp")
 OVERLAP_RULES = ("later", "smaller")
+#: larger images are refused (a typo in <imagesize> must not allocate gigabytes)
+MAX_PIXELS = 200_000_000
 
 
 @dataclass(frozen=True)
@@ -287,6 +289,10 @@ def _set_size(parsed: ParsedFile, declared: tuple[int, int] | None, image: Path 
     size = actual or declared
     if size is None:
         parsed.problem(f"no image size: neither {field_name} nor a readable image")
+        return
+    if size[0] * size[1] > MAX_PIXELS:
+        parsed.problem(f"implausible image size {size[0]}x{size[1]} (rows x cols; at most "
+                       f"{MAX_PIXELS} pixels)")
         return
     parsed.height, parsed.width = size
 

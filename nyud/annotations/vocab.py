@@ -68,6 +68,13 @@ def _data_lines(filename: str) -> list[list[str]]:
     return lines[1:]  # drop the column header
 
 
+def _table_version() -> str:
+    # "# nyud class table version N: ..." (first header line of nyu894_classes.tsv)
+    text = resources.files("nyud.annotations.data").joinpath("nyu894_classes.tsv").read_text("utf-8")
+    first = text.split("\n", 1)[0]
+    return first.split("version", 1)[1].split(":", 1)[0].strip()
+
+
 @lru_cache(maxsize=1)
 def _classes() -> tuple[NyuClass, ...]:
     rows = _data_lines("nyu894_classes.tsv")
@@ -82,6 +89,9 @@ def _sets() -> dict[str, tuple[str, ...]]:
     return {k: tuple(v) for k, v in sets.items()}
 
 
+#: version of the committed class tables (bumped by data/make_tables.py when a mapping changes);
+#: record it with anything derived from the mappings
+TABLE_VERSION: str = _table_version()
 #: every NYU V2 class, in label order (``CLASSES[k - 1].id == k``)
 CLASSES: tuple[NyuClass, ...] = _classes()
 #: NYU V2 ``names`` (894 names, label order)
