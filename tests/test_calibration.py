@@ -27,14 +27,25 @@ _RAYS: dict = {}
 
 
 def _rays(intr: Intrinsics) -> np.ndarray:
-    """Undistorted viewing rays of the supersampled pixel grid (cached: same for every view)."""
+    """Undistorted viewing rays of the supersampled pixel grid (cached: same for every view).
+
+    The inverse distortion is solved exactly (iteratively) on a grid with one point per pixel
+    plus a border, then interpolated bilinearly to the sub-pixel samples: the ray field is smooth,
+    so the interpolation error is far below the corner detector's precision.
+    """
     if intr not in _RAYS:
         ss = SUPERSAMPLE
-        xs, ys = np.meshgrid((np.arange(W * ss) + 0.5) / ss - 0.5, (np.arange(H * ss) + 0.5) / ss - 0.5)
-        pix = np.stack([xs.ravel(), ys.ravel()], 1).reshape(-1, 1, 2)
+        gx, gy = np.meshgrid(np.arange(-1, W + 1, dtype=np.float64), np.arange(-1, H + 1, dtype=np.float64))
+        pix = np.stack([gx.ravel(), gy.ravel()], 1).reshape(-1, 1, 2)
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
-        rays = cv2.undistortPoints(pix, intr.matrix, intr.distortion, criteria=crit).reshape(-1, 2)
-        _RAYS[intr] = np.concatenate([rays, np.ones((len(rays), 1))], 1)
+        grid = cv2.undistortPoints(pix, intr.matrix, intr.distortion, criteria=crit).reshape(H + 2, W + 2, 2)
+        # sample positions in grid coordinates (grid index = pixel + 1)
+        sx = (np.arange(W * ss) + 0.5) / ss - 0.5 + 1
+        sy = (np.arange(H * ss) + 0.5) / ss - 0.5 + 1
+        mx, my = np.meshgrid(sx.astype(np.float32), sy.astype(np.float32))
+        rays = np.stack([cv2.remap(grid[..., k].astype(np.float32), mx, my, cv2.INTER_LINEAR)
+                         for k in range(2)], -1).reshape(-1, 2)
+        _RAYS[intr] = np.concatenate([rays, np.ones((len(rays), 1), np.float32)], 1)
     return _RAYS[intr]
 
 
@@ -47,9 +58,9 @@ def render_board(intr: Intrinsics, R: np.ndarray, t: np.ndarray, board: cal.Boar
     """
     ss = SUPERSAMPLE
     rays = _rays(intr)
-    n = R[:, 2]
-    s = (n @ t) / (rays @ n)
-    pts = (s[:, None] * rays - t) @ R  # board coordinates, R^T (p - t)
+    n = R[:, 2].astype(np.float32)
+    s = np.float32(n @ t) / (rays @ n)
+    pts = (s[:, None] * rays - t.astype(np.float32)) @ R.astype(np.float32)  # board coords R^T (p - t)
     sq = board.square_size
     u, v = pts[:, 0] / sq + 1, pts[:, 1] / sq + 1  # +1: the margin square
     cols, rows = board.pattern

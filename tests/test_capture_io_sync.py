@@ -113,3 +113,55 @@ def test_no_rgb_and_unparsed_are_reported():
     assert res.frames == []
     assert res.unparsed == ["d-garbage.pgm"]
     assert res.dropped_frames[0].reason == "the scene has no RGB frame"
+
+
+def matlab_transcription(t_depth, t_rgb):
+    """get_synched_frames.m's RGB loop transcribed literally, 1-based indices and all."""
+    num_rgb = len(t_rgb)
+    jj = 1
+    out = []
+    for ii in range(1, len(t_depth) + 1):
+        t_diff = abs(t_depth[ii - 1] - t_rgb[jj - 1])
+        while jj < num_rgb:
+            tmp_diff = abs(t_depth[ii - 1] - t_rgb[jj + 1 - 1])
+            if tmp_diff > t_diff:
+                break
+            t_diff = tmp_diff
+            jj = jj + 1
+        out.append(jj - 1)
+    return out
+
+
+@given(
+    st.lists(st.integers(0, 60), min_size=1, max_size=25),
+    st.lists(st.integers(0, 60), min_size=1, max_size=25),
+)
+def test_pointer_equals_matlab_transcription_on_any_order(primary, candidates):
+    p = [v / 4 for v in primary]  # unsorted, with exact ties
+    c = [v / 4 for v in candidates]
+    assert monotone_nearest(p, c) == matlab_transcription(p, c)
+
+
+@given(st.lists(st.tuples(st.sampled_from("dra"), st.integers(0, 3000)), min_size=1, max_size=40,
+                unique=True))
+def test_synchronise_matches_transcription_on_file_names(files):
+    """Names with 1-4 digit seconds: the lexicographic sort differs from the numeric one."""
+    ext = {"d": "pgm", "r": "ppm", "a": "dump"}
+    names = [f"{k}-{v / 10:f}-{i}.{ext[k]}" for i, (k, v) in enumerate(files)]
+    res = synchronise(names)
+    ordered = sorted(names)
+    depth = [n for n in ordered if n[0] == "d"]
+    rgb = [n for n in ordered if n[0] == "r"]
+    accel = [n for n in ordered if n[0] == "a"]
+    if not rgb:
+        assert res.frames == [] and len(res.dropped_frames) == len(depth)
+        return
+    t = toolbox_host_time
+    expected_rgb = matlab_transcription([t(n) for n in depth], [t(n) for n in rgb])
+    assert [f.depth for f in res.frames] == depth
+    assert [f.rgb for f in res.frames] == [rgb[j] for j in expected_rgb]
+    if accel:
+        expected_accel = matlab_transcription([t(n) for n in depth], [t(n) for n in accel])
+        assert [f.accel for f in res.frames] == [accel[j] for j in expected_accel]
+    else:
+        assert all(f.accel is None for f in res.frames)
