@@ -23,9 +23,9 @@ region ``i`` as the best-overlapping selected region of ground-truth region ``g`
 
 Two exact reductions keep the program small (they do not change its optimum):
 
-- only regions that intersect ``g`` get an ``o_gi``; all regions with zero overlap are
-  represented by one "no overlap" variable ``o_g∅`` with ``θ = 0`` (needed by the incomplete
-  variant, where ``g`` may be left uncovered);
+- only regions that intersect ``g`` get an ``o_gi``; in the incomplete variant all regions with
+  zero overlap are represented by one "no overlap" variable ``o_g∅`` with ``θ = 0`` (``g`` may
+  be left uncovered; a complete cut always covers ``g`` with an intersecting region);
 - (5.20) is summed over the worse regions: ``a_j + Σ_{i: O(g,i) < O(g,j)} o_gi ≤ 1`` for each
   ``j``. Given (5.19) and binary variables this is equivalent to the pairwise form, with
   ``|R_g|`` instead of ``|R_g|²`` constraints (and a tighter LP relaxation).
@@ -377,12 +377,13 @@ def _solve_cp_sat(n, paths, candidates, iou, theta, complete, time_limit, worker
     objective = []
     for g, cand in enumerate(candidates):
         o = [model.NewBoolVar(f"o{g}_{i}") for i in cand]
-        none = model.NewBoolVar(f"o{g}_none")
-        model.AddExactlyOne([*o, none])  # eq. 5.19
+        # a complete cut always covers g with some intersecting region: no "none" option needed
+        none = [] if complete else [model.NewBoolVar(f"o{g}_none")]
+        model.AddExactlyOne([*o, *none])  # eq. 5.19
         for var, i in zip(o, cand):
             model.AddImplication(var, a[i])  # eq. 5.18: o_gi <= a_i
         for j, worse in _ordering(cand, iou[g]):  # eq. 5.20, summed over the worse regions
-            model.Add(cp_model.LinearExpr.Sum([a[cand[j]], none, *(o[k] for k in worse)]) <= 1)
+            model.Add(cp_model.LinearExpr.Sum([a[cand[j]], *none, *(o[k] for k in worse)]) <= 1)
         for var, i in zip(o, cand):
             c = int(round(theta[g, i] * OBJECTIVE_SCALE))
             if c:
@@ -412,13 +413,13 @@ def _solve_scip(n, paths, candidates, iou, theta, complete, time_limit):
     objective = solver.Objective()
     for g, cand in enumerate(candidates):
         o = [solver.BoolVar(f"o{g}_{i}") for i in cand]
-        none = solver.BoolVar(f"o{g}_none")
-        solver.Add(solver.Sum([*o, none]) == 1)
+        none = [] if complete else [solver.BoolVar(f"o{g}_none")]
+        solver.Add(solver.Sum([*o, *none]) == 1)
         for var, i in zip(o, cand):
             solver.Add(var <= a[i])
             objective.SetCoefficient(var, float(theta[g, i]))
         for j, worse in _ordering(cand, iou[g]):
-            solver.Add(a[cand[j]] + solver.Sum([o[k] for k in worse]) + none <= 1)
+            solver.Add(solver.Sum([a[cand[j]], *none, *(o[k] for k in worse)]) <= 1)
     objective.SetMaximization()
     params = pywraplp.MPSolverParameters()
     params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)
@@ -430,3 +431,39 @@ def _solve_scip(n, paths, candidates, iou, theta, complete, time_limit):
         raise RuntimeError(f"SCIP found no cut (status {status})")
     selected = np.array([v.solution_value() > 0.5 for v in a])
     return selected, names[status]
+
+
+class CUBAccumulator:
+    """Mean CUB over images (``update(tree, target)``; ``merge``; ``compute``).
+
+    Per-image optima are kept and averaged with :func:`math.fsum`, so merging accumulators from
+    several processes gives the single-process result bit for bit.
+    """
+
+    def __init__(self, **options) -> None:
+        self.options = options
+        self.weighted: list[float] = []
+        self.unweighted: list[float] = []
+
+    def update(self, tree: SegmentationTree, target: np.ndarray) -> CUBResult:
+        result = coverage_upper_bound(tree, target, **self.options)
+        if result.gt_ids.size:
+            self.weighted.append(result.weighted)
+            self.unweighted.append(result.unweighted)
+        return result
+
+    def merge(self, other: CUBAccumulator) -> CUBAccumulator:
+        if other.options != self.options:
+            raise ValueError("cannot merge CUB accumulators with different options")
+        self.weighted += other.weighted
+        self.unweighted += other.unweighted
+        return self
+
+    def compute(self) -> dict:
+        import math
+
+        n = len(self.weighted)
+        if not n:
+            return {"images": 0}
+        return {"weighted_cub": math.fsum(self.weighted) / n,
+                "unweighted_cub": math.fsum(self.unweighted) / n, "images": n}

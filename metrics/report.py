@@ -33,8 +33,9 @@ def render_table(result: dict, *, max_classes: int = 40) -> str:
     width = max((len(label) for label, _ in rows), default=10)
     for label, value in rows:
         lines.append(f"  {label:<{width}}  {100 * value:6.2f}")
-    if "support_labelled" in metrics:
-        lines.append(f"  {'labelled regions':<{width}}  {metrics['support_labelled']:6d}")
+    counts = result.get("counts", {})
+    if "support_labelled" in counts:
+        lines.append(f"  {'labelled regions':<{width}}  {counts['support_labelled']:6d}")
     if "boundary_band_error" in metrics:
         lines.append("  boundary-band error by width (pixels):")
         for w, v in sorted(metrics["boundary_band_error"].items(), key=lambda kv: float(kv[0])):

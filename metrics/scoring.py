@@ -51,6 +51,9 @@ from nyud.metrics.submission import (
 from nyud.metrics.support import SupportAccumulator, relations_from_annotation, support_counts
 
 RESULT_SCHEMA = "nyud.result/1"
+#: accumulator outputs that are counts, reported under "counts" rather than "metrics"
+COUNT_KEYS = ("images", "support_labelled", "support_predicted", "support_correct_agnostic",
+              "support_correct_aware")
 MAX_LISTED_PROBLEMS = 200
 
 
@@ -399,6 +402,8 @@ def score_submission(path, ground_truth: GroundTruth, *, split: str | None = Non
     if problems:
         _raise(sub, problems)
     metrics = _finite(_aggregate(task, total.accumulator))
+    # integer counts go beside the metrics, so that leaderboards show only scores
+    counts = {key: metrics.pop(key) for key in COUNT_KEYS if key in metrics}
     if task_name == "semantic":
         metrics["class_names"] = list(names)
     return {
@@ -414,6 +419,7 @@ def score_submission(path, ground_truth: GroundTruth, *, split: str | None = Non
         "per_image": {fid: total.per_image[fid] for fid in frame_ids if fid in total.per_image},
         "nyud_version": __version__,
         "scored_at": datetime.now(UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z"),
+        "counts": {"frames": len(total.per_image), **counts},
         "frames_scored": len(total.per_image),
         "frames_without_annotation": sorted(total.skipped),
         "options": options.to_dict(),

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from nyud.errors import ValidationError
 from nyud.metrics.coverage import coverage, surrogate_loss
-from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
+from nyud.metrics.cub import CUBAccumulator, SegmentationTree, coverage_upper_bound
 
 
 @st.composite
@@ -124,3 +124,19 @@ def test_from_levels_and_validation():
         SegmentationTree(np.array([[0]]), np.array([1, 2, 1]))
     with pytest.raises(ValidationError, match="children"):
         SegmentationTree(np.array([[1]]), np.array([1, -1]))
+
+
+def test_accumulator_mean_and_merge():
+    leaf_map = np.array([[0, 0, 1, 1, 2, 2]])
+    tree = SegmentationTree(leaf_map, np.array([3, 3, 4, 4, -1]))
+    gts = [np.array([[1, 1, 1, 1, 2, 2]]), np.array([[1, 2, 2, 2, 2, 2]]), np.array([[0, 0, 0, 0, 0, 0]])]
+    whole, a, b = CUBAccumulator(), CUBAccumulator(), CUBAccumulator()
+    scores = []
+    for k, gt in enumerate(gts):
+        r = whole.update(tree, gt)
+        (a if k % 2 else b).update(tree, gt)
+        if r.gt_ids.size:
+            scores.append(r.weighted)
+    out = whole.compute()
+    assert out["images"] == 2 and out["weighted_cub"] == pytest.approx(np.mean(scores))
+    assert a.merge(b).compute() == out

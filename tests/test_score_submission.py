@@ -147,7 +147,7 @@ def test_instance_support_structure_extent(tmp_path, gt):
     m = result["metrics"]
     # 5 labelled regions per image (floor via its [2, 0, 0] row): wall, floor, table correct
     # type-agnostic, table's type wrong, cup 2's supporter wrong
-    assert m["support_labelled"] == 4 * 5
+    assert result["counts"]["support_labelled"] == 4 * 5 and "support_labelled" not in m
     assert m["support_type_agnostic"] == pytest.approx(4 / 5)
     assert m["support_type_aware"] == pytest.approx(3 / 5)
 
