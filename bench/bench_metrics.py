@@ -88,21 +88,33 @@ def slow_frame(gt_labels, gt_regions, pred_labels, pred_regions):
 
 def test_coverage_and_class_accuracy_speed(benchmark, frames):
     cv2.setNumThreads(1)  # one core: OpenCV's calcHist must not use a thread pool
-    sem, cov = benchmark.pedantic(fast_pass, args=(frames, FRAMES), rounds=3, iterations=1)
+    cpu = []
+
+    def timed():
+        c0 = time.process_time()
+        out = fast_pass(frames, FRAMES)
+        cpu.append(time.process_time() - c0)
+        return out
+
+    sem, cov = benchmark.pedantic(timed, rounds=3, iterations=1)
     fast_seconds = benchmark.stats.stats.median
+    fast_cpu = statistics.median(cpu)
     # the slow implementation on a subset, in the same run, scaled to 1449 frames
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     slow = [slow_frame(*frames[k]) for k in range(SLOW_SUBSET)]
     slow_seconds = (time.perf_counter() - t0) / SLOW_SUBSET * FRAMES
+    slow_cpu = (time.process_time() - c0) / SLOW_SUBSET * FRAMES
     # both compute the same thing
     one = CoverageAccumulator()
     for k in range(SLOW_SUBSET):
         r = one.update(frames[k][3], frames[k][1])
         assert r.weighted == pytest.approx(slow[k][2], abs=1e-12)
     mpix = FRAMES * H * W / 1e6
+    # wall-clock figures, and CPU-time ones (the honest single-core figure on a shared machine)
     info = {"frames": FRAMES, "mpixel_per_s": round(mpix / fast_seconds, 1),
             "fast_seconds": round(fast_seconds, 3), "slow_seconds_scaled": round(slow_seconds, 1),
-            "speedup": round(slow_seconds / fast_seconds, 1)}
+            "speedup": round(slow_seconds / fast_seconds, 1),
+            "cpu_mpixel_per_s": round(mpix / fast_cpu, 1), "cpu_speedup": round(slow_cpu / fast_cpu, 1)}
     benchmark.extra_info.update(info)
     print(f"\ncoverage + class accuracy, {FRAMES} frames 640x480: {info}")
     assert 0 <= sem.class_accuracy <= 1 and 0 <= cov["weighted_coverage"] <= 1
@@ -126,15 +138,17 @@ def make_tree_case(seed: int, n_leaves: int = 110, n_gt: int = 40):
 
 def test_cub_speed(benchmark):
     cases = [make_tree_case(s) for s in range(12)]
-    times = []
+    times, cpu = [], []
 
     def solve_all():
         times.clear()
+        cpu.clear()
         results = []
         for tree, gt in cases:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             results.append(coverage_upper_bound(tree, gt))
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         return results
 
     results = benchmark.pedantic(solve_all, rounds=1, iterations=1)
@@ -144,6 +158,7 @@ def test_cub_speed(benchmark):
         assert coverage_upper_bound(tree, gt, solver="scip").score == pytest.approx(r.score, abs=1e-9)
     info = {"trees": len(cases), "regions": int(cases[0][0].num_nodes), "gt_regions": 40,
             "median_s": round(statistics.median(times), 4), "max_s": round(max(times), 4),
+            "cpu_median_s": round(statistics.median(cpu), 4),
             "mean_cub": round(float(np.mean([r.score for r in results])), 4)}
     benchmark.extra_info.update(info)
     print(f"\nCUB: {info}")

@@ -163,3 +163,34 @@ def test_dataset_conventions():
     bsds.update(b_pred, b_gt)
     pooled = (2 * 1 + 4 * (4 / 6) + 2 * (2 / 6)) / 8
     assert bsds.compute()["weighted_coverage"] == pytest.approx(pooled)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.data(), st.sampled_from(["default", "bincount", "compact", "unique"]))
+def test_joint_histogram_every_path_against_counting(data, path):
+    """Every counting path (calcHist, bincount, offset lookup, unique) gives the exact pair counts."""
+    import collections
+
+    import nyud.metrics.overlap as ov
+
+    shape = data.draw(st.tuples(st.integers(1, 6), st.integers(1, 7)))
+    pool = data.draw(st.lists(st.integers(-2**40, 2**40), min_size=1, max_size=6))
+    a = data.draw(arrays(np.int64, shape, elements=st.sampled_from(pool)))
+    b = data.draw(arrays(np.int64, shape, elements=st.integers(-3, 300)))
+    saved = ov._DIRECT_CELLS, ov._LOOKUP_FACTOR
+    try:
+        if path != "default":
+            ov._DIRECT_CELLS = 0          # no direct table
+        if path == "unique":
+            ov._LOOKUP_FACTOR = 0          # no lookup table either (span > 65536 needed)
+        if path == "bincount":
+            b = b * 1000                   # codes beyond 16 bits
+        h = joint_histogram(a, b)
+    finally:
+        ov._DIRECT_CELLS, ov._LOOKUP_FACTOR = saved
+    expected = collections.Counter(zip(a.ravel().tolist(), b.ravel().tolist()))
+    got = {(int(x), int(y)): int(h.counts[i, j]) for i, x in enumerate(h.a_ids)
+           for j, y in enumerate(h.b_ids) if h.counts[i, j]}
+    assert got == dict(expected)
+    assert h.a_ids.tolist() == sorted(set(a.ravel().tolist()))
+    assert h.b_ids.tolist() == sorted(set(b.ravel().tolist()))
