@@ -52,10 +52,12 @@ def test_limits_and_restamp(tmp_path):
     assert rep.stopped == "max-frames" and rep.depth == 2 and rep.rgb == 2
     first = rawdump.parse_filename(rawdump.parse_index((tmp_path / "a" / "INDEX.txt").read_text())[0])
     assert abs(first.host_time - time.time()) < 60
-    # paced replay at 10 Hz for 0.25 s stops on the duration, with about 3 frames
+    # paced replay of a 10 Hz capture for 0.25 s of capture time: frames at 0, 0.1, 0.2 s
+    t0 = time.monotonic()
     rep = recorder.record(ReplaySource(src, speed=1.0), tmp_path / "b", duration=0.25,
                           check_space=False)
-    assert rep.stopped == "duration" and 1 <= rep.depth <= 4
+    assert rep.stopped == "duration" and (rep.depth, rep.rgb, rep.accel) == (3, 3, 3)
+    assert time.monotonic() - t0 >= 0.2  # paced: the 0.2 s span took real time
     with pytest.raises(UserError, match="not empty"):
         recorder.record(ReplaySource(src), tmp_path / "a", check_space=False)
     with pytest.raises(UserError):
@@ -84,12 +86,23 @@ def test_kinect_missing_is_a_clear_dependency_error(tmp_path, capsys):
     assert not (tmp_path / "k").exists()
 
 
+@pytest.mark.slow
+def test_generated_synthetic_source(tmp_path):
+    rep = recorder.record(open_source("synthetic", duration=0.3), tmp_path / "syn",
+                          check_space=False)
+    assert rep.stopped in ("source ended", "duration") and rep.depth >= 5 and rep.accel > rep.depth
+    scan = scan_scene(tmp_path / "syn")
+    assert scan.problems == []
+    assert len(synchronise(scan.names).frames) == rep.depth
+
+
 def test_open_source(tmp_path):
     make_dump(tmp_path / "synth" / "scenes" / "bedroom_0001", 1, size=(8, 8))
     assert isinstance(open_source(f"synthetic:{tmp_path / 'synth'}"), SyntheticSource)
     assert isinstance(open_source(f"replay:{tmp_path / 'synth/scenes'}"), ReplaySource)
     assert isinstance(open_source("kinect"), KinectSource)
-    for bad in ("synthetic", "replay:/nonexistent", "webcam"):
+    assert isinstance(open_source("synthetic"), SyntheticSource)
+    for bad in ("synthetic:/nonexistent", "replay:/nonexistent", "webcam"):
         with pytest.raises(UserError):
             open_source(bad)
 

@@ -88,7 +88,8 @@ def record(source: FrameSource, folder: str | Path, *, duration: float | None = 
            max_frames: int | None = None, check_space: bool = True) -> RecordReport:
     """Record ``source`` into the scene folder ``folder`` (which must be new or empty).
 
-    Stops when the source ends, after ``duration`` seconds of wall time, once ``max_frames``
+    Stops when the source ends, after ``duration`` seconds of capture (host time of the
+    observations, from the first one), once ``max_frames``
     depth *and* RGB images are written, on Ctrl-C, or when the disk fills up; the reason is in
     :attr:`RecordReport.stopped`.
     """
@@ -104,9 +105,14 @@ def record(source: FrameSource, folder: str | Path, *, duration: float | None = 
     report = RecordReport(folder)
     start = time.monotonic()
     with source, rawdump.RawDumpWriter(folder) as writer:
+        start = time.monotonic()  # after the source is open (a device or generator may be slow)
+        first: float | None = None
         try:
             for obs in source.observations():
-                if duration is not None and time.monotonic() - start >= duration:
+                # duration is capture time (host clock of the stream): wall time for a live
+                # Kinect, the recorded span for a replay however fast it runs
+                first = obs.host_time if first is None else first
+                if duration is not None and obs.host_time - first >= duration:
                     report.stopped = "duration"
                     break
                 if obs.kind == "d":

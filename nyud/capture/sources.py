@@ -10,8 +10,8 @@ they arrive, exactly what fakenect's ``record.c`` turns into ``d-``/``r-``/``a-`
   saying what to install or plug in.
 - :class:`ReplaySource` — the usable files of an existing raw dump (ours or a real NYU scene),
   in their original write order, optionally paced in real time.
-- :class:`SyntheticSource` — replays a scene of a ``nyud synth`` output folder
-  (``OUT/scenes/<scene_id>``); the generator writes the NYU dump layout itself.
+- :class:`SyntheticSource` — the synthetic generator (:mod:`nyud.synth`): a scene generated on
+  the fly, or a scene of an existing ``nyud synth`` output folder, replayed.
 
 :func:`open_source` parses the CLI's ``--source`` text.
 """
@@ -146,14 +146,27 @@ class ReplaySource(FrameSource):
 
 
 class SyntheticSource(ReplaySource):
-    """A scene of a ``nyud synth`` output folder, replayed (``OUT/scenes/<scene_id>``).
+    """Synthetic Kinect data from :mod:`nyud.synth`.
 
-    ``folder`` may be the synth output (``OUT``), its ``scenes/`` folder or one scene folder;
-    ``scene`` picks the scene (default: the first).
+    With ``folder``: replay a scene of an existing ``nyud synth`` output (``folder`` may be the
+    output ``OUT``, its ``scenes/`` folder or one scene folder; ``scene`` picks the scene,
+    default the first). Without: :meth:`open` runs the generator
+    (:func:`nyud.synth.generator.generate_scene`) for scene ``scene_index`` of seed ``seed``
+    into a temporary folder — ``duration`` seconds of capture, no labels, no calibration — and
+    the observations are replayed from there in write order (the generator writes through the
+    same crash-safe dump writer, so its files are the ground truth of the stream).
     """
 
-    def __init__(self, folder: str | Path, *, scene: str | None = None,
-                 speed: float | None = None, restamp: bool = False) -> None:
+    def __init__(self, folder: str | Path | None = None, *, scene: str | None = None,
+                 speed: float | None = None, restamp: bool = False, seed: int = 0,
+                 scene_index: int = 0, duration: float = 1.0) -> None:
+        self._generate = folder is None
+        self._tmp: Path | None = None
+        self.seed, self.scene_index, self.duration = seed, scene_index, duration
+        if folder is None:
+            super().__init__(Path("."), speed=speed, restamp=restamp)
+            self.description = f"synthetic:seed={seed},scene={scene_index}"
+            return
         folder = Path(folder)
         if (folder / "scenes").is_dir():
             folder = folder / "scenes"
@@ -167,6 +180,31 @@ class SyntheticSource(ReplaySource):
             scene_dir = find_scenes(folder)[0]
         super().__init__(scene_dir, speed=speed, restamp=restamp)
         self.description = f"synthetic:{scene_dir}"
+
+    def open(self) -> None:
+        if self._generate and self._tmp is None:
+            import tempfile
+
+            try:
+                from nyud.synth.generator import SynthConfig, generate_scene, scene_specs
+            except ImportError as exc:
+                raise DependencyError(f"the synthetic generator is unavailable ({exc})",
+                                      field="nyud.synth") from None
+            config = SynthConfig(scenes=self.scene_index + 1, seed=self.seed,
+                                 duration=min(max(self.duration, 0.2), 120.0),
+                                 labelled_per_scene=0, calibration_views=0)
+            spec = scene_specs(config)[self.scene_index]
+            self._tmp = Path(tempfile.mkdtemp(prefix="nyud-synthetic-"))
+            generate_scene(spec, self._tmp, config)
+            self.scene_dir = self._tmp / "scenes" / spec.scene_id
+        super().open()
+
+    def close(self) -> None:
+        if self._tmp is not None:
+            import shutil
+
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
 
 
 # -- live Kinect --------------------------------------------------------------------------------------
@@ -257,8 +295,9 @@ class KinectSource(FrameSource):
 
 
 def open_source(text: str, *, speed: float | None = None, restamp: bool = False,
-                scene: str | None = None) -> FrameSource:
-    """``kinect`` | ``replay:DIR`` | ``synthetic:DIR`` (a ``nyud synth`` output)."""
+                scene: str | None = None, seed: int = 0, duration: float | None = None
+                ) -> FrameSource:
+    """``kinect[:INDEX]`` | ``replay:DIR`` | ``synthetic`` (generate) | ``synthetic:DIR``."""
     kind, _, value = text.partition(":")
     if kind == "kinect" and not value:
         return KinectSource()
@@ -273,10 +312,17 @@ def open_source(text: str, *, speed: float | None = None, restamp: bool = False,
             raise UserError("the dump to replay does not exist", path=path, field="source")
         return ReplaySource(find_scenes(path)[0] if scene is None else path / scene,
                             speed=speed, restamp=restamp)
+    if kind == "synthetic" and not value:
+        index = 0
+        if scene is not None:
+            try:
+                index = int(scene)
+            except ValueError:
+                raise UserError("for a generated synthetic source --scene is a scene index",
+                                field="scene", expected="0, 1, ...", got=scene) from None
+        return SyntheticSource(None, speed=speed, restamp=restamp, seed=seed, scene_index=index,
+                               duration=duration if duration is not None else 1.0)
     if kind == "synthetic":
-        if not value:
-            raise UserError("the synthetic source replays a `nyud synth` output: give "
-                            "synthetic:DIR", field="source", expected="synthetic:DIR", got=text)
         return SyntheticSource(value, scene=scene, speed=speed, restamp=restamp)
     raise UserError("unknown frame source", field="source",
-                    expected="kinect | kinect:INDEX | replay:DIR | synthetic:DIR", got=text)
+                    expected="kinect | kinect:INDEX | replay:DIR | synthetic | synthetic:DIR", got=text)

@@ -16,7 +16,8 @@ def register(subparsers) -> None:
                     "complete frame. Checks the free disk space first. See docs/capture.md.")
     parser.add_argument("--source", required=True,
                         help="kinect[:INDEX] (needs the kinect extra) | replay:DIR (an existing "
-                             "dump) | synthetic:DIR (a `nyud synth` output)")
+                             "dump) | synthetic (generate a scene with nyud.synth) | "
+                             "synthetic:DIR (a scene of a `nyud synth` output)")
     parser.add_argument("-o", "--output", type=Path, required=True,
                         help="scene folder to create, e.g. dumps/bedroom_0001")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
@@ -24,7 +25,10 @@ def register(subparsers) -> None:
     parser.add_argument("--max-frames", type=int, default=None, metavar="N",
                         help="stop after N depth and N RGB images")
     parser.add_argument("--scene", default=None,
-                        help="scene folder to replay inside a replay/synthetic DIR (default first)")
+                        help="scene folder to replay inside a replay/synthetic DIR (default the "
+                             "first); for a generated synthetic source, the scene index")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of a generated synthetic source (default 0)")
     parser.add_argument("--speed", type=float, default=None,
                         help="replay pacing: 1 = real time (default: as fast as possible)")
     parser.add_argument("--restamp", action="store_true",
@@ -36,7 +40,8 @@ def run(args) -> int:
     from nyud.capture.recorder import record
     from nyud.capture.sources import open_source
 
-    source = open_source(args.source, speed=args.speed, restamp=args.restamp, scene=args.scene)
+    source = open_source(args.source, speed=args.speed, restamp=args.restamp, scene=args.scene,
+                         seed=args.seed, duration=args.duration)
     report = record(source, args.output, duration=args.duration, max_frames=args.max_frames)
     for name, error in report.skipped:
         print(f"SKIPPED {name}: {error}", file=sys.stderr)
