@@ -48,7 +48,12 @@ from nyud.metrics.submission import (
     problem,
     strict_json_loads,
 )
-from nyud.metrics.support import SupportAccumulator, relations_from_annotation, support_counts
+from nyud.metrics.support import (
+    SupportAccumulator,
+    relations_from_annotation,
+    support_counts,
+    transfer_support,
+)
 
 RESULT_SCHEMA = "nyud.result/1"
 #: accumulator outputs that are counts, reported under "counts" rather than "metrics"
@@ -129,6 +134,7 @@ class _Task:
     name: str
     options: ScoreOptions
     num_classes: int = 0
+    segmented: bool = False  # support/structure on the submission's own segmentation
 
     def accumulator(self):
         o = self.options
@@ -171,9 +177,15 @@ class _Task:
             return {"boundary_band_error": {str(w): (float(e / s) if s else None)
                                             for w, e, s in zip(o.widths, errors, sizes)}}
         if self.name == "support":
+            entry, segments = prediction
             gt_rows, regions = relations_from_annotation(annotation, is_floor=_floor_test(o),
                                                          min_pixels=o.min_region_pixels)
-            rows = _support_rows(prediction, fid, int(regions.max()) if regions.size else 0)
+            if segments is not None:  # segmented regions: transfer the GT (section 7.3.1)
+                gt_rows = transfer_support(gt_rows, regions, segments)
+                valid = _present_ids(segments)
+            else:
+                valid = range(1, int(regions.max()) + 1 if regions.size else 1)
+            rows = _support_rows(entry, fid, valid)
             counts = support_counts(rows, gt_rows)
             acc.add(counts)
             d = counts.to_dict(o.support_missing)
@@ -182,13 +194,24 @@ class _Task:
         # structure
         from nyud.regions import region_map
 
-        regions, _ = region_map(annotation.labels, annotation.instances, o.min_region_pixels)
+        entry, segments = prediction
         lut = label_structure_table(annotation.names, o.structure_mapping)
-        truth = {r: c for r, c in region_structure_classes(regions, annotation.labels, lut).items()}
-        pred = _structure_map(prediction, fid, int(regions.max()) if regions.size else 0)
+        if segments is None:
+            regions, _ = region_map(annotation.labels, annotation.instances, o.min_region_pixels)
+            valid = range(1, int(regions.max()) + 1 if regions.size else 1)
+        else:
+            regions, valid = segments, _present_ids(segments)
+        # a region's truth: the majority structure class of its pixels' labels
+        truth = region_structure_classes(regions, annotation.labels, lut)
+        pred = _structure_map(entry, fid, valid)
         conf = structure_confusion(pred, truth)
         acc.add_confusion(conf)
         return structure_dict(scores_from_confusion(conf, o.unpredicted), with_confusion=False)
+
+
+def _present_ids(segments: np.ndarray) -> set[int]:
+    ids = np.flatnonzero(np.bincount(segments.ravel())) if segments.size else np.zeros(0, int)
+    return {int(i) for i in ids if i != 0}
 
 
 def _floor_test(options: ScoreOptions) -> Callable[[str], bool]:
@@ -204,7 +227,13 @@ def _check_range(image: np.ndarray, low: int, high: int, fid: str, what: str) ->
                                     expected=f"{low}..{high}", got=int(image.max()))])
 
 
-def _support_rows(entry: Any, fid: str, num_regions: int) -> list[list[int]]:
+def _describe(valid) -> str:
+    if isinstance(valid, range):
+        return f"{valid.start}..{valid.stop - 1}"
+    return f"a region id of the frame's segmentation PNG ({len(valid)} regions)"
+
+
+def _support_rows(entry: Any, fid: str, valid) -> list[list[int]]:
     where = f"support.json: frame {fid}"
     if not isinstance(entry, list):
         raise FrameProblem([problem("must be a list of [supported, supporter, type] rows",
@@ -221,12 +250,12 @@ def _support_rows(entry: Any, fid: str, num_regions: int) -> list[list[int]]:
                                     field=f"[{k}]", got=row))
             continue
         a, b, t = row
-        if not 1 <= a <= num_regions:
+        if a not in valid:
             problems.append(problem("supported region id out of range", where=where, field=f"[{k}][0]",
-                                    expected=f"1..{num_regions}", got=a))
-        elif not -1 <= b <= num_regions:
+                                    expected=_describe(valid), got=a))
+        elif b not in (-1, 0) and b not in valid:
             problems.append(problem("supporter out of range (-1 hidden floor, 0 floor row)", where=where,
-                                    field=f"[{k}][1]", expected=f"-1..{num_regions}", got=b))
+                                    field=f"[{k}][1]", expected=f"-1, 0 or {_describe(valid)}", got=b))
         elif (b == 0) != (t == 0) or t not in (0, 1, 2):
             problems.append(problem("type must be 1 or 2, and 0 exactly for floor rows [id, 0, 0]",
                                     where=where, field=f"[{k}][2]", expected="1 | 2 (0 with supporter 0)",
@@ -244,7 +273,7 @@ def _support_rows(entry: Any, fid: str, num_regions: int) -> list[list[int]]:
     return rows
 
 
-def _structure_map(entry: Any, fid: str, num_regions: int) -> dict[int, int]:
+def _structure_map(entry: Any, fid: str, valid) -> dict[int, int]:
     where = f"structure.json: frame {fid}"
     if not isinstance(entry, dict):
         raise FrameProblem([problem('must be an object {"<region id>": class}', where=where,
@@ -255,9 +284,9 @@ def _structure_map(entry: Any, fid: str, num_regions: int) -> dict[int, int]:
             region = int(key)
         except ValueError:
             region = None
-        if region is None or str(region) != key.strip() or not 1 <= region <= num_regions:
+        if region is None or str(region) != key.strip() or region not in valid:
             problems.append(problem("region id out of range", where=where, field=key,
-                                    expected=f"1..{num_regions}", got=key))
+                                    expected=_describe(valid), got=key))
             continue
         if is_nan_like(value) or not isinstance(value, int) or isinstance(value, bool) \
                 or not 1 <= value <= 4:
@@ -303,7 +332,17 @@ def score_chunk(submission: Submission, ground_truth, task: _Task, frame_ids: li
             else:
                 if fid not in json_payload:
                     raise FrameProblem([problem("missing prediction", where=f"{JSON_FILES[task.name]}: frame {fid}")])
-                prediction = json_payload[fid]
+                segments = None
+                if task.segmented:
+                    name = png_names.get(fid)
+                    if name is None:
+                        raise FrameProblem([problem("missing segmentation (manifest regions: "
+                                                    "segmentation)", where=f"{fid}.png")])
+                    segments, problems = decode_label_png(submission.read(name), where=name,
+                                                          shape=annotation.shape)
+                    if problems:
+                        raise FrameProblem(problems)
+                prediction = (json_payload[fid], segments)
             out.per_image[fid] = task.score(out.accumulator, fid, annotation, prediction, ground_truth)
         except FrameProblem as exc:
             out.problems.extend(exc.problems)
@@ -368,11 +407,16 @@ def score_submission(path, ground_truth: GroundTruth, *, split: str | None = Non
         problems.append(problem("the dataset has no such split", field="split",
                                 expected=f"one of {available}", got=f"{split_set}/{split}"))
     names = _dataset_names(ground_truth, frame_ids)
-    task = _Task(task_name, options, len(names))
+    regions_kind = manifest.raw.get("regions", "ground-truth")
+    if task_name in JSON_FILES and regions_kind not in ("ground-truth", "segmentation"):
+        problems.append(problem("unknown region source", where="manifest.json", field="regions",
+                                expected="ground-truth | segmentation", got=regions_kind))
+    segmented = task_name in JSON_FILES and regions_kind == "segmentation"
+    task = _Task(task_name, options, len(names), segmented)
     expected = set(frame_ids)
     png_names: dict[str, str] = {}
     json_payload: dict | None = None
-    if task_name in PNG_TASKS:
+    if task_name in PNG_TASKS or segmented:
         lower = {fid.lower(): fid for fid in frame_ids}
         for key, members in sorted(sub.png_frames.items()):
             fid = lower.get(key)
@@ -386,10 +430,11 @@ def score_submission(path, ground_truth: GroundTruth, *, split: str | None = Non
             png_names[fid] = members[0]
         other = [n for n in sub.files if not n.lower().endswith(".png") and n != "manifest.json"
                  and not _ignorable(n)]
-    else:
+    if task_name not in PNG_TASKS:
         json_name = JSON_FILES[task_name]
         json_payload = _read_json_payload(sub, json_name, expected, split_set, split, problems)
-        other = [n for n in sub.files if n not in ("manifest.json", json_name) and not _ignorable(n)]
+        other = [n for n in sub.files if n not in ("manifest.json", json_name) and not _ignorable(n)
+                 and not (segmented and n.lower().endswith(".png"))]
     for name in sorted(other):
         problems.append(problem("unexpected file for this task", where=name,
                                 expected=_expected_files(task_name), got=name))
@@ -406,7 +451,7 @@ def score_submission(path, ground_truth: GroundTruth, *, split: str | None = Non
     counts = {key: metrics.pop(key) for key in COUNT_KEYS if key in metrics}
     if task_name == "semantic":
         metrics["class_names"] = list(names)
-    return {
+    result = {
         "schema": RESULT_SCHEMA,
         "method": manifest.method,
         "config": manifest.config,
@@ -425,6 +470,9 @@ def score_submission(path, ground_truth: GroundTruth, *, split: str | None = Non
         "options": options.to_dict(),
         "submission": {"path": str(sub.path), "kind": sub.kind},
     }
+    if task_name in JSON_FILES:
+        result["regions"] = "segmentation" if segmented else "ground-truth"
+    return result
 
 
 def _pick(given: str | None, manifest_value: str | None, default: str, key: str,

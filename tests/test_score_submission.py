@@ -290,3 +290,54 @@ def test_dask_processes(tmp_path, gt):
     options = ScoreOptions(chunk_size=2)
     assert score_submission(sub, gt, options=options, scheduler="processes")["metrics"] == \
         score_submission(sub, gt, options=options)["metrics"]
+
+
+def test_support_and_structure_on_segmented_regions(tmp_path, gt):
+    """Manifest "regions": "segmentation": the GT is transferred to the submitted segments."""
+    from nyud.metrics.structure import label_structure_table, region_structure_classes
+    from nyud.metrics.support import relations_from_annotation, support_counts, transfer_support
+
+    def segments_of(a):
+        regions, _ = region_map(a.labels, a.instances)
+        seg = regions.astype(np.int64) * 10 + (np.arange(SHAPE[1]) >= 14)[None, :]
+        seg[regions == 0] = 0
+        return seg.astype(np.uint16)
+
+    test_ids = gt.splits["default"]["test"]
+    for task in ("support", "structure"):
+        root = tmp_path / task
+        root.mkdir()
+        (root / "manifest.json").write_text(json.dumps({
+            "method": "seg", "task": task, "dataset": "toy@1.0.0", "regions": "segmentation"}))
+        payload, expected = {}, None
+        for fid in test_ids:
+            a = gt.annotations[fid]
+            seg = segments_of(a)
+            write_png(root / f"{fid}.png", seg)
+            ids = sorted(set(np.unique(seg).tolist()) - {0})
+            if task == "support":
+                payload[fid] = [[s, -1, 1] if s // 10 == 1 else [s, 11, 1] for s in ids]
+                rows, regions = relations_from_annotation(a)
+                c = support_counts(payload[fid], transfer_support(rows, regions, seg))
+                expected = c if expected is None else expected + c
+            else:
+                payload[fid] = {str(s): 4 for s in ids}
+        (root / f"{task}.json").write_text(json.dumps(payload))
+        result = score_submission(root, gt)
+        assert result["regions"] == "segmentation"
+        if task == "support":
+            assert result["counts"]["support_labelled"] == expected.labelled
+            assert result["metrics"]["support_type_agnostic"] == pytest.approx(
+                expected.agnostic / expected.labelled)
+        else:
+            a = gt.annotations[test_ids[0]]
+            truth = region_structure_classes(segments_of(a), a.labels, label_structure_table(NAMES))
+            assert truth[11] == 2 and truth[40] == 4  # wall -> structure, cup -> prop (majority)
+            props = sum(v == 4 for v in truth.values())
+            assert result["per_image"][test_ids[0]]["structure_accuracy"] == pytest.approx(
+                props / sum(v > 0 for v in truth.values()))
+        # a region id that is not a segment of the PNG is reported
+        payload[test_ids[0]] = [[999, -1, 1]] if task == "support" else {"999": 1}
+        (root / f"{task}.json").write_text(json.dumps(payload))
+        with pytest.raises(SubmissionError, match="segmentation PNG"):
+            score_submission(root, gt)
