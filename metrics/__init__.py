@@ -32,6 +32,7 @@ _EXPORTS = {
     "SemanticAccumulator": "semantic",
     "coverage": "coverage", "purity": "coverage", "coverage_loss": "coverage",
     "surrogate_loss": "coverage", "gt_region_ids": "coverage", "CoverageAccumulator": "coverage",
+    "PurityAccumulator": "coverage",
     "SegmentationTree": "cub", "coverage_upper_bound": "cub", "CUBAccumulator": "cub",
     "support_accuracy": "support", "support_counts": "support", "transfer_support": "support",
     "SupportAccumulator": "support",

@@ -326,6 +326,39 @@ def purity(prediction: np.ndarray, target: np.ndarray, *, target_void: int | Non
     return PurityResult(ids, sizes, pur, dominant)
 
 
+class PurityAccumulator:
+    """Purity over a dataset: pooled ``Σ max_g |r_g ∩ r_s| / Σ |r_s|`` (integer counts) and the
+    mean purity of all proposed regions (``math.fsum``); ``merge`` is exact."""
+
+    def __init__(self, **options) -> None:
+        self.options = options
+        self.inside = 0
+        self.pixels = 0
+        self.purities: list[float] = []
+
+    def update(self, prediction: np.ndarray, target: np.ndarray) -> PurityResult:
+        result = purity(prediction, target, **self.options)
+        self.inside += int(np.round(result.purity * result.sizes).sum())
+        self.pixels += int(result.sizes.sum())
+        self.purities.extend(result.purity.tolist())
+        return result
+
+    def merge(self, other: PurityAccumulator) -> PurityAccumulator:
+        if other.options != self.options:
+            raise ValueError("cannot merge purity accumulators with different options")
+        self.inside += other.inside
+        self.pixels += other.pixels
+        self.purities += other.purities
+        return self
+
+    def compute(self) -> dict:
+        if not self.purities:
+            return {"regions": 0}
+        return {"purity": self.inside / self.pixels if self.pixels else 0.0,
+                "mean_region_purity": math.fsum(self.purities) / len(self.purities),
+                "regions": len(self.purities)}
+
+
 def coverage_loss(prediction: np.ndarray, target: np.ndarray, *, normalize: str = "target",
                   target_void: int | None = 0, prediction_void: int | None = 0) -> float:
     """Coverage loss: the weighted coverage a segmentation leaves unattained.

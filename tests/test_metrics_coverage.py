@@ -12,6 +12,7 @@ from hypothesis.extra.numpy import arrays
 
 from nyud.metrics.coverage import (
     CoverageAccumulator,
+    PurityAccumulator,
     coverage,
     coverage_loss,
     gt_region_ids,
@@ -194,3 +195,20 @@ def test_joint_histogram_every_path_against_counting(data, path):
     assert got == dict(expected)
     assert h.a_ids.tolist() == sorted(set(a.ravel().tolist()))
     assert h.b_ids.tolist() == sorted(set(b.ravel().tolist()))
+
+
+def test_purity_accumulator():
+    gt = np.array([[1, 1, 2, 2], [1, 1, 2, 0]])
+    pred = np.array([[4, 4, 4, 9], [4, 4, 9, 9]])
+    acc, a, b = PurityAccumulator(), PurityAccumulator(), PurityAccumulator()
+    acc.update(pred, gt)
+    acc.update(gt, gt)
+    a.update(pred, gt)
+    b.update(gt, gt)
+    out = acc.compute()
+    # pooled over both images: regions 4 (4 of 5 px in gt 1), 9 (2 of 3 in gt 2), then the
+    # perfect prediction's regions 1 (4/4) and 2 (3/3); predicted id 0 is "no region"
+    assert out["regions"] == 4
+    assert out["purity"] == pytest.approx((4 + 2 + 4 + 3) / (5 + 3 + 4 + 3))
+    assert out["mean_region_purity"] == pytest.approx((0.8 + 2 / 3 + 1 + 1) / 4)
+    assert b.merge(a).compute() == out

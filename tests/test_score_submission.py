@@ -285,11 +285,16 @@ def test_dask_equals_single_process_bit_for_bit(tmp_path, gt):
 
 
 @pytest.mark.slow
-def test_dask_processes(tmp_path, gt):
+def test_dask_processes_and_cluster(tmp_path, gt):
     sub = make_submission(tmp_path, gt, "semantic", lambda a: noisy(a.labels, 7))
     options = ScoreOptions(chunk_size=2)
-    assert score_submission(sub, gt, options=options, scheduler="processes")["metrics"] == \
-        score_submission(sub, gt, options=options)["metrics"]
+    single = score_submission(sub, gt, options=options)
+    assert score_submission(sub, gt, options=options, scheduler="processes")["metrics"] == single["metrics"]
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        on_cluster = score_submission(sub, gt, options=options, scheduler=cluster.scheduler_address)
+    assert on_cluster["metrics"] == single["metrics"] and on_cluster["per_image"] == single["per_image"]
 
 
 def test_support_and_structure_on_segmented_regions(tmp_path, gt):
