@@ -18,7 +18,7 @@ the single-process one bit for bit.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any, Protocol, runtime_checkable
 
@@ -547,11 +547,8 @@ def _run_chunks(sub, ground_truth, task, chunks, json_payload, png_names, schedu
 
 
 def _aggregate(task: _Task, acc) -> dict:
-    if task.name == "semantic":
-        return acc.compute().to_dict()
-    if task.name == "structure":
-        return acc.compute()
-    return acc.compute()
+    out = acc.compute()
+    return out.to_dict() if task.name == "semantic" else out
 
 
 def _finite(metrics: dict) -> dict:
@@ -576,7 +573,3 @@ def _raise(sub: Submission, problems: list[str]) -> None:
     raise SubmissionError(f"{len(problems)} problem{'s' if len(problems) != 1 else ''} in the "
                           f"submission:\n{lines}", path=sub.path, problems=problems)
 
-
-def with_options(options: ScoreOptions, **changes) -> ScoreOptions:
-    """A copy of ``options`` with some fields changed."""
-    return replace(options, **changes)

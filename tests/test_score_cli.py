@@ -80,6 +80,28 @@ def test_bad_submission_exits_2_listing_problems(tmp_path, capsys):
     assert main(["--quiet", "score", str(tmp_path / "nope")]) == 2
 
 
+def test_options_reach_the_metrics(tmp_path, capsys):
+    ids = build_store(tmp_path / "datasets")
+    anns = {a.frame_id: a for a in (make_annotation(i) for i in range(4))}
+
+    def half_unpredicted(fid):
+        labels = anns[fid].labels.copy()
+        labels[:, : SHAPE[1] // 2] = 0
+        return labels
+
+    sub = write_submission(tmp_path / "sub", ids[2:], half_unpredicted)
+    store = str(tmp_path / "datasets")
+    assert main(["--quiet", "score", str(sub), "--store", store, "--json"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert main(["--quiet", "score", str(sub), "--store", store, "--json", "--unpredicted", "drop"]) == 0
+    dropped = json.loads(capsys.readouterr().out)
+    assert default["metrics"]["pixel_accuracy"] == pytest.approx(0.5, abs=0.1)
+    assert dropped["metrics"]["pixel_accuracy"] == 1.0  # NYU eval_seg.m: unpredicted not evaluated
+    assert dropped["options"]["unpredicted"] == "drop"
+    assert main(["--quiet", "score", str(sub), "--store", store, "--widths", "1,x"]) == 2
+    assert "widths" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("args", [["score", "--help"]])
 def test_help(args, capsys):
     with pytest.raises(SystemExit) as info:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -69,7 +70,7 @@ def run(args) -> int:
 
             raise UserError("widths are comma-separated integers", field="--widths",
                             expected="e.g. 1,2,4,8", got=args.widths) from None
-        options = ScoreOptions(**{**options.__dict__, "widths": widths})
+        options = dataclasses.replace(options, widths=widths)
     # which dataset: --dataset, else the manifest's
     sub = open_submission(args.submission)
     sub.close()
