@@ -8,6 +8,8 @@ import json
 import cv2
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from nyud.annotations import vocab
 from nyud.annotations.importer import import_labelme, import_labelme_folder
@@ -215,3 +217,37 @@ def test_implausible_declared_size_is_refused_not_allocated(tmp_path):
     path.write_bytes(labelme_xml([("table", SQUARE)], 10**6, 10**6))
     _, report = import_labelme(tmp_path)
     assert report.skipped == 1 and "implausible image size" in report.problems[0].message
+
+
+_json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=False) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
+    max_leaves=20)
+_shapes = st.lists(st.fixed_dictionaries(
+    {"label": st.one_of(st.text(max_size=8), _json_values),
+     "points": st.one_of(st.lists(st.lists(st.floats(-50, 80, allow_nan=False), min_size=2, max_size=2),
+                                  max_size=6), _json_values)},
+    optional={"shape_type": st.sampled_from(["polygon", "rectangle", "circle", "line", "linestrip",
+                                             "point", "mask", "x"]),
+              "group_id": st.one_of(st.none(), st.integers(0, 3), _json_values)}), max_size=5)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(doc=st.fixed_dictionaries({"shapes": _shapes},
+                                 optional={"imageHeight": _json_values | st.integers(1, 40),
+                                           "imageWidth": _json_values | st.integers(1, 40),
+                                           "imageData": _json_values}),
+       junk=st.binary(max_size=60))
+def test_arbitrary_content_never_stops_an_import(tmp_path, doc, junk):
+    folder = tmp_path / "fuzz" / "s_1"
+    folder.mkdir(parents=True, exist_ok=True)
+    doc.setdefault("imageHeight", 20)
+    doc.setdefault("imageWidth", 30)
+    (folder / "a.json").write_text(json.dumps(doc))
+    (folder / "b.xml").write_bytes(b"<annotation>" + junk)
+    (folder / "c.json").write_bytes(junk)
+    _xml(folder / "good.xml", [("table", SQUARE)])
+    anns, report = import_labelme(tmp_path / "fuzz")
+    assert "s_1/good" in anns
+    for frame in anns.values():
+        assert frame.labels.shape == frame.instances.shape

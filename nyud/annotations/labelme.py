@@ -170,7 +170,7 @@ def _parse_xml(data: bytes, parsed: ParsedFile) -> None:
         rows, cols = _text(size, "nrows"), _text(size, "ncols")
         try:
             declared = (int(float(rows)), int(float(cols)))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             parsed.problem(f"<imagesize> is not numeric (nrows={rows!r}, ncols={cols!r})",
                            severity="warning")
     image = _xml_image(parsed.path, _text(root, "folder"), _text(root, "filename"))
@@ -310,16 +310,12 @@ def _parse_json(data: bytes, parsed: ParsedFile) -> None:
     if doc.get("imageHeight") is not None or doc.get("imageWidth") is not None:
         try:
             declared = (int(doc["imageHeight"]), int(doc["imageWidth"]))
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             parsed.problem(f"imageHeight/imageWidth not numeric ({doc.get('imageHeight')!r}, "
                            f"{doc.get('imageWidth')!r})", severity="warning")
     embedded = None
     if doc.get("imageData"):
-        try:
-            raw = np.frombuffer(base64.b64decode(doc["imageData"], validate=False), np.uint8)
-            image = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED)
-        except (binascii.Error, ValueError, TypeError):
-            image = None
+        image = _decode_base64_image(doc["imageData"])
         if image is None:
             parsed.problem("imageData is not a base64-encoded image", severity="warning")
         else:
@@ -339,6 +335,17 @@ def _parse_json(data: bytes, parsed: ParsedFile) -> None:
         shape = _json_shape(raw, index, parsed)
         if shape is not None:
             parsed.shapes.append(shape)
+
+
+def _decode_base64_image(text: object) -> np.ndarray | None:
+    """A base64-encoded PNG/JPEG as an array, or None if it is not one."""
+    if not isinstance(text, str) or not text:
+        return None
+    try:
+        data = np.frombuffer(base64.b64decode(text, validate=False), np.uint8)
+        return cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except (binascii.Error, ValueError, TypeError, cv2.error):
+        return None
 
 
 def _json_shape(raw: object, index: int, parsed: ParsedFile) -> Shape | None:
@@ -367,11 +374,7 @@ def _json_shape(raw: object, index: int, parsed: ParsedFile) -> Shape | None:
         return None
     mask = None
     if kind == "mask":
-        try:
-            image = cv2.imdecode(np.frombuffer(base64.b64decode(raw.get("mask") or ""), np.uint8),
-                                 cv2.IMREAD_UNCHANGED)
-        except (binascii.Error, ValueError, TypeError):
-            image = None
+        image = _decode_base64_image(raw.get("mask"))
         if image is None:
             parsed.problem("mask shape without a decodable base64 PNG 'mask'", where)
             return None
