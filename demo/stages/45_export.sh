@@ -2,7 +2,9 @@
 # support_labels.mat), PNG folders and COCO JSON; then read them back the way public code does
 # and import the .mat again (round trip into a scratch store).
 OUT="$DEMO/export"
-"$NYUD" --quiet export synthetic@1.0.0 --format nyu-mat -o "$OUT/nyu-mat"
+UNFILLED=""
+if [ -e "$DEMO/.build-unfilled" ]; then UNFILLED="--allow-unfilled"; fi
+"$NYUD" --quiet export synthetic@1.0.0 --format nyu-mat -o "$OUT/nyu-mat" $UNFILLED
 "$NYUD" --quiet export synthetic@1.0.0 --format png -o "$OUT/png"
 "$NYUD" --quiet export synthetic@1.0.0 --format coco -o "$OUT/coco"
 "$PY" - "$OUT" > "$OUT/check.txt" <<'PY'
