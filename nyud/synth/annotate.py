@@ -5,8 +5,8 @@ outputs), with the imperfections of the NYU V2 Mechanical Turk labelling (thesis
 each connected visible piece of an instance is traced (``cv2.findContours``), simplified to tens
 of vertices (``cv2.approxPolyDP``), offset by a small per-annotator bias and jittered; pieces
 under ~25 pixels are left unlabelled (slivers); an occluded object split into pieces gets several
-polygons with the same name (``cup2``). Polygons are listed far to near, so painting them in file
-order (later over earlier) reproduces the occlusions. Support labels (section 3.2.6) name the same
+polygons with the same name (``cup2``). Polygons are listed largest region first, so painting them in
+file order (later over earlier) keeps small objects on top of what surrounds them. Support labels (section 3.2.6) name the same
 LabelMe objects.
 """
 
@@ -87,13 +87,13 @@ def _num(v: float) -> str:
     return str(int(v)) if float(v).is_integer() else f"{v:.1f}"
 
 
-def annotate_frame(scene: Scene, object_ids: np.ndarray, depth: np.ndarray, rng: np.random.Generator):
+def annotate_frame(scene: Scene, object_ids: np.ndarray, rng: np.random.Generator):
     """LabelMe objects and support relations of one labelled frame.
 
     Returns
     -------
     objects
-        ``(name, polygon, deleted)`` in painting order (far to near).
+        ``(name, polygon, deleted)`` in painting order (largest region first).
     relations
         ``[{"supported", "supporter", "type"}]`` between the LabelMe names; ``supporter`` is None
         when the supporting object is not labelled in this frame (hidden, usually the floor).
@@ -102,14 +102,11 @@ def annotate_frame(scene: Scene, object_ids: np.ndarray, depth: np.ndarray, rng:
     """
     names = frame_names(scene, object_ids)
     bias = rng.uniform(-0.4, 1.2)  # this annotator's tendency to draw outside (+) or inside (-)
-    order = []
-    for oid in names:
-        mask = object_ids == oid
-        med = float(np.median(depth[mask])) if mask.any() else 0.0
-        order.append((-med, oid))  # far first
-    order.sort()
+    # painting order: large regions first, so smaller ones inside their outlines (a cup on the
+    # table, a picture on the wall) are drawn over them, as annotators layer polygons
+    order = sorted(names, key=lambda oid: (-int(np.count_nonzero(object_ids == oid)), oid))
     objects, labelled = [], {}
-    for _neg, oid in order:
+    for oid in order:
         polys = polygons_for(object_ids == oid, rng, bias)
         if not polys:
             continue

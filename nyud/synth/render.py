@@ -31,10 +31,24 @@ class Hits:
 
     z: np.ndarray
     object_ids: np.ndarray
-    points: np.ndarray
     normals: np.ndarray
     cos_incidence: np.ndarray
     directions: np.ndarray
+    rays: np.ndarray
+    centre: np.ndarray
+    _points: np.ndarray | None = None
+
+    @property
+    def points(self) -> np.ndarray:
+        """World hit points ``(H, W, 3)`` (computed on first use)."""
+        if self._points is None:
+            self._points = self.centre + self.rays * np.where(np.isfinite(self.z), self.z, np.float32(0))[..., None]
+        return self._points
+
+    def points_at(self, flat_index: np.ndarray) -> np.ndarray:
+        """World hit points of the pixels with the given flat indices, ``(n, 3)``."""
+        z = self.z.ravel()[flat_index]
+        return self.centre + np.take(self.rays.reshape(-1, 3), flat_index, axis=0) * z[:, None]
 
 
 class SceneRenderer:
@@ -71,36 +85,54 @@ class SceneRenderer:
     def cast(self, rays_cam: np.ndarray, r_wc: np.ndarray, centre: np.ndarray) -> Hits:
         """Cast camera-frame rays (z = 1) from a camera at ``centre`` with world rotation ``r_wc``."""
         o3d = self.o3d
+        rays_cam = np.asarray(rays_cam, np.float32)
         dirs = rays_cam @ r_wc.T.astype(np.float32)
         centre = np.asarray(centre, np.float32)
         rays = np.empty(dirs.shape[:-1] + (6,), np.float32)
         rays[..., :3] = centre
         rays[..., 3:] = dirs
-        ans = self.raycaster.cast_rays(o3d.core.Tensor(rays), nthreads=self.nthreads)
+        ans = self.raycaster.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
         z = ans["t_hit"].numpy()  # in units of the direction, whose camera z is 1: depth along the axis
         gid = ans["geometry_ids"].numpy()
         hit = np.isfinite(z)
-        ids = np.where(hit, gid.astype(np.int64) + 1, 0).astype(np.int32)
+        ids = np.where(hit, gid + np.uint32(1), np.uint32(0)).astype(np.int32)
         normals = ans["primitive_normals"].numpy()
-        unit = dirs / np.sqrt(np.einsum('...i,...i->...', dirs, dirs))[..., None]
-        facing = np.einsum('...i,...i->...', normals, unit)
-        normals = np.where((facing > 0)[..., None], -normals, normals)
-        zz = np.where(hit, z, 0.0)
-        points = centre + dirs * zz[..., None]
-        return Hits(z=z, object_ids=ids, points=points.astype(np.float32), normals=normals,
-                    cos_incidence=np.abs(facing), directions=unit.astype(np.float32))
+        unit = dirs * _inverse_norms(rays_cam)[..., None]  # |R d| = |d|
+        facing = np.einsum("...i,...i->...", normals, unit)
+        normals = normals * np.where(facing > 0, np.float32(-1), np.float32(1))[..., None]
+        return Hits(z=z, object_ids=ids, normals=normals, cos_incidence=np.abs(facing), directions=unit,
+                    rays=dirs, centre=centre)
 
-    def occluded_from(self, points: np.ndarray, normals: np.ndarray, source: np.ndarray,
-                      mask: np.ndarray) -> np.ndarray:
+    def occluded_from(self, hits: Hits, source: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Whether the segment from each masked hit point to ``source`` is blocked (shadow test)."""
         o3d = self.o3d
-        origins = points[mask] + normals[mask] * 2e-3  # step off the surface
-        rays = np.concatenate([origins, source - origins], axis=1).astype(np.float32)
-        blocked = self.raycaster.test_occlusions(o3d.core.Tensor(rays), tnear=1e-4, tfar=1.0 - 1e-4,
+        idx = np.flatnonzero(mask.ravel())
+        out = np.zeros(mask.size, bool)
+        if idx.size == 0:
+            return out.reshape(mask.shape)
+        rays = np.empty((idx.size, 6), np.float32)
+        rays[:, :3] = hits.points_at(idx)
+        rays[:, :3] += np.take(hits.normals.reshape(-1, 3), idx, axis=0) * np.float32(2e-3)  # step off the surface
+        rays[:, 3:] = np.asarray(source, np.float32) - rays[:, :3]
+        blocked = self.raycaster.test_occlusions(o3d.core.Tensor.from_numpy(rays), tnear=1e-4, tfar=1.0 - 1e-4,
                                                  nthreads=self.nthreads).numpy()
-        out = np.zeros(mask.shape, bool)
-        out[mask] = blocked
-        return out
+        out[idx] = blocked
+        return out.reshape(mask.shape)
+
+
+_NORM_CACHE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _inverse_norms(rays_cam: np.ndarray) -> np.ndarray:
+    """``1 / |ray|`` per pixel, cached per ray grid (the grids are reused for every frame)."""
+    key = id(rays_cam)
+    hit = _NORM_CACHE.get(key)
+    if hit is None or hit[0] is not rays_cam:
+        inv = (1.0 / np.sqrt(np.einsum("...i,...i->...", rays_cam, rays_cam))).astype(np.float32)
+        if len(_NORM_CACHE) > 8:
+            _NORM_CACHE.clear()
+        _NORM_CACHE[key] = hit = (rays_cam, inv)
+    return hit[1]
 
 
 def _hash01(a: np.ndarray, b: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -121,40 +153,45 @@ def texture_coordinates(points: np.ndarray, normals: np.ndarray) -> tuple[np.nda
 
 def albedo_map(r: SceneRenderer, hits: Hits) -> np.ndarray:
     """Per-pixel albedo ``(H, W, 3)`` from each object's procedural pattern."""
-    ids = hits.object_ids
-    base, second = r.albedo[ids], r.albedo2[ids]
-    pattern, scale = r.pattern[ids], r.scale[ids]
-    s, t = texture_coordinates(hits.points, hits.normals)
-    s, t = s / scale, t / scale
-    mix = np.zeros(ids.shape, np.float32)
-    shade = np.ones(ids.shape, np.float32)
+    ids = hits.object_ids.ravel()
+    out = r.albedo[ids]
+    pattern = r.pattern[ids]
     code = {name: k for k, name in enumerate(_PATTERNS)}
-    planks = pattern == code["planks"]
-    if planks.any():
-        board = np.floor(s)
-        mix = np.where(planks, _hash01(board, np.floor(t / 8), 1), mix)
-        grain = 0.06 * np.sin(t * 9.0 + 2.0 * np.sin(s * 3.0 + board))
-        seam = (s - board) < 0.04
-        shade = np.where(planks, (1 + grain) * np.where(seam, 0.6, 1.0), shade)
-    tiles = pattern == code["tiles"]
-    if tiles.any():
-        fs, ft = s - np.floor(s), t - np.floor(t)
-        grout = (fs < 0.03) | (ft < 0.03)
-        checker = ((np.floor(s) + np.floor(t)) % 2).astype(np.float32)
-        mix = np.where(tiles, np.where(grout, 1.0, checker * 0.3), mix)
-    grain_m = pattern == code["grain"]
-    if grain_m.any():
-        g = 0.5 + 0.5 * np.sin(s * 2.0 + 1.5 * np.sin(t * 0.3))
-        mix = np.where(grain_m, 0.35 * g, mix)
-    stripes = pattern == code["stripes"]
-    if stripes.any():
-        mix = np.where(stripes, (np.sin(s * np.pi) > 0.3).astype(np.float32), mix)
-    fabric = pattern == code["fabric"]
-    if fabric.any():
-        n = _hash01(np.floor(s), np.floor(t), 2)
-        shade = np.where(fabric, 0.85 + 0.3 * n, shade)
-    out = base * (1 - mix[..., None]) + second * mix[..., None]
-    return out * shade[..., None]
+    points = hits.points.reshape(-1, 3)
+    normals = hits.normals.reshape(-1, 3)
+    for name in ("planks", "tiles", "grain", "stripes", "fabric"):
+        idx = np.flatnonzero(pattern == code[name])
+        if idx.size == 0:
+            continue
+        sub = ids[idx]
+        s, t = texture_coordinates(points[idx], normals[idx])
+        scale = r.scale[sub]
+        s, t = s / scale, t / scale
+        shade_ = None
+        if name == "planks":
+            board = np.floor(s)
+            mix = _hash01(board, np.floor(t / 8), 1)
+            grain = 0.06 * np.sin(t * 9.0 + 2.0 * np.sin(s * 3.0 + board))
+            shade_ = (1 + grain) * np.where((s - board) < 0.04, 0.6, 1.0)
+        elif name == "tiles":
+            fs, ft = s - np.floor(s), t - np.floor(t)
+            checker = ((np.floor(s) + np.floor(t)) % 2) * 0.3
+            mix = np.where((fs < 0.03) | (ft < 0.03), 1.0, checker)
+        elif name == "grain":
+            mix = 0.35 * (0.5 + 0.5 * np.sin(s * 2.0 + 1.5 * np.sin(t * 0.3)))
+        elif name == "stripes":
+            mix = (np.sin(s * np.pi) > 0.3).astype(np.float32)
+        else:
+            mix = None
+            shade_ = 0.85 + 0.3 * _hash01(np.floor(s), np.floor(t), 2)
+        col = out[idx]
+        if mix is not None:
+            mix = mix.astype(np.float32)[:, None]
+            col = col * (1 - mix) + r.albedo2[sub] * mix
+        if shade_ is not None:
+            col = col * shade_.astype(np.float32)[:, None]
+        out[idx] = col
+    return out.reshape(hits.object_ids.shape + (3,))
 
 
 def shade(r: SceneRenderer, hits: Hits) -> np.ndarray:
@@ -163,19 +200,23 @@ def shade(r: SceneRenderer, hits: Hits) -> np.ndarray:
     alb = albedo_map(r, hits)
     light = r.light
     to_light = np.asarray(light.position, np.float32) - hits.points
-    dist2 = np.sum(to_light * to_light, axis=-1)
-    to_light /= np.sqrt(dist2)[..., None] + 1e-9
-    ndl = np.clip(np.sum(hits.normals * to_light, axis=-1), 0, None)
+    dist2 = np.einsum("...i,...i->...", to_light, to_light)
+    to_light *= (1.0 / (np.sqrt(dist2) + 1e-9))[..., None]
+    ndl = np.clip(np.einsum("...i,...i->...", hits.normals, to_light), 0, None)
     falloff = light.intensity / (1.0 + 0.08 * dist2)
     colour = np.asarray(light.colour, np.float32)
     radiance = alb * (light.ambient + falloff * ndl)[..., None] * colour
     spec = r.specular[ids]
     if np.any(spec > 0):
         half = to_light - hits.directions
+        shiny = np.flatnonzero(spec.ravel() > 0)
+        half = half.reshape(-1, 3)[shiny]
         half /= np.linalg.norm(half, axis=-1, keepdims=True) + 1e-9
-        ndh = np.clip(np.sum(hits.normals * half, axis=-1), 0, None)
-        radiance += (spec * falloff * ndh ** 40)[..., None] * colour
+        ndh = np.clip(np.einsum("ij,ij->i", hits.normals.reshape(-1, 3)[shiny], half), 0, None)
+        flat = radiance.reshape(-1, 3)
+        flat[shiny] += (spec.ravel()[shiny] * falloff.ravel()[shiny] * ndh ** 40)[:, None] * colour
     emissive = r.emissive[ids]
-    radiance += alb * emissive[..., None]
+    if np.any(emissive):
+        radiance += alb * emissive[..., None]
     radiance[ids == 0] = 0
     return radiance

@@ -109,7 +109,7 @@ class HandheldPath:
                    yaw_sweep=float(sweep), pitch0=float(rng.uniform(-0.35, -0.12)), duration=duration, wobble=wobble)
 
     def _state(self, t: float) -> tuple[np.ndarray, float, float, float]:
-        u = np.clip(t / self.duration, 0.0, 1.0)
+        u = t / self.duration  # no clipping: accelerometer samples run a little past the last frame
         ease = u  # a steady pan already under way when the clip starts (operators keep moving)
         amp, freq, phase = self.wobble[0:3], self.wobble[3:6], self.wobble[6:9]
         shake = [a * np.sin(2 * np.pi * f * t + p) for a, f, p in zip(amp, freq, phase)]

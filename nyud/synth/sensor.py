@@ -45,6 +45,7 @@ class DepthModel:
     grazing_cos: float = 0.08
     invalid_right_columns: int = 8
     speckle_rate: float = 0.002
+    baseline: float = 0.075
 
     def quantise(self, z: np.ndarray, noise: np.ndarray | float = 0.0) -> np.ndarray:
         """``round(param2 - param1 / Z + noise)`` as float (before range checks)."""
@@ -61,8 +62,35 @@ def _blobs(rng: np.random.Generator, shape: tuple[int, int], cell: int = 8) -> n
     return big[cell: cell + shape[0], cell: cell + shape[1]]
 
 
+def shadow_candidates(z: np.ndarray, min_range: float, focal: float, baseline: float,
+                      slack_rows: int = 2) -> np.ndarray:
+    """Pixels that something could hide from the projector: a cheap, conservative pre-filter.
+
+    With the projector ``b`` to the right of the IR camera (pinhole, focal ``f``), the segment
+    from a surface point at depth ``Z`` (column ``u``) to the projector projects onto the same row,
+    and its point ``du`` columns to the right has depth ``1 / (1/Z + du / (f b))``. So an occluder
+    at column ``u + du`` blocks the projector iff ``h(u + du) >= h(u)`` with
+    ``h = 1/Z - u / (f b)``. Only pixels where ``max h`` over the columns to the right (up to
+    ``f b / min_range``; ``+-slack_rows`` rows to allow for lens distortion) reaches ``h(u)``
+    need the exact ray test.
+    """
+    import cv2
+
+    h, w = z.shape
+    cols = np.arange(w, dtype=np.float32)
+    inv = np.where(np.isfinite(z), 1.0 / np.maximum(z, np.float32(1e-3)), np.float32(0)).astype(np.float32)
+    hval = inv - cols / np.float32(focal * baseline)
+    shifted = np.full_like(hval, -1e6)
+    shifted[:, :-1] = hval[:, 1:]
+    reach = int(np.ceil(focal * baseline / min(min_range, 0.3))) + 2
+    kernel = np.ones((2 * slack_rows + 1, reach), np.uint8)
+    best_right = cv2.dilate(shifted, kernel, anchor=(0, slack_rows), borderType=cv2.BORDER_CONSTANT,
+                            borderValue=-1e6)
+    return best_right >= hval - np.float32(2e-3)
+
+
 def raw_depth(renderer: SceneRenderer, hits: Hits, projector: np.ndarray, rng: np.random.Generator,
-              model: DepthModel = DepthModel()) -> np.ndarray:
+              model: DepthModel = DepthModel(), focal: float = 582.62) -> np.ndarray:
     """Simulate the raw 11-bit depth image of the IR camera from its ray-cast ``hits``.
 
     Parameters
@@ -78,18 +106,20 @@ def raw_depth(renderer: SceneRenderer, hits: Hits, projector: np.ndarray, rng: n
     hit = np.isfinite(z)
     shape = z.shape
     if model.flying_pixels:
-        zf = np.where(hit, z, 50.0).astype(np.float32)
+        zf = np.where(hit, hits.z, np.float32(50.0))
         k = np.ones((3, 3), np.uint8)
         zmax, zmin = cv2.dilate(zf, k), cv2.erode(zf, k)
-        edge = hit & ((zmax - zmin) > 0.05 * zf) & (zmax < 49)
-        fly = edge & (rng.random(shape) < model.flying_rate)
-        mixw = rng.uniform(0.2, 0.8, shape)
-        z = np.where(fly, zmin + mixw * (zmax - zmin), z)
-    noise = rng.normal(0.0, model.sigma_raw, shape) if model.noise else 0.0
+        edge = np.flatnonzero((hit & ((zmax - zmin) > 0.05 * zf) & (zmax < 49)).ravel())
+        fly = edge[rng.random(edge.size) < model.flying_rate]
+        mixw = rng.uniform(0.2, 0.8, fly.size)
+        flat = z.ravel()
+        flat[fly] = zmin.ravel()[fly] + mixw * (zmax.ravel()[fly] - zmin.ravel()[fly])
+    noise = rng.standard_normal(shape, dtype=np.float32) * np.float32(model.sigma_raw) if model.noise else 0.0
     raw = model.quantise(z, noise)
-    invalid = ~hit | (z < model.min_range) | (z > model.max_range) | ~(raw >= 0) | (raw >= model.param2 - 1)
+    invalid = ~((z >= model.min_range) & (z <= model.max_range) & (raw >= 0) & (raw < model.param2 - 1))
     if model.shadows:
-        invalid |= renderer.occluded_from(hits.points, hits.normals, projector, hit & ~invalid)
+        candidates = ~invalid & shadow_candidates(hits.z, model.min_range, focal, model.baseline)
+        invalid |= renderer.occluded_from(hits, projector, candidates)
     ids = hits.object_ids
     if model.material_holes:
         invalid |= renderer.transparent[ids]
@@ -102,11 +132,12 @@ def raw_depth(renderer: SceneRenderer, hits: Hits, projector: np.ndarray, rng: n
         if shiny.any():
             invalid |= shiny & ((hits.cos_incidence > 0.97) | (_blobs(rng, shape, 16) < 0.25))
         invalid |= hits.cos_incidence < model.grazing_cos
-        invalid |= rng.random(shape) < model.speckle_rate
+        speckle = rng.integers(0, z.size, rng.binomial(z.size, model.speckle_rate))
+        invalid.ravel()[speckle] = True
     if model.invalid_right_columns:
         invalid[:, -model.invalid_right_columns:] = True
-    out = np.where(invalid, RAW_DEPTH_INVALID, raw)
-    return out.astype(np.uint16)
+    raw[invalid] = RAW_DEPTH_INVALID
+    return raw.astype(np.uint16)
 
 
 @dataclass(frozen=True)
@@ -137,20 +168,43 @@ def motion_blur_kernel(dx: float, dy: float) -> np.ndarray | None:
     return kernel / kernel.sum()
 
 
+_VIGNETTE: dict[tuple[int, int, float], np.ndarray] = {}
+_GAMMA: dict[float, np.ndarray] = {}
+_LUT_SIZE = 4096
+
+
+def _vignette(h: int, w: int, strength: float) -> np.ndarray:
+    key = (h, w, strength)
+    if key not in _VIGNETTE:
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+        _VIGNETTE[key] = (1 - strength * r2).astype(np.float32)[..., None]
+    return _VIGNETTE[key]
+
+
+def _gamma_lut(gamma: float) -> np.ndarray:
+    if gamma not in _GAMMA:
+        _GAMMA[gamma] = ((np.arange(_LUT_SIZE, dtype=np.float64) / (_LUT_SIZE - 1)) ** (1 / gamma) * 255).astype(np.float32)
+    return _GAMMA[gamma]
+
+
 def rgb_image(radiance: np.ndarray, rng: np.random.Generator, model: RgbModel = RgbModel(),
               blur: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
-    """Camera response: exposure, vignetting, motion blur, gamma, noise; returns uint8 RGB."""
+    """Camera response: exposure, vignetting, motion blur, gamma, noise; returns uint8 RGB.
+
+    ``value = 255 * clip(exposure * vignette * radiance, 0, 1) ** (1 / gamma) + n`` with
+    ``n ~ N(0, read + shot * sqrt(value))``; the gamma curve is a 4096-entry table.
+    """
     import cv2
 
     h, w = radiance.shape[:2]
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
-    img = radiance * (model.exposure * (1 - model.vignetting * r2))[..., None]
+    img = radiance.astype(np.float32) * (np.float32(model.exposure) * _vignette(h, w, model.vignetting))
     kernel = motion_blur_kernel(*blur)
     if kernel is not None:
-        img = cv2.filter2D(img.astype(np.float32), -1, kernel, borderType=cv2.BORDER_REFLECT)
-    img = np.clip(img, 0, 1) ** (1 / model.gamma) * 255.0
+        img = cv2.filter2D(img, -1, kernel, borderType=cv2.BORDER_REFLECT)
+    index = (np.clip(img, 0, 1) * (_LUT_SIZE - 1) + 0.5).astype(np.int32)
+    img = _gamma_lut(model.gamma)[index]
     if model.noise:
         sigma = model.read_noise + model.shot_noise * np.sqrt(img)
-        img = img + rng.standard_normal(img.shape).astype(np.float32) * sigma
-    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+        img += rng.standard_normal(img.shape, dtype=np.float32) * sigma
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
