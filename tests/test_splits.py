@@ -201,3 +201,41 @@ def test_load_config_file_preset_and_fixed(tmp_path):
         sp.load_config(tmp_path / "bad.json")
     with pytest.raises(InputFormatError, match="not found"):
         sp.load_config(tmp_path / "missing.json")
+
+
+@given(n=st.integers(1, 60), data=st.data())
+@settings(max_examples=60, deadline=None)
+def test_index_lists_round_trip(n, data):
+    order = [f"s{i % 7}/f{i}" for i in range(n)]
+    perm = data.draw(st.permutations(range(1, n + 1)))
+    cut = data.draw(st.integers(0, n))
+    lists = {"train": sorted(perm[:cut]), "test": sorted(perm[cut:])}
+    split = sp.index_list_split(order, lists)
+    back = sp.split_to_index_lists(split, order)
+    for part in lists:
+        assert back[part].ravel().tolist() == lists[part]
+        assert back[part].dtype == np.uint16 and back[part].shape == (len(lists[part]), 1)
+
+
+@given(n=st.integers(0, 80), train=st.floats(0.05, 0.95), seed=st.integers(0, 2**31))
+@settings(max_examples=80, deadline=None)
+def test_random_split_is_a_partition_with_the_right_sizes(n, train, seed):
+    ids = [f"s/{i}" for i in range(n)]
+    split = sp.random_split(ids, train=train, seed=seed)
+    assert sorted(split["train"] + split["test"]) == sorted(ids)
+    assert len(split["train"]) == sp.part_sizes(n, [train, 1 - train])[0]
+
+
+def test_split_cli_index_lists(tmp_path, capsys):
+    from nyud.cli import main
+    from tests.test_export_fixtures import make_dataset
+
+    _, ds = make_dataset(tmp_path / "store", n=6, unannotated=0)
+    scipy.io.savemat(tmp_path / "splits.mat", {"trainNdxs": np.array([[1], [2], [4], [5]], np.uint16),
+                                               "testNdxs": np.array([[3], [6]], np.uint16)})
+    code = main(["--quiet", "split", "tiny@1.0.0", "--index-lists", str(tmp_path / "splits.mat"),
+                 "-o", str(tmp_path / "s.json"), "--store", str(tmp_path / "store")])
+    assert code == 0, capsys.readouterr().err
+    made = json.loads((tmp_path / "s.json").read_text())["splits"]["default"]
+    assert made["test"] == [ds.frame_ids[2], ds.frame_ids[5]]
+    assert "default/test: 2 frames, 1 scenes" in capsys.readouterr().out
