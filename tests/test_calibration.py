@@ -143,7 +143,10 @@ def test_corners_found_where_projected(calib_dir):
 def test_calibration_recovers_truth(calib_dir):
     result = cal.calibrate_folder(calib_dir)
     truth = CameraParams.load(calib_dir / "truth.json")
-    err = cal.compare_to_truth(result.camera, truth)
+    err = cal.compare_to_truth(result.camera, truth, result.corners)
+    cover = result.coverage()
+    assert 0.3 < cover["rgb"] < 1 and 0.3 < cover["depth"] < 1
+    assert result.report()["rgb"]["image_covered"] == cover["rgb"]
     assert result.rgb.views == len(POSES) and result.ir.views == len(POSES)
     assert result.pairs == len(POSES)
     assert [r[0].endswith("blank.png") for r in result.rejected] == [True]
@@ -154,6 +157,10 @@ def test_calibration_recovers_truth(calib_dir):
         # the image corners are beyond every board view: extrapolated, hence the looser max
         assert err[name]["rms_pixel_displacement"] < 1.2, err[name]
         assert err[name]["max_pixel_displacement"] < 2.5, err[name]
+        # 12 views with ~0.08 px corner noise: the intrinsics are known to ~1 px (checked by
+        # calibrating exactly projected corners with 0.1 px noise: cx off by 1.2 px)
+        assert err[name]["covered_rms_pixel_displacement"] < 1.5, err[name]
+        assert err[name]["covered_max_pixel_displacement"] <= err[name]["max_pixel_displacement"]
     assert err["extrinsics"]["rotation_deg"] < 0.1
     assert err["extrinsics"]["translation_mm"] < 1.0
     # a wrong answer is detected: the NYU default is far from this truth

@@ -217,11 +217,24 @@ class CalibrationResult:
     stereo_rms: float
     pairs: int
     rejected: list[tuple[str, str]] = field(default_factory=list)
+    #: every detected corner per camera ("rgb", "depth"), ``(N, 2)`` pixels: the area the
+    #: boards covered, where the fitted model is interpolated rather than extrapolated
+    corners: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def coverage(self) -> dict[str, float]:
+        """Fraction of each image inside the convex hull of the detected corners."""
+        return {name: _hull_fraction(pts, cam.intrinsics)
+                for name, pts, cam in (("rgb", self.corners.get("rgb"), self.rgb),
+                                       ("depth", self.corners.get("depth"), self.ir))
+                if pts is not None and len(pts) >= 3}
 
     def report(self) -> dict:
+        cover = self.coverage()
         return {
-            "rgb": {"views": self.rgb.views, "rms_px": self.rgb.rms},
-            "ir": {"views": self.ir.views, "rms_px": self.ir.rms},
+            "rgb": {"views": self.rgb.views, "rms_px": self.rgb.rms,
+                    "image_covered": cover.get("rgb")},
+            "ir": {"views": self.ir.views, "rms_px": self.ir.rms,
+                   "image_covered": cover.get("depth")},
             "stereo": {"pairs": self.pairs, "rms_px": self.stereo_rms},
             "rejected": [{"file": f, "reason": r} for f, r in self.rejected],
         }
@@ -267,7 +280,9 @@ def calibrate_folder(calib_dir: str | Path, *, pattern: tuple[int, int] | None =
     camera = CameraParams(rgb=rgb.intrinsics, depth=ir.intrinsics, rotation=R, translation=T,
                           depth_param1=p1, depth_param2=p2)
     rejected = [(str(d.path), d.reason) for d in det_rgb + det_ir if d.corners is None]
-    return CalibrationResult(camera, rgb, ir, rms, pairs, rejected)
+    corners = {name: np.concatenate([d.corners.reshape(-1, 2) for d in dets if d.corners is not None])
+               for name, dets in (("rgb", det_rgb), ("depth", det_ir))}
+    return CalibrationResult(camera, rgb, ir, rms, pairs, rejected, corners)
 
 
 def _proper(camera: CameraParams) -> tuple[np.ndarray, np.ndarray]:
@@ -288,7 +303,8 @@ def _rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return math.degrees(math.acos(min(1.0, max(-1.0, cos))))
 
 
-def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
+def compare_to_truth(camera: CameraParams, truth: CameraParams,
+                     corners: dict[str, np.ndarray] | None = None) -> dict:
     """Errors of a calibration against the true parameters.
 
     Per camera: absolute errors of ``fx fy cx cy`` (pixels) and of ``k1 k2 p1 p2 k3``, and the
@@ -296,6 +312,9 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
     models applied to the same rays, with ``cv2.projectPoints``); for the
     extrinsics: the angle of ``R_est R_trueᵀ`` (degrees) and ``||T_est - T_true||`` (mm), both
     after bringing each ``(R, T)`` to its proper-rotation equivalent (:func:`_proper`).
+    With ``corners`` (:attr:`CalibrationResult.corners`), the displacement is also given over
+    the part of the image the boards covered (``covered_*``: grid points inside the convex hull
+    of the detected corners), where the model is interpolated, not extrapolated.
     """
     out: dict = {}
     for name in ("rgb", "depth"):
@@ -303,6 +322,10 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
         errs = {key: abs(getattr(est, key) - getattr(tru, key))
                 for key in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")}
         errs["max_pixel_displacement"], errs["rms_pixel_displacement"] = _model_displacement(est, tru)
+        pts = (corners or {}).get(name)
+        if pts is not None and len(pts) >= 3:
+            errs["covered_max_pixel_displacement"], errs["covered_rms_pixel_displacement"] = \
+                _model_displacement(est, tru, hull=pts)
         out[name] = errs
     r_est, t_est = _proper(camera)
     r_tru, t_tru = _proper(truth)
@@ -313,13 +336,36 @@ def compare_to_truth(camera: CameraParams, truth: CameraParams) -> dict:
     return out
 
 
-def _model_displacement(est: Intrinsics, tru: Intrinsics) -> tuple[float, float]:
-    """Max and RMS over a 17x13 grid spanning the whole image of ``|π_est(ray) - π_true(ray)|``
-    (pixels): where the estimated model puts the rays the true model sends to the grid."""
+def _grid(intr: Intrinsics, hull: np.ndarray | None = None, n: tuple[int, int] = (33, 25)) -> np.ndarray:
+    """A regular grid of pixel positions over the image (optionally only inside ``hull``'s
+    convex hull), ``(N, 2)``."""
     import cv2
 
-    xs, ys = np.meshgrid(np.linspace(0, tru.width - 1, 17), np.linspace(0, tru.height - 1, 13))
-    pix = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2).astype(np.float64)
+    xs, ys = np.meshgrid(np.linspace(0, intr.width - 1, n[0]), np.linspace(0, intr.height - 1, n[1]))
+    pix = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    if hull is not None:
+        poly = cv2.convexHull(np.asarray(hull, np.float32).reshape(-1, 1, 2))
+        inside = [cv2.pointPolygonTest(poly, (float(x), float(y)), False) >= 0 for x, y in pix]
+        pix = pix[np.array(inside, bool)]
+    return pix
+
+
+def _hull_fraction(points: np.ndarray, intr: Intrinsics) -> float:
+    """Fraction of the image inside the convex hull of ``points`` (grid estimate)."""
+    return len(_grid(intr, points)) / len(_grid(intr))
+
+
+def _model_displacement(est: Intrinsics, tru: Intrinsics,
+                        hull: np.ndarray | None = None) -> tuple[float, float]:
+    """Max and RMS over a 33x25 grid spanning the image (or the part inside ``hull``) of
+    ``|π_est(ray) - π_true(ray)|`` (pixels): where the estimated model puts the rays the true
+    model sends to the grid."""
+    import cv2
+
+    pix = _grid(tru, hull)
+    if len(pix) == 0:
+        return float("nan"), float("nan")
+    pix = pix.reshape(-1, 1, 2).astype(np.float64)
     rays = cv2.undistortPoints(pix, tru.matrix, tru.distortion).reshape(-1, 2)
     pts = np.concatenate([rays, np.ones((len(rays), 1))], axis=1)
     zero = np.zeros(3)

@@ -52,13 +52,17 @@ def run(args) -> int:
     truth_path = args.truth or args.calib_dir / "truth.json"
     if truth_path.is_file():
         truth = CameraParams.load(truth_path)
-        errors = compare_to_truth(result.camera, truth)
+        errors = compare_to_truth(result.camera, truth, result.corners)
         report["errors_vs_truth"] = errors
+        cover = result.coverage()
         for cam in ("rgb", "depth"):
             e = errors[cam]
             print(f"{cam} vs truth: fx {e['fx']:.3f} fy {e['fy']:.3f} cx {e['cx']:.3f} "
                   f"cy {e['cy']:.3f} px; model displacement RMS "
-                  f"{e['rms_pixel_displacement']:.3f} px, max {e['max_pixel_displacement']:.3f} px")
+                  f"{e['rms_pixel_displacement']:.3f} px (max {e['max_pixel_displacement']:.3f}) "
+                  f"over the image, RMS {e['covered_rms_pixel_displacement']:.3f} px "
+                  f"(max {e['covered_max_pixel_displacement']:.3f}) over the "
+                  f"{100 * cover[cam]:.0f}% the boards covered")
         ex = errors["extrinsics"]
         print(f"extrinsics vs truth: rotation {ex['rotation_deg']:.4f} deg, "
               f"translation {ex['translation_mm']:.3f} mm")
