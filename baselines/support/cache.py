@@ -18,7 +18,7 @@ import numpy as np
 from nyud.io import atomic_write_bytes
 
 #: bump when :mod:`.features` changes what it computes
-FEATURE_VERSION = 1
+FEATURE_VERSION = 2
 
 
 def feature_key(arrays: list[np.ndarray], params: dict) -> str:
@@ -56,3 +56,17 @@ class FeatureCache:
     def put(self, key: str, value) -> None:
         if self.directory is not None:
             atomic_write_bytes(self._path(key), pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def memo(self, key: str, compute):
+        """``compute()``, or its cached value under ``key`` (an exact memo: the key must name
+        every input of the computation)."""
+        value = self.get(key)
+        if value is None:
+            value = compute()
+            self.put(key, value)
+        return value
+
+
+def text_key(*parts) -> str:
+    """A cache key from JSON-able parts (strings, numbers, lists, dicts)."""
+    return hashlib.sha256(json.dumps([FEATURE_VERSION, *parts], sort_keys=True, default=str).encode()).hexdigest()

@@ -86,6 +86,8 @@ class FrameFeatures:
     adjacency: np.ndarray
     below: np.ndarray
     surrounded_by: np.ndarray
+    #: the feature-cache key of this frame (identifies frame content, regions and config)
+    key: str = ""
 
 
 def normal_bins(normals: np.ndarray) -> np.ndarray:

@@ -12,11 +12,14 @@ name                               task       method
 =================================  =========  ============================================
 
 All share one feature pipeline (:func:`SupportPipeline.features`), optionally cached on disk so
-the six methods extract each frame's features once (``nyud baseline ... --cache DIR``).
+the six methods extract each frame's features once (``nyud baseline ... --cache DIR``); the
+cache also memoises the training steps they share (SIFT dictionary, pooled SIFT, D_m, D_s)
+under keys naming every input, so a memoised result is the one a fresh computation gives.
 """
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -24,7 +27,7 @@ import numpy as np
 from nyud.baselines.geometry.scene import GeometryConfig, analyse_frame
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
 from nyud.baselines.support import GROUND
-from nyud.baselines.support.cache import FeatureCache, feature_key
+from nyud.baselines.support.cache import FeatureCache, feature_key, text_key
 from nyud.baselines.support.classifiers import (
     FloorClassifier,
     StructureClassifier,
@@ -54,7 +57,7 @@ class FeatureConfig:
     """Feature extraction shared by the support methods."""
 
     normal_window: int = 9
-    sift_step: int = 8
+    sift_step: int = 12
     sift_size: int = 16
     #: dictionary atoms of the sparse-coded SIFT (the thesis uses 1000)
     sift_atoms: int = 64
@@ -106,11 +109,18 @@ class SupportPipeline(Baseline):
         key = feature_key([frame.rgb, depth, regions.astype(np.int32)], params)
         hit = cache.get(key)
         if hit is not None:
+            hit.key = key
             return hit
         scene = analyse_frame(frame, camera, GeometryConfig(normal_window=cfg.normal_window, seed=cfg.seed))
         ff = frame_features(frame.rgb, regions, scene, sift_step=cfg.sift_step, sift_size=cfg.sift_size)
+        ff.key = key
         cache.put(key, ff)
         return ff
+
+    def _memo(self, what: str, data, params: dict, compute):
+        """Memoise a training step on the training frames' feature keys and ``params``."""
+        cache = self.cache or FeatureCache(None)
+        return cache.memo(text_key(what, [ff.key for ff, _ in data], params), compute)
 
     def training_features(self, train: TrainingSet) -> list[tuple[FrameFeatures, RegionTruth]]:
         out = []
@@ -129,6 +139,11 @@ class SupportPipeline(Baseline):
 
     # -- shared model parts ----------------------------------------------------------------------
     def _learn_codebook(self, data) -> SiftCodebook:
+        cfg = self.config
+        params = {"atoms": cfg.sift_atoms, "nonzero": cfg.sift_nonzero, "seed": cfg.seed}
+        return self._memo("codebook", data, params, lambda: self._learn_codebook_now(data))
+
+    def _learn_codebook_now(self, data) -> SiftCodebook:
         rng = np.random.default_rng(self.config.seed)
         per_frame = max(200, 20000 // max(len(data), 1))
         parts = []
@@ -141,17 +156,33 @@ class SupportPipeline(Baseline):
         return SiftCodebook.learn(desc, atoms=self.config.sift_atoms, nonzero=self.config.sift_nonzero,
                                   seed=self.config.seed)
 
-    @staticmethod
-    def _structure_x(ff: FrameFeatures, book: SiftCodebook) -> np.ndarray:
-        return np.hstack([ff.structure, book.pool(ff.sift_owner, ff.sift_desc, ff.n_regions)])
+    def _structure_x(self, ff: FrameFeatures, book: SiftCodebook) -> np.ndarray:
+        def pool():
+            return book.pool(ff.sift_owner, ff.sift_desc, ff.n_regions)
+
+        if ff.key and self.cache is not None:
+            book_id = hashlib.sha256(book.atoms.tobytes()).hexdigest()
+            bow = self.cache.memo(text_key("bow", ff.key, book_id, book.nonzero), pool)
+        else:
+            bow = pool()
+        return np.hstack([ff.structure, bow])
 
     def _fit_structure(self, data, c: float) -> tuple[SiftCodebook, StructureClassifier]:
         book = self._learn_codebook(data)
-        x = np.vstack([self._structure_x(ff, book) for ff, _ in data])
-        y = np.concatenate([t.structure for _, t in data])
-        return book, StructureClassifier(c=c, seed=self.config.seed).fit(x, y)
+
+        def fit():
+            x = np.vstack([self._structure_x(ff, book) for ff, _ in data])
+            y = np.concatenate([t.structure for _, t in data])
+            return StructureClassifier(c=c, seed=self.config.seed).fit(x, y)
+
+        params = {"c": c, "seed": self.config.seed, "book": hashlib.sha256(book.atoms.tobytes()).hexdigest()}
+        return book, self._memo("structure-classifier", data, params, fit)
 
     def _fit_support(self, data, c: float) -> SupportClassifier:
+        return self._memo("support-classifier", data, {"c": c, "seed": self.config.seed},
+                          lambda: self._fit_support_now(data, c))
+
+    def _fit_support_now(self, data, c: float) -> SupportClassifier:
         ground = [ff.structure[t.structure == GROUND] for ff, t in data]
         ground = np.vstack(ground) if ground else np.zeros((0, N_STRUCTURE))
         hidden = ground.mean(axis=0) if len(ground) else np.zeros(N_STRUCTURE)
