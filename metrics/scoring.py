@@ -18,7 +18,7 @@ the single-process one bit for bit.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from typing import Any, Protocol, runtime_checkable
 
@@ -313,6 +313,7 @@ class ChunkResult:
 def score_chunk(submission: Submission, ground_truth, task: _Task, frame_ids: list[str],
                 json_payload: dict | None, png_names: dict[str, str]) -> ChunkResult:
     """Score ``frame_ids`` (a dask task when a scheduler is used)."""
+    submission = replace(submission, _zip=None)  # own archive handle: chunks may run in threads
     out = ChunkResult(task.accumulator())
     for fid in frame_ids:
         annotation = ground_truth.read_annotation(fid)

@@ -282,6 +282,9 @@ def test_dask_equals_single_process_bit_for_bit(tmp_path, gt):
     a = score_submission(sem, gt, options=options)
     b = score_submission(sem, gt, options=options, scheduler="synchronous")
     assert a["metrics"] == b["metrics"]
+    archive = zip_folder(sem, tmp_path / "sem.zip")  # threads reading one archive
+    c = score_submission(archive, gt, options=options, scheduler="threads")
+    assert c["metrics"] == a["metrics"] and c["per_image"] == a["per_image"]
 
 
 @pytest.mark.slow
