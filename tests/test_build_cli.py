@@ -48,6 +48,12 @@ def test_build_split_export_import_round_trip(tmp_path, capsys):
         extra = []
         assert nyud("export", "demo@1.0.1", "--format", fmt, "-o", tmp_path / fmt,
                     "--store", store, *extra) == 0, capsys.readouterr().err
+    assert nyud("export", "demo@1.0.1", "--format", "png", "--part", "test", "-o",
+                tmp_path / "png-test", "--store", store) == 0
+    index = json.loads((tmp_path / "png-test" / "index.json").read_text())
+    assert index["frames"] == [f for f in ds.frame_ids if f in set(ds.split("test"))]
+    assert nyud("export", "demo@1.0.1", "--format", "png", "--part", "nope", "-o",
+                tmp_path / "png-x", "--store", store) == 2
     mat = tmp_path / "nyu-mat" / "nyu_depth_v2_labeled.mat"
     assert nyud("import", "nyu-mat", mat, "--name", "back", "--version", "1.0.0",
                 "--splits", tmp_path / "nyu-mat" / "splits.mat", "--store", store) == 0

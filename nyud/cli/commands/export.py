@@ -22,6 +22,8 @@ def register(subparsers) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, help="output folder")
     parser.add_argument("--split-set", default="default",
                         help="split set for splits.mat / per-part COCO files (default: default)")
+    parser.add_argument("--part", default=None,
+                        help="png: export only this part (train, test, ...) of --split-set")
     parser.add_argument("--all-frames", action="store_true",
                         help="nyu-mat/png: also export frames without annotation")
     parser.add_argument("--allow-unfilled", action="store_true",
@@ -49,7 +51,8 @@ def run(args) -> int:
                            allow_unfilled=args.allow_unfilled, support=not args.no_support,
                            compression=None if args.compression == "none" else "gzip")
         elif args.format == "png":
-            options = dict(annotated_only=not args.all_frames)
+            options = dict(annotated_only=not args.all_frames, split_set=args.split_set,
+                           part=args.part)
         else:
             options = dict(split_set=args.split_set, images=not args.no_images)
         report = export(ds, args.format, args.output, **options)
