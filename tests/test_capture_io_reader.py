@@ -6,6 +6,8 @@ import shutil
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from nyud import rawdump
 from nyud.capture.reader import find_scenes, read_raw_frame, scan_scene
@@ -116,3 +118,33 @@ def test_find_scenes(tmp_path):
         find_scenes(tmp_path / "not_a_scene")
     with pytest.raises(UserError):
         scan_scene(tmp_path / "missing")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.integers(0, 8), st.sampled_from(["truncate", "empty", "delete", "garble"])),
+                max_size=6))
+def test_any_damage_is_reported_never_raised(tmp_path_factory, damage):
+    scene = make_scene(tmp_path_factory.mktemp("dmg") / "office_0009", n=3)
+    files = sorted(p for p in scene.iterdir() if p.name != "INDEX.txt")
+    for idx, how in damage:
+        path = files[idx]
+        if not path.exists():
+            continue
+        if how == "truncate":
+            path.write_bytes(path.read_bytes()[: max(1, path.stat().st_size // 3)])
+        elif how == "empty":
+            path.write_bytes(b"")
+        elif how == "delete":
+            path.unlink()
+        else:
+            path.write_bytes(b"\x00garbage" * 3)
+    scan = scan_scene(scene)
+    damaged = {files[i].name for i, _ in damage}
+    usable = set(scan.names)
+    reported = {p.file for p in scan.problems}
+    for name in (p.name for p in files):
+        assert (name in usable) != (name in reported)  # exactly one of the two
+        if name not in damaged:
+            assert name in usable
+    for f in synchronise(scan.names).frames:  # every usable frame decodes
+        read_raw_frame(scene, f.depth, f.rgb, f.accel)

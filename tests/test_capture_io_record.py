@@ -141,3 +141,24 @@ def test_cli_record_replay(tmp_path, capsys):
                  "-o", str(tmp_path / "out")]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["frames"] == 2 and report["stopped"] == "max-frames"
+
+
+def test_full_disk_stops_cleanly_and_keeps_what_was_written(tmp_path, monkeypatch):
+    import errno
+
+    src = make_dump(tmp_path / "src", 5, size=(24, 32))
+    real_write = rawdump.RawDumpWriter._write
+    calls = {"n": 0}
+
+    def filling_disk(self, kind, host_time, device_timestamp, payload):
+        calls["n"] += 1
+        if calls["n"] > 7:  # the 8th file does not fit
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write(self, kind, host_time, device_timestamp, payload)
+
+    monkeypatch.setattr(rawdump.RawDumpWriter, "_write", filling_disk)
+    rep = recorder.record(ReplaySource(src), tmp_path / "full", check_space=False)
+    assert rep.stopped == "disk full" and rep.depth + rep.rgb + rep.accel == 7
+    scan = scan_scene(tmp_path / "full")
+    assert scan.problems == [] and len(scan.names) == 7
+    assert len(synchronise(scan.names).frames) == 2
