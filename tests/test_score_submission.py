@@ -295,7 +295,7 @@ def test_dask_processes_and_cluster(tmp_path, gt):
     assert score_submission(sub, gt, options=options, scheduler="processes")["metrics"] == single["metrics"]
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster:
         on_cluster = score_submission(sub, gt, options=options, scheduler=cluster.scheduler_address)
     assert on_cluster["metrics"] == single["metrics"] and on_cluster["per_image"] == single["per_image"]
 
