@@ -164,3 +164,28 @@ def test_one_and_two_dask_workers_agree(scenes, tmp_path):
     local = tmp_path / "local"
     extract(scenes, local, opts, use_dask=False)
     assert _hashes(local) == h1
+
+
+@pytest.mark.slow
+def test_external_scheduler(scenes, tmp_path):
+    from dask.distributed import LocalCluster
+
+    opts = ExtractOptions(camera=CameraParams.nyu_v2())
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster:
+        report = extract(scenes, tmp_path / "ext", opts, scheduler=cluster.scheduler_address)
+    assert report["totals"]["written"] == 5
+    local = tmp_path / "local"
+    extract(scenes, local, opts, use_dask=False)
+    assert _hashes(tmp_path / "ext") == _hashes(local)
+
+
+def test_bad_options(scenes, tmp_path):
+    from nyud.errors import UserError
+
+    with pytest.raises(UserError, match="registration mode"):
+        extract(scenes, tmp_path / "x", ExtractOptions(camera=CameraParams.nyu_v2(), mode="magic"))
+    with pytest.raises(UserError, match="must differ"):
+        extract(scenes, scenes, ExtractOptions(camera=CameraParams.nyu_v2()), use_dask=False)
+    with pytest.raises(UserError, match="workers"):
+        extract(scenes, tmp_path / "y", ExtractOptions(camera=CameraParams.nyu_v2()), workers=0)

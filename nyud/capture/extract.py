@@ -206,9 +206,6 @@ def _run_on_dask(scenes: list[Path], out: Path, options: ExtractOptions, workers
                             got=scheduler) from None
         cluster = None
     else:
-        if workers < 1:
-            raise UserError("--workers must be at least 1", field="workers", expected=">= 1",
-                            got=workers)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
@@ -233,6 +230,16 @@ def extract(scenes_root: str | Path, out_dir: str | Path, options: ExtractOption
     ``use_dask=False`` runs the scenes in this process, in order (used by tests and for
     debugging; the outputs are identical).
     """
+    try:
+        from nyud.capture.registration import MODES
+    except ImportError:
+        MODES = ("toolbox",)
+    if options.mode not in MODES:
+        raise UserError("unknown registration mode", field="mode", expected=" | ".join(MODES),
+                        got=options.mode)
+    if use_dask and not scheduler and workers < 1:
+        raise UserError("--workers must be at least 1", field="workers", expected=">= 1",
+                        got=workers)
     scenes = find_scenes(scenes_root)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
