@@ -3,8 +3,9 @@
 Inputs are the frames folder of ``nyud extract`` / ``nyud fill``
 (:mod:`nyud.capture.frames`) and an annotation folder of ``nyud labelme import``
 (:mod:`nyud.annotations.io`; support relations travel inside the annotations). By default the
-version holds the frames that have annotations (the labelled set, as NYU's labelled files do);
-``all_frames=True`` adds the unlabelled ones.
+version holds the frames that have annotations: the labelled set, as NYU's labelled files do
+(thesis section 3.2.3: a few frames per room selected and densely labelled; 3.2.5 semantic and
+instance labels; 3.2.6 support labels). ``all_frames=True`` adds the unlabelled ones.
 
 Semantic-version rules, checked against the parent version (the ``--parent``, else the
 latest version of the dataset, if any):

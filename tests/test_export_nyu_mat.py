@@ -27,10 +27,13 @@ def public_loader(path):
     with h5py.File(path, "r") as f:
         names = ["".join(map(chr, f[ref][:, 0])) for ref in f["names"][0]]
         images = np.array(f["images"]).transpose(0, 3, 2, 1)  # NICR: 'bc10' -> 'b01c'
+        labels_nicr = np.array(f["labels"]).transpose(0, 2, 1)  # NICR: 'b10' -> 'b01'
         for i in range(f["accelData"].shape[1]):             # TFDS loop
             out.append({
                 "image": np.transpose(f["images"][i]),
                 "image_nicr": images[i],
+                "image_curfil": f["images"][i].T,               # curfil: images[i].T
+                "labels_nicr": labels_nicr[i],
                 "depth": np.transpose(f["depths"][i]),
                 "raw": f["rawDepths"][i].T,
                 "labels": np.transpose(f["labels"][i]).astype(np.uint16),
@@ -79,6 +82,8 @@ def test_export_is_read_by_public_loaders(tmp_path):
         frame, ann = ds.read_frame(fid), ds.read_annotation(fid)
         np.testing.assert_array_equal(got["image"], frame.rgb)
         np.testing.assert_array_equal(got["image_nicr"], frame.rgb)
+        np.testing.assert_array_equal(got["image_curfil"], frame.rgb)
+        np.testing.assert_array_equal(got["labels_nicr"], ann.labels)
         np.testing.assert_array_equal(got["depth"], frame.filled_depth)
         np.testing.assert_array_equal(got["raw"], np.nan_to_num(frame.depth, nan=0.0))
         np.testing.assert_array_equal(got["labels"], ann.labels)

@@ -7,10 +7,10 @@ so HDF5 (and h5py) see every dimension reversed (nyu-formats.md section 9):
 ===================  ======================  ========  =============================================
 variable             h5py shape              dtype     content
 ===================  ======================  ========  =============================================
-``images``           (N, 3, W, H)            uint8     RGB; a frame is ``images[i].transpose(2, 1, 0)``
-``depths``           (N, W, H)               float32   in-painted depth, metres (``Frame.filled_depth``)
+``images``           (N, 3, W, H)            uint8     RGB; frame = ``images[i].transpose(2, 1, 0)``
+``depths``           (N, W, H)               float32   in-painted depth, metres (thesis 3.2.4)
 ``rawDepths``        (N, W, H)               float32   projected measured depth, metres, 0 = hole
-``labels``           (N, W, H)               uint16    1-based indices into ``names``, 0 = unlabelled
+``labels``           (N, W, H)               uint16    1-based into ``names`` (3.2.5), 0 = none
 ``instances``        (N, W, H)               uint8     instance within the class
 ``accelData``        (4, N)                  double    ``[x, y, z, tilt]`` per frame
 ``names``            (1, C)                  cell      object references to ``#refs#/*`` char arrays
