@@ -319,3 +319,12 @@ def test_bad_inputs():
         fill.fill_depth_cross_bf(rgb.astype(float), np.ones((5, 5), np.float32))
     with pytest.raises(ValidationError, match="method"):
         fill.fill_depth(rgb, np.ones((5, 5), np.float32), method="median")
+
+
+def test_telea_baseline_on_a_ramp():
+    """OpenCV's float32 Telea is broken; ours (uint16 mm) interpolates a ramp to ~ 0.3 m."""
+    depth = np.tile(np.linspace(1, 5, 100, dtype=np.float32), (80, 1))
+    holed = depth.copy()
+    holed[30:50, 40:60] = np.nan
+    out = fill.fill_opencv_inpaint(holed, method="telea")
+    assert np.abs(out - depth)[30:50, 40:60].max() < 0.35

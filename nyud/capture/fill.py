@@ -181,16 +181,23 @@ def fill_nearest(depth: np.ndarray) -> np.ndarray:
 
 
 def fill_opencv_inpaint(depth: np.ndarray, radius: float = 5.0, method: str = "telea") -> np.ndarray:
-    """OpenCV ``inpaint`` (Telea or Navier-Stokes) of the NaN pixels of a float depth map."""
+    """OpenCV ``inpaint`` (Telea or Navier-Stokes) of the NaN pixels of a depth map (baseline).
+
+    Telea runs on millimetres as uint16: OpenCV's float32 Telea returns garbage (alternating
+    values, checked with OpenCV 4.x/5.x on a ramp); Navier-Stokes runs on float32 metres.
+    """
     import cv2
 
     missing = ~np.isfinite(depth)
     _measured(depth, missing)
-    flag = {"telea": cv2.INPAINT_TELEA, "ns": cv2.INPAINT_NS}.get(method)
-    if flag is None:
-        raise ValidationError("unknown inpaint method", field="method", expected="telea | ns", got=method)
-    src = np.where(missing, 0, depth).astype(np.float32)
-    return cv2.inpaint(src, missing.astype(np.uint8), float(radius), flag).astype(np.float32)
+    mask = missing.astype(np.uint8)
+    if method == "telea":
+        src = np.where(missing, 0, np.round(depth.astype(np.float64) * 1000)).clip(0, 65535).astype(np.uint16)
+        return (cv2.inpaint(src, mask, float(radius), cv2.INPAINT_TELEA) / 1000.0).astype(np.float32)
+    if method == "ns":
+        src = np.where(missing, 0, depth).astype(np.float32)
+        return cv2.inpaint(src, mask, float(radius), cv2.INPAINT_NS).astype(np.float32)
+    raise ValidationError("unknown inpaint method", field="method", expected="telea | ns", got=method)
 
 
 # -- what nyud fill uses -----------------------------------------------------------------------------

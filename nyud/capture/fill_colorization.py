@@ -59,18 +59,25 @@ def neighbour_weights(gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ``(8, H, W)`` bool, whether the neighbour exists.
     """
     height, width = gray.shape
-    padded = np.pad(gray, 1, mode="constant", constant_values=np.nan)
-    nbrs = np.stack([padded[1 + di:1 + di + height, 1 + dj:1 + dj + width] for di, dj in _OFFSETS])
-    inside = ~np.isnan(nbrs)
+    padded = np.pad(gray, 1, mode="edge")
+    inside = np.zeros((len(_OFFSETS), height, width), dtype=bool)
+    nbrs = np.empty((len(_OFFSETS), height, width))
+    for k, (di, dj) in enumerate(_OFFSETS):
+        nbrs[k] = padded[1 + di:1 + di + height, 1 + dj:1 + dj + width]
+        inside[k, max(0, -di):height - max(0, di), max(0, -dj):width - max(0, dj)] = True
     count = inside.sum(axis=0)
-    nbr0 = np.where(inside, nbrs, 0.0)
-    mean = (nbr0.sum(axis=0) + gray) / (count + 1)
-    var = (np.where(inside, (nbrs - mean) ** 2, 0.0).sum(axis=0) + (gray - mean) ** 2) / (count + 1)
-    diff2 = np.where(inside, (nbr0 - gray) ** 2, 0.0)
+    nbrs[~inside] = 0.0
+    mean = (nbrs.sum(axis=0) + gray) / (count + 1)
+    dev = nbrs - mean
+    dev[~inside] = 0.0
+    var = ((dev * dev).sum(axis=0) + (gray - mean) ** 2) / (count + 1)
+    diff2 = nbrs - gray
+    diff2 *= diff2
     min_diff2 = np.where(inside, diff2, np.inf).min(axis=0)
     csig = np.maximum(var * 0.6, -min_diff2 / np.log(0.01))  # toolbox: if csig < -mgv/log(0.01)
     csig = np.maximum(csig, 2e-6)
-    weights = np.where(inside, np.exp(-diff2 / csig), 0.0)
+    weights = np.exp(-diff2 / csig)
+    weights[~inside] = 0.0
     weights /= weights.sum(axis=0)
     return weights, inside
 
@@ -99,7 +106,7 @@ def colorization_system(gray: np.ndarray, known: np.ndarray, depth01: np.ndarray
 
 
 def solve_colorization_system(matrix: sp.csr_matrix, b: np.ndarray, known: np.ndarray,
-                              rtol: float = 1e-10) -> np.ndarray:
+                              rtol: float = 1e-9) -> np.ndarray:
     """Solve the colorization system to (near) machine precision.
 
     The unknowns split into holes ``U`` and measured pixels ``K``. Rows of ``K`` are strongly
