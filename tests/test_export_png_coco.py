@@ -100,3 +100,15 @@ def test_coco_eval_of_the_ground_truth_against_itself_is_perfect(tmp_path):
     evaluation.summarize()
     assert evaluation.stats[0] == pytest.approx(1.0)  # AP@[.5:.95] of perfect masks
     assert not (tmp_path / "coco" / "images").exists()
+
+
+def test_output_that_is_a_file_is_refused(tmp_path):
+    from nyud.errors import UserError
+
+    _, ds = make_dataset(tmp_path / "store", n=2, unannotated=0)
+    target = tmp_path / "afile"
+    target.write_text("keep me")
+    for fmt in ("nyu-mat", "png", "coco"):
+        with pytest.raises(UserError, match="not an existing file"):
+            export(ds, fmt, target)
+    assert target.read_text() == "keep me"

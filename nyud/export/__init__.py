@@ -24,7 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
-from nyud.errors import DatasetError
+from nyud.errors import DatasetError, UserError
 from nyud.records import Annotation, Frame
 
 FORMATS = ("nyu-mat", "png", "coco")
@@ -110,6 +110,15 @@ def mm_to_metres(mm: np.ndarray) -> np.ndarray:
     out = mm.astype(np.float32) / np.float32(1000.0)
     out[mm == 0] = np.nan
     return out
+
+
+def prepare_output(out_dir: str | Path) -> Path:
+    """Create the output folder; refuse a path that is an existing file."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError("the export output must be a folder, not an existing file", path=out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir
 
 
 def export(ds: DatasetLike, fmt: str, out_dir: str | Path, **options) -> ExportReport:

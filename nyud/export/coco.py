@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nyud.export import DatasetLike, ExportReport, iter_records, select_frames
+from nyud.export import DatasetLike, ExportReport, iter_records, prepare_output, select_frames
 from nyud.io import atomic_write_bytes, atomic_write_text
 from nyud.records import Annotation
 
@@ -72,7 +72,7 @@ def export_coco(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "defau
     from nyud.export.png import encode_png
     from nyud.progress import track
 
-    out_dir = Path(out_dir)
+    out_dir = prepare_output(out_dir)
     report = ExportReport("coco", out_dir)
     ids = select_frames(ds, annotated_only=True)
     image_entries, annotations = [], []

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from nyud.errors import DatasetError, InputFormatError, ValidationError
-from nyud.export import DatasetLike, ExportReport, iter_records, select_frames
+from nyud.export import DatasetLike, ExportReport, iter_records, prepare_output, select_frames
 from nyud.records import AccelSample, Annotation, Frame
 
 #: size of the MATLAB header block (HDF5 user block) of a v7.3 MAT-file
@@ -595,7 +595,7 @@ def export_nyu_mat(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "de
     support
         Also write ``support_labels.mat``.
     """
-    out_dir = Path(out_dir)
+    out_dir = prepare_output(out_dir)
     report = ExportReport("nyu-mat", out_dir)
     ids = select_frames(ds, annotated_only=annotated_only)
     if not ids:

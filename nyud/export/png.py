@@ -26,7 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from nyud.errors import InputFormatError
-from nyud.export import DatasetLike, ExportReport, iter_records, metres_to_mm, select_frames
+from nyud.export import (
+    DatasetLike,
+    ExportReport,
+    iter_records,
+    metres_to_mm,
+    prepare_output,
+    select_frames,
+)
 from nyud.io import atomic_write_bytes, atomic_write_text
 from nyud.records import Annotation, Frame
 
@@ -92,7 +99,7 @@ def export_png(ds: DatasetLike, out_dir: str | Path, *, annotated_only: bool = T
     """Write the PNG layout of the module docstring for the selected frames."""
     from nyud.progress import track
 
-    out_dir = Path(out_dir)
+    out_dir = prepare_output(out_dir)
     report = ExportReport("png", out_dir)
     ids = select_frames(ds, split_set=split_set, part=part, annotated_only=annotated_only)
     for frame, annotation in track(iter_records(ds, ids), total=len(ids), desc="png"):
