@@ -49,19 +49,29 @@ def official_like_arrays(n: int, h: int = 48, w: int = 64, seed: int = 0) -> dic
     return out
 
 
-def write_official_like(path: Path, data: dict, names=NAMES) -> Path:
+def write_official_like(path: Path, data: dict, names=NAMES, frames_per_chunk: int = 0) -> Path:
     """A MATLAB v7.3-like file with the official layout, written with plain h5py.
 
     Deliberately unlike our exporter: contiguous (unchunked, uncompressed) arrays, whole-array
-    writes, refs named ``r<k>``.
+    writes, refs named ``r<k>``; or, with ``frames_per_chunk``, gzip chunks that span several
+    frames and a quarter of each image axis (as MATLAB may chunk).
     """
     n = len(data["rgb"])
+
+    def array(f, name, values):
+        opts = {}
+        if frames_per_chunk:
+            opts = {"compression": "gzip", "chunks": (frames_per_chunk, *[
+                max(1, s // 4) if k >= values.ndim - 2 else s
+                for k, s in enumerate(values.shape[1:], start=1)])}
+        f.create_dataset(name, data=values, **opts)
+
     with h5py.File(path, "w", userblock_size=512) as f:
-        f.create_dataset("images", data=np.stack(data["rgb"]).transpose(0, 3, 2, 1))
-        f.create_dataset("depths", data=np.stack(data["depths"]).transpose(0, 2, 1))
-        f.create_dataset("rawDepths", data=np.stack(data["raw"]).transpose(0, 2, 1))
-        f.create_dataset("labels", data=np.stack(data["labels"]).transpose(0, 2, 1))
-        f.create_dataset("instances", data=np.stack(data["instances"]).transpose(0, 2, 1))
+        array(f, "images", np.stack(data["rgb"]).transpose(0, 3, 2, 1))
+        array(f, "depths", np.stack(data["depths"]).transpose(0, 2, 1))
+        array(f, "rawDepths", np.stack(data["raw"]).transpose(0, 2, 1))
+        array(f, "labels", np.stack(data["labels"]).transpose(0, 2, 1))
+        array(f, "instances", np.stack(data["instances"]).transpose(0, 2, 1))
         f.create_dataset("accelData", data=np.array(data["accel"], dtype=np.float64).T)
         refs = f.create_group("#refs#")
         counter = [0]

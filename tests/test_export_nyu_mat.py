@@ -298,3 +298,16 @@ def test_export_is_byte_reproducible(tmp_path):
     nyu_mat.export_nyu_mat(ds, tmp_path / "b")
     for name in (nyu_mat.LABELED_FILE, nyu_mat.SPLITS_FILE):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+def test_import_reads_files_chunked_across_frames(tmp_path):
+    # MATLAB may chunk across frames; the importer must give the same arrays
+    data = official_like_arrays(5, seed=7)
+    plain = write_official_like(tmp_path / "plain.mat", data)
+    chunked = write_official_like(tmp_path / "chunked.mat", data, frames_per_chunk=3)
+    with h5py.File(chunked) as f:
+        assert f["images"].chunks == (3, 3, 16, 12) and f["images"].compression == "gzip"
+    store = DatasetStore(tmp_path / "store")
+    nyu_mat.import_nyu_mat(plain, store, "a", "1.0.0")
+    nyu_mat.import_nyu_mat(chunked, store, "b", "1.0.0")
+    assert store.open("a", "1.0.0").content_hash == store.open("b", "1.0.0").content_hash

@@ -60,8 +60,11 @@ STRING_VARIABLES = ("scenes", "sceneTypes", "rawRgbFilenames", "rawDepthFilename
 LABELED_FILE = "nyu_depth_v2_labeled.mat"
 SPLITS_FILE = "splits.mat"
 SUPPORT_FILE = "support_labels.mat"
-#: HDF5 chunk cache for reading (bounded: what keeps import memory small)
+#: HDF5 chunk cache per dataset for reading: bounded (what keeps import memory small) but
+#: large enough to hold one frame's slab of chunks even when a file's chunks span several
+#: frames, so sequential frame reads decompress every chunk once
 READ_CACHE_BYTES = 32 * 1024 * 1024
+READ_CACHE_SLOTS = 10007
 
 
 # -- the MATLAB v7.3 container ---------------------------------------------------------------
@@ -281,7 +284,8 @@ class NyuMatFile:
         if not self.path.is_file():
             raise InputFormatError("file not found", path=self.path)
         try:
-            self.h5 = h5py.File(self.path, "r", rdcc_nbytes=READ_CACHE_BYTES)
+            self.h5 = h5py.File(self.path, "r", rdcc_nbytes=READ_CACHE_BYTES,
+                                rdcc_nslots=READ_CACHE_SLOTS)
         except OSError as exc:
             raise InputFormatError(f"not an HDF5 / MATLAB v7.3 file ({exc})", path=self.path,
                                    expected="MATLAB 7.3 MAT-file (save -v7.3)") from None
