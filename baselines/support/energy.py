@@ -27,7 +27,7 @@ leaves out but the meaning of ``w`` requires, consistency with the supporter's c
 never supports itself (``s[i, i] = 0``).
 
 The integrality constraints (7.15) are relaxed to ``[0, 1]`` (7.16) and the LP is solved with
-OR-Tools GLOP, built directly from a sparse matrix. Rounding (section 7.2.2): each region takes
+OR-Tools GLOP (dual simplex), built directly from a sparse matrix. Rounding (section 7.2.2): each region takes
 its most likely structure class; a ground region takes ``S = g``; any other its most likely
 non-ground support option. The relaxation is *tight* when the LP optimum is already integral.
 """
@@ -279,8 +279,17 @@ class LPResult:
     seconds: float
 
 
-def solve_lp(lp: LinearProgram, solver: str = "glop") -> tuple[np.ndarray, float]:
-    """Solve the LP with OR-Tools (``glop`` or ``pdlp``); return ``x`` and the objective."""
+#: GLOP settings: the dual simplex without presolve is ~7x faster than the defaults on this LP
+#: (every row is an equality or a sign constraint of a dense block; presolve finds little)
+GLOP_PARAMETERS = "use_dual_simplex: true use_preprocessing: false"
+
+
+def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = None) -> tuple[np.ndarray, float]:
+    """Solve the LP with OR-Tools (``glop`` or ``pdlp``); return ``x`` and the objective.
+
+    ``parameters`` are solver-specific settings in OR-Tools' text format (default for GLOP:
+    :data:`GLOP_PARAMETERS`).
+    """
     from ortools.linear_solver.python import model_builder_helper as mbh
 
     model = mbh.ModelBuilderHelper()
@@ -289,6 +298,10 @@ def solve_lp(lp: LinearProgram, solver: str = "glop") -> tuple[np.ndarray, float
     if not engine.solver_is_supported():
         raise DependencyError(f"OR-Tools was built without the {solver!r} LP solver", field="solver",
                               expected="glop or pdlp", got=solver)
+    if parameters is None and solver == "glop":
+        parameters = GLOP_PARAMETERS
+    if parameters:
+        engine.set_solver_specific_parameters(parameters)
     engine.solve(model)
     status = engine.status()
     if status != mbh.SolveStatus.OPTIMAL:
