@@ -162,3 +162,55 @@ def test_full_disk_stops_cleanly_and_keeps_what_was_written(tmp_path, monkeypatc
     scan = scan_scene(tmp_path / "full")
     assert scan.problems == [] and len(scan.names) == 7
     assert len(synchronise(scan.names).frames) == 2
+
+
+class _FakeFreenect:
+    """Stands in for libfreenect's Python module: three depth/video events, then Kill."""
+
+    class Kill(Exception):
+        pass
+
+    def __init__(self, devices=1):
+        self.devices = devices
+
+    def init(self):
+        return object()
+
+    def num_devices(self, ctx):
+        return self.devices
+
+    def shutdown(self, ctx):
+        pass
+
+    def update_tilt_state(self, dev):
+        pass
+
+    def get_tilt_state(self, dev):
+        class State:
+            accelerometer_x, accelerometer_y, accelerometer_z = 1, -819, 2
+            tilt_angle, tilt_status = 4, 0
+        return State()
+
+    def runloop(self, depth, video, body, dev):
+        for i in range(3):
+            body(dev, None)  # before the first frame: no accelerometer dump (as record.c)
+            depth(dev, np.full((480, 640), 800 + i, np.uint16), 1000 + i)
+            video(dev, np.full((480, 640, 3), i, np.uint8), 2000 + i)
+            body(dev, None)
+        raise self.Kill
+
+
+def test_kinect_source_with_fake_bindings(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "freenect", _FakeFreenect())
+    rep = recorder.record(KinectSource(), tmp_path / "live", check_space=False)
+    # a tilt-state dump after every loop iteration once a frame has arrived: 1 + 2 + 2
+    assert (rep.depth, rep.rgb, rep.accel) == (3, 3, 5) and rep.stopped == "source ended"
+    scan = scan_scene(tmp_path / "live")
+    assert scan.problems == []
+    frames = synchronise(scan.names).frames
+    assert len(frames) == 3
+    raw = read_raw_frame(tmp_path / "live", frames[2].depth, frames[2].rgb, frames[2].accel)
+    assert int(raw.raw_depth[0, 0]) == 802 and raw.accel == AccelSample(1, -819, 2, 4, 0)
+    monkeypatch.setitem(sys.modules, "freenect", _FakeFreenect(devices=0))
+    with pytest.raises(DependencyError, match="no Kinect found"):
+        KinectSource().open()

@@ -251,14 +251,22 @@ class KinectSource(FrameSource):
     def _run(self) -> None:
         fn = self._freenect
         last_ts = [0]
+        last_host = [0.0]
+
+        def now() -> float:
+            # file names carry the host time with 6 decimals: keep them strictly increasing so
+            # two observations in one microsecond cannot collide
+            t = max(time.time(), last_host[0] + 1.5e-6)
+            last_host[0] = t
+            return t
 
         def depth(dev, data, timestamp):
             last_ts[0] = int(timestamp)
-            self._queue.put(Observation("d", time.time(), int(timestamp), np.asarray(data, np.uint16).copy()))
+            self._queue.put(Observation("d", now(), int(timestamp), np.asarray(data, np.uint16).copy()))
 
         def video(dev, data, timestamp):
             last_ts[0] = int(timestamp)
-            self._queue.put(Observation("r", time.time(), int(timestamp), np.asarray(data, np.uint8).copy()))
+            self._queue.put(Observation("r", now(), int(timestamp), np.asarray(data, np.uint8).copy()))
 
         def body(dev, ctx):
             if self._stop.is_set():
@@ -268,7 +276,7 @@ class KinectSource(FrameSource):
                 s = fn.get_tilt_state(dev)
                 sample = AccelSample(int(s.accelerometer_x), int(s.accelerometer_y),
                                      int(s.accelerometer_z), int(s.tilt_angle), int(s.tilt_status))
-                self._queue.put(Observation("a", time.time(), last_ts[0], sample))
+                self._queue.put(Observation("a", now(), last_ts[0], sample))
 
         try:
             fn.runloop(depth=depth, video=video, body=body, dev=self.device_index)
