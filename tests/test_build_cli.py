@@ -93,3 +93,43 @@ def test_user_errors_exit_2(tmp_path, capsys):
     assert nyud("import", "nyu-mat", tmp_path / "none.mat", "--name", "d", "--version", "1.0.0",
                 "--store", tmp_path / "s") == 2
     assert "not found" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_full_size_support_round_trip_through_the_nyu_crop(tmp_path, capsys):
+    """640x480 frames: support_labels.mat uses the 427x561 NYU crop; what survives comes back."""
+    from nyud.annotations import io as ann_io
+    from nyud.capture import frames as frames_io
+    from nyud.records import Annotation, SupportRelation
+    from tests.test_export_fixtures import NAMES, make_annotation, make_frame
+
+    anns = {}
+    for i in range(3):
+        frame = make_frame(i, f"office_000{i}", h=480, w=640)
+        frames_io.write_extracted_frame(tmp_path / "frames", frame)
+        a = make_annotation(frame)
+        labels = a.labels.copy()
+        instances = a.instances.copy()
+        labels[260:300, 280:380], instances[260:300, 280:380] = 3, 1  # table part inside the crop
+        labels[200:260, 300:360], instances[200:260, 300:360] = 4, 2  # a second cup on it
+        support = a.support + (SupportRelation((4, 2), (3, 1), 1),)
+        anns[frame.frame_id] = Annotation(labels, instances, NAMES, support, frame_id=frame.frame_id)
+    ann_io.write_annotations(tmp_path / "ann", anns, NAMES)
+    store = tmp_path / "store"
+    assert nyud("build", "--frames", tmp_path / "frames", "--annotations", tmp_path / "ann",
+                "--name", "full", "--version", "1.0.0", "--splits", "thirds", "--store", store) == 0
+    assert nyud("export", "full@1.0.0", "--format", "nyu-mat", "-o", tmp_path / "mat",
+                "--store", store) == 0
+    out = capsys.readouterr().out
+    # the fixture's cup (rows 12..15) lies above the crop's first row (44): its relation is lost
+    assert "support relation(s) have no NYU region id" in out
+    assert nyud("import", "nyu-mat", tmp_path / "mat" / "nyu_depth_v2_labeled.mat", "--name", "back",
+                "--version", "1.0.0", "--support", tmp_path / "mat" / "support_labels.mat",
+                "--store", store) == 0
+    ds, back = DatasetStore(store).open("full", "1.0.0"), DatasetStore(store).open("back", "1.0.0")
+    for fid in ds.frame_ids:
+        original = set(ds.read_annotation(fid).support)
+        returned = set(back.read_annotation(fid).support)
+        assert returned < original
+        assert SupportRelation((4, 2), (3, 1), 1) in returned
+        assert all(r.supported != (4, 1) for r in returned)  # the cropped-away cup
