@@ -278,3 +278,70 @@ def test_registration_geometry_matches_toolbox_mapping():
     toolbox = p_depth @ camera.rotation.T + camera.translation
     np.testing.assert_allclose(ours[:, :2] / ours[:, 2:], toolbox[:, :2] / toolbox[:, 2:], atol=1e-12)
     assert np.linalg.det(q) > 0 and 0.02 < c[0] < 0.03  # RGB camera ~2.5 cm to the right
+
+
+def test_toolbox_registration_maps_synthetic_depth_onto_rgb_truth():
+    """nyud.capture.registration (the toolbox's project_depth_map) on our raw frames lands on the truth."""
+    from nyud.capture.registration import register_depth_to_rgb
+    from nyud.synth.generator import _Capture, _rays
+    from nyud.synth.render import shade
+    from nyud.synth.sensor import raw_depth, rgb_image
+
+    camera = CameraParams.nyu_v2()
+    cap = _Capture(build_scene("office_0001", "office", 3), camera, SynthConfig(), np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    r_wd, c_d = cap.depth_pose(0.2)
+    hits = cap.renderer.cast(cap.ir_rays, r_wd, c_d)
+    raw = raw_depth(cap.renderer, hits, c_d + r_wd @ [0.075, 0, 0], rng)
+    r_wr, c_r = cap.rgb_pose(0.2)  # same instant: no motion between the two exposures
+    rgb = rgb_image(shade(cap.renderer, cap.renderer.cast(cap.rgb_rays, r_wr, c_r)), rng, cap.rgb_model)
+    registered = register_depth_to_rgb(raw, rgb, camera)
+    ideal = cap.renderer.cast(_rays(camera.rgb, False), r_wr, c_r)
+    truth = (ideal.points - c_d) @ r_wd[:, 2]  # the IR camera's Z, as the toolbox writes it
+    valid = np.isfinite(registered.depth)
+    assert valid.mean() > 0.6
+    rel = np.abs(registered.depth[valid] - truth[valid]) / truth[valid]
+    assert np.median(rel) < 0.01
+    assert (rel < 0.03).mean() > 0.9
+
+
+def test_calibration_boards_are_detectable(tiny):
+    board = json.loads((tiny / "calibration" / "board.json").read_text())
+    pattern = tuple(board["pattern"])
+    for sub, pattern_glob in (("rgb", "*.ppm"), ("ir", "*.pgm")):
+        files = sorted((tiny / "calibration" / sub).glob(pattern_glob))
+        assert files
+        for path in files:
+            gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            found, corners = cv2.findChessboardCorners(gray, pattern)
+            assert found, path
+            # detected corners match the true board corners projected through the true camera
+            camera = CameraParams.nyu_v2()
+            intr = camera.rgb if sub == "rgb" else camera.depth
+            view = board["views"][int(path.stem.split("_")[1])]
+            rot, centre = np.asarray(view["board_rotation"]), np.asarray(view["board_centre"])
+            cols, rows = pattern
+            sq = board["square_size"]
+            gx, gy = np.meshgrid((np.arange(cols) - (cols - 1) / 2) * sq, (np.arange(rows) - (rows - 1) / 2) * sq)
+            pts = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1) @ rot.T + centre
+            if sub == "rgb":
+                q, c = rgb_extrinsics(camera)
+                pts = (pts - c) @ q.T
+            proj, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), intr.matrix, intr.distortion)
+            proj = proj.reshape(-1, 2)
+            found_pts = corners.reshape(-1, 2)
+            dist = np.linalg.norm(found_pts[:, None, :] - proj[None, :, :], axis=2).min(axis=1)
+            assert np.median(dist) < 1.0, (path, np.median(dist))
+
+
+def test_cli_synth_and_refuses_non_empty_output(tmp_path, capsys):
+    from nyud.cli import main
+
+    out = tmp_path / "out"
+    args = ["--quiet", "synth", "--scenes", "1", "--seed", "3", "--duration", "0.2", "--calibration-views", "0",
+            "--workers", "1", "-o", str(out)]
+    assert main(args) == 0
+    summary = json.loads((out / "scenes.json").read_text())
+    assert len(summary["scenes"]) == 1 and summary["seed"] == 3
+    assert main(args) == 2  # nothing is overwritten
+    assert "already holds" in capsys.readouterr().err

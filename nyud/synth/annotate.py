@@ -53,7 +53,7 @@ def polygons_for(mask: np.ndarray, rng: np.random.Generator, bias: float) -> lis
         centre = poly.mean(axis=0)
         direction = poly - centre
         norm = np.linalg.norm(direction, axis=1, keepdims=True) + 1e-9
-        poly = poly + bias * direction / norm + rng.normal(0, 0.6, poly.shape)
+        poly = poly + bias * direction / norm + rng.normal(0, 0.4, poly.shape)
         h, w = mask.shape
         poly[:, 0] = np.clip(poly[:, 0], 0, w - 1)
         poly[:, 1] = np.clip(poly[:, 1], 0, h - 1)
@@ -87,6 +87,21 @@ def _num(v: float) -> str:
     return str(int(v)) if float(v).is_integer() else f"{v:.1f}"
 
 
+def painted_names(objects: list[tuple[str, np.ndarray, bool]], shape: tuple[int, int]) -> dict[str, int]:
+    """Pixels each name owns after filling the non-deleted polygons in order (later over earlier)."""
+    import cv2
+
+    canvas = np.zeros(shape, np.int32)
+    index = {}
+    for name, poly, deleted in objects:
+        if deleted:
+            continue
+        value = index.setdefault(name, len(index) + 1)
+        cv2.fillPoly(canvas, [np.round(poly).astype(np.int32)], value)
+    counts = np.bincount(canvas.ravel(), minlength=len(index) + 1)
+    return {name: int(counts[v]) for name, v in index.items()}
+
+
 def annotate_frame(scene: Scene, object_ids: np.ndarray, rng: np.random.Generator):
     """LabelMe objects and support relations of one labelled frame.
 
@@ -112,6 +127,10 @@ def annotate_frame(scene: Scene, object_ids: np.ndarray, rng: np.random.Generato
             continue
         labelled[oid] = names[oid]
         objects += [(names[oid], p, False) for p in polys]
+    # keep only objects that still own pixels once the polygons are painted in file order
+    # (NYU's MIN_PIXELS_PER_REGION = 10), so every support relation names a real region
+    surviving = painted_names(objects, object_ids.shape)
+    labelled = {oid: name for oid, name in labelled.items() if surviving.get(name, 0) >= 10}
     if objects and rng.random() < 0.3:  # a polygon the annotator deleted again (readers must skip it)
         name, poly, _ = objects[int(rng.integers(len(objects)))]
         objects.append((name, poly + rng.normal(0, 8, poly.shape).round(1), True))

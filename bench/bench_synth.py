@@ -1,0 +1,120 @@
+"""Benchmarks of the synthetic capture generator (``make bench``).
+
+* ``test_rgbd_frame`` — one RGB-D frame pair at 640x480 on one core, everything included: IR ray
+  cast, projector shadows, raw-depth artifacts and PGM encoding; RGB ray cast, shading, camera
+  model (blur, noise) and PPM encoding. frames/s = 1 / mean.
+* ``test_rgbd_frame_naive_shadows`` — the same with the obvious shadow test (a ray to the
+  projector from every valid pixel instead of the pre-filtered candidates), for the ratio.
+* ``test_demo_set`` — ``nyud synth --scenes 12 --seed 0`` end to end as a subprocess (local dask,
+  one worker per CPU): wall time and peak memory (largest process, and the sampled sum over the
+  process tree) in ``extra_info``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nyud.camera import CameraParams
+from nyud.rawdump import encode_depth_pgm, encode_rgb_ppm
+from nyud.synth.generator import SynthConfig, _Capture
+from nyud.synth.render import shade
+from nyud.synth.rig import PROJECTOR_BASELINE
+from nyud.synth.scene import build_scene
+from nyud.synth.sensor import DepthModel, raw_depth, rgb_image
+
+
+@pytest.fixture(scope="module")
+def capture():
+    scene = build_scene("living_room_0001", "living_room", 5)
+    return _Capture(scene, CameraParams.nyu_v2(), SynthConfig(nthreads=1), np.random.default_rng(0))
+
+
+def _frame(cap, k: int, rng, naive: bool = False) -> int:
+    t = (k % 30) / 30.0
+    r_wd, c_d = cap.depth_pose(t)
+    hits = cap.renderer.cast(cap.ir_rays, r_wd, c_d)
+    projector = c_d + r_wd @ np.array([PROJECTOR_BASELINE, 0.0, 0.0])
+    if naive:
+        model = DepthModel(shadows=False)
+        raw = raw_depth(cap.renderer, hits, projector, rng, model)
+        valid = np.isfinite(hits.z)
+        shadow = cap.renderer.occluded_from(hits, projector, valid)
+        raw[shadow] = 2047
+    else:
+        raw = raw_depth(cap.renderer, hits, projector, rng)
+    size = len(encode_depth_pgm(raw))
+    r_wr, c_r = cap.rgb_pose(t)
+    hits = cap.renderer.cast(cap.rgb_rays, r_wr, c_r)
+    rgb = rgb_image(shade(cap.renderer, hits), rng, cap.rgb_model, cap.image_motion(t))
+    return size + len(encode_rgb_ppm(rgb))
+
+
+def test_rgbd_frame(benchmark, capture):
+    rng = np.random.default_rng(1)
+    counter = iter(range(10**6))
+    benchmark.pedantic(lambda: _frame(capture, next(counter), rng), rounds=15, warmup_rounds=2)
+    benchmark.extra_info["frames_per_second"] = 1.0 / benchmark.stats["mean"]
+
+
+def test_rgbd_frame_naive_shadows(benchmark, capture):
+    rng = np.random.default_rng(1)
+    counter = iter(range(10**6))
+    benchmark.pedantic(lambda: _frame(capture, next(counter), rng, naive=True), rounds=15, warmup_rounds=2)
+    benchmark.extra_info["frames_per_second"] = 1.0 / benchmark.stats["mean"]
+
+
+def _tree_rss(pid: int) -> int:
+    import psutil
+
+    try:
+        proc = psutil.Process(pid)
+        procs = [proc] + proc.children(recursive=True)
+    except psutil.NoSuchProcess:
+        return 0
+    total = 0
+    for p in procs:
+        try:
+            total += p.memory_info().rss
+        except psutil.NoSuchProcess:
+            pass
+    return total
+
+
+def test_demo_set(benchmark, tmp_path):
+    nyud = Path(sys.executable).with_name("nyud")
+    results = {}
+
+    def run():
+        out = tmp_path / f"synth-{len(results)}"
+        start = time.perf_counter()
+        proc = subprocess.Popen([str(nyud), "--quiet", "synth", "--scenes", "12", "--seed", "0", "-o", str(out)],
+                                stdout=subprocess.DEVNULL)
+        peak = [0]
+
+        def sample():
+            while proc.poll() is None:
+                peak[0] = max(peak[0], _tree_rss(proc.pid))
+                time.sleep(0.2)
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        code = proc.wait()
+        sampler.join()
+        assert code == 0
+        results["seconds"] = time.perf_counter() - start
+        results["peak_tree_rss_mb"] = peak[0] / 2**20
+
+    benchmark.pedantic(run, rounds=1, iterations=1)
+    import resource
+
+    results["max_single_process_rss_mb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    results["cpus"] = os.cpu_count()
+    benchmark.extra_info.update(results)
