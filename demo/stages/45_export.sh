@@ -32,3 +32,9 @@ cat "$OUT/check.txt"
     --version 1.0.0 --splits "$OUT/nyu-mat/splits.mat" --support "$OUT/nyu-mat/support_labels.mat" \
     --store "$DEMO/reimport-store" | tee -a "$OUT/check.txt"
 echo "exports:                 $OUT/{nyu-mat,png,coco} (read back: $OUT/check.txt)" >> "$DEMO/OUTPUTS.txt"
+# A new version of the re-imported dataset with other splits: a patch change, checked against
+# its parent, its CHANGELOG written from the diff (in the scratch store, so synthetic@1.0.0
+# stays the latest version of the main store).
+"$NYUD" --quiet split synthetic-from-mat@1.0.0 --splits thirds --new-version 1.0.1 \
+    --store "$DEMO/reimport-store" | tail -n 1 | tee -a "$OUT/check.txt"
+head -n 8 "$DEMO/reimport-store/synthetic-from-mat/1.0.1/CHANGELOG.md" | cut -c1-160 >> "$OUT/check.txt"
