@@ -714,6 +714,7 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
                              "splits": str(Path(splits).name) if splits else None,
                              "support": str(Path(support).name) if support else None}}
         stray = 0
+        not_finite: list[str] = []
         parent_ds = None
         if parent is None and store.versions(name):
             parent = store.versions(name)[-1]
@@ -736,6 +737,8 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
                 rec = mat.read(i, strings, accel)
                 frame, annotation, frame_notes = record_to_frame(rec, mat.names, ids[i])
                 stray += frame_notes.get("instances_on_unlabelled", 0)
+                if frame_notes.get("depths_not_finite"):
+                    not_finite.append(ids[i])
                 if "accel" in frame_notes:
                     provenance["accel"][ids[i]] = frame_notes["accel"]
                 if rec.raw_rgb_filename:
@@ -764,6 +767,9 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
                                     f"{len(mat.names)} class names.\n")
         if stray:
             notes.append(f"{stray} pixels had an instance on label 0; set to 0")
+        if not_finite:
+            notes.append(f"{len(not_finite)} frame(s) have NaN/inf in 'depths': stored without "
+                         f"filled depth, e.g. {not_finite[0]}")
     with store.open(name, version) as ds:
         return ImportReport(name, version, len(ids), ds.content_hash, notes)
 
