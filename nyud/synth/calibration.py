@@ -1,7 +1,7 @@
 """Checkerboard sequences for calibrating both Kinect cameras (thesis section 3.2.1).
 
-Each view places a planar checkerboard in front of the rig (0.6-1.3 m, tilted up to ~35 degrees)
-so that it is fully visible to both cameras, and renders it with open3d ray casting through each
+Each view places a planar checkerboard in front of the rig (0.55-1.1 m, tilted up to ~30 degrees,
+aimed in turn at the 9 cells of a 3x3 grid over the image) so that it is fully visible to both cameras, and renders it with open3d ray casting through each
 camera's distorted pixel rays (2x2 supersampled): ``OUT/calibration/rgb/rgb_NNNN.ppm`` (P6) and
 ``OUT/calibration/ir/ir_NNNN.pgm`` (8-bit P5, the IR stream with the projector covered) of the
 same board pose, ``board.json`` with the pattern, and ``truth.json`` = the true
@@ -26,13 +26,16 @@ SQUARE = 0.035
 MARGIN = 0.04
 
 
-def _board_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Board-to-depth-camera rotation and centre."""
-    dist = rng.uniform(0.6, 1.3)
-    centre = np.array([rng.uniform(-0.25, 0.25) * dist, rng.uniform(-0.18, 0.18) * dist, dist])
-    ax, ay, az = rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(-0.3, 0.3)
+def _board_pose(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Board-to-depth-camera rotation and centre; view ``k`` aims at cell ``k mod 9`` of a 3x3
+    grid over the image, so the boards cover the corners where the distortion is strongest."""
     import cv2
 
+    gx, gy = k % 3 - 1, (k // 3) % 3 - 1
+    dist = rng.uniform(0.55, 1.1)
+    centre = np.array([(gx * 0.28 + rng.uniform(-0.05, 0.05)) * dist,
+                       (gy * 0.2 + rng.uniform(-0.04, 0.04)) * dist, dist])
+    ax, ay, az = rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3)
     rot, _ = cv2.Rodrigues(np.array([ax, ay, az]))
     return rot, centre
 
@@ -89,8 +92,10 @@ def generate_calibration(out: str | Path, config) -> dict:
     ir_rays = rig.pixel_rays(camera.depth, True, s).astype(np.float32)
     rgb_rays = rig.pixel_rays(camera.rgb, True, s).astype(np.float32)
     poses = []
+    attempts = 0
     while len(poses) < config.calibration_views:
-        rot_b, centre_b = _board_pose(rng)
+        rot_b, centre_b = _board_pose(rng, len(poses) + (attempts // 50))
+        attempts += 1
         corners = _board_corners(rot_b, centre_b)
         if _visible(corners, camera.depth, np.eye(3), np.zeros(3)) and _visible(corners, camera.rgb, q.T, c_rgb):
             poses.append((rot_b, centre_b))

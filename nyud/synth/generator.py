@@ -54,7 +54,7 @@ class SynthConfig:
     seed: int = 0
     duration: float = 1.0
     labelled_per_scene: int = 3
-    calibration_views: int = 12
+    calibration_views: int = 18
     nthreads: int = 1
 
     def __post_init__(self) -> None:
