@@ -304,7 +304,7 @@ def test_opencv_inpaint_baseline_fills_everything():
     for method in ("telea", "ns"):
         out = fill.fill_opencv_inpaint(depth, method=method)
         assert np.isfinite(out).all()
-        np.testing.assert_allclose(out, 2.0, atol=1e-3)
+        np.testing.assert_allclose(out, 2.0, atol=3e-3)  # Telea works on whole millimetres
 
 
 def test_bad_inputs():
