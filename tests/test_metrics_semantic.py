@@ -130,3 +130,12 @@ def test_real_nyu_13_class_labels(anchors):
     assert int(s.confusion[1:, 1:].sum()) == slow_total  # the predictions have no 0 (void)
     # a real trained predictor on real labels: far above chance (1/13) but not perfect
     assert 0.3 < s.pixel_accuracy < 0.95
+
+
+@pytest.mark.parametrize("module", ["semantic", "coverage"])
+def test_docstring_examples(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(f"nyud.metrics.{module}"))
+    assert result.attempted > 0 and result.failed == 0
