@@ -212,3 +212,27 @@ def test_purity_accumulator():
     assert out["purity"] == pytest.approx((4 + 2 + 4 + 3) / (5 + 3 + 4 + 3))
     assert out["mean_region_purity"] == pytest.approx((0.8 + 2 / 3 + 1 + 1) / 4)
     assert b.merge(a).compute() == out
+
+
+@settings(max_examples=100, deadline=None)
+@given(label_images, st.data(), st.booleans())
+def test_purity_and_loss_against_slow(gt, data, count_unlabelled):
+    pred = data.draw(arrays(np.int64, gt.shape, elements=st.integers(-1, 4)))
+    p = purity(pred, gt, count_unlabelled=count_unlabelled)
+    for s in np.unique(pred):
+        if s == 0:
+            assert s not in p.ids
+            continue
+        rs = pred == s
+        size = rs.sum() if count_unlabelled else (rs & (gt != 0)).sum()
+        best = max([(rs & (gt == g)).sum() for g in np.unique(gt) if g != 0] or [0])
+        k = p.ids.tolist().index(s)
+        assert p.purity[k] == pytest.approx(best / size if size else 0.0)
+    # eq. 5.16 with the per-region-mask computation
+    regions = [g for g in np.unique(gt) if g != 0]
+    total = 0.0
+    for g in regions:
+        rg = gt == g
+        o = max([(rg & (pred == s)).sum() / (rg | (pred == s)).sum() for s in np.unique(pred) if s != 0] or [0])
+        total += rg.sum() * (1 - o)
+    assert coverage_loss(pred, gt, normalize="image") == pytest.approx(total / gt.size)
