@@ -37,8 +37,6 @@ JSON_FILES = {"support": "support.json", "structure": "structure.json"}
 MANIFEST = "manifest.json"
 MANIFEST_KEYS = ("method", "task", "dataset")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-# files a person may leave in a submission without it being a problem
-IGNORED_NAMES = {"readme", "readme.md", "readme.txt", "license", "license.txt", "notes.txt"}
 
 
 @dataclass(frozen=True)
@@ -153,7 +151,7 @@ def _safe_member(name: str) -> str | None:
     return None
 
 
-def _open_zip(path: Path, limits: Limits, problems: list[str]) -> tuple[dict[str, int], list[str]]:
+def _open_zip(path: Path, limits: Limits, problems: list[str]) -> dict[str, int]:
     try:
         archive = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError) as exc:
@@ -166,7 +164,6 @@ def _open_zip(path: Path, limits: Limits, problems: list[str]) -> tuple[dict[str
                 "too many files in the archive", where=str(path), expected=f"<= {limits.max_files}",
                 got=len(infos))])
         files: dict[str, int] = {}
-        names: list[str] = []
         total = 0
         for info in infos:
             name = info.filename
@@ -198,12 +195,11 @@ def _open_zip(path: Path, limits: Limits, problems: list[str]) -> tuple[dict[str
                 problems.append(problem("the archive holds this file twice", where=name))
                 continue
             files[name] = info.file_size
-            names.append(name)
         if total > limits.max_total_bytes:
             raise SubmissionError("archive uncompresses to more than allowed", path=path, problems=[problem(
                 "archive uncompresses to more than allowed", where=str(path),
                 expected=f"<= {limits.max_total_bytes} bytes", got=total)])
-    return files, names
+    return files
 
 
 def _walk_folder(root: Path, limits: Limits, problems: list[str]) -> dict[str, int]:
@@ -252,7 +248,7 @@ def open_submission(path: str | Path, *, limits: Limits = Limits()) -> Submissio
         files = _walk_folder(path, limits, problems)
     elif path.is_file():
         kind = "zip"
-        files, _ = _open_zip(path, limits, problems)
+        files = _open_zip(path, limits, problems)
     else:
         raise SubmissionError("submission not found (a folder or a .zip)", path=path,
                               problems=[problem("submission not found", where=str(path))])
