@@ -529,7 +529,10 @@ def _read_json_payload(sub: Submission, json_name: str, expected: set[str], spli
 
 def _run_chunks(sub, ground_truth, task, chunks, json_payload, png_names, scheduler):
     if scheduler is None:
-        return [score_chunk(sub, ground_truth, task, c, json_payload, png_names) for c in chunks]
+        from nyud.progress import track
+
+        return [score_chunk(sub, ground_truth, task, c, json_payload, png_names)
+                for c in track(chunks, total=len(chunks), desc=f"scoring {task.name}")]
     import dask
 
     def payload_of(chunk):  # ship each task only its own frames' predictions
