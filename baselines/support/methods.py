@@ -62,6 +62,8 @@ class FeatureConfig:
     #: dictionary atoms of the sparse-coded SIFT (the thesis uses 1000)
     sift_atoms: int = 64
     sift_nonzero: int = 3
+    #: descriptors the dictionary is learned from (a random subsample of the training frames')
+    sift_dictionary_samples: int = 4000
     seed: int = 0
 
 
@@ -140,7 +142,8 @@ class SupportPipeline(Baseline):
     # -- shared model parts ----------------------------------------------------------------------
     def _learn_codebook(self, data) -> SiftCodebook:
         cfg = self.config
-        params = {"atoms": cfg.sift_atoms, "nonzero": cfg.sift_nonzero, "seed": cfg.seed}
+        params = {"atoms": cfg.sift_atoms, "nonzero": cfg.sift_nonzero, "seed": cfg.seed,
+                  "samples": cfg.sift_dictionary_samples}
         return self._memo("codebook", data, params, lambda: self._learn_codebook_now(data))
 
     def _learn_codebook_now(self, data) -> SiftCodebook:
@@ -154,7 +157,7 @@ class SupportPipeline(Baseline):
         if len(desc) == 0:
             return SiftCodebook(atoms=np.zeros((self.config.sift_atoms, 128), np.float32))
         return SiftCodebook.learn(desc, atoms=self.config.sift_atoms, nonzero=self.config.sift_nonzero,
-                                  seed=self.config.seed)
+                                  max_samples=self.config.sift_dictionary_samples, seed=self.config.seed)
 
     def _structure_x(self, ff: FrameFeatures, book: SiftCodebook) -> np.ndarray:
         def pool():

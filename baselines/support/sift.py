@@ -63,9 +63,13 @@ class SiftCodebook:
         return int(self.atoms.shape[0])
 
     @classmethod
-    def learn(cls, descriptors: np.ndarray, *, atoms: int = 64, nonzero: int = 3, max_samples: int = 8000,
-              seed: int = 0) -> SiftCodebook:
-        """Learn ``atoms`` dictionary atoms from ``(N, 128)`` descriptors (a random subsample)."""
+    def learn(cls, descriptors: np.ndarray, *, atoms: int = 64, nonzero: int = 3, max_samples: int = 4000,
+              epochs: int = 3, seed: int = 0) -> SiftCodebook:
+        """Learn ``atoms`` dictionary atoms from ``(N, 128)`` descriptors.
+
+        Dictionary learning runs ``epochs`` passes of mini-batches over a random subsample of
+        ``max_samples`` unit-normalised descriptors (its cost grows with both).
+        """
         from sklearn.decomposition import MiniBatchDictionaryLearning
 
         rng = np.random.default_rng(seed)
@@ -73,7 +77,7 @@ class SiftCodebook:
         if len(x) > max_samples:
             x = x[rng.choice(len(x), max_samples, replace=False)]
         n_atoms = max(1, min(atoms, len(x)))
-        learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=0.5, batch_size=256, max_iter=5,
+        learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=0.5, batch_size=256, max_iter=epochs,
                                               transform_algorithm="omp", random_state=seed)
         learner.fit(x)
         book = learner.components_.astype(np.float32)
