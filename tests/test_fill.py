@@ -328,3 +328,31 @@ def test_telea_baseline_on_a_ramp():
     holed[30:50, 40:60] = np.nan
     out = fill.fill_opencv_inpaint(holed, method="telea")
     assert np.abs(out - depth)[30:50, 40:60].max() < 0.35
+
+
+def test_colorization_reproduces_the_published_nyu_depths(anchors):
+    """Real data: the labelled frame in anchors/nyu/rcnn-depth-demo-data (Gupta's 425 x 560 crop).
+
+    Colorizing its published ``rawDepths`` (mm PNG, 0 = hole) with its RGB gives its published
+    in-painted ``depths`` back to about a millimetre away from the crop border (the toolbox
+    filled the uncropped 640 x 480 frame, so the border differs) - which also confirms that the
+    labelled set's ``depths`` are this colorization of ``rawDepths`` with RGB / 255 and alpha 1.
+    """
+    import cv2
+
+    folder = anchors / "nyu" / "rcnn-depth-demo-data"
+    rgb = np.ascontiguousarray(cv2.imread(str(folder / "images.png"))[:, :, ::-1])
+    raw = cv2.imread(str(folder / "rawdepth.png"), cv2.IMREAD_UNCHANGED) / 1000.0
+    published = cv2.imread(str(folder / "depth.png"), cv2.IMREAD_UNCHANGED) / 1000.0
+    depth = np.where(raw > 0, raw, np.nan).astype(np.float32)
+    ours = fill.fill_depth_colorization(rgb, depth, mode="toolbox")
+    inner = np.zeros(depth.shape, bool)
+    inner[30:-30, 30:-30] = True
+    holes = ~np.isfinite(depth) & inner
+    assert holes.sum() > 20000  # a real test of the filling, not only of the smoothing
+    err = np.abs(ours - published)
+    assert np.median(err[holes]) < 0.001 and np.percentile(err[holes], 90) < 0.002
+    assert np.median(err[np.isfinite(depth) & inner]) < 0.001  # measured pixels: same smoothing
+    # the other method is clearly not what produced them
+    other = np.abs(fill.fill_depth_cross_bf(rgb, depth) - published)[holes]
+    assert np.nanmedian(other) > 0.05
