@@ -61,8 +61,12 @@ def test_layout(tiny):
 
 @pytest.mark.slow
 def test_deterministic_and_worker_independent(tiny, tmp_path):
+    """Byte-identical output on a dask cluster of 2 workers (the --scheduler path) and in-process."""
+    from dask.distributed import LocalCluster
+
     again = tmp_path / "again"
-    generate(again, TINY, workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        generate(again, TINY, scheduler=cluster.scheduler_address)
     assert _tree_digest(again) == _tree_digest(tiny)
 
 
@@ -158,12 +162,12 @@ def _render_depth_scene(shadows: bool):
     model = DepthModel(noise=False, flying_pixels=False, shadows=shadows, material_holes=False,
                        invalid_right_columns=0)
     raw = raw_depth(renderer, hits, np.array([0.075, 0.0, 0.0]), np.random.default_rng(0), model)
-    return raw, hits
+    return raw, hits, renderer
 
 
 def test_projector_shadow_on_the_left_of_objects():
-    raw, hits = _render_depth_scene(True)
-    no_shadow, _ = _render_depth_scene(False)
+    raw, hits, _ = _render_depth_scene(True)
+    no_shadow, _, _ = _render_depth_scene(False)
     row = 240
     pole_cols = np.flatnonzero(hits.object_ids[row] == 2)
     left, right = pole_cols.min(), pole_cols.max()
@@ -345,3 +349,64 @@ def test_cli_synth_and_refuses_non_empty_output(tmp_path, capsys):
     assert len(summary["scenes"]) == 1 and summary["seed"] == 3
     assert main(args) == 2  # nothing is overwritten
     assert "already holds" in capsys.readouterr().err
+
+
+def test_stream_schedule_timing():
+    from nyud.synth.rig import DEVICE_CLOCK_HZ, stream_schedule
+
+    events = stream_schedule(np.random.default_rng(3), 20.0, 1316653580.0, drop_rate=0.02)
+    hosts = [e.host_time for e in events]
+    assert all(b > a for a, b in zip(hosts, hosts[1:]))
+    for kind in "dr":
+        frames = [e for e in events if e.kind == kind]
+        expected = 20.0 * 30
+        assert 0.95 * expected < len(frames) < 0.995 * expected  # ~2 % dropped
+        gaps = np.diff([e.capture_time for e in frames])
+        assert np.isclose(np.median(gaps), 1 / 30, rtol=1e-3) and gaps.max() > 1.9 / 30  # drops leave gaps
+        ticks = np.diff([e.device_timestamp for e in frames]).astype(np.int64) % 2**32
+        np.testing.assert_allclose(ticks / DEVICE_CLOCK_HZ, gaps, atol=1e-6)
+        jitter = np.diff([e.host_time for e in frames]) - gaps
+        assert 1e-4 < np.std(jitter) < 5e-3
+    accel = [e for e in events if e.kind == "a"]
+    assert len(accel) > 3 * len([e for e in events if e.kind == "d"])
+    # each accelerometer dump carries the device timestamp of the last frame written before it
+    last = None
+    for e in events:
+        if e.kind == "a":
+            assert e.device_timestamp == last
+        else:
+            last = e.device_timestamp
+
+
+def test_polygons_split_occluded_objects_and_drop_slivers():
+    from nyud.synth.annotate import polygons_for
+
+    mask = np.zeros((100, 200), bool)
+    mask[20:80, 10:70] = True  # two visible pieces of one object (a pole occludes the middle)
+    mask[20:80, 100:160] = True
+    mask[5:8, 190:193] = True  # a 9-pixel sliver
+    polys = polygons_for(mask, np.random.default_rng(0), bias=0.5)
+    assert len(polys) == 2
+    for poly in polys:
+        assert 3 <= len(poly) <= 60
+        painted = np.zeros(mask.shape, np.uint8)
+        cv2.fillPoly(painted, [np.round(poly).astype(np.int32)], 1)
+        piece = mask & (painted > 0)
+        assert piece.sum() > 0.9 * 3600
+
+
+def test_flying_pixels_lie_between_foreground_and_background():
+    from nyud.synth.sensor import raw_depth
+
+    raw, hits, renderer = _render_depth_scene(False)
+    model_fly = DepthModel(noise=False, shadows=False, material_holes=False, invalid_right_columns=0)
+    fly = raw_depth(renderer, hits, np.array([0.075, 0.0, 0.0]), np.random.default_rng(5), model_fly)
+    changed = fly != raw
+    assert changed.any()
+    z = CameraParams.nyu_v2().raw_to_metres(fly)[changed]
+    assert np.all((z > 1.39) & (z < 3.01))  # between the pole front (1.4 m) and the wall (3 m)
+    ys, xs = np.nonzero(changed)
+    pole = hits.object_ids == 2
+    near_edge = [pole[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2].any() and (~pole[max(y - 1, 0):y + 2,
+                 max(x - 1, 0):x + 2]).any() for y, x in zip(ys, xs)]
+    assert all(near_edge)

@@ -5,9 +5,9 @@ outputs), with the imperfections of the NYU V2 Mechanical Turk labelling (thesis
 each connected visible piece of an instance is traced (``cv2.findContours``), simplified to tens
 of vertices (``cv2.approxPolyDP``), offset by a small per-annotator bias and jittered; pieces
 under ~25 pixels are left unlabelled (slivers); an occluded object split into pieces gets several
-polygons with the same name (``cup2``). Polygons are listed largest region first, so painting them in
-file order (later over earlier) keeps small objects on top of what surrounds them. Support labels (section 3.2.6) name the same
-LabelMe objects.
+polygons with the same name (``cup2``). Polygons are listed largest region first, so painting
+them in file order (later over earlier) keeps small objects on top of what surrounds them.
+Support labels (section 3.2.6) name the same LabelMe objects.
 """
 
 from __future__ import annotations
