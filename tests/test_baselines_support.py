@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nyud.baselines.geometry.scene import analyse_frame
 from nyud.baselines.support import FURNITURE, GROUND, PROP, STRUCTURE
@@ -178,3 +180,48 @@ def test_dense_sift_and_codebook_pooling():
     assert (pooled[2] == 0).all()                      # region 3 has no keypoints
     np.testing.assert_allclose(pooled[0] * np.linalg.norm(np.abs(codes[:2]).max(axis=0)),
                                np.abs(codes[:2]).max(axis=0), rtol=1e-5)
+
+
+def _below_slow(rm: np.ndarray, n: int) -> list[int]:
+    """Obvious version: walk down from every pixel whose next labelled pixel below is another region."""
+    h, w = rm.shape
+    votes = np.zeros((n + 1, n + 1), int)
+    for c in range(w):
+        for r in range(h):
+            a = rm[r, c]
+            if a == 0:
+                continue
+            for rr in range(r + 1, h):
+                b = rm[rr, c]
+                if b == 0:
+                    continue
+                if b != a:
+                    votes[a, b] += 1
+                break
+    out = []
+    for a in range(1, n + 1):
+        out.append(int(votes[a].argmax()) if votes[a].max() > 0 else 0)
+    return out
+
+
+def _adjacent_slow(rm: np.ndarray, n: int, reach: int) -> np.ndarray:
+    adj = np.zeros((n, n), bool)
+    h, w = rm.shape
+    for r in range(h):
+        for c in range(w):
+            for d in range(1, reach + 1):
+                for rr, cc in ((r + d, c), (r, c + d)):
+                    if rr < h and cc < w and rm[r, c] and rm[rr, cc] and rm[r, c] != rm[rr, cc]:
+                        adj[rm[r, c] - 1, rm[rr, cc] - 1] = adj[rm[rr, cc] - 1, rm[r, c] - 1] = True
+    return adj
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 1_000_000), st.integers(1, 6))
+def test_image_plane_relations_match_slow_versions(seed, n):
+    rng = np.random.default_rng(seed)
+    # blocky random maps: upsampled random labels (with unlabelled gaps)
+    small = rng.integers(0, n + 1, (4, 5))
+    rm = np.kron(small, np.ones((3, 2), int))
+    assert below_regions(rm, n).tolist() == _below_slow(rm, n)
+    np.testing.assert_array_equal(adjacency_matrix(rm, n, reach=2), _adjacent_slow(rm, n, 2))
