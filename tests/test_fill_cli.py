@@ -83,3 +83,13 @@ def test_fill_command_names_the_frame_without_depth(tmp_path, capsys):
     assert main(["--quiet", "fill", str(folder), "-o", str(tmp_path / "o"), "--method", "cross-bf"]) == 2
     err = capsys.readouterr().err
     assert "kitchen_0002/d-3.0-1" in err and "no measured depth" in err
+
+
+@pytest.mark.slow
+def test_fill_on_two_dask_workers_gives_identical_files(frames_dir, tmp_path):
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main(["--quiet", "fill", str(frames_dir), "-o", str(one), "--method", "cross-bf"]) == 0
+    assert main(["--quiet", "fill", str(frames_dir), "-o", str(two), "--method", "cross-bf",
+                 "--workers", "2"]) == 0
+    hashes_one = {k: v for k, v in _tree_hashes(one).items() if k.endswith(".npz")}
+    assert len(hashes_one) == 2 and hashes_one == {k: v for k, v in _tree_hashes(two).items() if k.endswith(".npz")}

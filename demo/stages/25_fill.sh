@@ -5,7 +5,7 @@
 # against the synthetic truth. Budget 60 s.
 set -euo pipefail
 rm -rf "$DEMO/frames-filled"
-$NYUD --quiet fill "$DEMO/frames" -o "$DEMO/frames-filled" --method colorization
+$NYUD --quiet fill "$DEMO/frames" -o "$DEMO/frames-filled" --method colorization --workers 2
 mkdir -p "$DEMO/figures"
 FIG="$("$PY" - "$DEMO" <<'PY'
 import json

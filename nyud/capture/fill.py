@@ -217,34 +217,76 @@ def fill_depth(rgb: np.ndarray, depth: np.ndarray, method: str = "colorization",
 
 # -- a whole frames folder (nyud fill) --------------------------------------------------------------
 FILL_REPORT = "fill-report.json"
+_STANDARD_META = ("schema", "frame_id", "scene_id", "scene_type", "depth_time", "rgb_time", "accel_time",
+                  "accel", "arrays", "npz_sha256")
 
 
-def fill_frames(frames_dir, output_dir, method: str = "colorization", mode: str = "toolbox") -> dict:
+def fill_one_frame(frames_dir: str, output_dir: str, frame_id: str, method: str, mode: str) -> dict:
+    """Fill one extracted frame of ``frames_dir`` into ``output_dir``; returns its report entry.
+
+    Skipped (``status`` ``"skipped"``) when ``output_dir`` already holds it from the same input
+    (hash) with the same method and mode and its arrays verify. One dask task in
+    :func:`fill_frames`.
+    """
+    import dataclasses
+    import time
+
+    from nyud import __version__
+    from nyud.capture import frames as frames_io
+    from nyud.errors import NyudError
+
+    meta_in = frames_io.read_frame_meta(frames_dir, frame_id)
+    settings = {"method": method, "mode": mode, "input_npz_sha256": meta_in.get("npz_sha256")}
+    if _already_filled(frames_io, output_dir, frame_id, settings):
+        return {"frame": frame_id, "status": "skipped"}
+    frame = frames_io.read_extracted_frame(frames_dir, frame_id, verify=True)
+    t0 = time.perf_counter()
+    try:
+        result = fill_depth(frame.rgb, frame.depth, method=method, mode=mode)
+    except NyudError as exc:
+        raise type(exc)(exc.message, path=frames_io.frame_paths(frames_dir, frame_id).npz,
+                        frame=frame_id, field=exc.field, expected=exc.expected, got=exc.got) from None
+    seconds = time.perf_counter() - t0
+    frame = dataclasses.replace(frame, filled_depth=result.depth)
+    info = dict(settings, holes=int(result.holes.sum()), completed=int(result.completed.sum()),
+                seconds=round(seconds, 4), nyud_version=__version__)
+    extra = {k: v for k, v in meta_in.items() if k not in _STANDARD_META}
+    extra["fill"] = info
+    frames_io.write_extracted_frame(output_dir, frame, meta=extra)
+    return {"frame": frame_id, "status": "filled", "holes": info["holes"], "completed": info["completed"],
+            "seconds": info["seconds"]}
+
+
+def fill_frames(frames_dir, output_dir, method: str = "colorization", mode: str = "toolbox", *,
+                workers: int = 1, scheduler: str | None = None) -> dict:
     """Fill every extracted frame of ``frames_dir`` into ``output_dir`` (``nyud fill``).
 
-    Each frame is read with :func:`nyud.capture.frames.read_extracted_frames`' reader, gets
+    Each frame is read with :func:`nyud.capture.frames.read_extracted_frame`, gets
     ``filled_depth`` (:func:`fill_depth`) and is written with ``write_extracted_frame`` under the
     same frame id, keeping the input sidecar's extra keys and adding ``fill`` (method, mode,
     input hash, hole and completed pixel counts). ``camera.json`` is copied. The input folder
     is never written to. A frame already in ``output_dir`` from the same input with the same
-    method and mode, whose arrays verify, is skipped (re-runs resume). Returns the report also
-    written to ``output_dir/fill-report.json``.
+    method and mode, whose arrays verify, is skipped (re-runs resume). ``workers > 1`` runs the
+    frames on a local dask cluster of that many processes, ``scheduler`` on a running dask
+    scheduler (its workers must see both folders); the outputs are identical. Returns the
+    report also written to ``output_dir/fill-report.json``.
     """
-    import dataclasses
     import json
     import time
     from pathlib import Path
 
-    from nyud import __version__, progress
+    from nyud import progress
     from nyud.capture import frames as frames_io
-    from nyud.errors import NyudError, UserError
-    from nyud.io import atomic_write_text
+    from nyud.errors import UserError
+    from nyud.io import atomic_write_bytes, atomic_write_text
 
     frames_dir, output_dir = Path(frames_dir), Path(output_dir)
     if method not in METHODS:
         raise ValidationError("unknown fill method", field="method", expected=" | ".join(METHODS), got=method)
     if mode not in MODES:
         raise ValidationError("unknown fill mode", field="mode", expected=" | ".join(MODES), got=mode)
+    if workers < 1:
+        raise UserError("--workers must be at least 1", field="workers", expected=">= 1", got=workers)
     if not frames_dir.is_dir():
         raise UserError("the frames folder does not exist", path=frames_dir)
     if output_dir.resolve() == frames_dir.resolve() or frames_dir.resolve() in output_dir.resolve().parents:
@@ -256,35 +298,15 @@ def fill_frames(frames_dir, output_dir, method: str = "colorization", mode: str 
     output_dir.mkdir(parents=True, exist_ok=True)
     camera_file = frames_dir / frames_io.CAMERA_FILE
     if camera_file.is_file():
-        from nyud.io import atomic_write_bytes
-
         atomic_write_bytes(output_dir / frames_io.CAMERA_FILE, camera_file.read_bytes())
 
-    entries = []
     start = time.perf_counter()
-    for frame_id in progress.track(ids, total=len(ids), desc=f"fill ({method})"):
-        meta_in = frames_io.read_frame_meta(frames_dir, frame_id)
-        settings = {"method": method, "mode": mode, "input_npz_sha256": meta_in.get("npz_sha256")}
-        if _already_filled(frames_io, output_dir, frame_id, settings):
-            entries.append({"frame": frame_id, "status": "skipped (already filled)"})
-            continue
-        frame = frames_io.read_extracted_frame(frames_dir, frame_id, verify=True)
-        t0 = time.perf_counter()
-        try:
-            result = fill_depth(frame.rgb, frame.depth, method=method, mode=mode)
-        except NyudError as exc:
-            raise type(exc)(exc.message, path=frames_io.frame_paths(frames_dir, frame_id).npz,
-                            frame=frame_id, field=exc.field, expected=exc.expected, got=exc.got) from None
-        seconds = time.perf_counter() - t0
-        frame = dataclasses.replace(frame, filled_depth=result.depth)
-        info = dict(settings, holes=int(result.holes.sum()), completed=int(result.completed.sum()),
-                    seconds=round(seconds, 4), nyud_version=__version__)
-        extra = {k: v for k, v in meta_in.items()
-                 if k not in ("schema", "frame_id", "scene_id", "scene_type", "depth_time", "rgb_time",
-                              "accel_time", "accel", "arrays", "npz_sha256")}
-        extra["fill"] = info
-        frames_io.write_extracted_frame(output_dir, frame, meta=extra)
-        entries.append({"frame": frame_id, "status": "filled", **{k: info[k] for k in ("holes", "completed", "seconds")}})
+    args = (str(frames_dir), str(output_dir))
+    if workers == 1 and not scheduler:
+        entries = [fill_one_frame(*args, frame_id, method, mode)
+                   for frame_id in progress.track(ids, total=len(ids), desc=f"fill ({method})")]
+    else:
+        entries = _fill_on_dask(args, ids, method, mode, workers, scheduler)
     report = {
         "schema": "nyud.fill-report/1", "input": str(frames_dir), "method": method, "mode": mode,
         "frames": entries,
@@ -296,6 +318,38 @@ def fill_frames(frames_dir, output_dir, method: str = "colorization", mode: str 
     }
     atomic_write_text(output_dir / FILL_REPORT, json.dumps(report, indent=1) + "\n")
     return report
+
+
+def _fill_on_dask(args, ids, method, mode, workers, scheduler) -> list[dict]:
+    import logging
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from nyud import progress
+    from nyud.errors import UserError
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise UserError(f"cannot reach the dask scheduler ({exc})", field="scheduler", got=scheduler) from None
+        cluster = None
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR)
+        client = Client(cluster)
+    try:
+        futures = [client.submit(fill_one_frame, *args, frame_id, method, mode, pure=False,
+                                 key=f"fill-{i}") for i, frame_id in enumerate(ids)]
+        done = {}
+        for future in progress.track(as_completed(futures), total=len(futures), desc=f"fill ({method})"):
+            entry = future.result()
+            done[entry["frame"]] = entry
+        return [done[frame_id] for frame_id in ids]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _already_filled(frames_io, output_dir, frame_id: str, settings: dict) -> bool:

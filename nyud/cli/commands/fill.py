@@ -21,13 +21,18 @@ def register(subparsers) -> None:
     parser.add_argument("--mode", choices=("toolbox", "default"), default="toolbox",
                         help="toolbox: reproduce the NYU toolbox (10 m = hole, 8-bit cross-bf); "
                              "default: NaN-only holes, no quantisation")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local dask worker processes (default 1: no dask, this process)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run on this dask scheduler (its workers must see FRAMES and OUT)")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     from nyud.capture.fill import FILL_REPORT, fill_frames
 
-    report = fill_frames(args.frames, args.output, method=args.method, mode=args.mode)
+    report = fill_frames(args.frames, args.output, method=args.method, mode=args.mode,
+                         workers=args.workers, scheduler=args.scheduler)
     t = report["totals"]
     print(f"{t['frames']} frames: {t['filled']} filled ({args.method}, {args.mode} mode), "
           f"{t['skipped']} already done, {t['completed_pixels']} pixels beyond the method's reach "
