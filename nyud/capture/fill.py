@@ -231,6 +231,8 @@ def fill_one_frame(frames_dir: str, output_dir: str, frame_id: str, method: str,
     import dataclasses
     import time
 
+    from threadpoolctl import threadpool_limits
+
     from nyud import __version__
     from nyud.capture import frames as frames_io
     from nyud.errors import NyudError
@@ -242,7 +244,10 @@ def fill_one_frame(frames_dir: str, output_dir: str, frame_id: str, method: str,
     frame = frames_io.read_extracted_frame(frames_dir, frame_id, verify=True)
     t0 = time.perf_counter()
     try:
-        result = fill_depth(frame.rgb, frame.depth, method=method, mode=mode)
+        # one BLAS thread: the solver's vector operations gain nothing from more, and several
+        # workers on a shared machine would oversubscribe the cores
+        with threadpool_limits(1):
+            result = fill_depth(frame.rgb, frame.depth, method=method, mode=mode)
     except NyudError as exc:
         raise type(exc)(exc.message, path=frames_io.frame_paths(frames_dir, frame_id).npz,
                         frame=frame_id, field=exc.field, expected=exc.expected, got=exc.got) from None
