@@ -179,3 +179,66 @@ def test_cli_errors_are_user_errors(toy_store, tmp_path, capsys):
                  "-o", str(tmp_path / "sub"), "--store", str(toy_store)]) == 2
     assert "schema" in capsys.readouterr().err
     assert not (tmp_path / "sub").exists()
+
+
+def test_feature_cache_keys_follow_content_and_config(tmp_path):
+    from nyud.baselines.support.cache import FeatureCache, feature_key, text_key
+
+    a = np.zeros((4, 4), np.float32)
+    b = a.copy()
+    b[0, 0] = 1
+    assert feature_key([a], {"x": 1}) == feature_key([a.copy()], {"x": 1})
+    assert feature_key([a], {"x": 1}) != feature_key([b], {"x": 1})
+    assert feature_key([a], {"x": 1}) != feature_key([a], {"x": 2})
+    assert feature_key([a], {}) != feature_key([a.astype(np.float64)], {})
+    cache = FeatureCache(tmp_path)
+    calls = []
+    assert cache.memo(text_key("k", 1), lambda: calls.append(1) or "v") == "v"
+    assert cache.memo(text_key("k", 1), lambda: calls.append(1) or "w") == "v"
+    assert cache.memo(text_key("k", 2), lambda: calls.append(1) or "w") == "w"
+    assert len(calls) == 2
+    # a corrupt entry is recomputed, not trusted
+    path = next(tmp_path.rglob("*.pkl"))
+    path.write_bytes(b"garbage")
+    assert FeatureCache(tmp_path).get(path.stem) is None
+    assert FeatureCache(None).memo("x", lambda: 5) == 5
+
+
+def test_cached_and_uncached_training_give_the_same_predictions(tmp_path):
+    from nyud.baselines.support.cache import FeatureCache
+    from nyud.baselines.support.labels import region_truth
+
+    samples, camera = toy_samples(5, seed=4)
+    train = TrainingSet.from_samples(samples[:4], camera)
+    cfg = parse_config(LPConfig, ["sift_atoms=8"])
+    plain, cached, warm = (registry.get("support-lp")(cfg) for _ in range(3))
+    cached.cache = FeatureCache(tmp_path)
+    warm.cache = FeatureCache(tmp_path)
+    plain.fit(train)
+    cached.fit(train)
+    warm.fit(train)                       # everything from the cache
+    assert warm.cache.hits > 0
+    truth = region_truth(samples[4].annotation)
+    preds = [m.predict(samples[4].frame, camera=camera, regions=truth.regions) for m in (plain, cached, warm)]
+    assert preds[0].support == preds[1].support == preds[2].support
+    assert preds[0].structure == preds[1].structure == preds[2].structure
+
+
+def test_tables_render_from_results(tmp_path):
+    from nyud.baselines.tables import main as tables_main
+
+    def result(method, metrics):
+        (tmp_path / f"{method}.json").write_text(json.dumps({
+            "method": method, "metrics": metrics, "dataset": {"name": "toy", "version": "1.0.0"},
+            "split": "test", "split_set": "default"}))
+
+    result("support-lp", {"support_type_agnostic": 0.759, "support_type_aware": 0.726})
+    result("structure-classifier", {"structure_accuracy": 0.5, "structure_mean_class_accuracy": 0.25})
+    (tmp_path / "support-lp.diagnostics.json").write_text(json.dumps(
+        {"summary": {"frames": 4, "lp_tight_frames": 3, "lp_tight_fraction": 0.75}, "frames": {}}))
+    assert tables_main([str(tmp_path), "-o", str(tmp_path / "t.md")]) == 0
+    text = (tmp_path / "t.md").read_text()
+    assert "| Energy Min (LP) | 75.9 | 72.6 |" in text
+    assert "| Classifier | 50.0 | 25.0 |" in text
+    assert "| Image Plane Rules | n/a | n/a |" in text
+    assert "tight (integral optimum) in 3/4" in text and "toy@1.0.0" in text
