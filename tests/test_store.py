@@ -250,3 +250,24 @@ def test_annotation_without_support_round_trips(store):
         writer.add_frame(frame, bare)
     assert store.open("syn").read_annotation(frame.frame_id).support == ()
     assert store.verify("syn", "1.0.0").ok
+
+
+def test_extra_ground_truth_arrays(store):
+    frame = make_frame(0)
+    extent = np.zeros((frame.height, frame.width), bool)
+    extent[5:20, 3:30] = True
+    with store.create("syn", "1.0.0", names=NAMES) as writer:
+        writer.add_frame(frame, make_annotation(frame), extras={"extent": extent})
+        other = make_frame(1)
+        writer.add_frame(other, None)
+    ds = store.open("syn")
+    np.testing.assert_array_equal(ds.read_extent(frame.frame_id), extent)
+    assert ds.read_extent(other.frame_id) is None and ds.extra_names(frame.frame_id) == ["extent"]
+    assert store.verify("syn", "1.0.0").ok
+    with pytest.raises(ValidationError, match="size"):
+        with store.create("syn", "1.0.1", names=NAMES) as writer:
+            writer.add_frame(frame, None, extras={"extent": extent[:3]})
+    with store.create("syn", "1.0.1", names=NAMES, parent="1.0.0") as writer:
+        writer.add_frame(frame, make_annotation(frame), extras={"extent": ~extent})
+        writer.add_frame(other, None)
+    assert diff(ds, store.open("syn", "1.0.1")).changed_frames == [frame.frame_id]

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nyud.store.encoding import ANNOTATION_ARRAYS, FRAME_ARRAYS
+from nyud.store.encoding import ANNOTATION_ARRAYS, EXTRA_PREFIX, FRAME_ARRAYS
 from nyud.store.version import DatasetVersion
 
 
@@ -83,8 +83,13 @@ class DiffReport:
         return "\n".join(lines) if lines else "- no changes"
 
 
-def _subset(entry: dict, keys: tuple[str, ...]) -> dict:
-    return {k: v for k, v in entry["arrays"].items() if k in keys}
+def _image_part(entry: dict) -> dict:
+    """Hashes of the frame's images, depths and extra ground truth."""
+    return {k: v for k, v in entry["arrays"].items() if k in FRAME_ARRAYS or k.startswith(EXTRA_PREFIX)}
+
+
+def _annotation_part(entry: dict) -> dict:
+    return {k: v for k, v in entry["arrays"].items() if k in ANNOTATION_ARRAYS}
 
 
 def diff(a: DatasetVersion, b: DatasetVersion) -> DiffReport:
@@ -95,9 +100,9 @@ def diff(a: DatasetVersion, b: DatasetVersion) -> DiffReport:
     report.removed_frames = [f for f in fa if f not in fb]
     for fid in (f for f in fb if f in fa):
         ea, eb = fa[fid], fb[fid]
-        if _subset(ea, FRAME_ARRAYS) != _subset(eb, FRAME_ARRAYS) or ea["meta"] != eb["meta"]:
+        if _image_part(ea) != _image_part(eb) or ea["meta"] != eb["meta"]:
             report.changed_frames.append(fid)
-        if _subset(ea, ANNOTATION_ARRAYS) != _subset(eb, ANNOTATION_ARRAYS) or a.names != b.names:
+        if _annotation_part(ea) != _annotation_part(eb) or a.names != b.names:
             change = _label_change(a, b, fid)
             if change is not None:
                 report.label_changes.append(change)

@@ -15,6 +15,9 @@ dataset            dtype       content
 ``instances``      uint16      (H, W), only for annotated frames
 ``support``        int32       (N, 5) rows ``[label, instance, supporter label, supporter
                                instance, type]``; supporter ``(-1, -1)`` = hidden floor
+``extra:<name>``   any         optional named per-frame ground truth beyond the
+                               annotation, e.g. ``extra:extent`` (bool (H, W): the full
+                               extent of the frame's surfaces, for scene-completion scoring)
 =================  ==========  ========================================================
 
 and a ``meta`` attribute: canonical JSON of scene id/type, timestamps and accelerometer sample.
@@ -32,6 +35,7 @@ from nyud.store.hashing import canonical_json
 
 FRAME_ARRAYS = ("rgb", "depth", "filled_depth", "raw_depth")
 ANNOTATION_ARRAYS = ("labels", "instances", "support")
+EXTRA_PREFIX = "extra:"
 
 
 @dataclass(frozen=True)
@@ -73,7 +77,8 @@ def relations_from_rows(rows: np.ndarray) -> tuple[SupportRelation, ...]:
     return tuple(relations)
 
 
-def encode(frame: Frame, annotation: Annotation | None) -> EncodedFrame:
+def encode(frame: Frame, annotation: Annotation | None,
+           extras: dict[str, np.ndarray] | None = None) -> EncodedFrame:
     arrays: dict[str, np.ndarray] = {"rgb": frame.rgb, "depth": frame.depth}
     if frame.filled_depth is not None:
         arrays["filled_depth"] = frame.filled_depth
@@ -83,6 +88,8 @@ def encode(frame: Frame, annotation: Annotation | None) -> EncodedFrame:
         arrays["labels"] = annotation.labels
         arrays["instances"] = annotation.instances
         arrays["support"] = support_rows(annotation.support)
+    for name, array in (extras or {}).items():
+        arrays[f"{EXTRA_PREFIX}{name}"] = np.asarray(array)
     return EncodedFrame(arrays={k: np.ascontiguousarray(v) for k, v in arrays.items()}, meta=frame_meta(frame))
 
 

@@ -174,7 +174,7 @@ class DatasetVersion:
         for key in names:
             if key not in entry["arrays"]:
                 continue
-            array = group[key][()]
+            array = group[key.replace(":", "_")][()]
             if hash_array(array) != entry["arrays"][key]:
                 raise DatasetError("stored array does not match its manifest hash (corrupted or tampered)",
                                    path=self.directory / DATA_FILE, frame=frame_id, field=key)
@@ -194,6 +194,25 @@ class DatasetVersion:
         """The frame's labels, instances and support relations, or None if not annotated."""
         arrays, _ = self._read_arrays(frame_id, encoding.ANNOTATION_ARRAYS)
         return encoding.decode_annotation(frame_id, arrays, self.names)
+
+    def extra_names(self, frame_id: str) -> list[str]:
+        """Names of the extra ground-truth arrays stored with a frame."""
+        entry = self.manifest["frames"].get(frame_id, {"arrays": {}})
+        prefix = encoding.EXTRA_PREFIX
+        return [k[len(prefix):] for k in entry["arrays"] if k.startswith(prefix)]
+
+    def read_extras(self, frame_id: str) -> dict[str, np.ndarray]:
+        """The frame's extra ground-truth arrays by name (hashes checked)."""
+        prefix = encoding.EXTRA_PREFIX
+        keys = tuple(prefix + name for name in self.extra_names(frame_id))
+        arrays, _ = self._read_arrays(frame_id, keys)
+        return {k[len(prefix):]: v for k, v in arrays.items()}
+
+    def read_extent(self, frame_id: str) -> np.ndarray | None:
+        """The frame's true extent image (bool H x W) for scene-completion scoring, if stored."""
+        if "extent" not in self.extra_names(frame_id):
+            return None
+        return self.read_extras(frame_id)["extent"].astype(bool)
 
     def close(self) -> None:
         if self._h5 is not None:
@@ -248,7 +267,7 @@ def verify_version(directory: str | Path) -> VerifyReport:
             for key, expected in entry["arrays"].items():
                 report.checked_arrays += 1
                 try:
-                    got = hash_array(group[key][()])
+                    got = hash_array(group[key.replace(":", "_")][()])
                 except (KeyError, OSError) as exc:
                     report.problems.append(f"frame {fid}: array '{key}' unreadable ({exc})")
                     continue

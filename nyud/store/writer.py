@@ -62,8 +62,13 @@ class VersionWriter:
         self._h5 = h5py.File(temp / DATA_FILE, "w", track_order=True)
         self._h5.create_group("frames", track_order=True)
 
-    def add_frame(self, frame: Frame, annotation: Annotation | None = None) -> None:
-        """Store one frame (and its annotation) under ``frame.frame_id``."""
+    def add_frame(self, frame: Frame, annotation: Annotation | None = None,
+                  extras: dict[str, np.ndarray] | None = None) -> None:
+        """Store one frame (and its annotation) under ``frame.frame_id``.
+
+        ``extras`` are optional named ground-truth arrays of the frame beyond the annotation,
+        e.g. ``{"extent": bool (H, W)}`` for scene-completion scoring.
+        """
         fid = frame.frame_id
         if not fid:
             raise ValidationError("a stored frame needs a frame_id", field="frame_id")
@@ -77,11 +82,18 @@ class VersionWriter:
             if annotation.shape != (frame.height, frame.width):
                 raise ValidationError("annotation size differs from the frame's", frame=fid,
                                       field="labels", expected=(frame.height, frame.width), got=annotation.shape)
-        encoded = encoding.encode(frame, annotation)
+        for name, array in (extras or {}).items():
+            if not name.isidentifier():
+                raise ValidationError("extra array names are identifiers", frame=fid, field="extras", got=name)
+            if np.asarray(array).shape[:2] != (frame.height, frame.width):
+                raise ValidationError("extra array size differs from the frame's", frame=fid,
+                                      field=f"extras.{name}", expected=(frame.height, frame.width),
+                                      got=np.asarray(array).shape)
+        encoded = encoding.encode(frame, annotation, extras)
         group = self._h5.create_group(f"frames/{fid}")
         hashes = {}
         for key, array in encoded.arrays.items():
-            group.create_dataset(key, data=array, chunks=_chunks(array.shape),
+            group.create_dataset(key.replace(":", "_"), data=array, chunks=_chunks(array.shape),
                                  track_times=False, **(_COMPRESSION if array.ndim >= 2 and array.size else {}))
             hashes[key] = hash_array(array)
         group.attrs["meta"] = encoding.meta_to_attr(encoded.meta)
