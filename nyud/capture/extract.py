@@ -206,7 +206,8 @@ def _run_on_dask(scenes: list[Path], out: Path, options: ExtractOptions, workers
                             got=scheduler) from None
         cluster = None
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+        # one worker: a thread in this process (no process start-up); more: processes (the GIL)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=workers > 1,
                                dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
