@@ -189,3 +189,17 @@ def test_bad_options(scenes, tmp_path):
         extract(scenes, scenes, ExtractOptions(camera=CameraParams.nyu_v2()), use_dask=False)
     with pytest.raises(UserError, match="workers"):
         extract(scenes, tmp_path / "y", ExtractOptions(camera=CameraParams.nyu_v2()), workers=0)
+
+
+def test_plan_scene_every_k_seconds(tmp_path):
+    from nyud.capture.extract import plan_scene
+    from nyud.capture.reader import scan_scene
+
+    scene = make_scene(tmp_path / "office_0001", n=5)  # depth every 0.1 s
+    opts = ExtractOptions(camera=CameraParams.nyu_v2(), policy=parse_policy("every:0.15"))
+    chosen, info = plan_scene(scan_scene(scene), opts)
+    stems = sorted(p.stem for p in scene.glob("d-*.pgm"))
+    assert [f.stem for f in chosen] == [stems[0], stems[2], stems[4]]
+    assert info["selected"] == 3 and info["sync"]["frames"] == 5
+    all_opts = ExtractOptions(camera=CameraParams.nyu_v2())
+    assert len(plan_scene(scan_scene(scene), all_opts)[0]) == 5
