@@ -116,6 +116,14 @@ def test_find_scenes(tmp_path):
     assert find_scenes(tmp_path / "a_0001") == [tmp_path / "a_0001"]
     with pytest.raises(UserError):
         find_scenes(tmp_path / "not_a_scene")
+    # the NYU V2 raw release nests scenes in per-category parts
+    nested = tmp_path / "raw"
+    make_scene(nested / "bedrooms_part1" / "bedroom_0001", n=1)
+    make_scene(nested / "kitchens_part2" / "kitchen_0003", n=1)
+    assert [p.name for p in find_scenes(nested)] == ["bedroom_0001", "kitchen_0003"]
+    make_scene(nested / "bedrooms_part2" / "bedroom_0001", n=1)
+    with pytest.raises(UserError, match="same name"):
+        find_scenes(nested)
     with pytest.raises(UserError):
         scan_scene(tmp_path / "missing")
 

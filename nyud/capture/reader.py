@@ -182,15 +182,32 @@ def is_scene_dir(path: Path) -> bool:
     return any(n.startswith("d-") and n.endswith(".pgm") for n in os.listdir(path))
 
 
-def find_scenes(root: str | os.PathLike) -> list[Path]:
-    """The scene folders under ``root`` (sorted), or ``[root]`` if it is itself a scene."""
+def find_scenes(root: str | os.PathLike, *, max_depth: int = 3) -> list[Path]:
+    """The scene folders under ``root`` (sorted by path), or ``[root]`` if it is itself a scene.
+
+    Scenes may be nested up to ``max_depth`` levels, as in the NYU V2 raw release
+    (``bedrooms_part1/bedroom_0001``); a scene folder's own subfolders are not searched. Two
+    scenes with the same folder name are refused (their frame ids would collide).
+    """
     root = Path(root)
     if not root.is_dir():
         raise UserError("the scenes folder does not exist", path=root)
     if is_scene_dir(root):
         return [root]
-    scenes = sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")
-                    and is_scene_dir(p))
+    scenes: list[Path] = []
+    level = [root]
+    for _ in range(max_depth):
+        nxt = []
+        for folder in level:
+            for child in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
+                (scenes if is_scene_dir(child) else nxt).append(child)
+        level = nxt
     if not scenes:
         raise UserError("no scene folders (with INDEX.txt or d-*.pgm files) found", path=root)
-    return scenes
+    seen: dict[str, Path] = {}
+    for scene in scenes:
+        if scene.name in seen:
+            raise UserError("two scene folders have the same name (frame ids would collide)",
+                            path=scene, expected="unique scene names", got=str(seen[scene.name]))
+        seen[scene.name] = scene
+    return sorted(scenes)
