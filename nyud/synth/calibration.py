@@ -84,6 +84,9 @@ def generate_calibration(out: str | Path, config) -> dict:
     """Write the calibration sequences for ``config.calibration_views`` board poses."""
     import open3d as o3d
 
+    from nyud.synth.generator import tune_malloc
+
+    tune_malloc()
     out = Path(out) / "calibration"
     camera = CameraParams.nyu_v2()
     q, c_rgb = rig.rgb_extrinsics(camera)

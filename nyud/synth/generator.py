@@ -170,8 +170,28 @@ class _Capture:
         return float(d[0]), float(d[1])
 
 
+def tune_malloc() -> None:
+    """Let glibc keep our large per-frame arrays on the heap.
+
+    dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_`` set, which switches off glibc's
+    dynamic mmap threshold: every array above 128 KiB then comes from fresh ``mmap`` pages and
+    the page faults cost as much system time as the rendering itself. Raising the mmap threshold
+    restores heap reuse. No effect (and no error) where glibc is not the allocator.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallopt(-3, 64 * 2**20)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 256 * 2**20)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
 def generate_scene(spec: SceneSpec, out: str | Path, config: SynthConfig) -> dict:
     """Generate one scene: dump, labelled frames, truth. Returns its ``scenes.json`` entry."""
+    tune_malloc()
     out = Path(out)
     camera = CameraParams.nyu_v2()
     scene = build_scene(spec.scene_id, spec.scene_type, spec.seed)
