@@ -242,3 +242,19 @@ def test_tables_render_from_results(tmp_path):
     assert "| Classifier | 50.0 | 25.0 |" in text
     assert "| Image Plane Rules | n/a | n/a |" in text
     assert "tight (integral optimum) in 3/4" in text and "toy@1.0.0" in text
+
+
+def test_parallel_feature_extraction_fills_the_cache(tmp_path):
+    from nyud.baselines.parallel import precompute_features
+    from nyud.baselines.support.cache import FeatureCache
+
+    samples, camera = toy_samples(3, seed=6)
+    train = TrainingSet.from_samples(samples, camera)
+    model = registry.get("support-classifier")()
+    with pytest.raises(UserError, match="feature cache"):
+        precompute_features(model, train)
+    model.cache = FeatureCache(tmp_path)
+    assert precompute_features(model, train, workers=2, scheduler="threads") == 3
+    assert len(list(tmp_path.rglob("*.pkl"))) == 3
+    model.fit(train)
+    assert model.cache.hits == 3            # every frame came from the cache (the one miss is the D_s memo)

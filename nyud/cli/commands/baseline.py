@@ -8,7 +8,8 @@
 ``predict`` writes a submission for ``nyud score`` (docs/ARCHITECTURE.md, "Submissions").
 Region tasks (support, structure) are predicted on the ground-truth regions of each frame
 (``nyud.regions.region_map(labels, instances)``). ``--cache DIR`` (default ``$NYUD_CACHE``)
-shares per-frame features between methods.
+shares per-frame features between methods; ``--workers N`` / ``--scheduler ADDRESS`` extract
+them on dask first.
 """
 
 from __future__ import annotations
@@ -68,6 +69,11 @@ def _common(p: argparse.ArgumentParser) -> None:
     add_store_argument(p)
     p.add_argument("--cache", type=Path, default=os.environ.get("NYUD_CACHE") or None,
                    help="feature cache folder shared between methods (default: $NYUD_CACHE, none)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="extract frame features in N local dask processes first (needs --cache)")
+    p.add_argument("--scheduler", default=None,
+                   help="dask scheduler for feature extraction: 'processes', 'threads' or a "
+                        "dask.distributed ADDRESS (needs --cache)")
 
 
 def run_list(args) -> int:
@@ -91,6 +97,13 @@ def _attach_cache(model, args) -> None:
         model.cache = FeatureCache(args.cache)
 
 
+def _prefetch(model, split, args) -> None:
+    if args.workers > 1 or args.scheduler:
+        from nyud.baselines.parallel import precompute_features
+
+        precompute_features(model, split, workers=args.workers, scheduler=args.scheduler)
+
+
 def run_fit(args) -> int:
     import sys
     import time
@@ -105,6 +118,7 @@ def run_fit(args) -> int:
     model = cls(parse_config(cls.Config, args.overrides))
     _attach_cache(model, args)
     t0 = time.perf_counter()
+    _prefetch(model, train, args)
     model.fit(train)
     artifacts.save(model, args.output)
     print(f"nyud baseline: trained {cls.name} on {train.info.ref} {args.split_set}/{args.split} "
@@ -126,6 +140,7 @@ def run_predict(args) -> int:
     ref = parse_dataset_ref(args.dataset)
     split = open_split(store_root(args), ref.name, ref.version, args.split, args.split_set)
     t0 = time.perf_counter()
+    _prefetch(model, split, args)
     predictions = predict_split(model, split)
     summary = write_submission(args.output, model, split, predictions)
     if args.diagnostics:
