@@ -110,3 +110,40 @@ def test_parse_policy(tmp_path):
             sel.parse_policy(bad)
     with pytest.raises(UserError):
         sel.parse_policy(f"labelled:{tmp_path}", reject_blur=0.5)
+
+
+@pytest.mark.slow
+def test_distinct_viewpoints_on_synthetic_capture_spread_true_poses(tmp_path):
+    """On a generated scene the image-descriptor choice spreads the TRUE camera rotations almost
+    as well as the exhaustive best triple, and far better than random triples."""
+    import json
+
+    from nyud.camera import CameraParams
+    from nyud.capture.extract import ExtractOptions, plan_scene
+    from nyud.capture.reader import scan_scene
+    from nyud.synth.generator import SynthConfig, generate_scene, scene_specs
+
+    config = SynthConfig(scenes=1, seed=3, duration=1.0, labelled_per_scene=0, calibration_views=0)
+    spec = scene_specs(config)[0]
+    generate_scene(spec, tmp_path, config)
+    scene = tmp_path / "scenes" / spec.scene_id
+    poses = json.loads((tmp_path / "truth" / spec.scene_id / "poses.json").read_text())
+
+    def angle(a, b):
+        ra, rb = np.array(poses[a]["rotation"]), np.array(poses[b]["rotation"])
+        return np.degrees(np.arccos(np.clip((np.trace(ra @ rb.T) - 1) / 2, -1, 1)))
+
+    def spread(names):
+        return min(angle(a, b) for a, b in itertools.combinations(names, 2))
+
+    scan = scan_scene(scene)
+    cam = CameraParams.nyu_v2()
+    chosen, _ = plan_scene(scan, ExtractOptions(camera=cam, policy=sel.parse_policy("nyu-v2:3")))
+    every, _ = plan_scene(scan, ExtractOptions(camera=cam))
+    names = [f.depth for f in every]
+    best = max(spread(c) for c in itertools.combinations(names, 3))
+    rng = np.random.default_rng(0)
+    random_mean = np.mean([spread(list(rng.choice(names, 3, replace=False))) for _ in range(200)])
+    got = spread([f.depth for f in chosen])
+    assert len(chosen) == 3
+    assert got >= 0.6 * best and got >= 2 * random_mean, (got, best, random_mean)
