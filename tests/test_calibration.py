@@ -151,6 +151,11 @@ def test_calibration_recovers_truth(calib_dir):
     assert result.pairs == len(POSES)
     assert [r[0].endswith("blank.png") for r in result.rejected] == [True]
     assert result.rgb.rms < 0.1 and result.ir.rms < 0.1
+    assert set(result.rgb.per_view_rms) == {f"view{i:02d}.png" for i in range(len(POSES))}
+    for name, fit in (("rgb", result.rgb), ("depth", result.ir)):
+        # the errors are of the order the fit's own covariance predicts
+        assert 0 < fit.std["cx"] < 1.0
+        assert err[name]["cx"] < 5 * fit.std["cx"] + 0.1, (err[name]["cx"], fit.std["cx"])
     for name in ("rgb", "depth"):
         assert err[name]["fx"] < 1.0 and err[name]["fy"] < 1.0, err[name]
         assert err[name]["cx"] < 1.0 and err[name]["cy"] < 1.0, err[name]

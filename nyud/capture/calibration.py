@@ -153,6 +153,10 @@ class CameraCalibration:
     intrinsics: Intrinsics
     rms: float
     views: int
+    #: standard deviations of fx fy cx cy k1 k2 p1 p2 k3 from the fit's covariance
+    std: dict[str, float] = field(default_factory=dict)
+    #: RMS reprojection error of each view used, by file name
+    per_view_rms: dict[str, float] = field(default_factory=dict)
 
 
 def calibrate_single(detections: list[Detection], board: Board, *, name: str) -> CameraCalibration:
@@ -173,12 +177,17 @@ def calibrate_single(detections: list[Detection], board: Board, *, name: str) ->
                                expected="one size", got=sorted(sizes))
     size = sizes.pop()
     obj = [board_object_points(board)] * len(good)
-    rms, K, dist, _, _ = cv2.calibrateCamera(obj, [d.corners for d in good], size, None, None)
+    rms, K, dist, _, _, std_intr, _, per_view = cv2.calibrateCameraExtended(
+        obj, [d.corners for d in good], size, None, None)
     dist = np.ravel(dist)
+    std_intr = np.ravel(std_intr)
+    std = {key: float(std_intr[i]) for i, key in
+           enumerate(("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"))}
     intr = Intrinsics(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
                       k1=float(dist[0]), k2=float(dist[1]), p1=float(dist[2]), p2=float(dist[3]),
                       k3=float(dist[4]), width=size[0], height=size[1])
-    return CameraCalibration(intr, float(rms), len(good))
+    return CameraCalibration(intr, float(rms), len(good), std,
+                             {d.path.name: float(e) for d, e in zip(good, np.ravel(per_view))})
 
 
 def calibrate_stereo(ir: list[Detection], rgb: list[Detection], board: Board,
@@ -232,9 +241,11 @@ class CalibrationResult:
         cover = self.coverage()
         return {
             "rgb": {"views": self.rgb.views, "rms_px": self.rgb.rms,
-                    "image_covered": cover.get("rgb")},
+                    "image_covered": cover.get("rgb"), "std": self.rgb.std,
+                    "per_view_rms_px": self.rgb.per_view_rms},
             "ir": {"views": self.ir.views, "rms_px": self.ir.rms,
-                   "image_covered": cover.get("depth")},
+                   "image_covered": cover.get("depth"), "std": self.ir.std,
+                   "per_view_rms_px": self.ir.per_view_rms},
             "stereo": {"pairs": self.pairs, "rms_px": self.stereo_rms},
             "rejected": [{"file": f, "reason": r} for f, r in self.rejected],
         }

@@ -49,6 +49,11 @@ def run(args) -> int:
           f"ir: {result.ir.views} views, RMS {result.ir.rms:.3f} px; "
           f"stereo: {result.pairs} pairs, RMS {result.stereo_rms:.3f} px; "
           f"{len(result.rejected)} images without a detected board")
+    for name, fit in (("rgb", result.rgb), ("ir", result.ir)):
+        i, sd = fit.intrinsics, fit.std
+        print(f"{name}: fx {i.fx:.2f} ± {sd['fx']:.2f}, fy {i.fy:.2f} ± {sd['fy']:.2f}, "
+              f"cx {i.cx:.2f} ± {sd['cx']:.2f}, cy {i.cy:.2f} ± {sd['cy']:.2f} px "
+              f"(1 sigma from the fit)")
     truth_path = args.truth or args.calib_dir / "truth.json"
     if truth_path.is_file():
         truth = CameraParams.load(truth_path)
