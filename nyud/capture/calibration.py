@@ -25,6 +25,7 @@ unless given.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -274,8 +275,16 @@ def load_board(calib_dir: Path, pattern: tuple[int, int] | None,
 
 def calibrate_folder(calib_dir: str | Path, *, pattern: tuple[int, int] | None = None,
                      square_size: float | None = None,
-                     depth_params: tuple[float, float] | None = None) -> CalibrationResult:
-    """Calibrate the RGB and IR cameras and their extrinsics from ``calib_dir/{rgb,ir}``."""
+                     depth_params: tuple[float, float] | None = None,
+                     ir_to_depth_offset: tuple[float, float] = (0.0, 0.0)) -> CalibrationResult:
+    """Calibrate the RGB and IR cameras and their extrinsics from ``calib_dir/{rgb,ir}``.
+
+    ``ir_to_depth_offset`` ``(dx, dy)`` pixels: where a pixel of the IR image appears in the
+    depth image (a real Kinect's depth map is shifted by a few pixels against its IR image, a
+    property of its disparity correlation window); the depth intrinsics are the IR ones with
+    ``cx + dx, cy + dy``. 0 by default — the IR image *is* the depth image's camera, as in
+    the synthetic rig.
+    """
     calib_dir = Path(calib_dir)
     for sub in ("rgb", "ir"):
         if not (calib_dir / sub).is_dir():
@@ -288,7 +297,9 @@ def calibrate_folder(calib_dir: str | Path, *, pattern: tuple[int, int] | None =
     ir = calibrate_single(det_ir, board, name="ir")
     R, T, rms, pairs = calibrate_stereo(det_ir, det_rgb, board, ir, rgb)
     p1, p2 = depth_params if depth_params is not None else (351.3, 1092.5)
-    camera = CameraParams(rgb=rgb.intrinsics, depth=ir.intrinsics, rotation=R, translation=T,
+    dx, dy = ir_to_depth_offset
+    depth_intr = dataclasses.replace(ir.intrinsics, cx=ir.intrinsics.cx + dx, cy=ir.intrinsics.cy + dy)
+    camera = CameraParams(rgb=rgb.intrinsics, depth=depth_intr, rotation=R, translation=T,
                           depth_param1=p1, depth_param2=p2)
     rejected = [(str(d.path), d.reason) for d in det_rgb + det_ir if d.corners is None]
     corners = {name: np.concatenate([d.corners.reshape(-1, 2) for d in dets if d.corners is not None])

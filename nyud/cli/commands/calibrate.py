@@ -16,6 +16,14 @@ def _pattern(text: str) -> tuple[int, int]:
             f"expected COLUMNSxROWS of inner corners such as 9x6, got {text!r}") from None
 
 
+def _offset(text: str) -> tuple[float, float]:
+    try:
+        dx, dy = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected DX,DY pixels such as -4.8,-3.9, got {text!r}") from None
+    return dx, dy
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "calibrate", help="calibrate the RGB and IR cameras from checkerboard images",
@@ -30,6 +38,9 @@ def register(subparsers) -> None:
                         help="inner corners COLUMNSxROWS (default: from CALIB_DIR/board.json)")
     parser.add_argument("--square", type=float, default=None,
                         help="square size in metres (default: from CALIB_DIR/board.json)")
+    parser.add_argument("--ir-depth-offset", type=_offset, default=(0.0, 0.0), metavar="DX,DY",
+                        help="pixel shift of the depth image against the IR image (a real "
+                             "Kinect's is a few pixels); default 0,0")
     parser.add_argument("--truth", type=Path, default=None,
                         help="true camera JSON to compare with (default CALIB_DIR/truth.json)")
     parser.add_argument("--report", type=Path, default=None,
@@ -42,7 +53,8 @@ def run(args) -> int:
     from nyud.capture.calibration import calibrate_folder, compare_to_truth
     from nyud.io import atomic_write_text
 
-    result = calibrate_folder(args.calib_dir, pattern=args.pattern, square_size=args.square)
+    result = calibrate_folder(args.calib_dir, pattern=args.pattern, square_size=args.square,
+                              ir_to_depth_offset=args.ir_depth_offset)
     result.camera.save(args.output)
     report = result.report()
     print(f"rgb: {result.rgb.views} views, RMS {result.rgb.rms:.3f} px; "
