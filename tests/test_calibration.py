@@ -196,7 +196,7 @@ def test_cli_writes_camera_and_errors(calib_dir, tmp_path, capsys):
     assert report["rgb"]["views"] == len(POSES) and "errors_vs_truth" in report
     out2 = tmp_path / "cam2.json"
     assert main(["--quiet", "calibrate", str(calib_dir), "-o", str(out2),
-                 "--ir-depth-offset", "-4.5,2"]) == 0
+                 "--ir-depth-offset=-4.5,2"]) == 0
     shifted = CameraParams.load(out2)
     assert shifted.depth.cx == pytest.approx(cam.depth.cx - 4.5)
     assert shifted.depth.cy == pytest.approx(cam.depth.cy + 2)

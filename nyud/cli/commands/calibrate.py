@@ -40,7 +40,8 @@ def register(subparsers) -> None:
                         help="square size in metres (default: from CALIB_DIR/board.json)")
     parser.add_argument("--ir-depth-offset", type=_offset, default=(0.0, 0.0), metavar="DX,DY",
                         help="pixel shift of the depth image against the IR image (a real "
-                             "Kinect's is a few pixels); default 0,0")
+                             "Kinect's is a few pixels; write --ir-depth-offset=-4.8,-3.9 for negative "
+                             "values); default 0,0")
     parser.add_argument("--truth", type=Path, default=None,
                         help="true camera JSON to compare with (default CALIB_DIR/truth.json)")
     parser.add_argument("--report", type=Path, default=None,
