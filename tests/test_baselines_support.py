@@ -60,8 +60,10 @@ def test_feature_shapes_and_obvious_pair_features(toy):
     assert ff.structure.shape == (n, N_STRUCTURE) and ff.pair.shape == (n, n + 1, N_PAIR)
     assert np.isfinite(ff.structure).all() and np.isfinite(ff.pair).all()
     cup, table, floor = ids["cup1"] - 1, ids["table1"] - 1, ids["floor1"] - 1
-    # G1: the cup's bottom touches the table's top; G5/G6: it stands inside the table's footprint
-    assert abs(ff.pair[cup, table, 0]) < 0.05 and ff.pair[cup, table, 6] == 1.0 and ff.pair[cup, table, 7] == 1.0
+    # G1: the cup's box touches the table's; G5/G6: it stands inside the table's footprint
+    assert ff.pair[cup, table, 0] < 0.05 and ff.pair[cup, table, 1] < 0.05
+    assert ff.pair[ids["picture1"] - 1, table, 0] > 0.3        # the picture hangs well above the table
+    assert abs(ff.pair[cup, table, 3] - ff.pair[cup, table, 4]) < 0.05 and ff.pair[cup, table, 6] == 1.0 and ff.pair[cup, table, 7] == 1.0
     # the floor is a big horizontal region, the picture has no horizontal pixels
     assert ff.pair[cup, floor, 9] > 0.9
     assert ff.pair[ids["picture1"] - 1, cup, 11] == 0

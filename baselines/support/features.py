@@ -23,9 +23,10 @@ Pairwise features of "region ``i`` supported by candidate ``j``" (19 dims, Table
 the two 128-d region blocks, which :func:`support_design` appends):
 
 ====  ====  ============================================================================
-G1    2     ``H_i^b - H_j^t`` (signed vertical gap) and the horizontal box gap ``V(i, j)``
+G1    2     minimum vertical and horizontal distances between the two regions' 3D boxes
+            (0 where they overlap; the horizontal one is ``V(i, j)`` of eq. 7.6)
 G2    1     distance between the 3D centroids
-G3    2     ``H_i^b`` and ``H_j^t``
+G3    2     ``H_i^b`` and ``H_j^t`` (so ``H_i^b - H_j^t`` of eq. 7.6 is linear in the features)
 G4    1     fraction of ``j``'s depths farther from the viewer than ``i``'s median depth
 G5    1     fraction of ``i``'s floor-plane points inside the convex hull of ``j``'s footprint
 G6    1     the same for the hull of ``j``'s horizontal points
@@ -250,7 +251,9 @@ def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *
     box_max = np.array([g.box_max for g in geos]).reshape(n, 3)
     centroid = np.array([g.centroid for g in geos]).reshape(n, 3)
     bottom, top = box_min[:, 2], box_max[:, 2]
-    _, hgap = box_gaps(np.nan_to_num(box_min), np.nan_to_num(box_max))
+    vgap, hgap = box_gaps(np.nan_to_num(box_min), np.nan_to_num(box_max))
+    vgap[~has_depth, :] = 0.0
+    vgap[:, ~has_depth] = 0.0
     hgap[~has_depth, :] = 0.0
     hgap[:, ~has_depth] = 0.0
     n_h = np.array([g.n_horizontal for g in geos], dtype=np.float64)
@@ -270,7 +273,7 @@ def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *
     pair = np.zeros((n, n + 1, N_PAIR), np.float32)
     bot = np.nan_to_num(bottom)
     tp = np.nan_to_num(top)
-    pair[:, :n, 0] = bot[:, None] - tp[None, :]
+    pair[:, :n, 0] = vgap
     pair[:, :n, 1] = hgap
     cen = np.nan_to_num(centroid)
     pair[:, :n, 2] = np.linalg.norm(cen[:, None, :] - cen[None, :, :], axis=-1)
@@ -296,7 +299,7 @@ def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *
     pair[:, :, 16] = n_neigh[:, None]
     pair[:, :n, 17] = adjacency
     # the hallucinated hidden floor (column n): height 0, under and around everything
-    pair[:, n, 0] = bot
+    pair[:, n, 0] = np.maximum(bot, 0.0)
     pair[:, n, 1] = 0.0
     pair[:, n, 2] = np.abs(cen[:, 2])
     pair[:, n, 3] = bot
