@@ -57,14 +57,12 @@ def schema_of(frames: dict, names: tuple[str, ...], fmt: str = FORMAT) -> dict:
     return {"format": fmt, "arrays": kinds}
 
 
-def required_bump(report: DiffReport, *, parent_schema: dict, schema: dict,
-                  parent_names: tuple[str, ...], names: tuple[str, ...]) -> str:
+def required_bump(report: DiffReport, *, parent_schema: dict, schema: dict) -> str:
     """The semantic-version part a change calls for: ``major``, ``minor``, ``patch`` or ``none``.
 
     See the module docstring for the rules; :meth:`DiffReport.kind` decides minor vs patch.
     """
-    renumbered = tuple(names[: len(parent_names)]) != tuple(parent_names)
-    if parent_schema != schema or report.removed_frames or report.vocabulary_removed or renumbered:
+    if parent_schema != schema:
         return "major"
     return report.kind()
 
@@ -212,8 +210,7 @@ def check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
     bump = required_bump(
         report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
                                         parent_ds.manifest["format"]),
-        schema=schema_of(writer.frames, writer.names),
-        parent_names=parent_ds.names, names=tuple(writer.names))
+        schema=schema_of(writer.frames, writer.names))
     check_version(parent_ds.version, writer.version, bump)
     changelog = (f"A {bump} change from {parent_ds.version} (rules: "
                  f"docs/building-and-exporting.md).\n\n{report.to_markdown()}\n")

@@ -49,10 +49,9 @@ def test_expected_version_and_check():
 
 def test_required_bump_rules():
     schema = {"format": "f", "arrays": ["depth", "rgb"]}
-    names = ("a", "b")
 
     def bump(report, **kw):
-        args = dict(parent_schema=schema, schema=schema, parent_names=names, names=names)
+        args = dict(parent_schema=schema, schema=schema)
         args.update(kw)
         return b.required_bump(report, **args)
 
@@ -63,8 +62,9 @@ def test_required_bump_rules():
     assert bump(DiffReport("x", "y", split_changes={"default": {}})) == "patch"
     assert bump(DiffReport("x", "y", removed_frames=["s/1"])) == "major"
     assert bump(DiffReport("x", "y"), schema={"format": "f", "arrays": ["rgb"]}) == "major"
-    assert bump(DiffReport("x", "y", vocabulary_added=["c"]), names=("a", "b", "c")) == "minor"
-    assert bump(DiffReport("x", "y"), names=("b", "a")) == "major"  # label ids change meaning
+    assert bump(DiffReport("x", "y", vocabulary_added=["c"])) == "minor"
+    assert bump(DiffReport("x", "y", vocabulary_removed=["c"])) == "major"
+    assert bump(DiffReport("x", "y", vocabulary_renumbered=True)) == "major"  # label ids change meaning
 
 
 def test_build_default_labelled_set_splits_and_provenance(tmp_path):

@@ -231,7 +231,8 @@ def test_diff_reports_frames_labels_splits(store):
     assert report.kind() == "patch"
     report = diff(b, c)
     assert report.added_frames == [make_frame(9).frame_id] and report.removed_frames == ids
-    assert report.vocabulary_added == ["book"] and report.kind() == "minor"
+    assert report.vocabulary_added == ["book"] and not report.vocabulary_renumbered
+    assert report.kind() == "major"  # frames were removed
     assert diff(a, a).empty and diff(a, a).kind() == "none"
 
 
@@ -271,3 +272,12 @@ def test_extra_ground_truth_arrays(store):
         writer.add_frame(frame, make_annotation(frame), extras={"extent": ~extent})
         writer.add_frame(other, None)
     assert diff(ds, store.open("syn", "1.0.1")).changed_frames == [frame.frame_id]
+
+
+def test_renumbered_vocabulary_is_major(store):
+    with store.create("syn", "1.0.0", names=NAMES) as writer:
+        writer.add_frame(make_frame(0))
+    with store.create("syn", "2.0.0", names=NAMES[::-1], parent="1.0.0") as writer:
+        writer.add_frame(make_frame(0))
+    report = diff(store.open("syn", "1.0.0"), store.open("syn", "2.0.0"))
+    assert report.vocabulary_renumbered and report.kind() == "major"

@@ -34,6 +34,7 @@ class DiffReport:
     split_changes: dict[str, dict[str, dict[str, list[str]]]] = field(default_factory=dict)
     vocabulary_added: list[str] = field(default_factory=list)
     vocabulary_removed: list[str] = field(default_factory=list)
+    vocabulary_renumbered: bool = False   # an existing name got a different label id
     camera_changed: bool = False
 
     @property
@@ -45,9 +46,13 @@ class DiffReport:
     def kind(self) -> str:
         """The semantic-version part this change calls for: ``major``, ``minor``, ``patch`` or ``none``.
 
-        New frames or new annotations: minor; corrected labels or data: patch; the format itself
-        (schema) changing is major and is decided by the builder, not by content.
+        Removed frames, removed or renumbered vocabulary names: major (existing users' code and
+        label ids break); new frames, new annotations or new names: minor; corrected labels,
+        data or splits: patch. A change of the storage schema itself is also major; the builder
+        decides that one (:func:`nyud.build.required_bump`).
         """
+        if self.removed_frames or self.vocabulary_removed or self.vocabulary_renumbered:
+            return "major"
         if self.added_frames or any(c.annotation_added for c in self.label_changes) or self.vocabulary_added:
             return "minor"
         if self.empty:
@@ -112,6 +117,7 @@ def diff(a: DatasetVersion, b: DatasetVersion) -> DiffReport:
     names_a, names_b = set(a.names), set(b.names)
     report.vocabulary_added = [n for n in b.names if n not in names_a]
     report.vocabulary_removed = [n for n in a.names if n not in names_b]
+    report.vocabulary_renumbered = tuple(b.names[: len(a.names)]) != tuple(a.names) and not report.vocabulary_removed
     for set_name in sorted(set(a.splits) | set(b.splits)):
         pa, pb = a.splits.get(set_name, {}), b.splits.get(set_name, {})
         for part in sorted(set(pa) | set(pb)):
