@@ -1,6 +1,6 @@
 """nyud extract throughput (frames/s): in-process loop vs dask with 1 and 2 local workers.
 
-Workload: 4 scenes x 4 frames of 640x480 (sync, decode, toolbox registration, hash, write).
+Workload: 4 scenes x 10 frames of 640x480 (sync, decode, toolbox registration, hash, write).
 Every round writes into a fresh folder, so nothing is skipped by the resume logic; a last
 benchmark measures the resume pass itself (everything verified and skipped).
 """
@@ -18,7 +18,7 @@ from nyud.camera import CameraParams
 from nyud.capture.extract import ExtractOptions, extract
 from nyud.records import AccelSample
 
-SCENES, FRAMES = 4, 4
+SCENES, FRAMES = 4, 10
 _counter = itertools.count()
 
 
