@@ -57,18 +57,28 @@ def _frame(cap, k: int, rng, naive: bool = False) -> int:
     return size + len(encode_rgb_ppm(rgb))
 
 
-def test_rgbd_frame(benchmark, capture):
+def _measure(benchmark, capture, naive: bool) -> None:
     rng = np.random.default_rng(1)
     counter = iter(range(10**6))
-    benchmark.pedantic(lambda: _frame(capture, next(counter), rng), rounds=15, warmup_rounds=2)
+    cpu = []
+
+    def one():
+        start = time.process_time()
+        _frame(capture, next(counter), rng, naive)
+        cpu.append(time.process_time() - start)
+
+    benchmark.pedantic(one, rounds=15, warmup_rounds=2)
     benchmark.extra_info["frames_per_second"] = 1.0 / benchmark.stats["mean"]
+    # CPU time is what one free core would need: robust to other load on a shared machine
+    benchmark.extra_info["frames_per_cpu_second"] = 1.0 / float(np.median(cpu[2:]))
+
+
+def test_rgbd_frame(benchmark, capture):
+    _measure(benchmark, capture, naive=False)
 
 
 def test_rgbd_frame_naive_shadows(benchmark, capture):
-    rng = np.random.default_rng(1)
-    counter = iter(range(10**6))
-    benchmark.pedantic(lambda: _frame(capture, next(counter), rng, naive=True), rounds=15, warmup_rounds=2)
-    benchmark.extra_info["frames_per_second"] = 1.0 / benchmark.stats["mean"]
+    _measure(benchmark, capture, naive=True)
 
 
 def _tree_rss(pid: int) -> int:

@@ -25,30 +25,50 @@ class Hits:
     """Result of casting one camera's rays (``(H, W)`` unless noted).
 
     ``z`` is the depth along the camera's optical axis (inf where nothing is hit), ``object_ids``
-    the 1-based object id (0 = none), ``points``/``normals`` ``(H, W, 3)`` world hit points and unit
-    normals facing the camera, ``cos_incidence`` ``|n . ray|`` of the unit ray.
+    the 1-based object id (0 = none), ``cos_incidence`` ``|n . ray|`` of the unit ray; ``rays``
+    ``(H, W, 3)`` the world ray directions (camera z = 1) from ``centre``. World hit points,
+    unit normals facing the camera and unit ray directions are computed on first use.
     """
 
     z: np.ndarray
     object_ids: np.ndarray
-    normals: np.ndarray
+    raw_normals: np.ndarray
+    sign: np.ndarray
     cos_incidence: np.ndarray
-    directions: np.ndarray
     rays: np.ndarray
     centre: np.ndarray
+    inv_norm: np.ndarray
     _points: np.ndarray | None = None
+    _normals: np.ndarray | None = None
 
     @property
     def points(self) -> np.ndarray:
-        """World hit points ``(H, W, 3)`` (computed on first use)."""
+        """World hit points ``(H, W, 3)``."""
         if self._points is None:
             self._points = self.centre + self.rays * np.where(np.isfinite(self.z), self.z, np.float32(0))[..., None]
         return self._points
+
+    @property
+    def normals(self) -> np.ndarray:
+        """Unit normals ``(H, W, 3)`` turned towards the camera."""
+        if self._normals is None:
+            self._normals = self.raw_normals * self.sign[..., None]
+        return self._normals
+
+    @property
+    def directions(self) -> np.ndarray:
+        """Unit ray directions ``(H, W, 3)``."""
+        return self.rays * self.inv_norm[..., None]
 
     def points_at(self, flat_index: np.ndarray) -> np.ndarray:
         """World hit points of the pixels with the given flat indices, ``(n, 3)``."""
         z = self.z.ravel()[flat_index]
         return self.centre + np.take(self.rays.reshape(-1, 3), flat_index, axis=0) * z[:, None]
+
+    def normals_at(self, flat_index: np.ndarray) -> np.ndarray:
+        """Camera-facing unit normals of the given pixels, ``(n, 3)``."""
+        sign = self.sign.ravel()[flat_index]
+        return np.take(self.raw_normals.reshape(-1, 3), flat_index, axis=0) * sign[:, None]
 
 
 class SceneRenderer:
@@ -86,22 +106,21 @@ class SceneRenderer:
         """Cast camera-frame rays (z = 1) from a camera at ``centre`` with world rotation ``r_wc``."""
         o3d = self.o3d
         rays_cam = np.asarray(rays_cam, np.float32)
-        dirs = rays_cam @ r_wc.T.astype(np.float32)
         centre = np.asarray(centre, np.float32)
-        rays = np.empty(dirs.shape[:-1] + (6,), np.float32)
+        rays = np.empty(rays_cam.shape[:-1] + (6,), np.float32)
+        dirs = rays[..., 3:]
+        np.matmul(rays_cam, r_wc.T.astype(np.float32), out=dirs)
         rays[..., :3] = centre
-        rays[..., 3:] = dirs
         ans = self.raycaster.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
         z = ans["t_hit"].numpy()  # in units of the direction, whose camera z is 1: depth along the axis
         gid = ans["geometry_ids"].numpy()
-        hit = np.isfinite(z)
-        ids = np.where(hit, gid + np.uint32(1), np.uint32(0)).astype(np.int32)
+        ids = (gid + np.uint32(1)).astype(np.int32)  # INVALID_ID (2**32 - 1) wraps to 0 = no object
         normals = ans["primitive_normals"].numpy()
-        unit = dirs * _inverse_norms(rays_cam)[..., None]  # |R d| = |d|
-        facing = np.einsum("...i,...i->...", normals, unit)
-        normals = normals * np.where(facing > 0, np.float32(-1), np.float32(1))[..., None]
-        return Hits(z=z, object_ids=ids, normals=normals, cos_incidence=np.abs(facing), directions=unit,
-                    rays=dirs, centre=centre)
+        inv_norm = _inverse_norms(rays_cam)  # |R d| = |d|
+        facing = np.einsum("...i,...i->...", normals, dirs) * inv_norm
+        sign = np.where(facing > 0, np.float32(-1), np.float32(1))
+        return Hits(z=z, object_ids=ids, raw_normals=normals, sign=sign, cos_incidence=np.abs(facing),
+                    rays=dirs, centre=centre, inv_norm=inv_norm)
 
     def occluded_from(self, hits: Hits, source: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Whether the segment from each masked hit point to ``source`` is blocked (shadow test)."""
@@ -112,7 +131,7 @@ class SceneRenderer:
             return out.reshape(mask.shape)
         rays = np.empty((idx.size, 6), np.float32)
         rays[:, :3] = hits.points_at(idx)
-        rays[:, :3] += np.take(hits.normals.reshape(-1, 3), idx, axis=0) * np.float32(2e-3)  # step off the surface
+        rays[:, :3] += hits.normals_at(idx) * np.float32(2e-3)  # step off the surface
         rays[:, 3:] = np.asarray(source, np.float32) - rays[:, :3]
         blocked = self.raycaster.test_occlusions(o3d.core.Tensor.from_numpy(rays), tnear=1e-4, tfar=1.0 - 1e-4,
                                                  nthreads=self.nthreads).numpy()
@@ -158,7 +177,7 @@ def albedo_map(r: SceneRenderer, hits: Hits) -> np.ndarray:
     pattern = r.pattern[ids]
     code = {name: k for k, name in enumerate(_PATTERNS)}
     points = hits.points.reshape(-1, 3)
-    normals = hits.normals.reshape(-1, 3)
+    normals = hits.raw_normals.reshape(-1, 3)  # only |n| matters for the texture axes
     for name in ("planks", "tiles", "grain", "stripes", "fabric"):
         idx = np.flatnonzero(pattern == code[name])
         if idx.size == 0:
@@ -202,17 +221,17 @@ def shade(r: SceneRenderer, hits: Hits) -> np.ndarray:
     to_light = np.asarray(light.position, np.float32) - hits.points
     dist2 = np.einsum("...i,...i->...", to_light, to_light)
     to_light *= (1.0 / (np.sqrt(dist2) + 1e-9))[..., None]
-    ndl = np.clip(np.einsum("...i,...i->...", hits.normals, to_light), 0, None)
+    ndl = np.clip(np.einsum("...i,...i->...", hits.raw_normals, to_light) * hits.sign, 0, None)
     falloff = light.intensity / (1.0 + 0.08 * dist2)
     colour = np.asarray(light.colour, np.float32)
     radiance = alb * (light.ambient + falloff * ndl)[..., None] * colour
     spec = r.specular[ids]
     if np.any(spec > 0):
-        half = to_light - hits.directions
         shiny = np.flatnonzero(spec.ravel() > 0)
-        half = half.reshape(-1, 3)[shiny]
+        half = to_light.reshape(-1, 3)[shiny] - (hits.rays.reshape(-1, 3)[shiny]
+                                                   * hits.inv_norm.ravel()[shiny][:, None])
         half /= np.linalg.norm(half, axis=-1, keepdims=True) + 1e-9
-        ndh = np.clip(np.einsum("ij,ij->i", hits.normals.reshape(-1, 3)[shiny], half), 0, None)
+        ndh = np.clip(np.einsum("ij,ij->i", hits.normals_at(shiny), half), 0, None)
         flat = radiance.reshape(-1, 3)
         flat[shiny] += (spec.ravel()[shiny] * falloff.ravel()[shiny] * ndh ** 40)[:, None] * colour
     emissive = r.emissive[ids]
