@@ -410,3 +410,38 @@ def test_flying_pixels_lie_between_foreground_and_background():
     near_edge = [pole[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2].any() and (~pole[max(y - 1, 0):y + 2,
                  max(x - 1, 0):x + 2]).any() for y, x in zip(ys, xs)]
     assert all(near_edge)
+
+
+def test_rooms_meet_the_specification():
+    from nyud.synth.scene import _aabb
+
+    shapes, furniture_counts, touching = set(), [], 0
+    for seed in range(40):
+        stype = ["bedroom", "kitchen", "living_room", "office", "dining_room", "home_office", "study",
+                 "classroom"][seed % 8]
+        scene = build_scene(f"{stype}_0001", stype, seed)
+        rects = scene.room.rects
+        shapes.add(len(rects))
+        xs = [p[0] for p in scene.room.outline]
+        zs = [p[1] for p in scene.room.outline]
+        assert 3.0 <= max(xs) <= 8.0 and 3.0 <= max(zs) <= 8.0
+        names = [o.name for o in scene.objects]
+        assert names.count("floor") == 1 and names.count("ceiling") == 1
+        assert names.count("wall") == len(scene.room.outline)
+        assert all(n in STRUCTURE_CLASS for n in names)
+        furniture = [o for o in scene.objects if o.supporter is not None and o.name not in ("wall", "ceiling")
+                     and scene.object(o.supporter).name == "floor"]
+        furniture_counts.append(len(furniture))
+        boxes = [_aabb(o.parts) for o in furniture]
+        for i, (a0, b0, a1, b1) in enumerate(boxes):
+            assert scene.room.contains(np.array([a0, a1]), np.array([b0, b1])).all()
+            for c0, d0, c1, d1 in boxes[i + 1:]:
+                overlap = min(a1, c1) - max(a0, c0), min(b1, d1) - max(b0, d0)
+                assert min(overlap) <= 1e-6  # footprints never interpenetrate
+                touching += min(overlap) > -1e-6
+        # instance numbers count up within each class
+        for cls in set(names):
+            assert sorted(o.instance for o in scene.objects if o.name == cls) == list(range(1, names.count(cls) + 1))
+    assert shapes == {1, 2}  # rectangular and L-shaped rooms
+    assert min(furniture_counts) >= 3 and max(furniture_counts) <= 15
+    assert touching > 0  # some furniture touches (night stands by beds)

@@ -63,16 +63,23 @@ def polygons_for(mask: np.ndarray, rng: np.random.Generator, bias: float) -> lis
 
 def labelme_xml(filename: str, folder: str, objects: list[tuple[str, np.ndarray, bool]],
                 size: tuple[int, int], when: _dt.datetime, username: str = "turker") -> str:
-    """MIT LabelMe annotation XML (nyu-formats.md section 13) for ``(name, polygon, deleted)`` objects."""
+    """MIT LabelMe annotation XML (nyu-formats.md section 13) for ``(name, polygon, deleted)`` objects.
+
+    ``<occluded>`` is ``yes`` for objects drawn as several polygons (split by an occluder).
+    """
     parts = ["<annotation>", f"<filename>{escape(filename)}</filename>", f"<folder>{escape(folder)}</folder>",
              "<source><sourceImage>nyud synthetic capture</sourceImage>"
              "<sourceAnnotation>LabelMe Webtool</sourceAnnotation></source>"]
+    pieces: dict[str, int] = {}
+    for name, _poly, deleted in objects:
+        if not deleted:
+            pieces[name] = pieces.get(name, 0) + 1
     for k, (name, poly, deleted) in enumerate(objects):
         stamp = (when + _dt.timedelta(seconds=37 * k)).strftime("%d-%b-%Y %H:%M:%S")
         pts = "".join(f"<pt><x>{_num(x)}</x><y>{_num(y)}</y></pt>" for x, y in poly)
         parts.append(
             f"<object><name>{escape(name)}</name><deleted>{int(deleted)}</deleted><verified>0</verified>"
-            f"<occluded>no</occluded><attributes></attributes><parts><hasparts></hasparts><ispartof></ispartof>"
+            f"<occluded>{'yes' if pieces.get(name, 0) > 1 else 'no'}</occluded><attributes></attributes><parts><hasparts></hasparts><ispartof></ispartof>"
             f"</parts><date>{stamp}</date><id>{k}</id><polygon><username>{escape(username)}</username>{pts}"
             f"</polygon></object>")
         if k == 0:

@@ -475,6 +475,7 @@ class _Builder:
     wall_spans: dict[int, list[tuple[float, float, float, float]]] = field(default_factory=dict)  # s0,s1,y0,y1
     surfaces: list[Surface] = field(default_factory=list)
     wall_ids: list[int] = field(default_factory=list)
+    behind: int | None = None  # the wall behind the operator
 
     def add(self, name: str, parts: list[Primitive], yaw: float, supporter: int | None,
             support_type: int | None) -> SceneObject:
@@ -534,7 +535,8 @@ def build_scene(scene_id: str, scene_type: str, seed: int) -> Scene:
 
     reaches = np.array([reach(w) for w in walls])
     best = np.flatnonzero(reaches >= reaches.max() - 0.3)
-    a, e, n = walls[int(best[int(rng.integers(len(best)))])]
+    b.behind = int(best[int(rng.integers(len(best)))])
+    a, e, n = walls[b.behind]
     along = (e - a) / np.linalg.norm(e - a)
     s = _u(rng, 0.35, 0.65) * np.linalg.norm(e - a)
     stand = a + along * s + n * _u(rng, 0.8, 1.1)
@@ -650,6 +652,8 @@ def _candidate_pose(b: _Builder, piece: _Piece, walls, anchors, rng):
         yaw = float(rng.integers(4)) * np.pi / 2 + _u(rng, -0.08, 0.08)
         return origin, yaw, None
     wall_index = int(rng.integers(len(walls)))
+    if wall_index == b.behind and rng.random() < 0.85:
+        return None  # mostly furnish the walls the camera sees
     a, e, n = walls[wall_index]
     length = float(np.linalg.norm(e - a))
     if length < w + 0.1:
