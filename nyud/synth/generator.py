@@ -378,16 +378,14 @@ def generate(out: str | Path, config: SynthConfig, *, workers: int = 1, schedule
     if config.calibration_views:
         jobs.append((generate_calibration, (str(out), config)))
     results = _run(jobs, workers, scheduler, progress)
-    scenes = [r for r in results if r is not None and "id" in r]
-    scenes.sort(key=lambda s: specs_index(specs, s["id"]))
+    order = {spec.scene_id: spec.index for spec in specs}
+    scenes = sorted((r for r in results if "id" in r), key=lambda entry: order[entry["id"]])
+    calibration = next((r for r in results if "calibration_views" in r), {"calibration_views": 0})
     summary = {"seed": config.seed, "duration": config.duration, "scenes": scenes,
+               "calibration_views": calibration["calibration_views"],
                "class_names": list(CLASS_NAMES), "generator": "nyud.synth"}
     write_json(out / "scenes.json", summary)
     return summary
-
-
-def specs_index(specs: list[SceneSpec], scene_id: str) -> int:
-    return next(s.index for s in specs if s.scene_id == scene_id)
 
 
 def _run(jobs, workers: int, scheduler: str | None, progress) -> list:
