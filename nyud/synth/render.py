@@ -94,6 +94,8 @@ class SceneRenderer:
         self.dark = np.zeros(n, bool)
         self.transparent = np.zeros(n, bool)
         self.emissive = np.zeros(n, np.float32)
+        #: patterns that need texture coordinates
+        self.textured = np.array([p in ("planks", "tiles", "grain", "stripes", "fabric") for p in _PATTERNS])
         for obj in scene.objects:
             m, i = obj.material, obj.object_id
             self.albedo[i], self.albedo2[i] = m.albedo, m.albedo2
@@ -176,16 +178,22 @@ def albedo_map(r: SceneRenderer, hits: Hits) -> np.ndarray:
     out = r.albedo[ids]
     pattern = r.pattern[ids]
     code = {name: k for k, name in enumerate(_PATTERNS)}
-    points = hits.points.reshape(-1, 3)
-    normals = hits.raw_normals.reshape(-1, 3)  # only |n| matters for the texture axes
+    textured = np.flatnonzero(r.textured[pattern])
+    if textured.size == 0:
+        return out.reshape(hits.object_ids.shape + (3,))
+    # texture coordinates once for every textured pixel (only |n| matters for the axes)
+    points = np.take(hits.points.reshape(-1, 3), textured, axis=0)
+    normals = np.take(hits.raw_normals.reshape(-1, 3), textured, axis=0)
+    s_all, t_all = texture_coordinates(points, normals)
+    sub_all = ids[textured]
+    scale = r.scale[sub_all]
+    s_all, t_all = s_all / scale, t_all / scale
+    pat_all = pattern[textured]
     for name in ("planks", "tiles", "grain", "stripes", "fabric"):
-        idx = np.flatnonzero(pattern == code[name])
-        if idx.size == 0:
+        sel = np.flatnonzero(pat_all == code[name])
+        if sel.size == 0:
             continue
-        sub = ids[idx]
-        s, t = texture_coordinates(points[idx], normals[idx])
-        scale = r.scale[sub]
-        s, t = s / scale, t / scale
+        idx, sub, s, t = textured[sel], sub_all[sel], s_all[sel], t_all[sel]
         shade_ = None
         if name == "planks":
             board = np.floor(s)
@@ -193,9 +201,9 @@ def albedo_map(r: SceneRenderer, hits: Hits) -> np.ndarray:
             grain = 0.06 * np.sin(t * 9.0 + 2.0 * np.sin(s * 3.0 + board))
             shade_ = (1 + grain) * np.where((s - board) < 0.04, 0.6, 1.0)
         elif name == "tiles":
-            fs, ft = s - np.floor(s), t - np.floor(t)
-            checker = ((np.floor(s) + np.floor(t)) % 2) * 0.3
-            mix = np.where((fs < 0.03) | (ft < 0.03), 1.0, checker)
+            fs, ft = np.floor(s), np.floor(t)
+            checker = ((fs + ft) % 2) * 0.3
+            mix = np.where(((s - fs) < 0.03) | ((t - ft) < 0.03), 1.0, checker)
         elif name == "grain":
             mix = 0.35 * (0.5 + 0.5 * np.sin(s * 2.0 + 1.5 * np.sin(t * 0.3)))
         elif name == "stripes":
@@ -206,36 +214,51 @@ def albedo_map(r: SceneRenderer, hits: Hits) -> np.ndarray:
         col = out[idx]
         if mix is not None:
             mix = mix.astype(np.float32)[:, None]
-            col = col * (1 - mix) + r.albedo2[sub] * mix
+            col = col + (r.albedo2[sub] - col) * mix
         if shade_ is not None:
-            col = col * shade_.astype(np.float32)[:, None]
+            col *= shade_.astype(np.float32)[:, None]
         out[idx] = col
     return out.reshape(hits.object_ids.shape + (3,))
 
 
 def shade(r: SceneRenderer, hits: Hits) -> np.ndarray:
-    """Linear radiance ``(H, W, 3)`` of the hits (before exposure and the camera's response)."""
+    """Linear radiance ``(H, W, 3)`` of the hits (before exposure and the camera's response).
+
+    ``L = albedo * (ambient + I cos(theta) / (1 + 0.08 d^2)) * colour`` + Blinn-Phong
+    ``specular * I (n . h)^40 / (1 + 0.08 d^2) * colour`` + ``albedo * emissive``.
+    """
     ids = hits.object_ids
     alb = albedo_map(r, hits)
     light = r.light
+    colour = np.asarray(light.colour, np.float32)
+    emissive = r.emissive[ids]
+    glow = np.flatnonzero(emissive.ravel() > 0)
+    glow_term = alb.reshape(-1, 3)[glow] * emissive.ravel()[glow][:, None] if glow.size else None
     to_light = np.asarray(light.position, np.float32) - hits.points
     dist2 = np.einsum("...i,...i->...", to_light, to_light)
-    to_light *= (1.0 / (np.sqrt(dist2) + 1e-9))[..., None]
-    ndl = np.clip(np.einsum("...i,...i->...", hits.raw_normals, to_light) * hits.sign, 0, None)
-    falloff = light.intensity / (1.0 + 0.08 * dist2)
-    colour = np.asarray(light.colour, np.float32)
-    radiance = alb * (light.ambient + falloff * ndl)[..., None] * colour
-    spec = r.specular[ids]
-    if np.any(spec > 0):
-        shiny = np.flatnonzero(spec.ravel() > 0)
-        half = to_light.reshape(-1, 3)[shiny] - (hits.rays.reshape(-1, 3)[shiny]
-                                                   * hits.inv_norm.ravel()[shiny][:, None])
+    inv_dist = 1.0 / (np.sqrt(dist2) + np.float32(1e-9))
+    ndl = np.einsum("...i,...i->...", hits.raw_normals, to_light) * (inv_dist * hits.sign)
+    falloff = light.intensity / (1.0 + np.float32(0.08) * dist2)
+    field = light.ambient + falloff * np.maximum(ndl, 0)
+    radiance = alb
+    radiance *= field[..., None]
+    radiance *= colour
+    flat = radiance.reshape(-1, 3)
+    spec = r.specular[ids].ravel()
+    shiny = np.flatnonzero(spec > 0)
+    if shiny.size:
+        half = (to_light.reshape(-1, 3)[shiny] * inv_dist.ravel()[shiny][:, None]
+                - hits.rays.reshape(-1, 3)[shiny] * hits.inv_norm.ravel()[shiny][:, None])
         half /= np.linalg.norm(half, axis=-1, keepdims=True) + 1e-9
-        ndh = np.clip(np.einsum("ij,ij->i", hits.normals_at(shiny), half), 0, None)
-        flat = radiance.reshape(-1, 3)
-        flat[shiny] += (spec.ravel()[shiny] * falloff.ravel()[shiny] * ndh ** 40)[:, None] * colour
-    emissive = r.emissive[ids]
-    if np.any(emissive):
-        radiance += alb * emissive[..., None]
+        ndh = np.maximum(np.einsum("ij,ij->i", hits.normals_at(shiny), half), 0)
+        ndh8 = ndh * ndh
+        ndh8 *= ndh8
+        ndh8 *= ndh8
+        ndh40 = ndh8 * ndh8
+        ndh40 *= ndh40
+        ndh40 *= ndh8  # (n.h)^40 = ((n.h)^8)^5
+        flat[shiny] += (spec[shiny] * falloff.ravel()[shiny] * ndh40)[:, None] * colour
+    if glow_term is not None:
+        flat[glow] += glow_term
     radiance[ids == 0] = 0
     return radiance
