@@ -410,7 +410,7 @@ def _run(jobs, workers: int, scheduler: str | None, progress) -> list:
                 client = Client(scheduler, timeout=10)
             except OSError as exc:
                 raise UserError(f"cannot connect to the dask scheduler: {exc}", field="scheduler",
-                                got=scheduler) from None
+                                expected="the address of a running dask scheduler", got=scheduler) from None
         with client:
             futures = [client.submit(fn, *args, pure=False) for fn, args in jobs]
             results = [f.result() for f in progress.track(as_completed(futures), total=len(futures), desc="synth")]
