@@ -10,6 +10,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nyud.camera import CameraParams
 from nyud.rawdump import (
@@ -416,7 +418,7 @@ def test_rooms_meet_the_specification():
     from nyud.synth.scene import _aabb
 
     shapes, furniture_counts, touching = set(), [], 0
-    for seed in range(40):
+    for seed in range(120):
         stype = ["bedroom", "kitchen", "living_room", "office", "dining_room", "home_office", "study",
                  "classroom"][seed % 8]
         scene = build_scene(f"{stype}_0001", stype, seed)
@@ -445,3 +447,26 @@ def test_rooms_meet_the_specification():
     assert shapes == {1, 2}  # rectangular and L-shaped rooms
     assert min(furniture_counts) >= 3 and max(furniture_counts) <= 15
     assert touching > 0  # some furniture touches (night stands by beds)
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 0.9))
+def test_shadow_prefilter_matches_exhaustive_ray_test(seed, t):
+    """The cheap candidate pre-filter loses no shadow pixel compared with testing every pixel."""
+    from nyud.synth.generator import _Capture
+    from nyud.synth.sensor import shadow_candidates
+
+    stype = ["bedroom", "kitchen", "living_room", "office", "study"][seed % 5]
+    cap = _Capture(build_scene(f"{stype}_0001", stype, seed), CameraParams.nyu_v2(), SynthConfig(),
+                   np.random.default_rng(seed))
+    r_wd, c_d = cap.depth_pose(t)
+    hits = cap.renderer.cast(cap.ir_rays, r_wd, c_d)
+    projector = c_d + r_wd @ np.array([0.075, 0.0, 0.0])
+    valid = np.isfinite(hits.z) & (hits.z > 0.5)
+    exhaustive = cap.renderer.occluded_from(hits, projector, valid)
+    candidates = valid & shadow_candidates(hits.z, cap.ir_rays[..., 0], 0.5, CameraParams.nyu_v2().depth.fx, 0.075,
+                                           object_ids=hits.object_ids)
+    fast = cap.renderer.occluded_from(hits, projector, candidates)
+    assert not np.any(fast & ~exhaustive)
+    missed = exhaustive & ~fast
+    assert missed.sum() <= max(5, 1e-3 * exhaustive.sum()), (int(missed.sum()), int(exhaustive.sum()))

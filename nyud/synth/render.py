@@ -38,6 +38,7 @@ class Hits:
     rays: np.ndarray
     centre: np.ndarray
     inv_norm: np.ndarray
+    rays_cam: np.ndarray | None = None
     _points: np.ndarray | None = None
     _normals: np.ndarray | None = None
 
@@ -122,7 +123,7 @@ class SceneRenderer:
         facing = np.einsum("...i,...i->...", normals, dirs) * inv_norm
         sign = np.where(facing > 0, np.float32(-1), np.float32(1))
         return Hits(z=z, object_ids=ids, raw_normals=normals, sign=sign, cos_incidence=np.abs(facing),
-                    rays=dirs, centre=centre, inv_norm=inv_norm)
+                    rays=dirs, centre=centre, inv_norm=inv_norm, rays_cam=rays_cam)
 
     def occluded_from(self, hits: Hits, source: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Whether the segment from each masked hit point to ``source`` is blocked (shadow test)."""

@@ -648,6 +648,8 @@ def _candidate_pose(b: _Builder, piece: _Piece, walls, anchors, rng):
     free_standing = name in ("table", "coffee table") or (name == "desk" and rng.random() < 0.4) or name == "chair"
     if free_standing:
         x0, z0, x1, z1 = _pick(rng, b.room.rects)
+        if x1 - x0 < 1.3 or z1 - z0 < 1.3:  # a narrow arm of an L-shaped room
+            return None
         origin = np.array([_u(rng, x0 + 0.6, x1 - 0.6), 0.0, _u(rng, z0 + 0.6, z1 - 0.6)])
         yaw = float(rng.integers(4)) * np.pi / 2 + _u(rng, -0.08, 0.08)
         return origin, yaw, None
