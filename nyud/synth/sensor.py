@@ -143,7 +143,7 @@ def raw_depth(renderer: SceneRenderer, hits: Hits, projector: np.ndarray, rng: n
         mixw = rng.uniform(0.2, 0.8, fly.size)
         flat = z.ravel()
         flat[fly] = zmin.ravel()[fly] + mixw * (zmax.ravel()[fly] - zmin.ravel()[fly])
-    noise = rng.standard_normal(shape, dtype=np.float32) * np.float32(model.sigma_raw) if model.noise else 0.0
+    noise = _gaussian(rng, shape) * np.float32(model.sigma_raw) if model.noise else 0.0
     raw = model.quantise(z, noise)
     invalid = ~((z >= model.min_range) & (z <= model.max_range) & (raw >= 0) & (raw < model.param2 - 1))
     if model.shadows:
