@@ -35,7 +35,7 @@ import numpy as np
 
 from nyud.camera import CameraParams
 from nyud.errors import InputFormatError, UserError
-from nyud.io import atomic_write_bytes, atomic_write_text
+from nyud.io import atomic_write_bytes, atomic_write_text, npz_bytes
 from nyud.records import AccelSample, Frame
 
 __all__ = [
@@ -57,7 +57,6 @@ __all__ = [
 FRAME_SCHEMA = "nyud.frame/1"
 CAMERA_FILE = "camera.json"
 _ARRAYS = ("rgb", "depth", "raw_depth", "filled_depth")
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def scene_type_of(scene_id: str) -> str:
@@ -90,17 +89,8 @@ def frame_paths(folder: str | Path, frame_id: str) -> FramePaths:
 
 
 def encode_npz(arrays: dict[str, np.ndarray]) -> bytes:
-    """A ``.npz`` (readable by ``np.load``) with fixed timestamps: same arrays -> same bytes."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
-        for key in sorted(arrays):
-            member = io.BytesIO()
-            np.lib.format.write_array(member, np.ascontiguousarray(arrays[key]), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, member.getvalue(), compresslevel=1)
-    return buf.getvalue()
+    """A ``.npz`` with fixed timestamps: same arrays -> same bytes (:func:`nyud.io.npz_bytes`)."""
+    return npz_bytes(arrays, compresslevel=1)
 
 
 def _accel_to_dict(sample: AccelSample | None) -> dict | None:
