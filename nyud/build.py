@@ -16,10 +16,15 @@ bump       when
 major      the schema changed: the store format, the kinds of arrays stored per frame (e.g.
            ``filled_depth`` dropped), or the meaning of existing label ids (vocabulary names
            removed or reordered); also frames removed (users' references break)
-minor      new frames or new annotations (incl. names appended to the vocabulary)
-patch      corrected labels, support relations, images or depth of existing frames, or
-           changed splits / camera parameters
+minor      new frames or new annotations (incl. names appended to the vocabulary), or new
+           extra ground truth of existing frames (``--extents``: support-extent masks)
+patch      corrected labels, support relations, images or depth of existing frames, corrected
+           extra ground truth, or changed splits / camera parameters
 =========  ===================================================================================
+
+Extra ground truth (``extra:<name>`` arrays, e.g. ``extra:extent``) is optional per frame, so it
+is not part of the schema: adding it to frames is a minor change, changing it a patch, removing
+it from a frame that had it a major one (scoring that relies on it breaks).
 
 The version must be exactly the next one for the largest change found (``1.2.3`` + minor =
 ``1.3.0``); a wrong bump is refused naming the expected version, and a build that changes
@@ -39,11 +44,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from nyud.camera import CameraParams
 from nyud.errors import DatasetError, InputFormatError
 from nyud.records import Annotation, Frame
 from nyud.splits import SplitConfig, load_config, make_splits, summarise
 from nyud.store import DatasetStore, DiffReport, diff, parse_version
+from nyud.store.encoding import EXTRA_PREFIX
 from nyud.store.version import FORMAT
 
 BUMPS = ("major", "minor", "patch")
@@ -52,19 +60,60 @@ BUMPS = ("major", "minor", "patch")
 # -- version rules (pure) ---------------------------------------------------------------------
 
 def schema_of(frames: dict, names: tuple[str, ...], fmt: str = FORMAT) -> dict:
-    """What a version's *schema* is: store format and the array kinds its frames carry."""
-    kinds = sorted({k for entry in frames.values() for k in entry["arrays"]})
+    """What a version's *schema* is: store format and the array kinds its frames carry.
+
+    Optional extra ground truth (``extra:*`` arrays) is not schema; see :func:`extras_changes`.
+    """
+    kinds = sorted({k for entry in frames.values() for k in entry["arrays"]
+                    if not k.startswith(EXTRA_PREFIX)})
     return {"format": fmt, "arrays": kinds}
 
 
-def required_bump(report: DiffReport, *, parent_schema: dict, schema: dict) -> str:
+@dataclass
+class ExtrasChange:
+    """Frames (present in both versions) that gained or lost extra ground-truth arrays."""
+
+    added: dict[str, list[str]] = field(default_factory=dict)     # extra name -> frame ids
+    removed: dict[str, list[str]] = field(default_factory=dict)
+
+    def to_markdown(self) -> str:
+        lines = []
+        for title, table in (("added", self.added), ("removed", self.removed)):
+            for name, ids in sorted(table.items()):
+                lines.append(f"- extra ground truth '{name}' {title} ({len(ids)} frames): "
+                             + ", ".join(ids[:20]) + (" ..." if len(ids) > 20 else ""))
+        return "\n".join(lines)
+
+
+def extras_changes(parent_frames: dict, frames: dict) -> ExtrasChange:
+    """Which extra arrays each common frame gained or lost (from manifest ``frames`` entries)."""
+    change = ExtrasChange()
+    for fid in sorted(set(parent_frames) & set(frames)):
+        old = {k[len(EXTRA_PREFIX):] for k in parent_frames[fid]["arrays"] if k.startswith(EXTRA_PREFIX)}
+        new = {k[len(EXTRA_PREFIX):] for k in frames[fid]["arrays"] if k.startswith(EXTRA_PREFIX)}
+        for name in sorted(new - old):
+            change.added.setdefault(name, []).append(fid)
+        for name in sorted(old - new):
+            change.removed.setdefault(name, []).append(fid)
+    return change
+
+
+def required_bump(report: DiffReport, *, parent_schema: dict, schema: dict,
+                  extras: ExtrasChange | None = None) -> str:
     """The semantic-version part a change calls for: ``major``, ``minor``, ``patch`` or ``none``.
 
-    See the module docstring for the rules; :meth:`DiffReport.kind` decides minor vs patch.
+    See the module docstring for the rules; :meth:`DiffReport.kind` decides minor vs patch. The
+    store's diff sees added extra arrays only as changed frame arrays (a patch); ``extras``
+    lifts that to minor (new ground truth) or major (ground truth removed).
     """
     if parent_schema != schema:
         return "major"
-    return report.kind()
+    kind = report.kind()
+    if extras is not None and extras.removed:
+        return "major"
+    if extras is not None and extras.added and kind in ("none", "patch"):
+        return "minor"
+    return kind
 
 
 def expected_version(parent: str, bump: str) -> str:
@@ -181,6 +230,70 @@ def iter_inputs(inputs: BuildInputs) -> Iterator[tuple[Frame, Annotation | None]
         yield frame, annotation
 
 
+# -- extra ground truth: support-extent masks ----------------------------------------------------
+
+#: npz key of an extent file (``nyud.synth.extent.write_extents`` writes them)
+EXTENT_KEY = "extent"
+
+
+def extent_files(extents_dir: str | Path, frame_ids: list[str]) -> tuple[dict[str, Path], list[str]]:
+    """Extent files ``DIR/<scene_id>/<depth stem>.npz`` of the build's frames, and the frame ids
+    of the files in ``DIR`` that belong to no frame of the build (left out, with a note).
+
+    Raises
+    ------
+    InputFormatError
+        ``DIR`` is not a folder, or none of its files belongs to a frame of the build.
+    """
+    extents_dir = Path(extents_dir)
+    if not extents_dir.is_dir():
+        raise InputFormatError("extents folder not found", path=extents_dir,
+                               expected="a folder of <scene_id>/<depth stem>.npz files")
+    found = {f"{p.parent.name}/{p.stem}": p for p in sorted(extents_dir.glob("*/*.npz"))}
+    chosen = set(frame_ids)
+    matched = {fid: found[fid] for fid in frame_ids if fid in found}
+    if not matched:
+        raise InputFormatError("no extent file belongs to a frame of the build", path=extents_dir,
+                               expected=f"e.g. {extents_dir / (frame_ids[0] + '.npz')}",
+                               got=f"{len(found)} .npz file(s) of other frames" if found else "no .npz files")
+    return matched, sorted(f for f in found if f not in chosen)
+
+
+def read_extent_file(path: str | Path, frame_id: str,
+                     shape: tuple[int, int] | None = None) -> np.ndarray:
+    """The bool ``(H, W)`` extent mask of one frame from its npz file (key ``extent``).
+
+    Raises
+    ------
+    InputFormatError
+        Unreadable file, missing key, wrong dtype (not bool), not 2-D, or (with ``shape``) a
+        size other than the frame's — naming the file and frame.
+    """
+    import zipfile
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if EXTENT_KEY not in data.files:
+                raise InputFormatError("extent file lacks its array", path=path, frame=frame_id,
+                                       field=EXTENT_KEY, expected=f"key '{EXTENT_KEY}'",
+                                       got=sorted(data.files))
+            mask = data[EXTENT_KEY]
+    except InputFormatError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputFormatError(f"unreadable extent file: {exc}", path=path, frame=frame_id) from None
+    if mask.dtype != np.bool_:
+        raise InputFormatError("extent masks are boolean", path=path, frame=frame_id,
+                               field=EXTENT_KEY, expected="bool", got=str(mask.dtype))
+    if mask.ndim != 2 or (shape is not None and mask.shape != tuple(shape)):
+        raise InputFormatError("extent mask size differs from the frame's", path=path,
+                               frame=frame_id, field=EXTENT_KEY,
+                               expected=tuple(shape) if shape is not None else "(H, W)",
+                               got=mask.shape)
+    return mask
+
+
 # -- the pending version, for diffing before it exists ----------------------------------------
 
 class _PendingVersion:
@@ -207,19 +320,22 @@ class _PendingVersion:
 def check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
     """Diff the pending version against its parent; refuse a wrong bump; the changelog text."""
     report = diff(parent_ds, _PendingVersion(writer, read_annotation))
+    extras = extras_changes(parent_ds.manifest["frames"], writer.frames)
     bump = required_bump(
         report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
                                         parent_ds.manifest["format"]),
-        schema=schema_of(writer.frames, writer.names))
+        schema=schema_of(writer.frames, writer.names), extras=extras)
     check_version(parent_ds.version, writer.version, bump)
+    body = report.to_markdown()
+    if extras.added or extras.removed:
+        # diff lists these frames as "changed images or depth"; say what changed
+        body = f"{extras.to_markdown()}\n{body}"
     changelog = (f"A {bump} change from {parent_ds.version} (rules: "
-                 f"docs/building-and-exporting.md).\n\n{report.to_markdown()}\n")
+                 f"docs/building-and-exporting.md).\n\n{body}\n")
     return bump, changelog
 
 
 def _plain(value):
-    import numpy as np
-
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):
@@ -243,17 +359,19 @@ class BuildResult:
     changelog: str
     splits: list[dict]
     notes: list[str] = field(default_factory=list)
+    extents: int = 0
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("name", "version", "parent", "bump", "content_hash",
-                                               "frames", "annotated", "changelog", "splits",
-                                               "notes")}
+                                               "frames", "annotated", "extents", "changelog",
+                                               "splits", "notes")}
 
 
 def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, version: str,
           store: DatasetStore, parent: str | None = None,
           splits: SplitConfig | str | Path | None = None, all_frames: bool = False,
-          allow_scene_overlap: bool = False, camera: CameraParams | None = None) -> BuildResult:
+          allow_scene_overlap: bool = False, camera: CameraParams | None = None,
+          extents: str | Path | None = None) -> BuildResult:
     """Build dataset version ``name@version`` from frames and annotations.
 
     Parameters
@@ -273,6 +391,10 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
         Accept split sets that put one scene in two parts.
     camera
         Camera parameters to record (default: ``FRAMES/camera.json``, else NYU V2's).
+    extents
+        A folder of support-extent masks ``<scene_id>/<depth stem>.npz`` (key ``extent``, bool
+        of the frame's size; ``nyud.synth.extent.write_extents``), stored as the frames' extra
+        ground truth ``extent`` (``DatasetVersion.read_extent``) for the frames that have one.
 
     Raises
     ------
@@ -304,12 +426,23 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     if inputs.unannotated:
         notes.append(f"{len(inputs.unannotated)} frame(s) without annotation left out "
                      "(use --all-frames to keep them)")
+    extent_of: dict[str, Path] = {}
+    if extents is not None:
+        extent_of, strangers = extent_files(extents, inputs.frame_ids)
+        for fid, path in extent_of.items():  # fail before writing anything
+            read_extent_file(path, fid)
+        notes.append(f"{len(extent_of)} of {len(inputs.frame_ids)} frame(s) have extent ground truth")
+        if strangers:
+            notes.append(f"{len(strangers)} extent file(s) of frames not in the build ignored, "
+                         f"e.g. {strangers[0]}")
     build_config = {
         "builder": "nyud build",
         "inputs": {"frames": str(frames_dir), "annotations": str(annotations_dir)},
         "all_frames": all_frames,
         "splits": config.to_dict(),
     }
+    if extents is not None:
+        build_config["inputs"]["extents"] = str(extents)
     provenance = raw_filenames(inputs.sidecars)
     if provenance:
         build_config["nyu_mat"] = provenance
@@ -321,7 +454,11 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
                           config=build_config) as writer:
             for frame, annotation in track(iter_inputs(inputs), total=len(inputs.frame_ids),
                                            desc="build"):
-                writer.add_frame(frame, annotation)
+                extras = None
+                if frame.frame_id in extent_of:
+                    extras = {EXTENT_KEY: read_extent_file(
+                        extent_of[frame.frame_id], frame.frame_id, (frame.height, frame.width))}
+                writer.add_frame(frame, annotation, extras=extras)
             writer.set_splits(split_sets)
             if parent_ds is not None:
                 from nyud.annotations import io as ann_io
@@ -346,7 +483,8 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     return BuildResult(name=name, version=version, parent=parent, bump=bump,
                        content_hash=content_hash, frames=len(inputs.frame_ids),
                        annotated=len(inputs.annotated), changelog=changelog,
-                       splits=summarise(split_sets, inputs.scene_of), notes=notes)
+                       splits=summarise(split_sets, inputs.scene_of), notes=notes,
+                       extents=len(extent_of))
 
 
 def resplit(store: DatasetStore, name: str, version: str, new_version: str,
@@ -369,7 +507,9 @@ def resplit(store: DatasetStore, name: str, version: str, new_version: str,
         with store.create(name, new_version, names=src.names, camera=src.camera,
                           parent=src.version, config=build_config) as writer:
             for fid in track(src.frame_ids, total=len(src), desc="copy"):
-                writer.add_frame(src.read_frame(fid), src.read_annotation(fid))
+                # extra ground truth (extent masks) travels with its frame
+                writer.add_frame(src.read_frame(fid), src.read_annotation(fid),
+                                 extras=src.read_extras(fid) or None)
             writer.set_splits(made)
             bump, writer.changelog = check_against_parent(writer, src, src.read_annotation)
         annotated = writer.annotated

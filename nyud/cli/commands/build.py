@@ -30,6 +30,11 @@ def register(subparsers) -> None:
                         help="accept split sets that put one scene in two parts")
     parser.add_argument("--all-frames", action="store_true",
                         help="also store frames without annotation (default: the labelled set)")
+    parser.add_argument("--extents", type=Path, default=None, metavar="DIR",
+                        help="support-extent ground truth DIR/<scene_id>/<depth stem>.npz (key "
+                             "'extent', bool, the frame's size; e.g. `nyud.synth.extent."
+                             "write_extents`), stored for the frames that have one (adding "
+                             "them to an existing version is a minor change); docs/extent.md")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_store_argument(parser)
     parser.set_defaults(func=run)
@@ -41,13 +46,16 @@ def run(args) -> int:
 
     result = build(args.frames, args.annotations, name=args.name, version=args.version,
                    store=DatasetStore(store_root(args)), parent=args.parent, splits=args.splits,
-                   all_frames=args.all_frames, allow_scene_overlap=args.allow_scene_overlap)
+                   all_frames=args.all_frames, allow_scene_overlap=args.allow_scene_overlap,
+                   extents=args.extents)
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
         return 0
     print(f"built {result.name}@{result.version} ({result.bump}"
           f"{', parent ' + result.parent if result.parent else ''}): {result.frames} frames, "
-          f"{result.annotated} annotated, content hash {result.content_hash[:16]}")
+          f"{result.annotated} annotated"
+          f"{f', {result.extents} with extents' if result.extents else ''}"
+          f", content hash {result.content_hash[:16]}")
     by_set: dict[str, list[str]] = {}
     for row in result.splits:
         by_set.setdefault(row["split_set"], []).append(
