@@ -198,3 +198,87 @@ def test_mismatched_annotation_size_is_refused(tmp_path):
                 splits=_one_scene_split())
     assert info.value.frame == frame.frame_id
     assert store.versions("d") == []
+
+
+# -- extent ground truth (--extents) ----------------------------------------------------------
+
+def _write_extents(folder, frame_ids, shape=(48, 64), dtype=bool):
+    """Distinct masks per frame: the lower ``10 + k`` rows."""
+    masks = {}
+    for k, fid in enumerate(frame_ids):
+        mask = np.zeros(shape, dtype=dtype)
+        mask[-(10 + k):] = 1
+        (folder / fid).parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(folder / f"{fid}.npz", extent=mask)
+        masks[fid] = mask.astype(bool)
+    return masks
+
+
+def test_extents_are_stored_and_adding_them_is_minor(tmp_path):
+    store = DatasetStore(tmp_path / "store")
+    frames_dir, ann_dir = make_inputs(tmp_path, n=6)
+    first = b.build(frames_dir, ann_dir, name="d", version="1.0.0", store=store)
+    assert first.extents == 0
+    ids = store.open("d", "1.0.0").frame_ids
+    masks = _write_extents(tmp_path / "ext", ids[:4])  # two frames have none
+    _write_extents(tmp_path / "ext", ["study_0009/d-1.0-1"])  # a frame not in the build
+    with pytest.raises(DatasetError, match="minor change") as info:
+        b.build(frames_dir, ann_dir, name="d", version="1.0.1", store=store, extents=tmp_path / "ext")
+    assert info.value.expected == "1.1.0"
+    r = b.build(frames_dir, ann_dir, name="d", version="1.1.0", store=store, extents=tmp_path / "ext")
+    assert r.bump == "minor" and r.extents == 4 and r.to_dict()["extents"] == 4
+    assert any("4 of 6" in n for n in r.notes) and any("not in the build" in n for n in r.notes)
+    ds = store.open("d", "1.1.0")
+    for fid in ids:
+        got = ds.read_extent(fid)
+        if fid in masks:
+            assert got.dtype == bool and np.array_equal(got, masks[fid])
+        else:
+            assert got is None
+    log = (store.path("d", "1.1.0") / "CHANGELOG.md").read_text()
+    assert "extra ground truth 'extent' added (4 frames)" in log
+    # a corrected extent mask: patch
+    fixed = masks[ids[0]].copy()
+    fixed[0, 0] = True
+    np.savez_compressed(tmp_path / "ext" / f"{ids[0]}.npz", extent=fixed)
+    r = b.build(frames_dir, ann_dir, name="d", version="1.1.1", store=store, extents=tmp_path / "ext")
+    assert r.bump == "patch"
+    # the extents dropped again: major (scoring that relies on them breaks)
+    with pytest.raises(DatasetError, match="major"):
+        b.build(frames_dir, ann_dir, name="d", version="1.2.0", store=store)
+    # a new split keeps the extents (patch, not a removal)
+    from nyud.splits import parse_config
+
+    res = b.resplit(store, "d", "1.1.1", "1.1.2", parse_config({"sets": [{"name": "default", "kind": "thirds"}]}))
+    assert res.bump == "patch"
+    assert np.array_equal(store.open("d", "1.1.2").read_extent(ids[0]), fixed)
+
+
+def test_bad_extent_files_are_refused_naming_the_file(tmp_path):
+    store = DatasetStore(tmp_path / "store")
+    frames_dir, ann_dir = make_inputs(tmp_path, n=3)
+    fids = sorted(ann_io.frame_ids(ann_dir))
+    ext = tmp_path / "ext"
+
+    def refused(match):
+        with pytest.raises(InputFormatError, match=match) as info:
+            b.build(frames_dir, ann_dir, name="d", version="1.0.0", store=store, extents=ext,
+                    splits=_one_scene_split())
+        assert store.versions("d") == []  # nothing written
+        return info.value
+
+    assert "not found" in str(refused("extents folder not found"))
+    ext.mkdir()
+    refused("no extent file belongs")
+    _write_extents(ext, fids)
+    bad = ext / f"{fids[1]}.npz"
+    np.savez_compressed(bad, extent=np.zeros((48, 64), np.uint8))
+    err = refused("boolean")
+    assert err.path == str(bad) and err.frame == fids[1] and err.got == "uint8"
+    np.savez_compressed(bad, extent=np.zeros((48, 63), bool))
+    err = refused("size differs")
+    assert err.path == str(bad) and err.expected == (48, 64) and err.got == (48, 63)
+    np.savez_compressed(bad, mask=np.zeros((48, 64), bool))
+    assert refused("lacks its array").path == str(bad)
+    bad.write_bytes(b"not a zip file")
+    assert refused("unreadable extent file").path == str(bad)
