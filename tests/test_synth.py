@@ -470,3 +470,81 @@ def test_shadow_prefilter_matches_exhaustive_ray_test(seed, t):
     assert not np.any(fast & ~exhaustive)
     missed = exhaustive & ~fast
     assert missed.sum() <= max(5, 1e-3 * exhaustive.sum()), (int(missed.sum()), int(exhaustive.sum()))
+
+
+def _boundary_distance(key: np.ndarray) -> np.ndarray:
+    """Distance of every pixel to the nearest true instance boundary or image border."""
+    from scipy import ndimage
+
+    edge = np.zeros(key.shape, bool)
+    edge[:, 1:] |= key[:, 1:] != key[:, :-1]
+    edge[1:] |= key[1:] != key[:-1]
+    edge[[0, -1], :] = True
+    edge[:, [0, -1]] = True
+    return ndimage.distance_transform_edt(~edge)
+
+
+def test_labelme_import_later_on_top_recovers_true_instances(tiny):
+    """The importer's default (later polygon on top, as LabelMe) gives back the true instance masks."""
+    from nyud.annotations import vocab
+    from nyud.annotations.importer import import_labelme
+
+    anns, report = import_labelme(tiny / "labelme", support_dir=tiny / "support")
+    assert anns and report.skipped == 0
+    for frame_id, ann in anns.items():
+        truth = np.load(tiny / "truth" / f"{frame_id}.npz")
+        meta = json.loads((tiny / "truth" / f"{frame_id}.json").read_text())
+        lut = np.array([0] + [vocab.names_to_ids[n] for n in meta["class_names"]])
+        key_true = lut[truth["labels"]].astype(np.int64) * 1000 + truth["instances"]
+        key_got = ann.labels.astype(np.int64) * 1000 + ann.instances
+        wrong = (key_got != key_true) & (truth["labels"] > 0)
+        # annotator noise only: simplification (<= 4 px), bias and jitter, slivers (< 25 px)
+        assert wrong.mean() < 0.03, frame_id
+        assert _boundary_distance(key_true)[wrong].max(initial=0) <= 6, frame_id
+        for name, obj in meta["objects"].items():
+            if obj["labelled"]:
+                k = vocab.names_to_ids[obj["class"]] * 1000 + obj["instance"]
+                true, got = key_true == k, key_got == k
+                assert (true & got).sum() >= 0.5 * true.sum(), (frame_id, name)  # nothing vanishes
+        relations = json.loads((tiny / "support" / f"{frame_id}.json").read_text())["relations"]
+        assert len(ann.support) == len(relations), frame_id  # no relation dropped on import
+
+
+def test_paint_order_puts_occluders_and_inner_pieces_later():
+    """Hand-made frame: a wall with a picture, the floor, and a table in front of both whose legs
+    and stretcher frame a piece of floor (it shows through the table's outline)."""
+    from nyud.synth.annotate import paint_order
+
+    h, w = 60, 80
+    ids = np.ones((h, w), int)  # wall, 3 m away
+    depth = np.full((h, w), 3.0)
+    ids[30:] = 2  # floor
+    depth[30:] = 2.5
+    ids[10:20, 10:25] = 3  # picture on the wall, 1 cm nearer
+    depth[10:20, 10:25] = 2.99
+    ids[30:35, 40:70] = 4  # table top
+    ids[35:60, 40:44] = 4  # legs
+    ids[35:60, 66:70] = 4
+    ids[50:52, 44:66] = 4  # stretcher: the floor at rows 35..49 between the legs is enclosed
+    depth[ids == 4] = 1.5
+    pieces, owner = [], []
+    for k in (1, 2, 3, 4):
+        count, comp = cv2.connectedComponents((ids == k).astype(np.uint8), connectivity=8)
+        for c in range(1, count):
+            pieces.append(comp == c)
+            owner.append(k)
+    polys = []
+    for m in pieces:
+        contours, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        polys.append(contours[0][:, 0, :].astype(float))
+    order = paint_order(pieces, polys, depth, [k in (1, 2) for k in owner])
+    pos = {k: order.index(k) for k in range(len(pieces))}
+    wall, picture, table = owner.index(1), owner.index(3), owner.index(4)
+    enclosed = next(i for i, m in enumerate(pieces) if m[40, 50])
+    assert pos[picture] > pos[wall]  # the picture after the wall that holds it
+    assert pos[table] > pos[wall] and pos[table] > pos[owner.index(2)]  # table after what is behind
+    assert pos[enclosed] > pos[table]  # the floor framed by the table after the table's outline
+    painted = np.zeros((h, w), np.int32)
+    for k in order:
+        cv2.fillPoly(painted, [np.round(polys[k]).astype(np.int32)], owner[k])
+    assert (painted == ids).mean() > 0.99

@@ -2,12 +2,11 @@
 # annotation folder in the NYU V2 vocabulary (label + instance maps, support relations keyed by
 # (label, instance)); the relations are validated, exported in the NYU support_labels.mat form
 # and one frame's relations are drawn over its image.
-# --overlap smaller: the synthetic annotators order polygons by median depth, which puts some
-# walls and tables over the pictures and bowls they hold; "smaller on top" keeps those (measured
-# agreement with the generator's truth: 98.6-99.8 % of pixels vs 97.8-99.5 % in file order).
+# Default overlap rule (later polygon on top, as LabelMe): the synthetic annotators list every
+# occluder after what it occludes, so file order recovers the true masks (measured on the demo
+# set: >= 98.0 % (mean 98.8 %) of labelled pixels agree with the truth, no object lost).
 ANN="$DEMO/annotations"
 "$NYUD" --quiet labelme import "$DEMO/synth/labelme" --support "$DEMO/synth/support" -o "$ANN" \
-    --overlap smaller \
     2> "$DEMO/labelme-import-problems.txt" | tee "$DEMO/labelme-import.txt"
 "$NYUD" --quiet support validate "$ANN" | tee -a "$DEMO/labelme-import.txt"
 "$NYUD" --quiet support export "$ANN" -o "$DEMO/support_labels.mat" | tee -a "$DEMO/labelme-import.txt"

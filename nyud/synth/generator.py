@@ -300,7 +300,7 @@ def _write_labelled(cap: _Capture, spec: SceneSpec, out: Path, depth_name: str, 
     ok, jpg = cv2.imencode(".jpg", image[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
     labelme_dir = out / "labelme" / spec.scene_id
     atomic_write_bytes(labelme_dir / f"{stem}.jpg", jpg.tobytes())
-    objects, relations, names = annotate.annotate_frame(cap.scene, ids, rng)
+    objects, relations, names = annotate.annotate_frame(cap.scene, ids, z_rgb, rng)
     when = _dt.datetime(2012, 3, 1, 9, 0, 0) + _dt.timedelta(minutes=int(rng.integers(0, 60 * 24 * 60)))
     xml = annotate.labelme_xml(f"{stem}.jpg", spec.scene_id, objects, image.shape[:2], when)
     atomic_write_text(labelme_dir / f"{stem}.xml", xml)
