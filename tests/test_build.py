@@ -237,12 +237,13 @@ def test_extents_are_stored_and_adding_them_is_minor(tmp_path):
             assert got is None
     log = (store.path("d", "1.1.0") / "CHANGELOG.md").read_text()
     assert "extra ground truth 'extent' added (4 frames)" in log
+    assert "changed images or depth" not in log  # the frames themselves are unchanged
     # a corrected extent mask: patch
     fixed = masks[ids[0]].copy()
     fixed[0, 0] = True
     np.savez_compressed(tmp_path / "ext" / f"{ids[0]}.npz", extent=fixed)
     r = b.build(frames_dir, ann_dir, name="d", version="1.1.1", store=store, extents=tmp_path / "ext")
-    assert r.bump == "patch"
+    assert r.bump == "patch" and f"'extent' corrected (1 frames): {ids[0]}" in r.changelog
     # the extents dropped again: major (scoring that relies on them breaks)
     with pytest.raises(DatasetError, match="major"):
         b.build(frames_dir, ann_dir, name="d", version="1.2.0", store=store)
@@ -282,3 +283,24 @@ def test_bad_extent_files_are_refused_naming_the_file(tmp_path):
     assert refused("lacks its array").path == str(bad)
     bad.write_bytes(b"not a zip file")
     assert refused("unreadable extent file").path == str(bad)
+
+
+def test_required_bump_rules_for_extras():
+    schema = {"format": "f", "arrays": ["depth", "rgb"]}
+    only = {"s/1"}
+
+    def bump(report, **extras):
+        return b.required_bump(report, parent_schema=schema, schema=schema,
+                               extras=b.ExtrasChange(**extras))
+
+    changed = DiffReport("x", "y", changed_frames=["s/1"])  # how the store's diff sees extras
+    assert bump(changed, added={"extent": ["s/1"]}, extras_only=only) == "minor"
+    assert bump(changed, changed={"extent": ["s/1"]}, extras_only=only) == "patch"
+    assert bump(changed, removed={"extent": ["s/1"]}, extras_only=only) == "major"
+    assert bump(DiffReport("x", "y", added_frames=["s/2"]), changed={"extent": ["s/1"]}) == "minor"
+    assert bump(changed) == "patch"  # the frame's images changed: still a patch
+    assert bump(DiffReport("x", "y")) == "none"
+    # the schema ignores extras: adding extents is not a schema (major) change
+    frames = {"s/1": {"arrays": {"rgb": "a", "depth": "b"}}}
+    with_ext = {"s/1": {"arrays": {"rgb": "a", "depth": "b", "extra:extent": "c"}}}
+    assert b.schema_of(frames, ()) == b.schema_of(with_ext, ())
