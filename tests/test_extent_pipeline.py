@@ -204,6 +204,28 @@ def test_write_extents_properties(synth_out):
     assert {p: p.read_bytes() for p in (synth_out / "extents").rglob("*.npz")} == before
 
 
+def test_real_frame_matches_obvious_polygon_test(synth_out):
+    """open3d over triangles vs intersecting every ray with every support plane in float64 and
+    testing the hit against the polygon (matplotlib's point-in-polygon)."""
+    from matplotlib.path import Path as PolygonPath
+
+    scene_id, fid = next(iter(E.labelled_frames(synth_out)))
+    camera = E.synth_camera(synth_out)
+    surfaces = E.scene_surfaces(synth_out, scene_id)
+    rotation, centre = E.frame_pose(synth_out, fid)
+    got = E.frame_extent(synth_out, fid)
+    d = E.camera_rays(camera.rgb).astype(np.float64) @ rotation.T
+    want = np.zeros(got.shape, bool)
+    for surface in E.visible_from(surfaces, centre):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (surface.height - centre[1]) / d[..., 1]
+        ahead = t > 0
+        hit = centre + t[ahead][:, None] * d[ahead]
+        want[ahead] |= PolygonPath(surface.polygon[:, [0, 2]]).contains_points(hit[:, [0, 2]])
+    assert want.mean() > 0.2
+    assert np.count_nonzero(got != want) <= 1e-4 * got.size  # measured: 0 px
+
+
 def test_missing_synth_output_is_named(tmp_path):
     with pytest.raises(InputFormatError, match="scenes.json"):
         E.write_extents(tmp_path)
