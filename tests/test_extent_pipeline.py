@@ -163,7 +163,7 @@ def _truth(out, frame_id):
     return arrays, meta
 
 
-def test_write_extents_properties(synth_out):
+def test_write_extents_properties(synth_out, tmp_path):
     n = E.write_extents(synth_out)
     frames = list(E.labelled_frames(synth_out))
     assert n == len(frames) >= 2
@@ -202,6 +202,11 @@ def test_write_extents_properties(synth_out):
     before = {p: p.read_bytes() for p in (synth_out / "extents").rglob("*.npz")}
     E.write_extents(synth_out)
     assert {p: p.read_bytes() for p in (synth_out / "extents").rglob("*.npz")} == before
+    # per scene, from the truth folder alone (no scenes.json): the same files
+    scenes = sorted({s for s, _ in frames})
+    assert sum(E.write_scene_extents(synth_out, s, dest=tmp_path) for s in scenes) == n
+    assert {p.relative_to(tmp_path): p.read_bytes() for p in tmp_path.rglob("*.npz")} == {
+        p.relative_to(synth_out / "extents"): b for p, b in before.items()}
 
 
 def test_real_frame_matches_obvious_polygon_test(synth_out):

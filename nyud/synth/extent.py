@@ -34,7 +34,9 @@ floor of the truth labels lies inside the extent pixel for pixel.
 
 Files: :func:`write_extents` reads a finished ``nyud synth`` output folder ``OUT`` and writes
 ``OUT/extents/<scene_id>/<depth stem>.npz`` (key ``extent``, bool ``(H, W)``) for every labelled
-frame, atomically; ``nyud build --extents OUT/extents`` stores them with the frames.
+frame, atomically; :func:`write_scene_extents` does one scene (for the generator's per-scene
+task, once ``truth/<scene_id>/`` is written); ``nyud build --extents OUT/extents`` stores them
+with the frames.
 """
 
 from __future__ import annotations
@@ -286,6 +288,32 @@ def extent_path(folder: str | Path, frame_id: str) -> Path:
     return Path(folder) / f"{frame_id}.npz"
 
 
+def write_scene_extents(out_dir: str | Path, scene_id: str, frame_ids: Iterable[str] | None = None,
+                        dest: str | Path | None = None, *, camera: CameraParams | None = None,
+                        rays: np.ndarray | None = None) -> int:
+    """Write the support extents of one scene's labelled frames (what a per-scene task can call).
+
+    ``frame_ids`` default to the scene's frame truth files ``truth/<scene_id>/d-*.json``, so this
+    needs neither ``scenes.json`` nor the other scenes. Returns the number of files written.
+    """
+    from nyud.io import atomic_write_bytes, npz_bytes
+
+    out_dir = Path(out_dir)
+    dest = out_dir / EXTENTS_DIR if dest is None else Path(dest)
+    camera = camera or synth_camera(out_dir)
+    rays = camera_rays(camera.rgb) if rays is None else rays
+    if frame_ids is None:
+        frame_ids = [f"{scene_id}/{p.stem}" for p in sorted((out_dir / "truth" / scene_id).glob("d-*.json"))]
+    surfaces = scene_surfaces(out_dir, scene_id)
+    count = 0
+    for frame_id in frame_ids:
+        rotation, centre = frame_pose(out_dir, frame_id)
+        mask = support_extent(surfaces, rotation, centre, camera.rgb, rays=rays)
+        atomic_write_bytes(extent_path(dest, frame_id), npz_bytes({EXTENT_KEY: mask}))
+        count += 1
+    return count
+
+
 def write_extents(out_dir: str | Path, dest: str | Path | None = None, *,
                   camera: CameraParams | None = None) -> int:
     """Write the support extent of every labelled frame of a ``nyud synth`` output.
@@ -297,29 +325,25 @@ def write_extents(out_dir: str | Path, dest: str | Path | None = None, *,
     dest
         Output folder (default ``out_dir/extents``); files ``<scene>/<stem>.npz`` with key
         ``extent`` (bool), each written atomically, overwriting an earlier run's files.
+    camera
+        The rendering camera (default: ``calibration/truth.json``, else NYU V2's).
 
     Returns
     -------
     int
         The number of extent files written.
     """
-    from nyud.io import atomic_write_bytes, npz_bytes
     from nyud.progress import track
 
     out_dir = Path(out_dir)
-    dest = out_dir / EXTENTS_DIR if dest is None else Path(dest)
     camera = camera or synth_camera(out_dir)
     rays = camera_rays(camera.rgb)
-    frames = list(labelled_frames(out_dir))
-    cache: dict[str, list[SupportSurface]] = {}
+    by_scene: dict[str, list[str]] = {}
+    for scene_id, frame_id in labelled_frames(out_dir):
+        by_scene.setdefault(scene_id, []).append(frame_id)
     count = 0
-    for scene_id, frame_id in track(frames, total=len(frames), desc="extents"):
-        if scene_id not in cache:
-            cache = {scene_id: scene_surfaces(out_dir, scene_id)}  # scenes come in order
-        rotation, centre = frame_pose(out_dir, frame_id)
-        mask = support_extent(cache[scene_id], rotation, centre, camera.rgb, rays=rays)
-        atomic_write_bytes(extent_path(dest, frame_id), npz_bytes({EXTENT_KEY: mask}))
-        count += 1
+    for scene_id, frame_ids in track(list(by_scene.items()), total=len(by_scene), desc="extents"):
+        count += write_scene_extents(out_dir, scene_id, frame_ids, dest, camera=camera, rays=rays)
     return count
 
 
