@@ -108,6 +108,11 @@ def test_malformed_planes_name_the_object(tmp_path):
     assert info.value.path.endswith("scene.json")
     with pytest.raises(ValueError, match="convex"):
         E.fan_triangles(np.array([[0, 0, 0], [2, 0, 0], [1, 0, 0.2], [1, 0, 2.0]]))
+    bad["planes"][0]["polygon"] = [[0, 0, 0], [2, 0, 0], [1, 0, 0.2], [1, 0, 2.0]]
+    with pytest.raises(InputFormatError, match="not convex"):
+        E.support_surfaces({"objects": [bad]})
+    with pytest.raises(InputFormatError, match="lack a field"):
+        E.support_surfaces({"objects": [{"name": "floor"}]})
 
 
 def test_visible_support_extent_lut():

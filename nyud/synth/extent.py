@@ -113,10 +113,15 @@ def support_surfaces(scene: dict, *, path: str | Path | None = None) -> list[Sup
     Raises
     ------
     InputFormatError
-        An object lacks ``planes`` or has a malformed plane (naming ``path`` and the object).
+        An object lacks ``planes`` or has a malformed or non-convex support polygon (naming
+        ``path`` and the object).
     """
     out: list[SupportSurface] = []
-    chosen = supporting_objects(scene)
+    try:
+        chosen = supporting_objects(scene)
+    except (KeyError, TypeError) as exc:
+        raise InputFormatError(f"scene objects lack a field: {exc}", path=path,
+                               field="objects") from None
     for obj in scene["objects"]:
         if obj["object_id"] not in chosen:
             continue
@@ -132,6 +137,7 @@ def support_surfaces(scene: dict, *, path: str | Path | None = None) -> list[Sup
                 vertical = normal[1] if kind != "polygon" else abs(normal[1])
                 if vertical < HORIZONTAL_COS:
                     continue
+                fan_triangles(polygon)  # convex, or a ValueError naming the object below
                 out.append(SupportSurface(int(obj["object_id"]), str(obj["name"]),
                                           float(polygon[:, 1].mean()), polygon))
         except (KeyError, TypeError, ValueError) as exc:
