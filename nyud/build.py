@@ -62,95 +62,23 @@ BUMPS = ("major", "minor", "patch")
 def schema_of(frames: dict, names: tuple[str, ...], fmt: str = FORMAT) -> dict:
     """What a version's *schema* is: store format and the array kinds its frames carry.
 
-    Optional extra ground truth (``extra:*`` arrays) is not schema; see :func:`extras_changes`.
+    Optional extra ground truth (``extra:*`` arrays) is not schema; :meth:`DiffReport.kind` rates it.
     """
     kinds = sorted({k for entry in frames.values() for k in entry["arrays"]
                     if not k.startswith(EXTRA_PREFIX)})
     return {"format": fmt, "arrays": kinds}
 
 
-@dataclass
-class ExtrasChange:
-    """Frames (present in both versions) whose extra ground-truth arrays were added, removed or
-    changed, by extra name, and the frames whose *only* change is in their extras."""
-
-    added: dict[str, list[str]] = field(default_factory=dict)     # extra name -> frame ids
-    removed: dict[str, list[str]] = field(default_factory=dict)
-    changed: dict[str, list[str]] = field(default_factory=dict)
-    extras_only: set[str] = field(default_factory=set)
-
-    def __bool__(self) -> bool:
-        return bool(self.added or self.removed or self.changed)
-
-    def to_markdown(self) -> str:
-        lines = []
-        for title, table in (("added", self.added), ("removed", self.removed),
-                             ("corrected", self.changed)):
-            for name, ids in sorted(table.items()):
-                lines.append(f"- extra ground truth '{name}' {title} ({len(ids)} frames): "
-                             + ", ".join(ids[:20]) + (" ..." if len(ids) > 20 else ""))
-        return "\n".join(lines)
-
-
-def _split_arrays(entry: dict) -> tuple[dict, dict]:
-    arrays = entry["arrays"]
-    extra = {k[len(EXTRA_PREFIX):]: v for k, v in arrays.items() if k.startswith(EXTRA_PREFIX)}
-    rest = {k: v for k, v in arrays.items() if not k.startswith(EXTRA_PREFIX)}
-    return extra, rest
-
-
-def extras_changes(parent_frames: dict, frames: dict) -> ExtrasChange:
-    """Extra arrays each common frame gained, lost or changed (from manifest ``frames`` entries)."""
-    change = ExtrasChange()
-    for fid in sorted(set(parent_frames) & set(frames)):
-        (old, old_rest), (new, new_rest) = _split_arrays(parent_frames[fid]), _split_arrays(frames[fid])
-        if old == new:
-            continue
-        for name in sorted(set(new) - set(old)):
-            change.added.setdefault(name, []).append(fid)
-        for name in sorted(set(old) - set(new)):
-            change.removed.setdefault(name, []).append(fid)
-        for name in sorted(n for n in set(old) & set(new) if old[n] != new[n]):
-            change.changed.setdefault(name, []).append(fid)
-        if old_rest == new_rest and parent_frames[fid]["meta"] == frames[fid]["meta"]:
-            change.extras_only.add(fid)
-    return change
-
-
-def without_extras(report: DiffReport, extras: ExtrasChange) -> DiffReport:
-    """``report`` without the frames whose images and depth are unchanged (only extras differ).
-
-    :func:`nyud.store.diff` counts extra arrays as frame arrays, so it lists frames that only
-    gained an extent mask as "changed images or depth"; the builder reports those separately.
-    """
-    import dataclasses
-
-    return dataclasses.replace(report, changed_frames=[
-        f for f in report.changed_frames if f not in extras.extras_only])
-
-
-def required_bump(report: DiffReport, *, parent_schema: dict, schema: dict,
-                  extras: ExtrasChange | None = None) -> str:
+def required_bump(report: DiffReport, *, parent_schema: dict, schema: dict) -> str:
     """The semantic-version part a change calls for: ``major``, ``minor``, ``patch`` or ``none``.
 
-    See the module docstring for the rules; :meth:`DiffReport.kind` decides minor vs patch for
-    everything but extra ground truth, which ``extras`` rates: removed from a frame, major;
-    added, minor; corrected, patch.
+    A change of the storage schema is major; everything else is :meth:`DiffReport.kind`'s rule
+    (which also rates extra ground truth: removed from a frame, major; added, minor; corrected,
+    patch).
     """
     if parent_schema != schema:
         return "major"
-    if extras is not None:
-        report = without_extras(report, extras)
-    kind = report.kind()
-    if extras is None or kind == "major":
-        return kind
-    if extras.removed:
-        return "major"
-    if extras.added and kind in ("none", "patch"):
-        return "minor"
-    if extras.changed and kind == "none":
-        return "patch"
-    return kind
+    return report.kind()
 
 
 def expected_version(parent: str, bump: str) -> str:
@@ -357,18 +285,13 @@ class _PendingVersion:
 def check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
     """Diff the pending version against its parent; refuse a wrong bump; the changelog text."""
     report = diff(parent_ds, _PendingVersion(writer, read_annotation))
-    extras = extras_changes(parent_ds.manifest["frames"], writer.frames)
     bump = required_bump(
         report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
                                         parent_ds.manifest["format"]),
-        schema=schema_of(writer.frames, writer.names), extras=extras)
+        schema=schema_of(writer.frames, writer.names))
     check_version(parent_ds.version, writer.version, bump)
-    body = without_extras(report, extras).to_markdown()
-    if extras:
-        # diff lists these frames as "changed images or depth"; say what changed instead
-        body = extras.to_markdown() + ("" if body == "- no changes" else f"\n{body}")
     changelog = (f"A {bump} change from {parent_ds.version} (rules: "
-                 f"docs/building-and-exporting.md).\n\n{body}\n")
+                 f"docs/building-and-exporting.md).\n\n{report.to_markdown()}\n")
     return bump, changelog
 
 

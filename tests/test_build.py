@@ -236,7 +236,7 @@ def test_extents_are_stored_and_adding_them_is_minor(tmp_path):
         else:
             assert got is None
     log = (store.path("d", "1.1.0") / "CHANGELOG.md").read_text()
-    assert "extra ground truth 'extent' added (4 frames)" in log
+    assert "extra ground truth 'extent' added (4)" in log
     assert "changed images or depth" not in log  # the frames themselves are unchanged
     # a corrected extent mask: patch
     fixed = masks[ids[0]].copy()
@@ -287,20 +287,11 @@ def test_bad_extent_files_are_refused_naming_the_file(tmp_path):
 
 def test_required_bump_rules_for_extras():
     schema = {"format": "f", "arrays": ["depth", "rgb"]}
-    only = {"s/1"}
 
-    def bump(report, **extras):
-        return b.required_bump(report, parent_schema=schema, schema=schema,
-                               extras=b.ExtrasChange(**extras))
+    def bump(report):
+        return b.required_bump(report, parent_schema=schema, schema=schema)
 
-    changed = DiffReport("x", "y", changed_frames=["s/1"])  # how the store's diff sees extras
-    assert bump(changed, added={"extent": ["s/1"]}, extras_only=only) == "minor"
-    assert bump(changed, changed={"extent": ["s/1"]}, extras_only=only) == "patch"
-    assert bump(changed, removed={"extent": ["s/1"]}, extras_only=only) == "major"
-    assert bump(DiffReport("x", "y", added_frames=["s/2"]), changed={"extent": ["s/1"]}) == "minor"
-    assert bump(changed) == "patch"  # the frame's images changed: still a patch
-    assert bump(DiffReport("x", "y")) == "none"
-    # the schema ignores extras: adding extents is not a schema (major) change
-    frames = {"s/1": {"arrays": {"rgb": "a", "depth": "b"}}}
-    with_ext = {"s/1": {"arrays": {"rgb": "a", "depth": "b", "extra:extent": "c"}}}
-    assert b.schema_of(frames, ()) == b.schema_of(with_ext, ())
+    assert bump(DiffReport("x", "y", extras_added={"extent": ["s/1"]})) == "minor"
+    assert bump(DiffReport("x", "y", extras_changed={"extent": ["s/1"]})) == "patch"
+    assert bump(DiffReport("x", "y", extras_removed={"extent": ["s/1"]})) == "major"
+    assert bump(DiffReport("x", "y", added_frames=["s/2"], extras_changed={"extent": ["s/1"]})) == "minor"

@@ -271,7 +271,9 @@ def test_extra_ground_truth_arrays(store):
     with store.create("syn", "1.0.1", names=NAMES, parent="1.0.0") as writer:
         writer.add_frame(frame, make_annotation(frame), extras={"extent": ~extent})
         writer.add_frame(other, None)
-    assert diff(ds, store.open("syn", "1.0.1")).changed_frames == [frame.frame_id]
+    report = diff(ds, store.open("syn", "1.0.1"))
+    assert report.changed_frames == [] and report.extras_changed == {"extent": [frame.frame_id]}
+    assert report.kind() == "patch"
 
 
 def test_renumbered_vocabulary_is_major(store):

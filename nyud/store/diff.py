@@ -36,24 +36,30 @@ class DiffReport:
     vocabulary_removed: list[str] = field(default_factory=list)
     vocabulary_renumbered: bool = False   # an existing name got a different label id
     camera_changed: bool = False
+    # extra ground truth (e.g. "extent") of frames in both versions: extra name -> frame ids
+    extras_added: dict[str, list[str]] = field(default_factory=dict)
+    extras_removed: dict[str, list[str]] = field(default_factory=dict)
+    extras_changed: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def empty(self) -> bool:
         return not (self.added_frames or self.removed_frames or self.changed_frames or self.label_changes
                     or self.split_changes or self.vocabulary_added or self.vocabulary_removed
-                    or self.camera_changed)
+                    or self.camera_changed or self.extras_added or self.extras_removed
+                    or self.extras_changed)
 
     def kind(self) -> str:
         """The semantic-version part this change calls for: ``major``, ``minor``, ``patch`` or ``none``.
 
-        Removed frames, removed or renumbered vocabulary names: major (existing users' code and
-        label ids break); new frames, new annotations or new names: minor; corrected labels,
-        data or splits: patch. A change of the storage schema itself is also major; the builder
+        Removed frames, removed or renumbered vocabulary names, removed extra ground truth:
+        major (existing users' code and label ids break); new frames, new annotations, new
+        names or new extra ground truth: minor; corrected labels, data, extras or splits: patch. A change of the storage schema itself is also major; the builder
         decides that one (:func:`nyud.build.required_bump`).
         """
-        if self.removed_frames or self.vocabulary_removed or self.vocabulary_renumbered:
+        if self.removed_frames or self.vocabulary_removed or self.vocabulary_renumbered or self.extras_removed:
             return "major"
-        if self.added_frames or any(c.annotation_added for c in self.label_changes) or self.vocabulary_added:
+        if (self.added_frames or any(c.annotation_added for c in self.label_changes)
+                or self.vocabulary_added or self.extras_added):
             return "minor"
         if self.empty:
             return "none"
@@ -77,6 +83,10 @@ class DiffReport:
         section("frames with changed labels",
                 [f"{c.frame_id} ({c.changed_pixels} px{', support' if c.support_changed else ''})"
                  for c in self.label_changes if not (c.annotation_added or c.annotation_removed)])
+        for title, table in (("added", self.extras_added), ("removed", self.extras_removed),
+                             ("corrected", self.extras_changed)):
+            for name, ids in sorted(table.items()):
+                section(f"extra ground truth '{name}' {title}", ids)
         section("vocabulary names added", self.vocabulary_added)
         section("vocabulary names removed", self.vocabulary_removed)
         for set_name, parts in self.split_changes.items():
@@ -89,8 +99,13 @@ class DiffReport:
 
 
 def _image_part(entry: dict) -> dict:
-    """Hashes of the frame's images, depths and extra ground truth."""
-    return {k: v for k, v in entry["arrays"].items() if k in FRAME_ARRAYS or k.startswith(EXTRA_PREFIX)}
+    """Hashes of the frame's images and depths."""
+    return {k: v for k, v in entry["arrays"].items() if k in FRAME_ARRAYS}
+
+
+def _extras_part(entry: dict) -> dict:
+    """Hashes of the frame's extra ground truth, by extra name."""
+    return {k[len(EXTRA_PREFIX):]: v for k, v in entry["arrays"].items() if k.startswith(EXTRA_PREFIX)}
 
 
 def _annotation_part(entry: dict) -> dict:
@@ -111,6 +126,13 @@ def diff(a: DatasetVersion, b: DatasetVersion) -> DiffReport:
             change = _label_change(a, b, fid)
             if change is not None:
                 report.label_changes.append(change)
+        old, new = _extras_part(ea), _extras_part(eb)
+        for name in sorted(set(new) - set(old)):
+            report.extras_added.setdefault(name, []).append(fid)
+        for name in sorted(set(old) - set(new)):
+            report.extras_removed.setdefault(name, []).append(fid)
+        for name in sorted(n for n in set(old) & set(new) if old[n] != new[n]):
+            report.extras_changed.setdefault(name, []).append(fid)
     for fid in report.added_frames:
         if fb[fid].get("annotated"):
             report.label_changes.append(LabelChange(fid, 0, False, annotation_added=True))
