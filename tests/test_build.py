@@ -243,7 +243,7 @@ def test_extents_are_stored_and_adding_them_is_minor(tmp_path):
     fixed[0, 0] = True
     np.savez_compressed(tmp_path / "ext" / f"{ids[0]}.npz", extent=fixed)
     r = b.build(frames_dir, ann_dir, name="d", version="1.1.1", store=store, extents=tmp_path / "ext")
-    assert r.bump == "patch" and f"'extent' corrected (1 frames): {ids[0]}" in r.changelog
+    assert r.bump == "patch" and f"'extent' corrected (1): {ids[0]}" in r.changelog
     # the extents dropped again: major (scoring that relies on them breaks)
     with pytest.raises(DatasetError, match="major"):
         b.build(frames_dir, ann_dir, name="d", version="1.2.0", store=store)
