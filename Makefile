@@ -19,7 +19,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(PY) -m pytest -q bench --benchmark-only --benchmark-columns=min,median,mean,max,rounds -p no:cacheprovider
+	$(PY) -m pytest -q -s bench --benchmark-only --benchmark-columns=min,median,mean,max,rounds -p no:cacheprovider
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
