@@ -548,3 +548,34 @@ def test_paint_order_puts_occluders_and_inner_pieces_later():
     for k in order:
         cv2.fillPoly(painted, [np.round(polys[k]).astype(np.int32)], owner[k])
     assert (painted == ids).mean() > 0.99
+
+
+def test_calibration_boards_cover_the_image_corners(tmp_path):
+    """The views' board corners reach every image corner and edge, in both cameras."""
+    from nyud.synth.calibration import generate_calibration
+
+    generate_calibration(tmp_path, SynthConfig(scenes=0, seed=5, calibration_views=12))
+    board = json.loads((tmp_path / "calibration" / "board.json").read_text())
+    assert [v["cameras"] for v in board["views"]] == [["rgb", "ir"]] * 12 + [["rgb"]] * 4 + [["ir"]] * 4
+    assert not (tmp_path / "calibration" / "ir" / "ir_0012.pgm").exists()
+    assert not (tmp_path / "calibration" / "rgb" / "rgb_0016.ppm").exists()
+    camera = CameraParams.nyu_v2()
+    q, c = rgb_extrinsics(camera)
+    cols, rows = board["pattern"]
+    sq = board["square_size"]
+    gx, gy = np.meshgrid((np.arange(cols) - (cols - 1) / 2) * sq, (np.arange(rows) - (rows - 1) / 2) * sq)
+    local = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1)
+    for name, intr in (("rgb", camera.rgb), ("ir", camera.depth)):
+        seen = []
+        for v in board["views"]:
+            if name in v["cameras"]:
+                pts = local @ np.asarray(v["board_rotation"]).T + np.asarray(v["board_centre"])
+                pts = (pts - c) @ q.T if name == "rgb" else pts
+                proj, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), intr.matrix, intr.distortion)
+                seen.append(proj.reshape(-1, 2))
+        seen = np.concatenate(seen)
+        w, h = intr.width, intr.height
+        for corner in ((0, 0), (w, 0), (0, h), (w, h)):
+            assert np.linalg.norm(seen - corner, axis=1).min() < 110, (name, corner)
+        hull = cv2.convexHull(seen.astype(np.float32))
+        assert cv2.contourArea(hull) / (w * h) > 0.55, name  # before: 0.40-0.51 with 18 views

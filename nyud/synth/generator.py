@@ -45,7 +45,8 @@ class SynthConfig:
     labelled_per_scene
         At most this many labelled frames per scene (NYU V2: at most 3 per room).
     calibration_views
-        Checkerboard views per camera (0 = no calibration sequences).
+        Checkerboard views seen by both cameras, plus ``calibration_views // 3`` RGB-only views
+        (0 = no calibration sequences).
     nthreads
         Threads open3d may use per task.
     """

@@ -20,7 +20,7 @@ def register(subparsers) -> None:
                         help="seconds of capture per scene, ~30 frames per second per camera (default 1.0)")
     parser.add_argument("--labelled", type=int, default=3, help="labelled frames per scene, at most 3 (default 3)")
     parser.add_argument("--calibration-views", type=int, default=18,
-                        help="checkerboard views per camera (default 18, 0 = none)")
+                        help="checkerboard views seen by both cameras, plus N//3 RGB-only views (default 18, 0 = none)")
     parser.add_argument("--workers", type=int, default=None,
                         help="local dask worker processes (default: number of CPUs, at most the task count)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
