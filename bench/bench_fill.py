@@ -41,10 +41,12 @@ def frame():
     return _load()
 
 
-def test_colorization(benchmark, frame):
+@pytest.mark.parametrize("mode", ["toolbox", "default"])
+def test_colorization(benchmark, frame, mode):
     rgb, depth = frame
     with threadpool_limits(1):
-        out = benchmark.pedantic(fill.fill_depth_colorization, args=(rgb, depth), rounds=3, iterations=1)
+        out = benchmark.pedantic(fill.fill_depth_colorization, args=(rgb, depth), kwargs={"mode": mode},
+                                 rounds=3, iterations=1)
     assert np.isfinite(out).all()
 
 
@@ -67,10 +69,12 @@ def test_colorization_direct_superlu(benchmark, frame):
     assert np.abs(out.reshape(depth.shape) - ours).max() < 1e-3
 
 
-def test_cross_bf(benchmark, frame):
+@pytest.mark.parametrize("mode", ["toolbox", "default"])
+def test_cross_bf(benchmark, frame, mode):
     rgb, depth = frame
     with threadpool_limits(1):
-        out = benchmark.pedantic(fill.fill_depth_cross_bf, args=(rgb, depth), rounds=5, iterations=1)
+        out = benchmark.pedantic(fill.fill_depth_cross_bf, args=(rgb, depth), kwargs={"mode": mode},
+                                 rounds=5, iterations=1)
     assert np.isfinite(out).mean() > 0.9
 
 
@@ -97,15 +101,16 @@ def hwm_mb():  # peak resident set of this process (ru_maxrss would include the 
 
 rgb, depth = _load()
 before = hwm_mb()
-fill.fill_depth(rgb, depth, method={method!r})
+fill.fill_depth(rgb, depth, method={method!r}, mode={mode!r})
 print(json.dumps({{"before_mb": before, "peak_mb": hwm_mb()}}))
 """
 
 
+@pytest.mark.parametrize("mode", ["toolbox", "default"])
 @pytest.mark.parametrize("method", ["colorization", "cross-bf"])
-def test_peak_memory(benchmark, method):
+def test_peak_memory(benchmark, method, mode):
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    script = _MEMORY_SCRIPT.format(bench=str(Path(__file__).parent), method=method)
+    script = _MEMORY_SCRIPT.format(bench=str(Path(__file__).parent), method=method, mode=mode)
 
     def run():
         done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True)
@@ -113,5 +118,5 @@ def test_peak_memory(benchmark, method):
 
     usage = benchmark.pedantic(run, rounds=1, iterations=1)
     benchmark.extra_info.update(usage)
-    print(f"\n{method}: peak RSS {usage['peak_mb']:.0f} MB (process before the fill: {usage['before_mb']:.0f} MB)")
+    print(f"\n{method} ({mode}): peak RSS {usage['peak_mb']:.0f} MB (process before the fill: {usage['before_mb']:.0f} MB)")
     assert usage["peak_mb"] > 0

@@ -31,9 +31,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nyud.capture.fill_colorization import colorize_depth
+from nyud.capture.fill_colorization import colorize_depth, colour_neighbour_weights
 from nyud.capture.fill_colorization import rgb2gray as _rgb2gray_float
-from nyud.capture.fill_cross_bf import cross_bilateral_fill
+from nyud.capture.fill_cross_bf import (
+    REFINED_RANGE_SIGMAS,
+    REFINED_SPACE_SIGMAS,
+    cross_bilateral_fill,
+    refined_fill,
+)
 from nyud.errors import ValidationError
 
 MODES = ("toolbox", "default")
@@ -112,36 +117,47 @@ def fill_depth_colorization(rgb: np.ndarray, depth: np.ndarray, alpha: float = 1
     alpha
         Weight of the measured values (soft constraints), 1 in the toolbox.
     mode
-        ``"toolbox"`` (holes: NaN or exactly 10 m) or ``"default"`` (holes: NaN).
+        ``"toolbox"``: the toolbox exactly (holes: NaN or exactly 10 m; gray affinities;
+        measured pixels come back smoothed). ``"default"``: holes are NaN only, affinities on
+        RGB colour (:func:`~nyud.capture.fill_colorization.colour_neighbour_weights`) and
+        measured pixels are returned unchanged (the solve only fills the holes).
 
     Returns
     -------
     numpy.ndarray
-        ``(H, W)`` float32 metres, finite everywhere (measured pixels are smoothed slightly,
-        as in the toolbox).
+        ``(H, W)`` float32 metres, finite everywhere.
     """
     _check_inputs(rgb, depth, mode)
     missing = missing_mask(depth, mode)
     _measured(depth, missing)
-    gray = _rgb2gray_float(rgb.astype(np.float64) / 255.0)
-    filled = colorize_depth(gray, np.where(missing, 0.0, depth.astype(np.float64)), ~missing, alpha)
+    rgb01 = rgb.astype(np.float64) / 255.0
+    gray = _rgb2gray_float(rgb01)
+    weights = colour_neighbour_weights(rgb01)[0] if mode == "default" else None
+    filled = colorize_depth(gray, np.where(missing, 0.0, depth.astype(np.float64)), ~missing, alpha, weights)
+    if mode == "default":
+        filled = np.where(missing, filled, depth)
     return filled.astype(np.float32)
 
 
-def fill_depth_cross_bf(rgb: np.ndarray, depth: np.ndarray, space_sigmas=(12.0, 5.0, 8.0),
-                        range_sigmas=(0.2, 0.08, 0.02), mode: str = "toolbox") -> np.ndarray:
+def fill_depth_cross_bf(rgb: np.ndarray, depth: np.ndarray, space_sigmas=None, range_sigmas=None,
+                        mode: str = "toolbox") -> np.ndarray:
     """Fill holes with the multi-scale cross-bilateral filter (``fill_depth_cross_bf.m``, section 7).
 
     Parameters
     ----------
     rgb
-        ``(H, W, 3)`` uint8; the guide is its MATLAB ``rgb2gray`` (uint8).
+        ``(H, W, 3)`` uint8. Toolbox mode: the guide is its MATLAB ``rgb2gray`` (uint8); default
+        mode: the RGB colour scaled to [0, 1].
     depth
         ``(H, W)`` metres, NaN = missing.
     space_sigmas, range_sigmas
-        Per scale, finest first (toolbox defaults).
+        Per scale, finest first; ``None``: the toolbox's ``(12, 5, 8)`` / ``(0.2, 0.08, 0.02)``
+        in toolbox mode, :data:`~nyud.capture.fill_cross_bf.REFINED_SPACE_SIGMAS` /
+        ``REFINED_RANGE_SIGMAS`` (5 scales) in default mode.
     mode
-        ``"toolbox"``: 8-bit depth as the toolbox; ``"default"``: float depth, NaN-only holes.
+        ``"toolbox"``: ``cbf.cpp`` exactly, on 8-bit depth (holes: NaN or 10 m);
+        ``"default"``: :func:`~nyud.capture.fill_cross_bf.refined_fill` on float depth
+        (holes: NaN only).
 
     Returns
     -------
@@ -151,20 +167,21 @@ def fill_depth_cross_bf(rgb: np.ndarray, depth: np.ndarray, space_sigmas=(12.0, 
     _check_inputs(rgb, depth, mode)
     missing = missing_mask(depth, mode)
     max_obs = _measured(depth, missing)
+    if mode == "default":
+        guide = (rgb.astype(np.float32) / np.float32(255)).transpose(2, 0, 1)
+        metres, _ = refined_fill(np.where(missing, 0.0, depth).astype(np.float32), guide, missing,
+                                 space_sigmas or REFINED_SPACE_SIGMAS, range_sigmas or REFINED_RANGE_SIGMAS)
+        return metres
+    space_sigmas = space_sigmas or (12.0, 5.0, 8.0)
+    range_sigmas = range_sigmas or (0.2, 0.08, 0.02)
     gray01 = (rgb2gray_uint8(rgb) / 255.0).astype(np.float32)
     ratio = np.where(missing, 0.0, np.minimum(depth.astype(np.float64) / max_obs, 1.0))
-    if mode == "toolbox":
-        depth8 = matlab_uint8(ratio * 255)
-        filled01, unfilled = cross_bilateral_fill((depth8 / 255.0).astype(np.float32), gray01, missing,
-                                                  space_sigmas, range_sigmas)
-        # cbf.cpp: result = static_cast<uint8_t>(value * 255) at missing pixels
-        out8 = np.where(missing, (filled01 * np.float32(255)).astype(np.uint8), depth8)
-        metres = out8 / 255.0 * max_obs
-    else:
-        filled01, unfilled = cross_bilateral_fill(ratio.astype(np.float32), gray01, missing,
-                                                  space_sigmas, range_sigmas)
-        metres = np.where(missing, filled01 * max_obs, depth)
-    metres = metres.astype(np.float32)
+    depth8 = matlab_uint8(ratio * 255)
+    filled01, unfilled = cross_bilateral_fill((depth8 / 255.0).astype(np.float32), gray01, missing,
+                                              space_sigmas, range_sigmas)
+    # cbf.cpp: result = static_cast<uint8_t>(value * 255) at missing pixels
+    out8 = np.where(missing, (filled01 * np.float32(255)).astype(np.uint8), depth8)
+    metres = (out8 / 255.0 * max_obs).astype(np.float32)
     metres[unfilled] = np.nan
     return metres
 

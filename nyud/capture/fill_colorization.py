@@ -41,6 +41,8 @@ RGB2GRAY = np.array([0.298936021293775, 0.587043074451121, 0.114020904255103])
 
 # the 8 neighbour offsets (di, dj) of the 3 x 3 window, in the toolbox's order (ii outer, jj inner)
 _OFFSETS = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+#: ``mode="default"``: sigma_p^2 = this x the local colour variance (toolbox: 0.6 x gray variance)
+DEFAULT_VARIANCE_FACTOR = 1.2
 
 
 def rgb2gray(rgb01: np.ndarray) -> np.ndarray:
@@ -82,12 +84,62 @@ def neighbour_weights(gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return weights, inside
 
 
+def colour_neighbour_weights(rgb01: np.ndarray, variance_factor: float = DEFAULT_VARIANCE_FACTOR
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """``w_pq`` of ``mode="default"``: the toolbox's rule on RGB colour instead of gray.
+
+    With ``I_p`` the RGB vector in [0, 1] and ``D_pq = mean_c (I_qc - I_pc)^2``:
+    ``sigma_p^2 = max(f * mean_c var_c, min_q D_pq / ln 100, 2e-6)`` (``var_c`` the population
+    variance of channel ``c`` over the 3 x 3 window) and ``w_pq ~ exp(-D_pq / sigma_p^2)``,
+    normalised. For one channel and ``f = 0.6`` this is :func:`neighbour_weights`. Colour
+    separates surfaces of equal luminance and different hue (gray maps them to one value);
+    ``f = 1.2`` (toolbox 0.6, softer affinities) was chosen on tuning frames
+    (docs/registration-and-filling.md).
+
+    Parameters
+    ----------
+    rgb01
+        ``(H, W, 3)`` float in [0, 1].
+    variance_factor
+        ``f`` above.
+    """
+    image = np.moveaxis(np.asarray(rgb01, dtype=np.float64), -1, 0)
+    channels, height, width = image.shape
+    padded = np.pad(image, ((0, 0), (1, 1), (1, 1)), mode="edge")
+    inside = np.zeros((len(_OFFSETS), height, width), dtype=bool)
+    for k, (di, dj) in enumerate(_OFFSETS):
+        inside[k, max(0, -di):height - max(0, di), max(0, -dj):width - max(0, dj)] = True
+    count = inside.sum(axis=0)
+    total = image.copy()
+    for k, (di, dj) in enumerate(_OFFSETS):
+        total += padded[:, 1 + di:1 + di + height, 1 + dj:1 + dj + width] * inside[k]
+    mean = total / (count + 1)
+    var = (image - mean) ** 2
+    diff2 = np.empty((len(_OFFSETS), height, width))
+    for k, (di, dj) in enumerate(_OFFSETS):
+        nbr = padded[:, 1 + di:1 + di + height, 1 + dj:1 + dj + width]
+        var += (nbr - mean) ** 2 * inside[k]
+        diff2[k] = ((nbr - image) ** 2).mean(axis=0)
+    var = var.mean(axis=0) / (count + 1)
+    min_diff2 = np.where(inside, diff2, np.inf).min(axis=0)
+    csig = np.maximum(var * variance_factor, -min_diff2 / np.log(0.01))
+    csig = np.maximum(csig, 2e-6)
+    weights = np.exp(-diff2 / csig)
+    weights[~inside] = 0.0
+    weights /= weights.sum(axis=0)
+    return weights, inside
+
+
 def colorization_system(gray: np.ndarray, known: np.ndarray, depth01: np.ndarray,
-                        alpha: float = 1.0) -> tuple[sp.csr_matrix, np.ndarray]:
-    """The sparse system ``(A + G) x = b`` of the module docstring, pixels in row-major order."""
-    height, width = gray.shape
+                        alpha: float = 1.0, weights: np.ndarray | None = None) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The sparse system ``(A + G) x = b`` of the module docstring, pixels in row-major order.
+
+    ``weights``: ``(8, H, W)`` affinities to use instead of the toolbox's from ``gray``.
+    """
+    height, width = gray.shape[:2]
     n = height * width
-    weights, inside = neighbour_weights(gray)
+    if weights is None:
+        weights, _ = neighbour_weights(gray)
     # one diagonal per neighbour offset: entry (p, p + di*W + dj) = -w
     offsets = [di * width + dj for di, dj in _OFFSETS]
     data = np.zeros((len(offsets) + 1, n))
@@ -150,9 +202,11 @@ def solve_colorization_system(matrix: sp.csr_matrix, b: np.ndarray, known: np.nd
     return x
 
 
-def colorize_depth(gray: np.ndarray, depth: np.ndarray, known: np.ndarray, alpha: float = 1.0) -> np.ndarray:
+def colorize_depth(gray: np.ndarray, depth: np.ndarray, known: np.ndarray, alpha: float = 1.0,
+                   weights: np.ndarray | None = None) -> np.ndarray:
     """The toolbox algorithm on arrays: ``depth`` in metres, ``known`` the measured mask.
 
+    ``weights`` replaces the toolbox's gray affinities (e.g. :func:`colour_neighbour_weights`).
     Returns float64 metres (every pixel, measured ones smoothed).
     """
     if not known.any():
@@ -161,6 +215,6 @@ def colorize_depth(gray: np.ndarray, depth: np.ndarray, known: np.ndarray, alpha
     max_depth = float(depth[known].max())
     depth01 = np.where(known, depth, 0.0) / max_depth
     depth01[depth01 > 1] = 1.0
-    matrix, b = colorization_system(gray, known, depth01, alpha)
+    matrix, b = colorization_system(gray, known, depth01, alpha, weights)
     x = solve_colorization_system(matrix, b, known)
     return x.reshape(gray.shape) * max_depth

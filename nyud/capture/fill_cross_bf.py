@@ -207,3 +207,160 @@ def cross_bilateral_fill(depth01: np.ndarray, intensity01: np.ndarray, missing: 
     filled = np.where(missing, result, depth01)
     unfilled = missing & ~valid
     return filled.astype(np.float32), unfilled
+
+
+# -- default mode: the refined filter ---------------------------------------------------------------
+#: parameters of the refined filter (``mode="default"``), chosen on tuning frames that are not
+#: the benchmark's (docs/registration-and-filling.md, "How the default parameters were chosen")
+REFINED_SPACE_SIGMAS = (6.0, 5.0, 5.0, 5.0, 5.0)
+REFINED_RANGE_SIGMAS = (0.04, 0.12, 0.12, 0.12, 0.12)
+#: weight of a value inherited from a coarser scale relative to a measured one
+REFINED_FALLBACK_WEIGHT = 0.05
+#: window radius for pixels with no measurement within FILTER_RAD (they only refine the coarser
+#: scale's estimate)
+REFINED_FAR_RADIUS = 2
+
+
+def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILTER_RAD):
+    """One weighted pass over ``(2 rad + 1)^2`` windows at the ``targets`` pixels.
+
+    ``w_pq = c_q exp(-|dx|^2 / (2 sigma_s^2)) exp(-sum_c (I_qc - I_pc)^2 / (2 C sigma_r^2))``
+    (``C`` = 3 colour channels), result ``sum w d / sum w`` (NaN where the sum is 0).
+
+    Computation as in :func:`_filter_scale_fast` (one contiguous block per window row and
+    target); the cost is the gathers, so planes are packed in pairs as complex64 - red + i
+    green, ``c d`` + i ``c`` - and fetched together: 3 gathers per row instead of 5.
+    """
+    height, width = values.shape
+    k = 2 * rad + 1
+    row_len = width + 4 * rad  # extra right padding keeps every k-wide block inside the buffer
+    inner = (slice(rad, rad + height), slice(2 * rad, 2 * rad + width))
+    pairs = np.zeros((2, height + 2 * rad, row_len), np.complex64)  # 0 outside: confidence 0
+    pairs[0][inner] = guide[0] + 1j * guide[1]
+    pairs[1][inner] = confidence * values + 1j * confidence
+    blue = np.zeros((height + 2 * rad, row_len), np.float32)
+    blue[inner] = guide[2]
+    ys, xs = np.nonzero(targets)
+    centre = (ys + rad) * row_len + (xs + 2 * rad)
+    n = blue.size - 2 * rad
+    block_rg, block_vc = (as_strided(p.ravel(), shape=(n, k), strides=(8, 8), writeable=False) for p in pairs)
+    block_b = as_strided(blue.ravel(), shape=(n, k), strides=(4, 4), writeable=False)
+    centre_rg = pairs[0].ravel()[centre][:, None]
+    centre_b = blue.ravel()[centre][:, None]
+    offsets = np.arange(-rad, rad + 1, dtype=np.float32)
+    range_scale = np.float32(-1.0 / (2.0 * sigma_r * sigma_r * 3))
+    acc = np.zeros((ys.size, k), np.complex64)  # sum w c d + i sum w c
+    diff_rg = np.empty_like(acc)
+    expo = np.empty((ys.size, k), np.float32)
+    for dy in range(-rad, rad + 1):
+        rows = centre + dy * row_len - rad
+        np.subtract(block_b[rows], centre_b, out=expo)
+        expo *= expo
+        np.subtract(block_rg[rows], centre_rg, out=diff_rg)
+        np.multiply(diff_rg, diff_rg.conj(), out=diff_rg)  # |red diff|^2 + |green diff|^2, real
+        expo += diff_rg.real
+        expo *= range_scale
+        expo += -(offsets * offsets + np.float32(dy * dy)) / np.float32(2.0 * sigma_s * sigma_s)
+        np.exp(expo, out=expo)
+        acc += expo * block_vc[rows]
+    total = acc.imag.sum(axis=1)
+    out = np.full(values.shape, np.nan, np.float32)
+    ok = total > 0
+    out[ys[ok], xs[ok]] = acc.real.sum(axis=1)[ok] / total[ok]
+    return out
+
+
+def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
+                 space_sigmas=REFINED_SPACE_SIGMAS, range_sigmas=REFINED_RANGE_SIGMAS,
+                 fallback_weight: float = REFINED_FALLBACK_WEIGHT, far_radius: int = REFINED_FAR_RADIUS
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The multi-scale cross-bilateral fill of ``mode="default"`` (what differs from ``cbf.cpp``).
+
+    Same scheme as :func:`cross_bilateral_fill` (coarse to fine, each scale filters its missing
+    pixels over 11 x 11 windows, spatial x range weights), changed where the toolbox loses
+    accuracy (measured in docs/registration-and-filling.md):
+
+    * float depth in metres (the toolbox quantises to 8 bits);
+    * the range weight uses the RGB *colour* distance, ``mean_c (I_qc - I_pc)^2`` on [0, 1]
+      channels, not 8-bit gray: surfaces of equal luminance but different hue are told apart;
+    * one tight range sigma (0.03) and a compact finest spatial sigma (6 px) instead of
+      ``cbf.cpp``'s 12 px / 0.2 at the finest scale, which averages across depth edges;
+    * the pyramid is area-averaged (a coarse pixel is measured if more than half of its fine
+      pixels are, with their mean depth), not point-sampled;
+    * a value inherited from a coarser scale counts ``fallback_weight`` (0.05) of a measured
+      one: each pixel is filled from the finest scale's measurements where there are any, the
+      coarse estimate only matters where there are none (``cbf.cpp`` weighs both equally);
+    * 5 scales (reach 5 * 2^4 = 80 px) instead of 3 (20 px).
+
+    Parameters
+    ----------
+    depth
+        ``(H, W)`` metres (any value where ``missing``).
+    guide
+        ``(3, H, W)`` float32 RGB in [0, 1] (``rgb / 255``, channels first).
+    missing
+        ``(H, W)`` bool, the pixels to fill.
+    space_sigmas, range_sigmas
+        One per scale, finest first.
+
+    Returns
+    -------
+    filled
+        ``(H, W)`` float32: the input where measured, the filter result where missing
+        (NaN where nothing could be reached).
+    unfilled
+        ``(H, W)`` bool, missing pixels farther than the coarsest window from any measurement.
+    """
+    import cv2
+
+    if len(space_sigmas) != len(range_sigmas) or not space_sigmas:
+        raise ValidationError("need one space and one range sigma per scale", field="sigmas",
+                              expected="equal non-zero lengths", got=(len(space_sigmas), len(range_sigmas)))
+    height, width = depth.shape
+    scales = len(space_sigmas)
+    if min(height, width) >> (scales - 1) < 1:
+        raise ValidationError("image too small for this many scales", field="depth",
+                              expected=f">= {2 ** (scales - 1)} pixels per side", got=(height, width))
+    if guide.shape != (3, height, width):
+        raise ValidationError("the guide must be the RGB image, channels first", field="guide",
+                              expected=(3, height, width), got=guide.shape)
+    measured = ~np.asarray(missing, dtype=bool)
+    values = np.where(measured, depth, 0.0).astype(np.float32)
+    guide = np.asarray(guide, dtype=np.float32)
+    mask = measured.astype(np.float32)
+    estimate = None  # the coarser scales' result at full resolution (NaN = not reached)
+    for scale in range(scales - 1, -1, -1):
+        if scale:
+            size = (width >> scale, height >> scale)  # cv2 sizes are (width, height)
+            share = cv2.resize(mask, size, interpolation=cv2.INTER_AREA)
+            total = cv2.resize(values, size, interpolation=cv2.INTER_AREA)
+            guide_s = np.stack([cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in guide])
+            meas_s = share > 0.5
+            vals_s = np.where(meas_s, total / np.maximum(share, 1e-6), 0.0).astype(np.float32)
+        else:
+            size, meas_s, vals_s, guide_s = (width, height), measured, values, guide
+        confidence = meas_s.astype(np.float32)
+        if estimate is not None:
+            inherited = estimate if not scale else cv2.resize(estimate, size, interpolation=cv2.INTER_NEAREST)
+            fallback = ~meas_s & np.isfinite(inherited)
+            vals_s = np.where(fallback, inherited, vals_s).astype(np.float32)
+            confidence[fallback] = fallback_weight
+        targets = ~meas_s
+        if far_radius < FILTER_RAD:
+            # no measurement in the window: the pass only refines the coarser estimate (edge-aware
+            # upsampling), for which a (2 far_radius + 1)^2 window suffices
+            near = cv2.dilate(meas_s.astype(np.uint8), np.ones((2 * FILTER_RAD + 1,) * 2, np.uint8)) > 0
+            result = _refined_pass(vals_s, guide_s, confidence, targets & near, space_sigmas[scale],
+                                   range_sigmas[scale])
+            far = _refined_pass(vals_s, guide_s, confidence, targets & ~near, space_sigmas[scale],
+                                range_sigmas[scale], rad=far_radius)
+            result = np.where(near, result, far)
+        else:
+            result = _refined_pass(vals_s, guide_s, confidence, targets, space_sigmas[scale], range_sigmas[scale])
+        result = np.where(meas_s, vals_s, result).astype(np.float32)
+        if scale:
+            up = cv2.resize(result, (width, height), interpolation=cv2.INTER_NEAREST)
+            estimate = up if estimate is None else np.where(np.isfinite(up), up, estimate)
+    filled = np.where(measured, depth, result).astype(np.float32)
+    unfilled = ~measured & ~np.isfinite(filled)
+    return filled, unfilled
