@@ -24,7 +24,7 @@ import pytest
 
 from nyud.camera import CameraParams
 from nyud.rawdump import encode_depth_pgm, encode_rgb_ppm
-from nyud.synth.generator import SynthConfig, _Capture
+from nyud.synth.generator import SynthConfig, _Capture, tune_malloc
 from nyud.synth.render import shade
 from nyud.synth.rig import PROJECTOR_BASELINE
 from nyud.synth.scene import build_scene
@@ -33,6 +33,7 @@ from nyud.synth.sensor import DepthModel, raw_depth, rgb_image
 
 @pytest.fixture(scope="module")
 def capture():
+    tune_malloc()  # as generate_scene does in every worker
     scene = build_scene("living_room_0001", "living_room", 5)
     return _Capture(scene, CameraParams.nyu_v2(), SynthConfig(nthreads=1), np.random.default_rng(0))
 

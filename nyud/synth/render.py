@@ -46,7 +46,8 @@ class Hits:
     def points(self) -> np.ndarray:
         """World hit points ``(H, W, 3)``."""
         if self._points is None:
-            self._points = self.centre + self.rays * np.where(np.isfinite(self.z), self.z, np.float32(0))[..., None]
+            z = np.where(np.isfinite(self.z), self.z, np.float32(0))
+            self._points = _affine(_scale_rows(self.rays, z), np.eye(3), self.centre)
         return self._points
 
     @property
@@ -110,17 +111,18 @@ class SceneRenderer:
         o3d = self.o3d
         rays_cam = np.asarray(rays_cam, np.float32)
         centre = np.asarray(centre, np.float32)
+        # contiguous world directions: every later per-pixel operation reads them
+        dirs = _rotate(rays_cam, r_wc)
         rays = np.empty(rays_cam.shape[:-1] + (6,), np.float32)
-        dirs = rays[..., 3:]
-        np.matmul(rays_cam, r_wc.T.astype(np.float32), out=dirs)
         rays[..., :3] = centre
+        rays[..., 3:] = dirs
         ans = self.raycaster.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
         z = ans["t_hit"].numpy()  # in units of the direction, whose camera z is 1: depth along the axis
         gid = ans["geometry_ids"].numpy()
         ids = (gid + np.uint32(1)).astype(np.int32)  # INVALID_ID (2**32 - 1) wraps to 0 = no object
         normals = ans["primitive_normals"].numpy()
         inv_norm = _inverse_norms(rays_cam)  # |R d| = |d|
-        facing = np.einsum("...i,...i->...", normals, dirs) * inv_norm
+        facing = _dot(normals, dirs) * inv_norm
         sign = np.where(facing > 0, np.float32(-1), np.float32(1))
         return Hits(z=z, object_ids=ids, raw_normals=normals, sign=sign, cos_incidence=np.abs(facing),
                     rays=dirs, centre=centre, inv_norm=inv_norm, rays_cam=rays_cam)
@@ -140,6 +142,50 @@ class SceneRenderer:
                                                  nthreads=self.nthreads).numpy()
         out[idx] = blocked
         return out.reshape(mask.shape)
+
+
+def _rotate(vectors: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """``vectors @ rotation.T`` for ``(H, W, 3)`` float32 vectors (OpenCV's SIMD transform:
+    ~10x faster than ``np.matmul`` with an inner dimension of 3)."""
+    import cv2
+
+    if vectors.ndim == 3 and vectors.flags.c_contiguous and vectors.shape[1] < 2**15:
+        return cv2.transform(vectors, np.asarray(rotation, np.float32))
+    return np.matmul(vectors, np.asarray(rotation, np.float32).T)
+
+
+def _image_of_vectors(a: np.ndarray) -> bool:
+    return a.ndim == 3 and a.shape[2] == 3 and a.dtype == np.float32 and a.flags.c_contiguous and a.shape[1] < 2**15
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per-pixel dot product of two ``(H, W, 3)`` float32 images, ``(H, W)``.
+
+    OpenCV (multiply, then the channel sum as a 1x3 transform): NumPy's ``einsum``/broadcasting
+    over a last axis of length 3 runs 3-element inner loops, several times slower."""
+    import cv2
+
+    if _image_of_vectors(a) and _image_of_vectors(b):
+        return cv2.transform(cv2.multiply(a, b), np.ones((1, 3), np.float32))
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _scale_rows(a: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``a * s[..., None]`` for an ``(H, W, 3)`` float32 image and ``(H, W)`` scale."""
+    import cv2
+
+    if _image_of_vectors(a) and s.dtype == np.float32:
+        return cv2.multiply(a, cv2.merge([s, s, s]))
+    return a * s[..., None]
+
+
+def _affine(a: np.ndarray, m: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``a @ m.T + t`` per pixel of an ``(H, W, 3)`` float32 image (OpenCV's affine transform)."""
+    import cv2
+
+    if _image_of_vectors(a):
+        return cv2.transform(a, np.hstack([np.asarray(m, np.float32), np.asarray(t, np.float32).reshape(3, 1)]))
+    return a @ np.asarray(m, np.float32).T + np.asarray(t, np.float32)
 
 
 _NORM_CACHE: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -175,8 +221,9 @@ def texture_coordinates(points: np.ndarray, normals: np.ndarray) -> tuple[np.nda
 
 def albedo_map(r: SceneRenderer, hits: Hits) -> np.ndarray:
     """Per-pixel albedo ``(H, W, 3)`` from each object's procedural pattern."""
+    # np.take(..., axis=0) rather than fancy indexing: ~3x faster row gathers of (N, 3) tables
     ids = hits.object_ids.ravel()
-    out = r.albedo[ids]
+    out = np.take(r.albedo, ids, axis=0)
     pattern = r.pattern[ids]
     code = {name: k for k, name in enumerate(_PATTERNS)}
     textured = np.flatnonzero(r.textured[pattern])
@@ -212,10 +259,10 @@ def albedo_map(r: SceneRenderer, hits: Hits) -> np.ndarray:
         else:
             mix = None
             shade_ = 0.85 + 0.3 * _hash01(np.floor(s), np.floor(t), 2)
-        col = out[idx]
+        col = np.take(out, idx, axis=0)
         if mix is not None:
             mix = mix.astype(np.float32)[:, None]
-            col = col + (r.albedo2[sub] - col) * mix
+            col = col + (np.take(r.albedo2, sub, axis=0) - col) * mix
         if shade_ is not None:
             col *= shade_.astype(np.float32)[:, None]
         out[idx] = col
@@ -235,30 +282,32 @@ def shade(r: SceneRenderer, hits: Hits) -> np.ndarray:
     emissive = r.emissive[ids]
     glow = np.flatnonzero(emissive.ravel() > 0)
     glow_term = alb.reshape(-1, 3)[glow] * emissive.ravel()[glow][:, None] if glow.size else None
-    to_light = np.asarray(light.position, np.float32) - hits.points
-    dist2 = np.einsum("...i,...i->...", to_light, to_light)
+    to_light = _affine(hits.points, -np.eye(3), np.asarray(light.position, np.float32))
+    dist2 = _dot(to_light, to_light)
     inv_dist = 1.0 / (np.sqrt(dist2) + np.float32(1e-9))
-    ndl = np.einsum("...i,...i->...", hits.raw_normals, to_light) * (inv_dist * hits.sign)
+    ndl = _dot(hits.raw_normals, to_light) * (inv_dist * hits.sign)
     falloff = light.intensity / (1.0 + np.float32(0.08) * dist2)
     field = light.ambient + falloff * np.maximum(ndl, 0)
-    radiance = alb
-    radiance *= field[..., None]
-    radiance *= colour
+    import cv2
+
+    radiance = alb  # *= field * colour, as one contiguous 3-channel product (OpenCV)
+    cv2.multiply(radiance, cv2.merge([field * colour[0], field * colour[1], field * colour[2]]), dst=radiance)
     flat = radiance.reshape(-1, 3)
-    spec = r.specular[ids].ravel()
-    shiny = np.flatnonzero(spec > 0)
-    if shiny.size:
-        half = (to_light.reshape(-1, 3)[shiny] * inv_dist.ravel()[shiny][:, None]
-                - hits.rays.reshape(-1, 3)[shiny] * hits.inv_norm.ravel()[shiny][:, None])
-        half /= np.linalg.norm(half, axis=-1, keepdims=True) + 1e-9
-        ndh = np.maximum(np.einsum("ij,ij->i", hits.normals_at(shiny), half), 0)
+    spec = r.specular[ids]
+    if spec.any():
+        # Blinn-Phong over the whole image at once (a third or more of the pixels are usually
+        # shiny, and whole-image OpenCV products beat gathering them): h = l/|l| - d/|d|
+        half = cv2.subtract(_scale_rows(to_light, inv_dist), _scale_rows(hits.rays, hits.inv_norm))
+        ndh = _dot(hits.raw_normals, half) * hits.sign / (np.sqrt(_dot(half, half)) + np.float32(1e-9))
+        np.maximum(ndh, 0, out=ndh)
         ndh8 = ndh * ndh
         ndh8 *= ndh8
         ndh8 *= ndh8
         ndh40 = ndh8 * ndh8
         ndh40 *= ndh40
         ndh40 *= ndh8  # (n.h)^40 = ((n.h)^8)^5
-        flat[shiny] += (spec[shiny] * falloff.ravel()[shiny] * ndh40)[:, None] * colour
+        amount = spec * falloff * ndh40  # 0 where the material is matte
+        cv2.add(radiance, cv2.merge([amount * colour[0], amount * colour[1], amount * colour[2]]), dst=radiance)
     if glow_term is not None:
         flat[glow] += glow_term
     radiance[ids == 0] = 0

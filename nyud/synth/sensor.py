@@ -244,13 +244,22 @@ def rgb_image(radiance: np.ndarray, rng: np.random.Generator, model: RgbModel = 
     import cv2
 
     h, w = radiance.shape[:2]
-    img = radiance.astype(np.float32) * (np.float32(model.exposure) * _vignette(h, w, model.vignetting))
+    # in-place float32 arithmetic throughout: this runs for every RGB frame
+    img = np.multiply(radiance, np.float32(model.exposure) * _vignette(h, w, model.vignetting), dtype=np.float32)
     kernel = motion_blur_kernel(*blur)
     if kernel is not None:
         img = cv2.filter2D(img, -1, kernel, borderType=cv2.BORDER_REFLECT)
-    index = (np.clip(img, 0, 1) * (_LUT_SIZE - 1) + 0.5).astype(np.int32)
-    img = _gamma_lut(model.gamma)[index]
+    # clip(v, 0, 1) * (N - 1) + 0.5 == clip(v * (N - 1) + 0.5, 0.5, N - 0.5), then truncate
+    img *= np.float32(_LUT_SIZE - 1)
+    img += np.float32(0.5)
+    np.clip(img, np.float32(0.5), np.float32(_LUT_SIZE - 0.5), out=img)
+    img = np.take(_gamma_lut(model.gamma), img.astype(np.int32))
     if model.noise:
-        sigma = model.read_noise + model.shot_noise * np.sqrt(img)
-        img += _gaussian(rng, img.shape) * sigma
-    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+        sigma = np.sqrt(img)  # sigma = read + shot sqrt(value), then value += n sigma
+        sigma *= np.float32(model.shot_noise)
+        sigma += np.float32(model.read_noise)
+        sigma *= _gaussian(rng, img.shape)
+        img += sigma
+    img += np.float32(0.5)
+    np.clip(img, np.float32(0), np.float32(255), out=img)
+    return img.astype(np.uint8)
