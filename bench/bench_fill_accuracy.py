@@ -152,24 +152,36 @@ METHODS = {
 
 
 def evaluate(frames) -> dict:
-    """Pooled RMSE / mean abs. rel. error inside the holes of ``(rgb, depth, truth, region)`` frames."""
-    sums = {name: [0, 0.0, 0.0] for name in METHODS}
+    """Pooled RMSE / mean abs. rel. error inside the holes of ``(rgb, depth, truth, region)`` frames.
+
+    Holes: pixels without measured depth (NaN) inside ``region`` where the truth is finite;
+    every method gets the same input and is scored on the same pixels. Each row also lists the
+    per-frame RMSE and abs. rel. (``frames``) to show how much single frames move the pooled
+    figures.
+    """
+    sums = {name: [0, 0.0, 0.0, []] for name in METHODS}
     for rgb, depth, truth, region in frames:
         holes = ~np.isfinite(depth) & np.isfinite(truth) & region
         for name, method in METHODS.items():
-            err = (method(rgb, depth) - truth)[holes]
+            err = (method(rgb, depth) - truth)[holes].astype(np.float64)
             acc = sums[name]
+            sq, rel = float(np.sum(err ** 2)), float(np.sum(np.abs(err) / truth[holes]))
             acc[0] += int(holes.sum())
-            acc[1] += float(np.sum(err.astype(np.float64) ** 2))
-            acc[2] += float(np.sum(np.abs(err) / truth[holes]))
-    return {name: {"rmse_m": round(float(np.sqrt(s / n)), 4), "abs_rel": round(float(r / n), 4), "pixels": n}
-            for name, (n, s, r) in sums.items()}
+            acc[1] += sq
+            acc[2] += rel
+            acc[3].append((round(float(np.sqrt(sq / holes.sum())), 3), round(rel / int(holes.sum()), 4)))
+    return {name: {"rmse_m": round(float(np.sqrt(s / n)), 4), "abs_rel": round(float(r / n), 4), "pixels": n,
+                   "frames": per}
+            for name, (n, s, r, per) in sums.items()}
 
 
 def _print(title, table):
     print(f"\n{title}")
     for name, row in table.items():
         print(f"  {name:26s} RMSE {row['rmse_m']:.4f} m   abs rel {row['abs_rel']:.4f}   ({row['pixels']} px)")
+    print("  per frame (RMSE m / abs rel):")
+    for name, row in table.items():
+        print(f"  {name:26s} " + "  ".join(f"{r:.3f}/{a:.4f}" for r, a in row["frames"]))
 
 
 def structured_frames(n=6):

@@ -215,7 +215,7 @@ def cross_bilateral_fill(depth01: np.ndarray, intensity01: np.ndarray, missing: 
 REFINED_SPACE_SIGMAS = (6.0, 5.0, 5.0, 5.0, 5.0)
 REFINED_RANGE_SIGMAS = (0.04, 0.12, 0.12, 0.12, 0.12)
 #: weight of a value inherited from a coarser scale relative to a measured one
-REFINED_FALLBACK_WEIGHT = 0.05
+REFINED_FALLBACK_WEIGHT = 0.02
 #: window radius for pixels with no measurement within FILTER_RAD (they only refine the coarser
 #: scale's estimate)
 REFINED_FAR_RADIUS = 2
@@ -283,14 +283,20 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
     * float depth in metres (the toolbox quantises to 8 bits);
     * the range weight uses the RGB *colour* distance, ``mean_c (I_qc - I_pc)^2`` on [0, 1]
       channels, not 8-bit gray: surfaces of equal luminance but different hue are told apart;
-    * one tight range sigma (0.03) and a compact finest spatial sigma (6 px) instead of
-      ``cbf.cpp``'s 12 px / 0.2 at the finest scale, which averages across depth edges;
+    * a tight range sigma (0.04) and a compact spatial sigma (6 px) at the finest scale instead
+      of ``cbf.cpp``'s 0.2 / 12 px, which average across depth edges; 0.12 at the coarser
+      scales, which fill the large holes, where nearness matters more than an exact colour
+      match (shading, motion blur, the RGB/depth time offset) - chosen on tuning frames;
     * the pyramid is area-averaged (a coarse pixel is measured if more than half of its fine
       pixels are, with their mean depth), not point-sampled;
-    * a value inherited from a coarser scale counts ``fallback_weight`` (0.05) of a measured
+    * a value inherited from a coarser scale counts ``fallback_weight`` (0.02) of a measured
       one: each pixel is filled from the finest scale's measurements where there are any, the
       coarse estimate only matters where there are none (``cbf.cpp`` weighs both equally);
-    * 5 scales (reach 5 * 2^4 = 80 px) instead of 3 (20 px).
+    * 5 scales (reach 5 * 2^4 = 80 px) instead of 3 (20 px): fewer pixels are left to the
+      nearest-value completion of :func:`nyud.capture.fill.fill_depth`;
+    * pixels with no measurement in their 11 x 11 window only refine the upsampled coarse
+      estimate (joint-bilateral upsampling), over a ``2 far_radius + 1`` window (5 x 5): the
+      same accuracy on the tuning frames at a third of the cost.
 
     Parameters
     ----------
