@@ -57,8 +57,22 @@ def test_layout(tiny):
             scene, stem = fid.split("/")
             assert scene == s["id"] and (scene_dir / f"{stem}.pgm").is_file()
             for rel in (f"labelme/{scene}/{stem}.xml", f"labelme/{scene}/{stem}.jpg",
-                        f"support/{scene}/{stem}.json", f"truth/{scene}/{stem}.npz"):
+                        f"support/{scene}/{stem}.json", f"truth/{scene}/{stem}.npz",
+                        f"extents/{scene}/{stem}.npz"):
                 assert (tiny / rel).is_file(), rel
+
+
+def test_support_extents_written_with_the_truth(tiny):
+    """OUT/extents/ holds nyud.synth.extent's support extent of every labelled frame."""
+    from nyud.synth.extent import frame_extent
+
+    summary = json.loads((tiny / "scenes.json").read_text())
+    frames = [fid for s in summary["scenes"] for fid in s["labelled"]]
+    assert sorted(str(p.relative_to(tiny / "extents"))[:-4] for p in (tiny / "extents").rglob("*.npz")) == sorted(frames)
+    stored = np.load(tiny / "extents" / f"{frames[0]}.npz")["extent"]
+    np.testing.assert_array_equal(stored, frame_extent(tiny, frames[0]))
+    floor = np.load(tiny / "truth" / f"{frames[0]}.npz")["labels"] == CLASS_NAMES.index("floor") + 1
+    assert stored[floor].all()  # the visible floor lies inside the extent
 
 
 @pytest.mark.slow

@@ -235,6 +235,11 @@ def generate_scene(spec: SceneSpec, out: str | Path, config: SynthConfig) -> dic
     plan, meta = floor_plan(scene)
     write_npz(truth / "floorplan.npz", {"object_ids": plan, "origin": np.array(meta["origin"]),
                                         "resolution": np.array(meta["resolution"])})
+    # true support extents of the labelled frames (OUT/extents/, nyud.synth.extent), from the
+    # truth just written
+    from nyud.synth.extent import write_scene_extents
+
+    write_scene_extents(out, spec.scene_id, labelled, camera=camera)
     return {"id": spec.scene_id, "type": spec.scene_type, "seed": spec.seed, "labelled": labelled,
             "frames": {"depth": sum(e.kind == "d" for e in events), "rgb": sum(e.kind == "r" for e in events),
                        "accel": sum(e.kind == "a" for e in events)}}
