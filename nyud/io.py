@@ -6,28 +6,77 @@ over the target, so a reader sees either the old file or the complete new one, n
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file + fsync + rename)."""
+def atomic_write_bytes(path: str | Path, data: bytes, *, overwrite: bool = True,
+                       fsync_dir: bool = False) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file + fsync + rename).
+
+    Parameters
+    ----------
+    overwrite
+        ``False`` refuses an existing target: the complete temporary file is hard-linked to
+        ``path``, which fails if ``path`` exists, so no concurrent writer can be overwritten
+        either (where the file system has no hard links: an existence check, then rename).
+        Raises :class:`FileExistsError` naming ``path``.
+    fsync_dir
+        Also fsync the folder after the rename, so that the new name itself survives a crash
+        (crash-safe dumps whose index lists only durable files).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if not overwrite and path.exists():
+        raise FileExistsError(errno.EEXIST, "refusing to overwrite an existing file", str(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            _link_new(tmp, path)
     except BaseException:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
         raise
+    if fsync_dir:
+        fsync_directory(path.parent)
+
+
+def _link_new(tmp: str, path: Path) -> None:
+    """Give the finished temporary file the name ``path`` only if that name is free."""
+    try:
+        os.link(tmp, path)  # atomic, and fails with FileExistsError if path exists
+    except FileExistsError:
+        raise FileExistsError(errno.EEXIST, "refusing to overwrite an existing file", str(path)) from None
+    except OSError:  # no hard links here (some network/FAT file systems)
+        if path.exists():
+            raise FileExistsError(errno.EEXIST, "refusing to overwrite an existing file", str(path)) from None
+        os.replace(tmp, path)
+        return
+    os.unlink(tmp)
+
+
+def fsync_directory(folder: str | Path) -> None:
+    """fsync a folder, making renames and new names in it durable (no-op where unsupported)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

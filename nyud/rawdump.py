@@ -21,8 +21,9 @@ nyu-formats.md section 1). One folder per scene holds one file per observation:
 decimals); ``<device>`` is the uint32 Kinect timestamp printed with ``%u``.
 
 Everything here is pure bytes <-> arrays except :class:`RawDumpWriter`, which writes each file
-to a temporary name, fsyncs it, renames it into place and only then appends its name to
-``INDEX.txt`` (flushed and fsynced), so after a crash every name in the index is a complete file.
+to a temporary name, fsyncs it, gives it its name (never over an existing file) and fsyncs the
+folder (:func:`nyud.io.atomic_write_bytes`), and only then appends its name to ``INDEX.txt``
+(flushed and fsynced), so after a crash every name in the index is a complete file.
 """
 
 from __future__ import annotations
@@ -30,13 +31,13 @@ from __future__ import annotations
 import os
 import re
 import struct
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from nyud.errors import InputFormatError, UserError, ValidationError
+from nyud.io import atomic_write_bytes
 from nyud.records import RAW_DEPTH_INVALID, AccelSample
 
 #: file-name kind letter -> extension, as fakenect's record.c writes them
@@ -133,7 +134,7 @@ def parse_filename(name: str | os.PathLike) -> RawFileName:
 
 
 # -- PNM (PGM / PPM) ------------------------------------------------------------------------------
-def _parse_pnm_header(data: bytes, magic: bytes, path) -> tuple[int, int, int, int]:
+def parse_pnm_header(data: bytes, magic: bytes, path) -> tuple[int, int, int, int]:
     """Parse ``<magic> <width> <height> <maxval><single whitespace>``; return (w, h, maxval, offset).
 
     Comments (``#``) are allowed between tokens as the Netpbm spec permits, although fakenect
@@ -198,7 +199,7 @@ def decode_depth_pgm(data: bytes, path: str | os.PathLike | None = None) -> np.n
         (``maxval``), wrong payload length (``size``), or samples above 2047 (``samples``: the file
         is probably big-endian, i.e. not a fakenect dump).
     """
-    width, height, maxval, offset = _parse_pnm_header(data, b"P5", path)
+    width, height, maxval, offset = parse_pnm_header(data, b"P5", path)
     if maxval != 65535:
         raise InputFormatError("depth PGM must have 16-bit samples", path=path, field="maxval",
                                expected=65535, got=maxval)
@@ -233,7 +234,7 @@ def decode_rgb_ppm(data: bytes, path: str | os.PathLike | None = None) -> np.nda
         Empty file, bad header (``header``), maxval other than 255 (``maxval``) or wrong payload
         length (``size``).
     """
-    width, height, maxval, offset = _parse_pnm_header(data, b"P6", path)
+    width, height, maxval, offset = parse_pnm_header(data, b"P6", path)
     if maxval != 255:
         raise InputFormatError("RGB PPM must have 8-bit samples", path=path, field="maxval",
                                expected=255, got=maxval)
@@ -304,26 +305,13 @@ def parse_index(text: str) -> list[str]:
 
 
 # -- writing ---------------------------------------------------------------------------------------
-def _fsync_dir(folder: Path) -> None:
-    # make the rename itself durable; not every platform lets you open a directory
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 class RawDumpWriter:
     """Write a scene folder in the NYU raw-dump layout, crash-safely.
 
     Every file is written to a hidden temporary name in the scene folder, flushed, fsynced and
-    renamed into place; only then is its name appended to ``INDEX.txt`` (flushed + fsynced). An
-    existing file is never overwritten.
+    given its name, and the folder is fsynced (:func:`nyud.io.atomic_write_bytes` with
+    ``overwrite=False, fsync_dir=True``); only then is its name appended to ``INDEX.txt``
+    (flushed + fsynced). An existing file is never overwritten.
 
     Use as a context manager::
 
@@ -365,22 +353,10 @@ class RawDumpWriter:
             raise UserError("the dump writer is closed", path=self.scene_dir)
         name = format_filename(kind, host_time, device_timestamp)
         target = self.scene_dir / name
-        if target.exists():
-            raise UserError("refusing to overwrite an existing dump file", path=target)
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=self.scene_dir)
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(payload)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            raise
-        _fsync_dir(self.scene_dir)
+        try:  # temp + fsync + link/rename + folder fsync (nyud.io), never over an existing file
+            atomic_write_bytes(target, payload, overwrite=False, fsync_dir=True)
+        except FileExistsError:
+            raise UserError("refusing to overwrite an existing dump file", path=target) from None
         self._index.write(name.encode("ascii") + b"\n")
         self._index.flush()
         os.fsync(self._index.fileno())

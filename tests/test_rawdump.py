@@ -219,3 +219,27 @@ def test_writer_files_and_index(tmp_path):
 def test_index_drops_unfinished_last_line():
     assert parse_index("a-1.0-2.dump\nd-1.0-2.p") == ["a-1.0-2.dump"]
     assert parse_index("") == []
+
+
+def test_shared_atomic_writer_refuses_existing_target(tmp_path):
+    """nyud.io.atomic_write_bytes(overwrite=False), which RawDumpWriter uses: the old file stays."""
+    from nyud.io import atomic_write_bytes
+
+    target = tmp_path / "sub" / "f.bin"
+    atomic_write_bytes(target, b"first", overwrite=False, fsync_dir=True)
+    with pytest.raises(FileExistsError) as info:
+        atomic_write_bytes(target, b"second", overwrite=False)
+    assert info.value.filename == str(target)
+    assert target.read_bytes() == b"first"
+    assert [p.name for p in target.parent.iterdir()] == ["f.bin"]  # no temporary file left
+    atomic_write_bytes(target, b"third")  # the default still replaces
+    assert target.read_bytes() == b"third"
+
+
+def test_parse_pnm_header_is_public_and_reads_comments():
+    from nyud.rawdump import parse_pnm_header
+
+    assert parse_pnm_header(b"P5 640 480 65535\n" + b"\0" * 4, b"P5", "x.pgm") == (640, 480, 65535, 17)
+    assert parse_pnm_header(b"P6\n# made by hand\n2 1\n255\n" + b"\0" * 6, b"P6", "x.ppm")[:3] == (2, 1, 255)
+    with pytest.raises(InputFormatError):
+        parse_pnm_header(b"P6 2 1 255\n", b"P5", "x.pgm")

@@ -85,7 +85,7 @@ def _expected_size(kind: str, head: bytes, path: Path) -> int:
         return rawdump.ACCEL_DUMP_SIZE
     magic, bytes_per_sample = (b"P5", 2) if kind == "d" else (b"P6", 3)
     # the header parser is rawdump's; only the header bytes are read here
-    width, height, _maxval, offset = rawdump._parse_pnm_header(head, magic, path)
+    width, height, _maxval, offset = rawdump.parse_pnm_header(head, magic, path)
     return offset + width * height * bytes_per_sample
 
 
