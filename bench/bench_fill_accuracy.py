@@ -15,11 +15,15 @@ Two sets of frames:
     milliseconds apart with the camera moving, so even the *measured* pixels differ from it
     (this benchmark prints their error too): it measures the whole pipeline, not the fill alone.
 
+These are the held-out frames (structured seeds 0-5, synth seed 0): the default-mode parameters
+were chosen on other seeds (structured 200-205, synth 1-3; docs/registration-and-filling.md)
+and ``tests/test_fill_accuracy.py`` uses a third set (structured 100-102 at 240 x 320).
+
 Per method: RMSE and mean absolute relative error over the hole pixels (inside the valid
-region), pooled over frames. Baselines: nearest measured pixel and OpenCV ``inpaint`` (Telea, Navier-Stokes;
+region), pooled over frames, and per frame. Baselines: nearest measured pixel and OpenCV ``inpaint`` (Telea, Navier-Stokes;
 :func:`nyud.capture.fill.fill_opencv_inpaint`).
 
-Run: ``.venv/bin/python -m pytest -q bench/bench_fill_accuracy.py --benchmark-only -s``
+Run: ``.venv/bin/python -m pytest -q bench/bench_fill_accuracy.py --benchmark-only -s -p no:cacheprovider``
 """
 
 from __future__ import annotations

@@ -16,9 +16,13 @@ fill_opencv_inpaint       OpenCV ``inpaint`` Telea / Navier-Stokes (baseline)  -
 ``mode="toolbox"`` reproduces the toolbox: holes are NaN *and* exactly ``max_depth`` (10 m,
 what the toolbox's registration clips far readings to); the cross-bilateral fill quantises
 depth to 8 bits (``uint8(depth / max * 255)``) before filtering and truncates its result to 8
-bits. ``mode="default"`` treats only NaN as missing (a 10 m reading is a measurement) and the
-cross-bilateral filter works on float depth (no quantisation; see docs/registration-and-filling.md
-for the measured gain). Colorization has no quantisation in either mode.
+bits. ``mode="default"`` treats only NaN as missing (a 10 m reading is a measurement), returns
+measured pixels unchanged, and improves each method where that measurably helps inside the
+holes: colorization with RGB-colour affinities
+(:func:`~nyud.capture.fill_colorization.colour_neighbour_weights`), the cross-bilateral fill
+with :func:`~nyud.capture.fill_cross_bf.refined_fill` (float depth, colour range weights,
+5 area-averaged scales, coarse scales only as fallback). Parameters and the measured gains:
+docs/registration-and-filling.md (chosen on tuning frames, reported on held-out ones).
 
 The toolbox's cross-bilateral filter leaves pixels farther than its coarsest window from any
 measurement unfilled (0); these are NaN here, and :func:`fill_depth` (used by ``nyud fill``)
