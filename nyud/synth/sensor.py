@@ -108,13 +108,15 @@ def shadow_candidates(z: np.ndarray, ray_x: np.ndarray, min_range: float, focal:
     last_x = ray_x[:, -1:].astype(np.float32)
     candidates |= ray_x + np.float32(baseline) * (np.float32(1 / min_range) - inv) > last_x
     if object_ids is not None:
-        # sub-pixel occluders: another object nearer within the 3x3 neighbourhood (contact shadows
-        # where furniture meets a wall) escape the column scan above
+        # sub-pixel occluders escape the column scan above: another object nearer within the 3x3
+        # neighbourhood (contact shadows where furniture meets a wall), or a depth step of more
+        # than 1 % within it (an object's own edge between two pixel rows, e.g. a mattress edge)
         k = np.ones((3, 3), np.uint8)
         zf = np.where(np.isfinite(z), z, np.float32(1e3)).astype(np.float32)
         ids = object_ids.astype(np.float32)
-        boundary = cv2.dilate(ids, k) != cv2.erode(ids, k)
-        candidates |= boundary & (cv2.erode(zf, k) < zf - np.float32(1e-3))
+        nearest = cv2.erode(zf, k)
+        boundary = (cv2.dilate(ids, k) != cv2.erode(ids, k)) | (nearest < zf * np.float32(0.99))
+        candidates |= boundary & (nearest < zf - np.float32(1e-3))
     return candidates
 
 
