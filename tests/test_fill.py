@@ -356,3 +356,99 @@ def test_colorization_reproduces_the_published_nyu_depths(anchors):
     # the other method is clearly not what produced them
     other = np.abs(fill.fill_depth_cross_bf(rgb, depth) - published)[holes]
     assert np.nanmedian(other) > 0.05
+
+
+# -- default mode: the refined cross-bilateral fill and colour affinities ----------------------------
+def direct_refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad):
+    """The weighted mean of ``_refined_pass`` pixel by pixel (float64, no packing)."""
+    h, w = values.shape
+    out = np.full((h, w), np.nan)
+    for y, x in zip(*np.nonzero(targets)):
+        num = den = 0.0
+        for qy in range(max(0, y - rad), min(h, y + rad + 1)):
+            for qx in range(max(0, x - rad), min(w, x + rad + 1)):
+                d2 = sum((float(guide[c, qy, qx]) - float(guide[c, y, x])) ** 2 for c in range(3)) / 3
+                wgt = (confidence[qy, qx] * math.exp(-((qy - y) ** 2 + (qx - x) ** 2) / (2 * sigma_s ** 2))
+                       * math.exp(-d2 / (2 * sigma_r ** 2)))
+                num += wgt * values[qy, qx]
+                den += wgt
+        if den > 0:
+            out[y, x] = num / den
+    return out
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(2, 14), st.integers(2, 14), st.integers(1, 5), st.integers(0, 2**31 - 1))
+def test_refined_pass_matches_the_direct_weighted_mean(h, w, rad, seed):
+    from nyud.capture.fill_cross_bf import _refined_pass
+
+    rng = np.random.default_rng(seed)
+    values = rng.uniform(0.5, 8.0, (h, w)).astype(np.float32)
+    guide = rng.random((3, h, w)).astype(np.float32)
+    confidence = rng.choice([0.0, 0.02, 1.0], (h, w)).astype(np.float32)
+    targets = rng.random((h, w)) < 0.6
+    sigma_s, sigma_r = float(rng.uniform(1, 8)), float(rng.uniform(0.05, 0.5))
+    ours = _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad)
+    expected = direct_refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad)
+    assert np.array_equal(np.isnan(ours), np.isnan(expected))
+    np.testing.assert_allclose(ours[targets], expected[targets], rtol=2e-5, equal_nan=True)
+    assert np.isnan(ours[~targets]).all()
+
+
+def test_refined_fill_follows_the_colour_edge_of_equal_luminance():
+    """Red and green halves of the same gray level: gray cannot separate them, colour can."""
+    h, w = 48, 48
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[:, :24] = (200, 80, 90)
+    gray_left = fill.rgb2gray_uint8(rgb[:1, :1])[0, 0]
+    rgb[:, 24:] = (60, 151, 90)  # same MATLAB rgb2gray level as the left half
+    assert abs(int(fill.rgb2gray_uint8(rgb[:1, 24:25])[0, 0]) - int(gray_left)) <= 1
+    depth = np.where(np.arange(w) < 24, 1.5, 3.0)[None, :].repeat(h, 0).astype(np.float32)
+    depth[16:32, 16:32] = np.nan
+    out = fill.fill_depth_cross_bf(rgb, depth, mode="default")
+    # range weight across the edge, mean_c diff^2 = 0.126: exp(-39) at the finest scale (sigma_r
+    # 0.04), exp(-4.4) at the coarser ones (0.12), whose values only count 0.02: < 1 cm leaks
+    assert np.abs(out[16:32, 16:24] - 1.5).max() < 0.02
+    assert np.abs(out[16:32, 24:32] - 3.0).max() < 0.02
+    toolbox = fill.fill_depth_cross_bf(rgb, depth, mode="toolbox")
+    assert np.abs(toolbox[16:32, 20:28] - depth[0, 20:28]).max() > 0.3  # gray mixes the sides
+
+
+def test_refined_fill_reaches_farther_than_the_toolbox_and_keeps_a_constant():
+    rgb = np.full((96, 128, 3), 120, np.uint8)
+    depth = np.full((96, 128), np.nan, np.float32)
+    depth[:, :16] = 2.25  # one measured column at 1/16 scale, whose window reaches 5 * 16 px
+    out = fill.fill_depth_cross_bf(rgb, depth, mode="default")
+    reached = np.isfinite(out)
+    assert reached[:, :112].all()  # 96 px beyond the measurements (finer scales add more)
+    np.testing.assert_allclose(out[reached], 2.25, rtol=1e-6)
+    toolbox = fill.fill_depth_cross_bf(rgb, depth, mode="toolbox")
+    assert np.isnan(toolbox[:, -40:]).all()  # 3 scales: the 1/4-scale window reaches 20 px
+
+
+def test_colour_weights_equal_the_toolbox_weights_on_gray_images():
+    from nyud.capture.fill_colorization import colour_neighbour_weights, neighbour_weights
+
+    rng = np.random.default_rng(3)
+    gray = rng.random((9, 11))
+    ours, inside = colour_neighbour_weights(np.repeat(gray[:, :, None], 3, axis=2), variance_factor=0.6)
+    toolbox, inside_tb = neighbour_weights(gray)
+    assert np.array_equal(inside, inside_tb)
+    np.testing.assert_allclose(ours, toolbox, rtol=1e-12, atol=1e-15)
+
+
+def test_colorization_default_keeps_measurements_and_uses_colour():
+    h, w = 20, 24
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[:, :12] = (200, 80, 90)
+    rgb[:, 12:] = (60, 151, 90)  # equal gray level
+    depth = np.where(np.arange(w) < 12, 1.5, 3.0)[None, :].repeat(h, 0).astype(np.float32)
+    depth[5:15, 6:18] = np.nan
+    out = fill.fill_depth_colorization(rgb, depth, mode="default")
+    known = np.isfinite(depth)
+    np.testing.assert_array_equal(out[known], depth[known])
+    # across the edge w ~ exp(-D / (1.2 var)) = exp(-3.75) of a same-side weight (3 of 9 window
+    # pixels across): a little leaks, gray (equal levels here) cannot separate the sides at all
+    assert np.abs(out[5:15, 6:12] - 1.5).max() < 0.15 and np.abs(out[5:15, 12:18] - 3.0).max() < 0.15
+    toolbox = fill.fill_depth_colorization(rgb, depth, mode="toolbox")
+    assert np.abs(toolbox[5:15, 10:14] - depth[0, 10:14]).max() > 0.5

@@ -292,8 +292,8 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
     * a value inherited from a coarser scale counts ``fallback_weight`` (0.02) of a measured
       one: each pixel is filled from the finest scale's measurements where there are any, the
       coarse estimate only matters where there are none (``cbf.cpp`` weighs both equally);
-    * 5 scales (reach 5 * 2^4 = 80 px) instead of 3 (20 px): fewer pixels are left to the
-      nearest-value completion of :func:`nyud.capture.fill.fill_depth`;
+    * 5 scales (the coarsest 11 x 11 window spans 176 px) instead of 3 (44 px): fewer pixels
+      are left to the nearest-value completion of :func:`nyud.capture.fill.fill_depth`;
     * pixels with no measurement in their 11 x 11 window only refine the upsampled coarse
       estimate (joint-bilateral upsampling), over a ``2 far_radius + 1`` window (5 x 5): the
       same accuracy on the tuning frames at a third of the cost.
