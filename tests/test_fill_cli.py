@@ -38,11 +38,13 @@ def frames_dir(tmp_path, anchors):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("mode", ["toolbox", "default"])
 @pytest.mark.parametrize("method", ["colorization", "cross-bf"])
-def test_fill_command_writes_filled_frames_and_leaves_inputs_alone(frames_dir, tmp_path, method, capsys):
+def test_fill_command_writes_filled_frames_and_leaves_inputs_alone(frames_dir, tmp_path, method, mode, capsys):
     before = _tree_hashes(frames_dir)
     out = tmp_path / f"filled-{method}"
-    assert main(["--quiet", "fill", str(frames_dir), "-o", str(out), "--method", method]) == 0
+    args = ["--quiet", "fill", str(frames_dir), "-o", str(out), "--method", method, "--mode", mode]
+    assert main(args) == 0
     assert _tree_hashes(frames_dir) == before
     filled = list(frames_io.read_extracted_frames(out, verify=True))
     assert [f.frame_id for f in filled] == ["office_0001/d-1.5-7", "office_0001/d-2.5-9"]
@@ -52,14 +54,17 @@ def test_fill_command_writes_filled_frames_and_leaves_inputs_alone(frames_dir, t
         known = np.isfinite(original.depth)
         # filled values stay close to the measurements where there are measurements
         assert np.median(np.abs(frame.filled_depth[known] - original.depth[known])) < 0.03
+        if mode == "default":  # measurements are kept as they are
+            np.testing.assert_array_equal(frame.filled_depth[known], original.depth[known])
         assert 1.0 < frame.filled_depth.min() and frame.filled_depth.max() < 7.0
     meta = frames_io.read_frame_meta(out, "office_0001/d-1.5-7")
-    assert meta["fill"]["method"] == method and meta["registration"] == {"mode": "toolbox"}
+    assert meta["fill"]["method"] == method and meta["fill"]["mode"] == mode
+    assert meta["registration"] == {"mode": "toolbox"}
     assert (out / "camera.json").is_file()
     report = json.loads((out / "fill-report.json").read_text())
     assert report["totals"]["filled"] == 2
     # a second run resumes: nothing to do
-    assert main(["--quiet", "fill", str(frames_dir), "-o", str(out), "--method", method]) == 0
+    assert main(args) == 0
     assert json.loads((out / "fill-report.json").read_text())["totals"]["skipped"] == 2
     assert "2 frames" in capsys.readouterr().out
 
