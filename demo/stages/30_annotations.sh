@@ -4,7 +4,8 @@
 # and one frame's relations are drawn over its image.
 # Default overlap rule (later polygon on top, as LabelMe): the synthetic annotators list every
 # occluder after what it occludes, so file order recovers the true masks (measured on the demo
-# set: >= 98.0 % (mean 98.8 %) of labelled pixels agree with the truth, no object lost).
+# set: at least 97.9 % per frame, mean 99.0 %, of labelled pixels agree with the truth; every wrong
+# pixel within 5 px of a true boundary; no object lost, all 468 support relations kept).
 ANN="$DEMO/annotations"
 "$NYUD" --quiet labelme import "$DEMO/synth/labelme" --support "$DEMO/synth/support" -o "$ANN" \
     2> "$DEMO/labelme-import-problems.txt" | tee "$DEMO/labelme-import.txt"
