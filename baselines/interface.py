@@ -131,6 +131,12 @@ class Baseline(ABC):
     def fit(self, train: TrainingSet) -> None:
         """Train on ``train`` (sets whatever :meth:`state` returns)."""
 
+    def train(self, train: TrainingSet) -> Baseline:
+        """:meth:`fit`, then record the dataset trained on (what a saved artifact names)."""
+        self.fit(train)
+        self.trained_on = train.info
+        return self
+
     @abstractmethod
     def predict(self, frame: Frame, *, camera: CameraParams, regions: np.ndarray | None = None) -> FramePrediction:
         """Predict one frame. ``regions`` is the ``(H, W)`` int region map (1..R, 0 = none) of

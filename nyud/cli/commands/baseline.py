@@ -119,7 +119,7 @@ def run_fit(args) -> int:
     _attach_cache(model, args)
     t0 = time.perf_counter()
     _prefetch(model, train, args)
-    model.fit(train)
+    model.train(train)
     artifacts.save(model, args.output)
     print(f"nyud baseline: trained {cls.name} on {train.info.ref} {args.split_set}/{args.split} "
           f"({len(train)} frames, {time.perf_counter() - t0:.1f} s) -> {args.output}", file=sys.stderr)
