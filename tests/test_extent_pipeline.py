@@ -115,12 +115,6 @@ def test_malformed_planes_name_the_object(tmp_path):
         E.support_surfaces({"objects": [{"name": "floor"}]})
 
 
-def test_visible_support_extent_lut():
-    names = ("cup", "floor", "table", "wall")
-    labels = np.array([[0, 1, 2], [3, 4, 2]], np.uint16)
-    assert E.visible_support_extent(labels, names).tolist() == [[False, False, True], [True, False, True]]
-
-
 # -- open3d against an exact float64 reference on random scenes -------------------------------
 
 SMALL = Intrinsics(fx=30.0, fy=30.0, cx=19.5, cy=14.5, width=40, height=30)

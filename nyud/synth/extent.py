@@ -351,19 +351,3 @@ def write_extents(out_dir: str | Path, dest: str | Path | None = None, *,
     for scene_id, frame_ids in track(list(by_scene.items()), total=len(by_scene), desc="extents"):
         count += write_scene_extents(out_dir, scene_id, frame_ids, dest, camera=camera, rays=rays)
     return count
-
-
-# -- the visible-only baseline ------------------------------------------------------------------
-
-def visible_support_extent(labels: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
-    """A completion-free extent prediction: the pixels labelled as floor or a support class.
-
-    ``labels`` are 1-based indices into ``names`` (0 = unlabelled). This is the "no completion"
-    reference of the extent task (demo method ``extent-visible-only``): it knows the visible
-    support objects exactly (from the annotation) but extends nothing behind occluders, and it
-    also marks their vertical faces (table sides, cabinet fronts), which are not support surfaces.
-    """
-    lut = np.zeros(len(names) + 1, dtype=bool)
-    lut[1:] = [n in SUPPORT_CLASSES for n in names]
-    labels = np.asarray(labels)
-    return lut[np.clip(labels, 0, len(names))] & (labels <= len(names))
