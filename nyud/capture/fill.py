@@ -21,7 +21,8 @@ measured pixels unchanged, and improves each method where that measurably helps 
 holes: colorization with RGB-colour affinities
 (:func:`~nyud.capture.fill_colorization.colour_neighbour_weights`), the cross-bilateral fill
 with :func:`~nyud.capture.fill_cross_bf.refined_fill` (float depth, colour range weights,
-5 area-averaged scales, coarse scales only as fallback). Parameters and the measured gains:
+5 area-averaged scales, coarse scales only as fallback); both fill projector shadows
+(:func:`~nyud.capture.fill_cross_bf.projector_shadow_floor`) from the far side of the edge. Parameters and the measured gains:
 docs/registration-and-filling.md (chosen on tuning frames, reported on held-out ones).
 
 The toolbox's cross-bilateral filter leaves pixels farther than its coarsest window from any
@@ -35,12 +36,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nyud.capture.fill_colorization import colorize_depth, colour_neighbour_weights
+from nyud.capture.fill_colorization import (
+    colorize_depth,
+    colour_neighbour_weights,
+    cut_shadow_affinities,
+)
 from nyud.capture.fill_colorization import rgb2gray as _rgb2gray_float
 from nyud.capture.fill_cross_bf import (
     REFINED_RANGE_SIGMAS,
     REFINED_SPACE_SIGMAS,
     cross_bilateral_fill,
+    projector_shadow_floor,
     refined_fill,
 )
 from nyud.errors import ValidationError
@@ -123,8 +129,11 @@ def fill_depth_colorization(rgb: np.ndarray, depth: np.ndarray, alpha: float = 1
     mode
         ``"toolbox"``: the toolbox exactly (holes: NaN or exactly 10 m; gray affinities;
         measured pixels come back smoothed). ``"default"``: holes are NaN only, affinities on
-        RGB colour (:func:`~nyud.capture.fill_colorization.colour_neighbour_weights`) and
-        measured pixels are returned unchanged (the solve only fills the holes).
+        RGB colour (:func:`~nyud.capture.fill_colorization.colour_neighbour_weights`) without
+        the links from projector-shadow pixels to their nearer occluder
+        (:func:`~nyud.capture.fill_colorization.cut_shadow_affinities`: a shadow lies on the
+        far surface), and measured pixels are returned unchanged (the solve only fills the
+        holes).
 
     Returns
     -------
@@ -136,7 +145,11 @@ def fill_depth_colorization(rgb: np.ndarray, depth: np.ndarray, alpha: float = 1
     _measured(depth, missing)
     rgb01 = rgb.astype(np.float64) / 255.0
     gray = _rgb2gray_float(rgb01)
-    weights = colour_neighbour_weights(rgb01)[0] if mode == "default" else None
+    weights = None
+    if mode == "default":
+        # colour affinities, minus the links from projector-shadow pixels to their occluder
+        floor = projector_shadow_floor(np.where(missing, np.nan, depth), rgb01.transpose(2, 0, 1))
+        weights = cut_shadow_affinities(colour_neighbour_weights(rgb01)[0], np.where(missing, np.nan, depth), floor)
     filled = colorize_depth(gray, np.where(missing, 0.0, depth.astype(np.float64)), ~missing, alpha, weights)
     if mode == "default":
         filled = np.where(missing, filled, depth)
@@ -161,7 +174,8 @@ def fill_depth_cross_bf(rgb: np.ndarray, depth: np.ndarray, space_sigmas=None, r
     mode
         ``"toolbox"``: ``cbf.cpp`` exactly, on 8-bit depth (holes: NaN or 10 m);
         ``"default"``: :func:`~nyud.capture.fill_cross_bf.refined_fill` on float depth
-        (holes: NaN only).
+        (holes: NaN only), projector-shadow pixels filled only from sources beyond their
+        :func:`~nyud.capture.fill_cross_bf.projector_shadow_floor`.
 
     Returns
     -------
@@ -173,8 +187,10 @@ def fill_depth_cross_bf(rgb: np.ndarray, depth: np.ndarray, space_sigmas=None, r
     max_obs = _measured(depth, missing)
     if mode == "default":
         guide = (rgb.astype(np.float32) / np.float32(255)).transpose(2, 0, 1)
+        floor = projector_shadow_floor(np.where(missing, np.nan, depth), guide)
         metres, _ = refined_fill(np.where(missing, 0.0, depth).astype(np.float32), guide, missing,
-                                 space_sigmas or REFINED_SPACE_SIGMAS, range_sigmas or REFINED_RANGE_SIGMAS)
+                                 space_sigmas or REFINED_SPACE_SIGMAS, range_sigmas or REFINED_RANGE_SIGMAS,
+                                 shadow_floor=floor)
         return metres
     space_sigmas = space_sigmas or (12.0, 5.0, 8.0)
     range_sigmas = range_sigmas or (0.2, 0.08, 0.02)

@@ -218,3 +218,25 @@ def colorize_depth(gray: np.ndarray, depth: np.ndarray, known: np.ndarray, alpha
     matrix, b = colorization_system(gray, known, depth01, alpha, weights)
     x = solve_colorization_system(matrix, b, known)
     return x.reshape(gray.shape) * max_depth
+
+
+def cut_shadow_affinities(weights: np.ndarray, depth: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """Affinities with the links from projector-shadow pixels to their occluder removed.
+
+    A shadow pixel ``p`` (``floor_p > 0``, :func:`nyud.capture.fill_cross_bf.projector_shadow_floor`)
+    lies on the far surface, so it must not be averaged with a measured neighbour ``q`` nearer
+    than its floor: ``w_pq = 0`` for ``depth_q < floor_p``, the row renormalised (left as it
+    was if nothing remains); rows without a floor are unchanged. ``depth`` is NaN where missing.
+    """
+    height, width = depth.shape
+    padded = np.pad(np.where(np.isfinite(depth), depth, np.inf), 1, mode="constant", constant_values=np.inf)
+    out = weights.copy()
+    shadow = floor > 0
+    for k, (di, dj) in enumerate(_OFFSETS):
+        nbr = padded[1 + di:1 + di + height, 1 + dj:1 + dj + width]
+        out[k][shadow & (nbr < floor)] = 0.0
+    total = out.sum(axis=0)
+    renorm = shadow & (total > 0)
+    out[:, renorm] /= total[renorm]
+    out[:, shadow & ~renorm] = weights[:, shadow & ~renorm]
+    return out

@@ -221,7 +221,7 @@ REFINED_FALLBACK_WEIGHT = 0.02
 REFINED_FAR_RADIUS = 2
 
 
-def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILTER_RAD):
+def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILTER_RAD, floor=None):
     """One weighted pass over ``(2 rad + 1)^2`` windows at the ``targets`` pixels.
 
     ``w_pq = c_q exp(-|dx|^2 / (2 sigma_s^2)) exp(-sum_c (I_qc - I_pc)^2 / (2 C sigma_r^2))``
@@ -245,6 +245,12 @@ def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILT
     n = blue.size - 2 * rad
     block_rg, block_vc = (as_strided(p.ravel(), shape=(n, k), strides=(8, 8), writeable=False) for p in pairs)
     block_b = as_strided(blue.ravel(), shape=(n, k), strides=(4, 4), writeable=False)
+    if floor is not None:
+        # projector-shadow targets: sources nearer than the target's floor depth get weight 0
+        vals = np.zeros((height + 2 * rad, row_len), np.float32)  # 0 outside: below any floor
+        vals[inner] = values
+        block_v = as_strided(vals.ravel(), shape=(n, k), strides=(4, 4), writeable=False)
+        floor_t = floor[ys, xs][:, None].astype(np.float32)
     centre_rg = pairs[0].ravel()[centre][:, None]
     centre_b = blue.ravel()[centre][:, None]
     offsets = np.arange(-rad, rad + 1, dtype=np.float32)
@@ -262,6 +268,8 @@ def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILT
         expo *= range_scale
         expo += -(offsets * offsets + np.float32(dy * dy)) / np.float32(2.0 * sigma_s * sigma_s)
         np.exp(expo, out=expo)
+        if floor is not None:
+            expo *= block_v[rows] >= floor_t
         acc += expo * block_vc[rows]
     total = acc.imag.sum(axis=1)
     out = np.full(values.shape, np.nan, np.float32)
@@ -270,10 +278,29 @@ def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILT
     return out
 
 
+def _shadow_aware_pass(values, guide, confidence, sigma_s, sigma_r, floor, targets, rad):
+    """:func:`_refined_pass`; targets with a shadow floor (> 0) only use sources at or beyond it.
+
+    A shadow target none of whose sources lie beyond its floor keeps the unrestricted result.
+    """
+    if floor is None:
+        return _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad)
+    shadow = targets & (floor > 0)
+    out = _refined_pass(values, guide, confidence, targets & ~shadow, sigma_s, sigma_r, rad)
+    if shadow.any():
+        restricted = _refined_pass(values, guide, confidence, shadow, sigma_s, sigma_r, rad, floor=floor)
+        lost = shadow & ~np.isfinite(restricted)
+        if lost.any():
+            restricted = np.where(lost, _refined_pass(values, guide, confidence, lost, sigma_s, sigma_r, rad),
+                                  restricted)
+        out = np.where(shadow, restricted, out)
+    return out
+
+
 def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
                  space_sigmas=REFINED_SPACE_SIGMAS, range_sigmas=REFINED_RANGE_SIGMAS,
-                 fallback_weight: float = REFINED_FALLBACK_WEIGHT, far_radius: int = REFINED_FAR_RADIUS
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 fallback_weight: float = REFINED_FALLBACK_WEIGHT, far_radius: int = REFINED_FAR_RADIUS,
+                 shadow_floor: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The multi-scale cross-bilateral fill of ``mode="default"`` (what differs from ``cbf.cpp``).
 
     Same scheme as :func:`cross_bilateral_fill` (coarse to fine, each scale filters its missing
@@ -297,6 +324,10 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
     * pixels with no measurement in their 11 x 11 window only refine the upsampled coarse
       estimate (joint-bilateral upsampling), over a ``2 far_radius + 1`` window (5 x 5): the
       same accuracy on the tuning frames at a third of the cost.
+    * projector shadows (``shadow_floor``, :func:`projector_shadow_floor`): a shadow pixel lies
+      on the far side of a depth edge, so at every scale its sources nearer than its floor get
+      weight 0 (if none remain, the unrestricted result is kept): it is filled from the
+      background, not averaged with the occluder.
 
     Parameters
     ----------
@@ -308,6 +339,8 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
         ``(H, W)`` bool, the pixels to fill.
     space_sigmas, range_sigmas
         One per scale, finest first.
+    shadow_floor
+        ``(H, W)`` float32 minimum source depth per pixel (0 = no restriction), or ``None``.
 
     Returns
     -------
@@ -352,17 +385,19 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
             vals_s = np.where(fallback, inherited, vals_s).astype(np.float32)
             confidence[fallback] = fallback_weight
         targets = ~meas_s
+        floor_s = None
+        if shadow_floor is not None:
+            floor_s = shadow_floor if not scale else cv2.resize(shadow_floor, size, interpolation=cv2.INTER_NEAREST)
+        args = (vals_s, guide_s, confidence, space_sigmas[scale], range_sigmas[scale], floor_s)
         if far_radius < FILTER_RAD:
             # no measurement in the window: the pass only refines the coarser estimate (edge-aware
             # upsampling), for which a (2 far_radius + 1)^2 window suffices
             near = cv2.dilate(meas_s.astype(np.uint8), np.ones((2 * FILTER_RAD + 1,) * 2, np.uint8)) > 0
-            result = _refined_pass(vals_s, guide_s, confidence, targets & near, space_sigmas[scale],
-                                   range_sigmas[scale])
-            far = _refined_pass(vals_s, guide_s, confidence, targets & ~near, space_sigmas[scale],
-                                range_sigmas[scale], rad=far_radius)
+            result = _shadow_aware_pass(*args, targets & near, FILTER_RAD)
+            far = _shadow_aware_pass(*args, targets & ~near, far_radius)
             result = np.where(near, result, far)
         else:
-            result = _refined_pass(vals_s, guide_s, confidence, targets, space_sigmas[scale], range_sigmas[scale])
+            result = _shadow_aware_pass(*args, targets, FILTER_RAD)
         result = np.where(meas_s, vals_s, result).astype(np.float32)
         if scale:
             up = cv2.resize(result, (width, height), interpolation=cv2.INTER_NEAREST)
@@ -370,3 +405,84 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
     filled = np.where(measured, depth, result).astype(np.float32)
     unfilled = ~measured & ~np.isfinite(filled)
     return filled, unfilled
+
+
+# -- projector shadows ------------------------------------------------------------------------------
+#: NYU Kinect: RGB focal length (px) x IR projector - camera baseline (m), the shadow width scale
+SHADOW_FOCAL_BASELINE = 518.86 * 0.075
+#: a hole's right and left measured neighbours in a row differ by more than this depth ratio:
+#: the hole spans a depth discontinuity
+SHADOW_MIN_RATIO = 1.1
+#: a run of missing pixels is taken for a shadow if it is at most this many times the width the
+#: projector geometry predicts
+SHADOW_MAX_WIDTH_FACTOR = 2.5
+#: a shadow pixel's squared colour distance to the far side is at most this times the one to the
+#: near side (else it is taken for the occluder's own edge)
+SHADOW_COLOUR_MARGIN = 0.25
+
+
+def projector_shadow_floor(depth: np.ndarray, guide: np.ndarray | None = None,
+                           min_ratio: float = SHADOW_MIN_RATIO, max_width_factor: float = SHADOW_MAX_WIDTH_FACTOR,
+                           colour_margin: float = SHADOW_COLOUR_MARGIN,
+                           focal_baseline: float = SHADOW_FOCAL_BASELINE) -> np.ndarray:
+    """Per missing pixel, the depth below which a source cannot be its surface (0 = no rule).
+
+    The Kinect's IR projector sits ``b`` = 7.5 cm to the right of the IR camera (nyu-formats.md,
+    docs/synthetic-capture.md): right of the camera's view of an occluding edge, the projector
+    cannot light the *background* just left of the edge, which therefore has no depth - the
+    shadow lies on the far surface, left of the near object (thesis section 3.2.4). Along an
+    image row, a run of missing pixels whose measured neighbours are ``Z_L`` on the left and
+    ``Z_R`` on the right is taken as such a shadow when
+
+    * ``Z_L > min_ratio * Z_R`` (the near surface is on its right), and
+    * its length is at most ``max_width_factor`` times the shadow width the geometry predicts,
+      ``f b (1 / Z_R - 1 / Z_L)`` pixels (longer runs are drop-outs, not shadows), and
+    * (with ``guide``) the pixel's colour is nearer the far end's: squared RGB distance to the
+      left end pixel at most ``colour_margin`` times that to the right end pixel (depth-edge
+      flicker on the occluder itself is coloured like the occluder).
+
+    Its pixels get the floor ``sqrt(Z_L Z_R)`` (the geometric midpoint of the discontinuity):
+    a fill should take them from the far surface, not average the occluder into them.
+
+    Parameters
+    ----------
+    depth
+        ``(H, W)`` metres, NaN = missing (registered to the RGB image: ``f`` is its focal length).
+    guide
+        ``(3, H, W)`` RGB in [0, 1], or ``None`` for no colour test.
+    min_ratio, max_width_factor, colour_margin
+        The thresholds above (1.1, 2.5, 0.25: chosen on the tuning frames,
+        docs/registration-and-filling.md).
+    focal_baseline
+        ``f b`` in pixel metres (NYU: 518.86 px x 0.075 m).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(H, W)`` float32, ``sqrt(Z_L Z_R)`` at shadow pixels, 0 elsewhere.
+    """
+    height, width = depth.shape
+    measured = np.isfinite(depth)
+    floor = np.zeros((height, width), np.float32)
+    cols = np.arange(width, dtype=np.int32)
+    # nearest measured column left / right of every pixel in its row (-1 / width: none)
+    left = np.maximum.accumulate(np.where(measured, cols, np.int32(-1)), axis=1)
+    right = np.minimum.accumulate(np.where(measured, cols, np.int32(width))[:, ::-1], axis=1)[:, ::-1]
+    ys, xs = np.nonzero(~measured)
+    lx, rx = left[ys, xs], right[ys, xs]
+    inside = (lx >= 0) & (rx < width)
+    ys, lx, rx = ys[inside], lx[inside], rx[inside]
+    xs = xs[inside]
+    z_left, z_right = depth[ys, lx].astype(np.float64), depth[ys, rx].astype(np.float64)
+    predicted = focal_baseline * (1.0 / z_right - 1.0 / z_left)
+    shadow = (z_left > min_ratio * z_right) & (rx - lx - 1 <= max_width_factor * predicted)
+    ys, xs, lx, rx, z_left, z_right = (a[shadow] for a in (ys, xs, lx, rx, z_left, z_right))
+    if guide is not None:
+        # a pixel coloured like the near side is the occluder's own edge (flicker), not shadow
+        centre = guide[:, ys, xs]
+        d_left = ((centre - guide[:, ys, lx]) ** 2).sum(axis=0)
+        d_right = ((centre - guide[:, ys, rx]) ** 2).sum(axis=0)
+        keep = d_left <= colour_margin * d_right
+        ys, xs, z_left, z_right = ys[keep], xs[keep], z_left[keep], z_right[keep]
+    floor[ys, xs] = np.sqrt(z_left * z_right)
+    return floor
