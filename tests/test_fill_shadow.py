@@ -7,12 +7,21 @@ hole ``f b (1/1 - 1/3)`` = 25 px wide left of the box. The fill must give it the
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from nyud.capture import fill
 from nyud.capture.fill_colorization import cut_shadow_affinities
-from nyud.capture.fill_cross_bf import SHADOW_FOCAL_BASELINE, projector_shadow_floor, refined_fill
+from nyud.capture.fill_cross_bf import (
+    SHADOW_FOCAL_BASELINE,
+    _refined_pass,
+    projector_shadow_floor,
+    refined_fill,
+)
 
 WALL, BOX = 3.0, 1.0
 BOX_ROWS, BOX_COLS = slice(30, 90), slice(80, 130)
@@ -108,3 +117,70 @@ def test_cut_shadow_affinities_by_hand():
         assert (out[k, 0, 1] == 0) == (off in cut), off
     assert out[:, 0, 1].sum() == pytest.approx(1.0)
     np.testing.assert_array_equal(out[:, :, 0], weights[:, :, 0])  # no floor: unchanged
+
+
+# -- against slow obvious implementations --------------------------------------------------------------
+def _direct_floor(depth, guide, min_ratio=1.1, max_width_factor=2.5, colour_margin=0.25):
+    """The shadow rule run by run, row by row."""
+    h, w = depth.shape
+    out = np.zeros((h, w))
+    for y in range(h):
+        x = 0
+        while x < w:
+            if np.isfinite(depth[y, x]):
+                x += 1
+                continue
+            start = x
+            while x < w and not np.isfinite(depth[y, x]):
+                x += 1
+            lx, rx = start - 1, x  # the measured ends of the run
+            if lx < 0 or rx >= w:
+                continue
+            zl, zr = float(depth[y, lx]), float(depth[y, rx])
+            if not (zl > min_ratio * zr and rx - lx - 1 <= max_width_factor * SHADOW_FOCAL_BASELINE * (1 / zr - 1 / zl)):
+                continue
+            for px in range(start, x):
+                dl = sum((float(guide[c, y, px]) - float(guide[c, y, lx])) ** 2 for c in range(3))
+                dr = sum((float(guide[c, y, px]) - float(guide[c, y, rx])) ** 2 for c in range(3))
+                if dl <= colour_margin * dr:
+                    out[y, px] = math.sqrt(zl * zr)
+    return out
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(1, 12), st.integers(2, 40), st.integers(0, 2**31 - 1))
+def test_floor_matches_the_run_by_run_rule(h, w, seed):
+    rng = np.random.default_rng(seed)
+    depth = rng.choice([0.8, 1.0, 2.5, 4.0], (h, w)).astype(np.float32)
+    depth[rng.random((h, w)) < 0.5] = np.nan
+    guide = rng.choice([0.1, 0.9], (3, h, w)).astype(np.float32)
+    np.testing.assert_allclose(projector_shadow_floor(depth, guide), _direct_floor(depth, guide), rtol=1e-6)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(2, 12), st.integers(2, 12), st.integers(1, 5), st.integers(0, 2**31 - 1))
+def test_floor_restricted_pass_matches_the_direct_weighted_mean(h, w, rad, seed):
+    rng = np.random.default_rng(seed)
+    values = rng.uniform(0.5, 8.0, (h, w)).astype(np.float32)
+    guide = rng.random((3, h, w)).astype(np.float32)
+    confidence = rng.choice([0.0, 0.02, 1.0], (h, w)).astype(np.float32)
+    targets = rng.random((h, w)) < 0.6
+    floor = np.where(rng.random((h, w)) < 0.5, rng.uniform(0.5, 8.0, (h, w)), 0).astype(np.float32)
+    sigma_s, sigma_r = float(rng.uniform(1, 8)), float(rng.uniform(0.05, 0.5))
+    ours = _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad, floor=floor)
+    expected = np.full((h, w), np.nan)
+    for y, x in zip(*np.nonzero(targets)):
+        num = den = 0.0
+        for qy in range(max(0, y - rad), min(h, y + rad + 1)):
+            for qx in range(max(0, x - rad), min(w, x + rad + 1)):
+                if values[qy, qx] < floor[y, x]:
+                    continue
+                d2 = sum((float(guide[c, qy, qx]) - float(guide[c, y, x])) ** 2 for c in range(3)) / 3
+                wgt = (confidence[qy, qx] * math.exp(-((qy - y) ** 2 + (qx - x) ** 2) / (2 * sigma_s ** 2))
+                       * math.exp(-d2 / (2 * sigma_r ** 2)))
+                num += wgt * values[qy, qx]
+                den += wgt
+        if den > 0:
+            expected[y, x] = num / den
+    assert np.array_equal(np.isnan(ours), np.isnan(expected))
+    np.testing.assert_allclose(ours[targets], expected[targets], rtol=2e-5, equal_nan=True)
