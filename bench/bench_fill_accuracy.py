@@ -174,7 +174,7 @@ def evaluate(frames) -> dict:
             acc[1] += sq
             acc[2] += rel
             acc[3].append((round(float(np.sqrt(sq / holes.sum())), 3), round(rel / int(holes.sum()), 4)))
-    return {name: {"rmse_m": round(float(np.sqrt(s / n)), 4), "abs_rel": round(float(r / n), 4), "pixels": n,
+    return {name: {"rmse_m": round(float(np.sqrt(s / n)), 4), "abs_rel": round(float(r / n), 6), "pixels": n,
                    "frames": per}
             for name, (n, s, r, per) in sums.items()}
 
@@ -182,7 +182,7 @@ def evaluate(frames) -> dict:
 def _print(title, table):
     print(f"\n{title}")
     for name, row in table.items():
-        print(f"  {name:26s} RMSE {row['rmse_m']:.4f} m   abs rel {row['abs_rel']:.4f}   ({row['pixels']} px)")
+        print(f"  {name:26s} RMSE {row['rmse_m']:.4f} m   abs rel {row['abs_rel']:.5f}   ({row['pixels']} px)")
     print("  per frame (RMSE m / abs rel):")
     for name, row in table.items():
         print(f"  {name:26s} " + "  ".join(f"{r:.3f}/{a:.4f}" for r, a in row["frames"]))
