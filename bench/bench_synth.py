@@ -23,8 +23,9 @@ import numpy as np
 import pytest
 
 from nyud.camera import CameraParams
+from nyud.parallel import tune_malloc
 from nyud.rawdump import encode_depth_pgm, encode_rgb_ppm
-from nyud.synth.generator import SynthConfig, _Capture, tune_malloc
+from nyud.synth.generator import SynthConfig, _Capture
 from nyud.synth.render import shade
 from nyud.synth.rig import PROJECTOR_BASELINE
 from nyud.synth.scene import build_scene

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -196,32 +195,11 @@ def extract_scene(scene_dir: str, out_dir: str, options: ExtractOptions) -> dict
 
 def _run_on_dask(scenes: list[Path], out: Path, options: ExtractOptions, workers: int,
                  scheduler: str | None) -> list[dict]:
-    from dask.distributed import Client, LocalCluster, as_completed
+    from nyud.parallel import run_jobs
 
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except OSError as exc:
-            raise UserError(f"cannot reach the dask scheduler ({exc})", field="scheduler",
-                            got=scheduler) from None
-        cluster = None
-    else:
-        # one worker: a thread in this process (no process start-up); more: processes (the GIL)
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=workers > 1,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
-        client = Client(cluster)
-    try:
-        futures = [client.submit(extract_scene, str(s), str(out), options, pure=False,
-                                 key=f"extract-{i}-{s.name}") for i, s in enumerate(scenes)]
-        reports = {}
-        for future in progress.track(as_completed(futures), total=len(futures), desc="extract"):
-            result = future.result()
-            reports[result["path"]] = result
-        return [reports[str(s)] for s in scenes]
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    # one local worker: a thread in this process (no process start-up); more: processes (the GIL)
+    return run_jobs(extract_scene, [(str(s), str(out), options) for s in scenes], workers=workers,
+                    scheduler=scheduler, processes=workers > 1, desc="extract", key="extract")
 
 
 def extract(scenes_root: str | Path, out_dir: str | Path, options: ExtractOptions, *,

@@ -363,35 +363,10 @@ def fill_frames(frames_dir, output_dir, method: str = "colorization", mode: str 
 
 
 def _fill_on_dask(args, ids, method, mode, workers, scheduler) -> list[dict]:
-    import logging
+    from nyud.parallel import run_jobs
 
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    from nyud import progress
-    from nyud.errors import UserError
-
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except OSError as exc:
-            raise UserError(f"cannot reach the dask scheduler ({exc})", field="scheduler", got=scheduler) from None
-        cluster = None
-    else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
-        client = Client(cluster)
-    try:
-        futures = [client.submit(fill_one_frame, *args, frame_id, method, mode, pure=False,
-                                 key=f"fill-{i}") for i, frame_id in enumerate(ids)]
-        done = {}
-        for future in progress.track(as_completed(futures), total=len(futures), desc=f"fill ({method})"):
-            entry = future.result()
-            done[entry["frame"]] = entry
-        return [done[frame_id] for frame_id in ids]
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    return run_jobs(fill_one_frame, [(*args, frame_id, method, mode) for frame_id in ids],
+                    workers=workers, scheduler=scheduler, desc=f"fill ({method})", key="fill")
 
 
 def _already_filled(frames_io, output_dir, frame_id: str, settings: dict) -> bool:

@@ -133,7 +133,7 @@ def generate_calibration(out: str | Path, config) -> dict:
     """Write the calibration sequences for ``config.calibration_views`` board poses."""
     import open3d as o3d
 
-    from nyud.synth.generator import tune_malloc
+    from nyud.parallel import tune_malloc
 
     tune_malloc()
     out = Path(out) / "calibration"

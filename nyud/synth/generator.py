@@ -19,6 +19,7 @@ import numpy as np
 from nyud.camera import CameraParams, Intrinsics
 from nyud.errors import UserError
 from nyud.io import atomic_write_bytes, atomic_write_text
+from nyud.parallel import tune_malloc
 from nyud.rawdump import RawDumpWriter, parse_filename, read_rgb_ppm
 from nyud.records import AccelSample
 from nyud.synth import annotate, rig
@@ -169,25 +170,6 @@ class _Capture:
             return np.array([k.fx * p[0] / p[2], k.fy * p[1] / p[2]])
         d = project(r1, c1) - project(r0, c0)
         return float(d[0]), float(d[1])
-
-
-def tune_malloc() -> None:
-    """Let glibc keep our large per-frame arrays on the heap.
-
-    dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_`` set, which switches off glibc's
-    dynamic mmap threshold: every array above 128 KiB then comes from fresh ``mmap`` pages and
-    the page faults cost as much system time as the rendering itself. Raising the mmap threshold
-    restores heap reuse. No effect (and no error) where glibc is not the allocator.
-    """
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.mallopt(-3, 64 * 2**20)  # M_MMAP_THRESHOLD
-        libc.mallopt(-1, 256 * 2**20)  # M_TRIM_THRESHOLD
-    except (OSError, AttributeError):
-        pass
 
 
 def generate_scene(spec: SceneSpec, out: str | Path, config: SynthConfig) -> dict:
@@ -394,33 +376,14 @@ def generate(out: str | Path, config: SynthConfig, *, workers: int = 1, schedule
     return summary
 
 
+def _apply(fn, args):
+    return fn(*args)
+
+
 def _run(jobs, workers: int, scheduler: str | None, progress) -> list:
+    """Run ``(fn, args)`` jobs in this process (one worker) or on dask; results in job order."""
     if scheduler is None and workers <= 1:
-        import dask
+        return [fn(*args) for fn, args in progress.track(jobs, total=len(jobs), desc="synth")]
+    from nyud.parallel import run_jobs
 
-        tasks = [dask.delayed(fn, pure=False)(*args) for fn, args in jobs]
-        results = []
-        for task in progress.track(tasks, total=len(tasks), desc="synth"):
-            results.append(task.compute(scheduler="synchronous"))
-        return results
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    try:
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=40)
-            client = Client(cluster)
-        else:
-            try:
-                client = Client(scheduler, timeout=10)
-            except OSError as exc:
-                raise UserError(f"cannot connect to the dask scheduler: {exc}", field="scheduler",
-                                expected="the address of a running dask scheduler", got=scheduler) from None
-        with client:
-            futures = [client.submit(fn, *args, pure=False) for fn, args in jobs]
-            results = [f.result() for f in progress.track(as_completed(futures), total=len(futures), desc="synth")]
-        return results
-    finally:
-        if cluster is not None:
-            cluster.close()
+    return run_jobs(_apply, jobs, workers=workers, scheduler=scheduler, desc="synth", key="synth")

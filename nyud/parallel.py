@@ -1,0 +1,78 @@
+"""Running independent jobs on dask: a local cluster by default, a running cluster by address.
+
+Every scene-by-scene or frame-by-frame command (``nyud synth``, ``nyud extract``, ``nyud fill``)
+goes through :func:`run_jobs`, so they share one behaviour: ``workers`` single-threaded local
+worker processes (one thread in this process when ``workers == 1`` and ``processes`` is false),
+or the dask scheduler at ``scheduler`` (``tcp://host:8786``); results come back in job order,
+whatever order the workers finish in, so outputs do not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from nyud import progress
+from nyud.errors import UserError
+
+
+def tune_malloc() -> None:
+    """Let glibc keep large per-frame arrays on the heap.
+
+    dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_`` set, which switches off glibc's
+    dynamic mmap threshold: every array above 128 KiB then comes from fresh ``mmap`` pages and
+    the page faults cost as much system time as the work itself (seen here: most of a worker's
+    time in the kernel). Raising the mmap threshold restores heap reuse. No effect (and no
+    error) where glibc is not the allocator.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallopt(-3, 64 * 2**20)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 256 * 2**20)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
+@contextmanager
+def dask_client(workers: int = 1, scheduler: str | None = None, *, processes: bool = True) -> Iterator:
+    """A dask client: on the running scheduler at ``scheduler``, else on a local cluster."""
+    from dask.distributed import Client, LocalCluster
+
+    if workers < 1 and not scheduler:
+        raise UserError("--workers must be at least 1", field="workers", expected=">= 1", got=workers)
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise UserError(f"cannot reach the dask scheduler ({exc})", field="scheduler",
+                            expected="the address of a running dask scheduler", got=scheduler) from None
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+    try:
+        client.run(tune_malloc)
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_jobs(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, scheduler: str | None = None,
+             processes: bool = True, desc: str = "", key: str = "job") -> list[Any]:
+    """``[fn(*args) for args in jobs]`` on dask, with a progress bar; results in job order."""
+    from dask.distributed import as_completed
+
+    with dask_client(workers, scheduler, processes=processes) as client:
+        futures = [client.submit(fn, *args, pure=False, key=f"{key}-{i}") for i, args in enumerate(jobs)]
+        done = {}
+        for future in progress.track(as_completed(futures), total=len(futures), desc=desc):
+            done[future.key] = future.result()
+        return [done[f.key] for f in futures]
