@@ -219,6 +219,9 @@ REFINED_FALLBACK_WEIGHT = 0.02
 #: window radius for pixels with no measurement within FILTER_RAD (they only refine the coarser
 #: scale's estimate)
 REFINED_FAR_RADIUS = 2
+#: missing pixels farther than this (px, Euclidean distance transform) from every measurement take
+#: the coarser scales' estimate bilinearly (not nearest) upsampled; ``None`` = nearest everywhere
+REFINED_SMOOTH_DISTANCE: float | None = 8.0
 
 
 def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILTER_RAD, floor=None):
@@ -278,6 +281,17 @@ def _refined_pass(values, guide, confidence, targets, sigma_s, sigma_r, rad=FILT
     return out
 
 
+def _upsample_linear(values: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Bilinear upsampling that ignores NaN (normalised: ``resize(v m) / resize(m)``, NaN where 0)."""
+    import cv2
+
+    finite = np.isfinite(values)
+    num = cv2.resize(np.where(finite, values, 0.0).astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
+    den = cv2.resize(finite.astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 1e-6, num / den, np.nan).astype(np.float32)
+
+
 def _shadow_aware_pass(values, guide, confidence, sigma_s, sigma_r, floor, targets, rad):
     """:func:`_refined_pass`; targets with a shadow floor (> 0) only use sources at or beyond it.
 
@@ -300,7 +314,8 @@ def _shadow_aware_pass(values, guide, confidence, sigma_s, sigma_r, floor, targe
 def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
                  space_sigmas=REFINED_SPACE_SIGMAS, range_sigmas=REFINED_RANGE_SIGMAS,
                  fallback_weight: float = REFINED_FALLBACK_WEIGHT, far_radius: int = REFINED_FAR_RADIUS,
-                 shadow_floor: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 shadow_floor: np.ndarray | None = None,
+                 smooth_distance: float | None = REFINED_SMOOTH_DISTANCE) -> tuple[np.ndarray, np.ndarray]:
     """The multi-scale cross-bilateral fill of ``mode="default"`` (what differs from ``cbf.cpp``).
 
     Same scheme as :func:`cross_bilateral_fill` (coarse to fine, each scale filters its missing
@@ -324,6 +339,13 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
     * pixels with no measurement in their 11 x 11 window only refine the upsampled coarse
       estimate (joint-bilateral upsampling), over a ``2 far_radius + 1`` window (5 x 5): the
       same accuracy on the tuning frames at a third of the cost.
+    * pixels farther than ``smooth_distance`` (8 px, Euclidean distance transform) from every
+      measurement take the coarser scales' estimate *bilinearly* upsampled (NaN-aware,
+      :func:`_upsample_linear`) instead of nearest: there the fill is the coarse scales' value
+      alone, and nearest upsampling leaves it blocky (steps of a coarse pixel's size, up to
+      16 px, in large holes at the image border or around near objects); nearer pixels, filled
+      from the finest scales' measurements, are unchanged. Chosen on the tuning frames (synth
+      abs. rel. -3.7 %, docs/registration-and-filling.md).
     * projector shadows (``shadow_floor``, :func:`projector_shadow_floor`): a shadow pixel lies
       on the far side of a depth edge, so at every scale its sources nearer than its floor get
       weight 0 (if none remain, the unrestricted result is kept): it is filled from the
@@ -341,6 +363,9 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
         One per scale, finest first.
     shadow_floor
         ``(H, W)`` float32 minimum source depth per pixel (0 = no restriction), or ``None``.
+    smooth_distance
+        Missing pixels farther than this (px) from every measurement get the bilinearly
+        upsampled coarse estimate; ``None``: nearest upsampling everywhere (as ``cbf.cpp``).
 
     Returns
     -------
@@ -368,6 +393,10 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
     guide = np.asarray(guide, dtype=np.float32)
     mask = measured.astype(np.float32)
     estimate = None  # the coarser scales' result at full resolution (NaN = not reached)
+    smooth = None  # pixels whose estimate is upsampled bilinearly
+    if smooth_distance is not None:
+        dist = cv2.distanceTransform((~measured).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        smooth = dist > smooth_distance
     for scale in range(scales - 1, -1, -1):
         if scale:
             size = (width >> scale, height >> scale)  # cv2 sizes are (width, height)
@@ -401,6 +430,8 @@ def refined_fill(depth: np.ndarray, guide: np.ndarray, missing: np.ndarray,
         result = np.where(meas_s, vals_s, result).astype(np.float32)
         if scale:
             up = cv2.resize(result, (width, height), interpolation=cv2.INTER_NEAREST)
+            if smooth is not None and smooth.any():
+                up = np.where(smooth, _upsample_linear(result, (width, height)), up)
             estimate = up if estimate is None else np.where(np.isfinite(up), up, estimate)
     filled = np.where(measured, depth, result).astype(np.float32)
     unfilled = ~measured & ~np.isfinite(filled)
