@@ -33,6 +33,8 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, overwrite: bool = True,
         raise FileExistsError(errno.EEXIST, "refusing to overwrite an existing file", str(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        # mkstemp creates 0600; give the file the mode a plain open() would (0666 & ~umask)
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
@@ -49,6 +51,12 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, overwrite: bool = True,
         raise
     if fsync_dir:
         fsync_directory(path.parent)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _link_new(tmp: str, path: Path) -> None:

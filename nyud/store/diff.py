@@ -51,12 +51,14 @@ class DiffReport:
     def kind(self) -> str:
         """The semantic-version part this change calls for: ``major``, ``minor``, ``patch`` or ``none``.
 
-        Removed frames, removed or renumbered vocabulary names, removed extra ground truth:
+        Removed frames or annotations, removed or renumbered vocabulary names, removed extra
+        ground truth:
         major (existing users' code and label ids break); new frames, new annotations, new
         names or new extra ground truth: minor; corrected labels, data, extras or splits: patch. A change of the storage schema itself is also major; the builder
         decides that one (:func:`nyud.build.required_bump`).
         """
-        if self.removed_frames or self.vocabulary_removed or self.vocabulary_renumbered or self.extras_removed:
+        if (self.removed_frames or self.vocabulary_removed or self.vocabulary_renumbered or self.extras_removed
+                or any(c.annotation_removed for c in self.label_changes)):
             return "major"
         if (self.added_frames or any(c.annotation_added for c in self.label_changes)
                 or self.vocabulary_added or self.extras_added):

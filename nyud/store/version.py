@@ -9,7 +9,6 @@ against its recorded array hashes, so a tampered or corrupted frame is never ret
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -280,7 +279,3 @@ def verify_version(directory: str | Path) -> VerifyReport:
             except (KeyError, ValueError) as exc:
                 report.problems.append(f"frame {fid}: metadata unreadable ({exc})")
     return report
-
-
-def _readonly(path: Path) -> None:
-    os.chmod(path, 0o444)

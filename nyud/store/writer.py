@@ -10,6 +10,7 @@ killed writers are invisible to readers and removed by :meth:`DatasetStore.clean
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import os
 import shutil
 from pathlib import Path
@@ -19,6 +20,7 @@ import numpy as np
 from nyud import __version__
 from nyud.camera import CameraParams
 from nyud.errors import DatasetError, ValidationError
+from nyud.io import atomic_write_text, fsync_directory
 from nyud.records import Annotation, Frame
 from nyud.store import encoding
 from nyud.store.hashing import hash_array, hash_file, hash_json
@@ -149,9 +151,7 @@ class VersionWriter:
             "files": files,
         }
         manifest["content_hash"] = content_hash_of(manifest)
-        import json
 
-        from nyud.io import atomic_write_text
 
         atomic_write_text(self.temp / MANIFEST, json.dumps(manifest, indent=1) + "\n")
         for file in (DATA_FILE, CHANGELOG, MANIFEST):
@@ -163,7 +163,7 @@ class VersionWriter:
             os.rename(self.temp, self.target)
         except OSError:
             raise DatasetError("version already exists (versions are immutable)", path=self.target) from None
-        _fsync_dir(self.target.parent)
+        fsync_directory(self.target.parent)
         return self.target
 
     def _abort(self) -> None:
@@ -182,11 +182,3 @@ def _jsonable(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
