@@ -323,7 +323,30 @@ class RawDumpWriter:
         self.scene_dir = Path(scene_dir)
         self.scene_dir.mkdir(parents=True, exist_ok=True)
         self._index = open(self.scene_dir / INDEX_NAME, "ab")  # noqa: SIM115 - closed in close()
+        self._terminate_unfinished_line()
         self.written: list[str] = []
+
+    def _terminate_unfinished_line(self) -> None:
+        """End a half-written last line (a crash while appending) so the next name stays separate.
+
+        The broken line then reads back as its own (unparseable) entry, which the reader reports,
+        instead of being glued to the next name.
+        """
+        path = self.scene_dir / INDEX_NAME
+        try:
+            with open(path, "rb") as f:
+                f.seek(0, os.SEEK_END)
+                if f.tell() == 0:
+                    return
+                f.seek(-1, os.SEEK_END)
+                last = f.read(1)
+        except OSError as e:
+            self._index.close()
+            raise UserError(f"cannot read the dump index: {e.strerror or e}", path=path) from None
+        if last != b"\n":
+            self._index.write(b"\n")
+            self._index.flush()
+            os.fsync(self._index.fileno())
 
     # context manager
     def __enter__(self) -> RawDumpWriter:

@@ -216,6 +216,21 @@ def test_writer_files_and_index(tmp_path):
     assert parse_index((scene / "INDEX.txt").read_text())[-1] == "d-11.000000-200.pgm"
 
 
+def test_reopening_after_crash_keeps_broken_index_line_separate(tmp_path):
+    scene = tmp_path / "s"
+    scene.mkdir()
+    (scene / "INDEX.txt").write_bytes(b"a-1.000000-2.dump\nr-1.01")  # crash mid-append
+    with RawDumpWriter(scene) as w:
+        w.write_depth(1.0, 2, np.full((3, 4), 900, np.uint16))
+    text = (scene / "INDEX.txt").read_text()
+    assert text == "a-1.000000-2.dump\nr-1.01\nd-1.000000-2.pgm\n"
+    assert parse_index(text) == ["a-1.000000-2.dump", "r-1.01", "d-1.000000-2.pgm"]
+    # a complete index is left alone
+    with RawDumpWriter(scene) as w:
+        w.write_depth(2.0, 3, np.full((3, 4), 900, np.uint16))
+    assert (scene / "INDEX.txt").read_text().endswith("d-1.000000-2.pgm\nd-2.000000-3.pgm\n")
+
+
 def test_index_drops_unfinished_last_line():
     assert parse_index("a-1.0-2.dump\nd-1.0-2.p") == ["a-1.0-2.dump"]
     assert parse_index("") == []
