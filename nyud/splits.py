@@ -348,8 +348,7 @@ def parse_config(data: Mapping | None, *, path: str | Path | None = None) -> Spl
         if not isinstance(fixed, Mapping):
             raise InputFormatError("'splits' must map split-set names to parts", path=path,
                                    field="splits")
-        return SplitConfig(allow_scene_overlap=allow,
-                           fixed={k: {p: list(v) for p, v in s.items()} for k, s in fixed.items()})
+        return SplitConfig(allow_scene_overlap=allow, fixed=_parse_fixed(fixed, path))
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool):
         raise InputFormatError("seed must be an integer", path=path, field="seed",
@@ -374,12 +373,28 @@ def parse_config(data: Mapping | None, *, path: str | Path | None = None) -> Spl
                                    field=f"{where}.name", got=name)
         default_by = "scene" if kind in ("scene-disjoint", "thirds") else "frame"
         default_parts = ("train", "val", "test") if kind == "thirds" else ("train", "test")
-        parts = tuple(raw.get("parts", default_parts))
+        parts = raw.get("parts", default_parts)
+        if (not isinstance(parts, (list, tuple)) or not parts
+                or not all(isinstance(p, str) and p for p in parts)):
+            raise InputFormatError("parts must be a non-empty list of part names", path=path,
+                                   field=f"{where}.parts", expected="list of strings", got=parts)
+        parts = tuple(parts)
         fractions = raw.get("fractions")
+        if fractions is not None and (
+                not isinstance(fractions, (list, tuple))
+                or not all(isinstance(f, (int, float)) and not isinstance(f, bool)
+                           for f in fractions)):
+            raise InputFormatError("fractions must be a list of numbers", path=path,
+                                   field=f"{where}.fractions", expected="list of numbers",
+                                   got=fractions)
+        set_seed = raw.get("seed")
+        if set_seed is not None and (not isinstance(set_seed, int) or isinstance(set_seed, bool)):
+            raise InputFormatError("seed must be an integer", path=path, field=f"{where}.seed",
+                                   expected="int", got=set_seed)
         if kind == "thirds" and fractions is None:
             fractions = [1.0] * len(parts)
         count = raw.get("count", 1)
-        if not isinstance(count, int) or count < 1:
+        if not isinstance(count, int) or isinstance(count, bool) or count < 1:
             raise InputFormatError("count must be a positive integer", path=path,
                                    field=f"{where}.count", got=count)
         by = raw.get("by", default_by)
@@ -402,7 +417,7 @@ def parse_config(data: Mapping | None, *, path: str | Path | None = None) -> Spl
                                    got=raw.get("train")) from None
         spec = SplitSpec(name=name, kind=kind, train=train, count=count, by=by, parts=parts,
                          fractions=tuple(float(f) for f in fractions) if fractions else None,
-                         path=spec_path, seed=raw.get("seed"))
+                         path=spec_path, seed=set_seed)
         produced = _set_names(spec)
         clash = names.intersection(produced)
         if clash:
@@ -411,6 +426,28 @@ def parse_config(data: Mapping | None, *, path: str | Path | None = None) -> Spl
         names.update(produced)
         specs.append(spec)
     return SplitConfig(seed=seed, allow_scene_overlap=allow, sets=specs)
+
+
+def _parse_fixed(fixed: Mapping, path: str | Path | None) -> dict[str, dict[str, list[str]]]:
+    """Check fixed split sets: ``{set name: {part: [frame id, ...]}}``."""
+    out: dict[str, dict[str, list[str]]] = {}
+    for name, split in fixed.items():
+        where = f"splits.{name}"
+        if not isinstance(split, Mapping):
+            raise InputFormatError("a fixed split set maps part names to lists of frame ids",
+                                   path=path, field=where, expected="object",
+                                   got=type(split).__name__)
+        parts: dict[str, list[str]] = {}
+        for part, ids in split.items():
+            if (not isinstance(ids, (list, tuple))
+                    or not all(isinstance(f, str) for f in ids)):
+                raise InputFormatError("a part is a list of frame ids", path=path,
+                                       field=f"{where}.{part}", expected="list of strings",
+                                       got=ids if not isinstance(ids, (list, tuple))
+                                       else type(ids).__name__)
+            parts[str(part)] = list(ids)
+        out[str(name)] = parts
+    return out
 
 
 def load_config(spec: str | Path | None) -> SplitConfig:

@@ -181,6 +181,15 @@ def test_frame_level_random_needs_overlap_flag():
     ({"sets": [{"kind": "index-lists"}]}, "sets[0].path"),
     ({"sets": [{"kind": "scene-disjoint", "by": "frame"}]}, "sets[0].by"),
     ({"sets": [{"name": "a", "kind": "random"}, {"name": "a", "kind": "thirds"}]}, "sets[1]"),
+    ({"splits": {"default": ["a"]}}, "splits.default"),
+    ({"splits": {"default": {"train": "a/1"}}}, "splits.default.train"),
+    ({"splits": {"default": {"train": [1]}}}, "splits.default.train"),
+    ({"sets": [{"kind": "thirds", "fractions": ["x", "y", "z"]}]}, "sets[0].fractions"),
+    ({"sets": [{"kind": "random", "fractions": 0.5}]}, "sets[0].fractions"),
+    ({"sets": [{"kind": "random", "seed": "x"}]}, "sets[0].seed"),
+    ({"sets": [{"kind": "random", "seed": True}]}, "sets[0].seed"),
+    ({"sets": [{"kind": "random", "parts": "train"}]}, "sets[0].parts"),
+    ({"sets": [{"kind": "random", "parts": ["train", 3]}]}, "sets[0].parts"),
 ])
 def test_bad_config_names_the_field(bad, field):
     with pytest.raises(InputFormatError) as info:
