@@ -23,6 +23,7 @@ import os
 import stat
 import struct
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -105,17 +106,29 @@ class Submission:
         return state
 
     def read(self, name: str) -> bytes:
-        """The bytes of member ``name`` (relative to the submission root), size-limited."""
+        """The bytes of member ``name`` (relative to the submission root), size-limited.
+
+        Raises
+        ------
+        SubmissionError
+            The file is larger than allowed, or an archive member cannot be read (bad CRC,
+            truncated or corrupt data, unsupported compression): "unreadable archive member".
+        """
         limit = self.limits.max_json_bytes if name.endswith(".json") else self.limits.max_member_bytes
         if self.kind == "folder":
             target = self.path / self.prefix / name
             with open(target, "rb") as handle:
                 data = handle.read(limit + 1)
         else:
-            if self._zip is None:
-                self._zip = zipfile.ZipFile(self.path)
-            with self._zip.open(self.prefix + name) as handle:
-                data = handle.read(limit + 1)
+            try:
+                if self._zip is None:
+                    self._zip = zipfile.ZipFile(self.path)
+                with self._zip.open(self.prefix + name) as handle:
+                    data = handle.read(limit + 1)
+            except (zipfile.BadZipFile, zlib.error, NotImplementedError, OSError, EOFError) as exc:
+                message = f"unreadable archive member ({type(exc).__name__}: {exc})"
+                raise SubmissionError(message, path=self.path, field=name,
+                                      problems=[problem(message, where=name)]) from None
         if len(data) > limit:
             raise SubmissionError(problem("file is larger than allowed", where=name,
                                           expected=f"<= {limit} bytes", got=f"> {limit} bytes"))

@@ -107,3 +107,44 @@ def test_help(args, capsys):
     with pytest.raises(SystemExit) as info:
         main(args)
     assert info.value.code == 0 and "submission" in capsys.readouterr().out
+
+
+def _zip_folder(folder: Path, target: Path, compression: int) -> Path:
+    import zipfile
+
+    with zipfile.ZipFile(target, "w", compression) as archive:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(folder).as_posix())
+    return target
+
+
+@pytest.mark.parametrize("compression", ["stored", "deflated"])
+def test_corrupt_zip_member_is_a_problem_not_a_traceback(tmp_path, compression):
+    import subprocess
+    import sys
+    import zipfile
+
+    ids = build_store(tmp_path / "datasets")
+    anns = {a.frame_id: a for a in (make_annotation(i) for i in range(4))}
+    folder = write_submission(tmp_path / "sub", ids[2:], lambda f: anns[f].labels)
+    mode = zipfile.ZIP_STORED if compression == "stored" else zipfile.ZIP_DEFLATED
+    archive = _zip_folder(folder, tmp_path / "sub.zip", mode)
+    member = f"{ids[2]}.png"
+    with zipfile.ZipFile(archive) as z:
+        info = z.getinfo(member)
+    data = bytearray(archive.read_bytes())
+    # the member's data starts after its local header (30 bytes + name + extra)
+    name_len, extra_len = int.from_bytes(data[info.header_offset + 26:info.header_offset + 28], "little"), \
+        int.from_bytes(data[info.header_offset + 28:info.header_offset + 30], "little")
+    start = info.header_offset + 30 + name_len + extra_len
+    data[start + info.compress_size // 2] ^= 0xFF
+    archive.write_bytes(bytes(data))
+    proc = subprocess.run([sys.executable, "-m", "nyud", "--quiet", "score", str(archive),
+                           "--store", str(tmp_path / "datasets")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "1 problem in the submission" in proc.stderr, proc.stderr
+    assert proc.stderr.count("unreadable archive member") == 1, proc.stderr
+    assert member in proc.stderr
