@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -366,8 +366,8 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     from nyud.progress import track
 
     config = splits if isinstance(splits, SplitConfig) else load_config(splits)
-    if allow_scene_overlap:
-        config.allow_scene_overlap = True
+    if allow_scene_overlap and not config.allow_scene_overlap:
+        config = replace(config, allow_scene_overlap=True)  # never modify the caller's config
     parse_version(version)
     existing = store.versions(name)
     notes: list[str] = []

@@ -180,6 +180,16 @@ def test_bad_inputs(tmp_path):
     assert r.frames == 9 and store.versions("d") == ["1.0.0"]
 
 
+def test_allow_scene_overlap_does_not_modify_the_callers_config(tmp_path):
+    store = DatasetStore(tmp_path / "store")
+    frames_dir, ann_dir = make_inputs(tmp_path, n=9)
+    config = _random_frames_split()
+    before = config.to_dict()
+    b.build(frames_dir, ann_dir, name="d", version="1.0.0", store=store, splits=config,
+            allow_scene_overlap=True)
+    assert config.allow_scene_overlap is False and config.to_dict() == before
+
+
 def _random_frames_split():
     from nyud.splits import parse_config
 
