@@ -59,16 +59,35 @@ def boundary_distance(target: np.ndarray) -> np.ndarray:
     return ndimage.distance_transform_edt(~edge)
 
 
+def _check_widths(widths: Sequence[int]) -> np.ndarray:
+    """``widths`` as a 1-D float64 array of positive integers, else :class:`ValidationError`."""
+    try:
+        values = np.asarray(widths, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValidationError("band widths are positive integers", field="widths",
+                              expected="e.g. (1, 2, 4, 8)", got=widths) from None
+    if values.ndim != 1 or not values.size or not np.all(np.isfinite(values)) \
+            or np.any(values <= 0) or np.any(values != np.round(values)):
+        got = list(widths) if values.ndim == 1 else widths
+        raise ValidationError("band widths are positive integers", field="widths",
+                              expected="e.g. (1, 2, 4, 8)", got=got)
+    return values
+
+
 def band_counts(prediction: np.ndarray, target: np.ndarray,
                 widths: Sequence[int] = DEFAULT_WIDTHS) -> tuple[np.ndarray, np.ndarray]:
-    """``(errors, band_sizes)`` int64 per width of one image."""
+    """``(errors, band_sizes)`` int64 per width of one image.
+
+    Raises
+    ------
+    ValidationError
+        The images are not binary 2-D arrays of one size, or a width is not a positive integer.
+    """
     p, t = _binary(prediction, "prediction"), _binary(target, "target")
     if p.shape != t.shape:
         raise ValidationError("prediction and target differ in size", field="prediction",
                               expected=t.shape, got=p.shape)
-    widths = np.asarray(widths, dtype=np.float64)
-    if widths.ndim != 1 or np.any(widths <= 0):
-        raise ValueError("widths must be positive")
+    widths = _check_widths(widths)
     dist = boundary_distance(t).ravel()
     wrong = (p != t).ravel()
     finite = np.isfinite(dist)

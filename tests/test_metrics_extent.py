@@ -108,3 +108,15 @@ def test_completion_accumulator_matches_exact_on_bin_aligned_scores():
     other.update(binary[10:], scores[10:], target[10:])
     assert half.merge(other).compute() == out
     assert accuracy_at_fpr(scores, target, 0.0).fpr == 0.0
+
+
+@pytest.mark.parametrize("widths", [(0, 2), (2, -1), (1.5,), (), (float("nan"),)])
+def test_band_counts_rejects_bad_widths_with_a_validation_error(widths):
+    from nyud.errors import ValidationError
+    from nyud.metrics.extent import band_counts
+
+    target = np.zeros((4, 4), np.uint8)
+    target[:, 2:] = 1
+    with pytest.raises(ValidationError) as info:
+        band_counts(target, target, widths)
+    assert info.value.field == "widths"

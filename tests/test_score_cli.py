@@ -148,3 +148,11 @@ def test_corrupt_zip_member_is_a_problem_not_a_traceback(tmp_path, compression):
     assert "1 problem in the submission" in proc.stderr, proc.stderr
     assert proc.stderr.count("unreadable archive member") == 1, proc.stderr
     assert member in proc.stderr
+
+
+@pytest.mark.parametrize("widths", ["0,2", "2,-1", "1.5", "1,,2", "x"])
+def test_bad_widths_are_rejected_at_parse_time(tmp_path, capsys, widths):
+    # rejected before the submission is even opened (it does not exist here)
+    assert main(["--quiet", "score", str(tmp_path / "nope"), "--widths", widths]) == 2
+    err = capsys.readouterr().err
+    assert "field '--widths'" in err and "positive integers" in err and "Traceback" not in err

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from nyud.cli.common import add_store_argument, parse_dataset_ref, store_root
-from nyud.errors import DatasetError, DependencyError, SubmissionError
+from nyud.errors import DatasetError, DependencyError, SubmissionError, UserError
 
 
 def register(subparsers) -> None:
@@ -63,13 +63,7 @@ def run(args) -> int:
                            support_missing=args.support_missing,
                            min_region_pixels=args.min_region_pixels)
     if args.widths:
-        try:
-            widths = tuple(int(w) for w in args.widths.split(","))
-        except ValueError:
-            from nyud.errors import UserError
-
-            raise UserError("widths are comma-separated integers", field="--widths",
-                            expected="e.g. 1,2,4,8", got=args.widths) from None
+        widths = parse_widths(args.widths)
         options = dataclasses.replace(options, widths=widths)
     # which dataset: --dataset, else the manifest's
     sub = open_submission(args.submission)
@@ -103,6 +97,18 @@ def run(args) -> int:
         print(f"recorded as result {result_id} in {args.db or 'the default leaderboard'}", file=sys.stderr)
     sys.stdout.write(text if args.json else render_table(result))
     return 0
+
+
+def parse_widths(text: str) -> tuple[int, ...]:
+    """``--widths``: comma-separated positive integers (pixels), else :class:`UserError`."""
+    try:
+        widths = tuple(int(w.strip()) for w in text.split(","))
+    except ValueError:
+        widths = ()
+    if not widths or any(w <= 0 for w in widths):
+        raise UserError("widths are comma-separated positive integers (pixels)", field="--widths",
+                        expected="e.g. 1,2,4,8", got=text)
+    return widths
 
 
 def _fail(path, problems: list[str]) -> None:
