@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from nyud.leaderboard.tables import _config_matches, _latest_per_split_set, dataset_versions
+from nyud.leaderboard.tables import _latest_per_split_set, _result_matches, dataset_versions
 
 BASELINE_45 = "semantic-rgb-sift-srgb-crf"
 IMPROVED_45 = ("semantic-rgbd-sift-crf", "semantic-rgbd-sift-3d-prior-crf")
@@ -85,7 +85,7 @@ class PlotsReport:
 # -- selecting values --------------------------------------------------------------------------
 def _chosen(results: Sequence, method: str, task: str, config: dict | None = None) -> list:
     return _latest_per_split_set(r for r in results if r.method == method and r.task == task
-                                 and _config_matches(r.config, config or {"regions": "ground_truth"}))
+                                 and _result_matches(r, config or {"regions": "ground_truth"}))
 
 
 def _scalar(results: Sequence, method: str, task: str, metric: str) -> float | None:

@@ -32,7 +32,7 @@ import numpy as np
 from nyud import __version__
 from nyud.io import atomic_write_bytes, atomic_write_text
 from nyud.leaderboard.schema import TASKS
-from nyud.leaderboard.tables import _latest_per_split_set
+from nyud.leaderboard.tables import _latest_per_split_set, explicit_region_source, region_source
 
 #: headline metric of each task's ranking: (metric key, higher is better)
 PRIMARY = {
@@ -129,16 +129,21 @@ def leaderboard_entries(results: Sequence, task: str) -> list[Entry]:
     groups: dict[tuple, list] = {}
     for result in results:
         if result.task == task:
-            key = (result.method, json.dumps(result.config, sort_keys=True), result.dataset, result.split)
+            config = {k: v for k, v in result.config.items() if k != "regions"}
+            key = (result.method, json.dumps(config, sort_keys=True), region_source(result),
+                   result.dataset, result.split)
             groups.setdefault(key, []).append(result)
     entries = []
-    for (method, _config, dataset, split), members in groups.items():
+    for (method, _config, _regions, dataset, split), members in groups.items():
         chosen = _latest_per_split_set(members)
         flat = [_flat_metrics(r.metrics) for r in chosen]
         keys = dict.fromkeys(k for f in flat for k in f)
         metrics = {k: float(np.mean([f[k] for f in flat if k in f])) for k in keys}
         metrics["splits"] = float(len(chosen))
-        entries.append(Entry(method, chosen[-1].config, dataset, split, chosen, metrics,
+        shown = dict(chosen[-1].config)
+        if (stated := explicit_region_source(chosen[-1])) is not None:
+            shown["regions"] = stated  # the region source, wherever the result states it
+        entries.append(Entry(method, shown, dataset, split, chosen, metrics,
                              max(r.scored_at for r in chosen)))
     primary, higher = PRIMARY[task]
     ranked = sorted((e for e in entries if primary in e.metrics),

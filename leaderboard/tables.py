@@ -9,7 +9,9 @@ Aggregation (one rule for every table)
 --------------------------------------
 For each cell the candidate results are those of the cell's method and task on the chosen
 dataset version and split whose ``config`` matches the column's filter (a missing config key
-takes :data:`CONFIG_DEFAULTS`, e.g. ``regions = ground_truth``). Of those, the latest recorded
+takes :data:`CONFIG_DEFAULTS`, e.g. ``regions = ground_truth``). The region source is read by
+:func:`region_source`: the result's top-level ``regions`` (written by ``nyud score``), else
+``config.regions``, spelled ``ground_truth``/``ground-truth`` alike. Of those, the latest recorded
 result of each ``split_set`` is taken, and the cell is the mean over split sets; its spread is
 the sample standard deviation (``ddof = 1``) over split sets, shown as ``mean ± std`` in the
 tables that report it (4.1–4.3: thesis section 4.6, "10 different train/test splits"). Cells
@@ -296,8 +298,45 @@ class Table:
         return not self.rows
 
 
-def _config_matches(config: dict, wanted: dict) -> bool:
-    return all(config.get(key, CONFIG_DEFAULTS.get(key)) == value for key, value in wanted.items())
+def normalise_regions(value: Any) -> Any:
+    """One spelling of a region source: ``"ground-truth"``/``"Ground_Truth"`` -> ``"ground_truth"``."""
+    if isinstance(value, str):
+        return value.strip().lower().replace("-", "_").replace(" ", "_")
+    return value
+
+
+def _parts(result) -> tuple[dict, dict]:
+    """``(top-level extra fields, config)`` of a stored result or a result dict."""
+    if isinstance(result, dict):
+        return result, result.get("config") or {}
+    return getattr(result, "extra", None) or {}, result.config or {}
+
+
+def explicit_region_source(result) -> str | None:
+    """The region source a result states (top-level ``regions`` first, then ``config.regions``),
+    normalised; ``None`` when it states none."""
+    top, config = _parts(result)
+    value = top.get("regions", config.get("regions"))
+    return None if value is None else normalise_regions(value)
+
+
+def region_source(result) -> str:
+    """The regions a result was scored on: ``"ground_truth"`` (the default) or ``"segmentation"``.
+
+    ``nyud score`` writes it as the top-level ``regions`` key (``"ground-truth"`` or
+    ``"segmentation"``); older or hand-made results state it as ``config.regions``. The top-level
+    key wins, as it is what the scorer actually used.
+    """
+    stated = explicit_region_source(result)
+    return CONFIG_DEFAULTS["regions"] if stated is None else stated
+
+
+def _result_matches(result, wanted: dict) -> bool:
+    """Does a result's config (with :data:`CONFIG_DEFAULTS` and its region source) match ``wanted``?"""
+    _, config = _parts(result)
+    effective = {**CONFIG_DEFAULTS, **config, "regions": region_source(result)}
+    return all(effective.get(key) == (normalise_regions(value) if key == "regions" else value)
+               for key, value in wanted.items())
 
 
 def _latest_per_split_set(results: Iterable) -> list:
@@ -364,7 +403,7 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
     for row in spec.rows:
         cells = []
         for index, (column, method) in enumerate(zip(spec.columns, row.methods)):
-            candidates = [r for r in by_method.get(method, []) if _config_matches(r.config, column.config)]
+            candidates = [r for r in by_method.get(method, []) if _result_matches(r, column.config)]
             cells.append(_cell(column, method, row.metric(index, column), candidates, per_image_of))
         for method in dict.fromkeys(row.methods):
             if method not in by_method and method not in missing:

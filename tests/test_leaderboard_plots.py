@@ -137,3 +137,14 @@ def test_support_drawings_from_the_real_dataset_store(tmp_path):
     image = cv2.imread(str(drawing.files[0]))
     assert image is not None and image.shape[1] >= 80
     assert "support-drawings" not in {name.split("/", 1)[1] for name, _ in report.skipped}
+
+
+def test_task_summary_splits_by_the_top_level_region_source(store):
+    store.add(make_result("support-lp", metrics={"support_type_agnostic": 0.8, "support_type_aware": 0.6},
+                          regions="ground-truth"))
+    store.add(make_result("support-lp", metrics={"support_type_agnostic": 0.5, "support_type_aware": 0.4},
+                          regions="segmentation"))
+    figure = plots.plot_task_summary(store.results(), "support")
+    ax = figure.axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["support-lp", "support-lp (segmentation)"]
+    assert sorted(bar_heights(ax)) == pytest.approx([40.0, 50.0, 60.0, 80.0])

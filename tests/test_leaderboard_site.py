@@ -220,3 +220,13 @@ def test_regenerating_drops_pages_of_removed_results_only(store, tmp_path):
     assert not (site / "method-extent-ccrf.html").exists() and not (site / "task-extent.html").exists()
     assert not list((site / "plots").rglob("boundary-band-error.*"))
     assert mine.read_text() == "keep me" and (site / "method-support-lp.html").is_file()
+
+
+def test_gt_and_segmentation_results_of_one_method_are_separate_rows(store):
+    store.add(support("support-lp", 0.76, 0.73, regions="ground-truth"))
+    store.add(support("support-lp", 0.55, 0.54, regions="segmentation", scored_at="2026-01-03T00:00:00Z"))
+    store.add(support("support-lp", 0.70, 0.70, config={"regions": "ground_truth"},
+                      scored_at="2026-01-04T00:00:00Z"))  # the same GT entry: replaces the first
+    entries = leaderboard_entries(store.results(), "support")
+    assert [(e.config.get("regions"), e.metrics["support_type_aware"]) for e in entries] == \
+        [("ground_truth", pytest.approx(0.70)), ("segmentation", pytest.approx(0.54))]

@@ -241,3 +241,30 @@ def test_cell_is_mean_of_latest_value_per_split_set(additions):
     assert cell.n == len(values)
     assert cell.mean == pytest.approx(expected_mean, abs=1e-9)
     assert cell.std == (None if expected_std is None else pytest.approx(expected_std, abs=1e-9))
+
+
+def test_7_3_reads_the_top_level_region_source_written_by_nyud_score(store):
+    # `nyud score` writes the region source as the top-level key, spelled "ground-truth"
+    store.add(make_result("support-lp", metrics={"support_type_agnostic": 0.55, "support_type_aware": 0.54},
+                          regions="segmentation"))
+    store.add(make_result("support-lp", metrics={"support_type_agnostic": 0.76, "support_type_aware": 0.73},
+                          regions="ground-truth", scored_at="2026-01-03T00:00:00Z"))
+    # the top-level key wins over a (stale) config entry; config spellings are normalised too
+    store.add(make_result("support-classifier", config={"regions": "ground_truth"},
+                          metrics={"support_type_agnostic": 0.61, "support_type_aware": 0.60},
+                          regions="segmentation"))
+    store.add(make_result("support-classifier", config={"regions": "ground-truth"},
+                          metrics={"support_type_agnostic": 0.70, "support_type_aware": 0.63},
+                          scored_at="2026-01-03T00:00:00Z"))
+    table = compute_table(TABLES_BY_ID["7.3"], store.results(), dataset="fixture@1.0.0")
+    classifier, lp = table.rows
+    assert [c.mean for c in lp.cells] == pytest.approx([76.0, 73.0, 55.0, 54.0])
+    assert [c.mean for c in classifier.cells] == pytest.approx([70.0, 63.0, 61.0, 60.0])
+
+
+def test_region_source_helper_normalises_and_prefers_the_top_level_key():
+    from nyud.leaderboard.tables import region_source
+    assert region_source(make_result()) == "ground_truth"
+    assert region_source(make_result(regions="ground-truth")) == "ground_truth"
+    assert region_source(make_result(config={"regions": "Ground-Truth"})) == "ground_truth"
+    assert region_source(make_result(config={"regions": "ground_truth"}, regions="segmentation")) == "segmentation"
