@@ -189,10 +189,36 @@ def test_support_mat_v73_hdf5_is_read(tmp_path):
     back = read_support_mat(path)
     np.testing.assert_array_equal(back[0], [[4, 2, 1], [1, 0, 0]])
     assert back[1].shape == (0, 3)
+    marked = tmp_path / "marked73.mat"
+    with h5py.File(marked, "w") as f:
+        e = f.create_group("#refs#").create_dataset("e", data=np.array([0, 3], np.uint64))
+        e.attrs["MATLAB_empty"] = np.uint8(1)
+        cell = f.create_dataset("supportLabels", (1, 1), dtype=h5py.ref_dtype)
+        cell[0, 0] = e.ref
+    assert read_support_mat(marked)[0].shape == (0, 3)
     bad = tmp_path / "bad.mat"
     bad.write_bytes(b"not a mat file at all")
     with pytest.raises(InputFormatError, match="bad.mat"):
         read_support_mat(bad)
+
+
+@pytest.mark.parametrize("entry", [
+    np.array([[4, 2, 1], [1, 0, 0]], float),        # N x 3 written untransposed: (2, 3)
+    np.array([4.0, 2.0, 1.0]),                       # 1-D data, not an empty marker
+    np.ones((2, 2, 3)),
+])
+def test_support_mat_v73_wrong_shape_is_refused_not_dropped(tmp_path, entry):
+    path = tmp_path / "support73.mat"
+    with h5py.File(path, "w") as f:
+        refs = f.create_group("#refs#")
+        good = refs.create_dataset("a", data=np.array([[4, 2, 1]], float).T)
+        wrong = refs.create_dataset("b", data=entry)
+        cell = f.create_dataset("supportLabels", (1, 2), dtype=h5py.ref_dtype)
+        cell[0, 0], cell[0, 1] = good.ref, wrong.ref
+    with pytest.raises(InputFormatError) as info:
+        read_support_mat(path)
+    assert info.value.field == "supportLabels{2}" and "support73.mat" in str(info.value)
+    assert info.value.got == entry.shape
 
 
 def test_render_support_draws_styles_per_type():

@@ -307,8 +307,26 @@ def _read_support_h5(path: Path) -> list[np.ndarray]:
             raise InputFormatError("no variable 'supportLabels'", path=path, field="supportLabels")
         refs = f["supportLabels"][()].ravel()
         out = []
-        for ref in refs:
-            data = np.asarray(f[ref][()], dtype=np.float64)
-            # MATLAB N x 3 is stored as 3 x N in HDF5; an empty [] as a 2-element dims vector
-            out.append(data.T.reshape(-1, 3) if data.ndim == 2 and data.shape[0] == 3 else np.zeros((0, 3)))
+        for i, ref in enumerate(refs):
+            entry = f[ref]
+            data = np.asarray(entry[()], dtype=np.float64)
+            # MATLAB N x 3 is stored as 3 x N in HDF5; an empty [] as its dims vector (1-D, a
+            # zero among the dims), flagged with the attribute MATLAB_empty
+            if _is_h5_empty(entry, data):
+                out.append(np.zeros((0, 3)))
+            elif data.ndim == 2 and data.shape[0] == 3:
+                out.append(data.T.reshape(-1, 3))
+            else:
+                raise InputFormatError(f"support cell entry {i + 1} (1-based) is not N x 3",
+                                       path=path, field=f"supportLabels{{{i + 1}}}",
+                                       expected="3 x N (MATLAB N x 3)", got=tuple(data.shape))
         return out
+
+
+def _is_h5_empty(entry, data: np.ndarray) -> bool:
+    """Whether a v7.3 cell entry is MATLAB's empty array (not an array of the wrong shape)."""
+    if data.size == 0:
+        return True
+    if bool(np.asarray(entry.attrs.get("MATLAB_empty", 0)).any()):
+        return True
+    return data.ndim == 1 and np.issubdtype(entry.dtype, np.integer) and bool((data == 0).any())
