@@ -17,6 +17,7 @@ from nyud.capture.extract import ExtractOptions, extract
 from nyud.capture.registration import register_depth_to_rgb
 from nyud.capture.selection import parse_policy
 from nyud.cli import main
+from nyud.errors import InputFormatError
 from nyud.records import AccelSample
 
 
@@ -203,3 +204,18 @@ def test_plan_scene_every_k_seconds(tmp_path):
     assert info["selected"] == 3 and info["sync"]["frames"] == 5
     all_opts = ExtractOptions(camera=CameraParams.nyu_v2())
     assert len(plan_scene(scan_scene(scene), all_opts)[0]) == 5
+
+
+@pytest.mark.parametrize("accel", [{"x": 0, "y": -819, "zz": 3}, [0, 1, 2], {"x": 0, "y": 1, "z": 1.5},
+                                   {"x": 0, "y": 99999, "z": 0}])
+def test_sidecar_with_bad_accel_is_an_input_format_error(scenes, tmp_path, accel):
+    out = tmp_path / "frames"
+    extract(scenes, out, ExtractOptions(camera=CameraParams.nyu_v2()), use_dask=False)
+    fid = frames_io.list_frame_ids(out)[0]
+    path = frames_io.frame_paths(out, fid).meta
+    meta = json.loads(path.read_text())
+    meta["accel"] = accel
+    path.write_text(json.dumps(meta))
+    with pytest.raises(InputFormatError) as err:
+        frames_io.read_extracted_frame(out, fid)
+    assert err.value.field == "accel" and str(path) in str(err.value)

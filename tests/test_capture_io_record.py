@@ -214,3 +214,11 @@ def test_kinect_source_with_fake_bindings(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "freenect", _FakeFreenect(devices=0))
     with pytest.raises(DependencyError, match="no Kinect found"):
         KinectSource().open()
+
+
+def test_record_onto_an_existing_file_is_a_user_error(tmp_path):
+    target = tmp_path / "not_a_folder"
+    target.write_text("x")
+    with pytest.raises(UserError) as err:
+        recorder.record(SyntheticSource(), target, max_frames=1, check_space=False)
+    assert str(target) in str(err.value)

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from nyud.camera import CameraParams
-from nyud.errors import InputFormatError, UserError
+from nyud.errors import InputFormatError, UserError, ValidationError
 from nyud.io import atomic_write_bytes, atomic_write_text, npz_bytes
 from nyud.records import AccelSample, Frame
 
@@ -98,6 +98,27 @@ def _accel_to_dict(sample: AccelSample | None) -> dict | None:
         return None
     return {"x": int(sample.x), "y": int(sample.y), "z": int(sample.z),
             "tilt_angle": int(sample.tilt_angle), "tilt_status": int(sample.tilt_status)}
+
+
+_ACCEL_KEYS = ("x", "y", "z", "tilt_angle", "tilt_status")
+
+
+def _accel_from_dict(accel, path: Path, frame_id: str) -> AccelSample | None:
+    """The sidecar's ``accel`` object as an :class:`AccelSample` (``None`` when absent)."""
+    if not accel:
+        return None
+    if not (isinstance(accel, dict) and {"x", "y", "z"} <= set(accel) <= set(_ACCEL_KEYS)):
+        raise InputFormatError("bad accelerometer sample in the sidecar", path=path, frame=frame_id,
+                               field="accel", expected=f"an object with keys {', '.join(_ACCEL_KEYS)}",
+                               got=sorted(accel) if isinstance(accel, dict) else type(accel).__name__)
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in accel.values()):
+        raise InputFormatError("accelerometer sample values must be integers", path=path,
+                               frame=frame_id, field="accel", expected="integers", got=accel)
+    try:
+        return AccelSample(**accel)
+    except ValidationError as exc:
+        raise InputFormatError(f"bad accelerometer sample ({exc})", path=path, frame=frame_id,
+                               field="accel") from None
 
 
 def write_extracted_frame(folder: str | Path, frame: Frame, *, meta: dict | None = None) -> str:
@@ -166,11 +187,11 @@ def read_extracted_frame(folder: str | Path, frame_id: str, *, verify: bool = Fa
         if key not in arrays:
             raise InputFormatError("extracted frame lacks an array", path=paths.npz, frame=frame_id,
                                    field=key)
-    accel = meta.get("accel")
+    accel = _accel_from_dict(meta.get("accel"), paths.meta, frame_id)
     return Frame(
         rgb=arrays["rgb"], depth=arrays["depth"], filled_depth=arrays.get("filled_depth"),
         raw_depth=arrays.get("raw_depth"),
-        accel=AccelSample(**accel) if accel else None,
+        accel=accel,
         rgb_time=meta.get("rgb_time"), depth_time=meta.get("depth_time"),
         accel_time=meta.get("accel_time"), frame_id=meta.get("frame_id", frame_id),
         scene_id=meta.get("scene_id", frame_id.partition("/")[0]),

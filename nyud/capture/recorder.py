@@ -94,6 +94,8 @@ def record(source: FrameSource, folder: str | Path, *, duration: float | None = 
     :attr:`RecordReport.stopped`.
     """
     folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise UserError("the output path exists and is not a folder", path=folder)
     if folder.exists() and any(folder.iterdir()):
         raise UserError("the output folder is not empty (a dump is never overwritten)", path=folder)
     if duration is not None and not duration > 0:
