@@ -227,3 +227,20 @@ def test_image_plane_relations_match_slow_versions(seed, n):
     rm = np.kron(small, np.ones((3, 2), int))
     assert below_regions(rm, n).tolist() == _below_slow(rm, n)
     np.testing.assert_array_equal(adjacency_matrix(rm, n, reach=2), _adjacent_slow(rm, n, 2))
+
+
+def test_feature_cache_key_covers_the_seed_and_the_whole_camera(toy):
+    from dataclasses import replace
+
+    from nyud.baselines.support.methods import SupportLP
+    from nyud.camera import CameraParams
+
+    frame, _, truth, _, _ = toy
+    intr = render(default_boxes(), width=320, height=240, pitch_deg=10)[2]
+    camera = CameraParams(rgb=intr, depth=intr)
+    key = SupportLP().feature_cache_key(frame, camera, truth.regions)
+    assert SupportLP().feature_cache_key(frame, camera, truth.regions) == key
+    seeded = SupportLP(replace(SupportLP.Config(), seed=SupportLP.Config().seed + 1))
+    assert seeded.feature_cache_key(frame, camera, truth.regions) != key
+    turned = CameraParams(rgb=intr, depth=intr, rotation=np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]))
+    assert SupportLP().feature_cache_key(frame, turned, truth.regions) != key

@@ -103,12 +103,8 @@ class SupportPipeline(Baseline):
             raise ValidationError("region map and frame differ in size", frame=frame.frame_id, field="regions",
                                   expected=frame.rgb.shape[:2], got=regions.shape)
         cfg = self.config
-        params = {"normal_window": cfg.normal_window, "sift_step": cfg.sift_step, "sift_size": cfg.sift_size,
-                  "intrinsics": asdict(camera.rgb),
-                  "accel": None if frame.accel is None else [frame.accel.x, frame.accel.y, frame.accel.z]}
-        depth = frame.filled_depth if frame.filled_depth is not None else frame.depth
         cache = self.cache or FeatureCache(None)
-        key = feature_key([frame.rgb, depth, regions.astype(np.int32)], params)
+        key = self.feature_cache_key(frame, camera, regions)
         hit = cache.get(key)
         if hit is not None:
             hit.key = key
@@ -118,6 +114,18 @@ class SupportPipeline(Baseline):
         ff.key = key
         cache.put(key, ff)
         return ff
+
+    def feature_cache_key(self, frame: Frame, camera: CameraParams, regions: np.ndarray) -> str:
+        """The feature cache key of a frame: its images and region map, and everything the features
+        depend on (the geometry's ``seed`` seeds RANSAC subsampling; the full camera, since its
+        rotation enters the gravity estimate)."""
+        cfg = self.config
+        params = {"normal_window": cfg.normal_window, "sift_step": cfg.sift_step, "sift_size": cfg.sift_size,
+                  "seed": cfg.seed,
+                  "camera": camera.to_dict() if isinstance(camera, CameraParams) else asdict(camera),
+                  "accel": None if frame.accel is None else [frame.accel.x, frame.accel.y, frame.accel.z]}
+        depth = frame.filled_depth if frame.filled_depth is not None else frame.depth
+        return feature_key([frame.rgb, depth, regions.astype(np.int32)], params)
 
     def _memo(self, what: str, data, params: dict, compute):
         """Memoise a training step on the training frames' feature keys and ``params``."""
