@@ -253,6 +253,26 @@ def test_annotation_without_support_round_trips(store):
     assert store.verify("syn", "1.0.0").ok
 
 
+def test_store_and_annotation_folders_share_one_support_codec():
+    # the (K, 5) support layout has one implementation (nyud.annotations.io), with its checks
+    from nyud.annotations import io as ann_io
+    from nyud.errors import InputFormatError
+    from nyud.store import encoding
+
+    frame = make_frame(0)
+    ann = make_annotation(frame)
+    stored = encoding.encode(frame, ann).arrays["support"]
+    assert stored.dtype == np.int32 and stored.shape == (len(ann.support), 5)
+    np.testing.assert_array_equal(stored, ann_io.support_to_array(ann.support))
+    arrays = dict(encoding.encode(frame, ann).arrays)
+    assert encoding.decode_annotation(frame.frame_id, arrays, NAMES).support == ann.support
+    arrays["support"] = np.array([[1, 1, -1, -1, 3]], np.int32)  # corrupt support type
+    with pytest.raises(InputFormatError) as info:
+        encoding.decode_annotation(frame.frame_id, arrays, NAMES)
+    assert info.value.frame == frame.frame_id and info.value.field == "support"
+    assert not hasattr(encoding, "support_rows") and not hasattr(encoding, "relations_from_rows")
+
+
 def test_extra_ground_truth_arrays(store):
     frame = make_frame(0)
     extent = np.zeros((frame.height, frame.width), bool)

@@ -15,6 +15,8 @@ dataset            dtype       content
 ``instances``      uint16      (H, W), only for annotated frames
 ``support``        int32       (N, 5) rows ``[label, instance, supporter label, supporter
                                instance, type]``; supporter ``(-1, -1)`` = hidden floor
+                               (the annotation folders' layout: one codec,
+                               :func:`nyud.annotations.io.support_to_array`)
 ``extra:<name>``   any         optional named per-frame ground truth beyond the
                                annotation, e.g. ``extra:extent`` (bool (H, W): the full
                                extent of the frame's surfaces, for scene-completion scoring)
@@ -30,7 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nyud.records import AccelSample, Annotation, Frame, RegionKey, SupportRelation, SupportType
+from nyud.annotations.io import support_from_array, support_to_array
+from nyud.records import AccelSample, Annotation, Frame
 from nyud.store.hashing import canonical_json
 
 FRAME_ARRAYS = ("rgb", "depth", "filled_depth", "raw_depth")
@@ -61,22 +64,6 @@ def frame_meta(frame: Frame) -> dict:
     }
 
 
-def support_rows(relations: tuple[SupportRelation, ...]) -> np.ndarray:
-    rows = np.zeros((len(relations), 5), dtype=np.int32)
-    for i, rel in enumerate(relations):
-        supporter = rel.supporter if rel.supporter is not None else RegionKey(-1, -1)
-        rows[i] = [rel.supported.label, rel.supported.instance, supporter.label, supporter.instance, int(rel.type)]
-    return rows
-
-
-def relations_from_rows(rows: np.ndarray) -> tuple[SupportRelation, ...]:
-    relations = []
-    for label, instance, s_label, s_instance, kind in np.asarray(rows, dtype=np.int64).tolist():
-        supporter = None if s_label < 0 else RegionKey(s_label, s_instance)
-        relations.append(SupportRelation(RegionKey(label, instance), supporter, SupportType(kind)))
-    return tuple(relations)
-
-
 def encode(frame: Frame, annotation: Annotation | None,
            extras: dict[str, np.ndarray] | None = None) -> EncodedFrame:
     arrays: dict[str, np.ndarray] = {"rgb": frame.rgb, "depth": frame.depth}
@@ -87,7 +74,7 @@ def encode(frame: Frame, annotation: Annotation | None,
     if annotation is not None:
         arrays["labels"] = annotation.labels
         arrays["instances"] = annotation.instances
-        arrays["support"] = support_rows(annotation.support)
+        arrays["support"] = support_to_array(annotation.support)
     for name, array in (extras or {}).items():
         arrays[f"{EXTRA_PREFIX}{name}"] = np.asarray(array)
     return EncodedFrame(arrays={k: np.ascontiguousarray(v) for k, v in arrays.items()}, meta=frame_meta(frame))
@@ -107,7 +94,8 @@ def decode_annotation(frame_id: str, arrays: dict[str, np.ndarray], names: tuple
     if "labels" not in arrays:
         return None
     return Annotation(labels=arrays["labels"], instances=arrays["instances"], names=names,
-                      support=relations_from_rows(arrays.get("support", np.zeros((0, 5), np.int32))),
+                      support=support_from_array(arrays.get("support", np.zeros((0, 5), np.int32)),
+                                                 frame=frame_id),
                       frame_id=frame_id)
 
 
