@@ -154,7 +154,9 @@ class _Task:
             _check_range(prediction, 0, self.num_classes, f"{fid}.png", "label")
             conf = confusion_matrix(prediction, annotation.labels, self.num_classes)
             acc.add_confusion(conf)
-            return scores_from_confusion(conf, o.unpredicted).to_dict(with_confusion=False)
+            # per image: class accuracy over the classes present in this image's ground truth
+            return scores_from_confusion(conf, o.unpredicted,
+                                         class_mean="present").to_dict(with_confusion=False)
         if self.name == "instance":
             target = gt_region_ids(annotation.labels, annotation.instances)
             if o.min_region_pixels:

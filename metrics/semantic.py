@@ -19,7 +19,10 @@ Formulas (per class ``k``, over the evaluated pixels; ``r_k`` = row sum includin
 
 - class accuracy (NYU "mean diagonal" of the row-normalised confusion matrix, thesis
   Tables 5.3 and 7.4): ``mean_k C[k,k] / r_k``, with empty rows counting 0
-  (``normalize_conf_mat`` NaN -> 0);
+  (``normalize_conf_mat`` NaN -> 0) — the pooled (dataset) score, over all ``K`` classes;
+  ``class_mean="present"`` (what the scorer's *per-image* results use) instead averages over
+  the classes with ``r_k > 0`` only, i.e. the classes present in that image's ground truth (in
+  "drop" mode: present among its predicted pixels), so that a perfect prediction scores 1;
 - pixel accuracy: ``Σ_k C[k,k] / Σ_k r_k``;
 - IoU: ``C[k,k] / (r_k + c_k - C[k,k])``; mean IoU over the classes whose union is non-empty;
   frequency-weighted IoU ``Σ_k (r_k / Σ r) IoU_k``.
@@ -112,12 +115,23 @@ def _num(value: float) -> float | None:
     return None if np.isnan(value) else value
 
 
-def scores_from_confusion(confusion: np.ndarray, unpredicted: str = "error") -> SemanticScores:
+CLASS_MEANS = ("all", "present")
+
+
+def scores_from_confusion(confusion: np.ndarray, unpredicted: str = "error", *,
+                          class_mean: str = "all") -> SemanticScores:
     """Class accuracy, pixel accuracy, IoU from a ``(K+1, K+1)`` confusion matrix.
 
     See the module docstring for the formulas. Scores of an empty evaluation are NaN.
+
+    ``class_mean="all"`` (default; NYU, for pooled dataset scores): class accuracy is the mean
+    over all ``K`` classes, an empty row counting 0. ``class_mean="present"`` (per-image
+    scores): the mean over the classes with evaluated ground-truth pixels (``r_k > 0``) only.
+    ``per_class_accuracy`` is the same either way (0 for empty rows).
     """
     _check_mode(unpredicted)
+    if class_mean not in CLASS_MEANS:
+        raise ValueError(f"class_mean must be one of {CLASS_MEANS}, got {class_mean!r}")
     conf = np.asarray(confusion, dtype=np.int64)
     body = conf[1:, 1:]
     tp = np.diag(body).astype(np.float64)
@@ -131,7 +145,8 @@ def scores_from_confusion(confusion: np.ndarray, unpredicted: str = "error") -> 
     if total == 0:
         nan = float("nan")
         return SemanticScores(nan, nan, nan, nan, per_class, iou, conf, unpredicted)
-    class_acc = float(per_class.mean()) if per_class.size else float("nan")
+    averaged = per_class if class_mean == "all" else per_class[rows > 0]
+    class_acc = float(averaged.mean()) if averaged.size else float("nan")
     pixel_acc = float(tp.sum() / total)
     present = ~np.isnan(iou)
     mean_iou = float(iou[present].mean()) if present.any() else float("nan")

@@ -139,3 +139,23 @@ def test_docstring_examples(module):
 
     result = doctest.testmod(importlib.import_module(f"nyud.metrics.{module}"))
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_class_mean_present_averages_over_the_image_classes_only():
+    from nyud.metrics.semantic import confusion_matrix, scores_from_confusion
+
+    # K = 5; the image holds classes 1 (2 px) and 2 (4 px, one left unpredicted)
+    target = np.array([[1, 1, 2], [2, 2, 2]])
+    prediction = np.array([[1, 2, 2], [2, 2, 0]])
+    conf = confusion_matrix(prediction, target, 5)
+    # class 1: 1/2 right; class 2: 3/4 right ("error" mode) or 3/3 ("drop" mode)
+    assert scores_from_confusion(conf).class_accuracy == pytest.approx((1 / 2 + 3 / 4) / 5)  # NYU
+    assert scores_from_confusion(conf, class_mean="present").class_accuracy == pytest.approx(
+        (1 / 2 + 3 / 4) / 2)
+    assert scores_from_confusion(conf, "drop", class_mean="present").class_accuracy == pytest.approx(
+        (1 / 2 + 1) / 2)
+    perfect = confusion_matrix(target, target, 40)
+    assert scores_from_confusion(perfect).class_accuracy == pytest.approx(2 / 40)
+    assert scores_from_confusion(perfect, class_mean="present").class_accuracy == 1.0
+    with pytest.raises(ValueError):
+        scores_from_confusion(conf, class_mean="some")

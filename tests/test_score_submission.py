@@ -349,3 +349,30 @@ def test_support_and_structure_on_segmented_regions(tmp_path, gt):
         (root / f"{task}.json").write_text(json.dumps(payload))
         with pytest.raises(SubmissionError, match="segmentation PNG"):
             score_submission(root, gt)
+
+
+def test_per_image_class_accuracy_is_over_the_classes_present_in_the_image(tmp_path):
+    # two frames holding only wall (1) and floor (2) of the 4 classes
+    anns = {}
+    for i in range(2):
+        labels = np.ones(SHAPE, np.uint16)
+        labels[SHAPE[0] // 2:] = 2
+        anns[f"room_0001/d-{i}.5-{i}"] = Annotation(labels, (labels > 0).astype(np.uint16), NAMES,
+                                                    frame_id=f"room_0001/d-{i}.5-{i}")
+    ids = list(anns)
+    truth = MemoryGroundTruth(annotations=anns, splits={"default": {"test": ids}})
+    first, second = ids
+
+    def predict(a):
+        if a.frame_id == first:
+            return a.labels  # perfect
+        out = a.labels.copy()
+        out[:, : SHAPE[1] // 4] = 2  # a quarter of the wall rows called floor
+        return out
+
+    result = score_submission(make_submission(tmp_path, truth, "semantic", predict), truth)
+    assert result["per_image"][first]["class_accuracy"] == 1.0  # not 2/4
+    # wall 3/4 right, floor all right: mean over the 2 present classes
+    assert result["per_image"][second]["class_accuracy"] == pytest.approx((3 / 4 + 1) / 2)
+    # the pooled score keeps NYU's mean over all K = 4 classes (absent ones count 0)
+    assert result["metrics"]["class_accuracy"] == pytest.approx(((1 + 3 / 4) / 2 + 1) / 4)
