@@ -165,7 +165,40 @@ def test_instance_support_structure_extent(tmp_path, gt):
 
     result = score_submission(make_submission(tmp_path, gt, "extent", extent, name="e"), gt)
     curve = result["metrics"]["boundary_band_error"]
-    assert set(curve) <= {str(w) for w in ScoreOptions().widths} and all(0 <= v <= 1 for v in curve.values())
+    widths = ScoreOptions().widths
+    # expected, the slow obvious way: per pixel, its distance to the nearest boundary pixel
+    wrong_in, size_in = np.zeros(len(widths), int), np.zeros(len(widths), int)
+    for fid in gt.splits["default"]["test"]:
+        truth = gt.read_extent(fid)
+        pred = extent(gt.annotations[fid])
+        errors, sizes = _slow_band_counts(pred, truth, widths)
+        wrong_in += errors
+        size_in += sizes
+        assert result["per_image"][fid]["boundary_band_error"] == pytest.approx(
+            {str(w): e / n for w, e, n in zip(widths, errors, sizes)}, abs=1e-15)
+    assert size_in.min() > 0 and wrong_in.max() > 0  # every width defined, some errors
+    assert curve == pytest.approx({str(w): e / n for w, e, n in zip(widths, wrong_in, size_in)},
+                                  abs=1e-15)
+
+
+def _slow_band_counts(pred, truth, widths):
+    """(errors, band sizes) per width, pixel by pixel (reference for the extent scorer)."""
+    import math
+
+    h, w = truth.shape
+    steps = ((1, 0), (-1, 0), (0, 1), (0, -1))
+    edge = [(i, j) for i in range(h) for j in range(w)
+            if any(0 <= i + di < h and 0 <= j + dj < w and truth[i + di, j + dj] != truth[i, j]
+                   for di, dj in steps)]
+    errors, sizes = [0] * len(widths), [0] * len(widths)
+    for i in range(h):
+        for j in range(w):
+            dist = min(math.hypot(i - a, j - b) for a, b in edge)
+            for k, width in enumerate(widths):
+                if dist < width:
+                    sizes[k] += 1
+                    errors[k] += int(pred[i, j] != truth[i, j])
+    return errors, sizes
 
 
 def test_every_problem_is_listed(tmp_path, gt):
