@@ -50,24 +50,66 @@ def save(model: Baseline, path: str | Path) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def read_meta(path: str | Path) -> dict:
-    """The ``artifact.json`` of an artifact (checked for the schema)."""
-    path = Path(path)
+#: keys ``artifact.json`` must have, and their JSON types
+REQUIRED_META: dict[str, type | tuple[type, ...]] = {
+    "schema": str, "method": str, "task": str, "state_version": int, "config": dict, "dataset": dict,
+}
+
+
+def _open(path: Path) -> zipfile.ZipFile:
     try:
-        with zipfile.ZipFile(path) as archive:
-            meta = json.loads(archive.read("artifact.json"))
+        return zipfile.ZipFile(path)
     except FileNotFoundError:
         raise InputFormatError("model artifact not found", path=path) from None
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError) as exc:
+    except IsADirectoryError:
+        raise InputFormatError("model artifact is a folder, not a zip file", path=path) from None
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise InputFormatError(f"not a nyud model artifact: not a readable zip file ({exc})",
+                               path=path, field="zip") from None
+
+
+def _member(archive: zipfile.ZipFile, path: Path, name: str) -> bytes:
+    try:
+        return archive.read(name)
+    except KeyError:
+        raise InputFormatError(f"the model artifact has no {name}", path=path, field=name) from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:  # CRC / zlib / truncation
+        raise InputFormatError(f"the model artifact's {name} is damaged ({exc})", path=path, field=name) from None
+
+
+def read_meta(path: str | Path) -> dict:
+    """The ``artifact.json`` of an artifact (checked for the schema and the required keys)."""
+    path = Path(path)
+    with _open(path) as archive:
+        raw = _member(archive, path, "artifact.json")
+    try:
+        meta = json.loads(raw)
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
         raise InputFormatError(f"not a nyud model artifact ({exc})", path=path, field="artifact.json") from None
+    if not isinstance(meta, dict):
+        raise InputFormatError("artifact.json is not a JSON object", path=path, field="artifact.json",
+                               expected="object", got=type(meta).__name__)
     if meta.get("schema") != SCHEMA:
         raise InputFormatError("unsupported model artifact schema", path=path, field="schema",
                                expected=SCHEMA, got=meta.get("schema"))
+    for key, kind in REQUIRED_META.items():
+        if key not in meta:
+            raise InputFormatError("artifact.json lacks a required key", path=path, field=key,
+                                   expected="present", got="missing")
+        if not isinstance(meta[key], kind) or isinstance(meta[key], bool):
+            names = " | ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+            raise InputFormatError("artifact.json key has the wrong type", path=path, field=key,
+                                   expected=names, got=type(meta[key]).__name__)
     return meta
 
 
 def load(path: str | Path, expected: type[Baseline] | None = None) -> Baseline:
-    """Load an artifact; with ``expected``, refuse one saved by another method."""
+    """Load an artifact; with ``expected``, refuse one saved by another method.
+
+    A damaged artifact (not a zip, members missing, ``artifact.json`` not an object or lacking
+    keys, ``state.pkl`` not a pickle of this method's state) raises
+    :class:`~nyud.errors.InputFormatError` naming the file and the field.
+    """
     from nyud.baselines import registry
 
     path = Path(path)
@@ -79,9 +121,27 @@ def load(path: str | Path, expected: type[Baseline] | None = None) -> Baseline:
     if meta.get("state_version") != cls.state_version:
         raise InputFormatError("the model artifact's state version is not this code's", path=path,
                                field="state_version", expected=cls.state_version, got=meta.get("state_version"))
-    config = parse_config(cls.Config, {k: v for k, v in meta["config"].items()})
+    try:
+        config = parse_config(cls.Config, dict(meta["config"]))
+    except UserError as exc:
+        raise InputFormatError(f"the model artifact's config is not valid: {exc.message}", path=path,
+                               field=f"config.{exc.field}" if exc.field else "config",
+                               expected=exc.expected, got=exc.got) from None
     model = cls(config)
-    with zipfile.ZipFile(path) as archive:
-        model.set_state(pickle.loads(archive.read("state.pkl")))
-    model.trained_on = DatasetInfo.from_dict(meta["dataset"])
+    with _open(path) as archive:
+        raw = _member(archive, path, "state.pkl")
+    try:
+        state = pickle.loads(raw)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure means a damaged state.pkl
+        raise InputFormatError(f"state.pkl is not a readable pickle ({type(exc).__name__}: {exc})",
+                               path=path, field="state.pkl") from None
+    try:
+        model.set_state(state)
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        raise InputFormatError(f"state.pkl does not hold a {cls.name} state ({type(exc).__name__}: {exc})",
+                               path=path, field="state.pkl") from None
+    try:
+        model.trained_on = DatasetInfo.from_dict(meta["dataset"])
+    except TypeError as exc:
+        raise InputFormatError(f"artifact.json dataset is not valid ({exc})", path=path, field="dataset") from None
     return model

@@ -1,0 +1,130 @@
+"""Damaged model artifacts raise InputFormatError naming the file and the field."""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from nyud.baselines import artifacts
+from nyud.baselines.interface import Baseline, DatasetInfo, FramePrediction
+from nyud.errors import InputFormatError
+
+
+@dataclass(frozen=True)
+class _Cfg:
+    k: int = 1
+
+
+class _Constant(Baseline):
+    name = "constant-structure"
+    task = "structure"
+    Config = _Cfg
+
+    def fit(self, train):
+        self.value = 4
+
+    def predict(self, frame, *, camera, regions=None):
+        return FramePrediction(structure={r: self.value for r in np.unique(regions) if r > 0})
+
+    def state(self):
+        return {"value": self.value}
+
+    def set_state(self, state):
+        self.value = state["value"]
+
+
+@pytest.fixture
+def members(tmp_path):
+    """The members of a good artifact, as ``{name: bytes}``."""
+    model = _Constant(_Cfg(k=3))
+    model.value = 4
+    model.trained_on = DatasetInfo(name="toy", version="1.0.0", content_hash="sha256:" + "ab" * 32)
+    artifacts.save(model, tmp_path / "good.zip")
+    with zipfile.ZipFile(tmp_path / "good.zip") as archive:
+        return {name: archive.read(name) for name in archive.namelist()}
+
+
+def _write(path, members):
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    return path
+
+
+def _meta(members, **changes):
+    meta = json.loads(members["artifact.json"])
+    for key, value in changes.items():
+        if value is None:
+            del meta[key]
+        else:
+            meta[key] = value
+    return {**members, "artifact.json": json.dumps(meta)}
+
+
+def _fails(path, field):
+    with pytest.raises(InputFormatError) as info:
+        artifacts.load(path, expected=_Constant)
+    assert info.value.path == str(path) and info.value.field == field, str(info.value)
+    return info.value
+
+
+def test_good_artifact_loads(tmp_path, members):
+    model = artifacts.load(_write(tmp_path / "m.zip", members), expected=_Constant)
+    assert model.value == 4 and model.config.k == 3 and model.trained_on.name == "toy"
+
+
+def test_missing_state_pkl(tmp_path, members):
+    del members["state.pkl"]
+    _fails(_write(tmp_path / "m.zip", members), "state.pkl")
+
+
+def test_missing_artifact_json(tmp_path, members):
+    del members["artifact.json"]
+    _fails(_write(tmp_path / "m.zip", members), "artifact.json")
+
+
+@pytest.mark.parametrize("document", [[1, 2], "text", 3, None])
+def test_artifact_json_not_an_object(tmp_path, members, document):
+    error = _fails(_write(tmp_path / "m.zip", {**members, "artifact.json": json.dumps(document)}),
+                   "artifact.json")
+    assert "JSON object" in str(error)
+
+
+def test_artifact_json_not_json(tmp_path, members):
+    _fails(_write(tmp_path / "m.zip", {**members, "artifact.json": b"{\xff nope"}), "artifact.json")
+
+
+@pytest.mark.parametrize("key", ["method", "task", "state_version", "config", "dataset"])
+def test_artifact_json_missing_key(tmp_path, members, key):
+    _fails(_write(tmp_path / "m.zip", _meta(members, **{key: None})), key)
+
+
+@pytest.mark.parametrize(("key", "value"), [("config", [1]), ("dataset", "toy"), ("method", 5)])
+def test_artifact_json_key_of_wrong_type(tmp_path, members, key, value):
+    _fails(_write(tmp_path / "m.zip", _meta(members, **{key: value})), key)
+
+
+def test_artifact_config_unknown_key(tmp_path, members):
+    _fails(_write(tmp_path / "m.zip", _meta(members, config={"nope": 1})), "config.nope")
+
+
+@pytest.mark.parametrize("data", [b"not a pickle", pickle.dumps({"value": 4})[:-3], b""])
+def test_state_pkl_not_a_pickle(tmp_path, members, data):
+    _fails(_write(tmp_path / "m.zip", {**members, "state.pkl": data}), "state.pkl")
+
+
+def test_state_pkl_of_another_shape(tmp_path, members):
+    _fails(_write(tmp_path / "m.zip", {**members, "state.pkl": pickle.dumps({"other": 1})}), "state.pkl")
+
+
+def test_not_a_zip(tmp_path):
+    path = tmp_path / "m.zip"
+    path.write_bytes(b"PK\x03\x04 truncated")
+    _fails(path, "zip")
+    with pytest.raises(InputFormatError, match="not found"):
+        artifacts.load(tmp_path / "absent.zip", expected=_Constant)
