@@ -219,3 +219,19 @@ def test_sidecar_with_bad_accel_is_an_input_format_error(scenes, tmp_path, accel
     with pytest.raises(InputFormatError) as err:
         frames_io.read_extracted_frame(out, fid)
     assert err.value.field == "accel" and str(path) in str(err.value)
+
+
+def test_a_frame_failing_now_loses_its_earlier_output(scenes, tmp_path):
+    src = tmp_path / "scenes"
+    shutil.copytree(scenes, src)
+    out = tmp_path / "frames"
+    opts = ExtractOptions(camera=CameraParams.nyu_v2())
+    extract(src, out, opts, use_dask=False)
+    depth = sorted((src / "kitchen_0001").glob("d-*.pgm"))[1]
+    depth.write_bytes(depth.read_bytes()[:-2] + b"\xff\xff")  # a 16-bit sample: fails to decode
+    report = extract(src, out, opts, use_dask=False)
+    (failed,) = report["scenes"][0]["failed"]
+    paths = frames_io.frame_paths(out, failed["frame"])
+    assert not paths.meta.exists() and not paths.npz.exists()
+    assert failed["frame"] not in frames_io.list_frame_ids(out)
+    assert len(frames_io.list_frame_ids(out)) == 4

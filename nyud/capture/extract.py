@@ -173,6 +173,11 @@ def extract_scene(scene_dir: str, out_dir: str, options: ExtractOptions) -> dict
             raise
         except NyudError as exc:
             failed.append({"frame": frame_id, "error": str(exc)})
+            # the folder reflects the last run: an earlier run's output of this frame must not
+            # be mistaken for this run's (sidecar first, so no sidecar is left without arrays)
+            old = frames_io.frame_paths(out, frame_id)
+            old.meta.unlink(missing_ok=True)
+            old.npz.unlink(missing_ok=True)
     keep = {f.stem for f in selected}
     removed = []
     scene_out = out / scan.scene_id
