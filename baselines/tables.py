@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from nyud.errors import InputFormatError, NyudError
+
 #: (row label, method) of Table 7.3 and the thesis's ground-truth-region figures (agnostic, aware)
 TABLE_7_3 = (
     ("Image Plane Rules", "support-image-plane-rules", (63.9, 50.7)),
@@ -31,38 +33,70 @@ def _pct(value) -> str:
     return "n/a" if value is None else f"{100 * float(value):.1f}"
 
 
+def _read_json(path: Path) -> dict:
+    """A JSON object from ``path``; :class:`~nyud.errors.InputFormatError` naming it otherwise."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise InputFormatError(f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})",
+                               path=path) from None
+    except UnicodeDecodeError as exc:
+        raise InputFormatError(f"not UTF-8 text ({exc.reason})", path=path) from None
+    if not isinstance(data, dict):
+        raise InputFormatError("not a JSON object", path=path, expected="object", got=type(data).__name__)
+    return data
+
+
+def _section(data: dict, path: Path, key: str, default: dict | None = None) -> dict:
+    value = data.get(key, default)
+    if not isinstance(value, dict):
+        raise InputFormatError("expected a JSON object", path=path, field=key, expected="object",
+                               got="missing" if value is None else type(value).__name__)
+    return value
+
+
 def render(results: Path) -> str:
-    """The Markdown text of both tables from the results in ``results``."""
+    """The Markdown text of both tables from the results in ``results``.
+
+    A result or diagnostics file that is not valid JSON, or lacks the fields read here, raises
+    :class:`~nyud.errors.InputFormatError` naming the file and the field.
+    """
     def load(method: str) -> dict | None:
         path = results / f"{method}.json"
-        return json.loads(path.read_text()) if path.exists() else None
+        return _read_json(path) if path.exists() else None
+
+    def metrics(method: str) -> dict:
+        r = load(method)
+        return {} if r is None else _section(r, results / f"{method}.json", "metrics", {})
 
     lines = []
     dataset = None
     for _, method, _ in TABLE_7_3 + TABLE_7_4:
         r = load(method)
         if r:
-            dataset = f"{r['dataset']['name']}@{r['dataset']['version']} ({r['split_set']}/{r['split']})"
+            d = _section(r, results / f"{method}.json", "dataset")
+            dataset = (f"{d.get('name', '?')}@{d.get('version', '?')} "
+                       f"({r.get('split_set', 'default')}/{r.get('split', 'test')})")
             break
     lines.append(f"# Support and structure inference on {dataset or '?'}, ground-truth regions\n")
     lines.append("## Table 7.3: predicting support relationships (accuracy %)\n")
     lines.append("| Algorithm | Type Agnostic | Type Aware | thesis (NYU v2): agnostic | aware |")
     lines.append("|---|---|---|---|---|")
     for label, method, (t_ag, t_aw) in TABLE_7_3:
-        m = (load(method) or {}).get("metrics", {})
+        m = metrics(method)
         lines.append(f"| {label} | {_pct(m.get('support_type_agnostic'))} | {_pct(m.get('support_type_aware'))} "
                      f"| {t_ag} | {t_aw} |")
     lines.append("\n## Table 7.4: predicting structure classes (accuracy %)\n")
     lines.append("| Algorithm | Overall | Mean Class | thesis (NYU v2): overall | mean class |")
     lines.append("|---|---|---|---|---|")
     for label, method, (t_o, t_m) in TABLE_7_4:
-        m = (load(method) or {}).get("metrics", {})
+        m = metrics(method)
         lines.append(f"| {label} | {_pct(m.get('structure_accuracy'))} | "
                      f"{_pct(m.get('structure_mean_class_accuracy'))} | {t_o} | {t_m} |")
     diag = results / "support-lp.diagnostics.json"
     if diag.exists():
-        s = json.loads(diag.read_text())["summary"]
-        if "lp_tight_frames" in s:
+        s = _section(_read_json(diag), diag, "summary")
+        if "lp_tight_frames" in s and "frames" in s:
             lines.append(f"\nLP relaxation tight (integral optimum) in {s['lp_tight_frames']}/{s['frames']} "
                          "test frames (thesis: 1394/1449).")
     return "\n".join(lines) + "\n"
@@ -73,7 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("results", type=Path, help="folder of <method>.json results")
     parser.add_argument("-o", "--output", type=Path, help="Markdown file to write (default: stdout)")
     args = parser.parse_args(argv)
-    text = render(args.results)
+    try:
+        text = render(args.results)
+    except NyudError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
     if args.output:
         from nyud.io import atomic_write_text
 
