@@ -114,7 +114,13 @@ def test_lp_baseline_gets_the_obvious_scene_right_after_training():
     got = {i: (s, t) for i, s, t in pred.support}
     assert got == truth.support                  # cup-table-floor, picture on the wall, walls on the floor
     assert [pred.structure[r] for r in sorted(pred.structure)] == truth.structure.tolist()
-    assert pred.info["tight"] in (True, False) and pred.info["n_regions"] == truth.n_regions
+    assert pred.info["n_regions"] == truth.n_regions
+    # `tight` is what the LP solution's integrality says (checked here on the solution itself)
+    lp = model.solve(model.features(frame, CameraParams(rgb=intr, depth=intr), truth.regions))
+    fractionality = float(np.max(np.minimum(np.abs(lp.x), np.abs(1 - lp.x))))
+    assert pred.info["max_fractionality"] == pytest.approx(fractionality, abs=1e-9)
+    assert pred.info["tight"] is bool(fractionality <= 1e-6)
+    assert pred.info["tight"]  # the obvious scene's relaxation has an integral optimum
 
 
 @pytest.fixture(scope="module")
@@ -134,6 +140,7 @@ def toy_store(tmp_path_factory):
 @pytest.mark.slow
 def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, capsys):
     cache = tmp_path / "cache"
+    scores = {}
     for name in BUILTIN:
         model = tmp_path / f"{name}.zip"
         sub = tmp_path / f"{name}-sub"
@@ -155,10 +162,26 @@ def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, cap
             ("structure_accuracy", "structure_mean_class_accuracy")
         for key in keys:
             assert 0.0 <= result["metrics"][key] <= 1.0
+        scores[name] = result["metrics"]
+    # the toy scenes' support is obvious: the LP gets every relation right, and every method
+    # (the rules baselines included) clears a concrete floor the LP never falls below
+    assert scores["support-lp"]["support_type_agnostic"] == pytest.approx(1.0)
+    assert scores["support-lp"]["support_type_aware"] == pytest.approx(1.0)
+    for name in ("support-image-plane-rules", "support-structure-class-rules", "support-classifier"):
+        assert scores[name]["support_type_agnostic"] >= 0.8, (name, scores[name])
+        assert scores[name]["support_type_aware"] >= 0.75, (name, scores[name])
+        assert scores["support-lp"]["support_type_aware"] >= scores[name]["support_type_aware"]
+    for name in ("structure-classifier", "structure-lp"):
+        assert scores[name]["structure_accuracy"] >= 0.9, (name, scores[name])
+        assert scores[name]["structure_mean_class_accuracy"] >= 0.9, (name, scores[name])
     # the LP writes its tightness per frame
     diag = json.loads((tmp_path / "support-lp-diag.json").read_text())
-    assert len(diag["frames"]) == 3 and all("tight" in d for d in diag["frames"].values())
-    assert 0 <= diag["summary"]["lp_tight_fraction"] <= 1
+    assert len(diag["frames"]) == 3
+    for d in diag["frames"].values():  # `tight` is what the LP solution's integrality says
+        assert d["tight"] is (d["max_fractionality"] <= 1e-6), d
+    tight = sum(d["tight"] for d in diag["frames"].values())
+    assert diag["summary"]["lp_tight_frames"] == tight
+    assert diag["summary"]["lp_tight_fraction"] == pytest.approx(tight / 3)
     assert main(["--quiet", "baseline", "info", str(tmp_path / "support-lp.zip")]) == 0
     assert '"toy"' in capsys.readouterr().out
 
