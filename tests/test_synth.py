@@ -593,3 +593,19 @@ def test_calibration_boards_cover_the_image_corners(tmp_path):
             assert np.linalg.norm(seen - corner, axis=1).min() < 110, (name, corner)
         hull = cv2.convexHull(seen.astype(np.float32))
         assert cv2.contourArea(hull) / (w * h) > 0.55, name  # before: 0.40-0.51 with 18 views
+
+
+def test_labelme_jpeg_is_the_extracted_frame_image(tiny, tmp_path):
+    from nyud.capture import frames as frames_io
+    from nyud.capture.extract import ExtractOptions, extract
+    from nyud.capture.selection import parse_policy
+
+    out = tmp_path / "frames"
+    opts = ExtractOptions(camera=CameraParams.nyu_v2(), policy=parse_policy(f"labelled:{tiny / 'labelme'}"))
+    report = extract(tiny / "scenes", out, opts, use_dask=False)
+    jpgs = sorted((tiny / "labelme").rglob("*.jpg"))
+    assert report["totals"]["written"] == len(jpgs) > 0
+    for frame in frames_io.read_extracted_frames(out):
+        jpg = tiny / "labelme" / f"{frame.frame_id}.jpg"
+        ok, expected = cv2.imencode(".jpg", frame.rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
+        assert ok and jpg.read_bytes() == expected.tobytes(), frame.frame_id

@@ -96,21 +96,15 @@ def _rays(intr: Intrinsics, distorted: bool, supersample: int = 1) -> np.ndarray
     return rig.pixel_rays(intr, distorted, supersample).astype(np.float32)
 
 
-@functools.lru_cache(maxsize=2)
-def _undistort_maps(intr: Intrinsics):
-    import cv2
-
-    return cv2.initUndistortRectifyMap(intr.matrix, intr.distortion, None, intr.matrix,
-                                       (intr.width, intr.height), cv2.CV_32FC1)
-
-
 def undistort_rgb(rgb: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    """Undistort like the toolbox's ``rect`` (bilinear, same K, white outside): the labelled image."""
-    import cv2
+    """The labelled image: exactly the undistorted RGB ``nyud extract`` produces.
 
-    mx, my = _undistort_maps(intr)
-    return cv2.remap(rgb, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=(255, 255, 255))
+    One implementation, :func:`nyud.capture.registration.undistort_rgb` (the toolbox's ``rect``:
+    bilinear, same K, white outside), so the LabelMe JPEG is the extracted frame's image.
+    """
+    from nyud.capture.registration import undistort_rgb as toolbox_undistort_rgb
+
+    return toolbox_undistort_rgb(rgb, intr)
 
 
 def synced_pairs(names: list[str]) -> dict[str, str]:
