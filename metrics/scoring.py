@@ -208,7 +208,9 @@ class _Task:
         pred = _structure_map(entry, fid, valid)
         conf = structure_confusion(pred, truth)
         acc.add_confusion(conf)
-        return structure_dict(scores_from_confusion(conf, o.unpredicted), with_confusion=False)
+        # per image: mean class accuracy over the structure classes the image has (as semantic)
+        return structure_dict(scores_from_confusion(conf, o.unpredicted, class_mean="present"),
+                              with_confusion=False)
 
 
 def _present_ids(segments: np.ndarray) -> set[int]:

@@ -409,3 +409,22 @@ def test_per_image_class_accuracy_is_over_the_classes_present_in_the_image(tmp_p
     assert result["per_image"][second]["class_accuracy"] == pytest.approx((3 / 4 + 1) / 2)
     # the pooled score keeps NYU's mean over all K = 4 classes (absent ones count 0)
     assert result["metrics"]["class_accuracy"] == pytest.approx(((1 + 3 / 4) / 2 + 1) / 4)
+
+
+def test_per_image_structure_mean_class_accuracy_is_over_the_classes_present(tmp_path):
+    # two frames holding only a wall (structure) region and a floor (ground) region
+    anns = {}
+    for i in range(2):
+        labels = np.ones(SHAPE, np.uint16)
+        labels[SHAPE[0] // 2:] = 2
+        fid = f"room_0001/d-{i}.5-{i}"
+        anns[fid] = Annotation(labels, (labels > 0).astype(np.uint16), NAMES, frame_id=fid)
+    truth = MemoryGroundTruth(annotations=anns, splits={"default": {"test": list(anns)}})
+    # region 1 = (wall, 1) -> structure 2, region 2 = (floor, 1) -> ground 1: predicted right
+    result = score_submission(make_submission(tmp_path, truth, "structure", lambda a: {"1": 2, "2": 1}),
+                              truth)
+    for fid in anns:
+        assert result["per_image"][fid]["structure_mean_class_accuracy"] == 1.0  # not 2/4
+        assert result["per_image"][fid]["structure_accuracy"] == 1.0
+    # pooled: NYU's mean over all 4 structure classes, the two absent ones counting 0
+    assert result["metrics"]["structure_mean_class_accuracy"] == pytest.approx(2 / 4)
