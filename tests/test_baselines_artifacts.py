@@ -5,43 +5,19 @@ from __future__ import annotations
 import json
 import pickle
 import zipfile
-from dataclasses import dataclass
 
-import numpy as np
 import pytest
 
 from nyud.baselines import artifacts
-from nyud.baselines.interface import Baseline, DatasetInfo, FramePrediction
+from nyud.baselines.interface import DatasetInfo
 from nyud.errors import InputFormatError
-
-
-@dataclass(frozen=True)
-class _Cfg:
-    k: int = 1
-
-
-class _Constant(Baseline):
-    name = "constant-structure"
-    task = "structure"
-    Config = _Cfg
-
-    def fit(self, train):
-        self.value = 4
-
-    def predict(self, frame, *, camera, regions=None):
-        return FramePrediction(structure={r: self.value for r in np.unique(regions) if r > 0})
-
-    def state(self):
-        return {"value": self.value}
-
-    def set_state(self, state):
-        self.value = state["value"]
+from tests.baseline_fixtures import ConstantConfig, ConstantStructure
 
 
 @pytest.fixture
 def members(tmp_path):
     """The members of a good artifact, as ``{name: bytes}``."""
-    model = _Constant(_Cfg(k=3))
+    model = ConstantStructure(ConstantConfig(k=3))
     model.value = 4
     model.trained_on = DatasetInfo(name="toy", version="1.0.0", content_hash="sha256:" + "ab" * 32)
     artifacts.save(model, tmp_path / "good.zip")
@@ -68,13 +44,13 @@ def _meta(members, **changes):
 
 def _fails(path, field):
     with pytest.raises(InputFormatError) as info:
-        artifacts.load(path, expected=_Constant)
+        artifacts.load(path, expected=ConstantStructure)
     assert info.value.path == str(path) and info.value.field == field, str(info.value)
     return info.value
 
 
 def test_good_artifact_loads(tmp_path, members):
-    model = artifacts.load(_write(tmp_path / "m.zip", members), expected=_Constant)
+    model = artifacts.load(_write(tmp_path / "m.zip", members), expected=ConstantStructure)
     assert model.value == 4 and model.config.k == 3 and model.trained_on.name == "toy"
 
 
@@ -127,4 +103,4 @@ def test_not_a_zip(tmp_path):
     path.write_bytes(b"PK\x03\x04 truncated")
     _fails(path, "zip")
     with pytest.raises(InputFormatError, match="not found"):
-        artifacts.load(tmp_path / "absent.zip", expected=_Constant)
+        artifacts.load(tmp_path / "absent.zip", expected=ConstantStructure)

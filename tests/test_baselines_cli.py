@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import json
 import zipfile
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from nyud.baselines import artifacts, registry
-from nyud.baselines.interface import Baseline, FramePrediction, Sample, TrainingSet, parse_config
+from nyud.baselines.interface import Baseline, Sample, TrainingSet, parse_config
 from nyud.baselines.support.methods import LPConfig
 from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
 from nyud.camera import CameraParams
 from nyud.cli import main
 from nyud.errors import InputFormatError, UserError
+from tests.baseline_fixtures import ConstantConfig, ConstantStructure
 
 BUILTIN = ("support-image-plane-rules", "support-structure-class-rules", "support-classifier", "support-lp",
            "structure-classifier", "structure-lp")
@@ -55,42 +55,18 @@ def test_parse_config_converts_and_rejects():
         parse_config(LPConfig, ["sift_atoms"])
 
 
-@dataclass(frozen=True)
-class _Cfg:
-    k: int = 1
-
-
-class _Constant(Baseline):
-    name = "constant-structure"
-    task = "structure"
-    Config = _Cfg
-
-    def fit(self, train):
-        self.value = 4
-        self.trained_on = train.info
-
-    def predict(self, frame, *, camera, regions=None):
-        return FramePrediction(structure={r: self.value for r in np.unique(regions) if r > 0})
-
-    def state(self):
-        return {"value": self.value}
-
-    def set_state(self, state):
-        self.value = state["value"]
-
-
 def test_artifact_round_trip_records_dataset_and_config(tmp_path):
     samples, camera = toy_samples(1)
-    model = _Constant(_Cfg(k=3))
+    model = ConstantStructure(ConstantConfig(k=3))
     with pytest.raises(UserError, match="not been trained"):
         artifacts.save(model, tmp_path / "m.zip")
-    model.fit(TrainingSet.from_samples(samples, camera, name="toy", version="1.2.3"))
+    model.train(TrainingSet.from_samples(samples, camera, name="toy", version="1.2.3"))
     artifacts.save(model, tmp_path / "m.zip")
     meta = artifacts.read_meta(tmp_path / "m.zip")
     assert meta["schema"] == artifacts.SCHEMA and meta["method"] == "constant-structure"
     assert meta["dataset"]["name"] == "toy" and meta["dataset"]["version"] == "1.2.3"
     assert meta["config"] == {"k": 3}
-    loaded = artifacts.load(tmp_path / "m.zip", expected=_Constant)
+    loaded = artifacts.load(tmp_path / "m.zip", expected=ConstantStructure)
     assert loaded.value == 4 and loaded.config.k == 3 and loaded.trained_on.version == "1.2.3"
     with pytest.raises(UserError, match="another method"):
         artifacts.load(tmp_path / "m.zip", expected=registry.get("structure-lp"))
