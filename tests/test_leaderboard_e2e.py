@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
+from test_leaderboard_fixtures import make_tiny_store
 
 from nyud.cli import main
 from nyud.leaderboard.store import ResultsStore
@@ -13,22 +13,7 @@ from nyud.leaderboard.store import ResultsStore
 
 @pytest.fixture
 def tiny_dataset(tmp_path):
-    from nyud.records import Annotation, Frame, SupportRelation
-    from nyud.store import DatasetStore
-
-    labels = np.zeros((60, 80), np.uint16)
-    labels[40:, :] = 1          # floor
-    labels[20:40, 20:60] = 2    # table, on the floor
-    labels[12:20, 30:40] = 3    # cup, on the table
-    instances = (labels > 0).astype(np.uint16)
-    annotation = Annotation(labels, instances, ("floor", "table", "cup"), support=(
-        SupportRelation((2, 1), (1, 1), 1), SupportRelation((3, 1), (2, 1), 1)), frame_id="room_0001/d-1.0-1")
-    frame = Frame(rgb=np.full((60, 80, 3), 90, np.uint8), depth=np.full((60, 80), 2.0, np.float32),
-                  frame_id="room_0001/d-1.0-1", scene_id="room_0001", scene_type="room")
-    store = DatasetStore(tmp_path / "datasets")
-    with store.create("tiny", "1.0.0", names=("floor", "table", "cup")) as writer:
-        writer.add_frame(frame, annotation)
-        writer.set_splits({"default": {"train": [], "test": [frame.frame_id]}})
+    make_tiny_store(tmp_path / "datasets")
     return tmp_path / "datasets"
 
 

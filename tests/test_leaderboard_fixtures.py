@@ -52,3 +52,27 @@ class FakeDatasetStore:
 
     def versions(self, name: str) -> list[str]:
         return sorted(v for n, v in self.datasets if n == name)
+
+
+def make_tiny_store(root):
+    """A real dataset store at ``root`` with ``tiny@1.0.0``: one 60x80 frame, a cup on a table
+    on the floor, as test split (the real parts, not fabricated numbers)."""
+    import numpy as np
+
+    from nyud.records import Annotation, Frame, SupportRelation
+    from nyud.store import DatasetStore
+
+    labels = np.zeros((60, 80), np.uint16)
+    labels[40:, :] = 1          # floor
+    labels[20:40, 20:60] = 2    # table, on the floor
+    labels[12:20, 30:40] = 3    # cup, on the table
+    instances = (labels > 0).astype(np.uint16)
+    annotation = Annotation(labels, instances, ("floor", "table", "cup"), support=(
+        SupportRelation((2, 1), (1, 1), 1), SupportRelation((3, 1), (2, 1), 1)), frame_id="room_0001/d-1.0-1")
+    frame = Frame(rgb=np.full((60, 80, 3), 90, np.uint8), depth=np.full((60, 80), 2.0, np.float32),
+                  frame_id="room_0001/d-1.0-1", scene_id="room_0001", scene_type="room")
+    store = DatasetStore(root)
+    with store.create("tiny", "1.0.0", names=("floor", "table", "cup")) as writer:
+        writer.add_frame(frame, annotation)
+        writer.set_splits({"default": {"train": [], "test": [frame.frame_id]}})
+    return store

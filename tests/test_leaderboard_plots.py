@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from test_leaderboard_fixtures import FakeDatasetStore, make_result
+from test_leaderboard_fixtures import FakeDatasetStore, make_result, make_tiny_store
 
 from nyud.cli import main
 from nyud.leaderboard import plots
@@ -113,22 +113,7 @@ def test_structure_confusion_uses_structure_class_names(store):
 
 
 def test_support_drawings_from_the_real_dataset_store(tmp_path):
-    from nyud.records import Annotation, Frame, SupportRelation
-    from nyud.store import DatasetStore
-
-    labels = np.zeros((60, 80), np.uint16)
-    labels[40:, :] = 1          # floor
-    labels[20:40, 20:60] = 2    # table on the floor
-    labels[12:20, 30:40] = 3    # cup on the table
-    instances = (labels > 0).astype(np.uint16)
-    annotation = Annotation(labels, instances, ("floor", "table", "cup"), support=(
-        SupportRelation((2, 1), (1, 1), 1), SupportRelation((3, 1), (2, 1), 1)), frame_id="room_0001/d-1.0-1")
-    frame = Frame(rgb=np.full((60, 80, 3), 90, np.uint8), depth=np.full((60, 80), 2.0, np.float32),
-                  frame_id="room_0001/d-1.0-1", scene_id="room_0001", scene_type="room")
-    datasets = DatasetStore(tmp_path / "datasets")
-    with datasets.create("tiny", "1.0.0", names=("floor", "table", "cup")) as writer:
-        writer.add_frame(frame, annotation)
-        writer.set_splits({"default": {"train": [], "test": [frame.frame_id]}})
+    datasets = make_tiny_store(tmp_path / "datasets")
     content_hash = datasets.open("tiny", "1.0.0").content_hash
     with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
         db.add(make_result("support-lp", dataset="tiny", content_hash=content_hash))
