@@ -53,10 +53,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from nyud.baselines.features.sift import region_descriptors
 from nyud.baselines.geometry.planes import fit_plane
 from nyud.baselines.geometry.regions3d import box_gaps, fraction_inside
 from nyud.baselines.geometry.scene import SceneGeometry
-from nyud.baselines.support.sift import region_descriptors
 
 N_STRUCTURE = 128
 N_PAIR = 19

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from nyud.baselines.features.sift import SiftCodebook
 from nyud.baselines.geometry.scene import GeometryConfig, analyse_frame
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
 from nyud.baselines.support import GROUND
@@ -45,7 +46,6 @@ from nyud.baselines.support.energy import (
 from nyud.baselines.support.features import N_STRUCTURE, FrameFeatures, frame_features
 from nyud.baselines.support.labels import RegionTruth, region_truth
 from nyud.baselines.support.rules import image_plane_rules, structure_class_rules
-from nyud.baselines.support.sift import SiftCodebook
 from nyud.camera import CameraParams
 from nyud.errors import UserError, ValidationError
 from nyud.progress import track

@@ -1,0 +1,1 @@
+"""Energies and solvers shared by the chapters (alpha-expansion, ILP, MPLP); arrays only."""
