@@ -52,6 +52,7 @@ from nyud.records import Annotation, Frame
 from nyud.splits import SplitConfig, load_config, make_splits, summarise
 from nyud.store import DatasetStore, DiffReport, diff, parse_version
 from nyud.store.encoding import EXTRA_PREFIX
+from nyud.store.store import check_dataset_name
 from nyud.store.version import FORMAT
 
 BUMPS = ("major", "minor", "patch")
@@ -86,13 +87,16 @@ def expected_version(parent: str, bump: str) -> str:
     return str(parse_version(parent).bump(bump))
 
 
-def check_version(parent: str, version: str, bump: str) -> None:
+def check_version(parent: str, version: str, bump: str, reasons: list[str] | None = None) -> None:
     """Refuse ``version`` unless it is the next version of ``parent`` for a ``bump`` change.
+
+    ``reasons`` (:meth:`DiffReport.reasons`) name what changed, e.g. "split sets changed
+    (default/train, default/test)" or "3 frame(s) removed (a, b, c)"; a refusal lists them.
 
     Raises
     ------
     DatasetError
-        Naming the change found and the version expected.
+        Naming the change found, what changed and the version expected.
     """
     if bump == "none":
         raise DatasetError(f"nothing changed from {parent}; no new version is needed",
@@ -100,8 +104,9 @@ def check_version(parent: str, version: str, bump: str) -> None:
                            got=f"{version} with identical content")
     wanted = expected_version(parent, bump)
     if version != wanted:
-        raise DatasetError(f"wrong version bump: the changes since {parent} are a {bump} change",
-                           field="version", expected=wanted, got=version)
+        what = f" ({'; '.join(reasons)})" if reasons else ""
+        raise DatasetError(f"wrong version bump: the changes since {parent} are a {bump} "
+                           f"change{what}", field="version", expected=wanted, got=version)
 
 
 def plausible_successor(parent: str, version: str) -> None:
@@ -189,7 +194,9 @@ def iter_inputs(inputs: BuildInputs) -> Iterator[tuple[Frame, Annotation | None]
     from nyud.capture import frames as frames_io
 
     for fid in inputs.frame_ids:
-        frame = frames_io.read_extracted_frame(inputs.frames_dir, fid)
+        # verified against the sidecar's hash: bit-rot in FRAMES must not enter a version that
+        # then passes `nyud verify`
+        frame = frames_io.read_extracted_frame(inputs.frames_dir, fid, verify=True)
         annotation = (ann_io.read_annotation(inputs.annotations_dir, fid, inputs.names)
                       if fid in inputs.annotated else None)
         yield frame, annotation
@@ -270,7 +277,8 @@ class _PendingVersion:
 
     def __init__(self, writer, read_annotation) -> None:
         camera = json.loads(json.dumps(writer.camera.to_dict(), default=_plain))
-        self.manifest = {"frames": writer.frames, "camera": camera}
+        self.manifest = {"frames": writer.frames, "camera": camera,
+                         "config": json.loads(json.dumps(writer.config, default=_plain))}
         self.names = tuple(writer.names)
         self.splits = writer.splits
         self.ref = f"{writer.name}@{writer.version}"
@@ -289,10 +297,18 @@ def check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
         report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
                                         parent_ds.manifest["format"]),
         schema=schema_of(writer.frames, writer.names))
-    check_version(parent_ds.version, writer.version, bump)
+    reasons = report.reasons()
+    if parent_schema_differs(parent_ds, writer):
+        reasons.insert(0, "the stored array kinds changed (schema)")
+    check_version(parent_ds.version, writer.version, bump, reasons)
     changelog = (f"A {bump} change from {parent_ds.version} (rules: "
                  f"docs/building-and-exporting.md).\n\n{report.to_markdown()}\n")
     return bump, changelog
+
+
+def parent_schema_differs(parent_ds, writer) -> bool:
+    return (schema_of(parent_ds.manifest["frames"], parent_ds.names, parent_ds.manifest["format"])
+            != schema_of(writer.frames, writer.names))
 
 
 def _plain(value):
@@ -369,6 +385,7 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     if allow_scene_overlap and not config.allow_scene_overlap:
         config = replace(config, allow_scene_overlap=True)  # never modify the caller's config
     parse_version(version)
+    check_dataset_name(name)
     existing = store.versions(name)
     notes: list[str] = []
     if parent is None and existing:

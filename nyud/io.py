@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -73,18 +74,70 @@ def _link_new(tmp: str, path: Path) -> None:
     os.unlink(tmp)
 
 
-def fsync_directory(folder: str | Path) -> None:
-    """fsync a folder, making renames and new names in it durable (no-op where unsupported)."""
+def fsync_directory(folder: str | Path, *, strict: bool = False) -> None:
+    """fsync a folder, making renames and new names in it durable.
+
+    Where folders cannot be fsync'ed (``EINVAL``/``EBADF``/``ENOTSUP``: some file systems and
+    platforms) this is a no-op; with ``strict``, any other error (``EIO``, ``ENOSPC``) raises.
+    """
     try:
         fd = os.open(folder, os.O_RDONLY)
     except OSError:
+        if strict:
+            raise
         return
     try:
         os.fsync(fd)
-    except OSError:
-        pass
+    except OSError as exc:
+        if strict and exc.errno not in (errno.EINVAL, errno.EBADF, errno.ENOTSUP, errno.EROFS):
+            raise
     finally:
         os.close(fd)
+
+
+def display_path(path: str | Path) -> str:
+    """``path`` as printable text: bytes that are not UTF-8 shown as ``\\xNN`` escapes."""
+    return os.fsencode(str(path)).decode("utf-8", "backslashreplace")
+
+
+def check_utf8_name(path: str | Path, *, what: str) -> None:
+    """Refuse a file or folder whose name is not valid UTF-8 (it cannot become a frame id:
+    HDF5 names, JSON and the exports' paths are UTF-8), naming it readably."""
+    from nyud.errors import UserError
+
+    try:
+        Path(path).name.encode("utf-8")
+    except UnicodeEncodeError:
+        raise UserError(f"the {what} name is not valid UTF-8 (frame ids are UTF-8 text); rename it",
+                        path=display_path(path)) from None
+
+
+#: head room every writer leaves free beyond its estimate (HDF5 metadata, manifests, reports)
+RESERVE_BYTES = 8 << 20
+
+
+def free_bytes(folder: str | Path) -> int:
+    """Free bytes on the file system of ``folder`` (or of its nearest existing parent)."""
+    probe = Path(folder)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return shutil.disk_usage(probe).free
+
+
+def ensure_free_space(folder: str | Path, needed: int, *, what: str) -> None:
+    """Raise :class:`nyud.errors.UserError` unless ``needed`` + :data:`RESERVE_BYTES` bytes are free.
+
+    Writers call this before each large write, so a full disk stops them with a clear message
+    (and their cleanup) instead of failing inside a library that cannot report it: HDF5 turns
+    ``ENOSPC`` into errors h5py can only print from destructors, then may crash.
+    """
+    from nyud.errors import UserError
+
+    free = free_bytes(folder)
+    want = int(needed) + RESERVE_BYTES
+    if free < want:
+        raise UserError(f"not enough free disk space to {what}", path=folder, field="disk",
+                        expected=f">= {want / 1e6:.1f} MB free", got=f"{free / 1e6:.1f} MB")
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

@@ -186,7 +186,7 @@ def test_bad_options(scenes, tmp_path):
 
     with pytest.raises(UserError, match="registration mode"):
         extract(scenes, tmp_path / "x", ExtractOptions(camera=CameraParams.nyu_v2(), mode="magic"))
-    with pytest.raises(UserError, match="must differ"):
+    with pytest.raises(UserError, match="must be outside"):
         extract(scenes, scenes, ExtractOptions(camera=CameraParams.nyu_v2()), use_dask=False)
     with pytest.raises(UserError, match="workers"):
         extract(scenes, tmp_path / "y", ExtractOptions(camera=CameraParams.nyu_v2()), workers=0)

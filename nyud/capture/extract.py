@@ -32,13 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
-from nyud import __version__, progress
+from nyud import __version__, progress, rawdump
 from nyud.camera import CameraParams
 from nyud.capture import frames as frames_io
 from nyud.capture import selection as sel
-from nyud.capture.reader import DumpScan, find_scenes, read_raw_frame, scan_scene
+from nyud.capture.reader import DumpScan, RawFrame, find_scenes, read_raw_frame, scan_scene
 from nyud.capture.sync import SyncedFrame, synchronise
-from nyud.errors import DependencyError, NyudError, UserError
+from nyud.errors import DependencyError, InputFormatError, NyudError, UserError
 from nyud.io import atomic_write_text
 from nyud.records import Frame
 
@@ -59,21 +59,46 @@ class ExtractOptions:
     mode: str = "toolbox"
 
 
-def _sha256_file(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+def read_sources(scene_dir: Path, frame: SyncedFrame) -> dict[str, tuple[str, bytes]]:
+    """The bytes of a frame's source files, by kind (``depth``, ``rgb``, ``accel``), read once:
+    both the resume key and the decoder use them."""
+    out = {}
+    for kind, name in (("depth", frame.depth), ("rgb", frame.rgb), ("accel", frame.accel)):
+        if not name:
+            continue
+        try:
+            out[kind] = (name, (scene_dir / name).read_bytes())
+        except OSError as exc:
+            raise InputFormatError(f"cannot read the source file ({exc.strerror or exc})",
+                                   path=scene_dir / name) from None
+    return out
 
 
-def input_key(scene_dir: Path, frame: SyncedFrame, options: ExtractOptions) -> str:
-    """Hash of everything an extracted frame depends on (for resuming)."""
-    files = {kind: name for kind, name in (("depth", frame.depth), ("rgb", frame.rgb),
-                                           ("accel", frame.accel)) if name}
+def input_key_of(sources: dict[str, tuple[str, bytes]], options: ExtractOptions) -> str:
+    """Hash of everything an extracted frame depends on (for resuming): the source files'
+    names and contents, the camera, the registration mode and the nyud version."""
     record = {
-        "sources": {kind: [name, _sha256_file(scene_dir / name)] for kind, name in files.items()},
+        "sources": {kind: [name, hashlib.sha256(data).hexdigest()] for kind, (name, data) in sources.items()},
         "camera": options.camera.to_dict(),
         "mode": options.mode,
         "nyud": __version__,
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
+def input_key(scene_dir: Path, frame: SyncedFrame, options: ExtractOptions) -> str:
+    """:func:`input_key_of` the frame's source files in ``scene_dir``."""
+    return input_key_of(read_sources(Path(scene_dir), frame), options)
+
+
+def decode_sources(scene_dir: Path, sources: dict[str, tuple[str, bytes]]) -> RawFrame:
+    """Decode the bytes :func:`read_sources` read (errors name the file)."""
+    depth_name, depth = sources["depth"]
+    rgb_name, rgb = sources["rgb"]
+    accel = sources.get("accel")
+    return RawFrame(rawdump.decode_depth_pgm(depth, path=scene_dir / depth_name),
+                    rawdump.decode_rgb_ppm(rgb, path=scene_dir / rgb_name),
+                    rawdump.decode_accel_dump(accel[1], path=scene_dir / accel[0]) if accel else None)
 
 
 def _register(raw: np.ndarray, rgb: np.ndarray, camera: CameraParams, mode: str):
@@ -152,13 +177,15 @@ def extract_scene(scene_dir: str, out_dir: str, options: ExtractOptions) -> dict
     for f in selected:
         frame_id = f"{scan.scene_id}/{f.stem}"
         try:
-            key = input_key(scene_path, f, options)
+            sources = read_sources(scene_path, f)
+            key = input_key_of(sources, options)
             paths = frames_io.frame_paths(out, frame_id)
             if paths.meta.is_file() and frames_io.verify_frame(out, frame_id):
                 if json.loads(paths.meta.read_text()).get("input_key") == key:
                     skipped.append(f.stem)
                     continue
-            raw = read_raw_frame(scene_path, f.depth, f.rgb, f.accel)
+            raw = decode_sources(scene_path, sources)
+            del sources  # the decoded arrays are all that is needed from here
             reg = _register(raw.raw_depth, raw.rgb, options.camera, options.mode)
             frame = Frame(rgb=reg.rgb, depth=reg.depth, raw_depth=raw.raw_depth, accel=raw.accel,
                           rgb_time=f.rgb_time, depth_time=f.depth_time,
@@ -195,7 +222,45 @@ def extract_scene(scene_dir: str, out_dir: str, options: ExtractOptions) -> dict
                 removed.append(meta_path.stem)
     report.update({"written": len(written), "skipped_verified": len(skipped),
                    "failed": failed, "removed_stale": removed})
+    report["warnings"] = scene_warnings(report, scan, options.policy.describe())
     return report
+
+
+def scene_warnings(report: dict, scan: DumpScan, select: str = "") -> list[str]:
+    """Why a scene gave no frames, in words (empty when it gave some)."""
+    if report["written"] + report["skipped_verified"]:
+        return []
+    depth_files = [p for p in scan.problems if p.file.startswith("d-")
+                   and p.kind not in ("unlisted", "missing")]
+    usable_depth = sum(1 for n in scan.names if n.startswith("d-"))
+    if report["sync"]["frames"] == 0:
+        if not scan.names and scan.index:
+            why = (f"only INDEX.txt: none of its {len(scan.index)} listed files is usable "
+                   f"({', '.join(f'{n} {k}' for k, n in scan.counts().items())})")
+        elif usable_depth == 0 and depth_files:
+            kinds = sorted({p.kind for p in depth_files})
+            why = f"all {len(depth_files)} depth files are unusable ({', '.join(kinds)})"
+        elif usable_depth == 0:
+            why = "no depth files"
+        else:
+            why = "no depth frame could be matched with an RGB image"
+    elif report["selected"] == 0:
+        why = f"the selection ({select or 'policy'}) chose none of its {report['sync']['frames']} frames"
+    else:
+        why = f"all {len(report['failed'])} selected frames failed"
+    return [f"scene {scan.scene_id} gave no frames: {why}"]
+
+
+def check_output_outside_scenes(out: Path, folders: list[Path]) -> None:
+    """Refuse an output folder that is, contains or lies inside an input folder: frames
+    written there would land in (or next to) the raw dumps, which are never modified."""
+    target = out.resolve()
+    for folder in folders:
+        src = folder.resolve()
+        if target == src or src in target.parents or target in src.parents:
+            raise UserError("the output folder must be outside the scenes folders (inputs are never "
+                            "modified)", path=out, expected=f"a folder outside {folder}",
+                            got=str(out))
 
 
 def _run_on_dask(scenes: list[Path], out: Path, options: ExtractOptions, workers: int,
@@ -226,9 +291,8 @@ def extract(scenes_root: str | Path, out_dir: str | Path, options: ExtractOption
                         got=workers)
     scenes = find_scenes(scenes_root)
     out = Path(out_dir)
+    check_output_outside_scenes(out, [Path(scenes_root), *scenes])
     out.mkdir(parents=True, exist_ok=True)
-    if Path(scenes_root).resolve() == out.resolve():
-        raise UserError("the output folder must differ from the scenes folder", path=out)
     frames_io.write_camera(out, options.camera)
     if use_dask:
         scene_reports = _run_on_dask(scenes, out, options, workers, scheduler)
@@ -243,6 +307,7 @@ def extract(scenes_root: str | Path, out_dir: str | Path, options: ExtractOption
         "failed": sum(len(r["failed"]) for r in scene_reports),
         "removed_stale": sum(len(r["removed_stale"]) for r in scene_reports),
         "sync_dropped_frames": sum(r["sync"]["dropped_frames"] for r in scene_reports),
+        "scenes_without_frames": sum(bool(r["warnings"]) for r in scene_reports),
         "dump_problems": {},
     }
     for r in scene_reports:

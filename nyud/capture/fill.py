@@ -262,9 +262,27 @@ def fill_one_frame(frames_dir: str, output_dir: str, frame_id: str, method: str,
     """Fill one extracted frame of ``frames_dir`` into ``output_dir``; returns its report entry.
 
     Skipped (``status`` ``"skipped"``) when ``output_dir`` already holds it from the same input
-    (hash) with the same method and mode and its arrays verify. One dask task in
-    :func:`fill_frames`.
+    (hash) with the same method and mode and its arrays verify. A frame that cannot be read or
+    filled (no depth, no measured pixel, corrupt file) is ``status`` ``"failed"`` with the
+    error, and an earlier run's output of it is removed, so the other frames go on (as
+    ``nyud extract`` does). One dask task in :func:`fill_frames`.
     """
+    from nyud.capture import frames as frames_io
+    from nyud.errors import NyudError
+
+    try:
+        return _fill_one_frame(frames_dir, output_dir, frame_id, method, mode)
+    except NyudError as exc:
+        try:
+            old = frames_io.frame_paths(output_dir, frame_id)
+            old.meta.unlink(missing_ok=True)  # sidecar first: never a sidecar without arrays
+            old.npz.unlink(missing_ok=True)
+        except (NyudError, OSError):
+            pass
+        return {"frame": frame_id, "status": "failed", "error": str(exc)}
+
+
+def _fill_one_frame(frames_dir: str, output_dir: str, frame_id: str, method: str, mode: str) -> dict:
     import dataclasses
     import time
 
@@ -354,7 +372,8 @@ def fill_frames(frames_dir, output_dir, method: str = "colorization", mode: str 
         "frames": entries,
         "totals": {"frames": len(entries),
                    "filled": sum(e["status"] == "filled" for e in entries),
-                   "skipped": sum(e["status"] != "filled" for e in entries),
+                   "skipped": sum(e["status"] == "skipped" for e in entries),
+                   "failed": sum(e["status"] == "failed" for e in entries),
                    "completed_pixels": sum(e.get("completed", 0) for e in entries),
                    "seconds": round(time.perf_counter() - start, 3)},
     }

@@ -163,6 +163,11 @@ def read_frame_meta(folder: str | Path, frame_id: str) -> dict:
         raise InputFormatError("not an extracted-frame sidecar", path=path, frame=frame_id,
                                field="schema", expected=FRAME_SCHEMA,
                                got=meta.get("schema") if isinstance(meta, dict) else type(meta).__name__)
+    if meta.get("frame_id", frame_id) != frame_id:
+        # a sidecar moved or swapped with another frame's: its arrays belong to another frame
+        raise InputFormatError("the sidecar's frame id differs from its path (files moved or "
+                               "swapped?)", path=path, frame=frame_id, field="frame_id",
+                               expected=frame_id, got=meta.get("frame_id"))
     return meta
 
 
@@ -193,7 +198,7 @@ def read_extracted_frame(folder: str | Path, frame_id: str, *, verify: bool = Fa
         raw_depth=arrays.get("raw_depth"),
         accel=accel,
         rgb_time=meta.get("rgb_time"), depth_time=meta.get("depth_time"),
-        accel_time=meta.get("accel_time"), frame_id=meta.get("frame_id", frame_id),
+        accel_time=meta.get("accel_time"), frame_id=frame_id,
         scene_id=meta.get("scene_id", frame_id.partition("/")[0]),
         scene_type=meta.get("scene_type", ""),
     )
@@ -204,10 +209,14 @@ def list_frame_ids(folder: str | Path) -> list[str]:
     folder = Path(folder)
     if not folder.is_dir():
         raise UserError("the frames folder does not exist", path=folder)
+    from nyud.io import check_utf8_name
+
     ids = []
     for scene in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        check_utf8_name(scene, what="scene folder")
         for meta in sorted(scene.glob("*.json")):
             if meta.with_suffix(".npz").is_file():
+                check_utf8_name(meta, what="frame file")
                 ids.append(f"{scene.name}/{meta.stem}")
     return ids
 

@@ -20,6 +20,7 @@ Problem kinds
 ``empty``        zero-length file (not used)
 ``wrong-size``   size differs from what the header declares (truncated or padded; not used)
 ``bad-header``   not a decodable PGM/PPM header (not used)
+``wrong-maxval`` a PGM/PPM whose maxval is not the stream's (depth 65535, RGB 255; not used)
 ``bad-name``     starts with ``d``/``r``/``a`` but is not ``<kind>-<host>-<device>.<ext>``
 ``temporary``    a temporary file left by an interrupted atomic write (ignored)
 ``extra``        any other file (ignored)
@@ -79,13 +80,22 @@ class DumpScan:
         self.problems.append(DumpProblem(file, kind, detail))
 
 
+#: the only maxval each stream's PNM files may have (fakenect: 16-bit depth, 8-bit RGB)
+_MAXVAL = {"d": 65535, "r": 255}
+
+
 def _expected_size(kind: str, head: bytes, path: Path) -> int:
-    """File size implied by a dump file's header (raises InputFormatError if unparseable)."""
+    """File size implied by a dump file's header (raises InputFormatError if unparseable or if
+    the maxval is not the stream's, field ``maxval``)."""
     if kind == "a":
         return rawdump.ACCEL_DUMP_SIZE
     magic, bytes_per_sample = (b"P5", 2) if kind == "d" else (b"P6", 3)
     # the header parser is rawdump's; only the header bytes are read here
-    width, height, _maxval, offset = rawdump.parse_pnm_header(head, magic, path)
+    width, height, maxval, offset = rawdump.parse_pnm_header(head, magic, path)
+    if maxval != _MAXVAL[kind]:
+        raise InputFormatError(f"maxval {maxval}: {'depth PGMs have 16-bit' if kind == 'd' else 'RGB PPMs have 8-bit'} "
+                               f"samples (maxval {_MAXVAL[kind]})", path=path, field="maxval",
+                               expected=_MAXVAL[kind], got=maxval)
     return offset + width * height * bytes_per_sample
 
 
@@ -101,6 +111,8 @@ def _check_file(path: Path, kind: str, size: int) -> tuple[str, str] | None:
         try:
             expected = _expected_size(kind, head, path)
         except InputFormatError as exc:
+            if exc.field == "maxval":
+                return "wrong-maxval", exc.message
             return "bad-header", exc.message + (f" (got {exc.got!r})" if exc.got is not None else "")
     if size != expected:
         what = "truncated" if size < expected else "padded"
@@ -193,6 +205,9 @@ def find_scenes(root: str | os.PathLike, *, max_depth: int = 3) -> list[Path]:
     if not root.is_dir():
         raise UserError("the scenes folder does not exist", path=root)
     if is_scene_dir(root):
+        from nyud.io import check_utf8_name
+
+        check_utf8_name(root.resolve(), what="scene folder")
         return [root]
     scenes: list[Path] = []
     level = [root]
@@ -204,8 +219,11 @@ def find_scenes(root: str | os.PathLike, *, max_depth: int = 3) -> list[Path]:
         level = nxt
     if not scenes:
         raise UserError("no scene folders (with INDEX.txt or d-*.pgm files) found", path=root)
+    from nyud.io import check_utf8_name
+
     seen: dict[str, Path] = {}
     for scene in scenes:
+        check_utf8_name(scene, what="scene folder")
         if scene.name in seen:
             raise UserError("two scene folders have the same name (frame ids would collide)",
                             path=scene, expected="unique scene names", got=str(seen[scene.name]))

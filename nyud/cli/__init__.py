@@ -12,8 +12,9 @@ group. A command module defines::
     def run(args) -> int: ...
 
 ``run`` returns the exit code. Library errors (:class:`nyud.errors.NyudError`) become one line
-on stderr (``nyud: <message>``) and their ``exit_code`` (2 for user faults); ``--debug`` shows
-the traceback instead.
+on stderr (``nyud: <message>``) and their ``exit_code`` (2 for user faults); operating-system
+errors (read-only or full disk, permissions; HDF5's too) become ``nyud: PATH: reason`` and exit
+2; ``--debug`` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import sys
 from importlib.metadata import entry_points
 
 from nyud import __version__, progress
+from nyud.cli.common import describe_os_error
 from nyud.errors import NyudError
 
 
@@ -61,6 +63,12 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"nyud: {exc}", file=sys.stderr)
         return exc.exit_code
+    except OSError as exc:
+        # a read-only or full disk, a missing permission: the user's environment, not a bug
+        if args.debug:
+            raise
+        print(f"nyud: {describe_os_error(exc)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("nyud: interrupted", file=sys.stderr)
         return 130

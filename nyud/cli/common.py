@@ -41,3 +41,15 @@ def add_store_argument(parser) -> None:
 
 def store_root(args) -> Path:
     return args.store if getattr(args, "store", None) else default_store_root()
+
+
+def describe_os_error(exc: OSError) -> str:
+    """``PATH: reason`` for an operating-system error (``[Errno 30] Read-only file system``).
+
+    HDF5 errors reach Python as ``OSError`` without a file name; their first line is kept.
+    """
+    from nyud.io import display_path
+
+    reason = exc.strerror or (str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    names = [display_path(n) for n in (exc.filename, getattr(exc, "filename2", None)) if n]
+    return ": ".join([*names, reason]) if names else reason

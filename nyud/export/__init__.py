@@ -12,11 +12,21 @@ module         format
 
 Every exporter takes an opened :class:`nyud.store.DatasetVersion` (or anything with the same
 ``names``/``frame_ids``/``splits``/``read_frame``/``read_annotation``), writes into a folder, and
-returns an :class:`ExportReport`. Files are written atomically; the dataset is never modified.
+returns an :class:`ExportReport`. The dataset is never modified.
+
+:func:`export` (what ``nyud export`` runs) writes the whole export into a hidden temporary
+folder beside the output (``.<out>.export-<random>``) and renames it into place only when
+complete, so a failed export (disk full, Ctrl-C) leaves nothing, and a re-export never mixes
+with an earlier one's files. An existing non-empty output is refused unless ``force=True``,
+and even then only an earlier nyud export (it has the :data:`EXPORT_MARKER` file) is replaced.
+Outputs inside the dataset store (or containing it) are refused.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import secrets
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +38,10 @@ from nyud.errors import DatasetError, UserError
 from nyud.records import Annotation, Frame
 
 FORMATS = ("nyu-mat", "png", "coco")
+#: written into every export folder: what it holds, so ``--force`` replaces only exports
+EXPORT_MARKER = ".nyud-export.json"
+EXPORT_TEMP_INFIX = ".export-"
+EXPORT_OLD_INFIX = ".old-"
 
 
 class DatasetLike(Protocol):
@@ -88,10 +102,26 @@ def select_frames(ds: DatasetLike, *, split_set: str | None = None, part: str | 
     return ids
 
 
-def iter_records(ds: DatasetLike, frame_ids: Sequence[str]) -> Iterator[tuple[Frame, Annotation | None]]:
-    """Read frames one at a time (an export never holds more than one frame in memory)."""
+def iter_records(ds: DatasetLike, frame_ids: Sequence[str],
+                 out_dir: str | Path | None = None) -> Iterator[tuple[Frame, Annotation | None]]:
+    """Read frames one at a time (an export never holds more than one frame in memory).
+
+    With ``out_dir``, each frame id is checked to be a safe relative path (exports turn ids
+    into folders) and the free space of ``out_dir`` must hold the frame's arrays twice.
+    """
+    from nyud.io import ensure_free_space
+    from nyud.store.encoding import frame_id_problem
+
     for fid in frame_ids:
-        yield ds.read_frame(fid), ds.read_annotation(fid)
+        problem = frame_id_problem(fid)
+        if problem is not None:
+            raise DatasetError(problem, frame=fid, field="frame_id")
+        frame, annotation = ds.read_frame(fid), ds.read_annotation(fid)
+        if out_dir is not None:
+            size = sum(a.nbytes for a in (frame.rgb, frame.depth, frame.filled_depth, frame.raw_depth)
+                       if a is not None) + (annotation.labels.nbytes * 2 if annotation is not None else 0)
+            ensure_free_space(out_dir, 2 * size, what=f"export frame {fid}")
+        yield frame, annotation
 
 
 def metres_to_mm(depth: np.ndarray) -> np.ndarray:
@@ -121,8 +151,87 @@ def prepare_output(out_dir: str | Path) -> Path:
     return out_dir
 
 
-def export(ds: DatasetLike, fmt: str, out_dir: str | Path, **options) -> ExportReport:
-    """Export ``ds`` in format ``fmt`` (one of :data:`FORMATS`) into ``out_dir``."""
+def check_output(out_dir: Path, *, force: bool = False, store_root: str | Path | None = None) -> None:
+    """Refuse an output folder an export must not write (see the module docstring)."""
+    target = out_dir.resolve()
+    if store_root is not None:
+        root = Path(store_root).resolve()
+        if target == root or root in target.parents or target in root.parents:
+            raise UserError("the export output must be outside the dataset store (versions are "
+                            "immutable)", path=out_dir, expected=f"a folder outside {store_root}",
+                            got=str(out_dir))
+    if out_dir.is_symlink() or (out_dir.exists() and not out_dir.is_dir()):
+        raise UserError("the export output must be a folder, not an existing file or link", path=out_dir)
+    if out_dir.is_dir() and any(out_dir.iterdir()):
+        if not force:
+            raise UserError("the export output folder is not empty (its old files would mix with "
+                            "the new export); choose a new folder or pass --force to replace an "
+                            "earlier export", path=out_dir)
+        if not (out_dir / EXPORT_MARKER).is_file():
+            raise UserError(f"--force replaces only an earlier nyud export (with {EXPORT_MARKER}); "
+                            "this folder is not one: remove it yourself", path=out_dir)
+
+
+def export(ds: DatasetLike, fmt: str, out_dir: str | Path, *, force: bool = False,
+           store_root: str | Path | None = None, **options) -> ExportReport:
+    """Export ``ds`` in format ``fmt`` (one of :data:`FORMATS`) into ``out_dir``.
+
+    Written into a temporary folder and swapped in when complete (module docstring);
+    ``force`` replaces an earlier export in ``out_dir``; ``store_root`` is the dataset store,
+    which the output must stay out of.
+    """
+    from nyud.io import fsync_directory
+
+    run = _exporter(fmt)
+    out_dir = Path(out_dir)
+    check_output(out_dir, force=force, store_root=store_root)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    token = secrets.token_hex(4)
+    temp = out_dir.parent / f".{out_dir.name}{EXPORT_TEMP_INFIX}{token}"
+    old = out_dir.parent / f".{out_dir.name}{EXPORT_OLD_INFIX}{token}"
+    temp.mkdir()
+    try:
+        report = run(ds, temp, **options)
+        marker = {"format": fmt, "dataset": getattr(ds, "ref", None),
+                  "content_hash": getattr(ds, "content_hash", None)}
+        from nyud.io import atomic_write_text
+
+        atomic_write_text(temp / EXPORT_MARKER, json.dumps(marker, indent=1) + "\n")
+        fsync_directory(temp, strict=True)
+        if out_dir.is_dir():
+            os.rename(out_dir, old)
+        os.rename(temp, out_dir)
+    except BaseException:
+        _remove(temp)
+        if old.exists() and not out_dir.exists():
+            os.rename(old, out_dir)  # put the earlier export back
+        raise
+    fsync_directory(out_dir.parent)
+    _remove(old)
+    report.out_dir = out_dir
+    report.files = [out_dir / Path(f).relative_to(temp) for f in report.files]
+    return report
+
+
+def leftovers(folder: str | Path) -> list[Path]:
+    """Temporary files and folders of exports into ``folder`` that did not finish."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if p.name.startswith(".") and (
+        EXPORT_TEMP_INFIX in p.name or EXPORT_OLD_INFIX in p.name or p.name.endswith(".tmp")))
+
+
+def _remove(path: Path) -> None:
+    import shutil
+
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    elif path.exists():
+        path.unlink(missing_ok=True)
+
+
+def _exporter(fmt: str):
     if fmt == "nyu-mat":
         from nyud.export.nyu_mat import export_nyu_mat as run
     elif fmt == "png":
@@ -132,4 +241,4 @@ def export(ds: DatasetLike, fmt: str, out_dir: str | Path, **options) -> ExportR
     else:
         raise DatasetError("unknown export format", field="format", expected=" | ".join(FORMATS),
                            got=fmt)
-    return run(ds, out_dir, **options)
+    return run

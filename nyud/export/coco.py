@@ -78,7 +78,7 @@ def export_coco(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "defau
     image_entries, annotations = [], []
     next_id = 1
     for image_id, (frame, annotation) in enumerate(
-            track(iter_records(ds, ids), total=len(ids), desc="coco"), start=1):
+            track(iter_records(ds, ids, out_dir), total=len(ids), desc="coco"), start=1):
         scene, _, stem = frame.frame_id.partition("/")
         file_name = f"{scene}/{stem}.png"
         if images:

@@ -175,6 +175,8 @@ class NyuMatWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        # mkstemp makes 0600; the finished file gets the mode a plain open() would (umask)
+        os.fchmod(fd, 0o666 & ~_umask())
         os.close(fd)
         self.tmp = Path(tmp)
         self.n, self.height, self.width = int(n), int(height), int(width)
@@ -237,17 +239,31 @@ class NyuMatWriter:
         self.written += 1
 
     def close(self) -> None:
-        """Finish the file: check every frame was written, write the header, rename."""
-        self.h5.close()
+        """Finish the file: check every frame was written, write the header, rename, fsync
+        the folder (so the new name survives a power loss)."""
+        from nyud.io import fsync_directory
+
+        try:
+            self.h5.flush()
+            self.h5.close()
+        except (OSError, RuntimeError) as exc:
+            self.abort()
+            raise DatasetError(f"writing the file failed ({str(exc).splitlines()[0]})",
+                               path=self.path) from None
         if self.written != self.n:
             self.abort()
             raise DatasetError("not every frame was written", path=self.path,
                                expected=self.n, got=self.written)
-        with open(self.tmp, "r+b") as handle:
-            handle.write(mat73_header(self.created))
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(self.tmp, self.path)
+        try:
+            with open(self.tmp, "r+b") as handle:
+                handle.write(mat73_header(self.created))
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(self.tmp, self.path)
+        except BaseException:
+            self.abort()
+            raise
+        fsync_directory(self.path.parent, strict=True)
 
     def abort(self) -> None:
         try:
@@ -264,6 +280,12 @@ class NyuMatWriter:
             self.close()
         else:
             self.abort()
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 # -- reading ---------------------------------------------------------------------------------
@@ -363,12 +385,20 @@ class NyuMatFile:
         def s(name):
             return strings[name][i] if name in strings else ""
 
+        def array(name):
+            try:
+                return h5[name][i]
+            except (OSError, RuntimeError) as exc:  # e.g. a corrupt chunk: "filter returned failure"
+                where = s("rawDepthFilenames") or f"#{i + 1}"
+                raise InputFormatError(f"cannot read frame {i + 1} ({str(exc).splitlines()[0]})",
+                                       path=self.path, frame=where, field=name) from None
+
         return NyuMatFrame(
-            rgb=np.ascontiguousarray(h5["images"][i].transpose(2, 1, 0)),
-            depth=np.ascontiguousarray(h5["depths"][i].T),
-            raw_depth=np.ascontiguousarray(h5["rawDepths"][i].T),
-            labels=np.ascontiguousarray(h5["labels"][i].T),
-            instances=np.ascontiguousarray(h5["instances"][i].T),
+            rgb=np.ascontiguousarray(array("images").transpose(2, 1, 0)),
+            depth=np.ascontiguousarray(array("depths").T),
+            raw_depth=np.ascontiguousarray(array("rawDepths").T),
+            labels=np.ascontiguousarray(array("labels").T),
+            instances=np.ascontiguousarray(array("instances").T),
             accel=(accel[:, i] if accel is not None else np.full(4, np.nan)),
             scene=s("scenes"), scene_type=s("sceneTypes"),
             raw_rgb_filename=s("rawRgbFilenames"), raw_depth_filename=s("rawDepthFilenames"),
@@ -620,7 +650,7 @@ def export_nyu_mat(ds: DatasetLike, out_dir: str | Path, *, split_set: str = "de
     with NyuMatWriter(mat_path, n=len(ids), height=first.height, width=first.width,
                       names=ds.names, compression=compression, level=level,
                       created=created) as writer:
-        for i, (frame, annotation) in enumerate(track(iter_records(ds, ids), total=len(ids),
+        for i, (frame, annotation) in enumerate(track(iter_records(ds, ids, out_dir), total=len(ids),
                                                       desc="nyu-mat")):
             writer.write(i, frame_to_record(frame, annotation, allow_unfilled=allow_unfilled,
                                             provenance=provenance))
@@ -686,7 +716,10 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
         against it and the CHANGELOG is the diff.
     """
     from nyud.progress import track
+    from nyud.store.encoding import frame_id_problem
+    from nyud.store.store import check_dataset_name
 
+    check_dataset_name(name)
     notes: list[str] = []
     provenance: dict[str, dict] = {"rawRgbFilenames": {}, "rawDepthFilenames": {}, "accel": {}}
     if support:
@@ -705,6 +738,10 @@ def import_nyu_mat(path: str | Path, store, name: str, version: str, *,
         seen: set[str] = set()
         for i in range(mat.n):
             fid = frame_id_from_filename(strings["rawDepthFilenames"][i], strings["scenes"][i], i)
+            problem = frame_id_problem(fid)
+            if problem is not None:  # e.g. "../../x.pgm" would become a path outside exports
+                raise InputFormatError(f"frame {i + 1}: {problem}", path=path,
+                                       field="rawDepthFilenames", got=strings["rawDepthFilenames"][i])
             if fid in seen:
                 fid = f"{fid}_{i + 1:05d}"
             seen.add(fid)

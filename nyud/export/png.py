@@ -102,7 +102,7 @@ def export_png(ds: DatasetLike, out_dir: str | Path, *, annotated_only: bool = T
     out_dir = prepare_output(out_dir)
     report = ExportReport("png", out_dir)
     ids = select_frames(ds, split_set=split_set, part=part, annotated_only=annotated_only)
-    for frame, annotation in track(iter_records(ds, ids), total=len(ids), desc="png"):
+    for frame, annotation in track(iter_records(ds, ids, out_dir), total=len(ids), desc="png"):
         report.files.extend(write_frame_pngs(frame_folder(out_dir, frame.frame_id), frame,
                                              annotation))
     report.frames = len(ids)

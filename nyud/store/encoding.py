@@ -41,6 +41,30 @@ ANNOTATION_ARRAYS = ("labels", "instances", "support")
 EXTRA_PREFIX = "extra:"
 
 
+def frame_id_problem(frame_id) -> str | None:
+    """Why ``frame_id`` cannot name a stored frame, or ``None`` if it can.
+
+    The rules of :func:`nyud.annotations.io.frame_path` (``"<scene_id>/<depth stem>"``: exactly
+    one ``/``, no empty, ``.`` or ``..`` part) plus: no control characters and valid UTF-8
+    (HDF5 names are UTF-8; a folder name that is not becomes a lone surrogate in Python). Frame
+    ids become paths in every export, so an id such as ``../x`` would write outside the output.
+    """
+    if not isinstance(frame_id, str) or not frame_id:
+        return "a frame id is a non-empty string"
+    parts = frame_id.split("/")
+    if len(parts) != 2 or not all(parts):
+        return "a frame id is '<scene_id>/<depth file stem>' (exactly one '/')"
+    if any(p in (".", "..") for p in parts):
+        return "a frame id has no '.' or '..' parts"
+    if any(ord(c) < 32 or ord(c) == 127 or "\x80" <= c <= "\x9f" for c in frame_id) or "\\" in frame_id:
+        return "a frame id has no control characters or backslashes"
+    try:
+        frame_id.encode("utf-8")
+    except UnicodeEncodeError:
+        return "a frame id is valid UTF-8 (a file or folder name that is not cannot be stored)"
+    return None
+
+
 @dataclass(frozen=True)
 class EncodedFrame:
     """A frame flattened to named arrays plus JSON metadata (what is stored and hashed)."""

@@ -8,7 +8,8 @@ from typing import NamedTuple
 
 from nyud.errors import DatasetError
 
-_SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
+#: the whole text must match (``fullmatch``: ``$`` alone would accept a trailing newline)
+_SEMVER = re.compile(r"(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)")
 
 
 @total_ordering
@@ -35,7 +36,7 @@ class SemVer(NamedTuple):
 
 def parse_version(text: str) -> SemVer:
     """Parse ``MAJOR.MINOR.PATCH``; raise :class:`DatasetError` otherwise."""
-    match = _SEMVER.match(str(text))
+    match = _SEMVER.fullmatch(str(text))
     if not match:
         raise DatasetError("a dataset version is a semantic version", field="version",
                            expected="MAJOR.MINOR.PATCH, e.g. 1.0.0", got=str(text))

@@ -20,7 +20,7 @@ import numpy as np
 from nyud import __version__
 from nyud.camera import CameraParams
 from nyud.errors import DatasetError, ValidationError
-from nyud.io import atomic_write_text, fsync_directory
+from nyud.io import atomic_write_text, ensure_free_space, fsync_directory
 from nyud.records import Annotation, Frame
 from nyud.store import encoding
 from nyud.store.hashing import hash_array, hash_file, hash_json
@@ -31,6 +31,8 @@ from nyud.store.version import (
     MANIFEST,
     content_hash_of,
     frame_hash_of,
+    manifest_hash_of,
+    verify_version,
 )
 
 _COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
@@ -72,8 +74,9 @@ class VersionWriter:
         e.g. ``{"extent": bool (H, W)}`` for scene-completion scoring.
         """
         fid = frame.frame_id
-        if not fid:
-            raise ValidationError("a stored frame needs a frame_id", field="frame_id")
+        problem = encoding.frame_id_problem(fid)
+        if problem is not None:
+            raise ValidationError(problem, field="frame_id", got=fid)
         if fid in self.frames:
             raise ValidationError("frame added twice", frame=fid, field="frame_id")
         if annotation is not None:
@@ -92,6 +95,9 @@ class VersionWriter:
                                       field=f"extras.{name}", expected=(frame.height, frame.width),
                                       got=np.asarray(array).shape)
         encoded = encoding.encode(frame, annotation, extras)
+        # twice the uncompressed size: HDF5 may still hold the previous frame's chunks
+        ensure_free_space(self.temp, 2 * sum(a.nbytes for a in encoded.arrays.values()),
+                          what=f"store frame {fid} of {self.name}@{self.version}")
         group = self._h5.create_group(f"frames/{fid}")
         hashes = {}
         for key, array in encoded.arrays.items():
@@ -125,11 +131,11 @@ class VersionWriter:
 
     def _finish(self) -> Path:
         self._check_splits()
-        self._h5.close()
+        self._close_data_file()
         changelog = self.changelog or f"- First version of {self.name}.\n"
-        (self.temp / CHANGELOG).write_text(
-            f"# {self.name} {self.version}\n\n"
-            f"Parent version: {self.parent or 'none'}\n\n{changelog.rstrip()}\n")
+        atomic_write_text(self.temp / CHANGELOG,
+                          f"# {self.name} {self.version}\n\n"
+                          f"Parent version: {self.parent or 'none'}\n\n{changelog.rstrip()}\n")
         files = {}
         for file in (DATA_FILE, CHANGELOG):
             path = self.temp / file
@@ -141,7 +147,7 @@ class VersionWriter:
             "parent": self.parent,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "nyud_version": __version__,
-            "config": self.config,
+            "config": _jsonable(self.config),
             "counts": {"frames": len(self.frames), "annotated": self.annotated,
                        "scenes": len(self.scenes), "support_relations": self.relations},
             "names": list(self.names),
@@ -151,27 +157,65 @@ class VersionWriter:
             "files": files,
         }
         manifest["content_hash"] = content_hash_of(manifest)
-
-
+        manifest["manifest_hash"] = manifest_hash_of(manifest)
         atomic_write_text(self.temp / MANIFEST, json.dumps(manifest, indent=1) + "\n")
         for file in (DATA_FILE, CHANGELOG, MANIFEST):
             path = self.temp / file
             with open(path, "rb") as handle:
                 os.fsync(handle.fileno())
             os.chmod(path, 0o444)
+        # the folder's own entries must be durable before its new name is (a power loss must
+        # not leave a visible version without all of its files)
+        fsync_directory(self.temp, strict=True)
+        # a write failure the HDF5 library could not report shows up here, before the rename
+        report = verify_version(self.temp, expected_ref=(self.name, self.version))
+        if not report.ok:
+            raise DatasetError("the written version does not read back as written (disk full or "
+                               f"failing?): {report.problems[0]}", path=self.temp)
+        os.chmod(self.temp, 0o555)
         try:
             os.rename(self.temp, self.target)
         except OSError:
             raise DatasetError("version already exists (versions are immutable)", path=self.target) from None
-        fsync_directory(self.target.parent)
+        fsync_directory(self.target.parent, strict=True)
         return self.target
 
-    def _abort(self) -> None:
+    def _close_data_file(self) -> None:
+        """Flush and close ``data.h5``, raising the write errors h5py cannot raise elsewhere."""
         try:
-            self._h5.close()
-        except Exception:  # noqa: BLE001 - best effort while already failing
-            pass
-        shutil.rmtree(self.temp, ignore_errors=True)
+            self._h5.flush()
+        except (OSError, RuntimeError) as exc:
+            raise DatasetError(f"writing the version failed ({str(exc).splitlines()[0]})",
+                               path=self.temp / DATA_FILE) from None
+        finally:
+            h5, self._h5 = self._h5, None
+            try:
+                h5.close()
+            except (OSError, RuntimeError) as exc:
+                raise DatasetError(f"writing the version failed ({str(exc).splitlines()[0]})",
+                                   path=self.temp / DATA_FILE) from None
+
+    def _abort(self) -> None:
+        if self._h5 is not None:
+            try:
+                self._h5.close()
+            except Exception:  # noqa: BLE001 - best effort while already failing
+                pass
+            self._h5 = None
+        remove_tree(self.temp)
+
+
+def remove_tree(folder: Path) -> None:
+    """Remove a (possibly read-only) folder tree; best effort."""
+    if not folder.exists():
+        return
+    for root, dirs, _files in os.walk(folder):
+        for name in (root, *(os.path.join(root, d) for d in dirs)):
+            try:
+                os.chmod(name, 0o755)
+            except OSError:
+                pass
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 def _jsonable(value):

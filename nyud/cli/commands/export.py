@@ -34,6 +34,9 @@ def register(subparsers) -> None:
                         help="nyu-mat: do not write support_labels.mat")
     parser.add_argument("--no-images", action="store_true",
                         help="coco: do not copy the RGB images")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an earlier nyud export in OUTPUT (a non-empty folder is "
+                             "otherwise refused, so old files never mix with new ones)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     add_store_argument(parser)
     parser.set_defaults(func=run)
@@ -55,7 +58,8 @@ def run(args) -> int:
                            part=args.part)
         else:
             options = dict(split_set=args.split_set, images=not args.no_images)
-        report = export(ds, args.format, args.output, **options)
+        report = export(ds, args.format, args.output, force=args.force, store_root=store.root,
+                        **options)
         label = ds.ref
     if args.json:
         print(json.dumps(report.to_dict(), indent=1))

@@ -7,6 +7,9 @@ from pathlib import Path
 
 from nyud.camera import CameraParams
 
+#: exit status when every frame extracted but some scene gave no frames at all (1: frames failed)
+EXIT_SCENE_WITHOUT_FRAMES = 3
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
@@ -15,7 +18,9 @@ def register(subparsers) -> None:
                     "streams as the NYU toolbox does, select frames, register depth to the RGB "
                     "camera and write FRAMES/<scene>/<depth stem>.npz + .json, FRAMES/camera.json "
                     "and FRAMES/extract-report.json. Scenes run in parallel on dask; a second run "
-                    "skips frames whose outputs verify. See docs/capture.md.")
+                    "skips frames whose outputs verify. Exit status: 0 done, 1 some frames failed, "
+                    "2 bad input, 3 some scene gave no frames (each is named in a WARNING). See "
+                    "docs/capture.md.")
     parser.add_argument("scenes", type=Path, help="folder of scene folders (or one scene folder)")
     parser.add_argument("-o", "--output", type=Path, required=True, help="frames folder to write")
     parser.add_argument("--camera", type=Path, default=None,
@@ -61,4 +66,8 @@ def run(args) -> int:
     for scene in report["scenes"]:
         for failure in scene["failed"]:
             print(f"FAILED {failure['frame']}: {failure['error']}", file=sys.stderr)
-    return 1 if t["failed"] else 0
+        for warning in scene.get("warnings", []):
+            print(f"WARNING {warning}", file=sys.stderr)
+    if t["failed"]:
+        return 1
+    return EXIT_SCENE_WITHOUT_FRAMES if t["scenes_without_frames"] else 0

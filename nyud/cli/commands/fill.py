@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 
@@ -11,7 +12,8 @@ def register(subparsers) -> None:
         description="Read every extracted frame of FRAMES (nyud extract), fill its depth holes as "
                     "the NYU toolbox does and write the frames, with filled_depth added, to OUT "
                     "(same layout, plus OUT/fill-report.json). FRAMES is never modified; frames "
-                    "already filled in OUT with the same settings are skipped. See "
+                    "already filled in OUT with the same settings are skipped; a frame that cannot be "
+                    "filled is reported (FAILED, exit 1) and the others go on. See "
                     "docs/registration-and-filling.md.")
     parser.add_argument("frames", type=Path, help="extracted frames folder (nyud extract -o)")
     parser.add_argument("-o", "--output", type=Path, required=True, help="folder for the filled frames")
@@ -35,7 +37,10 @@ def run(args) -> int:
                          workers=args.workers, scheduler=args.scheduler)
     t = report["totals"]
     print(f"{t['frames']} frames: {t['filled']} filled ({args.method}, {args.mode} mode), "
-          f"{t['skipped']} already done, {t['completed_pixels']} pixels beyond the method's reach "
+          f"{t['skipped']} already done, {t['failed']} failed, {t['completed_pixels']} pixels beyond the method's reach "
           f"set to the nearest filled value; {t['seconds']} s")
     print(f"report: {args.output / FILL_REPORT}")
-    return 0
+    failed = [e for e in report["frames"] if e["status"] == "failed"]
+    for entry in failed:
+        print(f"FAILED {entry['frame']}: {entry['error']}", file=sys.stderr)
+    return 1 if failed else 0
