@@ -164,8 +164,8 @@ class DiffReport:
             out.append(f"provenance of {len(self.provenance_changed)} frame(s) changed "
                        f"({some(self.provenance_changed)})")
         if self.split_changes:
-            changed = [f"{s}/{p}" for s, parts in self.split_changes.items() for p in parts]
-            out.append(f"split sets changed ({some(changed)})")
+            changed = [f"{name} ({'/'.join(parts)})" for name, parts in self.split_changes.items()]
+            out.append(f"split sets changed: {some(changed)}")
         if self.camera_changed:
             out.append("camera parameters changed")
         return out
