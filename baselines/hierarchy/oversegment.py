@@ -1,0 +1,113 @@
+"""Initial oversegmentation (thesis section 5.2.1): watershed on the boundary map, split by planes.
+
+1. Seeds: the image is cut into ``regions`` equal cells; each cell's seed is its pixel of lowest
+   (Gaussian-smoothed) boundary probability, so seeds sit inside regions, not on edges.
+2. Watershed (scikit-image) of the boundary probability from those seeds: region borders follow
+   the boundary ridges.
+3. Plane consistency: every watershed region is split by the RANSAC plane map of the geometry
+   pass (pixels of different planes, or plane and no plane, never share a region), which "avoids
+   regions that span wall boundaries with faint intensity edges". Pieces are 4-connected.
+4. Pieces smaller than ``min_size`` pixels join the neighbour with the weakest mean boundary
+   between them.
+
+At 640x480 the defaults give about 1,500-2,000 regions (the thesis: "around 2000" in section
+5.2.1, "roughly 1500" in Figure 5.1's caption).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from nyud.baselines.hierarchy.adjacency import region_adjacency, relabel_sequential
+
+
+@dataclass(frozen=True)
+class OversegmentConfig:
+    """Seeds per 640x480 frame (scaled with the image area) and the smallest region kept."""
+
+    regions: int = 1500
+    min_size: int = 20
+    smooth_sigma: float = 1.0
+    #: split regions by the geometry pass's plane map
+    split_by_planes: bool = True
+
+
+def seed_markers(prob: np.ndarray, regions: int, *, sigma: float = 1.0) -> np.ndarray:
+    """Marker image (1..K) with one seed per grid cell at the cell's least-boundary pixel."""
+    h, w = prob.shape
+    smooth = cv2.GaussianBlur(prob.astype(np.float32), (0, 0), sigma) if sigma > 0 else prob.astype(np.float32)
+    step = max(2, int(round(np.sqrt(h * w / max(regions, 1)))))
+    ny, nx = -(-h // step), -(-w // step)
+    pad = np.full((ny * step, nx * step), np.inf, np.float32)
+    pad[:h, :w] = smooth
+    cells = pad.reshape(ny, step, nx, step).transpose(0, 2, 1, 3).reshape(ny, nx, step * step)
+    arg = cells.argmin(axis=2)
+    r = (np.arange(ny)[:, None] * step + arg // step).ravel()
+    c = (np.arange(nx)[None, :] * step + arg % step).ravel()
+    ok = (r < h) & (c < w)
+    markers = np.zeros((h, w), np.int32)
+    markers[r[ok], c[ok]] = np.arange(1, int(ok.sum()) + 1)
+    return markers
+
+
+def oversegment(prob: np.ndarray, plane_map: np.ndarray | None = None,
+                config: OversegmentConfig | None = None) -> np.ndarray:
+    """``(H, W)`` int64 labels ``0..R-1`` of the initial regions (module docstring).
+
+    ``prob``: ``(H, W)`` boundary probability; ``plane_map``: ``(H, W)`` plane index per pixel
+    (-1 none), e.g. :attr:`nyud.baselines.geometry.SceneGeometry.plane_map`.
+    """
+    from skimage.segmentation import watershed
+
+    cfg = config or OversegmentConfig()
+    prob = np.asarray(prob, np.float32)
+    h, w = prob.shape
+    seeds = int(round(cfg.regions * h * w / (640 * 480)))
+    markers = seed_markers(prob, max(seeds, 1), sigma=cfg.smooth_sigma)
+    labels = watershed(prob, markers, connectivity=1).astype(np.int64)
+    if cfg.split_by_planes and plane_map is not None:
+        combined = labels * (int(np.max(plane_map)) + 2) + (np.asarray(plane_map, np.int64) + 1)
+        combined, _ = relabel_sequential(combined)
+        labels = _connected_pieces(combined)
+    labels, _ = relabel_sequential(labels)
+    return absorb_small(labels, prob, cfg.min_size)
+
+
+def _connected_pieces(labels: np.ndarray) -> np.ndarray:
+    """Split every label into its 4-connected pieces (one new label per piece)."""
+    from skimage.measure import label
+
+    return label(labels + 1, background=0, connectivity=1).astype(np.int64) - 1
+
+
+def absorb_small(labels: np.ndarray, prob: np.ndarray, min_size: int) -> np.ndarray:
+    """Regions below ``min_size`` pixels join their neighbour of weakest mean boundary (one pass)."""
+    labels, n = relabel_sequential(labels)
+    if min_size <= 1 or n <= 1:
+        return labels
+    size = np.bincount(labels.ravel(), minlength=n)
+    small = size < min_size
+    if not small.any():
+        return labels
+    adj = region_adjacency(labels, n)
+    strength = adj.boundary_mean(prob)
+    target = np.arange(n)
+    best = np.full(n, np.inf)
+    for (a, b), s in zip(adj.edges.tolist(), strength.tolist()):
+        # a small region goes to a large neighbour if it has one, else to any neighbour
+        for x, y in ((a, b), (b, a)):
+            if small[x]:
+                key = s + (0.0 if not small[y] else 10.0)
+                if key < best[x]:
+                    best[x], target[x] = key, y
+    # resolve chains (small -> small -> large)
+    for _ in range(8):
+        nxt = target[target]
+        if np.array_equal(nxt, target):
+            break
+        target = np.where(small[target], nxt, target)
+    out, _ = relabel_sequential(target[labels])
+    return out

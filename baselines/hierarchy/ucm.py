@@ -1,0 +1,95 @@
+"""Standard segmentation trees from an ultrametric contour map (thesis section 5.4.1).
+
+The boundary probability map becomes a 4-adjacency pixel graph (edge weight = the larger of
+its two pixels' probabilities); higra's ``mean_pb_hierarchy`` (Arbelaez et al. PAMI'11, the
+UCM without gPb's gradient estimation) builds the watershed superpixels and merges them by
+mean boundary probability. Its saliency is the UCM: ``UCM(p, q) = altitude[lca(p, q)]``.
+
+The tree is then the thesis's: threshold the UCM at several levels (edges below the threshold
+are removed, regions are the connected components) and stack the nested partitions
+(:func:`nyud.baselines.hierarchy.trees.tree_from_levels`); node altitudes are the thresholds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nyud.baselines.hierarchy.trees import tree_from_levels
+from nyud.metrics.cub import SegmentationTree
+
+#: default UCM thresholds (finest first) of the standard tree's levels
+DEFAULT_THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+@dataclass(frozen=True)
+class UCMHierarchy:
+    """higra's mean-boundary hierarchy of a boundary map, on its watershed superpixels.
+
+    ``superpixels``: ``(H, W)`` leaf of each pixel; ``tree``/``altitudes``: the higra tree
+    (leaves = superpixels).
+    """
+
+    superpixels: np.ndarray
+    tree: object
+    altitudes: np.ndarray
+
+    def cut(self, threshold: float) -> np.ndarray:
+        """``(H, W)`` regions of the UCM thresholded at ``threshold`` (merges at altitude <= it)."""
+        import higra as hg
+
+        explorer = hg.HorizontalCutExplorer(self.tree, self.altitudes)
+        leaves = explorer.horizontal_cut_from_altitude(threshold).labelisation_leaves(self.tree, handle_rag=False)
+        return np.asarray(leaves)[self.superpixels]
+
+    def ucm(self) -> np.ndarray:
+        """The UCM on pixel edges: ``(H, W - 1)`` horizontal and ``(H - 1, W)`` vertical neighbours."""
+        import higra as hg
+
+        sal = hg.saliency(self.tree, self.altitudes)  # on the superpixel adjacency graph
+        rag = hg.CptHierarchy.get_leaf_graph(self.tree)
+        lookup = {}
+        for (u, v), s in zip(zip(*rag.edge_list()), sal):
+            lookup[(int(u), int(v))] = lookup[(int(v), int(u))] = float(s)
+        sp = self.superpixels
+
+        def edge_values(a, b):
+            out = np.zeros(a.shape)
+            differ = a != b
+            out[differ] = [lookup[(int(x), int(y))] for x, y in zip(a[differ], b[differ])]
+            return out
+
+        return edge_values(sp[:, :-1], sp[:, 1:]), edge_values(sp[:-1, :], sp[1:, :])
+
+
+def mean_boundary_hierarchy(prob: np.ndarray) -> UCMHierarchy:
+    """higra's ``mean_pb_hierarchy`` of a boundary probability map (module docstring)."""
+    import higra as hg
+
+    prob = np.asarray(prob, np.float64)
+    graph = hg.get_4_adjacency_graph(prob.shape)
+    weights = hg.weight_graph(graph, prob, hg.WeightFunction.max)
+    tree, altitudes = hg.mean_pb_hierarchy(graph, weights)
+    rag = hg.CptHierarchy.get_leaf_graph(tree)
+    superpixels = np.asarray(hg.CptRegionAdjacencyGraph.get_vertex_map(rag)).reshape(prob.shape)
+    return UCMHierarchy(superpixels.astype(np.int64), tree, np.asarray(altitudes, np.float64))
+
+
+def ucm_tree(prob: np.ndarray, *, thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS,
+             hierarchy: UCMHierarchy | None = None) -> tuple[SegmentationTree, np.ndarray]:
+    """Standard tree of a boundary map: the UCM thresholded at ``thresholds`` (module docstring).
+
+    Returns ``(tree, altitudes)``: leaves (the finest threshold's regions) at 0, every other node
+    at the threshold of the level where it first appears, the whole-image root above.
+    """
+    hierarchy = hierarchy or mean_boundary_hierarchy(prob)
+    levels = [hierarchy.cut(t) for t in sorted(thresholds)]
+    return tree_from_levels(levels, list(sorted(thresholds)))
+
+
+def ucm_level_altitudes(thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS) -> np.ndarray:
+    """Altitude of each level of :func:`ucm_tree` (leaves 0, ..., root), for
+    :func:`~nyud.baselines.hierarchy.trees.stages`."""
+    t = sorted(thresholds)
+    return np.array([0.0, *t[1:], t[-1] + 1.0])
