@@ -1,69 +1,325 @@
-"""Support-relation drawings on example frames, for the plots and the page.
+"""Visual results per method: the one interface through which every method family draws.
 
-The drawing itself belongs to the annotations part (``nyud.annotations.drawing``, the code
-behind ``nyud support show``); this module only picks example frames of the dataset version the
-support results were scored on, asks that module to draw their ground-truth support relations,
-and saves the pictures. When the drawing module or the dataset is not available the drawings are
-skipped with the reason, never replaced by something else.
+A *drawer* turns one method's prediction on one test frame into a matplotlib figure with a
+legend. The page shows, on each method's page, the drawings of a few fixed test frames (the
+first :data:`EXAMPLES` annotated frames of the result's test split, in frame-id order, so every
+method of a dataset version is drawn on the same frames).
+
+Adding a drawing for a method family (semantic, segmentation, instance, extent, ...)
+-----------------------------------------------------------------------------------
+Put a module in ``leaderboard/drawers/`` (package ``nyud.leaderboard.drawers``; every module
+there is imported when drawings are made) that registers its drawers::
+
+    from nyud.leaderboard.drawings import Drawer, FrameView, register
+
+    def draw_labels(view: FrameView):            # -> matplotlib.figure.Figure with a legend
+        predicted = view.prediction_png()        # (H, W) uint16 from the submission, or None
+        ...
+
+    register(Drawer(name="semantic-labels", tasks=("semantic",), draw=draw_labels,
+                    caption="Predicted labels beside the truth; errors in red."))
+
+Third-party packages register the same way from a module named in the ``nyud.drawings``
+entry-point group. A drawer
+
+- reads only what :class:`FrameView` gives it (the stored result, the frame, its ground-truth
+  annotation, the dataset version for extra ground truth, and the method's submission files);
+- raises :class:`NoDrawing` with the reason when it cannot draw this frame (the reason is shown
+  among the skipped drawings; nothing is ever replaced by a picture of something else);
+- must give its figure a legend (``ax.legend`` or ``figure.legend``): a figure without one is
+  refused, since colours that are not explained are not a result.
+
+The submission is found from the result's ``submission.path`` (written by ``nyud score``) or,
+when that is gone or was relative to another folder, under ``submissions_root/<method>``.
 """
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Sequence
+import io
+import pkgutil
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib.metadata import entry_points
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from nyud.io import atomic_write_bytes
 
+#: how many fixed test frames each method is drawn on
 EXAMPLES = 2
+ENTRY_POINT_GROUP = "nyud.drawings"
 
 
-def _drawing_module():
-    try:
-        return importlib.import_module("nyud.annotations.drawing")
-    except ImportError:
-        return None
+class NoDrawing(Exception):
+    """A drawer cannot draw this frame; the message says why."""
 
 
-def support_drawings(results: Sequence, folder: Path, *, datasets_root=None):
-    """Draw the support relations of a few test frames of the support results' dataset.
+@dataclass
+class FrameView:
+    """Everything a drawer may read for one result on one frame.
 
-    Returns ``(plots, skipped)``: :class:`nyud.leaderboard.plots.Plot` objects written and
-    ``(name, reason)`` pairs for what could not be drawn.
+    Attributes
+    ----------
+    result
+        The stored result (:class:`nyud.leaderboard.store.StoredResult`): method, task, config,
+        ``extra`` (e.g. ``regions``, ``options``), metrics.
+    frame_id
+        The test frame drawn.
+    dataset
+        The opened dataset version (``read_frame``, ``read_annotation``, ``read_extent``, ...).
+    submission
+        The opened submission (:func:`nyud.metrics.submission.open_submission`) or ``None``.
+    per_image
+        This frame's per-image metrics of the result (may be empty).
+    """
+
+    result: Any
+    frame_id: str
+    dataset: Any
+    submission: Any = None
+    per_image: dict = field(default_factory=dict)
+
+    @cached_property
+    def frame(self):
+        return self.dataset.read_frame(self.frame_id)
+
+    @cached_property
+    def annotation(self):
+        return self.dataset.read_annotation(self.frame_id)
+
+    @property
+    def rgb(self) -> np.ndarray:
+        return self.frame.rgb
+
+    @property
+    def regions_source(self) -> str:
+        from nyud.leaderboard.tables import region_source
+
+        return region_source(self.result)
+
+    def _need_submission(self):
+        if self.submission is None:
+            raise NoDrawing(f"the submission of {self.result.method} is not available here")
+        return self.submission
+
+    def prediction_png(self) -> np.ndarray:
+        """The submission's ``<frame id>.png`` (labels, instances, extent or segments)."""
+        from nyud.metrics.submission import decode_label_png
+
+        sub = self._need_submission()
+        name = next((n for n in sub.files if n.lower() == f"{self.frame_id}.png".lower()), None)
+        if name is None:
+            raise NoDrawing(f"the submission has no {self.frame_id}.png")
+        image, problems = decode_label_png(sub.read(name), where=name, shape=self.frame.rgb.shape[:2])
+        if image is None:
+            raise NoDrawing(f"{name}: {'; '.join(problems)}")
+        return image
+
+    def prediction_json(self, member: str) -> Any:
+        """This frame's entry of the submission's JSON member (``support.json``, ``structure.json``)."""
+        from nyud.metrics.submission import strict_json_loads
+
+        sub = self._need_submission()
+        if member not in sub.files:
+            raise NoDrawing(f"the submission has no {member}")
+        payload = strict_json_loads(sub.read(member))
+        if not isinstance(payload, dict) or self.frame_id not in payload:
+            raise NoDrawing(f"{member} has no entry for {self.frame_id}")
+        return payload[self.frame_id]
+
+
+@dataclass(frozen=True)
+class Drawer:
+    """One kind of drawing.
+
+    Attributes
+    ----------
+    name
+        File-name stem and identity, e.g. ``support-arrows``.
+    tasks
+        Tasks whose results it draws.
+    draw
+        ``draw(view: FrameView) -> matplotlib.figure.Figure`` (with a legend).
+    caption
+        What the drawing shows and what its colours mean (under the picture on the page).
+    applies
+        ``applies(result) -> bool``: further restriction (e.g. only segmentation regions).
+    """
+
+    name: str
+    tasks: tuple[str, ...]
+    draw: Callable[[FrameView], Any]
+    caption: str = ""
+    applies: Callable[[Any], bool] = field(default=lambda result: True)
+
+
+_REGISTRY: dict[str, Drawer] = {}
+_LOADED = False
+
+
+def register(drawer: Drawer) -> Drawer:
+    """Add (or replace, by name) a drawer."""
+    if not re.fullmatch(r"[a-z0-9][a-z0-9._-]*", drawer.name):
+        raise ValueError(f"drawer name must be lower-case letters, digits, '.', '_', '-': {drawer.name!r}")
+    _REGISTRY[drawer.name] = drawer
+    return drawer
+
+
+def _load_builtin() -> None:
+    global _LOADED
+    if _LOADED:
+        return
+    _LOADED = True
+    package = importlib.import_module("nyud.leaderboard.drawers")
+    for module in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
+        importlib.import_module(f"{package.__name__}.{module.name}")
+    for entry in entry_points(group=ENTRY_POINT_GROUP):
+        loaded = entry.load()  # a module (registers on import) or a Drawer object
+        if isinstance(loaded, Drawer):
+            register(loaded)
+
+
+def drawers(task: str | None = None) -> list[Drawer]:
+    """Every registered drawer (of one task), by name."""
+    _load_builtin()
+    return [d for _, d in sorted(_REGISTRY.items()) if task is None or task in d.tasks]
+
+
+def has_legend(figure) -> bool:
+    return bool(figure.legends) or any(ax.get_legend() is not None for ax in figure.axes)
+
+
+def example_frames(dataset, result, count: int = EXAMPLES) -> list[str]:
+    """The fixed frames a result is drawn on: the first ``count`` annotated frames (by id) of its
+    test split."""
+    ids = sorted(dataset.splits.get(result.split_set, {}).get(result.split, []))
+    chosen = []
+    for frame_id in ids:
+        if dataset.read_annotation(frame_id) is not None:
+            chosen.append(frame_id)
+        if len(chosen) == count:
+            break
+    return chosen
+
+
+def _submission(result, submissions_root: Path | None):
+    from nyud.errors import NyudError
+    from nyud.metrics.submission import open_submission
+
+    candidates = []
+    recorded = (result.extra.get("submission") or {}).get("path")
+    if recorded:
+        candidates.append(Path(recorded))
+    if submissions_root is not None:
+        candidates += [Path(submissions_root) / result.method, Path(submissions_root) / f"{result.method}.zip"]
+    for path in candidates:
+        if path.exists():
+            try:
+                return open_submission(path)
+            except (NyudError, OSError):
+                continue
+    return None
+
+
+def _drawn_results(results: Sequence) -> list:
+    """One result per method, task and region source: the latest on split set ``default`` if there
+    is one, else the latest of the first split set by name."""
+    from nyud.leaderboard.tables import region_source
+
+    groups: dict[tuple, list] = {}
+    for r in results:
+        groups.setdefault((r.method, r.task, region_source(r)), []).append(r)
+    chosen = []
+    for _key, members in sorted(groups.items()):
+        default = [r for r in members if r.split_set == "default"]
+        pool = default or [r for r in members if r.split_set == min(m.split_set for m in members)]
+        chosen.append(pool[-1])
+    return chosen
+
+
+def _save_png(figure) -> bytes:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=90, metadata={"Software": None})
+    return buffer.getvalue()
+
+
+def _title(figure) -> str:
+    suptitle = getattr(figure, "_suptitle", None)
+    if suptitle is not None and suptitle.get_text():
+        return suptitle.get_text()
+    return figure.axes[0].get_title() if figure.axes else ""
+
+
+def safe_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text.replace("/", "__"))
+
+
+def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submissions_root=None,
+                   per_image_of=None):
+    """Draw every applicable drawer for every method's result on its fixed test frames.
+
+    Returns ``(plots, skipped)``: :class:`nyud.leaderboard.plots.Plot` objects (``method`` set)
+    and ``(name, reason)`` pairs for what was not drawn.
     """
     from nyud.leaderboard.plots import Plot
+    from nyud.leaderboard.tables import region_source
 
-    support = [r for r in results if r.task == "support"]
-    if not support:
-        return [], [("support-drawings", "no support results")]
-    drawing = _drawing_module()
-    render = getattr(drawing, "render_support", None) if drawing else None
-    if render is None:
-        return [], [("support-drawings", "nyud.annotations.drawing.render_support is not available "
-                                         "in this installation")]
+    results = list(results)
+    if not results:
+        return [], []
+    plots: list = []
+    skipped: list[tuple[str, str]] = []
     try:
         from nyud.cli.common import default_store_root
         from nyud.store import DatasetStore
 
-        ds = DatasetStore(datasets_root or default_store_root()).open(
-            support[0].dataset_name, support[0].dataset_version)
-    except Exception as exc:  # noqa: BLE001 - any failure only means "no drawing"
-        return [], [("support-drawings", f"dataset {support[0].dataset} not readable: {exc}")]
-    split_set = support[0].split_set
-    frame_ids = ds.splits.get(split_set, {}).get(support[0].split, []) or ds.frame_ids
-    plots = []
-    for frame_id in frame_ids[:EXAMPLES]:
-        annotation = ds.read_annotation(frame_id)
-        if annotation is None or not annotation.support:
+        first = results[0]
+        dataset = DatasetStore(datasets_root or default_store_root()).open(
+            first.dataset_name, first.dataset_version)
+    except Exception as exc:  # noqa: BLE001 - any failure only means "no drawings"
+        return [], [("drawings", f"dataset {results[0].dataset} not readable, so nothing is drawn: {exc}")]
+    for result in _drawn_results(results):
+        applicable = [d for d in drawers(result.task) if d.applies(result)]
+        if not applicable:
             continue
-        title = f"Ground-truth support relations: {frame_id}"
-        png = render(annotation, ds.read_frame(frame_id).rgb, title)
-        path = folder / ("support-" + frame_id.replace("/", "__") + ".png")
-        atomic_write_bytes(path, png)
-        plots.append(Plot(f"{support[0].dataset}/{path.stem}", title,
-                          f"Ground-truth support relations of test frame {frame_id} (dataset "
-                          f"{support[0].dataset}): arrows from the supported region to its supporter; "
-                          "solid green = from below, dashed orange = from behind.", [path]))
-    if not plots:
-        return [], [("support-drawings", f"no test frame of {support[0].dataset} has support relations")]
-    return plots, []
+        submission = _submission(result, Path(submissions_root) if submissions_root else None)
+        regions = region_source(result)
+        tag = result.method + ("" if regions == "ground_truth" else f"-{regions}")
+        frames = example_frames(dataset, result)
+        if not frames:
+            skipped.append((f"drawings/{tag}", "no annotated frame in its test split"))
+            continue
+        per_image = per_image_of(result.id) if per_image_of else {}
+        for drawer in applicable:
+            for frame_id in frames:
+                name = f"drawings/{tag}/{drawer.name}"
+                view = FrameView(result, frame_id, dataset, submission, per_image.get(frame_id, {}))
+                try:
+                    figure = drawer.draw(view)
+                except NoDrawing as why:
+                    skipped.append((f"{name} {frame_id}", str(why)))
+                    continue
+                if not has_legend(figure):
+                    skipped.append((f"{name} {frame_id}", f"drawer {drawer.name} made a figure without a legend"))
+                    continue
+                path = folder / "drawings" / safe_name(tag) / f"{drawer.name}-{safe_name(frame_id)}.png"
+                atomic_write_bytes(path, _save_png(figure))
+                title = _title(figure) or drawer.name
+                caption = (f"{drawer.caption} Method {result.method} ({regions.replace('_', ' ')} regions), "
+                           f"test frame {frame_id}, dataset {result.dataset}.")
+                plots.append(Plot(f"{result.dataset}/{name}/{frame_id}", title or drawer.name, caption,
+                                  [path], method=result.method))
+        if submission is not None:
+            submission.close()
+    return plots, skipped
+
+
+# -- kept for callers of the earlier module: ground-truth support drawings --------------------
+def support_drawings(results: Sequence, folder: Path, *, datasets_root=None):
+    """The method drawings of the support results only (see :func:`write_drawings`)."""
+    return write_drawings([r for r in results if r.task == "support"], folder, datasets_root=datasets_root)

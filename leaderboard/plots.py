@@ -69,6 +69,7 @@ class Plot:
     title: str
     caption: str
     files: list[Path] = field(default_factory=list)
+    method: str | None = None  # set for a method's visual results (nyud.leaderboard.drawings)
 
 
 @dataclass
@@ -400,7 +401,8 @@ def _plans(results: Sequence, per_image_of) -> list[tuple[str, str, Callable[[],
 
 
 def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
-                datasets_root: str | Path | None = None) -> PlotsReport:
+                datasets_root: str | Path | None = None,
+                submissions_root: str | Path | None = None) -> PlotsReport:
     """Draw every plot that has data into ``OUT/<name>@<version>/<plot>.{png,svg}``.
 
     Returns a report with the plots written and, for each plot that was not drawn, why.
@@ -425,7 +427,9 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
             title = figure.axes[0].get_title()
             report.plots.append(Plot(f"{name_version}/{name}", title, caption,
                                      save_figure(figure, folder / name)))
-        drawn, skipped = drawings.support_drawings(results, folder, datasets_root=datasets_root)
+        drawn, skipped = drawings.write_drawings(results, folder, datasets_root=datasets_root,
+                                                 submissions_root=submissions_root,
+                                                 per_image_of=store.per_image)
         report.plots.extend(drawn)
         report.skipped.extend((f"{name_version}/{n}", why) for n, why in skipped)
     return report

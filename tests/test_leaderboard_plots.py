@@ -86,7 +86,7 @@ def test_write_plots_png_svg_and_skips_with_reasons(store, tmp_path):
     assert {"support-summary", "coverage-features", "cub-per-stage", "instance-summary"} <= names
     skipped = dict((name.split("/", 1)[1], why) for name, why in report.skipped)
     assert "boundary-band-error" in skipped and "per-class-improvement" in skipped
-    assert "semantic-summary" in skipped and "support-drawings" in skipped
+    assert "semantic-summary" in skipped and "drawings" in skipped  # fixture dataset: no frames
     for plot in report.plots:
         png, svg = plot.files
         image = cv2.imread(str(png))
@@ -112,16 +112,15 @@ def test_structure_confusion_uses_structure_class_names(store):
     assert np.asarray(ax.get_images()[0].get_array())[0] == pytest.approx([50, 50, 0, 0])
 
 
-def test_support_drawings_from_the_real_dataset_store(tmp_path):
+def test_method_drawings_need_the_submission(tmp_path):
     datasets = make_tiny_store(tmp_path / "datasets")
     content_hash = datasets.open("tiny", "1.0.0").content_hash
     with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
         db.add(make_result("support-lp", dataset="tiny", content_hash=content_hash))
         report = plots.write_plots(db, tmp_path / "plots", datasets_root=tmp_path / "datasets")
-    (drawing,) = [p for p in report.plots if "support-room_0001" in p.name]
-    image = cv2.imread(str(drawing.files[0]))
-    assert image is not None and image.shape[1] >= 80
-    assert "support-drawings" not in {name.split("/", 1)[1] for name, _ in report.skipped}
+    assert not [p for p in report.plots if p.method]  # nothing drawn without predictions
+    (why,) = [why for name, why in report.skipped if "support-arrows" in name]
+    assert "submission of support-lp is not available" in why
 
 
 def test_task_summary_splits_by_the_top_level_region_source(store):

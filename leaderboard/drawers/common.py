@@ -1,0 +1,61 @@
+"""Small helpers shared by the drawers: figures, overlays, legend patches."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: correct / wrong colours of every drawing (colour-blind safe pair, thesis Fig. 7.2 uses green/red)
+CORRECT = "#1a9850"
+WRONG = "#d73027"
+NOT_SCORED = "#9e9e9e"
+
+
+def figure(panels: int, image_shape: tuple[int, int], *, width_per_panel: float = 4.2):
+    """A constrained-layout figure with ``panels`` image axes side by side, room for a legend below."""
+    from matplotlib.figure import Figure
+
+    height, width = image_shape
+    panel_height = width_per_panel * height / max(width, 1)
+    fig = Figure(figsize=(width_per_panel * panels, panel_height + 1.1), layout="constrained")
+    axes = fig.subplots(1, panels, squeeze=False)[0]
+    for ax in axes:
+        ax.set_axis_off()
+    return fig, list(axes)
+
+
+def dim(rgb: np.ndarray, factor: float = 0.55) -> np.ndarray:
+    """The RGB image darkened and slightly desaturated, as a background for overlays."""
+    grey = rgb.astype(np.float64).mean(axis=2, keepdims=True)
+    mixed = 0.6 * rgb.astype(np.float64) + 0.4 * grey
+    return (mixed * factor).clip(0, 255).astype(np.uint8)
+
+
+def paint(image: np.ndarray, mask: np.ndarray, colour, alpha: float = 0.6) -> np.ndarray:
+    """``image`` with ``mask`` blended towards ``colour`` (hex or RGB 0..255)."""
+    rgb = np.array(hex_rgb(colour) if isinstance(colour, str) else colour, dtype=np.float64)
+    out = image.astype(np.float64).copy()
+    out[mask] = (1 - alpha) * out[mask] + alpha * rgb
+    return out.clip(0, 255).astype(np.uint8)
+
+
+def hex_rgb(colour: str) -> tuple[int, int, int]:
+    colour = colour.lstrip("#")
+    return tuple(int(colour[i:i + 2], 16) for i in (0, 2, 4))
+
+
+def patches(items) -> list:
+    """Legend handles for ``[(label, colour), ...]`` (``colour`` may be ``(colour, hatch)``)."""
+    from matplotlib.patches import Patch
+
+    handles = []
+    for label, colour in items:
+        if isinstance(colour, tuple):
+            handles.append(Patch(facecolor=colour[0], edgecolor="black", hatch=colour[1], label=label))
+        else:
+            handles.append(Patch(facecolor=colour, edgecolor="black", label=label))
+    return handles
+
+
+def legend_below(fig, handles, ncol: int | None = None) -> None:
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol or min(len(handles), 4),
+               fontsize=8, frameon=False)

@@ -1,0 +1,143 @@
+"""The drawing interface (nyud.leaderboard.drawings) and the built-in support / structure / extent
+drawers, on a real tiny dataset store and hand-written submissions."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from test_leaderboard_fixtures import make_result
+
+from nyud.leaderboard import drawings
+from nyud.leaderboard.drawers.support import judge
+from nyud.leaderboard.store import ResultsStore
+
+
+def _tiny(tmp_path):
+    from nyud.records import Annotation, Frame, SupportRelation
+    from nyud.store import DatasetStore
+
+    labels = np.zeros((60, 80), np.uint16)
+    labels[40:, :] = 1          # floor
+    labels[20:40, 20:60] = 2    # table, on the floor
+    labels[12:20, 30:40] = 3    # cup, on the table
+    instances = (labels > 0).astype(np.uint16)
+    fid = "room_0001/d-1.0-1"
+    annotation = Annotation(labels, instances, ("floor", "table", "cup"), support=(
+        SupportRelation((2, 1), (1, 1), 1), SupportRelation((3, 1), (2, 1), 1)), frame_id=fid)
+    frame = Frame(rgb=np.full((60, 80, 3), 90, np.uint8), depth=np.full((60, 80), 2.0, np.float32),
+                  frame_id=fid, scene_id="room_0001", scene_type="room")
+    extent = np.zeros((60, 80), bool)
+    extent[18:42, 15:65] = True
+    store = DatasetStore(tmp_path / "datasets")
+    with store.create("tiny", "1.0.0", names=("floor", "table", "cup")) as writer:
+        writer.add_frame(frame, annotation, extras={"extent": extent})
+        writer.set_splits({"default": {"train": [], "test": [fid]}})
+    return store, fid, extent
+
+
+def _submission(folder, task, files):
+    folder.mkdir(parents=True)
+    manifest = {"method": f"m-{task}", "task": task, "dataset": "tiny@1.0.0", "split": "test"}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    for name, data in files.items():
+        path = folder / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+    return folder
+
+
+def test_judge_follows_the_scorer_rule():
+    # region 2 on 1 from below, region 3 on 2 from below, region 1 is floor
+    truth = np.array([[2, 1, 1], [3, 2, 1], [1, 0, 0]])
+    got = judge([(2, 1, 2), (3, 1, 1), (1, 0, 0), (4, 1, 1)], truth)
+    assert got == [(2, 1, 2, True, False),   # right supporter, wrong type
+                   (3, 1, 1, False, False),  # wrong supporter
+                   (1, 0, 0, True, True),    # floor row
+                   (4, 1, 1, None, None)]    # no label: not scored
+
+
+def test_builtin_drawers_are_discovered():
+    names = {d.name for d in drawings.drawers()}
+    assert {"support-arrows", "structure-classes", "extent-overlay"} <= names
+    assert [d.name for d in drawings.drawers("support")] == ["support-arrows"]
+
+
+def test_method_drawings_from_submissions(tmp_path):
+    datasets, fid, extent = _tiny(tmp_path)
+    content_hash = datasets.open("tiny", "1.0.0").content_hash
+    support = _submission(tmp_path / "subs" / "support-x", "support",
+                          {"support.json": json.dumps({fid: [[1, 0, 0], [2, 1, 1], [3, 1, 1]]}).encode()})
+    structure = _submission(tmp_path / "subs" / "structure-x", "structure",
+                            {"structure.json": json.dumps({fid: {"1": 1, "2": 3, "3": 3}}).encode()})
+    predicted = np.zeros((60, 80), np.uint16)
+    predicted[20:40, 20:60] = 1
+    _ok, png = cv2.imencode(".png", predicted)
+    _submission(tmp_path / "subs" / "extent-x", "extent", {f"{fid}.png": png.tobytes()})
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(make_result("support-x", dataset="tiny", content_hash=content_hash,
+                           submission={"path": str(support), "kind": "folder"}))
+        db.add(make_result("structure-x", "structure", dataset="tiny", content_hash=content_hash,
+                           metrics={"structure_accuracy": 0.6, "structure_mean_class_accuracy": 0.5},
+                           submission={"path": str(structure), "kind": "folder"}))
+        # no recorded path: found under submissions_root/<method>
+        db.add(make_result("extent-x", "extent", dataset="tiny", content_hash=content_hash,
+                           metrics={"boundary_band_error": {"1": 0.3}}, options={"widths": [1, 4]}))
+        db.add(make_result("support-gone", dataset="tiny", content_hash=content_hash,
+                           submission={"path": str(tmp_path / "nowhere"), "kind": "folder"}))
+        plots, skipped = drawings.write_drawings(db.results(), tmp_path / "out",
+                                                 datasets_root=tmp_path / "datasets",
+                                                 submissions_root=tmp_path / "subs")
+    by_method = {p.method: p for p in plots}
+    assert set(by_method) == {"support-x", "structure-x", "extent-x"}
+    for plot in plots:
+        image = cv2.imread(str(plot.files[0]))
+        assert image is not None and image.shape[0] > 150 and image.shape[1] > 200
+    assert by_method["support-x"].title == f"support-x: predicted support, {fid}"
+    assert any("support-gone" in name and "not available" in why for name, why in skipped)
+
+
+def test_support_drawing_counts_correct_regions(tmp_path):
+    datasets, fid, _ = _tiny(tmp_path)
+    ds = datasets.open("tiny", "1.0.0")
+    sub = _submission(tmp_path / "s", "support",
+                      {"support.json": json.dumps({fid: [[1, 0, 0], [2, 1, 2], [3, 1, 1]]}).encode()})
+    from nyud.leaderboard.drawers.support import draw_support
+    from nyud.metrics.submission import open_submission
+
+    results = []
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(make_result("support-x", dataset="tiny", content_hash=ds.content_hash))
+        results = db.results()
+    figure = draw_support(drawings.FrameView(results[0], fid, ds, open_submission(sub)))
+    titles = [ax.get_title() for ax in figure.axes]
+    # floor right; table: right supporter, wrong type; cup: wrong supporter
+    assert titles == ["type-agnostic: 2/3 regions correct", "type-aware: 1/3 regions correct"]
+    assert drawings.has_legend(figure)
+
+
+def test_a_drawing_without_legend_is_refused(tmp_path, monkeypatch):
+    datasets, fid, _ = _tiny(tmp_path)
+    from matplotlib.figure import Figure
+
+    def bare(view):
+        figure = Figure()
+        figure.add_subplot().imshow(view.rgb)
+        return figure
+
+    monkeypatch.setattr(drawings, "_REGISTRY", dict(drawings._REGISTRY))
+    drawings.register(drawings.Drawer("bare", ("support",), bare))
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(make_result("support-x", dataset="tiny",
+                           content_hash=datasets.open("tiny", "1.0.0").content_hash))
+        plots, skipped = drawings.write_drawings(db.results(), tmp_path / "out",
+                                                 datasets_root=tmp_path / "datasets")
+    assert any("bare" in name and "without a legend" in why for name, why in skipped)
+    assert not any("bare" in p.name for p in plots)
+
+
+def test_drawer_names_are_checked():
+    with pytest.raises(ValueError):
+        drawings.register(drawings.Drawer("Bad Name", ("support",), lambda v: None))
