@@ -1,1 +1,8 @@
-"""Energies and solvers shared by the chapters (alpha-expansion, ILP, MPLP); arrays only."""
+"""Energies and solvers shared by the chapters (alpha-expansion, ILP, MPLP); arrays only.
+
+- :class:`~nyud.baselines.inference.potts.PottsEnergy`: unary + per-edge Potts weights, on any
+  graph (:meth:`~nyud.baselines.inference.potts.PottsEnergy.on_grid` for 4/8-connected grids);
+- :func:`~nyud.baselines.inference.expansion.alpha_expansion` ``(energy, *, init=None,
+  max_cycles=20, order=None) -> SolveResult``;
+- :class:`~nyud.baselines.inference.result.SolveResult`: the one result type of every solver.
+"""
