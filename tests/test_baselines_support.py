@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from nyud.baselines.features.sift import SiftCodebook, dense_sift
 from nyud.baselines.geometry.scene import analyse_frame
 from nyud.baselines.support import FURNITURE, GROUND, PROP, STRUCTURE
 from nyud.baselines.support.classifiers import (
@@ -31,7 +32,6 @@ from nyud.baselines.support.features import (
 )
 from nyud.baselines.support.labels import HIDDEN, region_truth
 from nyud.baselines.support.rules import image_plane_rules, structure_class_rules
-from nyud.baselines.support.sift import SiftCodebook, dense_sift
 from nyud.baselines.toyscenes import default_boxes, render
 
 

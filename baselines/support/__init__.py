@@ -1,9 +1,9 @@
 """Physical support inference (thesis chapter 7, section 7.2).
 
 - :mod:`.labels`: ground-truth structure classes and support targets of a frame's regions;
-- :mod:`.sift`: bag of sparse-coded dense SIFT (Table 7.2 A1);
-- :mod:`.features`: structure-class features (Table 7.2) and pairwise support features
-  (Table 7.1, with the hallucinated hidden-floor region);
+- :mod:`.features`: the frame's features: the shared room's structure-class features
+  (Table 7.2, :mod:`nyud.baselines.features.regions`; SIFT bag :mod:`nyud.baselines.features.sift`)
+  and the pairwise support features (Table 7.1, with the hallucinated hidden-floor region);
 - :mod:`.classifiers`: D_m (structure), D_s (support), the floor classifier, the transition prior;
 - :mod:`.energy`: the energy of equations 7.3-7.8 as the LP relaxation of the integer program
   7.9-7.15, solved with OR-Tools GLOP, and the thesis's rounding;

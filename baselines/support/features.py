@@ -2,22 +2,12 @@
 
 :func:`frame_features` computes, once per frame and region map, everything the support
 methods need; it is what the feature cache stores. The SIFT part of Table 7.2 (A1) is kept as
-raw descriptors per region and pooled after a dictionary is learned (:mod:`.sift`).
+raw descriptors per region and pooled after a dictionary is learned
+(:mod:`nyud.baselines.features.sift`).
 
-Non-SIFT structure features of a region (128 dims, Table 7.2 without A1):
-
-====  ====  ============================================================================
-C1    30    10-bin histogram of each RGB channel, normalised by the region's pixel count
-C2    6     mean and standard deviation of each channel (/255)
-A2    2     2D bounding box height and width, relative to the image
-A3    3     3D box: larger and smaller horizontal extent, vertical extent (metres)
-A4    78    normal-histogram pyramid: 6 direction bins (+-x, +-y, +-z of the room frame) over
-            1 + 2x2 + 2x4 cells of the region's 2D box, each normalised by the region's size
-A5    3     mean, median and max (98th percentile) |residual| of a least-squares plane fit
-N1    2     distance from the region's centroid to the nearest wall: metres, and / room size
-N2    2     mean and variance of relative depth (section 4.2)
-N3    2     lowest and highest height above the floor (``H^b``, ``H^t``)
-====  ====  ============================================================================
+The region (structure-class) features of Table 7.2 live in the shared room
+:mod:`nyud.baselines.features.regions` (chapter 5 uses them too); this module adds the
+pairwise support features.
 
 Pairwise features of "region ``i`` supported by candidate ``j``" (19 dims, Table 7.1 without
 the two 128-d region blocks, which :func:`support_design` appends):
@@ -53,15 +43,18 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from nyud.baselines.features.regions import (  # noqa: F401  (N_STRUCTURE, normal_* re-exported)
+    N_STRUCTURE,
+    normal_bins,
+    normal_pyramid,
+    room_normal_bins,
+    structure_features,
+)
 from nyud.baselines.features.sift import region_descriptors
-from nyud.baselines.geometry.planes import fit_plane
 from nyud.baselines.geometry.regions3d import box_gaps, fraction_inside
 from nyud.baselines.geometry.scene import SceneGeometry
 
-N_STRUCTURE = 128
 N_PAIR = 19
-#: the 1 + 2x2 + 2x4 cells of the normal-histogram pyramid
-PYRAMID = ((1, 1), (2, 2), (2, 4))
 
 
 @dataclass
@@ -89,72 +82,6 @@ class FrameFeatures:
     surrounded_by: np.ndarray
     #: the feature-cache key of this frame (identifies frame content, regions and config)
     key: str = ""
-
-
-def normal_bins(normals: np.ndarray) -> np.ndarray:
-    """Direction bin 0..5 (+x, -x, +y, -y, +z, -z) of unit normals ``(N, 3)``; -1 if undefined."""
-    finite = np.isfinite(normals).all(axis=1)
-    safe = np.where(finite[:, None], normals, 0.0)
-    axis = np.argmax(np.abs(safe), axis=1)
-    sign = safe[np.arange(len(safe)), axis] < 0
-    bins = axis * 2 + sign
-    bins[~finite] = -1
-    return bins
-
-
-def normal_pyramid(bins: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-                   bbox: tuple[int, int, int, int]) -> np.ndarray:
-    """Table 7.2 A4: 6-bin normal histograms over the pyramid cells of the region's 2D box (78)."""
-    r0, c0, r1, c1 = bbox
-    total = max(len(bins), 1)
-    parts = []
-    ok = bins >= 0
-    fr = (rows - r0) / max(r1 - r0 + 1, 1)
-    fc = (cols - c0) / max(c1 - c0 + 1, 1)
-    for ny, nx in PYRAMID:
-        cell = np.minimum((fr * ny).astype(int), ny - 1) * nx + np.minimum((fc * nx).astype(int), nx - 1)
-        hist = np.bincount(cell[ok] * 6 + bins[ok], minlength=ny * nx * 6)[: ny * nx * 6]
-        parts.append(hist / total)
-    return np.concatenate(parts)
-
-
-def _region_structure_features(rgb_flat, idx, rg, scene: SceneGeometry, shape, bins_flat) -> np.ndarray:
-    out = np.zeros(N_STRUCTURE, np.float32)
-    colours = rgb_flat[idx].astype(np.float32)
-    n = max(len(idx), 1)
-    hist = [np.bincount(np.minimum(colours[:, c].astype(int) // 26, 9), minlength=10) / n for c in range(3)]
-    out[0:30] = np.concatenate(hist)
-    out[30:33] = colours.mean(axis=0) / 255.0
-    out[33:36] = colours.std(axis=0) / 255.0
-    r0, c0, r1, c1 = rg.bbox2d
-    out[36] = (r1 - r0 + 1) / shape[0]
-    out[37] = (c1 - c0 + 1) / shape[1]
-    rows, cols = np.divmod(idx, shape[1])
-    out[41:119] = normal_pyramid(bins_flat[idx], rows, cols, rg.bbox2d)
-    if rg.has_depth:
-        ext = rg.box_max - rg.box_min
-        out[38:40] = sorted(ext[:2], reverse=True)
-        out[40] = ext[2]
-        pts = scene.points.reshape(-1, 3)[idx]
-        pts = pts[np.isfinite(pts).all(axis=1)]
-        if len(pts) >= 3:
-            sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000, replace=False)]
-            _, _, res = fit_plane(sample.astype(np.float64))
-            res = np.abs(res)
-            out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
-        wall = float(scene.wall_distance(rg.centroid[None, :])[0])
-        if not np.isfinite(wall):
-            wall = scene.room_size  # no wall found: as far as the room is wide
-        out[122] = wall
-        out[123] = wall / max(scene.room_size, 1e-3)
-        rel = scene.relative_depth.ravel()[idx]
-        rel = rel[np.isfinite(rel)]
-        if rel.size:
-            out[124] = rel.mean()
-            out[125] = rel.var()
-        out[126] = rg.bottom
-        out[127] = rg.top
-    return out
 
 
 def adjacency_matrix(regions: np.ndarray, n: int, reach: int = 3) -> np.ndarray:
@@ -235,13 +162,10 @@ def chi2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *,
                    sift_step: int = 8, sift_size: int = 16) -> FrameFeatures:
     """Compute the :class:`FrameFeatures` of one frame and region map (1..R, 0 = none)."""
-    shape = regions.shape
     n = int(regions.max()) if regions.size else 0
     geos, index = scene.regions(regions)
-    rgb_flat = rgb.reshape(-1, 3)
-    bins_flat = normal_bins(scene.room_normals.reshape(-1, 3))
-    structure = np.stack([_region_structure_features(rgb_flat, idx, g, scene, shape, bins_flat)
-                          for idx, g in zip(index, geos)]) if n else np.zeros((0, N_STRUCTURE), np.float32)
+    bins_flat = room_normal_bins(scene)
+    structure = structure_features(rgb, regions, scene, geometry=(geos, index), bins_flat=bins_flat)
     owner, desc = region_descriptors(rgb, regions, step=sift_step, size=sift_size)
 
     n_pixels = np.array([g.n_pixels for g in geos], dtype=np.float64)

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from nyud.baselines.features.regions import sift_bag, structure_class_features
 from nyud.baselines.features.sift import SiftCodebook
 from nyud.baselines.geometry.scene import GeometryConfig, analyse_frame
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
@@ -169,14 +170,14 @@ class SupportPipeline(Baseline):
 
     def _structure_x(self, ff: FrameFeatures, book: SiftCodebook) -> np.ndarray:
         def pool():
-            return book.pool(ff.sift_owner, ff.sift_desc, ff.n_regions)
+            return sift_bag(book, ff.sift_owner, ff.sift_desc, ff.n_regions)
 
         if ff.key and self.cache is not None:
             book_id = hashlib.sha256(book.atoms.tobytes()).hexdigest()
             bow = self.cache.memo(text_key("bow", ff.key, book_id, book.nonzero), pool)
         else:
             bow = pool()
-        return np.hstack([ff.structure, bow])
+        return structure_class_features(ff.structure, bow)
 
     def _fit_structure(self, data, c: float) -> tuple[SiftCodebook, StructureClassifier]:
         book = self._learn_codebook(data)

@@ -1,0 +1,140 @@
+"""Region features of thesis Table 7.2 (the "RGBD features" of Table 5.3), shared by chapters.
+
+A region's feature is the 128-dimensional non-SIFT block below, followed by the bag of
+sparse-coded dense SIFT (A1, :mod:`.sift`) pooled over the region. The non-SIFT block needs the
+frame's geometry pass (:mod:`nyud.baselines.geometry.scene`); the SIFT bag needs a learned
+:class:`~nyud.baselines.features.sift.SiftCodebook`.
+
+====  ====  ============================================================================
+C1    30    10-bin histogram of each RGB channel, normalised by the region's pixel count
+C2    6     mean and standard deviation of each channel (/255)
+A2    2     2D bounding box height and width, relative to the image
+A3    3     3D box: larger and smaller horizontal extent, vertical extent (metres)
+A4    78    normal-histogram pyramid: 6 direction bins (+-x, +-y, +-z of the room frame) over
+            1 + 2x2 + 2x4 cells of the region's 2D box, each normalised by the region's size
+A5    3     mean, median and max (98th percentile) |residual| of a least-squares plane fit
+N1    2     distance from the region's centroid to the nearest wall: metres, and / room size
+N2    2     mean and variance of relative depth (section 4.2)
+N3    2     lowest and highest height above the floor (``H^b``, ``H^t``)
+====  ====  ============================================================================
+
+The depth-dependent entries (A3, A5, N1-N3, :data:`DEPTH_ENTRIES`) of a region without any
+valid depth are 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nyud.baselines.features.sift import SiftCodebook
+from nyud.baselines.geometry.planes import fit_plane
+from nyud.baselines.geometry.regions3d import RegionGeometry
+from nyud.baselines.geometry.scene import SceneGeometry
+
+N_STRUCTURE = 128
+#: the 1 + 2x2 + 2x4 cells of the normal-histogram pyramid
+PYRAMID = ((1, 1), (2, 2), (2, 4))
+#: entries of the 128-d block that need depth (A3, A5, N1, N2, N3)
+DEPTH_ENTRIES = np.r_[38:41, 119:128]
+
+
+def normal_bins(normals: np.ndarray) -> np.ndarray:
+    """Direction bin 0..5 (+x, -x, +y, -y, +z, -z) of unit normals ``(N, 3)``; -1 if undefined."""
+    finite = np.isfinite(normals).all(axis=1)
+    safe = np.where(finite[:, None], normals, 0.0)
+    axis = np.argmax(np.abs(safe), axis=1)
+    sign = safe[np.arange(len(safe)), axis] < 0
+    bins = axis * 2 + sign
+    bins[~finite] = -1
+    return bins
+
+
+def normal_pyramid(bins: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                   bbox: tuple[int, int, int, int]) -> np.ndarray:
+    """Table 7.2 A4: 6-bin normal histograms over the pyramid cells of the region's 2D box (78)."""
+    r0, c0, r1, c1 = bbox
+    total = max(len(bins), 1)
+    parts = []
+    ok = bins >= 0
+    fr = (rows - r0) / max(r1 - r0 + 1, 1)
+    fc = (cols - c0) / max(c1 - c0 + 1, 1)
+    for ny, nx in PYRAMID:
+        cell = np.minimum((fr * ny).astype(int), ny - 1) * nx + np.minimum((fc * nx).astype(int), nx - 1)
+        hist = np.bincount(cell[ok] * 6 + bins[ok], minlength=ny * nx * 6)[: ny * nx * 6]
+        parts.append(hist / total)
+    return np.concatenate(parts)
+
+
+def region_structure_features(rgb_flat: np.ndarray, idx: np.ndarray, rg: RegionGeometry, scene: SceneGeometry,
+                              shape: tuple[int, int], bins_flat: np.ndarray) -> np.ndarray:
+    """The 128-d non-SIFT block of one region (flat pixel indices ``idx``; see the module table)."""
+    out = np.zeros(N_STRUCTURE, np.float32)
+    colours = rgb_flat[idx].astype(np.float32)
+    n = max(len(idx), 1)
+    hist = [np.bincount(np.minimum(colours[:, c].astype(int) // 26, 9), minlength=10) / n for c in range(3)]
+    out[0:30] = np.concatenate(hist)
+    out[30:33] = colours.mean(axis=0) / 255.0
+    out[33:36] = colours.std(axis=0) / 255.0
+    r0, c0, r1, c1 = rg.bbox2d
+    out[36] = (r1 - r0 + 1) / shape[0]
+    out[37] = (c1 - c0 + 1) / shape[1]
+    rows, cols = np.divmod(idx, shape[1])
+    out[41:119] = normal_pyramid(bins_flat[idx], rows, cols, rg.bbox2d)
+    if not rg.has_depth:
+        return out
+    ext = rg.box_max - rg.box_min
+    out[38:40] = sorted(ext[:2], reverse=True)
+    out[40] = ext[2]
+    pts = scene.points.reshape(-1, 3)[idx]
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) >= 3:
+        sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000,
+                                                                                         replace=False)]
+        _, _, res = fit_plane(sample.astype(np.float64))
+        res = np.abs(res)
+        out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
+    wall = float(scene.wall_distance(rg.centroid[None, :])[0])
+    if not np.isfinite(wall):
+        wall = scene.room_size  # no wall found: as far as the room is wide
+    out[122] = wall
+    out[123] = wall / max(scene.room_size, 1e-3)
+    rel = scene.relative_depth.ravel()[idx]
+    rel = rel[np.isfinite(rel)]
+    if rel.size:
+        out[124] = rel.mean()
+        out[125] = rel.var()
+    out[126] = rg.bottom
+    out[127] = rg.top
+    return out
+
+
+def room_normal_bins(scene: SceneGeometry) -> np.ndarray:
+    """Flat ``(H * W,)`` direction bins of the frame's room-frame normals (:func:`normal_bins`)."""
+    return normal_bins(scene.room_normals.reshape(-1, 3))
+
+
+def structure_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *,
+                       geometry: tuple[list[RegionGeometry], list[np.ndarray]] | None = None,
+                       bins_flat: np.ndarray | None = None) -> np.ndarray:
+    """``(R, 128)`` non-SIFT Table 7.2 features of regions ``1..R`` of ``regions`` (0 = none).
+
+    ``geometry`` (``scene.regions(regions)``) and ``bins_flat`` (:func:`room_normal_bins`) may be
+    passed when the caller has computed them already.
+    """
+    geos, index = geometry if geometry is not None else scene.regions(regions)
+    if not geos:
+        return np.zeros((0, N_STRUCTURE), np.float32)
+    bins_flat = room_normal_bins(scene) if bins_flat is None else bins_flat
+    rgb_flat = rgb.reshape(-1, 3)
+    return np.stack([region_structure_features(rgb_flat, idx, g, scene, regions.shape, bins_flat)
+                     for idx, g in zip(index, geos)])
+
+
+def sift_bag(book: SiftCodebook, owner: np.ndarray, descriptors: np.ndarray, n_regions: int) -> np.ndarray:
+    """``(R, K)`` Table 7.2 A1: the region-pooled sparse codes of its dense SIFT (``book.pool``)."""
+    return book.pool(owner, descriptors, n_regions)
+
+
+def structure_class_features(structure: np.ndarray, bag: np.ndarray) -> np.ndarray:
+    """The full Table 7.2 feature ``(R, 128 + K)``: the non-SIFT block followed by the SIFT bag."""
+    return np.hstack([structure, bag])
