@@ -20,8 +20,8 @@ from nyud.baselines.hierarchy import (
     ucm_tree,
 )
 from nyud.baselines.hierarchy.merge import naive_greedy_merge
+from nyud.baselines.hierarchy.trees import truncate
 from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_level_altitudes
-from nyud.baselines.segmentation.evaluate import truncate
 from nyud.errors import ValidationError
 from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
 

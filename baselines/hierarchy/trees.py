@@ -145,6 +145,15 @@ def check_tree(tree: SegmentationTree, stage: np.ndarray | None = None, *, singl
                                   got=child[stage[parent[child]] < stage[child]][:10].tolist())
 
 
+def truncate(tree: SegmentationTree, stage: np.ndarray, upto: int) -> SegmentationTree:
+    """The forest of the nodes with ``stage <= upto`` (leaves keep their pixels)."""
+    keep = np.asarray(stage) <= upto
+    index = np.cumsum(keep) - 1
+    parent = tree.parent[keep]
+    parent = np.where((parent >= 0) & keep[np.maximum(parent, 0)], index[np.maximum(parent, 0)], -1)
+    return SegmentationTree(index[tree.leaf_map], parent)
+
+
 def leaf_png_values(tree: SegmentationTree) -> np.ndarray:
     """The 16-bit leaf image of a submission: ``leaf_map + 1``."""
     if tree.num_nodes >= 65535:
