@@ -28,7 +28,7 @@ from nyud.camera import CameraParams
 from nyud.errors import UserError
 from nyud.records import Annotation, Frame
 
-TASKS = ("semantic", "instance", "support", "structure", "extent")
+TASKS = ("semantic", "instance", "support", "structure", "extent", "tree")
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,8 @@ class FramePrediction:
     support: list[list[int]] | None = None
     structure: dict[int, int] | None = None
     labels: np.ndarray | None = None
+    #: ``tree`` task: ``{"parent": (R,) int, "stage": (R,) int}``; ``labels`` is then the leaf image (leaf + 1)
+    tree: dict | None = None
     info: dict = field(default_factory=dict)
 
 

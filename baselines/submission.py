@@ -31,7 +31,7 @@ def predict_split(model: Baseline, split: TrainingSet) -> dict[str, FramePredict
     out = {}
     for sample in track(split, total=len(split), desc=f"{model.name}: predict"):
         regions = None
-        if model.task in REGION_TASKS:
+        if model.task in REGION_TASKS or getattr(model, "uses_ground_truth", False):
             if sample.annotation is None:
                 raise UserError("region tasks need annotated frames (ground-truth regions)",
                                 frame=sample.frame.frame_id, field="annotation", expected="an annotation",
@@ -63,6 +63,12 @@ def submission_files(model: Baseline, split: TrainingSet, predictions: dict[str,
         for fid, p in predictions.items():
             ok, png = cv2.imencode(".png", np.asarray(p.labels, dtype=np.uint16))
             files[f"{fid}.png"] = png.tobytes()
+            if model.task == "tree":
+                from nyud.baselines.hierarchy.trees import tree_npz_bytes
+                from nyud.metrics.cub import SegmentationTree
+
+                tree = SegmentationTree(np.asarray(p.labels, np.int64) - 1, p.tree["parent"])
+                files[f"{fid}.tree.npz"] = tree_npz_bytes(tree, p.tree["stage"])
     return files
 
 

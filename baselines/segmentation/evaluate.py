@@ -1,0 +1,87 @@
+"""Scoring chapter 5's outputs directly with :mod:`nyud.metrics.cub` (Table 5.2, Figures 5.3-5.4).
+
+Per tree: weighted and unweighted CUB (complete cut, thesis eq. 5.11/5.15), the number of
+regions (nodes), and the CUB of the tree cut off after each merging stage (the forest of nodes
+with stage <= s; Figure 5.4), which with the node counts is the CUB-against-regions curve.
+Boundary maps: tolerance-matched precision/recall/F (:func:`nyud.baselines.features.boundaries.boundary_prf`).
+Leaves: their CUB and the share of leaves spanning two ground-truth instances.
+
+Until the ``tree`` task is scored by ``nyud score`` these functions read tree submissions
+(:func:`read_tree_submission`) and write the same metric keys the leaderboard reads
+(``weighted_cub``, ``unweighted_cub``, ``num_regions``, ``cub_by_stage``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from nyud.baselines.hierarchy.trees import read_tree_files, truncate
+from nyud.errors import InputFormatError
+from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
+
+
+def score_tree(tree: SegmentationTree, stage: np.ndarray, target: np.ndarray, *, by_stage: bool = True) -> dict:
+    """CUB (weighted/unweighted), regions, and per-stage CUB and regions of one tree."""
+    result = coverage_upper_bound(tree, target)
+    out = {"weighted_cub": result.weighted, "unweighted_cub": result.unweighted, "num_regions": tree.num_nodes,
+           "cub_seconds": result.seconds}
+    if by_stage:
+        cub, nodes = [], []
+        for s in range(int(np.max(stage)) + 1):
+            sub = truncate(tree, stage, s)
+            cub.append(coverage_upper_bound(sub, target).weighted)
+            nodes.append(sub.num_nodes)
+        out["cub_by_stage"] = cub
+        out["regions_by_stage"] = nodes
+    return out
+
+
+def leaf_quality(leaves: np.ndarray, target: np.ndarray) -> dict:
+    """CUB of the leaves alone (each leaf its own root) and the share spanning two instances.
+
+    A leaf spans two instances when at least two labelled ground-truth regions each cover more
+    than 5% of it (unlabelled pixels are ignored).
+    """
+    leaves = np.asarray(leaves, np.int64)
+    n = int(leaves.max()) + 1
+    forest = SegmentationTree(leaves, np.full(n, -1))
+    cub = coverage_upper_bound(forest, target).weighted
+    ids, t = np.unique(np.asarray(target).ravel(), return_inverse=True)
+    hist = np.bincount(leaves.ravel() * ids.size + t, minlength=n * ids.size).reshape(n, ids.size)
+    lab = hist[:, ids != 0]
+    size = np.maximum(lab.sum(axis=1), 1)
+    spanning = ((lab > 0.05 * size[:, None]).sum(axis=1) >= 2) & (lab.sum(axis=1) > 0)
+    return {"leaf_cub": cub, "leaves": n, "spanning_two": float(spanning.mean())}
+
+
+def mean_std(values) -> tuple[float, float]:
+    v = np.asarray(list(values), float)
+    if not v.size:
+        return math.nan, math.nan
+    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0
+
+
+def read_tree_submission(folder: str | Path) -> tuple[dict, dict[str, tuple[SegmentationTree, np.ndarray]]]:
+    """Manifest and per-frame ``(tree, stage)`` of a tree submission folder."""
+    import cv2
+
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise InputFormatError(f"unreadable manifest ({exc})", path=folder / "manifest.json") from None
+    trees = {}
+    for npz in sorted(folder.glob("*/*.tree.npz")):
+        fid = f"{npz.parent.name}/{npz.name[:-len('.tree.npz')]}"
+        png = npz.with_name(npz.name[:-len(".tree.npz")] + ".png")
+        image = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise InputFormatError("tree leaf image missing or unreadable", path=png, field="png")
+        with np.load(npz, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        trees[fid] = read_tree_files(image, arrays, where=str(npz))
+    return manifest, trees

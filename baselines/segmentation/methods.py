@@ -1,0 +1,347 @@
+"""Chapter 5's registered methods: segmentation trees and the greedy final segmentation.
+
+=================================  ========  ====================================================
+name                               task      method
+=================================  ========  ====================================================
+``proposals-hoiem``                tree      greedy merge tree on RGB features only: the Hoiem et
+                                             al. ICCV'07 method on RGB as nyud implements it
+                                             (Table 5.2 "Hoiem et al."; not a reproduction of
+                                             their code or their geometric context)
+``proposals-greedy-tree-depth``    tree      greedy merge tree, depth-only features
+``proposals-greedy-tree``          tree      greedy merge tree, RGB-D features (Table 5.2 "Tree
+                                             from Greedy Tree Inference")
+``proposals-ucm-rgbd``             tree      UCM tree (mean-boundary hierarchy) on nyud's learned
+                                             RGB-D boundaries: the Gupta-style row of Table 5.2,
+                                             ours, not Gupta et al.'s gPb/code
+``proposals-biased-ucm-rgbd``      tree      the UCM tree biased towards the ground truth
+                                             (section 5.4.2; an oracle: reads the test ground truth)
+``proposals-gt-height1``           tree      height-1 tree of the ground-truth regions (oracle)
+``instance-greedy-rgb``            instance  final greedy segmentation, RGB features (Fig. 5.3)
+``instance-greedy-depth``          instance  final greedy segmentation, depth features (Fig. 5.3)
+``instance-greedy-rgbd``           instance  final greedy segmentation, RGB-D features (Table 5.4
+                                             "Greedy Tree Inference", Fig. 5.3, Table 6.5)
+=================================  ========  ====================================================
+
+Every learned method trains a boundary classifier on the training split's instance boundaries
+(:mod:`nyud.baselines.features.boundaries`, on the cue set of its feature set); the greedy ones
+then train the five stage classifiers (:mod:`nyud.baselines.hierarchy.greedy`). A tree method
+and the instance method of the same feature set learn the same model; :meth:`GreedyBaseline.
+from_trained` moves a trained state from one to the other (the demo trains once per feature set).
+
+Trained state: arrays, numbers and scikit-learn estimators serialised with skops (``uint8``
+arrays of the skops bytes), no pickled Python objects of nyud's own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from nyud.baselines.features.boundaries import BoundaryClassifier, BoundaryClassifierConfig
+from nyud.baselines.geometry.scene import GeometryConfig
+from nyud.baselines.hierarchy.biased import biased_tree, ground_truth_tree
+from nyud.baselines.hierarchy.greedy import GreedyConfig, GreedyMerger
+from nyud.baselines.hierarchy.oversegment import OversegmentConfig
+from nyud.baselines.hierarchy.trees import stages
+from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_level_altitudes, ucm_tree
+from nyud.baselines.interface import Baseline, FramePrediction, Sample, TrainingSet
+from nyud.baselines.segmentation.pipeline import (
+    fit_boundary_classifier,
+    frame_arrays,
+    frame_inputs,
+    split_arrays,
+)
+from nyud.errors import UserError, ValidationError
+
+
+def _floats(text: str, field: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in str(text).split(",") if v.strip())
+    except ValueError:
+        raise UserError("expected comma-separated numbers", field=field, expected="e.g. 0.9,0.8", got=text) from None
+
+
+def _ints(text: str, field: str) -> tuple[int, ...]:
+    return tuple(int(v) for v in _floats(text, field))
+
+
+@dataclass(frozen=True)
+class SegmentationConfig:
+    """Flat settings of the chapter-5 methods (``--set KEY=VALUE``); lists are comma-separated.
+
+    Greedy defaults are the released ECCV'12 code's (``Params.m``): 30 rounds, [20, 20, 20, 10,
+    10] tree nodes, minimum merge probabilities [0.9, 0.8, 0.7, 0.7, 0.7], 500,000 pairs.
+    """
+
+    boundary_rounds: int = 60
+    boundary_leaves: int = 31
+    boundary_pixels: int = 6000
+    overseg_regions: int = 1500
+    overseg_min_size: int = 20
+    greedy_rounds: str = "30,30,30,30,30"
+    greedy_nodes: str = "20,20,20,10,10"
+    min_merge_prob: str = "0.9,0.8,0.7,0.7,0.7"
+    max_pairs: int = 500_000
+    learning_rate: float = 1.0
+    #: tree methods: keep the initial superpixels as the tree's leaves (Table 5.2 starts at stage 1)
+    include_superpixels: bool = False
+    ucm_thresholds: str = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
+    biased_base_threshold: float = 0.1
+    normal_window: int = 9
+    seed: int = 0
+    #: frame-parallel feature extraction on dask: local processes, or a scheduler address
+    workers: int = 1
+    scheduler: str = ""
+
+    def geometry(self) -> GeometryConfig:
+        return GeometryConfig(normal_window=self.normal_window, seed=self.seed)
+
+    def boundary(self, cue_set: str) -> BoundaryClassifierConfig:
+        return BoundaryClassifierConfig(cue_set=cue_set, rounds=self.boundary_rounds,
+                                        max_leaf_nodes=self.boundary_leaves,
+                                        pixels_per_frame=self.boundary_pixels, seed=self.seed)
+
+    def oversegment(self) -> OversegmentConfig:
+        return OversegmentConfig(regions=self.overseg_regions, min_size=self.overseg_min_size)
+
+    def greedy(self, feature_set: str) -> GreedyConfig:
+        return GreedyConfig(feature_set=feature_set, rounds=_ints(self.greedy_rounds, "greedy_rounds"),
+                            nodes=_ints(self.greedy_nodes, "greedy_nodes"),
+                            min_merge_prob=_floats(self.min_merge_prob, "min_merge_prob"),
+                            max_pairs=self.max_pairs, learning_rate=self.learning_rate, seed=self.seed)
+
+
+# -- state (de)serialisation: skops bytes for estimators ---------------------------------------------
+def _dump_estimator(model) -> np.ndarray:
+    import skops.io as sio
+
+    return np.frombuffer(sio.dumps(model), dtype=np.uint8).copy()
+
+
+def _load_estimator(data) -> object:
+    import skops.io as sio
+
+    raw = np.asarray(data, dtype=np.uint8).tobytes()
+    return sio.loads(raw, trusted=sio.get_untrusted_types(data=raw))
+
+
+def _check_untrusted(raw: bytes) -> None:
+    """Only scikit-learn / NumPy types may appear in a stored estimator."""
+    import skops.io as sio
+
+    bad = [t for t in sio.get_untrusted_types(data=raw) if not t.startswith(("sklearn.", "numpy.", "builtins."))]
+    if bad:
+        raise ValidationError("a stored estimator holds types outside scikit-learn/NumPy", field="state",
+                              expected="sklearn/numpy types", got=bad[:5])
+
+
+def _restore(data) -> object:
+    raw = np.asarray(data, dtype=np.uint8).tobytes()
+    _check_untrusted(raw)
+    return _load_estimator(data)
+
+
+class SegmentationBaseline(Baseline):
+    """Shared training of the boundary classifier (every chapter-5 method learns one)."""
+
+    Config = SegmentationConfig
+    cue_set: ClassVar[str] = "rgbd"
+    #: oracle methods read the frame's ground truth at prediction time
+    uses_ground_truth: ClassVar[bool] = False
+
+    def _arrays(self, split: TrainingSet, *, annotated_only: bool):
+        cfg = self.config
+        return split_arrays(split, cue_set=self.cue_set, geometry=cfg.geometry(), workers=cfg.workers,
+                            scheduler=cfg.scheduler, annotated_only=annotated_only)
+
+    def fit(self, train: TrainingSet) -> None:
+        arrays = self._arrays(train, annotated_only=True)
+        if not arrays:
+            raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
+                            got=f"{len(train)} frames")
+        self.boundary_ = fit_boundary_classifier(arrays, self.config.boundary(self.cue_set))
+        self._fit_more(arrays)
+
+    def _fit_more(self, arrays) -> None:
+        """Further training after the boundary classifier (greedy stages)."""
+
+    def frame_input(self, sample: Sample, camera):
+        cfg = self.config
+        arrays = frame_arrays(sample, camera, cue_set=self.cue_set, geometry=cfg.geometry())
+        return arrays, frame_inputs(arrays, self.boundary_, cfg.oversegment())
+
+    def state(self) -> dict:
+        return {"cue_set": self.cue_set, "boundary": _dump_estimator(self.boundary_.model_)}
+
+    def set_state(self, state: dict) -> None:
+        if state["cue_set"] != self.cue_set:
+            raise ValueError(f"state is for cue set {state['cue_set']!r}, not {self.cue_set!r}")
+        self.boundary_ = BoundaryClassifier(self.config.boundary(self.cue_set))
+        self.boundary_.model_ = _restore(state["boundary"])
+
+
+def tree_prediction(tree, altitudes, info: dict | None = None, *, level_altitudes=None) -> FramePrediction:
+    """A ``tree`` task prediction: leaf image (leaf + 1), parent and stage arrays."""
+    stage = stages(altitudes, level_altitudes)
+    return FramePrediction(labels=(tree.leaf_map + 1).astype(np.uint16),
+                           tree={"parent": tree.parent.astype(np.int64), "stage": stage},
+                           info={"nodes": int(tree.num_nodes), "leaves": int(tree.is_leaf.sum()), **(info or {})})
+
+
+class GreedyBaseline(SegmentationBaseline):
+    """Boundary classifier + the five-stage greedy merge model of one feature set."""
+
+    def _fit_more(self, arrays) -> None:
+        cfg = self.config
+        frames = [frame_inputs(a, self.boundary_, cfg.oversegment()) for a in arrays]
+        self.merger_ = GreedyMerger(cfg.greedy(self.cue_set)).fit(frames)
+
+    def state(self) -> dict:
+        out = super().state()
+        out["stages"] = [_dump_estimator(c) if not hasattr(c, "p") else np.array([c.p])
+                         for c in self.merger_.classifiers_]
+        out["training_pairs"] = np.array(self.merger_.training_pairs_, dtype=np.int64)
+        return out
+
+    def set_state(self, state: dict) -> None:
+        from nyud.baselines.hierarchy.greedy import _ConstantProbability
+
+        super().set_state(state)
+        merger = GreedyMerger(self.config.greedy(self.cue_set))
+        merger.classifiers_ = [_ConstantProbability(float(s[0])) if np.asarray(s).dtype != np.uint8 else _restore(s)
+                               for s in state["stages"]]
+        merger.training_pairs_ = [int(v) for v in state["training_pairs"]]
+        self.merger_ = merger
+
+    @classmethod
+    def from_trained(cls, other: GreedyBaseline) -> GreedyBaseline:
+        """This method with ``other``'s trained model (same feature set and config)."""
+        if other.cue_set != cls.cue_set:
+            raise UserError("a trained model of another feature set", field="model", expected=cls.cue_set,
+                            got=other.cue_set)
+        model = cls(other.config)
+        model.set_state(other.state())
+        model.trained_on = other.trained_on
+        return model
+
+
+class GreedyTree(GreedyBaseline):
+    task = "tree"
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        _, inputs = self.frame_input(Sample(frame, None), camera)
+        levels = self.merger_.levels(inputs)
+        from nyud.baselines.hierarchy.trees import tree_from_levels
+
+        use = levels if self.config.include_superpixels else levels[1:]
+        tree, alt = tree_from_levels(use, list(range(len(use))))
+        counts = [int(level.max()) + 1 for level in levels]
+        return tree_prediction(tree, alt, {"regions_per_stage": counts})
+
+
+class GreedySegmentation(GreedyBaseline):
+    task = "instance"
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        _, inputs = self.frame_input(Sample(frame, None), camera)
+        levels = self.merger_.levels(inputs)
+        final = levels[-1]
+        return FramePrediction(labels=(final + 1).astype(np.uint16),
+                               info={"regions_per_stage": [int(level.max()) + 1 for level in levels]})
+
+
+class HoiemRGBTree(GreedyTree):
+    name = "proposals-hoiem"
+    summary = "greedy merge tree on RGB-only features (the Hoiem et al. ICCV'07 method on RGB, nyud's version)"
+    cue_set = "rgb"
+
+
+class GreedyDepthTree(GreedyTree):
+    name = "proposals-greedy-tree-depth"
+    summary = "greedy merge tree on depth-only Table 5.1 features"
+    cue_set = "depth"
+
+
+class GreedyRGBDTree(GreedyTree):
+    name = "proposals-greedy-tree"
+    summary = "greedy merge tree on RGB-D Table 5.1 features (thesis section 5.2)"
+    cue_set = "rgbd"
+
+
+class GreedyRGB(GreedySegmentation):
+    name = "instance-greedy-rgb"
+    summary = "final greedy segmentation, RGB-only features (Figure 5.3)"
+    cue_set = "rgb"
+
+
+class GreedyDepth(GreedySegmentation):
+    name = "instance-greedy-depth"
+    summary = "final greedy segmentation, depth-only features (Figure 5.3)"
+    cue_set = "depth"
+
+
+class GreedyRGBD(GreedySegmentation):
+    name = "instance-greedy-rgbd"
+    summary = "final greedy segmentation, RGB-D features (Table 5.4 'Greedy Tree Inference', Figure 5.3)"
+    cue_set = "rgbd"
+
+
+class UCMTree(SegmentationBaseline):
+    name = "proposals-ucm-rgbd"
+    task = "tree"
+    summary = "UCM tree (higra mean-boundary hierarchy) on nyud's learned RGB-D boundaries (Gupta-style, ours)"
+    cue_set = "rgbd"
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        arrays, inputs = self.frame_input(Sample(frame, None), camera)
+        thresholds = _floats(self.config.ucm_thresholds, "ucm_thresholds")
+        tree, alt = ucm_tree(inputs.data.prob, thresholds=thresholds)
+        return tree_prediction(tree, alt, level_altitudes=ucm_level_altitudes(thresholds))
+
+
+class BiasedUCMTree(SegmentationBaseline):
+    name = "proposals-biased-ucm-rgbd"
+    task = "tree"
+    summary = "UCM tree biased towards the ground truth (section 5.4.2; oracle, reads the ground truth)"
+    cue_set = "rgbd"
+    uses_ground_truth = True
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        if regions is None:
+            raise UserError(f"{self.name} needs the ground-truth region map", frame=frame.frame_id,
+                            field="regions", expected="(H, W) region map", got=None)
+        arrays, inputs = self.frame_input(Sample(frame, None), camera)
+        prob = inputs.data.prob
+        thresholds = _floats(self.config.ucm_thresholds, "ucm_thresholds")
+        tree, alt = biased_tree(prob, regions, base_threshold=self.config.biased_base_threshold,
+                                thresholds=thresholds, coarse_thresholds=thresholds,
+                                hierarchy=mean_boundary_hierarchy(prob))
+        return tree_prediction(tree, alt)
+
+
+class GroundTruthTree(Baseline):
+    """Height-1 tree of the ground-truth regions (used by section 5.9.4's SEG + GT trees)."""
+
+    name = "proposals-gt-height1"
+    task = "tree"
+    summary = "height-1 tree of the ground-truth regions under one root (oracle)"
+    Config = SegmentationConfig
+    uses_ground_truth = True
+
+    def fit(self, train: TrainingSet) -> None:
+        self.trained_on = train.info
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        if regions is None:
+            raise UserError(f"{self.name} needs the ground-truth region map", frame=frame.frame_id,
+                            field="regions", expected="(H, W) region map", got=None)
+        tree, alt = ground_truth_tree(regions)
+        return tree_prediction(tree, alt)
+
+    def state(self) -> dict:
+        return {}
+
+    def set_state(self, state: dict) -> None:
+        pass

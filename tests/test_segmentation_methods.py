@@ -1,0 +1,135 @@
+"""Chapter 5 methods end to end on hand-made box scenes: the greedy tree separates what depth
+separates, every tree output keeps the tree invariants, states round-trip without pickles, and
+tree submissions read back."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nyud.baselines.hierarchy.trees import check_tree
+from nyud.baselines.interface import Sample, TrainingSet
+from nyud.baselines.segmentation.methods import (
+    BiasedUCMTree,
+    GreedyRGBD,
+    GreedyRGBDTree,
+    GroundTruthTree,
+    SegmentationConfig,
+    UCMTree,
+)
+from nyud.baselines.toyscenes import VOCABULARY, Box, random_scene, render
+from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
+from nyud.regions import region_map
+
+W, H = 160, 120
+GREY = (128, 128, 128)
+
+
+def _texture(frame, ann, rng, name="wall"):
+    """Paint the wall instances with strong random colour blotches (a textured wall)."""
+    wall = np.isin(ann.labels, [ann.names.index(name) + 1])
+    blotch = rng.integers(0, 255, (H // 8 + 1, W // 8 + 1, 3)).repeat(8, 0).repeat(8, 1)[:H, :W]
+    rgb = frame.rgb.copy()
+    rgb[wall] = blotch[wall]
+    return dataclasses.replace(frame, rgb=rgb)
+
+
+def _grey(boxes):
+    return [dataclasses.replace(b, colour=GREY) for b in boxes]
+
+
+@pytest.fixture(scope="module")
+def trained():
+    rng = np.random.default_rng(3)
+    samples = []
+    for i in range(4):
+        frame, ann, intr = render(_grey(random_scene(rng)), width=W, height=H, seed=i, names=VOCABULARY,
+                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
+        samples.append(Sample(_texture(frame, ann, rng), ann))
+    train = TrainingSet.from_samples(samples, intr)
+    config = SegmentationConfig(boundary_rounds=20, boundary_pixels=3000, overseg_regions=1500,
+                                overseg_min_size=5)
+    tree_model = GreedyRGBDTree(config).train(train)
+    return tree_model, intr, samples
+
+
+def _depth_scene(rng):
+    boxes = [
+        Box("floor", (-3.0, 0.0, -0.05), (3.0, 6.0, 0.0), GREY),
+        Box("wall", (-3.0, 4.0, 0.0), (3.0, 4.1, 3.0), GREY),
+        Box("table", (-0.7, 1.8, 0.0), (0.0, 2.2, 0.8), (120, 70, 30)),   # near box
+        Box("bed", (0.0, 3.0, 0.0), (0.7, 3.4, 1.3), (120, 70, 30)),      # far box, same colour, touching in the image
+    ]
+    frame, ann, _ = render(boxes, width=W, height=H, seed=9, names=VOCABULARY, frame_id="toy_9999/d-9.0-0")
+    return _texture(frame, ann, rng), ann
+
+
+def test_greedy_segmentation_separates_what_depth_separates(trained):
+    tree_model, intr, _ = trained
+    frame, ann = _depth_scene(np.random.default_rng(5))
+    seg_model = GreedyRGBD.from_trained(tree_model)
+    labels = seg_model.predict(frame, camera=intr).labels.astype(np.int64)
+    near = ann.labels == VOCABULARY.index("table") + 1
+    far = ann.labels == VOCABULARY.index("bed") + 1
+    assert near.sum() > 200 and far.sum() > 200
+    # the RGB is identical across the two boxes: only depth tells them apart
+    assert np.allclose(frame.rgb[near].mean(0), frame.rgb[far].mean(0), atol=10)
+    near_major = np.bincount(labels[near]).argmax()
+    far_major = np.bincount(labels[far]).argmax()
+    assert near_major != far_major
+    # and neither box's main region leaks far into the other box
+    assert (labels[far] == near_major).mean() < 0.1
+    assert (labels[near] == far_major).mean() < 0.1
+    # the segmentation is coarser than the oversegmentation (it merged something)
+    assert np.unique(labels).size < 0.5 * seg_model.predict(frame, camera=intr).info["regions_per_stage"][0]
+
+
+def test_every_tree_output_keeps_the_invariants(trained):
+    tree_model, intr, samples = trained
+    frame, ann = _depth_scene(np.random.default_rng(6))
+    regions, _ = region_map(ann.labels, ann.instances)
+    outputs = {"greedy": tree_model.predict(frame, camera=intr)}
+    ucm = UCMTree(tree_model.config)
+    ucm.set_state({"cue_set": "rgbd", "boundary": tree_model.state()["boundary"]})
+    outputs["ucm"] = ucm.predict(frame, camera=intr)
+    biased = BiasedUCMTree(tree_model.config)
+    biased.set_state({"cue_set": "rgbd", "boundary": tree_model.state()["boundary"]})
+    outputs["biased"] = biased.predict(frame, camera=intr, regions=regions)
+    outputs["gt"] = GroundTruthTree().predict(frame, camera=intr, regions=regions)
+    for name, pred in outputs.items():
+        tree = SegmentationTree(pred.labels.astype(np.int64) - 1, pred.tree["parent"])
+        check_tree(tree, pred.tree["stage"])  # nesting, completeness, single root, stages
+        cub = coverage_upper_bound(tree, regions).weighted
+        if name in ("biased", "gt"):
+            assert cub == pytest.approx(1.0), name
+        else:
+            assert 0.3 < cub <= 1.0, name
+
+
+def test_state_round_trips_through_skops_without_pickle(trained):
+    tree_model, intr, samples = trained
+    state = tree_model.state()
+    for value in [state["boundary"], *state["stages"]]:
+        assert isinstance(value, np.ndarray) and value.dtype in (np.uint8, np.float64)
+    again = GreedyRGBDTree(tree_model.config)
+    again.set_state(state)
+    frame = samples[0].frame
+    a = tree_model.predict(frame, camera=intr)
+    b = again.predict(frame, camera=intr)
+    assert np.array_equal(a.labels, b.labels) and np.array_equal(a.tree["parent"], b.tree["parent"])
+
+
+def test_tree_submission_reads_back(trained, tmp_path):
+    from nyud.baselines.segmentation.evaluate import read_tree_submission
+    from nyud.baselines.submission import write_submission
+
+    tree_model, intr, samples = trained
+    split = TrainingSet.from_samples(samples[:1], intr)
+    preds = {samples[0].frame.frame_id: tree_model.predict(samples[0].frame, camera=intr)}
+    write_submission(tmp_path / "sub", tree_model, split, preds)
+    manifest, trees = read_tree_submission(tmp_path / "sub")
+    assert manifest["task"] == "tree"
+    tree, stage = trees[samples[0].frame.frame_id]
+    assert np.array_equal(tree.parent, preds[samples[0].frame.frame_id].tree["parent"])
