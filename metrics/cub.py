@@ -30,10 +30,13 @@ Two exact reductions keep the program small (they do not change its optimum):
   ``j``. Given (5.19) and binary variables this is equivalent to the pairwise form, with
   ``|R_g|`` instead of ``|R_g|²`` constraints (and a tighter LP relaxation).
 
-The solver is OR-Tools CP-SAT (default) with the objective scaled to integers by ``2^40``
-(coverage units; rounding moves any cut's value by less than ``|G| · 2^-41``), or SCIP through
-``pywraplp`` (``solver="scip"``, floating-point objective, zero relative gap). The returned
-scores are recomputed exactly from the returned cut with :func:`nyud.metrics.coverage.coverage`.
+The program is :class:`nyud.metrics.cut_program.CutProgram` (no node scores, one overlap block),
+the same formulation the SSVM's loss-augmented inference uses
+(``nyud.baselines.inference.tree_cut``); (5.20)'s sums are written there with cumulative
+variables, so the program grows linearly with ``|R_g|``. The solver is OR-Tools CP-SAT
+(default; objective scaled to integers, see that module) or SCIP through ``pywraplp``
+(``solver="scip"``, floating-point objective, zero relative gap). The returned scores are
+recomputed exactly from the returned cut with :func:`nyud.metrics.coverage.coverage`.
 """
 
 from __future__ import annotations
@@ -46,11 +49,17 @@ import scipy.sparse as sp
 
 from nyud.errors import ValidationError
 from nyud.metrics.coverage import coverage
+from nyud.metrics.cut_program import (
+    OBJECTIVE_SCALE,
+    SOLVERS,
+    CutProgram,
+    OverlapBlock,
+    solve_cut_program,
+)
 from nyud.metrics.overlap import joint_histogram
 
-#: objective scale of the CP-SAT model (coverage units -> integers)
-OBJECTIVE_SCALE = float(1 << 40)
-SOLVERS = ("cp-sat", "scip")
+__all__ = ["OBJECTIVE_SCALE", "SOLVERS", "CUBAccumulator", "CUBResult", "SegmentationTree",
+           "coverage_upper_bound", "node_overlaps"]
 
 
 @dataclass(frozen=True)
@@ -317,14 +326,11 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
     else:
         w = np.zeros(0)
     theta = iou * w[:, None]
-    paths = [tree.path(int(leaf)) for leaf in tree.leaves]
-    candidates = [np.flatnonzero(inter[g] > 0) for g in range(n_gt)]
-    if solver == "cp-sat":
-        selected, status = _solve_cp_sat(tree.num_nodes, paths, candidates, iou, theta, complete,
-                                         time_limit, workers)
-    else:
-        selected, status = _solve_scip(tree.num_nodes, paths, candidates, iou, theta, complete,
-                                       time_limit)
+    program = CutProgram(tuple(np.asarray(tree.path(int(leaf))) for leaf in tree.leaves),
+                         tree.num_nodes, complete, np.zeros(tree.num_nodes),
+                         overlap=OverlapBlock.from_intersections(inter, iou, theta))
+    solution = solve_cut_program(program, solver=solver, time_limit=time_limit, workers=workers)
+    selected, status = solution.selected, solution.status.upper()
     cut = np.flatnonzero(selected)
     cut_map = _cut_map(tree, selected)
     cov = coverage(cut_map, target, target_void=target_void, prediction_void=-1)
@@ -349,88 +355,6 @@ def _cut_map(tree: SegmentationTree, selected: np.ndarray) -> np.ndarray:
                 owner[leaf] = node
                 break
     return owner[tree.leaf_map]
-
-
-def _ordering(candidates_g: np.ndarray, iou_g: np.ndarray):
-    """For each candidate j: the positions of candidates with strictly smaller overlap."""
-    values = iou_g[candidates_g]
-    order = np.argsort(values, kind="stable")
-    sorted_vals = values[order]
-    out = []
-    for pos, j in enumerate(order):
-        # strictly worse: everything sorted before the first occurrence of this value
-        first = int(np.searchsorted(sorted_vals, sorted_vals[pos], side="left"))
-        out.append((int(j), order[:first]))
-    return out
-
-
-def _solve_cp_sat(n, paths, candidates, iou, theta, complete, time_limit, workers):
-    from ortools.sat.python import cp_model
-
-    model = cp_model.CpModel()
-    a = [model.NewBoolVar(f"a{i}") for i in range(n)]
-    for path in paths:  # eq. 5.11 (complete) or its "at most one" relaxation
-        if complete:
-            model.AddExactlyOne(a[i] for i in path)
-        else:
-            model.AddAtMostOne(a[i] for i in path)
-    objective = []
-    for g, cand in enumerate(candidates):
-        o = [model.NewBoolVar(f"o{g}_{i}") for i in cand]
-        # a complete cut always covers g with some intersecting region: no "none" option needed
-        none = [] if complete else [model.NewBoolVar(f"o{g}_none")]
-        model.AddExactlyOne([*o, *none])  # eq. 5.19
-        for var, i in zip(o, cand):
-            model.AddImplication(var, a[i])  # eq. 5.18: o_gi <= a_i
-        for j, worse in _ordering(cand, iou[g]):  # eq. 5.20, summed over the worse regions
-            model.Add(cp_model.LinearExpr.Sum([a[cand[j]], *none, *(o[k] for k in worse)]) <= 1)
-        for var, i in zip(o, cand):
-            c = int(round(theta[g, i] * OBJECTIVE_SCALE))
-            if c:
-                objective.append((c, var))
-    model.Maximize(cp_model.LinearExpr.WeightedSum([v for _, v in objective], [c for c, _ in objective]))
-    solver = cp_model.CpSolver()
-    solver.parameters.num_search_workers = max(1, int(workers))
-    if time_limit:
-        solver.parameters.max_time_in_seconds = float(time_limit)
-    status = solver.Solve(model)
-    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        raise RuntimeError(f"CP-SAT found no cut: {solver.StatusName(status)}")
-    selected = np.array([bool(solver.Value(v)) for v in a])
-    return selected, solver.StatusName(status)
-
-
-def _solve_scip(n, paths, candidates, iou, theta, complete, time_limit):
-    from ortools.linear_solver import pywraplp
-
-    solver = pywraplp.Solver.CreateSolver("SCIP")
-    if solver is None:  # pragma: no cover - SCIP ships with the ortools wheels
-        raise RuntimeError("OR-Tools was built without SCIP")
-    a = [solver.BoolVar(f"a{i}") for i in range(n)]
-    for path in paths:
-        expr = solver.Sum([a[i] for i in path])
-        solver.Add(expr == 1 if complete else expr <= 1)
-    objective = solver.Objective()
-    for g, cand in enumerate(candidates):
-        o = [solver.BoolVar(f"o{g}_{i}") for i in cand]
-        none = [] if complete else [solver.BoolVar(f"o{g}_none")]
-        solver.Add(solver.Sum([*o, *none]) == 1)
-        for var, i in zip(o, cand):
-            solver.Add(var <= a[i])
-            objective.SetCoefficient(var, float(theta[g, i]))
-        for j, worse in _ordering(cand, iou[g]):
-            solver.Add(solver.Sum([a[cand[j]], *none, *(o[k] for k in worse)]) <= 1)
-    objective.SetMaximization()
-    params = pywraplp.MPSolverParameters()
-    params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)
-    if time_limit:
-        solver.SetTimeLimit(int(time_limit * 1000))
-    status = solver.Solve(params)
-    names = {pywraplp.Solver.OPTIMAL: "OPTIMAL", pywraplp.Solver.FEASIBLE: "FEASIBLE"}
-    if status not in names:
-        raise RuntimeError(f"SCIP found no cut (status {status})")
-    selected = np.array([v.solution_value() > 0.5 for v in a])
-    return selected, names[status]
 
 
 class CUBAccumulator:

@@ -1,0 +1,337 @@
+"""Structured SVM trained with Block-Coordinate Frank-Wolfe (Lacoste-Julien et al., ICML 2013).
+
+The learner sees a *model protocol* (:class:`StructuredModel`), never images: the joint feature
+map ``φ(x, y)``, the loss ``Δ(y, ŷ)`` and loss-augmented inference (style guide, "Shapes" 6).
+
+Objective (margin rescaling, thesis eq. 5.13)::
+
+    min_w  ½‖w‖² + (C/n) Σ_i ξ_i    s.t.  w·[φ(x_i, y_i) − φ(x_i, y)] ≥ Δ(y_i, y) − ξ_i  ∀ i, y
+
+The thesis calls ``C`` "λ"; it weights the slack. Lacoste-Julien et al. write the same problem
+as ``min_w λ_b/2 ‖w‖² + (1/n) Σ_i H_i(w)`` with ``H_i(w) = max_y Δ(y_i, y) − w·ψ_i(y)``,
+``ψ_i(y) = φ(x_i, y_i) − φ(x_i, y)``: dividing eq. 5.13 by ``C`` gives ``λ_b = 1 / C``
+(:func:`bcfw_lambda`). Every objective this module reports is in the BCFW paper's scale.
+
+Algorithm (the paper's Algorithm 4, with its line search and weighted averaging)::
+
+    w = w_i = 0, ℓ = ℓ_i = 0
+    for each block i (a random order per pass):
+        ŷ   = argmax_y Δ(y_i, y) + w·φ(x_i, y)                (loss-augmented oracle)
+        w_s = ψ_i(ŷ) / (λ_b n),   ℓ_s = Δ(y_i, ŷ) / n
+        γ   = clip( [λ_b (w_i − w_s)·w − ℓ_i + ℓ_s] / [λ_b ‖w_i − w_s‖²], 0, 1 )   (line search)
+        w_i ← (1−γ) w_i + γ w_s,   ℓ_i ← (1−γ) ℓ_i + γ ℓ_s,   w, ℓ updated by the differences
+        w̄ ← k/(k+2) w̄ + 2/(k+2) w,  k ← k + 1                   (weighted averaging)
+
+Duality gap. Primal ``P(w) = λ_b/2 ‖w‖² + (1/n) Σ_i H_i(w)``, dual ``D = −λ_b/2 ‖w‖² + ℓ``;
+``P − D = Σ_i λ_b (w_i − w_s)·w − ℓ_i + ℓ_s ≥ 0``. It is evaluated with one oracle sweep over all
+blocks at the start of every pass (``gap_every``), and training stops once it is at most
+``gap_tolerance`` (the stopping rule). With averaging, the returned weights are ``w̄``, whose own
+gap ``P(w̄) − (−λ_b/2 ‖w̄‖² + ℓ̄)`` is reported at the end (``ℓ̄`` is averaged like ``w̄``, so
+``(w̄, ℓ̄)`` is a dual-feasible point).
+
+Parallel oracles. With ``batch_size = b > 1`` the oracles of ``b`` consecutive blocks are solved
+together (in parallel, e.g. on dask: :class:`DaskOracles`) against the same ``w``; the block
+updates are then applied one after another, each with its own line search against the current
+``w``. The dual still never decreases (each step is an exact line search along a feasible
+direction), but a stale corner is not the Frank-Wolfe corner, so the per-pass progress is weaker
+than ``b = 1`` (exact BCFW). When ``b ≥ n`` the gap sweep's oracles are the pass's oracles (one
+oracle call per block and pass). The results do not depend on how the oracles are scheduled.
+
+Exactness. BCFW's guarantees need exact oracles. An oracle whose :class:`SolveResult` status is
+not exact (e.g. a solver's time limit) is counted per pass (``inexact_oracles``); the gap of such
+a pass is then only an estimate, and the result says so.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from nyud.baselines.inference.result import SolveResult
+
+
+class StructuredModel(Protocol):
+    """What a structured learner needs of a model (no images, paths or caches)."""
+
+    def joint_feature(self, x: Any, y: Any) -> np.ndarray:
+        """``φ(x, y)``, a 1-D float array of the model's feature size."""
+
+    def loss(self, y_true: Any, y_pred: Any) -> float:
+        """``Δ(y_true, y_pred) ≥ 0``, 0 when ``y_pred`` is the training label."""
+
+    def loss_augmented(self, x: Any, y_true: Any, w: np.ndarray) -> SolveResult:
+        """``argmax_y Δ(y_true, y) + w·φ(x, y)``; the labelling is ``result.labels``."""
+
+
+@dataclass(frozen=True)
+class BCFWConfig:
+    """Settings of :func:`fit_bcfw`.
+
+    Attributes
+    ----------
+    slack_weight
+        ``C`` of eq. 5.13 (the thesis's λ, weighting the slack); the BCFW paper's λ is ``1/C``.
+    max_passes
+        Passes over the training set (each pass visits every block once).
+    gap_tolerance
+        Stop when the duality gap (BCFW scale) is at most this.
+    gap_every
+        Evaluate the gap every this many passes (and always at the end).
+    batch_size
+        Oracles solved together against one ``w`` (1 = exact BCFW; see the module docstring).
+    line_search
+        Exact line search (default) or the paper's fixed step ``2n / (k + 2n)``.
+    averaging
+        Return the weighted average ``w̄`` (default) instead of the last iterate.
+    seed
+        Seed of the block order.
+    """
+
+    slack_weight: float = 1.0
+    max_passes: int = 50
+    gap_tolerance: float = 1e-4
+    gap_every: int = 1
+    batch_size: int = 1
+    line_search: bool = True
+    averaging: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.slack_weight > 0:
+            raise ValueError(f"slack_weight must be > 0, got {self.slack_weight}")
+        if self.max_passes < 0 or self.gap_every < 1 or self.batch_size < 1:
+            raise ValueError("max_passes must be >= 0, gap_every and batch_size >= 1")
+
+
+def bcfw_lambda(slack_weight: float) -> float:
+    """The BCFW paper's λ for the thesis's slack weight ``C`` (eq. 5.13): ``λ_b = 1 / C``."""
+    return 1.0 / float(slack_weight)
+
+
+@dataclass(frozen=True)
+class OracleAnswer:
+    """One loss-augmented oracle: ``ψ_i(ŷ)``, ``Δ(y_i, ŷ)`` and whether it is proven optimal."""
+
+    psi: np.ndarray
+    loss: float
+    exact: bool
+    status: str
+    seconds: float
+
+
+def oracle(model: StructuredModel, x: Any, y: Any, w: np.ndarray) -> OracleAnswer:
+    """Solve block ``(x, y)``'s loss-augmented problem at ``w`` (a pure function: dask-able)."""
+    t0 = time.perf_counter()
+    result = model.loss_augmented(x, y, w)
+    psi = np.asarray(model.joint_feature(x, y), dtype=np.float64) - np.asarray(
+        model.joint_feature(x, result.labels), dtype=np.float64)
+    return OracleAnswer(psi, float(model.loss(y, result.labels)), bool(result.exact), result.status,
+                        time.perf_counter() - t0)
+
+
+class SerialOracles:
+    """Oracles solved one after another in this process."""
+
+    def __init__(self, model: StructuredModel, X: Sequence, Y: Sequence) -> None:
+        self.model, self.X, self.Y = model, X, Y
+
+    def __call__(self, blocks: Sequence[int], w: np.ndarray) -> list[OracleAnswer]:
+        return [oracle(self.model, self.X[i], self.Y[i], w) for i in blocks]
+
+
+class DaskOracles:
+    """Oracles solved in parallel on a dask ``Client`` (:func:`nyud.parallel.dask_client`).
+
+    The model and the training blocks are sent to the workers once; each call sends only ``w``.
+    """
+
+    def __init__(self, model: StructuredModel, X: Sequence, Y: Sequence, client) -> None:
+        self.client = client
+        self.model_ = client.scatter(model, broadcast=True, hash=False)
+        self.X_ = client.scatter(list(X), hash=False)
+        self.Y_ = client.scatter(list(Y), hash=False)
+
+    def __call__(self, blocks: Sequence[int], w: np.ndarray) -> list[OracleAnswer]:
+        w_ = self.client.scatter(w, broadcast=True, hash=False)
+        futures = [self.client.submit(oracle, self.model_, self.X_[i], self.Y_[i], w_, pure=False)
+                   for i in blocks]
+        return self.client.gather(futures)
+
+
+@dataclass(frozen=True)
+class PassRecord:
+    """Objectives at the start of a pass (BCFW scale), and the oracles of the pass."""
+
+    epoch: int
+    primal: float
+    dual: float
+    gap: float
+    oracle_calls: int
+    inexact_oracles: int
+    seconds: float
+
+
+@dataclass(frozen=True)
+class BCFWResult:
+    """A trained structured SVM.
+
+    Attributes
+    ----------
+    w
+        The returned weights (``w̄`` with averaging, else the last iterate).
+    w_last
+        The last iterate ``w``.
+    lambda_
+        The BCFW paper's λ (``1 / slack_weight``).
+    trace
+        One :class:`PassRecord` per gap evaluation.
+    gap
+        Duality gap of the returned weights (BCFW scale).
+    primal
+        Primal objective of the returned weights.
+    status
+        ``"converged"`` (gap ≤ tolerance) or ``"iteration_limit"``.
+    passes, block_updates, oracle_calls, inexact_oracles, seconds
+        Counts over the whole run (``inexact_oracles``: oracles not proven optimal).
+    """
+
+    w: np.ndarray
+    w_last: np.ndarray
+    lambda_: float
+    trace: tuple[PassRecord, ...]
+    gap: float
+    primal: float
+    status: str
+    passes: int
+    block_updates: int
+    oracle_calls: int
+    inexact_oracles: int
+    seconds: float
+    config: BCFWConfig = field(default_factory=BCFWConfig)
+
+    def report(self) -> dict:
+        """A JSON-ready training report."""
+        return {"lambda_bcfw": self.lambda_, "slack_weight_thesis": self.config.slack_weight,
+                "status": self.status, "gap": self.gap, "primal": self.primal,
+                "passes": self.passes, "block_updates": self.block_updates,
+                "oracle_calls": self.oracle_calls, "inexact_oracles": self.inexact_oracles,
+                "seconds": self.seconds,
+                "trace": [vars(r) for r in self.trace]}
+
+
+def _objectives(answers: Sequence[OracleAnswer], w: np.ndarray, w_blocks: np.ndarray | None,
+                ell: float, lam: float, n: int):
+    """Primal, dual and gap at ``w`` from a sweep of oracle answers at ``w``."""
+    sq = float(w @ w)
+    hinge = math.fsum(a.loss - float(w @ a.psi) for a in answers) / n
+    primal = 0.5 * lam * sq + hinge
+    dual = -0.5 * lam * sq + ell
+    return primal, dual, primal - dual
+
+
+def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfig | None = None, *,
+             oracles: Callable[[Sequence[int], np.ndarray], list[OracleAnswer]] | None = None,
+             callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> BCFWResult:
+    """Train ``w`` on ``(X[i], Y[i])`` with BCFW (module docstring).
+
+    Parameters
+    ----------
+    model
+        The :class:`StructuredModel`.
+    X, Y
+        Training inputs and labels (one block each).
+    config
+        :class:`BCFWConfig`.
+    oracles
+        ``oracles(blocks, w) -> [OracleAnswer]``; default :class:`SerialOracles`.
+    callback
+        Called as ``callback(k, w, w_avg)`` after the ``k``-th block update (k = 1, 2, ...).
+    """
+    cfg = config or BCFWConfig()
+    n = len(X)
+    if n == 0 or len(Y) != n:
+        raise ValueError(f"need as many labels as inputs (> 0), got {n} and {len(Y)}")
+    oracles = oracles or SerialOracles(model, X, Y)
+    lam = bcfw_lambda(cfg.slack_weight)
+    dim = int(np.asarray(model.joint_feature(X[0], Y[0])).size)
+    rng = np.random.default_rng(cfg.seed)
+    w = np.zeros(dim)
+    w_blocks = np.zeros((n, dim))
+    ell_blocks = np.zeros(n)
+    ell = 0.0
+    w_avg, ell_avg = np.zeros(dim), 0.0
+    k = 0
+    trace: list[PassRecord] = []
+    calls = inexact = 0
+    status = "iteration_limit"
+    t_start = time.perf_counter()
+    batch = min(cfg.batch_size, n)
+    epoch = 0
+    while True:
+        t_pass = time.perf_counter()
+        sweep = None
+        if epoch % cfg.gap_every == 0 or epoch == cfg.max_passes:
+            sweep = oracles(list(range(n)), w)
+            calls += n
+            bad = sum(not a.exact for a in sweep)
+            inexact += bad
+            primal, dual, gap = _objectives(sweep, w, w_blocks, ell, lam, n)
+            trace.append(PassRecord(epoch, primal, dual, gap, n, bad, 0.0))
+            if gap <= cfg.gap_tolerance:
+                status = "converged"
+                break
+        if epoch == cfg.max_passes:
+            break
+        order = rng.permutation(n)
+        pass_calls = pass_bad = 0
+        for start in range(0, n, batch):
+            blocks = order[start:start + batch]
+            if sweep is not None and batch >= n:
+                answers = [sweep[i] for i in blocks]  # the gap sweep was at this same w
+            else:
+                answers = oracles(blocks.tolist(), w)
+                pass_calls += len(blocks)
+                pass_bad += sum(not a.exact for a in answers)
+            for i, ans in zip(blocks, answers):
+                w_s = ans.psi / (lam * n)
+                ell_s = ans.loss / n
+                d = w_blocks[i] - w_s
+                if cfg.line_search:
+                    num = lam * float(d @ w) - ell_blocks[i] + ell_s
+                    den = lam * float(d @ d)
+                    gamma = min(max(num / den, 0.0), 1.0) if den > 0 else float(num > 0)
+                else:
+                    gamma = 2.0 * n / (k + 2.0 * n)
+                new_wi = (1.0 - gamma) * w_blocks[i] + gamma * w_s
+                new_li = (1.0 - gamma) * ell_blocks[i] + gamma * ell_s
+                w = w + (new_wi - w_blocks[i])
+                ell += new_li - ell_blocks[i]
+                w_blocks[i], ell_blocks[i] = new_wi, new_li
+                w_avg = (k / (k + 2.0)) * w_avg + (2.0 / (k + 2.0)) * w
+                ell_avg = (k / (k + 2.0)) * ell_avg + (2.0 / (k + 2.0)) * ell
+                k += 1
+                if callback is not None:
+                    callback(k, w, w_avg)
+        calls += pass_calls
+        inexact += pass_bad
+        if trace and trace[-1].epoch == epoch:
+            last = trace[-1]
+            trace[-1] = PassRecord(last.epoch, last.primal, last.dual, last.gap,
+                                   last.oracle_calls + pass_calls,
+                                   last.inexact_oracles + pass_bad, time.perf_counter() - t_pass)
+        epoch += 1
+    final_primal, final_gap = trace[-1].primal, trace[-1].gap
+    w_out = w
+    if cfg.averaging and k > 0:
+        w_out = w_avg
+        sweep = oracles(list(range(n)), w_avg)
+        calls += n
+        inexact += sum(not a.exact for a in sweep)
+        final_primal, _, final_gap = _objectives(sweep, w_avg, None, ell_avg, lam, n)
+    return BCFWResult(w_out, w, lam, tuple(trace), final_gap, final_primal, status, epoch, k, calls,
+                      inexact, time.perf_counter() - t_start, cfg)
