@@ -36,7 +36,7 @@ class Multiclass:
     def loss_augmented(self, x, y_true, w):
         s = self.scores(x, w) + (np.arange(self.k) != int(y_true))
         y = int(np.argmax(s))
-        return SolveResult(np.array(y), float(s[y]), float(s[y]), "optimal")
+        return SolveResult(np.array(y), float(s[y]), float(s[y]), "optimal", 0, 0.0)
 
     def predict(self, x, w):
         return int(np.argmax(self.scores(x, w)))

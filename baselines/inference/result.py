@@ -1,9 +1,4 @@
-"""The one result type every solver of ``baselines/inference`` returns (style guide, "Shapes" 5).
-
-A solver never changes its return type with a flag: labels, objective, bound and status always
-come back in a :class:`SolveResult`. Approximate or time-limited solvers report a status other
-than ``"optimal"`` instead of raising.
-"""
+"""The one result type every solver of ``nyud.baselines.inference`` returns (style guide, "Shapes" 5)."""
 
 from __future__ import annotations
 
@@ -11,52 +6,61 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: statuses a solver may report
-STATUSES = ("optimal", "converged", "feasible", "iteration_limit", "time_limit")
+#: the values of :attr:`SolveResult.status`
+#: (``"time_limit"``: an exact solver such as the tree-cut ILP stopped by its time limit,
+#: holding a feasible but unproven solution)
+STATUSES = ("optimal", "converged", "iteration_limit", "time_limit")
 
 
 @dataclass(frozen=True)
 class SolveResult:
-    """The outcome of one solve.
+    """A labelling and how it was reached.
 
     Attributes
     ----------
     labels
-        The solution (its layout is the solver's: e.g. a tree cut's per-node class, 0 = not
-        selected).
+        The labelling, in the shape the energy's variables have (``(N,)`` or ``(H, W)``).
     energy
-        The solver's objective at ``labels`` (for maximisation problems: the score reached).
+        The energy of ``labels``, evaluated directly (``problem.energy(labels)``).
     bound
-        The best bound on the optimum the solver proved (``-inf``/``inf`` when it has none;
-        equal to ``energy`` when optimal).
+        A lower bound on the minimum energy; ``-inf`` when the solver has none.
     status
-        One of :data:`STATUSES`; anything but ``"optimal"``/``"converged"`` means the solution
-        is not proven optimal (e.g. a time limit stopped the solver).
+        ``"optimal"`` (proved), ``"converged"`` (no move improves: a local optimum of the move
+        space) or ``"iteration_limit"`` (stopped by the cycle/iteration cap).
     iterations
-        Solver iterations (nodes, passes, ...; 0 when the solver reports none).
+        Solver iterations done (for alpha-expansion: full cycles over the labels).
     seconds
         Wall time of the solve.
-    trace
-        Objective per iteration, when the solver records it.
     info
-        Solver-specific extras (e.g. the selected nodes of a tree cut).
+        Solver-specific extras (e.g. ``{"solver": "cp-sat"}``).
+
+    Maximisation problems (the tree cuts of :mod:`nyud.baselines.inference.tree_cut`) report
+    their score as ``energy`` and an *upper* bound on the best score as ``bound``.
+
+    trace
+        The energy after each step (for alpha-expansion: the initial energy, then one value
+        per expansion move); never rises for a descent method.
     """
 
     labels: np.ndarray
     energy: float
     bound: float
     status: str
-    iterations: int = 0
-    seconds: float = 0.0
+    iterations: int
+    seconds: float
     trace: tuple[float, ...] = ()
     info: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
     @property
     def gap(self) -> float:
-        """``|energy - bound|``: 0 for a proven optimum."""
-        return abs(self.energy - self.bound)
+        """``energy - bound`` (``inf`` without a bound)."""
+        return self.energy - self.bound
 
     @property
     def exact(self) -> bool:
-        """Whether the solution is proven optimal."""
-        return self.status in ("optimal", "converged")
+        """Whether the solution is proven optimal (what BCFW's guarantees need of an oracle)."""
+        return self.status == "optimal"

@@ -284,7 +284,7 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
         bound = sol.bound
         status = "optimal" if sol.status == "optimal" else "time_limit"
     labels = labels.astype(np.int64)
-    return SolveResult(labels, problem.score(labels), bound, status,
+    return SolveResult(labels, problem.score(labels), bound, status, iterations=0,
                        seconds=time.perf_counter() - t0, info={"solver": solver})
 
 
