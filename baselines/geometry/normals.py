@@ -56,3 +56,108 @@ def estimate_normals(points: np.ndarray, window: int = 9) -> np.ndarray:
     normal[~valid] = np.nan
     normal[~np.isfinite(norm[..., 0]) | (norm[..., 0] == 0)] = np.nan
     return normal.astype(np.float32)
+
+
+_PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def smallest_eigenpair(xx, xy, xz, yy, yz, zz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smallest two eigenvalues and the smallest eigenvalue's unit eigenvector of symmetric 3x3
+    matrices given by their six entries (arrays of one shape), in closed form.
+
+    Eigenvalues by the trigonometric solution of the characteristic cubic (Smith, CACM 1961):
+    with ``q = tr/3``, ``p = sqrt(|A - qI|_F^2 / 6)`` and ``r = det((A - qI)/p) / 2``,
+    ``l = q + 2p cos(acos(r)/3 + 2 pi k / 3)``. The eigenvector is the largest cross product of
+    two rows of ``A - l_min I``. Vectorised, it is ~20x faster than batched ``eigh``.
+    """
+    q = (xx + yy + zz) / 3.0
+    a, d, f = xx - q, yy - q, zz - q
+    off = xy * xy + xz * xz + yz * yz
+    p = np.sqrt((a * a + d * d + f * f + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    det = (a * (d * f - yz * yz) - xy * (xy * f - yz * xz) + xz * (xy * yz - d * xz)) / safe ** 3
+    phi = np.arccos(np.clip(det / 2.0, -1.0, 1.0)) / 3.0
+    lam_max = q + 2.0 * p * np.cos(phi)
+    lam_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    lam_mid = 3.0 * q - lam_max - lam_min
+    r0 = np.stack([xx - lam_min, xy, xz], axis=-1)
+    r1 = np.stack([xy, yy - lam_min, yz], axis=-1)
+    r2 = np.stack([xz, yz, zz - lam_min], axis=-1)
+    cands = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=0)
+    norms = np.linalg.norm(cands, axis=-1)
+    best = np.argmax(norms, axis=0)
+    vec = np.take_along_axis(cands, best[None, ..., None], axis=0)[0]
+    length = np.take_along_axis(norms, best[None], axis=0)[0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vec = vec / length[..., None]
+    vec[~(length > 0)] = np.nan
+    return lam_min, lam_mid, vec
+
+
+#: the ECCV'12 code's plane-fitting parameters (``Params.m``: ``params.planes.blockWidths`` and
+#: ``params.planes.relDepthThresh``; Silberman et al.'s release, public copy nazikus/nyu-seg)
+REFERENCE_BLOCK_WIDTHS = (1, 3, 6, 9)
+REFERENCE_REL_DEPTH_THRESH = 0.05
+
+
+def local_plane_normals(points: np.ndarray, block_widths: tuple[int, ...] = REFERENCE_BLOCK_WIDTHS,
+                        rel_depth_thresh: float = REFERENCE_REL_DEPTH_THRESH
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel local plane normals as the ECCV'12 code computes them, and their confidence.
+
+    The neighbours of pixel ``(u, v)`` are the pixels ``(u + a, v + b)`` with ``a, b`` in
+    ``{-w_k, ..., -w_1, 0, w_1, ..., w_k}`` (``block_widths`` ``w``; the reference's
+    ``[1 3 6 9]`` gives a sparse 9 x 9 stencil spanning 19 x 19 pixels) whose depth differs from
+    the pixel's by less than ``rel_depth_thresh`` times the pixel's depth, so a window never
+    straddles a depth discontinuity. With at least 3 such points the normal is the direction of
+    least variance of those points (their plane fit), and the confidence is
+    ``1 - sqrt(l_0 / l_1)`` of the two smallest eigenvalues (thesis Figure 7.1; reference
+    ``surfaces/compute_local_planes.m``, which reads the same two parameters). The reference
+    fits homogeneous points ``[x y z 1]``; this fits the centred points (the geometric plane
+    fit), which differs only in conditioning.
+
+    Returns ``(H, W, 3)`` float32 unit normals oriented towards the camera (NaN where fewer
+    than 3 neighbours pass) and ``(H, W)`` float32 confidences in ``[0, 1]`` (0 there).
+    """
+    h, w = points.shape[:2]
+    z = points[..., 2]
+    valid = np.isfinite(z)
+    offsets = sorted({0, *block_widths, *(-b for b in block_widths)})
+    pad = max(abs(o) for o in offsets)
+    # missing points sit far away (finite, so masked differences stay finite) and never pass
+    far = np.float32(1e6)
+    centre = np.ascontiguousarray(np.moveaxis(np.where(valid[..., None], points, far), -1, 0),
+                                  dtype=np.float32)
+    p = np.pad(centre, ((0, 0), (pad, pad), (pad, pad)), constant_values=far)
+    limit = np.where(valid, z * rel_depth_thresh, -1.0).astype(np.float32)
+    # moments of the neighbours relative to the centre point (small numbers: float32 is exact
+    # enough): count, sum d, sum d d^T (xx, xy, xz, yy, yz, zz)
+    acc = np.zeros((10, h, w), np.float32)
+    d = np.empty((3, h, w), np.float32)
+    prod = np.empty((h, w), np.float32)
+    with np.errstate(invalid="ignore"):
+        for dv in offsets:
+            for du in offsets:
+                np.subtract(p[:, pad + dv: pad + dv + h, pad + du: pad + du + w], centre, out=d)
+                ok = np.abs(d[2]) < limit
+                np.multiply(d, ok, out=d)
+                acc[0] += ok
+                acc[1:4] += d
+                for k, (a, b) in enumerate(_PAIRS):
+                    np.multiply(d[a], d[b], out=prod)
+                    acc[4 + k] += prod
+    count = acc[0]
+    enough = count >= 3
+    n = np.maximum(count, 1)
+    mean = acc[1:4] / n
+    cov = [acc[4 + k].astype(np.float64) / n - mean[a] * mean[b] for k, (a, b) in enumerate(_PAIRS)]
+    lam0, lam1, normal = smallest_eigenpair(*cov)
+    flip = np.einsum("hwc,hwc->hw", normal, np.nan_to_num(points)) > 0
+    normal[flip] *= -1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        conf = 1.0 - np.sqrt(np.clip(lam0, 0, None) / np.maximum(lam1, 1e-300))
+    conf = np.clip(np.nan_to_num(conf), 0.0, 1.0)
+    bad = ~enough | ~valid
+    normal[bad] = np.nan
+    conf[bad] = 0.0
+    return normal.astype(np.float32), conf.astype(np.float32)

@@ -50,6 +50,7 @@ def fit_plane(points: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
 
 
 def _inliers(points, normals, normal, offset, distance, cos_angle):
+    """Inlier mask; ``distance`` is a scalar or one threshold per point."""
     close = np.abs(points @ normal + offset) < distance
     if normals is not None:
         close &= np.abs(normals @ normal) > cos_angle
@@ -67,7 +68,8 @@ def ransac_planes(points: np.ndarray, normals: np.ndarray | None = None, *, max_
     points, normals
         ``(N, 3)`` points and their unit normals (``normals=None`` disables the normal test).
     distance
-        Point-to-plane inlier threshold (metres).
+        Point-to-plane inlier threshold (metres): a scalar, or ``(N,)`` one per point (the
+        ECCV'12 code's threshold grows with depth, ``0.0075 * Z``, as the Kinect's noise does).
     max_angle_deg
         Largest angle between a point's normal and the plane's for an inlier.
     min_inliers
@@ -83,6 +85,8 @@ def ransac_planes(points: np.ndarray, normals: np.ndarray | None = None, *, max_
     cos_angle = np.cos(np.radians(max_angle_deg))
     remaining = np.flatnonzero(np.isfinite(points).all(axis=1)
                                & (np.isfinite(normals).all(axis=1) if normals is not None else True))
+    per_point = np.ndim(distance) > 0
+    dist_of = (lambda idx: np.asarray(distance)[idx]) if per_point else (lambda idx: distance)
     planes: list[Plane] = []
     for _ in range(max_planes):
         if remaining.size < max(3, min_inliers):
@@ -98,13 +102,13 @@ def ransac_planes(points: np.ndarray, normals: np.ndarray | None = None, *, max_
             break
         n = n[ok] / norm[ok, None]
         d = -np.einsum("hc,hc->h", n, a[ok])
-        score = np.abs(p @ n.T + d) < distance
+        score = np.abs(p @ n.T + d) < (dist_of(sub)[:, None] if per_point else distance)
         if normals is not None:
             score &= np.abs(normals[sub] @ n.T) > cos_angle
         best = int(np.argmax(score.sum(axis=0)))
         normal, offset = n[best], float(d[best])
         mask = _inliers(points[remaining], None if normals is None else normals[remaining],
-                        normal, offset, distance, cos_angle)
+                        normal, offset, dist_of(remaining), cos_angle)
         if mask.sum() < 3:
             break
         # least-squares refit on the inliers (subsampled: the fit converges long before)
@@ -112,7 +116,7 @@ def ransac_planes(points: np.ndarray, normals: np.ndarray | None = None, *, max_
         fit_on = inl if inl.size <= 20000 else rng.choice(inl, 20000, replace=False)
         normal, offset, _ = fit_plane(points[fit_on].astype(np.float64))
         mask = _inliers(points[remaining], None if normals is None else normals[remaining],
-                        normal, offset, distance, cos_angle)
+                        normal, offset, dist_of(remaining), cos_angle)
         if mask.sum() < min_inliers:
             break
         planes.append(Plane(normal=normal, offset=offset, inliers=remaining[mask]))

@@ -20,7 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nyud.baselines.geometry.alignment import RoomAlignment, align_to_room
-from nyud.baselines.geometry.normals import estimate_normals
+from nyud.baselines.geometry.normals import (
+    REFERENCE_BLOCK_WIDTHS,
+    REFERENCE_REL_DEPTH_THRESH,
+    estimate_normals,
+    local_plane_normals,
+)
 from nyud.baselines.geometry.planes import Plane, ransac_planes
 from nyud.baselines.geometry.pointcloud import backproject, frame_depth
 from nyud.baselines.geometry.regions3d import RegionGeometry, region_geometry, split_regions
@@ -32,18 +37,37 @@ from nyud.records import Frame
 class GeometryConfig:
     """Parameters of the geometry pass (defaults suit 640x480 Kinect frames)."""
 
+    #: "local-planes" (the ECCV'12 code's stencil fit, :func:`.normals.local_plane_normals`) or
+    #: "box" (box-filtered derivatives, :func:`.normals.estimate_normals`, ``normal_window``)
+    normal_method: str = "local-planes"
+    block_widths: tuple[int, ...] = REFERENCE_BLOCK_WIDTHS
+    rel_depth_thresh: float = REFERENCE_REL_DEPTH_THRESH
     normal_window: int = 9
+    #: point-to-plane inlier distance (metres) when ``plane_distance_per_metre`` is None
     plane_distance: float = 0.03
-    plane_angle_deg: float = 25.0
-    max_planes: int = 8
-    #: smallest plane, as a fraction of the frame's valid points
-    min_plane_fraction: float = 0.02
+    #: inlier distance proportional to depth, ``0.0075 * Z`` as in the ECCV'12 code's
+    #: ``xyz2planes_ransac.m`` (the Kinect's depth noise grows with depth)
+    plane_distance_per_metre: float | None = 0.0075
+    #: largest angle between a point's normal and its plane's: the reference's
+    #: ``1 - |n . n_p| < 0.1``, i.e. acos(0.9) = 25.84 degrees
+    plane_angle_deg: float = 25.84
+    max_planes: int = 12
+    #: smallest plane, as a fraction of the frame's valid points (the reference keeps planes
+    #: of at least 2500 of a 640x480 frame's points: 0.81 %)
+    min_plane_fraction: float = 2500 / (640 * 480)
     #: points used for RANSAC (the planes' final inliers are counted on all points)
     ransac_points: int = 60000
     #: a floor plane must lie within this height of the lowest points (metres)
     floor_tolerance: float = 0.25
     #: smallest wall plane, as a fraction of the valid points
-    min_wall_fraction: float = 0.04
+    min_wall_fraction: float = 0.01
+    #: a wall is a room boundary (the reference's ``interpret_planes.m``): in its image
+    #: columns at least ``wall_column_coverage`` of the pixels lie on or in front of it ...
+    wall_column_coverage: float = 0.9
+    #: ... and it is vertical: ``|n_z| < 0.1`` (the reference's ``isVertical``, ``n_y^2 < 0.01``)
+    wall_max_up: float = 0.1
+    #: ... in at least this fraction of the image's columns
+    min_wall_columns: float = 0.02
     seed: int = 0
 
 
@@ -97,6 +121,32 @@ class SceneGeometry:
         return geos, index
 
 
+def is_room_boundary(plane: Plane, points: np.ndarray, tolerance: np.ndarray, shape: tuple[int, int], *,
+                     coverage: float = 0.9, min_columns: float = 0.02) -> bool:
+    """Whether a plane bounds the room: nothing is seen behind it over enough image columns.
+
+    A wall broken up by cabinets, shelves and pictures has few inliers, but everything in its
+    image columns is on it or in front of it (camera side). Following the ECCV'12 code's
+    ``interpret_planes.m`` (which tests the plane's extent, inliers plus occluders, for columns
+    covering 90 % of the image height), a column counts when at least ``coverage`` of its valid
+    points are no more than ``tolerance`` (per point) behind the plane; the plane is a boundary
+    when such columns, among those holding its inliers, make up ``min_columns`` of the width.
+    ``points`` are the ``(H * W, 3)`` room-frame points in the frame the plane was fitted in.
+    """
+    h, w = shape
+    signed = points @ plane.normal + plane.offset
+    # positive = the camera's side of the plane (the camera sits at the origin)
+    side = np.sign(plane.offset) if plane.offset != 0 else 1.0
+    valid = np.isfinite(signed)
+    not_behind = (np.where(valid, signed * side, 0.0) > -2 * tolerance) & valid
+    valid = valid.reshape(h, w)
+    frac = not_behind.reshape(h, w).sum(axis=0) / np.maximum(valid.sum(axis=0), 1)
+    own = np.zeros(h * w, bool)
+    own[plane.inliers] = True
+    has_inliers = own.reshape(h, w).sum(axis=0) >= max(3, int(0.02 * h))
+    return int((has_inliers & (frac >= coverage)).sum()) >= max(1, int(np.ceil(min_columns * w)))
+
+
 def relative_depth(depth: np.ndarray) -> np.ndarray:
     """Thesis section 4.2: depth divided by the farthest depth of its image column (NaN kept)."""
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -123,7 +173,10 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
     config = config or GeometryConfig()
     rng = np.random.default_rng(config.seed)
     points = backproject(depth, intrinsics)
-    normals = estimate_normals(points, config.normal_window)
+    if config.normal_method == "box":
+        normals = estimate_normals(points, config.normal_window)
+    else:
+        normals, _ = local_plane_normals(points, config.block_widths, config.rel_depth_thresh)
     alignment = align_to_room(normals, accel, camera=camera, rng=rng)
     room_points = alignment.to_room(points).astype(np.float32)
     room_normals = alignment.to_room(normals).astype(np.float32)
@@ -135,8 +188,13 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
     ransac_on = usable if usable.size <= config.ransac_points else rng.choice(usable, config.ransac_points, replace=False)
     scale = ransac_on.size / max(usable.size, 1)
     min_inliers = max(50, int(config.min_plane_fraction * n_valid * scale))
+    flat_depth = depth.ravel()
+    if config.plane_distance_per_metre is None:
+        inlier_distance = np.full(flat_depth.shape, config.plane_distance, np.float32)
+    else:
+        inlier_distance = (config.plane_distance_per_metre * np.nan_to_num(flat_depth)).astype(np.float32)
     found = ransac_planes(flat_pts[ransac_on], flat_n[ransac_on], max_planes=config.max_planes,
-                          distance=config.plane_distance, max_angle_deg=config.plane_angle_deg,
+                          distance=inlier_distance[ransac_on], max_angle_deg=config.plane_angle_deg,
                           min_inliers=min_inliers, rng=rng)
     # recount each plane's inliers on all pixels (first plane wins a pixel)
     plane_map = np.full(flat_pts.shape[0], -1, dtype=np.int16)
@@ -144,7 +202,7 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
     planes: list[Plane] = []
     for k, p in enumerate(found):
         free = usable[plane_map[usable] == -1]
-        close = (np.abs(flat_pts[free] @ p.normal + p.offset) < config.plane_distance) & \
+        close = (np.abs(flat_pts[free] @ p.normal + p.offset) < inlier_distance[free]) & \
                 (np.abs(flat_n[free] @ p.normal) > cos_t)
         plane_map[free[close]] = k
         planes.append(Plane(normal=p.normal, offset=p.offset, inliers=free[close]))
@@ -161,8 +219,10 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
 
     walls = []
     for p in planes:
-        if abs(p.normal[2]) < np.sin(np.radians(config.plane_angle_deg)) and \
-                p.size >= config.min_wall_fraction * n_valid:
+        if abs(p.normal[2]) < config.wall_max_up and \
+                p.size >= config.min_wall_fraction * n_valid and \
+                is_room_boundary(p, flat_pts, inlier_distance, depth.shape, coverage=config.wall_column_coverage,
+                                 min_columns=config.min_wall_columns):
             # the offset moves with the floor shift: n.(p - f e_z) + o' = 0
             walls.append((p.normal.copy(), float(p.offset + p.normal[2] * floor_height)))
     extent = np.nanpercentile(flat_pts[usable, :2], [2, 98], axis=0) if usable.size else np.zeros((2, 2))

@@ -57,6 +57,9 @@ from nyud.records import Frame
 class FeatureConfig:
     """Feature extraction shared by the support methods."""
 
+    #: surface normals of the geometry pass: the ECCV'12 code's local plane fits ("local-planes",
+    #: block widths [1 3 6 9], relative depth threshold 0.05) or box-filtered derivatives ("box")
+    normal_method: str = "local-planes"
     normal_window: int = 9
     sift_step: int = 12
     sift_size: int = 16
@@ -110,19 +113,23 @@ class SupportPipeline(Baseline):
         if hit is not None:
             hit.key = key
             return hit
-        scene = analyse_frame(frame, camera, GeometryConfig(normal_window=cfg.normal_window, seed=cfg.seed))
+        scene = analyse_frame(frame, camera, self.geometry_config())
         ff = frame_features(frame.rgb, regions, scene, sift_step=cfg.sift_step, sift_size=cfg.sift_size)
         ff.key = key
         cache.put(key, ff)
         return ff
+
+    def geometry_config(self) -> GeometryConfig:
+        cfg = self.config
+        return GeometryConfig(normal_method=cfg.normal_method, normal_window=cfg.normal_window, seed=cfg.seed)
 
     def feature_cache_key(self, frame: Frame, camera: CameraParams, regions: np.ndarray) -> str:
         """The feature cache key of a frame: its images and region map, and everything the features
         depend on (the geometry's ``seed`` seeds RANSAC subsampling; the full camera, since its
         rotation enters the gravity estimate)."""
         cfg = self.config
-        params = {"normal_window": cfg.normal_window, "sift_step": cfg.sift_step, "sift_size": cfg.sift_size,
-                  "seed": cfg.seed,
+        params = {"geometry": asdict(self.geometry_config()), "sift_step": cfg.sift_step,
+                  "sift_size": cfg.sift_size, "seed": cfg.seed,
                   "camera": camera.to_dict() if isinstance(camera, CameraParams) else asdict(camera),
                   "accel": None if frame.accel is None else [frame.accel.x, frame.accel.y, frame.accel.z]}
         depth = frame.filled_depth if frame.filled_depth is not None else frame.depth
