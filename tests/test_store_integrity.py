@@ -17,7 +17,7 @@ import pytest
 
 from nyud.capture import frames as frames_io
 from nyud.cli import main
-from nyud.errors import DatasetError, ValidationError
+from nyud.errors import ValidationError
 from nyud.records import Annotation
 from nyud.store import DatasetStore
 from tests.store_fixtures import NAMES, fill_version, make_annotation, make_frame
