@@ -25,4 +25,5 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 clean:
+	chmod -R u+w $(DEMO_DIR) 2>/dev/null || true
 	rm -rf $(DEMO_DIR) build dist *.egg-info

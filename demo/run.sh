@@ -13,6 +13,8 @@ export NYUD="$PWD/.venv/bin/nyud"
 export PY="$PWD/.venv/bin/python"
 export DATASETS="$DEMO/datasets"
 export NYUD_HOME="$DATASETS"
+# dataset versions are read-only (0555 folders): make them writable before removing
+chmod -R u+w "${DEMO:?}" 2>/dev/null || true
 rm -rf "${DEMO:?}"/*
 start=$(date +%s)
 for stage in demo/stages/[0-9]*.sh; do

@@ -85,9 +85,11 @@ def test_fill_command_names_the_frame_without_depth(tmp_path, capsys):
     blank = Frame(rgb=np.zeros((20, 20, 3), np.uint8), depth=np.full((20, 20), np.nan, np.float32),
                   frame_id="kitchen_0002/d-3.0-1", scene_id="kitchen_0002", scene_type="kitchen")
     frames_io.write_extracted_frame(folder, blank)
-    assert main(["--quiet", "fill", str(folder), "-o", str(tmp_path / "o"), "--method", "cross-bf"]) == 2
+    # reported per frame (issue 13): FAILED line, exit 1, and the report is still written
+    assert main(["--quiet", "fill", str(folder), "-o", str(tmp_path / "o"), "--method", "cross-bf"]) == 1
     err = capsys.readouterr().err
-    assert "kitchen_0002/d-3.0-1" in err and "no measured depth" in err
+    assert "FAILED kitchen_0002/d-3.0-1" in err and "no measured depth" in err
+    assert (tmp_path / "o" / "fill-report.json").is_file()
 
 
 @pytest.mark.slow
