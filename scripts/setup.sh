@@ -34,4 +34,4 @@ if [ ! -x .venv/bin/python ]; then
 fi
 echo "setup: installing nyud and its dependencies into .venv"
 .venv/bin/python -m pip install -q --upgrade pip setuptools wheel >/dev/null
-.venv/bin/python -m pip install -q -e ".[dev]"
+.venv/bin/python -m pip install -q -e ".[dev,cnn]"

@@ -1,0 +1,1 @@
+"""Thesis chapter 5: segmentation-tree methods (greedy and global tree inference)."""
