@@ -64,7 +64,40 @@ def markdown(table: Table, *, level: int = 3) -> str:
     if table.notes:
         out.append("")
         out.extend(f"- Note: {note}" for note in table.notes)
+    out.extend(_markdown_thesis(table))
     return "\n".join(out) + "\n"
+
+
+def thesis_heading(table: Table) -> str:
+    """The line that introduces a table's thesis rows."""
+    thesis = table.thesis
+    return (f"Reported in the thesis ({thesis.printed_as}, measured on {thesis.dataset} by the "
+            f"thesis's authors; {thesis.protocol}). Not measured by nyud, not ranked or averaged "
+            "with the rows above.")
+
+
+def _markdown_thesis(table: Table) -> list[str]:
+    thesis = table.thesis
+    if thesis is None:
+        return []
+    out = [""]
+    if thesis.plot_only:
+        out.append(f"*{thesis.printed_as} of the thesis gives these numbers only as a plot "
+                   f"({thesis.protocol}); there are no printed values to show.*")
+    rows = table.thesis_rows()
+    if rows:
+        spec = table.spec
+        out += [f"**{thesis_heading(table)}**", ""]
+        headers = list(spec.label_headers) + [column.title for column in spec.columns]
+        out.append("| " + " | ".join(_md_escape(h) for h in headers) + " |")
+        out.append("|" + "---|" * len(spec.label_headers) + "---:|" * len(spec.columns))
+        for labels, values in rows:
+            cells = [_md_escape(x) for x in labels] + [MISSING if v is None else v.text for v in values]
+            out.append("| " + " | ".join(cells) + " |")
+    if thesis.inconsistencies:
+        out.append("")
+        out.extend(f"- Thesis note: {text}" for text in thesis.inconsistencies)
+    return out
 
 
 _LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
@@ -109,10 +142,24 @@ def latex(table: Table) -> str:
         lines.append(" & ".join([latex_escape(x) for x in row.labels] + values) + r" \\")
     if not table.rows:
         lines.append(rf"\multicolumn{{{n_labels + len(spec.columns)}}}{{c}}{{no results yet}} \\")
+    thesis_rows = table.thesis_rows()
+    if thesis_rows:
+        lines.append(r"\midrule")
+        lines.append(rf"\multicolumn{{{n_labels + len(spec.columns)}}}{{l}}{{\emph{{"
+                     + latex_escape(f"Reported in the thesis ({table.thesis.dataset}, {table.thesis.printed_as})")
+                     + r"}} \\")
+        for labels, values in thesis_rows:
+            cells = [latex_escape(x) for x in labels]
+            cells += [latex_escape(MISSING if v is None else v.text) for v in values]
+            lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}"]
     caption = f"{spec.title}. {spec.caption} On {_provenance(table)}"
     if table.notes:
         caption += " " + " ".join(table.notes)
+    if thesis_rows:
+        caption += " " + thesis_heading(table)
+    if table.thesis is not None and table.thesis.inconsistencies:
+        caption += " " + " ".join(table.thesis.inconsistencies)
     lines += [rf"\caption{{{latex_escape(caption)}}}",
               rf"\label{{tab:nyud-{spec.id.replace('.', '-')}}}", r"\end{table}"]
     return "\n".join(lines) + "\n"
@@ -124,8 +171,9 @@ def dataframe(table: Table):
 
     spec = table.spec
     records = []
+    ours = f"nyud on {table.dataset}" if table.dataset else "nyud"
     for row in table.rows:
-        record: dict = dict(zip(spec.label_headers, row.labels))
+        record: dict = {"source": ours, **dict(zip(spec.label_headers, row.labels))}
         for column, cell in zip(spec.columns, row.cells):
             record[column.title] = None if cell is None else round(cell.mean, 6)
             if _has_spread(table, column):
@@ -133,7 +181,16 @@ def dataframe(table: Table):
                 record[f"{column.title} n"] = None if cell is None else cell.n
         record["methods"] = " ".join(dict.fromkeys(row.methods))
         records.append(record)
-    columns = list(spec.label_headers)
+    for labels, values in table.thesis_rows():
+        record = {"source": table.thesis.label, **dict(zip(spec.label_headers, labels))}
+        for column, value in zip(spec.columns, values):
+            record[column.title] = None if value is None else value.mean
+            if _has_spread(table, column):
+                record[f"{column.title} std"] = None if value is None else value.std
+                record[f"{column.title} n"] = None
+        record["methods"] = ""
+        records.append(record)
+    columns = ["source", *spec.label_headers]
     for column in spec.columns:
         columns.append(column.title)
         if _has_spread(table, column):

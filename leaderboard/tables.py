@@ -180,6 +180,23 @@ TABLES: tuple[TableSpec, ...] = (
         caption="Weighted coverage upper bound (%) of each proposal tree and the number of regions "
                 "it proposes per image (mean ± std over images)."),
     TableSpec(
+        "5.3", "A comparison of region-feature descriptors on ground truth regions", "5.9.3",
+        "semantic", ("Features",),
+        (ColumnSpec("Accuracy", "region_accuracy"),
+         ColumnSpec("Conf Matrix Mean Diagonal", "region_class_accuracy")),
+        tuple(_same(label, method, 2) for label, method in (
+            ("Normal Windows", "region-features-normal-windows"),
+            ("Mask-Blurred Windows", "region-features-mask-blurred-windows"),
+            ("Masked Windows [13]", "region-features-masked-windows"),
+            ("RGBD Features [32]", "region-features-rgbd"),
+            ("Sparse Coded Sift + RGBD Features [38]", "region-features-sift-rgbd"),
+            ("Unblurred Windows + RGBD Features", "region-features-unblurred-windows-rgbd"),
+            ("Mask-Blurred Windows + RGBD Features", "region-features-mask-blurred-windows-rgbd"),
+            ("Masked Windows + RGBD Features", "region-features-masked-windows-rgbd"))),
+        caption="Semantic class accuracy (%) of ground-truth instance regions from each region "
+                "descriptor: per region, and the mean diagonal of the confusion matrix; one "
+                "random train/val/test split of equal sizes."),
+    TableSpec(
         "5.4", "Segmentation results (weighted coverage)", "5.9.4", "instance", ("Algorithm",),
         (ColumnSpec("Weighted Coverage", "weighted_coverage"),),
         tuple(_same(label, method, 1) for label, method in (
@@ -292,10 +309,23 @@ class Table:
     rows: list[TableRow]
     missing_methods: list[str]
     notes: list[str]
+    #: the thesis's printed numbers of this table (shown beside ours, never mixed in)
+    thesis: Any = None
 
     @property
     def is_empty(self) -> bool:
         return not self.rows
+
+    def thesis_rows(self) -> list[tuple[tuple[str, ...], list]]:
+        """``[(row labels, [ThesisValue | None per column])]`` of the rows the thesis prints."""
+        if self.thesis is None or not self.thesis.rows:
+            return []
+        out = []
+        for row in self.spec.rows:
+            values = [self.thesis.value(row.labels, column.title) for column in self.spec.columns]
+            if any(v is not None for v in values):
+                out.append((row.labels, values))
+        return out
 
 
 def normalise_regions(value: Any) -> Any:
@@ -432,7 +462,9 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
               if cell is not None and not column.per_image}
     if counts and counts != {1}:
         notes.append(f"Values are means over {', '.join(map(str, sorted(counts)))} split sets.")
-    return Table(spec, dataset, dataset_hash, split, rows, missing, notes)
+    from nyud.leaderboard.thesis import thesis_table
+
+    return Table(spec, dataset, dataset_hash, split, rows, missing, notes, thesis_table(spec.id))
 
 
 def _mark_best(spec: TableSpec, rows: list[TableRow]) -> None:

@@ -33,7 +33,7 @@ def semantic(method, value, split_set, **kw):
 
 def test_every_thesis_table_is_specified_with_its_shape():
     shapes = {spec.id: (len(spec.rows), len(spec.columns)) for spec in TABLES}
-    assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (5, 2), "5.4": (6, 1),
+    assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (5, 2), "5.3": (8, 2), "5.4": (6, 1),
                       "5.5": (2, 1), "6.3": (3, 3), "6.4": (2, 4), "6.5": (5, 2), "7.3": (4, 4),
                       "7.4": (2, 4), "8.1": (2, 1)}
     assert TABLES_BY_ID["7.3"].methods == ["support-image-plane-rules", "support-structure-class-rules",
@@ -65,8 +65,12 @@ def test_table_4_1_mean_and_std_over_split_sets_latest_result_wins(store):
     assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 | 50.0 |" in text
     # every missing method is named; nothing else is in the table
     assert "semantic-depth-spin-unary" in text and "semantic-rgbd-sift-crf" in text
-    assert "Depth-SIFT |" not in text
-    assert text.count("\n| ") == 2  # header + the one row
+    ours, thesis = text.split("**Reported in the thesis")
+    assert "Depth-SIFT |" not in ours
+    assert ours.count("\n| ") == 2  # header + the one row
+    # the thesis's printed rows follow, separately, naming the dataset they were measured on
+    assert "Table 4.1, measured on NYU Depth V1" in thesis
+    assert "| RGB-SIFT (S_RGB) | 40.9 ± 3.0 | 43.4 ± 3.3 |" in thesis and thesis.count("\n| ") == 7
 
 
 def test_rows_with_partial_results_show_a_dash_and_a_note(store):
@@ -122,7 +126,10 @@ def test_empty_table_has_no_rows_and_says_so():
     assert "*No results for this table yet.*" in render.markdown(table)
     assert "No results yet for: completion-ccrf." in render.markdown(table)
     frame = pd.read_csv(io.StringIO(render.csv(table)))
-    assert list(frame.columns) == ["Algorithm", "Accuracy", "methods"] and frame.empty
+    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "methods"]
+    # no result of ours: only the thesis's two printed rows, marked as such
+    assert list(frame["source"]) == ["reported in the thesis (NYU Depth V2, Table 8.1)"] * 2
+    assert list(frame["Accuracy"]) == [62.6, 60.6]
 
 
 def test_csv_holds_numbers_and_latex_escapes(store):
