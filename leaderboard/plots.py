@@ -392,7 +392,8 @@ def _plans(results: Sequence, per_image_of) -> list[tuple[str, str, Callable[[],
         ("cub-vs-regions", "Weighted CUB against regions per image (thesis Table 5.2).",
          lambda: plot_cub_vs_regions(results, per_image_of)),
         ("boundary-band-error", "Pixel error in a band around the true boundary vs band width "
-         "(thesis Fig. 8.4).", lambda: plot_boundary_band_error(results)),
+         "(thesis Fig. 8.4). The thesis gives Figure 8.4 only as a plot (no printed numbers), so "
+         "no thesis values are shown beside ours.", lambda: plot_boundary_band_error(results)),
     ]
     for task in SUMMARY_METRICS:
         plans.append((f"{task}-summary", f"Headline {task} metrics per method.",

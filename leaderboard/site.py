@@ -157,49 +157,130 @@ def leaderboard_entries(results: Sequence, task: str) -> list[Entry]:
     return ranked + sorted(unranked, key=lambda e: e.method)
 
 
+def is_percent(key: str) -> bool:
+    """Is this metric a fraction, shown in per cent everywhere (pages, tables, ``leaderboard list``)?"""
+    return bool(PERCENT_HINT.search(key)) and not key.startswith("num_")
+
+
 def _fmt(key: str, value: float) -> str:
     if key == "splits":
         return f"{int(value)}"
-    if PERCENT_HINT.search(key) and 0.0 <= value <= 1.0:
+    if is_percent(key):
         return f"{value * 100:.1f}"
     return f"{value:.4g}"
 
 
+#: readable column names of metric keys (the key itself is the header's tooltip)
+METRIC_LABELS = {
+    "class_accuracy": "class accuracy", "pixel_accuracy": "pixel accuracy", "mean_iou": "mean IoU",
+    "fw_iou": "freq.-weighted IoU", "weighted_coverage": "weighted coverage",
+    "unweighted_coverage": "unweighted coverage", "support_type_agnostic": "type agnostic",
+    "support_type_aware": "type aware", "structure_accuracy": "overall accuracy",
+    "structure_mean_class_accuracy": "mean class accuracy", "weighted_cub": "weighted CUB",
+    "unweighted_cub": "unweighted CUB", "num_regions": "regions per image", "purity": "purity",
+    "completion_binary_accuracy": "completion accuracy (binary)",
+    "completion_scores_accuracy": "completion accuracy (scores at matched FPR)",
+    "mean_boundary_band_error": "mean band error", "region_accuracy": "region accuracy",
+    "region_class_accuracy": "region mean class accuracy",
+}
+
+
+def metric_label(key: str) -> str:
+    """``boundary_band_error[1]`` -> ``band 1 px``; known keys by :data:`METRIC_LABELS`."""
+    match = re.fullmatch(r"boundary_band_error\[(.+)\]", key)
+    if match:
+        return f"band {match.group(1)} px"
+    return METRIC_LABELS.get(key, key.replace("_", " "))
+
+
+def _metric_header(key: str) -> str:
+    unit = " (%)" if is_percent(key) else ""
+    return f'<th data-type="number" title="{_e(key)}">{_e(metric_label(key))}{unit}</th>'
+
+
+_ABSOLUTE = re.compile(r"^(/|[A-Za-z]:[\\/]|~/)")
+
+
+def scrub_paths(value):
+    """Local absolute paths in a (nested) value replaced by their last component: published pages
+    never show where files were on the machine that scored them."""
+    if isinstance(value, str):
+        if _ABSOLUTE.match(value):
+            return "…/" + re.split(r"[\\/]", value.rstrip("/\\"))[-1]
+        return value
+    if isinstance(value, dict):
+        return {k: scrub_paths(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [scrub_paths(v) for v in value]
+    return value
+
+
 def _config_text(config: dict) -> str:
+    config = scrub_paths(config)
     return ", ".join(f"{k}={json.dumps(v)}" for k, v in sorted(config.items())) or "—"
 
 
-def leaderboard_table(entries: Sequence[Entry], task: str) -> str:
+def _variants(entries: Sequence[Entry]) -> dict[int, int]:
+    """``id(entry) -> n`` numbering the configs of a method that has several (1, 2, ...)."""
+    by_method: dict[str, list[Entry]] = {}
+    for entry in entries:
+        by_method.setdefault(entry.method, []).append(entry)
+    out = {}
+    for members in by_method.values():
+        configs = list(dict.fromkeys(json.dumps({k: v for k, v in e.config.items() if k != "regions"},
+                                                sort_keys=True) for e in members))
+        if len(configs) > 1:
+            for e in members:
+                out[id(e)] = configs.index(json.dumps({k: v for k, v in e.config.items() if k != "regions"},
+                                                      sort_keys=True)) + 1
+    return out
+
+
+def leaderboard_table(entries: Sequence[Entry], task: str, *, table_id: str | None = None) -> str:
+    """One ranked table (one dataset version, split and region source). The config is on the
+    method page (linked); a method with several configs shows "config n"."""
     metric_keys = list(dict.fromkeys(k for e in entries for k in e.metrics if k != "splits"))
     primary = PRIMARY[task][0]
     if primary in metric_keys:
         metric_keys.remove(primary)
         metric_keys.insert(0, primary)
-    head = ['<th data-type="number">rank</th>', '<th data-type="text">method</th>',
-            '<th data-type="text">config</th>']
-    for key in metric_keys:
-        unit = " (%)" if PERCENT_HINT.search(key) else ""
-        head.append(f'<th data-type="number">{_e(key)}{unit}</th>')
-    head += ['<th data-type="number">splits</th>', '<th data-type="text">dataset version</th>',
-             '<th data-type="text">date</th>']
+    head = ['<th data-type="number">rank</th>', '<th data-type="text">method</th>']
+    head += [_metric_header(key) for key in metric_keys]
+    head += ['<th data-type="number" title="split sets averaged">split sets</th>',
+             '<th data-type="text">scored</th>']
+    variants = _variants(entries)
     rows = []
     for entry in entries:
+        variant = variants.get(id(entry))
+        anchor = f"#result-{entry.results[-1].id}"
+        label = _e(entry.method) + (f' <span class="muted">config {variant}</span>' if variant else "")
         cells = [f'<td class="num" data-value="{entry.rank if entry.rank is not None else ""}">'
                  f'{entry.rank if entry.rank is not None else "—"}</td>',
-                 f'<td><a href="{method_slug(entry.method)}">{_e(entry.method)}</a></td>',
-                 f'<td>{_e(_config_text(entry.config))}</td>']
+                 f'<td class="method" data-value="{_e(entry.method)}"><a href="{method_slug(entry.method)}{anchor}">'
+                 f"{label}</a></td>"]
         for key in metric_keys:
             if key in entry.metrics:
                 value = entry.metrics[key]
                 cells.append(f'<td class="num" data-value="{value!r}">{_fmt(key, value)}</td>')
             else:
                 cells.append('<td class="num" data-value="">—</td>')
-        cells += [f'<td class="num" data-value="{int(entry.metrics["splits"])}">{int(entry.metrics["splits"])}</td>',
-                  f'<td>{_e(entry.dataset)}</td>',
-                  f'<td data-value="{_e(entry.date)}">{_e(entry.date[:16].replace("T", " "))}</td>']
+        n = int(entry.metrics["splits"])
+        cells += [f'<td class="num" data-value="{n}">{n}</td>',
+                  f'<td data-value="{_e(entry.date)}">{_e(entry.date[:10])}</td>']
         rows.append("<tr>" + "".join(cells) + "</tr>")
-    return (f'<table class="sortable" id="leaderboard-{task}"><thead><tr>{"".join(head)}</tr></thead>'
-            f'<tbody>{"".join(rows)}</tbody></table>')
+    ident = f' id="{_e(table_id)}"' if table_id else f' id="leaderboard-{task}"'
+    return (f'<div class="scroll"><table class="sortable"{ident}><thead><tr>{"".join(head)}</tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table></div>')
+
+
+def entry_groups(results: Sequence, task: str) -> list[tuple[tuple[str, str, str], list[Entry]]]:
+    """Leaderboard rows of a task, ranked within each (dataset version, split, region source):
+    results on different data or regions are never ranked together."""
+    groups: dict[tuple[str, str, str], list] = {}
+    for result in results:
+        if result.task == task:
+            groups.setdefault((result.dataset, result.split, region_source(result)), []).append(result)
+    return [(key, leaderboard_entries(members, task)) for key, members in groups.items()]
 
 
 # -- pieces ------------------------------------------------------------------------------------
@@ -207,8 +288,55 @@ def _figure_html(plot, root: Path) -> str:
     png = next((p for p in plot.files if p.suffix == ".png"), plot.files[0])
     svg = next((p for p in plot.files if p.suffix == ".svg"), None)
     link = f' (<a href="{_href(svg.relative_to(root))}">SVG</a>)' if svg else ""
-    return (f'<figure><img src="{_href(png.relative_to(root))}" alt="{_e(plot.title)}">'
+    return (f'<figure><img src="{_href(png.relative_to(root))}" alt="{_e(plot.title)}" loading="lazy">'
             f'<figcaption>{_e(plot.caption)}{link}</figcaption></figure>')
+
+
+def _header_rows(spec) -> str:
+    header = ""
+    if any(c.group for c in spec.columns):
+        spans: list[list] = []
+        for column in spec.columns:
+            if spans and spans[-1][0] == column.group:
+                spans[-1][1] += 1
+            else:
+                spans.append([column.group, 1])
+        header += ("<tr>" + f'<th colspan="{len(spec.label_headers)}"></th>'
+                   + "".join(f'<th colspan="{n}">{_e(g)}</th>' for g, n in spans) + "</tr>")
+    header += ("<tr>" + "".join(f'<th data-type="text">{_e(h)}</th>' for h in spec.label_headers)
+               + "".join(f'<th data-type="number">{_e(c.header)}</th>' for c in spec.columns) + "</tr>")
+    return header
+
+
+def _thesis_body(table) -> str:
+    """The thesis's printed rows as a separate, marked ``tbody`` (never sorted with ours)."""
+    from nyud.leaderboard.render import MISSING, thesis_heading
+
+    rows = table.thesis_rows()
+    if not rows:
+        return ""
+    width = len(table.spec.label_headers) + len(table.spec.columns)
+    body = [f'<tr class="thesis-head"><th colspan="{width}">{_e(thesis_heading(table))}</th></tr>']
+    for labels, values in rows:
+        cells = [f"<td>{_e(label)}</td>" for label in labels]
+        cells += [f'<td class="num">{_e(MISSING if v is None else v.text)}</td>' for v in values]
+        body.append('<tr class="thesis">' + "".join(cells) + "</tr>")
+    return f'<tbody class="thesis">{"".join(body)}</tbody>'
+
+
+def _thesis_notes(table) -> str:
+    thesis = table.thesis
+    if thesis is None:
+        return ""
+    parts = [f'<p class="thesis-note">Thesis: {_e(text)}</p>' for text in thesis.inconsistencies]
+    return "\n".join(parts)
+
+
+def _downloads(table, root: Path, tables_dir: Path) -> str:
+    stem = tables_dir / (table.dataset or "") / table.spec.slug
+    links = " · ".join(f'<a href="{_href(stem.with_suffix("." + s).relative_to(root))}">{s}</a>'
+                       for s in ("md", "tex", "csv"))
+    return f'<p class="muted">Download: {links}</p>'
 
 
 def _table_html(table, root: Path, tables_dir: Path) -> str:
@@ -216,92 +344,127 @@ def _table_html(table, root: Path, tables_dir: Path) -> str:
 
     spec = table.spec
     parts = [f'<h2 id="{_e(spec.slug)}-{_e(table.dataset)}">Table {_e(spec.id)}: {_e(spec.title)}</h2>',
-             f'<p class="muted">{_e(spec.caption)} Thesis section {_e(spec.section)}; dataset '
+             f'<p class="muted">{_e(spec.caption)} Thesis section {_e(spec.section)}; ours measured on '
              f'{_e(table.dataset)}, split {_e(table.split)}.</p>']
-    if table.rows:
-        groups = any(c.group for c in spec.columns)
-        header = ""
-        if groups:
-            spans: list[list] = []
-            for column in spec.columns:
-                if spans and spans[-1][0] == column.group:
-                    spans[-1][1] += 1
-                else:
-                    spans.append([column.group, 1])
-            header += ("<tr>" + f'<th colspan="{len(spec.label_headers)}"></th>'
-                       + "".join(f'<th colspan="{n}">{_e(g)}</th>' for g, n in spans) + "</tr>")
-        header += ("<tr>" + "".join(f'<th data-type="text">{_e(h)}</th>' for h in spec.label_headers)
-                   + "".join(f'<th data-type="number">{_e(c.header)}</th>' for c in spec.columns) + "</tr>")
-        body = []
-        for row in table.rows:
-            cells = [f"<td>{_e(label)}</td>" for label in row.labels]
-            for column, cell in zip(spec.columns, row.cells):
-                value = "" if cell is None else repr(cell.mean)
-                css = "num best" if cell is not None and cell.best else "num"
-                cells.append(f'<td class="{css}" data-value="{value}">{_e(format_cell(table, column, cell))}</td>')
-            body.append("<tr>" + "".join(cells) + "</tr>")
-        parts.append(f'<table class="sortable"><thead>{header}</thead><tbody>{"".join(body)}</tbody></table>')
-    else:
-        parts.append('<p class="note">No results for this table yet.</p>')
+    body = []
+    for row in table.rows:
+        cells = [f"<td>{_e(label)}</td>" for label in row.labels]
+        for column, cell in zip(spec.columns, row.cells):
+            value = "" if cell is None else repr(cell.mean)
+            css = "num best" if cell is not None and cell.best else "num"
+            cells.append(f'<td class="{css}" data-value="{value}">{_e(format_cell(table, column, cell))}</td>')
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    ours = (f'<tbody class="ours"><tr class="ours-head"><th colspan="{len(spec.label_headers) + len(spec.columns)}">'
+            f'Measured by nyud on {_e(table.dataset)}</th></tr>' + "".join(body) + "</tbody>")
+    # our rows first (tBodies[0], what a header click sorts), then the thesis's, apart
+    parts.append(f'<div class="scroll"><table class="sortable results" data-table="{_e(spec.id)}"><thead>{_header_rows(spec)}</thead>'
+                 f'{ours}{_thesis_body(table)}</table></div>')
     parts.extend(f'<p class="note">{_e(note)}</p>' for note in table.notes)
-    stem = tables_dir / (table.dataset or "") / spec.slug
-    links = " · ".join(f'<a href="{_href(stem.with_suffix("." + s).relative_to(root))}">{s}</a>'
-                       for s in ("md", "tex", "csv"))
-    parts.append(f'<p class="muted">Download: {links}</p>')
-    return "\n".join(parts)
+    parts.append(_thesis_notes(table))
+    parts.append(_downloads(table, root, tables_dir))
+    return "\n".join(p for p in parts if p)
 
 
-def _method_page(method: str, results: Sequence, store) -> str:
+def _empty_table_html(table, root: Path, tables_dir: Path) -> str:
+    """One item of the "not run yet" list: the table, its methods, and the thesis's numbers."""
+    spec = table.spec
+    methods = ", ".join(f"<code>{_e(m)}</code>" for m in spec.methods)
+    thesis = ""
+    if table.thesis is not None and (table.thesis_rows() or table.thesis.plot_only):
+        if table.thesis_rows():
+            thesis = (f'<details><summary>Numbers reported in the thesis ({_e(table.thesis.dataset)})</summary>'
+                      f'<div class="scroll"><table class="results" data-table="{_e(spec.id)}"><thead>{_header_rows(spec)}</thead>'
+                      f"{_thesis_body(table)}</table></div>{_thesis_notes(table)}</details>")
+        else:
+            thesis = f'<p class="muted">{_e(table.thesis.printed_as)} of the thesis is a plot only.</p>'
+    return (f'<li id="{_e(spec.slug)}-{_e(table.dataset)}"><b>Table {_e(spec.id)}</b>: {_e(spec.title)} '
+            f'<span class="muted">(section {_e(spec.section)}, task {_e(spec.task)})</span>; methods: '
+            f"{methods}. {thesis}</li>")
+
+
+def _metrics_rows(metrics: dict) -> str:
+    flat = _flat_metrics(metrics)
+    return "".join(f'<tr><td title="{_e(k)}">{_e(metric_label(k))}{" (%)" if is_percent(k) else ""}</td>'
+                   f'<td class="num">{_e(_fmt(k, v))}</td></tr>' for k, v in flat.items())
+
+
+def _method_page(method: str, results: Sequence, store, drawings: Sequence, root: Path) -> str:
     summary = "".join(
         f'<li><a href="#result-{r.id}">result {r.id}</a>: <a href="task-{_e(r.task)}.html">{_e(r.task)}</a> '
-        f"on {_e(r.dataset)}, {_e(r.split)} / {_e(r.split_set)}, config {_e(_config_text(r.config))}, "
-        f"scored {_e(r.scored_at)}</li>" for r in results)
-    parts = [f"<p>{len(results)} recorded result(s) of <code>{_e(method)}</code>:</p><ul>{summary}</ul>"]
+        f"on {_e(r.dataset)}, {_e(r.split)} / {_e(r.split_set)}, regions {_e(region_source(r).replace('_', ' '))}, "
+        f"scored {_e(r.scored_at[:10])}</li>" for r in results)
+    parts = [f"<p>{len(results)} recorded result(s) of <code>{_e(method)}</code>. Fractions are in per cent.</p>"
+             f"<ul>{summary}</ul>"]
+    if drawings:
+        parts.append("<h2>Visual results</h2><p class=\"muted\">Fixed test frames (the first annotated "
+                     "frames of the test split by id, the same for every method), drawn from the "
+                     "method's submission.</p>" + "".join(_figure_html(p, root) for p in drawings))
     for result in results:
         per_image = store.per_image(result.id)
+        extra = scrub_paths({k: v for k, v in result.extra.items() if k != "frames_without_annotation"})
         provenance = [("result id", result.id), ("task", result.task), ("dataset", result.dataset),
                       ("dataset content hash", result.dataset_hash), ("split", result.split),
                       ("split set", result.split_set), ("nyud version", result.nyud_version),
                       ("scored at", result.scored_at), ("recorded at", result.recorded_at)]
-        provenance += [(key, json.dumps(value)) for key, value in sorted(result.extra.items())]
+        provenance += [(key, json.dumps(value, ensure_ascii=False)) for key, value in sorted(extra.items())]
         parts.append(f'<h2 id="result-{result.id}">Result {result.id}: {_e(result.task)} on '
                      f'{_e(result.dataset)} ({_e(result.split)}, {_e(result.split_set)})</h2>')
-        parts.append("<table>" + "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in provenance)
-                     + "</table>")
-        parts.append("<h3>Config</h3><pre>" + _e(json.dumps(result.config, indent=2, sort_keys=True)) + "</pre>")
-        scalar = _flat_metrics(result.metrics)
+        parts.append('<div class="scroll"><table class="kv">' + "".join(
+            f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in provenance) + "</table></div>")
+        parts.append("<h3>Config</h3><pre>" + _e(json.dumps(scrub_paths(result.config), indent=2, sort_keys=True, ensure_ascii=False))
+                     + "</pre>")
         parts.append("<h3>Metrics</h3><table><tr><th>metric</th><th>value</th></tr>"
-                     + "".join(f'<tr><td>{_e(k)}</td><td class="num">{v:.6g}</td></tr>' for k, v in scalar.items())
-                     + "</table>")
-        structured = {k: v for k, v in result.metrics.items() if k not in scalar and isinstance(v, list | dict)}
+                     + _metrics_rows(result.metrics) + "</table>")
+        scalar = _flat_metrics(result.metrics)
+        structured = {k: v for k, v in result.metrics.items()
+                      if k not in scalar and k != "boundary_band_error" and isinstance(v, list | dict)}
         for key, value in structured.items():
-            parts.append(f"<details><summary>{_e(key)}</summary><pre>{_e(json.dumps(value))}</pre></details>")
+            parts.append(f"<details><summary>{_e(metric_label(key))}</summary><pre>{_e(json.dumps(value))}</pre></details>")
         if per_image:
-            keys = list(dict.fromkeys(k for values in per_image.values() for k in values))
+            keys = list(dict.fromkeys(k for values in per_image.values() for k in _flat_metrics(values)))
             rows = list(per_image.items())
             shown = rows[:MAX_PER_IMAGE_ROWS]
-            head = '<th data-type="text">frame</th>' + "".join(f'<th data-type="number">{_e(k)}</th>' for k in keys)
+            head = '<th data-type="text">frame</th>' + "".join(_metric_header(k) for k in keys)
             body = []
             for frame_id, values in shown:
+                flat = _flat_metrics(values)
                 cells = [f"<td>{_e(frame_id)}</td>"]
                 for key in keys:
-                    value = values.get(key)
-                    if isinstance(value, int | float) and math.isfinite(value):
-                        cells.append(f'<td class="num" data-value="{value!r}">{value:.4g}</td>')
+                    if key in flat:
+                        cells.append(f'<td class="num" data-value="{flat[key]!r}">{_fmt(key, flat[key])}</td>')
                     else:
                         cells.append('<td class="num" data-value="">—</td>')
                 body.append("<tr>" + "".join(cells) + "</tr>")
             more = (f'<p class="muted">First {len(shown)} of {len(rows)} frames; all are in '
                     f"<code>nyud leaderboard list --json</code>.</p>") if len(rows) > len(shown) else ""
             parts.append(f"<details><summary>Per-image metrics ({len(rows)} frames)</summary>"
-                         f'<table class="sortable"><thead><tr>{head}</tr></thead><tbody>{"".join(body)}'
-                         f"</tbody></table>{more}</details>")
+                         f'<div class="scroll"><table class="sortable"><thead><tr>{head}</tr></thead><tbody>{"".join(body)}'
+                         f"</tbody></table></div>{more}</details>")
     return "\n".join(parts)
+
+
+def _skipped_html(skipped: Sequence[tuple[str, str]]) -> str:
+    """Skipped plots, grouped by reason (one line per reason, the plots named)."""
+    if not skipped:
+        return ""
+    by_reason: dict[str, list[str]] = {}
+    for name, why in skipped:
+        by_reason.setdefault(why, []).append(name)
+    items = "".join(f"<li>{_e(why)}: <span class=\"muted\">{_e(', '.join(names))}</span></li>"
+                    for why, names in by_reason.items())
+    return (f"<details><summary>Not drawn: {len(skipped)} plot(s) without data "
+            f"({len(by_reason)} reason(s))</summary><ul>{items}</ul></details>")
+
+
+def _best(entries: Sequence[Entry], task: str) -> Entry | None:
+    primary = PRIMARY[task][0]
+    ranked = [e for e in entries if e.rank == 1 and primary in e.metrics]
+    return ranked[0] if ranked else None
 
 
 # -- the site ----------------------------------------------------------------------------------
 def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
-               datasets_root: str | Path | None = None) -> Path:
+               datasets_root: str | Path | None = None, submissions_root: str | Path | None = None) -> Path:
     """Write the whole site (tables and plots included); returns the index page's path."""
     from nyud.leaderboard.plots import write_plots
     from nyud.leaderboard.tables import write_tables
@@ -320,67 +483,132 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         written.append(root / "static" / name)
     tables_report = write_tables(store, root / "tables", dataset=dataset, split=split)
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
-                               datasets_root=datasets_root)
+                               datasets_root=datasets_root, submissions_root=submissions_root)
     results = store.results(dataset=dataset, split=split)
     tasks = [t for t in TASKS if any(r.task == t for r in results)]
+    versions = list(dict.fromkeys((r.dataset, r.dataset_hash) for r in results))
 
-    # task pages
+    def page(title: str, body: str) -> str:
+        return _page(title, body, tasks=tasks)
+
+    # dataset statistics pages (nyud.leaderboard.dataset_page, when installed)
+    dataset_pages: dict[str, str] = {}
+    try:
+        from nyud.leaderboard.dataset_page import dataset_slug, write_dataset_pages
+    except ImportError:
+        write_dataset_pages = None
+    if write_dataset_pages is not None and datasets_root is not None:
+        pages = write_dataset_pages(root, [v for v, _ in versions], datasets_root, page)
+        for ref, files in pages.items():
+            dataset_pages[ref] = dataset_slug(ref)
+            written += list(files)
+
+    # task pages: one ranked table per dataset version, split and region source
+    groups_by_task = {task: entry_groups(results, task) for task in tasks}
+    visuals = [p for p in plots_report.plots if p.method]
     for task in tasks:
-        entries = leaderboard_entries(results, task)
         primary, higher = PRIMARY[task]
-        body = [f'<p>Ranked by <code>{_e(primary)}</code> ({"higher" if higher else "lower"} is better); '
-                f"metrics are means over split sets. Click a column header to sort.</p>",
-                leaderboard_table(entries, task)]
+        body = [f'<p>Ranked by <b>{_e(metric_label(primary))}</b> ({"higher" if higher else "lower"} is '
+                "better), within each dataset version and region source; metrics in per cent, means "
+                "over split sets. Click a column header to sort; a method's config and per-image "
+                "values are on its page.</p>"]
+        for (name_version, part, regions), entries in groups_by_task[task]:
+            slug = re.sub(r"[^A-Za-z0-9]+", "-", f"{task}-{name_version}-{regions}")
+            body.append(f"<h2>{_e(name_version)} <span class=\"muted\">split {_e(part)}, "
+                        f"{_e(regions.replace('_', ' '))} regions</span></h2>")
+            body.append(leaderboard_table(entries, task, table_id=f"leaderboard-{slug}"))
+        related = [t for t in tables_report.tables if t.spec.task == task and not t.is_empty]
+        if related:
+            body.append("<p>Thesis tables of this task (with the numbers reported in the thesis): "
+                        + ", ".join(f'<a href="tables.html#{_e(t.spec.slug)}-{_e(t.dataset)}">Table {_e(t.spec.id)}</a>'
+                                    for t in related) + ".</p>")
         prefixes = TASK_PLOTS[task]
-        figures = [p for p in plots_report.plots if p.name.split("/", 1)[-1].startswith(prefixes)]
+        figures = [p for p in plots_report.plots
+                   if not p.method and p.name.split("/", 1)[-1].startswith(prefixes)]
         if figures:
             body.append("<h2>Plots</h2>" + "".join(_figure_html(p, root) for p in figures))
-        write(root / f"task-{task}.html", _page(f"{task.capitalize()} leaderboard", "\n".join(body),
-                                                            tasks=tasks))
+        write(root / f"task-{task}.html", page(f"{task.capitalize()} leaderboard", "\n".join(body)))
 
-    # tables page
-    body = ['<p>The thesis\'s results tables regenerated from the results store. Rows without '
-            "results are left out and named in the notes; no number is filled in.</p>"]
-    body += [_table_html(t, root, root / "tables") for t in tables_report.tables]
+    # tables page: tables with results first; empty ones folded into one list
+    filled = [t for t in tables_report.tables if not t.is_empty]
+    empty = [t for t in tables_report.tables if t.is_empty]
+    body = ["<p>The thesis's results tables regenerated from the results store. Under each table, "
+            "separately, the numbers <b>reported in the thesis</b> (measured by its authors on NYU "
+            "Depth V1 or V2, as named): they are not measured here and never ranked or averaged "
+            "with ours. Rows without results are left out and named in the notes; no number is "
+            "filled in.</p>"]
+    body += [_table_html(t, root, root / "tables") for t in filled]
+    if empty:
+        body.append(f'<h2 id="not-run-yet">Not run yet ({len(empty)} tables)</h2>'
+                    '<p class="muted">No recorded result has these tables\' methods yet.</p><ul class="not-run">'
+                    + "".join(_empty_table_html(t, root, root / "tables") for t in empty) + "</ul>")
     if not tables_report.tables:
         body.append('<p class="note">The results store holds no results yet.</p>')
-    write(root / "tables.html", _page("Benchmark tables", "\n".join(body), tasks=tasks))
+    write(root / "tables.html", page("Benchmark tables", "\n".join(body)))
 
     # plots page
-    body = ["".join(_figure_html(p, root) for p in plots_report.plots) or "<p>No plots.</p>"]
-    if plots_report.skipped:
-        body.append("<h2>Not drawn</h2><ul>" + "".join(f"<li><b>{_e(n)}</b>: {_e(why)}</li>"
-                                                      for n, why in plots_report.skipped) + "</ul>")
-    write(root / "plots.html", _page("Plots", "\n".join(body), tasks=tasks))
+    shown = [p for p in plots_report.plots if not p.method]
+    body = ["".join(_figure_html(p, root) for p in shown) or "<p>No plots.</p>"]
+    if visuals:
+        body.append(f"<p>{len(visuals)} drawing(s) of predictions are on the method pages.</p>")
+    body.append(_skipped_html(plots_report.skipped))
+    write(root / "plots.html", page("Plots", "\n".join(body)))
 
     # method pages
     by_method: dict[str, list] = {}
     for result in results:
         by_method.setdefault(result.method, []).append(result)
     for method, members in by_method.items():
+        mine = [p for p in visuals if p.method == method]
         write(root / method_slug(method),
-                          _page(f"Method {method}", _method_page(method, members, store), tasks=tasks))
+              page(f"Method {method}", _method_page(method, members, store, mine, root)))
 
-    # index
-    counts = {t: sum(r.task == t for r in results) for t in tasks}
-    versions = list(dict.fromkeys((r.dataset, r.dataset_hash) for r in results))
+    # index: per task and dataset version, the best method and its headline number
     body = ["<p>Scored results of methods on NYU-Depth-style datasets, recorded with "
-            "<code>nyud score --record</code> or <code>nyud leaderboard add</code>.</p>"]
+            "<code>nyud score --record</code> or <code>nyud leaderboard add</code>. Fractions in per cent. "
+            'The thesis\'s own numbers are on the <a href="tables.html">tables page</a>, marked '
+            '"reported in the thesis".</p>']
     if tasks:
-        body.append("<h2>Tasks</h2><ul>" + "".join(
-            f'<li><a href="task-{t}.html">{_e(t)}</a>: {counts[t]} result(s)</li>' for t in tasks) + "</ul>")
+        rows = []
+        for task in tasks:
+            primary, higher = PRIMARY[task]
+            for (name_version, _part, regions), entries in groups_by_task[task]:
+                best = _best(entries, task)
+                count = sum(len(e.results) for e in entries)
+                number = _fmt(primary, best.metrics[primary]) if best else "—"
+                who = (f'<a href="{method_slug(best.method)}">{_e(best.method)}</a>' if best else "—")
+                rows.append(f'<tr><td><a href="task-{task}.html">{_e(task)}</a></td><td>{_e(name_version)}</td>'
+                            f"<td>{_e(regions.replace('_', ' '))}</td><td>{who}</td>"
+                            f'<td class="num">{number}</td><td>{_e(metric_label(primary))}'
+                            f'{" (%)" if is_percent(primary) else ""}, {"higher" if higher else "lower"} is better</td>'
+                            f'<td class="num">{count}</td><td class="num">{len(entries)}</td></tr>')
+        body.append("<h2>Best per task</h2>"
+                    '<div class="scroll"><table class="sortable" id="best"><thead><tr>'
+                    '<th data-type="text">task</th><th data-type="text">dataset version</th>'
+                    '<th data-type="text">regions</th><th data-type="text">best method</th>'
+                    '<th data-type="number">headline</th><th data-type="text">headline metric</th>'
+                    '<th data-type="number">results</th><th data-type="number">methods</th>'
+                    f'</tr></thead><tbody>{"".join(rows)}</tbody></table></div>')
     else:
         body.append('<p class="note">The results store holds no results yet.</p>')
     if versions:
-        body.append("<h2>Dataset versions</h2><ul>" + "".join(
-            f"<li>{_e(v)} <span class=\"muted\">content hash {_e(h)}</span></li>" for v, h in versions) + "</ul>")
+        items = []
+        for v, h in versions:
+            stats = (f' · <a href="{_href(dataset_pages[v])}">statistics</a>' if v in dataset_pages
+                     else ' · <span class="muted">statistics page not written (dataset not in the store '
+                          "given with --store)</span>")
+            n = sum(r.dataset == v for r in results)
+            items.append(f"<li><b>{_e(v)}</b>: {n} result(s){stats} "
+                         f'<span class="muted">content hash {_e(h[:19])}…</span></li>')
+        body.append("<h2>Dataset versions</h2><ul>" + "".join(items) + "</ul>")
     if by_method:
-        body.append("<h2>Methods</h2><ul>" + "".join(
+        body.append("<h2>Methods</h2><ul class=\"columns\">" + "".join(
             f'<li><a href="{method_slug(m)}">{_e(m)}</a></li>' for m in sorted(by_method)) + "</ul>")
-    body.append('<h2>More</h2><ul><li><a href="tables.html">benchmark tables of the thesis</a></li>'
+    body.append(f'<h2>More</h2><ul><li><a href="tables.html">benchmark tables of the thesis</a> '
+                f"({len(filled)} with results, {len(empty)} not run yet)</li>"
                 '<li><a href="plots.html">plots</a></li></ul>')
     index = root / "index.html"
-    write(index, _page("nyud leaderboard", "\n".join(body), tasks=tasks))
+    write(index, page("nyud leaderboard", "\n".join(body)))
     written += tables_report.files + [path for plot in plots_report.plots for path in plot.files]
     _forget_stale(root, written)
     return index

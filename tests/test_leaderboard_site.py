@@ -70,7 +70,9 @@ def test_site_pages_escape_and_link(store, tmp_path):
     assert index == tmp_path / "site" / "index.html"
     page = (tmp_path / "site" / "task-support.html").read_text()
     assert "<script>alert(1)" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
-    assert 'href="method-support-lp.html"' in page and "regions=&quot;segmentation&quot;" in page
+    assert 'href="method-support-lp.html#result-' in page and "segmentation regions" in page
+    assert "regions=" not in page  # the config is on the method page, not in the ranking
+    assert ">type aware (%)</th>" in page and 'title="support_type_aware"' in page
     method = (tmp_path / "site" / "method-support-lp.html").read_text()
     assert "fixture@1.0.0" in method and "dataset content hash" in method and "scored at" in method
     for name in ("tables.html", "plots.html", "task-semantic.html", "task-extent.html", "static/sort.js"):
@@ -79,6 +81,41 @@ def test_site_pages_escape_and_link(store, tmp_path):
     assert "http://" not in html_text and "https://" not in html_text  # nothing from the network
     tables = (tmp_path / "site" / "tables.html").read_text()
     assert "Energy Min (LP)" in tables and "No results yet for: semantic-rgb-sift-srgb-unary" in tables
+    # tables with results first, then one folded "not run yet" list naming the methods
+    assert tables.index("Table 7.3") < tables.index("Not run yet") < tables.index("Table 5.4")
+    assert "<code>instance-jia</code>" in tables
+    assert tables.count("reported in the thesis") >= 1 and "measured on NYU Depth V2" in tables
+    extent = (tmp_path / "site" / "task-extent.html").read_text()
+    assert ">band 1 px (%)</th>" in extent and "boundary_band_error[1]</th>" not in extent
+
+
+def test_index_shows_the_best_method_per_task_and_dataset(store, tmp_path):
+    fill(store)
+    index = write_site(store, tmp_path / "site").read_text()
+    index = index[index.index('id="best"'):]
+    row = index[index.index('<a href="task-support.html">support</a>'):]
+    row = row[: row.index("</tr>")]
+    assert "ground truth" in row and "support-lp" in row and ">73.0<" in row  # type aware, %
+    extent = index[index.index('<a href="task-extent.html">extent</a>'):]
+    assert "extent-ccrf" in extent[: extent.index("</tr>")] and "lower is better" in extent
+
+
+def test_published_pages_carry_no_local_paths(store, tmp_path):
+    store.add(support("support-lp", 0.7, 0.6, config={"cache": "/home/someone/cache", "k": 3},
+                      submission={"path": "/home/someone/work/submissions/support-lp", "kind": "folder"}))
+    write_site(store, tmp_path / "site")
+    for page in (tmp_path / "site").glob("*.html"):
+        text = page.read_text()
+        assert "/home/someone" not in text, page.name
+    method = (tmp_path / "site" / "method-support-lp.html").read_text()
+    assert "…/support-lp" in method and "…/cache" in method
+
+
+def test_scrub_paths():
+    from nyud.leaderboard.site import scrub_paths
+
+    assert scrub_paths({"a": ["/x/y/z.zip", "rel/path"], "b": "C:\\data\\m.zip", "c": 2}) == \
+        {"a": ["…/z.zip", "rel/path"], "b": "…/m.zip", "c": 2}
 
 
 def test_html_cli_prints_index(store, tmp_path, capsys):
@@ -120,26 +157,63 @@ def _images_loaded(driver):
         "return Array.from(document.images).map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0]);")
 
 
+def _overflow(driver):
+    return driver.execute_script(
+        "return [document.documentElement.scrollWidth, document.documentElement.clientWidth];")
+
+
+SCREENSHOTS = Path(__file__).resolve().parents[1] / "test-output" / "screenshots"
+
+
 @pytest.mark.slow
 @pytest.mark.browser
 def test_pages_in_headless_chromium(store, tmp_path, browser):
+    """Every page: no console errors, every image loaded, no horizontal overflow at 1,280 px,
+    thesis rows in each table that has them; a screenshot of each page is saved for review
+    (test-output/screenshots/, NYUD_SCREENSHOTS to choose the folder)."""
+    import os
+
     from selenium.webdriver.common.by import By
 
     fill(store)
     index = write_site(store, tmp_path / "site")
     site = index.parent
-    for page in ["index.html", "tables.html", "plots.html", "method-support-lp.html",
-                 *(p.name for p in sorted(site.glob("task-*.html")))]:
+    shots = Path(os.environ.get("NYUD_SCREENSHOTS", SCREENSHOTS))
+    shots.mkdir(parents=True, exist_ok=True)
+    pages = sorted(p.name for p in site.glob("*.html"))
+    assert {"index.html", "tables.html", "plots.html", "method-support-lp.html"} <= set(pages)
+    browser.set_window_size(1280, 1000)
+    for page in pages:
         browser.get((site / page).as_uri())
         assert browser.execute_script("return document.readyState") == "complete"
         assert _console_errors(browser) == [], page
         images = _images_loaded(browser)
         assert all(ok for _src, ok in images), (page, images)
+        width, client = _overflow(browser)
+        assert width <= client, f"{page} overflows horizontally at 1,280 px: {width} > {client}"
+        height = browser.execute_script("return document.documentElement.scrollHeight")
+        browser.set_window_size(1280, min(max(height + 120, 600), 6000))
+        assert browser.save_screenshot(str(shots / (page[:-5] + ".png")))
+        browser.set_window_size(1280, 1000)
     browser.get((site / "plots.html").as_uri())
     assert len(_images_loaded(browser)) >= 5  # plots really are on the page
 
+    # every table with thesis numbers shows them, in their own marked body
+    browser.get((site / "tables.html").as_uri())
+    from nyud.leaderboard.thesis import thesis_tables
+
+    filled = browser.find_elements(By.CSS_SELECTOR, "table.sortable.results")
+    assert {t.get_attribute("data-table") for t in filled} >= {"4.1", "7.3", "7.4"}
+    for details in browser.find_elements(By.CSS_SELECTOR, "ul.not-run details"):
+        details.find_element(By.TAG_NAME, "summary").click()  # open the folded thesis tables
+    for table in browser.find_elements(By.CSS_SELECTOR, "table.results"):
+        table_id = table.get_attribute("data-table")
+        rows = table.find_elements(By.CSS_SELECTOR, "tbody.thesis tr.thesis")
+        assert len(rows) == len(thesis_tables()[table_id].rows), table_id
+        assert "reported in the thesis" in table.text.lower(), table_id
+
     browser.get((site / "task-support.html").as_uri())
-    table = browser.find_element(By.ID, "leaderboard-support")
+    table = browser.find_element(By.CSS_SELECTOR, "table.sortable")
 
     def column(name):
         headers = [h.text.replace("▲", "").replace("▼", "").strip() for h in table.find_elements(By.CSS_SELECTOR, "thead th")]
@@ -147,21 +221,19 @@ def test_pages_in_headless_chromium(store, tmp_path, browser):
         return [row.find_elements(By.TAG_NAME, "td")[index].text for row in table.find_elements(By.CSS_SELECTOR, "tbody tr")]
 
     assert column("method")[0] == "support-lp"  # ranked by type-aware accuracy
-    header = next(h for h in table.find_elements(By.CSS_SELECTOR, "thead th") if h.text.startswith("support_type_agnostic"))
+    header = next(h for h in table.find_elements(By.CSS_SELECTOR, "thead th") if h.text.startswith("type agnostic"))
     header.click()
     assert header.get_attribute("aria-sort") == "ascending"
-    values = [float(v) for v in column("support_type_agnostic (%)")]
-    assert values == sorted(values) and values[0] == 55.0
+    values = [float(v) for v in column("type agnostic (%)")]
+    assert values == sorted(values) and values[0] == 64.0
     header.click()
     assert header.get_attribute("aria-sort") == "descending"
-    assert [float(v) for v in column("support_type_agnostic (%)")] == sorted(values, reverse=True)
+    assert [float(v) for v in column("type agnostic (%)")] == sorted(values, reverse=True)
     method_header = next(h for h in table.find_elements(By.CSS_SELECTOR, "thead th") if h.text.startswith("method"))
     method_header.click()
     assert column("method") == sorted(column("method"))
     assert _console_errors(browser) == []
-    screenshot = tmp_path / "task-support.png"
-    assert browser.save_screenshot(str(screenshot)) and screenshot.stat().st_size > 1000
-    print(f"screenshot: {screenshot}")  # pytest keeps tmp_path of the last runs
+    print(f"screenshots: {shots}")
 
 
 # -- demo stage --------------------------------------------------------------------------------
@@ -194,7 +266,7 @@ def test_demo_stage_on_fixture_results(tmp_path):
     assert f"leaderboard page:        {index}" in outputs
     assert (demo / "leaderboard" / "tables" / "fixture@1.0.0" / "table-7.3.tex").is_file()
     assert (demo / "leaderboard" / "plots" / "fixture@1.0.0" / "support-summary.svg").is_file()
-    assert "plot not drawn:" in done.stdout and "tables: fixture@1.0.0: no results yet" in done.stdout
+    assert "plots not drawn (no data yet):" in done.stdout and "tables: fixture@1.0.0: no results yet" in done.stdout
 
 
 def test_demo_stage_without_results_says_so(tmp_path):

@@ -197,7 +197,8 @@ def test_cli_add_list_remove(tmp_path, capsys, monkeypatch):
     assert "not valid JSON" in capsys.readouterr().err
     assert main(["leaderboard", "list", "--db", str(db), "--task", "support"]) == 0
     listing = capsys.readouterr().out
-    assert "support-lp" in listing and "support_type_aware" in listing
+    assert "support-lp" in listing and "support_type_aware (%)" in listing
+    assert " 25.0" in listing and "0.25" not in listing  # make_result's 0.25, in per cent
     assert main(["leaderboard", "list", "--db", str(db), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)[0]["id"] == 1
     assert main(["leaderboard", "remove", "1", "--db", str(db)]) == 0

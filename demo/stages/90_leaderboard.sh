@@ -12,8 +12,12 @@ mkdir -p "$OUT"
 "$NYUD" --quiet leaderboard tables --db "$DB" -o "$OUT/tables" > "$OUT/tables.log"
 sed -n 's/^note: /tables: /p' "$OUT/tables.log"
 "$NYUD" --quiet leaderboard plots --db "$DB" -o "$OUT/plots" > "$OUT/plots.log"
-sed -n 's/^skipped /plot not drawn: /p' "$OUT/plots.log"
-INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT")"
+# one summary line: plots whose methods have no results yet are not drawn (reasons in the log)
+skipped=$(grep -c '^skipped ' "$OUT/plots.log" || true)
+if [ "$skipped" -gt 0 ]; then
+    echo "plots not drawn (no data yet): $skipped; why, plot by plot: $OUT/plots.log"
+fi
+INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" ${SUBMISSIONS:+--submissions "$SUBMISSIONS"})"
 echo "leaderboard index page: $INDEX"
 echo "leaderboard tables:      $OUT/tables/README.md (Markdown, LaTeX, CSV)" >> "$DEMO/OUTPUTS.txt"
 echo "leaderboard plots:       $OUT/plots (PNG, SVG)" >> "$DEMO/OUTPUTS.txt"

@@ -67,7 +67,10 @@ def register(subparsers) -> None:
                          help="only results on this dataset (default: every dataset version)")
         cmd.add_argument("--split", default="test", help="evaluation split (default: test)")
         if name != "tables":
-            add_store_argument(cmd)  # the dataset store the support drawings read frames from
+            add_store_argument(cmd)  # the dataset store the drawings read frames from
+            cmd.add_argument("--submissions", type=Path, default=None, metavar="DIR",
+                             help="folder of submissions (DIR/<method>) for the per-method drawings "
+                                  "when a result's recorded submission path is gone")
         cmd.set_defaults(func={"tables": run_tables, "plots": run_plots, "html": run_html}[name])
 
 
@@ -118,11 +121,17 @@ def run_list(args) -> int:
             return 0
         import pandas as pd
 
+        from nyud.leaderboard.site import is_percent
+
+        def shown(key: str, value: float):
+            return (f"{key} (%)", round(100 * value, 1)) if is_percent(key) else (key, round(value, 4))
+
         rows = [{"id": r.id, "method": r.method, "task": r.task, "dataset": r.dataset,
                  "split": r.split, "split_set": r.split_set, "scored_at": r.scored_at,
-                 **{key: round(value, 4) for key, value in scalar_metrics(r.metrics).items()}}
+                 **dict(shown(key, value) for key, value in scalar_metrics(r.metrics).items())}
                 for r in results]
         print(pd.DataFrame(rows).fillna("").to_string(index=False))
+        print("fractions in per cent (%); --json gives the stored values")
     return 0
 
 
@@ -148,7 +157,7 @@ def run_plots(args) -> int:
 
     with _open(args) as store:
         report = write_plots(store, args.output, dataset=args.dataset, split=args.split,
-                             datasets_root=store_root(args))
+                             datasets_root=store_root(args), submissions_root=args.submissions)
     for line in report.lines():
         print(line)
     return 0
@@ -159,7 +168,7 @@ def run_html(args) -> int:
 
     with _open(args) as store:
         index = write_site(store, args.output, dataset=args.dataset, split=args.split,
-                           datasets_root=store_root(args))
+                           datasets_root=store_root(args), submissions_root=args.submissions)
     print(index)
     return 0
 
