@@ -35,6 +35,22 @@ def dense_sift(gray: np.ndarray, *, step: int = 8, size: int = 16) -> tuple[np.n
     return pos, np.clip(np.round(desc), 0, 255).astype(np.uint8)
 
 
+def sift_at(gray: np.ndarray, points: np.ndarray, *, size: int = 40) -> np.ndarray:
+    """``(N, 128)`` float32 OpenCV SIFT descriptors of a uint8 grey image at given ``(row, col)``
+    points, with keypoint diameter ``size`` and orientation 0 (upright, as dense SIFT).
+
+    OpenCV drops no keypoint whose patch lies inside the image (:func:`..grid.grid_points`
+    keeps patches inside); any it does drop raise ``ValueError`` rather than misalign rows.
+    """
+    if len(points) == 0:
+        return np.zeros((0, 128), np.float32)
+    keypoints = [cv2.KeyPoint(float(c), float(r), float(size)) for r, c in points]
+    kept, desc = cv2.SIFT_create().compute(gray, keypoints)
+    if desc is None or len(kept) != len(points):
+        raise ValueError(f"OpenCV SIFT dropped {len(points) - len(kept or ())} of {len(points)} keypoints")
+    return desc.astype(np.float32)
+
+
 def region_descriptors(rgb: np.ndarray, regions: np.ndarray, *, step: int = 8,
                        size: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """Dense SIFT of a frame with the region id under each keypoint (0 = none dropped)."""

@@ -1,0 +1,290 @@
+"""The registered semantic baselines of thesis Tables 4.1-4.3 (names fixed in docs/leaderboard.md).
+
+One implementation, :class:`SemanticBaseline` (the chapter-4 model of :mod:`.model`); each
+registered name is that class with other config defaults (:data:`METHODS`, one row per name):
+
+================================================  ====================  ========  ========  =========
+name                                              descriptor            S         prior     transitions
+================================================  ====================  ========  ========  =========
+``semantic-rgb-sift-srgb-{unary,crf}``            rgb-sift              S_RGB     none      none
+``semantic-rgb-sift-{unary,crf}``                 rgb-sift              S_RGBD    none      none
+``semantic-depth-sift-{unary,crf}``               depth-sift            S_RGBD    none      none
+``semantic-depth-spin-{unary,crf}``               depth-spin            S_RGBD    none      none
+``semantic-rgbd-sift-{unary,crf}``                rgbd-sift             S_RGBD    none      none
+``semantic-rgb-sift-depth-spin-{unary,crf}``      rgb-sift-depth-spin   S_RGBD    none      none
+``semantic-rgb-sift-2d-prior-{unary,crf}``        rgb-sift              S_RGBD    2d        none
+``semantic-rgbd-sift-2d-prior-{unary,crf}``       rgbd-sift             S_RGBD    2d        none
+``semantic-rgbd-sift-3d-prior-{unary,crf}``       rgbd-sift             S_RGBD    3d        none
+``semantic-rgbd-sift-3d-prior-abs-{unary,crf}``   rgbd-sift             S_RGBD    3d-abs    none
+``semantic-rgbd-sift-3d-prior-crf-<edges>``       rgbd-sift             S_RGBD    3d        rgb, depth, rgb-depth, sp, sp-rgb, sp-depth
+================================================  ====================  ========  ========  =========
+
+``-unary`` predicts the per-pixel argmin of the unary (Unary Only), ``-crf`` minimises eq. 4.1.
+Per-frame features (descriptor parts, superpixels) are cached as ``.npz`` under
+``<--cache>/semantic/`` keyed on the frame's images, camera, accelerometer and every setting they
+depend on, so the thirty-odd variant x split trainings extract each frame once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from nyud.baselines.geometry.normals import estimate_normals
+from nyud.baselines.geometry.pointcloud import backproject, frame_depth
+from nyud.baselines.interface import Baseline, BaselineConfig, FramePrediction, TrainingSet
+from nyud.baselines.semantic.appearance import MLPConfig
+from nyud.baselines.semantic.descriptors import KINDS, DescriptorConfig
+from nyud.baselines.semantic.model import (
+    FrameInputs,
+    FrameParts,
+    ModelConfig,
+    SemanticModel,
+    frame_parts,
+)
+from nyud.baselines.semantic.potentials import TransitionConfig
+from nyud.baselines.semantic.superpixels import SuperpixelConfig
+from nyud.camera import CameraParams
+from nyud.errors import UserError
+from nyud.io import atomic_write_bytes, npz_bytes
+from nyud.progress import track
+from nyud.records import Frame
+
+#: bump when a per-frame feature's computation changes (invalidates cached entries)
+FEATURE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SemanticConfig(BaselineConfig):
+    """Flat config of every semantic baseline (``--set KEY=VALUE``); see docs/semantic.md."""
+
+    #: one of rgb-sift, depth-sift, depth-spin, rgbd-sift, rgb-sift-depth-spin
+    descriptor: str = "rgbd-sift"
+    #: superpixels the descriptors are pooled over: rgb (S_RGB) or rgbd (S_RGBD)
+    superpixels: str = "rgbd"
+    #: none, 2d, 3d, 3d-abs
+    prior: str = "none"
+    #: unary (per-pixel argmin) or crf (alpha-expansion on eq. 4.1)
+    inference: str = "crf"
+    #: none, rgb, depth, rgb-depth, sp, sp-rgb, sp-depth (eq. 4.5 variants)
+    transitions: str = "none"
+    connectivity: int = 4
+    #: class set the labels are predicted (and scored) in: nyuv1, nyu13, nyu40, ...
+    classes: str = "nyuv1"
+    stride: int = 10
+    patch: int = 40
+    #: dictionary atoms (the authors' released code: 1000) and OMP non-zeros per code
+    atoms: int = 256
+    nonzero: int = 3
+    dictionary_samples: int = 20000
+    hidden: int = 1000
+    mlp_alpha: float = 1e-4
+    mlp_max_iter: int = 200
+    n_segments: int = 300
+    compactness: float = 10.0
+    depth_weight: float = 20.0
+    eta0: float = 100.0
+    max_cycles: int = 10
+    seed: int = 0
+
+
+def model_config(cfg: SemanticConfig, n_classes: int) -> ModelConfig:
+    """The model's nested config, built in one place from the flat Baseline config."""
+    return ModelConfig(
+        descriptor=cfg.descriptor, superpixels=cfg.superpixels, prior=cfg.prior, inference=cfg.inference,
+        transitions=cfg.transitions, n_classes=n_classes,
+        descriptors=DescriptorConfig(stride=cfg.stride, patch=cfg.patch),
+        segmentation=SuperpixelConfig(n_segments=cfg.n_segments, compactness=cfg.compactness,
+                                      depth_weight=cfg.depth_weight),
+        transition=TransitionConfig(eta0=cfg.eta0, connectivity=cfg.connectivity),
+        mlp=MLPConfig(hidden=cfg.hidden, alpha=cfg.mlp_alpha, max_iter=cfg.mlp_max_iter, seed=cfg.seed),
+        atoms=cfg.atoms, nonzero=cfg.nonzero, dictionary_samples=cfg.dictionary_samples,
+        max_cycles=cfg.max_cycles, seed=cfg.seed)
+
+
+def frame_inputs(frame: Frame, camera: CameraParams, *, normals: bool) -> FrameInputs:
+    """A frame as the model's arrays: filled depth if present; levelled with the accelerometer
+    (identity rotation when the frame has none)."""
+    from nyud.capture.gravity import estimate_gravity
+
+    depth = frame_depth(frame)
+    points = backproject(depth, camera.rgb)
+    alignment = np.eye(3) if frame.accel is None else estimate_gravity(frame.accel, camera).alignment_rgb
+    return FrameInputs(rgb=frame.rgb, depth=depth, points3d=points,
+                       normals=estimate_normals(points) if normals else None, alignment=alignment)
+
+
+def frame_labels(annotation, classes: str) -> np.ndarray:
+    """The annotation's labels in the class set (names without a class -> 0, not trained on)."""
+    from nyud.annotations.vocab import map_labels
+
+    return map_labels(annotation.labels, annotation.names, to=classes, unknown=0)
+
+
+class NpzFrameCache:
+    """Per-frame arrays as ``.npz`` files under ``directory`` (no cache when ``directory`` is None)."""
+
+    def __init__(self, directory: str | Path | None) -> None:
+        self.directory = None if directory is None else Path(directory)
+
+    def fetch(self, key: str, compute):
+        if self.directory is None:
+            return compute()
+        path = self.directory / key[:2] / f"{key}.npz"
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return data["value"]
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+            value = np.asarray(compute())
+            atomic_write_bytes(path, npz_bytes({"value": value}))
+            return value
+
+
+def _digest(*items) -> str:
+    h = hashlib.sha256()
+    for item in items:
+        if isinstance(item, np.ndarray):
+            a = np.ascontiguousarray(item)
+            h.update(str((a.dtype.str, a.shape)).encode())
+            h.update(a.tobytes())
+        else:
+            h.update(json.dumps(item, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+class SemanticBaseline(Baseline):
+    """The chapter-4 model behind the Baseline interface (module docstring)."""
+
+    name = "semantic-crf"
+    task = "semantic"
+    classes = "nyuv1"
+    summary = "thesis ch.4: sparse-coded descriptors over superpixels, location priors, Potts CRF"
+    Config = SemanticConfig
+
+    def __init__(self, config: SemanticConfig | None = None) -> None:
+        super().__init__(config)
+        from nyud.annotations.vocab import class_names
+
+        self.classes = self.config.classes  # the declared class set of the predictions
+        self.class_names = class_names(self.config.classes)
+        self.model_config = model_config(self.config, len(self.class_names))
+        #: the CLI attaches a feature cache (anything with a ``directory``) here
+        self.cache = None
+
+    # -- features ---------------------------------------------------------------------------------
+    def _store(self) -> NpzFrameCache:
+        directory = getattr(self.cache, "directory", None)
+        return NpzFrameCache(None if directory is None else Path(directory) / "semantic")
+
+    def features(self, frame: Frame, camera: CameraParams, regions=None) -> FrameParts:
+        """The frame's :class:`FrameParts` (cached per part; ``regions`` is ignored: the dask
+        prefetch of :mod:`nyud.baselines.parallel` calls it this way)."""
+        cfg = self.model_config
+        x = frame_inputs(frame, camera, normals="spin" in KINDS[cfg.descriptor])
+        store = self._store()
+        frame_key = (x.rgb, np.nan_to_num(x.depth, nan=-1.0), camera.to_dict(), np.round(x.alignment, 9),
+                     FEATURE_VERSION)
+
+        def part(name, compute):
+            settings = dataclasses.asdict(cfg.descriptors)
+            return store.fetch(_digest("part", name, settings, *frame_key), compute)
+
+        def superpixels(which, compute):
+            return store.fetch(_digest("superpixels", which, dataclasses.asdict(cfg.segmentation), *frame_key),
+                               compute)
+
+        return frame_parts(x, cfg, part_source=part, superpixel_source=superpixels)
+
+    # -- Baseline ---------------------------------------------------------------------------------
+    def fit(self, train: TrainingSet) -> None:
+        data = []
+        for sample in track(train, total=len(train), desc=f"{self.name}: features"):
+            if sample.annotation is None:
+                continue
+            data.append((self.features(sample.frame, train.camera), frame_labels(sample.annotation, self.classes)))
+        if not data:
+            raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
+                            got=f"{len(train)} frames")
+        self.model_ = SemanticModel(self.model_config).fit(data)
+
+    def predict(self, frame: Frame, *, camera: CameraParams, regions=None) -> FramePrediction:
+        if not hasattr(self, "model_"):
+            raise UserError(f"{self.name} is not trained", field="model", expected="fit() first", got="untrained")
+        parts = self.features(frame, camera)
+        x = frame_inputs(frame, camera, normals=False)
+        labels, info = self.model_.predict(parts, x)
+        return FramePrediction(labels=labels, info={**info, "classes": self.classes})
+
+    def state(self) -> dict:
+        """Arrays only (``codebook_*``, ``prior``, ``mlp_*``) plus the class names."""
+        return {"arrays": self.model_.state(), "class_names": list(self.class_names)}
+
+    def set_state(self, state: dict) -> None:
+        if list(state["class_names"]) != list(self.class_names):
+            raise ValueError(f"the state's classes are not {self.classes}")
+        self.model_ = SemanticModel.from_state(self.model_config, dict(state["arrays"]))
+
+
+def state_npz(model: SemanticBaseline) -> bytes:
+    """The trained state as one ``.npz`` (what an arrays-only artifact stores)."""
+    buffer = io.BytesIO()
+    np.savez(buffer, **model.state()["arrays"])
+    return buffer.getvalue()
+
+
+#: registered name -> (summary, config defaults); docs/leaderboard.md fixes the names
+METHODS: dict[str, tuple[str, dict]] = {}
+
+
+def _add(stem: str, summary: str, **defaults) -> None:
+    METHODS[f"{stem}-unary"] = (f"{summary}, unary only", {**defaults, "inference": "unary"})
+    METHODS[f"{stem}-crf"] = (f"{summary}, CRF without spatial transitions", {**defaults, "inference": "crf"})
+
+
+_add("semantic-rgb-sift-srgb", "Table 4.1/4.2: RGB-SIFT on S_RGB", descriptor="rgb-sift", superpixels="rgb")
+_add("semantic-rgb-sift", "Table 4.1: RGB-SIFT on S_RGBD", descriptor="rgb-sift")
+_add("semantic-depth-sift", "Table 4.1: Depth-SIFT", descriptor="depth-sift")
+_add("semantic-depth-spin", "Table 4.1: Depth-SPIN", descriptor="depth-spin")
+_add("semantic-rgbd-sift", "Table 4.1/4.2: RGBD-SIFT", descriptor="rgbd-sift")
+_add("semantic-rgb-sift-depth-spin", "Table 4.1: RGB-SIFT/D-SPIN", descriptor="rgb-sift-depth-spin")
+_add("semantic-rgb-sift-2d-prior", "Table 4.2: RGB-SIFT + 2D priors", descriptor="rgb-sift", prior="2d")
+_add("semantic-rgbd-sift-2d-prior", "Table 4.2: RGBD-SIFT + 2D priors", descriptor="rgbd-sift", prior="2d")
+_add("semantic-rgbd-sift-3d-prior", "Table 4.2: RGBD-SIFT + 3D priors", descriptor="rgbd-sift", prior="3d")
+_add("semantic-rgbd-sift-3d-prior-abs", "Table 4.2: RGBD-SIFT + 3D priors (abs)", descriptor="rgbd-sift",
+     prior="3d-abs")
+for _suffix, _variant, _title in (("rgb-edges", "rgb", "RGB edges"), ("depth-edges", "depth", "Depth edges"),
+                                  ("rgb-depth-edges", "rgb-depth", "RGB + Depth edges"),
+                                  ("sp-edges", "sp", "Super-Pixel edges"),
+                                  ("sp-rgb-edges", "sp-rgb", "Super-Pixel + RGB edges"),
+                                  ("sp-depth-edges", "sp-depth", "Super-Pixel + Depth edges")):
+    METHODS[f"semantic-rgbd-sift-3d-prior-crf-{_suffix}"] = (
+        f"Table 4.3: RGBD-SIFT + 3D priors, CRF with {_title}",
+        {"descriptor": "rgbd-sift", "prior": "3d", "inference": "crf", "transitions": _variant})
+
+
+def _method_class(name: str, summary: str, defaults: dict) -> type[SemanticBaseline]:
+    # the registry needs one class per entry point; only the name and the config defaults differ
+    fields = [(f.name, f.type, dataclasses.field(default=defaults.get(f.name, f.default)))
+              for f in dataclasses.fields(SemanticConfig)]
+    config = dataclasses.make_dataclass(
+        "Config_" + name.replace("-", "_"), fields, bases=(SemanticConfig,), frozen=True,
+        namespace={"__doc__": f"{SemanticConfig.__doc__} Defaults of ``{name}``: {defaults}.",
+                   "__module__": __name__})
+    cls_name = "".join(part.capitalize() for part in name.split("-"))
+    return type(cls_name, (SemanticBaseline,), {"name": name, "summary": summary, "Config": config,
+                                                 "__module__": __name__, "__qualname__": cls_name})
+
+
+for _name, (_summary, _defaults) in METHODS.items():
+    _cls = _method_class(_name, _summary, _defaults)
+    globals()[_cls.__name__] = _cls
+
+#: entry-point targets, ``name -> "nyud.baselines.semantic.methods:ClassName"``
+ENTRY_POINTS = {name: f"{__name__}:{''.join(p.capitalize() for p in name.split('-'))}" for name in METHODS}

@@ -1,0 +1,239 @@
+"""Thesis chapter 4's model on arrays: features -> unary (eq. 4.2) -> Potts CRF (eq. 4.1) -> labels.
+
+Per frame (:func:`frame_parts`): the dense grid, the descriptor parts it needs, the superpixels
+and (for the 3D priors) the levelled room coordinates. Training (:meth:`SemanticModel.fit`):
+
+1. a sparse-coding dictionary of the descriptor kind (:class:`nyud.baselines.features.sift.SiftCodebook`:
+   scikit-learn mini-batch dictionary learning; codes by OMP with ``nonzero`` atoms) from a random
+   sample of the training frames' descriptors;
+2. superpixel descriptors, eq. 4.3 (:func:`nyud.baselines.features.grid.superpixel_descriptors`),
+   each labelled with the majority class of its labelled pixels (superpixels without labelled
+   pixels are left out);
+3. the appearance network (:mod:`.appearance`) on them;
+4. the location prior (:mod:`.priors`) from the training label maps.
+
+Prediction: ``P(y_i | x_i) = P(y_i | f_s)`` for the superpixel ``s`` holding pixel ``i``, times the
+prior; ``phi = -log(max(P_app P_loc, 1e-12))``. "Unary only" is the per-pixel argmin of
+``-log P_app`` (no prior, as Table 4.1's first column) or of ``phi`` (Table 4.2's first column
+with priors); "CRF" minimises eq. 4.1 with the transition variant's ``eta`` by alpha-expansion
+(:func:`nyud.baselines.inference.expansion.alpha_expansion`, 4-connected grid by default; the
+thesis names neither the inference method nor the neighbourhood).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from nyud.baselines.features.grid import grid_points, superpixel_descriptors
+from nyud.baselines.features.sift import SiftCodebook
+from nyud.baselines.inference.expansion import alpha_expansion
+from nyud.baselines.inference.potts import PottsEnergy
+from nyud.baselines.semantic import priors
+from nyud.baselines.semantic.appearance import AppearanceMLP, MLPConfig
+from nyud.baselines.semantic.descriptors import KINDS, DescriptorConfig, combine, part_descriptors
+from nyud.baselines.semantic.potentials import (
+    VARIANTS,
+    EdgeInputs,
+    TransitionConfig,
+    edge_weights,
+    intensity,
+)
+from nyud.baselines.semantic.superpixels import SuperpixelConfig, superpixels_rgb, superpixels_rgbd
+
+PRIORS = ("none", "2d", "3d", "3d-abs")
+SUPERPIXELS = ("rgb", "rgbd")
+INFERENCE = ("unary", "crf")
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Everything the model's result depends on (the Baseline's flat config maps onto it)."""
+
+    descriptor: str = "rgbd-sift"
+    superpixels: str = "rgbd"
+    prior: str = "none"
+    inference: str = "crf"
+    transitions: str = "none"
+    n_classes: int = 13
+    descriptors: DescriptorConfig = DescriptorConfig()
+    segmentation: SuperpixelConfig = SuperpixelConfig()
+    transition: TransitionConfig = TransitionConfig()
+    mlp: MLPConfig = MLPConfig()
+    atoms: int = 256
+    nonzero: int = 3
+    dictionary_samples: int = 20000
+    max_cycles: int = 10
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for value, allowed, name in ((self.descriptor, tuple(KINDS), "descriptor"),
+                                     (self.superpixels, SUPERPIXELS, "superpixels"),
+                                     (self.prior, PRIORS, "prior"), (self.inference, INFERENCE, "inference"),
+                                     (self.transitions, tuple(VARIANTS), "transitions")):
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+
+    @property
+    def prior3d(self) -> priors.Prior3DConfig:
+        return priors.Prior3DConfig(relative=self.prior == "3d")
+
+
+@dataclass(frozen=True)
+class FrameInputs:
+    """One frame as arrays: ``rgb`` uint8 (H, W, 3), ``depth`` metres (filled if available, NaN =
+    none), ``points3d`` (H, W, 3) RGB-camera points, ``normals`` (H, W, 3), ``alignment`` (3, 3)
+    camera -> level rotation from the accelerometer."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    points3d: np.ndarray
+    normals: np.ndarray
+    alignment: np.ndarray
+
+
+@dataclass(frozen=True)
+class FrameParts:
+    """Per-frame features a model needs (cacheable: arrays only)."""
+
+    grid: np.ndarray
+    descriptors: np.ndarray
+    superpixels: np.ndarray
+    edge_superpixels: np.ndarray
+    prior_bins: np.ndarray | None
+
+
+def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superpixel_source=None) -> FrameParts:
+    """The features of one frame. ``part_source(name, compute)`` / ``superpixel_source(which,
+    compute)`` may serve cached arrays (default: compute)."""
+    part_source = part_source or (lambda name, compute: compute())
+    superpixel_source = superpixel_source or (lambda which, compute: compute())
+    grid = grid_points(x.rgb.shape[:2], stride=config.descriptors.stride, patch=config.descriptors.patch)
+    parts = {name: part_source(name, lambda name=name: part_descriptors(
+        name, rgb=x.rgb, depth=x.depth, points3d=x.points3d, normals=x.normals, grid=grid,
+        config=config.descriptors)) for name in KINDS[config.descriptor]}
+    rgbd = superpixel_source("rgbd", lambda: superpixels_rgbd(x.rgb, x.depth, config.segmentation))
+    sp = rgbd if config.superpixels == "rgbd" else superpixel_source(
+        "rgb", lambda: superpixels_rgb(x.rgb, config.segmentation))
+    bins = None
+    if config.prior in ("3d", "3d-abs"):
+        bins = priors.bin_index(priors.room_coordinates(x.points3d, x.alignment), config.prior3d)
+    return FrameParts(grid=grid, descriptors=combine(config.descriptor, parts), superpixels=sp,
+                      edge_superpixels=rgbd, prior_bins=bins)
+
+
+def superpixel_targets(superpixels: np.ndarray, labels: np.ndarray, n_classes: int) -> np.ndarray:
+    """Majority class (1..C) of the labelled pixels of each superpixel; 0 if it has none."""
+    n_sp = int(superpixels.max()) + 1
+    keep = labels > 0
+    counts = np.bincount(superpixels[keep].astype(np.int64) * n_classes + labels[keep].astype(np.int64) - 1,
+                         minlength=n_sp * n_classes).reshape(n_sp, n_classes)
+    return np.where(counts.sum(axis=1) > 0, counts.argmax(axis=1) + 1, 0)
+
+
+class SemanticModel:
+    """The chapter-4 model (scikit-learn conventions: ``fit`` sets the ``_`` attributes)."""
+
+    def __init__(self, config: ModelConfig = ModelConfig()) -> None:
+        self.config = config
+
+    def fit(self, frames: Iterable[tuple[FrameParts, np.ndarray]]) -> SemanticModel:
+        """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled)."""
+        cfg = self.config
+        data = list(frames)
+        if not data:
+            raise ValueError("no training frames")
+        rng = np.random.default_rng(cfg.seed)
+        per_frame = max(50, cfg.dictionary_samples // len(data))
+        sample = [p.descriptors if len(p.descriptors) <= per_frame
+                  else p.descriptors[rng.choice(len(p.descriptors), per_frame, replace=False)] for p, _ in data]
+        self.codebook_ = SiftCodebook.learn(np.vstack(sample), atoms=cfg.atoms, nonzero=cfg.nonzero,
+                                            max_samples=cfg.dictionary_samples, seed=cfg.seed)
+        xs, ys = [], []
+        for parts, labels in data:
+            f = self.superpixel_features(parts)
+            t = superpixel_targets(parts.superpixels, labels, cfg.n_classes)
+            xs.append(f[t > 0])
+            ys.append(t[t > 0])
+        x, y = np.vstack(xs).astype(np.float32), np.concatenate(ys)
+        if len(y) == 0:
+            raise ValueError("no labelled superpixels in the training frames")
+        self.appearance_ = AppearanceMLP(cfg.n_classes, cfg.mlp).fit(x, y)
+        self.prior_ = self._fit_prior(data)
+        return self
+
+    def _fit_prior(self, data) -> np.ndarray:
+        cfg = self.config
+        if cfg.prior == "2d":
+            return priors.fit_prior2d([y for _, y in data], cfg.n_classes)
+        if cfg.prior in ("3d", "3d-abs"):
+            return priors.fit_prior3d([p.prior_bins for p, _ in data], [y for _, y in data], cfg.n_classes,
+                                      cfg.prior3d)
+        return np.zeros(0)
+
+    def superpixel_features(self, parts: FrameParts) -> np.ndarray:
+        codes = self.codebook_.encode(parts.descriptors)
+        return superpixel_descriptors(codes, parts.grid, parts.superpixels)
+
+    def _check(self) -> None:
+        if not hasattr(self, "appearance_"):
+            raise RuntimeError("SemanticModel is not fitted; call fit first")
+
+    def appearance(self, parts: FrameParts) -> np.ndarray:
+        """``(H, W, C)`` P(y_i | f_s) per pixel."""
+        self._check()
+        probs = self.appearance_.predict_proba(self.superpixel_features(parts).astype(np.float32))
+        return probs[parts.superpixels]
+
+    def location(self, parts: FrameParts) -> np.ndarray | None:
+        """``(H, W, C)`` P(y_i, i), or None without a prior."""
+        self._check()
+        cfg = self.config
+        if cfg.prior == "2d":
+            return priors.lookup_prior2d(self.prior_, parts.superpixels.shape)
+        if cfg.prior in ("3d", "3d-abs"):
+            return priors.lookup_prior3d(self.prior_, parts.prior_bins)
+        return None
+
+    def unary(self, parts: FrameParts) -> np.ndarray:
+        """``(H, W, C)`` phi = -log(P_app P_loc) (eq. 4.2)."""
+        p = self.appearance(parts)
+        loc = self.location(parts)
+        if loc is not None:
+            p = p * loc
+        return -np.log(np.maximum(p, _EPS))
+
+    def predict(self, parts: FrameParts, inputs: FrameInputs) -> tuple[np.ndarray, dict]:
+        """``(H, W)`` labels ``1..C`` and diagnostics (CRF energy, cycles, status, seconds)."""
+        cfg = self.config
+        phi = self.unary(parts)
+        if cfg.inference == "unary":
+            return (np.argmin(phi, axis=2) + 1).astype(np.uint16), {}
+        weights = edge_weights(cfg.transitions, EdgeInputs(intensity=intensity(inputs.rgb), depth=inputs.depth,
+                                                           superpixels=parts.edge_superpixels), cfg.transition)
+        energy = PottsEnergy.on_grid(phi, weights, connectivity=cfg.transition.connectivity)
+        result = alpha_expansion(energy, max_cycles=cfg.max_cycles)
+        info = {"energy": result.energy, "initial_energy": result.trace[0], "cycles": result.iterations,
+                "status": result.status, "crf_seconds": round(result.seconds, 3)}
+        return (result.labels + 1).astype(np.uint16), info
+
+    # -- arrays-only state ------------------------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        self._check()
+        out = {"codebook_atoms": self.codebook_.atoms, "codebook_nonzero": np.array(self.codebook_.nonzero),
+               "prior": self.prior_}
+        out.update({f"mlp_{k}": v for k, v in self.appearance_.state().items()})
+        return out
+
+    @classmethod
+    def from_state(cls, config: ModelConfig, state: dict) -> SemanticModel:
+        model = cls(config)
+        model.codebook_ = SiftCodebook(atoms=np.asarray(state["codebook_atoms"], np.float32),
+                                       nonzero=int(state["codebook_nonzero"]))
+        model.prior_ = np.asarray(state["prior"], np.float64)
+        mlp = {k[4:]: v for k, v in state.items() if k.startswith("mlp_")}
+        model.appearance_ = AppearanceMLP.from_state(mlp, config.n_classes, config.mlp)
+        return model

@@ -1,0 +1,224 @@
+"""Thesis chapter 4 (baselines/semantic): descriptors and eq. 4.3 against direct computations, the
+priors' normalisation and room boundary, eta per variant against eq. 4.5, the arrays-only
+appearance network, and end to end: depth-using models beat RGB-only where depth separates."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from nyud.baselines.features.grid import grid_points, superpixel_descriptors
+from nyud.baselines.features.spin import SpinConfig, spin_images
+from nyud.baselines.inference.potts import grid_edges
+from nyud.baselines.semantic import priors
+from nyud.baselines.semantic.appearance import AppearanceMLP, MLPConfig
+from nyud.baselines.semantic.descriptors import combine, depth_image
+from nyud.baselines.semantic.potentials import EdgeInputs, TransitionConfig, edge_weights
+
+
+# -- descriptors ------------------------------------------------------------------------------------
+def test_spin_images_match_a_per_point_loop():
+    rng = np.random.default_rng(0)
+    h, w = 24, 28
+    points = rng.uniform(-0.3, 0.3, (h, w, 3)).astype(np.float32)
+    points[3, 4] = np.nan
+    normals = rng.normal(size=(h, w, 3))
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    centres = np.array([[12, 14], [5, 6], [20, 25]])
+    cfg = SpinConfig(radius=0.25, radius_bins=4, depth_bins=5, patch=10, sample=2)
+    got = spin_images(points, normals, centres, cfg)
+    for k, (r, c) in enumerate(centres):
+        p, n = points[r, c].astype(float), normals[r, c]
+        hist = np.zeros((4, 5))
+        for dr in range(-5, 5, 2):
+            for dc in range(-5, 5, 2):
+                x = points[min(max(r + dr, 0), h - 1), min(max(c + dc, 0), w - 1)].astype(float)
+                if not np.all(np.isfinite(x)):
+                    continue
+                beta = float(n @ (x - p))
+                alpha = math.sqrt(max(float((x - p) @ (x - p)) - beta ** 2, 0.0))
+                i, j = math.floor(alpha / 0.25 * 4), math.floor((beta + 0.25) / 0.5 * 5)
+                if 0 <= i < 4 and 0 <= j < 5:
+                    hist[i, j] += 1
+        assert np.allclose(got[k], hist.ravel() / hist.sum(), atol=1e-6)
+
+
+def test_superpixel_descriptors_match_eq_4_3_directly():
+    rng = np.random.default_rng(1)
+    superpixels = np.zeros((30, 40), int)
+    superpixels[:, 20:] = 1
+    superpixels[:15, :20] = 2
+    superpixels[0:2, 38:40] = 3  # holds no grid point: takes the nearest point's codes
+    points = grid_points((30, 40), stride=5, patch=10)
+    codes = rng.normal(size=(len(points), 6))
+    got = superpixel_descriptors(codes, points, superpixels)
+    for s in range(3):
+        inside = [k for k, (r, c) in enumerate(points) if superpixels[r, c] == s]
+        total = np.abs(codes[inside]).sum(axis=0)
+        assert np.allclose(got[s], total / total.sum())
+        assert got[s].sum() == pytest.approx(1.0)
+    centroid = np.argwhere(superpixels == 3).mean(axis=0)
+    nearest = np.argmin(((points - centroid) ** 2).sum(axis=1))
+    assert np.allclose(got[3], np.abs(codes[nearest]) / np.abs(codes[nearest]).sum())
+
+
+def test_grid_and_depth_image():
+    pts = grid_points((480, 640))
+    assert pts.min() == 20 and pts[:, 0].max() <= 460 and pts[:, 1].max() <= 620
+    assert np.all(np.diff(np.unique(pts[:, 0])) == 10) and len(pts) == 45 * 61
+    d = np.array([[1.0, 2.0], [np.nan, 3.0]], np.float32)
+    assert depth_image(d).tolist() == [[0, 128], [0, 255]]  # (d - 1) / 2 -> 0, 0.5, 1; hole -> 0
+    both = combine("rgbd-sift", {"rgb_sift": np.array([[3.0, 4.0]]), "depth_sift": np.array([[0.0, 2.0]])})
+    assert np.allclose(both, [[0.6, 0.8, 0.0, 1.0]])
+
+
+# -- priors -----------------------------------------------------------------------------------------
+def test_2d_prior_sums_to_one_over_c_per_class():
+    rng = np.random.default_rng(2)
+    labels = [rng.integers(0, 4, (20, 30)) for _ in range(3)]  # class 4 of 5 never appears
+    prior = priors.fit_prior2d(labels, 5)
+    assert prior.shape == (5, 20, 30)
+    assert np.allclose(prior.reshape(5, -1).sum(axis=1), 1 / 5)
+    assert np.allclose(prior[4], 1 / (5 * 600))
+    resized = priors.lookup_prior2d(prior, (10, 15))
+    assert np.allclose(resized.reshape(-1, 5).sum(axis=0), 1 / 5)
+
+
+def test_3d_priors_sum_to_one_over_c_per_class():
+    rng = np.random.default_rng(3)
+    for relative in (True, False):
+        cfg = priors.Prior3DConfig(relative=relative)
+        bins = [rng.integers(-1, int(np.prod(cfg.shape)), (10, 12)) for _ in range(2)]
+        labels = [rng.integers(0, 3, (10, 12)) for _ in range(2)]
+        prior = priors.fit_prior3d(bins, labels, 3, cfg)
+        assert prior.shape == (3,) + cfg.shape
+        assert np.allclose(prior.reshape(3, -1).sum(axis=1), 1 / 3)
+        looked = priors.lookup_prior3d(prior, bins[0])
+        assert np.allclose(looked[bins[0] < 0], 1 / prior.size)
+
+
+def test_column_max_room_boundary_on_a_hand_made_depth_map():
+    distance = np.array([[4.0, 2.0, np.nan],
+                         [2.0, 1.0, np.nan],
+                         [1.0, 3.0, np.nan]])
+    z = priors.column_relative_depth(distance)
+    assert np.allclose(z[:, 0], [1.0, 0.5, 0.25]) and np.allclose(z[:, 1], [2 / 3, 1 / 3, 1.0])
+    assert np.all(np.isnan(z[:, 2]))
+
+
+def test_room_coordinates_of_a_level_camera():
+    points = np.array([[[1.0, -0.5, 1.0], [0.0, 1.2, 2.0]]], np.float32)  # x right, y down, z forward
+    rc = priors.room_coordinates(points, np.eye(3))
+    assert np.allclose(rc.height, [[0.5, -1.2]])
+    assert np.allclose(rc.angle, [[np.pi / 4, 0.0]])
+    assert np.allclose(rc.range, [[np.sqrt(2), 2.0]])
+    assert np.allclose(rc.relative_depth, [[1.0, 1.0]])
+    # binning: z~ = 1 lands in the last (finest) bin, heights beyond the edges in the outer bins
+    cfg = priors.Prior3DConfig()
+    b = priors.bin_index(rc, cfg)
+    nh, na, nd = cfg.shape
+    hb, rest = np.divmod(b[0, 1], na * nd)
+    assert rest % nd == nd - 1 and hb == int(np.searchsorted(cfg.height_edges, -1.2) - 1)
+
+
+# -- transition potentials --------------------------------------------------------------------------
+def _eta(g, alpha, t, eta0=100.0):
+    return eta0 * math.exp(-alpha * max(g - t, 0.0))
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+def test_eta_per_variant_against_eq_4_5(connectivity):
+    grey = np.array([[0.0, 0.02, 0.5], [0.1, 0.1, 0.9]])
+    depth = np.array([[1.0, 1.05, 1.5], [2.0, 1.0, np.nan]])
+    sp = np.array([[0, 0, 1], [0, 2, 1]])
+    edges = grid_edges((2, 3), connectivity=connectivity)
+    cfg = TransitionConfig(connectivity=connectivity)
+    x = EdgeInputs(intensity=grey, depth=depth, superpixels=sp)
+    g, d, s = grey.ravel(), depth.ravel(), sp.ravel()
+    for variant in ("none", "rgb", "depth", "rgb-depth", "sp", "sp-rgb", "sp-depth"):
+        got = edge_weights(variant, x, cfg)
+        for e, (i, j) in enumerate(edges):
+            di = abs(d[i] - d[j]) if np.isfinite(d[i] - d[j]) else 0.0
+            cut = float(s[i] != s[j])
+            want = {"none": 1.0, "rgb": _eta(abs(g[i] - g[j]), 40, 0.04), "depth": _eta(di, 30, 0.1),
+                    "rgb-depth": 0.8 * _eta(abs(g[i] - g[j]), 40, 0.04) + 0.2 * _eta(di, 30, 0.1),
+                    "sp": 1.0 if cut else 100.0, "sp-rgb": _eta(abs(g[i] - g[j]) * cut, 40, 0.04),
+                    "sp-depth": _eta(di * cut, 30, 0.1)}[variant]
+            ri, ci = divmod(int(i), 3)
+            rj, cj = divmod(int(j), 3)
+            if ri != rj and ci != cj:
+                want /= math.sqrt(2)
+            assert got[e] == pytest.approx(want), (variant, i, j)
+
+
+# -- appearance -------------------------------------------------------------------------------------
+def test_appearance_forward_pass_equals_scikit_learn():
+    from sklearn.neural_network import MLPClassifier
+
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(80, 6)).astype(np.float32)
+    y = np.where(x[:, 0] > 0.5, 3, np.where(x[:, 1] > 0, 1, 5))
+    cfg = MLPConfig(hidden=16, max_iter=50)
+    model = AppearanceMLP(6, cfg).fit(x, y)
+    ref = MLPClassifier(hidden_layer_sizes=(16,), max_iter=50, random_state=0, tol=1e-4, n_iter_no_change=10,
+                        batch_size=80, learning_rate_init=1e-3, alpha=1e-4)
+    with pytest.warns(Warning):  # ConvergenceWarning on 50 epochs
+        ref.fit(x, y)
+    p = model.predict_proba(x)
+    assert np.allclose(p[:, [0, 2, 4]], ref.predict_proba(x), atol=1e-6)
+    assert np.all(p[:, [1, 3, 5]] == 0) and np.allclose(p.sum(axis=1), 1)
+    again = AppearanceMLP.from_state(model.state(), 6, cfg)
+    assert np.array_equal(again.predict_proba(x), p)
+
+
+# -- end to end -------------------------------------------------------------------------------------
+def _scenes(n: int):
+    """A back wall and a cabinet of the wall's colour in front of it (lower than the camera's view
+    of the wall, so every column's farthest point is wall): RGB cannot tell them apart, depth can."""
+    from nyud.baselines.toyscenes import Box, render
+
+    rng = np.random.default_rng(0)
+    out = []
+    for k in range(n):
+        colour = (180, 180, 180)
+        x, y = rng.uniform(-1.5, 0.5), rng.uniform(1.8, 3.0)
+        boxes = [Box("floor", (-3, 0, -0.05), (3, 6, 0), (150, 120, 90)), Box("wall", (-3, 4, 0), (3, 4.1, 3), colour),
+                 Box("cabinet", (x, y, 0), (x + rng.uniform(0.6, 1.2), y + 0.5, rng.uniform(0.5, 0.9)), colour)]
+        out.append(render(boxes, width=160, height=120, seed=k, frame_id=f"s{k}/d-{k}.0-0",
+                          names=("floor", "wall", "cabinet"), pitch_deg=rng.uniform(10, 25)))
+    return out
+
+
+def test_depth_models_beat_rgb_only_where_depth_separates_the_classes():
+    from threadpoolctl import threadpool_limits
+
+    from nyud.baselines.interface import Sample, TrainingSet
+    from nyud.baselines.semantic import methods
+    from nyud.camera import CameraParams
+
+    scenes = _scenes(9)
+    camera = CameraParams(rgb=scenes[0][2], depth=scenes[0][2])
+    train = TrainingSet.from_samples([Sample(f, a) for f, a, _ in scenes[:6]], camera)
+
+    def score(cls) -> float:
+        model = cls(dataclasses.replace(cls.Config(), atoms=32, hidden=50, mlp_max_iter=100)).train(train)
+        accs = []
+        for frame, ann, _ in scenes[6:]:
+            pred = model.predict(frame, camera=camera)
+            truth = methods.frame_labels(ann, "nyuv1")
+            assert pred.labels.dtype == np.uint16 and pred.labels.shape == truth.shape
+            accs.append(np.mean([np.mean(pred.labels[truth == c] == c) for c in np.unique(truth[truth > 0])]))
+        restored = cls(model.config)
+        restored.set_state(model.state())
+        again = restored.predict(scenes[6][0], camera=camera)
+        assert np.array_equal(again.labels, model.predict(scenes[6][0], camera=camera).labels)
+        return float(np.mean(accs))
+
+    with threadpool_limits(1):
+        rgb = score(methods.SemanticRgbSiftCrf)
+        depth = score(methods.SemanticRgbdSift3dPriorCrf)
+    assert depth > rgb + 0.1, (rgb, depth)
+    assert depth > 0.8
