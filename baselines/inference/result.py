@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 #: the values of :attr:`SolveResult.status`
-STATUSES = ("optimal", "converged", "iteration_limit")
+#: (``"time_limit"``: an exact solver such as the tree-cut ILP stopped by its time limit,
+#: holding a feasible but unproven solution)
+STATUSES = ("optimal", "converged", "iteration_limit", "time_limit")
 
 
 @dataclass(frozen=True)
@@ -29,6 +31,12 @@ class SolveResult:
         Solver iterations done (for alpha-expansion: full cycles over the labels).
     seconds
         Wall time of the solve.
+    info
+        Solver-specific extras (e.g. ``{"solver": "cp-sat"}``).
+
+    Maximisation problems (the tree cuts of :mod:`nyud.baselines.inference.tree_cut`) report
+    their score as ``energy`` and an *upper* bound on the best score as ``bound``.
+
     trace
         The energy after each step (for alpha-expansion: the initial energy, then one value
         per expansion move); never rises for a descent method.
@@ -41,6 +49,7 @@ class SolveResult:
     iterations: int
     seconds: float
     trace: tuple[float, ...] = ()
+    info: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -50,3 +59,8 @@ class SolveResult:
     def gap(self) -> float:
         """``energy - bound`` (``inf`` without a bound)."""
         return self.energy - self.bound
+
+    @property
+    def exact(self) -> bool:
+        """Whether the solution is proven optimal (what BCFW's guarantees need of an oracle)."""
+        return self.status == "optimal"
