@@ -2,8 +2,9 @@
 
 A baseline is a class with
 
-- ``name`` (registry key, e.g. ``support-lp``) and ``task`` (one of :data:`TASKS`: the submission
-  kind it produces, docs/ARCHITECTURE.md "Submissions");
+- ``name`` (registry key, e.g. ``support-lp``) and ``task`` (a task of the scoring registry,
+  :func:`nyud.metrics.tasks.task_names`: the submission kind it produces,
+  docs/submission-format.md); ``classes`` names the class set of semantic labels;
 - ``Config``: a dataclass of hyper-parameters, every field with a default;
 - :meth:`Baseline.fit` on a :class:`TrainingSet` (frames with annotations);
 - :meth:`Baseline.predict` on one frame (with the ground-truth region map for region tasks);
@@ -26,9 +27,11 @@ import numpy as np
 
 from nyud.camera import CameraParams
 from nyud.errors import UserError
+from nyud.metrics.tasks import task_names
 from nyud.records import Annotation, Frame
 
-TASKS = ("semantic", "instance", "support", "structure", "extent")
+#: the scoring tasks a baseline may produce (read from the one task registry)
+TASKS = task_names()
 
 
 @dataclass(frozen=True)
@@ -94,17 +97,26 @@ class TrainingSet:
 
 @dataclass
 class FramePrediction:
-    """A baseline's output for one frame.
+    """A baseline's output for one frame (the fields its task's writer reads).
 
     ``support``: ``[[supported, supporter, type], ...]`` (region ids of the ground-truth region
     map; supporter -1 = hidden floor; ``[id, 0, 0]`` = the region is floor). ``structure``:
-    region id -> class 1..4. ``labels``: an ``(H, W)`` uint16 map for pixel tasks. ``info``:
-    diagnostics (e.g. whether the LP relaxation was tight).
+    region id -> class 1..4. ``labels``: an ``(H, W)`` uint16 map for pixel tasks (semantic
+    classes, instance region ids, extent 0/1). ``region_classes``: instance region id -> class
+    of the declared class set. ``tree``/``tree_stage``: a
+    :class:`nyud.metrics.cub.SegmentationTree` and its per-node merge stages (task ``tree``).
+    ``occupancy`` (bool) or ``scores`` (float in [0, 1]): the ``(128, 96, 128)`` voxel grid of
+    task ``completion``. ``info``: diagnostics (e.g. whether the LP relaxation was tight).
     """
 
     support: list[list[int]] | None = None
     structure: dict[int, int] | None = None
     labels: np.ndarray | None = None
+    region_classes: dict[int, int] | None = None
+    tree: Any = None
+    tree_stage: np.ndarray | None = None
+    occupancy: np.ndarray | None = None
+    scores: np.ndarray | None = None
     info: dict = field(default_factory=dict)
 
 
@@ -118,6 +130,9 @@ class Baseline(ABC):
 
     name: ClassVar[str] = ""
     task: ClassVar[str] = ""
+    #: class set of the labels of semantic (and classed instance) predictions, written to the
+    #: submission's manifest (nyud.metrics.classsets.CLASS_SETS)
+    classes: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     Config: ClassVar[type] = BaselineConfig
     #: bump when the trained state's layout changes; artifacts with another version are refused

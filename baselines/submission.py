@@ -20,10 +20,9 @@ import numpy as np
 
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
 from nyud.errors import UserError
+from nyud.metrics.tasks import get_task
 from nyud.progress import track
 from nyud.regions import region_map
-
-REGION_TASKS = ("support", "structure")
 
 
 def predict_split(model: Baseline, split: TrainingSet) -> dict[str, FramePrediction]:
@@ -31,7 +30,7 @@ def predict_split(model: Baseline, split: TrainingSet) -> dict[str, FramePredict
     out = {}
     for sample in track(split, total=len(split), desc=f"{model.name}: predict"):
         regions = None
-        if model.task in REGION_TASKS:
+        if get_task(model.task).region_task:
             if sample.annotation is None:
                 raise UserError("region tasks need annotated frames (ground-truth regions)",
                                 frame=sample.frame.frame_id, field="annotation", expected="an annotation",
@@ -41,29 +40,17 @@ def predict_split(model: Baseline, split: TrainingSet) -> dict[str, FramePredict
     return out
 
 
-def _json(value) -> bytes:
-    return (json.dumps(value, indent=None, sort_keys=True, separators=(",", ":")) + "\n").encode()
-
-
 def submission_files(model: Baseline, split: TrainingSet, predictions: dict[str, FramePrediction]) -> dict[str, bytes]:
-    """The submission's files as ``{relative path: bytes}``, plus a summary of diagnostics."""
+    """The submission's files as ``{relative path: bytes}`` (the task's writer,
+    :meth:`nyud.metrics.tasks.Task.encode`, makes the payload)."""
     import dataclasses
-
-    import cv2
 
     manifest = {"method": model.name, "task": model.task, "dataset": split.info.ref, "split": split.info.split,
                 "split_set": split.info.split_set, "config": dataclasses.asdict(model.config)}
-    files = {"manifest.json": json.dumps(manifest, indent=2, sort_keys=True).encode() + b"\n"}
-    if model.task == "support":
-        files["support.json"] = _json({fid: p.support for fid, p in predictions.items()})
-    elif model.task == "structure":
-        files["structure.json"] = _json({fid: {str(r): int(c) for r, c in p.structure.items()}
-                                         for fid, p in predictions.items()})
-    else:
-        for fid, p in predictions.items():
-            ok, png = cv2.imencode(".png", np.asarray(p.labels, dtype=np.uint16))
-            files[f"{fid}.png"] = png.tobytes()
-    return files
+    if model.classes:
+        manifest["classes"] = model.classes
+    payload = get_task(model.task).encode(predictions, manifest=manifest)
+    return {"manifest.json": json.dumps(manifest, indent=2, sort_keys=True).encode() + b"\n", **payload}
 
 
 def write_diagnostics(path: str | Path, predictions: dict[str, FramePrediction]) -> None:

@@ -24,24 +24,24 @@ from datetime import datetime
 from typing import Any
 
 from nyud.errors import ValidationError
+from nyud.metrics.tasks import all_tasks, task_names
 
 SCHEMA = "nyud.result/1"
-TASKS = ("semantic", "instance", "support", "structure", "extent")
+#: the tasks (the one registry, :mod:`nyud.metrics.tasks`)
+TASKS = task_names()
 
-#: metric keys whose aggregate value is a fraction in [0, 1] (ARCHITECTURE.md + docs/leaderboard.md)
-FRACTION_METRICS = frozenset({
-    "class_accuracy", "pixel_accuracy", "mean_iou", "fw_iou",
-    "weighted_coverage", "unweighted_coverage", "weighted_cub", "unweighted_cub", "purity",
-    "support_type_agnostic", "support_type_aware",
-    "structure_accuracy", "structure_mean_class_accuracy",
-    "completion_accuracy", "completion_binary_accuracy", "completion_scores_accuracy",
-})
+#: metric keys whose aggregate value is a fraction in [0, 1] (declared by each task)
+FRACTION_METRICS = frozenset().union(*(t.fraction_keys for t in all_tasks())) | {
+    "purity", "completion_binary_accuracy"}
 #: metric keys holding a list of per-class values (NaN/None allowed for absent classes)
-LIST_METRICS = frozenset({"per_class_accuracy", "per_class_iou"})
+LIST_METRICS = frozenset().union(*(t.list_keys for t in all_tasks()))
 #: metric keys holding a dict ``str(x) -> value`` (band width, merging stage, ...)
-CURVE_METRICS = frozenset({"boundary_band_error", "cub_by_stage", "weighted_coverage_by_stage"})
+CURVE_METRICS = frozenset().union(*(t.curve_keys for t in all_tasks()))
 #: the square confusion matrix (rows: ground truth, columns: prediction; counts)
 MATRIX_METRICS = frozenset({"confusion"})
+#: how a result came to be: computed by ``nyud score`` (and recorded, or re-scored to the same
+#: numbers) or typed in / copied from elsewhere
+PROVENANCES = ("scored", "reported")
 
 
 def _fail(message: str, field: str, expected: Any, got: Any, source: Any) -> None:

@@ -30,7 +30,7 @@ _EXPORTS = {
     "joint_histogram": "overlap",
     "semantic_scores": "semantic", "confusion_matrix": "semantic",
     "SemanticAccumulator": "semantic",
-    "coverage": "coverage", "purity": "coverage", "coverage_loss": "coverage",
+    "coverage_scores": "coverage", "purity": "coverage", "coverage_loss": "coverage",
     "surrogate_loss": "coverage", "gt_region_ids": "coverage", "CoverageAccumulator": "coverage",
     "PurityAccumulator": "coverage",
     "SegmentationTree": "cub", "coverage_upper_bound": "cub", "CUBAccumulator": "cub",
@@ -40,11 +40,13 @@ _EXPORTS = {
     "boundary_band_error": "extent", "BoundaryBandAccumulator": "extent",
     "accuracy_at_fpr": "completion", "matched_fpr_comparison": "completion",
     "CompletionAccumulator": "completion",
-    "score_submission": "scoring", "ScoreOptions": "scoring",
+    "score_submission": "scoring", "ScoreOptions": "options",
+    "get_task": "tasks", "task_names": "tasks", "resolve_class_set": "classsets",
     "render_table": "report",
 }
 
 __all__ = sorted(_EXPORTS)
+
 
 
 def __getattr__(name: str):

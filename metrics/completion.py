@@ -27,6 +27,36 @@ import numpy as np
 
 from nyud.errors import ValidationError
 
+# ---------------------------------------------------------------------------- voxel frame
+#: the camera-aligned voxel grid of the ``completion`` task (docs/metrics.md): registered RGB
+#: camera coordinates (x right, y down, z forward, metres), 5 cm voxels
+VOXEL_SIZE = 0.05
+#: array shape (Z, Y, X): index [k, j, i]
+GRID_SHAPE = (128, 96, 128)
+#: the corner of voxel [0, 0, 0] (x, y, z) in metres: x in [-3.2, 3.2), y in [-2.4, 2.4),
+#: z in [0.3, 6.7)
+GRID_ORIGIN = (-3.2, -2.4, 0.3)
+
+
+def voxel_centres() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre coordinates ``(x_i, y_j, z_k)`` of the grid's voxels along each axis (metres).
+
+    Voxel ``[k, j, i]`` has centre ``(x_i, y_j, z_k)`` with ``x_i = -3.2 + (i + 0.5) * 0.05``,
+    ``y_j = -2.4 + (j + 0.5) * 0.05``, ``z_k = 0.3 + (k + 0.5) * 0.05``.
+    """
+    z, y, x = (GRID_ORIGIN[a] + (np.arange(n) + 0.5) * VOXEL_SIZE
+               for a, n in ((2, GRID_SHAPE[0]), (1, GRID_SHAPE[1]), (0, GRID_SHAPE[2])))
+    return x, y, z
+
+
+def voxel_index(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(index (N, 3) as [k, j, i], inside (N,))`` of camera-frame points ``(N, 3)`` (x, y, z)."""
+    points = np.asarray(points, dtype=np.float64)
+    ijk = np.floor((points - np.asarray(GRID_ORIGIN)) / VOXEL_SIZE).astype(np.int64)
+    shape_xyz = np.array(GRID_SHAPE[::-1])
+    inside = np.all((ijk >= 0) & (ijk < shape_xyz), axis=1)
+    return ijk[:, ::-1], inside
+
 
 @dataclass(frozen=True)
 class OccupancyCounts:
@@ -188,3 +218,52 @@ class CompletionAccumulator:
         return {"completion_fpr": num(fpr), "completion_binary_accuracy": num(self.binary.accuracy),
                 "completion_scores_accuracy": num(counts.accuracy),
                 "completion_scores_fpr": num(counts.fpr), "completion_scores_threshold": threshold}
+
+
+class ScoreHistogram:
+    """Pooled positives and negatives of score maps in ``bins`` equal bins of ``[0, 1]``.
+
+    Integer counts (exact ``merge``); a threshold ``t`` at a bin edge detects the cells with
+    ``score >= t`` (scores are binned by ``floor(score * bins)``, 1.0 in the top bin).
+    """
+
+    def __init__(self, bins: int = 1000) -> None:
+        self.bins = int(bins)
+        self.pos = np.zeros(self.bins, dtype=np.int64)
+        self.neg = np.zeros(self.bins, dtype=np.int64)
+
+    def update(self, scores: np.ndarray, target: np.ndarray, mask: np.ndarray | None = None) -> None:
+        s = _cells(scores, mask, "scores").astype(np.float64)
+        if s.size and (np.isnan(s).any() or s.min() < 0 or s.max() > 1):
+            raise ValidationError("scores must lie in [0, 1]", field="scores", expected="[0, 1]",
+                                  got=f"{np.nanmin(s)}..{np.nanmax(s)}")
+        t = _cells(target, mask, "target").astype(bool)
+        b = np.minimum((s * self.bins).astype(np.int64), self.bins - 1)
+        self.pos += np.bincount(b[t], minlength=self.bins)
+        self.neg += np.bincount(b[~t], minlength=self.bins)
+
+    def merge(self, other: ScoreHistogram) -> ScoreHistogram:
+        if other.bins != self.bins:
+            raise ValueError("cannot merge score histograms with different bins")
+        self.pos += other.pos
+        self.neg += other.neg
+        return self
+
+    def counts_at(self, threshold: float) -> OccupancyCounts:
+        """Confusion counts of ``score >= threshold`` (threshold rounded down to a bin edge)."""
+        k = min(max(int(np.floor(threshold * self.bins)), 0), self.bins)
+        tp, fp = int(self.pos[k:].sum()), int(self.neg[k:].sum())
+        return OccupancyCounts(tp, fp, int(self.neg.sum()) - fp, int(self.pos.sum()) - tp)
+
+    def at_fpr(self, fpr: float) -> tuple[float, OccupancyCounts]:
+        """The lowest bin-edge threshold whose FPR is at most ``fpr``, and its counts."""
+        tp = np.cumsum(self.pos[::-1])
+        fp = np.cumsum(self.neg[::-1])
+        pos, neg = int(self.pos.sum()), int(self.neg.sum())
+        rates = fp / neg if neg else np.zeros(self.bins)
+        ok = np.flatnonzero(rates <= fpr + 1e-15)
+        if not ok.size:
+            return float("inf"), OccupancyCounts(0, 0, neg, pos)
+        k = int(ok[-1])
+        return ((self.bins - 1 - k) / self.bins,
+                OccupancyCounts(int(tp[k]), int(fp[k]), neg - int(fp[k]), pos - int(tp[k])))

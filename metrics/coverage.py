@@ -167,7 +167,7 @@ def coverage_from_histogram(hist: JointHistogram, settings: CoverageSettings = C
     return CoverageResult(weighted, unweighted, gt_ids, gt_sizes, best, match, weighted_sum, total)
 
 
-def coverage(prediction: np.ndarray, target: np.ndarray, *, convention: str = "nyu",
+def coverage_scores(prediction: np.ndarray, target: np.ndarray, *, convention: str = "nyu",
              target_void: int | None | str = "default",
              prediction_void: int | None | str = "default") -> CoverageResult:
     """Weighted and unweighted coverage of ``target`` by ``prediction`` (one image).
@@ -188,7 +188,7 @@ def coverage(prediction: np.ndarray, target: np.ndarray, *, convention: str = "n
     --------
     >>> import numpy as np
     >>> gt = np.array([[1, 1, 2, 2]])
-    >>> r = coverage(np.array([[5, 5, 5, 9]]), gt)
+    >>> r = coverage_scores(np.array([[5, 5, 5, 9]]), gt)
     >>> r.best_overlap.tolist()     # region 1: 2/3 (with 5); region 2: max(1/4, 1/2) (with 9)
     [0.6666666666666666, 0.5]
     >>> r.weighted, r.unweighted    # (2 * 2/3 + 2 * 1/2) / 4 and (2/3 + 1/2) / 2
@@ -366,7 +366,8 @@ def coverage_loss(prediction: np.ndarray, target: np.ndarray, *, normalize: str 
     ``normalize="target"`` (default): ``Δ = 1 - C_w``. ``normalize="image"``: thesis eq. 5.16,
     ``Δ_W1 = (1/|I|) Σ_g |r_g| (1 - max_s Overlap(r_g, r_s))``.
     """
-    result = coverage(prediction, target, target_void=target_void, prediction_void=prediction_void)
+    result = coverage_scores(prediction, target, target_void=target_void,
+                             prediction_void=prediction_void)
     if result.num_regions == 0:
         return 0.0
     if normalize == "target":

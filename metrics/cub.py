@@ -45,7 +45,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from nyud.errors import ValidationError
-from nyud.metrics.coverage import coverage
+from nyud.metrics.coverage import coverage_scores
 from nyud.metrics.overlap import joint_histogram
 
 #: objective scale of the CP-SAT model (coverage units -> integers)
@@ -230,8 +230,10 @@ class CUBResult:
     cut
         Sorted node indices of the selected regions.
     cut_map
-        ``(H, W)`` int64: the selected node covering each pixel, ``-1`` where none is
-        (incomplete variant only).
+        ``(H, W)`` int64 region image of the cut: ``node + 1`` of the selected node covering
+        each pixel, ``0`` where none is (incomplete variant only) — the void convention of
+        :mod:`nyud.metrics.coverage` (0 = no region), so ``coverage_loss(cut_map, gt)`` and
+        :func:`~nyud.metrics.coverage.surrogate_loss` read it directly.
     best_region
         Per ground-truth region (in ``gt_ids`` order), its best-overlapping selected node, -1
         if none.
@@ -240,7 +242,8 @@ class CUBResult:
     complete
         Whether the cut is complete (exactly one region per path) or incomplete (at most one).
     solver, status, seconds
-        Which solver proved optimality and how long it took.
+        The solver, its status (``"OPTIMAL"``: proved; ``"FEASIBLE"``: a time limit stopped it
+        with a cut that is only a lower bound) and how long it took.
     """
 
     score: float
@@ -254,6 +257,32 @@ class CUBResult:
     solver: str
     status: str
     seconds: float
+
+    @property
+    def optimal(self) -> bool:
+        """Whether the solver proved the cut optimal (else ``score`` is only a lower bound)."""
+        return self.status == "OPTIMAL"
+
+
+def truncate(tree: SegmentationTree, keep: np.ndarray) -> SegmentationTree:
+    """The forest of the nodes in ``keep`` (a boolean mask closed under descendants).
+
+    A kept node whose parent is dropped becomes a root. Used for the tree after merging stage
+    ``s`` (``keep = stage <= s``, thesis Figure 5.4). Leaves must all be kept.
+    """
+    keep = np.asarray(keep, dtype=bool)
+    if keep.shape != tree.parent.shape or not keep[tree.leaves].all():
+        raise ValidationError("a truncated tree keeps every leaf", field="keep",
+                              expected="a mask over the nodes that keeps the leaves", got=keep.shape)
+    parent = tree.parent
+    new_index = np.cumsum(keep) - 1
+    kept_parent = parent[keep]
+    has_parent = kept_parent >= 0
+    parent_kept = np.zeros_like(has_parent)
+    parent_kept[has_parent] = keep[kept_parent[has_parent]]
+    new_parent = np.where(parent_kept, new_index[np.maximum(kept_parent, 0)], -1)
+    leaf_map = new_index[tree.leaf_map]
+    return SegmentationTree(leaf_map, new_parent)
 
 
 def node_overlaps(tree: SegmentationTree, target: np.ndarray, *, target_void: int | None = 0):
@@ -327,7 +356,7 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
                                        time_limit)
     cut = np.flatnonzero(selected)
     cut_map = _cut_map(tree, selected)
-    cov = coverage(cut_map, target, target_void=target_void, prediction_void=-1)
+    cov = coverage_scores(cut_map, target, target_void=target_void, prediction_void=0)
     best = np.full(n_gt, -1, dtype=np.int64)
     if n_gt and cut.size:
         sel_iou = np.where(selected[None, :], iou, -1.0)
@@ -341,12 +370,12 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
 
 
 def _cut_map(tree: SegmentationTree, selected: np.ndarray) -> np.ndarray:
-    """Each pixel's selected node (the one on its leaf's path), -1 if none."""
-    owner = np.full(tree.num_nodes, -1, dtype=np.int64)
+    """Each pixel's selected node + 1 (the one on its leaf's path), 0 if none."""
+    owner = np.zeros(tree.num_nodes, dtype=np.int64)
     for leaf in tree.leaves:
         for node in tree.path(int(leaf)):
             if selected[node]:
-                owner[leaf] = node
+                owner[leaf] = node + 1
                 break
     return owner[tree.leaf_map]
 
@@ -434,29 +463,46 @@ def _solve_scip(n, paths, candidates, iou, theta, complete, time_limit):
 
 
 class CUBAccumulator:
-    """Mean CUB over images (``update(tree, target)``; ``merge``; ``compute``).
+    """Mean weighted and unweighted CUB over images (``update(tree, target)``; ``merge``; ``compute``).
 
-    Per-image optima are kept and averaged with :func:`math.fsum`, so merging accumulators from
-    several processes gives the single-process result bit for bit.
+    Each image's weighted CUB and unweighted CUB are two integer programs (each objective
+    maximised on its own: the unweighted coverage of the weighted-optimal cut is not the
+    unweighted CUB). A solution a time limit stopped before optimality was proved is a lower
+    bound, never averaged as the optimum: :meth:`compute` gives ``weighted_cub`` /
+    ``unweighted_cub`` only when every image was proved optimal, and otherwise
+    ``*_cub_lower_bound`` (the mean of the values found) with ``images_not_optimal``.
+
+    Per-image optima are averaged with :func:`math.fsum`, so merging accumulators from several
+    processes gives the single-process result bit for bit.
     """
 
     def __init__(self, **options) -> None:
+        options.pop("weighted", None)
         self.options = options
         self.weighted: list[float] = []
         self.unweighted: list[float] = []
+        self.not_optimal = 0
 
-    def update(self, tree: SegmentationTree, target: np.ndarray) -> CUBResult:
-        result = coverage_upper_bound(tree, target, **self.options)
-        if result.gt_ids.size:
-            self.weighted.append(result.weighted)
-            self.unweighted.append(result.unweighted)
-        return result
+    def update(self, tree: SegmentationTree, target: np.ndarray) -> tuple[CUBResult, CUBResult]:
+        """Solve both objectives for one image; returns ``(weighted, unweighted)`` results."""
+        w = coverage_upper_bound(tree, target, weighted=True, **self.options)
+        u = coverage_upper_bound(tree, target, weighted=False, **self.options)
+        self.add(w, u)
+        return w, u
+
+    def add(self, weighted: CUBResult, unweighted: CUBResult) -> None:
+        if weighted.gt_ids.size == 0:
+            return
+        self.weighted.append(weighted.score)
+        self.unweighted.append(unweighted.score)
+        self.not_optimal += int(not (weighted.optimal and unweighted.optimal))
 
     def merge(self, other: CUBAccumulator) -> CUBAccumulator:
         if other.options != self.options:
             raise ValueError("cannot merge CUB accumulators with different options")
         self.weighted += other.weighted
         self.unweighted += other.unweighted
+        self.not_optimal += other.not_optimal
         return self
 
     def compute(self) -> dict:
@@ -464,6 +510,8 @@ class CUBAccumulator:
 
         n = len(self.weighted)
         if not n:
-            return {"images": 0}
-        return {"weighted_cub": math.fsum(self.weighted) / n,
-                "unweighted_cub": math.fsum(self.unweighted) / n, "images": n}
+            return {"images": 0, "images_not_optimal": 0}
+        suffix = "" if self.not_optimal == 0 else "_lower_bound"
+        return {f"weighted_cub{suffix}": math.fsum(self.weighted) / n,
+                f"unweighted_cub{suffix}": math.fsum(self.unweighted) / n, "images": n,
+                "images_not_optimal": self.not_optimal}

@@ -17,12 +17,12 @@ unpredicted pixels.
 Formulas (per class ``k``, over the evaluated pixels; ``r_k`` = row sum including column 0 in
 "error" mode, excluding it in "drop" mode; ``c_k`` = column sum):
 
-- class accuracy (NYU "mean diagonal" of the row-normalised confusion matrix, thesis
-  Tables 5.3 and 7.4): ``mean_k C[k,k] / r_k``, with empty rows counting 0
-  (``normalize_conf_mat`` NaN -> 0) — the pooled (dataset) score, over all ``K`` classes;
-  ``class_mean="present"`` (what the scorer's *per-image* results use) instead averages over
-  the classes with ``r_k > 0`` only, i.e. the classes present in that image's ground truth (in
-  "drop" mode: present among its predicted pixels), so that a perfect prediction scores 1;
+- class accuracy (the "mean diagonal" of the row-normalised confusion matrix, thesis
+  Tables 5.3 and 7.4): ``mean_k C[k,k] / r_k`` over the classes *present in the ground truth*
+  being scored (``class_mean="present"``, the default, one rule for an image and for a pooled
+  split: classes with ground-truth pixels, whether predicted or not), so that a perfect
+  prediction scores 1; ``class_mean="all"`` is NYU's ``normalize_conf_mat`` + mean diagonal
+  over all ``K`` classes, an absent class counting 0 (``--nyu-compat``);
 - pixel accuracy: ``Σ_k C[k,k] / Σ_k r_k``;
 - IoU: ``C[k,k] / (r_k + c_k - C[k,k])``; mean IoU over the classes whose union is non-empty;
   frequency-weighted IoU ``Σ_k (r_k / Σ r) IoU_k``.
@@ -119,15 +119,23 @@ CLASS_MEANS = ("all", "present")
 
 
 def scores_from_confusion(confusion: np.ndarray, unpredicted: str = "error", *,
-                          class_mean: str = "all") -> SemanticScores:
+                          class_mean: str = "present") -> SemanticScores:
     """Class accuracy, pixel accuracy, IoU from a ``(K+1, K+1)`` confusion matrix.
 
     See the module docstring for the formulas. Scores of an empty evaluation are NaN.
 
-    ``class_mean="all"`` (default; NYU, for pooled dataset scores): class accuracy is the mean
-    over all ``K`` classes, an empty row counting 0. ``class_mean="present"`` (per-image
-    scores): the mean over the classes with evaluated ground-truth pixels (``r_k > 0``) only.
-    ``per_class_accuracy`` is the same either way (0 for empty rows).
+    ``class_mean="present"`` (default): class accuracy is the mean over the classes with
+    ground-truth pixels in ``confusion`` (row total including the unpredicted column > 0).
+    ``class_mean="all"`` (NYU ``eval_seg.m`` + ``normalize_conf_mat.m``): the mean over all
+    ``K`` classes, an empty row counting 0. ``per_class_accuracy`` is the same either way
+    (0 for empty rows).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> conf = confusion_matrix(np.array([1, 1, 2]), np.array([1, 1, 2]), 40)
+    >>> scores_from_confusion(conf).class_accuracy, scores_from_confusion(conf, class_mean="all").class_accuracy
+    (1.0, 0.05)
     """
     _check_mode(unpredicted)
     if class_mean not in CLASS_MEANS:
@@ -145,7 +153,8 @@ def scores_from_confusion(confusion: np.ndarray, unpredicted: str = "error", *,
     if total == 0:
         nan = float("nan")
         return SemanticScores(nan, nan, nan, nan, per_class, iou, conf, unpredicted)
-    averaged = per_class if class_mean == "all" else per_class[rows > 0]
+    in_truth = body.sum(axis=1) + conf[1:, 0] > 0  # ground-truth pixels, predicted or not
+    averaged = per_class if class_mean == "all" else per_class[in_truth]
     class_acc = float(averaged.mean()) if averaged.size else float("nan")
     pixel_acc = float(tp.sum() / total)
     present = ~np.isnan(iou)
@@ -155,7 +164,7 @@ def scores_from_confusion(confusion: np.ndarray, unpredicted: str = "error", *,
 
 
 def semantic_scores(prediction: np.ndarray, target: np.ndarray, num_classes: int, *,
-                    unpredicted: str = "error") -> SemanticScores:
+                    unpredicted: str = "error", class_mean: str = "present") -> SemanticScores:
     """Semantic segmentation scores of one image (plain function form).
 
     Parameters
@@ -175,7 +184,8 @@ def semantic_scores(prediction: np.ndarray, target: np.ndarray, num_classes: int
     >>> s.pixel_accuracy, s.class_accuracy   # the unpredicted pixel of class 2 is an error
     (0.6666666666666666, 0.75)
     """
-    return scores_from_confusion(confusion_matrix(prediction, target, num_classes), unpredicted)
+    return scores_from_confusion(confusion_matrix(prediction, target, num_classes), unpredicted,
+                                 class_mean=class_mean)
 
 
 class SemanticAccumulator:
@@ -186,10 +196,14 @@ class SemanticAccumulator:
     of everything seen (pooled over pixels, as NYU's class accuracy is).
     """
 
-    def __init__(self, num_classes: int, *, unpredicted: str = "error") -> None:
+    def __init__(self, num_classes: int, *, unpredicted: str = "error",
+                 class_mean: str = "present") -> None:
         _check_mode(unpredicted)
+        if class_mean not in CLASS_MEANS:
+            raise ValueError(f"class_mean must be one of {CLASS_MEANS}, got {class_mean!r}")
         self.num_classes = int(num_classes)
         self.unpredicted = unpredicted
+        self.class_mean = class_mean
         self.confusion = np.zeros((self.num_classes + 1,) * 2, dtype=np.int64)
         self.images = 0
 
@@ -208,11 +222,12 @@ class SemanticAccumulator:
 
     def merge(self, other: SemanticAccumulator) -> SemanticAccumulator:
         """Add the counts of ``other`` (same K and mode) into this accumulator; returns self."""
-        if other.num_classes != self.num_classes or other.unpredicted != self.unpredicted:
+        if (other.num_classes, other.unpredicted, other.class_mean) != (
+                self.num_classes, self.unpredicted, self.class_mean):
             raise ValueError("cannot merge semantic accumulators with different settings")
         self.confusion += other.confusion
         self.images += other.images
         return self
 
     def compute(self) -> SemanticScores:
-        return scores_from_confusion(self.confusion, self.unpredicted)
+        return scores_from_confusion(self.confusion, self.unpredicted, class_mean=self.class_mean)

@@ -9,7 +9,8 @@ With the ``(5, 5)`` confusion matrix ``C`` of region counts (row = truth, column
 index = class, column 0 = unpredicted)::
 
     overall accuracy    = Σ_k C[k,k] / Σ_k r_k
-    mean class accuracy = (1/4) Σ_k C[k,k] / r_k      (the mean diagonal; empty rows count 0)
+    mean class accuracy = mean over the classes present in the truth of C[k,k] / r_k
+                          (class_mean="all", --nyu-compat: (1/4) Σ_k, empty rows count 0)
 
 Region ground truth: a region's structure class is the majority structure class of its pixels'
 labels (:func:`region_structure_classes`), which for ground-truth regions (one label each) is the
@@ -108,13 +109,15 @@ def structure_confusion(prediction: Mapping[int, int] | np.ndarray,
     return conf
 
 
-def structure_scores(prediction, target, *, unpredicted: str = "error") -> SemanticScores:
+def structure_scores(prediction, target, *, unpredicted: str = "error",
+                     class_mean: str = "present") -> SemanticScores:
     """Overall and mean class accuracy of one image (plain function form).
 
     The returned :class:`nyud.metrics.semantic.SemanticScores` has ``pixel_accuracy`` = overall
     (region) accuracy and ``class_accuracy`` = mean class accuracy; see :func:`structure_dict`.
     """
-    return scores_from_confusion(structure_confusion(prediction, target), unpredicted)
+    return scores_from_confusion(structure_confusion(prediction, target), unpredicted,
+                                 class_mean=class_mean)
 
 
 def structure_dict(scores: SemanticScores, *, with_confusion: bool = True) -> dict:
@@ -133,9 +136,11 @@ def structure_dict(scores: SemanticScores, *, with_confusion: bool = True) -> di
 class StructureAccumulator:
     """Sums region confusion matrices over images (exact integer ``merge``)."""
 
-    def __init__(self, *, unpredicted: str = "error") -> None:
-        scores_from_confusion(np.zeros((5, 5), dtype=np.int64), unpredicted)  # validates mode
+    def __init__(self, *, unpredicted: str = "error", class_mean: str = "present") -> None:
+        # validates both modes
+        scores_from_confusion(np.zeros((5, 5), dtype=np.int64), unpredicted, class_mean=class_mean)
         self.unpredicted = unpredicted
+        self.class_mean = class_mean
         self.confusion = np.zeros((5, 5), dtype=np.int64)
         self.images = 0
 
@@ -149,11 +154,12 @@ class StructureAccumulator:
         self.images += 1
 
     def merge(self, other: StructureAccumulator) -> StructureAccumulator:
-        if other.unpredicted != self.unpredicted:
+        if (other.unpredicted, other.class_mean) != (self.unpredicted, self.class_mean):
             raise ValueError("cannot merge structure accumulators with different settings")
         self.confusion += other.confusion
         self.images += other.images
         return self
 
     def compute(self) -> dict:
-        return structure_dict(scores_from_confusion(self.confusion, self.unpredicted))
+        return structure_dict(scores_from_confusion(self.confusion, self.unpredicted,
+                                                    class_mean=self.class_mean))

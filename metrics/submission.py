@@ -32,9 +32,6 @@ import numpy as np
 
 from nyud.errors import SubmissionError
 
-TASKS = ("semantic", "instance", "support", "structure", "extent")
-PNG_TASKS = ("semantic", "instance", "extent")
-JSON_FILES = {"support": "support.json", "structure": "structure.json"}
 MANIFEST = "manifest.json"
 MANIFEST_KEYS = ("method", "task", "dataset")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -297,9 +294,11 @@ def _read_manifest(sub: Submission) -> Manifest | None:
                                         expected="a non-empty string", got=raw.get(key)))
             bad = True
     task = raw.get("task")
-    if isinstance(task, str) and task not in TASKS:
+    from nyud.metrics.tasks import task_names
+
+    if isinstance(task, str) and task not in task_names():
         sub.problems.append(problem("unknown task", where=where, field="task",
-                                    expected=" | ".join(TASKS), got=task))
+                                    expected=" | ".join(task_names()), got=task))
         bad = True
     dataset = raw.get("dataset")
     if isinstance(dataset, str) and dataset:

@@ -20,10 +20,15 @@ counts are integers, so accumulating and merging is exact). A labelled region wi
 prediction counts as an error by default (``missing="error"``); the NYU code divides by the
 number of *predicted* labelled regions instead, which ``missing="drop"`` reproduces.
 
-Transfer to segmented regions (section 7.3.1): each ground-truth row ``[i, j, T]`` becomes the
-rows ``[a, b, T]`` for every segment ``a`` with ``Overlap(R_i, S_a) > 0.25`` and every segment
-``b`` with ``Overlap(R_j, S_b) > 0.25`` (``a != b``), Overlap being eq. 5.14; hidden-floor rows
-``[i, -1, T]`` become ``[a, -1, T]`` and floor rows ``[i, 0, 0]`` become ``[a, 0, 0]``.
+Transfer to segmented regions (section 7.3.1, :func:`transfer_support`): each ground-truth row
+``[i, j, T]`` becomes the rows ``[a, b, T]`` for every segment ``a`` with ``Overlap(R_i, S_a) >
+0.25`` and every segment ``b`` with ``Overlap(R_j, S_b) > 0.25``, Overlap being eq. 5.14;
+hidden-floor rows ``[i, -1, T]`` become ``[a, -1, T]`` and floor rows ``[i, 0, 0]`` become
+``[a, 0, 0]``; a segment whose majority label is floor is floor. ``order="nyu"`` keeps the
+reference's row order and repeats.
+
+Duplicates: by default a region has one predicted supporter (``duplicates="refuse"``); the
+ECCV'12 code counts every prediction row (``duplicates="count"``).
 """
 
 from __future__ import annotations
@@ -41,41 +46,76 @@ TRANSFER_THRESHOLD = 0.25
 MISSING_MODES = ("error", "drop")
 
 
-def as_relations(rows, *, field: str = "relations") -> np.ndarray:
+def relation_row_problem(row, *, valid_ids=None, allow_self: bool = False
+                         ) -> tuple[str, str, str] | None:
+    """Why one row ``[supported, supporter, type]`` is not a valid relation, or None.
+
+    The one rule set for relations (:func:`as_relations` raises on the first bad row; the
+    scorer lists every bad row of a submission). Returns ``(message, field suffix, expected)``,
+    the suffix naming the offending column (``""`` for the whole row).
+
+    Parameters
+    ----------
+    valid_ids
+        The region ids that exist (a container); None accepts any id >= 1.
+    allow_self
+        Accept ``[a, a, T]`` (the ECCV'12 transfer can produce such ground-truth rows).
+    """
+    if isinstance(row, np.ndarray):
+        row = row.tolist()
+    if not (isinstance(row, list | tuple) and len(row) == 3):
+        return "a row is [supported, supporter, type]", "", "[int, int, int]"
+    if not all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in row):
+        return "row values must be integers (no NaN)", "", "[int, int, int]"
+    a, b, t = (int(v) for v in row)
+    ids = "an id >= 1" if valid_ids is None else _describe_ids(valid_ids)
+    if a < 1 or (valid_ids is not None and a not in valid_ids):
+        return "supported region id out of range", "[0]", ids
+    if b < -1 or (b > 0 and valid_ids is not None and b not in valid_ids):
+        return ("supporter out of range (-1 hidden floor, 0 floor row)", "[1]",
+                f"-1, 0 or {ids}")
+    if (b == FLOOR) != (t == 0) or t not in (0, 1, 2):
+        return ("type must be 1 or 2, and 0 exactly for floor rows [id, 0, 0]", "[2]",
+                "1 | 2 (0 with supporter 0)")
+    if a == b and not allow_self:
+        return "a region cannot support itself", "", "supporter != supported"
+    return None
+
+
+def _describe_ids(valid) -> str:
+    if isinstance(valid, range):
+        return f"{valid.start}..{valid.stop - 1}"
+    return f"a region id of the frame's segmentation PNG ({len(valid)} regions)"
+
+
+def as_relations(rows, *, field: str = "relations", allow_self: bool = False) -> np.ndarray:
     """Validate and convert support rows to an ``(N, 3)`` int64 array.
 
     Raises
     ------
     ValidationError
-        Wrong shape, non-integers, ``supported < 1``, ``supporter < -1``, type not in 0..2,
-        a floor row not ``[id, 0, 0]``, or a region supporting itself.
+        On the first row that :func:`relation_row_problem` refuses: wrong shape, non-integers,
+        ``supported < 1``, ``supporter < -1``, type not in 0..2, a floor row not ``[id, 0, 0]``,
+        or a region supporting itself (unless ``allow_self``).
     """
-    array = np.asarray(rows if len(rows) else np.zeros((0, 3)), dtype=object)
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise ValidationError("support relations are rows [supported, supporter, type]",
-                              field=field, expected="(N, 3)", got=array.shape)
-    for row in array.tolist():
-        if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in row):
+    if isinstance(rows, np.ndarray):
+        if rows.size == 0:
+            return np.zeros((0, 3), dtype=np.int64)
+        if rows.ndim != 2 or rows.shape[1] != 3:
+            raise ValidationError("support relations are rows [supported, supporter, type]",
+                                  field=field, expected="(N, 3)", got=rows.shape)
+        if rows.dtype.kind not in "iu":
             raise ValidationError("support relation values must be integers", field=field,
-                                  expected="[int, int, int]", got=row)
-    out = array.astype(np.int64).reshape(-1, 3)
-    if np.any(out[:, 0] < 1):
-        raise ValidationError("supported region ids start at 1", field=field, expected=">= 1",
-                              got=out[out[:, 0] < 1][0].tolist())
-    if np.any(out[:, 1] < -1):
-        raise ValidationError("supporter must be a region id, 0 (is floor) or -1 (hidden floor)",
-                              field=field, expected=">= -1", got=out[out[:, 1] < -1][0].tolist())
-    if np.any((out[:, 2] < 0) | (out[:, 2] > 2)):
-        raise ValidationError("support type must be 1 (below), 2 (behind) or 0 (floor row)",
-                              field=field, expected="0, 1 or 2", got=out[(out[:, 2] < 0) | (out[:, 2] > 2)][0].tolist())
-    floor_mismatch = (out[:, 1] == FLOOR) != (out[:, 2] == 0)
-    if np.any(floor_mismatch):
-        raise ValidationError("a floor row is [id, 0, 0]: supporter 0 goes with type 0",
-                              field=field, expected="[id, 0, 0]", got=out[floor_mismatch][0].tolist())
-    if np.any(out[:, 0] == out[:, 1]):
-        raise ValidationError("a region cannot support itself", field=field,
-                              expected="supporter != supported", got=out[out[:, 0] == out[:, 1]][0].tolist())
-    return out
+                                  expected="integer dtype", got=str(rows.dtype))
+        rows = rows.tolist()
+    rows = list(rows)
+    for k, row in enumerate(rows):
+        why = relation_row_problem(row, allow_self=allow_self)
+        if why is not None:
+            message, suffix, expected = why
+            raise ValidationError(message, field=f"{field}[{k}]{suffix}", expected=expected,
+                                  got=row.tolist() if isinstance(row, np.ndarray) else row)
+    return np.array(rows, dtype=np.int64).reshape(-1, 3)
 
 
 @dataclass(frozen=True)
@@ -122,25 +162,35 @@ class SupportCounts:
                 "support_correct_agnostic": self.agnostic, "support_correct_aware": self.aware}
 
 
-def support_counts(prediction, target) -> SupportCounts:
+DUPLICATE_MODES = ("refuse", "count")
+
+
+def support_counts(prediction, target, *, duplicates: str = "refuse") -> SupportCounts:
     """Count correct support predictions of one image (see the module docstring).
 
     Parameters
     ----------
     prediction
-        ``(N, 3)`` predicted rows, at most one per supported region.
+        ``(N, 3)`` predicted rows.
     target
-        ``(M, 3)`` ground-truth rows (several per region allowed).
+        ``(M, 3)`` ground-truth rows (several per region allowed; self rows ``[a, a, T]`` are
+        accepted here, the ECCV'12 transfer produces them).
+    duplicates
+        ``"refuse"`` (default; one supporter per region is the task): several rows for one
+        region raise. ``"count"`` (ECCV'12 ``evaluate_support_predictions.m``): every row of a
+        labelled region counts, duplicates included, in ``predicted`` and the correct totals.
 
     Raises
     ------
     ValidationError
-        Malformed rows, or several predictions for one region.
+        Malformed rows, or (``duplicates="refuse"``) several predictions for one region.
     """
+    if duplicates not in DUPLICATE_MODES:
+        raise ValueError(f"duplicates must be one of {DUPLICATE_MODES}, got {duplicates!r}")
     pred = as_relations(prediction, field="prediction")
-    gt = as_relations(target, field="target")
+    gt = as_relations(target, field="target", allow_self=True)
     regions, counts = np.unique(pred[:, 0], return_counts=True)
-    if np.any(counts > 1):
+    if duplicates == "refuse" and np.any(counts > 1):
         raise ValidationError("one prediction per region", field="prediction",
                               expected="each supported id once", got=f"region {int(regions[counts > 1][0])} "
                               f"predicted {int(counts[counts > 1][0])} times")
@@ -195,9 +245,32 @@ class SupportAccumulator:
         return self.counts.to_dict(self.missing)
 
 
-def transfer_support(relations, gt_regions: np.ndarray, segments: np.ndarray, *,
-                     threshold: float = TRANSFER_THRESHOLD, segment_void: int | None = 0) -> np.ndarray:
+TRANSFER_ORDERS = ("set", "nyu")
+
+
+def majority_labels(segments: np.ndarray, labels: np.ndarray) -> dict[int, int]:
+    """Each segment's majority ground-truth label, unlabelled (0) included, first max on ties.
+
+    ECCV'12 ``get_labels_from_regions``: the label with the most pixels in the segment; on a
+    tie the smallest label wins (labels are scanned in increasing order).
+    """
+    hist = joint_histogram(segments, labels)
+    arg = hist.counts.argmax(axis=1)  # argmax takes the first maximum: the smallest label
+    return {int(s): int(hist.b_ids[a]) for s, a in zip(hist.a_ids, arg)}
+
+
+def transfer_support(relations, gt_regions: np.ndarray, segments: np.ndarray, labels: np.ndarray, *,
+                     floor_labels, threshold: float = TRANSFER_THRESHOLD,
+                     segment_void: int | None = 0, order: str = "set") -> np.ndarray:
     """Map ground-truth support rows onto segmented regions (section 7.3.1).
+
+    Each ground-truth row ``[i, j, T]`` becomes ``[a, b, T]`` for every segment ``a`` with
+    ``Overlap(R_i, S_a) > threshold`` and every segment ``b`` with ``Overlap(R_j, S_b) >
+    threshold`` (Overlap = IoU, eq. 5.14); rows ``[i, -1, T]`` / ``[i, 0, 0]`` become
+    ``[a, -1, T]`` / ``[a, 0, 0]``. Then every segment whose majority ground-truth label
+    (:func:`majority_labels`: unlabelled included, first maximum on ties) is a floor label gets
+    a floor row ``[s, 0, 0]``, even when its overlap with the floor region is at most the
+    threshold: a mostly-floor segment is floor.
 
     Parameters
     ----------
@@ -207,37 +280,58 @@ def transfer_support(relations, gt_regions: np.ndarray, segments: np.ndarray, *,
         Ground-truth region image.
     segments
         Segmentation (any integer ids; ``segment_void`` = no segment).
+    labels
+        The ground-truth label image (for the majority rule).
+    floor_labels
+        The label values that are floor (a container of ints).
     threshold
-        A segment takes part when its overlap (IoU, eq. 5.14) with the ground-truth region is
-        strictly greater than this (0.25 in the thesis).
+        Overlap threshold (0.25 in the thesis and ECCV'12).
+    order
+        ``"set"`` (default): distinct rows, sorted, self rows ``[a, a, T]`` (a segment covering
+        both regions) dropped. ``"nyu"``: ECCV'12 ``get_ground_truth_support_relns.m`` exactly:
+        per ground-truth row in order, the outer product of object segments x supporter
+        segments, object-major, repeats and self rows kept; the floor rows appended (only when
+        some row was transferred, as the reference returns early otherwise); then a stable sort
+        by segment id.
 
     Returns
     -------
     numpy.ndarray
-        ``(K, 3)`` int64 rows in segment ids, duplicates removed, sorted.
+        ``(K, 3)`` int64 rows in segment ids.
     """
+    if order not in TRANSFER_ORDERS:
+        raise ValueError(f"order must be one of {TRANSFER_ORDERS}, got {order!r}")
     rel = as_relations(relations, field="relations")
     hist = joint_histogram(gt_regions, segments)
     iou = iou_matrix(hist)
     if segment_void is not None:
         iou[:, hist.b_ids == segment_void] = 0.0
 
-    def matches(region: int) -> np.ndarray:
+    def matches(region: int) -> list[int]:
         row = hist.row(region)
-        return np.zeros(0, dtype=np.int64) if row is None else hist.b_ids[iou[row] > threshold]
+        return [] if row is None else hist.b_ids[iou[row] > threshold].tolist()
 
-    out = set()
+    rows: list[tuple[int, int, int]] = []
     for supported, supporter, kind in rel.tolist():
-        for a in matches(supported).tolist():
-            if supporter in (HIDDEN_FLOOR, FLOOR):
-                out.add((a, supporter, kind))
-            else:
-                for b in matches(supporter).tolist():
-                    if a != b:
-                        out.add((a, b, kind))
-    if not out:
+        objects = matches(supported)
+        if supporter in (HIDDEN_FLOOR, FLOOR):
+            rows.extend((a, supporter, kind) for a in objects)
+        else:
+            supporters = matches(supporter)
+            rows.extend((a, b, kind) for a in objects for b in supporters)  # object-major
+    floor = set(int(v) for v in floor_labels)
+    majority = majority_labels(segments, labels)
+    floor_rows = [(s, FLOOR, 0) for s, lab in sorted(majority.items())
+                  if lab in floor and (segment_void is None or s != segment_void)]
+    if order == "nyu":
+        if not rows:
+            return np.zeros((0, 3), dtype=np.int64)
+        out = np.array(rows + floor_rows, dtype=np.int64)
+        return out[np.argsort(out[:, 0], kind="stable")]
+    distinct = {r for r in rows + floor_rows if r[0] != r[1]}
+    if not distinct:
         return np.zeros((0, 3), dtype=np.int64)
-    return np.array(sorted(out), dtype=np.int64)
+    return np.array(sorted(distinct), dtype=np.int64)
 
 
 def relations_from_annotation(annotation, *, is_floor=None, min_pixels: int = 0):

@@ -13,8 +13,8 @@ from hypothesis.extra.numpy import arrays
 from nyud.metrics.coverage import (
     CoverageAccumulator,
     PurityAccumulator,
-    coverage,
     coverage_loss,
+    coverage_scores,
     gt_region_ids,
     purity,
     surrogate_loss,
@@ -44,30 +44,30 @@ def slow_coverage(pred, gt, target_void=0, prediction_void=0):
 def test_hand_computed():
     gt = np.array([[1, 1, 2, 2], [0, 0, 2, 2]])
     pred = np.array([[7, 7, 7, 3], [7, 7, 3, 3]])
-    r = coverage(pred, gt)
+    r = coverage_scores(pred, gt)
     # region 1 vs 7: 2 / 5 (the 7-pixels over unlabelled count in the union); region 2 vs 3: 3 / 4
     assert r.best_overlap.tolist() == pytest.approx([2 / 5, 3 / 4])
     assert r.best_match.tolist() == [7, 3]
     assert r.weighted == pytest.approx((2 * 0.4 + 4 * 0.75) / 6)
     assert r.unweighted == pytest.approx((0.4 + 0.75) / 2)
-    b = coverage(pred, gt, convention="bsds")  # whole image: unlabelled 0 is a region too
+    b = coverage_scores(pred, gt, convention="bsds")  # whole image: unlabelled 0 is a region too
     assert b.num_regions == 3
 
 
 def test_prediction_void_is_no_region():
     gt = np.array([[1, 1, 1, 1]])
-    r = coverage(np.array([[0, 0, 5, 5]]), gt)
+    r = coverage_scores(np.array([[0, 0, 5, 5]]), gt)
     assert r.weighted == pytest.approx(0.5)
-    r = coverage(np.array([[0, 0, 0, 0]]), gt)
+    r = coverage_scores(np.array([[0, 0, 0, 0]]), gt)
     assert r.weighted == 0.0
 
 
 def test_noncontiguous_negative_and_huge_ids():
     gt = np.array([[1, 1, 2, 2]])
     pred = np.array([[-5, -5, 10**12, 10**12]])
-    assert coverage(pred, gt).weighted == 1.0
+    assert coverage_scores(pred, gt).weighted == 1.0
     wide = np.array([[3, 3, 900_000_000, 900_000_000]])
-    assert coverage(wide, gt).weighted == 1.0
+    assert coverage_scores(wide, gt).weighted == 1.0
     h = joint_histogram(np.array([0, 0, 70000]), np.array([-1, 2**40, -1]))
     assert h.counts.tolist() == [[1, 1], [1, 0]]
 
@@ -80,7 +80,7 @@ def test_gt_region_ids_follow_nyu_order():
     assert ids[0, 3] == 0
     # same partition, same order as nyud.regions.region_map
     assert np.array_equal(np.argsort(ids.ravel()[:3]), np.argsort(regions.ravel()[:3]))
-    assert coverage(regions, ids).weighted == 1.0
+    assert coverage_scores(regions, ids).weighted == 1.0
 
 
 def test_purity_and_losses():
@@ -91,7 +91,7 @@ def test_purity_and_losses():
     assert p.purity.tolist() == pytest.approx([4 / 5, 2 / 3])
     assert p.dominant.tolist() == [1, 2]
     assert purity(pred, gt, count_unlabelled=False).purity.tolist() == pytest.approx([4 / 5, 1.0])
-    cov = coverage(pred, gt)
+    cov = coverage_scores(pred, gt)
     assert coverage_loss(pred, gt) == pytest.approx(1 - cov.weighted)
     # eq. 5.16: (1/|I|) Σ |r_g| (1 - best): region 1 (4 px) best 4/5 (with 4), region 2 (3 px)
     # best 2/4 (with 9: 2 common pixels, union 4)
@@ -111,7 +111,7 @@ label_images = arrays(np.int64, st.tuples(st.integers(1, 5), st.integers(1, 6)),
 def test_against_slow_reference(gt, data):
     pred = data.draw(arrays(np.int64, gt.shape, elements=st.sampled_from([-7, 0, 1, 3, 10**9])))
     for tv, pv in ((0, 0), (None, None), (0, None)):
-        r = coverage(pred, gt, target_void=tv, prediction_void=pv)
+        r = coverage_scores(pred, gt, target_void=tv, prediction_void=pv)
         w, u = slow_coverage(pred, gt, tv, pv)
         if w is None:
             assert math.isnan(r.weighted) and r.num_regions == 0
@@ -124,16 +124,16 @@ def test_against_slow_reference(gt, data):
 @given(label_images, st.permutations(list(range(8))))
 def test_properties(gt, perm):
     # perfect prediction -> 1; permuted / shifted ids -> unchanged
-    assert coverage(gt + 100, gt + 100, target_void=None).weighted == 1.0
+    assert coverage_scores(gt + 100, gt + 100, target_void=None).weighted == 1.0
     pred = (gt * 3) % 8
     relabelled = np.asarray(perm)[pred] * 1000 - 7
-    a = coverage(pred, gt, target_void=None, prediction_void=None)
-    b = coverage(relabelled, gt, target_void=None, prediction_void=None)
+    a = coverage_scores(pred, gt, target_void=None, prediction_void=None)
+    b = coverage_scores(relabelled, gt, target_void=None, prediction_void=None)
     assert a.weighted == b.weighted and a.unweighted == b.unweighted
     # refining a prediction by intersecting it with the ground truth never hurts:
     # IoU(g, s ∩ g) = |s ∩ g| / |g| >= |s ∩ g| / |s ∪ g| = IoU(g, s)
     refined = pred * 100 + (gt + 2)
-    c = coverage(refined, gt, target_void=None, prediction_void=None)
+    c = coverage_scores(refined, gt, target_void=None, prediction_void=None)
     assert np.all(c.best_overlap >= a.best_overlap - 1e-12)
     assert c.weighted >= a.weighted - 1e-12
 

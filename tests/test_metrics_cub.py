@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from nyud.errors import ValidationError
-from nyud.metrics.coverage import coverage, surrogate_loss
+from nyud.metrics.coverage import coverage_scores, surrogate_loss
 from nyud.metrics.cub import CUBAccumulator, SegmentationTree, coverage_upper_bound
 
 
@@ -53,16 +53,17 @@ def all_cuts(tree, complete):
 
 
 def cut_image(tree, cut):
-    out = np.full(tree.leaf_map.shape, -1)
+    # the CUB's region image convention: node + 1, 0 = no region
+    out = np.zeros(tree.leaf_map.shape, dtype=np.int64)
     for node in cut:
-        out[tree.region_map(node)] = node
+        out[tree.region_map(node)] = node + 1
     return out
 
 
 def brute_force(tree, gt, complete, weighted=True):
     best = -1.0
     for cut in all_cuts(tree, complete):
-        r = coverage(cut_image(tree, cut), gt, prediction_void=-1)
+        r = coverage_scores(cut_image(tree, cut), gt)
         best = max(best, r.weighted if weighted else r.unweighted)
     return best
 
@@ -81,7 +82,7 @@ def test_optimum_equals_brute_force(tree, data, complete, weighted):
                for leaf in tree.leaves]
     assert all(c == 1 for c in on_path) if complete else all(c <= 1 for c in on_path)
     assert np.array_equal(result.cut_map, cut_image(tree, result.cut.tolist()))
-    again = coverage(result.cut_map, gt, prediction_void=-1)
+    again = coverage_scores(result.cut_map, gt)
     assert again.weighted == result.weighted
 
 
@@ -107,7 +108,25 @@ def test_hand_built_tree_and_surrogate_loss():
     # incomplete cuts may leave pixels out, and are never worse than complete ones
     gt2 = np.array([[1, 1, 0, 0, 0, 0]])
     inc = coverage_upper_bound(tree, gt2, complete=False)
-    assert inc.score == 1.0 and -1 not in inc.cut_map[0, :2]
+    assert inc.score == 1.0 and 0 not in inc.cut_map[0, :2]
+
+
+def test_surrogate_loss_when_node_0_is_in_the_optimal_cut():
+    # node 0 is the leaf {pixels 0-1}, and it is in the best cut: {0, 3}
+    leaf_map = np.array([[0, 0, 1, 1, 2, 2]])
+    tree = SegmentationTree(leaf_map, np.array([4, 3, 3, 4, -1]))
+    gt = np.array([[1, 1, 2, 2, 2, 2]])
+    r = coverage_upper_bound(tree, gt)
+    assert r.cut.tolist() == [0, 3] and r.weighted == 1.0
+    assert r.cut_map.tolist() == [[1, 1, 4, 4, 4, 4]]
+    # a perfect prediction (any ids) has surrogate loss 0, never negative (eq. 5.22)
+    perfect = np.array([[7, 7, 9, 9, 9, 9]])
+    assert surrogate_loss(perfect, gt, r.cut_map) == 0.0
+    assert surrogate_loss(r.cut_map, gt, r.cut_map) == 0.0
+    # eq. 5.16 by hand for the root alone: region 1 (2 px) overlaps 2/6, region 2 4/6
+    root = np.ones_like(gt)
+    by_hand = (2 * (1 - 2 / 6) + 4 * (1 - 4 / 6)) / 6
+    assert surrogate_loss(root, gt, r.cut_map, normalize="image") == pytest.approx(by_hand)
 
 
 def test_from_levels_and_validation():
@@ -131,12 +150,31 @@ def test_accumulator_mean_and_merge():
     tree = SegmentationTree(leaf_map, np.array([3, 3, 4, 4, -1]))
     gts = [np.array([[1, 1, 1, 1, 2, 2]]), np.array([[1, 2, 2, 2, 2, 2]]), np.array([[0, 0, 0, 0, 0, 0]])]
     whole, a, b = CUBAccumulator(), CUBAccumulator(), CUBAccumulator()
-    scores = []
+    scores, unweighted = [], []
     for k, gt in enumerate(gts):
-        r = whole.update(tree, gt)
+        w, u = whole.update(tree, gt)
         (a if k % 2 else b).update(tree, gt)
-        if r.gt_ids.size:
-            scores.append(r.weighted)
+        if w.gt_ids.size:
+            scores.append(brute_force(tree, gt, True, True))
+            unweighted.append(brute_force(tree, gt, True, False))
     out = whole.compute()
     assert out["images"] == 2 and out["weighted_cub"] == pytest.approx(np.mean(scores))
+    # the unweighted CUB is its own optimum, not the unweighted coverage of the weighted cut
+    assert out["unweighted_cub"] == pytest.approx(np.mean(unweighted))
+    assert out["images_not_optimal"] == 0
     assert a.merge(b).compute() == out
+
+
+def test_accumulator_never_averages_a_merely_feasible_cut_as_the_optimum():
+    import dataclasses
+
+    leaf_map = np.array([[0, 0, 1, 1, 2, 2]])
+    tree = SegmentationTree(leaf_map, np.array([3, 3, 4, 4, -1]))
+    gt = np.array([[1, 1, 1, 1, 2, 2]])
+    acc = CUBAccumulator()
+    w, u = acc.update(tree, gt)
+    stopped = dataclasses.replace(w, status="FEASIBLE")  # what a time limit returns
+    acc.add(stopped, u)
+    out = acc.compute()
+    assert "weighted_cub" not in out and out["images_not_optimal"] == 1
+    assert out["weighted_cub_lower_bound"] == pytest.approx(w.score)

@@ -15,8 +15,9 @@ from nyud.errors import ValidationError
 from nyud.metrics.semantic import SemanticAccumulator, confusion_matrix, semantic_scores
 
 
-def slow_scores(pred, gt, k, drop=False):
+def slow_scores(pred, gt, k, drop=False, class_mean="present"):
     """Obvious per-pixel / per-class loops (the reference)."""
+    in_truth = {int(g) for g in gt.ravel() if g > 0}  # classes present in the ground truth
     pairs = [(int(g), int(p)) for g, p in zip(gt.ravel(), pred.ravel()) if g > 0 and not (drop and p == 0)]
     per_class, ious, rows = [], [], []
     for c in range(1, k + 1):
@@ -32,7 +33,9 @@ def slow_scores(pred, gt, k, drop=False):
     present = [v for v in ious if v is not None]
     fw = sum(r / total * v for r, v in zip(rows, ious) if v is not None) if total else None
     return {
-        "class_accuracy": sum(per_class) / k if total else None,  # nothing evaluated: NaN
+        # nothing evaluated: NaN; "present": mean over the classes in the truth; "all": NYU's / K
+        "class_accuracy": (None if not total else sum(per_class) / k if class_mean == "all"
+                           else sum(per_class[c - 1] for c in in_truth) / len(in_truth)),
         "pixel_accuracy": correct / total if total else None,
         "mean_iou": sum(present) / len(present) if present else None,
         "fw_iou": fw,
@@ -59,7 +62,9 @@ def test_empty_rows_count_zero_and_perfect():
     gt = np.array([[1, 1, 2]])
     s = semantic_scores(gt, gt, 4)
     assert s.pixel_accuracy == 1.0
-    assert s.class_accuracy == 0.5  # classes 3 and 4 have no pixels: their rows count 0
+    assert s.class_accuracy == 1.0  # classes 3 and 4 have no pixels: not in the mean
+    nyu = semantic_scores(gt, gt, 4, class_mean="all")
+    assert nyu.class_accuracy == 0.5  # NYU: their rows count 0
     assert s.mean_iou == 1.0  # IoU is averaged over classes with a non-empty union only
 
 
@@ -149,13 +154,15 @@ def test_class_mean_present_averages_over_the_image_classes_only():
     prediction = np.array([[1, 2, 2], [2, 2, 0]])
     conf = confusion_matrix(prediction, target, 5)
     # class 1: 1/2 right; class 2: 3/4 right ("error" mode) or 3/3 ("drop" mode)
-    assert scores_from_confusion(conf).class_accuracy == pytest.approx((1 / 2 + 3 / 4) / 5)  # NYU
-    assert scores_from_confusion(conf, class_mean="present").class_accuracy == pytest.approx(
-        (1 / 2 + 3 / 4) / 2)
-    assert scores_from_confusion(conf, "drop", class_mean="present").class_accuracy == pytest.approx(
-        (1 / 2 + 1) / 2)
+    # NYU normalize_conf_mat + mean diagonal over all K = 5 classes
+    assert scores_from_confusion(conf, class_mean="all").class_accuracy == pytest.approx((1 / 2 + 3 / 4) / 5)
+    assert scores_from_confusion(conf).class_accuracy == pytest.approx((1 / 2 + 3 / 4) / 2)
+    assert scores_from_confusion(conf, "drop").class_accuracy == pytest.approx((1 / 2 + 1) / 2)
+    # a class present in the truth but never predicted counts 0 in "drop" mode too (one rule)
+    only_unpredicted = confusion_matrix(np.array([[1, 0]]), np.array([[1, 2]]), 5)
+    assert scores_from_confusion(only_unpredicted, "drop").class_accuracy == pytest.approx(1 / 2)
     perfect = confusion_matrix(target, target, 40)
-    assert scores_from_confusion(perfect).class_accuracy == pytest.approx(2 / 40)
-    assert scores_from_confusion(perfect, class_mean="present").class_accuracy == 1.0
+    assert scores_from_confusion(perfect).class_accuracy == 1.0  # the default: classes present
+    assert scores_from_confusion(perfect, class_mean="all").class_accuracy == pytest.approx(2 / 40)
     with pytest.raises(ValueError):
         scores_from_confusion(conf, class_mean="some")

@@ -92,16 +92,62 @@ def test_support_totals_summed_and_merged(images, split):
 
 def test_transfer_to_segments():
     gt = np.array([[1, 1, 1, 1, 2, 2, 2, 2]])
+    labels = np.array([[4, 4, 4, 4, 3, 3, 3, 3]])  # no floor label here
     seg = np.array([[10, 10, 11, 11, 12, 12, 12, 0]])
-    rows = transfer_support([[1, 2, 1], [2, -1, 1], [2, 0, 0]], gt, seg)
+    rows = transfer_support([[1, 2, 1], [2, -1, 1], [2, 0, 0]], gt, seg, labels, floor_labels=[2])
     # region 1 -> segments 10 (IoU 2/4) and 11 (2/4); region 2 -> 12 (3/4); 0 is no segment
     assert rows.tolist() == [[10, 12, 1], [11, 12, 1], [12, -1, 1], [12, 0, 0]]
     # 0.25 is strict: a segment with IoU exactly 1/4 takes no part
     seg2 = np.array([[10, 11, 11, 11, 12, 12, 12, 12]])
-    assert transfer_support([[1, 2, 1]], gt, seg2).tolist() == [[11, 12, 1]]
+    assert transfer_support([[1, 2, 1]], gt, seg2, labels, floor_labels=[2]).tolist() == [[11, 12, 1]]
     # identical segmentation: the relations come back unchanged
-    same = transfer_support([[1, 2, 1], [2, -1, 2]], gt, gt)
+    same = transfer_support([[1, 2, 1], [2, -1, 2]], gt, gt, labels, floor_labels=[2])
     assert same.tolist() == [[1, 2, 1], [2, -1, 2]]
+
+
+# cup (label 4) on a table (3) on the floor (2): regions 1 | 2 | 3 over 16 pixels
+TRANSFER_GT = np.array([[1] * 4 + [2] * 4 + [3] * 8])
+TRANSFER_LABELS = np.array([[4] * 4 + [3] * 4 + [2] * 8])
+# cup -> 10, 11; table -> 12, 15 (IoU 1/2 each); floor -> 13 (IoU 2/8, not > 0.25) and 14 (6/8)
+TRANSFER_SEG = np.array([[10, 10, 11, 11, 12, 12, 15, 15, 13, 13, 14, 14, 14, 14, 14, 14]])
+# the second [1, 2, 1] repeats a row, as annotations can
+TRANSFER_ROWS = [[1, 2, 1], [2, 3, 1], [3, 0, 0], [1, 2, 1]]
+
+
+def test_transfer_floor_rule_makes_a_mostly_floor_segment_floor():
+    rows = transfer_support(TRANSFER_ROWS, TRANSFER_GT, TRANSFER_SEG, TRANSFER_LABELS, floor_labels=[2])
+    # segment 13 overlaps the floor region by only 2/8 but is all floor: it is floor
+    assert rows.tolist() == [[10, 12, 1], [10, 15, 1], [11, 12, 1], [11, 15, 1], [12, 14, 1],
+                             [13, 0, 0], [14, 0, 0], [15, 14, 1]]
+    # majority includes unlabelled pixels, and a tie goes to the smaller label (0 here)
+    half = np.array([[0, 0, 2, 2]])
+    assert transfer_support([], np.array([[1, 1, 1, 1]]), np.array([[5, 5, 5, 5]]), half,
+                            floor_labels=[2]).tolist() == []
+
+
+def test_transfer_nyu_order_keeps_rows_repeats_and_order():
+    rows = transfer_support(TRANSFER_ROWS, TRANSFER_GT, TRANSFER_SEG, TRANSFER_LABELS,
+                            floor_labels=[2], order="nyu")
+    # get_ground_truth_support_relns.m by hand: per GT row the object x supporter segments,
+    # object-major; the floor rows [s, 0, 0] appended; a stable sort by segment id
+    assert rows.tolist() == [
+        [10, 12, 1], [10, 15, 1], [10, 12, 1], [10, 15, 1],
+        [11, 12, 1], [11, 15, 1], [11, 12, 1], [11, 15, 1],
+        [12, 14, 1], [13, 0, 0], [14, 0, 0], [14, 0, 0], [15, 14, 1]]
+    # the reference returns before adding floor rows when nothing was transferred
+    assert transfer_support([[3, 0, 0]], TRANSFER_GT, np.full_like(TRANSFER_SEG, 0), TRANSFER_LABELS,
+                            floor_labels=[2], order="nyu").shape == (0, 3)
+
+
+def test_duplicate_predictions_refused_by_default_counted_as_nyu():
+    gt = transfer_support(TRANSFER_ROWS, TRANSFER_GT, TRANSFER_SEG, TRANSFER_LABELS,
+                          floor_labels=[2], order="nyu")
+    pred = [[10, 12, 1], [10, 15, 2], [14, 0, 0]]
+    with pytest.raises(ValidationError, match="one prediction per region"):
+        support_counts(pred, gt)
+    c = support_counts(pred, gt, duplicates="count")
+    # every row counts: both rows of 10 have a GT supporter; the second's type is wrong
+    assert (c.labelled, c.predicted, c.agnostic, c.aware) == (6, 3, 3, 2)
 
 
 def test_relations_from_annotation():
@@ -147,7 +193,9 @@ def test_structure_against_slow(pairs):
         return
     assert s.pixel_accuracy == pytest.approx(sum(a == b for a, b in lab) / len(lab))
     per = [sum(a == b for a, b in lab if a == k) / max(1, sum(a == k for a, _ in lab)) for k in range(1, 5)]
-    assert s.class_accuracy == pytest.approx(sum(per) / 4)
+    present = [per[k - 1] for k in range(1, 5) if any(a == k for a, _ in lab)]
+    assert s.class_accuracy == pytest.approx(sum(present) / len(present))  # classes present
+    assert structure_scores(p, t, class_mean="all").class_accuracy == pytest.approx(sum(per) / 4)  # NYU
     acc = StructureAccumulator()
     acc.update(p, t)
     assert np.array_equal(acc.confusion, structure_confusion(p, t))

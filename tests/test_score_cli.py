@@ -34,7 +34,8 @@ def build_store(root: Path) -> list[str]:
 def write_submission(folder: Path, ids, labels_of, dataset="toy@1.0.0") -> Path:
     folder.mkdir()
     (folder / "manifest.json").write_text(json.dumps(
-        {"method": "copy-gt", "task": "semantic", "dataset": dataset, "split": "test"}))
+        {"method": "copy-gt", "task": "semantic", "dataset": dataset, "split": "test",
+         "classes": "vocabulary"}))
     for fid in ids:
         path = folder / f"{fid}.png"
         path.parent.mkdir(parents=True, exist_ok=True)

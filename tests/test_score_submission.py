@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from nyud.errors import SubmissionError
-from nyud.metrics.coverage import coverage
+from nyud.metrics.coverage import coverage_scores
 from nyud.metrics.scoring import ScoreOptions, score_submission
 from nyud.metrics.semantic import semantic_scores
 from nyud.metrics.submission import Limits, open_submission
@@ -77,12 +77,14 @@ def write_png(path: Path, image: np.ndarray) -> None:
     assert cv2.imwrite(str(path), image.astype(np.uint16))
 
 
-def make_submission(tmp: Path, gt, task: str, predict, *, name="sub") -> Path:
+def make_submission(tmp: Path, gt, task: str, predict, *, name="sub", **manifest) -> Path:
     root = tmp / name
     root.mkdir()
+    if task == "semantic":
+        manifest.setdefault("classes", "vocabulary")
     (root / "manifest.json").write_text(json.dumps({
         "method": "toy-method", "task": task, "dataset": "toy@1.0.0", "split": "test",
-        "split_set": "default", "config": {"seed": 1}}))
+        "split_set": "default", "config": {"seed": 1}, **manifest}))
     payload = {}
     for fid in gt.splits["default"]["test"]:
         pred = predict(gt.annotations[fid])
@@ -120,7 +122,7 @@ def test_semantic_matches_direct_computation(tmp_path, gt):
     pooled = scores_from_confusion(conf)
     assert result["metrics"]["class_accuracy"] == pooled.class_accuracy
     assert result["metrics"]["confusion"] == conf[1:, 1:].tolist()
-    assert result["metrics"]["class_names"] == list(NAMES)
+    assert result["class_names"] == list(NAMES) and result["class_set"] == "vocabulary"
     assert before == {p: p.read_bytes() for p in sub.rglob("*") if p.is_file()}  # never modified
 
 
@@ -134,7 +136,7 @@ def test_instance_support_structure_extent(tmp_path, gt):
     result = score_submission(make_submission(tmp_path, gt, "instance", inst, name="i"), gt)
     fid = gt.splits["default"]["test"][0]
     a = gt.annotations[fid]
-    direct = coverage(inst(a), region_map(a.labels, a.instances)[0])
+    direct = coverage_scores(inst(a), region_map(a.labels, a.instances)[0])
     assert result["per_image"][fid]["weighted_coverage"] == direct.weighted
     per = [result["per_image"][f]["weighted_coverage"] for f in gt.splits["default"]["test"]]
     assert result["metrics"]["weighted_coverage"] == pytest.approx(np.mean(per), abs=1e-15)
@@ -359,7 +361,9 @@ def test_support_and_structure_on_segmented_regions(tmp_path, gt):
             if task == "support":
                 payload[fid] = [[s, -1, 1] if s // 10 == 1 else [s, 11, 1] for s in ids]
                 rows, regions = relations_from_annotation(a)
-                c = support_counts(payload[fid], transfer_support(rows, regions, seg))
+                # floor = label 2 of NAMES (structure class 1)
+                c = support_counts(payload[fid], transfer_support(rows, regions, seg, a.labels,
+                                                                  floor_labels=[2]))
                 expected = c if expected is None else expected + c
             else:
                 payload[fid] = {str(s): 4 for s in ids}
@@ -407,8 +411,14 @@ def test_per_image_class_accuracy_is_over_the_classes_present_in_the_image(tmp_p
     assert result["per_image"][first]["class_accuracy"] == 1.0  # not 2/4
     # wall 3/4 right, floor all right: mean over the 2 present classes
     assert result["per_image"][second]["class_accuracy"] == pytest.approx((3 / 4 + 1) / 2)
-    # the pooled score keeps NYU's mean over all K = 4 classes (absent ones count 0)
-    assert result["metrics"]["class_accuracy"] == pytest.approx(((1 + 3 / 4) / 2 + 1) / 4)
+    # pooled, the same rule: the mean over the classes present in the split's truth (2 of 4)
+    assert result["metrics"]["class_accuracy"] == pytest.approx(((1 + 3 / 4) / 2 + 1) / 2)
+    # --nyu-compat: eval_seg.m + normalize_conf_mat.m, the mean over all K = 4 (absent = 0)
+    from nyud.metrics.options import ScoreOptions
+
+    nyu = score_submission(tmp_path / "sub", truth, options=ScoreOptions(nyu_compat=True))
+    assert nyu["metrics"]["class_accuracy"] == pytest.approx(((1 + 3 / 4) / 2 + 1) / 4)
+    assert nyu["options"]["class_mean"] == "all" and nyu["options"]["unpredicted"] == "drop"
 
 
 def test_per_image_structure_mean_class_accuracy_is_over_the_classes_present(tmp_path):
@@ -426,5 +436,9 @@ def test_per_image_structure_mean_class_accuracy_is_over_the_classes_present(tmp
     for fid in anns:
         assert result["per_image"][fid]["structure_mean_class_accuracy"] == 1.0  # not 2/4
         assert result["per_image"][fid]["structure_accuracy"] == 1.0
-    # pooled: NYU's mean over all 4 structure classes, the two absent ones counting 0
-    assert result["metrics"]["structure_mean_class_accuracy"] == pytest.approx(2 / 4)
+    # pooled, the same rule (the two classes present); NYU's mean over all four with --nyu-compat
+    assert result["metrics"]["structure_mean_class_accuracy"] == 1.0
+    from nyud.metrics.options import ScoreOptions
+
+    nyu = score_submission(tmp_path / "sub", truth, options=ScoreOptions(nyu_compat=True))
+    assert nyu["metrics"]["structure_mean_class_accuracy"] == pytest.approx(2 / 4)

@@ -22,10 +22,10 @@ from pathlib import Path
 from nyud.cli.common import add_store_argument, store_root
 from nyud.errors import InputFormatError, UserError
 
-TASKS = ("semantic", "instance", "support", "structure", "extent")
-
 
 def register(subparsers) -> None:
+    from nyud.metrics.tasks import task_names
+
     parser = subparsers.add_parser(
         "leaderboard", help="results store, benchmark tables, plots and static page",
         description="Record scored results (nyud score -o result.json) in a SQLite store and "
@@ -47,7 +47,7 @@ def register(subparsers) -> None:
 
     listing = sub.add_parser("list", parents=[common], help="list recorded results",
                              description="List the recorded results, oldest first.")
-    listing.add_argument("--task", choices=TASKS, help="only this task")
+    listing.add_argument("--task", choices=task_names(), help="only this task")
     listing.add_argument("--dataset", metavar="NAME[@VERSION]", help="only this dataset (version)")
     listing.add_argument("--method", help="only this method")
     listing.add_argument("--json", action="store_true", help="print JSON instead of a table")

@@ -32,19 +32,32 @@ def register(subparsers) -> None:
     parser.add_argument("--record", action="store_true", help="add the result to the leaderboard store")
     parser.add_argument("--db", type=Path, default=None,
                         help="leaderboard SQLite file for --record (default: the leaderboard's)")
-    parser.add_argument("--unpredicted", choices=("error", "drop"), default="error",
+    parser.add_argument("--nyu-compat", action="store_true",
+                        help="reproduce the ECCV'12 evaluation code exactly: eval_seg.m + "
+                             "normalize_conf_mat.m (gt>0 & pred>0 pixels, class mean over all K), "
+                             "evaluate_support_predictions.m (duplicate rows counted, "
+                             "correct/predicted) and get_ground_truth_support_relns.m row order")
+    parser.add_argument("--unpredicted", choices=("error", "drop"), default=None,
                         help="semantic/structure: unpredicted pixels/regions count as errors "
                              "(default) or are dropped (NYU eval_seg.m)")
     parser.add_argument("--coverage", choices=("nyu", "bsds"), default="nyu",
                         help="instance coverage convention: NYU mean of images (default) or "
                              "BSDS pooled whole-image covering")
-    parser.add_argument("--support-missing", choices=("error", "drop"), default="error",
+    parser.add_argument("--support-missing", choices=("error", "drop"), default=None,
                         help="support: labelled regions without a prediction count as errors "
                              "(default) or are dropped (NYU)")
     parser.add_argument("--widths", default=None,
                         help="extent: comma-separated boundary-band widths in pixels")
     parser.add_argument("--min-region-pixels", type=int, default=0,
                         help="drop ground-truth regions smaller than this (10 = ECCV'12)")
+    parser.add_argument("--cub-incomplete", action="store_true",
+                        help="tree: incomplete cuts (at most one region per leaf-to-root path)")
+    parser.add_argument("--cub-time-limit", type=float, default=None, metavar="SECONDS",
+                        help="tree: CP-SAT time limit per image (a cut not proved optimal is "
+                             "reported as a lower bound, never as the CUB)")
+    parser.add_argument("--completion-fpr", type=float, default=None, metavar="FPR",
+                        help="completion, score maps: also report the accuracy at this "
+                             "false-positive rate (the binary method's, Table 8.1)")
     parser.add_argument("--scheduler", default=None,
                         help="score on dask: 'threads', 'processes' or a scheduler ADDRESS "
                              "(default: this process)")
@@ -61,7 +74,9 @@ def run(args) -> int:
 
     options = ScoreOptions(unpredicted=args.unpredicted, coverage_convention=args.coverage,
                            support_missing=args.support_missing,
-                           min_region_pixels=args.min_region_pixels)
+                           min_region_pixels=args.min_region_pixels, nyu_compat=args.nyu_compat,
+                           cub_complete=not args.cub_incomplete, cub_time_limit=args.cub_time_limit,
+                           completion_fpr=args.completion_fpr)
     if args.widths:
         widths = parse_widths(args.widths)
         options = dataclasses.replace(options, widths=widths)

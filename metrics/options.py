@@ -1,0 +1,112 @@
+"""Scoring options: the metric conventions a result was computed with (recorded in it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from nyud.errors import UserError
+from nyud.metrics.extent import DEFAULT_WIDTHS
+
+
+@dataclass(frozen=True)
+class ScoreOptions:
+    """Metric conventions (docs/metrics.md). ``None`` fields take the mode's default.
+
+    Attributes
+    ----------
+    unpredicted
+        Semantic and structure: ``"error"`` (default) counts unpredicted pixels/regions as
+        wrong; ``"drop"`` skips them (NYU ``eval_seg.m``).
+    coverage_convention
+        ``"nyu"`` (mean of per-image coverage, unlabelled ignored) or ``"bsds"`` (pooled).
+    support_missing
+        ``"error"`` (default): labelled regions without a prediction count as wrong;
+        ``"drop"``: NYU's Σcorrect / Σpredicted.
+    widths
+        Boundary-band widths for the extent task.
+    min_region_pixels
+        Region-size threshold of the ground-truth region numbering (0 = every region; 10 =
+        ECCV'12's ``MIN_PIXELS_PER_REGION``).
+    structure_mapping
+        ``name -> structure class`` overriding :func:`nyud.annotations.vocab.structure_class`.
+    nyu_compat
+        Reproduce the ECCV'12 evaluation code exactly: semantic ``eval_seg.m`` +
+        ``normalize_conf_mat.m`` (only ``gt > 0 and pred > 0`` pixels; class mean over all K,
+        absent classes 0), support ``evaluate_support_predictions.m`` (duplicate rows counted,
+        Σcorrect / Σpredicted) and ``get_ground_truth_support_relns.m`` (row order and repeats).
+        Conflicts with an explicit ``unpredicted="error"`` or ``support_missing="error"``.
+    cub_complete
+        Tree task: complete cuts (eq. 5.11, default) or incomplete ones (at most one region per
+        path).
+    cub_time_limit
+        Tree task: CP-SAT seconds per image (None = until proved optimal). A cut not proved
+        optimal is counted apart, never averaged as the optimum.
+    completion_fpr
+        Completion task, score maps: also report the accuracy at this false-positive rate (the
+        binary method's, thesis Table 8.1).
+    chunk_size
+        Frames per scoring task.
+    """
+
+    unpredicted: str | None = None
+    coverage_convention: str = "nyu"
+    support_missing: str | None = None
+    widths: tuple[int, ...] = DEFAULT_WIDTHS
+    min_region_pixels: int = 0
+    structure_mapping: dict[str, int] | None = None
+    nyu_compat: bool = False
+    cub_complete: bool = True
+    cub_time_limit: float | None = None
+    completion_fpr: float | None = None
+    chunk_size: int = 64
+
+    def __post_init__(self) -> None:
+        for key in ("unpredicted", "support_missing"):
+            value = getattr(self, key)
+            if value is not None and value not in ("error", "drop"):
+                raise UserError(f"{key} is 'error' or 'drop'", field=key, expected="error | drop",
+                                got=value)
+            if self.nyu_compat and value == "error":
+                raise UserError("--nyu-compat drops unpredicted pixels and missing support "
+                                "predictions, as the ECCV'12 code does", field=key,
+                                expected="drop (or leave it unset)", got=value)
+        if self.coverage_convention not in ("nyu", "bsds"):
+            raise UserError("unknown coverage convention", field="coverage_convention",
+                            expected="nyu | bsds", got=self.coverage_convention)
+        if self.completion_fpr is not None and not 0.0 <= self.completion_fpr <= 1.0:
+            raise UserError("a false-positive rate is in [0, 1]", field="completion_fpr",
+                            expected="0..1", got=self.completion_fpr)
+
+    # the effective conventions ---------------------------------------------------------
+    @property
+    def unpredicted_mode(self) -> str:
+        return self.unpredicted or ("drop" if self.nyu_compat else "error")
+
+    @property
+    def support_missing_mode(self) -> str:
+        return self.support_missing or ("drop" if self.nyu_compat else "error")
+
+    @property
+    def class_mean(self) -> str:
+        """``"present"`` (classes in the ground truth scored) or ``"all"`` (NYU, all K)."""
+        return "all" if self.nyu_compat else "present"
+
+    @property
+    def support_duplicates(self) -> str:
+        return "count" if self.nyu_compat else "refuse"
+
+    @property
+    def transfer_order(self) -> str:
+        return "nyu" if self.nyu_compat else "set"
+
+    def to_dict(self) -> dict:
+        """The options as recorded in a result (``options``)."""
+        return {"nyu_compat": self.nyu_compat, "unpredicted": self.unpredicted_mode,
+                "class_mean": self.class_mean, "coverage_convention": self.coverage_convention,
+                "support_missing": self.support_missing_mode,
+                "support_duplicates": self.support_duplicates,
+                "support_transfer": self.transfer_order, "widths": list(self.widths),
+                "min_region_pixels": self.min_region_pixels,
+                "structure_mapping": "custom" if self.structure_mapping else "nyud.annotations.vocab",
+                "cub_complete": self.cub_complete, "cub_time_limit": self.cub_time_limit,
+                "completion_fpr": self.completion_fpr}

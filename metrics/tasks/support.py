@@ -1,0 +1,83 @@
+"""Task ``support``: one supporter and type per region (thesis 7.3.1, Table 7.3).
+
+Payload: ``support.json`` ``{frame_id: [[supported, supporter, type], ...]}`` in the region ids
+of the manifest's region source (:mod:`._regions`); with ``"regions": "segmentation"`` also one
+segmentation PNG per frame, and the ground truth is transferred onto the segments
+(:func:`nyud.metrics.support.transfer_support`).
+"""
+
+from __future__ import annotations
+
+from nyud.metrics.tasks._regions import SEGMENTS_PNG, frame_regions, json_bytes, regions_context
+from nyud.metrics.tasks.spec import Column, Payload, Task, TaskOutput
+
+SUPPORT_JSON = "support.json"
+COUNT_KEYS = ("support_labelled", "support_predicted", "support_correct_agnostic",
+              "support_correct_aware")
+
+
+def floor_test(options):
+    from nyud.metrics.structure import structure_class_of
+
+    mapping = options.structure_mapping
+    return lambda name: structure_class_of(name, mapping) == 1
+
+
+class SupportTask(Task):
+    name = "support"
+    summary = "a supporter and support type per region (Table 7.3)"
+    order = 50
+    headline = "support_type_agnostic"
+    result_keys = ("support_type_agnostic", "support_type_aware")
+    count_keys = COUNT_KEYS
+    fraction_keys = frozenset(result_keys)
+    columns = (Column("support_type_agnostic", "Type agnostic"),
+               Column("support_type_aware", "Type aware"))
+    comparable_fields = ("regions",)
+    region_task = True
+    manifest_keys = {"regions": "ground-truth (default) | segmentation"}
+
+    def context(self, manifest, ground_truth, names, options, problems):
+        return regions_context(manifest, problems)
+
+    def layout(self, ctx):
+        return Payload(frame_files=(SEGMENTS_PNG,) if ctx.segmented else (),
+                       json_files=(SUPPORT_JSON,))
+
+    def accumulator(self, ctx, options):
+        from nyud.metrics.support import SupportAccumulator
+
+        return SupportAccumulator(missing=options.support_missing_mode)
+
+    def score_frame(self, ctx, options, acc, frame):
+        from nyud.metrics.support import relations_from_annotation, support_counts, transfer_support
+        from nyud.metrics.tasks.readers import support_rows
+
+        entry = frame.json_entry(SUPPORT_JSON)
+        regions, valid = frame_regions(ctx, options, frame)
+        rows = support_rows(entry, f"{SUPPORT_JSON}: frame {frame.frame_id}", valid,
+                            duplicates=options.support_duplicates)
+        ann = frame.annotation
+        is_floor = floor_test(options)
+        gt_rows, gt_regions = relations_from_annotation(ann, is_floor=is_floor,
+                                                        min_pixels=options.min_region_pixels)
+        if ctx.segmented:  # transfer the ground truth onto the segments (section 7.3.1)
+            floor_labels = [k for k, name in enumerate(ann.names, start=1) if is_floor(name)]
+            gt_rows = transfer_support(gt_rows, gt_regions, regions, ann.labels,
+                                       floor_labels=floor_labels, order=options.transfer_order)
+        counts = support_counts(rows, gt_rows, duplicates=options.support_duplicates)
+        acc.add(counts)
+        d = counts.to_dict(options.support_missing_mode)
+        return {"support_type_agnostic": d["support_type_agnostic"],
+                "support_type_aware": d["support_type_aware"]}
+
+    def finish(self, ctx, options, acc):
+        metrics = acc.compute()
+        counts = {key: metrics.pop(key) for key in COUNT_KEYS}
+        return TaskOutput(metrics, counts, {"regions": ctx.regions})
+
+    def encode(self, predictions, *, manifest):
+        return {SUPPORT_JSON: json_bytes({fid: p.support for fid, p in predictions.items()})}
+
+
+TASK = SupportTask()
