@@ -113,8 +113,8 @@ class FramePrediction:
     structure: dict[int, int] | None = None
     labels: np.ndarray | None = None
     region_classes: dict[int, int] | None = None
-    tree: Any = None
-    tree_stage: np.ndarray | None = None
+    #: ``tree`` task: ``{"parent": (R,) int, "stage": (R,) int}``; ``labels`` is then the leaf image (leaf + 1)
+    tree: dict | None = None
     occupancy: np.ndarray | None = None
     scores: np.ndarray | None = None
     info: dict = field(default_factory=dict)

@@ -30,7 +30,7 @@ def predict_split(model: Baseline, split: TrainingSet) -> dict[str, FramePredict
     out = {}
     for sample in track(split, total=len(split), desc=f"{model.name}: predict"):
         regions = None
-        if get_task(model.task).region_task:
+        if get_task(model.task).region_task or getattr(model, "uses_ground_truth", False):
             if sample.annotation is None:
                 raise UserError("region tasks need annotated frames (ground-truth regions)",
                                 frame=sample.frame.frame_id, field="annotation", expected="an annotation",

@@ -261,19 +261,21 @@ class TreeTask(Task):
         return TaskOutput(metrics, counts, {"cub_complete": options.cub_complete})
 
     def encode(self, predictions, *, manifest):
+        """``FramePrediction.labels`` = the leaf image (leaf node + 1), ``.tree`` =
+        ``{"parent": ..., "stage": ...}`` (stage optional)."""
         from nyud.io import npz_bytes
         from nyud.metrics.tasks.semantic import png_bytes
 
         files = {}
         for fid, p in predictions.items():
-            tree = p.tree
-            if int(tree.leaf_map.max()) >= 65535:
+            labels = np.asarray(p.labels)
+            if labels.size and int(labels.max()) > 65535:
                 raise ValueError(f"{fid}: leaf node indices must be < 65535 for a 16-bit PNG "
                                  "(number the leaves first)")
-            files[f"{fid}.png"] = png_bytes(tree.leaf_map + 1)
-            arrays = {"parent": np.asarray(tree.parent, dtype=np.int64)}
-            if p.tree_stage is not None:
-                arrays["stage"] = np.asarray(p.tree_stage, dtype=np.int64)
+            files[f"{fid}.png"] = png_bytes(labels)
+            arrays = {"parent": np.asarray(p.tree["parent"], dtype=np.int64)}
+            if p.tree.get("stage") is not None:
+                arrays["stage"] = np.asarray(p.tree["stage"], dtype=np.int64)
             files[f"{fid}.tree.npz"] = npz_bytes(arrays)
         return files
 
