@@ -254,7 +254,7 @@ class TreeTask(Task):
         counts = {"images": metrics.pop("images"), "images_not_optimal": metrics.pop("images_not_optimal")}
         if acc.regions:
             metrics["num_regions"] = float(np.mean(acc.regions))
-            metrics["num_regions_std"] = float(np.std(acc.regions))
+            metrics["num_regions_std"] = float(np.std(acc.regions, ddof=1)) if len(acc.regions) > 1 else 0.0
             metrics["num_leaves"] = float(np.mean(acc.leaves))
         if acc.stage_rows:
             metrics.update(stage_curves(acc.stage_rows))
