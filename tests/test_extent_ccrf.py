@@ -214,11 +214,12 @@ def test_printed_hierarchy_makes_hallucinated_lines_free():
     # every hierarchy has an uncut child, so the true square's boundary costs nothing at all
     assert problem.energy(truth) - base_truth == 0.0
     assert problem.energy_flat(truth) - base_truth > 0.0
-    # ... and the printed energy's minimum ignores the shape: it fills the whole unknown block
+    # ... so its minimiser is free to leave the shape: here it completes the corner wrongly,
+    # where the exclusive reading (test above) completes it exactly
     printed = solve_ccrf(problem)
     hidden = observed == -1
-    assert printed.labels[hidden].all() and not truth[hidden].all()
     assert problem.energy(printed.labels) <= problem.energy(truth)
+    assert int((printed.labels != truth)[hidden].sum()) > 0
 
 
 def test_line_hough_recovers_a_planted_line():

@@ -28,7 +28,9 @@ nearest neighbour. For a pair and every search radius ``tau``, the contour point
 ``tau`` of either contact point are rotated so that the line joining the pair is the x-axis,
 ``y' = a x'^2 + b x' + c`` is fitted by least squares over them, and the group is the edges the
 parabola crosses between the extreme x' of the points and the pair; its votes are the observed
-transitions it contains, and the best radius wins (``BestParabola``). A contact point without
+transitions it contains, and the best radius wins (``BestParabola``). We fit the midpoints of the
+contour's inside/outside edges (the boundary itself) rather than the contour pixels' centres,
+which lie half a pixel inside. A contact point without
 a partner, or whose pair gives fewer than ``min_votes`` votes, gets a one-sided parabola
 fitted to its own neighbourhood in the frame of the contour's principal direction, continued
 to the image border.
@@ -234,15 +236,31 @@ def _same_line(theta: float, rho: float, other: Line, config: EdgeGroupConfig) -
 
 def hallucinated_lines(observed: np.ndarray, edges: GridEdges, line: Line,
                        config: EdgeGroupConfig) -> list[np.ndarray]:
-    """Parallel lines on the inside of ``line`` that cross unknown pixels (section 8.3.4)."""
-    y = np.asarray(observed).reshape(-1)
-    unknown_edge = (y[edges.i] == -1) | (y[edges.j] == -1)
+    """Parallel lines on the inside of ``line`` that cross unknown pixels (section 8.3.4).
+
+    Offsets run from the line into its inside, ``hallucinate_step`` pixels apart, over the span
+    of the unknown pixels' projections on the line's normal.
+    """
+    y = np.asarray(observed)
+    unknown = np.argwhere(y == -1)
+    if unknown.size == 0:
+        return []
+    flat = y.reshape(-1)
+    unknown_edge = (flat[edges.i] == -1) | (flat[edges.j] == -1)
+    cos, sin = np.cos(line.theta), np.sin(line.theta)
+    w = edges.shape[1]
+    four = np.flatnonzero(edges.kind < 2)
+    ri, ci = np.divmod(edges.i[four], w)
+    rj, cj = np.divmod(edges.j[four], w)
+    pi, pj = ci * cos + ri * sin, cj * cos + rj * sin
+    lo, hi = np.minimum(pi, pj), np.maximum(pi, pj)  # the edge is crossed by rho' iff lo < rho' <= hi
+    reach = (unknown[:, 1] * cos + unknown[:, 0] * sin - line.rho) * line.inside_sign
     out = []
-    h, w = edges.shape
-    for k in range(1, int(np.hypot(h, w) / config.hallucinate_step) + 1):
-        group = line_group(edges, line.theta, line.rho + line.inside_sign * k * config.hallucinate_step)
-        if group.size == 0:
-            break
+    k_max = int(np.floor(reach.max() / config.hallucinate_step)) if reach.max() > 0 else 0
+    k_min = max(1, int(np.ceil(reach.min() / config.hallucinate_step)))
+    for k in range(k_min, k_max + 1):
+        offset = line.rho + line.inside_sign * k * config.hallucinate_step
+        group = four[(lo < offset) & (hi >= offset)]
         if unknown_edge[group].sum() >= config.min_unknown_edges:
             out.append(group)
             if len(out) >= config.max_children:
@@ -282,15 +300,18 @@ def detect_parabolas(observed: np.ndarray, edges: GridEdges, config: EdgeGroupCo
     contour, contact = contour_and_contact_points(observed)
     if not contact.any():
         return []
+    transition_index = observed_transitions(observed, edges)[0]
     transitions = np.zeros(edges.count, dtype=bool)
-    transitions[observed_transitions(observed, edges)[0]] = True
+    transitions[transition_index] = True
     # one contact point per 8-connected blob of contact pixels (its first pixel)
     blobs, n_blobs = ndimage.label(contact, structure=np.ones((3, 3)))
     points = np.array([np.argwhere(blobs == b)[0] for b in range(1, n_blobs + 1)], dtype=float)
     regions, _ = ndimage.label(np.asarray(observed) == -1, structure=np.ones((3, 3)))
     grown = ndimage.grey_dilation(regions, size=(3, 3))
     region_of = grown[points[:, 0].astype(int), points[:, 1].astype(int)]
-    contour_points = np.argwhere(contour).astype(float)
+    # the boundary itself: midpoints of the inside/outside edges next to the contour pixels
+    # (fitting the contour pixels' centres would put the curve on them, half a pixel inside)
+    contour_points = edges.midpoints()[transition_index]
     h, w = edges.shape
     diagonal = float(np.hypot(h, w))
 
@@ -350,9 +371,10 @@ def detect_parabolas(observed: np.ndarray, edges: GridEdges, config: EdgeGroupCo
 
 
 # ------------------------------------------------------------------------ assembly
-def build_edge_groups(observed: np.ndarray, config: EdgeGroupConfig = EdgeGroupConfig(),
+def build_edge_groups(observed: np.ndarray, config: EdgeGroupConfig | None = None,
                       *, parabolas: bool = True, hallucinate: bool = True) -> EdgeGroups:
     """All edge groups of a ternary image and their hierarchies (module docstring)."""
+    config = config or EdgeGroupConfig()
     edges = grid_edges(np.asarray(observed).shape, connectivity=4)
     groups: list[np.ndarray] = []
     kinds: list[str] = []
