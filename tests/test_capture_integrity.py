@@ -70,7 +70,7 @@ def test_extract_names_wrong_maxval_and_warns_about_scenes_without_frames(tmp_pa
     report = json.loads((tmp_path / "frames" / "extract-report.json").read_text())
     problems = {p["file"]: p for s in report["scenes"] for p in s["dump_problem_files"]}
     assert problems[depth_name]["kind"] == "wrong-maxval" and "maxval 255" in problems[depth_name]["detail"]
-    assert report["totals"]["written"] == 1 and report["totals"]["scenes_without_frames"] == 2
+    assert report["totals"]["written"] == 1 and report["totals"]["unusable_scenes"] == 2
 
 
 def test_extract_refuses_an_output_around_the_scene(tmp_path, capsys):
@@ -80,6 +80,12 @@ def test_extract_refuses_an_output_around_the_scene(tmp_path, capsys):
     assert "outside the scenes folders" in capsys.readouterr().err
     assert nyud("extract", scene, "-o", scene / "frames") == 2
     assert sorted(p.name for p in scene.iterdir()) == before
+    # a selection that chooses none of a usable scene's frames: a warning, not an error
+    (tmp_path / "no-labels").mkdir()
+    capsys.readouterr()
+    assert nyud("extract", scene, "-o", tmp_path / "frames", "--select",
+                f"labelled:{tmp_path / 'no-labels'}") == 0
+    assert "WARNING scene kitchen_0001 gave no frames: the selection" in capsys.readouterr().err
 
 
 def test_non_utf8_scene_folders_are_refused_where_scenes_are_found(tmp_path, capsys):

@@ -223,6 +223,9 @@ def extract_scene(scene_dir: str, out_dir: str, options: ExtractOptions) -> dict
     report.update({"written": len(written), "skipped_verified": len(skipped),
                    "failed": failed, "removed_stale": removed})
     report["warnings"] = scene_warnings(report, scan, options.policy.describe())
+    # the dump itself gave nothing usable (all depth files unusable, INDEX.txt only, nothing
+    # matched): the exit status says so; a selection that chose none is only a warning
+    report["unusable_dump"] = bool(report["warnings"]) and report["sync"]["frames"] == 0
     return report
 
 
@@ -308,6 +311,7 @@ def extract(scenes_root: str | Path, out_dir: str | Path, options: ExtractOption
         "removed_stale": sum(len(r["removed_stale"]) for r in scene_reports),
         "sync_dropped_frames": sum(r["sync"]["dropped_frames"] for r in scene_reports),
         "scenes_without_frames": sum(bool(r["warnings"]) for r in scene_reports),
+        "unusable_scenes": sum(r["unusable_dump"] for r in scene_reports),
         "dump_problems": {},
     }
     for r in scene_reports:

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from nyud.camera import CameraParams
 
-#: exit status when every frame extracted but some scene gave no frames at all (1: frames failed)
+#: exit status when every frame extracted but some scene's dump gave no usable frame at all
+#: (all depth files unusable, INDEX.txt only, nothing matched); 1: frames failed
 EXIT_SCENE_WITHOUT_FRAMES = 3
 
 
@@ -19,7 +20,8 @@ def register(subparsers) -> None:
                     "camera and write FRAMES/<scene>/<depth stem>.npz + .json, FRAMES/camera.json "
                     "and FRAMES/extract-report.json. Scenes run in parallel on dask; a second run "
                     "skips frames whose outputs verify. Exit status: 0 done, 1 some frames failed, "
-                    "2 bad input, 3 some scene gave no frames (each is named in a WARNING). See "
+                    "2 bad input, 3 some scene's dump gave no usable frame (each scene without frames "
+                    "is named in a WARNING). See "
                     "docs/capture.md.")
     parser.add_argument("scenes", type=Path, help="folder of scene folders (or one scene folder)")
     parser.add_argument("-o", "--output", type=Path, required=True, help="frames folder to write")
@@ -70,4 +72,4 @@ def run(args) -> int:
             print(f"WARNING {warning}", file=sys.stderr)
     if t["failed"]:
         return 1
-    return EXIT_SCENE_WITHOUT_FRAMES if t["scenes_without_frames"] else 0
+    return EXIT_SCENE_WITHOUT_FRAMES if t["unusable_scenes"] else 0
