@@ -182,11 +182,12 @@ class BoundaryClassifierConfig:
     """The boundary classifier (scikit-learn ``HistGradientBoostingClassifier``)."""
 
     cue_set: str = "rgbd"
-    #: boosting rounds and leaves per tree
-    rounds: int = 60
-    max_leaf_nodes: int = 31
+    #: boosting rounds and leaves per tree (prediction on 307,200 pixels costs ~rounds x depth)
+    rounds: int = 30
+    max_leaf_nodes: int = 15
     learning_rate: float = 0.15
-    #: training pixels per frame: all boundary pixels up to half of it, the rest random others
+    #: training pixels per frame, drawn uniformly from the usable pixels (so the probability is
+    #: calibrated to the true boundary rate, which the UCM thresholds rely on)
     pixels_per_frame: int = 6000
     seed: int = 0
 
@@ -233,14 +234,10 @@ class BoundaryClassifier:
 
 def sample_training_pixels(cues: np.ndarray, regions: np.ndarray, *, pixels: int,
                            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Training rows of one frame: up to ``pixels // 2`` boundary pixels, the rest other usable ones."""
+    """Training rows of one frame: ``pixels`` usable pixels drawn uniformly (no class balancing)."""
     boundary, usable = boundary_targets(regions)
-    pos = np.flatnonzero(boundary.ravel() & usable.ravel())
-    neg = np.flatnonzero(~boundary.ravel() & usable.ravel())
-    n_pos = min(pos.size, pixels // 2)
-    n_neg = min(neg.size, pixels - n_pos)
-    take = np.concatenate([rng.choice(pos, n_pos, replace=False) if n_pos else pos[:0],
-                           rng.choice(neg, n_neg, replace=False) if n_neg else neg[:0]])
+    pool = np.flatnonzero(usable.ravel())
+    take = np.sort(rng.choice(pool, min(pixels, pool.size), replace=False)) if pool.size else pool
     flat = cues.reshape(-1, cues.shape[-1])
     return flat[take], boundary.ravel()[take].astype(np.int8)
 

@@ -21,8 +21,8 @@ section 5.2.2 would be six. Defaults are the released code's (``Params.m``; thes
 30 boosting rounds per stage, ``numNodes = [20, 20, 20, 10, 10]`` leaves per tree,
 ``minProbs = [0.9, 0.8, 0.7, 0.7, 0.7]`` and at most 500,000 training pairs per stage (the
 thesis text says 0.8, Figure 5.1's caption 0.5). Boosting is scikit-learn's
-``HistGradientBoostingClassifier`` (logistic loss, no shrinkage: the released code's boosting
-has none).
+``HistGradientBoostingClassifier`` (logistic loss, scikit-learn's default shrinkage 0.1), with
+``numNodes`` read as the maximum number of leaves per tree.
 
 Training (section 5.2.2): stage ``s`` is trained on the pairs of regions that stage ``s - 1``
 produced on the training frames. A region's ground-truth instance is the labelled region
@@ -76,7 +76,8 @@ class GreedyConfig:
     nodes: tuple[int, ...] = (20, 20, 20, 10, 10)
     min_merge_prob: tuple[float, ...] = (0.9, 0.8, 0.7, 0.7, 0.7)
     max_pairs: int = 500_000
-    learning_rate: float = 1.0
+    #: shrinkage: scikit-learn's default (the released code's own boosting is not reproduced)
+    learning_rate: float = 0.1
     #: a region counts as labelled when this share of it is labelled ground truth
     min_labelled: float = 0.5
     seed: int = 0

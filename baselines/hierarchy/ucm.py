@@ -37,11 +37,15 @@ class UCMHierarchy:
 
     def cut(self, threshold: float) -> np.ndarray:
         """``(H, W)`` regions of the UCM thresholded at ``threshold`` (merges at altitude <= it)."""
+        return self.superpixel_cuts([threshold])[0][self.superpixels]
+
+    def superpixel_cuts(self, thresholds) -> list[np.ndarray]:
+        """Region of each superpixel at each threshold (one horizontal-cut explorer for all)."""
         import higra as hg
 
         explorer = hg.HorizontalCutExplorer(self.tree, self.altitudes)
-        leaves = explorer.horizontal_cut_from_altitude(threshold).labelisation_leaves(self.tree, handle_rag=False)
-        return np.asarray(leaves)[self.superpixels]
+        return [np.asarray(explorer.horizontal_cut_from_altitude(t).labelisation_leaves(self.tree, handle_rag=False))
+                for t in thresholds]
 
     def ucm(self) -> np.ndarray:
         """The UCM on pixel edges: ``(H, W - 1)`` horizontal and ``(H - 1, W)`` vertical neighbours."""
@@ -63,6 +67,17 @@ class UCMHierarchy:
         return edge_values(sp[:, :-1], sp[:, 1:]), edge_values(sp[:-1, :], sp[1:, :])
 
 
+def monotone_altitudes(parents: np.ndarray, altitudes: np.ndarray) -> np.ndarray:
+    """Max-correct altitudes so they never decrease rootwards (mean-boundary merging can propose a
+    weaker boundary after a stronger one). ``parents``: higra order, every parent after its children."""
+    alt = altitudes.copy()
+    for node in range(len(parents)):
+        p = parents[node]
+        if p != node and alt[p] < alt[node]:
+            alt[p] = alt[node]
+    return alt
+
+
 def mean_boundary_hierarchy(prob: np.ndarray) -> UCMHierarchy:
     """higra's ``mean_pb_hierarchy`` of a boundary probability map (module docstring)."""
     import higra as hg
@@ -71,6 +86,7 @@ def mean_boundary_hierarchy(prob: np.ndarray) -> UCMHierarchy:
     graph = hg.get_4_adjacency_graph(prob.shape)
     weights = hg.weight_graph(graph, prob, hg.WeightFunction.max)
     tree, altitudes = hg.mean_pb_hierarchy(graph, weights)
+    altitudes = monotone_altitudes(np.asarray(tree.parents()), np.asarray(altitudes, np.float64))
     rag = hg.CptHierarchy.get_leaf_graph(tree)
     superpixels = np.asarray(hg.CptRegionAdjacencyGraph.get_vertex_map(rag)).reshape(prob.shape)
     return UCMHierarchy(superpixels.astype(np.int64), tree, np.asarray(altitudes, np.float64))
@@ -84,8 +100,10 @@ def ucm_tree(prob: np.ndarray, *, thresholds: tuple[float, ...] = DEFAULT_THRESH
     at the threshold of the level where it first appears, the whole-image root above.
     """
     hierarchy = hierarchy or mean_boundary_hierarchy(prob)
-    levels = [hierarchy.cut(t) for t in sorted(thresholds)]
-    return tree_from_levels(levels, list(sorted(thresholds)))
+    # levels over the superpixels (a few thousand), then the leaves mapped to the pixels once
+    levels = hierarchy.superpixel_cuts(sorted(thresholds))
+    tree, altitudes = tree_from_levels(levels, list(sorted(thresholds)))
+    return SegmentationTree(tree.leaf_map[hierarchy.superpixels], tree.parent), altitudes
 
 
 def ucm_level_altitudes(thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 
 from nyud.baselines.hierarchy.trees import read_tree_files, truncate
 from nyud.errors import InputFormatError
+from nyud.metrics.coverage import coverage
 from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
 
 
@@ -41,21 +42,27 @@ def score_tree(tree: SegmentationTree, stage: np.ndarray, target: np.ndarray, *,
 
 
 def leaf_quality(leaves: np.ndarray, target: np.ndarray) -> dict:
-    """CUB of the leaves alone (each leaf its own root) and the share spanning two instances.
+    """How good the leaves are as building blocks.
 
-    A leaf spans two instances when at least two labelled ground-truth regions each cover more
-    than 5% of it (unlabelled pixels are ignored).
+    ``leaf_cub``: weighted coverage of the leaves grouped by their majority ground-truth region
+    (each leaf joins the labelled region covering most of it; mostly unlabelled leaves stay
+    alone): the coverage the best merging of these leaves reaches up to leaves that straddle
+    regions. ``spanning_two``: the share of leaves in which at least two labelled ground-truth
+    regions each cover more than 5% of the leaf's labelled pixels.
     """
+    from nyud.baselines.hierarchy.greedy import region_truth_labels
+
     leaves = np.asarray(leaves, np.int64)
     n = int(leaves.max()) + 1
-    forest = SegmentationTree(leaves, np.full(n, -1))
-    cub = coverage_upper_bound(forest, target).weighted
+    major = region_truth_labels(leaves, target)
+    group = np.where(major > 0, major, -1 - np.arange(n))  # unlabelled leaves keep their own id
+    cov = coverage(group[leaves] + n + 1, target)
     ids, t = np.unique(np.asarray(target).ravel(), return_inverse=True)
     hist = np.bincount(leaves.ravel() * ids.size + t, minlength=n * ids.size).reshape(n, ids.size)
     lab = hist[:, ids != 0]
     size = np.maximum(lab.sum(axis=1), 1)
     spanning = ((lab > 0.05 * size[:, None]).sum(axis=1) >= 2) & (lab.sum(axis=1) > 0)
-    return {"leaf_cub": cub, "leaves": n, "spanning_two": float(spanning.mean())}
+    return {"leaf_cub": cov.weighted, "leaves": n, "spanning_two": float(spanning.mean())}
 
 
 def mean_std(values) -> tuple[float, float]:

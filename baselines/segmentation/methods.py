@@ -56,6 +56,22 @@ from nyud.baselines.segmentation.pipeline import (
 from nyud.errors import UserError, ValidationError
 
 
+def single_threaded(method):
+    """Run ``method`` with BLAS/OpenMP pools limited to one thread: scikit-learn's histogram
+    boosting otherwise spins a thread per core, which costs 10-20x CPU time on a shared machine
+    and gains nothing when frames run in parallel."""
+    import functools
+
+    @functools.wraps(method)
+    def wrapper(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1):
+            return method(*args, **kwargs)
+
+    return wrapper
+
+
 def _floats(text: str, field: str) -> tuple[float, ...]:
     try:
         return tuple(float(v) for v in str(text).split(",") if v.strip())
@@ -75,8 +91,8 @@ class SegmentationConfig:
     10] tree nodes, minimum merge probabilities [0.9, 0.8, 0.7, 0.7, 0.7], 500,000 pairs.
     """
 
-    boundary_rounds: int = 60
-    boundary_leaves: int = 31
+    boundary_rounds: int = 30
+    boundary_leaves: int = 15
     boundary_pixels: int = 6000
     overseg_regions: int = 1500
     overseg_min_size: int = 20
@@ -84,7 +100,7 @@ class SegmentationConfig:
     greedy_nodes: str = "20,20,20,10,10"
     min_merge_prob: str = "0.9,0.8,0.7,0.7,0.7"
     max_pairs: int = 500_000
-    learning_rate: float = 1.0
+    learning_rate: float = 0.1
     #: tree methods: keep the initial superpixels as the tree's leaves (Table 5.2 starts at stage 1)
     include_superpixels: bool = False
     ucm_thresholds: str = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
@@ -156,6 +172,7 @@ class SegmentationBaseline(Baseline):
         return split_arrays(split, cue_set=self.cue_set, geometry=cfg.geometry(), workers=cfg.workers,
                             scheduler=cfg.scheduler, annotated_only=annotated_only)
 
+    @single_threaded
     def fit(self, train: TrainingSet) -> None:
         arrays = self._arrays(train, annotated_only=True)
         if not arrays:
@@ -230,6 +247,7 @@ class GreedyBaseline(SegmentationBaseline):
 class GreedyTree(GreedyBaseline):
     task = "tree"
 
+    @single_threaded
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         _, inputs = self.frame_input(Sample(frame, None), camera)
         levels = self.merger_.levels(inputs)
@@ -244,6 +262,7 @@ class GreedyTree(GreedyBaseline):
 class GreedySegmentation(GreedyBaseline):
     task = "instance"
 
+    @single_threaded
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         _, inputs = self.frame_input(Sample(frame, None), camera)
         levels = self.merger_.levels(inputs)
@@ -294,6 +313,7 @@ class UCMTree(SegmentationBaseline):
     summary = "UCM tree (higra mean-boundary hierarchy) on nyud's learned RGB-D boundaries (Gupta-style, ours)"
     cue_set = "rgbd"
 
+    @single_threaded
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         arrays, inputs = self.frame_input(Sample(frame, None), camera)
         thresholds = _floats(self.config.ucm_thresholds, "ucm_thresholds")
@@ -312,6 +332,10 @@ class BiasedUCMTree(SegmentationBaseline):
         if regions is None:
             raise UserError(f"{self.name} needs the ground-truth region map", frame=frame.frame_id,
                             field="regions", expected="(H, W) region map", got=None)
+        return self._predict_biased(frame, camera, regions)
+
+    @single_threaded
+    def _predict_biased(self, frame, camera, regions) -> FramePrediction:
         arrays, inputs = self.frame_input(Sample(frame, None), camera)
         prob = inputs.data.prob
         thresholds = _floats(self.config.ucm_thresholds, "ucm_thresholds")
