@@ -21,7 +21,7 @@ import numpy as np
 
 from nyud.baselines.hierarchy.trees import read_tree_files, truncate
 from nyud.errors import InputFormatError
-from nyud.metrics.coverage import coverage
+from nyud.metrics.coverage import coverage_scores
 from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
 
 
@@ -56,7 +56,7 @@ def leaf_quality(leaves: np.ndarray, target: np.ndarray) -> dict:
     n = int(leaves.max()) + 1
     major = region_truth_labels(leaves, target)
     group = np.where(major > 0, major, -1 - np.arange(n))  # unlabelled leaves keep their own id
-    cov = coverage(group[leaves] + n + 1, target)
+    cov = coverage_scores(group[leaves] + n + 1, target)
     ids, t = np.unique(np.asarray(target).ravel(), return_inverse=True)
     hist = np.bincount(leaves.ravel() * ids.size + t, minlength=n * ids.size).reshape(n, ids.size)
     lab = hist[:, ids != 0]

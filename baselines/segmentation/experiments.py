@@ -43,7 +43,7 @@ from nyud.baselines.segmentation.pipeline import (
     gt_boundary,
     split_arrays,
 )
-from nyud.metrics.coverage import coverage
+from nyud.metrics.coverage import coverage_scores
 
 #: thesis numbers (reported in the thesis; never mixed with ours)
 THESIS_TABLE_5_2 = {
@@ -106,7 +106,7 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
             prop, prop_alt = tree_from_levels(levels[1:], list(range(len(levels) - 1)))
             rows["greedy_tree"].append(score_tree(prop, stages(prop_alt), a.truth, by_stage=False))
             rows["leaves"].append(leaf_quality(levels[0], a.truth))
-            cov = coverage(levels[-1] + 1, a.truth)
+            cov = coverage_scores(levels[-1] + 1, a.truth)
             rows["final"].append({"weighted_coverage": cov.weighted, "unweighted_coverage": cov.unweighted,
                                   "regions": int(levels[-1].max()) + 1})
             if fs == "rgbd":
