@@ -175,3 +175,15 @@ def test_corrupt_chunk_in_an_imported_mat_names_file_and_frame(tmp_path, capsys)
     err = capsys.readouterr().err
     assert str(mat) in err and "field 'depths'" in err and "frame" in err
     assert DatasetStore(tmp_path / "store").leftovers() == []
+
+
+def test_clean_removes_unfinished_exports(tmp_path, capsys):
+    parent = tmp_path / "exports"
+    (parent / ".mat.export-dead").mkdir(parents=True)
+    (parent / ".mat.export-dead" / "nyu_depth_v2_labeled.mat").write_bytes(b"x")
+    (parent / ".nyu_depth_v2_labeled.mat.k3j2.tmp").write_bytes(b"x")
+    (parent / "keep.txt").write_text("mine")
+    assert nyud("clean", "--exports", parent, "--dry-run", "--store", tmp_path / "store") == 0
+    assert "2 leftover(s)" in capsys.readouterr().out and len(list(parent.iterdir())) == 3
+    assert nyud("clean", "--exports", parent, "--store", tmp_path / "store") == 0
+    assert [p.name for p in parent.iterdir()] == ["keep.txt"]
