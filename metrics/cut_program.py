@@ -114,6 +114,9 @@ class CutProgram:
         :class:`OverlapBlock` or ``None``.
     constant
         Added to the objective.
+    hint
+        ``(R,)`` bool, a feasible cut to start from (CP-SAT's solution hint; also the answer,
+        with status ``"feasible"``, if a time limit stops the solver before it finds one).
     """
 
     paths: tuple[np.ndarray, ...]
@@ -125,6 +128,7 @@ class CutProgram:
     edge_score: np.ndarray | None = None
     overlap: OverlapBlock | None = None
     constant: float = 0.0
+    hint: np.ndarray | None = None
 
     def objective(self, selected: np.ndarray, classes: np.ndarray | None = None) -> float:
         """The objective at a cut (``classes``: per node 0..K-1, read where selected)."""
@@ -261,13 +265,25 @@ def _solve_cp_sat(program: CutProgram, time_limit, workers):
             terms += [(coef(ov.theta[g, i]), var) for var, i in zip(o, ranked)]
             terms += [(coef(ov.theta_none[g]), var) for var in none]
     terms = [(c, v) for c, v in terms if c]
+    if program.hint is not None:
+        for var, on in zip(a, np.asarray(program.hint, dtype=bool).tolist()):
+            model.AddHint(var, on)
     model.Maximize(cp_model.LinearExpr.WeightedSum([v for _, v in terms], [c for c, _ in terms]))
     cp = cp_model.CpSolver()
     cp.parameters.num_search_workers = max(1, int(workers))
+    if program.edges is not None and np.any(program.edge_score):
+        # pairwise products (eq. 5.12) make a frustrated quadratic problem: CP-SAT's default
+        # search barely moves its bound there, its full LP relaxation with cuts (level 2) proves
+        # it in seconds (seen here: > 300 s vs 3 s on a 200-node tree with 587 edges)
+        cp.parameters.linearization_level = 2
     if time_limit:
         cp.parameters.max_time_in_seconds = float(time_limit)
     status = cp.Solve(model)
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        if status == cp_model.UNKNOWN and program.hint is not None and x is None:
+            # stopped by the time limit before any solution: the hint is feasible
+            return (np.asarray(program.hint, dtype=bool).copy(), np.full(n, -1, dtype=np.int64),
+                    float(cp.BestObjectiveBound() / scale + program.constant), "feasible")
         raise RuntimeError(f"CP-SAT found no cut: {cp.StatusName(status)}")
     selected = np.array([bool(cp.Value(v)) for v in a])
     classes = np.full(n, -1, dtype=np.int64)

@@ -266,10 +266,12 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
         bound, status = dp.bound + base, "optimal"
     else:
         paths = paths if paths is not None else tree_paths(problem.parent)
+        # the unary-only optimum (A.3 DP, microseconds) is a feasible start for the ILP
+        hint = tree_cut_dp(problem.parent, s, complete=problem.complete, order=order).labels
         if reduce_classes:
             program = CutProgram(paths, problem.num_nodes, problem.complete, s, None,
                                  problem.edges, problem.pair_score, problem.loss,
-                                 base + problem.loss_constant)
+                                 base + problem.loss_constant, hint)
         else:
             u = problem.unselected()
             program = CutProgram(paths, problem.num_nodes, problem.complete,

@@ -96,6 +96,10 @@ class GlobalCutConfig:
         scheduler at ``scheduler``); identical results.
     max_train_frames
         Use at most this many training frames (0 = all; the demo's reduced protocol).
+    work_scale
+        Process frames resized by this factor (RGB area-averaged, depth and ground truth
+        nearest, intrinsics scaled); predictions are upsampled (nearest) to the frame's size.
+        1 = full resolution (the protocol); the demo's reduced protocol uses 0.5.
     """
 
     slack_weights: str = "1,10,100"
@@ -118,6 +122,7 @@ class GlobalCutConfig:
     workers: int = 1
     scheduler: str = ""
     max_train_frames: int = 0
+    work_scale: float = 1.0
     seed: int = 0
 
 
@@ -148,10 +153,43 @@ def region_classes(labels: np.ndarray, instances: np.ndarray, names) -> tuple[np
     return regions, out
 
 
-def frame_base(sample, camera, *, geometry=None) -> FrameBase:
+def scaled_sample(sample, camera, scale: float):
+    """``(sample, intrinsics)`` resized by ``scale`` (see ``GlobalCutConfig.work_scale``)."""
+    import dataclasses
+
+    import cv2
+
+    from nyud.baselines.interface import Sample
+    from nyud.camera import CameraParams
+
+    if scale == 1.0:
+        return sample, camera
+    intr = camera.rgb if isinstance(camera, CameraParams) else camera
+    frame = sample.frame
+    h, w = frame.rgb.shape[:2]
+    size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
+    sx, sy = size[0] / w, size[1] / h
+
+    def nearest(a):
+        return None if a is None else cv2.resize(a, size, interpolation=cv2.INTER_NEAREST)
+
+    small = dataclasses.replace(frame, rgb=cv2.resize(frame.rgb, size, interpolation=cv2.INTER_AREA),
+                                depth=nearest(frame.depth), filled_depth=nearest(frame.filled_depth),
+                                raw_depth=nearest(frame.raw_depth))
+    intr = dataclasses.replace(intr, fx=intr.fx * sx, fy=intr.fy * sy, cx=(intr.cx + 0.5) * sx - 0.5,
+                               cy=(intr.cy + 0.5) * sy - 0.5)
+    ann = sample.annotation
+    if ann is not None:
+        ann = dataclasses.replace(ann, labels=nearest(ann.labels), instances=nearest(ann.instances),
+                                  support=())
+    return Sample(small, ann), intr
+
+
+def frame_base(sample, camera, *, geometry=None, scale: float = 1.0) -> FrameBase:
     from nyud.baselines.features.boundaries import local_cues
     from nyud.baselines.geometry.scene import analyse_frame
 
+    sample, camera = scaled_sample(sample, camera, scale)
     frame = sample.frame
     scene = analyse_frame(frame, camera, geometry)
     cues = local_cues(frame.rgb, scene.depth, scene.normals, cue_set="rgbd")
@@ -236,6 +274,7 @@ class GlobalTreeCut(Baseline):
     """Base class of the global tree-cut baselines (module docstring)."""
 
     task = "instance"
+    classes = "inst20"
     Config = GlobalCutConfig
     state_version = 1
     trees: str = "seg"
@@ -340,7 +379,7 @@ class GlobalTreeCut(Baseline):
         if len(samples) < 2:
             raise UserError("global tree cutting needs at least 2 annotated training frames",
                             field="train", expected=">= 2", got=len(samples))
-        bases = [frame_base(s, train.camera) for s in samples]
+        bases = [frame_base(s, train.camera, scale=cfg.work_scale) for s in samples]
         self._fit_boundary(bases)
         self._fit_semantic(bases)
         kinds = ["gtseg"] if self.trees == "gtseg" else ["seg"]
@@ -428,13 +467,17 @@ class GlobalTreeCut(Baseline):
         if not hasattr(self, "w_"):
             raise UserError("the model has not been trained", field="model", expected="fit() first",
                             got="untrained")
-        base = frame_base(Sample(frame, None), camera)
+        base = frame_base(Sample(frame, None), camera, scale=self.config.work_scale)
         if self.trees == "gtseg":
             if regions is None:
                 raise UserError("GT-SEG trees are biased by the ground truth: predict needs it",
                                 frame=frame.frame_id, field="regions", expected="ground-truth regions",
                                 got=None)
-            base.truth = np.asarray(regions, np.int64)
+            import cv2
+
+            small = cv2.resize(np.asarray(regions, np.int32), base.rgb.shape[1::-1],
+                               interpolation=cv2.INTER_NEAREST)
+            base.truth = small.astype(np.int64)
         t0 = time.perf_counter()
         tree, raw = self._raw_example(base, "gtseg" if self.trees == "gtseg" else "seg")
         example = self._to_example(tree, raw)
@@ -442,14 +485,16 @@ class GlobalTreeCut(Baseline):
         result = self._model().inference(example, self.w_)
         labels = result.labels
         inst = instance_map(tree, labels)
+        if inst.shape != frame.rgb.shape[:2]:
+            import cv2
+
+            inst = cv2.resize(inst.astype(np.int32), frame.rgb.shape[1::-1],
+                              interpolation=cv2.INTER_NEAREST)
         sel = np.flatnonzero(labels > 0)
         classes = {k + 1: int(labels[node]) for k, node in enumerate(sel.tolist())}
         info = {"nodes": int(tree.num_nodes), "regions": int(sel.size), "inference_seconds": result.seconds,
                 "feature_seconds": t1 - t0, "solver": result.info.get("solver"), "status": result.status}
-        pred = FramePrediction(labels=inst.astype(np.uint16), info=info)
-        if "region_classes" in FramePrediction.__dataclass_fields__:
-            pred = FramePrediction(labels=inst.astype(np.uint16), region_classes=classes, info=info)
-        pred.info["region_classes"] = {str(k): v for k, v in classes.items()}
+        pred = FramePrediction(labels=inst.astype(np.uint16), region_classes=classes, info=info)
         return pred
 
     # -- state: arrays and plain values only (no pickled objects) ------------------------------
