@@ -356,8 +356,13 @@ def _solve_scip(program: CutProgram, time_limit, workers):
     params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)
     if time_limit:
         solver.SetTimeLimit(int(time_limit * 1000))
+    if program.hint is not None:
+        solver.SetHint(a, [float(v) for v in np.asarray(program.hint, dtype=bool)])
     status = solver.Solve(params)
     if status not in (pywraplp.Solver.OPTIMAL, pywraplp.Solver.FEASIBLE):
+        if status == pywraplp.Solver.NOT_SOLVED and program.hint is not None and x is None:
+            return (np.asarray(program.hint, dtype=bool).copy(), np.full(n, -1, dtype=np.int64),
+                    float(objective.BestBound() + program.constant), "feasible")
         raise RuntimeError(f"SCIP found no cut (status {status})")
     selected = np.array([v.solution_value() > 0.5 for v in a])
     classes = np.full(n, -1, dtype=np.int64)

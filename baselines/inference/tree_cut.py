@@ -208,9 +208,18 @@ class TreeCutProblem:
         return np.asarray(self.unselected_score, dtype=np.float64)
 
     def is_cut(self, selected: np.ndarray) -> bool:
-        """Exactly (at most) one selected node on every leaf-to-root path."""
-        counts = [int(np.asarray(selected)[p].sum()) for p in tree_paths(self.parent)]
-        return all(c == 1 for c in counts) if self.complete else all(c <= 1 for c in counts)
+        """Exactly (at most) one selected node on every leaf-to-root path (eq. 5.6)."""
+        par = np.asarray(self.parent, dtype=np.int64).tolist()
+        sel = np.asarray(selected, dtype=bool).tolist()
+        count = [0] * len(par)  # selected nodes on the path from the root down to each node
+        for i in reversed(bottom_up_order(self.parent).tolist()):
+            count[i] = sel[i] + (count[par[i]] if par[i] >= 0 else 0)
+        leaf = [True] * len(par)
+        for p in par:
+            if p >= 0:
+                leaf[p] = False
+        on_leaves = [c for c, is_leaf in zip(count, leaf) if is_leaf]
+        return all(c == 1 for c in on_leaves) if self.complete else all(c <= 1 for c in on_leaves)
 
     def score(self, labels: np.ndarray) -> float:
         """Eq. 5.7 (+ the loss of eq. 5.21) evaluated directly; ``-inf`` for a non-cut."""

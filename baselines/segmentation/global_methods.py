@@ -436,7 +436,7 @@ class GlobalTreeCut(Baseline):
         return fit_bcfw(model, examples, targets, bcfw_cfg)
 
     def _choose_c(self, examples, targets, owners, kinds, truths, n_frames):
-        from nyud.metrics.coverage import coverage
+        from nyud.metrics.coverage import coverage_scores
 
         grid = _floats(self.config.slack_weights, "slack_weights")
         if len(grid) == 1:
@@ -454,7 +454,7 @@ class GlobalTreeCut(Baseline):
             for i in val_idx:
                 truth, (tree, _) = truths[i]
                 labels = model.inference(examples[i], result.w).labels
-                covs.append(coverage(instance_map(tree, labels), truth).weighted)
+                covs.append(coverage_scores(instance_map(tree, labels), truth).weighted)
             scores.append(float(np.nanmean(covs)) if covs else float("nan"))
         best = grid[int(np.nanargmax(scores))] if np.any(np.isfinite(scores)) else grid[0]
         return best, {"chosen": best, "grid": list(grid), "weighted_coverage": scores,

@@ -1,0 +1,50 @@
+"""Global tree-cut baselines end to end on tiny toy scenes (SEG trees + SIFT, reduced settings),
+and the Table 5.3 driver's split and mean-diagonal against hand computation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nyud.baselines.interface import Sample, TrainingSet
+from nyud.baselines.segmentation.global_methods import GlobalCutConfig, SegTreesSift
+from nyud.baselines.segmentation.region_features_table import mean_diagonal, split_thirds
+from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
+from nyud.metrics.coverage import coverage_scores
+from nyud.regions import region_map
+
+
+def test_split_thirds_and_mean_diagonal():
+    part = split_thirds(9, seed=0)
+    assert np.bincount(part).tolist() == [3, 3, 3]
+    assert split_thirds(9, seed=0).tolist() == part.tolist()
+    # class 1: 2 of 2 right, class 2: 1 of 3 right -> (1 + 1/3) / 2
+    assert mean_diagonal(np.array([1, 1, 2, 2, 2]), np.array([1, 1, 2, 1, 1])) == pytest.approx(2 / 3)
+
+
+@pytest.mark.slow
+def test_seg_trees_sift_fits_predicts_and_round_trips():
+    rng = np.random.default_rng(4)
+    samples, intr = [], None
+    for k in range(4):
+        frame, ann, intr = render(random_scene(rng), width=128, height=96, pitch_deg=12, names=VOCABULARY,
+                                  frame_id=f"toy_{k:04d}/d-0.0-{k}", seed=k)
+        samples.append(Sample(frame, ann))
+    cfg = GlobalCutConfig(slack_weights="10", max_passes=4, boundary_rounds=8, boundary_pixels=800,
+                          ucm_thresholds="0.25,0.5,0.75", sift_atoms=16)
+    model = SegTreesSift(cfg)
+    model.train(TrainingSet.from_samples(samples[:3], intr))
+    report = model.report_
+    assert report["train_frames"] == 3 and report["slack_weight"] == 10.0
+    assert report["lambda_bcfw"] == pytest.approx(0.1)
+    assert report["bcfw"]["inexact_oracles"] == 0 and report["bcfw"]["gap"] >= -1e-9
+    test = samples[3]
+    pred = model.predict(test.frame, camera=intr)
+    truth, _ = region_map(test.annotation.labels, test.annotation.instances)
+    assert pred.labels.shape == truth.shape and pred.labels.min() >= 1  # a complete cut
+    assert set(pred.region_classes) == set(np.unique(pred.labels).tolist())
+    assert all(1 <= c <= 20 for c in pred.region_classes.values())
+    assert coverage_scores(pred.labels.astype(np.int64), truth).weighted > 0.8  # toy scenes are easy
+    again = SegTreesSift(cfg)
+    again.set_state(model.state())
+    np.testing.assert_array_equal(again.predict(test.frame, camera=intr).labels, pred.labels)
