@@ -152,7 +152,7 @@ def test_solver_reaches_the_brute_force_minimum(seed):
 def test_local_search_never_rises_and_respects_observations():
     problem = tiny_problem(7, hierarchy="exclusive")
     result = solve_ccrf(problem, max_configurations=1)
-    assert result.status == "local"
+    assert result.status == "converged"
     optimum = solve_ccrf(problem).energy
     assert result.energy >= optimum - 1e-9
     assert np.isfinite(result.energy)

@@ -47,7 +47,7 @@ def inpaint_graph_cut(observed: np.ndarray, *, connectivity: int = 4, bias: floa
 
 def inpaint_ccrf(observed: np.ndarray, config: CCRFInpaintConfig | None = None,
                  groups_config: EdgeGroupConfig | None = None):
-    """CCRF completion; returns the :class:`~nyud.baselines.inference.ccrf.CCRFResult`."""
+    """CCRF completion: the :class:`~nyud.baselines.inference.result.SolveResult` of the solve."""
     config = config or CCRFInpaintConfig()
     groups_config = groups_config or EdgeGroupConfig()
     groups = build_edge_groups(observed, groups_config, parabolas=config.parabolas,

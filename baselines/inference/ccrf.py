@@ -56,7 +56,7 @@ is exhaustive when the number of configurations ``prod_g (|c(g)| + 1)`` is at mo
 ``max_configurations`` (status ``"optimal"``: the exact minimum of eq. 8.10). Beyond that cap we
 alternate — ``x`` by min cut for fixed ``h``, then every hierarchy's best choice for fixed ``x``
 — from two starts (all groups inactive; every detected parent active) until ``h`` repeats (status
-``"local"``); the energy never rises along the way. The ``h`` options are the same in both
+``"converged"``); the energy never rises along the way. The ``h`` options are the same in both
 readings — per hierarchy: no group, or group ``k`` — only their meaning differs.
 """
 
@@ -69,6 +69,7 @@ from itertools import product
 import numpy as np
 
 from nyud.baselines.inference.grid import HARD, GridEdges, grid_edges, minimise_binary
+from nyud.baselines.inference.result import SolveResult
 from nyud.errors import ValidationError
 
 #: the thesis's bias towards filling (section 8.3.6, footnote 4)
@@ -238,19 +239,6 @@ def psi_pairwise(x_i: np.ndarray, x_j: np.ndarray, h: int, z: np.ndarray, *, the
     return float(T + (theta_ij * ((s - 2 * z) * h - 2 * s * z + 4 * z)).sum() - T * h)
 
 
-@dataclass(frozen=True)
-class CCRFResult:
-    """The labelling, its eq. 8.8 energy and how it was found."""
-
-    labels: np.ndarray          # (H, W) bool
-    energy: float               # CCRFProblem.energy(labels)
-    active: np.ndarray          # (G,) bool group auxiliaries h
-    status: str                 # "optimal" (exhaustive h search) | "local" (alternation)
-    configurations: int         # h configurations whose min cut was computed
-    seconds: float
-    trace: tuple[float, ...] = ()  # eq. 8.10 energies along the alternation (never rising)
-
-
 def _configuration_count(problem: CCRFProblem) -> int:
     count = 1
     for h in problem.hierarchies:
@@ -287,8 +275,14 @@ def _best_choice(problem: CCRFProblem, labels: np.ndarray) -> tuple[int, ...]:
 
 
 def solve_ccrf(problem: CCRFProblem, *, max_configurations: int = 256,
-               max_rounds: int = 25) -> CCRFResult:
-    """Minimise the pairwise form over ``(x, h)`` (module docstring); report ``energy(x)``."""
+               max_rounds: int = 25) -> SolveResult:
+    """Minimise the pairwise form over ``(x, h)`` (module docstring); report ``energy(x)``.
+
+    Returns a :class:`~nyud.baselines.inference.result.SolveResult`: ``labels`` (H, W) bool,
+    ``status`` ``"optimal"`` (exhaustive ``h`` search) or ``"converged"`` (the alternation
+    stopped: no hierarchy's choice changes), ``iterations`` the min cuts computed, ``trace`` the
+    pairwise-form energies along the alternation, ``info["active"]`` the group auxiliaries.
+    """
     start = time.perf_counter()
     cost0, cost1 = problem.unary_costs()
     options = [range(-1, len(h)) for h in problem.hierarchies]
@@ -304,7 +298,7 @@ def solve_ccrf(problem: CCRFProblem, *, max_configurations: int = 256,
             if best is None or value < best[0]:
                 best = (value, labels, active)
     else:
-        status = "local"
+        status = "converged"
         starts = [tuple(-1 for _ in problem.hierarchies), tuple(0 for _ in problem.hierarchies)]
         for choice in starts:
             seen: set[tuple[int, ...]] = set()
@@ -321,9 +315,9 @@ def solve_ccrf(problem: CCRFProblem, *, max_configurations: int = 256,
                 choice = _best_choice(problem, labels)
     assert best is not None
     _, labels, active = best
-    return CCRFResult(labels=labels, energy=problem.energy(labels), active=active, status=status,
-                      configurations=evaluated, seconds=time.perf_counter() - start,
-                      trace=tuple(trace))
+    return SolveResult(labels=labels, energy=problem.energy(labels), bound=-np.inf, status=status,
+                       iterations=evaluated, seconds=time.perf_counter() - start, trace=tuple(trace),
+                       info={"active": active, "configurations": evaluated})
 
 
 def solve_ising(observed: np.ndarray, *, weight: float = 1.0, connectivity: int = 4,

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import maxflow
 import numpy as np
 
+from nyud.baselines.inference import potts
 from nyud.errors import ValidationError
 
 #: finite stand-in for an infinite unary cost (larger than any sum of edge weights we build)
@@ -55,20 +56,16 @@ class GridEdges:
 
 
 def grid_edges(shape: tuple[int, int], *, connectivity: int = 4) -> GridEdges:
-    """All edges of a 4- or 8-connected grid (see the module docstring for their order)."""
+    """All edges of a 4- or 8-connected grid, in :func:`nyud.baselines.inference.potts.grid_edges`
+    order (see the module docstring)."""
     if connectivity not in (4, 8):
         raise ValidationError("grid connectivity must be 4 or 8", field="connectivity",
                               expected="4 or 8", got=connectivity)
     h, w = (int(s) for s in shape)
-    ids = np.arange(h * w, dtype=np.int64).reshape(h, w)
-    parts = [(ids[:, :-1], ids[:, 1:], 0), (ids[:-1, :], ids[1:, :], 1)]
-    if connectivity == 8:
-        parts += [(ids[:-1, :-1], ids[1:, 1:], 2), (ids[:-1, 1:], ids[1:, :-1], 3)]
-    i = np.concatenate([a.reshape(-1) for a, _, _ in parts])
-    j = np.concatenate([b.reshape(-1) for _, b, _ in parts])
-    kind = np.concatenate([np.full(a.size, k, np.int8) for a, _, k in parts])
-    # diagonal (p, p+W-1) has i > j; store every edge as (low, high)
-    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    pairs = potts.grid_edges((h, w), connectivity=connectivity)
+    kind = potts.grid_offset_of_edges((h, w), connectivity=connectivity).astype(np.int8)
+    # the down-left diagonal starts at the higher index; store every edge as (low, high)
+    lo, hi = pairs.min(axis=1), pairs.max(axis=1)
     return GridEdges((h, w), lo, hi, kind)
 
 
