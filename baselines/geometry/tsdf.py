@@ -1,0 +1,140 @@
+"""TSDF fusion of depth maps (thesis section 8.1's KinectFusion input), on open3d.
+
+A :class:`TSDFVolume` is an accumulator: ``integrate(depth, intrinsics, pose)`` fuses one
+depth map (float metres, NaN = no measurement) seen from ``pose`` (camera-to-world rotation
+``R`` and centre ``C``: ``P_world = R P_cam + C``, camera x right, y down, z forward — the
+synthetic truth's convention), and ``states()`` reads the voxel states the chapter works with:
+
+- **occupied** (``1``): observed (weight > 0) and at or behind a surface (``tsdf <= 0``),
+- **free** (``0``): observed in front of every surface (``tsdf > 0``),
+- **unknown** (``-1``): never observed (weight 0).
+
+The volume is a dense cube (open3d ``UniformTSDFVolume``: ``resolution``^3 voxels of side
+``voxel``, lower corner ``origin``) because the chapter reads and writes every voxel (plane
+sampling, section 8.3.7; augmentation, section 8.4). Arrays are indexed ``[x, y, z]`` in the
+volume's frame. KinectFusion's truncation is ours to choose: ``sdf_trunc`` defaults to three
+voxels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+OCCUPIED, FREE, UNKNOWN = 1, 0, -1
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+
+@dataclass(frozen=True)
+class VolumeSpec:
+    """A cube of ``resolution``^3 voxels of side ``voxel`` metres with lower corner ``origin``."""
+
+    origin: tuple[float, float, float]
+    voxel: float
+    resolution: int
+    sdf_trunc: float | None = None   # default: 3 voxels
+
+    @property
+    def trunc(self) -> float:
+        return float(self.sdf_trunc if self.sdf_trunc is not None else 3 * self.voxel)
+
+    def centres(self) -> np.ndarray:
+        """``(R, R, R, 3)`` voxel centres, indexed ``[x, y, z]``."""
+        axis = (np.arange(self.resolution) + 0.5) * self.voxel
+        gx, gy, gz = np.meshgrid(axis + self.origin[0], axis + self.origin[1], axis + self.origin[2],
+                                 indexing="ij")
+        return np.stack([gx, gy, gz], axis=-1)
+
+    def index_of(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(ijk (N, 3) int, inside (N,) bool)`` of world points."""
+        ijk = np.floor((np.asarray(points) - np.asarray(self.origin)) / self.voxel).astype(np.int64)
+        inside = np.all((ijk >= 0) & (ijk < self.resolution), axis=1)
+        return ijk, inside
+
+
+class TSDFVolume:
+    """Dense TSDF accumulator (module docstring)."""
+
+    def __init__(self, spec: VolumeSpec) -> None:
+        import open3d as o3d
+
+        self.spec = spec
+        self._o3d = o3d
+        self._volume = o3d.pipelines.integration.UniformTSDFVolume(
+            length=spec.voxel * spec.resolution, resolution=spec.resolution, sdf_trunc=spec.trunc,
+            color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor,
+            origin=np.asarray(spec.origin, dtype=np.float64).reshape(3, 1))
+        self.frames = 0
+
+    def integrate(self, depth: np.ndarray, intrinsics: Intrinsics, rotation: np.ndarray,
+                  centre: np.ndarray, *, max_depth: float = 10.0) -> TSDFVolume:
+        """Fuse one depth map (NaN = none) seen from camera-to-world ``(rotation, centre)``."""
+        o3d = self._o3d
+        d = np.nan_to_num(np.asarray(depth, dtype=np.float32), nan=0.0)
+        if d.shape != (intrinsics.height, intrinsics.width):
+            raise ValueError(f"depth is {d.shape}, intrinsics say {(intrinsics.height, intrinsics.width)}")
+        colour = o3d.geometry.Image(np.zeros((*d.shape, 3), np.uint8))
+        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
+            colour, o3d.geometry.Image(np.ascontiguousarray(d)), depth_scale=1.0, depth_trunc=max_depth,
+            convert_rgb_to_intensity=False)
+        intr = o3d.camera.PinholeCameraIntrinsic(intrinsics.width, intrinsics.height, intrinsics.fx,
+                                                 intrinsics.fy, intrinsics.cx, intrinsics.cy)
+        r = np.asarray(rotation, dtype=np.float64)
+        extrinsic = np.eye(4)
+        extrinsic[:3, :3] = r.T
+        extrinsic[:3, 3] = -r.T @ np.asarray(centre, dtype=np.float64)
+        self._volume.integrate(rgbd, intr, extrinsic)
+        self.frames += 1
+        return self
+
+    def tsdf_and_weight(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(tsdf, weight)`` arrays ``(R, R, R)`` indexed ``[x, y, z]`` (tsdf in units of ``sdf_trunc``)."""
+        raw = np.asarray(self._volume.extract_volume_tsdf())
+        n = self.spec.resolution
+        # open3d stores voxel (x, y, z) at x * n * n + y * n + z
+        return raw[:, 0].reshape(n, n, n), raw[:, 1].reshape(n, n, n)
+
+    def states(self) -> np.ndarray:
+        """int8 ``(R, R, R)``: OCCUPIED, FREE or UNKNOWN per voxel (module docstring)."""
+        tsdf, weight = self.tsdf_and_weight()
+        return voxel_states(tsdf, weight)
+
+    def inject(self, tsdf: np.ndarray, weight: np.ndarray) -> None:
+        """Replace the volume's values (augmentation, section 8.4)."""
+        n = self.spec.resolution
+        values = np.stack([np.asarray(tsdf, np.float64).reshape(n ** 3),
+                           np.asarray(weight, np.float64).reshape(n ** 3)], axis=1)
+        self._volume.inject_volume_tsdf(values)
+
+    def mesh(self):
+        """The zero level set by marching cubes (an open3d ``TriangleMesh``)."""
+        return self._volume.extract_triangle_mesh()
+
+
+def voxel_states(tsdf: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """OCCUPIED where observed and ``tsdf <= 0``, FREE where observed and ``tsdf > 0``, else UNKNOWN."""
+    states = np.full(np.shape(tsdf), UNKNOWN, dtype=np.int8)
+    seen = np.asarray(weight) > 0
+    states[seen & (np.asarray(tsdf) <= 0)] = OCCUPIED
+    states[seen & (np.asarray(tsdf) > 0)] = FREE
+    return states
+
+
+def backproject(depth: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame points ``(N, 3)`` of the valid pixels, and their ``(N, 2)`` (row, col)."""
+    d = np.asarray(depth, dtype=np.float64)
+    rows, cols = np.nonzero(np.isfinite(d) & (d > 0))
+    z = d[rows, cols]
+    x = (cols - intrinsics.cx) * z / intrinsics.fx
+    y = (rows - intrinsics.cy) * z / intrinsics.fy
+    return np.stack([x, y, z], axis=1), np.stack([rows, cols], axis=1)
