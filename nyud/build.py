@@ -201,7 +201,8 @@ def iter_inputs(inputs: BuildInputs) -> Iterator[tuple[Frame, Annotation | None]
 EXTENT_KEY = "extent"
 
 
-def extent_files(extents_dir: str | Path, frame_ids: list[str]) -> tuple[dict[str, Path], list[str]]:
+def extent_files(extents_dir: str | Path, frame_ids: list[str], *,
+                 label: str = "extent") -> tuple[dict[str, Path], list[str]]:
     """Extent files ``DIR/<scene_id>/<depth stem>.npz`` of the build's frames, and the frame ids
     of the files in ``DIR`` that belong to no frame of the build (left out, with a note).
 
@@ -212,13 +213,13 @@ def extent_files(extents_dir: str | Path, frame_ids: list[str]) -> tuple[dict[st
     """
     extents_dir = Path(extents_dir)
     if not extents_dir.is_dir():
-        raise InputFormatError("extents folder not found", path=extents_dir,
+        raise InputFormatError(f"{label}s folder not found", path=extents_dir,
                                expected="a folder of <scene_id>/<depth stem>.npz files")
     found = {f"{p.parent.name}/{p.stem}": p for p in sorted(extents_dir.glob("*/*.npz"))}
     chosen = set(frame_ids)
     matched = {fid: found[fid] for fid in frame_ids if fid in found}
     if not matched:
-        raise InputFormatError("no extent file belongs to a frame of the build", path=extents_dir,
+        raise InputFormatError(f"no {label} file belongs to a frame of the build", path=extents_dir,
                                expected=f"e.g. {extents_dir / (frame_ids[0] + '.npz')}",
                                got=f"{len(found)} .npz file(s) of other frames" if found else "no .npz files")
     return matched, sorted(f for f in found if f not in chosen)
@@ -234,29 +235,57 @@ def read_extent_file(path: str | Path, frame_id: str,
         Unreadable file, missing key, wrong dtype (not bool), not 2-D, or (with ``shape``) a
         size other than the frame's — naming the file and frame.
     """
+    return read_extra_file(path, frame_id, (EXTENT_KEY,), shape, ndim=2, label="extent")[EXTENT_KEY]
+
+
+#: npz keys of a scene-completion file (``nyud.synth.completion.write_completion`` writes them)
+COMPLETION_KEYS = ("completion_occupied", "completion_evaluated")
+
+
+def read_completion_file(path: str | Path, frame_id: str) -> dict[str, np.ndarray]:
+    """The bool completion-grid truth of one frame (keys :data:`COMPLETION_KEYS`)."""
+    from nyud.metrics.completion import GRID_SHAPE
+
+    return read_extra_file(path, frame_id, COMPLETION_KEYS, GRID_SHAPE, ndim=3, label="completion")
+
+
+def read_extra_file(path: str | Path, frame_id: str, keys: tuple[str, ...], shape, *,
+                    ndim: int, label: str) -> dict[str, np.ndarray]:
+    """Boolean arrays ``keys`` of an extra-ground-truth npz, each ``ndim``-D (and ``shape``).
+
+    Raises
+    ------
+    InputFormatError
+        Unreadable file, missing key, wrong dtype (not bool), wrong number of dimensions, or
+        (with ``shape``) another size — naming the file, frame and key.
+    """
     import zipfile
 
     path = Path(path)
+    out = {}
     try:
         with np.load(path, allow_pickle=False) as data:
-            if EXTENT_KEY not in data.files:
-                raise InputFormatError("extent file lacks its array", path=path, frame=frame_id,
-                                       field=EXTENT_KEY, expected=f"key '{EXTENT_KEY}'",
-                                       got=sorted(data.files))
-            mask = data[EXTENT_KEY]
+            for key in keys:
+                if key not in data.files:
+                    raise InputFormatError("extra ground-truth file lacks its array", path=path,
+                                           frame=frame_id, field=key, expected=f"key '{key}'",
+                                           got=sorted(data.files))
+                out[key] = data[key]
     except InputFormatError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise InputFormatError(f"unreadable extent file: {exc}", path=path, frame=frame_id) from None
-    if mask.dtype != np.bool_:
-        raise InputFormatError("extent masks are boolean", path=path, frame=frame_id,
-                               field=EXTENT_KEY, expected="bool", got=str(mask.dtype))
-    if mask.ndim != 2 or (shape is not None and mask.shape != tuple(shape)):
-        raise InputFormatError("extent mask size differs from the frame's", path=path,
-                               frame=frame_id, field=EXTENT_KEY,
-                               expected=tuple(shape) if shape is not None else "(H, W)",
-                               got=mask.shape)
-    return mask
+        raise InputFormatError(f"unreadable {label} file: {exc}", path=path,
+                               frame=frame_id) from None
+    for key, mask in out.items():
+        if mask.dtype != np.bool_:
+            raise InputFormatError("extra ground truth is boolean", path=path, frame=frame_id,
+                                   field=key, expected="bool", got=str(mask.dtype))
+        if mask.ndim != ndim or (shape is not None and mask.shape != tuple(shape)):
+            raise InputFormatError("extra ground-truth size differs from the frame's", path=path,
+                                   frame=frame_id, field=key,
+                                   expected=tuple(shape) if shape is not None else f"{ndim}-D",
+                                   got=mask.shape)
+    return out
 
 
 # -- the pending version, for diffing before it exists ----------------------------------------
@@ -331,7 +360,7 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
           store: DatasetStore, parent: str | None = None,
           splits: SplitConfig | str | Path | None = None, all_frames: bool = False,
           allow_scene_overlap: bool = False, camera: CameraParams | None = None,
-          extents: str | Path | None = None) -> BuildResult:
+          extents: str | Path | None = None, completion: str | Path | None = None) -> BuildResult:
     """Build dataset version ``name@version`` from frames and annotations.
 
     Parameters
@@ -386,6 +415,13 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     if inputs.unannotated:
         notes.append(f"{len(inputs.unannotated)} frame(s) without annotation left out "
                      "(use --all-frames to keep them)")
+    completion_of: dict[str, Path] = {}
+    if completion is not None:
+        completion_of, strangers = extent_files(completion, inputs.frame_ids, label="completion")
+        for fid, path in completion_of.items():  # fail before writing anything
+            read_completion_file(path, fid)
+        notes.append(f"{len(completion_of)} of {len(inputs.frame_ids)} frame(s) have scene-completion "
+                     "ground truth")
     extent_of: dict[str, Path] = {}
     if extents is not None:
         extent_of, strangers = extent_files(extents, inputs.frame_ids)
@@ -403,6 +439,8 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     }
     if extents is not None:
         build_config["inputs"]["extents"] = str(extents)
+    if completion is not None:
+        build_config["inputs"]["completion"] = str(completion)
     provenance = raw_filenames(inputs.sidecars)
     if provenance:
         build_config["nyu_mat"] = provenance
@@ -418,6 +456,9 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
                 if frame.frame_id in extent_of:
                     extras = {EXTENT_KEY: read_extent_file(
                         extent_of[frame.frame_id], frame.frame_id, (frame.height, frame.width))}
+                if frame.frame_id in completion_of:
+                    extras = {**(extras or {}),
+                              **read_completion_file(completion_of[frame.frame_id], frame.frame_id)}
                 writer.add_frame(frame, annotation, extras=extras)
             writer.set_splits(split_sets)
             if parent_ds is not None:

@@ -380,12 +380,17 @@ def build_edge_groups(observed: np.ndarray, config: EdgeGroupConfig | None = Non
     kinds: list[str] = []
     hierarchies: list[tuple[int, ...]] = []
     lines = detect_lines(observed, edges, config)
-    for line in lines:
+    line_groups = [line_group(edges, line.theta, line.rho) for line in lines]
+    for line, own in zip(lines, line_groups):
         members = [len(groups)]
-        groups.append(line_group(edges, line.theta, line.rho))
+        groups.append(own)
         kinds.append("line")
         if hallucinate:
             for child in hallucinated_lines(observed, edges, line, config):
+                # a parallel that runs along another detected line is that line: keeping both
+                # would charge the same cut edges twice (eq. 8.6 sums over groups)
+                if any(_overlap(child, other) > 0.5 for other in line_groups):
+                    continue
                 members.append(len(groups))
                 groups.append(child)
                 kinds.append("hallucinated")
@@ -396,6 +401,13 @@ def build_edge_groups(observed: np.ndarray, config: EdgeGroupConfig | None = Non
             groups.append(group)
             kinds.append("parabola")
     return EdgeGroups(tuple(groups), tuple(hierarchies), tuple(kinds), tuple(lines))
+
+
+def _overlap(a: np.ndarray, b: np.ndarray) -> float:
+    """Share of the smaller group's edges that the other also has."""
+    if a.size == 0 or b.size == 0:
+        return 0.0
+    return float(np.intersect1d(a, b, assume_unique=True).size / min(a.size, b.size))
 
 
 def ccrf_problem(observed: np.ndarray, groups: EdgeGroups, *, slope: float, cap: float,

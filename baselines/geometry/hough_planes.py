@@ -80,9 +80,13 @@ def hough_candidates(points: np.ndarray, normals: np.ndarray,
     peaks = (acc > 0) & (acc == ndimage.maximum_filter(acc, size=3, mode=("wrap", "nearest", "nearest")))
     cells = np.flatnonzero(peaks.reshape(-1))
     cells = cells[np.argsort(-acc.reshape(-1)[cells], kind="stable")][: config.max_candidates]
+    # the voters of every cell at once: points sorted by cell, each cell a contiguous run
+    order = np.argsort(flat, kind="stable")
+    starts = np.searchsorted(flat[order], cells, side="left")
+    ends = np.searchsorted(flat[order], cells, side="right")
     out = []
-    for cell in cells:
-        voters = flat == cell
+    for cell, a, b in zip(cells, starts, ends):
+        voters = order[a:b]
         normal, offset = _fit_plane(p[voters], n[voters])
         out.append((normal, offset, int(acc.reshape(-1)[cell])))
     return out

@@ -43,6 +43,11 @@ def _chunks(shape: tuple[int, ...]) -> tuple[int, ...] | None:
     return (rows, *shape[1:])
 
 
+#: extras that are voxel grids, not images: name -> shape (the completion task's camera grid,
+#: ``nyud.metrics.completion.GRID_SHAPE``; tests check the two agree)
+GRID_EXTRAS = {"completion_occupied": (128, 96, 128), "completion_evaluated": (128, 96, 128)}
+
+
 class VersionWriter:
     """Collects frames, splits and metadata of one version; see :meth:`DatasetStore.create`."""
 
@@ -87,7 +92,13 @@ class VersionWriter:
         for name, array in (extras or {}).items():
             if not name.isidentifier():
                 raise ValidationError("extra array names are identifiers", frame=fid, field="extras", got=name)
-            if np.asarray(array).shape[:2] != (frame.height, frame.width):
+            expected = GRID_EXTRAS.get(name)
+            if expected is not None:
+                if np.asarray(array).shape != expected:
+                    raise ValidationError("extra voxel grid has the wrong shape", frame=fid,
+                                          field=f"extras.{name}", expected=expected,
+                                          got=np.asarray(array).shape)
+            elif np.asarray(array).shape[:2] != (frame.height, frame.width):
                 raise ValidationError("extra array size differs from the frame's", frame=fid,
                                       field=f"extras.{name}", expected=(frame.height, frame.width),
                                       got=np.asarray(array).shape)

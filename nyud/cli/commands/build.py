@@ -35,6 +35,10 @@ def register(subparsers) -> None:
                              "'extent', bool, the frame's size; e.g. `nyud.synth.extent."
                              "write_extents`), stored for the frames that have one (adding "
                              "them to an existing version is a minor change); docs/extent.md")
+    parser.add_argument("--completion", type=Path, default=None, metavar="DIR",
+                        help="scene-completion ground truth DIR/<scene_id>/<depth stem>.npz (keys "
+                             "'completion_occupied', 'completion_evaluated', bool (128, 96, 128); "
+                             "`nyud synth-completion` writes them); docs/extent.md")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_store_argument(parser)
     parser.set_defaults(func=run)
@@ -47,7 +51,7 @@ def run(args) -> int:
     result = build(args.frames, args.annotations, name=args.name, version=args.version,
                    store=DatasetStore(store_root(args)), parent=args.parent, splits=args.splits,
                    all_frames=args.all_frames, allow_scene_overlap=args.allow_scene_overlap,
-                   extents=args.extents)
+                   extents=args.extents, completion=args.completion)
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
         return 0

@@ -1,0 +1,129 @@
+"""Single-frame completion pieces (thesis sections 8.2-8.4), the completion truth, a real frame."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nyud.baselines.extent.completion import (
+    PLANE_CLASSES,
+    CompletionConfig,
+    augment_volume,
+    complete_frame,
+    complete_ternary,
+    floor_plan_image,
+    rule_classes,
+)
+from nyud.baselines.geometry.tsdf import FREE, UNKNOWN
+from nyud.metrics.completion import GRID_SHAPE
+from nyud.synth.completion import frustum_mask, room_interior, solid_occupancy_camera
+
+FRAME = Path(__file__).resolve().parents[2] / "shared" / "anchors" / "nyu" / "rcnn-depth-demo-data"
+if not FRAME.exists():
+    FRAME = Path("/work/shared/anchors/nyu/rcnn-depth-demo-data")
+
+
+# ------------------------------------------------------------------ augmentation (section 8.4)
+def test_augmentation_writes_every_voxel_met_or_only_unknown_ones():
+    tsdf = np.ones((9, 9, 9))
+    weight = np.zeros((9, 9, 9))
+    weight[4, 4, 5] = 3.0   # an observed voxel just above the completed surface
+    tsdf[4, 4, 5] = 0.9
+    surface, normal = np.array([[4.0, 4.0, 4.0]]), np.array([[0.0, 0.0, 1.0]])
+    t_all, w_all = augment_volume(tsdf, weight, surface, normal, trunc_voxels=3)
+    t_unk, w_unk = augment_volume(tsdf, weight, surface, normal, trunc_voxels=3, unknown_only=True)
+    column_all = t_all[4, 4, 1:8]
+    # signed distance along the normal in units of the truncation, every voxel on the line
+    np.testing.assert_allclose(column_all, [-1, -2 / 3, -1 / 3, 0, 1 / 3, 2 / 3, 1])
+    assert w_all[4, 4, 1:8].tolist() == [1.0] * 7
+    # the thesis's rule overwrites the measurement; ours keeps it and fills the rest
+    assert t_all[4, 4, 5] == pytest.approx(1 / 3) and w_all[4, 4, 5] == 1.0
+    assert t_unk[4, 4, 5] == 0.9 and w_unk[4, 4, 5] == 3.0
+    assert t_unk[4, 4, 4] == 0.0 and w_unk[4, 4, 6] == 1.0
+    assert weight[4, 4, 5] == 3.0 and tsdf[4, 4, 4] == 1.0  # inputs untouched
+
+
+# ------------------------------------------------------------------ scene boundary (section 8.3.6)
+def test_floor_plan_projection_and_completion_of_a_hidden_room_corner():
+    """A 3 x 3 m room seen with one corner unknown: the CCRF closes the walls."""
+    step = 0.1
+    n = 40
+    xs = (np.arange(n) + 0.5) * step - 0.5   # room x and y from -0.5 to 3.5
+    xx, yy = np.meshgrid(xs, xs, indexing="xy")
+    inside = (xx > 0) & (xx < 3) & (yy > 0) & (yy < 3)
+    hidden = (xx > 2.0) & (yy > 2.0)
+    room = np.stack([xx, yy, np.full_like(xx, 1.0)], axis=-1)[None]       # one layer at 1 m
+    states = np.where(inside & ~hidden, FREE, UNKNOWN)[None].astype(np.int8)
+    wall_x = np.concatenate([np.full(30, 3.05), np.linspace(0, 2.0, 30)])
+    wall_y = np.concatenate([np.linspace(0, 2.0, 30), np.full(30, 3.05)])
+    walls = np.stack([np.r_[wall_x, np.full(30, -0.05), np.linspace(0, 3, 30)],
+                      np.r_[wall_y, np.linspace(0, 3, 30), np.full(30, -0.05)],
+                      np.ones(120)], axis=1)
+    image, grid = floor_plan_image(states, room, walls, step=step)
+    assert set(np.unique(image)) == {-1, 0, 1}
+    plan = complete_ternary(image, CompletionConfig())
+    from nyud.baselines.inference.ccrf import solve_ising
+
+    ising = solve_ising(image, connectivity=8)
+    rc, ok = grid.cells(np.stack([xx[inside & hidden], yy[inside & hidden]], axis=1))
+    ccrf_filled = plan[rc[ok, 0], rc[ok, 1]].mean()
+    ising_filled = ising[rc[ok, 0], rc[ok, 1]].mean()
+    # most of the hidden corner of the room is completed as interior, more than an Ising MRF does
+    assert ccrf_filled > 0.8 and ccrf_filled > ising_filled
+
+
+# ------------------------------------------------------------------ completion truth
+def test_completion_truth_geometry():
+    import open3d as o3d
+
+    # a 1 m cube 2 m in front of the camera, in camera coordinates
+    box = o3d.geometry.TriangleMesh.create_box(1.0, 1.0, 1.0)
+    box.translate((-0.5, -0.5, 1.5))
+    occ = solid_occupancy_camera([(np.asarray(box.vertices, np.float32), np.asarray(box.triangles, np.uint32))])
+    assert occ.shape == GRID_SHAPE
+    # cells: 0.05 m, z from 0.3; the cube covers z in [1.5, 2.5] -> k in [24, 44)
+    assert occ[30, 48, 64] and not occ[10, 48, 64] and not occ[50, 48, 64]
+    assert occ.sum() == pytest.approx(20 ** 3, rel=0.02)
+    from nyud.camera import CameraParams
+
+    intr = CameraParams.nyu_v2().rgb
+    from nyud.synth.completion import camera_grid_points
+
+    pts = camera_grid_points()
+    fr = frustum_mask(pts, intr, intr.width, intr.height)
+    assert fr[:, 48, 64].all()                     # the optical axis
+    assert not fr[0, 0, 0]                         # a near corner is outside the image
+    world = pts + np.array([2.0, 1.0, 0.0])
+    interior = room_interior(world, {"rects": [[0, 0, 4, 4]], "height": 2.5})
+    assert interior[40, 48, 64] and not interior[127, 48, 64]
+
+
+# ------------------------------------------------------------------ a real NYU frame
+@pytest.mark.slow
+def test_real_frame_runs_planes_classes_and_completion():
+    cv2 = pytest.importorskip("cv2")
+    depth = cv2.imread(str(FRAME / "depth.png"), cv2.IMREAD_UNCHANGED)
+    if depth is None:
+        pytest.skip(f"real frame not found under {FRAME}")
+    from nyud.baselines.geometry.scene import analyse_scene
+    from nyud.camera import CameraParams, Intrinsics
+
+    rgb = CameraParams.nyu_v2().rgb
+    intr = Intrinsics(fx=rgb.fx, fy=rgb.fy, cx=rgb.cx - 40, cy=rgb.cy - 45, width=depth.shape[1],
+                      height=depth.shape[0])
+    metres = depth.astype(np.float32) / 1000.0
+    geometry = analyse_scene(metres, intr)
+    result = complete_frame(metres, intr, geometry, rule_classes, CompletionConfig())
+    classes = [PLANE_CLASSES[k] for k in result.plane_classes]
+    assert "floor" in classes and "internal" in classes   # floor and the dining table's top
+    assert result.visible.any()
+    assert result.completed.sum() >= result.visible.sum()
+    assert any(e.extent.sum() >= (e.observed == 1).sum() for e in result.plane_extents)
+
+
+def test_store_knows_the_completion_grid_shape():
+    from nyud.store.writer import GRID_EXTRAS
+
+    assert set(GRID_EXTRAS.values()) == {GRID_SHAPE}
