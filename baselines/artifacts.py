@@ -2,12 +2,15 @@
 
 An artifact is a zip file with
 
-- ``artifact.json``: ``{"schema": "nyud.baseline-model/1", "method", "task", "state_version",
+- ``artifact.json``: ``{"schema": "nyud.baseline-model/2", "method", "task", "state_version",
   "config", "dataset": {name, version, content_hash, split, split_set}, "nyud_version",
-  "created_at"}``;
-- ``state.pkl``: the pickled :meth:`~nyud.baselines.interface.Baseline.state`.
+  "versions": {"numpy", "scikit-learn", "skops", "nyud"}, "created_at"}``;
+- ``state.npz``: the :meth:`~nyud.baselines.interface.Baseline.state` as arrays + a JSON tree,
+  scikit-learn estimators as skops bytes (:mod:`nyud.baselines.serialization`).
 
-Pickles execute code when loaded: load only artifacts you made or trust.
+Nothing is a pickle: loading an artifact (a downloaded model, a shared one) never runs code
+from it. Artifacts of the old pickle format (``nyud.baseline-model/1``, ``state.pkl``) are
+refused with one message (retrain, or re-save with the nyud that wrote them).
 """
 
 from __future__ import annotations
@@ -15,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import pickle
 import zipfile
 from datetime import UTC, datetime
 from pathlib import Path
@@ -24,7 +26,10 @@ from nyud.baselines.interface import Baseline, DatasetInfo, parse_config
 from nyud.errors import InputFormatError, UserError
 from nyud.io import atomic_write_bytes
 
-SCHEMA = "nyud.baseline-model/1"
+SCHEMA = "nyud.baseline-model/2"
+#: the pickle-based schema of earlier nyud versions: refused, never unpickled
+PICKLE_SCHEMA = "nyud.baseline-model/1"
+STATE_MEMBER = "state.npz"
 
 
 def save(model: Baseline, path: str | Path) -> None:
@@ -32,7 +37,14 @@ def save(model: Baseline, path: str | Path) -> None:
     if model.trained_on is None:
         raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
     from nyud import __version__
+    from nyud.baselines.serialization import pack, versions
 
+    try:
+        state = pack(model.state())
+    except TypeError as exc:
+        raise UserError(f"{model.name}'s state cannot be saved without pickle ({exc})", field="state",
+                        expected="arrays, JSON values, nyud dataclasses, scikit-learn estimators",
+                        got="another object") from None
     meta = {
         "schema": SCHEMA,
         "method": model.name,
@@ -41,12 +53,13 @@ def save(model: Baseline, path: str | Path) -> None:
         "config": dataclasses.asdict(model.config),
         "dataset": model.trained_on.to_dict(),
         "nyud_version": __version__,
+        "versions": versions(),
         "created_at": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
     }
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("artifact.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
-        archive.writestr("state.pkl", pickle.dumps(model.state(), protocol=pickle.HIGHEST_PROTOCOL))
+        archive.writestr(STATE_MEMBER, state)
     atomic_write_bytes(path, buffer.getvalue())
 
 
@@ -84,11 +97,15 @@ def read_meta(path: str | Path) -> dict:
         raw = _member(archive, path, "artifact.json")
     try:
         meta = json.loads(raw)
-    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError, nesting
         raise InputFormatError(f"not a nyud model artifact ({exc})", path=path, field="artifact.json") from None
     if not isinstance(meta, dict):
         raise InputFormatError("artifact.json is not a JSON object", path=path, field="artifact.json",
                                expected="object", got=type(meta).__name__)
+    if meta.get("schema") == PICKLE_SCHEMA:
+        raise InputFormatError("a pickle-format model artifact of an earlier nyud: it is not loaded "
+                               "(loading a pickle can run code); retrain the model", path=path,
+                               field="schema", expected=SCHEMA, got=PICKLE_SCHEMA)
     if meta.get("schema") != SCHEMA:
         raise InputFormatError("unsupported model artifact schema", path=path, field="schema",
                                expected=SCHEMA, got=meta.get("schema"))
@@ -107,8 +124,9 @@ def load(path: str | Path, expected: type[Baseline] | None = None) -> Baseline:
     """Load an artifact; with ``expected``, refuse one saved by another method.
 
     A damaged artifact (not a zip, members missing, ``artifact.json`` not an object or lacking
-    keys, ``state.pkl`` not a pickle of this method's state) raises
-    :class:`~nyud.errors.InputFormatError` naming the file and the field.
+    keys, ``state.npz`` not packed state of this method, a scikit-learn model this
+    scikit-learn cannot read) raises :class:`~nyud.errors.InputFormatError` naming the file and
+    the field, and the library versions that wrote it.
     """
     from nyud.baselines import registry
 
@@ -128,20 +146,31 @@ def load(path: str | Path, expected: type[Baseline] | None = None) -> Baseline:
                                field=f"config.{exc.field}" if exc.field else "config",
                                expected=exc.expected, got=exc.got) from None
     model = cls(config)
+    from nyud.baselines.serialization import unpack, versions
+
     with _open(path) as archive:
-        raw = _member(archive, path, "state.pkl")
+        raw = _member(archive, path, STATE_MEMBER)
     try:
-        state = pickle.loads(raw)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure means a damaged state.pkl
-        raise InputFormatError(f"state.pkl is not a readable pickle ({type(exc).__name__}: {exc})",
-                               path=path, field="state.pkl") from None
+        state, _ = unpack(raw, source=path)
+    except InputFormatError as exc:
+        saved = meta.get("versions") or {}
+        here = versions()
+        message = exc.message + (f" (at {exc.field})" if exc.field else "")
+        if isinstance(saved, dict) and saved and saved != here:
+            message += f" (saved with {_versions_text(saved)}; this is {_versions_text(here)})"
+        raise InputFormatError(message, path=path, field=STATE_MEMBER, expected=exc.expected,
+                               got=exc.got) from None
     try:
         model.set_state(state)
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-        raise InputFormatError(f"state.pkl does not hold a {cls.name} state ({type(exc).__name__}: {exc})",
-                               path=path, field="state.pkl") from None
+        raise InputFormatError(f"state.npz does not hold a {cls.name} state ({type(exc).__name__}: {exc})",
+                               path=path, field=STATE_MEMBER) from None
     try:
         model.trained_on = DatasetInfo.from_dict(meta["dataset"])
     except TypeError as exc:
         raise InputFormatError(f"artifact.json dataset is not valid ({exc})", path=path, field="dataset") from None
     return model
+
+
+def _versions_text(v: dict) -> str:
+    return ", ".join(f"{k} {v[k]}" for k in sorted(v) if isinstance(v.get(k), str))

@@ -42,6 +42,8 @@ def _read_json(path: Path) -> dict:
                                path=path) from None
     except UnicodeDecodeError as exc:
         raise InputFormatError(f"not UTF-8 text ({exc.reason})", path=path) from None
+    except RecursionError:
+        raise InputFormatError("not valid JSON (nested too deeply)", path=path) from None
     if not isinstance(data, dict):
         raise InputFormatError("not a JSON object", path=path, expected="object", got=type(data).__name__)
     return data

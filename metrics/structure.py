@@ -23,7 +23,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from nyud.errors import DependencyError, ValidationError
+from nyud.errors import ValidationError
 from nyud.metrics.overlap import joint_histogram
 from nyud.metrics.semantic import SemanticScores, scores_from_confusion
 
@@ -35,19 +35,11 @@ def structure_class_of(name: str, mapping: Mapping[str, int] | None = None) -> i
     """Structure class 1..4 of a class name, 0 if it has none.
 
     Uses ``mapping`` when given, else :func:`nyud.annotations.vocab.structure_class` (names that
-    are not NYU V2 class names get 0).
+    are not NYU V2 class names get 0): :func:`nyud.annotations.vocab.structure_class_or_unknown`.
     """
-    if mapping is not None:
-        return int(mapping.get(name, 0))
-    try:
-        from nyud.annotations.vocab import structure_class
-    except ImportError as exc:  # pragma: no cover - the annotations part ships with nyud
-        raise DependencyError("structure classes need nyud.annotations.vocab (or pass a "
-                              "name -> class mapping)") from exc
-    try:
-        return int(structure_class(name))
-    except ValidationError:
-        return 0
+    from nyud.annotations.vocab import structure_class_or_unknown
+
+    return structure_class_or_unknown(name, mapping)
 
 
 def label_structure_table(names: Sequence[str], mapping: Mapping[str, int] | None = None,

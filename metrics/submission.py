@@ -7,7 +7,8 @@ extent) or one JSON file (``support.json``, ``structure.json``).
 Nothing here writes anywhere: archives are never extracted to disk — members are read into
 memory one at a time, after checking their names (no absolute paths, no ``..``, no symlinks),
 their number, their declared and actual sizes and their compression ratio (zip bombs). A folder
-is walked without following symbolic links. PNG dimensions and pixel format are read from the
+is walked without following symbolic links, and only its regular files are read (a FIFO,
+socket or device file is a problem, never opened). PNG dimensions and pixel format are read from the
 ``IHDR`` header before any decoding, so a small file cannot decode into a huge image.
 
 Problems are collected, not raised one by one: :class:`Submission` keeps a list of
@@ -228,7 +229,15 @@ def _walk_folder(root: Path, limits: Limits, problems: list[str]) -> dict[str, i
             if full.is_symlink():
                 problems.append(problem("symbolic link in the submission; not followed", where=rel))
                 continue
-            size = full.stat().st_size
+            info = full.lstat()
+            if not stat.S_ISREG(info.st_mode):  # a FIFO would block the reader forever
+                kind = ("FIFO" if stat.S_ISFIFO(info.st_mode) else "socket" if stat.S_ISSOCK(info.st_mode)
+                        else "device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode)
+                        else "special file")
+                problems.append(problem(f"not a regular file ({kind}); not read", where=rel,
+                                        expected="regular files only", got=kind))
+                continue
+            size = info.st_size
             total += size
             files[rel] = size
             if len(files) > limits.max_files:
@@ -341,6 +350,9 @@ def strict_json_loads(data: bytes) -> Any:
         return json.loads(text, parse_constant=no_constants, object_pairs_hook=no_duplicates)
     except (UnicodeDecodeError, ValueError) as exc:
         raise SubmissionError("malformed JSON", problems=[problem(f"malformed JSON ({exc})")]) from None
+    except RecursionError:  # e.g. "[" * 100000: Python's parser gives up, nothing is lost
+        raise SubmissionError("malformed JSON", problems=[problem(
+            "malformed JSON (nested too deeply)", expected="nesting depth < ~1000")]) from None
 
 
 @dataclass(frozen=True)

@@ -161,4 +161,6 @@ class CameraParams:
             raise InputFormatError("camera-parameters file not found", path=path) from None
         except json.JSONDecodeError as exc:
             raise InputFormatError(f"not valid JSON ({exc.msg} at line {exc.lineno})", path=path) from None
+        except RecursionError:
+            raise InputFormatError("not valid JSON (nested too deeply)", path=path) from None
         return cls.from_dict(data, path=path)

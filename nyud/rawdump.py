@@ -134,6 +134,10 @@ def parse_filename(name: str | os.PathLike) -> RawFileName:
 
 
 # -- PNM (PGM / PPM) ------------------------------------------------------------------------------
+#: digits a PNM header number may have (a width, height or maxval beyond 10^9 is never real)
+MAX_HEADER_DIGITS = 9
+
+
 def parse_pnm_header(data: bytes, magic: bytes, path) -> tuple[int, int, int, int]:
     """Parse ``<magic> <width> <height> <maxval><single whitespace>``; return (w, h, maxval, offset).
 
@@ -154,11 +158,15 @@ def parse_pnm_header(data: bytes, magic: bytes, path) -> tuple[int, int, int, in
             else:
                 pos += 1
         start = pos
-        while pos < len(data) and data[pos:pos + 1].isdigit():
+        while pos < len(data) and data[pos:pos + 1].isdigit() and pos - start <= MAX_HEADER_DIGITS:
             pos += 1
         if pos == start:
             raise InputFormatError("truncated or malformed header", path=path, field="header",
                                    expected=f"{magic.decode()} <width> <height> <maxval>", got=data[:32])
+        if pos - start > MAX_HEADER_DIGITS:
+            raise InputFormatError("header number too long", path=path, field="header",
+                                   expected=f"at most {MAX_HEADER_DIGITS} digits",
+                                   got=data[start:start + 16] + b"...")
         tokens.append(int(data[start:pos]))
     if pos >= len(data) or not data[pos:pos + 1].isspace():
         raise InputFormatError("header not terminated by a whitespace byte", path=path, field="header",

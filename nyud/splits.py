@@ -466,6 +466,8 @@ def load_config(spec: str | Path | None) -> SplitConfig:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputFormatError(f"not valid JSON ({exc.msg} at line {exc.lineno})", path=p) from None
+    except RecursionError:
+        raise InputFormatError("not valid JSON (nested too deeply)", path=p) from None
     return parse_config(data, path=p)
 
 

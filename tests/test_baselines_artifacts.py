@@ -54,9 +54,9 @@ def test_good_artifact_loads(tmp_path, members):
     assert model.value == 4 and model.config.k == 3 and model.trained_on.name == "toy"
 
 
-def test_missing_state_pkl(tmp_path, members):
-    del members["state.pkl"]
-    _fails(_write(tmp_path / "m.zip", members), "state.pkl")
+def test_missing_state(tmp_path, members):
+    del members["state.npz"]
+    _fails(_write(tmp_path / "m.zip", members), "state.npz")
 
 
 def test_missing_artifact_json(tmp_path, members):
@@ -89,13 +89,59 @@ def test_artifact_config_unknown_key(tmp_path, members):
     _fails(_write(tmp_path / "m.zip", _meta(members, config={"nope": 1})), "config.nope")
 
 
-@pytest.mark.parametrize("data", [b"not a pickle", pickle.dumps({"value": 4})[:-3], b""])
-def test_state_pkl_not_a_pickle(tmp_path, members, data):
-    _fails(_write(tmp_path / "m.zip", {**members, "state.pkl": data}), "state.pkl")
+@pytest.mark.parametrize("data", [b"not an npz", pickle.dumps({"value": 4}), b""])
+def test_state_not_packed(tmp_path, members, data):
+    _fails(_write(tmp_path / "m.zip", {**members, "state.npz": data}), "state.npz")
 
 
-def test_state_pkl_of_another_shape(tmp_path, members):
-    _fails(_write(tmp_path / "m.zip", {**members, "state.pkl": pickle.dumps({"other": 1})}), "state.pkl")
+def test_state_of_another_shape(tmp_path, members):
+    from nyud.baselines.serialization import pack
+
+    _fails(_write(tmp_path / "m.zip", {**members, "state.npz": pack({"other": 1})}), "state.npz")
+
+
+class _Boom:
+    """Unpickling this object would create a file: proof that code ran."""
+
+    def __init__(self, target):
+        self.target = target
+
+    def __reduce__(self):
+        return (open, (str(self.target), "w"))
+
+
+def test_pickle_artifacts_are_refused_without_unpickling(tmp_path, members):
+    marker = tmp_path / "code-ran"
+    meta = json.loads(members["artifact.json"])
+    meta["schema"] = "nyud.baseline-model/1"
+    old = {"artifact.json": json.dumps(meta), "state.pkl": pickle.dumps(_Boom(marker))}
+    error = _fails(_write(tmp_path / "old.zip", old), "schema")
+    assert "pickle" in str(error) and not marker.exists()
+    # a pickle smuggled in as state.npz (np.load would need allow_pickle) is refused too
+    npz_pickle = {**members, "state.npz": pickle.dumps(_Boom(marker))}
+    _fails(_write(tmp_path / "m.zip", npz_pickle), "state.npz")
+    assert not marker.exists()
+
+
+def test_object_array_in_state_is_refused(tmp_path, members):
+    import io
+
+    import numpy as np
+
+    buffer = io.BytesIO()
+    np.savez(buffer, __tree__=np.frombuffer(b"{}", np.uint8), a0=np.array([_Boom(tmp_path / "x")], object))
+    _fails(_write(tmp_path / "m.zip", {**members, "state.npz": buffer.getvalue()}), "state.npz")
+    assert not (tmp_path / "x").exists()
+
+
+def test_artifact_records_library_versions(members):
+    import numpy as np
+    import sklearn
+
+    meta = json.loads(members["artifact.json"])
+    assert meta["schema"] == "nyud.baseline-model/2" and "state.pkl" not in members
+    assert meta["versions"]["numpy"] == np.__version__
+    assert meta["versions"]["scikit-learn"] == sklearn.__version__
 
 
 def test_not_a_zip(tmp_path):

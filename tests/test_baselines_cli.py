@@ -197,7 +197,7 @@ def test_feature_cache_keys_follow_content_and_config(tmp_path):
     assert cache.memo(text_key("k", 2), lambda: calls.append(1) or "w") == "w"
     assert len(calls) == 2
     # a corrupt entry is recomputed, not trusted
-    path = next(tmp_path.rglob("*.pkl"))
+    path = next(tmp_path.rglob("*.npz"))
     path.write_bytes(b"garbage")
     assert FeatureCache(tmp_path).get(path.stem) is None
     assert FeatureCache(None).memo("x", lambda: 5) == 5
@@ -254,6 +254,6 @@ def test_parallel_feature_extraction_fills_the_cache(tmp_path):
         precompute_features(model, train)
     model.cache = FeatureCache(tmp_path)
     assert precompute_features(model, train, workers=2, scheduler="threads") == 3
-    assert len(list(tmp_path.rglob("*.pkl"))) == 3
+    assert len(list(tmp_path.rglob("*.npz"))) == 3
     model.fit(train)
     assert model.cache.hits == 3            # every frame came from the cache (the one miss is the D_s memo)

@@ -120,7 +120,8 @@ def test_extend_vocabulary_appends_unknown_names(bad_folder):
 def test_cli_writes_folder_and_report_and_exits_2_on_strict(bad_folder, tmp_path, capsys):
     root, f = bad_folder
     out = tmp_path / "ann"
-    assert main(["--quiet", "labelme", "import", str(root), "-o", str(out)]) == 0
+    # finished, but with skipped files: the documented status 3, not 0
+    assert main(["--quiet", "labelme", "import", str(root), "-o", str(out)]) == 3
     captured = capsys.readouterr()
     assert "imported 7 file(s), skipped 3" in captured.out
     assert str(f["few"]) in captured.err
@@ -128,7 +129,11 @@ def test_cli_writes_folder_and_report_and_exits_2_on_strict(bad_folder, tmp_path
     assert report["skipped"] == 3 and len(report["problems"]) >= 9
     assert (out / "office_0001" / "good.npz").is_file()
     assert not (out / "office_0001" / "empty.npz").exists()
+    capsys.readouterr()
     assert main(["--quiet", "labelme", "import", str(root), "-o", str(tmp_path / "x"), "--strict"]) == 2
+    err = capsys.readouterr().err
+    assert err.count(str(root)) == 1, err  # the file is named once
+    assert not (tmp_path / "x").exists()  # all or nothing: no folder left behind
     assert main(["--quiet", "labelme", "import", str(tmp_path / "nope"), "-o", str(tmp_path / "y")]) == 2
 
 

@@ -1,72 +1,37 @@
-"""An on-disk cache of per-frame features, so several methods share one extraction.
+"""The support baselines' cache keys; the cache itself is the shared :mod:`nyud.baselines.cache`.
 
-Entries are keyed by the SHA-256 of everything the features depend on: the feature code
-version, the feature config, the RGB intrinsics, and the bytes of the frame's RGB, depth and
-region map. A changed frame, camera or config therefore never hits a stale entry. Entries are
-pickles written atomically; an unreadable entry is recomputed.
+Feature entries are keyed by :func:`feature_key`: the frame's content hash (every image and the
+accelerometer, :func:`nyud.baselines.cache.frame_content_hash`), the region map, the feature
+config and :data:`FEATURE_VERSION`. Training steps memoised on training frames are keyed by
+:func:`text_key` over their frames' feature keys *and annotation content hashes*
+(:func:`nyud.baselines.cache.annotation_content_hash`: labels drive the targets), their
+settings and :data:`FEATURE_VERSION`. Entries are packed arrays + JSON, never pickles.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import pickle
-from pathlib import Path
 
 import numpy as np
 
-from nyud.io import atomic_write_bytes
+from nyud.baselines.cache import FeatureCache, cache_key, frame_content_hash
 
-#: bump when :mod:`.features` changes what it computes
-FEATURE_VERSION = 4
+__all__ = ["FEATURE_VERSION", "FeatureCache", "feature_key", "text_key"]
 
-
-def feature_key(arrays: list[np.ndarray], params: dict) -> str:
-    digest = hashlib.sha256()
-    digest.update(json.dumps({"v": FEATURE_VERSION, **params}, sort_keys=True, default=str).encode())
-    for array in arrays:
-        a = np.ascontiguousarray(array)
-        digest.update(str((a.dtype.str, a.shape)).encode())
-        digest.update(a.tobytes())
-    return digest.hexdigest()
+#: bump when :mod:`.features` (or a memoised training step) changes what it computes
+FEATURE_VERSION = 5
 
 
-class FeatureCache:
-    """``get``/``put`` of pickled objects under ``directory`` (no-op when ``directory`` is None)."""
-
-    def __init__(self, directory: str | Path | None) -> None:
-        self.directory = None if directory is None else Path(directory)
-        self.hits = 0
-        self.misses = 0
-
-    def _path(self, key: str) -> Path:
-        return self.directory / key[:2] / f"{key}.pkl"
-
-    def get(self, key: str):
-        if self.directory is None:
-            return None
-        try:
-            value = pickle.loads(self._path(key).read_bytes())
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
-            self.misses += 1
-            return None
-        self.hits += 1
-        return value
-
-    def put(self, key: str, value) -> None:
-        if self.directory is not None:
-            atomic_write_bytes(self._path(key), pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
-
-    def memo(self, key: str, compute):
-        """``compute()``, or its cached value under ``key`` (an exact memo: the key must name
-        every input of the computation)."""
-        value = self.get(key)
-        if value is None:
-            value = compute()
-            self.put(key, value)
-        return value
+def feature_key(arrays: list[np.ndarray], params: dict, *, frame=None) -> str:
+    """Key of a frame's features: ``frame``'s content hash (when given), the ``arrays`` (e.g.
+    the region map) and ``params``."""
+    frame_hash = frame_content_hash(frame) if frame is not None else ""
+    return cache_key("support-features", code_version=FEATURE_VERSION, config=params,
+                     frame=frame_hash, arrays=arrays)
 
 
 def text_key(*parts) -> str:
-    """A cache key from JSON-able parts (strings, numbers, lists, dicts)."""
+    """A cache key from JSON-able parts (strings, numbers, lists, dicts) and the code version."""
     return hashlib.sha256(json.dumps([FEATURE_VERSION, *parts], sort_keys=True, default=str).encode()).hexdigest()
+

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from nyud.baselines.support import GROUND
-from nyud.errors import NyudError
 from nyud.records import Annotation, RegionKey
 from nyud.regions import region_map
 
@@ -24,13 +23,11 @@ HIDDEN = -1
 
 
 def structure_class_of(name: str) -> int:
-    """Structure class 1..4 of a class name, 0 if the vocabulary does not know it."""
-    from nyud.annotations.vocab import structure_class
+    """Structure class 1..4 of a class name, 0 if the vocabulary does not know it (the one rule:
+    :func:`nyud.annotations.vocab.structure_class_or_unknown`)."""
+    from nyud.annotations.vocab import structure_class_or_unknown
 
-    try:
-        return int(structure_class(name))
-    except (NyudError, KeyError, ValueError):
-        return 0
+    return structure_class_or_unknown(name)
 
 
 @dataclass
@@ -54,6 +51,8 @@ class RegionTruth:
     keys: list[RegionKey]
     structure: np.ndarray
     support: dict[int, tuple[int, int]]
+    #: content hash of the annotation this truth comes from (a cache-key input)
+    source_hash: str = ""
 
     @property
     def n_regions(self) -> int:
@@ -77,4 +76,7 @@ def region_truth(annotation: Annotation) -> RegionTruth:
         if j is None:
             continue
         support[i] = (j, int(rel.type))
-    return RegionTruth(regions=regions, keys=keys, structure=structure, support=support)
+    from nyud.baselines.cache import annotation_content_hash
+
+    return RegionTruth(regions=regions, keys=keys, structure=structure, support=support,
+                       source_hash=annotation_content_hash(annotation))

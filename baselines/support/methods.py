@@ -124,21 +124,23 @@ class SupportPipeline(Baseline):
         return GeometryConfig(normal_method=cfg.normal_method, normal_window=cfg.normal_window, seed=cfg.seed)
 
     def feature_cache_key(self, frame: Frame, camera: CameraParams, regions: np.ndarray) -> str:
-        """The feature cache key of a frame: its images and region map, and everything the features
-        depend on (the geometry's ``seed`` seeds RANSAC subsampling; the full camera, since its
-        rotation enters the gravity estimate)."""
+        """The feature cache key of a frame: its content hash (every image and the accelerometer),
+        its region map, and everything the features depend on (the geometry's ``seed`` seeds
+        RANSAC subsampling; the full camera, since its rotation enters the gravity estimate)."""
         cfg = self.config
         params = {"geometry": asdict(self.geometry_config()), "sift_step": cfg.sift_step,
                   "sift_size": cfg.sift_size, "seed": cfg.seed,
                   "camera": camera.to_dict() if isinstance(camera, CameraParams) else asdict(camera),
                   "accel": None if frame.accel is None else [frame.accel.x, frame.accel.y, frame.accel.z]}
-        depth = frame.filled_depth if frame.filled_depth is not None else frame.depth
-        return feature_key([frame.rgb, depth, regions.astype(np.int32)], params)
+        return feature_key([regions.astype(np.int32)], params, frame=frame)
 
     def _memo(self, what: str, data, params: dict, compute):
-        """Memoise a training step on the training frames' feature keys and ``params``."""
+        """Memoise a training step on the training frames' feature keys, their annotations'
+        content hashes and ``params``."""
         cache = self.cache or FeatureCache(None)
-        return cache.memo(text_key(what, [ff.key for ff, _ in data], params), compute)
+        # the labels come from the annotations: their content hashes are part of the key
+        return cache.memo(text_key(what, [[ff.key, truth.source_hash] for ff, truth in data], params),
+                          compute)
 
     def training_features(self, train: TrainingSet) -> list[tuple[FrameFeatures, RegionTruth]]:
         out = []

@@ -37,10 +37,12 @@ def image_plane_rules(ff: FrameFeatures, floor_prob: np.ndarray, threshold: floa
 
 
 def box_distance(box_min: np.ndarray, box_max: np.ndarray) -> np.ndarray:
-    """``(R, R)`` Euclidean distances between axis-aligned 3D boxes (0 where they overlap)."""
-    gap = np.maximum(0.0, np.maximum(box_min[None, :, :] - box_max[:, None, :],
-                                     box_min[:, None, :] - box_max[None, :, :]))
-    return np.linalg.norm(gap, axis=-1)
+    """``(R, R)`` Euclidean distances between axis-aligned 3D boxes (0 where they overlap): the
+    vertical and horizontal gaps of :func:`nyud.baselines.geometry.regions3d.box_gaps` combined."""
+    from nyud.baselines.geometry.regions3d import box_gaps
+
+    vertical, horizontal = box_gaps(box_min, box_max)
+    return np.hypot(vertical, horizontal)
 
 
 def structure_class_rules(ff: FrameFeatures, structure: np.ndarray) -> list[tuple[int, int]]:

@@ -242,6 +242,8 @@ def read_support_file(path: Path, frame_id: str | None = None) -> tuple[list[dic
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         return [], [Problem(str(path), f"malformed JSON ({exc})")]
+    except RecursionError:
+        return [], [Problem(str(path), "malformed JSON (nested too deeply)")]
     relations = doc.get("relations") if isinstance(doc, dict) else None
     if not isinstance(relations, list):
         return [], [Problem(str(path), "expected an object with a 'relations' list")]
@@ -385,7 +387,7 @@ def iter_import(labelme_dir: str | Path, *, support_dir: str | Path | None = Non
                     file_report.problems.append(Problem(str(path), f"cannot rasterise ({exc}); "
                                                         "file skipped"))
         if strict and file_report.problems:
-            raise InputFormatError(f"--strict: {file_report.problems[0]}", path=path)
+            raise _strict_error(file_report.problems[0])
         if file_report.imported:
             yield annotation
     if support_dir is not None:
@@ -395,13 +397,19 @@ def iter_import(labelme_dir: str | Path, *, support_dir: str | Path | None = Non
                                                      "annotation of the same frame; ignored",
                                                      severity="warning"))
                 if strict:
-                    raise InputFormatError(f"--strict: {report.other_problems[-1]}", path=extra)
+                    raise _strict_error(report.other_problems[-1])
     report.vocabulary_size = len(names.names)
     report.appended_names = list(names.appended)
     if not report.files:
         report.other_problems.append(Problem(str(labelme_dir), "no .xml or .json files found"))
         if strict:
             raise InputFormatError("--strict: no .xml or .json files found", path=labelme_dir)
+
+
+def _strict_error(problem: Problem) -> InputFormatError:
+    """The ``--strict`` error of a problem, naming its file once."""
+    what = f"{problem.object}: " if problem.object else ""
+    return InputFormatError(f"--strict: {what}{problem.severity}: {problem.message}", path=problem.path)
 
 
 def import_labelme(labelme_dir: str | Path, **options) -> tuple[dict[str, Annotation], ImportReport]:
@@ -427,9 +435,35 @@ def import_labelme_folder(labelme_dir: str | Path, out_dir: str | Path,
     """Import a LabelMe folder and write an annotation folder (streaming, one file at a time).
 
     Writes ``OUT/<scene>/<stem>.npz`` per imported file, ``OUT/vocabulary.json`` and
-    ``OUT/import-report.json``.
+    ``OUT/import-report.json``. With ``strict=True`` the import is all or nothing: it is
+    written to a staging folder beside ``OUT`` and moved into place only when every file
+    passed; at the first problem the staging folder is removed and ``OUT`` is exactly as it was
+    (a new ``OUT`` is not created).
     """
     out_dir = Path(out_dir)
+    if not options.get("strict"):
+        return _write_import(labelme_dir, out_dir, options)
+    import os
+    import shutil
+    import tempfile
+
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.import-", dir=out_dir.parent))
+    try:
+        vocabulary_file = out_dir / "vocabulary.json"
+        if vocabulary_file.is_file():  # the staged import must extend the existing vocabulary
+            shutil.copy2(vocabulary_file, staging / "vocabulary.json")
+        report = _write_import(labelme_dir, staging, options)
+        for source in sorted(p for p in staging.rglob("*") if p.is_file()):
+            target = out_dir / source.relative_to(staging)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(source, target)
+        return report
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _write_import(labelme_dir: str | Path, out_dir: Path, options: dict) -> ImportReport:
     report = ImportReport()
     base = options.get("vocabulary")
     vocabulary_path = out_dir / "vocabulary.json"
@@ -445,7 +479,7 @@ def import_labelme_folder(labelme_dir: str | Path, out_dir: str | Path,
                 created.append(target)
             names = annotation.names
     except UserError:
-        # --strict (or a bad folder): take back what this run created, keep what was there before
+        # a bad folder: take back what this run created, keep what was there before
         for path in reversed(created):
             path.unlink(missing_ok=True)
         raise

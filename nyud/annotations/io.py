@@ -144,6 +144,8 @@ def read_vocabulary(folder: str | Path) -> tuple[str, ...]:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputFormatError(f"malformed JSON ({exc})", path=path) from None
+    except RecursionError:
+        raise InputFormatError("malformed JSON (nested too deeply)", path=path) from None
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         raise InputFormatError("unknown vocabulary schema", path=path, field="schema",
                                expected=SCHEMA, got=doc.get("schema") if isinstance(doc, dict) else doc)

@@ -303,6 +303,9 @@ def _parse_json(data: bytes, parsed: ParsedFile) -> None:
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         parsed.problem(f"malformed JSON ({exc})")
         return
+    except RecursionError:
+        parsed.problem("malformed JSON (nested too deeply)")
+        return
     if not isinstance(doc, dict) or not isinstance(doc.get("shapes"), list):
         parsed.problem("not a labelme file (expected an object with a 'shapes' list)")
         return
@@ -512,8 +515,15 @@ def draw_shape(canvas: np.ndarray, shape: Shape, value: int) -> None:
     elif shape.kind == "circle":
         centre = shape.points[0]
         radius = float(np.hypot(*(shape.points[1] - centre)))
-        cv2.circle(canvas, (int(pts[0][0]), int(pts[0][1])), int(round(radius)), colour,
-                   thickness=cv2.FILLED)
+        if np.all(np.abs(pts[0]) < margin) and radius <= margin:
+            cv2.circle(canvas, (int(pts[0][0]), int(pts[0][1])), int(round(radius)), colour,
+                       thickness=cv2.FILLED)
+        else:  # beyond OpenCV's fixed-point range: the disc clipped to the image, exactly
+            cx, cy = np.floor(centre)
+            ys, xs = np.ogrid[:height, :width]
+            r = round(radius)
+            inside = (xs - cx) ** 2 + (ys - cy) ** 2 <= float(r) * float(r)
+            canvas[inside] = colour
     elif shape.kind in ("line", "linestrip"):
         cv2.polylines(canvas, [pts], False, colour, thickness=LINE_WIDTH)
     elif shape.kind == "point":

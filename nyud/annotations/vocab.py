@@ -142,6 +142,15 @@ def structure_class(name: str) -> int:
     return record.structure
 
 
+def structure_class_or_unknown(name: str, mapping=None) -> int:
+    """Structure class 1..4 of a name, 0 when it has none (not an NYU V2 name, or absent from
+    ``mapping``, a ``name -> class`` override). The one "unknown is 0" rule of nyud."""
+    if mapping is not None:
+        return int(mapping.get(name, 0))
+    record = lookup(name)
+    return 0 if record is None else int(record.structure)
+
+
 def mapping_table(from_vocab: Sequence[str] | str = "nyu894", to: str = "nyu40",
                   unknown: int | None = None) -> np.ndarray:
     """Lookup table ``lut`` with ``lut[label] = target id`` (``lut[0] = 0``).

@@ -64,7 +64,29 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("nyud: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return _closed_pipe()
+    try:
+        sys.stdout.flush()  # a reader that stopped early (`| head`) shows here, quietly handled
+    except BrokenPipeError:
+        return _closed_pipe()
     return int(code or 0)
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (``nyud ... | head``): stop quietly, as Unix tools do.
+
+    stdout is pointed at /dev/null so that Python's own flush at exit cannot raise again; the
+    status is 141 (128 + SIGPIPE), what a shell reports for a tool killed by SIGPIPE.
+    """
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # pragma: no cover - stdout without a file descriptor
+        pass
+    return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -47,6 +47,10 @@ def _read_names(path: Path) -> list[str]:
     return names
 
 
+#: exit status of an import that finished but skipped malformed files (2 = a fatal user error)
+EXIT_SKIPPED = 3
+
+
 def run_import(args) -> int:
     from nyud.annotations.importer import REPORT_FILE, import_labelme_folder
 
@@ -62,4 +66,5 @@ def run_import(args) -> int:
     relations = sum(f.relations for f in report.files)
     print(f"{report.summary()}; {relations} support relation(s)")
     print(f"wrote {args.output} (report: {args.output / REPORT_FILE})")
-    return 0
+    # a script must notice skipped files: a distinct status, not 0 (docs/annotations.md)
+    return EXIT_SKIPPED if report.skipped else 0

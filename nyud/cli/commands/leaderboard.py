@@ -97,6 +97,8 @@ def run_add(args) -> int:
             raise UserError("result file not found", path=path) from None
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputFormatError(f"not valid JSON: {exc}", path=path) from None
+        except RecursionError:
+            raise InputFormatError("not valid JSON: nested too deeply", path=path) from None
         results.append((path, result))
     with _open(args, datasets=store_root(args)) as store:
         # check every file before recording any, so one bad file does not leave half a batch
