@@ -63,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"nyud: {exc}", file=sys.stderr)
         return exc.exit_code
+    except BrokenPipeError:  # before OSError, of which it is one
+        return _closed_pipe()
     except OSError as exc:
         # a read-only or full disk, a missing permission: the user's environment, not a bug
         if args.debug:
@@ -72,8 +74,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("nyud: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        return _closed_pipe()
     try:
         sys.stdout.flush()  # a reader that stopped early (`| head`) shows here, quietly handled
     except BrokenPipeError:
