@@ -133,3 +133,41 @@ def test_tree_submission_reads_back(trained, tmp_path):
     assert manifest["task"] == "tree"
     tree, stage = trees[samples[0].frame.frame_id]
     assert np.array_equal(tree.parent, preds[samples[0].frame.frame_id].tree["parent"])
+
+
+@pytest.fixture(scope="module")
+def toy_store(tmp_path_factory):
+    from nyud.camera import CameraParams
+    from nyud.store import DatasetStore
+
+    rng = np.random.default_rng(11)
+    root = tmp_path_factory.mktemp("store")
+    samples, intr = [], None
+    for i in range(3):
+        frame, ann, intr = render(random_scene(rng), width=W, height=H, seed=i, names=VOCABULARY,
+                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
+        samples.append((frame, ann))
+    with DatasetStore(root).create("toy", "1.0.0", names=VOCABULARY, camera=CameraParams(rgb=intr, depth=intr)) as w:
+        for frame, ann in samples:
+            w.add_frame(frame, ann)
+        ids = [f.frame_id for f, _ in samples]
+        w.set_splits({"default": {"train": ids[:2], "test": ids[2:]}})
+    return root
+
+
+def test_nyud_score_reads_our_tree_submissions(toy_store, tmp_path):
+    """fit -> predict -> ``nyud score`` for the ground-truth tree: CUB 1 through the tree task."""
+    import json
+
+    from nyud.cli import main
+
+    model, sub, out = tmp_path / "gt.zip", tmp_path / "gt-sub", tmp_path / "gt.json"
+    common = ["--store", str(toy_store)]
+    assert main(["--quiet", "baseline", "fit", "proposals-gt-height1", "--dataset", "toy@1.0.0", "-o", str(model),
+                 *common]) == 0
+    assert main(["--quiet", "baseline", "predict", "proposals-gt-height1", "--model", str(model),
+                 "--dataset", "toy@1.0.0", "-o", str(sub), *common]) == 0
+    assert main(["--quiet", "score", str(sub), *common, "-o", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["task"] == "tree"
+    assert result["metrics"]["weighted_cub"] == pytest.approx(1.0)
