@@ -251,15 +251,15 @@ def plot_coverage_features(results: Sequence):
 
 def plot_cub_per_stage(results: Sequence):
     """Fig. 5.4: coverage upper bound (and coverage) after each merging stage."""
-    methods = _methods(results, "instance", "cub_by_stage")
+    methods = _methods(results, "tree", "cub_by_stage")
     if not methods:
-        raise NoData("no instance result has cub_by_stage")
+        raise NoData("no tree result has cub_by_stage")
     figure, ax = _figure(7.0, 4.5)
     for method in methods:
-        curve = _curve(results, method, "instance", "cub_by_stage")
+        curve = _curve(results, method, "tree", "cub_by_stage")
         if curve is not None:
             ax.plot(curve[0], curve[1] * 100, marker="o", label=f"{method}: CUB")
-        coverage = _curve(results, method, "instance", "weighted_coverage_by_stage")
+        coverage = _curve(results, method, "tree", "weighted_coverage_by_stage")
         if coverage is not None:
             ax.plot(coverage[0], coverage[1] * 100, marker="s", linestyle="--",
                     label=f"{method}: weighted coverage")
@@ -274,9 +274,9 @@ def plot_cub_per_stage(results: Sequence):
 def plot_cub_vs_regions(results: Sequence, per_image_of: Callable[[int], dict]):
     """Weighted CUB against the number of proposed regions per image (Table 5.2 as a plot)."""
     points = []
-    for method in _methods(results, "instance", "weighted_cub"):
-        chosen = _chosen(results, method, "instance")
-        cub = _scalar(results, method, "instance", "weighted_cub")
+    for method in _methods(results, "tree", "weighted_cub"):
+        chosen = _chosen(results, method, "tree")
+        cub = _scalar(results, method, "tree", "weighted_cub")
         counts = [v for r in chosen for frame in per_image_of(r.id).values()
                   if isinstance(v := frame.get("num_regions"), int | float)]
         if not counts:
@@ -286,7 +286,7 @@ def plot_cub_vs_regions(results: Sequence, per_image_of: Callable[[int], dict]):
             points.append((method, float(np.mean(counts)),
                            float(np.std(counts, ddof=1)) if len(counts) > 1 else 0.0, cub * 100))
     if not points:
-        raise NoData("no instance result has both weighted_cub and num_regions")
+        raise NoData("no tree result has both weighted_cub and num_regions")
     figure, ax = _figure(7.0, 4.5)
     for method, mean, std, cub in points:
         ax.errorbar(mean, cub, xerr=std, fmt="o", capsize=4, label=method)

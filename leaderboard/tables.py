@@ -168,7 +168,7 @@ TABLES: tuple[TableSpec, ...] = (
                 "prior unaries on S_RGBD super-pixels."),
     TableSpec(
         "5.2", "Segmentation results on the testing set (coverage upper bound of region proposals)",
-        "5.9.2", "instance", ("Input", "Algorithm"),
+        "5.9.2", "tree", ("Input", "Algorithm"),
         (ColumnSpec("Weighted CUB", "weighted_cub"),
          ColumnSpec("Average Number of Regions", "num_regions", percent=False, per_image=True, best=None)),
         tuple(_same(labels, method, 2) for labels, method in (

@@ -68,7 +68,7 @@ def test_boundary_band_error_curve_sorted_by_numeric_width(store):
 
 def test_cub_vs_regions_uses_per_image_counts(store):
     per_image = {"a": {"num_regions": 100.0}, "b": {"num_regions": 300.0}}
-    store.add(make_result("proposals-gupta", "instance", metrics={"weighted_cub": 0.7}, per_image=per_image))
+    store.add(make_result("proposals-gupta", "tree", metrics={"weighted_cub": 0.7}, per_image=per_image))
     figure = plots.plot_cub_vs_regions(store.results(), store.per_image)
     (container,) = figure.axes[0].containers
     line = container.lines[0]
@@ -79,8 +79,10 @@ def test_write_plots_png_svg_and_skips_with_reasons(store, tmp_path):
     store.add(make_result("support-lp", metrics={"support_type_agnostic": 0.8, "support_type_aware": 0.6}))
     store.add(make_result("support-classifier", metrics={"support_type_agnostic": 0.7, "support_type_aware": 0.5}))
     store.add(make_result("instance-greedy-rgb", "instance", per_image={},
-                          metrics={"weighted_coverage": 0.52, "unweighted_coverage": 0.4,
-                                   "cub_by_stage": [0.8, 0.7, 0.65], "weighted_coverage_by_stage": [0.3, 0.45, 0.5]}))
+                          metrics={"weighted_coverage": 0.52, "unweighted_coverage": 0.4}))
+    store.add(make_result("proposals-hoiem", "tree", per_image={},
+                          metrics={"weighted_cub": 0.6, "cub_by_stage": [0.8, 0.7, 0.65],
+                                   "weighted_coverage_by_stage": [0.3, 0.45, 0.5]}))
     report = plots.write_plots(store, tmp_path / "plots")
     names = {plot.name.split("/", 1)[1] for plot in report.plots}
     assert {"support-summary", "coverage-features", "cub-per-stage", "instance-summary"} <= names

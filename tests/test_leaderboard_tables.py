@@ -109,7 +109,7 @@ def test_5_2_regions_column_is_mean_std_over_images(store):
     per_image = {"a/d-1": {"num_regions": 100.0, "weighted_cub": 0.5},
                  "a/d-2": {"num_regions": 200.0, "weighted_cub": 0.7},
                  "a/d-3": {"num_regions": 150.0, "weighted_cub": 0.6}}
-    store.add(make_result("proposals-gupta", "instance", metrics={"weighted_cub": 0.6, "num_regions": 150.0},
+    store.add(make_result("proposals-gupta", "tree", metrics={"weighted_cub": 0.6, "num_regions": 150.0},
                           per_image=per_image))
     table = compute_table(TABLES_BY_ID["5.2"], store.results(), per_image_of=store.per_image)
     (row,) = table.rows
