@@ -82,7 +82,8 @@ def validate_result(result: Any, *, source: Any = None) -> dict:
     -------
     dict
         A normalised deep copy: ``split_set`` defaults to ``"default"``, ``config`` and
-        ``per_image`` to ``{}``.
+        ``per_image`` to ``{}``, ``provenance`` to ``"reported"`` (a result is "scored" only when
+        ``nyud score`` computed it, see :data:`PROVENANCES`).
 
     Raises
     ------
@@ -115,6 +116,9 @@ def validate_result(result: Any, *, source: Any = None) -> dict:
         datetime.fromisoformat(scored_at.replace("Z", "+00:00"))
     except ValueError:
         _fail("not an ISO-8601 time", "scored_at", "e.g. 2026-01-01T12:00:00Z", scored_at, source)
+    provenance = result.setdefault("provenance", "reported")
+    if provenance not in PROVENANCES:
+        _fail("unknown provenance", "provenance", " | ".join(PROVENANCES), provenance, source)
     metrics = result.get("metrics")
     if not isinstance(metrics, dict) or not metrics:
         _fail("metrics must be a non-empty object", "metrics", "{key: value, ...}", metrics, source)
@@ -171,3 +175,32 @@ def _check_metric(key: str, value: Any, source: Any) -> None:
 def scalar_metrics(metrics: dict) -> dict[str, float]:
     """The metrics that are plain numbers (the columns of a leaderboard)."""
     return {key: float(value) for key, value in metrics.items() if _is_number(value)}
+
+
+def comparison_key(result) -> tuple:
+    """What must be equal for two results to be ranked together (like with like).
+
+    The task, dataset ``NAME@VERSION``, split, the class set (semantic, classed instance), the
+    region source (support, structure) and the task's other comparable fields (e.g. complete
+    or incomplete cuts for trees). ``result`` is a result dict or a
+    :class:`~nyud.leaderboard.store.StoredResult`. Split sets are compared apart: a mean over
+    split sets is only compared with means over the same sets.
+    """
+    from nyud.metrics.tasks import get_task
+
+    if isinstance(result, dict):
+        task, top = result["task"], result
+        dataset = f"{result['dataset']['name']}@{result['dataset']['version']}"
+        split = result["split"]
+    else:
+        task, top = result.task, result.extra
+        dataset, split = result.dataset, result.split
+    fields = get_task(task).comparable_fields if task in TASKS else ()
+    extras = tuple((f, _normalise(f, top.get(f))) for f in fields)
+    return (task, dataset, split, *extras)
+
+
+def _normalise(field: str, value):
+    if field == "regions":
+        return "segmentation" if value in ("segmentation", "segmented") else "ground-truth"
+    return value

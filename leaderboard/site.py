@@ -34,14 +34,17 @@ from nyud.io import atomic_write_bytes, atomic_write_text
 from nyud.leaderboard.schema import TASKS
 from nyud.leaderboard.tables import _latest_per_split_set, explicit_region_source, region_source
 
-#: headline metric of each task's ranking: (metric key, higher is better)
-PRIMARY = {
-    "semantic": ("class_accuracy", True),
-    "instance": ("weighted_coverage", True),
-    "support": ("support_type_aware", True),
-    "structure": ("structure_accuracy", True),
-    "extent": ("mean_boundary_band_error", False),
-}
+
+def _primary() -> dict[str, tuple[str, bool]]:
+    """Each task's ranking metric from the task registry (a curve headline ranks by its mean)."""
+    from nyud.metrics.tasks import all_tasks
+
+    return {t.name: (f"mean_{t.headline}" if t.headline in t.curve_keys else t.headline,
+                     t.higher_is_better) for t in all_tasks()}
+
+
+#: headline metric of each task's ranking: (metric key, higher is better), from the registry
+PRIMARY = _primary()
 #: metrics shown as per cent
 PERCENT_HINT = re.compile(r"accuracy|coverage|cub|iou|purity|support_type|boundary_band_error")
 #: plot name prefixes shown on each task's page
@@ -254,6 +257,9 @@ def leaderboard_table(entries: Sequence[Entry], task: str, *, table_id: str | No
         variant = variants.get(id(entry))
         anchor = f"#result-{entry.results[-1].id}"
         label = _e(entry.method) + (f' <span class="muted">config {variant}</span>' if variant else "")
+        if any(getattr(r, "provenance", "reported") != "scored" for r in entry.results):
+            label += (' <span class="muted" title="added by hand, not re-scored here">'
+                      "(reported)</span>")
         cells = [f'<td class="num" data-value="{entry.rank if entry.rank is not None else ""}">'
                  f'{entry.rank if entry.rank is not None else "—"}</td>',
                  f'<td class="method" data-value="{_e(entry.method)}"><a href="{method_slug(entry.method)}{anchor}">'
@@ -274,13 +280,38 @@ def leaderboard_table(entries: Sequence[Entry], task: str, *, table_id: str | No
 
 
 def entry_groups(results: Sequence, task: str) -> list[tuple[tuple[str, str, str], list[Entry]]]:
-    """Leaderboard rows of a task, ranked within each (dataset version, split, region source):
-    results on different data or regions are never ranked together."""
-    groups: dict[tuple[str, str, str], list] = {}
+    """Leaderboard rows of a task, ranked only like with like: within each dataset version,
+    split, region source, class set and other comparable field of the task
+    (:func:`nyud.leaderboard.schema.comparison_key`), and — means over split sets — among
+    methods averaged over the same split sets. The third key part names the group."""
+    from nyud.leaderboard.schema import comparison_key
+
+    groups: dict[tuple, list] = {}
     for result in results:
         if result.task == task:
-            groups.setdefault((result.dataset, result.split, region_source(result)), []).append(result)
-    return [(key, leaderboard_entries(members, task)) for key, members in groups.items()]
+            extras = tuple(f"{f} {v}" for f, v in comparison_key(result)[3:] if f != "regions")
+            groups.setdefault((result.dataset, result.split, region_source(result), extras), []).append(result)
+    out = []
+    for (dataset, split, regions, extras), members in groups.items():
+        by_sets: dict[tuple, list] = {}
+        for entry in leaderboard_entries(members, task):
+            by_sets.setdefault(tuple(r.split_set for r in entry.results), []).append(entry)
+        for sets, entries in by_sets.items():
+            label = ", ".join([regions, *extras] + ([f"split sets {'+'.join(sets)}"] if len(by_sets) > 1 else []))
+            out.append(((dataset, split, label), _rerank(entries, task)))
+    return out
+
+
+def _rerank(entries: list[Entry], task: str) -> list[Entry]:
+    primary, higher = PRIMARY[task]
+    ranked = sorted((e for e in entries if primary in e.metrics),
+                    key=lambda e: -e.metrics[primary] if higher else e.metrics[primary])
+    previous, rank = None, 0
+    for position, entry in enumerate(ranked, start=1):
+        if entry.metrics[primary] != previous:
+            rank, previous = position, entry.metrics[primary]
+        entry.rank = rank
+    return ranked + sorted((e for e in entries if primary not in e.metrics), key=lambda e: e.method)
 
 
 # -- pieces ------------------------------------------------------------------------------------
@@ -522,7 +553,7 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
             body.append("<p>Thesis tables of this task (with the numbers reported in the thesis): "
                         + ", ".join(f'<a href="tables.html#{_e(t.spec.slug)}-{_e(t.dataset)}">Table {_e(t.spec.id)}</a>'
                                     for t in related) + ".</p>")
-        prefixes = TASK_PLOTS[task]
+        prefixes = TASK_PLOTS.get(task, (task,))
         figures = [p for p in plots_report.plots
                    if not p.method and p.name.split("/", 1)[-1].startswith(prefixes)]
         if figures:

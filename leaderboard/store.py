@@ -117,6 +117,17 @@ class StoredResult:
     def dataset(self) -> str:
         return f"{self.dataset_name}@{self.dataset_version}"
 
+    @property
+    def provenance(self) -> str:
+        """``"scored"`` (computed by ``nyud score``: recorded with ``--record`` or re-scored by
+        ``nyud leaderboard add --rescore``) or ``"reported"`` (added by hand)."""
+        return self.extra.get("provenance", "reported")
+
+    @property
+    def submission_sha256(self) -> str | None:
+        sub = self.extra.get("submission")
+        return sub.get("sha256") if isinstance(sub, dict) else None
+
     def to_result(self, per_image: dict | None = None) -> dict:
         """The result in its ``nyud.result/1`` JSON form."""
         return {

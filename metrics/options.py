@@ -99,6 +99,35 @@ class ScoreOptions:
     def transfer_order(self) -> str:
         return "nyu" if self.nyu_compat else "set"
 
+    @classmethod
+    def from_dict(cls, recorded: dict) -> ScoreOptions:
+        """The options a result records (``to_dict``), to score again with the same conventions.
+
+        Raises
+        ------
+        UserError
+            A custom structure mapping (not recorded, so not reproducible) or unknown values.
+        """
+        if not isinstance(recorded, dict):
+            raise UserError("a result's options are an object", field="options", got=type(recorded).__name__)
+        if recorded.get("structure_mapping", "nyud.annotations.vocab") != "nyud.annotations.vocab":
+            raise UserError("the result was scored with a custom structure mapping, which it does not "
+                            "record: it cannot be re-scored", field="options.structure_mapping",
+                            expected="nyud.annotations.vocab", got=recorded.get("structure_mapping"))
+        nyu = bool(recorded.get("nyu_compat", False))
+        kwargs = {"nyu_compat": nyu,
+                  "coverage_convention": recorded.get("coverage_convention", "nyu"),
+                  "min_region_pixels": int(recorded.get("min_region_pixels", 0)),
+                  "cub_complete": bool(recorded.get("cub_complete", True)),
+                  "cub_time_limit": recorded.get("cub_time_limit"),
+                  "completion_fpr": recorded.get("completion_fpr")}
+        if not nyu:
+            kwargs["unpredicted"] = recorded.get("unpredicted", "error")
+            kwargs["support_missing"] = recorded.get("support_missing", "error")
+        if "widths" in recorded:
+            kwargs["widths"] = tuple(int(w) for w in recorded["widths"])
+        return cls(**kwargs)
+
     def to_dict(self) -> dict:
         """The options as recorded in a result (``options``)."""
         return {"nyu_compat": self.nyu_compat, "unpredicted": self.unpredicted_mode,

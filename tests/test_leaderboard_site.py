@@ -220,7 +220,8 @@ def test_pages_in_headless_chromium(store, tmp_path, browser):
         index = headers.index(name)
         return [row.find_elements(By.TAG_NAME, "td")[index].text for row in table.find_elements(By.CSS_SELECTOR, "tbody tr")]
 
-    assert column("method")[0] == "support-lp"  # ranked by type-aware accuracy
+    # hand-made results are marked "(reported)"
+    assert column("method")[0] == "support-lp (reported)"  # ranked by type-aware accuracy
     header = next(h for h in table.find_elements(By.CSS_SELECTOR, "thead th") if h.text.startswith("type agnostic"))
     header.click()
     assert header.get_attribute("aria-sort") == "ascending"

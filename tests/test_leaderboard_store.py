@@ -73,7 +73,7 @@ def test_add_get_roundtrip_every_kind_of_metric(db):
     assert stored.config == {"k": [1, 2]}
     assert stored.metrics["confusion"] == [[3, 1], [0, 4]]
     assert stored.metrics["per_class_accuracy"] == [0.5, None, 1.0]
-    assert stored.extra == {"class_names": ["wall", "floor", "bed"]}
+    assert stored.extra == {"class_names": ["wall", "floor", "bed"], "provenance": "reported"}
     back = db.per_image(result_id)
     assert back["b/d-2"] == {"class_accuracy": 0.75, "pixel_accuracy": 0.5}
     assert math.isnan(back["a/d-1"]["pixel_accuracy"])

@@ -157,3 +157,43 @@ def test_bad_widths_are_rejected_at_parse_time(tmp_path, capsys, widths):
     assert main(["--quiet", "score", str(tmp_path / "nope"), "--widths", widths]) == 2
     err = capsys.readouterr().err
     assert "field '--widths'" in err and "positive integers" in err and "Traceback" not in err
+
+
+def test_results_trace_their_submission_and_only_scored_ones_are_marked_scored(tmp_path, capsys):
+    import hashlib
+
+    from nyud.leaderboard.store import ResultsStore
+
+    datasets = tmp_path / "datasets"
+    ids = build_store(datasets)
+    anns = {a.frame_id: a for a in (make_annotation(i) for i in range(4))}
+    sub = write_submission(tmp_path / "sub", ids[2:], lambda f: anns[f].labels)
+    out = tmp_path / "r.json"
+    db = tmp_path / "lb.sqlite"
+    assert main(["--quiet", "score", str(sub), "--store", str(datasets), "-o", str(out),
+                 "--record", "--db", str(db)]) == 0
+    result = json.loads(out.read_text())
+    # the folder digest, recomputed by hand from sha256 of each file (sorted by path)
+    listing = "".join(f"{p.relative_to(sub).as_posix()}\0{hashlib.sha256(p.read_bytes()).hexdigest()}\n"
+                      for p in sorted(sub.rglob("*"), key=lambda p: p.relative_to(sub).as_posix())
+                      if p.is_file())
+    assert result["submission"]["sha256"] == "sha256:" + hashlib.sha256(listing.encode()).hexdigest()
+    assert result["options"]["class_mean"] == "present" and result["nyud_version"]
+    assert ResultsStore(db).results()[0].provenance == "scored"  # nyud score --record
+    # the same file added by hand is "reported"; re-scored to the same numbers it is "scored"
+    hand = tmp_path / "hand.sqlite"
+    assert main(["--quiet", "leaderboard", "add", str(out), "--db", str(hand), "--store", str(datasets)]) == 0
+    assert ResultsStore(hand).results()[0].provenance == "reported"
+    again = tmp_path / "again.sqlite"
+    assert main(["--quiet", "leaderboard", "add", str(out), "--rescore", str(sub), "--db", str(again),
+                 "--store", str(datasets)]) == 0
+    assert ResultsStore(again).results()[0].provenance == "scored"
+    # numbers that the submission does not give are refused, nothing recorded
+    result["metrics"]["class_accuracy"] = 0.5
+    out.write_text(json.dumps(result))
+    capsys.readouterr()
+    bad = tmp_path / "bad.sqlite"
+    assert main(["--quiet", "leaderboard", "add", str(out), "--rescore", str(sub), "--db", str(bad),
+                 "--store", str(datasets)]) == 2
+    assert "other numbers" in capsys.readouterr().err
+    assert not bad.exists() or not ResultsStore(bad).results()

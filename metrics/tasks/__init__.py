@@ -8,7 +8,7 @@ and docs/metrics.md. Modules are discovered (``pkgutil``); nothing else lists ta
 >>> task_names()[:3]
 ('semantic', 'instance', 'tree')
 >>> get_task("support").headline
-'support_type_agnostic'
+'support_type_aware'
 """
 
 from __future__ import annotations

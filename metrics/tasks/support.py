@@ -27,12 +27,12 @@ class SupportTask(Task):
     name = "support"
     summary = "a supporter and support type per region (Table 7.3)"
     order = 50
-    headline = "support_type_agnostic"
-    result_keys = ("support_type_agnostic", "support_type_aware")
+    headline = "support_type_aware"  # the stricter of Table 7.3's two accuracies
+    result_keys = ("support_type_aware", "support_type_agnostic")
     count_keys = COUNT_KEYS
     fraction_keys = frozenset(result_keys)
-    columns = (Column("support_type_agnostic", "Type agnostic"),
-               Column("support_type_aware", "Type aware"))
+    columns = (Column("support_type_aware", "Type aware"),
+               Column("support_type_agnostic", "Type agnostic"))
     comparable_fields = ("regions",)
     region_task = True
     manifest_keys = {"regions": "ground-truth (default) | segmentation"}

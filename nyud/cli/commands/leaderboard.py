@@ -40,8 +40,14 @@ def register(subparsers) -> None:
     add = sub.add_parser("add", parents=[common], help="record result JSON files",
                          description="Validate result JSON files (schema nyud.result/1) and add them; "
                                      "a result whose dataset version/content hash is not in the "
-                                     "dataset store is refused.")
+                                     "dataset store is refused. Hand-added results are marked "
+                                     "'reported'; --rescore SUBMISSION re-scores one and marks it "
+                                     "'scored here' when the numbers agree.")
     add.add_argument("results", nargs="+", type=Path, metavar="RESULT.json")
+    add.add_argument("--rescore", type=Path, default=None, metavar="SUBMISSION",
+                     help="score SUBMISSION again with the result's options; the result is "
+                          "recorded as 'scored here' only if the numbers are the same (one "
+                          "RESULT.json). Without it an added result is marked 'reported'.")
     add_store_argument(add)
     add.set_defaults(func=run_add)
 
@@ -100,6 +106,17 @@ def run_add(args) -> int:
         except RecursionError:
             raise InputFormatError("not valid JSON: nested too deeply", path=path) from None
         results.append((path, result))
+    if args.rescore is not None:
+        if len(results) != 1:
+            raise UserError("--rescore checks one result against one submission", field="--rescore",
+                            expected="one RESULT.json", got=f"{len(results)} files")
+        path, result = results[0]
+        results = [(path, rescored(validate_result(result, source=path), args.rescore,
+                                   store_root(args), source=path))]
+    else:
+        # a result file could say anything: only `nyud score` (or --rescore) makes it "scored"
+        results = [(path, {**result, "provenance": "reported"} if isinstance(result, dict) else result)
+                   for path, result in results]
     with _open(args, datasets=store_root(args)) as store:
         # check every file before recording any, so one bad file does not leave half a batch
         for path, result in results:
@@ -108,6 +125,45 @@ def run_add(args) -> int:
             result_id = store.add(result, source=path)
             print(f"{result_id}\t{result.get('method')}\t{path}")
     return 0
+
+
+#: result fields that must agree between a result and its re-scoring
+RESCORED_FIELDS = ("task", "dataset", "split", "split_set", "metrics", "method")
+
+
+def rescored(result: dict, submission: Path, datasets_root, *, source=None) -> dict:
+    """``result`` marked ``"scored"`` after scoring ``submission`` again to the same numbers.
+
+    Raises
+    ------
+    UserError
+        The re-scoring differs (naming the first differing field), or the submission's SHA-256
+        is not the one the result records.
+    """
+    from nyud.metrics.options import ScoreOptions
+    from nyud.metrics.scoring import score_submission
+    from nyud.store import DatasetStore
+
+    options = ScoreOptions.from_dict(result.get("options", {}))
+    ds = DatasetStore(datasets_root).open(result["dataset"]["name"], result["dataset"]["version"])
+    fresh = score_submission(submission, ds, split=result["split"], split_set=result["split_set"],
+                             options=options)
+    recorded_sha = (result.get("submission") or {}).get("sha256")
+    if recorded_sha is not None and recorded_sha != fresh["submission"]["sha256"]:
+        raise UserError("the submission is not the one the result was scored from", path=submission,
+                        field="submission.sha256", expected=recorded_sha, got=fresh["submission"]["sha256"])
+    for key in RESCORED_FIELDS:
+        if fresh.get(key) != result.get(key):
+            raise UserError("re-scoring the submission gives other numbers: the result is not "
+                            "recorded", path=source, field=key, expected=_short(fresh.get(key)),
+                            got=_short(result.get(key)))
+    return {**result, "provenance": "scored",
+            "submission": {**(result.get("submission") or {}), "sha256": fresh["submission"]["sha256"]}}
+
+
+def _short(value) -> str:
+    text = json.dumps(value, sort_keys=True, default=str)
+    return text if len(text) <= 120 else text[:117] + "..."
 
 
 def run_list(args) -> int:
