@@ -95,12 +95,17 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
         fit_seconds = time.perf_counter() - t0
         counts: BoundaryCounts | None = None
         rows = {"greedy_tree": [], "full_tree": [], "leaves": [], "final": [], "ucm": [], "biased": [], "gt": []}
+        timing = {"inputs": [], "greedy": [], "ucm": []}
         for a in te:
+            c0 = time.process_time()
             inputs = frame_inputs(a, boundary, config.oversegment())
+            timing["inputs"].append(time.process_time() - c0)
             edge, usable = gt_boundary(a.truth)
             c = boundary_prf(inputs.data.prob, edge, tolerance=2.0, usable=usable)
             counts = c if counts is None else counts + c
+            c0 = time.process_time()
             levels = merger.levels(inputs)
+            timing["greedy"].append(time.process_time() - c0)
             full, full_alt = tree_from_levels(levels, list(range(len(levels))))
             rows["full_tree"].append(score_tree(full, stages(full_alt), a.truth))
             prop, prop_alt = tree_from_levels(levels[1:], list(range(len(levels) - 1)))
@@ -110,8 +115,10 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
             rows["final"].append({"weighted_coverage": cov.weighted, "unweighted_coverage": cov.unweighted,
                                   "regions": int(levels[-1].max()) + 1})
             if fs == "rgbd":
+                c0 = time.process_time()
                 hierarchy = mean_boundary_hierarchy(inputs.data.prob)
                 ut, ua = ucm_tree(inputs.data.prob, thresholds=thresholds, hierarchy=hierarchy)
+                timing["ucm"].append(time.process_time() - c0)
                 rows["ucm"].append(score_tree(ut, stages(ua, ucm_level_altitudes(thresholds)), a.truth,
                                               by_stage=False))
                 bt, ba = biased_tree(inputs.data.prob, a.truth, base_threshold=config.biased_base_threshold,
@@ -120,6 +127,7 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
                 gt, ga = ground_truth_tree(a.truth)
                 rows["gt"].append(score_tree(gt, stages(ga), a.truth, by_stage=False))
         summary = {"fit_seconds": fit_seconds, "training_pairs": merger.training_pairs_,
+                   "cpu_seconds_per_frame": {k: float(np.median(v)) if v else None for k, v in timing.items()},
                    "boundary": counts.summary() if counts is not None else None}
         for key, values in rows.items():
             if not values:
