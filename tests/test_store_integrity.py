@@ -65,9 +65,11 @@ def test_every_manifest_field_is_covered_by_a_hash(tmp_path, capsys, what):
     assert nyud("verify", "syn@1.0.0", "--store", store.root) == 1
     err = capsys.readouterr().err
     assert "MISMATCH" in err and "manifest" in err
-    # and nothing reads the edited version (versions/export open it)
-    assert nyud("versions", "syn", "--store", store.root) == 2
-    assert "frames=999" not in capsys.readouterr().out
+    # and nothing trusts the edited version: `nyud versions` marks it, export refuses it
+    assert nyud("versions", "syn", "--store", store.root) == 1
+    out = capsys.readouterr().out
+    assert "syn@1.0.0  INVALID:" in out and "frames=999" not in out
+    assert nyud("export", "syn@1.0.0", "--format", "png", "-o", tmp_path / "png", "--store", store.root) == 2
 
 
 def test_symlinked_or_copied_version_folders_are_refused(tmp_path, capsys):
