@@ -63,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"nyud: {exc}", file=sys.stderr)
         return exc.exit_code
+    except BrokenPipeError:  # before OSError, of which it is one
+        return _closed_pipe()
     except OSError as exc:
         # a read-only or full disk, a missing permission: the user's environment, not a bug
         if args.debug:
@@ -72,7 +74,27 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("nyud: interrupted", file=sys.stderr)
         return 130
+    try:
+        sys.stdout.flush()  # a reader that stopped early (`| head`) shows here, quietly handled
+    except BrokenPipeError:
+        return _closed_pipe()
     return int(code or 0)
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (``nyud ... | head``): stop quietly, as Unix tools do.
+
+    stdout is pointed at /dev/null so that Python's own flush at exit cannot raise again; the
+    status is 141 (128 + SIGPIPE), what a shell reports for a tool killed by SIGPIPE.
+    """
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # pragma: no cover - stdout without a file descriptor
+        pass
+    return 141
 
 
 if __name__ == "__main__":  # pragma: no cover
