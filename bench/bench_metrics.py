@@ -162,3 +162,61 @@ def test_cub_speed(benchmark):
             "mean_cub": round(float(np.mean([r.score for r in results])), 4)}
     benchmark.extra_info.update(info)
     print(f"\nCUB: {info}")
+
+
+def test_scoring_path_with_a_declared_class_set_speed(benchmark, frames):
+    """Issue 12: the scorer maps dataset labels (894 NYU V2 names) to the declared class set
+    (nyu40). Before/after in the same run: the pre-issue-12 pass (labels already in the
+    predicted set), the mapping applied to the joint histogram's rows (what the scorer does),
+    and the obvious per-pixel lookup ``lut[labels]`` first. Target (idle core): >= 300
+    Mpixel/s; the figures are CPU time of this process, which a loaded machine still inflates,
+    so they are reported (docs/metrics.md), not asserted. A "vocabulary" class set is the
+    identity and takes the pre-issue-12 path unchanged."""
+    from nyud.annotations import vocab
+    from nyud.metrics.classsets import resolve_class_set
+    from nyud.metrics.semantic import confusion_matrix
+
+    cv2.setNumThreads(1)
+    nyu40 = resolve_class_set("nyu40", vocab.names)
+    # ground truth in the 894-name vocabulary: for each frame's nyu40 label pick an NYU name
+    by_class = {c: np.flatnonzero(nyu40.lut == c) for c in range(1, NUM_CLASSES + 1)}
+    rng = np.random.default_rng(1)
+    pick = np.zeros(NUM_CLASSES + 1, np.uint16)
+    for c, ids in by_class.items():
+        pick[c] = rng.choice(ids) if ids.size else 0
+    raw_frames = [(pick[g], r, p, q) for g, r, p, q in frames]
+
+    def run(kind: str):
+        sem = SemanticAccumulator(NUM_CLASSES)
+        cov = CoverageAccumulator()
+        c0 = time.process_time()
+        for k in range(FRAMES):
+            gt_raw, gt_regions, pred_labels, pred_regions = raw_frames[k % len(raw_frames)]
+            if kind == "before":
+                sem.update(pred_labels, frames[k % len(frames)][0])
+            elif kind == "rows":
+                sem.add_confusion(nyu40.confusion(pred_labels, gt_raw))
+            else:
+                sem.add_confusion(confusion_matrix(pred_labels, nyu40.map(gt_raw), NUM_CLASSES))
+            cov.update(pred_regions, gt_regions)
+        return time.process_time() - c0, sem.confusion
+
+    cpu = {}
+    confusions = {}
+    for kind in ("before", "pixel-lut"):
+        cpu[kind], confusions[kind] = run(kind)
+    rows = []
+
+    def timed():
+        seconds, conf = run("rows")
+        rows.append(seconds)
+        return conf
+
+    confusions["rows"] = benchmark.pedantic(timed, rounds=2, iterations=1)
+    cpu["rows"] = statistics.median(rows)
+    assert np.array_equal(confusions["rows"], confusions["pixel-lut"])
+    mpix = FRAMES * H * W / 1e6
+    info = {f"cpu_mpixel_per_s_{k}": round(mpix / v, 1) for k, v in cpu.items()}
+    benchmark.extra_info.update(info)
+    info["rows_over_before"] = round(cpu["before"] / cpu["rows"], 3)
+    print(f"\nscoring path, {FRAMES} frames 640x480, GT 894 names -> nyu40 (CPU time, one core): {info}")

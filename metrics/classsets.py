@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -44,9 +45,57 @@ class ClassSet:
     def num_classes(self) -> int:
         return len(self.names)
 
+    @property
+    def is_identity(self) -> bool:
+        return self.lut.size == self.num_classes + 1 and bool(
+            np.array_equal(self.lut, np.arange(self.lut.size)))
+
     def map(self, labels: np.ndarray) -> np.ndarray:
-        """Ground-truth labels in this set (one table lookup)."""
+        """Ground-truth labels in this set (one table lookup per pixel)."""
         return self.lut[labels]
+
+    def confusion(self, prediction: np.ndarray, labels: np.ndarray) -> np.ndarray:
+        """The ``(K + 1, K + 1)`` confusion matrix of ``prediction`` (classes of this set) against
+        dataset ``labels``, equal to ``confusion_matrix(prediction, self.map(labels), K)``.
+
+        The mapping is applied to the joint histogram's rows, not to the pixels: one histogram
+        of (dataset label, predicted class) pairs, then its rows summed by the lookup table
+        (``O(names)`` instead of a second pass over the image).
+        """
+        from nyud.errors import ValidationError
+        from nyud.metrics.overlap import pair_counts
+        from nyud.metrics.semantic import confusion_matrix
+
+        k = self.num_classes
+        if self.is_identity:
+            return confusion_matrix(prediction, labels, k)
+        if prediction.shape != labels.shape:
+            raise ValidationError("prediction and ground truth differ in size", field="prediction",
+                                  expected=labels.shape, got=prediction.shape)
+        for name, array, top in (("prediction", prediction, k), ("labels", labels, self.lut.size - 1)):
+            if array.dtype.kind not in "iu":
+                raise ValidationError("labels must be integers", field=name, expected="integer dtype",
+                                      got=str(array.dtype))
+            low = 0 if array.dtype.kind == "u" or not array.size else int(array.min())
+            if array.size and (low < 0 or int(array.max()) > top):
+                raise ValidationError("label out of range", field=name, expected=f"0..{top}",
+                                      got=f"{int(array.min())}..{int(array.max())}")
+        raw = pair_counts(labels, prediction, self.lut.size, k + 1)
+        order, starts, groups = _row_groups(self.lut.tobytes(), self.lut.dtype.str)
+        conf = np.zeros((k + 1, k + 1), dtype=np.int64)
+        conf[groups] = np.add.reduceat(raw[order], starts, axis=0)  # rows summed per class
+        conf[0, :] = 0  # unlabelled, or no class in this set: not evaluated
+        return conf
+
+
+@lru_cache(maxsize=16)
+def _row_groups(lut_bytes: bytes, dtype: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dataset labels sorted by class, where each class's run starts, and the classes."""
+    lut = np.frombuffer(lut_bytes, dtype=np.dtype(dtype))
+    order = np.argsort(lut, kind="stable")
+    by_class = lut[order]
+    starts = np.flatnonzero(np.r_[True, by_class[1:] != by_class[:-1]])
+    return order, starts, by_class[starts].astype(np.intp)
 
 
 def resolve_class_set(name: str, dataset_names: Sequence[str], *,

@@ -307,3 +307,16 @@ def test_completion_problems(tmp_path, gt):
     assert len(info.value.problems) == 3, text
     assert "no scene-completion ground truth" in text and test_ids[0] in text
     assert "wrong grid shape" in text and "must be a bool array" in text
+
+
+def test_class_set_confusion_equals_mapping_the_pixels():
+    from nyud.annotations import vocab
+    from nyud.metrics.classsets import resolve_class_set
+
+    rng = np.random.default_rng(3)
+    names = vocab.names[:60]
+    labels = rng.integers(0, len(names) + 1, (20, 30)).astype(np.uint16)
+    for name in ("nyu13", "nyu40", "structure", "vocabulary"):
+        cs = resolve_class_set(name, names)
+        pred = rng.integers(0, cs.num_classes + 1, (20, 30)).astype(np.uint16)
+        assert np.array_equal(cs.confusion(pred, labels), confusion_matrix(pred, cs.map(labels), cs.num_classes))

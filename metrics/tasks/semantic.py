@@ -96,12 +96,12 @@ class SemanticTask(Task):
 
 def score_labels(class_set, options, acc, prediction: np.ndarray, labels: np.ndarray, *, where: str) -> dict:
     """Per-image semantic scores of a label image in ``class_set`` (added to ``acc``)."""
-    from nyud.metrics.semantic import confusion_matrix, scores_from_confusion
+    from nyud.metrics.semantic import scores_from_confusion
     from nyud.metrics.tasks.readers import check_range
 
     k = class_set.num_classes
     check_range(prediction, 0, k, where, "label", meaning=f" (class set {class_set.name})")
-    conf = confusion_matrix(prediction, class_set.map(labels), k)
+    conf = class_set.confusion(prediction, labels)
     acc.add_confusion(conf)
     return scores_from_confusion(conf, options.unpredicted_mode,
                                  class_mean=options.class_mean).to_dict(with_confusion=False)
