@@ -116,7 +116,7 @@ class SmallCNN:
                 loss = torch.nn.functional.cross_entropy(model(x[idx]), target[idx])
                 loss.backward()
                 opt.step()
-                total += float(loss) * len(idx)
+                total += float(loss.detach()) * len(idx)
             self.loss_curve_.append(total / max(1, x.shape[0]))
         self.weights_ = {k: v.detach().numpy().copy() for k, v in features.state_dict().items()}
         self.head_ = {k: v.detach().numpy().copy() for k, v in head.state_dict().items()}

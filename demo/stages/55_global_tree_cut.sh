@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Stage 55 (global tree cutting, thesis chapter 5.5-5.9): Tables 5.4/5.5 methods and Table 5.3
-# on synthetic@1.0.0. REDUCED PROTOCOL (about 2 minutes): frames at half resolution, 6 training
+# on synthetic@1.0.0. REDUCED PROTOCOL (about 2 minutes): frames at half resolution, 4 training
 # frames, UCM levels 0.2/0.4/0.6/0.8, 6 BCFW passes, slack weight from {1, 10} on validation,
 # 3 CNN epochs; the full protocol is `nyud reproduce --preset benchmark` (defaults of the
 # methods' configs). The window CNN is a small network trained from scratch on CPU, NOT the
@@ -11,7 +11,7 @@ MODELS="$DEMO/models"
 SUBS="$DEMO/submissions"
 RESULTS="$DEMO/results"
 mkdir -p "$MODELS" "$SUBS" "$RESULTS"
-REDUCED="work_scale=0.5 max_train_frames=6 ucm_thresholds=0.2,0.4,0.6,0.8 max_passes=6 slack_weights=1,10 cnn_epochs=3 boundary_rounds=20 boundary_pixels=2000"
+REDUCED="work_scale=0.5 max_train_frames=4 ucm_thresholds=0.2,0.4,0.6,0.8 max_passes=6 slack_weights=1,10 cnn_epochs=3 boundary_rounds=20 boundary_pixels=2000"
 SETS=""
 for kv in $REDUCED; do SETS="$SETS --set $kv"; done
 METHODS="${GLOBAL_CUT_METHODS:-instance-global-seg-sift instance-global-seg-cnn instance-global-seg-cnn-hamming}"
@@ -34,8 +34,8 @@ print(f"  {json.load(open(sys.argv[1]))['method']}: weighted coverage {100 * r['
 PY
 done
 $PY -m nyud.baselines.segmentation.region_features_table "$DATASET" -o "$RESULTS/table-5.3.md" \
-    --scale 0.5 --cnn-epochs 3 \
-    --reduced "half-resolution frames, 3 CNN epochs, one random split of the annotated frames in thirds"
+    --scale 0.5 --cnn-epochs 3 --max-frames 18 \
+    --reduced "half-resolution frames, 18 annotated frames, 3 CNN epochs, one random split in thirds"
 {
   echo "global tree cut: $RESULTS/instance-global-*.json (Tables 5.4/5.5 rows, recorded in $DEMO/leaderboard.sqlite; reduced protocol)"
   echo "global tree cut: $RESULTS/table-5.3.md (Table 5.3 on ground-truth regions; reduced protocol)"
