@@ -1,0 +1,11 @@
+"""Chapter 6: exemplar-based instance segmentation (thesis ch. 6, Appendix A).
+
+- :mod:`~nyud.baselines.instance.exemplars`: exemplars of a segmentation tree, their overlap and
+  purity with the ground truth, the subselection targets (§6.1.1) and the pixel-assignment
+  training selection (eq. 6.8);
+- :mod:`~nyud.baselines.instance.pruning`: exemplar-label pruning (§6.3.1) and its report;
+- the joint model's energy and MPLP solver live in the shared room,
+  :mod:`nyud.baselines.inference.mplp`.
+
+This chapter never imports chapter 5 (``baselines/segmentation/``); it uses the shared rooms.
+"""

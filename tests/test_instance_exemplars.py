@@ -1,0 +1,101 @@
+"""Chapter 6 exemplar targets (§6.1.1, eq. 6.8) and exemplar-label pruning (§6.3.1) on hand-made scenes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nyud.baselines.instance.exemplars import (
+    exemplar_overlaps,
+    exemplar_quality,
+    pixel_assignment_selection,
+    pixel_assignment_targets,
+    subselection_targets,
+    target_classes,
+)
+from nyud.baselines.instance.pruning import (
+    ExemplarPruner,
+    PruningConfig,
+    exemplar_class_targets,
+    pruning_report,
+)
+from nyud.baselines.serialization import pack, unpack
+from nyud.metrics.cub import SegmentationTree
+
+# ground truth: region 1 = left half, region 2 = right half (4 pixels each)
+TRUTH = np.array([[1, 1, 2, 2], [1, 1, 2, 2]])
+# leaves: 0 = column 0 (pure), 1 = column 1 + (0, 2) (impure), 2 = the rest of region 2
+LEAVES = np.array([[0, 1, 1, 2], [0, 1, 2, 2]])
+PARENT = np.array([3, 3, 4, 4, -1])  # node 3 = leaves 0+1, node 4 = root
+
+
+def test_overlap_purity_and_quality_by_hand():
+    ov = exemplar_overlaps(SegmentationTree(LEAVES, PARENT), TRUTH)
+    np.testing.assert_array_equal(ov.gt_ids, [1, 2])
+    np.testing.assert_allclose(ov.overlap[0], [2 / 4, 2 / 5, 0, 4 / 5, 4 / 8])
+    np.testing.assert_allclose(ov.purity[1], [0, 1 / 3, 1, 1 / 5, 4 / 8])
+    np.testing.assert_allclose(exemplar_quality(ov), [0.5, 0.4 + 2 / 3 - 1, 0.75, 0.6, 0.0])
+
+
+def test_subselection_targets_are_the_best_incomplete_cut():
+    ov = exemplar_overlaps(SegmentationTree(LEAVES, PARENT), TRUTH)
+    target = subselection_targets(PARENT, ov)
+    # {3, 2}: 0.6 + 0.75 beats {0, 1, 2}: 0.5 + 0.067 + 0.75; the root (s = 0) is never a target
+    np.testing.assert_array_equal(target, [False, False, True, True, False])
+    np.testing.assert_array_equal(target_classes(ov, np.array([3, 5]), target), [0, 0, 5, 3, 0])
+
+
+def test_pixel_assignment_selection_trades_overlap_for_purity():
+    ov = exemplar_overlaps(SegmentationTree(LEAVES, PARENT), TRUTH)
+    np.testing.assert_array_equal(pixel_assignment_selection(ov, tau=0.0), [3, 2])
+    np.testing.assert_array_equal(pixel_assignment_selection(ov, tau=10.0), [0, 2])  # purity wins
+    y = pixel_assignment_targets(np.array([[0, 1], [2, 2]]), ov, np.array([3, 2]))
+    np.testing.assert_array_equal(y, [[-1, 3], [2, 2]])
+
+
+def test_exemplar_class_targets_by_hand():
+    overlap = np.array([[0.5, 0.1, 0.0], [0.0, 0.0, 0.3]])  # region 0 class 1, region 1 class 2
+    t = exemplar_class_targets(overlap, np.array([1, 2]), 3)
+    np.testing.assert_array_equal(t, [[1, 0, 0], [-1, 0, 0], [0, 1, 0]])
+
+
+def _scene(rng, n_per_class, classes=3, dim=6, noise=0.4):
+    """Exemplar features: a class direction plus noise; ground-truth exemplars overlap 1 with their region."""
+    cls = np.repeat(np.arange(1, classes + 1), n_per_class)
+    x = rng.normal(scale=noise, size=(cls.size, dim))
+    x[np.arange(cls.size), cls - 1] += 3.0
+    overlap = np.eye(cls.size)  # region g is exemplar g
+    return x, cls, overlap
+
+
+def test_pruning_keeps_the_ground_truth_class_and_prunes_others():
+    rng = np.random.default_rng(0)
+    x, cls, overlap = _scene(rng, 40)
+    targets = exemplar_class_targets(overlap, cls, 3)
+    pruner = ExemplarPruner(PruningConfig(components=4)).fit(x, targets)
+    xt, clt, ovt = _scene(np.random.default_rng(1), 10)
+    keep = pruner.keep(xt)
+    assert keep[np.arange(clt.size), clt - 1].all()          # never the ground-truth exemplar's class
+    rep = pruning_report([(keep, ovt, np.ones(clt.size), clt)])
+    assert rep.fraction_removed > 0.5                          # the other classes are pruned
+    assert rep.coverage_after == pytest.approx(rep.coverage_before) == pytest.approx(1.0)
+    # state round-trips through the no-pickle archive (skops for the estimators)
+    state, _ = unpack(pack(pruner.state()))
+    again = ExemplarPruner(PruningConfig(components=4)).set_state(state)
+    np.testing.assert_allclose(again.predict_proba(xt), pruner.predict_proba(xt))
+
+
+def test_pruning_report_counts_coverage_lost():
+    keep = np.array([[True, False], [False, False]])
+    overlap = np.array([[0.9, 0.0], [0.0, 0.5]])  # region 0 (class 1) via exemplar 0, region 1 (class 2) via 1
+    rep = pruning_report([(keep, overlap, np.array([3, 1]), np.array([1, 2]))])
+    assert (rep.labels_before, rep.labels_after, rep.exemplars_removed) == (4, 1, 1)
+    assert rep.coverage_before == pytest.approx((3 * 0.9 + 0.5) / 4)
+    assert rep.coverage_after == pytest.approx(3 * 0.9 / 4)
+
+
+def test_constant_detector_for_a_class_without_positives():
+    x = np.random.default_rng(0).normal(size=(10, 3))
+    targets = np.stack([np.r_[np.ones(5), np.zeros(5)], np.zeros(10)], axis=1).astype(int)
+    p = ExemplarPruner(PruningConfig(components=2)).fit(x, targets).predict_proba(x)
+    np.testing.assert_array_equal(p[:, 1], 0.0)
