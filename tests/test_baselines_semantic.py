@@ -93,7 +93,7 @@ def test_3d_priors_sum_to_one_over_c_per_class():
         cfg = priors.Prior3DConfig(relative=relative)
         bins = [rng.integers(-1, int(np.prod(cfg.shape)), (10, 12)) for _ in range(2)]
         labels = [rng.integers(0, 3, (10, 12)) for _ in range(2)]
-        prior = priors.fit_prior3d(bins, labels, 3, cfg)
+        prior = priors.fit_prior3d(zip(bins, labels), 3, cfg)
         assert prior.shape == (3,) + cfg.shape
         assert np.allclose(prior.reshape(3, -1).sum(axis=1), 1 / 3)
         looked = priors.lookup_prior3d(prior, bins[0])

@@ -204,15 +204,29 @@ class SemanticBaseline(Baseline):
 
     # -- Baseline ---------------------------------------------------------------------------------
     def fit(self, train: TrainingSet) -> None:
-        data = []
+        # with a feature cache every training pass streams the frames' features from disk; without
+        # one they are kept in memory (a few MB per 640x480 frame: use --cache for large sets)
+        cached = self._store().directory is not None
+        annotated, kept = [], []
         for sample in track(train, total=len(train), desc=f"{self.name}: features"):
-            if sample.annotation is None:
-                continue
-            data.append((self.features(sample.frame, train.camera), frame_labels(sample.annotation, self.classes)))
-        if not data:
+            if sample.annotation is not None:
+                parts = self.features(sample.frame, train.camera)  # computed (and cached) once here
+                annotated.append(sample.frame.frame_id)
+                if not cached:
+                    kept.append((parts, frame_labels(sample.annotation, self.classes)))
+        if not annotated:
             raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
                             got=f"{len(train)} frames")
-        self.model_ = SemanticModel(self.model_config).fit(data)
+
+        def frames():
+            if not cached:
+                yield from kept
+                return
+            for frame_id in annotated:
+                sample = train.load(frame_id)
+                yield self.features(sample.frame, train.camera), frame_labels(sample.annotation, self.classes)
+
+        self.model_ = SemanticModel(self.model_config).fit(frames)
 
     def predict(self, frame: Frame, *, camera: CameraParams, regions=None) -> FramePrediction:
         if not hasattr(self, "model_"):

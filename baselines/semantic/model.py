@@ -22,7 +22,7 @@ thesis names neither the inference method nor the neighbourhood).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,38 +140,46 @@ class SemanticModel:
     def __init__(self, config: ModelConfig = ModelConfig()) -> None:
         self.config = config
 
-    def fit(self, frames: Iterable[tuple[FrameParts, np.ndarray]]) -> SemanticModel:
-        """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled)."""
+    def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]]) -> SemanticModel:
+        """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled).
+
+        ``frames()`` returns a fresh iterator each call; the data are streamed in three passes
+        (dictionary sample and prior, superpixel descriptors, nothing else held per frame), so the
+        memory needed is the descriptor sample plus one ``(superpixels, atoms)`` float32 row block
+        per frame, not the frames' features.
+        """
         cfg = self.config
-        data = list(frames)
-        if not data:
+        n_frames = sum(1 for _ in frames())
+        if not n_frames:
             raise ValueError("no training frames")
         rng = np.random.default_rng(cfg.seed)
-        per_frame = max(50, cfg.dictionary_samples // len(data))
-        sample = [p.descriptors if len(p.descriptors) <= per_frame
-                  else p.descriptors[rng.choice(len(p.descriptors), per_frame, replace=False)] for p, _ in data]
+        per_frame = max(50, cfg.dictionary_samples // n_frames)
+        sample = []
+        for parts, _ in frames():
+            d = parts.descriptors
+            sample.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
         self.codebook_ = SiftCodebook.learn(np.vstack(sample), atoms=cfg.atoms, nonzero=cfg.nonzero,
                                             max_samples=cfg.dictionary_samples, seed=cfg.seed)
+        del sample
         xs, ys = [], []
-        for parts, labels in data:
-            f = self.superpixel_features(parts)
+        for parts, labels in frames():
             t = superpixel_targets(parts.superpixels, labels, cfg.n_classes)
-            xs.append(f[t > 0])
+            xs.append(self.superpixel_features(parts)[t > 0].astype(np.float32))
             ys.append(t[t > 0])
-        x, y = np.vstack(xs).astype(np.float32), np.concatenate(ys)
+        x, y = np.vstack(xs), np.concatenate(ys)
+        del xs
         if len(y) == 0:
             raise ValueError("no labelled superpixels in the training frames")
         self.appearance_ = AppearanceMLP(cfg.n_classes, cfg.mlp).fit(x, y)
-        self.prior_ = self._fit_prior(data)
+        self.prior_ = self._fit_prior(frames)
         return self
 
-    def _fit_prior(self, data) -> np.ndarray:
+    def _fit_prior(self, frames) -> np.ndarray:
         cfg = self.config
         if cfg.prior == "2d":
-            return priors.fit_prior2d([y for _, y in data], cfg.n_classes)
+            return priors.fit_prior2d((y for _, y in frames()), cfg.n_classes)
         if cfg.prior in ("3d", "3d-abs"):
-            return priors.fit_prior3d([p.prior_bins for p, _ in data], [y for _, y in data], cfg.n_classes,
-                                      cfg.prior3d)
+            return priors.fit_prior3d(((p.prior_bins, y) for p, y in frames()), cfg.n_classes, cfg.prior3d)
         return np.zeros(0)
 
     def superpixel_features(self, parts: FrameParts) -> np.ndarray:

@@ -28,6 +28,7 @@ Both priors add a floor of ``1e-3`` of the uniform value before normalising, so 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import cv2
@@ -118,12 +119,12 @@ def normalise_per_class(counts: np.ndarray) -> np.ndarray:
     return (mass / c).reshape(counts.shape)
 
 
-def fit_prior3d(bins: list[np.ndarray], labels: list[np.ndarray], n_classes: int,
+def fit_prior3d(frames: Iterable[tuple[np.ndarray, np.ndarray]], n_classes: int,
                 config: Prior3DConfig) -> np.ndarray:
-    """``(C, nh, na, nd)`` 3D prior from per-frame bin maps and label maps (0 = unlabelled)."""
+    """``(C, nh, na, nd)`` 3D prior from ``(bin map, label map)`` pairs (0 = unlabelled), streamed."""
     size = int(np.prod(config.shape))
     counts = np.zeros((n_classes, size), np.float64)
-    for b, y in zip(bins, labels):
+    for b, y in frames:
         keep = (b >= 0) & (y > 0)
         counts += np.bincount((y[keep].astype(np.int64) - 1) * size + b[keep],
                               minlength=n_classes * size).reshape(n_classes, size)
@@ -139,16 +140,23 @@ def lookup_prior3d(prior: np.ndarray, bins: np.ndarray) -> np.ndarray:
     return out
 
 
-def fit_prior2d(labels: list[np.ndarray], n_classes: int, shape: tuple[int, int] | None = None) -> np.ndarray:
-    """``(C, H, W)`` 2D prior: mean one-hot label maps, 11x11 Gaussian, each class summing to 1/C."""
-    shape = tuple(labels[0].shape) if shape is None else tuple(shape)
-    counts = np.zeros((n_classes,) + shape, np.float64)
+def fit_prior2d(labels: Iterable[np.ndarray], n_classes: int, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """``(C, H, W)`` 2D prior: mean one-hot label maps (streamed; the first map's size unless
+    ``shape`` is given), 11x11 Gaussian, each class summing to 1/C."""
+    counts, frames = None, 0
     for y in labels:
+        if counts is None:
+            shape = tuple(y.shape) if shape is None else tuple(shape)
+            counts = np.zeros((n_classes,) + shape, np.float64)
         if y.shape != shape:
             y = cv2.resize(y.astype(np.uint16), (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST)
-        for c in range(n_classes):
+        flat = np.bincount(y.ravel().astype(np.int64), minlength=n_classes + 1)  # cheap skip of absent classes
+        for c in np.flatnonzero(flat[1:n_classes + 1]):
             counts[c] += y == c + 1
-    counts /= max(len(labels), 1)
+        frames += 1
+    if counts is None:
+        raise ValueError("no label maps")
+    counts /= frames
     smooth = np.stack([cv2.GaussianBlur(m, (11, 11), 0, borderType=cv2.BORDER_REPLICATE) for m in counts])
     return normalise_per_class(smooth)
 

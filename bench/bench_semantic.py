@@ -1,0 +1,196 @@
+"""Speed and memory of the chapter-4 semantic baselines (issue 17 targets), one core.
+
+- descriptors + sparse coding + eq. 4.3 superpixel aggregation on a 640x480 frame, RGBD-SIFT
+  (target <= 1 s), against the obvious per-patch Python loop (one SIFT call, one sparse code and
+  one superpixel update per grid point); S_RGBD superpixels and Depth-SPIN timed apart;
+- alpha-expansion with 13 labels at 640x480 (target <= 2 s): the "None" variant against
+  PyMaxflow's ``aexpansion_grid`` (the one case it can solve), and the RGB-edges variant;
+- peak memory of training (target <= 2 GB) on what fits here: see ``test_training_peak_memory``.
+
+The frame is the real NYU Depth V2 frame of ``shared/anchors/nyu/rcnn-depth-demo-data`` (425x560,
+in-painted depth in mm) resized to 640x480. Unaries for the CRF benchmark are ``-log`` of
+Dirichlet(0.5) class probabilities drawn per S_RGBD superpixel (the model's P(y | f_s) is
+constant per superpixel) times a smooth per-pixel factor.
+
+Run: ``.venv/bin/python -m pytest -q -s bench/bench_semantic.py --benchmark-only``
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from nyud.baselines.features.grid import grid_points, superpixel_descriptors
+from nyud.baselines.features.sift import SiftCodebook, sift_at
+from nyud.baselines.features.spin import spin_images
+from nyud.baselines.geometry.normals import estimate_normals
+from nyud.baselines.geometry.pointcloud import backproject
+from nyud.baselines.inference.expansion import alpha_expansion
+from nyud.baselines.inference.potts import PottsEnergy
+from nyud.baselines.semantic.descriptors import combine, depth_image
+from nyud.baselines.semantic.potentials import EdgeInputs, edge_weights, intensity
+from nyud.baselines.semantic.superpixels import superpixels_rgbd
+from nyud.camera import CameraParams
+
+ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "anchors" / "nyu" / "rcnn-depth-demo-data"
+if not ANCHOR.exists():
+    ANCHOR = Path("/work/shared/anchors/nyu/rcnn-depth-demo-data")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_core():
+    with threadpool_limits(1):
+        yield
+
+
+@pytest.fixture(scope="module")
+def frame():
+    rgb = cv2.cvtColor(cv2.imread(str(ANCHOR / "images.png")), cv2.COLOR_BGR2RGB)
+    depth = cv2.imread(str(ANCHOR / "depth.png"), cv2.IMREAD_UNCHANGED).astype(np.float32) / 1000.0
+    rgb = cv2.resize(rgb, (640, 480), interpolation=cv2.INTER_LINEAR)
+    depth = cv2.resize(depth, (640, 480), interpolation=cv2.INTER_NEAREST)
+    camera = CameraParams.nyu_v2()
+    points = backproject(depth, camera.rgb)
+    return {"rgb": rgb, "depth": depth, "points": points, "normals": estimate_normals(points),
+            "grey": cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), "superpixels": superpixels_rgbd(rgb, depth)}
+
+
+@pytest.fixture(scope="module")
+def codebook(frame):
+    grid = grid_points((480, 640))
+    desc = combine("rgbd-sift", {"rgb_sift": sift_at(frame["grey"], grid), "depth_sift":
+                                 sift_at(depth_image(frame["depth"]), grid)})
+    return SiftCodebook.learn(desc, atoms=256, nonzero=3, max_samples=4000, seed=0)
+
+
+def test_descriptors_coding_aggregation_rgbd_sift_640x480(benchmark, frame, codebook):
+    grid = grid_points((480, 640))
+
+    def run():
+        parts = {"rgb_sift": sift_at(frame["grey"], grid), "depth_sift": sift_at(depth_image(frame["depth"]), grid)}
+        codes = codebook.encode(combine("rgbd-sift", parts))
+        return superpixel_descriptors(codes, grid, frame["superpixels"])
+
+    f = benchmark.pedantic(run, rounds=3, iterations=1)
+    assert np.allclose(f.sum(axis=1), 1.0)
+    print(f"\n  grid points {len(grid)}, superpixels {len(f)}, atoms {codebook.size}")
+
+
+def test_per_patch_loop_rgbd_sift_640x480(benchmark, frame, codebook):
+    """The obvious alternative: one SIFT call, one code and one update per grid point."""
+    from sklearn.decomposition import sparse_encode
+
+    grid = grid_points((480, 640))
+    sift = cv2.SIFT_create()
+    dimage = depth_image(frame["depth"])
+
+    def run():
+        out = np.zeros((int(frame["superpixels"].max()) + 1, codebook.size))
+        for r, c in grid:
+            kp = [cv2.KeyPoint(float(c), float(r), 40.0)]
+            a = sift.compute(frame["grey"], kp)[1][0]
+            b = sift.compute(dimage, kp)[1][0]
+            x = np.concatenate([a / max(np.linalg.norm(a), 1e-12), b / max(np.linalg.norm(b), 1e-12)])
+            x = x / max(np.linalg.norm(x), 1e-6)
+            code = sparse_encode(x[None], codebook.atoms, algorithm="omp", n_nonzero_coefs=codebook.nonzero)[0]
+            out[frame["superpixels"][r, c]] += np.abs(code)
+        return out
+
+    benchmark.pedantic(run, rounds=1, iterations=1)
+
+
+def test_superpixels_rgbd_640x480(benchmark, frame):
+    seg = benchmark.pedantic(superpixels_rgbd, args=(frame["rgb"], frame["depth"]), rounds=3, iterations=1)
+    assert seg.max() > 100
+
+
+def test_depth_spin_640x480(benchmark, frame):
+    grid = grid_points((480, 640))
+    spins = benchmark.pedantic(spin_images, args=(frame["points"], frame["normals"], grid), rounds=3, iterations=1)
+    assert spins.shape == (len(grid), 64)
+
+
+def _crf_unary(frame, n_labels: int = 13) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    sp = frame["superpixels"]
+    probs = rng.dirichlet(np.full(n_labels, 0.5), size=int(sp.max()) + 1)[sp]
+    rows = np.linspace(0, 1, 480)[:, None, None]
+    smooth = 1.0 + 0.5 * np.sin(rows * np.pi * (1 + np.arange(n_labels))[None, None, :])
+    p = probs * smooth
+    return -np.log(np.maximum(p / p.sum(axis=2, keepdims=True), 1e-12))
+
+
+def test_alpha_expansion_13_labels_none_640x480(benchmark, frame):
+    energy = PottsEnergy.on_grid(_crf_unary(frame), 1.0)
+    result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=2, iterations=1)
+    assert result.status == "converged" and all(np.diff(result.trace) <= 1e-9)
+    print(f"\n  None: {result.iterations} cycles, energy {result.trace[0]:.1f} -> {result.energy:.1f}")
+
+
+def test_aexpansion_grid_13_labels_none_640x480(benchmark, frame):
+    from maxflow.fastmin import aexpansion_grid
+
+    unary = _crf_unary(frame)
+    labels = benchmark.pedantic(aexpansion_grid, args=(unary, 1.0 - np.eye(13)), kwargs={"max_cycles": 10},
+                                rounds=2, iterations=1)
+    ours = alpha_expansion(PottsEnergy.on_grid(unary, 1.0))
+    print(f"\n  same labelling as ours: {np.array_equal(labels, ours.labels)}")
+
+
+def test_alpha_expansion_13_labels_rgb_edges_640x480(benchmark, frame):
+    unary = _crf_unary(frame)
+    weights = edge_weights("rgb", EdgeInputs(intensity=intensity(frame["rgb"]), depth=frame["depth"],
+                                             superpixels=frame["superpixels"]))
+    energy = PottsEnergy.on_grid(unary, weights)
+    result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=2, iterations=1)
+    assert all(np.diff(result.trace) <= 1e-9)
+    print(f"\n  RGB edges: {result.iterations} cycles, status {result.status}")
+
+
+_TRAIN = textwrap.dedent('''
+    import json, resource, sys, tempfile, time
+    import numpy as np
+    from threadpoolctl import threadpool_limits
+    from nyud.baselines.interface import Sample, TrainingSet
+    from nyud.baselines.semantic.methods import SemanticRgbdSift3dPriorCrf
+    from nyud.baselines.toyscenes import random_scene, render
+    from nyud.camera import CameraParams
+    n = int(sys.argv[1])
+    rng = np.random.default_rng(0)
+    samples = []
+    for k in range(n):
+        f, a, intr = render(random_scene(rng), seed=k, frame_id=f"s{k}/d-{k}.0-0", pitch_deg=15,
+                            names=("floor", "wall", "table", "cup", "picture", "bed"))
+        samples.append(Sample(f, a))
+    train = TrainingSet.from_samples(samples, CameraParams(rgb=intr, depth=intr))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with threadpool_limits(1), tempfile.TemporaryDirectory() as cache:
+        model = SemanticRgbdSift3dPriorCrf()
+        model.cache = type("C", (), {"directory": cache})()
+        t = time.perf_counter()
+        model.train(train)
+        seconds = time.perf_counter() - t
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"frames": n, "peak_mb": peak / 1024, "before_mb": before / 1024, "seconds": seconds}))
+''')
+
+
+@pytest.mark.parametrize("frames", [8, 16])
+def test_training_peak_memory(benchmark, frames):
+    """Peak RSS of training RGBD-SIFT + 3D priors (default config) on ``frames`` 640x480 frames,
+    in a fresh process; the growth per frame is what extrapolates to the benchmark preset."""
+    def run():
+        out = subprocess.run([sys.executable, "-c", _TRAIN, str(frames)], capture_output=True, text=True, check=True)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    stats = benchmark.pedantic(run, rounds=1, iterations=1)
+    print(f"\n  {stats}")
+    assert stats["peak_mb"] < 2048
