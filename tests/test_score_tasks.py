@@ -320,3 +320,30 @@ def test_class_set_confusion_equals_mapping_the_pixels():
         cs = resolve_class_set(name, names)
         pred = rng.integers(0, cs.num_classes + 1, (20, 30)).astype(np.uint16)
         assert np.array_equal(cs.confusion(pred, labels), confusion_matrix(pred, cs.map(labels), cs.num_classes))
+
+
+def test_support_duplicates_listed_by_default_counted_with_nyu_compat(tmp_path, gt):
+    from nyud.metrics.support import relations_from_annotation, support_counts
+
+    root = manifest(tmp_path / "sup", "support")
+    payload, expected = {}, None
+    for fid in gt.splits["default"]["test"]:
+        rows, _ = relations_from_annotation(gt.annotations[fid])
+        first = {}
+        for a, b, t in rows.tolist():
+            first.setdefault(a, [a, b, t])
+        pred = list(first.values())
+        pred.append([pred[0][0], -1, 1])  # a second, wrong supporter for the first region
+        payload[fid] = pred
+        c = support_counts(pred, rows, duplicates="count")
+        expected = c if expected is None else expected + c
+    (root / "support.json").write_text(json.dumps(payload))
+    with pytest.raises(SubmissionError, match="one prediction per region"):
+        score_submission(root, gt)
+    result = score_submission(root, gt, options=ScoreOptions(nyu_compat=True))
+    # evaluate_support_predictions.m: every row counts; correct / predicted rows
+    assert result["counts"]["support_predicted"] == expected.predicted
+    assert result["metrics"]["support_type_agnostic"] == expected.agnostic / expected.predicted
+    assert result["options"]["support_duplicates"] == "count"
+    with pytest.raises(Exception, match="nyu-compat"):
+        ScoreOptions(nyu_compat=True, support_missing="error")

@@ -31,7 +31,6 @@ import dataclasses
 import hashlib
 import io
 import json
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -141,7 +140,7 @@ class NpzFrameCache:
         try:
             with np.load(path, allow_pickle=False) as data:
                 return data["value"]
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        except Exception:  # noqa: BLE001 - any unreadable entry (truncated, foreign, damaged) is recomputed
             value = np.asarray(compute())
             atomic_write_bytes(path, npz_bytes({"value": value}))
             return value
