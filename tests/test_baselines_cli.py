@@ -44,8 +44,8 @@ def test_registry_lists_the_builtin_methods_through_entry_points():
 
 
 def test_parse_config_converts_and_rejects():
-    cfg = parse_config(LPConfig, ["w_transition=2.5", "sift_atoms=16", "solver=pdlp"])
-    assert cfg.w_transition == 2.5 and cfg.sift_atoms == 16 and cfg.solver == "pdlp"
+    cfg = parse_config(LPConfig, ["lambda_transition=2.5", "sift_atoms=16", "solver=pdlp"])
+    assert cfg.lambda_transition == 2.5 and cfg.sift_atoms == 16 and cfg.solver == "pdlp"
     assert parse_config(LPConfig, None) == LPConfig()
     with pytest.raises(UserError, match="unknown config key"):
         parse_config(LPConfig, ["nope=1"])

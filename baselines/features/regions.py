@@ -19,7 +19,9 @@ N3    2     lowest and highest height above the floor (``H^b``, ``H^t``)
 ====  ====  ============================================================================
 
 The depth-dependent entries (A3, A5, N1-N3, :data:`DEPTH_ENTRIES`) of a region without any
-valid depth are 0.
+valid depth are NaN: unknown, not zero (a zero height reads as "on the floor"). Consumers
+impute them (the support classifiers use the training mean, so such a region scores as an
+average region).
 """
 
 from __future__ import annotations
@@ -81,6 +83,7 @@ def region_structure_features(rgb_flat: np.ndarray, idx: np.ndarray, rg: RegionG
     rows, cols = np.divmod(idx, shape[1])
     out[41:119] = normal_pyramid(bins_flat[idx], rows, cols, rg.bbox2d)
     if not rg.has_depth:
+        out[DEPTH_ENTRIES] = np.nan
         return out
     ext = rg.box_max - rg.box_min
     out[38:40] = sorted(ext[:2], reverse=True)

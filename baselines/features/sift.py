@@ -80,11 +80,12 @@ class SiftCodebook:
 
     @classmethod
     def learn(cls, descriptors: np.ndarray, *, atoms: int = 64, nonzero: int = 3, max_samples: int = 4000,
-              epochs: int = 3, seed: int = 0) -> SiftCodebook:
+              epochs: int = 3, seed: int = 0, alpha: float = 0.5) -> SiftCodebook:
         """Learn ``atoms`` dictionary atoms from ``(N, 128)`` descriptors.
 
         Dictionary learning runs ``epochs`` passes of mini-batches over a random subsample of
-        ``max_samples`` unit-normalised descriptors (its cost grows with both).
+        ``max_samples`` unit-normalised descriptors (its cost grows with both); ``alpha`` is the
+        L1 weight of the learning objective (the ECCV'12 code uses 0.1).
         """
         from sklearn.decomposition import MiniBatchDictionaryLearning
 
@@ -93,7 +94,7 @@ class SiftCodebook:
         if len(x) > max_samples:
             x = x[rng.choice(len(x), max_samples, replace=False)]
         n_atoms = max(1, min(atoms, len(x)))
-        learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=0.5, batch_size=256, max_iter=epochs,
+        learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=alpha, batch_size=256, max_iter=epochs,
                                               transform_algorithm="omp", random_state=seed)
         learner.fit(x)
         book = learner.components_.astype(np.float32)
@@ -101,16 +102,44 @@ class SiftCodebook:
             book = np.vstack([book, np.zeros((atoms - n_atoms, book.shape[1]), np.float32)])
         return cls(atoms=book, nonzero=nonzero)
 
-    def encode(self, descriptors: np.ndarray) -> np.ndarray:
-        """Sparse codes ``(N, atoms)`` by orthogonal matching pursuit."""
-        from sklearn.decomposition import sparse_encode
+    def encode_sparse(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """OMP codes of ``(N, 128)`` descriptors as ``(N, s)`` atom indices and coefficients.
 
-        if len(descriptors) == 0:
-            return np.zeros((0, self.size), np.float32)
-        live = np.linalg.norm(self.atoms, axis=1) > 0
+        Orthogonal matching pursuit, batched over descriptors: ``s = min(nonzero, live atoms)``
+        rounds each pick the live atom most correlated with the residual (``argmax |r . d|``,
+        already-picked atoms excluded), then refit all picked atoms by least squares (normal
+        equations) and update ``r = x - A^T c``. The same greedy rule as scikit-learn's
+        ``orthogonal_mp_gram``, but one matrix product per round for all descriptors instead
+        of a Python loop per descriptor (what makes K = 1000 atoms affordable). A descriptor
+        whose residual vanishes early gets coefficient 0 for the remaining picks.
+        """
+        live = np.flatnonzero(np.linalg.norm(self.atoms, axis=1) > 0)
+        n = len(descriptors)
+        steps = min(self.nonzero, live.size)
+        if n == 0 or steps == 0:
+            return np.zeros((n, 0), np.int64), np.zeros((n, 0), np.float32)
+        x = _normalise(descriptors).astype(np.float64)
+        d = self.atoms[live].astype(np.float64)
+        rows = np.arange(n)
+        picked = np.zeros((n, steps), np.int64)
+        coef = np.zeros((n, 0))
+        residual = x
+        for k in range(steps):
+            corr = np.abs(residual @ d.T)
+            corr[rows[:, None], picked[:, :k]] = -1.0
+            picked[:, k] = np.argmax(corr, axis=1)
+            a = d[picked[:, : k + 1]]                                # (N, k+1, 128)
+            gram = np.einsum("nif,njf->nij", a, a) + 1e-12 * np.eye(k + 1)
+            coef = np.linalg.solve(gram, np.einsum("nif,nf->ni", a, x)[..., None])[..., 0]
+            residual = x - np.einsum("ni,nif->nf", coef, a)
+        return live[picked], coef.astype(np.float32)
+
+    def encode(self, descriptors: np.ndarray) -> np.ndarray:
+        """Sparse codes ``(N, atoms)`` by orthogonal matching pursuit (:meth:`encode_sparse`)."""
+        idx, val = self.encode_sparse(descriptors)
         codes = np.zeros((len(descriptors), self.size), np.float32)
-        codes[:, live] = sparse_encode(_normalise(descriptors), self.atoms[live], algorithm="omp",
-                                       n_nonzero_coefs=min(self.nonzero, int(live.sum())))
+        if idx.size:
+            codes[np.arange(len(descriptors))[:, None], idx] = val
         return codes
 
     def pool(self, owner: np.ndarray, descriptors: np.ndarray, n_regions: int) -> np.ndarray:
@@ -118,7 +147,8 @@ class SiftCodebook:
         out = np.zeros((n_regions, self.size), np.float32)
         if len(descriptors) == 0:
             return out
-        codes = np.abs(self.encode(descriptors))
-        np.maximum.at(out, owner - 1, codes)
+        idx, val = self.encode_sparse(descriptors)
+        if idx.size:
+            np.maximum.at(out, (np.repeat(owner - 1, idx.shape[1]), idx.ravel()), np.abs(val).ravel())
         norm = np.linalg.norm(out, axis=1, keepdims=True)
         return out / np.maximum(norm, 1e-9)

@@ -18,7 +18,7 @@ import numpy as np
 from nyud.io import atomic_write_bytes
 
 #: bump when :mod:`.features` changes what it computes
-FEATURE_VERSION = 4
+FEATURE_VERSION = 5
 
 
 def feature_key(arrays: list[np.ndarray], params: dict) -> str:

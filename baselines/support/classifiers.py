@@ -12,7 +12,8 @@
 - :class:`TransitionPrior` is ``psi_TC`` of equation 7.5, counted on the training labels.
 - :class:`FloorClassifier` is the image-plane rules' floor classifier (Table 7.3).
 
-All models standardise their inputs (``StandardScaler``) before scikit-learn's
+All models impute missing features (a region without depth) with the training mean
+(``SimpleImputer``) and standardise their inputs (``StandardScaler``) before scikit-learn's
 ``LogisticRegression`` (multinomial, L2, ``C`` configurable).
 """
 
@@ -21,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from sklearn.impute import SimpleImputer
 from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
@@ -35,7 +37,9 @@ SUPPORT_LABELS = (BELOW, BEHIND, IS_GROUND_LABEL, NONE)
 
 
 def _logistic(c: float, seed: int):
-    return make_pipeline(StandardScaler(), LogisticRegression(C=c, max_iter=2000, random_state=seed))
+    # NaN features (a region without depth) are imputed with the training mean: neutral evidence
+    return make_pipeline(SimpleImputer(strategy="mean", keep_empty_features=True), StandardScaler(),
+                         LogisticRegression(C=c, max_iter=2000, random_state=seed))
 
 
 def _proba(model, x: np.ndarray, classes: tuple[int, ...], prior: float = 1e-4) -> np.ndarray:
@@ -108,17 +112,24 @@ def support_design(ff: FrameFeatures, hidden_features: np.ndarray) -> np.ndarray
 
 
 def support_targets(truth: RegionTruth) -> np.ndarray:
-    """``(R, R + 1)`` D_s labels of every pair; 0 where region ``i`` has no support label."""
+    """``(R, R + 1)`` D_s labels of every pair; 0 where region ``i`` has no support label.
+
+    Every annotated supporter of a region is a positive (as the ECCV'12 code's
+    ``create_dataset_support_features.m`` labels every annotated pair), so a region resting on
+    two others trains both pairs as "supported"; the evaluation counts any annotated supporter
+    as correct. If one pair is annotated with both types, the first listed wins.
+    """
     n = truth.n_regions
     y = np.zeros((n, n + 1), np.int64)
-    for i, (j, t) in truth.support.items():
+    for i, relations in truth.all_support.items():
         y[i - 1, :] = NONE
-        if (j, t) == IS_GROUND:
-            y[i - 1, n] = IS_GROUND_LABEL
-        elif j == HIDDEN:
-            y[i - 1, n] = t
-        else:
-            y[i - 1, j - 1] = t
+        for j, t in reversed(relations):          # reversed: the first listed is written last
+            if (j, t) == IS_GROUND:
+                y[i - 1, n] = IS_GROUND_LABEL
+            elif j == HIDDEN:
+                y[i - 1, n] = t
+            else:
+                y[i - 1, j - 1] = t
     y[np.arange(n), np.arange(n)] = 0  # a region is no candidate for itself
     return y
 

@@ -9,14 +9,18 @@ the integer program (7.9)-(7.15) over indicators
 - ``w[i, k, u, v]`` = ``s[i, k] m[i, u] m[j(k), v]`` (for the hidden supporter ``v`` is ground, for
   the ground option there is no supporter and only ``u`` is indexed),
 
-with coefficients
+with coefficients (weights of :class:`EnergyWeights`, the ECCV'12 code's names)
 
-- ``theta_s[i, k] = -log D_s(k | i) + alpha * psi_SC(i, k)``, ``psi_SC`` of (7.6):
-  ``(H_i^b - H_j^t)^2`` from below, ``V(i, j)^2`` from behind (hidden floor: ``(H_i^b)^2`` from
-  below, 0 from behind);
-- ``theta_m[i, u] = -log D_m(u | i)``, plus ``kappa * #{j : H_i^b > H_j^b + margin}`` for
-  ``u = ground`` (global ground consistency, 7.8);
-- ``theta_w[i, k, u, v] = beta * psi_TC(u, v, T(k))`` (7.5).
+- ``theta_s[i, k] = alpha (-log D_s(k | i)) + psi_SC(i, k)``, ``psi_SC`` of (7.6):
+  ``tau (H_i^b - H_j^t)^2`` from below, ``upsilon (V(i, j)^2 + [i's extent not inside j's])``
+  from behind (hidden floor: ``tau (H_i^b)^2`` from below, 0 from behind); "below by hidden"
+  costs ``alpha rho2 / R`` instead of ``alpha (-log D_s)``;
+- ``theta_m[i, u] = beta (-log D_m(u | i))``, plus ``kappa`` for ``u = ground`` when ``H_i^b``
+  is above the lowest region's bottom by a margin (global ground consistency, 7.8);
+- ``theta_w[i, k, u, v] = lambda psi_TC(u, v, T(k))`` (7.5).
+
+A region without depth has unknown heights and distances: its geometric costs are the frame's
+mean known cost of the same term (:func:`_neutral`), never zero.
 
 Constraints: one support and one class per region (7.10), ground consistency
 ``s[i, ground] = m[i, ground]`` (7.12, the hard term 7.7), marginalisation
@@ -24,7 +28,10 @@ Constraints: one support and one class per region (7.10), ground consistency
 ``sum_{k,v} w[i, k, u, v] <= m[i, u]`` (7.14), and, the symmetric constraint the printed IP
 leaves out but the meaning of ``w`` requires, consistency with the supporter's class
 ``sum_{t,u} w[i, (j, t), u, v] <= m[j, v]`` (7.14'). (7.11 follows from 7.10 and 7.13.) A region
-never supports itself (``s[i, i] = 0``).
+never supports itself (``s[i, i] = 0``). Printed typos read through: (7.13)'s "for all u, v"
+means for all i, j, and "1 < j <= R'" in section 7.2.2 means 1 <= j. With
+``hidden_floor_exclusive`` (the reference's ``mex_setup_lp.cpp``), ``s[i, h] + m[k, ground] <= 1``
+for every i, k and both types, and ``sum_i s[i, below h] + m[i, ground] >= 1``.
 
 The integrality constraints (7.15) are relaxed to ``[0, 1]`` (7.16) and the LP is solved with
 OR-Tools GLOP (dual simplex), built directly from a sparse matrix. Rounding (section 7.2.2): each region takes
@@ -48,12 +55,49 @@ _EPS = 1e-9
 
 @dataclass(frozen=True)
 class EnergyWeights:
-    """Weights of the prior terms (the thesis gives none; all default to 1)."""
+    """Coefficients of the energy (7.3)-(7.8), defaulting to the ECCV'12 code's values.
 
-    support_consistency: float = 1.0
-    transition: float = 1.0
-    global_ground: float = 1.0
-    ground_margin: float = 0.1
+    The thesis prints the energy without weights; Silberman et al.'s released code
+    (``Params.m``, ``params.support.coeffsGt``; public copy nazikus/nyu-seg, used in
+    ``support/mex_setup_lp.cpp`` and ``support/infer_supports_lp.m``) weights its terms:
+
+    ======================  =====  ==================================================================
+    field (reference name)  value  term
+    ======================  =====  ==================================================================
+    support_data (alpha)    2      ``-log D_s`` of (7.3), every support option
+    structure_data (beta)   9      ``-log D_m`` of (7.3)
+    global_ground (kappa)   5      ``psi_GGC`` (7.8): added to ``M_i = ground`` when ``H_i^b`` is more
+                                   than ``ground_margin`` (0.03 m) above the lowest region's
+    transition (lambda)     2      ``psi_TC`` (7.5)
+    vertical (tau)          1      ``psi_SC`` (7.6) from below: ``(H_i^b - H_j^t)^2``
+    horizontal (upsilon)    2      ``psi_SC`` (7.6) from behind: ``V(i, j)^2``, plus
+                                   ``behind_extent_penalty`` (1) when ``i`` reaches below ``j``'s
+                                   bottom or above its top
+    hidden_below (rho2)     65     replaces ``-log D_s`` of "supported from below by the hidden
+                                   region" by ``rho2 / R`` (500 for segmented regions)
+    ======================  =====  ==================================================================
+
+    ``global_ground_per_region=True`` uses the thesis's printed (7.8) instead, ``kappa`` once per
+    region ``j`` lower than ``i`` by ``ground_margin``. ``hidden_floor_exclusive`` adds the
+    reference's constraints that no region is supported by the hidden floor when a visible
+    region is ground, and that some region is ground or hidden-supported.
+    """
+
+    support_data: float = 2.0
+    structure_data: float = 9.0
+    global_ground: float = 5.0
+    transition: float = 2.0
+    vertical: float = 1.0
+    horizontal: float = 2.0
+    hidden_below: float | None = 65.0
+    ground_margin: float = 0.03
+    behind_extent_penalty: float = 1.0
+    global_ground_per_region: bool = False
+    hidden_floor_exclusive: bool = True
+
+
+#: ``params.support.coeffsSeg``: the same weights, but ``rho2 = 500`` for segmented regions
+SEGMENTATION_HIDDEN_BELOW = 500.0
 
 
 @dataclass
@@ -113,29 +157,74 @@ class Coefficients:
     theta_m: np.ndarray      # (R, 4)
     theta_w_vis: np.ndarray  # (2, 4, 4) per (t, u, v), shared by every visible pair
     theta_w_hid: np.ndarray  # (2, 4) per (t, u)
+    hidden_floor_exclusive: bool = False
+
+
+def _neutral(cost: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``cost`` with its unknown entries (a region without depth) set to the mean known cost.
+
+    A region without depth has no heights or distances: its geometric costs are unknown, not
+    zero. Zero would make it the cheapest supporter of every region; the mean of the frame's
+    known costs of the same term scores it as an average candidate instead.
+    """
+    out = np.array(cost, dtype=np.float64)
+    ok = known & np.isfinite(out)
+    fill = float(out[ok].mean()) if ok.any() else 0.0
+    out[~ok] = fill
+    return out
 
 
 def coefficients(problem: SupportProblem, weights: EnergyWeights) -> Coefficients:
-    """The objective coefficients of (7.9) (see the module docstring)."""
+    """The objective coefficients of (7.9) (see the module docstring and :class:`EnergyWeights`)."""
     n = problem.n_regions
     bottom, top = problem.bottom, problem.top
-    sc_below = np.zeros((n, n + 1))
-    sc_behind = np.zeros((n, n + 1))
+    depth = np.isfinite(bottom) & np.isfinite(top)
+    pair_known = depth[:, None] & depth[None, :]
+    np.fill_diagonal(pair_known, False)          # self pairs are excluded by bounds, not costs
     with np.errstate(invalid="ignore"):
-        sc_below[:, :n] = (bottom[:, None] - top[None, :]) ** 2
-        sc_below[:, n] = bottom ** 2
-        sc_behind[:, :n] = problem.horizontal_gap ** 2
-    sc_below = np.nan_to_num(sc_below, nan=0.0)
-    sc_behind = np.nan_to_num(sc_behind, nan=0.0)
-    sc = np.concatenate([sc_below, sc_behind, np.zeros((n, 1))], axis=1)
-    theta_s = -np.log(np.maximum(problem.support_prob, _EPS)) + weights.support_consistency * sc
-    theta_m = -np.log(np.maximum(problem.structure_prob, _EPS))
-    with np.errstate(invalid="ignore"):
-        higher = (bottom[:, None] > bottom[None, :] + weights.ground_margin)
-    theta_m[:, GROUND - 1] += weights.global_ground * higher.sum(axis=1)
+        below = (bottom[:, None] - top[None, :]) ** 2
+        # the hidden floor is the floor plane, height 0
+        below_hidden = bottom ** 2
+        behind = problem.horizontal_gap ** 2 + weights.behind_extent_penalty * (
+            (bottom[:, None] < bottom[None, :]) | (top[:, None] > top[None, :]))
+    below = _neutral(below, pair_known)
+    behind = _neutral(behind, pair_known)
+    below_hidden = _neutral(below_hidden, depth)
+    sc = np.concatenate([weights.vertical * below, weights.vertical * below_hidden[:, None],
+                         weights.horizontal * behind, np.zeros((n, 1)),     # hidden from behind: V = 0
+                         np.zeros((n, 1))], axis=1)
+    data_s = -np.log(np.maximum(problem.support_prob, _EPS))
+    if weights.hidden_below is not None and n:
+        data_s[:, n] = weights.hidden_below / n     # the reference's rho2 / R
+    theta_s = weights.support_data * data_s + sc
+    theta_m = weights.structure_data * -np.log(np.maximum(problem.structure_prob, _EPS))
+    theta_m[:, GROUND - 1] += weights.global_ground * ground_violations(bottom, weights)
     theta_w_vis = weights.transition * problem.transition
     theta_w_hid = weights.transition * problem.transition[:, :, GROUND - 1]
-    return Coefficients(theta_s=theta_s, theta_m=theta_m, theta_w_vis=theta_w_vis, theta_w_hid=theta_w_hid)
+    return Coefficients(theta_s=theta_s, theta_m=theta_m, theta_w_vis=theta_w_vis, theta_w_hid=theta_w_hid,
+                        hidden_floor_exclusive=weights.hidden_floor_exclusive)
+
+
+def ground_violations(bottom: np.ndarray, weights: EnergyWeights) -> np.ndarray:
+    """How often (7.8) charges ``kappa`` if region ``i`` is ground, per region.
+
+    Reference form (default): 1 if ``H_i^b`` lies more than ``ground_margin`` above the lowest
+    region's bottom, else 0. Thesis form (``global_ground_per_region``): the number of regions
+    ``j`` with ``H_i^b > H_j^b + margin``. A region without depth gets the mean over the regions
+    with depth (its expected charge), not 0.
+    """
+    known = np.isfinite(bottom)
+    out = np.zeros(len(bottom))
+    if not known.any():
+        return out
+    b = bottom[known]
+    if weights.global_ground_per_region:
+        charge = (b[:, None] > b[None, :] + weights.ground_margin).sum(axis=1).astype(float)
+    else:
+        charge = (b > b.min() + weights.ground_margin).astype(float)
+    out[known] = charge
+    out[~known] = charge.mean()
+    return out
 
 
 def energy(labelling: Labelling, coef: Coefficients) -> float:
@@ -153,6 +242,13 @@ def energy(labelling: Labelling, coef: Coefficients) -> float:
             total += coef.theta_w_vis[t - 1, u, int(labelling.structure[supporter - 1]) - 1]
         elif supporter == -1:
             total += coef.theta_w_hid[t - 1, u]
+    if coef.hidden_floor_exclusive and n:
+        rows = labelling.support_rows()
+        any_ground = bool((labelling.structure == GROUND).any())
+        if any_ground and any(s == -1 for s, _ in rows):
+            return float("inf")
+        if not any_ground and not any(r == (-1, 1) for r in rows):
+            return float("inf")
     return float(total)
 
 
@@ -166,6 +262,10 @@ class LinearProgram:
     hi: np.ndarray
     ub: np.ndarray
     n_regions: int
+    #: the variables the solver sees (the rest are dominated and fixed at 0; None = all)
+    keep: np.ndarray | None = None
+    #: variables of (7.9) proper; an auxiliary variable may follow (hidden-floor constraints)
+    n_main: int | None = None
 
     # variable blocks (offsets into x)
     @property
@@ -181,8 +281,11 @@ class LinearProgram:
         return self.m_offset + 4 * self.n_regions
 
 
-def build_lp(coef: Coefficients) -> LinearProgram:
-    """Assemble the sparse LP of the module docstring (vectorised; no per-variable API calls)."""
+def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
+    """Assemble the sparse LP of the module docstring (vectorised; no per-variable API calls).
+
+    ``prune`` hands the solver only the options :func:`dominated_options` cannot rule out (an
+    exact reduction: same optimum, same objective)."""
     n = coef.theta_s.shape[0]
     k_opts = 2 * n + 3
     ground_k = 2 * (n + 1)
@@ -260,9 +363,67 @@ def build_lp(coef: Coefficients) -> LinearProgram:
     lo += [np.full(n * n * 4, -np.inf)]
     hi += [np.zeros(n * n * 4)]
 
+    n_main = n_vars
+    if coef.hidden_floor_exclusive:
+        # the reference's hidden-floor constraints "s[i, h] + m[k, ground] <= 1 for all i, k" (both
+        # types) and "sum_i s[i, below h] + m[i, ground] >= 1", the first with an auxiliary
+        # g >= m[k, ground] (k = 1..R), s[i, h] + g <= 1: the same feasible set, 3R rows for 2R^2
+        g = n_vars
+        n_vars += 1
+        c = np.append(c, 0.0)
+        ub = np.append(ub, 1.0)
+        add(row + own, m_idx[:, GROUND - 1], 1.0)
+        add(row + own, np.full(n, g), -1.0)
+        row += n
+        lo += [np.full(n, -np.inf)]
+        hi += [np.zeros(n)]
+        for hidden_k in (n, 2 * n + 1):
+            add(row + own, s_idx[:, hidden_k], 1.0)
+            add(row + own, np.full(n, g), 1.0)
+            row += n
+            lo += [np.full(n, -np.inf)]
+            hi += [np.ones(n)]
+        add(np.full(n, row), s_idx[:, n], 1.0)
+        add(np.full(n, row), m_idx[:, GROUND - 1], 1.0)
+        row += 1
+        lo += [np.ones(1)]
+        hi += [np.full(1, np.inf)]
+
     a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                       shape=(row, n_vars))
-    return LinearProgram(c=c, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi), ub=ub, n_regions=n)
+    keep = None
+    if prune:
+        dominated = dominated_options(coef)                                  # (n, 2, n)
+        drop = np.zeros(n_vars, bool)
+        vis_s = np.stack([s_idx[:, :n], s_idx[:, n + 1: 2 * n + 1]], axis=1)  # (n, 2, n)
+        drop[vis_s[dominated]] = True
+        drop[wv_idx[dominated].ravel()] = True
+        drop |= ub == 0.0                                                      # fixed at 0 anyway
+        keep = np.flatnonzero(~drop)
+    return LinearProgram(c=c, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi), ub=ub, n_regions=n,
+                         keep=keep, n_main=n_main)
+
+
+def dominated_options(coef: Coefficients) -> np.ndarray:
+    """``(R, 2, R)`` visible support options (i supported by j, type t) that no optimum uses.
+
+    Only region ``i``'s own terms depend on its support option: ``theta_s[i, k]`` plus one
+    transition cost ``theta_w[t_k, M_i, M_j]``. If option ``k``'s cheapest case,
+    ``theta_s[i, k] + min theta_w[t_k]``, costs more than the dearest case of i's best visible
+    option ``k*`` (``theta_s[i, k*] + max theta_w[t_k*]``), moving any mass from ``k`` to ``k*``
+    lowers the energy, in the integer program and in its relaxation alike (the moved mass keeps
+    its ``u``; the supporter side has room, since ``sum_v m[j*, v] = 1``). Dropping such options
+    therefore changes neither optimum; real frames drop most pairs this way.
+    """
+    n = coef.theta_s.shape[0]
+    vis = np.stack([coef.theta_s[:, :n], coef.theta_s[:, n + 1: 2 * n + 1]], axis=1)   # (n, 2, n)
+    own = np.arange(n)
+    vis = vis.copy()
+    vis[own, :, own] = np.inf                                                          # no self support
+    w_min = coef.theta_w_vis.reshape(2, -1).min(axis=1)[None, :, None]
+    w_max = coef.theta_w_vis.reshape(2, -1).max(axis=1)[None, :, None]
+    upper = (vis + w_max).reshape(n, -1).min(axis=1)[:, None, None]
+    return (vis + w_min) > upper + 1e-9
 
 
 @dataclass
@@ -292,8 +453,14 @@ def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = N
     """
     from ortools.linear_solver.python import model_builder_helper as mbh
 
+    a, c, ub, lo, hi = lp.a, lp.c, lp.ub, lp.lo, lp.hi
+    if lp.keep is not None:
+        a = sp.csc_matrix(a)[:, lp.keep].tocsr()
+        c, ub = c[lp.keep], ub[lp.keep]
+        used = np.diff(a.indptr) > 0                    # rows left empty are 0 = 0 (or 0 <= x)
+        a, lo, hi = a[used], lo[used], hi[used]
     model = mbh.ModelBuilderHelper()
-    model.fill_model_from_sparse_data(np.zeros(lp.c.size), lp.ub, lp.c, lp.lo, lp.hi, lp.a)
+    model.fill_model_from_sparse_data(np.zeros(c.size), ub, c, lo, hi, a)
     engine = mbh.ModelSolverHelper(solver)
     if not engine.solver_is_supported():
         raise DependencyError(f"OR-Tools was built without the {solver!r} LP solver", field="solver",
@@ -307,7 +474,12 @@ def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = N
     if status != mbh.SolveStatus.OPTIMAL:
         raise NyudError(f"the support LP was not solved to optimality ({status})", field="solver",
                         expected="OPTIMAL", got=str(status))
-    return np.asarray(engine.variable_values()), float(engine.objective_value())
+    x = np.asarray(engine.variable_values())
+    if lp.keep is not None:
+        full = np.zeros(lp.c.size)
+        full[lp.keep] = x
+        x = full
+    return x, float(engine.objective_value())
 
 
 def round_solution(lp: LinearProgram, x: np.ndarray) -> Labelling:
@@ -333,7 +505,8 @@ def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solv
     lp = build_lp(coef)
     x, objective = solve_lp(lp, solver)
     labelling = round_solution(lp, x)
-    frac = float(np.max(np.minimum(np.abs(x), np.abs(1 - x)))) if x.size else 0.0
+    main = x[: lp.n_main] if lp.n_main is not None else x       # not the auxiliary variable
+    frac = float(np.max(np.minimum(np.abs(main), np.abs(1 - main)))) if main.size else 0.0
     return LPResult(labelling=labelling, x=x, objective=objective, tight=frac <= tolerance,
                     max_fractionality=frac, n_variables=int(lp.c.size), n_constraints=int(lp.a.shape[0]),
                     seconds=time.perf_counter() - t0)

@@ -30,6 +30,9 @@ E3    1     whether ``i`` and ``j`` are image-plane neighbours
 E4    1     whether ``j`` is the hidden region
 ====  ====  ============================================================================
 
+Entries that need depth (G1-G6; the hidden column's G1-G3) are NaN where either region has
+no valid depth: unknown, not zero.
+
 The hidden region (thesis 7.2.3: "we hallucinate hidden region features that would be
 extracted from a floor region not visible in the image plane") is a horizontal floor at height 0
 under everything: ``H^t = 0``, ``V = 0``, containment 1, all-up normals; its 128 region features
@@ -239,6 +242,12 @@ def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *
     pair[:, n, 15] = 0.0
     pair[:, n, 17] = 0.0
     pair[:, n, 18] = 1.0
+    # a region without depth has unknown geometry (NaN, for the classifiers to impute), not 0:
+    # zeros would read as "touching, at floor height" and make it a free supporter
+    lost = ~has_depth
+    pair[lost, :, 0:8] = np.nan
+    pair[:, :n][:, lost, 0:8] = np.nan
+    pair[lost, n, 6:8] = 1.0            # the hidden floor contains everything, depth or not
     for i in range(n):
         pair[i, i, :] = 0.0
     surrounded = surrounding_regions(regions, index, n_pixels)

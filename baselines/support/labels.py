@@ -9,7 +9,7 @@ floor, and floor regions marked ground.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,12 +48,16 @@ class RegionTruth:
     support
         Region id -> ``(supporter id | -1 hidden | 0 ground, type 1 | 2 | 0 ground)``; the first
         relation listed for a region (NYU's evaluation matches the first row's type).
+    all_support
+        Region id -> every annotated ``(supporter, type)`` of the region, in annotation order
+        (first = ``support[i]``); what D_s trains on.
     """
 
     regions: np.ndarray
     keys: list[RegionKey]
     structure: np.ndarray
     support: dict[int, tuple[int, int]]
+    all_support: dict[int, tuple[tuple[int, int], ...]] = field(default_factory=dict)
 
     @property
     def n_regions(self) -> int:
@@ -65,16 +69,18 @@ def region_truth(annotation: Annotation) -> RegionTruth:
     regions, keys = region_map(annotation.labels, annotation.instances)
     index = {k: r + 1 for r, k in enumerate(keys)}
     structure = np.array([structure_class_of(annotation.names[k.label - 1]) for k in keys], dtype=np.int64)
-    support: dict[int, tuple[int, int]] = {}
+    every: dict[int, list[tuple[int, int]]] = {}
     for r, cls in enumerate(structure, start=1):
         if cls == GROUND:
-            support[r] = IS_GROUND
+            every[r] = [IS_GROUND]
     for rel in annotation.support:
         i = index.get(rel.supported)
-        if i is None or i in support:
+        if i is None or (every.get(i) == [IS_GROUND]):
             continue
         j = HIDDEN if rel.supporter is None else index.get(rel.supporter)
-        if j is None:
+        if j is None or (j, int(rel.type)) in every.get(i, []):
             continue
-        support[i] = (j, int(rel.type))
-    return RegionTruth(regions=regions, keys=keys, structure=structure, support=support)
+        every.setdefault(i, []).append((j, int(rel.type)))
+    support = {i: rels[0] for i, rels in every.items()}
+    return RegionTruth(regions=regions, keys=keys, structure=structure, support=support,
+                       all_support={i: tuple(rels) for i, rels in every.items()})

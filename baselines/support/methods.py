@@ -20,6 +20,7 @@ under keys naming every input, so a memoised result is the one a fresh computati
 from __future__ import annotations
 
 import hashlib
+import warnings
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -39,6 +40,7 @@ from nyud.baselines.support.classifiers import (
     support_targets,
 )
 from nyud.baselines.support.energy import (
+    SEGMENTATION_HIDDEN_BELOW,
     EnergyWeights,
     SupportProblem,
     decode_option,
@@ -53,6 +55,14 @@ from nyud.progress import track
 from nyud.records import Frame
 
 
+def truth_digest(truth: RegionTruth) -> str:
+    """SHA-256 of the labels a frame trains on (structure classes, all support relations)."""
+    digest = hashlib.sha256(np.ascontiguousarray(truth.structure, dtype=np.int64).tobytes())
+    relations = sorted((i, list(map(list, rels))) for i, rels in truth.all_support.items())
+    digest.update(repr(relations).encode())
+    return digest.hexdigest()
+
+
 @dataclass(frozen=True)
 class FeatureConfig:
     """Feature extraction shared by the support methods."""
@@ -61,13 +71,19 @@ class FeatureConfig:
     #: block widths [1 3 6 9], relative depth threshold 0.05) or box-filtered derivatives ("box")
     normal_method: str = "local-planes"
     normal_window: int = 9
-    sift_step: int = 12
-    sift_size: int = 16
-    #: dictionary atoms of the sparse-coded SIFT (the thesis uses 1000)
-    sift_atoms: int = 64
+    #: dense SIFT grid stride (pixels): the reference's ``params.sift.stride = 10``
+    sift_step: int = 10
+    #: OpenCV keypoint size; a descriptor's 4 x 4 cells span 6 x size pixels (cell width
+    #: 1.5 x size), so 40 / 6 gives the reference's 40-pixel patch (``params.sift.patchSize``)
+    sift_size: float = 40 / 6
+    #: dictionary atoms of the sparse-coded SIFT: the thesis's and the reference's K = 1000
+    #: (``params.sc.K``); the demo stage uses fewer (its tables say so)
+    sift_atoms: int = 1000
     sift_nonzero: int = 3
+    #: sparsity weight of dictionary learning: the reference's ``params.sc.lambda = 0.1``
+    sift_lambda: float = 0.1
     #: descriptors the dictionary is learned from (a random subsample of the training frames')
-    sift_dictionary_samples: int = 4000
+    sift_dictionary_samples: int = 10000
     seed: int = 0
 
 
@@ -83,13 +99,28 @@ class SupportClassifierConfig(FeatureConfig):
 
 @dataclass(frozen=True)
 class LPConfig(FeatureConfig):
+    """The LP's classifiers and energy coefficients.
+
+    The coefficients default to the ECCV'12 code's ``Params.m`` (``params.support.coeffsGt``;
+    see :class:`~nyud.baselines.support.energy.EnergyWeights` for how each enters eqs. 7.3-7.8):
+    alpha 2 (D_s), beta 9 (D_m), kappa 5 (global ground), lambda 2 (transitions), tau 1
+    (vertical consistency), upsilon 2 (horizontal consistency), rho2 65 on ground-truth regions
+    and 500 on segmented regions (``coeffsSeg``; the other coefficients are equal there).
+    """
+
     c_structure: float = 1.0
     c_support: float = 1.0
     transition_alpha: float = 1.0
-    w_support_consistency: float = 1.0
-    w_transition: float = 1.0
-    w_global_ground: float = 1.0
-    ground_margin: float = 0.1
+    alpha: float = 2.0
+    beta: float = 9.0
+    kappa: float = 5.0
+    lambda_transition: float = 2.0
+    tau: float = 1.0
+    upsilon: float = 2.0
+    rho2: float = 65.0
+    rho2_segmentation: float = SEGMENTATION_HIDDEN_BELOW
+    ground_margin: float = 0.03
+    hidden_floor_exclusive: bool = True
     solver: str = "glop"
 
 
@@ -98,6 +129,8 @@ class SupportPipeline(Baseline):
 
     #: set by the caller (the CLI) to share features between methods
     cache: FeatureCache | None = None
+    #: where predicted regions come from: "ground-truth" or "segmentation" (set by the caller)
+    region_source: str = "ground-truth"
 
     def features(self, frame: Frame, camera: CameraParams, regions: np.ndarray) -> FrameFeatures:
         if regions is None:
@@ -136,9 +169,12 @@ class SupportPipeline(Baseline):
         return feature_key([frame.rgb, depth, regions.astype(np.int32)], params)
 
     def _memo(self, what: str, data, params: dict, compute):
-        """Memoise a training step on the training frames' feature keys and ``params``."""
+        """Memoise a training step on the training frames' feature keys, their ground truth
+        (structure classes and every support relation: the labels the step learns from) and
+        ``params``."""
         cache = self.cache or FeatureCache(None)
-        return cache.memo(text_key(what, [ff.key for ff, _ in data], params), compute)
+        frames = [[ff.key, truth_digest(t)] for ff, t in data]
+        return cache.memo(text_key(what, frames, params), compute)
 
     def training_features(self, train: TrainingSet) -> list[tuple[FrameFeatures, RegionTruth]]:
         out = []
@@ -159,7 +195,7 @@ class SupportPipeline(Baseline):
     def _learn_codebook(self, data) -> SiftCodebook:
         cfg = self.config
         params = {"atoms": cfg.sift_atoms, "nonzero": cfg.sift_nonzero, "seed": cfg.seed,
-                  "samples": cfg.sift_dictionary_samples}
+                  "samples": cfg.sift_dictionary_samples, "lambda": cfg.sift_lambda}
         return self._memo("codebook", data, params, lambda: self._learn_codebook_now(data))
 
     def _learn_codebook_now(self, data) -> SiftCodebook:
@@ -173,7 +209,8 @@ class SupportPipeline(Baseline):
         if len(desc) == 0:
             return SiftCodebook(atoms=np.zeros((self.config.sift_atoms, 128), np.float32))
         return SiftCodebook.learn(desc, atoms=self.config.sift_atoms, nonzero=self.config.sift_nonzero,
-                                  max_samples=self.config.sift_dictionary_samples, seed=self.config.seed)
+                                  max_samples=self.config.sift_dictionary_samples, seed=self.config.seed,
+                                  alpha=self.config.sift_lambda)
 
     def _structure_x(self, ff: FrameFeatures, book: SiftCodebook) -> np.ndarray:
         def pool():
@@ -204,7 +241,9 @@ class SupportPipeline(Baseline):
     def _fit_support_now(self, data, c: float) -> SupportClassifier:
         ground = [ff.structure[t.structure == GROUND] for ff, t in data]
         ground = np.vstack(ground) if ground else np.zeros((0, N_STRUCTURE))
-        hidden = ground.mean(axis=0) if len(ground) else np.zeros(N_STRUCTURE)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)     # an all-NaN column stays NaN (imputed)
+            hidden = np.nanmean(ground, axis=0) if len(ground) else np.zeros(N_STRUCTURE)
         xs, ys = [], []
         for ff, truth in data:
             y = support_targets(truth).ravel()
@@ -346,9 +385,16 @@ class SupportLP(SupportPipeline):
             horizontal_gap=ff.horizontal_gap,
             transition=self.prior.cost,
         )
-        weights = EnergyWeights(support_consistency=cfg.w_support_consistency, transition=cfg.w_transition,
-                                global_ground=cfg.w_global_ground, ground_margin=cfg.ground_margin)
-        return infer(problem, weights, solver=cfg.solver)
+        return infer(problem, self.energy_weights(), solver=cfg.solver)
+
+    def energy_weights(self) -> EnergyWeights:
+        """The energy coefficients for the current region source (rho2 differs on segmentations)."""
+        cfg = self.config
+        rho2 = cfg.rho2_segmentation if self.region_source == "segmentation" else cfg.rho2
+        return EnergyWeights(support_data=cfg.alpha, structure_data=cfg.beta, global_ground=cfg.kappa,
+                             transition=cfg.lambda_transition, vertical=cfg.tau, horizontal=cfg.upsilon,
+                             hidden_below=rho2, ground_margin=cfg.ground_margin,
+                             hidden_floor_exclusive=cfg.hidden_floor_exclusive)
 
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         ff = self.features(frame, camera, regions)
