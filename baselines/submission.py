@@ -25,32 +25,82 @@ from nyud.progress import track
 from nyud.regions import region_map
 
 
-def predict_split(model: Baseline, split: TrainingSet) -> dict[str, FramePrediction]:
-    """Predict every frame of ``split`` (region tasks on each frame's ground-truth regions)."""
+def _frame_regions(model: Baseline, sample, segments: dict[str, np.ndarray] | None):
+    if segments is not None and get_task(model.task).region_task:
+        return segments[sample.frame.frame_id]
+    if get_task(model.task).region_task or getattr(model, "uses_ground_truth", False):
+        if sample.annotation is None:
+            raise UserError("region tasks need annotated frames (ground-truth regions)",
+                            frame=sample.frame.frame_id, field="annotation", expected="an annotation",
+                            got=None)
+        regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
+        return regions
+    return None
+
+
+def _predict_frame(model: Baseline, load, frame_id: str, camera, regions) -> FramePrediction:
+    sample = load(frame_id)
+    if regions is None:
+        regions = _frame_regions(model, sample, None)
+    return model.predict(sample.frame, camera=camera, regions=regions)
+
+
+def predict_split(model: Baseline, split: TrainingSet, *, segments: dict[str, np.ndarray] | None = None,
+                  workers: int = 1, scheduler: str | None = None) -> dict[str, FramePrediction]:
+    """Predict every frame of ``split``.
+
+    Region tasks run on each frame's ground-truth regions, or on ``segments`` (``{frame_id:
+    region map}``, :func:`nyud.baselines.segments.read_segments`) for the Segmentation columns.
+    With ``workers > 1`` or a dask ``scheduler`` address the frames are predicted in parallel on
+    dask (:func:`nyud.parallel.run_jobs`; the trained model is shipped to each worker, results
+    come back in frame order, identical to a sequential run).
+    """
+    if workers > 1 or scheduler:
+        from nyud.parallel import run_jobs
+
+        if segments is not None and get_task(model.task).region_task:
+            jobs = [(model, split.load, fid, split.camera, segments[fid]) for fid in split.frame_ids]
+        else:
+            jobs = [(model, split.load, fid, split.camera, None) for fid in split.frame_ids]
+        done = run_jobs(_predict_frame, jobs, workers=workers, scheduler=scheduler,
+                        desc=f"{model.name}: predict", key=f"predict-{model.name}")
+        return dict(zip(split.frame_ids, done))
     out = {}
     for sample in track(split, total=len(split), desc=f"{model.name}: predict"):
-        regions = None
-        if get_task(model.task).region_task or getattr(model, "uses_ground_truth", False):
-            if sample.annotation is None:
-                raise UserError("region tasks need annotated frames (ground-truth regions)",
-                                frame=sample.frame.frame_id, field="annotation", expected="an annotation",
-                                got=None)
-            regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
+        regions = _frame_regions(model, sample, segments)
         out[sample.frame.frame_id] = model.predict(sample.frame, camera=split.camera, regions=regions)
     return out
 
 
-def submission_files(model: Baseline, split: TrainingSet, predictions: dict[str, FramePrediction]) -> dict[str, bytes]:
+def submission_files(model: Baseline, split: TrainingSet, predictions: dict[str, FramePrediction], *,
+                     segments: dict[str, np.ndarray] | None = None,
+                     segmentation: str | None = None) -> dict[str, bytes]:
     """The submission's files as ``{relative path: bytes}`` (the task's writer,
-    :meth:`nyud.metrics.tasks.Task.encode`, makes the payload)."""
+    :meth:`nyud.metrics.tasks.Task.encode`, makes the payload).
+
+    With ``segments`` (a region task predicted on a segmentation), the manifest says
+    ``"regions": "segmentation"`` (and names the ``segmentation`` it came from) and each frame's
+    region map goes in as ``<frame_id>.png`` (16-bit), as the scorer expects."""
     import dataclasses
 
     manifest = {"method": model.name, "task": model.task, "dataset": split.info.ref, "split": split.info.split,
                 "split_set": split.info.split_set, "config": dataclasses.asdict(model.config)}
     if model.classes:
         manifest["classes"] = model.classes
+    segmented = segments is not None and get_task(model.task).region_task
+    if segmented:
+        manifest["regions"] = "segmentation"
+        if segmentation:
+            manifest["segmentation"] = segmentation
     payload = get_task(model.task).encode(predictions, manifest=manifest)
-    return {"manifest.json": json.dumps(manifest, indent=2, sort_keys=True).encode() + b"\n", **payload}
+    files = {"manifest.json": json.dumps(manifest, indent=2, sort_keys=True).encode() + b"\n", **payload}
+    if segmented:
+        import cv2
+
+        for fid in predictions:
+            ok, png = cv2.imencode(".png", np.asarray(segments[fid], dtype=np.uint16))
+            files[f"{fid}.png"] = png.tobytes()
+    return files
 
 
 def write_diagnostics(path: str | Path, predictions: dict[str, FramePrediction]) -> None:
@@ -71,10 +121,11 @@ def summarise(predictions: dict[str, FramePrediction]) -> dict:
 
 
 def write_submission(path: str | Path, model: Baseline, split: TrainingSet,
-                     predictions: dict[str, FramePrediction]) -> dict:
+                     predictions: dict[str, FramePrediction], *, segments: dict[str, np.ndarray] | None = None,
+                     segmentation: str | None = None) -> dict:
     """Write the submission (folder, or zip if ``path`` ends in ``.zip``) atomically; return a summary."""
     path = Path(path)
-    files = submission_files(model, split, predictions)
+    files = submission_files(model, split, predictions, segments=segments, segmentation=segmentation)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".zip":
         import io

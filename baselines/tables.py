@@ -1,9 +1,17 @@
-"""Thesis Tables 7.3 and 7.4 from ``nyud score`` results of the support/structure baselines.
+"""Thesis Tables 7.3 and 7.4 from a folder of ``nyud score`` results: a view of the leaderboard's.
 
-``python -m nyud.baselines.tables RESULTS_DIR -o TABLE.md`` reads ``<method>.json`` results
-(``nyud.result/1``) and, where present, ``<method>.diagnostics.json`` (LP tightness), and writes
-a Markdown file with both tables side by side with the thesis's published figures (NYU Depth V2,
-ground-truth regions) for reference. The metrics themselves are ``nyud.metrics``', unchanged.
+``python -m nyud.baselines.tables RESULTS_DIR [-o TABLE.md] [--note TEXT ...]`` reads the
+support/structure baselines' results, ``<method>.json`` (ground-truth regions) and
+``<method>.segmentation.json`` (the method run on a segmentation; ``nyud baseline predict
+--segmentation``), and renders them with the leaderboard's canonical table specs and renderer
+(:data:`nyud.leaderboard.tables.TABLES_BY_ID` ``"7.3"``/``"7.4"``,
+:func:`nyud.leaderboard.render.markdown`): one definition of the tables, their four columns and
+the thesis's printed numbers (shown beside ours, never ranked with them). Where present,
+``<method>[.segmentation].diagnostics.json`` adds the LP's tightness.
+
+Every result must come from one dataset version, split and split set, and each file from the
+region source its name says; otherwise (or for a file that is not valid JSON or lacks a field
+read here) an :class:`~nyud.errors.InputFormatError` names the file and the field.
 """
 
 from __future__ import annotations
@@ -15,22 +23,11 @@ from pathlib import Path
 
 from nyud.errors import InputFormatError, NyudError
 
-#: (row label, method) of Table 7.3 and the thesis's ground-truth-region figures (agnostic, aware)
-TABLE_7_3 = (
-    ("Image Plane Rules", "support-image-plane-rules", (63.9, 50.7)),
-    ("Structure Class Rules", "support-structure-class-rules", (72.0, 57.7)),
-    ("Support Classifier", "support-classifier", (70.1, 63.4)),
-    ("Energy Min (LP)", "support-lp", (75.9, 72.6)),
-)
-#: Table 7.4: (row label, method, thesis overall, thesis mean-class) on ground-truth regions
-TABLE_7_4 = (
-    ("Classifier", "structure-classifier", (79.9, 79.2)),
-    ("Energy Min (LP)", "structure-lp", (80.3, 80.3)),
-)
-
-
-def _pct(value) -> str:
-    return "n/a" if value is None else f"{100 * float(value):.1f}"
+SUPPORT_METHODS = ("support-image-plane-rules", "support-structure-class-rules", "support-classifier",
+                   "support-lp")
+STRUCTURE_METHODS = ("structure-classifier", "structure-lp")
+#: result file suffix -> the region source its results must state
+SOURCES = {"": "ground_truth", ".segmentation": "segmentation"}
 
 
 def _read_json(path: Path) -> dict:
@@ -55,60 +52,91 @@ def _section(data: dict, path: Path, key: str, default: dict | None = None) -> d
     return value
 
 
-def render(results: Path) -> str:
-    """The Markdown text of both tables from the results in ``results``.
+def _stored(k: int, method: str, data: dict, path: Path):
+    """The result as the leaderboard's :class:`~nyud.leaderboard.store.StoredResult`."""
+    from nyud.leaderboard.store import StoredResult
+    from nyud.leaderboard.tables import region_source
 
-    A result or diagnostics file that is not valid JSON, or lacks the fields read here, raises
-    :class:`~nyud.errors.InputFormatError` naming the file and the field.
-    """
-    def load(method: str) -> dict | None:
-        path = results / f"{method}.json"
-        return _read_json(path) if path.exists() else None
+    dataset = _section(data, path, "dataset")
+    metrics = _section(data, path, "metrics", {})
+    config = data.get("config") or {}
+    if not isinstance(config, dict):
+        raise InputFormatError("expected a JSON object", path=path, field="config", expected="object",
+                               got=type(config).__name__)
+    task = data.get("task") or ("support" if method in SUPPORT_METHODS else "structure")
+    extra = {"regions": data["regions"]} if "regions" in data else {}
+    stored = StoredResult(id=k, method=method, config=config, task=task,
+                          dataset_name=str(dataset.get("name", "?")), dataset_version=str(dataset.get("version", "?")),
+                          dataset_hash=str(dataset.get("content_hash", "")), split=str(data.get("split", "test")),
+                          split_set=str(data.get("split_set", "default")), nyud_version=str(data.get("nyud_version", "")),
+                          scored_at=str(data.get("scored_at", "")), recorded_at="", metrics=metrics, extra=extra)
+    return stored, region_source(data)
 
-    def metrics(method: str) -> dict:
-        r = load(method)
-        return {} if r is None else _section(r, results / f"{method}.json", "metrics", {})
 
+def load_results(results: Path) -> list:
+    """The folder's results as stored results, checked to share dataset, split and split set."""
+    out, first = [], None
+    for method in SUPPORT_METHODS + STRUCTURE_METHODS:
+        for suffix, wanted in SOURCES.items():
+            path = results / f"{method}{suffix}.json"
+            if not path.exists():
+                continue
+            stored, source = _stored(len(out) + 1, method, _read_json(path), path)
+            if source != wanted:
+                raise InputFormatError("the result's region source does not match its file name", path=path,
+                                       field="regions", expected=wanted, got=source)
+            key = (stored.dataset, stored.dataset_hash, stored.split, stored.split_set)
+            if first is None:
+                first = (key, path)
+            elif key != first[0]:
+                for name, a, b in zip(("dataset", "dataset.content_hash", "split", "split_set"), key, first[0]):
+                    if a != b:
+                        raise InputFormatError(f"results from different {name}s in one table ({first[1].name}: {b})",
+                                               path=path, field=name, expected=b, got=a)
+            out.append(stored)
+    return out
+
+
+def _tightness(results: Path) -> list[str]:
     lines = []
-    dataset = None
-    for _, method, _ in TABLE_7_3 + TABLE_7_4:
-        r = load(method)
-        if r:
-            d = _section(r, results / f"{method}.json", "dataset")
-            dataset = (f"{d.get('name', '?')}@{d.get('version', '?')} "
-                       f"({r.get('split_set', 'default')}/{r.get('split', 'test')})")
-            break
-    lines.append(f"# Support and structure inference on {dataset or '?'}, ground-truth regions\n")
-    lines.append("## Table 7.3: predicting support relationships (accuracy %)\n")
-    lines.append("| Algorithm | Type Agnostic | Type Aware | thesis (NYU v2): agnostic | aware |")
-    lines.append("|---|---|---|---|---|")
-    for label, method, (t_ag, t_aw) in TABLE_7_3:
-        m = metrics(method)
-        lines.append(f"| {label} | {_pct(m.get('support_type_agnostic'))} | {_pct(m.get('support_type_aware'))} "
-                     f"| {t_ag} | {t_aw} |")
-    lines.append("\n## Table 7.4: predicting structure classes (accuracy %)\n")
-    lines.append("| Algorithm | Overall | Mean Class | thesis (NYU v2): overall | mean class |")
-    lines.append("|---|---|---|---|---|")
-    for label, method, (t_o, t_m) in TABLE_7_4:
-        m = metrics(method)
-        lines.append(f"| {label} | {_pct(m.get('structure_accuracy'))} | "
-                     f"{_pct(m.get('structure_mean_class_accuracy'))} | {t_o} | {t_m} |")
-    diag = results / "support-lp.diagnostics.json"
-    if diag.exists():
-        s = _section(_read_json(diag), diag, "summary")
-        if "lp_tight_frames" in s and "frames" in s:
-            lines.append(f"\nLP relaxation tight (integral optimum) in {s['lp_tight_frames']}/{s['frames']} "
-                         "test frames (thesis: 1394/1449).")
-    return "\n".join(lines) + "\n"
+    for suffix, label in (("", "ground-truth regions"), (".segmentation", "segmented regions")):
+        diag = results / f"support-lp{suffix}.diagnostics.json"
+        if diag.exists():
+            s = _section(_read_json(diag), diag, "summary")
+            if "lp_tight_frames" in s and "frames" in s:
+                lines.append(f"- LP relaxation tight (integral optimum) in {s['lp_tight_frames']}/{s['frames']} "
+                             f"test frames on {label} (thesis: 1394/1449).")
+    return lines
+
+
+def render(results: Path, notes: tuple[str, ...] = ()) -> str:
+    """The Markdown text of both tables from the results in ``results`` (see the module docstring)."""
+    from nyud.leaderboard.render import markdown
+    from nyud.leaderboard.tables import TABLES_BY_ID, compute_table
+
+    stored = load_results(results)
+    dataset = stored[0].dataset if stored else None
+    where = f"{dataset} ({stored[0].split_set}/{stored[0].split})" if stored else "?"
+    lines = [f"# Support and structure inference on {where}\n"]
+    if notes:
+        lines += [f"- {note}" for note in notes] + [""]
+    for table_id in ("7.3", "7.4"):
+        table = compute_table(TABLES_BY_ID[table_id], stored, dataset=dataset,
+                              dataset_hash=stored[0].dataset_hash or None if stored else None,
+                              split=stored[0].split if stored else "test")
+        lines.append(markdown(table, level=2))
+    lines += _tightness(results)
+    return "\n".join(lines).rstrip("\n") + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m nyud.baselines.tables", description=__doc__.split("\n")[0])
     parser.add_argument("results", type=Path, help="folder of <method>.json results")
     parser.add_argument("-o", "--output", type=Path, help="Markdown file to write (default: stdout)")
+    parser.add_argument("--note", action="append", default=[], help="a note printed above the tables (repeatable)")
     args = parser.parse_args(argv)
     try:
-        text = render(args.results)
+        text = render(args.results, tuple(args.note))
     except NyudError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code

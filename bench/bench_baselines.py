@@ -1,9 +1,14 @@
-"""Speed of the shared geometry pass and of the support LP (issue 7 targets).
+"""Speed of the shared geometry pass, the support features and the support LP.
 
-- the full geometry pass on a 640x480 frame (target < 0.5 s on one core), against the obvious
-  per-pixel-PCA normal estimate it replaces;
-- the support LP for R = 10..80 regions (target < 1 s at R = 60), built from a sparse matrix,
-  against building the same LP variable by variable through pywraplp.
+- the full geometry pass on a 640x480 frame (issue 7 target < 0.5 s on one core), against the
+  obvious per-pixel-PCA normal estimate; the reference's local-plane normals against the box
+  filter;
+- region + pair features with K = 1000 SIFT atoms (issue 16 target <= 0.3 s per 640x480 frame):
+  the reference's SIFT grid and batched OMP (after) against the former grid with
+  scikit-learn's per-descriptor OMP (before), at K = 64 and K = 1000;
+- the support LP for R = 10..80 regions (issue 16 target <= 0.1 s at R = 60), built from a
+  sparse matrix and reduced to the options that are not dominated, against the unreduced LP and
+  against building it variable by variable through pywraplp.
 
 Run: ``.venv/bin/python -m pytest -q bench/bench_baselines.py --benchmark-only``
 """
@@ -13,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nyud.baselines.geometry.normals import estimate_normals
+from nyud.baselines.features.sift import SiftCodebook
+from nyud.baselines.geometry.normals import estimate_normals, local_plane_normals
 from nyud.baselines.geometry.pointcloud import backproject
 from nyud.baselines.geometry.scene import analyse_frame
 from nyud.baselines.support.energy import (
@@ -127,3 +133,60 @@ def test_support_lp_60_pywraplp_obvious_build(benchmark):
     value = benchmark.pedantic(_solve_with_pywraplp, args=(lp,), rounds=1, iterations=1)
     _, fast = solve_lp(lp)
     assert value == pytest.approx(fast, rel=1e-6)
+
+
+def test_normals_reference_local_planes_640x480(benchmark, frame640):
+    frame, _, intr = frame640
+    pts = backproject(frame.depth, intr)
+    benchmark(local_plane_normals, pts)
+
+
+def _book(k: int) -> SiftCodebook:
+    atoms = np.random.default_rng(0).normal(size=(k, 128)).astype(np.float32)
+    return SiftCodebook(atoms=atoms / np.linalg.norm(atoms, axis=1, keepdims=True))
+
+
+def _sklearn_pool(book: SiftCodebook, owner, desc, n):
+    """The former pooling: scikit-learn's OMP (a Python loop per descriptor), dense max.at."""
+    from sklearn.decomposition import sparse_encode
+
+    from nyud.baselines.features.sift import _normalise
+
+    codes = np.abs(sparse_encode(_normalise(desc), book.atoms, algorithm="omp", n_nonzero_coefs=book.nonzero))
+    out = np.zeros((n, book.size), np.float32)
+    np.maximum.at(out, owner - 1, codes.astype(np.float32))
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+
+
+@pytest.mark.parametrize(("k", "grid", "pooling"), [(64, "former", "sklearn"), (1000, "former", "sklearn"),
+                                                    (64, "reference", "batched"), (1000, "reference", "batched")])
+def test_region_and_pair_features_640x480(benchmark, frame640, k, grid, pooling):
+    frame, ann, intr = frame640
+    regions, _ = region_map(ann.labels, ann.instances)
+    scene = analyse_frame(frame, intr)
+    step, size = (12, 16) if grid == "former" else (10, 40 / 6)
+    book = _book(k)
+
+    def run():
+        ff = frame_features(frame.rgb, regions, scene, sift_step=step, sift_size=size)
+        if pooling == "sklearn":
+            bag = _sklearn_pool(book, ff.sift_owner, ff.sift_desc, ff.n_regions)
+        else:
+            bag = book.pool(ff.sift_owner, ff.sift_desc, ff.n_regions)
+        return ff, bag
+
+    ff, bag = benchmark.pedantic(run, rounds=3, iterations=1)
+    benchmark.extra_info.update(descriptors=int(len(ff.sift_desc)), atoms=k)
+    assert bag.shape == (ff.n_regions, k)
+
+
+@pytest.mark.parametrize("prune", [True, False])
+@pytest.mark.parametrize("exclusive", [True, False])
+def test_support_lp_60_regions_pruning(benchmark, prune, exclusive):
+    problem = _problem(60)
+    coef = coefficients(problem, EnergyWeights(hidden_floor_exclusive=exclusive))
+
+    def run():
+        return solve_lp(build_lp(coef, prune=prune))
+
+    benchmark.pedantic(run, rounds=3, iterations=1)

@@ -265,7 +265,8 @@ TABLES: tuple[TableSpec, ...] = (
          ColumnSpec("G. T.", "structure_mean_class_accuracy", group="Mean Class", config=GT),
          ColumnSpec("Seg.", "structure_mean_class_accuracy", group="Mean Class", config=SEG)),
         (_same("Classifier", "structure-classifier", 4), _same("Energy Min (LP)", "structure-lp", 4)),
-        caption="Structure-class accuracy (%): overall and mean of the confusion-matrix diagonal."),
+        caption="Structure-class accuracy (%): overall and mean of the confusion-matrix diagonal. "
+                "The thesis prints this table as Figure 7.3."),
     TableSpec(
         "8.1", "Evaluating single frame scene completion", "8.5.2", "extent", ("Algorithm",),
         (ColumnSpec("Accuracy", "completion_accuracy"),),

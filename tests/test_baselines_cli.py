@@ -15,6 +15,7 @@ from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
 from nyud.camera import CameraParams
 from nyud.cli import main
 from nyud.errors import InputFormatError, UserError
+from nyud.regions import region_map
 from tests.baseline_fixtures import ConstantConfig, ConstantStructure
 
 BUILTIN = ("support-image-plane-rules", "support-structure-class-rules", "support-classifier", "support-lp",
@@ -237,9 +238,9 @@ def test_tables_render_from_results(tmp_path):
         {"summary": {"frames": 4, "lp_tight_frames": 3, "lp_tight_fraction": 0.75}, "frames": {}}))
     assert tables_main([str(tmp_path), "-o", str(tmp_path / "t.md")]) == 0
     text = (tmp_path / "t.md").read_text()
-    assert "| Energy Min (LP) | 75.9 | 72.6 |" in text
-    assert "| Classifier | 50.0 | 25.0 |" in text
-    assert "| Image Plane Rules | n/a | n/a |" in text
+    assert "| Energy Min (LP) | 75.9 | 72.6 | — | — |" in text
+    assert "| Classifier | 50.0 | — | 25.0 | — |" in text
+    assert "No results yet for: support-image-plane-rules" in text
     assert "tight (integral optimum) in 3/4" in text and "toy@1.0.0" in text
 
 
@@ -257,3 +258,50 @@ def test_parallel_feature_extraction_fills_the_cache(tmp_path):
     assert len(list(tmp_path.rglob("*.pkl"))) == 3
     model.fit(train)
     assert model.cache.hits == 3            # every frame came from the cache (the one miss is the D_s memo)
+
+
+def test_segmentation_columns_through_an_instance_submission(toy_store, tmp_path):
+    """Support predicted on a segmentation (an instance submission's PNGs) is scored as the
+    Segmentation column; when the segmentation is the ground-truth regions themselves (ids
+    shuffled), the ground truth transfers one to one and the score equals the GT column's."""
+    import cv2
+
+    from nyud.baselines.segments import read_segments, renumber
+    from nyud.store import DatasetStore
+
+    ds = DatasetStore(toy_store).open("toy", "1.0.0")
+    test_ids = ds.splits["default"]["test"]
+    seg = tmp_path / "seg"
+    for k, fid in enumerate(test_ids):
+        ann = ds.read_annotation(fid)
+        regions, _ = region_map(ann.labels, ann.instances)
+        shuffled = np.where(regions > 0, (regions * 7 + 3 + k) % 65000, 0).astype(np.uint16)
+        (seg / fid).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(seg / f"{fid}.png"), shuffled)
+    (seg / "manifest.json").write_text(json.dumps({"method": "gt-as-segmentation", "task": "instance",
+                                                   "dataset": "toy@1.0.0", "split": "test"}))
+    maps = read_segments(seg, test_ids)
+    for fid in test_ids:
+        assert set(np.unique(maps[fid])) - {0} == set(range(1, int(maps[fid].max()) + 1))
+    assert renumber(np.array([[0, 9], [4, 9]])).tolist() == [[0, 2], [1, 2]]
+
+    model = tmp_path / "lp.zip"
+    common = ["--store", str(toy_store)]
+    assert main(["--quiet", "baseline", "fit", "support-lp", "--dataset", "toy@1.0.0", "--set", "sift_atoms=8",
+                 "-o", str(model), *common]) == 0
+    scores = {}
+    for column, extra in (("gt", []), ("seg", ["--segmentation", str(seg)])):
+        sub = tmp_path / f"sub-{column}"
+        assert main(["--quiet", "baseline", "predict", "support-lp", "--model", str(model), "--dataset",
+                     "toy@1.0.0", "-o", str(sub), *extra, *common]) == 0
+        manifest = json.loads((sub / "manifest.json").read_text())
+        assert manifest.get("regions", "ground-truth") == ("segmentation" if column == "seg" else "ground-truth")
+        out = tmp_path / f"{column}.json"
+        assert main(["--quiet", "score", str(sub), "--store", str(toy_store), "-o", str(out)]) == 0
+        result = json.loads(out.read_text())
+        assert result["regions"] == ("segmentation" if column == "seg" else "ground-truth")
+        scores[column] = result["metrics"]
+    assert scores["seg"]["support_type_agnostic"] == pytest.approx(scores["gt"]["support_type_agnostic"])
+    assert scores["seg"]["support_type_aware"] == pytest.approx(scores["gt"]["support_type_aware"])
+    with pytest.raises(UserError):
+        read_segments(tmp_path / "nowhere", test_ids)

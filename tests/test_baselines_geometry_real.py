@@ -74,3 +74,13 @@ def test_real_frame_floor_table_top_and_wall(real_scene):
     assert len(s.walls) >= 1
     for normal, _ in s.walls:
         assert abs(normal[2]) < 0.1                                 # walls are vertical
+
+
+def test_block_widths_shrink_with_the_image():
+    from nyud.baselines.geometry.scene import scaled_block_widths
+
+    f = 518.8579
+    assert scaled_block_widths((1, 3, 6, 9), f) == (1, 3, 6, 9)
+    assert scaled_block_widths((1, 3, 6, 9), 2 * f) == (1, 3, 6, 9)
+    assert scaled_block_widths((1, 3, 6, 9), f / 2) == (1, 2, 3, 4)
+    assert scaled_block_widths((1, 3, 6, 9), f / 4) == (1, 2)

@@ -42,6 +42,10 @@ class GeometryConfig:
     normal_method: str = "local-planes"
     block_widths: tuple[int, ...] = REFERENCE_BLOCK_WIDTHS
     rel_depth_thresh: float = REFERENCE_REL_DEPTH_THRESH
+    #: the focal length (pixels) the block widths are given for: the reference's 640x480 NYU
+    #: frames (fx = 518.86). With a shorter focal length (a downscaled frame) they shrink in
+    #: proportion, so the stencil spans the same angle; a crop keeps them
+    block_widths_for_focal: float = 518.8579
     normal_window: int = 9
     #: point-to-plane inlier distance (metres) when ``plane_distance_per_metre`` is None
     plane_distance: float = 0.03
@@ -121,6 +125,15 @@ class SceneGeometry:
         return geos, index
 
 
+def scaled_block_widths(widths: tuple[int, ...], focal: float, reference_focal: float = 518.8579
+                        ) -> tuple[int, ...]:
+    """Block widths for a camera of focal length ``focal`` (pixels), given for
+    ``reference_focal`` (never enlarged; at least 1, duplicates merged): ``[1 3 6 9]`` at the
+    NYU frames' focal length is ``[1 2]`` at a quarter of it."""
+    scale = min(1.0, focal / reference_focal)
+    return tuple(sorted({max(1, int(round(b * scale))) for b in widths}))
+
+
 def is_room_boundary(plane: Plane, points: np.ndarray, tolerance: np.ndarray, shape: tuple[int, int], *,
                      coverage: float = 0.9, min_columns: float = 0.02) -> bool:
     """Whether a plane bounds the room: nothing is seen behind it over enough image columns.
@@ -176,7 +189,8 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
     if config.normal_method == "box":
         normals = estimate_normals(points, config.normal_window)
     else:
-        normals, _ = local_plane_normals(points, config.block_widths, config.rel_depth_thresh)
+        widths = scaled_block_widths(config.block_widths, intrinsics.fx, config.block_widths_for_focal)
+        normals, _ = local_plane_normals(points, widths, config.rel_depth_thresh)
     alignment = align_to_room(normals, accel, camera=camera, rng=rng)
     room_points = alignment.to_room(points).astype(np.float32)
     room_normals = alignment.to_room(normals).astype(np.float32)

@@ -7,9 +7,10 @@
 
 ``predict`` writes a submission for ``nyud score`` (docs/ARCHITECTURE.md, "Submissions").
 Region tasks (support, structure) are predicted on the ground-truth regions of each frame
-(``nyud.regions.region_map(labels, instances)``). ``--cache DIR`` (default ``$NYUD_CACHE``)
+(``nyud.regions.region_map(labels, instances)``), or with ``--segmentation SUBMISSION`` on an
+instance submission's segments (the Segmentation columns of Tables 7.3/7.4). ``--cache DIR`` (default ``$NYUD_CACHE``)
 shares per-frame features between methods; ``--workers N`` / ``--scheduler ADDRESS`` extract
-them on dask first.
+them on dask first and predict frame-parallel on dask.
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ def register(subparsers) -> None:
                    help="submission folder (or .zip) to write")
     p.add_argument("--diagnostics", type=Path, default=None,
                    help="also write per-frame diagnostics (e.g. LP tightness) to this JSON file")
+    p.add_argument("--segmentation", type=Path, default=None, metavar="SUBMISSION",
+                   help="region tasks: predict on this instance submission's segments (the "
+                        "Segmentation columns of Tables 7.3/7.4) instead of the ground-truth regions")
     _common(p)
     p.set_defaults(func=run_predict)
 
@@ -140,9 +144,18 @@ def run_predict(args) -> int:
     ref = parse_dataset_ref(args.dataset)
     split = open_split(store_root(args), ref.name, ref.version, args.split, args.split_set)
     t0 = time.perf_counter()
-    _prefetch(model, split, args)
-    predictions = predict_split(model, split)
-    summary = write_submission(args.output, model, split, predictions)
+    segments = None
+    if args.segmentation is not None:
+        from nyud.baselines.segments import read_segments
+
+        segments = read_segments(args.segmentation, split.frame_ids)
+        if hasattr(model, "region_source"):
+            model.region_source = "segmentation"
+    else:
+        _prefetch(model, split, args)
+    predictions = predict_split(model, split, segments=segments, workers=args.workers, scheduler=args.scheduler)
+    summary = write_submission(args.output, model, split, predictions, segments=segments,
+                               segmentation=str(args.segmentation) if args.segmentation else None)
     if args.diagnostics:
         write_diagnostics(args.diagnostics, predictions)
     extra = ""
