@@ -54,7 +54,6 @@ from nyud.errors import UserError, ValidationError
 from nyud.progress import track
 from nyud.records import Frame
 
-
 #: ``--set`` overrides of the support methods per protocol preset (``nyud reproduce --preset``):
 #: the benchmark runs the defaults (the reference's K = 1000 SIFT atoms); the demo, whose stage
 #: has about two minutes, learns 64 atoms, and its tables say so
