@@ -304,6 +304,10 @@ def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submi
                 except NoDrawing as why:
                     skipped.append((f"{name} {frame_id}", str(why)))
                     continue
+                except Exception as exc:  # noqa: BLE001 - a broken drawer never breaks the page
+                    skipped.append((f"{name} {frame_id}", f"drawer {drawer.name} failed: "
+                                                          f"{type(exc).__name__}: {exc}"))
+                    continue
                 if not has_legend(figure):
                     skipped.append((f"{name} {frame_id}", f"drawer {drawer.name} made a figure without a legend"))
                     continue

@@ -1,10 +1,9 @@
 #!/usr/bin/env bash
-# Extract the labelled frames: sync, select (frames with a LabelMe file), register, write.
-# Registration uses the default camera (the NYU V2 calibration, which the synthetic rig uses),
-# so the frames line up with the synthetic ground truth; $DEMO/camera.json is the estimate.
+# Extract (run by `nyud reproduce` in stage 10): sync, select the frames that have a LabelMe
+# file, register, write. Registration uses the default camera (the NYU V2 calibration, which the
+# synthetic rig uses), so the frames line up with the synthetic ground truth; $DEMO/camera.json
+# is the estimate. This stage prints what the extraction did.
 set -euo pipefail
-$NYUD --quiet extract "$DEMO/synth/scenes" -o "$DEMO/frames" \
-    --select "labelled:$DEMO/synth/labelme" --workers 2
 $PY - "$DEMO/frames/extract-report.json" <<'PY'
 import json, sys
 t = json.load(open(sys.argv[1]))["totals"]

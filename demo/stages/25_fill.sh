@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
-# Stage 25 (registration): fill the depth holes of the registered frames with the colorization
-# method (what the NYU labelled set's `depths` are), then draw one frame: RGB, measured
+# Stage 25 (registration): the depth holes of the registered frames were filled of the registered frames with the colorization
+# method by `nyud reproduce` (what the NYU labelled set's `depths` are); draw one frame: RGB, measured
 # (registered) depth, and the filled depth of both methods, with their error inside the holes
 # against the synthetic truth. Budget 60 s.
 set -euo pipefail
-rm -rf "$DEMO/frames-filled"
-$NYUD --quiet fill "$DEMO/frames" -o "$DEMO/frames-filled" --method colorization --workers 2
+# (the filling itself was run by `nyud reproduce` in stage 10)
 mkdir -p "$DEMO/figures"
 FIG="$("$PY" - "$DEMO" <<'PY'
 import json

@@ -7,8 +7,13 @@
 # set: at least 97.9 % per frame, mean 99.0 %, of labelled pixels agree with the truth; every wrong
 # pixel within 5 px of a true boundary; no object lost, all 468 support relations kept).
 ANN="$DEMO/annotations"
-"$NYUD" --quiet labelme import "$DEMO/synth/labelme" --support "$DEMO/synth/support" -o "$ANN" \
-    2> "$DEMO/labelme-import-problems.txt" | tee "$DEMO/labelme-import.txt"
+# (the import itself was run by `nyud reproduce` in stage 10: $ANN/import-report.json)
+"$PY" - "$ANN/import-report.json" <<'PY' | tee "$DEMO/labelme-import.txt"
+import json, sys
+report = json.load(open(sys.argv[1]))
+# the summary line of the import, and where its warnings are listed one by one
+print(f"   labelme import: {report['summary']}; every problem is listed in {sys.argv[1]} ('problems')")
+PY
 "$NYUD" --quiet support validate "$ANN" | tee -a "$DEMO/labelme-import.txt"
 "$NYUD" --quiet support export "$ANN" -o "$DEMO/support_labels.mat" | tee -a "$DEMO/labelme-import.txt"
 

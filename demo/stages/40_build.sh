@@ -1,6 +1,6 @@
 # Build: the annotated, hole-filled frames + annotations (with support relations) become the
 # versioned dataset synthetic@1.0.0, with three kinds of split sets (scene-disjoint default,
-# train/val/test thirds, ten random scene-level 60/40 splits as in NYU V1).
+# train/val/test thirds, random scene-level 60/40 splits as in NYU V1: 2 in the demo preset).
 FRAMES="$DEMO/frames-filled"
 if [ ! -d "$FRAMES" ]; then
     # without the fill stage the frames have no in-painted depth; the export then writes
@@ -9,27 +9,27 @@ if [ ! -d "$FRAMES" ]; then
     FRAMES="$DEMO/frames"
     touch "$DEMO/.build-unfilled"
 fi
-CONFIG="$DEMO/split-config.json"
-cat > "$CONFIG" <<'JSON'
-{"seed": 0,
- "sets": [{"name": "default", "kind": "scene-disjoint", "train": 0.6},
-          {"name": "thirds", "kind": "thirds"},
-          {"name": "random", "kind": "random", "count": 10, "train": 0.6, "by": "scene"}]}
-JSON
-"$NYUD" --quiet build --frames "$FRAMES" --annotations "$DEMO/annotations" \
-    --name synthetic --version 1.0.0 --splits "$CONFIG" | tee "$DEMO/build.txt"
+CONFIG="$DEMO/split-config.json"   # written by `nyud reproduce`
+# synthetic@1.0.0 itself was built by `nyud reproduce` (stage 10) from $CONFIG
+"$NYUD" --quiet versions synthetic | tee "$DEMO/build.txt"
 "$NYUD" --quiet split synthetic@1.0.0 --splits "$CONFIG" -o "$DEMO/splits.json" > /dev/null
 
-# The rules at work (both are refused with exit 2 and leave the store unchanged):
+# The rules at work: two deliberate mistakes, both refused with exit 2, the store unchanged.
 REFUSED="$DEMO/build-refusals.txt"
 : > "$REFUSED"
-# 1. rebuilding the same inputs as 1.0.1: nothing changed, no new version
+EXTENTS=()
+[ -d "$DEMO/synth/extents" ] && EXTENTS=(--extents "$DEMO/synth/extents")
+# 1. rebuilding the same inputs as 1.0.1: nothing changed, so there is no new version
 if "$NYUD" --quiet build --frames "$FRAMES" --annotations "$DEMO/annotations" \
-    --name synthetic --version 1.0.1 --splits "$CONFIG" 2>> "$REFUSED"; then
+    --name synthetic --version 1.0.1 --splits "$CONFIG" "${EXTENTS[@]}" 2> "$DEMO/.refusal"; then
     echo "build: a no-change rebuild was accepted (it must be refused)" >&2; exit 1
 fi
+sed 's/^/refused (expected: the same inputs are the same version, no 1.0.1): /' "$DEMO/.refusal" | tee -a "$REFUSED"
 # 2. a frame-level random split puts one scene in train and test
 echo '{"sets": [{"name": "default", "kind": "random", "train": 0.6}]}' > "$DEMO/leaky-split.json"
-"$NYUD" --quiet split synthetic@1.0.0 --splits "$DEMO/leaky-split.json" 2>> "$REFUSED" > /dev/null || true
-sed 's/^/refused: /' "$REFUSED"
+if "$NYUD" --quiet split synthetic@1.0.0 --splits "$DEMO/leaky-split.json" 2> "$DEMO/.refusal" > /dev/null; then
+    echo "split: a leaky split was accepted (it must be refused)" >&2; exit 1
+fi
+sed 's/^/refused (expected: frames of one scene in train and test leak): /' "$DEMO/.refusal" | tee -a "$REFUSED"
+rm -f "$DEMO/.refusal"
 echo "dataset build:           $DEMO/build.txt (synthetic@1.0.0; splits: $DEMO/splits.json; refusals: $REFUSED)" >> "$DEMO/OUTPUTS.txt"

@@ -8,7 +8,7 @@ if [ -e "$DEMO/.build-unfilled" ]; then UNFILLED="--allow-unfilled"; fi
 "$NYUD" --quiet export synthetic@1.0.0 --format png -o "$OUT/png"
 "$NYUD" --quiet export synthetic@1.0.0 --format coco -o "$OUT/coco"
 "$PY" - "$OUT" > "$OUT/check.txt" <<'PY'
-import sys
+import contextlib, io, sys
 import h5py, numpy as np, scipy.io
 from pycocotools.coco import COCO
 out = sys.argv[1]
@@ -24,7 +24,8 @@ s = scipy.io.loadmat(f"{out}/nyu-mat/splits.mat")
 print(f"splits.mat: trainNdxs {s['trainNdxs'].shape} {s['trainNdxs'].dtype}, testNdxs {s['testNdxs'].shape}")
 sup = scipy.io.loadmat(f"{out}/nyu-mat/support_labels.mat")["supportLabels"]
 print(f"support_labels.mat: {sup.shape[0]} images, {sum(c.shape[0] for c in sup.ravel())} rows")
-coco = COCO(f"{out}/coco/annotations/instances_all.json")
+with contextlib.redirect_stdout(io.StringIO()):   # pycocotools prints progress chatter
+    coco = COCO(f"{out}/coco/annotations/instances_all.json")
 print(f"coco: {len(coco.getImgIds())} images, {len(coco.getAnnIds())} instance masks, {len(coco.getCatIds())} categories")
 PY
 cat "$OUT/check.txt"
@@ -35,6 +36,8 @@ echo "exports:                 $OUT/{nyu-mat,png,coco} (read back: $OUT/check.tx
 # A new version of the re-imported dataset with other splits: a patch change, checked against
 # its parent, its CHANGELOG written from the diff (in the scratch store, so synthetic@1.0.0
 # stays the latest version of the main store).
+echo "   re-import as 1.0.1 with other split sets (train/val/test thirds instead of the .mat's"
+echo "   train/test): same frames and labels, only the splits change, so the rules make it a patch version"
 "$NYUD" --quiet split synthetic-from-mat@1.0.0 --splits thirds --new-version 1.0.1 \
     --store "$DEMO/reimport-store" | tail -n 1 | tee -a "$OUT/check.txt"
 head -n 8 "$DEMO/reimport-store/synthetic-from-mat/1.0.1/CHANGELOG.md" | cut -c1-160 >> "$OUT/check.txt"

@@ -32,7 +32,8 @@ def _regions_and_truth(view: FrameView):
     else:
         regions, _ = region_map(annotation.labels, annotation.instances,
                                 int(options.get("min_region_pixels", 0)))
-    lut = label_structure_table(annotation.names, options.get("structure_mapping"))
+    mapping = options.get("structure_mapping")  # a dict of name -> class, or the default's name
+    lut = label_structure_table(annotation.names, mapping if isinstance(mapping, dict) else None)
     return regions, region_structure_classes(regions, annotation.labels, lut)
 
 

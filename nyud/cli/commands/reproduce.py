@@ -1,0 +1,54 @@
+"""``nyud reproduce``: the whole benchmark (or the demo) in one resumable command.
+
+    nyud reproduce --preset demo|benchmark [--workers N | --scheduler ADDRESS] [-o DIR]
+    nyud reproduce --dataset NAME@VERSION [--store ROOT] [-o DIR]
+
+See :mod:`nyud.reproduce` and docs/leaderboard.md ("One command to reproduce").
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from nyud.cli.common import add_store_argument, default_store_root
+
+
+def register(subparsers) -> None:
+    from nyud.reproduce import PRESETS
+
+    parser = subparsers.add_parser(
+        "reproduce", help="synthesise/build, run every baseline with its table's protocol, regenerate the page",
+        description="With --preset: synthesise the rooms, extract, fill, import and build the dataset "
+                    "version; with --dataset: use a version already in the store (e.g. the official "
+                    ".mat imported with `nyud import nyu-mat`). Then fit, predict and score every "
+                    "registered baseline with its leaderboard table's protocol (ten random 60/40 "
+                    "splits for Tables 4.1-4.3, equal train/val/test thirds for Table 5.3, the "
+                    "80/80 shapes for Figure 8.4, the default split elsewhere) and regenerate tables, "
+                    "plots and page. Resumable: finished steps whose inputs are unchanged (by "
+                    "content hash) are skipped.")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--preset", choices=sorted(PRESETS), help="synthetic dataset size to build")
+    what.add_argument("--dataset", metavar="NAME@VERSION", help="an existing dataset version")
+    parser.add_argument("-o", "--output", type=Path, default=Path("reproduce-output"), metavar="DIR",
+                        help="work and output folder (default: reproduce-output); rerunning resumes")
+    how = parser.add_mutually_exclusive_group()
+    how.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                     help="local dask worker processes (default: the number of CPUs)")
+    how.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="a running dask scheduler, e.g. tcp://host:8786 (workers must see DIR)")
+    parser.add_argument("--methods", nargs="+", default=None, metavar="NAME",
+                        help="only these registered baselines (default: every one)")
+    add_store_argument(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from nyud.reproduce import reproduce
+
+    store = args.store
+    if store is None and args.dataset is not None:
+        store = default_store_root()
+    done = reproduce(args.output, preset=args.preset, dataset=args.dataset, workers=max(1, args.workers),
+                     scheduler=args.scheduler, store_root=store, methods=args.methods)
+    return 1 if done.failed else 0
