@@ -146,14 +146,48 @@ def _figure(width: float = 8.0, height: float = 4.5):
     return figure, figure.add_subplot()
 
 
-def _bars(ax, labels: Sequence[str], series: Sequence[tuple[str, Sequence[float]]]) -> None:
+def _bars(ax, labels: Sequence[str], series: Sequence[tuple], *, value_labels: bool = True) -> None:
+    """Grouped bars; ``series`` items are ``(name, values)`` or ``(name, values, errors)``
+    (errors: std over split sets, drawn as error bars where given). Each bar carries its value."""
     count = max(len(series), 1)
     width = 0.8 / count
     x = np.arange(len(labels))
-    for i, (name, values) in enumerate(series):
-        ax.bar(x + (i - (count - 1) / 2) * width, values, width, label=name)
+    small = len(labels) * count > 24
+    for i, item in enumerate(series):
+        name, values = item[0], np.asarray(item[1], dtype=float)
+        errors = np.asarray(item[2], dtype=float) if len(item) > 2 and item[2] is not None else None
+        if errors is not None and not np.any(np.isfinite(errors)):
+            errors = None
+        bars = ax.bar(x + (i - (count - 1) / 2) * width, values, width, label=name,
+                      yerr=None if errors is None else np.nan_to_num(errors), capsize=3 if errors is not None else 0)
+        if value_labels:
+            ax.bar_label(bars, labels=["" if not np.isfinite(v) else f"{v:.1f}" for v in values],
+                         fontsize=6 if small else 7, padding=2, rotation=90 if small else 0)
     ax.set_xticks(x, labels, rotation=45 if len(labels) > 6 else 0, ha="right" if len(labels) > 6 else "center")
     ax.grid(axis="y", alpha=0.3)
+    ax.margins(y=0.12)  # room above the tallest bar for its value label
+
+
+def _legend_outside(figure, ax, **kwargs) -> None:
+    """The legend beside the axes, never over the data."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        figure.legend(handles, labels, loc="outside right upper", fontsize="small", **kwargs)
+
+
+def _integer_axis(axis) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    axis.set_major_locator(MaxNLocator(integer=True))
+
+
+def _stats(results: Sequence, method: str, task: str, metric: str, config: dict | None = None):
+    """``(mean, std or nan, n)`` of a metric over the split sets (latest result of each)."""
+    values = [r.metrics[metric] for r in _chosen(results, method, task, config)
+              if isinstance(r.metrics.get(metric), int | float) and math.isfinite(r.metrics[metric])]
+    if not values:
+        return np.nan, np.nan, 0
+    return float(np.mean(values)), float(np.std(values, ddof=1)) if len(values) > 1 else np.nan, len(values)
 
 
 def plot_per_class_improvement(results: Sequence):
@@ -168,10 +202,10 @@ def plot_per_class_improvement(results: Sequence):
     figure, ax = _figure()
     _bars(ax, _class_names(results, BASELINE_45, len(base)), series)
     ax.axhline(0, color="black", linewidth=0.8)
-    ax.set_title("Per-class improvement over RGB-SIFT (S_RGB) + CRF (thesis Fig. 4.5)")
+    ax.set_title("Per-class improvement over RGB-SIFT (S_RGB) + CRF\n(thesis Fig. 4.5)", fontsize=10)
     ax.set_xlabel("class")
     ax.set_ylabel("class accuracy gain (percentage points)")
-    ax.legend()
+    _legend_outside(figure, ax)
     return figure
 
 
@@ -189,10 +223,11 @@ def plot_per_class_accuracy(results: Sequence):
     _bars(ax, _class_names(results, methods[0], size),
           [(m, _vector(results, m, "per_class_accuracy") * 100) for m in methods])
     ax.set_ylim(0, 100)
-    ax.set_title("Per-class accuracy of semantic segmentation methods")
+    ax.set_ylim(0, 110)
+    ax.set_title("Per-class accuracy of semantic segmentation methods", fontsize=10)
     ax.set_xlabel("class")
     ax.set_ylabel("class accuracy (%)")
-    ax.legend(fontsize="small")
+    _legend_outside(figure, ax)
     return figure
 
 
@@ -223,7 +258,7 @@ def plot_confusion(results: Sequence, method: str, *, task: str = "semantic", ke
             for j in range(size):
                 ax.text(j, i, f"{percent[i, j]:.0f}", ha="center", va="center", fontsize=7,
                         color="white" if percent[i, j] < 50 else "black")
-    ax.set_title(f"{'Structure-class c' if task == 'structure' else 'C'}onfusion matrix: {method}")
+    ax.set_title(f"{'Structure-class c' if task == 'structure' else 'C'}onfusion matrix\n{method}", fontsize=10)
     ax.set_xlabel("predicted class")
     ax.set_ylabel("ground-truth class")
     figure.colorbar(image, ax=ax, label="% of ground-truth pixels")
@@ -242,10 +277,11 @@ def plot_coverage_features(results: Sequence):
           [("weighted", [np.nan if r[1] is None else r[1] * 100 for r in rows]),
            ("unweighted", [np.nan if r[2] is None else r[2] * 100 for r in rows])])
     ax.set_ylim(0, 100)
-    ax.set_title("Greedy tree inference by feature set (thesis Fig. 5.3)")
+    ax.set_ylim(0, 110)
+    ax.set_title("Greedy tree inference by feature set\n(thesis Fig. 5.3)", fontsize=10)
     ax.set_xlabel("features")
     ax.set_ylabel("coverage (%)")
-    ax.legend(title="coverage")
+    _legend_outside(figure, ax, title="coverage")
     return figure
 
 
@@ -263,11 +299,12 @@ def plot_cub_per_stage(results: Sequence):
         if coverage is not None:
             ax.plot(coverage[0], coverage[1] * 100, marker="s", linestyle="--",
                     label=f"{method}: weighted coverage")
-    ax.set_title("Coverage upper bound per merging stage (thesis Fig. 5.4)")
+    ax.set_title("Coverage upper bound per merging stage\n(thesis Fig. 5.4)", fontsize=10)
     ax.set_xlabel("merging stage")
+    _integer_axis(ax.xaxis)
     ax.set_ylabel("weighted score (%)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
+    _legend_outside(figure, ax)
     return figure
 
 
@@ -290,11 +327,11 @@ def plot_cub_vs_regions(results: Sequence, per_image_of: Callable[[int], dict]):
     figure, ax = _figure(7.0, 4.5)
     for method, mean, std, cub in points:
         ax.errorbar(mean, cub, xerr=std, fmt="o", capsize=4, label=method)
-    ax.set_title("Coverage upper bound vs number of regions")
-    ax.set_xlabel("regions per image (mean ± std)")
+    ax.set_title("Coverage upper bound vs number of regions", fontsize=10)
+    ax.set_xlabel("regions per image (mean ± std over images)")
     ax.set_ylabel("weighted CUB (%)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
+    _legend_outside(figure, ax)
     return figure
 
 
@@ -307,11 +344,12 @@ def plot_boundary_band_error(results: Sequence):
     figure, ax = _figure(7.0, 4.5)
     for method, (x, y) in curves:
         ax.plot(x, y * 100, marker="o", label=method)
-    ax.set_title("Boundary-band error vs band width (thesis Fig. 8.4)")
+    ax.set_title("Boundary-band error vs band width (thesis Fig. 8.4)", fontsize=10)
     ax.set_xlabel("width of the evaluation band (pixels)")
+    _integer_axis(ax.xaxis)
     ax.set_ylabel("pixel classification error (%)")
     ax.grid(alpha=0.3)
-    ax.legend()
+    _legend_outside(figure, ax)
     return figure
 
 
@@ -320,27 +358,29 @@ def plot_task_summary(results: Sequence, task: str):
     metrics = SUMMARY_METRICS[task]
     variants = [("", {"regions": "ground_truth"}), (" (segmentation)", {"regions": "segmentation"})]
     labels, series_values = [], {label: [] for label, _ in metrics}
+    series_errors = {label: [] for label, _ in metrics}
     for method in dict.fromkeys(r.method for r in results if r.task == task):
         for suffix, config in variants:
-            chosen = _chosen(results, method, task, config)
-            values = {label: [r.metrics[key] for r in chosen if isinstance(r.metrics.get(key), int | float)]
-                      for label, key in metrics}
-            if not any(values.values()):
+            stats = {label: _stats(results, method, task, key, config) for label, key in metrics}
+            if not any(n for _, _, n in stats.values()):
                 continue
-            labels.append(method + suffix)
+            n = max(n for _, _, n in stats.values())
+            labels.append(f"{method}{suffix}\n(n = {n})")
             for label, _ in metrics:
-                series_values[label].append(np.mean(values[label]) * 100 if values[label] else np.nan)
+                mean, std, _n = stats[label]
+                series_values[label].append(mean * 100)
+                series_errors[label].append(std * 100)
     if not labels:
         raise NoData(f"no {task} result has " + " or ".join(key for _, key in metrics))
     figure, ax = _figure(max(6.5, 1.1 * len(labels) + 3), 4.8)
-    _bars(ax, labels, [(label, values) for label, values in series_values.items()])
+    _bars(ax, labels, [(label, values, series_errors[label]) for label, values in series_values.items()])
     if len(labels) <= 6:
         ax.tick_params(axis="x", labelrotation=20)
-    ax.set_ylim(0, 100)
-    ax.set_title(f"{task.capitalize()} results per method")
-    ax.set_xlabel("method")
+    ax.set_ylim(0, 110)
+    ax.set_title(f"{task.capitalize()} results per method", fontsize=10)
+    ax.set_xlabel("method (n = split sets averaged; error bars ± std where n > 1)")
     ax.set_ylabel("accuracy / score (%)")
-    ax.legend(title="metric")
+    _legend_outside(figure, ax, title="metric")
     return figure
 
 

@@ -39,7 +39,7 @@ def test_per_class_improvement_is_difference_in_points_averaged_over_splits(stor
     assert bar_heights(ax) == pytest.approx([10.0, 10.0, 0.0])
     assert [t.get_text() for t in ax.get_xticklabels()] == ["wall", "floor", "bed"]
     assert "percentage points" in ax.get_ylabel() and "Fig. 4.5" in ax.get_title()
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["semantic-rgbd-sift-3d-prior-crf"]
+    assert [t.get_text() for t in figure.legends[0].get_texts()] == ["semantic-rgbd-sift-3d-prior-crf"]
 
 
 def test_per_class_improvement_needs_the_baseline(store):
@@ -130,5 +130,31 @@ def test_task_summary_splits_by_the_top_level_region_source(store):
                           regions="segmentation"))
     figure = plots.plot_task_summary(store.results(), "support")
     ax = figure.axes[0]
-    assert [t.get_text() for t in ax.get_xticklabels()] == ["support-lp", "support-lp (segmentation)"]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["support-lp\n(n = 1)", "support-lp (segmentation)\n(n = 1)"]
     assert sorted(bar_heights(ax)) == pytest.approx([40.0, 50.0, 60.0, 80.0])
+
+
+def test_plot_polish_integer_ticks_value_labels_legend_outside(store):
+    """Integer quantities get integer ticks, bars carry their values, legends sit beside the
+    axes (never over the data), titles fit, error bars where a value is a mean over split sets."""
+    store.add(make_result("extent-a", "extent", per_image={}, metrics={"boundary_band_error": {"1": 0.3, "5": 0.2, "10": 0.1}}))
+    figure = plots.plot_boundary_band_error(store.results())
+    ax = figure.axes[0]
+    ticks = [t for t in ax.get_xticks() if ax.get_xlim()[0] <= t <= ax.get_xlim()[1]]
+    assert ticks and all(float(t).is_integer() for t in ticks)
+    assert ax.get_legend() is None and len(figure.legends) == 1
+    for i, offset in enumerate((0.0, 0.1)):
+        store.add(make_result("support-x", split_set=f"s{i}",
+                              metrics={"support_type_agnostic": 0.5 + offset, "support_type_aware": 0.4 + offset}))
+    figure = plots.plot_task_summary(store.results(), "support")
+    ax = figure.axes[0]
+    labels = [t.get_text() for t in ax.texts]
+    assert "55.0" in labels and "45.0" in labels  # value labels: the means in per cent
+    assert any("(n = 2)" in t.get_text() for t in ax.get_xticklabels())
+    caps = [line for line in ax.lines if len(line.get_xdata()) == 1 or line.get_marker() == "_"]
+    errorbars = [c for c in ax.collections if c.__class__.__name__ == "LineCollection"]
+    assert errorbars or caps  # ± std over the 2 split sets
+    renderer = figure.canvas.get_renderer() if hasattr(figure.canvas, "get_renderer") else None
+    if renderer is not None:
+        title = ax.title.get_window_extent(renderer)
+        assert title.x0 >= 0 and title.x1 <= figure.bbox.width  # not cut off
