@@ -2,7 +2,7 @@
 # `make demo`: the whole nyud pipeline on the embedded synthetic default.
 # Each stage is one script in demo/stages/, run in name order with these variables set:
 #   NYUD        the nyud command (from .venv)
-#   DEMO        the output folder (default demo-output/), wiped at the start
+#   DEMO        the output folder (default demo-output/), wiped at the start (unless NYUD_DEMO_RESUME=1)
 #   DATASETS    the dataset store root inside it
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,7 +13,13 @@ export NYUD="$PWD/.venv/bin/nyud"
 export PY="$PWD/.venv/bin/python"
 export DATASETS="$DEMO/datasets"
 export NYUD_HOME="$DATASETS"
-rm -rf "${DEMO:?}"/*
+# a fresh demo each time; NYUD_DEMO_RESUME=1 keeps the folder, so `nyud reproduce` skips the
+# steps whose inputs are unchanged (content hashes in $DEMO/reproduce-state.json)
+if [ -z "${NYUD_DEMO_RESUME:-}" ]; then
+    rm -rf "${DEMO:?}"/*
+else
+    rm -f "$DEMO/OUTPUTS.txt"
+fi
 start=$(date +%s)
 for stage in demo/stages/[0-9]*.sh; do
     [ -e "$stage" ] || continue

@@ -484,6 +484,8 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
     tables_report = write_tables(store, root / "tables", dataset=dataset, split=split)
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
                                datasets_root=datasets_root, submissions_root=submissions_root)
+    skipped_file = root / "plots" / "skipped.txt"  # what was not drawn, and why (one per line)
+    write(skipped_file, "".join(f"skipped {name}: {why}\n" for name, why in plots_report.skipped))
     results = store.results(dataset=dataset, split=split)
     tasks = [t for t in TASKS if any(r.task == t for r in results)]
     versions = list(dict.fromkeys((r.dataset, r.dataset_hash) for r in results))

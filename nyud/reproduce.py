@@ -500,7 +500,8 @@ def regenerate(run: Reproduction) -> Path | None:
 
 def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | None = None, workers: int = 1,
               scheduler: str | None = None, store_root: Path | None = None,
-              methods: Sequence[str] | None = None, log: Callable[[str], None] = print) -> Reproduction:
+              methods: Sequence[str] | None = None, log: Callable[[str], None] = print,
+              page: bool = True) -> Reproduction:
     """Run (or resume) a reproduction; returns what ran, what was skipped and the timings."""
     if (preset is None) == (dataset is None):
         raise UserError("give exactly one of --preset and --dataset", field="--preset/--dataset")
@@ -530,7 +531,7 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
             parsed = parse_dataset_ref(ref)
             DatasetStore(run.datasets).open(parsed.name, parsed.version)  # raises the store's message
     run_baselines(run, state, ref)
-    index = regenerate(run)
+    index = regenerate(run) if page else None
     run.timings["total"] = time.perf_counter() - t0
     summary = {"dataset": ref, "preset": None if preset is None else preset.name, "workers": workers, "scheduler": scheduler,
                "timings_s": {k: round(v, 1) for k, v in run.timings.items()},

@@ -7,7 +7,8 @@
 # The demo preset runs a reduced protocol (2 of the 10 random splits of Tables 4.1-4.3) and says
 # so; `nyud reproduce --preset benchmark` is the full one. The later stages explain the steps.
 set -euo pipefail
-"$NYUD" --quiet reproduce --preset demo -o "$DEMO" --workers 2 2>&1 | tee "$DEMO/reproduce.log" \
+# (--no-page: stage 90 writes the page once the other stages have run)
+"$NYUD" --quiet reproduce --preset demo -o "$DEMO" --workers 2 --no-page 2>&1 | tee "$DEMO/reproduce.log" \
     | grep -v -e '^report: ' -e '^wrote '
 {
   echo "reproduce:               $DEMO/reproduce.log (steps, timings: $DEMO/reproduce-summary.json; resumable: $DEMO/reproduce-state.json)"

@@ -1,5 +1,5 @@
 # Leaderboard: regenerate the thesis's tables, the plots and the static page from every result
-# the demo scored (recorded by `nyud score --record --db $DEMO/leaderboard.sqlite` in stage 50).
+# the demo scored (recorded by `nyud score --record --db $DEMO/leaderboard.sqlite` in stage 10).
 DB="$DEMO/leaderboard.sqlite"
 OUT="$DEMO/leaderboard"
 if [ ! -f "$DB" ]; then
@@ -8,16 +8,18 @@ if [ ! -f "$DB" ]; then
     exit 0
 fi
 mkdir -p "$OUT"
-"$NYUD" --quiet leaderboard list --db "$DB"
+"$NYUD" --quiet leaderboard list --db "$DB" > "$OUT/results.txt"
+echo "   $(( $(wc -l < "$OUT/results.txt") - 2 )) recorded results (list, in per cent: $OUT/results.txt)"
 "$NYUD" --quiet leaderboard tables --db "$DB" -o "$OUT/tables" > "$OUT/tables.log"
 sed -n 's/^note: /tables: /p' "$OUT/tables.log"
-"$NYUD" --quiet leaderboard plots --db "$DB" -o "$OUT/plots" > "$OUT/plots.log"
-# one summary line: plots whose methods have no results yet are not drawn (reasons in the log)
-skipped=$(grep -c '^skipped ' "$OUT/plots.log" || true)
+# the page writes the plots too ($OUT/plots); one summary line for the plots without data
+SUBS=()
+[ -d "$DEMO/submissions" ] && SUBS=(--submissions "$DEMO/submissions")   # for the method drawings
+INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" "${SUBS[@]}")"
+skipped=$(grep -c '^skipped ' "$OUT/plots/skipped.txt" || true)
 if [ "$skipped" -gt 0 ]; then
-    echo "plots not drawn (no data yet): $skipped; why, plot by plot: $OUT/plots.log"
+    echo "plots not drawn (no data yet): $skipped; why, plot by plot: $OUT/plots/skipped.txt"
 fi
-INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" ${SUBMISSIONS:+--submissions "$SUBMISSIONS"})"
 echo "leaderboard index page: $INDEX"
 echo "leaderboard tables:      $OUT/tables/README.md (Markdown, LaTeX, CSV)" >> "$DEMO/OUTPUTS.txt"
 echo "leaderboard plots:       $OUT/plots (PNG, SVG)" >> "$DEMO/OUTPUTS.txt"
