@@ -16,6 +16,8 @@ export NYUD_HOME="$DATASETS"
 # a fresh demo each time; NYUD_DEMO_RESUME=1 keeps the folder, so `nyud reproduce` skips the
 # steps whose inputs are unchanged (content hashes in $DEMO/reproduce-state.json)
 if [ -z "${NYUD_DEMO_RESUME:-}" ]; then
+    # dataset versions are read-only (0555 folders): make them writable before removing
+    chmod -R u+w "${DEMO:?}" 2>/dev/null || true
     rm -rf "${DEMO:?}"/*
 else
     rm -f "$DEMO/OUTPUTS.txt"
