@@ -220,6 +220,7 @@ class Reproduction:
     store_root: Path | None = None
     methods: tuple[str, ...] | None = None
     log: Callable[[str], None] = print
+    skip: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
@@ -435,6 +436,14 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
         if unknown:
             raise UserError("no such baseline", field="--methods", expected=f"some of {names}", got=unknown)
         names = [n for n in names if n in run.methods]
+    if run.skip:
+        from fnmatch import fnmatchcase
+
+        left_out = [n for n in names if any(fnmatchcase(n, pattern) for pattern in run.skip)]
+        if left_out:
+            run.notes.append(f"not run here (--skip {' '.join(run.skip)}): {', '.join(left_out)}")
+            run.log(f"reproduce: {run.notes[-1]}")
+        names = [n for n in names if n not in left_out]
     methods = [(n, registry.get(n).task) for n in names]
     if not has_extents:
         lacking = [n for n, task in methods if task == "extent"]
@@ -501,7 +510,7 @@ def regenerate(run: Reproduction) -> Path | None:
 def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | None = None, workers: int = 1,
               scheduler: str | None = None, store_root: Path | None = None,
               methods: Sequence[str] | None = None, log: Callable[[str], None] = print,
-              page: bool = True) -> Reproduction:
+              page: bool = True, skip: Sequence[str] = ()) -> Reproduction:
     """Run (or resume) a reproduction; returns what ran, what was skipped and the timings."""
     if (preset is None) == (dataset is None):
         raise UserError("give exactly one of --preset and --dataset", field="--preset/--dataset")
@@ -514,7 +523,8 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
     warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log)
+    run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log,
+                       skip=tuple(skip))
     state = State(out / STATE_FILE)
     t0 = time.perf_counter()
     if preset is not None:

@@ -7,9 +7,21 @@
 # The demo preset runs a reduced protocol (2 of the 10 random splits of Tables 4.1-4.3) and says
 # so; `nyud reproduce --preset benchmark` is the full one. The later stages explain the steps.
 set -euo pipefail
-# (--no-page: stage 90 writes the page once the other stages have run)
-"$NYUD" --quiet reproduce --preset demo -o "$DEMO" --workers 2 --no-page 2>&1 | tee "$DEMO/reproduce.log" \
-    | grep -v -e '^report: ' -e '^wrote '
+# --no-page: stage 90 writes the page once the other stages have run. --skip: the chapter-5
+# segmentation methods run in their own stage (54) on a reduced protocol that fits the demo's
+# budget; `nyud reproduce --preset benchmark` runs them in full.
+set +o pipefail
+"$NYUD" --quiet reproduce --preset demo -o "$DEMO" --workers 2 --no-page \
+    --skip 'proposals-*' 'instance-greedy-*' 2>&1 | tee "$DEMO/reproduce.log" \
+    | sed -e '/^report: /d' -e '/^wrote /d'
+status=${PIPESTATUS[0]}
+set -o pipefail
+# exit 1 = some baseline jobs failed (each named above); the demo goes on to show the rest
+if [ "$status" -eq 1 ]; then
+    echo "reproduce: some baseline jobs FAILED (named above, logs in $DEMO/logs); the demo goes on"
+elif [ "$status" -ne 0 ]; then
+    exit "$status"
+fi
 {
   echo "reproduce:               $DEMO/reproduce.log (steps, timings: $DEMO/reproduce-summary.json; resumable: $DEMO/reproduce-state.json)"
   echo "synth:                   $DEMO/synth (scenes.json, raw dumps, LabelMe, support, calibration, truth, extents)"

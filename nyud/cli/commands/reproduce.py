@@ -39,6 +39,8 @@ def register(subparsers) -> None:
                      help="a running dask scheduler, e.g. tcp://host:8786 (workers must see DIR)")
     parser.add_argument("--methods", nargs="+", default=None, metavar="NAME",
                         help="only these registered baselines (default: every one)")
+    parser.add_argument("--skip", nargs="+", default=(), metavar="PATTERN",
+                        help="leave out the baselines matching these glob patterns (said in the log)")
     parser.add_argument("--no-page", action="store_true",
                         help="do not regenerate tables, plots and page at the end (`nyud leaderboard html` does)")
     add_store_argument(parser)
@@ -53,5 +55,5 @@ def run(args) -> int:
         store = default_store_root()
     done = reproduce(args.output, preset=args.preset, dataset=args.dataset, workers=max(1, args.workers),
                      scheduler=args.scheduler, store_root=store, methods=args.methods,
-                     page=not args.no_page)
+                     page=not args.no_page, skip=args.skip)
     return 1 if done.failed else 0
