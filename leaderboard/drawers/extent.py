@@ -49,8 +49,9 @@ def draw_extent(view: FrameView):
     if isinstance(errors, dict) and errors:
         key = min(errors, key=lambda k: float(k))
         if isinstance(errors[key], int | float):
-            band = f"; error in the {key} px band {100 * errors[key]:.1f} %"
-    ax.set_title(f"{view.result.method}: support extent, {view.frame_id}{band}", fontsize=9)
+            band = f"\nerror in the {key} px band: {100 * errors[key]:.1f} %"
+    fig.suptitle(f"{view.result.method}: support extent", fontsize=10)
+    ax.set_title(f"{view.frame_id}{band}", fontsize=8)
     legend_below(fig, handles, ncol=2)
     return fig
 
