@@ -96,8 +96,9 @@ class Preset:
 
 
 PRESETS = {
-    # what `make demo` runs: 12 rooms, 3 labelled frames each, 2 random splits (the demo's budget)
-    "demo": Preset("demo", scenes=12, random_splits=2),
+    # what `make demo` runs: 12 rooms, 3 labelled frames each (the demo's budget; its method
+    # stages run reduced protocols on it and say so)
+    "demo": Preset("demo", scenes=12),
     # the full protocol: about 150 rooms, ~450 labelled frames, ten random splits
     "benchmark": Preset("benchmark", scenes=150),
 }

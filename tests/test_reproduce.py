@@ -45,7 +45,10 @@ def test_split_sets_and_the_fallback_is_said():
 
 def test_presets():
     assert PRESETS["benchmark"].random_splits == 10 and PRESETS["benchmark"].reduced is None
-    assert "2 of the thesis's 10 random" in PRESETS["demo"].reduced
+    assert PRESETS["benchmark"].scenes == 150 and PRESETS["demo"].scenes == 12
+    from nyud.reproduce import Preset
+
+    assert "2 of the thesis's 10 random" in Preset("small", scenes=3, random_splits=2).reduced
     assert [s["name"] for s in PRESETS["demo"].splits["sets"]] == ["default", "thirds", "random"]
 
 

@@ -4,15 +4,17 @@
 # fill their depth, import the LabelMe polygons and support relations, build synthetic@1.0.0
 # (with its split sets and the true support extents), then fit, predict and score every
 # registered baseline with its thesis table's protocol and regenerate tables, plots and page.
-# The demo preset runs a reduced protocol (2 of the 10 random splits of Tables 4.1-4.3) and says
-# so; `nyud reproduce --preset benchmark` is the full one. The later stages explain the steps.
+# The method families with their own demo stage run there on reduced protocols (see --skip);
+# `nyud reproduce --preset benchmark` is the full protocol. The later stages explain the steps.
 set -euo pipefail
-# --no-page: stage 90 writes the page once the other stages have run. --skip: the chapter-5
-# segmentation methods run in their own stage (54) on a reduced protocol that fits the demo's
-# budget; `nyud reproduce --preset benchmark` runs them in full.
+# --no-page: stage 90 writes the page once the other stages have run. --skip: the method
+# families that have their own demo stage (support/structure 50, semantic 52, segmentation 54,
+# instances 56, ...) run there, on reduced protocols that fit the demo's budget and say so;
+# here runs every other registered baseline. `nyud reproduce --preset benchmark` runs them all.
+SKIP=('support-*' 'structure-*' 'semantic-*' 'proposals-*' 'instance-*' 'region-features-*')
 set +o pipefail
 "$NYUD" --quiet reproduce --preset demo -o "$DEMO" --workers 2 --no-page \
-    --skip 'proposals-*' 'instance-greedy-*' 2>&1 | tee "$DEMO/reproduce.log" \
+    --skip "${SKIP[@]}" 2>&1 | tee "$DEMO/reproduce.log" \
     | sed -e '/^report: /d' -e '/^wrote /d'
 status=${PIPESTATUS[0]}
 set -o pipefail
