@@ -32,7 +32,8 @@ A.22), whose max-marginals are computed exactly:
 The dual never increases (each star update is an exact block minimisation of 6.16). After each
 pass a primal labelling is decoded (exemplars by the incomplete tree cut on the exemplar beliefs,
 pixels by their beliefs restricted to the selected exemplars, empty exemplars dropped) and scored
-directly. Orientation: internally the thesis's maximisation; the result reports
+directly; the best one is finally refined by alpha-expansion of its pixels among its exemplars
+(:mod:`nyud.baselines.inference.expansion`, kept only if the score rises). Orientation: internally the thesis's maximisation; the result reports
 ``energy = -score`` and ``bound = -dual`` (a lower bound on the minimum energy).
 
 One deliberate restriction: agreement factor ``m`` is defined over the pixels that have at least
@@ -48,6 +49,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nyud.baselines.inference.expansion import alpha_expansion
+from nyud.baselines.inference.potts import PottsEnergy
 from nyud.baselines.inference.result import SolveResult
 from nyud.baselines.inference.tree_cut import node_depths, tree_cut_dp
 
@@ -324,15 +327,17 @@ def potts_max_marginals(a_i: np.ndarray, a_j: np.ndarray, w: np.ndarray) -> tupl
         f, nl = a.shape
         if nl == 1:
             return np.full_like(a, NEG)
+        rows = np.arange(f)
         i1 = np.argmax(a, axis=1)
-        v1 = a[np.arange(f), i1]
-        b = a.copy()
-        b[np.arange(f), i1] = NEG
-        v2 = b.max(axis=1)
-        out = np.repeat(v1[:, None], nl, axis=1)
-        out[np.arange(f), i1] = v2
-        return out
+        v1 = a[rows, i1]
+        keep = a[rows, i1].copy()
+        a[rows, i1] = NEG  # in place on a private copy (below), restored at once
+        v2 = a.max(axis=1)
+        a[rows, i1] = keep
+        return np.where(np.arange(nl)[None, :] == i1[:, None], v2[:, None], v1[:, None])
 
+    a_i = np.array(a_i, dtype=np.float64)
+    a_j = np.array(a_j, dtype=np.float64)
     w = np.asarray(w, dtype=np.float64)[:, None]
     mm_i = a_i + np.maximum(a_j, w + other_best(a_j))
     mm_j = a_j + np.maximum(a_i, w + other_best(a_i))
@@ -362,6 +367,10 @@ class MPLPConfig:
 
     max_passes: int = 50
     tolerance: float = 1e-6
+    #: refine the best decoded labelling: pixels re-assigned among its exemplars by
+    #: alpha-expansion on 6.11 + 6.15 (the shared expansion code), exemplars fixed
+    refine: bool = True
+    refine_cycles: int = 5
 
 
 def edge_colouring(edges: np.ndarray, num_nodes: int) -> list[np.ndarray]:
@@ -564,6 +573,25 @@ class _State:
         e = np.where(used, e, 0)
         return e, p
 
+    def refine(self, e: np.ndarray, p: np.ndarray, cycles: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels re-assigned by alpha-expansion among void and the selected ``(m, E_m)`` labels
+        (costs ``-φ^{pix}``, Potts weights ``-φ^{pair}``), starting from ``p``; empty exemplars dropped."""
+        pb = self.pb
+        if np.any(pb.pair_score > 0):
+            return e, p  # not a metric: alpha-expansion does not apply
+        lex, lcl = pb.label_exemplar, pb.label_class
+        ok = np.flatnonzero((np.arange(self.nl) == 0) | ((lex >= 0) & (e[np.maximum(lex, 0)] == lcl) & (lcl > 0)))
+        cost = -self.theta_p[:, ok]
+        finite = np.isfinite(cost)
+        big = 1.0 + np.abs(cost[finite]).sum() + np.abs(pb.pair_score).sum()
+        cost = np.where(finite, cost, big)  # never chosen: the start is feasible and moves never rise
+        local = np.searchsorted(ok, p)
+        res = alpha_expansion(PottsEnergy(cost, pb.edges, -pb.pair_score), init=local, max_cycles=cycles)
+        p2 = ok[res.labels]
+        used = np.zeros(self.m, dtype=bool)
+        used[lex[p2[p2 > 0]]] = True
+        return np.where(used, e, 0), p2
+
     def _assign(self, e: np.ndarray) -> np.ndarray:
         ok = np.zeros(self.nl, dtype=bool)
         ok[0] = True
@@ -583,7 +611,9 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
         its ``(M,)`` exemplar classes; ``energy = -score`` of that labelling (direct evaluation);
         ``bound = -dual`` (a lower bound on the minimum energy); ``trace``: the dual (thesis
         orientation, non-increasing) before the first and after every pass;
-        ``info["primal_trace"]``: the decoded score per pass; ``info["gap"]`` ``dual - score``.
+        ``info["primal_trace"]``: the decoded score per pass; ``info["decoded_score"]`` the best
+        of them, before the alpha-expansion refinement (:class:`MPLPConfig`); ``info["gap"]``
+        ``dual - score``.
         Status ``"optimal"`` when the gap closed, ``"converged"`` when the dual stalled.
     """
     t0 = time.perf_counter()
@@ -610,10 +640,17 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
             status = "converged"
             break
     e, p = best
+    decoded_score = best_score
+    if config.refine and status != "optimal":
+        e2, p2 = st.refine(e, p, config.refine_cycles)
+        s2 = problem.score(e2, p2)
+        if s2 > best_score:
+            best_score, e, p = s2, e2, p2
     dual = min(duals)
     return SolveResult(
         labels=p, energy=-best_score, bound=-dual, status=status, iterations=passes,
         seconds=time.perf_counter() - t0, trace=tuple(duals),
         info={"solver": "mplp", "exemplar_labels": e, "primal_trace": tuple(primal_trace),
-              "dual": dual, "score": best_score, "gap": dual - best_score},
+              "dual": dual, "score": best_score, "gap": dual - best_score,
+              "decoded_score": decoded_score},
     )
