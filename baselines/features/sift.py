@@ -11,6 +11,7 @@ pooling of ``|a|`` over its descriptors, L2-normalised (Yang et al., CVPR 2009).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -35,16 +36,30 @@ def dense_sift(gray: np.ndarray, *, step: int = 8, size: int = 16) -> tuple[np.n
     return pos, np.clip(np.round(desc), 0, 255).astype(np.uint8)
 
 
+def _octave_of(size: float, layers: int = 3, sigma: float = 1.6) -> int:
+    """OpenCV's packed ``KeyPoint.octave`` of a keypoint of diameter ``size``: the pyramid octave
+    and layer its detector would give it (``size = 2 sigma 2^(octave + layer / layers)``)."""
+    x = math.log2(max(size, 2 * sigma) / (2 * sigma))
+    octave, layer = int(math.floor(x)), int(round((x - math.floor(x)) * layers))
+    if layer == 0 and octave > 0:
+        octave, layer = octave - 1, layers
+    return (octave & 255) | (max(layer, 1) << 8)
+
+
 def sift_at(gray: np.ndarray, points: np.ndarray, *, size: int = 40) -> np.ndarray:
     """``(N, 128)`` float32 OpenCV SIFT descriptors of a uint8 grey image at given ``(row, col)``
-    points, with keypoint diameter ``size`` and orientation 0 (upright, as dense SIFT).
+    points, keypoint diameter ``size``, orientation 0 (upright, as dense SIFT).
 
-    OpenCV drops no keypoint whose patch lies inside the image (:func:`..grid.grid_points`
-    keeps patches inside); any it does drop raise ``ValueError`` rather than misalign rows.
+    Each keypoint carries the pyramid octave/layer OpenCV's detector would assign to its size
+    (:func:`_octave_of`), so the descriptor is computed on the Gaussian layer of its scale, as
+    SIFT does; a bare ``KeyPoint(x, y, 40)`` (octave 0) samples the full-resolution image over
+    the 40-pixel window instead, unsmoothed and ~50x slower. Any keypoint OpenCV drops raises
+    ``ValueError`` rather than misaligning rows.
     """
     if len(points) == 0:
         return np.zeros((0, 128), np.float32)
-    keypoints = [cv2.KeyPoint(float(c), float(r), float(size)) for r, c in points]
+    octave = _octave_of(float(size))
+    keypoints = [cv2.KeyPoint(float(c), float(r), float(size), -1, 0, octave) for r, c in points]
     kept, desc = cv2.SIFT_create().compute(gray, keypoints)
     if desc is None or len(kept) != len(points):
         raise ValueError(f"OpenCV SIFT dropped {len(points) - len(kept or ())} of {len(points)} keypoints")

@@ -57,7 +57,7 @@ from nyud.progress import track
 from nyud.records import Frame
 
 #: bump when a per-frame feature's computation changes (invalidates cached entries)
-FEATURE_VERSION = 1
+FEATURE_VERSION = 2
 
 
 @dataclass(frozen=True)
