@@ -222,3 +222,27 @@ def test_depth_models_beat_rgb_only_where_depth_separates_the_classes():
         depth = score(methods.SemanticRgbdSift3dPriorCrf)
     assert depth > rgb + 0.1, (rgb, depth)
     assert depth > 0.8
+
+
+def test_semantic_drawer_marks_errors_and_has_a_legend():
+    from types import SimpleNamespace
+
+    import cv2
+
+    from nyud.leaderboard.drawers.semantic import draw_semantic
+    from nyud.leaderboard.drawings import FrameView, has_legend
+
+    frame, ann, _ = _scenes(1)[0]
+    from nyud.baselines.semantic.methods import frame_labels
+
+    truth = frame_labels(ann, "nyuv1")
+    methods_labels = truth.copy()
+    methods_labels[:10] = 6  # floor on the top rows (wall there): some wrong pixels
+    png = cv2.imencode(".png", methods_labels.astype(np.uint16))[1].tobytes()
+    dataset = SimpleNamespace(read_frame=lambda fid: frame, read_annotation=lambda fid: ann)
+    submission = SimpleNamespace(files=[f"{frame.frame_id}.png"], read=lambda name: png)
+    result = SimpleNamespace(method="semantic-test", extra={"class_set": "nyuv1"}, config={})
+    fig = draw_semantic(FrameView(result=result, frame_id=frame.frame_id, dataset=dataset, submission=submission))
+    assert has_legend(fig)
+    right = np.mean((methods_labels == truth)[truth > 0]) * 100
+    assert fig.axes[2].get_title() == f"{right:.1f}% of scored pixels right" and right < 100
