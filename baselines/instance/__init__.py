@@ -3,6 +3,9 @@
 - :mod:`~nyud.baselines.instance.exemplars`: exemplars of a segmentation tree, their overlap and
   purity with the ground truth, the subselection targets (§6.1.1) and the pixel-assignment
   training selection (eq. 6.8);
+- :mod:`~nyud.baselines.instance.subselection`: stage 1, the subselection structured model
+  (tree cut with class-cardinality potentials, incomplete tree constraint, Hamming loss) for
+  BCFW; its exact solver is :mod:`nyud.baselines.inference.cardinality_cut` (CP-SAT);
 - :mod:`~nyud.baselines.instance.pruning`: exemplar-label pruning (§6.3.1) and its report;
 - the joint model's energy and MPLP solver live in the shared room,
   :mod:`nyud.baselines.inference.mplp`.
