@@ -6,6 +6,9 @@
 - :mod:`~nyud.baselines.instance.subselection`: stage 1, the subselection structured model
   (tree cut with class-cardinality potentials, incomplete tree constraint, Hamming loss) for
   BCFW; its exact solver is :mod:`nyud.baselines.inference.cardinality_cut` (CP-SAT);
+- :mod:`~nyud.baselines.instance.assignment`: stage 2, the superpixel/pixel assignment CRF
+  (Table 6.1/6.2 feature subsets, class-specific unary weights, learned Potts term,
+  alpha-expansion) as a BCFW structured model;
 - :mod:`~nyud.baselines.instance.pruning`: exemplar-label pruning (§6.3.1) and its report;
 - the joint model's energy and MPLP solver live in the shared room,
   :mod:`nyud.baselines.inference.mplp`.
