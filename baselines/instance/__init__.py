@@ -10,6 +10,8 @@
   (Table 6.1/6.2 feature subsets, class-specific unary weights, learned Potts term,
   alpha-expansion) as a BCFW structured model;
 - :mod:`~nyud.baselines.instance.pruning`: exemplar-label pruning (§6.3.1) and its report;
+- :mod:`~nyud.baselines.instance.joint`: the joint model (eq. 6.9) assembled from the two
+  stages' weights and the pruning masks (§6.4), and its instance map;
 - the joint model's energy and MPLP solver live in the shared room,
   :mod:`nyud.baselines.inference.mplp`.
 
