@@ -150,7 +150,7 @@ def test_alpha_expansion_13_labels_rgb_edges_640x480(benchmark, frame):
     weights = edge_weights("rgb", EdgeInputs(intensity=intensity(frame["rgb"]), depth=frame["depth"],
                                              superpixels=frame["superpixels"]))
     energy = PottsEnergy.on_grid(unary, weights)
-    result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=2, iterations=1)
+    result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=1, iterations=1)
     assert all(np.diff(result.trace) <= 1e-9)
     print(f"\n  RGB edges: {result.iterations} cycles, status {result.status}")
 
@@ -173,7 +173,8 @@ _TRAIN = textwrap.dedent('''
     train = TrainingSet.from_samples(samples, CameraParams(rgb=intr, depth=intr))
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     with threadpool_limits(1), tempfile.TemporaryDirectory() as cache:
-        model = SemanticRgbdSift3dPriorCrf()
+        # epochs do not change the peak (one mini-batch at a time); 20 keep the benchmark short
+        model = SemanticRgbdSift3dPriorCrf(SemanticRgbdSift3dPriorCrf.Config(mlp_max_iter=20))
         model.cache = type("C", (), {"directory": cache})()
         t = time.perf_counter()
         model.train(train)
