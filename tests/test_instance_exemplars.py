@@ -99,3 +99,34 @@ def test_constant_detector_for_a_class_without_positives():
     targets = np.stack([np.r_[np.ones(5), np.zeros(5)], np.zeros(10)], axis=1).astype(int)
     p = ExemplarPruner(PruningConfig(components=2)).fit(x, targets).predict_proba(x)
     np.testing.assert_array_equal(p[:, 1], 0.0)
+
+
+def test_pixel_pruning_exemplars_need_purity_and_overlap():
+    from nyud.baselines.instance.pruning import pixel_pruning_exemplars
+
+    overlap = np.array([[0.9, 0.5, 0.1], [0.15, 0.1, 0.0]])
+    purity = np.array([[0.4, 1.0, 1.0], [1.0, 1.0, 0.0]])
+    # region 0: exemplar 0 overlaps most but is impure -> 1; region 1: nothing reaches overlap 0.2
+    np.testing.assert_array_equal(pixel_pruning_exemplars(overlap, purity), [1, -1])
+
+
+def test_pixel_pruning_keeps_ground_truth_pixels_on_their_exemplar():
+    from nyud.baselines.instance.pruning import (
+        PixelPruner,
+        PixelPruningConfig,
+        pixel_pruning_training_set,
+    )
+
+    rng = np.random.default_rng(0)
+    n, m = 40, 3
+    region = np.repeat([0, 1], n // 2)                     # pixels 0-19 in region 0 (class 1), rest region 1 (class 2)
+    chosen = np.array([0, 1])                              # exemplar 0 for region 0, 1 for region 1
+    inside = np.zeros((n, m))
+    inside[: n // 2, 0] = inside[n // 2:, 1] = 1.0
+    feats = np.stack([inside + rng.normal(scale=0.1, size=(n, m)), rng.normal(size=(n, m))], axis=2)
+    x, y, k = pixel_pruning_training_set(feats, region, chosen, np.array([1, 2]))
+    assert x.shape == (2 * n, 2) and y.sum() == n
+    keep = PixelPruner(2, PixelPruningConfig(threshold=0.2)).fit(x, y, k).keep(feats)
+    assert keep.shape == (n, m, 2)
+    assert keep[: n // 2, 0, 0].all() and keep[n // 2:, 1, 1].all()   # never the ground-truth label
+    assert not keep[: n // 2, 1, 1].any()                               # pixels outside exemplar 1: pruned

@@ -44,7 +44,8 @@ def joint_problem(exemplars: SubselectionInput, sub_model: SubselectionModel, w_
 
     ``pixels.features`` must hold every exemplar (``(N, M, D)``, ``M`` = the tree's nodes);
     ``pixels.exemplar_classes`` is ignored (the joint model chooses the classes).
-    ``exemplar_keep`` ``(M, K)`` and ``pixel_keep`` ``(N, M)`` are the pruning masks (None = keep all).
+    ``exemplar_keep`` ``(M, K)`` and ``pixel_keep`` ``(N, M)`` or ``(N, M, K)`` (class-specific,
+    :class:`~nyud.baselines.instance.pruning.PixelPruner`) are the pruning masks (None = keep all).
     """
     wex, wcard = sub_model.split(w_sub)
     wun, _ = asg_model.split(w_asg)
@@ -63,7 +64,8 @@ def joint_problem(exemplars: SubselectionInput, sub_model: SubselectionModel, w_
     label_class = np.concatenate([[0], lab_c + 1])
     # W^{un}_c · f_{i,m} for every kept (m, c)
     score = np.einsum("nld,ld->nl", feats[:, lab_m, :], wun[lab_c])
-    score = np.where(keep_p[:, lab_m], scales.pixel * score, NEG)
+    keep_l = keep_p[:, lab_m] if keep_p.ndim == 2 else keep_p[:, lab_m, lab_c]
+    score = np.where(keep_l, scales.pixel * score, NEG)
     pixel_score = np.concatenate([np.zeros((n, 1)), score], axis=1)
     pair = -scales.pairwise * asg_model.potts(pixels, w_asg)
     return JointExemplarEnergy(parent=exemplars.parent, exemplar_score=ex_score, pixel_score=pixel_score,

@@ -1,4 +1,4 @@
-"""Exemplar-label pruning (thesis §6.3.1) and what it costs.
+"""Exemplar-label pruning (thesis §6.3.1), pixel-to-exemplar pruning (§6.3.2) and what it costs.
 
 For each class ``k`` a binary detector says whether an exemplar can take class ``k``:
 
@@ -171,3 +171,96 @@ def pruning_report(images: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
         weight += float(np.sum(sizes))
     w = max(weight, 1.0)
     return PruningReport(before, after, removed, total, cov_b / w, cov_a / w)
+
+
+# ----------------------------------------------------------------------------------------------
+# pixel-to-exemplar pruning (§6.3.2)
+
+
+@dataclass(frozen=True)
+class PixelPruningConfig:
+    """Pixel-to-exemplar pruning settings (§6.3.2 values: purity 0.5, overlap 0.2).
+
+    ``threshold`` (probability below which a pixel-to-exemplar label is pruned) is not given by
+    the thesis; ours is deliberately low, since a wrongly pruned pixel label cannot be recovered.
+    """
+
+    min_purity: float = 0.5
+    min_overlap: float = 0.2
+    threshold: float = 0.1
+    regularisation: float = 1.0
+
+
+def pixel_pruning_exemplars(overlap: np.ndarray, purity: np.ndarray, *, min_purity: float = 0.5,
+                            min_overlap: float = 0.2) -> np.ndarray:
+    """``(G,)`` per ground-truth region, its maximal-overlap exemplar among those with purity
+    ``≥ min_purity`` and overlap ``≥ min_overlap`` (-1 when none qualifies)."""
+    ok = (np.asarray(purity) >= min_purity) & (np.asarray(overlap) >= min_overlap)
+    masked = np.where(ok, overlap, -1.0)
+    best = np.argmax(masked, axis=1) if masked.size else np.zeros(masked.shape[0], dtype=np.int64)
+    return np.where(ok.any(axis=1), best, -1).astype(np.int64)
+
+
+def pixel_pruning_training_set(features: np.ndarray, pixel_region: np.ndarray, chosen: np.ndarray,
+                               gt_classes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x (n, D), y (n,), class (n,))``: one point per (pixel, chosen exemplar) (§6.3.2).
+
+    ``features`` ``(N, M, D)`` pixel-to-exemplar features; ``pixel_region`` ``(N,)`` each pixel's
+    ground-truth region index (-1: none); ``chosen`` from :func:`pixel_pruning_exemplars`. A point
+    is positive when the pixel lies in the region its exemplar was chosen for; its class is that
+    region's class.
+    """
+    feats = np.asarray(features, dtype=np.float64)
+    region = np.asarray(pixel_region, dtype=np.int64)
+    xs, ys, ks = [], [], []
+    for g, m in enumerate(np.asarray(chosen)):
+        if m < 0:
+            continue
+        xs.append(feats[:, m, :])
+        ys.append((region == g).astype(np.int64))
+        ks.append(np.full(region.size, int(gt_classes[g])))
+    if not xs:
+        d = feats.shape[2]
+        return np.zeros((0, d)), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.vstack(xs), np.concatenate(ys), np.concatenate(ks)
+
+
+class PixelPruner:
+    """Class-specific pixel-to-exemplar classifiers (§6.3.2): standardisation + logistic regression."""
+
+    def __init__(self, num_classes: int, config: PixelPruningConfig = PixelPruningConfig()) -> None:
+        self.num_classes = num_classes
+        self.config = config
+
+    def fit(self, x: np.ndarray, y: np.ndarray, classes: np.ndarray) -> PixelPruner:
+        x, y, classes = np.asarray(x, float), np.asarray(y), np.asarray(classes)
+        models, constants = [], np.zeros(self.num_classes)
+        for k in range(1, self.num_classes + 1):
+            use = classes == k
+            yk = y[use]
+            if yk.size == 0 or yk.min() == yk.max():
+                # no data: keep every label of the class; one-sided data: its constant
+                constants[k - 1] = 1.0 if yk.size == 0 else float(yk[0])
+                models.append(None)
+                continue
+            models.append(make_pipeline(StandardScaler(), LogisticRegression(
+                C=self.config.regularisation, max_iter=1000)).fit(x[use], yk))
+        self.models_ = models
+        self.constants_ = constants
+        return self
+
+    def predict_proba(self, features: np.ndarray) -> np.ndarray:
+        """``(N, M, K)`` probability that pixel ``i`` belongs to exemplar ``m`` if ``m`` has class ``k``."""
+        if not hasattr(self, "models_"):
+            raise NotFittedError("PixelPruner is not fitted: call fit() first")
+        f = np.asarray(features, dtype=np.float64)
+        n, m, d = f.shape
+        flat = f.reshape(n * m, d)
+        out = np.empty((n * m, self.num_classes))
+        for k, model in enumerate(self.models_):
+            out[:, k] = self.constants_[k] if model is None else model.predict_proba(flat)[:, 1]
+        return out.reshape(n, m, self.num_classes)
+
+    def keep(self, features: np.ndarray) -> np.ndarray:
+        """``(N, M, K)`` bool surviving pixel-to-exemplar labels."""
+        return self.predict_proba(features) >= self.config.threshold
