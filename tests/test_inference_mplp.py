@@ -11,6 +11,7 @@ from nyud.baselines.inference.mplp import (
     JointExemplarEnergy,
     MPLPConfig,
     agreement_max_marginals,
+    agreement_value,
     cardinality_max_marginals,
     potts_max_marginals,
     solve_mplp,
@@ -80,6 +81,7 @@ def test_agreement_max_marginals_match_enumeration(seed):
     np.testing.assert_allclose(got_e, mm_e)
     np.testing.assert_allclose(got_q, mm_q)
     np.testing.assert_allclose(got_b, mm_b)
+    assert agreement_value(e, gq, gb) == pytest.approx(mm_e.max())
 
 
 @pytest.mark.parametrize("seed", range(6))

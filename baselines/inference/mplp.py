@@ -281,6 +281,18 @@ def agreement_max_marginals(e: np.ndarray, gq: np.ndarray, gb: np.ndarray) -> tu
     return mm_e, mm_q, mm_b
 
 
+def agreement_value(e: np.ndarray, gq: np.ndarray, gb: np.ndarray) -> float:
+    """The agreement subproblem's maximum alone (Algorithm 2's ``v*``): ``max(v_0, max_c v_c)``."""
+    gq = np.asarray(gq, dtype=np.float64)
+    gb = np.asarray(gb, dtype=np.float64)
+    v0 = float(e[0] + gb.sum())
+    if gq.shape[0] == 0:
+        return v0
+    tot = np.maximum(gq, gb[:, None]).sum(axis=0)
+    top1 = (gq - gb[:, None]).max(axis=0)
+    return max(v0, float(np.max(np.asarray(e[1:]) + tot + np.minimum(0.0, top1))))
+
+
 def cardinality_max_marginals(w: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
     """``(M, 2)`` max-marginals of ``max_A [w_{Σ A} + Σ_m s_{A_m}(m)]`` (6.14, A.8, Algorithm 3).
 
@@ -542,8 +554,7 @@ class _State:
             ok = self.allowed_p[sup][:, cols[valid]]
             gq[:, valid] = np.where(ok, -d[:, :-1][:, valid], NEG)
             e = np.where(self.allowed_e[mm], -self.lam_agree[mm], NEG)
-            mm_e, _, _ = agreement_max_marginals(e, gq, -d[:, -1])
-            total += float(mm_e.max())
+            total += agreement_value(e, gq, -d[:, -1])
         for kk in range(1, self.k + 1):
             lam = self.lam_card[kk - 1]
             if lam.size == 0:
