@@ -32,7 +32,8 @@ A.22), whose max-marginals are computed exactly:
 The dual never increases (each star update is an exact block minimisation of 6.16). After each
 pass a primal labelling is decoded (exemplars by the incomplete tree cut on the exemplar beliefs,
 pixels by their beliefs restricted to the selected exemplars, empty exemplars dropped) and scored
-directly; the best one is finally refined by alpha-expansion of its pixels among its exemplars
+directly, beside one candidate decoded from the potentials alone
+(:meth:`_State.decode_from_unaries`); the best one is finally refined by alpha-expansion of its pixels among its exemplars
 (:mod:`nyud.baselines.inference.expansion`, kept only if the score rises). Orientation: internally the thesis's maximisation; the result reports
 ``energy = -score`` and ``bound = -dual`` (a lower bound on the minimum energy).
 
@@ -603,6 +604,31 @@ class _State:
         used[lex[p2[p2 > 0]]] = True
         return np.where(used, e, 0), p2
 
+    def decode_from_unaries(self) -> tuple[np.ndarray, np.ndarray]:
+        """A primal candidate from the potentials alone (no messages): exemplar ``m`` with class
+        ``c`` gains ``φ^{ex}_m(c) + Σ_i max(0, φ^{pix}_i(m, c) - φ^{pix}_i(0))``; the incomplete tree
+        cut maximising the gains picks the exemplars (exact without pairwise terms when the
+        selectable exemplars' pixel supports are disjoint), pixels take their best label among
+        void and the selected exemplars, empty exemplars are dropped."""
+        pb = self.pb
+        gain_l = np.maximum(0.0, np.where(self.allowed_p, self.theta_p - self.theta_p[:, :1], 0.0)).sum(axis=0)
+        gain = np.full((self.m, self.k + 1), NEG)
+        lex, lcl = pb.label_exemplar[1:], pb.label_class[1:]
+        gain[lex, lcl] = gain_l[1:]
+        gain = np.where(self.allowed_e, self.theta_e + gain, NEG)
+        gain[:, 0] = NEG
+        cls = np.argmax(gain, axis=1)
+        best = gain[np.arange(self.m), cls]
+        chosen = tree_cut_dp(pb.parent, np.where(np.isfinite(best), best, -1e300), complete=False).labels
+        e = np.where(chosen & np.isfinite(best) & (best > 0), cls, 0)
+        ok = np.zeros(self.nl, dtype=bool)
+        ok[0] = True
+        ok[1:] = e[lex] == lcl
+        p = np.argmax(np.where(ok[None, :] & self.allowed_p, self.theta_p, NEG), axis=1)
+        used = np.zeros(self.m, dtype=bool)
+        used[pb.label_exemplar[p[p > 0]]] = True
+        return np.where(used, e, 0), p
+
     def _assign(self, e: np.ndarray) -> np.ndarray:
         ok = np.zeros(self.nl, dtype=bool)
         ok[0] = True
@@ -619,7 +645,8 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
     -------
     SolveResult
         ``labels``: ``(N,)`` pixel labels of the best decoded labelling; ``info["exemplar_labels"]``
-        its ``(M,)`` exemplar classes; ``energy = -score`` of that labelling (direct evaluation);
+        its ``(M,)`` exemplar classes (the best of the per-pass decodings and the unary candidate,
+        then refined); ``energy = -score`` of that labelling (direct evaluation);
         ``bound = -dual`` (a lower bound on the minimum energy); ``trace``: the dual (thesis
         orientation, non-increasing) before the first and after every pass;
         ``info["primal_trace"]``: the decoded score per pass; ``info["decoded_score"]`` the best
@@ -631,7 +658,8 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
     st = _State(problem)
     duals = [st.dual()]
     primal_trace = []
-    best_score, best = NEG, None
+    e0, p0 = st.decode_from_unaries()
+    best_score, best = problem.score(e0, p0), (e0, p0)
     status = "iteration_limit"
     passes = 0
     for _ in range(config.max_passes):
@@ -641,7 +669,7 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
         e, p = st.decode()
         s = problem.score(e, p)
         primal_trace.append(s)
-        if s > best_score or best is None:
+        if s > best_score:
             best_score, best = s, (e, p)
         scale = max(1.0, abs(duals[-1]))
         if duals[-1] - best_score <= config.tolerance * scale:
