@@ -179,14 +179,19 @@ def run_list(args) -> int:
             return 0
         import pandas as pd
 
-        from nyud.leaderboard.site import is_percent
+        from nyud.leaderboard.site import _flat_metrics, is_percent
 
         def shown(key: str, value: float):
             return (f"{key} (%)", round(100 * value, 1)) if is_percent(key) else (key, round(value, 4))
 
+        def metrics_of(result) -> dict:
+            # scalars, and a curve metric (boundary-band error) by its mean over the widths
+            flat = {k: v for k, v in _flat_metrics(result.metrics).items() if "[" not in k}
+            return {**scalar_metrics(result.metrics), **flat}
+
         rows = [{"id": r.id, "method": r.method, "task": r.task, "dataset": r.dataset,
                  "split": r.split, "split_set": r.split_set, "scored_at": r.scored_at,
-                 **dict(shown(key, value) for key, value in scalar_metrics(r.metrics).items())}
+                 **dict(shown(key, value) for key, value in metrics_of(r).items())}
                 for r in results]
         print(pd.DataFrame(rows).fillna("").to_string(index=False))
         print("fractions in per cent (%); --json gives the stored values")
