@@ -54,11 +54,6 @@ from nyud.errors import UserError, ValidationError
 from nyud.progress import track
 from nyud.records import Frame
 
-#: ``--set`` overrides of the support methods per protocol preset (``nyud reproduce --preset``):
-#: the benchmark runs the defaults (the reference's K = 1000 SIFT atoms); the demo, whose stage
-#: has about two minutes, learns 64 atoms, and its tables say so
-PRESETS: dict[str, tuple[str, ...]] = {"benchmark": (), "demo": ("sift_atoms=64",)}
-
 
 def truth_digest(truth: RegionTruth) -> str:
     """SHA-256 of the labels a frame trains on (structure classes, all support relations)."""
