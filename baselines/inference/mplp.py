@@ -32,7 +32,9 @@ A.22), whose max-marginals are computed exactly:
 The dual never increases (each star update is an exact block minimisation of 6.16). After each
 pass a primal labelling is decoded (exemplars by the incomplete tree cut on the exemplar beliefs,
 pixels by their beliefs restricted to the selected exemplars, empty exemplars dropped) and scored
-directly. Orientation: internally the thesis's maximisation; the result reports
+directly, beside one candidate decoded from the potentials alone
+(:meth:`_State.decode_from_unaries`); the best one is finally refined by alpha-expansion of its pixels among its exemplars
+(:mod:`nyud.baselines.inference.expansion`, kept only if the score rises). Orientation: internally the thesis's maximisation; the result reports
 ``energy = -score`` and ``bound = -dual`` (a lower bound on the minimum energy).
 
 One deliberate restriction: agreement factor ``m`` is defined over the pixels that have at least
@@ -48,6 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nyud.baselines.inference.expansion import alpha_expansion
+from nyud.baselines.inference.potts import PottsEnergy
 from nyud.baselines.inference.result import SolveResult
 from nyud.baselines.inference.tree_cut import node_depths, tree_cut_dp
 
@@ -278,6 +282,18 @@ def agreement_max_marginals(e: np.ndarray, gq: np.ndarray, gb: np.ndarray) -> tu
     return mm_e, mm_q, mm_b
 
 
+def agreement_value(e: np.ndarray, gq: np.ndarray, gb: np.ndarray) -> float:
+    """The agreement subproblem's maximum alone (Algorithm 2's ``v*``): ``max(v_0, max_c v_c)``."""
+    gq = np.asarray(gq, dtype=np.float64)
+    gb = np.asarray(gb, dtype=np.float64)
+    v0 = float(e[0] + gb.sum())
+    if gq.shape[0] == 0:
+        return v0
+    tot = np.maximum(gq, gb[:, None]).sum(axis=0)
+    top1 = (gq - gb[:, None]).max(axis=0)
+    return max(v0, float(np.max(np.asarray(e[1:]) + tot + np.minimum(0.0, top1))))
+
+
 def cardinality_max_marginals(w: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
     """``(M, 2)`` max-marginals of ``max_A [w_{Σ A} + Σ_m s_{A_m}(m)]`` (6.14, A.8, Algorithm 3).
 
@@ -324,15 +340,17 @@ def potts_max_marginals(a_i: np.ndarray, a_j: np.ndarray, w: np.ndarray) -> tupl
         f, nl = a.shape
         if nl == 1:
             return np.full_like(a, NEG)
+        rows = np.arange(f)
         i1 = np.argmax(a, axis=1)
-        v1 = a[np.arange(f), i1]
-        b = a.copy()
-        b[np.arange(f), i1] = NEG
-        v2 = b.max(axis=1)
-        out = np.repeat(v1[:, None], nl, axis=1)
-        out[np.arange(f), i1] = v2
-        return out
+        v1 = a[rows, i1]
+        keep = a[rows, i1].copy()
+        a[rows, i1] = NEG  # in place on a private copy (below), restored at once
+        v2 = a.max(axis=1)
+        a[rows, i1] = keep
+        return np.where(np.arange(nl)[None, :] == i1[:, None], v2[:, None], v1[:, None])
 
+    a_i = np.array(a_i, dtype=np.float64)
+    a_j = np.array(a_j, dtype=np.float64)
     w = np.asarray(w, dtype=np.float64)[:, None]
     mm_i = a_i + np.maximum(a_j, w + other_best(a_j))
     mm_j = a_j + np.maximum(a_i, w + other_best(a_i))
@@ -362,6 +380,10 @@ class MPLPConfig:
 
     max_passes: int = 50
     tolerance: float = 1e-6
+    #: refine the best decoded labelling: pixels re-assigned among its exemplars by
+    #: alpha-expansion on 6.11 + 6.15 (the shared expansion code), exemplars fixed
+    refine: bool = True
+    refine_cycles: int = 5
 
 
 def edge_colouring(edges: np.ndarray, num_nodes: int) -> list[np.ndarray]:
@@ -533,8 +555,7 @@ class _State:
             ok = self.allowed_p[sup][:, cols[valid]]
             gq[:, valid] = np.where(ok, -d[:, :-1][:, valid], NEG)
             e = np.where(self.allowed_e[mm], -self.lam_agree[mm], NEG)
-            mm_e, _, _ = agreement_max_marginals(e, gq, -d[:, -1])
-            total += float(mm_e.max())
+            total += agreement_value(e, gq, -d[:, -1])
         for kk in range(1, self.k + 1):
             lam = self.lam_card[kk - 1]
             if lam.size == 0:
@@ -564,6 +585,50 @@ class _State:
         e = np.where(used, e, 0)
         return e, p
 
+    def refine(self, e: np.ndarray, p: np.ndarray, cycles: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels re-assigned by alpha-expansion among void and the selected ``(m, E_m)`` labels
+        (costs ``-φ^{pix}``, Potts weights ``-φ^{pair}``), starting from ``p``; empty exemplars dropped."""
+        pb = self.pb
+        if np.any(pb.pair_score > 0):
+            return e, p  # not a metric: alpha-expansion does not apply
+        lex, lcl = pb.label_exemplar, pb.label_class
+        ok = np.flatnonzero((np.arange(self.nl) == 0) | ((lex >= 0) & (e[np.maximum(lex, 0)] == lcl) & (lcl > 0)))
+        cost = -self.theta_p[:, ok]
+        finite = np.isfinite(cost)
+        big = 1.0 + np.abs(cost[finite]).sum() + np.abs(pb.pair_score).sum()
+        cost = np.where(finite, cost, big)  # never chosen: the start is feasible and moves never rise
+        local = np.searchsorted(ok, p)
+        res = alpha_expansion(PottsEnergy(cost, pb.edges, -pb.pair_score), init=local, max_cycles=cycles)
+        p2 = ok[res.labels]
+        used = np.zeros(self.m, dtype=bool)
+        used[lex[p2[p2 > 0]]] = True
+        return np.where(used, e, 0), p2
+
+    def decode_from_unaries(self) -> tuple[np.ndarray, np.ndarray]:
+        """A primal candidate from the potentials alone (no messages): exemplar ``m`` with class
+        ``c`` gains ``φ^{ex}_m(c) + Σ_i max(0, φ^{pix}_i(m, c) - φ^{pix}_i(0))``; the incomplete tree
+        cut maximising the gains picks the exemplars (exact without pairwise terms when the
+        selectable exemplars' pixel supports are disjoint), pixels take their best label among
+        void and the selected exemplars, empty exemplars are dropped."""
+        pb = self.pb
+        gain_l = np.maximum(0.0, np.where(self.allowed_p, self.theta_p - self.theta_p[:, :1], 0.0)).sum(axis=0)
+        gain = np.full((self.m, self.k + 1), NEG)
+        lex, lcl = pb.label_exemplar[1:], pb.label_class[1:]
+        gain[lex, lcl] = gain_l[1:]
+        gain = np.where(self.allowed_e, self.theta_e + gain, NEG)
+        gain[:, 0] = NEG
+        cls = np.argmax(gain, axis=1)
+        best = gain[np.arange(self.m), cls]
+        chosen = tree_cut_dp(pb.parent, np.where(np.isfinite(best), best, -1e300), complete=False).labels
+        e = np.where(chosen & np.isfinite(best) & (best > 0), cls, 0)
+        ok = np.zeros(self.nl, dtype=bool)
+        ok[0] = True
+        ok[1:] = e[lex] == lcl
+        p = np.argmax(np.where(ok[None, :] & self.allowed_p, self.theta_p, NEG), axis=1)
+        used = np.zeros(self.m, dtype=bool)
+        used[pb.label_exemplar[p[p > 0]]] = True
+        return np.where(used, e, 0), p
+
     def _assign(self, e: np.ndarray) -> np.ndarray:
         ok = np.zeros(self.nl, dtype=bool)
         ok[0] = True
@@ -580,17 +645,21 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
     -------
     SolveResult
         ``labels``: ``(N,)`` pixel labels of the best decoded labelling; ``info["exemplar_labels"]``
-        its ``(M,)`` exemplar classes; ``energy = -score`` of that labelling (direct evaluation);
+        its ``(M,)`` exemplar classes (the best of the per-pass decodings and the unary candidate,
+        then refined); ``energy = -score`` of that labelling (direct evaluation);
         ``bound = -dual`` (a lower bound on the minimum energy); ``trace``: the dual (thesis
         orientation, non-increasing) before the first and after every pass;
-        ``info["primal_trace"]``: the decoded score per pass; ``info["gap"]`` ``dual - score``.
+        ``info["primal_trace"]``: the decoded score per pass; ``info["decoded_score"]`` the best
+        of them, before the alpha-expansion refinement (:class:`MPLPConfig`); ``info["gap"]``
+        ``dual - score``.
         Status ``"optimal"`` when the gap closed, ``"converged"`` when the dual stalled.
     """
     t0 = time.perf_counter()
     st = _State(problem)
     duals = [st.dual()]
     primal_trace = []
-    best_score, best = NEG, None
+    e0, p0 = st.decode_from_unaries()
+    best_score, best = problem.score(e0, p0), (e0, p0)
     status = "iteration_limit"
     passes = 0
     for _ in range(config.max_passes):
@@ -600,7 +669,7 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
         e, p = st.decode()
         s = problem.score(e, p)
         primal_trace.append(s)
-        if s > best_score or best is None:
+        if s > best_score:
             best_score, best = s, (e, p)
         scale = max(1.0, abs(duals[-1]))
         if duals[-1] - best_score <= config.tolerance * scale:
@@ -610,10 +679,17 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
             status = "converged"
             break
     e, p = best
+    decoded_score = best_score
+    if config.refine and status != "optimal":
+        e2, p2 = st.refine(e, p, config.refine_cycles)
+        s2 = problem.score(e2, p2)
+        if s2 > best_score:
+            best_score, e, p = s2, e2, p2
     dual = min(duals)
     return SolveResult(
         labels=p, energy=-best_score, bound=-dual, status=status, iterations=passes,
         seconds=time.perf_counter() - t0, trace=tuple(duals),
         info={"solver": "mplp", "exemplar_labels": e, "primal_trace": tuple(primal_trace),
-              "dual": dual, "score": best_score, "gap": dual - best_score},
+              "dual": dual, "score": best_score, "gap": dual - best_score,
+              "decoded_score": decoded_score},
     )
