@@ -1,118 +1,13 @@
-"""Chapter 5's per-frame pipeline: geometry pass, boundary cues, boundary map, oversegmentation.
+"""Chapter 5's per-frame pipeline: now in the shared room :mod:`nyud.baselines.hierarchy.pipeline`
+(chapters 6-7 use it too); these names are re-exported for chapter 5's modules."""
 
-Everything here is I/O at the edge of the shared rooms: :func:`frame_arrays` runs the geometry
-pass (:mod:`nyud.baselines.geometry`) and the local cues (:mod:`nyud.baselines.features.boundaries`)
-on a :class:`~nyud.records.Frame`; :func:`frame_inputs` adds the learned boundary map and the
-initial regions (:func:`nyud.baselines.hierarchy.oversegment`). Frames are processed one by
-one or frame-parallel on dask (:func:`map_frames`: ``workers`` local processes, or the
-scheduler at ``scheduler``), with identical results.
-"""
-
-from __future__ import annotations
-
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-
-import numpy as np
-
-from nyud.baselines.features.boundaries import (
-    BoundaryClassifier,
-    BoundaryClassifierConfig,
-    boundary_targets,
-    local_cues,
-    sample_training_pixels,
+from nyud.baselines.hierarchy.pipeline import (  # noqa: F401
+    FrameArrays,
+    fit_boundary_classifier,
+    frame_arrays,
+    frame_inputs,
+    gt_boundary,
+    map_frames,
+    split_arrays,
+    truth_regions,
 )
-from nyud.baselines.features.region_pairs import PixelData
-from nyud.baselines.geometry.scene import GeometryConfig, analyse_frame
-from nyud.baselines.hierarchy.greedy import GreedyFrame
-from nyud.baselines.hierarchy.oversegment import OversegmentConfig, oversegment
-from nyud.baselines.interface import Sample, TrainingSet
-from nyud.errors import UserError
-from nyud.regions import region_map
-
-
-@dataclass(frozen=True)
-class FrameArrays:
-    """The learned-boundary-free part of one frame's inputs."""
-
-    frame_id: str
-    rgb: np.ndarray
-    cues: np.ndarray
-    points: np.ndarray | None
-    normals: np.ndarray | None
-    plane_map: np.ndarray | None
-    truth: np.ndarray | None
-
-
-def truth_regions(sample: Sample) -> np.ndarray | None:
-    """The ground-truth instance region map (1..R, 0 = unlabelled) of an annotated sample."""
-    if sample.annotation is None:
-        return None
-    regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
-    return regions.astype(np.int64)
-
-
-def frame_arrays(sample: Sample, camera, *, cue_set: str, geometry: GeometryConfig) -> FrameArrays:
-    """Geometry pass (when the cue set uses depth) and local cues of one frame."""
-    frame = sample.frame
-    scene = None
-    if cue_set != "rgb":
-        scene = analyse_frame(frame, camera, geometry)
-    cues = local_cues(frame.rgb, scene.depth if scene else None, scene.normals if scene else None, cue_set=cue_set)
-    return FrameArrays(frame.frame_id, frame.rgb, cues,
-                       scene.room_points if scene else None, scene.room_normals if scene else None,
-                       scene.plane_map.astype(np.int64) if scene else None, truth_regions(sample))
-
-
-def frame_inputs(arrays: FrameArrays, boundary: BoundaryClassifier, overseg: OversegmentConfig) -> GreedyFrame:
-    """Boundary map and initial regions of one frame, as the greedy model's input."""
-    prob = boundary.predict_map(arrays.cues)
-    leaves = oversegment(prob, arrays.plane_map, overseg)
-    data = PixelData(rgb=arrays.rgb.astype(np.float32) / 255.0, prob=prob, points=arrays.points,
-                     normals=arrays.normals, plane_map=arrays.plane_map)
-    return GreedyFrame(data=data, leaves=leaves, truth=arrays.truth)
-
-
-def map_frames(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, scheduler: str = "",
-               desc: str = "") -> list:
-    """``[fn(*job) for job in jobs]``: sequential, or frame-parallel on dask (same results)."""
-    if workers <= 1 and not scheduler:
-        from nyud.progress import track
-
-        return [fn(*job) for job in track(jobs, total=len(jobs), desc=desc)]
-    from nyud.parallel import run_jobs
-
-    return run_jobs(fn, jobs, workers=workers, scheduler=scheduler or None, desc=desc, key="frame")
-
-
-def _arrays_job(load, frame_id: str, camera, cue_set: str, geometry: GeometryConfig) -> FrameArrays:
-    return frame_arrays(load(frame_id), camera, cue_set=cue_set, geometry=geometry)
-
-
-def split_arrays(split: TrainingSet, *, cue_set: str, geometry: GeometryConfig, workers: int = 1,
-                 scheduler: str = "", annotated_only: bool = False) -> list[FrameArrays]:
-    """:func:`frame_arrays` of every frame of a split."""
-    jobs = [(split.load, fid, split.camera, cue_set, geometry) for fid in split.frame_ids]
-    out = map_frames(_arrays_job, jobs, workers=workers, scheduler=scheduler, desc=f"cues ({cue_set})")
-    return [a for a in out if a.truth is not None] if annotated_only else out
-
-
-def fit_boundary_classifier(arrays: Sequence[FrameArrays], config: BoundaryClassifierConfig) -> BoundaryClassifier:
-    """Learn ``P(boundary | cues)`` on the training frames' instance boundaries."""
-    rng = np.random.default_rng(config.seed)
-    xs, ys = [], []
-    for a in arrays:
-        if a.truth is None or not (a.truth > 0).any():
-            continue
-        x, y = sample_training_pixels(a.cues, a.truth, pixels=config.pixels_per_frame, rng=rng)
-        xs.append(x)
-        ys.append(y)
-    if not xs:
-        raise UserError("no annotated training frames for the boundary classifier", field="train",
-                        expected=">= 1 annotated frame", got=0)
-    return BoundaryClassifier(config).fit(np.vstack(xs), np.concatenate(ys))
-
-
-def gt_boundary(truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth boundary pixels and the pixels that count (not next to unlabelled ground truth)."""
-    return boundary_targets(truth)
