@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -280,6 +280,8 @@ class GlobalTreeCut(Baseline):
     trees: str = "seg"
     features: str = "cnn"
     loss: str = "coverage"
+    #: predict with the complete cut (eq. 5.11) or its at-most-one relaxation (Table 6.3, §6.5.1)
+    complete_at_test: bool = True
 
     @property
     def uses_ground_truth(self) -> bool:  # GT-SEG trees are biased by the test ground truth
@@ -481,6 +483,8 @@ class GlobalTreeCut(Baseline):
         t0 = time.perf_counter()
         tree, raw = self._raw_example(base, "gtseg" if self.trees == "gtseg" else "seg")
         example = self._to_example(tree, raw)
+        if not self.complete_at_test:
+            example = replace(example, complete=False)
         t1 = time.perf_counter()
         result = self._model().inference(example, self.w_)
         labels = result.labels
@@ -576,6 +580,13 @@ class SegGTTreesCNN(GlobalTreeCut):
     trees, features = "seg+gt", "cnn"
 
 
+class SegGTTreesCNNIncomplete(SegGTTreesCNN):
+    name = "instance-global-seg-gt-cnn-incomplete"
+    summary = ("As instance-global-seg-gt-cnn (same training), predicting with the incomplete cut: "
+               "at most one region per path (Table 6.3 'Tree Cutting, Incomplete')")
+    complete_at_test = False
+
+
 class GTSegTreesCNN(GlobalTreeCut):
     name = "instance-global-gtseg-cnn"
     summary = "Global tree inference on GT-biased trees (train and test; upper bound), CNN features"
@@ -583,4 +594,4 @@ class GTSegTreesCNN(GlobalTreeCut):
 
 
 __all__ = ["GlobalCutConfig", "GlobalTreeCut", "SegTreesSift", "SegTreesCNN", "SegTreesCNNHamming",
-           "SegGTTreesCNN", "GTSegTreesCNN", "instance_map", "surrogate_target"]
+           "SegGTTreesCNN", "SegGTTreesCNNIncomplete", "GTSegTreesCNN", "instance_map", "surrogate_target"]
