@@ -66,7 +66,8 @@ def _subset(split, n: int | None):
 
 def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str = "default",
         train_frames: int | None = None, test_frames: int | None = None,
-        feature_sets: tuple[str, ...] = ("rgb", "depth", "rgbd"), root: str | None = None) -> dict:
+        feature_sets: tuple[str, ...] = ("rgb", "depth", "rgbd"), root: str | None = None,
+        oracles: bool = True) -> dict:
     from nyud.baselines.data import open_split
     from nyud.cli.common import parse_dataset_ref
 
@@ -106,15 +107,20 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
             c0 = time.process_time()
             levels = merger.levels(inputs)
             timing["greedy"].append(time.process_time() - c0)
-            full, full_alt = tree_from_levels(levels, list(range(len(levels))))
-            rows["full_tree"].append(score_tree(full, stages(full_alt), a.truth))
+            # Figure 5.4: per stage, the best coverage any grouping of that stage's regions
+            # reaches (the oracle bound, which may merge across occlusion boundaries, as the
+            # thesis's) and the coverage of the stage's segmentation itself
+            bounds = [leaf_quality(level, a.truth)["leaf_cub"] for level in levels]
+            covs = [coverage_scores(level + 1, a.truth).weighted for level in levels]
+            rows["full_tree"].append({"cub_by_stage": bounds, "weighted_coverage_by_stage": covs,
+                                      "regions_by_stage": [int(level.max()) + 1 for level in levels]})
             prop, prop_alt = tree_from_levels(levels[1:], list(range(len(levels) - 1)))
             rows["greedy_tree"].append(score_tree(prop, stages(prop_alt), a.truth, by_stage=False))
             rows["leaves"].append(leaf_quality(levels[0], a.truth))
             cov = coverage_scores(levels[-1] + 1, a.truth)
             rows["final"].append({"weighted_coverage": cov.weighted, "unweighted_coverage": cov.unweighted,
                                   "regions": int(levels[-1].max()) + 1})
-            if fs == "rgbd":
+            if fs == "rgbd" and oracles:
                 c0 = time.process_time()
                 hierarchy = mean_boundary_hierarchy(inputs.data.prob)
                 ut, ua = ucm_tree(inputs.data.prob, thresholds=thresholds, hierarchy=hierarchy)
@@ -197,15 +203,18 @@ def markdown(report: dict) -> str:
         thesis = f"{th['weighted_coverage']} / {th['unweighted_coverage']}" if th else "—"
         lines.append(f"| {name} | {_pct(f['weighted_coverage']['mean'])} | {_pct(f['unweighted_coverage']['mean'])} | "
                      f"{f['regions']['mean']:.1f} | {thesis} |")
-    lines += ["", "## Figure 5.4: CUB per merging stage (tree incl. superpixels; stage 0 = superpixels)", "",
+    lines += ["", "## Figure 5.4: after each merging stage (stage 0 = the initial superpixels)", "",
+              "Per stage: the best weighted coverage any grouping of that stage's regions reaches (the upper "
+              "bound; it may merge across occlusion boundaries, as the thesis's does) / the weighted coverage "
+              "of the stage's segmentation / regions per image.", "",
               "| features | " + " | ".join(f"stage {i}" for i in range(len(next(iter(fs.values()))["full_tree"]["cub_by_stage"]))) + " |",
               "|---|" + "---|" * len(next(iter(fs.values()))["full_tree"]["cub_by_stage"])]
     for name, s in fs.items():
-        cub = s["full_tree"]["cub_by_stage"]
-        reg = s["full_tree"]["regions_by_stage"]
-        lines.append(f"| {name} | " + " | ".join(f"{_pct(c)} ({r:.0f} nodes)" for c, r in zip(cub, reg)) + " |")
-    lines += ["", "Stage 6 is the whole-image root. CUBs here allow any cut, also across occlusion boundaries "
-              "(as the thesis's Figure 5.4 upper bounds do).", ""]
+        t = s["full_tree"]
+        lines.append(f"| {name} | " + " | ".join(
+            f"{_pct(c)} / {_pct(v)} / {r:.0f}" for c, v, r in zip(t["cub_by_stage"], t["weighted_coverage_by_stage"],
+                                                               t["regions_by_stage"])) + " |")
+    lines.append("")
     return "\n".join(lines) + "\n"
 
 
@@ -218,6 +227,7 @@ def main(argv=None) -> int:
     p.add_argument("--test-frames", type=int, default=None)
     p.add_argument("--feature-sets", default="rgb,depth,rgbd")
     p.add_argument("--root", default=None, help="dataset store root (default $NYUD_HOME)")
+    p.add_argument("--no-ucm", action="store_true", help="skip the UCM, biased and ground-truth trees")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
     from nyud.baselines.interface import parse_config
@@ -228,7 +238,8 @@ def main(argv=None) -> int:
     with threadpool_limits(1):
         report = run(args.dataset, args.output, config=config, split_set=args.split_set,
                      train_frames=args.train_frames, test_frames=args.test_frames,
-                     feature_sets=tuple(s for s in args.feature_sets.split(",") if s), root=args.root)
+                     feature_sets=tuple(s for s in args.feature_sets.split(",") if s), root=args.root,
+                     oracles=not args.no_ucm)
     print(markdown(report))
     return 0
 
