@@ -127,6 +127,9 @@ def _unary_crf(label: str, stem: str) -> RowSpec:
 
 _CLASS_ACC = "class_accuracy"
 _UNARY_CRF = (ColumnSpec("Unary Only", _CLASS_ACC), ColumnSpec("CRF", _CLASS_ACC))
+#: Tables 4.1-4.3: which classes (the thesis never names NYU V1's 12; nyud's nyuv1 is derived)
+_NYUV1 = (" Classes: the results' declared class set; nyud's nyuv1 (12 classes + background) is "
+          "derived, the thesis never names its 12 (section 4.6).")
 
 #: every regenerated table of the thesis (numbering as in the thesis)
 TABLES: tuple[TableSpec, ...] = (
@@ -140,7 +143,7 @@ TABLES: tuple[TableSpec, ...] = (
          _unary_crf("RGB-SIFT/D-SPIN", "semantic-rgb-sift-depth-spin")),
         show_std=True,
         caption="Mean per-pixel class accuracy (mean diagonal of the confusion matrix, %), mean ± std "
-                "over split sets. All rows use S_RGBD super-pixels apart from the first."),
+                "over split sets. All rows use S_RGBD super-pixels apart from the first." + _NYUV1),
     TableSpec(
         "4.2", "A comparison of location priors", "4.6", "semantic", ("Descriptor",), _UNARY_CRF,
         (_unary_crf("RGB-SIFT", "semantic-rgb-sift-srgb"),
@@ -151,7 +154,7 @@ TABLES: tuple[TableSpec, ...] = (
          _unary_crf("RGBD-SIFT+3D Priors (abs)", "semantic-rgbd-sift-3d-prior-abs")),
         show_std=True,
         caption="Mean per-pixel class accuracy (%), mean ± std over split sets; no spatial "
-                "transition potential."),
+                "transition potential." + _NYUV1),
     TableSpec(
         "4.3", "A comparison of spatial transition potentials", "4.6", "semantic", ("Type",),
         (ColumnSpec("CRF", _CLASS_ACC),),
@@ -165,7 +168,7 @@ TABLES: tuple[TableSpec, ...] = (
             ("Super-Pixel + Depth Edges", "semantic-rgbd-sift-3d-prior-crf-sp-depth-edges"))),
         show_std=True,
         caption="Mean per-pixel class accuracy (%), mean ± std over split sets; RGBD-SIFT + 3D "
-                "prior unaries on S_RGBD super-pixels."),
+                "prior unaries on S_RGBD super-pixels." + _NYUV1),
     TableSpec(
         "5.2", "Segmentation results on the testing set (coverage upper bound of region proposals)",
         "5.9.2", "tree", ("Input", "Algorithm"),
