@@ -89,3 +89,17 @@ def test_greedy_lowers_eq_8_1_at_every_step():
     energies = [plane_set_energy(points, normals, [(p.normal, p.offset) for p in planes[:k]], config)
                 for k in range(len(planes) + 1)]
     assert all(b < a for a, b in zip(energies, energies[1:]))
+
+
+def test_open3d_integration_matches_the_numpy_definition():
+    from nyud.baselines.geometry.tsdf import integrate_numpy, voxel_states
+
+    v, u = np.mgrid[:48, :64]
+    depth = (1.2 + 0.004 * u + 0.002 * v).astype(np.float32)
+    spec = VolumeSpec(origin=(-1.0, -1.0, 0.0), voxel=0.04, resolution=50)
+    ours = TSDFVolume(spec).integrate(depth, INTR, np.eye(3), np.zeros(3)).states()
+    t, w = np.ones((50, 50, 50)), np.zeros((50, 50, 50))
+    integrate_numpy(t, w, spec, depth, INTR, np.eye(3), np.zeros(3))
+    reference = voxel_states(t, w)
+    assert np.mean(ours == reference) > 0.995
+    assert (reference == OCCUPIED).sum() > 100

@@ -155,8 +155,15 @@ def write_scene_completion(out: str | Path, scene_id: str, frame_ids: list[str],
     return count
 
 
-def write_completion(out: str | Path, *, camera=None) -> int:
-    """Completion truth of every labelled frame of a finished ``nyud synth`` output."""
+def write_completion(out: str | Path, *, camera=None, scenes: list[str] | None = None) -> int:
+    """Completion truth of every labelled frame of a finished ``nyud synth`` output (or of the
+    named ``scenes``; an unknown one raises InputFormatError)."""
     out = Path(out)
-    scenes = json.loads((out / "scenes.json").read_text())["scenes"]
-    return sum(write_scene_completion(out, s["id"], s["labelled"], camera=camera) for s in scenes)
+    listed = json.loads((out / "scenes.json").read_text())["scenes"]
+    if scenes is not None:
+        unknown = sorted(set(scenes) - {s["id"] for s in listed})
+        if unknown:
+            raise InputFormatError("no such scene in the synthetic capture", path=out / "scenes.json",
+                                   field="scenes", got=unknown)
+        listed = [s for s in listed if s["id"] in set(scenes)]
+    return sum(write_scene_completion(out, s["id"], s["labelled"], camera=camera) for s in listed)

@@ -15,6 +15,8 @@ def register(subparsers) -> None:
                     "(view frustum inside the room), into OUT/completion/ (docs/extent.md). Attach them "
                     "to a build with `nyud build --completion OUT/completion`.")
     parser.add_argument("output", type=Path, help="folder written by nyud synth")
+    parser.add_argument("--scenes", nargs="+", default=None, metavar="ID",
+                        help="only these scenes (default: every scene)")
     parser.set_defaults(func=run)
 
 
@@ -23,6 +25,6 @@ def run(args) -> int:
 
     if not (args.output / "scenes.json").is_file():
         raise UserError("not a nyud synth output (no scenes.json)", path=args.output)
-    count = write_completion(args.output)
+    count = write_completion(args.output, scenes=args.scenes)
     print(f"wrote scene-completion ground truth of {count} labelled frame(s) to {args.output / 'completion'}")
     return 0

@@ -1,0 +1,100 @@
+"""Scene-boundary IoU and plane-classification accuracy on synthetic frames (issue 20's reports).
+
+``python -m nyud.baselines.extent.evaluate SYNTH_OUT FRAMES [--frames N]`` runs the single-frame
+pipeline (:func:`nyud.baselines.extent.completion.complete_frame`, planes classified by the
+hand-written :func:`~nyud.baselines.extent.completion.rule_classes`, or by a trained
+``completion-*`` model with ``--model``) on the extracted frames of a ``nyud synth`` output and
+prints, per frame and pooled:
+
+- **floor-plan IoU** (section 8.3.6): the CCRF-completed room interior against the true floor
+  plan (``truth/<scene>/floorplan.npz``), over the cells of our top-down image; our room frame is
+  mapped to the synthetic world with the frame's true RGB pose;
+- **plane classification accuracy** (section 8.2.2): each detected plane's predicted class
+  against the class of the true object most of its pixels show (floor / wall / ceiling / else
+  internal, from ``truth/<scene>/<stem>.npz``'s ``object_ids``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from nyud.baselines.extent.completion import PLANE_CLASSES, plane_class_of
+
+
+def floor_plan_iou(result, rotation_room: np.ndarray, floor_height: float, rgb_rotation: np.ndarray,
+                   rgb_centre: np.ndarray, plan: np.ndarray, resolution: float) -> float:
+    """IoU of the completed interior and the true floor plan over our top-down cells."""
+    grid = result.floor_grid
+    h, w = grid.shape
+    rows, cols = np.mgrid[:h, :w]
+    xy = np.stack([grid.x0 + (cols + 0.5) * grid.step, grid.y0 + (rows + 0.5) * grid.step], axis=-1)
+    room = np.concatenate([xy, np.full((h, w, 1), floor_height)], axis=-1)  # z back to the camera's origin
+    cam = room @ np.asarray(rotation_room, np.float64)                     # R^T p, row vectors
+    world = cam @ np.asarray(rgb_rotation, np.float64).T + np.asarray(rgb_centre, np.float64)
+    pr = np.floor(world[..., 2] / resolution).astype(np.int64)
+    pc = np.floor(world[..., 0] / resolution).astype(np.int64)
+    ok = (pr >= 0) & (pr < plan.shape[0]) & (pc >= 0) & (pc < plan.shape[1])
+    truth = np.zeros((h, w), dtype=bool)
+    truth[ok] = plan[pr[ok], pc[ok]] > 0
+    pred = result.floor_plan
+    union = (truth | pred).sum()
+    return float((truth & pred).sum() / union) if union else float("nan")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from nyud.baselines.extent.completion import (
+        CompletionConfig,
+        complete_frame,
+        frame_planes,
+        rule_classes,
+    )
+    from nyud.baselines.geometry.pointcloud import frame_depth
+    from nyud.baselines.geometry.scene import analyse_frame
+    from nyud.capture.frames import list_frame_ids, read_camera, read_extracted_frame
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("synth", type=Path)
+    parser.add_argument("frames", type=Path)
+    parser.add_argument("--frames-limit", type=int, default=0)
+    args = parser.parse_args(argv)
+    camera = read_camera(args.frames)
+    config = CompletionConfig()
+    ious, correct, total = [], 0, 0
+    ids = list_frame_ids(args.frames)[: args.frames_limit or None]
+    for fid in ids:
+        scene, stem = fid.split("/", 1)
+        truth_dir = args.synth / "truth" / scene
+        info = json.loads((truth_dir / f"{stem}.json").read_text())
+        objects = {v["object_id"]: v["class"] for v in info["objects"].values()}
+        ids_map = np.load(truth_dir / f"{stem}.npz")["object_ids"]
+        plan_file = np.load(truth_dir / "floorplan.npz")
+        frame = read_extracted_frame(args.frames, fid)
+        geometry = analyse_frame(frame, camera)
+        result = complete_frame(frame_depth(frame), camera.rgb, geometry, rule_classes, config)
+        iou = floor_plan_iou(result, geometry.alignment.rotation, geometry.floor_height,
+                             np.asarray(info["rgb_pose"]["rotation"]), np.asarray(info["rgb_pose"]["centre"]),
+                             plan_file["object_ids"], float(plan_file["resolution"]))
+        fp = frame_planes(geometry, config)
+        predicted = rule_classes(fp.features) if fp.planes else []
+        for plane, k in zip(fp.planes, predicted):
+            owner = ids_map[fp.rows[plane.points], fp.cols[plane.points]]
+            owner = owner[owner > 0]
+            if owner.size == 0:
+                continue
+            true_class = plane_class_of(objects.get(int(np.bincount(owner).argmax()), ""))
+            correct += int(true_class == k)
+            total += 1
+        ious.append(iou)
+        print(f"{fid}: floor-plan IoU {iou:.3f}, planes {len(fp.planes)}, classes "
+              f"{[PLANE_CLASSES[k] for k in predicted]}")
+    print(f"mean floor-plan IoU over {len(ious)} frames: {np.nanmean(ious):.3f}; "
+          f"plane classification accuracy (rule classes): {correct}/{total} = {correct / max(total, 1):.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
