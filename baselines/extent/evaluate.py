@@ -11,7 +11,9 @@ prints, per frame and pooled:
   mapped to the synthetic world with the frame's true RGB pose;
 - **plane classification accuracy** (section 8.2.2): each detected plane's predicted class
   against the class of the true object most of its pixels show (floor / wall / ceiling / else
-  internal, from ``truth/<scene>/<stem>.npz``'s ``object_ids``).
+  internal, from ``truth/<scene>/<stem>.npz``'s ``object_ids``) — for the hand-written rules and
+  for the random forest trained on the planes of the first ``--train-scenes`` scenes and tested
+  on the others.
 """
 
 from __future__ import annotations
@@ -60,11 +62,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("synth", type=Path)
     parser.add_argument("frames", type=Path)
     parser.add_argument("--frames-limit", type=int, default=0)
+    parser.add_argument("--train-scenes", type=int, default=1,
+                        help="scenes whose planes train the random forest (the rest test it)")
     args = parser.parse_args(argv)
     camera = read_camera(args.frames)
     config = CompletionConfig()
     ious, correct, total = [], 0, 0
     ids = list_frame_ids(args.frames)[: args.frames_limit or None]
+    scenes = sorted({fid.split("/", 1)[0] for fid in ids})
+    train_scenes = set(scenes[: args.train_scenes])
+    rf_rows: list[tuple[bool, np.ndarray, int]] = []  # (train?, features, true class)
     for fid in ids:
         scene, stem = fid.split("/", 1)
         truth_dir = args.synth / "truth" / scene
@@ -77,10 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         result = complete_frame(frame_depth(frame), camera.rgb, geometry, rule_classes, config)
         iou = floor_plan_iou(result, geometry.alignment.rotation, geometry.floor_height,
                              np.asarray(info["rgb_pose"]["rotation"]), np.asarray(info["rgb_pose"]["centre"]),
-                             plan_file["object_ids"], float(plan_file["resolution"]))
+                             plan_file["object_ids"], float(np.ravel(plan_file["resolution"])[0]))
         fp = frame_planes(geometry, config)
         predicted = rule_classes(fp.features) if fp.planes else []
-        for plane, k in zip(fp.planes, predicted):
+        for index, (plane, k) in enumerate(zip(fp.planes, predicted)):
             owner = ids_map[fp.rows[plane.points], fp.cols[plane.points]]
             owner = owner[owner > 0]
             if owner.size == 0:
@@ -88,11 +95,24 @@ def main(argv: list[str] | None = None) -> int:
             true_class = plane_class_of(objects.get(int(np.bincount(owner).argmax()), ""))
             correct += int(true_class == k)
             total += 1
+            rf_rows.append((scene in train_scenes, fp.features[index], true_class))
         ious.append(iou)
         print(f"{fid}: floor-plan IoU {iou:.3f}, planes {len(fp.planes)}, classes "
               f"{[PLANE_CLASSES[k] for k in predicted]}")
     print(f"mean floor-plan IoU over {len(ious)} frames: {np.nanmean(ious):.3f}; "
           f"plane classification accuracy (rule classes): {correct}/{total} = {correct / max(total, 1):.3f}")
+    train = [(f, y) for is_train, f, y in rf_rows if is_train]
+    test = [(f, y) for is_train, f, y in rf_rows if not is_train]
+    if train and test:
+        from sklearn.ensemble import RandomForestClassifier
+
+        forest = RandomForestClassifier(n_estimators=100, random_state=0)
+        forest.fit(np.array([f for f, _ in train]), np.array([y for _, y in train]))
+        predicted = forest.predict(np.array([f for f, _ in test]))
+        truth = np.array([y for _, y in test])
+        print(f"random forest (trained on {len(train)} planes of {sorted(train_scenes)}): "
+              f"{int((predicted == truth).sum())}/{len(truth)} = {float(np.mean(predicted == truth)):.3f} "
+              f"on the {len(truth)} planes of the other scenes")
     return 0
 
 

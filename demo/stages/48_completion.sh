@@ -4,15 +4,16 @@
 #      small parameter grids (nyud shapes-benchmark --protocol demo): graph cut 4/8, patch
 #      in-painting and the CCRF, each tuned on the training shapes only;
 #   2. single-frame scene completion (Table 8.1's task, the `completion` task) and the
-#      CCRF-extended support extents (a new row of the `extent` task) on THREE scenes only
-#      (one to train the plane classifier, two to test), with their completion truth.
+#      CCRF-extended support extents (a new row of the `extent` task) on ONE labelled frame of
+#      each of three scenes only (one scene trains the plane classifier, two are tested), with
+#      their completion truth.
 # The full protocol is `nyud reproduce --preset benchmark` (docs/extent.md).
 set -euo pipefail
 FRAMES="$DEMO/frames-filled"
 [ -d "$FRAMES" ] || FRAMES="$DEMO/frames"
 RESULTS="$DEMO/results"
 mkdir -p "$RESULTS" "$DEMO/models" "$DEMO/submissions"
-echo "   reduced protocol: 2 occlusions per shape prototype; completion on 3 scenes (1 train, 2 test)"
+echo "   reduced protocol: 2 occlusions per shape prototype; completion on 1 frame of each of 3 scenes (1 train, 2 test)"
 
 # 1. Figure 8.4
 "$NYUD" --quiet synth-shapes -o "$DEMO/shapes" --per-shape 2
@@ -25,8 +26,10 @@ SUB="$DEMO/completion-input"
 rm -rf "$SUB"; mkdir -p "$SUB/frames" "$SUB/annotations"
 scenes=$(ls -1 "$FRAMES" | grep -v '\.' | head -n 3)
 for s in $scenes; do
-    cp -r "$FRAMES/$s" "$SUB/frames/"
-    cp -r "$DEMO/annotations/$s" "$SUB/annotations/"
+    stem=$(ls -1 "$FRAMES/$s" | grep '\.npz$' | head -n 1); stem=${stem%.npz}
+    mkdir -p "$SUB/frames/$s" "$SUB/annotations/$s"
+    cp "$FRAMES/$s/$stem.npz" "$FRAMES/$s/$stem.json" "$SUB/frames/$s/"
+    cp "$DEMO/annotations/$s/$stem.npz" "$SUB/annotations/$s/"
 done
 cp "$FRAMES"/*.json "$SUB/frames/"
 cp "$DEMO/annotations"/*.json "$SUB/annotations/"
