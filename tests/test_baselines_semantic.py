@@ -192,9 +192,10 @@ def _scenes(n: int):
     return out
 
 
-def test_depth_models_beat_rgb_only_where_depth_separates_the_classes():
+def test_depth_models_beat_rgb_only_where_depth_separates_the_classes(tmp_path):
     from threadpoolctl import threadpool_limits
 
+    from nyud.baselines import artifacts
     from nyud.baselines.interface import Sample, TrainingSet
     from nyud.baselines.semantic import methods
     from nyud.camera import CameraParams
@@ -214,6 +215,10 @@ def test_depth_models_beat_rgb_only_where_depth_separates_the_classes():
         restored = cls(model.config)
         restored.set_state(model.state())
         again = restored.predict(scenes[6][0], camera=camera)
+        assert np.array_equal(again.labels, model.predict(scenes[6][0], camera=camera).labels)
+        path = tmp_path / f"{cls.name}.zip"  # through the real artifact (npz + JSON, no pickle)
+        artifacts.save(model, path)
+        again = artifacts.load(path, expected=cls).predict(scenes[6][0], camera=camera)
         assert np.array_equal(again.labels, model.predict(scenes[6][0], camera=camera).labels)
         return float(np.mean(accs))
 

@@ -231,7 +231,7 @@ class SemanticModel:
     # -- arrays-only state ------------------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:
         self._check()
-        out = {"codebook_atoms": self.codebook_.atoms, "codebook_nonzero": np.array(self.codebook_.nonzero),
+        out = {"codebook_atoms": self.codebook_.atoms, "codebook_nonzero": np.array([self.codebook_.nonzero]),
                "prior": self.prior_}
         out.update({f"mlp_{k}": v for k, v in self.appearance_.state().items()})
         return out
@@ -240,7 +240,7 @@ class SemanticModel:
     def from_state(cls, config: ModelConfig, state: dict) -> SemanticModel:
         model = cls(config)
         model.codebook_ = SiftCodebook(atoms=np.asarray(state["codebook_atoms"], np.float32),
-                                       nonzero=int(state["codebook_nonzero"]))
+                                       nonzero=int(np.asarray(state["codebook_nonzero"]).reshape(-1)[0]))
         model.prior_ = np.asarray(state["prior"], np.float64)
         mlp = {k[4:]: v for k, v in state.items() if k.startswith("mlp_")}
         model.appearance_ = AppearanceMLP.from_state(mlp, config.n_classes, config.mlp)
