@@ -12,6 +12,7 @@
 - :mod:`~nyud.baselines.instance.pruning`: exemplar-label pruning (§6.3.1) and its report;
 - :mod:`~nyud.baselines.instance.joint`: the joint model (eq. 6.9) assembled from the two
   stages' weights and the pruning masks (§6.4), and its instance map;
+- :mod:`~nyud.baselines.instance.methods`: the registered methods (``instance-exemplar-subselection``);
 - the joint model's energy and MPLP solver live in the shared room,
   :mod:`nyud.baselines.inference.mplp`.
 
