@@ -17,7 +17,7 @@ from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
 from nyud.metrics.cub import SegmentationTree
 
 CFG = ExemplarConfig(boundary_rounds=5, boundary_pixels=2000, ucm_thresholds="0.2,0.5,0.8", bcfw_passes=3,
-                     max_count=2, ilp_time_limit=10.0)
+                     max_count=2, ilp_time_limit=10.0, max_train_frames=2)
 
 
 def test_region_features_and_cut_instances_by_hand():
@@ -41,13 +41,13 @@ def trained():
         frame, ann, intr = render(random_scene(rng), width=160, height=120, seed=i, noise=0.001, names=VOCABULARY,
                                   frame_id=f"toy_{i:04d}/d-{i}.0-0")
         samples.append(Sample(frame, ann))
-    model = ExemplarSubselection(CFG).train(TrainingSet.from_samples(samples[:2], intr))
+    model = ExemplarSubselection(CFG).train(TrainingSet.from_samples(samples, intr))  # uses the first 2
     return model, samples[2], intr
 
 
 def test_subselection_trains_and_predicts_an_incomplete_cut(trained):
     model, sample, intr = trained
-    assert model.report_["targets_selected"] > 0
+    assert model.report_["targets_selected"] > 0 and model.report_["frames"] == 2
     pred = model.predict(sample.frame, camera=intr)
     assert pred.labels.shape == sample.frame.rgb.shape[:2] and pred.labels.dtype == np.uint16
     ids = set(np.unique(pred.labels).tolist()) - {0}

@@ -22,6 +22,7 @@ training split.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +107,8 @@ class ExemplarConfig:
     slack_weight: float = 10.0
     bcfw_passes: int = 20
     ilp_time_limit: float = 30.0
+    #: train on the first N frames of the split only (0 = all; a reduced protocol must say so)
+    max_train_frames: int = 0
     normal_window: int = 9
     seed: int = 0
     workers: int = 1
@@ -141,6 +144,8 @@ class ExemplarSubselection(Baseline):
 
     def fit(self, train: TrainingSet) -> None:
         cfg = self.config
+        if cfg.max_train_frames > 0:
+            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
         arrays = split_arrays(train, cue_set="rgbd", geometry=self._geometry(), workers=cfg.workers,
                               scheduler=cfg.scheduler, annotated_only=True)
         if not arrays:
@@ -168,7 +173,7 @@ class ExemplarSubselection(Baseline):
         result = fit_bcfw(self._model(), xs, targets,
                           BCFWConfig(slack_weight=cfg.slack_weight, max_passes=cfg.bcfw_passes, seed=cfg.seed))
         self.w_ = result.w
-        self.report_ = {"gap": float(result.gap), "passes": int(result.passes),
+        self.report_ = {"gap": float(result.gap), "passes": int(result.passes), "frames": len(arrays),
                         "targets_selected": int(sum(int((t > 0).sum()) for t in targets))}
 
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
