@@ -58,3 +58,22 @@ def test_subselection_trains_and_predicts_an_incomplete_cut(trained):
     again = ExemplarSubselection(CFG)
     again.set_state(state)
     np.testing.assert_array_equal(again.predict(sample.frame, camera=intr).labels, pred.labels)
+
+
+def test_two_stage_assigns_superpixels_to_the_selected_exemplars():
+    from nyud.baselines.instance.methods import ExemplarTwoStage, TwoStageConfig
+
+    rng = np.random.default_rng(0)
+    samples = []
+    for i in range(3):
+        frame, ann, intr = render(random_scene(rng), width=160, height=120, seed=i, noise=0.001, names=VOCABULARY,
+                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
+        samples.append(Sample(frame, ann))
+    cfg = TwoStageConfig(**{**CFG.__dict__, "slic_segments": 120, "assignment_passes": 3})
+    model = ExemplarTwoStage(cfg).train(TrainingSet.from_samples(samples, intr))
+    assert model.w_assign_.shape == (20 * 12 + 4,)
+    pred = model.predict(samples[2].frame, camera=intr)
+    ids = set(np.unique(pred.labels).tolist()) - {0}
+    assert pred.labels.shape == (120, 160) and ids == set(pred.region_classes)
+    assert all(1 <= c <= 20 for c in pred.region_classes.values())
+    assert pred.info["superpixels"] > 50

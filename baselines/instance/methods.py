@@ -1,4 +1,4 @@
-"""Chapter 6's registered methods (so far: stage 1 alone).
+"""Chapter 6's registered methods (so far: stage 1, and stage 1 + superpixel assignment).
 
 =================================  ========  ====================================================
 name                               task      method
@@ -10,6 +10,10 @@ name                               task      method
                                              trained by BCFW with the Hamming loss on the
                                              coverage+purity targets of
                                              :mod:`~nyud.baselines.instance.exemplars`
+``instance-exemplar-two-stage``    instance  stage 1, then SLIC superpixels assigned to the
+                                             selected exemplars by the stage-2 CRF (§6.1.2,
+                                             Table 6.5 "Two-Stage"), trained on the eq. 6.8
+                                             exemplars of the training trees
 =================================  ========  ====================================================
 
 Classes are the ``inst20`` set (as chapter 5's global tree cut); a region's class is the
@@ -201,3 +205,155 @@ class ExemplarSubselection(Baseline):
         self.boundary_ = BoundaryClassifier(BoundaryClassifierConfig(rounds=self.config.boundary_rounds))
         self.boundary_.model_ = state["boundary"]
         self.report_ = dict(state.get("report", {}))
+
+
+# ----------------------------------------------------------------------------------------------
+# the two-stage model: subselection, then superpixel assignment (§6.1, Table 6.5 "Two-Stage")
+
+
+def slic_superpixels(rgb: np.ndarray, segments: int, compactness: float, seed: int = 0) -> np.ndarray:
+    """``(H, W)`` SLIC superpixels (scikit-image), relabelled 0..N-1."""
+    from skimage.segmentation import slic
+
+    sp = slic(np.asarray(rgb), n_segments=segments, compactness=compactness, start_label=0,
+              channel_axis=-1)
+    return np.unique(sp, return_inverse=True)[1].reshape(sp.shape).astype(np.int64)
+
+
+def node_masks(tree: SegmentationTree, nodes: np.ndarray) -> np.ndarray:
+    """``(len(nodes), H, W)`` bool pixel masks of tree nodes."""
+    a = tree.ancestor_matrix()[np.asarray(nodes, dtype=np.int64)].toarray().astype(bool)  # (S, R)
+    return a[:, np.asarray(tree.leaf_map)]
+
+
+def superpixel_majority(sp: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``(N,)`` the most frequent value ``≥ 0`` of each superpixel (-1 when it has none)."""
+    flat, v = sp.ravel(), np.asarray(values).ravel()
+    ok = v >= 0
+    n = int(sp.max()) + 1
+    if not ok.any():
+        return np.full(n, -1)
+    counts = np.zeros((n, int(v[ok].max()) + 1), dtype=np.int64)
+    np.add.at(counts, (flat[ok], v[ok]), 1)
+    return np.where(counts.sum(axis=1) > 0, counts.argmax(axis=1), -1)
+
+
+@dataclass(frozen=True)
+class TwoStageConfig(ExemplarConfig):
+    """:class:`ExemplarConfig` plus the superpixel-assignment settings (§6.1.2, §6.5.2: SLIC with
+    about 2,000 superpixels). ``tau`` is eq. 6.8's purity weight (not chosen on validation data)."""
+
+    slic_segments: int = 2000
+    slic_compactness: float = 10.0
+    tau: float = 1.0
+    assignment_slack_weight: float = 10.0
+    assignment_passes: int = 10
+
+
+class ExemplarTwoStage(ExemplarSubselection):
+    """``instance-exemplar-two-stage``: stage 1 (:class:`ExemplarSubselection`), then the stage-2
+    superpixel assignment CRF (:class:`~nyud.baselines.instance.assignment.AssignmentModel`)
+    trained on the eq. 6.8 exemplars of the training trees (Table 6.5 "Two-Stage")."""
+
+    name = "instance-exemplar-two-stage"
+    summary = "Two-stage exemplar model: subselection, then SLIC superpixel assignment CRF (Table 6.5)"
+    Config = TwoStageConfig
+
+    def _sites(self, arrays, tree: SegmentationTree, nodes: np.ndarray, classes: np.ndarray):
+        from nyud.baselines.instance.assignment import (
+            AssignmentInput,
+            assignment_features,
+            transition_features,
+        )
+
+        cfg = self.config
+        sp = slic_superpixels(arrays.rgb, cfg.slic_segments, cfg.slic_compactness, cfg.seed)
+        prob = self.boundary_.predict_map(arrays.cues)
+        feats = assignment_features(sp, node_masks(tree, nodes), arrays.rgb, arrays.points)
+        edges, g = transition_features(sp, arrays.rgb, prob, arrays.points)
+        return sp, AssignmentInput(feats, np.asarray(classes, np.int64), edges, g)
+
+    def _assignment_model(self):
+        from nyud.baselines.instance.assignment import AssignmentModel
+
+        return AssignmentModel(num_classes=len(INST20))
+
+    def fit(self, train: TrainingSet) -> None:
+        from nyud.baselines.instance.assignment import AssignmentInput
+        from nyud.baselines.instance.exemplars import (
+            pixel_assignment_selection,
+            pixel_assignment_targets,
+        )
+
+        super().fit(train)
+        cfg = self.config
+        if cfg.max_train_frames > 0:
+            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
+        xs, ys = [], []
+        for fid in train.frame_ids:
+            sample = train.load(fid)
+            if sample.annotation is None:
+                continue
+            arrays = frame_arrays(sample, train.camera, cue_set="rgbd", geometry=self._geometry())
+            regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
+            gt_cls = region_inst20(regions.astype(np.int64), sample.annotation.labels, train.names)
+            tree, _ = self._example(arrays)
+            ov = exemplar_overlaps(tree, arrays.truth)
+            keep = gt_cls[ov.gt_ids] > 0
+            if not keep.any():
+                continue
+            chosen = pixel_assignment_selection(ov, tau=cfg.tau)
+            nodes, label_of_gt = np.unique(chosen[keep], return_inverse=True)
+            node_cls = np.zeros(nodes.size, np.int64)
+            node_cls[label_of_gt] = gt_cls[ov.gt_ids][keep]
+            sel = np.full(chosen.size, -1)
+            sel[keep] = label_of_gt
+            y_pix = pixel_assignment_targets(arrays.truth, ov, sel)
+            sp, x = self._sites(arrays, tree, nodes, node_cls)
+            y = superpixel_majority(sp, y_pix)
+            use = np.flatnonzero(y >= 0)  # train on the superpixels with a target (§6.1.2)
+            index = np.full(y.size, -1)
+            index[use] = np.arange(use.size)
+            e_ok = (index[x.edges[:, 0]] >= 0) & (index[x.edges[:, 1]] >= 0)
+            xs.append(AssignmentInput(x.features[use], x.exemplar_classes, index[x.edges[e_ok]],
+                                      x.pair_features[e_ok]))
+            ys.append(y[use])
+        if not xs:
+            raise UserError("no training frame has classed ground-truth regions", field="train",
+                            expected=">= 1 frame with inst20 regions", got=0)
+        result = fit_bcfw(self._assignment_model(), xs, ys, BCFWConfig(
+            slack_weight=cfg.assignment_slack_weight, max_passes=cfg.assignment_passes, seed=cfg.seed))
+        self.w_assign_ = result.w
+        self.report_ = {**self.report_, "assignment_gap": float(result.gap),
+                        "assignment_inexact_oracles": int(result.inexact_oracles)}
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        if not hasattr(self, "w_assign_"):
+            raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
+        from nyud.baselines.inference.cardinality_cut import solve_cardinality_cut
+
+        arrays = frame_arrays(Sample(frame, None), camera, cue_set="rgbd", geometry=self._geometry())
+        tree, f = self._example(arrays)
+        x = SubselectionInput(tree.parent, (f - self.mean_) / self.std_)
+        cut = solve_cardinality_cut(self._model().problem(x, self.w_), time_limit=self.config.ilp_time_limit)
+        nodes = np.flatnonzero(cut.labels > 0)
+        if nodes.size == 0:
+            return FramePrediction(labels=np.zeros(frame.rgb.shape[:2], np.uint16), region_classes={},
+                                   info={"nodes": int(tree.num_nodes), "regions": 0})
+        sp, xa = self._sites(arrays, tree, nodes, cut.labels[nodes])
+        y = self._assignment_model().predict(xa, self.w_assign_)
+        used = np.unique(y)
+        region_of = np.zeros(nodes.size, np.int64)
+        region_of[used] = np.arange(1, used.size + 1)
+        inst = region_of[y][sp].astype(np.uint16)
+        classes = {int(region_of[u]): int(cut.labels[nodes[u]]) for u in used}
+        return FramePrediction(labels=inst, region_classes=classes,
+                               info={"nodes": int(tree.num_nodes), "regions": len(classes),
+                                     "superpixels": int(sp.max()) + 1, "status": cut.status})
+
+    def state(self) -> dict:
+        return {**super().state(), "w_assign": self.w_assign_}
+
+    def set_state(self, state: dict) -> None:
+        super().set_state(state)
+        self.w_assign_ = np.asarray(state["w_assign"], np.float64)
