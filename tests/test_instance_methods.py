@@ -77,3 +77,25 @@ def test_two_stage_assigns_superpixels_to_the_selected_exemplars():
     assert pred.labels.shape == (120, 160) and ids == set(pred.region_classes)
     assert all(1 <= c <= 20 for c in pred.region_classes.values())
     assert pred.info["superpixels"] > 50
+
+
+def test_joint_models_decode_feasible_instances():
+    from nyud.baselines.instance.methods import ExemplarJointUA, ExemplarJointUAP, JointConfig
+
+    rng = np.random.default_rng(0)
+    samples = []
+    for i in range(3):
+        frame, ann, intr = render(random_scene(rng), width=160, height=120, seed=i, noise=0.001, names=VOCABULARY,
+                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
+        samples.append(Sample(frame, ann))
+    cfg = JointConfig(**{**CFG.__dict__, "slic_segments": 120, "assignment_passes": 3, "mplp_passes": 5})
+    uap = ExemplarJointUAP(cfg).train(TrainingSet.from_samples(samples, intr))
+    ua = ExemplarJointUA(cfg)
+    ua.set_state(unpack(pack(uap.state()))[0])  # same training (piecewise weights + pruner)
+    for model in (uap, ua):
+        pred = model.predict(samples[2].frame, camera=intr)
+        ids = set(np.unique(pred.labels).tolist()) - {0}
+        assert ids == set(pred.region_classes)
+        assert all(1 <= c <= 20 for c in pred.region_classes.values())
+        assert np.isfinite(pred.info["score"]) and pred.info["dual"] >= pred.info["score"] - 1e-6
+        assert pred.info["exemplar_labels_kept"] <= pred.info["exemplar_labels"]

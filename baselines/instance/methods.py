@@ -1,4 +1,4 @@
-"""Chapter 6's registered methods (so far: stage 1, and stage 1 + superpixel assignment).
+"""Chapter 6's registered methods: stage 1, the two-stage model and the joint model.
 
 =================================  ========  ====================================================
 name                               task      method
@@ -14,6 +14,11 @@ name                               task      method
                                              selected exemplars by the stage-2 CRF (§6.1.2,
                                              Table 6.5 "Two-Stage"), trained on the eq. 6.8
                                              exemplars of the training trees
+``instance-exemplar-joint-uap``    instance  joint model (eq. 6.9) over SLIC superpixels, every
+                                             tree node an exemplar, weights of the two stages
+                                             (piecewise, §6.4), exemplar-label pruning (§6.3.1),
+                                             MPLP (Appendix A) (Table 6.5 "Joint (U+A+P)")
+``instance-exemplar-joint-ua``     instance  the same without the pairwise term ("Joint (U+A)")
 =================================  ========  ====================================================
 
 Classes are the ``inst20`` set (as chapter 5's global tree cut); a region's class is the
@@ -357,3 +362,106 @@ class ExemplarTwoStage(ExemplarSubselection):
     def set_state(self, state: dict) -> None:
         super().set_state(state)
         self.w_assign_ = np.asarray(state["w_assign"], np.float64)
+
+
+# ----------------------------------------------------------------------------------------------
+# the joint model (§6.2–6.4, Table 6.5 "Joint (U+A)" and "Joint (U+A+P)")
+
+
+@dataclass(frozen=True)
+class JointConfig(TwoStageConfig):
+    """:class:`TwoStageConfig` plus joint inference settings. ``prune`` trains the §6.3.1
+    exemplar-label pruner on the training trees' regions and uses it (pixel-to-exemplar pruning
+    is not wired here); the §6.4 scale factors are parameters (not chosen on validation data)."""
+
+    mplp_passes: int = 20
+    prune: bool = True
+    exemplar_scale: float = 1.0
+    pixel_scale: float = 1.0
+    pairwise_scale: float = 1.0
+
+
+class ExemplarJointUAP(ExemplarTwoStage):
+    """``instance-exemplar-joint-uap``: the joint model (eq. 6.9) with unary, agreement and
+    pairwise terms, weights from the two stages (piecewise, §6.4), every tree node an exemplar,
+    SLIC superpixels as the sites, MPLP inference (:func:`~nyud.baselines.inference.mplp.solve_mplp`)."""
+
+    name = "instance-exemplar-joint-uap"
+    summary = "Joint exemplar model, unary + agreement + pairwise, MPLP over SLIC superpixels (Table 6.5)"
+    Config = JointConfig
+    pairwise: bool = True
+
+    def fit(self, train: TrainingSet) -> None:
+        super().fit(train)
+        self.pruner_ = None
+        if not self.config.prune:
+            return
+        from nyud.baselines.instance.pruning import ExemplarPruner, exemplar_class_targets
+
+        cfg = self.config
+        if cfg.max_train_frames > 0:
+            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
+        feats, targets = [], []
+        for fid in train.frame_ids:
+            sample = train.load(fid)
+            if sample.annotation is None:
+                continue
+            arrays = frame_arrays(sample, train.camera, cue_set="rgbd", geometry=self._geometry())
+            regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
+            gt_cls = region_inst20(regions.astype(np.int64), sample.annotation.labels, train.names)
+            tree, f = self._example(arrays)
+            ov = exemplar_overlaps(tree, arrays.truth)
+            feats.append((f - self.mean_) / self.std_)
+            targets.append(exemplar_class_targets(ov.overlap, gt_cls[ov.gt_ids], len(INST20)))
+        # §6.3.1 also trains on the ground-truth regions themselves; here only the tree regions
+        self.pruner_ = ExemplarPruner().fit(np.vstack(feats), np.vstack(targets))
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        if not hasattr(self, "w_assign_"):
+            raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
+        from nyud.baselines.inference.mplp import MPLPConfig, solve_mplp
+        from nyud.baselines.instance.assignment import AssignmentInput
+        from nyud.baselines.instance.joint import JointScales, instance_map, joint_problem
+
+        cfg = self.config
+        arrays = frame_arrays(Sample(frame, None), camera, cue_set="rgbd", geometry=self._geometry())
+        tree, f = self._example(arrays)
+        fx = (f - self.mean_) / self.std_
+        nodes = np.arange(tree.num_nodes)
+        sp, xa = self._sites(arrays, tree, nodes, np.ones(nodes.size, np.int64))
+        if not self.pairwise:
+            xa = AssignmentInput(xa.features, xa.exemplar_classes, np.zeros((0, 2), np.int64),
+                                 np.zeros((0, xa.pair_features.shape[1])))
+        keep = self.pruner_.keep(fx) if getattr(self, "pruner_", None) is not None else None
+        pb = joint_problem(SubselectionInput(tree.parent, fx), self._model(), self.w_, xa,
+                           self._assignment_model(), self.w_assign_, exemplar_keep=keep,
+                           scales=JointScales(cfg.exemplar_scale, cfg.pixel_scale, cfg.pairwise_scale))
+        res = solve_mplp(pb, MPLPConfig(max_passes=cfg.mplp_passes))
+        inst, classes = instance_map(sp, pb, res.labels)
+        kept = int(keep.sum()) if keep is not None else int(tree.num_nodes * len(INST20))
+        return FramePrediction(labels=inst, region_classes=classes, info={
+            "nodes": int(tree.num_nodes), "regions": len(classes), "superpixels": int(sp.max()) + 1,
+            "exemplar_labels_kept": kept, "exemplar_labels": int(tree.num_nodes * len(INST20)),
+            "dual": float(res.info["dual"]), "score": float(res.info["score"]), "gap": float(res.info["gap"]),
+            "passes": int(res.iterations), "status": res.status, "inference_seconds": res.seconds})
+
+    def state(self) -> dict:
+        out = super().state()
+        out["pruner"] = self.pruner_.state() if getattr(self, "pruner_", None) is not None else {}
+        return out
+
+    def set_state(self, state: dict) -> None:
+        super().set_state(state)
+        self.pruner_ = None
+        if state.get("pruner"):
+            from nyud.baselines.instance.pruning import ExemplarPruner
+
+            self.pruner_ = ExemplarPruner().set_state(state["pruner"])
+
+
+class ExemplarJointUA(ExemplarJointUAP):
+    """``instance-exemplar-joint-ua``: the joint model without the pairwise term (Table 6.5)."""
+
+    name = "instance-exemplar-joint-ua"
+    summary = "Joint exemplar model, unary + agreement (no pairwise), MPLP over SLIC superpixels (Table 6.5)"
+    pairwise = False
