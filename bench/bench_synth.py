@@ -5,9 +5,12 @@
   model (blur, noise) and PPM encoding. frames/s = 1 / mean.
 * ``test_rgbd_frame_naive_shadows`` — the same with the obvious shadow test (a ray to the
   projector from every valid pixel instead of the pre-filtered candidates), for the ratio.
-* ``test_demo_set`` — ``nyud synth --scenes 12 --seed 0`` end to end as a subprocess (local dask,
-  one worker per CPU): wall time and peak memory (largest process, and the sampled sum over the
-  process tree) in ``extra_info``.
+* ``test_demo_set`` — ``nyud synth --preset demo --seed 0`` (12 scenes) end to end as a
+  subprocess (local dask, one worker per CPU): wall time, CPU time of the process tree and peak
+  memory (largest process, and the sampled sum over the process tree) in ``extra_info``.
+* ``test_preset_fraction`` — the first ``$NYUD_BENCH_PRESET_SCENES`` (default 24) scenes of the
+  ``benchmark`` and ``nyu-v2`` presets (their scene-type mix; ``--scenes`` overrides the count),
+  with the per-scene figures and the extrapolation to the whole preset (150 and 464 scenes).
 """
 
 from __future__ import annotations
@@ -100,6 +103,50 @@ def _tree_rss(pid: int) -> int:
     return total
 
 
+def _run_synth(tmp_path, args: list[str]) -> dict:
+    """Run ``nyud synth ARGS`` as a subprocess: wall seconds, CPU seconds, peak memory."""
+    nyud = Path(sys.executable).with_name("nyud")
+    results = {}
+    out = tmp_path / f"synth-{time.monotonic_ns()}"
+    before = os.times()
+    start = time.perf_counter()
+    proc = subprocess.Popen([str(nyud), "--quiet", "synth", *args, "-o", str(out)], stdout=subprocess.DEVNULL)
+    peak = [0]
+
+    def sample():
+        while proc.poll() is None:
+            peak[0] = max(peak[0], _tree_rss(proc.pid))
+            time.sleep(0.2)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    code = proc.wait()
+    sampler.join()
+    assert code == 0
+    after = os.times()
+    results["seconds"] = time.perf_counter() - start
+    # dask workers are grandchildren: their CPU time is counted once they are reaped
+    results["cpu_seconds"] = (after.children_user - before.children_user) + (after.children_system - before.children_system)
+    results["peak_tree_rss_mb"] = peak[0] / 2**20
+    return results
+
+
+@pytest.mark.parametrize("preset,total", [("benchmark", 150), ("nyu-v2", 464)])
+def test_preset_fraction(benchmark, tmp_path, preset, total):
+    scenes = int(os.environ.get("NYUD_BENCH_PRESET_SCENES", "24"))
+    results = {}
+
+    def run():
+        results.update(_run_synth(tmp_path, ["--preset", preset, "--scenes", str(scenes), "--calibration-views", "0"]))
+
+    benchmark.pedantic(run, rounds=1, iterations=1)
+    results["scenes"] = scenes
+    results["extrapolated_seconds"] = results["seconds"] * total / scenes
+    results["extrapolated_cpu_seconds"] = results["cpu_seconds"] * total / scenes
+    results["cpus"] = os.cpu_count()
+    benchmark.extra_info.update(results)
+
+
 def test_demo_set(benchmark, tmp_path):
     nyud = Path(sys.executable).with_name("nyud")
     results = {}
@@ -107,7 +154,7 @@ def test_demo_set(benchmark, tmp_path):
     def run():
         out = tmp_path / f"synth-{len(results)}"
         start = time.perf_counter()
-        proc = subprocess.Popen([str(nyud), "--quiet", "synth", "--scenes", "12", "--seed", "0", "-o", str(out)],
+        proc = subprocess.Popen([str(nyud), "--quiet", "synth", "--preset", "demo", "--seed", "0", "-o", str(out)],
                                 stdout=subprocess.DEVNULL)
         peak = [0]
 

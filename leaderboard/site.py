@@ -371,9 +371,16 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
             f'<li><a href="task-{t}.html">{_e(t)}</a>: {counts[t]} result(s)</li>' for t in tasks) + "</ul>")
     else:
         body.append('<p class="note">The results store holds no results yet.</p>')
+    from nyud.leaderboard.dataset_page import dataset_slug, write_dataset_pages
+
+    dataset_pages = write_dataset_pages(root, [v for v, _ in versions], datasets_root,
+                                        lambda title, text: _page(title, text, tasks=tasks))
+    written += [path for files in dataset_pages.values() for path in files]
     if versions:
         body.append("<h2>Dataset versions</h2><ul>" + "".join(
-            f"<li>{_e(v)} <span class=\"muted\">content hash {_e(h)}</span></li>" for v, h in versions) + "</ul>")
+            f"<li>{_e(v)} <span class=\"muted\">content hash {_e(h)}</span>"
+            + (f' <a href="{dataset_slug(v)}">dataset statistics</a>' if v in dataset_pages else "") + "</li>"
+            for v, h in versions) + "</ul>")
     if by_method:
         body.append("<h2>Methods</h2><ul>" + "".join(
             f'<li><a href="{method_slug(m)}">{_e(m)}</a></li>' for m in sorted(by_method)) + "</ul>")

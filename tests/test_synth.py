@@ -200,24 +200,41 @@ def test_projector_shadow_on_the_left_of_objects():
     assert centre == round(1092.5 - 351.3 / float(hits.z[row, (left + right) // 2]))
 
 
+def _bottom_contact(obj, sup):
+    """Whether ``obj`` rests on a part of ``sup``: its lowest points lie on that part's top and over
+    its footprint (the rest is above it)."""
+    pts = np.concatenate([p.corners() for p in obj.parts])
+    bottom = pts[:, 1].min()
+    base = pts[pts[:, 1] < bottom + 2e-3]
+    cx, cz = base[:, 0].mean(), base[:, 2].mean()
+    for part in sup.parts:
+        if abs(part.top - bottom) >= 2e-3:
+            continue
+        fp = part.footprint()
+        if fp[:, 0].min() - 1e-2 <= cx <= fp[:, 0].max() + 1e-2 and fp[:, 1].min() - 1e-2 <= cz <= fp[:, 1].max() + 1e-2:
+            return True
+    return False
+
+
 def test_support_relations_hold_in_3d():
-    for k, stype in enumerate(["bedroom", "kitchen", "living_room", "office", "dining_room", "study"]):
+    """Every object rests on (type 1) or hangs against (type 2) its supporter in 3-D, for every
+    scene type's furniture, props and wall items, curved (open3d mesh) parts included."""
+    from nyud.synth.geometry import Mesh
+    from nyud.synth.scenetypes import TEMPLATES
+
+    seen, meshes = set(), 0
+    for k, stype in enumerate(list(TEMPLATES) * 4):
         scene = build_scene(f"{stype}_0001", stype, 100 + k)
         for obj in scene.objects:
+            seen.add(obj.name)
+            meshes += any(isinstance(p, Mesh) for p in obj.parts)
             if obj.supporter is None:
                 assert obj.name == "floor"
                 continue
             sup = scene.object(obj.supporter)
             pts = np.concatenate([p.corners() for p in obj.parts])
             if obj.support_type == 1:
-                bottom = pts[:, 1].min()
-                tops = [p.top for p in sup.parts]
-                assert min(abs(bottom - t) for t in tops) < 2e-3, (obj.name, sup.name)
-                # the supported object's footprint centre lies over the supporter's footprint
-                cx, cz = pts[:, 0].mean(), pts[:, 2].mean()
-                sup_pts = np.concatenate([p.corners() for p in sup.parts])
-                assert sup_pts[:, 0].min() - 1e-3 <= cx <= sup_pts[:, 0].max() + 1e-3
-                assert sup_pts[:, 2].min() - 1e-3 <= cz <= sup_pts[:, 2].max() + 1e-3
+                assert _bottom_contact(obj, sup), (stype, obj.name, sup.name)
             else:
                 plane = sup.parts[0].planes()[0]
                 n, d = np.asarray(plane["normal"]), plane["offset"]
@@ -225,6 +242,26 @@ def test_support_relations_hold_in_3d():
                 assert np.min(np.abs(dist)) < 2e-3, (obj.name, sup.name)  # touches the wall plane
                 if obj.name != "ceiling":  # wall items hang flat on the wall
                     assert np.all(np.abs(dist) < 0.3), (obj.name, sup.name)
+    # every class of the vocabulary occurs in these rooms, so every object kind was checked
+    assert seen == set(STRUCTURE_CLASS), set(STRUCTURE_CLASS) - seen
+    assert meshes > 100
+
+
+def test_support_chains_three_deep_in_most_rooms():
+    from nyud.synth.scenetypes import SCENE_TYPE_NAMES, scene_types_for
+
+    deep = 0
+    types = scene_types_for(24, 3)
+    for k, stype in enumerate(types):
+        scene = build_scene(f"{stype}_0001", stype, 500 + k)
+        def depth(obj):
+            d = 0
+            while obj.supporter is not None and obj.support_type == 1 and scene.object(obj.supporter).name != "floor":
+                obj, d = scene.object(obj.supporter), d + 1
+            return d + (obj.supporter is not None)
+        deep += max(depth(o) for o in scene.objects) >= 3
+    assert set(types) <= set(SCENE_TYPE_NAMES)
+    assert deep >= 0.6 * len(types)
 
 
 def test_vocabulary_matches_nyu_table(anchors):
@@ -256,11 +293,13 @@ def test_labelme_polygons_rasterise_to_true_masks(tiny):
                             for p in obj.find("polygon").findall("pt")])
             assert 3 <= len(pts) <= 200
             cv2.fillPoly(painted, [np.round(pts).astype(np.int32)], meta["objects"][name]["object_id"])
-        labelled = ids > 0
+        # on the pixels the annotator labelled (some objects and a border frame stay unlabelled)
+        labelled = painted > 0
         agreement = (painted == ids)[labelled].mean()
-        assert agreement > 0.85
+        assert agreement > 0.97
+        assert 0.01 < 1 - labelled.mean() < 0.6
         for name, info in meta["objects"].items():
-            if info["pixels"] >= 2000:
+            if info["pixels"] >= 2000 and info["labelled"]:
                 mine, true = painted == info["object_id"], ids == info["object_id"]
                 iou = (mine & true).sum() / (mine | true).sum()
                 assert iou > 0.6, (xml_path, name, iou)
@@ -431,24 +470,27 @@ def test_flying_pixels_lie_between_foreground_and_background():
 def test_rooms_meet_the_specification():
     from nyud.synth.scene import _aabb
 
+    from nyud.synth.scenetypes import TEMPLATES, template
+
     shapes, furniture_counts, touching = set(), [], 0
-    for seed in range(120):
-        stype = ["bedroom", "kitchen", "living_room", "office", "dining_room", "home_office", "study",
-                 "classroom"][seed % 8]
+    names_of_types = list(TEMPLATES)
+    for seed in range(72):
+        stype = names_of_types[seed % len(names_of_types)]
         scene = build_scene(f"{stype}_0001", stype, seed)
+        lo, hi = template(stype).size
         rects = scene.room.rects
         shapes.add(len(rects))
         xs = [p[0] for p in scene.room.outline]
         zs = [p[1] for p in scene.room.outline]
-        assert 3.0 <= max(xs) <= 8.0 and 3.0 <= max(zs) <= 8.0
+        assert lo <= max(xs) <= hi and lo <= max(zs) <= hi  # the type's room size
         names = [o.name for o in scene.objects]
         assert names.count("floor") == 1 and names.count("ceiling") == 1
         assert names.count("wall") == len(scene.room.outline)
         assert all(n in STRUCTURE_CLASS for n in names)
-        furniture = [o for o in scene.objects if o.supporter is not None and o.name not in ("wall", "ceiling")
-                     and scene.object(o.supporter).name == "floor"]
-        furniture_counts.append(len(furniture))
-        boxes = [_aabb(o.parts) for o in furniture]
+        on_floor = [o for o in scene.objects if o.supporter is not None and o.name not in ("wall", "ceiling")
+                    and scene.object(o.supporter).name == "floor"]
+        furniture_counts.append(sum(o.structure_class in (2, 3) for o in on_floor))
+        boxes = [_aabb(o.parts) for o in on_floor]  # furniture and floor clutter
         for i, (a0, b0, a1, b1) in enumerate(boxes):
             assert scene.room.contains(np.array([a0, a1]), np.array([b0, b1])).all()
             for c0, d0, c1, d1 in boxes[i + 1:]:
@@ -459,7 +501,7 @@ def test_rooms_meet_the_specification():
         for cls in set(names):
             assert sorted(o.instance for o in scene.objects if o.name == cls) == list(range(1, names.count(cls) + 1))
     assert shapes == {1, 2}  # rectangular and L-shaped rooms
-    assert min(furniture_counts) >= 3 and max(furniture_counts) <= 15
+    assert min(furniture_counts) >= 3 and max(furniture_counts) <= 20
     assert touching > 0  # some furniture touches (night stands by beds)
 
 
@@ -511,7 +553,8 @@ def test_labelme_import_later_on_top_recovers_true_instances(tiny):
         lut = np.array([0] + [vocab.names_to_ids[n] for n in meta["class_names"]])
         key_true = lut[truth["labels"]].astype(np.int64) * 1000 + truth["instances"]
         key_got = ann.labels.astype(np.int64) * 1000 + ann.instances
-        wrong = (key_got != key_true) & (truth["labels"] > 0)
+        # on the labelled pixels (the annotator model leaves objects out and a border frame unlabelled)
+        wrong = (key_got != key_true) & (truth["labels"] > 0) & (ann.labels > 0)
         # annotator noise only: simplification (<= 4 px), bias and jitter, slivers (< 25 px)
         assert wrong.mean() < 0.03, frame_id
         assert _boundary_distance(key_true)[wrong].max(initial=0) <= 6, frame_id

@@ -15,6 +15,7 @@ between table legs, a picture inside a wall's outline) comes after that outline
 from __future__ import annotations
 
 import datetime as _dt
+from dataclasses import dataclass
 from xml.sax.saxutils import escape
 
 import numpy as np
@@ -37,8 +38,11 @@ def frame_names(scene: Scene, object_ids: np.ndarray) -> dict[int, str]:
     return names
 
 
-def polygons_for(mask: np.ndarray, rng: np.random.Generator, bias: float) -> list[np.ndarray]:
-    """Annotator-like polygons ``(N, 2)`` (x, y) of the pieces of a boolean mask."""
+def polygons_for(mask: np.ndarray, rng: np.random.Generator, bias: float, margin: float = 0.0) -> list[np.ndarray]:
+    """Annotator-like polygons ``(N, 2)`` (x, y) of the pieces of a boolean mask.
+
+    Vertices are clamped to ``margin`` pixels inside the image border (annotators stop short of
+    the image edge, leaving a thin unlabelled frame as in the NYU V2 label maps)."""
     import cv2
 
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -57,9 +61,12 @@ def polygons_for(mask: np.ndarray, rng: np.random.Generator, bias: float) -> lis
         norm = np.linalg.norm(direction, axis=1, keepdims=True) + 1e-9
         poly = poly + bias * direction / norm + rng.normal(0, 0.4, poly.shape)
         h, w = mask.shape
-        poly[:, 0] = np.clip(poly[:, 0], 0, w - 1)
-        poly[:, 1] = np.clip(poly[:, 1], 0, h - 1)
-        out.append(np.round(poly, 1))
+        poly[:, 0] = np.clip(poly[:, 0], margin, w - 1 - margin)
+        poly[:, 1] = np.clip(poly[:, 1], margin, h - 1 - margin)
+        poly = np.round(poly, 1)
+        if np.ptp(poly[:, 0]) < 1.0 or np.ptp(poly[:, 1]) < 1.0:  # nothing left inside the margin
+            continue
+        out.append(poly)
     return out
 
 
@@ -100,6 +107,29 @@ def _num(v: float) -> str:
 STRUCTURE_NAMES = ("floor", "ceiling", "wall")
 
 
+def cover_matrix(pieces: list[np.ndarray], polys: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Piece map (``k + 1`` = piece ``k``) and ``cover[p, q] = |fill(p) & q|``, the pixels of
+    piece ``q`` inside polygon ``p``'s outline (diagonal zeroed)."""
+    import cv2
+
+    n = len(pieces)
+    h, w = pieces[0].shape if pieces else (0, 0)
+    piece_map = np.zeros((h, w), np.int32)
+    for k, m in enumerate(pieces):
+        piece_map[m] = k + 1
+    cover = np.zeros((n, n), np.int64)
+    for p, poly in enumerate(polys):
+        pts = np.round(poly).astype(np.int32)
+        x0, y0 = np.maximum(pts.min(axis=0), 0)
+        x1, y1 = np.minimum(pts.max(axis=0) + 1, (w, h))
+        fill = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillPoly(fill, [pts - (x0, y0)], 1)
+        under = piece_map[y0:y1, x0:x1][fill > 0]
+        cover[p] = np.bincount(under, minlength=n + 1)[1:]
+    np.fill_diagonal(cover, 0)
+    return piece_map, cover
+
+
 def paint_order(pieces: list[np.ndarray], polys: list[np.ndarray], depth: np.ndarray,
                 shell: list[bool]) -> list[int]:
     """Order in which to list polygons so that painting them later-over-earlier recovers the masks.
@@ -117,24 +147,9 @@ def paint_order(pieces: list[np.ndarray], polys: list[np.ndarray], depth: np.nda
     farthest median depth) and a cycle is broken at the remaining piece with the least evidence
     against going next (ties: farthest median depth).
     """
-    import cv2
 
     n = len(pieces)
-    h, w = depth.shape
-    piece_map = np.zeros((h, w), np.int32)
-    for k, m in enumerate(pieces):
-        piece_map[m] = k + 1
-    # cover[p, q] = |fill(p) & q|: pixels of q painted over by p's polygon
-    cover = np.zeros((n, n), np.int64)
-    for p, poly in enumerate(polys):
-        pts = np.round(poly).astype(np.int32)
-        x0, y0 = np.maximum(pts.min(axis=0), 0)
-        x1, y1 = np.minimum(pts.max(axis=0) + 1, (w, h))
-        fill = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cv2.fillPoly(fill, [pts - (x0, y0)], 1)
-        under = piece_map[y0:y1, x0:x1][fill > 0]
-        cover[p] = np.bincount(under, minlength=n + 1)[1:]
-    np.fill_diagonal(cover, 0)
+    piece_map, cover = cover_matrix(pieces, polys)
     # occlusion votes along shared boundaries: near[p, q] = pairs where p is nearer than q
     near = np.zeros((n, n), np.int64)
     z = np.where(np.isfinite(depth), depth, np.inf)
@@ -177,11 +192,63 @@ def painted_names(objects: list[tuple[str, np.ndarray, bool]], shape: tuple[int,
     return {name: int(counts[v]) for name, v in index.items()}
 
 
-def annotate_frame(scene: Scene, object_ids: np.ndarray, depth: np.ndarray, rng: np.random.Generator):
+@dataclass(frozen=True)
+class AnnotatorModel:
+    """What a crowd annotator leaves unlabelled (NYU V2 LabelMe / Mechanical Turk, thesis 3.2.5).
+
+    Real NYU V2 label maps leave 17 % of the pixels unlabelled: a frame of a few pixels along the
+    image border, tiny objects, clutter and hard-to-name things, thin structures, and parts of
+    regions cut by the image border. The model draws, per frame, a border ``margin`` (pixels,
+    uniform in ``margin_px``) that no polygon crosses, and leaves out each object with
+    probability ``p = base + size term + clutter + thin + border`` (capped at ``max_skip``),
+    where the size term is ``tiny`` below ``tiny_px`` pixels and ``small`` below ``small_px``.
+    Only objects whose pixels no other object's polygon covers can be left out (an object
+    inside another's outline, a picture on a wall, would otherwise take that label), so the
+    LabelMe round trip stays exact on the labelled pixels. The floor and walls are always
+    labelled; the ceiling is left out with probability ``ceiling``.
+    """
+
+    margin_px: tuple[float, float] = (3.0, 12.0)
+    base: float = 0.05
+    tiny_px: int = 400
+    tiny: float = 0.55
+    small_px: int = 2500
+    small: float = 0.2
+    clutter: float = 0.3
+    thin: float = 0.35
+    border: float = 0.15
+    ceiling: float = 0.3
+    max_skip: float = 0.95
+    max_covered: float = 0.05  # at most this share of the object's pixels under other outlines
+
+
+#: hard-to-name clutter annotators often leave out
+CLUTTER_CLASSES = frozenset({"papers", "magazine", "remote control", "mouse", "toy", "bag", "shoe", "box", "basket",
+                             "bottle of soap", "toilet paper", "candle", "speaker", "towel", "tissue box", "blanket",
+                             "jar", "plate", "bowl", "cup"})
+
+
+def skip_probability(name: str, pixels: int, mean_width: float, at_border: bool, model: AnnotatorModel) -> float:
+    """Probability that the annotator leaves an object of class ``name`` unlabelled (see :class:`AnnotatorModel`)."""
+    if name in ("floor", "wall"):
+        return 0.0
+    if name == "ceiling":
+        return model.ceiling
+    p = model.base
+    p += model.tiny if pixels < model.tiny_px else model.small if pixels < model.small_px else 0.0
+    p += model.clutter * (name in CLUTTER_CLASSES)
+    p += model.thin * (mean_width < 4.0)
+    p += model.border * at_border
+    return min(p, model.max_skip)
+
+
+def annotate_frame(scene: Scene, object_ids: np.ndarray, depth: np.ndarray, rng: np.random.Generator,
+                   model: AnnotatorModel = AnnotatorModel()):
     """LabelMe objects and support relations of one labelled frame.
 
     ``depth`` is the true per-pixel depth of the same image (any camera's Z: only its order
     along boundaries is used), which decides which of two touching objects occludes the other.
+    The annotator leaves some objects and a border frame unlabelled (:class:`AnnotatorModel`).
 
     Returns
     -------
@@ -195,12 +262,14 @@ def annotate_frame(scene: Scene, object_ids: np.ndarray, depth: np.ndarray, rng:
     """
     names = frame_names(scene, object_ids)
     bias = rng.uniform(-0.4, 1.2)  # this annotator's tendency to draw outside (+) or inside (-)
+    margin = float(rng.uniform(*model.margin_px))
     import cv2
 
-    objects, pieces, shell, labelled = [], [], [], {}
+    h, w = object_ids.shape
+    objects, pieces, shell, owners, labelled = [], [], [], [], {}
     for oid in sorted(names):
         mask = object_ids == oid
-        polys = polygons_for(mask, rng, bias)
+        polys = polygons_for(mask, rng, bias, margin)
         if not polys:
             continue
         labelled[oid] = names[oid]
@@ -213,6 +282,30 @@ def annotate_frame(scene: Scene, object_ids: np.ndarray, depth: np.ndarray, rng:
             pieces.append(mask & np.isin(comp, hit[hit > 0]))
             objects.append((names[oid], poly, False))
             shell.append(scene.object(oid).name in STRUCTURE_NAMES)
+            owners.append(oid)
+    # the annotator leaves some objects out: only those no other outline covers
+    if pieces:
+        _, cover = cover_matrix(pieces, [o[1] for o in objects])
+        owners_arr = np.asarray(owners)
+        skip = set()
+        for oid in labelled:
+            mine = np.flatnonzero(owners_arr == oid)
+            pixels = int(sum(pieces[k].sum() for k in mine))
+            others = owners_arr != oid
+            covered = int(sum(cover[others][:, k].sum() for k in mine))
+            if pixels == 0 or covered > model.max_covered * pixels:
+                continue
+            mask = object_ids == oid
+            perimeter = float(np.count_nonzero(mask[:, 1:] != mask[:, :-1]) + np.count_nonzero(mask[1:] != mask[:-1]))
+            mean_width = 2.0 * pixels / max(perimeter, 1.0)
+            ys, xs = np.nonzero(mask)
+            at_border = bool(ys.min() <= margin or xs.min() <= margin or ys.max() >= h - 1 - margin
+                             or xs.max() >= w - 1 - margin)
+            if rng.random() < skip_probability(scene.object(oid).name, pixels, mean_width, at_border, model):
+                skip.add(oid)
+        keep = [k for k, oid in enumerate(owners) if oid not in skip]
+        objects, pieces, shell = [objects[k] for k in keep], [pieces[k] for k in keep], [shell[k] for k in keep]
+        labelled = {oid: name for oid, name in labelled.items() if oid not in skip}
     objects = [objects[k] for k in paint_order(pieces, [o[1] for o in objects], depth, shell)]
     # keep only objects that still own pixels once the polygons are painted in file order
     # (NYU's MIN_PIXELS_PER_REGION = 10), so every support relation names a real region

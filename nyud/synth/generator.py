@@ -27,7 +27,7 @@ from nyud.synth.render import SceneRenderer, shade
 from nyud.synth.scene import Scene, build_scene
 from nyud.synth.sensor import DepthModel, RgbModel, raw_depth, rgb_image
 from nyud.synth.truthio import write_json, write_npz
-from nyud.synth.vocabulary import CLASS_NAMES, SCENE_TYPES, class_label
+from nyud.synth.vocabulary import CLASS_NAMES, class_label
 
 #: capture start of scene 0 (Unix seconds; NYU V2 was recorded in 2011)
 BASE_EPOCH = 1316653580.0
@@ -79,12 +79,31 @@ class SceneSpec:
     seed: int
 
 
+#: named sizes (``nyud synth --preset``): the demo set, the benchmark set of the docs' tables,
+#: and the real dataset's size (thesis Table 3.2: 464 scenes; at most 3 labelled frames each)
+PRESETS: dict[str, dict] = {
+    "demo": {"scenes": 12, "duration": 1.0, "labelled_per_scene": 3},
+    "benchmark": {"scenes": 150, "duration": 1.0, "labelled_per_scene": 3},
+    "nyu-v2": {"scenes": 464, "duration": 1.0, "labelled_per_scene": 3},
+}
+
+
+def preset_config(name: str, **overrides) -> SynthConfig:
+    """The :class:`SynthConfig` of a preset, with ``overrides`` (e.g. ``seed``) applied."""
+    if name not in PRESETS:
+        raise UserError("unknown synth preset", field="preset", expected=sorted(PRESETS), got=name)
+    return SynthConfig(**{**PRESETS[name], **{k: v for k, v in overrides.items() if v is not None}})
+
+
 def scene_specs(config: SynthConfig) -> list[SceneSpec]:
-    """Scene ids, types and seeds: types cycle through a seed-shuffled order of the NYU types."""
-    order = np.random.default_rng(config.seed).permutation(len(SCENE_TYPES))
+    """Scene ids, types and seeds: the types follow the NYU V2 scene-type frequencies (thesis
+    Table 3.2) by :func:`nyud.synth.scenetypes.scene_types_for` (exactly the table for 464 scenes)."""
+    from nyud.synth.scenetypes import scene_types_for
+
+    types = scene_types_for(config.scenes, config.seed)
     specs, counts = [], {}
     for i in range(config.scenes):
-        stype = SCENE_TYPES[int(order[i % len(order)])]
+        stype = types[i]
         counts[stype] = counts.get(stype, 0) + 1
         seed = int(np.random.SeedSequence([config.seed, i]).generate_state(1)[0])
         specs.append(SceneSpec(i, f"{stype}_{counts[stype]:04d}", stype, seed))

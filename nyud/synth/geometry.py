@@ -1,4 +1,4 @@
-"""Solid primitives (boxes, vertical cylinders, quads) and their triangle meshes and planes.
+"""Solid primitives (boxes, vertical cylinders, quads, triangle meshes) and their meshes and planes.
 
 World frame of the generator: metres, ``y`` up, the floor is ``y = 0``; ``x`` and ``z`` span the
 floor plan. A primitive's ``yaw`` rotates it about the vertical axis (radians, counter-clockwise
@@ -138,7 +138,42 @@ class Quad:
         return self.corners()[:, [0, 2]]
 
 
-Primitive = Box | Cylinder | Quad
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A closed triangle mesh in world (or local) coordinates: spheres, cones, tori, ellipsoids, ...
+
+    Built from open3d's primitive meshes by :mod:`nyud.synth.shapes` (``kind`` names which one);
+    ``vertices`` ``(N, 3)`` float64, ``triangles`` ``(M, 3)`` int64 with outward winding. Curved
+    meshes have no planar faces (:meth:`planes` is empty).
+    """
+
+    kind: str
+    vertices: np.ndarray
+    triangles: np.ndarray
+
+    @property
+    def bottom(self) -> float:
+        return float(self.vertices[:, 1].min())
+
+    @property
+    def top(self) -> float:
+        return float(self.vertices[:, 1].max())
+
+    def corners(self) -> np.ndarray:
+        return np.asarray(self.vertices, dtype=np.float64)
+
+    def planes(self) -> list[dict]:
+        return []
+
+    def footprint(self) -> np.ndarray:
+        return self.corners()[:, [0, 2]]
+
+    def moved(self, rotation: np.ndarray, origin: np.ndarray) -> Mesh:
+        """The mesh rotated by ``rotation`` (3 x 3) about the origin, then translated to ``origin``."""
+        return Mesh(self.kind, np.asarray(self.vertices) @ np.asarray(rotation).T + np.asarray(origin), self.triangles)
+
+
+Primitive = Box | Cylinder | Quad | Mesh
 
 
 def _plane(polygon: np.ndarray, inside: np.ndarray | None) -> dict:
@@ -155,7 +190,7 @@ def mesh_of(parts: list[Primitive]) -> tuple[np.ndarray, np.ndarray]:
     """Concatenate the triangle meshes of ``parts``: float32 vertices, uint32 triangles."""
     verts, tris, offset = [], [], 0
     for part in parts:
-        v, t = part.triangles()
+        v, t = (part.vertices, part.triangles) if isinstance(part, Mesh) else part.triangles()
         verts.append(v)
         tris.append(t + offset)
         offset += len(v)

@@ -94,11 +94,15 @@ class HandheldPath:
     pitch0: float
     duration: float
     wobble: tuple[float, ...]  # amplitudes/frequencies/phases of hand shake
+    roll0: float = 0.0
 
     @classmethod
     def random(cls, rng: np.random.Generator, stand: tuple[float, float], view_yaw: float,
                duration: float) -> HandheldPath:
-        height = rng.uniform(1.2, 1.55)
+        # a person holding the rig: NYU V2's gravity-aligning rotations (Gupta et al., 1,449
+        # frames, camera_rotations_NYU.txt) put the camera pitch at 8 deg down (median; 5-95 %:
+        # 1 deg up .. 19 deg down) with under 1 deg of roll
+        height = float(np.clip(rng.normal(1.38, 0.12), 1.1, 1.7))
         # a damped rig: pans of 0.6-1.1 rad/s, drifts below 0.25 m/s, millimetre hand shake at 0.5-1.5 Hz
         sweep = rng.uniform(0.6, 1.1) * duration * (1 if rng.random() < 0.5 else -1)
         side = np.array([np.cos(view_yaw), 0.0, -np.sin(view_yaw)])
@@ -106,7 +110,8 @@ class HandheldPath:
         wobble = tuple(float(v) for v in np.concatenate([rng.uniform(0.001, 0.003, 3), rng.uniform(0.5, 1.5, 3),
                                                          rng.uniform(0, 2 * np.pi, 3)]))
         return cls(start=(stand[0], height, stand[1]), drift=tuple(float(v) for v in drift), yaw0=view_yaw - sweep / 2,
-                   yaw_sweep=float(sweep), pitch0=float(rng.uniform(-0.35, -0.12)), duration=duration, wobble=wobble)
+                   yaw_sweep=float(sweep), pitch0=float(np.clip(rng.normal(-0.145, 0.1), -0.42, 0.1)),
+                   duration=duration, wobble=wobble, roll0=float(np.clip(rng.normal(0.0, 0.012), -0.04, 0.04)))
 
     def _state(self, t: float) -> tuple[np.ndarray, float, float, float]:
         u = t / self.duration  # no clipping: accelerometer samples run a little past the last frame
@@ -116,7 +121,7 @@ class HandheldPath:
         pos = np.asarray(self.start) + ease * np.asarray(self.drift) + np.array([shake[0], shake[1], shake[2]])
         yaw = self.yaw0 + self.yaw_sweep * ease + 5 * shake[2]
         pitch = self.pitch0 + 4 * shake[0]
-        roll = 3 * shake[1]
+        roll = self.roll0 + 3 * shake[1]
         return pos, yaw, pitch, roll
 
     def pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nyud.synth.geometry import Box, Cylinder, Primitive, Quad, oriented_box, yaw_matrix
+from nyud.synth import shapes
+from nyud.synth.geometry import Box, Cylinder, Mesh, Primitive, Quad, oriented_box, yaw_matrix
+from nyud.synth.objects import Piece, book_row, build_furniture, build_prop
+from nyud.synth.scenetypes import template
 from nyud.synth.vocabulary import STRUCTURE_CLASS
 
 #: gap left between furniture backs and the wall they stand against (m)
@@ -107,6 +110,9 @@ def _part_dict(part: Primitive) -> dict:
         return {"type": "box", "center": list(part.center), "size": list(part.size), "yaw": part.yaw}
     if isinstance(part, Cylinder):
         return {"type": "cylinder", "center": list(part.center), "radius": part.radius, "height": part.height}
+    if isinstance(part, Mesh):
+        return {"type": "mesh", "kind": part.kind, "vertices": np.round(part.vertices, 5).tolist(),
+                "triangles": np.asarray(part.triangles).tolist()}
     return {"type": "polygon", "points": [list(p) for p in part.points]}
 
 
@@ -231,11 +237,34 @@ def _material_for(name: str, rng: np.random.Generator) -> Material:
         return Material((0.6, 0.62, 0.65), pattern="glass", specular=0.95)
     if name in ("television", "monitor", "laptop"):
         return Material((0.04, 0.04, 0.05), pattern="screen", specular=0.6, dark=True)
+    if name == "door":
+        if rng.random() < 0.6:
+            return Material(_colour(rng, _pick(rng, _WOODS), 0.05), _colour(rng, _pick(rng, _WOODS), 0.05),
+                            "grain", _u(rng, 0.01, 0.03), specular=0.15)
+        return Material(_colour(rng, (0.9, 0.9, 0.88), 0.03), specular=0.1)
+    if name == "blinds":
+        return Material(_colour(rng, _pick(rng, [(0.9, 0.9, 0.86), (0.8, 0.75, 0.65), (0.6, 0.45, 0.3)]), 0.03))
+    if name in ("curtain", "towel", "bag", "shoe", "clothes"):
+        return Material(_colour(rng, _pick(rng, _FABRICS + _BRIGHT[:5])), _colour(rng, _pick(rng, _FABRICS)),
+                        _pick(rng, ["fabric", "stripes"]), 0.04)
+    if name in ("refridgerator", "toilet", "bathtub", "sink"):
+        steel = name == "refridgerator" and rng.random() < 0.4
+        return Material(_colour(rng, (0.7, 0.71, 0.72) if steel else (0.92, 0.92, 0.9), 0.02),
+                        specular=0.75 if steel else 0.5)
+    if name == "stove":
+        return Material(_colour(rng, (0.25, 0.25, 0.26), 0.05), specular=0.5)
+    if name in ("mouse", "speaker"):
+        return Material(_colour(rng, (0.1, 0.1, 0.11), 0.03), specular=0.3, dark=rng.random() < 0.5)
+    if name in ("garbage bin", "toy", "toilet paper", "bottle of soap"):
+        return Material(_colour(rng, _pick(rng, _BRIGHT)), specular=0.3)
+    if name == "books":
+        return Material(_colour(rng, _pick(rng, _BRIGHT), 0.15), _colour(rng, _pick(rng, _BRIGHT), 0.15), "stripes",
+                        _u(rng, 0.02, 0.05))
     if name in ("sofa", "pillow", "blanket", "bed"):
         pattern = _pick(rng, ["fabric", "stripes", "fabric"])
         return Material(_colour(rng, _pick(rng, _FABRICS)), _colour(rng, _pick(rng, _FABRICS)), pattern, 0.05)
     if name in ("table", "desk", "coffee table", "bookshelf", "shelves", "dresser", "night stand", "chair",
-                "cabinet"):
+                "cabinet", "wardrobe"):
         if rng.random() < 0.7:
             return Material(_colour(rng, _pick(rng, _WOODS), 0.05), _colour(rng, _pick(rng, _WOODS), 0.05),
                             "grain", _u(rng, 0.01, 0.03), specular=0.15)
@@ -263,154 +292,10 @@ def _material_for(name: str, rng: np.random.Generator) -> Material:
     return Material(_colour(rng, _pick(rng, _BRIGHT)), specular=0.2)
 
 
-# furniture in a local frame: centred on (0, 0) in the floor plane, standing on y = 0, front = +z
-@dataclass
-class _Piece:
-    name: str
-    parts: list[Primitive]
-    size: tuple[float, float, float]  # footprint width (x), height (y), depth (z)
-    surfaces: list[tuple[tuple[float, float, float], tuple[float, float], float]]  # centre, size, clearance
-
-
-def _legs(w: float, d: float, h: float, t: float = 0.05) -> list[Primitive]:
-    xs, zs = w / 2 - t / 2 - 0.02, d / 2 - t / 2 - 0.02
-    return [Box((sx * xs, h / 2, sz * zs), (t, h, t)) for sx in (-1, 1) for sz in (-1, 1)]
-
-
-def _build_furniture(name: str, rng: np.random.Generator) -> _Piece:
-    if name in ("table", "desk", "coffee table"):
-        if name == "coffee table":
-            w, d, h = _u(rng, 0.8, 1.2), _u(rng, 0.5, 0.7), _u(rng, 0.4, 0.48)
-        elif name == "desk":
-            w, d, h = _u(rng, 1.0, 1.6), _u(rng, 0.6, 0.8), _u(rng, 0.72, 0.76)
-        else:
-            w, d, h = _u(rng, 0.9, 1.8), _u(rng, 0.7, 1.0), _u(rng, 0.72, 0.78)
-        if name == "table" and rng.random() < 0.35:  # round table on a pedestal
-            r = _u(rng, 0.4, 0.6)
-            parts = [Cylinder((0, h - 0.02, 0), r, 0.04), Cylinder((0, (h - 0.04) / 2, 0), 0.06, h - 0.04),
-                     Cylinder((0, 0.015, 0), 0.3, 0.03)]
-            return _Piece(name, parts, (2 * r, h, 2 * r), [((0, h, 0), (1.3 * r, 1.3 * r), 1.0)])
-        top = Box((0, h - 0.02, 0), (w, 0.04, d))
-        if name == "desk":
-            sides = [Box((sx * (w / 2 - 0.015), (h - 0.04) / 2, 0), (0.03, h - 0.04, d - 0.02)) for sx in (-1, 1)]
-            parts = [top, *sides]
-        else:
-            parts = [top, *_legs(w, d, h - 0.04)]
-        return _Piece(name, parts, (w, h, d), [((0, h, 0), (w - 0.1, d - 0.1), 1.0)])
-    if name == "chair":
-        w, d, sh = _u(rng, 0.42, 0.5), _u(rng, 0.42, 0.5), _u(rng, 0.43, 0.47)
-        seat = Box((0, sh - 0.02, 0), (w, 0.04, d))
-        back = Box((0, sh + 0.22, -d / 2 + 0.02), (w, 0.44, 0.04))
-        return _Piece(name, [seat, back, *_legs(w, d, sh - 0.04, 0.035)], (w, sh + 0.44, d), [])
-    if name == "bed":
-        w, d = _u(rng, 1.0, 1.8), _u(rng, 1.95, 2.1)
-        fh, mh = _u(rng, 0.25, 0.35), _u(rng, 0.18, 0.25)
-        frame = Box((0, fh / 2, 0.03), (w, fh, d - 0.06))
-        mattress = Box((0, fh + mh / 2, 0.05), (w - 0.04, mh, d - 0.14))
-        head = Box((0, _u(rng, 0.45, 0.55), -d / 2 + 0.03), (w, 1.0, 0.06))
-        head = Box((0, head.center[1], head.center[2]), (w, 2 * head.center[1], 0.06))
-        return _Piece(name, [frame, mattress, head], (w, 2 * head.center[1], d),
-                      [((0, fh + mh, 0.05), (w - 0.1, d - 0.24), 0.6)])
-    if name == "sofa":
-        w, d, sh = _u(rng, 1.5, 2.2), _u(rng, 0.8, 0.95), _u(rng, 0.4, 0.46)
-        arm = 0.18
-        base = Box((0, sh / 2, 0.05), (w - 2 * arm, sh, d - 0.1))
-        back = Box((0, (sh + 0.42) / 2 + 0.02, -d / 2 + 0.1), (w, sh + 0.42 + 0.04, 0.2))
-        arms = [Box((sx * (w / 2 - arm / 2), (sh + 0.2) / 2, 0.0), (arm, sh + 0.2, d)) for sx in (-1, 1)]
-        seat_d = d - 0.2
-        return _Piece(name, [base, back, *arms], (w, sh + 0.46, d),
-                      [((0, sh, 0.05 + 0.05), (w - 2 * arm - 0.06, seat_d - 0.08), 0.5)])
-    if name in ("cabinet", "dresser", "night stand"):
-        if name == "dresser":
-            w, h, d = _u(rng, 1.0, 1.5), _u(rng, 0.75, 1.0), _u(rng, 0.45, 0.55)
-        elif name == "night stand":
-            w, h, d = _u(rng, 0.4, 0.55), _u(rng, 0.5, 0.65), _u(rng, 0.35, 0.45)
-        else:
-            w, h, d = _u(rng, 0.5, 1.2), _u(rng, 0.6, 1.0), _u(rng, 0.4, 0.6)
-        body = Box((0, h / 2, 0), (w, h, d))
-        return _Piece(name, [body], (w, h, d), [((0, h, 0), (w - 0.06, d - 0.06), 1.0)])
-    if name == "counter":
-        w, h, d = _u(rng, 1.4, 3.0), _u(rng, 0.88, 0.94), _u(rng, 0.58, 0.65)
-        body = Box((0, (h - 0.04) / 2, -0.02), (w - 0.04, h - 0.04, d - 0.04))
-        top = Box((0, h - 0.02, 0), (w, 0.04, d))
-        return _Piece(name, [body, top], (w, h, d), [((0, h, 0), (w - 0.08, d - 0.1), 0.6)])
-    if name == "bookshelf":
-        w, h, d = _u(rng, 0.6, 1.2), _u(rng, 1.2, 2.0), _u(rng, 0.28, 0.38)
-        t = 0.02
-        n_boards = int(rng.integers(3, 6))
-        parts: list[Primitive] = [Box((sx * (w / 2 - t / 2), h / 2, 0), (t, h, d)) for sx in (-1, 1)]
-        parts.append(Box((0, h / 2, -d / 2 + t / 2), (w - 2 * t, h, t)))  # back panel
-        levels = np.linspace(0.05, h - t, n_boards + 1)
-        surfaces = []
-        for k, y in enumerate(levels):
-            parts.append(Box((0, y - t / 2, t / 2), (w - 2 * t, t, d - t)))
-            if k < n_boards:
-                surfaces.append(((0, y, t / 2), (w - 2 * t - 0.01, d - t - 0.03), levels[k + 1] - y - t - 0.01))
-        return _Piece(name, parts, (w, h, d), surfaces)
-    raise ValueError(f"no furniture builder for {name!r}")
-
-
-def _build_prop(name: str, rng: np.random.Generator, clearance: float):
-    """A prop in its local frame standing on y = 0: parts, footprint radius, stack surface or None."""
-    def box(w, h, d):
-        return [Box((0, h / 2, 0), (w, h, d))], 0.5 * np.hypot(w, d), h, (w, d)
-
-    if name == "book":
-        parts, r, h, (w, d) = box(_u(rng, 0.14, 0.24), _u(rng, 0.02, 0.05), _u(rng, 0.2, 0.3))
-        return parts, r, ((0, h, 0), (w - 0.04, d - 0.04))
-    if name in ("magazine", "papers"):
-        parts, r, h, _ = box(0.21, _u(rng, 0.004, 0.01), _u(rng, 0.28, 0.3))
-        return parts, r, None
-    if name == "box":
-        s = _u(rng, 0.12, min(0.4, max(0.13, clearance - 0.02)))
-        parts, r, h, (w, d) = box(s * _u(rng, 0.8, 1.3), s, s * _u(rng, 0.8, 1.3))
-        return parts, r, ((0, h, 0), (w - 0.04, d - 0.04))
-    if name == "tissue box":
-        return box(0.24, 0.09, 0.12)[:2] + (None,)
-    if name == "remote control":
-        return box(0.05, 0.02, 0.17)[:2] + (None,)
-    if name == "keyboard":
-        return box(0.44, 0.03, 0.14)[:2] + (None,)
-    if name == "microwave":
-        parts, r, h, (w, d) = box(0.48, 0.28, 0.36)
-        return parts, r, ((0, h, 0), (w - 0.1, d - 0.1))
-    if name in ("television", "monitor"):
-        w = _u(rng, 0.6, 1.0) if name == "television" else _u(rng, 0.45, 0.6)
-        sh = w * 0.6
-        stand = Box((0, 0.01, 0), (w * 0.4, 0.02, 0.2))
-        neck = Box((0, 0.06, -0.03), (0.05, 0.1, 0.03))
-        screen = Box((0, 0.1 + sh / 2, -0.03), (w, sh, 0.05))
-        return [stand, neck, screen], 0.5 * np.hypot(w, 0.2), None
-    if name == "laptop":
-        base = Box((0, 0.01, 0), (0.33, 0.02, 0.23))
-        lid = Box((0, 0.02 + 0.11, -0.11), (0.33, 0.22, 0.01))
-        return [base, lid], 0.2, None
-    if name == "lamp":
-        base = Cylinder((0, 0.015, 0), 0.08, 0.03)
-        stem_h = _u(rng, 0.2, 0.35)
-        stem = Cylinder((0, 0.03 + stem_h / 2, 0), 0.012, stem_h)
-        shade = Cylinder((0, 0.03 + stem_h + 0.08, 0), _u(rng, 0.1, 0.14), 0.16)
-        return [base, stem, shade], 0.14, None
-    if name == "plant":
-        pot = Cylinder((0, 0.06, 0), 0.08, 0.12)
-        leaves = Cylinder((0, 0.12 + 0.1, 0), 0.13, 0.2)
-        return [pot, leaves], 0.13, None
-    if name == "bottle":
-        h = _u(rng, 0.2, 0.3)
-        return [Cylinder((0, h / 2, 0), 0.035, h), Cylinder((0, h + 0.035, 0), 0.013, 0.07)], 0.035, None
-    cylinders = {"cup": (0.035, 0.045, 0.08, 0.1), "bowl": (0.07, 0.12, 0.05, 0.08),
-                 "plate": (0.1, 0.13, 0.015, 0.02), "vase": (0.05, 0.08, 0.15, 0.3),
-                 "jar": (0.04, 0.06, 0.1, 0.15), "pot": (0.09, 0.12, 0.1, 0.14),
-                 "candle": (0.025, 0.035, 0.08, 0.2), "basket": (0.12, 0.18, 0.12, 0.22)}
-    r0, r1, h0, h1 = cylinders[name]
-    r, h = _u(rng, r0, r1), _u(rng, h0, min(h1, max(h0 + 0.001, clearance - 0.01)))
-    stack = ((0, h, 0), (r, r)) if name == "plate" else None
-    return [Cylinder((0, h / 2, 0), r, h)], r, stack
-
-
 def _place(parts: list[Primitive], origin: np.ndarray, yaw: float) -> list[Primitive]:
     """Move local-frame parts: rotate by ``yaw`` about +y, then translate to ``origin`` (x, y, z)."""
     rot = yaw_matrix(yaw)
+    origin = np.asarray(origin, dtype=np.float64)
     out: list[Primitive] = []
     for part in parts:
         if isinstance(part, Box):
@@ -419,50 +304,45 @@ def _place(parts: list[Primitive], origin: np.ndarray, yaw: float) -> list[Primi
         elif isinstance(part, Cylinder):
             c = rot @ np.asarray(part.center) + origin
             out.append(Cylinder(tuple(float(v) for v in c), part.radius, part.height))
+        elif isinstance(part, Mesh):
+            out.append(part.moved(rot, origin))
         else:
             pts = np.asarray(part.points) @ rot.T + origin
             out.append(Quad(tuple(tuple(float(v) for v in p) for p in pts)))
     return out
 
 
-# what each scene type contains: furniture (name, min, max), wall items, props per support owner
-_FURNITURE = {
-    "bedroom": [("bed", 1, 1), ("night stand", 0, 2), ("dresser", 0, 1), ("cabinet", 0, 1), ("desk", 0, 1),
-                ("bookshelf", 0, 1), ("chair", 0, 1)],
-    "kitchen": [("counter", 1, 2), ("table", 0, 1), ("chair", 0, 4), ("cabinet", 0, 2)],
-    "living_room": [("sofa", 1, 2), ("coffee table", 0, 1), ("cabinet", 0, 1), ("bookshelf", 0, 2),
-                    ("table", 0, 1), ("chair", 0, 2)],
-    "office": [("desk", 1, 3), ("chair", 1, 3), ("bookshelf", 0, 2), ("cabinet", 0, 2), ("table", 0, 1)],
-    "dining_room": [("table", 1, 1), ("chair", 2, 6), ("cabinet", 0, 1), ("dresser", 0, 1)],
-    "home_office": [("desk", 1, 1), ("chair", 1, 2), ("bookshelf", 1, 2), ("cabinet", 0, 1), ("sofa", 0, 1)],
-    "study": [("desk", 1, 2), ("chair", 1, 2), ("bookshelf", 1, 3), ("table", 0, 1)],
-    "classroom": [("desk", 3, 8), ("chair", 2, 6), ("cabinet", 0, 1), ("bookshelf", 0, 1)],
-}
-_WALL_ITEMS = {
-    "bedroom": ["picture", "picture", "window", "mirror", "shelves", "clock"],
-    "kitchen": ["window", "clock", "picture", "shelves"],
-    "living_room": ["picture", "picture", "window", "clock", "shelves"],
-    "office": ["whiteboard", "picture", "window", "clock"],
-    "dining_room": ["picture", "picture", "window", "mirror"],
-    "home_office": ["picture", "window", "shelves", "clock"],
-    "study": ["picture", "window", "shelves"],
-    "classroom": ["whiteboard", "window", "clock", "picture"],
-}
+# props per support owner (the owner's class name -> prop classes, repeated = likelier)
 _PROPS = {
-    "table": ["cup", "bowl", "plate", "book", "vase", "bottle", "papers", "candle"],
-    "coffee table": ["magazine", "cup", "remote control", "vase", "book", "tissue box"],
-    "desk": ["monitor", "keyboard", "laptop", "papers", "book", "cup", "box", "lamp"],
-    "night stand": ["lamp", "book", "cup", "tissue box"],
-    "dresser": ["lamp", "box", "vase", "television", "plant", "book"],
-    "cabinet": ["television", "box", "plant", "lamp", "vase"],
-    "counter": ["microwave", "pot", "bowl", "bottle", "jar", "plate", "cup"],
-    "bookshelf": ["book", "book", "book", "box", "vase", "plant"],
-    "shelves": ["book", "vase", "candle", "box", "plant"],
-    "book": ["cup", "book"],
-    "box": ["box", "book"],
+    "table": ["cup", "bowl", "plate", "book", "books", "vase", "bottle", "papers", "candle", "laptop", "box",
+              "basket", "plant", "remote control", "cup", "bottle"],
+    "coffee table": ["magazine", "cup", "remote control", "vase", "book", "books", "tissue box", "bowl", "plant",
+                     "candle", "papers"],
+    "desk": ["monitor", "keyboard", "mouse", "laptop", "papers", "book", "books", "cup", "box", "lamp", "bottle",
+             "plant", "speaker", "papers", "books"],
+    "night stand": ["lamp", "book", "books", "cup", "tissue box", "clock", "bottle", "remote control"],
+    "dresser": ["lamp", "box", "vase", "television", "plant", "books", "basket", "bottle", "clock", "box"],
+    "wardrobe": ["box", "basket", "bag"],
+    "cabinet": ["television", "box", "plant", "lamp", "vase", "books", "basket", "speaker", "bottle", "papers"],
+    "counter": ["microwave", "pot", "bowl", "bottle", "jar", "plate", "cup", "box", "basket", "bottle of soap",
+                "bottle", "jar", "bowl"],
+    "bookshelf": ["books", "books", "books", "books", "box", "vase", "plant", "book", "clock"],
+    "shelves": ["books", "books", "vase", "candle", "box", "plant", "basket", "bottle", "toy", "box"],
+    "refridgerator": ["box", "basket", "bottle"],
+    "toilet": ["toilet paper", "bottle of soap", "tissue box", "towel"],
+    "bathtub": ["bottle of soap", "bottle"],
+    "sink": ["bottle of soap", "cup"],
+    "bed": ["book", "toy", "bag", "clothes", "clothes"],
+    "sofa": ["remote control", "book", "magazine"],
+    "book": ["cup", "book", "remote control"],
+    "books": ["cup", "book", "books", "clock", "remote control", "vase"],
+    "box": ["box", "book", "books", "basket"],
     "plate": ["cup"],
     "microwave": ["box", "bowl"],
 }
+
+#: prop classes too big for shelf boards and small surfaces
+_NEEDS_ROOM = {"television", "microwave", "laptop", "monitor", "keyboard"}
 
 
 @dataclass
@@ -472,6 +352,7 @@ class _Builder:
     objects: list[SceneObject] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     footprints: list[tuple[float, float, float, float]] = field(default_factory=list)  # x0, z0, x1, z1
+    keep_free: list[tuple[float, float, float, float]] = field(default_factory=list)  # the operator's spots
     wall_spans: dict[int, list[tuple[float, float, float, float]]] = field(default_factory=dict)  # s0,s1,y0,y1
     surfaces: list[Surface] = field(default_factory=list)
     wall_ids: list[int] = field(default_factory=list)
@@ -486,9 +367,9 @@ class _Builder:
         self.objects.append(obj)
         return obj
 
-    def free(self, rect, ignore: int | None = None) -> bool:
+    def free(self, rect) -> bool:
         x0, z0, x1, z1 = rect
-        return all(x1 <= a0 or x0 >= a1 or z1 <= b0 or z0 >= b1 for a0, b0, a1, b1 in self.footprints)
+        return all(x1 <= a0 or x0 >= a1 or z1 <= b0 or z0 >= b1 for a0, b0, a1, b1 in self.footprints + self.keep_free)
 
 
 def _aabb(parts: list[Primitive]) -> tuple[float, float, float, float]:
@@ -496,10 +377,11 @@ def _aabb(parts: list[Primitive]) -> tuple[float, float, float, float]:
     return float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max())
 
 
-def _room(rng: np.random.Generator) -> Room:
-    w, d, h = _u(rng, 3.0, 8.0), _u(rng, 3.0, 8.0), _u(rng, 2.4, 3.0)
+def _room(rng: np.random.Generator, size: tuple[float, float]) -> Room:
+    lo, hi = size
+    w, d, h = _u(rng, lo, hi), _u(rng, lo, hi), _u(rng, 2.4, 3.0)
     w, d = round(w, 3), round(d, 3)
-    if rng.random() < 0.35 and min(w, d) >= 3.5:  # L shape: cut the (+x, +z) corner away
+    if rng.random() < 0.3 and min(w, d) >= 3.5:  # L shape: cut the (+x, +z) corner away
         cw, cd = round(w * _u(rng, 0.3, 0.45), 3), round(d * _u(rng, 0.3, 0.45), 3)
         rects = [(0.0, 0.0, w, d - cd), (0.0, d - cd, w - cw, d)]
         outline = [(0.0, 0.0), (w, 0.0), (w, d - cd), (w - cw, d - cd), (w - cw, d), (0.0, d)]
@@ -510,9 +392,14 @@ def _room(rng: np.random.Generator) -> Room:
 
 
 def build_scene(scene_id: str, scene_type: str, seed: int) -> Scene:
-    """Generate the room of ``scene_type`` for ``seed`` (deterministic)."""
+    """Generate the room of ``scene_type`` for ``seed`` (deterministic).
+
+    ``scene_type`` is an NYU V2 scene type (:data:`nyud.synth.scenetypes.SCENE_TYPE_NAMES`) or
+    a furnishing template's name.
+    """
     rng = np.random.default_rng(seed)
-    room = _room(rng)
+    plan = template(scene_type)
+    room = _room(rng, plan.size)
     b = _Builder(rng, room)
     h = room.height
 
@@ -525,46 +412,67 @@ def build_scene(scene_id: str, scene_type: str, seed: int) -> Scene:
     b.add("ceiling", [Quad(((x0, h, z0), (x1, h, z0), (x1, h, z1), (x0, h, z1))) for x0, z0, x1, z1 in room.rects],
           0.0, b.wall_ids[0], 2)
 
-    # where the operator stands: ~1 m in front of the longest wall, looking across the room
-    def reach(wall) -> float:  # free distance across the room from the wall's middle
-        a, e, n = wall
-        mid = (a + e) / 2
-        steps = np.arange(0.1, 10.0, 0.05)
-        inside = room.contains(mid[0] + steps * n[0], mid[1] + steps * n[1])
-        return float(steps[np.argmin(inside)] if not inside.all() else steps[-1])
-
-    reaches = np.array([reach(w) for w in walls])
-    best = np.flatnonzero(reaches >= reaches.max() - 0.3)
-    b.behind = int(best[int(rng.integers(len(best)))])
-    a, e, n = walls[b.behind]
-    along = (e - a) / np.linalg.norm(e - a)
-    s = _u(rng, 0.35, 0.65) * np.linalg.norm(e - a)
-    stand = a + along * s + n * _u(rng, 0.8, 1.1)
-    view_yaw = float(np.arctan2(n[0], n[1]))  # camera forward (x, z) = (sin yaw, cos yaw)
-    # keep a clear area around the operator and in front of them
-    keep = (stand[0] - 0.9, stand[1] - 0.9, stand[0] + 0.9, stand[1] + 0.9)
-    b.footprints.append(keep)
-    front = stand + n * 1.3
-    b.footprints.append((front[0] - 0.5, front[1] - 0.5, front[0] + 0.5, front[1] + 0.5))
-
-    _furnish(b, scene_type, floor.object_id, walls)
-    _hang_wall_items(b, scene_type, walls)
+    stand, view_yaw = _operator_stand(b, walls)
+    _furnish(b, plan, floor.object_id, walls)
+    stand, view_yaw = _aim_view(b, stand, view_yaw)
+    b.keep_free.append((stand[0] - 0.45, stand[1] - 0.45, stand[0] + 0.45, stand[1] + 0.45))
+    _hang_wall_items(b, plan, walls)
     _put_props(b)
+    _floor_clutter(b, plan, floor.object_id, walls)
     light = Light(position=(float(np.mean([p[0] for p in room.outline])), h - 0.05,
                             float(np.mean([p[1] for p in room.outline]))),
                   colour=_colour(rng, (1.0, 0.93, 0.82), 0.04), intensity=_u(rng, 0.5, 1.1), ambient=_u(rng, 0.06, 0.14))
     return Scene(scene_id, scene_type, seed, room, b.objects, light, (float(stand[0]), float(stand[1])), view_yaw)
 
 
-def _furnish(b: _Builder, scene_type: str, floor_id: int, walls) -> None:
+def _operator_stand(b: _Builder, walls) -> tuple[np.ndarray, float]:
+    """Where the operator stands and looks (thesis ch. 3: rooms "scanned from several locations
+    including its corners and center"): in a corner looking along the diagonal, in the centre
+    looking at a wall, or in front of a wall looking across the room (1/3 each)."""
+    rng, room = b.rng, b.room
+
+    def reach(point, direction) -> float:  # free distance across the room
+        steps = np.arange(0.1, 10.0, 0.05)
+        inside = room.contains(point[0] + steps * direction[0], point[1] + steps * direction[1])
+        return float(steps[np.argmin(inside)] if not inside.all() else steps[-1])
+
+    reaches = np.array([reach((a + e) / 2, n) for a, e, n in walls])
+    best = np.flatnonzero(reaches >= reaches.max() - 0.3)
+    b.behind = int(best[int(rng.integers(len(best)))])
+    a, e, n = walls[b.behind]
+    along = (e - a) / np.linalg.norm(e - a)
+    mode = int(rng.integers(3))
+    if mode == 0:  # a corner of the wall behind, looking diagonally across the room
+        end = 0.0 if rng.random() < 0.5 else 1.0
+        corner = a + along * (end * np.linalg.norm(e - a))
+        inward = along * (1.0 if end == 0.0 else -1.0)
+        stand = corner + inward * _u(rng, 0.6, 0.9) + n * _u(rng, 0.6, 0.9)
+        look = n + inward * _u(rng, 0.6, 1.0)
+    elif mode == 1:  # near the centre, looking at a wall across the room
+        stand = (a + e) / 2 + n * min(reaches[b.behind] * _u(rng, 0.35, 0.5), 2.5)
+        look = n
+    else:  # in front of the wall, looking across
+        stand = a + along * _u(rng, 0.35, 0.65) * np.linalg.norm(e - a) + n * _u(rng, 0.8, 1.1)
+        look = n
+    if not room.contains(*stand):
+        stand = (a + e) / 2 + n * 0.9
+        look = n
+    look = look / np.linalg.norm(look)
+    view_yaw = float(np.arctan2(look[0], look[1]))  # camera forward (x, z) = (sin yaw, cos yaw)
+    # keep the operator's spot free (the hand-held path stays within ~0.25 m of it)
+    b.keep_free.append((stand[0] - 0.55, stand[1] - 0.55, stand[0] + 0.55, stand[1] + 0.55))
+    return stand, view_yaw
+
+
+def _furnish(b: _Builder, plan, floor_id: int, walls) -> None:
     rng = b.rng
-    plan = []
-    for name, lo, hi in _FURNITURE[scene_type]:
-        plan += [name] * int(rng.integers(lo, hi + 1))
-    plan = plan[:15]
+    names = []
+    for name, lo, hi in plan.furniture:
+        names += [name] * int(rng.integers(lo, hi + 1))
+    names = names[:16]
     anchors: dict[str, list[SceneObject]] = {}
-    for name in plan:
-        piece = _build_furniture(name, rng)
+    for name in names:
+        piece = build_furniture(name, rng)
         placed = None
         for _attempt in range(40):
             cand = _candidate_pose(b, piece, walls, anchors, rng)
@@ -586,15 +494,14 @@ def _furnish(b: _Builder, scene_type: str, floor_id: int, walls) -> None:
         if wall_index is not None:
             s0, s1 = _wall_span(walls[wall_index], rect)
             b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
-        for centre, size, clearance in piece.surfaces:
-            c = yaw_matrix(yaw) @ np.asarray(centre, dtype=np.float64) + origin
-            b.surfaces.append(Surface(obj.object_id, c, size, yaw, clearance))
+        _add_surfaces(b, obj, piece, origin, yaw)
+    _fill_walls(b, plan, floor_id, walls, anchors)
     if len([o for o in b.objects if o.structure_class in (2, 3) and o.name not in ("wall", "ceiling")]) < 3:
-        # guarantee the issue's minimum of 3 furniture pieces with small free-standing cabinets
+        # guarantee a minimum of 3 furniture pieces with small free-standing cabinets
         for _ in range(20):
-            if len([o for o in b.objects if o.name not in ("floor", "wall", "ceiling")]) >= 3:
+            if len([o for o in b.objects if o.structure_class in (2, 3) and o.name not in ("wall", "ceiling")]) >= 3:
                 break
-            piece = _build_furniture("cabinet", rng)
+            piece = build_furniture("cabinet", rng)
             cand = _candidate_pose(b, piece, walls, anchors, rng)
             if cand is None:
                 continue
@@ -604,9 +511,87 @@ def _furnish(b: _Builder, scene_type: str, floor_id: int, walls) -> None:
             if _inside(b.room, rect) and b.free(rect):
                 obj = b.add("cabinet", parts, yaw, floor_id, 1)
                 b.footprints.append(rect)
-                for centre, size, clearance in piece.surfaces:
-                    c = yaw_matrix(yaw) @ np.asarray(centre, dtype=np.float64) + origin
-                    b.surfaces.append(Surface(obj.object_id, c, size, yaw, clearance))
+                if wall_index is not None:
+                    s0, s1 = _wall_span(walls[wall_index], rect)
+                    b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
+                _add_surfaces(b, obj, piece, origin, yaw)
+
+
+def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
+    """Line the walls the camera faces with furniture (cabinets, dressers, shelves, ...) until a
+    share ``plan.wall_cover`` of each wall's length is taken, as in lived-in rooms."""
+    rng = b.rng
+    for wi, (a, e, _n) in enumerate(walls):
+        if wi == b.behind:
+            continue
+        length = float(np.linalg.norm(e - a))
+        target = _u(rng, *plan.wall_cover) * length
+        for _attempt in range(10):
+            taken = sum(min(p1, length) - max(p0, 0.0) for p0, p1, _q0, _q1 in b.wall_spans.get(wi, []) if _q0 < 0.5)
+            if taken >= target or len(b.objects) > 120:
+                break
+            name = _pick(rng, list(plan.fillers))
+            piece = build_furniture(name, rng)
+            cand = _candidate_pose(b, piece, walls, anchors, rng, wall=wi)
+            if cand is None:
+                continue
+            origin, yaw, wall_index = cand
+            parts = _place(piece.parts, origin, yaw)
+            rect = _aabb(parts)
+            if not _inside(b.room, rect) or not b.free(rect):
+                continue
+            obj = b.add(name, parts, yaw, floor_id, 1)
+            b.footprints.append(rect)
+            anchors.setdefault(name, []).append(obj)
+            s0, s1 = _wall_span(walls[wall_index], rect)
+            b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
+            _add_surfaces(b, obj, piece, origin, yaw)
+
+
+def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float) -> tuple[np.ndarray, float]:
+    """Turn the operator towards the furniture and step up to it.
+
+    The target is a piece ahead (within 75 degrees of the first view direction) chosen with
+    probability proportional to its footprint area; the operator then stands 2.0-3.6 m from it
+    (where the floor is free and inside the room, else stays), looking at it give or take 0.15 rad.
+    """
+    rng = b.rng
+    forward = np.array([np.sin(view_yaw), np.cos(view_yaw)])
+    cands, weights = [], []
+    for obj in b.objects:
+        if obj.structure_class not in (2, 3) or obj.name in ("wall", "ceiling") or obj.support_type != 1:
+            continue
+        x0, z0, x1, z1 = _aabb(obj.parts)
+        centre = np.array([(x0 + x1) / 2, (z0 + z1) / 2])
+        d = centre - stand
+        dist = float(np.linalg.norm(d))
+        if dist < 0.8 or d @ forward < np.cos(np.radians(75)) * dist:
+            continue
+        cands.append(centre)
+        weights.append((x1 - x0) * (z1 - z0))
+    if not cands:
+        return stand, view_yaw
+    target = cands[int(rng.choice(len(cands), p=np.asarray(weights) / np.sum(weights)))]
+    d = target - stand
+    unit = d / np.linalg.norm(d)
+    want = _u(rng, 2.0, 3.6)
+    for step in np.linspace(float(np.linalg.norm(d)) - want, 0.0, 6):
+        if step <= 0:
+            break
+        p = stand + unit * step
+        rect = (p[0] - 0.4, p[1] - 0.4, p[0] + 0.4, p[1] + 0.4)
+        if _inside(b.room, rect) and all(rect[2] <= a0 or rect[0] >= a1 or rect[3] <= b0 or rect[1] >= b1
+                                         for a0, b0, a1, b1 in b.footprints):
+            stand = p
+            break
+    d = target - stand
+    return stand, float(np.arctan2(d[0], d[1])) + _u(rng, -0.15, 0.15)
+
+
+def _add_surfaces(b: _Builder, obj: SceneObject, piece: Piece, origin: np.ndarray, yaw: float) -> None:
+    for centre, size, clearance in piece.surfaces:
+        c = yaw_matrix(yaw) @ np.asarray(centre, dtype=np.float64) + origin
+        b.surfaces.append(Surface(obj.object_id, c, size, yaw, clearance))
 
 
 def _inside(room: Room, rect) -> bool:
@@ -623,21 +608,29 @@ def _wall_span(wall, rect) -> tuple[float, float]:
     return float(min(s)), float(max(s))
 
 
-def _candidate_pose(b: _Builder, piece: _Piece, walls, anchors, rng):
-    """A pose (origin, yaw, wall index or None) for a furniture piece: against a wall, by a partner, or free."""
+#: pieces that stand free in the room rather than against a wall
+_FREE_STANDING = {"table", "coffee table", "chair"}
+
+
+def _candidate_pose(b: _Builder, piece: Piece, walls, anchors, rng, wall: int | None = None):
+    """A pose (origin, yaw, wall index or None) for a furniture piece: against a wall (``wall`` if
+    given), by a partner, or free."""
     w, _h, d = piece.size
     name = piece.name
-    # chairs go to a table or desk (front side), night stands touch the bed's side
-    if name == "chair" and (anchors.get("table") or anchors.get("desk")) and rng.random() < 0.8:
+    if wall is not None:
+        return _against_wall(b, piece, walls, wall, rng)
+    # chairs go to a table or desk (front side), night stands touch the bed's side, coffee tables face sofas
+    if name == "chair" and (anchors.get("table") or anchors.get("desk")) and rng.random() < 0.85:
         host = _pick(rng, (anchors.get("table") or []) + (anchors.get("desk") or []))
         box = oriented_box(host.parts, host.yaw)
         hw, hd = box["size"][0] / 2, box["size"][2] / 2
-        side = int(rng.integers(4))
-        offset = [(0, hd + d / 2 + 0.05), (0, -hd - d / 2 - 0.05), (hw + d / 2 + 0.05, 0), (-hw - d / 2 - 0.05, 0)][side]
-        local = np.array([offset[0] + _u(rng, -0.2, 0.2) * (side < 2), 0, offset[1] + _u(rng, -0.2, 0.2) * (side >= 2)])
+        side = int(rng.integers(4)) if host.name == "table" else 0
+        offset = [(0, hd + d / 2 - 0.1), (0, -hd - d / 2 + 0.1), (hw + d / 2 - 0.05, 0), (-hw - d / 2 + 0.05, 0)][side]
+        local = np.array([offset[0] + _u(rng, -0.3, 0.3) * hw * (side < 2), 0,
+                          offset[1] + _u(rng, -0.3, 0.3) * hd * (side >= 2)])
         face_yaw = host.yaw + [np.pi, 0.0, -np.pi / 2, np.pi / 2][side]
         origin = yaw_matrix(host.yaw) @ local + np.array([box["center"][0], 0.0, box["center"][2]])
-        return origin, face_yaw + _u(rng, -0.15, 0.15), None
+        return origin, face_yaw + _u(rng, -0.3, 0.3), None
     if name == "night stand" and anchors.get("bed"):
         bed = anchors["bed"][0]
         box = oriented_box(bed.parts, bed.yaw)
@@ -645,7 +638,14 @@ def _candidate_pose(b: _Builder, piece: _Piece, walls, anchors, rng):
         local = np.array([side * (box["size"][0] / 2 + w / 2), 0, -box["size"][2] / 2 + d / 2 + 0.0])
         origin = yaw_matrix(bed.yaw) @ local + np.array([box["center"][0], 0.0, box["center"][2]])
         return origin, bed.yaw, None  # touching the bed
-    free_standing = name in ("table", "coffee table") or (name == "desk" and rng.random() < 0.4) or name == "chair"
+    if name == "coffee table" and anchors.get("sofa") and rng.random() < 0.8:
+        sofa = anchors["sofa"][0]
+        box = oriented_box(sofa.parts, sofa.yaw)
+        local = np.array([_u(rng, -0.2, 0.2), 0, box["size"][2] / 2 + d / 2 + _u(rng, 0.35, 0.6)])
+        origin = yaw_matrix(sofa.yaw) @ local + np.array([box["center"][0], 0.0, box["center"][2]])
+        return origin, sofa.yaw + _u(rng, -0.05, 0.05), None
+    free_standing = name in _FREE_STANDING or (name == "desk" and rng.random() < 0.4) or \
+        (name in ("lamp", "plant", "garbage bin") and rng.random() < 0.3)
     if free_standing:
         x0, z0, x1, z1 = _pick(rng, b.room.rects)
         if x1 - x0 < 1.3 or z1 - z0 < 1.3:  # a narrow arm of an L-shaped room
@@ -654,88 +654,184 @@ def _candidate_pose(b: _Builder, piece: _Piece, walls, anchors, rng):
         yaw = float(rng.integers(4)) * np.pi / 2 + _u(rng, -0.08, 0.08)
         return origin, yaw, None
     wall_index = int(rng.integers(len(walls)))
-    if wall_index == b.behind and rng.random() < 0.85:
+    if wall_index == b.behind and rng.random() < 0.7:
         return None  # mostly furnish the walls the camera sees
+    return _against_wall(b, piece, walls, wall_index, rng)
+
+
+def _against_wall(b: _Builder, piece: Piece, walls, wall_index: int, rng):
+    w, _h, d = piece.size
     a, e, n = walls[wall_index]
     length = float(np.linalg.norm(e - a))
     if length < w + 0.1:
         return None
     along = (e - a) / length
-    s = _u(rng, w / 2 + 0.02, length - w / 2 - 0.02)
+    # corners and next to other pieces first, as rooms are furnished
+    spans = sorted(b.wall_spans.get(wall_index, []))
+    choices = [w / 2 + 0.02, length - w / 2 - 0.02] + [p1 + w / 2 + 0.01 for _p0, p1, _q0, _q1 in spans] + \
+              [p0 - w / 2 - 0.01 for p0, _p1, _q0, _q1 in spans]
+    s = float(_pick(rng, choices)) if rng.random() < 0.6 else _u(rng, w / 2 + 0.02, length - w / 2 - 0.02)
+    if not w / 2 <= s <= length - w / 2:
+        return None
     p = a + along * s + n * (d / 2 + WALL_GAP)
     yaw = float(np.arctan2(n[0], n[1]))
     return np.array([p[0], 0.0, p[1]]), yaw, wall_index
 
 
-def _hang_wall_items(b: _Builder, scene_type: str, walls) -> None:
+def _wall_item_size(name: str, rng) -> tuple[float, float, float, float]:
+    """Width, height, depth (off the wall) and centre height of a wall item."""
+    if name == "window":
+        return _u(rng, 0.8, 1.8), _u(rng, 1.0, 1.5), 0.04, _u(rng, 1.4, 1.65)
+    if name == "door":
+        return _u(rng, 0.8, 0.92), _u(rng, 2.0, 2.1), 0.04, 0.0
+    if name == "whiteboard":
+        return _u(rng, 1.2, 2.2), _u(rng, 0.9, 1.2), 0.02, _u(rng, 1.4, 1.6)
+    if name == "mirror":
+        return _u(rng, 0.4, 0.9), _u(rng, 0.6, 1.1), 0.02, _u(rng, 1.35, 1.6)
+    if name == "clock":
+        r = _u(rng, 0.13, 0.2)
+        return 2 * r, 2 * r, 0.04, _u(rng, 1.8, 2.1)
+    if name == "shelves":
+        return _u(rng, 0.6, 1.1), 0.025, _u(rng, 0.2, 0.26), _u(rng, 1.1, 1.6)
+    if name == "television":
+        w = _u(rng, 0.8, 1.3)
+        return w, w * 0.58, 0.06, _u(rng, 1.2, 1.5)
+    if name == "cabinet":  # a wall cabinet (kitchens, bathrooms)
+        return _u(rng, 0.6, 1.2), _u(rng, 0.6, 0.75), _u(rng, 0.24, 0.27), _u(rng, 1.75, 1.95)
+    if name == "towel":
+        return _u(rng, 0.3, 0.55), _u(rng, 0.45, 0.7), 0.04, _u(rng, 0.9, 1.3)
+    return _u(rng, 0.3, 1.2), _u(rng, 0.25, 0.9), 0.025, _u(rng, 1.3, 1.8)  # picture
+
+
+def _wall_item_parts(name: str, w: float, ht: float, depth: float, rng) -> list[Primitive]:
+    """Local parts (x along the wall, y up from the item's centre, z off the wall from -depth/2)."""
+    if name == "clock":  # a round face in a torus rim
+        r = w / 2
+        return [shapes.ellipsoid((0, 0, -depth / 2 + 0.008), (r * 0.92, r * 0.92, 0.008)),
+                shapes.torus((0, 0, -depth / 2 + 0.02), r * 0.92, 0.02, vertical=True)]
+    if name == "door":
+        knob_y = 1.0 - ht / 2  # 1 m above the floor (the door's centre is at ht / 2)
+        return [Box((0, 0, 0), (w, ht, depth)), shapes.sphere((w / 2 - 0.08, knob_y, depth / 2 + 0.03), 0.03)]
+    if name == "whiteboard":
+        return [Box((0, 0, 0), (w, ht, depth)), Box((0, -ht / 2 - 0.02, -depth / 2 + 0.04), (w * 0.9, 0.02, 0.08))]
+    if name == "cabinet":
+        parts: list[Primitive] = [Box((0, 0, -0.0075), (w, ht, depth - 0.015))]
+        doors = max(1, int(w // 0.4))
+        for k in range(doors):
+            x = -w / 2 + (k + 0.5) * w / doors
+            parts.append(Box((x, 0, depth / 2 - 0.0075), (w / doors - 0.01, ht - 0.02, 0.015)))
+            parts.extend(shapes.capsule((x + (0.3 if k % 2 else -0.3) * w / doors, -ht / 2 + 0.1, depth / 2 + 0.012),
+                                        0.008, 0.08, axis="y"))
+        return parts
+    if name == "picture":  # a frame and the canvas set a little back in it
+        return [Box((0, 0, 0), (w, ht, depth))]
+    return [Box((0, 0, 0), (w, ht, depth))]
+
+
+def _hang_wall_items(b: _Builder, plan, walls) -> None:
     rng = b.rng
     h = b.room.height
-    items = [name for name in _WALL_ITEMS[scene_type] if rng.random() < 0.75]
+    items = [name for name, p in plan.wall if rng.random() < p]
+    # doors and windows first (they need the most room), then the rest
+    items.sort(key=lambda n: (n not in ("door", "window"), 0))
     for name in items:
-        if name == "window":
-            w, ht, depth, yc = _u(rng, 0.8, 1.6), _u(rng, 0.8, 1.3), 0.04, _u(rng, 1.35, 1.6)
-        elif name == "whiteboard":
-            w, ht, depth, yc = _u(rng, 1.2, 2.0), _u(rng, 0.9, 1.2), 0.02, _u(rng, 1.4, 1.6)
-        elif name == "mirror":
-            w, ht, depth, yc = _u(rng, 0.4, 0.8), _u(rng, 0.6, 1.0), 0.02, _u(rng, 1.3, 1.6)
-        elif name == "clock":
-            w = ht = _u(rng, 0.25, 0.4)
-            depth, yc = 0.04, _u(rng, 1.8, 2.1)
-        elif name == "shelves":
-            w, ht, depth, yc = _u(rng, 0.6, 1.0), 0.025, _u(rng, 0.2, 0.26), _u(rng, 1.2, 1.6)
-        else:
-            w, ht, depth, yc = _u(rng, 0.3, 0.9), _u(rng, 0.25, 0.7), 0.02, _u(rng, 1.3, 1.8)
-        yc = min(yc, h - ht / 2 - 0.1)
-        for _attempt in range(20):
+        w, ht, depth, yc = _wall_item_size(name, rng)
+        if name == "door":
+            yc = ht / 2
+        yc = min(yc, h - ht / 2 - 0.05)
+        for _attempt in range(25):
             wi = int(rng.integers(len(walls)))
             a, e, n = walls[wi]
             length = float(np.linalg.norm(e - a))
-            if length < w + 0.4:
+            margin = 0.35 if name == "window" else 0.15
+            if length < w + 2 * margin:
                 continue
-            s = _u(rng, w / 2 + 0.2, length - w / 2 - 0.2)
-            y0, y1 = yc - ht / 2, yc + ht / 2 + (0.45 if name == "shelves" else 0.0)
+            s = _u(rng, w / 2 + margin, length - w / 2 - margin)
+            extra = {"shelves": 0.45, "window": 0.0}.get(name, 0.0)
+            y0, y1 = yc - ht / 2, yc + ht / 2 + extra
+            side = 0.3 if name == "window" else 0.05  # curtains beside windows
             spans = b.wall_spans.get(wi, [])
-            if any(s + w / 2 > p0 - 0.05 and s - w / 2 < p1 + 0.05 and y1 > q0 and y0 < q1 for p0, p1, q0, q1 in spans):
+            if any(s + w / 2 + side > p0 and s - w / 2 - side < p1 and y1 > q0 and y0 < q1 for p0, p1, q0, q1 in spans):
+                continue
+            if name == "door" and not _door_clear(b, walls[wi], s, w):
                 continue
             along = (e - a) / length
             p = a + along * s + n * (depth / 2)
             yaw = float(np.arctan2(n[0], n[1]))
-            parts = _place([Box((0, 0, 0), (w, ht, depth))], np.array([p[0], yc, p[1]]), yaw)
-            obj = b.add(name, parts, yaw, b.wall_ids[wi], 2)
-            b.wall_spans.setdefault(wi, []).append((s - w / 2, s + w / 2, y0, y1))
+            centre = np.array([p[0], yc, p[1]])
+            obj = b.add(name, _place(_wall_item_parts(name, w, ht, depth, rng), centre, yaw), yaw, b.wall_ids[wi], 2)
+            b.wall_spans.setdefault(wi, []).append((s - w / 2 - side, s + w / 2 + side, y0, y1))
+            if name == "door":
+                b.footprints.append(_aabb(_place([Box((0, 1.0, 0.45), (w, 2.0, 0.9))], centre * [1, 0, 1], yaw)))
             if name == "shelves":
-                top = yaw_matrix(yaw) @ np.array([0, ht / 2, 0.0]) + np.array([p[0], yc, p[1]])
+                top = yaw_matrix(yaw) @ np.array([0, ht / 2, 0.0]) + centre
                 b.surfaces.append(Surface(obj.object_id, top, (w - 0.04, depth - 0.04), yaw, 0.4))
+            if name == "window":
+                _dress_window(b, wi, centre, yaw, w, ht, depth)
             break
+
+
+def _door_clear(b: _Builder, wall, s: float, w: float) -> bool:
+    """Whether the floor in front of a door (its swing) is free of furniture."""
+    a, e, n = wall
+    along = (e - a) / np.linalg.norm(e - a)
+    p = a + along * s + n * 0.45
+    rect = (p[0] - 0.45, p[1] - 0.45, p[0] + 0.45, p[1] + 0.45)
+    return b.free(rect)
+
+
+def _dress_window(b: _Builder, wall_index: int, centre: np.ndarray, yaw: float, w: float, ht: float,
+                  depth: float) -> None:
+    """Blinds over the window (slats on two brackets against the wall) and/or curtains beside it."""
+    rng = b.rng
+    wall_id = b.wall_ids[wall_index]
+    r = rng.random()
+    if r < 0.35:  # blinds: slats 6 cm in front of the wall over the upper part of the window
+        drop = ht * _u(rng, 0.3, 1.0)
+        slats = int(drop / 0.05)
+        parts: list[Primitive] = [Box((sx * (w / 2 + 0.02), ht / 2 - drop / 2 + 0.02, -depth / 2 + 0.04), (0.02, drop + 0.04, 0.08))
+                                  for sx in (-1, 1)]
+        parts.append(Box((0, ht / 2 + 0.03, -depth / 2 + 0.04), (w + 0.06, 0.05, 0.08)))  # head rail on the wall
+        for k in range(slats):
+            parts.append(Box((0, ht / 2 - 0.03 - k * 0.05, -depth / 2 + 0.06), (w, 0.004, 0.03), 0.0))
+        b.add("blinds", _place(parts, centre, yaw), yaw, wall_id, 2)
+    elif r < 0.9:  # a pair of curtains beside the window, hanging to near the floor
+        bottom = max(0.02, centre[1] - ht / 2 - _u(rng, 0.3, 1.4))
+        top = centre[1] + ht / 2 + 0.1
+        cw = _u(rng, 0.25, 0.3)
+        for sx in (-1, 1):
+            folds = [Box((sx * (w / 2 + cw / 2 + 0.01), (bottom + top) / 2 - centre[1], -depth / 2 + 0.05), (cw, top - bottom, 0.1))]
+            b.add("curtain", _place(folds, centre, yaw), yaw, wall_id, 2)
 
 
 def _put_props(b: _Builder) -> None:
     rng = b.rng
     queue = list(b.surfaces)
     placed = 0
-    while queue and placed < 60:
+    while queue and placed < 120:
         surf = queue.pop(0)
         owner = b.objects[surf.owner - 1]
         if owner.name in ("bed", "sofa"):
             _pillows(b, surf, owner)
-            continue
-        if owner.name == "chair":
-            continue
         options = _PROPS.get(owner.name)
         if not options:
             continue
         area = surf.size[0] * surf.size[1]
         if owner.structure_class == 4:
-            count = 1 if rng.random() < 0.55 else 0  # a chain continues now and then
-        elif owner.name == "bookshelf":
-            count = int(rng.integers(0, 4))
+            count = 1 if rng.random() < 0.6 else 0  # a chain continues now and then
+        elif owner.name in ("bookshelf", "shelves"):
+            count = int(rng.integers(2, 6))
+        elif owner.name in ("bed", "sofa"):
+            count = int(rng.integers(0, 3))
         else:
-            count = int(rng.integers(1, 2 + min(5, int(area / 0.25))))
+            count = int(rng.integers(1, 3 + min(7, int(area / 0.12))))
         for _ in range(count):
             name = _pick(rng, options)
-            if owner.name == "bookshelf" and name == "book":
+            if owner.name in ("bookshelf", "shelves") and name == "books":
                 if _book_row(b, surf, owner):
                     placed += 1
+                continue
+            if name in _NEEDS_ROOM and area < 0.2:
                 continue
             prop = _try_prop(b, surf, owner, name)
             if prop is not None:
@@ -750,71 +846,105 @@ def _local_to_world(surf: Surface, local_xz: np.ndarray, y: float) -> np.ndarray
 
 def _try_prop(b: _Builder, surf: Surface, owner: SceneObject, name: str) -> list[Surface] | None:
     rng = b.rng
-    parts, radius, stack = _build_prop(name, rng, surf.clearance)
-    height = max(p.top for p in parts)
+    shape = build_prop(name, rng, surf.clearance)
+    height = max(p.top for p in shape.parts)
     if height > surf.clearance:
         return None
+    radius = shape.radius
     half_w, half_d = surf.size[0] / 2 - radius, surf.size[1] / 2 - radius
     if half_w < 0 or half_d < 0:
         return None
     for _attempt in range(12):
         lx, lz = _u(rng, -half_w, half_w), _u(rng, -half_d, half_d)
-        if all(np.hypot(lx - ox, lz - oz) >= radius + orad + 0.01 for ox, oz, orad in surf.occupied):
+        if all(np.hypot(lx - ox, lz - oz) >= radius + orad + 0.005 for ox, oz, orad in surf.occupied):
             break
     else:
         return None
     surf.occupied.append((lx, lz, radius))
-    yaw_local = _u(rng, -np.pi, np.pi) if name not in ("television", "monitor", "laptop", "keyboard") else _u(rng, -0.2, 0.2)
+    facing = name in ("television", "monitor", "laptop", "keyboard", "speaker", "microwave")
+    yaw_local = _u(rng, -0.25, 0.25) if facing else _u(rng, -np.pi, np.pi)
     origin = _local_to_world(surf, np.array([lx, lz]), float(surf.center[1]))
     yaw = surf.yaw + yaw_local
-    world = _place(parts, origin, yaw)
+    world = _place(shape.parts, origin, yaw)
     obj = b.add(name, world, yaw, owner.object_id, 1)
-    if stack is None:
+    if shape.stack is None:
         return []
-    (cx, cy, cz), size = stack
+    (cx, cy, cz), size = shape.stack
     top = yaw_matrix(yaw) @ np.array([cx, cy, cz]) + origin
-    new = Surface(obj.object_id, top, size, yaw, surf.clearance - cy)
-    return [new]
+    return [Surface(obj.object_id, top, size, yaw, surf.clearance - cy)]
 
 
 def _book_row(b: _Builder, surf: Surface, owner: SceneObject) -> bool:
-    """Upright books side by side (touching) on a shelf board."""
+    """A row of upright books touching each other on a shelf board: one "books" object."""
     rng = b.rng
-    n = int(rng.integers(2, 8))
-    thick = [_u(rng, 0.02, 0.05) for _ in range(n)]
-    width = sum(thick)
-    half_w = surf.size[0] / 2
-    if width > surf.size[0] - 0.02:
+    parts, width = book_row(rng, surf.size[0] - 0.02, surf.size[1], surf.clearance)
+    if not parts:
         return False
+    half_w = surf.size[0] / 2
     start = _u(rng, -half_w, half_w - width)
     mid = start + width / 2
-    if any(abs(mid - ox) < width / 2 + orad + 0.01 for ox, _oz, orad in surf.occupied):
+    if any(abs(mid - ox) < width / 2 + orad + 0.005 for ox, _oz, orad in surf.occupied):
         return False
     surf.occupied.append((mid, 0.0, width / 2))
-    x = start
-    for t in thick:
-        bh = _u(rng, 0.15, max(0.151, min(0.3, surf.clearance - 0.01)))
-        bd = _u(rng, 0.13, max(0.131, min(0.24, surf.size[1])))
-        local = Box((0, bh / 2, 0), (t, bh, bd))
-        origin = _local_to_world(surf, np.array([x + t / 2, -surf.size[1] / 2 + bd / 2]), float(surf.center[1]))
-        b.add("book", _place([local], origin, surf.yaw), surf.yaw, owner.object_id, 1)
-        x += t
+    origin = _local_to_world(surf, np.array([start, 0.0]), float(surf.center[1]))
+    b.add("books", _place(parts, origin, surf.yaw), surf.yaw, owner.object_id, 1)
     return True
 
 
 def _pillows(b: _Builder, surf: Surface, owner: SceneObject) -> None:
+    """Rounded pillows (squashed ellipsoids) against the headboard / backrest, a blanket on beds."""
     rng = b.rng
-    count = int(rng.integers(1, 4))
+    count = int(rng.integers(1, 4)) if owner.name == "bed" else int(rng.integers(1, 5))
     width = surf.size[0]
     for k in range(count):
-        pw, ph, pd = min(_u(rng, 0.45, 0.6), width / count - 0.02), _u(rng, 0.1, 0.15), _u(rng, 0.3, 0.4)
+        pw, ph, pd = min(_u(rng, 0.4, 0.6), width / count - 0.02), _u(rng, 0.12, 0.2), _u(rng, 0.25, 0.4)
         lx = -width / 2 + (k + 0.5) * width / count
         lz = -surf.size[1] / 2 + pd / 2 + 0.02  # against the headboard / backrest
         origin = _local_to_world(surf, np.array([lx, lz]), float(surf.center[1]))
-        yaw = surf.yaw + _u(rng, -0.1, 0.1)
-        b.add("pillow", _place([Box((0, ph / 2, 0), (pw, ph, pd))], origin, yaw), yaw, owner.object_id, 1)
-    if owner.name == "bed" and rng.random() < 0.6:
-        bd = _u(rng, 0.8, 1.2)
+        yaw = surf.yaw + _u(rng, -0.15, 0.15)
+        shape = [shapes.ellipsoid((0, ph / 2, 0), (pw / 2, ph / 2, pd / 2))]
+        b.add("pillow", _place(shape, origin, yaw), yaw, owner.object_id, 1)
+        surf.occupied.append((lx, lz, min(pw, pd) / 2))
+    if owner.name == "bed" and rng.random() < 0.7:
+        bd = _u(rng, 0.8, 1.3)
         origin = _local_to_world(surf, np.array([0.0, surf.size[1] / 2 - bd / 2]), float(surf.center[1]))
-        b.add("blanket", _place([Box((0, 0.015, 0), (surf.size[0], 0.03, bd))], origin, surf.yaw), surf.yaw,
-              owner.object_id, 1)
+        folds = [Box((0, 0.015, 0), (surf.size[0] + 0.08, 0.03, bd))]
+        b.add("blanket", _place(folds, origin, surf.yaw), surf.yaw, owner.object_id, 1)
+        surf.occupied.append((0.0, surf.size[1] / 2 - bd / 2, 10.0))  # nothing else on the blanket
+
+
+def _floor_clutter(b: _Builder, plan, floor_id: int, walls) -> None:
+    """Bags, boxes (some stacked), baskets, shoes, bins and toys on the floor, by walls and furniture."""
+    rng = b.rng
+    lo, hi = plan.floor_props
+    for _ in range(int(rng.integers(lo, hi + 1))):
+        name = _pick(rng, list(plan.floor_kinds))
+        if name == "garbage bin":
+            shape_parts = build_furniture(name, rng).parts
+            stack = None
+        else:
+            shape = build_prop(name, rng, 1.0)
+            shape_parts, stack = shape.parts, shape.stack
+        for _attempt in range(15):
+            wi = int(rng.integers(len(walls)))
+            a, e, n = walls[wi]
+            length = float(np.linalg.norm(e - a))
+            along = (e - a) / length
+            p = a + along * _u(rng, 0.3, length - 0.3) + n * _u(rng, 0.2, 0.9)
+            yaw = _u(rng, -np.pi, np.pi)
+            world = _place(shape_parts, np.array([p[0], 0.0, p[1]]), yaw)
+            rect = _aabb(world)
+            if not _inside(b.room, rect) or not b.free(rect):
+                continue
+            obj = b.add(name, world, yaw, floor_id, 1)
+            b.footprints.append(rect)
+            if name == "box" and stack is not None and rng.random() < 0.5:  # a stack of boxes
+                (cx, cy, cz), size = stack
+                top = yaw_matrix(yaw) @ np.array([cx, cy, cz]) + np.array([p[0], 0.0, p[1]])
+                surf = Surface(obj.object_id, top, size, yaw, 1.0)
+                for _k in range(int(rng.integers(1, 3))):
+                    nxt = _try_prop(b, surf, obj, "box")
+                    if not nxt:
+                        break
+                    surf = nxt[0]
+            break

@@ -9,6 +9,8 @@ against ``nyu_class_mapping_894.tsv``.
 
 from __future__ import annotations
 
+from nyud.synth.scenetypes import SCENE_TYPE_NAMES
+
 #: structure class (1 ground, 2 structure, 3 furniture, 4 prop) of every class the generator uses
 STRUCTURE_CLASS: dict[str, int] = {
     "floor": 1,
@@ -55,15 +57,33 @@ STRUCTURE_CLASS: dict[str, int] = {
     "remote control": 4,
     "plant": 4,
     "candle": 4,
+    "books": 4,
+    "blinds": 2,
+    "curtain": 2,
+    "door": 2,
+    "refridgerator": 3,
+    "stove": 2,
+    "toilet": 3,
+    "bathtub": 3,
+    "sink": 4,
+    "garbage bin": 3,
+    "mouse": 4,
+    "speaker": 4,
+    "bag": 4,
+    "shoe": 4,
+    "towel": 4,
+    "toilet paper": 4,
+    "bottle of soap": 4,
+    "toy": 4,
+    "wardrobe": 3,
+    "clothes": 4,
 }
 
 #: the class-name vocabulary of the truth files (``labels`` are 1-based indices into it)
 CLASS_NAMES: tuple[str, ...] = tuple(sorted(STRUCTURE_CLASS))
 
-#: scene types (NYU V2 names) the generator can build, in the order the demo set cycles them
-SCENE_TYPES: tuple[str, ...] = (
-    "bedroom", "kitchen", "living_room", "office", "dining_room", "home_office", "study", "classroom",
-)
+#: scene types (NYU V2 names, thesis Table 3.2) the generator can build (:mod:`nyud.synth.scenetypes`)
+SCENE_TYPES: tuple[str, ...] = SCENE_TYPE_NAMES
 
 
 def class_label(name: str) -> int:
