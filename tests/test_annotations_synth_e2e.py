@@ -24,7 +24,11 @@ def test_synthetic_frames_import_close_to_truth(tmp_path):
         names = json.loads((out / "truth" / f"{frame_id}.json").read_text())["class_names"]
         lut = np.array([0] + [vocab.names_to_ids[n] for n in names])
         labels = lut[truth["labels"]]
-        agree = np.mean(a.labels[labels > 0] == labels[labels > 0])
-        assert agree > 0.95  # measured 0.978-0.995: annotator jitter and skipped slivers
+        # on the pixels the annotator labelled: the annotator model (nyud.synth.annotate.AnnotatorModel)
+        # leaves a border frame and some objects unlabelled, as the NYU V2 annotators did
+        both = (labels > 0) & (a.labels > 0)
+        agree = np.mean(a.labels[both] == labels[both])
+        assert agree > 0.95  # annotator jitter and skipped slivers
+        assert 0.02 < np.mean(a.labels == 0) < 0.6
         assert a.support and validate_support(a) == []
         assert len(to_nyu_rows(a)[0]) >= 1

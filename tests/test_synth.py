@@ -223,7 +223,9 @@ def test_support_relations_hold_in_3d():
     from nyud.synth.scenetypes import TEMPLATES
 
     seen, meshes = set(), 0
-    for k, stype in enumerate(list(TEMPLATES) * 4):
+    for k, stype in enumerate(list(TEMPLATES) * 20):
+        if seen == set(STRUCTURE_CLASS) and k >= 4 * len(TEMPLATES):
+            break  # every kind checked (some rare props need more rooms)
         scene = build_scene(f"{stype}_0001", stype, 100 + k)
         for obj in scene.objects:
             seen.add(obj.name)

@@ -56,7 +56,8 @@ from nyud.errors import InputFormatError
 #: the floor, every piece of furniture of the generator (structure class 3) and counters
 SUPPORT_CLASSES: frozenset[str] = frozenset({
     "floor", "counter", "table", "desk", "coffee table", "night stand", "dresser", "cabinet",
-    "bookshelf", "shelves", "bed", "sofa", "chair",
+    "bookshelf", "shelves", "bed", "sofa", "chair", "wardrobe", "refridgerator", "toilet", "bathtub",
+    "garbage bin",
 })
 
 #: a face is horizontal when its unit normal's vertical component is at least this (10 degrees)

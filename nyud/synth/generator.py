@@ -252,10 +252,10 @@ def _path_dict(path: rig.HandheldPath) -> dict:
     return asdict(path)
 
 
-def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, config: SynthConfig,
-                     rng: np.random.Generator) -> list[str]:
-    """Choose up to 3 distinct viewpoints and write their LabelMe, support and truth files."""
-    if config.labelled_per_scene == 0:
+def choose_labelled(poses: dict, labelled_per_scene: int) -> list[tuple[str, str]]:
+    """The (depth file, RGB file) pairs to label: up to ``labelled_per_scene`` distinct viewpoints
+    (yaw + position, greedily) among synchronised pairs within 25 ms and blurred under 4 px."""
+    if labelled_per_scene == 0:
         return []
     pairs = synced_pairs(list(poses))
     cands = []
@@ -268,7 +268,7 @@ def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, con
     if not cands:
         cands = [(d, r, 0.0, np.asarray(poses[r]["centre"])) for d, r in pairs.items()]
     chosen = [cands[0]]
-    while len(chosen) < min(config.labelled_per_scene, len(cands)):
+    while len(chosen) < min(labelled_per_scene, len(cands)):
         def spread(c):
             return min(abs(c[2] - s[2]) + np.linalg.norm(c[3] - s[3]) for s in chosen)
         best = max(cands, key=spread)
@@ -276,8 +276,14 @@ def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, con
             break
         chosen.append(best)
     chosen.sort(key=lambda c: c[0])
+    return [(d, r) for d, r, _yaw, _c in chosen]
+
+
+def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, config: SynthConfig,
+                     rng: np.random.Generator) -> list[str]:
+    """Choose up to 3 distinct viewpoints and write their LabelMe, support and truth files."""
     ids = []
-    for d, r, _yaw, _c in chosen:
+    for d, r in choose_labelled(poses, config.labelled_per_scene):
         ids.append(_write_labelled(cap, spec, out, d, r, poses, rng))
     return ids
 

@@ -305,8 +305,9 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
     if name == "mouse":
         return PropShape([shapes.ellipsoid((0, 0.018, 0), (0.03, 0.018, 0.055))], 0.06)
     if name == "microwave":
-        return PropShape([Box((0, 0.14, 0), (0.48, 0.28, 0.36)), Box((0.12, 0.14, 0.1875), (0.2, 0.2, 0.015))], 0.3,
-                         ((0, 0.28, 0), (0.38, 0.26)))
+        # placed facing the room (yaw within 0.25 rad), so its footprint radius is about its half depth
+        return PropShape([Box((0, 0.135, 0), (0.45, 0.27, 0.32)), Box((0.1, 0.135, 0.1675), (0.2, 0.2, 0.015))], 0.2,
+                         ((0, 0.27, 0), (0.35, 0.22)))
     if name in ("television", "monitor"):
         w = _u(rng, 0.6, 1.0) if name == "television" else _u(rng, 0.45, 0.6)
         sh = w * 0.6

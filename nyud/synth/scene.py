@@ -314,16 +314,16 @@ def _place(parts: list[Primitive], origin: np.ndarray, yaw: float) -> list[Primi
 
 # props per support owner (the owner's class name -> prop classes, repeated = likelier)
 _PROPS = {
-    "table": ["cup", "bowl", "plate", "book", "books", "vase", "bottle", "papers", "candle", "laptop", "box",
+    "table": ["books", "box", "cup", "bowl", "plate", "book", "books", "vase", "bottle", "papers", "candle", "laptop", "box",
               "basket", "plant", "remote control", "cup", "bottle"],
-    "coffee table": ["magazine", "cup", "remote control", "vase", "book", "books", "tissue box", "bowl", "plant",
+    "coffee table": ["books", "box", "magazine", "cup", "remote control", "vase", "book", "books", "tissue box", "bowl", "plant",
                      "candle", "papers"],
-    "desk": ["monitor", "keyboard", "mouse", "laptop", "papers", "book", "books", "cup", "box", "lamp", "bottle",
+    "desk": ["books", "box", "monitor", "keyboard", "mouse", "laptop", "papers", "book", "books", "cup", "box", "lamp", "bottle",
              "plant", "speaker", "papers", "books"],
-    "night stand": ["lamp", "book", "books", "cup", "tissue box", "clock", "bottle", "remote control"],
-    "dresser": ["lamp", "box", "vase", "television", "plant", "books", "basket", "bottle", "clock", "box"],
+    "night stand": ["books", "box", "lamp", "book", "books", "cup", "tissue box", "clock", "bottle", "remote control"],
+    "dresser": ["books", "box", "lamp", "box", "vase", "television", "plant", "books", "basket", "bottle", "clock", "box"],
     "wardrobe": ["box", "basket", "bag"],
-    "cabinet": ["television", "box", "plant", "lamp", "vase", "books", "basket", "speaker", "bottle", "papers"],
+    "cabinet": ["books", "box", "television", "box", "plant", "lamp", "vase", "books", "basket", "speaker", "bottle", "papers"],
     "counter": ["microwave", "pot", "bowl", "bottle", "jar", "plate", "cup", "box", "basket", "bottle of soap",
                 "bottle", "jar", "bowl"],
     "bookshelf": ["books", "books", "books", "books", "box", "vase", "plant", "book", "clock"],
@@ -818,7 +818,7 @@ def _put_props(b: _Builder) -> None:
             continue
         area = surf.size[0] * surf.size[1]
         if owner.structure_class == 4:
-            count = 1 if rng.random() < 0.6 else 0  # a chain continues now and then
+            count = 1 if rng.random() < 0.8 else 0  # a chain continues mostly
         elif owner.name in ("bookshelf", "shelves"):
             count = int(rng.integers(2, 6))
         elif owner.name in ("bed", "sofa"):
@@ -852,6 +852,9 @@ def _try_prop(b: _Builder, surf: Surface, owner: SceneObject, name: str) -> list
         return None
     radius = shape.radius
     half_w, half_d = surf.size[0] / 2 - radius, surf.size[1] / 2 - radius
+    if owner.structure_class == 4 and radius <= 0.75 * max(surf.size):
+        # on a prop (a cup on a book): the centre over the top face, the rim may overhang
+        half_w, half_d = max(half_w, 0.0), max(half_d, 0.0)
     if half_w < 0 or half_d < 0:
         return None
     for _attempt in range(12):
@@ -938,13 +941,14 @@ def _floor_clutter(b: _Builder, plan, floor_id: int, walls) -> None:
                 continue
             obj = b.add(name, world, yaw, floor_id, 1)
             b.footprints.append(rect)
-            if name == "box" and stack is not None and rng.random() < 0.5:  # a stack of boxes
+            if name == "box" and stack is not None and rng.random() < 0.7:  # a stack of boxes
                 (cx, cy, cz), size = stack
                 top = yaw_matrix(yaw) @ np.array([cx, cy, cz]) + np.array([p[0], 0.0, p[1]])
-                surf = Surface(obj.object_id, top, size, yaw, 1.0)
-                for _k in range(int(rng.integers(1, 3))):
-                    nxt = _try_prop(b, surf, obj, "box")
+                surf, holder = Surface(obj.object_id, top, size, yaw, 1.0), obj
+                for _k in range(int(rng.integers(1, 4))):
+                    nxt = _try_prop(b, surf, holder, "box")
                     if not nxt:
                         break
                     surf = nxt[0]
+                    holder = b.objects[surf.owner - 1]
             break

@@ -40,7 +40,7 @@ class Template:
     furniture: tuple[tuple[str, int, int], ...]
     wall: tuple[tuple[str, float], ...]
     floor_props: tuple[int, int] = (2, 6)
-    floor_kinds: tuple[str, ...] = ("box", "bag", "basket", "shoe", "garbage bin")
+    floor_kinds: tuple[str, ...] = ("box", "box", "bag", "basket", "shoe", "garbage bin")
     size: tuple[float, float] = (3.0, 6.0)
     fillers: tuple[str, ...] = ("cabinet", "dresser", "bookshelf", "shelves", "cabinet")
     wall_cover: tuple[float, float] = (0.45, 0.75)
