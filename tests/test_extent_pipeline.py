@@ -168,7 +168,7 @@ def test_write_extents_properties(synth_out, tmp_path):
     assert n == len(frames) >= 2
     camera = E.synth_camera(synth_out)
     rays = E.camera_rays(camera.rgb)
-    hidden_total = 0
+    hidden_total = with_floor = 0
     for scene_id, fid in frames:
         with np.load(synth_out / "extents" / f"{fid}.npz") as data:
             extent = data["extent"]
@@ -177,7 +177,8 @@ def test_write_extents_properties(synth_out, tmp_path):
         names = meta["class_names"]
         labels = arrays["labels"]
         floor = labels == names.index("floor") + 1
-        assert floor.any() and extent[floor].all()  # the visible floor, pixel for pixel
+        assert extent[floor].all()  # the visible floor, pixel for pixel
+        with_floor += bool(floor.any())  # (cluttered views near furniture may show no floor)
         # visible upward faces of support objects are in it
         support_ids = E.supporting_objects(json.loads((synth_out / "truth" / scene_id / "scene.json").read_text()))
         up = np.isin(arrays["object_ids"], list(support_ids)) & (arrays["normals"][..., 1] > 0.99)
@@ -196,7 +197,7 @@ def test_write_extents_properties(synth_out, tmp_path):
         assert hidden.sum() > 100
         shown = {int(i) for i in np.unique(arrays["object_ids"][hidden])}
         assert shown - set(support_ids)  # some of them are props / non-support objects
-    assert hidden_total > 0
+    assert hidden_total > 0 and with_floor >= 1
     # reproducible bytes
     before = {p: p.read_bytes() for p in (synth_out / "extents").rglob("*.npz")}
     E.write_extents(synth_out)

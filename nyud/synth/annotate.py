@@ -24,6 +24,8 @@ from nyud.synth.scene import Scene
 
 #: pieces smaller than this many pixels are not labelled (slivers)
 MIN_PIECE_PIXELS = 25
+#: most vertices of one polygon
+MAX_VERTICES = 150
 
 
 def frame_names(scene: Scene, object_ids: np.ndarray) -> dict[int, str]:
@@ -52,8 +54,15 @@ def polygons_for(mask: np.ndarray, rng: np.random.Generator, bias: float, margin
         if area < MIN_PIECE_PIXELS and len(contour) < 2 * MIN_PIECE_PIXELS:
             continue
         perimeter = cv2.arcLength(contour, True)
-        eps = max(0.7, min(4.0, perimeter / 120.0))
-        poly = cv2.approxPolyDP(contour, eps, True)[:, 0, :].astype(np.float64)
+        # simplify by up to 4 px, but by at most a quarter of the piece's mean width, so thin
+        # parts (a lamp's stem, a chair's leg) keep their outline
+        width = 2.0 * max(area, 1.0) / max(perimeter, 1.0)
+        eps = max(0.7, min(4.0, perimeter / 120.0, width / 4.0))
+        poly = cv2.approxPolyDP(contour, eps, True)
+        while len(poly) > MAX_VERTICES:  # annotators click tens of vertices, not hundreds
+            eps *= 1.5
+            poly = cv2.approxPolyDP(contour, eps, True)
+        poly = poly[:, 0, :].astype(np.float64)
         if len(poly) < 3:
             continue
         centre = poly.mean(axis=0)

@@ -110,12 +110,13 @@ def shadow_candidates(z: np.ndarray, ray_x: np.ndarray, min_range: float, focal:
     if object_ids is not None:
         # sub-pixel occluders escape the column scan above: another object nearer within the 3x3
         # neighbourhood (contact shadows where furniture meets a wall), or a depth step of more
-        # than 1 % within it (an object's own edge between two pixel rows, e.g. a mattress edge)
+        # than 0.5 % within it (an object's own edge between two pixel rows, e.g. a mattress edge,
+        # or relief such as door and drawer fronts 1.5 cm proud of a cabinet)
         k = np.ones((3, 3), np.uint8)
         zf = np.where(np.isfinite(z), z, np.float32(1e3)).astype(np.float32)
         ids = object_ids.astype(np.float32)
         nearest = cv2.erode(zf, k)
-        boundary = (cv2.dilate(ids, k) != cv2.erode(ids, k)) | (nearest < zf * np.float32(0.99))
+        boundary = (cv2.dilate(ids, k) != cv2.erode(ids, k)) | (nearest < zf * np.float32(0.995))
         candidates |= boundary & (nearest < zf - np.float32(1e-3))
     return candidates
 
