@@ -24,24 +24,24 @@ from datetime import datetime
 from typing import Any
 
 from nyud.errors import ValidationError
+from nyud.metrics.tasks import all_tasks, task_names
 
 SCHEMA = "nyud.result/1"
-TASKS = ("semantic", "instance", "support", "structure", "extent")
+#: the tasks (the one registry, :mod:`nyud.metrics.tasks`)
+TASKS = task_names()
 
-#: metric keys whose aggregate value is a fraction in [0, 1] (ARCHITECTURE.md + docs/leaderboard.md)
-FRACTION_METRICS = frozenset({
-    "class_accuracy", "pixel_accuracy", "mean_iou", "fw_iou",
-    "weighted_coverage", "unweighted_coverage", "weighted_cub", "unweighted_cub", "purity",
-    "support_type_agnostic", "support_type_aware",
-    "structure_accuracy", "structure_mean_class_accuracy",
-    "completion_accuracy", "completion_binary_accuracy", "completion_scores_accuracy",
-})
+#: metric keys whose aggregate value is a fraction in [0, 1] (declared by each task)
+FRACTION_METRICS = frozenset().union(*(t.fraction_keys for t in all_tasks())) | {
+    "purity", "completion_binary_accuracy"}
 #: metric keys holding a list of per-class values (NaN/None allowed for absent classes)
-LIST_METRICS = frozenset({"per_class_accuracy", "per_class_iou"})
+LIST_METRICS = frozenset().union(*(t.list_keys for t in all_tasks()))
 #: metric keys holding a dict ``str(x) -> value`` (band width, merging stage, ...)
-CURVE_METRICS = frozenset({"boundary_band_error", "cub_by_stage", "weighted_coverage_by_stage"})
+CURVE_METRICS = frozenset().union(*(t.curve_keys for t in all_tasks()))
 #: the square confusion matrix (rows: ground truth, columns: prediction; counts)
 MATRIX_METRICS = frozenset({"confusion"})
+#: how a result came to be: computed by ``nyud score`` (and recorded, or re-scored to the same
+#: numbers) or typed in / copied from elsewhere
+PROVENANCES = ("scored", "reported")
 
 
 def _fail(message: str, field: str, expected: Any, got: Any, source: Any) -> None:
@@ -82,7 +82,8 @@ def validate_result(result: Any, *, source: Any = None) -> dict:
     -------
     dict
         A normalised deep copy: ``split_set`` defaults to ``"default"``, ``config`` and
-        ``per_image`` to ``{}``.
+        ``per_image`` to ``{}``, ``provenance`` to ``"reported"`` (a result is "scored" only when
+        ``nyud score`` computed it, see :data:`PROVENANCES`).
 
     Raises
     ------
@@ -115,6 +116,9 @@ def validate_result(result: Any, *, source: Any = None) -> dict:
         datetime.fromisoformat(scored_at.replace("Z", "+00:00"))
     except ValueError:
         _fail("not an ISO-8601 time", "scored_at", "e.g. 2026-01-01T12:00:00Z", scored_at, source)
+    provenance = result.setdefault("provenance", "reported")
+    if provenance not in PROVENANCES:
+        _fail("unknown provenance", "provenance", " | ".join(PROVENANCES), provenance, source)
     metrics = result.get("metrics")
     if not isinstance(metrics, dict) or not metrics:
         _fail("metrics must be a non-empty object", "metrics", "{key: value, ...}", metrics, source)
@@ -171,3 +175,32 @@ def _check_metric(key: str, value: Any, source: Any) -> None:
 def scalar_metrics(metrics: dict) -> dict[str, float]:
     """The metrics that are plain numbers (the columns of a leaderboard)."""
     return {key: float(value) for key, value in metrics.items() if _is_number(value)}
+
+
+def comparison_key(result) -> tuple:
+    """What must be equal for two results to be ranked together (like with like).
+
+    The task, dataset ``NAME@VERSION``, split, the class set (semantic, classed instance), the
+    region source (support, structure) and the task's other comparable fields (e.g. complete
+    or incomplete cuts for trees). ``result`` is a result dict or a
+    :class:`~nyud.leaderboard.store.StoredResult`. Split sets are compared apart: a mean over
+    split sets is only compared with means over the same sets.
+    """
+    from nyud.metrics.tasks import get_task
+
+    if isinstance(result, dict):
+        task, top = result["task"], result
+        dataset = f"{result['dataset']['name']}@{result['dataset']['version']}"
+        split = result["split"]
+    else:
+        task, top = result.task, result.extra
+        dataset, split = result.dataset, result.split
+    fields = get_task(task).comparable_fields if task in TASKS else ()
+    extras = tuple((f, _normalise(f, top.get(f))) for f in fields)
+    return (task, dataset, split, *extras)
+
+
+def _normalise(field: str, value):
+    if field == "regions":
+        return "segmentation" if value in ("segmentation", "segmented") else "ground-truth"
+    return value

@@ -30,10 +30,13 @@ Two exact reductions keep the program small (they do not change its optimum):
   ``j``. Given (5.19) and binary variables this is equivalent to the pairwise form, with
   ``|R_g|`` instead of ``|R_g|²`` constraints (and a tighter LP relaxation).
 
-The solver is OR-Tools CP-SAT (default) with the objective scaled to integers by ``2^40``
-(coverage units; rounding moves any cut's value by less than ``|G| · 2^-41``), or SCIP through
-``pywraplp`` (``solver="scip"``, floating-point objective, zero relative gap). The returned
-scores are recomputed exactly from the returned cut with :func:`nyud.metrics.coverage.coverage`.
+The program is :class:`nyud.metrics.cut_program.CutProgram` (no node scores, one overlap block),
+the same formulation the SSVM's loss-augmented inference uses
+(``nyud.baselines.inference.tree_cut``); (5.20)'s sums are written there with cumulative
+variables, so the program grows linearly with ``|R_g|``. The solver is OR-Tools CP-SAT
+(default; objective scaled to integers, see that module) or SCIP through ``pywraplp``
+(``solver="scip"``, floating-point objective, zero relative gap). The returned scores are
+recomputed exactly from the returned cut with :func:`nyud.metrics.coverage.coverage`.
 """
 
 from __future__ import annotations
@@ -45,12 +48,18 @@ import numpy as np
 import scipy.sparse as sp
 
 from nyud.errors import ValidationError
-from nyud.metrics.coverage import coverage
+from nyud.metrics.coverage import coverage_scores
+from nyud.metrics.cut_program import (
+    OBJECTIVE_SCALE,
+    SOLVERS,
+    CutProgram,
+    OverlapBlock,
+    solve_cut_program,
+)
 from nyud.metrics.overlap import joint_histogram
 
-#: objective scale of the CP-SAT model (coverage units -> integers)
-OBJECTIVE_SCALE = float(1 << 40)
-SOLVERS = ("cp-sat", "scip")
+__all__ = ["OBJECTIVE_SCALE", "SOLVERS", "CUBAccumulator", "CUBResult", "SegmentationTree",
+           "coverage_upper_bound", "node_overlaps", "truncate"]
 
 
 @dataclass(frozen=True)
@@ -230,8 +239,10 @@ class CUBResult:
     cut
         Sorted node indices of the selected regions.
     cut_map
-        ``(H, W)`` int64: the selected node covering each pixel, ``-1`` where none is
-        (incomplete variant only).
+        ``(H, W)`` int64 region image of the cut: ``node + 1`` of the selected node covering
+        each pixel, ``0`` where none is (incomplete variant only) — the void convention of
+        :mod:`nyud.metrics.coverage` (0 = no region), so ``coverage_loss(cut_map, gt)`` and
+        :func:`~nyud.metrics.coverage.surrogate_loss` read it directly.
     best_region
         Per ground-truth region (in ``gt_ids`` order), its best-overlapping selected node, -1
         if none.
@@ -240,7 +251,8 @@ class CUBResult:
     complete
         Whether the cut is complete (exactly one region per path) or incomplete (at most one).
     solver, status, seconds
-        Which solver proved optimality and how long it took.
+        The solver, its status (``"OPTIMAL"``: proved; ``"FEASIBLE"``: a time limit stopped it
+        with a cut that is only a lower bound) and how long it took.
     """
 
     score: float
@@ -254,6 +266,32 @@ class CUBResult:
     solver: str
     status: str
     seconds: float
+
+    @property
+    def optimal(self) -> bool:
+        """Whether the solver proved the cut optimal (else ``score`` is only a lower bound)."""
+        return self.status == "OPTIMAL"
+
+
+def truncate(tree: SegmentationTree, keep: np.ndarray) -> SegmentationTree:
+    """The forest of the nodes in ``keep`` (a boolean mask closed under descendants).
+
+    A kept node whose parent is dropped becomes a root. Used for the tree after merging stage
+    ``s`` (``keep = stage <= s``, thesis Figure 5.4). Leaves must all be kept.
+    """
+    keep = np.asarray(keep, dtype=bool)
+    if keep.shape != tree.parent.shape or not keep[tree.leaves].all():
+        raise ValidationError("a truncated tree keeps every leaf", field="keep",
+                              expected="a mask over the nodes that keeps the leaves", got=keep.shape)
+    parent = tree.parent
+    new_index = np.cumsum(keep) - 1
+    kept_parent = parent[keep]
+    has_parent = kept_parent >= 0
+    parent_kept = np.zeros_like(has_parent)
+    parent_kept[has_parent] = keep[kept_parent[has_parent]]
+    new_parent = np.where(parent_kept, new_index[np.maximum(kept_parent, 0)], -1)
+    leaf_map = new_index[tree.leaf_map]
+    return SegmentationTree(leaf_map, new_parent)
 
 
 def node_overlaps(tree: SegmentationTree, target: np.ndarray, *, target_void: int | None = 0):
@@ -317,17 +355,14 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
     else:
         w = np.zeros(0)
     theta = iou * w[:, None]
-    paths = [tree.path(int(leaf)) for leaf in tree.leaves]
-    candidates = [np.flatnonzero(inter[g] > 0) for g in range(n_gt)]
-    if solver == "cp-sat":
-        selected, status = _solve_cp_sat(tree.num_nodes, paths, candidates, iou, theta, complete,
-                                         time_limit, workers)
-    else:
-        selected, status = _solve_scip(tree.num_nodes, paths, candidates, iou, theta, complete,
-                                       time_limit)
+    program = CutProgram(tuple(np.asarray(tree.path(int(leaf))) for leaf in tree.leaves),
+                         tree.num_nodes, complete, np.zeros(tree.num_nodes),
+                         overlap=OverlapBlock.from_intersections(inter, iou, theta))
+    solution = solve_cut_program(program, solver=solver, time_limit=time_limit, workers=workers)
+    selected, status = solution.selected, solution.status.upper()
     cut = np.flatnonzero(selected)
     cut_map = _cut_map(tree, selected)
-    cov = coverage(cut_map, target, target_void=target_void, prediction_void=-1)
+    cov = coverage_scores(cut_map, target, target_void=target_void, prediction_void=0)
     best = np.full(n_gt, -1, dtype=np.int64)
     if n_gt and cut.size:
         sel_iou = np.where(selected[None, :], iou, -1.0)
@@ -341,122 +376,57 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
 
 
 def _cut_map(tree: SegmentationTree, selected: np.ndarray) -> np.ndarray:
-    """Each pixel's selected node (the one on its leaf's path), -1 if none."""
-    owner = np.full(tree.num_nodes, -1, dtype=np.int64)
+    """Each pixel's selected node + 1 (the one on its leaf's path), 0 if none."""
+    owner = np.zeros(tree.num_nodes, dtype=np.int64)
     for leaf in tree.leaves:
         for node in tree.path(int(leaf)):
             if selected[node]:
-                owner[leaf] = node
+                owner[leaf] = node + 1
                 break
     return owner[tree.leaf_map]
 
 
-def _ordering(candidates_g: np.ndarray, iou_g: np.ndarray):
-    """For each candidate j: the positions of candidates with strictly smaller overlap."""
-    values = iou_g[candidates_g]
-    order = np.argsort(values, kind="stable")
-    sorted_vals = values[order]
-    out = []
-    for pos, j in enumerate(order):
-        # strictly worse: everything sorted before the first occurrence of this value
-        first = int(np.searchsorted(sorted_vals, sorted_vals[pos], side="left"))
-        out.append((int(j), order[:first]))
-    return out
-
-
-def _solve_cp_sat(n, paths, candidates, iou, theta, complete, time_limit, workers):
-    from ortools.sat.python import cp_model
-
-    model = cp_model.CpModel()
-    a = [model.NewBoolVar(f"a{i}") for i in range(n)]
-    for path in paths:  # eq. 5.11 (complete) or its "at most one" relaxation
-        if complete:
-            model.AddExactlyOne(a[i] for i in path)
-        else:
-            model.AddAtMostOne(a[i] for i in path)
-    objective = []
-    for g, cand in enumerate(candidates):
-        o = [model.NewBoolVar(f"o{g}_{i}") for i in cand]
-        # a complete cut always covers g with some intersecting region: no "none" option needed
-        none = [] if complete else [model.NewBoolVar(f"o{g}_none")]
-        model.AddExactlyOne([*o, *none])  # eq. 5.19
-        for var, i in zip(o, cand):
-            model.AddImplication(var, a[i])  # eq. 5.18: o_gi <= a_i
-        for j, worse in _ordering(cand, iou[g]):  # eq. 5.20, summed over the worse regions
-            model.Add(cp_model.LinearExpr.Sum([a[cand[j]], *none, *(o[k] for k in worse)]) <= 1)
-        for var, i in zip(o, cand):
-            c = int(round(theta[g, i] * OBJECTIVE_SCALE))
-            if c:
-                objective.append((c, var))
-    model.Maximize(cp_model.LinearExpr.WeightedSum([v for _, v in objective], [c for c, _ in objective]))
-    solver = cp_model.CpSolver()
-    solver.parameters.num_search_workers = max(1, int(workers))
-    if time_limit:
-        solver.parameters.max_time_in_seconds = float(time_limit)
-    status = solver.Solve(model)
-    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        raise RuntimeError(f"CP-SAT found no cut: {solver.StatusName(status)}")
-    selected = np.array([bool(solver.Value(v)) for v in a])
-    return selected, solver.StatusName(status)
-
-
-def _solve_scip(n, paths, candidates, iou, theta, complete, time_limit):
-    from ortools.linear_solver import pywraplp
-
-    solver = pywraplp.Solver.CreateSolver("SCIP")
-    if solver is None:  # pragma: no cover - SCIP ships with the ortools wheels
-        raise RuntimeError("OR-Tools was built without SCIP")
-    a = [solver.BoolVar(f"a{i}") for i in range(n)]
-    for path in paths:
-        expr = solver.Sum([a[i] for i in path])
-        solver.Add(expr == 1 if complete else expr <= 1)
-    objective = solver.Objective()
-    for g, cand in enumerate(candidates):
-        o = [solver.BoolVar(f"o{g}_{i}") for i in cand]
-        none = [] if complete else [solver.BoolVar(f"o{g}_none")]
-        solver.Add(solver.Sum([*o, *none]) == 1)
-        for var, i in zip(o, cand):
-            solver.Add(var <= a[i])
-            objective.SetCoefficient(var, float(theta[g, i]))
-        for j, worse in _ordering(cand, iou[g]):
-            solver.Add(solver.Sum([a[cand[j]], *none, *(o[k] for k in worse)]) <= 1)
-    objective.SetMaximization()
-    params = pywraplp.MPSolverParameters()
-    params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)
-    if time_limit:
-        solver.SetTimeLimit(int(time_limit * 1000))
-    status = solver.Solve(params)
-    names = {pywraplp.Solver.OPTIMAL: "OPTIMAL", pywraplp.Solver.FEASIBLE: "FEASIBLE"}
-    if status not in names:
-        raise RuntimeError(f"SCIP found no cut (status {status})")
-    selected = np.array([v.solution_value() > 0.5 for v in a])
-    return selected, names[status]
-
-
 class CUBAccumulator:
-    """Mean CUB over images (``update(tree, target)``; ``merge``; ``compute``).
+    """Mean weighted and unweighted CUB over images (``update(tree, target)``; ``merge``; ``compute``).
 
-    Per-image optima are kept and averaged with :func:`math.fsum`, so merging accumulators from
-    several processes gives the single-process result bit for bit.
+    Each image's weighted CUB and unweighted CUB are two integer programs (each objective
+    maximised on its own: the unweighted coverage of the weighted-optimal cut is not the
+    unweighted CUB). A solution a time limit stopped before optimality was proved is a lower
+    bound, never averaged as the optimum: :meth:`compute` gives ``weighted_cub`` /
+    ``unweighted_cub`` only when every image was proved optimal, and otherwise
+    ``*_cub_lower_bound`` (the mean of the values found) with ``images_not_optimal``.
+
+    Per-image optima are averaged with :func:`math.fsum`, so merging accumulators from several
+    processes gives the single-process result bit for bit.
     """
 
     def __init__(self, **options) -> None:
+        options.pop("weighted", None)
         self.options = options
         self.weighted: list[float] = []
         self.unweighted: list[float] = []
+        self.not_optimal = 0
 
-    def update(self, tree: SegmentationTree, target: np.ndarray) -> CUBResult:
-        result = coverage_upper_bound(tree, target, **self.options)
-        if result.gt_ids.size:
-            self.weighted.append(result.weighted)
-            self.unweighted.append(result.unweighted)
-        return result
+    def update(self, tree: SegmentationTree, target: np.ndarray) -> tuple[CUBResult, CUBResult]:
+        """Solve both objectives for one image; returns ``(weighted, unweighted)`` results."""
+        w = coverage_upper_bound(tree, target, weighted=True, **self.options)
+        u = coverage_upper_bound(tree, target, weighted=False, **self.options)
+        self.add(w, u)
+        return w, u
+
+    def add(self, weighted: CUBResult, unweighted: CUBResult) -> None:
+        if weighted.gt_ids.size == 0:
+            return
+        self.weighted.append(weighted.score)
+        self.unweighted.append(unweighted.score)
+        self.not_optimal += int(not (weighted.optimal and unweighted.optimal))
 
     def merge(self, other: CUBAccumulator) -> CUBAccumulator:
         if other.options != self.options:
             raise ValueError("cannot merge CUB accumulators with different options")
         self.weighted += other.weighted
         self.unweighted += other.unweighted
+        self.not_optimal += other.not_optimal
         return self
 
     def compute(self) -> dict:
@@ -464,6 +434,8 @@ class CUBAccumulator:
 
         n = len(self.weighted)
         if not n:
-            return {"images": 0}
-        return {"weighted_cub": math.fsum(self.weighted) / n,
-                "unweighted_cub": math.fsum(self.unweighted) / n, "images": n}
+            return {"images": 0, "images_not_optimal": 0}
+        suffix = "" if self.not_optimal == 0 else "_lower_bound"
+        return {f"weighted_cub{suffix}": math.fsum(self.weighted) / n,
+                f"unweighted_cub{suffix}": math.fsum(self.unweighted) / n, "images": n,
+                "images_not_optimal": self.not_optimal}

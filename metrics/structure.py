@@ -9,7 +9,8 @@ With the ``(5, 5)`` confusion matrix ``C`` of region counts (row = truth, column
 index = class, column 0 = unpredicted)::
 
     overall accuracy    = Σ_k C[k,k] / Σ_k r_k
-    mean class accuracy = (1/4) Σ_k C[k,k] / r_k      (the mean diagonal; empty rows count 0)
+    mean class accuracy = mean over the classes present in the truth of C[k,k] / r_k
+                          (class_mean="all", --nyu-compat: (1/4) Σ_k, empty rows count 0)
 
 Region ground truth: a region's structure class is the majority structure class of its pixels'
 labels (:func:`region_structure_classes`), which for ground-truth regions (one label each) is the
@@ -22,7 +23,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from nyud.errors import DependencyError, ValidationError
+from nyud.errors import ValidationError
 from nyud.metrics.overlap import joint_histogram
 from nyud.metrics.semantic import SemanticScores, scores_from_confusion
 
@@ -34,19 +35,11 @@ def structure_class_of(name: str, mapping: Mapping[str, int] | None = None) -> i
     """Structure class 1..4 of a class name, 0 if it has none.
 
     Uses ``mapping`` when given, else :func:`nyud.annotations.vocab.structure_class` (names that
-    are not NYU V2 class names get 0).
+    are not NYU V2 class names get 0): :func:`nyud.annotations.vocab.structure_class_or_unknown`.
     """
-    if mapping is not None:
-        return int(mapping.get(name, 0))
-    try:
-        from nyud.annotations.vocab import structure_class
-    except ImportError as exc:  # pragma: no cover - the annotations part ships with nyud
-        raise DependencyError("structure classes need nyud.annotations.vocab (or pass a "
-                              "name -> class mapping)") from exc
-    try:
-        return int(structure_class(name))
-    except ValidationError:
-        return 0
+    from nyud.annotations.vocab import structure_class_or_unknown
+
+    return structure_class_or_unknown(name, mapping)
 
 
 def label_structure_table(names: Sequence[str], mapping: Mapping[str, int] | None = None,
@@ -108,13 +101,15 @@ def structure_confusion(prediction: Mapping[int, int] | np.ndarray,
     return conf
 
 
-def structure_scores(prediction, target, *, unpredicted: str = "error") -> SemanticScores:
+def structure_scores(prediction, target, *, unpredicted: str = "error",
+                     class_mean: str = "present") -> SemanticScores:
     """Overall and mean class accuracy of one image (plain function form).
 
     The returned :class:`nyud.metrics.semantic.SemanticScores` has ``pixel_accuracy`` = overall
     (region) accuracy and ``class_accuracy`` = mean class accuracy; see :func:`structure_dict`.
     """
-    return scores_from_confusion(structure_confusion(prediction, target), unpredicted)
+    return scores_from_confusion(structure_confusion(prediction, target), unpredicted,
+                                 class_mean=class_mean)
 
 
 def structure_dict(scores: SemanticScores, *, with_confusion: bool = True) -> dict:
@@ -133,9 +128,11 @@ def structure_dict(scores: SemanticScores, *, with_confusion: bool = True) -> di
 class StructureAccumulator:
     """Sums region confusion matrices over images (exact integer ``merge``)."""
 
-    def __init__(self, *, unpredicted: str = "error") -> None:
-        scores_from_confusion(np.zeros((5, 5), dtype=np.int64), unpredicted)  # validates mode
+    def __init__(self, *, unpredicted: str = "error", class_mean: str = "present") -> None:
+        # validates both modes
+        scores_from_confusion(np.zeros((5, 5), dtype=np.int64), unpredicted, class_mean=class_mean)
         self.unpredicted = unpredicted
+        self.class_mean = class_mean
         self.confusion = np.zeros((5, 5), dtype=np.int64)
         self.images = 0
 
@@ -149,11 +146,12 @@ class StructureAccumulator:
         self.images += 1
 
     def merge(self, other: StructureAccumulator) -> StructureAccumulator:
-        if other.unpredicted != self.unpredicted:
+        if (other.unpredicted, other.class_mean) != (self.unpredicted, self.class_mean):
             raise ValueError("cannot merge structure accumulators with different settings")
         self.confusion += other.confusion
         self.images += other.images
         return self
 
     def compute(self) -> dict:
-        return structure_dict(scores_from_confusion(self.confusion, self.unpredicted))
+        return structure_dict(scores_from_confusion(self.confusion, self.unpredicted,
+                                                    class_mean=self.class_mean))

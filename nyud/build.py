@@ -52,6 +52,7 @@ from nyud.records import Annotation, Frame
 from nyud.splits import SplitConfig, load_config, make_splits, summarise
 from nyud.store import DatasetStore, DiffReport, diff, parse_version
 from nyud.store.encoding import EXTRA_PREFIX
+from nyud.store.store import check_dataset_name
 from nyud.store.version import FORMAT
 
 BUMPS = ("major", "minor", "patch")
@@ -86,13 +87,16 @@ def expected_version(parent: str, bump: str) -> str:
     return str(parse_version(parent).bump(bump))
 
 
-def check_version(parent: str, version: str, bump: str) -> None:
+def check_version(parent: str, version: str, bump: str, reasons: list[str] | None = None) -> None:
     """Refuse ``version`` unless it is the next version of ``parent`` for a ``bump`` change.
+
+    ``reasons`` (:meth:`DiffReport.reasons`) name what changed, e.g. "split sets changed
+    (default/train, default/test)" or "3 frame(s) removed (a, b, c)"; a refusal lists them.
 
     Raises
     ------
     DatasetError
-        Naming the change found and the version expected.
+        Naming the change found, what changed and the version expected.
     """
     if bump == "none":
         raise DatasetError(f"nothing changed from {parent}; no new version is needed",
@@ -100,8 +104,9 @@ def check_version(parent: str, version: str, bump: str) -> None:
                            got=f"{version} with identical content")
     wanted = expected_version(parent, bump)
     if version != wanted:
-        raise DatasetError(f"wrong version bump: the changes since {parent} are a {bump} change",
-                           field="version", expected=wanted, got=version)
+        what = f" ({'; '.join(reasons)})" if reasons else ""
+        raise DatasetError(f"wrong version bump: the changes since {parent} are a {bump} "
+                           f"change{what}", field="version", expected=wanted, got=version)
 
 
 def plausible_successor(parent: str, version: str) -> None:
@@ -189,7 +194,9 @@ def iter_inputs(inputs: BuildInputs) -> Iterator[tuple[Frame, Annotation | None]
     from nyud.capture import frames as frames_io
 
     for fid in inputs.frame_ids:
-        frame = frames_io.read_extracted_frame(inputs.frames_dir, fid)
+        # verified against the sidecar's hash: bit-rot in FRAMES must not enter a version that
+        # then passes `nyud verify`
+        frame = frames_io.read_extracted_frame(inputs.frames_dir, fid, verify=True)
         annotation = (ann_io.read_annotation(inputs.annotations_dir, fid, inputs.names)
                       if fid in inputs.annotated else None)
         yield frame, annotation
@@ -201,7 +208,8 @@ def iter_inputs(inputs: BuildInputs) -> Iterator[tuple[Frame, Annotation | None]
 EXTENT_KEY = "extent"
 
 
-def extent_files(extents_dir: str | Path, frame_ids: list[str]) -> tuple[dict[str, Path], list[str]]:
+def extent_files(extents_dir: str | Path, frame_ids: list[str], *,
+                 label: str = "extent") -> tuple[dict[str, Path], list[str]]:
     """Extent files ``DIR/<scene_id>/<depth stem>.npz`` of the build's frames, and the frame ids
     of the files in ``DIR`` that belong to no frame of the build (left out, with a note).
 
@@ -212,13 +220,13 @@ def extent_files(extents_dir: str | Path, frame_ids: list[str]) -> tuple[dict[st
     """
     extents_dir = Path(extents_dir)
     if not extents_dir.is_dir():
-        raise InputFormatError("extents folder not found", path=extents_dir,
+        raise InputFormatError(f"{label}s folder not found", path=extents_dir,
                                expected="a folder of <scene_id>/<depth stem>.npz files")
     found = {f"{p.parent.name}/{p.stem}": p for p in sorted(extents_dir.glob("*/*.npz"))}
     chosen = set(frame_ids)
     matched = {fid: found[fid] for fid in frame_ids if fid in found}
     if not matched:
-        raise InputFormatError("no extent file belongs to a frame of the build", path=extents_dir,
+        raise InputFormatError(f"no {label} file belongs to a frame of the build", path=extents_dir,
                                expected=f"e.g. {extents_dir / (frame_ids[0] + '.npz')}",
                                got=f"{len(found)} .npz file(s) of other frames" if found else "no .npz files")
     return matched, sorted(f for f in found if f not in chosen)
@@ -234,29 +242,57 @@ def read_extent_file(path: str | Path, frame_id: str,
         Unreadable file, missing key, wrong dtype (not bool), not 2-D, or (with ``shape``) a
         size other than the frame's — naming the file and frame.
     """
+    return read_extra_file(path, frame_id, (EXTENT_KEY,), shape, ndim=2, label="extent")[EXTENT_KEY]
+
+
+#: npz keys of a scene-completion file (``nyud.synth.completion.write_completion`` writes them)
+COMPLETION_KEYS = ("completion_occupied", "completion_evaluated")
+
+
+def read_completion_file(path: str | Path, frame_id: str) -> dict[str, np.ndarray]:
+    """The bool completion-grid truth of one frame (keys :data:`COMPLETION_KEYS`)."""
+    from nyud.metrics.completion import GRID_SHAPE
+
+    return read_extra_file(path, frame_id, COMPLETION_KEYS, GRID_SHAPE, ndim=3, label="completion")
+
+
+def read_extra_file(path: str | Path, frame_id: str, keys: tuple[str, ...], shape, *,
+                    ndim: int, label: str) -> dict[str, np.ndarray]:
+    """Boolean arrays ``keys`` of an extra-ground-truth npz, each ``ndim``-D (and ``shape``).
+
+    Raises
+    ------
+    InputFormatError
+        Unreadable file, missing key, wrong dtype (not bool), wrong number of dimensions, or
+        (with ``shape``) another size — naming the file, frame and key.
+    """
     import zipfile
 
     path = Path(path)
+    out = {}
     try:
         with np.load(path, allow_pickle=False) as data:
-            if EXTENT_KEY not in data.files:
-                raise InputFormatError("extent file lacks its array", path=path, frame=frame_id,
-                                       field=EXTENT_KEY, expected=f"key '{EXTENT_KEY}'",
-                                       got=sorted(data.files))
-            mask = data[EXTENT_KEY]
+            for key in keys:
+                if key not in data.files:
+                    raise InputFormatError("extra ground-truth file lacks its array", path=path,
+                                           frame=frame_id, field=key, expected=f"key '{key}'",
+                                           got=sorted(data.files))
+                out[key] = data[key]
     except InputFormatError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise InputFormatError(f"unreadable extent file: {exc}", path=path, frame=frame_id) from None
-    if mask.dtype != np.bool_:
-        raise InputFormatError("extent masks are boolean", path=path, frame=frame_id,
-                               field=EXTENT_KEY, expected="bool", got=str(mask.dtype))
-    if mask.ndim != 2 or (shape is not None and mask.shape != tuple(shape)):
-        raise InputFormatError("extent mask size differs from the frame's", path=path,
-                               frame=frame_id, field=EXTENT_KEY,
-                               expected=tuple(shape) if shape is not None else "(H, W)",
-                               got=mask.shape)
-    return mask
+        raise InputFormatError(f"unreadable {label} file: {exc}", path=path,
+                               frame=frame_id) from None
+    for key, mask in out.items():
+        if mask.dtype != np.bool_:
+            raise InputFormatError("extra ground truth is boolean", path=path, frame=frame_id,
+                                   field=key, expected="bool", got=str(mask.dtype))
+        if mask.ndim != ndim or (shape is not None and mask.shape != tuple(shape)):
+            raise InputFormatError("extra ground-truth size differs from the frame's", path=path,
+                                   frame=frame_id, field=key,
+                                   expected=tuple(shape) if shape is not None else f"{ndim}-D",
+                                   got=mask.shape)
+    return out
 
 
 # -- the pending version, for diffing before it exists ----------------------------------------
@@ -270,7 +306,8 @@ class _PendingVersion:
 
     def __init__(self, writer, read_annotation) -> None:
         camera = json.loads(json.dumps(writer.camera.to_dict(), default=_plain))
-        self.manifest = {"frames": writer.frames, "camera": camera}
+        self.manifest = {"frames": writer.frames, "camera": camera,
+                         "config": json.loads(json.dumps(writer.config, default=_plain))}
         self.names = tuple(writer.names)
         self.splits = writer.splits
         self.ref = f"{writer.name}@{writer.version}"
@@ -289,10 +326,18 @@ def check_against_parent(writer, parent_ds, read_annotation) -> tuple[str, str]:
         report, parent_schema=schema_of(parent_ds.manifest["frames"], parent_ds.names,
                                         parent_ds.manifest["format"]),
         schema=schema_of(writer.frames, writer.names))
-    check_version(parent_ds.version, writer.version, bump)
+    reasons = report.reasons()
+    if parent_schema_differs(parent_ds, writer):
+        reasons.insert(0, "the stored array kinds changed (schema)")
+    check_version(parent_ds.version, writer.version, bump, reasons)
     changelog = (f"A {bump} change from {parent_ds.version} (rules: "
                  f"docs/building-and-exporting.md).\n\n{report.to_markdown()}\n")
     return bump, changelog
+
+
+def parent_schema_differs(parent_ds, writer) -> bool:
+    return (schema_of(parent_ds.manifest["frames"], parent_ds.names, parent_ds.manifest["format"])
+            != schema_of(writer.frames, writer.names))
 
 
 def _plain(value):
@@ -331,7 +376,7 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
           store: DatasetStore, parent: str | None = None,
           splits: SplitConfig | str | Path | None = None, all_frames: bool = False,
           allow_scene_overlap: bool = False, camera: CameraParams | None = None,
-          extents: str | Path | None = None) -> BuildResult:
+          extents: str | Path | None = None, completion: str | Path | None = None) -> BuildResult:
     """Build dataset version ``name@version`` from frames and annotations.
 
     Parameters
@@ -369,6 +414,7 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     if allow_scene_overlap and not config.allow_scene_overlap:
         config = replace(config, allow_scene_overlap=True)  # never modify the caller's config
     parse_version(version)
+    check_dataset_name(name)
     existing = store.versions(name)
     notes: list[str] = []
     if parent is None and existing:
@@ -386,6 +432,13 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     if inputs.unannotated:
         notes.append(f"{len(inputs.unannotated)} frame(s) without annotation left out "
                      "(use --all-frames to keep them)")
+    completion_of: dict[str, Path] = {}
+    if completion is not None:
+        completion_of, strangers = extent_files(completion, inputs.frame_ids, label="completion")
+        for fid, path in completion_of.items():  # fail before writing anything
+            read_completion_file(path, fid)
+        notes.append(f"{len(completion_of)} of {len(inputs.frame_ids)} frame(s) have scene-completion "
+                     "ground truth")
     extent_of: dict[str, Path] = {}
     if extents is not None:
         extent_of, strangers = extent_files(extents, inputs.frame_ids)
@@ -403,6 +456,8 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     }
     if extents is not None:
         build_config["inputs"]["extents"] = str(extents)
+    if completion is not None:
+        build_config["inputs"]["completion"] = str(completion)
     provenance = raw_filenames(inputs.sidecars)
     if provenance:
         build_config["nyu_mat"] = provenance
@@ -418,6 +473,9 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
                 if frame.frame_id in extent_of:
                     extras = {EXTENT_KEY: read_extent_file(
                         extent_of[frame.frame_id], frame.frame_id, (frame.height, frame.width))}
+                if frame.frame_id in completion_of:
+                    extras = {**(extras or {}),
+                              **read_completion_file(completion_of[frame.frame_id], frame.frame_id)}
                 writer.add_frame(frame, annotation, extras=extras)
             writer.set_splits(split_sets)
             if parent_ds is not None:

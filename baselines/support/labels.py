@@ -9,12 +9,11 @@ floor, and floor regions marked ground.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from nyud.baselines.support import GROUND
-from nyud.errors import NyudError
 from nyud.records import Annotation, RegionKey
 from nyud.regions import region_map
 
@@ -24,13 +23,11 @@ HIDDEN = -1
 
 
 def structure_class_of(name: str) -> int:
-    """Structure class 1..4 of a class name, 0 if the vocabulary does not know it."""
-    from nyud.annotations.vocab import structure_class
+    """Structure class 1..4 of a class name, 0 if the vocabulary does not know it (the one rule:
+    :func:`nyud.annotations.vocab.structure_class_or_unknown`)."""
+    from nyud.annotations.vocab import structure_class_or_unknown
 
-    try:
-        return int(structure_class(name))
-    except (NyudError, KeyError, ValueError):
-        return 0
+    return structure_class_or_unknown(name)
 
 
 @dataclass
@@ -48,12 +45,18 @@ class RegionTruth:
     support
         Region id -> ``(supporter id | -1 hidden | 0 ground, type 1 | 2 | 0 ground)``; the first
         relation listed for a region (NYU's evaluation matches the first row's type).
+    all_support
+        Region id -> every annotated ``(supporter, type)`` of the region, in annotation order
+        (first = ``support[i]``); what D_s trains on.
     """
 
     regions: np.ndarray
     keys: list[RegionKey]
     structure: np.ndarray
     support: dict[int, tuple[int, int]]
+    all_support: dict[int, tuple[tuple[int, int], ...]] = field(default_factory=dict)
+    #: content hash of the annotation this truth comes from (a cache-key input)
+    source_hash: str = ""
 
     @property
     def n_regions(self) -> int:
@@ -65,16 +68,21 @@ def region_truth(annotation: Annotation) -> RegionTruth:
     regions, keys = region_map(annotation.labels, annotation.instances)
     index = {k: r + 1 for r, k in enumerate(keys)}
     structure = np.array([structure_class_of(annotation.names[k.label - 1]) for k in keys], dtype=np.int64)
-    support: dict[int, tuple[int, int]] = {}
+    every: dict[int, list[tuple[int, int]]] = {}
     for r, cls in enumerate(structure, start=1):
         if cls == GROUND:
-            support[r] = IS_GROUND
+            every[r] = [IS_GROUND]
     for rel in annotation.support:
         i = index.get(rel.supported)
-        if i is None or i in support:
+        if i is None or (every.get(i) == [IS_GROUND]):
             continue
         j = HIDDEN if rel.supporter is None else index.get(rel.supporter)
-        if j is None:
+        if j is None or (j, int(rel.type)) in every.get(i, []):
             continue
-        support[i] = (j, int(rel.type))
-    return RegionTruth(regions=regions, keys=keys, structure=structure, support=support)
+        every.setdefault(i, []).append((j, int(rel.type)))
+    support = {i: rels[0] for i, rels in every.items()}
+    from nyud.baselines.cache import annotation_content_hash
+
+    return RegionTruth(regions=regions, keys=keys, structure=structure, support=support,
+                       all_support={i: tuple(rels) for i, rels in every.items()},
+                       source_hash=annotation_content_hash(annotation))

@@ -142,7 +142,7 @@ class Quad:
 class Mesh:
     """A closed triangle mesh in world (or local) coordinates: spheres, cones, tori, ellipsoids, ...
 
-    Built from open3d's primitive meshes by :mod:`nyud.synth.shapes` (``kind`` names which one);
+    Built from open3d's primitive meshes by :mod:`nyud.synth.meshes` (``kind`` names which one);
     ``vertices`` ``(N, 3)`` float64, ``triangles`` ``(M, 3)`` int64 with outward winding. Curved
     meshes have no planar faces (:meth:`planes` is empty).
     """

@@ -3,7 +3,7 @@
 Local frame: metres, y up, the object stands on ``y = 0`` centred on ``x = z = 0``; furniture's
 front faces ``+z`` (wall pieces stand with their back at ``z = -depth / 2``). Boxes and vertical
 cylinders are :mod:`nyud.synth.geometry` primitives; curved parts (sphere caps, cones, tori,
-ellipsoids, capsules, truncated cones) are open3d meshes from :mod:`nyud.synth.shapes`, so chairs,
+ellipsoids, capsules, truncated cones) are open3d meshes from :mod:`nyud.synth.meshes`, so chairs,
 lamps, bottles, plants, sofas and beds have the silhouettes and depth profiles of real objects,
 and thin parts (chair legs, lamp stems, plant stalks, blinds' slats, handles) occur.
 
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nyud.synth import shapes
+from nyud.synth import meshes as shapes
 from nyud.synth.geometry import Box, Cylinder, Primitive
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nyud.synth import shapes
+from nyud.synth import meshes as shapes
 from nyud.synth.geometry import Box, Cylinder, Mesh, Primitive, Quad, oriented_box, yaw_matrix
 from nyud.synth.objects import Piece, book_row, build_furniture, build_prop
 from nyud.synth.scenetypes import template

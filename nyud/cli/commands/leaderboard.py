@@ -22,10 +22,10 @@ from pathlib import Path
 from nyud.cli.common import add_store_argument, store_root
 from nyud.errors import InputFormatError, UserError
 
-TASKS = ("semantic", "instance", "support", "structure", "extent")
-
 
 def register(subparsers) -> None:
+    from nyud.metrics.tasks import task_names
+
     parser = subparsers.add_parser(
         "leaderboard", help="results store, benchmark tables, plots and static page",
         description="Record scored results (nyud score -o result.json) in a SQLite store and "
@@ -40,14 +40,20 @@ def register(subparsers) -> None:
     add = sub.add_parser("add", parents=[common], help="record result JSON files",
                          description="Validate result JSON files (schema nyud.result/1) and add them; "
                                      "a result whose dataset version/content hash is not in the "
-                                     "dataset store is refused.")
+                                     "dataset store is refused. Hand-added results are marked "
+                                     "'reported'; --rescore SUBMISSION re-scores one and marks it "
+                                     "'scored here' when the numbers agree.")
     add.add_argument("results", nargs="+", type=Path, metavar="RESULT.json")
+    add.add_argument("--rescore", type=Path, default=None, metavar="SUBMISSION",
+                     help="score SUBMISSION again with the result's options; the result is "
+                          "recorded as 'scored here' only if the numbers are the same (one "
+                          "RESULT.json). Without it an added result is marked 'reported'.")
     add_store_argument(add)
     add.set_defaults(func=run_add)
 
     listing = sub.add_parser("list", parents=[common], help="list recorded results",
                              description="List the recorded results, oldest first.")
-    listing.add_argument("--task", choices=TASKS, help="only this task")
+    listing.add_argument("--task", choices=task_names(), help="only this task")
     listing.add_argument("--dataset", metavar="NAME[@VERSION]", help="only this dataset (version)")
     listing.add_argument("--method", help="only this method")
     listing.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -67,7 +73,10 @@ def register(subparsers) -> None:
                          help="only results on this dataset (default: every dataset version)")
         cmd.add_argument("--split", default="test", help="evaluation split (default: test)")
         if name != "tables":
-            add_store_argument(cmd)  # the dataset store the support drawings read frames from
+            add_store_argument(cmd)  # the dataset store the drawings read frames from
+            cmd.add_argument("--submissions", type=Path, default=None, metavar="DIR",
+                             help="folder of submissions (DIR/<method>) for the per-method drawings "
+                                  "when a result's recorded submission path is gone")
         cmd.set_defaults(func={"tables": run_tables, "plots": run_plots, "html": run_html}[name])
 
 
@@ -94,7 +103,20 @@ def run_add(args) -> int:
             raise UserError("result file not found", path=path) from None
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputFormatError(f"not valid JSON: {exc}", path=path) from None
+        except RecursionError:
+            raise InputFormatError("not valid JSON: nested too deeply", path=path) from None
         results.append((path, result))
+    if args.rescore is not None:
+        if len(results) != 1:
+            raise UserError("--rescore checks one result against one submission", field="--rescore",
+                            expected="one RESULT.json", got=f"{len(results)} files")
+        path, result = results[0]
+        results = [(path, rescored(validate_result(result, source=path), args.rescore,
+                                   store_root(args), source=path))]
+    else:
+        # a result file could say anything: only `nyud score` (or --rescore) makes it "scored"
+        results = [(path, {**result, "provenance": "reported"} if isinstance(result, dict) else result)
+                   for path, result in results]
     with _open(args, datasets=store_root(args)) as store:
         # check every file before recording any, so one bad file does not leave half a batch
         for path, result in results:
@@ -103,6 +125,45 @@ def run_add(args) -> int:
             result_id = store.add(result, source=path)
             print(f"{result_id}\t{result.get('method')}\t{path}")
     return 0
+
+
+#: result fields that must agree between a result and its re-scoring
+RESCORED_FIELDS = ("task", "dataset", "split", "split_set", "metrics", "method")
+
+
+def rescored(result: dict, submission: Path, datasets_root, *, source=None) -> dict:
+    """``result`` marked ``"scored"`` after scoring ``submission`` again to the same numbers.
+
+    Raises
+    ------
+    UserError
+        The re-scoring differs (naming the first differing field), or the submission's SHA-256
+        is not the one the result records.
+    """
+    from nyud.metrics.options import ScoreOptions
+    from nyud.metrics.scoring import score_submission
+    from nyud.store import DatasetStore
+
+    options = ScoreOptions.from_dict(result.get("options", {}))
+    ds = DatasetStore(datasets_root).open(result["dataset"]["name"], result["dataset"]["version"])
+    fresh = score_submission(submission, ds, split=result["split"], split_set=result["split_set"],
+                             options=options)
+    recorded_sha = (result.get("submission") or {}).get("sha256")
+    if recorded_sha is not None and recorded_sha != fresh["submission"]["sha256"]:
+        raise UserError("the submission is not the one the result was scored from", path=submission,
+                        field="submission.sha256", expected=recorded_sha, got=fresh["submission"]["sha256"])
+    for key in RESCORED_FIELDS:
+        if fresh.get(key) != result.get(key):
+            raise UserError("re-scoring the submission gives other numbers: the result is not "
+                            "recorded", path=source, field=key, expected=_short(fresh.get(key)),
+                            got=_short(result.get(key)))
+    return {**result, "provenance": "scored",
+            "submission": {**(result.get("submission") or {}), "sha256": fresh["submission"]["sha256"]}}
+
+
+def _short(value) -> str:
+    text = json.dumps(value, sort_keys=True, default=str)
+    return text if len(text) <= 120 else text[:117] + "..."
 
 
 def run_list(args) -> int:
@@ -118,11 +179,22 @@ def run_list(args) -> int:
             return 0
         import pandas as pd
 
+        from nyud.leaderboard.site import _flat_metrics, is_percent
+
+        def shown(key: str, value: float):
+            return (f"{key} (%)", round(100 * value, 1)) if is_percent(key) else (key, round(value, 4))
+
+        def metrics_of(result) -> dict:
+            # scalars, and a curve metric (boundary-band error) by its mean over the widths
+            flat = {k: v for k, v in _flat_metrics(result.metrics).items() if "[" not in k}
+            return {**scalar_metrics(result.metrics), **flat}
+
         rows = [{"id": r.id, "method": r.method, "task": r.task, "dataset": r.dataset,
                  "split": r.split, "split_set": r.split_set, "scored_at": r.scored_at,
-                 **{key: round(value, 4) for key, value in scalar_metrics(r.metrics).items()}}
+                 **dict(shown(key, value) for key, value in metrics_of(r).items())}
                 for r in results]
         print(pd.DataFrame(rows).fillna("").to_string(index=False))
+        print("fractions in per cent (%); --json gives the stored values")
     return 0
 
 
@@ -148,7 +220,7 @@ def run_plots(args) -> int:
 
     with _open(args) as store:
         report = write_plots(store, args.output, dataset=args.dataset, split=args.split,
-                             datasets_root=store_root(args))
+                             datasets_root=store_root(args), submissions_root=args.submissions)
     for line in report.lines():
         print(line)
     return 0
@@ -159,7 +231,7 @@ def run_html(args) -> int:
 
     with _open(args) as store:
         index = write_site(store, args.output, dataset=args.dataset, split=args.split,
-                           datasets_root=store_root(args))
+                           datasets_root=store_root(args), submissions_root=args.submissions)
     print(index)
     return 0
 
