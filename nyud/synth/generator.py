@@ -27,7 +27,7 @@ from nyud.synth.render import SceneRenderer, shade
 from nyud.synth.scene import Scene, build_scene
 from nyud.synth.sensor import DepthModel, RgbModel, raw_depth, rgb_image
 from nyud.synth.truthio import write_json, write_npz
-from nyud.synth.vocabulary import CLASS_NAMES, SCENE_TYPES, class_label
+from nyud.synth.vocabulary import CLASS_NAMES, class_label
 
 #: capture start of scene 0 (Unix seconds; NYU V2 was recorded in 2011)
 BASE_EPOCH = 1316653580.0
@@ -79,12 +79,31 @@ class SceneSpec:
     seed: int
 
 
+#: named sizes (``nyud synth --preset``): the demo set, the benchmark set of the docs' tables,
+#: and the real dataset's size (thesis Table 3.2: 464 scenes; at most 3 labelled frames each)
+PRESETS: dict[str, dict] = {
+    "demo": {"scenes": 12, "duration": 1.0, "labelled_per_scene": 3},
+    "benchmark": {"scenes": 150, "duration": 1.0, "labelled_per_scene": 3},
+    "nyu-v2": {"scenes": 464, "duration": 1.0, "labelled_per_scene": 3},
+}
+
+
+def preset_config(name: str, **overrides) -> SynthConfig:
+    """The :class:`SynthConfig` of a preset, with ``overrides`` (e.g. ``seed``) applied."""
+    if name not in PRESETS:
+        raise UserError("unknown synth preset", field="preset", expected=sorted(PRESETS), got=name)
+    return SynthConfig(**{**PRESETS[name], **{k: v for k, v in overrides.items() if v is not None}})
+
+
 def scene_specs(config: SynthConfig) -> list[SceneSpec]:
-    """Scene ids, types and seeds: types cycle through a seed-shuffled order of the NYU types."""
-    order = np.random.default_rng(config.seed).permutation(len(SCENE_TYPES))
+    """Scene ids, types and seeds: the types follow the NYU V2 scene-type frequencies (thesis
+    Table 3.2) by :func:`nyud.synth.scenetypes.scene_types_for` (exactly the table for 464 scenes)."""
+    from nyud.synth.scenetypes import scene_types_for
+
+    types = scene_types_for(config.scenes, config.seed)
     specs, counts = [], {}
     for i in range(config.scenes):
-        stype = SCENE_TYPES[int(order[i % len(order)])]
+        stype = types[i]
         counts[stype] = counts.get(stype, 0) + 1
         seed = int(np.random.SeedSequence([config.seed, i]).generate_state(1)[0])
         specs.append(SceneSpec(i, f"{stype}_{counts[stype]:04d}", stype, seed))
@@ -233,10 +252,10 @@ def _path_dict(path: rig.HandheldPath) -> dict:
     return asdict(path)
 
 
-def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, config: SynthConfig,
-                     rng: np.random.Generator) -> list[str]:
-    """Choose up to 3 distinct viewpoints and write their LabelMe, support and truth files."""
-    if config.labelled_per_scene == 0:
+def choose_labelled(poses: dict, labelled_per_scene: int) -> list[tuple[str, str]]:
+    """The (depth file, RGB file) pairs to label: up to ``labelled_per_scene`` distinct viewpoints
+    (yaw + position, greedily) among synchronised pairs within 25 ms and blurred under 4 px."""
+    if labelled_per_scene == 0:
         return []
     pairs = synced_pairs(list(poses))
     cands = []
@@ -249,7 +268,7 @@ def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, con
     if not cands:
         cands = [(d, r, 0.0, np.asarray(poses[r]["centre"])) for d, r in pairs.items()]
     chosen = [cands[0]]
-    while len(chosen) < min(config.labelled_per_scene, len(cands)):
+    while len(chosen) < min(labelled_per_scene, len(cands)):
         def spread(c):
             return min(abs(c[2] - s[2]) + np.linalg.norm(c[3] - s[3]) for s in chosen)
         best = max(cands, key=spread)
@@ -257,8 +276,14 @@ def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, con
             break
         chosen.append(best)
     chosen.sort(key=lambda c: c[0])
+    return [(d, r) for d, r, _yaw, _c in chosen]
+
+
+def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, config: SynthConfig,
+                     rng: np.random.Generator) -> list[str]:
+    """Choose up to 3 distinct viewpoints and write their LabelMe, support and truth files."""
     ids = []
-    for d, r, _yaw, _c in chosen:
+    for d, r in choose_labelled(poses, config.labelled_per_scene):
         ids.append(_write_labelled(cap, spec, out, d, r, poses, rng))
     return ids
 
