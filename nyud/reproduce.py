@@ -122,6 +122,8 @@ PROTOCOLS = {
 #: the leaderboard table -> protocol; tables not named use "default"
 TABLE_PROTOCOLS = {"4.1": "random-60-40", "4.2": "random-60-40", "4.3": "random-60-40",
                    "5.3": "equal-thirds", "fig-8.4": "shapes-80-80"}
+#: per-frame ground truth (dataset extras) a task's scoring needs; its methods are not run without it
+TASK_GROUND_TRUTH = {"extent": ("extent",), "completion": ("completion_occupied", "completion_evaluated")}
 #: methods of thesis Figure 8.4 (a plot, not a table): boundary-band error on the shape set
 FIGURE_8_4_METHODS = ("extent-graphcut-4", "extent-graphcut-8", "extent-patchmatch", "extent-ccrf")
 
@@ -430,7 +432,7 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
     with DatasetStore(run.datasets).open(parsed.name, parsed.version) as ds:
         splits, content_hash = ds.splits, ds.content_hash
         probe = next(iter(ds.frame_ids), None)
-        has_extents = probe is not None and ds.read_extent(probe) is not None
+        extras = set(ds.extra_names(probe)) if probe is not None else set()
     names = registry.available()
     if run.methods is not None:
         unknown = sorted(set(run.methods) - set(names))
@@ -446,12 +448,15 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
             run.log(f"reproduce: {run.notes[-1]}")
         names = [n for n in names if n not in left_out]
     methods = [(n, registry.get(n).task) for n in names]
-    if not has_extents:
-        lacking = [n for n, task in methods if task == "extent"]
+    for task, needed in TASK_GROUND_TRUTH.items():
+        if set(needed) <= extras:
+            continue
+        lacking = [n for n, t in methods if t == task]
         if lacking:
-            run.notes.append(f"{ref} has no extent ground truth: not run: {', '.join(lacking)}")
+            run.notes.append(f"{ref} has no {task} ground truth ({', '.join(needed)}): not run: "
+                             f"{', '.join(lacking)}")
             run.log(f"reproduce: {run.notes[-1]}")
-        methods = [(n, task) for n, task in methods if task != "extent"]
+        methods = [(n, t) for n, t in methods if t != task]
     jobs, notes = plan_jobs(methods, splits)
     for note in notes:
         run.log(f"reproduce: reduced protocol: {note}")
