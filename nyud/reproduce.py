@@ -408,8 +408,13 @@ def _run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
     _rmtree(submission)
     log = root / "logs" / f"{job.slug}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
-    with open(log, "w", encoding="utf-8") as handle, contextlib.redirect_stdout(handle):
-        _fit_predict_score(job, ref, datasets, root, db, model, submission, result, cache)
+    # the commands' output (and a failure's list of problems) goes to the job's log, not the console
+    with open(log, "w", encoding="utf-8") as handle, contextlib.redirect_stdout(handle), \
+            contextlib.redirect_stderr(handle):
+        try:
+            _fit_predict_score(job, ref, datasets, root, db, model, submission, result, cache)
+        except UserError as exc:
+            raise UserError(f"{exc} (details: {log})") from None
     return {"result": str(result), "seconds": time.perf_counter() - t0}
 
 
