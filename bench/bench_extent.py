@@ -1,8 +1,8 @@
 """Speed of the chapter-8 pieces (issue 20 targets), each beside the obvious alternative.
 
-- CCRF on a 200 x 200 ternary image with <= 16 edge groups (target <= 0.5 s): our solver (exact
-  h search up to 256 configurations, alternation beyond) against the exhaustive h search of
-  section 8.3.5 restricted to the same groups' first 8 hierarchies (2^8+ min cuts);
+- CCRF on a 200 x 200 ternary image with <= 16 detected edge groups (target <= 0.5 s; with their
+  hallucinated children): our solver as the pipeline runs it; and on the 8 detected groups alone,
+  the exhaustive h search of section 8.3.5 (2^8 min cuts) against our alternation;
 - the whole single-frame pipeline on a 640 x 480 frame (target <= 5 s);
 - TSDF fusion: a 30-frame sequence at 1 cm voxels into open3d's sparse volume (target <= 10 s;
   peak memory printed), and one frame into a dense 100^3 volume: open3d against the obvious numpy
@@ -51,16 +51,28 @@ def test_ccrf_200x200(benchmark, ternary200):
     assert len(groups.hierarchies) <= 16
 
 
-def test_ccrf_200x200_exhaustive_h_search(benchmark, ternary200):
+def _parents_only(observed, groups, count=8):
+    """The first ``count`` detected lines/parabolas without their hallucinated children."""
+    parents = [h[0] for h in groups.hierarchies[:count]]
+    return CCRFProblem(observed, tuple(groups.groups[k] for k in parents),
+                       tuple((i,) for i in range(len(parents))), cap=6.0)
+
+
+def test_ccrf_200x200_8_groups_exhaustive_h_search(benchmark, ternary200):
+    """The obvious search of section 8.3.5: every one of the 2^8 h configurations."""
     observed, groups = ternary200
-    keep = groups.hierarchies[:8]
-    index = sorted(k for h in keep for k in h)
-    remap = {k: i for i, k in enumerate(index)}
-    problem = CCRFProblem(observed, tuple(groups.groups[k] for k in index),
-                          tuple(tuple(remap[k] for k in h) for h in keep), cap=6.0)
-    result = benchmark.pedantic(solve_ccrf, args=(problem,), kwargs={"max_configurations": 10 ** 9},
+    problem = _parents_only(observed, groups)
+    result = benchmark.pedantic(solve_ccrf, args=(problem,), kwargs={"max_configurations": 256},
                                 rounds=1, iterations=1)
-    print(f"\n   exhaustive over {result.iterations} h configurations")
+    print(f"\n   exhaustive: {result.iterations} min cuts, energy {result.energy:.6f}")
+
+
+def test_ccrf_200x200_8_groups_alternation(benchmark, ternary200):
+    observed, groups = ternary200
+    problem = _parents_only(observed, groups)
+    result = benchmark(solve_ccrf, problem, max_configurations=1)
+    exact = solve_ccrf(problem, max_configurations=256).energy
+    print(f"\n   alternation: {result.iterations} min cuts, energy {result.energy:.6f} (exhaustive {exact:.6f})")
 
 
 @pytest.fixture(scope="module")
