@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Stage 48 (scene completion, thesis chapter 8) — a REDUCED protocol, to fit the demo's budget:
-#   1. the synthetic shape benchmark of Figure 8.4 with 2 (not 10) occlusions per prototype and
+#   1. the synthetic shape benchmark of Figure 8.4 with 1 (not 10) occlusion per prototype and
 #      small parameter grids (nyud shapes-benchmark --protocol demo): graph cut 4/8, patch
 #      in-painting and the CCRF, each tuned on the training shapes only;
 #   2. single-frame scene completion (Table 8.1's task, the `completion` task) and the
@@ -13,10 +13,10 @@ FRAMES="$DEMO/frames-filled"
 [ -d "$FRAMES" ] || FRAMES="$DEMO/frames"
 RESULTS="$DEMO/results"
 mkdir -p "$RESULTS" "$DEMO/models" "$DEMO/submissions"
-echo "   reduced protocol: 2 occlusions per shape prototype; completion on 1 frame of each of 3 scenes (1 train, 2 test)"
+echo "   reduced protocol: 1 occlusion per shape prototype (8 + 8 images); completion on 1 frame of each of 3 scenes (1 train, 2 test)"
 
 # 1. Figure 8.4
-"$NYUD" --quiet synth-shapes -o "$DEMO/shapes" --per-shape 2
+"$NYUD" --quiet synth-shapes -o "$DEMO/shapes" --per-shape 1
 "$NYUD" --quiet shapes-benchmark "$DEMO/shapes" -o "$RESULTS/figure-8.4" --protocol demo --workers 2 \
     > "$RESULTS/figure-8.4.txt"
 sed -n '3,8p' "$RESULTS/figure-8.4/figure-8.4.md"
