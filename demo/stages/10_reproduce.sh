@@ -9,9 +9,9 @@
 set -euo pipefail
 # --no-page: stage 90 writes the page once the other stages have run. --skip: the method
 # families that have their own demo stage (support/structure 50, semantic 52, segmentation 54,
-# instances 56, ...) run there, on reduced protocols that fit the demo's budget and say so;
+# instances 56, completion 48, ...) run there, on reduced protocols that fit the demo's budget and say so;
 # here runs every other registered baseline. `nyud reproduce --preset benchmark` runs them all.
-SKIP=('support-*' 'structure-*' 'semantic-*' 'proposals-*' 'instance-*' 'region-features-*')
+SKIP=('support-*' 'structure-*' 'semantic-*' 'proposals-*' 'instance-*' 'region-features-*' 'completion-*' 'extent-ccrf-*')
 set +o pipefail
 "$NYUD" --quiet reproduce --preset demo -o "$DEMO" --workers 2 --no-page \
     --skip "${SKIP[@]}" 2>&1 | tee "$DEMO/reproduce.log" \
