@@ -141,8 +141,13 @@ class StoredResult:
 
 
 def result_digest(result: dict) -> str:
-    """SHA-256 of the canonical JSON of a (validated) result: its identity in the store."""
-    canonical = json.dumps(result, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    """SHA-256 of the canonical JSON of a (validated) result: its identity in the store.
+
+    How the result reached the store (``provenance``: scored here or reported) is not part of
+    its identity: the same result added twice, once scored and once by hand, is one result.
+    """
+    identity = {k: v for k, v in result.items() if k != "provenance"}
+    canonical = json.dumps(identity, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
 
 
@@ -277,9 +282,16 @@ class ResultsStore:
         conn = self._conn
         conn.execute("BEGIN IMMEDIATE")
         try:
-            row = conn.execute("SELECT id FROM results WHERE digest = ?", (digest,)).fetchone()
+            row = conn.execute("SELECT id, extra FROM results WHERE digest = ?", (digest,)).fetchone()
             if row is not None:
-                conn.execute("ROLLBACK")
+                # a result scored here stays so; a reported one becomes scored once re-scored
+                extra = json.loads(row[1]) if row[1] else {}
+                if record.get("provenance") == "scored" and extra.get("provenance") != "scored":
+                    extra["provenance"] = "scored"
+                    conn.execute("UPDATE results SET extra = ? WHERE id = ?", (json.dumps(extra), row[0]))
+                    conn.execute("COMMIT")
+                else:
+                    conn.execute("ROLLBACK")
                 return int(row[0])
             result_id = _insert_result_row(conn, record, digest)
             _insert_metrics(conn, result_id, record["metrics"])

@@ -47,8 +47,11 @@ def test_score_record_then_tables_and_page(tiny_dataset, tmp_path, capsys):
     assert f"| Image Plane Rules | {rules['support_type_agnostic'] * 100:.1f} |" in table
     assert "No results yet for: support-structure-class-rules, support-classifier." in table
     page = (tmp_path / "site" / "task-support.html").read_text()
-    assert 'href="method-support-lp.html"' in page and "tiny@1.0.0" in page
-    assert (tmp_path / "site" / "plots" / "tiny@1.0.0" / "support-room_0001__d-1.0-1.png").is_file()
+    # rows link to the method page's anchor of their result (method-NAME.html#result-ID)
+    assert 'href="method-support-lp.html#result-' in page and "tiny@1.0.0" in page
+    # each method's predictions are drawn on the fixed test frames (leaderboard/drawings.py)
+    drawn = tmp_path / "site" / "plots" / "tiny@1.0.0" / "drawings" / "support-lp"
+    assert (drawn / "support-arrows-room_0001__d-1.0-1.png").is_file()
     # re-recording the very same result file is idempotent
     assert main(["leaderboard", "add", str(tmp_path / "lp.json"), "--db", str(db), "--store", str(tiny_dataset)]) == 0
     assert capsys.readouterr().out.splitlines()[-1].startswith("1\tsupport-lp\t")
