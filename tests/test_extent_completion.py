@@ -127,3 +127,22 @@ def test_store_knows_the_completion_grid_shape():
     from nyud.store.writer import GRID_EXTRAS
 
     assert set(GRID_EXTRAS.values()) == {GRID_SHAPE}
+
+
+def test_chapter8_baseline_state_round_trips_without_pickle(tmp_path):
+    from sklearn.ensemble import RandomForestClassifier
+
+    from nyud.baselines import artifacts
+    from nyud.baselines.extent.methods import CompletionCCRF
+    from nyud.baselines.interface import DatasetInfo
+
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=(40, 10)), rng.integers(0, 4, 40)
+    model = CompletionCCRF()
+    model.forest_ = RandomForestClassifier(n_estimators=5, random_state=0).fit(x, y)
+    model.training_planes_ = {name: int((y == k).sum()) for k, name in enumerate(PLANE_CLASSES)}
+    model.trained_on = DatasetInfo("toy", "1.0.0")
+    artifacts.save(model, tmp_path / "m.zip")
+    back = artifacts.load(tmp_path / "m.zip")
+    assert np.array_equal(back._classify(x), model._classify(x))
+    assert back.training_planes_ == model.training_planes_

@@ -11,7 +11,8 @@ Methods (entry points in ``pyproject.toml``):
 
 All four share one trained part: the random forest that classifies planes into floor / wall /
 ceiling / internal (section 8.2.2), fitted on the training split's planes labelled by the
-majority ground-truth name of their pixels. State: the forest as skops bytes (no pickle).
+majority ground-truth name of their pixels. State: the forest, which the artifact stores as skops
+bytes (no pickle).
 """
 
 from __future__ import annotations
@@ -103,18 +104,12 @@ class _ExtentPipeline(Baseline):
         return complete_frame(frame_depth(frame), camera.rgb, geometry, self._classify, self.config.pipeline())
 
     def state(self) -> dict:
-        import skops.io as sio
-
-        return {"forest": np.frombuffer(sio.dumps(self.forest_), dtype=np.uint8).copy(),
-                "training_planes": dict(self.training_planes_)}
+        # the artifact stores the forest as skops bytes (nyud.baselines.serialization)
+        return {"forest": self.forest_, "training_planes": dict(self.training_planes_)}
 
     def set_state(self, state: dict) -> None:
-        import skops.io as sio
-
-        data = bytes(np.asarray(state["forest"], dtype=np.uint8))
-        self.forest_ = sio.loads(data, trusted=[t for t in sio.get_untrusted_types(data=data)
-                                               if t.startswith("sklearn.") or t.startswith("numpy.")])
-        self.training_planes_ = dict(state["training_planes"])
+        self.forest_ = state["forest"]
+        self.training_planes_ = {str(k): int(v) for k, v in state["training_planes"].items()}
 
 
 def _info(result: FrameCompletion) -> dict:
