@@ -4,7 +4,7 @@
   hallucinated children): our solver as the pipeline runs it; and on the 8 detected groups alone,
   the exhaustive h search of section 8.3.5 (2^8 min cuts) against our alternation;
 - the whole single-frame pipeline on a 640 x 480 frame (target <= 5 s);
-- TSDF fusion: a 30-frame sequence at 1 cm voxels into open3d's sparse volume (target <= 10 s;
+- TSDF fusion: a 30-frame sequence at 1 cm voxels into a dense 2.56 m cube (256^3; target <= 10 s;
   peak memory printed), and one frame into a dense 100^3 volume: open3d against the obvious numpy
   per-voxel projection.
 
@@ -105,11 +105,11 @@ def test_fuse_30_frames_at_1cm(benchmark):
     v, u = np.mgrid[:480, :640]
     depth = (2.5 + 0.3 * np.sin(u / 60.0) + 0.2 * np.cos(v / 50.0)).astype(np.float32)
     poses = _orbit(30)
-    volume = benchmark.pedantic(fuse_sequence, args=([depth] * 30, poses, intr), kwargs={"voxel": 0.01},
-                                rounds=1, iterations=1)
+    spec = VolumeSpec(origin=(-1.28, -1.28, 1.5), voxel=0.01, resolution=256)  # a 2.56 m cube
+    volume = benchmark.pedantic(fuse_sequence, args=([depth] * 30, poses, intr, spec), rounds=1, iterations=1)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\n   peak RSS of the benchmark process: {peak:.0f} MB")
-    assert len(volume.extract_triangle_mesh().triangles) > 0
+    assert len(volume.mesh().triangles) > 0
 
 
 @pytest.fixture(scope="module")

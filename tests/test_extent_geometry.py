@@ -103,3 +103,18 @@ def test_open3d_integration_matches_the_numpy_definition():
     reference = voxel_states(t, w)
     assert np.mean(ours == reference) > 0.995
     assert (reference == OCCUPIED).sum() > 100
+
+
+def test_fusing_a_sequence_with_true_poses_keeps_one_surface():
+    """Two views of the plane z = 1.5 (the second shifted 0.1 m right) fuse into one surface."""
+    from nyud.baselines.geometry.tsdf import fuse_sequence
+
+    spec = VolumeSpec(origin=(-1.0, -1.0, 0.0), voxel=0.04, resolution=50)
+    depth = np.full((48, 64), 1.5, np.float32)
+    poses = [(np.eye(3), np.zeros(3)), (np.eye(3), np.array([0.1, 0.0, 0.0]))]
+    fused = fuse_sequence([depth, depth], poses, INTR, spec)
+    single = TSDFVolume(spec).integrate(depth, INTR, np.eye(3), np.zeros(3))
+    states, one = fused.states(), single.states()
+    ix = iy = 25
+    assert np.array_equal(states[ix, iy], one[ix, iy])        # same surface on the shared column
+    assert (fused.tsdf_and_weight()[1] > 0).sum() > (single.tsdf_and_weight()[1] > 0).sum()

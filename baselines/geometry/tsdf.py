@@ -140,29 +140,13 @@ def backproject(depth: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, 
     return np.stack([x, y, z], axis=1), np.stack([rows, cols], axis=1)
 
 
-def fuse_sequence(depths, poses, intrinsics: Intrinsics, *, voxel: float = 0.01,
-                  sdf_trunc: float | None = None, max_depth: float = 6.0):
-    """Fuse a depth sequence with known camera-to-world poses ``[(R, C), ...]`` into a sparse
-    open3d ``ScalableTSDFVolume`` (KinectFusion's role in section 8.1, at ``voxel`` metres; the
-    dense :class:`TSDFVolume` is for the voxel-level steps). Returns the volume; its
-    ``extract_triangle_mesh()`` is the marching-cubes surface."""
-    import open3d as o3d
-
-    volume = o3d.pipelines.integration.ScalableTSDFVolume(
-        voxel_length=voxel, sdf_trunc=sdf_trunc if sdf_trunc is not None else 4 * voxel,
-        color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor)
-    intr = o3d.camera.PinholeCameraIntrinsic(intrinsics.width, intrinsics.height, intrinsics.fx,
-                                             intrinsics.fy, intrinsics.cx, intrinsics.cy)
+def fuse_sequence(depths, poses, intrinsics: Intrinsics, spec: VolumeSpec) -> TSDFVolume:
+    """Fuse a depth sequence with known camera-to-world poses ``[(R, C), ...]`` into one dense
+    :class:`TSDFVolume` (KinectFusion's role in section 8.1; its ``mesh()`` is the
+    marching-cubes surface)."""
+    volume = TSDFVolume(spec)
     for depth, (rotation, centre) in zip(depths, poses):
-        d = np.nan_to_num(np.asarray(depth, dtype=np.float32), nan=0.0)
-        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            o3d.geometry.Image(np.zeros((*d.shape, 3), np.uint8)), o3d.geometry.Image(np.ascontiguousarray(d)),
-            depth_scale=1.0, depth_trunc=max_depth, convert_rgb_to_intensity=False)
-        r = np.asarray(rotation, dtype=np.float64)
-        extrinsic = np.eye(4)
-        extrinsic[:3, :3] = r.T
-        extrinsic[:3, 3] = -r.T @ np.asarray(centre, dtype=np.float64)
-        volume.integrate(rgbd, intr, extrinsic)
+        volume.integrate(depth, intrinsics, rotation, centre)
     return volume
 
 
