@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
-from nyud.metrics.tasks.spec import FrameFile
+from nyud.metrics.tasks.spec import FrameFile, Payload, Task
 
 REGION_SOURCES = ("ground-truth", "segmentation")
 SEGMENTS_PNG = FrameFile("png", (".png",), "16-bit segment ids of the method's segmentation, 0 = none")
@@ -51,3 +51,21 @@ def frame_regions(ctx: RegionsContext, options, frame):
 
 def json_bytes(value) -> bytes:
     return (json.dumps(value, indent=None, sort_keys=True, separators=(",", ":")) + "\n").encode()
+
+
+class RegionTask(Task):
+    """Base of the region tasks: the manifest's region source and the payload layout (a JSON
+    file, plus the method's segmentation PNGs when ``regions`` is ``"segmentation"``)."""
+
+    comparable_fields = ("regions",)
+    region_task = True
+    manifest_keys = {"regions": "ground-truth (default) | segmentation"}
+    #: the task's JSON payload file (set by each region task)
+    json_file = ""
+
+    def context(self, manifest, ground_truth, names, options, problems):
+        return regions_context(manifest, problems)
+
+    def layout(self, ctx):
+        return Payload(frame_files=(SEGMENTS_PNG,) if ctx.segmented else (),
+                       json_files=(self.json_file,))

@@ -7,13 +7,13 @@ region's truth is the majority structure class of its pixels' labels.
 
 from __future__ import annotations
 
-from nyud.metrics.tasks._regions import SEGMENTS_PNG, frame_regions, json_bytes, regions_context
-from nyud.metrics.tasks.spec import Column, Payload, Task, TaskOutput
+from nyud.metrics.tasks._regions import RegionTask, frame_regions, json_bytes
+from nyud.metrics.tasks.spec import Column, TaskOutput
 
 STRUCTURE_JSON = "structure.json"
 
 
-class StructureTask(Task):
+class StructureTask(RegionTask):
     name = "structure"
     summary = "a structure class (ground, structure, furniture, prop) per region (Table 7.4)"
     order = 60
@@ -24,16 +24,7 @@ class StructureTask(Task):
     list_keys = frozenset({"structure_per_class_accuracy", "structure_unpredicted"})
     columns = (Column("structure_accuracy", "Overall"),
                Column("structure_mean_class_accuracy", "Mean class"))
-    comparable_fields = ("regions",)
-    region_task = True
-    manifest_keys = {"regions": "ground-truth (default) | segmentation"}
-
-    def context(self, manifest, ground_truth, names, options, problems):
-        return regions_context(manifest, problems)
-
-    def layout(self, ctx):
-        return Payload(frame_files=(SEGMENTS_PNG,) if ctx.segmented else (),
-                       json_files=(STRUCTURE_JSON,))
+    json_file = STRUCTURE_JSON
 
     def accumulator(self, ctx, options):
         from nyud.metrics.structure import StructureAccumulator

@@ -8,8 +8,8 @@ segmentation PNG per frame, and the ground truth is transferred onto the segment
 
 from __future__ import annotations
 
-from nyud.metrics.tasks._regions import SEGMENTS_PNG, frame_regions, json_bytes, regions_context
-from nyud.metrics.tasks.spec import Column, Payload, Task, TaskOutput
+from nyud.metrics.tasks._regions import RegionTask, frame_regions, json_bytes
+from nyud.metrics.tasks.spec import Column, TaskOutput
 
 SUPPORT_JSON = "support.json"
 COUNT_KEYS = ("support_labelled", "support_predicted", "support_correct_agnostic",
@@ -23,7 +23,7 @@ def floor_test(options):
     return lambda name: structure_class_of(name, mapping) == 1
 
 
-class SupportTask(Task):
+class SupportTask(RegionTask):
     name = "support"
     summary = "a supporter and support type per region (Table 7.3)"
     order = 50
@@ -33,16 +33,7 @@ class SupportTask(Task):
     fraction_keys = frozenset(result_keys)
     columns = (Column("support_type_aware", "Type aware"),
                Column("support_type_agnostic", "Type agnostic"))
-    comparable_fields = ("regions",)
-    region_task = True
-    manifest_keys = {"regions": "ground-truth (default) | segmentation"}
-
-    def context(self, manifest, ground_truth, names, options, problems):
-        return regions_context(manifest, problems)
-
-    def layout(self, ctx):
-        return Payload(frame_files=(SEGMENTS_PNG,) if ctx.segmented else (),
-                       json_files=(SUPPORT_JSON,))
+    json_file = SUPPORT_JSON
 
     def accumulator(self, ctx, options):
         from nyud.metrics.support import SupportAccumulator
