@@ -43,7 +43,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from nyud.baselines.inference.ccrf import CCRFProblem
 from nyud.baselines.inference.grid import GridEdges, grid_edges
 
 
@@ -408,9 +407,3 @@ def _overlap(a: np.ndarray, b: np.ndarray) -> float:
     if a.size == 0 or b.size == 0:
         return 0.0
     return float(np.intersect1d(a, b, assume_unique=True).size / min(a.size, b.size))
-
-
-def ccrf_problem(observed: np.ndarray, groups: EdgeGroups, *, slope: float, cap: float,
-                 ising: float, bias: float) -> CCRFProblem:
-    return CCRFProblem(np.asarray(observed), groups.groups, groups.hierarchies, slope=slope,
-                       cap=cap, ising=ising, bias=bias)

@@ -55,12 +55,6 @@ class VolumeSpec:
                                  indexing="ij")
         return np.stack([gx, gy, gz], axis=-1)
 
-    def index_of(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(ijk (N, 3) int, inside (N,) bool)`` of world points."""
-        ijk = np.floor((np.asarray(points) - np.asarray(self.origin)) / self.voxel).astype(np.int64)
-        inside = np.all((ijk >= 0) & (ijk < self.resolution), axis=1)
-        return ijk, inside
-
 
 class TSDFVolume:
     """Dense TSDF accumulator (module docstring)."""
@@ -128,16 +122,6 @@ def voxel_states(tsdf: np.ndarray, weight: np.ndarray) -> np.ndarray:
     states[seen & (np.asarray(tsdf) <= 0)] = OCCUPIED
     states[seen & (np.asarray(tsdf) > 0)] = FREE
     return states
-
-
-def backproject(depth: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-frame points ``(N, 3)`` of the valid pixels, and their ``(N, 2)`` (row, col)."""
-    d = np.asarray(depth, dtype=np.float64)
-    rows, cols = np.nonzero(np.isfinite(d) & (d > 0))
-    z = d[rows, cols]
-    x = (cols - intrinsics.cx) * z / intrinsics.fx
-    y = (rows - intrinsics.cy) * z / intrinsics.fy
-    return np.stack([x, y, z], axis=1), np.stack([rows, cols], axis=1)
 
 
 def fuse_sequence(depths, poses, intrinsics: Intrinsics, spec: VolumeSpec) -> TSDFVolume:
