@@ -516,11 +516,12 @@ def test_rooms_meet_the_specification():
 
 @settings(max_examples=8, deadline=None, derandomize=True)
 @given(st.integers(0, 10_000), st.floats(0.0, 0.9))
-@example(seed=3251, t=0.5)  # the worst view found so far: 30 of 551 shadow pixels missed (5.4 %)
+@example(seed=3251, t=0.5)  # the old image-space pre-filter missed 30 of 551 shadow pixels here
 def test_shadow_prefilter_matches_exhaustive_ray_test(seed, t):
-    """The cheap candidate pre-filter loses no shadow pixel compared with testing every pixel."""
+    """The geometric pre-filter keeps every pixel the exhaustive ray test finds shadowed (none
+    missed, by construction: nyud.synth.shadows), and it does filter."""
     from nyud.synth.generator import _Capture
-    from nyud.synth.sensor import shadow_candidates
+    from nyud.synth.shadows import shadow_candidates
 
     stype = ["bedroom", "kitchen", "living_room", "office", "study"][seed % 5]
     cap = _Capture(build_scene(f"{stype}_0001", stype, seed), CameraParams.nyu_v2(), SynthConfig(),
@@ -530,18 +531,50 @@ def test_shadow_prefilter_matches_exhaustive_ray_test(seed, t):
     projector = c_d + r_wd @ np.array([0.075, 0.0, 0.0])
     valid = np.isfinite(hits.z) & (hits.z > 0.5)
     exhaustive = cap.renderer.occluded_from(hits, projector, valid)
-    candidates = valid & shadow_candidates(hits.z, cap.ir_rays[..., 0], 0.5, CameraParams.nyu_v2().depth.fx, 0.075,
-                                           object_ids=hits.object_ids)
-    fast = cap.renderer.occluded_from(hits, projector, candidates)
-    assert not np.any(fast & ~exhaustive)
-    missed = exhaustive & ~fast
-    # occluders thinner than a pixel (blinds' slats, plant stalks, chair legs: issue 11's clutter)
-    # are seen by too few pixels for an image-space pre-filter: 0-5 missed of 1,052-3,883 shadow
-    # pixels on seeds 0, 1, 3, 42, 24 of 1,225 (2.0 %) on one hypothesis example and 30 of 551
-    # (5.4 %) on seed 3251, t = 0.5 (a KNOWN DEFECT of the pre-filter on the cluttered rooms, not
-    # fixed: a 5x5 neighbourhood does not recover them). The examples are derandomised so CI
-    # checks the same views every run; the tolerance is 6 % (it was 0.1 % for box-only rooms)
-    assert missed.sum() <= max(5, 6e-2 * exhaustive.sum()), (int(missed.sum()), int(exhaustive.sum()))
+    candidates = shadow_candidates(cap.renderer.casters, hits, projector, valid)
+    assert exhaustive.sum() > 100  # the views do have shadows
+    assert not np.any(exhaustive & ~candidates), int((exhaustive & ~candidates).sum())
+    assert np.array_equal(cap.renderer.occluded_from(hits, projector, candidates), exhaustive)
+    assert candidates.sum() < 0.35 * valid.sum()
+
+
+def test_shadow_prefilter_keeps_subpixel_and_out_of_view_occluders():
+    """Occluders no pixel samples: a 1 mm rod and a 1 mm slat 1 m ahead (a pixel spans 1.7 mm
+    there), and a box beside the camera outside its view, all shadow the wall 3 m ahead; the
+    pre-filter keeps every shadowed pixel."""
+    from nyud.synth.geometry import Box, Quad
+    from nyud.synth.render import SceneRenderer
+    from nyud.synth.scene import Light, Material, Room, Scene, SceneObject
+    from nyud.synth.shadows import shadow_candidates
+
+    def obj(i, name, parts):
+        return SceneObject(i, name, 1, STRUCTURE_CLASS[name], parts, 0.0, None, None, Material((0.5, 0.5, 0.5)))
+
+    wall = obj(1, "wall", [Quad(((-5, -5, 3), (5, -5, 3), (5, 5, 3), (-5, 5, 3)))])
+    rod = obj(2, "cabinet", [Box((-0.2, 0.0, 1.0), (0.001, 0.6, 0.001), yaw=0.3)])
+    slat = obj(3, "blinds", [Box((0.1, -0.1, 1.0), (0.4, 0.001, 0.02))])
+    beside = obj(4, "box", [Box((0.25, 0.0, 0.3), (0.1, 0.2, 0.05))])
+    scene = Scene("t_0001", "office", 0, Room([(0, 0, 1, 1)], [(0, 0), (1, 0), (1, 1), (0, 1)], 3),
+                  [wall, rod, slat, beside], Light((0, 0, 0), (1, 1, 1), 1, 0.1), (0, 0), 0.0)
+    renderer = SceneRenderer(scene)
+    rays = pixel_rays(CameraParams.nyu_v2().depth, distorted=True).astype(np.float32)
+    hits = renderer.cast(rays, np.eye(3), np.zeros(3))
+    assert not np.any(hits.object_ids == 4)  # the box is out of view
+    projector = np.array([0.075, 0.0, 0.0])
+    valid = np.isfinite(hits.z) & (hits.object_ids == 1)
+    exhaustive = renderer.occluded_from(hits, projector, valid)
+    candidates = shadow_candidates(renderer.casters, hits, projector, valid)
+    # which occluder casts each shadow pixel: cast the shadow rays and read the hit geometry
+    import open3d as o3d
+
+    idx = np.flatnonzero(exhaustive.ravel())
+    shadow_rays = np.empty((idx.size, 6), np.float32)
+    shadow_rays[:, :3] = hits.points_at(idx) + hits.normals_at(idx) * np.float32(2e-3)
+    shadow_rays[:, 3:] = projector - shadow_rays[:, :3]
+    casters = renderer.raycaster.cast_rays(o3d.core.Tensor(shadow_rays))["geometry_ids"].numpy() + 1
+    assert {2, 3, 4} <= set(casters.tolist())
+    assert not np.any(exhaustive & ~candidates)
+    assert candidates.sum() < 0.2 * valid.sum()
 
 
 def _boundary_distance(key: np.ndarray) -> np.ndarray:

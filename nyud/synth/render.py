@@ -16,6 +16,7 @@ import numpy as np
 
 from nyud.synth.geometry import mesh_of
 from nyud.synth.scene import Scene
+from nyud.synth.shadows import OFFSET, ShadowCasters
 
 _PATTERNS = ("plain", "planks", "tiles", "grain", "stripes", "fabric", "screen", "glass", "checker")
 
@@ -27,7 +28,9 @@ class Hits:
     ``z`` is the depth along the camera's optical axis (inf where nothing is hit), ``object_ids``
     the 1-based object id (0 = none), ``cos_incidence`` ``|n . ray|`` of the unit ray; ``rays``
     ``(H, W, 3)`` the world ray directions (camera z = 1) from ``centre``. World hit points,
-    unit normals facing the camera and unit ray directions are computed on first use.
+    unit normals facing the camera and unit ray directions are computed on first use; ``rays_cam``
+    and ``r_wc`` are the camera-frame rays and the camera-to-world rotation they were cast with,
+    ``primitive_ids`` the hit triangle's index within its object's mesh.
     """
 
     z: np.ndarray
@@ -39,6 +42,8 @@ class Hits:
     centre: np.ndarray
     inv_norm: np.ndarray
     rays_cam: np.ndarray | None = None
+    r_wc: np.ndarray | None = None
+    primitive_ids: np.ndarray | None = None
     _points: np.ndarray | None = None
     _normals: np.ndarray | None = None
 
@@ -67,6 +72,12 @@ class Hits:
         z = self.z.ravel()[flat_index]
         return self.centre + np.take(self.rays.reshape(-1, 3), flat_index, axis=0) * z[:, None]
 
+    def shadow_starts(self) -> np.ndarray:
+        """Where the shadow rays start, ``P + OFFSET n`` (2 mm off the surface), ``(H, W, 3)``."""
+        import cv2
+
+        return cv2.scaleAdd(self.normals, float(OFFSET), self.points)
+
     def normals_at(self, flat_index: np.ndarray) -> np.ndarray:
         """Camera-facing unit normals of the given pixels, ``(n, 3)``."""
         sign = self.sign.ravel()[flat_index]
@@ -87,6 +98,8 @@ class SceneRenderer:
             gid = self.raycaster.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
             if gid != expected:  # ids are sequential in open3d; our id tables rely on it
                 raise RuntimeError(f"open3d geometry id {gid} != {expected}")
+        #: bounding polytopes of every part, for the shadow test's pre-filter
+        self.casters = ShadowCasters.of_objects([obj.parts for obj in scene.objects])
         n = len(scene.objects) + 1
         self.albedo = np.zeros((n, 3), np.float32)
         self.albedo2 = np.zeros((n, 3), np.float32)
@@ -125,7 +138,8 @@ class SceneRenderer:
         facing = _dot(normals, dirs) * inv_norm
         sign = np.where(facing > 0, np.float32(-1), np.float32(1))
         return Hits(z=z, object_ids=ids, raw_normals=normals, sign=sign, cos_incidence=np.abs(facing),
-                    rays=dirs, centre=centre, inv_norm=inv_norm, rays_cam=rays_cam)
+                    rays=dirs, centre=centre, inv_norm=inv_norm, rays_cam=rays_cam,
+                    r_wc=np.asarray(r_wc, np.float64), primitive_ids=ans["primitive_ids"].numpy().astype(np.int64))
 
     def occluded_from(self, hits: Hits, source: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Whether the segment from each masked hit point to ``source`` is blocked (shadow test)."""
@@ -136,7 +150,7 @@ class SceneRenderer:
             return out.reshape(mask.shape)
         rays = np.empty((idx.size, 6), np.float32)
         rays[:, :3] = hits.points_at(idx)
-        rays[:, :3] += hits.normals_at(idx) * np.float32(2e-3)  # step off the surface
+        rays[:, :3] += hits.normals_at(idx) * np.float32(OFFSET)  # step off the surface
         rays[:, 3:] = np.asarray(source, np.float32) - rays[:, :3]
         blocked = self.raycaster.test_occlusions(o3d.core.Tensor.from_numpy(rays), tnear=1e-4, tfar=1.0 - 1e-4,
                                                  nthreads=self.nthreads).numpy()

@@ -26,6 +26,7 @@ import numpy as np
 
 from nyud.records import RAW_DEPTH_INVALID
 from nyud.synth.render import Hits, SceneRenderer
+from nyud.synth.shadows import shadow_candidates
 
 
 @dataclass(frozen=True)
@@ -62,67 +63,8 @@ def _blobs(rng: np.random.Generator, shape: tuple[int, int], cell: int = 8) -> n
     return big[cell: cell + shape[0], cell: cell + shape[1]]
 
 
-def shadow_candidates(z: np.ndarray, ray_x: np.ndarray, min_range: float, focal: float, baseline: float,
-                      slack_rows: int = 2, object_ids: np.ndarray | None = None) -> np.ndarray:
-    """Pixels that something could hide from the projector: a cheap, conservative pre-filter.
-
-    With the projector ``b`` to the right of the IR camera, the segment from a surface point
-    ``(x Z, y Z, Z)`` (normalised image coordinates ``x, y``) to the projector keeps ``y`` and
-    satisfies ``1/z - x/b = 1/Z - x_P/b`` all along. So a surface point seen along another ray
-    blocks the projector iff its ``h = 1/z - x/b`` is at least the point's own ``h``, with the ray
-    to the right in the same (undistorted) row. Only pixels where the maximum of ``h`` over the
-    next ``focal * b / min_range`` columns (``+-slack_rows`` rows for the lens distortion's curved
-    rows) reaches their own ``h`` need the exact ray test; the left edges of nearer surfaces count
-    one pixel's worth more (``1 / (f b)``), since the true edge may lie between two pixel centres.
-    Pixels whose segment leaves the image on the right before coming within ``min_range`` of the
-    rig are candidates too (an occluder out of view); nearer out-of-view occluders are assumed
-    absent (the operator's surroundings are kept clear).
-
-    Parameters
-    ----------
-    z
-        Depth along the axis (inf where nothing is hit).
-    ray_x
-        Normalised (undistorted) x coordinate of each pixel's ray.
-    object_ids
-        Per-pixel object ids; when given, pixels next to a nearer object are candidates too.
-    """
-    import cv2
-
-    inv = np.where(np.isfinite(z), 1.0 / np.maximum(z, np.float32(1e-3)), np.float32(0)).astype(np.float32)
-    hval = inv - ray_x.astype(np.float32) / np.float32(baseline)
-    # a nearer surface starting at pixel u may really start up to one pixel further left (its edge
-    # falls between two pixel centres): give left edges one pixel's worth of h, 1 / (f b)
-    edge_h = hval.copy()
-    left_edge = inv[:, 1:] > inv[:, :-1] * np.float32(1.01)
-    edge_h[:, 1:] += np.where(left_edge, np.float32(1.0 / (focal * baseline)), np.float32(0))
-    shifted = np.full_like(hval, -1e6)
-    shifted[:, :-1] = edge_h[:, 1:]
-    reach = int(np.ceil(1.2 * focal * baseline / min(min_range, 0.3))) + 2
-    kernel = np.ones((2 * slack_rows + 1, reach), np.uint8)
-    best_right = cv2.dilate(shifted, kernel, anchor=(0, slack_rows), borderType=cv2.BORDER_CONSTANT,
-                            borderValue=-1e6)
-    candidates = best_right >= hval - np.float32(1e-3)
-    # occluders outside the image (to the right) are not in the scan: a pixel whose projector
-    # segment leaves the image before reaching ``min_range`` (x grows by b (1/z - 1/Z)) is a candidate
-    last_x = ray_x[:, -1:].astype(np.float32)
-    candidates |= ray_x + np.float32(baseline) * (np.float32(1 / min_range) - inv) > last_x
-    if object_ids is not None:
-        # sub-pixel occluders escape the column scan above: another object nearer within the 3x3
-        # neighbourhood (contact shadows where furniture meets a wall), or a depth step of more
-        # than 0.5 % within it (an object's own edge between two pixel rows, e.g. a mattress edge,
-        # or relief such as door and drawer fronts 1.5 cm proud of a cabinet)
-        k = np.ones((3, 3), np.uint8)
-        zf = np.where(np.isfinite(z), z, np.float32(1e3)).astype(np.float32)
-        ids = object_ids.astype(np.float32)
-        nearest = cv2.erode(zf, k)
-        boundary = (cv2.dilate(ids, k) != cv2.erode(ids, k)) | (nearest < zf * np.float32(0.995))
-        candidates |= boundary & (nearest < zf - np.float32(1e-3))
-    return candidates
-
-
 def raw_depth(renderer: SceneRenderer, hits: Hits, projector: np.ndarray, rng: np.random.Generator,
-              model: DepthModel = DepthModel(), focal: float = 582.62) -> np.ndarray:
+              model: DepthModel = DepthModel()) -> np.ndarray:
     """Simulate the raw 11-bit depth image of the IR camera from its ray-cast ``hits``.
 
     Parameters
@@ -150,9 +92,8 @@ def raw_depth(renderer: SceneRenderer, hits: Hits, projector: np.ndarray, rng: n
     raw = model.quantise(z, noise)
     invalid = ~((z >= model.min_range) & (z <= model.max_range) & (raw >= 0) & (raw < model.param2 - 1))
     if model.shadows:
-        ray_x = hits.rays_cam[..., 0]
-        candidates = ~invalid & shadow_candidates(hits.z, ray_x, model.min_range, focal, model.baseline,
-                                                  object_ids=hits.object_ids)
+        # the exact ray test on a provable superset of the shadowed pixels (nyud.synth.shadows)
+        candidates = shadow_candidates(renderer.casters, hits, projector, ~invalid)
         invalid |= renderer.occluded_from(hits, projector, candidates)
     ids = hits.object_ids
     if model.material_holes:
