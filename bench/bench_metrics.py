@@ -29,6 +29,7 @@ FRAMES = 1449
 DISTINCT = 12          # distinct synthetic frames, cycled to make 1449
 SLOW_SUBSET = 6        # frames timed with the slow implementation (then scaled)
 NUM_CLASSES = 40
+OBVIOUS_FRAMES = 60    # frames timed with the obvious class-set path (then scaled)
 
 
 def voronoi(rng, n, pixels):
@@ -38,6 +39,10 @@ def voronoi(rng, n, pixels):
 
 @pytest.fixture(scope="module")
 def frames():
+    return make_frames()
+
+
+def make_frames():
     rng = np.random.default_rng(0)
     yy, xx = np.mgrid[0:H, 0:W]
     pixels = np.c_[yy.ravel(), xx.ravel()]
@@ -164,59 +169,110 @@ def test_cub_speed(benchmark):
     print(f"\nCUB: {info}")
 
 
-def test_scoring_path_with_a_declared_class_set_speed(benchmark, frames):
-    """Issue 12: the scorer maps dataset labels (894 NYU V2 names) to the declared class set
-    (nyu40). Before/after in the same run: the pre-issue-12 pass (labels already in the
-    predicted set), the mapping applied to the joint histogram's rows (what the scorer does),
-    and the obvious per-pixel lookup ``lut[labels]`` first. Target (idle core): >= 300
-    Mpixel/s; the figures are CPU time of this process, which a loaded machine still inflates,
-    so they are reported (docs/metrics.md), not asserted. A "vocabulary" class set is the
-    identity and takes the pre-issue-12 path unchanged."""
+def class_set_frames(frames):
+    """The benchmark frames with ground truth in NYU V2's 894 names: for each nyu40 label an
+    NYU name of that class. Returns ``(nyu40 ClassSet, [(gt_raw, gt_nyu40, gt_regions,
+    pred_labels, pred_regions)])``."""
     from nyud.annotations import vocab
     from nyud.metrics.classsets import resolve_class_set
-    from nyud.metrics.semantic import confusion_matrix
 
-    cv2.setNumThreads(1)
     nyu40 = resolve_class_set("nyu40", vocab.names)
-    # ground truth in the 894-name vocabulary: for each frame's nyu40 label pick an NYU name
-    by_class = {c: np.flatnonzero(nyu40.lut == c) for c in range(1, NUM_CLASSES + 1)}
     rng = np.random.default_rng(1)
     pick = np.zeros(NUM_CLASSES + 1, np.uint16)
-    for c, ids in by_class.items():
+    for c in range(1, NUM_CLASSES + 1):
+        ids = np.flatnonzero(nyu40.lut == c)
         pick[c] = rng.choice(ids) if ids.size else 0
-    raw_frames = [(pick[g], r, p, q) for g, r, p, q in frames]
+    return nyu40, [(pick[g], g, r, p, q) for g, r, p, q in frames]
 
-    def run(kind: str):
-        sem = SemanticAccumulator(NUM_CLASSES)
-        cov = CoverageAccumulator()
-        c0 = time.process_time()
-        for k in range(FRAMES):
-            gt_raw, gt_regions, pred_labels, pred_regions = raw_frames[k % len(raw_frames)]
-            if kind == "before":
-                sem.update(pred_labels, frames[k % len(frames)][0])
-            elif kind == "rows":
-                sem.add_confusion(nyu40.confusion(pred_labels, gt_raw))
-            else:
-                sem.add_confusion(confusion_matrix(pred_labels, nyu40.map(gt_raw), NUM_CLASSES))
-            cov.update(pred_regions, gt_regions)
-        return time.process_time() - c0, sem.confusion
 
-    cpu = {}
-    confusions = {}
-    for kind in ("before", "pixel-lut"):
-        cpu[kind], confusions[kind] = run(kind)
-    rows = []
+def obvious_confusion(lut, pred, gt_raw):
+    """The obvious implementation: map every pixel, then ``np.bincount`` of the pair codes."""
+    k1 = NUM_CLASSES + 1
+    gt = lut[gt_raw].astype(np.intp)
+    conf = np.bincount((gt * k1 + pred).ravel(), minlength=k1 * k1).reshape(k1, k1)
+    conf[0] = 0
+    return conf
+
+
+def obvious_histogram(gt_regions, pred_regions):
+    """The obvious joint histogram: ``np.unique`` ids, ``np.bincount`` of the pair codes."""
+    from nyud.metrics.overlap import JointHistogram
+
+    a, b = gt_regions.astype(np.intp), pred_regions.astype(np.intp)
+    a_ids, b_ids = np.unique(a), np.unique(b)
+    ia, ib = np.searchsorted(a_ids, a), np.searchsorted(b_ids, b)
+    counts = np.bincount((ia * b_ids.size + ib).ravel(), minlength=a_ids.size * b_ids.size)
+    return JointHistogram(counts.reshape(a_ids.size, b_ids.size), a_ids, b_ids)
+
+
+def run_path(kind: str, nyu40, raw, frames: int = FRAMES):
+    """Coverage + class accuracy over ``frames`` frames along one path; ``(CPU s, confusion,
+    per-image weighted coverage)``."""
+    import bench_metrics_pre12 as pre12
+
+    from nyud.metrics.coverage import coverage_from_histogram
+    from nyud.metrics.overlap import joint_histogram
+
+    settings = CoverageAccumulator().settings
+    conf = np.zeros((NUM_CLASSES + 1,) * 2, np.int64)
+    weighted = []
+    c0 = time.process_time()
+    for k in range(frames):
+        gt_raw, gt_set, gt_regions, pred_labels, pred_regions = raw[k % len(raw)]
+        if kind == "before":
+            conf += pre12.confusion_matrix(pred_labels, gt_set, NUM_CLASSES)
+            hist = pre12.joint_histogram(gt_regions, pred_regions)
+        elif kind == "obvious":
+            conf += obvious_confusion(nyu40.lut, pred_labels, gt_raw)
+            hist = obvious_histogram(gt_regions, pred_regions)
+        else:
+            conf += nyu40.confusion(pred_labels, gt_raw)
+            hist = joint_histogram(gt_regions, pred_regions)
+        weighted.append(coverage_from_histogram(hist, settings).weighted)
+    return time.process_time() - c0, conf, weighted
+
+
+def test_scoring_path_with_a_declared_class_set_speed(benchmark, frames):
+    """Issue 12 target: coverage + class accuracy over 1449 frames of 640x480 >= 300 Mpixel/s on
+    one core, with the ground truth in the dataset's 894 NYU V2 names scored in the declared
+    class set (nyu40). Three paths in the same run, CPU time of this process (single thread):
+
+    - ``before``: the pre-issue-12 code (``bench_metrics_pre12``), labels already in the
+      predicted set (there was no class-set mapping; 372 Mpixel/s on an idle core);
+    - ``obvious``: map every pixel ``lut[labels]``, then ``np.bincount`` of the pair codes for
+      the confusion matrix and for the region overlaps (timed on 60 frames, scaled);
+    - ``after``: what the scorer runs (``ClassSet.confusion``: one 16-bit pass, the 895 x 41
+      histogram's rows summed per class; ``joint_histogram`` + ``coverage_from_histogram``).
+
+    A loaded machine inflates CPU time too, so the target is read from the same-run ratio
+    after/before (>= 300/372 = 0.81 means >= 300 Mpixel/s where before ran at 372); figures
+    are reported (docs/metrics.md), not asserted."""
+    cv2.setNumThreads(1)
+    nyu40, raw = class_set_frames(frames)
+    cpu, out = {}, {}
+    cpu["before"], *out["before"] = run_path("before", nyu40, raw)
+    # the obvious path is ~20x slower: timed on OBVIOUS_FRAMES frames, scaled, checked equal there
+    seconds, *obvious = run_path("obvious", nyu40, raw, OBVIOUS_FRAMES)
+    cpu["obvious"] = seconds / OBVIOUS_FRAMES * FRAMES
+    _, *subset = run_path("after", nyu40, raw, OBVIOUS_FRAMES)
+    assert np.array_equal(subset[0], obvious[0]) and subset[1] == obvious[1]
+    after = []
 
     def timed():
-        seconds, conf = run("rows")
-        rows.append(seconds)
-        return conf
+        seconds, *result = run_path("after", nyu40, raw)
+        after.append(seconds)
+        return result
 
-    confusions["rows"] = benchmark.pedantic(timed, rounds=2, iterations=1)
-    cpu["rows"] = statistics.median(rows)
-    assert np.array_equal(confusions["rows"], confusions["pixel-lut"])
+    out["after"] = benchmark.pedantic(timed, rounds=3, iterations=1)
+    cpu["after"] = statistics.median(after)
+    assert np.array_equal(out["after"][0], out["before"][0])  # the same numbers
+    assert out["after"][1] == out["before"][1]
     mpix = FRAMES * H * W / 1e6
     info = {f"cpu_mpixel_per_s_{k}": round(mpix / v, 1) for k, v in cpu.items()}
+    info.update({f"cpu_s_{k}": round(v, 3) for k, v in cpu.items()})
+    info["after_over_before"] = round(cpu["before"] / cpu["after"], 3)
+    info["after_over_obvious"] = round(cpu["obvious"] / cpu["after"], 2)
+    info["after_at_idle_before_372"] = round(372 * info["after_over_before"], 1)
     benchmark.extra_info.update(info)
-    info["rows_over_before"] = round(cpu["before"] / cpu["rows"], 3)
-    print(f"\nscoring path, {FRAMES} frames 640x480, GT 894 names -> nyu40 (CPU time, one core): {info}")
+    print(f"\ncoverage + class accuracy, {FRAMES} frames 640x480, GT 894 names -> nyu40 "
+          f"(CPU time, one core): {info}")

@@ -17,7 +17,8 @@ coverage-features          ``weighted/unweighted_coverage`` of instance-greedy-r
 cub-per-stage              ``cub_by_stage`` (and ``weighted_coverage_by_stage``)      Fig. 5.4
 cub-vs-regions             ``weighted_cub`` and ``num_regions`` per method            Table 5.2
 boundary-band-error        ``boundary_band_error`` {band width px: error}             Fig. 8.4
-<task>-summary             the task's headline metrics per method                    Tables 7.3/7.4
+<task>-summary             the task's registry columns (fractions) per method        Tables 7.3/7.4
+shapes-benchmark           ``figure-8.4.json`` of ``nyud shapes-benchmark``          Fig. 8.4
 support-drawings           ``nyud.annotations.drawing`` and the dataset store         Fig. 3.4
 =========================  =======================================================  ==========
 
@@ -43,16 +44,16 @@ BASELINE_45 = "semantic-rgb-sift-srgb-crf"
 IMPROVED_45 = ("semantic-rgbd-sift-crf", "semantic-rgbd-sift-3d-prior-crf")
 FEATURES_53 = (("RGB", "instance-greedy-rgb"), ("Depth", "instance-greedy-depth"),
                ("RGBD", "instance-greedy-rgbd"))
-#: headline metrics of each task's summary plot (label, metric key)
-SUMMARY_METRICS = {
-    "semantic": (("class accuracy", "class_accuracy"), ("pixel accuracy", "pixel_accuracy"),
-                 ("mean IoU", "mean_iou")),
-    "instance": (("weighted coverage", "weighted_coverage"), ("unweighted coverage", "unweighted_coverage")),
-    "support": (("type agnostic", "support_type_agnostic"), ("type aware", "support_type_aware")),
-    "structure": (("overall", "structure_accuracy"), ("mean class", "structure_mean_class_accuracy")),
-    "extent": (("completion accuracy (binary)", "completion_binary_accuracy"),
-               ("completion accuracy (score map at matched FPR)", "completion_scores_accuracy")),
-}
+
+
+def summary_metrics(task: str) -> tuple[tuple[str, str], ...]:
+    """(label, metric key) of a task's summary plot: its registry columns that are fractions."""
+    from nyud.metrics.tasks import get_task
+
+    spec = get_task(task)
+    return tuple((c.label, c.key) for c in spec.columns if c.key in spec.fraction_keys)
+
+
 #: structure classes in NYU's mapToNYUSuperClass numbering 1..4 (docs/ARCHITECTURE.md)
 STRUCTURE_CLASSES = ("ground", "structure", "furniture", "prop")
 MAX_BARS_METHODS = 8
@@ -355,7 +356,7 @@ def plot_boundary_band_error(results: Sequence):
 
 def plot_task_summary(results: Sequence, task: str):
     """Headline metrics (%) of every method of a task, on ground-truth and segmented regions."""
-    metrics = SUMMARY_METRICS[task]
+    metrics = summary_metrics(task)
     variants = [("", {"regions": "ground_truth"}), (" (segmentation)", {"regions": "segmentation"})]
     labels, series_values = [], {label: [] for label, _ in metrics}
     series_errors = {label: [] for label, _ in metrics}
@@ -435,23 +436,110 @@ def _plans(results: Sequence, per_image_of) -> list[tuple[str, str, Callable[[],
          "(thesis Fig. 8.4). The thesis gives Figure 8.4 only as a plot (no printed numbers), so "
          "no thesis values are shown beside ours.", lambda: plot_boundary_band_error(results)),
     ]
-    for task in SUMMARY_METRICS:
-        plans.append((f"{task}-summary", f"Headline {task} metrics per method.",
-                      lambda t=task: plot_task_summary(results, t)))
+    from nyud.metrics.tasks import task_names
+
+    for task in task_names():
+        if summary_metrics(task):
+            plans.append((f"{task}-summary", f"Headline {task} metrics per method (the task's "
+                          "leaderboard columns).", lambda t=task: plot_task_summary(results, t)))
     return plans
+
+
+FIGURE_84_SCHEMA = "nyud.figure-8.4/1"
+FIGURE_84_CAPTION = ("Boundary-band error against band width of the four in-painting methods on the "
+                     "synthetic test shapes, parameters tuned on the training shapes (thesis Fig. 8.4, "
+                     "`nyud shapes-benchmark`). The thesis gives Figure 8.4 only as a plot (no printed "
+                     "numbers): no thesis values are shown beside ours.")
+
+
+def read_figure_84(path: str | Path) -> dict:
+    """The report of ``nyud shapes-benchmark`` (``figure-8.4.json``, or the folder holding it).
+
+    Raises
+    ------
+    nyud.errors.InputFormatError
+        Not that file, or a field is malformed (the message names it).
+    """
+    import json
+
+    from nyud.errors import InputFormatError, UserError
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "figure-8.4.json"
+    if not path.is_file():
+        raise UserError("no shape-benchmark report here (written by `nyud shapes-benchmark -o DIR`)",
+                        path=path, expected="figure-8.4.json", got="missing")
+    try:
+        payload = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise InputFormatError(f"not valid JSON: {exc}", path=path) from None
+    if not isinstance(payload, dict) or payload.get("schema") != FIGURE_84_SCHEMA:
+        raise InputFormatError("not a shape-benchmark report", path=path, field="schema",
+                               expected=FIGURE_84_SCHEMA, got=payload.get("schema") if isinstance(payload, dict) else None)
+    methods = payload.get("methods")
+    if not isinstance(methods, list) or not methods:
+        raise InputFormatError("no methods", path=path, field="methods", expected="a non-empty list")
+    for k, entry in enumerate(methods):
+        curve = entry.get("boundary_band_error") if isinstance(entry, dict) else None
+        ok = isinstance(curve, dict) and curve and all(
+            isinstance(v, int | float) and math.isfinite(v) and 0 <= v <= 1 for v in curve.values())
+        try:
+            ok = ok and all(float(w) >= 0 for w in curve)
+        except ValueError:
+            ok = False
+        if not ok:
+            raise InputFormatError("malformed curve", path=path, field=f"methods[{k}].boundary_band_error",
+                                   expected="{band width px: error fraction in [0, 1]}", got=curve)
+    return payload
+
+
+def plot_shapes_benchmark(payload: dict):
+    """Fig. 8.4 from ``nyud shapes-benchmark``: band error (%) against band width, per method."""
+    figure, ax = _figure(7.0, 4.5)
+    for entry in payload["methods"]:
+        curve = sorted((float(w), v) for w, v in entry["boundary_band_error"].items())
+        params = ", ".join(f"{k}={v:g}" if isinstance(v, int | float) else f"{k}={v}"
+                           for k, v in (entry.get("params") or {}).items())
+        label = str(entry.get("label") or entry.get("method"))
+        ax.plot([w for w, _ in curve], [100 * v for _, v in curve], marker="o",
+                label=f"{label} ({params})" if params else label)
+    images = payload.get("images")
+    ax.set_title("Shape benchmark: boundary-band error vs band width (thesis Fig. 8.4)\n"
+                 f"{payload.get('protocol', '')}" + (f", {images // 2} test shapes" if isinstance(images, int) else ""),
+                 fontsize=10)
+    ax.set_xlabel("width of the evaluation band (pixels)")
+    _integer_axis(ax.xaxis)
+    ax.set_ylabel("pixel error in the band (%)")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    _legend_outside(figure, ax, title="method (parameters tuned on train)")
+    return figure
 
 
 def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
                 datasets_root: str | Path | None = None,
-                submissions_root: str | Path | None = None) -> PlotsReport:
+                submissions_root: str | Path | None = None,
+                figure_8_4: str | Path | None = None) -> PlotsReport:
     """Draw every plot that has data into ``OUT/<name>@<version>/<plot>.{png,svg}``.
 
+    ``figure_8_4`` (``figure-8.4.json`` of ``nyud shapes-benchmark``) is drawn into
+    ``OUT/shapes/shapes-benchmark.{png,svg}`` (the synthetic shapes are no dataset version).
     Returns a report with the plots written and, for each plot that was not drawn, why.
     """
     from nyud.leaderboard import drawings
 
     out_dir = Path(out_dir)
     report = PlotsReport(dataset=dataset)
+    if figure_8_4 is None:
+        report.skipped.append(("shapes/shapes-benchmark", "no figure-8.4.json given (`nyud leaderboard "
+                               "html --figure-8.4 PATH`; written by `nyud shapes-benchmark`)"))
+    else:
+        payload = read_figure_84(figure_8_4)
+        figure = plot_shapes_benchmark(payload)
+        caption = FIGURE_84_CAPTION + f" Protocol: {payload.get('protocol', 'not stated')}."
+        report.plots.append(Plot("shapes/shapes-benchmark", figure.axes[0].get_title(), caption,
+                                 save_figure(figure, out_dir / "shapes" / "shapes-benchmark")))
     versions = dataset_versions(store, dataset=dataset, split=split)
     if not versions:
         report.skipped.append(("all plots", "the results store holds no results"

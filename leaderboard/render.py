@@ -31,7 +31,8 @@ def format_cell(table: Table, column: ColumnSpec, cell: Cell | None, *, pm: str 
 
 
 def _heading(table: Table) -> str:
-    return f"Table {table.spec.id}: {table.spec.title}"
+    group = f" ({table.group_label})" if getattr(table, "group", ()) else ""
+    return f"Table {table.spec.id}: {table.spec.title}{group}"
 
 
 def _provenance(table: Table) -> str:

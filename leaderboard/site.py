@@ -47,14 +47,15 @@ def _primary() -> dict[str, tuple[str, bool]]:
 PRIMARY = _primary()
 #: metrics shown as per cent
 PERCENT_HINT = re.compile(r"accuracy|coverage|cub|iou|purity|support_type|boundary_band_error")
-#: plot name prefixes shown on each task's page
-TASK_PLOTS = {
-    "semantic": ("per-class", "confusion", "semantic-summary"),
-    "instance": ("coverage-features", "cub-", "instance-summary"),
-    "support": ("support-",),
-    "structure": ("structure-summary", "structure-confusion"),
-    "extent": ("boundary-band-error", "extent-summary"),
-}
+
+
+def task_plots(task: str) -> tuple[str, ...]:
+    """Plot names (or prefixes) shown on a task's page, as its registry entry declares them."""
+    from nyud.metrics.tasks import get_task
+
+    return get_task(task).plots or (task,)
+
+
 MAX_PER_IMAGE_ROWS = 300
 
 
@@ -364,7 +365,7 @@ def _thesis_notes(table) -> str:
 
 
 def _downloads(table, root: Path, tables_dir: Path) -> str:
-    stem = tables_dir / (table.dataset or "") / table.spec.slug
+    stem = tables_dir / (table.dataset or "") / table.slug
     links = " · ".join(f'<a href="{_href(stem.with_suffix("." + s).relative_to(root))}">{s}</a>'
                        for s in ("md", "tex", "csv"))
     return f'<p class="muted">Download: {links}</p>'
@@ -374,7 +375,8 @@ def _table_html(table, root: Path, tables_dir: Path) -> str:
     from nyud.leaderboard.render import format_cell
 
     spec = table.spec
-    parts = [f'<h2 id="{_e(spec.slug)}-{_e(table.dataset)}">Table {_e(spec.id)}: {_e(spec.title)}</h2>',
+    group = f' <span class="muted">({_e(table.group_label)})</span>' if table.group else ""
+    parts = [f'<h2 id="{_e(table.slug)}-{_e(table.dataset)}">Table {_e(spec.id)}: {_e(spec.title)}{group}</h2>',
              f'<p class="muted">{_e(spec.caption)} Thesis section {_e(spec.section)}; ours measured on '
              f'{_e(table.dataset)}, split {_e(table.split)}.</p>']
     body = []
@@ -408,7 +410,7 @@ def _empty_table_html(table, root: Path, tables_dir: Path) -> str:
                       f"{_thesis_body(table)}</table></div>{_thesis_notes(table)}</details>")
         else:
             thesis = f'<p class="muted">{_e(table.thesis.printed_as)} of the thesis is a plot only.</p>'
-    return (f'<li id="{_e(spec.slug)}-{_e(table.dataset)}"><b>Table {_e(spec.id)}</b>: {_e(spec.title)} '
+    return (f'<li id="{_e(table.slug)}-{_e(table.dataset)}"><b>Table {_e(spec.id)}</b>: {_e(spec.title)} '
             f'<span class="muted">(section {_e(spec.section)}, task {_e(spec.task)})</span>; methods: '
             f"{methods}. {thesis}</li>")
 
@@ -495,8 +497,13 @@ def _best(entries: Sequence[Entry], task: str) -> Entry | None:
 
 # -- the site ----------------------------------------------------------------------------------
 def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
-               datasets_root: str | Path | None = None, submissions_root: str | Path | None = None) -> Path:
-    """Write the whole site (tables and plots included); returns the index page's path."""
+               datasets_root: str | Path | None = None, submissions_root: str | Path | None = None,
+               figure_8_4: str | Path | None = None) -> Path:
+    """Write the whole site (tables and plots included); returns the index page's path.
+
+    ``figure_8_4``: ``figure-8.4.json`` of ``nyud shapes-benchmark`` (or its folder), drawn as
+    the shape benchmark plot (thesis Figure 8.4, a plot only in the thesis).
+    """
     from nyud.leaderboard.plots import write_plots
     from nyud.leaderboard.tables import write_tables
 
@@ -514,7 +521,8 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         written.append(root / "static" / name)
     tables_report = write_tables(store, root / "tables", dataset=dataset, split=split)
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
-                               datasets_root=datasets_root, submissions_root=submissions_root)
+                               datasets_root=datasets_root, submissions_root=submissions_root,
+                               figure_8_4=figure_8_4)
     skipped_file = root / "plots" / "skipped.txt"  # what was not drawn, and why (one per line)
     write(skipped_file, "".join(f"skipped {name}: {why}\n" for name, why in plots_report.skipped))
     results = store.results(dataset=dataset, split=split)
@@ -553,9 +561,10 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         related = [t for t in tables_report.tables if t.spec.task == task and not t.is_empty]
         if related:
             body.append("<p>Thesis tables of this task (with the numbers reported in the thesis): "
-                        + ", ".join(f'<a href="tables.html#{_e(t.spec.slug)}-{_e(t.dataset)}">Table {_e(t.spec.id)}</a>'
+                        + ", ".join(f'<a href="tables.html#{_e(t.slug)}-{_e(t.dataset)}">Table {_e(t.spec.id)}'
+                                    f'{" (" + _e(t.group_label) + ")" if t.group else ""}</a>'
                                     for t in related) + ".</p>")
-        prefixes = TASK_PLOTS.get(task, (task,))
+        prefixes = task_plots(task)
         figures = [p for p in plots_report.plots
                    if not p.method and p.name.split("/", 1)[-1].startswith(prefixes)]
         if figures:

@@ -53,20 +53,23 @@ class ColumnSpec:
     config
         Config filter: only results whose ``config`` has these values.
     percent
-        The metric is a fraction shown in per cent.
+        The metric is a fraction shown in per cent; ``None`` (default): as the task registry
+        declares it (the task's ``fraction_keys``).
     per_image
         Mean ± std over the per-image values rather than over split sets.
     best
-        ``"max"``/``"min"``: mark the best value of the column (bold), as the thesis does.
+        ``"max"``/``"min"``: mark the best value of the column (bold), as the thesis does;
+        ``"registry"`` (default): the direction the task registry declares for the metric (its
+        leaderboard column, else its headline's direction); ``None``: no mark.
     """
 
     header: str
     metric: str
     group: str = ""
     config: dict[str, Any] = field(default_factory=dict)
-    percent: bool = True
+    percent: bool | None = None
     per_image: bool = False
-    best: str | None = "max"
+    best: str | None = "registry"
 
     @property
     def title(self) -> str:
@@ -102,6 +105,12 @@ class TableSpec:
     rows: tuple[RowSpec, ...]
     show_std: bool = False
     caption: str = ""
+    #: row labels shown only among the thesis's numbers (a method the thesis compares with and
+    #: nyud does not implement; never a row of ours)
+    thesis_only_rows: tuple[tuple[str, ...], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "columns", tuple(resolve_column(self, c) for c in self.columns))
 
     @property
     def methods(self) -> list[str]:
@@ -114,6 +123,32 @@ class TableSpec:
     @property
     def slug(self) -> str:
         return "table-" + self.id
+
+
+def resolve_column(spec: TableSpec, column: ColumnSpec) -> ColumnSpec:
+    """``column`` with per cent and best direction read from the task registry.
+
+    Raises ``ValueError`` when a metric the table reads is not a result key of its task (the
+    registry is the one list of what a task's results hold).
+    """
+    from dataclasses import replace
+
+    from nyud.metrics.tasks import get_task
+
+    task = get_task(spec.task)
+    metrics = {column.metric} | {row.metric(i, column) for row in spec.rows
+                                 for i, c in enumerate(spec.columns) if c is column}
+    unknown = sorted(m for m in metrics if m not in task.result_keys)
+    if unknown:
+        raise ValueError(f"Table {spec.id}: {', '.join(unknown)} not a result key of task {task.name!r} "
+                         f"({', '.join(task.result_keys)})")
+    percent = column.metric in task.fraction_keys if column.percent is None else column.percent
+    best = column.best
+    if best == "registry":
+        declared = {c.key: c.higher_is_better for c in task.columns}
+        higher = declared.get(column.metric, task.higher_is_better if column.metric == task.headline else True)
+        best = "max" if higher else "min"
+    return replace(column, percent=percent, best=best)
 
 
 def _same(labels: str | tuple[str, ...], method: str, n: int) -> RowSpec:
@@ -173,18 +208,21 @@ TABLES: tuple[TableSpec, ...] = (
         "5.2", "Segmentation results on the testing set (coverage upper bound of region proposals)",
         "5.9.2", "tree", ("Input", "Algorithm"),
         (ColumnSpec("Weighted CUB", "weighted_cub"),
+         ColumnSpec("Unweighted CUB", "unweighted_cub"),
          ColumnSpec("Average Number of Regions", "num_regions", percent=False, per_image=True, best=None)),
-        tuple(_same(labels, method, 2) for labels, method in (
+        tuple(_same(labels, method, 3) for labels, method in (
             (("RGB", "Hoiem et al. [17]"), "proposals-hoiem"),
             (("RGB", "Zhile and Shakhnarovich [34]"), "proposals-zhile-shakhnarovich"),
             (("RGB", "Isola et al."), "proposals-isola"),
             (("RGB+D", "Tree from Greedy Tree Inference"), "proposals-greedy-tree"),
             (("RGB+D", "Gupta et al. [15]"), "proposals-gupta"))),
-        caption="Weighted coverage upper bound (%) of each proposal tree and the number of regions "
-                "it proposes per image (mean ± std over images)."),
+        caption="Weighted and unweighted coverage upper bound (%) of each proposal tree (task "
+                "tree: weighted and unweighted CUB each its own optimal cut) and the number of "
+                "regions it proposes per image (mean ± std over images); the thesis prints no "
+                "unweighted CUB."),
     TableSpec(
         "5.3", "A comparison of region-feature descriptors on ground truth regions", "5.9.3",
-        "semantic", ("Features",),
+        "region-classes", ("Features",),
         (ColumnSpec("Accuracy", "region_accuracy"),
          ColumnSpec("Conf Matrix Mean Diagonal", "region_class_accuracy")),
         tuple(_same(label, method, 2) for label, method in (
@@ -198,7 +236,8 @@ TABLES: tuple[TableSpec, ...] = (
             ("Masked Windows + RGBD Features", "region-features-masked-windows-rgbd"))),
         caption="Semantic class accuracy (%) of ground-truth instance regions from each region "
                 "descriptor: per region, and the mean diagonal of the confusion matrix; one "
-                "random train/val/test split of equal sizes."),
+                "random train/val/test split of equal sizes. Computed by the Table 5.3 driver "
+                "(task region-classes), not by nyud score: its results are marked reported."),
     TableSpec(
         "5.4", "Segmentation results (weighted coverage)", "5.9.4", "instance", ("Algorithm",),
         (ColumnSpec("Weighted Coverage", "weighted_coverage"),),
@@ -271,12 +310,20 @@ TABLES: tuple[TableSpec, ...] = (
         caption="Structure-class accuracy (%): overall and mean of the confusion-matrix diagonal. "
                 "The thesis prints this table as Figure 7.3."),
     TableSpec(
-        "8.1", "Evaluating single frame scene completion", "8.5.2", "extent", ("Algorithm",),
-        (ColumnSpec("Accuracy", "completion_accuracy"),),
-        (RowSpec(("Ruiqi and Hoiem",), ("completion-ccrf",), ("completion_scores_accuracy",)),
-         RowSpec(("Our method",), ("completion-ccrf",), ("completion_binary_accuracy",))),
-        caption="Occupancy accuracy (%) of our binary completion and of the compared score map "
-                "thresholded at our false-positive rate (one matched-FPR evaluation)."),
+        "8.1", "Evaluating single frame scene completion", "8.5.2", "completion", ("Algorithm",),
+        (ColumnSpec("Accuracy", "completion_accuracy"), ColumnSpec("FPR", "completion_fpr"),
+         ColumnSpec("TPR", "completion_tpr")),
+        (_same("Visible cells only (no completion)", "completion-visible", 3),
+         _same("Support-surface extrusion (ours, after Guo and Hoiem)", "completion-support-extrusion", 3),
+         _same("Our method", "completion-ccrf", 3)),
+        caption="Occupancy accuracy, false-positive and true-positive rates (%) of each method's "
+                "binary completion over the evaluated voxels of the camera-aligned grid (task "
+                "completion, one result per method). The thesis's other row, Ruiqi and Hoiem's "
+                "score map thresholded at our method's FPR, is not implemented by nyud (the "
+                "support-surface extrusion is our own baseline, not their method); it is shown "
+                "only among the numbers reported in the thesis. A score-map submission is "
+                "compared at a matched FPR with `nyud score --completion-fpr F`.",
+        thesis_only_rows=(("Ruiqi and Hoiem",),)),
 )
 
 TABLES_BY_ID = {spec.id: spec for spec in TABLES}
@@ -315,20 +362,36 @@ class Table:
     notes: list[str]
     #: the thesis's printed numbers of this table (shown beside ours, never mixed in)
     thesis: Any = None
+    #: the comparable fields its results share (``(("class_set", "nyu40"),)``): results that
+    #: differ in one (:func:`nyud.leaderboard.schema.comparison_key`) are never in one table
+    group: tuple = ()
 
     @property
     def is_empty(self) -> bool:
         return not self.rows
+
+    @property
+    def group_label(self) -> str:
+        """``"class set nyu40"`` (empty without comparable fields)."""
+        return ", ".join(f"{name.replace('_', ' ')} {value}" for name, value in self.group)
+
+    @property
+    def slug(self) -> str:
+        """File stem and page anchor: ``table-4.1`` or, per group, ``table-4.1-nyu40``."""
+        import re
+
+        parts = [re.sub(r"[^A-Za-z0-9.]+", "-", str(value)).strip("-") for _, value in self.group]
+        return "-".join([self.spec.slug, *parts])
 
     def thesis_rows(self) -> list[tuple[tuple[str, ...], list]]:
         """``[(row labels, [ThesisValue | None per column])]`` of the rows the thesis prints."""
         if self.thesis is None or not self.thesis.rows:
             return []
         out = []
-        for row in self.spec.rows:
-            values = [self.thesis.value(row.labels, column.title) for column in self.spec.columns]
+        for labels in [row.labels for row in self.spec.rows] + list(self.spec.thesis_only_rows):
+            values = [self.thesis.value(labels, column.title) for column in self.spec.columns]
             if any(v is not None for v in values):
-                out.append((row.labels, values))
+                out.append((labels, values))
         return out
 
 
@@ -409,8 +472,23 @@ def _cell(column: ColumnSpec, method: str, metric: str, candidates: list, per_im
     return Cell(mean, std, len(values), method, metric, tuple(r.id for r in chosen))
 
 
+def comparable_groups(spec: TableSpec, results: Sequence) -> list[tuple[tuple, list]]:
+    """The results of ``spec``'s task split by the task's comparable fields (class set, cut type,
+    occupancy kind, ...: :func:`nyud.leaderboard.schema.comparison_key`, the region source
+    excepted, which the columns' config filters choose), oldest first within each group."""
+    from nyud.leaderboard.schema import comparison_key
+
+    groups: dict[tuple, list] = {}
+    for result in results:
+        if result.task == spec.task:
+            key = tuple((f, v) for f, v in comparison_key(result)[3:] if f != "regions")
+            groups.setdefault(key, []).append(result)
+    return sorted(groups.items(), key=lambda item: repr(item[0]))
+
+
 def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = None,
-                  dataset_hash: str | None = None, split: str = "test", per_image_of=None) -> Table:
+                  dataset_hash: str | None = None, split: str = "test", per_image_of=None,
+                  group: tuple = ()) -> Table:
     """Fill a table spec from stored results.
 
     Parameters
@@ -468,7 +546,10 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
         notes.append(f"Values are means over {', '.join(map(str, sorted(counts)))} split sets.")
     from nyud.leaderboard.thesis import thesis_table
 
-    return Table(spec, dataset, dataset_hash, split, rows, missing, notes, thesis_table(spec.id))
+    if group:
+        notes.append(f"Results with {', '.join(f'{f} {v}' for f, v in group)} only (results that "
+                     "differ in it are in a table of their own).")
+    return Table(spec, dataset, dataset_hash, split, rows, missing, notes, thesis_table(spec.id), group)
 
 
 def _mark_best(spec: TableSpec, rows: list[TableRow]) -> None:
@@ -509,8 +590,9 @@ def compute_tables(store, *, dataset: str | None = None, split: str = "test",
     for name_version, content_hash in dataset_versions(store, dataset=dataset, split=split):
         results = store.results(dataset=name_version, split=split)
         for spec in specs:
-            tables.append(compute_table(spec, results, dataset=name_version, dataset_hash=content_hash,
-                                        split=split, per_image_of=store.per_image))
+            for group, members in comparable_groups(spec, results) or [((), [])]:
+                tables.append(compute_table(spec, members, dataset=name_version, dataset_hash=content_hash,
+                                            split=split, per_image_of=store.per_image, group=group))
     return tables
 
 
@@ -532,13 +614,13 @@ def write_tables(store, out_dir: str | Path, *, dataset: str | None = None, spli
         for table in tables:
             for suffix, text in (("md", render.markdown(table)), ("tex", render.latex(table)),
                                  ("csv", render.csv(table))):
-                path = folder / f"{table.spec.slug}.{suffix}"
+                path = folder / f"{table.slug}.{suffix}"
                 atomic_write_text(path, text)
                 report.files.append(path)
         combined = folder / "tables.md"
         atomic_write_text(combined, render.markdown_document(tables))
         report.files.append(combined)
-        empty = [t.spec.id for t in tables if t.is_empty]
+        empty = list(dict.fromkeys(t.spec.id for t in tables if t.is_empty))
         if empty:
             report.notes.append(f"{name_version}: no results yet for tables {', '.join(empty)}")
     if not by_dataset:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -58,12 +58,14 @@ class ClassSet:
         """The ``(K + 1, K + 1)`` confusion matrix of ``prediction`` (classes of this set) against
         dataset ``labels``, equal to ``confusion_matrix(prediction, self.map(labels), K)``.
 
-        The mapping is applied to the joint histogram's rows, not to the pixels: one histogram
-        of (dataset label, predicted class) pairs, then its rows summed by the lookup table
-        (``O(names)`` instead of a second pass over the image).
+        The lookup table is applied before the joint histogram, fused with the pair code: one
+        16-bit table lookup per pixel gives ``class(label) * (K + 1)`` (OpenCV's ``LUT``, which
+        takes 16-bit images since OpenCV 5; ``numpy.take`` otherwise), the prediction is added in
+        place and the ``(K + 1)^2`` histogram is counted (:func:`nyud.metrics.overlap.count_codes`).
+        So the histogram stays small (41 x 41 for ``nyu40``, not 895 x 41 rows of NYU V2 names).
         """
         from nyud.errors import ValidationError
-        from nyud.metrics.overlap import pair_counts
+        from nyud.metrics.overlap import count_codes
         from nyud.metrics.semantic import confusion_matrix
 
         k = self.num_classes
@@ -72,30 +74,73 @@ class ClassSet:
         if prediction.shape != labels.shape:
             raise ValidationError("prediction and ground truth differ in size", field="prediction",
                                   expected=labels.shape, got=prediction.shape)
-        for name, array, top in (("prediction", prediction, k), ("labels", labels, self.lut.size - 1)):
-            if array.dtype.kind not in "iu":
-                raise ValidationError("labels must be integers", field=name, expected="integer dtype",
-                                      got=str(array.dtype))
-            low = 0 if array.dtype.kind == "u" or not array.size else int(array.min())
-            if array.size and (low < 0 or int(array.max()) > top):
-                raise ValidationError("label out of range", field=name, expected=f"0..{top}",
-                                      got=f"{int(array.min())}..{int(array.max())}")
-        raw = pair_counts(labels, prediction, self.lut.size, k + 1)
-        order, starts, groups = _row_groups(self.lut.tobytes(), self.lut.dtype.str)
-        conf = np.zeros((k + 1, k + 1), dtype=np.int64)
-        conf[groups] = np.add.reduceat(raw[order], starts, axis=0)  # rows summed per class
+        k1 = k + 1
+        if k1 * (k1 + 1) > 65536:  # pragma: no cover - no declared set has more than 254 classes
+            return confusion_matrix(prediction, self.map(_checked(labels, "labels", self.lut.size - 1)), k)
+        _checked(prediction, "prediction", k)
+        if labels.dtype not in (np.uint8, np.uint16):  # other integer types: check, then convert
+            labels = _checked(labels, "labels", self.lut.size - 1).astype(np.uint16)
+        # class(label) * (K + 1); a label beyond the vocabulary lands in the extra row K + 1
+        code = lookup_uint16(self._code_table, labels)
+        np.add(code, prediction, out=code, casting="unsafe")  # + predicted class (checked above)
+        conf = count_codes(code, k1 * (k1 + 1)).reshape(k1 + 1, k1)
+        if conf[k1].any():  # labels outside the vocabulary: the message names their range
+            _checked(labels, "labels", self.lut.size - 1)
+        conf = conf[:k1]
         conf[0, :] = 0  # unlabelled, or no class in this set: not evaluated
         return conf
 
+    @cached_property
+    def _code_table(self) -> np.ndarray:
+        """``lut * (K + 1)`` as uint16 for every 16-bit label; ``(K + 1)^2`` beyond the vocabulary."""
+        k1 = self.num_classes + 1
+        table = np.full(65536, k1 * k1, dtype=np.uint16)  # row K + 1: not a label of the dataset
+        table[:self.lut.size] = self.lut.astype(np.uint16) * np.uint16(k1)
+        return table
 
-@lru_cache(maxsize=16)
-def _row_groups(lut_bytes: bytes, dtype: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Dataset labels sorted by class, where each class's run starts, and the classes."""
-    lut = np.frombuffer(lut_bytes, dtype=np.dtype(dtype))
-    order = np.argsort(lut, kind="stable")
-    by_class = lut[order]
-    starts = np.flatnonzero(np.r_[True, by_class[1:] != by_class[:-1]])
-    return order, starts, by_class[starts].astype(np.intp)
+
+def _checked(array: np.ndarray, name: str, top: int) -> np.ndarray:
+    """``array`` if it holds integers in ``0..top``, else the ValidationError naming the range."""
+    from nyud.errors import ValidationError
+
+    if array.dtype.kind not in "iu":
+        raise ValidationError("labels must be integers", field=name, expected="integer dtype",
+                              got=str(array.dtype))
+    if array.size:
+        low = 0 if array.dtype.kind == "u" else int(array.min())
+        high = int(array.max())
+        if low < 0 or high > top:
+            raise ValidationError("label out of range", field=name, expected=f"0..{top}",
+                                  got=f"{int(array.min())}..{high}")
+    return array
+
+
+def lookup_uint16(table: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """``table[image]`` for a 2^16-entry uint16 ``table`` and non-negative integer labels < 2^16.
+
+    OpenCV 5's ``LUT`` on a 16-bit image is one pass without index conversion (about 2x
+    ``numpy.take``, which converts the indices to ``intp`` first); older OpenCV takes numpy.
+    """
+    image = np.ascontiguousarray(image)
+    if image.dtype != np.uint16:
+        image = image.astype(np.uint16)
+    if image.ndim == 2 and image.size and _cv2_lut16():
+        import cv2
+
+        return cv2.LUT(image, table.reshape(1, -1))
+    return np.take(table, image, mode="clip")
+
+
+@lru_cache(maxsize=1)
+def _cv2_lut16() -> bool:
+    """Whether this OpenCV's ``LUT`` maps 16-bit images (OpenCV >= 5)."""
+    import cv2
+
+    try:
+        probe = cv2.LUT(np.array([[0, 65535]], np.uint16), np.arange(65536, dtype=np.uint16).reshape(1, -1))
+    except cv2.error:
+        return False
+    return bool(np.array_equal(probe, [[0, 65535]]))
 
 
 def resolve_class_set(name: str, dataset_names: Sequence[str], *,

@@ -306,7 +306,14 @@ def purity(prediction: np.ndarray, target: np.ndarray, *, target_void: int | Non
         Whether pixels of ``r_s`` over ground-truth ``target_void`` count in ``|r_s|``
         (default True, the literal formula: unlabelled area lowers purity).
     """
-    hist = joint_histogram(prediction, target)
+    return purity_from_histogram(joint_histogram(prediction, target), target_void=target_void,
+                                 prediction_void=prediction_void, count_unlabelled=count_unlabelled)
+
+
+def purity_from_histogram(hist: JointHistogram, *, target_void: int | None = 0,
+                          prediction_void: int | None = 0, count_unlabelled: bool = True) -> PurityResult:
+    """:func:`purity` from the joint histogram of (prediction, target) (rows: proposed regions);
+    ``JointHistogram(h.counts.T, h.b_ids, h.a_ids)`` turns a (target, prediction) one around."""
     counts, ids, gt_ids = hist.counts, hist.a_ids, hist.b_ids
     if prediction_void is not None:
         keep = ids != prediction_void
@@ -338,10 +345,14 @@ class PurityAccumulator:
 
     def update(self, prediction: np.ndarray, target: np.ndarray) -> PurityResult:
         result = purity(prediction, target, **self.options)
+        self.add(result)
+        return result
+
+    def add(self, result: PurityResult) -> None:
+        """Add an image's precomputed :class:`PurityResult`."""
         self.inside += int(np.round(result.purity * result.sizes).sum())
         self.pixels += int(result.sizes.sum())
         self.purities.extend(result.purity.tolist())
-        return result
 
     def merge(self, other: PurityAccumulator) -> PurityAccumulator:
         if other.options != self.options:

@@ -29,35 +29,57 @@ _LOOKUP_FACTOR = 4
 _CALCHIST_MAX_PIXELS = 1 << 24
 
 
-def count_codes(code: np.ndarray, nbins: int) -> np.ndarray:
-    """Histogram ``counts[k] = |{p : code_p = k}|`` (int64) of non-negative integer codes < nbins."""
-    if code.dtype == np.uint16 and nbins <= 65536 and code.size < _CALCHIST_MAX_PIXELS and code.size:
+def count_codes(code: np.ndarray, nbins: int, lo: int = 0) -> np.ndarray:
+    """Histogram ``counts[k] = |{p : code_p = lo + k}|`` (int64) of integer codes in ``[lo, lo + nbins)``."""
+    return _count_codes_f32(code, nbins, lo).astype(np.int64)
+
+
+def _count_codes_f32(code: np.ndarray, nbins: int, lo: int = 0) -> np.ndarray:
+    """:func:`count_codes` as float32 when OpenCV counts it (exact: fewer than 2^24 pixels)."""
+    if (code.dtype == np.uint16 and code.size and code.size < _CALCHIST_MAX_PIXELS
+            and 0 <= lo and lo + nbins <= 65536):
         import cv2
 
         image = code if code.ndim == 2 else code.reshape(-1, 1)
-        hist = cv2.calcHist([image], [0], None, [int(nbins)], [0, int(nbins)])
-        return hist.ravel().astype(np.int64)
-    return np.bincount(code.ravel(), minlength=nbins).astype(np.int64, copy=False)
+        # uniform bins of width 1 starting at lo: bin = code - lo, computed inside calcHist
+        return cv2.calcHist([image], [0], None, [int(nbins)], [int(lo), int(lo + nbins)]).ravel()
+    flat = code.ravel()
+    if lo:
+        flat = flat.astype(np.intp) - lo
+    return np.bincount(flat, minlength=nbins)[:nbins]
+
+
+def pair_codes(a: np.ndarray, b: np.ndarray, span_b: int) -> np.ndarray:
+    """``a * span_b + b`` as uint16, modulo 2^16 (exact when the true value is below 2^16).
+
+    Two passes over the pixels (a fused multiply-cast, an in-place add), whatever the input
+    integer types: wrapping arithmetic gives the exact code whenever it fits in 16 bits.
+    """
+    code = np.multiply(a, np.uint16(span_b % 65536), dtype=np.uint16, casting="unsafe")
+    np.add(code, b, out=code, casting="unsafe")
+    return code
 
 
 def pair_counts(a: np.ndarray, b: np.ndarray, span_a: int, span_b: int,
-                lo_a: int = 0, lo_b: int = 0) -> np.ndarray:
+                lo_a: int = 0, lo_b: int = 0, *, as_float: bool = False) -> np.ndarray:
     """``(span_a, span_b)`` int64 table of pixel counts of ``(a - lo_a, b - lo_b)`` pairs.
 
     Values must lie in ``[lo_a, lo_a + span_a)`` and ``[lo_b, lo_b + span_b)``. The paired code
-    ``(a - lo_a) * span_b + (b - lo_b)`` is computed in 16-bit arithmetic when it fits (modular
-    arithmetic gives the exact code because the true code is below 2^16), else in ``intp``.
+    ``a * span_b + b`` is computed in 16-bit arithmetic when the table fits in 2^16 cells, and
+    the offset ``lo_a * span_b + lo_b`` is subtracted by the histogram's range (no pass) when
+    the unshifted code fits in 16 bits, else in modular 16-bit arithmetic (exact, one pass).
+    ``as_float=True`` returns OpenCV's float32 counts when it counted them (exact integers:
+    callers that only sum and compare them skip a conversion).
     """
     n = span_a * span_b
+    offset = lo_a * span_b + lo_b
     if n <= 65536:
-        code = a.astype(np.uint16)  # wraps modulo 2^16 for other integer types: still exact
-        if lo_a:
-            code -= np.uint16(lo_a % 65536)
-        if span_b != 1:
-            code *= np.uint16(span_b % 65536)
-        code += b.astype(np.uint16, copy=False)
-        if lo_b:
-            code -= np.uint16(lo_b % 65536)
+        code = pair_codes(a, b, span_b)
+        if 0 <= offset and offset + n <= 65536 and lo_a >= 0 and lo_b >= 0:
+            counts = _count_codes_f32(code, n, offset)
+        else:
+            code -= np.uint16(offset % 65536)
+            counts = _count_codes_f32(code, n)
     else:
         code = a.astype(np.intp)
         if lo_a:
@@ -66,7 +88,10 @@ def pair_counts(a: np.ndarray, b: np.ndarray, span_a: int, span_b: int,
         code += b.astype(np.intp, copy=False)
         if lo_b:
             code -= lo_b
-    return count_codes(code, n).reshape(span_a, span_b)
+        counts = np.bincount(code.ravel(), minlength=n)
+    if not as_float or counts.dtype != np.float32:
+        counts = counts.astype(np.int64, copy=False)
+    return counts.reshape(span_a, span_b)
 
 
 @dataclass(frozen=True)
@@ -120,6 +145,16 @@ def _as_int(x: np.ndarray, name: str) -> np.ndarray:
     return x
 
 
+def _min_max(x: np.ndarray) -> tuple[int, int]:
+    """``(min, max)`` of a non-empty integer array; one pass (OpenCV) for 8/16-bit images."""
+    if x.dtype in (np.uint8, np.uint16) and x.ndim == 2 and x.flags.c_contiguous:
+        import cv2
+
+        low, high, _, _ = cv2.minMaxLoc(x)
+        return int(low), int(high)
+    return int(x.min()), int(x.max())
+
+
 def _compact(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Re-index ``x`` to ``0..n-1`` in id order; returns ``(index, ids)``."""
     if x.size == 0:
@@ -155,12 +190,12 @@ def joint_histogram(a: np.ndarray, b: np.ndarray) -> JointHistogram:
     if fa.size == 0:
         z = np.zeros(0, dtype=np.int64)
         return JointHistogram(np.zeros((0, 0), dtype=np.int64), z, z)
-    lo_a, hi_a = int(fa.min()), int(fa.max())
-    lo_b, hi_b = int(fb.min()), int(fb.max())
+    lo_a, hi_a = _min_max(fa)
+    lo_b, hi_b = _min_max(fb)
     span_a, span_b = hi_a - lo_a + 1, hi_b - lo_b + 1
     if span_a * span_b <= max(_DIRECT_CELLS, 2 * fa.size):
         # fast path: one table indexed by the shifted ids, empty rows/columns dropped after
-        table = pair_counts(fa, fb, span_a, span_b, lo_a, lo_b)
+        table = pair_counts(fa, fb, span_a, span_b, lo_a, lo_b, as_float=True)
         rows = np.flatnonzero(table.any(axis=1))
         cols = np.flatnonzero(table.any(axis=0))
         counts = table[np.ix_(rows, cols)] if (rows.size < span_a or cols.size < span_b) else table

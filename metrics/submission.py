@@ -309,6 +309,15 @@ def _read_manifest(sub: Submission) -> Manifest | None:
         sub.problems.append(problem("unknown task", where=where, field="task",
                                     expected=" | ".join(task_names()), got=task))
         bad = True
+    elif isinstance(task, str):
+        from nyud.metrics.tasks import get_task
+
+        if not get_task(task).scored:
+            scored = [name for name in task_names() if get_task(name).scored]
+            sub.problems.append(problem("this task is recorded by its driver, not scored from a "
+                                        "submission (docs/metrics.md)", where=where, field="task",
+                                        expected=" | ".join(scored), got=task))
+            bad = True
     dataset = raw.get("dataset")
     if isinstance(dataset, str) and dataset:
         name, sep, version = dataset.partition("@")

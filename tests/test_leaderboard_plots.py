@@ -160,3 +160,34 @@ def test_plot_polish_integer_ticks_value_labels_legend_outside(store):
     if renderer is not None:
         title = ax.title.get_window_extent(renderer)
         assert title.x0 >= 0 and title.x1 <= figure.bbox.width  # not cut off
+
+
+def test_shape_benchmark_report_is_drawn_and_malformed_ones_named(store, tmp_path):
+    """Fig. 8.4 from `nyud shapes-benchmark`'s figure-8.4.json (its write_report format)."""
+    import json
+
+    from nyud.errors import InputFormatError
+
+    report = {"schema": "nyud.figure-8.4/1", "protocol": "reduced demo protocol: smaller parameter grids",
+              "images": 16, "thesis": "Figure 8.4 is printed only as a plot: no numbers to compare",
+              "methods": [{"method": "ccrf", "label": "CCRF", "params": {"cap": 6.0},
+                           "boundary_band_error": {"1": 0.2, "3": 0.15, "10": 0.1}},
+                          {"method": "patch", "label": "Patch", "params": {"patch": 9},
+                           "boundary_band_error": {"1": 0.3, "3": 0.25, "10": 0.2}}]}
+    folder = tmp_path / "fig"
+    folder.mkdir()
+    (folder / "figure-8.4.json").write_text(json.dumps(report))
+    out = plots.write_plots(store, tmp_path / "plots", figure_8_4=folder)
+    (plot,) = [p for p in out.plots if p.name == "shapes/shapes-benchmark"]
+    assert "reduced demo protocol" in plot.title and "only as a plot" in plot.caption
+    svg = plot.files[1].read_text()
+    assert "CCRF (cap=6)" in svg and "Patch (patch=9)" in svg
+    figure = plots.plot_shapes_benchmark(report)
+    (line, _) = figure.axes[0].get_lines()
+    assert line.get_xdata().tolist() == [1.0, 3.0, 10.0] and line.get_ydata().tolist() == [20.0, 15.0, 10.0]
+    report["methods"][1]["boundary_band_error"]["3"] = 1.5
+    (folder / "figure-8.4.json").write_text(json.dumps(report))
+    with pytest.raises(InputFormatError, match=r"methods\[1\]\.boundary_band_error"):
+        plots.write_plots(store, tmp_path / "plots", figure_8_4=folder / "figure-8.4.json")
+    skipped = dict(plots.write_plots(store, tmp_path / "p2").skipped)
+    assert "figure-8.4.json" in skipped["shapes/shapes-benchmark"]

@@ -14,7 +14,14 @@ from test_leaderboard_fixtures import FIXTURE_HASH, FakeDatasetStore, make_resul
 from nyud.cli import main
 from nyud.leaderboard import render
 from nyud.leaderboard.store import ResultsStore
-from nyud.leaderboard.tables import TABLES, TABLES_BY_ID, compute_table, mean_std, write_tables
+from nyud.leaderboard.tables import (
+    TABLES,
+    TABLES_BY_ID,
+    compute_table,
+    compute_tables,
+    mean_std,
+    write_tables,
+)
 
 OTHER_HASH = "sha256:" + "cd" * 32
 
@@ -33,9 +40,9 @@ def semantic(method, value, split_set, **kw):
 
 def test_every_thesis_table_is_specified_with_its_shape():
     shapes = {spec.id: (len(spec.rows), len(spec.columns)) for spec in TABLES}
-    assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (5, 2), "5.3": (8, 2), "5.4": (6, 1),
+    assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (5, 3), "5.3": (8, 2), "5.4": (6, 1),
                       "5.5": (2, 1), "6.3": (3, 3), "6.4": (2, 4), "6.5": (5, 2), "7.3": (4, 4),
-                      "7.4": (2, 4), "8.1": (2, 1)}
+                      "7.4": (2, 4), "8.1": (3, 3)}
     assert TABLES_BY_ID["7.3"].methods == ["support-image-plane-rules", "support-structure-class-rules",
                                            "support-classifier", "support-lp"]
     assert TABLES_BY_ID["7.4"].methods == ["structure-classifier", "structure-lp"]
@@ -109,27 +116,28 @@ def test_5_2_regions_column_is_mean_std_over_images(store):
     per_image = {"a/d-1": {"num_regions": 100.0, "weighted_cub": 0.5},
                  "a/d-2": {"num_regions": 200.0, "weighted_cub": 0.7},
                  "a/d-3": {"num_regions": 150.0, "weighted_cub": 0.6}}
-    store.add(make_result("proposals-gupta", "tree", metrics={"weighted_cub": 0.6, "num_regions": 150.0},
-                          per_image=per_image))
+    store.add(make_result("proposals-gupta", "tree", metrics={"weighted_cub": 0.6, "unweighted_cub": 0.55,
+                                                              "num_regions": 150.0}, per_image=per_image))
     table = compute_table(TABLES_BY_ID["5.2"], store.results(), per_image_of=store.per_image)
     (row,) = table.rows
     assert row.labels == ("RGB+D", "Gupta et al. [15]")
-    cub, regions = row.cells
-    assert (cub.mean, cub.std) == (pytest.approx(60.0), None)
+    cub, unweighted, regions = row.cells
+    assert (cub.mean, cub.std, unweighted.mean) == (pytest.approx(60.0), None, pytest.approx(55.0))
     assert (regions.mean, regions.std, regions.n) == (pytest.approx(150.0), pytest.approx(50.0), 3)
-    assert "| RGB+D | Gupta et al. [15] | 60.0 | 150.0 ± 50.0 |" in render.markdown(table)
+    assert "| RGB+D | Gupta et al. [15] | 60.0 | 55.0 | 150.0 ± 50.0 |" in render.markdown(table)
 
 
 def test_empty_table_has_no_rows_and_says_so():
     table = compute_table(TABLES_BY_ID["8.1"], [])
     assert table.is_empty
     assert "*No results for this table yet.*" in render.markdown(table)
-    assert "No results yet for: completion-ccrf." in render.markdown(table)
+    assert ("No results yet for: completion-visible, completion-support-extrusion, completion-ccrf."
+            in render.markdown(table))
     frame = pd.read_csv(io.StringIO(render.csv(table)))
-    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "methods"]
+    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "FPR", "TPR", "methods"]
     # no result of ours: only the thesis's two printed rows, marked as such
     assert list(frame["source"]) == ["reported in the thesis (NYU Depth V2, Table 8.1)"] * 2
-    assert list(frame["Accuracy"]) == [62.6, 60.6]
+    assert list(frame["Accuracy"]) == [60.6, 62.6]
 
 
 def test_csv_holds_numbers_and_latex_escapes(store):
@@ -205,13 +213,42 @@ def test_cli_add_list_remove(tmp_path, capsys, monkeypatch):
     assert main(["leaderboard", "remove", "1", "--db", str(db)]) == 2
 
 
-def test_8_1_reads_both_rows_from_one_matched_fpr_result(store):
-    store.add(make_result("completion-ccrf", "extent", per_image={}, metrics={
-        "completion_binary_accuracy": 0.606, "completion_scores_accuracy": 0.626, "completion_fpr": 0.1,
-        "completion_scores_threshold": float("inf"), "boundary_band_error": {"1": 0.3, "3": None}}))
+def test_8_1_places_the_three_completion_results_and_the_thesis_rows_apart(store):
+    for method, acc, fpr in (("completion-visible", 0.55, 0.0), ("completion-ccrf", 0.606, 0.1),
+                             ("completion-support-extrusion", 0.58, 0.05)):
+        store.add(make_result(method, "completion", per_image={}, occupancy="binary", metrics={
+            "completion_accuracy": acc, "completion_fpr": fpr, "completion_tpr": 0.4}))
+    store.add(make_result("completion-ccrf", "extent", per_image={}, metrics={  # another task: not read
+        "boundary_band_error": {"1": 0.3}}))
     table = compute_table(TABLES_BY_ID["8.1"], store.results())
-    assert [(row.labels[0], round(row.cells[0].mean, 1)) for row in table.rows] == [
-        ("Ruiqi and Hoiem", 62.6), ("Our method", 60.6)]
+    assert [(row.labels[0], [round(c.mean, 1) for c in row.cells], [c.best for c in row.cells])
+            for row in table.rows] == [
+        ("Visible cells only (no completion)", [55.0, 0.0, 40.0], [False, True, True]),
+        ("Support-surface extrusion (ours, after Guo and Hoiem)", [58.0, 5.0, 40.0], [False, False, True]),
+        ("Our method", [60.6, 10.0, 40.0], [True, False, True])]   # FPR: lower is better (registry)
+    assert [(labels, [None if v is None else v.text for v in values]) for labels, values in table.thesis_rows()] == [
+        (("Our method",), ["60.6", None, None]), (("Ruiqi and Hoiem",), ["62.6", None, None])]
+
+
+def test_tables_never_mix_class_sets(store):
+    for method, class_set, value in (("semantic-rgbd-sift-crf", "nyu40", 0.5),
+                                     ("semantic-rgbd-sift-crf", "nyuv1", 0.7),
+                                     ("semantic-rgbd-sift-unary", "nyu40", 0.4)):
+        store.add(make_result(method, "semantic", per_image={}, class_set=class_set,
+                              metrics={"class_accuracy": value}))
+    tables = [t for t in compute_tables(store) if t.spec.id == "4.1"]
+    assert [(t.group, t.slug) for t in tables] == [((("class_set", "nyu40"),), "table-4.1-nyu40"),
+                                                   ((("class_set", "nyuv1"),), "table-4.1-nyuv1")]
+    cells = {t.group[0][1]: [round(c.mean, 1) if c else None for c in t.rows[0].cells] for t in tables}
+    assert cells == {"nyu40": [40.0, 50.0], "nyuv1": [None, 70.0]}
+
+
+def test_every_table_reads_result_keys_its_task_declares():
+    from nyud.leaderboard.tables import ColumnSpec, RowSpec, TableSpec
+
+    with pytest.raises(ValueError, match="not a result key of task 'semantic'"):
+        TableSpec("x", "x", "x", "semantic", ("a",), (ColumnSpec("A", "weighted_coverage"),),
+                  (RowSpec(("r",), ("m",)),))
 
 
 def test_undefined_metrics_are_null_and_left_out(store):
@@ -276,3 +313,28 @@ def test_region_source_helper_normalises_and_prefers_the_top_level_key():
     assert region_source(make_result(regions="ground-truth")) == "ground_truth"
     assert region_source(make_result(config={"regions": "Ground-Truth"})) == "ground_truth"
     assert region_source(make_result(config={"regions": "ground_truth"}, regions="segmentation")) == "segmentation"
+
+
+def test_table_5_3_reads_driver_recorded_region_classes(tmp_path):
+    """The Table 5.3 driver's API: reported results of task region-classes, checked, stored."""
+    from nyud.errors import ValidationError
+    from nyud.leaderboard.records import record_results, reported_result
+
+    datasets = FakeDatasetStore({("fixture", "1.0.0"): FIXTURE_HASH})
+    info = {"name": "fixture", "version": "1.0.0", "content_hash": FIXTURE_HASH}
+    made = [reported_result(task="region-classes", method=m, dataset=info, split="test", split_set="thirds",
+                            metrics={"region_accuracy": a, "region_class_accuracy": d}, counts={"regions": 40},
+                            fields={"class_set": "inst20"}, config={"protocol": "reduced"})
+            for m, a, d in (("region-features-masked-windows", 0.6, 0.4), ("region-features-rgbd", 0.5, 0.45))]
+    assert {r["provenance"] for r in made} == {"reported"}
+    with pytest.raises(ValidationError, match="region_accuracy"):
+        reported_result(task="region-classes", method="m", dataset=info, split="test",
+                        metrics={"region_accuracy": 60.0})  # per cent is not a fraction
+    ids = record_results(made, db=tmp_path / "lb.sqlite", datasets=datasets)
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as store:
+        (table,) = [t for t in compute_tables(store) if t.spec.id == "5.3"]
+        assert table.group == (("class_set", "inst20"),) and len(ids) == 2
+        cells = {row.labels[0]: [round(c.mean, 1) for c in row.cells] for row in table.rows}
+        assert cells == {"Masked Windows [13]": [60.0, 40.0], "RGBD Features [32]": [50.0, 45.0]}
+        assert [row.cells[1].best for row in table.rows] == [False, True]
+        assert all(r.provenance == "reported" for r in store.results())

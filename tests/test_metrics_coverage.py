@@ -197,6 +197,22 @@ def test_joint_histogram_every_path_against_counting(data, path):
     assert h.b_ids.tolist() == sorted(set(b.ravel().tolist()))
 
 
+def test_joint_histogram_of_16_bit_images_with_offsets():
+    """uint16 images (one-pass min/max, the offset folded into the histogram's range) against
+    counting, for ids near 0 and ids whose unshifted code would not fit in 16 bits."""
+    import collections
+
+    rng = np.random.default_rng(5)
+    for lo_a, lo_b in ((0, 0), (300, 5), (60000, 2)):
+        a = rng.integers(lo_a, lo_a + 40, (9, 11)).astype(np.uint16)
+        b = rng.integers(lo_b, lo_b + 300, (9, 11)).astype(np.uint16)
+        h = joint_histogram(a, b)
+        expected = collections.Counter(zip(a.ravel().tolist(), b.ravel().tolist()))
+        got = {(int(x), int(y)): int(h.counts[i, j]) for i, x in enumerate(h.a_ids)
+               for j, y in enumerate(h.b_ids) if h.counts[i, j]}
+        assert got == dict(expected) and h.counts.dtype == np.int64
+
+
 def test_purity_accumulator():
     gt = np.array([[1, 1, 2, 2], [1, 1, 2, 0]])
     pred = np.array([[4, 4, 4, 9], [4, 4, 9, 9]])

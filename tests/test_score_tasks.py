@@ -181,15 +181,18 @@ def test_tree_npz_is_read_without_unpickling(tmp_path, gt):
 # ------------------------------------------------------------------------------ instance + classes
 def test_instance_with_classes_scores_the_implied_labels(tmp_path, gt):
     from nyud.metrics.classsets import resolve_class_set
+    from nyud.metrics.coverage import PurityAccumulator
     from nyud.regions import region_map
 
     root = manifest(tmp_path / "i", "instance", classes="nyu40")
     nyu40 = resolve_class_set("nyu40", gt.names)
     payload, conf = {}, None
+    purity = PurityAccumulator()
     for fid in gt.splits["default"]["test"]:
         a = gt.annotations[fid]
         regions, keys = region_map(a.labels, a.instances)
         write_png(root / f"{fid}.png", regions + 5)  # any ids
+        purity.update(regions + 5, gt_region_ids(a.labels, a.instances))
         # every region's nyu40 class, except that the table (label 3) is called "chair" (5)
         classes = {r + 5: (5 if k.label == 3 else int(nyu40.lut[k.label])) for r, k in
                    enumerate(keys, start=1)}
@@ -203,6 +206,9 @@ def test_instance_with_classes_scores_the_implied_labels(tmp_path, gt):
     (root / "classes.json").write_text(json.dumps(payload))
     result = score_submission(root, gt)
     assert result["metrics"]["weighted_coverage"] == 1.0
+    # purity (Table 6.3) from the scorer's one histogram = the purity function's own
+    assert result["metrics"]["purity"] == purity.compute()["purity"] < 1  # region 5 = unlabelled area
+    assert result["metrics"]["mean_region_purity"] == purity.compute()["mean_region_purity"]
     expected = scores_from_confusion(conf)
     assert result["metrics"]["class_accuracy"] == pytest.approx(expected.class_accuracy, abs=1e-15)
     # wall, floor, cup right; table wrong: 3 of the 4 classes present
@@ -320,6 +326,29 @@ def test_class_set_confusion_equals_mapping_the_pixels():
         cs = resolve_class_set(name, names)
         pred = rng.integers(0, cs.num_classes + 1, (20, 30)).astype(np.uint16)
         assert np.array_equal(cs.confusion(pred, labels), confusion_matrix(pred, cs.map(labels), cs.num_classes))
+        wide = labels.astype(np.int32)  # other integer types take the checked conversion
+        assert np.array_equal(cs.confusion(pred, wide), cs.confusion(pred, labels))
+
+
+def test_class_set_confusion_hand_computed_and_refusals(monkeypatch):
+    """Names (wall, floor, chair, zzz) -> nyu40 classes (1, 2, 5, none)."""
+    from nyud.errors import ValidationError
+    from nyud.metrics import classsets
+
+    cs = classsets.resolve_class_set("nyu40", ("wall", "floor", "chair", "zzz"))
+    labels = np.array([[1, 2, 3], [4, 0, 3]], np.uint16)   # wall floor chair / zzz unlabelled chair
+    pred = np.array([[1, 1, 5], [7, 9, 0]], np.uint16)
+    expected = np.zeros((41, 41), np.int64)
+    expected[1, 1] = expected[2, 1] = expected[5, 5] = expected[5, 0] = 1  # zzz, unlabelled: not counted
+    for lut16 in (True, False):  # OpenCV's 16-bit LUT and the numpy fallback
+        monkeypatch.setattr(classsets, "_cv2_lut16", lambda v=lut16: v)
+        assert np.array_equal(cs.confusion(pred, labels), expected)
+        with pytest.raises(ValidationError, match="out of range") as bad:
+            cs.confusion(pred, np.where(labels == 4, 5, labels).astype(np.uint16))  # not a name
+        assert bad.value.field == "labels" and bad.value.got == "0..5"
+        with pytest.raises(ValidationError, match="out of range") as bad:
+            cs.confusion(np.where(pred == 9, 41, pred).astype(np.uint16), labels)
+        assert bad.value.field == "prediction"
 
 
 def test_support_duplicates_listed_by_default_counted_with_nyu_compat(tmp_path, gt):
@@ -347,3 +376,9 @@ def test_support_duplicates_listed_by_default_counted_with_nyu_compat(tmp_path, 
     assert result["options"]["support_duplicates"] == "count"
     with pytest.raises(Exception, match="nyu-compat"):
         ScoreOptions(nyu_compat=True, support_missing="error")
+
+
+def test_a_driver_recorded_task_is_refused_by_the_scorer(tmp_path, gt):
+    root = manifest(tmp_path / "r", "region-classes")
+    with pytest.raises(SubmissionError, match="recorded by its driver, not scored"):
+        score_submission(root, gt)

@@ -22,6 +22,7 @@ class ExtentTask(Task):
     higher_is_better = False
     result_keys = ("boundary_band_error",)
     curve_keys = frozenset({"boundary_band_error"})
+    plots = ("boundary-band-error", "shapes-benchmark")
     columns = (Column("boundary_band_error", "Boundary-band error", higher_is_better=False),)
 
     def layout(self, ctx):

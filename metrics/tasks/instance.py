@@ -35,13 +35,15 @@ class InstanceAccumulator:
     """Coverage, and (with classes) the semantic confusion of the implied labels; exact merge."""
 
     def __init__(self, convention: str, semantic=None) -> None:
-        from nyud.metrics.coverage import CoverageAccumulator
+        from nyud.metrics.coverage import CoverageAccumulator, PurityAccumulator
 
         self.coverage = CoverageAccumulator(convention)
+        self.purity = PurityAccumulator()
         self.semantic = semantic
 
     def merge(self, other: InstanceAccumulator) -> InstanceAccumulator:
         self.coverage.merge(other.coverage)
+        self.purity.merge(other.purity)
         if self.semantic is not None:
             self.semantic.merge(other.semantic)
         return self
@@ -62,11 +64,13 @@ class InstanceTask(Task):
     summary = "a region id per pixel (coverage), optionally a class per region (Table 5.4)"
     order = 20
     headline = "weighted_coverage"
-    result_keys = ("weighted_coverage", "unweighted_coverage") + SEMANTIC_KEYS + (
+    result_keys = ("weighted_coverage", "unweighted_coverage", "purity", "mean_region_purity") + SEMANTIC_KEYS + (
         "per_class_accuracy", "per_class_iou", "confusion", "unpredicted_pixels")
-    count_keys = ("images",)
-    fraction_keys = frozenset({"weighted_coverage", "unweighted_coverage", *SEMANTIC_KEYS})
+    count_keys = ("images", "regions")
+    fraction_keys = frozenset({"weighted_coverage", "unweighted_coverage", "purity", "mean_region_purity",
+                               *SEMANTIC_KEYS})
     list_keys = frozenset({"per_class_accuracy", "per_class_iou", "unpredicted_pixels"})
+    plots = ("coverage-features", "instance-summary")
     columns = (Column("weighted_coverage", "Weighted coverage"),
                Column("unweighted_coverage", "Unweighted coverage"),
                Column("class_accuracy", "Class acc. (implied labels)"))
@@ -91,8 +95,12 @@ class InstanceTask(Task):
         return InstanceAccumulator(options.coverage_convention, semantic)
 
     def score_frame(self, ctx, options, acc, frame):
-        from nyud.metrics.coverage import coverage_from_histogram, gt_region_ids
-        from nyud.metrics.overlap import joint_histogram
+        from nyud.metrics.coverage import (
+            coverage_from_histogram,
+            gt_region_ids,
+            purity_from_histogram,
+        )
+        from nyud.metrics.overlap import JointHistogram, joint_histogram
         from nyud.metrics.tasks.readers import present_ids, region_class_map
 
         ann = frame.annotation
@@ -109,9 +117,14 @@ class InstanceTask(Task):
             target, _ = region_map(ann.labels, ann.instances, options.min_region_pixels)
         else:
             target = gt_region_ids(ann.labels, ann.instances)
-        result = coverage_from_histogram(joint_histogram(target, prediction), acc.coverage.settings)
+        hist = joint_histogram(target, prediction)
+        result = coverage_from_histogram(hist, acc.coverage.settings)
         acc.coverage.add(result)
         out = result.to_dict()
+        # purity of the proposed regions (Table 6.3), from the same histogram turned around
+        pure = purity_from_histogram(JointHistogram(hist.counts.T, hist.b_ids, hist.a_ids))
+        acc.purity.add(pure)
+        out["purity"] = pure.weighted_mean if pure.ids.size else None
         if classes is not None:
             out.update(score_labels(ctx.class_set, options, acc.semantic,
                                     implied_labels(prediction, classes), ann.labels,
@@ -121,6 +134,9 @@ class InstanceTask(Task):
     def finish(self, ctx, options, acc):
         metrics = acc.coverage.compute()
         counts = {"images": metrics.pop("images")}
+        purity = acc.purity.compute()  # pooled over proposed regions, and their mean
+        counts["regions"] = purity.pop("regions")
+        metrics.update(purity)
         fields = {}
         if acc.semantic is not None:
             metrics.update(acc.semantic.compute().to_dict())

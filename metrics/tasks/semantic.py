@@ -62,6 +62,7 @@ class SemanticTask(Task):
                                    "unpredicted_pixels")
     fraction_keys = frozenset(SEMANTIC_KEYS)
     list_keys = frozenset({"per_class_accuracy", "per_class_iou", "unpredicted_pixels"})
+    plots = ("per-class", "confusion", "semantic-summary")
     columns = semantic_columns()
     comparable_fields = ("class_set",)
     manifest_keys = {"classes": "the class set of the labels: nyu13 | nyu40 | inst20 | nyuv1 | "
@@ -96,12 +97,17 @@ class SemanticTask(Task):
 
 def score_labels(class_set, options, acc, prediction: np.ndarray, labels: np.ndarray, *, where: str) -> dict:
     """Per-image semantic scores of a label image in ``class_set`` (added to ``acc``)."""
+    from nyud.errors import ValidationError
     from nyud.metrics.semantic import scores_from_confusion
     from nyud.metrics.tasks.readers import check_range
 
     k = class_set.num_classes
-    check_range(prediction, 0, k, where, "label", meaning=f" (class set {class_set.name})")
-    conf = class_set.confusion(prediction, labels)
+    try:
+        conf = class_set.confusion(prediction, labels)  # checks the range in its one pass
+    except ValidationError as exc:
+        if exc.field == "prediction":  # the listed problem, with the count of bad pixels
+            check_range(prediction, 0, k, where, "label", meaning=f" (class set {class_set.name})")
+        raise
     acc.add_confusion(conf)
     return scores_from_confusion(conf, options.unpredicted_mode,
                                  class_mean=options.class_mean).to_dict(with_confusion=False)

@@ -18,7 +18,9 @@ A task declares
 - its **result keys** (aggregate metric keys, count keys, fraction keys for the schema), its
   **headline metric** and the direction in which it is better, and its **leaderboard columns**;
 - the manifest keys it reads (:meth:`Task.context`), and which result fields must agree before
-  two results may be ranked together (:attr:`Task.comparable_fields`).
+  two results may be ranked together (:attr:`Task.comparable_fields`);
+- the leaderboard plots of its page (:attr:`Task.plots`), and whether ``nyud score`` scores it
+  at all (:attr:`Task.scored`; a driver-recorded task such as ``region-classes`` is not).
 """
 
 from __future__ import annotations
@@ -171,6 +173,12 @@ class Task:
     region_task: ClassVar[bool] = False
     #: manifest keys besides the common ones that this task reads, with their meaning
     manifest_keys: ClassVar[Mapping[str, str]] = {}
+    #: False: results are recorded by a driver (:mod:`nyud.leaderboard.records`, provenance
+    #: "reported"); ``nyud score`` refuses a submission of this task
+    scored: ClassVar[bool] = True
+    #: leaderboard plots shown on this task's page (names or name prefixes of
+    #: :mod:`nyud.leaderboard.plots`; ``<task>-summary`` draws :attr:`columns`)
+    plots: ClassVar[tuple[str, ...]] = ()
 
     # ------------------------------------------------------------------ scoring
     def context(self, manifest: dict, ground_truth: Any, names: tuple[str, ...], options: Any,

@@ -22,6 +22,7 @@ class StructureTask(RegionTask):
                    "structure_per_class_accuracy", "structure_confusion", "structure_unpredicted")
     fraction_keys = frozenset({"structure_accuracy", "structure_mean_class_accuracy"})
     list_keys = frozenset({"structure_per_class_accuracy", "structure_unpredicted"})
+    plots = ("structure-summary", "structure-confusion")
     columns = (Column("structure_accuracy", "Overall"),
                Column("structure_mean_class_accuracy", "Mean class"))
     json_file = STRUCTURE_JSON

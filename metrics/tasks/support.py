@@ -31,6 +31,7 @@ class SupportTask(RegionTask):
     result_keys = ("support_type_aware", "support_type_agnostic")
     count_keys = COUNT_KEYS
     fraction_keys = frozenset(result_keys)
+    plots = ("support-",)
     columns = (Column("support_type_aware", "Type aware"),
                Column("support_type_agnostic", "Type agnostic"))
     json_file = SUPPORT_JSON

@@ -200,6 +200,7 @@ class TreeTask(Task):
     fraction_keys = frozenset({"weighted_cub", "unweighted_cub", "weighted_cub_lower_bound",
                                "unweighted_cub_lower_bound"})
     curve_keys = frozenset({"cub_by_stage", "weighted_coverage_by_stage", "regions_by_stage"})
+    plots = ("cub-per-stage", "cub-vs-regions", "tree-summary")
     columns = (Column("weighted_cub", "Weighted CUB"), Column("unweighted_cub", "Unweighted CUB"),
                Column("num_regions", "Regions per image", higher_is_better=False))
     comparable_fields = ("cub_complete",)

@@ -77,6 +77,9 @@ def register(subparsers) -> None:
             cmd.add_argument("--submissions", type=Path, default=None, metavar="DIR",
                              help="folder of submissions (DIR/<method>) for the per-method drawings "
                                   "when a result's recorded submission path is gone")
+            cmd.add_argument("--figure-8.4", dest="figure_8_4", type=Path, default=None, metavar="PATH",
+                             help="figure-8.4.json written by `nyud shapes-benchmark` (or its folder): "
+                                  "draw the shape benchmark (thesis Figure 8.4)")
         cmd.set_defaults(func={"tables": run_tables, "plots": run_plots, "html": run_html}[name])
 
 
@@ -220,7 +223,8 @@ def run_plots(args) -> int:
 
     with _open(args) as store:
         report = write_plots(store, args.output, dataset=args.dataset, split=args.split,
-                             datasets_root=store_root(args), submissions_root=args.submissions)
+                             datasets_root=store_root(args), submissions_root=args.submissions,
+                             figure_8_4=args.figure_8_4)
     for line in report.lines():
         print(line)
     return 0
@@ -231,7 +235,8 @@ def run_html(args) -> int:
 
     with _open(args) as store:
         index = write_site(store, args.output, dataset=args.dataset, split=args.split,
-                           datasets_root=store_root(args), submissions_root=args.submissions)
+                           datasets_root=store_root(args), submissions_root=args.submissions,
+                           figure_8_4=args.figure_8_4)
     print(index)
     return 0
 
