@@ -135,6 +135,25 @@ def test_ucm_tree_levels_nest_and_invariants_hold():
     assert np.all(alt[tree.parent[child]] >= alt[child])
 
 
+def test_ucm_levels_chosen_on_training_maps_give_the_asked_region_counts():
+    """thresholds_for_regions: the mean region count of the training frames at each chosen level
+    is the one asked for, counted directly on each frame's UCM cut."""
+    from nyud.baselines.hierarchy.ucm import thresholds_for_regions
+
+    rng = np.random.default_rng(4)
+    hierarchies = [mean_boundary_hierarchy(_scene(rng)[1]) for _ in range(3)]
+    targets = (40, 20, 10, 5)
+    thresholds = thresholds_for_regions(hierarchies, targets)
+    assert len(thresholds) == len(targets) and np.all(np.diff(thresholds) > 0)
+    for t, target in zip(thresholds, targets):
+        counts = [np.unique(h.cut(t)).size for h in hierarchies]
+        assert abs(np.mean(counts) - target) <= 1.0, (t, counts, target)
+    # (n_leaves, merge altitudes) by hand: two frames of 5 leaves; merges at 0.1..0.4 and 0.15..0.45
+    hand = [(5, [0.1, 0.2, 0.3, 0.4]), (5, [0.15, 0.25, 0.35, 0.45])]
+    # 3 regions on average = 2 merges a frame = the 4th smallest pooled altitude (0.25)
+    assert thresholds_for_regions(hand, [3]) == (0.25,)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_biased_tree_contains_the_ground_truth(seed):
     rng = np.random.default_rng(seed)

@@ -157,3 +157,59 @@ def test_junction_continuity_on_a_t_junction():
     e12 = adj.edges.tolist().index([1, 2])
     assert b4[e01].tolist() == pytest.approx([0.0, 0.0])  # continues straight into 0|2
     assert b4[e12].tolist() == pytest.approx([np.pi / 2, np.pi / 2])  # meets 0|1 and 0|2 at 90 degrees
+
+
+def _voronoi_scene(seed=0, size=40, seeds=110):
+    """Small irregular leaves (Voronoi cells, < 64 pixels each), random pixels, some missing depth."""
+    rng = np.random.default_rng(seed)
+    rows, cols = np.mgrid[0:size, 0:size]
+    centres = rng.uniform(0, size, (seeds, 2))
+    d = (rows[..., None] - centres[:, 0]) ** 2 + (cols[..., None] - centres[:, 1]) ** 2
+    from nyud.baselines.hierarchy.adjacency import relabel_sequential
+
+    leaves, n = relabel_sequential(d.argmin(axis=2))
+    assert np.bincount(leaves.ravel()).max() <= 64
+    points = rng.normal(size=(size, size, 3)) + np.stack([cols / 10, rows / 10, np.zeros_like(rows)], axis=2)
+    normals = rng.normal(size=(size, size, 3))
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    points[rng.random((size, size)) < 0.1] = np.nan
+    data = PixelData(rgb=rng.random((size, size, 3)), prob=rng.random((size, size)), points=points,
+                     normals=normals, plane_map=rng.integers(-1, 3, (size, size)))
+    return leaves, n, data, rng
+
+
+def test_merged_leaf_sums_equal_features_recomputed_from_pixels():
+    """The greedy stages merge per-leaf sums; that must equal recomputing from the pixels of the
+    merged regions (every column; S4/S5 too, since here each leaf keeps all its valid pixels)."""
+    from nyud.baselines.features.region_pairs import LeafSums
+    from nyud.baselines.hierarchy.adjacency import region_adjacency, relabel_sequential
+    from nyud.baselines.hierarchy.merge import greedy_merge
+
+    leaves, n, data, rng = _voronoi_scene()
+    adj = region_adjacency(leaves)
+    history = greedy_merge(n, adj.edges, rng.random(adj.n_edges), threshold=0.45)
+    group, k = relabel_sequential(history.labels())
+    assert 5 < k < n / 2
+    merged = group[leaves]
+    sums = LeafSums.from_pixels(leaves, data)
+    pairs, x = sums.features(group)
+    direct_pairs, direct = LeafSums.from_pixels(merged, data).features(np.arange(k))
+    assert np.array_equal(pairs.edges, direct_pairs.edges)
+    b5 = feature_slices()["B5"]
+    others = np.ones(N_FEATURES, bool)
+    others[b5] = False
+    np.testing.assert_allclose(x[:, others], direct[:, others], rtol=1e-9, atol=1e-9, equal_nan=True)
+    # B5 = the distinct leaf pairs along each region boundary, counted from the pixels
+    chained = {}
+    for p_idx, q_idx in (((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
+                         ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):
+        lp, lq = leaves[p_idx].ravel(), leaves[q_idx].ravel()
+        rp, rq = merged[p_idx].ravel(), merged[q_idx].ravel()
+        for a, b, c, d in zip(rp, rq, lp, lq):
+            if a != b:
+                chained.setdefault((min(a, b), max(a, b)), set()).add((min(c, d), max(c, d)))
+    expected = [len(chained[tuple(e)]) for e in pairs.edges.tolist()]
+    assert x[:, b5].ravel().tolist() == expected
+    # and pair_features (labels + leaves) is the same computation
+    _, via_api = pair_features(merged, data, leaves=leaves)
+    np.testing.assert_array_equal(via_api, x)

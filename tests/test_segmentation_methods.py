@@ -91,11 +91,12 @@ def test_every_tree_output_keeps_the_invariants(trained):
     frame, ann = _depth_scene(np.random.default_rng(6))
     regions, _ = region_map(ann.labels, ann.instances)
     outputs = {"greedy": tree_model.predict(frame, camera=intr)}
+    levels = {"ucm_thresholds": np.array([0.02, 0.05, 0.1, 0.2, 0.4])}
     ucm = UCMTree(tree_model.config)
-    ucm.set_state({"cue_set": "rgbd", "boundary": tree_model.state()["boundary"]})
+    ucm.set_state({"cue_set": "rgbd", "boundary": tree_model.state()["boundary"], **levels})
     outputs["ucm"] = ucm.predict(frame, camera=intr)
     biased = BiasedUCMTree(tree_model.config)
-    biased.set_state({"cue_set": "rgbd", "boundary": tree_model.state()["boundary"]})
+    biased.set_state({"cue_set": "rgbd", "boundary": tree_model.state()["boundary"], **levels})
     outputs["biased"] = biased.predict(frame, camera=intr, regions=regions)
     outputs["gt"] = GroundTruthTree().predict(frame, camera=intr, regions=regions)
     for name, pred in outputs.items():
@@ -108,17 +109,30 @@ def test_every_tree_output_keeps_the_invariants(trained):
             assert 0.3 < cub <= 1.0, name
 
 
-def test_state_round_trips_through_skops_without_pickle(trained):
+def test_state_round_trips_through_the_shared_serialization(trained):
+    """State goes through nyud.baselines.serialization (estimators as skops bytes, no pickle)."""
+    from nyud.baselines.serialization import pack, unpack
+
     tree_model, intr, samples = trained
-    state = tree_model.state()
-    for value in [state["boundary"], *state["stages"]]:
-        assert isinstance(value, np.ndarray) and value.dtype in (np.uint8, np.float64)
+    import io
+
+    raw = pack(tree_model.state())
+    with np.load(io.BytesIO(raw), allow_pickle=False) as npz:  # every member is a plain array
+        assert all(npz[k].dtype != object for k in npz.files)
+    state, _ = unpack(raw)
+    assert all(hasattr(c, "predict_proba") for c in state["stages"])
     again = GreedyRGBDTree(tree_model.config)
     again.set_state(state)
     frame = samples[0].frame
     a = tree_model.predict(frame, camera=intr)
     b = again.predict(frame, camera=intr)
     assert np.array_equal(a.labels, b.labels) and np.array_equal(a.tree["parent"], b.tree["parent"])
+    # the UCM method's learned levels travel with its state too
+    ucm = UCMTree(tree_model.config)
+    ucm.set_state({**tree_model.state(), "ucm_thresholds": np.array([0.05, 0.1, 0.2])})
+    back = UCMTree(tree_model.config)
+    back.set_state(unpack(pack(ucm.state()))[0])
+    assert back.ucm_thresholds_ == (0.05, 0.1, 0.2)
 
 
 def test_tree_submission_reads_back(trained, tmp_path):

@@ -40,31 +40,39 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nyud.baselines.features.boundaries import require_fitted
-from nyud.baselines.features.region_pairs import PixelData, feature_columns, pair_features
+from nyud.baselines.features.region_pairs import LeafSums, PixelData, feature_columns
 from nyud.baselines.hierarchy.adjacency import relabel_sequential
 from nyud.baselines.hierarchy.merge import greedy_merge
 from nyud.baselines.hierarchy.trees import tree_from_levels
 from nyud.errors import ValidationError
 from nyud.metrics.cub import SegmentationTree
 
-#: ``score(stage, labels) -> (edges (E, 2), P(boundary) (E,))`` for the current regions
+#: ``score(stage, group) -> (edges (E, 2), P(boundary) (E,))`` for the current regions, given as
+#: ``group`` ``(L,)``: the region (``0..R-1``) of each leaf
 PairScorer = Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
-def staged_merge(leaves: np.ndarray, score: PairScorer, thresholds: Sequence[float]) -> list[np.ndarray]:
-    """Levels of the staged greedy merge: ``[leaves, after stage 1, ..., after stage S]``.
+def staged_groups(n_leaves: int, score: PairScorer, thresholds: Sequence[float]) -> list[np.ndarray]:
+    """Levels of the staged greedy merge as leaf groupings: ``[identity, after stage 1, ...]``.
 
     ``score`` is injected (a trained classifier, or a test oracle); stage ``s`` merges with
-    :func:`greedy_merge` (max linkage) while the boundary strength is ``<= thresholds[s]``.
+    :func:`greedy_merge` (max linkage) while the boundary strength is ``<= thresholds[s]``. Each
+    level is ``(L,)``: the region of each leaf, numbered ``0..R-1`` in order of the smallest leaf.
     """
-    labels, n = relabel_sequential(leaves)
-    levels = [labels]
+    group = np.arange(n_leaves, dtype=np.int64)
+    levels = [group]
     for s, threshold in enumerate(thresholds):
-        edges, strength = score(s, labels)
-        history = greedy_merge(n, edges, strength, threshold=threshold, linkage="max")
-        labels, n = relabel_sequential(history.labels()[labels])
-        levels.append(labels)
+        edges, strength = score(s, group)
+        history = greedy_merge(int(group.max()) + 1, edges, strength, threshold=threshold, linkage="max")
+        group, _ = relabel_sequential(history.labels()[group])
+        levels.append(group)
     return levels
+
+
+def staged_merge(leaves: np.ndarray, score: PairScorer, thresholds: Sequence[float]) -> list[np.ndarray]:
+    """:func:`staged_groups` as pixel label maps: ``[leaves, after stage 1, ..., after stage S]``."""
+    leaves, n = relabel_sequential(leaves)
+    return [g[leaves] for g in staged_groups(n, score, thresholds)]
 
 
 @dataclass(frozen=True)
@@ -95,22 +103,55 @@ class GreedyConfig:
 
 @dataclass
 class GreedyFrame:
-    """One frame's inputs: pixel data (with the feature set's boundary map) and its initial regions."""
+    """One frame's inputs: pixel data (with the feature set's boundary map) and its initial regions.
+
+    The Table 5.1 sums of the leaves are made once per feature set (:meth:`sums`) and shared by
+    every stage (and by training and prediction of the same frame).
+    """
 
     data: PixelData
     leaves: np.ndarray
     #: ground-truth region map (0 = unlabelled), training only
     truth: np.ndarray | None = None
+    _sums: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self.leaves, _ = relabel_sequential(self.leaves)
+
+    @property
+    def n_leaves(self) -> int:
+        return int(self.leaves.max()) + 1
+
+    def sums(self, feature_set: str) -> LeafSums:
+        """The leaves' :class:`~nyud.baselines.features.region_pairs.LeafSums` (cached)."""
+        if feature_set not in self._sums:
+            self._sums[feature_set] = LeafSums.from_pixels(self.leaves, self.data, feature_set=feature_set)
+        return self._sums[feature_set]
+
+    def truth_histogram(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(hist (L, K), ids (K,))``: pixels of each ground-truth region id in each leaf (cached)."""
+        if "truth" not in self._sums:
+            self._sums["truth"] = _label_histogram(self.leaves, self.truth)
+        return self._sums["truth"]
 
 
-def region_truth_labels(labels: np.ndarray, truth: np.ndarray, *, min_labelled: float = 0.5) -> np.ndarray:
-    """Each region's majority labelled ground-truth region, 0 when under ``min_labelled`` is labelled."""
+def _label_histogram(labels: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     labels = np.asarray(labels, np.int64).ravel()
     truth = np.asarray(truth, np.int64).ravel()
     n = int(labels.max()) + 1
     ids, t = np.unique(truth, return_inverse=True)
     k = ids.size
-    hist = np.bincount(labels * k + t, minlength=n * k).reshape(n, k)
+    return np.bincount(labels * k + t, minlength=n * k).reshape(n, k), ids
+
+
+def region_truth_labels(labels: np.ndarray, truth: np.ndarray, *, min_labelled: float = 0.5) -> np.ndarray:
+    """Each region's majority labelled ground-truth region, 0 when under ``min_labelled`` is labelled."""
+    return _majority_truth(*_label_histogram(labels, truth), min_labelled=min_labelled)
+
+
+def _majority_truth(hist: np.ndarray, ids: np.ndarray, *, min_labelled: float) -> np.ndarray:
+    """:func:`region_truth_labels` from the ``(R, K)`` histogram of ground-truth ids ``ids``."""
+    n = hist.shape[0]
     size = hist.sum(axis=1)
     labelled = hist[:, ids != 0]
     lab_ids = ids[ids != 0]
@@ -135,15 +176,15 @@ class GreedyMerger:
         self.config.validate()
 
     # -- scoring ---------------------------------------------------------------------------------
-    def _features(self, frame: GreedyFrame, labels: np.ndarray):
-        return pair_features(labels, frame.data, leaves=frame.leaves, feature_set=self.config.feature_set)
+    def _features(self, frame: GreedyFrame, group: np.ndarray):
+        return frame.sums(self.config.feature_set).features(group)
 
     def scorer(self, frame: GreedyFrame) -> PairScorer:
         """The trained classifiers as a :data:`PairScorer` on ``frame``."""
         require_fitted(self, "classifiers_")
 
-        def score(stage: int, labels: np.ndarray):
-            adj, x = self._features(frame, labels)
+        def score(stage: int, group: np.ndarray):
+            adj, x = self._features(frame, group)
             if adj.n_edges == 0:
                 return adj.edges, np.zeros(0)
             return adj.edges, self.classifiers_[stage].predict_proba(x)[:, 1]
@@ -164,16 +205,17 @@ class GreedyMerger:
         if not frames or any(f.truth is None for f in frames):
             raise ValidationError("greedy training needs frames with ground truth", field="truth",
                                   expected="a region map per frame", got=None)
-        current = [relabel_sequential(f.leaves)[0] for f in frames]
+        current = [np.arange(f.n_leaves, dtype=np.int64) for f in frames]
         self.classifiers_: list = []
         self.training_pairs_: list[int] = []
         n_features = feature_columns(cfg.feature_set).size
         for s in range(cfg.n_stages):
             xs, ys, cache = [], [], []
-            for frame, labels in zip(frames, current):
-                adj, x = self._features(frame, labels)
+            for frame, group in zip(frames, current):
+                adj, x = self._features(frame, group)
                 cache.append((adj, x))
-                gt = region_truth_labels(labels, frame.truth, min_labelled=cfg.min_labelled)
+                hist, ids = frame.truth_histogram()
+                gt = _majority_truth(_group_rows(group, adj.n_regions, hist), ids, min_labelled=cfg.min_labelled)
                 a, b = gt[adj.edges[:, 0]], gt[adj.edges[:, 1]]
                 keep = (a > 0) & (b > 0)
                 xs.append(x[keep])
@@ -185,7 +227,7 @@ class GreedyMerger:
                 x, y = x[take], y[take]
             self.training_pairs_.append(int(len(y)))
             if np.unique(y).size < 2:
-                clf = _ConstantProbability(float(y.mean()) if len(y) else 1.0)
+                clf = ConstantProbability(float(y.mean()) if len(y) else 1.0)
             else:
                 clf = HistGradientBoostingClassifier(max_iter=cfg.rounds[s], max_leaf_nodes=cfg.nodes[s],
                                                      learning_rate=cfg.learning_rate, early_stopping=False,
@@ -193,17 +235,21 @@ class GreedyMerger:
             self.classifiers_.append(clf)
             # the next stage trains on the regions this stage produces
             nxt = []
-            for (adj, xf), labels in zip(cache, current):
+            for (adj, xf), group in zip(cache, current):
                 p = clf.predict_proba(xf)[:, 1] if adj.n_edges else np.zeros(0)
                 history = greedy_merge(adj.n_regions, adj.edges, p, threshold=self.thresholds[s], linkage="max")
-                nxt.append(relabel_sequential(history.labels()[labels])[0])
+                nxt.append(relabel_sequential(history.labels()[group])[0])
             current = nxt
         return self
 
     # -- inference -------------------------------------------------------------------------------
+    def groups(self, frame: GreedyFrame) -> list[np.ndarray]:
+        """The levels as leaf groupings (:func:`staged_groups`): ``(L,)`` region of each leaf."""
+        return staged_groups(frame.n_leaves, self.scorer(frame), self.thresholds)
+
     def levels(self, frame: GreedyFrame) -> list[np.ndarray]:
-        """``[initial regions, after stage 1, ..., after stage 5]`` of one frame."""
-        return staged_merge(frame.leaves, self.scorer(frame), self.thresholds)
+        """``[initial regions, after stage 1, ..., after stage 5]`` of one frame (pixel label maps)."""
+        return [g[frame.leaves] for g in self.groups(frame)]
 
     def tree(self, frame: GreedyFrame, *, include_leaves: bool = True) -> tuple[SegmentationTree, np.ndarray]:
         """The greedy merge tree ``(tree, altitudes)``; altitude = merge stage (0 = leaves).
@@ -211,17 +257,34 @@ class GreedyMerger:
         ``include_leaves=False`` starts the tree at stage 1's regions (Table 5.2's proposal
         tree; stage numbers keep their meaning, shifted so the new leaves are 0).
         """
-        levels = self.levels(frame)
-        if include_leaves:
-            return tree_from_levels(levels, list(range(len(levels))))
-        return tree_from_levels(levels[1:], list(range(len(levels) - 1)))
+        return tree_of_groups(self.groups(frame), frame.leaves, include_leaves=include_leaves)
 
 
-class _ConstantProbability:
-    """A stage with one training class: a constant ``P(boundary)``."""
+def tree_of_groups(groups: Sequence[np.ndarray], leaves: np.ndarray, *,
+                   include_leaves: bool = True) -> tuple[SegmentationTree, np.ndarray]:
+    """The greedy tree of the levels ``groups`` (leaf groupings) of the leaf map ``leaves``.
 
-    def __init__(self, p: float) -> None:
-        self.p = p
+    Built on the leaves (a few thousand) and mapped to the pixels once; altitude = merge stage.
+    ``include_leaves=False`` drops the initial regions (the tree starts at stage 1).
+    """
+    use = list(groups) if include_leaves else list(groups)[1:]
+    tree, alt = tree_from_levels(use, list(range(len(use))))
+    return SegmentationTree(tree.leaf_map[leaves], tree.parent), alt
+
+
+def _group_rows(group: np.ndarray, n: int, rows: np.ndarray) -> np.ndarray:
+    """Sum of ``rows`` (``(L, K)``) per region of ``group``."""
+    out = np.zeros((n, rows.shape[1]), rows.dtype)
+    np.add.at(out, group, rows)
+    return out
+
+
+@dataclass(frozen=True)
+class ConstantProbability:
+    """A stage with one training class: a constant ``P(boundary)`` (a dataclass, so a model's
+    state stores it as a number through :mod:`nyud.baselines.serialization`)."""
+
+    p: float
 
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
         return np.tile([1.0 - self.p, self.p], (len(x), 1))

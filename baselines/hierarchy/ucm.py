@@ -8,6 +8,13 @@ mean boundary probability. Its saliency is the UCM: ``UCM(p, q) = altitude[lca(p
 The tree is then the thesis's: threshold the UCM at several levels (edges below the threshold
 are removed, regions are the connected components) and stack the nested partitions
 (:func:`nyud.baselines.hierarchy.trees.tree_from_levels`); node altitudes are the thresholds.
+
+Levels (:func:`thresholds_for_regions`): the thesis does not give its thresholds. nyud chooses
+them on the *training* split, never on test: level ``k``'s threshold is the quantile of the
+training frames' UCM values (the altitudes of their merges, pooled) at which the training
+frames have ``regions[k]`` regions on average. A fixed grid (0.1, ..., 0.9) suits a boundary
+map only if its values spread over [0, 1], which a calibrated probability (mostly below 0.3
+here) does not.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nyud.baselines.hierarchy.trees import tree_from_levels
+from nyud.errors import ValidationError
 from nyud.metrics.cub import SegmentationTree
 
 #: default UCM thresholds (finest first) of the standard tree's levels
@@ -90,6 +98,39 @@ def mean_boundary_hierarchy(prob: np.ndarray) -> UCMHierarchy:
     rag = hg.CptHierarchy.get_leaf_graph(tree)
     superpixels = np.asarray(hg.CptRegionAdjacencyGraph.get_vertex_map(rag)).reshape(prob.shape)
     return UCMHierarchy(superpixels.astype(np.int64), tree, np.asarray(altitudes, np.float64))
+
+
+def thresholds_for_regions(hierarchies, regions) -> tuple[float, ...]:
+    """UCM thresholds at which the hierarchies have ``regions[k]`` regions on average (finest first).
+
+    ``hierarchies``: :class:`UCMHierarchy` of the training frames (or ``(n_leaves, merge
+    altitudes)`` pairs). A cut at threshold ``t`` keeps the merges of altitude ``<= t``
+    (altitudes never decrease rootwards), so frame ``f`` has ``n_f - #{merges <= t}`` regions;
+    the mean over frames is ``R`` when ``t`` is the ``(sum_f n_f - F R)``-th smallest of the
+    pooled merge altitudes. Returns strictly increasing thresholds (duplicates dropped).
+    """
+    counts, pooled = [], []
+    for h in hierarchies:
+        if isinstance(h, UCMHierarchy):
+            n_leaves = int(h.tree.num_leaves())
+            merges = np.asarray(h.altitudes)[n_leaves:]
+        else:
+            n_leaves, merges = int(h[0]), np.asarray(h[1], np.float64)
+        counts.append(n_leaves)
+        pooled.append(merges)
+    if not counts:
+        raise ValidationError("no training hierarchies to choose UCM levels on", field="hierarchies",
+                              expected=">= 1 frame", got=0)
+    pooled = np.sort(np.concatenate(pooled))
+    total, frames = int(np.sum(counts)), len(counts)
+    out = []
+    for r in sorted((float(v) for v in regions), reverse=True):  # many regions = a low threshold
+        k = int(round(total - frames * r))
+        k = min(max(k, 1), len(pooled))
+        t = float(pooled[k - 1]) if len(pooled) else 0.0
+        if not out or t > out[-1]:
+            out.append(t)
+    return tuple(out)
 
 
 def ucm_tree(prob: np.ndarray, *, thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS,

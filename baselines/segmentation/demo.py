@@ -22,17 +22,19 @@ import time
 from pathlib import Path
 
 from nyud.baselines import artifacts
-from nyud.baselines.hierarchy.trees import tree_from_levels
-from nyud.baselines.hierarchy.ucm import ucm_level_altitudes, ucm_tree
+from nyud.baselines.hierarchy.greedy import GreedyMerger, tree_of_groups
 from nyud.baselines.interface import FramePrediction
 from nyud.baselines.segmentation.methods import (
     GreedyRGBD,
     GreedyRGBDTree,
     SegmentationConfig,
     UCMTree,
-    _floats,
+    learn_ucm_thresholds,
+    trained_methods,
     tree_prediction,
+    ucm_prediction,
 )
+from nyud.baselines.segmentation.pipeline import fit_boundary_classifier, frame_inputs, split_arrays
 from nyud.baselines.submission import write_submission
 
 
@@ -41,6 +43,7 @@ def main(argv=None) -> int:
     p.add_argument("--dataset", required=True)
     p.add_argument("--split-set", default="default")
     p.add_argument("--train-frames", type=int, default=None)
+    p.add_argument("--workers", type=int, default=1, help="frame-parallel feature extraction (dask)")
     p.add_argument("--models", type=Path, required=True)
     p.add_argument("--submissions", type=Path, required=True)
     p.add_argument("--root", default=None)
@@ -58,36 +61,40 @@ def main(argv=None) -> int:
     test = open_split(root, ref.name, ref.version, "test", args.split_set)
     if args.train_frames is not None:
         train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[:args.train_frames])
-    config = SegmentationConfig()
-    t0 = time.perf_counter()
+    config = dataclasses.replace(SegmentationConfig(), workers=args.workers)
+    t0, c0 = time.perf_counter(), time.process_time()
     with threadpool_limits(1):
-        tree_model = GreedyRGBDTree(config).train(train)
-        seg_model = GreedyRGBD.from_trained(tree_model)
-        ucm_model = UCMTree(config)
-        ucm_model.set_state({"cue_set": "rgbd", "boundary": tree_model.state()["boundary"]})
-        ucm_model.trained_on = tree_model.trained_on
+        # one training for the three methods: boundary classifier, greedy stages, UCM levels
+        arrays = split_arrays(train, cue_set="rgbd", geometry=config.geometry(), workers=config.workers,
+                              annotated_only=True)
+        boundary = fit_boundary_classifier(arrays, config.boundary("rgbd"))
+        frames = [frame_inputs(a, boundary, config.oversegment()) for a in arrays]
+        merger = GreedyMerger(config.greedy("rgbd")).fit(frames)
+        thresholds = learn_ucm_thresholds([f.data.prob for f in frames], config)
+        trained = trained_methods("rgbd", boundary, merger, config, train.info, ucm_thresholds=thresholds)
+        models = [trained[name] for name in (GreedyRGBDTree.name, GreedyRGBD.name, UCMTree.name)]
+        tree_model, seg_model, ucm_model = models
         fit_s = time.perf_counter() - t0
-        thresholds = _floats(config.ucm_thresholds, "ucm_thresholds")
-        preds = {m.name: {} for m in (tree_model, seg_model, ucm_model)}
-        for sample in test:
-            _, inputs = tree_model.frame_input(sample, test.camera)
-            levels = tree_model.merger_.levels(inputs)
-            tree, alt = tree_from_levels(levels[1:], list(range(len(levels) - 1)))
-            counts = [int(level.max()) + 1 for level in levels]
-            fid = sample.frame.frame_id
-            preds[tree_model.name][fid] = tree_prediction(tree, alt, {"regions_per_stage": counts})
-            preds[seg_model.name][fid] = FramePrediction(labels=(levels[-1] + 1).astype("uint16"),
-                                                         info={"regions_per_stage": counts})
-            ut, ua = ucm_tree(inputs.data.prob, thresholds=thresholds)
-            preds[ucm_model.name][fid] = tree_prediction(ut, ua, level_altitudes=ucm_level_altitudes(thresholds))
+        preds = {m.name: {} for m in models}
+        test_arrays = split_arrays(test, cue_set="rgbd", geometry=config.geometry(), workers=config.workers)
+        for a in test_arrays:
+            inputs = frame_inputs(a, boundary, config.oversegment())
+            groups = merger.groups(inputs)
+            tree, alt = tree_of_groups(groups, inputs.leaves, include_leaves=False)
+            counts = [int(g.max()) + 1 for g in groups]
+            preds[tree_model.name][a.frame_id] = tree_prediction(tree, alt, {"regions_per_stage": counts})
+            preds[seg_model.name][a.frame_id] = FramePrediction(
+                labels=(groups[-1][inputs.leaves] + 1).astype("uint16"), info={"regions_per_stage": counts})
+            preds[ucm_model.name][a.frame_id] = ucm_prediction(inputs.data.prob, thresholds)
     args.models.mkdir(parents=True, exist_ok=True)
-    for model in (tree_model, seg_model, ucm_model):
+    for model in models:
         artifacts.save(model, args.models / f"{model.name}.zip")
         write_submission(args.submissions / model.name, model, test, preds[model.name])
-    print(f"chapter 5 (reduced protocol: RGB-D only, {len(train.frame_ids)} training frames, "
+    print(f"chapter 5 (REDUCED protocol: RGB-D only, {len(train.frame_ids)} training frames, "
           f"{len(test.frame_ids)} test frames): trained in {fit_s:.0f} s, predicted in "
-          f"{time.perf_counter() - t0 - fit_s:.0f} s; training pairs per stage "
-          f"{tree_model.merger_.training_pairs_}", file=sys.stderr)
+          f"{time.perf_counter() - t0 - fit_s:.0f} s wall ({time.process_time() - c0:.0f} CPU s in this "
+          f"process); training pairs per stage {merger.training_pairs_}; UCM levels (chosen on the "
+          f"training frames) {', '.join(f'{t:.3f}' for t in thresholds)}", file=sys.stderr)
     return 0
 
 

@@ -17,7 +17,9 @@ and measures on the test split:
 It computes exactly what the registered methods (:mod:`.methods`) compute, with the same
 configuration (:class:`~.methods.SegmentationConfig`), and writes ``DIR/chapter5.json`` and
 ``DIR/chapter5.md``. ``--train-frames`` / ``--test-frames`` / ``--feature-sets`` run a reduced
-protocol, which the outputs then state.
+protocol, which the outputs then state. ``--submissions DIR`` also writes the submission of
+every method trained (one training per feature set serves all of that set's methods), for
+``nyud score --record`` (the leaderboard's ``tree`` and ``instance`` results).
 """
 
 from __future__ import annotations
@@ -32,11 +34,21 @@ import numpy as np
 
 from nyud.baselines.features.boundaries import BoundaryCounts, boundary_prf
 from nyud.baselines.hierarchy.biased import biased_tree, ground_truth_tree
-from nyud.baselines.hierarchy.greedy import GreedyMerger
-from nyud.baselines.hierarchy.trees import stages, tree_from_levels
+from nyud.baselines.hierarchy.greedy import GreedyMerger, tree_of_groups
+from nyud.baselines.hierarchy.trees import stages
 from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_level_altitudes, ucm_tree
+from nyud.baselines.interface import FramePrediction
 from nyud.baselines.segmentation.evaluate import leaf_quality, mean_std, score_tree
-from nyud.baselines.segmentation.methods import SegmentationConfig, _floats
+from nyud.baselines.segmentation.methods import (
+    GREEDY_METHODS,
+    BiasedUCMTree,
+    GroundTruthTree,
+    SegmentationConfig,
+    UCMTree,
+    learn_ucm_thresholds,
+    trained_methods,
+    tree_prediction,
+)
 from nyud.baselines.segmentation.pipeline import (
     fit_boundary_classifier,
     frame_inputs,
@@ -67,7 +79,7 @@ def _subset(split, n: int | None):
 def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str = "default",
         train_frames: int | None = None, test_frames: int | None = None,
         feature_sets: tuple[str, ...] = ("rgb", "depth", "rgbd"), root: str | None = None,
-        oracles: bool = True) -> dict:
+        oracles: bool = True, submissions: Path | None = None) -> dict:
     from nyud.baselines.data import open_split
     from nyud.cli.common import parse_dataset_ref
 
@@ -83,7 +95,6 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
     report: dict = {"dataset": dataset, "split_set": split_set, "train_frames": len(train.frame_ids),
                     "test_frames": len(test.frame_ids), "protocol": "reduced" if reduced else "full",
                     "config": {k: getattr(config, k) for k in config.__dataclass_fields__}, "feature_sets": {}}
-    thresholds = _floats(config.ucm_thresholds, "ucm_thresholds")
     for fs in feature_sets:
         t0 = time.perf_counter()
         tr = split_arrays(train, cue_set=fs, geometry=config.geometry(), workers=config.workers,
@@ -93,7 +104,15 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
         boundary = fit_boundary_classifier(tr, config.boundary(fs))
         train_inputs = [frame_inputs(a, boundary, config.oversegment()) for a in tr]
         merger = GreedyMerger(config.greedy(fs)).fit(train_inputs)
+        # UCM levels on the training frames only (never on test)
+        thresholds = learn_ucm_thresholds([f.data.prob for f in train_inputs], config) if (
+            fs == "rgbd" and oracles) else ()
+        base = config.biased_base_threshold if config.biased_base_threshold >= 0 else min(thresholds or (0.0,))
         fit_seconds = time.perf_counter() - t0
+        methods = trained_methods(fs, boundary, merger, config, train.info,
+                                  ucm_thresholds=thresholds if thresholds else None)
+        tree_name, seg_name = (cls.name for cls in GREEDY_METHODS[fs])
+        preds: dict[str, dict] = {name: {} for name in methods}
         counts: BoundaryCounts | None = None
         rows = {"greedy_tree": [], "full_tree": [], "leaves": [], "final": [], "ucm": [], "biased": [], "gt": []}
         timing = {"inputs": [], "greedy": [], "ucm": []}
@@ -105,8 +124,10 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
             c = boundary_prf(inputs.data.prob, edge, tolerance=2.0, usable=usable)
             counts = c if counts is None else counts + c
             c0 = time.process_time()
-            levels = merger.levels(inputs)
+            groups = merger.groups(inputs)
+            prop, prop_alt = tree_of_groups(groups, inputs.leaves, include_leaves=False)
             timing["greedy"].append(time.process_time() - c0)
+            levels = [g[inputs.leaves] for g in groups]
             # Figure 5.4: per stage, the best coverage any grouping of that stage's regions
             # reaches (the oracle bound, which may merge across occlusion boundaries, as the
             # thesis's) and the coverage of the stage's segmentation itself
@@ -114,8 +135,11 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
             covs = [coverage_scores(level + 1, a.truth).weighted for level in levels]
             rows["full_tree"].append({"cub_by_stage": bounds, "weighted_coverage_by_stage": covs,
                                       "regions_by_stage": [int(level.max()) + 1 for level in levels]})
-            prop, prop_alt = tree_from_levels(levels[1:], list(range(len(levels) - 1)))
             rows["greedy_tree"].append(score_tree(prop, stages(prop_alt), a.truth, by_stage=False))
+            n_regions = [int(g.max()) + 1 for g in groups]
+            preds[tree_name][a.frame_id] = tree_prediction(prop, prop_alt, {"regions_per_stage": n_regions})
+            preds[seg_name][a.frame_id] = FramePrediction(labels=(levels[-1] + 1).astype(np.uint16),
+                                                          info={"regions_per_stage": n_regions})
             rows["leaves"].append(leaf_quality(levels[0], a.truth))
             cov = coverage_scores(levels[-1] + 1, a.truth)
             rows["final"].append({"weighted_coverage": cov.weighted, "unweighted_coverage": cov.unweighted,
@@ -125,14 +149,18 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
                 hierarchy = mean_boundary_hierarchy(inputs.data.prob)
                 ut, ua = ucm_tree(inputs.data.prob, thresholds=thresholds, hierarchy=hierarchy)
                 timing["ucm"].append(time.process_time() - c0)
-                rows["ucm"].append(score_tree(ut, stages(ua, ucm_level_altitudes(thresholds)), a.truth,
-                                              by_stage=False))
-                bt, ba = biased_tree(inputs.data.prob, a.truth, base_threshold=config.biased_base_threshold,
+                level_alt = ucm_level_altitudes(thresholds)
+                rows["ucm"].append(score_tree(ut, stages(ua, level_alt), a.truth, by_stage=False))
+                preds[UCMTree.name][a.frame_id] = tree_prediction(ut, ua, level_altitudes=level_alt)
+                bt, ba = biased_tree(inputs.data.prob, a.truth, base_threshold=base,
                                      thresholds=thresholds, coarse_thresholds=thresholds, hierarchy=hierarchy)
                 rows["biased"].append(score_tree(bt, stages(ba), a.truth, by_stage=False))
+                preds[BiasedUCMTree.name][a.frame_id] = tree_prediction(bt, ba)
                 gt, ga = ground_truth_tree(a.truth)
                 rows["gt"].append(score_tree(gt, stages(ga), a.truth, by_stage=False))
+                preds[GroundTruthTree.name][a.frame_id] = tree_prediction(gt, ga)
         summary = {"fit_seconds": fit_seconds, "training_pairs": merger.training_pairs_,
+                   "ucm_thresholds": list(thresholds),
                    "cpu_seconds_per_frame": {k: float(np.median(v)) if v else None for k, v in timing.items()},
                    "boundary": counts.summary() if counts is not None else None}
         for key, values in rows.items():
@@ -147,6 +175,15 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
                     agg[metric] = {"mean": m, "std": s}
             summary[key] = agg
         report["feature_sets"][fs] = summary
+        if submissions is not None:
+            import dataclasses
+
+            from nyud.baselines.submission import write_submission
+
+            predicted = dataclasses.replace(test, frame_ids=[a.frame_id for a in te])
+            for name, model in methods.items():
+                write_submission(submissions / name, model, predicted, preds[name])
+            summary["submissions"] = sorted(methods)
         print(f"chapter5: {fs} done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     (out / "chapter5.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -229,6 +266,8 @@ def main(argv=None) -> int:
     p.add_argument("--root", default=None, help="dataset store root (default $NYUD_HOME)")
     p.add_argument("--no-ucm", action="store_true", help="skip the UCM, biased and ground-truth trees")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--submissions", type=Path, default=None,
+                   help="also write every trained method's submission here (score with `nyud score`)")
     args = p.parse_args(argv)
     from nyud.baselines.interface import parse_config
 
@@ -239,7 +278,7 @@ def main(argv=None) -> int:
         report = run(args.dataset, args.output, config=config, split_set=args.split_set,
                      train_frames=args.train_frames, test_frames=args.test_frames,
                      feature_sets=tuple(s for s in args.feature_sets.split(",") if s), root=args.root,
-                     oracles=not args.no_ucm)
+                     oracles=not args.no_ucm, submissions=args.submissions)
     print(markdown(report))
     return 0
 

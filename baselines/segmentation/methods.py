@@ -28,8 +28,15 @@ then train the five stage classifiers (:mod:`nyud.baselines.hierarchy.greedy`). 
 and the instance method of the same feature set learn the same model; :meth:`GreedyBaseline.
 from_trained` moves a trained state from one to the other (the demo trains once per feature set).
 
-Trained state: arrays, numbers and scikit-learn estimators serialised with skops (``uint8``
-arrays of the skops bytes), no pickled Python objects of nyud's own.
+Trained state: arrays, numbers, the scikit-learn estimators themselves and nyud dataclasses;
+the artifact stores it through the shared :mod:`nyud.baselines.serialization` (estimators as
+skops bytes, loaded trusting only NumPy/SciPy/scikit-learn types), so loading runs no code.
+
+UCM levels (``proposals-ucm-rgbd``, ``proposals-biased-ucm-rgbd``): chosen on the training split
+(:func:`~nyud.baselines.hierarchy.ucm.thresholds_for_regions`), so the training frames have
+``ucm_level_regions`` regions per level on average (default 100, 50, 25, 12, 6, 3: about 200
+nodes a tree, the size of the thesis's Gupta et al. trees, 195.8 regions per image in Table
+5.2); never on the test split. ``--set ucm_thresholds=...`` fixes them instead.
 """
 
 from __future__ import annotations
@@ -42,10 +49,15 @@ import numpy as np
 from nyud.baselines.features.boundaries import BoundaryClassifier, BoundaryClassifierConfig
 from nyud.baselines.geometry.scene import GeometryConfig
 from nyud.baselines.hierarchy.biased import biased_tree, ground_truth_tree
-from nyud.baselines.hierarchy.greedy import GreedyConfig, GreedyMerger
+from nyud.baselines.hierarchy.greedy import GreedyConfig, GreedyMerger, tree_of_groups
 from nyud.baselines.hierarchy.oversegment import OversegmentConfig
 from nyud.baselines.hierarchy.trees import stages
-from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_level_altitudes, ucm_tree
+from nyud.baselines.hierarchy.ucm import (
+    mean_boundary_hierarchy,
+    thresholds_for_regions,
+    ucm_level_altitudes,
+    ucm_tree,
+)
 from nyud.baselines.interface import Baseline, FramePrediction, Sample, TrainingSet
 from nyud.baselines.segmentation.pipeline import (
     fit_boundary_classifier,
@@ -103,8 +115,12 @@ class SegmentationConfig:
     learning_rate: float = 0.1
     #: tree methods: keep the initial superpixels as the tree's leaves (Table 5.2 starts at stage 1)
     include_superpixels: bool = False
-    ucm_thresholds: str = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
-    biased_base_threshold: float = 0.1
+    #: UCM levels: empty = chosen on the training split so the training frames have
+    #: ``ucm_level_regions`` regions per level on average; else fixed thresholds
+    ucm_thresholds: str = ""
+    ucm_level_regions: str = "100,50,25,12,6,3"
+    #: base regions of the biased tree: the UCM cut at this threshold (negative: the finest level)
+    biased_base_threshold: float = -1.0
     normal_window: int = 9
     seed: int = 0
     #: frame-parallel feature extraction on dask: local processes, or a scheduler address
@@ -129,34 +145,20 @@ class SegmentationConfig:
                             max_pairs=self.max_pairs, learning_rate=self.learning_rate, seed=self.seed)
 
 
-# -- state (de)serialisation: skops bytes for estimators ---------------------------------------------
-def _dump_estimator(model) -> np.ndarray:
-    import skops.io as sio
-
-    return np.frombuffer(sio.dumps(model), dtype=np.uint8).copy()
-
-
-def _load_estimator(data) -> object:
-    import skops.io as sio
-
-    raw = np.asarray(data, dtype=np.uint8).tobytes()
-    return sio.loads(raw, trusted=sio.get_untrusted_types(data=raw))
+def _estimator(value, field: str):
+    """A restored estimator: what :mod:`nyud.baselines.serialization` rebuilt (or an in-memory one)."""
+    if not hasattr(value, "predict_proba"):
+        raise ValidationError("the state holds no classifier here", field=field, expected="a scikit-learn "
+                              "classifier", got=type(value).__name__)
+    return value
 
 
-def _check_untrusted(raw: bytes) -> None:
-    """Only scikit-learn / NumPy types may appear in a stored estimator."""
-    import skops.io as sio
-
-    bad = [t for t in sio.get_untrusted_types(data=raw) if not t.startswith(("sklearn.", "numpy.", "builtins."))]
-    if bad:
-        raise ValidationError("a stored estimator holds types outside scikit-learn/NumPy", field="state",
-                              expected="sklearn/numpy types", got=bad[:5])
-
-
-def _restore(data) -> object:
-    raw = np.asarray(data, dtype=np.uint8).tobytes()
-    _check_untrusted(raw)
-    return _load_estimator(data)
+def learn_ucm_thresholds(probs, config: SegmentationConfig) -> tuple[float, ...]:
+    """The UCM levels of the training boundary maps ``probs`` (see the module docstring)."""
+    if config.ucm_thresholds.strip():
+        return tuple(sorted(_floats(config.ucm_thresholds, "ucm_thresholds")))
+    regions = _floats(config.ucm_level_regions, "ucm_level_regions")
+    return thresholds_for_regions([mean_boundary_hierarchy(p) for p in probs], regions)
 
 
 class SegmentationBaseline(Baseline):
@@ -190,13 +192,13 @@ class SegmentationBaseline(Baseline):
         return arrays, frame_inputs(arrays, self.boundary_, cfg.oversegment())
 
     def state(self) -> dict:
-        return {"cue_set": self.cue_set, "boundary": _dump_estimator(self.boundary_.model_)}
+        return {"cue_set": self.cue_set, "boundary": self.boundary_.model_}
 
     def set_state(self, state: dict) -> None:
         if state["cue_set"] != self.cue_set:
             raise ValueError(f"state is for cue set {state['cue_set']!r}, not {self.cue_set!r}")
         self.boundary_ = BoundaryClassifier(self.config.boundary(self.cue_set))
-        self.boundary_.model_ = _restore(state["boundary"])
+        self.boundary_.model_ = _estimator(state["boundary"], "boundary")
 
 
 def tree_prediction(tree, altitudes, info: dict | None = None, *, level_altitudes=None) -> FramePrediction:
@@ -210,6 +212,8 @@ def tree_prediction(tree, altitudes, info: dict | None = None, *, level_altitude
 class GreedyBaseline(SegmentationBaseline):
     """Boundary classifier + the five-stage greedy merge model of one feature set."""
 
+    state_version = 2  # estimators stored by nyud.baselines.serialization (was: raw skops bytes)
+
     def _fit_more(self, arrays) -> None:
         cfg = self.config
         frames = [frame_inputs(a, self.boundary_, cfg.oversegment()) for a in arrays]
@@ -217,18 +221,14 @@ class GreedyBaseline(SegmentationBaseline):
 
     def state(self) -> dict:
         out = super().state()
-        out["stages"] = [_dump_estimator(c) if not hasattr(c, "p") else np.array([c.p])
-                         for c in self.merger_.classifiers_]
+        out["stages"] = list(self.merger_.classifiers_)
         out["training_pairs"] = np.array(self.merger_.training_pairs_, dtype=np.int64)
         return out
 
     def set_state(self, state: dict) -> None:
-        from nyud.baselines.hierarchy.greedy import _ConstantProbability
-
         super().set_state(state)
         merger = GreedyMerger(self.config.greedy(self.cue_set))
-        merger.classifiers_ = [_ConstantProbability(float(s[0])) if np.asarray(s).dtype != np.uint8 else _restore(s)
-                               for s in state["stages"]]
+        merger.classifiers_ = [_estimator(c, f"stages[{i}]") for i, c in enumerate(state["stages"])]
         merger.training_pairs_ = [int(v) for v in state["training_pairs"]]
         self.merger_ = merger
 
@@ -250,13 +250,9 @@ class GreedyTree(GreedyBaseline):
     @single_threaded
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         _, inputs = self.frame_input(Sample(frame, None), camera)
-        levels = self.merger_.levels(inputs)
-        from nyud.baselines.hierarchy.trees import tree_from_levels
-
-        use = levels if self.config.include_superpixels else levels[1:]
-        tree, alt = tree_from_levels(use, list(range(len(use))))
-        counts = [int(level.max()) + 1 for level in levels]
-        return tree_prediction(tree, alt, {"regions_per_stage": counts})
+        groups = self.merger_.groups(inputs)
+        tree, alt = tree_of_groups(groups, inputs.leaves, include_leaves=self.config.include_superpixels)
+        return tree_prediction(tree, alt, {"regions_per_stage": [int(g.max()) + 1 for g in groups]})
 
 
 class GreedySegmentation(GreedyBaseline):
@@ -265,10 +261,9 @@ class GreedySegmentation(GreedyBaseline):
     @single_threaded
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         _, inputs = self.frame_input(Sample(frame, None), camera)
-        levels = self.merger_.levels(inputs)
-        final = levels[-1]
-        return FramePrediction(labels=(final + 1).astype(np.uint16),
-                               info={"regions_per_stage": [int(level.max()) + 1 for level in levels]})
+        groups = self.merger_.groups(inputs)
+        return FramePrediction(labels=(groups[-1][inputs.leaves] + 1).astype(np.uint16),
+                               info={"regions_per_stage": [int(g.max()) + 1 for g in groups]})
 
 
 class HoiemRGBTree(GreedyTree):
@@ -307,7 +302,28 @@ class GreedyRGBD(GreedySegmentation):
     cue_set = "rgbd"
 
 
-class UCMTree(SegmentationBaseline):
+class UCMLevelsBaseline(SegmentationBaseline):
+    """Boundary classifier + UCM levels chosen on the training split (module docstring)."""
+
+    state_version = 2  # estimators through nyud.baselines.serialization; learned UCM levels
+
+    def _fit_more(self, arrays) -> None:
+        self.ucm_thresholds_ = learn_ucm_thresholds([self.boundary_.predict_map(a.cues) for a in arrays],
+                                                    self.config)
+
+    def state(self) -> dict:
+        return {**super().state(), "ucm_thresholds": np.asarray(self.ucm_thresholds_, np.float64)}
+
+    def set_state(self, state: dict) -> None:
+        super().set_state(state)
+        thresholds = np.asarray(state["ucm_thresholds"], np.float64).ravel()
+        if thresholds.size == 0 or np.any(np.diff(thresholds) <= 0):
+            raise ValidationError("UCM thresholds must be increasing", field="ucm_thresholds",
+                                  expected="increasing floats", got=thresholds.tolist())
+        self.ucm_thresholds_ = tuple(float(t) for t in thresholds)
+
+
+class UCMTree(UCMLevelsBaseline):
     name = "proposals-ucm-rgbd"
     task = "tree"
     summary = "UCM tree (higra mean-boundary hierarchy) on nyud's learned RGB-D boundaries (Gupta-style, ours)"
@@ -315,13 +331,27 @@ class UCMTree(SegmentationBaseline):
 
     @single_threaded
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
-        arrays, inputs = self.frame_input(Sample(frame, None), camera)
-        thresholds = _floats(self.config.ucm_thresholds, "ucm_thresholds")
-        tree, alt = ucm_tree(inputs.data.prob, thresholds=thresholds)
-        return tree_prediction(tree, alt, level_altitudes=ucm_level_altitudes(thresholds))
+        arrays = frame_arrays(Sample(frame, None), camera, cue_set=self.cue_set, geometry=self.config.geometry())
+        return ucm_prediction(self.boundary_.predict_map(arrays.cues), self.ucm_thresholds_)
 
 
-class BiasedUCMTree(SegmentationBaseline):
+def ucm_prediction(prob: np.ndarray, thresholds, *, hierarchy=None) -> FramePrediction:
+    """The ``proposals-ucm-rgbd`` prediction of a boundary map."""
+    tree, alt = ucm_tree(prob, thresholds=thresholds, hierarchy=hierarchy)
+    return tree_prediction(tree, alt, {"ucm_thresholds": [float(t) for t in thresholds]},
+                           level_altitudes=ucm_level_altitudes(thresholds))
+
+
+def biased_prediction(prob: np.ndarray, regions: np.ndarray, thresholds, config: SegmentationConfig, *,
+                      hierarchy=None) -> FramePrediction:
+    """The ``proposals-biased-ucm-rgbd`` prediction: the biased tree towards ``regions``."""
+    base = config.biased_base_threshold if config.biased_base_threshold >= 0 else min(thresholds)
+    tree, alt = biased_tree(prob, regions, base_threshold=base, thresholds=thresholds,
+                            coarse_thresholds=thresholds, hierarchy=hierarchy or mean_boundary_hierarchy(prob))
+    return tree_prediction(tree, alt)
+
+
+class BiasedUCMTree(UCMLevelsBaseline):
     name = "proposals-biased-ucm-rgbd"
     task = "tree"
     summary = "UCM tree biased towards the ground truth (section 5.4.2; oracle, reads the ground truth)"
@@ -336,13 +366,9 @@ class BiasedUCMTree(SegmentationBaseline):
 
     @single_threaded
     def _predict_biased(self, frame, camera, regions) -> FramePrediction:
-        arrays, inputs = self.frame_input(Sample(frame, None), camera)
-        prob = inputs.data.prob
-        thresholds = _floats(self.config.ucm_thresholds, "ucm_thresholds")
-        tree, alt = biased_tree(prob, regions, base_threshold=self.config.biased_base_threshold,
-                                thresholds=thresholds, coarse_thresholds=thresholds,
-                                hierarchy=mean_boundary_hierarchy(prob))
-        return tree_prediction(tree, alt)
+        arrays = frame_arrays(Sample(frame, None), camera, cue_set=self.cue_set, geometry=self.config.geometry())
+        return biased_prediction(self.boundary_.predict_map(arrays.cues), regions, self.ucm_thresholds_,
+                                 self.config)
 
 
 class GroundTruthTree(Baseline):
@@ -369,3 +395,38 @@ class GroundTruthTree(Baseline):
 
     def set_state(self, state: dict) -> None:
         pass
+
+
+#: the chapter-5 methods of each feature set: (tree method, final segmentation method)
+GREEDY_METHODS: dict[str, tuple[type, type]] = {
+    "rgb": (HoiemRGBTree, GreedyRGB),
+    "depth": (GreedyDepthTree, GreedyDepth),
+    "rgbd": (GreedyRGBDTree, GreedyRGBD),
+}
+
+
+def trained_methods(feature_set: str, boundary: BoundaryClassifier, merger: GreedyMerger,
+                    config: SegmentationConfig, trained_on, *,
+                    ucm_thresholds: tuple[float, ...] | None = None) -> dict[str, Baseline]:
+    """The registered methods one training of ``feature_set`` gives (name -> trained model).
+
+    The greedy tree and final segmentation of the feature set; for ``rgbd`` with
+    ``ucm_thresholds`` also the UCM, biased and height-1 ground-truth trees (same boundary
+    classifier). Used by the demo and the experiments, which train once for all of them.
+    """
+    state = {"cue_set": feature_set, "boundary": boundary.model_, "stages": list(merger.classifiers_),
+             "training_pairs": list(merger.training_pairs_)}
+    classes: list[tuple[type, dict]] = [(cls, {}) for cls in GREEDY_METHODS[feature_set]]
+    if feature_set == "rgbd" and ucm_thresholds is not None:
+        classes += [(UCMTree, {"ucm_thresholds": ucm_thresholds}), (BiasedUCMTree, {"ucm_thresholds": ucm_thresholds})]
+    out: dict[str, Baseline] = {}
+    for cls, extra in classes:
+        model = cls(config)
+        model.set_state({**state, **extra})
+        model.trained_on = trained_on
+        out[model.name] = model
+    if feature_set == "rgbd" and ucm_thresholds is not None:
+        gt = GroundTruthTree(config)
+        gt.trained_on = trained_on
+        out[gt.name] = gt
+    return out
