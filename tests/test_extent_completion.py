@@ -100,6 +100,23 @@ def test_completion_truth_geometry():
     assert interior[40, 48, 64] and not interior[127, 48, 64]
 
 
+def test_closed_part_meshes_takes_curved_mesh_parts_and_boxes():
+    """Curved parts are Mesh records (arrays), boxes build theirs: both are closed solids."""
+    from types import SimpleNamespace
+
+    from nyud.synth.completion import closed_part_meshes
+    from nyud.synth.geometry import Box
+    from nyud.synth.meshes import sphere
+
+    ball, box = sphere((0.0, 1.0, 0.0), 0.2), Box((1.0, 0.5, 0.0), (0.4, 0.4, 0.4))
+    scene = SimpleNamespace(objects=[SimpleNamespace(name="lamp", parts=[ball, box]),
+                                     SimpleNamespace(name="floor", parts=[box])])
+    meshes = closed_part_meshes(scene)
+    assert len(meshes) == 2                        # the floor (structure) is left out
+    np.testing.assert_allclose(meshes[0][0], ball.vertices, atol=1e-6)
+    assert len(meshes[1][1]) == 12                 # a box: 6 faces x 2 triangles
+
+
 # ------------------------------------------------------------------ a real NYU frame
 @pytest.mark.slow
 def test_real_frame_runs_planes_classes_and_completion():

@@ -94,12 +94,15 @@ def closed_part_meshes(scene) -> list[tuple[np.ndarray, np.ndarray]]:
     """The watertight part meshes of every non-structure object of a synth ``Scene``."""
     import open3d as o3d
 
+    from nyud.synth.geometry import Mesh
+
     meshes = []
     for obj in scene.objects:
         if obj.name in STRUCTURE:
             continue
         for part in obj.parts:
-            vertices, triangles = part.triangles()
+            # curved parts are Mesh records (arrays); boxes, cylinders and polygons build theirs
+            vertices, triangles = (part.vertices, part.triangles) if isinstance(part, Mesh) else part.triangles()
             mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(vertices, np.float64)),
                                              o3d.utility.Vector3iVector(np.asarray(triangles, np.int32)))
             mesh.remove_duplicated_vertices()
