@@ -1,28 +1,38 @@
 """Speed of chapter 5's segmentation trees (issue 15 targets, one core), each beside the obvious
-alternative:
+alternative, in CPU seconds (``time.process_time``, BLAS/OpenMP pools limited to one thread):
 
 - boundary map + oversegmentation + greedy tree on a 640x480 frame (target <= 2 s): the whole
-  per-frame path (geometry pass, local cues, boundary classifier, watershed + plane split, five
-  stages of Table 5.1 features + boosted scores + merging, tree); beside it the merge loop alone,
-  heap-based (:func:`greedy_merge`) against the obvious rescan-every-edge loop;
-- UCM tree (target <= 1 s): higra's mean-boundary hierarchy + nine thresholds, against
-  scikit-image's ``merge_hierarchical`` (RAG of mean boundary, one run per threshold);
-- CUB of a 200-2,000-node tree (target: median <= 0.2 s): CP-SAT (default) against SCIP.
+  per-frame path (geometry pass, local cues, boundary classifier, watershed + plane split, the
+  leaves' Table 5.1 sums, five stages of features + boosted scores + merging, the tree); its
+  parts are printed. Beside it the five stages two ways: merging the per-leaf sums (nyud) and
+  the obvious way, recomputing every feature from the pixels of the current regions at every
+  stage; and the merge loop alone, heap-based (:func:`greedy_merge`) against the obvious
+  rescan-every-edge loop;
+- UCM tree (target <= 1 s): higra's mean-boundary hierarchy + six levels from the boundary map,
+  against scikit-image's ``merge_hierarchical`` (RAG of mean boundary) on the same superpixels,
+  which needs one run per level (one level is timed; the six-level figure is six times that);
+- CUB of a ~200, ~800 and ~2,000-node tree (target: median <= 0.2 s): CP-SAT (default) against
+  SCIP.
 
-Run: ``.venv/bin/python -m pytest -q -s bench/bench_segmentation.py --benchmark-only``
+Run: ``OMP_NUM_THREADS=1 .venv/bin/python -m pytest -q -s bench/bench_segmentation.py --benchmark-only``
+(pytest-benchmark's own columns are wall time; the CPU seconds are printed and stored in
+``extra_info``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import statistics
+import time
 
 import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from nyud.baselines.hierarchy.adjacency import region_adjacency
+from nyud.baselines.features.region_pairs import LeafSums
+from nyud.baselines.hierarchy.adjacency import region_adjacency, relabel_sequential
+from nyud.baselines.hierarchy.greedy import tree_of_groups
 from nyud.baselines.hierarchy.merge import greedy_merge, naive_greedy_merge
-from nyud.baselines.hierarchy.trees import tree_from_levels
 from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_tree
 from nyud.baselines.interface import Sample, TrainingSet
 from nyud.baselines.segmentation.methods import GreedyRGBDTree, SegmentationConfig
@@ -31,11 +41,30 @@ from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
 from nyud.metrics.cub import coverage_upper_bound
 from nyud.regions import region_map
 
+UCM_LEVELS = (0.02, 0.04, 0.08, 0.12, 0.2, 0.3)
+
 
 @pytest.fixture(autouse=True)
 def one_thread():
     with threadpool_limits(1):
         yield
+
+
+def _cpu(benchmark, fn, *, rounds: int, label: str):
+    """Run ``fn`` ``rounds`` times under pytest-benchmark, record and print the median CPU seconds."""
+    cpu: list[float] = []
+
+    def timed():
+        c0 = time.process_time()
+        out = fn()
+        cpu.append(time.process_time() - c0)
+        return out
+
+    out = benchmark.pedantic(timed, rounds=rounds, iterations=1)
+    benchmark.extra_info["cpu_s_median"] = round(statistics.median(cpu), 4)
+    benchmark.extra_info["cpu_s"] = [round(c, 4) for c in cpu]
+    print(f"\n{label}: median {statistics.median(cpu):.3f} CPU s over {len(cpu)} runs")
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -59,22 +88,65 @@ def trained():
 def test_boundary_overseg_greedy_tree_640x480(benchmark, trained):
     model, sample, intr = trained
     cfg = model.config
+    parts: dict[str, list[float]] = {"geometry + cues": [], "boundary map + oversegmentation": [],
+                                     "leaf sums + 5 stages + tree": []}
 
     def run():
+        c0 = time.process_time()
         arrays = frame_arrays(sample, intr, cue_set="rgbd", geometry=cfg.geometry())
+        c1 = time.process_time()
         inputs = frame_inputs(arrays, model.boundary_, cfg.oversegment())
-        levels = model.merger_.levels(inputs)
-        return tree_from_levels(levels, list(range(len(levels))))
+        c2 = time.process_time()
+        tree = tree_of_groups(model.merger_.groups(inputs), inputs.leaves)
+        c3 = time.process_time()
+        for key, value in zip(parts, (c1 - c0, c2 - c1, c3 - c2)):
+            parts[key].append(value)
+        return tree
 
-    tree, _ = benchmark.pedantic(run, rounds=3, iterations=1)
+    tree, _ = _cpu(benchmark, run, rounds=3, label="boundary map + oversegmentation + greedy tree, 640x480")
+    for key, values in parts.items():
+        benchmark.extra_info[f"cpu_s_{key}"] = round(statistics.median(values), 4)
+        print(f"  {key}: {statistics.median(values):.3f} CPU s")
     assert tree.num_nodes > 1000
 
 
 @pytest.fixture(scope="module")
-def stage1_graph(trained):
+def stage_inputs(trained):
     model, sample, intr = trained
     arrays = frame_arrays(sample, intr, cue_set="rgbd", geometry=model.config.geometry())
-    inputs = frame_inputs(arrays, model.boundary_, model.config.oversegment())
+    return model, frame_inputs(arrays, model.boundary_, model.config.oversegment())
+
+
+def _stages_recomputed_from_pixels(model, inputs):
+    """The obvious way: every stage recomputes the features from the pixels of its regions."""
+    labels, n = relabel_sequential(inputs.leaves)
+    out = [labels]
+    for s, threshold in enumerate(model.merger_.thresholds):
+        pairs, x = LeafSums.from_pixels(labels, inputs.data, feature_set="rgbd").features(np.arange(n))
+        p = model.merger_.classifiers_[s].predict_proba(x)[:, 1] if pairs.n_edges else np.zeros(0)
+        history = greedy_merge(n, pairs.edges, p, threshold=threshold, linkage="max")
+        labels, n = relabel_sequential(history.labels()[labels])
+        out.append(labels)
+    return out
+
+
+@pytest.mark.parametrize("how", ["merged-leaf-sums", "recomputed-from-pixels"])
+def test_five_greedy_stages(benchmark, stage_inputs, how):
+    model, inputs = stage_inputs
+    if how == "merged-leaf-sums":
+        def run():
+            inputs._sums.clear()  # the sums are part of the cost
+            return [g[inputs.leaves] for g in model.merger_.groups(inputs)]
+    else:
+        def run():
+            return _stages_recomputed_from_pixels(model, inputs)
+    levels = _cpu(benchmark, run, rounds=3, label=f"five greedy stages ({how})")
+    assert len(levels) == 6 and levels[1].max() < levels[0].max()
+
+
+@pytest.fixture(scope="module")
+def stage1_graph(stage_inputs):
+    _, inputs = stage_inputs
     adj = region_adjacency(inputs.leaves)
     strength = adj.boundary_mean(inputs.data.prob)
     return inputs, adj, strength
@@ -83,42 +155,35 @@ def stage1_graph(trained):
 @pytest.mark.parametrize("loop", ["heap", "rescan"])
 def test_greedy_merge_loop_stage1(benchmark, stage1_graph, loop):
     inputs, adj, strength = stage1_graph
-    if loop == "heap":
-        history = benchmark.pedantic(greedy_merge, (adj.n_regions, adj.edges, strength), rounds=3, iterations=1)
-    else:
-        history = benchmark.pedantic(naive_greedy_merge, (adj.n_regions, adj.edges, strength), rounds=1,
-                                     iterations=1)
+    fn = greedy_merge if loop == "heap" else naive_greedy_merge
+    history = _cpu(benchmark, lambda: fn(adj.n_regions, adj.edges, strength), rounds=3 if loop == "heap" else 1,
+                   label=f"stage-1 merge loop ({loop}, {adj.n_regions} regions)")
     assert len(history.merges) == adj.n_regions - 1
-
-
-THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
 def test_ucm_tree_640x480(benchmark, stage1_graph):
     inputs, _, _ = stage1_graph
-    tree, _ = benchmark.pedantic(ucm_tree, (inputs.data.prob,), kwargs={"thresholds": THRESHOLDS}, rounds=3,
-                                 iterations=1)
+    prob = inputs.data.prob
+    mean_boundary_hierarchy(prob)  # warm-up: higra's first call pays its start-up
+    tree, _ = _cpu(benchmark, lambda: ucm_tree(prob, thresholds=UCM_LEVELS), rounds=3,
+                   label="UCM tree (higra mean-boundary hierarchy + 6 levels)")
     assert tree.num_nodes > 1
 
 
-def test_ucm_tree_skimage_merge_hierarchical(benchmark, stage1_graph):
-    """The obvious alternative: scikit-image's RAG merging on the same superpixels, per threshold."""
+def test_ucm_one_level_skimage_merge_hierarchical(benchmark, stage1_graph):
+    """The obvious alternative: scikit-image's RAG merging on the same superpixels, one level."""
     from skimage import graph as skgraph
 
     inputs, _, _ = stage1_graph
-    prob = inputs.data.prob
+    prob = inputs.data.prob.astype(float)
+    sp = mean_boundary_hierarchy(prob).superpixels
 
     def run():
-        sp = mean_boundary_hierarchy(prob).superpixels
-        levels = []
-        for t in THRESHOLDS:
-            rag = skgraph.rag_boundary(sp, prob.astype(float))
-            levels.append(skgraph.merge_hierarchical(sp, rag, thresh=t, rag_copy=False, in_place_merge=True,
-                                                     merge_func=_merge_boundary, weight_func=_weight_boundary))
-        return levels
+        rag = skgraph.rag_boundary(sp, prob)
+        return skgraph.merge_hierarchical(sp, rag, thresh=UCM_LEVELS[2], rag_copy=False, in_place_merge=True,
+                                          merge_func=_merge_boundary, weight_func=_weight_boundary)
 
-    levels = benchmark.pedantic(run, rounds=1, iterations=1)
-    assert len(levels) == len(THRESHOLDS)
+    _cpu(benchmark, run, rounds=1, label=f"skimage merge_hierarchical, ONE level (x{len(UCM_LEVELS)} for the tree)")
 
 
 def _weight_boundary(graph, src, dst, n):
@@ -137,21 +202,19 @@ def _merge_boundary(graph, src, dst):
 
 @pytest.fixture(scope="module")
 def cub_trees(trained, stage1_graph):
-    """UCM trees of about 200, 800 and 2,000 nodes and the frame's ground truth."""
-    model, sample, _ = trained
+    """UCM trees of about 200, 800 and 2,000 nodes (levels of N/2, N/4, ... regions) and the truth."""
+    _, sample, _ = trained
     inputs, _, _ = stage1_graph
     truth, _ = region_map(sample.annotation.labels, sample.annotation.instances)
     import higra as hg
 
     hierarchy = mean_boundary_hierarchy(inputs.data.prob)
     explorer = hg.HorizontalCutExplorer(hierarchy.tree, hierarchy.altitudes)
-    top = float(np.max(hierarchy.altitudes))
     trees = {}
     for target in (200, 800, 2000):
-        # leaves: the cut with ~60% of the nodes as regions; then 7 coarser UCM levels
-        t0 = float(explorer.horizontal_cut_from_num_regions(int(0.6 * target)).altitude())
-        thresholds = tuple(t0 + (top - t0) * k / 8 for k in range(8))
-        trees[target], _ = ucm_tree(inputs.data.prob, thresholds=thresholds, hierarchy=hierarchy)
+        counts = [target // 2 ** k for k in range(1, 12) if target // 2 ** k >= 2]
+        thresholds = sorted({float(explorer.horizontal_cut_from_num_regions(c).altitude()) for c in counts})
+        trees[target], _ = ucm_tree(inputs.data.prob, thresholds=tuple(thresholds), hierarchy=hierarchy)
     return trees, truth
 
 
@@ -160,8 +223,7 @@ def cub_trees(trained, stage1_graph):
 def test_cub_of_tree(benchmark, cub_trees, size, solver):
     trees, truth = cub_trees
     tree = trees[size]
-    result = benchmark.pedantic(coverage_upper_bound, (tree, truth), kwargs={"solver": solver}, rounds=3,
-                                iterations=1)
+    result = _cpu(benchmark, lambda: coverage_upper_bound(tree, truth, solver=solver), rounds=3,
+                  label=f"CUB {solver}, tree of {tree.num_nodes} nodes")
     benchmark.extra_info["nodes"] = tree.num_nodes
-    print(f"\nCUB {solver}: tree of {tree.num_nodes} nodes, weighted CUB {result.weighted:.3f}")
     assert 0 < result.weighted <= 1

@@ -77,17 +77,30 @@ def _gauss_derivatives(image: np.ndarray, sigma: float) -> tuple[np.ndarray, np.
     return gx, gy
 
 
-def colour_cues(rgb: np.ndarray) -> np.ndarray:
-    """``(H, W, 18)`` oriented Lab gradients (module docstring), float32."""
+def _channels_last(cols: list[np.ndarray]) -> np.ndarray:
+    """``(H, W, F)`` float32 view of the cue planes stored plane by plane, so that
+    ``reshape(-1, F)`` is column-major without a copy (the layout tree prediction reads fastest)."""
+    return np.stack(cols, axis=0).astype(np.float32, copy=False).transpose(1, 2, 0)
+
+
+def _colour_planes(rgb: np.ndarray) -> list[np.ndarray]:
     lab = cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2LAB).astype(np.float32) / 255.0
     cols = []
-    thetas = np.radians(ORIENTATIONS_DEG)
+    half = np.float32(np.sqrt(0.5))
     for c in range(3):
         for s in COLOUR_SCALES:
             gx, gy = _gauss_derivatives(lab[..., c], s)
-            oriented = np.stack([np.abs(np.cos(t) * gx + np.sin(t) * gy) for t in thetas], axis=-1)
-            cols += [oriented.max(axis=-1), oriented.min(axis=-1)]
-    return np.stack(cols, axis=-1).astype(np.float32)
+            # |cos t gx + sin t gy| at t = 0, 45, 90, 135 degrees
+            o0, o90 = np.abs(gx), np.abs(gy)
+            o45, o135 = np.abs(gx + gy) * half, np.abs(gy - gx) * half
+            cols += [np.maximum(np.maximum(o0, o90), np.maximum(o45, o135)),
+                     np.minimum(np.minimum(o0, o90), np.minimum(o45, o135))]
+    return cols
+
+
+def colour_cues(rgb: np.ndarray) -> np.ndarray:
+    """``(H, W, 18)`` oriented Lab gradients (module docstring), float32."""
+    return _channels_last(_colour_planes(rgb))
 
 
 def depth_cues(depth: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -96,6 +109,10 @@ def depth_cues(depth: np.ndarray, normals: np.ndarray) -> np.ndarray:
     ``depth``: ``(H, W)`` metres, NaN = none; ``normals``: ``(H, W, 3)`` unit camera-frame
     normals (NaN = none), e.g. :func:`nyud.baselines.geometry.estimate_normals`.
     """
+    return _channels_last(_depth_planes(depth, normals))
+
+
+def _depth_planes(depth: np.ndarray, normals: np.ndarray) -> list[np.ndarray]:
     depth = np.asarray(depth, dtype=np.float32)
     valid = np.isfinite(depth) & (depth > 0)
     fill = float(np.median(depth[valid])) if valid.any() else 1.0
@@ -124,7 +141,7 @@ def depth_cues(depth: np.ndarray, normals: np.ndarray) -> np.ndarray:
             elif c == 1:
                 dx += gy
         cols += [np.sqrt(mag), np.maximum(dx, 0.0), np.maximum(-dx, 0.0)]
-    return np.stack(cols, axis=-1).astype(np.float32)
+    return cols
 
 
 def local_cues(rgb: np.ndarray, depth: np.ndarray | None, normals: np.ndarray | None, *,
@@ -132,15 +149,15 @@ def local_cues(rgb: np.ndarray, depth: np.ndarray | None, normals: np.ndarray | 
     """Every cue column of ``cue_set`` (:data:`CUE_NAMES`) at every pixel, ``(H, W, F)`` float32."""
     if cue_set not in CUE_SETS:
         raise ValidationError("unknown boundary cue set", field="cue_set", expected=CUE_SETS, got=cue_set)
-    parts = []
+    planes = []
     if cue_set in ("rgb", "rgbd"):
-        parts.append(colour_cues(rgb))
+        planes += _colour_planes(rgb)
     if cue_set in ("depth", "rgbd"):
         if depth is None or normals is None:
             raise ValidationError("depth cues need depth and normals", field="depth", expected="(H, W) depth",
                                   got=None)
-        parts.append(depth_cues(depth, normals))
-    return np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
+        planes += _depth_planes(depth, normals)
+    return _channels_last(planes)
 
 
 def boundary_targets(regions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -222,7 +239,9 @@ class BoundaryClassifier:
 
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
         require_fitted(self, "model_")
-        return self.model_.predict_proba(np.asarray(x, np.float32))[:, 1].astype(np.float32)
+        # column-major float64: scikit-learn's tree predictor reads it about twice as fast as
+        # row-major (measured on 307,200 x 29 cue rows), and converts to float64 anyway
+        return self.model_.predict_proba(np.asfortranarray(x, dtype=np.float64))[:, 1].astype(np.float32)
 
     def predict_map(self, cues: np.ndarray) -> np.ndarray:
         h, w, f = cues.shape

@@ -125,16 +125,27 @@ def greedy_merge(n_regions: int, edges: np.ndarray, strengths: np.ndarray, *,
     blocked = np.zeros(len(edges), bool) if blocked is None else np.asarray(blocked, bool).ravel()
     # adjacency of live nodes: node -> {neighbour: (strength, length, blocked)}
     adj: dict[int, dict[int, tuple[float, float, bool]]] = {i: {} for i in range(n_regions)}
-    for (a, b), s, ln, bl in zip(edges.tolist(), strengths.tolist(), lengths.tolist(), blocked.tolist()):
-        if a == b:
-            continue
-        if b in adj[a]:  # duplicate edge: combine
-            s0, l0, b0 = adj[a][b]
-            s, ln = combine(s0, l0, s, ln)
-            bl = bl or b0
-        adj[a][b] = adj[b][a] = (s, ln, bl)
-    heap = [(s, min(a, b), max(a, b)) for a, nb in adj.items() for b, (s, _, bl) in nb.items()
-            if a < b and not bl]
+    lo, hi = np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])
+    proper = lo != hi
+    key = lo[proper] * max(n_regions, 1) + hi[proper]
+    if np.unique(key).size == key.size:  # the usual case: each pair once (no combining needed)
+        rows = zip(lo[proper].tolist(), hi[proper].tolist(), strengths[proper].tolist(),
+                   lengths[proper].tolist(), blocked[proper].tolist())
+        for a, b, s, ln, bl in rows:
+            adj[a][b] = adj[b][a] = (s, ln, bl)
+        free = proper & ~blocked
+        heap = list(zip(strengths[free].tolist(), lo[free].tolist(), hi[free].tolist()))
+    else:
+        for (a, b), s, ln, bl in zip(edges.tolist(), strengths.tolist(), lengths.tolist(), blocked.tolist()):
+            if a == b:
+                continue
+            if b in adj[a]:  # duplicate edge: combine
+                s0, l0, b0 = adj[a][b]
+                s, ln = combine(s0, l0, s, ln)
+                bl = bl or b0
+            adj[a][b] = adj[b][a] = (s, ln, bl)
+        heap = [(s, min(a, b), max(a, b)) for a, nb in adj.items() for b, (s, _, bl) in nb.items()
+                if a < b and not bl]
     heapq.heapify(heap)
     merges: list[tuple[int, int]] = []
     scores: list[float] = []
