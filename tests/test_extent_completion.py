@@ -45,6 +45,42 @@ def test_augmentation_writes_every_voxel_met_or_only_unknown_ones():
     assert weight[4, 4, 5] == 3.0 and tsdf[4, 4, 4] == 1.0  # inputs untouched
 
 
+def _augment_one_line_at_a_time(tsdf, weight, surface, normals, trunc_voxels, unknown_only):
+    """The obvious loop: one skimage ``line_nd`` per surface voxel and side, later writes win."""
+    from skimage.draw import line_nd
+
+    out_t, out_w = tsdf.astype(float).copy(), weight.astype(float).copy()
+    for s, n in zip(surface, normals):
+        for sign in (1.0, -1.0):
+            coords = np.stack(line_nd(s, s + sign * trunc_voxels * n, endpoint=True), axis=1)
+            coords = coords[np.all((coords >= 0) & (coords < tsdf.shape), axis=1)]
+            for c in coords:
+                c = tuple(c)
+                if unknown_only and weight[c] != 0:
+                    continue
+                out_t[c] = np.clip(np.dot(np.array(c) - s, n) / trunc_voxels, -1, 1)
+                out_w[c] = 1.0
+    return out_t, out_w
+
+
+@pytest.mark.parametrize("unknown_only", [False, True])
+def test_vectorised_augmentation_equals_one_bresenham_line_at_a_time(unknown_only):
+    rng = np.random.default_rng(7)
+    tsdf = rng.uniform(-1, 1, (12, 12, 12))
+    weight = (rng.random((12, 12, 12)) < 0.3) * 2.0
+    # crowded surfaces (lines overlap and leave the volume), axis-aligned and oblique normals,
+    # and voxel coordinates on .5 (skimage's round-half special case)
+    surface = np.concatenate([rng.uniform(0, 11, (40, 3)), np.array([[2.5, 3.0, 4.5], [0.0, 0.0, 0.0]])])
+    normals = rng.normal(size=(42, 3))
+    normals[:5] = [[0, 0, 1], [1, 0, 0], [0, -1, 0], [0.6, 0.8, 0], [0, 0, -1]]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    for trunc in (1, 3):
+        want = _augment_one_line_at_a_time(tsdf, weight, surface, normals, trunc, unknown_only)
+        got = augment_volume(tsdf, weight, surface, normals, trunc_voxels=trunc, unknown_only=unknown_only)
+        np.testing.assert_array_equal(got[1], want[1])
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
+
+
 # ------------------------------------------------------------------ scene boundary (section 8.3.6)
 def test_floor_plan_projection_and_completion_of_a_hidden_room_corner():
     """A 3 x 3 m room seen with one corner unknown: the CCRF closes the walls."""

@@ -306,3 +306,33 @@ def test_end_to_end_extent_scoring(synth_out, tmp_path):
     # the 4-connected erosion by one step misses exactly the inner boundary pixels: at w = 1
     # (the boundary pixels of both sides) that is about half of the band
     assert 0.3 < eroded1[1] < 0.7
+
+
+# -- whole-scene fusion and augmentation (`nyud fuse`, sections 8.1, 8.3.6-8.4) ---------------
+
+def test_fuse_a_scene_with_true_and_tracked_poses_and_augment_it(synth_out, tmp_path, capsys):
+    from nyud.cli import main
+
+    scene = json.loads((synth_out / "scenes.json").read_text())["scenes"][0]["id"]
+    out = tmp_path / "fused"
+    assert main(["fuse", str(synth_out), scene, "-o", str(out), "--voxel", "0.08", "--augment"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    fused, augmented = report["fused"], report["augmented"]
+    # the fused surface lies on the true surfaces (within a fraction of a voxel), and the
+    # completed boundary and planes reach more of the true floor, walls and ceiling
+    assert fused["accuracy_median"] < 0.02
+    assert augmented["structure_coverage"] > 1.3 * fused["structure_coverage"] > 0
+    assert augmented["floor_plan_iou"] > 0.5 and augmented["boundary_voxels"] > 0
+    with np.load(out / "volume.npz", allow_pickle=False) as v:
+        assert set(np.unique(v["states"])) <= {-1, 0, 1} and (v["states"] == 1).any()
+    for name in ("mesh.ply", "augmented.ply"):
+        assert (out / name).stat().st_size > 1000
+    # ICP tracking from the first true pose drifts, but little over a short sweep
+    icp = tmp_path / "icp"
+    assert main(["fuse", str(synth_out), scene, "-o", str(icp), "--voxel", "0.08", "--poses", "icp"]) == 0
+    drift = json.loads((icp / "report.json").read_text())["pose_error"]
+    assert 0 < drift["max_position_m"] < 0.05 and drift["max_rotation_deg"] < 2.0
+    # a scene that is not there: one message, exit 2, nothing written
+    capsys.readouterr()
+    assert main(["fuse", str(synth_out), "no_such_scene", "-o", str(tmp_path / "x")]) == 2
+    assert "no_such_scene" in capsys.readouterr().err and not (tmp_path / "x").exists()

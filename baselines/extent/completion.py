@@ -209,9 +209,9 @@ class PlaneExtent:
 
 
 def extend_plane(points_xy: np.ndarray, height: float, states: np.ndarray, room: np.ndarray,
-                 config: CompletionConfig) -> PlaneExtent:
-    """Section 8.3.7 for one horizontal plane (module docstring, step 4)."""
-    step = VOXEL_SIZE
+                 config: CompletionConfig, *, step: float = VOXEL_SIZE) -> PlaneExtent:
+    """Section 8.3.7 for one horizontal plane (module docstring, step 4); ``step`` is the
+    volume's cell size (the plane image samples it at that spacing)."""
     centre = points_xy.mean(axis=0)
     axes = np.linalg.svd(points_xy - centre, full_matrices=False)[2]
     rel = (points_xy - centre) @ axes.T
@@ -248,29 +248,66 @@ def augment_volume(tsdf: np.ndarray, weight: np.ndarray, surface_voxels: np.ndar
     """Write completed surfaces into a TSDF (section 8.4) along Bresenham lines.
 
     For every surface voxel ``s`` with unit normal ``n``, the voxels on the line from ``s`` to
-    ``s +- trunc_voxels n`` (:func:`skimage.draw.line_nd`) get the signed distance to the
-    surface in units of the truncation (positive on the normal's side) and weight 1. The thesis
-    updates every voxel it meets; ``unknown_only`` writes only voxels never observed (weight 0),
-    our variant that never overwrites a measurement. Returns new arrays (inputs unchanged).
+    ``s +- trunc_voxels n`` (the voxels :func:`skimage.draw.line_nd` draws, ``endpoint=True``)
+    get the signed distance to the surface in units of the truncation (positive on the normal's
+    side) and weight 1; where lines meet, the later surface (then the ``-n`` line) wins. The
+    thesis updates every voxel it meets; ``unknown_only`` writes only voxels never observed
+    (weight 0), our variant that never overwrites a measurement. Returns new arrays (inputs
+    unchanged). All lines are drawn at once (:func:`_line_voxels`), not one by one.
     """
-    from skimage.draw import line_nd
-
     out_t, out_w = np.array(tsdf, dtype=np.float64, copy=True), np.array(weight, dtype=np.float64, copy=True)
+    s = np.asarray(surface_voxels, float).reshape(-1, 3)
+    n = np.asarray(normals, float).reshape(-1, 3)
+    if len(s) == 0:
+        return out_t, out_w
+    # line k = 2 * surface + (0 for +n, 1 for -n): the loop order the write order follows
+    starts = np.repeat(s, 2, axis=0)
+    ends = starts + np.tile([[1.0], [-1.0]], (len(s), 1)) * trunc_voxels * np.repeat(n, 2, axis=0)
+    line, coords = _line_voxels(starts, ends)
     shape = np.array(out_t.shape)
-    for s, n in zip(np.asarray(surface_voxels, float), np.asarray(normals, float)):
-        for sign in (1.0, -1.0):
-            end = s + sign * trunc_voxels * n
-            coords = np.stack(line_nd(s, end, endpoint=True), axis=1)
-            coords = coords[np.all((coords >= 0) & (coords < shape), axis=1)]
-            if len(coords) == 0:
-                continue
-            dist = (coords - s) @ n / trunc_voxels  # signed, in units of the truncation
-            idx = tuple(coords.T)
-            write = np.ones(len(coords), bool) if not unknown_only else (weight[idx] == 0)
-            sel = tuple(c[write] for c in coords.T)
-            out_t[sel] = np.clip(dist[write], -1.0, 1.0)
-            out_w[sel] = 1.0
+    ok = np.all((coords >= 0) & (coords < shape), axis=1)
+    line, coords = line[ok], coords[ok]
+    dist = np.einsum("ij,ij->i", coords - starts[line], np.repeat(n, 2, axis=0)[line]) / trunc_voxels
+    if unknown_only:
+        keep = weight[tuple(coords.T)] == 0
+        line, coords, dist = line[keep], coords[keep], dist[keep]
+    flat = np.ravel_multi_index(tuple(coords.T), out_t.shape)
+    # the last write to each voxel wins: unique over the reversed order keeps the last occurrence
+    last = len(flat) - 1 - np.unique(flat[::-1], return_index=True)[1]
+    out_t.reshape(-1)[flat[last]] = np.clip(dist[last], -1.0, 1.0)
+    out_w.reshape(-1)[flat[last]] = 1.0
     return out_t, out_w
+
+
+def _line_voxels(starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The voxels of ``skimage.draw.line_nd(start, end, endpoint=True)`` for many lines at once:
+    ``(line index, (M, 3) int coordinates)`` in line order, then along each line.
+
+    line_nd takes ``ceil(max |end - start|) + 1`` evenly spaced points (``np.linspace``) and
+    rounds them, with floor instead of round-half-even when a coordinate starts on ``.5`` and
+    steps by exactly 1 (its ``_round_safe``); the same arithmetic, vectorised per point count.
+    """
+    count = np.ceil(np.abs(ends - starts).max(axis=1)).astype(np.int64) + 1
+    lines, blocks = [], []
+    for num in np.unique(count):
+        idx = np.flatnonzero(count == num)
+        a, b = starts[idx], ends[idx]
+        if num > 1:
+            t = np.arange(num, dtype=np.float64)[None, :, None]
+            pts = a[:, None, :] + t * ((b - a) / (num - 1))[:, None, :]
+            pts[:, -1, :] = b
+        else:
+            pts = a[:, None, :]
+        rounded = np.round(pts)
+        if num > 1:
+            half_start = (pts[:, 0, :] % 1 == 0.5) & (pts[:, 1, :] - pts[:, 0, :] == 1)
+            rounded = np.where(half_start[:, None, :], np.floor(pts), rounded)
+        lines.append(np.repeat(idx, num))
+        blocks.append(rounded.reshape(-1, 3).astype(np.int64))
+    line = np.concatenate(lines)
+    coords = np.concatenate(blocks)
+    order = np.argsort(line, kind="stable")
+    return line[order], coords[order]
 
 
 # ------------------------------------------------------------------------ the whole frame

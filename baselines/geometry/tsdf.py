@@ -108,7 +108,7 @@ class TSDFVolume:
         n = self.spec.resolution
         values = np.stack([np.asarray(tsdf, np.float64).reshape(n ** 3),
                            np.asarray(weight, np.float64).reshape(n ** 3)], axis=1)
-        self._volume.inject_volume_tsdf(values)
+        self._volume.inject_volume_tsdf(self._o3d.utility.Vector2dVector(values))
 
     def mesh(self):
         """The zero level set by marching cubes (an open3d ``TriangleMesh``)."""
