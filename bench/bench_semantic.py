@@ -3,8 +3,9 @@
 - descriptors + sparse coding + eq. 4.3 superpixel aggregation on a 640x480 frame, RGBD-SIFT
   (target <= 1 s), against the obvious per-patch Python loop (one SIFT call, one sparse code and
   one superpixel update per grid point); S_RGBD superpixels and Depth-SPIN timed apart;
-- alpha-expansion with 13 labels at 640x480 (target <= 2 s): the "None" variant against
-  PyMaxflow's ``aexpansion_grid`` (the one case it can solve), and the RGB-edges variant;
+- alpha-expansion with 13 labels at 640x480 (target <= 2 s): the "None" variant with the grid
+  builder against the same moves built from the edge list (fresh graph per move) and PyMaxflow's
+  ``aexpansion_grid`` (the one case it can solve), and the RGB-edges variant;
 - peak memory of training (target <= 2 GB) on what fits here: see ``test_training_peak_memory``.
 
 The frame is the real NYU Depth V2 frame of ``shared/anchors/nyu/rcnn-depth-demo-data`` (425x560,
@@ -132,7 +133,19 @@ def test_alpha_expansion_13_labels_none_640x480(benchmark, frame):
     energy = PottsEnergy.on_grid(_crf_unary(frame), 1.0)
     result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=2, iterations=1)
     assert result.status == "converged" and all(np.diff(result.trace) <= 1e-9)
-    print(f"\n  None: {result.iterations} cycles, energy {result.trace[0]:.1f} -> {result.energy:.1f}")
+    print(f"\n  None: {result.iterations} cycles, {result.info}, energy {result.trace[0]:.1f} -> {result.energy:.1f}")
+
+
+def test_alpha_expansion_13_labels_none_graph_builder_640x480(benchmark, frame):
+    """The obvious implementation: the same moves built from the edge list with a fresh graph per
+    move (edges permuted so the energy is not detected as a grid)."""
+    energy = PottsEnergy.on_grid(_crf_unary(frame), 1.0)
+    perm = np.random.default_rng(0).permutation(len(energy.edges))
+    plain = PottsEnergy(unary=energy.unary, edges=energy.edges[perm], weights=energy.weights[perm],
+                        shape=energy.shape)
+    result = benchmark.pedantic(alpha_expansion, args=(plain,), rounds=1, iterations=1)
+    assert result.info["builder"] == "graph" and result.status == "converged"
+    print(f"\n  graph builder: {result.iterations} cycles, {result.info}, energy {result.energy:.1f}")
 
 
 def test_aexpansion_grid_13_labels_none_640x480(benchmark, frame):
@@ -152,7 +165,7 @@ def test_alpha_expansion_13_labels_rgb_edges_640x480(benchmark, frame):
     energy = PottsEnergy.on_grid(unary, weights)
     result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=1, iterations=1)
     assert all(np.diff(result.trace) <= 1e-9)
-    print(f"\n  RGB edges: {result.iterations} cycles, status {result.status}")
+    print(f"\n  RGB edges: {result.iterations} cycles, status {result.status}, {result.info}")
 
 
 _TRAIN = textwrap.dedent('''

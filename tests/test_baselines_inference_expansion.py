@@ -11,7 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from maxflow.fastmin import aexpansion_grid
 
-from nyud.baselines.inference.expansion import alpha_expansion, expansion_move
+from nyud.baselines.inference.expansion import (
+    GridExpansion,
+    alpha_expansion,
+    expansion_move,
+    grid_connectivity,
+)
 from nyud.baselines.inference.potts import PottsEnergy, grid_edges, grid_offset_of_edges, grid_pairs
 
 
@@ -91,6 +96,51 @@ def test_one_move_is_the_best_move(seed, alpha):
     moved = expansion_move(energy, labels, alpha)
     assert set(np.flatnonzero(moved != labels)) <= set(np.flatnonzero(moved == alpha))
     assert energy.energy(moved) == pytest.approx(brute_force_move(energy, labels, alpha), abs=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), alpha=st.integers(0, 2), connectivity=st.sampled_from([4, 8]))
+def test_grid_move_is_the_best_move(seed, alpha, connectivity):
+    # the grid builder (every pixel a node, reused graph) finds the optimal move too
+    rng = np.random.default_rng(seed)
+    energy = tiny_grid(seed, 2, 4, 3, connectivity)
+    grid = GridExpansion(energy, connectivity)
+    assert grid_connectivity(energy) == connectivity
+    for _ in range(2):  # the second move reuses (resets) the same maxflow graph
+        labels = rng.integers(0, 3, (2, 4))
+        moved = grid.move(labels, alpha)
+        assert set(np.flatnonzero(moved != labels)) <= set(np.flatnonzero(moved == alpha))
+        assert grid.energy(moved) == pytest.approx(energy.energy(moved), abs=1e-9)
+        assert energy.energy(moved) == pytest.approx(brute_force_move(energy, labels.ravel(), alpha), abs=1e-9)
+
+
+def test_grid_and_graph_builders_agree():
+    # the same grid energy solved through the grid builder and as a plain graph (edges permuted,
+    # so it is not detected as a grid) reaches the same energy
+    rng = np.random.default_rng(7)
+    for connectivity in (4, 8):
+        unary = rng.uniform(0, 4, (9, 11, 4))
+        n_edges = len(grid_edges((9, 11), connectivity=connectivity))
+        energy = PottsEnergy.on_grid(unary, rng.uniform(0, 2, n_edges), connectivity=connectivity)
+        perm = rng.permutation(n_edges)
+        plain = PottsEnergy(unary=energy.unary, edges=energy.edges[perm], weights=energy.weights[perm],
+                            shape=energy.shape)
+        assert grid_connectivity(plain) is None
+        fast, slow = alpha_expansion(energy), alpha_expansion(plain)
+        assert fast.info["builder"] == "grid" and slow.info["builder"] == "graph"
+        assert fast.status == slow.status == "converged"
+        assert fast.energy == pytest.approx(slow.energy, rel=1e-12)
+        assert np.array_equal(fast.labels, slow.labels)
+
+
+def test_skipped_moves_cannot_improve():
+    # after convergence every expansion of every label (brute-force best move) is no better,
+    # although the solver skipped the moves it proved useless
+    energy = tiny_grid(11, 3, 3, 4, 4)
+    result = alpha_expansion(energy, max_cycles=20)
+    assert result.status == "converged" and result.info["skipped"] > 0
+    for alpha in range(4):
+        assert brute_force_move(energy, result.labels.ravel(), alpha) >= result.energy - 1e-9
 
 
 def test_energy_never_rises_and_inputs_untouched():

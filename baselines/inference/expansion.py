@@ -13,9 +13,26 @@ the move's pairwise table is ``E00 = w[p != q]``, ``E01 = w[p != a]``, ``E10 = w
 capacity of the directed arc ``i -> j`` (cut when ``i`` is on the source side, ``j`` on the sink
 side) and the linear parts join the unary differences ``U[n, a] - U[n, y_n]`` on the terminal
 arcs. The minimum cut gives the best move exactly; a move is kept only if it lowers the energy
-(evaluated directly with :meth:`PottsEnergy.energy`), so the energy never rises. Cycles over
-all labels repeat until one changes nothing (``status="converged"``) or ``max_cycles`` is
-reached (``"iteration_limit"``).
+(evaluated directly), so the energy never rises.
+
+Two builders of the same move:
+
+- :func:`expansion_move`, any graph: variables that cannot switch are pruned (see there) and the
+  rest are added with ``add_edges`` from the energy's edge list;
+- :class:`GridExpansion`, energies made by :meth:`PottsEnergy.on_grid` (detected from the edge
+  list): every pixel is a node and the arcs of each neighbour offset are added by one
+  ``add_grid_edges`` call from ``(H, W)`` weight arrays (PyMaxflow's C++ loop over the grid),
+  with the per-offset weights, the unary table (label-major) and the edge reach computed once
+  per solve instead of once per move. Profile at 640x480, 13 labels, η = 1 (CPU s per move):
+  index-list build 0.12 (NumPy gathers 0.07, ``add_edges`` 0.06) vs grid build 0.05, max-flow
+  0.01; with η0 = 100 edges the max-flow itself takes 0.2-0.8 s per move.
+
+Moves that cannot change anything are skipped (exact): a label whose last move (kept or not)
+came after the last change of the labelling (an optimal expansion of ``a`` leaves a labelling
+from which no expansion of ``a`` improves: its reachable set is a subset of the one just
+searched), and a label no variable can take (every variable fails the reach test). Cycles over
+the labels repeat until a cycle changes nothing (``status="converged"``: no expansion of any
+label lowers the energy) or ``max_cycles`` is reached (``"iteration_limit"``).
 
 The graph is rebuilt for each move: the arcs' capacities depend on the current labels and
 PyMaxflow cannot change an existing arc's capacity, so its tree reuse (which only allows new
@@ -30,7 +47,7 @@ from collections.abc import Sequence
 import maxflow
 import numpy as np
 
-from nyud.baselines.inference.potts import PottsEnergy
+from nyud.baselines.inference.potts import GRID_OFFSETS, PottsEnergy, grid_edges
 from nyud.baselines.inference.result import SolveResult
 
 
@@ -92,6 +109,99 @@ def expansion_move(energy: PottsEnergy, labels: np.ndarray, alpha: int) -> np.nd
     return out
 
 
+def _slices(shape: tuple[int, int], offset: tuple[int, int]) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
+    """``(first, second)``: the grid slices at both ends of the edges of one neighbour offset
+    (as :func:`nyud.baselines.inference.potts.grid_pairs`)."""
+    h, w = shape
+    dr, dc = offset
+    r1, c0, c1 = h - dr, max(0, -dc), w - max(0, dc)
+    return (slice(0, r1), slice(c0, c1)), (slice(dr, r1 + dr), slice(c0 + dc, c1 + dc))
+
+
+def grid_connectivity(energy: PottsEnergy) -> int | None:
+    """4 or 8 if ``energy``'s edges are exactly :func:`~.potts.grid_edges` of its 2-D shape (as
+    :meth:`PottsEnergy.on_grid` builds them), else None."""
+    if len(energy.shape) != 2:
+        return None
+    h, w = energy.shape
+    for connectivity, offsets in GRID_OFFSETS.items():
+        count = sum((h - dr) * (w - abs(dc)) for dr, dc in offsets)
+        if count == len(energy.edges) and np.array_equal(energy.edges, grid_edges((h, w), connectivity=connectivity)):
+            return connectivity
+    return None
+
+
+class GridExpansion:
+    """Expansion moves and energies of a grid energy on ``(H, W)`` arrays (module docstring).
+
+    Built once per solve and reused by every move: the per-offset ``(H - dr, W - |dc|)`` weight
+    arrays (views of the energy's weights), the unary table as ``(L, H, W)``, each pixel's reach
+    (total weight of its edges), the edge end points and one ``maxflow.Graph`` that each move
+    :meth:`~maxflow.GraphFloat.reset` s and refills (a fresh graph per move spends most of its
+    build time in first-touch page faults of its ~50 MB of arcs at 640x480). :meth:`move` returns
+    the same optimal move as :func:`expansion_move` (up to ties between equal-energy moves).
+    """
+
+    def __init__(self, energy: PottsEnergy, connectivity: int) -> None:
+        h, w = energy.shape
+        self.shape = (h, w)
+        self.offsets = GRID_OFFSETS[connectivity]
+        self.slices = [_slices((h, w), o) for o in self.offsets]
+        self.blocks, self.weights, start = [], [], 0
+        for dr, dc in self.offsets:  # grid_edges lists the edges grouped by offset, row-major
+            n = (h - dr) * (w - abs(dc))
+            self.blocks.append((start, start + n, (h - dr, w - abs(dc))))
+            self.weights.append(energy.weights[start:start + n].reshape(h - dr, w - abs(dc)))
+            start += n
+        self.unary = np.ascontiguousarray(energy.unary.T).reshape(energy.n_labels, h, w)
+        self.reach = np.zeros((h, w))
+        for (a, b), wk in zip(self.slices, self.weights):
+            self.reach[a] += wk
+            self.reach[b] += wk
+        self.first = np.ascontiguousarray(energy.edges[:, 0], dtype=np.int32)
+        self.second = np.ascontiguousarray(energy.edges[:, 1], dtype=np.int32)
+        self.no_reverse = np.zeros(len(energy.edges))
+        self.graph = maxflow.Graph[float](h * w, len(energy.edges))
+
+    def current(self, labels: np.ndarray) -> np.ndarray:
+        """``(H, W)`` unary cost of each pixel's label."""
+        return np.take_along_axis(self.unary, labels[None], axis=0)[0]
+
+    def energy(self, labels: np.ndarray) -> float:
+        """Eq. 4.1 evaluated directly on the grid (same value as :meth:`PottsEnergy.energy`)."""
+        value = float(self.current(labels).sum())
+        for (a, b), wk in zip(self.slices, self.weights):
+            value += float(wk[labels[a] != labels[b]].sum())
+        return value
+
+    def can_take(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
+        """Whether any pixel passes the reach test for ``alpha`` (else the move changes nothing)."""
+        return bool(np.any((labels != alpha) & (self.unary[alpha] - current <= self.reach)))
+
+    def move(self, labels: np.ndarray, alpha: int, current: np.ndarray | None = None) -> np.ndarray:
+        """The optimal expansion of ``alpha`` from ``(H, W)`` ``labels`` (a new array)."""
+        current = self.current(labels) if current is None else current
+        d = self.unary[alpha] - current  # cost(x = 1) - cost(x = 0), pairs' linear parts added below
+        other = labels != alpha
+        arc = np.empty(len(self.first))
+        for (a, b), wk, (lo, hi, block) in zip(self.slices, self.weights, self.blocks):
+            e00 = wk * (labels[a] != labels[b])
+            e01 = wk * other[a]
+            e10 = wk * other[b]
+            d[a] += e10 - e00
+            d[b] -= e10
+            # >= 0 by the triangle inequality; clip rounding
+            np.maximum(e01 + e10 - e00, 0.0, out=arc[lo:hi].reshape(block))
+        graph = self.graph
+        graph.reset()
+        nodes = graph.add_grid_nodes(self.shape)
+        graph.add_edges(self.first, self.second, arc, self.no_reverse)  # arc i -> j only
+        # source capacity paid on the sink side (x = 1), sink capacity on the source side (x = 0)
+        graph.add_grid_tedges(nodes, np.maximum(d, 0.0), np.maximum(-d, 0.0))
+        graph.maxflow()
+        return np.where(graph.get_grid_segments(nodes), alpha, labels)
+
+
 def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_cycles: int = 20,
                     order: Sequence[int] | None = None) -> SolveResult:
     """Minimise a Potts energy by alpha-expansion (module docstring).
@@ -99,7 +209,8 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
     Parameters
     ----------
     energy
-        The problem (``(N, L)`` or grid unaries, per-edge Potts weights).
+        The problem (``(N, L)`` or grid unaries, per-edge Potts weights). Grid energies
+        (:func:`grid_connectivity`) use :class:`GridExpansion`, others :func:`expansion_move`.
     init
         Initial labelling in ``energy.shape`` (not modified); default the per-variable argmin of
         the unaries (as ``aexpansion_grid``).
@@ -113,7 +224,8 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
     SolveResult
         ``labels`` (``energy.shape``, int64), ``energy`` (direct evaluation), ``bound = -inf``,
         ``status`` ``"converged"`` or ``"iteration_limit"``, ``iterations`` (cycles), ``trace``
-        (initial energy, then the energy after every move: never rises).
+        (initial energy, then the energy after every move made; skipped moves add nothing: never
+        rises), ``info`` (``moves`` made, ``skipped`` moves, ``builder`` "grid" or "graph").
     """
     start = time.perf_counter()
     labels = (np.argmin(energy.unary, axis=1).astype(np.int64) if init is None
@@ -121,24 +233,47 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
     order = tuple(range(energy.n_labels)) if order is None else tuple(int(a) for a in order)
     if any(a < 0 or a >= energy.n_labels for a in order):
         raise ValueError(f"order must list labels 0..{energy.n_labels - 1}")
-    current = energy.energy(labels)
+    connectivity = grid_connectivity(energy) if len(energy.edges) else None
+    if connectivity is not None:
+        grid = GridExpansion(energy, connectivity)
+        labels = labels.reshape(energy.shape)
+        value, move = grid.energy, grid.move
+    else:
+        grid = None
+        value, move = energy.energy, (lambda y, a, _current=None: expansion_move(energy, y, a))
+    current = value(labels)
     trace = [current]
-    status, cycles = "iteration_limit", 0
+    status, cycles, moves, skipped = "iteration_limit", 0, 0, 0
     if not len(energy.edges):  # no pairwise terms: the argmin is exact
         if init is None:
             status = "optimal"
         max_cycles = max_cycles if init is not None else 0
+    step, last_change, last_tried = 0, -1, {}
+    unary_now = grid.current(labels) if grid is not None else None
     for cycle in range(1, max_cycles + 1):
         cycles = cycle
         changed = False
         for alpha in order:
-            candidate = expansion_move(energy, labels, alpha)
-            value = energy.energy(candidate)
-            if value < current:
-                labels, current, changed = candidate, value, True
+            step += 1
+            # nothing changed since alpha's last move, or no variable can take alpha: skip (exact)
+            if last_tried.get(alpha, -2) >= last_change or (grid is not None
+                                                         and not grid.can_take(labels, alpha, unary_now)):
+                last_tried[alpha] = step
+                skipped += 1
+                continue
+            candidate = move(labels, alpha, unary_now)
+            moves += 1
+            # an unchanged labelling needs no evaluation (most moves of the last cycles)
+            new = current if np.array_equal(candidate, labels) else value(candidate)
+            if new < current:
+                labels, current, changed, last_change = candidate, new, True, step
+                if grid is not None:
+                    unary_now = grid.current(labels)
+            last_tried[alpha] = step
             trace.append(current)
         if not changed:
             status = "converged"
             break
+    info = {"moves": moves, "skipped": skipped, "builder": "graph" if grid is None else "grid"}
     return SolveResult(labels=labels.reshape(energy.shape), energy=current, bound=float("-inf"), status=status,
-                       iterations=cycles, seconds=time.perf_counter() - start, trace=tuple(trace))
+                       iterations=cycles, seconds=time.perf_counter() - start, trace=tuple(trace), info=info)
