@@ -46,7 +46,7 @@ import numpy as np
 
 #: largest objective coefficient after CP-SAT's integer scaling
 OBJECTIVE_SCALE = float(1 << 40)
-SOLVERS = ("cp-sat", "scip")
+SOLVERS = ("cp-sat", "highs", "scip")
 
 
 @dataclass(frozen=True)
@@ -185,8 +185,10 @@ def solve_cut_program(program: CutProgram, *, solver: str = "cp-sat", time_limit
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     t0 = time.perf_counter()
-    run = _solve_cp_sat if solver == "cp-sat" else _solve_scip
-    selected, classes, bound, status = run(program, time_limit, workers)
+    if solver == "cp-sat":
+        selected, classes, bound, status = _solve_cp_sat(program, time_limit, workers)
+    else:
+        selected, classes, bound, status = _solve_mip(program, solver, time_limit)
     objective = program.objective(selected, classes if program.class_score is not None else None)
     return CutSolution(selected, classes, objective, bound, status, solver, time.perf_counter() - t0)
 
@@ -294,80 +296,167 @@ def _solve_cp_sat(program: CutProgram, time_limit, workers):
     return selected, classes, float(bound), "optimal" if status == cp_model.OPTIMAL else "feasible"
 
 
-def _solve_scip(program: CutProgram, time_limit, workers):
-    from ortools.linear_solver import pywraplp
+@dataclass(frozen=True)
+class SparseForm:
+    """The cut program as arrays: ``max c·v  s.t.  lower ≤ A v ≤ upper,  0 ≤ v ≤ 1``.
 
-    solver = pywraplp.Solver.CreateSolver("SCIP")
-    if solver is None:  # pragma: no cover - SCIP ships with the ortools wheels
-        raise RuntimeError("OR-Tools was built without SCIP")
+    ``integer`` marks the variables that must be binary: ``a`` (and ``x`` with classes). The
+    others (``p``, ``o``, ``o∅``, the cumulative ``S``) are left continuous: once ``a`` is binary,
+    every optimal ``p_ij`` is ``min(a_i, a_j)`` (positive score) or ``max(0, a_i + a_j − 1)``
+    (negative), and the ``o`` of one ground-truth region may only spread its unit over selected
+    regions tied for the best overlap, which share one coefficient; so the optimum is that of
+    the binary program (and the returned objective is recomputed from ``a`` anyway).
+    """
+
+    objective: np.ndarray
+    matrix: object  # scipy.sparse.csr_matrix
+    lower: np.ndarray
+    upper: np.ndarray
+    integer: np.ndarray
+    num_classes: int
+
+
+class _Rows:
+    """Accumulates sparse constraint rows (COO triplets) block by block."""
+
+    def __init__(self) -> None:
+        self.rows, self.cols, self.vals, self.lower, self.upper = [], [], [], [], []
+        self.count = 0
+
+    def add(self, row, col, val, lower, upper) -> None:
+        upper = np.asarray(upper, dtype=np.float64).ravel()
+        self.rows.append(np.asarray(row, dtype=np.int64) + self.count)
+        self.cols.append(np.asarray(col, dtype=np.int64))
+        self.vals.append(np.asarray(val, dtype=np.float64))
+        self.lower.append(np.broadcast_to(np.asarray(lower, dtype=np.float64), upper.shape))
+        self.upper.append(upper)
+        self.count += upper.size
+
+
+def sparse_form(program: CutProgram) -> SparseForm:
+    """Build the program's rows with array operations (no per-term Python objects).
+
+    Variable layout: ``a`` (R) | ``x`` (R·K, with classes) | ``p`` (one per edge with a non-zero
+    score) | per ground-truth region ``g``: ``o_g`` (its candidates by decreasing overlap),
+    ``o_g∅`` (incomplete cuts), ``S_g`` (cumulative sums of ``o_g``).
+    """
+    from scipy import sparse
+
     n = program.num_nodes
-    a = [solver.BoolVar(f"a{i}") for i in range(n)]
-    objective = solver.Objective()
-    for i, s in enumerate(program.node_score):
-        objective.SetCoefficient(a[i], float(s))
-    for path in program.paths:
-        expr = solver.Sum([a[i] for i in path])
-        solver.Add(expr == 1 if program.complete else expr <= 1)
-    x = None
-    if program.class_score is not None:
+    rows = _Rows()
+    objective = [np.asarray(program.node_score, dtype=np.float64)]
+    integer = [np.ones(n, dtype=bool)]
+    nvar = n
+
+    def new(count: int, coef, binary: bool = False) -> np.ndarray:
+        nonlocal nvar
+        idx = nvar + np.arange(count)
+        nvar += count
+        objective.append(np.broadcast_to(np.asarray(coef, dtype=np.float64), (count,)))
+        integer.append(np.full(count, binary))
+        return idx
+
+    # eq. 5.11 (or at most one): one row per leaf-to-root path
+    lengths = np.array([len(p) for p in program.paths], dtype=np.int64)
+    n_paths = lengths.size
+    rows.add(np.repeat(np.arange(n_paths), lengths),
+             np.concatenate(program.paths) if n_paths else np.zeros(0, np.int64), np.ones(lengths.sum()),
+             1.0 if program.complete else -np.inf, np.ones(n_paths))
+    k = 0
+    if program.class_score is not None:  # eqs. 5.8-5.10: Σ_k x_ik = a_i
         k = program.class_score.shape[1]
-        x = [[solver.BoolVar(f"x{i}_{c}") for c in range(k)] for i in range(n)]
-        for i in range(n):
-            solver.Add(solver.Sum(x[i]) == a[i])
-            for c in range(k):
-                objective.SetCoefficient(x[i][c], float(program.class_score[i, c]))
-    if program.edges is not None:
-        for e, (i, j) in enumerate(np.asarray(program.edges).tolist()):
-            s = float(program.edge_score[e])
-            if s == 0:
-                continue
-            p = solver.BoolVar(f"p{e}")
-            if s > 0:
-                solver.Add(p <= a[i])
-                solver.Add(p <= a[j])
-            else:
-                solver.Add(a[i] + a[j] - p <= 1)
-            objective.SetCoefficient(p, s)
+        x = new(n * k, np.asarray(program.class_score, dtype=np.float64).ravel(), binary=True)
+        rows.add(np.concatenate([np.repeat(np.arange(n), k), np.arange(n)]),
+                 np.concatenate([x, np.arange(n)]), np.concatenate([np.ones(n * k), -np.ones(n)]),
+                 0.0, np.zeros(n))
+    if program.edges is not None and len(program.edges):
+        score = np.asarray(program.edge_score, dtype=np.float64)
+        keep = score != 0
+        edges = np.asarray(program.edges, dtype=np.int64).reshape(-1, 2)[keep]
+        score = score[keep]
+        p = new(score.size, score)
+        up = np.flatnonzero(score > 0)  # eq. 5.12, upper side: p - a_i <= 0, p - a_j <= 0
+        m = up.size
+        rows.add(np.repeat(np.arange(2 * m), 2),
+                 np.column_stack([np.concatenate([p[up], p[up]]),
+                                  np.concatenate([edges[up, 0], edges[up, 1]])]).ravel(),
+                 np.tile([1.0, -1.0], 2 * m), -np.inf, np.zeros(2 * m))
+        down = np.flatnonzero(score < 0)  # lower side: a_i + a_j - p <= 1
+        m = down.size
+        rows.add(np.repeat(np.arange(m), 3), np.column_stack([edges[down], p[down]]).ravel(),
+                 np.tile([1.0, 1.0, -1.0], m), -np.inf, np.ones(m))
     if program.overlap is not None:
         ov = program.overlap
         for g, cand in enumerate(ov.candidates):
             ranked, last = _sorted_candidates(cand, ov.iou[g])
-            o = [solver.BoolVar(f"o{g}_{i}") for i in ranked]
-            none = [] if program.complete else [solver.BoolVar(f"o{g}_none")]
-            solver.Add(solver.Sum([*o, *none]) == 1)
-            for var, i in zip(o, ranked):
-                solver.Add(var <= a[i])
-                objective.SetCoefficient(var, float(ov.theta[g, i]))
-            for var in none:
-                objective.SetCoefficient(var, float(ov.theta_none[g]))
-            cum, prev = [], None
-            for t, var in enumerate(o):
-                if prev is None:
-                    cum.append(var)
-                else:
-                    s_t = solver.NumVar(0.0, 1.0, f"S{g}_{t}")
-                    solver.Add(s_t == prev + var)
-                    cum.append(s_t)
-                prev = cum[-1]
-            for t, i in enumerate(ranked):
-                solver.Add(a[i] <= cum[last[t]])
-    objective.SetMaximization()
-    params = pywraplp.MPSolverParameters()
-    params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)
+            t = ranked.size
+            o = new(t, ov.theta[g, ranked])
+            none = new(1, ov.theta_none[g]) if not program.complete else np.zeros(0, np.int64)
+            members = np.concatenate([o, none])
+            rows.add(np.zeros(members.size), members, np.ones(members.size), 1.0, np.ones(1))  # (5.19)
+            rows.add(np.repeat(np.arange(t), 2), np.column_stack([o, ranked]).ravel(),  # (5.18)
+                     np.tile([1.0, -1.0], t), -np.inf, np.zeros(t))
+            if t == 0:
+                continue
+            cum = new(t, 0.0)  # S_0 = o_0, S_t = S_{t-1} + o_t
+            rows.add(np.concatenate([[0, 0], np.repeat(np.arange(1, t), 3)]),
+                     np.concatenate([[cum[0], o[0]],
+                                     np.column_stack([cum[1:], cum[:-1], o[1:]]).ravel()]),
+                     np.concatenate([[1.0, -1.0], np.tile([1.0, -1.0, -1.0], t - 1)]), 0.0, np.zeros(t))
+            need = np.flatnonzero((last < t - 1) | (none.size > 0))  # (5.20): a_j - S_last(j) <= 0
+            rows.add(np.repeat(np.arange(need.size), 2),
+                     np.column_stack([ranked[need], cum[last[need]]]).ravel(),
+                     np.tile([1.0, -1.0], need.size), -np.inf, np.zeros(need.size))
+    cat = np.concatenate
+    matrix = sparse.csr_matrix((cat(rows.vals), (cat(rows.rows), cat(rows.cols))), shape=(rows.count, nvar))
+    return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k)
+
+
+#: model_builder backends and the settings that make them exact (zero relative gap)
+_MIP_BACKENDS = {"highs": "mip_rel_gap=0\npresolve=off\noutput_flag=false", "scip": "limits/gap = 0"}
+
+
+def _solve_mip(program: CutProgram, backend: str, time_limit):
+    """HiGHS or SCIP through OR-Tools' ``model_builder``, the rows filled from sparse arrays."""
+    from ortools.linear_solver.python import model_builder as mb
+
+    form = sparse_form(program)
+    n, nvar = program.num_nodes, form.objective.size
+    model = mb.Model()
+    helper = model.helper
+    helper.fill_model_from_sparse_data(np.zeros(nvar), np.ones(nvar), form.objective, form.lower,
+                                       form.upper, form.matrix)
+    for v in np.flatnonzero(form.integer).tolist():
+        helper.set_var_integrality(v, True)
+    if program.hint is not None and backend == "scip":  # (OR-Tools' HiGHS bridge crashes on hints)
+        for i, on in enumerate(np.asarray(program.hint, dtype=bool).tolist()):
+            helper.add_hint(i, float(on))
+    helper.set_maximize(True)
+    solver = mb.Solver(backend)
+    if not solver.solver_is_supported():  # pragma: no cover - both ship with the ortools wheels
+        raise RuntimeError(f"OR-Tools was built without {backend}")
+    solver.set_solver_specific_parameters(_MIP_BACKENDS[backend])
     if time_limit:
-        solver.SetTimeLimit(int(time_limit * 1000))
-    if program.hint is not None:
-        solver.SetHint(a, [float(v) for v in np.asarray(program.hint, dtype=bool)])
-    status = solver.Solve(params)
-    if status not in (pywraplp.Solver.OPTIMAL, pywraplp.Solver.FEASIBLE):
-        if status == pywraplp.Solver.NOT_SOLVED and program.hint is not None and x is None:
+        solver.set_time_limit_in_seconds(float(time_limit))
+    status = solver.solve(model)
+    done = {mb.SolveStatus.OPTIMAL: "optimal", mb.SolveStatus.FEASIBLE: "feasible"}
+    if status not in done:
+        if program.hint is not None and program.class_score is None:
+            # stopped by the time limit before any solution: the hint is feasible
             return (np.asarray(program.hint, dtype=bool).copy(), np.full(n, -1, dtype=np.int64),
-                    float(objective.BestBound() + program.constant), "feasible")
-        raise RuntimeError(f"SCIP found no cut (status {status})")
-    selected = np.array([v.solution_value() > 0.5 for v in a])
+                    float(solver.best_objective_bound + program.constant), "feasible")
+        raise RuntimeError(f"{backend} found no cut: {solver.status_string or status.name}")
+    values = _values(solver, nvar)
+    selected = values[:n] > 0.5
     classes = np.full(n, -1, dtype=np.int64)
-    if x is not None:
-        for i in np.flatnonzero(selected):
-            classes[i] = int(np.argmax([v.solution_value() for v in x[i]]))
-    bound = objective.BestBound() + program.constant
-    return selected, classes, float(bound), "optimal" if status == pywraplp.Solver.OPTIMAL else "feasible"
+    if form.num_classes:
+        x = values[n:n + n * form.num_classes].reshape(n, form.num_classes)
+        classes[selected] = np.argmax(x[selected], axis=1)
+    bound = float(solver.best_objective_bound + program.constant)
+    return selected, classes, bound, done[status]
+
+
+def _values(solver, nvar: int) -> np.ndarray:
+    """All variable values at once (model_builder's per-variable API is pandas-based)."""
+    helper = solver._Solver__solve_helper  # the vectorised accessor has no public wrapper
+    return np.asarray(helper.variable_values(), dtype=np.float64)[:nvar]

@@ -109,7 +109,8 @@ def test_ilp_equals_brute_force_over_cuts_and_classes(tree, data, complete):
     arrays = random_problem(tree, data.draw, k, with_pairs=True)
     problem = TreeCutProblem(tree.parent, arrays[0], arrays[1], arrays[2], arrays[3], complete=complete)
     oracle = brute_force(tree, arrays, complete, k)
-    for solver, reduce in (("cp-sat", True), ("cp-sat", False), ("scip", True)):
+    for solver, reduce in (("cp-sat", True), ("cp-sat", False), ("highs", True), ("highs", False),
+                           ("scip", True)):
         result = solve_tree_cut(problem, solver=solver, reduce_classes=reduce)
         assert result.status == "optimal"
         assert result.energy == pytest.approx(oracle, abs=1e-9)  # direct evaluation = oracle
@@ -134,7 +135,7 @@ def test_loss_augmented_ilp_equals_brute_force(tree, data, complete, image_norm)
     problem = TreeCutProblem(tree.parent, arrays[0], arrays[1], arrays[2], arrays[3],
                              complete=complete, loss=block)
     oracle = brute_force(tree, arrays, complete, k, gt, total)
-    for solver in ("cp-sat", "scip"):
+    for solver in ("cp-sat", "highs", "scip"):
         result = solve_tree_cut(problem, solver=solver)
         assert result.status == "optimal"
         assert result.energy == pytest.approx(oracle, abs=1e-9)

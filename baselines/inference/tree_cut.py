@@ -20,9 +20,11 @@ pairwise terms (5.5) and the coverage loss see only ``A``), so a selected region
 formulation with class variables (eqs. 5.8-5.10) is kept (``reduce_classes=False``) and both are
 tested against brute force over cuts × classes.
 
-Solvers (:data:`SOLVERS`): ``"cp-sat"`` and ``"scip"`` solve the shared cut program of
-:mod:`nyud.metrics.cut_program` (the CUB's formulation); ``"dp"`` is the A.3 tree DP (no
-pairwise or coverage terms); ``"auto"`` picks the DP when it applies, else CP-SAT.
+Solvers (:data:`SOLVERS`): ``"highs"``, ``"cp-sat"`` and ``"scip"`` solve the shared cut program
+of :mod:`nyud.metrics.cut_program` (the CUB's formulation; HiGHS and SCIP get its rows as sparse
+arrays, built without per-term Python objects); ``"dp"`` is the A.3 tree DP (no pairwise or
+coverage terms); ``"auto"`` picks the DP when it applies, else HiGHS (the fastest exact solver
+here on trees of 200-2,000 regions with pairwise terms: figures in docs/global-tree-cut.md).
 
 Appendix A.3. Each node takes one of three states: 0 (neither it nor an ancestor is selected),
 1 (an ancestor is selected), 2 (selected). The transition table A.1 allows child 0 under parent
@@ -45,7 +47,7 @@ import numpy as np
 from nyud.baselines.inference.result import SolveResult
 from nyud.metrics.cut_program import CutProgram, OverlapBlock, solve_cut_program
 
-SOLVERS = ("auto", "dp", "cp-sat", "scip")
+SOLVERS = ("auto", "dp", "highs", "cp-sat", "scip")
 
 
 def node_depths(parent: np.ndarray) -> np.ndarray:
@@ -264,7 +266,7 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
     t0 = time.perf_counter()
     simple = problem.loss is None and not np.any(problem.pair_score)
     if solver == "auto":
-        solver = "dp" if simple else "cp-sat"
+        solver = "dp" if simple else "highs"
     if solver == "dp" and not simple:
         raise ValueError("the A.3 DP solves only problems without pairwise and loss terms")
     s, best_class = problem.selected_score()

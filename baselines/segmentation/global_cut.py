@@ -96,7 +96,7 @@ class TreeCutModel:
     d_reg: int
     d_sem: int
     d_pair: int
-    solver: str = "cp-sat"
+    solver: str = "highs"
     time_limit: float | None = None
 
     @property
