@@ -85,6 +85,7 @@ def depth_sequence(synth: Path, scene: str, camera, *, every: int = 1, max_frame
 
 def scene_meshes(synth: Path, scene_id: str):
     """``(all part meshes, structure part meshes)`` of the scene, world frame."""
+    from nyud.synth.geometry import mesh_of
     from nyud.synth.scene import build_scene
 
     specs = read_json(synth / "scenes.json")["scenes"]
@@ -95,7 +96,7 @@ def scene_meshes(synth: Path, scene_id: str):
     meshes, structure = [], []
     for obj in scene.objects:
         for part in obj.parts:
-            v, t = (part.vertices, part.triangles) if hasattr(part, "vertices") else part.triangles()
+            v, t = mesh_of([part])
             meshes.append((v, t))
             if obj.name in ("floor", "wall", "ceiling"):
                 structure.append((v, t))
