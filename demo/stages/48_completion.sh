@@ -6,7 +6,10 @@
 #   2. single-frame scene completion (Table 8.1's task, the `completion` task) and the
 #      CCRF-extended support extents (a new row of the `extent` task) on ONE labelled frame of
 #      each of three scenes only (one scene trains the plane classifier, two are tested), with
-#      their completion truth.
+#      their completion truth;
+#   3. whole-scene fusion (section 8.1) of ONE scene's depth sweep (every 2nd frame, 4 cm voxels)
+#      with its true poses, and the scene boundary / plane extension / volume augmentation of
+#      sections 8.3.6-8.4 on it (nyud fuse --augment), with meshes to look at.
 # The full protocol is `nyud reproduce --preset benchmark` (docs/extent.md).
 set -euo pipefail
 FRAMES="$DEMO/frames-filled"
@@ -59,7 +62,13 @@ else:
     print(f"   {r['method']:30s} boundary-band error, band 4 px: {100 * band['4']:.1f} %")
 PY
 done
+# 3. one scene fused and augmented
+first_scene=$(echo "$scenes" | head -n 1)
+"$NYUD" --quiet fuse "$DEMO/synth" "$first_scene" -o "$DEMO/fusion/$first_scene" --voxel 0.04 --every 2 --augment \
+    | sed -e 's/^/   /' -e '/^   wrote /d'
+
 {
+  echo "completion: $DEMO/fusion/$first_scene/ (nyud fuse: mesh.ply, augmented.ply, report.json; open the .ply files in any mesh viewer)"
   echo "completion: $RESULTS/figure-8.4/ (Figure 8.4 shape benchmark, reduced demo protocol)"
   echo "completion: $RESULTS/completion-*.json, $RESULTS/extent-ccrf-planes.json (3 scenes; completion-demo@1.0.0)"
 } >> "$DEMO/OUTPUTS.txt"
