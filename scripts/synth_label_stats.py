@@ -30,7 +30,14 @@ def scene_frames(spec, config):
     from nyud.rawdump import format_filename
     from nyud.records import SupportRelation
     from nyud.synth import annotate, rig
-    from nyud.synth.generator import BASE_EPOCH, _Capture, _pose_entry, _rays, choose_labelled
+    from nyud.synth.generator import (
+        BASE_EPOCH,
+        _Capture,
+        _pose_entry,
+        _rays,
+        choose_labelled,
+        labelled_count,
+    )
     from nyud.synth.scene import build_scene
 
     camera = CameraParams.nyu_v2()
@@ -48,7 +55,7 @@ def scene_frames(spec, config):
             blur = cap.image_motion(ev.capture_time)
             poses[name] = {**_pose_entry(ev, *cap.rgb_pose(ev.capture_time)), "blur_px": float(np.hypot(*blur))}
     out = []
-    for depth_name, rgb_name in choose_labelled(poses, config.labelled_per_scene):
+    for depth_name, rgb_name in choose_labelled(poses, labelled_count(config, spec)):
         r_wr, c_r = cap.rgb_pose(poses[rgb_name]["capture_time"])
         hits = cap.renderer.cast(_rays(camera.rgb, False), r_wr, c_r)
         ids = hits.object_ids

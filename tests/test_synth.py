@@ -712,3 +712,19 @@ def test_labelme_jpeg_is_the_extracted_frame_image(tiny, tmp_path):
         jpg = tiny / "labelme" / f"{frame.frame_id}.jpg"
         ok, expected = cv2.imencode(".jpg", frame.rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
         assert ok and jpg.read_bytes() == expected.tobytes(), frame.frame_id
+
+
+def test_labelled_frames_per_scene_follow_table_3_2():
+    """Frames labelled per scene: the type's Table 3.2 frames per scene, rounded, capped at 3."""
+    from nyud.synth.generator import SceneSpec, labelled_count
+    from nyud.synth.scenetypes import NYU_V2_SCENES, labelled_frames_per_scene
+
+    assert labelled_frames_per_scene("bathroom") == 2  # 121 frames / 57 scenes
+    assert labelled_frames_per_scene("classroom") == 2  # 49 / 20
+    assert labelled_frames_per_scene("bedroom") == 3  # 383 / 134
+    assert labelled_frames_per_scene("kitchen") == 3  # 225 / 53, capped at NYU's 3 per room
+    # 464 scenes of the table give 1,306 frames (the real 1,449 include scans with more than 3)
+    assert sum(s * labelled_frames_per_scene(name) for name, s, _ in NYU_V2_SCENES) == 1306
+    spec = SceneSpec(0, "bathroom_0001", "bathroom", 1)
+    assert labelled_count(SynthConfig(labelled_per_scene=3), spec) == 2
+    assert labelled_count(SynthConfig(labelled_per_scene=1), spec) == 1

@@ -252,6 +252,14 @@ def _path_dict(path: rig.HandheldPath) -> dict:
     return asdict(path)
 
 
+def labelled_count(config: SynthConfig, spec: SceneSpec) -> int:
+    """Frames to label in a scene: ``config.labelled_per_scene``, at most the scene type's Table 3.2
+    frames per scene (:func:`nyud.synth.scenetypes.labelled_frames_per_scene`)."""
+    from nyud.synth.scenetypes import labelled_frames_per_scene
+
+    return min(config.labelled_per_scene, labelled_frames_per_scene(spec.scene_type))
+
+
 def choose_labelled(poses: dict, labelled_per_scene: int) -> list[tuple[str, str]]:
     """The (depth file, RGB file) pairs to label: up to ``labelled_per_scene`` distinct viewpoints
     (yaw + position, greedily) among synchronised pairs within 25 ms and blurred under 4 px."""
@@ -283,7 +291,7 @@ def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, con
                      rng: np.random.Generator) -> list[str]:
     """Choose up to 3 distinct viewpoints and write their LabelMe, support and truth files."""
     ids = []
-    for d, r in choose_labelled(poses, config.labelled_per_scene):
+    for d, r in choose_labelled(poses, labelled_count(config, spec)):
         ids.append(_write_labelled(cap, spec, out, d, r, poses, rng))
     return ids
 

@@ -167,7 +167,7 @@ def build_furniture(name: str, rng: np.random.Generator) -> Piece:  # noqa: C901
             fronts.extend(shapes.capsule((x + 0.15 * (w - 0.04) / doors, h - 0.2, d / 2 - 0.01), 0.008, 0.1, axis="y"))
         return Piece(name, [body, top, *fronts], (w, h, d), [((0, h, 0), (w - 0.08, d - 0.1), 0.6)])
     if name in ("bookshelf", "shelves"):
-        w, h, d = _u(rng, 0.6, 1.2), _u(rng, 1.2, 2.0), _u(rng, 0.28, 0.38)
+        w, h, d = _u(rng, 0.6, 1.2), _u(rng, 1.5, 2.2), _u(rng, 0.28, 0.38)
         if name == "shelves":
             h = _u(rng, 0.8, 1.4)
         t = 0.02
@@ -294,7 +294,7 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
     if name in ("magazine", "papers", "paper"):
         return box(_u(rng, 0.2, 0.3), _u(rng, 0.003, 0.012), _u(rng, 0.28, 0.32), stack=False)
     if name == "box":
-        s = _u(rng, 0.1, min(0.4, max(0.11, clearance - 0.02)))
+        s = _u(rng, 0.1, min(0.6, max(0.11, clearance - 0.02)))
         return box(s * _u(rng, 0.8, 1.4), s, s * _u(rng, 0.8, 1.3))
     if name == "tissue box":
         return box(0.24, 0.09, 0.12, stack=False)
@@ -365,9 +365,9 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
     if name == "clothes":  # a heap of clothes: a few flattened, overlapping ellipsoids
         parts = []
         for _ in range(int(rng.integers(2, 5))):
-            rx, rz, ry = _u(rng, 0.1, 0.25), _u(rng, 0.1, 0.25), _u(rng, 0.02, 0.06)
+            rx, rz, ry = _u(rng, 0.12, 0.32), _u(rng, 0.12, 0.32), _u(rng, 0.03, 0.08)
             parts.append(shapes.ellipsoid((_u(rng, -0.1, 0.1), ry, _u(rng, -0.1, 0.1)), (rx, ry, rz)))
-        return PropShape(parts, 0.38)
+        return PropShape(parts, 0.45)
     if name == "towel":
         return box(_u(rng, 0.25, 0.35), _u(rng, 0.05, 0.1), _u(rng, 0.2, 0.3), stack=False)
     if name == "toilet paper":

@@ -321,7 +321,8 @@ _PROPS = {
     "desk": ["books", "box", "monitor", "keyboard", "mouse", "laptop", "papers", "book", "books", "cup", "box", "lamp", "bottle",
              "plant", "speaker", "papers", "books"],
     "night stand": ["books", "box", "lamp", "book", "books", "cup", "tissue box", "clock", "bottle", "remote control"],
-    "dresser": ["books", "box", "lamp", "box", "vase", "television", "plant", "books", "basket", "bottle", "clock", "box"],
+    "dresser": ["books", "box", "lamp", "box", "vase", "television", "plant", "books", "basket", "bottle", "clock", "box",
+                "television"],
     "wardrobe": ["box", "basket", "bag"],
     "cabinet": ["books", "box", "television", "box", "plant", "lamp", "vase", "books", "basket", "speaker", "bottle", "papers"],
     "counter": ["microwave", "pot", "bowl", "bottle", "jar", "plate", "cup", "box", "basket", "bottle of soap",
@@ -333,7 +334,7 @@ _PROPS = {
     "bathtub": ["bottle of soap", "bottle"],
     "sink": ["bottle of soap", "cup"],
     "bed": ["book", "toy", "bag", "clothes", "clothes"],
-    "sofa": ["remote control", "book", "magazine"],
+    "sofa": ["remote control", "book", "magazine", "clothes", "bag", "clothes"],
     "book": ["cup", "book", "remote control"],
     "books": ["cup", "book", "books", "clock", "remote control", "vase"],
     "box": ["box", "book", "books", "basket"],
@@ -357,6 +358,7 @@ class _Builder:
     surfaces: list[Surface] = field(default_factory=list)
     wall_ids: list[int] = field(default_factory=list)
     behind: int | None = None  # the wall behind the operator
+    windowed: set[int] = field(default_factory=set)  # walls with a window
 
     def add(self, name: str, parts: list[Primitive], yaw: float, supporter: int | None,
             support_type: int | None) -> SceneObject:
@@ -413,10 +415,13 @@ def build_scene(scene_id: str, scene_type: str, seed: int) -> Scene:
           0.0, b.wall_ids[0], 2)
 
     stand, view_yaw = _operator_stand(b, walls)
+    # doors and windows first (as built), then furniture (not tall in front of a window), the rest
+    wall_items = [name for name, p in plan.wall if rng.random() < p]
+    _hang_wall_items(b, [n for n in wall_items if n in ("door", "window")], walls)
     _furnish(b, plan, floor.object_id, walls)
-    stand, view_yaw = _aim_view(b, stand, view_yaw)
+    stand, view_yaw = _aim_view(b, stand, view_yaw, plan)
     b.keep_free.append((stand[0] - 0.45, stand[1] - 0.45, stand[0] + 0.45, stand[1] + 0.45))
-    _hang_wall_items(b, plan, walls)
+    _hang_wall_items(b, [n for n in wall_items if n not in ("door", "window")], walls)
     _put_props(b)
     _floor_clutter(b, plan, floor.object_id, walls)
     light = Light(position=(float(np.mean([p[0] for p in room.outline])), h - 0.05,
@@ -441,7 +446,7 @@ def _operator_stand(b: _Builder, walls) -> tuple[np.ndarray, float]:
     b.behind = int(best[int(rng.integers(len(best)))])
     a, e, n = walls[b.behind]
     along = (e - a) / np.linalg.norm(e - a)
-    mode = int(rng.integers(3))
+    mode = int(rng.choice(3, p=[0.5, 0.2, 0.3]))
     if mode == 0:  # a corner of the wall behind, looking diagonally across the room
         end = 0.0 if rng.random() < 0.5 else 1.0
         corner = a + along * (end * np.linalg.norm(e - a))
@@ -526,20 +531,55 @@ def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
             continue
         length = float(np.linalg.norm(e - a))
         target = _u(rng, *plan.wall_cover) * length
-        for _attempt in range(10):
+        # most walls in view get a tall piece (wardrobes, bookshelves: what covers real rooms' walls)
+        for _piece in range(int(length // 2.5) + 1 if plan.tall and rng.random() < 0.9 else 0):
+            for _attempt in range(8):
+                name = _pick(rng, list(plan.tall))
+                piece = build_furniture(name, rng)
+                cand = _candidate_pose(b, piece, walls, anchors, rng, wall=wi)
+                if cand is None:
+                    continue
+                origin, yaw, wall_index = cand
+                parts = _place(piece.parts, origin, yaw)
+                rect = _aabb(parts)
+                if not _inside(b.room, rect) or not b.free(rect):
+                    continue
+                obj = b.add(name, parts, yaw, floor_id, 1)
+                b.footprints.append(rect)
+                anchors.setdefault(name, []).append(obj)
+                s0, s1 = _wall_span(walls[wall_index], rect)
+                b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
+                _add_surfaces(b, obj, piece, origin, yaw)
+                break
+        for _attempt in range(20):
             taken = sum(min(p1, length) - max(p0, 0.0) for p0, p1, _q0, _q1 in b.wall_spans.get(wi, []) if _q0 < 0.5)
             if taken >= target or len(b.objects) > 120:
                 break
             name = _pick(rng, list(plan.fillers))
             piece = build_furniture(name, rng)
-            cand = _candidate_pose(b, piece, walls, anchors, rng, wall=wi)
-            if cand is None:
+            # scan the wall for a gap the piece fits (in a random order of 5 cm steps); the piece's
+            # footprint at another spot is its footprint at the first one, shifted along the wall
+            steps = np.arange(piece.size[0] / 2 + 0.02, length - piece.size[0] / 2 - 0.02, 0.05)
+            if steps.size == 0:
                 continue
-            origin, yaw, wall_index = cand
+            along = (e - a) / length
+            ref = float(steps[0])
+            ref_pose = _against_wall(b, piece, walls, wi, rng, at=ref, windows=False)
+            if ref_pose is None:
+                continue
+            ref_rect = _aabb(_place(piece.parts, ref_pose[0], ref_pose[1]))
+            found = None
+            for at in rng.permutation(steps):
+                dx, dz = along * (at - ref)
+                rect = (ref_rect[0] + dx, ref_rect[1] + dz, ref_rect[2] + dx, ref_rect[3] + dz)
+                if _inside(b.room, rect) and b.free(rect) and not _under_window(b, wi, float(at), piece):
+                    found = float(at), rect
+                    break
+            if found is None:
+                continue
+            at, rect = found
+            origin, yaw, wall_index = ref_pose[0] + np.array([along[0], 0.0, along[1]]) * (at - ref), ref_pose[1], wi
             parts = _place(piece.parts, origin, yaw)
-            rect = _aabb(parts)
-            if not _inside(b.room, rect) or not b.free(rect):
-                continue
             obj = b.add(name, parts, yaw, floor_id, 1)
             b.footprints.append(rect)
             anchors.setdefault(name, []).append(obj)
@@ -548,12 +588,19 @@ def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
             _add_surfaces(b, obj, piece, origin, yaw)
 
 
-def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float) -> tuple[np.ndarray, float]:
+#: the piece a scene type is photographed for (aimed at three times as often)
+_MAIN_PIECE = {"bed": 3.0, "sofa": 3.0, "table": 2.0, "desk": 2.0, "counter": 2.0, "bookshelf": 1.5,
+               "toilet": 2.0, "bathtub": 1.5}
+
+
+def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float, plan=None) -> tuple[np.ndarray, float]:
     """Turn the operator towards the furniture and step up to it.
 
     The target is a piece ahead (within 75 degrees of the first view direction) chosen with
-    probability proportional to its footprint area; the operator then stands 2.0-3.6 m from it
-    (where the floor is free and inside the room, else stays), looking at it give or take 0.15 rad.
+    probability proportional to its footprint area times ``_MAIN_PIECE`` (the scene type's main
+    piece: beds, sofas, ...); the operator then stands 3.2-5.0 m from it on the line through it
+    and the first stand, forwards or back (where 0.4 m around is free and inside the room, else as
+    close to that as possible), looking at it give or take 0.15 rad.
     """
     rng = b.rng
     forward = np.array([np.sin(view_yaw), np.cos(view_yaw)])
@@ -568,22 +615,23 @@ def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float) -> tuple[np.ndarr
         if dist < 0.8 or d @ forward < np.cos(np.radians(75)) * dist:
             continue
         cands.append(centre)
-        weights.append((x1 - x0) * (z1 - z0))
+        weights.append((x1 - x0) * (z1 - z0) * _MAIN_PIECE.get(obj.name, 1.0))
     if not cands:
         return stand, view_yaw
     target = cands[int(rng.choice(len(cands), p=np.asarray(weights) / np.sum(weights)))]
     d = target - stand
     unit = d / np.linalg.norm(d)
-    want = _u(rng, 2.0, 3.6)
-    for step in np.linspace(float(np.linalg.norm(d)) - want, 0.0, 6):
-        if step <= 0:
-            break
-        p = stand + unit * step
+    # stand where the target is 3.2-5.0 m away along the line through it and the first stand (back
+    # towards the wall behind, or forwards), keeping 0.4 m clear around the operator
+    want = _u(rng, 3.2, 5.0)
+    best, best_gap = stand, abs(float(np.linalg.norm(d)) - want)
+    for dist in np.linspace(1.6, 6.0, 23):
+        p = target - unit * dist
         rect = (p[0] - 0.4, p[1] - 0.4, p[0] + 0.4, p[1] + 0.4)
-        if _inside(b.room, rect) and all(rect[2] <= a0 or rect[0] >= a1 or rect[3] <= b0 or rect[1] >= b1
-                                         for a0, b0, a1, b1 in b.footprints):
-            stand = p
-            break
+        if abs(dist - want) < best_gap and _inside(b.room, rect) and all(
+                rect[2] <= a0 or rect[0] >= a1 or rect[3] <= b0 or rect[1] >= b1 for a0, b0, a1, b1 in b.footprints):
+            best, best_gap = p, abs(dist - want)
+    stand = best
     d = target - stand
     return stand, float(np.arctan2(d[0], d[1])) + _u(rng, -0.15, 0.15)
 
@@ -659,7 +707,15 @@ def _candidate_pose(b: _Builder, piece: Piece, walls, anchors, rng, wall: int | 
     return _against_wall(b, piece, walls, wall_index, rng)
 
 
-def _against_wall(b: _Builder, piece: Piece, walls, wall_index: int, rng):
+def _under_window(b: _Builder, wall_index: int, s: float, piece: Piece) -> bool:
+    """Whether a piece at ``s`` along the wall would stand in front of a window taller than its sill."""
+    w = piece.size[0]
+    return any(q0 >= 0.3 and s + w / 2 > p0 and s - w / 2 < p1 and piece.size[1] > q0
+               for p0, p1, q0, _q1 in b.wall_spans.get(wall_index, []))
+
+
+def _against_wall(b: _Builder, piece: Piece, walls, wall_index: int, rng, at: float | None = None,
+                  windows: bool = True):
     w, _h, d = piece.size
     a, e, n = walls[wall_index]
     length = float(np.linalg.norm(e - a))
@@ -671,7 +727,12 @@ def _against_wall(b: _Builder, piece: Piece, walls, wall_index: int, rng):
     choices = [w / 2 + 0.02, length - w / 2 - 0.02] + [p1 + w / 2 + 0.01 for _p0, p1, _q0, _q1 in spans] + \
               [p0 - w / 2 - 0.01 for p0, _p1, _q0, _q1 in spans]
     s = float(_pick(rng, choices)) if rng.random() < 0.6 else _u(rng, w / 2 + 0.02, length - w / 2 - 0.02)
+    if at is not None:
+        s = at
     if not w / 2 <= s <= length - w / 2:
+        return None
+    # nothing taller than a window's sill stands in front of it
+    if windows and _under_window(b, wall_index, s, piece):
         return None
     p = a + along * s + n * (d / 2 + WALL_GAP)
     yaw = float(np.arctan2(n[0], n[1]))
@@ -681,7 +742,7 @@ def _against_wall(b: _Builder, piece: Piece, walls, wall_index: int, rng):
 def _wall_item_size(name: str, rng) -> tuple[float, float, float, float]:
     """Width, height, depth (off the wall) and centre height of a wall item."""
     if name == "window":
-        return _u(rng, 0.8, 1.8), _u(rng, 1.0, 1.5), 0.04, _u(rng, 1.4, 1.65)
+        return _u(rng, 0.7, 1.5), _u(rng, 0.9, 1.3), 0.04, _u(rng, 1.5, 1.75)
     if name == "door":
         return _u(rng, 0.8, 0.92), _u(rng, 2.0, 2.1), 0.04, 0.0
     if name == "whiteboard":
@@ -700,7 +761,7 @@ def _wall_item_size(name: str, rng) -> tuple[float, float, float, float]:
         return _u(rng, 0.6, 1.2), _u(rng, 0.6, 0.75), _u(rng, 0.24, 0.27), _u(rng, 1.75, 1.95)
     if name == "towel":
         return _u(rng, 0.3, 0.55), _u(rng, 0.45, 0.7), 0.04, _u(rng, 0.9, 1.3)
-    return _u(rng, 0.3, 1.2), _u(rng, 0.25, 0.9), 0.025, _u(rng, 1.3, 1.8)  # picture
+    return _u(rng, 0.25, 1.1), _u(rng, 0.2, 0.8), 0.025, _u(rng, 1.2, 1.9)  # picture
 
 
 def _wall_item_parts(name: str, w: float, ht: float, depth: float, rng) -> list[Primitive]:
@@ -728,19 +789,21 @@ def _wall_item_parts(name: str, w: float, ht: float, depth: float, rng) -> list[
     return [Box((0, 0, 0), (w, ht, depth))]
 
 
-def _hang_wall_items(b: _Builder, plan, walls) -> None:
+def _hang_wall_items(b: _Builder, items: list[str], walls) -> None:
     rng = b.rng
     h = b.room.height
-    items = [name for name, p in plan.wall if rng.random() < p]
     # doors and windows first (they need the most room), then the rest
-    items.sort(key=lambda n: (n not in ("door", "window"), 0))
+    items = sorted(items, key=lambda n: (n not in ("door", "window"), 0))
+    visible = np.array([0.15 if wi == b.behind else 1.0 for wi in range(len(walls))])
+    visible /= visible.sum()
     for name in items:
         w, ht, depth, yc = _wall_item_size(name, rng)
         if name == "door":
             yc = ht / 2
         yc = min(yc, h - ht / 2 - 0.05)
         for _attempt in range(25):
-            wi = int(rng.integers(len(walls)))
+            # mostly on the walls in view (the wall behind the operator gets a seventh of the chances)
+            wi = int(rng.choice(len(walls), p=visible))
             a, e, n = walls[wi]
             length = float(np.linalg.norm(e - a))
             margin = 0.35 if name == "window" else 0.15
@@ -755,6 +818,8 @@ def _hang_wall_items(b: _Builder, plan, walls) -> None:
                 continue
             if name == "door" and not _door_clear(b, walls[wi], s, w):
                 continue
+            if name == "window" and wi in b.windowed:  # one window a wall, the rest for furniture
+                continue
             along = (e - a) / length
             p = a + along * s + n * (depth / 2)
             yaw = float(np.arctan2(n[0], n[1]))
@@ -767,6 +832,7 @@ def _hang_wall_items(b: _Builder, plan, walls) -> None:
                 top = yaw_matrix(yaw) @ np.array([0, ht / 2, 0.0]) + centre
                 b.surfaces.append(Surface(obj.object_id, top, (w - 0.04, depth - 0.04), yaw, 0.4))
             if name == "window":
+                b.windowed.add(wi)
                 _dress_window(b, wi, centre, yaw, w, ht, depth)
             break
 
@@ -822,9 +888,9 @@ def _put_props(b: _Builder) -> None:
         elif owner.name in ("bookshelf", "shelves"):
             count = int(rng.integers(2, 6))
         elif owner.name in ("bed", "sofa"):
-            count = int(rng.integers(0, 3))
+            count = int(rng.integers(1, 4))
         else:
-            count = int(rng.integers(1, 3 + min(7, int(area / 0.12))))
+            count = int(rng.integers(2, 4 + min(9, int(area / 0.08))))
         for _ in range(count):
             name = _pick(rng, options)
             if owner.name in ("bookshelf", "shelves") and name == "books":
@@ -926,7 +992,7 @@ def _floor_clutter(b: _Builder, plan, floor_id: int, walls) -> None:
             shape_parts = build_furniture(name, rng).parts
             stack = None
         else:
-            shape = build_prop(name, rng, 1.0)
+            shape = build_prop(name, rng, 1.0 if name != "box" else 0.62)
             shape_parts, stack = shape.parts, shape.stack
         for _attempt in range(15):
             wi = int(rng.integers(len(walls)))

@@ -34,80 +34,86 @@ class Template:
     ``furniture``: (name, min, max) pieces standing on the floor; ``wall``: (name, probability)
     items on the walls (several entries of a name = several chances); ``floor_props``: (min,
     max) small objects on the floor (bags, boxes, bins, shoes, stacked boxes); ``floor_kinds``:
-    which ones; ``size``: (min, max) room side (m).
+    which ones; ``size``: (min, max) room side (m); ``fillers``: furniture lining the walls in view
+    up to ``wall_cover`` of their length, after one ``tall`` piece on most of them.
     """
 
     furniture: tuple[tuple[str, int, int], ...]
     wall: tuple[tuple[str, float], ...]
-    floor_props: tuple[int, int] = (2, 6)
+    floor_props: tuple[int, int] = (4, 10)
     floor_kinds: tuple[str, ...] = ("box", "box", "bag", "basket", "shoe", "garbage bin")
     size: tuple[float, float] = (3.0, 6.0)
-    fillers: tuple[str, ...] = ("cabinet", "dresser", "bookshelf", "shelves", "cabinet")
-    wall_cover: tuple[float, float] = (0.45, 0.75)
+    fillers: tuple[str, ...] = ("bookshelf", "shelves", "wardrobe", "cabinet", "dresser", "bookshelf")
+    wall_cover: tuple[float, float] = (0.65, 0.9)
+    tall: tuple[str, ...] = ("bookshelf", "wardrobe", "bookshelf", "wardrobe", "shelves")
 
 
-_COMMON_WALL = (("picture", 0.9), ("picture", 0.8), ("picture", 0.6), ("picture", 0.4), ("window", 0.9),
-                ("window", 0.5), ("door", 0.5), ("clock", 0.3), ("shelves", 0.5), ("shelves", 0.3))
+_COMMON_WALL = (("picture", 0.95), ("picture", 0.9), ("picture", 0.8), ("picture", 0.7), ("picture", 0.6),
+                ("picture", 0.5), ("picture", 0.4), ("window", 0.85), ("window", 0.35), ("window", 0.1),
+                ("door", 0.5), ("clock", 0.4), ("mirror", 0.3), ("shelves", 0.8), ("shelves", 0.6),
+                ("shelves", 0.4), ("shelves", 0.3))
 
 TEMPLATES: dict[str, Template] = {
     "bedroom": Template(
         (("bed", 1, 1), ("night stand", 1, 2), ("dresser", 0, 1), ("cabinet", 0, 1), ("desk", 0, 1),
-         ("bookshelf", 0, 1), ("chair", 0, 2), ("lamp", 0, 1), ("plant", 0, 1)),
-        _COMMON_WALL + (("picture", 0.4), ("mirror", 0.3), ("shelves", 0.35), ("television", 0.2), ("window", 0.3)),
-        (3, 8), ("box", "bag", "shoe", "basket", "garbage bin", "toy", "clothes"), (3.0, 5.0),
+         ("bookshelf", 0, 1), ("chair", 0, 2), ("sofa", 0, 1), ("lamp", 0, 1), ("plant", 0, 1)),
+        _COMMON_WALL + (("picture", 0.4), ("mirror", 0.3), ("shelves", 0.35), ("television", 0.35), ("window", 0.3)),
+        (6, 14), ("box", "bag", "shoe", "basket", "garbage bin", "toy", "clothes"), (3.0, 5.0),
         ("dresser", "cabinet", "bookshelf", "wardrobe", "desk", "shelves", "wardrobe")),
     "kitchen": Template(
         (("counter", 2, 3), ("refridgerator", 1, 1), ("stove", 0, 1), ("table", 0, 1), ("chair", 0, 3),
          ("garbage bin", 0, 1)),
         (("cabinet", 0.9), ("cabinet", 0.7), ("cabinet", 0.5), ("window", 0.7), ("clock", 0.4), ("picture", 0.3),
          ("door", 0.6), ("shelves", 0.3)),
-        (1, 4), ("box", "bag", "basket"), (2.8, 5.0), ("counter", "counter", "cabinet", "shelves"), (0.6, 0.9)),
+        (3, 8), ("box", "bag", "basket"), (2.8, 5.0), ("counter", "counter", "cabinet", "shelves"), (0.6, 0.9),
+        ("refridgerator", "shelves", "bookshelf")),
     "living_room": Template(
         (("sofa", 1, 2), ("coffee table", 1, 1), ("cabinet", 1, 2), ("bookshelf", 0, 2), ("table", 0, 1),
          ("chair", 1, 3), ("lamp", 0, 1), ("plant", 0, 2)),
-        _COMMON_WALL + (("picture", 0.5), ("television", 0.5), ("shelves", 0.3), ("mirror", 0.2), ("window", 0.4)),
-        (2, 6), ("box", "bag", "basket", "toy", "shoe"), (3.5, 6.0),
+        _COMMON_WALL + (("picture", 0.5), ("television", 0.7), ("shelves", 0.3), ("mirror", 0.2), ("window", 0.4)),
+        (5, 12), ("box", "bag", "basket", "toy", "shoe"), (3.5, 6.0),
         ("cabinet", "bookshelf", "sofa", "shelves", "dresser", "cabinet", "wardrobe")),
     "bathroom": Template(
-        (("toilet", 1, 1), ("sink", 1, 1), ("bathtub", 0, 1), ("cabinet", 0, 1), ("garbage bin", 0, 1)),
-        (("mirror", 0.9), ("towel", 0.8), ("towel", 0.5), ("cabinet", 0.5), ("shelves", 0.4), ("picture", 0.3),
-         ("door", 0.6), ("window", 0.4)),
-        (0, 3), ("basket", "box", "bag"), (2.0, 3.4), ("cabinet", "shelves", "counter"), (0.4, 0.7)),
+        (("toilet", 1, 1), ("sink", 1, 1), ("bathtub", 0, 1), ("cabinet", 0, 1), ("counter", 0, 1),
+         ("garbage bin", 0, 1)),
+        (("mirror", 0.95), ("towel", 0.9), ("towel", 0.6), ("towel", 0.3), ("cabinet", 0.7), ("shelves", 0.6),
+         ("shelves", 0.4), ("picture", 0.4), ("door", 0.6), ("window", 0.4)),
+        (1, 5), ("basket", "box", "bag"), (2.0, 3.4), ("cabinet", "shelves", "counter"), (0.4, 0.7), ("shelves",)),
     "office": Template(
-        (("desk", 2, 4), ("chair", 2, 4), ("bookshelf", 0, 2), ("cabinet", 1, 2), ("table", 0, 1), ("plant", 0, 1),
-         ("garbage bin", 0, 2)),
+        (("desk", 2, 4), ("chair", 2, 4), ("bookshelf", 0, 2), ("cabinet", 1, 2), ("table", 0, 1), ("sofa", 0, 1),
+         ("plant", 0, 1), ("garbage bin", 0, 2)),
         (("whiteboard", 0.7), ("picture", 0.5), ("window", 0.8), ("clock", 0.4), ("door", 0.6), ("shelves", 0.3)),
-        (2, 6), ("box", "bag", "garbage bin"), (3.5, 6.5), ("cabinet", "bookshelf", "desk", "shelves", "cabinet")),
+        (5, 12), ("box", "bag", "garbage bin"), (3.5, 6.5), ("cabinet", "bookshelf", "desk", "shelves", "cabinet")),
     "dining_room": Template(
         (("table", 1, 1), ("chair", 3, 6), ("cabinet", 0, 2), ("dresser", 0, 1), ("plant", 0, 1), ("lamp", 0, 1)),
         _COMMON_WALL + (("picture", 0.5), ("mirror", 0.3), ("window", 0.4)),
-        (0, 3), ("box", "bag", "basket"), (3.2, 5.5)),
+        (2, 6), ("box", "bag", "basket"), (3.2, 5.5)),
     "home_office": Template(
         (("desk", 1, 1), ("chair", 1, 2), ("bookshelf", 1, 2), ("cabinet", 0, 1), ("sofa", 0, 1),
          ("garbage bin", 0, 1), ("plant", 0, 1)),
         _COMMON_WALL + (("shelves", 0.5),),
-        (2, 6), ("box", "bag", "basket", "garbage bin"), (3.0, 5.0)),
+        (5, 12), ("box", "bag", "basket", "garbage bin"), (3.0, 5.0)),
     "study": Template(
-        (("desk", 1, 2), ("chair", 1, 2), ("bookshelf", 1, 3), ("table", 0, 1), ("lamp", 0, 1)),
+        (("desk", 1, 2), ("chair", 1, 2), ("bookshelf", 1, 3), ("table", 0, 1), ("sofa", 0, 1), ("lamp", 0, 1)),
         _COMMON_WALL + (("shelves", 0.5),),
-        (2, 5), ("box", "bag", "basket"), (3.0, 5.0)),
+        (4, 10), ("box", "bag", "basket"), (3.0, 5.0)),
     "classroom": Template(
         (("desk", 3, 7), ("chair", 3, 7), ("cabinet", 0, 1), ("bookshelf", 0, 1), ("table", 0, 1)),
         (("whiteboard", 0.9), ("window", 0.9), ("window", 0.5), ("clock", 0.5), ("picture", 0.5), ("door", 0.6)),
-        (1, 5), ("bag", "box", "garbage bin"), (5.0, 8.0), ("cabinet", "bookshelf", "desk", "table"),
+        (3, 10), ("bag", "box", "garbage bin"), (5.0, 8.0), ("cabinet", "bookshelf", "desk", "table"),
         (0.3, 0.6)),
     "bookstore": Template(
         (("bookshelf", 3, 6), ("table", 0, 1), ("chair", 0, 1), ("shelves", 0, 2)),
         (("picture", 0.5), ("window", 0.5), ("door", 0.5)),
-        (1, 4), ("box", "basket"), (4.0, 7.0)),
+        (3, 8), ("box", "basket"), (4.0, 7.0)),
     "storage": Template(
         (("shelves", 2, 4), ("cabinet", 1, 2), ("bookshelf", 0, 1)),
         (("door", 0.6), ("window", 0.3)),
-        (5, 10), ("box", "bag", "basket", "garbage bin"), (2.6, 4.5), ("shelves", "wardrobe", "cabinet"), (0.6, 0.9)),
+        (8, 16), ("box", "bag", "basket", "garbage bin"), (2.6, 4.5), ("shelves", "wardrobe", "cabinet"), (0.6, 0.9)),
     "playroom": Template(
         (("table", 1, 1), ("chair", 1, 3), ("bookshelf", 0, 1), ("cabinet", 0, 2), ("sofa", 0, 1)),
         _COMMON_WALL + (("picture", 0.6),),
-        (4, 10), ("toy", "box", "basket", "bag"), (3.0, 5.5)),
+        (7, 16), ("toy", "box", "basket", "bag"), (3.0, 5.5)),
 }
 
 #: which template furnishes each NYU V2 scene type
@@ -124,6 +130,20 @@ TEMPLATE_OF: dict[str, str] = {
 
 #: every scene type the generator builds (NYU V2 names, Table 3.2 order)
 SCENE_TYPE_NAMES: tuple[str, ...] = tuple(name for name, _, _ in NYU_V2_SCENES)
+
+
+def labelled_frames_per_scene(scene_type: str) -> int:
+    """Labelled frames of a scene of this type as in Table 3.2: its frames per scene, rounded, in 1..3
+    (bathrooms 121 / 57 -> 2, bedrooms 383 / 134 -> 3; at most 3 per room as in NYU V2). Types not
+    in the table (a template's own name) get 3.
+
+    >>> labelled_frames_per_scene("bathroom"), labelled_frames_per_scene("kitchen")
+    (2, 3)
+    """
+    for name, scenes, frames in NYU_V2_SCENES:
+        if name == scene_type:
+            return int(min(3, max(1, round(frames / scenes))))
+    return 3
 
 
 def template(scene_type: str) -> Template:
