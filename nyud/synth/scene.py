@@ -874,7 +874,7 @@ def _put_props(b: _Builder) -> None:
     rng = b.rng
     queue = list(b.surfaces)
     placed = 0
-    while queue and placed < 120:
+    while queue and placed < 200:
         surf = queue.pop(0)
         owner = b.objects[surf.owner - 1]
         if owner.name in ("bed", "sofa"):
