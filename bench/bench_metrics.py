@@ -244,29 +244,29 @@ def test_scoring_path_with_a_declared_class_set_speed(benchmark, frames):
     - ``after``: what the scorer runs (``ClassSet.confusion``: one 16-bit pass, the 895 x 41
       histogram's rows summed per class; ``joint_histogram`` + ``coverage_from_histogram``).
 
-    A loaded machine inflates CPU time too, so the target is read from the same-run ratio
-    after/before (>= 300/372 = 0.81 means >= 300 Mpixel/s where before ran at 372); figures
-    are reported (docs/metrics.md), not asserted."""
+    A loaded machine inflates CPU time too, so before and after run alternately three times
+    (least CPU time of each) and the target is read from the same-run ratio after/before
+    (>= 300/372 = 0.81 means >= 300 Mpixel/s where before ran at 372); figures are reported
+    (docs/metrics.md), not asserted."""
     cv2.setNumThreads(1)
     nyu40, raw = class_set_frames(frames)
-    cpu, out = {}, {}
-    cpu["before"], *out["before"] = run_path("before", nyu40, raw)
-    # the obvious path is ~20x slower: timed on OBVIOUS_FRAMES frames, scaled, checked equal there
-    seconds, *obvious = run_path("obvious", nyu40, raw, OBVIOUS_FRAMES)
-    cpu["obvious"] = seconds / OBVIOUS_FRAMES * FRAMES
-    _, *subset = run_path("after", nyu40, raw, OBVIOUS_FRAMES)
-    assert np.array_equal(subset[0], obvious[0]) and subset[1] == obvious[1]
-    after = []
-
-    def timed():
-        seconds, *result = run_path("after", nyu40, raw)
-        after.append(seconds)
-        return result
-
-    out["after"] = benchmark.pedantic(timed, rounds=3, iterations=1)
-    cpu["after"] = statistics.median(after)
+    # before and after alternately, three times each; the least CPU time of each is the one
+    # least inflated by other processes (a shared, loaded machine)
+    times: dict[str, list[float]] = {"before": [], "after": []}
+    out = {}
+    for _ in range(3):
+        for kind in ("before", "after"):
+            seconds, *out[kind] = run_path(kind, nyu40, raw)
+            times[kind].append(seconds)
     assert np.array_equal(out["after"][0], out["before"][0])  # the same numbers
     assert out["after"][1] == out["before"][1]
+    # the obvious path is ~20x slower: timed on OBVIOUS_FRAMES frames, scaled, checked equal there
+    seconds, *obvious = run_path("obvious", nyu40, raw, OBVIOUS_FRAMES)
+    _, *subset = run_path("after", nyu40, raw, OBVIOUS_FRAMES)
+    assert np.array_equal(subset[0], obvious[0]) and subset[1] == obvious[1]
+    cpu = {kind: min(values) for kind, values in times.items()}
+    cpu["obvious"] = seconds / OBVIOUS_FRAMES * FRAMES
+    benchmark.pedantic(lambda: run_path("after", nyu40, raw), rounds=1, iterations=1)  # wall time
     mpix = FRAMES * H * W / 1e6
     info = {f"cpu_mpixel_per_s_{k}": round(mpix / v, 1) for k, v in cpu.items()}
     info.update({f"cpu_s_{k}": round(v, 3) for k, v in cpu.items()})

@@ -162,8 +162,14 @@ def leaderboard_entries(results: Sequence, task: str) -> list[Entry]:
 
 
 def is_percent(key: str) -> bool:
-    """Is this metric a fraction, shown in per cent everywhere (pages, tables, ``leaderboard list``)?"""
-    return bool(PERCENT_HINT.search(key)) and not key.startswith("num_")
+    """Is this metric a fraction, shown in per cent everywhere (pages, tables, ``leaderboard list``)?
+
+    The task registry's fraction keys, and keys derived from fraction curves and lists
+    (``boundary_band_error[1]``, ``mean_boundary_band_error``, ``cub_by_stage``).
+    """
+    from nyud.leaderboard.schema import FRACTION_METRICS
+
+    return key in FRACTION_METRICS or (bool(PERCENT_HINT.search(key)) and not key.startswith("num_"))
 
 
 def _fmt(key: str, value: float) -> str:
@@ -183,9 +189,16 @@ METRIC_LABELS = {
     "structure_mean_class_accuracy": "mean class accuracy", "weighted_cub": "weighted CUB",
     "unweighted_cub": "unweighted CUB", "num_regions": "regions per image", "purity": "purity",
     "completion_binary_accuracy": "completion accuracy (binary)",
-    "completion_scores_accuracy": "completion accuracy (scores at matched FPR)",
+    "completion_scores_accuracy": "score-map accuracy (at the matched FPR)",
     "mean_boundary_band_error": "mean band error", "region_accuracy": "region accuracy",
-    "region_class_accuracy": "region mean class accuracy",
+    "region_class_accuracy": "region mean class accuracy", "mean_region_purity": "mean region purity",
+    "completion_accuracy": "completion accuracy", "completion_fpr": "false-positive rate",
+    "completion_tpr": "true-positive rate",
+    "completion_scores_fpr": "score-map FPR", "completion_scores_tpr": "score-map TPR",
+    "completion_scores_threshold": "score-map threshold", "cub_by_stage": "CUB per merging stage",
+    "weighted_coverage_by_stage": "weighted coverage per merging stage",
+    "regions_by_stage": "regions per merging stage", "per_class_accuracy": "per-class accuracy",
+    "per_class_iou": "per-class IoU",
 }
 
 
@@ -286,19 +299,24 @@ def entry_groups(results: Sequence, task: str) -> list[tuple[tuple[str, str, str
     (:func:`nyud.leaderboard.schema.comparison_key`), and — means over split sets — among
     methods averaged over the same split sets. The third key part names the group."""
     from nyud.leaderboard.schema import comparison_key
+    from nyud.metrics.tasks import get_task
 
+    by_regions = "regions" in get_task(task).comparable_fields
     groups: dict[tuple, list] = {}
     for result in results:
         if result.task == task:
-            extras = tuple(f"{f} {v}" for f, v in comparison_key(result)[3:] if f != "regions")
-            groups.setdefault((result.dataset, result.split, region_source(result), extras), []).append(result)
+            extras = tuple(f"{f.replace('_', ' ')} {'not stated' if v is None else v}"
+                           for f, v in comparison_key(result)[3:] if f != "regions")
+            regions = f"{region_source(result).replace('_', ' ')} regions" if by_regions else None
+            groups.setdefault((result.dataset, result.split, regions, extras), []).append(result)
     out = []
     for (dataset, split, regions, extras), members in groups.items():
         by_sets: dict[tuple, list] = {}
         for entry in leaderboard_entries(members, task):
             by_sets.setdefault(tuple(r.split_set for r in entry.results), []).append(entry)
         for sets, entries in by_sets.items():
-            label = ", ".join([regions, *extras] + ([f"split sets {'+'.join(sets)}"] if len(by_sets) > 1 else []))
+            label = ", ".join([p for p in (regions, *extras) if p]
+                              + ([f"split sets {'+'.join(sets)}"] if len(by_sets) > 1 else [])) or "all results"
             out.append(((dataset, split, label), _rerank(entries, task)))
     return out
 
@@ -424,7 +442,8 @@ def _metrics_rows(metrics: dict) -> str:
 def _method_page(method: str, results: Sequence, store, drawings: Sequence, root: Path) -> str:
     summary = "".join(
         f'<li><a href="#result-{r.id}">result {r.id}</a>: <a href="task-{_e(r.task)}.html">{_e(r.task)}</a> '
-        f"on {_e(r.dataset)}, {_e(r.split)} / {_e(r.split_set)}, regions {_e(region_source(r).replace('_', ' '))}, "
+        f"on {_e(r.dataset)}, {_e(r.split)} / {_e(r.split_set)}, "
+        f"{_regions_said(r)}"
         f"scored {_e(r.scored_at[:10])}</li>" for r in results)
     parts = [f"<p>{len(results)} recorded result(s) of <code>{_e(method)}</code>. Fractions are in per cent.</p>"
              f"<ul>{summary}</ul>"]
@@ -452,7 +471,9 @@ def _method_page(method: str, results: Sequence, store, drawings: Sequence, root
         structured = {k: v for k, v in result.metrics.items()
                       if k not in scalar and k != "boundary_band_error" and isinstance(v, list | dict)}
         for key, value in structured.items():
-            parts.append(f"<details><summary>{_e(metric_label(key))}</summary><pre>{_e(json.dumps(value))}</pre></details>")
+            shown, unit = (_percent_values(value), " (%)") if is_percent(key) else (value, "")
+            parts.append(f"<details><summary>{_e(metric_label(key))}{unit}</summary><pre>"
+                         f"{_e(json.dumps(shown, ensure_ascii=False))}</pre></details>")
         if per_image:
             keys = list(dict.fromkeys(k for values in per_image.values() for k in _flat_metrics(values)))
             rows = list(per_image.items())
@@ -474,6 +495,24 @@ def _method_page(method: str, results: Sequence, store, drawings: Sequence, root
                          f'<div class="scroll"><table class="sortable"><thead><tr>{head}</tr></thead><tbody>{"".join(body)}'
                          f"</tbody></table></div>{more}</details>")
     return "\n".join(parts)
+
+
+def _regions_said(result) -> str:
+    """``"regions ground truth, "`` for a task compared by region source, else nothing."""
+    from nyud.metrics.tasks import get_task
+
+    if result.task in TASKS and "regions" in get_task(result.task).comparable_fields:
+        return f"regions {_e(region_source(result).replace('_', ' '))}, "
+    return ""
+
+
+def _percent_values(value):
+    """A fraction curve or list in per cent, one decimal (``None`` stays)."""
+    if isinstance(value, dict):
+        return {k: _percent_values(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_percent_values(v) for v in value]
+    return round(value * 100, 1) if isinstance(value, int | float) and not isinstance(value, bool) else value
 
 
 def _skipped_html(skipped: Sequence[tuple[str, str]]) -> str:
@@ -556,7 +595,7 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         for (name_version, part, regions), entries in groups_by_task[task]:
             slug = re.sub(r"[^A-Za-z0-9]+", "-", f"{task}-{name_version}-{regions}")
             body.append(f"<h2>{_e(name_version)} <span class=\"muted\">split {_e(part)}, "
-                        f"{_e(regions.replace('_', ' '))} regions</span></h2>")
+                        f"{_e(regions)}</span></h2>")
             body.append(leaderboard_table(entries, task, table_id=f"leaderboard-{slug}"))
         related = [t for t in tables_report.tables if t.spec.task == task and not t.is_empty]
         if related:
@@ -620,14 +659,14 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
                 number = _fmt(primary, best.metrics[primary]) if best else "—"
                 who = (f'<a href="{method_slug(best.method)}">{_e(best.method)}</a>' if best else "—")
                 rows.append(f'<tr><td><a href="task-{task}.html">{_e(task)}</a></td><td>{_e(name_version)}</td>'
-                            f"<td>{_e(regions.replace('_', ' '))}</td><td>{who}</td>"
+                            f"<td>{_e(regions)}</td><td>{who}</td>"
                             f'<td class="num">{number}</td><td>{_e(metric_label(primary))}'
                             f'{" (%)" if is_percent(primary) else ""}, {"higher" if higher else "lower"} is better</td>'
                             f'<td class="num">{count}</td><td class="num">{len(entries)}</td></tr>')
         body.append("<h2>Best per task</h2>"
                     '<div class="scroll"><table class="sortable" id="best"><thead><tr>'
                     '<th data-type="text">task</th><th data-type="text">dataset version</th>'
-                    '<th data-type="text">regions</th><th data-type="text">best method</th>'
+                    '<th data-type="text">compared within</th><th data-type="text">best method</th>'
                     '<th data-type="number">headline</th><th data-type="text">headline metric</th>'
                     '<th data-type="number">results</th><th data-type="number">methods</th>'
                     f'</tr></thead><tbody>{"".join(rows)}</tbody></table></div>')

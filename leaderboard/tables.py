@@ -373,14 +373,16 @@ class Table:
     @property
     def group_label(self) -> str:
         """``"class set nyu40"`` (empty without comparable fields)."""
-        return ", ".join(f"{name.replace('_', ' ')} {value}" for name, value in self.group)
+        return ", ".join(f"{name.replace('_', ' ')} {'not stated' if value is None else value}"
+                         for name, value in self.group)
 
     @property
     def slug(self) -> str:
         """File stem and page anchor: ``table-4.1`` or, per group, ``table-4.1-nyu40``."""
         import re
 
-        parts = [re.sub(r"[^A-Za-z0-9.]+", "-", str(value)).strip("-") for _, value in self.group]
+        parts = [re.sub(r"[^A-Za-z0-9.]+", "-", "unstated" if value is None else str(value)).strip("-")
+                 for _, value in self.group]
         return "-".join([self.spec.slug, *parts])
 
     def thesis_rows(self) -> list[tuple[tuple[str, ...], list]]:
@@ -547,8 +549,8 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
     from nyud.leaderboard.thesis import thesis_table
 
     if group:
-        notes.append(f"Results with {', '.join(f'{f} {v}' for f, v in group)} only (results that "
-                     "differ in it are in a table of their own).")
+        said = ", ".join(f"{f.replace('_', ' ')} {'not stated' if v is None else v}" for f, v in group)
+        notes.append(f"Results with {said} only (results that differ in it are in a table of their own).")
     return Table(spec, dataset, dataset_hash, split, rows, missing, notes, thesis_table(spec.id), group)
 
 

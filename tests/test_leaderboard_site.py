@@ -175,13 +175,31 @@ def test_pages_in_headless_chromium(store, tmp_path, browser):
 
     from selenium.webdriver.common.by import By
 
+    import json
+
     fill(store)
-    index = write_site(store, tmp_path / "site")
+    # the registry's other tasks, a second class set, and the shape benchmark (Fig. 8.4)
+    store.add(make_result("semantic-rgbd-sift-3d-prior-crf", "semantic", per_image={}, class_set="nyuv1",
+                          metrics={"class_accuracy": 0.6}))
+    for method, acc in (("completion-visible", 0.55), ("completion-ccrf", 0.61)):
+        store.add(make_result(method, "completion", per_image={}, occupancy="binary", metrics={
+            "completion_accuracy": acc, "completion_fpr": 0.1, "completion_tpr": 0.3}))
+    store.add(make_result("proposals-gupta", "tree", per_image={}, cub_complete=True, metrics={
+        "weighted_cub": 0.6, "unweighted_cub": 0.5, "num_regions": 120.0, "cub_by_stage": [0.8, 0.7]}))
+    store.add(make_result("region-features-rgbd", "region-classes", per_image={}, class_set="inst20",
+                          metrics={"region_accuracy": 0.5, "region_class_accuracy": 0.4}))
+    (tmp_path / "figure-8.4.json").write_text(json.dumps({
+        "schema": "nyud.figure-8.4/1", "protocol": "reduced demo protocol", "images": 16,
+        "methods": [{"method": "ccrf", "label": "CCRF", "params": {"cap": 6.0},
+                     "boundary_band_error": {"1": 0.2, "3": 0.15, "10": 0.1}}]}))
+    index = write_site(store, tmp_path / "site", figure_8_4=tmp_path / "figure-8.4.json")
     site = index.parent
     shots = Path(os.environ.get("NYUD_SCREENSHOTS", SCREENSHOTS))
     shots.mkdir(parents=True, exist_ok=True)
     pages = sorted(p.name for p in site.glob("*.html"))
-    assert {"index.html", "tables.html", "plots.html", "method-support-lp.html"} <= set(pages)
+    assert {"index.html", "tables.html", "plots.html", "method-support-lp.html", "task-completion.html",
+            "task-tree.html", "task-region-classes.html"} <= set(pages)
+    assert "shapes-benchmark.png" in (site / "plots.html").read_text()
     browser.set_window_size(1280, 1000)
     for page in pages:
         browser.get((site / page).as_uri())
