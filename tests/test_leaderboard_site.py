@@ -171,11 +171,10 @@ def test_pages_in_headless_chromium(store, tmp_path, browser):
     """Every page: no console errors, every image loaded, no horizontal overflow at 1,280 px,
     thesis rows in each table that has them; a screenshot of each page is saved for review
     (test-output/screenshots/, NYUD_SCREENSHOTS to choose the folder)."""
+    import json
     import os
 
     from selenium.webdriver.common.by import By
-
-    import json
 
     fill(store)
     # the registry's other tasks, a second class set, and the shape benchmark (Fig. 8.4)
