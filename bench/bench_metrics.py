@@ -276,3 +276,53 @@ def test_scoring_path_with_a_declared_class_set_speed(benchmark, frames):
     benchmark.extra_info.update(info)
     print(f"\ncoverage + class accuracy, {FRAMES} frames 640x480, GT 894 names -> nyu40 "
           f"(CPU time, one core): {info}")
+
+
+def test_instance_scoring_with_label_instance_ids_speed(benchmark, frames):
+    """The instance task's real target: ``gt_region_ids(labels, instances)``, ids ``label *
+    (max instance + 1) + instance`` over NYU V2's 894 names, whose span is too wide for 16-bit
+    pair codes. Before (pre-issue-12): int64 ids and a direct ~10^6-cell table counted by
+    ``np.bincount``; after: uint16 ids, the present ids renumbered by one 16-bit lookup, 16-bit
+    codes. CPU time of 300 frames, before/after alternately, least of three; the same
+    coverages (asserted)."""
+    import bench_metrics_pre12 as pre12
+
+    from nyud.metrics.coverage import coverage_from_histogram, gt_region_ids
+    from nyud.metrics.overlap import joint_histogram
+
+    cv2.setNumThreads(1)
+    nyu40, raw = class_set_frames(frames)
+    settings = CoverageAccumulator().settings
+    cases = []
+    for gt_raw, _set, gt_regions, _labels, pred_regions in raw:
+        instances = (gt_regions % 7 + 1).astype(np.uint16)
+        instances[gt_raw == 0] = 0
+        cases.append((gt_raw, instances, pred_regions))
+    n = 300
+
+    def run(kind):
+        out = []
+        c0 = time.process_time()
+        for k in range(n):
+            labels, instances, pred = cases[k % len(cases)]
+            if kind == "before":
+                target = labels.astype(np.int64) * (int(instances.max()) + 1) + instances
+                hist = pre12.joint_histogram(target, pred)
+            else:
+                hist = joint_histogram(gt_region_ids(labels, instances), pred)
+            out.append(coverage_from_histogram(hist, settings).weighted)
+        return time.process_time() - c0, out
+
+    times = {"before": [], "after": []}
+    results = {}
+    for _ in range(3):
+        for kind in times:
+            seconds, results[kind] = run(kind)
+            times[kind].append(seconds)
+    assert results["before"] == results["after"]
+    benchmark.pedantic(lambda: run("after"), rounds=1, iterations=1)
+    mpix = n * H * W / 1e6
+    info = {f"cpu_mpixel_per_s_{k}": round(mpix / min(v), 1) for k, v in times.items()}
+    info["speedup"] = round(min(times["before"]) / min(times["after"]), 2)
+    benchmark.extra_info.update(info)
+    print(f"\ninstance coverage, (label, instance) ids, {n} frames 640x480 (CPU time, one core): {info}")

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 
@@ -65,7 +65,7 @@ class ClassSet:
         So the histogram stays small (41 x 41 for ``nyu40``, not 895 x 41 rows of NYU V2 names).
         """
         from nyud.errors import ValidationError
-        from nyud.metrics.overlap import count_codes
+        from nyud.metrics.overlap import count_codes, lookup_uint16
         from nyud.metrics.semantic import confusion_matrix
 
         k = self.num_classes
@@ -113,34 +113,6 @@ def _checked(array: np.ndarray, name: str, top: int) -> np.ndarray:
             raise ValidationError("label out of range", field=name, expected=f"0..{top}",
                                   got=f"{int(array.min())}..{high}")
     return array
-
-
-def lookup_uint16(table: np.ndarray, image: np.ndarray) -> np.ndarray:
-    """``table[image]`` for a 2^16-entry uint16 ``table`` and non-negative integer labels < 2^16.
-
-    OpenCV 5's ``LUT`` on a 16-bit image is one pass without index conversion (about 2x
-    ``numpy.take``, which converts the indices to ``intp`` first); older OpenCV takes numpy.
-    """
-    image = np.ascontiguousarray(image)
-    if image.dtype != np.uint16:
-        image = image.astype(np.uint16)
-    if image.ndim == 2 and image.size and _cv2_lut16():
-        import cv2
-
-        return cv2.LUT(image, table.reshape(1, -1))
-    return np.take(table, image, mode="clip")
-
-
-@lru_cache(maxsize=1)
-def _cv2_lut16() -> bool:
-    """Whether this OpenCV's ``LUT`` maps 16-bit images (OpenCV >= 5)."""
-    import cv2
-
-    try:
-        probe = cv2.LUT(np.array([[0, 65535]], np.uint16), np.arange(65536, dtype=np.uint16).reshape(1, -1))
-    except cv2.error:
-        return False
-    return bool(np.array_equal(probe, [[0, 65535]]))
 
 
 def resolve_class_set(name: str, dataset_names: Sequence[str], *,

@@ -66,7 +66,8 @@ class CoverageSettings:
 
 
 def gt_region_ids(labels: np.ndarray, instances: np.ndarray) -> np.ndarray:
-    """One int64 id per ``(label, instance)`` pair, 0 for unlabelled, in NYU order.
+    """One id per ``(label, instance)`` pair, 0 for unlabelled, in NYU order (uint16 when every
+    id fits 16 bits, as for NYU's 894 names, else int64).
 
     ``id = label * (max_instance + 1) + instance``: ids sort like the pairs (label, then
     instance) as NYU's ``get_instance_masks`` does, without the O(N log N) ``unique`` of
@@ -78,6 +79,13 @@ def gt_region_ids(labels: np.ndarray, instances: np.ndarray) -> np.ndarray:
         raise ValidationError("labels and instances differ in shape", field="instances",
                               expected=labels.shape, got=instances.shape)
     base = int(instances.max()) + 1 if instances.size else 1
+    top = int(labels.max()) if labels.size else 0
+    if (labels.dtype.kind == "u" and instances.dtype.kind == "u" and labels.dtype.itemsize <= 2
+            and instances.dtype.itemsize <= 2 and (top + 1) * base <= 65536):
+        # the ids fit 16 bits: uint16 (exact), so the joint histogram counts 16-bit codes
+        ids = np.multiply(labels, np.uint16(base), dtype=np.uint16)
+        ids += instances
+        return ids
     ids = labels.astype(np.int64)
     ids *= base
     ids += instances

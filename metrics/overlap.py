@@ -18,6 +18,7 @@ has fewer than 2^24 pixels, the float32 mantissa), and by ``numpy.bincount`` oth
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -94,6 +95,34 @@ def pair_counts(a: np.ndarray, b: np.ndarray, span_a: int, span_b: int,
     return counts.reshape(span_a, span_b)
 
 
+def lookup_uint16(table: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """``table[image]`` for a 2^16-entry uint16 ``table`` and non-negative integer labels < 2^16.
+
+    OpenCV 5's ``LUT`` on a 16-bit image is one pass without index conversion (about 2x
+    ``numpy.take``, which converts the indices to ``intp`` first); older OpenCV takes numpy.
+    """
+    image = np.ascontiguousarray(image)
+    if image.dtype != np.uint16:
+        image = image.astype(np.uint16)
+    if image.ndim == 2 and image.size and _cv2_lut16():
+        import cv2
+
+        return cv2.LUT(image, table.reshape(1, -1))
+    return np.take(table, image, mode="clip")
+
+
+@lru_cache(maxsize=1)
+def _cv2_lut16() -> bool:
+    """Whether this OpenCV's ``LUT`` maps 16-bit images (OpenCV >= 5)."""
+    import cv2
+
+    try:
+        probe = cv2.LUT(np.array([[0, 65535]], np.uint16), np.arange(65536, dtype=np.uint16).reshape(1, -1))
+    except cv2.error:
+        return False
+    return bool(np.array_equal(probe, [[0, 65535]]))
+
+
 @dataclass(frozen=True)
 class JointHistogram:
     """Pixel counts of every pair of ids present in two aligned label images.
@@ -155,6 +184,22 @@ def _min_max(x: np.ndarray) -> tuple[int, int]:
     return int(x.min()), int(x.max())
 
 
+_SMALL = (np.dtype(np.uint8), np.dtype(np.uint16))
+
+
+def _present(x: np.ndarray, lo: int, span: int) -> np.ndarray:
+    """The ids present in an 8/16-bit image with values in ``[lo, lo + span)`` (one histogram)."""
+    code = x if x.dtype == np.uint16 else x.astype(np.uint16)
+    return np.flatnonzero(_count_codes_f32(code, span, lo) > 0).astype(np.int64) + lo
+
+
+def _renumber(x: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """``x`` with each id of ``ids`` (sorted, all present) replaced by its index (uint16)."""
+    table = np.zeros(65536, dtype=np.uint16)
+    table[ids] = np.arange(ids.size, dtype=np.uint16)
+    return lookup_uint16(table, x)
+
+
 def _compact(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Re-index ``x`` to ``0..n-1`` in id order; returns ``(index, ids)``."""
     if x.size == 0:
@@ -193,6 +238,26 @@ def joint_histogram(a: np.ndarray, b: np.ndarray) -> JointHistogram:
     lo_a, hi_a = _min_max(fa)
     lo_b, hi_b = _min_max(fb)
     span_a, span_b = hi_a - lo_a + 1, hi_b - lo_b + 1
+    if span_a * span_b > 65536 and fa.dtype in _SMALL and fb.dtype in _SMALL and fa.ndim == 2:
+        # 8/16-bit ids too spread for 16-bit pair codes (e.g. label * (instances + 1) + instance):
+        # renumber one side's (or both sides') present ids 0..n-1 with one histogram and one
+        # 16-bit table lookup, then count 16-bit pair codes
+        ids_a = _present(fa, lo_a, span_a)
+        if ids_a.size * span_b <= 65536:
+            table = pair_counts(_renumber(fa, ids_a), fb, ids_a.size, span_b, 0, lo_b, as_float=True)
+            cols = np.flatnonzero(table.any(axis=0))
+            counts = table[:, cols] if cols.size < span_b else table
+            return JointHistogram(counts.astype(np.int64), ids_a, cols.astype(np.int64) + lo_b)
+        ids_b = _present(fb, lo_b, span_b)
+        if span_a * ids_b.size <= 65536:
+            table = pair_counts(fa, _renumber(fb, ids_b), span_a, ids_b.size, lo_a, 0, as_float=True)
+            rows = np.flatnonzero(table.any(axis=1))
+            counts = table[rows] if rows.size < span_a else table
+            return JointHistogram(counts.astype(np.int64), rows.astype(np.int64) + lo_a, ids_b)
+        if ids_a.size * ids_b.size <= 65536:
+            table = pair_counts(_renumber(fa, ids_a), _renumber(fb, ids_b), ids_a.size, ids_b.size,
+                                as_float=True)
+            return JointHistogram(table.astype(np.int64), ids_a, ids_b)
     if span_a * span_b <= max(_DIRECT_CELLS, 2 * fa.size):
         # fast path: one table indexed by the shifted ids, empty rows/columns dropped after
         table = pair_counts(fa, fb, span_a, span_b, lo_a, lo_b, as_float=True)

@@ -152,9 +152,18 @@ def _console_errors(driver):
     return [entry for entry in driver.get_log("browser") if entry["level"] in ("SEVERE", "ERROR")]
 
 
-def _images_loaded(driver):
-    return driver.execute_script(
-        "return Array.from(document.images).map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0]);")
+def _images_loaded(driver, timeout: float = 10.0):
+    """``[(src, loaded)]`` once every image has finished (lazy images load asynchronously; a
+    missing file finishes too, with no pixels, and stays ``False``)."""
+    import time
+
+    script = "return Array.from(document.images).map(i => [i.getAttribute('src'), i.complete, i.naturalWidth > 0]);"
+    end = time.monotonic() + timeout
+    while True:
+        state = driver.execute_script(script)
+        if all(done for _src, done, _ok in state) or time.monotonic() > end:
+            return [[src, done and ok] for src, done, ok in state]
+        time.sleep(0.1)
 
 
 def _overflow(driver):

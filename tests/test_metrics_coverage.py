@@ -198,19 +198,28 @@ def test_joint_histogram_every_path_against_counting(data, path):
 
 
 def test_joint_histogram_of_16_bit_images_with_offsets():
-    """uint16 images (one-pass min/max, the offset folded into the histogram's range) against
-    counting, for ids near 0 and ids whose unshifted code would not fit in 16 bits."""
+    """uint16 images (one-pass min/max, the offset folded into the histogram's range, present ids
+    renumbered when the spans are too wide for 16-bit codes) against counting."""
     import collections
 
     rng = np.random.default_rng(5)
-    for lo_a, lo_b in ((0, 0), (300, 5), (60000, 2)):
-        a = rng.integers(lo_a, lo_a + 40, (9, 11)).astype(np.uint16)
-        b = rng.integers(lo_b, lo_b + 300, (9, 11)).astype(np.uint16)
+    spread_a = np.array([0, 7, 2000, 30001, 65535], np.uint16)       # a few ids over a wide range
+    spread_b = np.array([3, 900, 41000], np.uint16)
+    cases = [(rng.integers(lo_a, lo_a + 40, (9, 11)), rng.integers(lo_b, lo_b + 300, (9, 11)))
+             for lo_a, lo_b in ((0, 0), (300, 5), (60000, 2))]
+    cases += [(rng.choice(spread_a, (9, 11)), rng.integers(5, 400, (9, 11))),   # renumber a only
+              (rng.integers(5, 60, (9, 11)), rng.choice(spread_b, (9, 11))),    # b only
+              (rng.choice(spread_a, (9, 11)), rng.choice(spread_b, (9, 11))),   # both
+              (rng.integers(0, 20000, (9, 11)), rng.integers(0, 20000, (9, 11)))]  # too many: general path
+    for a, b in cases:
+        a, b = a.astype(np.uint16), b.astype(np.uint16)
         h = joint_histogram(a, b)
         expected = collections.Counter(zip(a.ravel().tolist(), b.ravel().tolist()))
         got = {(int(x), int(y)): int(h.counts[i, j]) for i, x in enumerate(h.a_ids)
                for j, y in enumerate(h.b_ids) if h.counts[i, j]}
         assert got == dict(expected) and h.counts.dtype == np.int64
+        assert h.a_ids.tolist() == sorted(set(a.ravel().tolist()))
+        assert h.b_ids.tolist() == sorted(set(b.ravel().tolist()))
 
 
 def test_purity_accumulator():

@@ -333,7 +333,7 @@ def test_class_set_confusion_equals_mapping_the_pixels():
 def test_class_set_confusion_hand_computed_and_refusals(monkeypatch):
     """Names (wall, floor, chair, zzz) -> nyu40 classes (1, 2, 5, none)."""
     from nyud.errors import ValidationError
-    from nyud.metrics import classsets
+    from nyud.metrics import classsets, overlap
 
     cs = classsets.resolve_class_set("nyu40", ("wall", "floor", "chair", "zzz"))
     labels = np.array([[1, 2, 3], [4, 0, 3]], np.uint16)   # wall floor chair / zzz unlabelled chair
@@ -341,7 +341,7 @@ def test_class_set_confusion_hand_computed_and_refusals(monkeypatch):
     expected = np.zeros((41, 41), np.int64)
     expected[1, 1] = expected[2, 1] = expected[5, 5] = expected[5, 0] = 1  # zzz, unlabelled: not counted
     for lut16 in (True, False):  # OpenCV's 16-bit LUT and the numpy fallback
-        monkeypatch.setattr(classsets, "_cv2_lut16", lambda v=lut16: v)
+        monkeypatch.setattr(overlap, "_cv2_lut16", lambda v=lut16: v)
         assert np.array_equal(cs.confusion(pred, labels), expected)
         with pytest.raises(ValidationError, match="out of range") as bad:
             cs.confusion(pred, np.where(labels == 4, 5, labels).astype(np.uint16))  # not a name
