@@ -1,26 +1,44 @@
-"""instance-exemplar-subselection end to end on small box-world frames (reduced sizes)."""
+"""Chapter 6's registered methods end to end on small box-world frames (reduced sizes).
+
+One joint model is trained (stage 1, stage 2 over superpixels with τ chosen on a held-out
+training frame, the exemplar pruner, the §6.4 scales chosen on that frame); the other
+superpixel methods share its state, as they share its parts. The pixel model trains on its own
+at half the working resolution.
+"""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from nyud.baselines.instance.methods import (
-    ExemplarConfig,
+    ExemplarJointUA,
+    ExemplarJointUAP,
+    ExemplarPixels,
     ExemplarSubselection,
+    ExemplarSuperpixels,
+    ExemplarSuperpixelsInput,
+    ExemplarTwoStage,
+    JointConfig,
     cut_instances,
+    exemplar_instances,
     region_features,
 )
 from nyud.baselines.interface import Sample, TrainingSet
 from nyud.baselines.serialization import pack, unpack
 from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
 from nyud.metrics.cub import SegmentationTree
+from nyud.regions import region_map
 
-CFG = ExemplarConfig(boundary_rounds=5, boundary_pixels=2000, ucm_thresholds="0.2,0.5,0.8", bcfw_passes=3,
-                     max_count=2, ilp_time_limit=10.0, max_train_frames=2)
+CFG = JointConfig(boundary_rounds=5, boundary_pixels=2000, ucm_thresholds="0.2,0.5,0.8", bcfw_passes=3,
+                  max_count=2, ilp_time_limit=10.0, slic_segments=120, assignment_passes=3, mplp_passes=5,
+                  tau_grid="0,1", exemplar_scale_grid="1,2", pairwise_scale_grid="1", validation_mplp_passes=3,
+                  validation_fraction=0.25)
 
 
-def test_region_features_and_cut_instances_by_hand():
+def test_region_features_cut_and_exemplar_instances_by_hand():
     tree = SegmentationTree(np.array([[0, 0, 1, 1]]), np.array([2, 2, -1]))
     rgb = np.zeros((1, 4, 3), np.uint8)
     rgb[0, 2:] = 255
@@ -31,71 +49,110 @@ def test_region_features_and_cut_instances_by_hand():
     regions, classes = cut_instances(tree, np.array([0, 4, 0]))
     np.testing.assert_array_equal(regions, [[0, 0, 1, 1]])
     assert classes == {1: 4}
+    # overlapping eq. 6.8 exemplars: the root (painted first) loses the leaf's pixels to the leaf
+    regions, classes = exemplar_instances(tree, np.array([2, 0]), np.array([7, 3]))
+    np.testing.assert_array_equal(regions, [[2, 2, 1, 1]])
+    assert classes == {1: 7, 2: 3}
+
+
+def _samples(n):
+    rng = np.random.default_rng(0)
+    out = []
+    for i in range(n):
+        frame, ann, intr = render(random_scene(rng), width=160, height=120, seed=i, noise=0.001, names=VOCABULARY,
+                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
+        out.append(Sample(frame, ann))
+    return out, intr
 
 
 @pytest.fixture(scope="module")
 def trained():
-    rng = np.random.default_rng(0)
-    samples = []
-    for i in range(3):
-        frame, ann, intr = render(random_scene(rng), width=160, height=120, seed=i, noise=0.001, names=VOCABULARY,
-                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
-        samples.append(Sample(frame, ann))
-    model = ExemplarSubselection(CFG).train(TrainingSet.from_samples(samples, intr))  # uses the first 2
-    return model, samples[2], intr
+    samples, intr = _samples(6)
+    model = ExemplarJointUAP(CFG).train(TrainingSet.from_samples(samples[:4], intr))
+    return model, samples, intr
 
 
-def test_subselection_trains_and_predicts_an_incomplete_cut(trained):
-    model, sample, intr = trained
-    assert model.report_["targets_selected"] > 0 and model.report_["frames"] == 2
-    pred = model.predict(sample.frame, camera=intr)
-    assert pred.labels.shape == sample.frame.rgb.shape[:2] and pred.labels.dtype == np.uint16
+def _like(cls, model):
+    other = cls(model.config)
+    other.set_state(unpack(pack(model.state()))[0])  # the no-pickle archive round trip
+    return other
+
+
+def _check_instances(pred, shape=(120, 160)):
     ids = set(np.unique(pred.labels).tolist()) - {0}
-    assert ids == set(pred.region_classes) and ids                      # every region has a class
-    assert all(1 <= c <= 20 for c in pred.region_classes.values())      # inst20
-    # the trained state survives the no-pickle archive and predicts the same
-    state, _ = unpack(pack(model.state()))
-    again = ExemplarSubselection(CFG)
-    again.set_state(state)
-    np.testing.assert_array_equal(again.predict(sample.frame, camera=intr).labels, pred.labels)
+    assert pred.labels.shape == shape and pred.labels.dtype == np.uint16
+    assert ids == set(pred.region_classes)                          # every region has a class
+    assert all(1 <= c <= 20 for c in pred.region_classes.values())  # inst20
 
 
-def test_two_stage_assigns_superpixels_to_the_selected_exemplars():
-    from nyud.baselines.instance.methods import ExemplarTwoStage, TwoStageConfig
-
-    rng = np.random.default_rng(0)
-    samples = []
-    for i in range(3):
-        frame, ann, intr = render(random_scene(rng), width=160, height=120, seed=i, noise=0.001, names=VOCABULARY,
-                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
-        samples.append(Sample(frame, ann))
-    cfg = TwoStageConfig(**{**CFG.__dict__, "slic_segments": 120, "assignment_passes": 3})
-    model = ExemplarTwoStage(cfg).train(TrainingSet.from_samples(samples, intr))
-    assert model.w_assign_.shape == (20 * 12 + 4,)
-    pred = model.predict(samples[2].frame, camera=intr)
-    ids = set(np.unique(pred.labels).tolist()) - {0}
-    assert pred.labels.shape == (120, 160) and ids == set(pred.region_classes)
-    assert all(1 <= c <= 20 for c in pred.region_classes.values())
-    assert pred.info["superpixels"] > 50
+def test_hyper_parameters_are_chosen_on_held_out_training_frames(trained):
+    model, samples, _ = trained
+    r = model.report_
+    train_ids = {s.frame.frame_id for s in samples[:4]}
+    assert len(r["validation_frames"]) == 1 and set(r["validation_frames"]) <= train_ids
+    assert not set(r["validation_frames"]) & set(r["fit_frames"])
+    assert r["tau"] in (0.0, 1.0) and len(r["tau_validation_weighted_coverage"]) == 2
+    best = int(np.argmax(r["tau_validation_weighted_coverage"]))
+    assert r["tau"] == r["tau_grid"][best]
+    assert len(r["scale_validation_weighted_coverage"]) == 2 and r["exemplar_scale"] in (1.0, 2.0)
 
 
-def test_joint_models_decode_feasible_instances():
-    from nyud.baselines.instance.methods import ExemplarJointUA, ExemplarJointUAP, JointConfig
+def test_stage_one_and_two_stage_share_the_trained_parts(trained):
+    model, samples, intr = trained
+    sub = _like(ExemplarSubselection, model)
+    pred = sub.predict(samples[4].frame, camera=intr)
+    _check_instances(pred)
+    assert pred.region_classes
+    two = _like(ExemplarTwoStage, model)
+    pred2 = two.predict(samples[4].frame, camera=intr)
+    _check_instances(pred2)
+    assert pred2.info["sites"] > 50 and pred2.info["exemplars"] == len(pred.region_classes)
 
-    rng = np.random.default_rng(0)
-    samples = []
-    for i in range(3):
-        frame, ann, intr = render(random_scene(rng), width=160, height=120, seed=i, noise=0.001, names=VOCABULARY,
-                                  frame_id=f"toy_{i:04d}/d-{i}.0-0")
-        samples.append(Sample(frame, ann))
-    cfg = JointConfig(**{**CFG.__dict__, "slic_segments": 120, "assignment_passes": 3, "mplp_passes": 5})
-    uap = ExemplarJointUAP(cfg).train(TrainingSet.from_samples(samples, intr))
-    ua = ExemplarJointUA(cfg)
-    ua.set_state(unpack(pack(uap.state()))[0])  # same training (piecewise weights + pruner)
-    for model in (uap, ua):
-        pred = model.predict(samples[2].frame, camera=intr)
-        ids = set(np.unique(pred.labels).tolist()) - {0}
-        assert ids == set(pred.region_classes)
-        assert all(1 <= c <= 20 for c in pred.region_classes.values())
+
+def test_table_6_4_superpixel_rows_start_from_the_ground_truth_exemplars(trained):
+    model, samples, intr = trained
+    frame = samples[5].frame
+    regions, _ = region_map(samples[5].annotation.labels, samples[5].annotation.instances)
+    inp = _like(ExemplarSuperpixelsInput, model).predict(frame, camera=intr, regions=regions)
+    _check_instances(inp)
+    out = _like(ExemplarSuperpixels, model).predict(frame, camera=intr, regions=regions)
+    _check_instances(out)
+    # stage 2 labels the sites with the input exemplars only
+    assert len(out.region_classes) <= inp.info["exemplars"]
+    with pytest.raises(Exception, match="ground-truth"):
+        _like(ExemplarSuperpixels, model).predict(frame, camera=intr)
+
+
+def test_joint_models_decode_feasible_instances(trained):
+    model, samples, intr = trained
+    for m in (model, _like(ExemplarJointUA, model)):
+        pred = m.predict(samples[4].frame, camera=intr)
+        _check_instances(pred)
         assert np.isfinite(pred.info["score"]) and pred.info["dual"] >= pred.info["score"] - 1e-6
         assert pred.info["exemplar_labels_kept"] <= pred.info["exemplar_labels"]
+
+
+def test_prediction_is_image_parallel_on_dask_with_identical_results(trained):
+    from nyud.baselines.submission import predict_split
+
+    model, samples, intr = trained
+    two = _like(ExemplarTwoStage, model)
+    split = TrainingSet.from_samples(samples[4:], intr)
+    serial = predict_split(two, split)
+    parallel = predict_split(two, split, workers=2)
+    assert list(serial) == list(parallel)
+    for fid in serial:
+        np.testing.assert_array_equal(serial[fid].labels, parallel[fid].labels)
+        assert serial[fid].region_classes == parallel[fid].region_classes
+
+
+def test_pixel_sites_at_half_working_resolution():
+    samples, intr = _samples(4)
+    cfg = dataclasses.replace(CFG, work_scale=0.5, tau_grid="1", bcfw_passes=2, assignment_passes=2,
+                              validation_fraction=0.0)
+    model = ExemplarPixels(cfg).train(TrainingSet.from_samples(samples[:3], intr))
+    assert model.report_["sites"] == "pixels" and model.report_["work_scale"] == 0.5
+    regions, _ = region_map(samples[3].annotation.labels, samples[3].annotation.instances)
+    pred = model.predict(samples[3].frame, camera=intr, regions=regions)
+    _check_instances(pred)                        # brought back to the frame's full size
+    assert pred.info["sites"] == 60 * 80          # every working pixel a site

@@ -140,6 +140,14 @@ def test_instance_support_structure_extent(tmp_path, gt):
     assert result["per_image"][fid]["weighted_coverage"] == direct.weighted
     per = [result["per_image"][f]["weighted_coverage"] for f in gt.splits["default"]["test"]]
     assert result["metrics"]["weighted_coverage"] == pytest.approx(np.mean(per), abs=1e-15)
+    # purity (Table 6.3): pooled over every predicted region of every test image
+    from nyud.metrics.coverage import purity
+
+    pur = [purity(inst(gt.annotations[f]), region_map(gt.annotations[f].labels, gt.annotations[f].instances)[0])
+           for f in gt.splits["default"]["test"]]
+    pooled = sum(float((p.purity * p.sizes).sum()) for p in pur) / sum(int(p.sizes.sum()) for p in pur)
+    assert result["metrics"]["purity"] == pytest.approx(pooled, abs=1e-12)
+    assert result["per_image"][fid]["purity"] == pytest.approx(pur[0].weighted_mean, abs=1e-12)
 
     # support: region numbering (1,1) wall=1, (2,1) floor=2, (3,1) table=3, (4,1)=4, (4,2)=5
     def support(a):

@@ -61,11 +61,15 @@ def _lab(rgb: np.ndarray) -> np.ndarray:
 
 
 def assignment_features(superpixels: np.ndarray, exemplars: np.ndarray, rgb: np.ndarray,
-                        points: np.ndarray | None = None) -> np.ndarray:
+                        points: np.ndarray | None = None, *,
+                        colour_segments: np.ndarray | None = None) -> np.ndarray:
     """``(N, M, D)`` pixel-to-exemplar features (module docstring, :data:`UNARY_FEATURES`).
 
-    ``superpixels`` ``(H, W)`` int 0..N-1; ``exemplars`` ``(M, H, W)`` bool masks; ``rgb``
-    ``(H, W, 3)`` uint8; ``points`` ``(H, W, 3)`` room coordinates (z up), NaN = no depth.
+    ``superpixels`` ``(H, W)`` int 0..N-1 (the sites: superpixels, or every pixel its own site);
+    ``exemplars`` ``(M, H, W)`` bool masks; ``rgb`` ``(H, W, 3)`` uint8; ``points`` ``(H, W, 3)``
+    room coordinates (z up), NaN = no depth. ``colour_segments`` ``(H, W)``: when given, a
+    pixel's colour is the mean colour of its segment (Table 6.1 C1: "pixel's SLIC superpixel")
+    before the sites' means are taken — the pixel-site model's colour features.
     """
     sp = np.asarray(superpixels, dtype=np.int64)
     masks = np.asarray(exemplars, dtype=bool)
@@ -74,6 +78,9 @@ def assignment_features(superpixels: np.ndarray, exemplars: np.ndarray, rgb: np.
     out = np.zeros((n, m, len(UNARY_FEATURES)))
     out[..., 0] = 1.0
     colour = np.concatenate([np.asarray(rgb, np.float64) / 255.0, _lab(rgb) / 100.0], axis=2)
+    if colour_segments is not None:
+        seg = np.asarray(colour_segments, dtype=np.int64)
+        colour = _means(seg, colour, int(seg.max()) + 1)[seg]
     sp_colour = _means(sp, colour, n)
     sizes = np.maximum(np.bincount(sp.ravel(), minlength=n), 1)
     diag = float(np.hypot(h, w))

@@ -1,95 +1,99 @@
-"""Chapter 6's registered methods: stage 1, the two-stage model and the joint model.
+"""Chapter 6's registered methods: stage 1, stage 2 on given exemplars, the two-stage and joint models.
 
-=================================  ========  ====================================================
-name                               task      method
-=================================  ========  ====================================================
-``instance-exemplar-subselection`` instance  exemplar subselection (§6.1.1, Table 6.3): the UCM
-                                             tree of the learned RGB-D boundary map, region
-                                             features, the tree cut with class-cardinality
-                                             potentials and the incomplete tree constraint,
-                                             trained by BCFW with the Hamming loss on the
-                                             coverage+purity targets of
-                                             :mod:`~nyud.baselines.instance.exemplars`
-``instance-exemplar-two-stage``    instance  stage 1, then SLIC superpixels assigned to the
-                                             selected exemplars by the stage-2 CRF (§6.1.2,
-                                             Table 6.5 "Two-Stage"), trained on the eq. 6.8
-                                             exemplars of the training trees
-``instance-exemplar-joint-uap``    instance  joint model (eq. 6.9) over SLIC superpixels, every
-                                             tree node an exemplar, weights of the two stages
-                                             (piecewise, §6.4), exemplar-label pruning (§6.3.1),
-                                             MPLP (Appendix A) (Table 6.5 "Joint (U+A+P)")
-``instance-exemplar-joint-ua``     instance  the same without the pairwise term ("Joint (U+A)")
-=================================  ========  ====================================================
+======================================  ========  ===============================================
+name                                    task      method
+======================================  ========  ===============================================
+``instance-exemplar-subselection``      instance  exemplar subselection (§6.1.1, Table 6.3): the
+                                                  UCM tree of the learned RGB-D boundary map,
+                                                  region features, the tree cut with class-
+                                                  cardinality potentials and the incomplete tree
+                                                  constraint, trained by BCFW with the Hamming
+                                                  loss on the coverage+purity targets of
+                                                  :mod:`~nyud.baselines.instance.exemplars`
+``instance-exemplar-superpixels-input`` instance  Table 6.4 "Input": the eq. 6.8 exemplars of the
+                                                  ground-truth regions (needs ground truth)
+``instance-exemplar-superpixels``       instance  Table 6.4: those exemplars' SLIC superpixels
+                                                  assigned by the stage-2 CRF (§6.1.2)
+``instance-exemplar-pixels-input``      instance  the same inputs (Table 6.4 "Pixels" row)
+``instance-exemplar-pixels``            instance  stage 2 with every pixel a site (Table 6.4)
+``instance-exemplar-two-stage``         instance  stage 1, then the SLIC superpixels assigned to
+                                                  the selected exemplars (Table 6.5 "Two-Stage")
+``instance-exemplar-joint-uap``         instance  joint model (eq. 6.9) over SLIC superpixels,
+                                                  every tree node an exemplar, weights of the two
+                                                  stages (piecewise, §6.4), exemplar-label pruning
+                                                  (§6.3.1), MPLP (Appendix A) ("Joint (U+A+P)")
+``instance-exemplar-joint-ua``          instance  the same without the pairwise term ("Joint (U+A)")
+======================================  ========  ===============================================
 
-Classes are the ``inst20`` set (as chapter 5's global tree cut); a region's class is the
-majority ``inst20`` class of its pixels. Region features (:data:`REGION_FEATURES`, ours — the
-thesis's exemplar features are the Table 7.2 region features, not wired here): bias, log of the
-region's share of the image, mean RGB (/255), mean boundary probability inside the region, and
-with depth the mean and spread of the room height ``z``. Features are standardised on the
-training split.
+**Working resolution.** Every method runs at ``work_scale`` (1 = the frame's resolution, the
+protocol; smaller values are a reduced protocol and must be stated):
+:mod:`~nyud.baselines.instance.frames` resizes each frame first, and the prediction (a region
+map at the working resolution) is resized nearest-neighbour back to the frame's size. The SLIC
+superpixel count ``slic_segments`` is per full-resolution frame and scales with
+``work_scale²``, so a superpixel covers the same part of the scene at every working resolution.
+
+**Validation (never the test split).** A seeded random ``validation_fraction`` of the training
+frames is held out; every model part trains on the rest. Eq. 6.8's ``τ`` (from ``tau_grid``) is
+chosen by the weighted coverage of the stage-2 assignment on the held-out frames, of the
+exemplars the method uses at test time (the stage-1 cut for the two-stage and joint models, the
+eq. 6.8 exemplars for the Table 6.4 rows); the §6.4 scale factors of the joint model (exemplar
+and, for U+A+P, pairwise, from ``exemplar_scale_grid`` × ``pairwise_scale_grid``; the pixel term
+is the unit) by the weighted coverage of joint inference on the held-out frames. The choices and
+scores are in the training report. Nothing is retrained on the held-out frames.
+
+**Classes** are ``inst20``. Stage 2 needs each exemplar's class (eq. 6.6): for the stage-1
+selection it is the cut's class; for the eq. 6.8 exemplars at test time (Table 6.4, where the
+ground-truth regions but not their classes reach ``predict``) it is the class maximising the
+stage-1 exemplar potential ``W^{ex}_k · f_m`` (eq. 6.10).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from nyud.annotations.vocab import class_names, map_labels
 from nyud.baselines.features.boundaries import BoundaryClassifier, BoundaryClassifierConfig
 from nyud.baselines.geometry.scene import GeometryConfig
-from nyud.baselines.hierarchy.pipeline import fit_boundary_classifier, frame_arrays, split_arrays
-from nyud.baselines.hierarchy.ucm import ucm_tree
+from nyud.baselines.geometry.work_scale import resize_nearest
 from nyud.baselines.instance.exemplars import (
     exemplar_overlaps,
+    pixel_assignment_selection,
+    pixel_assignment_targets,
     subselection_targets,
     target_classes,
+)
+from nyud.baselines.instance.frames import (
+    INST20,
+    REGION_FEATURES,
+    ExemplarFrame,
+    exemplar_frame,
+    prepare_frames,
+    region_features,
+    scaled_arrays,
+    validation_split,
 )
 from nyud.baselines.instance.subselection import SubselectionInput, SubselectionModel
 from nyud.baselines.interface import Baseline, FramePrediction, Sample, TrainingSet
 from nyud.baselines.learning.bcfw import BCFWConfig, fit_bcfw
 from nyud.errors import UserError
 from nyud.metrics.cub import SegmentationTree
-from nyud.regions import region_map
 
-INST20 = class_names("inst20")
-REGION_FEATURES = ("bias", "log_area", "r", "g", "b", "boundary", "height_mean", "height_std")
-
-
-def region_features(tree: SegmentationTree, rgb: np.ndarray, prob: np.ndarray,
-                    points: np.ndarray | None) -> np.ndarray:
-    """``(R, len(REGION_FEATURES))`` per tree node (module docstring), summed over its leaves."""
-    leaf = np.asarray(tree.leaf_map).ravel()
-    r = tree.num_nodes
-    cols = [np.ones(leaf.size), np.asarray(rgb, float).reshape(-1, 3) / 255.0, np.asarray(prob, float).ravel()[:, None]]
-    if points is not None:
-        z = np.asarray(points, float)[..., 2].ravel()
-        ok = np.isfinite(z)
-        cols += [ok.astype(float)[:, None], np.where(ok, z, 0.0)[:, None], np.where(ok, z * z, 0.0)[:, None]]
-    else:
-        cols += [np.zeros((leaf.size, 3))]
-    per_pixel = np.column_stack([c if c.ndim == 2 else c[:, None] for c in cols])
-    leaf_sum = np.zeros((r, per_pixel.shape[1]))
-    np.add.at(leaf_sum, leaf, per_pixel)
-    node_sum = np.asarray(tree.ancestor_matrix() @ leaf_sum)
-    area = np.maximum(node_sum[:, 0], 1.0)
-    nz = np.maximum(node_sum[:, 5], 1.0)
-    zmean = node_sum[:, 6] / nz
-    zstd = np.sqrt(np.maximum(node_sum[:, 7] / nz - zmean ** 2, 0.0))
-    return np.column_stack([np.ones(r), np.log(area / leaf.size), node_sum[:, 1:4] / area[:, None],
-                            node_sum[:, 4] / area, zmean, zstd])
+__all__ = ["INST20", "REGION_FEATURES", "region_features", "cut_instances", "ExemplarConfig",
+           "TwoStageConfig", "JointConfig", "ExemplarSubselection", "ExemplarTwoStage",
+           "ExemplarSuperpixels", "ExemplarSuperpixelsInput", "ExemplarPixels", "ExemplarPixelsInput",
+           "ExemplarJointUAP", "ExemplarJointUA"]
 
 
-def region_inst20(regions: np.ndarray, labels: np.ndarray, names) -> np.ndarray:
-    """``(G + 1,)`` majority inst20 class of each ground-truth region (0: none)."""
-    cls = map_labels(labels, list(names), to="inst20", unknown=0).astype(np.int64)
-    g = int(regions.max()) if regions.size else 0
-    counts = np.zeros((g + 1, len(INST20) + 1), np.int64)
-    np.add.at(counts, (regions.ravel(), cls.ravel()), 1)
-    counts[:, 0] = 0
-    out = counts.argmax(axis=1)
-    out[0] = 0
+def _floats(text: str, field: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in str(text).split(",") if v.strip())
+    except ValueError:
+        out = ()
+    if not out:
+        raise UserError("expected comma-separated numbers", field=field, expected="e.g. 0.5,1,2", got=text)
     return out
 
 
@@ -104,131 +108,35 @@ def cut_instances(tree: SegmentationTree, labels: np.ndarray) -> tuple[np.ndarra
     return owner[np.asarray(tree.leaf_map)].astype(np.uint16), classes
 
 
-@dataclass(frozen=True)
-class ExemplarConfig:
-    """Flat settings of the chapter-6 methods (``--set KEY=VALUE``); lists are comma-separated."""
-
-    boundary_rounds: int = 30
-    boundary_leaves: int = 15
-    boundary_pixels: int = 6000
-    ucm_thresholds: str = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
-    max_count: int = 5
-    slack_weight: float = 10.0
-    bcfw_passes: int = 20
-    ilp_time_limit: float = 30.0
-    #: train on the first N frames of the split only (0 = all; a reduced protocol must say so)
-    max_train_frames: int = 0
-    normal_window: int = 9
-    seed: int = 0
-    workers: int = 1
-    scheduler: str = ""
-
-    def thresholds(self) -> tuple[float, ...]:
-        try:
-            return tuple(float(v) for v in self.ucm_thresholds.split(",") if v.strip())
-        except ValueError:
-            raise UserError("expected comma-separated numbers", field="ucm_thresholds",
-                            expected="e.g. 0.2,0.4", got=self.ucm_thresholds) from None
+def node_masks(tree: SegmentationTree, nodes: np.ndarray) -> np.ndarray:
+    """``(len(nodes), H, W)`` bool pixel masks of tree nodes."""
+    a = tree.ancestor_matrix()[np.asarray(nodes, dtype=np.int64)].toarray().astype(bool)  # (S, R)
+    return a[:, np.asarray(tree.leaf_map)]
 
 
-class ExemplarSubselection(Baseline):
-    """``instance-exemplar-subselection`` (module docstring)."""
-
-    name = "instance-exemplar-subselection"
-    task = "instance"
-    classes = "inst20"
-    summary = "Exemplar subselection: incomplete tree cut with class cardinality, BCFW + Hamming (Table 6.3)"
-    Config = ExemplarConfig
-
-    def _geometry(self) -> GeometryConfig:
-        return GeometryConfig(normal_window=self.config.normal_window, seed=self.config.seed)
-
-    def _model(self) -> SubselectionModel:
-        return SubselectionModel(len(INST20), len(REGION_FEATURES), self.config.max_count, complete=False)
-
-    def _example(self, arrays) -> tuple[SegmentationTree, np.ndarray]:
-        prob = self.boundary_.predict_map(arrays.cues)
-        tree, _ = ucm_tree(prob, thresholds=self.config.thresholds())
-        return tree, region_features(tree, arrays.rgb, prob, arrays.points)
-
-    def fit(self, train: TrainingSet) -> None:
-        cfg = self.config
-        if cfg.max_train_frames > 0:
-            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
-        arrays = split_arrays(train, cue_set="rgbd", geometry=self._geometry(), workers=cfg.workers,
-                              scheduler=cfg.scheduler, annotated_only=True)
-        if not arrays:
-            raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
-                            got=f"{len(train)} frames")
-        self.boundary_ = fit_boundary_classifier(arrays, BoundaryClassifierConfig(
-            rounds=cfg.boundary_rounds, max_leaf_nodes=cfg.boundary_leaves,
-            pixels_per_frame=cfg.boundary_pixels, seed=cfg.seed))
-        trees, feats, targets = [], [], []
-        for a in arrays:
-            ann = train.load(a.frame_id).annotation
-            regions, _ = region_map(ann.labels, ann.instances)
-            gt_cls = region_inst20(regions.astype(np.int64), ann.labels, train.names)
-            tree, f = self._example(a)
-            ov = exemplar_overlaps(tree, a.truth)
-            sel = subselection_targets(tree.parent, ov)
-            targets.append(target_classes(ov, gt_cls[ov.gt_ids], sel))
-            trees.append(tree)
-            feats.append(f)
-        stacked = np.vstack(feats)
-        self.mean_ = stacked.mean(axis=0)
-        self.std_ = np.where(stacked.std(axis=0) > 1e-9, stacked.std(axis=0), 1.0)
-        self.mean_[0], self.std_[0] = 0.0, 1.0  # keep the bias column
-        xs = [SubselectionInput(t.parent, (f - self.mean_) / self.std_) for t, f in zip(trees, feats)]
-        result = fit_bcfw(self._model(), xs, targets,
-                          BCFWConfig(slack_weight=cfg.slack_weight, max_passes=cfg.bcfw_passes, seed=cfg.seed))
-        self.w_ = result.w
-        self.report_ = {"gap": float(result.gap), "passes": int(result.passes), "frames": len(arrays),
-                        "targets_selected": int(sum(int((t > 0).sum()) for t in targets))}
-
-    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
-        if not hasattr(self, "w_"):
-            raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
-        arrays = frame_arrays(Sample(frame, None), camera, cue_set="rgbd", geometry=self._geometry())
-        tree, f = self._example(arrays)
-        x = SubselectionInput(tree.parent, (f - self.mean_) / self.std_)
-        from nyud.baselines.inference.cardinality_cut import solve_cardinality_cut
-
-        result = solve_cardinality_cut(self._model().problem(x, self.w_), time_limit=self.config.ilp_time_limit)
-        inst, classes = cut_instances(tree, result.labels)
-        return FramePrediction(labels=inst, region_classes=classes,
-                               info={"nodes": int(tree.num_nodes), "regions": len(classes),
-                                     "status": result.status, "inference_seconds": result.seconds})
-
-    def state(self) -> dict:
-        return {"w": self.w_, "mean": self.mean_, "std": self.std_, "boundary": self.boundary_.model_,
-                "report": dict(self.report_)}
-
-    def set_state(self, state: dict) -> None:
-        self.w_ = np.asarray(state["w"], np.float64)
-        self.mean_ = np.asarray(state["mean"], np.float64)
-        self.std_ = np.asarray(state["std"], np.float64)
-        self.boundary_ = BoundaryClassifier(BoundaryClassifierConfig(rounds=self.config.boundary_rounds))
-        self.boundary_.model_ = state["boundary"]
-        self.report_ = dict(state.get("report", {}))
-
-
-# ----------------------------------------------------------------------------------------------
-# the two-stage model: subselection, then superpixel assignment (§6.1, Table 6.5 "Two-Stage")
+def exemplar_instances(tree: SegmentationTree, nodes: np.ndarray, classes: np.ndarray
+                       ) -> tuple[np.ndarray, dict[int, int]]:
+    """``(regions, {id: class})`` of possibly overlapping exemplars (the eq. 6.8 pool is
+    structureless): larger exemplars are painted first, so a pixel in two goes to the smaller."""
+    nodes = np.asarray(nodes, dtype=np.int64)
+    out = np.zeros(np.asarray(tree.leaf_map).shape, np.uint16)
+    if nodes.size == 0:
+        return out, {}
+    masks = node_masks(tree, nodes)
+    order = np.argsort(-masks.reshape(nodes.size, -1).sum(axis=1), kind="stable")
+    for j in order:
+        out[masks[j]] = j + 1
+    present = set(np.unique(out).tolist()) - {0}
+    return out, {int(j + 1): int(classes[j]) for j in range(nodes.size) if j + 1 in present}
 
 
 def slic_superpixels(rgb: np.ndarray, segments: int, compactness: float, seed: int = 0) -> np.ndarray:
     """``(H, W)`` SLIC superpixels (scikit-image), relabelled 0..N-1."""
     from skimage.segmentation import slic
 
-    sp = slic(np.asarray(rgb), n_segments=segments, compactness=compactness, start_label=0,
+    sp = slic(np.asarray(rgb), n_segments=max(2, int(segments)), compactness=compactness, start_label=0,
               channel_axis=-1)
     return np.unique(sp, return_inverse=True)[1].reshape(sp.shape).astype(np.int64)
-
-
-def node_masks(tree: SegmentationTree, nodes: np.ndarray) -> np.ndarray:
-    """``(len(nodes), H, W)`` bool pixel masks of tree nodes."""
-    a = tree.ancestor_matrix()[np.asarray(nodes, dtype=np.int64)].toarray().astype(bool)  # (S, R)
-    return a[:, np.asarray(tree.leaf_map)]
 
 
 def superpixel_majority(sp: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -243,16 +151,202 @@ def superpixel_majority(sp: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.where(counts.sum(axis=1) > 0, counts.argmax(axis=1), -1)
 
 
+# ----------------------------------------------------------------------------------------------
+# configs
+
+
+@dataclass(frozen=True)
+class ExemplarConfig:
+    """Flat settings of the chapter-6 methods (``--set KEY=VALUE``); lists are comma-separated.
+
+    ``work_scale`` and ``validation_fraction``: module docstring. ``max_train_frames``: train on
+    the first N frames of the split only (0 = all; a reduced protocol must say so).
+    """
+
+    work_scale: float = 1.0
+    boundary_rounds: int = 30
+    boundary_leaves: int = 15
+    boundary_pixels: int = 6000
+    ucm_thresholds: str = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
+    max_count: int = 5
+    slack_weight: float = 10.0
+    bcfw_passes: int = 20
+    ilp_time_limit: float = 30.0
+    max_train_frames: int = 0
+    validation_fraction: float = 0.3
+    normal_window: int = 9
+    seed: int = 0
+    workers: int = 1
+    scheduler: str = ""
+
+    def thresholds(self) -> tuple[float, ...]:
+        return _floats(self.ucm_thresholds, "ucm_thresholds")
+
+
 @dataclass(frozen=True)
 class TwoStageConfig(ExemplarConfig):
-    """:class:`ExemplarConfig` plus the superpixel-assignment settings (§6.1.2, §6.5.2: SLIC with
-    about 2,000 superpixels). ``tau`` is eq. 6.8's purity weight (not chosen on validation data)."""
+    """:class:`ExemplarConfig` plus stage 2 (§6.1.2; §6.5.2: SLIC, about 2,000 superpixels per
+    full-resolution frame). ``tau_grid``: eq. 6.8's candidate ``τ`` (one value: no choice)."""
 
     slic_segments: int = 2000
     slic_compactness: float = 10.0
-    tau: float = 1.0
+    tau_grid: str = "0,0.5,1,2"
     assignment_slack_weight: float = 10.0
     assignment_passes: int = 10
+
+
+@dataclass(frozen=True)
+class JointConfig(TwoStageConfig):
+    """:class:`TwoStageConfig` plus joint inference. ``prune`` trains and uses the §6.3.1
+    exemplar-label pruner (pixel-to-exemplar pruning is not wired in); the §6.4 scale grids are
+    searched on the validation frames with ``validation_mplp_passes`` MPLP passes."""
+
+    mplp_passes: int = 20
+    prune: bool = True
+    exemplar_scale_grid: str = "0.5,1,2"
+    pairwise_scale_grid: str = "0.5,1,2"
+    validation_mplp_passes: int = 10
+
+
+# ----------------------------------------------------------------------------------------------
+# stage 1
+
+
+class ExemplarSubselection(Baseline):
+    """``instance-exemplar-subselection`` (module docstring)."""
+
+    name = "instance-exemplar-subselection"
+    task = "instance"
+    classes = "inst20"
+    summary = "Exemplar subselection: incomplete tree cut with class cardinality, BCFW + Hamming (Table 6.3)"
+    Config = ExemplarConfig
+
+    # -- shared pieces --------------------------------------------------------------------------
+    def _geometry(self) -> GeometryConfig:
+        return GeometryConfig(normal_window=self.config.normal_window, seed=self.config.seed)
+
+    def _model(self) -> SubselectionModel:
+        return SubselectionModel(len(INST20), len(REGION_FEATURES), self.config.max_count, complete=False)
+
+    def _standardised(self, frame: ExemplarFrame) -> SubselectionInput:
+        return SubselectionInput(frame.tree.parent, (frame.features - self.mean_) / self.std_)
+
+    def _frame(self, frame, camera) -> ExemplarFrame:
+        """The :class:`ExemplarFrame` of a test frame (no annotation)."""
+        arrays, _, shape = scaled_arrays(Sample(frame, None), camera, scale=self.config.work_scale,
+                                         geometry=self._geometry())
+        return exemplar_frame(arrays, None, shape, self.boundary_, self.config.thresholds())
+
+    def _prepare(self, train: TrainingSet) -> list[ExemplarFrame]:
+        cfg = self.config
+        if cfg.max_train_frames > 0:
+            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
+        frames, self.boundary_ = prepare_frames(
+            train, scale=cfg.work_scale, geometry=self._geometry(),
+            boundary_config=BoundaryClassifierConfig(rounds=cfg.boundary_rounds, max_leaf_nodes=cfg.boundary_leaves,
+                                                     pixels_per_frame=cfg.boundary_pixels, seed=cfg.seed),
+            thresholds=cfg.thresholds(), workers=cfg.workers, scheduler=cfg.scheduler)
+        if not frames:
+            raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
+                            got=f"{len(train)} frames")
+        return frames
+
+    def _cut(self, frame: ExemplarFrame):
+        from nyud.baselines.inference.cardinality_cut import solve_cardinality_cut
+
+        return solve_cardinality_cut(self._model().problem(self._standardised(frame), self.w_),
+                                     time_limit=self.config.ilp_time_limit)
+
+    def _full_size(self, regions: np.ndarray, frame: ExemplarFrame) -> np.ndarray:
+        return resize_nearest(np.asarray(regions, np.uint16), frame.shape)
+
+    def _check_trained(self, attr: str = "w_") -> None:
+        if not hasattr(self, attr):
+            raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
+
+    # -- training -------------------------------------------------------------------------------
+    def fit(self, train: TrainingSet) -> None:
+        self.fit_frames(self._prepare(train))
+
+    def fit_frames(self, frames: list[ExemplarFrame]) -> tuple[list[ExemplarFrame], list[ExemplarFrame]]:
+        """Train on prepared frames (the boundary classifier already set); returns ``(fit, validation)``."""
+        fit_idx, val_idx = validation_split(len(frames), self.config.validation_fraction, self.config.seed)
+        self.report_ = {"frames": len(frames), "fit_frames": [frames[i].frame_id for i in fit_idx],
+                        "validation_frames": [frames[i].frame_id for i in val_idx],
+                        "work_scale": self.config.work_scale}
+        fit, val = [frames[i] for i in fit_idx], [frames[i] for i in val_idx]
+        self._fit_stage1(fit)
+        self._fit_rest(fit, val)
+        return fit, val
+
+    def _fit_rest(self, fit: list[ExemplarFrame], val: list[ExemplarFrame]) -> None:
+        """Further parts (stage 2, pruning, validation) of the subclasses."""
+
+    def _fit_stage1(self, frames: list[ExemplarFrame]) -> None:
+        cfg = self.config
+        targets = []
+        for f in frames:
+            ov = exemplar_overlaps(f.tree, f.truth)
+            sel = subselection_targets(f.tree.parent, ov)
+            targets.append(target_classes(ov, f.truth_class[ov.gt_ids], sel))
+        stacked = np.vstack([f.features for f in frames])
+        self.mean_ = stacked.mean(axis=0)
+        self.std_ = np.where(stacked.std(axis=0) > 1e-9, stacked.std(axis=0), 1.0)
+        self.mean_[0], self.std_[0] = 0.0, 1.0  # keep the bias column
+        xs = [self._standardised(f) for f in frames]
+        t0 = time.process_time()
+        result = fit_bcfw(self._model(), xs, targets,
+                          BCFWConfig(slack_weight=cfg.slack_weight, max_passes=cfg.bcfw_passes, seed=cfg.seed))
+        self.w_ = result.w
+        self.report_.update({"gap": float(result.gap), "passes": int(result.passes),
+                             "stage1_cpu_seconds": time.process_time() - t0,
+                             "targets_selected": int(sum(int((t > 0).sum()) for t in targets))})
+
+    # -- prediction ----------------------------------------------------------------------------
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        self._check_trained(self._trained_attr)
+        t0 = time.process_time()
+        ef = self._frame(frame, camera)
+        truth = None if regions is None else resize_nearest(np.asarray(regions, np.int64), ef.rgb.shape[:2])
+        pred = self.predict_exemplar_frame(ef, truth)
+        pred.info["cpu_seconds"] = time.process_time() - t0
+        return pred
+
+    _trained_attr = "w_"
+
+    def predict_exemplar_frame(self, ef: ExemplarFrame, truth: np.ndarray | None = None) -> FramePrediction:
+        """The prediction from an already computed :class:`ExemplarFrame` (``truth``: ground-truth
+        regions at the working resolution, for the methods that start from them)."""
+        result = self._cut(ef)
+        inst, classes = cut_instances(ef.tree, result.labels)
+        return FramePrediction(labels=self._full_size(inst, ef), region_classes=classes,
+                               info={"nodes": int(ef.tree.num_nodes), "regions": len(classes),
+                                     "status": result.status, "inference_seconds": result.seconds})
+
+    # -- state ----------------------------------------------------------------------------------
+    def state(self) -> dict:
+        return {"w": self.w_, "mean": self.mean_, "std": self.std_, "boundary": self.boundary_.model_,
+                "report": dict(self.report_)}
+
+    def set_state(self, state: dict) -> None:
+        self.w_ = np.asarray(state["w"], np.float64)
+        self.mean_ = np.asarray(state["mean"], np.float64)
+        self.std_ = np.asarray(state["std"], np.float64)
+        self.boundary_ = BoundaryClassifier(BoundaryClassifierConfig(rounds=self.config.boundary_rounds))
+        self.boundary_.model_ = state["boundary"]
+        self.report_ = dict(state.get("report", {}))
+
+
+# ----------------------------------------------------------------------------------------------
+# stage 2: assignment of sites (superpixels or pixels) to exemplars (§6.1.2)
+
+
+@dataclass
+class Sites:
+    """One frame's stage-2 sites: ``site_map`` ``(h, w)`` 0..N-1 and the SLIC superpixels."""
+
+    site_map: np.ndarray
+    slic: np.ndarray
 
 
 class ExemplarTwoStage(ExemplarSubselection):
@@ -263,191 +357,291 @@ class ExemplarTwoStage(ExemplarSubselection):
     name = "instance-exemplar-two-stage"
     summary = "Two-stage exemplar model: subselection, then SLIC superpixel assignment CRF (Table 6.5)"
     Config = TwoStageConfig
-
-    def _sites(self, arrays, tree: SegmentationTree, nodes: np.ndarray, classes: np.ndarray):
-        from nyud.baselines.instance.assignment import (
-            AssignmentInput,
-            assignment_features,
-            transition_features,
-        )
-
-        cfg = self.config
-        sp = slic_superpixels(arrays.rgb, cfg.slic_segments, cfg.slic_compactness, cfg.seed)
-        prob = self.boundary_.predict_map(arrays.cues)
-        feats = assignment_features(sp, node_masks(tree, nodes), arrays.rgb, arrays.points)
-        edges, g = transition_features(sp, arrays.rgb, prob, arrays.points)
-        return sp, AssignmentInput(feats, np.asarray(classes, np.int64), edges, g)
+    #: stage-2 sites: "superpixels" (SLIC) or "pixels" (every pixel of the working resolution)
+    site_kind = "superpixels"
 
     def _assignment_model(self):
         from nyud.baselines.instance.assignment import AssignmentModel
 
         return AssignmentModel(num_classes=len(INST20))
 
-    def fit(self, train: TrainingSet) -> None:
-        from nyud.baselines.instance.assignment import AssignmentInput
-        from nyud.baselines.instance.exemplars import (
-            pixel_assignment_selection,
-            pixel_assignment_targets,
+    def _sites(self, frame: ExemplarFrame) -> Sites:
+        cfg = self.config
+        slic = slic_superpixels(frame.rgb, round(cfg.slic_segments * cfg.work_scale ** 2), cfg.slic_compactness,
+                                cfg.seed)
+        if self.site_kind == "pixels":
+            return Sites(np.arange(slic.size, dtype=np.int64).reshape(slic.shape), slic)
+        return Sites(slic, slic)
+
+    def _site_input(self, frame: ExemplarFrame, sites: Sites, nodes: np.ndarray, classes: np.ndarray,
+                    *, masks: np.ndarray | None = None):
+        from nyud.baselines.instance.assignment import (
+            AssignmentInput,
+            assignment_features,
+            transition_features,
         )
 
-        super().fit(train)
+        if masks is None:
+            masks = node_masks(frame.tree, nodes)
+        colour = sites.slic if self.site_kind == "pixels" else None
+        feats = assignment_features(sites.site_map, masks, frame.rgb, frame.points, colour_segments=colour)
+        edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points)
+        return AssignmentInput(feats, np.asarray(classes, np.int64), edges, g)
+
+    def _training_example(self, frame: ExemplarFrame, sites: Sites, tau: float):
+        """``(x, y)`` of one frame for the eq. 6.8 exemplars at ``τ`` (None without classed regions)."""
+        from nyud.baselines.instance.assignment import AssignmentInput
+
+        ov = exemplar_overlaps(frame.tree, frame.truth)
+        cls = frame.truth_class[ov.gt_ids]
+        keep = cls > 0
+        if not keep.any():
+            return None
+        chosen = pixel_assignment_selection(ov, tau=tau)
+        nodes, label_of_gt = np.unique(chosen[keep], return_inverse=True)
+        node_cls = np.zeros(nodes.size, np.int64)
+        node_cls[label_of_gt] = cls[keep]
+        sel = np.full(chosen.size, -1)
+        sel[keep] = label_of_gt
+        y_pix = pixel_assignment_targets(frame.truth, ov, sel)
+        x = self._site_input(frame, sites, nodes, node_cls)
+        y = superpixel_majority(sites.site_map, y_pix)
+        use = np.flatnonzero(y >= 0)  # train on the sites with a target (§6.1.2)
+        index = np.full(y.size, -1)
+        index[use] = np.arange(use.size)
+        e_ok = (index[x.edges[:, 0]] >= 0) & (index[x.edges[:, 1]] >= 0)
+        return AssignmentInput(x.features[use], x.exemplar_classes, index[x.edges[e_ok]],
+                               x.pair_features[e_ok]), y[use]
+
+    def _train_assignment(self, frames, sites, tau: float):
         cfg = self.config
-        if cfg.max_train_frames > 0:
-            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
-        xs, ys = [], []
-        for fid in train.frame_ids:
-            sample = train.load(fid)
-            if sample.annotation is None:
-                continue
-            arrays = frame_arrays(sample, train.camera, cue_set="rgbd", geometry=self._geometry())
-            regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
-            gt_cls = region_inst20(regions.astype(np.int64), sample.annotation.labels, train.names)
-            tree, _ = self._example(arrays)
-            ov = exemplar_overlaps(tree, arrays.truth)
-            keep = gt_cls[ov.gt_ids] > 0
-            if not keep.any():
-                continue
-            chosen = pixel_assignment_selection(ov, tau=cfg.tau)
-            nodes, label_of_gt = np.unique(chosen[keep], return_inverse=True)
-            node_cls = np.zeros(nodes.size, np.int64)
-            node_cls[label_of_gt] = gt_cls[ov.gt_ids][keep]
-            sel = np.full(chosen.size, -1)
-            sel[keep] = label_of_gt
-            y_pix = pixel_assignment_targets(arrays.truth, ov, sel)
-            sp, x = self._sites(arrays, tree, nodes, node_cls)
-            y = superpixel_majority(sp, y_pix)
-            use = np.flatnonzero(y >= 0)  # train on the superpixels with a target (§6.1.2)
-            index = np.full(y.size, -1)
-            index[use] = np.arange(use.size)
-            e_ok = (index[x.edges[:, 0]] >= 0) & (index[x.edges[:, 1]] >= 0)
-            xs.append(AssignmentInput(x.features[use], x.exemplar_classes, index[x.edges[e_ok]],
-                                      x.pair_features[e_ok]))
-            ys.append(y[use])
-        if not xs:
+        pairs = [self._training_example(f, s, tau) for f, s in zip(frames, sites)]
+        pairs = [p for p in pairs if p is not None]
+        if not pairs:
             raise UserError("no training frame has classed ground-truth regions", field="train",
                             expected=">= 1 frame with inst20 regions", got=0)
-        result = fit_bcfw(self._assignment_model(), xs, ys, BCFWConfig(
+        return fit_bcfw(self._assignment_model(), [p[0] for p in pairs], [p[1] for p in pairs], BCFWConfig(
             slack_weight=cfg.assignment_slack_weight, max_passes=cfg.assignment_passes, seed=cfg.seed))
-        self.w_assign_ = result.w
-        self.report_ = {**self.report_, "assignment_gap": float(result.gap),
-                        "assignment_inexact_oracles": int(result.inexact_oracles)}
 
-    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
-        if not hasattr(self, "w_assign_"):
-            raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
-        from nyud.baselines.inference.cardinality_cut import solve_cardinality_cut
-
-        arrays = frame_arrays(Sample(frame, None), camera, cue_set="rgbd", geometry=self._geometry())
-        tree, f = self._example(arrays)
-        x = SubselectionInput(tree.parent, (f - self.mean_) / self.std_)
-        cut = solve_cardinality_cut(self._model().problem(x, self.w_), time_limit=self.config.ilp_time_limit)
+    def _test_exemplars(self, frame: ExemplarFrame, tau: float, truth: np.ndarray | None):
+        """``(nodes, classes)`` the stage-2 labels at test time: the stage-1 cut's selection."""
+        cut = self._cut(frame)
         nodes = np.flatnonzero(cut.labels > 0)
-        if nodes.size == 0:
-            return FramePrediction(labels=np.zeros(frame.rgb.shape[:2], np.uint16), region_classes={},
-                                   info={"nodes": int(tree.num_nodes), "regions": 0})
-        sp, xa = self._sites(arrays, tree, nodes, cut.labels[nodes])
-        y = self._assignment_model().predict(xa, self.w_assign_)
+        return nodes, cut.labels[nodes]
+
+    def _assign(self, frame: ExemplarFrame, sites: Sites, nodes, classes, w) -> tuple[np.ndarray, dict[int, int]]:
+        """Stage-2 region map (working resolution) and classes of the exemplars ``nodes``."""
+        if len(nodes) == 0:
+            return np.zeros(frame.rgb.shape[:2], np.uint16), {}
+        x = self._site_input(frame, sites, nodes, classes)
+        y = self._assignment_model().predict(x, w)
         used = np.unique(y)
-        region_of = np.zeros(nodes.size, np.int64)
+        region_of = np.zeros(len(nodes), np.int64)
         region_of[used] = np.arange(1, used.size + 1)
-        inst = region_of[y][sp].astype(np.uint16)
-        classes = {int(region_of[u]): int(cut.labels[nodes[u]]) for u in used}
-        return FramePrediction(labels=inst, region_classes=classes,
-                               info={"nodes": int(tree.num_nodes), "regions": len(classes),
-                                     "superpixels": int(sp.max()) + 1, "status": cut.status})
+        return region_of[y][sites.site_map].astype(np.uint16), {int(region_of[u]): int(classes[u]) for u in used}
+
+    def _validation_score(self, frames, sites, w, tau) -> float:
+        from nyud.metrics.coverage import coverage_scores
+
+        scores = []
+        for f, s in zip(frames, sites):
+            nodes, classes = self._test_exemplars(f, tau, f.truth)
+            inst, _ = self._assign(f, s, nodes, classes, w)
+            scores.append(coverage_scores(inst, f.truth).weighted)
+        return float(np.mean(scores)) if scores else float("nan")
+
+    def _fit_rest(self, fit, val) -> None:
+        self._fit_stage2(fit, val)
+
+    def _fit_stage2(self, fit, val) -> None:
+        taus = _floats(self.config.tau_grid, "tau_grid")
+        fit_sites = [self._sites(f) for f in fit]
+        t0 = time.process_time()
+        if len(taus) == 1 or not val:
+            result = self._train_assignment(fit, fit_sites, taus[0])
+            self.tau_, scores = taus[0], None
+        else:
+            val_sites = [self._sites(f) for f in val]
+            trained = [self._train_assignment(fit, fit_sites, t) for t in taus]
+            scores = [self._validation_score(val, val_sites, r.w, t) for r, t in zip(trained, taus)]
+            best = int(np.nanargmax(scores)) if np.any(np.isfinite(scores)) else 0
+            self.tau_, result = taus[best], trained[best]
+        self.w_assign_ = result.w
+        self.report_.update({"tau": self.tau_, "tau_grid": list(taus), "tau_validation_weighted_coverage": scores,
+                             "assignment_gap": float(result.gap), "sites": self.site_kind,
+                             "assignment_inexact_oracles": int(result.inexact_oracles),
+                             "stage2_cpu_seconds": time.process_time() - t0})
+
+    _trained_attr = "w_assign_"
+
+    def predict_exemplar_frame(self, ef: ExemplarFrame, truth: np.ndarray | None = None) -> FramePrediction:
+        nodes, classes = self._test_exemplars(ef, self.tau_, truth)
+        sites = self._sites(ef)
+        inst, out_classes = self._assign(ef, sites, nodes, classes, self.w_assign_)
+        return FramePrediction(labels=self._full_size(inst, ef), region_classes=out_classes,
+                               info={"nodes": int(ef.tree.num_nodes), "exemplars": int(len(nodes)),
+                                     "regions": len(out_classes), "sites": int(sites.site_map.max()) + 1})
 
     def state(self) -> dict:
-        return {**super().state(), "w_assign": self.w_assign_}
+        return {**super().state(), "w_assign": self.w_assign_, "tau": float(self.tau_)}
 
     def set_state(self, state: dict) -> None:
         super().set_state(state)
         self.w_assign_ = np.asarray(state["w_assign"], np.float64)
+        self.tau_ = float(state.get("tau", 1.0))
+
+
+class ExemplarSuperpixels(ExemplarTwoStage):
+    """``instance-exemplar-superpixels`` (Table 6.4): the eq. 6.8 exemplars of the frame's
+    ground-truth regions (at the chosen ``τ``), their SLIC superpixels assigned by stage 2."""
+
+    name = "instance-exemplar-superpixels"
+    summary = "Stage-2 superpixel assignment of the eq. 6.8 (ground-truth selected) exemplars (Table 6.4)"
+    uses_ground_truth = True
+
+    def _test_exemplars(self, frame: ExemplarFrame, tau: float, truth):
+        if truth is None:
+            raise UserError("this method starts from the ground-truth regions' exemplars", field="regions",
+                            expected="ground-truth regions", got=None)
+        ov = exemplar_overlaps(frame.tree, truth)
+        if ov.gt_ids.size == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        nodes = np.unique(pixel_assignment_selection(ov, tau=tau))
+        wex, _ = self._model().split(self.w_)
+        scores = self._standardised(frame).features[nodes] @ wex.T       # eq. 6.10 potentials
+        return nodes, np.argmax(scores, axis=1) + 1
+
+
+class ExemplarPixels(ExemplarSuperpixels):
+    """``instance-exemplar-pixels`` (Table 6.4): as :class:`ExemplarSuperpixels`, every pixel of the
+    working resolution a site (colour features from its SLIC superpixel, Table 6.1 C1)."""
+
+    name = "instance-exemplar-pixels"
+    summary = "Stage-2 pixel assignment of the eq. 6.8 (ground-truth selected) exemplars (Table 6.4)"
+    site_kind = "pixels"
+
+
+class ExemplarSuperpixelsInput(ExemplarSuperpixels):
+    """``instance-exemplar-superpixels-input`` (Table 6.4 "Input"): the eq. 6.8 exemplars themselves."""
+
+    name = "instance-exemplar-superpixels-input"
+    summary = "The eq. 6.8 (ground-truth selected) input exemplars of the superpixel model (Table 6.4)"
+
+    def predict_exemplar_frame(self, ef: ExemplarFrame, truth: np.ndarray | None = None) -> FramePrediction:
+        nodes, classes = self._test_exemplars(ef, self.tau_, truth)
+        inst, out_classes = exemplar_instances(ef.tree, nodes, classes)
+        return FramePrediction(labels=self._full_size(inst, ef), region_classes=out_classes,
+                               info={"nodes": int(ef.tree.num_nodes), "exemplars": int(len(nodes)), "tau": self.tau_})
+
+
+class ExemplarPixelsInput(ExemplarSuperpixelsInput):
+    """``instance-exemplar-pixels-input`` (Table 6.4 "Input", pixel row): the pixel model's input
+    exemplars (its ``τ`` is chosen with pixel sites)."""
+
+    name = "instance-exemplar-pixels-input"
+    summary = "The eq. 6.8 (ground-truth selected) input exemplars of the pixel model (Table 6.4)"
+    site_kind = "pixels"
 
 
 # ----------------------------------------------------------------------------------------------
 # the joint model (§6.2–6.4, Table 6.5 "Joint (U+A)" and "Joint (U+A+P)")
 
 
-@dataclass(frozen=True)
-class JointConfig(TwoStageConfig):
-    """:class:`TwoStageConfig` plus joint inference settings. ``prune`` trains the §6.3.1
-    exemplar-label pruner on the training trees' regions and uses it (pixel-to-exemplar pruning
-    is not wired here); the §6.4 scale factors are parameters (not chosen on validation data)."""
-
-    mplp_passes: int = 20
-    prune: bool = True
-    exemplar_scale: float = 1.0
-    pixel_scale: float = 1.0
-    pairwise_scale: float = 1.0
-
-
 class ExemplarJointUAP(ExemplarTwoStage):
     """``instance-exemplar-joint-uap``: the joint model (eq. 6.9) with unary, agreement and
-    pairwise terms, weights from the two stages (piecewise, §6.4), every tree node an exemplar,
-    SLIC superpixels as the sites, MPLP inference (:func:`~nyud.baselines.inference.mplp.solve_mplp`)."""
+    pairwise terms, weights of the two stages (piecewise, §6.4) scaled by factors chosen on the
+    validation frames, every tree node an exemplar, SLIC superpixels as the sites, exemplar-label
+    pruning (§6.3.1), MPLP inference (:func:`~nyud.baselines.inference.mplp.solve_mplp`)."""
 
     name = "instance-exemplar-joint-uap"
     summary = "Joint exemplar model, unary + agreement + pairwise, MPLP over SLIC superpixels (Table 6.5)"
     Config = JointConfig
     pairwise: bool = True
 
-    def fit(self, train: TrainingSet) -> None:
-        super().fit(train)
+    def _fit_rest(self, fit, val) -> None:
+        self._fit_stage2(fit, val)
+        self._fit_pruner(fit)
+        self.choose_scales(val)
+
+    def _fit_pruner(self, frames) -> None:
         self.pruner_ = None
         if not self.config.prune:
             return
         from nyud.baselines.instance.pruning import ExemplarPruner, exemplar_class_targets
 
-        cfg = self.config
-        if cfg.max_train_frames > 0:
-            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
         feats, targets = [], []
-        for fid in train.frame_ids:
-            sample = train.load(fid)
-            if sample.annotation is None:
-                continue
-            arrays = frame_arrays(sample, train.camera, cue_set="rgbd", geometry=self._geometry())
-            regions, _ = region_map(sample.annotation.labels, sample.annotation.instances)
-            gt_cls = region_inst20(regions.astype(np.int64), sample.annotation.labels, train.names)
-            tree, f = self._example(arrays)
-            ov = exemplar_overlaps(tree, arrays.truth)
-            feats.append((f - self.mean_) / self.std_)
-            targets.append(exemplar_class_targets(ov.overlap, gt_cls[ov.gt_ids], len(INST20)))
+        for f in frames:
+            ov = exemplar_overlaps(f.tree, f.truth)
+            feats.append(self._standardised(f).features)
+            targets.append(exemplar_class_targets(ov.overlap, f.truth_class[ov.gt_ids], len(INST20)))
         # §6.3.1 also trains on the ground-truth regions themselves; here only the tree regions
         self.pruner_ = ExemplarPruner().fit(np.vstack(feats), np.vstack(targets))
 
-    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
-        if not hasattr(self, "w_assign_"):
-            raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
-        from nyud.baselines.inference.mplp import MPLPConfig, solve_mplp
-        from nyud.baselines.instance.assignment import AssignmentInput
-        from nyud.baselines.instance.joint import JointScales, instance_map, joint_problem
+    def _scales(self):
+        from nyud.baselines.instance.joint import JointScales
+
+        return JointScales(self.exemplar_scale_, 1.0, self.pairwise_scale_ if self.pairwise else 0.0)
+
+    def choose_scales(self, val: list[ExemplarFrame]) -> None:
+        """The §6.4 scale factors maximising the validation frames' weighted coverage (module docstring)."""
+        from nyud.baselines.instance.joint import JointScales
+        from nyud.metrics.coverage import coverage_scores
 
         cfg = self.config
-        arrays = frame_arrays(Sample(frame, None), camera, cue_set="rgbd", geometry=self._geometry())
-        tree, f = self._example(arrays)
-        fx = (f - self.mean_) / self.std_
-        nodes = np.arange(tree.num_nodes)
-        sp, xa = self._sites(arrays, tree, nodes, np.ones(nodes.size, np.int64))
+        ex_grid = _floats(cfg.exemplar_scale_grid, "exemplar_scale_grid")
+        pw_grid = _floats(cfg.pairwise_scale_grid, "pairwise_scale_grid") if self.pairwise else (0.0,)
+        grid = [(e, p) for e in ex_grid for p in pw_grid]
+        self.exemplar_scale_, self.pairwise_scale_ = grid[0]
+        scores = None
+        if len(grid) > 1 and val:
+            prepared = [(f, self._sites(f)) for f in val]
+            scores = []
+            for e, p in grid:
+                covs = [coverage_scores(self._joint(f, s, JointScales(e, 1.0, p), cfg.validation_mplp_passes)[0],
+                                        f.truth).weighted for f, s in prepared]
+                scores.append(float(np.mean(covs)))
+            self.exemplar_scale_, self.pairwise_scale_ = grid[int(np.argmax(scores))]
+        self.report_.update({"exemplar_scale": self.exemplar_scale_, "pairwise_scale": self.pairwise_scale_,
+                             "scale_grid": [list(g) for g in grid], "scale_validation_weighted_coverage": scores})
+
+    def _joint(self, frame: ExemplarFrame, sites: Sites, scales, passes: int):
+        """``(regions (h, w), classes, info)`` of joint inference on one frame."""
+        from nyud.baselines.inference.mplp import MPLPConfig, solve_mplp
+        from nyud.baselines.instance.assignment import AssignmentInput
+        from nyud.baselines.instance.joint import instance_map, joint_problem
+
+        sx = self._standardised(frame)
+        m = frame.tree.num_nodes
+        keep = self.pruner_.keep(sx.features) if getattr(self, "pruner_", None) is not None else np.ones((m, len(INST20)), bool)
+        live = np.flatnonzero(keep.any(axis=1))
+        # pixel features only for the exemplars with a surviving label (the others get no label)
+        part = self._site_input(frame, sites, live, np.ones(live.size, np.int64))
+        feats = np.zeros((part.features.shape[0], m, part.features.shape[2]))
+        feats[:, live] = part.features
+        xa = AssignmentInput(feats, np.ones(m, np.int64), part.edges, part.pair_features)
         if not self.pairwise:
             xa = AssignmentInput(xa.features, xa.exemplar_classes, np.zeros((0, 2), np.int64),
                                  np.zeros((0, xa.pair_features.shape[1])))
-        keep = self.pruner_.keep(fx) if getattr(self, "pruner_", None) is not None else None
-        pb = joint_problem(SubselectionInput(tree.parent, fx), self._model(), self.w_, xa,
-                           self._assignment_model(), self.w_assign_, exemplar_keep=keep,
-                           scales=JointScales(cfg.exemplar_scale, cfg.pixel_scale, cfg.pairwise_scale))
-        res = solve_mplp(pb, MPLPConfig(max_passes=cfg.mplp_passes))
-        inst, classes = instance_map(sp, pb, res.labels)
-        kept = int(keep.sum()) if keep is not None else int(tree.num_nodes * len(INST20))
-        return FramePrediction(labels=inst, region_classes=classes, info={
-            "nodes": int(tree.num_nodes), "regions": len(classes), "superpixels": int(sp.max()) + 1,
-            "exemplar_labels_kept": kept, "exemplar_labels": int(tree.num_nodes * len(INST20)),
-            "dual": float(res.info["dual"]), "score": float(res.info["score"]), "gap": float(res.info["gap"]),
-            "passes": int(res.iterations), "status": res.status, "inference_seconds": res.seconds})
+        pb = joint_problem(sx, self._model(), self.w_, xa, self._assignment_model(), self.w_assign_,
+                           exemplar_keep=keep, scales=scales)
+        res = solve_mplp(pb, MPLPConfig(max_passes=passes))
+        inst, classes = instance_map(sites.site_map, pb, res.labels)
+        info = {"exemplar_labels_kept": int(keep.sum()), "exemplar_labels": int(keep.size),
+                "dual": float(res.info["dual"]), "score": float(res.info["score"]), "gap": float(res.info["gap"]),
+                "passes": int(res.iterations), "status": res.status, "inference_seconds": res.seconds}
+        return inst, classes, info
+
+    def predict_exemplar_frame(self, ef: ExemplarFrame, truth: np.ndarray | None = None) -> FramePrediction:
+        sites = self._sites(ef)
+        inst, classes, info = self._joint(ef, sites, self._scales(), self.config.mplp_passes)
+        return FramePrediction(labels=self._full_size(inst, ef), region_classes=classes, info={
+            "nodes": int(ef.tree.num_nodes), "regions": len(classes), "sites": int(sites.site_map.max()) + 1,
+            **info})
 
     def state(self) -> dict:
         out = super().state()
         out["pruner"] = self.pruner_.state() if getattr(self, "pruner_", None) is not None else {}
+        out["scales"] = np.array([self.exemplar_scale_, self.pairwise_scale_], np.float64)
         return out
 
     def set_state(self, state: dict) -> None:
@@ -457,6 +651,8 @@ class ExemplarJointUAP(ExemplarTwoStage):
             from nyud.baselines.instance.pruning import ExemplarPruner
 
             self.pruner_ = ExemplarPruner().set_state(state["pruner"])
+        scales = np.asarray(state.get("scales", [1.0, 1.0]), np.float64)
+        self.exemplar_scale_, self.pairwise_scale_ = float(scales[0]), float(scales[1])
 
 
 class ExemplarJointUA(ExemplarJointUAP):

@@ -38,14 +38,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from nyud.annotations.vocab import class_names, map_labels
+from nyud.annotations.vocab import class_names
+from nyud.baselines.geometry.work_scale import scaled_sample
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
 from nyud.baselines.learning.bcfw import BCFWConfig, DaskOracles, fit_bcfw
+from nyud.baselines.learning.region_targets import region_classes
 from nyud.baselines.segmentation import region_potentials as rp
 from nyud.baselines.segmentation.global_cut import CutExample, CutTarget, TreeCutModel
 from nyud.errors import UserError, ValidationError
 from nyud.metrics.cub import SegmentationTree, coverage_upper_bound, node_overlaps
-from nyud.regions import region_map
 
 INST20 = class_names("inst20")
 TREES = ("seg", "seg+gt", "gtseg")
@@ -136,53 +137,6 @@ class FrameBase:
     cues: np.ndarray
     truth: np.ndarray | None          # (H, W) region ids 1..G, 0 = unlabelled
     truth_class: np.ndarray | None    # (G + 1,) inst20 class of each region (0: none)
-
-
-def region_classes(labels: np.ndarray, instances: np.ndarray, names) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth regions (``region_map``) and each region's inst20 class (majority vote)."""
-    regions, _ = region_map(labels, instances)
-    regions = regions.astype(np.int64)
-    cls = map_labels(labels, list(names), to="inst20", unknown=0).astype(np.int64)
-    g = int(regions.max()) if regions.size else 0
-    counts = np.zeros((g + 1, len(INST20) + 1), np.int64)
-    np.add.at(counts, (regions.ravel(), cls.ravel()), 1)
-    counts[:, 0] = 0
-    out = counts.argmax(axis=1)
-    out[counts.max(axis=1) == 0] = 0
-    out[0] = 0
-    return regions, out
-
-
-def scaled_sample(sample, camera, scale: float):
-    """``(sample, intrinsics)`` resized by ``scale`` (see ``GlobalCutConfig.work_scale``)."""
-    import dataclasses
-
-    import cv2
-
-    from nyud.baselines.interface import Sample
-    from nyud.camera import CameraParams
-
-    if scale == 1.0:
-        return sample, camera
-    intr = camera.rgb if isinstance(camera, CameraParams) else camera
-    frame = sample.frame
-    h, w = frame.rgb.shape[:2]
-    size = (max(1, int(round(w * scale))), max(1, int(round(h * scale))))
-    sx, sy = size[0] / w, size[1] / h
-
-    def nearest(a):
-        return None if a is None else cv2.resize(a, size, interpolation=cv2.INTER_NEAREST)
-
-    small = dataclasses.replace(frame, rgb=cv2.resize(frame.rgb, size, interpolation=cv2.INTER_AREA),
-                                depth=nearest(frame.depth), filled_depth=nearest(frame.filled_depth),
-                                raw_depth=nearest(frame.raw_depth))
-    intr = dataclasses.replace(intr, fx=intr.fx * sx, fy=intr.fy * sy, cx=(intr.cx + 0.5) * sx - 0.5,
-                               cy=(intr.cy + 0.5) * sy - 0.5)
-    ann = sample.annotation
-    if ann is not None:
-        ann = dataclasses.replace(ann, labels=nearest(ann.labels), instances=nearest(ann.instances),
-                                  support=())
-    return Sample(small, ann), intr
 
 
 def frame_base(sample, camera, *, geometry=None, scale: float = 1.0) -> FrameBase:

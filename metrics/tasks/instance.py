@@ -35,13 +35,15 @@ class InstanceAccumulator:
     """Coverage, and (with classes) the semantic confusion of the implied labels; exact merge."""
 
     def __init__(self, convention: str, semantic=None) -> None:
-        from nyud.metrics.coverage import CoverageAccumulator
+        from nyud.metrics.coverage import CoverageAccumulator, PurityAccumulator
 
         self.coverage = CoverageAccumulator(convention)
+        self.purity = PurityAccumulator()  # Table 6.3's purity of the predicted regions
         self.semantic = semantic
 
     def merge(self, other: InstanceAccumulator) -> InstanceAccumulator:
         self.coverage.merge(other.coverage)
+        self.purity.merge(other.purity)
         if self.semantic is not None:
             self.semantic.merge(other.semantic)
         return self
@@ -62,10 +64,11 @@ class InstanceTask(Task):
     summary = "a region id per pixel (coverage), optionally a class per region (Table 5.4)"
     order = 20
     headline = "weighted_coverage"
-    result_keys = ("weighted_coverage", "unweighted_coverage") + SEMANTIC_KEYS + (
+    result_keys = ("weighted_coverage", "unweighted_coverage", "purity", "mean_region_purity") + SEMANTIC_KEYS + (
         "per_class_accuracy", "per_class_iou", "confusion", "unpredicted_pixels")
     count_keys = ("images",)
-    fraction_keys = frozenset({"weighted_coverage", "unweighted_coverage", *SEMANTIC_KEYS})
+    fraction_keys = frozenset({"weighted_coverage", "unweighted_coverage", "purity", "mean_region_purity",
+                               *SEMANTIC_KEYS})
     list_keys = frozenset({"per_class_accuracy", "per_class_iou", "unpredicted_pixels"})
     columns = (Column("weighted_coverage", "Weighted coverage"),
                Column("unweighted_coverage", "Unweighted coverage"),
@@ -112,6 +115,7 @@ class InstanceTask(Task):
         result = coverage_from_histogram(joint_histogram(target, prediction), acc.coverage.settings)
         acc.coverage.add(result)
         out = result.to_dict()
+        out["purity"] = acc.purity.update(prediction, target).weighted_mean
         if classes is not None:
             out.update(score_labels(ctx.class_set, options, acc.semantic,
                                     implied_labels(prediction, classes), ann.labels,
@@ -121,6 +125,10 @@ class InstanceTask(Task):
     def finish(self, ctx, options, acc):
         metrics = acc.coverage.compute()
         counts = {"images": metrics.pop("images")}
+        # purity (Table 6.3): pooled over every predicted region of every image,
+        # Σ_s max_g |r_g ∩ r_s| / Σ_s |r_s|; mean_region_purity: the mean over the regions
+        pur = acc.purity.compute()
+        metrics.update({k: pur[k] for k in ("purity", "mean_region_purity") if k in pur})
         fields = {}
         if acc.semantic is not None:
             metrics.update(acc.semantic.compute().to_dict())
