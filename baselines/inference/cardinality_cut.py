@@ -155,15 +155,24 @@ def solve_cardinality_cut(problem: CardinalityCutProblem, *, time_limit: float |
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = max(1, int(workers))
     if time_limit is not None:
-        solver.parameters.max_time_in_seconds = float(time_limit)
+        # deterministic time (CP-SAT's work units, about seconds on an idle core): the same
+        # answer on a loaded machine and on every dask worker; wall time only as a backstop
+        solver.parameters.max_deterministic_time = float(time_limit)
+        solver.parameters.max_time_in_seconds = 20.0 * float(time_limit)
     status = solver.Solve(model)
-    if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        raise RuntimeError(f"CP-SAT found no cut (status {solver.StatusName(status)})")
     labels = np.zeros(r, dtype=np.int64)
-    for i in range(r):
-        for c in range(k):
-            if solver.Value(x[i][c]):
-                labels[i] = c + 1
+    if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        for i in range(r):
+            for c in range(k):
+                if solver.Value(x[i][c]):
+                    labels[i] = c + 1
+    else:
+        # stopped before any solution: the hint (the DP cut without cardinality) is feasible
+        labels = np.where(hint, best + 1, 0).astype(np.int64)
+        if pb.score(labels) == -np.inf:
+            raise RuntimeError(f"CP-SAT found no cut (status {solver.StatusName(status)})")
+        return SolveResult(labels, pb.score(labels), float("inf"), "time_limit", iterations=1,
+                           seconds=time.perf_counter() - t0, info={"solver": "dp-hint (cp-sat stopped)"})
     constant = float(u.sum())
     bound = solver.BestObjectiveBound() / scale + constant
     return SolveResult(labels, pb.score(labels), float(bound),

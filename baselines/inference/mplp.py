@@ -349,9 +349,20 @@ def potts_max_marginals(a_i: np.ndarray, a_j: np.ndarray, w: np.ndarray) -> tupl
         a[rows, i1] = keep
         return np.where(np.arange(nl)[None, :] == i1[:, None], v2[:, None], v1[:, None])
 
+    w = np.asarray(w, dtype=np.float64)
+    if np.all(w <= 0):
+        # a penalty (the Potts term of 6.15): for l = argmax a_j, max(a_j(l), w + v2) = v1 and
+        # w + v1 <= v1, so MM_i(l) = a_i(l) + max(a_j(l), w + max a_j): no second-best needed
+        a_i = np.asarray(a_i, dtype=np.float64)
+        a_j = np.asarray(a_j, dtype=np.float64)
+        mm_i = np.maximum(a_j, (w + a_j.max(axis=1))[:, None])
+        mm_i += a_i
+        mm_j = np.maximum(a_i, (w + a_i.max(axis=1))[:, None])
+        mm_j += a_j
+        return mm_i, mm_j
     a_i = np.array(a_i, dtype=np.float64)
     a_j = np.array(a_j, dtype=np.float64)
-    w = np.asarray(w, dtype=np.float64)[:, None]
+    w = w[:, None]
     mm_i = a_i + np.maximum(a_j, w + other_best(a_j))
     mm_j = a_j + np.maximum(a_i, w + other_best(a_i))
     return mm_i, mm_j
@@ -515,10 +526,15 @@ class _State:
         mi = self.bP[i] - old[:, 0]
         mj = self.bP[j] - old[:, 1]
         mm_i, mm_j = potts_max_marginals(mi, mj, self.pb.pair_score[group])
-        ni = np.where(np.isfinite(mi), -mi + mm_i / 2, 0.0)
-        nj = np.where(np.isfinite(mj), -mj + mm_j / 2, 0.0)
-        self.bP[i] = mi + ni
-        self.bP[j] = mj + nj
+        mm_i *= 0.5
+        mm_j *= 0.5
+        # new message δ = MM/2 - (b - δ_old), 0 on impossible states; the belief becomes MM/2
+        ni = mm_i - mi
+        ni[~np.isfinite(mi)] = 0.0
+        nj = mm_j - mj
+        nj[~np.isfinite(mj)] = 0.0
+        self.bP[i] = mm_i
+        self.bP[j] = mm_j
         self.delta_pair[group, 0] = ni
         self.delta_pair[group, 1] = nj
 
