@@ -95,6 +95,9 @@ def test_hyper_parameters_are_chosen_on_held_out_training_frames(trained):
     best = int(np.argmax(r["tau_validation_weighted_coverage"]))
     assert r["tau"] == r["tau_grid"][best]
     assert len(r["scale_validation_weighted_coverage"]) == 2 and r["exemplar_scale"] in (1.0, 2.0)
+    # pruning's cost on the training frames is reported; it can only lower the reachable coverage
+    assert 0 <= r["pruning_labels_removed"] <= 1
+    assert r["pruning_coverage_after"] <= r["pruning_coverage_before"] + 1e-12
 
 
 def test_stage_one_and_two_stage_share_the_trained_parts(trained):

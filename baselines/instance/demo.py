@@ -119,7 +119,9 @@ def main(argv=None) -> int:
                     models[name] = _shared(by_name[name], uap)
             report.update({k: uap.report_.get(k) for k in ("tau", "tau_validation_weighted_coverage", "exemplar_scale",
                                                           "pairwise_scale", "scale_validation_weighted_coverage",
-                                                          "gap", "assignment_gap", "validation_frames")})
+                                                          "gap", "assignment_gap", "validation_frames",
+                                                          "pruning_labels_removed", "pruning_coverage_before",
+                                                          "pruning_coverage_after")})
         if any(n in PIXEL_METHODS for n in wanted):
             t0 = time.process_time()
             pcfg = parse_config(m.TwoStageConfig, [*args.overrides, *args.pixel_overrides, f"workers={args.workers}"])

@@ -226,7 +226,8 @@ class ExemplarSubselection(Baseline):
         return GeometryConfig(normal_window=self.config.normal_window, seed=self.config.seed)
 
     def _model(self) -> SubselectionModel:
-        return SubselectionModel(len(INST20), len(REGION_FEATURES), self.config.max_count, complete=False)
+        return SubselectionModel(len(INST20), len(REGION_FEATURES), self.config.max_count, complete=False,
+                                 time_limit=self.config.ilp_time_limit)
 
     def _standardised(self, frame: ExemplarFrame) -> SubselectionInput:
         return SubselectionInput(frame.tree.parent, (frame.features - self.mean_) / self.std_)
@@ -252,10 +253,18 @@ class ExemplarSubselection(Baseline):
         return frames
 
     def _cut(self, frame: ExemplarFrame):
+        """The stage-1 cut of a frame, once per frame and weights (methods sharing stage 1 reuse it)."""
+        import hashlib
+
         from nyud.baselines.inference.cardinality_cut import solve_cardinality_cut
 
-        return solve_cardinality_cut(self._model().problem(self._standardised(frame), self.w_),
-                                     time_limit=self.config.ilp_time_limit)
+        key = hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes()
+                                    for a in (self.w_, self.mean_, self.std_))).hexdigest()
+        memo = frame.__dict__.setdefault("_cuts", {})
+        if key not in memo:
+            memo[key] = solve_cardinality_cut(self._model().problem(self._standardised(frame), self.w_),
+                                              time_limit=self.config.ilp_time_limit)
+        return memo[key]
 
     def _full_size(self, regions: np.ndarray, frame: ExemplarFrame) -> np.ndarray:
         return resize_nearest(np.asarray(regions, np.uint16), frame.shape)
@@ -576,6 +585,20 @@ class ExemplarJointUAP(ExemplarTwoStage):
             targets.append(exemplar_class_targets(ov.overlap, f.truth_class[ov.gt_ids], len(INST20)))
         # §6.3.1 also trains on the ground-truth regions themselves; here only the tree regions
         self.pruner_ = ExemplarPruner().fit(np.vstack(feats), np.vstack(targets))
+        # what pruning removes, and the coverage it costs, on the training frames (§6.3)
+        from nyud.baselines.instance.pruning import pruning_report
+
+        images = []
+        for f, x in zip(frames, feats):
+            ov = exemplar_overlaps(f.tree, f.truth)
+            cls = f.truth_class[ov.gt_ids]
+            ok = cls > 0
+            images.append((self.pruner_.keep(x), ov.overlap[ok], ov.gt_sizes[ok], cls[ok]))
+        rep = pruning_report(images)
+        self.report_.update({"pruning_labels_removed": rep.fraction_removed,
+                             "pruning_exemplars_removed": rep.exemplars_removed, "pruning_exemplars": rep.exemplars,
+                             "pruning_coverage_before": rep.coverage_before,
+                             "pruning_coverage_after": rep.coverage_after})
 
     def _scales(self):
         from nyud.baselines.instance.joint import JointScales

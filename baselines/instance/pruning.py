@@ -42,6 +42,8 @@ class PruningConfig:
         PCA dimensions (capped by the data); the thesis does not give the number.
     regularisation
         Inverse regularisation ``C`` of the logistic regressions.
+    class_weight
+        The logistic regressions' class weights (``"balanced"`` or ``""``).
     """
 
     positive_overlap: float = 0.2
@@ -49,6 +51,10 @@ class PruningConfig:
     components: int = 20
     regularisation: float = 1.0
     seed: int = 0
+    #: "balanced": positives and negatives weigh equally (ours; the thesis does not say). With the
+    #: natural imbalance (a few positives per class among thousands of exemplars) almost no label
+    #: reaches 0.8 (the demo frames kept 4 of 1,520), against §6.3.1's "rare" fully pruned exemplar.
+    class_weight: str = "balanced"
 
 
 def exemplar_class_targets(overlap: np.ndarray, gt_classes: np.ndarray, num_classes: int, *,
@@ -92,7 +98,8 @@ class ExemplarPruner:
                 continue
             n_comp = max(1, min(cfg.components, x.shape[1], int(use.sum()) - 1))
             model = make_pipeline(PCA(n_components=n_comp, random_state=cfg.seed), StandardScaler(),
-                                  LogisticRegression(C=cfg.regularisation, max_iter=1000))
+                                  LogisticRegression(C=cfg.regularisation, max_iter=1000,
+                                                     class_weight=cfg.class_weight or None))
             models.append(model.fit(x[use], y))
         self.models_ = models
         self.constants_ = constants

@@ -54,6 +54,9 @@ class SubselectionModel:
     num_features: int
     max_count: int = 5
     complete: bool = False
+    #: CP-SAT deterministic time per loss-augmented oracle (None: to optimality); a stopped
+    #: oracle is inexact and BCFW counts it
+    time_limit: float | None = None
 
     @property
     def size(self) -> int:
@@ -93,7 +96,7 @@ class SubselectionModel:
         return CardinalityCutProblem(x.parent, s, wcard, u, complete=self.complete)
 
     def loss_augmented(self, x: SubselectionInput, y_true: np.ndarray, w: np.ndarray) -> SolveResult:
-        return solve_cardinality_cut(self.problem(x, w, y_true))
+        return solve_cardinality_cut(self.problem(x, w, y_true), time_limit=self.time_limit)
 
     def predict(self, x: SubselectionInput, w: np.ndarray) -> np.ndarray:
-        return solve_cardinality_cut(self.problem(x, w)).labels
+        return solve_cardinality_cut(self.problem(x, w), time_limit=self.time_limit).labels
