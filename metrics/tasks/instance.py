@@ -38,7 +38,7 @@ class InstanceAccumulator:
         from nyud.metrics.coverage import CoverageAccumulator, PurityAccumulator
 
         self.coverage = CoverageAccumulator(convention)
-        self.purity = PurityAccumulator()  # Table 6.3's purity of the predicted regions
+        self.purity = PurityAccumulator()
         self.semantic = semantic
 
     def merge(self, other: InstanceAccumulator) -> InstanceAccumulator:
@@ -66,10 +66,11 @@ class InstanceTask(Task):
     headline = "weighted_coverage"
     result_keys = ("weighted_coverage", "unweighted_coverage", "purity", "mean_region_purity") + SEMANTIC_KEYS + (
         "per_class_accuracy", "per_class_iou", "confusion", "unpredicted_pixels")
-    count_keys = ("images",)
+    count_keys = ("images", "regions")
     fraction_keys = frozenset({"weighted_coverage", "unweighted_coverage", "purity", "mean_region_purity",
                                *SEMANTIC_KEYS})
     list_keys = frozenset({"per_class_accuracy", "per_class_iou", "unpredicted_pixels"})
+    plots = ("coverage-features", "instance-summary")
     columns = (Column("weighted_coverage", "Weighted coverage"),
                Column("unweighted_coverage", "Unweighted coverage"),
                Column("class_accuracy", "Class acc. (implied labels)"))
@@ -94,8 +95,12 @@ class InstanceTask(Task):
         return InstanceAccumulator(options.coverage_convention, semantic)
 
     def score_frame(self, ctx, options, acc, frame):
-        from nyud.metrics.coverage import coverage_from_histogram, gt_region_ids
-        from nyud.metrics.overlap import joint_histogram
+        from nyud.metrics.coverage import (
+            coverage_from_histogram,
+            gt_region_ids,
+            purity_from_histogram,
+        )
+        from nyud.metrics.overlap import JointHistogram, joint_histogram
         from nyud.metrics.tasks.readers import present_ids, region_class_map
 
         ann = frame.annotation
@@ -112,10 +117,14 @@ class InstanceTask(Task):
             target, _ = region_map(ann.labels, ann.instances, options.min_region_pixels)
         else:
             target = gt_region_ids(ann.labels, ann.instances)
-        result = coverage_from_histogram(joint_histogram(target, prediction), acc.coverage.settings)
+        hist = joint_histogram(target, prediction)
+        result = coverage_from_histogram(hist, acc.coverage.settings)
         acc.coverage.add(result)
         out = result.to_dict()
-        out["purity"] = acc.purity.update(prediction, target).weighted_mean
+        # purity of the proposed regions (Table 6.3), from the same histogram turned around
+        pure = purity_from_histogram(JointHistogram(hist.counts.T, hist.b_ids, hist.a_ids))
+        acc.purity.add(pure)
+        out["purity"] = pure.weighted_mean if pure.ids.size else None
         if classes is not None:
             out.update(score_labels(ctx.class_set, options, acc.semantic,
                                     implied_labels(prediction, classes), ann.labels,
@@ -125,10 +134,9 @@ class InstanceTask(Task):
     def finish(self, ctx, options, acc):
         metrics = acc.coverage.compute()
         counts = {"images": metrics.pop("images")}
-        # purity (Table 6.3): pooled over every predicted region of every image,
-        # Σ_s max_g |r_g ∩ r_s| / Σ_s |r_s|; mean_region_purity: the mean over the regions
-        pur = acc.purity.compute()
-        metrics.update({k: pur[k] for k in ("purity", "mean_region_purity") if k in pur})
+        purity = acc.purity.compute()  # pooled over proposed regions, and their mean
+        counts["regions"] = purity.pop("regions")
+        metrics.update(purity)
         fields = {}
         if acc.semantic is not None:
             metrics.update(acc.semantic.compute().to_dict())
