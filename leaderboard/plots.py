@@ -496,7 +496,7 @@ def read_figure_84(path: str | Path) -> dict:
 
 def plot_shapes_benchmark(payload: dict):
     """Fig. 8.4 from ``nyud shapes-benchmark``: band error (%) against band width, per method."""
-    figure, ax = _figure(7.0, 4.5)
+    figure, ax = _figure(8.0, 4.8)
     for entry in payload["methods"]:
         curve = sorted((float(w), v) for w, v in entry["boundary_band_error"].items())
         params = ", ".join(f"{k}={v:g}" if isinstance(v, int | float) else f"{k}={v}"
@@ -504,16 +504,17 @@ def plot_shapes_benchmark(payload: dict):
         label = str(entry.get("label") or entry.get("method"))
         ax.plot([w for w, _ in curve], [100 * v for _, v in curve], marker="o",
                 label=f"{label} ({params})" if params else label)
+    import textwrap
+
     images = payload.get("images")
-    ax.set_title("Shape benchmark: boundary-band error vs band width (thesis Fig. 8.4)\n"
-                 f"{payload.get('protocol', '')}" + (f", {images // 2} test shapes" if isinstance(images, int) else ""),
-                 fontsize=10)
+    protocol = str(payload.get("protocol", "")) + (f", {images // 2} test shapes" if isinstance(images, int) else "")
+    ax.set_title("\n".join(["Shape benchmark (thesis Fig. 8.4)", *textwrap.wrap(protocol, 48)]), fontsize=10)
     ax.set_xlabel("width of the evaluation band (pixels)")
     _integer_axis(ax.xaxis)
     ax.set_ylabel("pixel error in the band (%)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    _legend_outside(figure, ax, title="method (parameters tuned on train)")
+    _legend_outside(figure, ax, title="method (parameters)")
     return figure
 
 

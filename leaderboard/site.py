@@ -589,9 +589,10 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
     for task in tasks:
         primary, higher = PRIMARY[task]
         body = [f'<p>Ranked by <b>{_e(metric_label(primary))}</b> ({"higher" if higher else "lower"} is '
-                "better), within each dataset version and region source; metrics in per cent, means "
-                "over split sets. Click a column header to sort; a method's config and per-image "
-                "values are on its page.</p>"]
+                "better), within each dataset version and group of comparable results (named above "
+                "each table: region source, class set, ...); metrics in per cent, means over split "
+                "sets. Click a column header to sort; a method's config and per-image values are on "
+                "its page.</p>"]
         for (name_version, part, regions), entries in groups_by_task[task]:
             slug = re.sub(r"[^A-Za-z0-9]+", "-", f"{task}-{name_version}-{regions}")
             body.append(f"<h2>{_e(name_version)} <span class=\"muted\">split {_e(part)}, "
