@@ -3,23 +3,30 @@
     nyud reproduce --preset demo|benchmark [--workers N | --scheduler ADDRESS] [-o DIR]
     nyud reproduce --dataset NAME@VERSION [--store ROOT] [-o DIR]
 
-With a preset: synthesise the rooms (``nyud synth``), extract and register the labelled frames,
-fill their depth, import the LabelMe polygons and support relations, and build the dataset
-version with the protocol's split sets. With ``--dataset``: use a version already in the store
-(e.g. the official ``nyu_depth_v2_labeled.mat`` imported with ``nyud import nyu-mat --splits
-splits.mat``). Then every registered baseline (``nyud baseline list``: the entry-point registry,
-so baselines other packages add are included) is fitted, run and scored with the protocol of
-the leaderboard table it belongs to (:data:`PROTOCOLS`), and the tables, plots and page are
-regenerated.
+With a preset: synthesise the rooms (``nyud synth --preset NAME``: the capture sizes are
+:data:`nyud.synth.generator.PRESETS`), write their scene-completion truth (``nyud
+synth-completion``), extract and register the labelled frames, fill their depth, import the
+LabelMe polygons and support relations, and build the dataset version with the protocol's split
+sets, the true support extents and the completion truth. With ``--dataset``: use a version
+already in the store (e.g. the official ``nyu_depth_v2_labeled.mat`` imported with ``nyud import
+nyu-mat --splits splits.mat``); when it lacks the protocols' split sets, a new patch version with
+them added is stored (:func:`ensure_protocol_splits`; the given version is never changed). Then
+every registered baseline (``nyud baseline list``: the entry-point registry, so baselines other
+packages add are included) is fitted, run and scored with the protocol of the leaderboard table
+it belongs to (:data:`PROTOCOLS`), the support and structure methods are also run on the regions
+of the segmentation method (:data:`SEGMENTATION_METHOD`; the Segmentation columns of Tables
+7.3/7.4), the Figure 8.4 shape benchmark runs (``nyud synth-shapes`` + ``nyud
+shapes-benchmark``), and the tables, plots and page are regenerated.
 
 Protocols (keyed by the leaderboard table, :func:`protocol_for`)
 -----------------------------------------------------------------
 ============  ==============================================================  ============
 tables        split sets                                                       thesis
 ============  ==============================================================  ============
-4.1 4.2 4.3   every ``random_*`` split set: ten random 60/40 splits            §4.6
+4.1 4.2 4.3   every ``random_*`` split set: ten random 60/40 splits by scene   §4.6
 5.3           ``thirds``: one random train/val/test split of equal sizes       §5.9.3
-Fig. 8.4      ``shapes``: the 80 train / 80 test synthetic shapes              §8.5.1
+7.3 7.4       ``default``, on ground-truth regions and on segmented regions    §7.3
+Fig. 8.4      the 80 train / 80 test synthetic shapes (not a dataset split)    §8.5.1
 other         ``default`` (the official 795/654 split after an nyu-mat import) —
 ============  ==============================================================  ============
 
@@ -63,44 +70,94 @@ STATE_FILE = "reproduce-state.json"
 
 @dataclass(frozen=True)
 class Preset:
-    """A synthetic dataset size and its split sets (the demo and the full benchmark)."""
+    """A reproduction preset: the capture of ``nyud synth --preset NAME`` plus its protocol.
+
+    The capture's size (scenes, labelled frames per scene, capture duration) comes from the one
+    preset list, :data:`nyud.synth.generator.PRESETS` (``synth_preset``); ``synth_overrides``
+    (``(("scenes", 3), ...)``, empty for the named presets) only serve small custom runs and tests.
+    On top of the capture: the split sets of the build, the extra ground truth the build attaches
+    (support extents, scene completion) and the size of the Figure 8.4 shape benchmark.
+    """
 
     name: str
-    scenes: int
+    synth_preset: str = ""
+    synth_overrides: tuple[tuple[str, Any], ...] = ()
     seed: int = 0
-    labelled: int = 3
-    duration: float = 1.0
     calibration_views: int = 18
     dataset: str = "synthetic"
     version: str = "1.0.0"
     random_splits: int = 10
     extents: bool = True
+    completion: bool = True
+    #: occlusions per prototype of the Figure 8.4 shape set (thesis: 10 -> 80 train + 80 test)
+    shapes_per_shape: int = 10
+    #: ``nyud shapes-benchmark --protocol``: "full" grids, or the demo's smaller ones
+    shapes_protocol: str = "full"
+
+    @property
+    def synth(self):
+        """The :class:`nyud.synth.generator.SynthConfig` this preset synthesises."""
+        from nyud.synth.generator import preset_config
+
+        return preset_config(self.synth_preset or self.name, seed=self.seed,
+                             calibration_views=self.calibration_views, **dict(self.synth_overrides))
+
+    @property
+    def scenes(self) -> int:
+        return self.synth.scenes
+
+    def synth_args(self) -> list[str]:
+        """``nyud synth`` arguments: the named preset, and the overrides (if any) spelled out."""
+        flags = {"scenes": "--scenes", "labelled_per_scene": "--labelled", "duration": "--duration"}
+        args = ["--preset", self.synth_preset or self.name, "--seed", str(self.seed),
+                "--calibration-views", str(self.calibration_views)]
+        for key, value in self.synth_overrides:
+            if key not in flags:
+                raise UserError("unknown synth override", field="synth_overrides",
+                                expected=sorted(flags), got=key)
+            args += [flags[key], str(value)]
+        return args
 
     @property
     def splits(self) -> dict:
         """The split configuration of the build (nyud.splits): scene-disjoint default, equal
         thirds (Table 5.3) and ``random_splits`` random scene-level 60/40 splits (Tables 4.1-4.3)."""
-        return {"seed": self.seed,
-                "sets": [{"name": "default", "kind": "scene-disjoint", "train": 0.6},
-                         {"name": "thirds", "kind": "thirds"},
-                         {"name": "random", "kind": "random", "count": self.random_splits, "train": 0.6,
-                          "by": "scene"}]}
+        return protocol_split_config(self.seed, self.random_splits, default=True)
 
     @property
     def reduced(self) -> str | None:
         """What this preset leaves out of the full protocol, or ``None``."""
+        cuts = []
         if self.random_splits < 10:
-            return (f"reduced protocol: {self.random_splits} of the thesis's 10 random 60/40 splits "
-                    "for Tables 4.1-4.3 (the full protocol is `nyud reproduce --preset benchmark`)")
-        return None
+            cuts.append(f"{self.random_splits} of the thesis's 10 random 60/40 splits for Tables 4.1-4.3")
+        if self.shapes_per_shape < 10 or self.shapes_protocol != "full":
+            cuts.append(f"Figure 8.4's shape benchmark on {self.shapes_per_shape} of 10 occlusions per "
+                        f"prototype ({8 * self.shapes_per_shape} + {8 * self.shapes_per_shape} images, "
+                        "not 80 + 80)" + (" with smaller parameter grids" if self.shapes_protocol != "full"
+                                          else ""))
+        if not cuts:
+            return None
+        return "reduced protocol: " + "; ".join(cuts) + " (the full protocol is `nyud reproduce --preset benchmark`)"
+
+
+def protocol_split_config(seed: int = 0, random_splits: int = 10, *, default: bool) -> dict:
+    """The split sets the protocols need: ``random_*`` (ten random 60/40 splits by scene,
+    Tables 4.1-4.3), ``thirds`` (Table 5.3) and, for a new build, a scene-disjoint 60/40
+    ``default``."""
+    sets = [{"name": "default", "kind": "scene-disjoint", "train": 0.6}] if default else []
+    # count 1 would name the set plain "random": keep the random_NN names the protocol looks for
+    random = ({"name": "random", "count": random_splits} if random_splits > 1 else {"name": "random_00"})
+    sets += [{"name": "thirds", "kind": "thirds"},
+             {**random, "kind": "random", "train": 0.6, "by": "scene"}]
+    return {"seed": seed, "sets": sets}
 
 
 PRESETS = {
-    # what `make demo` runs: 12 rooms, 3 labelled frames each (the demo's budget; its method
-    # stages run reduced protocols on it and say so)
-    "demo": Preset("demo", scenes=12),
-    # the full protocol: about 150 rooms, ~450 labelled frames, ten random splits
-    "benchmark": Preset("benchmark", scenes=150),
+    # what `make demo` runs: nyud synth's "demo" capture (12 rooms, 3 labelled frames each); its
+    # method stages run reduced protocols on it and say so
+    "demo": Preset("demo", shapes_per_shape=1, shapes_protocol="demo"),
+    # the full protocol: nyud synth's "benchmark" capture (150 rooms, ~450 labelled frames)
+    "benchmark": Preset("benchmark"),
 }
 
 
@@ -109,33 +166,40 @@ class Protocol:
     """Which split sets a table's methods are trained and scored on."""
 
     name: str
-    split_sets: str  # "default", "thirds", "shapes", or "random_*" (a prefix)
+    split_sets: str  # "default", "thirds", or "random_*" (a prefix)
     reference: str
 
 
 PROTOCOLS = {
     "random-60-40": Protocol("random-60-40", "random_*", "thesis §4.6: ten random 60/40 train/test splits"),
     "equal-thirds": Protocol("equal-thirds", "thirds", "thesis §5.9.3: one random train/val/test split of equal sizes"),
-    "shapes-80-80": Protocol("shapes-80-80", "shapes", "thesis §8.5.1: 80 train / 80 test synthetic shapes"),
     "default": Protocol("default", "default", "the dataset's default split (the official 795/654 split for NYU V2)"),
 }
 #: the leaderboard table -> protocol; tables not named use "default"
 TABLE_PROTOCOLS = {"4.1": "random-60-40", "4.2": "random-60-40", "4.3": "random-60-40",
-                   "5.3": "equal-thirds", "fig-8.4": "shapes-80-80"}
+                   "5.3": "equal-thirds"}
 #: per-frame ground truth (dataset extras) a task's scoring needs; its methods are not run without it
 TASK_GROUND_TRUTH = {"extent": ("extent",), "completion": ("completion_occupied", "completion_evaluated")}
-#: methods of thesis Figure 8.4 (a plot, not a table): boundary-band error on the shape set
-FIGURE_8_4_METHODS = ("extent-graphcut-4", "extent-graphcut-8", "extent-patchmatch", "extent-ccrf")
+#: thesis Figure 8.4 (a plot, not a table; §8.5.1): the four in-painting methods on the 80 train /
+#: 80 test synthetic shapes are not dataset baselines but one step, ``nyud synth-shapes`` +
+#: ``nyud shapes-benchmark`` (nyud.baselines.extent.shape_benchmark); ``--skip shapes-benchmark``
+#: leaves it out. Its report goes to ``DIR/results/figure-8.4/`` (figure-8.4.json, .md, .png).
+SHAPES_STEP = "shapes-benchmark"
+FIGURE_8_4_DIR = "results/figure-8.4"
+#: the segmentation whose regions the Segmentation columns of Tables 7.3/7.4 use (thesis §7.3:
+#: the regions of chapter 5's final segmentation), and the tasks predicted on them
+SEGMENTATION_METHOD = "instance-greedy-rgbd"
+REGION_TASKS = ("support", "structure")
 
 
 def table_of(method: str) -> str | None:
-    """The leaderboard table a method's results belong to (``fig-8.4`` for Figure 8.4)."""
+    """The leaderboard table a method's results belong to."""
     from nyud.leaderboard.tables import TABLES
 
     for spec in TABLES:
         if method in spec.methods:
             return spec.id
-    return "fig-8.4" if method in FIGURE_8_4_METHODS else None
+    return None
 
 
 def protocol_for(method: str) -> Protocol:
@@ -163,15 +227,20 @@ def hash_json(value: Any) -> str:
     return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def hash_tree(path: Path) -> str:
-    """Content hash of a file or folder: every file's relative path and bytes, in name order."""
+def hash_tree(path: Path, exclude: Sequence[str] = ()) -> str:
+    """Content hash of a file or folder: every file's relative path and bytes, in name order.
+
+    ``exclude``: top-level entries of a folder left out (e.g. the ``completion/`` truth a later
+    step writes into the synthesis folder, which must not change the synthesis's own hash).
+    """
     path = Path(path)
     digest = _sha()
     if path.is_file():
         files = [path]
         base = path.parent
     elif path.is_dir():
-        files = sorted(p for p in path.rglob("*") if p.is_file())
+        files = sorted(p for p in path.rglob("*")
+                       if p.is_file() and p.relative_to(path).parts[0] not in exclude)
         base = path
     else:
         return "missing"
@@ -189,6 +258,17 @@ class StepRecord:
     outputs: str
     seconds: float
     note: str = ""
+    #: user + system CPU seconds of this process and its finished children (dask workers are
+    #: reaped when a step's cluster closes); for a baseline job, the worker's process time
+    cpu_seconds: float | None = None
+
+
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and of its children that have exited."""
+    import resource
+
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 class State:
@@ -225,6 +305,7 @@ class Reproduction:
     log: Callable[[str], None] = print
     skip: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
+    cpu: dict[str, float] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     failed: list[str] = field(default_factory=list)
@@ -247,12 +328,13 @@ class Reproduction:
             self.skipped.append(name)
             return
         self.log(f"reproduce: {name} ...")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         note = run() or ""
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, cpu_seconds() - c0
         self.timings[name] = seconds
-        state.record(name, StepRecord(key, outputs(), round(seconds, 2), note))
-        self.log(f"reproduce: {name}: done in {seconds:.1f} s" + (f" ({note})" if note else ""))
+        self.cpu[name] = cpu
+        state.record(name, StepRecord(key, outputs(), round(seconds, 2), note, round(cpu, 2)))
+        self.log(f"reproduce: {name}: done in {seconds:.1f} s (CPU {cpu:.1f} s)" + (f" ({note})" if note else ""))
 
 
 def _cli(argv: Sequence[str]) -> None:
@@ -266,23 +348,31 @@ def _cli(argv: Sequence[str]) -> None:
 
 # -- the dataset -------------------------------------------------------------------------------
 def build_preset(run: Reproduction, state: State, preset: Preset) -> str:
-    """Synth -> extract -> fill -> LabelMe import -> build; returns ``NAME@VERSION``."""
+    """Synth -> completion truth -> extract -> fill -> LabelMe import -> build; returns ``NAME@VERSION``."""
     out = run.out
     synth, frames, filled, annotations = out / "synth", out / "frames", out / "frames-filled", out / "annotations"
-    # the synthesis depends on these only (not on the split sets or the dataset name)
-    params = {k: getattr(preset, k) for k in ("scenes", "seed", "labelled", "duration", "calibration_views")}
-    synth_key = hash_json({"step": "synth", **params, "nyud": __version__})
+    completion = synth / "completion"
+    # the synthesis depends on the capture's configuration only (not on split sets or the name)
+    synth_key = hash_json({"step": "synth", **asdict(preset.synth), "nyud": __version__})
+
+    def synth_hash() -> str:
+        return hash_tree(synth, exclude=("completion",))
 
     def do_synth():
         _rmtree(synth)
-        args = ["synth", "--scenes", str(preset.scenes), "--seed", str(preset.seed),
-                "--labelled", str(preset.labelled), "--duration", str(preset.duration),
-                "--calibration-views", str(preset.calibration_views), "-o", str(synth)]
-        _cli(args + run.parallel_args())
-    run.step(state, "synth", synth_key, lambda: hash_tree(synth), do_synth)
-    synth_hash = state.steps["synth"]["outputs"]
+        _cli(["synth", *preset.synth_args(), "-o", str(synth), *run.parallel_args()])
+    run.step(state, "synth", synth_key, synth_hash, do_synth)
+    synth_done = state.steps["synth"]["outputs"]
 
-    extract_key = hash_json({"step": "extract", "synth": synth_hash, "nyud": __version__})
+    if preset.completion:
+        completion_key = hash_json({"step": "completion-truth", "synth": synth_done, "nyud": __version__})
+
+        def do_completion():
+            _rmtree(completion)
+            return write_completion_truth(run, synth)
+        run.step(state, "completion-truth", completion_key, lambda: hash_tree(completion), do_completion)
+
+    extract_key = hash_json({"step": "extract", "synth": synth_done, "nyud": __version__})
 
     def do_extract():
         _rmtree(frames)
@@ -313,6 +403,7 @@ def build_preset(run: Reproduction, state: State, preset: Preset) -> str:
     build_key = hash_json({"step": "build", "frames": state.steps["fill"]["outputs"],
                            "annotations": state.steps["labelme-import"]["outputs"],
                            "extents": hash_tree(synth / "extents") if preset.extents else None,
+                           "completion": state.steps["completion-truth"]["outputs"] if preset.completion else None,
                            "splits": preset.splits,
                            "nyud": __version__})
 
@@ -328,9 +419,123 @@ def build_preset(run: Reproduction, state: State, preset: Preset) -> str:
                 "--version", preset.version, "--splits", str(config), "--store", str(run.datasets)]
         if preset.extents and (synth / "extents").is_dir():
             args += ["--extents", str(synth / "extents")]
+        if preset.completion:
+            args += ["--completion", str(completion)]
         _cli(args)
     run.step(state, "build", build_key, lambda: _dataset_hash(run.datasets, ref), do_build)
     return ref
+
+
+def write_completion_truth(run: Reproduction, synth: Path) -> str:
+    """``nyud synth-completion``'s truth for every labelled frame, scene-parallel on dask."""
+    from nyud.synth.completion import write_scene_completion
+
+    scenes = json.loads((synth / "scenes.json").read_text(encoding="utf-8"))["scenes"]
+    args = [(str(synth), s["id"], list(s["labelled"])) for s in scenes if s["labelled"]]
+    if run.workers > 1 or run.scheduler:
+        from nyud.parallel import run_jobs
+
+        counts = run_jobs(write_scene_completion, args, workers=run.workers, scheduler=run.scheduler,
+                          desc="completion truth", key="completion")
+    else:
+        counts = [write_scene_completion(*a) for a in args]
+    return f"{sum(counts)} labelled frames"
+
+
+def ensure_protocol_splits(run: Reproduction, state: State, ref: str) -> str:
+    """``ref``, or a new patch version of it holding the protocols' missing split sets.
+
+    An imported dataset (e.g. the official NYU V2 ``.mat`` with ``splits.mat``) has only its
+    ``default`` split. Tables 4.1-4.3 need the ten random 60/40 splits (``random_00`` ..
+    ``random_09``, by scene so no room is in both parts) and Table 5.3 the equal ``thirds``: they
+    are made deterministically from seed 0 by :func:`nyud.splits.make_splits` (as ``nyud build``
+    makes them), added to the version's own split sets (kept exactly), and stored as the next
+    patch version by :func:`nyud.build.resplit` (as ``nyud split --new-version`` does; versions
+    are immutable, the given one is never changed). A later run finds that version and reuses it.
+    """
+    from nyud import splits as sp
+    from nyud.build import expected_version, resplit
+    from nyud.cli.common import parse_dataset_ref
+    from nyud.store import DatasetStore
+
+    parsed = parse_dataset_ref(ref)
+    store = DatasetStore(run.datasets)
+    with store.open(parsed.name, parsed.version) as ds:
+        name, version, content_hash, own = ds.name, ds.version, ds.content_hash, ds.splits
+        frame_ids = list(ds.frame_ids)
+        scene_of = {f: e.get("scene_id") or f.partition("/")[0] for f, e in ds.manifest["frames"].items()}
+    wanted = sp.parse_config(protocol_split_config(0, 10, default=False))
+    missing = [spec for spec in wanted.sets if not _has_split_set(spec, own)]
+    config = sp.SplitConfig(seed=wanted.seed, sets=missing)
+    key = hash_json({"step": "protocol-splits", "dataset": content_hash, "config": config.to_dict(),
+                     "nyud": __version__})
+    step = "protocol-splits"
+    record = state.steps.get(step)
+    if (record and record.get("key") == key and record.get("note")
+            and _dataset_hash(run.datasets, record["note"]) == record.get("outputs")):
+        run.log(f"reproduce: {step}: unchanged, using {record['note']}")
+        run.skipped.append(step)
+        return record["note"]
+    made = sp.make_splits(config, frame_ids, scene_of)
+    merged = sp.SplitConfig(fixed={**own, **made}, allow_scene_overlap=False)
+    new_version = expected_version(version, "patch")
+    new_ref = f"{name}@{new_version}"
+    t0 = time.perf_counter()
+    if new_version in _versions(store, name):
+        with store.open(name, new_version) as existing:
+            same = existing.splits == merged.fixed and existing.config.get("resplit_from") == version
+        if not same:
+            raise UserError(f"{ref} lacks the split sets {_set_labels(missing)} "
+                            f"the protocols need, and its next patch version {new_ref} exists with other "
+                            "contents; make them yourself (`nyud split --new-version`) and pass that version",
+                            path=run.datasets)
+        run.log(f"reproduce: {step}: {new_ref} already holds {ref}'s split sets plus the protocols'; using it")
+    else:
+        run.log(f"reproduce: {ref} lacks the protocols' split sets {_set_labels(missing)}: storing them "
+                f"in {new_ref} (seed 0, by scene; {ref} itself is unchanged)")
+        resplit(store, name, version, new_version, merged)
+    seconds = time.perf_counter() - t0
+    state.record(step, StepRecord(key, _dataset_hash(run.datasets, new_ref), round(seconds, 2), new_ref))
+    run.timings[step] = seconds
+    run.notes.append(f"{ref} had no {_set_labels(missing)} split sets: made them (seed 0, by scene) "
+                     f"and stored {new_ref}, which the baselines ran on")
+    return new_ref
+
+
+def _has_split_set(spec, own: dict) -> bool:
+    return any(k.startswith(f"{spec.name}_") for k in own) if spec.count > 1 else spec.name in own
+
+
+def _set_labels(specs) -> str:
+    return ", ".join(f"{s.name}_*" if s.count > 1 else s.name for s in specs)
+
+
+def run_shapes_benchmark(run: Reproduction, state: State, *, per_shape: int = 10, protocol: str = "full",
+                         seed: int = 0) -> None:
+    """Figure 8.4 (thesis §8.5.1): ``nyud synth-shapes`` + ``nyud shapes-benchmark`` into
+    ``DIR/results/figure-8.4/``; ``per_shape=10`` and ``protocol="full"`` is the thesis's 80/80."""
+    shapes, report = run.out / "shapes", run.out / FIGURE_8_4_DIR
+    shapes_key = hash_json({"step": "synth-shapes", "seed": seed, "per_shape": per_shape, "nyud": __version__})
+
+    def do_shapes():
+        _rmtree(shapes)
+        _cli(["synth-shapes", "-o", str(shapes), "--seed", str(seed), "--per-shape", str(per_shape)])
+        return f"{8 * per_shape} train + {8 * per_shape} test images"
+    run.step(state, "synth-shapes", shapes_key, lambda: hash_tree(shapes), do_shapes)
+    bench_key = hash_json({"step": SHAPES_STEP, "shapes": state.steps["synth-shapes"]["outputs"],
+                           "protocol": protocol, "nyud": __version__})
+
+    def do_bench():
+        _rmtree(report)
+        log = run.out / "logs" / f"{SHAPES_STEP}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with open(log, "w", encoding="utf-8") as handle, contextlib.redirect_stdout(handle):
+            _cli([SHAPES_STEP, str(shapes), "-o", str(report), "--protocol", protocol, *run.parallel_args()])
+        return f"{protocol} protocol, {8 * per_shape} + {8 * per_shape} images: {report / 'figure-8.4.md'}"
+    run.step(state, SHAPES_STEP, bench_key, lambda: hash_tree(report), do_bench)
+    if per_shape < 10 or protocol != "full":
+        run.log(f"reproduce: {SHAPES_STEP}: reduced protocol ({8 * per_shape} + {8 * per_shape} images, "
+                f"{protocol} parameter grids; the thesis's Figure 8.4: 80 + 80)")
 
 
 def _versions(store, name: str) -> list[str]:
@@ -362,16 +567,26 @@ def _rmtree(path: Path) -> None:
 # -- baselines ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Job:
-    """One baseline on one split set: fit on ``train``, predict and score ``test``."""
+    """One baseline on one split set: fit on ``train``, predict and score ``test``.
+
+    With ``segmentation`` (a method's name): no fit; the model of the ground-truth-regions job is
+    run on the regions of that method's submission (``--segmentation``; the Segmentation columns
+    of Tables 7.3/7.4), written as ``<slug>.segmentation``.
+    """
 
     method: str
     task: str
     split_set: str
     protocol: str
+    segmentation: str | None = None
+
+    @property
+    def model_slug(self) -> str:
+        return self.method if self.split_set == "default" else f"{self.method}@{self.split_set}"
 
     @property
     def slug(self) -> str:
-        return self.method if self.split_set == "default" else f"{self.method}@{self.split_set}"
+        return self.model_slug + (".segmentation" if self.segmentation else "")
 
 
 def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict) -> tuple[list[Job], list[str]]:
@@ -391,16 +606,17 @@ def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
 
     A failing job returns ``{"error": message}``: one broken baseline never stops the others.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
-        return _run_job(job, ref, datasets, out, db)
+        outcome = _run_job(job, ref, datasets, out, db)
     except Exception as exc:  # noqa: BLE001 - reported per job, the reproduction goes on
-        return {"error": f"{type(exc).__name__}: {exc}", "seconds": time.perf_counter() - t0}
+        outcome = {"error": f"{type(exc).__name__}: {exc}", "seconds": time.perf_counter() - t0}
+    return {**outcome, "cpu_seconds": time.process_time() - c0}
 
 
 def _run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
     root = Path(out)
-    model = root / "models" / f"{job.slug}.zip"
+    model = root / "models" / f"{job.model_slug}.zip"
     submission = root / "submissions" / job.slug
     result = root / "results" / f"{job.slug}.json"
     cache = root / "cache" / "baseline-features"
@@ -421,14 +637,35 @@ def _run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
 def _fit_predict_score(job: Job, ref: str, datasets: str, root: Path, db: str, model: Path,
                        submission: Path, result: Path, cache: Path) -> None:
     common = ["--dataset", ref, "--split-set", job.split_set, "--store", datasets, "--cache", str(cache)]
-    _cli(["baseline", "fit", job.method, *common, "-o", str(model)])
-    _cli(["baseline", "predict", job.method, "--model", str(model), *common, "--split", "test",
+    regions = []
+    if job.segmentation:
+        regions = ["--segmentation", str(root / "submissions" / job.segmentation)]
+    else:
+        _cli(["baseline", "fit", job.method, *common, "-o", str(model)])
+    _cli(["baseline", "predict", job.method, "--model", str(model), *common, "--split", "test", *regions,
           "--diagnostics", str(root / "results" / f"{job.slug}.diagnostics.json"), "-o", str(submission)])
     _cli(["score", str(submission), "--split", "test", "--split-set", job.split_set, "--store", datasets,
           "-o", str(result), "--record", "--db", db])
 
 
+def selected(run: Reproduction, names: Sequence[str], extra: Sequence[str] = ()) -> tuple[list[str], list[str]]:
+    """``names`` narrowed by ``--methods`` (which may also name the ``extra`` steps), and the
+    ones of them ``--skip`` leaves out: ``(to run, left out)``."""
+    names = list(names)
+    if run.methods is not None:
+        unknown = sorted(set(run.methods) - set(names) - set(extra))
+        if unknown:
+            raise UserError("no such baseline", field="--methods", expected=f"some of {[*names, *extra]}",
+                            got=unknown)
+        names = [n for n in names if n in run.methods]
+    from fnmatch import fnmatchcase
+
+    left_out = [n for n in names if any(fnmatchcase(n, pattern) for pattern in run.skip)]
+    return [n for n in names if n not in left_out], left_out
+
+
 def run_baselines(run: Reproduction, state: State, ref: str) -> None:
+    """Every selected baseline with its table's protocol, then the region tasks on segmented regions."""
     from nyud.baselines import registry
     from nyud.cli.common import parse_dataset_ref
     from nyud.store import DatasetStore
@@ -438,20 +675,10 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
         splits, content_hash = ds.splits, ds.content_hash
         probe = next(iter(ds.frame_ids), None)
         extras = set(ds.extra_names(probe)) if probe is not None else set()
-    names = registry.available()
-    if run.methods is not None:
-        unknown = sorted(set(run.methods) - set(names))
-        if unknown:
-            raise UserError("no such baseline", field="--methods", expected=f"some of {names}", got=unknown)
-        names = [n for n in names if n in run.methods]
-    if run.skip:
-        from fnmatch import fnmatchcase
-
-        left_out = [n for n in names if any(fnmatchcase(n, pattern) for pattern in run.skip)]
-        if left_out:
-            run.notes.append(f"not run here (--skip {' '.join(run.skip)}): {', '.join(left_out)}")
-            run.log(f"reproduce: {run.notes[-1]}")
-        names = [n for n in names if n not in left_out]
+    names, left_out = selected(run, registry.available(), extra=(SHAPES_STEP,))
+    if left_out:
+        run.notes.append(f"not run here (--skip {' '.join(run.skip)}): {', '.join(left_out)}")
+        run.log(f"reproduce: {run.notes[-1]}")
     methods = [(n, registry.get(n).task) for n in names]
     for task, needed in TASK_GROUND_TRUTH.items():
         if set(needed) <= extras:
@@ -470,19 +697,58 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
     for job in jobs:
         key = hash_json({"step": "baseline", "method": job.method, "split_set": job.split_set,
                          "dataset": content_hash, "nyud": __version__})
+        todo.append((job, key))
+    t0 = time.perf_counter()
+    _run_jobs(run, state, ref, todo, what=f"baseline jobs ({len(methods)} methods)")
+    _run_jobs(run, state, ref, segmentation_jobs(run, state, methods, splits, content_hash),
+              what=f"jobs on {SEGMENTATION_METHOD}'s regions (Segmentation columns of Tables 7.3/7.4)")
+    run.timings["baselines (wall)"] = time.perf_counter() - t0
+
+
+def segmentation_jobs(run: Reproduction, state: State, methods: Sequence[tuple[str, str]], splits: dict,
+                      content_hash: str) -> list[tuple[Job, str]]:
+    """The support/structure methods again on the regions of :data:`SEGMENTATION_METHOD`'s
+    submission (default split), with the models their ground-truth-regions jobs fitted."""
+    region_methods = [n for n, t in methods if t in REGION_TASKS]
+    if not region_methods or "test" not in splits.get("default", {}):
+        return []
+    segments = run.out / "submissions" / SEGMENTATION_METHOD
+    made = state.steps.get(f"baseline {SEGMENTATION_METHOD}")
+    if not made or not segments.is_dir():
+        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {SEGMENTATION_METHOD} "
+                         "submission on the default split in this reproduction")
+        run.log(f"reproduce: {run.notes[-1]}")
+        return []
+    todo = []
+    for method in region_methods:
+        base = Job(method, dict(methods)[method], "default", "default")
+        model = run.out / "models" / f"{base.model_slug}.zip"
+        if f"baseline {base.slug}" not in state.steps or not model.is_file():
+            continue  # its ground-truth-regions job failed: reported there
+        job = Job(method, base.task, "default", "default", segmentation=SEGMENTATION_METHOD)
+        key = hash_json({"step": "baseline-on-segmentation", "method": method, "dataset": content_hash,
+                         "model": hash_tree(model), "segmentation": made["outputs"], "nyud": __version__})
+        todo.append((job, key))
+    return todo
+
+
+def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Job, str]], *, what: str) -> None:
+    """Run the jobs whose inputs changed (dask when there are workers); record each success."""
+    todo = []
+    for job, key in jobs:
         name = f"baseline {job.slug}"
         result = run.out / "results" / f"{job.slug}.json"
         if state.done(name, key, lambda r=result: hash_tree(r)):
             run.skipped.append(name)
             continue
         todo.append((job, key, name))
-    run.log(f"reproduce: {len(jobs)} baseline jobs ({len(methods)} methods), {len(jobs) - len(todo)} "
-            f"unchanged, {len(todo)} to run")
+    if not jobs:
+        return
+    run.log(f"reproduce: {len(jobs)} {what}, {len(jobs) - len(todo)} unchanged, {len(todo)} to run")
     if not todo:
         return
     for folder in ("models", "submissions", "results"):
         (run.out / folder).mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
     args = [(job, ref, str(run.datasets), str(run.out), str(run.db)) for job, _key, _name in todo]
     if run.workers > 1 or run.scheduler:
         from nyud.parallel import run_jobs
@@ -497,9 +763,10 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
             run.failed.append(f"{job.slug}: {outcome['error']}")
             run.log(f"reproduce: FAILED {job.slug}: {outcome['error']}")
             continue
-        state.record(name, StepRecord(key, hash_tree(result), round(outcome["seconds"], 2), job.protocol))
+        state.record(name, StepRecord(key, hash_tree(result), round(outcome["seconds"], 2), job.protocol,
+                                      round(outcome["cpu_seconds"], 2)))
         run.timings[name] = outcome["seconds"]
-    run.timings["baselines (wall)"] = time.perf_counter() - t0
+        run.cpu[name] = outcome["cpu_seconds"]
 
 
 def regenerate(run: Reproduction) -> Path | None:
@@ -511,9 +778,19 @@ def regenerate(run: Reproduction) -> Path | None:
     from nyud.leaderboard.store import ResultsStore
 
     t0 = time.perf_counter()
+    import inspect
+
+    extra = {}
+    figure = run.out / FIGURE_8_4_DIR / "figure-8.4.json"
+    if figure.is_file():
+        # the page shows the shape benchmark when the leaderboard takes it (docs/leaderboard.md)
+        if "figure_8_4" in inspect.signature(write_site).parameters:
+            extra["figure_8_4"] = figure
+        else:
+            run.log(f"reproduce: Figure 8.4 report in {figure.parent} (the page does not show it yet)")
     with ResultsStore(run.db) as store:
         index = write_site(store, run.out / "leaderboard", datasets_root=run.datasets,
-                           submissions_root=run.out / "submissions")
+                           submissions_root=run.out / "submissions", **extra)
     run.timings["leaderboard"] = time.perf_counter() - t0
     return index
 
@@ -537,32 +814,45 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
     run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log,
                        skip=tuple(skip))
     state = State(out / STATE_FILE)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_seconds()
     if preset is not None:
         if preset.reduced:
             log(f"reproduce: preset {preset.name}: {preset.reduced}")
             run.notes.append(preset.reduced)
         ref = build_preset(run, state, preset)
     else:
-        ref = dataset
-        if _dataset_hash(run.datasets, ref) == "missing":
+        if _dataset_hash(run.datasets, dataset) == "missing":
             from nyud.cli.common import parse_dataset_ref
             from nyud.store import DatasetStore
 
-            parsed = parse_dataset_ref(ref)
+            parsed = parse_dataset_ref(dataset)
             DatasetStore(run.datasets).open(parsed.name, parsed.version)  # raises the store's message
+        ref = ensure_protocol_splits(run, state, dataset)
+    from fnmatch import fnmatchcase
+
+    if (run.methods is None or SHAPES_STEP in run.methods) and not any(fnmatchcase(SHAPES_STEP, p) for p in run.skip):
+        full = preset is None
+        run_shapes_benchmark(run, state, per_shape=10 if full else preset.shapes_per_shape,
+                             protocol="full" if full else preset.shapes_protocol,
+                             seed=0 if full else preset.seed)
+    else:
+        run.notes.append(f"{SHAPES_STEP} (Figure 8.4) not run here (--skip / --methods)")
+        run.log(f"reproduce: {run.notes[-1]}")
     run_baselines(run, state, ref)
     index = regenerate(run) if page else None
     run.timings["total"] = time.perf_counter() - t0
+    run.cpu["total"] = cpu_seconds() - c0   # with every dask worker (reaped when its cluster closed)
     summary = {"dataset": ref, "preset": None if preset is None else preset.name, "workers": workers, "scheduler": scheduler,
                "timings_s": {k: round(v, 1) for k, v in run.timings.items()},
+               "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()},
                "skipped_unchanged": run.skipped, "notes": run.notes, "failed": run.failed,
                "page": None if index is None else str(index), "nyud": __version__,
                "python": sys.version.split()[0]}
     atomic_write_text(out / "reproduce-summary.json", json.dumps(summary, indent=1) + "\n")
     if index is not None:
         log(f"reproduce: page {index}")
-    log(f"reproduce: finished in {run.timings['total']:.1f} s ({len(run.skipped)} unchanged steps skipped"
+    log(f"reproduce: finished in {run.timings['total']:.1f} s, CPU {run.cpu['total']:.1f} s "
+        f"({len(run.skipped)} unchanged steps skipped"
         + (f", {len(run.failed)} baseline job(s) FAILED" if run.failed else "")
         + f"); summary {out / 'reproduce-summary.json'}")
     return run

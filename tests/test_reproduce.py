@@ -5,18 +5,23 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
+import numpy as np
 import pytest
 from store_fixtures import fill_version, make_frame
 
 from nyud.baselines import registry
+from nyud.baselines.interface import Baseline, FramePrediction
 from nyud.cli import main
 from nyud.reproduce import (
     PRESETS,
+    SEGMENTATION_METHOD,
     Job,
     hash_tree,
     plan_jobs,
     protocol_for,
+    protocol_split_config,
     reproduce,
     split_sets_for,
 )
@@ -27,7 +32,6 @@ def test_protocol_is_keyed_by_the_leaderboard_table():
     assert protocol_for("semantic-rgbd-sift-3d-prior-crf").split_sets == "random_*"      # Table 4.2/4.3
     assert protocol_for("semantic-rgb-sift-srgb-unary").name == "random-60-40"          # Table 4.1
     assert protocol_for("region-features-masked-windows").split_sets == "thirds"        # Table 5.3
-    assert protocol_for("extent-ccrf").split_sets == "shapes"                           # Figure 8.4
     assert protocol_for("support-lp").split_sets == "default"                           # Table 7.3
     assert protocol_for("some-new-method").split_sets == "default"
 
@@ -35,20 +39,31 @@ def test_protocol_is_keyed_by_the_leaderboard_table():
 def test_split_sets_and_the_fallback_is_said():
     available = ["default", "thirds", "random_00", "random_01"]
     assert split_sets_for(protocol_for("semantic-rgbd-sift-crf"), available) == (["random_00", "random_01"], None)
-    chosen, note = split_sets_for(protocol_for("extent-ccrf"), available)
-    assert chosen == ["default"] and "no split set 'shapes'" in note
+    chosen, note = split_sets_for(protocol_for("region-features-masked-windows"), ["default"])
+    assert chosen == ["default"] and "no split set 'thirds'" in note
     splits = {"default": {"train": [], "test": ["a"]}, "random_00": {"train": [], "test": ["a"]}}
     jobs, notes = plan_jobs([("semantic-rgbd-sift-crf", "semantic"), ("support-lp", "support")], splits)
     assert jobs == [Job("semantic-rgbd-sift-crf", "semantic", "random_00", "random-60-40"),
                     Job("support-lp", "support", "default", "default")] and notes == []
+    on_segments = Job("support-lp", "support", "default", "default", segmentation="instance-greedy-rgbd")
+    assert on_segments.slug == "support-lp.segmentation" and on_segments.model_slug == "support-lp"
 
 
-def test_presets():
-    assert PRESETS["benchmark"].random_splits == 10 and PRESETS["benchmark"].reduced is None
-    assert PRESETS["benchmark"].scenes == 150 and PRESETS["demo"].scenes == 12
+def test_presets_are_the_synth_presets():
     from nyud.reproduce import Preset
+    from nyud.synth.generator import PRESETS as SYNTH_PRESETS
+    from nyud.synth.generator import preset_config
 
-    assert "2 of the thesis's 10 random" in Preset("small", scenes=3, random_splits=2).reduced
+    for name in ("demo", "benchmark"):
+        assert PRESETS[name].synth == preset_config(name)               # one list of sizes
+        assert PRESETS[name].synth_args()[:2] == ["--preset", name]
+        assert "--scenes" not in PRESETS[name].synth_args()
+    assert PRESETS["benchmark"].scenes == SYNTH_PRESETS["benchmark"]["scenes"]
+    assert PRESETS["benchmark"].reduced is None and PRESETS["benchmark"].completion
+    assert "8 + 8 images, not 80 + 80" in PRESETS["demo"].reduced
+    tiny = Preset("tiny", synth_preset="demo", synth_overrides=(("scenes", 3),), random_splits=2)
+    assert tiny.scenes == 3 and tiny.synth_args()[-2:] == ["--scenes", "3"]
+    assert "2 of the thesis's 10 random" in tiny.reduced
     assert [s["name"] for s in PRESETS["demo"].splits["sets"]] == ["default", "thirds", "random"]
 
 
@@ -60,6 +75,9 @@ def test_hash_tree_is_by_content(tmp_path):
     assert hash_tree(tmp_path / "a") != first
     (tmp_path / "a" / "x.bin").write_bytes(b"12")
     assert hash_tree(tmp_path / "a") == first and hash_tree(tmp_path / "none") == "missing"
+    (tmp_path / "a" / "completion").mkdir()
+    (tmp_path / "a" / "completion" / "y.npz").write_bytes(b"later")
+    assert hash_tree(tmp_path / "a", exclude=("completion",)) == first != hash_tree(tmp_path / "a")
 
 
 class _Entry:
@@ -79,9 +97,9 @@ def official_layout_store(tmp_path):
     made = DatasetStore(tmp_path / "made")
     with made.create("tiny", "1.0.0", names=("wall", "floor", "table", "cup"),
                      camera=None) as writer:
-        ids = fill_version(writer, n=4)
-        # scene-disjoint, as the official split is
-        writer.set_splits({"default": {"train": [i for i in ids if i.startswith("bedroom")],
+        ids = fill_version(writer, n=6, scenes=("bedroom_0001", "kitchen_0002", "office_0003"))
+        # scene-disjoint, as the official split is; no random or thirds split sets
+        writer.set_splits({"default": {"train": [i for i in ids if not i.startswith("kitchen")],
                                        "test": [i for i in ids if i.startswith("kitchen")]}})
     assert make_frame(0).frame_id in ids
     export = tmp_path / "export"
@@ -93,31 +111,114 @@ def official_layout_store(tmp_path):
     return store
 
 
-def test_reproduce_an_imported_dataset_and_resume(official_layout_store, tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": _Entry(ConstantStructure)})
+class HalvesSegmentation(Baseline):
+    """Stands in for the segmentation method: two regions per frame, the left and right halves."""
+
+    name = SEGMENTATION_METHOD
+    task = "instance"
+
+    def fit(self, train):
+        pass
+
+    def predict(self, frame, *, camera, regions=None):
+        labels = np.ones(frame.depth.shape, np.uint16)
+        labels[:, labels.shape[1] // 2:] = 2
+        return FramePrediction(labels=labels)
+
+    def state(self):
+        return {}
+
+    def set_state(self, state):
+        pass
+
+
+def test_reproduce_an_imported_dataset_and_resume(official_layout_store, tmp_path, monkeypatch):
+    from nyud import splits as sp
+    from nyud.store import DatasetStore
+
+    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": _Entry(ConstantStructure),
+                                                       SEGMENTATION_METHOD: _Entry(HalvesSegmentation)})
+    store = DatasetStore(official_layout_store)
+    with store.open("nyu", "1.0.0") as ds:
+        before, own, scenes = ds.content_hash, ds.splits, {f: f.split("/")[0] for f in ds.frame_ids}
     out = tmp_path / "out"
-    run = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None)
-    assert run.failed == [] and run.notes == []
+    skip = ("shapes-benchmark",)
+    run = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None, skip=skip)
+    assert run.failed == []
+    # the protocols' split sets were missing: stored in the next patch version, 1.0.0 unchanged
+    assert any("stored nyu@1.0.1" in n for n in run.notes)
+    with store.open("nyu", "1.0.0") as ds:
+        assert ds.content_hash == before and set(ds.splits) == {"default"}
+    with store.open("nyu", "1.0.1") as ds:
+        made = ds.splits
+        assert ds.frame_ids == list(scenes) and made["default"] == own["default"]
+    assert sorted(made) == ["default", "random_00", "random_01", "random_02", "random_03", "random_04",
+                            "random_05", "random_06", "random_07", "random_08", "random_09", "thirds"]
+    for name in ("random_03", "thirds"):   # by scene: no room in two parts; seeded as the build does
+        parts = [{scenes[f] for f in made[name][p]} for p in made[name]]
+        assert sum(len(p) for p in parts) == len(set().union(*parts)) == 3
+    assert [len(made["thirds"][p]) for p in ("train", "val", "test")] == [2, 2, 2]
+    config = sp.parse_config(protocol_split_config(0, 10, default=False))
+    assert {k: made[k] for k in made if k != "default"} == sp.make_splits(config, list(scenes), scenes)
+
     result = json.loads((out / "results" / "constant-structure.json").read_text())
-    assert result["dataset"]["name"] == "nyu" and result["split_set"] == "default"
-    assert result["metrics"]["structure_accuracy"] is not None
+    assert result["dataset"]["name"] == "nyu" and result["dataset"]["version"] == "1.0.1"
+    assert result["split_set"] == "default" and result["metrics"]["structure_accuracy"] is not None
+    # the Segmentation column: the same model on the segmentation method's regions
+    on_segments = json.loads((out / "results" / "constant-structure.segmentation.json").read_text())
+    assert on_segments["regions"] == "segmentation" and result["regions"] == "ground-truth"
+    assert (out / "submissions" / SEGMENTATION_METHOD).is_dir()
     assert (out / "leaderboard" / "index.html").is_file()
-    assert (out / "leaderboard" / "tables" / "nyu@1.0.0" / "table-7.4.md").is_file()
+    assert (out / "leaderboard" / "tables" / "nyu@1.0.1" / "table-7.4.md").is_file()
     summary = json.loads((out / "reproduce-summary.json").read_text())
-    assert summary["dataset"] == "nyu@1.0.0" and "total" in summary["timings_s"]
+    assert summary["dataset"] == "nyu@1.0.1" and "total" in summary["timings_s"]
 
     # unchanged inputs: every step is skipped
-    again = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None)
-    assert again.skipped == ["baseline constant-structure"] and "baseline constant-structure" not in again.timings
+    again = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None, skip=skip)
+    assert sorted(again.skipped) == sorted(["protocol-splits", "baseline constant-structure",
+                                            f"baseline {SEGMENTATION_METHOD}",
+                                            "baseline constant-structure.segmentation"])
 
     # an output that no longer hashes to what was recorded is made again
     (out / "results" / "constant-structure.json").write_text("{}")
-    third = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None)
-    assert third.skipped == [] and "baseline constant-structure" in third.timings
+    third = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None, skip=skip)
+    assert "baseline constant-structure" in third.timings
     assert json.loads((out / "results" / "constant-structure.json").read_text())["method"] == "constant-structure"
+
+    # a fresh reproduction finds the derived version and reuses it (nothing stored twice)
+    fresh = reproduce(tmp_path / "out2", dataset="nyu@1.0.0", store_root=official_layout_store,
+                      log=lambda line: None, skip=skip, methods=["constant-structure"])
+    assert store.versions("nyu") == ["1.0.0", "1.0.1"] and fresh.failed == []
 
 
 def test_cli_refuses_a_missing_dataset_version(tmp_path, capsys):
     code = main(["reproduce", "--dataset", "nope@1.0.0", "--store", str(tmp_path / "empty"),
                  "-o", str(tmp_path / "out")])
     assert code == 2 and "nope" in capsys.readouterr().err
+
+
+def test_shape_benchmark_step_runs_the_preset_protocol_once(tmp_path, monkeypatch):
+    """Figure 8.4's step: synth-shapes + shapes-benchmark with the preset's size, resumable."""
+    import nyud.reproduce as rp
+
+    calls = []
+
+    def fake_cli(argv):
+        calls.append(list(argv))
+        out = Path(argv[argv.index("-o") + 1])
+        out.mkdir(parents=True, exist_ok=True)
+        (out / ("shapes.json" if argv[0] == "synth-shapes" else "figure-8.4.json")).write_text(" ".join(argv))
+
+    monkeypatch.setattr(rp, "_cli", fake_cli)
+    run = rp.Reproduction(tmp_path, workers=2)
+    demo = PRESETS["demo"]
+    rp.run_shapes_benchmark(run, rp.State(tmp_path / rp.STATE_FILE), per_shape=demo.shapes_per_shape,
+                            protocol=demo.shapes_protocol)
+    assert calls[0][:2] == ["synth-shapes", "-o"] and calls[0][-2:] == ["--per-shape", "1"]
+    assert calls[1][0] == "shapes-benchmark" and calls[1][calls[1].index("--protocol") + 1] == "demo"
+    assert (tmp_path / "results" / "figure-8.4" / "figure-8.4.json").is_file()
+    again = rp.Reproduction(tmp_path, workers=2)
+    rp.run_shapes_benchmark(again, rp.State(tmp_path / rp.STATE_FILE), per_shape=1, protocol="demo")
+    assert len(calls) == 2 and again.skipped == ["synth-shapes", "shapes-benchmark"]
+    rp.run_shapes_benchmark(again, rp.State(tmp_path / rp.STATE_FILE))          # the full 80 + 80
+    assert calls[2][-2:] == ["--per-shape", "10"] and calls[3][calls[3].index("--protocol") + 1] == "full"

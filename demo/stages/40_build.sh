@@ -1,6 +1,7 @@
 # Build: the annotated, hole-filled frames + annotations (with support relations) become the
 # versioned dataset synthetic@1.0.0, with three kinds of split sets (scene-disjoint default,
-# train/val/test thirds, random scene-level 60/40 splits as in NYU V1: 2 in the demo preset).
+# train/val/test thirds, ten random scene-level 60/40 splits as in NYU V1), the true support
+# extents and the scene-completion truth.
 FRAMES="$DEMO/frames-filled"
 if [ ! -d "$FRAMES" ]; then
     # without the fill stage the frames have no in-painted depth; the export then writes
@@ -19,6 +20,7 @@ REFUSED="$DEMO/build-refusals.txt"
 : > "$REFUSED"
 EXTENTS=()
 [ -d "$DEMO/synth/extents" ] && EXTENTS=(--extents "$DEMO/synth/extents")
+[ -d "$DEMO/synth/completion" ] && EXTENTS+=(--completion "$DEMO/synth/completion")
 # 1. rebuilding the same inputs as 1.0.1: nothing changed, so there is no new version
 if "$NYUD" --quiet build --frames "$FRAMES" --annotations "$DEMO/annotations" \
     --name synthetic --version 1.0.1 --splits "$CONFIG" "${EXTENTS[@]}" 2> "$DEMO/.refusal"; then

@@ -33,7 +33,8 @@ for s in $scenes; do
 done
 cp "$FRAMES"/*.json "$SUB/frames/"
 cp "$DEMO/annotations"/*.json "$SUB/annotations/"
-"$NYUD" --quiet synth-completion "$DEMO/synth" --scenes $scenes
+# stage 10 (nyud reproduce) wrote the completion truth of every labelled frame already
+[ -d "$DEMO/synth/completion" ] || "$NYUD" --quiet synth-completion "$DEMO/synth" --scenes $scenes
 cat > "$SUB/split.json" <<'JSON'
 {"seed": 0, "sets": [{"name": "default", "kind": "scene-disjoint", "train": 0.34}]}
 JSON

@@ -19,16 +19,20 @@ def register(subparsers) -> None:
 
     parser = subparsers.add_parser(
         "reproduce", help="synthesise/build, run every baseline with its table's protocol, regenerate the page",
-        description="With --preset: synthesise the rooms, extract, fill, import and build the dataset "
-                    "version; with --dataset: use a version already in the store (e.g. the official "
-                    ".mat imported with `nyud import nyu-mat`). Then fit, predict and score every "
-                    "registered baseline with its leaderboard table's protocol (ten random 60/40 "
-                    "splits for Tables 4.1-4.3, equal train/val/test thirds for Table 5.3, the "
-                    "80/80 shapes for Figure 8.4, the default split elsewhere) and regenerate tables, "
-                    "plots and page. Resumable: finished steps whose inputs are unchanged (by "
-                    "content hash) are skipped.")
+        description="With --preset: synthesise the rooms (the sizes of `nyud synth --preset`), write their "
+                    "scene-completion truth, extract, fill, import and build the dataset version (split "
+                    "sets, support extents, completion truth); with --dataset: use a version already in "
+                    "the store (e.g. the official .mat imported with `nyud import nyu-mat`), adding the "
+                    "protocols' missing split sets as a new patch version. Then fit, predict and score "
+                    "every registered baseline with its leaderboard table's protocol (ten random 60/40 "
+                    "splits for Tables 4.1-4.3, equal train/val/test thirds for Table 5.3, the default "
+                    "split elsewhere; support and structure also on the segmentation's regions), run "
+                    "the Figure 8.4 shape benchmark (80/80 shapes; the demo preset a reduced one) and "
+                    "regenerate tables, plots and page. Resumable: finished steps whose inputs are "
+                    "unchanged (by content hash) are skipped.")
     what = parser.add_mutually_exclusive_group(required=True)
-    what.add_argument("--preset", choices=sorted(PRESETS), help="synthetic dataset size to build")
+    what.add_argument("--preset", choices=sorted(PRESETS),
+                      help="demo (nyud synth's demo capture, reduced Figure 8.4) or benchmark (the full protocol)")
     what.add_argument("--dataset", metavar="NAME@VERSION", help="an existing dataset version")
     parser.add_argument("-o", "--output", type=Path, default=Path("reproduce-output"), metavar="DIR",
                         help="work and output folder (default: reproduce-output); rerunning resumes")
@@ -40,7 +44,8 @@ def register(subparsers) -> None:
     parser.add_argument("--methods", nargs="+", default=None, metavar="NAME",
                         help="only these registered baselines (default: every one)")
     parser.add_argument("--skip", nargs="+", default=(), metavar="PATTERN",
-                        help="leave out the baselines matching these glob patterns (said in the log)")
+                        help="leave out the baselines matching these glob patterns, and `shapes-benchmark` "
+                             "for Figure 8.4 (said in the log)")
     parser.add_argument("--no-page", action="store_true",
                         help="do not regenerate tables, plots and page at the end (`nyud leaderboard html` does)")
     add_store_argument(parser)
