@@ -62,7 +62,7 @@ from pathlib import Path
 from typing import Any
 
 from nyud import __version__
-from nyud.errors import UserError
+from nyud.errors import UserError, ValidationError
 from nyud.io import atomic_write_text
 
 STATE_FILE = "reproduce-state.json"
@@ -476,7 +476,12 @@ def ensure_protocol_splits(run: Reproduction, state: State, ref: str) -> str:
         run.log(f"reproduce: {step}: unchanged, using {record['note']}")
         run.skipped.append(step)
         return record["note"]
-    made = sp.make_splits(config, frame_ids, scene_of)
+    try:
+        made = sp.make_splits(config, frame_ids, scene_of)
+    except ValidationError as exc:   # e.g. too few scenes: the protocols fall back to default, said
+        run.notes.append(f"{ref}: could not make the protocols' split sets {_set_labels(missing)} ({exc})")
+        run.log(f"reproduce: {run.notes[-1]}")
+        return f"{name}@{version}"
     merged = sp.SplitConfig(fixed={**own, **made}, allow_scene_overlap=False)
     new_version = expected_version(version, "patch")
     new_ref = f"{name}@{new_version}"

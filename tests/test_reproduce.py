@@ -222,3 +222,15 @@ def test_shape_benchmark_step_runs_the_preset_protocol_once(tmp_path, monkeypatc
     assert len(calls) == 2 and again.skipped == ["synth-shapes", "shapes-benchmark"]
     rp.run_shapes_benchmark(again, rp.State(tmp_path / rp.STATE_FILE))          # the full 80 + 80
     assert calls[2][-2:] == ["--per-shape", "10"] and calls[3][calls[3].index("--protocol") + 1] == "full"
+
+
+def test_too_few_scenes_for_the_protocol_splits_is_said_not_fatal(tmp_path):
+    import nyud.reproduce as rp
+    from nyud.store import DatasetStore
+
+    with DatasetStore(tmp_path / "store").create("two", "1.0.0", names=("wall", "floor", "table", "cup"),
+                                                 camera=None) as writer:
+        fill_version(writer, n=4)               # two scenes: no scene-disjoint thirds possible
+    run = rp.Reproduction(tmp_path / "out", store_root=tmp_path / "store", log=lambda line: None)
+    assert rp.ensure_protocol_splits(run, rp.State(tmp_path / "state.json"), "two@1.0.0") == "two@1.0.0"
+    assert "too few scenes" in run.notes[0] and DatasetStore(tmp_path / "store").versions("two") == ["1.0.0"]
