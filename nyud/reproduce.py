@@ -309,6 +309,7 @@ class Reproduction:
     skipped: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     failed: list[str] = field(default_factory=list)
+    left_out: list[str] = field(default_factory=list)
 
     @property
     def datasets(self) -> Path:
@@ -682,7 +683,9 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
         extras = set(ds.extra_names(probe)) if probe is not None else set()
     names, left_out = selected(run, registry.available(), extra=(SHAPES_STEP,))
     if left_out:
-        run.notes.append(f"not run here (--skip {' '.join(run.skip)}): {', '.join(left_out)}")
+        run.left_out += left_out
+        run.notes.append(f"not run here (--skip {' '.join(run.skip)}): {len(left_out)} baselines "
+                         "(listed in reproduce-summary.json, 'left_out')")
         run.log(f"reproduce: {run.notes[-1]}")
     methods = [(n, registry.get(n).task) for n in names]
     for task, needed in TASK_GROUND_TRUTH.items():
@@ -755,7 +758,8 @@ def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Jo
     for folder in ("models", "submissions", "results"):
         (run.out / folder).mkdir(parents=True, exist_ok=True)
     args = [(job, ref, str(run.datasets), str(run.out), str(run.db)) for job, _key, _name in todo]
-    if run.workers > 1 or run.scheduler:
+    # one local job gains nothing from a cluster (whose start costs seconds)
+    if run.scheduler or (run.workers > 1 and len(todo) > 1):
         from nyud.parallel import run_jobs
 
         outcomes = run_jobs(run_job, args, workers=run.workers, scheduler=run.scheduler,
@@ -819,6 +823,9 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
     run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log,
                        skip=tuple(skip))
     state = State(out / STATE_FILE)
+    from nyud.baselines import registry
+
+    selected(run, registry.available(), extra=(SHAPES_STEP,))   # an unknown --methods name fails now, not later
     t0, c0 = time.perf_counter(), cpu_seconds()
     if preset is not None:
         if preset.reduced:
@@ -851,6 +858,7 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
                "timings_s": {k: round(v, 1) for k, v in run.timings.items()},
                "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()},
                "skipped_unchanged": run.skipped, "notes": run.notes, "failed": run.failed,
+               "left_out": run.left_out,
                "page": None if index is None else str(index), "nyud": __version__,
                "python": sys.version.split()[0]}
     atomic_write_text(out / "reproduce-summary.json", json.dumps(summary, indent=1) + "\n")

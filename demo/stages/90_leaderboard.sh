@@ -15,6 +15,9 @@ sed -n 's/^note: /tables: /p' "$OUT/tables.log"
 # the page writes the plots too ($OUT/plots); one summary line for the plots without data
 SUBS=()
 [ -d "$DEMO/submissions" ] && SUBS=(--submissions "$DEMO/submissions")   # for the method drawings
+# Figure 8.4's shape benchmark (stage 48, reduced protocol) is a report, not a recorded result
+FIG84="$DEMO/results/figure-8.4/figure-8.4.json"
+[ -f "$FIG84" ] && SUBS+=(--figure-8.4 "$FIG84")
 INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" "${SUBS[@]}")"
 skipped=$(grep -c '^skipped ' "$OUT/plots/skipped.txt" || true)
 if [ "$skipped" -gt 0 ]; then
