@@ -117,6 +117,9 @@ def summarise(predictions: dict[str, FramePrediction]) -> dict:
     if tight:
         summary["lp_tight_frames"] = int(sum(tight))
         summary["lp_tight_fraction"] = float(np.mean(tight))
+    repairs = [p.info["hidden_floor_repairs"] for p in predictions.values() if "hidden_floor_repairs" in p.info]
+    if repairs:
+        summary["lp_repaired_frames"] = int(sum(r > 0 for r in repairs))
     return summary
 
 

@@ -106,8 +106,10 @@ def _tightness(results: Path) -> list[str]:
         if diag.exists():
             s = _section(_read_json(diag), diag, "summary")
             if "lp_tight_frames" in s and "frames" in s:
+                repaired = (f"; rounding repaired for the hidden-floor constraints in {s['lp_repaired_frames']}"
+                            if s.get("lp_repaired_frames") else "")
                 lines.append(f"- LP relaxation tight (integral optimum) in {s['lp_tight_frames']}/{s['frames']} "
-                             f"test frames on {label} (thesis: 1394/1449).")
+                             f"test frames on {label} (thesis: 1394/1449){repaired}.")
     return lines
 
 

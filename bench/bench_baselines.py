@@ -5,16 +5,23 @@
   filter;
 - region + pair features with K = 1000 SIFT atoms (issue 16 target <= 0.3 s per 640x480 frame):
   the reference's SIFT grid and batched OMP (after) against the former grid with
-  scikit-learn's per-descriptor OMP (before), at K = 64 and K = 1000;
-- the support LP for R = 10..80 regions (issue 16 target <= 0.1 s at R = 60), built from a
-  sparse matrix and reduced to the options that are not dominated, against the unreduced LP and
-  against building it variable by variable through pywraplp.
+  scikit-learn's per-descriptor OMP (before), at K = 64 and K = 1000, on the toy room's 6
+  regions and on a 60-region map of the same frame (its regions cut by a 5 x 4 block grid);
+  the whole-image Table 7.2 block against the per-region definition; the containment matrix
+  (G5/G6) batched against the per-pair loop;
+- the support LP for R = 10..80 regions (issue 16 target <= 0.1 s at R = 60 with the
+  hidden-floor constraints), built from a sparse matrix and reduced to the (option, class)
+  cases that are not dominated, against the unreduced LP, against building it variable by
+  variable through pywraplp, and GLOP against HiGHS and PDLP on the same LP.
 
-Run: ``.venv/bin/python -m pytest -q bench/bench_baselines.py --benchmark-only``
+Single-threaded CPU time (what the issue's targets mean; OpenCV's own threads are switched off):
+``OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 .venv/bin/python -m pytest -q
+bench/bench_baselines.py --benchmark-only --benchmark-timer=time.process_time``
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -34,10 +41,21 @@ from nyud.baselines.support.features import frame_features
 from nyud.baselines.toyscenes import default_boxes, render
 from nyud.regions import region_map
 
+cv2.setNumThreads(1)          # single-threaded CPU time (OpenCV's SIFT would use every core)
+
 
 @pytest.fixture(scope="module")
 def frame640():
     return render(default_boxes(), width=640, height=480, pitch_deg=15, noise=0.001)
+
+
+def _many_regions(regions: np.ndarray, rows: int = 4, cols: int = 5) -> np.ndarray:
+    """The regions cut by a ``rows x cols`` block grid, renumbered 1..R (about 60 on the toy room)."""
+    from nyud.baselines.segments import renumber
+
+    h, w = regions.shape
+    block = (np.arange(h)[:, None] * rows // h) * cols + np.arange(w)[None, :] * cols // w
+    return renumber(np.where(regions > 0, regions * rows * cols + block + 1, 0))
 
 
 def test_geometry_pass_640x480(benchmark, frame640):
@@ -158,11 +176,15 @@ def _sklearn_pool(book: SiftCodebook, owner, desc, n):
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
 
 
-@pytest.mark.parametrize(("k", "grid", "pooling"), [(64, "former", "sklearn"), (1000, "former", "sklearn"),
-                                                    (64, "reference", "batched"), (1000, "reference", "batched")])
-def test_region_and_pair_features_640x480(benchmark, frame640, k, grid, pooling):
+@pytest.mark.parametrize(("k", "grid", "pooling", "cut"), [
+    (64, "former", "sklearn", False), (1000, "former", "sklearn", False),
+    (64, "reference", "batched", False), (1000, "reference", "batched", False),
+    (1000, "reference", "batched", True)])
+def test_region_and_pair_features_640x480(benchmark, frame640, k, grid, pooling, cut):
     frame, ann, intr = frame640
     regions, _ = region_map(ann.labels, ann.instances)
+    if cut:
+        regions = _many_regions(regions)
     scene = analyse_frame(frame, intr)
     step, size = (12, 16) if grid == "former" else (10, 40 / 6)
     book = _book(k)
@@ -176,7 +198,7 @@ def test_region_and_pair_features_640x480(benchmark, frame640, k, grid, pooling)
         return ff, bag
 
     ff, bag = benchmark.pedantic(run, rounds=3, iterations=1)
-    benchmark.extra_info.update(descriptors=int(len(ff.sift_desc)), atoms=k)
+    benchmark.extra_info.update(descriptors=int(len(ff.sift_desc)), atoms=k, regions=int(ff.n_regions))
     assert bag.shape == (ff.n_regions, k)
 
 
@@ -190,3 +212,49 @@ def test_support_lp_60_regions_pruning(benchmark, prune, exclusive):
         return solve_lp(build_lp(coef, prune=prune))
 
     benchmark.pedantic(run, rounds=3, iterations=1)
+
+
+@pytest.mark.parametrize("form", ["whole-image", "per-region"])
+def test_table_7_2_block_60_regions_640x480(benchmark, frame640, form):
+    from nyud.baselines.features.regions import (
+        region_structure_features,
+        room_normal_bins,
+        structure_features,
+    )
+
+    frame, ann, intr = frame640
+    regions = _many_regions(region_map(ann.labels, ann.instances)[0])
+    scene = analyse_frame(frame, intr)
+    geos, index = scene.regions(regions)
+    bins = room_normal_bins(scene)
+    if form == "whole-image":
+        def run():
+            return structure_features(frame.rgb, regions, scene, geometry=(geos, index), bins_flat=bins)
+    else:
+        def run():
+            return np.stack([region_structure_features(frame.rgb.reshape(-1, 3), idx, g, scene, regions.shape, bins)
+                             for idx, g in zip(index, geos)])
+    benchmark.pedantic(run, rounds=3, iterations=1)
+
+
+@pytest.mark.parametrize("form", ["batched", "per-pair"])
+def test_containment_matrix_60_regions(benchmark, frame640, form):
+    from nyud.baselines.geometry.regions3d import fraction_inside, fractions_inside
+
+    frame, ann, intr = frame640
+    regions = _many_regions(region_map(ann.labels, ann.instances)[0])
+    geos, _ = analyse_frame(frame, intr).regions(regions)
+    samples, hulls = [g.sample_xy for g in geos], [g.footprint for g in geos]
+    if form == "batched":
+        benchmark(fractions_inside, samples, hulls)
+    else:
+        benchmark(lambda: [[fraction_inside(p, h) for h in hulls] for p in samples])
+
+
+@pytest.mark.parametrize("solver", ["glop", "highs", "pdlp"])
+def test_support_lp_60_regions_solvers(benchmark, solver):
+    """The same pruned LP (hidden-floor constraints on) through OR-Tools' GLOP, HiGHS and PDLP."""
+    lp = build_lp(coefficients(_problem(60), EnergyWeights()))
+    _, reference = solve_lp(lp)
+    _, value = benchmark.pedantic(solve_lp, args=(lp, solver), rounds=3, iterations=1)
+    assert value == pytest.approx(reference, rel=1e-4)

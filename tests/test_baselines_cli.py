@@ -261,9 +261,10 @@ def test_parallel_feature_extraction_fills_the_cache(tmp_path):
 
 
 def test_segmentation_columns_through_an_instance_submission(toy_store, tmp_path):
-    """Support predicted on a segmentation (an instance submission's PNGs) is scored as the
-    Segmentation column; when the segmentation is the ground-truth regions themselves (ids
-    shuffled), the ground truth transfers one to one and the score equals the GT column's."""
+    """Support trained and predicted on a segmentation (an instance submission's PNGs of the
+    training and test frames) is scored as the Segmentation column; when the segmentation is the
+    ground-truth regions themselves (ids shuffled), the ground truth transfers one to one, in
+    training and in scoring, and the score equals the GT column's."""
     import cv2
 
     from nyud.baselines.segments import read_segments, renumber
@@ -272,7 +273,7 @@ def test_segmentation_columns_through_an_instance_submission(toy_store, tmp_path
     ds = DatasetStore(toy_store).open("toy", "1.0.0")
     test_ids = ds.splits["default"]["test"]
     seg = tmp_path / "seg"
-    for k, fid in enumerate(test_ids):
+    for k, fid in enumerate(list(test_ids) + list(ds.splits["default"]["train"])):
         ann = ds.read_annotation(fid)
         regions, _ = region_map(ann.labels, ann.instances)
         shuffled = np.where(regions > 0, (regions * 7 + 3 + k) % 65000, 0).astype(np.uint16)
@@ -285,12 +286,14 @@ def test_segmentation_columns_through_an_instance_submission(toy_store, tmp_path
         assert set(np.unique(maps[fid])) - {0} == set(range(1, int(maps[fid].max()) + 1))
     assert renumber(np.array([[0, 9], [4, 9]])).tolist() == [[0, 2], [1, 2]]
 
-    model = tmp_path / "lp.zip"
     common = ["--store", str(toy_store)]
-    assert main(["--quiet", "baseline", "fit", "support-lp", "--dataset", "toy@1.0.0", "--set", "sift_atoms=8",
-                 "-o", str(model), *common]) == 0
     scores = {}
     for column, extra in (("gt", []), ("seg", ["--segmentation", str(seg)])):
+        # the Segmentation column's model trains on the training frames' segments (labels transferred)
+        model = tmp_path / f"lp-{column}.zip"
+        assert main(["--quiet", "baseline", "fit", "support-lp", "--dataset", "toy@1.0.0", "--set", "sift_atoms=8",
+                     "-o", str(model), *extra, *common]) == 0
+        assert artifacts.load(model).trained_regions == ("segmentation" if column == "seg" else "ground-truth")
         sub = tmp_path / f"sub-{column}"
         assert main(["--quiet", "baseline", "predict", "support-lp", "--model", str(model), "--dataset",
                      "toy@1.0.0", "-o", str(sub), *extra, *common]) == 0

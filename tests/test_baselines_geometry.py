@@ -15,6 +15,7 @@ from nyud.baselines.geometry.regions3d import (
     box_gaps,
     convex_hull_2d,
     fraction_inside,
+    fractions_inside,
     split_regions,
 )
 from nyud.baselines.geometry.scene import analyse_frame, relative_depth
@@ -186,6 +187,20 @@ def test_fraction_inside_agrees_with_matplotlib_path(seed):
     got = fraction_inside(pts, hull)
     # points within 1e-6 of an edge may fall either way; none are that close in practice
     assert got == pytest.approx(expected, abs=1 / 50 + 1e-9)
+
+
+def test_fractions_inside_equals_the_pairwise_loop():
+    """The batched containment matrix is exactly the per-pair :func:`fraction_inside` (float32
+    inputs as the region summaries hold them; empty samples and degenerate hulls give 0)."""
+    rng = np.random.default_rng(3)
+    samples = [rng.normal(scale=1.5, size=(int(m), 2)).astype(np.float32) for m in (0, 1, 7, 64, 64)]
+    hulls = [convex_hull_2d(rng.normal(size=(int(k), 2))) for k in (2, 3, 12, 40)]
+    hulls[2] = hulls[2] + np.float32(0.5)
+    got = fractions_inside(samples, hulls)
+    expected = np.array([[fraction_inside(p, h) for h in hulls] for p in samples])
+    assert got.shape == (5, 4)
+    assert np.array_equal(got, expected)
+    assert got[:, 0].max() == 0.0 and got[0].max() == 0.0 and got[3:, 1:].max() > 0
 
 
 @settings(max_examples=60, deadline=None)

@@ -302,3 +302,31 @@ def test_dropping_dominated_options_keeps_the_lp_optimum(n, seed, exclusive):
     assert obj_pruned == pytest.approx(obj_full, abs=1e-6)
     ax = full.a @ x_pruned                         # the pruned optimum is feasible in the full LP
     assert (ax >= full.lo - 1e-7).all() and (ax <= full.hi + 1e-7).all()
+
+
+def test_rounding_satisfies_the_hidden_floor_constraints():
+    """Rounding a fractional LP optimum (most likely class and support) can break the
+    hidden-floor constraints; the repaired labelling never does, and on two regions it is never
+    better than the brute-force integer optimum (so it is a real labelling of eqs. 7.3-7.8)."""
+    from nyud.baselines.support.energy import build_lp, round_solution, solve_lp
+
+    weights = EnergyWeights()
+    broken = 0
+    for seed in range(260):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(2, 9))
+        problem = random_problem(rng, n, float(rng.choice([0.2, 0.5, 1.0])))
+        coef = coefficients(problem, weights)
+        result = infer(problem, weights)
+        check_hard_constraints(result.labelling, n)
+        repaired = equation_energy(problem, weights, *as_equation_labelling(result.labelling))
+        assert np.isfinite(repaired) and repaired == pytest.approx(energy(result.labelling, coef))
+        naive = round_solution(build_lp(coef), solve_lp(build_lp(coef))[0])
+        if not np.isfinite(energy(naive, coef)):
+            broken += 1
+            assert result.repaired >= 1 and not result.tight
+            if n == 2:
+                assert repaired >= brute_force(problem, weights) - 1e-9
+        elif result.tight:
+            assert result.repaired == 0
+    assert broken >= 3               # the naive rounding does break them on these problems

@@ -44,3 +44,31 @@ def test_structure_features_of_the_toy_room_by_hand():
     full = structure_class_features(x, bag)
     assert full.shape == (truth.n_regions, N_STRUCTURE + 8)
     np.testing.assert_array_equal(full[:, N_STRUCTURE:], bag)
+
+
+def test_whole_image_structure_features_equal_the_per_region_definition():
+    """structure_features (per-pixel blocks over the whole image at once) equals stacking the
+    per-region definition region_structure_features, including a region without depth (NaN
+    depth entries) and an id with no pixels."""
+    from nyud.baselines.features.regions import region_structure_features, room_normal_bins
+
+    frame, ann, intr = render(default_boxes(), width=160, height=120, pitch_deg=10)
+    truth = region_truth(ann)
+    regions = truth.regions.copy()
+    n = int(regions.max())
+    regions[regions == 2] = n + 2                  # id 2 is left without pixels
+    depth = frame.depth.copy()
+    depth[regions == 3] = np.nan                   # region 3 has no depth
+    frame = type(frame)(**{**vars(frame), "depth": depth})
+    scene = analyse_frame(frame, intr)
+    geos, index = scene.regions(regions)
+    assert geos[1].n_pixels == 0 and not geos[2].has_depth
+    fast = structure_features(frame.rgb, regions, scene, geometry=(geos, index))
+    bins = room_normal_bins(scene)
+    with np.errstate(invalid="ignore", divide="ignore"), pytest.warns(RuntimeWarning):
+        slow = np.stack([region_structure_features(frame.rgb.reshape(-1, 3), idx, g, scene, regions.shape, bins)
+                         for idx, g in zip(index, geos)])
+    assert fast.shape == slow.shape == (n + 2, N_STRUCTURE)
+    np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
+    np.testing.assert_allclose(np.nan_to_num(fast), np.nan_to_num(slow), atol=1e-5)
+    assert np.isnan(fast[2, 38:41]).all() and np.isfinite(fast[2, :38]).all()

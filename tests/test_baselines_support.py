@@ -184,6 +184,25 @@ def test_dense_sift_and_codebook_pooling():
                                np.abs(codes[:2]).max(axis=0), rtol=1e-5)
 
 
+@pytest.mark.parametrize(("atoms", "nonzero"), [(64, 3), (1000, 3), (16, 5)])
+def test_batched_omp_equals_scikit_learns_omp(atoms, nonzero):
+    """The batched OMP codes equal scikit-learn's per-descriptor OMP (the obvious implementation)
+    on random unit atoms and random SIFT-like descriptors: same atoms, same coefficients."""
+    from sklearn.decomposition import sparse_encode
+
+    from nyud.baselines.features.sift import _normalise
+
+    rng = np.random.default_rng(atoms)
+    d = rng.normal(size=(atoms, 128)).astype(np.float32)
+    book = SiftCodebook(atoms=d / np.linalg.norm(d, axis=1, keepdims=True), nonzero=nonzero)
+    desc = rng.integers(0, 256, size=(300, 128)).astype(np.uint8)
+    expected = sparse_encode(_normalise(desc).astype(np.float64), book.atoms.astype(np.float64),
+                             algorithm="omp", n_nonzero_coefs=nonzero)
+    got = book.encode(desc)
+    assert ((expected != 0) == (got != 0)).all()
+    np.testing.assert_allclose(got, expected, atol=2e-6)
+
+
 def _below_slow(rm: np.ndarray, n: int) -> list[int]:
     """Obvious version: walk down from every pixel whose next labelled pixel below is another region."""
     h, w = rm.shape

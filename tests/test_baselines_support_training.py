@@ -73,3 +73,55 @@ def test_fitting_twice_with_different_support_annotations_is_not_served_from_the
     assert coef_a.shape != coef_b.shape or not np.allclose(coef_a, coef_b)   # ... the model was not
     again = fit(samples)
     np.testing.assert_array_equal(again.ds.model[-1].coef_, coef_a)  # same labels: the memo holds
+
+
+def test_segment_truth_of_the_ground_truth_regions_is_the_region_truth():
+    """Segments equal to the ground-truth regions (ids permuted): the transferred truth is the
+    region truth, relabelled (structure classes, every relation, the first-listed one)."""
+    from nyud.baselines.support.labels import segment_truth
+
+    samples, _ = toy(1, seed=2)
+    ann = samples[0].annotation
+    truth = region_truth(ann)
+    n = truth.n_regions
+    perm = np.random.default_rng(0).permutation(n) + 1          # region r -> segment perm[r - 1]
+    segments = np.where(truth.regions > 0, perm[np.maximum(truth.regions, 1) - 1], 0)
+    moved = segment_truth(ann, segments)
+    assert moved.n_regions == n
+    inverse = {int(perm[r]): r + 1 for r in range(n)}           # segment -> region
+
+    def region_of(j):
+        return j if j <= 0 else inverse[j]
+
+    for s in range(1, n + 1):
+        assert moved.structure[s - 1] == truth.structure[inverse[s] - 1]
+    assert {inverse[s]: tuple((region_of(j), t) for j, t in rels) for s, rels in moved.all_support.items()} \
+        == truth.all_support
+    assert {inverse[s]: (region_of(j), t) for s, (j, t) in moved.support.items()} == truth.support
+
+
+def test_segment_truth_transfers_by_overlap_as_section_7_3_1():
+    """A hand-made case: a cup on a table on the floor. Segment 1 = the cup and the table's two
+    left columns, segment 2 = the rest of the table, segment 3 = the floor. By hand: IoU(cup, s1)
+    = 6/14 > 0.25, IoU(table, s1) = 8/54 <= 0.25, IoU(table, s2) = 40/48, IoU(floor, s3) = 1, so
+    "cup on table" becomes "1 on 2", "table on floor" "2 on 3", and s3 is ground; s1's majority
+    structure class is the table's (8 furniture vs 6 prop pixels)."""
+    from nyud.baselines.support.labels import IS_GROUND, segment_truth
+    from nyud.records import Annotation, RegionKey
+
+    labels = np.zeros((10, 20), np.uint16)
+    labels[6:, :] = 1                  # floor rows 6-9
+    labels[2:6, 4:16] = 2              # table
+    labels[0:2, 6:9] = 3               # cup
+    instances = (labels > 0).astype(np.uint16)
+    names = ("floor", "table", "cup")
+    cup, table = RegionKey(3, 1), RegionKey(2, 1)
+    ann = Annotation(labels=labels, instances=instances, names=names,
+                     support=[SupportRelation(cup, table, 1), SupportRelation(table, RegionKey(1, 1), 1)])
+    segments = np.zeros(labels.shape, np.int32)
+    segments[labels == 1] = 3
+    segments[labels == 2] = 2
+    segments[(labels == 3) | ((labels == 2) & (np.arange(20)[None, :] < 6))] = 1   # cup + 2 table columns
+    moved = segment_truth(ann, segments)
+    assert moved.all_support == {1: ((2, 1),), 2: ((3, 1),), 3: (IS_GROUND,)}
+    assert moved.structure.tolist() == [3, 3, 1]

@@ -71,9 +71,11 @@ def region_structure_features(rgb_flat: np.ndarray, idx: np.ndarray, rg: RegionG
                               shape: tuple[int, int], bins_flat: np.ndarray) -> np.ndarray:
     """The 128-d non-SIFT block of one region (flat pixel indices ``idx``; see the module table)."""
     out = np.zeros(N_STRUCTURE, np.float32)
-    colours = rgb_flat[idx].astype(np.float32)
+    raw = rgb_flat[idx]
+    colours = raw.astype(np.float32)
     n = max(len(idx), 1)
-    hist = [np.bincount(np.minimum(colours[:, c].astype(int) // 26, 9), minlength=10) / n for c in range(3)]
+    levels = np.minimum(raw // 26, 9).astype(np.intp)          # 10 bins of 26 levels (uint8 in)
+    hist = [np.bincount(levels[:, c], minlength=10) / n for c in range(3)]
     out[0:30] = np.concatenate(hist)
     out[30:33] = colours.mean(axis=0) / 255.0
     out[33:36] = colours.std(axis=0) / 255.0
@@ -89,7 +91,7 @@ def region_structure_features(rgb_flat: np.ndarray, idx: np.ndarray, rg: RegionG
     out[38:40] = sorted(ext[:2], reverse=True)
     out[40] = ext[2]
     pts = scene.points.reshape(-1, 3)[idx]
-    pts = pts[np.isfinite(pts).all(axis=1)]
+    pts = pts[np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])]
     if len(pts) >= 3:
         sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000,
                                                                                          replace=False)]
@@ -116,11 +118,89 @@ def room_normal_bins(scene: SceneGeometry) -> np.ndarray:
     return normal_bins(scene.room_normals.reshape(-1, 3))
 
 
+def _pixel_blocks(rgb_flat: np.ndarray, labels_flat: np.ndarray, n: int, geos: list[RegionGeometry],
+                  shape: tuple[int, int], bins_flat: np.ndarray, relative: np.ndarray) -> np.ndarray:
+    """C1, C2, A2, A4 and N2 of every region at once (per-pixel ``bincount`` over the whole
+    image instead of one gather per region); the same quantities as
+    :func:`region_structure_features` (C2's standard deviation and N2's variance as
+    ``E[x^2] - E[x]^2`` in float64, equal to the two-pass form to ~1e-6)."""
+    out = np.zeros((n, N_STRUCTURE), np.float64)
+    on = labels_flat > 0
+    reg = labels_flat[on].astype(np.intp) - 1
+    pix = np.flatnonzero(on)
+    size = np.bincount(reg, minlength=n).astype(np.float64)
+    count = np.maximum(size, 1.0)
+    raw = rgb_flat[pix]
+    levels = np.minimum(raw // 26, 9).astype(np.intp)
+    for c in range(3):
+        hist = np.bincount(reg * 10 + levels[:, c], minlength=n * 10).reshape(n, 10)
+        out[:, 10 * c: 10 * c + 10] = hist / count[:, None]
+        value = raw[:, c].astype(np.float64)
+        mean = np.bincount(reg, weights=value, minlength=n) / count
+        second = np.bincount(reg, weights=value * value, minlength=n) / count
+        out[:, 30 + c] = mean / 255.0
+        out[:, 33 + c] = np.sqrt(np.maximum(second - mean * mean, 0.0)) / 255.0
+    box = np.array([g.bbox2d for g in geos], dtype=np.int64).reshape(n, 4)     # r0, c0, r1, c1
+    out[:, 36] = (box[:, 2] - box[:, 0] + 1) / shape[0]
+    out[:, 37] = (box[:, 3] - box[:, 1] + 1) / shape[1]
+    # A4: the normal pyramid, cells of each region's own 2D box
+    rows, cols = np.divmod(pix, shape[1])
+    fr = (rows - box[reg, 0]) / np.maximum(box[reg, 2] - box[reg, 0] + 1, 1)
+    fc = (cols - box[reg, 1]) / np.maximum(box[reg, 3] - box[reg, 1] + 1, 1)
+    bins = bins_flat[pix]
+    ok = bins >= 0
+    offset = 41
+    for ny, nx in PYRAMID:
+        cell = np.minimum((fr * ny).astype(int), ny - 1) * nx + np.minimum((fc * nx).astype(int), nx - 1)
+        width = ny * nx * 6
+        hist = np.bincount(reg[ok] * width + cell[ok] * 6 + bins[ok], minlength=n * width).reshape(n, width)
+        out[:, offset: offset + width] = hist / count[:, None]
+        offset += width
+    # N2: relative depth over the pixels that have it
+    rel = relative[pix]
+    fin = np.isfinite(rel)
+    k = np.bincount(reg[fin], minlength=n).astype(np.float64)
+    mean = np.bincount(reg[fin], weights=rel[fin], minlength=n) / np.maximum(k, 1)
+    second = np.bincount(reg[fin], weights=rel[fin] ** 2, minlength=n) / np.maximum(k, 1)
+    out[:, 124] = np.where(k > 0, mean, 0.0)
+    out[:, 125] = np.where(k > 0, np.maximum(second - mean * mean, 0.0), 0.0)
+    return out
+
+
+def _depth_block(out: np.ndarray, idx: np.ndarray, rg: RegionGeometry, scene: SceneGeometry,
+                 flat_points: np.ndarray) -> None:
+    """A3, A5, N1 and N3 of one region into its row ``out`` (NaN without depth)."""
+    if not rg.has_depth:
+        out[DEPTH_ENTRIES] = np.nan
+        return
+    ext = rg.box_max - rg.box_min
+    out[38:40] = sorted(ext[:2], reverse=True)
+    out[40] = ext[2]
+    pts = flat_points[idx]
+    pts = pts[np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])]
+    if len(pts) >= 3:
+        sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000,
+                                                                                         replace=False)]
+        _, _, res = fit_plane(sample.astype(np.float64))
+        res = np.abs(res)
+        out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
+    wall = float(scene.wall_distance(rg.centroid[None, :])[0])
+    if not np.isfinite(wall):
+        wall = scene.room_size  # no wall found: as far as the room is wide
+    out[122] = wall
+    out[123] = wall / max(scene.room_size, 1e-3)
+    out[126] = rg.bottom
+    out[127] = rg.top
+
+
 def structure_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *,
                        geometry: tuple[list[RegionGeometry], list[np.ndarray]] | None = None,
                        bins_flat: np.ndarray | None = None) -> np.ndarray:
     """``(R, 128)`` non-SIFT Table 7.2 features of regions ``1..R`` of ``regions`` (0 = none).
 
+    The per-pixel blocks (C1, C2, A2, A4, N2) are computed for all regions at once
+    (:func:`_pixel_blocks`), the depth blocks region by region; the result equals stacking
+    :func:`region_structure_features` (the per-region definition) to float32 precision.
     ``geometry`` (``scene.regions(regions)``) and ``bins_flat`` (:func:`room_normal_bins`) may be
     passed when the caller has computed them already.
     """
@@ -128,9 +208,15 @@ def structure_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometr
     if not geos:
         return np.zeros((0, N_STRUCTURE), np.float32)
     bins_flat = room_normal_bins(scene) if bins_flat is None else bins_flat
-    rgb_flat = rgb.reshape(-1, 3)
-    return np.stack([region_structure_features(rgb_flat, idx, g, scene, regions.shape, bins_flat)
-                     for idx, g in zip(index, geos)])
+    n = len(geos)
+    out = _pixel_blocks(rgb.reshape(-1, 3), regions.ravel(), n, geos, regions.shape, bins_flat,
+                        scene.relative_depth.ravel())
+    flat_points = scene.points.reshape(-1, 3)
+    for r, (idx, g) in enumerate(zip(index, geos)):
+        _depth_block(out[r], idx, g, scene, flat_points)
+        if g.n_pixels == 0:
+            out[r, 30:36] = np.nan             # as the per-region form: no pixels, no colour statistics
+    return out.astype(np.float32)
 
 
 def sift_bag(book: SiftCodebook, owner: np.ndarray, descriptors: np.ndarray, n_regions: int) -> np.ndarray:

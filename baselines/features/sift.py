@@ -135,18 +135,22 @@ class SiftCodebook:
             return np.zeros((n, 0), np.int64), np.zeros((n, 0), np.float32)
         x = _normalise(descriptors).astype(np.float64)
         d = self.atoms[live].astype(np.float64)
+        # the selection products in float32 (half the cost of the (N, K) product each round; a
+        # pick differs from float64's only on a tie within ~1e-7), the least squares in float64
+        d32 = d.astype(np.float32)
         rows = np.arange(n)
         picked = np.zeros((n, steps), np.int64)
         coef = np.zeros((n, 0))
         residual = x
         for k in range(steps):
-            corr = np.abs(residual @ d.T)
+            corr = np.abs(residual.astype(np.float32) @ d32.T)
             corr[rows[:, None], picked[:, :k]] = -1.0
             picked[:, k] = np.argmax(corr, axis=1)
             a = d[picked[:, : k + 1]]                                # (N, k+1, 128)
             gram = np.einsum("nif,njf->nij", a, a) + 1e-12 * np.eye(k + 1)
             coef = np.linalg.solve(gram, np.einsum("nif,nf->ni", a, x)[..., None])[..., 0]
-            residual = x - np.einsum("ni,nif->nf", coef, a)
+            if k + 1 < steps:
+                residual = x - np.einsum("ni,nif->nf", coef, a)
         return live[picked], coef.astype(np.float32)
 
     def encode(self, descriptors: np.ndarray) -> np.ndarray:

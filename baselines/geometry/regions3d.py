@@ -110,15 +110,15 @@ def region_geometry(index: np.ndarray, region: int, *, shape: tuple[int, int], r
     rows, cols = np.divmod(index, shape[1])
     bbox = (int(rows.min()), int(cols.min()), int(rows.max()), int(cols.max())) if index.size else (0, 0, -1, -1)
     pts = room_points[index]
-    ok = np.isfinite(pts).all(axis=1)
+    # finite in every coordinate (an elementwise sum: a short-axis .all(axis=1) is far slower)
+    ok = np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])
     geo = RegionGeometry(region=region, n_pixels=int(index.size), n_valid=int(ok.sum()), bbox2d=bbox)
     if not ok.any():
         return geo
     pts = pts[ok]
-    geo.box_min = np.percentile(pts, low, axis=0)
-    geo.box_max = np.percentile(pts, high, axis=0)
+    geo.box_min, geo.box_max = np.percentile(pts, [low, high], axis=0)     # one partition pass
     geo.centroid = pts.mean(axis=0)
-    nz = room_normals[index][ok, 2]
+    nz = room_normals[index[ok], 2]
     cos_t = np.cos(np.radians(SURFACE_ANGLE_DEG))
     horizontal = nz > cos_t
     geo.n_horizontal = int(horizontal.sum())
@@ -152,6 +152,33 @@ def fraction_inside(points_xy: np.ndarray, hull: np.ndarray) -> float:
     eps = 1e-9
     inside = (cross >= -eps).all(axis=1) | (cross <= eps).all(axis=1)
     return float(inside.mean())
+
+
+def fractions_inside(samples: list[np.ndarray], hulls: list[np.ndarray]) -> np.ndarray:
+    """``(R, J)`` matrix of :func:`fraction_inside`: ``out[i, j]`` = fraction of ``samples[i]``
+    inside ``hulls[j]`` (0 for an empty sample or a degenerate hull).
+
+    All samples are tested against one hull in a single vectorised pass (``J`` passes instead
+    of ``R x J`` calls), with the same half-plane test and tolerance as :func:`fraction_inside`.
+    """
+    out = np.zeros((len(samples), len(hulls)))
+    sizes = np.array([len(p) for p in samples], dtype=np.int64)
+    if sizes.sum() == 0:
+        return out
+    points = np.concatenate([p.reshape(-1, 2) for p in samples])
+    owner = np.repeat(np.arange(len(samples)), sizes)
+    eps = 1e-9
+    for j, hull in enumerate(hulls):
+        if len(hull) < 3:
+            continue
+        a = hull
+        edge = np.roll(a, -1, axis=0) - a                   # the same arithmetic, dtype and order
+        # cross[m, k] = edge_k x (p_m - a_k)
+        cross = (points[:, 1, None] - a[None, :, 1]) * edge[None, :, 0] - \
+                (points[:, 0, None] - a[None, :, 0]) * edge[None, :, 1]
+        inside = (cross >= -eps).all(axis=1) | (cross <= eps).all(axis=1)
+        out[:, j] = np.bincount(owner, weights=inside, minlength=len(samples)) / np.maximum(sizes, 1)
+    return out
 
 
 def box_gaps(box_min: np.ndarray, box_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

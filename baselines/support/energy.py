@@ -36,7 +36,9 @@ for every i, k and both types, and ``sum_i s[i, below h] + m[i, ground] >= 1``.
 The integrality constraints (7.15) are relaxed to ``[0, 1]`` (7.16) and the LP is solved with
 OR-Tools GLOP (dual simplex), built directly from a sparse matrix. Rounding (section 7.2.2): each region takes
 its most likely structure class; a ground region takes ``S = g``; any other its most likely
-non-ground support option. The relaxation is *tight* when the LP optimum is already integral.
+non-ground support option; a rounded labelling that breaks the hidden-floor constraints is
+repaired by the cheapest support moves (:func:`repair_hidden_floor`). The relaxation is *tight*
+when the LP optimum is already integral.
 """
 
 from __future__ import annotations
@@ -393,37 +395,48 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
                       shape=(row, n_vars))
     keep = None
     if prune:
-        dominated = dominated_options(coef)                                  # (n, 2, n)
+        cases = dominated_cases(coef)                                        # (n, 2, n, 4)
         drop = np.zeros(n_vars, bool)
         vis_s = np.stack([s_idx[:, :n], s_idx[:, n + 1: 2 * n + 1]], axis=1)  # (n, 2, n)
-        drop[vis_s[dominated]] = True
-        drop[wv_idx[dominated].ravel()] = True
+        drop[vis_s[cases.all(axis=-1)]] = True
+        drop[wv_idx[cases].ravel()] = True                                   # w[i, t, j, u, :] of a dominated u
         drop |= ub == 0.0                                                      # fixed at 0 anyway
         keep = np.flatnonzero(~drop)
     return LinearProgram(c=c, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi), ub=ub, n_regions=n,
                          keep=keep, n_main=n_main)
 
 
-def dominated_options(coef: Coefficients) -> np.ndarray:
-    """``(R, 2, R)`` visible support options (i supported by j, type t) that no optimum uses.
+def dominated_cases(coef: Coefficients) -> np.ndarray:
+    """``(R, 2, R, 4)``: visible support options (i supported by j, type t) with i's class u
+    that no optimum uses (the LP variables ``w[i, (j, t), u, :]``).
 
     Only region ``i``'s own terms depend on its support option: ``theta_s[i, k]`` plus one
-    transition cost ``theta_w[t_k, M_i, M_j]``. If option ``k``'s cheapest case,
-    ``theta_s[i, k] + min theta_w[t_k]``, costs more than the dearest case of i's best visible
-    option ``k*`` (``theta_s[i, k*] + max theta_w[t_k*]``), moving any mass from ``k`` to ``k*``
-    lowers the energy, in the integer program and in its relaxation alike (the moved mass keeps
-    its ``u``; the supporter side has room, since ``sum_v m[j*, v] = 1``). Dropping such options
-    therefore changes neither optimum; real frames drop most pairs this way.
+    transition cost ``theta_w[t_k, M_i, M_j]``. For a fixed class ``u`` of ``i``, if option
+    ``k``'s cheapest case ``theta_s[i, k] + min_v theta_w[t_k, u, v]`` costs more than the
+    dearest case of i's best visible option for that ``u``, ``k*(u)`` (``theta_s[i, k*] + max_v
+    theta_w[t_k*, u, v]``), moving the mass of ``w[i, k, u, :]`` to ``k*(u)`` lowers the energy,
+    in the integer program and in its relaxation alike: the moved mass keeps its ``u`` (7.14
+    unchanged), and the supporter side has room (``sum_v m[j*, v] = 1`` while ``i``'s mass on
+    ``j*`` stays at most 1; 7.14'). Hidden and ground options are never dropped (the hidden-floor
+    constraints only involve those). Dropping such cases therefore changes neither optimum;
+    real frames drop most pairs this way.
     """
     n = coef.theta_s.shape[0]
     vis = np.stack([coef.theta_s[:, :n], coef.theta_s[:, n + 1: 2 * n + 1]], axis=1)   # (n, 2, n)
     own = np.arange(n)
     vis = vis.copy()
     vis[own, :, own] = np.inf                                                          # no self support
-    w_min = coef.theta_w_vis.reshape(2, -1).min(axis=1)[None, :, None]
-    w_max = coef.theta_w_vis.reshape(2, -1).max(axis=1)[None, :, None]
-    upper = (vis + w_max).reshape(n, -1).min(axis=1)[:, None, None]
-    return (vis + w_min) > upper + 1e-9
+    w_min = coef.theta_w_vis.min(axis=2)                                               # (2, 4): per (t, u)
+    w_max = coef.theta_w_vis.max(axis=2)
+    lower = vis[..., None] + w_min[None, :, None, :]                                   # (n, 2, n, 4)
+    upper = (vis[..., None] + w_max[None, :, None, :]).min(axis=(1, 2))                # (n, 4)
+    return lower > upper[:, None, None, :] + 1e-9
+
+
+def dominated_options(coef: Coefficients) -> np.ndarray:
+    """``(R, 2, R)`` visible support options that no optimum uses, whatever i's class
+    (:func:`dominated_cases` for every ``u``)."""
+    return dominated_cases(coef).all(axis=-1)
 
 
 @dataclass
@@ -438,6 +451,8 @@ class LPResult:
     n_variables: int
     n_constraints: int
     seconds: float
+    #: regions whose rounded support :func:`repair_hidden_floor` changed (0 when tight)
+    repaired: int = 0
 
 
 #: GLOP settings: the dual simplex without presolve is ~7x faster than the defaults on this LP
@@ -446,7 +461,7 @@ GLOP_PARAMETERS = "use_dual_simplex: true use_preprocessing: false"
 
 
 def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = None) -> tuple[np.ndarray, float]:
-    """Solve the LP with OR-Tools (``glop`` or ``pdlp``); return ``x`` and the objective.
+    """Solve the LP with OR-Tools (``glop``, ``highs`` or ``pdlp``); return ``x`` and the objective.
 
     ``parameters`` are solver-specific settings in OR-Tools' text format (default for GLOP:
     :data:`GLOP_PARAMETERS`).
@@ -464,7 +479,7 @@ def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = N
     engine = mbh.ModelSolverHelper(solver)
     if not engine.solver_is_supported():
         raise DependencyError(f"OR-Tools was built without the {solver!r} LP solver", field="solver",
-                              expected="glop or pdlp", got=solver)
+                              expected="glop, highs or pdlp", got=solver)
     if parameters is None and solver == "glop":
         parameters = GLOP_PARAMETERS
     if parameters:
@@ -494,6 +509,65 @@ def round_solution(lp: LinearProgram, x: np.ndarray) -> Labelling:
     return Labelling(option=option, structure=structure)
 
 
+def _option_costs(coef: Coefficients, lab: Labelling, i: int) -> np.ndarray:
+    """Region ``i``'s own energy terms for every support option, its class fixed:
+    ``theta_s[i, k]`` plus the transition to the supporter's class (the only terms that depend
+    on i's option); self support and the ground option are infinite."""
+    n = coef.theta_s.shape[0]
+    u = int(lab.structure[i]) - 1
+    cost = coef.theta_s[i].astype(np.float64).copy()
+    supporter_class = lab.structure - 1
+    for t in (0, 1):
+        base = t * (n + 1)
+        cost[base: base + n] += coef.theta_w_vis[t, u, supporter_class]
+        cost[base + i] = np.inf
+        cost[base + n] += coef.theta_w_hid[t, u]
+    cost[2 * (n + 1)] = np.inf
+    return cost
+
+
+def repair_hidden_floor(lab: Labelling, coef: Coefficients) -> tuple[Labelling, int]:
+    """Make a rounded labelling satisfy the hidden-floor constraints; returns it and the number
+    of regions whose support changed.
+
+    Rounding a fractional LP solution (section 7.2.2: each region's most likely class and
+    support) can break the reference's hidden-floor constraints (:class:`EnergyWeights`): a
+    region rounded to the ground while another is rounded to the hidden supporter, or no ground
+    and nobody on the hidden floor. The repair changes supports only, never classes, each time
+    by the least energy (a region's own terms, :func:`_option_costs`):
+
+    - some region is ground: every region on the hidden floor moves to its cheapest visible
+      supporter (either type);
+    - no region is ground and none is below the hidden floor: the region whose move to "below
+      the hidden floor" costs least moves there.
+
+    An integral LP optimum satisfies the constraints already and is returned unchanged.
+    """
+    n = len(lab.structure)
+    if not coef.hidden_floor_exclusive or n == 0:
+        return lab, 0
+    option = lab.option.copy()
+    hidden = (n, 2 * n + 1)
+    ground = lab.structure == GROUND
+    changed = 0
+    if ground.any():
+        for i in np.flatnonzero(np.isin(option, hidden)):
+            cost = _option_costs(coef, lab, int(i))
+            cost[list(hidden)] = np.inf
+            if np.isfinite(cost).any():                # n = 1 has no visible supporter: leave it
+                option[i] = int(np.argmin(cost))
+                changed += 1
+    elif not (option == n).any():
+        delta = np.full(n, np.inf)
+        for i in range(n):
+            cost = _option_costs(coef, lab, i)
+            delta[i] = cost[n] - cost[int(option[i])]
+        i = int(np.argmin(delta))
+        option[i] = n
+        changed = 1
+    return Labelling(option=option, structure=lab.structure), changed
+
+
 def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solver: str = "glop",
           tolerance: float = 1e-6) -> LPResult:
     """Minimise the energy of one frame by LP relaxation and rounding."""
@@ -504,9 +578,9 @@ def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solv
         return LPResult(Labelling(np.zeros(0, int), np.zeros(0, int)), np.zeros(0), 0.0, True, 0.0, 0, 0, 0.0)
     lp = build_lp(coef)
     x, objective = solve_lp(lp, solver)
-    labelling = round_solution(lp, x)
+    labelling, repaired = repair_hidden_floor(round_solution(lp, x), coef)
     main = x[: lp.n_main] if lp.n_main is not None else x       # not the auxiliary variable
     frac = float(np.max(np.minimum(np.abs(main), np.abs(1 - main)))) if main.size else 0.0
     return LPResult(labelling=labelling, x=x, objective=objective, tight=frac <= tolerance,
                     max_fractionality=frac, n_variables=int(lp.c.size), n_constraints=int(lp.a.shape[0]),
-                    seconds=time.perf_counter() - t0)
+                    seconds=time.perf_counter() - t0, repaired=repaired)

@@ -54,7 +54,7 @@ from nyud.baselines.features.regions import (  # noqa: F401  (N_STRUCTURE, norma
     structure_features,
 )
 from nyud.baselines.features.sift import region_descriptors
-from nyud.baselines.geometry.regions3d import box_gaps, fraction_inside
+from nyud.baselines.geometry.regions3d import box_gaps, fractions_inside
 from nyud.baselines.geometry.scene import SceneGeometry
 
 N_PAIR = 19
@@ -210,11 +210,10 @@ def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *
         if g.depths.size:
             farther = 1.0 - np.searchsorted(g.depths, np.nan_to_num(median_depth, nan=np.inf), side="right") / g.depths.size
             pair[:, j, 5] = farther
-        for i, gi in enumerate(geos):
-            if i == j or gi.sample_xy.size == 0:
-                continue
-            pair[i, j, 6] = fraction_inside(gi.sample_xy, g.footprint)
-            pair[i, j, 7] = fraction_inside(gi.sample_xy, g.horizontal_footprint)
+    if n:
+        samples = [g.sample_xy for g in geos]
+        pair[:, :n, 6] = fractions_inside(samples, [g.footprint for g in geos])
+        pair[:, :n, 7] = fractions_inside(samples, [g.horizontal_footprint for g in geos])
     pair[:, :n, 8] = np.log1p(n_h)[None, :]
     pair[:, :n, 9] = frac_h[None, :]
     pair[:, :, 10] = np.log1p(n_h)[:, None]

@@ -47,7 +47,7 @@ from nyud.baselines.support.energy import (
     infer,
 )
 from nyud.baselines.support.features import N_STRUCTURE, FrameFeatures, frame_features
-from nyud.baselines.support.labels import RegionTruth, region_truth
+from nyud.baselines.support.labels import RegionTruth, region_truth, segment_truth
 from nyud.baselines.support.rules import image_plane_rules, structure_class_rules
 from nyud.camera import CameraParams
 from nyud.errors import UserError, ValidationError
@@ -131,6 +131,12 @@ class SupportPipeline(Baseline):
     cache: FeatureCache | None = None
     #: where predicted regions come from: "ground-truth" or "segmentation" (set by the caller)
     region_source: str = "ground-truth"
+    #: ``{frame_id: segment map}`` of the training frames: train on a segmentation's regions
+    #: with the ground truth transferred onto them (:func:`~.labels.segment_truth`), as the
+    #: ECCV'12 code trains its Segmentation-column classifiers; ``None`` = ground-truth regions
+    train_segments: dict[str, np.ndarray] | None = None
+    #: the regions the model was trained on (saved with its state)
+    trained_regions: str = "ground-truth"
 
     def features(self, frame: Frame, camera: CameraParams, regions: np.ndarray) -> FrameFeatures:
         if regions is None:
@@ -177,10 +183,18 @@ class SupportPipeline(Baseline):
 
     def training_features(self, train: TrainingSet) -> list[tuple[FrameFeatures, RegionTruth]]:
         out = []
+        segments = self.train_segments
         for sample in track(train, total=len(train), desc=f"{self.name}: features"):
             if sample.annotation is None:
                 continue
-            truth = region_truth(sample.annotation)
+            if segments is None:
+                truth = region_truth(sample.annotation)
+            else:
+                fid = sample.frame.frame_id
+                if fid not in segments:
+                    raise UserError("the training segmentation has no map for a training frame",
+                                    frame=fid, field="--segmentation", expected="one map per frame", got="missing")
+                truth = segment_truth(sample.annotation, segments[fid])
             if truth.n_regions == 0:
                 continue
             out.append((self.features(sample.frame, train.camera, truth.regions), truth))
@@ -188,7 +202,14 @@ class SupportPipeline(Baseline):
             raise UserError("no annotated frames with regions to train on", field="train",
                             expected=">= 1 annotated frame", got=f"{len(train)} frames")
         self.trained_on = train.info
+        self.trained_regions = "ground-truth" if segments is None else "segmentation"
         return out
+
+    def _with_regions(self, state: dict) -> dict:
+        return {**state, "trained_regions": self.trained_regions}
+
+    def _read_regions(self, state: dict) -> None:
+        self.trained_regions = str(state.get("trained_regions", "ground-truth"))
 
     # -- shared model parts ----------------------------------------------------------------------
     def _learn_codebook(self, data) -> SiftCodebook:
@@ -281,10 +302,11 @@ class StructureClassifierBaseline(SupportPipeline):
         return FramePrediction(structure={r + 1: int(c) for r, c in enumerate(cls)})
 
     def state(self) -> dict:
-        return {"book": self.book, "dm": self.dm}
+        return self._with_regions({"book": self.book, "dm": self.dm})
 
     def set_state(self, state: dict) -> None:
         self.book, self.dm = state["book"], state["dm"]
+        self._read_regions(state)
 
 
 class ImagePlaneRules(SupportPipeline):
@@ -310,10 +332,11 @@ class ImagePlaneRules(SupportPipeline):
         return FramePrediction(support=self._rows(image_plane_rules(ff, p)))
 
     def state(self) -> dict:
-        return {"book": self.book, "floor": self.floor}
+        return self._with_regions({"book": self.book, "floor": self.floor})
 
     def set_state(self, state: dict) -> None:
         self.book, self.floor = state["book"], state["floor"]
+        self._read_regions(state)
 
 
 class StructureClassRules(StructureClassifierBaseline):
@@ -352,10 +375,11 @@ class SupportClassifierBaseline(SupportPipeline):
         return FramePrediction(support=self._rows([decode_option(int(k), n) for k in best]))
 
     def state(self) -> dict:
-        return {"ds": self.ds}
+        return self._with_regions({"ds": self.ds})
 
     def set_state(self, state: dict) -> None:
         self.ds = state["ds"]
+        self._read_regions(state)
 
 
 class SupportLP(SupportPipeline):
@@ -405,15 +429,17 @@ class SupportLP(SupportPipeline):
             support=self._rows(lab.support_rows()),
             structure={r + 1: int(c) for r, c in enumerate(lab.structure)},
             info={"tight": bool(result.tight), "max_fractionality": result.max_fractionality,
+                  "hidden_floor_repairs": int(result.repaired),
                   "lp_seconds": result.seconds, "n_variables": result.n_variables,
                   "n_constraints": result.n_constraints, "n_regions": ff.n_regions},
         )
 
     def state(self) -> dict:
-        return {"book": self.book, "dm": self.dm, "ds": self.ds, "prior": self.prior}
+        return self._with_regions({"book": self.book, "dm": self.dm, "ds": self.ds, "prior": self.prior})
 
     def set_state(self, state: dict) -> None:
         self.book, self.dm, self.ds, self.prior = state["book"], state["dm"], state["ds"], state["prior"]
+        self._read_regions(state)
 
 
 class StructureLP(SupportLP):

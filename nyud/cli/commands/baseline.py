@@ -1,14 +1,17 @@
 """``nyud baseline``: list, train and run the registered baselines.
 
     nyud baseline list
-    nyud baseline fit NAME --dataset D@V [--split train] [--split-set default] [--set K=V ...] -o MODEL
+    nyud baseline fit NAME --dataset D@V [--split train] [--split-set default] [--set K=V ...]
+        [--segmentation SUBMISSION] -o MODEL
     nyud baseline predict NAME --model MODEL --dataset D@V [--split test] -o SUBMISSION
     nyud baseline info MODEL
 
 ``predict`` writes a submission for ``nyud score`` (docs/ARCHITECTURE.md, "Submissions").
 Region tasks (support, structure) are predicted on the ground-truth regions of each frame
 (``nyud.regions.region_map(labels, instances)``), or with ``--segmentation SUBMISSION`` on an
-instance submission's segments (the Segmentation columns of Tables 7.3/7.4). ``--cache DIR`` (default ``$NYUD_CACHE``)
+instance submission's segments (the Segmentation columns of Tables 7.3/7.4; ``fit
+--segmentation`` trains on the training frames' segments with transferred labels, as the ECCV'12
+code does). ``--cache DIR`` (default ``$NYUD_CACHE``)
 shares per-frame features between methods; ``--workers N`` / ``--scheduler ADDRESS`` extract
 them on dask first and predict frame-parallel on dask.
 """
@@ -43,6 +46,10 @@ def register(subparsers) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field (repeatable)")
     p.add_argument("-o", "--output", type=Path, required=True, help="model artifact to write (.zip)")
+    p.add_argument("--segmentation", type=Path, default=None, metavar="SUBMISSION",
+                   help="support/structure: train on this instance submission's segments of the "
+                        "training frames, the ground truth transferred onto them (the Segmentation "
+                        "columns of Tables 7.3/7.4, as the ECCV'12 code trains them)")
     _common(p)
     p.set_defaults(func=run_fit)
 
@@ -122,7 +129,17 @@ def run_fit(args) -> int:
     model = cls(parse_config(cls.Config, args.overrides))
     _attach_cache(model, args)
     t0 = time.perf_counter()
-    _prefetch(model, train, args)
+    if args.segmentation is not None:
+        from nyud.baselines.segments import read_segments
+        from nyud.errors import UserError
+
+        if not hasattr(model, "train_segments"):
+            raise UserError("--segmentation trains region-task baselines only", field="--segmentation",
+                            expected="a support or structure baseline", got=cls.name)
+        model.train_segments = read_segments(args.segmentation, train.frame_ids)
+        model.region_source = "segmentation"
+    else:
+        _prefetch(model, train, args)
     model.train(train)
     artifacts.save(model, args.output)
     print(f"nyud baseline: trained {cls.name} on {train.info.ref} {args.split_set}/{args.split} "
