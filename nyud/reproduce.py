@@ -502,6 +502,54 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
     run.timings["baselines (wall)"] = time.perf_counter() - t0
 
 
+#: the segmentation the Segmentation columns of Tables 7.3/7.4 run on (thesis section 7.3: the
+#: greedy instance segmentation of section 5.2)
+SEGMENTATION_METHOD = "instance-greedy-rgbd"
+
+
+def run_segmentation_columns(run: Reproduction, state: State, ref: str) -> None:
+    """The Segmentation columns of Tables 7.3/7.4, after the baseline jobs: the training frames
+    are segmented with the default split's ``instance-greedy-rgbd`` model, and every support /
+    structure method that ran on ground-truth regions is trained on those segments (ground truth
+    transferred, as the ECCV'12 code) and run on the test submission's segments
+    (:mod:`nyud.baselines.support.run_tables`)."""
+    from nyud.baselines.support.run_tables import METHODS
+    from nyud.baselines.support.run_tables import main as run_tables
+
+    methods = [m for m in METHODS if (run.out / "results" / f"{m}.json").is_file()]
+    model = run.out / "models" / f"{SEGMENTATION_METHOD}.zip"
+    test_seg = run.out / "submissions" / SEGMENTATION_METHOD
+    if not methods:
+        return
+    if not (model.is_file() and test_seg.is_dir()):
+        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {SEGMENTATION_METHOD} "
+                         "model and test submission (default split)")
+        run.log(f"reproduce: {run.notes[-1]}")
+        return
+    train_seg = run.out / "submissions" / f"{SEGMENTATION_METHOD}.train"
+    key = hash_json({"step": "segmentation-columns", "model": hash_tree(model), "test": hash_tree(test_seg),
+                     "methods": methods, "dataset": _dataset_hash(run.datasets, ref), "nyud": __version__})
+
+    def outputs() -> str:
+        return hash_json([hash_tree(run.out / "results" / f"{m}.segmentation.json") for m in methods])
+
+    def go() -> str:
+        _cli(["--quiet", "baseline", "predict", SEGMENTATION_METHOD, "--model", str(model), "--dataset", ref,
+              "--split", "train", "--store", str(run.datasets), *run.parallel_args(), "-o", str(train_seg)])
+        code = run_tables(["--dataset", ref, "--out", str(run.out), "--store", str(run.datasets),
+                           "--segmentation-train", str(train_seg), "--segmentation-test", str(test_seg),
+                           "--methods", *methods])
+        if code:
+            raise UserError("the Segmentation columns of Tables 7.3/7.4 failed", field="run_tables", got=code)
+        return f"{len(methods)} methods on {SEGMENTATION_METHOD}"
+
+    try:
+        run.step(state, "segmentation columns (Tables 7.3/7.4)", key, outputs, go)
+    except UserError as exc:        # like a failed baseline job: reported, the reproduction goes on
+        run.failed.append(f"segmentation columns: {exc}")
+        run.log(f"reproduce: FAILED segmentation columns: {exc}")
+
+
 def regenerate(run: Reproduction) -> Path | None:
     """Tables, plots and page from the results store (always rewritten: they are cheap)."""
     if not run.db.is_file():
@@ -552,6 +600,7 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
             parsed = parse_dataset_ref(ref)
             DatasetStore(run.datasets).open(parsed.name, parsed.version)  # raises the store's message
     run_baselines(run, state, ref)
+    run_segmentation_columns(run, state, ref)
     index = regenerate(run) if page else None
     run.timings["total"] = time.perf_counter() - t0
     summary = {"dataset": ref, "preset": None if preset is None else preset.name, "workers": workers, "scheduler": scheduler,
