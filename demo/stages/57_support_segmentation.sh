@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Stage 56 (support on segmentations): the Segmentation columns of thesis Tables 7.3 and 7.4.
+# Stage 57 (support on segmentations): the Segmentation columns of thesis Tables 7.3 and 7.4.
 # Every support/structure method is trained and run on chapter 5's final greedy segmentation
 # (instance-greedy-rgbd, trained by stage 54), as the ECCV'12 code does: the training frames'
 # segments get the ground truth transferred onto them (section 7.3.1, IoU > 0.25) and the
