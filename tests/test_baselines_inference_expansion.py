@@ -101,17 +101,35 @@ def test_one_move_is_the_best_move(seed, alpha):
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 10_000), alpha=st.integers(0, 2), connectivity=st.sampled_from([4, 8]))
 def test_grid_move_is_the_best_move(seed, alpha, connectivity):
-    # the grid builder (every pixel a node, reused graph) finds the optimal move too
+    # the grid builder (pruned pixels left out or every pixel a node; reused graph) finds the optimal move
     rng = np.random.default_rng(seed)
     energy = tiny_grid(seed, 2, 4, 3, connectivity)
     grid = GridExpansion(energy, connectivity)
     assert grid_connectivity(energy) == connectivity
-    for _ in range(2):  # the second move reuses (resets) the same maxflow graph
+    for dense in (0.0, 1.0, 0.0):  # every pixel a node, pruned pixels left out; the graph is reused
+        grid.dense_fraction = dense
         labels = rng.integers(0, 3, (2, 4))
         moved = grid.move(labels, alpha)
         assert set(np.flatnonzero(moved != labels)) <= set(np.flatnonzero(moved == alpha))
         assert grid.energy(moved) == pytest.approx(energy.energy(moved), abs=1e-9)
         assert energy.energy(moved) == pytest.approx(brute_force_move(energy, labels.ravel(), alpha), abs=1e-9)
+
+
+def test_grid_move_with_pruned_pixels_is_the_best_move():
+    # strong unaries: many pixels fail the reach test and stay out of the graph, exactly
+    rng = np.random.default_rng(5)
+    pruned_moves = 0
+    for seed in range(12):
+        energy = PottsEnergy.on_grid(rng.uniform(0, 12, (3, 3, 3)), rng.uniform(0, 1.5, 12))
+        grid = GridExpansion(energy, 4)
+        grid.dense_fraction = 1.0 if seed % 2 else 0.0
+        labels = rng.integers(0, 3, (3, 3))
+        alpha = seed % 3
+        delta = grid.unary[alpha] - grid.current(labels)
+        pruned_moves += bool(np.any((labels != alpha) & (delta > grid.reach)))
+        moved = grid.move(labels, alpha)
+        assert energy.energy(moved) == pytest.approx(brute_force_move(energy, labels.ravel(), alpha), abs=1e-9)
+    assert pruned_moves >= 6
 
 
 def test_grid_and_graph_builders_agree():

@@ -174,6 +174,36 @@ def test_appearance_forward_pass_equals_scikit_learn():
     assert np.array_equal(again.predict_proba(x), p)
 
 
+def test_dictionary_cache_serves_the_same_atoms(tmp_path):
+    # the models of one descriptor kind and split share one learned dictionary through the cache
+    from nyud.baselines.semantic.methods import NpzFrameCache, _digest
+    from nyud.baselines.semantic.model import FrameParts, ModelConfig, SemanticModel
+
+    rng = np.random.default_rng(2)
+    grid = grid_points((60, 80))
+    frames = []
+    for _ in range(3):
+        sp = (np.arange(60)[:, None] // 20) * 4 + np.arange(80)[None, :] // 20
+        parts = FrameParts(grid=grid, descriptors=rng.random((len(grid), 16)).astype(np.float32), superpixels=sp,
+                           edge_superpixels=sp, prior_bins=None)
+        frames.append((parts, rng.integers(1, 4, (60, 80))))
+    cfg = ModelConfig(descriptor="rgb-sift", n_classes=3, atoms=8, inference="unary",
+                      mlp=MLPConfig(hidden=8, max_iter=5))
+    books, calls = NpzFrameCache(tmp_path), []
+
+    def source(sample, compute):
+        calls.append(sample.shape)
+        return books.fetch(_digest(sample), compute)
+
+    plain = SemanticModel(cfg).fit(lambda: iter(frames))
+    first = SemanticModel(cfg).fit(lambda: iter(frames), codebook_source=source)
+    assert len(list(tmp_path.rglob("*.npz"))) == 1
+    second = SemanticModel(cfg).fit(lambda: iter(frames), codebook_source=source)
+    assert len(calls) == 2 and calls[0] == calls[1]
+    assert np.array_equal(first.codebook_.atoms, plain.codebook_.atoms)
+    assert np.array_equal(second.codebook_.atoms, plain.codebook_.atoms)
+
+
 # -- end to end -------------------------------------------------------------------------------------
 def _scenes(n: int):
     """A back wall and a cabinet of the wall's colour in front of it (lower than the camera's view

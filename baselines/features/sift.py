@@ -95,12 +95,14 @@ class SiftCodebook:
 
     @classmethod
     def learn(cls, descriptors: np.ndarray, *, atoms: int = 64, nonzero: int = 3, max_samples: int = 4000,
-              epochs: int = 3, seed: int = 0, alpha: float = 0.5) -> SiftCodebook:
+              epochs: int = 3, seed: int = 0, alpha: float = 0.5, fit_algorithm: str = "lars") -> SiftCodebook:
         """Learn ``atoms`` dictionary atoms from ``(N, 128)`` descriptors.
 
         Dictionary learning runs ``epochs`` passes of mini-batches over a random subsample of
         ``max_samples`` unit-normalised descriptors (its cost grows with both); ``alpha`` is the
-        L1 weight of the learning objective (the ECCV'12 code uses 0.1).
+        L1 weight of the learning objective (the ECCV'12 code uses 0.1). ``fit_algorithm`` is
+        scikit-learn's lasso solver for the codes during learning: ``"lars"`` (default) or
+        ``"cd"`` (coordinate descent: the same objective, about 2x faster at 256 atoms).
         """
         from sklearn.decomposition import MiniBatchDictionaryLearning
 
@@ -110,7 +112,8 @@ class SiftCodebook:
             x = x[rng.choice(len(x), max_samples, replace=False)]
         n_atoms = max(1, min(atoms, len(x)))
         learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=alpha, batch_size=256, max_iter=epochs,
-                                              transform_algorithm="omp", random_state=seed)
+                                              fit_algorithm=fit_algorithm, transform_algorithm="omp",
+                                              random_state=seed)
         learner.fit(x)
         book = learner.components_.astype(np.float32)
         if n_atoms < atoms:  # too few descriptors: pad with zero atoms so feature sizes are fixed

@@ -178,28 +178,68 @@ class GridExpansion:
         """Whether any pixel passes the reach test for ``alpha`` (else the move changes nothing)."""
         return bool(np.any((labels != alpha) & (self.unary[alpha] - current <= self.reach)))
 
+    #: above this fraction of pixels able to switch, every pixel is a node (masking costs more
+    #: than the arcs it saves)
+    dense_fraction = 0.5
+
     def move(self, labels: np.ndarray, alpha: int, current: np.ndarray | None = None) -> np.ndarray:
-        """The optimal expansion of ``alpha`` from ``(H, W)`` ``labels`` (a new array)."""
+        """The optimal expansion of ``alpha`` from ``(H, W)`` ``labels`` (a new array).
+
+        Pixels failing the reach test (:func:`expansion_move`: already ``alpha``, or a unary
+        increase above their total edge weight) stay out of the graph when they are at least
+        half of the grid; their pairs with graph pixels become linear terms.
+        """
         current = self.current(labels) if current is None else current
         d = self.unary[alpha] - current  # cost(x = 1) - cost(x = 0), pairs' linear parts added below
         other = labels != alpha
-        arc = np.empty(len(self.first))
-        for (a, b), wk, (lo, hi, block) in zip(self.slices, self.weights, self.blocks):
+        active = other & (d <= self.reach)
+        n_active = int(np.count_nonzero(active))
+        if n_active == 0:
+            return labels.copy()
+        graph = self.graph
+        graph.reset()
+        if n_active > self.dense_fraction * labels.size:
+            arc = np.empty(len(self.first))
+            for (a, b), wk, (lo, hi, block) in zip(self.slices, self.weights, self.blocks):
+                e00 = wk * (labels[a] != labels[b])
+                e01 = wk * other[a]
+                e10 = wk * other[b]
+                d[a] += e10 - e00
+                d[b] -= e10
+                # >= 0 by the triangle inequality; clip rounding
+                np.maximum(e01 + e10 - e00, 0.0, out=arc[lo:hi].reshape(block))
+            nodes = graph.add_grid_nodes(self.shape)
+            graph.add_edges(self.first, self.second, arc, self.no_reverse)  # arc i -> j only
+            # source capacity paid on the sink side (x = 1), sink capacity on the source side (x = 0)
+            graph.add_grid_tedges(nodes, np.maximum(d, 0.0), np.maximum(-d, 0.0))
+            graph.maxflow()
+            return np.where(graph.get_grid_segments(nodes), alpha, labels)
+        index = np.full(self.shape, -1, np.int32)
+        index[active] = np.arange(n_active, dtype=np.int32)
+        first, second, arcs = [], [], []
+        for (a, b), wk in zip(self.slices, self.weights):
             e00 = wk * (labels[a] != labels[b])
             e01 = wk * other[a]
             e10 = wk * other[b]
+            on_a = active[a]
+            both = on_a & active[b]
+            # i in the graph: E00 + (E10 - E00) x_i (+ the arc if j is too); j in the graph and i
+            # fixed at x_i = 0: E00 + (E01 - E00) x_j; both: - E10 x_j (values at pixels outside
+            # the graph are never read)
             d[a] += e10 - e00
-            d[b] -= e10
-            # >= 0 by the triangle inequality; clip rounding
-            np.maximum(e01 + e10 - e00, 0.0, out=arc[lo:hi].reshape(block))
-        graph = self.graph
-        graph.reset()
-        nodes = graph.add_grid_nodes(self.shape)
-        graph.add_edges(self.first, self.second, arc, self.no_reverse)  # arc i -> j only
-        # source capacity paid on the sink side (x = 1), sink capacity on the source side (x = 0)
-        graph.add_grid_tedges(nodes, np.maximum(d, 0.0), np.maximum(-d, 0.0))
+            d[b] += np.where(on_a, -e10, e01 - e00)
+            first.append(index[a][both])
+            second.append(index[b][both])
+            arcs.append(np.maximum(e01 + e10 - e00, 0.0)[both])
+        arc = np.concatenate(arcs)
+        nodes = np.asarray(graph.add_nodes(n_active))
+        graph.add_edges(np.concatenate(first), np.concatenate(second), arc, np.zeros(len(arc)))
+        dn = d[active]
+        graph.add_grid_tedges(nodes, np.maximum(dn, 0.0), np.maximum(-dn, 0.0))
         graph.maxflow()
-        return np.where(graph.get_grid_segments(nodes), alpha, labels)
+        out = labels.copy()
+        out[active] = np.where(graph.get_grid_segments(nodes), alpha, labels[active])
+        return out
 
 
 def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_cycles: int = 20,

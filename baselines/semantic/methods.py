@@ -58,6 +58,8 @@ from nyud.records import Frame
 
 #: bump when a per-frame feature's computation changes (invalidates cached entries)
 FEATURE_VERSION = 2
+#: bump when dictionary learning changes (invalidates cached dictionaries)
+CODEBOOK_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,8 @@ class SemanticConfig(BaselineConfig):
     atoms: int = 256
     nonzero: int = 3
     dictionary_samples: int = 20000
+    #: lasso solver while learning the dictionary: cd (coordinate descent) or lars; same objective
+    dictionary_algorithm: str = "cd"
     hidden: int = 1000
     mlp_alpha: float = 1e-4
     mlp_max_iter: int = 200
@@ -105,7 +109,7 @@ def model_config(cfg: SemanticConfig, n_classes: int) -> ModelConfig:
         transition=TransitionConfig(eta0=cfg.eta0, connectivity=cfg.connectivity),
         mlp=MLPConfig(hidden=cfg.hidden, alpha=cfg.mlp_alpha, max_iter=cfg.mlp_max_iter, seed=cfg.seed),
         atoms=cfg.atoms, nonzero=cfg.nonzero, dictionary_samples=cfg.dictionary_samples,
-        max_cycles=cfg.max_cycles, seed=cfg.seed)
+        dictionary_algorithm=cfg.dictionary_algorithm, max_cycles=cfg.max_cycles, seed=cfg.seed)
 
 
 def frame_inputs(frame: Frame, camera: CameraParams, *, normals: bool) -> FrameInputs:
@@ -225,7 +229,24 @@ class SemanticBaseline(Baseline):
                 sample = train.load(frame_id)
                 yield self.features(sample.frame, train.camera), frame_labels(sample.annotation, self.classes)
 
-        self.model_ = SemanticModel(self.model_config).fit(frames)
+        self.model_ = SemanticModel(self.model_config).fit(frames, codebook_source=self._codebook_source())
+
+    def _codebook_source(self):
+        """Dictionaries cached under ``<cache>/semantic/codebooks`` keyed on the exact descriptor
+        sample and every learning setting (the Table 4.1-4.3 models of one descriptor kind and
+        split learn the same dictionary once); no cache without ``--cache``."""
+        store = self._store()
+        if store.directory is None:
+            return None
+        books = NpzFrameCache(store.directory / "codebooks")
+        cfg = self.model_config
+
+        def source(sample, compute):
+            key = _digest("codebook", CODEBOOK_VERSION, sample, cfg.atoms, cfg.nonzero, cfg.dictionary_samples,
+                          cfg.dictionary_algorithm, cfg.seed)
+            return books.fetch(key, compute)
+
+        return source
 
     def predict(self, frame: Frame, *, camera: CameraParams, regions=None) -> FramePrediction:
         if not hasattr(self, "model_"):

@@ -22,6 +22,7 @@ thesis names neither the inference method nor the neighbourhood).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -66,6 +67,8 @@ class ModelConfig:
     atoms: int = 256
     nonzero: int = 3
     dictionary_samples: int = 20000
+    #: scikit-learn's lasso solver while learning the dictionary ("cd" or "lars": same objective)
+    dictionary_algorithm: str = "cd"
     max_cycles: int = 10
     seed: int = 0
 
@@ -140,13 +143,17 @@ class SemanticModel:
     def __init__(self, config: ModelConfig = ModelConfig()) -> None:
         self.config = config
 
-    def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]]) -> SemanticModel:
+    def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]], *,
+            codebook_source: Callable[[np.ndarray, Callable[[], np.ndarray]], np.ndarray] | None = None
+            ) -> SemanticModel:
         """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled).
 
         ``frames()`` returns a fresh iterator each call; the data are streamed in three passes
         (dictionary sample and prior, superpixel descriptors, nothing else held per frame), so the
         memory needed is the descriptor sample plus one ``(superpixels, atoms)`` float32 row block
-        per frame, not the frames' features.
+        per frame, not the frames' features. ``codebook_source(sample, compute)`` may serve the
+        dictionary atoms learned from the descriptor sample ``sample`` from a cache (the models
+        of one descriptor kind and split share it); default: compute.
         """
         cfg = self.config
         n_frames = sum(1 for _ in frames())
@@ -158,9 +165,15 @@ class SemanticModel:
         for parts, _ in frames():
             d = parts.descriptors
             sample.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
-        self.codebook_ = SiftCodebook.learn(np.vstack(sample), atoms=cfg.atoms, nonzero=cfg.nonzero,
-                                            max_samples=cfg.dictionary_samples, seed=cfg.seed)
-        del sample
+        sample = np.vstack(sample)
+
+        def learn() -> np.ndarray:
+            return SiftCodebook.learn(sample, atoms=cfg.atoms, nonzero=cfg.nonzero, max_samples=cfg.dictionary_samples,
+                                      seed=cfg.seed, fit_algorithm=cfg.dictionary_algorithm).atoms
+
+        atoms = learn() if codebook_source is None else codebook_source(sample, learn)
+        self.codebook_ = SiftCodebook(atoms=np.asarray(atoms, np.float32), nonzero=cfg.nonzero)
+        sample = None  # free the descriptor sample before the next pass
         xs, ys = [], []
         for parts, labels in frames():
             t = superpixel_targets(parts.superpixels, labels, cfg.n_classes)
@@ -223,9 +236,11 @@ class SemanticModel:
         weights = edge_weights(cfg.transitions, EdgeInputs(intensity=intensity(inputs.rgb), depth=inputs.depth,
                                                            superpixels=parts.edge_superpixels), cfg.transition)
         energy = PottsEnergy.on_grid(phi, weights, connectivity=cfg.transition.connectivity)
+        cpu = time.process_time()
         result = alpha_expansion(energy, max_cycles=cfg.max_cycles)
         info = {"energy": result.energy, "initial_energy": result.trace[0], "cycles": result.iterations,
-                "status": result.status, "crf_seconds": round(result.seconds, 3)}
+                "moves": result.info.get("moves"), "status": result.status, "crf_seconds": round(result.seconds, 3),
+                "crf_cpu_seconds": round(time.process_time() - cpu, 3)}
         return (result.labels + 1).astype(np.uint16), info
 
     # -- arrays-only state ------------------------------------------------------------------------
