@@ -1,16 +1,25 @@
 """Speed of global tree cutting (thesis section 5.9.4; figures in docs/global-tree-cut.md).
 
-Trees of ~200 and ~2,000 regions over a 240x320 image: Voronoi leaves merged in rounds of
-random adjacent matchings (a UCM-like tree of ~10 levels, every node with 2+ children), 20
-classes, random unary and pairwise scores on the adjacent coexisting nodes, ~40 ground-truth
-regions for the coverage loss. Per tree size, in the same run:
+Two kinds of trees of ~200 and ~2,000 regions, 20 classes:
 
-1. test-time inference with pairwise terms (eqs. 5.7-5.12): CP-SAT on the class-reduced
-   program (ours, target median <= 0.5 s), beside SCIP on it and CP-SAT with the printed class
-   variables (eqs. 5.8-5.10);
-2. loss-augmented inference with the coverage loss (eqs. 5.17-5.21): CP-SAT (target median
-   <= 2 s) beside SCIP;
-3. without pairwise terms: the A.3 DP (target <= 10 ms) beside CP-SAT on the same problem.
+- ``random``: a 240x320 image of Voronoi leaves merged in rounds of random adjacent matchings
+  (a UCM-like tree of ~10 levels), random unary scores and random pairwise scores of both signs
+  (N(0, 0.5)) on the adjacent coexisting nodes, ~40 ground-truth regions for the coverage loss:
+  a frustrated stress case, harder than learned potentials;
+- ``learned``: real trees and potentials, when ``bench/data/tree_cut_cases.npz`` is present
+  (``bench/make_tree_cut_cases.py`` writes it from trained models; see its docstring).
+
+Per case, in the same run:
+
+1. test-time inference with pairwise terms (eqs. 5.7-5.12): HiGHS on the class-reduced program
+   built from sparse arrays (ours, target median <= 0.5 s), beside CP-SAT on the same program
+   (the previous default, built term by term);
+2. loss-augmented inference with the coverage loss (eqs. 5.17-5.21): HiGHS (target median
+   <= 2 s) beside CP-SAT;
+3. without pairwise terms: the A.3 DP (target <= 10 ms) beside HiGHS on the same problem.
+
+Times are process CPU seconds (``time.process_time``: the machine is shared) and every solve is
+exact unless its status says ``time_limit``.
 
 Run: ``.venv/bin/python -m pytest -q -s bench/bench_tree_cut.py --benchmark-only``
 """
@@ -19,6 +28,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -84,71 +94,110 @@ def case(nodes, seed=0):
     return tree, problem, loss
 
 
-def timed(fn, trials=TRIALS):
+CASES_FILE = Path(__file__).parent / "data" / "tree_cut_cases.npz"
+
+
+def learned_cases() -> list[tuple[str, TreeCutProblem, object]]:
+    """The stored real problems (``make_tree_cut_cases.py``), or none."""
+    if not CASES_FILE.exists():
+        return []
+    data = np.load(CASES_FILE, allow_pickle=False)
+    out = []
+    for name in sorted({k.split("/")[0] for k in data.files}):
+        def get(key, name=name):
+            return data[f"{name}/{key}"]
+
+        problem = TreeCutProblem(get("parent"), get("region").astype(np.float64),
+                                 get("classes").astype(np.float64), get("edges"),
+                                 get("pair").astype(np.float64))
+        inter = get("inter").astype(np.float64)
+        loss = coverage_loss_block(inter, get("iou").astype(np.float64), get("gt_sizes"),
+                                   total=float(get("gt_sizes").sum()))
+        out.append((f"learned {name}", problem, loss))
+    return out
+
+
+def all_cases():
+    out = []
+    for nodes in sorted(SIZES):
+        _, problem, loss = case(nodes)
+        out.append((f"random R={problem.num_nodes}", problem, loss))
+    return out + learned_cases()
+
+
+CASES = all_cases()
+
+
+def cpu_timed(fn, trials=TRIALS):
+    """Median CPU seconds of ``trials`` calls (``time.process_time``) and the last result."""
     out = []
     result = None
     for _ in range(trials):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         result = fn()
-        out.append(time.perf_counter() - t0)
+        out.append(time.process_time() - t0)
     return statistics.median(out), result
 
 
-@pytest.fixture(scope="module", params=sorted(SIZES))
+@pytest.fixture(scope="module", params=range(len(CASES)), ids=[c[0] for c in CASES])
 def tree_case(request):
-    return request.param, case(request.param)
+    return CASES[request.param]
 
 
+def _warm_up():
+    # the first HiGHS solve of a process loads the library (~0.5 s): not part of a solve
+    _, problem, _ = case(200)
+    solve_tree_cut(problem, solver="highs")
+
+
+@pytest.mark.benchmark(timer=time.process_time)
 def test_inference_with_pairwise_terms(benchmark, tree_case):
-    nodes, (tree, problem, _) = tree_case
+    name, problem, _ = tree_case
+    _warm_up()
     paths = tree_paths(problem.parent)
-    ours = benchmark.pedantic(lambda: solve_tree_cut(problem, solver="cp-sat", paths=paths,
+    ours = benchmark.pedantic(lambda: solve_tree_cut(problem, solver="highs", paths=paths,
                                                      time_limit=LIMIT), rounds=TRIALS, iterations=1)
-    scip, s = timed(lambda: solve_tree_cut(problem, solver="scip", paths=paths, time_limit=LIMIT), 1)
     med = benchmark.stats.stats.median
-    extra = ""
-    if nodes <= 200:  # the printed formulation with 20 class variables per node: small trees only
-        full, f = timed(lambda: solve_tree_cut(problem, solver="cp-sat", reduce_classes=False,
-                                               paths=paths, time_limit=LIMIT), 1)
-        extra = f"; CP-SAT with class variables {full:.3f} s ({f.status})"
-        if f.status == ours.status == "optimal":
-            assert ours.energy == pytest.approx(f.energy, abs=1e-6)
-    if s.status == ours.status == "optimal":
-        assert ours.energy == pytest.approx(s.energy, abs=1e-6)
-    print(f"\n[tree cut R={tree.num_nodes} E={len(problem.edges)}] inference CP-SAT (class-reduced) "
-          f"median {med:.3f} s ({ours.status}, gap {ours.bound - ours.energy:.3g}); SCIP {scip:.3f} s "
-          f"({s.status}){extra}")
+    cp, c = cpu_timed(lambda: solve_tree_cut(problem, solver="cp-sat", paths=paths, time_limit=LIMIT), 1)
+    if c.status == ours.status == "optimal":
+        assert ours.energy == pytest.approx(c.energy, abs=1e-6)
+    print(f"\n[tree cut {name}, R={problem.num_nodes}, E={len(problem.edges)}] inference: HiGHS median "
+          f"{med:.3f} CPU s ({ours.status}); CP-SAT {cp:.3f} CPU s ({c.status}); target <= 0.5 s")
 
 
+@pytest.mark.benchmark(timer=time.process_time)
 def test_loss_augmented_inference(benchmark, tree_case):
     from dataclasses import replace
 
-    nodes, (tree, problem, loss) = tree_case
+    name, problem, loss = tree_case
+    _warm_up()
     aug = replace(problem, loss=loss)
     paths = tree_paths(problem.parent)
-    ours = benchmark.pedantic(lambda: solve_tree_cut(aug, solver="cp-sat", paths=paths, time_limit=LIMIT),
+    ours = benchmark.pedantic(lambda: solve_tree_cut(aug, solver="highs", paths=paths, time_limit=LIMIT),
                               rounds=TRIALS, iterations=1)
-    scip, s = timed(lambda: solve_tree_cut(aug, solver="scip", paths=paths, time_limit=LIMIT), 1)
     med = benchmark.stats.stats.median
-    if s.status == ours.status == "optimal":
-        assert ours.energy == pytest.approx(s.energy, abs=1e-6)
-    print(f"\n[tree cut R={tree.num_nodes} G={len(loss.candidates)} "
-          f"o-vars={sum(len(c) for c in loss.candidates)}] loss-augmented CP-SAT median {med:.3f} s "
-          f"({ours.status}, gap {ours.bound - ours.energy:.3g}); SCIP {scip:.3f} s ({s.status})")
+    cp, c = cpu_timed(lambda: solve_tree_cut(aug, solver="cp-sat", paths=paths, time_limit=LIMIT), 1)
+    if c.status == ours.status == "optimal":
+        assert ours.energy == pytest.approx(c.energy, abs=1e-6)
+    print(f"\n[tree cut {name}, R={problem.num_nodes}, G={len(loss.candidates)}, "
+          f"o-vars={sum(len(c) for c in loss.candidates)}] loss-augmented: HiGHS median {med:.3f} CPU s "
+          f"({ours.status}); CP-SAT {cp:.3f} CPU s ({c.status}); target <= 2 s")
 
 
+@pytest.mark.benchmark(timer=time.process_time)
 def test_a3_dynamic_programme(benchmark, tree_case):
-    nodes, (tree, problem, _) = tree_case
+    name, problem, _ = tree_case
+    _warm_up()
     unary = replace_pairs(problem)
     order = bottom_up_order(problem.parent)
     node_score, _ = unary.selected_score()  # the A.3 unary: θ^r + max_k θ^s
     dp = benchmark.pedantic(lambda: tree_cut_dp(unary.parent, node_score, order=order), rounds=50,
                             iterations=1)
-    ilp, i = timed(lambda: solve_tree_cut(unary, solver="cp-sat"), 1)
+    ilp, i = cpu_timed(lambda: solve_tree_cut(unary, solver="highs"), 1)
     med = benchmark.stats.stats.median
     assert dp.energy + float(unary.unselected().sum()) == pytest.approx(i.energy, abs=1e-6)
-    print(f"\n[tree cut R={tree.num_nodes}] A.3 DP median {1000 * med:.2f} ms; CP-SAT on the same "
-          f"problem {ilp:.3f} s")
+    print(f"\n[tree cut {name}, R={problem.num_nodes}] A.3 DP median {1000 * med:.2f} CPU ms; HiGHS on "
+          f"the same problem {ilp:.3f} CPU s; target <= 10 ms")
 
 
 def replace_pairs(problem):

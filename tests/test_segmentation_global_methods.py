@@ -48,3 +48,42 @@ def test_seg_trees_sift_fits_predicts_and_round_trips():
     again = SegTreesSift(cfg)
     again.set_state(model.state())
     np.testing.assert_array_equal(again.predict(test.frame, camera=intr).labels, pred.labels)
+
+
+@pytest.mark.slow
+def test_seg_plus_gt_trees_train_on_both_tree_kinds_and_gtseg_reads_the_truth():
+    """SEG + GT trees (Table 5.4): every training frame gives a UCM tree (coverage loss) and a
+    height-1 ground-truth tree (Hamming loss); GT-SEG trees are biased by the test truth."""
+    from nyud.baselines.segmentation.global_methods import GTSegTreesCNN, SegGTTreesCNN
+
+    rng = np.random.default_rng(7)
+    samples, intr = [], None
+    for k in range(4):
+        frame, ann, intr = render(random_scene(rng), width=96, height=72, pitch_deg=12, names=VOCABULARY,
+                                  frame_id=f"toy_{k:04d}/d-0.0-{k}", seed=k)
+        samples.append(Sample(frame, ann))
+    cfg = GlobalCutConfig(slack_weights="10", max_passes=3, boundary_rounds=6, boundary_pixels=600,
+                          ucm_thresholds="0.3,0.6", cnn_epochs=1, cnn_hidden=8, cnn_max_windows=64)
+    train = TrainingSet.from_samples(samples[:3], intr)
+    test = samples[3]
+    truth, _ = region_map(test.annotation.labels, test.annotation.instances)
+
+    model = SegGTTreesCNN(cfg)
+    model.train(train)
+    report = model.report_
+    assert report["train_frames"] == 3 and report["train_trees"] == 6  # SEG + GT per frame
+    assert report["bcfw"]["inexact_oracles"] == 0
+    pred = model.predict(test.frame, camera=intr)
+    assert pred.labels.shape == truth.shape and pred.labels.min() >= 1  # a complete cut
+    assert all(1 <= c <= 20 for c in pred.region_classes.values())
+
+    upper = GTSegTreesCNN(cfg)
+    assert upper.uses_ground_truth
+    upper.train(train)
+    with pytest.raises(Exception, match="ground truth"):
+        upper.predict(test.frame, camera=intr)
+    biased = upper.predict(test.frame, camera=intr, regions=truth)
+    assert set(biased.region_classes) == set(np.unique(biased.labels).tolist())
+    # toy scenes are easy, and the biased tree contains the ground-truth regions themselves
+    assert coverage_scores(pred.labels.astype(np.int64), truth).weighted > 0.8
+    assert coverage_scores(biased.labels.astype(np.int64), truth).weighted > 0.8
