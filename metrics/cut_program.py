@@ -40,7 +40,7 @@ returned objective is recomputed in floating point from the solution.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -117,6 +117,10 @@ class CutProgram:
     hint
         ``(R,)`` bool, a feasible cut to start from (CP-SAT's solution hint; also the answer,
         with status ``"feasible"``, if a time limit stops the solver before it finds one).
+    fixed_off
+        ``(R,)`` bool, regions known to be unselected in every optimum (e.g. by
+        :func:`nyud.baselines.inference.tree_cut.dominated_regions`): ``a_i = 0``, and the
+        paths, pairwise terms and overlap candidates lose them before the program is built.
     """
 
     paths: tuple[np.ndarray, ...]
@@ -129,6 +133,7 @@ class CutProgram:
     overlap: OverlapBlock | None = None
     constant: float = 0.0
     hint: np.ndarray | None = None
+    fixed_off: np.ndarray | None = None
 
     def objective(self, selected: np.ndarray, classes: np.ndarray | None = None) -> float:
         """The objective at a cut (``classes``: per node 0..K-1, read where selected)."""
@@ -168,6 +173,30 @@ class CutSolution:
     seconds: float
 
 
+def without_fixed(program: CutProgram) -> CutProgram:
+    """``program`` with its ``fixed_off`` regions removed from the paths (duplicates merged),
+    the pairwise terms and the overlap candidates; the same optimum (they are 0 there)."""
+    off = program.fixed_off
+    if off is None or not np.any(off):
+        return program
+    off = np.asarray(off, dtype=bool)
+    seen: dict[tuple, None] = {}
+    for path in program.paths:
+        kept = tuple(int(i) for i in path if not off[i])
+        if not kept and program.complete:
+            raise ValueError("fixed_off empties a leaf-to-root path of a complete cut")
+        seen[kept] = None
+    paths = tuple(np.array(p, dtype=np.int64) for p in seen if p)
+    edges, edge_score = program.edges, program.edge_score
+    if edges is not None and len(edges):
+        keep = ~(off[edges[:, 0]] | off[edges[:, 1]])
+        edges, edge_score = edges[keep], np.asarray(edge_score)[keep]
+    overlap = program.overlap
+    if overlap is not None:
+        overlap = replace(overlap, candidates=tuple(c[~off[c]] for c in overlap.candidates))
+    return replace(program, paths=paths, edges=edges, edge_score=edge_score, overlap=overlap)
+
+
 def _sorted_candidates(cand: np.ndarray, iou_g: np.ndarray):
     """Candidates by decreasing overlap, and for each the last position of its overlap value."""
     values = iou_g[cand]
@@ -185,11 +214,13 @@ def solve_cut_program(program: CutProgram, *, solver: str = "cp-sat", time_limit
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     t0 = time.perf_counter()
+    objective_of = program
+    program = without_fixed(program)
     if solver == "cp-sat":
         selected, classes, bound, status = _solve_cp_sat(program, time_limit, workers)
     else:
         selected, classes, bound, status = _solve_mip(program, solver, time_limit)
-    objective = program.objective(selected, classes if program.class_score is not None else None)
+    objective = objective_of.objective(selected, classes if program.class_score is not None else None)
     return CutSolution(selected, classes, objective, bound, status, solver, time.perf_counter() - t0)
 
 
@@ -216,6 +247,9 @@ def _solve_cp_sat(program: CutProgram, time_limit, workers):
     n = program.num_nodes
     model = cp_model.CpModel()
     a = [model.NewBoolVar(f"a{i}") for i in range(n)]
+    if program.fixed_off is not None:
+        for i in np.flatnonzero(program.fixed_off).tolist():
+            model.Add(a[i] == 0)
     terms: list[tuple[int, object]] = [(coef(s), a[i]) for i, s in enumerate(program.node_score)]
     for path in program.paths:  # eq. 5.11 (complete) or its "at most one" relaxation
         if program.complete:
@@ -314,6 +348,7 @@ class SparseForm:
     upper: np.ndarray
     integer: np.ndarray
     num_classes: int
+    variable_upper: np.ndarray
 
 
 class _Rows:
@@ -409,7 +444,11 @@ def sparse_form(program: CutProgram) -> SparseForm:
                      np.tile([1.0, -1.0], need.size), -np.inf, np.zeros(need.size))
     cat = np.concatenate
     matrix = sparse.csr_matrix((cat(rows.vals), (cat(rows.rows), cat(rows.cols))), shape=(rows.count, nvar))
-    return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k)
+    variable_upper = np.ones(nvar)
+    if program.fixed_off is not None:
+        variable_upper[:n][np.asarray(program.fixed_off, dtype=bool)] = 0.0
+    return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k,
+                      variable_upper)
 
 
 #: model_builder backends and the settings that make them exact (zero relative gap)
@@ -424,7 +463,7 @@ def _solve_mip(program: CutProgram, backend: str, time_limit):
     n, nvar = program.num_nodes, form.objective.size
     model = mb.Model()
     helper = model.helper
-    helper.fill_model_from_sparse_data(np.zeros(nvar), np.ones(nvar), form.objective, form.lower,
+    helper.fill_model_from_sparse_data(np.zeros(nvar), form.variable_upper, form.objective, form.lower,
                                        form.upper, form.matrix)
     for v in np.flatnonzero(form.integer).tolist():
         helper.set_var_integrality(v, True)

@@ -14,7 +14,9 @@ from hypothesis import strategies as st
 from nyud.baselines.inference.tree_cut import (
     TreeCutProblem,
     coverage_loss_block,
+    dominated_regions,
     hamming_loss,
+    loss_slack,
     solve_tree_cut,
     tree_cut_dp,
     with_hamming_loss,
@@ -139,6 +141,31 @@ def test_loss_augmented_ilp_equals_brute_force(tree, data, complete, image_norm)
         result = solve_tree_cut(problem, solver=solver)
         assert result.status == "optimal"
         assert result.energy == pytest.approx(oracle, abs=1e-9)
+
+
+@SETTINGS
+@given(tree=pixel_trees(max_leaves=6), data=st.data(), complete=st.booleans(), with_loss=st.booleans())
+def test_dominated_regions_are_unselected_in_every_optimum(tree, data, complete, with_loss):
+    arrays = random_problem(tree, data.draw, 1, with_pairs=True)
+    gt = total = slack = None
+    if with_loss:
+        cells = tree.leaf_map.size
+        gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=cells, max_size=cells)))
+        gt = gt.reshape(tree.leaf_map.shape)
+        gt_ids, gt_sizes, _, inter, iou = node_overlaps(tree, gt)
+        if gt_ids.size == 0:
+            return
+        total = int(gt_sizes.sum())
+        slack = loss_slack(coverage_loss_block(inter, iou, gt_sizes, total=total), tree.num_nodes, complete)
+    theta_r, theta_s = arrays[0], arrays[1]
+    off = dominated_regions(tree.parent, theta_r + theta_s[:, 0], arrays[2], arrays[3],
+                            complete=complete, slack=slack)
+    scores = {tuple(c): reference_score(tree, arrays, c, [1] * len(c), gt, total)
+              for c in all_cuts(tree.parent, complete)}
+    best = max(scores.values())
+    for cut, value in scores.items():
+        if value >= best - 1e-9:  # every optimal cut (ties included) avoids the fixed regions
+            assert not off[list(cut)].any()
 
 
 @SETTINGS

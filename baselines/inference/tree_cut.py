@@ -150,6 +150,95 @@ def tree_cut_dp(parent: np.ndarray, node_score: np.ndarray, *, complete: bool = 
     return SolveResult(sel, energy, total, "optimal", iterations=n, seconds=time.perf_counter() - t0)
 
 
+def dominated_regions(parent: np.ndarray, node_score: np.ndarray, edges: np.ndarray,
+                      pair_score: np.ndarray, *, complete: bool = True,
+                      slack: np.ndarray | None = None, order: np.ndarray | None = None,
+                      rounds: int = 5) -> np.ndarray:
+    """Regions that no optimal cut selects (an exact reduction of the ILP, before solving).
+
+    A selected region ``i`` is worth at most ``U_i = s_i + Σ_j max(0, θ^p_ij) + D_i`` and at
+    least ``L_i = s_i + Σ_j min(0, θ^p_ij) − D_i`` whatever else is selected (``s_i`` the
+    class-reduced selected-state score, ``D_i = slack[i]`` a bound on how much the loss can change
+    when ``i`` is swapped for a cut of its subtree, 0 without a loss). Bottom up, the best cut
+    strictly inside the subtree of ``i`` is worth at most ``ΣU`` and at least ``ΣL`` (children's
+    ``max(U, ΣU)`` and ``max(L, ΣL)``; a leaf's ``U`` and ``L``, or ``max(U, 0)`` and ``max(L, 0)``
+    for incomplete cuts, whose paths may stay empty). Then, comparing the cut with ``i`` against the same cut
+    with ``i`` swapped for the subtree's best:
+
+    - ``U_i < ΣL_i``: every optimum leaves ``i`` unselected;
+    - ``L_i > ΣU_i``: every optimum selects ``i`` or an ancestor, so nothing strictly below ``i``.
+
+    Both are strict, so all fixings hold in every optimum at once; the test is repeated with the
+    pairwise terms of fixed regions dropped (``rounds`` at most, until nothing changes). Leaves
+    are never fixed by the first rule, so a complete cut always remains.
+
+    Returns ``(R,)`` bool: True where ``a_i = 0`` in every optimum.
+    """
+    par = np.asarray(parent, dtype=np.int64)
+    n = par.size
+    s = np.asarray(node_score, dtype=np.float64)
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    w = np.asarray(pair_score, dtype=np.float64)
+    slack_ = np.zeros(n) if slack is None else np.asarray(slack, dtype=np.float64)
+    order_l = (bottom_up_order(par) if order is None else np.asarray(order)).tolist()
+    par_l = par.tolist()
+    has_child = np.zeros(n, dtype=bool)
+    has_child[par[par >= 0]] = True
+    has_child_l = has_child.tolist()
+    off = np.zeros(n, dtype=bool)
+    for _ in range(rounds):
+        live = ~(off[e[:, 0]] | off[e[:, 1]]) if e.size else np.zeros(0, dtype=bool)
+        up = np.where(live, np.maximum(w, 0.0), 0.0)
+        down = np.where(live, np.minimum(w, 0.0), 0.0)
+        upper = (s + np.bincount(e[:, 0], up, n) + np.bincount(e[:, 1], up, n) + slack_).tolist()
+        lower = (s + np.bincount(e[:, 0], down, n) + np.bincount(e[:, 1], down, n) - slack_).tolist()
+        sum_u, sum_l = [0.0] * n, [0.0] * n
+        never, cap = off.copy(), np.zeros(n, dtype=bool)
+        for i in order_l:
+            if not has_child_l[i]:  # (an incomplete cut may also leave a leaf's path empty: 0)
+                best_u, best_l = (upper[i], lower[i]) if complete else (max(upper[i], 0.0),
+                                                                        max(lower[i], 0.0))
+            elif never[i] or upper[i] < sum_l[i]:
+                never[i] = True
+                best_u, best_l = sum_u[i], sum_l[i]
+            elif lower[i] > sum_u[i]:
+                cap[i] = True
+                best_u, best_l = upper[i], lower[i]
+            else:
+                best_u, best_l = max(upper[i], sum_u[i]), max(lower[i], sum_l[i])
+            p = par_l[i]
+            if p >= 0:
+                sum_u[p] += best_u
+                sum_l[p] += best_l
+        below = np.zeros(n, dtype=bool)  # strictly below a capped region
+        below_l, cap_l = below.tolist(), cap.tolist()
+        for i in reversed(order_l):
+            p = par_l[i]
+            below_l[i] = p >= 0 and (cap_l[p] or below_l[p])
+        new = never | np.array(below_l, dtype=bool)
+        if np.array_equal(new, off):
+            break
+        off = new
+    return off
+
+
+def loss_slack(loss: OverlapBlock, num_nodes: int, complete: bool) -> np.ndarray:
+    """``D_i`` of :func:`dominated_regions` for a coverage-type loss: ``Σ_{g ∋ i} (max − min)``
+    of ``θ_g`` over ``g``'s candidates (and ``θ_g∅`` for incomplete cuts). Swapping ``i`` for a cut
+    of its subtree keeps the covered pixels, so only the ground-truth regions meeting ``i`` can
+    change their best region, each by at most that range."""
+    out = np.zeros(num_nodes)
+    for g, cand in enumerate(loss.candidates):
+        if cand.size == 0:
+            continue
+        vals = loss.theta[g, cand]
+        hi, lo = float(vals.max()), float(vals.min())
+        if not complete:
+            hi, lo = max(hi, float(loss.theta_none[g])), min(lo, float(loss.theta_none[g]))
+        out[cand] += hi - lo
+    return out
+
+
 @dataclass(frozen=True)
 class TreeCutProblem:
     """One image's tree-cut problem (module docstring): arrays only.
@@ -251,7 +340,7 @@ class TreeCutProblem:
 
 
 def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_classes: bool = True,
-                   time_limit: float | None = None, workers: int = 1,
+                   reduce_regions: bool = True, time_limit: float | None = None, workers: int = 1,
                    order: np.ndarray | None = None,
                    paths: tuple[np.ndarray, ...] | None = None) -> SolveResult:
     """The highest-scoring labelling of ``problem`` (module docstring).
@@ -259,7 +348,9 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
     Returns a :class:`SolveResult` whose ``labels`` are ``(R,)`` ints (0 = not selected, else
     the class 1..K), ``energy`` the direct evaluation :meth:`TreeCutProblem.score`, ``bound`` the
     solver's proven bound and ``status`` ``"optimal"`` or ``"time_limit"``; ``info["solver"]``
-    names the solver used. ``order``/``paths`` may be passed to reuse them across calls.
+    names the solver used and ``info["fixed_off"]`` how many regions :func:`dominated_regions`
+    fixed before the ILP (``reduce_regions``). ``order``/``paths`` may be passed to reuse them
+    across calls.
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -277,18 +368,27 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
         bound, status = dp.bound + base, "optimal"
     else:
         paths = paths if paths is not None else tree_paths(problem.parent)
-        # the unary-only optimum (A.3 DP, microseconds) is a feasible start for the ILP
-        hint = tree_cut_dp(problem.parent, s, complete=problem.complete, order=order).labels
+        order = bottom_up_order(problem.parent) if order is None else order
+        slack = None if problem.loss is None else loss_slack(problem.loss, problem.num_nodes,
+                                                             problem.complete)
+        off = dominated_regions(problem.parent, s, problem.edges, problem.pair_score,
+                                complete=problem.complete, slack=slack,
+                                order=order) if reduce_regions else None
+        # the unary-only optimum without the fixed regions (A.3 DP, milliseconds) is a feasible
+        # start for the ILP
+        hint_score = s if off is None else np.where(off, -np.inf, s)
+        hint = tree_cut_dp(problem.parent, hint_score, complete=problem.complete, order=order).labels
         if reduce_classes:
             program = CutProgram(paths, problem.num_nodes, problem.complete, s, None,
                                  problem.edges, problem.pair_score, problem.loss,
-                                 base + problem.loss_constant, hint)
+                                 base + problem.loss_constant, hint, off)
         else:
             u = problem.unselected()
             program = CutProgram(paths, problem.num_nodes, problem.complete,
                                  np.asarray(problem.region_score, dtype=np.float64) - u,
                                  np.asarray(problem.class_score, dtype=np.float64), problem.edges,
-                                 problem.pair_score, problem.loss, base + problem.loss_constant)
+                                 problem.pair_score, problem.loss, base + problem.loss_constant,
+                                 None, off)
         sol = solve_cut_program(program, solver=solver, time_limit=time_limit, workers=workers)
         if reduce_classes:
             labels = np.where(sol.selected, best_class, 0)
@@ -297,8 +397,11 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
         bound = sol.bound
         status = "optimal" if sol.status == "optimal" else "time_limit"
     labels = labels.astype(np.int64)
+    info = {"solver": solver}
+    if solver != "dp":
+        info["fixed_off"] = 0 if off is None else int(off.sum())
     return SolveResult(labels, problem.score(labels), bound, status, iterations=0,
-                       seconds=time.perf_counter() - t0, info={"solver": solver})
+                       seconds=time.perf_counter() - t0, info=info)
 
 
 def coverage_loss_block(inter: np.ndarray, iou: np.ndarray, gt_sizes: np.ndarray, *,
