@@ -47,14 +47,15 @@ def _primary() -> dict[str, tuple[str, bool]]:
 PRIMARY = _primary()
 #: metrics shown as per cent
 PERCENT_HINT = re.compile(r"accuracy|coverage|cub|iou|purity|support_type|boundary_band_error")
-#: plot name prefixes shown on each task's page
-TASK_PLOTS = {
-    "semantic": ("per-class", "confusion", "semantic-summary"),
-    "instance": ("coverage-features", "cub-", "instance-summary"),
-    "support": ("support-",),
-    "structure": ("structure-summary", "structure-confusion"),
-    "extent": ("boundary-band-error", "extent-summary"),
-}
+
+
+def task_plots(task: str) -> tuple[str, ...]:
+    """Plot names (or prefixes) shown on a task's page, as its registry entry declares them."""
+    from nyud.metrics.tasks import get_task
+
+    return get_task(task).plots or (task,)
+
+
 MAX_PER_IMAGE_ROWS = 300
 
 
@@ -161,8 +162,14 @@ def leaderboard_entries(results: Sequence, task: str) -> list[Entry]:
 
 
 def is_percent(key: str) -> bool:
-    """Is this metric a fraction, shown in per cent everywhere (pages, tables, ``leaderboard list``)?"""
-    return bool(PERCENT_HINT.search(key)) and not key.startswith("num_")
+    """Is this metric a fraction, shown in per cent everywhere (pages, tables, ``leaderboard list``)?
+
+    The task registry's fraction keys, and keys derived from fraction curves and lists
+    (``boundary_band_error[1]``, ``mean_boundary_band_error``, ``cub_by_stage``).
+    """
+    from nyud.leaderboard.schema import FRACTION_METRICS
+
+    return key in FRACTION_METRICS or (bool(PERCENT_HINT.search(key)) and not key.startswith("num_"))
 
 
 def _fmt(key: str, value: float) -> str:
@@ -182,9 +189,16 @@ METRIC_LABELS = {
     "structure_mean_class_accuracy": "mean class accuracy", "weighted_cub": "weighted CUB",
     "unweighted_cub": "unweighted CUB", "num_regions": "regions per image", "purity": "purity",
     "completion_binary_accuracy": "completion accuracy (binary)",
-    "completion_scores_accuracy": "completion accuracy (scores at matched FPR)",
+    "completion_scores_accuracy": "score-map accuracy (at the matched FPR)",
     "mean_boundary_band_error": "mean band error", "region_accuracy": "region accuracy",
-    "region_class_accuracy": "region mean class accuracy",
+    "region_class_accuracy": "region mean class accuracy", "mean_region_purity": "mean region purity",
+    "completion_accuracy": "completion accuracy", "completion_fpr": "false-positive rate",
+    "completion_tpr": "true-positive rate",
+    "completion_scores_fpr": "score-map FPR", "completion_scores_tpr": "score-map TPR",
+    "completion_scores_threshold": "score-map threshold", "cub_by_stage": "CUB per merging stage",
+    "weighted_coverage_by_stage": "weighted coverage per merging stage",
+    "regions_by_stage": "regions per merging stage", "per_class_accuracy": "per-class accuracy",
+    "per_class_iou": "per-class IoU",
 }
 
 
@@ -285,19 +299,24 @@ def entry_groups(results: Sequence, task: str) -> list[tuple[tuple[str, str, str
     (:func:`nyud.leaderboard.schema.comparison_key`), and — means over split sets — among
     methods averaged over the same split sets. The third key part names the group."""
     from nyud.leaderboard.schema import comparison_key
+    from nyud.metrics.tasks import get_task
 
+    by_regions = "regions" in get_task(task).comparable_fields
     groups: dict[tuple, list] = {}
     for result in results:
         if result.task == task:
-            extras = tuple(f"{f} {v}" for f, v in comparison_key(result)[3:] if f != "regions")
-            groups.setdefault((result.dataset, result.split, region_source(result), extras), []).append(result)
+            extras = tuple(f"{f.replace('_', ' ')} {'not stated' if v is None else v}"
+                           for f, v in comparison_key(result)[3:] if f != "regions")
+            regions = f"{region_source(result).replace('_', ' ')} regions" if by_regions else None
+            groups.setdefault((result.dataset, result.split, regions, extras), []).append(result)
     out = []
     for (dataset, split, regions, extras), members in groups.items():
         by_sets: dict[tuple, list] = {}
         for entry in leaderboard_entries(members, task):
             by_sets.setdefault(tuple(r.split_set for r in entry.results), []).append(entry)
         for sets, entries in by_sets.items():
-            label = ", ".join([regions, *extras] + ([f"split sets {'+'.join(sets)}"] if len(by_sets) > 1 else []))
+            label = ", ".join([p for p in (regions, *extras) if p]
+                              + ([f"split sets {'+'.join(sets)}"] if len(by_sets) > 1 else [])) or "all results"
             out.append(((dataset, split, label), _rerank(entries, task)))
     return out
 
@@ -364,7 +383,7 @@ def _thesis_notes(table) -> str:
 
 
 def _downloads(table, root: Path, tables_dir: Path) -> str:
-    stem = tables_dir / (table.dataset or "") / table.spec.slug
+    stem = tables_dir / (table.dataset or "") / table.slug
     links = " · ".join(f'<a href="{_href(stem.with_suffix("." + s).relative_to(root))}">{s}</a>'
                        for s in ("md", "tex", "csv"))
     return f'<p class="muted">Download: {links}</p>'
@@ -374,7 +393,8 @@ def _table_html(table, root: Path, tables_dir: Path) -> str:
     from nyud.leaderboard.render import format_cell
 
     spec = table.spec
-    parts = [f'<h2 id="{_e(spec.slug)}-{_e(table.dataset)}">Table {_e(spec.id)}: {_e(spec.title)}</h2>',
+    group = f' <span class="muted">({_e(table.group_label)})</span>' if table.group else ""
+    parts = [f'<h2 id="{_e(table.slug)}-{_e(table.dataset)}">Table {_e(spec.id)}: {_e(spec.title)}{group}</h2>',
              f'<p class="muted">{_e(spec.caption)} Thesis section {_e(spec.section)}; ours measured on '
              f'{_e(table.dataset)}, split {_e(table.split)}.</p>']
     body = []
@@ -408,7 +428,7 @@ def _empty_table_html(table, root: Path, tables_dir: Path) -> str:
                       f"{_thesis_body(table)}</table></div>{_thesis_notes(table)}</details>")
         else:
             thesis = f'<p class="muted">{_e(table.thesis.printed_as)} of the thesis is a plot only.</p>'
-    return (f'<li id="{_e(spec.slug)}-{_e(table.dataset)}"><b>Table {_e(spec.id)}</b>: {_e(spec.title)} '
+    return (f'<li id="{_e(table.slug)}-{_e(table.dataset)}"><b>Table {_e(spec.id)}</b>: {_e(spec.title)} '
             f'<span class="muted">(section {_e(spec.section)}, task {_e(spec.task)})</span>; methods: '
             f"{methods}. {thesis}</li>")
 
@@ -422,7 +442,8 @@ def _metrics_rows(metrics: dict) -> str:
 def _method_page(method: str, results: Sequence, store, drawings: Sequence, root: Path) -> str:
     summary = "".join(
         f'<li><a href="#result-{r.id}">result {r.id}</a>: <a href="task-{_e(r.task)}.html">{_e(r.task)}</a> '
-        f"on {_e(r.dataset)}, {_e(r.split)} / {_e(r.split_set)}, regions {_e(region_source(r).replace('_', ' '))}, "
+        f"on {_e(r.dataset)}, {_e(r.split)} / {_e(r.split_set)}, "
+        f"{_regions_said(r)}"
         f"scored {_e(r.scored_at[:10])}</li>" for r in results)
     parts = [f"<p>{len(results)} recorded result(s) of <code>{_e(method)}</code>. Fractions are in per cent.</p>"
              f"<ul>{summary}</ul>"]
@@ -450,7 +471,9 @@ def _method_page(method: str, results: Sequence, store, drawings: Sequence, root
         structured = {k: v for k, v in result.metrics.items()
                       if k not in scalar and k != "boundary_band_error" and isinstance(v, list | dict)}
         for key, value in structured.items():
-            parts.append(f"<details><summary>{_e(metric_label(key))}</summary><pre>{_e(json.dumps(value))}</pre></details>")
+            shown, unit = (_percent_values(value), " (%)") if is_percent(key) else (value, "")
+            parts.append(f"<details><summary>{_e(metric_label(key))}{unit}</summary><pre>"
+                         f"{_e(json.dumps(shown, ensure_ascii=False))}</pre></details>")
         if per_image:
             keys = list(dict.fromkeys(k for values in per_image.values() for k in _flat_metrics(values)))
             rows = list(per_image.items())
@@ -474,6 +497,24 @@ def _method_page(method: str, results: Sequence, store, drawings: Sequence, root
     return "\n".join(parts)
 
 
+def _regions_said(result) -> str:
+    """``"regions ground truth, "`` for a task compared by region source, else nothing."""
+    from nyud.metrics.tasks import get_task
+
+    if result.task in TASKS and "regions" in get_task(result.task).comparable_fields:
+        return f"regions {_e(region_source(result).replace('_', ' '))}, "
+    return ""
+
+
+def _percent_values(value):
+    """A fraction curve or list in per cent, one decimal (``None`` stays)."""
+    if isinstance(value, dict):
+        return {k: _percent_values(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_percent_values(v) for v in value]
+    return round(value * 100, 1) if isinstance(value, int | float) and not isinstance(value, bool) else value
+
+
 def _skipped_html(skipped: Sequence[tuple[str, str]]) -> str:
     """Skipped plots, grouped by reason (one line per reason, the plots named)."""
     if not skipped:
@@ -495,8 +536,13 @@ def _best(entries: Sequence[Entry], task: str) -> Entry | None:
 
 # -- the site ----------------------------------------------------------------------------------
 def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
-               datasets_root: str | Path | None = None, submissions_root: str | Path | None = None) -> Path:
-    """Write the whole site (tables and plots included); returns the index page's path."""
+               datasets_root: str | Path | None = None, submissions_root: str | Path | None = None,
+               figure_8_4: str | Path | None = None) -> Path:
+    """Write the whole site (tables and plots included); returns the index page's path.
+
+    ``figure_8_4``: ``figure-8.4.json`` of ``nyud shapes-benchmark`` (or its folder), drawn as
+    the shape benchmark plot (thesis Figure 8.4, a plot only in the thesis).
+    """
     from nyud.leaderboard.plots import write_plots
     from nyud.leaderboard.tables import write_tables
 
@@ -514,7 +560,8 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         written.append(root / "static" / name)
     tables_report = write_tables(store, root / "tables", dataset=dataset, split=split)
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
-                               datasets_root=datasets_root, submissions_root=submissions_root)
+                               datasets_root=datasets_root, submissions_root=submissions_root,
+                               figure_8_4=figure_8_4)
     skipped_file = root / "plots" / "skipped.txt"  # what was not drawn, and why (one per line)
     write(skipped_file, "".join(f"skipped {name}: {why}\n" for name, why in plots_report.skipped))
     results = store.results(dataset=dataset, split=split)
@@ -548,14 +595,15 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         for (name_version, part, regions), entries in groups_by_task[task]:
             slug = re.sub(r"[^A-Za-z0-9]+", "-", f"{task}-{name_version}-{regions}")
             body.append(f"<h2>{_e(name_version)} <span class=\"muted\">split {_e(part)}, "
-                        f"{_e(regions.replace('_', ' '))} regions</span></h2>")
+                        f"{_e(regions)}</span></h2>")
             body.append(leaderboard_table(entries, task, table_id=f"leaderboard-{slug}"))
         related = [t for t in tables_report.tables if t.spec.task == task and not t.is_empty]
         if related:
             body.append("<p>Thesis tables of this task (with the numbers reported in the thesis): "
-                        + ", ".join(f'<a href="tables.html#{_e(t.spec.slug)}-{_e(t.dataset)}">Table {_e(t.spec.id)}</a>'
+                        + ", ".join(f'<a href="tables.html#{_e(t.slug)}-{_e(t.dataset)}">Table {_e(t.spec.id)}'
+                                    f'{" (" + _e(t.group_label) + ")" if t.group else ""}</a>'
                                     for t in related) + ".</p>")
-        prefixes = TASK_PLOTS.get(task, (task,))
+        prefixes = task_plots(task)
         figures = [p for p in plots_report.plots
                    if not p.method and p.name.split("/", 1)[-1].startswith(prefixes)]
         if figures:
@@ -611,14 +659,14 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
                 number = _fmt(primary, best.metrics[primary]) if best else "—"
                 who = (f'<a href="{method_slug(best.method)}">{_e(best.method)}</a>' if best else "—")
                 rows.append(f'<tr><td><a href="task-{task}.html">{_e(task)}</a></td><td>{_e(name_version)}</td>'
-                            f"<td>{_e(regions.replace('_', ' '))}</td><td>{who}</td>"
+                            f"<td>{_e(regions)}</td><td>{who}</td>"
                             f'<td class="num">{number}</td><td>{_e(metric_label(primary))}'
                             f'{" (%)" if is_percent(primary) else ""}, {"higher" if higher else "lower"} is better</td>'
                             f'<td class="num">{count}</td><td class="num">{len(entries)}</td></tr>')
         body.append("<h2>Best per task</h2>"
                     '<div class="scroll"><table class="sortable" id="best"><thead><tr>'
                     '<th data-type="text">task</th><th data-type="text">dataset version</th>'
-                    '<th data-type="text">regions</th><th data-type="text">best method</th>'
+                    '<th data-type="text">compared within</th><th data-type="text">best method</th>'
                     '<th data-type="number">headline</th><th data-type="text">headline metric</th>'
                     '<th data-type="number">results</th><th data-type="number">methods</th>'
                     f'</tr></thead><tbody>{"".join(rows)}</tbody></table></div>')

@@ -66,7 +66,8 @@ class CoverageSettings:
 
 
 def gt_region_ids(labels: np.ndarray, instances: np.ndarray) -> np.ndarray:
-    """One int64 id per ``(label, instance)`` pair, 0 for unlabelled, in NYU order.
+    """One id per ``(label, instance)`` pair, 0 for unlabelled, in NYU order (uint16 when every
+    id fits 16 bits, as for NYU's 894 names, else int64).
 
     ``id = label * (max_instance + 1) + instance``: ids sort like the pairs (label, then
     instance) as NYU's ``get_instance_masks`` does, without the O(N log N) ``unique`` of
@@ -78,6 +79,13 @@ def gt_region_ids(labels: np.ndarray, instances: np.ndarray) -> np.ndarray:
         raise ValidationError("labels and instances differ in shape", field="instances",
                               expected=labels.shape, got=instances.shape)
     base = int(instances.max()) + 1 if instances.size else 1
+    top = int(labels.max()) if labels.size else 0
+    if (labels.dtype.kind == "u" and instances.dtype.kind == "u" and labels.dtype.itemsize <= 2
+            and instances.dtype.itemsize <= 2 and (top + 1) * base <= 65536):
+        # the ids fit 16 bits: uint16 (exact), so the joint histogram counts 16-bit codes
+        ids = np.multiply(labels, np.uint16(base), dtype=np.uint16)
+        ids += instances
+        return ids
     ids = labels.astype(np.int64)
     ids *= base
     ids += instances
@@ -306,7 +314,14 @@ def purity(prediction: np.ndarray, target: np.ndarray, *, target_void: int | Non
         Whether pixels of ``r_s`` over ground-truth ``target_void`` count in ``|r_s|``
         (default True, the literal formula: unlabelled area lowers purity).
     """
-    hist = joint_histogram(prediction, target)
+    return purity_from_histogram(joint_histogram(prediction, target), target_void=target_void,
+                                 prediction_void=prediction_void, count_unlabelled=count_unlabelled)
+
+
+def purity_from_histogram(hist: JointHistogram, *, target_void: int | None = 0,
+                          prediction_void: int | None = 0, count_unlabelled: bool = True) -> PurityResult:
+    """:func:`purity` from the joint histogram of (prediction, target) (rows: proposed regions);
+    ``JointHistogram(h.counts.T, h.b_ids, h.a_ids)`` turns a (target, prediction) one around."""
     counts, ids, gt_ids = hist.counts, hist.a_ids, hist.b_ids
     if prediction_void is not None:
         keep = ids != prediction_void
@@ -338,10 +353,14 @@ class PurityAccumulator:
 
     def update(self, prediction: np.ndarray, target: np.ndarray) -> PurityResult:
         result = purity(prediction, target, **self.options)
+        self.add(result)
+        return result
+
+    def add(self, result: PurityResult) -> None:
+        """Add an image's precomputed :class:`PurityResult`."""
         self.inside += int(np.round(result.purity * result.sizes).sum())
         self.pixels += int(result.sizes.sum())
         self.purities.extend(result.purity.tolist())
-        return result
 
     def merge(self, other: PurityAccumulator) -> PurityAccumulator:
         if other.options != self.options:
