@@ -10,11 +10,12 @@
 set -euo pipefail
 # --no-page: stage 90 writes the page once the other stages have run. --skip: the method
 # families that have their own demo stage (support/structure 50, semantic 52, segmentation 54,
-# instances 56, completion and the Figure 8.4 shape benchmark 48, ...) run there, on reduced
-# protocols that fit the demo's budget and say so; here runs every other registered baseline.
+# instances 56, completion, extents and the Figure 8.4 shape benchmark 48, ...) run there, on
+# reduced protocols that fit the demo's budget and say so; here runs every other registered
+# baseline (none today: a new family without a demo stage of its own runs here).
 # `nyud reproduce --preset benchmark` runs them all (and the 80/80 shape benchmark).
 SKIP=('support-*' 'structure-*' 'semantic-*' 'proposals-*' 'instance-*' 'region-features-*' 'completion-*'
-      'extent-ccrf-*' 'shapes-benchmark')
+      'extent-*' 'shapes-benchmark')
 set +o pipefail
 "$NYUD" --quiet reproduce --preset demo -o "$DEMO" --workers 2 --no-page \
     --skip "${SKIP[@]}" 2>&1 | tee "$DEMO/reproduce.log" \

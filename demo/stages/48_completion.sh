@@ -4,7 +4,8 @@
 #      small parameter grids (nyud shapes-benchmark --protocol demo): graph cut 4/8, patch
 #      in-painting and the CCRF, each tuned on the training shapes only;
 #   2. single-frame scene completion (Table 8.1's task, the `completion` task) and the
-#      CCRF-extended support extents (a new row of the `extent` task) on ONE labelled frame of
+#      CCRF-extended support extents (a new row of the `extent` task, beside the visible-planes
+#      reference extent-visible-planes, moved here from stage 10) on ONE labelled frame of
 #      each of three scenes only (one scene trains the plane classifier, two are tested), with
 #      their completion truth;
 #   3. whole-scene fusion (section 8.1) of ONE scene's depth sweep (every 2nd frame, 4 cm voxels)
@@ -45,7 +46,7 @@ JSON
     --version 1.0.0 --splits "$SUB/split.json" --extents "$DEMO/synth/extents" \
     --completion "$DEMO/synth/completion" | tee "$DEMO/build-completion.txt"
 
-for method in completion-visible completion-support-extrusion completion-ccrf extent-ccrf-planes; do
+for method in completion-visible completion-support-extrusion completion-ccrf extent-visible-planes extent-ccrf-planes; do
     "$NYUD" --quiet baseline fit "$method" --dataset completion-demo@1.0.0 -o "$DEMO/models/$method.zip"
     "$NYUD" --quiet baseline predict "$method" --model "$DEMO/models/$method.zip" \
         --dataset completion-demo@1.0.0 --split test -o "$DEMO/submissions/$method"
@@ -71,5 +72,5 @@ first_scene=$(echo "$scenes" | head -n 1)
 {
   echo "completion: $DEMO/fusion/$first_scene/ (nyud fuse: mesh.ply, augmented.ply, report.json; open the .ply files in any mesh viewer)"
   echo "completion: $RESULTS/figure-8.4/ (Figure 8.4 shape benchmark, reduced demo protocol)"
-  echo "completion: $RESULTS/completion-*.json, $RESULTS/extent-ccrf-planes.json (3 scenes; completion-demo@1.0.0)"
+  echo "completion: $RESULTS/completion-*.json, $RESULTS/extent-{visible,ccrf}-planes.json (3 scenes; completion-demo@1.0.0)"
 } >> "$DEMO/OUTPUTS.txt"
