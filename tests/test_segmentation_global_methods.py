@@ -87,3 +87,26 @@ def test_seg_plus_gt_trees_train_on_both_tree_kinds_and_gtseg_reads_the_truth():
     # toy scenes are easy, and the biased tree contains the ground-truth regions themselves
     assert coverage_scores(pred.labels.astype(np.int64), truth).weighted > 0.8
     assert coverage_scores(biased.labels.astype(np.int64), truth).weighted > 0.8
+
+
+def test_table_53_rows_are_recorded_and_appear_in_the_leaderboard_table(tmp_path):
+    from nyud.baselines.segmentation.region_features_table import ROWS, table_results
+    from nyud.leaderboard.records import record_results
+    from nyud.leaderboard.store import ResultsStore
+    from nyud.leaderboard.tables import TABLES, compute_tables
+
+    rows = {method: {"title": title, "region_accuracy": 0.5 + k / 100, "region_class_accuracy": 0.25,
+                     "C": 1.0} for k, (title, method, _, _) in enumerate(ROWS)}
+    report = {"rows": rows, "frames": 9, "regions": 30, "regions_per_part": [10, 10, 10], "cnn": {},
+              "scale": 0.5, "seed": 0}
+    dataset = {"name": "synthetic", "version": "1.0.0", "content_hash": "ab" * 32}
+    results = table_results(report, dataset, reduced="a test")
+    assert {r["task"] for r in results} == {"region-classes"} and len(results) == len(ROWS)
+    assert all(r["provenance"] == "reported" and r["counts"] == {"regions": 10} for r in results)
+    db = tmp_path / "lb.sqlite"
+    assert len(record_results(results, db=db, check_dataset=False)) == len(ROWS)
+    with ResultsStore(db) as store:
+        table = next(t for t in compute_tables(store, specs=[s for s in TABLES if s.id == "5.3"]))
+    values = {row.methods[0]: [c.mean for c in row.cells] for row in table.rows}
+    for k, (_, method, _, _) in enumerate(ROWS):  # per cent, as the table shows them
+        assert values[method] == pytest.approx([50 + k, 25.0])

@@ -17,6 +17,8 @@ section 5.9.3 flips and scales) — **not the thesis's ImageNet-pretrained netwo
 ONNX model is given (``--cnn-model``), which is then used as is.
 
 Run: ``python -m nyud.baselines.segmentation.region_features_table NAME@VERSION -o table.md``
+(``--record`` also stores one result per row in the leaderboard's results store, task
+``region-classes``, provenance "reported": :func:`table_results`).
 """
 
 from __future__ import annotations
@@ -190,6 +192,29 @@ def markdown(report: dict, *, reduced: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def table_results(report: dict, dataset, *, reduced: str = "") -> list[dict]:
+    """One ``nyud.result/1`` record per row (task ``region-classes``, split set ``thirds``) for
+    :func:`nyud.leaderboard.records.record_results`: Table 5.3 in the leaderboard."""
+    from nyud.leaderboard.records import reported_result
+
+    test_regions = int(report["regions_per_part"][2])
+    cnn = ("the user's ONNX model" if isinstance(report["cnn"], str) else
+           "small CNN trained from scratch (not the thesis's ImageNet-pretrained network)")
+    out = []
+    for method, row in report["rows"].items():
+        config = {"protocol": f"reduced: {reduced}" if reduced else "full", "C": row["C"],
+                  "scale": report["scale"], "seed": report["seed"], "frames": report["frames"],
+                  "split": "one random split of the annotated frames in thirds (train/val/test)",
+                  "window_cnn": cnn}
+        out.append(reported_result(
+            task="region-classes", method=method, dataset=dataset, split="test", split_set="thirds",
+            metrics={"region_accuracy": row["region_accuracy"],
+                     "region_class_accuracy": row["region_class_accuracy"]},
+            counts={"regions": test_regions}, fields={"class_set": "inst20", "class_names": list(INST20)},
+            config=config))
+    return out
+
+
 def main(argv=None) -> int:
     from nyud.baselines.data import open_split
     from nyud.errors import UserError
@@ -204,6 +229,9 @@ def main(argv=None) -> int:
     parser.add_argument("--cnn-model", default="")
     parser.add_argument("--cnn-epochs", type=int, default=8)
     parser.add_argument("--reduced", default="", help="say what the reduced protocol changes")
+    parser.add_argument("--record", action="store_true",
+                        help="store the rows in the results store (task region-classes)")
+    parser.add_argument("--db", default=None, help="results store (default: the leaderboard's)")
     args = parser.parse_args(argv)
     try:
         import os
@@ -212,21 +240,31 @@ def main(argv=None) -> int:
 
         ref = parse_dataset_ref(args.dataset)
         root = args.store or os.environ.get("NYUD_HOME", "datasets")
-        samples, camera = [], None
+        samples, camera, info = [], None, None
         for split in ("train", "test"):
             part = open_split(root, ref.name, ref.version, split=split)
-            camera = part.camera
+            camera, info = part.camera, part.info
             samples += [s for s in part if s.annotation is not None]
         if args.max_frames:
             samples = samples[: args.max_frames]
         report = run(samples, camera, scale=args.scale, cnn_model=args.cnn_model,
                      cnn_epochs=args.cnn_epochs)
+        results = table_results(report, info, reduced=args.reduced)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
     atomic_write_text(args.output, markdown(report, reduced=args.reduced))
     atomic_write_text(str(args.output) + ".json", json.dumps(report, indent=1, default=float) + "\n")
     print(markdown(report, reduced=args.reduced))
+    if args.record:
+        from nyud.leaderboard.records import record_results
+
+        try:
+            ids = record_results(results, db=args.db, datasets=root)
+        except UserError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        print(f"recorded {len(ids)} Table 5.3 rows (task region-classes)", file=sys.stderr)
     return 0
 
 

@@ -1,22 +1,26 @@
 #!/usr/bin/env bash
 # Stage 55 (global tree cutting, thesis chapter 5.5-5.9): Tables 5.4/5.5 methods and Table 5.3
-# on synthetic@1.0.0. REDUCED PROTOCOL (about 2 minutes): frames at half resolution, 4 training
-# frames, UCM levels 0.2/0.4/0.6/0.8, 6 BCFW passes, slack weight from {1, 10} on validation,
-# 3 CNN epochs; the full protocol is `nyud reproduce --preset benchmark` (defaults of the
-# methods' configs). The window CNN is a small network trained from scratch on CPU, NOT the
-# thesis's ImageNet-pretrained network.
+# on synthetic@1.0.0. REDUCED PROTOCOL (about 2 minutes on 2 cores): frames at half resolution,
+# 4 training frames, UCM levels 0.2/0.4/0.6/0.8, 5 BCFW passes, slack weight from {1, 10} on
+# validation, 3 CNN epochs; Table 5.3 on 12 annotated frames. Two jobs run at a time (one per
+# core). The full protocol is `nyud reproduce --preset benchmark` (defaults of the methods'
+# configs). The window CNN is a small network trained from scratch on CPU, NOT the thesis's
+# ImageNet-pretrained network.
 set -euo pipefail
 DATASET="${BASELINE_DATASET:-synthetic@1.0.0}"
 MODELS="$DEMO/models"
 SUBS="$DEMO/submissions"
 RESULTS="$DEMO/results"
-mkdir -p "$MODELS" "$SUBS" "$RESULTS"
-REDUCED="work_scale=0.5 max_train_frames=4 ucm_thresholds=0.2,0.4,0.6,0.8 max_passes=6 slack_weights=1,10 cnn_epochs=3 boundary_rounds=20 boundary_pixels=2000"
+LOGS="$DEMO/logs/55"
+mkdir -p "$MODELS" "$SUBS" "$RESULTS" "$LOGS"
+REDUCED="work_scale=0.5 max_train_frames=4 ucm_thresholds=0.2,0.4,0.6,0.8 max_passes=5 slack_weights=1,10 cnn_epochs=3 boundary_rounds=20 boundary_pixels=2000"
 SETS=""
 for kv in $REDUCED; do SETS="$SETS --set $kv"; done
-METHODS="${GLOBAL_CUT_METHODS:-instance-global-seg-sift instance-global-seg-cnn instance-global-seg-cnn-hamming}"
-echo "global tree cut: REDUCED protocol ($REDUCED); the CNN is trained from scratch, not pretrained"
-for method in $METHODS; do
+METHODS="${GLOBAL_CUT_METHODS:-instance-global-seg-cnn instance-global-seg-cnn-hamming instance-global-seg-sift}"
+echo "global tree cut: REDUCED protocol ($REDUCED; Table 5.3: half resolution, 12 annotated frames, 3 CNN epochs); the CNN is trained from scratch, not pretrained"
+
+run_method() {  # fit -> predict -> score, then one summary line
+    local method=$1
     $NYUD --quiet baseline fit "$method" --dataset "$DATASET" --split-set default $SETS \
         -o "$MODELS/$method.zip"
     $NYUD --quiet baseline predict "$method" --model "$MODELS/$method.zip" --dataset "$DATASET" \
@@ -32,11 +36,32 @@ print(f"  {json.load(open(sys.argv[1]))['method']}: weighted coverage {100 * r['
       f"semantic class accuracy {100 * r.get('class_accuracy', float('nan')):.1f}; inference median "
       f"{secs[len(secs) // 2]:.3f} s over {len(secs)} test frames (reduced protocol)")
 PY
+}
+
+run_table53() {
+    $PY -m nyud.baselines.segmentation.region_features_table "$DATASET" -o "$RESULTS/table-5.3.md" \
+        --scale 0.5 --cnn-epochs 3 --max-frames 12 --record --db "$DEMO/leaderboard.sqlite" \
+        --reduced "half-resolution frames, 12 annotated frames, 3 CNN epochs, one random split in thirds"
+    echo "  Table 5.3 (reduced protocol): $RESULTS/table-5.3.md"
+}
+
+# two jobs at a time; each job's output is printed when it ends, a failing job fails the stage
+JOBS=()
+for method in $METHODS; do JOBS+=("run_method $method"); done
+JOBS+=("run_table53")
+for ((k = 0; k < ${#JOBS[@]}; k += 2)); do
+    pids=()
+    for job in "${JOBS[@]:k:2}"; do
+        log="$LOGS/$(echo "$job" | tr ' ' '_').log"
+        ( $job ) > "$log" 2>&1 &
+        pids+=("$!:$log")
+    done
+    for entry in "${pids[@]}"; do
+        pid=${entry%%:*}; log=${entry#*:}
+        if wait "$pid"; then cat "$log"; else cat "$log" >&2; echo "stage 55: job failed ($log)" >&2; exit 1; fi
+    done
 done
-$PY -m nyud.baselines.segmentation.region_features_table "$DATASET" -o "$RESULTS/table-5.3.md" \
-    --scale 0.5 --cnn-epochs 3 --max-frames 18 \
-    --reduced "half-resolution frames, 18 annotated frames, 3 CNN epochs, one random split in thirds"
 {
   echo "global tree cut: $RESULTS/instance-global-*.json (Tables 5.4/5.5 rows, recorded in $DEMO/leaderboard.sqlite; reduced protocol)"
-  echo "global tree cut: $RESULTS/table-5.3.md (Table 5.3 on ground-truth regions; reduced protocol)"
+  echo "global tree cut: $RESULTS/table-5.3.md (Table 5.3 on ground-truth regions, recorded in $DEMO/leaderboard.sqlite; reduced protocol)"
 } >> "$DEMO/OUTPUTS.txt"
