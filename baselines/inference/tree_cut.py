@@ -23,8 +23,10 @@ tested against brute force over cuts × classes.
 Solvers (:data:`SOLVERS`): ``"highs"``, ``"cp-sat"`` and ``"scip"`` solve the shared cut program
 of :mod:`nyud.metrics.cut_program` (the CUB's formulation; HiGHS and SCIP get its rows as sparse
 arrays, built without per-term Python objects); ``"dp"`` is the A.3 tree DP (no pairwise or
-coverage terms); ``"auto"`` picks the DP when it applies, else HiGHS (the fastest exact solver
-here on trees of 200-2,000 regions with pairwise terms: figures in docs/global-tree-cut.md).
+coverage terms); ``"auto"`` picks the DP when it applies, else CP-SAT for inference with
+pairwise terms and HiGHS with a coverage loss (the faster exact solver of each in
+bench/bench_tree_cut.py on learned potentials, trees of 200-2,000 regions; docs/global-tree-cut.md).
+Before any ILP, :func:`dominated_regions` fixes the regions no optimum selects.
 
 Appendix A.3. Each node takes one of three states: 0 (neither it nor an ancestor is selected),
 1 (an ancestor is selected), 2 (selected). The transition table A.1 allows child 0 under parent
@@ -356,8 +358,8 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     t0 = time.perf_counter()
     simple = problem.loss is None and not np.any(problem.pair_score)
-    if solver == "auto":
-        solver = "dp" if simple else "highs"
+    if solver == "auto":  # measured in bench/bench_tree_cut.py (docs/global-tree-cut.md)
+        solver = "dp" if simple else ("cp-sat" if problem.loss is None else "highs")
     if solver == "dp" and not simple:
         raise ValueError("the A.3 DP solves only problems without pairwise and loss terms")
     s, best_class = problem.selected_score()

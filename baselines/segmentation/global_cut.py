@@ -96,7 +96,7 @@ class TreeCutModel:
     d_reg: int
     d_sem: int
     d_pair: int
-    solver: str = "highs"
+    solver: str = "auto"
     time_limit: float | None = None
 
     @property

@@ -26,7 +26,7 @@ Losses: ``coverage`` — the surrogate coverage loss (eq. 5.22); ``hamming`` —
 disagreements with ``z`` (Table 5.5). SEG + GT trees: coverage loss on the SEG trees, Hamming
 loss on the GT trees (section 5.9.4).
 
-Prediction: the A.3 DP without pairwise terms, else the ILP (HiGHS); the instance map numbers
+Prediction: the A.3 DP without pairwise terms, else the ILP (CP-SAT); the instance map numbers
 the selected regions 1..n, and each region's inst20 class is its predicted class.
 """
 
