@@ -9,13 +9,14 @@ Two kinds of trees of ~200 and ~2,000 regions, 20 classes:
 - ``learned``: real trees and potentials, when ``bench/data/tree_cut_cases.npz`` is present
   (``bench/make_tree_cut_cases.py`` writes it from trained models; see its docstring).
 
-Per case, in the same run:
+Per case, in the same run (``solve_tree_cut(solver="auto")`` is ours: the exact reduction of
+``dominated_regions``, then CP-SAT for inference and HiGHS for loss-augmented inference):
 
-1. test-time inference with pairwise terms (eqs. 5.7-5.12): HiGHS on the class-reduced program
-   built from sparse arrays (ours, target median <= 0.5 s), beside CP-SAT on the same program
-   (the previous default, built term by term);
-2. loss-augmented inference with the coverage loss (eqs. 5.17-5.21): HiGHS (target median
-   <= 2 s) beside CP-SAT;
+1. test-time inference with pairwise terms (eqs. 5.7-5.12): ours (target median <= 0.5 s),
+   beside HiGHS on the same reduced program and the obvious implementation, CP-SAT on the whole
+   program built term by term (the previous default);
+2. loss-augmented inference with the coverage loss (eqs. 5.17-5.21): ours (target median
+   <= 2 s) beside CP-SAT on the reduced program and CP-SAT on the whole one;
 3. without pairwise terms: the A.3 DP (target <= 10 ms) beside HiGHS on the same problem.
 
 Times are process CPU seconds (``time.process_time``: the machine is shared) and every solve is
@@ -155,14 +156,19 @@ def test_inference_with_pairwise_terms(benchmark, tree_case):
     name, problem, _ = tree_case
     _warm_up()
     paths = tree_paths(problem.parent)
-    ours = benchmark.pedantic(lambda: solve_tree_cut(problem, solver="highs", paths=paths,
+    ours = benchmark.pedantic(lambda: solve_tree_cut(problem, solver="auto", paths=paths,
                                                      time_limit=LIMIT), rounds=TRIALS, iterations=1)
     med = benchmark.stats.stats.median
-    cp, c = cpu_timed(lambda: solve_tree_cut(problem, solver="cp-sat", paths=paths, time_limit=LIMIT), 1)
-    if c.status == ours.status == "optimal":
-        assert ours.energy == pytest.approx(c.energy, abs=1e-6)
-    print(f"\n[tree cut {name}, R={problem.num_nodes}, E={len(problem.edges)}] inference: HiGHS median "
-          f"{med:.3f} CPU s ({ours.status}); CP-SAT {cp:.3f} CPU s ({c.status}); target <= 0.5 s")
+    other, o = cpu_timed(lambda: solve_tree_cut(problem, solver="highs", paths=paths, time_limit=LIMIT), 1)
+    plain, c = cpu_timed(lambda: solve_tree_cut(problem, solver="cp-sat", reduce_regions=False, paths=paths,
+                                                time_limit=LIMIT), 1)
+    for r in (o, c):
+        if r.status == ours.status == "optimal":
+            assert ours.energy == pytest.approx(r.energy, abs=1e-6)
+    print(f"\n[tree cut {name}, R={problem.num_nodes}, E={len(problem.edges)}] inference: ours "
+          f"({ours.info['solver']}, {ours.info['fixed_off']} regions fixed) median {med:.3f} CPU s "
+          f"({ours.status}); HiGHS {other:.3f} CPU s ({o.status}); unreduced CP-SAT {plain:.3f} CPU s "
+          f"({c.status}); target <= 0.5 s")
 
 
 @pytest.mark.benchmark(timer=time.process_time)
@@ -173,15 +179,19 @@ def test_loss_augmented_inference(benchmark, tree_case):
     _warm_up()
     aug = replace(problem, loss=loss)
     paths = tree_paths(problem.parent)
-    ours = benchmark.pedantic(lambda: solve_tree_cut(aug, solver="highs", paths=paths, time_limit=LIMIT),
+    ours = benchmark.pedantic(lambda: solve_tree_cut(aug, solver="auto", paths=paths, time_limit=LIMIT),
                               rounds=TRIALS, iterations=1)
     med = benchmark.stats.stats.median
-    cp, c = cpu_timed(lambda: solve_tree_cut(aug, solver="cp-sat", paths=paths, time_limit=LIMIT), 1)
-    if c.status == ours.status == "optimal":
-        assert ours.energy == pytest.approx(c.energy, abs=1e-6)
+    other, o = cpu_timed(lambda: solve_tree_cut(aug, solver="cp-sat", paths=paths, time_limit=LIMIT), 1)
+    plain, c = cpu_timed(lambda: solve_tree_cut(aug, solver="cp-sat", reduce_regions=False, paths=paths,
+                                                time_limit=LIMIT), 1)
+    for r in (o, c):
+        if r.status == ours.status == "optimal":
+            assert ours.energy == pytest.approx(r.energy, abs=1e-6)
     print(f"\n[tree cut {name}, R={problem.num_nodes}, G={len(loss.candidates)}, "
-          f"o-vars={sum(len(c) for c in loss.candidates)}] loss-augmented: HiGHS median {med:.3f} CPU s "
-          f"({ours.status}); CP-SAT {cp:.3f} CPU s ({c.status}); target <= 2 s")
+          f"o-vars={sum(len(c) for c in loss.candidates)}] loss-augmented: ours ({ours.info['solver']}, "
+          f"{ours.info['fixed_off']} regions fixed) median {med:.3f} CPU s ({ours.status}); CP-SAT "
+          f"{other:.3f} CPU s ({o.status}); unreduced CP-SAT {plain:.3f} CPU s ({c.status}); target <= 2 s")
 
 
 @pytest.mark.benchmark(timer=time.process_time)
