@@ -91,7 +91,8 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
         store_root = os.environ.get("NYUD_HOME", "datasets")
     train = _subset(open_split(store_root, ref.name, ref.version, "train", split_set), train_frames)
     test = _subset(open_split(store_root, ref.name, ref.version, "test", split_set), test_frames)
-    reduced = train_frames is not None or test_frames is not None or tuple(feature_sets) != ("rgb", "depth", "rgbd")
+    reduced = (train_frames is not None or test_frames is not None
+               or set(feature_sets) != {"rgb", "depth", "rgbd"})
     report: dict = {"dataset": dataset, "split_set": split_set, "train_frames": len(train.frame_ids),
                     "test_frames": len(test.frame_ids), "protocol": "reduced" if reduced else "full",
                     "config": {k: getattr(config, k) for k in config.__dataclass_fields__}, "feature_sets": {}}
@@ -185,9 +186,10 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
                 write_submission(submissions / name, model, predicted, preds[name])
             summary["submissions"] = sorted(methods)
         print(f"chapter5: {fs} done in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "chapter5.json").write_text(json.dumps(report, indent=1) + "\n")
-    (out / "chapter5.md").write_text(markdown(report))
+        # written after every feature set, so a long run leaves its finished part behind
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "chapter5.json").write_text(json.dumps(report, indent=1) + "\n")
+        (out / "chapter5.md").write_text(markdown(report))
     return report
 
 
@@ -198,7 +200,8 @@ def _pct(x) -> str:
 def markdown(report: dict) -> str:
     fs = report["feature_sets"]
     lines = [f"# Chapter 5 segmentation trees on {report['dataset']} ({report['protocol']} protocol: "
-             f"{report['train_frames']} train / {report['test_frames']} test frames)", ""]
+             f"{report['train_frames']} train / {report['test_frames']} test frames; feature sets done: "
+             f"{', '.join(fs)})", ""]
     lines += ["## Learned boundaries (test split, 2-px tolerance match, ODS)", "",
               "| cue set | precision | recall | F | threshold |", "|---|---|---|---|---|"]
     for name, s in fs.items():
