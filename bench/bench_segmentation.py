@@ -27,15 +27,13 @@ import time
 
 import numpy as np
 import pytest
-from threadpoolctl import threadpool_limits
-
 from nyud.baselines.features.region_pairs import LeafSums
 from nyud.baselines.hierarchy.adjacency import region_adjacency, relabel_sequential
 from nyud.baselines.hierarchy.greedy import tree_of_groups
 from nyud.baselines.hierarchy.merge import greedy_merge, naive_greedy_merge
 from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_tree
 from nyud.baselines.interface import Sample, TrainingSet
-from nyud.baselines.segmentation.methods import GreedyRGBDTree, SegmentationConfig
+from nyud.baselines.segmentation.methods import GreedyRGBDTree, SegmentationConfig, one_thread
 from nyud.baselines.segmentation.pipeline import frame_arrays, frame_inputs
 from nyud.baselines.toyscenes import VOCABULARY, random_scene, render
 from nyud.metrics.cub import coverage_upper_bound
@@ -46,7 +44,7 @@ UCM_LEVELS = (0.02, 0.04, 0.08, 0.12, 0.2, 0.3)
 
 @pytest.fixture(autouse=True)
 def one_thread():
-    with threadpool_limits(1):
+    with one_thread():
         yield
 
 
@@ -75,7 +73,7 @@ def trained():
         frame, ann, intr = render(random_scene(rng), width=320, height=240, seed=i, noise=0.001, names=VOCABULARY,
                                   frame_id=f"toy_{i:04d}/d-{i}.0-0")
         samples.append(Sample(frame, ann))
-    with threadpool_limits(1):
+    with one_thread():
         model = GreedyRGBDTree(SegmentationConfig()).train(TrainingSet.from_samples(samples, intr))
     frame, ann, intr640 = render(random_scene(rng), width=640, height=480, seed=7, noise=0.001, names=VOCABULARY,
                                  frame_id="toy_0100/d-100.0-0")
@@ -212,9 +210,13 @@ def cub_trees(trained, stage1_graph):
     explorer = hg.HorizontalCutExplorer(hierarchy.tree, hierarchy.altitudes)
     trees = {}
     for target in (200, 800, 2000):
-        counts = [target // 2 ** k for k in range(1, 12) if target // 2 ** k >= 2]
-        thresholds = sorted({float(explorer.horizontal_cut_from_num_regions(c).altitude()) for c in counts})
-        trees[target], _ = ucm_tree(inputs.data.prob, thresholds=tuple(thresholds), hierarchy=hierarchy)
+        candidates = []
+        for scale in (0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0):  # nested duplicates are dropped: aim higher
+            top = int(scale * target / 2)
+            counts = [top // 2 ** k for k in range(12) if top // 2 ** k >= 2]
+            thresholds = sorted({float(explorer.horizontal_cut_from_num_regions(c).altitude()) for c in counts})
+            candidates.append(ucm_tree(inputs.data.prob, thresholds=tuple(thresholds), hierarchy=hierarchy)[0])
+        trees[target] = min(candidates, key=lambda t: abs(t.num_nodes - target))
     return trees, truth
 
 

@@ -30,6 +30,7 @@ from nyud.baselines.segmentation.methods import (
     SegmentationConfig,
     UCMTree,
     learn_ucm_thresholds,
+    one_thread,
     trained_methods,
     tree_prediction,
     ucm_prediction,
@@ -50,8 +51,6 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     import os
 
-    from threadpoolctl import threadpool_limits
-
     from nyud.baselines.data import open_split
     from nyud.cli.common import parse_dataset_ref
 
@@ -63,7 +62,7 @@ def main(argv=None) -> int:
         train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[:args.train_frames])
     config = dataclasses.replace(SegmentationConfig(), workers=args.workers)
     t0, c0 = time.perf_counter(), time.process_time()
-    with threadpool_limits(1):
+    with one_thread():
         # one training for the three methods: boundary classifier, greedy stages, UCM levels
         arrays = split_arrays(train, cue_set="rgbd", geometry=config.geometry(), workers=config.workers,
                               annotated_only=True)

@@ -46,6 +46,7 @@ from nyud.baselines.segmentation.methods import (
     SegmentationConfig,
     UCMTree,
     learn_ucm_thresholds,
+    one_thread,
     trained_methods,
     tree_prediction,
 )
@@ -275,9 +276,7 @@ def main(argv=None) -> int:
     from nyud.baselines.interface import parse_config
 
     config = parse_config(SegmentationConfig, args.overrides)
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(1):
+    with one_thread():
         report = run(args.dataset, args.output, config=config, split_set=args.split_set,
                      train_frames=args.train_frames, test_frames=args.test_frames,
                      feature_sets=tuple(s for s in args.feature_sets.split(",") if s), root=args.root,

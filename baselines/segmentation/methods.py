@@ -68,17 +68,25 @@ from nyud.baselines.segmentation.pipeline import (
 from nyud.errors import UserError, ValidationError
 
 
+def one_thread():
+    """``threadpool_limits(1)`` with scikit-learn's OpenMP runtime loaded first: threadpoolctl only
+    limits the libraries already loaded, so a first ``import sklearn.ensemble`` inside the block
+    would leave histogram boosting on a thread per core."""
+    import sklearn.ensemble  # noqa: F401 - loads the OpenMP runtime before the limit is set
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(1)
+
+
 def single_threaded(method):
-    """Run ``method`` with BLAS/OpenMP pools limited to one thread: scikit-learn's histogram
-    boosting otherwise spins a thread per core, which costs 10-20x CPU time on a shared machine
-    and gains nothing when frames run in parallel."""
+    """Run ``method`` with BLAS/OpenMP pools limited to one thread (:func:`one_thread`):
+    scikit-learn's histogram boosting otherwise spins a thread per core, which costs 10-20x CPU
+    time on a shared machine and gains nothing when frames run in parallel."""
     import functools
 
     @functools.wraps(method)
     def wrapper(*args, **kwargs):
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(1):
+        with one_thread():
             return method(*args, **kwargs)
 
     return wrapper
