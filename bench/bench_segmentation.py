@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 import pytest
+
 from nyud.baselines.features.region_pairs import LeafSums
 from nyud.baselines.hierarchy.adjacency import region_adjacency, relabel_sequential
 from nyud.baselines.hierarchy.greedy import tree_of_groups
@@ -43,7 +44,7 @@ UCM_LEVELS = (0.02, 0.04, 0.08, 0.12, 0.2, 0.3)
 
 
 @pytest.fixture(autouse=True)
-def one_thread():
+def single_thread():
     with one_thread():
         yield
 
