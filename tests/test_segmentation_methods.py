@@ -181,7 +181,15 @@ def test_nyud_score_reads_our_tree_submissions(toy_store, tmp_path):
                  *common]) == 0
     assert main(["--quiet", "baseline", "predict", "proposals-gt-height1", "--model", str(model),
                  "--dataset", "toy@1.0.0", "-o", str(sub), *common]) == 0
-    assert main(["--quiet", "score", str(sub), *common, "-o", str(out)]) == 0
+    db = tmp_path / "leaderboard.sqlite"
+    assert main(["--quiet", "score", str(sub), *common, "-o", str(out), "--record", "--db", str(db)]) == 0
     result = json.loads(out.read_text())
     assert result["task"] == "tree"
     assert result["metrics"]["weighted_cub"] == pytest.approx(1.0)
+    # recorded on the leaderboard as a tree result (what Table 5.2 reads)
+    from nyud.leaderboard.store import ResultsStore
+
+    with ResultsStore(db, datasets=toy_store) as store:
+        rows = store.results(task="tree")
+    assert [r.method for r in rows] == ["proposals-gt-height1"]
+    assert rows[0].metrics["weighted_cub"] == pytest.approx(1.0)

@@ -234,7 +234,7 @@ class TreeTask(Task):
         acc.regions.append(tree.num_nodes)
         acc.leaves.append(int(tree.leaves.size))
         out = {"weighted_cub": _num(w.score), "unweighted_cub": _num(u.score),
-               "num_regions": tree.num_nodes, "cub_optimal": bool(w.optimal and u.optimal)}
+               "num_regions": tree.num_nodes, "cub_optimal": int(bool(w.optimal and u.optimal))}  # 0/1: results hold numbers
         if submitted.stage is not None and w.gt_ids.size:
             rows = []
             for s in np.unique(submitted.stage).tolist():
