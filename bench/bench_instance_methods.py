@@ -64,7 +64,7 @@ def test_two_stage_predict_640x480(benchmark, setup):
         two, ef = setup["two"], setup["ef"]
         pred, whole = _cpu(lambda: two.predict(setup["frame"], camera=setup["intr"]))
         _, stage2 = _cpu(two.predict_exemplar_frame, ef)
-        benchmark.pedantic(two.predict_exemplar_frame, args=(ef,), rounds=3, iterations=1)
+        benchmark.pedantic(two.predict_exemplar_frame, args=(ef,), rounds=2, iterations=1)
     print(f"\ntwo-stage 640x480: whole predict {whole:.2f} CPU s (target <= 2 s: "
           f"{'met' if whole <= 2 else 'NOT met'}), after the tree (cut + SLIC + features + expansion) "
           f"{stage2:.2f} CPU s; {pred.info['exemplars']} exemplars, {pred.info['sites']} superpixels, "
@@ -108,7 +108,7 @@ def test_joint_mplp_after_pruning_640x480(benchmark, setup):
         pb = _pruned_problem(setup)
         cfg = MPLPConfig(max_passes=setup["joint"].config.mplp_passes)
         res, cpu = _cpu(solve_mplp, pb, cfg)
-        benchmark.pedantic(solve_mplp, args=(pb, cfg), rounds=3, iterations=1)
+        benchmark.pedantic(solve_mplp, args=(pb, cfg), rounds=2, iterations=1)
         st = _State(pb)
         _, one_vec = _cpu(st.one_pass)
         st = _State(pb)

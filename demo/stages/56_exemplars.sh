@@ -36,7 +36,7 @@ thesis = {  # reported in the thesis (NYU Depth V2, Tables 6.3-6.5): weighted / 
     "instance-exemplar-joint-uap": "62.9 / 44.4"}
 print(f"Chapter 6 on the demo data: REDUCED protocol ({reduced}); synthetic scenes, not comparable with the thesis")
 print()
-print("| method | weighted cov. | unweighted cov. | purity | predict CPU s/frame (median) | reported in the thesis (NYU v2) |")
+print("| method | weighted cov. | unweighted cov. | purity | predict CPU s/frame, median (the first row pays for the frame's tree) | reported in the thesis (NYU v2) |")
 print("|---|---|---|---|---|---|")
 for m in methods:
     x = json.loads((r / f"{m}.json").read_text())["metrics"]
