@@ -124,7 +124,9 @@ def main(argv=None) -> int:
                                                           "pruning_coverage_after")})
         if any(n in PIXEL_METHODS for n in wanted):
             t0 = time.process_time()
-            pcfg = parse_config(m.TwoStageConfig, [*args.overrides, *args.pixel_overrides, f"workers={args.workers}"])
+            known = {f.name for f in dataclasses.fields(m.TwoStageConfig)}
+            shared = [kv for kv in args.overrides if kv.split("=", 1)[0] in known]  # no joint-only keys
+            pcfg = parse_config(m.TwoStageConfig, [*shared, *args.pixel_overrides, f"workers={args.workers}"])
             pix = m.ExemplarPixels(pcfg).train(train)
             report["pixel training CPU s"] = round(time.process_time() - t0, 1)
             report["pixel tau"] = pix.tau_
