@@ -2,12 +2,13 @@
 
 Each Appendix A subproblem's vectorised max-marginals beside the obvious implementation (the
 same max-marginals by re-solving the block once per variable and state), checked equal in the
-same run, then whole MPLP passes on a pruned problem of superpixel size (2,000 superpixels on a
+same run, then 20 whole MPLP passes on a pruned problem of superpixel size (2,000 superpixels on a
 50x40 grid, 199 tree exemplars, two surviving classes per exemplar, K = 10): target
 (issue 19) joint inference after pruning <= 5 s per image.
 
-Not measured here (not built yet): joint inference on 640x480 *pixels* (the dense ``(N, L)``
-belief table would need ~300k x 400 floats) and the two-stage model (<= 2 s target).
+Not measured: joint inference on 640x480 *pixels* (the dense ``(N, L)`` belief table would need
+~300k x 400 floats; the joint methods use SLIC superpixels). The two-stage model and MPLP on a
+real frame's pruned problem: ``bench/bench_instance_methods.py``.
 
 Run: ``.venv/bin/python -m pytest -q -s bench/bench_instance_mplp.py --benchmark-only``
 """
@@ -181,10 +182,15 @@ def superpixel_problem(rng, *, grid=(50, 40), block=(5, 4), classes=10, kept=2):
                                cardinality_score=np.tile(-0.1 * np.arange(6.0), (classes, 1)))
 
 
-def test_joint_mplp_superpixels_10_passes(benchmark):
+def test_joint_mplp_superpixels_20_passes(benchmark):
+    import time
+
     pb = superpixel_problem(np.random.default_rng(0))
-    res = benchmark.pedantic(solve_mplp, args=(pb, MPLPConfig(max_passes=10, tolerance=0.0)), rounds=1, iterations=1)
+    t0 = time.process_time()
+    res = benchmark.pedantic(solve_mplp, args=(pb, MPLPConfig(max_passes=20, tolerance=0.0)), rounds=1, iterations=1)
+    cpu = time.process_time() - t0
     print(f"\njoint MPLP: N={pb.pixel_score.shape[0]} M={pb.num_exemplars} L={pb.pixel_score.shape[1]} "
-          f"F={len(pb.edges)}: {res.iterations} passes, {res.seconds:.2f} s, dual {res.info['dual']:.2f}, "
+          f"F={len(pb.edges)}: {res.iterations} passes, {cpu:.2f} CPU s (target <= 5 s per image: "
+          f"{'met' if cpu <= 5 else 'NOT met'}), dual {res.info['dual']:.2f}, "
           f"score {res.info['score']:.2f}, gap {res.info['gap']:.2f}")
     assert np.all(np.diff(res.trace) <= 1e-6 * np.maximum(1, np.abs(np.array(res.trace[1:]))))
