@@ -451,8 +451,10 @@ class _State:
         self.delta_agree = [np.zeros((s.size, k + 1)) for s in self.support]  # q_1..q_K, β
         self.card_members = [np.flatnonzero(self.allowed_e[:, kk]) for kk in range(1, k1)]
         self.lam_card = [np.zeros((mem.size, 2)) for mem in self.card_members]
-        self.delta_pair = np.zeros((len(problem.edges), 2, nl))
+        # δ_{f i}, δ_{f j} of every edge f = (i, j), one contiguous (F, L) table per side
+        self.delta_pair = (np.zeros((len(problem.edges), nl)), np.zeros((len(problem.edges), nl)))
         self.matchings = edge_colouring(problem.edges, n)
+        self.pair_allowed = None  # the allowed states of each edge's ends (gathered once, by dual())
         self.levels = None
         self.bE = exs.copy()
         self.bP = pix.copy()
@@ -470,20 +472,23 @@ class _State:
         lam[:, 0], lam[:, 1] = new0, new1
 
     def _agree_inputs(self, mm: int):
+        """Inputs of agreement factor ``mm`` and the gathered beliefs of its support (one copy:
+        ``bsub`` has ``m``'s columns set to -inf, their values kept in ``own``)."""
         sup = self.support[mm]
         cols = self.lab_of[mm, 1:]
         valid = cols >= 0
+        cv = cols[valid]
         old = self.delta_agree[mm]
         gq = np.full((sup.size, self.k), NEG)
         bsub = self.bP[sup]
-        gq[:, valid] = bsub[:, cols[valid]] - old[:, :-1][:, valid]
-        other = bsub.copy()
-        other[:, cols[valid]] = NEG
-        gb = other.max(axis=1) - old[:, -1]
-        return sup, cols, valid, old, gq, gb
+        own = bsub[:, cv]
+        gq[:, valid] = own - old[:, :-1][:, valid]
+        bsub[:, cv] = NEG
+        gb = bsub.max(axis=1) - old[:, -1]
+        return sup, cols, valid, old, gq, gb, bsub, own
 
     def update_agree(self, mm: int) -> None:
-        sup, cols, valid, old, gq, gb = self._agree_inputs(mm)
+        sup, cols, valid, old, gq, gb, bsub, own = self._agree_inputs(mm)
         lam = self.lam_agree[mm]
         e = self.bE[mm] - lam
         mm_e, mm_q, mm_b = agreement_max_marginals(e, gq, gb)
@@ -495,9 +500,9 @@ class _State:
         self.bE[mm] += new_lam - lam
         self.lam_agree[mm] = new_lam
         db = new[:, -1] - old[:, -1]
-        upd = self.bP[sup] + db[:, None]
-        upd[:, cols[valid]] += (new[:, :-1] - old[:, :-1])[:, valid] - db[:, None]
-        self.bP[sup] = upd
+        bsub += db[:, None]            # every other label shifts by the β message's change
+        bsub[:, cols[valid]] = own + (new[:, :-1] - old[:, :-1])[:, valid]
+        self.bP[sup] = bsub
         self.delta_agree[mm] = new
 
     def update_card(self, kk: int) -> None:
@@ -522,9 +527,10 @@ class _State:
     def update_pairs(self, group: np.ndarray) -> None:
         ed = self.pb.edges[group]
         i, j = ed[:, 0], ed[:, 1]
-        old = self.delta_pair[group]
-        mi = self.bP[i] - old[:, 0]
-        mj = self.bP[j] - old[:, 1]
+        mi = self.bP[i]
+        mi -= self.delta_pair[0][group]
+        mj = self.bP[j]
+        mj -= self.delta_pair[1][group]
         mm_i, mm_j = potts_max_marginals(mi, mj, self.pb.pair_score[group])
         mm_i *= 0.5
         mm_j *= 0.5
@@ -535,8 +541,8 @@ class _State:
         nj[~np.isfinite(mj)] = 0.0
         self.bP[i] = mm_i
         self.bP[j] = mm_j
-        self.delta_pair[group, 0] = ni
-        self.delta_pair[group, 1] = nj
+        self.delta_pair[0][group] = ni
+        self.delta_pair[1][group] = nj
 
     def one_pass(self) -> None:
         # -inf states (pruned labels) give inf - inf where the message is then set to 0
@@ -568,7 +574,7 @@ class _State:
             valid = cols >= 0
             d = self.delta_agree[mm]
             gq = np.full((sup.size, self.k), NEG)
-            ok = self.allowed_p[sup][:, cols[valid]]
+            ok = self.allowed_p[np.ix_(sup, cols[valid])]
             gq[:, valid] = np.where(ok, -d[:, :-1][:, valid], NEG)
             e = np.where(self.allowed_e[mm], -self.lam_agree[mm], NEG)
             total += agreement_value(e, gq, -d[:, -1])
@@ -581,8 +587,10 @@ class _State:
             total += float(mm.max(axis=1).max())
         if len(self.pb.edges):
             ed = self.pb.edges
-            ai = np.where(self.allowed_p[ed[:, 0]], -self.delta_pair[:, 0], NEG)
-            aj = np.where(self.allowed_p[ed[:, 1]], -self.delta_pair[:, 1], NEG)
+            if self.pair_allowed is None:
+                self.pair_allowed = (self.allowed_p[ed[:, 0]], self.allowed_p[ed[:, 1]])
+            ai = np.where(self.pair_allowed[0], -self.delta_pair[0], NEG)
+            aj = np.where(self.pair_allowed[1], -self.delta_pair[1], NEG)
             mm_i, _ = potts_max_marginals(ai, aj, self.pb.pair_score)
             total += float(mm_i.max(axis=1).sum())
         return total
