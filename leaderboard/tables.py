@@ -340,6 +340,8 @@ class Cell:
     metric: str
     result_ids: tuple[int, ...]
     best: bool = False
+    #: the split sets averaged (a column's best is marked only among cells over the same sets)
+    split_sets: tuple[str, ...] = ()
 
 
 @dataclass
@@ -471,7 +473,8 @@ def _cell(column: ColumnSpec, method: str, metric: str, candidates: list, per_im
         return None
     scale = 100.0 if column.percent else 1.0
     mean, std = mean_std([v * scale for v in values])
-    return Cell(mean, std, len(values), method, metric, tuple(r.id for r in chosen))
+    return Cell(mean, std, len(values), method, metric, tuple(r.id for r in chosen),
+                split_sets=tuple(sorted(r.split_set for r in chosen)))
 
 
 def comparable_groups(spec: TableSpec, results: Sequence) -> list[tuple[tuple, list]]:
@@ -536,7 +539,10 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
         filters = "".join(f", {k}={v}" for k, v in column.config.items())
         notes.append(f"Column '{column.title}' (metric '{metric}'{filters}) has no value "
                      f"for: {', '.join(methods)}.")
-    _mark_best(spec, rows)
+    unranked = _mark_best(spec, rows)
+    if unranked:
+        notes.append(f"No best value marked in {', '.join(repr(t) for t in unranked)}: its cells "
+                     "average different split sets (compared only over the same sets).")
     if absent_rows:
         notes.insert(0, "Left out, their results have no value for this table's metrics or "
                         f"config filters: {'; '.join(absent_rows)}.")
@@ -554,15 +560,22 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
     return Table(spec, dataset, dataset_hash, split, rows, missing, notes, thesis_table(spec.id), group)
 
 
-def _mark_best(spec: TableSpec, rows: list[TableRow]) -> None:
+def _mark_best(spec: TableSpec, rows: list[TableRow]) -> list[str]:
+    """Bold each column's best cell; returns the columns left unmarked because their cells
+    average different split sets (a mean over sets is compared only over the same sets)."""
+    unranked = []
     for index, column in enumerate(spec.columns):
         cells = [row.cells[index] for row in rows if row.cells[index] is not None]
         if column.best is None or len(cells) < 2:
+            continue
+        if len({cell.split_sets for cell in cells if not column.per_image}) > 1:
+            unranked.append(column.title)
             continue
         pick = max if column.best == "max" else min
         best = pick(cell.mean for cell in cells)
         for cell in cells:
             cell.best = round(cell.mean, 1) == round(best, 1)
+    return unranked
 
 
 @dataclass

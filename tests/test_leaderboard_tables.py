@@ -338,3 +338,17 @@ def test_table_5_3_reads_driver_recorded_region_classes(tmp_path):
         assert cells == {"Masked Windows [13]": [60.0, 40.0], "RGBD Features [32]": [50.0, 45.0]}
         assert [row.cells[1].best for row in table.rows] == [False, True]
         assert all(r.provenance == "reported" for r in store.results())
+
+
+def test_best_is_marked_only_among_cells_over_the_same_split_sets(store):
+    for method, sets in (("semantic-rgbd-sift-crf", ("s0", "s1")), ("semantic-rgb-sift-crf", ("s0",))):
+        for split_set in sets:
+            store.add(make_result(method, "semantic", per_image={}, split_set=split_set, class_set="nyu40",
+                                  metrics={"class_accuracy": 0.5}))
+    table = compute_table(TABLES_BY_ID["4.1"], store.results())
+    assert not any(c.best for row in table.rows for c in row.cells if c is not None)
+    assert any("No best value marked in 'CRF'" in note for note in table.notes)
+    store.add(make_result("semantic-rgb-sift-crf", "semantic", per_image={}, split_set="s1", class_set="nyu40",
+                          metrics={"class_accuracy": 0.4}))
+    table = compute_table(TABLES_BY_ID["4.1"], store.results())
+    assert [c.best for row in table.rows for c in row.cells if c is not None] == [False, True]
