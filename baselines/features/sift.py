@@ -95,12 +95,14 @@ class SiftCodebook:
 
     @classmethod
     def learn(cls, descriptors: np.ndarray, *, atoms: int = 64, nonzero: int = 3, max_samples: int = 4000,
-              epochs: int = 3, seed: int = 0, alpha: float = 0.5) -> SiftCodebook:
+              epochs: int = 3, seed: int = 0, alpha: float = 0.5, fit_algorithm: str = "lars") -> SiftCodebook:
         """Learn ``atoms`` dictionary atoms from ``(N, 128)`` descriptors.
 
         Dictionary learning runs ``epochs`` passes of mini-batches over a random subsample of
         ``max_samples`` unit-normalised descriptors (its cost grows with both); ``alpha`` is the
-        L1 weight of the learning objective (the ECCV'12 code uses 0.1).
+        L1 weight of the learning objective (the ECCV'12 code uses 0.1). ``fit_algorithm`` is
+        scikit-learn's lasso solver for the codes during learning: ``"lars"`` (default) or
+        ``"cd"`` (coordinate descent: the same objective, about 2x faster at 256 atoms).
         """
         from sklearn.decomposition import MiniBatchDictionaryLearning
 
@@ -110,7 +112,8 @@ class SiftCodebook:
             x = x[rng.choice(len(x), max_samples, replace=False)]
         n_atoms = max(1, min(atoms, len(x)))
         learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=alpha, batch_size=256, max_iter=epochs,
-                                              transform_algorithm="omp", random_state=seed)
+                                              fit_algorithm=fit_algorithm, transform_algorithm="omp",
+                                              random_state=seed)
         learner.fit(x)
         book = learner.components_.astype(np.float32)
         if n_atoms < atoms:  # too few descriptors: pad with zero atoms so feature sizes are fixed
@@ -135,18 +138,22 @@ class SiftCodebook:
             return np.zeros((n, 0), np.int64), np.zeros((n, 0), np.float32)
         x = _normalise(descriptors).astype(np.float64)
         d = self.atoms[live].astype(np.float64)
+        # the selection products in float32 (half the cost of the (N, K) product each round; a
+        # pick differs from float64's only on a tie within ~1e-7), the least squares in float64
+        d32 = d.astype(np.float32)
         rows = np.arange(n)
         picked = np.zeros((n, steps), np.int64)
         coef = np.zeros((n, 0))
         residual = x
         for k in range(steps):
-            corr = np.abs(residual @ d.T)
+            corr = np.abs(residual.astype(np.float32) @ d32.T)
             corr[rows[:, None], picked[:, :k]] = -1.0
             picked[:, k] = np.argmax(corr, axis=1)
             a = d[picked[:, : k + 1]]                                # (N, k+1, 128)
             gram = np.einsum("nif,njf->nij", a, a) + 1e-12 * np.eye(k + 1)
             coef = np.linalg.solve(gram, np.einsum("nif,nf->ni", a, x)[..., None])[..., 0]
-            residual = x - np.einsum("ni,nif->nf", coef, a)
+            if k + 1 < steps:
+                residual = x - np.einsum("ni,nif->nf", coef, a)
         return live[picked], coef.astype(np.float32)
 
     def encode(self, descriptors: np.ndarray) -> np.ndarray:
