@@ -477,14 +477,23 @@ def _solve_mip(program: CutProgram, backend: str, time_limit):
     solver.set_solver_specific_parameters(_MIP_BACKENDS[backend])
     if time_limit:
         solver.set_time_limit_in_seconds(float(time_limit))
+    t0 = time.perf_counter()
     status = solver.solve(model)
     done = {mb.SolveStatus.OPTIMAL: "optimal", mb.SolveStatus.FEASIBLE: "feasible"}
     if status not in done:
-        if program.hint is not None and program.class_score is None:
+        raw = solver._Solver__solve_helper  # the bound without model_builder's pandas NA
+        stopped = status == mb.SolveStatus.NOT_SOLVED and time_limit and (
+            time.perf_counter() - t0 >= 0.9 * float(time_limit))
+        if stopped and program.hint is not None and program.class_score is None:
             # stopped by the time limit before any solution: the hint is feasible
+            bound = raw.best_objective_bound() if raw.has_response() else float("inf")
             return (np.asarray(program.hint, dtype=bool).copy(), np.full(n, -1, dtype=np.int64),
-                    float(solver.best_objective_bound + program.constant), "feasible")
-        raise RuntimeError(f"{backend} found no cut: {solver.status_string or status.name}")
+                    float(bound) + program.constant, "feasible")
+        if stopped:
+            raise RuntimeError(f"{backend} found no cut within {time_limit} s")
+        # any other failure of the backend (status {status.name}): the same program on CP-SAT
+        left = None if not time_limit else max(1.0, float(time_limit) - (time.perf_counter() - t0))
+        return _solve_cp_sat(program, left, 1)
     values = _values(solver, nvar)
     selected = values[:n] > 0.5
     classes = np.full(n, -1, dtype=np.int64)
