@@ -43,6 +43,7 @@ when the LP optimum is already integral.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -259,7 +260,7 @@ class LinearProgram:
     """The LP (7.9)-(7.14', 7.16) in matrix form: ``min c.x`` s.t. ``lo <= A x <= hi``, ``0 <= x <= ub``."""
 
     c: np.ndarray
-    a: sp.csr_matrix
+    a: sp.csc_matrix
     lo: np.ndarray
     hi: np.ndarray
     ub: np.ndarray
@@ -283,12 +284,29 @@ class LinearProgram:
         return self.m_offset + 4 * self.n_regions
 
 
-def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
-    """Assemble the sparse LP of the module docstring (vectorised; no per-variable API calls).
+@dataclass(frozen=True)
+class _Structure:
+    """The data-independent part of the LP of ``R`` regions: variable indices, bounds, the
+    constraint matrix (CSC, read-only) and its row bounds. Built once per ``(R, hidden-floor
+    constraints)`` and reused (:func:`_structure`); only the objective and the pruning change
+    from frame to frame."""
 
-    ``prune`` hands the solver only the options :func:`dominated_options` cannot rule out (an
-    exact reduction: same optimum, same objective)."""
-    n = coef.theta_s.shape[0]
+    s_idx: np.ndarray
+    m_idx: np.ndarray
+    wv_idx: np.ndarray
+    wh_idx: np.ndarray
+    wg_idx: np.ndarray
+    n_vars: int
+    n_main: int
+    ub: np.ndarray
+    a: sp.csc_matrix
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@functools.lru_cache(maxsize=32)
+def _structure(n: int, exclusive: bool) -> _Structure:
+    """The constraint structure of (7.10)-(7.14') (and the hidden-floor rows) for ``n`` regions."""
     k_opts = 2 * n + 3
     ground_k = 2 * (n + 1)
     # --- variable indices ----------------------------------------------------------------
@@ -303,11 +321,6 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
     wg_idx = base + np.arange(n * 4).reshape(n, 4)              # ground: (i, u)
     n_vars = base + wg_idx.size
 
-    c = np.zeros(n_vars)
-    c[s_idx.ravel()] = coef.theta_s.ravel()
-    c[m_idx.ravel()] = coef.theta_m.ravel()
-    c[wv_idx.ravel()] = np.broadcast_to(coef.theta_w_vis[None, :, None, :, :], wv_idx.shape).ravel()
-    c[wh_idx.ravel()] = np.broadcast_to(coef.theta_w_hid[None, :, :], wh_idx.shape).ravel()
     ub = np.ones(n_vars)
     own = np.arange(n)
     ub[s_idx[own, own]] = 0.0                 # not supported by itself from below ...
@@ -366,13 +379,12 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
     hi += [np.zeros(n * n * 4)]
 
     n_main = n_vars
-    if coef.hidden_floor_exclusive:
+    if exclusive:
         # the reference's hidden-floor constraints "s[i, h] + m[k, ground] <= 1 for all i, k" (both
         # types) and "sum_i s[i, below h] + m[i, ground] >= 1", the first with an auxiliary
         # g >= m[k, ground] (k = 1..R), s[i, h] + g <= 1: the same feasible set, 3R rows for 2R^2
         g = n_vars
         n_vars += 1
-        c = np.append(c, 0.0)
         ub = np.append(ub, 1.0)
         add(row + own, m_idx[:, GROUND - 1], 1.0)
         add(row + own, np.full(n, g), -1.0)
@@ -391,8 +403,30 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
         lo += [np.ones(1)]
         hi += [np.full(1, np.inf)]
 
-    a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+    a = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                       shape=(row, n_vars))
+    out = _Structure(s_idx=s_idx, m_idx=m_idx, wv_idx=wv_idx, wh_idx=wh_idx, wg_idx=wg_idx, n_vars=n_vars,
+                     n_main=n_main, ub=ub, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi))
+    for array in (s_idx, m_idx, wv_idx, wh_idx, wg_idx, out.ub, out.lo, out.hi, a.data, a.indices, a.indptr):
+        array.flags.writeable = False          # shared between calls: never modified in place
+    return out
+
+
+def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
+    """Assemble the sparse LP of the module docstring (vectorised; no per-variable API calls).
+
+    The constraint matrix depends only on ``R`` and on the hidden-floor constraints, so it is
+    built once and reused (:func:`_structure`); the objective is filled in per frame. ``prune``
+    hands the solver only the (option, class) cases :func:`dominated_cases` cannot rule out (an
+    exact reduction: same optimum, same objective)."""
+    n = coef.theta_s.shape[0]
+    st = _structure(n, bool(coef.hidden_floor_exclusive))
+    s_idx, m_idx, wv_idx, wh_idx, ub, n_vars = st.s_idx, st.m_idx, st.wv_idx, st.wh_idx, st.ub, st.n_vars
+    c = np.zeros(n_vars)
+    c[s_idx.ravel()] = coef.theta_s.ravel()
+    c[m_idx.ravel()] = coef.theta_m.ravel()
+    c[wv_idx.ravel()] = np.broadcast_to(coef.theta_w_vis[None, :, None, :, :], wv_idx.shape).ravel()
+    c[wh_idx.ravel()] = np.broadcast_to(coef.theta_w_hid[None, :, :], wh_idx.shape).ravel()
     keep = None
     if prune:
         cases = dominated_cases(coef)                                        # (n, 2, n, 4)
@@ -402,8 +436,7 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
         drop[wv_idx[cases].ravel()] = True                                   # w[i, t, j, u, :] of a dominated u
         drop |= ub == 0.0                                                      # fixed at 0 anyway
         keep = np.flatnonzero(~drop)
-    return LinearProgram(c=c, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi), ub=ub, n_regions=n,
-                         keep=keep, n_main=n_main)
+    return LinearProgram(c=c, a=st.a, lo=st.lo, hi=st.hi, ub=ub, n_regions=n, keep=keep, n_main=st.n_main)
 
 
 def dominated_cases(coef: Coefficients) -> np.ndarray:
@@ -474,6 +507,8 @@ def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = N
         c, ub = c[lp.keep], ub[lp.keep]
         used = np.diff(a.indptr) > 0                    # rows left empty are 0 = 0 (or 0 <= x)
         a, lo, hi = a[used], lo[used], hi[used]
+    else:
+        a = sp.csr_matrix(a)
     model = mbh.ModelBuilderHelper()
     model.fill_model_from_sparse_data(np.zeros(c.size), ub, c, lo, hi, a)
     engine = mbh.ModelSolverHelper(solver)
