@@ -258,3 +258,20 @@ def test_support_lp_60_regions_solvers(benchmark, solver):
     _, reference = solve_lp(lp)
     _, value = benchmark.pedantic(solve_lp, args=(lp, solver), rounds=3, iterations=1)
     assert value == pytest.approx(reference, rel=1e-4)
+
+
+@pytest.mark.parametrize("structure", ["reused", "rebuilt"])
+def test_support_lp_60_regions_build(benchmark, structure):
+    """Assembling the R = 60 LP (hidden-floor constraints on): the constraint structure reused
+    across frames (the default) against rebuilding it for every frame."""
+    from nyud.baselines.support.energy import _structure
+
+    coef = coefficients(_problem(60), EnergyWeights())
+    build_lp(coef)
+
+    def run():
+        if structure == "rebuilt":
+            _structure.cache_clear()
+        return build_lp(coef)
+
+    benchmark.pedantic(run, rounds=5, iterations=1)
