@@ -535,8 +535,7 @@ def run_segmentation_columns(run: Reproduction, state: State, ref: str) -> None:
 
     def go() -> str:
         _cli(["--quiet", "baseline", "predict", SEGMENTATION_METHOD, "--model", str(model), "--dataset", ref,
-              "--split", "train", "--store", str(run.datasets), *run.parallel_args(),
-              "--cache", str(run.out / "cache" / "baseline-features"), "-o", str(train_seg)])
+              "--split", "train", "--store", str(run.datasets), *run.parallel_args(), "-o", str(train_seg)])
         code = run_tables(["--dataset", ref, "--out", str(run.out), "--store", str(run.datasets),
                            "--segmentation-train", str(train_seg), "--segmentation-test", str(test_seg),
                            "--methods", *methods])

@@ -308,3 +308,21 @@ def test_segmentation_columns_through_an_instance_submission(toy_store, tmp_path
     assert scores["seg"]["support_type_aware"] == pytest.approx(scores["gt"]["support_type_aware"])
     with pytest.raises(UserError):
         read_segments(tmp_path / "nowhere", test_ids)
+
+
+def test_predict_in_parallel_a_baseline_without_a_feature_cache(toy_store, tmp_path, monkeypatch):
+    """`--workers`/`--scheduler` on a baseline without per-frame features (no cache) predicts
+    frame-parallel instead of refusing for want of a feature cache; same submission as in order."""
+    class _Entry:
+        def load(self):
+            return ConstantStructure
+
+    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": _Entry()})
+    common = ["--store", str(toy_store)]
+    model = tmp_path / "c.zip"
+    assert main(["--quiet", "baseline", "fit", "constant-structure", "--dataset", "toy@1.0.0", "-o", str(model),
+                 *common]) == 0
+    for name, extra in (("seq", []), ("par", ["--workers", "2"])):
+        assert main(["--quiet", "baseline", "predict", "constant-structure", "--model", str(model), "--dataset",
+                     "toy@1.0.0", "-o", str(tmp_path / name), *extra, *common]) == 0
+    assert (tmp_path / "par" / "structure.json").read_text() == (tmp_path / "seq" / "structure.json").read_text()

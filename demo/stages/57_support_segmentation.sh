@@ -21,7 +21,7 @@ if [ ! -e "$SEG_MODEL" ] || [ ! -e "$SEG_TEST" ]; then
 fi
 # the training frames' segmentation (stage 54 predicts the test frames only)
 $NYUD --quiet baseline predict "$SEG_METHOD" --model "$SEG_MODEL" --dataset "$DATASET" \
-    --split train --workers 2 --cache "$DEMO/cache/baseline-features" -o "$SEG_TRAIN"
+    --split train --workers 2 -o "$SEG_TRAIN"
 $PY -m nyud.baselines.support.run_tables --dataset "$DATASET" --out "$DEMO" --set sift_atoms=64 \
     --segmentation-train "$SEG_TRAIN" --segmentation-test "$SEG_TEST"
 $PY -m nyud.baselines.tables "$RESULTS" -o "$RESULTS/tables-7.3-7.4.md" \
