@@ -28,6 +28,7 @@ depend on, so the thirty-odd variant x split trainings extract each frame once.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -42,7 +43,6 @@ from nyud.baselines.interface import Baseline, BaselineConfig, FramePrediction, 
 from nyud.baselines.semantic.appearance import MLPConfig
 from nyud.baselines.semantic.descriptors import KINDS, DescriptorConfig
 from nyud.baselines.semantic.model import (
-    FrameInputs,
     FrameParts,
     ModelConfig,
     SemanticModel,
@@ -112,16 +112,26 @@ def model_config(cfg: SemanticConfig, n_classes: int) -> ModelConfig:
         dictionary_algorithm=cfg.dictionary_algorithm, max_cycles=cfg.max_cycles, seed=cfg.seed)
 
 
-def frame_inputs(frame: Frame, camera: CameraParams, *, normals: bool) -> FrameInputs:
-    """A frame as the model's arrays: filled depth if present; levelled with the accelerometer
-    (identity rotation when the frame has none)."""
-    from nyud.capture.gravity import estimate_gravity
+class LazyFrameInputs:
+    """A frame as the model's :class:`FrameInputs`: filled depth if present, levelled with the
+    accelerometer (identity rotation when the frame has none); the 3D points and normals are
+    computed on first use (features served from the cache never need them)."""
 
-    depth = frame_depth(frame)
-    points = backproject(depth, camera.rgb)
-    alignment = np.eye(3) if frame.accel is None else estimate_gravity(frame.accel, camera).alignment_rgb
-    return FrameInputs(rgb=frame.rgb, depth=depth, points3d=points,
-                       normals=estimate_normals(points) if normals else None, alignment=alignment)
+    def __init__(self, frame: Frame, camera: CameraParams, *, normals: bool) -> None:
+        from nyud.capture.gravity import estimate_gravity
+
+        self._frame, self._camera, self._with_normals = frame, camera, normals
+        self.rgb = frame.rgb
+        self.depth = frame_depth(frame)
+        self.alignment = np.eye(3) if frame.accel is None else estimate_gravity(frame.accel, camera).alignment_rgb
+
+    @functools.cached_property
+    def points3d(self) -> np.ndarray:
+        return backproject(self.depth, self._camera.rgb)
+
+    @functools.cached_property
+    def normals(self) -> np.ndarray | None:
+        return estimate_normals(self.points3d) if self._with_normals else None
 
 
 def frame_labels(annotation, classes: str) -> np.ndarray:
@@ -190,7 +200,7 @@ class SemanticBaseline(Baseline):
         """The frame's :class:`FrameParts` (cached per part; ``regions`` is ignored: the dask
         prefetch of :mod:`nyud.baselines.parallel` calls it this way)."""
         cfg = self.model_config
-        x = frame_inputs(frame, camera, normals="spin" in KINDS[cfg.descriptor])
+        x = LazyFrameInputs(frame, camera, normals="spin" in KINDS[cfg.descriptor])
         store = self._store()
         frame_key = (x.rgb, np.nan_to_num(x.depth, nan=-1.0), camera.to_dict(), np.round(x.alignment, 9),
                      FEATURE_VERSION)
@@ -203,7 +213,10 @@ class SemanticBaseline(Baseline):
             return store.fetch(_digest("superpixels", which, dataclasses.asdict(cfg.segmentation), *frame_key),
                                compute)
 
-        return frame_parts(x, cfg, part_source=part, superpixel_source=superpixels)
+        def bins(compute):
+            return store.fetch(_digest("prior-bins", dataclasses.asdict(cfg.prior3d), *frame_key), compute)
+
+        return frame_parts(x, cfg, part_source=part, superpixel_source=superpixels, bins_source=bins)
 
     # -- Baseline ---------------------------------------------------------------------------------
     def fit(self, train: TrainingSet) -> None:
@@ -229,7 +242,8 @@ class SemanticBaseline(Baseline):
                 sample = train.load(frame_id)
                 yield self.features(sample.frame, train.camera), frame_labels(sample.annotation, self.classes)
 
-        self.model_ = SemanticModel(self.model_config).fit(frames, codebook_source=self._codebook_source())
+        self.model_ = SemanticModel(self.model_config).fit(frames, n_frames=len(annotated),
+                                                           codebook_source=self._codebook_source())
 
     def _codebook_source(self):
         """Dictionaries cached under ``<cache>/semantic/codebooks`` keyed on the exact descriptor
@@ -252,7 +266,7 @@ class SemanticBaseline(Baseline):
         if not hasattr(self, "model_"):
             raise UserError(f"{self.name} is not trained", field="model", expected="fit() first", got="untrained")
         parts = self.features(frame, camera)
-        x = frame_inputs(frame, camera, normals=False)
+        x = LazyFrameInputs(frame, camera, normals=False)  # the CRF's edges need rgb and depth only
         labels, info = self.model_.predict(parts, x)
         return FramePrediction(labels=labels, info={**info, "classes": self.classes})
 

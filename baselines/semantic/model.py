@@ -109,11 +109,14 @@ class FrameParts:
     prior_bins: np.ndarray | None
 
 
-def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superpixel_source=None) -> FrameParts:
+def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superpixel_source=None,
+                bins_source=None) -> FrameParts:
     """The features of one frame. ``part_source(name, compute)`` / ``superpixel_source(which,
-    compute)`` may serve cached arrays (default: compute)."""
+    compute)`` / ``bins_source(compute)`` (3D prior bins) may serve cached arrays (default:
+    compute)."""
     part_source = part_source or (lambda name, compute: compute())
     superpixel_source = superpixel_source or (lambda which, compute: compute())
+    bins_source = bins_source or (lambda compute: compute())
     grid = grid_points(x.rgb.shape[:2], stride=config.descriptors.stride, patch=config.descriptors.patch)
     parts = {name: part_source(name, lambda name=name: part_descriptors(
         name, rgb=x.rgb, depth=x.depth, points3d=x.points3d, normals=x.normals, grid=grid,
@@ -123,7 +126,8 @@ def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superp
         "rgb", lambda: superpixels_rgb(x.rgb, config.segmentation))
     bins = None
     if config.prior in ("3d", "3d-abs"):
-        bins = priors.bin_index(priors.room_coordinates(x.points3d, x.alignment), config.prior3d)
+        bins = bins_source(lambda: priors.bin_index(priors.room_coordinates(x.points3d, x.alignment),
+                                                    config.prior3d))
     return FrameParts(grid=grid, descriptors=combine(config.descriptor, parts), superpixels=sp,
                       edge_superpixels=rgbd, prior_bins=bins)
 
@@ -143,7 +147,7 @@ class SemanticModel:
     def __init__(self, config: ModelConfig = ModelConfig()) -> None:
         self.config = config
 
-    def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]], *,
+    def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]], *, n_frames: int | None = None,
             codebook_source: Callable[[np.ndarray, Callable[[], np.ndarray]], np.ndarray] | None = None
             ) -> SemanticModel:
         """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled).
@@ -153,10 +157,12 @@ class SemanticModel:
         memory needed is the descriptor sample plus one ``(superpixels, atoms)`` float32 row block
         per frame, not the frames' features. ``codebook_source(sample, compute)`` may serve the
         dictionary atoms learned from the descriptor sample ``sample`` from a cache (the models
-        of one descriptor kind and split share it); default: compute.
+        of one descriptor kind and split share it); default: compute. ``n_frames``: the number
+        of frames ``frames()`` yields, if known (else one more pass counts them).
         """
         cfg = self.config
-        n_frames = sum(1 for _ in frames())
+        if n_frames is None:
+            n_frames = sum(1 for _ in frames())
         if not n_frames:
             raise ValueError("no training frames")
         rng = np.random.default_rng(cfg.seed)
