@@ -104,7 +104,10 @@ class SiftCodebook:
         scikit-learn's lasso solver for the codes during learning: ``"lars"`` (default) or
         ``"cd"`` (coordinate descent: the same objective, about 2x faster at 256 atoms).
         """
+        import warnings
+
         from sklearn.decomposition import MiniBatchDictionaryLearning
+        from sklearn.exceptions import ConvergenceWarning
 
         rng = np.random.default_rng(seed)
         x = _normalise(descriptors)
@@ -114,7 +117,9 @@ class SiftCodebook:
         learner = MiniBatchDictionaryLearning(n_components=n_atoms, alpha=alpha, batch_size=256, max_iter=epochs,
                                               fit_algorithm=fit_algorithm, transform_algorithm="omp",
                                               random_state=seed)
-        learner.fit(x)
+        with warnings.catch_warnings():  # "cd" warns when a batch's lasso stops short of tol 1e-8
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            learner.fit(x)
         book = learner.components_.astype(np.float32)
         if n_atoms < atoms:  # too few descriptors: pad with zero atoms so feature sizes are fixed
             book = np.vstack([book, np.zeros((atoms - n_atoms, book.shape[1]), np.float32)])
