@@ -518,14 +518,70 @@ def plot_shapes_benchmark(payload: dict):
     return figure
 
 
+REAL_FRAME_CAPTION = ("Chapter 8's single-frame pipeline on the real NYU V2 sample frame "
+                      "(../shared/anchors/nyu/rcnn-depth-demo-data): planes of section 8.2 coloured by class, "
+                      "and the scene boundary of section 8.3.6 seen from above (observed free space and wall "
+                      "points; the CCRF-completed room interior outlined). The planes are labelled by the "
+                      "hand-written height rules, not a learned classifier: no real training data ships "
+                      "here. A picture that it runs, not a score.")
+PLANE_COLOURS = {"floor": "#377eb8", "wall": "#984ea3", "ceiling": "#ff7f00", "internal": "#4daf4a"}
+
+
+def plot_real_frame(folder: str | Path):
+    """The real frame through planes, classes and the scene boundary (:data:`REAL_FRAME_CAPTION`)."""
+    from matplotlib.patches import Patch
+
+    from nyud.baselines.extent.completion import PLANE_CLASSES
+    from nyud.baselines.extent.real_frame import run_real_frame
+    from nyud.leaderboard.drawers.common import dim, hex_rgb
+
+    run = run_real_frame(folder)
+    image = dim(run.rgb, 0.8).astype(np.float64)
+    for plane, k in zip(run.planes.planes, run.classes):
+        colour = np.array(hex_rgb(PLANE_COLOURS[PLANE_CLASSES[k]]), np.float64)
+        rows, cols = run.planes.rows[plane.points], run.planes.cols[plane.points]
+        for dr in (0, 1):          # the planes are found on every 2nd pixel: paint 2 x 2 blocks
+            for dc in (0, 1):
+                r = np.minimum(rows + dr, image.shape[0] - 1)
+                c = np.minimum(cols + dc, image.shape[1] - 1)
+                image[r, c] = 0.35 * image[r, c] + 0.65 * colour
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(11.0, 4.6), layout="constrained")
+    left, right = figure.subplots(1, 2, width_ratios=[1.3, 1.0])
+    left.imshow(image.clip(0, 255).astype(np.uint8))
+    left.set_axis_off()
+    left.set_title(f"planes (section 8.2): {len(run.classes)} found, classes by height rules", fontsize=9)
+    observed = run.completion.floor_plan_observed
+    top = np.full(observed.shape + (3,), 0.85)
+    top[observed == 1] = np.array(hex_rgb("#a6cee3")) / 255
+    top[observed == 0] = 0.1
+    right.imshow(top, origin="lower", interpolation="nearest")
+    right.contour(run.completion.floor_plan.astype(float), levels=[0.5], colors="#e41a1c", linewidths=1.2)
+    right.set_title("scene boundary from above (section 8.3.6)", fontsize=9)
+    right.set_xticks([])
+    right.set_yticks([])
+    from matplotlib.lines import Line2D
+
+    handles = [Patch(facecolor=PLANE_COLOURS[name], label=f"{name} plane") for name in PLANE_CLASSES]
+    handles += [Patch(facecolor="#a6cee3", label="observed free space"), Patch(facecolor="0.1", label="wall points"),
+                Patch(facecolor="0.85", label="unknown"),
+                Line2D([0], [0], color="#e41a1c", lw=1.2, label="completed room boundary (CCRF)")]
+    figure.legend(handles=handles, loc="outside lower center", ncol=4, fontsize="small", frameon=False)
+    figure.suptitle("A real NYU V2 frame through chapter 8's single-frame pipeline", fontsize=10)
+    return figure
+
+
 def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
                 datasets_root: str | Path | None = None,
                 submissions_root: str | Path | None = None,
-                figure_8_4: str | Path | None = None) -> PlotsReport:
+                figure_8_4: str | Path | None = None, real_frame: str | Path | None = None) -> PlotsReport:
     """Draw every plot that has data into ``OUT/<name>@<version>/<plot>.{png,svg}``.
 
     ``figure_8_4`` (``figure-8.4.json`` of ``nyud shapes-benchmark``) is drawn into
-    ``OUT/shapes/shapes-benchmark.{png,svg}`` (the synthetic shapes are no dataset version).
+    ``OUT/shapes/shapes-benchmark.{png,svg}`` (the synthetic shapes are no dataset version);
+    ``real_frame`` (a folder with the real sample's ``images.png`` and ``depth.png``) into
+    ``OUT/real-frame/completion-real-frame.{png,svg}`` (:func:`plot_real_frame`).
     Returns a report with the plots written and, for each plot that was not drawn, why.
     """
     from nyud.leaderboard import drawings
@@ -541,6 +597,14 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
         caption = FIGURE_84_CAPTION + f" Protocol: {payload.get('protocol', 'not stated')}."
         report.plots.append(Plot("shapes/shapes-benchmark", figure.axes[0].get_title(), caption,
                                  save_figure(figure, out_dir / "shapes" / "shapes-benchmark")))
+    if real_frame is None:
+        report.skipped.append(("real-frame/completion-real-frame", "no real frame given (`nyud leaderboard "
+                               "html --real-frame DIR`, e.g. ../shared/anchors/nyu/rcnn-depth-demo-data)"))
+    else:
+        figure = plot_real_frame(real_frame)
+        report.plots.append(Plot("real-frame/completion-real-frame", figure.texts[0].get_text() if figure.texts
+                                 else "real frame", REAL_FRAME_CAPTION,
+                                 save_figure(figure, out_dir / "real-frame" / "completion-real-frame")))
     versions = dataset_versions(store, dataset=dataset, split=split)
     if not versions:
         report.skipped.append(("all plots", "the results store holds no results"

@@ -191,3 +191,21 @@ def test_shape_benchmark_report_is_drawn_and_malformed_ones_named(store, tmp_pat
         plots.write_plots(store, tmp_path / "plots", figure_8_4=folder / "figure-8.4.json")
     skipped = dict(plots.write_plots(store, tmp_path / "p2").skipped)
     assert "figure-8.4.json" in skipped["shapes/shapes-benchmark"]
+
+
+def test_real_frame_plot_through_the_cli(tmp_path, capsys, anchors):
+    """The real NYU V2 sample through chapter 8's pipeline, drawn by `nyud leaderboard plots
+    --real-frame`; without the option it is listed as skipped, with why."""
+    ResultsStore(tmp_path / "empty.sqlite").close()
+    real = anchors / "nyu" / "rcnn-depth-demo-data"
+    assert main(["leaderboard", "plots", "--db", str(tmp_path / "empty.sqlite"), "-o", str(tmp_path / "p"),
+                 "--real-frame", str(real)]) == 0
+    png = tmp_path / "p" / "real-frame" / "completion-real-frame.png"
+    image = cv2.imread(str(png))
+    assert image is not None and image.shape[1] > 600
+    capsys.readouterr()
+    assert main(["leaderboard", "plots", "--db", str(tmp_path / "empty.sqlite"), "-o", str(tmp_path / "q")]) == 0
+    assert "skipped real-frame/completion-real-frame: no real frame given" in capsys.readouterr().out
+    figure = plots.plot_real_frame(real)
+    assert figure.legends and len(figure.axes) == 2
+    assert "planes (section 8.2)" in figure.axes[0].get_title()

@@ -18,6 +18,9 @@ SUBS=()
 # Figure 8.4's shape benchmark (stage 48, reduced protocol) is a report, not a recorded result
 FIG84="$DEMO/results/figure-8.4/figure-8.4.json"
 [ -f "$FIG84" ] && SUBS+=(--figure-8.4 "$FIG84")
+# the real NYU V2 sample frame through chapter 8's pipeline (when the shared anchors are here)
+REAL="$PWD/../shared/anchors/nyu/rcnn-depth-demo-data"
+[ -f "$REAL/depth.png" ] && SUBS+=(--real-frame "$REAL")
 INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" "${SUBS[@]}")"
 skipped=$(grep -c '^skipped ' "$OUT/plots/skipped.txt" || true)
 if [ "$skipped" -gt 0 ]; then

@@ -66,7 +66,7 @@ class CompletionTask(Task):
                    "completion_scores_threshold")
     count_keys = ("completion_cells", "completion_occupied_cells")
     fraction_keys = frozenset(k for k in result_keys if k != "completion_scores_threshold")
-    plots = ("completion-summary",)
+    plots = ("completion-summary", "completion-real-frame")
     columns = (Column("completion_accuracy", "Accuracy"), Column("completion_fpr", "FPR",
                                                                  higher_is_better=False))
     comparable_fields = ("occupancy",)

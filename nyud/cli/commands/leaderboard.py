@@ -80,6 +80,9 @@ def register(subparsers) -> None:
             cmd.add_argument("--figure-8.4", dest="figure_8_4", type=Path, default=None, metavar="PATH",
                              help="figure-8.4.json written by `nyud shapes-benchmark` (or its folder): "
                                   "draw the shape benchmark (thesis Figure 8.4)")
+            cmd.add_argument("--real-frame", dest="real_frame", type=Path, default=None, metavar="DIR",
+                             help="a real frame's images.png + depth.png (e.g. ../shared/anchors/nyu/"
+                                  "rcnn-depth-demo-data): draw it through chapter 8's pipeline")
         cmd.set_defaults(func={"tables": run_tables, "plots": run_plots, "html": run_html}[name])
 
 
@@ -224,7 +227,7 @@ def run_plots(args) -> int:
     with _open(args) as store:
         report = write_plots(store, args.output, dataset=args.dataset, split=args.split,
                              datasets_root=store_root(args), submissions_root=args.submissions,
-                             figure_8_4=args.figure_8_4)
+                             figure_8_4=args.figure_8_4, real_frame=args.real_frame)
     for line in report.lines():
         print(line)
     return 0
@@ -236,7 +239,7 @@ def run_html(args) -> int:
     with _open(args) as store:
         index = write_site(store, args.output, dataset=args.dataset, split=args.split,
                            datasets_root=store_root(args), submissions_root=args.submissions,
-                           figure_8_4=args.figure_8_4)
+                           figure_8_4=args.figure_8_4, real_frame=args.real_frame)
     print(index)
     return 0
 
