@@ -575,9 +575,10 @@ def _rmtree(path: Path) -> None:
 class Job:
     """One baseline on one split set: fit on ``train``, predict and score ``test``.
 
-    With ``segmentation`` (a method's name): no fit; the model of the ground-truth-regions job is
-    run on the regions of that method's submission (``--segmentation``; the Segmentation columns
-    of Tables 7.3/7.4), written as ``<slug>.segmentation``.
+    With ``segmentation`` (a method's name): the Segmentation columns of Tables 7.3/7.4, as the
+    ECCV'12 code runs them: fitted on that method's segments of the training frames with the
+    ground truth transferred (``fit --segmentation``, ``submissions/<method>.train``) and run on
+    its test submission's segments (``predict --segmentation``), written as ``<slug>.segmentation``.
     """
 
     method: str
@@ -622,7 +623,7 @@ def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
 
 def _run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
     root = Path(out)
-    model = root / "models" / f"{job.model_slug}.zip"
+    model = root / "models" / f"{job.slug}.zip"
     submission = root / "submissions" / job.slug
     result = root / "results" / f"{job.slug}.json"
     cache = root / "cache" / "baseline-features"
@@ -643,11 +644,14 @@ def _run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
 def _fit_predict_score(job: Job, ref: str, datasets: str, root: Path, db: str, model: Path,
                        submission: Path, result: Path, cache: Path) -> None:
     common = ["--dataset", ref, "--split-set", job.split_set, "--store", datasets, "--cache", str(cache)]
-    regions = []
+    regions, train_regions = [], []
     if job.segmentation:
+        from nyud.baselines import registry
+
         regions = ["--segmentation", str(root / "submissions" / job.segmentation)]
-    else:
-        _cli(["baseline", "fit", job.method, *common, "-o", str(model)])
+        if hasattr(registry.get(job.method), "train_segments"):   # the support family trains on segments
+            train_regions = ["--segmentation", str(root / "submissions" / f"{job.segmentation}.train")]
+    _cli(["baseline", "fit", job.method, *common, *train_regions, "-o", str(model)])
     _cli(["baseline", "predict", job.method, "--model", str(model), *common, "--split", "test", *regions,
           "--diagnostics", str(root / "results" / f"{job.slug}.diagnostics.json"), "-o", str(submission)])
     _cli(["score", str(submission), "--split", "test", "--split-set", job.split_set, "--store", datasets,
@@ -708,15 +712,16 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
         todo.append((job, key))
     t0 = time.perf_counter()
     _run_jobs(run, state, ref, todo, what=f"baseline jobs ({len(methods)} methods)")
-    _run_jobs(run, state, ref, segmentation_jobs(run, state, methods, splits, content_hash),
+    _run_jobs(run, state, ref, segmentation_jobs(run, state, methods, splits, content_hash, ref),
               what=f"jobs on {SEGMENTATION_METHOD}'s regions (Segmentation columns of Tables 7.3/7.4)")
     run.timings["baselines (wall)"] = time.perf_counter() - t0
 
 
 def segmentation_jobs(run: Reproduction, state: State, methods: Sequence[tuple[str, str]], splits: dict,
-                      content_hash: str) -> list[tuple[Job, str]]:
-    """The support/structure methods again on the regions of :data:`SEGMENTATION_METHOD`'s
-    submission (default split), with the models their ground-truth-regions jobs fitted."""
+                      content_hash: str, ref: str) -> list[tuple[Job, str]]:
+    """The support/structure methods again on the regions of :data:`SEGMENTATION_METHOD`
+    (default split): its model segments the training frames once (``submissions/<method>.train``),
+    then each method is trained on those segments and run on the test submission's (:class:`Job`)."""
     region_methods = [n for n, t in methods if t in REGION_TASKS]
     if not region_methods or "test" not in splits.get("default", {}):
         return []
@@ -727,15 +732,33 @@ def segmentation_jobs(run: Reproduction, state: State, methods: Sequence[tuple[s
                          "submission on the default split in this reproduction")
         run.log(f"reproduce: {run.notes[-1]}")
         return []
+    seg_model = run.out / "models" / f"{SEGMENTATION_METHOD}.zip"
+    train_segments = run.out / "submissions" / f"{SEGMENTATION_METHOD}.train"
+    if not seg_model.is_file():
+        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {SEGMENTATION_METHOD} model")
+        run.log(f"reproduce: {run.notes[-1]}")
+        return []
+
+    def segment_training_frames() -> str:
+        _cli(["--quiet", "baseline", "predict", SEGMENTATION_METHOD, "--model", str(seg_model), "--dataset",
+              ref, "--split", "train", "--store", str(run.datasets), *run.parallel_args(),
+              "-o", str(train_segments)])
+        return "training frames segmented for the Segmentation columns"
+
+    try:
+        run.step(state, f"segment training frames ({SEGMENTATION_METHOD})",
+                 hash_json({"step": "segment-train", "model": hash_tree(seg_model), "dataset": content_hash,
+                            "nyud": __version__}), lambda: hash_tree(train_segments), segment_training_frames)
+    except UserError as exc:           # like a failed baseline job: reported, the reproduction goes on
+        run.failed.append(f"segmenting the training frames with {SEGMENTATION_METHOD}: {exc}")
+        run.log(f"reproduce: FAILED {run.failed[-1]}")
+        return []
     todo = []
     for method in region_methods:
-        base = Job(method, dict(methods)[method], "default", "default")
-        model = run.out / "models" / f"{base.model_slug}.zip"
-        if f"baseline {base.slug}" not in state.steps or not model.is_file():
-            continue  # its ground-truth-regions job failed: reported there
-        job = Job(method, base.task, "default", "default", segmentation=SEGMENTATION_METHOD)
+        job = Job(method, dict(methods)[method], "default", "default", segmentation=SEGMENTATION_METHOD)
         key = hash_json({"step": "baseline-on-segmentation", "method": method, "dataset": content_hash,
-                         "model": hash_tree(model), "segmentation": made["outputs"], "nyud": __version__})
+                         "segmentation": made["outputs"], "train_segmentation": hash_tree(train_segments),
+                         "nyud": __version__})
         todo.append((job, key))
     return todo
 
@@ -776,54 +799,6 @@ def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Jo
                                       round(outcome["cpu_seconds"], 2)))
         run.timings[name] = outcome["seconds"]
         run.cpu[name] = outcome["cpu_seconds"]
-
-
-#: the segmentation the Segmentation columns of Tables 7.3/7.4 run on (thesis section 7.3: the
-#: greedy instance segmentation of section 5.2)
-SEGMENTATION_METHOD = "instance-greedy-rgbd"
-
-
-def run_segmentation_columns(run: Reproduction, state: State, ref: str) -> None:
-    """The Segmentation columns of Tables 7.3/7.4, after the baseline jobs: the training frames
-    are segmented with the default split's ``instance-greedy-rgbd`` model, and every support /
-    structure method that ran on ground-truth regions is trained on those segments (ground truth
-    transferred, as the ECCV'12 code) and run on the test submission's segments
-    (:mod:`nyud.baselines.support.run_tables`)."""
-    from nyud.baselines.support.run_tables import METHODS
-    from nyud.baselines.support.run_tables import main as run_tables
-
-    methods = [m for m in METHODS if (run.out / "results" / f"{m}.json").is_file()]
-    model = run.out / "models" / f"{SEGMENTATION_METHOD}.zip"
-    test_seg = run.out / "submissions" / SEGMENTATION_METHOD
-    if not methods:
-        return
-    if not (model.is_file() and test_seg.is_dir()):
-        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {SEGMENTATION_METHOD} "
-                         "model and test submission (default split)")
-        run.log(f"reproduce: {run.notes[-1]}")
-        return
-    train_seg = run.out / "submissions" / f"{SEGMENTATION_METHOD}.train"
-    key = hash_json({"step": "segmentation-columns", "model": hash_tree(model), "test": hash_tree(test_seg),
-                     "methods": methods, "dataset": _dataset_hash(run.datasets, ref), "nyud": __version__})
-
-    def outputs() -> str:
-        return hash_json([hash_tree(run.out / "results" / f"{m}.segmentation.json") for m in methods])
-
-    def go() -> str:
-        _cli(["--quiet", "baseline", "predict", SEGMENTATION_METHOD, "--model", str(model), "--dataset", ref,
-              "--split", "train", "--store", str(run.datasets), *run.parallel_args(), "-o", str(train_seg)])
-        code = run_tables(["--dataset", ref, "--out", str(run.out), "--store", str(run.datasets),
-                           "--segmentation-train", str(train_seg), "--segmentation-test", str(test_seg),
-                           "--methods", *methods])
-        if code:
-            raise UserError("the Segmentation columns of Tables 7.3/7.4 failed", field="run_tables", got=code)
-        return f"{len(methods)} methods on {SEGMENTATION_METHOD}"
-
-    try:
-        run.step(state, "segmentation columns (Tables 7.3/7.4)", key, outputs, go)
-    except UserError as exc:        # like a failed baseline job: reported, the reproduction goes on
-        run.failed.append(f"segmentation columns: {exc}")
-        run.log(f"reproduce: FAILED segmentation columns: {exc}")
 
 
 def regenerate(run: Reproduction) -> Path | None:
@@ -899,7 +874,6 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
         run.notes.append(f"{SHAPES_STEP} (Figure 8.4) not run here (--skip / --methods)")
         run.log(f"reproduce: {run.notes[-1]}")
     run_baselines(run, state, ref)
-    run_segmentation_columns(run, state, ref)
     index = regenerate(run) if page else None
     run.timings["total"] = time.perf_counter() - t0
     run.cpu["total"] = cpu_seconds() - c0   # with every dask worker (reaped when its cluster closed)

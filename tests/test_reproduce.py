@@ -164,10 +164,11 @@ def test_reproduce_an_imported_dataset_and_resume(official_layout_store, tmp_pat
     result = json.loads((out / "results" / "constant-structure.json").read_text())
     assert result["dataset"]["name"] == "nyu" and result["dataset"]["version"] == "1.0.1"
     assert result["split_set"] == "default" and result["metrics"]["structure_accuracy"] is not None
-    # the Segmentation column: the same model on the segmentation method's regions
+    # the Segmentation column: on the segmentation method's regions (the training frames segmented too)
     on_segments = json.loads((out / "results" / "constant-structure.segmentation.json").read_text())
     assert on_segments["regions"] == "segmentation" and result["regions"] == "ground-truth"
     assert (out / "submissions" / SEGMENTATION_METHOD).is_dir()
+    assert (out / "submissions" / f"{SEGMENTATION_METHOD}.train" / "manifest.json").is_file()
     assert (out / "leaderboard" / "index.html").is_file()
     assert (out / "leaderboard" / "tables" / "nyu@1.0.1" / "table-7.4.md").is_file()
     summary = json.loads((out / "reproduce-summary.json").read_text())
@@ -177,6 +178,7 @@ def test_reproduce_an_imported_dataset_and_resume(official_layout_store, tmp_pat
     again = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None, skip=skip)
     assert sorted(again.skipped) == sorted(["protocol-splits", "baseline constant-structure",
                                             f"baseline {SEGMENTATION_METHOD}",
+                                            f"segment training frames ({SEGMENTATION_METHOD})",
                                             "baseline constant-structure.segmentation"])
 
     # an output that no longer hashes to what was recorded is made again
