@@ -638,7 +638,8 @@ def _samples(labels: np.ndarray, valid: np.ndarray, n: int, k: int, *, sorted_va
     """
     idx = np.flatnonzero(valid)
     lab = labels[idx]
-    order = np.argsort(lab, kind="stable")
+    # stable: pixels stay in order within a region (radix sort for 16-bit labels)
+    order = np.argsort(lab.astype(np.uint16) if n <= 65536 else lab, kind="stable")
     idx, lab = idx[order], lab[order]
     starts = np.searchsorted(lab, np.arange(n))
     counts = np.bincount(lab, minlength=n)

@@ -98,6 +98,14 @@ def region_adjacency(labels: np.ndarray, n_regions: int | None = None) -> Adjace
 
 
 def relabel_sequential(labels: np.ndarray) -> tuple[np.ndarray, int]:
-    """Labels renumbered ``0..K-1`` in order of first value (``np.unique`` order), and ``K``."""
-    uniq, inverse = np.unique(np.asarray(labels).ravel(), return_inverse=True)
+    """Labels renumbered ``0..K-1`` in order of value (``np.unique`` order), and ``K``."""
+    flat = np.asarray(labels).ravel()
+    if flat.size and flat.dtype.kind in "iu":
+        lo, hi = int(flat.min()), int(flat.max())
+        if lo >= 0 and hi < 4 * flat.size + 1024:  # small non-negative ids: a lookup table, no sort
+            flat = flat.astype(np.intp, copy=False)
+            present = np.bincount(flat, minlength=hi + 1) > 0
+            table = np.cumsum(present) - 1
+            return table[flat].reshape(np.shape(labels)).astype(np.int64), int(present.sum())
+    uniq, inverse = np.unique(flat, return_inverse=True)
     return inverse.reshape(np.shape(labels)).astype(np.int64), int(uniq.size)
