@@ -5,7 +5,8 @@
 # the appearance network trained for at most SEMANTIC_MLP_ITER epochs (default 30; the full
 # protocol: 200) to fit the stage's ~2 minute budget on 2 cores. Classes: the derived `nyuv1` set
 # (NYU V1's 12 classes + background; the thesis never names the 12). The models run in two
-# parallel lanes (one core each) sharing one feature and dictionary cache. The full protocol
+# parallel lanes (one core each) sharing one feature and dictionary cache: 183 CPU-s in all,
+# 362 MB peak RSS (measured at load ~30; ~1.5 min on 2 idle cores, estimated). The full protocol
 # (26 methods x 10 split sets) is `nyud reproduce --preset benchmark`. Results are recorded in
 # $DEMO/leaderboard.sqlite; stage 90 draws Tables 4.1-4.3 and Figure 4.5 beside the thesis's
 # NYU V1 numbers (marked "reported in the thesis").
@@ -38,7 +39,8 @@ run_one() {  # method split_set: fit, predict, score (one core)
         --record --db "$DEMO/leaderboard.sqlite" > /dev/null
 }
 
-lane() {  # methods...: every split set of each, in order
+lane() {  # methods...: every split set of each, in order, on one core
+    export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
     for split_set in $SPLIT_SETS; do
         for method in "$@"; do
             run_one "$method" "$split_set"
