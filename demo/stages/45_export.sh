@@ -4,9 +4,12 @@
 OUT="$DEMO/export"
 UNFILLED=""
 if [ -e "$DEMO/.build-unfilled" ]; then UNFILLED="--allow-unfilled"; fi
+# the three exports read the store side by side (one per core; each fails the stage on its own)
+"$NYUD" --quiet export synthetic@1.0.0 --format png -o "$OUT/png" & png=$!
+"$NYUD" --quiet export synthetic@1.0.0 --format coco -o "$OUT/coco" & coco=$!
 "$NYUD" --quiet export synthetic@1.0.0 --format nyu-mat -o "$OUT/nyu-mat" $UNFILLED
-"$NYUD" --quiet export synthetic@1.0.0 --format png -o "$OUT/png"
-"$NYUD" --quiet export synthetic@1.0.0 --format coco -o "$OUT/coco"
+wait "$png"
+wait "$coco"
 "$PY" - "$OUT" > "$OUT/check.txt" <<'PY'
 import contextlib, io, sys
 import h5py, numpy as np, scipy.io
