@@ -304,9 +304,12 @@ class _Structure:
     hi: np.ndarray
 
 
-@functools.lru_cache(maxsize=32)
+@functools.lru_cache(maxsize=4)
 def _structure(n: int, exclusive: bool) -> _Structure:
-    """The constraint structure of (7.10)-(7.14') (and the hidden-floor rows) for ``n`` regions."""
+    """The constraint structure of (7.10)-(7.14') (and the hidden-floor rows) for ``n`` regions.
+
+    Only the last few region counts are kept (~32 R^2 variables each: tens of MB at R = 200);
+    frames with the same R (benchmarks, repeated predictions) reuse it."""
     k_opts = 2 * n + 3
     ground_k = 2 * (n + 1)
     # --- variable indices ----------------------------------------------------------------
