@@ -19,7 +19,7 @@ SETS=""
 for kv in $REDUCED; do SETS="$SETS --set $kv"; done
 echo "exemplars: REDUCED protocol ($REDUCED)"
 $PY -m nyud.baselines.instance.demo --dataset "$DATASET" --models "$MODELS" --submissions "$SUBS" \
-    --diagnostics "$RESULTS" --workers 2 --methods "$METHODS" $SETS
+    --diagnostics "$RESULTS" --workers 1 --methods "$METHODS" $SETS
 for method in ${METHODS//,/ }; do
     $NYUD --quiet score "$SUBS/$method" --split test -o "$RESULTS/$method.json" \
         --record --db "$DEMO/leaderboard.sqlite" > /dev/null
