@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Stage 54 (segmentation trees, thesis chapter 5, sections 5.1-5.4 and 5.9.1-5.9.2) on synthetic@1.0.0.
 # REDUCED PROTOCOL (budget ~2 min on 2 cores): RGB-D only, the boundary classifier and the five
-# greedy stages trained on the first 4 training frames; every test frame is predicted and scored.
+# greedy stages trained on the first 4 training frames (the UCM levels are chosen on those frames
+# too, never on test); every test frame is predicted and scored. Measured: 84 CPU s single-threaded
+# (78 user + 6 sys) for the whole stage; on an idle machine about that in wall time.
 # The full protocol (all training frames, RGB / depth / RGB-D) is
 #   nyud baseline fit proposals-greedy-tree --dataset D@V -o M.zip   (and the other chapter-5 methods)
 #   python -m nyud.baselines.segmentation.experiments --dataset D@V -o DIR
@@ -23,7 +25,8 @@ from pathlib import Path
 r = Path(sys.argv[1])
 def get(m):
     return json.loads((r / f"{m}.json").read_text())["metrics"]
-print("Chapter 5 on the demo data (REDUCED protocol: RGB-D, 4 training frames); thesis numbers are NYU v2, reported in the thesis")
+print("Chapter 5 on the demo data (REDUCED protocol: RGB-D, 4 training frames, UCM levels chosen on them); "
+      "thesis numbers are NYU v2, reported in the thesis")
 print()
 print("| method | weighted CUB | regions / image | reported in the thesis |")
 print("|---|---|---|---|")
