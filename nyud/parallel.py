@@ -53,8 +53,14 @@ def dask_client(workers: int = 1, scheduler: str | None = None, *, processes: bo
             raise UserError(f"cannot reach the dask scheduler ({exc})", field="scheduler",
                             expected="the address of a running dask scheduler", got=scheduler) from None
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        import warnings
+
+        with warnings.catch_warnings():
+            # with no dashboard the scheduler still binds an HTTP port (8787 first) and warns
+            # "Port 8787 is already in use" when another cluster has it: chatter, not a problem
+            warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
         client.run(tune_malloc)

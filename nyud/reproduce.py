@@ -863,9 +863,6 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
         if preset not in PRESETS:
             raise UserError("no such preset", field="--preset", expected=sorted(PRESETS), got=preset)
         preset = PRESETS[preset]
-    import warnings
-
-    warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log,
