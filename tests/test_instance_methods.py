@@ -159,3 +159,17 @@ def test_pixel_sites_at_half_working_resolution():
     pred = model.predict(samples[3].frame, camera=intr, regions=regions)
     _check_instances(pred)                        # brought back to the frame's full size
     assert pred.info["sites"] == 60 * 80          # every working pixel a site
+
+
+def test_demo_driver_shares_parts_into_loadable_models(trained, tmp_path):
+    from nyud.baselines import artifacts
+    from nyud.baselines.instance.demo import _shared
+
+    model, samples, intr = trained
+    model.trained_on = model.trained_on or TrainingSet.from_samples(samples[:4], intr).info
+    sub = _shared(ExemplarSubselection, model)
+    artifacts.save(sub, tmp_path / "sub.zip")
+    again = artifacts.load(tmp_path / "sub.zip")                   # its own config class, not the joint's
+    assert type(again.config).__name__ == "ExemplarConfig"
+    np.testing.assert_array_equal(again.predict(samples[4].frame, camera=intr).labels,
+                                  sub.predict(samples[4].frame, camera=intr).labels)

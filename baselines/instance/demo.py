@@ -33,7 +33,10 @@ PIXEL_METHODS = ("instance-exemplar-pixels-input", "instance-exemplar-pixels")
 
 
 def _shared(cls, trained, config=None):
-    model = cls(config or trained.config)
+    """A ``cls`` model with ``trained``'s parts; its config keeps only ``cls.Config``'s fields, so
+    that the saved artifact loads with ``nyud baseline predict``."""
+    config = config or trained.config
+    model = cls(cls.Config(**{f.name: getattr(config, f.name) for f in dataclasses.fields(cls.Config)}))
     model.set_state(trained.state())
     model.trained_on = trained.trained_on
     return model
