@@ -230,3 +230,17 @@ def test_hamming_loss_augmentation_is_brute_force():
     result = solve_tree_cut(aug, solver="dp")
     assert result.energy == pytest.approx(best)
     assert hamming_loss(z, z) == 0.0 and hamming_loss(z, np.zeros(5)) == pytest.approx(3 / 5)
+
+
+def test_a_failed_highs_solve_falls_back_to_cp_sat(monkeypatch):
+    from ortools.linear_solver.python import model_builder as mb
+
+    tree = SegmentationTree(np.array([[0, 1], [2, 3]]), np.array([4, 4, 5, 5, 6, 6, -1]))
+    rng = np.random.default_rng(3)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [4, 5]])
+    problem = TreeCutProblem(tree.parent, rng.normal(size=7), rng.normal(size=(7, 2)), edges,
+                             rng.normal(size=4))
+    expected = solve_tree_cut(problem, solver="cp-sat")
+    monkeypatch.setattr(mb.Solver, "solve", lambda self, model: mb.SolveStatus.ABNORMAL)
+    result = solve_tree_cut(problem, solver="highs")
+    assert result.status == "optimal" and result.energy == pytest.approx(expected.energy, abs=1e-9)
