@@ -11,8 +11,10 @@ alternative, in CPU seconds (``time.process_time``, BLAS/OpenMP pools limited to
 - UCM tree (target <= 1 s): higra's mean-boundary hierarchy + six levels from the boundary map,
   against scikit-image's ``merge_hierarchical`` (RAG of mean boundary) on the same superpixels,
   which needs one run per level (one level is timed; the six-level figure is six times that);
-- CUB of a ~200, ~800 and ~2,000-node tree (target: median <= 0.2 s): CP-SAT (default) against
-  SCIP.
+- CUB of a ~200, ~800 and ~2,000-node tree (target: median <= 0.2 s): the default
+  ``"highs-lp"`` (HiGHS's LP relaxation, accepted when integral, else branch and bound) against
+  the obvious alternative, branch and bound from the start: CP-SAT (the default before), HiGHS
+  and SCIP; ``highs-lp`` must reach CP-SAT's optimum.
 
 Run: ``OMP_NUM_THREADS=1 .venv/bin/python -m pytest -q -s bench/bench_segmentation.py --benchmark-only``
 (pytest-benchmark's own columns are wall time; the CPU seconds are printed and stored in
@@ -221,7 +223,7 @@ def cub_trees(trained, stage1_graph):
     return trees, truth
 
 
-@pytest.mark.parametrize("solver", ["cp-sat", "scip"])
+@pytest.mark.parametrize("solver", ["highs-lp", "cp-sat", "highs", "scip"])
 @pytest.mark.parametrize("size", [200, 800, 2000])
 def test_cub_of_tree(benchmark, cub_trees, size, solver):
     trees, truth = cub_trees
@@ -229,4 +231,6 @@ def test_cub_of_tree(benchmark, cub_trees, size, solver):
     result = _cpu(benchmark, lambda: coverage_upper_bound(tree, truth, solver=solver), rounds=3,
                   label=f"CUB {solver}, tree of {tree.num_nodes} nodes")
     benchmark.extra_info["nodes"] = tree.num_nodes
-    assert 0 < result.weighted <= 1
+    assert 0 < result.weighted <= 1 and result.optimal
+    if solver == "highs-lp":  # the same optimum as CP-SAT's branch and bound
+        assert result.score == pytest.approx(coverage_upper_bound(tree, truth, solver="cp-sat").score, abs=1e-9)

@@ -81,12 +81,15 @@ class RowSpec:
     """One row: its label cells and the method each column reads (``methods[i]`` for column i).
 
     ``metrics[i]``, when given and not ``None``, replaces column i's metric key for this row
-    (Table 8.1 reads both of its rows from one matched-FPR comparison).
+    (Table 8.1 reads both of its rows from one matched-FPR comparison). ``oracle`` rows (methods
+    that see the ground truth, e.g. Table 5.2's biased and ground-truth trees) are shown but
+    never ranked: no best mark goes to or is taken away by them.
     """
 
     labels: tuple[str, ...]
     methods: tuple[str, ...]
     metrics: tuple[str | None, ...] = ()
+    oracle: bool = False
 
     def metric(self, index: int, column: ColumnSpec) -> str:
         return (self.metrics[index] if index < len(self.metrics) else None) or column.metric
@@ -151,9 +154,9 @@ def resolve_column(spec: TableSpec, column: ColumnSpec) -> ColumnSpec:
     return replace(column, percent=percent, best=best)
 
 
-def _same(labels: str | tuple[str, ...], method: str, n: int) -> RowSpec:
+def _same(labels: str | tuple[str, ...], method: str, n: int, *, oracle: bool = False) -> RowSpec:
     labels = (labels,) if isinstance(labels, str) else labels
-    return RowSpec(labels, (method,) * n)
+    return RowSpec(labels, (method,) * n, oracle=oracle)
 
 
 def _unary_crf(label: str, stem: str) -> RowSpec:
@@ -215,11 +218,20 @@ TABLES: tuple[TableSpec, ...] = (
             (("RGB", "Zhile and Shakhnarovich [34]"), "proposals-zhile-shakhnarovich"),
             (("RGB", "Isola et al."), "proposals-isola"),
             (("RGB+D", "Tree from Greedy Tree Inference"), "proposals-greedy-tree"),
-            (("RGB+D", "Gupta et al. [15]"), "proposals-gupta"))),
+            (("RGB+D", "Gupta et al. [15]"), "proposals-gupta"))) + (
+            # nyud's own rows (not in the thesis's Table 5.2, so no thesis numbers beside them)
+            _same(("Depth", "Greedy tree, depth features (nyud)"), "proposals-greedy-tree-depth", 3),
+            _same(("RGB+D", "UCM tree on nyud's RGB-D boundaries"), "proposals-ucm-rgbd", 3),
+            _same(("RGB+D + GT", "Biased UCM tree (oracle)"), "proposals-biased-ucm-rgbd", 3, oracle=True),
+            _same(("GT", "Height-1 ground-truth tree (oracle)"), "proposals-gt-height1", 3, oracle=True)),
         caption="Weighted and unweighted coverage upper bound (%) of each proposal tree (task "
                 "tree: weighted and unweighted CUB each its own optimal cut) and the number of "
                 "regions it proposes per image (mean ± std over images); the thesis prints no "
-                "unweighted CUB."),
+                "unweighted CUB. The last four rows are nyud's own (the thesis's Table 5.2 has "
+                "no such rows): the depth-only greedy tree (thesis Figure 5.3), the UCM tree on "
+                "nyud's learned boundaries (a Gupta-style tree, not Gupta et al.'s code), and two "
+                "oracles that see the ground truth (the biased tree of section 5.4, the height-1 "
+                "ground-truth tree), which are never ranked."),
     TableSpec(
         "5.3", "A comparison of region-feature descriptors on ground truth regions", "5.9.3",
         "region-classes", ("Features",),
@@ -564,8 +576,10 @@ def _mark_best(spec: TableSpec, rows: list[TableRow]) -> list[str]:
     """Bold each column's best cell; returns the columns left unmarked because their cells
     average different split sets (a mean over sets is compared only over the same sets)."""
     unranked = []
+    oracles = {row.labels for row in spec.rows if row.oracle}
     for index, column in enumerate(spec.columns):
-        cells = [row.cells[index] for row in rows if row.cells[index] is not None]
+        cells = [row.cells[index] for row in rows
+                 if row.cells[index] is not None and row.labels not in oracles]
         if column.best is None or len(cells) < 2:
             continue
         if len({cell.split_sets for cell in cells if not column.per_image}) > 1:

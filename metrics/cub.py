@@ -33,9 +33,13 @@ Two exact reductions keep the program small (they do not change its optimum):
 The program is :class:`nyud.metrics.cut_program.CutProgram` (no node scores, one overlap block),
 the same formulation the SSVM's loss-augmented inference uses
 (``nyud.baselines.inference.tree_cut``); (5.20)'s sums are written there with cumulative
-variables, so the program grows linearly with ``|R_g|``. The solver is OR-Tools CP-SAT
-(default; objective scaled to integers, see that module) or SCIP through ``pywraplp``
-(``solver="scip"``, floating-point objective, zero relative gap). The returned scores are
+variables, so the program grows linearly with ``|R_g|``. The default solver, ``"highs-lp"``,
+solves the LP relaxation with HiGHS and accepts its cut when it is integral and reaches the
+relaxation's bound (then no cut does better; the summed (5.20) makes the relaxation tight on
+these programs, so this is the usual case), else it runs HiGHS's branch and bound on the same
+rows. ``"cp-sat"`` (OR-Tools CP-SAT, objective scaled to integers, see that module; the
+default before), ``"highs"`` and ``"scip"`` (branch and bound from the start, zero relative
+gap) give the same optimum. The returned scores are
 recomputed exactly from the returned cut with :func:`nyud.metrics.coverage.coverage`.
 """
 
@@ -324,7 +328,7 @@ def node_overlaps(tree: SegmentationTree, target: np.ndarray, *, target_void: in
 
 
 def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete: bool = True,
-                         weighted: bool = True, target_void: int | None = 0, solver: str = "cp-sat",
+                         weighted: bool = True, target_void: int | None = 0, solver: str = "highs-lp",
                          time_limit: float | None = None, workers: int = 1) -> CUBResult:
     """The best coverage any cut of ``tree`` reaches, and that cut (see the module docstring).
 
@@ -339,11 +343,12 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
     weighted
         Maximise weighted (default, the thesis's CUB) or unweighted coverage.
     solver
-        ``"cp-sat"`` (default) or ``"scip"``.
+        ``"highs-lp"`` (default: LP relaxation, branch and bound only if it is fractional),
+        ``"cp-sat"``, ``"highs"`` or ``"scip"``.
     time_limit
         Seconds; if the solver stops before proving optimality the status says so.
     workers
-        CP-SAT search workers (1 = deterministic).
+        CP-SAT search workers (1 = deterministic; the other solvers use one thread).
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")

@@ -33,8 +33,11 @@ Exact reductions that keep the program small (none changes its optimum):
 
 Solvers: OR-Tools CP-SAT (default; the objective is scaled to integers so that its largest
 coefficient is ``2^40``; rounding moves no cut's value by more than ``(#terms) · 2^-41`` of
-that coefficient) or SCIP through ``pywraplp`` (floating point, zero relative gap). The
-returned objective is recomputed in floating point from the solution.
+that coefficient), HiGHS or SCIP through ``model_builder`` (floating point, zero relative
+gap), or ``"highs-lp"``: HiGHS's LP relaxation, accepted when its cut is integral and reaches
+the relaxation's bound (then it is optimal), else HiGHS's branch and bound (see
+:func:`_solve_lp_first`). The returned objective is recomputed in floating point from the
+solution.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ import numpy as np
 
 #: largest objective coefficient after CP-SAT's integer scaling
 OBJECTIVE_SCALE = float(1 << 40)
-SOLVERS = ("cp-sat", "highs", "scip")
+SOLVERS = ("cp-sat", "highs", "highs-lp", "scip")
 
 
 @dataclass(frozen=True)
@@ -218,6 +221,8 @@ def solve_cut_program(program: CutProgram, *, solver: str = "cp-sat", time_limit
     program = without_fixed(program)
     if solver == "cp-sat":
         selected, classes, bound, status = _solve_cp_sat(program, time_limit, workers)
+    elif solver == "highs-lp":
+        selected, classes, bound, status = _solve_lp_first(program, time_limit)
     else:
         selected, classes, bound, status = _solve_mip(program, solver, time_limit)
     objective = objective_of.objective(selected, classes if program.class_score is not None else None)
@@ -455,22 +460,32 @@ def sparse_form(program: CutProgram) -> SparseForm:
 _MIP_BACKENDS = {"highs": "mip_rel_gap=0\npresolve=off\noutput_flag=false", "scip": "limits/gap = 0"}
 
 
-def _solve_mip(program: CutProgram, backend: str, time_limit):
-    """HiGHS or SCIP through OR-Tools' ``model_builder``, the rows filled from sparse arrays."""
+def _mip_model(form: SparseForm, *, integral: bool = True):
+    """The sparse rows as an OR-Tools ``model_builder`` model (``integral``: ``a``, ``x`` binary)."""
     from ortools.linear_solver.python import model_builder as mb
 
-    form = sparse_form(program)
-    n, nvar = program.num_nodes, form.objective.size
+    nvar = form.objective.size
     model = mb.Model()
     helper = model.helper
     helper.fill_model_from_sparse_data(np.zeros(nvar), form.variable_upper, form.objective, form.lower,
                                        form.upper, form.matrix)
-    for v in np.flatnonzero(form.integer).tolist():
-        helper.set_var_integrality(v, True)
+    if integral:
+        for v in np.flatnonzero(form.integer).tolist():
+            helper.set_var_integrality(v, True)
+    helper.set_maximize(True)
+    return model
+
+
+def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm | None = None):
+    """HiGHS or SCIP through OR-Tools' ``model_builder``, the rows filled from sparse arrays."""
+    from ortools.linear_solver.python import model_builder as mb
+
+    form = sparse_form(program) if form is None else form
+    n, nvar = program.num_nodes, form.objective.size
+    model = _mip_model(form)
     if program.hint is not None and backend == "scip":  # (OR-Tools' HiGHS bridge crashes on hints)
         for i, on in enumerate(np.asarray(program.hint, dtype=bool).tolist()):
-            helper.add_hint(i, float(on))
-    helper.set_maximize(True)
+            model.helper.add_hint(i, float(on))
     solver = mb.Solver(backend)
     if not solver.solver_is_supported():  # pragma: no cover - both ship with the ortools wheels
         raise RuntimeError(f"OR-Tools was built without {backend}")
@@ -493,6 +508,54 @@ def _solve_mip(program: CutProgram, backend: str, time_limit):
         classes[selected] = np.argmax(x[selected], axis=1)
     bound = float(solver.best_objective_bound + program.constant)
     return selected, classes, bound, done[status]
+
+
+#: HiGHS settings of the LP relaxation (simplex without presolve: faster on these small sparse
+#: programs, seen 0.2 vs 0.29 CPU s on a 1,430-node tree) and tighter-than-default tolerances
+_LP_SETTINGS = ("output_flag=false\npresolve=off\nprimal_feasibility_tolerance=1e-9\n"
+                "dual_feasibility_tolerance=1e-9")
+#: how far from 0/1 a relaxed ``a``/``x`` may be and still count as integral
+_INTEGRAL_TOLERANCE = 1e-6
+
+
+def _solve_lp_first(program: CutProgram, time_limit):
+    """The LP relaxation by HiGHS; if its binary variables come out integral, that cut is optimal.
+
+    Why this is exact: the relaxation's optimum ``z_LP`` bounds the integer program's from
+    above, so an integral ``a`` (and ``x``) of the relaxation, whose objective recomputed from
+    the cut reaches ``z_LP`` (to the solver's tolerances), is an integer optimum (the continuous
+    ``o``/``S``/``p`` need not be integral, see :class:`SparseForm`). The summed form of (5.20)
+    makes the relaxation tight on the CUB's programs: it was integral on 11 of the 12 weighted
+    and unweighted CUB programs of ``bench/data/tree_cut_cases.npz``. Otherwise (a fractional
+    vertex, or the relaxation's cut falls short of its bound) HiGHS's branch and bound solves
+    the same rows with the remaining time.
+    """
+    from ortools.linear_solver.python import model_builder as mb
+
+    t0 = time.perf_counter()
+    form = sparse_form(program)
+    n, nvar = program.num_nodes, form.objective.size
+    solver = mb.Solver("highs")
+    solver.set_solver_specific_parameters(_LP_SETTINGS)
+    if time_limit:
+        solver.set_time_limit_in_seconds(float(time_limit))
+    if solver.solve(_mip_model(form, integral=False)) == mb.SolveStatus.OPTIMAL:
+        values = _values(solver, nvar)
+        binary = values[np.flatnonzero(form.integer)]
+        if np.all(np.abs(binary - np.round(binary)) <= _INTEGRAL_TOLERANCE):
+            selected = values[:n] > 0.5
+            classes = np.full(n, -1, dtype=np.int64)
+            if form.num_classes:
+                x = values[n:n + n * form.num_classes].reshape(n, form.num_classes)
+                classes[selected] = np.argmax(x[selected], axis=1)
+            bound = float(solver.objective_value + program.constant)
+            reached = program.objective(selected, classes if form.num_classes else None)
+            if program.feasible(selected) and reached >= bound - 1e-9 * max(1.0, abs(bound)):
+                return selected, classes, bound, "optimal"
+    remaining = None
+    if time_limit:
+        remaining = max(float(time_limit) - (time.perf_counter() - t0), 1e-3)
+    return _solve_mip(program, "highs", remaining, form=form)
 
 
 def _values(solver, nvar: int) -> np.ndarray:

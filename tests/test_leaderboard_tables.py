@@ -40,7 +40,7 @@ def semantic(method, value, split_set, **kw):
 
 def test_every_thesis_table_is_specified_with_its_shape():
     shapes = {spec.id: (len(spec.rows), len(spec.columns)) for spec in TABLES}
-    assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (5, 3), "5.3": (8, 2), "5.4": (6, 1),
+    assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (9, 3), "5.3": (8, 2), "5.4": (6, 1),
                       "5.5": (2, 1), "6.3": (3, 3), "6.4": (2, 4), "6.5": (5, 2), "7.3": (4, 4),
                       "7.4": (2, 4), "8.1": (3, 3)}
     assert TABLES_BY_ID["7.3"].methods == ["support-image-plane-rules", "support-structure-class-rules",
@@ -125,6 +125,26 @@ def test_5_2_regions_column_is_mean_std_over_images(store):
     assert (cub.mean, cub.std, unweighted.mean) == (pytest.approx(60.0), None, pytest.approx(55.0))
     assert (regions.mean, regions.std, regions.n) == (pytest.approx(150.0), pytest.approx(50.0), 3)
     assert "| RGB+D | Gupta et al. [15] | 60.0 | 55.0 | 150.0 ± 50.0 |" in render.markdown(table)
+
+
+def test_5_2_has_our_own_tree_rows_and_never_ranks_the_oracles(store):
+    cubs = {"proposals-greedy-tree": 0.60, "proposals-greedy-tree-depth": 0.55, "proposals-ucm-rgbd": 0.65,
+            "proposals-biased-ucm-rgbd": 0.90, "proposals-gt-height1": 1.0}
+    for method, cub in cubs.items():
+        store.add(make_result(method, "tree", metrics={"weighted_cub": cub, "unweighted_cub": cub - 0.1,
+                                                       "num_regions": 100.0}))
+    table = compute_table(TABLES_BY_ID["5.2"], store.results())
+    rows = {row.methods[0]: row for row in table.rows}
+    assert list(rows) == list(cubs)  # spec order: the thesis's rows first, then ours
+    assert rows["proposals-gt-height1"].labels == ("GT", "Height-1 ground-truth tree (oracle)")
+    # the best mark goes to the best non-oracle tree (UCM, 65%), not to the oracles (90%, 100%)
+    best = [m for m, row in rows.items() if row.cells[0].best]
+    assert best == ["proposals-ucm-rgbd"]
+    assert rows["proposals-gt-height1"].cells[0].mean == pytest.approx(100.0)
+    # thesis numbers only where the thesis prints the row: ours get none
+    printed = {labels for labels, _ in table.thesis_rows()}
+    assert ("RGB+D", "Tree from Greedy Tree Inference") in printed
+    assert not printed & {row.labels for row in table.rows if row.methods[0] != "proposals-greedy-tree"}
 
 
 def test_empty_table_has_no_rows_and_says_so():

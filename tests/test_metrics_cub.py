@@ -95,6 +95,28 @@ def test_scip_agrees(tree, data):
     assert b.score == pytest.approx(a.score, abs=1e-9)
 
 
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trees(max_leaves=6), st.data(), st.booleans())
+def test_lp_relaxation_path_agrees_with_cp_sat_and_its_fallback(tree, data, weighted):
+    # the default accepts the LP relaxation's cut only when it is integral and reaches the bound;
+    # forcing the fallback (no relaxed value counts as integral) must give the same optimum
+    import nyud.metrics.cut_program as cut_program
+
+    gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=20, max_size=20))).reshape(4, 5)
+    gt[0, 0] = 1
+    lp = coverage_upper_bound(tree, gt, weighted=weighted)
+    exact = coverage_upper_bound(tree, gt, weighted=weighted, solver="cp-sat")
+    saved = cut_program._INTEGRAL_TOLERANCE
+    cut_program._INTEGRAL_TOLERANCE = -1.0
+    try:
+        fallback = coverage_upper_bound(tree, gt, weighted=weighted)
+    finally:
+        cut_program._INTEGRAL_TOLERANCE = saved
+    assert lp.status == fallback.status == "OPTIMAL"
+    assert lp.score == pytest.approx(exact.score, abs=1e-9)
+    assert fallback.score == pytest.approx(exact.score, abs=1e-9)
+
+
 def test_hand_built_tree_and_surrogate_loss():
     # leaves 0 | 1 | 2 over a 1x6 image; node 3 = {0, 1}; node 4 = root {0, 1, 2}
     leaf_map = np.array([[0, 0, 1, 1, 2, 2]])
