@@ -4,7 +4,9 @@
    the vectorised path (one joint histogram per metric) against the straightforward
    per-region-mask implementation, measured in the same run on a subset and scaled.
 2. CUB on segmentation trees of ~200 regions with ~40 ground-truth regions: median seconds per
-   image, exact optimum (CP-SAT proves optimality; SCIP agrees on the value).
+   image, exact optimum (the default ``highs-lp``: HiGHS's LP relaxation, proven integral, else
+   branch and bound), beside CP-SAT's branch and bound (the default before) in the same run,
+   which must reach the same optimum; SCIP agrees on the value.
 
 Run: ``.venv/bin/python -m pytest -q bench/bench_metrics.py --benchmark-only -s``
 """
@@ -158,12 +160,20 @@ def test_cub_speed(benchmark):
 
     results = benchmark.pedantic(solve_all, rounds=1, iterations=1)
     assert all(r.status == "OPTIMAL" for r in results)
+    # the obvious alternative in the same run: CP-SAT's branch and bound, the same optimum
+    cp_sat_cpu = []
+    for (tree, gt), r in zip(cases, results):
+        c0 = time.process_time()
+        other = coverage_upper_bound(tree, gt, solver="cp-sat")
+        cp_sat_cpu.append(time.process_time() - c0)
+        assert other.score == pytest.approx(r.score, abs=1e-9)
     # exactness cross-check: SCIP proves the same optimum on a few of them
     for (tree, gt), r in list(zip(cases, results))[:3]:
         assert coverage_upper_bound(tree, gt, solver="scip").score == pytest.approx(r.score, abs=1e-9)
     info = {"trees": len(cases), "regions": int(cases[0][0].num_nodes), "gt_regions": 40,
             "median_s": round(statistics.median(times), 4), "max_s": round(max(times), 4),
             "cpu_median_s": round(statistics.median(cpu), 4),
+            "cp_sat_cpu_median_s": round(statistics.median(cp_sat_cpu), 4),
             "mean_cub": round(float(np.mean([r.score for r in results])), 4)}
     benchmark.extra_info.update(info)
     print(f"\nCUB: {info}")

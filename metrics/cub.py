@@ -155,13 +155,26 @@ class SegmentationTree:
 
     def ancestor_matrix(self) -> sp.csr_matrix:
         """``(R, R)`` 0/1 sparse matrix: ``M[i, l] = 1`` iff leaf ``l`` lies below (or is) ``i``."""
+        leaves = self.leaves
         rows, cols = [], []
-        for leaf in self.leaves:
-            for node in self.path(int(leaf)):
-                rows.append(node)
-                cols.append(int(leaf))
-        data = np.ones(len(rows), dtype=np.int64)
-        return sp.csr_matrix((data, (rows, cols)), shape=(self.num_nodes, self.num_nodes))
+        node, leaf = leaves, leaves
+        while node.size:  # all leaves climb one level per step (depth steps, not R Python loops)
+            rows.append(node)
+            cols.append(leaf)
+            up = self.parent[node]
+            keep = up >= 0
+            node, leaf = up[keep], leaf[keep]
+        rows_, cols_ = np.concatenate(rows), np.concatenate(cols)
+        data = np.ones(rows_.size, dtype=np.int64)
+        return sp.csr_matrix((data, (rows_, cols_)), shape=(self.num_nodes, self.num_nodes))
+
+    def leaf_paths(self, ancestors: sp.csr_matrix | None = None) -> tuple[np.ndarray, ...]:
+        """Per leaf (in :attr:`leaves` order), the nodes of its path to the root, as a set
+        (sorted by node index, not by height); read from :meth:`ancestor_matrix`."""
+        below = (self.ancestor_matrix() if ancestors is None else ancestors).tocsc()
+        below.sort_indices()
+        ptr, idx = below.indptr, below.indices.astype(np.int64)
+        return tuple(idx[ptr[leaf]:ptr[leaf + 1]] for leaf in self.leaves.tolist())
 
     def region_map(self, node: int) -> np.ndarray:
         """Boolean mask of the pixels of ``node`` (for display and tests; not used by the solver)."""
@@ -298,13 +311,15 @@ def truncate(tree: SegmentationTree, keep: np.ndarray) -> SegmentationTree:
     return SegmentationTree(leaf_map, new_parent)
 
 
-def node_overlaps(tree: SegmentationTree, target: np.ndarray, *, target_void: int | None = 0):
+def node_overlaps(tree: SegmentationTree, target: np.ndarray, *, target_void: int | None = 0,
+                  ancestors: sp.csr_matrix | None = None):
     """Intersections and IoU of every tree node with every ground-truth region.
 
     Returns ``(gt_ids, gt_sizes, node_sizes, inter, iou)`` where ``inter`` and ``iou`` are
     ``(G, R)``. Node sizes count every pixel (also over unlabelled ground truth), as in
     :func:`nyud.metrics.coverage.coverage`. One joint histogram of leaves x ground truth, summed
-    up the tree by a sparse product.
+    up the tree by a sparse product (``ancestors``: the tree's :meth:`~SegmentationTree.ancestor_matrix`
+    if already computed).
     """
     target = np.asarray(target)
     if target.shape != tree.leaf_map.shape:
@@ -314,7 +329,8 @@ def node_overlaps(tree: SegmentationTree, target: np.ndarray, *, target_void: in
     n = tree.num_nodes
     leaf_by_gt = np.zeros((n, hist.b_ids.size), dtype=np.int64)
     leaf_by_gt[hist.a_ids] = hist.counts
-    inter_all = np.asarray(tree.ancestor_matrix() @ leaf_by_gt)  # (R, G_all)
+    below = tree.ancestor_matrix() if ancestors is None else ancestors
+    inter_all = np.asarray(below @ leaf_by_gt)  # (R, G_all)
     node_sizes = inter_all.sum(axis=1)
     gt_ids = hist.b_ids
     gt_sizes = hist.counts.sum(axis=0)
@@ -353,20 +369,20 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     t0 = time.perf_counter()
-    gt_ids, gt_sizes, _, inter, iou = node_overlaps(tree, target, target_void=target_void)
+    below = tree.ancestor_matrix()
+    gt_ids, gt_sizes, _, inter, iou = node_overlaps(tree, target, target_void=target_void, ancestors=below)
     n_gt = gt_ids.size
     if n_gt:
         w = gt_sizes / gt_sizes.sum() if weighted else np.full(n_gt, 1.0 / n_gt)
     else:
         w = np.zeros(0)
     theta = iou * w[:, None]
-    program = CutProgram(tuple(np.asarray(tree.path(int(leaf))) for leaf in tree.leaves),
-                         tree.num_nodes, complete, np.zeros(tree.num_nodes),
+    program = CutProgram(tree.leaf_paths(below), tree.num_nodes, complete, np.zeros(tree.num_nodes),
                          overlap=OverlapBlock.from_intersections(inter, iou, theta))
     solution = solve_cut_program(program, solver=solver, time_limit=time_limit, workers=workers)
     selected, status = solution.selected, solution.status.upper()
     cut = np.flatnonzero(selected)
-    cut_map = _cut_map(tree, selected)
+    cut_map = _cut_map(tree, selected, below)
     cov = coverage_scores(cut_map, target, target_void=target_void, prediction_void=0)
     best = np.full(n_gt, -1, dtype=np.int64)
     if n_gt and cut.size:
@@ -380,14 +396,14 @@ def coverage_upper_bound(tree: SegmentationTree, target: np.ndarray, *, complete
                      complete, solver, status, time.perf_counter() - t0)
 
 
-def _cut_map(tree: SegmentationTree, selected: np.ndarray) -> np.ndarray:
-    """Each pixel's selected node + 1 (the one on its leaf's path), 0 if none."""
-    owner = np.zeros(tree.num_nodes, dtype=np.int64)
-    for leaf in tree.leaves:
-        for node in tree.path(int(leaf)):
-            if selected[node]:
-                owner[leaf] = node + 1
-                break
+def _cut_map(tree: SegmentationTree, selected: np.ndarray, ancestors: sp.csr_matrix) -> np.ndarray:
+    """Each pixel's selected node + 1 (the one on its leaf's path), 0 if none.
+
+    A cut selects at most one node per path, so the sum over the selected ancestors of a leaf
+    of ``node + 1`` is that node's ``+ 1`` (0 when none is selected).
+    """
+    label = np.where(selected, np.arange(tree.num_nodes) + 1, 0)
+    owner = np.asarray(ancestors.T @ label).ravel()
     return owner[tree.leaf_map]
 
 

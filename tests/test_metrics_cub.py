@@ -76,6 +76,9 @@ def test_optimum_equals_brute_force(tree, data, complete, weighted):
         gt[0, 0] = 1
     result = coverage_upper_bound(tree, gt, complete=complete, weighted=weighted)
     assert result.status == "OPTIMAL"
+    # the vectorised paths (one climb per level) are the leaf-to-root walks, as sets
+    walks = [sorted(tree.path(int(leaf))) for leaf in tree.leaves]
+    assert [p.tolist() for p in tree.leaf_paths()] == walks
     assert result.score == pytest.approx(brute_force(tree, gt, complete, weighted), abs=1e-9)
     # the returned cut is a valid cut and reaches the returned score
     on_path = [sum(int(n in set(result.cut.tolist())) for n in tree.path(int(leaf)))
