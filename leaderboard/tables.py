@@ -81,12 +81,15 @@ class RowSpec:
     """One row: its label cells and the method each column reads (``methods[i]`` for column i).
 
     ``metrics[i]``, when given and not ``None``, replaces column i's metric key for this row
-    (Table 8.1 reads both of its rows from one matched-FPR comparison).
+    (Table 8.1 reads both of its rows from one matched-FPR comparison). ``oracle`` rows (methods
+    that see the ground truth, e.g. Table 5.2's biased and ground-truth trees) are shown but
+    never ranked: no best mark goes to or is taken away by them.
     """
 
     labels: tuple[str, ...]
     methods: tuple[str, ...]
     metrics: tuple[str | None, ...] = ()
+    oracle: bool = False
 
     def metric(self, index: int, column: ColumnSpec) -> str:
         return (self.metrics[index] if index < len(self.metrics) else None) or column.metric
@@ -151,9 +154,9 @@ def resolve_column(spec: TableSpec, column: ColumnSpec) -> ColumnSpec:
     return replace(column, percent=percent, best=best)
 
 
-def _same(labels: str | tuple[str, ...], method: str, n: int) -> RowSpec:
+def _same(labels: str | tuple[str, ...], method: str, n: int, *, oracle: bool = False) -> RowSpec:
     labels = (labels,) if isinstance(labels, str) else labels
-    return RowSpec(labels, (method,) * n)
+    return RowSpec(labels, (method,) * n, oracle=oracle)
 
 
 def _unary_crf(label: str, stem: str) -> RowSpec:
@@ -215,11 +218,20 @@ TABLES: tuple[TableSpec, ...] = (
             (("RGB", "Zhile and Shakhnarovich [34]"), "proposals-zhile-shakhnarovich"),
             (("RGB", "Isola et al."), "proposals-isola"),
             (("RGB+D", "Tree from Greedy Tree Inference"), "proposals-greedy-tree"),
-            (("RGB+D", "Gupta et al. [15]"), "proposals-gupta"))),
+            (("RGB+D", "Gupta et al. [15]"), "proposals-gupta"))) + (
+            # nyud's own rows (not in the thesis's Table 5.2, so no thesis numbers beside them)
+            _same(("Depth", "Greedy tree, depth features (nyud)"), "proposals-greedy-tree-depth", 3),
+            _same(("RGB+D", "UCM tree on nyud's RGB-D boundaries"), "proposals-ucm-rgbd", 3),
+            _same(("RGB+D + GT", "Biased UCM tree (oracle)"), "proposals-biased-ucm-rgbd", 3, oracle=True),
+            _same(("GT", "Height-1 ground-truth tree (oracle)"), "proposals-gt-height1", 3, oracle=True)),
         caption="Weighted and unweighted coverage upper bound (%) of each proposal tree (task "
                 "tree: weighted and unweighted CUB each its own optimal cut) and the number of "
                 "regions it proposes per image (mean ± std over images); the thesis prints no "
-                "unweighted CUB."),
+                "unweighted CUB. The last four rows are nyud's own (the thesis's Table 5.2 has "
+                "no such rows): the depth-only greedy tree (thesis Figure 5.3), the UCM tree on "
+                "nyud's learned boundaries (a Gupta-style tree, not Gupta et al.'s code), and two "
+                "oracles that see the ground truth (the biased tree of section 5.4, the height-1 "
+                "ground-truth tree), which are never ranked."),
     TableSpec(
         "5.3", "A comparison of region-feature descriptors on ground truth regions", "5.9.3",
         "region-classes", ("Features",),
@@ -340,6 +352,8 @@ class Cell:
     metric: str
     result_ids: tuple[int, ...]
     best: bool = False
+    #: the split sets averaged (a column's best is marked only among cells over the same sets)
+    split_sets: tuple[str, ...] = ()
 
 
 @dataclass
@@ -373,14 +387,16 @@ class Table:
     @property
     def group_label(self) -> str:
         """``"class set nyu40"`` (empty without comparable fields)."""
-        return ", ".join(f"{name.replace('_', ' ')} {value}" for name, value in self.group)
+        return ", ".join(f"{name.replace('_', ' ')} {'not stated' if value is None else value}"
+                         for name, value in self.group)
 
     @property
     def slug(self) -> str:
         """File stem and page anchor: ``table-4.1`` or, per group, ``table-4.1-nyu40``."""
         import re
 
-        parts = [re.sub(r"[^A-Za-z0-9.]+", "-", str(value)).strip("-") for _, value in self.group]
+        parts = [re.sub(r"[^A-Za-z0-9.]+", "-", "unstated" if value is None else str(value)).strip("-")
+                 for _, value in self.group]
         return "-".join([self.spec.slug, *parts])
 
     def thesis_rows(self) -> list[tuple[tuple[str, ...], list]]:
@@ -469,7 +485,8 @@ def _cell(column: ColumnSpec, method: str, metric: str, candidates: list, per_im
         return None
     scale = 100.0 if column.percent else 1.0
     mean, std = mean_std([v * scale for v in values])
-    return Cell(mean, std, len(values), method, metric, tuple(r.id for r in chosen))
+    return Cell(mean, std, len(values), method, metric, tuple(r.id for r in chosen),
+                split_sets=tuple(sorted(r.split_set for r in chosen)))
 
 
 def comparable_groups(spec: TableSpec, results: Sequence) -> list[tuple[tuple, list]]:
@@ -534,7 +551,10 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
         filters = "".join(f", {k}={v}" for k, v in column.config.items())
         notes.append(f"Column '{column.title}' (metric '{metric}'{filters}) has no value "
                      f"for: {', '.join(methods)}.")
-    _mark_best(spec, rows)
+    unranked = _mark_best(spec, rows)
+    if unranked:
+        notes.append(f"No best value marked in {', '.join(repr(t) for t in unranked)}: its cells "
+                     "average different split sets (compared only over the same sets).")
     if absent_rows:
         notes.insert(0, "Left out, their results have no value for this table's metrics or "
                         f"config filters: {'; '.join(absent_rows)}.")
@@ -547,20 +567,29 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
     from nyud.leaderboard.thesis import thesis_table
 
     if group:
-        notes.append(f"Results with {', '.join(f'{f} {v}' for f, v in group)} only (results that "
-                     "differ in it are in a table of their own).")
+        said = ", ".join(f"{f.replace('_', ' ')} {'not stated' if v is None else v}" for f, v in group)
+        notes.append(f"Results with {said} only (results that differ in it are in a table of their own).")
     return Table(spec, dataset, dataset_hash, split, rows, missing, notes, thesis_table(spec.id), group)
 
 
-def _mark_best(spec: TableSpec, rows: list[TableRow]) -> None:
+def _mark_best(spec: TableSpec, rows: list[TableRow]) -> list[str]:
+    """Bold each column's best cell; returns the columns left unmarked because their cells
+    average different split sets (a mean over sets is compared only over the same sets)."""
+    unranked = []
+    oracles = {row.labels for row in spec.rows if row.oracle}
     for index, column in enumerate(spec.columns):
-        cells = [row.cells[index] for row in rows if row.cells[index] is not None]
+        cells = [row.cells[index] for row in rows
+                 if row.cells[index] is not None and row.labels not in oracles]
         if column.best is None or len(cells) < 2:
+            continue
+        if len({cell.split_sets for cell in cells if not column.per_image}) > 1:
+            unranked.append(column.title)
             continue
         pick = max if column.best == "max" else min
         best = pick(cell.mean for cell in cells)
         for cell in cells:
             cell.best = round(cell.mean, 1) == round(best, 1)
+    return unranked
 
 
 @dataclass

@@ -33,20 +33,23 @@ Exact reductions that keep the program small (none changes its optimum):
 
 Solvers: OR-Tools CP-SAT (default; the objective is scaled to integers so that its largest
 coefficient is ``2^40``; rounding moves no cut's value by more than ``(#terms) · 2^-41`` of
-that coefficient) or SCIP through ``pywraplp`` (floating point, zero relative gap). The
-returned objective is recomputed in floating point from the solution.
+that coefficient), HiGHS or SCIP through ``model_builder`` (floating point, zero relative
+gap), or ``"highs-lp"``: HiGHS's LP relaxation, accepted when its cut is integral and reaches
+the relaxation's bound (then it is optimal), else HiGHS's branch and bound (see
+:func:`_solve_lp_first`). The returned objective is recomputed in floating point from the
+solution.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 #: largest objective coefficient after CP-SAT's integer scaling
 OBJECTIVE_SCALE = float(1 << 40)
-SOLVERS = ("cp-sat", "highs", "scip")
+SOLVERS = ("cp-sat", "highs", "highs-lp", "scip")
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,10 @@ class CutProgram:
     hint
         ``(R,)`` bool, a feasible cut to start from (CP-SAT's solution hint; also the answer,
         with status ``"feasible"``, if a time limit stops the solver before it finds one).
+    fixed_off
+        ``(R,)`` bool, regions known to be unselected in every optimum (e.g. by
+        :func:`nyud.baselines.inference.tree_cut.dominated_regions`): ``a_i = 0``, and the
+        paths, pairwise terms and overlap candidates lose them before the program is built.
     """
 
     paths: tuple[np.ndarray, ...]
@@ -129,6 +136,7 @@ class CutProgram:
     overlap: OverlapBlock | None = None
     constant: float = 0.0
     hint: np.ndarray | None = None
+    fixed_off: np.ndarray | None = None
 
     def objective(self, selected: np.ndarray, classes: np.ndarray | None = None) -> float:
         """The objective at a cut (``classes``: per node 0..K-1, read where selected)."""
@@ -168,6 +176,30 @@ class CutSolution:
     seconds: float
 
 
+def without_fixed(program: CutProgram) -> CutProgram:
+    """``program`` with its ``fixed_off`` regions removed from the paths (duplicates merged),
+    the pairwise terms and the overlap candidates; the same optimum (they are 0 there)."""
+    off = program.fixed_off
+    if off is None or not np.any(off):
+        return program
+    off = np.asarray(off, dtype=bool)
+    seen: dict[tuple, None] = {}
+    for path in program.paths:
+        kept = tuple(int(i) for i in path if not off[i])
+        if not kept and program.complete:
+            raise ValueError("fixed_off empties a leaf-to-root path of a complete cut")
+        seen[kept] = None
+    paths = tuple(np.array(p, dtype=np.int64) for p in seen if p)
+    edges, edge_score = program.edges, program.edge_score
+    if edges is not None and len(edges):
+        keep = ~(off[edges[:, 0]] | off[edges[:, 1]])
+        edges, edge_score = edges[keep], np.asarray(edge_score)[keep]
+    overlap = program.overlap
+    if overlap is not None:
+        overlap = replace(overlap, candidates=tuple(c[~off[c]] for c in overlap.candidates))
+    return replace(program, paths=paths, edges=edges, edge_score=edge_score, overlap=overlap)
+
+
 def _sorted_candidates(cand: np.ndarray, iou_g: np.ndarray):
     """Candidates by decreasing overlap, and for each the last position of its overlap value."""
     values = iou_g[cand]
@@ -185,11 +217,15 @@ def solve_cut_program(program: CutProgram, *, solver: str = "cp-sat", time_limit
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     t0 = time.perf_counter()
+    objective_of = program
+    program = without_fixed(program)
     if solver == "cp-sat":
         selected, classes, bound, status = _solve_cp_sat(program, time_limit, workers)
+    elif solver == "highs-lp":
+        selected, classes, bound, status = _solve_lp_first(program, time_limit)
     else:
         selected, classes, bound, status = _solve_mip(program, solver, time_limit)
-    objective = program.objective(selected, classes if program.class_score is not None else None)
+    objective = objective_of.objective(selected, classes if program.class_score is not None else None)
     return CutSolution(selected, classes, objective, bound, status, solver, time.perf_counter() - t0)
 
 
@@ -216,6 +252,9 @@ def _solve_cp_sat(program: CutProgram, time_limit, workers):
     n = program.num_nodes
     model = cp_model.CpModel()
     a = [model.NewBoolVar(f"a{i}") for i in range(n)]
+    if program.fixed_off is not None:
+        for i in np.flatnonzero(program.fixed_off).tolist():
+            model.Add(a[i] == 0)
     terms: list[tuple[int, object]] = [(coef(s), a[i]) for i, s in enumerate(program.node_score)]
     for path in program.paths:  # eq. 5.11 (complete) or its "at most one" relaxation
         if program.complete:
@@ -314,6 +353,7 @@ class SparseForm:
     upper: np.ndarray
     integer: np.ndarray
     num_classes: int
+    variable_upper: np.ndarray
 
 
 class _Rows:
@@ -409,43 +449,66 @@ def sparse_form(program: CutProgram) -> SparseForm:
                      np.tile([1.0, -1.0], need.size), -np.inf, np.zeros(need.size))
     cat = np.concatenate
     matrix = sparse.csr_matrix((cat(rows.vals), (cat(rows.rows), cat(rows.cols))), shape=(rows.count, nvar))
-    return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k)
+    variable_upper = np.ones(nvar)
+    if program.fixed_off is not None:
+        variable_upper[:n][np.asarray(program.fixed_off, dtype=bool)] = 0.0
+    return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k,
+                      variable_upper)
 
 
 #: model_builder backends and the settings that make them exact (zero relative gap)
 _MIP_BACKENDS = {"highs": "mip_rel_gap=0\npresolve=off\noutput_flag=false", "scip": "limits/gap = 0"}
 
 
-def _solve_mip(program: CutProgram, backend: str, time_limit):
+def _mip_model(form: SparseForm, *, integral: bool = True):
+    """The sparse rows as an OR-Tools ``model_builder`` model (``integral``: ``a``, ``x`` binary)."""
+    from ortools.linear_solver.python import model_builder as mb
+
+    nvar = form.objective.size
+    model = mb.Model()
+    helper = model.helper
+    helper.fill_model_from_sparse_data(np.zeros(nvar), form.variable_upper, form.objective, form.lower,
+                                       form.upper, form.matrix)
+    if integral:
+        for v in np.flatnonzero(form.integer).tolist():
+            helper.set_var_integrality(v, True)
+    helper.set_maximize(True)
+    return model
+
+
+def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm | None = None):
     """HiGHS or SCIP through OR-Tools' ``model_builder``, the rows filled from sparse arrays."""
     from ortools.linear_solver.python import model_builder as mb
 
-    form = sparse_form(program)
+    form = sparse_form(program) if form is None else form
     n, nvar = program.num_nodes, form.objective.size
-    model = mb.Model()
-    helper = model.helper
-    helper.fill_model_from_sparse_data(np.zeros(nvar), np.ones(nvar), form.objective, form.lower,
-                                       form.upper, form.matrix)
-    for v in np.flatnonzero(form.integer).tolist():
-        helper.set_var_integrality(v, True)
+    model = _mip_model(form)
     if program.hint is not None and backend == "scip":  # (OR-Tools' HiGHS bridge crashes on hints)
         for i, on in enumerate(np.asarray(program.hint, dtype=bool).tolist()):
-            helper.add_hint(i, float(on))
-    helper.set_maximize(True)
+            model.helper.add_hint(i, float(on))
     solver = mb.Solver(backend)
     if not solver.solver_is_supported():  # pragma: no cover - both ship with the ortools wheels
         raise RuntimeError(f"OR-Tools was built without {backend}")
     solver.set_solver_specific_parameters(_MIP_BACKENDS[backend])
     if time_limit:
         solver.set_time_limit_in_seconds(float(time_limit))
+    t0 = time.perf_counter()
     status = solver.solve(model)
     done = {mb.SolveStatus.OPTIMAL: "optimal", mb.SolveStatus.FEASIBLE: "feasible"}
     if status not in done:
-        if program.hint is not None and program.class_score is None:
+        raw = solver._Solver__solve_helper  # the bound without model_builder's pandas NA
+        stopped = status == mb.SolveStatus.NOT_SOLVED and time_limit and (
+            time.perf_counter() - t0 >= 0.9 * float(time_limit))
+        if stopped and program.hint is not None and program.class_score is None:
             # stopped by the time limit before any solution: the hint is feasible
+            bound = raw.best_objective_bound() if raw.has_response() else float("inf")
             return (np.asarray(program.hint, dtype=bool).copy(), np.full(n, -1, dtype=np.int64),
-                    float(solver.best_objective_bound + program.constant), "feasible")
-        raise RuntimeError(f"{backend} found no cut: {solver.status_string or status.name}")
+                    float(bound) + program.constant, "feasible")
+        if stopped:
+            raise RuntimeError(f"{backend} found no cut within {time_limit} s")
+        # any other failure of the backend (status {status.name}): the same program on CP-SAT
+        left = None if not time_limit else max(1.0, float(time_limit) - (time.perf_counter() - t0))
+        return _solve_cp_sat(program, left, 1)
     values = _values(solver, nvar)
     selected = values[:n] > 0.5
     classes = np.full(n, -1, dtype=np.int64)
@@ -454,6 +517,54 @@ def _solve_mip(program: CutProgram, backend: str, time_limit):
         classes[selected] = np.argmax(x[selected], axis=1)
     bound = float(solver.best_objective_bound + program.constant)
     return selected, classes, bound, done[status]
+
+
+#: HiGHS settings of the LP relaxation (simplex without presolve: faster on these small sparse
+#: programs, seen 0.2 vs 0.29 CPU s on a 1,430-node tree) and tighter-than-default tolerances
+_LP_SETTINGS = ("output_flag=false\npresolve=off\nprimal_feasibility_tolerance=1e-9\n"
+                "dual_feasibility_tolerance=1e-9")
+#: how far from 0/1 a relaxed ``a``/``x`` may be and still count as integral
+_INTEGRAL_TOLERANCE = 1e-6
+
+
+def _solve_lp_first(program: CutProgram, time_limit):
+    """The LP relaxation by HiGHS; if its binary variables come out integral, that cut is optimal.
+
+    Why this is exact: the relaxation's optimum ``z_LP`` bounds the integer program's from
+    above, so an integral ``a`` (and ``x``) of the relaxation, whose objective recomputed from
+    the cut reaches ``z_LP`` (to the solver's tolerances), is an integer optimum (the continuous
+    ``o``/``S``/``p`` need not be integral, see :class:`SparseForm`). The summed form of (5.20)
+    makes the relaxation tight on the CUB's programs: it was integral on 11 of the 12 weighted
+    and unweighted CUB programs of ``bench/data/tree_cut_cases.npz``. Otherwise (a fractional
+    vertex, or the relaxation's cut falls short of its bound) HiGHS's branch and bound solves
+    the same rows with the remaining time.
+    """
+    from ortools.linear_solver.python import model_builder as mb
+
+    t0 = time.perf_counter()
+    form = sparse_form(program)
+    n, nvar = program.num_nodes, form.objective.size
+    solver = mb.Solver("highs")
+    solver.set_solver_specific_parameters(_LP_SETTINGS)
+    if time_limit:
+        solver.set_time_limit_in_seconds(float(time_limit))
+    if solver.solve(_mip_model(form, integral=False)) == mb.SolveStatus.OPTIMAL:
+        values = _values(solver, nvar)
+        binary = values[np.flatnonzero(form.integer)]
+        if np.all(np.abs(binary - np.round(binary)) <= _INTEGRAL_TOLERANCE):
+            selected = values[:n] > 0.5
+            classes = np.full(n, -1, dtype=np.int64)
+            if form.num_classes:
+                x = values[n:n + n * form.num_classes].reshape(n, form.num_classes)
+                classes[selected] = np.argmax(x[selected], axis=1)
+            bound = float(solver.objective_value + program.constant)
+            reached = program.objective(selected, classes if form.num_classes else None)
+            if program.feasible(selected) and reached >= bound - 1e-9 * max(1.0, abs(bound)):
+                return selected, classes, bound, "optimal"
+    remaining = None
+    if time_limit:
+        remaining = max(float(time_limit) - (time.perf_counter() - t0), 1e-3)
+    return _solve_mip(program, "highs", remaining, form=form)
 
 
 def _values(solver, nvar: int) -> np.ndarray:

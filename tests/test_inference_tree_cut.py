@@ -14,7 +14,9 @@ from hypothesis import strategies as st
 from nyud.baselines.inference.tree_cut import (
     TreeCutProblem,
     coverage_loss_block,
+    dominated_regions,
     hamming_loss,
+    loss_slack,
     solve_tree_cut,
     tree_cut_dp,
     with_hamming_loss,
@@ -142,6 +144,31 @@ def test_loss_augmented_ilp_equals_brute_force(tree, data, complete, image_norm)
 
 
 @SETTINGS
+@given(tree=pixel_trees(max_leaves=6), data=st.data(), complete=st.booleans(), with_loss=st.booleans())
+def test_dominated_regions_are_unselected_in_every_optimum(tree, data, complete, with_loss):
+    arrays = random_problem(tree, data.draw, 1, with_pairs=True)
+    gt = total = slack = None
+    if with_loss:
+        cells = tree.leaf_map.size
+        gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=cells, max_size=cells)))
+        gt = gt.reshape(tree.leaf_map.shape)
+        gt_ids, gt_sizes, _, inter, iou = node_overlaps(tree, gt)
+        if gt_ids.size == 0:
+            return
+        total = int(gt_sizes.sum())
+        slack = loss_slack(coverage_loss_block(inter, iou, gt_sizes, total=total), tree.num_nodes, complete)
+    theta_r, theta_s = arrays[0], arrays[1]
+    off = dominated_regions(tree.parent, theta_r + theta_s[:, 0], arrays[2], arrays[3],
+                            complete=complete, slack=slack)
+    scores = {tuple(c): reference_score(tree, arrays, c, [1] * len(c), gt, total)
+              for c in all_cuts(tree.parent, complete)}
+    best = max(scores.values())
+    for cut, value in scores.items():
+        if value >= best - 1e-9:  # every optimal cut (ties included) avoids the fixed regions
+            assert not off[list(cut)].any()
+
+
+@SETTINGS
 @given(tree=pixel_trees(max_leaves=6), data=st.data(), complete=st.booleans())
 def test_dp_equals_ilp_without_pairwise_terms(tree, data, complete):
     k = data.draw(st.integers(1, 3))
@@ -203,3 +230,17 @@ def test_hamming_loss_augmentation_is_brute_force():
     result = solve_tree_cut(aug, solver="dp")
     assert result.energy == pytest.approx(best)
     assert hamming_loss(z, z) == 0.0 and hamming_loss(z, np.zeros(5)) == pytest.approx(3 / 5)
+
+
+def test_a_failed_highs_solve_falls_back_to_cp_sat(monkeypatch):
+    from ortools.linear_solver.python import model_builder as mb
+
+    tree = SegmentationTree(np.array([[0, 1], [2, 3]]), np.array([4, 4, 5, 5, 6, 6, -1]))
+    rng = np.random.default_rng(3)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [4, 5]])
+    problem = TreeCutProblem(tree.parent, rng.normal(size=7), rng.normal(size=(7, 2)), edges,
+                             rng.normal(size=4))
+    expected = solve_tree_cut(problem, solver="cp-sat")
+    monkeypatch.setattr(mb.Solver, "solve", lambda self, model: mb.SolveStatus.ABNORMAL)
+    result = solve_tree_cut(problem, solver="highs")
+    assert result.status == "optimal" and result.energy == pytest.approx(expected.energy, abs=1e-9)

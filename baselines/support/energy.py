@@ -36,11 +36,14 @@ for every i, k and both types, and ``sum_i s[i, below h] + m[i, ground] >= 1``.
 The integrality constraints (7.15) are relaxed to ``[0, 1]`` (7.16) and the LP is solved with
 OR-Tools GLOP (dual simplex), built directly from a sparse matrix. Rounding (section 7.2.2): each region takes
 its most likely structure class; a ground region takes ``S = g``; any other its most likely
-non-ground support option. The relaxation is *tight* when the LP optimum is already integral.
+non-ground support option; a rounded labelling that breaks the hidden-floor constraints is
+repaired by the cheapest support moves (:func:`repair_hidden_floor`). The relaxation is *tight*
+when the LP optimum is already integral.
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -257,7 +260,7 @@ class LinearProgram:
     """The LP (7.9)-(7.14', 7.16) in matrix form: ``min c.x`` s.t. ``lo <= A x <= hi``, ``0 <= x <= ub``."""
 
     c: np.ndarray
-    a: sp.csr_matrix
+    a: sp.csc_matrix
     lo: np.ndarray
     hi: np.ndarray
     ub: np.ndarray
@@ -281,12 +284,32 @@ class LinearProgram:
         return self.m_offset + 4 * self.n_regions
 
 
-def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
-    """Assemble the sparse LP of the module docstring (vectorised; no per-variable API calls).
+@dataclass(frozen=True)
+class _Structure:
+    """The data-independent part of the LP of ``R`` regions: variable indices, bounds, the
+    constraint matrix (CSC, read-only) and its row bounds. Built once per ``(R, hidden-floor
+    constraints)`` and reused (:func:`_structure`); only the objective and the pruning change
+    from frame to frame."""
 
-    ``prune`` hands the solver only the options :func:`dominated_options` cannot rule out (an
-    exact reduction: same optimum, same objective)."""
-    n = coef.theta_s.shape[0]
+    s_idx: np.ndarray
+    m_idx: np.ndarray
+    wv_idx: np.ndarray
+    wh_idx: np.ndarray
+    wg_idx: np.ndarray
+    n_vars: int
+    n_main: int
+    ub: np.ndarray
+    a: sp.csc_matrix
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@functools.lru_cache(maxsize=4)
+def _structure(n: int, exclusive: bool) -> _Structure:
+    """The constraint structure of (7.10)-(7.14') (and the hidden-floor rows) for ``n`` regions.
+
+    Only the last few region counts are kept (~32 R^2 variables each: tens of MB at R = 200);
+    frames with the same R (benchmarks, repeated predictions) reuse it."""
     k_opts = 2 * n + 3
     ground_k = 2 * (n + 1)
     # --- variable indices ----------------------------------------------------------------
@@ -301,11 +324,6 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
     wg_idx = base + np.arange(n * 4).reshape(n, 4)              # ground: (i, u)
     n_vars = base + wg_idx.size
 
-    c = np.zeros(n_vars)
-    c[s_idx.ravel()] = coef.theta_s.ravel()
-    c[m_idx.ravel()] = coef.theta_m.ravel()
-    c[wv_idx.ravel()] = np.broadcast_to(coef.theta_w_vis[None, :, None, :, :], wv_idx.shape).ravel()
-    c[wh_idx.ravel()] = np.broadcast_to(coef.theta_w_hid[None, :, :], wh_idx.shape).ravel()
     ub = np.ones(n_vars)
     own = np.arange(n)
     ub[s_idx[own, own]] = 0.0                 # not supported by itself from below ...
@@ -364,13 +382,12 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
     hi += [np.zeros(n * n * 4)]
 
     n_main = n_vars
-    if coef.hidden_floor_exclusive:
+    if exclusive:
         # the reference's hidden-floor constraints "s[i, h] + m[k, ground] <= 1 for all i, k" (both
         # types) and "sum_i s[i, below h] + m[i, ground] >= 1", the first with an auxiliary
         # g >= m[k, ground] (k = 1..R), s[i, h] + g <= 1: the same feasible set, 3R rows for 2R^2
         g = n_vars
         n_vars += 1
-        c = np.append(c, 0.0)
         ub = np.append(ub, 1.0)
         add(row + own, m_idx[:, GROUND - 1], 1.0)
         add(row + own, np.full(n, g), -1.0)
@@ -389,41 +406,73 @@ def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
         lo += [np.ones(1)]
         hi += [np.full(1, np.inf)]
 
-    a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+    a = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                       shape=(row, n_vars))
+    out = _Structure(s_idx=s_idx, m_idx=m_idx, wv_idx=wv_idx, wh_idx=wh_idx, wg_idx=wg_idx, n_vars=n_vars,
+                     n_main=n_main, ub=ub, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi))
+    for array in (s_idx, m_idx, wv_idx, wh_idx, wg_idx, out.ub, out.lo, out.hi, a.data, a.indices, a.indptr):
+        array.flags.writeable = False          # shared between calls: never modified in place
+    return out
+
+
+def build_lp(coef: Coefficients, *, prune: bool = True) -> LinearProgram:
+    """Assemble the sparse LP of the module docstring (vectorised; no per-variable API calls).
+
+    The constraint matrix depends only on ``R`` and on the hidden-floor constraints, so it is
+    built once and reused (:func:`_structure`); the objective is filled in per frame. ``prune``
+    hands the solver only the (option, class) cases :func:`dominated_cases` cannot rule out (an
+    exact reduction: same optimum, same objective)."""
+    n = coef.theta_s.shape[0]
+    st = _structure(n, bool(coef.hidden_floor_exclusive))
+    s_idx, m_idx, wv_idx, wh_idx, ub, n_vars = st.s_idx, st.m_idx, st.wv_idx, st.wh_idx, st.ub, st.n_vars
+    c = np.zeros(n_vars)
+    c[s_idx.ravel()] = coef.theta_s.ravel()
+    c[m_idx.ravel()] = coef.theta_m.ravel()
+    c[wv_idx.ravel()] = np.broadcast_to(coef.theta_w_vis[None, :, None, :, :], wv_idx.shape).ravel()
+    c[wh_idx.ravel()] = np.broadcast_to(coef.theta_w_hid[None, :, :], wh_idx.shape).ravel()
     keep = None
     if prune:
-        dominated = dominated_options(coef)                                  # (n, 2, n)
+        cases = dominated_cases(coef)                                        # (n, 2, n, 4)
         drop = np.zeros(n_vars, bool)
         vis_s = np.stack([s_idx[:, :n], s_idx[:, n + 1: 2 * n + 1]], axis=1)  # (n, 2, n)
-        drop[vis_s[dominated]] = True
-        drop[wv_idx[dominated].ravel()] = True
+        drop[vis_s[cases.all(axis=-1)]] = True
+        drop[wv_idx[cases].ravel()] = True                                   # w[i, t, j, u, :] of a dominated u
         drop |= ub == 0.0                                                      # fixed at 0 anyway
         keep = np.flatnonzero(~drop)
-    return LinearProgram(c=c, a=a, lo=np.concatenate(lo), hi=np.concatenate(hi), ub=ub, n_regions=n,
-                         keep=keep, n_main=n_main)
+    return LinearProgram(c=c, a=st.a, lo=st.lo, hi=st.hi, ub=ub, n_regions=n, keep=keep, n_main=st.n_main)
 
 
-def dominated_options(coef: Coefficients) -> np.ndarray:
-    """``(R, 2, R)`` visible support options (i supported by j, type t) that no optimum uses.
+def dominated_cases(coef: Coefficients) -> np.ndarray:
+    """``(R, 2, R, 4)``: visible support options (i supported by j, type t) with i's class u
+    that no optimum uses (the LP variables ``w[i, (j, t), u, :]``).
 
     Only region ``i``'s own terms depend on its support option: ``theta_s[i, k]`` plus one
-    transition cost ``theta_w[t_k, M_i, M_j]``. If option ``k``'s cheapest case,
-    ``theta_s[i, k] + min theta_w[t_k]``, costs more than the dearest case of i's best visible
-    option ``k*`` (``theta_s[i, k*] + max theta_w[t_k*]``), moving any mass from ``k`` to ``k*``
-    lowers the energy, in the integer program and in its relaxation alike (the moved mass keeps
-    its ``u``; the supporter side has room, since ``sum_v m[j*, v] = 1``). Dropping such options
-    therefore changes neither optimum; real frames drop most pairs this way.
+    transition cost ``theta_w[t_k, M_i, M_j]``. For a fixed class ``u`` of ``i``, if option
+    ``k``'s cheapest case ``theta_s[i, k] + min_v theta_w[t_k, u, v]`` costs more than the
+    dearest case of i's best visible option for that ``u``, ``k*(u)`` (``theta_s[i, k*] + max_v
+    theta_w[t_k*, u, v]``), moving the mass of ``w[i, k, u, :]`` to ``k*(u)`` lowers the energy,
+    in the integer program and in its relaxation alike: the moved mass keeps its ``u`` (7.14
+    unchanged), and the supporter side has room (``sum_v m[j*, v] = 1`` while ``i``'s mass on
+    ``j*`` stays at most 1; 7.14'). Hidden and ground options are never dropped (the hidden-floor
+    constraints only involve those). Dropping such cases therefore changes neither optimum;
+    real frames drop most pairs this way.
     """
     n = coef.theta_s.shape[0]
     vis = np.stack([coef.theta_s[:, :n], coef.theta_s[:, n + 1: 2 * n + 1]], axis=1)   # (n, 2, n)
     own = np.arange(n)
     vis = vis.copy()
     vis[own, :, own] = np.inf                                                          # no self support
-    w_min = coef.theta_w_vis.reshape(2, -1).min(axis=1)[None, :, None]
-    w_max = coef.theta_w_vis.reshape(2, -1).max(axis=1)[None, :, None]
-    upper = (vis + w_max).reshape(n, -1).min(axis=1)[:, None, None]
-    return (vis + w_min) > upper + 1e-9
+    w_min = coef.theta_w_vis.min(axis=2)                                               # (2, 4): per (t, u)
+    w_max = coef.theta_w_vis.max(axis=2)
+    lower = vis[..., None] + w_min[None, :, None, :]                                   # (n, 2, n, 4)
+    upper = (vis[..., None] + w_max[None, :, None, :]).min(axis=(1, 2))                # (n, 4)
+    return lower > upper[:, None, None, :] + 1e-9
+
+
+def dominated_options(coef: Coefficients) -> np.ndarray:
+    """``(R, 2, R)`` visible support options that no optimum uses, whatever i's class
+    (:func:`dominated_cases` for every ``u``)."""
+    return dominated_cases(coef).all(axis=-1)
 
 
 @dataclass
@@ -438,6 +487,8 @@ class LPResult:
     n_variables: int
     n_constraints: int
     seconds: float
+    #: regions whose rounded support :func:`repair_hidden_floor` changed (0 when tight)
+    repaired: int = 0
 
 
 #: GLOP settings: the dual simplex without presolve is ~7x faster than the defaults on this LP
@@ -446,7 +497,7 @@ GLOP_PARAMETERS = "use_dual_simplex: true use_preprocessing: false"
 
 
 def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = None) -> tuple[np.ndarray, float]:
-    """Solve the LP with OR-Tools (``glop`` or ``pdlp``); return ``x`` and the objective.
+    """Solve the LP with OR-Tools (``glop``, ``highs`` or ``pdlp``); return ``x`` and the objective.
 
     ``parameters`` are solver-specific settings in OR-Tools' text format (default for GLOP:
     :data:`GLOP_PARAMETERS`).
@@ -459,12 +510,14 @@ def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = N
         c, ub = c[lp.keep], ub[lp.keep]
         used = np.diff(a.indptr) > 0                    # rows left empty are 0 = 0 (or 0 <= x)
         a, lo, hi = a[used], lo[used], hi[used]
+    else:
+        a = sp.csr_matrix(a)
     model = mbh.ModelBuilderHelper()
     model.fill_model_from_sparse_data(np.zeros(c.size), ub, c, lo, hi, a)
     engine = mbh.ModelSolverHelper(solver)
     if not engine.solver_is_supported():
         raise DependencyError(f"OR-Tools was built without the {solver!r} LP solver", field="solver",
-                              expected="glop or pdlp", got=solver)
+                              expected="glop, highs or pdlp", got=solver)
     if parameters is None and solver == "glop":
         parameters = GLOP_PARAMETERS
     if parameters:
@@ -494,6 +547,65 @@ def round_solution(lp: LinearProgram, x: np.ndarray) -> Labelling:
     return Labelling(option=option, structure=structure)
 
 
+def _option_costs(coef: Coefficients, lab: Labelling, i: int) -> np.ndarray:
+    """Region ``i``'s own energy terms for every support option, its class fixed:
+    ``theta_s[i, k]`` plus the transition to the supporter's class (the only terms that depend
+    on i's option); self support and the ground option are infinite."""
+    n = coef.theta_s.shape[0]
+    u = int(lab.structure[i]) - 1
+    cost = coef.theta_s[i].astype(np.float64).copy()
+    supporter_class = lab.structure - 1
+    for t in (0, 1):
+        base = t * (n + 1)
+        cost[base: base + n] += coef.theta_w_vis[t, u, supporter_class]
+        cost[base + i] = np.inf
+        cost[base + n] += coef.theta_w_hid[t, u]
+    cost[2 * (n + 1)] = np.inf
+    return cost
+
+
+def repair_hidden_floor(lab: Labelling, coef: Coefficients) -> tuple[Labelling, int]:
+    """Make a rounded labelling satisfy the hidden-floor constraints; returns it and the number
+    of regions whose support changed.
+
+    Rounding a fractional LP solution (section 7.2.2: each region's most likely class and
+    support) can break the reference's hidden-floor constraints (:class:`EnergyWeights`): a
+    region rounded to the ground while another is rounded to the hidden supporter, or no ground
+    and nobody on the hidden floor. The repair changes supports only, never classes, each time
+    by the least energy (a region's own terms, :func:`_option_costs`):
+
+    - some region is ground: every region on the hidden floor moves to its cheapest visible
+      supporter (either type);
+    - no region is ground and none is below the hidden floor: the region whose move to "below
+      the hidden floor" costs least moves there.
+
+    An integral LP optimum satisfies the constraints already and is returned unchanged.
+    """
+    n = len(lab.structure)
+    if not coef.hidden_floor_exclusive or n == 0:
+        return lab, 0
+    option = lab.option.copy()
+    hidden = (n, 2 * n + 1)
+    ground = lab.structure == GROUND
+    changed = 0
+    if ground.any():
+        for i in np.flatnonzero(np.isin(option, hidden)):
+            cost = _option_costs(coef, lab, int(i))
+            cost[list(hidden)] = np.inf
+            if np.isfinite(cost).any():                # n = 1 has no visible supporter: leave it
+                option[i] = int(np.argmin(cost))
+                changed += 1
+    elif not (option == n).any():
+        delta = np.full(n, np.inf)
+        for i in range(n):
+            cost = _option_costs(coef, lab, i)
+            delta[i] = cost[n] - cost[int(option[i])]
+        i = int(np.argmin(delta))
+        option[i] = n
+        changed = 1
+    return Labelling(option=option, structure=lab.structure), changed
+
+
 def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solver: str = "glop",
           tolerance: float = 1e-6) -> LPResult:
     """Minimise the energy of one frame by LP relaxation and rounding."""
@@ -504,9 +616,9 @@ def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solv
         return LPResult(Labelling(np.zeros(0, int), np.zeros(0, int)), np.zeros(0), 0.0, True, 0.0, 0, 0, 0.0)
     lp = build_lp(coef)
     x, objective = solve_lp(lp, solver)
-    labelling = round_solution(lp, x)
+    labelling, repaired = repair_hidden_floor(round_solution(lp, x), coef)
     main = x[: lp.n_main] if lp.n_main is not None else x       # not the auxiliary variable
     frac = float(np.max(np.minimum(np.abs(main), np.abs(1 - main)))) if main.size else 0.0
     return LPResult(labelling=labelling, x=x, objective=objective, tight=frac <= tolerance,
                     max_fractionality=frac, n_variables=int(lp.c.size), n_constraints=int(lp.a.shape[0]),
-                    seconds=time.perf_counter() - t0)
+                    seconds=time.perf_counter() - t0, repaired=repaired)
