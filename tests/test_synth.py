@@ -266,7 +266,23 @@ def test_support_chains_three_deep_in_most_rooms():
         scene = build_scene(f"{stype}_0001", stype, 500 + k)
         deep += max(_chain_depth(scene, o) for o in scene.objects) >= 3
     assert set(types) <= set(SCENE_TYPE_NAMES)
-    assert deep >= 0.6 * len(types)
+    # "support chains at least three deep occur in most rooms" (issue 11): more than half
+    assert deep > 0.5 * len(types)
+
+
+def test_flat_faces_of_meshes_are_planes():
+    """A lid or cap of a mesh part is a plane (what rests on a bin's lid rests on a plane);
+    curved surfaces give none."""
+    from nyud.synth.meshes import frustum, sphere
+
+    planes = frustum((1.0, 0.0, 2.0), 0.2, 0.15, 0.5).planes()
+    assert sorted(round(p["normal"][1]) for p in planes) == [-1, 1]
+    top = next(p for p in planes if p["normal"][1] > 0)
+    polygon = np.asarray(top["polygon"])
+    assert top["offset"] == pytest.approx(0.5) and np.allclose(polygon[:, 1], 0.5)
+    radius = np.hypot(polygon[:, 0] - 1.0, polygon[:, 2] - 2.0)
+    assert radius.max() == pytest.approx(0.15, abs=1e-9) and len(polygon) >= 8
+    assert sphere((0.0, 1.0, 0.0), 0.2).planes() == []
 
 
 def test_vocabulary_matches_nyu_table(anchors):
@@ -510,7 +526,8 @@ def test_rooms_meet_the_specification():
         for cls in set(names):
             assert sorted(o.instance for o in scene.objects if o.name == cls) == list(range(1, names.count(cls) + 1))
     assert shapes == {1, 2}  # rectangular and L-shaped rooms
-    assert min(furniture_counts) >= 3 and max(furniture_counts) <= 20
+    # filler furniture fills the free wall gaps (classrooms and offices hold many desks and chairs)
+    assert min(furniture_counts) >= 3 and max(furniture_counts) <= 30
     assert touching > 0  # some furniture touches (night stands by beds)
 
 

@@ -144,7 +144,7 @@ class Mesh:
 
     Built from open3d's primitive meshes by :mod:`nyud.synth.meshes` (``kind`` names which one);
     ``vertices`` ``(N, 3)`` float64, ``triangles`` ``(M, 3)`` int64 with outward winding. Curved
-    meshes have no planar faces (:meth:`planes` is empty).
+    meshes have no planar faces; flat horizontal ones (caps, lids) are :meth:`planes`.
     """
 
     kind: str
@@ -163,7 +163,31 @@ class Mesh:
         return np.asarray(self.vertices, dtype=np.float64)
 
     def planes(self) -> list[dict]:
-        return []
+        """The mesh's flat horizontal faces (a lid, a base, a cylinder cap) as convex polygons:
+        coplanar triangles with a vertical normal, grouped by height; curved surfaces have none.
+        Whatever rests on such a face rests on a plane (support extent truth, plane truth)."""
+        v = np.asarray(self.vertices, dtype=np.float64)
+        tri = v[np.asarray(self.triangles)]
+        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        length = np.linalg.norm(normal, axis=1)
+        ok = length > 1e-12
+        ny = np.zeros(len(tri))
+        ny[ok] = normal[ok, 1] / length[ok]
+        flat = np.abs(ny) > 1 - 1e-9
+        out = []
+        centre = v.mean(axis=0)
+        for side in (1.0, -1.0):
+            faces = tri[flat & (np.sign(ny) == side)]
+            if len(faces) == 0:
+                continue
+            heights = np.round(faces[:, 0, 1], 6)
+            for h in np.unique(heights):
+                pts = faces[heights == h].reshape(-1, 3)
+                hull = _convex_hull_xz(pts[:, [0, 2]])
+                if len(hull) >= 3:
+                    polygon = np.column_stack([hull[:, 0], np.full(len(hull), float(h)), hull[:, 1]])
+                    out.append(_plane(polygon, centre))
+        return out
 
     def footprint(self) -> np.ndarray:
         return self.corners()[:, [0, 2]]
@@ -174,6 +198,20 @@ class Mesh:
 
 
 Primitive = Box | Cylinder | Quad | Mesh
+
+
+def _convex_hull_xz(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull of 2-D points (scipy's Qhull), ``(K, 2)``; fewer than three
+    distinct points or a degenerate set give what there is."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.unique(np.round(np.asarray(points, np.float64), 9), axis=0)
+    if len(pts) < 3:
+        return pts
+    try:
+        return pts[ConvexHull(pts).vertices]
+    except QhullError:   # collinear
+        return pts[:0]
 
 
 def _plane(polygon: np.ndarray, inside: np.ndarray | None) -> dict:
