@@ -193,3 +193,9 @@ def test_nyud_score_reads_our_tree_submissions(toy_store, tmp_path):
         rows = store.results(task="tree")
     assert [r.method for r in rows] == ["proposals-gt-height1"]
     assert rows[0].metrics["weighted_cub"] == pytest.approx(1.0)
+    # and Table 5.2 shows it, as nyud's own oracle row (no thesis number, never ranked)
+    from nyud.leaderboard.tables import TABLES_BY_ID, compute_table
+
+    table = compute_table(TABLES_BY_ID["5.2"], rows)
+    assert [row.labels for row in table.rows] == [("GT", "Height-1 ground-truth tree (oracle)")]
+    assert table.rows[0].cells[0].mean == pytest.approx(100.0) and not table.rows[0].cells[0].best
