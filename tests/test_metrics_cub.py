@@ -76,6 +76,9 @@ def test_optimum_equals_brute_force(tree, data, complete, weighted):
         gt[0, 0] = 1
     result = coverage_upper_bound(tree, gt, complete=complete, weighted=weighted)
     assert result.status == "OPTIMAL"
+    # the vectorised paths (one climb per level) are the leaf-to-root walks, as sets
+    walks = [sorted(tree.path(int(leaf))) for leaf in tree.leaves]
+    assert [p.tolist() for p in tree.leaf_paths()] == walks
     assert result.score == pytest.approx(brute_force(tree, gt, complete, weighted), abs=1e-9)
     # the returned cut is a valid cut and reaches the returned score
     on_path = [sum(int(n in set(result.cut.tolist())) for n in tree.path(int(leaf)))
@@ -93,6 +96,28 @@ def test_scip_agrees(tree, data):
     a = coverage_upper_bound(tree, gt)
     b = coverage_upper_bound(tree, gt, solver="scip")
     assert b.score == pytest.approx(a.score, abs=1e-9)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trees(max_leaves=6), st.data(), st.booleans())
+def test_lp_relaxation_path_agrees_with_cp_sat_and_its_fallback(tree, data, weighted):
+    # the default accepts the LP relaxation's cut only when it is integral and reaches the bound;
+    # forcing the fallback (no relaxed value counts as integral) must give the same optimum
+    import nyud.metrics.cut_program as cut_program
+
+    gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=20, max_size=20))).reshape(4, 5)
+    gt[0, 0] = 1
+    lp = coverage_upper_bound(tree, gt, weighted=weighted)
+    exact = coverage_upper_bound(tree, gt, weighted=weighted, solver="cp-sat")
+    saved = cut_program._INTEGRAL_TOLERANCE
+    cut_program._INTEGRAL_TOLERANCE = -1.0
+    try:
+        fallback = coverage_upper_bound(tree, gt, weighted=weighted)
+    finally:
+        cut_program._INTEGRAL_TOLERANCE = saved
+    assert lp.status == fallback.status == "OPTIMAL"
+    assert lp.score == pytest.approx(exact.score, abs=1e-9)
+    assert fallback.score == pytest.approx(exact.score, abs=1e-9)
 
 
 def test_hand_built_tree_and_surrogate_loss():
