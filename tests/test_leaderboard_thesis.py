@@ -42,14 +42,22 @@ def test_every_value_is_printed_on_the_tables_lines(thesis_lines):
             assert [v.text for v in values.values()] == _numbers(line), (table_id, key, line)
 
 
+#: rows of ours that the thesis's table does not have (never given thesis numbers)
+OURS_ONLY = {
+    "8.1": {"Visible cells only (no completion)", "Support-surface extrusion (ours, after Guo and Hoiem)"},
+    "5.2": {"Depth / Greedy tree, depth features (nyud)", "RGB+D / UCM tree on nyud's RGB-D boundaries",
+            "RGB+D + GT / Biased UCM tree (oracle)", "GT / Height-1 ground-truth tree (oracle)"},
+}
+
+
 def test_rows_and_columns_are_the_tables_and_datasets_are_named():
     tables = thesis_tables()
     assert {spec.id for spec in TABLES} | {"8.4"} == set(tables)
     for spec in TABLES:
         thesis = tables[spec.id]
         ours = {" / ".join(row.labels) for row in spec.rows}
-        assert set(thesis.rows) == (ours | {" / ".join(r) for r in spec.thesis_only_rows}) - (
-            ours - set(thesis.rows) if spec.id == "8.1" else set())  # 8.1: two rows of ours only
+        assert set(thesis.rows) == (ours | {" / ".join(r) for r in spec.thesis_only_rows}) - OURS_ONLY.get(
+            spec.id, set()), spec.id
         assert {c for values in thesis.rows.values() for c in values} <= {c.title for c in spec.columns}
         assert thesis.dataset == ("NYU Depth V1" if spec.id in ("4.1", "4.2", "4.3") else "NYU Depth V2")
     assert tables["8.4"].plot_only and tables["7.4"].printed_as == "Figure 7.3"
