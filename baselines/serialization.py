@@ -93,9 +93,7 @@ class _Packer:
             return {"__dict__": [[self.encode(k, f"{where} key"), self.encode(v, f"{where}[{k!r}]")]
                                  for k, v in value.items()]}
         if _is_estimator(value):
-            import skops.io as sio
-
-            raw = np.frombuffer(sio.dumps(value), dtype=np.uint8).copy()
+            raw = estimator_bytes(value)
             return {"__skops__": self._store("s", raw)}
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
             cls = type(value)
@@ -206,6 +204,13 @@ class _Unpacker:
             if not known[k].init:
                 object.__setattr__(instance, k, v)
         return instance
+
+
+def estimator_bytes(model: Any) -> np.ndarray:
+    """A scikit-learn estimator as skops bytes (a uint8 array), the form :func:`load_estimator` reads."""
+    import skops.io as sio
+
+    return np.frombuffer(sio.dumps(model), dtype=np.uint8).copy()
 
 
 def load_estimator(raw: bytes, *, source: Any = None, field: str = "estimator") -> Any:

@@ -45,7 +45,8 @@ from nyud.baselines.learning.bcfw import BCFWConfig, DaskOracles, fit_bcfw
 from nyud.baselines.learning.region_targets import region_classes
 from nyud.baselines.segmentation import region_potentials as rp
 from nyud.baselines.segmentation.global_cut import CutExample, CutTarget, TreeCutModel
-from nyud.errors import UserError, ValidationError
+from nyud.baselines.serialization import estimator_bytes, load_estimator
+from nyud.errors import UserError
 from nyud.metrics.cub import SegmentationTree, coverage_upper_bound, node_overlaps
 
 INST20 = class_names("inst20")
@@ -204,24 +205,6 @@ class Standardiser:
 
     def __call__(self, rows: np.ndarray) -> np.ndarray:
         return (np.asarray(rows, np.float64) - self.mean) / self.std
-
-
-def _skops_bytes(model) -> np.ndarray:
-    import skops.io as sio
-
-    return np.frombuffer(sio.dumps(model), dtype=np.uint8).copy()
-
-
-def _skops_load(data) -> object:
-    import skops.io as sio
-
-    raw = np.asarray(data, dtype=np.uint8).tobytes()
-    untrusted = sio.get_untrusted_types(data=raw)
-    bad = [t for t in untrusted if not t.startswith(("sklearn.", "numpy.", "builtins."))]
-    if bad:
-        raise ValidationError("a stored estimator holds types outside scikit-learn/NumPy",
-                              field="state.boundary", expected="sklearn/numpy types", got=bad[:5])
-    return sio.loads(raw, trusted=untrusted)
 
 
 class GlobalTreeCut(Baseline):
@@ -458,7 +441,7 @@ class GlobalTreeCut(Baseline):
     # -- state: arrays and plain values only (no pickled objects) ------------------------------
     def state(self) -> dict:
         out = {"w": self.w_, "c": self.c_, "d_sem": self.d_sem_,
-               "boundary": _skops_bytes(self.boundary_.model_),
+               "boundary": estimator_bytes(self.boundary_.model_),
                "std_reg": [self.std_reg_.mean, self.std_reg_.std],
                "std_sem": [self.std_sem_.mean, self.std_sem_.std],
                "std_pair": [self.std_pair_.mean, self.std_pair_.std],
@@ -476,7 +459,8 @@ class GlobalTreeCut(Baseline):
         self.c_ = float(state["c"])
         self.d_sem_ = int(state["d_sem"])
         self.boundary_ = BoundaryClassifier(BoundaryClassifierConfig(rounds=self.config.boundary_rounds))
-        self.boundary_.model_ = _skops_load(state["boundary"])
+        self.boundary_.model_ = load_estimator(np.asarray(state["boundary"], np.uint8).tobytes(),
+                                              field="state.boundary")
         self.std_reg_ = Standardiser(*map(np.asarray, state["std_reg"]))
         self.std_sem_ = Standardiser(*map(np.asarray, state["std_sem"]))
         self.std_pair_ = Standardiser(*map(np.asarray, state["std_pair"]))
