@@ -87,22 +87,7 @@ def region_structure_features(rgb_flat: np.ndarray, idx: np.ndarray, rg: RegionG
     if not rg.has_depth:
         out[DEPTH_ENTRIES] = np.nan
         return out
-    ext = rg.box_max - rg.box_min
-    out[38:40] = sorted(ext[:2], reverse=True)
-    out[40] = ext[2]
-    pts = scene.points.reshape(-1, 3)[idx]
-    pts = pts[np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])]
-    if len(pts) >= 3:
-        sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000,
-                                                                                         replace=False)]
-        _, _, res = fit_plane(sample.astype(np.float64))
-        res = np.abs(res)
-        out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
-    wall = float(scene.wall_distance(rg.centroid[None, :])[0])
-    if not np.isfinite(wall):
-        wall = scene.room_size  # no wall found: as far as the room is wide
-    out[122] = wall
-    out[123] = wall / max(scene.room_size, 1e-3)
+    _extent_planarity_and_wall(out, rg, scene.points.reshape(-1, 3)[idx], scene)
     rel = scene.relative_depth.ravel()[idx]
     rel = rel[np.isfinite(rel)]
     if rel.size:
@@ -173,22 +158,7 @@ def _depth_block(out: np.ndarray, idx: np.ndarray, rg: RegionGeometry, scene: Sc
     if not rg.has_depth:
         out[DEPTH_ENTRIES] = np.nan
         return
-    ext = rg.box_max - rg.box_min
-    out[38:40] = sorted(ext[:2], reverse=True)
-    out[40] = ext[2]
-    pts = flat_points[idx]
-    pts = pts[np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])]
-    if len(pts) >= 3:
-        sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000,
-                                                                                         replace=False)]
-        _, _, res = fit_plane(sample.astype(np.float64))
-        res = np.abs(res)
-        out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
-    wall = float(scene.wall_distance(rg.centroid[None, :])[0])
-    if not np.isfinite(wall):
-        wall = scene.room_size  # no wall found: as far as the room is wide
-    out[122] = wall
-    out[123] = wall / max(scene.room_size, 1e-3)
+    _extent_planarity_and_wall(out, rg, flat_points[idx], scene)
     out[126] = rg.bottom
     out[127] = rg.top
 
@@ -227,3 +197,24 @@ def sift_bag(book: SiftCodebook, owner: np.ndarray, descriptors: np.ndarray, n_r
 def structure_class_features(structure: np.ndarray, bag: np.ndarray) -> np.ndarray:
     """The full Table 7.2 feature ``(R, 128 + K)``: the non-SIFT block followed by the SIFT bag."""
     return np.hstack([structure, bag])
+
+
+def _extent_planarity_and_wall(out: np.ndarray, rg, pts: np.ndarray, scene) -> None:
+    """Entries 38-40 (3D extent), 119-121 (plane-fit residual mean / median / 98th percentile,
+    on at most 3,000 of the region's points, seeded by its id) and 122-123 (distance to the
+    nearest wall, absolute and relative to the room) of a region's feature row, in place."""
+    ext = rg.box_max - rg.box_min
+    out[38:40] = sorted(ext[:2], reverse=True)
+    out[40] = ext[2]
+    pts = pts[np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])]
+    if len(pts) >= 3:
+        sample = pts if len(pts) <= 3000 else pts[np.random.default_rng(rg.region).choice(len(pts), 3000,
+                                                                                         replace=False)]
+        _, _, res = fit_plane(sample.astype(np.float64))
+        res = np.abs(res)
+        out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
+    wall = float(scene.wall_distance(rg.centroid[None, :])[0])
+    if not np.isfinite(wall):
+        wall = scene.room_size  # no wall found: as far as the room is wide
+    out[122] = wall
+    out[123] = wall / max(scene.room_size, 1e-3)
