@@ -480,16 +480,9 @@ def _furnish(b: _Builder, plan, floor_id: int, walls) -> None:
         piece = build_furniture(name, rng)
         placed = None
         for _attempt in range(40):
-            cand = _candidate_pose(b, piece, walls, anchors, rng)
-            if cand is None:
-                continue
-            origin, yaw, wall_index = cand
-            parts = _place(piece.parts, origin, yaw)
-            rect = _aabb(parts)
-            if not _inside(b.room, rect) or not b.free(rect):
-                continue
-            placed = (parts, origin, yaw, wall_index, rect)
-            break
+            placed = _try_pose(b, piece, walls, anchors, rng)
+            if placed is not None:
+                break
         if placed is None:
             continue
         parts, origin, yaw, wall_index, rect = placed
@@ -507,13 +500,9 @@ def _furnish(b: _Builder, plan, floor_id: int, walls) -> None:
             if len([o for o in b.objects if o.structure_class in (2, 3) and o.name not in ("wall", "ceiling")]) >= 3:
                 break
             piece = build_furniture("cabinet", rng)
-            cand = _candidate_pose(b, piece, walls, anchors, rng)
-            if cand is None:
-                continue
-            origin, yaw, wall_index = cand
-            parts = _place(piece.parts, origin, yaw)
-            rect = _aabb(parts)
-            if _inside(b.room, rect) and b.free(rect):
+            pose = _try_pose(b, piece, walls, anchors, rng)
+            if pose is not None:
+                parts, origin, yaw, wall_index, rect = pose
                 obj = b.add("cabinet", parts, yaw, floor_id, 1)
                 b.footprints.append(rect)
                 if wall_index is not None:
@@ -536,14 +525,10 @@ def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
             for _attempt in range(8):
                 name = _pick(rng, list(plan.tall))
                 piece = build_furniture(name, rng)
-                cand = _candidate_pose(b, piece, walls, anchors, rng, wall=wi)
-                if cand is None:
+                pose = _try_pose(b, piece, walls, anchors, rng, wall=wi)
+                if pose is None:
                     continue
-                origin, yaw, wall_index = cand
-                parts = _place(piece.parts, origin, yaw)
-                rect = _aabb(parts)
-                if not _inside(b.room, rect) or not b.free(rect):
-                    continue
+                parts, origin, yaw, wall_index, rect = pose
                 obj = b.add(name, parts, yaw, floor_id, 1)
                 b.footprints.append(rect)
                 anchors.setdefault(name, []).append(obj)
@@ -658,6 +643,20 @@ def _wall_span(wall, rect) -> tuple[float, float]:
 
 #: pieces that stand free in the room rather than against a wall
 _FREE_STANDING = {"table", "coffee table", "chair"}
+
+
+def _try_pose(b: _Builder, piece: Piece, walls, anchors, rng, wall: int | None = None):
+    """One placement attempt: ``(parts, origin, yaw, wall index, footprint)`` of a candidate pose
+    (:func:`_candidate_pose`) whose footprint lies inside the room on free floor, else ``None``."""
+    cand = _candidate_pose(b, piece, walls, anchors, rng, wall=wall)
+    if cand is None:
+        return None
+    origin, yaw, wall_index = cand
+    parts = _place(piece.parts, origin, yaw)
+    rect = _aabb(parts)
+    if not _inside(b.room, rect) or not b.free(rect):
+        return None
+    return parts, origin, yaw, wall_index, rect
 
 
 def _candidate_pose(b: _Builder, piece: Piece, walls, anchors, rng, wall: int | None = None):
