@@ -745,3 +745,21 @@ def test_labelled_frames_per_scene_follow_table_3_2():
     spec = SceneSpec(0, "bathroom_0001", "bathroom", 1)
     assert labelled_count(SynthConfig(labelled_per_scene=3), spec) == 2
     assert labelled_count(SynthConfig(labelled_per_scene=1), spec) == 1
+
+
+def test_truth_part_records_rebuild_their_primitives():
+    """`nyud fuse` measures against the capture's own truth (scene.json parts), so every part
+    record must give back its primitive's triangles."""
+    from nyud.synth.geometry import Box, Cylinder, Quad, mesh_of
+    from nyud.synth.meshes import frustum
+    from nyud.synth.scene import _part_dict, part_from_dict
+
+    parts = [Box((1.0, 0.5, 2.0), (0.4, 1.0, 0.6), 0.3), Cylinder((0.0, 0.4, 1.0), 0.2, 0.8),
+             Quad(((0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (3.0, 0.0, 4.0), (0.0, 0.0, 4.0))),
+             frustum((2.0, 0.0, 1.0), 0.2, 0.15, 0.5)]
+    for part in parts:
+        record = json.loads(json.dumps(_part_dict(part)))
+        v0, t0 = mesh_of([part])
+        v1, t1 = mesh_of([part_from_dict(record)])
+        np.testing.assert_allclose(v1, v0, atol=1e-5)
+        assert np.array_equal(t1, t0)

@@ -126,10 +126,9 @@ def match_planes(detected: list[np.ndarray], true: list[np.ndarray], *, min_iou:
 
 def frame_world_points(depth_rgb: np.ndarray, intrinsics, rotation: np.ndarray, centre: np.ndarray) -> np.ndarray:
     """World points ``(H, W, 3)`` of a pinhole depth map (NaN where no depth)."""
-    h, w = depth_rgb.shape
-    v, u = np.mgrid[:h, :w].astype(np.float64)
-    z = np.asarray(depth_rgb, np.float64)
-    cam = np.stack([(u - intrinsics.cx) / intrinsics.fx * z, (v - intrinsics.cy) / intrinsics.fy * z, z], axis=-1)
+    from nyud.baselines.geometry.pointcloud import backproject
+
+    cam = backproject(np.asarray(depth_rgb, np.float32), intrinsics).astype(np.float64)
     return cam @ np.asarray(rotation, np.float64).T + np.asarray(centre, np.float64)
 
 

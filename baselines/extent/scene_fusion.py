@@ -63,12 +63,13 @@ def room_volume_spec(rects: list[list[float]], height: float, voxel: float, *, m
 
 # ------------------------------------------------------------------------ tracking
 def backproject(depth: np.ndarray, intrinsics: Intrinsics, stride: int = 4) -> np.ndarray:
-    """Camera-frame points ``(N, 3)`` of every ``stride``-th valid pixel of a depth map."""
-    d = np.asarray(depth, np.float64)[::stride, ::stride]
-    v, u = np.mgrid[: depth.shape[0]: stride, : depth.shape[1]: stride].astype(np.float64)
-    ok = np.isfinite(d) & (d > 0)
-    z = d[ok]
-    return np.stack([(u[ok] - intrinsics.cx) / intrinsics.fx * z, (v[ok] - intrinsics.cy) / intrinsics.fy * z, z], 1)
+    """Camera-frame points ``(N, 3)`` of every ``stride``-th valid pixel of a depth map
+    (:func:`nyud.baselines.geometry.pointcloud.backproject`, subsampled)."""
+    from nyud.baselines.geometry.pointcloud import backproject as point_image
+
+    pts = point_image(np.asarray(depth, np.float32), intrinsics)[::stride, ::stride].reshape(-1, 3)
+    ok = np.isfinite(pts[:, 2]) & (pts[:, 2] > 0)
+    return pts[ok].astype(np.float64)
 
 
 def track_icp(depths: list[np.ndarray], intrinsics: Intrinsics, first_pose: Pose, *,

@@ -105,6 +105,18 @@ class SceneObject:
         }
 
 
+def part_from_dict(data: dict) -> Primitive:
+    """The primitive a truth file's part record describes (the inverse of :func:`_part_dict`)."""
+    kind = data["type"]
+    if kind == "box":
+        return Box(tuple(data["center"]), tuple(data["size"]), float(data["yaw"]))
+    if kind == "cylinder":
+        return Cylinder(tuple(data["center"]), float(data["radius"]), float(data["height"]))
+    if kind == "mesh":
+        return Mesh(data["kind"], np.asarray(data["vertices"], np.float64), np.asarray(data["triangles"], np.int64))
+    return Quad(tuple(tuple(p) for p in data["points"]))
+
+
 def _part_dict(part: Primitive) -> dict:
     if isinstance(part, Box):
         return {"type": "box", "center": list(part.center), "size": list(part.size), "yaw": part.yaw}
@@ -485,14 +497,7 @@ def _furnish(b: _Builder, plan, floor_id: int, walls) -> None:
                 break
         if placed is None:
             continue
-        parts, origin, yaw, wall_index, rect = placed
-        obj = b.add(name, parts, yaw, floor_id, 1)
-        b.footprints.append(rect)
-        anchors.setdefault(name, []).append(obj)
-        if wall_index is not None:
-            s0, s1 = _wall_span(walls[wall_index], rect)
-            b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
-        _add_surfaces(b, obj, piece, origin, yaw)
+        _commit_piece(b, name, piece, placed, floor_id, walls, anchors)
     _fill_walls(b, plan, floor_id, walls, anchors)
     if len([o for o in b.objects if o.structure_class in (2, 3) and o.name not in ("wall", "ceiling")]) < 3:
         # guarantee a minimum of 3 furniture pieces with small free-standing cabinets
@@ -502,13 +507,7 @@ def _furnish(b: _Builder, plan, floor_id: int, walls) -> None:
             piece = build_furniture("cabinet", rng)
             pose = _try_pose(b, piece, walls, anchors, rng)
             if pose is not None:
-                parts, origin, yaw, wall_index, rect = pose
-                obj = b.add("cabinet", parts, yaw, floor_id, 1)
-                b.footprints.append(rect)
-                if wall_index is not None:
-                    s0, s1 = _wall_span(walls[wall_index], rect)
-                    b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
-                _add_surfaces(b, obj, piece, origin, yaw)
+                _commit_piece(b, "cabinet", piece, pose, floor_id, walls)
 
 
 def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
@@ -528,13 +527,7 @@ def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
                 pose = _try_pose(b, piece, walls, anchors, rng, wall=wi)
                 if pose is None:
                     continue
-                parts, origin, yaw, wall_index, rect = pose
-                obj = b.add(name, parts, yaw, floor_id, 1)
-                b.footprints.append(rect)
-                anchors.setdefault(name, []).append(obj)
-                s0, s1 = _wall_span(walls[wall_index], rect)
-                b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
-                _add_surfaces(b, obj, piece, origin, yaw)
+                _commit_piece(b, name, piece, pose, floor_id, walls, anchors)
                 break
         for _attempt in range(20):
             taken = sum(min(p1, length) - max(p0, 0.0) for p0, p1, _q0, _q1 in b.wall_spans.get(wi, []) if _q0 < 0.5)
@@ -657,6 +650,20 @@ def _try_pose(b: _Builder, piece: Piece, walls, anchors, rng, wall: int | None =
     if not _inside(b.room, rect) or not b.free(rect):
         return None
     return parts, origin, yaw, wall_index, rect
+
+
+def _commit_piece(b: _Builder, name: str, piece: Piece, pose, floor_id: int, walls, anchors=None) -> None:
+    """Add a placed piece (a :func:`_try_pose` result) on the floor: its footprint, its span of
+    the wall it stands against, its support surfaces, and (``anchors`` given) its name's anchor."""
+    parts, origin, yaw, wall_index, rect = pose
+    obj = b.add(name, parts, yaw, floor_id, 1)
+    b.footprints.append(rect)
+    if anchors is not None:
+        anchors.setdefault(name, []).append(obj)
+    if wall_index is not None:
+        s0, s1 = _wall_span(walls[wall_index], rect)
+        b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
+    _add_surfaces(b, obj, piece, origin, yaw)
 
 
 def _candidate_pose(b: _Builder, piece: Piece, walls, anchors, rng, wall: int | None = None):
