@@ -1,28 +1,34 @@
 """Speed of global tree cutting (thesis section 5.9.4; figures in docs/global-tree-cut.md).
 
-Two kinds of trees of ~200 and ~2,000 regions, 20 classes:
+One benchmark per target of the issue, each over every case below (trees of 200-2,000
+regions, 20 classes), with the obvious implementation beside it in the same run:
 
-- ``random``: a 240x320 image of Voronoi leaves merged in rounds of random adjacent matchings
-  (a UCM-like tree of ~10 levels), random unary scores and random pairwise scores of both signs
-  (N(0, 0.5)) on the adjacent coexisting nodes, ~40 ground-truth regions for the coverage loss:
-  a frustrated stress case, harder than learned potentials;
-- ``learned``: real trees and potentials, when ``bench/data/tree_cut_cases.npz`` is present
-  (``bench/make_tree_cut_cases.py`` writes it from trained models; see its docstring).
+- ``test_target_inference_median_0_5s``: test-time inference with pairwise terms (eqs.
+  5.7-5.12), median over the cases <= 0.5 s. Ours: ``solve_tree_cut(solver="auto")`` (the exact
+  reduction of ``dominated_regions``, then CP-SAT); beside it: CP-SAT on the whole program
+  (no reduction), and HiGHS on the reduced one.
+- ``test_target_loss_augmented_median_2s``: loss-augmented inference with the coverage loss
+  (eqs. 5.17-5.21), median <= 2 s. Ours: the reduction, then HiGHS with the epigraph rows of
+  the loss (``cut_program.epigraph_applies``); beside it: HiGHS with the o variables of eqs.
+  5.18-5.20, and CP-SAT on the whole program (the thesis's formulation as written).
+- ``test_target_a3_dp_10ms``: the A.3 DP without pairwise terms, every case <= 10 ms; beside
+  it HiGHS on the same problem.
 
-Per case, in the same run (``solve_tree_cut(solver="auto")`` is ours: the exact reduction of
-``dominated_regions``, then CP-SAT for inference and HiGHS for loss-augmented inference):
+Cases: ``random`` — a 240x320 image of Voronoi leaves merged in rounds of random adjacent
+matchings (a UCM-like tree of ~10 levels, ~200 and ~2,000 nodes), random unary scores and
+random pairwise scores of both signs (N(0, 0.5)) on the adjacent coexisting nodes, ~40
+ground-truth regions: a frustrated stress case, harder than learned potentials; ``learned`` —
+real trees and potentials of trained models (``bench/data/tree_cut_cases.npz``, written by
+``bench/make_tree_cut_cases.py``; 387-1,562 nodes).
 
-1. test-time inference with pairwise terms (eqs. 5.7-5.12): ours (target median <= 0.5 s),
-   beside HiGHS on the same reduced program and the obvious implementation, CP-SAT on the whole
-   program built term by term (the previous default);
-2. loss-augmented inference with the coverage loss (eqs. 5.17-5.21): ours (target median
-   <= 2 s) beside CP-SAT on the reduced program and CP-SAT on the whole one;
-3. without pairwise terms: the A.3 DP (target <= 10 ms) beside HiGHS on the same problem.
+Times are process CPU seconds (``time.process_time``, one thread: the machine may be shared),
+per case the median of ``TRIALS`` solves for ours and one solve for each alternative; every
+solve is exact unless its status says ``time_limit``, and the alternatives' optima are checked
+against ours. The pytest-benchmark figure of each test is one sweep over all cases (ours); the
+printed lines give the per-case times, the median and whether the target is met.
 
-Times are process CPU seconds (``time.process_time``: the machine is shared) and every solve is
-exact unless its status says ``time_limit``.
-
-Run: ``.venv/bin/python -m pytest -q -s bench/bench_tree_cut.py --benchmark-only``
+Run (idle machine): ``OMP_NUM_THREADS=1 .venv/bin/python -m pytest -q -s bench/bench_tree_cut.py
+--benchmark-only -p no:cacheprovider``
 """
 
 from __future__ import annotations
@@ -37,13 +43,13 @@ from scipy.spatial import cKDTree
 
 from nyud.baselines.hierarchy.adjacency import region_adjacency
 from nyud.baselines.hierarchy.trees import tree_from_levels
+from nyud.baselines.inference.result import SolveResult
 from nyud.baselines.inference.tree_cut import (
     TreeCutProblem,
     bottom_up_order,
     coverage_loss_block,
     solve_tree_cut,
     tree_cut_dp,
-    tree_paths,
 )
 from nyud.baselines.segmentation.region_potentials import pair_features
 from nyud.metrics.cub import node_overlaps
@@ -140,74 +146,102 @@ def cpu_timed(fn, trials=TRIALS):
     return statistics.median(out), result
 
 
-@pytest.fixture(scope="module", params=range(len(CASES)), ids=[c[0] for c in CASES])
-def tree_case(request):
-    return CASES[request.param]
-
-
 def _warm_up():
     # the first HiGHS solve of a process loads the library (~0.5 s): not part of a solve
     _, problem, _ = case(200)
     solve_tree_cut(problem, solver="highs")
 
 
-@pytest.mark.benchmark(timer=time.process_time)
-def test_inference_with_pairwise_terms(benchmark, tree_case):
-    name, problem, _ = tree_case
+def _sweep(benchmark, label, target, limit_word, ours, others, *, statistic="median"):
+    """Time ``ours`` (median of TRIALS) and each alternative (once) on every case; print a
+    per-case line and the target's verdict; return the per-case CPU seconds of ours."""
     _warm_up()
-    paths = tree_paths(problem.parent)
-    ours = benchmark.pedantic(lambda: solve_tree_cut(problem, solver="auto", paths=paths,
-                                                     time_limit=LIMIT), rounds=TRIALS, iterations=1)
-    med = benchmark.stats.stats.median
-    other, o = cpu_timed(lambda: solve_tree_cut(problem, solver="highs", paths=paths, time_limit=LIMIT), 1)
-    plain, c = cpu_timed(lambda: solve_tree_cut(problem, solver="cp-sat", reduce_regions=False, paths=paths,
-                                                time_limit=LIMIT), 1)
-    for r in (o, c):
-        if r.status == ours.status == "optimal":
-            assert ours.energy == pytest.approx(r.energy, abs=1e-6)
-    print(f"\n[tree cut {name}, R={problem.num_nodes}, E={len(problem.edges)}] inference: ours "
-          f"({ours.info['solver']}, {ours.info['fixed_off']} regions fixed) median {med:.3f} CPU s "
-          f"({ours.status}); HiGHS {other:.3f} CPU s ({o.status}); unreduced CP-SAT {plain:.3f} CPU s "
-          f"({c.status}); target <= 0.5 s")
+    rows = []
+
+    def run_ours():
+        for name, problem, loss in CASES:
+            t, result = cpu_timed(lambda p=problem, lo=loss: ours(p, lo), TRIALS)
+            rows.append((name, problem, loss, t, result))
+
+    benchmark.pedantic(run_ours, rounds=1, iterations=1)
+    times = []
+    for name, problem, loss, t, result in rows:
+        parts = [f"ours {t:.4f} CPU s ({result.status}, {result.info.get('solver', 'dp')})"]
+        for other_name, other in others:
+            t_o, r_o = cpu_timed(lambda p=problem, lo=loss, f=other: f(p, lo), 1)
+            if r_o.status == result.status == "optimal":
+                assert r_o.energy == pytest.approx(result.energy, abs=1e-6)
+            parts.append(f"{other_name} {t_o:.4f} CPU s ({r_o.status})")
+        times.append(t)
+        print(f"\n[{label}] {name}, R={problem.num_nodes}, E={len(problem.edges)}: " + "; ".join(parts))
+    value = statistics.median(times) if statistic == "median" else max(times)
+    benchmark.extra_info.update({"per_case_cpu_s": dict(zip([r[0] for r in rows], times)),
+                                 statistic: value, "target": target})
+    verdict = "MET" if value <= target else "NOT MET"
+    print(f"\n[{label}] {statistic} over {len(times)} cases {value:.4f} CPU s; target {limit_word} "
+          f"{target:g} s: {verdict}")
+    return times
 
 
 @pytest.mark.benchmark(timer=time.process_time)
-def test_loss_augmented_inference(benchmark, tree_case):
+def test_target_inference_median_0_5s(benchmark):
+    def ours(problem, _):
+        return solve_tree_cut(problem, solver="auto", time_limit=LIMIT)
+
+    def unreduced_cp_sat(problem, _):
+        return solve_tree_cut(problem, solver="cp-sat", reduce_regions=False, time_limit=LIMIT)
+
+    def highs(problem, _):
+        return solve_tree_cut(problem, solver="highs", time_limit=LIMIT)
+
+    _sweep(benchmark, "inference with pairwise terms", 0.5, "median <=", ours,
+           [("unreduced CP-SAT", unreduced_cp_sat), ("HiGHS", highs)])
+
+
+@pytest.mark.benchmark(timer=time.process_time)
+def test_target_loss_augmented_median_2s(benchmark):
     from dataclasses import replace
 
-    name, problem, loss = tree_case
-    _warm_up()
-    aug = replace(problem, loss=loss)
-    paths = tree_paths(problem.parent)
-    ours = benchmark.pedantic(lambda: solve_tree_cut(aug, solver="auto", paths=paths, time_limit=LIMIT),
-                              rounds=TRIALS, iterations=1)
-    med = benchmark.stats.stats.median
-    other, o = cpu_timed(lambda: solve_tree_cut(aug, solver="cp-sat", paths=paths, time_limit=LIMIT), 1)
-    plain, c = cpu_timed(lambda: solve_tree_cut(aug, solver="cp-sat", reduce_regions=False, paths=paths,
-                                                time_limit=LIMIT), 1)
-    for r in (o, c):
-        if r.status == ours.status == "optimal":
-            assert ours.energy == pytest.approx(r.energy, abs=1e-6)
-    print(f"\n[tree cut {name}, R={problem.num_nodes}, G={len(loss.candidates)}, "
-          f"o-vars={sum(len(c) for c in loss.candidates)}] loss-augmented: ours ({ours.info['solver']}, "
-          f"{ours.info['fixed_off']} regions fixed) median {med:.3f} CPU s ({ours.status}); CP-SAT "
-          f"{other:.3f} CPU s ({o.status}); unreduced CP-SAT {plain:.3f} CPU s ({c.status}); target <= 2 s")
+    import nyud.metrics.cut_program as cut_program
+
+    def ours(problem, loss):
+        return solve_tree_cut(replace(problem, loss=loss), solver="auto", time_limit=LIMIT)
+
+    def highs_o_variables(problem, loss):
+        applies = cut_program.epigraph_applies
+        cut_program.epigraph_applies = lambda program: False  # eqs. 5.18-5.20 as written
+        try:
+            return solve_tree_cut(replace(problem, loss=loss), solver="highs", time_limit=LIMIT)
+        finally:
+            cut_program.epigraph_applies = applies
+
+    def unreduced_cp_sat(problem, loss):
+        return solve_tree_cut(replace(problem, loss=loss), solver="cp-sat", reduce_regions=False,
+                              time_limit=LIMIT)
+
+    _sweep(benchmark, "loss-augmented inference", 2.0, "median <=", ours,
+           [("HiGHS with o variables", highs_o_variables), ("unreduced CP-SAT", unreduced_cp_sat)])
 
 
 @pytest.mark.benchmark(timer=time.process_time)
-def test_a3_dynamic_programme(benchmark, tree_case):
-    name, problem, _ = tree_case
-    _warm_up()
-    unary = replace_pairs(problem)
-    order = bottom_up_order(problem.parent)
-    node_score, _ = unary.selected_score()  # the A.3 unary: θ^r + max_k θ^s
-    dp = benchmark.pedantic(lambda: tree_cut_dp(unary.parent, node_score, order=order), rounds=50,
-                            iterations=1)
-    ilp, i = cpu_timed(lambda: solve_tree_cut(unary, solver="highs"), 1)
-    med = benchmark.stats.stats.median
-    assert dp.energy + float(unary.unselected().sum()) == pytest.approx(i.energy, abs=1e-6)
-    print(f"\n[tree cut {name}, R={problem.num_nodes}] A.3 DP median {1000 * med:.2f} CPU ms; HiGHS on "
-          f"the same problem {ilp:.3f} CPU s; target <= 10 ms")
+def test_target_a3_dp_10ms(benchmark):
+    # the DP's inputs (A.3 unary θ^r + max_k θ^s, bottom-up order) are prepared outside the timing
+    prepared = {}
+    for _, problem, _ in CASES:
+        unary = replace_pairs(problem)
+        node_score, best = unary.selected_score()
+        prepared[id(problem)] = (unary, node_score, best, bottom_up_order(unary.parent))
+
+    def ours(problem, _):
+        unary, node_score, best, order = prepared[id(problem)]
+        dp = tree_cut_dp(unary.parent, node_score, order=order)
+        return SolveResult(np.where(dp.labels, best, 0), dp.energy + float(unary.unselected().sum()),
+                           dp.bound, "optimal", iterations=0, seconds=0.0, info={"solver": "dp"})
+
+    def highs(problem, _):
+        return solve_tree_cut(prepared[id(problem)][0], solver="highs")
+
+    _sweep(benchmark, "A.3 DP", 0.010, "every case <=", ours, [("HiGHS", highs)], statistic="max")
 
 
 def replace_pairs(problem):

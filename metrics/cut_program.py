@@ -29,7 +29,13 @@ Exact reductions that keep the program small (none changes its optimum):
   (5.19) and binary variables, is the pairwise form ``o_gi + a_j ≤ 1`` (and a tighter LP
   relaxation). The sums are written with cumulative variables ``S_t = S_{t-1} + o_{g,(t)}`` over
   the candidates sorted by decreasing overlap, so the program grows linearly, not
-  quadratically, with the number of candidates.
+  quadratically, with the number of candidates;
+- loss-augmented inference maximises the coverage loss, i.e. *minimises* each ``g``'s best
+  overlap: there (complete cuts, ``θ_g`` not increasing with the overlap) the ``o`` variables
+  are not needed at all, and the HiGHS/SCIP rows use the epigraph ``v_g ≤ Σ_{i ∈ γ} θ_gi a_i``
+  per leaf-to-root path ``γ`` meeting ``g`` (:func:`epigraph_applies`; about half the solve time
+  on learned trees of 400-1,600 regions, the same optimum: bench/bench_tree_cut.py). The CUB
+  (which maximises the best overlap) keeps eqs. 5.18-5.20.
 
 Solvers: OR-Tools CP-SAT (default; the objective is scaled to integers so that its largest
 coefficient is ``2^40``; rounding moves no cut's value by more than ``(#terms) · 2^-41`` of
@@ -212,19 +218,30 @@ def _sorted_candidates(cand: np.ndarray, iou_g: np.ndarray):
 
 
 def solve_cut_program(program: CutProgram, *, solver: str = "cp-sat", time_limit: float | None = None,
-                      workers: int = 1) -> CutSolution:
-    """Solve ``program`` exactly (or until ``time_limit`` seconds; the status says which)."""
+                      workers: int = 1, node_limit: int | None = None,
+                      deterministic_time: float | None = None) -> CutSolution:
+    """Solve ``program`` exactly, or until a limit stops the solver (the status says which).
+
+    Limits: ``node_limit`` — branch-and-bound nodes of HiGHS (``mip_max_nodes``) or SCIP
+    (``limits/nodes``); ``deterministic_time`` — CP-SAT's deterministic time (its work count in
+    "deterministic seconds", also for the CP-SAT fallback of a failed HiGHS solve). Both count
+    work, not seconds, so a stopped solve stops at the same point however loaded the machine
+    is: the results do not depend on the load. ``time_limit`` (wall-clock seconds) is the
+    backstop only; a solve it stops depends on the load.
+    """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     t0 = time.perf_counter()
     objective_of = program
     program = without_fixed(program)
     if solver == "cp-sat":
-        selected, classes, bound, status = _solve_cp_sat(program, time_limit, workers)
+        selected, classes, bound, status = _solve_cp_sat(program, time_limit, workers, deterministic_time)
     elif solver == "highs-lp":
-        selected, classes, bound, status = _solve_lp_first(program, time_limit)
+        selected, classes, bound, status = _solve_lp_first(program, time_limit, node_limit,
+                                                           deterministic_time)
     else:
-        selected, classes, bound, status = _solve_mip(program, solver, time_limit)
+        selected, classes, bound, status = _solve_mip(program, solver, time_limit, node_limit=node_limit,
+                                                      deterministic_time=deterministic_time)
     objective = objective_of.objective(selected, classes if program.class_score is not None else None)
     return CutSolution(selected, classes, objective, bound, status, solver, time.perf_counter() - t0)
 
@@ -240,7 +257,7 @@ def _coefficients(program: CutProgram) -> list[np.ndarray]:
     return parts
 
 
-def _solve_cp_sat(program: CutProgram, time_limit, workers):
+def _solve_cp_sat(program: CutProgram, time_limit, workers, deterministic_time=None):
     from ortools.sat.python import cp_model
 
     peak = max((float(np.abs(p).max()) for p in _coefficients(program) if p.size), default=0.0)
@@ -319,6 +336,8 @@ def _solve_cp_sat(program: CutProgram, time_limit, workers):
         cp.parameters.linearization_level = 2
     if time_limit:
         cp.parameters.max_time_in_seconds = float(time_limit)
+    if deterministic_time:
+        cp.parameters.max_deterministic_time = float(deterministic_time)
     status = cp.Solve(model)
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         if status == cp_model.UNKNOWN and program.hint is not None and x is None:
@@ -373,12 +392,14 @@ class _Rows:
         self.count += upper.size
 
 
-def sparse_form(program: CutProgram) -> SparseForm:
+def sparse_form(program: CutProgram, *, epigraph: bool | None = None) -> SparseForm:
     """Build the program's rows with array operations (no per-term Python objects).
 
     Variable layout: ``a`` (R) | ``x`` (R·K, with classes) | ``p`` (one per edge with a non-zero
     score) | per ground-truth region ``g``: ``o_g`` (its candidates by decreasing overlap),
-    ``o_g∅`` (incomplete cuts), ``S_g`` (cumulative sums of ``o_g``).
+    ``o_g∅`` (incomplete cuts), ``S_g`` (cumulative sums of ``o_g``) — or, where
+    :func:`epigraph_applies` (``epigraph=None``: whenever it does; False: never), one ``v_g``
+    per ground-truth region instead.
     """
     from scipy import sparse
 
@@ -425,7 +446,33 @@ def sparse_form(program: CutProgram) -> SparseForm:
         m = down.size
         rows.add(np.repeat(np.arange(m), 3), np.column_stack([edges[down], p[down]]).ravel(),
                  np.tile([1.0, 1.0, -1.0], m), -np.inf, np.ones(m))
-    if program.overlap is not None:
+    if epigraph is None:
+        epigraph = program.overlap is not None and epigraph_applies(program)
+    elif epigraph and not (program.overlap is not None and epigraph_applies(program)):
+        raise ValueError("the epigraph form needs a complete cut and a loss falling with the overlap")
+    v_upper = np.zeros(0)
+    if epigraph:  # a loss that falls as the best overlap rises: see epigraph_applies
+        ov = program.overlap
+        g_count = len(ov.candidates)
+        v = new(g_count, 1.0)
+        v_upper = np.array([float(ov.theta[g, c].max()) if c.size else 0.0
+                            for g, c in enumerate(ov.candidates)])
+        mask = np.zeros((g_count, n), dtype=bool)
+        for g, cand in enumerate(ov.candidates):
+            mask[g, cand] = True
+        firsts = np.array([int(path[0]) for path in program.paths], dtype=np.int64)
+        gs, ps = np.nonzero(mask[:, firsts])  # (g, path) with the path's lowest node meeting g
+        lengths_gp = lengths[ps]
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        flat = np.concatenate(program.paths) if n_paths else np.zeros(0, np.int64)
+        cols = flat[np.repeat(starts[ps], lengths_gp) + _ranges(lengths_gp)]
+        row_of = np.repeat(np.arange(gs.size), lengths_gp)
+        # v_g - Σ_{i ∈ γ} θ_gi a_i <= 0
+        rows.add(np.concatenate([np.arange(gs.size), row_of]),
+                 np.concatenate([v[gs], cols]),
+                 np.concatenate([np.ones(gs.size), -ov.theta[np.repeat(gs, lengths_gp), cols]]),
+                 -np.inf, np.zeros(gs.size))
+    elif program.overlap is not None:
         ov = program.overlap
         for g, cand in enumerate(ov.candidates):
             ranked, last = _sorted_candidates(cand, ov.iou[g])
@@ -450,10 +497,56 @@ def sparse_form(program: CutProgram) -> SparseForm:
     cat = np.concatenate
     matrix = sparse.csr_matrix((cat(rows.vals), (cat(rows.rows), cat(rows.cols))), shape=(rows.count, nvar))
     variable_upper = np.ones(nvar)
+    if epigraph:
+        variable_upper[v] = v_upper
     if program.fixed_off is not None:
         variable_upper[:n][np.asarray(program.fixed_off, dtype=bool)] = 0.0
     return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k,
                       variable_upper)
+
+
+def _ranges(lengths: np.ndarray) -> np.ndarray:
+    """``[0..l_0-1, 0..l_1-1, ...]`` for the given lengths."""
+    total = int(lengths.sum())
+    starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return np.arange(total) - starts
+
+
+def epigraph_applies(program: CutProgram) -> bool:
+    """Whether the overlap terms may be written as an epigraph (no ``o`` variables).
+
+    For a complete cut whose ``θ_g`` does not increase with the overlap (the coverage loss of
+    eq. 5.16, ``θ_gi = w_g (1 − O(g, i))``, ``w_g ≥ 0``), ``θ_{g, best(g)} = min_{i selected, i ∩ g ≠ ∅}
+    θ_gi``: maximising it is maximising a minimum, which one continuous ``v_g ≤ θ_gi`` per
+    selected candidate expresses. Written per leaf-to-root path ``γ`` whose lowest node meets ``g``
+    (every node of ``γ`` then meets ``g``)::
+
+        v_g ≤ Σ_{i ∈ γ} θ_gi a_i
+
+    exactly one ``a_i`` of ``γ`` is 1, so the right side is the ``θ_gi`` of the region selected
+    on ``γ``; each selected region meeting ``g`` contains a leaf meeting ``g``, whose path gives
+    its row, so at the optimum ``v_g`` is the minimum over the selected candidates: the same
+    objective at every cut as eqs. 5.18-5.20, with ``|paths meeting g|`` rows instead of their
+    ``o_gi``, ``S_gt`` and about four rows per candidate. Needed: complete cuts, ``θ ≥ 0`` and,
+    per ``g``, ``θ_gi ≤ θ_gj`` whenever ``O(g, i) > O(g, j)`` and equal ``θ`` at equal overlaps
+    (the CUB's ``θ = w_g O`` increases, so it keeps the ``o`` variables).
+    """
+    ov = program.overlap
+    if ov is None or not program.complete:
+        return False
+    for g, cand in enumerate(ov.candidates):
+        if cand.size < 2:
+            if cand.size and ov.theta[g, cand[0]] < 0:
+                return False
+            continue
+        iou, theta = ov.iou[g, cand], ov.theta[g, cand]
+        order = np.argsort(-iou, kind="stable")
+        iou, theta = iou[order], theta[order]
+        if theta.min() < 0 or np.any(np.diff(theta) < 0):  # θ must not fall as overlap falls
+            return False
+        if np.any((np.diff(iou) == 0) & (np.diff(theta) != 0)):
+            return False
+    return True
 
 
 #: model_builder backends and the settings that make them exact (zero relative gap)
@@ -476,8 +569,14 @@ def _mip_model(form: SparseForm, *, integral: bool = True):
     return model
 
 
-def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm | None = None):
-    """HiGHS or SCIP through OR-Tools' ``model_builder``, the rows filled from sparse arrays."""
+def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm | None = None, *,
+               node_limit: int | None = None, deterministic_time: float | None = None):
+    """HiGHS or SCIP through OR-Tools' ``model_builder``, the rows filled from sparse arrays.
+
+    A solve stopped by ``node_limit`` with a cut is ``"feasible"`` (HiGHS reports no bound then:
+    OR-Tools copies the objective, so the bound is returned as +inf); without one, or on any other
+    failure of the backend, the same program goes to CP-SAT (with the hint and
+    ``deterministic_time``): either way the answer does not depend on the machine's load."""
     from ortools.linear_solver.python import model_builder as mb
 
     form = sparse_form(program) if form is None else form
@@ -489,7 +588,11 @@ def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm |
     solver = mb.Solver(backend)
     if not solver.solver_is_supported():  # pragma: no cover - both ship with the ortools wheels
         raise RuntimeError(f"OR-Tools was built without {backend}")
-    solver.set_solver_specific_parameters(_MIP_BACKENDS[backend])
+    params = _MIP_BACKENDS[backend]
+    if node_limit is not None:
+        params += (f"\nmip_max_nodes={int(node_limit)}" if backend == "highs"
+                   else f"\nlimits/nodes = {int(node_limit)}")
+    solver.set_solver_specific_parameters(params)
     if time_limit:
         solver.set_time_limit_in_seconds(float(time_limit))
     t0 = time.perf_counter()
@@ -508,7 +611,7 @@ def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm |
             raise RuntimeError(f"{backend} found no cut within {time_limit} s")
         # any other failure of the backend (status {status.name}): the same program on CP-SAT
         left = None if not time_limit else max(1.0, float(time_limit) - (time.perf_counter() - t0))
-        return _solve_cp_sat(program, left, 1)
+        return _solve_cp_sat(program, left, 1, deterministic_time)
     values = _values(solver, nvar)
     selected = values[:n] > 0.5
     classes = np.full(n, -1, dtype=np.int64)
@@ -516,6 +619,8 @@ def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm |
         x = values[n:n + n * form.num_classes].reshape(n, form.num_classes)
         classes[selected] = np.argmax(x[selected], axis=1)
     bound = float(solver.best_objective_bound + program.constant)
+    if status == mb.SolveStatus.FEASIBLE and backend == "highs":
+        bound = float("inf")  # OR-Tools' HiGHS bridge reports the incumbent as the bound
     return selected, classes, bound, done[status]
 
 
@@ -527,7 +632,7 @@ _LP_SETTINGS = ("output_flag=false\npresolve=off\nprimal_feasibility_tolerance=1
 _INTEGRAL_TOLERANCE = 1e-6
 
 
-def _solve_lp_first(program: CutProgram, time_limit):
+def _solve_lp_first(program: CutProgram, time_limit, node_limit=None, deterministic_time=None):
     """The LP relaxation by HiGHS; if its binary variables come out integral, that cut is optimal.
 
     Why this is exact: the relaxation's optimum ``z_LP`` bounds the integer program's from
@@ -564,7 +669,8 @@ def _solve_lp_first(program: CutProgram, time_limit):
     remaining = None
     if time_limit:
         remaining = max(float(time_limit) - (time.perf_counter() - t0), 1e-3)
-    return _solve_mip(program, "highs", remaining, form=form)
+    return _solve_mip(program, "highs", remaining, form=form, node_limit=node_limit,
+                      deterministic_time=deterministic_time)
 
 
 def _values(solver, nvar: int) -> np.ndarray:

@@ -244,3 +244,58 @@ def test_a_failed_highs_solve_falls_back_to_cp_sat(monkeypatch):
     monkeypatch.setattr(mb.Solver, "solve", lambda self, model: mb.SolveStatus.ABNORMAL)
     result = solve_tree_cut(problem, solver="highs")
     assert result.status == "optimal" and result.energy == pytest.approx(expected.energy, abs=1e-9)
+
+
+@SETTINGS
+@given(tree=pixel_trees(max_leaves=6), data=st.data())
+def test_epigraph_form_equals_the_overlap_variables(tree, data):
+    """Loss-augmented inference (complete cut, coverage loss): the epigraph rows of
+    cut_program.sparse_form reach the optimum of eqs. 5.18-5.20 and of brute force."""
+    from nyud.metrics.cut_program import CutProgram, _solve_mip, epigraph_applies, sparse_form
+
+    arrays = random_problem(tree, data.draw, 1, with_pairs=data.draw(st.booleans()))
+    cells = tree.leaf_map.size
+    gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=cells, max_size=cells)))
+    gt = gt.reshape(tree.leaf_map.shape)
+    gt_ids, gt_sizes, _, inter, iou = node_overlaps(tree, gt)
+    if gt_ids.size == 0:
+        return
+    block = coverage_loss_block(inter, iou, gt_sizes, total=int(gt_sizes.sum()))
+    s = arrays[0] + arrays[1][:, 0]
+    paths = tuple(np.array(tree.path(int(leaf))) for leaf in tree.leaves)
+    program = CutProgram(paths, tree.num_nodes, True, s, None, arrays[2], arrays[3], block)
+    assert epigraph_applies(program)
+    assert not epigraph_applies(CutProgram(paths, tree.num_nodes, False, s, None, arrays[2], arrays[3],
+                                           block))  # incomplete cuts keep the o variables
+    cub_theta = block.theta.max() - block.theta  # rises with the overlap: the CUB's direction
+    if any(np.ptp(block.iou[g, c]) > 0 for g, c in enumerate(block.candidates) if c.size):
+        cub = CutProgram(paths, tree.num_nodes, True, s, None, overlap=type(block)(
+            block.iou, cub_theta, block.theta_none, block.candidates))
+        assert not epigraph_applies(cub)
+    oracle = brute_force(tree, arrays, True, 1, gt, int(gt_sizes.sum()))
+    values = []
+    for epigraph in (True, False):
+        selected, _, _, status = _solve_mip(program, "highs", None,
+                                            form=sparse_form(program, epigraph=epigraph))
+        assert status == "optimal"
+        values.append(program.objective(selected))
+    assert values[0] == pytest.approx(oracle, abs=1e-9)
+    assert values[1] == pytest.approx(oracle, abs=1e-9)
+
+
+def test_work_limits_stop_the_solvers_deterministically():
+    """A node limit (HiGHS) / deterministic time (CP-SAT) stops a hard solve at the same point
+    on every run (not a wall-clock limit): the same cut, reported as not proven optimal."""
+    rng = np.random.default_rng(1)
+    n = 30  # a frustrated quadratic problem over 30 leaves of one root: HiGHS must branch
+    parent = np.array([n] * n + [-1])
+    pairs = np.array([(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.5])
+    problem = TreeCutProblem(parent, rng.normal(size=n + 1), np.zeros((n + 1, 1)), pairs,
+                             rng.normal(size=len(pairs)), complete=False)
+    exact = solve_tree_cut(problem, solver="highs", reduce_regions=False)
+    assert exact.status == "optimal"
+    runs = [solve_tree_cut(problem, solver=solver, reduce_regions=False, node_limit=0,
+                           deterministic_time=1e-4) for solver in ("highs", "highs", "cp-sat")]
+    for r in runs:
+        assert r.status == "time_limit" and r.energy <= exact.energy + 1e-9
+    assert np.array_equal(runs[0].labels, runs[1].labels)

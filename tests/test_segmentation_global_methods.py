@@ -110,3 +110,38 @@ def test_table_53_rows_are_recorded_and_appear_in_the_leaderboard_table(tmp_path
     values = {row.methods[0]: [c.mean for c in row.cells] for row in table.rows}
     for k, (_, method, _, _) in enumerate(ROWS):  # per cent, as the table shows them
         assert values[method] == pytest.approx([50 + k, 25.0])
+
+
+@pytest.mark.slow
+def test_shared_work_trains_and_predicts_exactly_as_alone():
+    """Models sharing a SharedWork memo (the demo's global_demo driver) compute the common steps
+    once and end with the very weights and predictions of their own separate training."""
+    from nyud.baselines.segmentation.global_methods import (
+        SegTreesCNN,
+        SegTreesCNNHamming,
+        SharedWork,
+    )
+
+    rng = np.random.default_rng(5)
+    samples, intr = [], None
+    for k in range(4):
+        frame, ann, intr = render(random_scene(rng), width=96, height=72, pitch_deg=12, names=VOCABULARY,
+                                  frame_id=f"toy_{k:04d}/d-0.0-{k}", seed=k)
+        samples.append(Sample(frame, ann))
+    cfg = GlobalCutConfig(slack_weights="10", max_passes=2, boundary_rounds=6, boundary_pixels=600,
+                          ucm_thresholds="0.3,0.6", cnn_epochs=1, cnn_hidden=8, cnn_max_windows=64)
+    train = TrainingSet.from_samples(samples[:3], intr)
+    alone = SegTreesCNN(cfg)
+    alone.train(train)
+    shared = SharedWork()
+    first, second = SegTreesCNNHamming(cfg), SegTreesCNN(cfg)
+    for model in (first, second):
+        model.shared = shared
+        model.train(train)
+    assert shared.hits > 0 and second.boundary_ is first.boundary_ and second.cnn_ is first.cnn_
+    np.testing.assert_array_equal(second.w_, alone.w_)
+    assert second.phi_scale_ == alone.phi_scale_
+    for model in (first, second):
+        model.predict(samples[3].frame, camera=intr)  # the test frame's base is computed once
+    np.testing.assert_array_equal(second.predict(samples[3].frame, camera=intr).labels,
+                                  alone.predict(samples[3].frame, camera=intr).labels)

@@ -31,6 +31,7 @@ the box ``[x0, x1) × [y0, y1)`` onto the 244×244 grid).
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import cv2
@@ -113,6 +114,24 @@ def region_box(mask: np.ndarray, config: WindowConfig = WindowConfig()) -> Box |
     return Box(x0, y0, x1, y1)
 
 
+_LEVELS: dict = {}  # the last image's blurred copies (one entry)
+
+
+def blur_levels(img: np.ndarray) -> np.ndarray:
+    """``(L, H, W, 3)`` float32: ``img`` Gaussian-blurred at each of :data:`BLUR_SIGMAS` (σ = 0:
+    the image). They do not depend on the mask, so the copies of the last image (recognised by
+    a digest of its bytes) are reused for its next region: one set of blurs per image, not per
+    region."""
+    img = np.ascontiguousarray(img, dtype=np.float32)
+    key = (img.shape, hashlib.blake2b(img.tobytes(), digest_size=16).digest())
+    levels = _LEVELS.get(key)
+    if levels is None:
+        levels = np.stack([img if s == 0 else cv2.GaussianBlur(img, (0, 0), s) for s in BLUR_SIGMAS])
+        _LEVELS.clear()
+        _LEVELS[key] = levels
+    return levels
+
+
 def mask_image(image: np.ndarray, mask: np.ndarray, masking: str, *, mean: np.ndarray | None = None,
                config: WindowConfig = WindowConfig()) -> np.ndarray:
     """The image with one region's masking applied (module docstring); float32 ``(H, W, 3)``."""
@@ -127,12 +146,11 @@ def mask_image(image: np.ndarray, mask: np.ndarray, masking: str, *, mean: np.nd
         return np.where(mask[..., None], img, fill[None, None, :]).astype(np.float32)
     dist = ndi.distance_transform_edt(~mask)
     sigma = np.minimum(dist / config.blur_rate, config.blur_max)
-    levels = [img if s == 0 else cv2.GaussianBlur(img, (0, 0), s) for s in BLUR_SIGMAS]
     sig = np.asarray(BLUR_SIGMAS)
     upper = np.clip(np.searchsorted(sig, sigma, side="left"), 1, len(sig) - 1)
     lower = upper - 1
     t = ((sigma - sig[lower]) / (sig[upper] - sig[lower]))[..., None].astype(np.float32)
-    stack = np.stack(levels)  # (L, H, W, 3)
+    stack = blur_levels(img)  # (L, H, W, 3)
     rr, cc = np.indices(mask.shape)
     out = (1 - t) * stack[lower, rr, cc] + t * stack[upper, rr, cc]
     return out.astype(np.float32)

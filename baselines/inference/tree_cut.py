@@ -343,6 +343,7 @@ class TreeCutProblem:
 
 def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_classes: bool = True,
                    reduce_regions: bool = True, time_limit: float | None = None, workers: int = 1,
+                   node_limit: int | None = None, deterministic_time: float | None = None,
                    order: np.ndarray | None = None,
                    paths: tuple[np.ndarray, ...] | None = None) -> SolveResult:
     """The highest-scoring labelling of ``problem`` (module docstring).
@@ -352,7 +353,9 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
     solver's proven bound and ``status`` ``"optimal"`` or ``"time_limit"``; ``info["solver"]``
     names the solver used and ``info["fixed_off"]`` how many regions :func:`dominated_regions`
     fixed before the ILP (``reduce_regions``). ``order``/``paths`` may be passed to reuse them
-    across calls.
+    across calls. ``node_limit`` / ``deterministic_time`` / ``time_limit``: the solver's limits
+    (:func:`~nyud.metrics.cut_program.solve_cut_program`; the first two count work, so a
+    stopped solve does not depend on the machine's load).
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -391,7 +394,8 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
                                  np.asarray(problem.class_score, dtype=np.float64), problem.edges,
                                  problem.pair_score, problem.loss, base + problem.loss_constant,
                                  None, off)
-        sol = solve_cut_program(program, solver=solver, time_limit=time_limit, workers=workers)
+        sol = solve_cut_program(program, solver=solver, time_limit=time_limit, workers=workers,
+                                node_limit=node_limit, deterministic_time=deterministic_time)
         if reduce_classes:
             labels = np.where(sol.selected, best_class, 0)
         else:

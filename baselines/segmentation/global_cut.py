@@ -89,7 +89,11 @@ class TreeCutModel:
     solver
         ILP solver of loss-augmented inference and of inference with pairwise terms.
     time_limit
-        Seconds per ILP (None: none); a stopped solve is reported as inexact to BCFW.
+        Wall-clock seconds per ILP (None: none), the backstop; a stopped solve is reported as
+        inexact to BCFW (and depends on the machine's load).
+    node_limit, deterministic_time
+        The work limits per ILP (HiGHS/SCIP branch-and-bound nodes; CP-SAT deterministic
+        seconds): a solve they stop is inexact too, but stops at the same point under any load.
     """
 
     n_classes: int
@@ -98,6 +102,8 @@ class TreeCutModel:
     d_pair: int
     solver: str = "auto"
     time_limit: float | None = None
+    node_limit: int | None = None
+    deterministic_time: float | None = None
 
     @property
     def size(self) -> int:
@@ -143,6 +149,7 @@ class TreeCutModel:
             problem = replace(problem, loss=y_true.coverage, loss_constant=y_true.offset)
             solver = self.solver
         return solve_tree_cut(problem, solver=solver, time_limit=self.time_limit,
+                              node_limit=self.node_limit, deterministic_time=self.deterministic_time,
                               paths=None if solver == "dp" else _paths(x))
 
     def inference(self, x: CutExample, w: np.ndarray) -> SolveResult:
@@ -150,6 +157,7 @@ class TreeCutModel:
         problem = self.problem(x, w)
         solver = self.solver if np.any(problem.pair_score) else "dp"
         return solve_tree_cut(problem, solver=solver, time_limit=self.time_limit,
+                              node_limit=self.node_limit, deterministic_time=self.deterministic_time,
                               order=bottom_up_order(x.parent) if solver == "dp" else None,
                               paths=_paths(x) if solver != "dp" else None)
 

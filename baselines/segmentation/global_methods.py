@@ -35,6 +35,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -77,10 +78,20 @@ class GlobalCutConfig:
         Share of the training frames held out to choose ``C``.
     max_passes, gap_tolerance
         BCFW's pass limit and stopping rule (duality gap, BCFW scale).
+    bcfw_batch
+        Blocks whose oracles are solved together against one ``w`` (in parallel on dask; each
+        update then has its own line search). 1 is exact BCFW; 2 keeps two workers busy in the
+        passes as well as in the gap sweeps. Independent of ``workers``: results do not change
+        with the number of workers.
     pairwise
         Use the pairwise potentials (eq. 5.5); without them inference is the A.3 DP.
+    ilp_node_limit, ilp_deterministic_time
+        Work limits per ILP: HiGHS branch-and-bound nodes, CP-SAT deterministic seconds. A solve
+        they stop is counted in the training report (inexact oracles) and stops at the same
+        point however loaded the machine is, so results do not depend on the load.
     ilp_time_limit
-        Seconds per ILP; a stopped solve is counted in the training report.
+        Wall-clock seconds per ILP, only a backstop (a solve it stops depends on the load; also
+        counted).
     ucm_thresholds, biased_base_threshold
         The standard tree's UCM levels; the biased tree's base regions.
     cnn_model
@@ -95,7 +106,7 @@ class GlobalCutConfig:
         Boundary classifier boosting rounds and training pixels per frame.
     workers, scheduler
         Dask: BCFW oracles in parallel over images (``workers`` local processes or the
-        scheduler at ``scheduler``); identical results.
+        scheduler at ``scheduler``); identical results with any number of workers.
     max_train_frames
         Use at most this many training frames (0 = all; the demo's reduced protocol).
     work_scale
@@ -108,8 +119,11 @@ class GlobalCutConfig:
     validation_fraction: float = 0.34
     max_passes: int = 30
     gap_tolerance: float = 1e-3
+    bcfw_batch: int = 2
     pairwise: bool = True
-    ilp_time_limit: float = 30.0
+    ilp_node_limit: int = 5000
+    ilp_deterministic_time: float = 60.0
+    ilp_time_limit: float = 600.0
     ucm_thresholds: str = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
     biased_base_threshold: float = 0.1
     cnn_model: str = ""
@@ -190,6 +204,63 @@ def surrogate_target(tree: SegmentationTree, truth: np.ndarray, truth_class: np.
     return CutTarget(z, loss, block, offset), cub.weighted
 
 
+class _Same:
+    """A memo-key wrapper comparing an object by identity (it also keeps the object alive, so
+    its id cannot be reused by another object while the memo holds the key)."""
+
+    __slots__ = ("obj",)
+
+    def __init__(self, obj) -> None:
+        self.obj = obj
+
+    def __hash__(self) -> int:
+        return id(self.obj)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Same) and other.obj is self.obj
+
+
+class SharedWork:
+    """An in-memory memo of the steps several global tree-cut models compute identically.
+
+    Models given the same ``SharedWork`` (``model.shared = work``) compute each per-frame base
+    (geometry, cues), boundary classifier, CNN / SIFT codebook, tree with its region / pairwise /
+    RGB-D features, semantic features and surrogate target once: every key holds the frame and
+    all the settings the step depends on, and steps that depend on a trained part (the boundary
+    map, the CNN) are keyed by that very object, so a value is reused only where the models'
+    own computation would return the same. Used by :mod:`.global_demo` (demo stage 55) to train
+    and predict the SEG-tree methods in one process; a model without it computes everything
+    itself. Nothing is written to disk.
+    """
+
+    def __init__(self) -> None:
+        self._values: dict = {}
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key: tuple, compute):
+        if key in self._values:
+            self.hits += 1
+            return self._values[key]
+        self.misses += 1
+        value = self._values[key] = compute()
+        return value
+
+
+def _camera_key(camera) -> str:
+    """The camera's parameters as text (a memo key part: frames seen through other intrinsics
+    give other geometry)."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(camera):
+        return repr(dataclasses.asdict(camera))
+    return repr(camera)
+
+
+def _memo(shared: SharedWork | None, key: tuple, compute):
+    return compute() if shared is None else shared.get(key, compute)
+
+
 @dataclass
 class Standardiser:
     """Per-column mean/std over training nodes; constant columns (the bias) are left as they are."""
@@ -224,15 +295,25 @@ class GlobalTreeCut(Baseline):
     def uses_ground_truth(self) -> bool:  # GT-SEG trees are biased by the test ground truth
         return self.trees == "gtseg"
 
+    #: a :class:`SharedWork` memo shared with other models (None: compute everything here)
+    shared: SharedWork | None = None
+
     # -- features ----------------------------------------------------------------------------
-    def _semantic(self, base: FrameBase, tree: SegmentationTree) -> np.ndarray:
-        rgbd = rp.rgbd_features(base.rgb, base.scene, tree)
+    def _semantic_extra(self, base: FrameBase, tree: SegmentationTree) -> np.ndarray:
         if self.features == "sift":
-            extra = rp.sift_features(base.rgb, tree, self.codebook_, step=self.config.sift_step)
-        else:
-            extra = rp.cnn_features(base.rgb, tree, self._extractor(), masking="masked",
-                                    downsample_to=None if self.config.cnn_model else 61)
-        return np.hstack([rgbd, extra]).astype(np.float64)
+            return rp.sift_features(base.rgb, tree, self.codebook_, step=self.config.sift_step)
+        return rp.cnn_features(base.rgb, tree, self._extractor(), masking="masked",
+                               downsample_to=None if self.config.cnn_model else 61)
+
+    def _frame_base(self, sample, camera) -> FrameBase:
+        cfg = self.config
+        if self.shared is None:
+            return frame_base(sample, camera, scale=cfg.work_scale)
+        from nyud.baselines.cache import annotation_content_hash, frame_content_hash
+
+        key = ("base", frame_content_hash(sample.frame), None if sample.annotation is None else
+               annotation_content_hash(sample.annotation), _camera_key(camera), cfg.work_scale)
+        return self.shared.get(key, lambda: frame_base(sample, camera, scale=cfg.work_scale))
 
     def _extractor(self):
         from nyud.baselines.features.cnn import OnnxFeatures
@@ -242,22 +323,43 @@ class GlobalTreeCut(Baseline):
         return self.cnn_
 
     def _raw_example(self, base: FrameBase, kind: str):
-        prob = self.boundary_.predict_map(base.cues)
-        tree, altitudes = build_tree(kind, prob, base.truth, self.config)
-        f_reg = rp.region_features(tree, altitudes, prob)
-        f_sem = self._semantic(base, tree)
-        if self.config.pairwise:
-            edges, f_pair = rp.pair_features(tree, altitudes, prob)
-        else:
-            edges, f_pair = np.zeros((0, 2), np.int64), np.zeros((0, len(rp.PAIR_COLUMNS)))
+        cfg = self.config
+
+        def tree_part():
+            prob = self.boundary_.predict_map(base.cues)
+            tree, altitudes = build_tree(kind, prob, base.truth, cfg)
+            f_reg = rp.region_features(tree, altitudes, prob)
+            rgbd = rp.rgbd_features(base.rgb, base.scene, tree)
+            if cfg.pairwise:
+                edges, f_pair = rp.pair_features(tree, altitudes, prob)
+            else:
+                edges, f_pair = np.zeros((0, 2), np.int64), np.zeros((0, len(rp.PAIR_COLUMNS)))
+            return tree, f_reg, rgbd, edges, f_pair
+
+        tree_key = ("tree", _Same(base), _Same(self.boundary_), kind, cfg.ucm_thresholds,
+                    cfg.biased_base_threshold if kind == "gtseg" else None, cfg.pairwise)
+        tree, f_reg, rgbd, edges, f_pair = _memo(self.shared, tree_key, tree_part)
+        learned = self.codebook_ if self.features == "sift" else (
+            cfg.cnn_model + "|" + cfg.cnn_output if cfg.cnn_model else self.cnn_)
+        extra = _memo(self.shared, ("semantic", _Same(tree), self.features, _Same(learned),
+                                    cfg.sift_step if self.features == "sift" else None),
+                      lambda: self._semantic_extra(base, tree))
+        f_sem = np.hstack([rgbd, extra]).astype(np.float64)
         return tree, (f_reg, f_sem, edges, f_pair)
 
     def _model(self) -> TreeCutModel:
         return TreeCutModel(len(INST20), len(rp.REGION_COLUMNS), self.d_sem_, len(rp.PAIR_COLUMNS),
-                            time_limit=self.config.ilp_time_limit)
+                            time_limit=self.config.ilp_time_limit, node_limit=self.config.ilp_node_limit,
+                            deterministic_time=self.config.ilp_deterministic_time)
 
     # -- training ----------------------------------------------------------------------------
     def _fit_boundary(self, bases: list[FrameBase]) -> None:
+        cfg = self.config
+        key = ("boundary", tuple(_Same(b) for b in bases), cfg.boundary_rounds, cfg.boundary_pixels,
+               cfg.seed)
+        self.boundary_ = _memo(self.shared, key, lambda: self._train_boundary(bases))
+
+    def _train_boundary(self, bases: list[FrameBase]):
         from nyud.baselines.features.boundaries import (
             BoundaryClassifier,
             BoundaryClassifierConfig,
@@ -271,18 +373,27 @@ class GlobalTreeCut(Baseline):
             xs.append(x)
             ys.append(y)
         cfg = BoundaryClassifierConfig(rounds=self.config.boundary_rounds, seed=self.config.seed)
-        self.boundary_ = BoundaryClassifier(cfg).fit(np.concatenate(xs), np.concatenate(ys))
+        return BoundaryClassifier(cfg).fit(np.concatenate(xs), np.concatenate(ys))
 
     def _fit_semantic(self, bases: list[FrameBase]) -> None:
+        cfg = self.config
+        frames = tuple(_Same(b) for b in bases)
         if self.features == "sift":
             from nyud.baselines.features.sift import SiftCodebook, region_descriptors
 
-            desc = [region_descriptors(b.rgb, b.truth, step=self.config.sift_step)[1] for b in bases]
-            self.codebook_ = SiftCodebook.learn(np.concatenate(desc), atoms=self.config.sift_atoms,
-                                                seed=self.config.seed)
+            def learn():
+                desc = [region_descriptors(b.rgb, b.truth, step=cfg.sift_step)[1] for b in bases]
+                return SiftCodebook.learn(np.concatenate(desc), atoms=cfg.sift_atoms, seed=cfg.seed)
+
+            self.codebook_ = _memo(self.shared, ("sift", frames, cfg.sift_step, cfg.sift_atoms, cfg.seed),
+                                   learn)
             return
-        if self.config.cnn_model:
+        if cfg.cnn_model:
             return
+        key = ("cnn", frames, cfg.cnn_epochs, cfg.cnn_hidden, cfg.cnn_max_windows, cfg.seed)
+        self.cnn_, self.cnn_windows_ = _memo(self.shared, key, lambda: self._train_cnn(bases))
+
+    def _train_cnn(self, bases: list[FrameBase]):
         from nyud.baselines.features.cnn import SmallCNN, SmallCNNConfig, downsample
         from nyud.baselines.features.windows import region_windows
 
@@ -306,8 +417,7 @@ class GlobalTreeCut(Baseline):
             x, y = x[keep], y[keep]
         cfg = SmallCNNConfig(epochs=self.config.cnn_epochs, hidden=self.config.cnn_hidden,
                              seed=self.config.seed)
-        self.cnn_ = SmallCNN(cfg).fit(x, y)
-        self.cnn_windows_ = int(len(x))
+        return SmallCNN(cfg).fit(x, y), int(len(x))
 
     def fit(self, train: TrainingSet) -> None:
         cfg = self.config
@@ -318,7 +428,7 @@ class GlobalTreeCut(Baseline):
         if len(samples) < 2:
             raise UserError("global tree cutting needs at least 2 annotated training frames",
                             field="train", expected=">= 2", got=len(samples))
-        bases = [frame_base(s, train.camera, scale=cfg.work_scale) for s in samples]
+        bases = [self._frame_base(s, train.camera) for s in samples]
         self._fit_boundary(bases)
         self._fit_semantic(bases)
         kinds = ["gtseg"] if self.trees == "gtseg" else ["seg"]
@@ -330,7 +440,9 @@ class GlobalTreeCut(Baseline):
             for kind in kinds:
                 tree, raw = self._raw_example(b, kind)
                 loss = "hamming" if kind == "gt" or self.loss == "hamming" else "coverage"
-                target, cub = surrogate_target(tree, b.truth, b.truth_class, loss, default_class=default)
+                target, cub = _memo(self.shared, ("target", _Same(tree), loss, default),
+                                    partial(surrogate_target, tree, b.truth, b.truth_class, loss,
+                                            default_class=default))
                 raws.append((tree, raw))
                 targets.append(target)
                 owners.append(fi)
@@ -343,6 +455,14 @@ class GlobalTreeCut(Baseline):
         pairs = [r[1][3] for r in raws if len(r[1][3])]
         self.std_pair_ = Standardiser.fit(np.vstack(pairs)) if pairs else Standardiser(
             np.zeros(len(rp.PAIR_COLUMNS)), np.ones(len(rp.PAIR_COLUMNS)))
+        self.phi_scale_ = 1.0
+        examples = [self._to_example(tree, raw) for tree, raw in raws]
+        # one global scale of the joint feature map: the mean ‖φ(x, z)‖ of the training trees
+        # becomes 1, so a loss of order 1 meets features of order 1 (with the raw sums over
+        # hundreds of regions, ‖ψ‖ ~ 100 made every BCFW step tiny: gap 0.16 after 20 passes)
+        model = self._model()
+        norms = [np.linalg.norm(model.joint_feature(e, t)) for e, t in zip(examples, targets)]
+        self.phi_scale_ = float(np.mean(norms)) if np.mean(norms) > 0 else 1.0
         examples = [self._to_example(tree, raw) for tree, raw in raws]
         truths = [(bases[o].truth, t) for o, t in zip(owners, raws)]
         self.c_, self.validation_ = self._choose_c(examples, targets, owners, kinds_of, truths,
@@ -351,6 +471,7 @@ class GlobalTreeCut(Baseline):
         self.w_ = result.w
         self.report_ = {"bcfw": result.report(), "slack_weight": self.c_, "lambda_bcfw": 1.0 / self.c_,
                         "validation": self.validation_, "train_frames": len(bases),
+                        "phi_scale": self.phi_scale_,
                         "train_trees": len(examples), "train_cub_mean": float(np.nanmean(cubs)),
                         "train_nodes_mean": float(np.mean([e.num_nodes for e in examples])),
                         "seconds": time.perf_counter() - t0}
@@ -358,14 +479,15 @@ class GlobalTreeCut(Baseline):
     def _to_example(self, tree: SegmentationTree, raw) -> CutExample:
         f_reg, f_sem, edges, f_pair = raw
         pair = self.std_pair_(f_pair) if len(f_pair) else np.zeros((0, len(rp.PAIR_COLUMNS)))
-        return CutExample(tree.parent, self.std_reg_(f_reg), self.std_sem_(f_sem), edges, pair)
+        s = 1.0 / self.phi_scale_
+        return CutExample(tree.parent, s * self.std_reg_(f_reg), s * self.std_sem_(f_sem), edges, s * pair)
 
     def _bcfw(self, examples, targets, c):
         cfg = self.config
-        bcfw_cfg = BCFWConfig(slack_weight=c, max_passes=cfg.max_passes, gap_tolerance=cfg.gap_tolerance,
-                              batch_size=len(examples) if (cfg.workers > 1 or cfg.scheduler) else 1,
-                              seed=cfg.seed)
         model = self._model()
+        # the batch does not depend on the workers, so any number of them trains the same w
+        bcfw_cfg = BCFWConfig(slack_weight=c, max_passes=cfg.max_passes, gap_tolerance=cfg.gap_tolerance,
+                              batch_size=max(1, cfg.bcfw_batch), seed=cfg.seed)
         if cfg.workers > 1 or cfg.scheduler:
             from nyud.parallel import dask_client
 
@@ -406,7 +528,6 @@ class GlobalTreeCut(Baseline):
         if not hasattr(self, "w_"):
             raise UserError("the model has not been trained", field="model", expected="fit() first",
                             got="untrained")
-        base = frame_base(Sample(frame, None), camera, scale=self.config.work_scale)
         if self.trees == "gtseg":
             if regions is None:
                 raise UserError("GT-SEG trees are biased by the ground truth: predict needs it",
@@ -414,9 +535,12 @@ class GlobalTreeCut(Baseline):
                                 got=None)
             import cv2
 
+            base = frame_base(Sample(frame, None), camera, scale=self.config.work_scale)
             small = cv2.resize(np.asarray(regions, np.int32), base.rgb.shape[1::-1],
                                interpolation=cv2.INTER_NEAREST)
             base.truth = small.astype(np.int64)
+        else:
+            base = self._frame_base(Sample(frame, None), camera)
         t0 = time.perf_counter()
         tree, raw = self._raw_example(base, "gtseg" if self.trees == "gtseg" else "seg")
         example = self._to_example(tree, raw)
@@ -444,7 +568,7 @@ class GlobalTreeCut(Baseline):
                "boundary": estimator_bytes(self.boundary_.model_),
                "std_reg": [self.std_reg_.mean, self.std_reg_.std],
                "std_sem": [self.std_sem_.mean, self.std_sem_.std],
-               "std_pair": [self.std_pair_.mean, self.std_pair_.std],
+               "std_pair": [self.std_pair_.mean, self.std_pair_.std], "phi_scale": self.phi_scale_,
                "report": json.dumps(self.report_, default=float)}
         if self.features == "sift":
             out["codebook"] = self.codebook_.atoms
@@ -464,6 +588,7 @@ class GlobalTreeCut(Baseline):
         self.std_reg_ = Standardiser(*map(np.asarray, state["std_reg"]))
         self.std_sem_ = Standardiser(*map(np.asarray, state["std_sem"]))
         self.std_pair_ = Standardiser(*map(np.asarray, state["std_pair"]))
+        self.phi_scale_ = float(state.get("phi_scale", 1.0))  # (models saved before it: unscaled)
         self.report_ = json.loads(state["report"])
         if self.features == "sift":
             from nyud.baselines.features.sift import SiftCodebook

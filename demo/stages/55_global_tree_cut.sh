@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Stage 55 (global tree cutting, thesis chapter 5.5-5.9): Tables 5.4/5.5 methods and Table 5.3
-# on synthetic@1.0.0. REDUCED PROTOCOL (about 2 minutes on 2 cores): frames at half resolution,
-# 4 training frames, UCM levels 0.2/0.4/0.6/0.8, 5 BCFW passes, slack weight from {1, 10} on
-# validation, 3 CNN epochs; Table 5.3 on 12 annotated frames. Two jobs run at a time (one per
-# core). The full protocol is `nyud reproduce --preset benchmark` (defaults of the methods'
-# configs). The window CNN is a small network trained from scratch on CPU, NOT the thesis's
-# ImageNet-pretrained network.
+# on synthetic@1.0.0. REDUCED PROTOCOL (budget 100 s wall on 2 idle cores): frames at half
+# resolution, 4 training frames, UCM levels 0.2/0.4/0.6/0.8, 5 BCFW passes, slack weight from
+# {1, 10} on validation, 3 CNN epochs; Table 5.3 on 12 annotated frames. Two jobs, one per core:
+# (1) the three SEG-tree methods trained and predicted in ONE process
+# (nyud.baselines.segmentation.global_demo: the per-frame geometry, boundary classifier, window
+# CNN, trees and features computed once for all three; each model is exactly the one
+# `nyud baseline fit NAME --set ...` trains), then scored; (2) Table 5.3. The full protocol is
+# `nyud reproduce --preset benchmark` (defaults of the methods' configs). The window CNN is a
+# small network trained from scratch on CPU, NOT the thesis's ImageNet-pretrained network.
 set -euo pipefail
 DATASET="${BASELINE_DATASET:-synthetic@1.0.0}"
 MODELS="$DEMO/models"
@@ -19,15 +22,15 @@ for kv in $REDUCED; do SETS="$SETS --set $kv"; done
 METHODS="${GLOBAL_CUT_METHODS:-instance-global-seg-cnn instance-global-seg-cnn-hamming instance-global-seg-sift}"
 echo "global tree cut: REDUCED protocol ($REDUCED; Table 5.3: half resolution, 12 annotated frames, 3 CNN epochs); the CNN is trained from scratch, not pretrained"
 
-run_method() {  # fit -> predict -> score, then one summary line
-    local method=$1
-    $NYUD --quiet baseline fit "$method" --dataset "$DATASET" --split-set default $SETS \
-        -o "$MODELS/$method.zip"
-    $NYUD --quiet baseline predict "$method" --model "$MODELS/$method.zip" --dataset "$DATASET" \
-        --split test --diagnostics "$RESULTS/$method.diagnostics.json" -o "$SUBS/$method"
-    $NYUD --quiet score "$SUBS/$method" --split test -o "$RESULTS/$method.json" \
-        --record --db "$DEMO/leaderboard.sqlite" > /dev/null
-    $PY - "$RESULTS/$method.json" "$RESULTS/$method.diagnostics.json" <<'PY'
+run_methods() {  # train + predict all methods in one process, then score each: one summary line
+    local list
+    list=$(echo $METHODS | tr ' ' ',')
+    $PY -m nyud.baselines.segmentation.global_demo --dataset "$DATASET" --methods "$list" $SETS \
+        --models "$MODELS" --submissions "$SUBS" --diagnostics "$RESULTS"
+    for method in $METHODS; do
+        $NYUD --quiet score "$SUBS/$method" --split test -o "$RESULTS/$method.json" \
+            --record --db "$DEMO/leaderboard.sqlite" > /dev/null
+        $PY - "$RESULTS/$method.json" "$RESULTS/$method.diagnostics.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))["metrics"]
 d = json.load(open(sys.argv[2]))["frames"]
@@ -36,6 +39,7 @@ print(f"  {json.load(open(sys.argv[1]))['method']}: weighted coverage {100 * r['
       f"semantic class accuracy {100 * r.get('class_accuracy', float('nan')):.1f}; inference median "
       f"{secs[len(secs) // 2]:.3f} s over {len(secs)} test frames (reduced protocol)")
 PY
+    done
 }
 
 run_table53() {
@@ -45,21 +49,15 @@ run_table53() {
     echo "  Table 5.3 (reduced protocol): $RESULTS/table-5.3.md"
 }
 
-# two jobs at a time; each job's output is printed when it ends, a failing job fails the stage
-JOBS=()
-for method in $METHODS; do JOBS+=("run_method $method"); done
-JOBS+=("run_table53")
-for ((k = 0; k < ${#JOBS[@]}; k += 2)); do
-    pids=()
-    for job in "${JOBS[@]:k:2}"; do
-        log="$LOGS/$(echo "$job" | tr ' ' '_').log"
-        ( $job ) > "$log" 2>&1 &
-        pids+=("$!:$log")
-    done
-    for entry in "${pids[@]}"; do
-        pid=${entry%%:*}; log=${entry#*:}
-        if wait "$pid"; then cat "$log"; else cat "$log" >&2; echo "stage 55: job failed ($log)" >&2; exit 1; fi
-    done
+# two jobs, one per core; each job's output is printed when it ends, a failing job fails the stage
+pids=()
+for job in run_methods run_table53; do
+    ( $job ) > "$LOGS/$job.log" 2>&1 &
+    pids+=("$!:$LOGS/$job.log")
+done
+for entry in "${pids[@]}"; do
+    pid=${entry%%:*}; log=${entry#*:}
+    if wait "$pid"; then cat "$log"; else cat "$log" >&2; echo "stage 55: job failed ($log)" >&2; exit 1; fi
 done
 {
   echo "global tree cut: $RESULTS/instance-global-*.json (Tables 5.4/5.5 rows, recorded in $DEMO/leaderboard.sqlite; reduced protocol)"
