@@ -24,12 +24,14 @@ def _brute(pb):
     return best, arg
 
 
+@pytest.mark.parametrize("solver", ["highs", "cp-sat"])
+@pytest.mark.parametrize("reduce", [True, False])
 @pytest.mark.parametrize("seed,complete", [(0, False), (1, False), (2, True), (3, True)])
-def test_cardinality_cut_matches_enumeration(seed, complete):
+def test_cardinality_cut_matches_enumeration(seed, complete, reduce, solver):
     rng = np.random.default_rng(seed)
     pb = CardinalityCutProblem(PARENT, rng.normal(size=(7, 2)), rng.normal(size=(2, 3)),
                                rng.normal(size=7) * 0.3, complete=complete)
-    res = solve_cardinality_cut(pb)
+    res = solve_cardinality_cut(pb, reduce=reduce, solver=solver)
     best, _ = _brute(pb)
     assert res.status == "optimal"
     assert res.energy == pytest.approx(best, abs=1e-6)
@@ -78,3 +80,49 @@ def test_bcfw_learns_the_subselection_targets():
     assert res.gap >= -1e-9
     test_x, test_y = _image(np.random.default_rng(1))
     np.testing.assert_array_equal(model.predict(test_x, res.w), test_y)
+
+
+def _optima(pb):
+    """Every optimal labelling of ``pb`` by enumeration (ties within 1e-9)."""
+    vals = {y: pb.score(np.array(y)) for y in itertools.product(range(pb.num_classes + 1), repeat=pb.num_nodes)}
+    best = max(vals.values())
+    return best, [np.array(y) for y, v in vals.items() if v >= best - 1e-9]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_reduction_keeps_every_optimum(seed):
+    """The pre-solve reduction (class and subtree dominance under the cardinality steps) never
+    removes a pair used by any brute-force optimum, and the reduced solve finds the optimum."""
+    from nyud.baselines.inference.cardinality_cut import reduce_cardinality_cut
+
+    rng = np.random.default_rng(100 + seed)
+    complete = bool(seed % 3 == 0)
+    # sparse, sometimes large cardinality steps and skewed scores so that the rules fire
+    card = rng.normal(size=(2, 3)) * rng.choice([0.1, 1.0, 3.0])
+    pb = CardinalityCutProblem(PARENT, rng.normal(size=(7, 2)) * 2 - 1, card,
+                               rng.normal(size=7) * 0.5, complete=complete)
+    red = reduce_cardinality_cut(pb)
+    best, optima = _optima(pb)
+    for y in optima:
+        sel = np.flatnonzero(y > 0)
+        assert red.allowed[sel, y[sel] - 1].all()
+        assert not red.off[sel].any()
+    for solver in ("highs", "cp-sat"):
+        res = solve_cardinality_cut(pb, solver=solver)
+        assert res.status == "optimal" and res.energy == pytest.approx(best, abs=1e-6)
+        assert res.bound >= best - 1e-6
+
+
+def test_reduction_fires_and_constant_cardinality_is_the_dp():
+    """A hopeless node is fixed off; constant weights leave the A.3 DP (no CP-SAT)."""
+    from nyud.baselines.inference.cardinality_cut import reduce_cardinality_cut
+
+    s = np.array([[2.0, -5], [1.0, -5], [-9, -9], [-9, -9], [-9, -9], [-9, -9], [-9, -9]])
+    pb = CardinalityCutProblem(PARENT, s, np.array([[0.0, 0.5, 0.2], [0.0, -0.1, -0.1]]))
+    red = reduce_cardinality_cut(pb)
+    assert red.off[2:].all() and not red.off[:2].any()
+    assert red.allowed[0].tolist() == [True, False]
+    flat = CardinalityCutProblem(PARENT, s, np.full((2, 3), 0.7))
+    res = solve_cardinality_cut(flat)
+    assert res.info["solver"] == "dp" and res.labels.tolist() == [1, 1, 0, 0, 0, 0, 0]
+    assert res.energy == pytest.approx(_optima(flat)[0])
