@@ -14,7 +14,7 @@ confusion-<method>         ``confusion`` of a semantic method (row-normalised)
 structure-confusion-<m>    ``structure_confusion`` of a structure method             Fig. 7.3
 coverage-features          ``weighted/unweighted_coverage`` of instance-greedy-rgb,  Fig. 5.3
                            -depth, -rgbd
-cub-per-stage              ``cub_by_stage`` (and ``weighted_coverage_by_stage``)      Fig. 5.4
+cub-per-stage              ``cub_by_stage`` (+ ``tree_cub_by_stage``, coverage)       Fig. 5.4
 cub-vs-regions             ``weighted_cub`` and ``num_regions`` per method            Table 5.2
 boundary-band-error        ``boundary_band_error`` {band width px: error}             Fig. 8.4
 <task>-summary             the task's registry columns (fractions) per method        Tables 7.3/7.4
@@ -287,21 +287,28 @@ def plot_coverage_features(results: Sequence):
 
 
 def plot_cub_per_stage(results: Sequence):
-    """Fig. 5.4: coverage upper bound (and coverage) after each merging stage."""
+    """Fig. 5.4: the oracle upper bound after each merging stage (``cub_by_stage``, falling as
+    merging mistakes accumulate), beside the best tree cut from that stage up
+    (``tree_cub_by_stage``) and the coverage of the stage's segmentation."""
     methods = _methods(results, "tree", "cub_by_stage")
     if not methods:
         raise NoData("no tree result has cub_by_stage")
     figure, ax = _figure(7.0, 4.5)
     for method in methods:
         curve = _curve(results, method, "tree", "cub_by_stage")
-        if curve is not None:
-            ax.plot(curve[0], curve[1] * 100, marker="o", label=f"{method}: CUB")
+        if curve is None:
+            continue
+        (line,) = ax.plot(curve[0], curve[1] * 100, marker="o", label=f"{method}: upper bound (oracle)")
+        tree_cub = _curve(results, method, "tree", "tree_cub_by_stage")
+        if tree_cub is not None:
+            ax.plot(tree_cub[0], tree_cub[1] * 100, marker="^", linestyle=":", color=line.get_color(),
+                    label=f"{method}: CUB of the tree from that stage up")
         coverage = _curve(results, method, "tree", "weighted_coverage_by_stage")
         if coverage is not None:
-            ax.plot(coverage[0], coverage[1] * 100, marker="s", linestyle="--",
+            ax.plot(coverage[0], coverage[1] * 100, marker="s", linestyle="--", color=line.get_color(),
                     label=f"{method}: weighted coverage")
-    ax.set_title("Coverage upper bound per merging stage\n(thesis Fig. 5.4)", fontsize=10)
-    ax.set_xlabel("merging stage")
+    ax.set_title("Upper bound per merging stage\n(thesis Fig. 5.4)", fontsize=10)
+    ax.set_xlabel("merging stage (0 = initial regions)")
     _integer_axis(ax.xaxis)
     ax.set_ylabel("weighted score (%)")
     ax.grid(alpha=0.3)
@@ -428,7 +435,7 @@ def _plans(results: Sequence, per_image_of) -> list[tuple[str, str, Callable[[],
     plans += [
         ("coverage-features", "Weighted and unweighted coverage of greedy tree inference with RGB, "
          "depth and RGBD features (thesis Fig. 5.3).", lambda: plot_coverage_features(results)),
-        ("cub-per-stage", "Coverage upper bound after each merging stage (thesis Fig. 5.4).",
+        ("cub-per-stage", "Oracle upper bound after each merging stage (thesis Fig. 5.4).",
          lambda: plot_cub_per_stage(results)),
         ("cub-vs-regions", "Weighted CUB against regions per image (thesis Table 5.2).",
          lambda: plot_cub_vs_regions(results, per_image_of)),

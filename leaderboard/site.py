@@ -195,9 +195,11 @@ METRIC_LABELS = {
     "completion_accuracy": "completion accuracy", "completion_fpr": "false-positive rate",
     "completion_tpr": "true-positive rate",
     "completion_scores_fpr": "score-map FPR", "completion_scores_tpr": "score-map TPR",
-    "completion_scores_threshold": "score-map threshold", "cub_by_stage": "CUB per merging stage",
+    "completion_scores_threshold": "score-map threshold", "cub_by_stage": "upper bound per merging stage (oracle, Fig. 5.4)",
+    "tree_cub_by_stage": "CUB of the tree from each stage up",
     "weighted_coverage_by_stage": "weighted coverage per merging stage",
-    "regions_by_stage": "regions per merging stage", "per_class_accuracy": "per-class accuracy",
+    "regions_by_stage": "nodes up to each merging stage", "segments_by_stage": "regions after each merging stage",
+    "per_class_accuracy": "per-class accuracy",
     "per_class_iou": "per-class IoU",
 }
 

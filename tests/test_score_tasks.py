@@ -21,6 +21,7 @@ from nyud.metrics.options import ScoreOptions
 from nyud.metrics.scoring import score_submission
 from nyud.metrics.semantic import confusion_matrix, scores_from_confusion
 from nyud.metrics.tasks import all_tasks, get_task, task_names
+from nyud.metrics.tasks.tree import oracle_grouping_coverage
 from tests.test_score_submission import SHAPE, MemoryGroundTruth, make_annotation, write_png
 
 
@@ -132,11 +133,18 @@ def test_tree_scores_equal_direct_cub_and_stage_curves(tmp_path, gt):
     assert m["weighted_cub"] == pytest.approx(np.mean(cubs), abs=1e-15)
     assert m["unweighted_cub"] == pytest.approx(np.mean(ucubs), abs=1e-15)
     assert m["num_regions"] == parent.size and m["num_leaves"] == leaf.max() + 1
-    # after stage 0 only the leaves exist: the CUB is their coverage; the last stage is the tree
-    assert m["cub_by_stage"]["0"] == pytest.approx(np.mean(leaves_cov), abs=1e-12)
-    assert m["cub_by_stage"]["3"] == pytest.approx(m["weighted_cub"], abs=1e-12)
+    # Figure 5.4 (tests/test_tree_stage_bound.py has the hand computation): stage 0's tree CUB
+    # uses the whole tree, the last stage only the root; the oracle bound of the leaves is the
+    # grouping of the leaves, and it never exceeds that of the finer stage here
+    assert m["tree_cub_by_stage"]["0"] == pytest.approx(m["weighted_cub"], abs=1e-12)
+    oracle0 = [oracle_grouping_coverage(leaf, gt_region_ids(gt.annotations[f].labels, gt.annotations[f].instances))
+               for f in test_ids]
+    assert m["cub_by_stage"]["0"] == pytest.approx(np.mean(oracle0), abs=1e-12)
+    assert m["cub_by_stage"]["3"] <= m["cub_by_stage"]["0"]
     assert m["regions_by_stage"] == {"0": 48.0, "1": 60.0, "2": 62.0, "3": 63.0}
-    assert m["weighted_coverage_by_stage"]["0"] == m["cub_by_stage"]["0"]
+    assert m["segments_by_stage"] == {"0": 48.0, "1": 12.0, "2": 2.0, "3": 1.0}
+    assert m["weighted_coverage_by_stage"]["0"] == pytest.approx(np.mean(leaves_cov), abs=1e-12)
+    assert m["weighted_coverage_by_stage"]["3"] == pytest.approx(m["tree_cub_by_stage"]["3"], abs=1e-12)
     assert result["counts"]["images_not_optimal"] == 0 and result["cub_complete"] is True
 
 

@@ -1,14 +1,14 @@
 """Scoring chapter 5's outputs directly with :mod:`nyud.metrics.cub` (Table 5.2, Figures 5.3-5.4).
 
-Per tree: weighted and unweighted CUB (complete cut, thesis eq. 5.11/5.15), the number of
-regions (nodes), and the CUB of the tree cut off after each merging stage (the forest of nodes
-with stage <= s; Figure 5.4), which with the node counts is the CUB-against-regions curve.
+Per tree: weighted and unweighted CUB (complete cut, thesis eq. 5.11/5.15) and the number of
+regions (nodes). Per merging stage (Figure 5.4) the bound is the ``tree`` scorer's
+:func:`nyud.metrics.tasks.tree.oracle_grouping_coverage` of the stage's partition.
 Boundary maps: tolerance-matched precision/recall/F (:func:`nyud.baselines.features.boundaries.boundary_prf`).
 Leaves: their CUB and the share of leaves spanning two ground-truth instances.
 
 Until the ``tree`` task is scored by ``nyud score`` these functions read tree submissions
 (:func:`read_tree_submission`) and write the same metric keys the leaderboard reads
-(``weighted_cub``, ``unweighted_cub``, ``num_regions``, ``cub_by_stage``).
+(``weighted_cub``, ``unweighted_cub``, ``num_regions``).
 """
 
 from __future__ import annotations
@@ -19,26 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from nyud.baselines.hierarchy.trees import read_tree_files, truncate
+from nyud.baselines.hierarchy.trees import read_tree_files
 from nyud.errors import InputFormatError
-from nyud.metrics.coverage import coverage_scores
 from nyud.metrics.cub import SegmentationTree, coverage_upper_bound
 
 
-def score_tree(tree: SegmentationTree, stage: np.ndarray, target: np.ndarray, *, by_stage: bool = True) -> dict:
-    """CUB (weighted/unweighted), regions, and per-stage CUB and regions of one tree."""
+def score_tree(tree: SegmentationTree, target: np.ndarray) -> dict:
+    """CUB (weighted/unweighted) and regions of one tree."""
     result = coverage_upper_bound(tree, target)
-    out = {"weighted_cub": result.weighted, "unweighted_cub": result.unweighted, "num_regions": tree.num_nodes,
-           "cub_seconds": result.seconds}
-    if by_stage:
-        cub, nodes = [], []
-        for s in range(int(np.max(stage)) + 1):
-            sub = truncate(tree, stage, s)
-            cub.append(coverage_upper_bound(sub, target).weighted)
-            nodes.append(sub.num_nodes)
-        out["cub_by_stage"] = cub
-        out["regions_by_stage"] = nodes
-    return out
+    return {"weighted_cub": result.weighted, "unweighted_cub": result.unweighted,
+            "num_regions": tree.num_nodes, "cub_seconds": result.seconds}
 
 
 def leaf_quality(leaves: np.ndarray, target: np.ndarray) -> dict:
@@ -46,23 +36,20 @@ def leaf_quality(leaves: np.ndarray, target: np.ndarray) -> dict:
 
     ``leaf_cub``: weighted coverage of the leaves grouped by their majority ground-truth region
     (each leaf joins the labelled region covering most of it; mostly unlabelled leaves stay
-    alone): the coverage the best merging of these leaves reaches up to leaves that straddle
-    regions. ``spanning_two``: the share of leaves in which at least two labelled ground-truth
+    alone; :func:`nyud.metrics.tasks.tree.oracle_grouping_coverage`, the Figure 5.4 bound): only
+    leaves that straddle regions keep it below 1. ``spanning_two``: the share of leaves in which at least two labelled ground-truth
     regions each cover more than 5% of the leaf's labelled pixels.
     """
-    from nyud.baselines.hierarchy.greedy import region_truth_labels
+    from nyud.metrics.tasks.tree import oracle_grouping_coverage
 
     leaves = np.asarray(leaves, np.int64)
     n = int(leaves.max()) + 1
-    major = region_truth_labels(leaves, target)
-    group = np.where(major > 0, major, -1 - np.arange(n))  # unlabelled leaves keep their own id
-    cov = coverage_scores(group[leaves] + n + 1, target)
     ids, t = np.unique(np.asarray(target).ravel(), return_inverse=True)
     hist = np.bincount(leaves.ravel() * ids.size + t, minlength=n * ids.size).reshape(n, ids.size)
     lab = hist[:, ids != 0]
     size = np.maximum(lab.sum(axis=1), 1)
     spanning = ((lab > 0.05 * size[:, None]).sum(axis=1) >= 2) & (lab.sum(axis=1) > 0)
-    return {"leaf_cub": cov.weighted, "leaves": n, "spanning_two": float(spanning.mean())}
+    return {"leaf_cub": oracle_grouping_coverage(leaves, target), "leaves": n, "spanning_two": float(spanning.mean())}
 
 
 def mean_std(values) -> tuple[float, float]:

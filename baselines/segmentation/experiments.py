@@ -35,7 +35,6 @@ import numpy as np
 from nyud.baselines.features.boundaries import BoundaryCounts, boundary_prf
 from nyud.baselines.hierarchy.biased import biased_tree, ground_truth_tree
 from nyud.baselines.hierarchy.greedy import GreedyMerger, tree_of_groups
-from nyud.baselines.hierarchy.trees import stages
 from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_level_altitudes, ucm_tree
 from nyud.baselines.interface import FramePrediction
 from nyud.baselines.segmentation.evaluate import leaf_quality, mean_std, score_tree
@@ -137,7 +136,7 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
             covs = [coverage_scores(level + 1, a.truth).weighted for level in levels]
             rows["full_tree"].append({"cub_by_stage": bounds, "weighted_coverage_by_stage": covs,
                                       "regions_by_stage": [int(level.max()) + 1 for level in levels]})
-            rows["greedy_tree"].append(score_tree(prop, stages(prop_alt), a.truth, by_stage=False))
+            rows["greedy_tree"].append(score_tree(prop, a.truth))
             n_regions = [int(g.max()) + 1 for g in groups]
             preds[tree_name][a.frame_id] = tree_prediction(prop, prop_alt, {"regions_per_stage": n_regions})
             preds[seg_name][a.frame_id] = FramePrediction(labels=(levels[-1] + 1).astype(np.uint16),
@@ -152,14 +151,14 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
                 ut, ua = ucm_tree(inputs.data.prob, thresholds=thresholds, hierarchy=hierarchy)
                 timing["ucm"].append(time.process_time() - c0)
                 level_alt = ucm_level_altitudes(thresholds)
-                rows["ucm"].append(score_tree(ut, stages(ua, level_alt), a.truth, by_stage=False))
+                rows["ucm"].append(score_tree(ut, a.truth))
                 preds[UCMTree.name][a.frame_id] = tree_prediction(ut, ua, level_altitudes=level_alt)
                 bt, ba = biased_tree(inputs.data.prob, a.truth, base_threshold=base,
                                      thresholds=thresholds, coarse_thresholds=thresholds, hierarchy=hierarchy)
-                rows["biased"].append(score_tree(bt, stages(ba), a.truth, by_stage=False))
+                rows["biased"].append(score_tree(bt, a.truth))
                 preds[BiasedUCMTree.name][a.frame_id] = tree_prediction(bt, ba)
                 gt, ga = ground_truth_tree(a.truth)
-                rows["gt"].append(score_tree(gt, stages(ga), a.truth, by_stage=False))
+                rows["gt"].append(score_tree(gt, a.truth))
                 preds[GroundTruthTree.name][a.frame_id] = tree_prediction(gt, ga)
         summary = {"fit_seconds": fit_seconds, "training_pairs": merger.training_pairs_,
                    "ucm_thresholds": list(thresholds),

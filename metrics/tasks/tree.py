@@ -14,8 +14,16 @@ two children, so no region equals its parent), completeness (no 0 pixel, every l
 pixels, only leaves in the map), stages as above.
 
 Metrics (docs/metrics.md): weighted and unweighted CUB (complete cuts; ``--cub-incomplete``),
-regions per image (Table 5.2), and with stages the CUB, the coverage of the stage's partition
-and the number of regions after each merging stage (Figure 5.4, CUB vs number of regions).
+regions per image (Table 5.2), and with stages, after each merging stage ``s`` (Figure 5.4):
+
+- ``cub_by_stage``: the thesis's Figure 5.4 upper bound, the weighted coverage an oracle reaches
+  by grouping the regions of the stage's partition (:func:`oracle_grouping_coverage`; groups need
+  not be connected, so it "allows merges across occlusion boundaries", thesis 5.9.1). Merging
+  mistakes are final, so it falls with the stages;
+- ``tree_cub_by_stage``: the CUB of the tree made of that partition and the coarser nodes
+  (:func:`tree_above_stage`): the best cut using only regions of stage ``s`` and coarser;
+- ``weighted_coverage_by_stage`` (the partition itself), ``segments_by_stage`` (its regions) and
+  ``regions_by_stage`` (the nodes built up to stage ``s``, CUB vs number of regions).
 """
 
 from __future__ import annotations
@@ -151,6 +159,78 @@ def read_tree_file(data: bytes, name: str):
     return body["parent"], body.get("stage")
 
 
+@dataclass(frozen=True)
+class StageRow:
+    """One image's scores after merging stage ``stage`` (see the module docstring)."""
+
+    stage: int
+    oracle_bound: float
+    tree_cub: float
+    coverage: float
+    segments: int
+    nodes: int
+
+
+def oracle_grouping_coverage(partition: np.ndarray, target: np.ndarray, *, min_labelled: float = 0.5,
+                             target_void: int = 0) -> float:
+    """Figure 5.4's oracle upper bound of one partition (thesis 5.9.1).
+
+    The oracle groups the regions of ``partition`` by the ground truth: every region joins the
+    labelled ground-truth region ``g`` holding most of its labelled pixels, ``argmax_g |r ∩ g|``;
+    a region less than ``min_labelled`` labelled stays alone. The score is the weighted coverage
+    (eq. 5.15) of that grouping, ``Σ_g |g|/Σ|g| · max_r IoU(g, r)`` over the grouped regions.
+    Groups need not be connected (the thesis's bound "allows merges across occlusion
+    boundaries"), so only regions that straddle ground-truth regions lower it: a merge across
+    a ground-truth edge is a mistake no later grouping undoes.
+    """
+    from nyud.metrics.coverage import coverage_scores
+
+    _, region = np.unique(np.asarray(partition).ravel(), return_inverse=True)
+    gt_ids, gt = np.unique(np.asarray(target).ravel(), return_inverse=True)
+    n = int(region.max()) + 1 if region.size else 0
+    hist = np.bincount(region * gt_ids.size + gt, minlength=n * gt_ids.size).reshape(n, gt_ids.size)
+    labelled = gt_ids != target_void
+    if not labelled.any():
+        return float("nan")
+    lab = hist[:, labelled]
+    major = gt_ids[labelled][lab.argmax(axis=1)]
+    joins = lab.sum(axis=1) >= min_labelled * np.maximum(hist.sum(axis=1), 1)
+    # group id: the ground-truth id for regions that join, a fresh id for regions left alone
+    group = np.where(joins, major, major.max() + 1 + np.arange(n)) if n else np.zeros(0, np.int64)
+    _, group = np.unique(group, return_inverse=True)
+    grouped = (group[region] + 1).reshape(np.shape(target))
+    return coverage_scores(grouped, target, target_void=target_void).weighted
+
+
+def tree_above_stage(tree, stage: np.ndarray, s: int):
+    """The tree whose leaves are the regions after stage ``s`` and whose inner nodes are the
+    nodes of stage ``> s`` (the nodes of stage ``<= s`` collapse into the region they form).
+
+    Stages never decrease rootwards, so the nodes of stage ``<= s`` form a forest closed under
+    descendants; its roots are the partition after stage ``s``.
+    """
+    from nyud.metrics.cub import SegmentationTree
+
+    low = np.asarray(stage) <= s
+    top = _root_map_of(tree, low)  # each low node's highest low ancestor (itself if high)
+    keep = top == np.arange(top.size)  # the high nodes and the roots of the low forest
+    new_index = np.cumsum(keep) - 1
+    parent = tree.parent[keep]
+    new_parent = np.where(parent >= 0, new_index[np.maximum(parent, 0)], -1)
+    return SegmentationTree(new_index[top[tree.leaf_map]], new_parent)
+
+
+def _root_map_of(tree, low: np.ndarray) -> np.ndarray:
+    """Each node's highest ancestor-or-self inside ``low`` (itself when not in ``low``)."""
+    parent = tree.parent
+    up = np.where((parent >= 0) & low & low[np.maximum(parent, 0)], parent, np.arange(parent.size))
+    while True:
+        nxt = up[up]
+        if np.array_equal(nxt, up):
+            return up
+        up = nxt
+
+
 @dataclass
 class TreeAccumulator:
     """CUB (both objectives), regions per image, and per-stage curves; exact merge."""
@@ -158,8 +238,8 @@ class TreeAccumulator:
     cub: object
     regions: list[int] = field(default_factory=list)
     leaves: list[int] = field(default_factory=list)
-    #: per image with stages: [(stage, cub, coverage, regions), ...] sorted by stage
-    stage_rows: list[list[tuple[int, float, float, int]]] = field(default_factory=list)
+    #: per image with stages: [StageRow, ...] sorted by stage
+    stage_rows: list[list[StageRow]] = field(default_factory=list)
 
     def merge(self, other: TreeAccumulator) -> TreeAccumulator:
         self.cub.merge(other.cub)
@@ -169,23 +249,28 @@ class TreeAccumulator:
         return self
 
 
+#: curve key -> the StageRow field it averages
+STAGE_CURVES = {"cub_by_stage": "oracle_bound", "tree_cub_by_stage": "tree_cub",
+                "weighted_coverage_by_stage": "coverage", "segments_by_stage": "segments",
+                "regions_by_stage": "nodes"}
+
+
 def stage_curves(stage_rows) -> dict[str, dict[str, float]]:
-    """Mean CUB, coverage and regions per stage over images (an image's tree at stage ``s``
-    is its tree after its last stage ``<= s``)."""
-    stages = sorted({s for rows in stage_rows for s, *_ in rows})
-    cub, cov, regions = {}, {}, {}
+    """Per stage, the mean over images of every :class:`StageRow` field (an image's tree at
+    stage ``s`` is its tree after its last stage ``<= s``)."""
+    stages = sorted({r.stage for rows in stage_rows for r in rows})
+    out: dict[str, dict[str, float]] = {key: {} for key in STAGE_CURVES}
     for s in stages:
         picked = []
         for rows in stage_rows:
-            at = [r for r in rows if r[0] <= s]
+            at = [r for r in rows if r.stage <= s]
             if at:
                 picked.append(at[-1])
         if not picked:
             continue
-        cub[str(s)] = math.fsum(r[1] for r in picked) / len(picked)
-        cov[str(s)] = math.fsum(r[2] for r in picked) / len(picked)
-        regions[str(s)] = sum(r[3] for r in picked) / len(picked)
-    return {"cub_by_stage": cub, "weighted_coverage_by_stage": cov, "regions_by_stage": regions}
+        for key, attr in STAGE_CURVES.items():
+            out[key][str(s)] = math.fsum(getattr(r, attr) for r in picked) / len(picked)
+    return out
 
 
 class TreeTask(Task):
@@ -195,11 +280,11 @@ class TreeTask(Task):
     headline = "weighted_cub"
     result_keys = ("weighted_cub", "unweighted_cub", "weighted_cub_lower_bound",
                    "unweighted_cub_lower_bound", "num_regions", "num_regions_std", "num_leaves",
-                   "cub_by_stage", "weighted_coverage_by_stage", "regions_by_stage")
+                   *STAGE_CURVES)
     count_keys = ("images", "images_not_optimal")
     fraction_keys = frozenset({"weighted_cub", "unweighted_cub", "weighted_cub_lower_bound",
                                "unweighted_cub_lower_bound"})
-    curve_keys = frozenset({"cub_by_stage", "weighted_coverage_by_stage", "regions_by_stage"})
+    curve_keys = frozenset(STAGE_CURVES)
     plots = ("cub-per-stage", "cub-vs-regions", "tree-summary")
     columns = (Column("weighted_cub", "Weighted CUB"), Column("unweighted_cub", "Unweighted CUB"),
                Column("num_regions", "Regions per image", higher_is_better=False))
@@ -216,7 +301,7 @@ class TreeTask(Task):
 
     def score_frame(self, ctx, options, acc, frame):
         from nyud.metrics.coverage import coverage_scores, gt_region_ids
-        from nyud.metrics.cub import coverage_upper_bound, truncate
+        from nyud.metrics.cub import coverage_upper_bound
 
         ann = frame.annotation
         png = frame.label_png("png")
@@ -238,16 +323,16 @@ class TreeTask(Task):
         if submitted.stage is not None and w.gt_ids.size:
             rows = []
             for s in np.unique(submitted.stage).tolist():
-                keep = submitted.stage <= s
-                sub = truncate(tree, keep)
-                r = coverage_upper_bound(sub, target, complete=options.cub_complete,
+                above = tree_above_stage(tree, submitted.stage, s)
+                partition = above.leaf_map  # the regions after stage s
+                r = coverage_upper_bound(above, target, complete=options.cub_complete,
                                          time_limit=options.cub_time_limit)
-                # the partition after stage s: the roots of the truncated forest
-                partition = _root_map(sub)[sub.leaf_map]
-                rows.append((int(s), r.score, coverage_scores(partition + 1, target).weighted,
-                             int(sub.num_nodes)))
+                rows.append(StageRow(int(s), oracle_grouping_coverage(partition, target), r.score,
+                                     coverage_scores(partition + 1, target).weighted,
+                                     int(above.leaves.size), int(np.count_nonzero(submitted.stage <= s))))
             acc.stage_rows.append(rows)
-            out["cub_by_stage"] = {str(s): c for s, c, _, _ in rows}
+            out["cub_by_stage"] = {str(r.stage): r.oracle_bound for r in rows}
+            out["tree_cub_by_stage"] = {str(r.stage): r.tree_cub for r in rows}
         return out
 
     def finish(self, ctx, options, acc):
