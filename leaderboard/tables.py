@@ -327,14 +327,17 @@ TABLES: tuple[TableSpec, ...] = (
          ColumnSpec("TPR", "completion_tpr")),
         (_same("Visible cells only (no completion)", "completion-visible", 3),
          _same("Support-surface extrusion (ours, after Guo and Hoiem)", "completion-support-extrusion", 3),
-         _same("Our method", "completion-ccrf", 3)),
+         _same("Our method", "completion-ccrf", 3),
+         RowSpec(("Support-surface scores (ours), at our method's FPR",), ("completion-support-scores",) * 3,
+                 metrics=("completion_scores_accuracy", "completion_scores_fpr", "completion_scores_tpr"))),
         caption="Occupancy accuracy, false-positive and true-positive rates (%) of each method's "
                 "binary completion over the evaluated voxels of the camera-aligned grid (task "
-                "completion, one result per method). The thesis's other row, Ruiqi and Hoiem's "
-                "score map thresholded at our method's FPR, is not implemented by nyud (the "
-                "support-surface extrusion is our own baseline, not their method); it is shown "
-                "only among the numbers reported in the thesis. A score-map submission is "
-                "compared at a matched FPR with `nyud score --completion-fpr F`.",
+                "completion, one result per method). As the thesis thresholds Ruiqi and Hoiem's "
+                "heat map at our method's FPR, the last row thresholds our support-surface score "
+                "map (completion-support-scores) at completion-ccrf's FPR (`nyud score "
+                "--completion-fpr F`; `nyud reproduce` passes F). Ruiqi and Hoiem's method itself "
+                "is not implemented by nyud (the support-surface baselines are our own, after "
+                "them); it is shown only among the numbers reported in the thesis.",
         thesis_only_rows=(("Ruiqi and Hoiem",),)),
 )
 

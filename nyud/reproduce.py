@@ -655,7 +655,25 @@ def _fit_predict_score(job: Job, ref: str, datasets: str, root: Path, db: str, m
     _cli(["baseline", "predict", job.method, "--model", str(model), *common, "--split", "test", *regions,
           "--diagnostics", str(root / "results" / f"{job.slug}.diagnostics.json"), "-o", str(submission)])
     _cli(["score", str(submission), "--split", "test", "--split-set", job.split_set, "--store", datasets,
-          "-o", str(result), "--record", "--db", db])
+          "-o", str(result), "--record", "--db", db, *matched_fpr_args(job, root)])
+
+
+def matched_fpr_args(job: Job, root: Path) -> list[str]:
+    """``--completion-fpr F`` for a score-map method that declares ``matched_fpr_of``: ``F`` is the
+    false-positive rate its reference method's result (same split set) reached — thesis 8.5.2
+    compares Ruiqi & Hoiem's heat map with the binary pipeline at the pipeline's FPR. No
+    reference result: no argument (the score map is then reported at threshold 0.5 only)."""
+    from nyud.baselines import registry
+
+    reference = getattr(registry.get(job.method), "matched_fpr_of", None)
+    if not reference:
+        return []
+    ref_result = root / "results" / f"{Job(reference, job.task, job.split_set, job.protocol).slug}.json"
+    try:
+        fpr = json.loads(ref_result.read_text(encoding="utf-8"))["metrics"]["completion_fpr"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    return [] if fpr is None else ["--completion-fpr", repr(float(fpr))]
 
 
 def selected(run: Reproduction, names: Sequence[str], extra: Sequence[str] = ()) -> tuple[list[str], list[str]]:
@@ -711,7 +729,13 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
                          "dataset": content_hash, "nyud": __version__})
         todo.append((job, key))
     t0 = time.perf_counter()
+    # a score-map method compared at another method's FPR runs after that method (matched_fpr_args)
+    matched = [(job, key) for job, key in todo if getattr(registry.get(job.method), "matched_fpr_of", None)]
+    todo = [item for item in todo if item not in matched]
     _run_jobs(run, state, ref, todo, what=f"baseline jobs ({len(methods)} methods)")
+    _run_jobs(run, state, ref, [(job, hash_json({"key": key, "reference": matched_fpr_args(job, run.out)}))
+                                for job, key in matched],
+              what="score-map jobs compared at their reference method's FPR (Table 8.1)")
     _run_jobs(run, state, ref, segmentation_jobs(run, state, methods, splits, content_hash, ref),
               what=f"jobs on {SEGMENTATION_METHOD}'s regions (Segmentation columns of Tables 7.3/7.4)")
     run.timings["baselines (wall)"] = time.perf_counter() - t0

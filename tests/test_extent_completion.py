@@ -10,9 +10,11 @@ import pytest
 from nyud.baselines.extent.completion import (
     PLANE_CLASSES,
     CompletionConfig,
+    TopDown,
     augment_volume,
     complete_frame,
     complete_ternary,
+    extrusion_scores,
     floor_plan_image,
     rule_classes,
 )
@@ -23,6 +25,47 @@ from nyud.synth.completion import frustum_mask, room_interior, solid_occupancy_c
 FRAME = Path(__file__).resolve().parents[2] / "shared" / "anchors" / "nyu" / "rcnn-depth-demo-data"
 if not FRAME.exists():
     FRAME = Path("/work/shared/anchors/nyu/rcnn-depth-demo-data")
+
+
+# ------------------------------------------------------------------ the score map of Table 8.1
+def test_extrusion_scores_match_a_hand_computation():
+    # a one-row strip of 4 floor cells (5 cm) x 3 heights (0, .1, .2 m)
+    z, x = np.meshgrid([0.0, 0.1, 0.2], [0.025, 0.075, 0.125, 0.175], indexing="ij")
+    room = np.stack([x, np.full_like(x, 0.025), z], axis=-1)           # (3, 4, 3)
+    top = TopDown(0.0, 0.0, 0.05, (1, 4))
+    visible = np.zeros((3, 4), bool)
+    visible[2, 3] = True
+    low = np.array([[True, False, False, False]])                      # a surface at 0.1 m over cell 0
+    high = np.array([[False, False, True, False]])                     # one at 0.2 m over cell 2
+    got = extrusion_scores(visible, room, top, [(0.1, low, 0.8), (0.2, high, 0.3)], sigma=0.1)
+    e = np.exp
+    d_low = np.array([0, 1, 2, 3]) * 0.05                              # distance to cell 0
+    d_high = np.abs(np.array([0, 1, 2, 3]) - 2) * 0.05
+    want = np.zeros((3, 4))
+    for k, height in enumerate((0.0, 0.1, 0.2)):
+        a = 0.8 * e(-d_low / 0.1) if height <= 0.1 else np.zeros(4)
+        b = 0.3 * e(-d_high / 0.1)
+        want[k] = np.maximum(a, b)
+    want[2, 3] = 1.0                                                   # observed: 1
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    assert got.dtype == np.float32
+    # no surfaces: the observed cells only; a surface with p = 0 adds nothing
+    np.testing.assert_array_equal(extrusion_scores(visible, room, top, [(0.1, low, 0.0)], sigma=0.1),
+                                  visible.astype(np.float32))
+
+
+def test_score_map_method_is_scored_at_its_reference_fpr(tmp_path):
+    import json
+
+    from nyud.reproduce import Job, matched_fpr_args
+
+    (tmp_path / "results").mkdir()
+    job = Job("completion-support-scores", "completion", "default", "default")
+    assert matched_fpr_args(job, tmp_path) == []                       # no reference result yet
+    (tmp_path / "results" / "completion-ccrf.json").write_text(
+        json.dumps({"metrics": {"completion_fpr": 0.0625}}))
+    assert matched_fpr_args(job, tmp_path) == ["--completion-fpr", "0.0625"]
+    assert matched_fpr_args(Job("completion-ccrf", "completion", "default", "default"), tmp_path) == []
 
 
 # ------------------------------------------------------------------ augmentation (section 8.4)

@@ -44,7 +44,8 @@ def test_every_value_is_printed_on_the_tables_lines(thesis_lines):
 
 #: rows of ours that the thesis's table does not have (never given thesis numbers)
 OURS_ONLY = {
-    "8.1": {"Visible cells only (no completion)", "Support-surface extrusion (ours, after Guo and Hoiem)"},
+    "8.1": {"Visible cells only (no completion)", "Support-surface extrusion (ours, after Guo and Hoiem)",
+            "Support-surface scores (ours), at our method's FPR"},
     "5.2": {"Depth / Greedy tree, depth features (nyud)", "RGB+D / UCM tree on nyud's RGB-D boundaries",
             "RGB+D + GT / Biased UCM tree (oracle)", "GT / Height-1 ground-truth tree (oracle)"},
 }

@@ -29,6 +29,11 @@ Predictions (``occupancy`` of the task, bool):
   over its observed extent;
 - ``completion-ccrf``: observed cells plus the CCRF-extended internal surfaces extruded to the
   floor, and every cell outside the completed room boundary (the room's solid outside).
+
+and one score map (``scores``, float in [0, 1]): ``completion-support-scores``, the extrusion
+softened by the plane classifier's confidence and a decay off the observed footprint
+(:func:`extrusion_scores`), which Table 8.1 thresholds at ``completion-ccrf``'s false-positive
+rate (section 8.5.2's comparison with Ruiqi & Hoiem's heat map).
 """
 
 from __future__ import annotations
@@ -322,6 +327,8 @@ class FrameCompletion:
     floor_grid: TopDown
     plane_extents: tuple[PlaneExtent, ...]
     info: dict
+    #: (Z, Y, X) float32 in [0, 1]: the score map of :func:`extrusion_scores`
+    extrusion_scores: np.ndarray | None = None
 
     def floor_cover(self, xy: np.ndarray) -> np.ndarray:
         """Whether room points ``(..., 2)`` lie inside the completed room boundary."""
@@ -364,11 +371,48 @@ def frame_planes(geometry, config: CompletionConfig) -> FramePlanes:
     return FramePlanes(pts, rows, cols, tuple(planes), feats.reshape(len(planes), -1))
 
 
-def complete_frame(depth: np.ndarray, intrinsics, geometry, classify, config: CompletionConfig) -> FrameCompletion:
+def extrusion_scores(visible: np.ndarray, room: np.ndarray, top: TopDown, surfaces, *,
+                     sigma: float) -> np.ndarray:
+    """The score map of ``completion-support-scores`` (ours, after Guo & Hoiem's heat map).
+
+    ``score(v) = 1`` for an observed occupied cell ``v``; elsewhere
+    ``score(v) = max_s p_s exp(-d_s(v) / sigma)`` over the horizontal surfaces ``s`` with
+    ``0 <= z(v) <= h_s``, where ``p_s`` is the plane classifier's probability that ``s`` is an
+    internal surface, ``h_s`` its height and ``d_s(v)`` the top-down distance (metres, cell
+    centres) from ``v``'s floor cell to the surface's observed footprint (0 inside it). So the
+    map is the binary extrusion softened twice: by the classifier's confidence and by a
+    footprint that may extend beyond what was seen. ``surfaces``: ``(height, footprint (top
+    grid bool), p)`` triples; ``sigma`` is fixed (ours, not tuned: :data:`SCORE_SIGMA`).
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    scores = visible.astype(np.float32)
+    (rc, inside) = top.cells(room[..., :2])
+    z = room[..., 2]
+    for height, footprint, p in surfaces:
+        if p <= 0 or not footprint.any():
+            continue
+        dist = distance_transform_edt(~footprint) * top.step
+        cell = np.zeros(visible.shape, np.float32)
+        cell[inside] = np.exp(-dist[rc[inside, 0], rc[inside, 1]] / sigma)
+        below = (z <= height) & (z >= 0)
+        np.maximum(scores, np.where(below, np.float32(p) * cell, 0), out=scores)
+    return scores
+
+
+#: the decay length of :func:`extrusion_scores` (metres; two 5 cm cells, our choice)
+SCORE_SIGMA = 0.1
+
+
+def complete_frame(depth: np.ndarray, intrinsics, geometry, classify, config: CompletionConfig,
+                   internal_probability=None) -> FrameCompletion:
     """Run the pipeline on one frame (module docstring).
 
     ``geometry``: the frame's :class:`~nyud.baselines.geometry.scene.SceneGeometry`;
-    ``classify(features (P, F)) -> (P,) class indices`` into :data:`PLANE_CLASSES`.
+    ``classify(features (P, F)) -> (P,) class indices`` into :data:`PLANE_CLASSES`;
+    ``internal_probability(features) -> (P,)`` (optional): the classifier's probability of
+    ``internal`` per plane, for the score map of :func:`extrusion_scores` (``None``: 1 for the
+    planes classified internal, 0 for the others).
     """
     intr = Intrinsics(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
                       int(depth.shape[1]), int(depth.shape[0]))
@@ -389,23 +433,30 @@ def complete_frame(depth: np.ndarray, intrinsics, geometry, classify, config: Co
     extrusion = visible.copy()
     completed = visible | ~interior
     extents = []
-    for plane, k in zip(planes, classes):
+    p_internal = (np.asarray(internal_probability(fp.features), np.float64) if planes
+                  and internal_probability is not None else np.array([float(k == 3) for k in classes]))
+    surfaces = []
+    for plane, k, p in zip(planes, classes, p_internal):
         height = float(pts[plane.points, 2].mean())
-        if k != 3 or abs(plane.normal[2]) < config.horizontal or height < config.min_height:
+        if abs(plane.normal[2]) < config.horizontal or height < config.min_height:
             continue
         xy = pts[plane.points, :2]
-        below = (room[..., 2] <= height) & (room[..., 2] >= 0)
         # the observed extent: the top-down cells under the plane's observed points
         rc_obs, inside_obs = top.cells(xy)
         footprint = np.zeros(top.shape, bool)
         footprint[rc_obs[inside_obs, 0], rc_obs[inside_obs, 1]] = True
+        surfaces.append((height, footprint, float(p)))
+        if k != 3:
+            continue
+        below = (room[..., 2] <= height) & (room[..., 2] >= 0)
         covered = np.zeros(GRID_SHAPE, bool)
         covered[inside] = footprint[rc[inside, 0], rc[inside, 1]]
         extrusion |= covered & below
         ext = extend_plane(xy, height, states, room, config)
         extents.append(ext)
         completed |= ext.covers(room[..., :2]) & below
+    scores = extrusion_scores(visible, room, top, surfaces, sigma=SCORE_SIGMA)
     return FrameCompletion(visible, extrusion, completed, classes, plan, plan_observed, top, tuple(extents),
                            {"planes": len(planes), "internal_planes": len(extents),
                             "camera_height": float(-geometry.floor_height),
-                            "floor_found": bool(geometry.floor_found)})
+                            "floor_found": bool(geometry.floor_found)}, scores)

@@ -3,13 +3,16 @@
 Methods (entry points in ``pyproject.toml``):
 
 - ``completion-visible``, ``completion-support-extrusion``, ``completion-ccrf`` (task
-  ``completion``): the three occupancy predictions of :mod:`nyud.baselines.extent.completion`.
+  ``completion``): the three occupancy predictions of :mod:`nyud.baselines.extent.completion`;
+  ``completion-support-scores``: the extrusion as a score map
+  (:func:`~nyud.baselines.extent.completion.extrusion_scores`), which Table 8.1 thresholds at
+  ``completion-ccrf``'s false-positive rate as the thesis does with Ruiqi & Hoiem's heat map.
 - ``extent-ccrf-planes`` (task ``extent``): the support extent in the image from the completed
   floor plan and the CCRF-extended horizontal surfaces — a pixel is in the extent when its ray
   meets the floor inside the completed room or a completed internal surface below the camera
   (docs/extent.md's definition, with surfaces completed instead of observed).
 
-All four share one trained part: the random forest that classifies planes into floor / wall /
+All five share one trained part: the random forest that classifies planes into floor / wall /
 ceiling / internal (section 8.2.2), fitted on the training split's planes labelled by the
 majority ground-truth name of their pixels. State: the forest, which the artifact stores as skops
 bytes (no pickle).
@@ -101,7 +104,16 @@ class _ExtentPipeline(Baseline):
         from nyud.baselines.geometry.scene import analyse_frame
 
         geometry = analyse_frame(frame, camera)
-        return complete_frame(frame_depth(frame), camera.rgb, geometry, self._classify, self.config.pipeline())
+        return complete_frame(frame_depth(frame), camera.rgb, geometry, self._classify, self.config.pipeline(),
+                              internal_probability=self._internal_probability)
+
+    def _internal_probability(self, features: np.ndarray) -> np.ndarray:
+        """The forest's probability of ``internal`` per plane (0 if it never saw one)."""
+        if not len(features):
+            return np.zeros(0)
+        proba = self.forest_.predict_proba(features)
+        where = np.flatnonzero(self.forest_.classes_ == PLANE_CLASSES.index("internal"))
+        return proba[:, where[0]] if where.size else np.zeros(len(features))
 
     def state(self) -> dict:
         # the artifact stores the forest as skops bytes (nyud.baselines.serialization)
@@ -134,6 +146,20 @@ class CompletionSupportExtrusion(_ExtentPipeline):
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         result = self._complete(frame, camera)
         return FramePrediction(occupancy=result.extrusion, info=_info(result))
+
+
+class CompletionSupportScores(_ExtentPipeline):
+    name = "completion-support-scores"
+    task = "completion"
+    #: Table 8.1 scores this map at that method's false-positive rate (nyud.reproduce)
+    matched_fpr_of = "completion-ccrf"
+    summary = ("score map: observed cells 1, horizontal surfaces extruded to the floor with the "
+               "forest's internal-surface probability, decaying off their footprint (ours, after "
+               "Guo & Hoiem's heat map; Table 8.1 compares it at completion-ccrf's FPR)")
+
+    def predict(self, frame, *, camera, regions=None) -> FramePrediction:
+        result = self._complete(frame, camera)
+        return FramePrediction(scores=result.extrusion_scores, info=_info(result))
 
 
 class CompletionCCRF(_ExtentPipeline):
