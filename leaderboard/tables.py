@@ -111,6 +111,9 @@ class TableSpec:
     #: row labels shown only among the thesis's numbers (a method the thesis compares with and
     #: nyud does not implement; never a row of ours)
     thesis_only_rows: tuple[tuple[str, ...], ...] = ()
+    #: comparable fields this table does NOT split on, because its rows read keys that compare
+    #: across them (Table 8.1: ``occupancy``, its score-map row reads the matched-FPR keys)
+    joins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "columns", tuple(resolve_column(self, c) for c in self.columns))
@@ -338,7 +341,7 @@ TABLES: tuple[TableSpec, ...] = (
                 "--completion-fpr F`; `nyud reproduce` passes F). Ruiqi and Hoiem's method itself "
                 "is not implemented by nyud (the support-surface baselines are our own, after "
                 "them); it is shown only among the numbers reported in the thesis.",
-        thesis_only_rows=(("Ruiqi and Hoiem",),)),
+        thesis_only_rows=(("Ruiqi and Hoiem",),), joins=("occupancy",)),
 )
 
 TABLES_BY_ID = {spec.id: spec for spec in TABLES}
@@ -501,7 +504,8 @@ def comparable_groups(spec: TableSpec, results: Sequence) -> list[tuple[tuple, l
     groups: dict[tuple, list] = {}
     for result in results:
         if result.task == spec.task:
-            key = tuple((f, v) for f, v in comparison_key(result)[3:] if f != "regions")
+            key = tuple((f, v) for f, v in comparison_key(result)[3:]
+                        if f != "regions" and f not in spec.joins)
             groups.setdefault(key, []).append(result)
     return sorted(groups.items(), key=lambda item: repr(item[0]))
 

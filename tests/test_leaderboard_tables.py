@@ -42,7 +42,7 @@ def test_every_thesis_table_is_specified_with_its_shape():
     shapes = {spec.id: (len(spec.rows), len(spec.columns)) for spec in TABLES}
     assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (9, 3), "5.3": (8, 2), "5.4": (6, 1),
                       "5.5": (2, 1), "6.3": (3, 3), "6.4": (2, 4), "6.5": (5, 2), "7.3": (4, 4),
-                      "7.4": (2, 4), "8.1": (3, 3)}
+                      "7.4": (2, 4), "8.1": (4, 3)}
     assert TABLES_BY_ID["7.3"].methods == ["support-image-plane-rules", "support-structure-class-rules",
                                            "support-classifier", "support-lp"]
     assert TABLES_BY_ID["7.4"].methods == ["structure-classifier", "structure-lp"]
@@ -151,7 +151,8 @@ def test_empty_table_has_no_rows_and_says_so():
     table = compute_table(TABLES_BY_ID["8.1"], [])
     assert table.is_empty
     assert "*No results for this table yet.*" in render.markdown(table)
-    assert ("No results yet for: completion-visible, completion-support-extrusion, completion-ccrf."
+    assert ("No results yet for: completion-visible, completion-support-extrusion, completion-ccrf, "
+            "completion-support-scores."
             in render.markdown(table))
     frame = pd.read_csv(io.StringIO(render.csv(table)))
     assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "FPR", "TPR", "methods"]
@@ -246,6 +247,14 @@ def test_8_1_places_the_three_completion_results_and_the_thesis_rows_apart(store
         ("Visible cells only (no completion)", [55.0, 0.0, 40.0], [False, True, True]),
         ("Support-surface extrusion (ours, after Guo and Hoiem)", [58.0, 5.0, 40.0], [False, False, True]),
         ("Our method", [60.6, 10.0, 40.0], [True, False, True])]   # FPR: lower is better (registry)
+    # the score map, thresholded at the CCRF's FPR, joins the same table on its matched-FPR keys
+    store.add(make_result("completion-support-scores", "completion", per_image={}, occupancy="scores", metrics={
+        "completion_accuracy": 0.5, "completion_fpr": 0.3, "completion_tpr": 0.9,
+        "completion_scores_accuracy": 0.59, "completion_scores_fpr": 0.095, "completion_scores_tpr": 0.45}))
+    tables = [t for t in compute_tables(store) if t.spec.id == "8.1"]
+    assert len(tables) == 1
+    assert [(row.labels[0], [round(c.mean, 1) for c in row.cells]) for row in tables[0].rows][-1] == (
+        "Support-surface scores (ours), at our method's FPR", [59.0, 9.5, 45.0])
     assert [(labels, [None if v is None else v.text for v in values]) for labels, values in table.thesis_rows()] == [
         (("Our method",), ["60.6", None, None]), (("Ruiqi and Hoiem",), ["62.6", None, None])]
 
