@@ -204,6 +204,39 @@ def test_dictionary_cache_serves_the_same_atoms(tmp_path):
     assert np.array_equal(second.codebook_.atoms, plain.codebook_.atoms)
 
 
+def test_appearance_cache_shares_one_network_across_priors_and_inference(tmp_path):
+    # Tables 4.1-4.3: models differing only in prior / inference / transitions train one network;
+    # the cached network is the one a fresh fit of the other config trains
+    from nyud.baselines.semantic.methods import SemanticBaseline, SemanticConfig
+    from nyud.baselines.semantic.model import FrameParts, SemanticModel
+
+    rng = np.random.default_rng(3)
+    grid = grid_points((60, 80))
+    sp = (np.arange(60)[:, None] // 20) * 4 + np.arange(80)[None, :] // 20
+    frames = [(FrameParts(grid=grid, descriptors=rng.random((len(grid), 16)).astype(np.float32), superpixels=sp,
+                          edge_superpixels=sp, prior_bins=None), rng.integers(1, 4, (60, 80))) for _ in range(3)]
+    small = {"descriptor": "rgb-sift", "atoms": 8, "hidden": 8, "mlp_max_iter": 5}
+    fitted = []
+    for extra in ({"inference": "unary"}, {"prior": "2d", "inference": "crf", "transitions": "rgb"}):
+        baseline = SemanticBaseline(SemanticConfig(**small, **extra))
+        baseline.cache = type("Cache", (), {"directory": tmp_path})()
+        fitted.append(SemanticModel(baseline.model_config).fit(
+            lambda: iter(frames), codebook_source=baseline._codebook_source(),
+            appearance_source=baseline._appearance_source()))
+    assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 1
+    fresh = SemanticModel(baseline.model_config).fit(lambda: iter(frames))
+    for model in fitted:
+        for key, value in fresh.appearance_.state().items():
+            assert np.array_equal(model.appearance_.state()[key], value)
+    assert fitted[1].prior_.size and not fitted[0].prior_.size
+    # another training setting is another network
+    other = SemanticBaseline(SemanticConfig(**{**small, "mlp_max_iter": 6}))
+    other.cache = type("Cache", (), {"directory": tmp_path})()
+    SemanticModel(other.model_config).fit(lambda: iter(frames), codebook_source=other._codebook_source(),
+                                          appearance_source=other._appearance_source())
+    assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 2
+
+
 # -- end to end -------------------------------------------------------------------------------------
 def _scenes(n: int):
     """A back wall and a cabinet of the wall's colour in front of it (lower than the camera's view

@@ -60,6 +60,8 @@ from nyud.records import Frame
 FEATURE_VERSION = 2
 #: bump when dictionary learning changes (invalidates cached dictionaries)
 CODEBOOK_VERSION = 1
+#: bump when the appearance network's training changes (invalidates cached networks)
+APPEARANCE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -159,6 +161,19 @@ class NpzFrameCache:
             atomic_write_bytes(path, npz_bytes({"value": value}))
             return value
 
+    def fetch_arrays(self, key: str, compute) -> dict[str, np.ndarray]:
+        """As :meth:`fetch` for a dict of named arrays (one ``.npz``)."""
+        if self.directory is None:
+            return compute()
+        path = self.directory / key[:2] / f"{key}.npz"
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {k: data[k] for k in data.files}
+        except Exception:  # noqa: BLE001 - any unreadable entry is recomputed
+            value = {k: np.asarray(v) for k, v in compute().items()}
+            atomic_write_bytes(path, npz_bytes(value))
+            return value
+
 
 def _digest(*items) -> str:
     h = hashlib.sha256()
@@ -243,7 +258,8 @@ class SemanticBaseline(Baseline):
                 yield self.features(sample.frame, train.camera), frame_labels(sample.annotation, self.classes)
 
         self.model_ = SemanticModel(self.model_config).fit(frames, n_frames=len(annotated),
-                                                           codebook_source=self._codebook_source())
+                                                           codebook_source=self._codebook_source(),
+                                                           appearance_source=self._appearance_source())
 
     def _codebook_source(self):
         """Dictionaries cached under ``<cache>/semantic/codebooks`` keyed on the exact descriptor
@@ -259,6 +275,24 @@ class SemanticBaseline(Baseline):
             key = _digest("codebook", CODEBOOK_VERSION, sample, cfg.atoms, cfg.nonzero, cfg.dictionary_samples,
                           cfg.dictionary_algorithm, cfg.seed)
             return books.fetch(key, compute)
+
+        return source
+
+    def _appearance_source(self):
+        """Appearance networks cached under ``<cache>/semantic/appearance`` keyed on the exact
+        training features and targets, the class count and every training setting: the models of
+        one descriptor kind, superpixelation and split that differ only in prior, inference or
+        transitions (Tables 4.1-4.3: 26 methods, 6 networks per split set) train it once. The
+        training is deterministic (fixed seed), so a cached network is the one a refit gives."""
+        store = self._store()
+        if store.directory is None:
+            return None
+        nets = NpzFrameCache(store.directory / "appearance")
+        cfg = self.model_config
+
+        def source(x, y, compute):
+            key = _digest("appearance", APPEARANCE_VERSION, x, y, cfg.n_classes, dataclasses.asdict(cfg.mlp))
+            return nets.fetch_arrays(key, compute)
 
         return source
 

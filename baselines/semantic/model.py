@@ -148,7 +148,8 @@ class SemanticModel:
         self.config = config
 
     def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]], *, n_frames: int | None = None,
-            codebook_source: Callable[[np.ndarray, Callable[[], np.ndarray]], np.ndarray] | None = None
+            codebook_source: Callable[[np.ndarray, Callable[[], np.ndarray]], np.ndarray] | None = None,
+            appearance_source: Callable[[np.ndarray, np.ndarray, Callable[[], dict]], dict] | None = None
             ) -> SemanticModel:
         """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled).
 
@@ -157,7 +158,10 @@ class SemanticModel:
         memory needed is the descriptor sample plus one ``(superpixels, atoms)`` float32 row block
         per frame, not the frames' features. ``codebook_source(sample, compute)`` may serve the
         dictionary atoms learned from the descriptor sample ``sample`` from a cache (the models
-        of one descriptor kind and split share it); default: compute. ``n_frames``: the number
+        of one descriptor kind and split share it); default: compute. ``appearance_source(x, y,
+        compute)`` likewise may serve the appearance network's state (:meth:`AppearanceMLP.state`)
+        trained on the exact superpixel features ``x`` and targets ``y`` (the models that differ
+        only in prior, inference or transitions train the same network). ``n_frames``: the number
         of frames ``frames()`` yields, if known (else one more pass counts them).
         """
         cfg = self.config
@@ -189,7 +193,12 @@ class SemanticModel:
         del xs
         if len(y) == 0:
             raise ValueError("no labelled superpixels in the training frames")
-        self.appearance_ = AppearanceMLP(cfg.n_classes, cfg.mlp).fit(x, y)
+
+        def train() -> dict:
+            return AppearanceMLP(cfg.n_classes, cfg.mlp).fit(x, y).state()
+
+        state = train() if appearance_source is None else appearance_source(x, y, train)
+        self.appearance_ = AppearanceMLP.from_state(state, cfg.n_classes, cfg.mlp)
         self.prior_ = self._fit_prior(frames)
         return self
 
