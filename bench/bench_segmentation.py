@@ -16,16 +16,30 @@ alternative, in CPU seconds (``time.process_time``, BLAS/OpenMP pools limited to
   the obvious alternative, branch and bound from the start: CP-SAT (the default before), HiGHS
   and SCIP; ``highs-lp`` must reach CP-SAT's optimum.
 
-Run: ``OMP_NUM_THREADS=1 .venv/bin/python -m pytest -q -s bench/bench_segmentation.py --benchmark-only``
-(pytest-benchmark's own columns are wall time; the CPU seconds are printed and stored in
-``extra_info``).
+The three targets have one benchmark each, named for them (``-k target``):
+
+- ``test_target_greedy_path_2s[leaf-sums]`` on real demo frames (the demo's ``synthetic@1.0.0``
+  store: ``$NYUD_BENCH_HOME``, else ``$NYUD_HOME``, else ``demo-output/datasets``; skipped with a
+  message when absent), the model trained as demo stage 54 trains it (first 4 training frames),
+  the median over 3 test frames; beside it ``[stages-recomputed-from-pixels]``, the same path with
+  the obvious stages. ``test_greedy_path_toy_640x480`` is the same path on a rendered toy frame
+  (no dataset needed);
+- ``test_target_ucm_tree_1s`` (beside it ``test_target_ucm_alternative_skimage_one_level``);
+- ``test_target_cub_median_02s[highs-lp]``: the median of the ~200/800/2,000-node trees' CUB
+  times (beside it ``[cp-sat]``).
+
+Run: ``OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 .venv/bin/python -m pytest -q -s
+bench/bench_segmentation.py --benchmark-only -k target`` (pytest-benchmark's own columns are wall
+time; the CPU seconds are printed and stored in ``extra_info``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -86,7 +100,7 @@ def trained():
     return model, Sample(frame, ann), intr640
 
 
-def test_boundary_overseg_greedy_tree_640x480(benchmark, trained):
+def test_greedy_path_toy_640x480(benchmark, trained):
     model, sample, intr = trained
     cfg = model.config
     parts: dict[str, list[float]] = {"geometry + cues": [], "boundary map + oversegmentation": [],
@@ -109,6 +123,71 @@ def test_boundary_overseg_greedy_tree_640x480(benchmark, trained):
         benchmark.extra_info[f"cpu_s_{key}"] = round(statistics.median(values), 4)
         print(f"  {key}: {statistics.median(values):.3f} CPU s")
     assert tree.num_nodes > 1000
+
+
+def _demo_store() -> Path | None:
+    for candidate in (os.environ.get("NYUD_BENCH_HOME"), os.environ.get("NYUD_HOME"), "demo-output/datasets"):
+        if candidate and (Path(candidate) / "synthetic" / "1.0.0").is_dir():
+            return Path(candidate)
+    return None
+
+
+@pytest.fixture(scope="module")
+def demo_frames():
+    """The greedy RGB-D tree trained as demo stage 54 does (first 4 training frames of the demo
+    store) and 3 of its test frames."""
+    from nyud.baselines.data import open_split
+
+    root = _demo_store()
+    if root is None:
+        pytest.skip("no demo store (synthetic@1.0.0): run `make demo` or set NYUD_BENCH_HOME")
+    train = open_split(root, "synthetic", "1.0.0", "train")
+    test = open_split(root, "synthetic", "1.0.0", "test")
+    four = dataclasses.replace(train, frame_ids=train.frame_ids[:4])
+    with one_thread():
+        model = GreedyRGBDTree(SegmentationConfig()).train(four)
+    return model, [test.load(f) for f in test.frame_ids[:3]], test.camera
+
+
+@pytest.mark.parametrize("stages", ["leaf-sums", "stages-recomputed-from-pixels"])
+def test_target_greedy_path_2s(benchmark, demo_frames, stages):
+    """Target: boundary map + oversegmentation + greedy tree <= 2 s per 640x480 frame, one core
+    (geometry pass and cues included), the median over 3 demo test frames."""
+    model, samples, camera = demo_frames
+    cfg = model.config
+    parts: dict[str, list[float]] = {"geometry + cues": [], "boundary map + oversegmentation": [],
+                                     "leaf sums + 5 stages + tree": []}
+    cpu: list[float] = []
+
+    def one(sample):
+        c0 = time.process_time()
+        arrays = frame_arrays(sample, camera, cue_set="rgbd", geometry=cfg.geometry())
+        c1 = time.process_time()
+        inputs = frame_inputs(arrays, model.boundary_, cfg.oversegment())
+        c2 = time.process_time()
+        if stages == "leaf-sums":
+            tree = tree_of_groups(model.merger_.groups(inputs), inputs.leaves)[0]
+        else:
+            tree = len(_stages_recomputed_from_pixels(model, inputs))
+        c3 = time.process_time()
+        for key, value in zip(parts, (c1 - c0, c2 - c1, c3 - c2)):
+            parts[key].append(value)
+        cpu.append(c3 - c0)
+        return tree
+
+    one(samples[0])  # warm-up (imports, first calls)
+    cpu.clear()
+    for values in parts.values():
+        values.clear()
+    benchmark.pedantic(lambda: [one(s) for s in samples], rounds=1, iterations=1)
+    median = statistics.median(cpu)
+    benchmark.extra_info["cpu_s_median"] = round(median, 4)
+    benchmark.extra_info["cpu_s"] = [round(c, 4) for c in cpu]
+    print(f"\ngreedy path ({stages}), demo frames 640x480: median {median:.3f} CPU s per frame "
+          f"({', '.join(f'{c:.3f}' for c in cpu)}); target <= 2 s")
+    for key, values in parts.items():
+        benchmark.extra_info[f"cpu_s_{key}"] = round(statistics.median(values), 4)
+        print(f"  {key}: {statistics.median(values):.3f} CPU s")
 
 
 @pytest.fixture(scope="module")
@@ -162,7 +241,8 @@ def test_greedy_merge_loop_stage1(benchmark, stage1_graph, loop):
     assert len(history.merges) == adj.n_regions - 1
 
 
-def test_ucm_tree_640x480(benchmark, stage1_graph):
+def test_target_ucm_tree_1s(benchmark, stage1_graph):
+    """Target: UCM tree <= 1 s per 640x480 frame, one core."""
     inputs, _, _ = stage1_graph
     prob = inputs.data.prob
     mean_boundary_hierarchy(prob)  # warm-up: higra's first call pays its start-up
@@ -171,7 +251,7 @@ def test_ucm_tree_640x480(benchmark, stage1_graph):
     assert tree.num_nodes > 1
 
 
-def test_ucm_one_level_skimage_merge_hierarchical(benchmark, stage1_graph):
+def test_target_ucm_alternative_skimage_one_level(benchmark, stage1_graph):
     """The obvious alternative: scikit-image's RAG merging on the same superpixels, one level."""
     from skimage import graph as skgraph
 
@@ -234,3 +314,25 @@ def test_cub_of_tree(benchmark, cub_trees, size, solver):
     assert 0 < result.weighted <= 1 and result.optimal
     if solver == "highs-lp":  # the same optimum as CP-SAT's branch and bound
         assert result.score == pytest.approx(coverage_upper_bound(tree, truth, solver="cp-sat").score, abs=1e-9)
+
+
+@pytest.mark.parametrize("solver", ["highs-lp", "cp-sat"])
+def test_target_cub_median_02s(benchmark, cub_trees, solver):
+    """Target: CUB of a 200-2,000-node tree, median <= 0.2 s: per round the three trees (~200,
+    ~800, ~2,000 nodes), the median of their CPU times."""
+    trees, truth = cub_trees
+    per_tree: dict[int, list[float]] = {size: [] for size in trees}
+
+    def run():
+        for size, tree in trees.items():
+            c0 = time.process_time()
+            coverage_upper_bound(tree, truth, solver=solver)
+            per_tree[size].append(time.process_time() - c0)
+
+    benchmark.pedantic(run, rounds=3, iterations=1)
+    times = {size: statistics.median(v) for size, v in per_tree.items()}
+    median = statistics.median(times.values())
+    benchmark.extra_info["cpu_s_median"] = round(median, 4)
+    benchmark.extra_info["cpu_s_per_tree"] = {f"{trees[s].num_nodes} nodes": round(t, 4) for s, t in times.items()}
+    print(f"\nCUB {solver}: median {median:.3f} CPU s over trees of "
+          + ", ".join(f"{trees[s].num_nodes} nodes {t:.3f}" for s, t in times.items()) + "; target <= 0.2 s")

@@ -50,6 +50,25 @@ def test_local_plane_normals_match_a_per_pixel_fit():
         assert conf[r, c] == pytest.approx(ref_conf, abs=1e-3)
 
 
+def test_local_plane_normals_strips_give_the_one_pass_result(monkeypatch):
+    """The row strips (cache blocking) do the same arithmetic per pixel as one full pass: a strip
+    edge every 7 rows (stencil reaching across it) gives bit-identical normals and confidences."""
+    import nyud.baselines.geometry.normals as normals_module
+
+    rng = np.random.default_rng(5)
+    h, w = 30, 26
+    z = 2.0 + 0.3 * rng.random((h, w))
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    pts = np.stack([(u - 13) * z / 500, (v - 15) * z / 500, z], axis=-1).astype(np.float32)
+    pts[rng.random((h, w)) < 0.05] = np.nan
+    monkeypatch.setattr(normals_module, "_STRIP_ROWS", h)
+    one = local_plane_normals(pts, (1, 3, 6), 0.05)
+    monkeypatch.setattr(normals_module, "_STRIP_ROWS", 7)
+    strips = local_plane_normals(pts, (1, 3, 6), 0.05)
+    assert np.array_equal(one[0], strips[0], equal_nan=True) and np.array_equal(one[1], strips[1])
+    assert np.isfinite(one[0]).any()
+
+
 @pytest.fixture(scope="module")
 def real_scene():
     cv2 = pytest.importorskip("cv2")

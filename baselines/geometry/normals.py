@@ -80,16 +80,24 @@ def smallest_eigenpair(xx, xy, xz, yy, yz, zz) -> tuple[np.ndarray, np.ndarray, 
     lam_max = q + 2.0 * p * np.cos(phi)
     lam_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
     lam_mid = 3.0 * q - lam_max - lam_min
-    r0 = np.stack([xx - lam_min, xy, xz], axis=-1)
-    r1 = np.stack([xy, yy - lam_min, yz], axis=-1)
-    r2 = np.stack([xz, yz, zz - lam_min], axis=-1)
-    cands = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=0)
-    norms = np.linalg.norm(cands, axis=-1)
-    best = np.argmax(norms, axis=0)
-    vec = np.take_along_axis(cands, best[None, ..., None], axis=0)[0]
-    length = np.take_along_axis(norms, best[None], axis=0)[0]
+    # rows of A - l_min I; their pairwise cross products written out (np.cross's formulas,
+    # without stacking the rows)
+    ax, by, cz = xx - lam_min, yy - lam_min, zz - lam_min
+    best_vec, best_sq = None, None
+    for (a0, a1, a2), (b0, b1, b2) in (((ax, xy, xz), (xy, by, yz)), ((ax, xy, xz), (xz, yz, cz)),
+                                       ((xy, by, yz), (xz, yz, cz))):
+        v = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+        sq = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+        if best_vec is None:
+            best_vec, best_sq = list(v), sq
+        else:
+            better = sq > best_sq  # the first largest wins, as argmax
+            for k in range(3):
+                np.copyto(best_vec[k], v[k], where=better)
+            np.copyto(best_sq, sq, where=better)
+    length = np.sqrt(best_sq)
     with np.errstate(invalid="ignore", divide="ignore"):
-        vec = vec / length[..., None]
+        vec = np.stack(best_vec, axis=-1) / length[..., None]
     vec[~(length > 0)] = np.nan
     return lam_min, lam_mid, vec
 
@@ -130,22 +138,46 @@ def local_plane_normals(points: np.ndarray, block_widths: tuple[int, ...] = REFE
                                   dtype=np.float32)
     p = np.pad(centre, ((0, 0), (pad, pad), (pad, pad)), constant_values=far)
     limit = np.where(valid, z * rel_depth_thresh, -1.0).astype(np.float32)
+    normal = np.empty((h, w, 3), np.float32)
+    conf = np.empty((h, w), np.float32)
+    # strips of rows, so the ten moment planes and the work planes of a strip stay in cache over
+    # all stencil offsets (the same arithmetic per pixel as one full-frame pass: equal results)
+    for r0 in range(0, h, _STRIP_ROWS):
+        r1 = min(h, r0 + _STRIP_ROWS)
+        n_s, c_s = _stencil_fit(p, centre[:, r0:r1], limit[r0:r1], points[r0:r1], valid[r0:r1],
+                                offsets, pad, r0)
+        normal[r0:r1] = n_s
+        conf[r0:r1] = c_s
+    return normal, conf
+
+
+#: rows per strip of :func:`local_plane_normals` (~1 MB of work planes at 640 columns)
+_STRIP_ROWS = 24
+#: the moment pairs as index arrays (one batched product per offset)
+_PAIR_A = np.array([a for a, _ in _PAIRS])
+_PAIR_B = np.array([b for _, b in _PAIRS])
+
+
+def _stencil_fit(p, centre, limit, points, valid, offsets, pad, r0):
+    """Normals and confidences of one strip of rows (``r0`` is its first row in the frame)."""
+    _, h, w = centre.shape
     # moments of the neighbours relative to the centre point (small numbers: float32 is exact
     # enough): count, sum d, sum d d^T (xx, xy, xz, yy, yz, zz)
     acc = np.zeros((10, h, w), np.float32)
     d = np.empty((3, h, w), np.float32)
-    prod = np.empty((h, w), np.float32)
+    prod = np.empty((6, h, w), np.float32)
+    absz = np.empty((h, w), np.float32)
+    ok = np.empty((h, w), bool)
     with np.errstate(invalid="ignore"):
         for dv in offsets:
             for du in offsets:
-                np.subtract(p[:, pad + dv: pad + dv + h, pad + du: pad + du + w], centre, out=d)
-                ok = np.abs(d[2]) < limit
+                np.subtract(p[:, pad + r0 + dv: pad + r0 + dv + h, pad + du: pad + du + w], centre, out=d)
+                np.less(np.abs(d[2], out=absz), limit, out=ok)
                 np.multiply(d, ok, out=d)
-                acc[0] += ok
-                acc[1:4] += d
-                for k, (a, b) in enumerate(_PAIRS):
-                    np.multiply(d[a], d[b], out=prod)
-                    acc[4 + k] += prod
+                np.add(acc[0], ok, out=acc[0])
+                np.add(acc[1:4], d, out=acc[1:4])
+                np.multiply(d[_PAIR_A], d[_PAIR_B], out=prod)
+                np.add(acc[4:], prod, out=acc[4:])
     count = acc[0]
     enough = count >= 3
     n = np.maximum(count, 1)

@@ -214,12 +214,16 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
     plane_map = np.full(flat_pts.shape[0], -1, dtype=np.int16)
     cos_t = np.cos(np.radians(config.plane_angle_deg))
     planes: list[Plane] = []
+    # the usable rows gathered once (the products are the same per row as on any subset)
+    pts_u = flat_pts[usable].astype(np.float64)
+    nrm_u = flat_n[usable].astype(np.float64)
+    dist_u = inlier_distance[usable]
+    free = np.ones(usable.size, bool)
     for k, p in enumerate(found):
-        free = usable[plane_map[usable] == -1]
-        close = (np.abs(flat_pts[free] @ p.normal + p.offset) < inlier_distance[free]) & \
-                (np.abs(flat_n[free] @ p.normal) > cos_t)
-        plane_map[free[close]] = k
-        planes.append(Plane(normal=p.normal, offset=p.offset, inliers=free[close]))
+        close = free & (np.abs(pts_u @ p.normal + p.offset) < dist_u) & (np.abs(nrm_u @ p.normal) > cos_t)
+        free &= ~close
+        plane_map[usable[close]] = k
+        planes.append(Plane(normal=p.normal, offset=p.offset, inliers=usable[close]))
 
     z = flat_pts[usable, 2] if usable.size else np.zeros(1)
     z_low = float(np.percentile(z, 1.0))
