@@ -196,6 +196,28 @@ def test_closed_part_meshes_takes_curved_mesh_parts_and_boxes():
     assert len(meshes[1][1]) == 12                 # a box: 6 faces x 2 triangles
 
 
+def test_completion_truth_reads_the_captures_own_parts_not_a_regenerated_scene():
+    """write_scene_completion's geometry comes from scene.json's part records: for a scene of
+    today's generator they give the same closed meshes as the scene itself (to the records'
+    5-decimal rounding); a malformed record is one InputFormatError naming the field."""
+    from nyud.errors import InputFormatError
+    from nyud.synth.completion import closed_part_meshes, truth_objects
+    from nyud.synth.scene import build_scene
+
+    scene = build_scene("kitchen_0001", "kitchen", 7)
+    records = {"objects": [obj.to_dict() for obj in scene.objects]}
+    from_records = closed_part_meshes(truth_objects(records))
+    from_scene = closed_part_meshes(scene)
+    assert len(from_records) == len(from_scene) > 5
+    for (v1, t1), (v2, t2) in zip(from_records, from_scene):
+        np.testing.assert_allclose(v1, v2, atol=1e-5)
+        np.testing.assert_array_equal(t1, t2)
+    records["objects"][0]["parts"][0].pop("type")
+    with pytest.raises(InputFormatError) as err:
+        truth_objects(records, "truth/kitchen_0001/scene.json")
+    assert err.value.field == "objects" and "scene.json" in str(err.value.path)
+
+
 # ------------------------------------------------------------------ a real NYU frame
 @pytest.mark.slow
 def test_real_frame_runs_planes_classes_and_completion():

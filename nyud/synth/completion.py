@@ -90,17 +90,32 @@ def solid_occupancy_camera(meshes_cam: list[tuple[np.ndarray, np.ndarray]]) -> n
     return occupied
 
 
+def truth_objects(scene_dict: dict, path: Path | str = "scene.json") -> list[tuple[str, list]]:
+    """``(name, parts)`` of every object of a capture's ``truth/<scene>/scene.json``, the parts
+    rebuilt from their records (:func:`nyud.synth.scene.part_from_dict`): the capture's own
+    geometry, whatever the current generator would make from the scene's seed."""
+    from nyud.synth.scene import part_from_dict
+
+    try:
+        return [(str(obj["name"]), [part_from_dict(record) for record in obj["parts"]])
+                for obj in scene_dict["objects"]]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFormatError("malformed object parts", path=path, field="objects", got=str(exc)) from None
+
+
 def closed_part_meshes(scene) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The watertight part meshes of every non-structure object of a synth ``Scene``."""
+    """The watertight part meshes of every non-structure object of a synth ``Scene`` (or of
+    :func:`truth_objects`' ``(name, parts)`` list)."""
     import open3d as o3d
 
     from nyud.synth.geometry import Mesh
 
+    objects = [(o.name, o.parts) for o in scene.objects] if hasattr(scene, "objects") else scene
     meshes = []
-    for obj in scene.objects:
-        if obj.name in STRUCTURE:
+    for name, parts in objects:
+        if name in STRUCTURE:
             continue
-        for part in obj.parts:
+        for part in parts:
             # curved parts are Mesh records (arrays); boxes, cylinders and polygons build theirs
             vertices, triangles = (part.vertices, part.triangles) if isinstance(part, Mesh) else part.triangles()
             mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(vertices, np.float64)),
@@ -127,9 +142,11 @@ def completion_truth(scene, room: dict, rotation: np.ndarray, centre: np.ndarray
 
 
 def write_scene_completion(out: str | Path, scene_id: str, frame_ids: list[str], *, camera=None) -> int:
-    """Write the completion truth of one scene's labelled frames; returns the count."""
+    """Write the completion truth of one scene's labelled frames; returns the count.
+
+    The geometry is the capture's own (:func:`truth_objects`), so the truth stays right for a
+    capture made by an older generator."""
     from nyud.camera import CameraParams
-    from nyud.synth.scene import build_scene
 
     out = Path(out)
     truth = out / "truth" / scene_id
@@ -139,17 +156,15 @@ def write_scene_completion(out: str | Path, scene_id: str, frame_ids: list[str],
         raise InputFormatError(f"unreadable scene truth ({exc.__class__.__name__})",
                                path=truth / "scene.json") from None
     camera = camera or CameraParams.nyu_v2()
-    specs = json.loads((out / "scenes.json").read_text())["scenes"]
-    spec = next(s for s in specs if s["id"] == scene_id)
-    scene = build_scene(scene_id, spec["type"], spec["seed"])
-    meshes = closed_part_meshes(scene)
+    objects = truth_objects(scene_dict, truth / "scene.json")
+    meshes = closed_part_meshes(objects)
     intr = camera.rgb
     count = 0
     for frame_id in frame_ids:
         stem = frame_id.split("/", 1)[1]
         info = json.loads((truth / f"{stem}.json").read_text())
         pose = info["rgb_pose"]
-        occupied, evaluated = completion_truth(scene, scene_dict["room"], np.asarray(pose["rotation"]),
+        occupied, evaluated = completion_truth(objects, scene_dict["room"], np.asarray(pose["rotation"]),
                                                np.asarray(pose["centre"]), intr, intr.width, intr.height,
                                                meshes=meshes)
         write_npz(out / "completion" / scene_id / f"{stem}.npz",
