@@ -81,3 +81,42 @@ def test_bcfw_learns_the_assignment():
                    BCFWConfig(slack_weight=100.0, max_passes=10, gap_tolerance=1e-3))
     x, y = _chain(np.random.default_rng(5))
     np.testing.assert_array_equal(model.predict(x, res.w), y)
+
+
+def _direct_features(sp, masks, rgb, points):
+    """Table 6.1's features exemplar by exemplar, pixel loops written out (the obvious way)."""
+    from scipy import ndimage
+    from skimage.color import rgb2lab
+
+    n, (h, w) = sp.max() + 1, sp.shape
+    colour = np.concatenate([rgb / 255.0, rgb2lab(rgb / 255.0) / 100.0], axis=2)
+    out = np.zeros((n, len(masks), len(UNARY_FEATURES)))
+    for j, mask in enumerate(masks):
+        dist = ndimage.distance_transform_edt(~mask) / np.hypot(h, w)
+        p = points[mask]
+        centre = p.mean(axis=0)
+        normal = np.linalg.svd(p - centre)[2][-1]
+        for i in range(n):
+            site = sp == i
+            q = points[site]
+            out[i, j] = [1.0, mask[site].mean(), dist[site].mean(),
+                         *np.abs(colour[site].mean(axis=0) - colour[mask].mean(axis=0)),
+                         np.abs((q - centre) @ normal).mean(), max(q[:, 2].mean() - p[:, 2].max(), 0),
+                         max(p[:, 2].min() - q[:, 2].mean(), 0)]
+    return out
+
+
+def test_vectorised_features_match_the_direct_computation():
+    rng = np.random.default_rng(3)
+    sp = np.repeat(np.repeat(np.arange(12).reshape(3, 4), 4, axis=0), 5, axis=1)   # 12 x 20 image
+    rgb = rng.integers(0, 256, size=(12, 20, 3)).astype(np.uint8)
+    yy, xx = np.mgrid[:12, :20]
+    points = np.stack([xx * 0.1, yy * 0.05 + rng.normal(0, 0.01, (12, 20)), 2 - yy * 0.1 + xx * 0.02], axis=2)
+    masks = np.stack([xx < 7, (yy > 5) & (xx > 9), (xx + yy) % 3 == 0])
+    want = _direct_features(sp, masks, rgb, points)
+    got = assignment_features(sp, masks, rgb, points, chunk=2)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    coarse = assignment_features(sp, masks, rgb, points, distance_step=2)
+    d = UNARY_FEATURES.index("distance_2d")
+    assert np.all(np.abs(coarse[..., d] - want[..., d]) <= 2 * np.sqrt(2) / np.hypot(12, 20) + 1e-12)
+    np.testing.assert_allclose(np.delete(coarse, d, axis=2), np.delete(want, d, axis=2), atol=1e-9)

@@ -60,9 +60,45 @@ def _lab(rgb: np.ndarray) -> np.ndarray:
     return rgb2lab(np.asarray(rgb, dtype=np.float64) / 255.0)
 
 
+def _site_average(sp: np.ndarray, n: int, weight: np.ndarray | None = None):
+    """``(n, P)`` sparse matrix averaging a per-pixel quantity over each site (``weight``: only
+    those pixels count, e.g. the pixels with depth)."""
+    from scipy import sparse
+
+    flat = sp.ravel()
+    wt = np.ones(flat.size) if weight is None else np.asarray(weight, dtype=np.float64).ravel()
+    total = np.bincount(flat, wt, minlength=n)
+    vals = wt / np.maximum(total, 1e-12)[flat]
+    return sparse.csr_matrix((vals, (flat, np.arange(flat.size))), shape=(n, flat.size)), total
+
+
+def _distance_maps(masks: np.ndarray, step: int) -> np.ndarray:
+    """``(S, H, W)`` Euclidean distance (pixels) from every pixel to each mask (scipy's EDT).
+
+    ``step > 1``: the EDT runs on ``step × step`` cells (a cell is in the mask if any of its
+    pixels is), scaled back by ``step``; pixels inside the mask stay exactly 0. The error is at
+    most ``step·√2`` pixels (``5.7`` at step 4: 0.7 % of a 640×480 diagonal), for a
+    ``step²``-times smaller transform.
+    """
+    s, h, w = masks.shape
+    if step <= 1:
+        return np.stack([ndimage.distance_transform_edt(~m) for m in masks])
+    hc, wc = -(-h // step), -(-w // step)
+    pad = np.zeros((s, hc * step, wc * step), dtype=bool)
+    pad[:, :h, :w] = masks
+    coarse = pad.reshape(s, hc, step, wc, step).any(axis=(2, 4))
+    out = np.empty((s, h, w))
+    for j in range(s):
+        d = ndimage.distance_transform_edt(~coarse[j]) * step
+        out[j] = np.repeat(np.repeat(d, step, axis=0), step, axis=1)[:h, :w]
+    out[masks] = 0.0
+    return out
+
+
 def assignment_features(superpixels: np.ndarray, exemplars: np.ndarray, rgb: np.ndarray,
                         points: np.ndarray | None = None, *,
-                        colour_segments: np.ndarray | None = None) -> np.ndarray:
+                        colour_segments: np.ndarray | None = None, distance_step: int = 1,
+                        chunk: int = 16, lab: np.ndarray | None = None) -> np.ndarray:
     """``(N, M, D)`` pixel-to-exemplar features (module docstring, :data:`UNARY_FEATURES`).
 
     ``superpixels`` ``(H, W)`` int 0..N-1 (the sites: superpixels, or every pixel its own site);
@@ -70,52 +106,77 @@ def assignment_features(superpixels: np.ndarray, exemplars: np.ndarray, rgb: np.
     room coordinates (z up), NaN = no depth. ``colour_segments`` ``(H, W)``: when given, a
     pixel's colour is the mean colour of its segment (Table 6.1 C1: "pixel's SLIC superpixel")
     before the sites' means are taken — the pixel-site model's colour features.
+    ``distance_step``: the 2D distance on a coarser grid (:func:`_distance_maps`; 1 = exact).
+    ``lab``: the image in CIELAB (``skimage.color.rgb2lab``), when already computed.
+
+    Every per-site mean is one sparse averaging product over ``chunk`` exemplars at a time; the
+    exemplar's plane (least squares through its points) is the smallest-eigenvalue eigenvector
+    of its points' covariance, from the same products.
     """
     sp = np.asarray(superpixels, dtype=np.int64)
     masks = np.asarray(exemplars, dtype=bool)
     n, m = int(sp.max()) + 1, masks.shape[0]
     h, w = sp.shape
+    npix = h * w
     out = np.zeros((n, m, len(UNARY_FEATURES)))
     out[..., 0] = 1.0
-    colour = np.concatenate([np.asarray(rgb, np.float64) / 255.0, _lab(rgb) / 100.0], axis=2)
+    lab = _lab(rgb) if lab is None else lab
+    colour = np.concatenate([np.asarray(rgb, np.float64) / 255.0, lab / 100.0], axis=2)
     if colour_segments is not None:
         seg = np.asarray(colour_segments, dtype=np.int64)
         colour = _means(seg, colour, int(seg.max()) + 1)[seg]
-    sp_colour = _means(sp, colour, n)
-    sizes = np.maximum(np.bincount(sp.ravel(), minlength=n), 1)
+    colour = colour.reshape(npix, 6)
+    avg, _ = _site_average(sp, n)
+    sp_colour = avg @ colour
     diag = float(np.hypot(h, w))
     have_3d = points is not None
     if have_3d:
-        pts = np.asarray(points, dtype=np.float64)
-        valid = np.all(np.isfinite(pts), axis=2)
-        flat_pts = np.where(valid[..., None], pts, 0.0).reshape(-1, 3)
-        vcount = np.bincount(sp.ravel(), valid.ravel().astype(float), minlength=n)
-    for j in range(m):
-        mask = masks[j]
-        if not mask.any():
-            out[:, j, 2] = 1.0
+        pts = np.asarray(points, dtype=np.float64).reshape(npix, 3)
+        valid = np.all(np.isfinite(pts), axis=1)
+        pts = np.where(valid[:, None], pts, 0.0)
+        avg_valid, vcount = _site_average(sp, n, valid)
+        site_z = avg_valid @ pts[:, 2]
+        has_depth = vcount > 0
+        # per-pixel moments for the exemplars' centres and covariances
+        moments = np.concatenate([valid[:, None].astype(float), pts,
+                                  (pts[:, :, None] * pts[:, None, :]).reshape(npix, 9)], axis=1)
+    flat_masks = masks.reshape(m, npix)
+    for lo in range(0, m, chunk):
+        idx = np.arange(lo, min(m, lo + chunk))
+        mk = flat_masks[idx]                                   # (S, P) bool
+        mkf = mk.astype(np.float64)
+        size = mkf.sum(axis=1)
+        empty = size == 0
+        out[:, idx, 1] = (avg @ mkf.T)
+        dist = _distance_maps(masks[idx], distance_step).reshape(idx.size, npix) / diag
+        out[:, idx, 2] = avg @ dist.T
+        out[:, idx[empty], 2] = 1.0
+        mean_colour = (mkf @ colour) / np.maximum(size, 1)[:, None]
+        out[:, idx, 3:9] = np.abs(sp_colour[:, None, :] - mean_colour[None, :, :])
+        out[:, idx[empty], 3:9] = 0.0
+        if not have_3d:
             continue
-        out[:, j, 1] = np.bincount(sp.ravel(), mask.ravel().astype(float), minlength=n) / sizes
-        dist = ndimage.distance_transform_edt(~mask) / diag
-        out[:, j, 2] = np.bincount(sp.ravel(), dist.ravel(), minlength=n) / sizes
-        out[:, j, 3:9] = np.abs(sp_colour - colour[mask].mean(axis=0))
-        if have_3d:
-            inside = mask & valid
-            if inside.sum() >= 3:
-                p = pts[inside]
-                centre = p.mean(axis=0)
-                normal = np.linalg.svd(p - centre, full_matrices=False)[2][-1]
-                d = np.abs((flat_pts - centre) @ normal) * valid.ravel()
-                out[:, j, 9] = np.bincount(sp.ravel(), d, minlength=n) / np.maximum(vcount, 1)
-                top, bottom = p[:, 2].max(), p[:, 2].min()
-                z = np.bincount(sp.ravel(), flat_pts[:, 2], minlength=n) / np.maximum(vcount, 1)
-                out[:, j, 10] = np.where(vcount > 0, np.maximum(z - top, 0.0), 0.0)
-                out[:, j, 11] = np.where(vcount > 0, np.maximum(bottom - z, 0.0), 0.0)
+        mom = mkf @ moments                                    # (S, 13): count, Σp, Σpp^T
+        cnt = mom[:, 0]
+        ok = cnt >= 3
+        if not ok.any():
+            continue
+        centre = mom[:, 1:4] / np.maximum(cnt, 1)[:, None]
+        cov = mom[:, 4:].reshape(-1, 3, 3) / np.maximum(cnt, 1)[:, None, None] - centre[:, :, None] * centre[:, None, :]
+        normal = np.linalg.eigh(np.where(ok[:, None, None], cov, np.eye(3)))[1][:, :, 0]   # (S, 3)
+        d = np.abs(pts @ normal.T - (centre * normal).sum(axis=1)[None, :])                # (P, S)
+        out[:, idx[ok], 9] = (avg_valid @ d)[:, ok]
+        zin = np.where(mk & valid[None, :], pts[:, 2][None, :], np.nan)
+        with np.errstate(all="ignore"):
+            top, bottom = np.nanmax(zin, axis=1), np.nanmin(zin, axis=1)
+        out[:, idx[ok], 10] = np.where(has_depth[:, None], np.maximum(site_z[:, None] - top[ok][None, :], 0.0), 0.0)
+        out[:, idx[ok], 11] = np.where(has_depth[:, None], np.maximum(bottom[ok][None, :] - site_z[:, None], 0.0), 0.0)
     return out
 
 
 def transition_features(superpixels: np.ndarray, rgb: np.ndarray, boundary: np.ndarray,
-                        points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                        points: np.ndarray | None = None, *,
+                        lab: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(edges (F, 2), g (F, P))``: adjacent superpixels and their :data:`PAIR_FEATURES` (all ≥ 0)."""
     sp = np.asarray(superpixels, dtype=np.int64)
     n = int(sp.max()) + 1
@@ -124,7 +185,7 @@ def transition_features(superpixels: np.ndarray, rgb: np.ndarray, boundary: np.n
     g = np.zeros((len(edges), len(PAIR_FEATURES)))
     g[:, 0] = 1.0
     g[:, 1] = adj.boundary_mean(boundary)
-    lab = _means(sp, _lab(rgb) / 100.0, n)
+    lab = _means(sp, (_lab(rgb) if lab is None else lab) / 100.0, n)
     g[:, 2] = np.abs(lab[edges[:, 0]] - lab[edges[:, 1]]).sum(axis=1)
     if points is not None:
         z = np.asarray(points, dtype=np.float64)

@@ -39,12 +39,14 @@ class JointScales:
 def joint_problem(exemplars: SubselectionInput, sub_model: SubselectionModel, w_sub: np.ndarray,
                   pixels: AssignmentInput, asg_model: AssignmentModel, w_asg: np.ndarray, *,
                   exemplar_keep: np.ndarray | None = None, pixel_keep: np.ndarray | None = None,
-                  scales: JointScales = JointScales()) -> JointExemplarEnergy:
+                  scales: JointScales = JointScales(),
+                  pixel_exemplars: np.ndarray | None = None) -> JointExemplarEnergy:
     """The eq. 6.9 energy of one image (module docstring).
 
-    ``pixels.features`` must hold every exemplar (``(N, M, D)``, ``M`` = the tree's nodes);
-    ``pixels.exemplar_classes`` is ignored (the joint model chooses the classes).
-    ``exemplar_keep`` ``(M, K)`` and ``pixel_keep`` ``(N, M)`` or ``(N, M, K)`` (class-specific,
+    ``pixels.features`` ``(N, S, D)`` holds the exemplars ``pixel_exemplars`` ``(S,)`` (None:
+    all ``M`` tree nodes, ``S = M``); the others get no pixel label, so eq. 6.13 keeps them
+    unselected. ``pixels.exemplar_classes`` is ignored (the joint model chooses the classes).
+    ``exemplar_keep`` ``(M, K)`` and ``pixel_keep`` ``(N, S)`` or ``(N, S, K)`` (class-specific,
     :class:`~nyud.baselines.instance.pruning.PixelPruner`) are the pruning masks (None = keep all).
     """
     wex, wcard = sub_model.split(w_sub)
@@ -53,18 +55,27 @@ def joint_problem(exemplars: SubselectionInput, sub_model: SubselectionModel, w_
     m, k = f_ex.shape[0], sub_model.num_classes
     feats = np.asarray(pixels.features, dtype=np.float64)
     n = feats.shape[0]
-    if feats.shape[1] != m:
-        raise ValueError(f"pixel features must cover all {m} exemplars, got {feats.shape[1]}")
+    cover = np.arange(m) if pixel_exemplars is None else np.asarray(pixel_exemplars, dtype=np.int64)
+    if feats.shape[1] != cover.size:
+        raise ValueError(f"pixel features must cover the {cover.size} exemplars, got {feats.shape[1]}")
+    column = np.full(m, -1, dtype=np.int64)                 # exemplar -> its column of feats
+    column[cover] = np.arange(cover.size)
     keep_e = np.ones((m, k), bool) if exemplar_keep is None else np.asarray(exemplar_keep, bool)
-    keep_p = np.ones((n, m), bool) if pixel_keep is None else np.asarray(pixel_keep, bool)
+    keep_p = np.ones((n, cover.size), bool) if pixel_keep is None else np.asarray(pixel_keep, bool)
     ex_score = np.zeros((m, k + 1))
     ex_score[:, 1:] = np.where(keep_e, scales.exemplar * (f_ex @ wex.T), NEG)
-    lab_m, lab_c = np.nonzero(keep_e)                       # one pixel label per kept (m, c)
+    lab_m, lab_c = np.nonzero(keep_e & (column >= 0)[:, None])   # one pixel label per kept (m, c)
     label_exemplar = np.concatenate([[-1], lab_m])
     label_class = np.concatenate([[0], lab_c + 1])
     # W^{un}_c · f_{i,m} for every kept (m, c)
-    score = np.einsum("nld,ld->nl", feats[:, lab_m, :], wun[lab_c])
-    keep_l = keep_p[:, lab_m] if keep_p.ndim == 2 else keep_p[:, lab_m, lab_c]
+    col = column[lab_m]
+    score = np.einsum("nld,ld->nl", feats[:, col, :], wun[lab_c])
+    keep_l = keep_p[:, col] if keep_p.ndim == 2 else keep_p[:, col, lab_c]
+    # labels no pixel keeps are dropped (they change neither the optimum nor the bound)
+    used = keep_l.any(axis=0)
+    label_exemplar = np.concatenate([[-1], lab_m[used]])
+    label_class = np.concatenate([[0], lab_c[used] + 1])
+    score, keep_l = score[:, used], keep_l[:, used]
     score = np.where(keep_l, scales.pixel * score, NEG)
     pixel_score = np.concatenate([np.zeros((n, 1)), score], axis=1)
     pair = -scales.pairwise * asg_model.potts(pixels, w_asg)

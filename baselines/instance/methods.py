@@ -190,6 +190,9 @@ class TwoStageConfig(ExemplarConfig):
 
     slic_segments: int = 2000
     slic_compactness: float = 10.0
+    #: the 2D pixel-to-exemplar distance (Table 6.1) on ``distance_step``-pixel cells (error at
+    #: most ``step·√2`` pixels; 1 = exact), scaled with ``work_scale`` (at least 1)
+    distance_step: int = 4
     tau_grid: str = "0,0.5,1,2"
     assignment_slack_weight: float = 10.0
     assignment_passes: int = 10
@@ -392,9 +395,16 @@ class ExemplarTwoStage(ExemplarSubselection):
 
         if masks is None:
             masks = node_masks(frame.tree, nodes)
+        from nyud.baselines.instance.assignment import _lab
+
         colour = sites.slic if self.site_kind == "pixels" else None
-        feats = assignment_features(sites.site_map, masks, frame.rgb, frame.points, colour_segments=colour)
-        edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points)
+        lab = frame.__dict__.setdefault("_lab", None)
+        if lab is None:
+            lab = frame.__dict__["_lab"] = _lab(frame.rgb)
+        feats = assignment_features(sites.site_map, masks, frame.rgb, frame.points, colour_segments=colour,
+                                    distance_step=max(1, round(self.config.distance_step * self.config.work_scale)),
+                                    lab=lab)
+        edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points, lab=lab)
         return AssignmentInput(feats, np.asarray(classes, np.int64), edges, g)
 
     def _training_example(self, frame: ExemplarFrame, sites: Sites, tau: float):
@@ -573,32 +583,64 @@ class ExemplarJointUAP(ExemplarTwoStage):
         self.choose_scales(val)
 
     def _fit_pruner(self, frames) -> None:
-        self.pruner_ = None
+        """The §6.3.1 exemplar pruner (on the ground-truth regions and the UCM-tree regions of the
+        fit frames) and the §6.3.2 pixel-to-exemplar pruner; their cost on those frames."""
+        self.pruner_ = self.pixel_pruner_ = None
         if not self.config.prune:
             return
-        from nyud.baselines.instance.pruning import ExemplarPruner, exemplar_class_targets
+        from nyud.baselines.instance.pruning import (
+            ExemplarPruner,
+            PixelPruner,
+            exemplar_class_targets,
+            pixel_pruning_exemplars,
+            pixel_pruning_training_set,
+            pruning_report,
+        )
 
-        feats, targets = [], []
+        feats, targets, pix = [], [], ([], [], [])
         for f in frames:
             ov = exemplar_overlaps(f.tree, f.truth)
+            cls = f.truth_class[ov.gt_ids]
             feats.append(self._standardised(f).features)
-            targets.append(exemplar_class_targets(ov.overlap, f.truth_class[ov.gt_ids], len(INST20)))
-        # §6.3.1 also trains on the ground-truth regions themselves; here only the tree regions
+            targets.append(exemplar_class_targets(ov.overlap, cls, len(INST20)))
+            # §6.3.1: the ground-truth regions themselves are exemplars too (overlap 1 with their own
+            # region, 0 with the others)
+            gt_tree = SegmentationTree(np.searchsorted(np.concatenate([[0], ov.gt_ids]), f.truth),
+                                       np.concatenate([np.full(ov.gt_ids.size + 1, ov.gt_ids.size + 1), [-1]]))
+            gt_feats = region_features(gt_tree, f.rgb, f.prob, f.points)[1:ov.gt_ids.size + 1]
+            feats.append((gt_feats - self.mean_) / self.std_)
+            targets.append(exemplar_class_targets(np.eye(ov.gt_ids.size), cls, len(INST20)))
+            # §6.3.2: per classed region its best exemplar of purity >= 0.5 and overlap >= 0.2
+            chosen = np.where(cls > 0, pixel_pruning_exemplars(ov.overlap, ov.purity), -1)
+            if not (chosen >= 0).any():
+                continue
+            sites = self._sites(f)
+            nodes, local = np.unique(chosen[chosen >= 0], return_inverse=True)
+            chosen_local = np.full(chosen.size, -1)
+            chosen_local[chosen >= 0] = local
+            x = self._site_input(f, sites, nodes, np.ones(nodes.size, np.int64))
+            region_index = np.searchsorted(ov.gt_ids, f.truth)
+            region_index = np.where((f.truth > 0) & (region_index < ov.gt_ids.size), region_index, -1)
+            site_region = superpixel_majority(sites.site_map, region_index)
+            for acc, part in zip(pix, pixel_pruning_training_set(x.features, site_region, chosen_local, cls)):
+                acc.append(part)
         self.pruner_ = ExemplarPruner().fit(np.vstack(feats), np.vstack(targets))
-        # what pruning removes, and the coverage it costs, on the training frames (§6.3)
-        from nyud.baselines.instance.pruning import pruning_report
-
+        if pix[0]:
+            self.pixel_pruner_ = PixelPruner(len(INST20)).fit(*(np.concatenate(a) for a in pix))
+        # what exemplar pruning removes, and the coverage it costs, on the training frames (§6.3)
         images = []
-        for f, x in zip(frames, feats):
+        for f in frames:
             ov = exemplar_overlaps(f.tree, f.truth)
             cls = f.truth_class[ov.gt_ids]
             ok = cls > 0
-            images.append((self.pruner_.keep(x), ov.overlap[ok], ov.gt_sizes[ok], cls[ok]))
+            images.append((self.pruner_.keep(self._standardised(f).features), ov.overlap[ok], ov.gt_sizes[ok],
+                           cls[ok]))
         rep = pruning_report(images)
         self.report_.update({"pruning_labels_removed": rep.fraction_removed,
                              "pruning_exemplars_removed": rep.exemplars_removed, "pruning_exemplars": rep.exemplars,
                              "pruning_coverage_before": rep.coverage_before,
-                             "pruning_coverage_after": rep.coverage_after})
+                             "pruning_coverage_after": rep.coverage_after,
+                             "pixel_pruner_points": int(sum(len(a) for a in pix[0]))})
 
     def _scales(self):
         from nyud.baselines.instance.joint import JointScales
@@ -627,29 +669,38 @@ class ExemplarJointUAP(ExemplarTwoStage):
         self.report_.update({"exemplar_scale": self.exemplar_scale_, "pairwise_scale": self.pairwise_scale_,
                              "scale_grid": [list(g) for g in grid], "scale_validation_weighted_coverage": scores})
 
-    def _joint(self, frame: ExemplarFrame, sites: Sites, scales, passes: int):
-        """``(regions (h, w), classes, info)`` of joint inference on one frame."""
-        from nyud.baselines.inference.mplp import MPLPConfig, solve_mplp
+    def _joint_problem(self, frame: ExemplarFrame, sites: Sites, scales):
+        """``(eq. 6.9 problem, exemplar keep mask (M, K))`` of one frame after pruning (§6.3):
+        pixel features only for the exemplars with a surviving label, the pixel-to-exemplar
+        pruner on those."""
         from nyud.baselines.instance.assignment import AssignmentInput
-        from nyud.baselines.instance.joint import instance_map, joint_problem
+        from nyud.baselines.instance.joint import joint_problem
 
         sx = self._standardised(frame)
         m = frame.tree.num_nodes
         keep = self.pruner_.keep(sx.features) if getattr(self, "pruner_", None) is not None else np.ones((m, len(INST20)), bool)
         live = np.flatnonzero(keep.any(axis=1))
-        # pixel features only for the exemplars with a surviving label (the others get no label)
-        part = self._site_input(frame, sites, live, np.ones(live.size, np.int64))
-        feats = np.zeros((part.features.shape[0], m, part.features.shape[2]))
-        feats[:, live] = part.features
-        xa = AssignmentInput(feats, np.ones(m, np.int64), part.edges, part.pair_features)
+        xa = self._site_input(frame, sites, live, np.ones(live.size, np.int64))
+        pixel_keep = None
+        if getattr(self, "pixel_pruner_", None) is not None and live.size:
+            pixel_keep = self.pixel_pruner_.keep(xa.features)
         if not self.pairwise:
             xa = AssignmentInput(xa.features, xa.exemplar_classes, np.zeros((0, 2), np.int64),
                                  np.zeros((0, xa.pair_features.shape[1])))
         pb = joint_problem(sx, self._model(), self.w_, xa, self._assignment_model(), self.w_assign_,
-                           exemplar_keep=keep, scales=scales)
+                           exemplar_keep=keep, pixel_keep=pixel_keep, scales=scales, pixel_exemplars=live)
+        return pb, keep
+
+    def _joint(self, frame: ExemplarFrame, sites: Sites, scales, passes: int):
+        """``(regions (h, w), classes, info)`` of joint inference on one frame."""
+        from nyud.baselines.inference.mplp import MPLPConfig, solve_mplp
+        from nyud.baselines.instance.joint import instance_map
+
+        pb, keep = self._joint_problem(frame, sites, scales)
         res = solve_mplp(pb, MPLPConfig(max_passes=passes))
         inst, classes = instance_map(sites.site_map, pb, res.labels)
         info = {"exemplar_labels_kept": int(keep.sum()), "exemplar_labels": int(keep.size),
+                "pixel_labels": int(np.isfinite(pb.pixel_score[:, 1:]).sum()),
                 "dual": float(res.info["dual"]), "score": float(res.info["score"]), "gap": float(res.info["gap"]),
                 "passes": int(res.iterations), "status": res.status, "inference_seconds": res.seconds}
         return inst, classes, info
@@ -664,6 +715,9 @@ class ExemplarJointUAP(ExemplarTwoStage):
     def state(self) -> dict:
         out = super().state()
         out["pruner"] = self.pruner_.state() if getattr(self, "pruner_", None) is not None else {}
+        pp = getattr(self, "pixel_pruner_", None)
+        out["pixel_pruner"] = {"models": [m if m is not None else {} for m in pp.models_],
+                               "constants": pp.constants_} if pp is not None else {}
         out["scales"] = np.array([self.exemplar_scale_, self.pairwise_scale_], np.float64)
         return out
 
@@ -674,6 +728,14 @@ class ExemplarJointUAP(ExemplarTwoStage):
             from nyud.baselines.instance.pruning import ExemplarPruner
 
             self.pruner_ = ExemplarPruner().set_state(state["pruner"])
+        self.pixel_pruner_ = None
+        if state.get("pixel_pruner"):
+            from nyud.baselines.instance.pruning import PixelPruner
+
+            pp = PixelPruner(len(INST20))
+            pp.models_ = [m if not isinstance(m, dict) else None for m in state["pixel_pruner"]["models"]]
+            pp.constants_ = np.asarray(state["pixel_pruner"]["constants"], np.float64)
+            self.pixel_pruner_ = pp
         scales = np.asarray(state.get("scales", [1.0, 1.0]), np.float64)
         self.exemplar_scale_, self.pairwise_scale_ = float(scales[0]), float(scales[1])
 
