@@ -244,7 +244,8 @@ def _drawn_results(results: Sequence) -> list:
 
 def _save_png(figure) -> bytes:
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=90, metadata={"Software": None})
+    # zlib level 2: a fifth of the default level's (6) encoding time for ~20 % larger files
+    figure.savefig(buffer, format="png", dpi=90, metadata={"Software": None}, pil_kwargs={"compress_level": 2})
     return buffer.getvalue()
 
 

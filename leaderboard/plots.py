@@ -404,7 +404,13 @@ def save_figure(figure, stem: Path) -> list[Path]:
     paths = []
     for fmt, metadata in (("png", {"Software": None}), ("svg", {"Date": None, "Creator": None})):
         buffer = io.BytesIO()
-        figure.savefig(buffer, format=fmt, dpi=110, metadata=metadata)
+        # PNG at zlib level 2 (a fifth of the default level's encoding time, ~20 % larger files)
+        extra = {"pil_kwargs": {"compress_level": 2}} if fmt == "png" else {}
+        figure.savefig(buffer, format=fmt, dpi=110, metadata=metadata, **extra)
+        if fmt == "png" and figure.get_layout_engine() is not None:
+            # the layout engine (constrained layout) runs at every draw: the SVG keeps the
+            # PNG's layout instead of computing the same one again
+            figure.set_layout_engine("none")
         path = stem.with_suffix("." + fmt)
         atomic_write_bytes(path, buffer.getvalue())
         paths.append(path)

@@ -141,3 +141,29 @@ def test_a_drawing_without_legend_is_refused(tmp_path, monkeypatch):
 def test_drawer_names_are_checked():
     with pytest.raises(ValueError):
         drawings.register(drawings.Drawer("Bad Name", ("support",), lambda v: None))
+
+
+def test_paint_blends_exactly_the_masked_pixels():
+    from nyud.leaderboard.drawers.common import paint
+
+    image = np.array([[[0, 100, 200], [255, 255, 255]], [[10, 20, 30], [40, 50, 60]]], np.uint8)
+    mask = np.array([[True, False], [False, True]])
+    out = paint(image, mask, "#ff0000", alpha=0.5)
+    # by hand: (1 - 0.5) * pixel + 0.5 * (255, 0, 0), truncated to uint8
+    assert out[0, 0].tolist() == [127, 50, 100] and out[1, 1].tolist() == [147, 25, 30]
+    assert out[0, 1].tolist() == [255, 255, 255] and out[1, 0].tolist() == [10, 20, 30]
+    assert image[0, 0].tolist() == [0, 100, 200]       # the input is not modified
+
+
+def test_instance_image_equals_painting_region_by_region():
+    from nyud.leaderboard.drawers.common import paint
+    from nyud.leaderboard.drawers.instance_classes import PALETTE, instance_image
+
+    rng = np.random.default_rng(3)
+    background = rng.integers(0, 256, (12, 16, 3)).astype(np.uint8)
+    regions = rng.integers(0, 40, (12, 16)).astype(np.uint16)
+    expected = background
+    for r in np.unique(regions):          # the obvious way: one paint per region
+        if r > 0:
+            expected = paint(expected, regions == r, PALETTE[int(r) % len(PALETTE)], alpha=0.7)
+    assert np.array_equal(instance_image(background, regions), expected)
