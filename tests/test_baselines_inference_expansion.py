@@ -161,6 +161,42 @@ def test_skipped_moves_cannot_improve():
         assert brute_force_move(energy, result.labels.ravel(), alpha) >= result.energy - 1e-9
 
 
+def test_bound_skip_is_exact():
+    # may_improve False => no expansion of alpha lowers the energy (brute force), and it does say
+    # False on such grids; skipping those moves leaves the labelling every move would give
+    rng = np.random.default_rng(4)
+    said_no = 0
+    for seed in range(40):
+        connectivity = 4 if seed % 2 else 8
+        unary = rng.uniform(0, 3, (2, 4, 3))
+        unary[..., seed % 3] += rng.uniform(0, 4)  # a label often not worth taking
+        n_edges = len(grid_edges((2, 4), connectivity=connectivity))
+        energy = PottsEnergy.on_grid(unary, rng.uniform(0, 1.5, n_edges), connectivity=connectivity)
+        grid = GridExpansion(energy, connectivity)
+        labels = rng.integers(0, 3, (2, 4)) if seed % 3 else np.argmin(grid.unary, axis=0)
+        for alpha in range(3):
+            if not grid.may_improve(labels, alpha, grid.current(labels)):
+                said_no += 1
+                assert brute_force_move(energy, labels.ravel(), alpha) >= grid.energy(labels) - 1e-9
+    assert said_no >= 10
+
+
+def test_bound_skip_gives_the_same_labelling(monkeypatch):
+    rng = np.random.default_rng(8)
+    cases = []
+    for seed in range(6):
+        unary = rng.uniform(0, 6, (14, 17, 5))
+        unary[..., 4] += 4.0 * (seed % 2)  # a label that is rarely worth taking
+        weights = rng.uniform(0, 1.0 + 2 * (seed % 3), len(grid_edges((14, 17))))
+        cases.append(PottsEnergy.on_grid(unary, weights))
+    with_skip = [alpha_expansion(e) for e in cases]
+    monkeypatch.setattr(GridExpansion, "may_improve", lambda self, labels, alpha, current: True)
+    without = [alpha_expansion(e) for e in cases]
+    assert sum(a.info["skipped"] for a in with_skip) > sum(b.info["skipped"] for b in without)
+    for a, b in zip(with_skip, without):
+        assert np.array_equal(a.labels, b.labels) and a.energy == b.energy and a.status == b.status
+
+
 def test_energy_never_rises_and_inputs_untouched():
     rng = np.random.default_rng(3)
     unary = rng.uniform(0, 4, (12, 15, 4))

@@ -30,7 +30,10 @@ Two builders of the same move:
 Moves that cannot change anything are skipped (exact): a label whose last move (kept or not)
 came after the last change of the labelling (an optimal expansion of ``a`` leaves a labelling
 from which no expansion of ``a`` improves: its reachable set is a subset of the one just
-searched), and a label no variable can take (every variable fails the reach test). Cycles over
+searched), and, on grids, a label whose every expansion provably does not lower the energy (the
+bound of :meth:`GridExpansion.may_improve`, which implies the reach test). A skipped move and a
+tried move that is rejected leave the same labelling, so the result is the one every move
+would give; only ``moves``/``skipped`` and the trace's length differ. Cycles over
 the labels repeat until a cycle changes nothing (``status="converged"``: no expansion of any
 label lowers the energy) or ``max_cycles`` is reached (``"iteration_limit"``).
 
@@ -140,6 +143,12 @@ class GridExpansion:
     :meth:`~maxflow.GraphFloat.reset` s and refills (a fresh graph per move spends most of its
     build time in first-touch page faults of its ~50 MB of arcs at 640x480). :meth:`move` returns
     the same optimal move as :func:`expansion_move` (up to ties between equal-energy moves).
+
+    With every pixel a node, the arcs are added pixel-major (pixel ``p``'s arcs to its forward
+    neighbours one after the other, from an ``(H, W, K)`` capacity buffer; the few neighbours
+    beyond the border get a zero-capacity arc to another pixel): the same cut function as the
+    offset-major edge list, with each pixel's arcs close together in the solver's arc array, which
+    cut the max-flow time by 10-25% at 640x480 (CPU s, loaded machine).
     """
 
     def __init__(self, energy: PottsEnergy, connectivity: int) -> None:
@@ -153,6 +162,7 @@ class GridExpansion:
             self.blocks.append((start, start + n, (h - dr, w - abs(dc))))
             self.weights.append(energy.weights[start:start + n].reshape(h - dr, w - abs(dc)))
             start += n
+        self.half_weights = [0.5 * wk for wk in self.weights]
         self.unary = np.ascontiguousarray(energy.unary.T).reshape(energy.n_labels, h, w)
         self.reach = np.zeros((h, w))
         for (a, b), wk in zip(self.slices, self.weights):
@@ -160,8 +170,20 @@ class GridExpansion:
             self.reach[b] += wk
         self.first = np.ascontiguousarray(energy.edges[:, 0], dtype=np.int32)
         self.second = np.ascontiguousarray(energy.edges[:, 1], dtype=np.int32)
-        self.no_reverse = np.zeros(len(energy.edges))
-        self.graph = maxflow.Graph[float](h * w, len(energy.edges))
+        # pixel-major arcs of the dense build: (p, p + offset_k) at p * K + k; beyond the border a
+        # zero-capacity arc to a neighbour that exists (never cut with positive cost)
+        k = len(self.offsets)
+        pixel = np.arange(h * w).reshape(h, w)
+        rows, cols = np.divmod(pixel, w)
+        ends = []
+        for dr, dc in self.offsets:
+            inside = (rows + dr < h) & (cols + dc >= 0) & (cols + dc < w)
+            ends.append(np.where(inside, pixel + dr * w + dc, np.where(cols + 1 < w, pixel + 1, pixel - 1)))
+        self.dense_first = np.repeat(pixel.ravel(), k).astype(np.int32)
+        self.dense_second = np.stack(ends, axis=2).ravel().astype(np.int32)
+        self.dense_arcs = np.zeros((h, w, k))  # entries beyond the border stay 0
+        self.no_reverse = np.zeros(h * w * k)
+        self.graph = maxflow.Graph[float](h * w, h * w * k)
 
     def current(self, labels: np.ndarray) -> np.ndarray:
         """``(H, W)`` unary cost of each pixel's label."""
@@ -177,6 +199,29 @@ class GridExpansion:
     def can_take(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
         """Whether any pixel passes the reach test for ``alpha`` (else the move changes nothing)."""
         return bool(np.any((labels != alpha) & (self.unary[alpha] - current <= self.reach)))
+
+    def may_improve(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
+        """False if no expansion of ``alpha`` can lower the energy (then the move is skipped).
+
+        Switching a set ``S`` of pixels (none labelled ``alpha``) changes the energy by
+        ``sum_S d_n + sum_edges Delta_e`` with ``d_n = U[n, alpha] - U[n, y_n]``. Give each pixel
+        ``n`` the credit ``c_n``: for each of its edges ``(n, m)`` of weight ``w``, ``w`` if
+        ``y_m = alpha`` and ``w / 2`` if ``y_m`` is another label than ``y_n``. Edge by edge,
+        ``Delta_e`` plus the credits of its ends in ``S`` is never negative (both ends switch:
+        ``-w [y_n != y_m]`` against ``w/2 + w/2``; one end switches next to an ``alpha`` pixel:
+        ``-w`` against ``w``; next to a pixel that stays: ``w - w [y_n != y_m] >= 0``), so the
+        change is at least ``sum_S (d_n - c_n)``: if ``d_n >= c_n`` for every pixel, no move
+        lowers the energy. ``c_n`` is at most the pixel's total edge weight, so this implies the
+        reach test of :meth:`can_take`.
+        """
+        is_alpha = (labels == alpha).view(np.int8)
+        slack = self.unary[alpha] - current
+        for (a, b), hw in zip(self.slices, self.half_weights):
+            cut = (labels[a] != labels[b]).view(np.int8)
+            # for y_n != alpha: y_m = alpha implies a cut edge, so c = w/2 ([cut] + [y_m = alpha])
+            slack[a] -= hw * (cut + is_alpha[b])
+            slack[b] -= hw * (cut + is_alpha[a])
+        return bool(np.any((slack < 0) & (is_alpha == 0)))
 
     #: above this fraction of pixels able to switch, every pixel is a node (masking costs more
     #: than the arcs it saves)
@@ -199,17 +244,17 @@ class GridExpansion:
         graph = self.graph
         graph.reset()
         if n_active > self.dense_fraction * labels.size:
-            arc = np.empty(len(self.first))
-            for (a, b), wk, (lo, hi, block) in zip(self.slices, self.weights, self.blocks):
+            arcs = self.dense_arcs
+            for k, ((a, b), wk) in enumerate(zip(self.slices, self.weights)):
                 e00 = wk * (labels[a] != labels[b])
                 e01 = wk * other[a]
                 e10 = wk * other[b]
                 d[a] += e10 - e00
                 d[b] -= e10
                 # >= 0 by the triangle inequality; clip rounding
-                np.maximum(e01 + e10 - e00, 0.0, out=arc[lo:hi].reshape(block))
+                arcs[a + (k,)] = np.maximum(e01 + e10 - e00, 0.0)
             nodes = graph.add_grid_nodes(self.shape)
-            graph.add_edges(self.first, self.second, arc, self.no_reverse)  # arc i -> j only
+            graph.add_edges(self.dense_first, self.dense_second, arcs.reshape(-1), self.no_reverse)  # i -> j only
             # source capacity paid on the sink side (x = 1), sink capacity on the source side (x = 0)
             graph.add_grid_tedges(nodes, np.maximum(d, 0.0), np.maximum(-d, 0.0))
             graph.maxflow()
@@ -295,9 +340,10 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
         changed = False
         for alpha in order:
             step += 1
-            # nothing changed since alpha's last move, or no variable can take alpha: skip (exact)
+            # nothing changed since alpha's last move, or no expansion of alpha can lower the
+            # energy: skip (exact)
             if last_tried.get(alpha, -2) >= last_change or (grid is not None
-                                                         and not grid.can_take(labels, alpha, unary_now)):
+                                                         and not grid.may_improve(labels, alpha, unary_now)):
                 last_tried[alpha] = step
                 skipped += 1
                 continue
