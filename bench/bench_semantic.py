@@ -3,17 +3,23 @@
 - descriptors + sparse coding + eq. 4.3 superpixel aggregation on a 640x480 frame, RGBD-SIFT
   (target <= 1 s), against the obvious per-patch Python loop (one SIFT call, one sparse code and
   one superpixel update per grid point); S_RGBD superpixels and Depth-SPIN timed apart;
-- alpha-expansion with 13 labels at 640x480 (target <= 2 s): the "None" variant with the grid
-  builder against the same moves built from the edge list (fresh graph per move) and PyMaxflow's
-  ``aexpansion_grid`` (the one case it can solve), and the RGB-edges variant;
+- alpha-expansion with 13 labels at 640x480 (target <= 2 s per frame), on the REAL energies of
+  ``bench/data/semantic_crf_cases.npz`` (``bench/make_semantic_crf_cases.py``: two test frames of
+  the demo dataset synthetic@1.0.0 under a trained RGBD-SIFT + 3D priors model, random_00):
+  ``test_alpha_expansion_13_labels_trained_640x480[<variant>-<frame>]``, one benchmark per
+  transition variant of Table 4.3 (eqs. 4.4-4.5, eta0 = 100) and frame; beside it the obvious
+  implementations in the same run: the same moves built from the edge list with a fresh graph per
+  move (RGB edges) and PyMaxflow's ``aexpansion_grid`` (the "None" variant, the one it can solve);
+- a SYNTHETIC STRESS case, not the target's energy (``test_synthetic_stress_*``): unaries drawn
+  per superpixel from Dirichlet(0.5) (far noisier than a trained model's), which makes the RGB-edges
+  variant take 15-20x the real energies' time;
 - peak memory of training (target <= 2 GB) on what fits here: see ``test_training_peak_memory``.
 
-The frame is the real NYU Depth V2 frame of ``shared/anchors/nyu/rcnn-depth-demo-data`` (425x560,
-in-painted depth in mm) resized to 640x480. Unaries for the CRF benchmark are ``-log`` of
-Dirichlet(0.5) class probabilities drawn per S_RGBD superpixel (the model's P(y | f_s) is
-constant per superpixel) times a smooth per-pixel factor.
+The descriptor frame and the stress case use the real NYU Depth V2 frame of
+``shared/anchors/nyu/rcnn-depth-demo-data`` (425x560, in-painted depth in mm) resized to 640x480.
 
-Run: ``.venv/bin/python -m pytest -q -s bench/bench_semantic.py --benchmark-only``
+Run: ``OMP_NUM_THREADS=1 .venv/bin/python -m pytest -q -s bench/bench_semantic.py --benchmark-only
+--benchmark-timer=time.process_time`` (``-k trained`` for the CRF target alone)
 """
 
 from __future__ import annotations
@@ -37,10 +43,12 @@ from nyud.baselines.geometry.pointcloud import backproject
 from nyud.baselines.inference.expansion import alpha_expansion
 from nyud.baselines.inference.potts import PottsEnergy
 from nyud.baselines.semantic.descriptors import combine, depth_image
-from nyud.baselines.semantic.potentials import EdgeInputs, edge_weights, intensity
+from nyud.baselines.semantic.potentials import VARIANTS, EdgeInputs, edge_weights, intensity
+from nyud.baselines.semantic.priors import lookup_prior3d
 from nyud.baselines.semantic.superpixels import superpixels_rgbd
 from nyud.camera import CameraParams
 
+CASES = Path(__file__).parent / "data" / "semantic_crf_cases.npz"
 ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "anchors" / "nyu" / "rcnn-depth-demo-data"
 if not ANCHOR.exists():
     ANCHOR = Path("/work/shared/anchors/nyu/rcnn-depth-demo-data")
@@ -129,14 +137,14 @@ def _crf_unary(frame, n_labels: int = 13) -> np.ndarray:
     return -np.log(np.maximum(p / p.sum(axis=2, keepdims=True), 1e-12))
 
 
-def test_alpha_expansion_13_labels_none_640x480(benchmark, frame):
+def test_synthetic_stress_alpha_expansion_13_labels_none_640x480(benchmark, frame):
     energy = PottsEnergy.on_grid(_crf_unary(frame), 1.0)
     result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=2, iterations=1)
     assert result.status == "converged" and all(np.diff(result.trace) <= 1e-9)
     print(f"\n  None: {result.iterations} cycles, {result.info}, energy {result.trace[0]:.1f} -> {result.energy:.1f}")
 
 
-def test_alpha_expansion_13_labels_none_graph_builder_640x480(benchmark, frame):
+def test_synthetic_stress_alpha_expansion_13_labels_none_graph_builder_640x480(benchmark, frame):
     """The obvious implementation: the same moves built from the edge list with a fresh graph per
     move (edges permuted so the energy is not detected as a grid)."""
     energy = PottsEnergy.on_grid(_crf_unary(frame), 1.0)
@@ -148,7 +156,7 @@ def test_alpha_expansion_13_labels_none_graph_builder_640x480(benchmark, frame):
     print(f"\n  graph builder: {result.iterations} cycles, {result.info}, energy {result.energy:.1f}")
 
 
-def test_aexpansion_grid_13_labels_none_640x480(benchmark, frame):
+def test_synthetic_stress_aexpansion_grid_13_labels_none_640x480(benchmark, frame):
     from maxflow.fastmin import aexpansion_grid
 
     unary = _crf_unary(frame)
@@ -158,7 +166,7 @@ def test_aexpansion_grid_13_labels_none_640x480(benchmark, frame):
     print(f"\n  same labelling as ours: {np.array_equal(labels, ours.labels)}")
 
 
-def test_alpha_expansion_13_labels_rgb_edges_640x480(benchmark, frame):
+def test_synthetic_stress_alpha_expansion_13_labels_rgb_edges_640x480(benchmark, frame):
     unary = _crf_unary(frame)
     weights = edge_weights("rgb", EdgeInputs(intensity=intensity(frame["rgb"]), depth=frame["depth"],
                                              superpixels=frame["superpixels"]))
@@ -166,6 +174,57 @@ def test_alpha_expansion_13_labels_rgb_edges_640x480(benchmark, frame):
     result = benchmark.pedantic(alpha_expansion, args=(energy,), rounds=1, iterations=1)
     assert all(np.diff(result.trace) <= 1e-9)
     print(f"\n  RGB edges: {result.iterations} cycles, status {result.status}, {result.info}")
+
+
+@pytest.fixture(scope="module")
+def trained_cases():
+    """Per frame of ``semantic_crf_cases.npz``: the eq. 4.2 unary and the eq. 4.5 edge inputs."""
+    z = np.load(CASES)
+    cases = []
+    for k in range(len(z["frame_ids"])):
+        sp = z[f"{k}/superpixels"]
+        unary = -np.log(np.maximum(z[f"{k}/appearance"][sp] * lookup_prior3d(z["prior"], z[f"{k}/bins"]), 1e-12))
+        depth = z[f"{k}/depth"].astype(np.float64) / 1000.0
+        depth[depth == 0] = np.nan
+        cases.append((unary, EdgeInputs(intensity=intensity(z[f"{k}/rgb"]), depth=depth, superpixels=sp)))
+    return cases
+
+
+@pytest.mark.parametrize("frame", [0, 1])
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_alpha_expansion_13_labels_trained_640x480(benchmark, trained_cases, variant, frame):
+    """THE TARGET (<= 2 s per frame): one frame's CRF of one transition variant, real unaries."""
+    unary, inputs = trained_cases[frame]
+    energy = PottsEnergy.on_grid(unary, edge_weights(variant, inputs))
+    assert unary.shape == (480, 640, 13)
+    result = benchmark.pedantic(alpha_expansion, args=(energy,), kwargs={"max_cycles": 10}, rounds=1, iterations=1)
+    assert result.status == "converged" and all(np.diff(result.trace) <= 1e-9)
+    print(f"\n  {variant} frame {frame}: {result.iterations} cycles, {result.info}, "
+          f"energy {result.trace[0]:.1f} -> {result.energy:.1f}")
+
+
+def test_alpha_expansion_13_labels_trained_rgb_edges_graph_builder_640x480(benchmark, trained_cases):
+    """The obvious implementation of the edge variants: the same moves built from the edge list
+    with a fresh graph per move (edges permuted so the energy is not detected as a grid)."""
+    unary, inputs = trained_cases[0]
+    energy = PottsEnergy.on_grid(unary, edge_weights("rgb", inputs))
+    perm = np.random.default_rng(0).permutation(len(energy.edges))
+    plain = PottsEnergy(unary=energy.unary, edges=energy.edges[perm], weights=energy.weights[perm],
+                        shape=energy.shape)
+    result = benchmark.pedantic(alpha_expansion, args=(plain,), kwargs={"max_cycles": 10}, rounds=1, iterations=1)
+    ours = alpha_expansion(energy, max_cycles=10)
+    assert result.info["builder"] == "graph"
+    print(f"\n  graph builder: {result.info}, energy {result.energy:.1f} (grid builder {ours.energy:.1f})")
+
+
+def test_aexpansion_grid_13_labels_trained_none_640x480(benchmark, trained_cases):
+    from maxflow.fastmin import aexpansion_grid
+
+    unary, _ = trained_cases[0]
+    labels = benchmark.pedantic(aexpansion_grid, args=(unary, 1.0 - np.eye(13)), kwargs={"max_cycles": 10},
+                                rounds=1, iterations=1)
+    ours = alpha_expansion(PottsEnergy.on_grid(unary, 1.0), max_cycles=10)
+    print(f"\n  same labelling as ours: {np.array_equal(labels, ours.labels)}")
 
 
 _TRAIN = textwrap.dedent('''

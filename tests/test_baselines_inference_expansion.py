@@ -162,8 +162,8 @@ def test_skipped_moves_cannot_improve():
 
 
 def test_bound_skip_is_exact():
-    # may_improve False => no expansion of alpha lowers the energy (brute force), and it does say
-    # False on such grids; skipping those moves leaves the labelling every move would give
+    # cannot_improve => no expansion of alpha lowers the energy (brute force; labels with and
+    # without alpha pixels), and it does hold on such grids
     rng = np.random.default_rng(4)
     said_no = 0
     for seed in range(40):
@@ -175,13 +175,14 @@ def test_bound_skip_is_exact():
         grid = GridExpansion(energy, connectivity)
         labels = rng.integers(0, 3, (2, 4)) if seed % 3 else np.argmin(grid.unary, axis=0)
         for alpha in range(3):
-            if not grid.may_improve(labels, alpha, grid.current(labels)):
+            if grid.cannot_improve(labels, alpha, grid.current(labels)):
                 said_no += 1
                 assert brute_force_move(energy, labels.ravel(), alpha) >= grid.energy(labels) - 1e-9
     assert said_no >= 10
 
 
 def test_bound_skip_gives_the_same_labelling(monkeypatch):
+    # skipping the moves the bound proves useless leaves the labelling every move would give
     rng = np.random.default_rng(8)
     cases = []
     for seed in range(6):

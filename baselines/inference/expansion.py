@@ -201,7 +201,17 @@ class GridExpansion:
         return bool(np.any((labels != alpha) & (self.unary[alpha] - current <= self.reach)))
 
     def may_improve(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
-        """False if no expansion of ``alpha`` can lower the energy (then the move is skipped).
+        """False if no expansion of ``alpha`` can lower the energy (then the move is skipped):
+        the reach test (:meth:`can_take`) for labels present in ``labels``, the bound of
+        :meth:`cannot_improve` for absent ones (3 ms at 640x480; next to ``alpha`` pixels its
+        credit is the whole edge weight, and on the chapter-4 energies it practically never
+        holds for present labels)."""
+        if np.any(labels == alpha):
+            return self.can_take(labels, alpha, current)
+        return not self.cannot_improve(labels, alpha, current)
+
+    def cannot_improve(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
+        """A sufficient condition for no expansion of ``alpha`` to lower the energy.
 
         Switching a set ``S`` of pixels (none labelled ``alpha``) changes the energy by
         ``sum_S d_n + sum_edges Delta_e`` with ``d_n = U[n, alpha] - U[n, y_n]``. Give each pixel
@@ -210,9 +220,9 @@ class GridExpansion:
         ``Delta_e`` plus the credits of its ends in ``S`` is never negative (both ends switch:
         ``-w [y_n != y_m]`` against ``w/2 + w/2``; one end switches next to an ``alpha`` pixel:
         ``-w`` against ``w``; next to a pixel that stays: ``w - w [y_n != y_m] >= 0``), so the
-        change is at least ``sum_S (d_n - c_n)``: if ``d_n >= c_n`` for every pixel, no move
-        lowers the energy. ``c_n`` is at most the pixel's total edge weight, so this implies the
-        reach test of :meth:`can_take`.
+        change is at least ``sum_S (d_n - c_n)``: if ``d_n >= c_n`` for every pixel not labelled
+        ``alpha`` (returns True), no move lowers the energy. ``c_n`` is at most the pixel's total
+        edge weight, so the reach test failing everywhere implies it.
         """
         is_alpha = (labels == alpha).view(np.int8)
         slack = self.unary[alpha] - current
@@ -221,7 +231,7 @@ class GridExpansion:
             # for y_n != alpha: y_m = alpha implies a cut edge, so c = w/2 ([cut] + [y_m = alpha])
             slack[a] -= hw * (cut + is_alpha[b])
             slack[b] -= hw * (cut + is_alpha[a])
-        return bool(np.any((slack < 0) & (is_alpha == 0)))
+        return not bool(np.any((slack < 0) & (is_alpha == 0)))
 
     #: above this fraction of pixels able to switch, every pixel is a node (masking costs more
     #: than the arcs it saves)
