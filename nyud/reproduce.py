@@ -93,6 +93,8 @@ class Preset:
     shapes_per_shape: int = 10
     #: ``nyud shapes-benchmark --protocol``: "full" grids, or the demo's smaller ones
     shapes_protocol: str = "full"
+    #: further split sets of the build (``nyud.splits`` specs), for a demo stage's reduced protocol
+    extra_split_sets: tuple[dict, ...] = ()
 
     @property
     def synth(self):
@@ -122,7 +124,9 @@ class Preset:
     def splits(self) -> dict:
         """The split configuration of the build (nyud.splits): scene-disjoint default, equal
         thirds (Table 5.3) and ``random_splits`` random scene-level 60/40 splits (Tables 4.1-4.3)."""
-        return protocol_split_config(self.seed, self.random_splits, default=True)
+        config = protocol_split_config(self.seed, self.random_splits, default=True)
+        config["sets"] += [dict(spec) for spec in self.extra_split_sets]
+        return config
 
     @property
     def reduced(self) -> str | None:
@@ -152,10 +156,15 @@ def protocol_split_config(seed: int = 0, random_splits: int = 10, *, default: bo
     return {"seed": seed, "sets": sets}
 
 
+#: demo stage 48's reduced protocol for chapter 8's dataset methods (a plane forest per frame
+#: costs seconds): one scene (3 frames) trains, two (4 frames) are tested, the other rooms unused
+DEMO_COMPLETION_SPLIT = {"name": "completion-demo", "kind": "scene-disjoint", "parts": ["train", "test", "unused"],
+                         "fractions": [0.09, 0.12, 0.79]}
+
 PRESETS = {
     # what `make demo` runs: nyud synth's "demo" capture (12 rooms, 3 labelled frames each); its
     # method stages run reduced protocols on it and say so
-    "demo": Preset("demo", shapes_per_shape=1, shapes_protocol="demo"),
+    "demo": Preset("demo", shapes_per_shape=1, shapes_protocol="demo", extra_split_sets=(DEMO_COMPLETION_SPLIT,)),
     # the full protocol: nyud synth's "benchmark" capture (150 rooms, ~450 labelled frames)
     "benchmark": Preset("benchmark"),
 }

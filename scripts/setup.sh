@@ -33,5 +33,7 @@ if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -m venv .venv
 fi
 echo "setup: installing nyud and its dependencies into .venv"
-.venv/bin/python -m pip install -q --upgrade pip setuptools wheel >/dev/null
-.venv/bin/python -m pip install -q -e ".[dev,cnn]"
+# no `pip install --upgrade pip setuptools wheel` first: Python 3.11's bundled pip (>= 23) builds
+# the editable install (PEP 660) in an isolated environment holding the setuptools>=77 + wheel of
+# pyproject.toml's [build-system], so upgrading the venv's own copies only costs time
+.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev,cnn]"

@@ -64,7 +64,17 @@ def test_presets_are_the_synth_presets():
     tiny = Preset("tiny", synth_preset="demo", synth_overrides=(("scenes", 3),), random_splits=2)
     assert tiny.scenes == 3 and tiny.synth_args()[-2:] == ["--scenes", "3"]
     assert "2 of the thesis's 10 random" in tiny.reduced
-    assert [s["name"] for s in PRESETS["demo"].splits["sets"]] == ["default", "thirds", "random"]
+    assert [s["name"] for s in PRESETS["benchmark"].splits["sets"]] == ["default", "thirds", "random"]
+    # the demo adds stage 48's small split set: whole scenes, a few in train and test, most unused
+    assert [s["name"] for s in PRESETS["demo"].splits["sets"]] == ["default", "thirds", "random", "completion-demo"]
+    from nyud import splits as sp
+
+    frames = [f"room_{k:02d}/f{j}" for k in range(12) for j in range(3)]
+    made = sp.make_splits(sp.parse_config(PRESETS["demo"].splits), frames, {f: f.split("/")[0] for f in frames})
+    small = made["completion-demo"]
+    scenes = {part: {f.split("/")[0] for f in ids} for part, ids in small.items()}
+    assert len(scenes["train"]) == 1 and len(scenes["test"]) == 2 and not scenes["train"] & scenes["test"]
+    assert len(small["unused"]) == 27
 
 
 def test_hash_tree_is_by_content(tmp_path):
