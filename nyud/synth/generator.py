@@ -160,7 +160,8 @@ class _Capture:
         self.q, self.c_rgb = rig.rgb_extrinsics(camera)
         self.ir_rays = _rays(camera.depth, True)
         self.rgb_rays = _rays(camera.rgb, True)
-        self.path = rig.HandheldPath.random(rng, scene.stand, scene.view_yaw, config.duration)
+        self.path = rig.HandheldPath.random(rng, scene.stand, scene.view_yaw, config.duration,
+                                               scene.subject_distance)
         self.exposure_time = float(rng.uniform(0.006, 0.016))
         self.rgb_model = RgbModel(exposure=float(rng.uniform(0.9, 1.5)))
 

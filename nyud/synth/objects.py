@@ -294,7 +294,7 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
     if name in ("magazine", "papers", "paper"):
         return box(_u(rng, 0.2, 0.3), _u(rng, 0.003, 0.012), _u(rng, 0.28, 0.32), stack=False)
     if name == "box":
-        s = _u(rng, 0.1, min(0.6, max(0.11, clearance - 0.02)))
+        s = _u(rng, 0.15, min(0.6, max(0.16, clearance - 0.02)))
         return box(s * _u(rng, 0.8, 1.4), s, s * _u(rng, 0.8, 1.3))
     if name == "tissue box":
         return box(0.24, 0.09, 0.12, stack=False)
@@ -318,23 +318,23 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
     if name == "laptop":
         return PropShape([Box((0, 0.01, 0), (0.33, 0.02, 0.23)), Box((0, 0.02 + 0.11, -0.11), (0.33, 0.22, 0.01))], 0.2)
     if name == "lamp":  # a table lamp: round base, thin stem, conical shade
-        stem_h = _u(rng, 0.2, 0.35)
-        r = _u(rng, 0.1, 0.15)
+        stem_h = _u(rng, 0.25, 0.45)
+        r = _u(rng, 0.12, 0.2)
         parts = [shapes.frustum((0, 0, 0), 0.08, 0.06, 0.03), Cylinder((0, 0.03 + stem_h / 2, 0), 0.01, stem_h),
                  shapes.frustum((0, 0.03 + stem_h - 0.04, 0), r, r * 0.6, 0.18)]
         return PropShape(parts, r + 0.01)
     if name == "plant":  # a pot with a few leaf clumps on thin stalks
-        pr = _u(rng, 0.06, 0.1)
+        pr = _u(rng, 0.07, 0.12)
         ph = pr * 1.4
         parts: list[Primitive] = [shapes.frustum((0, 0, 0), pr * 0.75, pr, ph)]
         for _ in range(int(rng.integers(2, 5))):
             a, rr = _u(rng, 0, 2 * np.pi), _u(rng, 0, pr)
-            top = ph + _u(rng, 0.08, 0.25)
+            top = ph + _u(rng, 0.1, 0.3)
             x, z = np.cos(a) * rr, np.sin(a) * rr
             parts.append(Cylinder((x * 0.5, (ph + top) / 2, z * 0.5), 0.005, top - ph))
-            s = _u(rng, 0.05, 0.09)
+            s = _u(rng, 0.07, 0.12)
             parts.append(shapes.ellipsoid((x, top, z), (s, s * 0.6, s)))
-        return PropShape(parts, pr + 0.1)
+        return PropShape(parts, pr + 0.13)
     if name == "bottle":
         h, r = _u(rng, 0.18, 0.3), _u(rng, 0.03, 0.045)
         parts = [Cylinder((0, h * 0.35, 0), r, h * 0.7), shapes.cone((0, h * 0.7, 0), r, h * 0.2),
@@ -354,7 +354,7 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
         r = _u(rng, 0.06, 0.1)
         return PropShape([Box((0, r, 0), (2 * r, 2 * r, 0.05))], r + 0.03)
     if name == "bag":  # a soft bag: a squashed ellipsoid body with a torus handle
-        w, h, d = _u(rng, 0.3, 0.5), _u(rng, 0.25, 0.4), _u(rng, 0.15, 0.25)
+        w, h, d = _u(rng, 0.35, 0.6), _u(rng, 0.3, 0.5), _u(rng, 0.18, 0.3)
         return PropShape([shapes.ellipsoid((0, h / 2, 0), (w / 2, h / 2, d / 2)),
                           shapes.torus((0, h, 0), w * 0.22, 0.012, vertical=True)], 0.5 * float(np.hypot(w, d)))
     if name == "shoe":  # a pair of shoes
@@ -365,9 +365,9 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
     if name == "clothes":  # a heap of clothes: a few flattened, overlapping ellipsoids
         parts = []
         for _ in range(int(rng.integers(2, 5))):
-            rx, rz, ry = _u(rng, 0.12, 0.32), _u(rng, 0.12, 0.32), _u(rng, 0.03, 0.08)
+            rx, rz, ry = _u(rng, 0.18, 0.38), _u(rng, 0.18, 0.38), _u(rng, 0.04, 0.1)
             parts.append(shapes.ellipsoid((_u(rng, -0.1, 0.1), ry, _u(rng, -0.1, 0.1)), (rx, ry, rz)))
-        return PropShape(parts, 0.45)
+        return PropShape(parts, 0.5)
     if name == "towel":
         return box(_u(rng, 0.25, 0.35), _u(rng, 0.05, 0.1), _u(rng, 0.2, 0.3), stack=False)
     if name == "toilet paper":
@@ -377,7 +377,7 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
     if name == "toy":
         return PropShape([shapes.sphere((0, 0.06, 0), 0.06), shapes.sphere((0, 0.15, 0), 0.04)], 0.07)
     if name == "basket":
-        r, h = _u(rng, 0.12, 0.2), _u(rng, 0.1, 0.25)
+        r, h = _u(rng, 0.15, 0.25), _u(rng, 0.15, 0.35)
         return PropShape([shapes.frustum((0, 0, 0), r * 0.8, r, h)], r)
     cylinders = {"plate": (0.1, 0.13, 0.015, 0.02), "jar": (0.04, 0.06, 0.1, 0.15), "pot": (0.09, 0.12, 0.1, 0.14),
                  "candle": (0.025, 0.035, 0.08, 0.2), "speaker": (0.05, 0.07, 0.15, 0.25)}

@@ -25,6 +25,14 @@ from nyud.camera import CameraParams, Intrinsics
 
 #: IR projector offset from the IR camera along the camera's +x axis (m)
 PROJECTOR_BASELINE = 0.075
+#: camera pitch of a hand-held view: mean and spread (rad, negative = down), see HandheldPath.random
+PITCH = (-0.145, 0.1)
+#: half the vertical field of view of the Kinect RGB camera (rad; fy = 519 px, 480 rows)
+HALF_VFOV = float(np.arctan2(240.0, 519.0))
+#: how far inside the bottom edge (rad) the operator keeps the foot of what the view is aimed at
+FRAME_MARGIN = 0.12
+#: pan rate of the hand-held sweep (rad/s)
+PAN_RATE = (0.6, 1.1)
 #: Kinect device clock (ticks per second) of the frame timestamps
 DEVICE_CLOCK_HZ = 60_000_000
 #: nominal frame period of both cameras (s)
@@ -98,19 +106,30 @@ class HandheldPath:
 
     @classmethod
     def random(cls, rng: np.random.Generator, stand: tuple[float, float], view_yaw: float,
-               duration: float) -> HandheldPath:
+               duration: float, subject_distance: float | None = None) -> HandheldPath:
+        """A random hand-held pan around ``view_yaw`` from ``stand``.
+
+        ``subject_distance`` (m, floor distance to the near edge of the piece the view is aimed
+        at): the operator tilts the rig down at least until the piece's foot is
+        ``FRAME_MARGIN`` inside the bottom of the image, ``atan(height / distance) - (half
+        vertical field of view - margin)``, as one frames what one photographs.
+        """
         # a person holding the rig: NYU V2's gravity-aligning rotations (Gupta et al., 1,449
         # frames, camera_rotations_NYU.txt) put the camera pitch at 8 deg down (median; 5-95 %:
         # 1 deg up .. 19 deg down) with under 1 deg of roll
         height = float(np.clip(rng.normal(1.38, 0.12), 1.1, 1.7))
         # a damped rig: pans of 0.6-1.1 rad/s, drifts below 0.25 m/s, millimetre hand shake at 0.5-1.5 Hz
-        sweep = rng.uniform(0.6, 1.1) * duration * (1 if rng.random() < 0.5 else -1)
+        sweep = rng.uniform(*PAN_RATE) * duration * (1 if rng.random() < 0.5 else -1)
         side = np.array([np.cos(view_yaw), 0.0, -np.sin(view_yaw)])
         drift = side * rng.uniform(-0.25, 0.25) * duration + np.array([0, rng.uniform(-0.03, 0.03) * duration, 0])
         wobble = tuple(float(v) for v in np.concatenate([rng.uniform(0.001, 0.003, 3), rng.uniform(0.5, 1.5, 3),
                                                          rng.uniform(0, 2 * np.pi, 3)]))
+        pitch = float(np.clip(rng.normal(*PITCH), -0.42, 0.1))
+        if subject_distance is not None:
+            pitch = min(pitch, -(float(np.arctan2(height, subject_distance)) - HALF_VFOV + FRAME_MARGIN))
+            pitch = max(pitch, -0.7)
         return cls(start=(stand[0], height, stand[1]), drift=tuple(float(v) for v in drift), yaw0=view_yaw - sweep / 2,
-                   yaw_sweep=float(sweep), pitch0=float(np.clip(rng.normal(-0.145, 0.1), -0.42, 0.1)),
+                   yaw_sweep=float(sweep), pitch0=pitch,
                    duration=duration, wobble=wobble, roll0=float(np.clip(rng.normal(0.0, 0.012), -0.04, 0.04)))
 
     def _state(self, t: float) -> tuple[np.ndarray, float, float, float]:

@@ -26,6 +26,14 @@ from nyud.synth.vocabulary import STRUCTURE_CLASS
 
 #: gap left between furniture backs and the wall they stand against (m)
 WALL_GAP = 0.01
+#: props on a furniture top: at least ``[0]``, plus up to one per ``[1]`` m^2 of top (at most ``[2]`` more)
+PROPS_PER_SURFACE = (3, 0.05, 12)
+#: scale of the templates' floor clutter counts
+FLOOR_CLUTTER_SCALE = 1.0
+#: scale of the templates' wall cover (experiments)
+WALL_COVER_SCALE = 1.0
+#: distance (m) from the operator to the piece the view is aimed at
+AIM_DISTANCE = (3.2, 5.0)
 
 
 @dataclass(frozen=True)
@@ -191,6 +199,9 @@ class Scene:
     light: Light
     stand: tuple[float, float]
     view_yaw: float
+    #: floor distance (m) from the stand to the near edge of the piece the view is aimed at (the
+    #: operator tilts the rig down enough to keep its foot in frame), ``None``: no aimed piece
+    subject_distance: float | None = None
 
     def object(self, object_id: int) -> SceneObject:
         return self.objects[object_id - 1]
@@ -339,8 +350,8 @@ _PROPS = {
     "cabinet": ["books", "box", "television", "box", "plant", "lamp", "vase", "books", "basket", "speaker", "bottle", "papers"],
     "counter": ["microwave", "pot", "bowl", "bottle", "jar", "plate", "cup", "box", "basket", "bottle of soap",
                 "bottle", "jar", "bowl"],
-    "bookshelf": ["books", "books", "books", "books", "box", "vase", "plant", "book", "clock"],
-    "shelves": ["books", "books", "vase", "candle", "box", "plant", "basket", "bottle", "toy", "box"],
+    "bookshelf": ["books", "books", "books", "box", "box", "basket", "vase", "plant", "book", "clock", "toy", "box", "bag"],
+    "shelves": ["books", "vase", "candle", "box", "plant", "basket", "bottle", "toy", "box", "box", "basket"],
     "refridgerator": ["box", "basket", "bottle"],
     "toilet": ["toilet paper", "bottle of soap", "tissue box", "towel"],
     "bathtub": ["bottle of soap", "bottle"],
@@ -371,6 +382,7 @@ class _Builder:
     wall_ids: list[int] = field(default_factory=list)
     behind: int | None = None  # the wall behind the operator
     windowed: set[int] = field(default_factory=set)  # walls with a window
+    facing: int | None = None  # the wall the operator's view direction meets
 
     def add(self, name: str, parts: list[Primitive], yaw: float, supporter: int | None,
             support_type: int | None) -> SceneObject:
@@ -431,15 +443,17 @@ def build_scene(scene_id: str, scene_type: str, seed: int) -> Scene:
     wall_items = [name for name, p in plan.wall if rng.random() < p]
     _hang_wall_items(b, [n for n in wall_items if n in ("door", "window")], walls)
     _furnish(b, plan, floor.object_id, walls)
-    stand, view_yaw = _aim_view(b, stand, view_yaw, plan)
+    stand, view_yaw, subject = _aim_view(b, stand, view_yaw, plan)
     b.keep_free.append((stand[0] - 0.45, stand[1] - 0.45, stand[0] + 0.45, stand[1] + 0.45))
+    b.facing = _facing_wall(walls, stand, view_yaw)
     _hang_wall_items(b, [n for n in wall_items if n not in ("door", "window")], walls)
     _put_props(b)
     _floor_clutter(b, plan, floor.object_id, walls)
     light = Light(position=(float(np.mean([p[0] for p in room.outline])), h - 0.05,
                             float(np.mean([p[1] for p in room.outline]))),
                   colour=_colour(rng, (1.0, 0.93, 0.82), 0.04), intensity=_u(rng, 0.5, 1.1), ambient=_u(rng, 0.06, 0.14))
-    return Scene(scene_id, scene_type, seed, room, b.objects, light, (float(stand[0]), float(stand[1])), view_yaw)
+    return Scene(scene_id, scene_type, seed, room, b.objects, light, (float(stand[0]), float(stand[1])), view_yaw,
+                 subject)
 
 
 def _operator_stand(b: _Builder, walls) -> tuple[np.ndarray, float]:
@@ -518,7 +532,7 @@ def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
         if wi == b.behind:
             continue
         length = float(np.linalg.norm(e - a))
-        target = _u(rng, *plan.wall_cover) * length
+        target = min(1.0, _u(rng, *plan.wall_cover) * WALL_COVER_SCALE) * length
         # most walls in view get a tall piece (wardrobes, bookshelves: what covers real rooms' walls)
         for _piece in range(int(length // 2.5) + 1 if plan.tall and rng.random() < 0.9 else 0):
             for _attempt in range(8):
@@ -571,7 +585,7 @@ _MAIN_PIECE = {"bed": 3.0, "sofa": 3.0, "table": 2.0, "desk": 2.0, "counter": 2.
                "toilet": 2.0, "bathtub": 1.5}
 
 
-def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float, plan=None) -> tuple[np.ndarray, float]:
+def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float, plan=None) -> tuple[np.ndarray, float, float | None]:
     """Turn the operator towards the furniture and step up to it.
 
     The target is a piece ahead (within 75 degrees of the first view direction) chosen with
@@ -582,7 +596,7 @@ def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float, plan=None) -> tup
     """
     rng = b.rng
     forward = np.array([np.sin(view_yaw), np.cos(view_yaw)])
-    cands, weights = [], []
+    cands, weights, radii = [], [], []
     for obj in b.objects:
         if obj.structure_class not in (2, 3) or obj.name in ("wall", "ceiling") or obj.support_type != 1:
             continue
@@ -593,15 +607,17 @@ def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float, plan=None) -> tup
         if dist < 0.8 or d @ forward < np.cos(np.radians(75)) * dist:
             continue
         cands.append(centre)
+        radii.append(0.5 * min(x1 - x0, z1 - z0))
         weights.append((x1 - x0) * (z1 - z0) * _MAIN_PIECE.get(obj.name, 1.0))
     if not cands:
-        return stand, view_yaw
-    target = cands[int(rng.choice(len(cands), p=np.asarray(weights) / np.sum(weights)))]
+        return stand, view_yaw, None
+    pick = int(rng.choice(len(cands), p=np.asarray(weights) / np.sum(weights)))
+    target, reach = cands[pick], radii[pick]
     d = target - stand
     unit = d / np.linalg.norm(d)
     # stand where the target is 3.2-5.0 m away along the line through it and the first stand (back
     # towards the wall behind, or forwards), keeping 0.4 m clear around the operator
-    want = _u(rng, 3.2, 5.0)
+    want = _u(rng, *AIM_DISTANCE)
     best, best_gap = stand, abs(float(np.linalg.norm(d)) - want)
     for dist in np.linspace(1.6, 6.0, 23):
         p = target - unit * dist
@@ -611,7 +627,8 @@ def _aim_view(b: _Builder, stand: np.ndarray, view_yaw: float, plan=None) -> tup
             best, best_gap = p, abs(dist - want)
     stand = best
     d = target - stand
-    return stand, float(np.arctan2(d[0], d[1])) + _u(rng, -0.15, 0.15)
+    near = max(0.3, float(np.linalg.norm(d)) - reach)
+    return stand, float(np.arctan2(d[0], d[1])) + _u(rng, -0.15, 0.15), near
 
 
 def _add_surfaces(b: _Builder, obj: SceneObject, piece: Piece, origin: np.ndarray, yaw: float) -> None:
@@ -808,8 +825,11 @@ def _hang_wall_items(b: _Builder, items: list[str], walls) -> None:
             yc = ht / 2
         yc = min(yc, h - ht / 2 - 0.05)
         for _attempt in range(25):
-            # mostly on the walls in view (the wall behind the operator gets a seventh of the chances)
+            # mostly on the walls in view (the wall behind the operator gets a seventh of the chances);
+            # a television mostly on the wall the operator faces (it faces the sofa or bed one looks from)
             wi = int(rng.choice(len(walls), p=visible))
+            if name == "television" and b.facing is not None and _attempt < 12 and rng.random() < 0.7:
+                wi = b.facing
             a, e, n = walls[wi]
             length = float(np.linalg.norm(e - a))
             margin = 0.35 if name == "window" else 0.15
@@ -841,6 +861,22 @@ def _hang_wall_items(b: _Builder, items: list[str], walls) -> None:
                 b.windowed.add(wi)
                 _dress_window(b, wi, centre, yaw, w, ht, depth)
             break
+
+
+def _facing_wall(walls, stand, view_yaw: float) -> int | None:
+    """Index of the wall the ray from ``stand`` along ``view_yaw`` meets first (``None``: none)."""
+    o = np.asarray(stand, dtype=np.float64)
+    f = np.array([np.sin(view_yaw), np.cos(view_yaw)])
+    best, best_t = None, np.inf
+    for wi, (a, e, _n) in enumerate(walls):
+        d = e - a
+        m = np.array([[f[0], -d[0]], [f[1], -d[1]]])
+        if abs(np.linalg.det(m)) < 1e-9:
+            continue
+        t, u = np.linalg.solve(m, a - o)
+        if t > 0 and 0 <= u <= 1 and t < best_t:
+            best, best_t = wi, t
+    return best
 
 
 def _door_clear(b: _Builder, wall, s: float, w: float) -> bool:
@@ -896,7 +932,8 @@ def _put_props(b: _Builder) -> None:
         elif owner.name in ("bed", "sofa"):
             count = int(rng.integers(1, 4))
         else:
-            count = int(rng.integers(2, 4 + min(9, int(area / 0.08))))
+            count = int(rng.integers(PROPS_PER_SURFACE[0], PROPS_PER_SURFACE[0] + 2 + min(PROPS_PER_SURFACE[2],
+                                                                                         int(area / PROPS_PER_SURFACE[1]))))
         for _ in range(count):
             name = _pick(rng, options)
             if owner.name in ("bookshelf", "shelves") and name == "books":
@@ -972,7 +1009,7 @@ def _pillows(b: _Builder, surf: Surface, owner: SceneObject) -> None:
     count = int(rng.integers(1, 4)) if owner.name == "bed" else int(rng.integers(1, 5))
     width = surf.size[0]
     for k in range(count):
-        pw, ph, pd = min(_u(rng, 0.4, 0.6), width / count - 0.02), _u(rng, 0.12, 0.2), _u(rng, 0.25, 0.4)
+        pw, ph, pd = min(_u(rng, 0.5, 0.72), width / count - 0.02), _u(rng, 0.15, 0.24), _u(rng, 0.3, 0.45)
         lx = -width / 2 + (k + 0.5) * width / count
         lz = -surf.size[1] / 2 + pd / 2 + 0.02  # against the headboard / backrest
         origin = _local_to_world(surf, np.array([lx, lz]), float(surf.center[1]))
@@ -991,7 +1028,7 @@ def _pillows(b: _Builder, surf: Surface, owner: SceneObject) -> None:
 def _floor_clutter(b: _Builder, plan, floor_id: int, walls) -> None:
     """Bags, boxes (some stacked), baskets, shoes, bins and toys on the floor, by walls and furniture."""
     rng = b.rng
-    lo, hi = plan.floor_props
+    lo, hi = (int(round(v * FLOOR_CLUTTER_SCALE)) for v in plan.floor_props)
     for _ in range(int(rng.integers(lo, hi + 1))):
         name = _pick(rng, list(plan.floor_kinds))
         if name == "garbage bin":

@@ -57,7 +57,7 @@ TEMPLATES: dict[str, Template] = {
     "bedroom": Template(
         (("bed", 1, 1), ("night stand", 1, 2), ("dresser", 0, 1), ("cabinet", 0, 1), ("desk", 0, 1),
          ("bookshelf", 0, 1), ("chair", 0, 2), ("sofa", 0, 1), ("lamp", 0, 1), ("plant", 0, 1)),
-        _COMMON_WALL + (("picture", 0.4), ("mirror", 0.3), ("shelves", 0.35), ("television", 0.35), ("window", 0.3)),
+        _COMMON_WALL + (("picture", 0.4), ("mirror", 0.3), ("shelves", 0.35), ("television", 0.6), ("window", 0.3)),
         (6, 14), ("box", "bag", "shoe", "basket", "garbage bin", "toy", "clothes"), (3.0, 5.0),
         ("dresser", "cabinet", "bookshelf", "wardrobe", "desk", "shelves", "wardrobe")),
     "kitchen": Template(
@@ -70,7 +70,7 @@ TEMPLATES: dict[str, Template] = {
     "living_room": Template(
         (("sofa", 1, 2), ("coffee table", 1, 1), ("cabinet", 1, 2), ("bookshelf", 0, 2), ("table", 0, 1),
          ("chair", 1, 3), ("lamp", 0, 1), ("plant", 0, 2)),
-        _COMMON_WALL + (("picture", 0.5), ("television", 0.7), ("shelves", 0.3), ("mirror", 0.2), ("window", 0.4)),
+        _COMMON_WALL + (("picture", 0.5), ("television", 0.95), ("shelves", 0.3), ("mirror", 0.2), ("window", 0.4)),
         (5, 12), ("box", "bag", "basket", "toy", "shoe"), (3.5, 6.0),
         ("cabinet", "bookshelf", "sofa", "shelves", "dresser", "cabinet", "wardrobe")),
     "bathroom": Template(
@@ -112,7 +112,7 @@ TEMPLATES: dict[str, Template] = {
         (8, 16), ("box", "bag", "basket", "garbage bin"), (2.6, 4.5), ("shelves", "wardrobe", "cabinet"), (0.6, 0.9)),
     "playroom": Template(
         (("table", 1, 1), ("chair", 1, 3), ("bookshelf", 0, 1), ("cabinet", 0, 2), ("sofa", 0, 1)),
-        _COMMON_WALL + (("picture", 0.6),),
+        _COMMON_WALL + (("picture", 0.6), ("television", 0.4)),
         (7, 16), ("toy", "box", "basket", "bag"), (3.0, 5.5)),
 }
 
