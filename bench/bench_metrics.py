@@ -251,8 +251,11 @@ def test_scoring_path_with_a_declared_class_set_speed(benchmark, frames):
       predicted set (there was no class-set mapping; 372 Mpixel/s on an idle core);
     - ``obvious``: map every pixel ``lut[labels]``, then ``np.bincount`` of the pair codes for
       the confusion matrix and for the region overlaps (timed on 60 frames, scaled);
-    - ``after``: what the scorer runs (``ClassSet.confusion``: one 16-bit pass, the 895 x 41
-      histogram's rows summed per class; ``joint_histogram`` + ``coverage_from_histogram``).
+    - ``after``: what the scorer runs (``ClassSet.confusion`` and ``joint_histogram``: one
+      run-length pass each, :mod:`nyud.metrics.runs`, numba kernels that add a run's length to
+      its bin once per run of equal pairs; + ``coverage_from_histogram``). A process counts
+      per pixel for its first 50 Mpixel before it loads numba (~1 CPU s): the first ``after``
+      pass includes that load, the least of three does not.
 
     A loaded machine inflates CPU time too, so before and after run alternately three times
     (least CPU time of each) and the target is read from the same-run ratio after/before

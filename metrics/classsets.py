@@ -58,13 +58,16 @@ class ClassSet:
         """The ``(K + 1, K + 1)`` confusion matrix of ``prediction`` (classes of this set) against
         dataset ``labels``, equal to ``confusion_matrix(prediction, self.map(labels), K)``.
 
-        The lookup table is applied before the joint histogram, fused with the pair code: one
+        Piecewise-constant 8/16-bit images are counted by runs of equal (label, prediction)
+        pairs in one pass (:mod:`nyud.metrics.runs`: the lookup and the range checks once per
+        run). Otherwise the lookup table is applied before the joint histogram, fused with the pair code: one
         16-bit table lookup per pixel gives ``class(label) * (K + 1)`` (OpenCV's ``LUT``, which
         takes 16-bit images since OpenCV 5; ``numpy.take`` otherwise), the prediction is added in
         place and the ``(K + 1)^2`` histogram is counted (:func:`nyud.metrics.overlap.count_codes`).
         So the histogram stays small (41 x 41 for ``nyu40``, not 895 x 41 rows of NYU V2 names).
         """
         from nyud.errors import ValidationError
+        from nyud.metrics import runs
         from nyud.metrics.overlap import count_codes, lookup_uint16
         from nyud.metrics.semantic import confusion_matrix
 
@@ -75,6 +78,16 @@ class ClassSet:
             raise ValidationError("prediction and ground truth differ in size", field="prediction",
                                   expected=labels.shape, got=prediction.shape)
         k1 = k + 1
+        if runs.applies(labels, prediction):
+            # runs of equal (label, prediction) pairs, one pass: the class lookup and the range
+            # checks happen once per run
+            status, conf = runs.class_confusion(labels, prediction, self._lut_intp, k)
+            if status == runs.OK:
+                conf[0, :] = 0
+                return conf
+            if status == runs.OUT_OF_RANGE:
+                _checked(prediction, "prediction", k)
+                _checked(labels, "labels", self.lut.size - 1)
         if k1 * (k1 + 1) > 65536:  # pragma: no cover - no declared set has more than 254 classes
             return confusion_matrix(prediction, self.map(_checked(labels, "labels", self.lut.size - 1)), k)
         _checked(prediction, "prediction", k)
@@ -89,6 +102,10 @@ class ClassSet:
         conf = conf[:k1]
         conf[0, :] = 0  # unlabelled, or no class in this set: not evaluated
         return conf
+
+    @cached_property
+    def _lut_intp(self) -> np.ndarray:
+        return np.ascontiguousarray(self.lut, dtype=np.intp)
 
     @cached_property
     def _code_table(self) -> np.ndarray:

@@ -137,15 +137,27 @@ def _num(value: float) -> float | None:
     return None if math.isnan(value) else float(value)
 
 
+def _without(ids: np.ndarray, void: int | None) -> slice | np.ndarray | None:
+    """Index keeping every id but ``void`` (a slice when, as usual, the void id sorts first)."""
+    if void is None or ids.size == 0:
+        return None
+    if ids[0] == void:
+        return slice(1, None)
+    k = int(np.searchsorted(ids, void))
+    if k < ids.size and ids[k] == void:
+        return np.delete(np.arange(ids.size), k)
+    return None
+
+
 def _drop(hist: JointHistogram, target_void: int | None, prediction_void: int | None):
     counts, a_ids, b_ids = hist.counts, hist.a_ids, hist.b_ids
     a_sizes = counts.sum(axis=1)  # ground-truth sizes incl. pixels predicted "no region"
     b_sizes = counts.sum(axis=0)  # predicted sizes incl. pixels over unlabelled ground truth
-    if target_void is not None:
-        keep = a_ids != target_void
+    keep = _without(a_ids, target_void)
+    if keep is not None:
         counts, a_ids, a_sizes = counts[keep], a_ids[keep], a_sizes[keep]
-    if prediction_void is not None:
-        keep = b_ids != prediction_void
+    keep = _without(b_ids, prediction_void)
+    if keep is not None:
         counts, b_ids, b_sizes = counts[:, keep], b_ids[keep], b_sizes[keep]
     return counts, a_ids, a_sizes, b_ids, b_sizes
 
@@ -160,10 +172,12 @@ def coverage_from_histogram(hist: JointHistogram, settings: CoverageSettings = C
         return CoverageResult(float("nan"), float("nan"), gt_ids, gt_sizes, z,
                               np.zeros(0, dtype=np.int64), 0.0, 0)
     if pred_ids.size:
-        union = gt_sizes[:, None] + pred_sizes[None, :] - counts
-        iou = counts / np.maximum(union, 1)
+        union = np.add.outer(gt_sizes, pred_sizes)
+        union -= counts
+        np.maximum(union, 1, out=union)  # every row holds pixels, so only an empty pair is 0
+        iou = np.divide(counts, union)
         arg = iou.argmax(axis=1)
-        best = iou[np.arange(gt_ids.size), arg]
+        best = iou.max(axis=1)
         match = np.where(best > 0, pred_ids[arg], NO_MATCH)
     else:
         best = np.zeros(gt_ids.size)

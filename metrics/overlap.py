@@ -22,10 +22,14 @@ from functools import lru_cache
 
 import numpy as np
 
+from nyud.metrics import runs
+
 # a direct 2-D table of (range_a x range_b) cells is used while it stays this small
 _DIRECT_CELLS = 1 << 22
 # an offset lookup table per image is used while the id range is at most this many times N
 _LOOKUP_FACTOR = 4
+# the run-length table (int64, zeroed per image) is used while it stays this small
+_RUN_TABLE_CELLS = 1 << 17
 # calcHist counts in float32: exact below 2^24 per bin
 _CALCHIST_MAX_PIXELS = 1 << 24
 
@@ -259,11 +263,20 @@ def joint_histogram(a: np.ndarray, b: np.ndarray) -> JointHistogram:
                                 as_float=True)
             return JointHistogram(table.astype(np.int64), ids_a, ids_b)
     if span_a * span_b <= max(_DIRECT_CELLS, 2 * fa.size):
-        # fast path: one table indexed by the shifted ids, empty rows/columns dropped after
-        table = pair_counts(fa, fb, span_a, span_b, lo_a, lo_b, as_float=True)
+        # fast path: one table indexed by the shifted ids, empty rows/columns dropped after;
+        # counted by runs of equal pairs (one pass) when the images are piecewise constant
+        table = None
+        if span_a * span_b <= _RUN_TABLE_CELLS and runs.applies(fa, fb):
+            table = runs.pair_table(fa, fb, lo_a, lo_b, span_a, span_b)
+        if table is None:
+            table = pair_counts(fa, fb, span_a, span_b, lo_a, lo_b, as_float=True)
         rows = np.flatnonzero(table.any(axis=1))
         cols = np.flatnonzero(table.any(axis=0))
-        counts = table[np.ix_(rows, cols)] if (rows.size < span_a or cols.size < span_b) else table
+        counts = table
+        if rows.size < span_a:
+            counts = counts.take(rows, axis=0)
+        if cols.size < span_b:
+            counts = counts.take(cols, axis=1)
         return JointHistogram(counts.astype(np.int64, copy=False),
                               rows.astype(np.int64) + lo_a, cols.astype(np.int64) + lo_b)
     ia, a_ids = _compact(fa.ravel())

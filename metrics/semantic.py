@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nyud.errors import ValidationError
+from nyud.metrics import runs
 from nyud.metrics.overlap import pair_counts
 
 UNPREDICTED_MODES = ("error", "drop")
@@ -67,6 +68,12 @@ def confusion_matrix(prediction: np.ndarray, target: np.ndarray, num_classes: in
         raise ValidationError("prediction and ground truth differ in size", field="prediction",
                               expected=target.shape, got=prediction.shape)
     k1 = int(num_classes) + 1
+    if runs.applies(target, prediction):
+        # runs of equal (target, prediction) pairs, one pass, values checked once per run
+        status, conf = runs.class_confusion(target, prediction, np.arange(k1), k1 - 1)
+        if status == runs.OK:
+            conf[0, :] = 0  # unlabelled ground truth is ignored
+            return conf
     for name, array in (("prediction", prediction), ("target", target)):
         if array.dtype.kind not in "iub":
             raise ValidationError("labels must be integers", field=name, expected="integer dtype",
