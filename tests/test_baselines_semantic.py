@@ -204,6 +204,25 @@ def test_dictionary_cache_serves_the_same_atoms(tmp_path):
     assert np.array_equal(second.codebook_.atoms, plain.codebook_.atoms)
 
 
+def test_s_rgbd_is_computed_only_when_used():
+    # RGB-SIFT on S_RGB without superpixel edges never reads S_RGBD; the sp variants and S_RGBD
+    # pooling do
+    from nyud.baselines.semantic.model import FrameInputs, ModelConfig, frame_parts
+
+    rng = np.random.default_rng(0)
+    x = FrameInputs(rgb=rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), depth=rng.uniform(1, 3, (48, 64)),
+                    points3d=np.zeros((48, 64, 3)), normals=np.zeros((48, 64, 3)), alignment=np.eye(3))
+    for config, wanted in ((ModelConfig(descriptor="rgb-sift", superpixels="rgb"), ["rgb"]),
+                           (ModelConfig(descriptor="rgb-sift", superpixels="rgb", transitions="sp-rgb"), ["rgbd", "rgb"]),
+                           (ModelConfig(descriptor="rgb-sift", superpixels="rgb", inference="unary", transitions="sp"),
+                            ["rgb"]),
+                           (ModelConfig(descriptor="rgb-sift"), ["rgbd"])):
+        asked = []
+        parts = frame_parts(x, config, superpixel_source=lambda which, compute: asked.append(which) or compute())
+        assert asked == wanted
+        assert (parts.edge_superpixels is None) == ("rgbd" not in wanted)
+
+
 def test_appearance_cache_shares_one_network_across_priors_and_inference(tmp_path):
     # Tables 4.1-4.3: models differing only in prior / inference / transitions train one network;
     # the cached network is the one a fresh fit of the other config trains

@@ -105,7 +105,8 @@ class FrameParts:
     grid: np.ndarray
     descriptors: np.ndarray
     superpixels: np.ndarray
-    edge_superpixels: np.ndarray
+    #: S_RGBD for the superpixel-edge variants (None when the model uses neither them nor S_RGBD)
+    edge_superpixels: np.ndarray | None
     prior_bins: np.ndarray | None
 
 
@@ -121,7 +122,11 @@ def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superp
     parts = {name: part_source(name, lambda name=name: part_descriptors(
         name, rgb=x.rgb, depth=x.depth, points3d=x.points3d, normals=x.normals, grid=grid,
         config=config.descriptors)) for name in KINDS[config.descriptor]}
-    rgbd = superpixel_source("rgbd", lambda: superpixels_rgbd(x.rgb, x.depth, config.segmentation))
+    # S_RGBD: the descriptors' pooling regions, or the boundary mask of the superpixel-edge
+    # variants; neither for RGB-SIFT on S_RGB without them (not computed: 0.5 s per frame)
+    needs_rgbd = config.superpixels == "rgbd" or (config.inference == "crf" and config.transitions.startswith("sp"))
+    rgbd = superpixel_source("rgbd", lambda: superpixels_rgbd(x.rgb, x.depth, config.segmentation)) \
+        if needs_rgbd else None
     sp = rgbd if config.superpixels == "rgbd" else superpixel_source(
         "rgb", lambda: superpixels_rgb(x.rgb, config.segmentation))
     bins = None
