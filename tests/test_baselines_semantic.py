@@ -218,7 +218,7 @@ def test_s_rgbd_is_computed_only_when_used():
                             ["rgb"]),
                            (ModelConfig(descriptor="rgb-sift"), ["rgbd"])):
         asked = []
-        parts = frame_parts(x, config, superpixel_source=lambda which, compute: asked.append(which) or compute())
+        parts = frame_parts(x, config, superpixel_source=lambda which, compute, asked=asked: asked.append(which) or compute())
         assert asked == wanted
         assert (parts.edge_superpixels is None) == ("rgbd" not in wanted)
 
