@@ -105,7 +105,8 @@ class FrameParts:
     grid: np.ndarray
     descriptors: np.ndarray
     superpixels: np.ndarray
-    edge_superpixels: np.ndarray
+    #: S_RGBD for the superpixel-edge variants (None when the model uses neither them nor S_RGBD)
+    edge_superpixels: np.ndarray | None
     prior_bins: np.ndarray | None
 
 
@@ -121,7 +122,11 @@ def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superp
     parts = {name: part_source(name, lambda name=name: part_descriptors(
         name, rgb=x.rgb, depth=x.depth, points3d=x.points3d, normals=x.normals, grid=grid,
         config=config.descriptors)) for name in KINDS[config.descriptor]}
-    rgbd = superpixel_source("rgbd", lambda: superpixels_rgbd(x.rgb, x.depth, config.segmentation))
+    # S_RGBD: the descriptors' pooling regions, or the boundary mask of the superpixel-edge
+    # variants; neither for RGB-SIFT on S_RGB without them (not computed: 0.5 s per frame)
+    needs_rgbd = config.superpixels == "rgbd" or (config.inference == "crf" and config.transitions.startswith("sp"))
+    rgbd = superpixel_source("rgbd", lambda: superpixels_rgbd(x.rgb, x.depth, config.segmentation)) \
+        if needs_rgbd else None
     sp = rgbd if config.superpixels == "rgbd" else superpixel_source(
         "rgb", lambda: superpixels_rgb(x.rgb, config.segmentation))
     bins = None
@@ -148,7 +153,8 @@ class SemanticModel:
         self.config = config
 
     def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]], *, n_frames: int | None = None,
-            codebook_source: Callable[[np.ndarray, Callable[[], np.ndarray]], np.ndarray] | None = None
+            codebook_source: Callable[[np.ndarray, Callable[[], np.ndarray]], np.ndarray] | None = None,
+            appearance_source: Callable[[np.ndarray, np.ndarray, Callable[[], dict]], dict] | None = None
             ) -> SemanticModel:
         """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled).
 
@@ -157,7 +163,10 @@ class SemanticModel:
         memory needed is the descriptor sample plus one ``(superpixels, atoms)`` float32 row block
         per frame, not the frames' features. ``codebook_source(sample, compute)`` may serve the
         dictionary atoms learned from the descriptor sample ``sample`` from a cache (the models
-        of one descriptor kind and split share it); default: compute. ``n_frames``: the number
+        of one descriptor kind and split share it); default: compute. ``appearance_source(x, y,
+        compute)`` likewise may serve the appearance network's state (:meth:`AppearanceMLP.state`)
+        trained on the exact superpixel features ``x`` and targets ``y`` (the models that differ
+        only in prior, inference or transitions train the same network). ``n_frames``: the number
         of frames ``frames()`` yields, if known (else one more pass counts them).
         """
         cfg = self.config
@@ -189,7 +198,12 @@ class SemanticModel:
         del xs
         if len(y) == 0:
             raise ValueError("no labelled superpixels in the training frames")
-        self.appearance_ = AppearanceMLP(cfg.n_classes, cfg.mlp).fit(x, y)
+
+        def train() -> dict:
+            return AppearanceMLP(cfg.n_classes, cfg.mlp).fit(x, y).state()
+
+        state = train() if appearance_source is None else appearance_source(x, y, train)
+        self.appearance_ = AppearanceMLP.from_state(state, cfg.n_classes, cfg.mlp)
         self.prior_ = self._fit_prior(frames)
         return self
 
