@@ -7,6 +7,10 @@ from dataclasses import dataclass
 from nyud.errors import UserError
 from nyud.metrics.extent import DEFAULT_WIDTHS
 
+# ECCV'12 Consts.m: "If a region has fewer than this number of pixels, just drop it" (used by
+# run_extract_regions_from_labels.m for the ground-truth regions)
+NYU_MIN_PIXELS_PER_REGION = 10
+
 
 @dataclass(frozen=True)
 class ScoreOptions:
@@ -25,14 +29,18 @@ class ScoreOptions:
     widths
         Boundary-band widths for the extent task.
     min_region_pixels
-        Region-size threshold of the ground-truth region numbering (0 = every region; 10 =
-        ECCV'12's ``MIN_PIXELS_PER_REGION``).
+        Region-size threshold of the ground-truth region numbering: regions with fewer pixels
+        are dropped and the rest renumbered. ``None`` (default): 0 (every region), or, with
+        ``nyu_compat``, 10, ECCV'12's ``consts.MIN_PIXELS_PER_REGION`` (``Consts.m``), which
+        ``run_extract_regions_from_labels.m`` applies to build the ground-truth regions the
+        support labels refer to. An explicit value overrides both (``region_min_pixels`` is
+        the one in force, and the one a result records).
     structure_mapping
         ``name -> structure class`` overriding :func:`nyud.annotations.vocab.structure_class`.
     nyu_compat
         Reproduce the ECCV'12 evaluation code exactly: semantic ``eval_seg.m`` +
         ``normalize_conf_mat.m`` (only ``gt > 0 and pred > 0`` pixels; class mean over all K,
-        absent classes 0), support ``evaluate_support_predictions.m`` (duplicate rows counted,
+        absent classes 0), ground-truth regions of at least 10 pixels, support ``evaluate_support_predictions.m`` (duplicate rows counted,
         Σcorrect / Σpredicted) and ``get_ground_truth_support_relns.m`` (row order and repeats).
         Conflicts with an explicit ``unpredicted="error"`` or ``support_missing="error"``.
     cub_complete
@@ -52,7 +60,7 @@ class ScoreOptions:
     coverage_convention: str = "nyu"
     support_missing: str | None = None
     widths: tuple[int, ...] = DEFAULT_WIDTHS
-    min_region_pixels: int = 0
+    min_region_pixels: int | None = None
     structure_mapping: dict[str, int] | None = None
     nyu_compat: bool = False
     cub_complete: bool = True
@@ -70,6 +78,9 @@ class ScoreOptions:
                 raise UserError("--nyu-compat drops unpredicted pixels and missing support "
                                 "predictions, as the ECCV'12 code does", field=key,
                                 expected="drop (or leave it unset)", got=value)
+        if self.min_region_pixels is not None and self.min_region_pixels < 0:
+            raise UserError("a region-size threshold is at least 0", field="min_region_pixels",
+                            expected=">= 0", got=self.min_region_pixels)
         if self.coverage_convention not in ("nyu", "bsds"):
             raise UserError("unknown coverage convention", field="coverage_convention",
                             expected="nyu | bsds", got=self.coverage_convention)
@@ -78,6 +89,13 @@ class ScoreOptions:
                             expected="0..1", got=self.completion_fpr)
 
     # the effective conventions ---------------------------------------------------------
+    @property
+    def region_min_pixels(self) -> int:
+        """The ground-truth region-size threshold in force (see ``min_region_pixels``)."""
+        if self.min_region_pixels is not None:
+            return self.min_region_pixels
+        return NYU_MIN_PIXELS_PER_REGION if self.nyu_compat else 0
+
     @property
     def unpredicted_mode(self) -> str:
         return self.unpredicted or ("drop" if self.nyu_compat else "error")
@@ -135,7 +153,7 @@ class ScoreOptions:
                 "support_missing": self.support_missing_mode,
                 "support_duplicates": self.support_duplicates,
                 "support_transfer": self.transfer_order, "widths": list(self.widths),
-                "min_region_pixels": self.min_region_pixels,
+                "min_region_pixels": self.region_min_pixels,
                 "structure_mapping": "custom" if self.structure_mapping else "nyud.annotations.vocab",
                 "cub_complete": self.cub_complete, "cub_time_limit": self.cub_time_limit,
                 "completion_fpr": self.completion_fpr}

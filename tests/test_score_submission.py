@@ -450,3 +450,28 @@ def test_per_image_structure_mean_class_accuracy_is_over_the_classes_present(tmp
 
     nyu = score_submission(tmp_path / "sub", truth, options=ScoreOptions(nyu_compat=True))
     assert nyu["metrics"]["structure_mean_class_accuracy"] == pytest.approx(2 / 4)
+
+
+def test_nyu_compat_drops_ground_truth_regions_below_ten_pixels(tmp_path):
+    """ECCV'12 ground-truth regions (Consts.m MIN_PIXELS_PER_REGION = 10): under --nyu-compat a
+    3-pixel region is dropped (unlabelled), unless --min-region-pixels says otherwise."""
+    from nyud.metrics.options import ScoreOptions
+
+    labels = np.ones(SHAPE, np.uint16)
+    labels[0, :3] = 2  # a 3-pixel floor region
+    fid = "room_0001/d-0.5-0"
+    truth = MemoryGroundTruth(annotations={fid: Annotation(labels, np.ones(SHAPE, np.uint16), NAMES,
+                                                           frame_id=fid)},
+                              splits={"default": {"test": [fid]}})
+    n = SHAPE[0] * SHAPE[1]
+    sub = make_submission(tmp_path, truth, "instance", lambda a: np.ones(SHAPE, np.uint16))
+    every = score_submission(sub, truth)
+    # wall: IoU (n - 3) / n over n - 3 px; floor: IoU 3 / n over 3 px
+    assert every["metrics"]["weighted_coverage"] == pytest.approx(((n - 3) ** 2 + 9) / n / n)
+    assert every["options"]["min_region_pixels"] == 0
+    nyu = score_submission(sub, truth, options=ScoreOptions(nyu_compat=True))
+    assert nyu["metrics"]["weighted_coverage"] == pytest.approx((n - 3) / n)  # the wall only
+    assert nyu["options"]["min_region_pixels"] == 10
+    explicit = score_submission(sub, truth, options=ScoreOptions(nyu_compat=True, min_region_pixels=0))
+    assert explicit["metrics"]["weighted_coverage"] == every["metrics"]["weighted_coverage"]
+    assert ScoreOptions.from_dict(nyu["options"]).region_min_pixels == 10

@@ -45,7 +45,7 @@ def frame_regions(ctx: RegionsContext, options, frame):
         segments = frame.label_png("png")
         return segments, present_ids(segments)
     ann = frame.annotation
-    regions, _ = region_map(ann.labels, ann.instances, options.min_region_pixels)
+    regions, _ = region_map(ann.labels, ann.instances, options.region_min_pixels)
     return regions, range(1, int(regions.max()) + 1 if regions.size else 1)
 
 

@@ -111,10 +111,10 @@ class InstanceTask(Task):
             classes = region_class_map(entry, f"{CLASSES_JSON}: frame {frame.frame_id}",
                                        present_ids(prediction), ctx.class_set.num_classes,
                                        f"class ({ctx.class_set.name})")
-        if options.min_region_pixels:
+        if options.region_min_pixels:
             from nyud.regions import region_map
 
-            target, _ = region_map(ann.labels, ann.instances, options.min_region_pixels)
+            target, _ = region_map(ann.labels, ann.instances, options.region_min_pixels)
         else:
             target = gt_region_ids(ann.labels, ann.instances)
         hist = joint_histogram(target, prediction)

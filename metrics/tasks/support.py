@@ -52,7 +52,7 @@ class SupportTask(RegionTask):
         ann = frame.annotation
         is_floor = floor_test(options)
         gt_rows, gt_regions = relations_from_annotation(ann, is_floor=is_floor,
-                                                        min_pixels=options.min_region_pixels)
+                                                        min_pixels=options.region_min_pixels)
         if ctx.segmented:  # transfer the ground truth onto the segments (section 7.3.1)
             floor_labels = [k for k, name in enumerate(ann.names, start=1) if is_floor(name)]
             gt_rows = transfer_support(gt_rows, gt_regions, regions, ann.labels,

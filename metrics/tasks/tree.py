@@ -309,10 +309,10 @@ class TreeTask(Task):
         parent, stage = read_tree_file(frame.read(name), name)
         submitted = validate_tree(png, parent, stage, frame.members["png"], name)
         tree = submitted.tree
-        if options.min_region_pixels:
+        if options.region_min_pixels:
             from nyud.regions import region_map
 
-            target, _ = region_map(ann.labels, ann.instances, options.min_region_pixels)
+            target, _ = region_map(ann.labels, ann.instances, options.region_min_pixels)
         else:
             target = gt_region_ids(ann.labels, ann.instances)
         w, u = acc.cub.update(tree, target)

@@ -48,8 +48,9 @@ def register(subparsers) -> None:
                              "(default) or are dropped (NYU)")
     parser.add_argument("--widths", default=None,
                         help="extent: comma-separated boundary-band widths in pixels")
-    parser.add_argument("--min-region-pixels", type=int, default=0,
-                        help="drop ground-truth regions smaller than this (10 = ECCV'12)")
+    parser.add_argument("--min-region-pixels", type=int, default=None,
+                        help="drop ground-truth regions smaller than this (default 0; 10, "
+                             "ECCV'12's MIN_PIXELS_PER_REGION, under --nyu-compat)")
     parser.add_argument("--cub-incomplete", action="store_true",
                         help="tree: incomplete cuts (at most one region per leaf-to-root path)")
     parser.add_argument("--cub-time-limit", type=float, default=None, metavar="SECONDS",
