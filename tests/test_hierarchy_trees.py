@@ -190,3 +190,31 @@ def test_region_adjacency_counts_boundary_elements():
     adj = region_adjacency(labels)
     assert adj.edges.tolist() == [[0, 1], [0, 2], [1, 2]]
     assert adj.boundary_length().tolist() == [1, 2, 1]
+
+
+def test_absorb_small_equals_the_edge_loop():
+    """absorb_small's vectorised choice = the obvious loop over the edges (first weakest boundary,
+    a large neighbour preferred), ties included (probabilities rounded to 0.1)."""
+    from nyud.baselines.hierarchy.adjacency import region_adjacency, relabel_sequential
+    from nyud.baselines.hierarchy.oversegment import absorb_small
+
+    def by_loop(labels, prob, min_size):
+        labels, n = relabel_sequential(labels)
+        small = np.bincount(labels.ravel(), minlength=n) < min_size
+        adj = region_adjacency(labels, n)
+        target, best = np.arange(n), np.full(n, np.inf)
+        for (a, b), s in zip(adj.edges.tolist(), adj.boundary_mean(prob).tolist()):
+            for x, y in ((a, b), (b, a)):
+                key = s + (10.0 if small[y] else 0.0)
+                if small[x] and key < best[x]:
+                    best[x], target[x] = key, y
+        for _ in range(8):
+            target = np.where(small[target], target[target], target)
+        return relabel_sequential(target[labels])[0]
+
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        labels = rng.integers(0, 60, (20, 25)).repeat(2, 0).repeat(2, 1)
+        labels[rng.random(labels.shape) < 0.05] = rng.integers(60, 400)
+        prob = np.round(rng.random(labels.shape), 1).astype(np.float32)
+        assert np.array_equal(absorb_small(labels, prob, 6), by_loop(labels, prob, 6))

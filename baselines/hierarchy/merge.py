@@ -133,7 +133,9 @@ def greedy_merge(n_regions: int, edges: np.ndarray, strengths: np.ndarray, *,
                    lengths[proper].tolist(), blocked[proper].tolist())
         for a, b, s, ln, bl in rows:
             adj[a][b] = adj[b][a] = (s, ln, bl)
-        free = proper & ~blocked
+        # with max linkage a boundary above the threshold never merges (merging only raises it),
+        # so it need not enter the heap: the merges are the same
+        free = proper & ~blocked & ((strengths <= threshold) if linkage == "max" else True)
         heap = list(zip(strengths[free].tolist(), lo[free].tolist(), hi[free].tolist()))
     else:
         for (a, b), s, ln, bl in zip(edges.tolist(), strengths.tolist(), lengths.tolist(), blocked.tolist()):
@@ -147,6 +149,7 @@ def greedy_merge(n_regions: int, edges: np.ndarray, strengths: np.ndarray, *,
         heap = [(s, min(a, b), max(a, b)) for a, nb in adj.items() for b, (s, _, bl) in nb.items()
                 if a < b and not bl]
     heapq.heapify(heap)
+    max_linkage = linkage == "max"
     merges: list[tuple[int, int]] = []
     scores: list[float] = []
     alive = set(range(n_regions))
@@ -178,7 +181,7 @@ def greedy_merge(n_regions: int, edges: np.ndarray, strengths: np.ndarray, *,
             adj[k].pop(a, None)
             adj[k].pop(b, None)
             adj[k][c] = merged[k]
-            if not merged[k][2]:
+            if not merged[k][2] and not (max_linkage and merged[k][0] > threshold):
                 heapq.heappush(heap, (merged[k][0], min(k, c), max(k, c)))
         adj[c] = merged
     return MergeHistory(n_regions, np.array(merges, dtype=np.int64).reshape(-1, 2), np.array(scores))

@@ -95,14 +95,16 @@ def absorb_small(labels: np.ndarray, prob: np.ndarray, min_size: int) -> np.ndar
     adj = region_adjacency(labels, n)
     strength = adj.boundary_mean(prob)
     target = np.arange(n)
-    best = np.full(n, np.inf)
-    for (a, b), s in zip(adj.edges.tolist(), strength.tolist()):
-        # a small region goes to a large neighbour if it has one, else to any neighbour
-        for x, y in ((a, b), (b, a)):
-            if small[x]:
-                key = s + (0.0 if not small[y] else 10.0)
-                if key < best[x]:
-                    best[x], target[x] = key, y
+    # a small region goes to its neighbour of weakest boundary, a large neighbour if it has one
+    # (small ones cost +10); ties go to the first edge, as a loop over the edges would
+    x = np.asarray(adj.edges, np.int64).reshape(-1)           # a0, b0, a1, b1, ...
+    y = np.asarray(adj.edges, np.int64)[:, ::-1].reshape(-1)  # b0, a0, b1, a1, ...
+    key = np.repeat(np.asarray(strength, np.float64), 2) + np.where(small[y], 10.0, 0.0)
+    take = small[x] & (key < np.inf)
+    x, y, key = x[take], y[take], key[take]
+    order = np.lexsort((np.arange(x.size), key, x))
+    first = order[np.r_[True, x[order][1:] != x[order][:-1]]] if order.size else order
+    target[x[first]] = y[first]
     # resolve chains (small -> small -> large)
     for _ in range(8):
         nxt = target[target]

@@ -11,6 +11,8 @@ training frames (a reduced protocol: the full one trains on the whole split,
 
 with the trained model of each (the same state; :meth:`GreedyBaseline.from_trained`), ready for
 ``nyud score``. Per frame the boundary map and oversegmentation are computed once for all three.
+``--workers N`` runs the training frames' geometry pass and cues, and every test frame's
+prediction, frame-parallel on one local dask cluster (the same results as one worker).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import argparse
 import dataclasses
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from nyud.baselines import artifacts
@@ -35,7 +38,7 @@ from nyud.baselines.segmentation.methods import (
     tree_prediction,
     ucm_prediction,
 )
-from nyud.baselines.segmentation.pipeline import fit_boundary_classifier, frame_inputs, split_arrays
+from nyud.baselines.segmentation.pipeline import fit_boundary_classifier, frame_arrays, frame_inputs
 from nyud.baselines.submission import write_submission
 
 
@@ -62,29 +65,24 @@ def main(argv=None) -> int:
         train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[:args.train_frames])
     config = dataclasses.replace(SegmentationConfig(), workers=args.workers)
     t0, c0 = time.perf_counter(), time.process_time()
-    with one_thread():
+    with one_thread(), _frame_pool(args.workers) as pool:
         # one training for the three methods: boundary classifier, greedy stages, UCM levels
-        arrays = split_arrays(train, cue_set="rgbd", geometry=config.geometry(), workers=config.workers,
-                              annotated_only=True)
+        arrays = [a for a in pool.map(_arrays_job, [(train.load, fid, train.camera, config.geometry())
+                                                    for fid in train.frame_ids]) if a.truth is not None]
         boundary = fit_boundary_classifier(arrays, config.boundary("rgbd"))
         frames = [frame_inputs(a, boundary, config.oversegment()) for a in arrays]
         merger = GreedyMerger(config.greedy("rgbd")).fit(frames)
         thresholds = learn_ucm_thresholds([f.data.prob for f in frames], config)
         trained = trained_methods("rgbd", boundary, merger, config, train.info, ucm_thresholds=thresholds)
         models = [trained[name] for name in (GreedyRGBDTree.name, GreedyRGBD.name, UCMTree.name)]
-        tree_model, seg_model, ucm_model = models
         fit_s = time.perf_counter() - t0
+        del arrays, frames
+        # every test frame once for the three methods, frame-parallel with --workers
+        jobs = [(test.load, fid, test.camera, config, boundary, merger, thresholds) for fid in test.frame_ids]
         preds = {m.name: {} for m in models}
-        test_arrays = split_arrays(test, cue_set="rgbd", geometry=config.geometry(), workers=config.workers)
-        for a in test_arrays:
-            inputs = frame_inputs(a, boundary, config.oversegment())
-            groups = merger.groups(inputs)
-            tree, alt = tree_of_groups(groups, inputs.leaves, include_leaves=False)
-            counts = [int(g.max()) + 1 for g in groups]
-            preds[tree_model.name][a.frame_id] = tree_prediction(tree, alt, {"regions_per_stage": counts})
-            preds[seg_model.name][a.frame_id] = FramePrediction(
-                labels=(groups[-1][inputs.leaves] + 1).astype("uint16"), info={"regions_per_stage": counts})
-            preds[ucm_model.name][a.frame_id] = ucm_prediction(inputs.data.prob, thresholds)
+        for fid, by_method in zip(test.frame_ids, pool.map(_predict_job, jobs)):
+            for name, prediction in by_method.items():
+                preds[name][fid] = prediction
     args.models.mkdir(parents=True, exist_ok=True)
     for model in models:
         artifacts.save(model, args.models / f"{model.name}.zip")
@@ -92,9 +90,56 @@ def main(argv=None) -> int:
     print(f"chapter 5 (REDUCED protocol: RGB-D only, {len(train.frame_ids)} training frames, "
           f"{len(test.frame_ids)} test frames): trained in {fit_s:.0f} s, predicted in "
           f"{time.perf_counter() - t0 - fit_s:.0f} s wall ({time.process_time() - c0:.0f} CPU s in this "
-          f"process); training pairs per stage {merger.training_pairs_}; UCM levels (chosen on the "
+          f"process, {args.workers} frame worker(s)); training pairs per stage {merger.training_pairs_}; UCM levels (chosen on the "
           f"training frames) {', '.join(f'{t:.3f}' for t in thresholds)}", file=sys.stderr)
     return 0
+
+
+class _Serial:
+    def map(self, fn, jobs):
+        return [fn(*job) for job in jobs]
+
+
+class _DaskPool:
+    """Jobs on one dask client (local workers), results in job order."""
+
+    def __init__(self, client) -> None:
+        self.client = client
+
+    def map(self, fn, jobs):
+        futures = [self.client.submit(fn, *job, pure=False) for job in jobs]
+        return self.client.gather(futures)
+
+
+@contextmanager
+def _frame_pool(workers: int):
+    """One pool for the training and the test frames (a local dask cluster starts once)."""
+    if workers <= 1:
+        yield _Serial()
+        return
+    from nyud.parallel import dask_client
+
+    with dask_client(workers) as client:
+        yield _DaskPool(client)
+
+
+def _arrays_job(load, frame_id: str, camera, geometry):
+    with one_thread():
+        return frame_arrays(load(frame_id), camera, cue_set="rgbd", geometry=geometry)
+
+
+def _predict_job(load, frame_id: str, camera, config, boundary, merger, thresholds) -> dict:
+    """The three methods' predictions of one test frame (boundary map and leaves made once)."""
+    with one_thread():
+        a = frame_arrays(load(frame_id), camera, cue_set="rgbd", geometry=config.geometry())
+        inputs = frame_inputs(a, boundary, config.oversegment())
+        groups = merger.groups(inputs)
+        tree, alt = tree_of_groups(groups, inputs.leaves, include_leaves=False)
+        counts = [int(g.max()) + 1 for g in groups]
+        return {GreedyRGBDTree.name: tree_prediction(tree, alt, {"regions_per_stage": counts}),
+                GreedyRGBD.name: FramePrediction(labels=(groups[-1][inputs.leaves] + 1).astype("uint16"),
+                                                 info={"regions_per_stage": counts}),
+                UCMTree.name: ucm_prediction(inputs.data.prob, thresholds)}
 
 
 if __name__ == "__main__":

@@ -13,12 +13,17 @@ MODELS="$DEMO/models"
 SUBS="$DEMO/submissions"
 RESULTS="$DEMO/results"
 mkdir -p "$MODELS" "$SUBS" "$RESULTS"
-$PY -m nyud.baselines.segmentation.demo --dataset "$DATASET" --train-frames 4 \
+# two frame workers (training frames' geometry and cues, then every test frame's prediction)
+$PY -m nyud.baselines.segmentation.demo --dataset "$DATASET" --train-frames 4 --workers 2 \
     --models "$MODELS" --submissions "$SUBS"
+# the three scorings side by side (each is single-threaded; the store takes concurrent writers)
+pids=()
 for method in proposals-greedy-tree instance-greedy-rgbd proposals-ucm-rgbd; do
     $NYUD --quiet score "$SUBS/$method" --split test -o "$RESULTS/$method.json" \
-        --record --db "$DEMO/leaderboard.sqlite" > /dev/null
+        --record --db "$DEMO/leaderboard.sqlite" > /dev/null &
+    pids+=("$!")
 done
+for pid in "${pids[@]}"; do wait "$pid"; done
 $PY - "$RESULTS" <<'PY' | tee "$RESULTS/chapter5-demo.md"
 import json, sys
 from pathlib import Path
