@@ -15,6 +15,13 @@ training frames' UCM values (the altitudes of their merges, pooled) at which the
 frames have ``regions[k]`` regions on average. A fixed grid (0.1, ..., 0.9) suits a boundary
 map only if its values spread over [0, 1], which a calibrated probability (mostly below 0.3
 here) does not.
+
+Smoothing (:func:`smoothed_boundary`): the per-pixel learned map is noisy, and its watershed
+has thousands of tiny basins along every contour that mean-boundary merging keeps to the end
+(they border strong boundaries on all sides), so coarse levels spend their regions on them
+while large, weakly separated regions merge early. gPb, which the UCM was designed on, is smooth
+at this scale; a Gaussian of ``sigma`` pixels before the watershed gives the same here. The
+chapter-5 methods choose ``sigma`` on the training split (``SegmentationConfig.ucm_smooth_sigma``).
 """
 
 from __future__ import annotations
@@ -73,6 +80,16 @@ class UCMHierarchy:
             return out
 
         return edge_values(sp[:, :-1], sp[:, 1:]), edge_values(sp[:-1, :], sp[1:, :])
+
+
+def smoothed_boundary(prob: np.ndarray, sigma: float) -> np.ndarray:
+    """The boundary map blurred by a Gaussian of ``sigma`` pixels (0: unchanged), float32."""
+    prob = np.asarray(prob, np.float32)
+    if sigma <= 0:
+        return prob
+    import cv2
+
+    return cv2.GaussianBlur(prob, (0, 0), float(sigma))
 
 
 def monotone_altitudes(parents: np.ndarray, altitudes: np.ndarray) -> np.ndarray:

@@ -139,7 +139,7 @@ def _predict_job(load, frame_id: str, camera, config, boundary, merger, threshol
         return {GreedyRGBDTree.name: tree_prediction(tree, alt, {"regions_per_stage": counts}),
                 GreedyRGBD.name: FramePrediction(labels=(groups[-1][inputs.leaves] + 1).astype("uint16"),
                                                  info={"regions_per_stage": counts}),
-                UCMTree.name: ucm_prediction(inputs.data.prob, thresholds)}
+                UCMTree.name: ucm_prediction(inputs.data.prob, thresholds, smooth_sigma=config.ucm_smooth_sigma)}
 
 
 if __name__ == "__main__":

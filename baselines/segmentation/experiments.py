@@ -35,7 +35,12 @@ import numpy as np
 from nyud.baselines.features.boundaries import BoundaryCounts, boundary_prf
 from nyud.baselines.hierarchy.biased import biased_tree, ground_truth_tree
 from nyud.baselines.hierarchy.greedy import GreedyMerger, tree_of_groups
-from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_level_altitudes, ucm_tree
+from nyud.baselines.hierarchy.ucm import (
+    mean_boundary_hierarchy,
+    smoothed_boundary,
+    ucm_level_altitudes,
+    ucm_tree,
+)
 from nyud.baselines.interface import FramePrediction
 from nyud.baselines.segmentation.evaluate import leaf_quality, mean_std, score_tree
 from nyud.baselines.segmentation.methods import (
@@ -147,13 +152,14 @@ def run(dataset: str, out: Path, *, config: SegmentationConfig, split_set: str =
                                   "regions": int(levels[-1].max()) + 1})
             if fs == "rgbd" and oracles:
                 c0 = time.process_time()
-                hierarchy = mean_boundary_hierarchy(inputs.data.prob)
-                ut, ua = ucm_tree(inputs.data.prob, thresholds=thresholds, hierarchy=hierarchy)
+                ucm_map = smoothed_boundary(inputs.data.prob, config.ucm_smooth_sigma)
+                hierarchy = mean_boundary_hierarchy(ucm_map)
+                ut, ua = ucm_tree(ucm_map, thresholds=thresholds, hierarchy=hierarchy)
                 timing["ucm"].append(time.process_time() - c0)
                 level_alt = ucm_level_altitudes(thresholds)
                 rows["ucm"].append(score_tree(ut, a.truth))
                 preds[UCMTree.name][a.frame_id] = tree_prediction(ut, ua, level_altitudes=level_alt)
-                bt, ba = biased_tree(inputs.data.prob, a.truth, base_threshold=base,
+                bt, ba = biased_tree(ucm_map, a.truth, base_threshold=base,
                                      thresholds=thresholds, coarse_thresholds=thresholds, hierarchy=hierarchy)
                 rows["biased"].append(score_tree(bt, a.truth))
                 preds[BiasedUCMTree.name][a.frame_id] = tree_prediction(bt, ba)

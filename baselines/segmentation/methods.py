@@ -54,6 +54,7 @@ from nyud.baselines.hierarchy.oversegment import OversegmentConfig
 from nyud.baselines.hierarchy.trees import stages
 from nyud.baselines.hierarchy.ucm import (
     mean_boundary_hierarchy,
+    smoothed_boundary,
     thresholds_for_regions,
     ucm_level_altitudes,
     ucm_tree,
@@ -126,7 +127,10 @@ class SegmentationConfig:
     #: UCM levels: empty = chosen on the training split so the training frames have
     #: ``ucm_level_regions`` regions per level on average; else fixed thresholds
     ucm_thresholds: str = ""
-    ucm_level_regions: str = "100,50,25,12,6,3"
+    ucm_level_regions: str = "200,100,50,25,12,6,3"
+    #: Gaussian sigma (pixels) on the boundary map before the UCM (hierarchy/ucm.py
+    #: ``smoothed_boundary``); chosen on the training split (docs/segmentation-trees.md)
+    ucm_smooth_sigma: float = 4.0
     #: base regions of the biased tree: the UCM cut at this threshold (negative: the finest level)
     biased_base_threshold: float = -1.0
     normal_window: int = 9
@@ -166,7 +170,8 @@ def learn_ucm_thresholds(probs, config: SegmentationConfig) -> tuple[float, ...]
     if config.ucm_thresholds.strip():
         return tuple(sorted(_floats(config.ucm_thresholds, "ucm_thresholds")))
     regions = _floats(config.ucm_level_regions, "ucm_level_regions")
-    return thresholds_for_regions([mean_boundary_hierarchy(p) for p in probs], regions)
+    return thresholds_for_regions([mean_boundary_hierarchy(smoothed_boundary(p, config.ucm_smooth_sigma))
+                                   for p in probs], regions)
 
 
 class SegmentationBaseline(Baseline):
@@ -313,7 +318,7 @@ class GreedyRGBD(GreedySegmentation):
 class UCMLevelsBaseline(SegmentationBaseline):
     """Boundary classifier + UCM levels chosen on the training split (module docstring)."""
 
-    state_version = 2  # estimators through nyud.baselines.serialization; learned UCM levels
+    state_version = 3  # 3: levels of the smoothed map (ucm_smooth_sigma); 2: estimators via serialization
 
     def _fit_more(self, arrays) -> None:
         self.ucm_thresholds_ = learn_ucm_thresholds([self.boundary_.predict_map(a.cues) for a in arrays],
@@ -340,12 +345,14 @@ class UCMTree(UCMLevelsBaseline):
     @single_threaded
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         arrays = frame_arrays(Sample(frame, None), camera, cue_set=self.cue_set, geometry=self.config.geometry())
-        return ucm_prediction(self.boundary_.predict_map(arrays.cues), self.ucm_thresholds_)
+        return ucm_prediction(self.boundary_.predict_map(arrays.cues), self.ucm_thresholds_,
+                              smooth_sigma=self.config.ucm_smooth_sigma)
 
 
-def ucm_prediction(prob: np.ndarray, thresholds, *, hierarchy=None) -> FramePrediction:
-    """The ``proposals-ucm-rgbd`` prediction of a boundary map."""
-    tree, alt = ucm_tree(prob, thresholds=thresholds, hierarchy=hierarchy)
+def ucm_prediction(prob: np.ndarray, thresholds, *, smooth_sigma: float, hierarchy=None) -> FramePrediction:
+    """The ``proposals-ucm-rgbd`` prediction of a boundary map (``hierarchy``: that of the map
+    smoothed by ``smooth_sigma``, if already made)."""
+    tree, alt = ucm_tree(smoothed_boundary(prob, smooth_sigma), thresholds=thresholds, hierarchy=hierarchy)
     return tree_prediction(tree, alt, {"ucm_thresholds": [float(t) for t in thresholds]},
                            level_altitudes=ucm_level_altitudes(thresholds))
 
@@ -354,6 +361,7 @@ def biased_prediction(prob: np.ndarray, regions: np.ndarray, thresholds, config:
                       hierarchy=None) -> FramePrediction:
     """The ``proposals-biased-ucm-rgbd`` prediction: the biased tree towards ``regions``."""
     base = config.biased_base_threshold if config.biased_base_threshold >= 0 else min(thresholds)
+    prob = smoothed_boundary(prob, config.ucm_smooth_sigma)  # the map the UCM levels were set on
     tree, alt = biased_tree(prob, regions, base_threshold=base, thresholds=thresholds,
                             coarse_thresholds=thresholds, hierarchy=hierarchy or mean_boundary_hierarchy(prob))
     return tree_prediction(tree, alt)
