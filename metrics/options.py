@@ -10,6 +10,8 @@ from nyud.metrics.extent import DEFAULT_WIDTHS
 # ECCV'12 Consts.m: "If a region has fewer than this number of pixels, just drop it" (used by
 # run_extract_regions_from_labels.m for the ground-truth regions)
 NYU_MIN_PIXELS_PER_REGION = 10
+# default seconds per per-stage CUB solve: a tree of S stages needs S solves per image
+STAGE_CUB_TIME_LIMIT = 10.0
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,12 @@ class ScoreOptions:
     cub_time_limit
         Tree task: CP-SAT seconds per image (None = until proved optimal). A cut not proved
         optimal is counted apart, never averaged as the optimum.
+    cub_stage_time_limit
+        Tree task, CUB per merging stage (Figure 5.4; one solve per image and stage): CP-SAT
+        seconds per solve, default :data:`STAGE_CUB_TIME_LIMIT` (``None`` = until proved
+        optimal; ``cub_time_limit``, when given, applies here too). A stage cut not proved
+        optimal is counted (``stage_cuts_not_optimal``) and its stage's mean reported as a lower
+        bound (``tree_cub_lower_bound_by_stage``), never as the CUB.
     completion_fpr
         Completion task, score maps: also report the accuracy at this false-positive rate (the
         binary method's, thesis Table 8.1).
@@ -65,6 +73,7 @@ class ScoreOptions:
     nyu_compat: bool = False
     cub_complete: bool = True
     cub_time_limit: float | None = None
+    cub_stage_time_limit: float | None = None
     completion_fpr: float | None = None
     chunk_size: int = 64
 
@@ -95,6 +104,13 @@ class ScoreOptions:
         if self.min_region_pixels is not None:
             return self.min_region_pixels
         return NYU_MIN_PIXELS_PER_REGION if self.nyu_compat else 0
+
+    @property
+    def stage_time_limit(self) -> float | None:
+        """Seconds per per-stage CUB solve in force (see ``cub_stage_time_limit``)."""
+        if self.cub_stage_time_limit is not None:
+            return self.cub_stage_time_limit if self.cub_stage_time_limit > 0 else None
+        return self.cub_time_limit if self.cub_time_limit is not None else STAGE_CUB_TIME_LIMIT
 
     @property
     def unpredicted_mode(self) -> str:
@@ -138,6 +154,9 @@ class ScoreOptions:
                   "min_region_pixels": int(recorded.get("min_region_pixels", 0)),
                   "cub_complete": bool(recorded.get("cub_complete", True)),
                   "cub_time_limit": recorded.get("cub_time_limit"),
+                  # an older result without the key solved its stages with cub_time_limit
+                  "cub_stage_time_limit": recorded.get("cub_stage_time_limit",
+                                                       recorded.get("cub_time_limit")) or 0,
                   "completion_fpr": recorded.get("completion_fpr")}
         if not nyu:
             kwargs["unpredicted"] = recorded.get("unpredicted", "error")
@@ -156,4 +175,5 @@ class ScoreOptions:
                 "min_region_pixels": self.region_min_pixels,
                 "structure_mapping": "custom" if self.structure_mapping else "nyud.annotations.vocab",
                 "cub_complete": self.cub_complete, "cub_time_limit": self.cub_time_limit,
+                "cub_stage_time_limit": self.stage_time_limit,
                 "completion_fpr": self.completion_fpr}

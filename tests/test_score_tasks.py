@@ -390,3 +390,24 @@ def test_a_driver_recorded_task_is_refused_by_the_scorer(tmp_path, gt):
     root = manifest(tmp_path / "r", "region-classes")
     with pytest.raises(SubmissionError, match="recorded by its driver, not scored"):
         score_submission(root, gt)
+
+
+def test_stage_cuts_not_proved_optimal_are_lower_bounds_never_the_cub():
+    """Per-stage CUB (Figure 5.4): a default time limit per solve; a stage where one image's cut
+    was not proved optimal reports its mean as a lower bound, and the count says how many."""
+    from nyud.metrics.options import STAGE_CUB_TIME_LIMIT, ScoreOptions
+    from nyud.metrics.tasks.tree import StageRow, stage_curves
+
+    assert ScoreOptions().stage_time_limit == STAGE_CUB_TIME_LIMIT
+    assert ScoreOptions(cub_time_limit=3.0).stage_time_limit == 3.0
+    assert ScoreOptions(cub_stage_time_limit=0).stage_time_limit is None  # 0: until optimal
+    recorded = ScoreOptions(cub_stage_time_limit=2.5).to_dict()
+    assert ScoreOptions.from_dict(recorded).stage_time_limit == 2.5
+    # image A: stages 0 and 1 optimal; image B: stage 0 optimal, stage 1 stopped by the limit
+    a = [StageRow(0, 0.9, 0.8, 0.5, 10, 10), StageRow(1, 0.85, 0.7, 0.6, 4, 16)]
+    b = [StageRow(0, 0.7, 0.6, 0.4, 8, 8), StageRow(1, 0.65, 0.5, 0.5, 3, 13, optimal=False)]
+    curves = stage_curves([a, b])
+    assert curves["tree_cub_by_stage"] == {"0": pytest.approx(0.7)}
+    assert curves["tree_cub_lower_bound_by_stage"] == {"1": pytest.approx(0.6)}
+    assert curves["cub_by_stage"] == {"0": pytest.approx(0.8), "1": pytest.approx(0.75)}
+    assert "tree_cub_lower_bound_by_stage" not in stage_curves([a])

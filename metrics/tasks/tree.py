@@ -169,6 +169,8 @@ class StageRow:
     coverage: float
     segments: int
     nodes: int
+    #: whether the solver proved ``tree_cub`` optimal (else it is a lower bound)
+    optimal: bool = True
 
 
 def oracle_grouping_coverage(partition: np.ndarray, target: np.ndarray, *, min_labelled: float = 0.5,
@@ -253,13 +255,16 @@ class TreeAccumulator:
 STAGE_CURVES = {"cub_by_stage": "oracle_bound", "tree_cub_by_stage": "tree_cub",
                 "weighted_coverage_by_stage": "coverage", "segments_by_stage": "segments",
                 "regions_by_stage": "nodes"}
+STAGE_LOWER_BOUND = "tree_cub_lower_bound_by_stage"
 
 
 def stage_curves(stage_rows) -> dict[str, dict[str, float]]:
     """Per stage, the mean over images of every :class:`StageRow` field (an image's tree at
-    stage ``s`` is its tree after its last stage ``<= s``)."""
+    stage ``s`` is its tree after its last stage ``<= s``). A stage where some image's cut was
+    not proved optimal has its tree-CUB mean in ``tree_cub_lower_bound_by_stage`` instead of
+    ``tree_cub_by_stage`` (as :class:`~nyud.metrics.cub.CUBAccumulator` does for the CUB)."""
     stages = sorted({r.stage for rows in stage_rows for r in rows})
-    out: dict[str, dict[str, float]] = {key: {} for key in STAGE_CURVES}
+    out: dict[str, dict[str, float]] = {key: {} for key in (*STAGE_CURVES, STAGE_LOWER_BOUND)}
     for s in stages:
         picked = []
         for rows in stage_rows:
@@ -269,7 +274,11 @@ def stage_curves(stage_rows) -> dict[str, dict[str, float]]:
         if not picked:
             continue
         for key, attr in STAGE_CURVES.items():
+            if key == "tree_cub_by_stage" and not all(r.optimal for r in picked):
+                key = STAGE_LOWER_BOUND
             out[key][str(s)] = math.fsum(getattr(r, attr) for r in picked) / len(picked)
+    if not out[STAGE_LOWER_BOUND]:
+        del out[STAGE_LOWER_BOUND]
     return out
 
 
@@ -280,11 +289,11 @@ class TreeTask(Task):
     headline = "weighted_cub"
     result_keys = ("weighted_cub", "unweighted_cub", "weighted_cub_lower_bound",
                    "unweighted_cub_lower_bound", "num_regions", "num_regions_std", "num_leaves",
-                   *STAGE_CURVES)
-    count_keys = ("images", "images_not_optimal")
+                   *STAGE_CURVES, STAGE_LOWER_BOUND)
+    count_keys = ("images", "images_not_optimal", "stage_cuts_not_optimal")
     fraction_keys = frozenset({"weighted_cub", "unweighted_cub", "weighted_cub_lower_bound",
                                "unweighted_cub_lower_bound"})
-    curve_keys = frozenset(STAGE_CURVES)
+    curve_keys = frozenset((*STAGE_CURVES, STAGE_LOWER_BOUND))
     plots = ("cub-per-stage", "cub-vs-regions", "tree-summary")
     columns = (Column("weighted_cub", "Weighted CUB"), Column("unweighted_cub", "Unweighted CUB"),
                Column("num_regions", "Regions per image", higher_is_better=False))
@@ -326,13 +335,15 @@ class TreeTask(Task):
                 above = tree_above_stage(tree, submitted.stage, s)
                 partition = above.leaf_map  # the regions after stage s
                 r = coverage_upper_bound(above, target, complete=options.cub_complete,
-                                         time_limit=options.cub_time_limit)
+                                         time_limit=options.stage_time_limit)
                 rows.append(StageRow(int(s), oracle_grouping_coverage(partition, target), r.score,
                                      coverage_scores(partition + 1, target).weighted,
-                                     int(above.leaves.size), int(np.count_nonzero(submitted.stage <= s))))
+                                     int(above.leaves.size), int(np.count_nonzero(submitted.stage <= s)),
+                                     bool(r.optimal)))
             acc.stage_rows.append(rows)
             out["cub_by_stage"] = {str(r.stage): r.oracle_bound for r in rows}
-            out["tree_cub_by_stage"] = {str(r.stage): r.tree_cub for r in rows}
+            out["tree_cub_by_stage"] = {str(r.stage): r.tree_cub for r in rows if r.optimal}
+            out["stage_cuts_not_optimal"] = sum(not r.optimal for r in rows)
         return out
 
     def finish(self, ctx, options, acc):
@@ -344,6 +355,8 @@ class TreeTask(Task):
             metrics["num_leaves"] = float(np.mean(acc.leaves))
         if acc.stage_rows:
             metrics.update(stage_curves(acc.stage_rows))
+            counts["stage_cuts_not_optimal"] = sum(not r.optimal for rows in acc.stage_rows
+                                                   for r in rows)
         return TaskOutput(metrics, counts, {"cub_complete": options.cub_complete})
 
     def encode(self, predictions, *, manifest):

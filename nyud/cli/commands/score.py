@@ -56,6 +56,10 @@ def register(subparsers) -> None:
     parser.add_argument("--cub-time-limit", type=float, default=None, metavar="SECONDS",
                         help="tree: CP-SAT time limit per image (a cut not proved optimal is "
                              "reported as a lower bound, never as the CUB)")
+    parser.add_argument("--cub-stage-time-limit", type=float, default=None, metavar="SECONDS",
+                        help="tree: CP-SAT time limit per per-stage CUB solve (default 10, or "
+                             "--cub-time-limit; 0 = none); a stage cut not proved optimal is "
+                             "counted and its stage reported as a lower bound")
     parser.add_argument("--completion-fpr", type=float, default=None, metavar="FPR",
                         help="completion, score maps: also report the accuracy at this "
                              "false-positive rate (the binary method's, Table 8.1)")
@@ -77,6 +81,7 @@ def run(args) -> int:
                            support_missing=args.support_missing,
                            min_region_pixels=args.min_region_pixels, nyu_compat=args.nyu_compat,
                            cub_complete=not args.cub_incomplete, cub_time_limit=args.cub_time_limit,
+                           cub_stage_time_limit=args.cub_stage_time_limit,
                            completion_fpr=args.completion_fpr)
     if args.widths:
         widths = parse_widths(args.widths)
