@@ -365,7 +365,8 @@ def test_support_duplicates_listed_by_default_counted_with_nyu_compat(tmp_path, 
     root = manifest(tmp_path / "sup", "support")
     payload, expected = {}, None
     for fid in gt.splits["default"]["test"]:
-        rows, _ = relations_from_annotation(gt.annotations[fid])
+        # --nyu-compat scores ECCV'12's ground-truth regions (at least 10 pixels)
+        rows, _ = relations_from_annotation(gt.annotations[fid], min_pixels=10)
         first = {}
         for a, b, t in rows.tolist():
             first.setdefault(a, [a, b, t])
