@@ -626,9 +626,16 @@ def compute_tables(store, *, dataset: str | None = None, split: str = "test",
     for name_version, content_hash in dataset_versions(store, dataset=dataset, split=split):
         results = store.results(dataset=name_version, split=split)
         for spec in specs:
-            for group, members in comparable_groups(spec, results) or [((), [])]:
-                tables.append(compute_table(spec, members, dataset=name_version, dataset_hash=content_hash,
-                                            split=split, per_image_of=store.per_image, group=group))
+            computed = [compute_table(spec, members, dataset=name_version, dataset_hash=content_hash,
+                                      split=split, per_image_of=store.per_image, group=group)
+                        for group, members in comparable_groups(spec, results)]
+            # a group whose results fill none of the table's cells (e.g. instance results that
+            # declare no class set, for a table of class accuracies) makes no table of its own;
+            # a table with no results at all is listed once, without a group
+            filled = [t for t in computed if not t.is_empty]
+            tables += filled or [compute_table(spec, [], dataset=name_version,
+                                               dataset_hash=content_hash, split=split,
+                                               per_image_of=store.per_image)]
     return tables
 
 

@@ -272,6 +272,29 @@ def test_tables_never_mix_class_sets(store):
     assert cells == {"nyu40": [40.0, 50.0], "nyuv1": [None, 70.0]}
 
 
+def test_results_without_a_class_set_spawn_no_empty_variant_table(store):
+    """Instance results of Table 5.x methods declare no class set; Table 6.3's methods declare
+    inst20: only table-6.3-inst20 is made, no empty table-6.3-unstated beside it."""
+    cov = {"weighted_coverage": 0.6, "unweighted_coverage": 0.5, "purity": 0.7}
+    store.add(make_result("instance-global-seg-sift", "instance", per_image={}, metrics=cov))
+    store.add(make_result("instance-exemplar-subselection", "instance", per_image={}, metrics=cov,
+                          class_set="inst20"))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [t.slug for t in tables] == ["table-6.3-inst20"]
+    # a results group with rows of its own keeps its clearly labelled table
+    store.add(make_result("instance-global-seg-gt-cnn", "instance", per_image={}, metrics=cov))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [(t.slug, t.group_label) for t in tables] == [
+        ("table-6.3-inst20", "class set inst20"), ("table-6.3-unstated", "class set not stated")]
+
+
+def test_a_table_without_results_is_listed_once_without_a_group(store):
+    store.add(make_result("instance-global-seg-sift", "instance", per_image={},
+                          metrics={"weighted_coverage": 0.6}))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [(t.slug, t.is_empty) for t in tables] == [("table-6.3", True)]
+
+
 def test_every_table_reads_result_keys_its_task_declares():
     from nyud.leaderboard.tables import ColumnSpec, RowSpec, TableSpec
 
