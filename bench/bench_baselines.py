@@ -3,14 +3,18 @@
 - the full geometry pass on a 640x480 frame (issue 7 target < 0.5 s on one core), against the
   obvious per-pixel-PCA normal estimate; the reference's local-plane normals against the box
   filter;
-- region + pair features with K = 1000 SIFT atoms (issue 16 target <= 0.3 s per 640x480 frame):
-  the reference's SIFT grid and batched OMP (after) against the former grid with
-  scikit-learn's per-descriptor OMP (before), at K = 64 and K = 1000, on the toy room's 6
-  regions and on a 60-region map of the same frame (its regions cut by a 5 x 4 block grid);
+- TARGET ``test_target_region_and_pair_features_k1000_640x480`` (issue 16: <= 0.3 s per 640x480
+  frame with K = 1000 atoms): the support methods' default features (the ECCV'12 code's grid,
+  convolution SIFT of grey + depth, spherical normal pyramid; Gram-form OMP codes) against the
+  former pipeline (OpenCV SIFT of grey on the former grid, axis-bin normal pyramid,
+  scikit-learn's per-descriptor OMP) and against the reference's lasso codes (lambda 0.1), on
+  the toy room's 6 regions and on a 60-region map of the same frame (its regions cut by a
+  5 x 4 block grid); the older ``test_region_and_pair_features_640x480`` variants stay beside it;
   the whole-image Table 7.2 block against the per-region definition; the containment matrix
   (G5/G6) batched against the per-pair loop;
-- the support LP for R = 10..80 regions (issue 16 target <= 0.1 s at R = 60 with the
-  hidden-floor constraints), built from a sparse matrix and reduced to the (option, class)
+- TARGET ``test_target_support_lp_60_regions`` (issue 16: <= 0.1 s at R = 60 with the
+  hidden-floor constraints): ``infer`` (build, GLOP solve, rounding) pruned against unpruned;
+  the support LP for R = 10..80 regions, built from a sparse matrix and reduced to the (option, class)
   cases that are not dominated, against the unreduced LP, against building it variable by
   variable through pywraplp, and GLOP against HiGHS and PDLP on the same LP.
 
@@ -200,6 +204,63 @@ def test_region_and_pair_features_640x480(benchmark, frame640, k, grid, pooling,
     ff, bag = benchmark.pedantic(run, rounds=3, iterations=1)
     benchmark.extra_info.update(descriptors=int(len(ff.sift_desc)), atoms=k, regions=int(ff.n_regions))
     assert bag.shape == (ff.n_regions, k)
+
+
+def _random_book(k: int, dim: int) -> SiftCodebook:
+    atoms = np.random.default_rng(0).normal(size=(k, dim)).astype(np.float32)
+    return SiftCodebook(atoms=atoms / np.linalg.norm(atoms, axis=1, keepdims=True))
+
+
+@pytest.mark.parametrize("cut", [False, True], ids=["6-regions", "60-regions"])
+@pytest.mark.parametrize("variant", ["defaults-omp", "former-opencv-sklearn-omp", "reference-lasso"])
+def test_target_region_and_pair_features_k1000_640x480(benchmark, frame640, variant, cut):
+    """Issue 16 target: region + pair features (Tables 7.1/7.2 incl. the pooled SIFT bag) of one
+    640x480 frame with K = 1000 atoms, given the frame's geometry pass."""
+    import dataclasses
+
+    from nyud.baselines.support.methods import FeatureConfig
+
+    if variant == "reference-lasso" and cut:
+        pytest.skip("the lasso codes do not depend on the region count; one size is enough")
+    frame, ann, intr = frame640
+    regions, _ = region_map(ann.labels, ann.instances)
+    if cut:
+        regions = _many_regions(regions)
+    scene = analyse_frame(frame, intr)
+    cfg = FeatureConfig()
+    if variant == "former-opencv-sklearn-omp":
+        kw = dict(sift_descriptor="opencv", sift_step=12, sift_size=16, normal_histogram="axis")
+        book = _random_book(1000, 128)
+    else:
+        kw = dict(sift_descriptor=cfg.sift_descriptor, sift_step=cfg.sift_step, sift_margin=cfg.sift_margin,
+                  sift_patch=cfg.sift_patch, sift_depth=cfg.sift_depth, normal_histogram=cfg.normal_histogram)
+        book = _random_book(1000, 256 if cfg.sift_depth else 128)
+        if variant == "reference-lasso":
+            book = dataclasses.replace(book, coding="lasso", lam=cfg.sift_lambda, pooling="sum")
+
+    def run():
+        ff = frame_features(frame.rgb, regions, scene, **kw)
+        if variant == "former-opencv-sklearn-omp":
+            bag = _sklearn_pool(book, ff.sift_owner, ff.sift_desc, ff.n_regions)
+        else:
+            bag = book.pool(ff.sift_owner, ff.sift_desc, ff.n_regions)
+        return ff, bag
+
+    rounds = 1 if variant != "defaults-omp" else 5
+    ff, bag = benchmark.pedantic(run, rounds=rounds, iterations=1, warmup_rounds=0 if rounds == 1 else 1)
+    benchmark.extra_info.update(descriptors=int(len(ff.sift_desc)), dim=int(ff.sift_desc.shape[1]), atoms=1000,
+                                regions=int(ff.n_regions))
+    assert bag.shape == (ff.n_regions, 1000)
+
+
+@pytest.mark.parametrize("prune", [True, False], ids=["pruned", "unpruned"])
+def test_target_support_lp_60_regions(benchmark, prune):
+    """Issue 16 target: the support LP at R = 60 with the hidden-floor constraints, the whole
+    ``infer`` (coefficients, build, GLOP solve, rounding and repair) against the unpruned LP."""
+    problem = _problem(60)
+    result = benchmark.pedantic(infer, args=(problem,), kwargs={"prune": prune}, rounds=5, iterations=1,
+                                warmup_rounds=1)
+    benchmark.extra_info.update(n_variables=result.n_variables, n_constraints=result.n_constraints)
 
 
 @pytest.mark.parametrize("prune", [True, False])

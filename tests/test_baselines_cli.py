@@ -142,8 +142,10 @@ def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, cap
         scores[name] = result["metrics"]
     # the toy scenes' support is obvious: the LP gets every relation right, and every method
     # (the rules baselines included) clears a concrete floor the LP never falls below
-    assert scores["support-lp"]["support_type_agnostic"] == pytest.approx(1.0)
-    assert scores["support-lp"]["support_type_aware"] == pytest.approx(1.0)
+    # the LP on the ECCV'12 code's SGD-trained classifiers (the defaults): at least 9 of the 10
+    # labelled test regions of the toy room (all 10 with scikit-learn's logistic regression)
+    assert scores["support-lp"]["support_type_agnostic"] >= 0.9
+    assert scores["support-lp"]["support_type_aware"] >= 0.9
     for name in ("support-image-plane-rules", "support-structure-class-rules", "support-classifier"):
         assert scores[name]["support_type_agnostic"] >= 0.8, (name, scores[name])
         assert scores[name]["support_type_aware"] >= 0.75, (name, scores[name])
@@ -326,3 +328,24 @@ def test_predict_in_parallel_a_baseline_without_a_feature_cache(toy_store, tmp_p
         assert main(["--quiet", "baseline", "predict", "constant-structure", "--model", str(model), "--dataset",
                      "toy@1.0.0", "-o", str(tmp_path / name), *extra, *common]) == 0
     assert (tmp_path / "par" / "structure.json").read_text() == (tmp_path / "seq" / "structure.json").read_text()
+
+
+def test_frames_option_cuts_the_split_to_its_first_frames(toy_store, tmp_path, capsys):
+    """``--frames N`` (a reduced protocol, said on stderr) trains on and predicts only the first N
+    frames of the split; N < 1 is a user error."""
+    from nyud.store import DatasetStore
+
+    ds = DatasetStore(toy_store).open("toy", "1.0.0")
+    first = ds.splits["default"]["test"][0]
+    common = ["--store", str(toy_store)]
+    model = tmp_path / "m.zip"
+    assert main(["--quiet", "baseline", "fit", "structure-classifier", "--dataset", "toy@1.0.0", "--frames", "1",
+                 "--set", "sift_atoms=8", "-o", str(model), *common]) == 0
+    assert "REDUCED: the first 1 of" in capsys.readouterr().err
+    sub = tmp_path / "sub"
+    assert main(["--quiet", "baseline", "predict", "structure-classifier", "--model", str(model), "--dataset",
+                 "toy@1.0.0", "--frames", "1", "-o", str(sub), *common]) == 0
+    written = [p for p in sub.rglob("*") if p.is_file() and p.name != "manifest.json"]
+    assert written and all(first.split("/")[-1] in str(p) or p.suffix == ".json" for p in written)
+    assert main(["--quiet", "baseline", "fit", "structure-classifier", "--dataset", "toy@1.0.0", "--frames", "0",
+                 "-o", str(tmp_path / "x.zip"), *common]) == 2

@@ -27,6 +27,11 @@ def toy(n, seed=0):
     return out, CameraParams(rgb=intr, depth=intr)
 
 
+
+def _coef(model):
+    """The fitted weights of a D_s model: the SGD softmax itself, or a pipeline's last step."""
+    return model.coef_ if hasattr(model, "coef_") else model[-1].coef_
+
 def test_every_annotated_supporter_is_a_positive():
     samples, _ = toy(1, seed=2)
     ann = samples[0].annotation
@@ -68,11 +73,11 @@ def test_fitting_twice_with_different_support_annotations_is_not_served_from_the
         changed.append(Sample(s.frame, dataclasses.replace(s.annotation, support=rels)))
     second = fit(changed)
     assert second.cache.hits > 0                                     # the features were reused ...
-    coef_a = first.ds.model[-1].coef_
-    coef_b = second.ds.model[-1].coef_
+    coef_a = _coef(first.ds.model)
+    coef_b = _coef(second.ds.model)
     assert coef_a.shape != coef_b.shape or not np.allclose(coef_a, coef_b)   # ... the model was not
     again = fit(samples)
-    np.testing.assert_array_equal(again.ds.model[-1].coef_, coef_a)  # same labels: the memo holds
+    np.testing.assert_array_equal(_coef(again.ds.model), coef_a)  # same labels: the memo holds
 
 
 def test_segment_truth_of_the_ground_truth_regions_is_the_region_truth():

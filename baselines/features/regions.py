@@ -10,7 +10,15 @@ C1    30    10-bin histogram of each RGB channel, normalised by the region's pix
 C2    6     mean and standard deviation of each channel (/255)
 A2    2     2D bounding box height and width, relative to the image
 A3    3     3D box: larger and smaller horizontal extent, vertical extent (metres)
-A4    78    normal-histogram pyramid: 6 direction bins (+-x, +-y, +-z of the room frame) over
+A4    78    normal-histogram pyramid, one of two forms (``normal_histogram``):
+            ``"reference"``: the ECCV'12 code's (``numLevels = 2``, ``numInclinationBins = 5``,
+            ``numAngleBins = 8``; :func:`spherical_normal_pyramid`): normals turned towards
+            the viewer, as inclination (5 bins over [0, pi]) and azimuth (8 bins over
+            [0, 2 pi)) in the room frame, histogrammed over a height pyramid (the region,
+            its lower and upper half) and a length pyramid (the region, its two halves
+            along the principal horizontal axis), each histogram normalised to sum 1:
+            2 x 3 cells x (5 + 8) = 78;
+            ``"axis"``: 6 direction bins (+-x, +-y, +-z of the room frame) over
             1 + 2x2 + 2x4 cells of the region's 2D box, each normalised by the region's size
 A5    3     mean, median and max (98th percentile) |residual| of a least-squares plane fit
 N1    2     distance from the region's centroid to the nearest wall: metres, and / room size
@@ -51,6 +59,142 @@ def normal_bins(normals: np.ndarray) -> np.ndarray:
     return bins
 
 
+#: the reference's A4 bins (``Params.m``: ``numLevels``, ``numInclinationBins``, ``numAngleBins``)
+REFERENCE_LEVELS, INCLINATION_BINS, ANGLE_BINS = 2, 5, 8
+
+
+def viewer_facing(normals: np.ndarray, camera_points: np.ndarray) -> np.ndarray:
+    """``normals`` with the sign that faces the camera (``n . p <= 0``, ``p`` the camera-frame
+    point); the sign rule applied to camera-frame normals, so it may be applied to any
+    rotation of them (``sign`` returned as ``(N,)`` +-1)."""
+    facing = np.einsum("nk,nk->n", normals, camera_points)
+    return np.where(facing > 0, -1.0, 1.0)
+
+
+def spherical_angles(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inclination ``acos(n_z)`` in [0, pi] and azimuth ``atan2(n_y, n_x)`` in [0, 2 pi) of unit
+    normals ``(N, 3)`` (room frame, z up)."""
+    incl = np.arccos(np.clip(normals[:, 2], -1.0, 1.0))
+    az = np.mod(np.arctan2(normals[:, 1], normals[:, 0]), 2 * np.pi)
+    return incl, az
+
+
+def _bin(value: np.ndarray, lo, width, count: int) -> np.ndarray:
+    """Equal-width bin of ``value`` over ``[lo, lo + count * width]`` (the top edge in the last bin)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b = np.floor((value - lo) / width)
+    return np.clip(np.nan_to_num(b, nan=0.0), 0, count - 1).astype(np.intp)
+
+
+def spherical_normal_pyramid(normals: np.ndarray, room_points: np.ndarray, *, levels: int = REFERENCE_LEVELS,
+                             inclination_bins: int = INCLINATION_BINS, angle_bins: int = ANGLE_BINS) -> np.ndarray:
+    """The reference form of Table 7.2 A4 for one region: ``(2 * (2^levels - 1) * (inc + ang),)``.
+
+    ``normals`` ``(N, 3)`` room-frame unit normals already turned to the viewer, ``room_points``
+    ``(N, 3)`` their points (z up). Cells: level ``l`` splits the region's height range
+    (``z``), and then its extent along the principal axis of its horizontal coordinates, into
+    ``2^l`` equal parts; each non-empty cell holds its inclination histogram and its azimuth
+    histogram, each normalised to sum 1 (empty cells are 0). Order: height pyramid (levels
+    coarse to fine, cells bottom to top), then length pyramid.
+    """
+    cells = 2 ** levels - 1
+    width = inclination_bins + angle_bins
+    out = np.zeros(2 * cells * width)
+    if len(normals) == 0:
+        return out
+    incl, az = spherical_angles(normals)
+    ib = _bin(incl, 0.0, np.pi / inclination_bins, inclination_bins)
+    ab = _bin(az, 0.0, 2 * np.pi / angle_bins, angle_bins)
+    xy = room_points[:, :2] - room_points[:, :2].mean(axis=0)
+    cov = xy.T @ xy
+    _, vec = np.linalg.eigh(cov)
+    axis = vec[:, -1] if (vec[0, -1], vec[1, -1]) >= (0.0, 0.0) else -vec[:, -1]   # sign: +x first
+    along = xy @ axis
+    pos = 0
+    for coord in (room_points[:, 2], along):
+        lo, span = coord.min(), coord.max() - coord.min()
+        for level in range(levels):
+            parts = 2 ** level
+            cell = _bin(coord, lo, span / parts if span > 0 else 1.0, parts)
+            for c in range(parts):
+                sel = cell == c
+                if sel.any():
+                    out[pos: pos + inclination_bins] = np.bincount(ib[sel], minlength=inclination_bins) / sel.sum()
+                    out[pos + inclination_bins: pos + width] = np.bincount(ab[sel], minlength=angle_bins) / sel.sum()
+                pos += width
+    return out
+
+
+def spherical_pyramid_blocks(labels_flat: np.ndarray, n: int, room_normals: np.ndarray, room_points: np.ndarray,
+                             sign: np.ndarray, *, levels: int = REFERENCE_LEVELS,
+                             inclination_bins: int = INCLINATION_BINS, angle_bins: int = ANGLE_BINS) -> np.ndarray:
+    """:func:`spherical_normal_pyramid` of every region ``1..n`` at once ``(n, 78)``.
+
+    Flat per-pixel ``room_normals``/``room_points`` ``(H*W, 3)`` and the viewer-facing ``sign``
+    ``(H*W,)``; pixels without a finite normal and point are left out. Per-region minima,
+    maxima and the principal axis (closed form of the 2 x 2 covariance) come from ``bincount``
+    and ``minimum/maximum.at``; the result equals the per-region definition (tested).
+    """
+    cells = 2 ** levels - 1
+    width = inclination_bins + angle_bins
+    out = np.zeros((n, 2 * cells * width))
+    # a NaN normal or point is NaN in every coordinate: one column decides (and is cheaper)
+    ok = (labels_flat > 0) & np.isfinite(room_normals[:, 2]) & np.isfinite(room_points[:, 2]) \
+        & np.isfinite(room_points[:, 0] + room_points[:, 1])
+    pix = np.flatnonzero(ok)
+    if pix.size == 0 or n == 0:
+        return out
+    reg = labels_flat[pix].astype(np.intp) - 1
+    nrm = room_normals[pix] * sign[pix, None]
+    pts = room_points[pix].astype(np.float64)
+    incl, az = spherical_angles(nrm)
+    ib = _fast_bin(incl, 0.0, inclination_bins / np.pi, inclination_bins)
+    ab = _fast_bin(az, 0.0, angle_bins / (2 * np.pi), angle_bins)
+    cnt = np.bincount(reg, minlength=n).astype(np.float64)
+    safe = np.maximum(cnt, 1.0)
+    mx = np.bincount(reg, weights=pts[:, 0], minlength=n) / safe
+    my = np.bincount(reg, weights=pts[:, 1], minlength=n) / safe
+    dx, dy = pts[:, 0] - mx[reg], pts[:, 1] - my[reg]
+    sxx = np.bincount(reg, weights=dx * dx, minlength=n)
+    syy = np.bincount(reg, weights=dy * dy, minlength=n)
+    sxy = np.bincount(reg, weights=dx * dy, minlength=n)
+    # principal eigenvector of [[sxx, sxy], [sxy, syy]] (angle in (-pi/2, pi/2]: +x first)
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    along = dx * np.cos(theta)[reg] + dy * np.sin(theta)[reg]
+    order = np.argsort(reg, kind="stable")
+    starts = np.searchsorted(reg[order], np.arange(n))
+    present = cnt > 0
+    pos = 0
+    for coord in (pts[:, 2], along):
+        sorted_coord = coord[order]
+        lo = np.zeros(n)
+        hi = np.zeros(n)
+        lo[present] = np.minimum.reduceat(sorted_coord, starts[present])
+        hi[present] = np.maximum.reduceat(sorted_coord, starts[present])
+        span = hi - lo
+        for level in range(levels):
+            parts = 2 ** level
+            scale = np.where(span > 0, parts / np.where(span > 0, span, 1.0), 0.0)
+            cell = _fast_bin(coord - lo[reg], 0.0, scale[reg], parts) if parts > 1 else np.zeros(len(reg), np.intp)
+            key = reg * parts + cell
+            size = np.bincount(key, minlength=n * parts).astype(np.float64)
+            hi_i = np.bincount(key * inclination_bins + ib, minlength=n * parts * inclination_bins)
+            hi_a = np.bincount(key * angle_bins + ab, minlength=n * parts * angle_bins)
+            norm = np.maximum(size, 1.0)[:, None]
+            hi_i = (hi_i.reshape(n * parts, inclination_bins) / norm).reshape(n, parts, inclination_bins)
+            hi_a = (hi_a.reshape(n * parts, angle_bins) / norm).reshape(n, parts, angle_bins)
+            out[:, pos: pos + parts * width] = np.concatenate([hi_i, hi_a], axis=2).reshape(n, parts * width)
+            pos += parts * width
+    return out
+
+
+def _fast_bin(value: np.ndarray, lo, scale, count: int) -> np.ndarray:
+    """:func:`_bin` for finite values ``>= lo`` given ``scale = count / range``: ``min(count - 1,
+    floor((value - lo) * scale))`` (truncation is the floor there)."""
+    b = ((value - lo) * scale).astype(np.intp)
+    return np.minimum(b, count - 1)
+
+
 def normal_pyramid(bins: np.ndarray, rows: np.ndarray, cols: np.ndarray,
                    bbox: tuple[int, int, int, int]) -> np.ndarray:
     """Table 7.2 A4: 6-bin normal histograms over the pyramid cells of the region's 2D box (78)."""
@@ -68,7 +212,8 @@ def normal_pyramid(bins: np.ndarray, rows: np.ndarray, cols: np.ndarray,
 
 
 def region_structure_features(rgb_flat: np.ndarray, idx: np.ndarray, rg: RegionGeometry, scene: SceneGeometry,
-                              shape: tuple[int, int], bins_flat: np.ndarray) -> np.ndarray:
+                              shape: tuple[int, int], bins_flat: np.ndarray, *,
+                              normal_histogram: str = "axis") -> np.ndarray:
     """The 128-d non-SIFT block of one region (flat pixel indices ``idx``; see the module table)."""
     out = np.zeros(N_STRUCTURE, np.float32)
     raw = rgb_flat[idx]
@@ -83,7 +228,14 @@ def region_structure_features(rgb_flat: np.ndarray, idx: np.ndarray, rg: RegionG
     out[36] = (r1 - r0 + 1) / shape[0]
     out[37] = (c1 - c0 + 1) / shape[1]
     rows, cols = np.divmod(idx, shape[1])
-    out[41:119] = normal_pyramid(bins_flat[idx], rows, cols, rg.bbox2d)
+    if normal_histogram == "reference":
+        nrm = scene.room_normals.reshape(-1, 3)[idx]
+        pts = scene.room_points.reshape(-1, 3)[idx]
+        ok = np.isfinite(nrm).all(axis=1) & np.isfinite(pts).all(axis=1)
+        sign = viewer_facing(scene.normals.reshape(-1, 3)[idx][ok], scene.points.reshape(-1, 3)[idx][ok])
+        out[41:119] = spherical_normal_pyramid(nrm[ok] * sign[:, None], pts[ok].astype(np.float64))
+    else:
+        out[41:119] = normal_pyramid(bins_flat[idx], rows, cols, rg.bbox2d)
     if not rg.has_depth:
         out[DEPTH_ENTRIES] = np.nan
         return out
@@ -104,7 +256,8 @@ def room_normal_bins(scene: SceneGeometry) -> np.ndarray:
 
 
 def _pixel_blocks(rgb_flat: np.ndarray, labels_flat: np.ndarray, n: int, geos: list[RegionGeometry],
-                  shape: tuple[int, int], bins_flat: np.ndarray, relative: np.ndarray) -> np.ndarray:
+                  shape: tuple[int, int], bins_flat: np.ndarray, relative: np.ndarray,
+                  spherical: np.ndarray | None = None) -> np.ndarray:
     """C1, C2, A2, A4 and N2 of every region at once (per-pixel ``bincount`` over the whole
     image instead of one gather per region); the same quantities as
     :func:`region_structure_features` (C2's standard deviation and N2's variance as
@@ -132,15 +285,18 @@ def _pixel_blocks(rgb_flat: np.ndarray, labels_flat: np.ndarray, n: int, geos: l
     rows, cols = np.divmod(pix, shape[1])
     fr = (rows - box[reg, 0]) / np.maximum(box[reg, 2] - box[reg, 0] + 1, 1)
     fc = (cols - box[reg, 1]) / np.maximum(box[reg, 3] - box[reg, 1] + 1, 1)
-    bins = bins_flat[pix]
-    ok = bins >= 0
-    offset = 41
-    for ny, nx in PYRAMID:
-        cell = np.minimum((fr * ny).astype(int), ny - 1) * nx + np.minimum((fc * nx).astype(int), nx - 1)
-        width = ny * nx * 6
-        hist = np.bincount(reg[ok] * width + cell[ok] * 6 + bins[ok], minlength=n * width).reshape(n, width)
-        out[:, offset: offset + width] = hist / count[:, None]
-        offset += width
+    if spherical is not None:
+        out[:, 41:119] = spherical
+    else:
+        bins = bins_flat[pix]
+        ok = bins >= 0
+        offset = 41
+        for ny, nx in PYRAMID:
+            cell = np.minimum((fr * ny).astype(int), ny - 1) * nx + np.minimum((fc * nx).astype(int), nx - 1)
+            width = ny * nx * 6
+            hist = np.bincount(reg[ok] * width + cell[ok] * 6 + bins[ok], minlength=n * width).reshape(n, width)
+            out[:, offset: offset + width] = hist / count[:, None]
+            offset += width
     # N2: relative depth over the pixels that have it
     rel = relative[pix]
     fin = np.isfinite(rel)
@@ -165,8 +321,11 @@ def _depth_block(out: np.ndarray, idx: np.ndarray, rg: RegionGeometry, scene: Sc
 
 def structure_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *,
                        geometry: tuple[list[RegionGeometry], list[np.ndarray]] | None = None,
-                       bins_flat: np.ndarray | None = None) -> np.ndarray:
+                       bins_flat: np.ndarray | None = None, normal_histogram: str = "axis") -> np.ndarray:
     """``(R, 128)`` non-SIFT Table 7.2 features of regions ``1..R`` of ``regions`` (0 = none).
+
+    ``normal_histogram`` picks A4's form (module table): ``"axis"`` or ``"reference"`` (the
+    ECCV'12 code's 2 levels x 5 inclination x 8 azimuth bins).
 
     The per-pixel blocks (C1, C2, A2, A4, N2) are computed for all regions at once
     (:func:`_pixel_blocks`), the depth blocks region by region; the result equals stacking
@@ -179,8 +338,15 @@ def structure_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometr
         return np.zeros((0, N_STRUCTURE), np.float32)
     bins_flat = room_normal_bins(scene) if bins_flat is None else bins_flat
     n = len(geos)
+    if normal_histogram not in ("axis", "reference"):
+        raise ValueError(f"normal_histogram must be 'axis' or 'reference', not {normal_histogram!r}")
+    spherical = None
+    if normal_histogram == "reference":
+        sign = viewer_facing(scene.normals.reshape(-1, 3), scene.points.reshape(-1, 3))
+        spherical = spherical_pyramid_blocks(regions.ravel(), n, scene.room_normals.reshape(-1, 3),
+                                             scene.room_points.reshape(-1, 3), sign)
     out = _pixel_blocks(rgb.reshape(-1, 3), regions.ravel(), n, geos, regions.shape, bins_flat,
-                        scene.relative_depth.ravel())
+                        scene.relative_depth.ravel(), spherical)
     flat_points = scene.points.reshape(-1, 3)
     for r, (idx, g) in enumerate(zip(index, geos)):
         _depth_block(out[r], idx, g, scene, flat_points)

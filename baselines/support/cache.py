@@ -20,7 +20,7 @@ from nyud.baselines.cache import FeatureCache, cache_key, frame_content_hash
 __all__ = ["FEATURE_VERSION", "FeatureCache", "feature_key", "text_key"]
 
 #: bump when :mod:`.features` (or a memoised training step) changes what it computes
-FEATURE_VERSION = 7
+FEATURE_VERSION = 8
 
 
 def feature_key(arrays: list[np.ndarray], params: dict, *, frame=None) -> str:

@@ -12,9 +12,17 @@
 - :class:`TransitionPrior` is ``psi_TC`` of equation 7.5, counted on the training labels.
 - :class:`FloorClassifier` is the image-plane rules' floor classifier (Table 7.3).
 
-All models impute missing features (a region without depth) with the training mean
-(``SimpleImputer``) and standardise their inputs (``StandardScaler``) before scikit-learn's
-``LogisticRegression`` (multinomial, L2, ``C`` configurable).
+Two learners (``learner``):
+
+- ``"sgd"`` (default): one softmax layer trained by mini-batch SGD as the ECCV'12 code does
+  (:class:`nyud.baselines.learning.softmax_sgd.SoftmaxSGD`; D_s with its ``Params.m`` values
+  ``eta = 0.0001``, 40,000 updates; D_m and the floor classifier with its structure-class
+  trainer's ``eta = 0.0005``, 5,000 updates, weight decay 0.0001);
+- ``"logistic"``: scikit-learn's ``LogisticRegression`` (multinomial, L2, ``C`` configurable),
+  run to convergence.
+
+Both impute missing features (a region without depth) with the training mean and standardise
+their inputs.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
+from nyud.baselines.learning.softmax_sgd import SoftmaxSGD
 from nyud.baselines.support import GROUND, STRUCTURE_CLASSES
 from nyud.baselines.support.features import N_STRUCTURE, FrameFeatures
 from nyud.baselines.support.labels import HIDDEN, IS_GROUND, RegionTruth
@@ -40,6 +49,32 @@ def _logistic(c: float, seed: int):
     # NaN features (a region without depth) are imputed with the training mean: neutral evidence
     return make_pipeline(SimpleImputer(strategy="mean", keep_empty_features=True), StandardScaler(),
                          LogisticRegression(C=c, max_iter=2000, random_state=seed))
+
+
+@dataclass(frozen=True)
+class Learner:
+    """How a local classifier is trained: ``"sgd"`` (:class:`SoftmaxSGD`, ``eta``, ``updates``,
+    ``decay``) or ``"logistic"`` (``LogisticRegression`` with inverse regularisation ``c``)."""
+
+    kind: str = "sgd"
+    c: float = 1.0
+    eta: float = 1e-4
+    updates: int = 40000
+    decay: float = 0.0
+
+    def make(self, seed: int):
+        if self.kind == "sgd":
+            return SoftmaxSGD(eta=self.eta, updates=self.updates, decay=self.decay, seed=seed)
+        if self.kind == "logistic":
+            return _logistic(self.c, seed)
+        raise UserError(f"unknown classifier learner {self.kind!r}", field="learner",
+                        expected="'sgd' or 'logistic'", got=self.kind)
+
+
+#: the ECCV'12 code's trainers: D_s (``Params.m``) and the structure-class classifier
+#: (``train_structure_class_classifier.m``)
+SUPPORT_SGD = Learner("sgd", eta=1e-4, updates=40000, decay=0.0)
+STRUCTURE_SGD = Learner("sgd", eta=5e-4, updates=5000, decay=1e-4)
 
 
 def _proba(model, x: np.ndarray, classes: tuple[int, ...], prior: float = 1e-4) -> np.ndarray:
@@ -59,18 +94,29 @@ def _check_classes(y: np.ndarray, what: str) -> None:
                         field="train", expected=">= 2 classes", got=sorted(set(np.unique(y).tolist())))
 
 
+class _Trained:
+    c: float
+    seed: int
+    learner: Learner | None
+
+    def _make(self):
+        # no learner: scikit-learn's logistic regression with ``c`` (models saved before "sgd")
+        return (self.learner or Learner("logistic", c=self.c)).make(self.seed)
+
+
 @dataclass
-class StructureClassifier:
+class StructureClassifier(_Trained):
     """``D_m``: P(structure class | region features); columns in :data:`STRUCTURE_CLASSES` order."""
 
     c: float = 1.0
     seed: int = 0
     model: object = None
+    learner: Learner | None = None
 
     def fit(self, x: np.ndarray, y: np.ndarray) -> StructureClassifier:
         keep = y > 0
         _check_classes(y[keep], "structure classifier")
-        self.model = _logistic(self.c, self.seed).fit(x[keep], y[keep])
+        self.model = self._make().fit(x[keep], y[keep])
         return self
 
     def proba(self, x: np.ndarray) -> np.ndarray:
@@ -78,18 +124,19 @@ class StructureClassifier:
 
 
 @dataclass
-class FloorClassifier:
+class FloorClassifier(_Trained):
     """P(region is floor | region features), for the image-plane rules."""
 
     c: float = 1.0
     seed: int = 0
     model: object = None
+    learner: Learner | None = None
 
     def fit(self, x: np.ndarray, y: np.ndarray) -> FloorClassifier:
         keep = y > 0
         target = (y[keep] == GROUND).astype(int)
         _check_classes(target, "floor classifier")
-        self.model = _logistic(self.c, self.seed).fit(x[keep], target)
+        self.model = self._make().fit(x[keep], target)
         return self
 
     def proba(self, x: np.ndarray) -> np.ndarray:
@@ -135,18 +182,19 @@ def support_targets(truth: RegionTruth) -> np.ndarray:
 
 
 @dataclass
-class SupportClassifier:
+class SupportClassifier(_Trained):
     """``D_s`` over {below, behind, is ground, none} for (supported, candidate) pairs."""
 
     c: float = 1.0
     seed: int = 0
     model: object = None
     hidden_features: np.ndarray = field(default_factory=lambda: np.zeros(N_STRUCTURE, np.float32))
+    learner: Learner | None = None
 
     def fit(self, x: np.ndarray, y: np.ndarray, hidden_features: np.ndarray) -> SupportClassifier:
         _check_classes(y, "support classifier")
         self.hidden_features = hidden_features
-        self.model = _logistic(self.c, self.seed).fit(x, y)
+        self.model = self._make().fit(x, y)
         return self
 
     def pair_proba(self, ff: FrameFeatures) -> np.ndarray:

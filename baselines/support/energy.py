@@ -607,14 +607,15 @@ def repair_hidden_floor(lab: Labelling, coef: Coefficients) -> tuple[Labelling, 
 
 
 def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solver: str = "glop",
-          tolerance: float = 1e-6) -> LPResult:
-    """Minimise the energy of one frame by LP relaxation and rounding."""
+          tolerance: float = 1e-6, prune: bool = True) -> LPResult:
+    """Minimise the energy of one frame by LP relaxation and rounding (``prune``: drop the
+    dominated (option, class) variables, :func:`build_lp`)."""
     weights = weights or EnergyWeights()
     t0 = time.perf_counter()
     coef = coefficients(problem, weights)
     if problem.n_regions == 0:
         return LPResult(Labelling(np.zeros(0, int), np.zeros(0, int)), np.zeros(0), 0.0, True, 0.0, 0, 0, 0.0)
-    lp = build_lp(coef)
+    lp = build_lp(coef, prune=prune)
     x, objective = solve_lp(lp, solver)
     labelling, repaired = repair_hidden_floor(round_solution(lp, x), coef)
     main = x[: lp.n_main] if lp.n_main is not None else x       # not the auxiliary variable

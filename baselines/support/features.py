@@ -53,7 +53,7 @@ from nyud.baselines.features.regions import (  # noqa: F401  (N_STRUCTURE, norma
     room_normal_bins,
     structure_features,
 )
-from nyud.baselines.features.sift import region_descriptors
+from nyud.baselines.features.sift import region_descriptors, rgbd_grid_descriptors
 from nyud.baselines.geometry.regions3d import box_gaps, fractions_inside
 from nyud.baselines.geometry.scene import SceneGeometry
 
@@ -163,13 +163,29 @@ def chi2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *,
-                   sift_step: int = 8, sift_size: int = 16) -> FrameFeatures:
-    """Compute the :class:`FrameFeatures` of one frame and region map (1..R, 0 = none)."""
+                   sift_step: int = 8, sift_size: float = 16, sift_descriptor: str = "opencv",
+                   sift_margin: int = 15, sift_patch: float = 40, sift_depth: bool = True,
+                   normal_histogram: str = "axis") -> FrameFeatures:
+    """Compute the :class:`FrameFeatures` of one frame and region map (1..R, 0 = none).
+
+    ``sift_descriptor="reference"``: the ECCV'12 code's grid (``sift_margin``, ``sift_step``) and
+    convolution SIFT (``sift_patch``) of the grey image and, with ``sift_depth``, of the scaled
+    depth (:func:`~nyud.baselines.features.sift.rgbd_grid_descriptors`); ``"opencv"``: OpenCV
+    SIFT of the grey image on the ``sift_step`` grid, keypoint size ``sift_size``.
+    ``normal_histogram`` is Table 7.2 A4's form (:func:`structure_features`).
+    """
     n = int(regions.max()) if regions.size else 0
     geos, index = scene.regions(regions)
     bins_flat = room_normal_bins(scene)
-    structure = structure_features(rgb, regions, scene, geometry=(geos, index), bins_flat=bins_flat)
-    owner, desc = region_descriptors(rgb, regions, step=sift_step, size=sift_size)
+    structure = structure_features(rgb, regions, scene, geometry=(geos, index), bins_flat=bins_flat,
+                                   normal_histogram=normal_histogram)
+    if sift_descriptor == "reference":
+        owner, desc = rgbd_grid_descriptors(rgb, scene.depth if sift_depth else None, regions, margin=sift_margin,
+                                            stride=sift_step, patch=sift_patch)
+    elif sift_descriptor == "opencv":
+        owner, desc = region_descriptors(rgb, regions, step=sift_step, size=sift_size)
+    else:
+        raise ValueError(f"sift_descriptor must be 'reference' or 'opencv', not {sift_descriptor!r}")
 
     n_pixels = np.array([g.n_pixels for g in geos], dtype=np.float64)
     n_valid = np.array([g.n_valid for g in geos], dtype=np.float64)

@@ -33,6 +33,7 @@ from nyud.baselines.support import GROUND
 from nyud.baselines.support.cache import FeatureCache, feature_key, text_key
 from nyud.baselines.support.classifiers import (
     FloorClassifier,
+    Learner,
     StructureClassifier,
     SupportClassifier,
     TransitionPrior,
@@ -65,26 +66,72 @@ def truth_digest(truth: RegionTruth) -> str:
 
 @dataclass(frozen=True)
 class FeatureConfig:
-    """Feature extraction shared by the support methods."""
+    """Feature extraction and local classifiers shared by the support methods.
+
+    The defaults are the ECCV'12 code's where it fixes a value the thesis leaves open (facts
+    from its ``Params.m`` and the scripts that read it; public copies nazikus/nyu-seg and
+    arron2003/rgbd2full3d ``NYUparser/``; see docs/thesis-notes.md).
+    """
 
     #: surface normals of the geometry pass: the ECCV'12 code's local plane fits ("local-planes",
     #: block widths [1 3 6 9], relative depth threshold 0.05) or box-filtered derivatives ("box")
     normal_method: str = "local-planes"
     normal_window: int = 9
-    #: dense SIFT grid stride (pixels): the reference's ``params.sift.stride = 10``
+    #: dense SIFT: "reference" (the ECCV'12 code's convolution SIFT of the grey image and the
+    #: scaled depth, ``extract_sift.m``) or "opencv" (OpenCV SIFT of the grey image)
+    sift_descriptor: str = "reference"
+    #: dense SIFT grid stride (pixels): ``params.sift.stride = 10``
     sift_step: int = 10
-    #: OpenCV keypoint size; a descriptor's 4 x 4 cells span 6 x size pixels (cell width
-    #: 1.5 x size), so 40 / 6 gives the reference's 40-pixel patch (``params.sift.patchSize``)
+    #: grid margin from the image border (pixels): ``params.sift.gridMargin = 15``
+    sift_margin: int = 15
+    #: SIFT patch width (pixels; 4 x 4 cells of patch / 4): ``params.sift.patchSize = 40``
+    sift_patch: float = 40
+    #: also describe the depth image (scaled to [0, 1] per image), concatenated: the reference
+    #: codes ``[siftRgb, siftD]`` (``extract_region_to_structure_classes_features.m``)
+    sift_depth: bool = True
+    #: OpenCV keypoint size (``sift_descriptor="opencv"`` only); a descriptor's 4 x 4 cells span
+    #: 6 x size pixels, so 40 / 6 gives a 40-pixel patch
     sift_size: float = 40 / 6
     #: dictionary atoms of the sparse-coded SIFT: the thesis's and the reference's K = 1000
     #: (``params.sc.K``); the demo stage uses fewer (its tables say so)
     sift_atoms: int = 1000
+    #: codes: "lasso" (the reference's: non-negative lasso, weight ``sift_lambda``, its
+    #: ``mexLasso`` with ``pos = 1``, summed over the region and L1-normalised) or "omp"
+    #: (``sift_nonzero`` atoms, max-pooled, L2). The default stays "omp": at K = 1000 the
+    #: reference's lasso keeps ~50-75 atoms per descriptor and our exact batched solver
+    #: (:func:`~nyud.baselines.features.sift.nonnegative_lasso`) needs ~7-15 CPU s per 640 x 480
+    #: frame against ~0.1 s for OMP (bench_baselines.py); ``--set sift_coding=lasso`` runs it
+    sift_coding: str = "omp"
     sift_nonzero: int = 3
-    #: sparsity weight of dictionary learning: the reference's ``params.sc.lambda = 0.1``
+    #: sparsity weight of coding and dictionary learning: ``params.sc.lambda = 0.1``
     sift_lambda: float = 0.1
     #: descriptors the dictionary is learned from (a random subsample of the training frames')
     sift_dictionary_samples: int = 10000
+    #: Table 7.2 A4: "reference" (``numLevels = 2``, ``numInclinationBins = 5``,
+    #: ``numAngleBins = 8``: height and length pyramids of inclination/azimuth histograms,
+    #: ``get_surf_normal_features.m``) or "axis" (6 room-axis bins over a 2D-box pyramid)
+    normal_histogram: str = "reference"
+    #: local classifiers: "sgd" (softmax by mini-batch SGD as the reference trains them:
+    #: D_s ``eta = 0.0001``, 40,000 updates (``params.support.classifier``); D_m and the floor
+    #: classifier ``eta = 0.0005``, 5,000 updates, decay 0.0001
+    #: (``train_structure_class_classifier.m``)) or "logistic" (scikit-learn, ``c_*``)
+    classifier: str = "sgd"
+    support_eta: float = 1e-4
+    support_updates: int = 40000
+    structure_eta: float = 5e-4
+    structure_updates: int = 5000
+    structure_decay: float = 1e-4
     seed: int = 0
+
+    def support_learner(self, c: float = 1.0) -> Learner:
+        if self.classifier == "sgd":
+            return Learner("sgd", eta=self.support_eta, updates=self.support_updates, decay=0.0)
+        return Learner(self.classifier, c=c)
+
+    def structure_learner(self, c: float = 1.0) -> Learner:
+        if self.classifier == "sgd":
+            return Learner("sgd", eta=self.structure_eta, updates=self.structure_updates, decay=self.structure_decay)
+        return Learner(self.classifier, c=c)
 
 
 @dataclass(frozen=True)
@@ -145,7 +192,6 @@ class SupportPipeline(Baseline):
         if regions.shape != frame.rgb.shape[:2]:
             raise ValidationError("region map and frame differ in size", frame=frame.frame_id, field="regions",
                                   expected=frame.rgb.shape[:2], got=regions.shape)
-        cfg = self.config
         cache = self.cache or FeatureCache(None)
         key = self.feature_cache_key(frame, camera, regions)
         hit = cache.get(key)
@@ -153,10 +199,16 @@ class SupportPipeline(Baseline):
             hit.key = key
             return hit
         scene = analyse_frame(frame, camera, self.geometry_config())
-        ff = frame_features(frame.rgb, regions, scene, sift_step=cfg.sift_step, sift_size=cfg.sift_size)
+        ff = frame_features(frame.rgb, regions, scene, **self._feature_params())
         ff.key = key
         cache.put(key, ff)
         return ff
+
+    def _feature_params(self) -> dict:
+        cfg = self.config
+        return {"sift_descriptor": cfg.sift_descriptor, "sift_step": cfg.sift_step, "sift_size": cfg.sift_size,
+                "sift_margin": cfg.sift_margin, "sift_patch": cfg.sift_patch, "sift_depth": cfg.sift_depth,
+                "normal_histogram": cfg.normal_histogram}
 
     def geometry_config(self) -> GeometryConfig:
         cfg = self.config
@@ -167,8 +219,7 @@ class SupportPipeline(Baseline):
         its region map, and everything the features depend on (the geometry's ``seed`` seeds
         RANSAC subsampling; the full camera, since its rotation enters the gravity estimate)."""
         cfg = self.config
-        params = {"geometry": asdict(self.geometry_config()), "sift_step": cfg.sift_step,
-                  "sift_size": cfg.sift_size, "seed": cfg.seed,
+        params = {"geometry": asdict(self.geometry_config()), **self._feature_params(), "seed": cfg.seed,
                   "camera": camera.to_dict() if isinstance(camera, CameraParams) else asdict(camera),
                   "accel": None if frame.accel is None else [frame.accel.x, frame.accel.y, frame.accel.z]}
         return feature_key([regions.astype(np.int32)], params, frame=frame)
@@ -215,7 +266,7 @@ class SupportPipeline(Baseline):
     def _learn_codebook(self, data) -> SiftCodebook:
         cfg = self.config
         params = {"atoms": cfg.sift_atoms, "nonzero": cfg.sift_nonzero, "seed": cfg.seed,
-                  "samples": cfg.sift_dictionary_samples, "lambda": cfg.sift_lambda}
+                  "samples": cfg.sift_dictionary_samples, "lambda": cfg.sift_lambda, "coding": cfg.sift_coding}
         return self._memo("codebook", data, params, lambda: self._learn_codebook_now(data))
 
     def _learn_codebook_now(self, data) -> SiftCodebook:
@@ -225,12 +276,17 @@ class SupportPipeline(Baseline):
         for ff, _ in data:
             d = ff.sift_desc
             parts.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
-        desc = np.vstack(parts) if parts else np.zeros((0, 128), np.uint8)
+        cfg = self.config
+        width = 128 * (2 if cfg.sift_descriptor == "reference" and cfg.sift_depth else 1)
+        desc = np.vstack(parts) if parts else np.zeros((0, width), np.float32)
+        lasso = cfg.sift_coding == "lasso"
         if len(desc) == 0:
-            return SiftCodebook(atoms=np.zeros((self.config.sift_atoms, 128), np.float32))
-        return SiftCodebook.learn(desc, atoms=self.config.sift_atoms, nonzero=self.config.sift_nonzero,
-                                  max_samples=self.config.sift_dictionary_samples, seed=self.config.seed,
-                                  alpha=self.config.sift_lambda)
+            return SiftCodebook(atoms=np.zeros((cfg.sift_atoms, width), np.float32), nonzero=cfg.sift_nonzero,
+                                coding=cfg.sift_coding, lam=cfg.sift_lambda, pooling="sum" if lasso else "max")
+        return SiftCodebook.learn(desc, atoms=cfg.sift_atoms, nonzero=cfg.sift_nonzero,
+                                  max_samples=cfg.sift_dictionary_samples, seed=cfg.seed, alpha=cfg.sift_lambda,
+                                  fit_algorithm="cd" if lasso else "lars", coding=cfg.sift_coding,
+                                  pooling="sum" if lasso else "max")
 
     def _structure_x(self, ff: FrameFeatures, book: SiftCodebook) -> np.ndarray:
         def pool():
@@ -238,7 +294,8 @@ class SupportPipeline(Baseline):
 
         if ff.key and self.cache is not None:
             book_id = hashlib.sha256(book.atoms.tobytes()).hexdigest()
-            bow = self.cache.memo(text_key("bow", ff.key, book_id, book.nonzero), pool)
+            bow = self.cache.memo(text_key("bow", ff.key, book_id, book.nonzero, book.coding, book.lam,
+                                           book.pooling), pool)
         else:
             bow = pool()
         return structure_class_features(ff.structure, bow)
@@ -249,13 +306,16 @@ class SupportPipeline(Baseline):
         def fit():
             x = np.vstack([self._structure_x(ff, book) for ff, _ in data])
             y = np.concatenate([t.structure for _, t in data])
-            return StructureClassifier(c=c, seed=self.config.seed).fit(x, y)
+            return StructureClassifier(c=c, seed=self.config.seed, learner=learner).fit(x, y)
 
-        params = {"c": c, "seed": self.config.seed, "book": hashlib.sha256(book.atoms.tobytes()).hexdigest()}
+        learner = self.config.structure_learner(c)
+        params = {"c": c, "seed": self.config.seed, "book": hashlib.sha256(book.atoms.tobytes()).hexdigest(),
+                  "learner": asdict(learner)}
         return book, self._memo("structure-classifier", data, params, fit)
 
     def _fit_support(self, data, c: float) -> SupportClassifier:
-        return self._memo("support-classifier", data, {"c": c, "seed": self.config.seed},
+        learner = asdict(self.config.support_learner(c))
+        return self._memo("support-classifier", data, {"c": c, "seed": self.config.seed, "learner": learner},
                           lambda: self._fit_support_now(data, c))
 
     def _fit_support_now(self, data, c: float) -> SupportClassifier:
@@ -274,7 +334,8 @@ class SupportPipeline(Baseline):
         if not xs:
             raise UserError("no support labels in the training frames", field="support",
                             expected="annotated support relations", got="none")
-        return SupportClassifier(c=c, seed=self.config.seed).fit(np.vstack(xs), np.concatenate(ys), hidden)
+        return SupportClassifier(c=c, seed=self.config.seed, learner=self.config.support_learner(c)).fit(
+            np.vstack(xs), np.concatenate(ys), hidden)
 
     @staticmethod
     def _rows(pairs: list[tuple[int, int]]) -> list[list[int]]:
@@ -322,7 +383,8 @@ class ImagePlaneRules(SupportPipeline):
         self.book = self._learn_codebook(data)
         x = np.vstack([self._structure_x(ff, self.book) for ff, _ in data])
         y = np.concatenate([t.structure for _, t in data])
-        self.floor = FloorClassifier(c=self.config.c_structure, seed=self.config.seed).fit(x, y)
+        self.floor = FloorClassifier(c=self.config.c_structure, seed=self.config.seed,
+                                     learner=self.config.structure_learner(self.config.c_structure)).fit(x, y)
 
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
         ff = self.features(frame, camera, regions)

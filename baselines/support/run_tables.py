@@ -33,7 +33,7 @@ METHODS = SUPPORT_METHODS + STRUCTURE_METHODS
 
 
 def commands(method: str, *, dataset: str, out: Path, overrides: list[str], segmentation: tuple[Path, Path] | None,
-             workers: int, store: str | None = None) -> list[list[str]]:
+             workers: int, store: str | None = None, train_frames: int | None = None) -> list[list[str]]:
     """The three ``nyud`` command lines (fit, predict, score) of one method."""
     suffix = ".segmentation" if segmentation else ""
     model = out / "models" / f"{method}{suffix}.zip"
@@ -47,6 +47,8 @@ def commands(method: str, *, dataset: str, out: Path, overrides: list[str], segm
     predict = ["--quiet", "baseline", "predict", method, "--model", str(model), "--dataset", dataset, "--split", "test",
                *cache, *where, "--diagnostics", str(out / "results" / f"{method}{suffix}.diagnostics.json"),
                "-o", str(submission)]
+    if train_frames is not None:
+        fit += ["--frames", str(train_frames)]
     if segmentation:
         fit += ["--segmentation", str(segmentation[0])]
         predict += ["--segmentation", str(segmentation[1])]
@@ -66,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--segmentation-train", type=Path, default=None)
     p.add_argument("--segmentation-test", type=Path, default=None)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--train-frames", type=int, default=None, metavar="N",
+                   help="train on the first N training frames only (a reduced protocol)")
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     p.add_argument("--store", default=None, help="dataset store (default: $NYUD_HOME)")
     args = p.parse_args(argv)
@@ -80,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     for k, method in enumerate(args.methods):
         # only the first method extracts features (in parallel); the others find them cached
         for argv_ in commands(method, dataset=args.dataset, out=args.out, overrides=args.overrides,
-                              segmentation=segmentation, workers=args.workers if k == 0 else 1, store=args.store):
+                              segmentation=segmentation, workers=args.workers if k == 0 else 1, store=args.store,
+                              train_frames=args.train_frames):
             code = nyud(argv_)
             if code != 0:
                 print(f"run_tables: `nyud {' '.join(argv_)}` failed (exit {code})", file=sys.stderr)

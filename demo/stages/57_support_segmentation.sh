@@ -6,8 +6,10 @@
 # classifiers are trained on those; the test frames' segments (stage 54's submission) are
 # predicted and scored by `nyud score`, which transfers the test ground truth the same way.
 # Then the four-column tables are written.
-# Reduced protocol: stage 54's segmentation model (trained on 4 frames) and the demo's 64-atom
-# SIFT dictionary (the thesis and the benchmark preset: 1000); the tables say so.
+# Reduced protocol: stage 54's segmentation model (trained on 4 frames); the Segmentation-column
+# classifiers are trained on the segments of the first $SEG_TRAIN_FRAMES training frames only
+# (segmenting all 18 with instance-greedy-rgbd costs ~155 CPU s, over the stage's budget); the
+# demo's 64-atom SIFT dictionary (the thesis and the benchmark preset: 1000). The tables say so.
 set -euo pipefail
 DATASET="${BASELINE_DATASET:-synthetic@1.0.0}"
 RESULTS="$DEMO/results"
@@ -15,18 +17,20 @@ SEG_METHOD=instance-greedy-rgbd
 SEG_MODEL="$DEMO/models/$SEG_METHOD.zip"
 SEG_TEST="$DEMO/submissions/$SEG_METHOD"
 SEG_TRAIN="$DEMO/submissions/$SEG_METHOD.train"
+SEG_TRAIN_FRAMES="${SEG_TRAIN_FRAMES:-6}"
 if [ ! -e "$SEG_MODEL" ] || [ ! -e "$SEG_TEST" ]; then
     echo "   (Segmentation columns left out: no $SEG_METHOD model and test submission from stage 54)"
     exit 0
 fi
-# the training frames' segmentation (stage 54 predicts the test frames only)
+# the training frames' segmentation (stage 54 predicts the test frames only): the first
+# $SEG_TRAIN_FRAMES training frames (REDUCED)
 $NYUD --quiet baseline predict "$SEG_METHOD" --model "$SEG_MODEL" --dataset "$DATASET" \
-    --split train --workers 2 -o "$SEG_TRAIN"
+    --split train --frames "$SEG_TRAIN_FRAMES" --workers 2 -o "$SEG_TRAIN"
 $PY -m nyud.baselines.support.run_tables --dataset "$DATASET" --out "$DEMO" --set sift_atoms=64 \
-    --segmentation-train "$SEG_TRAIN" --segmentation-test "$SEG_TEST"
+    --train-frames "$SEG_TRAIN_FRAMES" --segmentation-train "$SEG_TRAIN" --segmentation-test "$SEG_TEST"
 $PY -m nyud.baselines.tables "$RESULTS" -o "$RESULTS/tables-7.3-7.4.md" \
     --note "REDUCED demo protocol: SIFT dictionary of 64 atoms (the thesis and the benchmark preset: 1000)" \
-    --note "Segmentation columns: $SEG_METHOD of demo stage 54 (REDUCED: trained on 4 frames); the support/structure classifiers are trained on its segments of the training frames with the ground truth transferred (IoU > 0.25), as the ECCV'12 code"
+    --note "Segmentation columns: $SEG_METHOD of demo stage 54 (REDUCED: trained on 4 frames); the support/structure classifiers are trained on its segments of the first $SEG_TRAIN_FRAMES training frames (REDUCED; the full protocol: every training frame) with the ground truth transferred (IoU > 0.25), as the ECCV'12 code"
 cat "$RESULTS/tables-7.3-7.4.md"
 {
   echo "support on segmentations: $RESULTS/tables-7.3-7.4.md (all four columns), $RESULTS/<method>.segmentation.json"

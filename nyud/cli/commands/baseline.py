@@ -50,6 +50,8 @@ def register(subparsers) -> None:
                    help="support/structure: train on this instance submission's segments of the "
                         "training frames, the ground truth transferred onto them (the Segmentation "
                         "columns of Tables 7.3/7.4, as the ECCV'12 code trains them)")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="use only the first N frames of the split (a reduced protocol; said in the output)")
     _common(p)
     p.set_defaults(func=run_fit)
 
@@ -67,6 +69,8 @@ def register(subparsers) -> None:
     p.add_argument("--segmentation", type=Path, default=None, metavar="SUBMISSION",
                    help="region tasks: predict on this instance submission's segments (the "
                         "Segmentation columns of Tables 7.3/7.4) instead of the ground-truth regions")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="predict only the first N frames of the split (a reduced protocol; said in the output)")
     _common(p)
     p.set_defaults(func=run_predict)
 
@@ -116,6 +120,23 @@ def _prefetch(model, split, args) -> None:
         precompute_features(model, split, workers=args.workers, scheduler=args.scheduler)
 
 
+def _first_frames(split, args):
+    """The split, cut to its first ``--frames N`` frames (a reduced protocol) when given."""
+    n = getattr(args, "frames", None)
+    if n is None:
+        return split
+    if n < 1:
+        from nyud.errors import UserError
+
+        raise UserError("--frames must be at least 1", field="--frames", expected=">= 1", got=n)
+    import dataclasses
+    import sys
+
+    print(f"nyud baseline: REDUCED: the first {min(n, len(split))} of {len(split)} frames of the split",
+          file=sys.stderr)
+    return dataclasses.replace(split, frame_ids=list(split.frame_ids)[:n])
+
+
 def run_fit(args) -> int:
     import sys
     import time
@@ -126,7 +147,7 @@ def run_fit(args) -> int:
 
     cls = registry.get(args.name)
     ref = parse_dataset_ref(args.dataset)
-    train = open_split(store_root(args), ref.name, ref.version, args.split, args.split_set)
+    train = _first_frames(open_split(store_root(args), ref.name, ref.version, args.split, args.split_set), args)
     model = cls(parse_config(cls.Config, args.overrides))
     _attach_cache(model, args)
     t0 = time.perf_counter()
@@ -160,7 +181,7 @@ def run_predict(args) -> int:
     model = artifacts.load(args.model, expected=cls)
     _attach_cache(model, args)
     ref = parse_dataset_ref(args.dataset)
-    split = open_split(store_root(args), ref.name, ref.version, args.split, args.split_set)
+    split = _first_frames(open_split(store_root(args), ref.name, ref.version, args.split, args.split_set), args)
     t0 = time.perf_counter()
     segments = None
     if args.segmentation is not None:
