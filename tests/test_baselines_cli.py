@@ -122,8 +122,13 @@ def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, cap
         model = tmp_path / f"{name}.zip"
         sub = tmp_path / f"{name}-sub"
         common = ["--store", str(toy_store), "--cache", str(cache)]
+        # the former pipeline (OpenCV SIFT, axis-bin normal pyramid, converged logistic
+        # regressions), whose toy scores below are exact; the ECCV'12 code's settings (the
+        # defaults) run end to end in the tests below and are tested piece by piece in
+        # test_support_reference_features.py
+        learner = ["--set", "classifier=logistic", "--set", "sift_descriptor=opencv", "--set", "normal_histogram=axis"]
         assert main(["--quiet", "baseline", "fit", name, "--dataset", "toy@1.0.0", "--set", "sift_atoms=8",
-                     "-o", str(model), *common]) == 0
+                     *learner, "-o", str(model), *common]) == 0
         assert main(["--quiet", "baseline", "predict", name, "--model", str(model), "--dataset", "toy@1.0.0",
                      "-o", str(sub), "--diagnostics", str(tmp_path / f"{name}-diag.json"), *common]) == 0
         manifest = json.loads((sub / "manifest.json").read_text())
@@ -142,10 +147,8 @@ def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, cap
         scores[name] = result["metrics"]
     # the toy scenes' support is obvious: the LP gets every relation right, and every method
     # (the rules baselines included) clears a concrete floor the LP never falls below
-    # the LP on the ECCV'12 code's SGD-trained classifiers (the defaults): at least 9 of the 10
-    # labelled test regions of the toy room (all 10 with scikit-learn's logistic regression)
-    assert scores["support-lp"]["support_type_agnostic"] >= 0.9
-    assert scores["support-lp"]["support_type_aware"] >= 0.9
+    assert scores["support-lp"]["support_type_agnostic"] == pytest.approx(1.0)
+    assert scores["support-lp"]["support_type_aware"] == pytest.approx(1.0)
     for name in ("support-image-plane-rules", "support-structure-class-rules", "support-classifier"):
         assert scores[name]["support_type_agnostic"] >= 0.8, (name, scores[name])
         assert scores[name]["support_type_aware"] >= 0.75, (name, scores[name])

@@ -68,16 +68,20 @@ class SoftmaxSGD:
         made = 0
         while made < self.updates and n:
             order = rng.permutation(n)
+            zo, yo = z[order], onehot[order]             # one gather per epoch; batches are views
             for start in range(0, n, self.batch):
-                rows = order[start: start + self.batch]
-                zb = z[rows]
-                logits = zb @ w + bias
+                zb = zo[start: start + self.batch]
+                logits = zb @ w
+                logits += bias
                 logits -= logits.max(axis=1, keepdims=True)
-                p = np.exp(logits)
+                p = np.exp(logits, out=logits)
                 p /= p.sum(axis=1, keepdims=True)
-                err = p - onehot[rows]                     # d(summed cross-entropy) / d(logits)
-                w -= self.eta * (zb.T @ err) + self.decay * w
-                bias -= self.eta * err.sum(axis=0) + self.decay * bias
+                p -= yo[start: start + self.batch]           # d(summed cross-entropy) / d(logits)
+                if self.decay:
+                    w *= 1.0 - self.decay
+                    bias *= 1.0 - self.decay
+                w -= self.eta * (zb.T @ p)
+                bias -= self.eta * p.sum(axis=0)
                 made += 1
                 if made >= self.updates:
                     break

@@ -491,9 +491,10 @@ class LPResult:
     repaired: int = 0
 
 
-#: GLOP settings: the dual simplex without presolve is ~7x faster than the defaults on this LP
-#: (every row is an equality or a sign constraint of a dense block; presolve finds little)
-GLOP_PARAMETERS = "use_dual_simplex: true use_preprocessing: false"
+#: GLOP settings: the dual simplex (faster than GLOP's default primal on this LP); with the
+#: pruned LP and the hidden-floor constraints presolve now pays (R = 60: ~75 vs ~90 ms without,
+#: ~105 ms with GLOP's defaults; /tmp measurements in the issue-16 note)
+GLOP_PARAMETERS = "use_dual_simplex: true"
 
 
 def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = None) -> tuple[np.ndarray, float]:
