@@ -509,7 +509,7 @@ def read_figure_84(path: str | Path) -> dict:
 
 def plot_shapes_benchmark(payload: dict):
     """Fig. 8.4 from ``nyud shapes-benchmark``: band error (%) against band width, per method."""
-    figure, ax = _figure(8.0, 4.8)
+    figure, ax = _figure(8.0, 5.6)
     for entry in payload["methods"]:
         curve = sorted((float(w), v) for w, v in entry["boundary_band_error"].items())
         params = ", ".join(f"{k}={v:g}" if isinstance(v, int | float) else f"{k}={v}"
@@ -521,13 +521,17 @@ def plot_shapes_benchmark(payload: dict):
 
     images = payload.get("images")
     protocol = str(payload.get("protocol", "")) + (f", {images // 2} test shapes" if isinstance(images, int) else "")
-    ax.set_title("\n".join(["Shape benchmark (thesis Fig. 8.4)", *textwrap.wrap(protocol, 48)]), fontsize=10)
+    ax.set_title("\n".join(["Shape benchmark (thesis Fig. 8.4)", *textwrap.wrap(protocol, 80)]), fontsize=10)
     ax.set_xlabel("width of the evaluation band (pixels)")
     _integer_axis(ax.xaxis)
     ax.set_ylabel("pixel error in the band (%)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    _legend_outside(figure, ax, title="method (parameters)")
+    # long labels (method + parameters): below the axes, so the plot keeps the full width
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        figure.legend(handles, labels, loc="outside lower center", fontsize="small",
+                      ncols=2 if len(labels) > 2 else 1, title="method (parameters)")
     return figure
 
 

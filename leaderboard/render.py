@@ -20,13 +20,43 @@ def _has_spread(table: Table, column: ColumnSpec) -> bool:
     return table.spec.show_std or column.per_image
 
 
+def split_set_count(cell: Cell) -> int:
+    """How many split sets a cell averages (1 for a cell of one result)."""
+    return max(1, len(cell.split_sets))
+
+
+def uniform_split_sets(table: Table) -> int | None:
+    """The number of split sets every filled cell averages, or ``None`` when they differ."""
+    counts = {split_set_count(c) for row in table.rows for c in row.cells if c is not None}
+    return counts.pop() if len(counts) == 1 else None
+
+
+def split_set_note(table: Table) -> str | None:
+    """One sentence saying over how many split sets the cells are averaged and what ± is."""
+    if not table.rows:
+        return None
+    per_image = any(column.per_image for column in table.spec.columns)
+    images = " (per-image columns: ± over the images)" if per_image else ""
+    k = uniform_split_sets(table)
+    if k == 1:
+        return f"Every cell is one split set (n = 1): no spread over split sets{images}."
+    if k is not None:
+        return (f"Every cell is the mean over n = {k} split sets; ± is the sample standard "
+                f"deviation over them{images}.")
+    return (f"Cells average different numbers of split sets, given as (n = ...) in each cell; "
+            f"± is the sample standard deviation over them{images}.")
+
+
 def format_cell(table: Table, column: ColumnSpec, cell: Cell | None, *, pm: str = " ± ") -> str:
-    """``"43.4 ± 3.3"``, ``"43.4"`` or ``"—"`` (no emphasis)."""
+    """``"43.4 ± 3.3"``, ``"43.4"`` or ``"—"`` (no emphasis); ``" (n = 2)"`` added when the
+    table's cells average different numbers of split sets (:func:`split_set_note`)."""
     if cell is None:
         return MISSING
     text = f"{cell.mean:.1f}"
-    if _has_spread(table, column) and cell.std is not None:
+    if cell.std is not None and (column.per_image or split_set_count(cell) > 1):
         text += f"{pm}{cell.std:.1f}"
+    if uniform_split_sets(table) is None:
+        text += f" (n = {split_set_count(cell)})"
     return text
 
 
@@ -50,6 +80,8 @@ def markdown(table: Table, *, level: int = 3) -> str:
     """A GitHub-flavoured Markdown table with its heading, caption and notes."""
     spec = table.spec
     out = [f"{'#' * level} {_heading(table)}", "", spec.caption, "", f"On {_provenance(table)}", ""]
+    if (sets := split_set_note(table)) is not None:
+        out += [sets, ""]
     if table.rows:
         headers = list(spec.label_headers) + [column.title for column in spec.columns]
         out.append("| " + " | ".join(_md_escape(h) for h in headers) + " |")
@@ -155,6 +187,8 @@ def latex(table: Table) -> str:
             lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}"]
     caption = f"{spec.title}. {spec.caption} On {_provenance(table)}"
+    if (sets := split_set_note(table)) is not None:
+        caption += " " + sets
     if table.notes:
         caption += " " + " ".join(table.notes)
     if thesis_rows:
@@ -177,6 +211,7 @@ def dataframe(table: Table):
         record: dict = {"source": ours, **dict(zip(spec.label_headers, row.labels))}
         for column, cell in zip(spec.columns, row.cells):
             record[column.title] = None if cell is None else round(cell.mean, 6)
+            record[f"{column.title} split sets"] = None if cell is None else split_set_count(cell)
             if _has_spread(table, column):
                 record[f"{column.title} std"] = None if cell is None or cell.std is None else round(cell.std, 6)
                 record[f"{column.title} n"] = None if cell is None else cell.n
@@ -186,6 +221,7 @@ def dataframe(table: Table):
         record = {"source": table.thesis.label, **dict(zip(spec.label_headers, labels))}
         for column, value in zip(spec.columns, values):
             record[column.title] = None if value is None else value.mean
+            record[f"{column.title} split sets"] = None
             if _has_spread(table, column):
                 record[f"{column.title} std"] = None if value is None else value.std
                 record[f"{column.title} n"] = None
@@ -193,13 +229,13 @@ def dataframe(table: Table):
         records.append(record)
     columns = ["source", *spec.label_headers]
     for column in spec.columns:
-        columns.append(column.title)
+        columns += [column.title, f"{column.title} split sets"]
         if _has_spread(table, column):
             columns += [f"{column.title} std", f"{column.title} n"]
     columns.append("methods")
     frame = pd.DataFrame.from_records(records, columns=columns)
     for column in frame.columns:
-        if column.endswith(" n"):
+        if column.endswith((" n", " split sets")):
             frame[column] = frame[column].astype("Int64")
     return frame
 

@@ -31,8 +31,7 @@ SCHEMA = "nyud.result/1"
 TASKS = task_names()
 
 #: metric keys whose aggregate value is a fraction in [0, 1] (declared by each task)
-FRACTION_METRICS = frozenset().union(*(t.fraction_keys for t in all_tasks())) | {
-    "purity", "completion_binary_accuracy"}
+FRACTION_METRICS = frozenset().union(*(t.fraction_keys for t in all_tasks()))
 #: metric keys holding a list of per-class values (NaN/None allowed for absent classes)
 LIST_METRICS = frozenset().union(*(t.list_keys for t in all_tasks()))
 #: metric keys holding a dict ``str(x) -> value`` (band width, merging stage, ...)

@@ -188,7 +188,6 @@ METRIC_LABELS = {
     "support_type_aware": "type aware", "structure_accuracy": "overall accuracy",
     "structure_mean_class_accuracy": "mean class accuracy", "weighted_cub": "weighted CUB",
     "unweighted_cub": "unweighted CUB", "num_regions": "regions per image", "purity": "purity",
-    "completion_binary_accuracy": "completion accuracy (binary)",
     "completion_scores_accuracy": "score-map accuracy (at the matched FPR)",
     "mean_boundary_band_error": "mean band error", "region_accuracy": "region accuracy",
     "region_class_accuracy": "region mean class accuracy", "mean_region_purity": "mean region purity",
@@ -392,7 +391,7 @@ def _downloads(table, root: Path, tables_dir: Path) -> str:
 
 
 def _table_html(table, root: Path, tables_dir: Path) -> str:
-    from nyud.leaderboard.render import format_cell
+    from nyud.leaderboard.render import format_cell, split_set_note
 
     spec = table.spec
     group = f' <span class="muted">({_e(table.group_label)})</span>' if table.group else ""
@@ -412,6 +411,8 @@ def _table_html(table, root: Path, tables_dir: Path) -> str:
     # our rows first (tBodies[0], what a header click sorts), then the thesis's, apart
     parts.append(f'<div class="scroll"><table class="sortable results" data-table="{_e(spec.id)}"><thead>{_header_rows(spec)}</thead>'
                  f'{ours}{_thesis_body(table)}</table></div>')
+    if (sets := split_set_note(table)) is not None:
+        parts.append(f'<p class="muted split-sets">{_e(sets)}</p>')
     parts.extend(f'<p class="note">{_e(note)}</p>' for note in table.notes)
     parts.append(_thesis_notes(table))
     parts.append(_downloads(table, root, tables_dir))

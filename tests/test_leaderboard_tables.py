@@ -69,7 +69,12 @@ def test_table_4_1_mean_and_std_over_split_sets_latest_result_wins(store):
     assert (unary.mean, unary.std, unary.n) == (pytest.approx(42.0), pytest.approx(2.0), 3)
     assert (crf.mean, crf.std, crf.n) == (pytest.approx(50.0), None, 1)
     text = render.markdown(table)
-    assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 | 50.0 |" in text
+    # the cells average 3 and 1 split sets: each says how many (n = 1 has no spread)
+    assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 (n = 3) | 50.0 (n = 1) |" in text
+    assert "Cells average different numbers of split sets" in text
+    assert r"42.0 $\pm$ 2.0 (n = 3)" in render.latex(table)
+    frame = render.dataframe(table)
+    assert frame.loc[0, "Unary Only split sets"] == 3 and frame.loc[0, "CRF split sets"] == 1
     # every missing method is named; nothing else is in the table
     assert "semantic-depth-spin-unary" in text and "semantic-rgbd-sift-crf" in text
     ours, thesis = text.split("**Reported in the thesis")
@@ -155,7 +160,8 @@ def test_empty_table_has_no_rows_and_says_so():
             "completion-support-scores."
             in render.markdown(table))
     frame = pd.read_csv(io.StringIO(render.csv(table)))
-    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "FPR", "TPR", "methods"]
+    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "Accuracy split sets", "FPR",
+                                   "FPR split sets", "TPR", "TPR split sets", "methods"]
     # no result of ours: only the thesis's two printed rows, marked as such
     assert list(frame["source"]) == ["reported in the thesis (NYU Depth V2, Table 8.1)"] * 2
     assert list(frame["Accuracy"]) == [60.6, 62.6]
