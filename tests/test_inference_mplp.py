@@ -204,3 +204,34 @@ def test_invalid_problem_is_refused():
         JointExemplarEnergy(parent=[-1], exemplar_score=[[0, 1]], pixel_score=[[NEG, 1]],
                             label_exemplar=ex, label_class=cl, edges=np.zeros((0, 2)),
                             pair_score=np.zeros(0), cardinality_score=[[0.0]])
+
+
+def _larger_problem(rng, pair_sign):
+    """A 7-node tree, 3 classes, 12 pixels on a grid, a third of the pixel labels pruned."""
+    parent = np.array([4, 4, 5, 5, 6, 6, -1])
+    m, k, n = 7, 3, 12
+    ex, cl = _all_labels(m, k)
+    es = np.concatenate([np.zeros((m, 1)), rng.normal(size=(m, k))], axis=1)
+    es[rng.random((m, k + 1)) < 0.2] = NEG
+    es[:, 0] = 0.0
+    ps = rng.normal(size=(n, ex.size))
+    ps[rng.random(ps.shape) < 0.35] = NEG
+    ps[:, 0] = rng.normal(size=n) - 0.5
+    grid = np.arange(n).reshape(3, 4)
+    edges = np.concatenate([np.stack([grid[:, :-1].ravel(), grid[:, 1:].ravel()], 1),
+                            np.stack([grid[:-1].ravel(), grid[1:].ravel()], 1)])
+    return JointExemplarEnergy(parent=parent, exemplar_score=es, pixel_score=ps, label_exemplar=ex,
+                               label_class=cl, edges=edges, pair_score=pair_sign * rng.random(len(edges)),
+                               cardinality_score=rng.normal(size=(k, 3)))
+
+
+@pytest.mark.parametrize("seed,pair_sign", [(0, -1.0), (1, -1.0), (2, 1.0), (3, 0.5)])
+def test_sparse_state_follows_the_dense_state(seed, pair_sign):
+    """The CSR beliefs (default) give the dense tables' duals and decodings pass by pass, for
+    penalising and rewarding Potts terms."""
+    pb = _larger_problem(np.random.default_rng(seed), pair_sign)
+    dense = solve_mplp(pb, MPLPConfig(max_passes=8, tolerance=0.0, dense=True, refine=False))
+    sparse = solve_mplp(pb, MPLPConfig(max_passes=8, tolerance=0.0, refine=False))
+    np.testing.assert_allclose(sparse.trace, dense.trace, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(sparse.info["primal_trace"], dense.info["primal_trace"], rtol=1e-10, atol=1e-9)
+    assert np.all(np.diff(sparse.trace) <= 1e-9 * np.maximum(1, np.abs(np.array(sparse.trace[1:]))))

@@ -395,6 +395,9 @@ class MPLPConfig:
     #: alpha-expansion on 6.11 + 6.15 (the shared expansion code), exemplars fixed
     refine: bool = True
     refine_cycles: int = 5
+    #: the dense (N, L) belief tables of the first implementation (the reference; same messages
+    #: and dual as the default sparse state, much slower when pruning leaves few labels per pixel)
+    dense: bool = False
 
 
 def edge_colouring(edges: np.ndarray, num_nodes: int) -> list[np.ndarray]:
@@ -412,7 +415,67 @@ def edge_colouring(edges: np.ndarray, num_nodes: int) -> list[np.ndarray]:
     return [np.flatnonzero(colour == c) for c in range(int(colour.max(initial=-1)) + 1)]
 
 
-class _State:
+def support_colouring(supports: list[np.ndarray], num_pixels: int) -> list[np.ndarray]:
+    """Split the exemplars with a non-empty support into batches of pairwise disjoint supports,
+    greedily (first fit) in index order: agreement updates within a batch touch disjoint beliefs,
+    so they commute and run as one vectorised update. Each pixel keeps a bit per batch that
+    already covers it (64-bit words)."""
+    words = np.zeros((num_pixels, 1), dtype=np.uint64)
+    colour = np.full(len(supports), -1, dtype=np.int64)
+    one = np.uint64(1)
+    for mm, sup in enumerate(supports):
+        if not sup.size:
+            continue
+        used = np.bitwise_or.reduce(words[sup], axis=0)
+        free = ~used
+        w = int(np.flatnonzero(free)[0]) if free.any() else words.shape[1]
+        if w == words.shape[1]:
+            words = np.concatenate([words, np.zeros((num_pixels, 1), dtype=np.uint64)], axis=1)
+            bit = 0
+        else:
+            f = int(free[w])
+            bit = (f & -f).bit_length() - 1
+        words[sup, w] |= one << np.uint64(bit)
+        colour[mm] = 64 * w + bit
+    return [np.flatnonzero(colour == c) for c in range(int(colour.max(initial=-1)) + 1)]
+
+
+def _segment_first_max(values: np.ndarray, starts: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment of rows and per column: ``(max (S, C), row of its first occurrence (S, C))``."""
+    top = np.maximum.reduceat(values, starts, axis=0)
+    rows = np.arange(values.shape[0])[:, None]
+    big = values.shape[0]
+    first = np.minimum.reduceat(np.where(values == top[seg], rows, big), starts, axis=0)
+    return top, first
+
+
+def agreement_max_marginals_batched(e: np.ndarray, gq: np.ndarray, gb: np.ndarray, starts: np.ndarray,
+                                    seg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`agreement_max_marginals` of several factors at once: factor ``s`` has ``e[s]``
+    ``(K+1,)`` and the rows ``starts[s]..`` of ``gq`` ``(N, K)`` / ``gb`` ``(N,)`` (``seg`` the
+    factor of each row; every factor has at least one row)."""
+    best = np.maximum(gq, gb[:, None])
+    tot = np.add.reduceat(best, starts, axis=0)                      # (S, K) T(c)
+    d = gq - gb[:, None]
+    top1, first = _segment_first_max(d, starts, seg)
+    k = gq.shape[1]
+    d2 = d.copy()
+    d2[first.ravel(), np.tile(np.arange(k), len(starts))] = NEG
+    top2 = np.maximum.reduceat(d2, starts, axis=0)
+    v0 = e[:, 0] + np.add.reduceat(gb, starts)
+    mm_e = np.empty_like(e)
+    mm_e[:, 0] = v0
+    mm_e[:, 1:] = e[:, 1:] + tot + np.minimum(0.0, top1)
+    rest = (e[:, 1:] + tot)[seg] - best
+    mm_q = rest + gq
+    rows = np.arange(gq.shape[0])[:, None]
+    others_top = np.where(rows == first[seg], top2[seg], top1[seg])
+    via_c = rest + gb[:, None] + np.minimum(0.0, others_top)
+    mm_b = np.maximum(v0[seg], via_c.max(axis=1))
+    return mm_e, mm_q, mm_b
+
+
+class _DenseState:
     """Messages and the cached beliefs ``θ̄`` (A.2, A.4) of one MPLP run."""
 
     def __init__(self, problem: JointExemplarEnergy) -> None:
@@ -454,6 +517,7 @@ class _State:
         # δ_{f i}, δ_{f j} of every edge f = (i, j), one contiguous (F, L) table per side
         self.delta_pair = (np.zeros((len(problem.edges), nl)), np.zeros((len(problem.edges), nl)))
         self.matchings = edge_colouring(problem.edges, n)
+        self.agree_batches = support_colouring(self.support, n)
         self.pair_allowed = None  # the allowed states of each edge's ends (gathered once, by dual())
         self.levels = None
         self.bE = exs.copy()
@@ -551,8 +615,8 @@ class _State:
 
     def _one_pass(self) -> None:
         self.update_tree()
-        for mm in range(self.m):
-            if self.support[mm].size:
+        for batch in self.agree_batches:  # (the batches' order; within one, updates commute)
+            for mm in batch.tolist():
                 self.update_agree(mm)
         for kk in range(1, self.k + 1):
             self.update_card(kk)
@@ -662,6 +726,191 @@ class _State:
         return np.argmax(b, axis=1)
 
 
+def _segments(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Concatenated index ranges ``starts[s] .. starts[s] + lengths[s] - 1``."""
+    total = int(lengths.sum())
+    offs = np.repeat(starts - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+    return offs + np.arange(total)
+
+
+def _segment_argmax_first(values: np.ndarray, starts: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Index of the first maximum of each segment (segments ``seg[e]``, beginning at ``starts``)."""
+    top = np.maximum.reduceat(values, starts)
+    hit = np.flatnonzero(values == top[seg])
+    first = np.unique(seg[hit], return_index=True)[1]
+    return hit[first]
+
+
+class _State(_DenseState):
+    """:class:`_DenseState` with the pixel beliefs stored sparsely: only the allowed
+    (pixel, label) pairs, pixel by pixel (CSR), so every agreement and pairwise update costs the
+    number of allowed pairs it touches instead of ``L`` per pixel. The messages, their order and
+    the dual are those of the dense state (tested equal); pruning (§6.3) is what makes it fast.
+
+    Pairwise messages live on *slots*: per edge of a matching, one slot per allowed label of
+    each end, with the index of the same label's slot at the other end (-1 when that end does not
+    allow it: its belief there is ``-inf``).
+    """
+
+    def __init__(self, problem: JointExemplarEnergy) -> None:
+        super().__init__(problem)
+        pb = problem
+        pix, lab = np.nonzero(self.allowed_p)                  # row-major: sorted by pixel, then label
+        self.ent_pix, self.ent_lab = pix, lab
+        self.ent_ex = pb.label_exemplar[lab]                   # -1 for void
+        self.ent_cls = pb.label_class[lab] - 1                 # -1 for void
+        deg = np.bincount(pix, minlength=self.n)
+        self.rowptr = np.concatenate([[0], np.cumsum(deg)])
+        self.deg = deg
+        self.th = self.theta_p[pix, lab]
+        self.b = self.th.copy()
+        self.delta_q = np.zeros(pix.size)                      # δ'_{m i}(q_c) on m's own entries
+        # per batch of disjoint supports: the gathered index arrays, built once
+        self.batch_data = [self._batch(batch) for batch in self.agree_batches]
+        # pairwise slots per matching
+        self.groups = []
+        for group in self.matchings:
+            self.groups.append(self._slots(group))
+        self.delta_pair = None
+        self.bP = None  # dense beliefs unused
+
+    def _batch(self, batch: np.ndarray) -> dict:
+        sups = [self.support[mm] for mm in batch.tolist()]
+        sizes = np.array([x.size for x in sups])
+        sup = np.concatenate(sups)
+        seg = np.repeat(np.arange(batch.size), sizes)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        idx = _segments(self.rowptr[sup], self.deg[sup])
+        owner = np.repeat(np.arange(sup.size), self.deg[sup])
+        row_starts = np.concatenate([[0], np.cumsum(self.deg[sup])[:-1]])
+        is_own = self.ent_ex[idx] == batch[seg][owner]
+        own = idx[is_own]
+        own_row = owner[is_own]
+        return {"batch": batch, "sup": sup, "seg": seg, "starts": starts, "idx": idx, "owner": owner,
+                "row_starts": row_starts, "is_own": is_own, "own": own, "own_row": own_row,
+                "own_cls": self.ent_cls[own], "other": idx[~is_own], "other_row": owner[~is_own],
+                "delta_b": np.zeros(sup.size), "size": (sizes + 1).astype(np.float64)}
+
+    def update_agree_batch(self, bd: dict) -> None:
+        """The agreement updates (A.18, A.19) of one batch of exemplars with disjoint supports."""
+        batch, seg = bd["batch"], bd["seg"]
+        vals = self.b[bd["idx"]]
+        old_b = bd["delta_b"]
+        gb = np.maximum.reduceat(np.where(bd["is_own"], NEG, vals), bd["row_starts"]) - old_b
+        own, own_row, own_cls = bd["own"], bd["own_row"], bd["own_cls"]
+        old_q = self.delta_q[own]
+        gq = np.full((seg.size, self.k), NEG)
+        gq[own_row, own_cls] = self.b[own] - old_q
+        lam = self.lam_agree[batch]
+        e = self.bE[batch] - lam
+        mm_e, mm_q, mm_b = agreement_max_marginals_batched(e, gq, gb, bd["starts"], seg)
+        size = bd["size"]
+        new_lam = np.where(np.isfinite(e), -e + mm_e / size[:, None], 0.0)
+        g_own = gq[own_row, own_cls]
+        new_q = np.where(np.isfinite(g_own), -g_own + mm_q[own_row, own_cls] / size[seg[own_row]], 0.0)
+        new_b = -gb + mm_b / size[seg]
+        self.bE[batch] += new_lam - lam
+        self.lam_agree[batch] = new_lam
+        self.b[bd["other"]] += (new_b - old_b)[bd["other_row"]]
+        self.b[own] += new_q - old_q
+        self.delta_q[own] = new_q
+        bd["delta_b"] = new_b
+
+    def _slots(self, group: np.ndarray) -> dict:
+        ed = self.pb.edges[group]
+        out = {"group": group, "w": self.pb.pair_score[group]}
+        for side, other in ((0, 1), (1, 0)):
+            a, o = ed[:, side], ed[:, other]
+            ent = _segments(self.rowptr[a], self.deg[a])
+            edge = np.repeat(np.arange(len(group)), self.deg[a])
+            # slot of the same label at the other end: search the other end's (sorted) labels
+            oent = _segments(self.rowptr[o], self.deg[o])
+            key_self = edge.astype(np.int64) * self.nl + self.ent_lab[ent]
+            oedge = np.repeat(np.arange(len(group)), self.deg[o])
+            key_other = oedge.astype(np.int64) * self.nl + self.ent_lab[oent]
+            pos = np.searchsorted(key_other, key_self)
+            pos_c = np.minimum(pos, key_other.size - 1)
+            match = np.where(key_other[pos_c] == key_self, pos_c, -1)
+            starts = np.concatenate([[0], np.cumsum(self.deg[a])[:-1]])
+            out[side] = {"ent": ent, "edge": edge, "match": match, "starts": starts,
+                         "delta": np.zeros(ent.size)}
+        return out
+
+    # ---- blocks
+    def update_pairs(self, gi: int) -> None:
+        g = self.groups[gi]
+        si, sj = g[0], g[1]
+        a_i = self.b[si["ent"]] - si["delta"]
+        a_j = self.b[sj["ent"]] - sj["delta"]
+        mm_i = self._potts_side(a_i, si, a_j, sj, g["w"])
+        mm_j = self._potts_side(a_j, sj, a_i, si, g["w"])
+        mm_i *= 0.5
+        mm_j *= 0.5
+        si["delta"] = mm_i - a_i
+        sj["delta"] = mm_j - a_j
+        self.b[si["ent"]] = mm_i
+        self.b[sj["ent"]] = mm_j
+
+    @staticmethod
+    def _potts_side(a_s, side, a_o, other, w) -> np.ndarray:
+        """``MM_s(l) = a_s(l) + max(a_o(l), w + max_{l' ≠ l} a_o(l'))`` on one end's slots (A.21,
+        Algorithm 4); ``a_o(l) = -inf`` where the other end has no slot for ``l``."""
+        top1 = np.maximum.reduceat(a_o, other["starts"])
+        same = np.where(side["match"] >= 0, a_o[np.maximum(side["match"], 0)], NEG)
+        e = side["edge"]
+        if np.all(w <= 0):
+            return a_s + np.maximum(same, w[e] + top1[e])
+        arg = _segment_argmax_first(a_o, other["starts"], other["edge"])
+        masked = a_o.copy()
+        masked[arg] = NEG
+        top2 = np.maximum.reduceat(masked, other["starts"])
+        is_top = side["match"] == arg[e]
+        best_other = np.where(is_top, top2[e], top1[e])
+        return a_s + np.maximum(same, w[e] + best_other)
+
+    def _one_pass(self) -> None:
+        self.update_tree()
+        for bd in self.batch_data:
+            self.update_agree_batch(bd)
+        for kk in range(1, self.k + 1):
+            self.update_card(kk)
+        for gi in range(len(self.groups)):
+            self.update_pairs(gi)
+
+    # ---- the dual 6.16
+    def dual(self) -> float:
+        total = float(self.bE.max(axis=1).sum()) + float(np.maximum.reduceat(self.b, self.rowptr[:-1]).sum())
+        s1 = np.where(self.allowed_e[:, 1:].any(axis=1), -self.lam_tree[:, 1], NEG)
+        total += _tree_value(self.pb.parent, -self.lam_tree[:, 0], s1)
+        empty = np.array([not x.size for x in self.support], dtype=bool)
+        total += float(-self.lam_agree[empty, 0].sum())   # no pixel can join: only E_m = 0
+        for bd in self.batch_data:
+            batch = bd["batch"]
+            gq = np.full((bd["seg"].size, self.k), NEG)
+            gq[bd["own_row"], bd["own_cls"]] = -self.delta_q[bd["own"]]
+            e = np.where(self.allowed_e[batch], -self.lam_agree[batch], NEG)
+            mm_e, _, _ = agreement_max_marginals_batched(e, gq, -bd["delta_b"], bd["starts"], bd["seg"])
+            total += float(mm_e.max(axis=1).sum())
+        for kk in range(1, self.k + 1):
+            lam = self.lam_card[kk - 1]
+            if lam.size == 0:
+                total += float(self.pb.cardinality(kk, 0))
+                continue
+            mm = cardinality_max_marginals(self.pb.cardinality_score[kk - 1], -lam[:, 0], -lam[:, 1])
+            total += float(mm.max(axis=1).max())
+        for g in self.groups:
+            mm_i = self._potts_side(-g[0]["delta"], g[0], -g[1]["delta"], g[1], g["w"])
+            total += float(np.maximum.reduceat(mm_i, g[0]["starts"]).sum())
+        return total
+
+    # ---- primal decoding
+    def _assign(self, e: np.ndarray) -> np.ndarray:
+        ok = (self.ent_lab == 0) | (e[np.maximum(self.ent_ex, 0)] == self.ent_cls + 1)
+        vals = np.where(ok, self.b, NEG)
+        first = _segment_argmax_first(vals, self.rowptr[:-1], self.ent_pix)
+        return self.ent_lab[first]
+
+
 def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) -> SolveResult:
     """MPLP on the dual 6.16 (module docstring) with a decoded labelling after every pass.
 
@@ -679,7 +928,7 @@ def solve_mplp(problem: JointExemplarEnergy, config: MPLPConfig = MPLPConfig()) 
         Status ``"optimal"`` when the gap closed, ``"converged"`` when the dual stalled.
     """
     t0 = time.perf_counter()
-    st = _State(problem)
+    st = (_DenseState if config.dense else _State)(problem)
     duals = [st.dual()]
     primal_trace = []
     e0, p0 = st.decode_from_unaries()

@@ -44,6 +44,17 @@ for m in methods:
     cpu = sorted(f["cpu_seconds"] for f in d.values())
     print(f"| {m} | {100 * x['weighted_coverage']:.1f} | {100 * x['unweighted_coverage']:.1f} | "
           f"{100 * x.get('purity', float('nan')):.1f} | {cpu[len(cpu) // 2]:.2f} | {thesis.get(m, '')} |")
+# Tables 6.3/6.5's chapter-5 rows: the registered tree-cutting baselines scored on the same test
+# frames by earlier stages (their own reduced protocols), when they ran
+ch5 = {"instance-greedy-rgbd": ("Table 6.5 Greedy (stage 54)", "61.2 / 50.5"),
+       "instance-global-seg-gt-cnn": ("Tables 6.3/6.5 Tree Cutting Complete / Global", "62.8 / 47.3 (purity 73.6)"),
+       "instance-global-seg-gt-cnn-incomplete": ("Table 6.3 Tree Cutting Incomplete", "53.3 / 38.6 (purity 75.5)")}
+for m, (label, rep) in ch5.items():
+    f = r / f"{m}.json"
+    if f.exists():
+        x = json.loads(f.read_text())["metrics"]
+        print(f"| {m}: {label} | {100 * x['weighted_coverage']:.1f} | {100 * x['unweighted_coverage']:.1f} | "
+              f"{100 * x.get('purity', float('nan')):.1f} | (chapter 5) | {rep} |")
 PY
 {
   echo "exemplars: $RESULTS/chapter6-demo.md (Tables 6.3-6.5 rows, REDUCED protocol), $RESULTS/instance-exemplar-*.json (recorded in $DEMO/leaderboard.sqlite)"
