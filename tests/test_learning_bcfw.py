@@ -60,8 +60,11 @@ def primal_objective(model, X, Y, w, C):
 def test_separable_problem_zero_training_loss_gap_decreases():
     X, Y = separable()
     model = Multiclass(3, 4)
-    result = fit_bcfw(model, X, Y, BCFWConfig(slack_weight=10.0, max_passes=100, gap_tolerance=1e-3))
+    seen = []
+    result = fit_bcfw(model, X, Y, BCFWConfig(slack_weight=10.0, max_passes=100, gap_tolerance=1e-3),
+                      progress=seen.append)
     assert result.status == "converged"
+    assert [r.gap for r in seen] == [r.gap for r in result.trace]  # reported as they happen
     assert [model.predict(x, result.w) for x in X] == [int(y) for y in Y]
     gaps = [r.gap for r in result.trace]
     duals = [r.dual for r in result.trace]

@@ -236,7 +236,8 @@ def _objectives(answers: Sequence[OracleAnswer], w: np.ndarray, w_blocks: np.nda
 
 def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfig | None = None, *,
              oracles: Callable[[Sequence[int], np.ndarray], list[OracleAnswer]] | None = None,
-             callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> BCFWResult:
+             callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+             progress: Callable[[PassRecord], None] | None = None) -> BCFWResult:
     """Train ``w`` on ``(X[i], Y[i])`` with BCFW (module docstring).
 
     Parameters
@@ -251,6 +252,9 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
         ``oracles(blocks, w) -> [OracleAnswer]``; default :class:`SerialOracles`.
     callback
         Called as ``callback(k, w, w_avg)`` after the ``k``-th block update (k = 1, 2, ...).
+    progress
+        Called with each gap evaluation's :class:`PassRecord` as soon as it is known (e.g. to
+        log a long training pass by pass).
     """
     cfg = config or BCFWConfig()
     n = len(X)
@@ -282,6 +286,8 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
             inexact += bad
             primal, dual, gap = _objectives(sweep, w, w_blocks, ell, lam, n)
             trace.append(PassRecord(epoch, primal, dual, gap, n, bad, 0.0))
+            if progress is not None:
+                progress(trace[-1])
             if gap <= cfg.gap_tolerance:
                 status = "converged"
                 break

@@ -104,6 +104,8 @@ class GlobalCutConfig:
         The SIFT codebook size and dense-SIFT stride.
     boundary_rounds, boundary_pixels
         Boundary classifier boosting rounds and training pixels per frame.
+    verbose
+        Print each BCFW pass's objectives and duality gap to stderr as it happens.
     workers, scheduler
         Dask: BCFW oracles in parallel over images (``workers`` local processes or the
         scheduler at ``scheduler``); identical results with any number of workers.
@@ -137,6 +139,7 @@ class GlobalCutConfig:
     boundary_pixels: int = 4000
     workers: int = 1
     scheduler: str = ""
+    verbose: bool = False
     max_train_frames: int = 0
     work_scale: float = 1.0
     seed: int = 0
@@ -488,13 +491,24 @@ class GlobalTreeCut(Baseline):
         # the batch does not depend on the workers, so any number of them trains the same w
         bcfw_cfg = BCFWConfig(slack_weight=c, max_passes=cfg.max_passes, gap_tolerance=cfg.gap_tolerance,
                               batch_size=max(1, cfg.bcfw_batch), seed=cfg.seed)
+        progress = None
+        if cfg.verbose:
+            import sys
+
+            t0, c0 = time.perf_counter(), time.process_time()
+
+            def progress(rec):
+                print(f"{self.name} BCFW C={c:g} blocks={len(examples)} pass {rec.epoch}: primal "
+                      f"{rec.primal:.6g} dual {rec.dual:.6g} gap {rec.gap:.6g} inexact {rec.inexact_oracles} "
+                      f"({time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} CPU s "
+                      "in this process)", file=sys.stderr, flush=True)
         if cfg.workers > 1 or cfg.scheduler:
             from nyud.parallel import dask_client
 
             with dask_client(cfg.workers, cfg.scheduler or None) as client:
-                return fit_bcfw(model, examples, targets, bcfw_cfg,
+                return fit_bcfw(model, examples, targets, bcfw_cfg, progress=progress,
                                 oracles=DaskOracles(model, examples, targets, client))
-        return fit_bcfw(model, examples, targets, bcfw_cfg)
+        return fit_bcfw(model, examples, targets, bcfw_cfg, progress=progress)
 
     def _choose_c(self, examples, targets, owners, kinds, truths, n_frames):
         from nyud.metrics.coverage import coverage_scores

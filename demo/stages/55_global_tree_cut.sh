@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Stage 55 (global tree cutting, thesis chapter 5.5-5.9): Tables 5.4/5.5 methods and Table 5.3
 # on synthetic@1.0.0. REDUCED PROTOCOL (budget 100 s wall on 2 idle cores): frames at half
-# resolution, 4 training frames, UCM levels 0.2/0.4/0.6/0.8, 5 BCFW passes, slack weight from
-# {1, 10} on validation, 3 CNN epochs; Table 5.3 on 12 annotated frames. Two jobs, one per core:
+# resolution, 4 training frames, UCM levels 0.2/0.4/0.6/0.8, 5 BCFW passes, slack weight C = 1
+# fixed (no choice on validation), 3 CNN epochs; Table 5.3 on 12 annotated frames. Two jobs, one per core:
 # (1) the three SEG-tree methods trained and predicted in ONE process
 # (nyud.baselines.segmentation.global_demo: the per-frame geometry, boundary classifier, window
 # CNN, trees and features computed once for all three; each model is exactly the one
@@ -16,11 +16,11 @@ SUBS="$DEMO/submissions"
 RESULTS="$DEMO/results"
 LOGS="$DEMO/logs/55"
 mkdir -p "$MODELS" "$SUBS" "$RESULTS" "$LOGS"
-REDUCED="work_scale=0.5 max_train_frames=4 ucm_thresholds=0.2,0.4,0.6,0.8 max_passes=5 slack_weights=1,10 cnn_epochs=3 boundary_rounds=20 boundary_pixels=2000"
+REDUCED="work_scale=0.5 max_train_frames=4 ucm_thresholds=0.2,0.4,0.6,0.8 max_passes=5 slack_weights=1 cnn_epochs=3 boundary_rounds=20 boundary_pixels=2000"
 SETS=""
 for kv in $REDUCED; do SETS="$SETS --set $kv"; done
 METHODS="${GLOBAL_CUT_METHODS:-instance-global-seg-cnn instance-global-seg-cnn-hamming instance-global-seg-sift}"
-echo "global tree cut: REDUCED protocol ($REDUCED; Table 5.3: half resolution, 12 annotated frames, 3 CNN epochs); the CNN is trained from scratch, not pretrained"
+echo "global tree cut: REDUCED protocol ($REDUCED, i.e. C fixed, not chosen on validation; Table 5.3: half resolution, 12 annotated frames, 3 CNN epochs); the CNN is trained from scratch, not pretrained"
 
 run_methods() {  # train + predict all methods in one process, then score each: one summary line
     local list
