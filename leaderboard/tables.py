@@ -111,6 +111,9 @@ class TableSpec:
     #: row labels shown only among the thesis's numbers (a method the thesis compares with and
     #: nyud does not implement; never a row of ours)
     thesis_only_rows: tuple[tuple[str, ...], ...] = ()
+    #: comparable fields this table does NOT split on, because its rows read keys that compare
+    #: across them (Table 8.1: ``occupancy``, its score-map row reads the matched-FPR keys)
+    joins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "columns", tuple(resolve_column(self, c) for c in self.columns))
@@ -327,15 +330,18 @@ TABLES: tuple[TableSpec, ...] = (
          ColumnSpec("TPR", "completion_tpr")),
         (_same("Visible cells only (no completion)", "completion-visible", 3),
          _same("Support-surface extrusion (ours, after Guo and Hoiem)", "completion-support-extrusion", 3),
-         _same("Our method", "completion-ccrf", 3)),
+         _same("Our method", "completion-ccrf", 3),
+         RowSpec(("Support-surface scores (ours), at our method's FPR",), ("completion-support-scores",) * 3,
+                 metrics=("completion_scores_accuracy", "completion_scores_fpr", "completion_scores_tpr"))),
         caption="Occupancy accuracy, false-positive and true-positive rates (%) of each method's "
                 "binary completion over the evaluated voxels of the camera-aligned grid (task "
-                "completion, one result per method). The thesis's other row, Ruiqi and Hoiem's "
-                "score map thresholded at our method's FPR, is not implemented by nyud (the "
-                "support-surface extrusion is our own baseline, not their method); it is shown "
-                "only among the numbers reported in the thesis. A score-map submission is "
-                "compared at a matched FPR with `nyud score --completion-fpr F`.",
-        thesis_only_rows=(("Ruiqi and Hoiem",),)),
+                "completion, one result per method). As the thesis thresholds Ruiqi and Hoiem's "
+                "heat map at our method's FPR, the last row thresholds our support-surface score "
+                "map (completion-support-scores) at completion-ccrf's FPR (`nyud score "
+                "--completion-fpr F`; `nyud reproduce` passes F). Ruiqi and Hoiem's method itself "
+                "is not implemented by nyud (the support-surface baselines are our own, after "
+                "them); it is shown only among the numbers reported in the thesis.",
+        thesis_only_rows=(("Ruiqi and Hoiem",),), joins=("occupancy",)),
 )
 
 TABLES_BY_ID = {spec.id: spec for spec in TABLES}
@@ -498,7 +504,8 @@ def comparable_groups(spec: TableSpec, results: Sequence) -> list[tuple[tuple, l
     groups: dict[tuple, list] = {}
     for result in results:
         if result.task == spec.task:
-            key = tuple((f, v) for f, v in comparison_key(result)[3:] if f != "regions")
+            key = tuple((f, v) for f, v in comparison_key(result)[3:]
+                        if f != "regions" and f not in spec.joins)
             groups.setdefault(key, []).append(result)
     return sorted(groups.items(), key=lambda item: repr(item[0]))
 
@@ -619,9 +626,16 @@ def compute_tables(store, *, dataset: str | None = None, split: str = "test",
     for name_version, content_hash in dataset_versions(store, dataset=dataset, split=split):
         results = store.results(dataset=name_version, split=split)
         for spec in specs:
-            for group, members in comparable_groups(spec, results) or [((), [])]:
-                tables.append(compute_table(spec, members, dataset=name_version, dataset_hash=content_hash,
-                                            split=split, per_image_of=store.per_image, group=group))
+            computed = [compute_table(spec, members, dataset=name_version, dataset_hash=content_hash,
+                                      split=split, per_image_of=store.per_image, group=group)
+                        for group, members in comparable_groups(spec, results)]
+            # a group whose results fill none of the table's cells (e.g. instance results that
+            # declare no class set, for a table of class accuracies) makes no table of its own;
+            # a table with no results at all is listed once, without a group
+            filled = [t for t in computed if not t.is_empty]
+            tables += filled or [compute_table(spec, [], dataset=name_version,
+                                               dataset_hash=content_hash, split=split,
+                                               per_image_of=store.per_image)]
     return tables
 
 

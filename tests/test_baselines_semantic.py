@@ -204,6 +204,58 @@ def test_dictionary_cache_serves_the_same_atoms(tmp_path):
     assert np.array_equal(second.codebook_.atoms, plain.codebook_.atoms)
 
 
+def test_s_rgbd_is_computed_only_when_used():
+    # RGB-SIFT on S_RGB without superpixel edges never reads S_RGBD; the sp variants and S_RGBD
+    # pooling do
+    from nyud.baselines.semantic.model import FrameInputs, ModelConfig, frame_parts
+
+    rng = np.random.default_rng(0)
+    x = FrameInputs(rgb=rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), depth=rng.uniform(1, 3, (48, 64)),
+                    points3d=np.zeros((48, 64, 3)), normals=np.zeros((48, 64, 3)), alignment=np.eye(3))
+    for config, wanted in ((ModelConfig(descriptor="rgb-sift", superpixels="rgb"), ["rgb"]),
+                           (ModelConfig(descriptor="rgb-sift", superpixels="rgb", transitions="sp-rgb"), ["rgbd", "rgb"]),
+                           (ModelConfig(descriptor="rgb-sift", superpixels="rgb", inference="unary", transitions="sp"),
+                            ["rgb"]),
+                           (ModelConfig(descriptor="rgb-sift"), ["rgbd"])):
+        asked = []
+        parts = frame_parts(x, config, superpixel_source=lambda which, compute, asked=asked: asked.append(which) or compute())
+        assert asked == wanted
+        assert (parts.edge_superpixels is None) == ("rgbd" not in wanted)
+
+
+def test_appearance_cache_shares_one_network_across_priors_and_inference(tmp_path):
+    # Tables 4.1-4.3: models differing only in prior / inference / transitions train one network;
+    # the cached network is the one a fresh fit of the other config trains
+    from nyud.baselines.semantic.methods import SemanticBaseline, SemanticConfig
+    from nyud.baselines.semantic.model import FrameParts, SemanticModel
+
+    rng = np.random.default_rng(3)
+    grid = grid_points((60, 80))
+    sp = (np.arange(60)[:, None] // 20) * 4 + np.arange(80)[None, :] // 20
+    frames = [(FrameParts(grid=grid, descriptors=rng.random((len(grid), 16)).astype(np.float32), superpixels=sp,
+                          edge_superpixels=sp, prior_bins=None), rng.integers(1, 4, (60, 80))) for _ in range(3)]
+    small = {"descriptor": "rgb-sift", "atoms": 8, "hidden": 8, "mlp_max_iter": 5}
+    fitted = []
+    for extra in ({"inference": "unary"}, {"prior": "2d", "inference": "crf", "transitions": "rgb"}):
+        baseline = SemanticBaseline(SemanticConfig(**small, **extra))
+        baseline.cache = type("Cache", (), {"directory": tmp_path})()
+        fitted.append(SemanticModel(baseline.model_config).fit(
+            lambda: iter(frames), codebook_source=baseline._codebook_source(),
+            appearance_source=baseline._appearance_source()))
+    assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 1
+    fresh = SemanticModel(baseline.model_config).fit(lambda: iter(frames))
+    for model in fitted:
+        for key, value in fresh.appearance_.state().items():
+            assert np.array_equal(model.appearance_.state()[key], value)
+    assert fitted[1].prior_.size and not fitted[0].prior_.size
+    # another training setting is another network
+    other = SemanticBaseline(SemanticConfig(**{**small, "mlp_max_iter": 6}))
+    other.cache = type("Cache", (), {"directory": tmp_path})()
+    SemanticModel(other.model_config).fit(lambda: iter(frames), codebook_source=other._codebook_source(),
+                                          appearance_source=other._appearance_source())
+    assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 2
+
+
 # -- end to end -------------------------------------------------------------------------------------
 def _scenes(n: int):
     """A back wall and a cabinet of the wall's colour in front of it (lower than the camera's view

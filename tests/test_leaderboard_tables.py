@@ -42,7 +42,7 @@ def test_every_thesis_table_is_specified_with_its_shape():
     shapes = {spec.id: (len(spec.rows), len(spec.columns)) for spec in TABLES}
     assert shapes == {"4.1": (6, 2), "4.2": (6, 2), "4.3": (7, 1), "5.2": (9, 3), "5.3": (8, 2), "5.4": (6, 1),
                       "5.5": (2, 1), "6.3": (3, 3), "6.4": (2, 4), "6.5": (5, 2), "7.3": (4, 4),
-                      "7.4": (2, 4), "8.1": (3, 3)}
+                      "7.4": (2, 4), "8.1": (4, 3)}
     assert TABLES_BY_ID["7.3"].methods == ["support-image-plane-rules", "support-structure-class-rules",
                                            "support-classifier", "support-lp"]
     assert TABLES_BY_ID["7.4"].methods == ["structure-classifier", "structure-lp"]
@@ -69,7 +69,12 @@ def test_table_4_1_mean_and_std_over_split_sets_latest_result_wins(store):
     assert (unary.mean, unary.std, unary.n) == (pytest.approx(42.0), pytest.approx(2.0), 3)
     assert (crf.mean, crf.std, crf.n) == (pytest.approx(50.0), None, 1)
     text = render.markdown(table)
-    assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 | 50.0 |" in text
+    # the cells average 3 and 1 split sets: each says how many (n = 1 has no spread)
+    assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 (n = 3) | 50.0 (n = 1) |" in text
+    assert "Cells average different numbers of split sets" in text
+    assert r"42.0 $\pm$ 2.0 (n = 3)" in render.latex(table)
+    frame = render.dataframe(table)
+    assert frame.loc[0, "Unary Only split sets"] == 3 and frame.loc[0, "CRF split sets"] == 1
     # every missing method is named; nothing else is in the table
     assert "semantic-depth-spin-unary" in text and "semantic-rgbd-sift-crf" in text
     ours, thesis = text.split("**Reported in the thesis")
@@ -151,10 +156,12 @@ def test_empty_table_has_no_rows_and_says_so():
     table = compute_table(TABLES_BY_ID["8.1"], [])
     assert table.is_empty
     assert "*No results for this table yet.*" in render.markdown(table)
-    assert ("No results yet for: completion-visible, completion-support-extrusion, completion-ccrf."
+    assert ("No results yet for: completion-visible, completion-support-extrusion, completion-ccrf, "
+            "completion-support-scores."
             in render.markdown(table))
     frame = pd.read_csv(io.StringIO(render.csv(table)))
-    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "FPR", "TPR", "methods"]
+    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "Accuracy split sets", "FPR",
+                                   "FPR split sets", "TPR", "TPR split sets", "methods"]
     # no result of ours: only the thesis's two printed rows, marked as such
     assert list(frame["source"]) == ["reported in the thesis (NYU Depth V2, Table 8.1)"] * 2
     assert list(frame["Accuracy"]) == [60.6, 62.6]
@@ -246,6 +253,14 @@ def test_8_1_places_the_three_completion_results_and_the_thesis_rows_apart(store
         ("Visible cells only (no completion)", [55.0, 0.0, 40.0], [False, True, True]),
         ("Support-surface extrusion (ours, after Guo and Hoiem)", [58.0, 5.0, 40.0], [False, False, True]),
         ("Our method", [60.6, 10.0, 40.0], [True, False, True])]   # FPR: lower is better (registry)
+    # the score map, thresholded at the CCRF's FPR, joins the same table on its matched-FPR keys
+    store.add(make_result("completion-support-scores", "completion", per_image={}, occupancy="scores", metrics={
+        "completion_accuracy": 0.5, "completion_fpr": 0.3, "completion_tpr": 0.9,
+        "completion_scores_accuracy": 0.59, "completion_scores_fpr": 0.095, "completion_scores_tpr": 0.45}))
+    tables = [t for t in compute_tables(store) if t.spec.id == "8.1"]
+    assert len(tables) == 1
+    assert [(row.labels[0], [round(c.mean, 1) for c in row.cells]) for row in tables[0].rows][-1] == (
+        "Support-surface scores (ours), at our method's FPR", [59.0, 9.5, 45.0])
     assert [(labels, [None if v is None else v.text for v in values]) for labels, values in table.thesis_rows()] == [
         (("Our method",), ["60.6", None, None]), (("Ruiqi and Hoiem",), ["62.6", None, None])]
 
@@ -261,6 +276,29 @@ def test_tables_never_mix_class_sets(store):
                                                    ((("class_set", "nyuv1"),), "table-4.1-nyuv1")]
     cells = {t.group[0][1]: [round(c.mean, 1) if c else None for c in t.rows[0].cells] for t in tables}
     assert cells == {"nyu40": [40.0, 50.0], "nyuv1": [None, 70.0]}
+
+
+def test_results_without_a_class_set_spawn_no_empty_variant_table(store):
+    """Instance results of Table 5.x methods declare no class set; Table 6.3's methods declare
+    inst20: only table-6.3-inst20 is made, no empty table-6.3-unstated beside it."""
+    cov = {"weighted_coverage": 0.6, "unweighted_coverage": 0.5, "purity": 0.7}
+    store.add(make_result("instance-global-seg-sift", "instance", per_image={}, metrics=cov))
+    store.add(make_result("instance-exemplar-subselection", "instance", per_image={}, metrics=cov,
+                          class_set="inst20"))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [t.slug for t in tables] == ["table-6.3-inst20"]
+    # a results group with rows of its own keeps its clearly labelled table
+    store.add(make_result("instance-global-seg-gt-cnn", "instance", per_image={}, metrics=cov))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [(t.slug, t.group_label) for t in tables] == [
+        ("table-6.3-inst20", "class set inst20"), ("table-6.3-unstated", "class set not stated")]
+
+
+def test_a_table_without_results_is_listed_once_without_a_group(store):
+    store.add(make_result("instance-global-seg-sift", "instance", per_image={},
+                          metrics={"weighted_coverage": 0.6}))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [(t.slug, t.is_empty) for t in tables] == [("table-6.3", True)]
 
 
 def test_every_table_reads_result_keys_its_task_declares():
