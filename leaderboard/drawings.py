@@ -260,67 +260,145 @@ def safe_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", text.replace("/", "__"))
 
 
+@dataclass(frozen=True)
+class _DrawingJob:
+    """One drawer on one frame of one result (everything a worker process needs to draw it)."""
+
+    result: Any
+    drawer: str
+    frame_id: str
+    path: Path
+    name: str
+    regions: str
+    per_image: dict
+    datasets_root: str
+    submissions_root: str | None
+
+
+#: per process: the opened dataset versions and submissions (a forked worker opens its own)
+_OPENED: dict[tuple, Any] = {}
+
+
+def _opened(key: tuple, opener: Callable[[], Any]) -> Any:
+    import os
+
+    key = (os.getpid(), *key)
+    if key not in _OPENED:
+        _OPENED[key] = opener()
+    return _OPENED[key]
+
+
+def _close_opened() -> None:
+    import os
+
+    for key in [k for k in _OPENED if k[0] == os.getpid()]:
+        handle = _OPENED.pop(key)
+        if handle is not None and hasattr(handle, "close"):
+            handle.close()
+
+
+def _render(job: _DrawingJob) -> tuple[Any, tuple[str, str] | None]:
+    """Draw and write one drawing: ``(Plot, None)``, or ``(None, (name, reason))`` when not drawn."""
+    from nyud.leaderboard.plots import Plot
+    from nyud.store import DatasetStore
+
+    result = job.result
+    dataset = _opened(("dataset", job.datasets_root, result.dataset_name, result.dataset_version),
+                      lambda: DatasetStore(job.datasets_root).open(result.dataset_name, result.dataset_version))
+    submission = _opened(("submission", result.method, str((result.extra.get("submission") or {}).get("path")),
+                          job.submissions_root),
+                         lambda: _submission(result, Path(job.submissions_root) if job.submissions_root else None))
+    drawer = _REGISTRY[job.drawer]
+    view = FrameView(result, job.frame_id, dataset, submission, job.per_image)
+    try:
+        figure = drawer.draw(view)
+    except NoDrawing as why:
+        return None, (f"{job.name} {job.frame_id}", str(why))
+    except Exception as exc:  # noqa: BLE001 - a broken drawer never breaks the page
+        return None, (f"{job.name} {job.frame_id}", f"drawer {drawer.name} failed: {type(exc).__name__}: {exc}")
+    if not has_legend(figure):
+        return None, (f"{job.name} {job.frame_id}", f"drawer {drawer.name} made a figure without a legend")
+    atomic_write_bytes(job.path, _save_png(figure))
+    title = _title(figure) or drawer.name
+    caption = (f"{drawer.caption} Method {result.method} ({job.regions.replace('_', ' ')} regions), "
+               f"test frame {job.frame_id}, dataset {result.dataset}.")
+    return Plot(f"{result.dataset}/{job.name}/{job.frame_id}", title or drawer.name, caption, [job.path],
+                method=result.method), None
+
+
+def _map_in_processes(fn: Callable, items: Sequence, workers: int) -> list:
+    """``[fn(item) for item in items]``, in ``workers`` forked processes when there are several.
+
+    Each item is drawn and written on its own (its file depends on nothing else), and the
+    results come back in item order, so the page is the same whatever ``workers`` is. Where
+    ``fork`` is not available the items run here, one by one.
+    """
+    import multiprocessing as mp
+
+    if workers <= 1 or len(items) < 2 or "fork" not in mp.get_all_start_methods():
+        return [fn(item) for item in items]
+    with mp.get_context("fork").Pool(min(workers, len(items))) as pool:
+        return pool.map(fn, items, chunksize=1)
+
+
 def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submissions_root=None,
-                   per_image_of=None):
+                   per_image_of=None, workers: int = 1):
     """Draw every applicable drawer for every method's result on its fixed test frames.
 
     Returns ``(plots, skipped)``: :class:`nyud.leaderboard.plots.Plot` objects (``method`` set)
-    and ``(name, reason)`` pairs for what was not drawn.
+    and ``(name, reason)`` pairs for what was not drawn. ``workers > 1`` draws in that many
+    forked processes (same files, same order).
     """
-    from nyud.leaderboard.plots import Plot
     from nyud.leaderboard.tables import region_source
 
     results = list(results)
     if not results:
         return [], []
-    plots: list = []
     skipped: list[tuple[str, str]] = []
     try:
         from nyud.cli.common import default_store_root
         from nyud.store import DatasetStore
 
         first = results[0]
-        dataset = DatasetStore(datasets_root or default_store_root()).open(
-            first.dataset_name, first.dataset_version)
+        root = str(datasets_root or default_store_root())
+        dataset = DatasetStore(root).open(first.dataset_name, first.dataset_version)
     except Exception as exc:  # noqa: BLE001 - any failure only means "no drawings"
         return [], [("drawings", f"dataset {results[0].dataset} not readable, so nothing is drawn: {exc}")]
-    for result in _drawn_results(results):
-        applicable = [d for d in drawers(result.task) if d.applies(result)]
-        if not applicable:
+    # the plan (which drawer on which frame) is made here; the drawing may happen in workers
+    order: list = []   # a job, or a (name, reason) pair, in the order the page lists them
+    with dataset:
+        for result in _drawn_results(results):
+            applicable = [d for d in drawers(result.task) if d.applies(result)]
+            if not applicable:
+                continue
+            regions = region_source(result)
+            tag = result.method + ("" if regions == "ground_truth" else f"-{regions}")
+            frames = example_frames(dataset, result)
+            if not frames:
+                order.append((f"drawings/{tag}", "no annotated frame in its test split"))
+                continue
+            per_image = per_image_of(result.id) if per_image_of else {}
+            for drawer in applicable:
+                for frame_id in frames:
+                    path = folder / "drawings" / safe_name(tag) / f"{drawer.name}-{safe_name(frame_id)}.png"
+                    order.append(_DrawingJob(result, drawer.name, frame_id, path, f"drawings/{tag}/{drawer.name}",
+                                             regions, per_image.get(frame_id, {}), root,
+                                             str(submissions_root) if submissions_root else None))
+    jobs = [item for item in order if isinstance(item, _DrawingJob)]
+    try:
+        done = iter(_map_in_processes(_render, jobs, workers))
+    finally:
+        _close_opened()
+    plots: list = []
+    for item in order:
+        if not isinstance(item, _DrawingJob):
+            skipped.append(item)
             continue
-        submission = _submission(result, Path(submissions_root) if submissions_root else None)
-        regions = region_source(result)
-        tag = result.method + ("" if regions == "ground_truth" else f"-{regions}")
-        frames = example_frames(dataset, result)
-        if not frames:
-            skipped.append((f"drawings/{tag}", "no annotated frame in its test split"))
-            continue
-        per_image = per_image_of(result.id) if per_image_of else {}
-        for drawer in applicable:
-            for frame_id in frames:
-                name = f"drawings/{tag}/{drawer.name}"
-                view = FrameView(result, frame_id, dataset, submission, per_image.get(frame_id, {}))
-                try:
-                    figure = drawer.draw(view)
-                except NoDrawing as why:
-                    skipped.append((f"{name} {frame_id}", str(why)))
-                    continue
-                except Exception as exc:  # noqa: BLE001 - a broken drawer never breaks the page
-                    skipped.append((f"{name} {frame_id}", f"drawer {drawer.name} failed: "
-                                                          f"{type(exc).__name__}: {exc}"))
-                    continue
-                if not has_legend(figure):
-                    skipped.append((f"{name} {frame_id}", f"drawer {drawer.name} made a figure without a legend"))
-                    continue
-                path = folder / "drawings" / safe_name(tag) / f"{drawer.name}-{safe_name(frame_id)}.png"
-                atomic_write_bytes(path, _save_png(figure))
-                title = _title(figure) or drawer.name
-                caption = (f"{drawer.caption} Method {result.method} ({regions.replace('_', ' ')} regions), "
-                           f"test frame {frame_id}, dataset {result.dataset}.")
-                plots.append(Plot(f"{result.dataset}/{name}/{frame_id}", title or drawer.name, caption,
-                                  [path], method=result.method))
-        if submission is not None:
-            submission.close()
+        plot, why = next(done)
+        if plot is not None:
+            plots.append(plot)
+        else:
+            skipped.append(why)
     return plots, skipped
 
 

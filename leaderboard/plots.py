@@ -592,7 +592,8 @@ def plot_real_frame(folder: str | Path):
 def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
                 datasets_root: str | Path | None = None,
                 submissions_root: str | Path | None = None,
-                figure_8_4: str | Path | None = None, real_frame: str | Path | None = None) -> PlotsReport:
+                figure_8_4: str | Path | None = None, real_frame: str | Path | None = None,
+                workers: int = 1) -> PlotsReport:
     """Draw every plot that has data into ``OUT/<name>@<version>/<plot>.{png,svg}``.
 
     ``figure_8_4`` (``figure-8.4.json`` of ``nyud shapes-benchmark``) is drawn into
@@ -600,6 +601,7 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
     ``real_frame`` (a folder with the real sample's ``images.png`` and ``depth.png``) into
     ``OUT/real-frame/completion-real-frame.{png,svg}`` (:func:`plot_real_frame`).
     Returns a report with the plots written and, for each plot that was not drawn, why.
+    ``workers > 1``: the method drawings are drawn in that many forked processes (same files).
     """
     from nyud.leaderboard import drawings
 
@@ -640,7 +642,7 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
                                      save_figure(figure, folder / name)))
         drawn, skipped = drawings.write_drawings(results, folder, datasets_root=datasets_root,
                                                  submissions_root=submissions_root,
-                                                 per_image_of=store.per_image)
+                                                 per_image_of=store.per_image, workers=workers)
         report.plots.extend(drawn)
         report.skipped.extend((f"{name_version}/{n}", why) for n, why in skipped)
     return report

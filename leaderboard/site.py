@@ -540,7 +540,8 @@ def _best(entries: Sequence[Entry], task: str) -> Entry | None:
 # -- the site ----------------------------------------------------------------------------------
 def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
                datasets_root: str | Path | None = None, submissions_root: str | Path | None = None,
-               figure_8_4: str | Path | None = None, real_frame: str | Path | None = None) -> Path:
+               figure_8_4: str | Path | None = None, real_frame: str | Path | None = None,
+               workers: int = 1) -> Path:
     """Write the whole site (tables and plots included); returns the index page's path.
 
     ``figure_8_4``: ``figure-8.4.json`` of ``nyud shapes-benchmark`` (or its folder), drawn as
@@ -566,7 +567,7 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
     tables_report = write_tables(store, root / "tables", dataset=dataset, split=split)
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
                                datasets_root=datasets_root, submissions_root=submissions_root,
-                               figure_8_4=figure_8_4, real_frame=real_frame)
+                               figure_8_4=figure_8_4, real_frame=real_frame, workers=workers)
     skipped_file = root / "plots" / "skipped.txt"  # what was not drawn, and why (one per line)
     write(skipped_file, "".join(f"skipped {name}: {why}\n" for name, why in plots_report.skipped))
     results = store.results(dataset=dataset, split=split)

@@ -855,7 +855,7 @@ def regenerate(run: Reproduction) -> Path | None:
             run.log(f"reproduce: Figure 8.4 report in {figure.parent} (the page does not show it yet)")
     with ResultsStore(run.db) as store:
         index = write_site(store, run.out / "leaderboard", datasets_root=run.datasets,
-                           submissions_root=run.out / "submissions", **extra)
+                           submissions_root=run.out / "submissions", workers=run.workers, **extra)
     run.timings["leaderboard"] = time.perf_counter() - t0
     return index
 

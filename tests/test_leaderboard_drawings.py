@@ -90,6 +90,15 @@ def test_method_drawings_from_submissions(tmp_path):
         plots, skipped = drawings.write_drawings(db.results(), tmp_path / "out",
                                                  datasets_root=tmp_path / "datasets",
                                                  submissions_root=tmp_path / "subs")
+        # two forked workers: the same drawings, files and order
+        plots2, skipped2 = drawings.write_drawings(db.results(), tmp_path / "out2",
+                                                   datasets_root=tmp_path / "datasets",
+                                                   submissions_root=tmp_path / "subs", workers=2)
+    assert skipped2 == skipped and len(plots2) == len(plots)
+    for one, two in zip(plots, plots2):
+        assert (one.name, one.title, one.caption, one.method) == (two.name, two.title, two.caption, two.method)
+        assert one.files[0].relative_to(tmp_path / "out") == two.files[0].relative_to(tmp_path / "out2")
+        assert one.files[0].read_bytes() == two.files[0].read_bytes()
     by_method = {p.method: p for p in plots}
     assert set(by_method) == {"support-x", "structure-x", "extent-x"}
     for plot in plots:

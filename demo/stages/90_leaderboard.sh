@@ -21,7 +21,8 @@ FIG84="$DEMO/results/figure-8.4/figure-8.4.json"
 # the real NYU V2 sample frame through chapter 8's pipeline (when the shared anchors are here)
 REAL="$PWD/../shared/anchors/nyu/rcnn-depth-demo-data"
 [ -f "$REAL/depth.png" ] && SUBS+=(--real-frame "$REAL")
-INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" "${SUBS[@]}")"
+# --workers 2: the method drawings (most of the time) are drawn two at a time, same files
+INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" --workers 2 "${SUBS[@]}")"
 skipped=$(grep -c '^skipped ' "$OUT/plots/skipped.txt" || true)
 if [ "$skipped" -gt 0 ]; then
     echo "plots not drawn (no data yet): $skipped; why, plot by plot: $OUT/plots/skipped.txt"

@@ -83,6 +83,8 @@ def register(subparsers) -> None:
             cmd.add_argument("--real-frame", dest="real_frame", type=Path, default=None, metavar="DIR",
                              help="a real frame's images.png + depth.png (e.g. ../shared/anchors/nyu/"
                                   "rcnn-depth-demo-data): draw it through chapter 8's pipeline")
+            cmd.add_argument("--workers", type=int, default=1, metavar="N",
+                             help="draw the per-method drawings in N processes (same files; default 1)")
         cmd.set_defaults(func={"tables": run_tables, "plots": run_plots, "html": run_html}[name])
 
 
@@ -227,7 +229,7 @@ def run_plots(args) -> int:
     with _open(args) as store:
         report = write_plots(store, args.output, dataset=args.dataset, split=args.split,
                              datasets_root=store_root(args), submissions_root=args.submissions,
-                             figure_8_4=args.figure_8_4, real_frame=args.real_frame)
+                             figure_8_4=args.figure_8_4, real_frame=args.real_frame, workers=args.workers)
     for line in report.lines():
         print(line)
     return 0
@@ -239,7 +241,7 @@ def run_html(args) -> int:
     with _open(args) as store:
         index = write_site(store, args.output, dataset=args.dataset, split=args.split,
                            datasets_root=store_root(args), submissions_root=args.submissions,
-                           figure_8_4=args.figure_8_4, real_frame=args.real_frame)
+                           figure_8_4=args.figure_8_4, real_frame=args.real_frame, workers=args.workers)
     print(index)
     return 0
 
