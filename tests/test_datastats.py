@@ -96,6 +96,9 @@ def test_merge_equals_one_pass_and_state_round_trip():
     objs = [f.objects for f in frames]
     assert summary["objects_per_image"]["mean"] == pytest.approx(np.mean(objs))
     assert summary["objects_per_image"]["median"] == pytest.approx(np.median(objs))
+    # the range is the frames' own (a min of 0 was reported for frames that all had objects)
+    assert min(objs) > 0
+    assert (summary["objects_per_image"]["min"], summary["objects_per_image"]["max"]) == (min(objs), max(objs))
     total = sum(f.class_pixels for f in frames)
     assert summary["unlabelled_share"] == pytest.approx(total[0] / total.sum())
     assert summary["support"]["frames"] == 7 and summary["support"]["relations"] == 3

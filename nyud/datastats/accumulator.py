@@ -144,7 +144,7 @@ class DatasetStatistics:
             "class_frames": self.class_frames[1:].tolist(),
             "unlabelled_share": self.class_pixels[0] / total if total else None,
             "objects_per_image": ({"mean": _mean(objects), "median": float(np.median(objects)) if objects.size else None,
-                                  "min": int(objects.min(initial=0)), "max": int(objects.max(initial=0)),
+                                  "min": int(objects.min()), "max": int(objects.max()),
                                   "frames": int(objects.size),
                                   "histogram": {str(k): int(v) for k, v in sorted(self.objects_per_frame.items())}}
                                  if objects.size else None),
