@@ -201,8 +201,9 @@ class TwoStageConfig(ExemplarConfig):
 @dataclass(frozen=True)
 class JointConfig(TwoStageConfig):
     """:class:`TwoStageConfig` plus joint inference. ``prune`` trains and uses the §6.3.1
-    exemplar-label pruner (pixel-to-exemplar pruning is not wired in); the §6.4 scale grids are
-    searched on the validation frames with ``validation_mplp_passes`` MPLP passes."""
+    exemplar-label pruner (on the ground-truth regions and the UCM-tree regions) and the §6.3.2
+    pixel-to-exemplar pruner; the §6.4 scale grids are searched on the validation frames with
+    ``validation_mplp_passes`` MPLP passes."""
 
     mplp_passes: int = 20
     prune: bool = True
