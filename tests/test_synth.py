@@ -745,6 +745,12 @@ def test_labelled_frames_per_scene_follow_table_3_2():
     spec = SceneSpec(0, "bathroom_0001", "bathroom", 1)
     assert labelled_count(SynthConfig(labelled_per_scene=3), spec) == 2
     assert labelled_count(SynthConfig(labelled_per_scene=1), spec) == 1
+    # the nyu-v2 preset: 3 in every scene, 464 x 3 = 1,392 (the closest to 1,449 "at most 3" allows)
+    from nyud.synth.generator import preset_config, scene_specs
+
+    nyu = preset_config("nyu-v2")
+    assert labelled_count(nyu, spec) == 3
+    assert sum(labelled_count(nyu, sp) for sp in scene_specs(nyu)) == 1392
 
 
 def test_truth_part_records_rebuild_their_primitives():

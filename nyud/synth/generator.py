@@ -50,6 +50,11 @@ class SynthConfig:
         (0 = no calibration sequences).
     nthreads
         Threads open3d may use per task.
+    per_type_frames
+        Cap each scene's labelled frames further at its type's Table 3.2 frames per scene, rounded
+        (bathrooms 2: :func:`labelled_count`). ``False`` (the ``nyu-v2`` preset): every scene gets
+        ``labelled_per_scene``, so 464 scenes give 464 x 3 = 1,392 frames, the most NYU's "at most 3
+        per scene" allows and the closest to the real 1,449 (with the cap: 1,306).
     """
 
     scenes: int = 12
@@ -58,6 +63,7 @@ class SynthConfig:
     labelled_per_scene: int = 3
     calibration_views: int = 18
     nthreads: int = 1
+    per_type_frames: bool = True
 
     def __post_init__(self) -> None:
         if self.scenes < 0:
@@ -84,7 +90,7 @@ class SceneSpec:
 PRESETS: dict[str, dict] = {
     "demo": {"scenes": 12, "duration": 1.0, "labelled_per_scene": 3},
     "benchmark": {"scenes": 150, "duration": 1.0, "labelled_per_scene": 3},
-    "nyu-v2": {"scenes": 464, "duration": 1.0, "labelled_per_scene": 3},
+    "nyu-v2": {"scenes": 464, "duration": 1.0, "labelled_per_scene": 3, "per_type_frames": False},
 }
 
 
@@ -255,9 +261,12 @@ def _path_dict(path: rig.HandheldPath) -> dict:
 
 def labelled_count(config: SynthConfig, spec: SceneSpec) -> int:
     """Frames to label in a scene: ``config.labelled_per_scene``, at most the scene type's Table 3.2
-    frames per scene (:func:`nyud.synth.scenetypes.labelled_frames_per_scene`)."""
+    frames per scene (:func:`nyud.synth.scenetypes.labelled_frames_per_scene`) unless
+    ``config.per_type_frames`` is off (the ``nyu-v2`` preset)."""
     from nyud.synth.scenetypes import labelled_frames_per_scene
 
+    if not config.per_type_frames:
+        return config.labelled_per_scene
     return min(config.labelled_per_scene, labelled_frames_per_scene(spec.scene_type))
 
 
