@@ -1,9 +1,11 @@
 """Benchmarks of the synthetic capture generator (``make bench``).
 
-* ``test_rgbd_frame`` — one RGB-D frame pair at 640x480 on one core, everything included: IR ray
-  cast, projector shadows, raw-depth artifacts and PGM encoding; RGB ray cast, shading, camera
-  model (blur, noise) and PPM encoding. frames/s = 1 / mean.
-* ``test_rgbd_frame_naive_shadows`` — the same with the obvious shadow test (a ray to the
+* ``test_target_8_rgbd_pairs_per_s_per_core_640x480_all_artifacts`` — the issue's target "at
+  least 8 RGB-D frame pairs per second per core at 640x480 with every sensor artifact": one pair
+  on one core, everything included: IR ray cast, projector shadows, raw-depth artifacts and PGM
+  encoding; RGB ray cast, shading, camera model (blur, noise) and PPM encoding. frames/s = 1 /
+  mean (``extra_info``: ``frames_per_second``, ``frames_per_cpu_second``, ``target``, ``met``).
+* ``test_obvious_rgbd_pairs_naive_shadows`` — the same with the obvious shadow test (a ray to the
   projector from every valid pixel instead of the pre-filtered candidates), for the ratio.
 * ``test_demo_set`` — ``nyud synth --preset demo --seed 0`` (12 scenes) end to end as a
   subprocess (local dask, one worker per CPU): wall time, CPU time of the process tree and peak
@@ -33,6 +35,9 @@ from nyud.synth.render import shade
 from nyud.synth.rig import PROJECTOR_BASELINE
 from nyud.synth.scene import build_scene
 from nyud.synth.sensor import DepthModel, raw_depth, rgb_image
+
+#: the issue's rendering target: RGB-D frame pairs per second on one core, every artifact included
+TARGET_PAIRS_PER_SECOND = 8.0
 
 
 @pytest.fixture(scope="module")
@@ -76,13 +81,15 @@ def _measure(benchmark, capture, naive: bool) -> None:
     benchmark.extra_info["frames_per_second"] = 1.0 / benchmark.stats["mean"]
     # CPU time is what one free core would need: robust to other load on a shared machine
     benchmark.extra_info["frames_per_cpu_second"] = 1.0 / float(np.median(cpu[2:]))
+    benchmark.extra_info["target"] = TARGET_PAIRS_PER_SECOND
+    benchmark.extra_info["met"] = bool(benchmark.extra_info["frames_per_second"] >= TARGET_PAIRS_PER_SECOND)
 
 
-def test_rgbd_frame(benchmark, capture):
+def test_target_8_rgbd_pairs_per_s_per_core_640x480_all_artifacts(benchmark, capture):
     _measure(benchmark, capture, naive=False)
 
 
-def test_rgbd_frame_naive_shadows(benchmark, capture):
+def test_obvious_rgbd_pairs_naive_shadows(benchmark, capture):
     _measure(benchmark, capture, naive=True)
 
 
