@@ -45,7 +45,7 @@ class ClassSet:
     def num_classes(self) -> int:
         return len(self.names)
 
-    @property
+    @cached_property
     def is_identity(self) -> bool:
         return self.lut.size == self.num_classes + 1 and bool(
             np.array_equal(self.lut, np.arange(self.lut.size)))
