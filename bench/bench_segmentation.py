@@ -48,7 +48,7 @@ from nyud.baselines.features.region_pairs import LeafSums
 from nyud.baselines.hierarchy.adjacency import region_adjacency, relabel_sequential
 from nyud.baselines.hierarchy.greedy import tree_of_groups
 from nyud.baselines.hierarchy.merge import greedy_merge, naive_greedy_merge
-from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, ucm_tree
+from nyud.baselines.hierarchy.ucm import mean_boundary_hierarchy, smoothed_boundary, ucm_tree
 from nyud.baselines.interface import Sample, TrainingSet
 from nyud.baselines.segmentation.methods import GreedyRGBDTree, SegmentationConfig, one_thread
 from nyud.baselines.segmentation.pipeline import frame_arrays, frame_inputs
@@ -242,12 +242,14 @@ def test_greedy_merge_loop_stage1(benchmark, stage1_graph, loop):
 
 
 def test_target_ucm_tree_1s(benchmark, stage1_graph):
-    """Target: UCM tree <= 1 s per 640x480 frame, one core."""
+    """Target: UCM tree <= 1 s per 640x480 frame, one core: as ``proposals-ucm-rgbd`` makes it
+    (the map smoothed by ``ucm_smooth_sigma``, higra's hierarchy, the levels)."""
     inputs, _, _ = stage1_graph
     prob = inputs.data.prob
+    sigma = SegmentationConfig().ucm_smooth_sigma
     mean_boundary_hierarchy(prob)  # warm-up: higra's first call pays its start-up
-    tree, _ = _cpu(benchmark, lambda: ucm_tree(prob, thresholds=UCM_LEVELS), rounds=3,
-                   label="UCM tree (higra mean-boundary hierarchy + 6 levels)")
+    tree, _ = _cpu(benchmark, lambda: ucm_tree(smoothed_boundary(prob, sigma), thresholds=UCM_LEVELS), rounds=3,
+                   label=f"UCM tree (map smoothed, sigma {sigma:g}; higra mean-boundary hierarchy + 6 levels)")
     assert tree.num_nodes > 1
 
 

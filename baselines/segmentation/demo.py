@@ -67,8 +67,14 @@ def main(argv=None) -> int:
     t0, c0 = time.perf_counter(), time.process_time()
     with one_thread(), _frame_pool(args.workers) as pool:
         # one training for the three methods: boundary classifier, greedy stages, UCM levels
-        arrays = [a for a in pool.map(_arrays_job, [(train.load, fid, train.camera, config.geometry())
-                                                    for fid in train.frame_ids]) if a.truth is not None]
+        train_arrays = pool.start(_arrays_job, [(train.load, fid, train.camera, config.geometry())
+                                                for fid in train.frame_ids])
+        # the test frames' geometry pass and cues need no model: queued after the training frames,
+        # the workers make them while this process trains (kept on the workers; with one worker
+        # each is made when its frame is predicted)
+        test_arrays = pool.start(_arrays_job, [(test.load, fid, test.camera, config.geometry())
+                                               for fid in test.frame_ids])
+        arrays = [a for a in pool.gather(train_arrays) if a.truth is not None]
         boundary = fit_boundary_classifier(arrays, config.boundary("rgbd"))
         frames = [frame_inputs(a, boundary, config.oversegment()) for a in arrays]
         merger = GreedyMerger(config.greedy("rgbd")).fit(frames)
@@ -78,7 +84,7 @@ def main(argv=None) -> int:
         fit_s = time.perf_counter() - t0
         del arrays, frames
         # every test frame once for the three methods, frame-parallel with --workers
-        jobs = [(test.load, fid, test.camera, config, boundary, merger, thresholds) for fid in test.frame_ids]
+        jobs = [(a, config, boundary, merger, thresholds) for a in test_arrays]
         preds = {m.name: {} for m in models}
         for fid, by_method in zip(test.frame_ids, pool.map(_predict_job, jobs)):
             for name, prediction in by_method.items():
@@ -99,6 +105,23 @@ class _Serial:
     def map(self, fn, jobs):
         return [fn(*job) for job in jobs]
 
+    def start(self, fn, jobs):
+        return [_Later(fn, job) for job in jobs]
+
+    def gather(self, handles):
+        return [h.result() for h in handles]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Later:
+    """A job run when its result is needed (the one-worker path keeps one frame in memory)."""
+
+    fn: object
+    job: tuple
+
+    def result(self):
+        return self.fn(*self.job)
+
 
 class _DaskPool:
     """Jobs on one dask client (local workers), results in job order."""
@@ -107,8 +130,14 @@ class _DaskPool:
         self.client = client
 
     def map(self, fn, jobs):
-        futures = [self.client.submit(fn, *job, pure=False) for job in jobs]
+        return self.gather(self.start(fn, jobs))
+
+    def gather(self, futures):
         return self.client.gather(futures)
+
+    def start(self, fn, jobs):
+        """Futures of the jobs (a future passed to a later job is its result there)."""
+        return [self.client.submit(fn, *job, pure=False) for job in jobs]
 
 
 @contextmanager
@@ -128,10 +157,11 @@ def _arrays_job(load, frame_id: str, camera, geometry):
         return frame_arrays(load(frame_id), camera, cue_set="rgbd", geometry=geometry)
 
 
-def _predict_job(load, frame_id: str, camera, config, boundary, merger, thresholds) -> dict:
-    """The three methods' predictions of one test frame (boundary map and leaves made once)."""
+def _predict_job(a, config, boundary, merger, thresholds) -> dict:
+    """The three methods' predictions of one test frame (boundary map and leaves made once);
+    ``a``: its :class:`FrameArrays` (or a :class:`_Later` making them)."""
     with one_thread():
-        a = frame_arrays(load(frame_id), camera, cue_set="rgbd", geometry=config.geometry())
+        a = a.result() if isinstance(a, _Later) else a
         inputs = frame_inputs(a, boundary, config.oversegment())
         groups = merger.groups(inputs)
         tree, alt = tree_of_groups(groups, inputs.leaves, include_leaves=False)

@@ -2,8 +2,10 @@
 # Stage 54 (segmentation trees, thesis chapter 5, sections 5.1-5.4 and 5.9.1-5.9.2) on synthetic@1.0.0.
 # REDUCED PROTOCOL (budget ~2 min on 2 cores): RGB-D only, the boundary classifier and the five
 # greedy stages trained on the first 4 training frames (the UCM levels are chosen on those frames
-# too, never on test); every test frame is predicted and scored. Measured: 84 CPU s single-threaded
-# (78 user + 6 sys) for the whole stage; on an idle machine about that in wall time.
+# too, never on test); every test frame is predicted and scored. Two frame workers (dask): the
+# training and test frames' geometry and cues, then the test predictions; the three scorings run
+# side by side. Measured on a loaded machine (load ~25 on 2 cores): 124 CPU s (112 user + 12 sys)
+# for the whole stage, peak RSS 1.0 GB; not yet measured idle (the budget is 60 s wall).
 # The full protocol (all training frames, RGB / depth / RGB-D) is
 #   nyud baseline fit proposals-greedy-tree --dataset D@V -o M.zip   (and the other chapter-5 methods)
 #   python -m nyud.baselines.segmentation.experiments --dataset D@V -o DIR
