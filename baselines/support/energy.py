@@ -491,9 +491,10 @@ class LPResult:
     repaired: int = 0
 
 
-#: GLOP settings: the dual simplex without presolve is ~7x faster than the defaults on this LP
-#: (every row is an equality or a sign constraint of a dense block; presolve finds little)
-GLOP_PARAMETERS = "use_dual_simplex: true use_preprocessing: false"
+#: GLOP settings: the dual simplex (faster than GLOP's default primal on this LP); with the
+#: pruned LP and the hidden-floor constraints presolve now pays (R = 60: ~75 vs ~90 ms without,
+#: ~105 ms with GLOP's defaults; /tmp measurements in the issue-16 note)
+GLOP_PARAMETERS = "use_dual_simplex: true"
 
 
 def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = None) -> tuple[np.ndarray, float]:
@@ -607,14 +608,15 @@ def repair_hidden_floor(lab: Labelling, coef: Coefficients) -> tuple[Labelling, 
 
 
 def infer(problem: SupportProblem, weights: EnergyWeights | None = None, *, solver: str = "glop",
-          tolerance: float = 1e-6) -> LPResult:
-    """Minimise the energy of one frame by LP relaxation and rounding."""
+          tolerance: float = 1e-6, prune: bool = True) -> LPResult:
+    """Minimise the energy of one frame by LP relaxation and rounding (``prune``: drop the
+    dominated (option, class) variables, :func:`build_lp`)."""
     weights = weights or EnergyWeights()
     t0 = time.perf_counter()
     coef = coefficients(problem, weights)
     if problem.n_regions == 0:
         return LPResult(Labelling(np.zeros(0, int), np.zeros(0, int)), np.zeros(0), 0.0, True, 0.0, 0, 0, 0.0)
-    lp = build_lp(coef)
+    lp = build_lp(coef, prune=prune)
     x, objective = solve_lp(lp, solver)
     labelling, repaired = repair_hidden_floor(round_solution(lp, x), coef)
     main = x[: lp.n_main] if lp.n_main is not None else x       # not the auxiliary variable
