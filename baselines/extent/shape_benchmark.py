@@ -99,23 +99,31 @@ def run_benchmark(images, *, grids: dict[str, dict[str, tuple]] = GRIDS,
 
     train = [im for im in images if im.split == "train"]
     test = [im for im in images if im.split == "test"]
-    results = []
+    # every method's tuning grid in one batch, then every method's test run in a second one:
+    # two dask clusters per run, not two per method
+    grid_points = {}
+    jobs = []
     for method, grid in grids.items():
         names = list(grid)
-        points = [dict(zip(names, values)) for values in product(*(grid[n] for n in names))]
-        jobs = [(method, p, im.observed, im.truth, widths) for p in points for im in train]
-        counts = run_jobs(_score_one, jobs, workers=workers, scheduler=scheduler,
-                          desc=f"{method}: tuning", key=f"tune-{method}")
+        grid_points[method] = [dict(zip(names, values)) for values in product(*(grid[n] for n in names))]
+        jobs += [(method, p, im.observed, im.truth, widths) for p in grid_points[method] for im in train]
+    counts = run_jobs(_score_one, jobs, workers=workers, scheduler=scheduler, desc="tuning", key="tune")
+    tuned, start = {}, 0
+    for method, points in grid_points.items():
         scored = []
-        for k, p in enumerate(points):
-            err = _pooled(counts[k * len(train):(k + 1) * len(train)], widths)
+        for p in points:
+            err = _pooled(counts[start:start + len(train)], widths)
+            start += len(train)
             scored.append({"params": p, "mean_error": float(np.nanmean(list(err.values()))), "error": err})
         best = min(range(len(points)), key=lambda k: (scored[k]["mean_error"], k))
-        params = points[best]
-        test_counts = run_jobs(_score_one, [(method, params, im.observed, im.truth, widths) for im in test],
-                               workers=workers, scheduler=scheduler, desc=f"{method}: test",
-                               key=f"test-{method}")
-        results.append(MethodResult(method, params, scored[best]["error"], _pooled(test_counts, widths),
+        tuned[method] = (points[best], scored[best]["error"], scored)
+    test_jobs = [(method, params, im.observed, im.truth, widths)
+                 for method, (params, _, _) in tuned.items() for im in test]
+    test_counts = run_jobs(_score_one, test_jobs, workers=workers, scheduler=scheduler, desc="test", key="test")
+    results = []
+    for k, (method, (params, train_error, scored)) in enumerate(tuned.items()):
+        results.append(MethodResult(method, params, train_error,
+                                    _pooled(test_counts[k * len(test):(k + 1) * len(test)], widths),
                                     [{"params": s["params"], "mean_error": s["mean_error"]} for s in scored]))
     return results
 
