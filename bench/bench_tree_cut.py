@@ -21,7 +21,9 @@ ground-truth regions: a frustrated stress case, harder than learned potentials; 
 real trees and potentials of trained models (``bench/data/tree_cut_cases.npz``, written by
 ``bench/make_tree_cut_cases.py``; 387-1,562 nodes).
 
-Times are process CPU seconds (``time.process_time``, one thread: the machine may be shared),
+Limits per solve (``LIMITS``): 5,000 HiGHS nodes, 20 CP-SAT deterministic seconds, 600 wall
+seconds as a backstop, so a stopped solve stops at the same point however loaded the machine
+is. Times are process CPU seconds (``time.process_time``, one thread: the machine may be shared),
 per case the median of ``TRIALS`` solves for ours and one solve for each alternative; every
 solve is exact unless its status says ``time_limit``, and the alternatives' optima are checked
 against ours. The pytest-benchmark figure of each test is one sweep over all cases (ours); the
@@ -58,7 +60,9 @@ H, W = 240, 320
 K = 20
 SIZES = {200: 100, 2000: 1000}  # target nodes -> leaves
 TRIALS = 3
-LIMIT = 60.0  # seconds per solve; a stopped solve is reported, not hidden
+# per solve: work limits (HiGHS nodes, CP-SAT deterministic seconds: the same stopping point under
+# any load) and a wall-clock backstop; a stopped solve is reported ("time_limit"), not hidden
+LIMITS = {"node_limit": 5000, "deterministic_time": 20.0, "time_limit": 600.0}
 
 
 def voronoi(rng, n):
@@ -186,13 +190,13 @@ def _sweep(benchmark, label, target, limit_word, ours, others, *, statistic="med
 @pytest.mark.benchmark(timer=time.process_time)
 def test_target_inference_median_0_5s(benchmark):
     def ours(problem, _):
-        return solve_tree_cut(problem, solver="auto", time_limit=LIMIT)
+        return solve_tree_cut(problem, solver="auto", **LIMITS)
 
     def unreduced_cp_sat(problem, _):
-        return solve_tree_cut(problem, solver="cp-sat", reduce_regions=False, time_limit=LIMIT)
+        return solve_tree_cut(problem, solver="cp-sat", reduce_regions=False, **LIMITS)
 
     def highs(problem, _):
-        return solve_tree_cut(problem, solver="highs", time_limit=LIMIT)
+        return solve_tree_cut(problem, solver="highs", **LIMITS)
 
     _sweep(benchmark, "inference with pairwise terms", 0.5, "median <=", ours,
            [("unreduced CP-SAT", unreduced_cp_sat), ("HiGHS", highs)])
@@ -205,19 +209,19 @@ def test_target_loss_augmented_median_2s(benchmark):
     import nyud.metrics.cut_program as cut_program
 
     def ours(problem, loss):
-        return solve_tree_cut(replace(problem, loss=loss), solver="auto", time_limit=LIMIT)
+        return solve_tree_cut(replace(problem, loss=loss), solver="auto", **LIMITS)
 
     def highs_o_variables(problem, loss):
         applies = cut_program.epigraph_applies
         cut_program.epigraph_applies = lambda program: False  # eqs. 5.18-5.20 as written
         try:
-            return solve_tree_cut(replace(problem, loss=loss), solver="highs", time_limit=LIMIT)
+            return solve_tree_cut(replace(problem, loss=loss), solver="highs", **LIMITS)
         finally:
             cut_program.epigraph_applies = applies
 
     def unreduced_cp_sat(problem, loss):
         return solve_tree_cut(replace(problem, loss=loss), solver="cp-sat", reduce_regions=False,
-                              time_limit=LIMIT)
+                              **LIMITS)
 
     _sweep(benchmark, "loss-augmented inference", 2.0, "median <=", ours,
            [("HiGHS with o variables", highs_o_variables), ("unreduced CP-SAT", unreduced_cp_sat)])
