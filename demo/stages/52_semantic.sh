@@ -3,10 +3,12 @@
 # the three models of Figure 4.5 (RGB-SIFT S_RGB + CRF, RGBD-SIFT + CRF, RGBD-SIFT + 3D priors +
 # CRF) on ONE of the ten random 60/40 split sets (random_00; SEMANTIC_SPLIT_SETS lists more), with
 # the appearance network trained for at most SEMANTIC_MLP_ITER epochs (default 30; the full
-# protocol: 200) to fit the stage's ~2 minute budget on 2 cores. Classes: the derived `nyuv1` set
-# (NYU V1's 12 classes + background; the thesis never names the 12). The models run in two
-# parallel lanes (one core each) sharing one feature and dictionary cache: 183 CPU-s in all,
-# 362 MB peak RSS (measured at load ~30; ~1.5 min on 2 idle cores, estimated). The full protocol
+# protocol: 200) to fit the stage's budget (75 s wall on 2 idle cores). Classes: the derived `nyuv1`
+# set (NYU V1's 12 classes + background; the thesis never names the 12). The models run in two
+# parallel lanes (one core each) sharing one feature, dictionary and appearance-network cache
+# (lane 2's two RGBD-SIFT models train one network): 160 CPU-s in all, 363 MB peak RSS (measured
+# at load ~29, session 3; session 2's 183 loaded CPU-s were 136 idle, so ~120 CPU-s and ~70 s
+# wall on 2 idle cores, estimated). The full protocol
 # (26 methods x 10 split sets) is `nyud reproduce --preset benchmark`. Results are recorded in
 # $DEMO/leaderboard.sqlite; stage 90 draws Tables 4.1-4.3 and Figure 4.5 beside the thesis's
 # NYU V1 numbers (marked "reported in the thesis").
