@@ -122,8 +122,13 @@ def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, cap
         model = tmp_path / f"{name}.zip"
         sub = tmp_path / f"{name}-sub"
         common = ["--store", str(toy_store), "--cache", str(cache)]
+        # the former pipeline (OpenCV SIFT, axis-bin normal pyramid, converged logistic
+        # regressions), whose toy scores below are exact; the ECCV'12 code's settings (the
+        # defaults) run end to end in the tests below and are tested piece by piece in
+        # test_support_reference_features.py
+        learner = ["--set", "classifier=logistic", "--set", "sift_descriptor=opencv", "--set", "normal_histogram=axis"]
         assert main(["--quiet", "baseline", "fit", name, "--dataset", "toy@1.0.0", "--set", "sift_atoms=8",
-                     "-o", str(model), *common]) == 0
+                     *learner, "-o", str(model), *common]) == 0
         assert main(["--quiet", "baseline", "predict", name, "--model", str(model), "--dataset", "toy@1.0.0",
                      "-o", str(sub), "--diagnostics", str(tmp_path / f"{name}-diag.json"), *common]) == 0
         manifest = json.loads((sub / "manifest.json").read_text())
@@ -326,3 +331,24 @@ def test_predict_in_parallel_a_baseline_without_a_feature_cache(toy_store, tmp_p
         assert main(["--quiet", "baseline", "predict", "constant-structure", "--model", str(model), "--dataset",
                      "toy@1.0.0", "-o", str(tmp_path / name), *extra, *common]) == 0
     assert (tmp_path / "par" / "structure.json").read_text() == (tmp_path / "seq" / "structure.json").read_text()
+
+
+def test_frames_option_cuts_the_split_to_its_first_frames(toy_store, tmp_path, capsys):
+    """``--frames N`` (a reduced protocol, said on stderr) trains on and predicts only the first N
+    frames of the split; N < 1 is a user error."""
+    from nyud.store import DatasetStore
+
+    ds = DatasetStore(toy_store).open("toy", "1.0.0")
+    first = ds.splits["default"]["test"][0]
+    common = ["--store", str(toy_store)]
+    model = tmp_path / "m.zip"
+    assert main(["--quiet", "baseline", "fit", "structure-classifier", "--dataset", "toy@1.0.0", "--frames", "1",
+                 "--set", "sift_atoms=8", "-o", str(model), *common]) == 0
+    assert "REDUCED: the first 1 of" in capsys.readouterr().err
+    sub = tmp_path / "sub"
+    assert main(["--quiet", "baseline", "predict", "structure-classifier", "--model", str(model), "--dataset",
+                 "toy@1.0.0", "--frames", "1", "-o", str(sub), *common]) == 0
+    written = [p for p in sub.rglob("*") if p.is_file() and p.name != "manifest.json"]
+    assert written and all(first.split("/")[-1] in str(p) or p.suffix == ".json" for p in written)
+    assert main(["--quiet", "baseline", "fit", "structure-classifier", "--dataset", "toy@1.0.0", "--frames", "0",
+                 "-o", str(tmp_path / "x.zip"), *common]) == 2

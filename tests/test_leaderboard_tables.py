@@ -69,7 +69,12 @@ def test_table_4_1_mean_and_std_over_split_sets_latest_result_wins(store):
     assert (unary.mean, unary.std, unary.n) == (pytest.approx(42.0), pytest.approx(2.0), 3)
     assert (crf.mean, crf.std, crf.n) == (pytest.approx(50.0), None, 1)
     text = render.markdown(table)
-    assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 | 50.0 |" in text
+    # the cells average 3 and 1 split sets: each says how many (n = 1 has no spread)
+    assert "| RGB-SIFT (S_RGB) | 42.0 ± 2.0 (n = 3) | 50.0 (n = 1) |" in text
+    assert "Cells average different numbers of split sets" in text
+    assert r"42.0 $\pm$ 2.0 (n = 3)" in render.latex(table)
+    frame = render.dataframe(table)
+    assert frame.loc[0, "Unary Only split sets"] == 3 and frame.loc[0, "CRF split sets"] == 1
     # every missing method is named; nothing else is in the table
     assert "semantic-depth-spin-unary" in text and "semantic-rgbd-sift-crf" in text
     ours, thesis = text.split("**Reported in the thesis")
@@ -155,7 +160,8 @@ def test_empty_table_has_no_rows_and_says_so():
             "completion-support-scores."
             in render.markdown(table))
     frame = pd.read_csv(io.StringIO(render.csv(table)))
-    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "FPR", "TPR", "methods"]
+    assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "Accuracy split sets", "FPR",
+                                   "FPR split sets", "TPR", "TPR split sets", "methods"]
     # no result of ours: only the thesis's two printed rows, marked as such
     assert list(frame["source"]) == ["reported in the thesis (NYU Depth V2, Table 8.1)"] * 2
     assert list(frame["Accuracy"]) == [60.6, 62.6]
@@ -270,6 +276,29 @@ def test_tables_never_mix_class_sets(store):
                                                    ((("class_set", "nyuv1"),), "table-4.1-nyuv1")]
     cells = {t.group[0][1]: [round(c.mean, 1) if c else None for c in t.rows[0].cells] for t in tables}
     assert cells == {"nyu40": [40.0, 50.0], "nyuv1": [None, 70.0]}
+
+
+def test_results_without_a_class_set_spawn_no_empty_variant_table(store):
+    """Instance results of Table 5.x methods declare no class set; Table 6.3's methods declare
+    inst20: only table-6.3-inst20 is made, no empty table-6.3-unstated beside it."""
+    cov = {"weighted_coverage": 0.6, "unweighted_coverage": 0.5, "purity": 0.7}
+    store.add(make_result("instance-global-seg-sift", "instance", per_image={}, metrics=cov))
+    store.add(make_result("instance-exemplar-subselection", "instance", per_image={}, metrics=cov,
+                          class_set="inst20"))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [t.slug for t in tables] == ["table-6.3-inst20"]
+    # a results group with rows of its own keeps its clearly labelled table
+    store.add(make_result("instance-global-seg-gt-cnn", "instance", per_image={}, metrics=cov))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [(t.slug, t.group_label) for t in tables] == [
+        ("table-6.3-inst20", "class set inst20"), ("table-6.3-unstated", "class set not stated")]
+
+
+def test_a_table_without_results_is_listed_once_without_a_group(store):
+    store.add(make_result("instance-global-seg-sift", "instance", per_image={},
+                          metrics={"weighted_coverage": 0.6}))
+    tables = [t for t in compute_tables(store) if t.spec.id == "6.3"]
+    assert [(t.slug, t.is_empty) for t in tables] == [("table-6.3", True)]
 
 
 def test_every_table_reads_result_keys_its_task_declares():
