@@ -509,7 +509,7 @@ def read_figure_84(path: str | Path) -> dict:
 
 def plot_shapes_benchmark(payload: dict):
     """Fig. 8.4 from ``nyud shapes-benchmark``: band error (%) against band width, per method."""
-    figure, ax = _figure(8.0, 4.8)
+    figure, ax = _figure(8.0, 5.6)
     for entry in payload["methods"]:
         curve = sorted((float(w), v) for w, v in entry["boundary_band_error"].items())
         params = ", ".join(f"{k}={v:g}" if isinstance(v, int | float) else f"{k}={v}"
@@ -521,13 +521,17 @@ def plot_shapes_benchmark(payload: dict):
 
     images = payload.get("images")
     protocol = str(payload.get("protocol", "")) + (f", {images // 2} test shapes" if isinstance(images, int) else "")
-    ax.set_title("\n".join(["Shape benchmark (thesis Fig. 8.4)", *textwrap.wrap(protocol, 48)]), fontsize=10)
+    ax.set_title("\n".join(["Shape benchmark (thesis Fig. 8.4)", *textwrap.wrap(protocol, 80)]), fontsize=10)
     ax.set_xlabel("width of the evaluation band (pixels)")
     _integer_axis(ax.xaxis)
     ax.set_ylabel("pixel error in the band (%)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    _legend_outside(figure, ax, title="method (parameters)")
+    # long labels (method + parameters): below the axes, so the plot keeps the full width
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        figure.legend(handles, labels, loc="outside lower center", fontsize="small",
+                      ncols=2 if len(labels) > 2 else 1, title="method (parameters)")
     return figure
 
 
@@ -588,7 +592,8 @@ def plot_real_frame(folder: str | Path):
 def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split: str = "test",
                 datasets_root: str | Path | None = None,
                 submissions_root: str | Path | None = None,
-                figure_8_4: str | Path | None = None, real_frame: str | Path | None = None) -> PlotsReport:
+                figure_8_4: str | Path | None = None, real_frame: str | Path | None = None,
+                workers: int = 1) -> PlotsReport:
     """Draw every plot that has data into ``OUT/<name>@<version>/<plot>.{png,svg}``.
 
     ``figure_8_4`` (``figure-8.4.json`` of ``nyud shapes-benchmark``) is drawn into
@@ -596,6 +601,7 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
     ``real_frame`` (a folder with the real sample's ``images.png`` and ``depth.png``) into
     ``OUT/real-frame/completion-real-frame.{png,svg}`` (:func:`plot_real_frame`).
     Returns a report with the plots written and, for each plot that was not drawn, why.
+    ``workers > 1``: the method drawings are drawn in that many forked processes (same files).
     """
     from nyud.leaderboard import drawings
 
@@ -636,7 +642,7 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
                                      save_figure(figure, folder / name)))
         drawn, skipped = drawings.write_drawings(results, folder, datasets_root=datasets_root,
                                                  submissions_root=submissions_root,
-                                                 per_image_of=store.per_image)
+                                                 per_image_of=store.per_image, workers=workers)
         report.plots.extend(drawn)
         report.skipped.extend((f"{name_version}/{n}", why) for n, why in skipped)
     return report
