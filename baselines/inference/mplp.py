@@ -329,6 +329,21 @@ def cardinality_max_marginals(w: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> 
     return np.stack([mm0, mm1], axis=1)
 
 
+def cardinality_dual(pb, lam_card, k: int) -> float:
+    """The class-cardinality blocks' share of the dual (6.16): for each class ``kk`` the max of
+    its max-marginals under the current messages, or the cardinality of 0 when no exemplar can
+    take the class (shared by the dense reference and the sparse solver)."""
+    total = 0.0
+    for kk in range(1, k + 1):
+        lam = lam_card[kk - 1]
+        if lam.size == 0:
+            total += float(pb.cardinality(kk, 0))
+            continue
+        mm = cardinality_max_marginals(pb.cardinality_score[kk - 1], -lam[:, 0], -lam[:, 1])
+        total += float(mm.max(axis=1).max())
+    return total
+
+
 def potts_max_marginals(a_i: np.ndarray, a_j: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Max-marginals of ``max_{P_i, P_j} [φ^{pair} + a_i(P_i) + a_j(P_j)]`` (6.15, Algorithm 4).
 
@@ -642,13 +657,7 @@ class _DenseState:
             gq[:, valid] = np.where(ok, -d[:, :-1][:, valid], NEG)
             e = np.where(self.allowed_e[mm], -self.lam_agree[mm], NEG)
             total += agreement_value(e, gq, -d[:, -1])
-        for kk in range(1, self.k + 1):
-            lam = self.lam_card[kk - 1]
-            if lam.size == 0:
-                total += float(self.pb.cardinality(kk, 0))
-                continue
-            mm = cardinality_max_marginals(self.pb.cardinality_score[kk - 1], -lam[:, 0], -lam[:, 1])
-            total += float(mm.max(axis=1).max())
+        total += cardinality_dual(self.pb, self.lam_card, self.k)
         if len(self.pb.edges):
             ed = self.pb.edges
             if self.pair_allowed is None:
@@ -891,13 +900,7 @@ class _State(_DenseState):
             e = np.where(self.allowed_e[batch], -self.lam_agree[batch], NEG)
             mm_e, _, _ = agreement_max_marginals_batched(e, gq, -bd["delta_b"], bd["starts"], bd["seg"])
             total += float(mm_e.max(axis=1).sum())
-        for kk in range(1, self.k + 1):
-            lam = self.lam_card[kk - 1]
-            if lam.size == 0:
-                total += float(self.pb.cardinality(kk, 0))
-                continue
-            mm = cardinality_max_marginals(self.pb.cardinality_score[kk - 1], -lam[:, 0], -lam[:, 1])
-            total += float(mm.max(axis=1).max())
+        total += cardinality_dual(self.pb, self.lam_card, self.k)
         for g in self.groups:
             mm_i = self._potts_side(-g[0]["delta"], g[0], -g[1]["delta"], g[1], g["w"])
             total += float(np.maximum.reduceat(mm_i, g[0]["starts"]).sum())
