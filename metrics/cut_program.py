@@ -613,15 +613,22 @@ def _solve_mip(program: CutProgram, backend: str, time_limit, form: SparseForm |
         left = None if not time_limit else max(1.0, float(time_limit) - (time.perf_counter() - t0))
         return _solve_cp_sat(program, left, 1, deterministic_time)
     values = _values(solver, nvar)
-    selected = values[:n] > 0.5
-    classes = np.full(n, -1, dtype=np.int64)
-    if form.num_classes:
-        x = values[n:n + n * form.num_classes].reshape(n, form.num_classes)
-        classes[selected] = np.argmax(x[selected], axis=1)
+    selected, classes = _decode_cut(values, n, form.num_classes)
     bound = float(solver.best_objective_bound + program.constant)
     if status == mb.SolveStatus.FEASIBLE and backend == "highs":
         bound = float("inf")  # OR-Tools' HiGHS bridge reports the incumbent as the bound
     return selected, classes, bound, done[status]
+
+
+def _decode_cut(values: np.ndarray, n: int, num_classes: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(selected, classes)`` from a solved program's variable values: ``a`` first, then the
+    ``(n, K)`` block of ``x`` (class ``-1`` where a region is not selected or K = 0)."""
+    selected = values[:n] > 0.5
+    classes = np.full(n, -1, dtype=np.int64)
+    if num_classes:
+        x = values[n:n + n * num_classes].reshape(n, num_classes)
+        classes[selected] = np.argmax(x[selected], axis=1)
+    return selected, classes
 
 
 #: HiGHS settings of the LP relaxation (simplex without presolve: faster on these small sparse
@@ -657,11 +664,7 @@ def _solve_lp_first(program: CutProgram, time_limit, node_limit=None, determinis
         values = _values(solver, nvar)
         binary = values[np.flatnonzero(form.integer)]
         if np.all(np.abs(binary - np.round(binary)) <= _INTEGRAL_TOLERANCE):
-            selected = values[:n] > 0.5
-            classes = np.full(n, -1, dtype=np.int64)
-            if form.num_classes:
-                x = values[n:n + n * form.num_classes].reshape(n, form.num_classes)
-                classes[selected] = np.argmax(x[selected], axis=1)
+            selected, classes = _decode_cut(values, n, form.num_classes)
             bound = float(solver.objective_value + program.constant)
             reached = program.objective(selected, classes if form.num_classes else None)
             if program.feasible(selected) and reached >= bound - 1e-9 * max(1.0, abs(bound)):

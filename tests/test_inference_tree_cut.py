@@ -121,15 +121,21 @@ def test_ilp_equals_brute_force_over_cuts_and_classes(tree, data, complete):
         assert result.bound >= oracle - 1e-6  # sandwich: bound >= oracle = energy
 
 
+def drawn_ground_truth(tree, draw):
+    """A drawn ground-truth map over the tree's pixels (ids 0..3, 0 = unlabelled) and its
+    ``node_overlaps``."""
+    cells = tree.leaf_map.size
+    gt = np.array(draw(st.lists(st.integers(0, 3), min_size=cells, max_size=cells)))
+    gt = gt.reshape(tree.leaf_map.shape)
+    return gt, node_overlaps(tree, gt)
+
+
 @SETTINGS
 @given(tree=pixel_trees(), data=st.data(), complete=st.booleans(), image_norm=st.booleans())
 def test_loss_augmented_ilp_equals_brute_force(tree, data, complete, image_norm):
     k = data.draw(st.integers(1, 2))
     arrays = random_problem(tree, data.draw, k, with_pairs=data.draw(st.booleans()))
-    cells = tree.leaf_map.size
-    gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=cells, max_size=cells)))
-    gt = gt.reshape(tree.leaf_map.shape)
-    gt_ids, gt_sizes, _, inter, iou = node_overlaps(tree, gt)
+    gt, (gt_ids, gt_sizes, _, inter, iou) = drawn_ground_truth(tree, data.draw)
     if gt_ids.size == 0:
         return
     total = gt.size if image_norm else int(gt_sizes.sum())
@@ -254,10 +260,7 @@ def test_epigraph_form_equals_the_overlap_variables(tree, data):
     from nyud.metrics.cut_program import CutProgram, _solve_mip, epigraph_applies, sparse_form
 
     arrays = random_problem(tree, data.draw, 1, with_pairs=data.draw(st.booleans()))
-    cells = tree.leaf_map.size
-    gt = np.array(data.draw(st.lists(st.integers(0, 3), min_size=cells, max_size=cells)))
-    gt = gt.reshape(tree.leaf_map.shape)
-    gt_ids, gt_sizes, _, inter, iou = node_overlaps(tree, gt)
+    gt, (gt_ids, gt_sizes, _, inter, iou) = drawn_ground_truth(tree, data.draw)
     if gt_ids.size == 0:
         return
     block = coverage_loss_block(inter, iou, gt_sizes, total=int(gt_sizes.sum()))

@@ -14,6 +14,16 @@ from nyud.metrics.coverage import coverage_scores
 from nyud.regions import region_map
 
 
+def _toy_samples(rng, count: int = 4) -> tuple[list[Sample], object]:
+    """``count`` small rendered toy frames with their annotations, and the camera intrinsics."""
+    samples, intr = [], None
+    for k in range(count):
+        frame, ann, intr = render(random_scene(rng), width=96, height=72, pitch_deg=12, names=VOCABULARY,
+                                  frame_id=f"toy_{k:04d}/d-0.0-{k}", seed=k)
+        samples.append(Sample(frame, ann))
+    return samples, intr
+
+
 def test_split_thirds_and_mean_diagonal():
     part = split_thirds(9, seed=0)
     assert np.bincount(part).tolist() == [3, 3, 3]
@@ -57,11 +67,7 @@ def test_seg_plus_gt_trees_train_on_both_tree_kinds_and_gtseg_reads_the_truth():
     from nyud.baselines.segmentation.global_methods import GTSegTreesCNN, SegGTTreesCNN
 
     rng = np.random.default_rng(7)
-    samples, intr = [], None
-    for k in range(4):
-        frame, ann, intr = render(random_scene(rng), width=96, height=72, pitch_deg=12, names=VOCABULARY,
-                                  frame_id=f"toy_{k:04d}/d-0.0-{k}", seed=k)
-        samples.append(Sample(frame, ann))
+    samples, intr = _toy_samples(rng)
     cfg = GlobalCutConfig(slack_weights="10", max_passes=3, boundary_rounds=6, boundary_pixels=600,
                           ucm_thresholds="0.3,0.6", cnn_epochs=1, cnn_hidden=8, cnn_max_windows=64)
     train = TrainingSet.from_samples(samples[:3], intr)
@@ -123,11 +129,7 @@ def test_shared_work_trains_and_predicts_exactly_as_alone():
     )
 
     rng = np.random.default_rng(5)
-    samples, intr = [], None
-    for k in range(4):
-        frame, ann, intr = render(random_scene(rng), width=96, height=72, pitch_deg=12, names=VOCABULARY,
-                                  frame_id=f"toy_{k:04d}/d-0.0-{k}", seed=k)
-        samples.append(Sample(frame, ann))
+    samples, intr = _toy_samples(rng)
     cfg = GlobalCutConfig(slack_weights="10", max_passes=2, boundary_rounds=6, boundary_pixels=600,
                           ucm_thresholds="0.3,0.6", cnn_epochs=1, cnn_hidden=8, cnn_max_windows=64)
     train = TrainingSet.from_samples(samples[:3], intr)
