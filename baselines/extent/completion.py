@@ -411,8 +411,9 @@ def complete_frame(depth: np.ndarray, intrinsics, geometry, classify, config: Co
     ``geometry``: the frame's :class:`~nyud.baselines.geometry.scene.SceneGeometry`;
     ``classify(features (P, F)) -> (P,) class indices`` into :data:`PLANE_CLASSES`;
     ``internal_probability(features) -> (P,)`` (optional): the classifier's probability of
-    ``internal`` per plane, for the score map of :func:`extrusion_scores` (``None``: 1 for the
-    planes classified internal, 0 for the others).
+    ``internal`` per plane; given, the result also carries the score map of
+    :func:`extrusion_scores` (``None``: no score map is computed, ``extrusion_scores`` is None —
+    the binary methods do not pay for it).
     """
     intr = Intrinsics(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
                       int(depth.shape[1]), int(depth.shape[0]))
@@ -433,10 +434,13 @@ def complete_frame(depth: np.ndarray, intrinsics, geometry, classify, config: Co
     extrusion = visible.copy()
     completed = visible | ~interior
     extents = []
-    p_internal = (np.asarray(internal_probability(fp.features), np.float64) if planes
-                  and internal_probability is not None else np.array([float(k == 3) for k in classes]))
+    scoring = internal_probability is not None
+    p_internal = (np.asarray(internal_probability(fp.features), np.float64) if scoring and planes
+                  else np.zeros(len(planes)))
     surfaces = []
     for plane, k, p in zip(planes, classes, p_internal):
+        if k != 3 and not scoring:
+            continue
         height = float(pts[plane.points, 2].mean())
         if abs(plane.normal[2]) < config.horizontal or height < config.min_height:
             continue
@@ -455,7 +459,7 @@ def complete_frame(depth: np.ndarray, intrinsics, geometry, classify, config: Co
         ext = extend_plane(xy, height, states, room, config)
         extents.append(ext)
         completed |= ext.covers(room[..., :2]) & below
-    scores = extrusion_scores(visible, room, top, surfaces, sigma=SCORE_SIGMA)
+    scores = extrusion_scores(visible, room, top, surfaces, sigma=SCORE_SIGMA) if scoring else None
     return FrameCompletion(visible, extrusion, completed, classes, plan, plan_observed, top, tuple(extents),
                            {"planes": len(planes), "internal_planes": len(extents),
                             "camera_height": float(-geometry.floor_height),

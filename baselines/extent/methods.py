@@ -99,13 +99,13 @@ class _ExtentPipeline(Baseline):
             raise RuntimeError(f"{self.name} is not fitted")
         return self.forest_.predict(features) if len(features) else np.zeros(0, np.int64)
 
-    def _complete(self, frame: Frame, camera: CameraParams) -> FrameCompletion:
+    def _complete(self, frame: Frame, camera: CameraParams, *, scores: bool = False) -> FrameCompletion:
         from nyud.baselines.geometry.pointcloud import frame_depth
         from nyud.baselines.geometry.scene import analyse_frame
 
         geometry = analyse_frame(frame, camera)
         return complete_frame(frame_depth(frame), camera.rgb, geometry, self._classify, self.config.pipeline(),
-                              internal_probability=self._internal_probability)
+                              internal_probability=self._internal_probability if scores else None)
 
     def _internal_probability(self, features: np.ndarray) -> np.ndarray:
         """The forest's probability of ``internal`` per plane (0 if it never saw one)."""
@@ -158,7 +158,7 @@ class CompletionSupportScores(_ExtentPipeline):
                "Guo & Hoiem's heat map; Table 8.1 compares it at completion-ccrf's FPR)")
 
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
-        result = self._complete(frame, camera)
+        result = self._complete(frame, camera, scores=True)
         return FramePrediction(scores=result.extrusion_scores, info=_info(result))
 
 
