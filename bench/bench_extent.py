@@ -80,15 +80,21 @@ def frame640():
     return render(default_boxes(), width=640, height=480, pitch_deg=15, noise=0.001)
 
 
-def test_single_frame_pipeline_640x480(benchmark, frame640):
+@pytest.mark.parametrize("score_map", [False, True], ids=["binary", "with-score-map"])
+def test_single_frame_pipeline_640x480(benchmark, frame640, score_map):
+    """The binary methods' pipeline, and completion-support-scores' (which also builds the
+    Table 8.1 score map; the rule classes stand in for the forest's internal probability)."""
     frame, _, intr = frame640
+    internal = (lambda f: (rule_classes(f) == 3).astype(float)) if score_map else None
 
     def run():
         geometry = analyse_frame(frame, intr)
-        return complete_frame(frame_depth(frame), intr, geometry, rule_classes, CompletionConfig())
+        return complete_frame(frame_depth(frame), intr, geometry, rule_classes, CompletionConfig(),
+                              internal_probability=internal)
 
     result = benchmark.pedantic(run, rounds=3, iterations=1)
     assert result.visible.any()
+    assert (result.extrusion_scores is not None) == score_map
 
 
 def _orbit(n=30):
