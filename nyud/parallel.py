@@ -72,13 +72,20 @@ def dask_client(workers: int = 1, scheduler: str | None = None, *, processes: bo
 
 
 def run_jobs(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, scheduler: str | None = None,
-             processes: bool = True, desc: str = "", key: str = "job") -> list[Any]:
-    """``[fn(*args) for args in jobs]`` on dask, with a progress bar; results in job order."""
+             processes: bool = True, desc: str = "", key: str = "job",
+             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+    """``[fn(*args) for args in jobs]`` on dask, with a progress bar; results in job order.
+
+    ``on_result(index, result)`` is called as each job finishes (in completion order), so a
+    caller can record finished work before the rest is done (a stopped run keeps it)."""
     from dask.distributed import as_completed
 
     with dask_client(workers, scheduler, processes=processes) as client:
         futures = [client.submit(fn, *args, pure=False, key=f"{key}-{i}") for i, args in enumerate(jobs)]
         done = {}
+        index = {f.key: i for i, f in enumerate(futures)}
         for future in progress.track(as_completed(futures), total=len(futures), desc=desc):
             done[future.key] = future.result()
+            if on_result is not None:
+                on_result(index[future.key], done[future.key])
         return [done[f.key] for f in futures]

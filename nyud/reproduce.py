@@ -814,24 +814,30 @@ def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Jo
     for folder in ("models", "submissions", "results"):
         (run.out / folder).mkdir(parents=True, exist_ok=True)
     args = [(job, ref, str(run.datasets), str(run.out), str(run.db)) for job, _key, _name in todo]
-    # one local job gains nothing from a cluster (whose start costs seconds)
-    if run.scheduler or (run.workers > 1 and len(todo) > 1):
-        from nyud.parallel import run_jobs
 
-        outcomes = run_jobs(run_job, args, workers=run.workers, scheduler=run.scheduler,
-                            desc="baselines", key="baseline")
-    else:
-        outcomes = [run_job(*a) for a in args]
-    for (job, key, name), outcome in zip(todo, outcomes):
-        result = run.out / "results" / f"{job.slug}.json"
+    def record(i: int, outcome: dict) -> None:
+        # recorded as each job finishes, so a stopped reproduction resumes after its last finished job
+        job, key, name = todo[i]
         if "error" in outcome:
             run.failed.append(f"{job.slug}: {outcome['error']}")
             run.log(f"reproduce: FAILED {job.slug}: {outcome['error']}")
-            continue
+            return
+        result = run.out / "results" / f"{job.slug}.json"
         state.record(name, StepRecord(key, hash_tree(result), round(outcome["seconds"], 2), job.protocol,
                                       round(outcome["cpu_seconds"], 2)))
         run.timings[name] = outcome["seconds"]
         run.cpu[name] = outcome["cpu_seconds"]
+        run.log(f"reproduce: {name}: done in {outcome['seconds']:.1f} s (CPU {outcome['cpu_seconds']:.1f} s)")
+
+    # one local job gains nothing from a cluster (whose start costs seconds)
+    if run.scheduler or (run.workers > 1 and len(todo) > 1):
+        from nyud.parallel import run_jobs
+
+        run_jobs(run_job, args, workers=run.workers, scheduler=run.scheduler, desc="baselines", key="baseline",
+                 on_result=record)
+    else:
+        for i, a in enumerate(args):
+            record(i, run_job(*a))
 
 
 def regenerate(run: Reproduction) -> Path | None:

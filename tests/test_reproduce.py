@@ -246,3 +246,18 @@ def test_too_few_scenes_for_the_protocol_splits_is_said_not_fatal(tmp_path):
     run = rp.Reproduction(tmp_path / "out", store_root=tmp_path / "store", log=lambda line: None)
     assert rp.ensure_protocol_splits(run, rp.State(tmp_path / "state.json"), "two@1.0.0") == "two@1.0.0"
     assert "too few scenes" in run.notes[0] and DatasetStore(tmp_path / "store").versions("two") == ["1.0.0"]
+
+
+def _square(x):
+    return x * x
+
+
+def test_run_jobs_reports_each_job_as_it_finishes():
+    # reproduce records a baseline job the moment it finishes, so a stopped run resumes after it
+    from nyud.parallel import run_jobs
+
+    seen = []
+    results = run_jobs(_square, [(i,) for i in range(5)], workers=2, processes=False,
+                       on_result=lambda i, r: seen.append((i, r)))
+    assert results == [0, 1, 4, 9, 16]
+    assert sorted(seen) == [(i, i * i) for i in range(5)]
