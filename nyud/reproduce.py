@@ -607,14 +607,18 @@ class Job:
 
 def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict) -> tuple[list[Job], list[str]]:
     """Every (method, split set) job of the registered methods, and the fallback notes."""
-    jobs, notes = [], []
+    ranked, notes = [], []
     for method, task in methods:
         protocol = protocol_for(method)
         chosen, note = split_sets_for(protocol, list(splits))
         if note:
             notes.append(f"{method}: {note}")
-        jobs += [Job(method, task, s, protocol.name) for s in chosen if "test" in splits.get(s, {})]
-    return jobs, notes
+        chosen = [s for s in chosen if "test" in splits.get(s, {})]
+        ranked += [((len(chosen) > 1, rank), Job(method, task, s, protocol.name)) for rank, s in enumerate(chosen)]
+    # single-split protocols first, then the multi-split ones one split set at a time (every method
+    # on random_00, then on random_01, ...): a stopped run has whole tables on the first split sets
+    ranked.sort(key=lambda item: item[0])
+    return [job for _, job in ranked], notes
 
 
 def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:

@@ -45,6 +45,13 @@ def test_split_sets_and_the_fallback_is_said():
     jobs, notes = plan_jobs([("semantic-rgbd-sift-crf", "semantic"), ("support-lp", "support")], splits)
     assert jobs == [Job("semantic-rgbd-sift-crf", "semantic", "random_00", "random-60-40"),
                     Job("support-lp", "support", "default", "default")] and notes == []
+    # multi-split protocols run last, one split set at a time across their methods
+    splits["random_01"] = {"train": [], "test": ["a"]}
+    jobs, _ = plan_jobs([("semantic-rgbd-sift-crf", "semantic"), ("semantic-rgb-sift-crf", "semantic"),
+                         ("support-lp", "support")], splits)
+    assert [(j.method, j.split_set) for j in jobs] == [
+        ("support-lp", "default"), ("semantic-rgbd-sift-crf", "random_00"), ("semantic-rgb-sift-crf", "random_00"),
+        ("semantic-rgbd-sift-crf", "random_01"), ("semantic-rgb-sift-crf", "random_01")]
     on_segments = Job("support-lp", "support", "default", "default", segmentation="instance-greedy-rgbd")
     assert on_segments.slug == "support-lp.segmentation" and on_segments.model_slug == "support-lp"
 
