@@ -49,12 +49,18 @@ DEPTH_ENTRIES = np.r_[38:41, 119:128]
 
 
 def normal_bins(normals: np.ndarray) -> np.ndarray:
-    """Direction bin 0..5 (+x, -x, +y, -y, +z, -z) of unit normals ``(N, 3)``; -1 if undefined."""
-    finite = np.isfinite(normals).all(axis=1)
-    safe = np.where(finite[:, None], normals, 0.0)
-    axis = np.argmax(np.abs(safe), axis=1)
-    sign = safe[np.arange(len(safe)), axis] < 0
-    bins = axis * 2 + sign
+    """Direction bin 0..5 (+x, -x, +y, -y, +z, -z) of unit normals ``(N, 3)``; -1 if undefined.
+
+    The axis is the first of the largest ``|n_k|`` (``argmax``'s tie rule), the sign that of
+    that coordinate; computed column by column (a short-axis ``argmax`` is slow).
+    """
+    x, y, z = normals[:, 0], normals[:, 1], normals[:, 2]
+    finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
+    is_x = (ax >= ay) & (ax >= az)
+    is_y = ~is_x & (ay >= az)
+    negative = np.where(is_x, x < 0, np.where(is_y, y < 0, z < 0))
+    bins = np.where(is_x, 0, np.where(is_y, 2, 4)) + negative
     bins[~finite] = -1
     return bins
 
@@ -125,65 +131,124 @@ def spherical_normal_pyramid(normals: np.ndarray, room_points: np.ndarray, *, le
     return out
 
 
+def spherical_bins(normals_x: np.ndarray, normals_y: np.ndarray, normals_z: np.ndarray, *,
+                   inclination_bins: int = INCLINATION_BINS, angle_bins: int = ANGLE_BINS,
+                   margin: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """Inclination and azimuth bins of finite normals (room frame), as
+    :func:`spherical_angles` then ``min(count - 1, floor(angle * count / range))``.
+
+    The bins come from comparisons instead of ``arccos``/``arctan2`` (the costly part): the
+    inclination bin counts the bin edges ``cos(k pi / inc)`` above ``n_z``; for 8 azimuth bins
+    the octant follows from the signs of ``n_x``, ``n_y`` and whether ``|n_y| > |n_x|``.
+    Normals within ``margin`` of an edge (where rounding of the angle decides) are binned
+    by the angle formula itself, so the bins are exactly the formula's (tested).
+    """
+    z = np.clip(normals_z, -1.0, 1.0)
+    edges = np.cos(np.arange(1, inclination_bins) * np.pi / inclination_bins)
+    ib = np.zeros(z.shape, np.int8)
+    near = np.zeros(z.shape, bool)
+    for e in edges:
+        ib += z < e
+        near |= np.abs(z - e) < margin
+    fix = np.flatnonzero(near)
+    if fix.size:
+        ib[fix] = _fast_bin(np.arccos(z[fix]), 0.0, inclination_bins / np.pi, inclination_bins)
+    ib = ib.astype(np.intp)
+    if angle_bins != 8:
+        az = np.mod(np.arctan2(normals_y, normals_x), 2 * np.pi)
+        return ib, _fast_bin(az, 0.0, angle_bins / (2 * np.pi), angle_bins)
+    x, y = normals_x, normals_y
+    ax, ay = np.abs(x), np.abs(y)
+    below = y < 0
+    odd = (x < 0) ^ below                                 # quadrant (+,+) 0, (-,+) 1, (-,-) 2, (+,-) 3 is odd
+    ab = below.view(np.int8) * np.int8(4) + odd.view(np.int8) * np.int8(2) + ((ay > ax) ^ odd).view(np.int8)
+    r = (ax + ay) * margin
+    fix = np.flatnonzero((ax <= r) | (ay <= r) | (np.abs(ax - ay) <= r))
+    if fix.size:
+        az = np.mod(np.arctan2(y[fix], x[fix]), 2 * np.pi)
+        ab[fix] = _fast_bin(az, 0.0, angle_bins / (2 * np.pi), angle_bins)
+    return ib, ab.astype(np.intp)
+
+
 def spherical_pyramid_blocks(labels_flat: np.ndarray, n: int, room_normals: np.ndarray, room_points: np.ndarray,
                              sign: np.ndarray, *, levels: int = REFERENCE_LEVELS,
-                             inclination_bins: int = INCLINATION_BINS, angle_bins: int = ANGLE_BINS) -> np.ndarray:
+                             inclination_bins: int = INCLINATION_BINS, angle_bins: int = ANGLE_BINS,
+                             index: list[np.ndarray] | None = None) -> np.ndarray:
     """:func:`spherical_normal_pyramid` of every region ``1..n`` at once ``(n, 78)``.
 
     Flat per-pixel ``room_normals``/``room_points`` ``(H*W, 3)`` and the viewer-facing ``sign``
-    ``(H*W,)``; pixels without a finite normal and point are left out. Per-region minima,
-    maxima and the principal axis (closed form of the 2 x 2 covariance) come from ``bincount``
-    and ``minimum/maximum.at``; the result equals the per-region definition (tested).
+    ``(H*W,)``; pixels without a finite normal and point are left out. ``index``: each region's
+    flat pixel indices, ascending (:func:`~nyud.baselines.geometry.regions3d.split_regions`; computed
+    when not given). The pixels are processed sorted by region, so per-region minima and maxima
+    are ``reduceat`` over contiguous runs; means and the principal axis (closed form of the
+    2 x 2 covariance) come from ``bincount``; the bins from :func:`spherical_bins`. Every cell
+    of every level is a sum of cells of the finest level (the cell edges halve exactly), so one
+    joint (region, height cell, length cell, bin) count gives all histograms. The result
+    equals the per-region definition (tested).
     """
     cells = 2 ** levels - 1
     width = inclination_bins + angle_bins
     out = np.zeros((n, 2 * cells * width))
-    # a NaN normal or point is NaN in every coordinate: one column decides (and is cheaper)
-    ok = (labels_flat > 0) & np.isfinite(room_normals[:, 2]) & np.isfinite(room_points[:, 2]) \
-        & np.isfinite(room_points[:, 0] + room_points[:, 1])
-    pix = np.flatnonzero(ok)
-    if pix.size == 0 or n == 0:
+    if n == 0:
         return out
-    reg = labels_flat[pix].astype(np.intp) - 1
-    nrm = room_normals[pix] * sign[pix, None]
-    pts = room_points[pix].astype(np.float64)
-    incl, az = spherical_angles(nrm)
-    ib = _fast_bin(incl, 0.0, inclination_bins / np.pi, inclination_bins)
-    ab = _fast_bin(az, 0.0, angle_bins / (2 * np.pi), angle_bins)
-    cnt = np.bincount(reg, minlength=n).astype(np.float64)
+    if index is None:
+        from nyud.baselines.geometry.regions3d import split_regions
+
+        index = split_regions(labels_flat.reshape(1, -1), n)
+    pix = np.concatenate(index) if index else np.zeros(0, np.intp)
+    reg = np.repeat(np.arange(n), [len(i) for i in index])
+    nz = np.take(room_normals[:, 2], pix)
+    px, py, pz = (np.take(room_points[:, k], pix) for k in range(3))
+    # a NaN normal or point is NaN in every coordinate: one column decides (and is cheaper)
+    ok = np.isfinite(nz) & np.isfinite(pz) & np.isfinite(px + py)
+    if not ok.all():
+        pix, reg, nz, px, py, pz = pix[ok], reg[ok], nz[ok], px[ok], py[ok], pz[ok]
+    if pix.size == 0:
+        return out
+    s = np.take(sign, pix)
+    ib, ab = spherical_bins(np.take(room_normals[:, 0], pix) * s, np.take(room_normals[:, 1], pix) * s, nz * s,
+                            inclination_bins=inclination_bins, angle_bins=angle_bins)
+    px, py, pz = px.astype(np.float64), py.astype(np.float64), pz.astype(np.float64)
+    count = np.bincount(reg, minlength=n)
+    cnt = count.astype(np.float64)
     safe = np.maximum(cnt, 1.0)
-    mx = np.bincount(reg, weights=pts[:, 0], minlength=n) / safe
-    my = np.bincount(reg, weights=pts[:, 1], minlength=n) / safe
-    dx, dy = pts[:, 0] - mx[reg], pts[:, 1] - my[reg]
+    mx = np.bincount(reg, weights=px, minlength=n) / safe
+    my = np.bincount(reg, weights=py, minlength=n) / safe
+    dx, dy = px - mx[reg], py - my[reg]
     sxx = np.bincount(reg, weights=dx * dx, minlength=n)
     syy = np.bincount(reg, weights=dy * dy, minlength=n)
     sxy = np.bincount(reg, weights=dx * dy, minlength=n)
     # principal eigenvector of [[sxx, sxy], [sxy, syy]] (angle in (-pi/2, pi/2]: +x first)
     theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
     along = dx * np.cos(theta)[reg] + dy * np.sin(theta)[reg]
-    order = np.argsort(reg, kind="stable")
-    starts = np.searchsorted(reg[order], np.arange(n))
-    present = cnt > 0
-    pos = 0
-    for coord in (pts[:, 2], along):
-        sorted_coord = coord[order]
+    starts = np.concatenate([[0], np.cumsum(count)[:-1]])
+    present = count > 0
+    finest = 2 ** (levels - 1)
+    joint = np.zeros(len(reg), np.intp) + reg * (finest * finest)
+    for weight, coord in ((finest, pz), (1, along)):
         lo = np.zeros(n)
         hi = np.zeros(n)
-        lo[present] = np.minimum.reduceat(sorted_coord, starts[present])
-        hi[present] = np.maximum.reduceat(sorted_coord, starts[present])
+        lo[present] = np.minimum.reduceat(coord, starts[present])
+        hi[present] = np.maximum.reduceat(coord, starts[present])
         span = hi - lo
+        if finest > 1:
+            scale = np.where(span > 0, finest / np.where(span > 0, span, 1.0), 0.0)
+            joint += weight * _fast_bin(coord - lo[reg], 0.0, scale[reg], finest)
+    size = np.bincount(joint, minlength=n * finest * finest).reshape(n, finest, finest)
+    inc = np.bincount(joint * inclination_bins + ib,
+                      minlength=n * finest * finest * inclination_bins).reshape(n, finest, finest, inclination_bins)
+    azi = np.bincount(joint * angle_bins + ab,
+                      minlength=n * finest * finest * angle_bins).reshape(n, finest, finest, angle_bins)
+    pos = 0
+    for axis in (2, 1):                                   # height cells: sum out the length cells, and back
+        s_, i_, a_ = size.sum(axis=axis), inc.sum(axis=axis), azi.sum(axis=axis)     # (n, finest[, bins])
         for level in range(levels):
-            parts = 2 ** level
-            scale = np.where(span > 0, parts / np.where(span > 0, span, 1.0), 0.0)
-            cell = _fast_bin(coord - lo[reg], 0.0, scale[reg], parts) if parts > 1 else np.zeros(len(reg), np.intp)
-            key = reg * parts + cell
-            size = np.bincount(key, minlength=n * parts).astype(np.float64)
-            hi_i = np.bincount(key * inclination_bins + ib, minlength=n * parts * inclination_bins)
-            hi_a = np.bincount(key * angle_bins + ab, minlength=n * parts * angle_bins)
-            norm = np.maximum(size, 1.0)[:, None]
-            hi_i = (hi_i.reshape(n * parts, inclination_bins) / norm).reshape(n, parts, inclination_bins)
-            hi_a = (hi_a.reshape(n * parts, angle_bins) / norm).reshape(n, parts, angle_bins)
-            out[:, pos: pos + parts * width] = np.concatenate([hi_i, hi_a], axis=2).reshape(n, parts * width)
+            parts, group = 2 ** level, finest // 2 ** level
+            sz = s_.reshape(n, parts, group).sum(axis=2)
+            hi_i = i_.reshape(n, parts, group, inclination_bins).sum(axis=2)
+            hi_a = a_.reshape(n, parts, group, angle_bins).sum(axis=2)
+            norm = np.maximum(sz.astype(np.float64), 1.0)[:, :, None]
+            out[:, pos: pos + parts * width] = np.concatenate([hi_i / norm, hi_a / norm], axis=2).reshape(n, -1)
             pos += parts * width
     return out
 
@@ -268,26 +333,33 @@ def _pixel_blocks(rgb_flat: np.ndarray, labels_flat: np.ndarray, n: int, geos: l
     pix = np.flatnonzero(on)
     size = np.bincount(reg, minlength=n).astype(np.float64)
     count = np.maximum(size, 1.0)
-    raw = rgb_flat[pix]
-    levels = np.minimum(raw // 26, 9).astype(np.intp)
+    # C1, C2 from one 256-level histogram per region and channel: the 10-bin histogram groups
+    # its levels, the sums of v and v^2 are exact integers (so equal to summing the pixels)
+    if rgb_flat.dtype != np.uint8:
+        raise ValueError(f"rgb must be uint8 (the Frame contract), not {rgb_flat.dtype}")
+    raw = np.take(rgb_flat, pix, axis=0)
+    key = (reg[:, None] * 768 + np.array([0, 256, 512])) + raw
+    levels256 = np.bincount(key.ravel(), minlength=n * 768).reshape(n, 3, 256)
+    group = np.minimum(np.arange(256) // 26, 9)
+    value = np.arange(256, dtype=np.float64)
     for c in range(3):
-        hist = np.bincount(reg * 10 + levels[:, c], minlength=n * 10).reshape(n, 10)
+        h = levels256[:, c]
+        hist = np.add.reduceat(h, np.searchsorted(group, np.arange(10)), axis=1)
         out[:, 10 * c: 10 * c + 10] = hist / count[:, None]
-        value = raw[:, c].astype(np.float64)
-        mean = np.bincount(reg, weights=value, minlength=n) / count
-        second = np.bincount(reg, weights=value * value, minlength=n) / count
+        mean = (h @ value) / count
+        second = (h @ (value * value)) / count
         out[:, 30 + c] = mean / 255.0
         out[:, 33 + c] = np.sqrt(np.maximum(second - mean * mean, 0.0)) / 255.0
     box = np.array([g.bbox2d for g in geos], dtype=np.int64).reshape(n, 4)     # r0, c0, r1, c1
     out[:, 36] = (box[:, 2] - box[:, 0] + 1) / shape[0]
     out[:, 37] = (box[:, 3] - box[:, 1] + 1) / shape[1]
-    # A4: the normal pyramid, cells of each region's own 2D box
-    rows, cols = np.divmod(pix, shape[1])
-    fr = (rows - box[reg, 0]) / np.maximum(box[reg, 2] - box[reg, 0] + 1, 1)
-    fc = (cols - box[reg, 1]) / np.maximum(box[reg, 3] - box[reg, 1] + 1, 1)
     if spherical is not None:
         out[:, 41:119] = spherical
     else:
+        # A4: the normal pyramid, cells of each region's own 2D box
+        rows, cols = np.divmod(pix, shape[1])
+        fr = (rows - box[reg, 0]) / np.maximum(box[reg, 2] - box[reg, 0] + 1, 1)
+        fc = (cols - box[reg, 1]) / np.maximum(box[reg, 3] - box[reg, 1] + 1, 1)
         bins = bins_flat[pix]
         ok = bins >= 0
         offset = 41
@@ -344,7 +416,7 @@ def structure_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometr
     if normal_histogram == "reference":
         sign = viewer_facing(scene.normals.reshape(-1, 3), scene.points.reshape(-1, 3))
         spherical = spherical_pyramid_blocks(regions.ravel(), n, scene.room_normals.reshape(-1, 3),
-                                             scene.room_points.reshape(-1, 3), sign)
+                                             scene.room_points.reshape(-1, 3), sign, index=index)
     out = _pixel_blocks(rgb.reshape(-1, 3), regions.ravel(), n, geos, regions.shape, bins_flat,
                         scene.relative_depth.ravel(), spherical)
     flat_points = scene.points.reshape(-1, 3)

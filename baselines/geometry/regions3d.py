@@ -106,19 +106,28 @@ def region_geometry(index: np.ndarray, region: int, *, shape: tuple[int, int], r
     ``room_points`` / ``room_normals`` are ``(H*W, 3)`` room-frame arrays whose z is already the
     height above the floor; ``depth`` is ``(H*W,)`` metres (NaN = none).
     """
-    rng = np.random.default_rng(region) if rng is None else rng
     rows, cols = np.divmod(index, shape[1])
     bbox = (int(rows.min()), int(cols.min()), int(rows.max()), int(cols.max())) if index.size else (0, 0, -1, -1)
-    pts = room_points[index]
+    return _summarise(region, bbox, room_points[index], room_normals[index, 2], depth[index], low=low, high=high,
+                      rng=rng)
+
+
+def _summarise(region: int, bbox: tuple[int, int, int, int], pts: np.ndarray, nz: np.ndarray, depths: np.ndarray,
+               *, low: float, high: float, rng: np.random.Generator | None = None,
+               ok: np.ndarray | None = None) -> RegionGeometry:
+    """:class:`RegionGeometry` of one region from its pixels' room points ``(N, 3)``, room-normal
+    z ``(N,)`` and depths ``(N,)`` (``ok``: which points are finite, if known)."""
+    rng = np.random.default_rng(region) if rng is None else rng
     # finite in every coordinate (an elementwise sum: a short-axis .all(axis=1) is far slower)
-    ok = np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])
-    geo = RegionGeometry(region=region, n_pixels=int(index.size), n_valid=int(ok.sum()), bbox2d=bbox)
-    if not ok.any():
+    ok = np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2]) if ok is None else ok
+    geo = RegionGeometry(region=region, n_pixels=int(len(pts)), n_valid=int(ok.sum()), bbox2d=bbox)
+    if not geo.n_valid:
         return geo
-    pts = pts[ok]
+    every = geo.n_valid == len(pts)
+    pts = pts if every else pts[ok]
     geo.box_min, geo.box_max = np.percentile(pts, [low, high], axis=0)     # one partition pass
     geo.centroid = pts.mean(axis=0)
-    nz = room_normals[index[ok], 2]
+    nz = nz if every else nz[ok]
     cos_t = np.cos(np.radians(SURFACE_ANGLE_DEG))
     horizontal = nz > cos_t
     geo.n_horizontal = int(horizontal.sum())
@@ -126,14 +135,49 @@ def region_geometry(index: np.ndarray, region: int, *, shape: tuple[int, int], r
     xy = pts[:, :2]
     hull_on = xy if len(xy) <= 2000 else xy[rng.choice(len(xy), 2000, replace=False)]
     geo.footprint = convex_hull_2d(hull_on)
-    if horizontal.any():
+    if geo.n_horizontal:
         hxy = xy[horizontal]
         hxy = hxy if len(hxy) <= 2000 else hxy[rng.choice(len(hxy), 2000, replace=False)]
         geo.horizontal_footprint = convex_hull_2d(hxy)
     geo.sample_xy = (xy if len(xy) <= 64 else xy[rng.choice(len(xy), 64, replace=False)]).astype(np.float32)
-    d = depth[index][ok]
+    d = depths if every else depths[ok]
     geo.depths = np.sort(d if len(d) <= 256 else d[rng.choice(len(d), 256, replace=False)]).astype(np.float32)
     return geo
+
+
+def region_geometries(regions: np.ndarray, *, room_points: np.ndarray, room_normals: np.ndarray, depth: np.ndarray,
+                      n_regions: int | None = None, low: float = 2.0,
+                      high: float = 98.0) -> tuple[list[RegionGeometry], list[np.ndarray]]:
+    """:func:`region_geometry` of every region ``1..R`` of a region map, and their flat pixel
+    indices (:func:`split_regions`).
+
+    The same summaries (bit for bit: the same values in the same order reach the same calls,
+    tested): the pixels are sorted by region once and every per-pixel array is gathered once in
+    that order (``np.take`` rows), so each region reads contiguous slices instead of gathering
+    from the whole frame; its 2D box comes from the sorted indices (rows ascend within a region).
+    """
+    flat = regions.ravel()
+    n = int(flat.max()) if n_regions is None else n_regions
+    if flat.size == 0 or n == 0:
+        return [], []
+    order = np.argsort(flat, kind="stable")
+    counts = np.bincount(flat, minlength=n + 1)
+    bounds = np.cumsum(counts)
+    first = int(bounds[0])
+    pix = order[first:]
+    pts = np.take(room_points, pix, axis=0)
+    nz = np.take(room_normals[:, 2], pix)
+    dep = np.take(depth, pix)
+    ok = np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])
+    rows, cols = np.divmod(pix, regions.shape[1])
+    geos, index = [], []
+    for r in range(1, n + 1):
+        a, b = int(bounds[r - 1]) - first, int(bounds[r]) - first
+        index.append(pix[a:b])
+        bbox = (int(rows[a]), int(cols[a:b].min()), int(rows[b - 1]), int(cols[a:b].max())) if b > a \
+            else (0, 0, -1, -1)
+        geos.append(_summarise(r, bbox, pts[a:b], nz[a:b], dep[a:b], low=low, high=high, ok=ok[a:b]))
+    return geos, index
 
 
 def fraction_inside(points_xy: np.ndarray, hull: np.ndarray) -> float:

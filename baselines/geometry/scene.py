@@ -28,7 +28,7 @@ from nyud.baselines.geometry.normals import (
 )
 from nyud.baselines.geometry.planes import Plane, ransac_planes
 from nyud.baselines.geometry.pointcloud import backproject, frame_depth
-from nyud.baselines.geometry.regions3d import RegionGeometry, region_geometry, split_regions
+from nyud.baselines.geometry.regions3d import RegionGeometry, region_geometries
 from nyud.camera import CameraParams, Intrinsics
 from nyud.records import Frame
 
@@ -116,12 +116,9 @@ class SceneGeometry:
     def regions(self, regions: np.ndarray) -> tuple[list[RegionGeometry], list[np.ndarray]]:
         """3D summaries of every region ``1..R`` of a region map, and their flat pixel indices."""
         n = int(regions.max()) if regions.size else 0
-        index = split_regions(regions, n)
-        flat_pts = self.room_points.reshape(-1, 3)
-        flat_n = self.room_normals.reshape(-1, 3)
-        flat_d = self.depth.ravel()
-        geos = [region_geometry(idx, r + 1, shape=self.shape, room_points=flat_pts, room_normals=flat_n,
-                                depth=flat_d) for r, idx in enumerate(index)]
+        geos, index = region_geometries(regions, room_points=self.room_points.reshape(-1, 3),
+                                        room_normals=self.room_normals.reshape(-1, 3), depth=self.depth.ravel(),
+                                        n_regions=n)
         return geos, index
 
 
