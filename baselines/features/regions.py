@@ -38,7 +38,7 @@ import numpy as np
 
 from nyud.baselines.features.sift import SiftCodebook
 from nyud.baselines.geometry.planes import fit_plane
-from nyud.baselines.geometry.regions3d import RegionGeometry
+from nyud.baselines.geometry.regions3d import RegionGeometry, sorted_median, sorted_percentiles
 from nyud.baselines.geometry.scene import SceneGeometry
 
 N_STRUCTURE = 128
@@ -386,7 +386,7 @@ def _depth_block(out: np.ndarray, idx: np.ndarray, rg: RegionGeometry, scene: Sc
     if not rg.has_depth:
         out[DEPTH_ENTRIES] = np.nan
         return
-    _extent_planarity_and_wall(out, rg, flat_points[idx], scene)
+    _extent_planarity_and_wall(out, rg, np.take(flat_points, idx, axis=0), scene)
     out[126] = rg.bottom
     out[127] = rg.top
 
@@ -450,7 +450,8 @@ def _extent_planarity_and_wall(out: np.ndarray, rg, pts: np.ndarray, scene) -> N
                                                                                          replace=False)]
         _, _, res = fit_plane(sample.astype(np.float64))
         res = np.abs(res)
-        out[119:122] = (res.mean(), np.median(res), np.percentile(res, 98))
+        ranked = np.sort(res)        # one sort for the median and the 98th percentile (= numpy's)
+        out[119:122] = (res.mean(), sorted_median(ranked), sorted_percentiles(ranked, [98.0])[0])
     wall = float(scene.wall_distance(rg.centroid[None, :])[0])
     if not np.isfinite(wall):
         wall = scene.room_size  # no wall found: as far as the room is wide

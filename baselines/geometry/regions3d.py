@@ -29,6 +29,39 @@ def split_regions(regions: np.ndarray, n_regions: int | None = None) -> list[np.
     return [order[bounds[r - 1]:bounds[r]] for r in range(1, n + 1)]
 
 
+def sorted_percentiles(values: np.ndarray, q) -> np.ndarray:
+    """``np.percentile(values, q, axis=0)`` (``q`` a sequence, linear method) of ``values``
+    already sorted along axis 0, bit for bit: numpy's virtual index ``(n - 1) q / 100``, its
+    bounds and its two-sided interpolation (tested against it). A vectorised sort is about twice
+    as fast as the partition ``np.percentile`` runs, and one sort serves several percentiles."""
+    values = np.asanyarray(values)
+    n = values.shape[0]
+    virtual = (n - 1) * np.true_divide(np.asanyarray(q, np.float64), 100)
+    previous = np.floor(virtual)
+    following = previous + 1
+    above = virtual >= n - 1
+    previous[above] = -1
+    following[above] = -1
+    below = virtual < 0
+    previous[below] = 0
+    following[below] = 0
+    previous, following = previous.astype(np.intp), following.astype(np.intp)
+    gamma = np.asanyarray(virtual - previous, dtype=virtual.dtype).reshape(virtual.shape + (1,) * (values.ndim - 1))
+    a, b = values[previous], values[following]
+    diff = b - a
+    out = np.add(a, diff * gamma)
+    np.subtract(b, diff * (1 - gamma), out=out, where=gamma >= 0.5, casting="unsafe", dtype=out.dtype)
+    return out
+
+
+def sorted_median(values: np.ndarray) -> float:
+    """``np.median`` of a sorted 1-D array without NaN, bit for bit (the middle value, or the
+    mean of the two middle values)."""
+    n = len(values)
+    half = n // 2
+    return float(values[half]) if n % 2 else float(np.mean(values[half - 1: half + 1]))
+
+
 def convex_hull_2d(xy: np.ndarray) -> np.ndarray:
     """Convex hull ``(K, 2)`` of 2-D points (OpenCV), or the points themselves if fewer than 3."""
     if len(xy) < 3:
@@ -125,7 +158,7 @@ def _summarise(region: int, bbox: tuple[int, int, int, int], pts: np.ndarray, nz
         return geo
     every = geo.n_valid == len(pts)
     pts = pts if every else pts[ok]
-    geo.box_min, geo.box_max = np.percentile(pts, [low, high], axis=0)     # one partition pass
+    geo.box_min, geo.box_max = sorted_percentiles(np.sort(pts, axis=0), [low, high])    # = np.percentile
     geo.centroid = pts.mean(axis=0)
     nz = nz if every else nz[ok]
     cos_t = np.cos(np.radians(SURFACE_ANGLE_DEG))
@@ -211,16 +244,17 @@ def fractions_inside(samples: list[np.ndarray], hulls: list[np.ndarray]) -> np.n
         return out
     points = np.concatenate([p.reshape(-1, 2) for p in samples])
     owner = np.repeat(np.arange(len(samples)), sizes)
+    xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
     eps = 1e-9
     for j, hull in enumerate(hulls):
         if len(hull) < 3:
             continue
         a = hull
         edge = np.roll(a, -1, axis=0) - a                   # the same arithmetic, dtype and order
-        # cross[m, k] = edge_k x (p_m - a_k)
-        cross = (points[:, 1, None] - a[None, :, 1]) * edge[None, :, 0] - \
-                (points[:, 0, None] - a[None, :, 0]) * edge[None, :, 1]
-        inside = (cross >= -eps).all(axis=1) | (cross <= eps).all(axis=1)
+        # cross[k, m] = edge_k x (p_m - a_k), edges along the first axis so the all-signs
+        # test reduces across long rows (as min / max: the same test)
+        cross = (ys[None, :] - a[:, 1, None]) * edge[:, 0, None] - (xs[None, :] - a[:, 0, None]) * edge[:, 1, None]
+        inside = (cross.min(axis=0) >= -eps) | (cross.max(axis=0) <= eps)
         out[:, j] = np.bincount(owner, weights=inside, minlength=len(samples)) / np.maximum(sizes, 1)
     return out
 
