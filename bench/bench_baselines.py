@@ -9,7 +9,7 @@
   former pipeline (OpenCV SIFT of grey on the former grid, axis-bin normal pyramid,
   scikit-learn's per-descriptor OMP) and against the reference's lasso codes (lambda 0.1), on
   the toy room's 6 regions and on a 60-region map of the same frame (its regions cut by a
-  5 x 4 block grid); the older ``test_region_and_pair_features_640x480`` variants stay beside it;
+  6 x 6 block grid: exactly 60, the realistic count the target is held at); the older ``test_region_and_pair_features_640x480`` variants stay beside it;
   the whole-image Table 7.2 block against the per-region definition; the containment matrix
   (G5/G6) batched against the per-pair loop;
 - TARGET ``test_target_support_lp_60_regions`` (issue 16: <= 0.1 s at R = 60 with the
@@ -225,7 +225,8 @@ def test_target_region_and_pair_features_k1000_640x480(benchmark, frame640, vari
     frame, ann, intr = frame640
     regions, _ = region_map(ann.labels, ann.instances)
     if cut:
-        regions = _many_regions(regions)
+        regions = _many_regions(regions, 6, 6)      # exactly 60 regions
+    assert int(regions.max()) == (60 if cut else 6)
     scene = analyse_frame(frame, intr)
     cfg = FeatureConfig()
     if variant == "former-opencv-sklearn-omp":

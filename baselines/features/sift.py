@@ -88,10 +88,16 @@ def orientation_channels(image: np.ndarray, *, orientations: int = 8, attenuatio
     safe = np.where(mag > 0, mag, 1.0)
     cos_t, sin_t = gx / safe, gy / safe
     out = np.empty((orientations,) + img.shape, np.float32)
+    c = np.empty_like(cos_t)
+    t = np.empty_like(cos_t)
     for a in range(orientations):
         angle = 2 * math.pi * a / orientations
-        c = np.maximum(cos_t * np.float32(math.cos(angle)) + sin_t * np.float32(math.sin(angle)), 0.0)
-        out[a] = _power(c, attenuation) * mag
+        # max(0, cos(theta - theta_a)) in place (the same products and sum as the formula)
+        np.multiply(cos_t, np.float32(math.cos(angle)), out=c)
+        np.multiply(sin_t, np.float32(math.sin(angle)), out=t)
+        np.add(c, t, out=c)
+        np.maximum(c, 0.0, out=c)
+        np.multiply(_power(c, attenuation), mag, out=out[a])
     return out
 
 
@@ -409,7 +415,11 @@ class SiftCodebook:
             d = d32.astype(np.float64)
             gram = d @ d.T
             object.__setattr__(self, "_omp_gram", gram)      # derived, not a stored field
-        gram32 = gram.astype(np.float32)
+            object.__setattr__(self, "_omp_gram32", None)
+        gram32 = getattr(self, "_omp_gram32", None)
+        if gram32 is None or gram32.shape != gram.shape:
+            gram32 = gram.astype(np.float32)
+            object.__setattr__(self, "_omp_gram32", gram32)
         # the selection products in float32 (a pick differs from float64's only on a tie within
         # ~1e-7), the least squares in float64
         b = x @ d32.T                                            # (N, K)
@@ -425,7 +435,16 @@ class SiftCodebook:
             rhs = b[rows[:, None], sel].astype(np.float64)
             coef = np.linalg.solve(sub, rhs[..., None])[..., 0]
             if k + 1 < steps:
-                corr = np.abs(b - np.einsum("ns,nsk->nk", coef.astype(np.float32), gram32[sel]))
+                # |b - sum_s c_s G[picked_s]|, accumulated over the picks in order, in place
+                c32 = coef.astype(np.float32)
+                corr = np.take(gram32, sel[:, 0], axis=0)
+                corr *= c32[:, 0, None]
+                for s in range(1, k + 1):
+                    row = np.take(gram32, sel[:, s], axis=0)
+                    row *= c32[:, s, None]
+                    corr += row
+                np.subtract(b, corr, out=corr)
+                np.abs(corr, out=corr)
         return live[picked], coef.astype(np.float32)
 
     def codes(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
