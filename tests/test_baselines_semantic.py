@@ -256,6 +256,88 @@ def test_appearance_cache_shares_one_network_across_priors_and_inference(tmp_pat
     assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 2
 
 
+def test_cache_computes_an_entry_once_while_others_wait(tmp_path):
+    # two benchmark workers asking for one network at once: one trains it, the other waits and reads it
+    import threading
+    import time
+
+    from nyud.baselines.semantic.methods import NpzFrameCache
+
+    calls, results = [], []
+
+    def compute():
+        calls.append(1)
+        time.sleep(0.3)
+        return {"w": np.arange(4.0) * len(calls)}
+
+    def worker():
+        results.append(NpzFrameCache(tmp_path).fetch_arrays("ab" + "0" * 62, compute)["w"])
+
+    threads = [threading.Thread(target=worker) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and all(np.array_equal(r, np.arange(4.0)) for r in results)
+    assert not list(tmp_path.rglob("*.lock"))  # lock files go with their holder
+
+
+def _stored_training_set(samples, camera):
+    from nyud.baselines.interface import DatasetInfo, TrainingSet
+
+    train = TrainingSet.from_samples(samples, camera)
+    return dataclasses.replace(train, info=DatasetInfo("toy", "1.0.0", content_hash="c0ffee"))
+
+
+def test_one_fit_serves_unary_crf_and_transition_variants(tmp_path):
+    # Tables 4.1-4.3 through the cache: Unary Only, CRF and a transition variant of one model share
+    # one fit (no frame read again), another prior reuses the network (its features are not
+    # recomputed), and the cached models / probabilities give exactly what no cache gives
+    from unittest import mock
+
+    from nyud.baselines.interface import Sample
+    from nyud.baselines.semantic import methods
+    from nyud.baselines.semantic.model import SemanticModel
+    from nyud.camera import CameraParams
+
+    scenes = _scenes(5)
+    camera = CameraParams(rgb=scenes[0][2], depth=scenes[0][2])
+    train = _stored_training_set([Sample(f, a) for f, a, _ in scenes[:4]], camera)
+    cache = type("Cache", (), {"directory": tmp_path})()
+    small = {"atoms": 8, "hidden": 8, "mlp_max_iter": 5, "n_segments": 40}
+
+    def fitted(cls, cached=True, **extra):
+        model = cls(dataclasses.replace(cls.Config(), **small, **extra))
+        model.cache = cache if cached else None
+        return model.train(train)
+
+    with mock.patch.object(SemanticModel, "superpixel_features", autospec=True,
+                           side_effect=SemanticModel.superpixel_features) as features:
+        first = fitted(methods.SemanticRgbdSift3dPriorUnary)
+        assert features.call_count == 4                     # pass 2: once per training frame
+        crf = fitted(methods.SemanticRgbdSift3dPriorCrf)
+        edges = fitted(methods.SemanticRgbdSift3dPriorCrfSpRgbEdges)
+        other_prior = fitted(methods.SemanticRgbdSift2dPriorCrf)
+        assert features.call_count == 4                     # the later fits: cached model / network
+    assert len(list((tmp_path / "semantic" / "models").rglob("*.npz"))) == 2
+    assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 1
+    plain = fitted(methods.SemanticRgbdSift3dPriorCrfSpRgbEdges, cached=False)
+    for key, value in plain.model_.state().items():
+        for model in (first, crf, edges):
+            assert np.array_equal(model.model_.state()[key], value), key
+    assert np.array_equal(other_prior.model_.appearance_.state()["w0"], plain.model_.appearance_.state()["w0"])
+    assert not np.array_equal(other_prior.model_.prior_, plain.model_.prior_)
+    frame = scenes[4][0]
+    for model in (first, crf, edges):
+        cached_labels = model.predict(frame, camera=camera).labels
+        uncached = type(model)(model.config)
+        uncached.set_state(model.state())
+        assert np.array_equal(cached_labels, uncached.predict(frame, camera=camera).labels)
+    # one P(y | f_s) entry for the frame, shared by the three variants (and the 2D-prior model)
+    other_prior.predict(frame, camera=camera)
+    assert len(list((tmp_path / "semantic" / "probabilities").rglob("*.npz"))) == 1
+
+
 # -- end to end -------------------------------------------------------------------------------------
 def _scenes(n: int):
     """A back wall and a cabinet of the wall's colour in front of it (lower than the camera's view

@@ -20,18 +20,41 @@ name                                              descriptor            S       
 ================================================  ====================  ========  ========  =========
 
 ``-unary`` predicts the per-pixel argmin of the unary (Unary Only), ``-crf`` minimises eq. 4.1.
-Per-frame features (descriptor parts, superpixels) are cached as ``.npz`` under
-``<--cache>/semantic/`` keyed on the frame's images, camera, accelerometer and every setting they
-depend on, so the thirty-odd variant x split trainings extract each frame once.
+Everything shared is computed once and cached as ``.npz`` (arrays only, never pickles) under
+``<--cache>/semantic/``, each entry keyed on what it is computed from:
+
+==================================  ======================================================  ===========================
+entry                               key                                                     shared by
+==================================  ======================================================  ===========================
+descriptor parts, superpixels,      the frame's images, camera, accelerometer + settings    every split set and variant
+3D prior bins (per frame)
+``codebooks/`` dictionary           the exact descriptor sample + learning settings         a descriptor kind's models
+                                                                                            of one split set
+``appearance/`` network             the dictionary atoms + training frames (dataset         the models that differ only
+                                    content hash, frame ids, class set) + features and      in prior, inference or
+                                    MLP settings                                            transitions
+``models/`` trained model           the training frames + every setting the fit reads       Unary Only and CRF, every
+                                    (not inference, transitions, eta0, connectivity)        transition variant
+``probabilities/`` P(y | f_s)       the trained dictionary + network arrays + the frame's   every prior, inference and
+(per test frame)                    descriptor and superpixel keys                          transition variant
+==================================  ======================================================  ===========================
+
+Tables 4.1-4.3 (26 methods) per split set thus learn 5 dictionaries, train 6 networks and fit 10
+models. An entry is computed by one process while concurrent jobs wanting it wait for it (an
+advisory ``flock`` on a lock file next to it): two benchmark workers starting Unary Only and CRF
+of one model at once train its network once. Without a cache (inline training sets, no
+``--cache``) everything is computed in place, with the same results.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
 import io
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +85,8 @@ FEATURE_VERSION = 2
 CODEBOOK_VERSION = 1
 #: bump when the appearance network's training changes (invalidates cached networks)
 APPEARANCE_VERSION = 1
+#: bump when the fit's order of computation or its state changes (invalidates cached models)
+MODEL_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -143,36 +168,75 @@ def frame_labels(annotation, classes: str) -> np.ndarray:
     return map_labels(annotation.labels, annotation.names, to=classes, unknown=0)
 
 
+@contextlib.contextmanager
+def _compute_lock(path: Path):
+    """Hold an exclusive advisory lock for computing the entry ``path`` (``flock`` on
+    ``.<name>.lock`` beside it, removed on release; a waiter that wakes on a removed lock file
+    takes a fresh one). Where the file system has no ``flock`` the entry is computed unlocked."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock, at worst an entry is computed twice
+        yield
+        return
+    lock = path.parent / f".{path.name}.lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:  # no flock here (some network file systems)
+            os.close(fd)
+            yield
+            return
+        try:
+            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        os.close(fd)  # the holder removed this lock file on release: take the new one
+    try:
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(lock)
+        os.close(fd)
+
+
 class NpzFrameCache:
-    """Per-frame arrays as ``.npz`` files under ``directory`` (no cache when ``directory`` is None)."""
+    """Named arrays as ``.npz`` files under ``directory`` (no cache when ``directory`` is None).
+
+    A missing entry is computed once: the first process computes and writes it (atomically) while
+    any other asking for it waits on its lock, then reads it (:func:`_compute_lock`)."""
 
     def __init__(self, directory: str | Path | None) -> None:
         self.directory = None if directory is None else Path(directory)
 
-    def fetch(self, key: str, compute):
-        if self.directory is None:
-            return compute()
-        path = self.directory / key[:2] / f"{key}.npz"
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                return data["value"]
-        except Exception:  # noqa: BLE001 - any unreadable entry (truncated, foreign, damaged) is recomputed
-            value = np.asarray(compute())
-            atomic_write_bytes(path, npz_bytes({"value": value}))
-            return value
-
-    def fetch_arrays(self, key: str, compute) -> dict[str, np.ndarray]:
-        """As :meth:`fetch` for a dict of named arrays (one ``.npz``)."""
-        if self.directory is None:
-            return compute()
-        path = self.directory / key[:2] / f"{key}.npz"
+    @staticmethod
+    def _read(path: Path) -> dict[str, np.ndarray] | None:
         try:
             with np.load(path, allow_pickle=False) as data:
                 return {k: data[k] for k in data.files}
-        except Exception:  # noqa: BLE001 - any unreadable entry is recomputed
-            value = {k: np.asarray(v) for k, v in compute().items()}
-            atomic_write_bytes(path, npz_bytes(value))
+        except Exception:  # noqa: BLE001 - any unreadable entry (missing, truncated, foreign) is recomputed
+            return None
+
+    def fetch_arrays(self, key: str, compute) -> dict[str, np.ndarray]:
+        """The dict of named arrays under ``key``, computed by ``compute()`` if missing."""
+        if self.directory is None:
+            return compute()
+        path = self.directory / key[:2] / f"{key}.npz"
+        value = self._read(path)
+        if value is not None:
             return value
+        with _compute_lock(path):
+            value = self._read(path)  # computed by another process while this one waited
+            if value is None:
+                value = {k: np.asarray(v) for k, v in compute().items()}
+                atomic_write_bytes(path, npz_bytes(value))
+        return value
+
+    def fetch(self, key: str, compute) -> np.ndarray:
+        """As :meth:`fetch_arrays` for one array."""
+        return self.fetch_arrays(key, lambda: {"value": compute()})["value"]
 
 
 def _digest(*items) -> str:
@@ -185,6 +249,29 @@ def _digest(*items) -> str:
         else:
             h.update(json.dumps(item, sort_keys=True, default=str).encode())
     return h.hexdigest()
+
+
+def training_identity(train: TrainingSet, classes: str) -> dict | None:
+    """What a training set's frames are, for cache keys: the stored dataset version's content
+    hash (immutable: it covers every frame's images and annotation), the frame ids in order, the
+    class set and the version of the class tables names are mapped through. None for a training
+    set without a content hash (frames held in memory): then nothing keyed on it is cached."""
+    from nyud.annotations.vocab import TABLE_VERSION
+
+    content = getattr(train.info, "content_hash", "")
+    if not content:
+        return None
+    return {"dataset": train.info.ref, "content_hash": content, "classes": classes, "class_tables": TABLE_VERSION,
+            "frames": hashlib.sha256("\n".join(train.frame_ids).encode()).hexdigest(), "n_frames": len(train)}
+
+
+def fit_settings(config: ModelConfig) -> dict:
+    """Every setting the fit reads: the model config without the inference-time ones (Unary Only
+    vs CRF, transitions, eta0, connectivity, alpha-expansion cycles)."""
+    settings = dataclasses.asdict(config)
+    for name in ("inference", "transitions", "transition", "max_cycles"):
+        settings.pop(name)
+    return settings
 
 
 class SemanticBaseline(Baseline):
@@ -220,21 +307,44 @@ class SemanticBaseline(Baseline):
         frame_key = (x.rgb, np.nan_to_num(x.depth, nan=-1.0), camera.to_dict(), np.round(x.alignment, 9),
                      FEATURE_VERSION)
 
+        keys = {}
+
         def part(name, compute):
             settings = dataclasses.asdict(cfg.descriptors)
-            return store.fetch(_digest("part", name, settings, *frame_key), compute)
+            keys[name] = _digest("part", name, settings, *frame_key)
+            return store.fetch(keys[name], compute)
 
         def superpixels(which, compute):
-            return store.fetch(_digest("superpixels", which, dataclasses.asdict(cfg.segmentation), *frame_key),
-                               compute)
+            keys[f"superpixels-{which}"] = _digest("superpixels", which, dataclasses.asdict(cfg.segmentation),
+                                                   *frame_key)
+            return store.fetch(keys[f"superpixels-{which}"], compute)
 
         def bins(compute):
             return store.fetch(_digest("prior-bins", dataclasses.asdict(cfg.prior3d), *frame_key), compute)
 
-        return frame_parts(x, cfg, part_source=part, superpixel_source=superpixels, bins_source=bins)
+        parts = frame_parts(x, cfg, part_source=part, superpixel_source=superpixels, bins_source=bins)
+        # what the appearance model reads: the descriptor kind's parts and the pooling superpixels
+        read = [keys[name] for name in KINDS[cfg.descriptor]] + [keys[f"superpixels-{cfg.superpixels}"]]
+        return dataclasses.replace(parts, key=_digest("frame-parts", cfg.descriptor, read))
 
     # -- Baseline ---------------------------------------------------------------------------------
     def fit(self, train: TrainingSet) -> None:
+        """Train (:meth:`SemanticModel.fit`); with a cache and a stored dataset the trained model
+        is cached under ``<cache>/semantic/models`` keyed on the training frames and every setting
+        the fit reads, so Unary Only, CRF and the transition variants of one model share one fit."""
+        identity = training_identity(train, self.classes)
+        store = self._store()
+        if store.directory is None or identity is None:
+            self.model_ = self._fit_model(train, identity)
+        else:
+            key = _digest("model", MODEL_VERSION, FEATURE_VERSION, CODEBOOK_VERSION, APPEARANCE_VERSION,
+                          fit_settings(self.model_config), identity)
+            state = NpzFrameCache(store.directory / "models").fetch_arrays(
+                key, lambda: self._fit_model(train, identity).state())
+            self.model_ = SemanticModel.from_state(self.model_config, state)
+        self._model_key = None
+
+    def _fit_model(self, train: TrainingSet, identity: dict | None) -> SemanticModel:
         # with a feature cache every training pass streams the frames' features from disk; without
         # one they are kept in memory (a few MB per 640x480 frame: use --cache for large sets)
         cached = self._store().directory is not None
@@ -257,9 +367,9 @@ class SemanticBaseline(Baseline):
                 sample = train.load(frame_id)
                 yield self.features(sample.frame, train.camera), frame_labels(sample.annotation, self.classes)
 
-        self.model_ = SemanticModel(self.model_config).fit(frames, n_frames=len(annotated),
-                                                           codebook_source=self._codebook_source(),
-                                                           appearance_source=self._appearance_source())
+        return SemanticModel(self.model_config).fit(frames, n_frames=len(annotated),
+                                                    codebook_source=self._codebook_source(),
+                                                    appearance_source=self._appearance_source(identity))
 
     def _codebook_source(self):
         """Dictionaries cached under ``<cache>/semantic/codebooks`` keyed on the exact descriptor
@@ -278,30 +388,54 @@ class SemanticBaseline(Baseline):
 
         return source
 
-    def _appearance_source(self):
-        """Appearance networks cached under ``<cache>/semantic/appearance`` keyed on the exact
-        training features and targets, the class count and every training setting: the models of
-        one descriptor kind, superpixelation and split that differ only in prior, inference or
-        transitions (Tables 4.1-4.3: 26 methods, 6 networks per split set) train it once. The
-        training is deterministic (fixed seed), so a cached network is the one a refit gives."""
+    def _appearance_source(self, identity: dict | None = None):
+        """Appearance networks cached under ``<cache>/semantic/appearance``: the models of one
+        descriptor kind, superpixelation and split that differ only in prior, inference or
+        transitions (Tables 4.1-4.3: 26 methods, 6 networks per split set) train it once. With the
+        training frames' ``identity`` (:func:`training_identity`) the key is what the network's
+        training data are computed from (dictionary atoms, frames, feature settings), so a cached
+        network skips the pass that computes them; without it, the exact training features and
+        targets. Either way it includes the class count and every training setting, and the
+        training is deterministic (fixed seed): a cached network is the one a refit gives."""
         store = self._store()
         if store.directory is None:
             return None
         nets = NpzFrameCache(store.directory / "appearance")
         cfg = self.model_config
 
-        def source(x, y, compute):
+        def source(atoms, training, train):
+            if identity is not None:
+                key = _digest("appearance-of", APPEARANCE_VERSION, FEATURE_VERSION, atoms, identity, cfg.n_classes,
+                              dataclasses.asdict(cfg.mlp), cfg.descriptor, dataclasses.asdict(cfg.descriptors),
+                              cfg.superpixels, dataclasses.asdict(cfg.segmentation), cfg.nonzero)
+                return nets.fetch_arrays(key, lambda: train(*training()))
+            x, y = training()
             key = _digest("appearance", APPEARANCE_VERSION, x, y, cfg.n_classes, dataclasses.asdict(cfg.mlp))
-            return nets.fetch_arrays(key, compute)
+            return nets.fetch_arrays(key, lambda: train(x, y))
 
         return source
+
+    def _model_digest(self) -> str:
+        """Content key of the trained dictionary and network (what P(y | f_s) depends on)."""
+        if getattr(self, "_model_key", None) is None:
+            m = self.model_
+            self._model_key = _digest("trained-appearance", m.codebook_.atoms, m.codebook_.nonzero,
+                                      *(m.appearance_.state()[k] for k in ("w0", "w1", "b0", "b1", "classes")))
+        return self._model_key
 
     def predict(self, frame: Frame, *, camera: CameraParams, regions=None) -> FramePrediction:
         if not hasattr(self, "model_"):
             raise UserError(f"{self.name} is not trained", field="model", expected="fit() first", got="untrained")
         parts = self.features(frame, camera)
         x = LazyFrameInputs(frame, camera, normals=False)  # the CRF's edges need rgb and depth only
-        labels, info = self.model_.predict(parts, x)
+        probabilities = None
+        store = self._store()
+        if store.directory is not None and parts.key:
+            # P(y | f_s) is the same for every prior / inference / transition variant of a network
+            probabilities = NpzFrameCache(store.directory / "probabilities").fetch(
+                _digest("superpixel-probabilities", APPEARANCE_VERSION, self._model_digest(), parts.key),
+                lambda: self.model_.superpixel_probabilities(parts))
+        labels, info = self.model_.predict(parts, x, probabilities=probabilities)
         return FramePrediction(labels=labels, info={**info, "classes": self.classes})
 
     def state(self) -> dict:
@@ -312,6 +446,7 @@ class SemanticBaseline(Baseline):
         if list(state["class_names"]) != list(self.class_names):
             raise ValueError(f"the state's classes are not {self.classes}")
         self.model_ = SemanticModel.from_state(self.model_config, dict(state["arrays"]))
+        self._model_key = None
 
 
 def state_npz(model: SemanticBaseline) -> bytes:

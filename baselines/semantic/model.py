@@ -108,6 +108,9 @@ class FrameParts:
     #: S_RGBD for the superpixel-edge variants (None when the model uses neither them nor S_RGBD)
     edge_superpixels: np.ndarray | None
     prior_bins: np.ndarray | None
+    #: content key of ``descriptors`` + ``superpixels`` (what the appearance model reads), set by
+    #: a caching caller; "" = unknown (nothing derived from them is cached)
+    key: str = ""
 
 
 def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superpixel_source=None,
@@ -154,20 +157,24 @@ class SemanticModel:
 
     def fit(self, frames: Callable[[], Iterable[tuple[FrameParts, np.ndarray]]], *, n_frames: int | None = None,
             codebook_source: Callable[[np.ndarray, Callable[[], np.ndarray]], np.ndarray] | None = None,
-            appearance_source: Callable[[np.ndarray, np.ndarray, Callable[[], dict]], dict] | None = None
+            appearance_source: Callable[[np.ndarray, Callable[[], tuple[np.ndarray, np.ndarray]],
+                                         Callable[[np.ndarray, np.ndarray], dict]], dict] | None = None
             ) -> SemanticModel:
         """Train on ``(parts, labels)`` pairs, labels ``(H, W)`` in ``0..C`` (0 = unlabelled).
 
-        ``frames()`` returns a fresh iterator each call; the data are streamed in three passes
-        (dictionary sample and prior, superpixel descriptors, nothing else held per frame), so the
+        ``frames()`` returns a fresh iterator each call; the data are streamed in at most two
+        passes (1: dictionary sample and location prior; 2: superpixel descriptors), so the
         memory needed is the descriptor sample plus one ``(superpixels, atoms)`` float32 row block
         per frame, not the frames' features. ``codebook_source(sample, compute)`` may serve the
         dictionary atoms learned from the descriptor sample ``sample`` from a cache (the models
-        of one descriptor kind and split share it); default: compute. ``appearance_source(x, y,
-        compute)`` likewise may serve the appearance network's state (:meth:`AppearanceMLP.state`)
-        trained on the exact superpixel features ``x`` and targets ``y`` (the models that differ
-        only in prior, inference or transitions train the same network). ``n_frames``: the number
-        of frames ``frames()`` yields, if known (else one more pass counts them).
+        of one descriptor kind and split share it); default: compute.
+        ``appearance_source(atoms, training, train)`` may serve the appearance network's state
+        (:meth:`AppearanceMLP.state`): ``training()`` runs pass 2 and returns the superpixel
+        features and targets ``(x, y)``, ``train(x, y)`` trains the network; a cache keyed on
+        what ``x, y`` are computed from (the dictionary ``atoms`` and the training frames) skips
+        pass 2 altogether (the models that differ only in prior, inference or transitions train
+        the same network). ``n_frames``: the number of frames ``frames()`` yields, if known (else
+        one more pass counts them).
         """
         cfg = self.config
         if n_frames is None:
@@ -177,9 +184,14 @@ class SemanticModel:
         rng = np.random.default_rng(cfg.seed)
         per_frame = max(50, cfg.dictionary_samples // n_frames)
         sample = []
-        for parts, _ in frames():
-            d = parts.descriptors
-            sample.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
+
+        def first_pass():  # the dictionary sample, while the prior reads the same frames' labels
+            for parts, labels in frames():
+                d = parts.descriptors
+                sample.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
+                yield parts, labels
+
+        self.prior_ = self._fit_prior(first_pass)
         sample = np.vstack(sample)
 
         def learn() -> np.ndarray:
@@ -189,30 +201,34 @@ class SemanticModel:
         atoms = learn() if codebook_source is None else codebook_source(sample, learn)
         self.codebook_ = SiftCodebook(atoms=np.asarray(atoms, np.float32), nonzero=cfg.nonzero)
         sample = None  # free the descriptor sample before the next pass
-        xs, ys = [], []
-        for parts, labels in frames():
-            t = superpixel_targets(parts.superpixels, labels, cfg.n_classes)
-            xs.append(self.superpixel_features(parts)[t > 0].astype(np.float32))
-            ys.append(t[t > 0])
-        x, y = np.vstack(xs), np.concatenate(ys)
-        del xs
-        if len(y) == 0:
-            raise ValueError("no labelled superpixels in the training frames")
 
-        def train() -> dict:
+        def training() -> tuple[np.ndarray, np.ndarray]:
+            xs, ys = [], []
+            for parts, labels in frames():
+                t = superpixel_targets(parts.superpixels, labels, cfg.n_classes)
+                xs.append(self.superpixel_features(parts)[t > 0].astype(np.float32))
+                ys.append(t[t > 0])
+            return np.vstack(xs), np.concatenate(ys)
+
+        def train(x: np.ndarray, y: np.ndarray) -> dict:
+            if len(y) == 0:
+                raise ValueError("no labelled superpixels in the training frames")
             return AppearanceMLP(cfg.n_classes, cfg.mlp).fit(x, y).state()
 
-        state = train() if appearance_source is None else appearance_source(x, y, train)
+        state = train(*training()) if appearance_source is None else \
+            appearance_source(self.codebook_.atoms, training, train)
         self.appearance_ = AppearanceMLP.from_state(state, cfg.n_classes, cfg.mlp)
-        self.prior_ = self._fit_prior(frames)
         return self
 
     def _fit_prior(self, frames) -> np.ndarray:
+        """The location prior from one pass over ``frames()`` (the pass runs without a prior too)."""
         cfg = self.config
         if cfg.prior == "2d":
             return priors.fit_prior2d((y for _, y in frames()), cfg.n_classes)
         if cfg.prior in ("3d", "3d-abs"):
             return priors.fit_prior3d(((p.prior_bins, y) for p, y in frames()), cfg.n_classes, cfg.prior3d)
+        for _ in frames():
+            pass
         return np.zeros(0)
 
     def superpixel_features(self, parts: FrameParts) -> np.ndarray:
@@ -223,10 +239,16 @@ class SemanticModel:
         if not hasattr(self, "appearance_"):
             raise RuntimeError("SemanticModel is not fitted; call fit first")
 
-    def appearance(self, parts: FrameParts) -> np.ndarray:
-        """``(H, W, C)`` P(y_i | f_s) per pixel."""
+    def superpixel_probabilities(self, parts: FrameParts) -> np.ndarray:
+        """``(S, C)`` P(y | f_s) of each superpixel (float32): the appearance part of the unary,
+        the same for every prior, inference and transition variant."""
         self._check()
-        probs = self.appearance_.predict_proba(self.superpixel_features(parts).astype(np.float32))
+        return self.appearance_.predict_proba(self.superpixel_features(parts).astype(np.float32)).astype(np.float32)
+
+    def appearance(self, parts: FrameParts, probabilities: np.ndarray | None = None) -> np.ndarray:
+        """``(H, W, C)`` P(y_i | f_s) per pixel (``probabilities``: :meth:`superpixel_probabilities`
+        if already known)."""
+        probs = self.superpixel_probabilities(parts) if probabilities is None else probabilities
         return probs[parts.superpixels]
 
     def location(self, parts: FrameParts) -> np.ndarray | None:
@@ -239,18 +261,20 @@ class SemanticModel:
             return priors.lookup_prior3d(self.prior_, parts.prior_bins)
         return None
 
-    def unary(self, parts: FrameParts) -> np.ndarray:
+    def unary(self, parts: FrameParts, probabilities: np.ndarray | None = None) -> np.ndarray:
         """``(H, W, C)`` phi = -log(P_app P_loc) (eq. 4.2)."""
-        p = self.appearance(parts)
+        p = self.appearance(parts, probabilities)
         loc = self.location(parts)
         if loc is not None:
             p = p * loc
         return -np.log(np.maximum(p, _EPS))
 
-    def predict(self, parts: FrameParts, inputs: FrameInputs) -> tuple[np.ndarray, dict]:
-        """``(H, W)`` labels ``1..C`` and diagnostics (CRF energy, cycles, status, seconds)."""
+    def predict(self, parts: FrameParts, inputs: FrameInputs, *,
+                probabilities: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+        """``(H, W)`` labels ``1..C`` and diagnostics (CRF energy, cycles, status, seconds);
+        ``probabilities``: the frame's :meth:`superpixel_probabilities` if already known."""
         cfg = self.config
-        phi = self.unary(parts)
+        phi = self.unary(parts, probabilities)
         if cfg.inference == "unary":
             return (np.argmin(phi, axis=2) + 1).astype(np.uint16), {}
         weights = edge_weights(cfg.transitions, EdgeInputs(intensity=intensity(inputs.rgb), depth=inputs.depth,
