@@ -614,11 +614,26 @@ def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict) -> tuple[list[Jo
         if note:
             notes.append(f"{method}: {note}")
         chosen = [s for s in chosen if "test" in splits.get(s, {})]
-        ranked += [((len(chosen) > 1, rank), Job(method, task, s, protocol.name)) for rank, s in enumerate(chosen)]
+        order = job_order(method)
+        ranked += [((len(chosen) > 1, rank, order), Job(method, task, s, protocol.name))
+                   for rank, s in enumerate(chosen)]
     # single-split protocols first, then the multi-split ones one split set at a time (every method
-    # on random_00, then on random_01, ...): a stopped run has whole tables on the first split sets
+    # on random_00, then on random_01, ...): a stopped run has whole tables on the first split sets;
+    # within a split set by the methods' job_order
     ranked.sort(key=lambda item: item[0])
     return [job for _, job in ranked], notes
+
+
+def job_order(method: str) -> int:
+    """A registered method's ``job_order`` class attribute (default 0; lower runs first within a
+    split set). The semantic methods put one model per shared appearance network first, so two
+    workers train two networks instead of one waiting on the other's (nyud.baselines.semantic.methods)."""
+    from nyud.baselines import registry
+
+    try:
+        return int(getattr(registry.get(method), "job_order", 0))
+    except UserError:  # not registered here: planned as given
+        return 0
 
 
 def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:

@@ -52,6 +52,11 @@ def test_split_sets_and_the_fallback_is_said():
     assert [(j.method, j.split_set) for j in jobs] == [
         ("support-lp", "default"), ("semantic-rgbd-sift-crf", "random_00"), ("semantic-rgb-sift-crf", "random_00"),
         ("semantic-rgbd-sift-crf", "random_01"), ("semantic-rgb-sift-crf", "random_01")]
+    # within a split set by job_order: the semantic network trainers first, Unary Only (cached fits) last
+    jobs, _ = plan_jobs([("semantic-rgbd-sift-unary", "semantic"), ("semantic-rgbd-sift-3d-prior-crf", "semantic"),
+                         ("semantic-rgbd-sift-crf", "semantic")], {"random_00": splits["random_00"]})
+    assert [j.method for j in jobs] == ["semantic-rgbd-sift-crf", "semantic-rgbd-sift-3d-prior-crf",
+                                        "semantic-rgbd-sift-unary"]
     on_segments = Job("support-lp", "support", "default", "default", segmentation="instance-greedy-rgbd")
     assert on_segments.slug == "support-lp.segmentation" and on_segments.model_slug == "support-lp"
 

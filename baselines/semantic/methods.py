@@ -486,6 +486,22 @@ for _suffix, _variant, _title in (("rgb-edges", "rgb", "RGB edges"), ("depth-edg
         {"descriptor": "rgbd-sift", "prior": "3d", "inference": "crf", "transitions": _variant})
 
 
+#: the first model of each appearance network (one per descriptor kind and superpixelation): they
+#: run first in a split set, so parallel workers train different networks (nyud.reproduce.job_order)
+NETWORK_TRAINERS = ("semantic-rgbd-sift-crf", "semantic-rgb-sift-crf", "semantic-rgb-sift-srgb-crf",
+                    "semantic-depth-sift-crf", "semantic-depth-spin-crf", "semantic-rgb-sift-depth-spin-crf")
+
+
+def _job_order(name: str, defaults: dict) -> int:
+    """0: trains a network; 1: another fit (a prior) on a trained network; 2: a Table 4.3
+    transition variant (a cached fit, CRF-heavy); 3: Unary Only (a cached fit, no CRF)."""
+    if name in NETWORK_TRAINERS:
+        return 0
+    if defaults.get("inference") == "unary":
+        return 3
+    return 2 if defaults.get("transitions", "none") != "none" else 1
+
+
 def _method_class(name: str, summary: str, defaults: dict) -> type[SemanticBaseline]:
     # the registry needs one class per entry point; only the name and the config defaults differ
     fields = [(f.name, f.type, dataclasses.field(default=defaults.get(f.name, f.default)))
@@ -496,6 +512,7 @@ def _method_class(name: str, summary: str, defaults: dict) -> type[SemanticBasel
                    "__module__": __name__})
     cls_name = "".join(part.capitalize() for part in name.split("-"))
     return type(cls_name, (SemanticBaseline,), {"name": name, "summary": summary, "Config": config,
+                                                 "job_order": _job_order(name, defaults),
                                                  "__module__": __name__, "__qualname__": cls_name})
 
 
