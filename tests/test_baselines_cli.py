@@ -265,6 +265,52 @@ def test_parallel_feature_extraction_fills_the_cache(tmp_path):
     assert model.cache.hits == 3            # every frame came from the cache (the one miss is the D_s memo)
 
 
+def test_parallel_extraction_on_segments_fills_what_training_and_prediction_read(tmp_path):
+    """On a segmentation (here the ground-truth regions cut in two), the parallel pass caches
+    the regions training reads (segments with the truth transferred) and those prediction reads
+    (the segments themselves): the sequential fit and predict that follow only hit the cache."""
+    from nyud.baselines.parallel import precompute_features
+    from nyud.baselines.segments import renumber
+    from nyud.baselines.support.cache import FeatureCache
+
+    samples, camera = toy_samples(3, seed=6)
+    train = TrainingSet.from_samples(samples, camera)
+    segments = {}
+    for smp in samples:
+        regions, _ = region_map(smp.annotation.labels, smp.annotation.instances)
+        half = (np.arange(regions.shape[1]) >= regions.shape[1] // 2)[None, :]
+        segments[smp.frame.frame_id] = renumber(np.where(regions > 0, 2 * regions + half, 0))
+    model = registry.get("support-classifier")()
+    model.cache = FeatureCache(tmp_path)
+    model.train_segments = segments
+    model.region_source = "segmentation"
+    assert precompute_features(model, train, scheduler="threads", segments=segments, transfer=True) == 3
+    assert len(list(tmp_path.rglob("*.npz"))) == 3
+    model.fit(train)
+    assert model.cache.hits == 3            # every training frame came from the cache
+    assert precompute_features(model, train, scheduler="threads", segments=segments) == 3
+    hits = model.cache.hits
+    for smp in samples:
+        model.predict(smp.frame, camera=camera, regions=segments[smp.frame.frame_id])
+    assert model.cache.hits == hits + 3
+
+
+def test_run_tables_on_one_local_cluster_equals_the_sequential_run(toy_store, tmp_path):
+    """`run_tables --workers 2` (one local dask cluster for the parallel extraction and the
+    frame-parallel prediction) writes the same submission as the sequential run."""
+    from nyud.baselines.support.run_tables import main as run_tables
+
+    subs = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        assert run_tables(["--dataset", "toy@1.0.0", "--store", str(toy_store), "--out", str(out), "--workers",
+                           str(workers), "--set", "sift_atoms=8", "--methods", "support-image-plane-rules"]) == 0
+        sub = out / "submissions" / "support-image-plane-rules"
+        subs[workers] = {p.name: p.read_bytes() for p in sorted(sub.iterdir())}
+        assert (out / "results" / "support-image-plane-rules.json").exists()
+    assert subs[1] == subs[2] and len(subs[1]) > 1
+
+
 def test_segmentation_columns_through_an_instance_submission(toy_store, tmp_path):
     """Support trained and predicted on a segmentation (an instance submission's PNGs of the
     training and test frames) is scored as the Segmentation column; when the segmentation is the

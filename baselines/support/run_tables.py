@@ -16,7 +16,9 @@ memoised training steps (SIFT dictionary, D_m, D_s). With ``--segmentation-train
 Segmentation columns instead: each method is trained on the training frames' segments with the
 ground truth transferred onto them (``fit --segmentation``, as the ECCV'12 code) and predicts
 the test frames' segments; files are named ``M.segmentation.*``. ``--workers N`` extracts the
-features of the first method's frames on N local dask processes (the rest read the cache).
+features of the first method's frames (ground-truth regions or segments) on one local dask
+cluster of N processes started for the run, and predicts that method's frames on it (the rest
+read the cache).
 Results are the same as running the commands one by one.
 """
 
@@ -25,6 +27,8 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from nyud.baselines.tables import STRUCTURE_METHODS, SUPPORT_METHODS
@@ -33,14 +37,16 @@ METHODS = SUPPORT_METHODS + STRUCTURE_METHODS
 
 
 def commands(method: str, *, dataset: str, out: Path, overrides: list[str], segmentation: tuple[Path, Path] | None,
-             workers: int, store: str | None = None, train_frames: int | None = None) -> list[list[str]]:
-    """The three ``nyud`` command lines (fit, predict, score) of one method."""
+             workers: int, store: str | None = None, train_frames: int | None = None,
+             scheduler: str | None = None) -> list[list[str]]:
+    """The three ``nyud`` command lines (fit, predict, score) of one method (``scheduler``: a
+    running dask scheduler's address for the parallel parts, instead of ``--workers``)."""
     suffix = ".segmentation" if segmentation else ""
     model = out / "models" / f"{method}{suffix}.zip"
     submission = out / "submissions" / f"{method}{suffix}"
     where = ["--store", store] if store else []
     cache = ["--cache", str(out / "cache" / "baseline-features")]
-    parallel = ["--workers", str(workers)] if workers > 1 else []
+    parallel = ["--scheduler", scheduler] if scheduler else (["--workers", str(workers)] if workers > 1 else [])
     sets = [a for kv in overrides for a in ("--set", kv)]
     fit = ["--quiet", "baseline", "fit", method, "--dataset", dataset, "--split-set", "default", *cache, *sets,
            *where, "-o", str(model)]
@@ -52,12 +58,25 @@ def commands(method: str, *, dataset: str, out: Path, overrides: list[str], segm
     if segmentation:
         fit += ["--segmentation", str(segmentation[0])]
         predict += ["--segmentation", str(segmentation[1])]
-    else:   # parallel feature extraction reads ground-truth regions (segmented ones are extracted in order)
-        fit += parallel
-        predict += parallel
+    # features extracted ahead in parallel (ground-truth regions, or the segments as fit and
+    # predict read them), then frame-parallel prediction
+    fit += parallel
+    predict += parallel
     score = ["--quiet", "score", str(submission), "--split", "test", *where, "-o",
              str(out / "results" / f"{method}{suffix}.json"), "--record", "--db", str(out / "leaderboard.sqlite")]
     return [fit, predict, score]
+
+
+@contextmanager
+def _cluster(workers: int) -> Iterator[str | None]:
+    """The address of a local dask cluster of ``workers`` processes for the run (``None`` for 1)."""
+    if workers <= 1:
+        yield None
+        return
+    from nyud.parallel import dask_client
+
+    with dask_client(workers) as client:
+        yield client.scheduler.address
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,15 +100,17 @@ def main(argv: list[str] | None = None) -> int:
     for folder in ("models", "submissions", "results"):
         (args.out / folder).mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    for k, method in enumerate(args.methods):
-        # only the first method extracts features (in parallel); the others find them cached
-        for argv_ in commands(method, dataset=args.dataset, out=args.out, overrides=args.overrides,
-                              segmentation=segmentation, workers=args.workers if k == 0 else 1, store=args.store,
-                              train_frames=args.train_frames):
-            code = nyud(argv_)
-            if code != 0:
-                print(f"run_tables: `nyud {' '.join(argv_)}` failed (exit {code})", file=sys.stderr)
-                return code
+    with _cluster(args.workers) as address:
+        for k, method in enumerate(args.methods):
+            # only the first method extracts features (in parallel, on the one local cluster
+            # started here: its workers import the libraries once); the others find them cached
+            for argv_ in commands(method, dataset=args.dataset, out=args.out, overrides=args.overrides,
+                                  segmentation=segmentation, workers=1, store=args.store,
+                                  train_frames=args.train_frames, scheduler=address if k == 0 else None):
+                code = nyud(argv_)
+                if code != 0:
+                    print(f"run_tables: `nyud {' '.join(argv_)}` failed (exit {code})", file=sys.stderr)
+                    return code
     print(f"run_tables: {len(args.methods)} methods ({'segmentation' if segmentation else 'ground-truth'} "
           f"regions) in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return 0

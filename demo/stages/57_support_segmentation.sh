@@ -26,7 +26,7 @@ fi
 # $SEG_TRAIN_FRAMES training frames (REDUCED)
 $NYUD --quiet baseline predict "$SEG_METHOD" --model "$SEG_MODEL" --dataset "$DATASET" \
     --split train --frames "$SEG_TRAIN_FRAMES" --workers 2 -o "$SEG_TRAIN"
-$PY -m nyud.baselines.support.run_tables --dataset "$DATASET" --out "$DEMO" --set sift_atoms=64 \
+$PY -m nyud.baselines.support.run_tables --dataset "$DATASET" --out "$DEMO" --workers 2 --set sift_atoms=64 \
     --train-frames "$SEG_TRAIN_FRAMES" --segmentation-train "$SEG_TRAIN" --segmentation-test "$SEG_TEST"
 $PY -m nyud.baselines.tables "$RESULTS" -o "$RESULTS/tables-7.3-7.4.md" \
     --note "REDUCED demo protocol: SIFT dictionary of 64 atoms (the thesis and the benchmark preset: 1000)" \

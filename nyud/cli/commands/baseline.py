@@ -112,12 +112,13 @@ def _attach_cache(model, args) -> None:
         model.cache = FeatureCache(args.cache)
 
 
-def _prefetch(model, split, args) -> None:
+def _prefetch(model, split, args, segments=None, transfer: bool = False) -> None:
     # only feature-cached (support-family) models extract features ahead; the others predict in parallel
     if (args.workers > 1 or args.scheduler) and hasattr(model, "features") and hasattr(model, "cache"):
         from nyud.baselines.parallel import precompute_features
 
-        precompute_features(model, split, workers=args.workers, scheduler=args.scheduler)
+        precompute_features(model, split, workers=args.workers, scheduler=args.scheduler, segments=segments,
+                            transfer=transfer)
 
 
 def _first_frames(split, args):
@@ -160,6 +161,7 @@ def run_fit(args) -> int:
                             expected="a support or structure baseline", got=cls.name)
         model.train_segments = read_segments(args.segmentation, train.frame_ids)
         model.region_source = "segmentation"
+        _prefetch(model, train, args, segments=model.train_segments, transfer=True)
     else:
         _prefetch(model, train, args)
     model.train(train)
@@ -190,6 +192,7 @@ def run_predict(args) -> int:
         segments = read_segments(args.segmentation, split.frame_ids)
         if hasattr(model, "region_source"):
             model.region_source = "segmentation"
+            _prefetch(model, split, args, segments=segments)
     else:
         _prefetch(model, split, args)
     predictions = predict_split(model, split, segments=segments, workers=args.workers, scheduler=args.scheduler)
