@@ -74,3 +74,24 @@ def test_training_windows_scales_and_flips():
     np.testing.assert_allclose(train[1], train[0][:, ::-1])
     test = region_windows(img, mask, "normal")
     np.testing.assert_allclose(test[0], train[0])
+
+
+def test_cropped_windows_equal_whole_image_masking():
+    """region_windows masks and warps only the crop under its largest box: the same windows as
+    masking the whole image and cutting from it (fill outside the image: the masked image's
+    mean), up to OpenCV's 1/32-px fixed-point bilinear weights."""
+    rng = np.random.default_rng(1)
+    img = rng.integers(0, 256, (120, 160, 3)).astype(np.uint8)
+    for r0, r1, c0, c1 in [(0, 30, 0, 25), (50, 119, 100, 159), (40, 70, 60, 90)]:
+        mask = np.zeros((120, 160), bool)
+        mask[r0:r1 + 1, c0:c1 + 1] = rng.random((r1 - r0 + 1, c1 - c0 + 1)) < 0.8
+        for masking in ("masked", "normal"):
+            whole = mask_image(img, mask, masking)
+            fill = whole.reshape(-1, 3).mean(axis=0)
+            box = region_box(mask)
+            expected = np.stack([cut_window(whole, box.scaled(s), flip=f, fill=fill)
+                                 for s in (1.0, 1.1, 1.3, 1.5, 1.7) for f in (False, True)])
+            got = region_windows(img, mask, masking, train=True)
+            assert got.shape == expected.shape
+            assert np.abs(got - expected).max() <= 255 / 32
+            assert np.abs(got - expected).mean() < 0.05

@@ -131,3 +131,52 @@ def test_dask_oracles_identical_to_serial():
         parallel = fit_bcfw(model, X, Y, cfg, oracles=DaskOracles(model, X, Y, client))
     np.testing.assert_array_equal(serial.w, parallel.w)
     assert [r.gap for r in serial.trace] == [r.gap for r in parallel.trace]
+
+
+def test_warm_start_same_optimum_fewer_passes_and_spread():
+    """A dual point is λ- and n-free (DualState): a run warm-started from another slack weight's
+    state, or from a subset's state spread over all blocks, certifies the same optimum as a cold
+    start (primal values within the two gaps) and starts with a valid gap (≥ 0)."""
+    from nyud.baselines.learning.bcfw import DualState
+
+    rng = np.random.default_rng(5)
+    X = list(rng.standard_normal((20, 3)))
+    Y = list(rng.integers(0, 3, 20))
+    model = Multiclass(3, 3)
+    cfg = BCFWConfig(slack_weight=10.0, max_passes=300, gap_tolerance=1e-3, averaging=False)
+    cold = fit_bcfw(model, X, Y, cfg)
+    first = fit_bcfw(model, X, Y, BCFWConfig(**{**vars(cfg), "slack_weight": 1.0}))
+    warm = fit_bcfw(model, X, Y, cfg, start=first.state)
+    assert cold.status == warm.status == "converged" and warm.warm_start and not cold.warm_start
+    assert abs(cold.primal - warm.primal) <= cold.gap + warm.gap
+    assert warm.passes < cold.passes
+    assert warm.trace[0].gap >= -1e-12 and warm.trace[0].dual > 0  # a dual-feasible start
+    # the state reproduces the weights: w = Σ_i Ψ_i / (λ n)
+    np.testing.assert_allclose(warm.state.psi.sum(axis=0) / (bcfw_lambda(10.0) * len(X)), warm.w_last,
+                               rtol=1e-9, atol=1e-12)
+    # a subset's state spread over all blocks (the others at the ground-truth corner)
+    part = fit_bcfw(model, X[:12], Y[:12], cfg)
+    spread = part.state.spread(range(12), len(X))
+    assert np.array_equal(spread.psi[:12], part.state.psi) and not spread.psi[12:].any()
+    assert not spread.loss[12:].any()
+    full = fit_bcfw(model, X, Y, cfg, start=spread)
+    assert full.status == "converged" and abs(full.primal - cold.primal) <= full.gap + cold.gap
+    assert np.array_equal(DualState.zeros(3, 2).psi, np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="blocks"):
+        fit_bcfw(model, X, Y, cfg, start=DualState.zeros(3, 9))
+
+
+def test_pass_records_count_oracle_cpu_and_each_finished_pass():
+    X, Y = separable(n=6)
+    model = Multiclass(3, 4)
+    finished = []
+    result = fit_bcfw(model, X, Y, BCFWConfig(slack_weight=2.0, max_passes=3, gap_tolerance=0.0, batch_size=2),
+                      on_pass=finished.append)
+    assert [r.epoch for r in finished] == [0, 1, 2]
+    # the gap sweep (6 oracles) + the pass without its first batch (answered by the sweep)
+    assert [r.oracle_calls for r in finished] == [6 + 4] * 3
+    assert result.oracle_calls == 3 * 10 + 6 + 6  # + the last sweep + the averaged iterate's
+    assert all(r.oracle_cpu_seconds >= 0 and r.seconds > 0 for r in finished)
+    assert result.oracle_cpu_seconds >= sum(r.oracle_cpu_seconds for r in finished)
+    report = result.report()
+    assert report["trace"][0]["oracle_calls"] == 10 and report["warm_start"] is False

@@ -147,3 +147,35 @@ def test_shared_work_trains_and_predicts_exactly_as_alone():
         model.predict(samples[3].frame, camera=intr)  # the test frame's base is computed once
     np.testing.assert_array_equal(second.predict(samples[3].frame, camera=intr).labels,
                                   alone.predict(samples[3].frame, camera=intr).labels)
+
+
+@pytest.mark.slow
+def test_two_dask_workers_train_the_same_model_and_the_report_is_written(tmp_path):
+    """Features and BCFW oracles on 2 dask worker processes give the very weights of the serial
+    run; the slack weight is chosen on validation frames with warm starts, and the training
+    report (phases, every pass's gap, oracle CPU, time-outs) is written next to the model."""
+    import json
+
+    rng = np.random.default_rng(6)
+    samples, intr = _toy_samples(rng, count=5)
+    train = TrainingSet.from_samples(samples, intr)
+    base = dict(slack_weights="1,10", validation_fraction=0.4, max_passes=2, boundary_rounds=4,
+                boundary_pixels=300, ucm_thresholds="0.3,0.6", sift_atoms=8)
+    serial = SegTreesSift(GlobalCutConfig(**base))
+    serial.training_report_path = tmp_path / "serial.training.json"
+    serial.train(train)
+    parallel = SegTreesSift(GlobalCutConfig(**base, workers=2))
+    parallel.train(train)
+    np.testing.assert_array_equal(serial.w_, parallel.w_)
+    assert serial.c_ == parallel.c_
+    report = json.loads((tmp_path / "serial.training.json").read_text())
+    assert report["status"] == "done" and report["train_frames"] == 5
+    assert set(report["phases"]) == {"frame_inputs", "boundary_and_semantic_training",
+                                     "trees_features_targets", "slack_weight_choice", "final_bcfw"}
+    runs = report["validation"]["runs"]
+    assert [r["slack_weight"] for r in runs] == [1.0, 10.0]
+    assert not runs[0]["bcfw"]["warm_start"] and runs[1]["bcfw"]["warm_start"]
+    assert report["bcfw"]["warm_start"] and report["bcfw"]["inexact_oracles"] == 0
+    trace = report["bcfw"]["trace"]
+    assert [r["epoch"] for r in trace] == list(range(len(trace))) and len(trace) >= 2
+    assert all(r["gap"] >= -1e-9 and r["oracle_cpu_seconds"] >= 0 for r in trace)

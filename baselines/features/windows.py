@@ -175,12 +175,15 @@ def cut_window(image: np.ndarray, box: Box, *, size: int = WINDOW_SIZE, flip: bo
 
 
 def region_windows(image: np.ndarray, mask: np.ndarray, masking: str = "masked", *, train: bool = False,
-                   mean: np.ndarray | None = None,
+                   mean: np.ndarray | None = None, image_mean: np.ndarray | None = None,
                    config: WindowConfig = WindowConfig()) -> np.ndarray:
     """All windows of one region: ``(N, size, size, 3)`` float32, N = 0 when it is skipped.
 
     At test time one window; with ``train`` the box at scales 1 and ``config.train_scales``,
-    each also mirrored (``2 (1 + len(train_scales))`` windows).
+    each also mirrored (``2 (1 + len(train_scales))`` windows). ``mean``: the masking's fill
+    colour (default: the image's mean colour; outside the image, the masked image's mean);
+    ``image_mean``: the image's mean colour when the caller knows it (saves a pass over the
+    image per region).
     """
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[:2] != np.shape(mask):
@@ -189,10 +192,40 @@ def region_windows(image: np.ndarray, mask: np.ndarray, masking: str = "masked",
     box = region_box(mask, config)
     if box is None:
         return np.zeros((0, config.size, config.size, 3), np.float32)
-    img = mask_image(image, mask, masking, mean=mean, config=config)
-    fill = img.reshape(-1, 3).mean(axis=0) if mean is None else np.asarray(mean, np.float32)
     scales = (1.0, *config.train_scales) if train else (1.0,)
     flips = (False, True) if train else (False,)
-    out = [cut_window(img, box.scaled(s), size=config.size, flip=f, fill=fill)
+    if masking == "blurred":  # its fill is the mean of the whole blurred image: no crop
+        img = mask_image(image, mask, masking, mean=mean, config=config)
+        fill = img.reshape(-1, 3).mean(axis=0) if mean is None else np.asarray(mean, np.float32)
+        return np.stack([cut_window(img, box.scaled(s), size=config.size, flip=f, fill=fill)
+                         for s in scales for f in flips])
+    # "normal" / "masked": only the pixels under the largest box are sampled, so the masking and
+    # the warp work on that crop (a 2 px border keeps every bilinear neighbour); the fill of
+    # pixels outside the image is the masked image's mean, from sums (same values, up to
+    # float rounding, as masking the whole image)
+    big = box.scaled(max((1.0, *config.train_scales)))  # (one crop at test and training time)
+    h, w = mask.shape
+    r0, r1 = max(0, int(np.floor(big.y0)) - 2), min(h, int(np.ceil(big.y1)) + 2)
+    c0, c1 = max(0, int(np.floor(big.x0)) - 2), min(w, int(np.ceil(big.x1)) + 2)
+    if mean is not None:
+        image_mean = np.asarray(mean, np.float32)
+    elif image_mean is None:
+        image_mean = np.asarray(image, np.float32).reshape(-1, image.shape[-1]).mean(axis=0)
+    image_mean = np.asarray(image_mean, np.float32)
+    crop_mask = np.asarray(mask, bool)[r0:r1, c0:c1]  # (the whole mask: it lies in its box)
+    crop = mask_image(np.asarray(image[r0:r1, c0:c1], np.float32), crop_mask, masking, mean=image_mean,
+                      config=config)
+    if mean is not None:
+        fill = image_mean
+    elif masking == "masked":
+        inside = np.asarray(image)[r0:r1, c0:c1][crop_mask].sum(axis=0, dtype=np.float64)
+        fill = ((inside + (h * w - crop_mask.sum()) * image_mean.astype(np.float64)) / (h * w)).astype(np.float32)
+    else:
+        fill = image_mean
+    out = [cut_window(crop, _shifted(box.scaled(s), -c0, -r0), size=config.size, flip=f, fill=fill)
            for s in scales for f in flips]
     return np.stack(out)
+
+
+def _shifted(box: Box, dx: float, dy: float) -> Box:
+    return Box(box.x0 + dx, box.y0 + dy, box.x1 + dx, box.y1 + dy)

@@ -37,6 +37,14 @@ direction), but a stale corner is not the Frank-Wolfe corner, so the per-pass pr
 than ``b = 1`` (exact BCFW). When ``b ≥ n`` the gap sweep's oracles are the pass's oracles (one
 oracle call per block and pass). The results do not depend on how the oracles are scheduled.
 
+Warm start. The dual point is a convex combination ``α_i`` of each block's corners; written
+without ``λ_b`` and ``n`` it is ``Ψ_i = Σ_y α_iy ψ_i(y)`` and ``L_i = Σ_y α_iy Δ(y_i, y)``
+(:class:`DualState`), so ``w_i = Ψ_i / (λ_b n)``, ``ℓ_i = L_i / n``. Any such point is dual
+feasible for every ``λ_b`` and ``n``: a run may start from another run's state (``start``), e.g.
+the previous slack weight of a grid, or the blocks of a validation run within the full
+training set (new blocks start at ``α_i`` = the ground-truth corner, ``Ψ_i = 0``, ``L_i = 0``).
+The problem, the stopping rule and the optimum are unchanged; only the starting point moves.
+
 Exactness. BCFW's guarantees need exact oracles. An oracle whose :class:`SolveResult` status is
 not exact (e.g. a solver's time limit) is counted per pass (``inexact_oracles``); the gap of such
 a pass is then only an estimate, and the result says so.
@@ -122,16 +130,42 @@ class OracleAnswer:
     exact: bool
     status: str
     seconds: float
+    cpu_seconds: float = 0.0
 
 
 def oracle(model: StructuredModel, x: Any, y: Any, w: np.ndarray) -> OracleAnswer:
-    """Solve block ``(x, y)``'s loss-augmented problem at ``w`` (a pure function: dask-able)."""
-    t0 = time.perf_counter()
+    """Solve block ``(x, y)``'s loss-augmented problem at ``w`` (a pure function: dask-able).
+
+    ``seconds`` is its wall time, ``cpu_seconds`` the CPU time of the process that solved it."""
+    t0, c0 = time.perf_counter(), time.process_time()
     result = model.loss_augmented(x, y, w)
     psi = np.asarray(model.joint_feature(x, y), dtype=np.float64) - np.asarray(
         model.joint_feature(x, result.labels), dtype=np.float64)
     return OracleAnswer(psi, float(model.loss(y, result.labels)), bool(result.exact), result.status,
-                        time.perf_counter() - t0)
+                        time.perf_counter() - t0, time.process_time() - c0)
+
+
+@dataclass(frozen=True)
+class DualState:
+    """BCFW's dual point without ``λ_b`` and ``n`` (module docstring, "Warm start").
+
+    ``psi`` ``(n, d)``: ``Ψ_i = Σ_y α_iy ψ_i(y)``; ``loss`` ``(n,)``: ``L_i = Σ_y α_iy Δ(y_i, y)``.
+    """
+
+    psi: np.ndarray
+    loss: np.ndarray
+
+    @classmethod
+    def zeros(cls, n: int, dim: int) -> DualState:
+        """Every block at its ground-truth corner (``ψ_i(y_i) = 0``, ``Δ = 0``): BCFW's start."""
+        return cls(np.zeros((n, dim)), np.zeros(n))
+
+    def spread(self, rows: Sequence[int], n: int) -> DualState:
+        """This state's blocks placed at ``rows`` of ``n`` blocks; the others at the start."""
+        out = DualState.zeros(n, self.psi.shape[1])
+        out.psi[list(rows)] = self.psi
+        out.loss[list(rows)] = self.loss
+        return out
 
 
 class SerialOracles:
@@ -165,7 +199,11 @@ class DaskOracles:
 
 @dataclass(frozen=True)
 class PassRecord:
-    """Objectives at the start of a pass (BCFW scale), and the oracles of the pass."""
+    """Objectives at the start of a pass (BCFW scale), and the oracles of the pass.
+
+    ``seconds``: wall time of the gap sweep and the pass; ``oracle_cpu_seconds``: their oracles'
+    CPU time (summed over the processes that solved them); ``oracle_seconds_max``: the slowest
+    oracle's wall time."""
 
     epoch: int
     primal: float
@@ -174,6 +212,8 @@ class PassRecord:
     oracle_calls: int
     inexact_oracles: int
     seconds: float
+    oracle_cpu_seconds: float = 0.0
+    oracle_seconds_max: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -198,6 +238,12 @@ class BCFWResult:
         ``"converged"`` (gap ≤ tolerance) or ``"iteration_limit"``.
     passes, block_updates, oracle_calls, inexact_oracles, seconds
         Counts over the whole run (``inexact_oracles``: oracles not proven optimal).
+    oracle_cpu_seconds
+        CPU seconds of all oracles (summed over the processes that solved them).
+    state
+        The final :class:`DualState` (a later run's ``start``).
+    warm_start
+        Whether the run started from a given state.
     """
 
     w: np.ndarray
@@ -213,15 +259,21 @@ class BCFWResult:
     inexact_oracles: int
     seconds: float
     config: BCFWConfig = field(default_factory=BCFWConfig)
+    oracle_cpu_seconds: float = 0.0
+    state: DualState | None = None
+    warm_start: bool = False
 
     def report(self) -> dict:
         """A JSON-ready training report."""
         return {"lambda_bcfw": self.lambda_, "slack_weight_thesis": self.config.slack_weight,
-                "status": self.status, "gap": self.gap, "primal": self.primal,
+                "status": self.status, "gap": float(self.gap), "primal": float(self.primal),
+                "gap_tolerance": self.config.gap_tolerance, "max_passes": self.config.max_passes,
+                "batch_size": self.config.batch_size, "warm_start": self.warm_start,
                 "passes": self.passes, "block_updates": self.block_updates,
                 "oracle_calls": self.oracle_calls, "inexact_oracles": self.inexact_oracles,
-                "seconds": self.seconds,
-                "trace": [vars(r) for r in self.trace]}
+                "seconds": self.seconds, "oracle_cpu_seconds": self.oracle_cpu_seconds,
+                "trace": [{k: float(v) if isinstance(v, np.floating) else v for k, v in vars(r).items()}
+                          for r in self.trace]}
 
 
 def _objectives(answers: Sequence[OracleAnswer], w: np.ndarray, w_blocks: np.ndarray | None,
@@ -237,7 +289,9 @@ def _objectives(answers: Sequence[OracleAnswer], w: np.ndarray, w_blocks: np.nda
 def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfig | None = None, *,
              oracles: Callable[[Sequence[int], np.ndarray], list[OracleAnswer]] | None = None,
              callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
-             progress: Callable[[PassRecord], None] | None = None) -> BCFWResult:
+             progress: Callable[[PassRecord], None] | None = None,
+             on_pass: Callable[[PassRecord], None] | None = None,
+             start: DualState | None = None) -> BCFWResult:
     """Train ``w`` on ``(X[i], Y[i])`` with BCFW (module docstring).
 
     Parameters
@@ -255,6 +309,11 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
     progress
         Called with each gap evaluation's :class:`PassRecord` as soon as it is known (e.g. to
         log a long training pass by pass).
+    on_pass
+        Called with the finished pass's record (its ``seconds``, oracle counts and oracle CPU
+        seconds then include the pass's own oracles).
+    start
+        A :class:`DualState` of ``n`` blocks to start from (module docstring, "Warm start").
     """
     cfg = config or BCFWConfig()
     n = len(X)
@@ -264,14 +323,20 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
     lam = bcfw_lambda(cfg.slack_weight)
     dim = int(np.asarray(model.joint_feature(X[0], Y[0])).size)
     rng = np.random.default_rng(cfg.seed)
-    w = np.zeros(dim)
     w_blocks = np.zeros((n, dim))
     ell_blocks = np.zeros(n)
-    ell = 0.0
+    if start is not None:
+        if np.shape(start.psi) != (n, dim) or np.shape(start.loss) != (n,):
+            raise ValueError(f"start must have {n} blocks of size {dim}, got {np.shape(start.psi)}")
+        w_blocks = np.asarray(start.psi, dtype=np.float64) / (lam * n)
+        ell_blocks = np.asarray(start.loss, dtype=np.float64) / n
+    w = w_blocks.sum(axis=0)
+    ell = float(ell_blocks.sum())
     w_avg, ell_avg = np.zeros(dim), 0.0
     k = 0
     trace: list[PassRecord] = []
     calls = inexact = 0
+    oracle_cpu = 0.0
     status = "iteration_limit"
     t_start = time.perf_counter()
     batch = min(cfg.batch_size, n)
@@ -284,8 +349,11 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
             calls += n
             bad = sum(not a.exact for a in sweep)
             inexact += bad
+            sweep_cpu = sum(a.cpu_seconds for a in sweep)
+            oracle_cpu += sweep_cpu
             primal, dual, gap = _objectives(sweep, w, w_blocks, ell, lam, n)
-            trace.append(PassRecord(epoch, primal, dual, gap, n, bad, 0.0))
+            trace.append(PassRecord(epoch, primal, dual, gap, n, bad, time.perf_counter() - t_pass,
+                                    sweep_cpu, max((a.seconds for a in sweep), default=0.0)))
             if progress is not None:
                 progress(trace[-1])
             if gap <= cfg.gap_tolerance:
@@ -295,14 +363,17 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
             break
         order = rng.permutation(n)
         pass_calls = pass_bad = 0
-        for start in range(0, n, batch):
-            blocks = order[start:start + batch]
-            if sweep is not None and batch >= n:
+        pass_cpu = pass_max = 0.0
+        for first in range(0, n, batch):
+            blocks = order[first:first + batch]
+            if sweep is not None and (first == 0 or batch >= n):
                 answers = [sweep[i] for i in blocks]  # the gap sweep was at this same w
             else:
                 answers = oracles(blocks.tolist(), w)
                 pass_calls += len(blocks)
                 pass_bad += sum(not a.exact for a in answers)
+                pass_cpu += sum(a.cpu_seconds for a in answers)
+                pass_max = max([pass_max, *(a.seconds for a in answers)])
             for i, ans in zip(blocks, answers):
                 w_s = ans.psi / (lam * n)
                 ell_s = ans.loss / n
@@ -325,11 +396,16 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
                     callback(k, w, w_avg)
         calls += pass_calls
         inexact += pass_bad
+        oracle_cpu += pass_cpu
         if trace and trace[-1].epoch == epoch:
             last = trace[-1]
             trace[-1] = PassRecord(last.epoch, last.primal, last.dual, last.gap,
                                    last.oracle_calls + pass_calls,
-                                   last.inexact_oracles + pass_bad, time.perf_counter() - t_pass)
+                                   last.inexact_oracles + pass_bad, time.perf_counter() - t_pass,
+                                   last.oracle_cpu_seconds + pass_cpu,
+                                   max(last.oracle_seconds_max, pass_max))
+            if on_pass is not None:
+                on_pass(trace[-1])
         epoch += 1
     final_primal, final_gap = trace[-1].primal, trace[-1].gap
     w_out = w
@@ -338,6 +414,8 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
         sweep = oracles(list(range(n)), w_avg)
         calls += n
         inexact += sum(not a.exact for a in sweep)
+        oracle_cpu += sum(a.cpu_seconds for a in sweep)
         final_primal, _, final_gap = _objectives(sweep, w_avg, None, ell_avg, lam, n)
+    state = DualState(w_blocks * (lam * n), ell_blocks * n)
     return BCFWResult(w_out, w, lam, tuple(trace), final_gap, final_primal, status, epoch, k, calls,
-                      inexact, time.perf_counter() - t_start, cfg)
+                      inexact, time.perf_counter() - t_start, cfg, oracle_cpu, state, start is not None)

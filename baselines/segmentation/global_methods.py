@@ -40,6 +40,7 @@ from functools import partial
 import numpy as np
 
 from nyud.annotations.vocab import class_names
+from nyud.baselines.features.windows import WindowConfig, region_box, region_windows
 from nyud.baselines.geometry.work_scale import scaled_sample
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
 from nyud.baselines.learning.bcfw import BCFWConfig, DaskOracles, fit_bcfw
@@ -78,6 +79,10 @@ class GlobalCutConfig:
         Share of the training frames held out to choose ``C``.
     max_passes, gap_tolerance
         BCFW's pass limit and stopping rule (duality gap, BCFW scale).
+    warm_start
+        Start each slack weight's BCFW from the previous candidate's dual point, and the final
+        training from the chosen candidate's (its blocks; the validation frames' blocks at the
+        start). The same problem and optimum, fewer passes (:mod:`nyud.baselines.learning.bcfw`).
     bcfw_batch
         Blocks whose oracles are solved together against one ``w`` (in parallel on dask; each
         update then has its own line search). 1 is exact BCFW; 2 keeps two workers busy in the
@@ -121,6 +126,7 @@ class GlobalCutConfig:
     validation_fraction: float = 0.34
     max_passes: int = 30
     gap_tolerance: float = 1e-3
+    warm_start: bool = True
     bcfw_batch: int = 2
     pairwise: bool = True
     ilp_node_limit: int = 5000
@@ -356,37 +362,29 @@ class GlobalTreeCut(Baseline):
                             deterministic_time=self.config.ilp_deterministic_time)
 
     # -- training ----------------------------------------------------------------------------
-    def _fit_boundary(self, bases: list[FrameBase]) -> None:
+    def _fit_boundary(self, inputs: list[dict]) -> None:
         cfg = self.config
-        key = ("boundary", tuple(_Same(b) for b in bases), cfg.boundary_rounds, cfg.boundary_pixels,
-               cfg.seed)
-        self.boundary_ = _memo(self.shared, key, lambda: self._train_boundary(bases))
+        key = ("boundary", tuple(_Same(d["pixels"]) for d in inputs), cfg.boundary_rounds,
+               cfg.boundary_pixels, cfg.seed)
+        self.boundary_ = _memo(self.shared, key, lambda: self._train_boundary(inputs))
 
-    def _train_boundary(self, bases: list[FrameBase]):
-        from nyud.baselines.features.boundaries import (
-            BoundaryClassifier,
-            BoundaryClassifierConfig,
-            sample_training_pixels,
-        )
+    def _train_boundary(self, inputs: list[dict]):
+        from nyud.baselines.features.boundaries import BoundaryClassifier, BoundaryClassifierConfig
 
-        rng = np.random.default_rng(self.config.seed)
-        xs, ys = [], []
-        for b in bases:
-            x, y = sample_training_pixels(b.cues, b.truth, pixels=self.config.boundary_pixels, rng=rng)
-            xs.append(x)
-            ys.append(y)
+        x = np.concatenate([d["pixels"][0] for d in inputs])
+        y = np.concatenate([d["pixels"][1] for d in inputs])
         cfg = BoundaryClassifierConfig(rounds=self.config.boundary_rounds, seed=self.config.seed)
-        return BoundaryClassifier(cfg).fit(np.concatenate(xs), np.concatenate(ys))
+        return BoundaryClassifier(cfg).fit(x, y)
 
-    def _fit_semantic(self, bases: list[FrameBase]) -> None:
+    def _fit_semantic(self, inputs: list[dict], total_windows: int) -> None:
         cfg = self.config
-        frames = tuple(_Same(b) for b in bases)
+        frames = tuple(_Same(d["pixels"]) for d in inputs)
         if self.features == "sift":
-            from nyud.baselines.features.sift import SiftCodebook, region_descriptors
+            from nyud.baselines.features.sift import SiftCodebook
 
             def learn():
-                desc = [region_descriptors(b.rgb, b.truth, step=cfg.sift_step)[1] for b in bases]
-                return SiftCodebook.learn(np.concatenate(desc), atoms=cfg.sift_atoms, seed=cfg.seed)
+                return SiftCodebook.learn(np.concatenate([d["sift"] for d in inputs]), atoms=cfg.sift_atoms,
+                                          seed=cfg.seed)
 
             self.codebook_ = _memo(self.shared, ("sift", frames, cfg.sift_step, cfg.sift_atoms, cfg.seed),
                                    learn)
@@ -394,64 +392,122 @@ class GlobalTreeCut(Baseline):
         if cfg.cnn_model:
             return
         key = ("cnn", frames, cfg.cnn_epochs, cfg.cnn_hidden, cfg.cnn_max_windows, cfg.seed)
-        self.cnn_, self.cnn_windows_ = _memo(self.shared, key, lambda: self._train_cnn(bases))
+        self.cnn_, self.cnn_windows_ = _memo(self.shared, key, lambda: self._train_cnn(inputs, total_windows))
 
-    def _train_cnn(self, bases: list[FrameBase]):
-        from nyud.baselines.features.cnn import SmallCNN, SmallCNNConfig, downsample
-        from nyud.baselines.features.windows import region_windows
+    def _train_cnn(self, inputs: list[dict], total_windows: int):
+        from nyud.baselines.features.cnn import SmallCNN, SmallCNNConfig
 
-        rng = np.random.default_rng(self.config.seed)
-        wins, labels = [], []
-        for b in bases:
-            for g in range(1, int(b.truth.max()) + 1):
-                cls = int(b.truth_class[g])
-                if cls == 0:
-                    continue
-                w = region_windows(b.rgb, b.truth == g, "masked", train=True)
-                if len(w):
-                    wins.append(downsample(w, 61))
-                    labels += [cls] * len(w)
-        if not wins:
+        if not total_windows:
             raise UserError("no training region is large enough for a CNN window (>= 20 px)",
                             field="train", expected="annotated regions", got=0)
-        x, y = np.concatenate(wins), np.asarray(labels)
-        if len(x) > self.config.cnn_max_windows:
-            keep = np.sort(rng.choice(len(x), self.config.cnn_max_windows, replace=False))
-            x, y = x[keep], y[keep]
+        x = np.concatenate([d["windows"] for d in inputs])
+        y = np.concatenate([d["window_labels"] for d in inputs])
         cfg = SmallCNNConfig(epochs=self.config.cnn_epochs, hidden=self.config.cnn_hidden,
                              seed=self.config.seed)
         return SmallCNN(cfg).fit(x, y), int(len(x))
 
+    def _window_pick(self, counts: list[int]) -> list[np.ndarray | None]:
+        """Per frame, the CNN training windows kept (indices into the frame's windows): all, or
+        ``cnn_max_windows`` drawn uniformly over all frames' windows (one seeded draw)."""
+        total = int(sum(counts))
+        if total <= self.config.cnn_max_windows:
+            return [None] * len(counts)
+        rng = np.random.default_rng(self.config.seed)
+        keep = np.sort(rng.choice(total, self.config.cnn_max_windows, replace=False))
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        return [keep[(keep >= a) & (keep < b)] - a for a, b in zip(starts[:-1], starts[1:])]
+
+    def _map_frames(self, client, fn, jobs: list[tuple], what: str) -> list:
+        """``[fn(self, *job) for job in jobs]``, on the dask ``client`` (the model is sent once) or
+        here; in job order either way, so the result does not depend on the workers."""
+        import sys
+
+        t0 = time.perf_counter()
+        verbose = self.config.verbose and len(jobs) >= 8
+
+        def log(done: int) -> None:
+            if verbose and (done == len(jobs) or done % max(1, len(jobs) // 10) == 0):
+                print(f"{self.name} {what}: {done}/{len(jobs)} frames ({time.perf_counter() - t0:.0f} s wall)",
+                      file=sys.stderr, flush=True)
+
+        if client is None:
+            out = []
+            for job in jobs:
+                out.append(fn(self, *job))
+                log(len(out))
+            return out
+        from dask.distributed import as_completed
+
+        shared, self.shared = self.shared, None  # (None on this path: the memo stays here)
+        model_ = client.scatter(self, broadcast=True, hash=False)
+        self.shared = shared
+        futures = [client.submit(fn, model_, *job, pure=False) for job in jobs]
+        index = {f.key: i for i, f in enumerate(futures)}
+        out: list = [None] * len(jobs)
+        for done, future in enumerate(as_completed(futures), 1):
+            out[index[future.key]] = future.result()
+            future.release()
+            log(done)
+        return out
+
     def fit(self, train: TrainingSet) -> None:
         cfg = self.config
-        t0 = time.perf_counter()
-        samples = [s for s in train if s.annotation is not None]
+        if cfg.workers > 1 or cfg.scheduler:
+            from nyud.parallel import dask_client
+
+            with dask_client(cfg.workers, cfg.scheduler or None) as client:
+                self._fit(train, client)
+        else:
+            self._fit(train, None)
+
+    def _fit(self, train: TrainingSet, client) -> None:
+        cfg = self.config
+        t0, c0 = time.perf_counter(), time.process_time()
+        ids = list(train.frame_ids)
         if cfg.max_train_frames:
-            samples = samples[: cfg.max_train_frames]
-        if len(samples) < 2:
+            ids = ids[: cfg.max_train_frames]
+        self._report = {"method": self.name, "workers": cfg.workers, "scheduler": cfg.scheduler or None,
+                        "status": "running", "phases": {}, "validation": {"runs": []}}
+        camera = train.camera
+        # 1. per frame, the CNN windows there are (no geometry), then the training inputs of the
+        # boundary classifier and of the semantic features; the frames' geometry is not kept
+        counts = self._map_frames(client, _window_count, [(train.load, fid, camera) for fid in ids],
+                                  "window count")
+        annotated = [i for i, c in enumerate(counts) if c is not None]
+        ids = [ids[i] for i in annotated]
+        counts = [counts[i] for i in annotated]
+        if len(ids) < 2:
             raise UserError("global tree cutting needs at least 2 annotated training frames",
-                            field="train", expected=">= 2", got=len(samples))
-        bases = [self._frame_base(s, train.camera) for s in samples]
-        self._fit_boundary(bases)
-        self._fit_semantic(bases)
+                            field="train", expected=">= 2", got=len(ids))
+        picks = self._window_pick(counts)
+        inputs = self._map_frames(client, _training_inputs,
+                                  [(train.load, fid, camera, i, pick) for i, (fid, pick) in enumerate(zip(ids, picks))],
+                                  "boundary / semantic inputs")
+        self._phase("frame_inputs", t0, c0, frames=len(ids))
+        t1, c1 = time.perf_counter(), time.process_time()
+        self._fit_boundary(inputs)
+        self._fit_semantic(inputs, int(sum(counts)))
+        del inputs
+        self._phase("boundary_and_semantic_training", t1, c1)
+        # 2. per frame (in parallel): its trees with their features and surrogate targets
+        t1, c1 = time.perf_counter(), time.process_time()
         kinds = ["gtseg"] if self.trees == "gtseg" else ["seg"]
         if self.trees == "seg+gt":
             kinds.append("gt")
-        raws, targets, owners, kinds_of, cubs = [], [], [], [], []
-        default = INST20.index("prop") + 1
-        for fi, b in enumerate(bases):
-            for kind in kinds:
-                tree, raw = self._raw_example(b, kind)
-                loss = "hamming" if kind == "gt" or self.loss == "hamming" else "coverage"
-                target, cub = _memo(self.shared, ("target", _Same(tree), loss, default),
-                                    partial(surrogate_target, tree, b.truth, b.truth_class, loss,
-                                            default_class=default))
+        frames = self._map_frames(client, _training_trees, [(train.load, fid, camera, tuple(kinds)) for fid in ids],
+                                  "trees, features, surrogate labels")
+        self._phase("trees_features_targets", t1, c1)
+        raws, targets, owners, kinds_of, cubs, truths = [], [], [], [], [], []
+        for fi, frame in enumerate(frames):
+            for kind, tree, raw, target, cub in frame["items"]:
                 raws.append((tree, raw))
                 targets.append(target)
                 owners.append(fi)
                 kinds_of.append(kind)
+                truths.append((frame["truth"], (tree, raw)))
                 if kind != "gt":
                     cubs.append(cub)
+        del frames
         self.d_sem_ = raws[0][1][1].shape[1]
         self.std_reg_ = Standardiser.fit(np.vstack([r[1][0] for r in raws]))
         self.std_sem_ = Standardiser.fit(np.vstack([r[1][1] for r in raws]))
@@ -467,17 +523,42 @@ class GlobalTreeCut(Baseline):
         norms = [np.linalg.norm(model.joint_feature(e, t)) for e, t in zip(examples, targets)]
         self.phi_scale_ = float(np.mean(norms)) if np.mean(norms) > 0 else 1.0
         examples = [self._to_example(tree, raw) for tree, raw in raws]
-        truths = [(bases[o].truth, t) for o, t in zip(owners, raws)]
-        self.c_, self.validation_ = self._choose_c(examples, targets, owners, kinds_of, truths,
-                                                   len(bases))
-        result = self._bcfw(examples, targets, self.c_)
+        self._report.update({"train_frames": len(ids), "train_trees": len(examples),
+                             "train_cub_mean": float(np.nanmean(cubs)),
+                             "train_nodes_mean": float(np.mean([e.num_nodes for e in examples])),
+                             "phi_scale": self.phi_scale_})
+        t1, c1 = time.perf_counter(), time.process_time()
+        self.c_, self.validation_, start = self._choose_c(examples, targets, owners, kinds_of, truths,
+                                                          len(ids), client)
+        self._phase("slack_weight_choice", t1, c1)
+        t1, c1 = time.perf_counter(), time.process_time()
+        result = self._bcfw(examples, targets, self.c_, client=client, start=start, stage="final")
+        self._phase("final_bcfw", t1, c1)
         self.w_ = result.w
-        self.report_ = {"bcfw": result.report(), "slack_weight": self.c_, "lambda_bcfw": 1.0 / self.c_,
-                        "validation": self.validation_, "train_frames": len(bases),
-                        "phi_scale": self.phi_scale_,
-                        "train_trees": len(examples), "train_cub_mean": float(np.nanmean(cubs)),
-                        "train_nodes_mean": float(np.mean([e.num_nodes for e in examples])),
-                        "seconds": time.perf_counter() - t0}
+        self._report.update({"status": "done", "bcfw": result.report(), "slack_weight": self.c_,
+                             "lambda_bcfw": 1.0 / self.c_, "validation": self.validation_,
+                             "wall_seconds": time.perf_counter() - t0,
+                             "main_process_cpu_seconds": time.process_time() - c0})
+        self._report.pop("bcfw_running", None)
+        self.report_ = {k: v for k, v in self._report.items()}
+        self._write_report()
+
+    # -- the training report (JSON next to the model, rewritten as training goes) -------------
+    #: where :meth:`fit` writes its training report as it goes (``nyud baseline fit`` sets it to
+    #: the model's path with the suffix ``.training.json``); None: not written
+    training_report_path = None
+
+    def _phase(self, name: str, t0: float, c0: float, **extra) -> None:
+        self._report["phases"][name] = {"wall_seconds": time.perf_counter() - t0,
+                                        "main_process_cpu_seconds": time.process_time() - c0, **extra}
+        self._write_report()
+
+    def _write_report(self) -> None:
+        if self.training_report_path is None:
+            return
+        from nyud.io import atomic_write_text
+
+        atomic_write_text(self.training_report_path, json.dumps(self._report, indent=1, default=float) + "\n")
 
     def _to_example(self, tree: SegmentationTree, raw) -> CutExample:
         f_reg, f_sem, edges, f_pair = raw
@@ -485,55 +566,78 @@ class GlobalTreeCut(Baseline):
         s = 1.0 / self.phi_scale_
         return CutExample(tree.parent, s * self.std_reg_(f_reg), s * self.std_sem_(f_sem), edges, s * pair)
 
-    def _bcfw(self, examples, targets, c):
+    def _bcfw(self, examples, targets, c, *, client=None, start=None, stage: str = "final"):
+        import sys
+
+        from nyud.baselines.learning.bcfw import DualState
+
         cfg = self.config
         model = self._model()
         # the batch does not depend on the workers, so any number of them trains the same w
         bcfw_cfg = BCFWConfig(slack_weight=c, max_passes=cfg.max_passes, gap_tolerance=cfg.gap_tolerance,
                               batch_size=max(1, cfg.bcfw_batch), seed=cfg.seed)
-        progress = None
-        if cfg.verbose:
-            import sys
+        t0, c0 = time.perf_counter(), time.process_time()
+        running = {"stage": stage, "slack_weight": c, "blocks": len(examples),
+                   "warm_start": isinstance(start, DualState), "passes": []}
+        self._report["bcfw_running"] = running
 
-            t0, c0 = time.perf_counter(), time.process_time()
-
-            def progress(rec):
-                print(f"{self.name} BCFW C={c:g} blocks={len(examples)} pass {rec.epoch}: primal "
+        def progress(rec):
+            if cfg.verbose:
+                print(f"{self.name} BCFW {stage} C={c:g} blocks={len(examples)} pass {rec.epoch}: primal "
                       f"{rec.primal:.6g} dual {rec.dual:.6g} gap {rec.gap:.6g} inexact {rec.inexact_oracles} "
                       f"({time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} CPU s "
                       "in this process)", file=sys.stderr, flush=True)
-        if cfg.workers > 1 or cfg.scheduler:
-            from nyud.parallel import dask_client
 
-            with dask_client(cfg.workers, cfg.scheduler or None) as client:
-                return fit_bcfw(model, examples, targets, bcfw_cfg, progress=progress,
-                                oracles=DaskOracles(model, examples, targets, client))
-        return fit_bcfw(model, examples, targets, bcfw_cfg, progress=progress)
+        def on_pass(rec):
+            running["passes"].append({**{k: float(v) if isinstance(v, np.floating) else v
+                                         for k, v in vars(rec).items()},
+                                      "wall_seconds_so_far": time.perf_counter() - t0})
+            self._write_report()
 
-    def _choose_c(self, examples, targets, owners, kinds, truths, n_frames):
+        oracles = DaskOracles(model, examples, targets, client) if client is not None else None
+        result = fit_bcfw(model, examples, targets, bcfw_cfg, progress=progress, on_pass=on_pass,
+                          oracles=oracles, start=start if isinstance(start, DualState) else None)
+        self._report.pop("bcfw_running", None)
+        return result
+
+    def _choose_c(self, examples, targets, owners, kinds, truths, n_frames, client=None):
+        """The slack weight with the best validation coverage; BCFW on the fit part per candidate,
+        each candidate warm-started from the previous one's dual point (``warm_start``), and the
+        chosen one's dual point (its blocks, the rest at the start) for the final training."""
         from nyud.metrics.coverage import coverage_scores
 
         grid = _floats(self.config.slack_weights, "slack_weights")
         if len(grid) == 1:
-            return grid[0], {"chosen": grid[0], "grid": list(grid), "scores": None}
+            return grid[0], {"chosen": grid[0], "grid": list(grid), "scores": None}, None
         rng = np.random.default_rng(self.config.seed)
         n_val = max(1, int(round(self.config.validation_fraction * n_frames)))
         val_frames = set(rng.permutation(n_frames)[:n_val].tolist())
         fit_idx = [i for i, o in enumerate(owners) if o not in val_frames]
         val_idx = [i for i, o in enumerate(owners) if o in val_frames and kinds[i] != "gt"]
-        scores = []
+        scores, states, runs = [], [], self._report["validation"]["runs"]
+        self._report["validation"].update({"grid": list(grid), "validation_frames": sorted(val_frames)})
         model = self._model()
+        start = None
         for c in grid:
-            result = self._bcfw([examples[i] for i in fit_idx], [targets[i] for i in fit_idx], c)
+            result = self._bcfw([examples[i] for i in fit_idx], [targets[i] for i in fit_idx], c,
+                                client=client, start=start, stage="validation")
+            if self.config.warm_start:
+                start = result.state
+            states.append(result.state)
             covs = []
             for i in val_idx:
                 truth, (tree, _) = truths[i]
                 labels = model.inference(examples[i], result.w).labels
                 covs.append(coverage_scores(instance_map(tree, labels), truth).weighted)
             scores.append(float(np.nanmean(covs)) if covs else float("nan"))
-        best = grid[int(np.nanargmax(scores))] if np.any(np.isfinite(scores)) else grid[0]
+            runs.append({"slack_weight": c, "weighted_coverage": scores[-1], "bcfw": result.report()})
+            self._write_report()
+        best_i = int(np.nanargmax(scores)) if np.any(np.isfinite(scores)) else 0
+        best = grid[best_i]
+        final_start = states[best_i].spread(fit_idx, len(examples)) if self.config.warm_start else None
         return best, {"chosen": best, "grid": list(grid), "weighted_coverage": scores,
-                      "validation_frames": sorted(val_frames)}
+                      "validation_frames": sorted(val_frames), "runs": runs,
+                      "warm_start": self.config.warm_start}, final_start
 
     # -- prediction --------------------------------------------------------------------------
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
@@ -615,6 +719,91 @@ class GlobalTreeCut(Baseline):
         expected = self._model().size
         if self.w_.size != expected:
             raise ValueError(f"weights have {self.w_.size} entries, the model needs {expected}")
+
+
+#: CNN training windows per large-enough region: the box at scale 1 and each training scale, each
+#: also mirrored (:func:`nyud.baselines.features.windows.region_windows` with ``train=True``)
+_TRAIN_WINDOWS = 2 * (1 + len(WindowConfig().train_scales))
+
+
+def _window_regions(truth: np.ndarray, truth_class: np.ndarray) -> list[int]:
+    """The ground-truth regions with a class and a window (tight box not under 20×20)."""
+    return [g for g in range(1, int(truth.max()) + 1)
+            if int(truth_class[g]) and region_box(truth == g) is not None]
+
+
+def _window_count(model: GlobalTreeCut, load, frame_id: str, camera) -> int | None:
+    """Training step 1 (a dask task): the frame's CNN training windows (None: not annotated)."""
+    sample = load(frame_id)
+    if sample.annotation is None:
+        return None
+    if model.features != "cnn" or model.config.cnn_model:
+        return 0
+    sample, _ = scaled_sample(sample, camera, model.config.work_scale)
+    a = sample.annotation
+    truth, truth_class = region_classes(a.labels, a.instances, a.names)
+    return _TRAIN_WINDOWS * len(_window_regions(truth, truth_class))
+
+
+def _training_inputs(model: GlobalTreeCut, load, frame_id: str, camera, index: int,
+                     pick: np.ndarray | None) -> dict:
+    """Training step 2 (a dask task): the boundary classifier's training pixels of the frame (its
+    own seeded draw), and its semantic inputs: SIFT descriptors, or the CNN training windows
+    ``pick`` (indices into the frame's windows; None: all) with their classes."""
+    from nyud.baselines.features.boundaries import sample_training_pixels
+
+    cfg = model.config
+    base = model._frame_base(load(frame_id), camera)
+
+    def pixels():
+        rng = np.random.default_rng([cfg.seed, index])
+        return sample_training_pixels(base.cues, base.truth, pixels=cfg.boundary_pixels, rng=rng)
+
+    out = {"pixels": _memo(model.shared, ("pixels", _Same(base), index, cfg.boundary_pixels, cfg.seed),
+                           pixels)}
+    if model.features == "sift":
+        from nyud.baselines.features.sift import region_descriptors
+
+        out["sift"] = _memo(model.shared, ("descriptors", _Same(base), cfg.sift_step),
+                            lambda: region_descriptors(base.rgb, base.truth, step=cfg.sift_step)[1])
+    elif not cfg.cnn_model:
+        key = ("windows", _Same(base), None if pick is None else pick.tobytes())
+        out["windows"], out["window_labels"] = _memo(model.shared, key, lambda: _cnn_windows(base, pick))
+    return out
+
+
+def _cnn_windows(base: FrameBase, pick: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's masked training windows (§5.9.3 augmentation, downsampled to 61 px) of its
+    classed ground-truth regions, in region order, only those in ``pick``; and their classes."""
+    from nyud.baselines.features.cnn import downsample
+
+    wins, labels = [np.zeros((0, 61, 61, 3), np.float32)], []
+    image_mean = np.asarray(base.rgb, np.float32).reshape(-1, 3).mean(axis=0)
+    for k, g in enumerate(_window_regions(base.truth, base.truth_class)):
+        local = np.arange(_TRAIN_WINDOWS) if pick is None else (
+            pick[(pick >= k * _TRAIN_WINDOWS) & (pick < (k + 1) * _TRAIN_WINDOWS)] - k * _TRAIN_WINDOWS)
+        if local.size == 0:
+            continue
+        w = region_windows(base.rgb, base.truth == g, "masked", train=True, image_mean=image_mean)
+        wins.append(downsample(w[local], 61))
+        labels += [int(base.truth_class[g])] * int(local.size)
+    return np.concatenate(wins), np.asarray(labels, np.int64)
+
+
+def _training_trees(model: GlobalTreeCut, load, frame_id: str, camera, kinds: tuple[str, ...]) -> dict:
+    """Training step 3 (a dask task): the frame's trees (``kinds``) with their features and
+    surrogate targets, and its ground truth (the frame's geometry is dropped)."""
+    base = model._frame_base(load(frame_id), camera)
+    default = INST20.index("prop") + 1
+    items = []
+    for kind in kinds:
+        tree, raw = model._raw_example(base, kind)
+        loss = "hamming" if kind == "gt" or model.loss == "hamming" else "coverage"
+        target, cub = _memo(model.shared, ("target", _Same(tree), loss, default),
+                            partial(surrogate_target, tree, base.truth, base.truth_class, loss,
+                                    default_class=default))
+        items.append((kind, tree, raw, target, cub))
+    return {"truth": base.truth, "items": items}
 
 
 def instance_map(tree: SegmentationTree, labels: np.ndarray) -> np.ndarray:

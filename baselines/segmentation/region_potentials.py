@@ -204,11 +204,12 @@ def node_windows(rgb: np.ndarray, tree: SegmentationTree, masking: str, *,
 
     config = config or WindowConfig()
     masks_by_layer = layer_maps(tree)
+    image_mean = np.asarray(rgb, np.float32).reshape(-1, 3).mean(axis=0)  # once, not per node
     wins, owners = [], []
     for layer, nodes in masks_by_layer:
         for k, node in enumerate(nodes.tolist()):
             mask = layer == k + 1
-            w = region_windows(rgb, mask, masking, mean=mean, config=config)
+            w = region_windows(rgb, mask, masking, mean=mean, image_mean=image_mean, config=config)
             if len(w):
                 wins.append(downsample(w, downsample_to) if downsample_to else w)
                 owners.append(node)

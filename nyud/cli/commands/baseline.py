@@ -162,6 +162,10 @@ def run_fit(args) -> int:
         model.region_source = "segmentation"
     else:
         _prefetch(model, train, args)
+    if hasattr(model, "training_report_path"):  # a method that reports its training as it goes
+        from pathlib import Path
+
+        model.training_report_path = Path(args.output).with_suffix(".training.json")
     model.train(train)
     artifacts.save(model, args.output)
     print(f"nyud baseline: trained {cls.name} on {train.info.ref} {args.split_set}/{args.split} "
