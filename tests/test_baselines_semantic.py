@@ -256,6 +256,25 @@ def test_appearance_cache_shares_one_network_across_priors_and_inference(tmp_pat
     assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 2
 
 
+def test_unary_without_prior_per_superpixel_equals_eq_4_2_per_pixel():
+    # phi and the Unary Only labels computed on superpixel rows are exactly the per-pixel eq. 4.2
+    from nyud.baselines.semantic.model import FrameParts, ModelConfig, SemanticModel
+
+    rng = np.random.default_rng(4)
+    grid = grid_points((60, 80))
+    sp = (np.arange(60)[:, None] // 20) * 4 + np.arange(80)[None, :] // 20
+    frames = [(FrameParts(grid=grid, descriptors=rng.random((len(grid), 16)).astype(np.float32), superpixels=sp,
+                          edge_superpixels=sp, prior_bins=None), rng.integers(1, 4, (60, 80))) for _ in range(3)]
+    model = SemanticModel(ModelConfig(descriptor="rgb-sift", n_classes=3, atoms=8, inference="unary",
+                                      mlp=MLPConfig(hidden=8, max_iter=5))).fit(lambda: iter(frames))
+    parts = frames[0][0]
+    probs = model.appearance_.predict_proba(model.superpixel_features(parts).astype(np.float32))
+    direct = -np.log(np.maximum(probs[parts.superpixels], 1e-12))
+    assert np.array_equal(model.unary(parts), direct)
+    labels, _ = model.predict(parts, None)
+    assert labels.dtype == np.uint16 and np.array_equal(labels, np.argmin(direct, axis=2) + 1)
+
+
 def test_cache_computes_an_entry_once_while_others_wait(tmp_path):
     # two benchmark workers asking for one network at once: one trains it, the other waits and reads it
     import threading

@@ -240,10 +240,10 @@ class SemanticModel:
             raise RuntimeError("SemanticModel is not fitted; call fit first")
 
     def superpixel_probabilities(self, parts: FrameParts) -> np.ndarray:
-        """``(S, C)`` P(y | f_s) of each superpixel (float32): the appearance part of the unary,
-        the same for every prior, inference and transition variant."""
+        """``(S, C)`` P(y | f_s) of each superpixel: the appearance part of the unary, the same
+        for every prior, inference and transition variant."""
         self._check()
-        return self.appearance_.predict_proba(self.superpixel_features(parts).astype(np.float32)).astype(np.float32)
+        return self.appearance_.predict_proba(self.superpixel_features(parts).astype(np.float32))
 
     def appearance(self, parts: FrameParts, probabilities: np.ndarray | None = None) -> np.ndarray:
         """``(H, W, C)`` P(y_i | f_s) per pixel (``probabilities``: :meth:`superpixel_probabilities`
@@ -263,17 +263,24 @@ class SemanticModel:
 
     def unary(self, parts: FrameParts, probabilities: np.ndarray | None = None) -> np.ndarray:
         """``(H, W, C)`` phi = -log(P_app P_loc) (eq. 4.2)."""
-        p = self.appearance(parts, probabilities)
         loc = self.location(parts)
-        if loc is not None:
-            p = p * loc
-        return -np.log(np.maximum(p, _EPS))
+        if loc is None:  # constant per superpixel: the log of each superpixel's row, spread (same values)
+            return self.superpixel_unary(parts, probabilities)[parts.superpixels]
+        return -np.log(np.maximum(self.appearance(parts, probabilities) * loc, _EPS))
+
+    def superpixel_unary(self, parts: FrameParts, probabilities: np.ndarray | None = None) -> np.ndarray:
+        """``(S, C)`` phi = -log P_app of each superpixel (the unary of a model without a prior)."""
+        probs = self.superpixel_probabilities(parts) if probabilities is None else probabilities
+        return -np.log(np.maximum(probs, _EPS))
 
     def predict(self, parts: FrameParts, inputs: FrameInputs, *,
                 probabilities: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
         """``(H, W)`` labels ``1..C`` and diagnostics (CRF energy, cycles, status, seconds);
         ``probabilities``: the frame's :meth:`superpixel_probabilities` if already known."""
         cfg = self.config
+        if cfg.inference == "unary" and cfg.prior == "none":  # the per-pixel argmin is its superpixel's
+            best = np.argmin(self.superpixel_unary(parts, probabilities), axis=1) + 1
+            return best.astype(np.uint16)[parts.superpixels], {}
         phi = self.unary(parts, probabilities)
         if cfg.inference == "unary":
             return (np.argmin(phi, axis=2) + 1).astype(np.uint16), {}
