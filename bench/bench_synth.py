@@ -5,8 +5,10 @@
   on one core, everything included: IR ray cast, projector shadows, raw-depth artifacts and PGM
   encoding; RGB ray cast, shading, camera model (blur, noise) and PPM encoding. frames/s = 1 /
   mean (``extra_info``: ``frames_per_second``, ``frames_per_cpu_second``, ``target``, ``met``).
-* ``test_obvious_rgbd_pairs_naive_shadows`` — the same with the obvious shadow test (a ray to the
-  projector from every valid pixel instead of the pre-filtered candidates), for the ratio.
+* ``test_obvious_rgbd_pairs_naive_shadows`` — the same the obvious way, for the ratio: open3d's
+  Embree ``cast_rays`` for every pixel of both cameras (instead of the grid caster of
+  nyud.synth.raster) and a shadow ray to the projector from every valid pixel (instead of the
+  pre-filtered candidates). Same scene, poses and sensor models.
 * ``test_demo_set`` — ``nyud synth --preset demo --seed 0`` (12 scenes) end to end as a
   subprocess (local dask, one worker per CPU): wall time, CPU time of the process tree and peak
   memory (largest process, and the sampled sum over the process tree) in ``extra_info``.
@@ -31,7 +33,7 @@ from nyud.camera import CameraParams
 from nyud.parallel import tune_malloc
 from nyud.rawdump import encode_depth_pgm, encode_rgb_ppm
 from nyud.synth.generator import SynthConfig, _Capture
-from nyud.synth.render import shade
+from nyud.synth.render import SceneRenderer, shade
 from nyud.synth.rig import PROJECTOR_BASELINE
 from nyud.synth.scene import build_scene
 from nyud.synth.sensor import DepthModel, raw_depth, rgb_image
@@ -45,6 +47,16 @@ def capture():
     tune_malloc()  # as generate_scene does in every worker
     scene = build_scene("living_room_0001", "living_room", 5)
     return _Capture(scene, CameraParams.nyu_v2(), SynthConfig(nthreads=1), np.random.default_rng(0))
+
+
+@pytest.fixture(scope="module")
+def obvious_capture():
+    """The same capture with every camera ray cast by open3d's Embree."""
+    tune_malloc()
+    scene = build_scene("living_room_0001", "living_room", 5)
+    cap = _Capture(scene, CameraParams.nyu_v2(), SynthConfig(nthreads=1), np.random.default_rng(0))
+    cap.renderer = SceneRenderer(scene, nthreads=1, caster="embree")
+    return cap
 
 
 def _frame(cap, k: int, rng, naive: bool = False) -> int:
@@ -89,8 +101,8 @@ def test_target_8_rgbd_pairs_per_s_per_core_640x480_all_artifacts(benchmark, cap
     _measure(benchmark, capture, naive=False)
 
 
-def test_obvious_rgbd_pairs_naive_shadows(benchmark, capture):
-    _measure(benchmark, capture, naive=True)
+def test_obvious_rgbd_pairs_naive_shadows(benchmark, obvious_capture):
+    _measure(benchmark, obvious_capture, naive=True)
 
 
 def _tree_rss(pid: int) -> int:

@@ -135,6 +135,34 @@ class BuildInputs:
     unannotated: list[str] = field(default_factory=list)
 
 
+def frame_classes(inputs: BuildInputs, class_set: str) -> dict[str, set[int]]:
+    """Frame id -> the classes of ``class_set`` (nyud.metrics.classsets) its labels show, for
+    splits that cover the classes (reads every frame's annotation once)."""
+    from nyud.annotations import io as ann_io
+    from nyud.metrics.classsets import resolve_class_set
+
+    lut = resolve_class_set(class_set, inputs.names).lut
+    out = {}
+    for frame_id in inputs.frame_ids:
+        if frame_id in inputs.annotated:
+            labels = ann_io.read_annotation(inputs.annotations_dir, frame_id, inputs.names).labels
+            out[frame_id] = {int(c) for c in np.unique(lut[np.unique(labels)])} - {0}
+    return out
+
+
+def dataset_frame_classes(ds, class_set: str) -> dict[str, set[int]]:
+    """:func:`frame_classes` of a stored dataset version (``nyud split``, resplits)."""
+    from nyud.metrics.classsets import resolve_class_set
+
+    lut = resolve_class_set(class_set, ds.names).lut
+    out = {}
+    for fid in ds.frame_ids:
+        annotation = ds.read_annotation(fid)
+        if annotation is not None:
+            out[fid] = {int(c) for c in np.unique(lut[np.unique(annotation.labels)])} - {0}
+    return out
+
+
 def gather_inputs(frames_dir: str | Path, annotations_dir: str | Path, *,
                   all_frames: bool = False) -> BuildInputs:
     """List frames and annotations and check they fit together (no pixels read yet)."""
@@ -428,7 +456,8 @@ def build(frames_dir: str | Path, annotations_dir: str | Path, *, name: str, ver
     inputs = gather_inputs(frames_dir, annotations_dir, all_frames=all_frames)
     if camera is not None:
         inputs.camera = camera
-    split_sets = make_splits(config, inputs.frame_ids, inputs.scene_of)
+    split_sets = make_splits(config, inputs.frame_ids, inputs.scene_of,
+                             classes_of=lambda class_set: frame_classes(inputs, class_set))
     if inputs.unannotated:
         notes.append(f"{len(inputs.unannotated)} frame(s) without annotation left out "
                      "(use --all-frames to keep them)")
@@ -518,7 +547,8 @@ def resplit(store: DatasetStore, name: str, version: str, new_version: str,
         plausible_successor(src.version, new_version)
         scene_of = {f: e.get("scene_id") or f.partition("/")[0]
                     for f, e in src.manifest["frames"].items()}
-        made = make_splits(config, src.frame_ids, scene_of)
+        made = make_splits(config, src.frame_ids, scene_of,
+                           classes_of=lambda class_set: dataset_frame_classes(src, class_set))
         build_config = dict(src.config)
         build_config["splits"] = config.to_dict()
         build_config["resplit_from"] = src.version

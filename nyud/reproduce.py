@@ -95,6 +95,10 @@ class Preset:
     shapes_protocol: str = "full"
     #: further split sets of the build (``nyud.splits`` specs), for a demo stage's reduced protocol
     extra_split_sets: tuple[dict, ...] = ()
+    #: class set the ``default`` split's parts cover (``nyud.splits`` "cover"), or None: the demo's
+    #: 12 rooms show some classes in one or two scenes only, which a plain size rule can leave out
+    #: of the test part
+    cover_classes: str | None = None
 
     @property
     def synth(self):
@@ -125,6 +129,8 @@ class Preset:
         """The split configuration of the build (nyud.splits): scene-disjoint default, equal
         thirds (Table 5.3) and ``random_splits`` random scene-level 60/40 splits (Tables 4.1-4.3)."""
         config = protocol_split_config(self.seed, self.random_splits, default=True)
+        if self.cover_classes:
+            config["sets"][0]["cover"] = self.cover_classes
         config["sets"] += [dict(spec) for spec in self.extra_split_sets]
         return config
 
@@ -164,7 +170,8 @@ DEMO_COMPLETION_SPLIT = {"name": "completion-demo", "kind": "scene-disjoint", "p
 PRESETS = {
     # what `make demo` runs: nyud synth's "demo" capture (12 rooms, 3 labelled frames each); its
     # method stages run reduced protocols on it and say so
-    "demo": Preset("demo", shapes_per_shape=1, shapes_protocol="demo", extra_split_sets=(DEMO_COMPLETION_SPLIT,)),
+    "demo": Preset("demo", shapes_per_shape=1, shapes_protocol="demo", extra_split_sets=(DEMO_COMPLETION_SPLIT,),
+                   cover_classes="nyu13"),
     # the full protocol: nyud synth's "benchmark" capture (150 rooms, ~450 labelled frames)
     "benchmark": Preset("benchmark"),
 }

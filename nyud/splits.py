@@ -10,6 +10,11 @@ them from a split configuration and checks them:
 - ``scene-disjoint``: whole scenes are assigned to parts so that no scene is in two parts and
   the frame counts come as close as possible to the requested fractions. The NYU Depth V2
   standard split (795 train / 654 test, section 3.2.3) is scene-disjoint.
+  With ``"cover": "nyu13"`` (or ``"nyu40"``, ``"structure"``) the split also *covers the
+  classes*: before the size rule, the smallest part (test) and then the others get, rarest class
+  first, one unassigned scene for each class they do not show yet, so the test part shows every
+  class and per-class scores are defined. The demo preset's ``default`` split is built so
+  (``nyud reproduce --preset demo``).
 - ``thirds``: train/val/test of equal size (the random train/val/test split of section 5.9.3),
   by scene unless ``by="frame"``.
 - ``index-lists``: 1-based index lists into the dataset's frame order, e.g. the real
@@ -35,7 +40,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -114,7 +119,8 @@ def random_split(frame_ids: Sequence[str], *, train: float = 0.6, seed: int = 0,
 
 def scene_disjoint_split(scene_of: Mapping[str, str], *, train: float = 0.6, seed: int = 0,
                          name: str = "scene-disjoint", parts: Sequence[str] = ("train", "test"),
-                         fractions: Sequence[float] | None = None) -> SplitSet:
+                         fractions: Sequence[float] | None = None,
+                         classes_of: Mapping[str, Iterable[int]] | None = None) -> SplitSet:
     """Assign whole scenes to parts, frame counts as close as possible to ``fractions``.
 
     Scenes are visited in a seeded random order; each goes to the part whose frame count is
@@ -122,10 +128,20 @@ def scene_disjoint_split(scene_of: Mapping[str, str], *, train: float = 0.6, see
     so small and large scenes mix and no part stays empty while scenes remain. No scene is in
     two parts by construction.
 
+    With ``classes_of`` the parts first *cover the classes*: part by part, smallest target first,
+    for each class in order of the number of scenes showing it (fewest first; ties by class) that
+    the part shows no scene of yet, the part gets the first unassigned scene (in the seeded order)
+    showing it. So the smallest part (the test part of a 60/40 split) shows every class the data
+    shows, and per-class scores are defined; the other parts show every class some scene left
+    for them shows (a class of a single scene is only in the test part). The remaining scenes
+    then follow the deficit rule above.
+
     Parameters
     ----------
     scene_of
         Frame id -> scene id.
+    classes_of
+        Frame id -> the classes its labels show (0, unlabelled, is ignored).
     """
     fractions = _fractions(parts, train, fractions)
     by_scene: dict[str, list[str]] = {}
@@ -140,8 +156,28 @@ def scene_disjoint_split(scene_of: Mapping[str, str], *, train: float = 0.6, see
     targets = np.asarray(fractions, dtype=np.float64) / float(np.sum(fractions)) * total
     counts = np.zeros(len(parts))
     assigned: list[list[str]] = [[] for _ in parts]
-    for k in _rng(seed, name).permutation(len(scenes)):
-        scene = scenes[k]
+    order = [scenes[k] for k in _rng(seed, name).permutation(len(scenes))]
+    if classes_of is not None:
+        shows: dict[str, set[int]] = {sc: set() for sc in scenes}
+        for frame_id, classes in classes_of.items():
+            if frame_id in scene_of:
+                shows[scene_of[frame_id]].update(int(c) for c in classes if int(c) != 0)
+        part_classes: list[set[int]] = [set() for _ in parts]
+        by_size = sorted((p for p in range(len(parts)) if targets[p] > 0), key=lambda p: (targets[p], p))
+        all_classes = set().union(*shows.values())
+        rarest_first = sorted(all_classes, key=lambda c: (sum(c in shows[sc] for sc in scenes), c))
+        for part in by_size:
+            for cls in rarest_first:
+                if cls in part_classes[part]:
+                    continue
+                scene = next((sc for sc in order if cls in shows[sc]), None)
+                if scene is None:
+                    continue
+                order.remove(scene)
+                assigned[part].extend(by_scene[scene])
+                counts[part] += len(by_scene[scene])
+                part_classes[part] |= shows[scene]
+    for scene in order:
         with np.errstate(divide="ignore", invalid="ignore"):
             deficit = np.where(targets > 0, (targets - counts) / targets, -np.inf)
         part = int(np.argmax(deficit))  # first part wins a tie: deterministic
@@ -285,6 +321,12 @@ class SplitSpec:
     fractions: tuple[float, ...] | None = None
     path: str | None = None
     seed: int | None = None
+    #: class set the parts must cover (scene-disjoint only): "nyu13", "nyu40", "structure"
+    cover: str | None = None
+
+
+#: class sets a scene-disjoint split can cover
+COVER_CLASS_SETS = ("nyu13", "nyu40", "structure")
 
 
 @dataclass
@@ -312,6 +354,8 @@ class SplitConfig:
                     d["count"] = s.count
                 if s.seed is not None:
                     d["seed"] = s.seed
+                if s.cover is not None:
+                    d["cover"] = s.cover
             else:
                 d["path"] = s.path
                 d["parts"] = list(s.parts)
@@ -415,9 +459,15 @@ def parse_config(data: Mapping | None, *, path: str | Path | None = None) -> Spl
         except (TypeError, ValueError):
             raise InputFormatError("train must be a number", path=path, field=f"{where}.train",
                                    got=raw.get("train")) from None
+        cover = raw.get("cover")
+        if cover is not None and (kind != "scene-disjoint" or cover not in COVER_CLASS_SETS):
+            raise InputFormatError("'cover' names the class set a scene-disjoint split covers",
+                                   path=path, field=f"{where}.cover",
+                                   expected=" | ".join(COVER_CLASS_SETS) + " (scene-disjoint only)",
+                                   got=cover if kind == "scene-disjoint" else f"{cover} on a {kind} split")
         spec = SplitSpec(name=name, kind=kind, train=train, count=count, by=by, parts=parts,
                          fractions=tuple(float(f) for f in fractions) if fractions else None,
-                         path=spec_path, seed=set_seed)
+                         path=spec_path, seed=set_seed, cover=cover)
         produced = _set_names(spec)
         clash = names.intersection(produced)
         if clash:
@@ -506,7 +556,8 @@ def read_index_lists(path: str | Path, parts: Sequence[str] = ("train", "test"))
 
 
 def make_splits(config: SplitConfig, frame_order: Sequence[str],
-                scene_of: Mapping[str, str]) -> Splits:
+                scene_of: Mapping[str, str],
+                classes_of: Callable[[str], Mapping[str, Iterable[int]]] | None = None) -> Splits:
     """Make every split set of ``config`` and validate them (:func:`validate_splits`).
 
     Parameters
@@ -515,6 +566,9 @@ def make_splits(config: SplitConfig, frame_order: Sequence[str],
         The dataset's frames in their stored order (index lists refer to it).
     scene_of
         Frame id -> scene id, for every frame.
+    classes_of
+        Class set name -> (frame id -> the classes the frame shows); asked only for the class
+        sets that split specs with ``cover`` name.
     """
     if config.fixed is not None:
         splits = {k: {p: list(v) for p, v in s.items()} for k, s in config.fixed.items()}
@@ -522,20 +576,26 @@ def make_splits(config: SplitConfig, frame_order: Sequence[str],
         splits = {}
         for spec in config.sets:
             seed = config.seed if spec.seed is None else int(spec.seed)
+            covered = None
+            if spec.cover is not None:
+                if classes_of is None:
+                    raise ValidationError(f"split set '{spec.name}' covers {spec.cover} classes but the "
+                                          "frames' labels were not given", field=f"splits.{spec.name}.cover")
+                covered = classes_of(spec.cover)
             for set_name in _set_names(spec):
-                splits[set_name] = _make_one(spec, set_name, seed, frame_order, scene_of)
+                splits[set_name] = _make_one(spec, set_name, seed, frame_order, scene_of, covered)
     validate_splits(splits, scene_of, allow_scene_overlap=config.allow_scene_overlap)
     return splits
 
 
 def _make_one(spec: SplitSpec, set_name: str, seed: int, frame_order: Sequence[str],
-              scene_of: Mapping[str, str]) -> SplitSet:
+              scene_of: Mapping[str, str], classes_of: Mapping[str, Iterable[int]] | None = None) -> SplitSet:
     kwargs = dict(train=spec.train, seed=seed, name=set_name, parts=spec.parts,
                   fractions=spec.fractions)
     if spec.kind == "index-lists":
         return index_list_split(frame_order, read_index_lists(spec.path, spec.parts))
     if spec.by == "scene":
-        return scene_disjoint_split(scene_of, **kwargs)
+        return scene_disjoint_split(scene_of, classes_of=classes_of, **kwargs)
     return random_split(list(frame_order), **kwargs)
 
 

@@ -86,12 +86,31 @@ def _scene_state(spec, config, classes):
     from nyud.datastats.sources import class_set_names
 
     acc = DatasetStatistics(class_set_names(classes))
+    shows = {}
     for frame_id, labels, instances, vocab, rels, _objects in scene_frames(spec, config):
         scene_id = frame_id.partition("/")[0]
-        acc.update(frame_statistics(labels, classes=map_labels(labels, vocab, to=classes, unknown=0),
+        mapped = map_labels(labels, vocab, to=classes, unknown=0)
+        shows[frame_id] = sorted({int(c) for c in np.unique(mapped)} - {0})
+        acc.update(frame_statistics(labels, classes=mapped,
                                     num_classes=len(acc.class_names), instances=instances, support=rels,
                                     frame_id=frame_id, scene_id=scene_id, scene_type=scene_type_of(scene_id)))
-    return acc.state()
+    return acc.state(), shows
+
+
+def _print_split(args, shows: dict, class_names) -> None:
+    """The classes each part of the reproduce preset's split set shows (as its build makes it)."""
+    from nyud import splits as sp
+    from nyud.reproduce import PRESETS
+
+    config = sp.parse_config(PRESETS[args.preset].splits)
+    scene_of = {f: f.partition("/")[0] for f in shows}
+    made = sp.make_splits(config, sorted(shows), scene_of,
+                          classes_of=lambda class_set: {f: set(c) for f, c in shows.items()})[args.split]
+    for part, frames in made.items():
+        seen = set().union(set(), *(shows[f] for f in frames))
+        missing = [class_names[c - 1] for c in range(1, len(class_names) + 1) if c not in seen]
+        print(f"split {args.split}/{part}: {len(frames)} frames, {len({scene_of[f] for f in frames})} scenes; "
+              f"classes missing: {', '.join(missing) or 'none'}")
 
 
 def main(argv=None) -> int:
@@ -109,6 +128,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--check", type=Path, default=None, help="a nyud synth output of the same preset and seed")
     ap.add_argument("-o", "--output", type=Path, default=None)
+    ap.add_argument("--split", default=None,
+                    help="print the classes each part of this split set of `nyud reproduce --preset PRESET`'s "
+                         "build shows (e.g. default)")
     args = ap.parse_args(argv)
     config = preset_config(args.preset, scenes=args.scenes, seed=args.seed)
     specs = scene_specs(config)
@@ -131,8 +153,12 @@ def main(argv=None) -> int:
     else:
         states = [_scene_state(*job) for job in jobs]
     acc = DatasetStatistics(class_set_names(args.classes))
-    for state in states:
+    shows = {}
+    for state, frame_classes in states:
         acc.merge(DatasetStatistics.from_state(state))
+        shows.update(frame_classes)
+    if args.split:
+        _print_split(args, shows, class_set_names(args.classes))
     cmp = comparison(acc, label_map_statistics(args.compare, classes=args.classes)) if args.compare else None
     summary = acc.compute()
     print(format_text(summary, cmp, title=f"synth --preset {args.preset} --seed {args.seed} "

@@ -77,7 +77,12 @@ def test_presets_are_the_synth_presets():
     from nyud import splits as sp
 
     frames = [f"room_{k:02d}/f{j}" for k in range(12) for j in range(3)]
-    made = sp.make_splits(sp.parse_config(PRESETS["demo"].splits), frames, {f: f.split("/")[0] for f in frames})
+    # the demo's default split covers the NYU-13 classes: class 5 only in room 3 goes to test
+    assert PRESETS["demo"].splits["sets"][0]["cover"] == "nyu13" and "cover" not in PRESETS["benchmark"].splits["sets"][0]
+    shows = {f: {1, 5} if f.startswith("room_03") else {1} for f in frames}
+    made = sp.make_splits(sp.parse_config(PRESETS["demo"].splits), frames, {f: f.split("/")[0] for f in frames},
+                          classes_of=lambda class_set: shows)
+    assert any(f.startswith("room_03") for f in made["default"]["test"])
     small = made["completion-demo"]
     scenes = {part: {f.split("/")[0] for f in ids} for part, ids in small.items()}
     assert len(scenes["train"]) == 1 and len(scenes["test"]) == 2 and not scenes["train"] & scenes["test"]

@@ -89,6 +89,59 @@ def test_scene_disjoint_split_properties(sizes, seed):
         assert target - 2 * max(sizes) <= len(split[part]) < target + max(sizes)
 
 
+def test_covering_split_hand_made_case():
+    """Six one-frame rooms: class 9 in rooms 0 and 1 only, class 7 in room 2 only, class 1
+    everywhere. Without covering the seeded size rule may put both 9-rooms in one part; with it
+    both parts show 9 (rarest shared class first), the one-scene class 7 is in the smaller (test)
+    part, and the sizes still follow 60/40 within a room."""
+    scene_of = _frames(6, 1)
+    ids = sorted(scene_of)
+    classes = {ids[0]: {1, 9}, ids[1]: {1, 9}, ids[2]: {1, 7}, ids[3]: {1}, ids[4]: {1}, ids[5]: {1}}
+    for seed in range(20):
+        split = sp.scene_disjoint_split(scene_of, train=0.6, seed=seed, classes_of=classes)
+        shown = {part: set().union(*(classes[f] for f in frames)) for part, frames in split.items()}
+        assert shown["test"] == {1, 7, 9} and shown["train"] == {1, 9}
+        assert sp.scene_overlap(split, scene_of) == {}
+        assert sorted(sum(split.values(), [])) == ids
+        assert abs(len(split["train"]) - 3.6) <= 1.5
+
+
+@given(sizes=st.lists(st.integers(1, 4), min_size=4, max_size=20), seed=st.integers(0, 10**6),
+       data=st.data())
+@settings(max_examples=40, deadline=None)
+def test_covering_split_puts_every_shared_class_in_both_parts(sizes, seed, data):
+    """Every class is in the test part; a class is in the train part unless every room showing
+    it is in the test part."""
+    scene_of = _frames(len(sizes), sizes)
+    classes = {f: set(data.draw(st.lists(st.integers(1, 13), max_size=4))) for f in sorted(scene_of)}
+    split = sp.scene_disjoint_split(scene_of, train=0.6, seed=seed, classes_of=classes)
+    assert sp.scene_overlap(split, scene_of) == {}
+    rooms_of: dict[int, set[str]] = {}
+    for f, cs in classes.items():
+        for c in cs:
+            rooms_of.setdefault(c, set()).add(scene_of[f])
+    shown = {part: set().union(set(), *(classes[f] for f in frames)) for part, frames in split.items()}
+    test_rooms = {scene_of[f] for f in split["test"]}
+    for c, rooms in rooms_of.items():
+        assert c in shown["test"]
+        assert c in shown["train"] or rooms <= test_rooms
+
+
+def test_cover_config_round_trip_and_refusals():
+    cfg = sp.parse_config({"sets": [{"kind": "scene-disjoint", "cover": "nyu13"}]})
+    assert cfg.sets[0].cover == "nyu13" and cfg.to_dict()["sets"][0]["cover"] == "nyu13"
+    with pytest.raises(InputFormatError) as info:
+        sp.parse_config({"sets": [{"kind": "random", "cover": "nyu13"}]})
+    assert info.value.field == "sets[0].cover"
+    with pytest.raises(InputFormatError):
+        sp.parse_config({"sets": [{"kind": "scene-disjoint", "cover": "colours"}]})
+    with pytest.raises(ValidationError, match="labels"):
+        sp.make_splits(cfg, sorted(_frames(4, 1)), _frames(4, 1))
+    scene_of = _frames(4, 1)
+    made = sp.make_splits(cfg, sorted(scene_of), scene_of, classes_of=lambda name: {f: {3} for f in scene_of})
+    assert sorted(sum(made["default"].values(), [])) == sorted(scene_of)
+
+
 def test_too_few_scenes():
     with pytest.raises(ValidationError, match="too few scenes"):
         sp.scene_disjoint_split(_frames(1, 5))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nyud.synth.geometry import mesh_of
+from nyud.synth.raster import TriangleSoup, cast_grid
 from nyud.synth.scene import Scene
 from nyud.synth.shadows import OFFSET, ShadowCasters
 
@@ -87,17 +88,26 @@ class Hits:
 class SceneRenderer:
     """An open3d ray-casting scene of all objects of ``scene``, plus per-object material tables."""
 
-    def __init__(self, scene: Scene, nthreads: int = 1, extra_meshes: list | None = None) -> None:
+    def __init__(self, scene: Scene, nthreads: int = 1, extra_meshes: list | None = None,
+                 caster: str = "grid") -> None:
         import open3d as o3d
 
+        if caster not in ("grid", "embree"):
+            raise ValueError(f"unknown caster {caster!r}")
         self.o3d = o3d
         self.nthreads = nthreads
+        #: camera grids are cast by nyud.synth.raster ("grid") or open3d's Embree ("embree");
+        #: shadow segments always by Embree
+        self.caster = caster
         self.raycaster = o3d.t.geometry.RaycastingScene()
+        meshes = []
         for expected, obj in enumerate(scene.objects):
             verts, tris = mesh_of(obj.parts)
+            meshes.append((verts, tris))
             gid = self.raycaster.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
             if gid != expected:  # ids are sequential in open3d; our id tables rely on it
                 raise RuntimeError(f"open3d geometry id {gid} != {expected}")
+        self.soup = TriangleSoup(meshes)
         #: bounding polytopes of every part, for the shadow test's pre-filter
         self.casters = ShadowCasters.of_objects([obj.parts for obj in scene.objects])
         n = len(scene.objects) + 1
@@ -120,12 +130,28 @@ class SceneRenderer:
         self.light = scene.light
 
     def cast(self, rays_cam: np.ndarray, r_wc: np.ndarray, centre: np.ndarray) -> Hits:
-        """Cast camera-frame rays (z = 1) from a camera at ``centre`` with world rotation ``r_wc``."""
-        o3d = self.o3d
+        """Cast camera-frame rays (z = 1) from a camera at ``centre`` with world rotation ``r_wc``.
+
+        The ``"grid"`` caster (:func:`nyud.synth.raster.cast_grid`) needs a grid of rays from one
+        centre with z = 1 exactly, as every camera here has; ``"embree"`` casts any rays.
+        """
         rays_cam = np.asarray(rays_cam, np.float32)
         centre = np.asarray(centre, np.float32)
         # contiguous world directions: every later per-pixel operation reads them
         dirs = _rotate(rays_cam, r_wc)
+        # the camera centre as the float32 value Embree would start the rays from
+        grid = cast_grid(self.soup, rays_cam, r_wc, centre.astype(np.float64)) if self.caster == "grid" else None
+        z, ids, prim_ids, normals = grid if grid is not None else self._cast_embree(rays_cam, dirs, centre)
+        inv_norm = _inverse_norms(rays_cam)  # |R d| = |d|
+        facing = _dot(normals, dirs) * inv_norm
+        sign = np.where(facing > 0, np.float32(-1), np.float32(1))
+        return Hits(z=z, object_ids=ids, raw_normals=normals, sign=sign, cos_incidence=np.abs(facing),
+                    rays=dirs, centre=centre, inv_norm=inv_norm, rays_cam=rays_cam,
+                    r_wc=np.asarray(r_wc, np.float64), primitive_ids=prim_ids)
+
+    def _cast_embree(self, rays_cam: np.ndarray, dirs: np.ndarray, centre: np.ndarray) -> tuple:
+        """open3d's ``cast_rays``: depth, object ids, primitive ids, unit normals (as wound)."""
+        o3d = self.o3d
         rays = np.empty(rays_cam.shape[:-1] + (6,), np.float32)
         rays[..., :3] = centre
         rays[..., 3:] = dirs
@@ -133,13 +159,7 @@ class SceneRenderer:
         z = ans["t_hit"].numpy()  # in units of the direction, whose camera z is 1: depth along the axis
         gid = ans["geometry_ids"].numpy()
         ids = (gid + np.uint32(1)).astype(np.int32)  # INVALID_ID (2**32 - 1) wraps to 0 = no object
-        normals = ans["primitive_normals"].numpy()
-        inv_norm = _inverse_norms(rays_cam)  # |R d| = |d|
-        facing = _dot(normals, dirs) * inv_norm
-        sign = np.where(facing > 0, np.float32(-1), np.float32(1))
-        return Hits(z=z, object_ids=ids, raw_normals=normals, sign=sign, cos_incidence=np.abs(facing),
-                    rays=dirs, centre=centre, inv_norm=inv_norm, rays_cam=rays_cam,
-                    r_wc=np.asarray(r_wc, np.float64), primitive_ids=ans["primitive_ids"].numpy().astype(np.int64))
+        return z, ids, ans["primitive_ids"].numpy().astype(np.int64), ans["primitive_normals"].numpy()
 
     def occluded_from(self, hits: Hits, source: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Whether the segment from each masked hit point to ``source`` is blocked (shadow test)."""
@@ -287,8 +307,24 @@ def shade(r: SceneRenderer, hits: Hits) -> np.ndarray:
     """Linear radiance ``(H, W, 3)`` of the hits (before exposure and the camera's response).
 
     ``L = albedo * (ambient + I cos(theta) / (1 + 0.08 d^2)) * colour`` + Blinn-Phong
-    ``specular * I (n . h)^40 / (1 + 0.08 d^2) * colour`` + ``albedo * emissive``.
+    ``specular * I (n . h)^40 / (1 + 0.08 d^2) * colour`` + ``albedo * emissive``, the albedo from
+    each object's procedural pattern (:func:`albedo_map`). One compiled pass per pixel
+    (:func:`nyud.synth._shade_kernels.shade_pixels`); :func:`shade_reference` is the same in
+    NumPy/OpenCV.
     """
+    from nyud.synth._shade_kernels import shade_pixels
+
+    light = r.light
+    out = np.empty(hits.object_ids.shape + (3,), np.float32)
+    shade_pixels(hits.object_ids, hits.z, hits.rays, hits.inv_norm, hits.raw_normals, hits.sign,
+                 np.asarray(hits.centre, np.float32), r.albedo, r.albedo2, r.pattern, r.scale, r.specular,
+                 r.emissive, np.asarray(light.position, np.float32), np.asarray(light.colour, np.float64),
+                 float(light.intensity), float(light.ambient), out)
+    return out
+
+
+def shade_reference(r: SceneRenderer, hits: Hits) -> np.ndarray:
+    """:func:`shade` in NumPy/OpenCV, whole-image array operations (the reference)."""
     ids = hits.object_ids
     alb = albedo_map(r, hits)
     light = r.light

@@ -33,16 +33,20 @@ segment from the ray's start ``P'`` (``OFFSET`` off the surface point ``P``) to 
    inside): the pixel must lie inside every such plane. This drops, e.g., a part's own lit faces
    and everything in front of them.
 
-Both are evaluated per part over the pixel rectangle its bounds allow, with OpenCV's ``inRange``
-(axis-aligned planes as one per-axis range) and ``transform`` (other planes). The quads of a
-convex room's shell (every quad on the projector's side of each of them) are handled together:
-start points inside the box of their projector-side half-spaces are separated from all of them.
+Both are evaluated per part over the pixel rectangle its bounds allow, in one compiled pass
+(:func:`_mark_parts`, numba) that skips pixels some earlier part already kept; a closed convex
+mesh's own camera-facing pixels whose face has the projector more than ``TOLERANCE`` in front are
+dropped for that mesh (the mesh lies behind the face's plane, the segment in front of it). The
+quads of a convex room's shell (every quad on the projector's side of each of them) are handled
+together: start points inside the box of their projector-side half-spaces are separated from all
+of them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from nyud.synth.geometry import Box, Mesh, Primitive, Quad, yaw_matrix
@@ -60,8 +64,6 @@ _NEAR = 1e-3
 #: normal components below this count as zero (a plane is axis-aligned); the dropped terms are
 #: below 1e-8 m for coordinates under 10 m, far below ``TOLERANCE``
 _AXIS_EPS = 1e-9
-#: pixel rectangles above which a convex mesh's own lit pixels are dropped explicitly
-_OWN_TEST_AREA = 20_000
 
 
 @dataclass(frozen=True)
@@ -233,9 +235,7 @@ def shadow_candidates(casters: ShadowCasters, hits, projector: np.ndarray, valid
 
     # a closed convex mesh cannot block its own pixels whose (outward, camera-facing) face has the
     # projector more than TOLERANCE in front: the mesh lies behind that face's plane, the segment
-    # in front of it (from OFFSET to beyond TOLERANCE). Used where it pays: big rectangles.
-    own_lit = hit_ids = None
-
+    # in front of it (from OFFSET to beyond TOLERANCE)
     group, side = _convex_shell(casters, facing, reached)
     if group.size:
         _shell(casters, group, side, lo, hi, general, bounds, starts, xyh, valid, out)
@@ -248,37 +248,62 @@ def shadow_candidates(casters: ShadowCasters, hits, projector: np.ndarray, valid
     r1 = np.searchsorted(np.minimum.accumulate(row_lo[::-1])[::-1], yhi, "right")
     c0 = np.searchsorted(np.maximum.accumulate(col_hi), xlo, "left")
     c1 = np.searchsorted(np.minimum.accumulate(col_lo[::-1])[::-1], xhi, "right")
-    big = 1e30
+    unbounded = np.isinf(ylo)  # the box holds the projector: no image bounds
+    r0[unbounded], c0[unbounded] = 0, 0
+    r1[unbounded], c1[unbounded] = valid.shape
+    # each part's general (not axis-aligned) facing planes, padded with rows that always hold
+    width = max(1, int(general.sum(axis=1).max(initial=0)))
+    planes = np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (len(ks), width, 1))
     for i, k in enumerate(ks):
-        if np.isinf(ylo[i]):  # the box holds the projector: no image bounds
-            rows, cols = slice(0, valid.shape[0]), slice(0, valid.shape[1])
-            keep = valid.astype(np.uint8) * np.uint8(255)
-        else:
-            if r0[i] >= r1[i] or c0[i] >= c1[i]:
-                continue
-            rows, cols = slice(r0[i], r1[i]), slice(c0[i], c1[i])
-            keep = cv2.inRange(xyh[rows, cols], (-big, ylo[i], hlo[i]), (xhi[i], yhi[i], hhi[i]))
-        if casters.own_convex[k] and keep.size > _OWN_TEST_AREA:
-            if own_lit is None:
-                lit = cv2.transform(cv2.multiply(hits.normals, projector.astype(np.float32) - hits.points),
-                                    np.ones((1, 3), np.float32)) > TOLERANCE
-                own_lit = (lit & (hits.sign > 0) & valid).astype(np.uint8) * np.uint8(255)
-                hit_ids = cv2.merge([hits.object_ids.astype(np.int32), hits.primitive_ids.astype(np.int32)])
-            t0, t1 = casters.part_triangles[k]
-            obj = float(casters.part_object[k])
-            on_part = cv2.inRange(hit_ids[rows, cols], (obj, float(t0)), (obj, float(t1 - 1)))
-            keep &= cv2.bitwise_not(on_part & own_lit[rows, cols])
-        if np.isfinite(lo[k]).any() or np.isfinite(hi[k]).any():
-            keep &= cv2.inRange(starts[rows, cols], tuple(np.maximum(lo[k], -big)), tuple(np.minimum(hi[k], big)))
-        if general[k].any():
-            planes = casters.planes[k][general[k]]
-            for g in range(0, len(planes), 4):
-                m = np.hstack([planes[g: g + 4, :3], -planes[g: g + 4, 3:]]).astype(np.float32)
-                vals = cv2.transform(starts[rows, cols], m)
-                keep &= cv2.inRange(vals, (-big,) * len(m), (0.0,) * len(m))
-        view = out[rows, cols]
-        np.bitwise_or(view, keep, out=view)
+        rows = casters.planes[k][general[k]]
+        planes[i, : len(rows)] = rows
+    rect = np.stack([r0, r1, c0, c1], axis=1).astype(np.int64)
+    ranges = np.stack([np.full(len(ks), -np.inf), ylo, hlo, xhi, yhi, hhi], axis=1)
+    triangles = casters.part_triangles[ks].astype(np.int64)
+    _mark_parts(rect, ranges, lo[ks], hi[ks], planes, casters.own_convex[ks], casters.part_object[ks].astype(np.int64),
+                triangles, xyh, starts, valid, hits.object_ids, hits.primitive_ids, hits.normals, hits.points,
+                hits.sign, projector.astype(np.float32), out)
     return out.astype(bool)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _mark_parts(rect, ranges, lo, hi, planes, own_convex, part_object, part_triangles, xyh, starts, valid,
+                object_ids, primitive_ids, normals, points, sign, projector, out):  # pragma: no cover - compiled
+    """Mark (``out = 255``) the valid pixels that pass every test of at least one part: ``x <= xhi``,
+    ``ylo <= y <= yhi``, ``hlo <= h <= hhi``; the start point within the axis-aligned ranges
+    ``lo <= P' <= hi`` and inside every general facing plane; and, for a closed convex mesh, not
+    one of its own pixels whose camera-facing face has the projector more than TOLERANCE in front.
+    Pixels already marked are skipped (the result is a union)."""
+    for k in range(rect.shape[0]):
+        obj = part_object[k]
+        t0, t1 = part_triangles[k, 0], part_triangles[k, 1]
+        for i in range(rect[k, 0], rect[k, 1]):
+            for j in range(rect[k, 2], rect[k, 3]):
+                if out[i, j] or not valid[i, j]:
+                    continue
+                x, y, h = xyh[i, j, 0], xyh[i, j, 1], xyh[i, j, 2]
+                if not (x <= ranges[k, 3] and y >= ranges[k, 1] and y <= ranges[k, 4] and h >= ranges[k, 2]
+                        and h <= ranges[k, 5]):
+                    continue
+                px, py, pz = starts[i, j, 0], starts[i, j, 1], starts[i, j, 2]
+                if not (px >= lo[k, 0] and px <= hi[k, 0] and py >= lo[k, 1] and py <= hi[k, 1]
+                        and pz >= lo[k, 2] and pz <= hi[k, 2]):
+                    continue
+                inside = True
+                for g in range(planes.shape[1]):
+                    if planes[k, g, 0] * px + planes[k, g, 1] * py + planes[k, g, 2] * pz > planes[k, g, 3]:
+                        inside = False
+                        break
+                if not inside:
+                    continue
+                if own_convex[k] and object_ids[i, j] == obj and primitive_ids[i, j] >= t0 \
+                        and primitive_ids[i, j] < t1 and sign[i, j] > 0:
+                    lit = (normals[i, j, 0] * (projector[0] - points[i, j, 0])
+                           + normals[i, j, 1] * (projector[1] - points[i, j, 1])
+                           + normals[i, j, 2] * (projector[2] - points[i, j, 2]))
+                    if lit > TOLERANCE:
+                        continue
+                out[i, j] = 255
 
 
 def _convex_shell(casters: ShadowCasters, facing: np.ndarray, reached: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

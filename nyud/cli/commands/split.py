@@ -52,7 +52,10 @@ def run(args) -> int:
     with store.open(ref.name, ref.version) as ds:
         scene_of = {f: e.get("scene_id") or f.partition("/")[0]
                     for f, e in ds.manifest["frames"].items()}
-        made = sp.make_splits(config, ds.frame_ids, scene_of)
+        from nyud.build import dataset_frame_classes
+
+        made = sp.make_splits(config, ds.frame_ids, scene_of,
+                              classes_of=lambda class_set: dataset_frame_classes(ds, class_set))
         version = ds.version
     for row in sp.summarise(made, scene_of):
         print(f"{row['split_set']}/{row['part']}: {row['frames']} frames, {row['scenes']} scenes")
