@@ -95,6 +95,10 @@ class Preset:
     shapes_protocol: str = "full"
     #: further split sets of the build (``nyud.splits`` specs), for a demo stage's reduced protocol
     extra_split_sets: tuple[dict, ...] = ()
+    #: class set the ``default`` split's parts cover (``nyud.splits`` "cover"), or None: the demo's
+    #: 12 rooms show some classes in one or two scenes only, which a plain size rule can leave out
+    #: of the test part
+    cover_classes: str | None = None
 
     @property
     def synth(self):
@@ -125,6 +129,8 @@ class Preset:
         """The split configuration of the build (nyud.splits): scene-disjoint default, equal
         thirds (Table 5.3) and ``random_splits`` random scene-level 60/40 splits (Tables 4.1-4.3)."""
         config = protocol_split_config(self.seed, self.random_splits, default=True)
+        if self.cover_classes:
+            config["sets"][0]["cover"] = self.cover_classes
         config["sets"] += [dict(spec) for spec in self.extra_split_sets]
         return config
 
@@ -164,7 +170,8 @@ DEMO_COMPLETION_SPLIT = {"name": "completion-demo", "kind": "scene-disjoint", "p
 PRESETS = {
     # what `make demo` runs: nyud synth's "demo" capture (12 rooms, 3 labelled frames each); its
     # method stages run reduced protocols on it and say so
-    "demo": Preset("demo", shapes_per_shape=1, shapes_protocol="demo", extra_split_sets=(DEMO_COMPLETION_SPLIT,)),
+    "demo": Preset("demo", shapes_per_shape=1, shapes_protocol="demo", extra_split_sets=(DEMO_COMPLETION_SPLIT,),
+                   cover_classes="nyu13"),
     # the full protocol: nyud synth's "benchmark" capture (150 rooms, ~450 labelled frames)
     "benchmark": Preset("benchmark"),
 }
@@ -614,11 +621,26 @@ def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict) -> tuple[list[Jo
         if note:
             notes.append(f"{method}: {note}")
         chosen = [s for s in chosen if "test" in splits.get(s, {})]
-        ranked += [((len(chosen) > 1, rank), Job(method, task, s, protocol.name)) for rank, s in enumerate(chosen)]
+        order = job_order(method)
+        ranked += [((len(chosen) > 1, rank, order), Job(method, task, s, protocol.name))
+                   for rank, s in enumerate(chosen)]
     # single-split protocols first, then the multi-split ones one split set at a time (every method
-    # on random_00, then on random_01, ...): a stopped run has whole tables on the first split sets
+    # on random_00, then on random_01, ...): a stopped run has whole tables on the first split sets;
+    # within a split set by the methods' job_order
     ranked.sort(key=lambda item: item[0])
     return [job for _, job in ranked], notes
+
+
+def job_order(method: str) -> int:
+    """A registered method's ``job_order`` class attribute (default 0; lower runs first within a
+    split set). The semantic methods put one model per shared appearance network first, so two
+    workers train two networks instead of one waiting on the other's (nyud.baselines.semantic.methods)."""
+    from nyud.baselines import registry
+
+    try:
+        return int(getattr(registry.get(method), "job_order", 0))
+    except UserError:  # not registered here: planned as given
+        return 0
 
 
 def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
