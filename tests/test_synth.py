@@ -733,6 +733,8 @@ def test_labelme_jpeg_is_the_extracted_frame_image(tiny, tmp_path):
 
 def test_labelled_frames_per_scene_follow_table_3_2():
     """Frames labelled per scene: the type's Table 3.2 frames per scene, rounded, capped at 3."""
+    from dataclasses import replace
+
     from nyud.synth.generator import SceneSpec, labelled_count
     from nyud.synth.scenetypes import NYU_V2_SCENES, labelled_frames_per_scene
 
@@ -751,6 +753,10 @@ def test_labelled_frames_per_scene_follow_table_3_2():
     nyu = preset_config("nyu-v2")
     assert labelled_count(nyu, spec) == 3
     assert sum(labelled_count(nyu, sp) for sp in scene_specs(nyu)) == 1392
+    # the benchmark preset asks 150 x 3 = 450, the issue's size (with the per-type cap: 421)
+    bench = preset_config("benchmark")
+    assert sum(labelled_count(bench, sp) for sp in scene_specs(bench)) == 450
+    assert sum(labelled_count(replace(bench, per_type_frames=True), sp) for sp in scene_specs(bench)) == 421
 
 
 def test_truth_part_records_rebuild_their_primitives():

@@ -52,9 +52,11 @@ class SynthConfig:
         Threads open3d may use per task.
     per_type_frames
         Cap each scene's labelled frames further at its type's Table 3.2 frames per scene, rounded
-        (bathrooms 2: :func:`labelled_count`). ``False`` (the ``nyu-v2`` preset): every scene gets
-        ``labelled_per_scene``, so 464 scenes give 464 x 3 = 1,392 frames, the most NYU's "at most 3
-        per scene" allows and the closest to the real 1,449 (with the cap: 1,306).
+        (bathrooms 2: :func:`labelled_count`). ``False`` (the ``benchmark`` and ``nyu-v2`` presets):
+        every scene gets ``labelled_per_scene``, so 464 scenes give 464 x 3 = 1,392 frames, the most
+        NYU's "at most 3 per scene" allows and the closest to the real 1,449 (with the cap: 1,306),
+        and the benchmark's 150 scenes ask the issue's 450 (:func:`choose_labelled` finds 402
+        distinct viewpoints at seed 0; with the cap: 380).
     """
 
     scenes: int = 12
@@ -89,7 +91,7 @@ class SceneSpec:
 #: and the real dataset's size (thesis Table 3.2: 464 scenes; at most 3 labelled frames each)
 PRESETS: dict[str, dict] = {
     "demo": {"scenes": 12, "duration": 1.0, "labelled_per_scene": 3},
-    "benchmark": {"scenes": 150, "duration": 1.0, "labelled_per_scene": 3},
+    "benchmark": {"scenes": 150, "duration": 1.0, "labelled_per_scene": 3, "per_type_frames": False},
     "nyu-v2": {"scenes": 464, "duration": 1.0, "labelled_per_scene": 3, "per_type_frames": False},
 }
 
