@@ -9,7 +9,9 @@
 # Reduced protocol: stage 54's segmentation model (trained on 4 frames); the Segmentation-column
 # classifiers are trained on the segments of the first $SEG_TRAIN_FRAMES training frames only
 # (segmenting all 18 with instance-greedy-rgbd costs ~155 CPU s, over the stage's budget); the
-# demo's 64-atom SIFT dictionary (the thesis and the benchmark preset: 1000). The tables say so.
+# demo's 64-atom SIFT dictionary (the thesis and the benchmark preset: 1000), learned from 4,000
+# of those frames' descriptors (default 10,000; the learning was ~40 % of the stage's CPU). The
+# tables say so. Features are extracted, and the first method predicted, on 2 dask workers.
 set -euo pipefail
 DATASET="${BASELINE_DATASET:-synthetic@1.0.0}"
 RESULTS="$DEMO/results"
@@ -27,10 +29,11 @@ fi
 $NYUD --quiet baseline predict "$SEG_METHOD" --model "$SEG_MODEL" --dataset "$DATASET" \
     --split train --frames "$SEG_TRAIN_FRAMES" --workers 2 -o "$SEG_TRAIN"
 $PY -m nyud.baselines.support.run_tables --dataset "$DATASET" --out "$DEMO" --workers 2 --set sift_atoms=64 \
+    --set sift_dictionary_samples=4000 \
     --train-frames "$SEG_TRAIN_FRAMES" --segmentation-train "$SEG_TRAIN" --segmentation-test "$SEG_TEST"
 $PY -m nyud.baselines.tables "$RESULTS" -o "$RESULTS/tables-7.3-7.4.md" \
     --note "REDUCED demo protocol: SIFT dictionary of 64 atoms (the thesis and the benchmark preset: 1000)" \
-    --note "Segmentation columns: $SEG_METHOD of demo stage 54 (REDUCED: trained on 4 frames); the support/structure classifiers are trained on its segments of the first $SEG_TRAIN_FRAMES training frames (REDUCED; the full protocol: every training frame) with the ground truth transferred (IoU > 0.25), as the ECCV'12 code"
+    --note "Segmentation columns: $SEG_METHOD of demo stage 54 (REDUCED: trained on 4 frames); the support/structure classifiers are trained on its segments of the first $SEG_TRAIN_FRAMES training frames (REDUCED; the full protocol: every training frame) with the ground truth transferred (IoU > 0.25), as the ECCV'12 code; their SIFT dictionary is learned from 4,000 descriptors (REDUCED; default 10,000)"
 cat "$RESULTS/tables-7.3-7.4.md"
 {
   echo "support on segmentations: $RESULTS/tables-7.3-7.4.md (all four columns), $RESULTS/<method>.segmentation.json"
