@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from nyud import build as b
+from nyud import splits as sp
 from nyud.annotations import io as ann_io
 from nyud.capture import frames as frames_io
 from nyud.errors import DatasetError, InputFormatError, ValidationError
@@ -83,6 +84,27 @@ def test_build_default_labelled_set_splits_and_provenance(tmp_path):
     assert ds.config["nyu_mat"]["rawRgbFilenames"][fid].startswith(fid.partition("/")[0] + "/r-")
     assert ds.read_annotation(fid).support  # support relations travel with the annotations
     assert "First version" in (store.path("demo", "1.0.0") / "CHANGELOG.md").read_text()
+
+
+def test_build_with_a_class_covering_split_reads_the_labels(tmp_path):
+    """``"cover": "nyu13"``: the build hands make_splits each frame's NYU-13 classes (from its
+    annotation) and the test part shows every class the frames show; resplitting the stored version
+    with the same configuration reads the stored labels and makes the same split (nothing to
+    version)."""
+    from nyud.metrics.classsets import resolve_class_set
+
+    frames_dir, ann_dir = make_inputs(tmp_path, n=9)
+    store = DatasetStore(tmp_path / "store")
+    config = {"seed": 0, "sets": [{"name": "default", "kind": "scene-disjoint", "train": 0.6, "cover": "nyu13"}]}
+    b.build(frames_dir, ann_dir, name="d", version="1.0.0", store=store, splits=sp.parse_config(config))
+    ds = store.open("d", "1.0.0")
+    lut = resolve_class_set("nyu13", ds.names).lut
+    shows = {f: set(np.unique(lut[ds.read_annotation(f).labels]).tolist()) - {0} for f in ds.frame_ids}
+    assert b.dataset_frame_classes(ds, "nyu13") == shows
+    test = set().union(*(shows[f] for f in ds.splits["default"]["test"]))
+    assert test == set().union(*shows.values()) and test
+    with pytest.raises(DatasetError, match="nothing changed"):
+        b.resplit(store, "d", "1.0.0", "1.0.1", sp.parse_config(config))
 
 
 def test_build_is_reproducible(tmp_path):
