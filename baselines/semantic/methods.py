@@ -349,12 +349,12 @@ class SemanticBaseline(Baseline):
         # one they are kept in memory (a few MB per 640x480 frame: use --cache for large sets)
         cached = self._store().directory is not None
         annotated, kept = [], []
-        for sample in track(train, total=len(train), desc=f"{self.name}: features"):
+        for sample in track(train, total=len(train), desc=f"{self.name}: frames"):
             if sample.annotation is not None:
-                parts = self.features(sample.frame, train.camera)  # computed (and cached) once here
                 annotated.append(sample.frame.frame_id)
-                if not cached:
-                    kept.append((parts, frame_labels(sample.annotation, self.classes)))
+                if not cached:  # with a cache the first pass computes (or reads) the features
+                    kept.append((self.features(sample.frame, train.camera),
+                                 frame_labels(sample.annotation, self.classes)))
         if not annotated:
             raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
                             got=f"{len(train)} frames")
