@@ -68,8 +68,12 @@ def precompute_features(model: Baseline, split: TrainingSet, *, workers: int = 2
     if scheduler in (None, "processes", "threads", "sync"):
         done = dask.compute(*tasks, scheduler=scheduler or "processes", num_workers=max(1, workers))
     else:
+        import warnings
+
         from dask.distributed import Client
 
-        with Client(scheduler) as client:
+        with Client(scheduler) as client, warnings.catch_warnings():
+            # segment maps travel inside the tasks (~1 MB a frame): expected, not a problem
+            warnings.filterwarnings("ignore", message="Sending large graph", category=UserWarning)
             done = client.gather(client.compute(tasks))
     return len(done)
