@@ -423,10 +423,14 @@ class GlobalTreeCut(Baseline):
         import sys
 
         t0 = time.perf_counter()
-        verbose = self.config.verbose and len(jobs) >= 8
 
-        def log(done: int) -> None:
-            if verbose and (done == len(jobs) or done % max(1, len(jobs) // 10) == 0):
+        def log(done: int) -> None:  # every tenth of the frames: the report and (verbose) stderr
+            if done != len(jobs) and done % max(1, len(jobs) // 10):
+                return
+            self._report["progress"] = {"step": what, "frames_done": done, "frames": len(jobs),
+                                        "wall_seconds": time.perf_counter() - t0}
+            self._write_report()
+            if self.config.verbose and len(jobs) >= 8:
                 print(f"{self.name} {what}: {done}/{len(jobs)} frames ({time.perf_counter() - t0:.0f} s wall)",
                       file=sys.stderr, flush=True)
 
@@ -453,9 +457,16 @@ class GlobalTreeCut(Baseline):
     def fit(self, train: TrainingSet) -> None:
         cfg = self.config
         if cfg.workers > 1 or cfg.scheduler:
+            import dask
+
             from nyud.parallel import dask_client
 
-            with dask_client(cfg.workers, cfg.scheduler or None) as client:
+            # a training runs for hours on a shared machine: a starved process may not read its
+            # socket for longer than dask's 30 s TCP timeout (seen: the client's connection to
+            # the scheduler dropped, "Connection timed out", at load 28)
+            with dask.config.set({"distributed.comm.timeouts.tcp": "900s",
+                                  "distributed.comm.timeouts.connect": "300s"}), \
+                    dask_client(cfg.workers, cfg.scheduler or None) as client:
                 self._fit(train, client)
         else:
             self._fit(train, None)
@@ -540,6 +551,7 @@ class GlobalTreeCut(Baseline):
                              "wall_seconds": time.perf_counter() - t0,
                              "main_process_cpu_seconds": time.process_time() - c0})
         self._report.pop("bcfw_running", None)
+        self._report.pop("progress", None)
         self.report_ = {k: v for k, v in self._report.items()}
         self._write_report()
 
