@@ -83,40 +83,112 @@ def test_bcfw_learns_the_assignment():
     np.testing.assert_array_equal(model.predict(x, res.w), y)
 
 
-def _direct_features(sp, masks, rgb, points):
-    """Table 6.1's features exemplar by exemplar, pixel loops written out (the obvious way)."""
+def _direct_features(sp, masks, rgb, points, normals, plane_map, egbs, kinds):
+    """Table 6.1's features exemplar by exemplar and site by site, from the pixels (the obvious way)."""
     from scipy import ndimage
     from skimage.color import rgb2lab
 
+    from nyud.baselines.instance.assignment import CUBOID_MARGIN, PLANE_THRESHOLDS
+
     n, (h, w) = sp.max() + 1, sp.shape
+    diag = np.hypot(h, w)
     colour = np.concatenate([rgb / 255.0, rgb2lab(rgb / 255.0) / 100.0], axis=2)
+    smooth = []
+    for seg in egbs:
+        sm = np.zeros_like(colour)
+        for v in np.unique(seg):
+            sm[seg == v] = colour[seg == v].mean(axis=0)
+        smooth.append(sm)
     out = np.zeros((n, len(masks), len(UNARY_FEATURES)))
     for j, mask in enumerate(masks):
-        dist = ndimage.distance_transform_edt(~mask) / np.hypot(h, w)
+        d = ndimage.distance_transform_edt(~mask)
         p = points[mask]
         centre = p.mean(axis=0)
         normal = np.linalg.svd(p - centre)[2][-1]
+        cm = colour[mask].mean(axis=0)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        on = {k: [(plane_map[mask] == q).sum() if kinds[q] == k else 0 for q in range(len(kinds))] for k in (1, 2)}
+        dom = {k: (int(np.argmax(on[k])) if max(on[k]) > 0 else -1) for k in (1, 2)}
+        cnt = {k: max(on[k]) for k in (1, 2)}
+        cuboid = cnt[1] >= 0.15 * len(p) and cnt[2] >= 0.15 * len(p) and cnt[1] + cnt[2] >= 0.5 * len(p)
         for i in range(n):
             site = sp == i
-            q = points[site]
-            out[i, j] = [1.0, mask[site].mean(), dist[site].mean(),
-                         *np.abs(colour[site].mean(axis=0) - colour[mask].mean(axis=0)),
-                         np.abs((q - centre) @ normal).mean(), max(q[:, 2].mean() - p[:, 2].max(), 0),
-                         max(p[:, 2].min() - q[:, 2].mean(), 0)]
+            q, nq = points[site], normals[site]
+            mean = q.mean(axis=0)
+            rms = np.sqrt(np.mean(((q - centre) @ normal) ** 2))
+            gap = np.maximum(np.maximum(lo[:2] - mean[:2], mean[:2] - hi[:2]), 0)
+            row = [1.0, mask[site].mean(), (d[site] / diag).mean(), np.sqrt(d[site] / diag).mean(),
+                   (np.log1p(d[site]) / np.log1p(diag)).mean(),
+                   *np.abs(colour[site].mean(axis=0) - cm)]
+            for sm in smooth:
+                diff = sm[site].mean(axis=0) - cm
+                row += [np.linalg.norm(diff[:3]), np.linalg.norm(diff[3:])]
+            row += [rms, *[float(rms < t) for t in PLANE_THRESHOLDS], np.linalg.norm(gap),
+                    1 - np.mean((nq @ normal) ** 2),
+                    *[(plane_map[site] == dom[k]).mean() if dom[k] >= 0 else 0.0 for k in (1, 2)],
+                    np.isin(plane_map[site], np.flatnonzero(kinds > 0)).mean(),
+                    float(cuboid and np.all((mean >= lo - CUBOID_MARGIN) & (mean <= hi + CUBOID_MARGIN))),
+                    max(mean[2] - hi[2], 0), max(lo[2] - mean[2], 0)]
+            out[i, j] = row
     return out
 
 
-def test_vectorised_features_match_the_direct_computation():
+def _scene():
     rng = np.random.default_rng(3)
     sp = np.repeat(np.repeat(np.arange(12).reshape(3, 4), 4, axis=0), 5, axis=1)   # 12 x 20 image
     rgb = rng.integers(0, 256, size=(12, 20, 3)).astype(np.uint8)
     yy, xx = np.mgrid[:12, :20]
     points = np.stack([xx * 0.1, yy * 0.05 + rng.normal(0, 0.01, (12, 20)), 2 - yy * 0.1 + xx * 0.02], axis=2)
-    masks = np.stack([xx < 7, (yy > 5) & (xx > 9), (xx + yy) % 3 == 0])
-    want = _direct_features(sp, masks, rgb, points)
-    got = assignment_features(sp, masks, rgb, points, chunk=2)
-    np.testing.assert_allclose(got, want, atol=1e-9)
-    coarse = assignment_features(sp, masks, rgb, points, distance_step=2)
-    d = UNARY_FEATURES.index("distance_2d")
-    assert np.all(np.abs(coarse[..., d] - want[..., d]) <= 2 * np.sqrt(2) / np.hypot(12, 20) + 1e-12)
+    normals = rng.normal(size=(12, 20, 3))
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    plane_map = np.full((12, 20), -1)
+    plane_map[:6, :8] = 0        # horizontal (its normals point up)
+    plane_map[6:, 2:12] = 1      # vertical
+    plane_map[:4, 14:] = 2       # tilted: neither
+    normals[plane_map == 0] = [0, 0.05, 1]
+    normals[plane_map == 1] = [1, 0.1, 0]
+    normals[plane_map == 2] = [0.6, 0, 0.8]
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    masks = np.stack([xx < 7, (yy > 5) & (xx > 9), (xx + yy) % 3 == 0, (xx < 10) & (yy > 2)])
+    egbs = [(xx // 6) + 4 * (yy // 5), (xx + 2 * yy) // 9, yy // 3, (xx * yy) % 5]
+    return sp, rgb, points, normals, plane_map, masks, egbs
+
+
+def test_vectorised_features_match_the_direct_computation():
+    from nyud.baselines.instance.assignment import plane_kinds
+
+    sp, rgb, points, normals, plane_map, masks, egbs = _scene()
+    kinds = plane_kinds(plane_map, normals)
+    np.testing.assert_array_equal(kinds, [1, 2, 0])
+    want = _direct_features(sp, masks, rgb, points, normals, plane_map, egbs, kinds)
+    got = assignment_features(sp, masks, rgb, points, normals, plane_map, egbs=egbs)
+    col = {name: i for i, name in enumerate(UNARY_FEATURES)}
+    assert got[..., col["cuboid"]].any() and not got[..., col["cuboid"]].all()   # the case is exercised
+    assert got[..., col["dominant_vertical_plane"]].any()
+    for name, c in col.items():
+        np.testing.assert_allclose(got[..., c], want[..., c], atol=1e-9, err_msg=name)
+    # pixel sites: every pixel its own site, colours through the SLIC-like segments sp
+    pix = np.arange(sp.size).reshape(sp.shape)
+    got_pix = assignment_features(pix, masks[:2], rgb, points, normals, plane_map, egbs=egbs, colour_segments=sp)
+    assert got_pix.shape == (sp.size, 2, len(UNARY_FEATURES))
+    np.testing.assert_allclose(got_pix[..., col["inside"]].reshape(12, 20, 2), np.moveaxis(masks[:2], 0, 2))
+    coarse = assignment_features(sp, masks, rgb, points, normals, plane_map, egbs=egbs, distance_step=2)
+    d = [col["distance_2d"], col["distance_2d_sqrt"], col["distance_2d_log"]]
+    assert np.all(np.abs(coarse[..., d[0]] - want[..., d[0]]) <= 2 * np.sqrt(2) / np.hypot(12, 20) + 1e-12)
     np.testing.assert_allclose(np.delete(coarse, d, axis=2), np.delete(want, d, axis=2), atol=1e-9)
+
+
+def test_tree_exemplars_use_the_tree_leaves():
+    """Through a tree's ancestor matrix (the methods' path) the features equal the mask path's."""
+    from nyud.baselines.instance.assignment import exemplar_features, site_table
+    from nyud.metrics.cub import SegmentationTree
+
+    sp, rgb, points, normals, plane_map, _, egbs = _scene()
+    leaves = np.repeat(np.repeat(np.arange(6).reshape(2, 3), 6, axis=0), 7, axis=1)[:12, :20]
+    tree = SegmentationTree(leaves, np.array([6, 6, 7, 7, 8, 8, 9, 9, 9, -1]))
+    nodes = np.array([0, 6, 7, 9])
+    table = site_table(sp, tree.leaf_map, rgb, points, normals, plane_map, egbs=egbs, num_leaves=tree.num_nodes)
+    got = exemplar_features(table, tree.ancestor_matrix()[nodes])
+    masks = np.stack([tree.region_map(v) for v in nodes])
+    want = assignment_features(sp, masks, rgb, points, normals, plane_map, egbs=egbs)
+    np.testing.assert_allclose(got, want, atol=1e-9)

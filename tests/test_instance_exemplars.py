@@ -45,6 +45,18 @@ def test_subselection_targets_are_the_best_incomplete_cut():
     np.testing.assert_array_equal(target_classes(ov, np.array([3, 5]), target), [0, 0, 5, 3, 0])
 
 
+def test_subselection_targets_give_each_region_at_most_one_exemplar():
+    # region 1 (4 px) is split into two pure leaves with no pure node joining them; region 2 is leaf 2
+    truth = np.array([[1, 1, 1, 1, 2, 2]])
+    leaves = np.array([[0, 0, 1, 1, 2, 2]])
+    parent = np.array([4, 3, 3, 4, -1])  # node 3 = leaves 1 + 2 (impure), node 4 = root
+    ov = exemplar_overlaps(SegmentationTree(leaves, parent), truth)
+    target = subselection_targets(parent, ov)
+    # leaves 0 and 1 both have s = 0.5 for region 1: only one (the first) is its target; leaf 2 (s = 1) is
+    # region 2's. Counting every positive fragment would also take leaf 1.
+    np.testing.assert_array_equal(target, [True, False, True, False, False])
+
+
 def test_pixel_assignment_selection_trades_overlap_for_purity():
     ov = exemplar_overlaps(SegmentationTree(LEAVES, PARENT), TRUTH)
     np.testing.assert_array_equal(pixel_assignment_selection(ov, tau=0.0), [3, 2])

@@ -15,16 +15,40 @@ and BCFW counts it as inexact through the result's status). Trained as a structu
 (:func:`nyud.baselines.learning.bcfw.fit_bcfw`) with the Hamming loss over superpixels, weighted
 unweighted (the thesis does not say whether superpixels are weighted by size).
 
-Features (:func:`assignment_features`), per superpixel ``i`` and exemplar ``m`` — the subset of
-Table 6.1 built here: bias; the fraction of ``i`` inside ``m``; the 2D distance from ``i``'s pixels
-to ``m`` (pixels, divided by the image diagonal); the absolute mean RGB and LAB differences
-between ``i`` and ``m`` (SLIC/other superpixels give ``i``); with 3D points, the mean distance of
-``i``'s points to ``m``'s least-squares plane (metres) and how far ``i`` lies above ``m``'s top
-and below its bottom (room ``z``). Transition features (:func:`transition_features`, Table 6.2
-subset): bias, the mean learned boundary probability along the shared boundary (in place of Pb),
-the absolute mean LAB difference and, with 3D points, the absolute mean depth difference.
-Not built: normals/cuboid shape features, several Felzenszwalb superpixelations, and the
-"Structured Forest Contours" transition feature (no model available here).
+Features (:func:`exemplar_features` from a frame's :func:`site_table`; :func:`assignment_features`
+for exemplars given as masks), per site ``i`` (a superpixel, or a pixel) and exemplar ``m``, by
+Table 6.1 row; for a superpixel site a per-pixel quantity is averaged over its pixels, and the
+3D rows use the site's point/normal moments:
+
+- bias; D1 the fraction of ``i`` inside ``m``; D2 the 2D distance ``d`` from ``i``'s pixels to
+  ``m`` (EDT, on ``distance_step`` cells) as ``d/diag``, ``√(d/diag)`` and
+  ``log(1+d)/log(1+diag)`` (``diag``: the image diagonal in pixels; 1 for an empty exemplar);
+- C1 the absolute mean RGB (/255) and LAB (/100) differences per channel between ``i`` (its
+  SLIC superpixel's colour for pixel sites) and ``m``; and for each of the four EGBS
+  (Felzenszwalb–Huttenlocher, :data:`EGBS_SCALES`) superpixelations the Euclidean RGB and LAB
+  distances between ``m``'s mean colour and the mean over ``i``'s pixels of their EGBS
+  segment's mean colour;
+- E1 the RMS planar disparity ``√E_i[(n_m·p − d_m)²]`` (metres) of ``i``'s points to ``m``'s
+  least-squares plane (exact from the second moments; a pixel site's is its own ``|n·p − d|``),
+  E2 whether it is below each of :data:`PLANE_THRESHOLDS`; E3 the distance in the ground plane
+  (room ``x, y``) from ``i``'s mean point to ``m``'s axis-aligned footprint (min/max of its
+  points);
+- S1 ``1 − E_i[(n_p·n_m)²]``, the mean squared sine of the angle between ``i``'s normals and
+  ``m``'s plane normal; S2 the fraction of ``i`` on ``m``'s dominant horizontal and dominant
+  vertical detected plane (the geometry pass's RANSAC planes, :func:`plane_kinds`; the plane
+  with most of ``m``'s pixels); S3 the fraction of ``i`` on any horizontal or vertical plane;
+  S4 ``[m forms a cuboid] · [i's mean point in m's room-axis box ± 5 cm]``, where ``m`` forms a
+  cuboid when its dominant horizontal and vertical planes each hold ≥ 15 % of its points and
+  together ≥ 50 % (ours: the thesis gives no rule);
+- P1/P2 (as earlier sessions built them): how far ``i``'s mean height lies above ``m``'s top and
+  below its bottom.
+
+3D features are 0 where the site or the exemplar (fewer than 3 points) has no depth. Not built:
+E4 (ground-plane distance "minus outlying points": no rule given), the thesis's exact EGBS
+parameters (its footnotes are lost), and the "Structured Forest Contours" transition feature (no
+model available here). Transition features (:func:`transition_features`, Table 6.2 subset):
+bias, the mean learned boundary probability along the shared boundary (in place of Pb), the
+absolute mean LAB difference and, with 3D points, the absolute mean depth difference.
 """
 
 from __future__ import annotations
@@ -39,9 +63,24 @@ from nyud.baselines.inference.expansion import alpha_expansion
 from nyud.baselines.inference.potts import PottsEnergy
 from nyud.baselines.inference.result import SolveResult
 
-#: names of the columns of :func:`assignment_features` (and their order)
-UNARY_FEATURES = ("bias", "inside", "distance_2d", "rgb_r", "rgb_g", "rgb_b", "lab_l", "lab_a", "lab_b",
-                  "plane_distance", "above_top", "below_bottom")
+#: Felzenszwalb–Huttenlocher scales ``k`` of the four EGBS superpixelations of Table 6.1 C1 (the
+#: thesis's footnotes with its values are lost; ours), run on the image halved when it is at least
+#: 240 pixels high (:func:`egbs_segments`)
+EGBS_SCALES = (100, 200, 400, 800)
+#: thresholds (metres) of the planar-disparity indicators (Table 6.1 E2; the thesis gives no values)
+PLANE_THRESHOLDS = (0.02, 0.05, 0.1, 0.2, 0.5)
+#: a plane with ``|n_z| ≥ cos 20°`` is horizontal, with ``|n_z| ≤ sin 20°`` vertical (room frame)
+PLANE_TILT = np.deg2rad(20.0)
+#: margin (metres) of the exemplar's box in the cuboid feature (S4)
+CUBOID_MARGIN = 0.05
+
+#: names of the columns of :func:`exemplar_features` (and their order)
+UNARY_FEATURES = ("bias", "inside", "distance_2d", "distance_2d_sqrt", "distance_2d_log",
+                  "rgb_r", "rgb_g", "rgb_b", "lab_l", "lab_a", "lab_b",
+                  *(f"egbs{j}_{c}" for j in range(len(EGBS_SCALES)) for c in ("rgb", "lab")),
+                  "plane_distance", *(f"plane_under_{t:g}" for t in PLANE_THRESHOLDS), "ground_distance",
+                  "normal_angle", "dominant_horizontal_plane", "dominant_vertical_plane", "any_plane", "cuboid",
+                  "above_top", "below_bottom")
 #: names of the columns of :func:`transition_features`
 PAIR_FEATURES = ("bias", "boundary", "lab_difference", "depth_difference")
 
@@ -54,124 +93,317 @@ def _means(sp: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     return np.stack([np.bincount(flat, v[:, c], minlength=n) for c in range(v.shape[1])], axis=1) / counts[:, None]
 
 
+def _grouping(index: np.ndarray, n: int):
+    """``(n, P)`` sparse 0/1 matrix of the groups ``index`` ``(P,)``: ``G @ values`` sums by group."""
+    from scipy import sparse
+
+    index = np.asarray(index, dtype=np.int64).ravel()
+    return sparse.csr_matrix((np.ones(index.size), (index, np.arange(index.size))), shape=(n, index.size))
+
+
+def _sums(index, values: np.ndarray, n: int) -> np.ndarray:
+    """``(n, C)`` sums of the columns of ``values`` ``(P, C)`` grouped by ``index`` ``(P,)`` (or
+    by a :func:`_grouping` matrix: one sparse product, reading ``values`` row by row)."""
+    g = _grouping(index, n) if isinstance(index, np.ndarray) else index
+    return np.asarray(g @ np.asarray(values, dtype=np.float64).reshape(g.shape[1], -1))
+
+
 def _lab(rgb: np.ndarray) -> np.ndarray:
     from skimage.color import rgb2lab
 
     return rgb2lab(np.asarray(rgb, dtype=np.float64) / 255.0)
 
 
-def _site_average(sp: np.ndarray, n: int, weight: np.ndarray | None = None):
-    """``(n, P)`` sparse matrix averaging a per-pixel quantity over each site (``weight``: only
-    those pixels count, e.g. the pixels with depth)."""
+def egbs_segments(rgb: np.ndarray, scales=EGBS_SCALES) -> list[np.ndarray]:
+    """Felzenszwalb–Huttenlocher superpixelations (scikit-image ``felzenszwalb``, σ = 0.8), one
+    per scale ``k``. At 240 pixels high or more they run on the 2×2 area-averaged image (a
+    tenth of the full-resolution cost; ``min_size`` 20 there, 50 at full size) and are brought back
+    by pixel repetition."""
+    from skimage.segmentation import felzenszwalb
+
+    img = np.asarray(rgb, dtype=np.float64)
+    h, w = img.shape[:2]
+    half = h >= 240
+    if half:
+        img = img[: h // 2 * 2, : w // 2 * 2].reshape(h // 2, 2, w // 2, 2, 3).mean(axis=(1, 3))
+    out = []
+    for k in scales:
+        seg = felzenszwalb(img / 255.0, scale=float(k), sigma=0.8, min_size=20 if half else 50)
+        if half:
+            seg = np.repeat(np.repeat(seg, 2, axis=0), 2, axis=1)
+            seg = np.pad(seg, ((0, h - seg.shape[0]), (0, w - seg.shape[1])), mode="edge")
+        out.append(seg.astype(np.int64))
+    return out
+
+
+def plane_kinds(plane_map: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """``(Pl,)`` 1 horizontal, 2 vertical, 0 neither: each plane of ``plane_map`` (-1 = none) by
+    the mean room-frame normal of its pixels (:data:`PLANE_TILT`)."""
+    pm = np.asarray(plane_map, dtype=np.int64).ravel()
+    npl = int(pm.max()) + 1 if pm.size else 0
+    if npl <= 0:
+        return np.zeros(0, np.int64)
+    nrm = np.asarray(normals, np.float64).reshape(-1, 3)
+    ok = (pm >= 0) & np.all(np.isfinite(nrm), axis=1)
+    mean = _sums(pm[ok], nrm[ok], npl)
+    nz = np.abs(mean[:, 2]) / np.maximum(np.linalg.norm(mean, axis=1), 1e-12)
+    return np.where(nz >= np.cos(PLANE_TILT), 1, np.where(nz <= np.sin(PLANE_TILT), 2, 0)).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class SiteTable:
+    """The exemplar-independent part of Table 6.1's features for one frame and its sites.
+
+    Exemplars are unions of the *leaves* of a segmentation (the tree's leaf regions), so every
+    exemplar statistic is a sum of per-leaf sums (``membership @ leaf_sums``) and every
+    site-exemplar overlap a product of the site × leaf intersection counts with the membership:
+    no per-exemplar pass over the pixels. Only the 2D distance needs a distance transform per
+    exemplar, on ``step × step`` cells (exact at ``step = 1``).
+    """
+
+    num_sites: int
+    num_leaves: int
+    site_size: np.ndarray          # (N,) pixels per site
+    site_leaf: object              # (N, R) sparse |site ∩ leaf|
+    diag: float                    # image diagonal (pixels)
+    step: int
+    grid: tuple[int, int]          # (hc, wc) cells
+    cell_leaf: object              # (C, R) sparse |cell ∩ leaf|
+    site_cell: object              # (N, C) sparse: fraction of the site's pixels in each cell
+    leaf_count: np.ndarray         # (R,) pixels per leaf
+    leaf_colour: np.ndarray        # (R, 6) sums of RGB/255 and LAB/100
+    site_colour: np.ndarray        # (N, 6) mean colour (through ``colour_segments`` when given)
+    site_egbs: np.ndarray          # (N, E, 6) mean of the pixels' EGBS-segment colours
+    has_3d: bool = False
+    leaf_moments: np.ndarray | None = None   # (R, 13) valid count, Σp, Σpp^T
+    leaf_lo: np.ndarray | None = None        # (R, 3) min of valid points (+inf: none)
+    leaf_hi: np.ndarray | None = None        # (R, 3) max (-inf: none)
+    leaf_plane: np.ndarray | None = None     # (R, Pl) pixels on each plane
+    plane_kind: np.ndarray | None = None     # (Pl,) 1 horizontal, 2 vertical, 0 other
+    site_valid: np.ndarray | None = None     # (N,) pixels with depth
+    site_mean: np.ndarray | None = None      # (N, 3) mean point
+    site_pp: np.ndarray | None = None        # (N, 3, 3) mean of p p^T
+    site_normals: np.ndarray | None = None   # (N,) pixels with a normal
+    site_nn: np.ndarray | None = None        # (N, 3, 3) mean of n n^T
+    site_plane: np.ndarray | None = None     # (N, Pl) fraction of the site's pixels on each plane
+
+
+def site_table(sites: np.ndarray, leaf_map: np.ndarray, rgb: np.ndarray, points: np.ndarray | None = None,
+               normals: np.ndarray | None = None, plane_map: np.ndarray | None = None, *,
+               colour_segments: np.ndarray | None = None, distance_step: int = 1,
+               egbs: list[np.ndarray] | None = None, lab: np.ndarray | None = None,
+               num_leaves: int | None = None) -> SiteTable:
+    """:class:`SiteTable` of the sites ``(H, W)`` 0..N-1 and the leaf regions ``leaf_map``
+    ``(H, W)`` 0..R-1 (a tree's leaf map: its node ids). ``egbs``: the EGBS superpixelations
+    (None: :func:`egbs_segments`); the other arguments as :func:`assignment_features`."""
     from scipy import sparse
 
-    flat = sp.ravel()
-    wt = np.ones(flat.size) if weight is None else np.asarray(weight, dtype=np.float64).ravel()
-    total = np.bincount(flat, wt, minlength=n)
-    vals = wt / np.maximum(total, 1e-12)[flat]
-    return sparse.csr_matrix((vals, (flat, np.arange(flat.size))), shape=(n, flat.size)), total
-
-
-def _distance_maps(masks: np.ndarray, step: int) -> np.ndarray:
-    """``(S, H, W)`` Euclidean distance (pixels) from every pixel to each mask (scipy's EDT).
-
-    ``step > 1``: the EDT runs on ``step × step`` cells (a cell is in the mask if any of its
-    pixels is), scaled back by ``step``; pixels inside the mask stay exactly 0. The error is at
-    most ``step·√2`` pixels (``5.7`` at step 4: 0.7 % of a 640×480 diagonal), for a
-    ``step²``-times smaller transform.
-    """
-    s, h, w = masks.shape
-    if step <= 1:
-        return np.stack([ndimage.distance_transform_edt(~m) for m in masks])
+    sp = np.asarray(sites, dtype=np.int64).ravel()
+    leaf = np.asarray(leaf_map, dtype=np.int64).ravel()
+    h, w = np.asarray(sites).shape
+    npix = h * w
+    n = int(sp.max()) + 1
+    r = int(num_leaves if num_leaves is not None else leaf.max() + 1)
+    ones = np.ones(npix)
+    site_size = np.bincount(sp, minlength=n).astype(np.float64)
+    site_leaf = sparse.csr_matrix((ones, (sp, leaf)), shape=(n, r))
+    step = max(1, int(distance_step))
     hc, wc = -(-h // step), -(-w // step)
-    pad = np.zeros((s, hc * step, wc * step), dtype=bool)
-    pad[:, :h, :w] = masks
-    coarse = pad.reshape(s, hc, step, wc, step).any(axis=(2, 4))
-    out = np.empty((s, h, w))
-    for j in range(s):
-        d = ndimage.distance_transform_edt(~coarse[j]) * step
-        out[j] = np.repeat(np.repeat(d, step, axis=0), step, axis=1)[:h, :w]
-    out[masks] = 0.0
+    yy, xx = np.divmod(np.arange(npix), w)
+    cell = (yy // step) * wc + xx // step
+    cell_leaf = sparse.csr_matrix((ones, (cell, leaf)), shape=(hc * wc, r))
+    site_cell = sparse.csr_matrix((1.0 / site_size[sp], (sp, cell)), shape=(n, hc * wc))
+    lab = _lab(rgb) if lab is None else lab
+    colour = np.concatenate([np.asarray(rgb, np.float64) / 255.0, lab / 100.0], axis=2).reshape(npix, 6)
+    leaf_count = np.bincount(leaf, minlength=r).astype(np.float64)
+    by_leaf, by_site = _grouping(leaf, r), _grouping(sp, n)
+    leaf_colour = _sums(by_leaf, colour, r)
+
+    def smoothed(seg):  # each pixel's colour replaced by its segment's mean colour
+        seg = np.asarray(seg, dtype=np.int64).ravel()
+        k = int(seg.max()) + 1
+        return (_sums(seg, colour, k) / np.maximum(np.bincount(seg, minlength=k), 1)[:, None])[seg]
+
+    per_site = lambda v: _sums(by_site, v, n) / site_size[:, None]  # noqa: E731
+    site_colour = per_site(colour if colour_segments is None else smoothed(colour_segments))
+    egbs = egbs_segments(rgb) if egbs is None else egbs
+    site_egbs = np.stack([per_site(smoothed(s)) for s in egbs], axis=1) if len(egbs) else np.zeros((n, 0, 6))
+    table = dict(num_sites=n, num_leaves=r, site_size=site_size, site_leaf=site_leaf, diag=float(np.hypot(h, w)),
+                 step=step, grid=(hc, wc), cell_leaf=cell_leaf, site_cell=site_cell, leaf_count=leaf_count,
+                 leaf_colour=leaf_colour, site_colour=site_colour, site_egbs=site_egbs)
+    if points is None:
+        return SiteTable(**table)
+    pts = np.asarray(points, dtype=np.float64).reshape(npix, 3)
+    valid = np.all(np.isfinite(pts), axis=1)
+    pts = np.where(valid[:, None], pts, 0.0)
+    pp = (pts[:, :, None] * pts[:, None, :]).reshape(npix, 9)
+    moments = np.concatenate([valid[:, None].astype(np.float64), pts, pp], axis=1)
+    leaf_moments = _sums(by_leaf, moments, r)
+    order = np.argsort(leaf[valid], kind="stable")
+    vl, vp = leaf[valid][order], pts[valid][order]
+    leaf_lo, leaf_hi = np.full((r, 3), np.inf), np.full((r, 3), -np.inf)
+    if vl.size:
+        starts = np.flatnonzero(np.r_[True, vl[1:] != vl[:-1]])
+        leaf_lo[vl[starts]] = np.minimum.reduceat(vp, starts, axis=0)
+        leaf_hi[vl[starts]] = np.maximum.reduceat(vp, starts, axis=0)
+    site_valid = np.bincount(sp, valid.astype(np.float64), minlength=n)
+    dv = np.maximum(site_valid, 1.0)[:, None]
+    sm = _sums(by_site, moments[:, 1:], n) / dv
+    if normals is not None:
+        nrm = np.asarray(normals, dtype=np.float64).reshape(npix, 3)
+        nok = np.all(np.isfinite(nrm), axis=1)
+        nrm = np.where(nok[:, None], nrm, 0.0)
+        site_normals = np.bincount(sp, nok.astype(np.float64), minlength=n)
+        site_nn = _sums(by_site, (nrm[:, :, None] * nrm[:, None, :]).reshape(npix, 9), n) / np.maximum(site_normals, 1)[:, None]
+    else:
+        site_normals, site_nn = np.zeros(n), np.zeros((n, 9))
+    if plane_map is not None and normals is not None and np.max(plane_map) >= 0:
+        pm = np.asarray(plane_map, dtype=np.int64).ravel()
+        kind = plane_kinds(pm, normals)
+        npl = kind.size
+        on = pm >= 0
+        leaf_plane = sparse.csr_matrix((np.ones(int(on.sum())), (leaf[on], pm[on])), shape=(r, npl)).toarray()
+        site_plane = sparse.csr_matrix((np.ones(int(on.sum())), (sp[on], pm[on])), shape=(n, npl)).toarray()
+        site_plane /= site_size[:, None]
+    else:
+        kind, leaf_plane, site_plane = np.zeros(0, np.int64), np.zeros((r, 0)), np.zeros((n, 0))
+    return SiteTable(**table, has_3d=True, leaf_moments=leaf_moments, leaf_lo=leaf_lo, leaf_hi=leaf_hi,
+                     leaf_plane=leaf_plane, plane_kind=kind, site_valid=site_valid, site_mean=sm[:, :3],
+                     site_pp=sm[:, 3:].reshape(n, 3, 3), site_normals=site_normals, site_nn=site_nn.reshape(n, 3, 3),
+                     site_plane=site_plane)
+
+
+def _row_reduce(ufunc, membership, values: np.ndarray, empty: float) -> np.ndarray:
+    """``(S, C)`` ``ufunc``-reduction of ``values`` ``(R, C)`` over each membership row's leaves."""
+    m = membership.tocsr()
+    out = np.full((m.shape[0], values.shape[1]), empty)
+    nonempty = np.diff(m.indptr) > 0
+    if nonempty.any():
+        red = ufunc.reduceat(values[m.indices], m.indptr[:-1][nonempty], axis=0)
+        out[nonempty] = red
     return out
+
+
+def exemplar_features(table: SiteTable, membership) -> np.ndarray:
+    """``(N, S, D)`` Table 6.1 features (:data:`UNARY_FEATURES`, module docstring) of every site
+    and the exemplars ``membership`` ``(S, R)`` (0/1, sparse or dense: exemplar ``s`` is the
+    union of the leaves ``r`` with ``membership[s, r] = 1``, e.g. rows of
+    :meth:`~nyud.metrics.cub.SegmentationTree.ancestor_matrix`)."""
+    from scipy import sparse
+
+    mem = sparse.csr_matrix(membership, dtype=np.float64)
+    n, s = table.num_sites, mem.shape[0]
+    col = {name: i for i, name in enumerate(UNARY_FEATURES)}
+    out = np.zeros((n, s, len(UNARY_FEATURES)))
+    out[..., 0] = 1.0
+    if s == 0:
+        return out
+    count = mem @ table.leaf_count                                   # (S,)
+    empty = count == 0
+    out[..., col["inside"]] = np.asarray((table.site_leaf @ mem.T).todense()) / table.site_size[:, None]
+    # 2D distance (D1-D2): one distance transform per exemplar, on cells
+    hc, wc = table.grid
+    cells = np.asarray((table.cell_leaf @ mem.T).todense()) > 0      # (C, S)
+    dist = np.empty(cells.shape)
+    for j in range(s):
+        dist[:, j] = ndimage.distance_transform_edt(~cells[:, j].reshape(hc, wc)).ravel() if cells[:, j].any() else np.inf
+    dist *= table.step / table.diag
+    dist = np.minimum(dist, 1.0)
+    for name, f in (("distance_2d", dist), ("distance_2d_sqrt", np.sqrt(dist)),
+                    ("distance_2d_log", np.log1p(dist * table.diag) / np.log1p(table.diag))):
+        out[..., col[name]] = table.site_cell @ f
+    # colour (C1): the exemplar's mean colour against the site's, and its EGBS-smoothed colours
+    ex_colour = (mem @ table.leaf_colour) / np.maximum(count, 1)[:, None]             # (S, 6)
+    out[..., col["rgb_r"]:col["lab_b"] + 1] = np.abs(table.site_colour[:, None, :] - ex_colour[None, :, :])
+    for e in range(table.site_egbs.shape[1]):
+        diff = table.site_egbs[:, e, None, :] - ex_colour[None, :, :]                   # (N, S, 6)
+        out[..., col[f"egbs{e}_rgb"]] = np.linalg.norm(diff[..., :3], axis=2)
+        out[..., col[f"egbs{e}_lab"]] = np.linalg.norm(diff[..., 3:], axis=2)
+    out[:, empty, 5:col["egbs0_rgb"] + 2 * table.site_egbs.shape[1]] = 0.0
+    if not table.has_3d:
+        return out
+    # the exemplar's least-squares plane from its points' moments (E1-E2, S1)
+    mom = mem @ table.leaf_moments                                   # (S, 13)
+    cnt = mom[:, 0]
+    ok = cnt >= 3
+    centre = mom[:, 1:4] / np.maximum(cnt, 1)[:, None]
+    cov = mom[:, 4:].reshape(s, 3, 3) / np.maximum(cnt, 1)[:, None, None] - centre[:, :, None] * centre[:, None, :]
+    normal = np.linalg.eigh(np.where(ok[:, None, None], cov, np.eye(3)))[1][:, :, 0]     # (S, 3)
+    offset = (normal * centre).sum(axis=1)
+    has_depth = table.site_valid > 0
+    both = has_depth[:, None] & ok[None, :]
+    # E_i[(n·p - d)^2] = n^T E_i[p p^T] n - 2 d n·E_i[p] + d^2: the RMS planar disparity, exactly
+    msq = (np.einsum("sa,nab,sb->ns", normal, table.site_pp, normal) - 2 * offset[None, :] * (table.site_mean @ normal.T)
+           + offset[None, :] ** 2)
+    rms = np.sqrt(np.maximum(msq, 0.0))
+    out[..., col["plane_distance"]] = np.where(both, rms, 0.0)
+    for t in PLANE_THRESHOLDS:
+        out[..., col[f"plane_under_{t:g}"]] = both & (rms < t)
+    has_normal = table.site_normals > 0
+    sin2 = 1.0 - np.einsum("sa,nab,sb->ns", normal, table.site_nn, normal)
+    out[..., col["normal_angle"]] = np.where(has_normal[:, None] & ok[None, :], np.clip(sin2, 0.0, 1.0), 0.0)
+    # the exemplar's box (room axes) from its leaves' extents (E3, S4, P1-P2)
+    lo = _row_reduce(np.minimum, mem, table.leaf_lo, np.inf)
+    hi = _row_reduce(np.maximum, mem, table.leaf_hi, -np.inf)
+    sx = table.site_mean
+    gap = np.maximum(np.maximum(lo[None, :, :2] - sx[:, None, :2], sx[:, None, :2] - hi[None, :, :2]), 0.0)
+    out[..., col["ground_distance"]] = np.where(both, np.linalg.norm(gap, axis=2), 0.0)
+    out[..., col["above_top"]] = np.where(both, np.maximum(sx[:, None, 2] - hi[None, :, 2], 0.0), 0.0)
+    out[..., col["below_bottom"]] = np.where(both, np.maximum(lo[None, :, 2] - sx[:, None, 2], 0.0), 0.0)
+    # planes (S2-S3) and cuboids (S4)
+    kind = table.plane_kind
+    if kind.size:
+        on_plane = mem @ table.leaf_plane                             # (S, Pl) pixels of each plane
+        onsite = table.site_plane                                     # (N, Pl)
+        out[..., col["any_plane"]] = onsite[:, kind > 0].sum(axis=1)[:, None]
+        dominant = {}
+        for k, name in ((1, "dominant_horizontal_plane"), (2, "dominant_vertical_plane")):
+            counts = np.where((kind == k)[None, :], on_plane, 0.0)
+            best = np.argmax(counts, axis=1)
+            has = counts[np.arange(s), best] > 0
+            dominant[k] = np.where(has, counts[np.arange(s), best], 0.0)
+            out[..., col[name]] = np.where(has[None, :], onsite[:, best], 0.0)
+        valid_m = np.maximum(cnt, 1)
+        cuboid = ok & (dominant[1] >= 0.15 * valid_m) & (dominant[2] >= 0.15 * valid_m) & \
+            (dominant[1] + dominant[2] >= 0.5 * valid_m)
+        inside = np.all((sx[:, None, :] >= lo[None] - CUBOID_MARGIN) & (sx[:, None, :] <= hi[None] + CUBOID_MARGIN), axis=2)
+        out[..., col["cuboid"]] = has_depth[:, None] & cuboid[None, :] & inside
+    return out
+
+
+def mask_leaves(masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(leaf_map (H, W), membership (M, R))`` of possibly overlapping masks ``(M, H, W)``: the
+    leaves are the pixels' distinct membership patterns, so each mask is a union of leaves."""
+    masks = np.asarray(masks, dtype=bool)
+    m = masks.shape[0]
+    flat = masks.reshape(m, -1).T                                     # (P, M)
+    patterns, leaf = np.unique(flat, axis=0, return_inverse=True)
+    return leaf.reshape(masks.shape[1:]).astype(np.int64), patterns.T.astype(np.float64)
 
 
 def assignment_features(superpixels: np.ndarray, exemplars: np.ndarray, rgb: np.ndarray,
-                        points: np.ndarray | None = None, *,
+                        points: np.ndarray | None = None, normals: np.ndarray | None = None,
+                        plane_map: np.ndarray | None = None, *,
                         colour_segments: np.ndarray | None = None, distance_step: int = 1,
-                        chunk: int = 16, lab: np.ndarray | None = None) -> np.ndarray:
-    """``(N, M, D)`` pixel-to-exemplar features (module docstring, :data:`UNARY_FEATURES`).
+                        egbs: list[np.ndarray] | None = None, lab: np.ndarray | None = None) -> np.ndarray:
+    """``(N, M, D)`` pixel-to-exemplar features (module docstring, :data:`UNARY_FEATURES`) of
+    exemplars given as masks.
 
     ``superpixels`` ``(H, W)`` int 0..N-1 (the sites: superpixels, or every pixel its own site);
-    ``exemplars`` ``(M, H, W)`` bool masks; ``rgb`` ``(H, W, 3)`` uint8; ``points`` ``(H, W, 3)``
-    room coordinates (z up), NaN = no depth. ``colour_segments`` ``(H, W)``: when given, a
+    ``exemplars`` ``(M, H, W)`` bool masks; ``rgb`` ``(H, W, 3)`` uint8; ``points`` and
+    ``normals`` ``(H, W, 3)`` room frame (z up), NaN = no depth; ``plane_map`` ``(H, W)`` the
+    detected plane of each pixel (-1 none). ``colour_segments`` ``(H, W)``: when given, a
     pixel's colour is the mean colour of its segment (Table 6.1 C1: "pixel's SLIC superpixel")
     before the sites' means are taken — the pixel-site model's colour features.
-    ``distance_step``: the 2D distance on a coarser grid (:func:`_distance_maps`; 1 = exact).
-    ``lab``: the image in CIELAB (``skimage.color.rgb2lab``), when already computed.
-
-    Every per-site mean is one sparse averaging product over ``chunk`` exemplars at a time; the
-    exemplar's plane (least squares through its points) is the smallest-eigenvalue eigenvector
-    of its points' covariance, from the same products.
+    ``distance_step``: the 2D distance on ``step × step`` cells (a cell is in the exemplar if one
+    of its pixels is; error at most ``step·√2`` pixels; 1 = exact). ``egbs``: the EGBS
+    superpixelations (None: :func:`egbs_segments`). Tree exemplars go through
+    :func:`site_table` and :func:`exemplar_features` directly (their leaves are the tree's).
     """
-    sp = np.asarray(superpixels, dtype=np.int64)
-    masks = np.asarray(exemplars, dtype=bool)
-    n, m = int(sp.max()) + 1, masks.shape[0]
-    h, w = sp.shape
-    npix = h * w
-    out = np.zeros((n, m, len(UNARY_FEATURES)))
-    out[..., 0] = 1.0
-    lab = _lab(rgb) if lab is None else lab
-    colour = np.concatenate([np.asarray(rgb, np.float64) / 255.0, lab / 100.0], axis=2)
-    if colour_segments is not None:
-        seg = np.asarray(colour_segments, dtype=np.int64)
-        colour = _means(seg, colour, int(seg.max()) + 1)[seg]
-    colour = colour.reshape(npix, 6)
-    avg, _ = _site_average(sp, n)
-    sp_colour = avg @ colour
-    diag = float(np.hypot(h, w))
-    have_3d = points is not None
-    if have_3d:
-        pts = np.asarray(points, dtype=np.float64).reshape(npix, 3)
-        valid = np.all(np.isfinite(pts), axis=1)
-        pts = np.where(valid[:, None], pts, 0.0)
-        avg_valid, vcount = _site_average(sp, n, valid)
-        site_z = avg_valid @ pts[:, 2]
-        has_depth = vcount > 0
-        # per-pixel moments for the exemplars' centres and covariances
-        moments = np.concatenate([valid[:, None].astype(float), pts,
-                                  (pts[:, :, None] * pts[:, None, :]).reshape(npix, 9)], axis=1)
-    flat_masks = masks.reshape(m, npix)
-    for lo in range(0, m, chunk):
-        idx = np.arange(lo, min(m, lo + chunk))
-        mk = flat_masks[idx]                                   # (S, P) bool
-        mkf = mk.astype(np.float64)
-        size = mkf.sum(axis=1)
-        empty = size == 0
-        out[:, idx, 1] = (avg @ mkf.T)
-        dist = _distance_maps(masks[idx], distance_step).reshape(idx.size, npix) / diag
-        out[:, idx, 2] = avg @ dist.T
-        out[:, idx[empty], 2] = 1.0
-        mean_colour = (mkf @ colour) / np.maximum(size, 1)[:, None]
-        out[:, idx, 3:9] = np.abs(sp_colour[:, None, :] - mean_colour[None, :, :])
-        out[:, idx[empty], 3:9] = 0.0
-        if not have_3d:
-            continue
-        mom = mkf @ moments                                    # (S, 13): count, Σp, Σpp^T
-        cnt = mom[:, 0]
-        ok = cnt >= 3
-        if not ok.any():
-            continue
-        centre = mom[:, 1:4] / np.maximum(cnt, 1)[:, None]
-        cov = mom[:, 4:].reshape(-1, 3, 3) / np.maximum(cnt, 1)[:, None, None] - centre[:, :, None] * centre[:, None, :]
-        normal = np.linalg.eigh(np.where(ok[:, None, None], cov, np.eye(3)))[1][:, :, 0]   # (S, 3)
-        d = np.abs(pts @ normal.T - (centre * normal).sum(axis=1)[None, :])                # (P, S)
-        out[:, idx[ok], 9] = (avg_valid @ d)[:, ok]
-        zin = np.where(mk & valid[None, :], pts[:, 2][None, :], np.nan)
-        with np.errstate(all="ignore"):
-            top, bottom = np.nanmax(zin, axis=1), np.nanmin(zin, axis=1)
-        out[:, idx[ok], 10] = np.where(has_depth[:, None], np.maximum(site_z[:, None] - top[ok][None, :], 0.0), 0.0)
-        out[:, idx[ok], 11] = np.where(has_depth[:, None], np.maximum(bottom[ok][None, :] - site_z[:, None], 0.0), 0.0)
-    return out
+    leaf_map, membership = mask_leaves(exemplars)
+    table = site_table(superpixels, leaf_map, rgb, points, normals, plane_map, colour_segments=colour_segments,
+                       distance_step=distance_step, egbs=egbs, lab=lab)
+    return exemplar_features(table, membership)
 
 
 def transition_features(superpixels: np.ndarray, rgb: np.ndarray, boundary: np.ndarray,

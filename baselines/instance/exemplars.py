@@ -7,12 +7,19 @@ the leaves below it). For every exemplar ``r`` and ground-truth region ``g``:
   eq. 6.8; region sizes count every pixel, as :func:`nyud.metrics.cub.node_overlaps` does).
 
 **Subselection targets (§6.1.1).** The thesis trains the subselection model on targets that
-"combine coverage and purity" without giving the rule. Ours (stated here and in the docs): each
-exemplar gets the quality ``s_r = O(g_r, r) + Π(g_r, r) - 1`` with ``g_r`` its best-overlapping
-ground-truth region, and the target is the set of exemplars of the incomplete tree cut (at most
-one per leaf-to-root path, eq. 6.4) maximising ``Σ s_r`` (:func:`subselection_targets`, the
-A.3 DP of :func:`nyud.baselines.inference.tree_cut.tree_cut_dp`). A region counts only when it is
-both covering and pure (``s_r > 0`` needs ``O + Π > 1``); equal sums prefer the coarser region.
+"combine coverage and purity" without giving the rule. Ours (stated here and in the docs): the
+quality of exemplar ``r`` for ground-truth region ``g`` is ``s(g, r) = O(g, r) + Π(g, r) - 1``;
+each region ``g`` nominates its best exemplar ``r_g = argmax_r s(g, r)`` (lowest index on ties)
+when ``s(g, r_g) > 0`` (both covering and pure: ``O + Π > 1``), and the target is the
+incomplete tree cut (at most one exemplar per leaf-to-root path, eq. 6.4) of nominated exemplars
+maximising ``Σ s`` (:func:`subselection_targets`, the A.3 DP of
+:func:`nyud.baselines.inference.tree_cut.tree_cut_dp`). So every object has at most one target
+exemplar, as the thesis's Figure 6.1 argues (one pure region per object, which stage 2 grows);
+an exemplar is nominated by at most one region (``s > 0`` for two regions would need
+``O₁ + O₂ + Π₁ + Π₂ > 2``, while ``O ≤ Π`` and ``Π₁ + Π₂ ≤ 1``). Earlier sessions counted every
+exemplar with ``s_r > 0`` for its best region, which made each pure fragment of a poorly
+segmented object a target (269 targets for the 11 regions of the bench frame) and a trained
+model select hundreds of exemplars.
 
 **Pixel-assignment training set (eq. 6.8).** For each ground-truth region, the exemplar of the
 structureless pool maximising ``O + τ Π`` (:func:`pixel_assignment_selection`); pixels of ``g``
@@ -79,15 +86,17 @@ def exemplar_quality(ov: ExemplarOverlaps) -> np.ndarray:
 
 
 def subselection_targets(parent: np.ndarray, ov: ExemplarOverlaps) -> np.ndarray:
-    """``(R,)`` bool target exemplars: the incomplete cut maximising ``Σ s_r`` (module docstring).
-
-    At most one selected exemplar per leaf-to-root path (eq. 6.4); exemplars with ``s_r ≤ 0`` are
-    never targets.
-    """
-    q = exemplar_quality(ov)
-    score = np.where(q > 0, q, -np.inf)
-    chosen = tree_cut_dp(parent, np.where(np.isfinite(score), score, -1e300), complete=False).labels
-    return chosen & (q > 0)
+    """``(R,)`` bool target exemplars (module docstring): per ground-truth region its best
+    exemplar by ``s = O + Π - 1`` when ``s > 0``, then the incomplete cut of those maximising ``Σ s``."""
+    r = ov.overlap.shape[1]
+    score = np.full(r, -1e300)
+    if ov.overlap.shape[0]:
+        s = ov.overlap + ov.purity - 1.0                     # (G, R)
+        best = np.argmax(s, axis=1)
+        good = s[np.arange(best.size), best] > 0
+        score[best[good]] = s[np.flatnonzero(good), best[good]]
+    chosen = tree_cut_dp(parent, score, complete=False).labels
+    return chosen & (score > -1e300)
 
 
 def target_classes(ov: ExemplarOverlaps, gt_classes: np.ndarray, selected: np.ndarray) -> np.ndarray:

@@ -86,6 +86,10 @@ class ExemplarFrame:
     features: np.ndarray
     truth: np.ndarray | None = None
     truth_class: np.ndarray | None = None
+    #: room-frame normals and the geometry pass's plane of each pixel (-1 none): Table 6.1's
+    #: shape features (None: those features are 0)
+    normals: np.ndarray | None = None
+    plane_map: np.ndarray | None = None
 
 
 def scaled_arrays(sample: Sample, camera, *, scale: float, geometry: GeometryConfig
@@ -107,7 +111,7 @@ def exemplar_frame(arrays: FrameArrays, truth_class, shape, boundary, thresholds
     tree, _ = ucm_tree(prob, thresholds=tuple(thresholds))
     feats = region_features(tree, arrays.rgb, prob, arrays.points)
     return ExemplarFrame(arrays.frame_id, tuple(shape), arrays.rgb, arrays.points, prob, tree, feats,
-                         arrays.truth, truth_class)
+                         arrays.truth, truth_class, arrays.normals, arrays.plane_map)
 
 
 def _arrays_job(load, frame_id, camera, scale, geometry):

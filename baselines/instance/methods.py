@@ -360,6 +360,9 @@ class Sites:
 
     site_map: np.ndarray
     slic: np.ndarray
+    #: the sites' :class:`~nyud.baselines.instance.assignment.SiteTable`, edges and transition
+    #: features, once computed
+    table: tuple | None = None
 
 
 class ExemplarTwoStage(ExemplarSubselection):
@@ -386,27 +389,39 @@ class ExemplarTwoStage(ExemplarSubselection):
             return Sites(np.arange(slic.size, dtype=np.int64).reshape(slic.shape), slic)
         return Sites(slic, slic)
 
-    def _site_input(self, frame: ExemplarFrame, sites: Sites, nodes: np.ndarray, classes: np.ndarray,
-                    *, masks: np.ndarray | None = None):
+    def _site_input(self, frame: ExemplarFrame, sites: Sites, nodes: np.ndarray, classes: np.ndarray):
+        """Stage-2 input of the exemplars ``nodes`` (tree nodes): features from the sites' leaf
+        table (computed once per frame and sites) through the tree's ancestor matrix."""
+        from nyud.baselines.instance.assignment import AssignmentInput, exemplar_features
+
+        table, edges, g = self._site_table(frame, sites)
+        membership = frame.tree.ancestor_matrix()[np.asarray(nodes, dtype=np.int64)]
+        return AssignmentInput(exemplar_features(table, membership), np.asarray(classes, np.int64), edges, g)
+
+    def _site_table(self, frame: ExemplarFrame, sites: Sites):
+        """``(SiteTable, edges, transition features)`` of a frame's sites (cached on ``sites``)."""
         from nyud.baselines.instance.assignment import (
-            AssignmentInput,
-            assignment_features,
+            _lab,
+            egbs_segments,
+            site_table,
             transition_features,
         )
 
-        if masks is None:
-            masks = node_masks(frame.tree, nodes)
-        from nyud.baselines.instance.assignment import _lab
-
-        colour = sites.slic if self.site_kind == "pixels" else None
-        lab = frame.__dict__.setdefault("_lab", None)
-        if lab is None:
-            lab = frame.__dict__["_lab"] = _lab(frame.rgb)
-        feats = assignment_features(sites.site_map, masks, frame.rgb, frame.points, colour_segments=colour,
-                                    distance_step=max(1, round(self.config.distance_step * self.config.work_scale)),
-                                    lab=lab)
-        edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points, lab=lab)
-        return AssignmentInput(feats, np.asarray(classes, np.int64), edges, g)
+        if sites.table is None:
+            memo = frame.__dict__
+            if memo.get("_lab") is None:
+                memo["_lab"] = _lab(frame.rgb)
+            if memo.get("_egbs") is None:
+                memo["_egbs"] = egbs_segments(frame.rgb)
+            lab = memo["_lab"]
+            colour = sites.slic if self.site_kind == "pixels" else None
+            table = site_table(sites.site_map, frame.tree.leaf_map, frame.rgb, frame.points, frame.normals,
+                               frame.plane_map, colour_segments=colour, egbs=memo["_egbs"], lab=lab,
+                               distance_step=max(1, round(self.config.distance_step * self.config.work_scale)),
+                               num_leaves=frame.tree.num_nodes)
+            edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points, lab=lab)
+            sites.table = (table, edges, g)
+        return sites.table
 
     def _training_example(self, frame: ExemplarFrame, sites: Sites, tau: float):
         """``(x, y)`` of one frame for the eq. 6.8 exemplars at ``τ`` (None without classed regions)."""
