@@ -58,10 +58,11 @@ def setup():
     points = z["points"].astype(np.float64)
     prob = z["prob"].astype(np.float64) / 255.0
     rgb = z["rgb"]
+    normals, plane_map = z["normals"].astype(np.float64), z["plane_map"].astype(np.int64)
 
-    def frame():  # a fresh frame: nothing cached (cuts, LAB image)
+    def frame():  # a fresh frame: nothing cached (cuts, LAB image, EGBS superpixels)
         return ExemplarFrame(str(z["frame_id"]), rgb.shape[:2], rgb, points, prob, tree,
-                             region_features(tree, rgb, prob, points))
+                             region_features(tree, rgb, prob, points), normals=normals, plane_map=plane_map)
 
     return {"joint": joint, "two": two, "frame": frame}
 

@@ -2,8 +2,9 @@
 
 The first test frame of the demo dataset (synthetic@1.0.0, rendered from the annotated
 anchor scenes) with what chapter 6 needs from it at ``work_scale = 1``: RGB, room-frame points
-(float16: ~2 mm at 4 m), the learned boundary map (uint8), its UCM tree at the protocol's nine
-levels (2,105 nodes) and the ground-truth regions. Usage::
+(float16: ~2 mm at 4 m), room-frame normals (float16) and the geometry pass's plane map (int16),
+the learned boundary map (uint8), its UCM tree at the protocol's nine levels and the
+ground-truth regions. Usage::
 
     NYUD_HOME=... python bench/make_instance_frame.py MODEL.zip OUT.npz
 
@@ -32,6 +33,7 @@ def main(model_path: str, out: str) -> None:
     ef = model._frame(sample.frame, test.camera)
     truth, _ = region_map(sample.annotation.labels, sample.annotation.instances)
     np.savez_compressed(out, frame_id=ef.frame_id, rgb=ef.rgb, points=ef.points.astype(np.float16),
+                        normals=ef.normals.astype(np.float16), plane_map=ef.plane_map.astype(np.int16),
                         prob=np.round(np.clip(ef.prob, 0, 1) * 255).astype(np.uint8),
                         leaf_map=ef.tree.leaf_map.astype(np.int32), parent=ef.tree.parent.astype(np.int32),
                         truth=truth.astype(np.int32))

@@ -490,6 +490,18 @@ def agreement_max_marginals_batched(e: np.ndarray, gq: np.ndarray, gb: np.ndarra
     return mm_e, mm_q, mm_b
 
 
+def agreement_values_batched(e: np.ndarray, gq: np.ndarray, gb: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """``(S, K+1)`` the max-marginals of ``E`` alone of :func:`agreement_max_marginals_batched`
+    (``v_0`` and ``v_c``: what the dual needs; no top-two, no pixel max-marginals)."""
+    best = np.maximum(gq, gb[:, None])
+    tot = np.add.reduceat(best, starts, axis=0)
+    top1 = np.maximum.reduceat(gq - gb[:, None], starts, axis=0)
+    mm_e = np.empty_like(e)
+    mm_e[:, 0] = e[:, 0] + np.add.reduceat(gb, starts)
+    mm_e[:, 1:] = e[:, 1:] + tot + np.minimum(0.0, top1)
+    return mm_e
+
+
 class _DenseState:
     """Messages and the cached beliefs ``θ̄`` (A.2, A.4) of one MPLP run."""
 
@@ -795,10 +807,40 @@ class _State(_DenseState):
         is_own = self.ent_ex[idx] == batch[seg][owner]
         own = idx[is_own]
         own_row = owner[is_own]
+        # the classes each exemplar of the batch can take, as compact columns 0..Kb-1 (after
+        # pruning an exemplar keeps a few of the K classes: the blocks work on (rows, Kb), exactly,
+        # since a class E_m = c without a label of m has e(c) = -inf and max-marginal -inf)
+        allowed = self.allowed_e[batch, 1:]                              # (S, K)
+        kb = max(1, int(allowed.sum(axis=1).max(initial=0)))
+        rank = np.cumsum(allowed, axis=1) - 1                            # local column of each class
+        s_idx, c_idx = np.nonzero(allowed)
+        cols = np.zeros((batch.size, kb), dtype=np.int64)                # class (1..K) of each column
+        colmask = np.zeros((batch.size, kb), dtype=bool)
+        cols[s_idx, rank[s_idx, c_idx]] = c_idx + 1
+        colmask[s_idx, rank[s_idx, c_idx]] = True
+        own_cls = self.ent_cls[own]
         return {"batch": batch, "sup": sup, "seg": seg, "starts": starts, "idx": idx, "owner": owner,
                 "row_starts": row_starts, "is_own": is_own, "own": own, "own_row": own_row,
-                "own_cls": self.ent_cls[own], "other": idx[~is_own], "other_row": owner[~is_own],
+                "own_cls": own_cls, "own_col": rank[seg[own_row], own_cls], "cols": cols, "colmask": colmask,
+                "other": idx[~is_own], "other_row": owner[~is_own],
                 "delta_b": np.zeros(sup.size), "size": (sizes + 1).astype(np.float64)}
+
+    @staticmethod
+    def _compact(bd: dict, full: np.ndarray) -> np.ndarray:
+        """``(S, Kb+1)`` the columns ``0, cols`` of ``full`` ``(S, K+1)`` (-inf where unused)."""
+        out = np.full((full.shape[0], bd["cols"].shape[1] + 1), NEG)
+        out[:, 0] = full[:, 0]
+        rows = np.arange(full.shape[0])[:, None]
+        out[:, 1:] = np.where(bd["colmask"], full[rows, bd["cols"]], NEG)
+        return out
+
+    @staticmethod
+    def _expand(bd: dict, compact: np.ndarray, k1: int) -> np.ndarray:
+        out = np.full((compact.shape[0], k1), NEG)
+        out[:, 0] = compact[:, 0]
+        m = bd["colmask"]
+        out[np.nonzero(m)[0], bd["cols"][m]] = compact[:, 1:][m]
+        return out
 
     def update_agree_batch(self, bd: dict) -> None:
         """The agreement updates (A.18, A.19) of one batch of exemplars with disjoint supports."""
@@ -806,17 +848,18 @@ class _State(_DenseState):
         vals = self.b[bd["idx"]]
         old_b = bd["delta_b"]
         gb = np.maximum.reduceat(np.where(bd["is_own"], NEG, vals), bd["row_starts"]) - old_b
-        own, own_row, own_cls = bd["own"], bd["own_row"], bd["own_cls"]
+        own, own_row, own_col = bd["own"], bd["own_row"], bd["own_col"]
         old_q = self.delta_q[own]
-        gq = np.full((seg.size, self.k), NEG)
-        gq[own_row, own_cls] = self.b[own] - old_q
+        gq = np.full((seg.size, bd["cols"].shape[1]), NEG)
+        gq[own_row, own_col] = self.b[own] - old_q
         lam = self.lam_agree[batch]
         e = self.bE[batch] - lam
-        mm_e, mm_q, mm_b = agreement_max_marginals_batched(e, gq, gb, bd["starts"], seg)
+        mm_e, mm_q, mm_b = agreement_max_marginals_batched(self._compact(bd, e), gq, gb, bd["starts"], seg)
+        mm_e = self._expand(bd, mm_e, self.k + 1)
         size = bd["size"]
         new_lam = np.where(np.isfinite(e), -e + mm_e / size[:, None], 0.0)
-        g_own = gq[own_row, own_cls]
-        new_q = np.where(np.isfinite(g_own), -g_own + mm_q[own_row, own_cls] / size[seg[own_row]], 0.0)
+        g_own = gq[own_row, own_col]
+        new_q = np.where(np.isfinite(g_own), -g_own + mm_q[own_row, own_col] / size[seg[own_row]], 0.0)
         new_b = -gb + mm_b / size[seg]
         self.bE[batch] += new_lam - lam
         self.lam_agree[batch] = new_lam
@@ -895,10 +938,10 @@ class _State(_DenseState):
         total += float(-self.lam_agree[empty, 0].sum())   # no pixel can join: only E_m = 0
         for bd in self.batch_data:
             batch = bd["batch"]
-            gq = np.full((bd["seg"].size, self.k), NEG)
-            gq[bd["own_row"], bd["own_cls"]] = -self.delta_q[bd["own"]]
+            gq = np.full((bd["seg"].size, bd["cols"].shape[1]), NEG)
+            gq[bd["own_row"], bd["own_col"]] = -self.delta_q[bd["own"]]
             e = np.where(self.allowed_e[batch], -self.lam_agree[batch], NEG)
-            mm_e, _, _ = agreement_max_marginals_batched(e, gq, -bd["delta_b"], bd["starts"], bd["seg"])
+            mm_e = agreement_values_batched(self._compact(bd, e), gq, -bd["delta_b"], bd["starts"])
             total += float(mm_e.max(axis=1).sum())
         total += cardinality_dual(self.pb, self.lam_card, self.k)
         for g in self.groups:
