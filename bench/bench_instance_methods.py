@@ -2,10 +2,13 @@
 
 Targets (issue 19): joint inference after pruning, median <= 5 s per 640x480 image; the
 two-stage model <= 2 s per image. The frame is ``bench/data/instance_frame_640x480.npz``
-(:mod:`bench.make_instance_frame`: a demo test frame at ``work_scale = 1``, its UCM tree at the
-protocol's nine levels: 973 nodes with this model's boundary map); the model is ``bench/data/instance_exemplar_model.zip``, a
-joint (U+A+P) model trained at ``work_scale = 1`` on four demo training frames (reduced training:
-3 BCFW passes per stage; its weights decide how many exemplars are selected and kept).
+(:mod:`bench.make_instance_frame`: a demo test frame at ``work_scale = 1`` with this model's
+boundary map, its UCM tree at the protocol's nine levels (657 nodes), normals and planes); the
+model is ``bench/data/instance_exemplar_model.zip`` (:mod:`bench.make_instance_model`): a joint
+(U+A+P) model with the registry defaults (full protocol, ``work_scale = 1``) trained on the first
+8 demo training frames (6 fit, 2 validation). Its weights decide how many exemplars are selected
+and kept; the stage-2 cost at the frame's eleven ground-truth objects (the eq. 6.8 exemplars) is
+printed beside it, in case stage 1 selects fewer.
 
 - ``test_two_stage_full_resolution``: the two-stage model from the frame's tree: the stage-1
   cut (exact reduction + HiGHS), SLIC (2,000), pixel-to-exemplar and transition features,
@@ -64,7 +67,7 @@ def setup():
         return ExemplarFrame(str(z["frame_id"]), rgb.shape[:2], rgb, points, prob, tree,
                              region_features(tree, rgb, prob, points), normals=normals, plane_map=plane_map)
 
-    return {"joint": joint, "two": two, "frame": frame}
+    return {"joint": joint, "two": two, "frame": frame, "truth": z["truth"].astype(np.int64)}
 
 
 def test_two_stage_full_resolution(benchmark, setup):
@@ -77,12 +80,21 @@ def test_two_stage_full_resolution(benchmark, setup):
         cut = ef.__dict__["_cuts"]
         cut = next(iter(cut.values()))
         benchmark.pedantic(lambda: two.predict_exemplar_frame(frame()), rounds=3, iterations=1)
+        cpu = float(benchmark.stats.stats.median)  # the timer is time.process_time on the lead's command
         pb = two._model().problem(two._standardised(ef), two.w_)
         t_cut = _cpu(solve_cardinality_cut, pb)[1]
+        # stage 2 alone at the frame's objects: the eq. 6.8 exemplars of its ground-truth regions
+        from nyud.baselines.instance.exemplars import exemplar_overlaps, pixel_assignment_selection
+
+        ef2 = frame()
+        nodes = np.unique(pixel_assignment_selection(exemplar_overlaps(ef2.tree, setup["truth"]), tau=two.tau_))
+        sites, t_sites = _cpu(two._sites, ef2)
+        _, t_objects = _cpu(two._assign, ef2, sites, nodes, np.ones(nodes.size, np.int64), two.w_assign_)
         obvious, t_obvious = _cpu(lambda: solve_cardinality_cut(pb, reduce=False, solver="cp-sat", time_limit=10.0))
-    print(f"\ntwo-stage, 640x480 real-style frame (tree {ef.tree.num_nodes} nodes): {cpu:.2f} CPU s "
+    print(f"\ntwo-stage, 640x480 real-style frame (tree {ef.tree.num_nodes} nodes): median {cpu:.2f} s of 3 "
           f"(target <= 2 s: {'met' if cpu <= 2 else 'NOT met'}); {pred.info['exemplars']} exemplars, "
-          f"{pred.info['sites']} superpixels. Stage 1 alone {t_cut:.2f} CPU s ({cut.info['solver']}, "
+          f"{pred.info['sites']} superpixels. Stage 2 at the frame's {nodes.size} eq. 6.8 exemplars: SLIC "
+          f"{t_sites:.2f} + features and expansion {t_objects:.2f} CPU s. Stage 1 alone {t_cut:.2f} CPU s ({cut.info['solver']}, "
           f"{cut.status}, {cut.info['free_pairs']} (node, class) pairs left of {pb.class_score.size}, score "
           f"{cut.energy:.5f}) vs the obvious CP-SAT on the whole model {t_obvious:.2f} CPU s ({obvious.status}, "
           f"score {obvious.energy:.5f})")

@@ -786,6 +786,15 @@ class _State(_DenseState):
         self.th = self.theta_p[pix, lab]
         self.b = self.th.copy()
         self.delta_q = np.zeros(pix.size)                      # δ'_{m i}(q_c) on m's own entries
+        # the entries of each exemplar, by pixel (its own entries in its support's order)
+        self.by_ex = np.lexsort((pix, self.ent_ex))
+        ex_sorted = self.ent_ex[self.by_ex]
+        self.ex_start = np.searchsorted(ex_sorted, np.arange(self.m))
+        self.ex_count = np.searchsorted(ex_sorted, np.arange(self.m), side="right") - self.ex_start
+        # during the agreement blocks: beliefs are stored as ``b - B[pixel]`` (the β messages of
+        # the batch's exemplars shift every other entry of a row alike), with each row's top two
+        # by distinct exemplar (:meth:`_row_tops`)
+        self.shift = np.zeros(self.n)
         # per batch of disjoint supports: the gathered index arrays, built once
         self.batch_data = [self._batch(batch) for batch in self.agree_batches]
         # pairwise slots per matching
@@ -801,12 +810,15 @@ class _State(_DenseState):
         sup = np.concatenate(sups)
         seg = np.repeat(np.arange(batch.size), sizes)
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-        idx = _segments(self.rowptr[sup], self.deg[sup])
-        owner = np.repeat(np.arange(sup.size), self.deg[sup])
-        row_starts = np.concatenate([[0], np.cumsum(self.deg[sup])[:-1]])
-        is_own = self.ent_ex[idx] == batch[seg][owner]
-        own = idx[is_own]
-        own_row = owner[is_own]
+        # the batch's own entries, exemplar by exemplar and pixel by pixel: the rows' order
+        counts = self.ex_count[batch]
+        own = self.by_ex[_segments(self.ex_start[batch], counts)]
+        own_seg = np.repeat(np.arange(batch.size), counts)
+        pix = self.ent_pix[own]
+        new_row = np.ones(own.size, dtype=bool)
+        new_row[1:] = (own_seg[1:] != own_seg[:-1]) | (pix[1:] != pix[:-1])
+        own_row = np.cumsum(new_row) - 1                                 # every support pixel has one
+        own_starts = np.flatnonzero(new_row)
         # the classes each exemplar of the batch can take, as compact columns 0..Kb-1 (after
         # pruning an exemplar keeps a few of the K classes: the blocks work on (rows, Kb), exactly,
         # since a class E_m = c without a label of m has e(c) = -inf and max-marginal -inf)
@@ -819,10 +831,9 @@ class _State(_DenseState):
         cols[s_idx, rank[s_idx, c_idx]] = c_idx + 1
         colmask[s_idx, rank[s_idx, c_idx]] = True
         own_cls = self.ent_cls[own]
-        return {"batch": batch, "sup": sup, "seg": seg, "starts": starts, "idx": idx, "owner": owner,
-                "row_starts": row_starts, "is_own": is_own, "own": own, "own_row": own_row,
-                "own_cls": own_cls, "own_col": rank[seg[own_row], own_cls], "cols": cols, "colmask": colmask,
-                "other": idx[~is_own], "other_row": owner[~is_own],
+        return {"batch": batch, "sup": sup, "seg": seg, "starts": starts, "own": own, "own_row": own_row,
+                "own_starts": own_starts, "own_cls": own_cls, "own_col": rank[seg[own_row], own_cls],
+                "cols": cols, "colmask": colmask, "ex_of_row": batch[seg],
                 "delta_b": np.zeros(sup.size), "size": (sizes + 1).astype(np.float64)}
 
     @staticmethod
@@ -842,16 +853,43 @@ class _State(_DenseState):
         out[np.nonzero(m)[0], bd["cols"][m]] = compact[:, 1:][m]
         return out
 
+    def _row_tops(self, rows: np.ndarray | None = None) -> None:
+        """Each row's (of ``rows``; None: all) top stored belief ``v1`` with its exemplar ``x1``
+        and the top ``v2`` over the entries of other exemplars, with its exemplar ``x2`` (void
+        counts as exemplar -1; ``x2 = -2`` when no other exemplar has an entry)."""
+        if rows is None:
+            rows = np.arange(self.n)
+            ent = np.arange(self.b.size)
+        else:
+            ent = _segments(self.rowptr[rows], self.deg[rows])
+        seg = np.repeat(np.arange(rows.size), self.deg[rows])
+        starts = np.concatenate([[0], np.cumsum(self.deg[rows])[:-1]])
+        vals = self.b[ent]
+        first = _segment_argmax_first(vals, starts, seg)
+        x1 = self.ent_ex[ent[first]]
+        masked = np.where(self.ent_ex[ent] == x1[seg], NEG, vals)
+        second = _segment_argmax_first(masked, starts, seg)
+        v2 = masked[second]
+        self.top_v1[rows], self.top_x1[rows] = vals[first], x1
+        self.top_v2[rows] = v2
+        self.top_x2[rows] = np.where(np.isfinite(v2), self.ent_ex[ent[second]], -2)
+
     def update_agree_batch(self, bd: dict) -> None:
-        """The agreement updates (A.18, A.19) of one batch of exemplars with disjoint supports."""
-        batch, seg = bd["batch"], bd["seg"]
-        vals = self.b[bd["idx"]]
+        """The agreement updates (A.18, A.19) of one batch of exemplars with disjoint supports.
+
+        ``max_{l ∉ m} b_i(l)`` (the β input of row ``i``) is read from the row's top two by
+        distinct exemplar, and the β message shifts the row (``shift``) instead of every entry;
+        only the exemplar's own entries are touched, and the tops are updated from them (a row
+        is rescanned only when its top exemplar falls below the unknown third)."""
+        batch, seg, sup, ex = bd["batch"], bd["seg"], bd["sup"], bd["ex_of_row"]
         old_b = bd["delta_b"]
-        gb = np.maximum.reduceat(np.where(bd["is_own"], NEG, vals), bd["row_starts"]) - old_b
+        x1 = self.top_x1[sup]
+        shift = self.shift[sup]
+        gb = np.where(x1 != ex, self.top_v1[sup], self.top_v2[sup]) + shift - old_b
         own, own_row, own_col = bd["own"], bd["own_row"], bd["own_col"]
         old_q = self.delta_q[own]
         gq = np.full((seg.size, bd["cols"].shape[1]), NEG)
-        gq[own_row, own_col] = self.b[own] - old_q
+        gq[own_row, own_col] = self.b[own] + shift[own_row] - old_q
         lam = self.lam_agree[batch]
         e = self.bE[batch] - lam
         mm_e, mm_q, mm_b = agreement_max_marginals_batched(self._compact(bd, e), gq, gb, bd["starts"], seg)
@@ -861,12 +899,37 @@ class _State(_DenseState):
         g_own = gq[own_row, own_col]
         new_q = np.where(np.isfinite(g_own), -g_own + mm_q[own_row, own_col] / size[seg[own_row]], 0.0)
         new_b = -gb + mm_b / size[seg]
+        delta = new_b - old_b
         self.bE[batch] += new_lam - lam
         self.lam_agree[batch] = new_lam
-        self.b[bd["other"]] += (new_b - old_b)[bd["other_row"]]
-        self.b[own] += new_q - old_q
+        self.shift[sup] = shift + delta
+        self.b[own] += new_q - old_q - delta[own_row]
         self.delta_q[own] = new_q
         bd["delta_b"] = new_b
+        # the rows' tops: only the exemplar's own (stored) entries changed
+        mv = np.maximum.reduceat(self.b[own], bd["own_starts"])
+        v1, v2, x2 = self.top_v1[sup], self.top_v2[sup], self.top_x2[sup]
+        was1, was2 = x1 == ex, (x1 != ex) & (x2 == ex)
+        up1 = mv >= np.where(was1, v2, v1)              # the exemplar is (or becomes) the top
+        nv1, nx1 = np.where(up1, mv, np.where(was1, v2, v1)), np.where(up1, ex, np.where(was1, x2, x1))
+        nv2 = np.where(up1, np.where(was1, v2, v1), np.where(was1 | (mv >= v2), mv, v2))
+        nx2 = np.where(up1, np.where(was1, x2, x1), np.where(was1 | (mv >= v2), ex, x2))
+        self.top_v1[sup], self.top_x1[sup], self.top_v2[sup], self.top_x2[sup] = nv1, nx1, nv2, nx2
+        # unknown: the top fell below the second (its new second is the old third), or the
+        # second fell below the old second
+        rescan = (was1 & ~up1) | (was2 & ~up1 & (mv < v2))
+        if rescan.any():
+            self._row_tops(sup[rescan])
+
+    def _agreement_phase(self) -> None:
+        self.top_v1, self.top_v2 = np.empty(self.n), np.empty(self.n)
+        self.top_x1, self.top_x2 = np.empty(self.n, np.int64), np.empty(self.n, np.int64)
+        self.shift[:] = 0.0
+        self._row_tops()
+        for bd in self.batch_data:
+            self.update_agree_batch(bd)
+        self.b += self.shift[self.ent_pix]
+        self.shift[:] = 0.0
 
     def _slots(self, group: np.ndarray) -> dict:
         ed = self.pb.edges[group]
@@ -922,8 +985,7 @@ class _State(_DenseState):
 
     def _one_pass(self) -> None:
         self.update_tree()
-        for bd in self.batch_data:
-            self.update_agree_batch(bd)
+        self._agreement_phase()
         for kk in range(1, self.k + 1):
             self.update_card(kk)
         for gi in range(len(self.groups)):
