@@ -363,6 +363,8 @@ class Sites:
     #: the sites' :class:`~nyud.baselines.instance.assignment.SiteTable`, edges and transition
     #: features, once computed
     table: tuple | None = None
+    #: the joint model's last ``(key, live exemplars' input, pixel pruning mask)``
+    joint_inputs: tuple | None = None
 
 
 class ExemplarTwoStage(ExemplarSubselection):
@@ -382,12 +384,17 @@ class ExemplarTwoStage(ExemplarSubselection):
         return AssignmentModel(num_classes=len(INST20))
 
     def _sites(self, frame: ExemplarFrame) -> Sites:
+        """The frame's stage-2 sites, once per frame and site settings (methods sharing a frame
+        share its SLIC superpixels and their feature table)."""
         cfg = self.config
-        slic = slic_superpixels(frame.rgb, round(cfg.slic_segments * cfg.work_scale ** 2), cfg.slic_compactness,
-                                cfg.seed)
-        if self.site_kind == "pixels":
-            return Sites(np.arange(slic.size, dtype=np.int64).reshape(slic.shape), slic)
-        return Sites(slic, slic)
+        key = (self.site_kind, cfg.slic_segments, cfg.slic_compactness, cfg.seed, cfg.work_scale, cfg.distance_step)
+        memo = frame.__dict__.setdefault("_sites", {})
+        if key not in memo:
+            slic = slic_superpixels(frame.rgb, round(cfg.slic_segments * cfg.work_scale ** 2), cfg.slic_compactness,
+                                    cfg.seed)
+            site_map = np.arange(slic.size, dtype=np.int64).reshape(slic.shape) if self.site_kind == "pixels" else slic
+            memo[key] = Sites(site_map, slic)
+        return memo[key]
 
     def _site_input(self, frame: ExemplarFrame, sites: Sites, nodes: np.ndarray, classes: np.ndarray):
         """Stage-2 input of the exemplars ``nodes`` (tree nodes): features from the sites' leaf
@@ -696,10 +703,15 @@ class ExemplarJointUAP(ExemplarTwoStage):
         m = frame.tree.num_nodes
         keep = self.pruner_.keep(sx.features) if getattr(self, "pruner_", None) is not None else np.ones((m, len(INST20)), bool)
         live = np.flatnonzero(keep.any(axis=1))
-        xa = self._site_input(frame, sites, live, np.ones(live.size, np.int64))
-        pixel_keep = None
-        if getattr(self, "pixel_pruner_", None) is not None and live.size:
-            pixel_keep = self.pixel_pruner_.keep(xa.features)
+        pp = getattr(self, "pixel_pruner_", None)
+        # the live exemplars' features and pixel pruning, once per frame for models sharing the
+        # pruners (U+A and U+A+P; the §6.4 scale grid): the last one is kept on the sites
+        key = (live.tobytes(), None if pp is None else (tuple(id(x) for x in pp.models_), pp.config.threshold))
+        if sites.joint_inputs is None or sites.joint_inputs[0] != key:
+            xa = self._site_input(frame, sites, live, np.ones(live.size, np.int64))
+            pixel_keep = pp.keep(xa.features) if pp is not None and live.size else None
+            sites.joint_inputs = (key, xa, pixel_keep)
+        _, xa, pixel_keep = sites.joint_inputs
         if not self.pairwise:
             xa = AssignmentInput(xa.features, xa.exemplar_classes, np.zeros((0, 2), np.int64),
                                  np.zeros((0, xa.pair_features.shape[1])))
