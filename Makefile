@@ -1,27 +1,37 @@
 # The README's two commands: `make demo` and `make test`. Both set everything up themselves.
 VENV   := .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.nyud-installed
+# nyud and what the demo runs; then the test, benchmark and lint tools (the "dev" extra)
+STAMP     := $(VENV)/.nyud-installed
+DEV_STAMP := $(VENV)/.nyud-dev-installed
+SETUP_INPUTS := pyproject.toml setup.py scripts/setup.sh
 DEMO_DIR ?= demo-output
 
-.PHONY: demo test bench lint setup clean
+.PHONY: demo test bench lint setup setup-dev clean
 
-$(STAMP): pyproject.toml setup.py scripts/setup.sh
-	bash scripts/setup.sh
+$(STAMP): $(SETUP_INPUTS)
+	bash scripts/setup.sh demo
 	touch $(STAMP)
 
+# one pass on a fresh clone; after `make demo`, only the dev tools are added
+$(DEV_STAMP): $(SETUP_INPUTS)
+	bash scripts/setup.sh dev
+	touch $(STAMP) $(DEV_STAMP)
+
 setup: $(STAMP)
+
+setup-dev: $(DEV_STAMP)
 
 demo: $(STAMP)
 	NYUD_DEMO_DIR=$(DEMO_DIR) bash demo/run.sh
 
-test: $(STAMP)
+test: $(DEV_STAMP)
 	$(PY) -m pytest -q
 
-bench: $(STAMP)
+bench: $(DEV_STAMP)
 	$(PY) -m pytest -q -s bench --benchmark-only --benchmark-columns=min,median,mean,max,rounds -p no:cacheprovider
 
-lint: $(STAMP)
+lint: $(DEV_STAMP)
 	$(VENV)/bin/ruff check .
 
 clean:

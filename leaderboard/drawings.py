@@ -297,6 +297,15 @@ def _close_opened() -> None:
             handle.close()
 
 
+# the reason of a drawing not drawn because its drawer broke (a bug), not for want of data
+FAILED = "FAILED: "
+
+
+def is_failure(reason: str) -> bool:
+    """Whether a skipped plot's reason is a drawer failure (a bug to fix, not missing data)."""
+    return reason.startswith(FAILED)
+
+
 def _render(job: _DrawingJob) -> tuple[Any, tuple[str, str] | None]:
     """Draw and write one drawing: ``(Plot, None)``, or ``(None, (name, reason))`` when not drawn."""
     from nyud.leaderboard.plots import Plot
@@ -315,7 +324,7 @@ def _render(job: _DrawingJob) -> tuple[Any, tuple[str, str] | None]:
     except NoDrawing as why:
         return None, (f"{job.name} {job.frame_id}", str(why))
     except Exception as exc:  # noqa: BLE001 - a broken drawer never breaks the page
-        return None, (f"{job.name} {job.frame_id}", f"drawer {drawer.name} failed: {type(exc).__name__}: {exc}")
+        return None, (f"{job.name} {job.frame_id}", f"{FAILED}drawer {drawer.name} raised {type(exc).__name__}: {exc}")
     if not has_legend(figure):
         return None, (f"{job.name} {job.frame_id}", f"drawer {drawer.name} made a figure without a legend")
     atomic_write_bytes(job.path, _save_png(figure))

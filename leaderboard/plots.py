@@ -81,7 +81,11 @@ class PlotsReport:
 
     def lines(self) -> list[str]:
         out = [str(path) for plot in self.plots for path in plot.files]
-        return out + [f"skipped {name}: {reason}" for name, reason in self.skipped]
+        from nyud.leaderboard.drawings import is_failure
+
+        # "failed": a drawer broke (a bug); "skipped": nothing to draw yet (no data)
+        return out + [f"{'failed' if is_failure(reason) else 'skipped'} {name}: {reason}"
+                      for name, reason in self.skipped]
 
 
 # -- selecting values --------------------------------------------------------------------------

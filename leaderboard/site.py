@@ -522,13 +522,23 @@ def _skipped_html(skipped: Sequence[tuple[str, str]]) -> str:
     """Skipped plots, grouped by reason (one line per reason, the plots named)."""
     if not skipped:
         return ""
-    by_reason: dict[str, list[str]] = {}
-    for name, why in skipped:
-        by_reason.setdefault(why, []).append(name)
-    items = "".join(f"<li>{_e(why)}: <span class=\"muted\">{_e(', '.join(names))}</span></li>"
-                    for why, names in by_reason.items())
-    return (f"<details><summary>Not drawn: {len(skipped)} plot(s) without data "
-            f"({len(by_reason)} reason(s))</summary><ul>{items}</ul></details>")
+    from nyud.leaderboard.drawings import is_failure
+
+    out = []
+    for failed in (True, False):
+        by_reason: dict[str, list[str]] = {}
+        for name, why in skipped:
+            if is_failure(why) == failed:
+                by_reason.setdefault(why, []).append(name)
+        if not by_reason:
+            continue
+        count = sum(len(names) for names in by_reason.values())
+        items = "".join(f"<li>{_e(why)}: <span class=\"muted\">{_e(', '.join(names))}</span></li>"
+                        for why, names in by_reason.items())
+        what = "drawing(s) whose drawer failed (a bug)" if failed else "plot(s) without data"
+        out.append(f"<details><summary>Not drawn: {count} {what} ({len(by_reason)} reason(s))"
+                   f"</summary><ul>{items}</ul></details>")
+    return "".join(out)
 
 
 def _best(entries: Sequence[Entry], task: str) -> Entry | None:
@@ -569,7 +579,8 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
                                datasets_root=datasets_root, submissions_root=submissions_root,
                                figure_8_4=figure_8_4, real_frame=real_frame, workers=workers)
     skipped_file = root / "plots" / "skipped.txt"  # what was not drawn, and why (one per line)
-    write(skipped_file, "".join(f"skipped {name}: {why}\n" for name, why in plots_report.skipped))
+    write(skipped_file, "".join(f"{line}\n" for line in plots_report.lines()
+                                if line.startswith(("skipped ", "failed "))))
     results = store.results(dataset=dataset, split=split)
     tasks = [t for t in TASKS if any(r.task == t for r in results)]
     versions = list(dict.fromkeys((r.dataset, r.dataset_hash) for r in results))

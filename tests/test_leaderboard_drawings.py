@@ -127,6 +127,80 @@ def test_support_drawing_counts_correct_regions(tmp_path):
     assert drawings.has_legend(figure)
 
 
+def test_segmentation_support_drawing_judges_as_the_scorer(tmp_path):
+    """On segmented regions the drawing transfers the ground truth as the scorer does (it once
+    called transfer_support with the old signature and drew nothing): its counts are the score's."""
+    from nyud.leaderboard.drawers.support import draw_support
+    from nyud.metrics.scoring import score_submission
+    from nyud.metrics.submission import open_submission
+
+    datasets, fid, _ = _tiny(tmp_path)
+    ds = datasets.open("tiny", "1.0.0")
+    segments = np.zeros((60, 80), np.uint16)
+    segments[40:, :] = 14            # floor
+    segments[20:40, 20:40] = 11      # the table, cut in two
+    segments[20:40, 40:60] = 12
+    segments[12:20, 30:40] = 13      # cup
+    _ok, png = cv2.imencode(".png", segments)
+    # 11 on the floor (right), 12 on the hidden floor (wrong), cup on 11 (right), floor row
+    rows = [[11, 14, 1], [12, -1, 1], [13, 11, 1], [14, 0, 0]]
+    sub = _submission(tmp_path / "s", "support",
+                      {"support.json": json.dumps({fid: rows}).encode(), f"{fid}.png": png.tobytes()})
+    manifest = json.loads((sub / "manifest.json").read_text())
+    (sub / "manifest.json").write_text(json.dumps({**manifest, "regions": "segmentation"}))
+    record = score_submission(sub, ds)
+    assert record["regions"] == "segmentation"
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(record)
+        result = db.results()[0]
+    figure = draw_support(drawings.FrameView(result, fid, ds, open_submission(sub)))
+    counts = record["counts"]
+    labelled = counts["support_labelled"]
+    assert labelled == 4
+    assert [ax.get_title() for ax in figure.axes] == [
+        f"type-agnostic: {counts['support_correct_agnostic']}/{labelled} regions correct",
+        f"type-aware: {counts['support_correct_aware']}/{labelled} regions correct"]
+    assert counts["support_correct_agnostic"] == 3
+
+
+def test_best_overlap_drawing_shows_the_scored_coverage(tmp_path):
+    """Instance drawing: each ground-truth region's best IoU, computed by hand here; the title's
+    frame coverage is the scorer's per-image value."""
+    from nyud.leaderboard.drawers.instance_overlap import boundaries, draw_best_overlap, frame_coverage
+    from nyud.metrics.options import ScoreOptions
+    from nyud.metrics.scoring import score_submission
+    from nyud.metrics.submission import open_submission
+
+    datasets, fid, _ = _tiny(tmp_path)
+    ds = datasets.open("tiny", "1.0.0")
+    predicted = np.zeros((60, 80), np.uint16)
+    predicted[40:, :] = 1            # the floor, exactly
+    predicted[12:40, 20:40] = 2      # left half of the table, the cup and 80 unlabelled px
+    predicted[12:40, 40:60] = 3      # right half of the table and 160 unlabelled px
+    _ok, png = cv2.imencode(".png", predicted)
+    sub = _submission(tmp_path / "i", "instance", {f"{fid}.png": png.tobytes()})
+    record = score_submission(sub, ds)
+    # by hand (a predicted region's size counts its unlabelled pixels too): floor 1600 px, IoU 1;
+    # table 800 px, 400 in each 560-px half: 400 / (800 + 560 - 400); cup 80 px, all in region 2
+    table = 400 / (800 + 560 - 400)
+    cup = 80 / (80 + 560 - 80)
+    weighted = (1600 * 1.0 + 800 * table + 80 * cup) / 2480
+    assert record["per_image"][fid]["weighted_coverage"] == pytest.approx(weighted)
+    _target, cov = frame_coverage(ds.read_annotation(fid), predicted.astype(np.int64), ScoreOptions())
+    assert sorted(cov.best_overlap.tolist()) == pytest.approx(sorted([1.0, table, cup]))
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(record)
+        result = db.results()[0]
+    figure = draw_best_overlap(drawings.FrameView(result, fid, ds, open_submission(sub)))
+    assert drawings.has_legend(figure)
+    assert figure.axes[1].get_title() == (f"3 ground-truth regions: weighted coverage {100 * weighted:.1f} %, "
+                                          f"unweighted {100 * (1 + table + cup) / 3:.1f} %")
+    printed = sorted(t.get_text() for t in figure.axes[1].texts)
+    assert printed == sorted(f"{100 * v:.0f}" for v in (1.0, table, cup))
+    edge = boundaries(np.array([[1, 1, 2], [1, 1, 2], [3, 3, 3]]))
+    assert edge.tolist() == [[False, True, False], [True, True, True], [False, False, False]]
+
+
 def test_a_drawing_without_legend_is_refused(tmp_path, monkeypatch):
     datasets, fid, _ = _tiny(tmp_path)
     from matplotlib.figure import Figure
@@ -145,6 +219,33 @@ def test_a_drawing_without_legend_is_refused(tmp_path, monkeypatch):
                                                  datasets_root=tmp_path / "datasets")
     assert any("bare" in name and "without a legend" in why for name, why in skipped)
     assert not any("bare" in p.name for p in plots)
+
+
+def test_a_broken_drawer_is_reported_as_failed_not_as_missing_data(tmp_path, monkeypatch):
+    from nyud.leaderboard.plots import PlotsReport
+    from nyud.leaderboard.site import _skipped_html
+
+    datasets, fid, _ = _tiny(tmp_path)
+
+    def broken(view):
+        raise TypeError("bad call")
+
+    monkeypatch.setattr(drawings, "_REGISTRY", dict(drawings._REGISTRY))
+    drawings.register(drawings.Drawer("broken", ("support",), broken))
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(make_result("support-x", dataset="tiny",
+                           content_hash=datasets.open("tiny", "1.0.0").content_hash))
+        _plots, skipped = drawings.write_drawings(db.results(), tmp_path / "out",
+                                                  datasets_root=tmp_path / "datasets")
+    failed = [(name, why) for name, why in skipped if drawings.is_failure(why)]
+    assert [name for name, _ in failed] == [f"drawings/support-x/broken {fid}"]
+    assert "TypeError: bad call" in failed[0][1]
+    # the support drawer itself has no submission here: missing data, not a failure
+    assert any(not drawings.is_failure(why) and "support-arrows" in name for name, why in skipped)
+    lines = PlotsReport(skipped=skipped).lines()
+    assert [line.split(" ", 1)[0] for line in lines].count("failed") == 1
+    html = _skipped_html(skipped)
+    assert "1 drawing(s) whose drawer failed (a bug)" in html and "plot(s) without data" in html
 
 
 def test_drawer_names_are_checked():

@@ -27,6 +27,11 @@ skipped=$(grep -c '^skipped ' "$OUT/plots/skipped.txt" || true)
 if [ "$skipped" -gt 0 ]; then
     echo "plots not drawn (no data yet): $skipped; why, plot by plot: $OUT/plots/skipped.txt"
 fi
+# a drawer that raised is a bug, never "no data": said apart, with its first reason
+failed=$(grep -c '^failed ' "$OUT/plots/skipped.txt" || true)
+if [ "$failed" -gt 0 ]; then
+    echo "drawings FAILED (a drawer raised, a bug): $failed; e.g. $(grep -m1 '^failed ' "$OUT/plots/skipped.txt" | cut -c1-200)"
+fi
 echo "leaderboard index page: $INDEX"
 echo "leaderboard tables:      $OUT/tables/README.md (Markdown, LaTeX, CSV)" >> "$DEMO/OUTPUTS.txt"
 echo "leaderboard plots:       $OUT/plots (PNG, SVG)" >> "$DEMO/OUTPUTS.txt"

@@ -20,17 +20,22 @@ from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
 
 
 def _ground_truth(view: FrameView):
-    from nyud.metrics.support import relations_from_annotation, transfer_support
+    """The rows and region image the scorer used for this result (its recorded options)."""
+    from nyud.errors import UserError
+    from nyud.metrics.options import ScoreOptions
+    from nyud.metrics.tasks.support import ground_truth_rows
 
     annotation = view.annotation
     if annotation is None:
         raise NoDrawing(f"{view.frame_id} has no annotation")
-    options = view.result.extra.get("options") or {}
-    rows, regions = relations_from_annotation(annotation, min_pixels=int(options.get("min_region_pixels", 0)))
+    try:
+        options = ScoreOptions.from_dict(view.result.extra.get("options") or {})
+    except UserError as why:  # e.g. a custom structure mapping, which a result does not record
+        raise NoDrawing(f"its scoring options cannot be reproduced: {why}") from None
+    segments = None
     if view.regions_source == "segmentation":
         segments = view.prediction_png().astype(np.int64)
-        return transfer_support(rows, regions, segments), segments
-    return rows, regions
+    return ground_truth_rows(annotation, options, segments=segments)
 
 
 def judge(predicted: list, truth: np.ndarray) -> list[tuple[int, int, int, bool | None, bool | None]]:

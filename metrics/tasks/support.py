@@ -23,6 +23,29 @@ def floor_test(options):
     return lambda name: structure_class_of(name, mapping) == 1
 
 
+def ground_truth_rows(annotation, options, segments=None):
+    """The ground-truth support rows a prediction is scored against, and their region image.
+
+    On ground-truth regions: :func:`nyud.metrics.support.relations_from_annotation` (regions of
+    at least ``options.region_min_pixels`` pixels). On segmented regions (``segments`` given) the
+    rows are transferred onto the segments (section 7.3.1,
+    :func:`nyud.metrics.support.transfer_support`) and the region image is ``segments``. The
+    scorer and the page's support drawings both use this, so a drawing judges exactly as the
+    score does.
+    """
+    from nyud.metrics.support import relations_from_annotation, transfer_support
+
+    is_floor = floor_test(options)
+    rows, regions = relations_from_annotation(annotation, is_floor=is_floor,
+                                              min_pixels=options.region_min_pixels)
+    if segments is None:
+        return rows, regions
+    floor_labels = [k for k, name in enumerate(annotation.names, start=1) if is_floor(name)]
+    rows = transfer_support(rows, regions, segments, annotation.labels,
+                            floor_labels=floor_labels, order=options.transfer_order)
+    return rows, segments
+
+
 class SupportTask(RegionTask):
     name = "support"
     summary = "a supporter and support type per region (Table 7.3)"
@@ -42,21 +65,15 @@ class SupportTask(RegionTask):
         return SupportAccumulator(missing=options.support_missing_mode)
 
     def score_frame(self, ctx, options, acc, frame):
-        from nyud.metrics.support import relations_from_annotation, support_counts, transfer_support
+        from nyud.metrics.support import support_counts
         from nyud.metrics.tasks.readers import support_rows
 
         entry = frame.json_entry(SUPPORT_JSON)
         regions, valid = frame_regions(ctx, options, frame)
         rows = support_rows(entry, f"{SUPPORT_JSON}: frame {frame.frame_id}", valid,
                             duplicates=options.support_duplicates)
-        ann = frame.annotation
-        is_floor = floor_test(options)
-        gt_rows, gt_regions = relations_from_annotation(ann, is_floor=is_floor,
-                                                        min_pixels=options.region_min_pixels)
-        if ctx.segmented:  # transfer the ground truth onto the segments (section 7.3.1)
-            floor_labels = [k for k, name in enumerate(ann.names, start=1) if is_floor(name)]
-            gt_rows = transfer_support(gt_rows, gt_regions, regions, ann.labels,
-                                       floor_labels=floor_labels, order=options.transfer_order)
+        gt_rows, _ = ground_truth_rows(frame.annotation, options,
+                                       segments=regions if ctx.segmented else None)
         counts = support_counts(rows, gt_rows, duplicates=options.support_duplicates)
         acc.add(counts)
         d = counts.to_dict(options.support_missing_mode)
