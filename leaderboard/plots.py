@@ -611,6 +611,14 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
 
     out_dir = Path(out_dir)
     report = PlotsReport(dataset=dataset)
+    # each figure is laid out here and rendered (PNG + SVG, most of a plot's time) at the end,
+    # in `workers` forked processes, one file pair per figure: the same files whatever `workers`
+    pending: list[tuple[Plot, Any, Path]] = []
+
+    def later(plot: Plot, figure, stem: Path) -> None:
+        report.plots.append(plot)
+        pending.append((plot, figure, stem))
+
     if figure_8_4 is None:
         report.skipped.append(("shapes/shapes-benchmark", "no figure-8.4.json given (`nyud leaderboard "
                                "html --figure-8.4 PATH`; written by `nyud shapes-benchmark`)"))
@@ -618,16 +626,16 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
         payload = read_figure_84(figure_8_4)
         figure = plot_shapes_benchmark(payload)
         caption = FIGURE_84_CAPTION + f" Protocol: {payload.get('protocol', 'not stated')}."
-        report.plots.append(Plot("shapes/shapes-benchmark", figure.axes[0].get_title(), caption,
-                                 save_figure(figure, out_dir / "shapes" / "shapes-benchmark")))
+        later(Plot("shapes/shapes-benchmark", figure.axes[0].get_title(), caption), figure,
+              out_dir / "shapes" / "shapes-benchmark")
     if real_frame is None:
         report.skipped.append(("real-frame/completion-real-frame", "no real frame given (`nyud leaderboard "
                                "html --real-frame DIR`, e.g. ../shared/anchors/nyu/rcnn-depth-demo-data)"))
     else:
         figure = plot_real_frame(real_frame)
-        report.plots.append(Plot("real-frame/completion-real-frame", figure.texts[0].get_text() if figure.texts
-                                 else "real frame", REAL_FRAME_CAPTION,
-                                 save_figure(figure, out_dir / "real-frame" / "completion-real-frame")))
+        later(Plot("real-frame/completion-real-frame", figure.texts[0].get_text() if figure.texts
+                   else "real frame", REAL_FRAME_CAPTION), figure,
+              out_dir / "real-frame" / "completion-real-frame")
     versions = dataset_versions(store, dataset=dataset, split=split)
     if not versions:
         report.skipped.append(("all plots", "the results store holds no results"
@@ -641,12 +649,34 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
             except NoData as reason:
                 report.skipped.append((f"{name_version}/{name}", str(reason)))
                 continue
-            title = figure.axes[0].get_title()
-            report.plots.append(Plot(f"{name_version}/{name}", title, caption,
-                                     save_figure(figure, folder / name)))
+            later(Plot(f"{name_version}/{name}", figure.axes[0].get_title(), caption), figure, folder / name)
         drawn, skipped = drawings.write_drawings(results, folder, datasets_root=datasets_root,
                                                  submissions_root=submissions_root,
                                                  per_image_of=store.per_image, workers=workers)
         report.plots.extend(drawn)
         report.skipped.extend((f"{name_version}/{n}", why) for n, why in skipped)
+    for (plot, _figure, _stem), files in zip(pending, _save_all([(f, stem) for _, f, stem in pending], workers)):
+        plot.files = files
     return report
+
+
+#: the figures :func:`_save_all` hands to its forked workers (by index: a figure is not sent
+#: through a pipe, the fork gives each worker the parent's copy)
+_PENDING_SAVES: list = []
+
+
+def _save_pending(index: int) -> list[Path]:
+    figure, stem = _PENDING_SAVES[index]
+    return save_figure(figure, stem)
+
+
+def _save_all(items: Sequence[tuple[Any, Path]], workers: int) -> list[list[Path]]:
+    """:func:`save_figure` of every ``(figure, stem)``, in ``workers`` forked processes."""
+    global _PENDING_SAVES
+    from nyud.leaderboard.drawings import _map_in_processes
+
+    _PENDING_SAVES = list(items)
+    try:
+        return _map_in_processes(_save_pending, range(len(_PENDING_SAVES)), workers)
+    finally:
+        _PENDING_SAVES = []

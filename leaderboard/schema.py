@@ -199,6 +199,19 @@ def comparison_key(result) -> tuple:
     return (task, dataset, split, *extras)
 
 
+#: how a yes/no comparable field reads on the page and in file names (``True``/``False`` don't)
+FLAG_WORDS = {"cub_complete": ("complete cuts", "incomplete cuts")}
+
+
+def describe_field(field: str, value) -> str:
+    """A comparable field as a reader sees it: ``"class set nyu40"``, ``"complete cuts"``,
+    ``"class set not stated"``."""
+    if isinstance(value, bool):
+        yes, no = FLAG_WORDS.get(field, (field.replace("_", " "), f"no {field.replace('_', ' ')}"))
+        return yes if value else no
+    return f"{field.replace('_', ' ')} {'not stated' if value is None else value}"
+
+
 def _normalise(field: str, value):
     if field == "regions":
         return "segmentation" if value in ("segmentation", "segmented") else "ground-truth"

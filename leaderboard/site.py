@@ -299,15 +299,14 @@ def entry_groups(results: Sequence, task: str) -> list[tuple[tuple[str, str, str
     split, region source, class set and other comparable field of the task
     (:func:`nyud.leaderboard.schema.comparison_key`), and — means over split sets — among
     methods averaged over the same split sets. The third key part names the group."""
-    from nyud.leaderboard.schema import comparison_key
+    from nyud.leaderboard.schema import comparison_key, describe_field
     from nyud.metrics.tasks import get_task
 
     by_regions = "regions" in get_task(task).comparable_fields
     groups: dict[tuple, list] = {}
     for result in results:
         if result.task == task:
-            extras = tuple(f"{f.replace('_', ' ')} {'not stated' if v is None else v}"
-                           for f, v in comparison_key(result)[3:] if f != "regions")
+            extras = tuple(describe_field(f, v) for f, v in comparison_key(result)[3:] if f != "regions")
             regions = f"{region_source(result).replace('_', ' ')} regions" if by_regions else None
             groups.setdefault((result.dataset, result.split, regions, extras), []).append(result)
     out = []
@@ -578,6 +577,8 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
                                datasets_root=datasets_root, submissions_root=submissions_root,
                                figure_8_4=figure_8_4, real_frame=real_frame, workers=workers)
+    # the tables' notes (e.g. "no results yet"), one per line, as `nyud leaderboard tables` prints them
+    write(root / "tables" / "notes.txt", "".join(f"{note}\n" for note in tables_report.notes))
     skipped_file = root / "plots" / "skipped.txt"  # what was not drawn, and why (one per line)
     write(skipped_file, "".join(f"{line}\n" for line in plots_report.lines()
                                 if line.startswith(("skipped ", "failed "))))

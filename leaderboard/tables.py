@@ -393,16 +393,22 @@ class Table:
     @property
     def group_label(self) -> str:
         """``"class set nyu40"`` (empty without comparable fields)."""
-        return ", ".join(f"{name.replace('_', ' ')} {'not stated' if value is None else value}"
-                         for name, value in self.group)
+        from nyud.leaderboard.schema import describe_field
+
+        return ", ".join(describe_field(name, value) for name, value in self.group)
 
     @property
     def slug(self) -> str:
         """File stem and page anchor: ``table-4.1`` or, per group, ``table-4.1-nyu40``."""
         import re
 
-        parts = [re.sub(r"[^A-Za-z0-9.]+", "-", "unstated" if value is None else str(value)).strip("-")
-                 for _, value in self.group]
+        from nyud.leaderboard.schema import describe_field
+
+        def word(name, value) -> str:  # a flag by its words ("complete-cuts"), not "True"
+            return describe_field(name, value) if isinstance(value, bool) else (
+                "unstated" if value is None else str(value))
+
+        parts = [re.sub(r"[^A-Za-z0-9.]+", "-", word(name, value)).strip("-") for name, value in self.group]
         return "-".join([self.spec.slug, *parts])
 
     def thesis_rows(self) -> list[tuple[tuple[str, ...], list]]:

@@ -166,7 +166,8 @@ def test_segmentation_support_drawing_judges_as_the_scorer(tmp_path):
 def test_best_overlap_drawing_shows_the_scored_coverage(tmp_path):
     """Instance drawing: each ground-truth region's best IoU, computed by hand here; the title's
     frame coverage is the scorer's per-image value."""
-    from nyud.leaderboard.drawers.instance_overlap import boundaries, draw_best_overlap, frame_coverage
+    from nyud.leaderboard.drawers.common import boundaries
+    from nyud.leaderboard.drawers.instance_overlap import draw_best_overlap, frame_coverage
     from nyud.metrics.options import ScoreOptions
     from nyud.metrics.scoring import score_submission
     from nyud.metrics.submission import open_submission

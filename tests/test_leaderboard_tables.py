@@ -410,3 +410,15 @@ def test_best_is_marked_only_among_cells_over_the_same_split_sets(store):
                           metrics={"class_accuracy": 0.4}))
     table = compute_table(TABLES_BY_ID["4.1"], store.results())
     assert [c.best for row in table.rows for c in row.cells if c is not None] == [False, True]
+
+
+def test_a_yes_no_comparable_field_reads_as_words_not_true(store):
+    """Table 5.2 is split by cut type: its file, anchor and label say "complete cuts", not True."""
+    from nyud.leaderboard.schema import describe_field
+
+    store.add(make_result("proposals-greedy-tree", "tree", per_image={}, cub_complete=True,
+                          metrics={"weighted_cub": 0.6, "unweighted_cub": 0.5, "num_regions": 120.0}))
+    (table,) = [t for t in compute_tables(store) if t.spec.id == "5.2" and not t.is_empty]
+    assert (table.slug, table.group_label) == ("table-5.2-complete-cuts", "complete cuts")
+    assert describe_field("cub_complete", False) == "incomplete cuts"
+    assert describe_field("class_set", None) == "class set not stated"

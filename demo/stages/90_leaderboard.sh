@@ -8,11 +8,11 @@ if [ ! -f "$DB" ]; then
     exit 0
 fi
 mkdir -p "$OUT"
-"$NYUD" --quiet leaderboard list --db "$DB" > "$OUT/results.txt"
-echo "   $(( $(wc -l < "$OUT/results.txt") - 2 )) recorded results (list, in per cent: $OUT/results.txt)"
-"$NYUD" --quiet leaderboard tables --db "$DB" -o "$OUT/tables" > "$OUT/tables.log"
-sed -n 's/^note: /tables: /p' "$OUT/tables.log"
-# the page writes the plots too ($OUT/plots); one summary line for the plots without data
+# the list of every result, beside the page (it reads the store only, on the core the page's
+# serial parts leave idle)
+"$NYUD" --quiet leaderboard list --db "$DB" > "$OUT/results.txt" & list=$!
+# the page writes the tables (Markdown, LaTeX, CSV: $OUT/tables, with their notes) and the plots
+# too ($OUT/plots); one summary line for the plots without data
 SUBS=()
 [ -d "$DEMO/submissions" ] && SUBS=(--submissions "$DEMO/submissions")   # for the method drawings
 # Figure 8.4's shape benchmark (stage 48, reduced protocol) is a report, not a recorded result
@@ -23,6 +23,9 @@ REAL="$PWD/../shared/anchors/nyu/rcnn-depth-demo-data"
 [ -f "$REAL/depth.png" ] && SUBS+=(--real-frame "$REAL")
 # --workers 2: the method drawings (most of the time) are drawn two at a time, same files
 INDEX="$("$NYUD" --quiet leaderboard html --db "$DB" -o "$OUT" --workers 2 "${SUBS[@]}")"
+wait "$list"
+echo "   $(( $(wc -l < "$OUT/results.txt") - 2 )) recorded results (list, in per cent: $OUT/results.txt)"
+sed 's/^/tables: /' "$OUT/tables/notes.txt"
 skipped=$(grep -c '^skipped ' "$OUT/plots/skipped.txt" || true)
 if [ "$skipped" -gt 0 ]; then
     echo "plots not drawn (no data yet): $skipped; why, plot by plot: $OUT/plots/skipped.txt"

@@ -64,3 +64,16 @@ def patches(items) -> list:
 def legend_below(fig, handles, ncol: int | None = None) -> None:
     fig.legend(handles=handles, loc="outside lower center", ncol=ncol or min(len(handles), 4),
                fontsize=8, frameon=False)
+
+
+def boundaries(regions: np.ndarray) -> np.ndarray:
+    """Pixels whose right or lower neighbour lies in another region (a one-pixel outline).
+
+    Drawn as pixels, not as ``contour`` lines: a contour per region id costs about a second
+    per frame of 50 regions, this a few milliseconds.
+    """
+    regions = np.asarray(regions)
+    edge = np.zeros(regions.shape, bool)
+    edge[:, :-1] |= regions[:, :-1] != regions[:, 1:]
+    edge[:-1, :] |= regions[:-1, :] != regions[1:, :]
+    return edge

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nyud.leaderboard.drawers.common import dim, figure, legend_below, patches
+from nyud.leaderboard.drawers.common import boundaries, dim, figure, legend_below, patches
 from nyud.leaderboard.drawers.instance_classes import instance_image
 from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
 
@@ -62,14 +62,6 @@ def overlap_image(background: np.ndarray, target: np.ndarray, gt_ids: np.ndarray
     blended = (1 - alpha) * background.reshape(-1, 3)[index].astype(np.float64) + alpha * colours[which]
     out.reshape(-1, 3)[index] = np.clip(blended, 0, 255).astype(np.uint8)
     return out
-
-
-def boundaries(regions: np.ndarray) -> np.ndarray:
-    """Pixels whose right or lower neighbour lies in another region (a one-pixel outline)."""
-    edge = np.zeros(regions.shape, bool)
-    edge[:, :-1] |= regions[:, :-1] != regions[:, 1:]
-    edge[:-1, :] |= regions[:-1, :] != regions[1:, :]
-    return edge
 
 
 def draw_best_overlap(view: FrameView):

@@ -15,7 +15,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from nyud.leaderboard.drawers.common import CORRECT, NOT_SCORED, WRONG, dim, figure, legend_below
+from nyud.leaderboard.drawers.common import (
+    CORRECT,
+    NOT_SCORED,
+    WRONG,
+    boundaries,
+    dim,
+    figure,
+    legend_below,
+    paint,
+)
 from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
 
 
@@ -66,12 +75,11 @@ def draw_support(view: FrameView):
     anchors = {int(r): region_anchor(regions == r) for r in np.unique(regions) if r > 0}
     height = regions.shape[0]
     fig, axes = figure(2, regions.shape)
-    background = dim(view.rgb)
+    # the region outlines in half-transparent white over the dimmed image
+    background = paint(dim(view.rgb), boundaries(regions), "#ffffff", alpha=0.5)
     seen = {a for a, *_ in predicted}
     for ax, criterion, index in ((axes[0], "type-agnostic", 3), (axes[1], "type-aware", 4)):
         ax.imshow(background)
-        ax.contour(regions, levels=np.arange(0.5, regions.max() + 1), colors="white", linewidths=0.3,
-                   alpha=0.5)
         correct = 0
         for row in judged:
             a, b, t, ok = row[0], row[1], row[2], row[index]
