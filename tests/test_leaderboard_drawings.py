@@ -194,8 +194,9 @@ def test_best_overlap_drawing_shows_the_scored_coverage(tmp_path):
         result = db.results()[0]
     figure = draw_best_overlap(drawings.FrameView(result, fid, ds, open_submission(sub)))
     assert drawings.has_legend(figure)
-    assert figure.axes[1].get_title() == (f"3 ground-truth regions: weighted coverage {100 * weighted:.1f} %, "
-                                          f"unweighted {100 * (1 + table + cup) / 3:.1f} %")
+    assert figure.axes[1].get_title() == (f"weighted coverage {100 * weighted:.1f} %, "
+                                          f"unweighted {100 * (1 + table + cup) / 3:.1f} %\n"
+                                          "(3 ground-truth regions)")
     printed = sorted(t.get_text() for t in figure.axes[1].texts)
     assert printed == sorted(f"{100 * v:.0f}" for v in (1.0, table, cup))
     edge = boundaries(np.array([[1, 1, 2], [1, 1, 2], [3, 3, 3]]))

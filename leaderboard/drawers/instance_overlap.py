@@ -85,7 +85,7 @@ def draw_best_overlap(view: FrameView):
     left = instance_image(background, predicted)
     left[boundaries(target)] = 255
     axes[0].imshow(left)
-    axes[0].set_title(f"prediction: {len(np.unique(predicted[predicted > 0]))} regions "
+    axes[0].set_title(f"prediction: {len(np.unique(predicted[predicted > 0]))} regions\n"
                       "(white: ground-truth boundaries)", fontsize=9)
     axes[1].imshow(overlap_image(background, target, cov.gt_ids, cov.best_overlap))
     total = max(int(cov.gt_sizes.sum()), 1)
@@ -95,14 +95,15 @@ def draw_best_overlap(view: FrameView):
             axes[1].text(x, y, f"{100 * best:.0f}", fontsize=6.5, ha="center", va="center",
                          color="black", bbox={"boxstyle": "round,pad=0.15", "fc": "white",
                                               "ec": "none", "alpha": 0.7})
-    axes[1].set_title(f"{cov.num_regions} ground-truth regions: weighted coverage "
-                      f"{100 * cov.weighted:.1f} %, unweighted {100 * cov.unweighted:.1f} %", fontsize=9)
+    # two short lines each: a long title would be cut at the figure's edge
+    axes[1].set_title(f"weighted coverage {100 * cov.weighted:.1f} %, unweighted "
+                      f"{100 * cov.unweighted:.1f} %\n({cov.num_regions} ground-truth regions)", fontsize=9)
     from matplotlib.colors import to_hex
 
     items = [(f"best overlap {100 * s:.0f} %", to_hex(_colour(s))) for s in LEGEND_STOPS]
     items.append(("predicted regions (arbitrary colours)", "#377eb8"))
     legend_below(fig, patches(items), ncol=3)
-    fig.suptitle(f"{view.result.method}: each ground-truth region's best overlap (IoU), "
+    fig.suptitle(f"{view.result.method}: each ground-truth region's best overlap (IoU)\n"
                  f"{view.frame_id}", fontsize=10)
     return fig
 
