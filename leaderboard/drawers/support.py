@@ -15,22 +15,36 @@ from __future__ import annotations
 
 import numpy as np
 
-from nyud.leaderboard.drawers.common import CORRECT, NOT_SCORED, WRONG, dim, figure, legend_below
+from nyud.leaderboard.drawers.common import (
+    CORRECT,
+    NOT_SCORED,
+    WRONG,
+    boundaries,
+    dim,
+    figure,
+    legend_below,
+    paint,
+)
 from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
 
 
 def _ground_truth(view: FrameView):
-    from nyud.metrics.support import relations_from_annotation, transfer_support
+    """The rows and region image the scorer used for this result (its recorded options)."""
+    from nyud.errors import UserError
+    from nyud.metrics.options import ScoreOptions
+    from nyud.metrics.tasks.support import ground_truth_rows
 
     annotation = view.annotation
     if annotation is None:
         raise NoDrawing(f"{view.frame_id} has no annotation")
-    options = view.result.extra.get("options") or {}
-    rows, regions = relations_from_annotation(annotation, min_pixels=int(options.get("min_region_pixels", 0)))
+    try:
+        options = ScoreOptions.from_dict(view.result.extra.get("options") or {})
+    except UserError as why:  # e.g. a custom structure mapping, which a result does not record
+        raise NoDrawing(f"its scoring options cannot be reproduced: {why}") from None
+    segments = None
     if view.regions_source == "segmentation":
         segments = view.prediction_png().astype(np.int64)
-        return transfer_support(rows, regions, segments), segments
-    return rows, regions
+    return ground_truth_rows(annotation, options, segments=segments)
 
 
 def judge(predicted: list, truth: np.ndarray) -> list[tuple[int, int, int, bool | None, bool | None]]:
@@ -61,12 +75,11 @@ def draw_support(view: FrameView):
     anchors = {int(r): region_anchor(regions == r) for r in np.unique(regions) if r > 0}
     height = regions.shape[0]
     fig, axes = figure(2, regions.shape)
-    background = dim(view.rgb)
+    # the region outlines in half-transparent white over the dimmed image
+    background = paint(dim(view.rgb), boundaries(regions), "#ffffff", alpha=0.5)
     seen = {a for a, *_ in predicted}
     for ax, criterion, index in ((axes[0], "type-agnostic", 3), (axes[1], "type-aware", 4)):
         ax.imshow(background)
-        ax.contour(regions, levels=np.arange(0.5, regions.max() + 1), colors="white", linewidths=0.3,
-                   alpha=0.5)
         correct = 0
         for row in judged:
             a, b, t, ok = row[0], row[1], row[2], row[index]
