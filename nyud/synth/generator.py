@@ -234,8 +234,9 @@ def generate_scene(spec: SceneSpec, out: str | Path, config: SynthConfig) -> dic
     truth = out / "truth" / spec.scene_id
     write_json(truth / "scene.json", {**scene.to_dict(), "stand": list(scene.stand), "class_names": list(CLASS_NAMES),
                                       "capture": {"duration": config.duration, "exposure_time": cap.exposure_time,
-                                                  "epoch": epoch, "path": _path_dict(cap.path)}})
-    write_json(truth / "poses.json", poses)
+                                                  "epoch": epoch, "path": _path_dict(cap.path)}},
+               compact=True)
+    write_json(truth / "poses.json", poses, compact=True)
     plan, meta = floor_plan(scene)
     write_npz(truth / "floorplan.npz", {"object_ids": plan, "origin": np.array(meta["origin"]),
                                         "resolution": np.array(meta["resolution"])})

@@ -18,8 +18,15 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write_bytes(path, npz_bytes(arrays, compresslevel=NPZ_COMPRESSLEVEL))
 
 
-def write_json(path: str | Path, data) -> None:
-    atomic_write_text(path, json.dumps(data, indent=1, sort_keys=True, default=_default) + "\n")
+def write_json(path: str | Path, data, *, compact: bool = False) -> None:
+    """Sorted JSON, indented by 1, or ``compact`` (no whitespace): the large truth files (a scene's
+    parts and meshes, every dumped file's pose) are compact, since ``json`` encodes indented output
+    in pure Python (~30 % of a scene's CPU time) and compact output in C."""
+    if compact:
+        text = json.dumps(data, separators=(",", ":"), sort_keys=True, default=_default)
+    else:
+        text = json.dumps(data, indent=1, sort_keys=True, default=_default)
+    atomic_write_text(path, text + "\n")
 
 
 def _default(value):
