@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import ndimage
 
 from nyud.camera import Intrinsics
 from nyud.errors import InputFormatError
@@ -182,7 +183,12 @@ def test_write_extents_properties(synth_out, tmp_path):
         # visible upward faces of support objects are in it
         support_ids = E.supporting_objects(json.loads((synth_out / "truth" / scene_id / "scene.json").read_text()))
         up = np.isin(arrays["object_ids"], list(support_ids)) & (arrays["normals"][..., 1] > 0.99)
-        assert extent[up].all()
+        # the camera images come from the grid caster and the extent from open3d's rays over the
+        # support polygons: the two may disagree on a face's edge pixels (at most 1e-4 of the
+        # pixels, tests/test_synth_raster.py), never inside a face
+        inside = ndimage.binary_erosion(up)
+        assert extent[inside].all()
+        assert (up & ~extent).sum() <= max(1, 1e-4 * up.sum())
         # above the horizon no ray meets a surface below the camera
         rotation = np.asarray(meta["rgb_pose"]["rotation"])
         above = (rays @ rotation.T)[..., 1] >= 0
