@@ -92,6 +92,24 @@ class FrameView:
     def annotation(self):
         return self.dataset.read_annotation(self.frame_id)
 
+    def required_annotation(self):
+        """The frame's annotation, or :class:`NoDrawing` when it has none."""
+        if self.annotation is None:
+            raise NoDrawing(f"{self.frame_id} has no annotation")
+        return self.annotation
+
+    def score_options(self):
+        """The :class:`nyud.metrics.options.ScoreOptions` the result was scored with (recorded in
+        its ``extra``), so a drawing judges as the scorer did; :class:`NoDrawing` when they cannot
+        be rebuilt (e.g. a custom structure mapping, which a result does not record)."""
+        from nyud.errors import UserError
+        from nyud.metrics.options import ScoreOptions
+
+        try:
+            return ScoreOptions.from_dict(self.result.extra.get("options") or {})
+        except UserError as why:
+            raise NoDrawing(f"its scoring options cannot be reproduced: {why}") from None
+
     @property
     def rgb(self) -> np.ndarray:
         return self.frame.rgb

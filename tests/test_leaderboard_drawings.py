@@ -203,6 +203,16 @@ def test_best_overlap_drawing_shows_the_scored_coverage(tmp_path):
     assert edge.tolist() == [[False, True, False], [True, True, True], [False, False, False]]
 
 
+def _draw_support_result(tmp_path, monkeypatch, datasets, drawer):
+    """``write_drawings`` of one support result on the tiny dataset with ``drawer`` registered."""
+    monkeypatch.setattr(drawings, "_REGISTRY", dict(drawings._REGISTRY))
+    drawings.register(drawings.Drawer(drawer.__name__, ("support",), drawer))
+    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
+        db.add(make_result("support-x", dataset="tiny",
+                           content_hash=datasets.open("tiny", "1.0.0").content_hash))
+        return drawings.write_drawings(db.results(), tmp_path / "out", datasets_root=tmp_path / "datasets")
+
+
 def test_a_drawing_without_legend_is_refused(tmp_path, monkeypatch):
     datasets, fid, _ = _tiny(tmp_path)
     from matplotlib.figure import Figure
@@ -212,13 +222,7 @@ def test_a_drawing_without_legend_is_refused(tmp_path, monkeypatch):
         figure.add_subplot().imshow(view.rgb)
         return figure
 
-    monkeypatch.setattr(drawings, "_REGISTRY", dict(drawings._REGISTRY))
-    drawings.register(drawings.Drawer("bare", ("support",), bare))
-    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
-        db.add(make_result("support-x", dataset="tiny",
-                           content_hash=datasets.open("tiny", "1.0.0").content_hash))
-        plots, skipped = drawings.write_drawings(db.results(), tmp_path / "out",
-                                                 datasets_root=tmp_path / "datasets")
+    plots, skipped = _draw_support_result(tmp_path, monkeypatch, datasets, bare)
     assert any("bare" in name and "without a legend" in why for name, why in skipped)
     assert not any("bare" in p.name for p in plots)
 
@@ -232,13 +236,7 @@ def test_a_broken_drawer_is_reported_as_failed_not_as_missing_data(tmp_path, mon
     def broken(view):
         raise TypeError("bad call")
 
-    monkeypatch.setattr(drawings, "_REGISTRY", dict(drawings._REGISTRY))
-    drawings.register(drawings.Drawer("broken", ("support",), broken))
-    with ResultsStore(tmp_path / "lb.sqlite", datasets=datasets) as db:
-        db.add(make_result("support-x", dataset="tiny",
-                           content_hash=datasets.open("tiny", "1.0.0").content_hash))
-        _plots, skipped = drawings.write_drawings(db.results(), tmp_path / "out",
-                                                  datasets_root=tmp_path / "datasets")
+    _plots, skipped = _draw_support_result(tmp_path, monkeypatch, datasets, broken)
     failed = [(name, why) for name, why in skipped if drawings.is_failure(why)]
     assert [name for name, _ in failed] == [f"drawings/support-x/broken {fid}"]
     assert "TypeError: bad call" in failed[0][1]

@@ -33,12 +33,17 @@ def dim(rgb: np.ndarray, factor: float = 0.55) -> np.ndarray:
 def paint(image: np.ndarray, mask: np.ndarray, colour, alpha: float = 0.6) -> np.ndarray:
     """``image`` with ``mask`` blended towards ``colour`` (hex or RGB 0..255)."""
     rgb = np.array(hex_rgb(colour) if isinstance(colour, str) else colour, dtype=np.float64)
+    return paint_pixels(image, np.flatnonzero(mask), rgb, alpha)
+
+
+def paint_pixels(image: np.ndarray, index: np.ndarray, colours: np.ndarray, alpha: float) -> np.ndarray:
+    """``image`` with the flat pixels ``index`` blended towards ``colours`` (one RGB 0..255, or
+    one row per pixel): ``(1 - alpha) * image + alpha * colour``."""
     out = image.copy() if image.dtype == np.uint8 else np.clip(image, 0, 255).astype(np.uint8)
-    # only the masked pixels are blended, addressed as rows of the (H*W, 3) view (a drawing
-    # paints dozens of small masks on one image; boolean indexing of (H, W, 3) is slower)
-    index = np.flatnonzero(mask)
+    # only these pixels are blended, addressed as rows of the (H*W, 3) view (a drawing paints
+    # dozens of small masks on one image; boolean indexing of (H, W, 3) is slower)
     blended = (1 - alpha) * np.take(np.asarray(image).reshape(-1, image.shape[-1]), index, axis=0).astype(np.float64)
-    blended += alpha * rgb
+    blended += alpha * colours
     out.reshape(-1, out.shape[-1])[index] = np.clip(blended, 0, 255).astype(np.uint8)
     return out
 

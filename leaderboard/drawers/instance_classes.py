@@ -11,7 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from nyud.leaderboard.drawers.common import dim, figure, hex_rgb, legend_below, paint, patches
+from nyud.leaderboard.drawers.common import (
+    dim,
+    figure,
+    hex_rgb,
+    legend_below,
+    paint,
+    paint_pixels,
+    patches,
+)
 from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
 
 PALETTE = ("#e41a1c", "#377eb8", "#4daf4a", "#984ea3", "#ff7f00", "#ffff33", "#a65628", "#f781bf",
@@ -24,15 +32,10 @@ def instance_image(background: np.ndarray, regions: np.ndarray) -> np.ndarray:
     The regions are disjoint, so this is one blend of the labelled pixels with a colour
     look-up (the same pixels as painting region by region, in one pass over the image).
     """
-    alpha = 0.7
     colours = np.array([hex_rgb(c) for c in PALETTE], dtype=np.float64)
     index = np.flatnonzero(regions > 0)
     ids = regions.reshape(-1)[index].astype(np.int64) % len(PALETTE)
-    blended = (1 - alpha) * background.reshape(-1, 3)[index].astype(np.float64)
-    blended += alpha * colours[ids]
-    out = background.copy()
-    out.reshape(-1, 3)[index] = np.clip(blended, 0, 255).astype(np.uint8)
-    return out
+    return paint_pixels(background, index, colours[ids], 0.7)
 
 
 def draw_instances(view: FrameView):

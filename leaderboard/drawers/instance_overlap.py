@@ -14,7 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from nyud.leaderboard.drawers.common import boundaries, dim, figure, legend_below, patches
+from nyud.leaderboard.drawers.common import (
+    boundaries,
+    dim,
+    figure,
+    legend_below,
+    paint_pixels,
+    patches,
+)
 from nyud.leaderboard.drawers.instance_classes import instance_image
 from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
 
@@ -58,24 +65,13 @@ def overlap_image(background: np.ndarray, target: np.ndarray, gt_ids: np.ndarray
     flat = target.reshape(-1)
     index = np.flatnonzero(np.isin(flat, gt_ids))
     which = np.searchsorted(gt_ids, flat[index])  # gt_ids are sorted (histogram order)
-    out = background.copy()
-    blended = (1 - alpha) * background.reshape(-1, 3)[index].astype(np.float64) + alpha * colours[which]
-    out.reshape(-1, 3)[index] = np.clip(blended, 0, 255).astype(np.uint8)
-    return out
+    return paint_pixels(background, index, colours[which], alpha)
 
 
 def draw_best_overlap(view: FrameView):
     from nyud.annotations.drawing import region_anchor
-    from nyud.errors import UserError
-    from nyud.metrics.options import ScoreOptions
-
-    annotation = view.annotation
-    if annotation is None:
-        raise NoDrawing(f"{view.frame_id} has no annotation")
-    try:
-        options = ScoreOptions.from_dict(view.result.extra.get("options") or {})
-    except UserError as why:
-        raise NoDrawing(f"its scoring options cannot be reproduced: {why}") from None
+    annotation = view.required_annotation()
+    options = view.score_options()
     predicted = view.prediction_png().astype(np.int64)
     target, cov = frame_coverage(annotation, predicted, options)
     if cov.num_regions == 0:

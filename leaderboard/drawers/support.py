@@ -25,22 +25,15 @@ from nyud.leaderboard.drawers.common import (
     legend_below,
     paint,
 )
-from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
+from nyud.leaderboard.drawings import Drawer, FrameView, register
 
 
 def _ground_truth(view: FrameView):
     """The rows and region image the scorer used for this result (its recorded options)."""
-    from nyud.errors import UserError
-    from nyud.metrics.options import ScoreOptions
     from nyud.metrics.tasks.support import ground_truth_rows
 
-    annotation = view.annotation
-    if annotation is None:
-        raise NoDrawing(f"{view.frame_id} has no annotation")
-    try:
-        options = ScoreOptions.from_dict(view.result.extra.get("options") or {})
-    except UserError as why:  # e.g. a custom structure mapping, which a result does not record
-        raise NoDrawing(f"its scoring options cannot be reproduced: {why}") from None
+    annotation = view.required_annotation()
+    options = view.score_options()
     segments = None
     if view.regions_source == "segmentation":
         segments = view.prediction_png().astype(np.int64)
