@@ -483,6 +483,8 @@ def ensure_protocol_splits(run: Reproduction, state: State, ref: str) -> str:
         scene_of = {f: e.get("scene_id") or f.partition("/")[0] for f, e in ds.manifest["frames"].items()}
     wanted = sp.parse_config(protocol_split_config(0, 10, default=False))
     missing = [spec for spec in wanted.sets if not _has_split_set(spec, own)]
+    if not missing:   # e.g. a version `nyud reproduce --preset` built: it already has them all
+        return ref
     config = sp.SplitConfig(seed=wanted.seed, sets=missing)
     key = hash_json({"step": "protocol-splits", "dataset": content_hash, "config": config.to_dict(),
                      "nyud": __version__})

@@ -278,3 +278,19 @@ def test_run_jobs_reports_each_job_as_it_finishes():
                        on_result=lambda i, r: seen.append((i, r)))
     assert results == [0, 1, 4, 9, 16]
     assert sorted(seen) == [(i, i * i) for i in range(5)]
+
+
+def test_a_version_with_every_protocol_split_set_is_used_as_it_is(tmp_path):
+    # a version `nyud reproduce --preset` built already has random_00..09 and thirds: no new patch
+    import nyud.reproduce as rp
+    from nyud.store import DatasetStore
+
+    with DatasetStore(tmp_path / "store").create("full", "1.0.0", names=("wall", "floor", "table", "cup"),
+                                                 camera=None) as writer:
+        ids = fill_version(writer, n=4)
+        half = {"train": ids[:2], "test": ids[2:]}
+        writer.set_splits({"default": half, "thirds": {"train": ids[:1], "val": ids[1:2], "test": ids[2:]},
+                           **{f"random_{i:02d}": half for i in range(10)}})
+    run = rp.Reproduction(tmp_path / "out", store_root=tmp_path / "store", log=lambda line: None)
+    assert rp.ensure_protocol_splits(run, rp.State(tmp_path / "state.json"), "full@1.0.0") == "full@1.0.0"
+    assert run.notes == [] and DatasetStore(tmp_path / "store").versions("full") == ["1.0.0"]
