@@ -315,6 +315,68 @@ def _close_opened() -> None:
             handle.close()
 
 
+#: per process, during one :func:`write_drawings`: what was read of the example frames. Every
+#: drawer of every method draws the same few frames, so each frame is read (HDF5, hash check,
+#: decode) once, not once per drawing; the planning's reads (the parent's) are inherited by the
+#: forked workers. The arrays are read-only, so no drawing can change what the next one sees.
+_READS: dict[tuple, Any] = {}
+
+
+def _read_only(value):
+    if isinstance(value, np.ndarray):
+        value.setflags(write=False)
+    elif isinstance(value, dict):
+        for item in value.values():
+            _read_only(item)
+    elif hasattr(value, "__dict__"):
+        for item in vars(value).values():
+            if isinstance(item, np.ndarray):
+                item.setflags(write=False)
+    return value
+
+
+class _KeptReads:
+    """A dataset version whose per-frame reads are kept in :data:`_READS` (see there)."""
+
+    def __init__(self, dataset, key: tuple):
+        self._dataset = dataset
+        self._key = key
+
+    def __getattr__(self, name):
+        return getattr(self._dataset, name)
+
+    def __enter__(self):
+        self._dataset.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self._dataset.__exit__(*exc)
+
+    def _kept(self, method: str, frame_id: str):
+        key = (*self._key, method, frame_id)
+        if key not in _READS:
+            _READS[key] = _read_only(getattr(self._dataset, method)(frame_id))
+        return _READS[key]
+
+    def read_frame(self, frame_id: str):
+        return self._kept("read_frame", frame_id)
+
+    def read_annotation(self, frame_id: str):
+        return self._kept("read_annotation", frame_id)
+
+    def read_extras(self, frame_id: str) -> dict:
+        return dict(self._kept("read_extras", frame_id))
+
+    def read_extent(self, frame_id: str):
+        return self._kept("read_extent", frame_id)
+
+
+def _open_version(root: str, name: str, version: str) -> _KeptReads:
+    from nyud.store import DatasetStore
+
+    return _KeptReads(DatasetStore(root).open(name, version), (root, name, version))
+
+
 # the reason of a drawing not drawn because its drawer broke (a bug), not for want of data
 FAILED = "FAILED: "
 
@@ -327,11 +389,10 @@ def is_failure(reason: str) -> bool:
 def _render(job: _DrawingJob) -> tuple[Any, tuple[str, str] | None]:
     """Draw and write one drawing: ``(Plot, None)``, or ``(None, (name, reason))`` when not drawn."""
     from nyud.leaderboard.plots import Plot
-    from nyud.store import DatasetStore
 
     result = job.result
     dataset = _opened(("dataset", job.datasets_root, result.dataset_name, result.dataset_version),
-                      lambda: DatasetStore(job.datasets_root).open(result.dataset_name, result.dataset_version))
+                      lambda: _open_version(job.datasets_root, result.dataset_name, result.dataset_version))
     submission = _opened(("submission", result.method, str((result.extra.get("submission") or {}).get("path")),
                           job.submissions_root),
                          lambda: _submission(result, Path(job.submissions_root) if job.submissions_root else None))
@@ -384,11 +445,10 @@ def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submi
     skipped: list[tuple[str, str]] = []
     try:
         from nyud.cli.common import default_store_root
-        from nyud.store import DatasetStore
 
         first = results[0]
         root = str(datasets_root or default_store_root())
-        dataset = DatasetStore(root).open(first.dataset_name, first.dataset_version)
+        dataset = _open_version(root, first.dataset_name, first.dataset_version)
     except Exception as exc:  # noqa: BLE001 - any failure only means "no drawings"
         return [], [("drawings", f"dataset {results[0].dataset} not readable, so nothing is drawn: {exc}")]
     # the plan (which drawer on which frame) is made here; the drawing may happen in workers
@@ -416,6 +476,7 @@ def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submi
         done = iter(_map_in_processes(_render, jobs, workers))
     finally:
         _close_opened()
+        _READS.clear()
     plots: list = []
     for item in order:
         if not isinstance(item, _DrawingJob):

@@ -20,6 +20,10 @@ def figure(panels: int, image_shape: tuple[int, int], *, width_per_panel: float 
     axes = fig.subplots(1, panels, squeeze=False)[0]
     for ax in axes:
         ax.set_axis_off()
+        # hidden, not only switched off: an axes with a title otherwise lays out its (never
+        # drawn) y ticks at every layout pass and draw, a fifth of a drawing's time; same pixels
+        ax.xaxis.set_visible(False)
+        ax.yaxis.set_visible(False)
     return fig, list(axes)
 
 

@@ -35,11 +35,12 @@ def overlay(rgb: np.ndarray, regions: np.ndarray, alpha: float = 0.6) -> np.ndar
 
     out = grey(rgb).astype(np.float64)
     regions = np.asarray(regions)
-    for r in np.unique(regions):
-        if r <= 0:
-            continue
-        mask = regions == r
-        out[mask] = (1 - alpha) * out[mask] + alpha * np.array(hex_rgb(PALETTE[int(r) % len(PALETTE)]), float)
+    # one pass over the pixels (a colour per region id from the cycled palette), not one mask
+    # per region: a superpixel result has hundreds of regions
+    palette = np.array([hex_rgb(colour) for colour in PALETTE], float)
+    painted = regions > 0
+    colours = palette[regions[painted].astype(np.int64) % len(PALETTE)]
+    out[painted] = (1 - alpha) * out[painted] + alpha * colours
     return out.clip(0, 255).astype(np.uint8)
 
 

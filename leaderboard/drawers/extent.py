@@ -12,14 +12,16 @@ import numpy as np
 from nyud.leaderboard.drawers.common import dim, figure, legend_below, paint, patches
 from nyud.leaderboard.drawings import Drawer, FrameView, NoDrawing, register
 
+# imported with the drawers (in the page's process, before it forks its drawing workers), so
+# the workers share scipy.ndimage instead of each importing it
+from nyud.metrics.extent import boundary_distance
+
 TRUTH_ONLY = "#e41a1c"
 PREDICTED_ONLY = "#4daf4a"
 BOTH = "#ffd92f"
 
 
 def draw_extent(view: FrameView):
-    from nyud.metrics.extent import boundary_distance
-
     reader = getattr(view.dataset, "read_extent", None)
     truth = reader(view.frame_id) if reader is not None else None
     if truth is None:
