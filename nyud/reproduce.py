@@ -288,25 +288,70 @@ def cpu_seconds() -> float:
 
 
 class State:
-    """``DIR/reproduce-state.json``: the finished steps."""
+    """``DIR/reproduce-state.json``: the finished steps, and every invocation that ran here.
+
+    ``runs`` has one entry per ``nyud reproduce`` on this ``DIR`` (``started`` UTC, ``wall_s``,
+    ``cpu_s`` with the finished dask workers, ``steps_run``), updated at each finished step, so
+    an invocation that was stopped counts up to its last finished step (work lost with the
+    stop is redone by the next invocation and counted there). A run done in several pieces
+    took the sum of its invocations (:meth:`totals`), the pauses between them not included.
+    """
 
     def __init__(self, path: Path):
         self.path = path
         self.steps: dict[str, dict] = {}
+        self.runs: list[dict] = []
+        self._run: dict | None = None
         if path.is_file():
             try:
-                self.steps = json.loads(path.read_text(encoding="utf-8")).get("steps", {})
+                stored = json.loads(path.read_text(encoding="utf-8"))
+                self.steps = stored.get("steps", {})
+                runs = stored.get("runs", [])
+                self.runs = [r for r in runs if isinstance(r, dict)] if isinstance(runs, list) else []
             except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-                self.steps = {}  # an unreadable state only means "run everything again"
+                self.steps, self.runs = {}, []  # an unreadable state only means "run everything again"
 
     def done(self, name: str, key: str, outputs: Callable[[], str]) -> bool:
         record = self.steps.get(name)
         return bool(record) and record.get("key") == key and record.get("outputs") == outputs()
 
+    def begin_run(self, **about) -> None:
+        """Start this invocation's entry of ``runs`` (written with the first finished step)."""
+        from datetime import UTC, datetime
+
+        self._run = {"started": datetime.now(UTC).isoformat(timespec="seconds"),
+                     "wall_s": 0.0, "cpu_s": 0.0, "steps_run": 0, **about}
+        self._clock = (time.perf_counter(), cpu_seconds())
+        self.runs.append(self._run)
+
+    def _touch(self) -> None:
+        if self._run is not None:
+            self._run["wall_s"] = round(time.perf_counter() - self._clock[0], 1)
+            self._run["cpu_s"] = round(cpu_seconds() - self._clock[1], 1)
+
+    def _write(self) -> None:
+        atomic_write_text(self.path, json.dumps({"schema": "nyud.reproduce-state/1", "steps": self.steps,
+                                                 "runs": self.runs}, indent=1, sort_keys=True) + "\n")
+
     def record(self, name: str, record: StepRecord) -> None:
         self.steps[name] = asdict(record)
-        atomic_write_text(self.path, json.dumps({"schema": "nyud.reproduce-state/1", "steps": self.steps},
-                                                indent=1, sort_keys=True) + "\n")
+        if self._run is not None:
+            self._run["steps_run"] += 1
+        self._touch()
+        self._write()
+
+    def end_run(self) -> None:
+        """Close this invocation's entry (its whole wall and CPU time, the page included)."""
+        if self._run is not None:
+            self._touch()
+            self._write()
+            self._run = None
+
+    def totals(self) -> tuple[float, float, int]:
+        """``(wall s, CPU s, invocations)`` summed over ``runs``."""
+        wall = sum(float(r.get("wall_s") or 0) for r in self.runs)
+        cpu = sum(float(r.get("cpu_s") or 0) for r in self.runs)
+        return wall, cpu, len(self.runs)
 
 
 @dataclass
@@ -483,6 +528,13 @@ def ensure_protocol_splits(run: Reproduction, state: State, ref: str) -> str:
         scene_of = {f: e.get("scene_id") or f.partition("/")[0] for f, e in ds.manifest["frames"].items()}
     wanted = sp.parse_config(protocol_split_config(0, 10, default=False))
     missing = [spec for spec in wanted.sets if not _has_split_set(spec, own)]
+    for spec in wanted.sets:   # e.g. a version the demo preset built (2 random splits): said, kept
+        present = sorted(k for k in own if k.startswith(f"{spec.name}_"))
+        if spec.count > 1 and 0 < len(present) < spec.count:
+            run.notes.append(f"{ref} has {len(present)} of the protocol's {spec.count} {spec.name}_* split sets "
+                             f"({', '.join(present)}): their tables average those {len(present)}, not "
+                             f"the thesis's {spec.count}")
+            run.log(f"reproduce: {run.notes[-1]}")
     if not missing:   # e.g. a version `nyud reproduce --preset` built: it already has them all
         return ref
     config = sp.SplitConfig(seed=wanted.seed, sets=missing)
@@ -910,6 +962,8 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
     run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log,
                        skip=tuple(skip))
     state = State(out / STATE_FILE)
+    state.begin_run(preset=None if preset is None else preset.name, dataset=dataset, workers=workers,
+                    scheduler=scheduler, nyud=__version__)
     from nyud.baselines import registry
 
     selected(run, registry.available(), extra=(SHAPES_STEP,))   # an unknown --methods name fails now, not later
@@ -941,6 +995,7 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
     index = regenerate(run) if page else None
     run.timings["total"] = time.perf_counter() - t0
     run.cpu["total"] = cpu_seconds() - c0   # with every dask worker (reaped when its cluster closed)
+    state.end_run()
     summary = {"dataset": ref, "preset": None if preset is None else preset.name, "workers": workers, "scheduler": scheduler,
                "timings_s": {k: round(v, 1) for k, v in run.timings.items()},
                "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()},
@@ -955,4 +1010,8 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
         f"({len(run.skipped)} unchanged steps skipped"
         + (f", {len(run.failed)} baseline job(s) FAILED" if run.failed else "")
         + f"); summary {out / 'reproduce-summary.json'}")
+    wall, cpu, runs = state.totals()
+    if runs > 1:
+        log(f"reproduce: all {runs} runs on {out} (resumed; {STATE_FILE}, \"runs\"): {wall:.0f} s wall, "
+            f"CPU {cpu:.0f} s, the pauses between them not counted")
     return run

@@ -212,6 +212,15 @@ def test_reproduce_an_imported_dataset_and_resume(official_layout_store, tmp_pat
     (out / "results" / "constant-structure.json").write_text("{}")
     third = reproduce(out, dataset="nyu@1.0.0", store_root=official_layout_store, log=lambda line: None, skip=skip)
     assert "baseline constant-structure" in third.timings
+    # each invocation's wall and CPU time is kept: a run done in pieces has its total
+    import nyud.reproduce as rp
+
+    state = rp.State(out / rp.STATE_FILE)
+    assert [r["steps_run"] for r in state.runs] == [5, 0, 1]
+    redone = state.steps["baseline constant-structure"]["seconds"]
+    assert state.runs[2]["wall_s"] >= redone - 0.1 and all(r["cpu_s"] > 0 for r in state.runs)
+    assert state.totals() == (pytest.approx(sum(r["wall_s"] for r in state.runs)),
+                              pytest.approx(sum(r["cpu_s"] for r in state.runs)), 3)
     assert json.loads((out / "results" / "constant-structure.json").read_text())["method"] == "constant-structure"
 
     # a fresh reproduction finds the derived version and reuses it (nothing stored twice)
@@ -294,3 +303,13 @@ def test_a_version_with_every_protocol_split_set_is_used_as_it_is(tmp_path):
     run = rp.Reproduction(tmp_path / "out", store_root=tmp_path / "store", log=lambda line: None)
     assert rp.ensure_protocol_splits(run, rp.State(tmp_path / "state.json"), "full@1.0.0") == "full@1.0.0"
     assert run.notes == [] and DatasetStore(tmp_path / "store").versions("full") == ["1.0.0"]
+    # fewer random splits than the protocol's ten (a demo-preset version): used, and said
+    with DatasetStore(tmp_path / "store").create("few", "1.0.0", names=("wall", "floor", "table", "cup"),
+                                                 camera=None) as writer:
+        ids = fill_version(writer, n=4)
+        half = {"train": ids[:2], "test": ids[2:]}
+        writer.set_splits({"default": half, "thirds": {"train": ids[:1], "val": ids[1:2], "test": ids[2:]},
+                           "random_00": half, "random_01": half})
+    assert rp.ensure_protocol_splits(run, rp.State(tmp_path / "state.json"), "few@1.0.0") == "few@1.0.0"
+    assert run.notes == ["few@1.0.0 has 2 of the protocol's 10 random_* split sets (random_00, random_01): "
+                         "their tables average those 2, not the thesis's 10"]
