@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 import pytest
 
+from nyud.baselines import compiled
 from nyud.baselines.features.sift import SiftCodebook
 from nyud.baselines.geometry.normals import estimate_normals, local_plane_normals
 from nyud.baselines.geometry.pointcloud import backproject
@@ -46,6 +47,9 @@ from nyud.baselines.toyscenes import default_boxes, render
 from nyud.regions import region_map
 
 cv2.setNumThreads(1)          # single-threaded CPU time (OpenCV's SIFT would use every core)
+# the steady state of a long extraction: the numba kernels from the first frame (a process
+# otherwise warms up on NumPy for ~30 frames; the results are the same bit for bit)
+compiled.enable()
 
 
 @pytest.fixture(scope="module")

@@ -115,3 +115,70 @@ def test_spherical_blocks_with_the_region_index_equal_those_without():
     b = spherical_pyramid_blocks(labels, 4, normals, points, sign, index=index)
     np.testing.assert_array_equal(a, b)
     assert not a[2].any() and a[0, :13].sum() == pytest.approx(2.0)
+
+
+@pytest.fixture
+def compiled_kernels_on(monkeypatch):
+    """The numba kernels from the first call (no warm-up), as after a process's warm-up."""
+    from nyud.baselines import compiled
+
+    monkeypatch.setattr(compiled, "_seen", compiled.WARMUP_PIXELS)
+    assert compiled.kernels("nyud.baselines.features._kernels") is not None
+
+
+def test_compiled_kernels_equal_the_numpy_forms_bit_for_bit(compiled_kernels_on):
+    """The spherical A4 counts (normals on and near the bin edges, NaN normals and points, an
+    empty region), the OMP picks (a zero descriptor, ties), the containment matrix and the region
+    centroids: the numba kernels give the NumPy forms' results exactly."""
+    from nyud.baselines.features.sift import SiftCodebook
+    from nyud.baselines.geometry.regions3d import convex_hull_2d, fractions_inside
+
+    rng = np.random.default_rng(4)
+    m = 3000
+    labels = rng.integers(0, 6, m)
+    labels[labels == 4] = 0                        # region 4 empty
+    normals = rng.normal(size=(m, 3))
+    t = rng.integers(0, 9, 400) * np.pi / 4        # azimuths on the octant edges, inclinations on theirs
+    normals[:400] = np.column_stack([np.cos(t), np.sin(t), np.cos(rng.integers(0, 6, 400) * np.pi / 5)])
+    normals[400:420, :2] = 0.0
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    normals = normals.astype(np.float32)
+    normals[::37] = np.nan
+    points = rng.normal(size=(m, 3)).astype(np.float32)
+    points[5::41, 1] = np.nan
+    sign = np.where(rng.uniform(size=m) < 0.5, -1.0, 1.0)
+    fast = spherical_pyramid_blocks(labels, 5, normals, points, sign)
+    slow = spherical_pyramid_blocks(labels, 5, normals, points, sign, compiled=False)
+    np.testing.assert_array_equal(fast, slow)
+    assert not fast[3].any() and fast[0].any()
+
+    atoms = rng.normal(size=(40, 16)).astype(np.float32)
+    atoms[7] = atoms[3]                            # a duplicate atom: tied correlations
+    book = SiftCodebook(atoms=atoms / np.linalg.norm(atoms, axis=1, keepdims=True), nonzero=4)
+    x = rng.normal(size=(200, 16)).astype(np.float32)
+    x[5] = 0.0
+    for a, b in zip(book.encode_sparse(x), book.encode_sparse(x, compiled=False)):
+        np.testing.assert_array_equal(a, b)
+
+    samples = [rng.normal(scale=1.5, size=(k, 2)).astype(np.float32) for k in (0, 3, 64, 64)]
+    hulls = [convex_hull_2d(rng.normal(size=(k, 2))) for k in (2, 5, 40)]
+    samples[3][:3] = hulls[2][:3]                  # points on the hull's vertices
+    np.testing.assert_array_equal(fractions_inside(samples, hulls), fractions_inside(samples, hulls, compiled=False))
+
+    regions = rng.integers(0, 4, (30, 100))         # region centroids: the kernel's row sums = np.mean's
+    pts = (rng.normal(size=(3000, 3)) * 3 + 1).astype(np.float32)
+    pts[::7] = np.nan
+    geos, index = region_geometries(regions, room_points=pts, room_normals=pts, depth=pts[:, 2])
+    for g, idx in zip(geos, index):
+        p = pts[idx]
+        np.testing.assert_array_equal(g.centroid, p[np.isfinite(p).all(axis=1)].mean(axis=0))
+
+
+def test_the_kernels_wait_for_the_warm_up(monkeypatch):
+    from nyud.baselines import compiled
+
+    monkeypatch.setattr(compiled, "_seen", 0)
+    monkeypatch.setattr(compiled.sys, "modules", {k: v for k, v in compiled.sys.modules.items() if k != "numba"})
+    assert compiled.kernels("nyud.baselines.features._kernels", compiled.WARMUP_PIXELS - 1) is None
+    assert compiled.kernels("nyud.baselines.features._kernels", 1) is None       # the warm-up's last pixel
+    assert compiled.kernels("nyud.baselines.features._kernels") is not None

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nyud.baselines.features.sift import SiftCodebook
+from nyud.baselines.features.sift import SiftCodebook, compiled_kernels
 from nyud.baselines.geometry.planes import fit_plane
 from nyud.baselines.geometry.regions3d import RegionGeometry, sorted_median, sorted_percentiles
 from nyud.baselines.geometry.scene import SceneGeometry
@@ -173,7 +173,7 @@ def spherical_bins(normals_x: np.ndarray, normals_y: np.ndarray, normals_z: np.n
 def spherical_pyramid_blocks(labels_flat: np.ndarray, n: int, room_normals: np.ndarray, room_points: np.ndarray,
                              sign: np.ndarray, *, levels: int = REFERENCE_LEVELS,
                              inclination_bins: int = INCLINATION_BINS, angle_bins: int = ANGLE_BINS,
-                             index: list[np.ndarray] | None = None) -> np.ndarray:
+                             index: list[np.ndarray] | None = None, compiled: bool = True) -> np.ndarray:
     """:func:`spherical_normal_pyramid` of every region ``1..n`` at once ``(n, 78)``.
 
     Flat per-pixel ``room_normals``/``room_points`` ``(H*W, 3)`` and the viewer-facing ``sign``
@@ -184,7 +184,10 @@ def spherical_pyramid_blocks(labels_flat: np.ndarray, n: int, room_normals: np.n
     2 x 2 covariance) come from ``bincount``; the bins from :func:`spherical_bins`. Every cell
     of every level is a sum of cells of the finest level (the cell edges halve exactly), so one
     joint (region, height cell, length cell, bin) count gives all histograms. The result
-    equals the per-region definition (tested).
+    equals the per-region definition (tested). ``compiled``: the counts by the numba kernels
+    (:func:`_spherical_counts_compiled`; float32 normals and points, 8 azimuth bins) when numba
+    is available, else in NumPy
+    (:func:`_spherical_counts`); the two are equal bit for bit (tested).
     """
     cells = 2 ** levels - 1
     width = inclination_bins + angle_bins
@@ -195,6 +198,34 @@ def spherical_pyramid_blocks(labels_flat: np.ndarray, n: int, room_normals: np.n
         from nyud.baselines.geometry.regions3d import split_regions
 
         index = split_regions(labels_flat.reshape(1, -1), n)
+    # the kernels take the frame's float32 arrays (one compiled signature)
+    fits = angle_bins == 8 and room_normals.dtype == np.float32 and room_points.dtype == np.float32
+    kernels = compiled_kernels(int(labels_flat.size)) if compiled and fits else None
+    counts = (_spherical_counts_compiled(kernels, index, n, room_normals, room_points, sign, levels,
+                                         inclination_bins, angle_bins) if kernels is not None
+              else _spherical_counts(index, n, room_normals, room_points, sign, levels, inclination_bins, angle_bins))
+    if counts is None:
+        return out
+    size, inc, azi = counts
+    finest = 2 ** (levels - 1)
+    pos = 0
+    for axis in (2, 1):                                   # height cells: sum out the length cells, and back
+        s_, i_, a_ = size.sum(axis=axis), inc.sum(axis=axis), azi.sum(axis=axis)     # (n, finest[, bins])
+        for level in range(levels):
+            parts, group = 2 ** level, finest // 2 ** level
+            sz = s_.reshape(n, parts, group).sum(axis=2)
+            hi_i = i_.reshape(n, parts, group, inclination_bins).sum(axis=2)
+            hi_a = a_.reshape(n, parts, group, angle_bins).sum(axis=2)
+            norm = np.maximum(sz.astype(np.float64), 1.0)[:, :, None]
+            out[:, pos: pos + parts * width] = np.concatenate([hi_i / norm, hi_a / norm], axis=2).reshape(n, -1)
+            pos += parts * width
+    return out
+
+
+def _spherical_counts(index, n, room_normals, room_points, sign, levels, inclination_bins, angle_bins):
+    """The joint (region, height cell, length cell[, bin]) counts of :func:`spherical_pyramid_blocks`
+    in NumPy (the reference form of the compiled :func:`_spherical_counts_compiled`); ``None``
+    when no pixel has a finite normal and point."""
     pix = np.concatenate(index) if index else np.zeros(0, np.intp)
     reg = np.repeat(np.arange(n), [len(i) for i in index])
     nz = np.take(room_normals[:, 2], pix)
@@ -204,7 +235,7 @@ def spherical_pyramid_blocks(labels_flat: np.ndarray, n: int, room_normals: np.n
     if not ok.all():
         pix, reg, nz, px, py, pz = pix[ok], reg[ok], nz[ok], px[ok], py[ok], pz[ok]
     if pix.size == 0:
-        return out
+        return None
     s = np.take(sign, pix)
     ib, ab = spherical_bins(np.take(room_normals[:, 0], pix) * s, np.take(room_normals[:, 1], pix) * s, nz * s,
                             inclination_bins=inclination_bins, angle_bins=angle_bins)
@@ -239,18 +270,39 @@ def spherical_pyramid_blocks(labels_flat: np.ndarray, n: int, room_normals: np.n
                       minlength=n * finest * finest * inclination_bins).reshape(n, finest, finest, inclination_bins)
     azi = np.bincount(joint * angle_bins + ab,
                       minlength=n * finest * finest * angle_bins).reshape(n, finest, finest, angle_bins)
-    pos = 0
-    for axis in (2, 1):                                   # height cells: sum out the length cells, and back
-        s_, i_, a_ = size.sum(axis=axis), inc.sum(axis=axis), azi.sum(axis=axis)     # (n, finest[, bins])
-        for level in range(levels):
-            parts, group = 2 ** level, finest // 2 ** level
-            sz = s_.reshape(n, parts, group).sum(axis=2)
-            hi_i = i_.reshape(n, parts, group, inclination_bins).sum(axis=2)
-            hi_a = a_.reshape(n, parts, group, angle_bins).sum(axis=2)
-            norm = np.maximum(sz.astype(np.float64), 1.0)[:, :, None]
-            out[:, pos: pos + parts * width] = np.concatenate([hi_i / norm, hi_a / norm], axis=2).reshape(n, -1)
-            pos += parts * width
-    return out
+    return size, inc, azi
+
+
+def _spherical_counts_compiled(kernels, index, n, room_normals, room_points, sign, levels, inclination_bins,
+                               angle_bins):
+    """:func:`_spherical_counts` by the numba kernels (:mod:`._kernels`), equal bit for bit (tested):
+    one pass bins each pixel and sums its region's moments, the principal axis comes from the same
+    NumPy ``arctan2``/``cos``/``sin`` of the sums, a second pass counts the cells; the pixels
+    within the margin of a bin edge are binned by the angle formula here, as in :func:`spherical_bins`."""
+    sizes = np.array([len(i) for i in index], np.int64)
+    pix = np.concatenate(index).astype(np.int64, copy=False) if index else np.zeros(0, np.int64)
+    bounds = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    margin = 1e-9
+    edges = np.cos(np.arange(1, inclination_bins) * np.pi / inclination_bins)
+    nrm = np.ascontiguousarray(room_normals)
+    pts = np.ascontiguousarray(room_points)
+    keep, reg, ib, ab, fix_i, fix_a, pz, dx, dy, count, sxx, syy, sxy = kernels.spherical_pixels(
+        pix, bounds, nrm, pts, np.ascontiguousarray(sign, np.float64), edges, margin)
+    if keep.size == 0:
+        return None
+    fi = np.flatnonzero(fix_i)
+    if fi.size:
+        p = keep[fi]
+        z = np.clip(nrm[p, 2] * sign[p], -1.0, 1.0)
+        ib[fi] = _fast_bin(np.arccos(z), 0.0, inclination_bins / np.pi, inclination_bins)
+    fa = np.flatnonzero(fix_a)
+    if fa.size:
+        p = keep[fa]
+        az = np.mod(np.arctan2(nrm[p, 1] * sign[p], nrm[p, 0] * sign[p]), 2 * np.pi)
+        ab[fa] = _fast_bin(az, 0.0, angle_bins / (2 * np.pi), angle_bins)
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    return kernels.spherical_cells(reg, count, pz, dx, dy, np.cos(theta), np.sin(theta), ib, ab,
+                                   2 ** (levels - 1), inclination_bins, angle_bins)
 
 
 def _fast_bin(value: np.ndarray, lo, scale, count: int) -> np.ndarray:

@@ -31,6 +31,14 @@ import cv2
 import numpy as np
 
 
+def compiled_kernels(pixels: int = 0):
+    """The numba kernels of the features (:mod:`._kernels`, equal bit for bit to the NumPy forms),
+    or ``None`` during the process's warm-up or without numba (:func:`nyud.baselines.compiled.kernels`)."""
+    from nyud.baselines.compiled import kernels
+
+    return kernels("nyud.baselines.features._kernels", pixels)
+
+
 def dense_sift(gray: np.ndarray, *, step: int = 8, size: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """Dense SIFT of a uint8 grey image: ``(N, 2)`` int keypoint ``(row, col)`` and ``(N, 128)`` uint8."""
     h, w = gray.shape
@@ -390,7 +398,7 @@ class SiftCodebook:
             book = np.vstack([book, np.zeros((atoms - n_atoms, book.shape[1]), np.float32)])
         return cls(atoms=book, nonzero=nonzero, coding=coding, lam=alpha, pooling=pooling)
 
-    def encode_sparse(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def encode_sparse(self, descriptors: np.ndarray, *, compiled: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """OMP codes of ``(N, 128)`` descriptors as ``(N, s)`` atom indices and coefficients.
 
         Orthogonal matching pursuit, batched over descriptors: ``s = min(nonzero, live atoms)``
@@ -401,7 +409,9 @@ class SiftCodebook:
         once, the residual correlations are ``b - c G_picked`` and the normal equations use
         ``G``'s picked block, so one matrix product codes all descriptors (what makes K = 1000
         atoms affordable). A descriptor whose residual vanishes early gets coefficient 0 for the
-        remaining picks.
+        remaining picks. ``compiled``: the picks after the first by the numba kernel (residual
+        correlations and argmax in one pass, the same float32 arithmetic: equal bit for bit,
+        tested) when numba is available.
         """
         live = np.flatnonzero(np.linalg.norm(self.atoms, axis=1) > 0)
         n = len(descriptors)
@@ -427,14 +437,19 @@ class SiftCodebook:
         picked = np.zeros((n, steps), np.int64)
         coef = np.zeros((n, 0))
         corr = np.abs(b)
+        kernels = compiled_kernels() if compiled else None
         for k in range(steps):
-            corr[rows[:, None], picked[:, :k]] = -1.0
-            picked[:, k] = np.argmax(corr, axis=1)
+            if k == 0 or kernels is None:
+                corr[rows[:, None], picked[:, :k]] = -1.0
+                picked[:, k] = np.argmax(corr, axis=1)
             sel = picked[:, : k + 1]
             sub = gram[sel[:, :, None], sel[:, None, :]] + 1e-12 * np.eye(k + 1)
             rhs = b[rows[:, None], sel].astype(np.float64)
             coef = np.linalg.solve(sub, rhs[..., None])[..., 0]
-            if k + 1 < steps:
+            if k + 1 < steps and kernels is not None:
+                # the next pick, fused (the same float32 correlations and argmax; tested)
+                kernels.omp_pick(b, gram32, picked, np.ascontiguousarray(coef, np.float32), k + 1)
+            elif k + 1 < steps:
                 # |b - sum_s c_s G[picked_s]|, accumulated over the picks in order, in place
                 c32 = coef.astype(np.float32)
                 corr = np.take(gram32, sel[:, 0], axis=0)

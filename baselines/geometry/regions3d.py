@@ -19,11 +19,27 @@ import numpy as np
 SURFACE_ANGLE_DEG = 20.0
 
 
+def compiled_kernels():
+    """The numba kernels of the geometry room (:mod:`._kernels`), or ``None`` during the process's
+    warm-up or without numba (:func:`nyud.baselines.compiled.kernels`)."""
+    from nyud.baselines.compiled import kernels
+
+    return kernels("nyud.baselines.geometry._kernels")
+
+
+def stable_order(flat: np.ndarray, n: int) -> np.ndarray:
+    """``np.argsort(flat, kind="stable")`` of region ids ``0..n``; as 16-bit keys when they fit
+    (NumPy sorts those by radix, ~3x faster; a stable sort of the same keys is the same order)."""
+    if 0 <= n < 1 << 16 and flat.size and int(flat.min()) >= 0:
+        return np.argsort(flat.astype(np.uint16), kind="stable")
+    return np.argsort(flat, kind="stable")
+
+
 def split_regions(regions: np.ndarray, n_regions: int | None = None) -> list[np.ndarray]:
     """Flat pixel indices of each region ``1..R`` of a region map (0 = none), in one sort."""
     flat = regions.ravel()
     n = int(flat.max()) if n_regions is None else n_regions
-    order = np.argsort(flat, kind="stable")
+    order = stable_order(flat, max(n, int(flat.max()) if flat.size else 0))
     counts = np.bincount(flat, minlength=n + 1)
     bounds = np.cumsum(counts)
     return [order[bounds[r - 1]:bounds[r]] for r in range(1, n + 1)]
@@ -128,7 +144,10 @@ class RegionGeometry:
 
     @property
     def median_depth(self) -> float:
-        return float(np.median(self.depths)) if self.depths.size else float("nan")
+        d = self.depths
+        if d.size and not np.isnan(d[-1]):           # sorted, NaN last: the sorted form is np.median's
+            return sorted_median(d)
+        return float(np.median(d)) if d.size else float("nan")
 
 
 def region_geometry(index: np.ndarray, region: int, *, shape: tuple[int, int], room_points: np.ndarray,
@@ -147,9 +166,10 @@ def region_geometry(index: np.ndarray, region: int, *, shape: tuple[int, int], r
 
 def _summarise(region: int, bbox: tuple[int, int, int, int], pts: np.ndarray, nz: np.ndarray, depths: np.ndarray,
                *, low: float, high: float, rng: np.random.Generator | None = None,
-               ok: np.ndarray | None = None) -> RegionGeometry:
+               ok: np.ndarray | None = None, row_sum: np.ndarray | None = None) -> RegionGeometry:
     """:class:`RegionGeometry` of one region from its pixels' room points ``(N, 3)``, room-normal
-    z ``(N,)`` and depths ``(N,)`` (``ok``: which points are finite, if known)."""
+    z ``(N,)`` and depths ``(N,)`` (``ok``: which points are finite, if known; ``row_sum``: the
+    float32 sum of the finite points in row order, if known, for the centroid)."""
     rng = np.random.default_rng(region) if rng is None else rng
     # finite in every coordinate (an elementwise sum: a short-axis .all(axis=1) is far slower)
     ok = np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2]) if ok is None else ok
@@ -159,7 +179,11 @@ def _summarise(region: int, bbox: tuple[int, int, int, int], pts: np.ndarray, nz
     every = geo.n_valid == len(pts)
     pts = pts if every else pts[ok]
     geo.box_min, geo.box_max = sorted_percentiles(np.sort(pts, axis=0), [low, high])    # = np.percentile
-    geo.centroid = pts.mean(axis=0)
+    if row_sum is not None and pts.dtype == np.float32:
+        # np.mean's float32 sum along the rows, then its true_divide by the count (in float64)
+        geo.centroid = (row_sum.astype(np.float64) / np.intp(len(pts))).astype(np.float32)
+    else:
+        geo.centroid = pts.mean(axis=0)
     nz = nz if every else nz[ok]
     cos_t = np.cos(np.radians(SURFACE_ANGLE_DEG))
     horizontal = nz > cos_t
@@ -193,7 +217,7 @@ def region_geometries(regions: np.ndarray, *, room_points: np.ndarray, room_norm
     n = int(flat.max()) if n_regions is None else n_regions
     if flat.size == 0 or n == 0:
         return [], []
-    order = np.argsort(flat, kind="stable")
+    order = stable_order(flat, max(n, int(flat.max())))
     counts = np.bincount(flat, minlength=n + 1)
     bounds = np.cumsum(counts)
     first = int(bounds[0])
@@ -203,13 +227,18 @@ def region_geometries(regions: np.ndarray, *, room_points: np.ndarray, room_norm
     dep = np.take(depth, pix)
     ok = np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])
     rows, cols = np.divmod(pix, regions.shape[1])
+    kernels = compiled_kernels() if pts.dtype == np.float32 else None
+    sums = None
+    if kernels is not None:        # every region's float32 row sums in one pass (np.mean's, exactly)
+        sums = kernels.region_sums(pts, ok, (bounds[: n + 1] - first).astype(np.int64))
     geos, index = [], []
     for r in range(1, n + 1):
         a, b = int(bounds[r - 1]) - first, int(bounds[r]) - first
         index.append(pix[a:b])
         bbox = (int(rows[a]), int(cols[a:b].min()), int(rows[b - 1]), int(cols[a:b].max())) if b > a \
             else (0, 0, -1, -1)
-        geos.append(_summarise(r, bbox, pts[a:b], nz[a:b], dep[a:b], low=low, high=high, ok=ok[a:b]))
+        geos.append(_summarise(r, bbox, pts[a:b], nz[a:b], dep[a:b], low=low, high=high, ok=ok[a:b],
+                               row_sum=None if sums is None else sums[r - 1]))
     return geos, index
 
 
@@ -231,12 +260,14 @@ def fraction_inside(points_xy: np.ndarray, hull: np.ndarray) -> float:
     return float(inside.mean())
 
 
-def fractions_inside(samples: list[np.ndarray], hulls: list[np.ndarray]) -> np.ndarray:
+def fractions_inside(samples: list[np.ndarray], hulls: list[np.ndarray], *, compiled: bool = True) -> np.ndarray:
     """``(R, J)`` matrix of :func:`fraction_inside`: ``out[i, j]`` = fraction of ``samples[i]``
     inside ``hulls[j]`` (0 for an empty sample or a degenerate hull).
 
     All samples are tested against one hull in a single vectorised pass (``J`` passes instead
     of ``R x J`` calls), with the same half-plane test and tolerance as :func:`fraction_inside`.
+    ``compiled``: float32 points and hulls are tested by the numba kernel (the same float32
+    arithmetic, equal bit for bit; tested) when numba is available.
     """
     out = np.zeros((len(samples), len(hulls)))
     sizes = np.array([len(p) for p in samples], dtype=np.int64)
@@ -246,8 +277,13 @@ def fractions_inside(samples: list[np.ndarray], hulls: list[np.ndarray]) -> np.n
     owner = np.repeat(np.arange(len(samples)), sizes)
     xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
     eps = 1e-9
+    kernels = compiled_kernels() if compiled else None
     for j, hull in enumerate(hulls):
         if len(hull) < 3:
+            continue
+        if kernels is not None and xs.dtype == np.float32 and hull.dtype == np.float32:
+            inside = kernels.inside_counts(xs, ys, owner, len(samples), np.ascontiguousarray(hull), np.float32(eps))
+            out[:, j] = inside / np.maximum(sizes, 1)
             continue
         a = hull
         edge = np.roll(a, -1, axis=0) - a                   # the same arithmetic, dtype and order

@@ -222,9 +222,10 @@ def frame_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometry, *
     pair[:, :n, 2] = np.linalg.norm(cen[:, None, :] - cen[None, :, :], axis=-1)
     pair[:, :n, 3] = bot[:, None]
     pair[:, :n, 4] = tp[None, :]
+    medians = np.nan_to_num(median_depth, nan=np.inf)
     for j, g in enumerate(geos):
         if g.depths.size:
-            farther = 1.0 - np.searchsorted(g.depths, np.nan_to_num(median_depth, nan=np.inf), side="right") / g.depths.size
+            farther = 1.0 - np.searchsorted(g.depths, medians, side="right") / g.depths.size
             pair[:, j, 5] = farther
     if n:
         samples = [g.sample_xy for g in geos]
