@@ -314,7 +314,10 @@ TABLES: tuple[TableSpec, ...] = (
             ("Support Classifier", "support-classifier"),
             ("Energy Min (LP)", "support-lp"))),
         caption="Support accuracy (%): regions whose support is correctly inferred / labelled "
-                "regions, on ground-truth regions and on segmented regions (config regions)."),
+                "regions, on ground-truth regions and on segmented regions (config regions). "
+                "SIFT codes (Table 7.2 A1, Tables 7.3/7.4): OMP, 3 atoms, max-pooled; not the ECCV'12 "
+                "code's non-negative lasso (lambda 0.1, Params.m), which measured ~12 CPU s per 640 x 480 "
+                "frame at K = 1000 against the 0.3 s feature budget (bench_baselines.py)."),
     TableSpec(
         "7.4", "Predicting structure classes", "7.3.2", "structure", ("Algorithm",),
         (ColumnSpec("G. T.", "structure_accuracy", group="Overall", config=GT),

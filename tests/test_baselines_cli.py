@@ -260,7 +260,7 @@ def test_parallel_feature_extraction_fills_the_cache(tmp_path):
         precompute_features(model, train)
     model.cache = FeatureCache(tmp_path)
     assert precompute_features(model, train, workers=2, scheduler="threads") == 3
-    assert len(list(tmp_path.rglob("*.npz"))) == 3
+    assert len(list(tmp_path.rglob("*.npz"))) == 6          # each frame's features and its scene
     model.fit(train)
     assert model.cache.hits == 3            # every frame came from the cache (the one miss is the D_s memo)
 
@@ -285,7 +285,7 @@ def test_parallel_extraction_on_segments_fills_what_training_and_prediction_read
     model.train_segments = segments
     model.region_source = "segmentation"
     assert precompute_features(model, train, scheduler="threads", segments=segments, transfer=True) == 3
-    assert len(list(tmp_path.rglob("*.npz"))) == 3
+    assert len(list(tmp_path.rglob("*.npz"))) == 6          # each frame's features and its scene
     model.fit(train)
     assert model.cache.hits == 3            # every training frame came from the cache
     assert precompute_features(model, train, scheduler="threads", segments=segments) == 3

@@ -24,6 +24,7 @@ from nyud.baselines.geometry.regions3d import (
     split_regions,
 )
 from nyud.baselines.geometry.scene import analyse_frame
+from nyud.baselines.support.features import frame_features
 from nyud.baselines.support.labels import region_truth
 from nyud.baselines.toyscenes import default_boxes, render
 
@@ -182,3 +183,41 @@ def test_the_kernels_wait_for_the_warm_up(monkeypatch):
     assert compiled.kernels("nyud.baselines.features._kernels", compiled.WARMUP_PIXELS - 1) is None
     assert compiled.kernels("nyud.baselines.features._kernels", 1) is None       # the warm-up's last pixel
     assert compiled.kernels("nyud.baselines.features._kernels") is not None
+
+
+def test_the_scene_cache_rebuilds_the_computed_scene_and_serves_every_region_map(tmp_path, monkeypatch):
+    """A frame's geometry pass is cached once (a SceneRecord, arrays + JSON): the scene rebuilt
+    from the entry equals the computed one field by field, and features on a second region map
+    of the frame (a segmentation) do not run the pass again, with the same features."""
+    from nyud.baselines import registry
+    from nyud.baselines.support import methods
+    from nyud.baselines.support.cache import FeatureCache
+    from nyud.camera import CameraParams
+
+    frame, ann, intr = render(default_boxes(), width=160, height=120, pitch_deg=10)
+    camera = CameraParams(rgb=intr, depth=intr)
+    regions = region_truth(ann).regions
+    split = np.where(regions > 0, 2 * regions - (np.arange(160)[None, :] < 80), 0)
+    model = registry.get("support-classifier")()
+    model.cache = FeatureCache(tmp_path)
+    first = model.features(frame, camera, regions)
+    passes = []
+    monkeypatch.setattr(methods, "analyse_frame", lambda *a, **k: passes.append(1) or analyse_frame(*a, **k))
+    again = model.scene(frame, camera, model.cache)
+    fresh = analyse_frame(frame, camera, model.geometry_config())
+    for f in dataclasses.fields(fresh):
+        a, b = getattr(again, f.name), getattr(fresh, f.name)
+        if f.name == "planes":
+            assert [(p.normal.tolist(), p.offset, p.inliers.tolist()) for p in a] == \
+                   [(p.normal.tolist(), p.offset, p.inliers.tolist()) for p in b]
+        elif f.name == "walls":
+            assert [(n.tolist(), o) for n, o in a] == [(n.tolist(), o) for n, o in b] and b
+        elif f.name == "alignment":
+            assert all(np.array_equal(getattr(a, g.name), getattr(b, g.name)) for g in dataclasses.fields(b))
+        else:
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f.name)
+    second = model.features(frame, camera, split)
+    assert not passes and second.n_regions == int(split.max()) > first.n_regions
+    direct = frame_features(frame.rgb, split, fresh, **model._feature_params())
+    np.testing.assert_array_equal(second.structure, direct.structure)
+    np.testing.assert_array_equal(second.pair, direct.pair)

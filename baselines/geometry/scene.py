@@ -249,6 +249,63 @@ def analyse_scene(depth: np.ndarray, intrinsics: Intrinsics, accel=None,
                          relative_depth=relative_depth(depth), room_size=room_size)
 
 
+@dataclass
+class SceneRecord:
+    """The costly part of a :class:`SceneGeometry`, from which :func:`scene_from_record` rebuilds
+    the whole scene exactly (a per-frame cache entry: arrays + JSON, no pickles; ~5 MB at
+    640 x 480 instead of ~18 MB for the full scene).
+
+    Stored: the camera-frame normals (the local-plane fit is most of the pass's cost), the room
+    alignment, the RANSAC planes (normal, offset; their inliers are the pixels ``plane_map``
+    gives them: each pixel belongs to at most one plane, the first that claims it), the floor,
+    the walls and the room size. Rebuilt from the frame's depth: the points (back-projection),
+    the room-frame points and normals (the same rotation and floor shift as
+    :func:`analyse_scene`) and the relative depth.
+    """
+
+    normals: np.ndarray
+    alignment: RoomAlignment
+    floor_height: float
+    floor_found: bool
+    plane_normals: np.ndarray
+    plane_offsets: np.ndarray
+    plane_map: np.ndarray
+    wall_normals: np.ndarray
+    wall_offsets: np.ndarray
+    room_size: float
+
+
+def scene_record(scene: SceneGeometry) -> SceneRecord:
+    """The :class:`SceneRecord` of a scene (what a cache stores)."""
+    return SceneRecord(
+        normals=scene.normals, alignment=scene.alignment, floor_height=float(scene.floor_height),
+        floor_found=bool(scene.floor_found),
+        plane_normals=np.array([p.normal for p in scene.planes], np.float64).reshape(-1, 3),
+        plane_offsets=np.array([p.offset for p in scene.planes], np.float64),
+        plane_map=scene.plane_map,
+        wall_normals=np.array([n for n, _ in scene.walls], np.float64).reshape(-1, 3),
+        wall_offsets=np.array([o for _, o in scene.walls], np.float64), room_size=float(scene.room_size))
+
+
+def scene_from_record(record: SceneRecord, depth: np.ndarray, intrinsics: Intrinsics) -> SceneGeometry:
+    """The :class:`SceneGeometry` :func:`analyse_scene` computed for ``depth`` (the same frame's
+    depth and RGB intrinsics), rebuilt from its :class:`SceneRecord`: equal array for array
+    (tested)."""
+    points = backproject(depth, intrinsics)
+    room_points = record.alignment.to_room(points).astype(np.float32)
+    room_normals = record.alignment.to_room(record.normals).astype(np.float32)
+    room_points[..., 2] -= record.floor_height
+    flat_map = record.plane_map.ravel()
+    planes = [Plane(normal=record.plane_normals[k], offset=float(record.plane_offsets[k]),
+                    inliers=np.flatnonzero(flat_map == k)) for k in range(len(record.plane_offsets))]
+    walls = [(record.wall_normals[k], float(record.wall_offsets[k])) for k in range(len(record.wall_offsets))]
+    return SceneGeometry(points=points, normals=record.normals, depth=depth, alignment=record.alignment,
+                         room_points=room_points, room_normals=room_normals,
+                         floor_height=record.floor_height, floor_found=record.floor_found, planes=planes,
+                         plane_map=record.plane_map, walls=walls, relative_depth=relative_depth(depth),
+                         room_size=record.room_size)
+
+
 def analyse_frame(frame: Frame, camera: CameraParams | Intrinsics,
                   config: GeometryConfig | None = None) -> SceneGeometry:
     """:func:`analyse_scene` on a :class:`~nyud.records.Frame` (its filled depth if present).

@@ -27,10 +27,18 @@ import numpy as np
 
 from nyud.baselines.features.regions import sift_bag, structure_class_features
 from nyud.baselines.features.sift import SiftCodebook
-from nyud.baselines.geometry.scene import GeometryConfig, analyse_frame
+from nyud.baselines.geometry.pointcloud import frame_depth
+from nyud.baselines.geometry.scene import (
+    GeometryConfig,
+    SceneGeometry,
+    SceneRecord,
+    analyse_frame,
+    scene_from_record,
+    scene_record,
+)
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
 from nyud.baselines.support import GROUND
-from nyud.baselines.support.cache import FeatureCache, feature_key, text_key
+from nyud.baselines.support.cache import FeatureCache, feature_key, scene_key, text_key
 from nyud.baselines.support.classifiers import (
     FloorClassifier,
     Learner,
@@ -198,11 +206,34 @@ class SupportPipeline(Baseline):
         if hit is not None:
             hit.key = key
             return hit
-        scene = analyse_frame(frame, camera, self.geometry_config())
+        scene = self.scene(frame, camera, cache)
         ff = frame_features(frame.rgb, regions, scene, **self._feature_params())
         ff.key = key
         cache.put(key, ff)
         return ff
+
+    def scene(self, frame: Frame, camera: CameraParams, cache: FeatureCache) -> SceneGeometry:
+        """The frame's geometry pass, through the cache: one entry per frame content, camera and
+        geometry config (:func:`scene_key`), whatever the regions, so a frame's features on
+        another region map (a segmentation; demo stage 57 after stage 50) skip the pass. The
+        entry is the pass's costly part (:class:`~nyud.baselines.geometry.scene.SceneRecord`,
+        arrays + JSON); the scene rebuilt from it is the computed one exactly (tested)."""
+        key = self.scene_key(frame, camera)
+        record = cache.get(key)
+        if isinstance(record, SceneRecord):
+            rgb = camera.rgb if isinstance(camera, CameraParams) else camera
+            return scene_from_record(record, frame_depth(frame), rgb)
+        scene = analyse_frame(frame, camera, self.geometry_config())
+        cache.put(key, scene_record(scene))
+        return scene
+
+    def scene_key(self, frame: Frame, camera: CameraParams) -> str:
+        """The scene cache key: the frame's content hash, the full camera, the accelerometer and
+        the geometry config (its ``seed`` seeds RANSAC), and :data:`~.cache.SCENE_VERSION`."""
+        params = {"geometry": asdict(self.geometry_config()),
+                  "camera": camera.to_dict() if isinstance(camera, CameraParams) else asdict(camera),
+                  "accel": None if frame.accel is None else [frame.accel.x, frame.accel.y, frame.accel.z]}
+        return scene_key(params, frame=frame)
 
     def _feature_params(self) -> dict:
         cfg = self.config
