@@ -162,10 +162,10 @@ def test_skipped_moves_cannot_improve():
 
 
 def test_bound_skip_is_exact():
-    # cannot_improve => no expansion of alpha lowers the energy (brute force; labels with and
-    # without alpha pixels), and it does hold on such grids
+    # cannot_improve and the flow certificate => no expansion of alpha lowers the energy (brute
+    # force; labels with and without alpha pixels); both hold on such grids, the flow more often
     rng = np.random.default_rng(4)
-    said_no = 0
+    said_no = flow_said_no = 0
     for seed in range(40):
         connectivity = 4 if seed % 2 else 8
         unary = rng.uniform(0, 3, (2, 4, 3))
@@ -173,12 +173,37 @@ def test_bound_skip_is_exact():
         n_edges = len(grid_edges((2, 4), connectivity=connectivity))
         energy = PottsEnergy.on_grid(unary, rng.uniform(0, 1.5, n_edges), connectivity=connectivity)
         grid = GridExpansion(energy, connectivity)
+        grid.certificate_fraction = 1.0  # the flow's subgraph may be the whole (tiny) grid
         labels = rng.integers(0, 3, (2, 4)) if seed % 3 else np.argmin(grid.unary, axis=0)
         for alpha in range(3):
-            if grid.cannot_improve(labels, alpha, grid.current(labels)):
+            best = brute_force_move(energy, labels.ravel(), alpha)
+            bound = grid.cannot_improve(labels, alpha, grid.current(labels))
+            flow = grid.certifies_no_improvement(labels, alpha, grid.current(labels))
+            assert flow or not bound  # the flow certificate holds whenever the bound does
+            if bound:
                 said_no += 1
-                assert brute_force_move(energy, labels.ravel(), alpha) >= grid.energy(labels) - 1e-9
-    assert said_no >= 10
+            if flow:
+                flow_said_no += 1
+                assert best >= grid.energy(labels) - 1e-9
+    assert said_no >= 10 and flow_said_no >= said_no
+    # by hand: every pixel of a 3x3 grid is 0; label 1 costs 0.5 more, but 1 less at the centre,
+    # whose four edges (weight 1) make switching it alone cost 4 - 1: the bound fails there (slack
+    # -1), the flow (0.5 from each neighbour) proves that no expansion of 1 helps, and it is right
+    unary = np.zeros((3, 3, 2))
+    unary[..., 1] = 0.5
+    unary[1, 1, 1] = -1.0
+    energy = PottsEnergy.on_grid(unary, 1.0)
+    grid, labels = GridExpansion(energy, 4), np.zeros((3, 3), int)
+    grid.certificate_fraction = 1.0
+    assert not grid.cannot_improve(labels, 1, grid.current(labels))
+    assert grid.certifies_no_improvement(labels, 1, grid.current(labels))
+    assert brute_force_move(energy, labels.ravel(), 1) == energy.energy(labels) == 0.0
+    unary[1, 1, 1] = -4.5  # now switching the centre alone gains 0.5: not proven, and a move helps
+    energy = PottsEnergy.on_grid(unary, 1.0)
+    grid = GridExpansion(energy, 4)
+    grid.certificate_fraction = 1.0
+    assert not grid.certifies_no_improvement(labels, 1, grid.current(labels))
+    assert brute_force_move(energy, labels.ravel(), 1) < 0.0
 
 
 def test_bound_skip_gives_the_same_labelling(monkeypatch):
@@ -191,7 +216,7 @@ def test_bound_skip_gives_the_same_labelling(monkeypatch):
         weights = rng.uniform(0, 1.0 + 2 * (seed % 3), len(grid_edges((14, 17))))
         cases.append(PottsEnergy.on_grid(unary, weights))
     with_skip = [alpha_expansion(e) for e in cases]
-    monkeypatch.setattr(GridExpansion, "may_improve", lambda self, labels, alpha, current: True)
+    monkeypatch.setattr(GridExpansion, "may_improve", lambda self, labels, alpha, current, settled=False: True)
     without = [alpha_expansion(e) for e in cases]
     assert sum(a.info["skipped"] for a in with_skip) > sum(b.info["skipped"] for b in without)
     for a, b in zip(with_skip, without):

@@ -31,22 +31,28 @@ Moves that cannot change anything are skipped (exact): a label whose last move (
 came after the last change of the labelling (an optimal expansion of ``a`` leaves a labelling
 from which no expansion of ``a`` improves: its reachable set is a subset of the one just
 searched), and, on grids, a label whose every expansion provably does not lower the energy (the
-bound of :meth:`GridExpansion.may_improve`, which implies the reach test). A skipped move and a
+reach test and the flow certificate of :meth:`GridExpansion.may_improve`: a flow in a small
+subgraph saturating every sink arc; on the chapter-4 energies with eta0 = 100 edges it proves
+most re-verifying moves of the last cycles useless, e.g. 36 -> 15 moves on a real frame, at a
+third to a half of a move's cost). A skipped move and a
 tried move that is rejected leave the same labelling, so the result is the one every move
 would give; only ``moves``/``skipped`` and the trace's length differ. Cycles over
 the labels repeat until a cycle changes nothing (``status="converged"``: no expansion of any
 label lowers the energy) or ``max_cycles`` is reached (``"iteration_limit"``).
 
-The graph is rebuilt for each move: the arcs' capacities depend on the current labels and
-PyMaxflow cannot change an existing arc's capacity, so its tree reuse (which only allows new
-terminal capacities) does not apply.
+The graph is refilled for each move (its memory and the arc end points are reused): the arcs'
+capacities depend on the current labels and PyMaxflow cannot change an existing arc's capacity,
+so its tree reuse (which only allows new terminal capacities) does not apply.
 """
 
 from __future__ import annotations
 
+import functools
+import threading
 import time
 from collections.abc import Sequence
 
+import cv2
 import maxflow
 import numpy as np
 
@@ -134,14 +140,51 @@ def grid_connectivity(energy: PottsEnergy) -> int | None:
     return None
 
 
+@functools.lru_cache(maxsize=4)
+def dense_arc_ends(shape: tuple[int, int], connectivity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(first, second, zeros)``: the pixel-major arcs of :class:`GridExpansion`'s dense build,
+    ``(p, p + offset_k)`` at ``p * K + k`` (beyond the border a zero-capacity arc to a neighbour
+    that exists, never cut with positive cost), and their zero reverse capacities. Read-only, built
+    once per grid shape and shared by every solve of that shape."""
+    h, w = shape
+    offsets = GRID_OFFSETS[connectivity]
+    pixel = np.arange(h * w).reshape(h, w)
+    rows, cols = np.divmod(pixel, w)
+    ends = []
+    for dr, dc in offsets:
+        inside = (rows + dr < h) & (cols + dc >= 0) & (cols + dc < w)
+        ends.append(np.where(inside, pixel + dr * w + dc, np.where(cols + 1 < w, pixel + 1, pixel - 1)))
+    out = (np.repeat(pixel.ravel(), len(offsets)).astype(np.int32), np.stack(ends, axis=2).ravel().astype(np.int32),
+           np.zeros(h * w * len(offsets)))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+_GRAPHS = threading.local()
+
+
+def _reusable_graph(n_nodes: int, n_arcs: int):
+    """A ``maxflow.Graph`` sized for ``n_nodes`` / ``n_arcs``, kept per thread and reused by the next
+    solve of the same size (every move :meth:`~maxflow.GraphFloat.reset` s it first): a fresh graph
+    spends about 0.1 s at 640x480 in first-touch page faults of its ~50 MB of arcs. One solve at a
+    time per thread (:func:`alpha_expansion` runs its moves to completion), so sharing is safe."""
+    key = (n_nodes, n_arcs)
+    if getattr(_GRAPHS, "key", None) != key:
+        _GRAPHS.key, _GRAPHS.graph = key, maxflow.Graph[float](n_nodes, n_arcs)
+    return _GRAPHS.graph
+
+
 class GridExpansion:
     """Expansion moves and energies of a grid energy on ``(H, W)`` arrays (module docstring).
 
     Built once per solve and reused by every move: the per-offset ``(H - dr, W - |dc|)`` weight
     arrays (views of the energy's weights), the unary table as ``(L, H, W)``, each pixel's reach
-    (total weight of its edges), the edge end points and one ``maxflow.Graph`` that each move
+    (total weight of its edges) and one ``maxflow.Graph`` that each move
     :meth:`~maxflow.GraphFloat.reset` s and refills (a fresh graph per move spends most of its
-    build time in first-touch page faults of its ~50 MB of arcs at 640x480). :meth:`move` returns
+    build time in first-touch page faults of its ~50 MB of arcs at 640x480; the graph and the
+    dense build's arc end points are also kept for the next solve of the same grid size, see
+    :func:`_reusable_graph`, :func:`dense_arc_ends`). :meth:`move` returns
     the same optimal move as :func:`expansion_move` (up to ties between equal-energy moves).
 
     With every pixel a node, the arcs are added pixel-major (pixel ``p``'s arcs to its forward
@@ -156,10 +199,9 @@ class GridExpansion:
         self.shape = (h, w)
         self.offsets = GRID_OFFSETS[connectivity]
         self.slices = [_slices((h, w), o) for o in self.offsets]
-        self.blocks, self.weights, start = [], [], 0
+        self.weights, start = [], 0
         for dr, dc in self.offsets:  # grid_edges lists the edges grouped by offset, row-major
             n = (h - dr) * (w - abs(dc))
-            self.blocks.append((start, start + n, (h - dr, w - abs(dc))))
             self.weights.append(energy.weights[start:start + n].reshape(h - dr, w - abs(dc)))
             start += n
         self.half_weights = [0.5 * wk for wk in self.weights]
@@ -168,22 +210,10 @@ class GridExpansion:
         for (a, b), wk in zip(self.slices, self.weights):
             self.reach[a] += wk
             self.reach[b] += wk
-        self.first = np.ascontiguousarray(energy.edges[:, 0], dtype=np.int32)
-        self.second = np.ascontiguousarray(energy.edges[:, 1], dtype=np.int32)
-        # pixel-major arcs of the dense build: (p, p + offset_k) at p * K + k; beyond the border a
-        # zero-capacity arc to a neighbour that exists (never cut with positive cost)
         k = len(self.offsets)
-        pixel = np.arange(h * w).reshape(h, w)
-        rows, cols = np.divmod(pixel, w)
-        ends = []
-        for dr, dc in self.offsets:
-            inside = (rows + dr < h) & (cols + dc >= 0) & (cols + dc < w)
-            ends.append(np.where(inside, pixel + dr * w + dc, np.where(cols + 1 < w, pixel + 1, pixel - 1)))
-        self.dense_first = np.repeat(pixel.ravel(), k).astype(np.int32)
-        self.dense_second = np.stack(ends, axis=2).ravel().astype(np.int32)
+        self.dense_first, self.dense_second, self.no_reverse = dense_arc_ends((h, w), connectivity)
         self.dense_arcs = np.zeros((h, w, k))  # entries beyond the border stay 0
-        self.no_reverse = np.zeros(h * w * k)
-        self.graph = maxflow.Graph[float](h * w, h * w * k)
+        self.graph = _reusable_graph(h * w, h * w * k)
 
     def current(self, labels: np.ndarray) -> np.ndarray:
         """``(H, W)`` unary cost of each pixel's label."""
@@ -200,15 +230,34 @@ class GridExpansion:
         """Whether any pixel passes the reach test for ``alpha`` (else the move changes nothing)."""
         return bool(np.any((labels != alpha) & (self.unary[alpha] - current <= self.reach)))
 
-    def may_improve(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
-        """False if no expansion of ``alpha`` can lower the energy (then the move is skipped):
-        the reach test (:meth:`can_take`) for labels present in ``labels``, the bound of
-        :meth:`cannot_improve` for absent ones (3 ms at 640x480; next to ``alpha`` pixels its
-        credit is the whole edge weight, and on the chapter-4 energies it practically never
-        holds for present labels)."""
-        if np.any(labels == alpha):
-            return self.can_take(labels, alpha, current)
-        return not self.cannot_improve(labels, alpha, current)
+    def may_improve(self, labels: np.ndarray, alpha: int, current: np.ndarray, *, settled: bool = False) -> bool:
+        """False if no expansion of ``alpha`` can lower the energy (then the move is skipped).
+
+        Labels present in ``labels`` must pass the reach test (:meth:`can_take`). Absent labels, and
+        ``settled`` ones (``alpha``'s last move changed nothing), are then checked by the flow
+        certificate (:meth:`certifies_no_improvement`, which implies the reach test): on the
+        chapter-4 energies it proves most re-verifying moves of the last cycles useless at a
+        fraction of a move's cost, and rarely holds for the other moves (so it is not tried there).
+        """
+        present = bool(np.any(labels == alpha))
+        if present and not self.can_take(labels, alpha, current):
+            return False
+        if present and not settled:
+            return True
+        return not self.certifies_no_improvement(labels, alpha, current)
+
+    def slack(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(slack, is_alpha)``: per pixel ``d_n - c_n`` of :meth:`cannot_improve` (``(H, W)``) and
+        the mask of pixels labelled ``alpha``."""
+        is_alpha = labels == alpha
+        flag = is_alpha.view(np.int8)
+        slack = self.unary[alpha] - current
+        for (a, b), hw in zip(self.slices, self.half_weights):
+            cut = (labels[a] != labels[b]).view(np.int8)
+            # for y_n != alpha: y_m = alpha implies a cut edge, so c = w/2 ([cut] + [y_m = alpha])
+            slack[a] -= hw * (cut + flag[b])
+            slack[b] -= hw * (cut + flag[a])
+        return slack, is_alpha
 
     def cannot_improve(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
         """A sufficient condition for no expansion of ``alpha`` to lower the energy.
@@ -224,14 +273,56 @@ class GridExpansion:
         ``alpha`` (returns True), no move lowers the energy. ``c_n`` is at most the pixel's total
         edge weight, so the reach test failing everywhere implies it.
         """
-        is_alpha = (labels == alpha).view(np.int8)
-        slack = self.unary[alpha] - current
-        for (a, b), hw in zip(self.slices, self.half_weights):
-            cut = (labels[a] != labels[b]).view(np.int8)
-            # for y_n != alpha: y_m = alpha implies a cut edge, so c = w/2 ([cut] + [y_m = alpha])
-            slack[a] -= hw * (cut + is_alpha[b])
-            slack[b] -= hw * (cut + is_alpha[a])
-        return not bool(np.any((slack < 0) & (is_alpha == 0)))
+        slack, is_alpha = self.slack(labels, alpha, current)
+        return not bool(np.any((slack < 0) & ~is_alpha))
+
+    #: pixels around the short ones (negative slack) whose flow the certificate may use
+    certificate_margin = 10
+    #: above this fraction of the grid in the certificate's graph, it is not tried (a move costs
+    #: about the same)
+    certificate_fraction = 0.4
+
+    def certifies_no_improvement(self, labels: np.ndarray, alpha: int, current: np.ndarray) -> bool:
+        """True if a flow proves that no expansion of ``alpha`` lowers the energy (exact, one-sided).
+
+        The move's energy change, written symmetrically (pixels labelled ``alpha`` stay fixed):
+        ``Delta(S) = sum_S s_n + sum_{n, m not alpha} a_nm [x_n != x_m]`` with ``s_n = d_n - c_n``
+        the slack of :meth:`cannot_improve`, ``a_nm = w`` on uncut edges and ``w / 2`` on cut ones
+        (``w [x_n != x_m]``, resp. ``w - w x_n x_m = w - w/2 x_n - w/2 x_m + w/2 [x_n != x_m]``; an
+        edge to an ``alpha`` pixel is the linear ``-w x_n`` inside ``c_n``). As a graph (source
+        capacity ``max(s, 0)``, sink capacity ``max(-s, 0)``, arcs ``a`` both ways) ``Delta(S) =
+        cut(S) - sum max(-s, 0)``. A flow saturating every sink arc shows ``cut(S) >= sum max(-s,
+        0)`` for every ``S`` (max-flow/min-cut), i.e. no move lowers the energy. Such a flow is
+        searched in the subgraph of the short pixels (``s < 0``) dilated by
+        :attr:`certificate_margin` pixels (a flow there is feasible in the whole graph); its
+        maximum flow saturates every sink arc iff no node ends in the sink segment. With no short
+        pixel this is :meth:`cannot_improve`. False means "not proven" (the move is then made).
+        """
+        slack, is_alpha = self.slack(labels, alpha, current)
+        short = (slack < 0) & ~is_alpha
+        if not np.any(short):
+            return True
+        size = 2 * self.certificate_margin + 1
+        region = cv2.dilate(short.view(np.uint8), np.ones((size, size), np.uint8)).view(bool) & ~is_alpha
+        m = int(np.count_nonzero(region))
+        if m > self.certificate_fraction * labels.size:
+            return False
+        index = np.full(self.shape, -1, np.int32)
+        index[region] = np.arange(m, dtype=np.int32)
+        first, second, arcs = [], [], []
+        for (a, b), wk, hw in zip(self.slices, self.weights, self.half_weights):
+            both = region[a] & region[b]
+            first.append(index[a][both])
+            second.append(index[b][both])
+            arcs.append(np.where(labels[a] != labels[b], hw, wk)[both])
+        arc = np.concatenate(arcs)
+        graph = maxflow.Graph[float](m, len(arc))
+        nodes = np.asarray(graph.add_nodes(m))
+        graph.add_edges(np.concatenate(first), np.concatenate(second), arc, arc)
+        s = slack[region]
+        graph.add_grid_tedges(nodes, np.maximum(s, 0.0), np.maximum(-s, 0.0))
+        graph.maxflow()
+        return not bool(np.any(graph.get_grid_segments(nodes)))
 
     #: above this fraction of pixels able to switch, every pixel is a node (masking costs more
     #: than the arcs it saves)
@@ -255,14 +346,16 @@ class GridExpansion:
         graph.reset()
         if n_active > self.dense_fraction * labels.size:
             arcs = self.dense_arcs
+            flag = other.view(np.int8)
             for k, ((a, b), wk) in enumerate(zip(self.slices, self.weights)):
-                e00 = wk * (labels[a] != labels[b])
-                e01 = wk * other[a]
-                e10 = wk * other[b]
-                d[a] += e10 - e00
-                d[b] -= e10
-                # >= 0 by the triangle inequality; clip rounding
-                arcs[a + (k,)] = np.maximum(e01 + e10 - e00, 0.0)
+                # E00 = w [p != q], E01 = w [p != a], E10 = w [a != q] as w times 0/1 flags: the
+                # linear parts E10 - E00, -E10 and the arc E01 + E10 - E00 (in {0, w, 2w}, never
+                # negative) are w times small integers, bit for bit the float differences
+                cut = (labels[a] != labels[b]).view(np.int8)
+                fa, fb = flag[a], flag[b]
+                d[a] += wk * (fb - cut)
+                d[b] -= wk * fb
+                np.multiply(wk, fa + fb - cut, out=arcs[a + (k,)])
             nodes = graph.add_grid_nodes(self.shape)
             graph.add_edges(self.dense_first, self.dense_second, arcs.reshape(-1), self.no_reverse)  # i -> j only
             # source capacity paid on the sink side (x = 1), sink capacity on the source side (x = 0)
@@ -343,7 +436,7 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
         if init is None:
             status = "optimal"
         max_cycles = max_cycles if init is not None else 0
-    step, last_change, last_tried = 0, -1, {}
+    step, last_change, last_tried, settled = 0, -1, {}, set()
     unary_now = grid.current(labels) if grid is not None else None
     for cycle in range(1, max_cycles + 1):
         cycles = cycle
@@ -352,8 +445,8 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
             step += 1
             # nothing changed since alpha's last move, or no expansion of alpha can lower the
             # energy: skip (exact)
-            if last_tried.get(alpha, -2) >= last_change or (grid is not None
-                                                         and not grid.may_improve(labels, alpha, unary_now)):
+            if last_tried.get(alpha, -2) >= last_change or (
+                    grid is not None and not grid.may_improve(labels, alpha, unary_now, settled=alpha in settled)):
                 last_tried[alpha] = step
                 skipped += 1
                 continue
@@ -363,8 +456,11 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
             new = current if np.array_equal(candidate, labels) else value(candidate)
             if new < current:
                 labels, current, changed, last_change = candidate, new, True, step
+                settled.discard(alpha)
                 if grid is not None:
                     unary_now = grid.current(labels)
+            else:  # its next move (after other labels changed) is first tried by the certificate
+                settled.add(alpha)
             last_tried[alpha] = step
             trace.append(current)
         if not changed:
