@@ -199,3 +199,30 @@ def test_nyud_score_reads_our_tree_submissions(toy_store, tmp_path):
     table = compute_table(TABLES_BY_ID["5.2"], rows)
     assert [row.labels for row in table.rows] == [("GT", "Height-1 ground-truth tree (oracle)")]
     assert table.rows[0].cells[0].mean == pytest.approx(100.0) and not table.rows[0].cells[0].best
+
+
+def test_frame_by_frame_training_is_the_whole_split_training(trained):
+    # the fit streams the frames (a benchmark split's cues do not fit in memory); it must learn
+    # exactly what training on every frame's arrays held at once learns
+    from nyud.baselines.hierarchy.greedy import GreedyMerger
+    from nyud.baselines.segmentation.pipeline import (
+        fit_boundary_classifier,
+        frame_inputs,
+        split_arrays,
+    )
+
+    tree_model, intr, samples = trained
+    config = tree_model.config
+    arrays = split_arrays(TrainingSet.from_samples(samples, intr), cue_set="rgbd", geometry=config.geometry(),
+                          annotated_only=True)
+    boundary = fit_boundary_classifier(arrays, config.boundary("rgbd"))
+    merger = GreedyMerger(config.greedy("rgbd")).fit([frame_inputs(a, boundary, config.oversegment())
+                                                      for a in arrays])
+    probe = arrays[1].cues
+    assert np.array_equal(boundary.predict_map(probe), tree_model.boundary_.predict_map(probe))
+    assert merger.training_pairs_ == tree_model.merger_.training_pairs_
+    frame = frame_inputs(arrays[2], boundary, config.oversegment())
+    group = np.arange(frame.n_leaves)
+    adj, x = frame.sums("rgbd").features(group)
+    for ours, theirs in zip(merger.classifiers_, tree_model.merger_.classifiers_):
+        assert np.array_equal(ours.predict_proba(x), theirs.predict_proba(x))

@@ -134,6 +134,35 @@ class GreedyFrame:
             self._sums["truth"] = _label_histogram(self.leaves, self.truth)
         return self._sums["truth"]
 
+    def for_training(self, feature_set: str) -> GreedyTrainingFrame:
+        """What :meth:`GreedyMerger.fit` reads of this frame, without its pixels."""
+        if self.truth is None:
+            raise ValidationError("greedy training needs frames with ground truth", field="truth",
+                                  expected="a region map per frame", got=None)
+        hist, ids = self.truth_histogram()
+        return GreedyTrainingFrame(self.n_leaves, self.sums(feature_set), hist, ids)
+
+
+@dataclass(frozen=True)
+class GreedyTrainingFrame:
+    """One training frame as greedy training reads it: the leaves' Table 5.1 sums and the
+    ground-truth histogram of the leaves, a few MB instead of the frame's pixel arrays (so a
+    benchmark-size training split fits in memory; :meth:`GreedyFrame.for_training`)."""
+
+    n_leaves: int
+    leaf_sums: LeafSums
+    truth_hist: np.ndarray
+    truth_ids: np.ndarray
+
+    def sums(self, feature_set: str) -> LeafSums:
+        if feature_set != self.leaf_sums.feature_set:
+            raise ValidationError("training frame summed for another feature set", field="feature_set",
+                                  expected=self.leaf_sums.feature_set, got=feature_set)
+        return self.leaf_sums
+
+    def truth_histogram(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.truth_hist, self.truth_ids
+
 
 def _label_histogram(labels: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     labels = np.asarray(labels, np.int64).ravel()
@@ -197,14 +226,15 @@ class GreedyMerger:
         return [1.0 - p for p in self.config.min_merge_prob]
 
     # -- training --------------------------------------------------------------------------------
-    def fit(self, frames: Sequence[GreedyFrame]) -> GreedyMerger:
+    def fit(self, frames: Sequence[GreedyFrame | GreedyTrainingFrame]) -> GreedyMerger:
         from sklearn.ensemble import HistGradientBoostingClassifier
 
         cfg = self.config
         rng = np.random.default_rng(cfg.seed)
-        if not frames or any(f.truth is None for f in frames):
+        if not frames:
             raise ValidationError("greedy training needs frames with ground truth", field="truth",
                                   expected="a region map per frame", got=None)
+        frames = [f.for_training(cfg.feature_set) if isinstance(f, GreedyFrame) else f for f in frames]
         current = [np.arange(f.n_leaves, dtype=np.int64) for f in frames]
         self.classifiers_: list = []
         self.training_pairs_: list[int] = []

@@ -115,6 +115,83 @@ def fit_boundary_classifier(arrays: Sequence[FrameArrays], config: BoundaryClass
     return BoundaryClassifier(config).fit(np.vstack(xs), np.concatenate(ys))
 
 
+def _usable_count_job(load, frame_id: str) -> int | None:
+    """Usable boundary-training pixels of one frame; None when it has no labelled region."""
+    truth = truth_regions(load(frame_id))
+    if truth is None or not (truth > 0).any():
+        return None
+    return int(boundary_targets(truth)[1].sum())
+
+
+def _training_rows_job(load, frame_id: str, camera, cue_set: str, geometry: GeometryConfig,
+                       positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    arrays = frame_arrays(load(frame_id), camera, cue_set=cue_set, geometry=geometry)
+    boundary, usable = boundary_targets(arrays.truth)
+    take = np.flatnonzero(usable.ravel())[positions]
+    return arrays.cues.reshape(-1, arrays.cues.shape[-1])[take], boundary.ravel()[take].astype(np.int8)
+
+
+def fit_boundary_classifier_streamed(split: TrainingSet, config: BoundaryClassifierConfig, *, cue_set: str,
+                                     geometry: GeometryConfig, workers: int = 1,
+                                     scheduler: str = "") -> BoundaryClassifier:
+    """:func:`fit_boundary_classifier` of the split's annotated frames, same classifier, without
+    holding every frame's cues (36 MB a 640x480 frame; 11 GB for 228 frames).
+
+    Pass 1 counts each frame's usable pixels from its ground truth alone; the training pixels
+    are then drawn in frame order from one generator, the draws
+    :func:`~nyud.baselines.features.boundaries.sample_training_pixels` makes (``Generator.choice``
+    of an array takes the elements at the positions it draws for the array's length); pass 2
+    makes each frame's cues and keeps only the drawn rows, frame-parallel.
+    """
+    counts = map_frames(_usable_count_job, [(split.load, fid) for fid in split.frame_ids], workers=workers,
+                        scheduler=scheduler, desc="boundary pixels")
+    rng = np.random.default_rng(config.seed)
+    jobs = []
+    for fid, n in zip(split.frame_ids, counts):
+        if n:
+            positions = np.sort(rng.choice(n, min(config.pixels_per_frame, n), replace=False))
+            jobs.append((split.load, fid, split.camera, cue_set, geometry, positions))
+    if not jobs:
+        raise UserError("no annotated training frames for the boundary classifier", field="train",
+                        expected=">= 1 annotated frame", got=0)
+    rows = map_frames(_training_rows_job, jobs, workers=workers, scheduler=scheduler, desc=f"cues ({cue_set})")
+    return BoundaryClassifier(config).fit(np.vstack([x for x, _ in rows]), np.concatenate([y for _, y in rows]))
+
+
+def _training_frame_job(load, frame_id: str, camera, cue_set: str, geometry: GeometryConfig,
+                        boundary: BoundaryClassifier, overseg: OversegmentConfig, feature_set: str):
+    arrays = frame_arrays(load(frame_id), camera, cue_set=cue_set, geometry=geometry)
+    if arrays.truth is None:
+        return None
+    return frame_inputs(arrays, boundary, overseg).for_training(feature_set)
+
+
+def greedy_training_frames(split: TrainingSet, boundary: BoundaryClassifier, overseg: OversegmentConfig, *,
+                           cue_set: str, feature_set: str, geometry: GeometryConfig, workers: int = 1,
+                           scheduler: str = "") -> list:
+    """The annotated frames of a split as :class:`~nyud.baselines.hierarchy.greedy.GreedyTrainingFrame`
+    (leaf sums, no pixels), made frame by frame: what ``GreedyMerger.fit`` reads of
+    ``[frame_inputs(a, boundary, overseg) for a in split_arrays(split, annotated_only=True)]``."""
+    jobs = [(split.load, fid, split.camera, cue_set, geometry, boundary, overseg, feature_set)
+            for fid in split.frame_ids]
+    out = map_frames(_training_frame_job, jobs, workers=workers, scheduler=scheduler, desc="leaf sums")
+    return [f for f in out if f is not None]
+
+
+def _boundary_map_job(load, frame_id: str, camera, cue_set: str, geometry: GeometryConfig,
+                      boundary: BoundaryClassifier) -> np.ndarray | None:
+    arrays = frame_arrays(load(frame_id), camera, cue_set=cue_set, geometry=geometry)
+    return None if arrays.truth is None else boundary.predict_map(arrays.cues)
+
+
+def annotated_boundary_maps(split: TrainingSet, boundary: BoundaryClassifier, *, cue_set: str,
+                            geometry: GeometryConfig, workers: int = 1, scheduler: str = "") -> list[np.ndarray]:
+    """The learned boundary map of every annotated frame of a split, frame by frame."""
+    jobs = [(split.load, fid, split.camera, cue_set, geometry, boundary) for fid in split.frame_ids]
+    out = map_frames(_boundary_map_job, jobs, workers=workers, scheduler=scheduler, desc="boundary maps")
+    return [p for p in out if p is not None]
+
+
 def gt_boundary(truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ground-truth boundary pixels and the pixels that count (not next to unlabelled ground truth)."""
     return boundary_targets(truth)

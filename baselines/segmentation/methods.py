@@ -61,10 +61,11 @@ from nyud.baselines.hierarchy.ucm import (
 )
 from nyud.baselines.interface import Baseline, FramePrediction, Sample, TrainingSet
 from nyud.baselines.segmentation.pipeline import (
-    fit_boundary_classifier,
+    annotated_boundary_maps,
+    fit_boundary_classifier_streamed,
     frame_arrays,
     frame_inputs,
-    split_arrays,
+    greedy_training_frames,
 )
 from nyud.errors import UserError, ValidationError
 
@@ -182,21 +183,16 @@ class SegmentationBaseline(Baseline):
     #: oracle methods read the frame's ground truth at prediction time
     uses_ground_truth: ClassVar[bool] = False
 
-    def _arrays(self, split: TrainingSet, *, annotated_only: bool):
-        cfg = self.config
-        return split_arrays(split, cue_set=self.cue_set, geometry=cfg.geometry(), workers=cfg.workers,
-                            scheduler=cfg.scheduler, annotated_only=annotated_only)
-
     @single_threaded
     def fit(self, train: TrainingSet) -> None:
-        arrays = self._arrays(train, annotated_only=True)
-        if not arrays:
-            raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
-                            got=f"{len(train)} frames")
-        self.boundary_ = fit_boundary_classifier(arrays, self.config.boundary(self.cue_set))
-        self._fit_more(arrays)
+        # frame by frame: a benchmark-size split's cues and pixel arrays do not fit in memory
+        cfg = self.config
+        self.boundary_ = fit_boundary_classifier_streamed(train, cfg.boundary(self.cue_set), cue_set=self.cue_set,
+                                                          geometry=cfg.geometry(), workers=cfg.workers,
+                                                          scheduler=cfg.scheduler)
+        self._fit_more(train)
 
-    def _fit_more(self, arrays) -> None:
+    def _fit_more(self, train: TrainingSet) -> None:
         """Further training after the boundary classifier (greedy stages)."""
 
     def frame_input(self, sample: Sample, camera):
@@ -227,9 +223,11 @@ class GreedyBaseline(SegmentationBaseline):
 
     state_version = 2  # estimators stored by nyud.baselines.serialization (was: raw skops bytes)
 
-    def _fit_more(self, arrays) -> None:
+    def _fit_more(self, train: TrainingSet) -> None:
         cfg = self.config
-        frames = [frame_inputs(a, self.boundary_, cfg.oversegment()) for a in arrays]
+        frames = greedy_training_frames(train, self.boundary_, cfg.oversegment(), cue_set=self.cue_set,
+                                        feature_set=self.cue_set, geometry=cfg.geometry(), workers=cfg.workers,
+                                        scheduler=cfg.scheduler)
         self.merger_ = GreedyMerger(cfg.greedy(self.cue_set)).fit(frames)
 
     def state(self) -> dict:
@@ -320,9 +318,11 @@ class UCMLevelsBaseline(SegmentationBaseline):
 
     state_version = 3  # 3: levels of the smoothed map (ucm_smooth_sigma); 2: estimators via serialization
 
-    def _fit_more(self, arrays) -> None:
-        self.ucm_thresholds_ = learn_ucm_thresholds([self.boundary_.predict_map(a.cues) for a in arrays],
-                                                    self.config)
+    def _fit_more(self, train: TrainingSet) -> None:
+        cfg = self.config
+        probs = annotated_boundary_maps(train, self.boundary_, cue_set=self.cue_set, geometry=cfg.geometry(),
+                                        workers=cfg.workers, scheduler=cfg.scheduler)
+        self.ucm_thresholds_ = learn_ucm_thresholds(probs, cfg)
 
     def state(self) -> dict:
         return {**super().state(), "ucm_thresholds": np.asarray(self.ucm_thresholds_, np.float64)}

@@ -3,9 +3,12 @@
 
 from nyud.baselines.hierarchy.pipeline import (  # noqa: F401
     FrameArrays,
+    annotated_boundary_maps,
     fit_boundary_classifier,
+    fit_boundary_classifier_streamed,
     frame_arrays,
     frame_inputs,
+    greedy_training_frames,
     gt_boundary,
     map_frames,
     split_arrays,
