@@ -11,6 +11,12 @@ regions, 20 classes), with the obvious implementation beside it in the same run:
   (eqs. 5.17-5.21), median <= 2 s. Ours: the reduction, then HiGHS with the epigraph rows of
   the loss (``cut_program.epigraph_applies``); beside it: HiGHS with the o variables of eqs.
   5.18-5.20, and CP-SAT on the whole program (the thesis's formulation as written).
+- ``test_target_loss_augmented_full_resolution_after_training_2s``: the loss-augmented oracle
+  on a full-resolution learned tree after training, every stored case <= 2 s: real BCFW
+  oracle problems (``bench/data/tree_cut_oracles.npz``, ``bench/make_tree_cut_oracles.py``:
+  the benchmark dataset, w after 1-3 passes, 720-1,173 nodes). Ours: as above, with the path
+  rows of the negative pairwise terms (``cut_program.path_pair_rows``); beside it: HiGHS
+  without them (the formulation before; 4-59 CPU s on these during training) and CP-SAT.
 - ``test_target_a3_dp_10ms``: the A.3 DP without pairwise terms, every case <= 10 ms; beside
   it HiGHS on the same problem.
 
@@ -125,6 +131,32 @@ def learned_cases() -> list[tuple[str, TreeCutProblem, object]]:
         loss = coverage_loss_block(inter, get("iou").astype(np.float64), get("gt_sizes"),
                                    total=float(get("gt_sizes").sum()))
         out.append((f"learned {name}", problem, loss))
+    return out
+
+
+ORACLES_FILE = Path(__file__).parent / "data" / "tree_cut_oracles.npz"
+
+
+def trained_oracle_cases() -> list[tuple[str, TreeCutProblem, float]]:
+    """The stored oracle problems of a BCFW run (``make_tree_cut_oracles.py``): each as the
+    loss-augmented problem (coverage loss with its constant) and the CPU s it took in training."""
+    from nyud.metrics.cut_program import OverlapBlock
+
+    if not ORACLES_FILE.exists():
+        return []
+    data = np.load(ORACLES_FILE, allow_pickle=False)
+    out = []
+    for name in sorted({k.split("/")[0] for k in data.files}):
+        def get(key, name=name):
+            return data[f"{name}/{key}"]
+
+        mask = get("candidates")
+        block = OverlapBlock(get("iou"), get("theta"), np.zeros(mask.shape[0]),
+                             tuple(np.flatnonzero(row) for row in mask))
+        problem = TreeCutProblem(get("parent").astype(np.int64), get("region"), get("classes"),
+                                 get("edges").astype(np.int64), get("pair"), loss=block,
+                                 loss_constant=float(get("offset")))
+        out.append((name, problem, float(get("cpu"))))
     return out
 
 
@@ -252,3 +284,55 @@ def replace_pairs(problem):
     from dataclasses import replace
 
     return replace(problem, edges=np.zeros((0, 2), np.int64), pair_score=np.zeros(0))
+
+
+@pytest.mark.benchmark(timer=time.process_time)
+def test_target_loss_augmented_full_resolution_after_training_2s(benchmark):
+    """Loss-augmented oracle on a full-resolution learned tree after training: the BCFW oracle
+    problems of ``bench/data/tree_cut_oracles.npz`` (benchmark dataset, 720-1,173 nodes, w after
+    1-3 passes), each <= 2 s. Ours: ``solve_tree_cut(solver="auto")`` (HiGHS, epigraph rows and
+    ``cut_program.path_pair_rows``); beside it: the same without the path rows (the formulation
+    before, which took 4-59 s on these in training) and CP-SAT."""
+    import nyud.metrics.cut_program as cut_program
+
+    cases = trained_oracle_cases()
+    if not cases:
+        pytest.skip(f"{ORACLES_FILE} is missing (bench/make_tree_cut_oracles.py writes it)")
+    _warm_up()
+
+    def ours(problem):
+        return solve_tree_cut(problem, solver="auto", **LIMITS)
+
+    def without_path_rows(problem):
+        cut_program.PATH_PAIR_ROWS = False
+        try:
+            return solve_tree_cut(problem, solver="highs", **LIMITS)
+        finally:
+            cut_program.PATH_PAIR_ROWS = True
+
+    def cp_sat(problem):
+        return solve_tree_cut(problem, solver="cp-sat", **LIMITS)
+
+    rows = []
+
+    def run_ours():
+        for name, problem, _ in cases:
+            rows.append((name, problem, *cpu_timed(lambda p=problem: ours(p), 1)))
+
+    benchmark.pedantic(run_ours, rounds=1, iterations=1)
+    times = []
+    for (name, problem, in_training), (_, _, t, result) in zip(cases, rows):
+        parts = [f"ours {t:.3f} CPU s ({result.status})", f"in training {in_training:.2f} CPU s"]
+        for other_name, other in (("without path rows", without_path_rows), ("CP-SAT", cp_sat)):
+            t_o, r_o = cpu_timed(lambda p=problem, f=other: f(p), 1)
+            if r_o.status == result.status == "optimal":
+                assert r_o.energy == pytest.approx(result.energy, abs=1e-6)  # the same optimum
+            parts.append(f"{other_name} {t_o:.3f} CPU s ({r_o.status})")
+        times.append(t)
+        print(f"\n[oracle after training] {name}, R={problem.num_nodes}, E={len(problem.edges)}: "
+              + "; ".join(parts))
+    worst = max(times)
+    benchmark.extra_info.update({"per_case_cpu_s": dict(zip([c[0] for c in cases], times)),
+                                 "max": worst, "target": 2.0})
+    print(f"\n[oracle after training] max over {len(times)} cases {worst:.3f} CPU s; target every "
+          f"case <= 2 s: {'MET' if worst <= 2.0 else 'NOT MET'}")

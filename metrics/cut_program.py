@@ -35,7 +35,11 @@ Exact reductions that keep the program small (none changes its optimum):
   are not needed at all, and the HiGHS/SCIP rows use the epigraph ``v_g ≤ Σ_{i ∈ γ} θ_gi a_i``
   per leaf-to-root path ``γ`` meeting ``g`` (:func:`epigraph_applies`; about half the solve time
   on learned trees of 400-1,600 regions, the same optimum: bench/bench_tree_cut.py). The CUB
-  (which maximises the best overlap) keeps eqs. 5.18-5.20.
+  (which maximises the best overlap) keeps eqs. 5.18-5.20;
+- the HiGHS/SCIP rows of negative pairwise terms get valid path rows
+  (:func:`path_pair_rows`: eq. 5.11 times ``a_i``), which tighten the LP relaxation where the
+  loss and small learned pairwise terms compete (BCFW's oracles after a few passes: 59 → 1.2
+  and 27 → 3.5 CPU s on two full-resolution trees, the same optima).
 
 Solvers: OR-Tools CP-SAT (default; the objective is scaled to integers so that its largest
 coefficient is ``2^40``; rounding moves no cut's value by more than ``(#terms) · 2^-41`` of
@@ -446,6 +450,9 @@ def sparse_form(program: CutProgram, *, epigraph: bool | None = None) -> SparseF
         m = down.size
         rows.add(np.repeat(np.arange(m), 3), np.column_stack([edges[down], p[down]]).ravel(),
                  np.tile([1.0, 1.0, -1.0], m), -np.inf, np.ones(m))
+        if PATH_PAIR_ROWS and m:
+            row, col, val = path_pair_rows(program.paths, n, edges[down], p[down])
+            rows.add(row, col, val, -np.inf, np.ones(int(row.max(initial=-1)) + 1))
     if epigraph is None:
         epigraph = program.overlap is not None and epigraph_applies(program)
     elif epigraph and not (program.overlap is not None and epigraph_applies(program)):
@@ -503,6 +510,84 @@ def sparse_form(program: CutProgram, *, epigraph: bool | None = None) -> SparseF
         variable_upper[:n][np.asarray(program.fixed_off, dtype=bool)] = 0.0
     return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k,
                       variable_upper)
+
+
+#: add :func:`path_pair_rows` to the rows of negative pairwise terms (HiGHS/SCIP); False gives
+#: eq. 5.12 alone (the formulation before, kept for bench/bench_tree_cut.py's comparison)
+PATH_PAIR_ROWS = True
+
+
+def ancestor_matrix(paths: tuple[np.ndarray, ...], n: int) -> np.ndarray:
+    """``(n, n)`` bool, ``[i, j]`` True when ``j`` is a proper ancestor of ``i`` (``j`` after
+    ``i`` on a leaf-to-root path)."""
+    anc = np.zeros((n, n), dtype=bool)
+    for path in paths:
+        path = np.asarray(path, dtype=np.int64)
+        for t in range(path.size - 1):
+            anc[path[t], path[t + 1:]] = True
+    return anc
+
+
+def path_pair_rows(paths: tuple[np.ndarray, ...], n: int, edges: np.ndarray,
+                   p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Valid rows that tighten the LP of negative pairwise terms (eq. 5.12's lower side).
+
+    For a region ``i``, a chain ``C`` of its negative-score neighbours on one leaf-to-root path
+    (a neighbour ``x`` with no neighbour below it, and its neighbour ancestors; all coexisting
+    with ``i``) and the common ancestors ``A`` of ``i`` and ``x``::
+
+        a_i + Σ_{j ∈ C} (a_j − p_ij) + Σ_{k ∈ A} a_k ≤ 1
+
+    Why it holds at every cut with ``p_ij = a_i a_j`` (the value the optimum takes for a
+    negative score once ``a`` is binary): if ``a_i = 1``, no ancestor of ``i`` is selected and at
+    most one ``j ∈ C`` (they share a path), whose ``a_j − p_ij`` is then 0: the left side is 1;
+    if ``a_i = 0``, the left side counts selected nodes of ``C ∪ A``, all on the path through
+    ``x``: at most 1. It is the path constraint (5.11) through ``x`` multiplied by ``a_i``
+    (a reformulation-linearisation step), with the products that are not pairwise terms bounded.
+    With ``C = {j}`` and ``A = ∅`` it is eq. 5.12's ``a_i + a_j − p_ij ≤ 1``; the ancestors
+    forbid the LP's cheapest fractional point, half of ``i`` and ``j`` with half of their common
+    parent, where ``p_ij = 0`` (on learned trees after a few BCFW passes the LP bound's gap
+    fell ~15× and the oracles 5-60×, bench/bench_tree_cut.py). The optimum is unchanged: only
+    valid rows are added and the rows of eq. 5.12 stay.
+
+    Returns the rows as COO triplets ``(row, column, value)`` (right side 1); ``p[e]`` is the
+    variable of ``edges[e]``.
+    """
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    p = np.asarray(p, dtype=np.int64)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    if edges.size == 0:
+        return empty
+    anc = ancestor_matrix(paths, n)
+    a_end, b_end = edges[:, 0], edges[:, 1]
+    coexist = ~(anc[a_end, b_end] | anc[b_end, a_end])
+    heads = np.concatenate([a_end[coexist], b_end[coexist]])
+    others = np.concatenate([b_end[coexist], a_end[coexist]])
+    pvars = np.concatenate([p[coexist], p[coexist]])
+    order = np.argsort(heads, kind="stable")
+    heads, others, pvars = heads[order], others[order], pvars[order]
+    bounds = np.flatnonzero(np.diff(np.concatenate([[-1], heads, [n]])))
+    rows, cols, vals = [], [], []
+    count = 0
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        i = int(heads[lo])
+        js, qs = others[lo:hi], pvars[lo:hi]
+        above = anc[np.ix_(js, js)]  # [x, y]: js[y] is an ancestor of js[x]
+        for x in np.flatnonzero(~above.any(axis=0)).tolist():  # the lowest neighbours
+            members = np.flatnonzero(above[x])
+            common = np.flatnonzero(anc[i] & anc[js[x]])
+            c = np.concatenate([[i], [js[x]], js[members], [qs[x]], qs[members], common])
+            v = np.concatenate([[1.0, 1.0], np.ones(members.size), [-1.0], -np.ones(members.size),
+                                np.ones(common.size)])
+            if members.size == 0 and common.size == 0:
+                continue  # eq. 5.12's row itself
+            rows.append(np.full(c.size, count))
+            cols.append(c)
+            vals.append(v)
+            count += 1
+    if not rows:
+        return empty
+    return np.concatenate(rows), np.concatenate(cols).astype(np.int64), np.concatenate(vals)
 
 
 def _ranges(lengths: np.ndarray) -> np.ndarray:

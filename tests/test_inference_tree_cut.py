@@ -302,3 +302,33 @@ def test_work_limits_stop_the_solvers_deterministically():
     for r in runs:
         assert r.status == "time_limit" and r.energy <= exact.energy + 1e-9
     assert np.array_equal(runs[0].labels, runs[1].labels)
+
+
+def test_path_pair_rows_hold_at_every_cut_and_cut_off_the_half_point():
+    """cut_program.path_pair_rows: every cut (complete or not) with p_ij = a_i a_j satisfies
+    them (enumeration over a 7-node tree), and they forbid the LP's half point: two adjacent
+    siblings at 1/2 with their parent at 1/2 and p = 0, which eq. 5.12 alone allows."""
+    from nyud.metrics.cut_program import path_pair_rows
+
+    # 0, 1 under 4; 2, 3 under 5; 4, 5 under 6 (root)
+    parent = np.array([4, 4, 5, 5, 6, 6, -1])
+    tree = SegmentationTree(np.array([[0, 1, 2, 3]]), parent)
+    paths = tuple(np.array(tree.path(int(leaf))) for leaf in tree.leaves)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [4, 5], [1, 5], [4, 2], [0, 6]])  # (0, 6): nested
+    n = parent.size
+    row, col, val = path_pair_rows(paths, n, edges, n + np.arange(len(edges)))
+    matrix = np.zeros((row.max() + 1, n + len(edges)))
+    np.add.at(matrix, (row, col), val)
+    assert matrix.shape[0] > 0
+    for complete in (True, False):
+        for cut in all_cuts(parent, complete):
+            a = np.zeros(n)
+            a[cut] = 1
+            v = np.concatenate([a, a[edges[:, 0]] * a[edges[:, 1]]])
+            assert np.all(matrix @ v <= 1 + 1e-12)
+    a = np.zeros(n)
+    a[[0, 1, 4]] = 0.5  # every path sums to 1
+    a[[2, 3]] = 1.0
+    assert all(a[path].sum() == 1 for path in paths)
+    p = np.maximum(0.0, a[edges[:, 0]] + a[edges[:, 1]] - 1)  # the least p eq. 5.12 allows
+    assert (matrix @ np.concatenate([a, p])).max() == pytest.approx(1.5)  # a_0 + a_1 - p_01 + a_4
