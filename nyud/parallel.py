@@ -71,6 +71,28 @@ def dask_client(workers: int = 1, scheduler: str | None = None, *, processes: bo
             cluster.close()
 
 
+def _scatter_shared(client, jobs: Sequence[tuple]) -> list[tuple]:
+    """``jobs`` with each argument that every job shares (the same object, e.g. a trained model,
+    or equal bound methods) sent to the workers once (``scatter``, broadcast) and passed as its
+    future: otherwise every task carries its own pickled copy, and a large model times the
+    frame count fills the scheduler's and the workers' memory (a frame-parallel predict hung
+    under load with its workers gone). Scalars and strings stay inline."""
+    import inspect
+
+    jobs = list(jobs)
+    if len(jobs) < 2:
+        return jobs
+    first = jobs[0]
+    shared = [i for i, a in enumerate(first)
+              if not isinstance(a, (str, bytes, int, float, bool, type(None)))
+              and all(len(args) == len(first) and (args[i] is a or (inspect.ismethod(a) and args[i] == a))
+                      for args in jobs)]
+    if not shared:
+        return jobs
+    sent = {i: client.scatter(first[i], broadcast=True, hash=False) for i in shared}
+    return [tuple(sent.get(i, a) for i, a in enumerate(args)) for args in jobs]
+
+
 def run_jobs(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, scheduler: str | None = None,
              processes: bool = True, desc: str = "", key: str = "job",
              on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
@@ -81,6 +103,7 @@ def run_jobs(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, scheduler
     from dask.distributed import as_completed
 
     with dask_client(workers, scheduler, processes=processes) as client:
+        jobs = _scatter_shared(client, jobs)
         futures = [client.submit(fn, *args, pure=False, key=f"{key}-{i}") for i, args in enumerate(jobs)]
         done = {}
         index = {f.key: i for i, f in enumerate(futures)}

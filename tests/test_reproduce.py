@@ -294,3 +294,28 @@ def test_a_version_with_every_protocol_split_set_is_used_as_it_is(tmp_path):
     run = rp.Reproduction(tmp_path / "out", store_root=tmp_path / "store", log=lambda line: None)
     assert rp.ensure_protocol_splits(run, rp.State(tmp_path / "state.json"), "full@1.0.0") == "full@1.0.0"
     assert run.notes == [] and DatasetStore(tmp_path / "store").versions("full") == ["1.0.0"]
+
+
+def _first_plus(shared, i):
+    return shared[0] + i
+
+
+def test_run_jobs_sends_an_argument_every_job_shares_once():
+    """An argument every job shares (here one list) is scattered once and the results are the
+    plain calls' (a frame-parallel predict ships one model, not one per frame)."""
+    from nyud.parallel import _scatter_shared, run_jobs
+
+    shared = [10]
+    assert run_jobs(_first_plus, [(shared, i) for i in range(4)], workers=1, processes=False) == [10, 11, 12, 13]
+
+    class Client:                     # records what would be sent
+        sent = []
+
+        def scatter(self, value, broadcast, hash):
+            self.sent.append(value)
+            return f"future-{len(self.sent)}"
+
+    holder = Client()                 # split.load: a new bound method per job, all equal
+    jobs = _scatter_shared(Client(), [(shared, holder.scatter, i, "x") for i in range(3)])
+    assert Client.sent == [shared, holder.scatter]             # the object and the equal bound methods, once
+    assert jobs == [("future-1", "future-2", i, "x") for i in range(3)]
