@@ -521,10 +521,14 @@ def ancestor_matrix(paths: tuple[np.ndarray, ...], n: int) -> np.ndarray:
     """``(n, n)`` bool, ``[i, j]`` True when ``j`` is a proper ancestor of ``i`` (``j`` after
     ``i`` on a leaf-to-root path)."""
     anc = np.zeros((n, n), dtype=bool)
-    for path in paths:
-        path = np.asarray(path, dtype=np.int64)
-        for t in range(path.size - 1):
-            anc[path[t], path[t + 1:]] = True
+    if not paths:
+        return anc
+    lengths = np.array([len(path) for path in paths], dtype=np.int64)
+    flat = np.concatenate(paths).astype(np.int64)
+    left = np.repeat(lengths, lengths) - _ranges(lengths) - 1  # nodes after each entry on its path
+    for d in range(1, int(lengths.max())):
+        at = np.flatnonzero(left >= d)
+        anc[flat[at], flat[at + d]] = True
     return anc
 
 
@@ -544,15 +548,17 @@ def path_pair_rows(paths: tuple[np.ndarray, ...], n: int, edges: np.ndarray,
     if ``a_i = 0``, the left side counts selected nodes of ``C ∪ A``, all on the path through
     ``x``: at most 1. It is the path constraint (5.11) through ``x`` multiplied by ``a_i``
     (a reformulation-linearisation step), with the products that are not pairwise terms bounded.
-    With ``C = {j}`` and ``A = ∅`` it is eq. 5.12's ``a_i + a_j − p_ij ≤ 1``; the ancestors
-    forbid the LP's cheapest fractional point, half of ``i`` and ``j`` with half of their common
-    parent, where ``p_ij = 0`` (on learned trees after a few BCFW passes the LP bound's gap
-    fell ~15× and the oracles 5-60×, bench/bench_tree_cut.py). The optimum is unchanged: only
-    valid rows are added and the rows of eq. 5.12 stay.
+    With ``C = {j}`` and ``A = ∅`` it is eq. 5.12's ``a_i + a_j − p_ij ≤ 1`` (not repeated); the
+    ancestors forbid the LP's cheapest fractional point, half of ``i`` and ``j`` with half of
+    their common parent, where ``p_ij = 0`` (on learned trees after a few BCFW passes the LP
+    bound's gap fell ~8× and the slowest oracles 7-50×, bench/bench_tree_cut.py). The optimum
+    is unchanged: only valid rows are added and the rows of eq. 5.12 stay.
 
     Returns the rows as COO triplets ``(row, column, value)`` (right side 1); ``p[e]`` is the
-    variable of ``edges[e]``.
+    variable of ``edges[e]``. Built with array operations (one ``(n, n)`` ancestor matrix).
     """
+    from scipy import sparse
+
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     p = np.asarray(p, dtype=np.int64)
     empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
@@ -564,30 +570,31 @@ def path_pair_rows(paths: tuple[np.ndarray, ...], n: int, edges: np.ndarray,
     heads = np.concatenate([a_end[coexist], b_end[coexist]])
     others = np.concatenate([b_end[coexist], a_end[coexist]])
     pvars = np.concatenate([p[coexist], p[coexist]])
-    order = np.argsort(heads, kind="stable")
-    heads, others, pvars = heads[order], others[order], pvars[order]
-    bounds = np.flatnonzero(np.diff(np.concatenate([[-1], heads, [n]])))
-    rows, cols, vals = [], [], []
-    count = 0
-    for lo, hi in zip(bounds[:-1], bounds[1:]):
-        i = int(heads[lo])
-        js, qs = others[lo:hi], pvars[lo:hi]
-        above = anc[np.ix_(js, js)]  # [x, y]: js[y] is an ancestor of js[x]
-        for x in np.flatnonzero(~above.any(axis=0)).tolist():  # the lowest neighbours
-            members = np.flatnonzero(above[x])
-            common = np.flatnonzero(anc[i] & anc[js[x]])
-            c = np.concatenate([[i], [js[x]], js[members], [qs[x]], qs[members], common])
-            v = np.concatenate([[1.0, 1.0], np.ones(members.size), [-1.0], -np.ones(members.size),
-                                np.ones(common.size)])
-            if members.size == 0 and common.size == 0:
-                continue  # eq. 5.12's row itself
-            rows.append(np.full(c.size, count))
-            cols.append(c)
-            vals.append(v)
-            count += 1
-    if not rows:
+    if heads.size == 0:
         return empty
-    return np.concatenate(rows), np.concatenate(cols).astype(np.int64), np.concatenate(vals)
+    neighbour = np.zeros((n, n), dtype=bool)
+    neighbour[heads, others] = True
+    pvar = np.full((n, n), -1, dtype=np.int64)
+    pvar[heads, others] = pvars
+    # [i, j]: how many neighbours of i lie below j; a neighbour with none is the lowest of its chain
+    below = sparse.csr_matrix(neighbour, dtype=np.int32) @ anc.astype(np.int32)
+    lowest = np.asarray(below[heads, others]).ravel() == 0
+    i_of, x_of = heads[lowest], others[lowest]
+    members = neighbour[i_of] & anc[x_of]  # (L, n): i's neighbours above x
+    common = anc[i_of] & anc[x_of]          # (L, n): the common ancestors of i and x
+    keep = members.any(axis=1) | common.any(axis=1)  # else eq. 5.12's own row
+    i_of, x_of, members, common = i_of[keep], x_of[keep], members[keep], common[keep]
+    count = i_of.size
+    if count == 0:
+        return empty
+    rm, jm = np.nonzero(members)
+    rc, kc = np.nonzero(common)
+    r = np.arange(count)
+    row = np.concatenate([r, r, r, rm, rm, rc])
+    col = np.concatenate([i_of, x_of, pvar[i_of, x_of], jm, pvar[i_of[rm], jm], kc])
+    val = np.concatenate([np.ones(2 * count), -np.ones(count), np.ones(rm.size), -np.ones(rm.size),
+                          np.ones(rc.size)])
+    return row, col, val
 
 
 def _ranges(lengths: np.ndarray) -> np.ndarray:
