@@ -551,7 +551,7 @@ def path_pair_rows(paths: tuple[np.ndarray, ...], n: int, edges: np.ndarray,
     With ``C = {j}`` and ``A = ∅`` it is eq. 5.12's ``a_i + a_j − p_ij ≤ 1`` (not repeated); the
     ancestors forbid the LP's cheapest fractional point, half of ``i`` and ``j`` with half of
     their common parent, where ``p_ij = 0`` (on learned trees after a few BCFW passes the LP
-    bound's gap fell ~8× and the slowest oracles 7-50×, bench/bench_tree_cut.py). The optimum
+    bound's gap fell ~8× and the slowest oracles 5-50×, bench/bench_tree_cut.py). The optimum
     is unchanged: only valid rows are added and the rows of eq. 5.12 stay.
 
     Returns the rows as COO triplets ``(row, column, value)`` (right side 1); ``p[e]`` is the
