@@ -219,9 +219,10 @@ class GridExpansion:
         """``(H, W)`` unary cost of each pixel's label."""
         return np.take_along_axis(self.unary, labels[None], axis=0)[0]
 
-    def energy(self, labels: np.ndarray) -> float:
-        """Eq. 4.1 evaluated directly on the grid (same value as :meth:`PottsEnergy.energy`)."""
-        value = float(self.current(labels).sum())
+    def energy(self, labels: np.ndarray, current: np.ndarray | None = None) -> float:
+        """Eq. 4.1 evaluated directly on the grid (same value as :meth:`PottsEnergy.energy`);
+        ``current``: :meth:`current` of ``labels`` if already known."""
+        value = float((self.current(labels) if current is None else current).sum())
         for (a, b), wk in zip(self.slices, self.weights):
             value += float(wk[labels[a] != labels[b]].sum())
         return value
@@ -452,13 +453,19 @@ def alpha_expansion(energy: PottsEnergy, *, init: np.ndarray | None = None, max_
                 continue
             candidate = move(labels, alpha, unary_now)
             moves += 1
-            # an unchanged labelling needs no evaluation (most moves of the last cycles)
-            new = current if np.array_equal(candidate, labels) else value(candidate)
+            switched = candidate != labels
+            candidate_unary = None
+            if not switched.any():  # an unchanged labelling needs no evaluation
+                new = current
+            elif grid is not None:  # the unary costs change only where pixels took alpha
+                candidate_unary = np.where(switched, grid.unary[alpha], unary_now)
+                new = grid.energy(candidate, candidate_unary)
+            else:
+                new = value(candidate)
             if new < current:
                 labels, current, changed, last_change = candidate, new, True, step
                 settled.discard(alpha)
-                if grid is not None:
-                    unary_now = grid.current(labels)
+                unary_now = candidate_unary
             else:  # its next move (after other labels changed) is first tried by the certificate
                 settled.add(alpha)
             last_tried[alpha] = step
