@@ -35,7 +35,11 @@ Exact reductions that keep the program small (none changes its optimum):
   are not needed at all, and the HiGHS/SCIP rows use the epigraph ``v_g ≤ Σ_{i ∈ γ} θ_gi a_i``
   per leaf-to-root path ``γ`` meeting ``g`` (:func:`epigraph_applies`; about half the solve time
   on learned trees of 400-1,600 regions, the same optimum: bench/bench_tree_cut.py). The CUB
-  (which maximises the best overlap) keeps eqs. 5.18-5.20.
+  (which maximises the best overlap) keeps eqs. 5.18-5.20;
+- the HiGHS/SCIP rows of negative pairwise terms get valid path rows
+  (:func:`path_pair_rows`: eq. 5.11 times ``a_i``), which tighten the LP relaxation where the
+  loss and small learned pairwise terms compete (BCFW's oracles after a few passes: 59 → 1.2
+  and 27 → 3.5 CPU s on two full-resolution trees, the same optima).
 
 Solvers: OR-Tools CP-SAT (default; the objective is scaled to integers so that its largest
 coefficient is ``2^40``; rounding moves no cut's value by more than ``(#terms) · 2^-41`` of
@@ -446,6 +450,9 @@ def sparse_form(program: CutProgram, *, epigraph: bool | None = None) -> SparseF
         m = down.size
         rows.add(np.repeat(np.arange(m), 3), np.column_stack([edges[down], p[down]]).ravel(),
                  np.tile([1.0, 1.0, -1.0], m), -np.inf, np.ones(m))
+        if PATH_PAIR_ROWS and m:
+            row, col, val = path_pair_rows(program.paths, n, edges[down], p[down])
+            rows.add(row, col, val, -np.inf, np.ones(int(row.max(initial=-1)) + 1))
     if epigraph is None:
         epigraph = program.overlap is not None and epigraph_applies(program)
     elif epigraph and not (program.overlap is not None and epigraph_applies(program)):
@@ -503,6 +510,91 @@ def sparse_form(program: CutProgram, *, epigraph: bool | None = None) -> SparseF
         variable_upper[:n][np.asarray(program.fixed_off, dtype=bool)] = 0.0
     return SparseForm(cat(objective), matrix, cat(rows.lower), cat(rows.upper), cat(integer), k,
                       variable_upper)
+
+
+#: add :func:`path_pair_rows` to the rows of negative pairwise terms (HiGHS/SCIP); False gives
+#: eq. 5.12 alone (the formulation before, kept for bench/bench_tree_cut.py's comparison)
+PATH_PAIR_ROWS = True
+
+
+def ancestor_matrix(paths: tuple[np.ndarray, ...], n: int) -> np.ndarray:
+    """``(n, n)`` bool, ``[i, j]`` True when ``j`` is a proper ancestor of ``i`` (``j`` after
+    ``i`` on a leaf-to-root path)."""
+    anc = np.zeros((n, n), dtype=bool)
+    if not paths:
+        return anc
+    lengths = np.array([len(path) for path in paths], dtype=np.int64)
+    flat = np.concatenate(paths).astype(np.int64)
+    left = np.repeat(lengths, lengths) - _ranges(lengths) - 1  # nodes after each entry on its path
+    for d in range(1, int(lengths.max())):
+        at = np.flatnonzero(left >= d)
+        anc[flat[at], flat[at + d]] = True
+    return anc
+
+
+def path_pair_rows(paths: tuple[np.ndarray, ...], n: int, edges: np.ndarray,
+                   p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Valid rows that tighten the LP of negative pairwise terms (eq. 5.12's lower side).
+
+    For a region ``i``, a chain ``C`` of its negative-score neighbours on one leaf-to-root path
+    (a neighbour ``x`` with no neighbour below it, and its neighbour ancestors; all coexisting
+    with ``i``) and the common ancestors ``A`` of ``i`` and ``x``::
+
+        a_i + Σ_{j ∈ C} (a_j − p_ij) + Σ_{k ∈ A} a_k ≤ 1
+
+    Why it holds at every cut with ``p_ij = a_i a_j`` (the value the optimum takes for a
+    negative score once ``a`` is binary): if ``a_i = 1``, no ancestor of ``i`` is selected and at
+    most one ``j ∈ C`` (they share a path), whose ``a_j − p_ij`` is then 0: the left side is 1;
+    if ``a_i = 0``, the left side counts selected nodes of ``C ∪ A``, all on the path through
+    ``x``: at most 1. It is the path constraint (5.11) through ``x`` multiplied by ``a_i``
+    (a reformulation-linearisation step), with the products that are not pairwise terms bounded.
+    With ``C = {j}`` and ``A = ∅`` it is eq. 5.12's ``a_i + a_j − p_ij ≤ 1`` (not repeated); the
+    ancestors forbid the LP's cheapest fractional point, half of ``i`` and ``j`` with half of
+    their common parent, where ``p_ij = 0`` (on learned trees after a few BCFW passes the LP
+    bound's gap fell ~8× and the slowest oracles 5-50×, bench/bench_tree_cut.py). The optimum
+    is unchanged: only valid rows are added and the rows of eq. 5.12 stay.
+
+    Returns the rows as COO triplets ``(row, column, value)`` (right side 1); ``p[e]`` is the
+    variable of ``edges[e]``. Built with array operations (one ``(n, n)`` ancestor matrix).
+    """
+    from scipy import sparse
+
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    p = np.asarray(p, dtype=np.int64)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    if edges.size == 0:
+        return empty
+    anc = ancestor_matrix(paths, n)
+    a_end, b_end = edges[:, 0], edges[:, 1]
+    coexist = ~(anc[a_end, b_end] | anc[b_end, a_end])
+    heads = np.concatenate([a_end[coexist], b_end[coexist]])
+    others = np.concatenate([b_end[coexist], a_end[coexist]])
+    pvars = np.concatenate([p[coexist], p[coexist]])
+    if heads.size == 0:
+        return empty
+    neighbour = np.zeros((n, n), dtype=bool)
+    neighbour[heads, others] = True
+    pvar = np.full((n, n), -1, dtype=np.int64)
+    pvar[heads, others] = pvars
+    # [i, j]: how many neighbours of i lie below j; a neighbour with none is the lowest of its chain
+    below = sparse.csr_matrix(neighbour, dtype=np.int32) @ anc.astype(np.int32)
+    lowest = np.asarray(below[heads, others]).ravel() == 0
+    i_of, x_of = heads[lowest], others[lowest]
+    members = neighbour[i_of] & anc[x_of]  # (L, n): i's neighbours above x
+    common = anc[i_of] & anc[x_of]          # (L, n): the common ancestors of i and x
+    keep = members.any(axis=1) | common.any(axis=1)  # else eq. 5.12's own row
+    i_of, x_of, members, common = i_of[keep], x_of[keep], members[keep], common[keep]
+    count = i_of.size
+    if count == 0:
+        return empty
+    rm, jm = np.nonzero(members)
+    rc, kc = np.nonzero(common)
+    r = np.arange(count)
+    row = np.concatenate([r, r, r, rm, rm, rc])
+    col = np.concatenate([i_of, x_of, pvar[i_of, x_of], jm, pvar[i_of[rm], jm], kc])
+    val = np.concatenate([np.ones(2 * count), -np.ones(count), np.ones(rm.size), -np.ones(rm.size),
+                          np.ones(rc.size)])
+    return row, col, val
 
 
 def _ranges(lengths: np.ndarray) -> np.ndarray:
