@@ -275,19 +275,21 @@ def labelled_count(config: SynthConfig, spec: SceneSpec) -> int:
 
 def choose_labelled(poses: dict, labelled_per_scene: int) -> list[tuple[str, str]]:
     """The (depth file, RGB file) pairs to label: up to ``labelled_per_scene`` distinct viewpoints
-    (yaw + position, greedily) among synchronised pairs within 25 ms and blurred under 4 px."""
+    (yaw + position, greedily) among synchronised pairs within 25 ms and blurred under 4 px (when
+    none is, among the pairs blurred at most the median)."""
     if labelled_per_scene == 0:
         return []
     pairs = synced_pairs(list(poses))
-    cands = []
-    for d, r in pairs.items():
-        pd, pr = poses[d], poses[r]
-        if abs(pd["host_time"] - pr["host_time"]) > 0.025 or pr["blur_px"] > 4.0:
-            continue
-        fwd = np.asarray(pr["rotation"])[:, 2]
-        cands.append((d, r, float(np.arctan2(fwd[0], fwd[2])), np.asarray(pr["centre"])))
-    if not cands:
-        cands = [(d, r, 0.0, np.asarray(poses[r]["centre"])) for d, r in pairs.items()]
+    def view(d, r):
+        fwd = np.asarray(poses[r]["rotation"])[:, 2]
+        return d, r, float(np.arctan2(fwd[0], fwd[2])), np.asarray(poses[r]["centre"])
+
+    cands = [view(d, r) for d, r in pairs.items()
+             if abs(poses[d]["host_time"] - poses[r]["host_time"]) <= 0.025 and poses[r]["blur_px"] <= 4.0]
+    if not cands and pairs:
+        # a fast pan blurs every pair: the sharper half of them (viewpoints told apart as above)
+        limit = float(np.median([poses[r]["blur_px"] for r in pairs.values()]))
+        cands = [view(d, r) for d, r in pairs.items() if poses[r]["blur_px"] <= limit]
     chosen = [cands[0]]
     while len(chosen) < min(labelled_per_scene, len(cands)):
         def spread(c):

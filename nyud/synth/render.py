@@ -17,7 +17,7 @@ import numpy as np
 from nyud.synth.geometry import mesh_of
 from nyud.synth.raster import TriangleSoup, cast_grid
 from nyud.synth.scene import Scene
-from nyud.synth.shadows import OFFSET, ShadowCasters
+from nyud.synth.shadows import OFFSET, ShadowCasters, segment_rays
 
 _PATTERNS = ("plain", "planks", "tiles", "grain", "stripes", "fabric", "screen", "glass", "checker")
 
@@ -169,9 +169,10 @@ class SceneRenderer:
         if idx.size == 0:
             return out.reshape(mask.shape)
         rays = np.empty((idx.size, 6), np.float32)
-        rays[:, :3] = hits.points_at(idx)
-        rays[:, :3] += hits.normals_at(idx) * np.float32(OFFSET)  # step off the surface
-        rays[:, 3:] = np.asarray(source, np.float32) - rays[:, :3]
+        # start P + OFFSET n (off the surface), direction source - start: float32, as
+        # points_at/normals_at compute them, in one compiled gather
+        segment_rays(idx, hits.z.ravel(), hits.rays.reshape(-1, 3), np.asarray(hits.centre, np.float32),
+                     hits.raw_normals.reshape(-1, 3), hits.sign.ravel(), np.asarray(source, np.float32), rays)
         blocked = self.raycaster.test_occlusions(o3d.core.Tensor.from_numpy(rays), tnear=1e-4, tfar=1.0 - 1e-4,
                                                  nthreads=self.nthreads).numpy()
         out[idx] = blocked

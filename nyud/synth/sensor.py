@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from nyud.records import RAW_DEPTH_INVALID
@@ -143,17 +144,21 @@ def motion_blur_kernel(dx: float, dy: float) -> np.ndarray | None:
     return kernel / kernel.sum()
 
 
-_VIGNETTE: dict[tuple[int, int, float], np.ndarray] = {}
+_VIGNETTE: dict[tuple[int, int, float, float], np.ndarray] = {}
 _GAMMA: dict[float, np.ndarray] = {}
 _LUT_SIZE = 4096
 
 
-def _vignette(h: int, w: int, strength: float) -> np.ndarray:
-    key = (h, w, strength)
+def _vignette(h: int, w: int, strength: float, exposure: float = 1.0) -> np.ndarray:
+    """``exposure * (1 - strength r^2)`` per pixel (float32), repeated over 3 channels (cached)."""
+    key = (h, w, strength, exposure)
     if key not in _VIGNETTE:
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
-        _VIGNETTE[key] = (1 - strength * r2).astype(np.float32)[..., None]
+        gain = np.float32(exposure) * (1 - strength * r2).astype(np.float32)
+        if len(_VIGNETTE) > 8:
+            _VIGNETTE.clear()
+        _VIGNETTE[key] = np.ascontiguousarray(np.repeat(gain[..., None], 3, axis=2))
     return _VIGNETTE[key]
 
 
@@ -189,21 +194,31 @@ def rgb_image(radiance: np.ndarray, rng: np.random.Generator, model: RgbModel = 
 
     h, w = radiance.shape[:2]
     # in-place float32 arithmetic throughout: this runs for every RGB frame
-    img = np.multiply(radiance, np.float32(model.exposure) * _vignette(h, w, model.vignetting), dtype=np.float32)
+    img = cv2.multiply(np.ascontiguousarray(radiance, np.float32), _vignette(h, w, model.vignetting, model.exposure))
     kernel = motion_blur_kernel(*blur)
     if kernel is not None:
         img = cv2.filter2D(img, -1, kernel, borderType=cv2.BORDER_REFLECT)
-    # clip(v, 0, 1) * (N - 1) + 0.5 == clip(v * (N - 1) + 0.5, 0.5, N - 0.5), then truncate
-    img *= np.float32(_LUT_SIZE - 1)
-    img += np.float32(0.5)
-    np.clip(img, np.float32(0.5), np.float32(_LUT_SIZE - 0.5), out=img)
-    img = np.take(_gamma_lut(model.gamma), img.astype(np.int32))
-    if model.noise:
-        sigma = np.sqrt(img)  # sigma = read + shot sqrt(value), then value += n sigma
-        sigma *= np.float32(model.shot_noise)
-        sigma += np.float32(model.read_noise)
-        sigma *= _gaussian(rng, img.shape)
-        img += sigma
-    img += np.float32(0.5)
-    np.clip(img, np.float32(0), np.float32(255), out=img)
-    return img.astype(np.uint8)
+    gauss = _gaussian(rng, img.shape) if model.noise else None
+    out = np.empty(img.shape, np.uint8)
+    _respond(img.reshape(-1), _gamma_lut(model.gamma), gauss.reshape(-1) if gauss is not None else img.reshape(-1),
+             gauss is not None, np.float32(model.shot_noise), np.float32(model.read_noise), out.reshape(-1))
+    return out
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _respond(img, lut, gauss, noise, shot, read, out):  # pragma: no cover - compiled
+    """Per value, in float32: the table index ``trunc(clip(v (N - 1) + 0.5, 0.5, N - 0.5))`` (=
+    ``round(clip(v, 0, 1) (N - 1))``), ``g = lut[index]``, ``g += n (read + shot sqrt(g))`` with the
+    standard normal ``n`` when ``noise``, then ``uint8(clip(g + 0.5, 0, 255))``."""
+    scale = np.float32(lut.size - 1)
+    lo, hi = np.float32(0.5), np.float32(lut.size - 0.5)
+    half, top, zero = np.float32(0.5), np.float32(255.0), np.float32(0.0)
+    if noise:
+        for k in range(img.size):
+            g = lut[np.int32(min(max(img[k] * scale + half, lo), hi))]
+            g += ((np.sqrt(g) * shot) + read) * gauss[k]
+            out[k] = np.uint8(np.int32(min(max(g + half, zero), top)))
+    else:
+        for k in range(img.size):
+            g = lut[np.int32(min(max(img[k] * scale + half, lo), hi))]
+            out[k] = np.uint8(np.int32(min(max(g + half, zero), top)))

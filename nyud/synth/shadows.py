@@ -196,7 +196,6 @@ def shadow_candidates(casters: ShadowCasters, hits, projector: np.ndarray, valid
     valid
         Pixels to consider.
     """
-    import cv2
 
     z = hits.z
     r_wc = np.asarray(hits.r_wc, np.float64)
@@ -211,7 +210,10 @@ def shadow_candidates(casters: ShadowCasters, hits, projector: np.ndarray, valid
         return out.astype(bool)
     zv = z[valid]
     zmin, zmax = float(zv.min()), float(zv.max())
-    starts = hits.shadow_starts()
+    starts = np.empty(z.shape + (3,), np.float32)
+    xyh = np.empty(z.shape + (3,), np.float32)
+    _start_points(z, hits.rays_cam, hits.rays, np.asarray(hits.centre, np.float32), hits.raw_normals, hits.sign,
+                  valid, np.float32(1.0 / b), starts, xyh)
     row_lo, row_hi, col_lo, col_hi, ray_norm = _grid_bounds(hits.rays_cam)
     # Z_P / |P - L| >= z / (z |ray| + b), increasing in z; a little less covers P' for P
     kappa = (zmin - OFFSET) / (zmin * ray_norm + b + OFFSET)
@@ -226,12 +228,6 @@ def shadow_candidates(casters: ShadowCasters, hits, projector: np.ndarray, valid
         hi[:, a] = np.where(sel & casters.positive, casters.bound, np.inf).min(axis=1)
         lo[:, a] = np.where(sel & ~casters.positive, casters.bound, -np.inf).max(axis=1)
     general = facing & ~casters.aligned
-
-    # per pixel (x, y, h), h = 1/z - x/b; NaN where not valid (never within a range)
-    x = np.ascontiguousarray(hits.rays_cam[..., 0])
-    h = cv2.scaleAdd(x, -1.0 / b, cv2.divide(np.float32(1.0), z))
-    h[~valid] = np.nan
-    xyh = cv2.merge([x, np.ascontiguousarray(hits.rays_cam[..., 1]), h])
 
     # a closed convex mesh cannot block its own pixels whose (outward, camera-facing) face has the
     # projector more than TOLERANCE in front: the mesh lies behind that face's plane, the segment
@@ -261,14 +257,13 @@ def shadow_candidates(casters: ShadowCasters, hits, projector: np.ndarray, valid
     ranges = np.stack([np.full(len(ks), -np.inf), ylo, hlo, xhi, yhi, hhi], axis=1)
     triangles = casters.part_triangles[ks].astype(np.int64)
     _mark_parts(rect, ranges, lo[ks], hi[ks], planes, casters.own_convex[ks], casters.part_object[ks].astype(np.int64),
-                triangles, xyh, starts, valid, hits.object_ids, hits.primitive_ids, hits.normals, hits.points,
-                hits.sign, projector.astype(np.float32), out)
+                triangles, xyh, starts, valid, hits.object_ids, hits.primitive_ids, hits.raw_normals, hits.sign, projector.astype(np.float32), out)
     return out.astype(bool)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _mark_parts(rect, ranges, lo, hi, planes, own_convex, part_object, part_triangles, xyh, starts, valid,
-                object_ids, primitive_ids, normals, points, sign, projector, out):  # pragma: no cover - compiled
+                object_ids, primitive_ids, raw_normals, sign, projector, out):  # pragma: no cover - compiled
     """Mark (``out = 255``) the valid pixels that pass every test of at least one part: ``x <= xhi``,
     ``ylo <= y <= yhi``, ``hlo <= h <= hhi``; the start point within the axis-aligned ranges
     ``lo <= P' <= hi`` and inside every general facing plane; and, for a closed convex mesh, not
@@ -298,12 +293,49 @@ def _mark_parts(rect, ranges, lo, hi, planes, own_convex, part_object, part_tria
                     continue
                 if own_convex[k] and object_ids[i, j] == obj and primitive_ids[i, j] >= t0 \
                         and primitive_ids[i, j] < t1 and sign[i, j] > 0:
-                    lit = (normals[i, j, 0] * (projector[0] - points[i, j, 0])
-                           + normals[i, j, 1] * (projector[1] - points[i, j, 1])
-                           + normals[i, j, 2] * (projector[2] - points[i, j, 2]))
+                    # n . (L - P) with P = P' - OFFSET n: n . (L - P') + OFFSET (|n| = 1, sign = 1)
+                    lit = (raw_normals[i, j, 0] * (projector[0] - px) + raw_normals[i, j, 1] * (projector[1] - py)
+                           + raw_normals[i, j, 2] * (projector[2] - pz)) + OFFSET
                     if lit > TOLERANCE:
                         continue
                 out[i, j] = 255
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def segment_rays(idx, z, rays, centre, raw_normals, sign, source, out):  # pragma: no cover - compiled
+    """Shadow segments of the pixels ``idx`` (flat): ``out[k] = (P', source - P')``, ``P' = P +
+    OFFSET n`` with ``P = centre + z ray`` and the camera-facing unit normal ``n = sign raw``,
+    all in float32 as :meth:`nyud.synth.render.Hits.points_at` and ``normals_at`` compute them."""
+    off = np.float32(OFFSET)
+    for k in range(idx.size):
+        p = idx[k]
+        zz = z[p]
+        sg = sign[p]
+        for a in range(3):
+            start = (centre[a] + rays[p, a] * zz) + (raw_normals[p, a] * sg) * off
+            out[k, a] = start
+            out[k, 3 + a] = source[a] - start
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _start_points(z, rays_cam, rays, centre, raw_normals, sign, valid, inv_b, starts, xyh):  # pragma: no cover
+    """Per pixel the shadow ray's start ``P' = P + OFFSET n`` (``P = centre + z ray``, 0 depth
+    where nothing is hit; ``n = sign raw``) and ``(x, y, h)``, ``h = 1/z - x/b`` (NaN where not
+    valid), in float32."""
+    off = np.float32(OFFSET)
+    h_, w_ = z.shape
+    for i in range(h_):
+        for j in range(w_):
+            zz = z[i, j]
+            if not np.isfinite(zz):
+                zz = np.float32(0.0)
+            sg = sign[i, j]
+            for a in range(3):
+                starts[i, j, a] = (rays[i, j, a] * zz + centre[a]) + (raw_normals[i, j, a] * sg) * off
+            x = rays_cam[i, j, 0]
+            xyh[i, j, 0] = x
+            xyh[i, j, 1] = rays_cam[i, j, 1]
+            xyh[i, j, 2] = np.float32(1.0) / z[i, j] - x * inv_b if valid[i, j] else np.float32(np.nan)
 
 
 def _convex_shell(casters: ShadowCasters, facing: np.ndarray, reached: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
