@@ -55,7 +55,7 @@ def scene_frames(spec, config):
             blur = cap.image_motion(ev.capture_time)
             poses[name] = {**_pose_entry(ev, *cap.rgb_pose(ev.capture_time)), "blur_px": float(np.hypot(*blur))}
     out = []
-    for depth_name, rgb_name in choose_labelled(poses, labelled_count(config, spec)):
+    for depth_name, rgb_name in choose_labelled(poses, labelled_count(config, spec), config.blurred_views):
         r_wr, c_r = cap.rgb_pose(poses[rgb_name]["capture_time"])
         hits = cap.renderer.cast(_rays(camera.rgb, False), r_wr, c_r)
         ids = hits.object_ids

@@ -57,6 +57,11 @@ class SynthConfig:
         NYU's "at most 3 per scene" allows and the closest to the real 1,449 (with the cap: 1,306),
         and the benchmark's 150 scenes ask the issue's 450 (:func:`choose_labelled` finds 402
         distinct viewpoints at seed 0; with the cap: 380).
+    blurred_views
+        When a fast pan blurs every pair of a capture over 4 px: ``True`` (the ``benchmark`` and
+        ``nyu-v2`` presets) labels up to ``labelled_per_scene`` distinct viewpoints among the
+        sharper half of the pairs (:func:`choose_labelled`); ``False`` (the demo, whose time budget
+        is sized to its 29 frames) tells those pairs apart by position only, which mostly gives one.
     """
 
     scenes: int = 12
@@ -66,6 +71,7 @@ class SynthConfig:
     calibration_views: int = 18
     nthreads: int = 1
     per_type_frames: bool = True
+    blurred_views: bool = False
 
     def __post_init__(self) -> None:
         if self.scenes < 0:
@@ -91,8 +97,10 @@ class SceneSpec:
 #: and the real dataset's size (thesis Table 3.2: 464 scenes; at most 3 labelled frames each)
 PRESETS: dict[str, dict] = {
     "demo": {"scenes": 12, "duration": 1.0, "labelled_per_scene": 3},
-    "benchmark": {"scenes": 150, "duration": 1.0, "labelled_per_scene": 3, "per_type_frames": False},
-    "nyu-v2": {"scenes": 464, "duration": 1.0, "labelled_per_scene": 3, "per_type_frames": False},
+    "benchmark": {"scenes": 150, "duration": 1.0, "labelled_per_scene": 3, "per_type_frames": False,
+                  "blurred_views": True},
+    "nyu-v2": {"scenes": 464, "duration": 1.0, "labelled_per_scene": 3, "per_type_frames": False,
+               "blurred_views": True},
 }
 
 
@@ -273,10 +281,11 @@ def labelled_count(config: SynthConfig, spec: SceneSpec) -> int:
     return min(config.labelled_per_scene, labelled_frames_per_scene(spec.scene_type))
 
 
-def choose_labelled(poses: dict, labelled_per_scene: int) -> list[tuple[str, str]]:
+def choose_labelled(poses: dict, labelled_per_scene: int, blurred_views: bool = False) -> list[tuple[str, str]]:
     """The (depth file, RGB file) pairs to label: up to ``labelled_per_scene`` distinct viewpoints
     (yaw + position, greedily) among synchronised pairs within 25 ms and blurred under 4 px (when
-    none is, among the pairs blurred at most the median)."""
+    none is: with ``blurred_views`` among the pairs blurred at most the median, else among all
+    pairs by position only)."""
     if labelled_per_scene == 0:
         return []
     pairs = synced_pairs(list(poses))
@@ -286,10 +295,12 @@ def choose_labelled(poses: dict, labelled_per_scene: int) -> list[tuple[str, str
 
     cands = [view(d, r) for d, r in pairs.items()
              if abs(poses[d]["host_time"] - poses[r]["host_time"]) <= 0.025 and poses[r]["blur_px"] <= 4.0]
-    if not cands and pairs:
+    if not cands and pairs and blurred_views:
         # a fast pan blurs every pair: the sharper half of them (viewpoints told apart as above)
         limit = float(np.median([poses[r]["blur_px"] for r in pairs.values()]))
         cands = [view(d, r) for d, r in pairs.items() if poses[r]["blur_px"] <= limit]
+    elif not cands:  # every pair, told apart by position only (SynthConfig.blurred_views)
+        cands = [(d, r, 0.0, np.asarray(poses[r]["centre"])) for d, r in pairs.items()]
     chosen = [cands[0]]
     while len(chosen) < min(labelled_per_scene, len(cands)):
         def spread(c):
@@ -306,7 +317,7 @@ def _labelled_frames(cap: _Capture, spec: SceneSpec, out: Path, poses: dict, con
                      rng: np.random.Generator) -> list[str]:
     """Choose up to 3 distinct viewpoints and write their LabelMe, support and truth files."""
     ids = []
-    for d, r in choose_labelled(poses, labelled_count(config, spec)):
+    for d, r in choose_labelled(poses, labelled_count(config, spec), config.blurred_views):
         ids.append(_write_labelled(cap, spec, out, d, r, poses, rng))
     return ids
 
