@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from nyud.baselines.instance.assignment import (
+    GROUND_BIN,
     PAIR_FEATURES,
     UNARY_FEATURES,
     AssignmentInput,
@@ -50,7 +51,8 @@ def _chain(rng, n=8):
     f[np.arange(n), 1 - y, 1] = 0.3 * rng.random(n)
     f[..., 2] = rng.random((n, 2)) * 0.2
     edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
-    g = np.stack([np.ones(n - 1), rng.random(n - 1), np.zeros(n - 1), np.zeros(n - 1)], axis=1)
+    g = np.zeros((n - 1, len(PAIR_FEATURES)))
+    g[:, 0], g[:, 1] = 1.0, rng.random(n - 1)
     return AssignmentInput(f, np.array([1, 2]), edges, g), y
 
 
@@ -59,7 +61,7 @@ def test_joint_feature_gives_the_score():
     x, _ = _chain(rng)
     model = AssignmentModel(num_classes=2)
     w = rng.normal(size=model.size)
-    w[-4:] = np.abs(w[-4:])  # Potts weights >= 0: no clipping
+    w[-len(PAIR_FEATURES):] = np.abs(w[-len(PAIR_FEATURES):])  # Potts weights >= 0: no clipping
     for y in (np.zeros(8, int), np.array([0, 1, 0, 1, 1, 1, 0, 0])):
         assert w @ model.joint_feature(x, y) == pytest.approx(model.score(x, w, y))
 
@@ -67,7 +69,7 @@ def test_joint_feature_gives_the_score():
 def test_without_edges_inference_is_the_unary_argmax():
     rng = np.random.default_rng(1)
     x, _ = _chain(rng)
-    x = AssignmentInput(x.features, x.exemplar_classes, np.zeros((0, 2), int), np.zeros((0, 4)))
+    x = AssignmentInput(x.features, x.exemplar_classes, np.zeros((0, 2), int), np.zeros((0, len(PAIR_FEATURES))))
     model = AssignmentModel(num_classes=2)
     w = rng.normal(size=model.size)
     np.testing.assert_array_equal(model.predict(x, w), model.unary_score(x, w).argmax(axis=1))
@@ -88,7 +90,7 @@ def _direct_features(sp, masks, rgb, points, normals, plane_map, egbs, kinds):
     from scipy import ndimage
     from skimage.color import rgb2lab
 
-    from nyud.baselines.instance.assignment import CUBOID_MARGIN, PLANE_THRESHOLDS
+    from nyud.baselines.instance.assignment import CUBOID_MARGIN, PLANE_THRESHOLDS, TRIM_FRACTION
 
     n, (h, w) = sp.max() + 1, sp.shape
     diag = np.hypot(h, w)
@@ -107,6 +109,10 @@ def _direct_features(sp, masks, rgb, points, normals, plane_map, egbs, kinds):
         normal = np.linalg.svd(p - centre)[2][-1]
         cm = colour[mask].mean(axis=0)
         lo, hi = p.min(axis=0), p.max(axis=0)
+        # E4: per ground axis, drop the floor(q n) smallest and largest coordinates
+        k = int(np.floor(TRIM_FRACTION * len(p)))
+        srt = np.sort(p[:, :2], axis=0)
+        tlo, thi = srt[k], srt[len(p) - 1 - k]
         on = {k: [(plane_map[mask] == q).sum() if kinds[q] == k else 0 for q in range(len(kinds))] for k in (1, 2)}
         dom = {k: (int(np.argmax(on[k])) if max(on[k]) > 0 else -1) for k in (1, 2)}
         cnt = {k: max(on[k]) for k in (1, 2)}
@@ -123,7 +129,8 @@ def _direct_features(sp, masks, rgb, points, normals, plane_map, egbs, kinds):
             for sm in smooth:
                 diff = sm[site].mean(axis=0) - cm
                 row += [np.linalg.norm(diff[:3]), np.linalg.norm(diff[3:])]
-            row += [rms, *[float(rms < t) for t in PLANE_THRESHOLDS], np.linalg.norm(gap),
+            tgap = np.maximum(np.maximum(tlo - mean[:2], mean[:2] - thi), 0)
+            row += [rms, *[float(rms < t) for t in PLANE_THRESHOLDS], np.linalg.norm(gap), np.linalg.norm(tgap),
                     1 - np.mean((nq @ normal) ** 2),
                     *[(plane_map[site] == dom[k]).mean() if dom[k] >= 0 else 0.0 for k in (1, 2)],
                     np.isin(plane_map[site], np.flatnonzero(kinds > 0)).mean(),
@@ -165,8 +172,14 @@ def test_vectorised_features_match_the_direct_computation():
     col = {name: i for i, name in enumerate(UNARY_FEATURES)}
     assert got[..., col["cuboid"]].any() and not got[..., col["cuboid"]].all()   # the case is exercised
     assert got[..., col["dominant_vertical_plane"]].any()
+    e4 = col["ground_distance_trimmed"]
+    # E4 from 1 cm histograms: the footprint is rounded outwards, so at most one bin·√2 short
+    short = want[..., e4] - got[..., e4]
+    assert np.all(short >= -1e-9) and np.all(short <= GROUND_BIN * np.sqrt(2) + 1e-9)
+    assert np.any(want[..., e4] > want[..., col["ground_distance"]] + 0.02)   # trimming acts here
     for name, c in col.items():
-        np.testing.assert_allclose(got[..., c], want[..., c], atol=1e-9, err_msg=name)
+        if c != e4:
+            np.testing.assert_allclose(got[..., c], want[..., c], atol=1e-9, err_msg=name)
     # pixel sites: every pixel its own site, colours through the SLIC-like segments sp
     pix = np.arange(sp.size).reshape(sp.shape)
     got_pix = assignment_features(pix, masks[:2], rgb, points, normals, plane_map, egbs=egbs, colour_segments=sp)
@@ -175,7 +188,7 @@ def test_vectorised_features_match_the_direct_computation():
     coarse = assignment_features(sp, masks, rgb, points, normals, plane_map, egbs=egbs, distance_step=2)
     d = [col["distance_2d"], col["distance_2d_sqrt"], col["distance_2d_log"]]
     assert np.all(np.abs(coarse[..., d[0]] - want[..., d[0]]) <= 2 * np.sqrt(2) / np.hypot(12, 20) + 1e-12)
-    np.testing.assert_allclose(np.delete(coarse, d, axis=2), np.delete(want, d, axis=2), atol=1e-9)
+    np.testing.assert_allclose(np.delete(coarse, d + [e4], axis=2), np.delete(want, d + [e4], axis=2), atol=1e-9)
 
 
 def test_tree_exemplars_use_the_tree_leaves():
@@ -192,3 +205,38 @@ def test_tree_exemplars_use_the_tree_leaves():
     masks = np.stack([tree.region_map(v) for v in nodes])
     want = assignment_features(sp, masks, rgb, points, normals, plane_map, egbs=egbs)
     np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_lazy_pixel_input_trains_the_same_model():
+    """The pixel model's block-by-block input gives the eager input's scores, joint features,
+    inference and BCFW weights (here in blocks of 50 of the 168 sites used)."""
+    from nyud.baselines.instance.assignment import LazyAssignmentInput, mask_leaves, site_table
+
+    sp, rgb, points, normals, plane_map, masks, egbs = _scene()
+    pix = np.arange(sp.size).reshape(sp.shape)
+    leaf_map, membership = mask_leaves(masks[:3])
+    table = site_table(pix, leaf_map, rgb, points, normals, plane_map, colour_segments=sp, egbs=egbs)
+    edges, g = transition_features(pix, rgb, np.zeros(sp.shape), points)
+    classes = np.array([1, 2, 1])
+    rows = np.flatnonzero(masks[:3].any(axis=0).ravel())          # the sites with a target
+    index = np.full(pix.size, -1)
+    index[rows] = np.arange(rows.size)
+    keep = (index[edges[:, 0]] >= 0) & (index[edges[:, 1]] >= 0)
+    eager = AssignmentInput(assignment_features(pix, masks[:3], rgb, points, normals, plane_map, egbs=egbs,
+                                                colour_segments=sp)[rows], classes, index[edges[keep]], g[keep])
+    lazy = LazyAssignmentInput(lambda: (table, edges, g), membership, classes, rows.size, rows, block=50)
+    np.testing.assert_array_equal(lazy.features, eager.features)
+    np.testing.assert_array_equal(lazy.edges, eager.edges)
+    model = AssignmentModel(num_classes=2)
+    rng = np.random.default_rng(4)
+    w = rng.normal(size=model.size)
+    np.testing.assert_array_equal(model.unary_score(lazy, w), model.unary_score(eager, w))
+    y = np.argmax(masks[:3].reshape(3, -1)[:, rows], axis=0)
+    np.testing.assert_array_equal(model.joint_feature(lazy, y), model.joint_feature(eager, y))
+    y2 = np.roll(y, 5)
+    lazy2 = LazyAssignmentInput(lambda: (table, edges, g), membership, classes, rows.size, rows, block=50)
+    cfg = BCFWConfig(slack_weight=10.0, max_passes=2)
+    a = fit_bcfw(model, [eager, eager], [y, y2], cfg)
+    b = fit_bcfw(model, [lazy, lazy2], [y, y2], cfg)
+    np.testing.assert_array_equal(a.w, b.w)
+    np.testing.assert_array_equal(model.predict(lazy, a.w), model.predict(eager, a.w))

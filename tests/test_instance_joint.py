@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from nyud.baselines.inference.mplp import MPLPConfig, solve_mplp
-from nyud.baselines.instance.assignment import UNARY_FEATURES, AssignmentInput, AssignmentModel
+from nyud.baselines.instance.assignment import (
+    PAIR_FEATURES,
+    UNARY_FEATURES,
+    AssignmentInput,
+    AssignmentModel,
+)
 from nyud.baselines.instance.joint import instance_map, joint_problem
 from nyud.baselines.instance.subselection import SubselectionInput, SubselectionModel
 
@@ -30,9 +35,9 @@ def _scene():
     wun = np.zeros((2, len(UNARY_FEATURES)))
     wun[:, 0], wun[:, 1] = -0.5, 1.0                                        # joining an exemplar you are inside pays
     edges = np.stack([np.arange(7), np.arange(1, 8)], axis=1)
-    g = np.zeros((7, 4))
+    g = np.zeros((7, len(PAIR_FEATURES)))
     g[:, 0] = 1.0
-    w_asg = np.concatenate([wun.ravel(), [0.2, 0, 0, 0]])
+    w_asg = np.concatenate([wun.ravel(), [0.2], np.zeros(len(PAIR_FEATURES) - 1)])
     return (SubselectionInput(parent, f_ex), sub, w_sub,
             AssignmentInput(feats, np.array([1, 2, 1]), edges, g), asg, w_asg)
 

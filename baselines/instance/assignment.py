@@ -32,7 +32,11 @@ Table 6.1 row; for a superpixel site a per-pixel quantity is averaged over its p
   least-squares plane (exact from the second moments; a pixel site's is its own ``|n·p − d|``),
   E2 whether it is below each of :data:`PLANE_THRESHOLDS`; E3 the distance in the ground plane
   (room ``x, y``) from ``i``'s mean point to ``m``'s axis-aligned footprint (min/max of its
-  points);
+  points); E4 the same distance to ``m``'s footprint "minus outlying points": per axis, the
+  interval from the ``⌊qn⌋+1``-th to the ``(n−⌊qn⌋)``-th smallest of its ``n`` points'
+  coordinates (``q`` = :data:`TRIM_FRACTION`, ours), read from per-leaf histograms of
+  :data:`GROUND_BIN` and rounded outwards to the bin edges (the distance is at most one bin·√2
+  short of the exact one);
 - S1 ``1 − E_i[(n_p·n_m)²]``, the mean squared sine of the angle between ``i``'s normals and
   ``m``'s plane normal; S2 the fraction of ``i`` on ``m``'s dominant horizontal and dominant
   vertical detected plane (the geometry pass's RANSAC planes, :func:`plane_kinds`; the plane
@@ -44,24 +48,27 @@ Table 6.1 row; for a superpixel site a per-pixel quantity is averaged over its p
   below its bottom.
 
 3D features are 0 where the site or the exemplar (fewer than 3 points) has no depth. Not built:
-E4 (ground-plane distance "minus outlying points": no rule given), the thesis's exact EGBS
+the thesis's exact EGBS
 parameters (its footnotes are lost), and the "Structured Forest Contours" transition feature (no
-model available here). Transition features (:func:`transition_features`, Table 6.2 subset):
-bias, the mean learned boundary probability along the shared boundary (in place of Pb), the
-absolute mean LAB difference and, with 3D points, the absolute mean depth difference.
+model available here). Transition features (Table 6.2): :mod:`~nyud.baselines.instance.transitions`.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
-from nyud.baselines.hierarchy.adjacency import region_adjacency
 from nyud.baselines.inference.expansion import alpha_expansion
 from nyud.baselines.inference.potts import PottsEnergy
 from nyud.baselines.inference.result import SolveResult
+from nyud.baselines.instance.transitions import PAIR_FEATURES, transition_features
+
+__all__ = ["UNARY_FEATURES", "PAIR_FEATURES", "transition_features", "site_table", "exemplar_features",
+           "exemplar_feature_blocks", "assignment_features", "AssignmentInput", "LazyAssignmentInput",
+           "AssignmentModel"]
 
 #: Felzenszwalb–Huttenlocher scales ``k`` of the four EGBS superpixelations of Table 6.1 C1 (the
 #: thesis's footnotes with its values are lost; ours), run on the image halved when it is at least
@@ -73,24 +80,22 @@ PLANE_THRESHOLDS = (0.02, 0.05, 0.1, 0.2, 0.5)
 PLANE_TILT = np.deg2rad(20.0)
 #: margin (metres) of the exemplar's box in the cuboid feature (S4)
 CUBOID_MARGIN = 0.05
+#: E4's outlying points: the fraction of the exemplar's points dropped at each end of each
+#: ground-plane axis (ours: the thesis gives no rule)
+TRIM_FRACTION = 0.05
+#: E4's quantiles are read from histograms of this bin width (metres; wider when the frame's
+#: extent needs more than :data:`MAX_GROUND_BINS` bins)
+GROUND_BIN = 0.01
+MAX_GROUND_BINS = 4096
 
 #: names of the columns of :func:`exemplar_features` (and their order)
 UNARY_FEATURES = ("bias", "inside", "distance_2d", "distance_2d_sqrt", "distance_2d_log",
                   "rgb_r", "rgb_g", "rgb_b", "lab_l", "lab_a", "lab_b",
                   *(f"egbs{j}_{c}" for j in range(len(EGBS_SCALES)) for c in ("rgb", "lab")),
                   "plane_distance", *(f"plane_under_{t:g}" for t in PLANE_THRESHOLDS), "ground_distance",
+                  "ground_distance_trimmed",
                   "normal_angle", "dominant_horizontal_plane", "dominant_vertical_plane", "any_plane", "cuboid",
                   "above_top", "below_bottom")
-#: names of the columns of :func:`transition_features`
-PAIR_FEATURES = ("bias", "boundary", "lab_difference", "depth_difference")
-
-
-def _means(sp: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
-    """``(n, C)`` mean of ``values`` ``(H, W, C)`` over each superpixel (NaN-free values)."""
-    flat = sp.ravel()
-    counts = np.maximum(np.bincount(flat, minlength=n), 1)
-    v = values.reshape(flat.size, -1)
-    return np.stack([np.bincount(flat, v[:, c], minlength=n) for c in range(v.shape[1])], axis=1) / counts[:, None]
 
 
 def _grouping(index: np.ndarray, n: int):
@@ -186,6 +191,9 @@ class SiteTable:
     site_normals: np.ndarray | None = None   # (N,) pixels with a normal
     site_nn: np.ndarray | None = None        # (N, 3, 3) mean of n n^T
     site_plane: np.ndarray | None = None     # (N, Pl) fraction of the site's pixels on each plane
+    ground_hist: tuple | None = None         # ((R, Bx), (R, By)) sparse per-leaf histograms of room x, y
+    ground_origin: np.ndarray | None = None  # (2,) lower edge of the first bin
+    ground_bin: float = GROUND_BIN
 
 
 def site_table(sites: np.ndarray, leaf_map: np.ndarray, rgb: np.ndarray, points: np.ndarray | None = None,
@@ -267,10 +275,48 @@ def site_table(sites: np.ndarray, leaf_map: np.ndarray, rgb: np.ndarray, points:
         site_plane /= site_size[:, None]
     else:
         kind, leaf_plane, site_plane = np.zeros(0, np.int64), np.zeros((r, 0)), np.zeros((n, 0))
+    hist, origin, width = ground_histograms(leaf[valid], pts[valid, :2], r)
     return SiteTable(**table, has_3d=True, leaf_moments=leaf_moments, leaf_lo=leaf_lo, leaf_hi=leaf_hi,
                      leaf_plane=leaf_plane, plane_kind=kind, site_valid=site_valid, site_mean=sm[:, :3],
                      site_pp=sm[:, 3:].reshape(n, 3, 3), site_normals=site_normals, site_nn=site_nn.reshape(n, 3, 3),
-                     site_plane=site_plane)
+                     site_plane=site_plane, ground_hist=hist, ground_origin=origin, ground_bin=width)
+
+
+def ground_histograms(leaf: np.ndarray, xy: np.ndarray, num_leaves: int):
+    """``((R, Bx), (R, By)) sparse counts, origin (2,), bin width``: per leaf, how many of its
+    points ``xy`` ``(P, 2)`` (room ground-plane coordinates, all finite) fall in each bin of
+    each axis (E4)."""
+    from scipy import sparse
+
+    if not xy.shape[0]:
+        empty = sparse.csr_matrix((num_leaves, 1))
+        return (empty, empty), np.zeros(2), GROUND_BIN
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    width = max(GROUND_BIN, float((hi - lo).max()) / (MAX_GROUND_BINS - 1))
+    origin = np.floor(lo / width) * width
+    hists = []
+    for a in range(2):
+        b = np.clip(np.floor((xy[:, a] - origin[a]) / width).astype(np.int64), 0, None)
+        hists.append(sparse.csr_matrix((np.ones(b.size), (leaf, b)), shape=(num_leaves, int(b.max()) + 1)))
+    return tuple(hists), origin, width
+
+
+def trimmed_extent(table: SiteTable, membership) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo (S, 2), hi (S, 2))``: each exemplar's ground-plane footprint without its outlying
+    points (E4, module docstring), from the per-leaf histograms; NaN for an exemplar without
+    points."""
+    lo, hi = np.full((membership.shape[0], 2), np.nan), np.full((membership.shape[0], 2), np.nan)
+    for a in range(2):
+        counts = np.asarray((membership @ table.ground_hist[a]).todense())      # (S, B)
+        cum = np.cumsum(counts, axis=1)
+        n = cum[:, -1]
+        k = np.floor(TRIM_FRACTION * n)
+        has = n > 0
+        first = np.argmax(cum > k[:, None], axis=1)             # the bin of the (k+1)-th smallest
+        last = np.argmax(cum >= (n - k)[:, None], axis=1)        # the bin of the (n-k)-th smallest
+        lo[has, a] = table.ground_origin[a] + first[has] * table.ground_bin
+        hi[has, a] = table.ground_origin[a] + (last[has] + 1) * table.ground_bin
+    return lo, hi
 
 
 def _row_reduce(ufunc, membership, values: np.ndarray, empty: float) -> np.ndarray:
@@ -284,6 +330,11 @@ def _row_reduce(ufunc, membership, values: np.ndarray, empty: float) -> np.ndarr
     return out
 
 
+#: sites per block of :func:`exemplar_feature_blocks` (a block's ``(B, S, D)`` features stay in
+#: cache-sized memory; the pixel model's frames have 307,200 sites)
+FEATURE_BLOCK = 8192
+
+
 def exemplar_features(table: SiteTable, membership) -> np.ndarray:
     """``(N, S, D)`` Table 6.1 features (:data:`UNARY_FEATURES`, module docstring) of every site
     and the exemplars ``membership`` ``(S, R)`` (0/1, sparse or dense: exemplar ``s`` is the
@@ -292,15 +343,39 @@ def exemplar_features(table: SiteTable, membership) -> np.ndarray:
     from scipy import sparse
 
     mem = sparse.csr_matrix(membership, dtype=np.float64)
-    n, s = table.num_sites, mem.shape[0]
-    col = {name: i for i, name in enumerate(UNARY_FEATURES)}
-    out = np.zeros((n, s, len(UNARY_FEATURES)))
-    out[..., 0] = 1.0
+    if table.num_sites <= FEATURE_BLOCK:  # one block: no copy
+        return _site_block(table, _exemplar_side(table, mem), np.arange(table.num_sites))
+    out = np.empty((table.num_sites, mem.shape[0], len(UNARY_FEATURES)))
+    for rows, block in exemplar_feature_blocks(table, mem):
+        out[rows] = block
+    return out
+
+
+def exemplar_feature_blocks(table: SiteTable, membership, rows: np.ndarray | None = None,
+                            block: int = FEATURE_BLOCK):
+    """Yield ``(slice, (B, S, D) features)`` of :func:`exemplar_features` for the sites ``rows``
+    (None: all), ``block`` sites at a time, in order: the slice indexes ``rows``. The exemplars'
+    own quantities (distance transforms, planes, boxes) are computed once; every feature is
+    row-wise in the sites, so the blocks equal the rows of the full array exactly."""
+    from scipy import sparse
+
+    mem = sparse.csr_matrix(membership, dtype=np.float64)
+    rows = np.arange(table.num_sites) if rows is None else np.asarray(rows, dtype=np.int64)
+    ex = _exemplar_side(table, mem)
+    for start in range(0, rows.size, max(1, int(block))):
+        part = slice(start, min(start + int(block), rows.size))
+        yield part, _site_block(table, ex, rows[part])
+
+
+def _exemplar_side(table: SiteTable, mem) -> dict:
+    """The exemplar-level quantities of :func:`exemplar_feature_blocks` (one pass per exemplar set)."""
+    s = mem.shape[0]
+    ex = {"s": s}
     if s == 0:
-        return out
+        return ex
     count = mem @ table.leaf_count                                   # (S,)
-    empty = count == 0
-    out[..., col["inside"]] = np.asarray((table.site_leaf @ mem.T).todense()) / table.site_size[:, None]
+    ex["empty"] = count == 0
+    ex["mem_t"] = mem.T.tocsr()
     # 2D distance (D1-D2): one distance transform per exemplar, on cells
     hc, wc = table.grid
     cells = np.asarray((table.cell_leaf @ mem.T).todense()) > 0      # (C, S)
@@ -309,19 +384,10 @@ def exemplar_features(table: SiteTable, membership) -> np.ndarray:
         dist[:, j] = ndimage.distance_transform_edt(~cells[:, j].reshape(hc, wc)).ravel() if cells[:, j].any() else np.inf
     dist *= table.step / table.diag
     dist = np.minimum(dist, 1.0)
-    for name, f in (("distance_2d", dist), ("distance_2d_sqrt", np.sqrt(dist)),
-                    ("distance_2d_log", np.log1p(dist * table.diag) / np.log1p(table.diag))):
-        out[..., col[name]] = table.site_cell @ f
-    # colour (C1): the exemplar's mean colour against the site's, and its EGBS-smoothed colours
-    ex_colour = (mem @ table.leaf_colour) / np.maximum(count, 1)[:, None]             # (S, 6)
-    out[..., col["rgb_r"]:col["lab_b"] + 1] = np.abs(table.site_colour[:, None, :] - ex_colour[None, :, :])
-    for e in range(table.site_egbs.shape[1]):
-        diff = table.site_egbs[:, e, None, :] - ex_colour[None, :, :]                   # (N, S, 6)
-        out[..., col[f"egbs{e}_rgb"]] = np.linalg.norm(diff[..., :3], axis=2)
-        out[..., col[f"egbs{e}_lab"]] = np.linalg.norm(diff[..., 3:], axis=2)
-    out[:, empty, 5:col["egbs0_rgb"] + 2 * table.site_egbs.shape[1]] = 0.0
+    ex["dist"] = (dist, np.sqrt(dist), np.log1p(dist * table.diag) / np.log1p(table.diag))
+    ex["colour"] = (mem @ table.leaf_colour) / np.maximum(count, 1)[:, None]             # (S, 6)
     if not table.has_3d:
-        return out
+        return ex
     # the exemplar's least-squares plane from its points' moments (E1-E2, S1)
     mom = mem @ table.leaf_moments                                   # (S, 13)
     cnt = mom[:, 0]
@@ -329,45 +395,83 @@ def exemplar_features(table: SiteTable, membership) -> np.ndarray:
     centre = mom[:, 1:4] / np.maximum(cnt, 1)[:, None]
     cov = mom[:, 4:].reshape(s, 3, 3) / np.maximum(cnt, 1)[:, None, None] - centre[:, :, None] * centre[:, None, :]
     normal = np.linalg.eigh(np.where(ok[:, None, None], cov, np.eye(3)))[1][:, :, 0]     # (S, 3)
-    offset = (normal * centre).sum(axis=1)
-    has_depth = table.site_valid > 0
+    ex.update(ok=ok, normal=normal, offset=(normal * centre).sum(axis=1))
+    # the exemplar's box (room axes) from its leaves' extents (E3, S4, P1-P2), E4's trimmed footprint
+    ex["lo"] = _row_reduce(np.minimum, mem, table.leaf_lo, np.inf)
+    ex["hi"] = _row_reduce(np.maximum, mem, table.leaf_hi, -np.inf)
+    ex["tlo"], ex["thi"] = trimmed_extent(table, mem)
+    # planes (S2-S3) and cuboids (S4)
+    kind = table.plane_kind
+    if kind.size:
+        on_plane = mem @ table.leaf_plane                             # (S, Pl) pixels of each plane
+        dominant, best_plane = {}, {}
+        for k in (1, 2):
+            counts = np.where((kind == k)[None, :], on_plane, 0.0)
+            best = np.argmax(counts, axis=1)
+            has = counts[np.arange(s), best] > 0
+            dominant[k] = np.where(has, counts[np.arange(s), best], 0.0)
+            best_plane[k] = (best, has)
+        valid_m = np.maximum(cnt, 1)
+        ex["cuboid"] = ok & (dominant[1] >= 0.15 * valid_m) & (dominant[2] >= 0.15 * valid_m) & \
+            (dominant[1] + dominant[2] >= 0.5 * valid_m)
+        ex["best_plane"] = best_plane
+    return ex
+
+
+def _site_block(table: SiteTable, ex: dict, rows: np.ndarray) -> np.ndarray:
+    """``(len(rows), S, D)`` features of the sites ``rows`` against the exemplars of ``ex``."""
+    n, s = rows.size, ex["s"]
+    col = {name: i for i, name in enumerate(UNARY_FEATURES)}
+    out = np.zeros((n, s, len(UNARY_FEATURES)))
+    out[..., 0] = 1.0
+    if s == 0:
+        return out
+    size = table.site_size[rows]
+    out[..., col["inside"]] = np.asarray((table.site_leaf[rows] @ ex["mem_t"]).todense()) / size[:, None]
+    site_cell = table.site_cell[rows]
+    for name, f in zip(("distance_2d", "distance_2d_sqrt", "distance_2d_log"), ex["dist"]):
+        out[..., col[name]] = site_cell @ f
+    # colour (C1): the exemplar's mean colour against the site's, and its EGBS-smoothed colours
+    ex_colour = ex["colour"]
+    out[..., col["rgb_r"]:col["lab_b"] + 1] = np.abs(table.site_colour[rows][:, None, :] - ex_colour[None, :, :])
+    site_egbs = table.site_egbs[rows]
+    for e in range(site_egbs.shape[1]):
+        diff = site_egbs[:, e, None, :] - ex_colour[None, :, :]                         # (B, S, 6)
+        out[..., col[f"egbs{e}_rgb"]] = np.linalg.norm(diff[..., :3], axis=2)
+        out[..., col[f"egbs{e}_lab"]] = np.linalg.norm(diff[..., 3:], axis=2)
+    out[:, ex["empty"], 5:col["egbs0_rgb"] + 2 * site_egbs.shape[1]] = 0.0
+    if not table.has_3d:
+        return out
+    ok, normal, offset = ex["ok"], ex["normal"], ex["offset"]
+    has_depth = table.site_valid[rows] > 0
     both = has_depth[:, None] & ok[None, :]
+    sx = table.site_mean[rows]
     # E_i[(n·p - d)^2] = n^T E_i[p p^T] n - 2 d n·E_i[p] + d^2: the RMS planar disparity, exactly
-    msq = (np.einsum("sa,nab,sb->ns", normal, table.site_pp, normal) - 2 * offset[None, :] * (table.site_mean @ normal.T)
+    msq = (np.einsum("sa,nab,sb->ns", normal, table.site_pp[rows], normal) - 2 * offset[None, :] * (sx @ normal.T)
            + offset[None, :] ** 2)
     rms = np.sqrt(np.maximum(msq, 0.0))
     out[..., col["plane_distance"]] = np.where(both, rms, 0.0)
     for t in PLANE_THRESHOLDS:
         out[..., col[f"plane_under_{t:g}"]] = both & (rms < t)
-    has_normal = table.site_normals > 0
-    sin2 = 1.0 - np.einsum("sa,nab,sb->ns", normal, table.site_nn, normal)
+    has_normal = table.site_normals[rows] > 0
+    sin2 = 1.0 - np.einsum("sa,nab,sb->ns", normal, table.site_nn[rows], normal)
     out[..., col["normal_angle"]] = np.where(has_normal[:, None] & ok[None, :], np.clip(sin2, 0.0, 1.0), 0.0)
-    # the exemplar's box (room axes) from its leaves' extents (E3, S4, P1-P2)
-    lo = _row_reduce(np.minimum, mem, table.leaf_lo, np.inf)
-    hi = _row_reduce(np.maximum, mem, table.leaf_hi, -np.inf)
-    sx = table.site_mean
+    lo, hi = ex["lo"], ex["hi"]
     gap = np.maximum(np.maximum(lo[None, :, :2] - sx[:, None, :2], sx[:, None, :2] - hi[None, :, :2]), 0.0)
     out[..., col["ground_distance"]] = np.where(both, np.linalg.norm(gap, axis=2), 0.0)
+    gap = np.maximum(np.maximum(ex["tlo"][None] - sx[:, None, :2], sx[:, None, :2] - ex["thi"][None]), 0.0)
+    out[..., col["ground_distance_trimmed"]] = np.where(both, np.linalg.norm(np.nan_to_num(gap), axis=2), 0.0)
     out[..., col["above_top"]] = np.where(both, np.maximum(sx[:, None, 2] - hi[None, :, 2], 0.0), 0.0)
     out[..., col["below_bottom"]] = np.where(both, np.maximum(lo[None, :, 2] - sx[:, None, 2], 0.0), 0.0)
-    # planes (S2-S3) and cuboids (S4)
     kind = table.plane_kind
     if kind.size:
-        on_plane = mem @ table.leaf_plane                             # (S, Pl) pixels of each plane
-        onsite = table.site_plane                                     # (N, Pl)
+        onsite = table.site_plane[rows]                               # (B, Pl)
         out[..., col["any_plane"]] = onsite[:, kind > 0].sum(axis=1)[:, None]
-        dominant = {}
         for k, name in ((1, "dominant_horizontal_plane"), (2, "dominant_vertical_plane")):
-            counts = np.where((kind == k)[None, :], on_plane, 0.0)
-            best = np.argmax(counts, axis=1)
-            has = counts[np.arange(s), best] > 0
-            dominant[k] = np.where(has, counts[np.arange(s), best], 0.0)
+            best, has = ex["best_plane"][k]
             out[..., col[name]] = np.where(has[None, :], onsite[:, best], 0.0)
-        valid_m = np.maximum(cnt, 1)
-        cuboid = ok & (dominant[1] >= 0.15 * valid_m) & (dominant[2] >= 0.15 * valid_m) & \
-            (dominant[1] + dominant[2] >= 0.5 * valid_m)
         inside = np.all((sx[:, None, :] >= lo[None] - CUBOID_MARGIN) & (sx[:, None, :] <= hi[None] + CUBOID_MARGIN), axis=2)
-        out[..., col["cuboid"]] = has_depth[:, None] & cuboid[None, :] & inside
+        out[..., col["cuboid"]] = has_depth[:, None] & ex["cuboid"][None, :] & inside
     return out
 
 
@@ -406,27 +510,6 @@ def assignment_features(superpixels: np.ndarray, exemplars: np.ndarray, rgb: np.
     return exemplar_features(table, membership)
 
 
-def transition_features(superpixels: np.ndarray, rgb: np.ndarray, boundary: np.ndarray,
-                        points: np.ndarray | None = None, *,
-                        lab: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(edges (F, 2), g (F, P))``: adjacent superpixels and their :data:`PAIR_FEATURES` (all ≥ 0)."""
-    sp = np.asarray(superpixels, dtype=np.int64)
-    n = int(sp.max()) + 1
-    adj = region_adjacency(sp, n)
-    edges = np.asarray(adj.edges, dtype=np.int64)
-    g = np.zeros((len(edges), len(PAIR_FEATURES)))
-    g[:, 0] = 1.0
-    g[:, 1] = adj.boundary_mean(boundary)
-    lab = _means(sp, (_lab(rgb) if lab is None else lab) / 100.0, n)
-    g[:, 2] = np.abs(lab[edges[:, 0]] - lab[edges[:, 1]]).sum(axis=1)
-    if points is not None:
-        z = np.asarray(points, dtype=np.float64)
-        depth = np.where(np.isfinite(z[..., 1]), z[..., 1], 0.0)[..., None]  # room y: forward
-        dm = _means(sp, depth, n)[:, 0]
-        g[:, 3] = np.abs(dm[edges[:, 0]] - dm[edges[:, 1]])
-    return edges, g
-
-
 @dataclass(frozen=True)
 class AssignmentInput:
     """One image's stage-2 input: features of superpixels × selected exemplars."""
@@ -435,6 +518,60 @@ class AssignmentInput:
     exemplar_classes: np.ndarray  # (M,) classes 1..K
     edges: np.ndarray             # (F, 2)
     pair_features: np.ndarray     # (F, P), >= 0
+
+
+@dataclass(frozen=True, eq=False)
+class LazyAssignmentInput:
+    """A stage-2 input whose features are computed when used and not kept: the pixel model's
+    (a 640×480 frame has 307,200 sites; its ``(N, M, D)`` features take about 1 GB at ten
+    exemplars, so a training set of them cannot be held).
+
+    ``parts()`` returns the frame's ``(SiteTable, edges, transition features)`` over all its
+    sites; ``rows`` are the sites used, in order (None: all), and the edges kept are those
+    between two used sites, renumbered into ``rows``. The most recently used input's parts are
+    kept (one frame: a BCFW oracle call uses one input three times); the features go through
+    :func:`exemplar_feature_blocks`, :data:`FEATURE_BLOCK` sites at a time, so
+    :class:`AssignmentModel` gives exactly the scores and joint features of the equivalent
+    :class:`AssignmentInput`.
+    """
+
+    parts: object                 # () -> (SiteTable, edges (F, 2), g (F, P)) of all sites
+    membership: object            # (M, R) exemplars as unions of leaves
+    exemplar_classes: np.ndarray  # (M,) classes 1..K
+    num_sites: int
+    rows: np.ndarray | None = None
+    block: int = FEATURE_BLOCK
+
+    @property
+    def edges(self) -> np.ndarray:
+        return _lazy_parts(self)[1]
+
+    @property
+    def pair_features(self) -> np.ndarray:
+        return _lazy_parts(self)[2]
+
+    def feature_blocks(self):
+        """Yield ``(slice of the sites, (B, M, D) features)`` (:func:`exemplar_feature_blocks`)."""
+        yield from exemplar_feature_blocks(_lazy_parts(self)[0], self.membership, self.rows, self.block)
+
+    @property
+    def features(self) -> np.ndarray:
+        """The whole ``(N, M, D)`` array (small inputs only: it is what this class avoids)."""
+        out = np.empty((self.num_sites, len(self.exemplar_classes), len(UNARY_FEATURES)))
+        for part, blk in self.feature_blocks():
+            out[part] = blk
+        return out
+
+
+@functools.lru_cache(maxsize=1)
+def _lazy_parts(x: LazyAssignmentInput):
+    table, edges, g = x.parts()
+    if x.rows is not None:
+        index = np.full(table.num_sites, -1)
+        index[x.rows] = np.arange(len(x.rows))
+        keep = (index[edges[:, 0]] >= 0) & (index[edges[:, 1]] >= 0)
+        edges, g = index[edges[keep]], g[keep]
+    return table, edges, g
 
 
 @dataclass(frozen=True)
@@ -458,7 +595,13 @@ class AssignmentModel:
     def unary_score(self, x: AssignmentInput, w: np.ndarray) -> np.ndarray:
         """``(N, M)`` ``W^{un}_{c_m} · f_{i,m}``."""
         wun, _ = self.split(w)
-        return np.einsum("nmd,md->nm", np.asarray(x.features, float), wun[np.asarray(x.exemplar_classes) - 1])
+        wsel = wun[np.asarray(x.exemplar_classes) - 1]
+        if isinstance(x, LazyAssignmentInput):
+            out = np.empty((x.num_sites, wsel.shape[0]))
+            for part, blk in x.feature_blocks():
+                out[part] = np.einsum("nmd,md->nm", blk, wsel)
+            return out
+        return np.einsum("nmd,md->nm", np.asarray(x.features, float), wsel)
 
     def potts(self, x: AssignmentInput, w: np.ndarray) -> np.ndarray:
         _, wp = self.split(w)
@@ -474,9 +617,14 @@ class AssignmentModel:
 
     def joint_feature(self, x: AssignmentInput, y: np.ndarray) -> np.ndarray:
         y = np.asarray(y, dtype=np.int64)
-        f = np.asarray(x.features, float)[np.arange(y.size), y]          # (N, D)
+        cls = np.asarray(x.exemplar_classes)
         un = np.zeros((self.num_classes, self.num_features))
-        np.add.at(un, np.asarray(x.exemplar_classes)[y] - 1, f)
+        if isinstance(x, LazyAssignmentInput):
+            for part, blk in x.feature_blocks():
+                yp = y[part]
+                np.add.at(un, cls[yp] - 1, blk[np.arange(yp.size), yp])
+        else:
+            np.add.at(un, cls[y] - 1, np.asarray(x.features, float)[np.arange(y.size), y])
         pair = np.zeros(self.num_pair_features)
         if len(x.edges):
             cut = y[x.edges[:, 0]] != y[x.edges[:, 1]]

@@ -367,6 +367,19 @@ class Sites:
     joint_inputs: tuple | None = None
 
 
+@dataclass(frozen=True, eq=False)
+class SiteParts:
+    """``()`` -> a frame's ``(SiteTable, edges, transition features)``, built when called (the
+    pixel model's :class:`~nyud.baselines.instance.assignment.LazyAssignmentInput`)."""
+
+    method: object
+    frame: ExemplarFrame
+    sites: Sites
+
+    def __call__(self):
+        return self.method._site_table(self.frame, self.sites)
+
+
 class ExemplarTwoStage(ExemplarSubselection):
     """``instance-exemplar-two-stage``: stage 1 (:class:`ExemplarSubselection`), then the stage-2
     superpixel assignment CRF (:class:`~nyud.baselines.instance.assignment.AssignmentModel`)
@@ -396,17 +409,45 @@ class ExemplarTwoStage(ExemplarSubselection):
             memo[key] = Sites(site_map, slic)
         return memo[key]
 
-    def _site_input(self, frame: ExemplarFrame, sites: Sites, nodes: np.ndarray, classes: np.ndarray):
-        """Stage-2 input of the exemplars ``nodes`` (tree nodes): features from the sites' leaf
-        table (computed once per frame and sites) through the tree's ancestor matrix."""
-        from nyud.baselines.instance.assignment import AssignmentInput, exemplar_features
+    def _site_input(self, frame: ExemplarFrame, sites: Sites, nodes: np.ndarray, classes: np.ndarray,
+                    rows: np.ndarray | None = None):
+        """Stage-2 input of the exemplars ``nodes`` (tree nodes) on the sites ``rows`` (None: all):
+        features from the sites' leaf table through the tree's ancestor matrix. Superpixel sites'
+        table is computed once per frame and kept; pixel sites get a
+        :class:`~nyud.baselines.instance.assignment.LazyAssignmentInput` (the same model, its
+        features computed block by block when used: a frame's would take about 1 GB)."""
+        from nyud.baselines.instance.assignment import (
+            AssignmentInput,
+            LazyAssignmentInput,
+            exemplar_features,
+        )
 
-        table, edges, g = self._site_table(frame, sites)
         membership = frame.tree.ancestor_matrix()[np.asarray(nodes, dtype=np.int64)]
-        return AssignmentInput(exemplar_features(table, membership), np.asarray(classes, np.int64), edges, g)
+        classes = np.asarray(classes, np.int64)
+        if self.site_kind == "pixels":
+            n = int(sites.site_map.size) if rows is None else len(rows)
+            return LazyAssignmentInput(SiteParts(self, frame, sites), membership, classes, n,
+                                       None if rows is None else np.asarray(rows, np.int64))
+        table, edges, g = self._site_table(frame, sites)
+        x = AssignmentInput(exemplar_features(table, membership), classes, edges, g)
+        if rows is None:
+            return x
+        index = np.full(table.num_sites, -1)
+        index[rows] = np.arange(len(rows))
+        e_ok = (index[edges[:, 0]] >= 0) & (index[edges[:, 1]] >= 0)
+        return AssignmentInput(x.features[rows], classes, index[edges[e_ok]], g[e_ok])
 
     def _site_table(self, frame: ExemplarFrame, sites: Sites):
-        """``(SiteTable, edges, transition features)`` of a frame's sites (cached on ``sites``)."""
+        """``(SiteTable, edges, transition features)`` of a frame's sites (kept on ``sites``
+        except for pixel sites, whose table is as large as the frame's arrays several times)."""
+        if sites.table is not None:
+            return sites.table
+        parts = self._build_site_table(frame, sites)
+        if self.site_kind != "pixels":
+            sites.table = parts
+        return parts
+
+    def _build_site_table(self, frame: ExemplarFrame, sites: Sites):
         from nyud.baselines.instance.assignment import (
             _lab,
             egbs_segments,
@@ -414,25 +455,22 @@ class ExemplarTwoStage(ExemplarSubselection):
             transition_features,
         )
 
-        if sites.table is None:
-            memo = frame.__dict__
-            if memo.get("_lab") is None:
-                memo["_lab"] = _lab(frame.rgb)
-            if memo.get("_egbs") is None:
-                memo["_egbs"] = egbs_segments(frame.rgb)
-            lab = memo["_lab"]
-            colour = sites.slic if self.site_kind == "pixels" else None
-            table = site_table(sites.site_map, frame.tree.leaf_map, frame.rgb, frame.points, frame.normals,
-                               frame.plane_map, colour_segments=colour, egbs=memo["_egbs"], lab=lab,
-                               distance_step=max(1, round(self.config.distance_step * self.config.work_scale)),
-                               num_leaves=frame.tree.num_nodes)
-            edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points, lab=lab)
-            sites.table = (table, edges, g)
-        return sites.table
+        memo = frame.__dict__
+        if memo.get("_lab") is None:
+            memo["_lab"] = _lab(frame.rgb)
+        if memo.get("_egbs") is None:
+            memo["_egbs"] = egbs_segments(frame.rgb)
+        lab = memo["_lab"]
+        colour = sites.slic if self.site_kind == "pixels" else None
+        table = site_table(sites.site_map, frame.tree.leaf_map, frame.rgb, frame.points, frame.normals,
+                           frame.plane_map, colour_segments=colour, egbs=memo["_egbs"], lab=lab,
+                           distance_step=max(1, round(self.config.distance_step * self.config.work_scale)),
+                           num_leaves=frame.tree.num_nodes)
+        edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points, lab=lab)
+        return table, edges, g
 
     def _training_example(self, frame: ExemplarFrame, sites: Sites, tau: float):
         """``(x, y)`` of one frame for the eq. 6.8 exemplars at ``τ`` (None without classed regions)."""
-        from nyud.baselines.instance.assignment import AssignmentInput
 
         ov = exemplar_overlaps(frame.tree, frame.truth)
         cls = frame.truth_class[ov.gt_ids]
@@ -446,14 +484,9 @@ class ExemplarTwoStage(ExemplarSubselection):
         sel = np.full(chosen.size, -1)
         sel[keep] = label_of_gt
         y_pix = pixel_assignment_targets(frame.truth, ov, sel)
-        x = self._site_input(frame, sites, nodes, node_cls)
         y = superpixel_majority(sites.site_map, y_pix)
         use = np.flatnonzero(y >= 0)  # train on the sites with a target (§6.1.2)
-        index = np.full(y.size, -1)
-        index[use] = np.arange(use.size)
-        e_ok = (index[x.edges[:, 0]] >= 0) & (index[x.edges[:, 1]] >= 0)
-        return AssignmentInput(x.features[use], x.exemplar_classes, index[x.edges[e_ok]],
-                               x.pair_features[e_ok]), y[use]
+        return self._site_input(frame, sites, nodes, node_cls, rows=use), y[use]
 
     def _train_assignment(self, frames, sites, tau: float):
         cfg = self.config
