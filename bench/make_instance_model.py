@@ -2,7 +2,8 @@
 defaults (the full protocol: ``work_scale=1``, nine UCM levels, 20 BCFW passes for stage 1, 10
 for stage 2, τ from {0, 0.5, 1, 2}, the 3×3 scale grid on the validation frames, both pruners)
 except that it trains on the first ``N`` training frames of the demo dataset only (session 4:
-N = 8, of which 2 are held out for validation; 181 CPU s on a loaded machine). Usage::
+N = 8, of which 2 are held out for validation; session 5, with Table 6.1 E4 and the Table 6.2
+transition features: 155 CPU s on a loaded machine, peak RSS 1.0 GB). Usage::
 
     NYUD_HOME=... python bench/make_instance_model.py OUT.zip 8
 """

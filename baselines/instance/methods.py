@@ -455,15 +455,17 @@ class ExemplarTwoStage(ExemplarSubselection):
             transition_features,
         )
 
+        # the LAB image and the EGBS superpixelations (17 MB at 640x480) are kept on the frame
+        # only for pixel sites, whose table is rebuilt at every use; a superpixel table is kept
         memo = frame.__dict__
-        if memo.get("_lab") is None:
-            memo["_lab"] = _lab(frame.rgb)
-        if memo.get("_egbs") is None:
-            memo["_egbs"] = egbs_segments(frame.rgb)
-        lab = memo["_lab"]
+        lab, egbs = memo.get("_lab"), memo.get("_egbs")
+        lab = _lab(frame.rgb) if lab is None else lab
+        egbs = egbs_segments(frame.rgb) if egbs is None else egbs
+        if self.site_kind == "pixels":
+            memo["_lab"], memo["_egbs"] = lab, egbs
         colour = sites.slic if self.site_kind == "pixels" else None
         table = site_table(sites.site_map, frame.tree.leaf_map, frame.rgb, frame.points, frame.normals,
-                           frame.plane_map, colour_segments=colour, egbs=memo["_egbs"], lab=lab,
+                           frame.plane_map, colour_segments=colour, egbs=egbs, lab=lab,
                            distance_step=max(1, round(self.config.distance_step * self.config.work_scale)),
                            num_leaves=frame.tree.num_nodes)
         edges, g = transition_features(sites.site_map, frame.rgb, frame.prob, frame.points, lab=lab)
