@@ -59,7 +59,7 @@ import numpy as np
 
 #: largest objective coefficient after CP-SAT's integer scaling
 OBJECTIVE_SCALE = float(1 << 40)
-SOLVERS = ("cp-sat", "highs", "highs-lp", "scip")
+SOLVERS = ("cp-sat", "highs", "highs-lp", "scip", "glop-bb")
 
 
 @dataclass(frozen=True)
@@ -243,6 +243,9 @@ def solve_cut_program(program: CutProgram, *, solver: str = "cp-sat", time_limit
     elif solver == "highs-lp":
         selected, classes, bound, status = _solve_lp_first(program, time_limit, node_limit,
                                                            deterministic_time)
+    elif solver == "glop-bb":
+        selected, classes, bound, status = _solve_branch_and_bound(program, time_limit, node_limit,
+                                                                   deterministic_time)
     else:
         selected, classes, bound, status = _solve_mip(program, solver, time_limit, node_limit=node_limit,
                                                       deterministic_time=deterministic_time)
@@ -765,6 +768,24 @@ def _solve_lp_first(program: CutProgram, time_limit, node_limit=None, determinis
     if time_limit:
         remaining = max(float(time_limit) - (time.perf_counter() - t0), 1e-3)
     return _solve_mip(program, "highs", remaining, form=form, node_limit=node_limit,
+                      deterministic_time=deterministic_time)
+
+
+def _solve_branch_and_bound(program: CutProgram, time_limit, node_limit=None, deterministic_time=None):
+    """:func:`nyud.metrics.cut_branch_and_bound.branch_and_bound` (GLOP, warm-started LPs); with
+    class variables, or if GLOP fails, HiGHS's branch and bound on the same rows."""
+    from nyud.metrics.cut_branch_and_bound import branch_and_bound
+
+    form = sparse_form(program)
+    if form.num_classes == 0:
+        try:
+            selected, bound, status, _ = branch_and_bound(program, form, node_limit=node_limit,
+                                                          time_limit=time_limit)
+        except RuntimeError:  # GLOP stopped without an LP optimum: the same rows in HiGHS
+            pass
+        else:
+            return selected, np.full(program.num_nodes, -1, dtype=np.int64), bound, status
+    return _solve_mip(program, "highs", time_limit, form=form, node_limit=node_limit,
                       deterministic_time=deterministic_time)
 
 

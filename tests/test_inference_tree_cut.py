@@ -1,6 +1,6 @@
-"""Tree-cut inference (baselines/inference/tree_cut.py): the ILP (CP-SAT and SCIP, with and
-without class variables) and the loss-augmented ILP against brute force over cuts x classes of
-small random trees; the A.3 DP against the ILP; the coverage loss term against the metric."""
+"""Tree-cut inference (baselines/inference/tree_cut.py): the ILP (CP-SAT, HiGHS, SCIP and the
+GLOP branch and bound; with and without class variables) and the loss-augmented ILP against
+brute force over cuts x classes of small random trees; the A.3 DP against the ILP; the coverage loss term against the metric."""
 
 from __future__ import annotations
 
@@ -112,7 +112,7 @@ def test_ilp_equals_brute_force_over_cuts_and_classes(tree, data, complete):
     problem = TreeCutProblem(tree.parent, arrays[0], arrays[1], arrays[2], arrays[3], complete=complete)
     oracle = brute_force(tree, arrays, complete, k)
     for solver, reduce in (("cp-sat", True), ("cp-sat", False), ("highs", True), ("highs", False),
-                           ("scip", True)):
+                           ("scip", True), ("glop-bb", True)):
         result = solve_tree_cut(problem, solver=solver, reduce_classes=reduce)
         assert result.status == "optimal"
         assert result.energy == pytest.approx(oracle, abs=1e-9)  # direct evaluation = oracle
@@ -143,7 +143,8 @@ def test_loss_augmented_ilp_equals_brute_force(tree, data, complete, image_norm)
     problem = TreeCutProblem(tree.parent, arrays[0], arrays[1], arrays[2], arrays[3],
                              complete=complete, loss=block)
     oracle = brute_force(tree, arrays, complete, k, gt, total)
-    for solver in ("cp-sat", "highs", "scip"):
+    # (SCIP gets the same rows as HiGHS: its backend is checked in the test above)
+    for solver in ("cp-sat", "highs", "glop-bb"):
         result = solve_tree_cut(problem, solver=solver)
         assert result.status == "optimal"
         assert result.energy == pytest.approx(oracle, abs=1e-9)

@@ -49,7 +49,7 @@ import numpy as np
 from nyud.baselines.inference.result import SolveResult
 from nyud.metrics.cut_program import CutProgram, OverlapBlock, solve_cut_program
 
-SOLVERS = ("auto", "dp", "highs", "cp-sat", "scip")
+SOLVERS = ("auto", "dp", "highs", "cp-sat", "scip", "glop-bb")
 
 
 def node_depths(parent: np.ndarray) -> np.ndarray:
@@ -362,7 +362,7 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
     t0 = time.perf_counter()
     simple = problem.loss is None and not np.any(problem.pair_score)
     if solver == "auto":  # measured in bench/bench_tree_cut.py (docs/global-tree-cut.md)
-        solver = "dp" if simple else ("cp-sat" if problem.loss is None else "highs")
+        solver = "dp" if simple else ("cp-sat" if problem.loss is None else "glop-bb")
     if solver == "dp" and not simple:
         raise ValueError("the A.3 DP solves only problems without pairwise and loss terms")
     s, best_class = problem.selected_score()
