@@ -13,7 +13,8 @@
   the whole-image Table 7.2 block against the per-region definition; the containment matrix
   (G5/G6) batched against the per-pair loop;
 - TARGET ``test_target_support_lp_60_regions`` (issue 16: <= 0.1 s at R = 60 with the
-  hidden-floor constraints): ``infer`` (build, GLOP solve, rounding) pruned against unpruned;
+  hidden-floor constraints): ``infer`` (build, GLOP solve, rounding) pruned (its single-entry
+  rows folded into bounds, GLOP without presolve: ``energy._folded``) against unpruned;
   the support LP for R = 10..80 regions, built from a sparse matrix and reduced to the (option, class)
   cases that are not dominated, against the unreduced LP, against building it variable by
   variable through pywraplp, and GLOP against HiGHS and PDLP on the same LP.

@@ -491,36 +491,72 @@ class LPResult:
     repaired: int = 0
 
 
-#: GLOP settings: the dual simplex (faster than GLOP's default primal on this LP); with the
-#: pruned LP and the hidden-floor constraints presolve now pays (R = 60: ~75 vs ~90 ms without,
-#: ~105 ms with GLOP's defaults; /tmp measurements in the issue-16 note)
+#: GLOP settings for the unpruned LP: the dual simplex (faster than GLOP's default primal on this
+#: LP) with presolve
 GLOP_PARAMETERS = "use_dual_simplex: true"
+#: GLOP settings for the pruned LP once :func:`_folded` has removed its single-entry rows: what
+#: presolve still finds no longer pays for itself (R = 60: ~68 vs ~90 ms with presolve; the
+#: solutions were identical on the bench problems and the LP tests hold)
+GLOP_PARAMETERS_FOLDED = "use_dual_simplex: true, use_preprocessing: false"
+
+
+def _folded(lp: LinearProgram) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                        np.ndarray]:
+    """The pruned LP's kept columns with single-entry rows folded into variable bounds
+    (``lo <= a x_j <= hi`` is ``lo / a <= x_j <= hi / a``, sides swapped for ``a < 0``) and the
+    columns that leaves fixed at 0 dropped, repeated to a fixed point; rows left empty are
+    ``0 = 0`` (or ``0 <= x``) and go. The same LP (same feasible set and objective), handed to
+    the solver smaller: pruning leaves ~2/3 of the rows with one entry, which GLOP's presolve
+    would otherwise remove itself (~15 % of the solve at R = 60; the same solution, tested).
+    Returns ``a`` (CSR), ``c``, the bounds ``lb``, ``ub``, the row bounds ``lo``, ``hi`` and
+    the columns' indices into the full ``x``."""
+    keep = lp.keep
+    a = sp.csc_matrix(lp.a)[:, keep].tocsr()
+    c, ub = lp.c[keep], lp.ub[keep].copy()
+    lb = np.zeros(c.size)
+    lo, hi = lp.lo, lp.hi
+    while True:
+        nnz = np.diff(a.indptr)
+        single = np.flatnonzero(nnz == 1)
+        if single.size:
+            col = a.indices[a.indptr[single]]
+            val = a.data[a.indptr[single]]
+            low, high = lo[single] / val, hi[single] / val
+            np.maximum.at(lb, col, np.where(val > 0, low, high))
+            np.minimum.at(ub, col, np.where(val > 0, high, low))
+        used = nnz > 1
+        a, lo, hi = a[used], lo[used], hi[used]
+        zero = (ub <= 0.0) & (lb >= 0.0)
+        if not zero.any():
+            return a, c, lb, ub, lo, hi, keep
+        live = np.flatnonzero(~zero)
+        a = a.tocsc()[:, live].tocsr()
+        c, lb, ub, keep = c[live], lb[live], ub[live], keep[live]
 
 
 def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = None) -> tuple[np.ndarray, float]:
     """Solve the LP with OR-Tools (``glop``, ``highs`` or ``pdlp``); return ``x`` and the objective.
 
     ``parameters`` are solver-specific settings in OR-Tools' text format (default for GLOP:
-    :data:`GLOP_PARAMETERS`).
+    :data:`GLOP_PARAMETERS`, or :data:`GLOP_PARAMETERS_FOLDED` for a pruned LP, which is solved
+    in its :func:`_folded` form).
     """
     from ortools.linear_solver.python import model_builder_helper as mbh
 
-    a, c, ub, lo, hi = lp.a, lp.c, lp.ub, lp.lo, lp.hi
-    if lp.keep is not None:
-        a = sp.csc_matrix(a)[:, lp.keep].tocsr()
-        c, ub = c[lp.keep], ub[lp.keep]
-        used = np.diff(a.indptr) > 0                    # rows left empty are 0 = 0 (or 0 <= x)
-        a, lo, hi = a[used], lo[used], hi[used]
+    keep = lp.keep
+    if keep is not None:
+        a, c, lb, ub, lo, hi, keep = _folded(lp)
     else:
-        a = sp.csr_matrix(a)
+        a, c, ub, lo, hi = sp.csr_matrix(lp.a), lp.c, lp.ub, lp.lo, lp.hi
+        lb = np.zeros(c.size)
     model = mbh.ModelBuilderHelper()
-    model.fill_model_from_sparse_data(np.zeros(c.size), ub, c, lo, hi, a)
+    model.fill_model_from_sparse_data(lb, ub, c, lo, hi, a)
     engine = mbh.ModelSolverHelper(solver)
     if not engine.solver_is_supported():
         raise DependencyError(f"OR-Tools was built without the {solver!r} LP solver", field="solver",
                               expected="glop, highs or pdlp", got=solver)
     if parameters is None and solver == "glop":
-        parameters = GLOP_PARAMETERS
+        parameters = GLOP_PARAMETERS if lp.keep is None else GLOP_PARAMETERS_FOLDED
     if parameters:
         engine.set_solver_specific_parameters(parameters)
     engine.solve(model)
@@ -529,9 +565,9 @@ def solve_lp(lp: LinearProgram, solver: str = "glop", parameters: str | None = N
         raise NyudError(f"the support LP was not solved to optimality ({status})", field="solver",
                         expected="OPTIMAL", got=str(status))
     x = np.asarray(engine.variable_values())
-    if lp.keep is not None:
+    if keep is not None:
         full = np.zeros(lp.c.size)
-        full[lp.keep] = x
+        full[keep] = x
         x = full
     return x, float(engine.objective_value())
 
