@@ -66,10 +66,38 @@ def _samples(n):
 
 
 @pytest.fixture(scope="module")
-def trained():
+def trained(tmp_path_factory):
+    from nyud.baselines.cache import FeatureCache
+
     samples, intr = _samples(6)
-    model = ExemplarJointUAP(CFG).train(TrainingSet.from_samples(samples[:4], intr))
+    model = ExemplarJointUAP(CFG)
+    model.cache = FeatureCache(tmp_path_factory.mktemp("exemplar-cache"))  # empty: every part trained
+    model.train(TrainingSet.from_samples(samples[:4], intr))
     return model, samples, intr
+
+
+def test_memoised_parts_are_the_trained_ones_and_skip_the_fit_frames(trained, monkeypatch):
+    from nyud.baselines.instance import methods
+
+    model, samples, intr = trained
+    assert "memoised_parts" not in model.report_          # the fixture's cache started empty
+    prepared = []
+
+    def spy(split, **kw):
+        prepared.extend(split.frame_ids)
+        return prepare(split, **kw)
+
+    prepare = methods.prepare_frames
+    monkeypatch.setattr(methods, "prepare_frames", spy)
+    two = ExemplarTwoStage(model.config)
+    two.cache = model.cache
+    two.train(TrainingSet.from_samples(samples[:4], intr))
+    assert two.report_["memoised_parts"] == ["stage1", "stage2"]
+    assert prepared == model.report_["validation_frames"]  # its own τ choice only
+    for name in ("w_", "mean_", "std_", "w_assign_"):     # the from-scratch model's parts, exactly
+        np.testing.assert_array_equal(getattr(two, name), getattr(model, name))
+    assert two.tau_ == model.tau_ and two.report_["tau_validation_weighted_coverage"] == \
+        model.report_["tau_validation_weighted_coverage"]
 
 
 def _like(cls, model):

@@ -107,6 +107,7 @@ def main(argv=None) -> int:
         if any(n in SUPERPIXEL_METHODS for n in wanted):
             t0 = time.process_time()
             uap = m.ExemplarJointUAP(config)
+            uap.keep_joint_inputs = True  # the U+A search below reuses the held-out frames' inputs
             frames = uap._prepare(train)
             _, val = uap.fit_frames(frames)
             uap.trained_on = train.info

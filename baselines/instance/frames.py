@@ -119,12 +119,15 @@ def _arrays_job(load, frame_id, camera, scale, geometry):
 
 
 def prepare_frames(split, *, scale: float, geometry: GeometryConfig, boundary_config, thresholds,
-                   workers: int = 1, scheduler: str = "") -> tuple[list[ExemplarFrame], object]:
-    """``(frames, boundary classifier)`` of the annotated frames of a training split (module docstring)."""
+                   workers: int = 1, scheduler: str = "", boundary=None) -> tuple[list[ExemplarFrame], object]:
+    """``(frames, boundary classifier)`` of the annotated frames of a training split (module
+    docstring). ``boundary``: an already trained classifier (step 2 skipped; the frames are those
+    that step 2 on the whole training split would give when it is that split's classifier)."""
     jobs = [(split.load, fid, split.camera, scale, geometry) for fid in split.frame_ids]
     done = map_frames(_arrays_job, jobs, workers=workers, scheduler=scheduler, desc="exemplar cues")
     done = [d for d in done if d[0].truth is not None]
-    boundary = fit_boundary_classifier([d[0] for d in done], boundary_config)
+    if boundary is None:
+        boundary = fit_boundary_classifier([d[0] for d in done], boundary_config)
     jobs = [(a, tc, shape, boundary, tuple(thresholds)) for a, tc, shape in done]
     frames = map_frames(exemplar_frame, jobs, workers=workers, scheduler=scheduler, desc="exemplar trees")
     return frames, boundary

@@ -41,6 +41,19 @@ and, for U+A+P, pairwise, from ``exemplar_scale_grid`` × ``pairwise_scale_grid`
 is the unit) by the weighted coverage of joint inference on the held-out frames. The choices and
 scores are in the training report. Nothing is retrained on the held-out frames.
 
+**Shared trained parts (memoised).** With a cache (``nyud baseline --cache DIR``, which
+``nyud reproduce`` always passes: its jobs share ``cache/baseline-features``), the trained
+parts several methods have in common are stored there, as packed arrays + JSON (no pickles),
+under keys naming everything they depend on (:func:`~nyud.baselines.cache.cache_key`: every
+annotated training frame's content and annotation hash, the camera, the settings the part
+reads, :data:`TRAINING_CACHE_VERSION`): ``stage1`` (the boundary classifier, the standardisation
+and the stage-1 weights), ``stage2`` (the stage-2 weights for every ``τ`` of the grid, per site
+kind) and ``pruner`` (the §6.3 pruners). A job whose parts are all stored prepares only its
+held-out validation frames (for its own ``τ`` and scale choices, which depend on the method)
+and none of the others; the results are those of training from scratch (the parts are
+deterministic; ``tests/test_instance_methods.py`` checks it). The report lists the parts read
+from the cache (``memoised_parts``).
+
 **Classes** are ``inst20``. Stage 2 needs each exemplar's class (eq. 6.6): for the stage-1
 selection it is the cut's class; for the eq. 6.8 exemplars at test time (Table 6.4, where the
 ground-truth regions but not their classes reach ``predict``) it is the class maximising the
@@ -50,7 +63,9 @@ stage-1 exemplar potential ``W^{ex}_k · f_m`` (eq. 6.10).
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -151,6 +166,47 @@ def superpixel_majority(sp: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.where(counts.sum(axis=1) > 0, counts.argmax(axis=1), -1)
 
 
+#: version of the memoised trained parts (module docstring): bump it when their computation changes
+TRAINING_CACHE_VERSION = 1
+#: settings that say how a part is computed (scheduling), not what it is: not in its key
+_SCHEDULING = ("workers", "scheduler")
+
+
+class DeferredFrames(Sequence):
+    """Training frames prepared (together, frame-parallel) only when one of them is first used:
+    a job whose trained parts are all memoised never prepares its fit frames."""
+
+    def __init__(self, make, frame_ids) -> None:
+        self._make, self.frame_ids, self._items = make, list(frame_ids), None
+
+    def __len__(self) -> int:
+        return len(self.frame_ids)
+
+    def _all(self) -> list:
+        if self._items is None:
+            self._items = self._make(self.frame_ids)
+        return self._items
+
+    def __getitem__(self, i):
+        return self._all()[i]
+
+    def __iter__(self):
+        return iter(self._all())
+
+    def subset(self, index) -> DeferredFrames:
+        return DeferredFrames(self._make, [self.frame_ids[i] for i in index])
+
+
+def _frame_ids(frames, index) -> list[str]:
+    if isinstance(frames, DeferredFrames):
+        return [frames.frame_ids[i] for i in index]
+    return [frames[i].frame_id for i in index]
+
+
+def _subset(frames, index):
+    return frames.subset(index) if isinstance(frames, DeferredFrames) else [frames[i] for i in index]
+
+
 # ----------------------------------------------------------------------------------------------
 # configs
 
@@ -242,15 +298,28 @@ class ExemplarSubselection(Baseline):
                                          geometry=self._geometry())
         return exemplar_frame(arrays, None, shape, self.boundary_, self.config.thresholds())
 
-    def _prepare(self, train: TrainingSet) -> list[ExemplarFrame]:
+    def _cut_split(self, train: TrainingSet) -> TrainingSet:
+        n = self.config.max_train_frames
+        return dataclasses.replace(train, frame_ids=list(train.frame_ids)[:n]) if n > 0 else train
+
+    def _boundary(self, model) -> BoundaryClassifier:
+        boundary = BoundaryClassifier(BoundaryClassifierConfig(rounds=self.config.boundary_rounds))
+        boundary.model_ = model
+        return boundary
+
+    def _prepare(self, train: TrainingSet, *, frame_ids=None, fitted: bool = False) -> list[ExemplarFrame]:
+        """The annotated training frames (``frame_ids`` of them only: None all); ``fitted``: with
+        the boundary classifier already set (else it is trained on the split's frames)."""
         cfg = self.config
-        if cfg.max_train_frames > 0:
-            train = dataclasses.replace(train, frame_ids=list(train.frame_ids)[: cfg.max_train_frames])
+        train = self._cut_split(train)
+        if frame_ids is not None:
+            train = dataclasses.replace(train, frame_ids=list(frame_ids))
         frames, self.boundary_ = prepare_frames(
             train, scale=cfg.work_scale, geometry=self._geometry(),
             boundary_config=BoundaryClassifierConfig(rounds=cfg.boundary_rounds, max_leaf_nodes=cfg.boundary_leaves,
                                                      pixels_per_frame=cfg.boundary_pixels, seed=cfg.seed),
-            thresholds=cfg.thresholds(), workers=cfg.workers, scheduler=cfg.scheduler)
+            thresholds=cfg.thresholds(), workers=cfg.workers, scheduler=cfg.scheduler,
+            boundary=self.boundary_ if fitted else None)
         if not frames:
             raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
                             got=f"{len(train)} frames")
@@ -278,16 +347,82 @@ class ExemplarSubselection(Baseline):
             raise UserError("the model has not been trained", field="model", expected="fit() first", got="untrained")
 
     # -- training -------------------------------------------------------------------------------
-    def fit(self, train: TrainingSet) -> None:
-        self.fit_frames(self._prepare(train))
+    #: a :class:`~nyud.baselines.cache.FeatureCache` (``nyud baseline --cache``, attached by the
+    #: CLI) memoising the trained parts the methods share (module docstring); None: no memo
+    cache = None
+    #: the memoised parts this method trains (module docstring)
+    parts: tuple[str, ...] = ("stage1",)
 
-    def fit_frames(self, frames: list[ExemplarFrame]) -> tuple[list[ExemplarFrame], list[ExemplarFrame]]:
-        """Train on prepared frames (the boundary classifier already set); returns ``(fit, validation)``."""
+    def fit(self, train: TrainingSet) -> None:
+        if getattr(self.cache, "directory", None) is None:
+            self.fit_frames(self._prepare(train))
+            return
+        keys, annotated = self._part_keys(train)
+        stored = {p: self.cache.get(k) for p, k in keys.items()}
+        self._memo_keys, self._memo_values = keys, {p: v for p, v in stored.items() if v is not None}
+        try:
+            if "stage1" not in self._memo_values:
+                frames = self._prepare(train)
+            else:  # the stored boundary classifier: only the frames a missing part uses are prepared
+                self.boundary_ = self._boundary(self._memo_values["stage1"]["boundary"])
+                frames = DeferredFrames(lambda ids: self._prepare(train, frame_ids=ids, fitted=True), annotated)
+            self.fit_frames(frames)
+        finally:
+            del self._memo_keys, self._memo_values
+
+    def _part_config(self, part: str) -> dict:
+        """The settings a memoised part reads: its stage's config fields (and the site kind)."""
+        cls = {"stage1": ExemplarConfig}.get(part, TwoStageConfig)
+        out = {f.name: getattr(self.config, f.name) for f in dataclasses.fields(cls) if f.name not in _SCHEDULING}
+        if part != "stage1":
+            out["sites"] = self.site_kind
+        if part == "pruner":
+            out["prune"] = self.config.prune
+        return out
+
+    def _part_keys(self, train: TrainingSet) -> tuple[dict[str, str], list[str]]:
+        """``({part: cache key}, annotated frame ids)``: each key names every annotated training
+        frame's content and annotation, the camera, the part's settings and the code version."""
+        from nyud.baselines.cache import annotation_content_hash, cache_key, frame_content_hash
+
+        train = self._cut_split(train)
+        annotated, inputs = [], []
+        for fid in train.frame_ids:
+            sample = train.load(fid)
+            if sample.annotation is None:
+                continue
+            annotated.append(fid)
+            inputs.append(f"{frame_content_hash(sample.frame)}:{annotation_content_hash(sample.annotation)}")
+        if not annotated:
+            raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
+                            got=f"{len(train)} frames")
+        camera = json.dumps(dataclasses.asdict(train.camera), default=lambda a: np.asarray(a).tolist(),
+                            sort_keys=True)
+        keys = {p: cache_key(f"instance-exemplar-{p}", code_version=TRAINING_CACHE_VERSION,
+                             config={"settings": self._part_config(p), "camera": camera}, inputs=inputs)
+                for p in self.parts}
+        return keys, annotated
+
+    def _memo(self, part: str, compute):
+        """``compute()`` (a packable dict), or the stored value of ``part`` (module docstring)."""
+        values = getattr(self, "_memo_values", None)
+        if values is not None and part in values:
+            self.report_.setdefault("memoised_parts", []).append(part)
+            return values[part]
+        value = compute()
+        keys = getattr(self, "_memo_keys", None)
+        if keys is not None and part in keys:
+            self.cache.put(keys[part], value)
+        return value
+
+    def fit_frames(self, frames) -> tuple[list[ExemplarFrame], list[ExemplarFrame]]:
+        """Train on prepared frames (the boundary classifier already set; or
+        :class:`DeferredFrames`); returns ``(fit, validation)``."""
         fit_idx, val_idx = validation_split(len(frames), self.config.validation_fraction, self.config.seed)
-        self.report_ = {"frames": len(frames), "fit_frames": [frames[i].frame_id for i in fit_idx],
-                        "validation_frames": [frames[i].frame_id for i in val_idx],
+        self.report_ = {"frames": len(frames), "fit_frames": _frame_ids(frames, fit_idx),
+                        "validation_frames": _frame_ids(frames, val_idx),
                         "work_scale": self.config.work_scale}
-        fit, val = [frames[i] for i in fit_idx], [frames[i] for i in val_idx]
+        fit, val = _subset(frames, fit_idx), _subset(frames, val_idx)
         self._fit_stage1(fit)
         self._fit_rest(fit, val)
         return fit, val
@@ -296,6 +431,11 @@ class ExemplarSubselection(Baseline):
         """Further parts (stage 2, pruning, validation) of the subclasses."""
 
     def _fit_stage1(self, frames: list[ExemplarFrame]) -> None:
+        part = self._memo("stage1", lambda: self._train_stage1(frames))
+        self.w_, self.mean_, self.std_ = (np.asarray(part[k], np.float64) for k in ("w", "mean", "std"))
+        self.report_.update(part["report"])
+
+    def _train_stage1(self, frames: list[ExemplarFrame]) -> dict:
         cfg = self.config
         targets = []
         for f in frames:
@@ -310,10 +450,10 @@ class ExemplarSubselection(Baseline):
         t0 = time.process_time()
         result = fit_bcfw(self._model(), xs, targets,
                           BCFWConfig(slack_weight=cfg.slack_weight, max_passes=cfg.bcfw_passes, seed=cfg.seed))
-        self.w_ = result.w
-        self.report_.update({"gap": float(result.gap), "passes": int(result.passes),
-                             "stage1_cpu_seconds": time.process_time() - t0,
-                             "targets_selected": int(sum(int((t > 0).sum()) for t in targets))})
+        return {"boundary": self.boundary_.model_, "w": result.w, "mean": self.mean_, "std": self.std_,
+                "report": {"gap": float(result.gap), "passes": int(result.passes),
+                           "stage1_cpu_seconds": time.process_time() - t0,
+                           "targets_selected": int(sum(int((t > 0).sum()) for t in targets))}}
 
     # -- prediction ----------------------------------------------------------------------------
     def predict(self, frame, *, camera, regions=None) -> FramePrediction:
@@ -345,8 +485,7 @@ class ExemplarSubselection(Baseline):
         self.w_ = np.asarray(state["w"], np.float64)
         self.mean_ = np.asarray(state["mean"], np.float64)
         self.std_ = np.asarray(state["std"], np.float64)
-        self.boundary_ = BoundaryClassifier(BoundaryClassifierConfig(rounds=self.config.boundary_rounds))
-        self.boundary_.model_ = state["boundary"]
+        self.boundary_ = self._boundary(state["boundary"])
         self.report_ = dict(state.get("report", {}))
 
 
@@ -390,6 +529,7 @@ class ExemplarTwoStage(ExemplarSubselection):
     Config = TwoStageConfig
     #: stage-2 sites: "superpixels" (SLIC) or "pixels" (every pixel of the working resolution)
     site_kind = "superpixels"
+    parts = ("stage1", "stage2")
 
     def _assignment_model(self):
         from nyud.baselines.instance.assignment import AssignmentModel
@@ -532,22 +672,30 @@ class ExemplarTwoStage(ExemplarSubselection):
 
     def _fit_stage2(self, fit, val) -> None:
         taus = _floats(self.config.tau_grid, "tau_grid")
-        fit_sites = [self._sites(f) for f in fit]
         t0 = time.process_time()
-        if len(taus) == 1 or not val:
-            result = self._train_assignment(fit, fit_sites, taus[0])
-            self.tau_, scores = taus[0], None
+        trained_taus = taus[:1] if len(taus) == 1 or not val else taus
+        part = self._memo("stage2", lambda: self._train_stage2(fit, trained_taus))
+        weights = np.asarray(part["w"], np.float64)
+        if len(trained_taus) == 1:
+            best, scores = 0, None
         else:
             val_sites = [self._sites(f) for f in val]
-            trained = [self._train_assignment(fit, fit_sites, t) for t in taus]
-            scores = [self._validation_score(val, val_sites, r.w, t) for r, t in zip(trained, taus)]
+            scores = [self._validation_score(val, val_sites, w, t) for w, t in zip(weights, taus)]
             best = int(np.nanargmax(scores)) if np.any(np.isfinite(scores)) else 0
-            self.tau_, result = taus[best], trained[best]
-        self.w_assign_ = result.w
+        self.tau_, self.w_assign_ = taus[best], weights[best]
         self.report_.update({"tau": self.tau_, "tau_grid": list(taus), "tau_validation_weighted_coverage": scores,
-                             "assignment_gap": float(result.gap), "sites": self.site_kind,
-                             "assignment_inexact_oracles": int(result.inexact_oracles),
-                             "stage2_cpu_seconds": time.process_time() - t0})
+                             "assignment_gap": float(part["gap"][best]), "sites": self.site_kind,
+                             "assignment_inexact_oracles": int(part["inexact_oracles"][best]),
+                             "stage2_cpu_seconds": time.process_time() - t0,
+                             "stage2_training_cpu_seconds": float(part["cpu_seconds"])})
+
+    def _train_stage2(self, fit, taus) -> dict:
+        """The stage-2 weights for each ``τ`` of ``taus`` (rows of ``w``), trained on ``fit``."""
+        fit_sites = [self._sites(f) for f in fit]
+        t0 = time.process_time()
+        trained = [self._train_assignment(fit, fit_sites, t) for t in taus]
+        return {"taus": list(taus), "w": np.stack([r.w for r in trained]), "gap": [float(r.gap) for r in trained],
+                "inexact_oracles": [int(r.inexact_oracles) for r in trained], "cpu_seconds": time.process_time() - t0}
 
     _trained_attr = "w_assign_"
 
@@ -634,6 +782,11 @@ class ExemplarJointUAP(ExemplarTwoStage):
     summary = "Joint exemplar model, unary + agreement + pairwise, MPLP over SLIC superpixels (Table 6.5)"
     Config = JointConfig
     pairwise: bool = True
+    parts = ("stage1", "stage2", "pruner")
+    #: keep each validation frame's live-exemplar stage-2 input after the scale search (the demo,
+    #: whose few held-out frames serve two searches); else one frame's at a time (about 75 MB each
+    #: at 640x480: 5 GB for the benchmark's 68)
+    keep_joint_inputs: bool = False
 
     def _fit_rest(self, fit, val) -> None:
         self._fit_stage2(fit, val)
@@ -646,6 +799,12 @@ class ExemplarJointUAP(ExemplarTwoStage):
         self.pruner_ = self.pixel_pruner_ = None
         if not self.config.prune:
             return
+        part = self._memo("pruner", lambda: self._train_pruner(frames))
+        if self.pruner_ is None:  # read from the cache
+            self._set_pruners(part["pruners"])
+        self.report_.update(part["report"])
+
+    def _train_pruner(self, frames) -> dict:
         from nyud.baselines.instance.pruning import (
             ExemplarPruner,
             PixelPruner,
@@ -694,11 +853,12 @@ class ExemplarJointUAP(ExemplarTwoStage):
             images.append((self.pruner_.keep(self._standardised(f).features), ov.overlap[ok], ov.gt_sizes[ok],
                            cls[ok]))
         rep = pruning_report(images)
-        self.report_.update({"pruning_labels_removed": rep.fraction_removed,
-                             "pruning_exemplars_removed": rep.exemplars_removed, "pruning_exemplars": rep.exemplars,
-                             "pruning_coverage_before": rep.coverage_before,
-                             "pruning_coverage_after": rep.coverage_after,
-                             "pixel_pruner_points": int(sum(len(a) for a in pix[0]))})
+        return {"pruners": self._pruner_state(),
+                "report": {"pruning_labels_removed": rep.fraction_removed,
+                           "pruning_exemplars_removed": rep.exemplars_removed, "pruning_exemplars": rep.exemplars,
+                           "pruning_coverage_before": rep.coverage_before,
+                           "pruning_coverage_after": rep.coverage_after,
+                           "pixel_pruner_points": int(sum(len(a) for a in pix[0]))}}
 
     def _scales(self):
         from nyud.baselines.instance.joint import JointScales
@@ -717,12 +877,15 @@ class ExemplarJointUAP(ExemplarTwoStage):
         self.exemplar_scale_, self.pairwise_scale_ = grid[0]
         scores = None
         if len(grid) > 1 and val:
-            prepared = [(f, self._sites(f)) for f in val]
-            scores = []
-            for e, p in grid:
-                covs = [coverage_scores(self._joint(f, s, JointScales(e, 1.0, p), cfg.validation_mplp_passes)[0],
-                                        f.truth).weighted for f, s in prepared]
-                scores.append(float(np.mean(covs)))
+            covs = np.empty((len(grid), len(val)))
+            for j, f in enumerate(val):  # frame by frame: one frame's live-exemplar input at a time
+                s = self._sites(f)
+                for g, (e, p) in enumerate(grid):
+                    covs[g, j] = coverage_scores(self._joint(f, s, JointScales(e, 1.0, p), cfg.validation_mplp_passes)[0],
+                                                 f.truth).weighted
+                if not self.keep_joint_inputs:
+                    s.joint_inputs = None
+            scores = [float(np.mean(c)) for c in covs]
             self.exemplar_scale_, self.pairwise_scale_ = grid[int(np.argmax(scores))]
         self.report_.update({"exemplar_scale": self.exemplar_scale_, "pairwise_scale": self.pairwise_scale_,
                              "scale_grid": [list(g) for g in grid], "scale_validation_weighted_coverage": scores})
@@ -775,17 +938,24 @@ class ExemplarJointUAP(ExemplarTwoStage):
             "nodes": int(ef.tree.num_nodes), "regions": len(classes), "sites": int(sites.site_map.max()) + 1,
             **info})
 
-    def state(self) -> dict:
-        out = super().state()
-        out["pruner"] = self.pruner_.state() if getattr(self, "pruner_", None) is not None else {}
+    def _pruner_state(self) -> dict:
         pp = getattr(self, "pixel_pruner_", None)
-        out["pixel_pruner"] = {"models": [m if m is not None else {} for m in pp.models_],
-                               "constants": pp.constants_} if pp is not None else {}
+        return {"pruner": self.pruner_.state() if getattr(self, "pruner_", None) is not None else {},
+                "pixel_pruner": {"models": [m if m is not None else {} for m in pp.models_],
+                                 "constants": pp.constants_} if pp is not None else {}}
+
+    def state(self) -> dict:
+        out = {**super().state(), **self._pruner_state()}
         out["scales"] = np.array([self.exemplar_scale_, self.pairwise_scale_], np.float64)
         return out
 
     def set_state(self, state: dict) -> None:
         super().set_state(state)
+        self._set_pruners(state)
+        scales = np.asarray(state.get("scales", [1.0, 1.0]), np.float64)
+        self.exemplar_scale_, self.pairwise_scale_ = float(scales[0]), float(scales[1])
+
+    def _set_pruners(self, state: dict) -> None:
         self.pruner_ = None
         if state.get("pruner"):
             from nyud.baselines.instance.pruning import ExemplarPruner
@@ -799,8 +969,6 @@ class ExemplarJointUAP(ExemplarTwoStage):
             pp.models_ = [m if not isinstance(m, dict) else None for m in state["pixel_pruner"]["models"]]
             pp.constants_ = np.asarray(state["pixel_pruner"]["constants"], np.float64)
             self.pixel_pruner_ = pp
-        scales = np.asarray(state.get("scales", [1.0, 1.0]), np.float64)
-        self.exemplar_scale_, self.pairwise_scale_ = float(scales[0]), float(scales[1])
 
 
 class ExemplarJointUA(ExemplarJointUAP):
