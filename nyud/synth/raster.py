@@ -73,7 +73,9 @@ _GRIDS: dict[int, tuple[np.ndarray, tuple]] = {}
 
 
 def grid_tables(rays_cam: np.ndarray) -> tuple:
-    """Per-grid tables (cached): ``x``, ``y`` as float32 ``(H, W)``, the monotone per-row ``y`` and
+    """Per-grid tables (cached): the rays' ``x``, ``y`` in float64, tile-major ``(TY, TX, TILE *
+    TILE)`` (a tile's pixels row by row, contiguous: the caster visits pixels tile by tile, and
+    row-major images put a tile's rows a whole image row apart), the monotone per-row ``y`` and
     per-column ``x`` extremes the row and column ranges are searched in, and the tiles' boxes;
     None for rays without z = 1 (not a camera grid this caster handles)."""
     key = id(rays_cam)
@@ -82,10 +84,9 @@ def grid_tables(rays_cam: np.ndarray) -> tuple:
         if rays_cam.ndim != 3 or rays_cam.shape[2] != 3 or not np.all(rays_cam[..., 2] == 1):
             _GRIDS[key] = (rays_cam, None)
             return None
-        x = np.ascontiguousarray(rays_cam[..., 0], np.float32)
-        y = np.ascontiguousarray(rays_cam[..., 1], np.float32)
-        x64, y64 = x.astype(np.float64), y.astype(np.float64)
-        h, w = x.shape
+        x64 = np.asarray(rays_cam[..., 0], np.float32).astype(np.float64)
+        y64 = np.asarray(rays_cam[..., 1], np.float32).astype(np.float64)
+        h, w = x64.shape
         ty, tx = -(-h // TILE), -(-w // TILE)
         tiles = np.empty((ty, tx, 4))  # each tile's pixel box: x min, x max, y min, y max
         for i in range(ty):
@@ -93,7 +94,7 @@ def grid_tables(rays_cam: np.ndarray) -> tuple:
                 bx = x64[i * TILE:(i + 1) * TILE, j * TILE:(j + 1) * TILE]
                 by = y64[i * TILE:(i + 1) * TILE, j * TILE:(j + 1) * TILE]
                 tiles[i, j] = bx.min(), bx.max(), by.min(), by.max()
-        tables = (x, y,
+        tables = (_tile_major(x64), _tile_major(y64),
                   np.maximum.accumulate(y64.max(axis=1)), np.minimum.accumulate(y64.min(axis=1)[::-1])[::-1].copy(),
                   np.maximum.accumulate(x64.max(axis=0)), np.minimum.accumulate(x64.min(axis=0)[::-1])[::-1].copy(),
                   tiles)
@@ -101,6 +102,16 @@ def grid_tables(rays_cam: np.ndarray) -> tuple:
             _GRIDS.clear()
         _GRIDS[key] = hit = (rays_cam, tables)
     return hit[1]
+
+
+def _tile_major(image: np.ndarray) -> np.ndarray:
+    """``(H, W)`` as ``(TY, TX, TILE * TILE)``: tile ``(ti, tj)``'s pixel ``(i, j)`` at ``[ti, tj,
+    (i % TILE) * TILE + j % TILE]`` (the edge tiles padded with zeros, never read)."""
+    h, w = image.shape
+    ty, tx = -(-h // TILE), -(-w // TILE)
+    padded = np.zeros((ty * TILE, tx * TILE), image.dtype)
+    padded[:h, :w] = image
+    return np.ascontiguousarray(padded.reshape(ty, TILE, tx, TILE).transpose(0, 2, 1, 3).reshape(ty, tx, TILE * TILE))
 
 
 def cast_grid(soup: TriangleSoup, rays_cam: np.ndarray, r_wc: np.ndarray, centre: np.ndarray):
@@ -114,7 +125,7 @@ def cast_grid(soup: TriangleSoup, rays_cam: np.ndarray, r_wc: np.ndarray, centre
     if tables is None:
         return None
     x, y, row_hi, row_lo, col_hi, col_lo, tiles = tables
-    h, w = x.shape
+    h, w = rays_cam.shape[:2]
     cam = (soup.vertices - np.asarray(centre, np.float64)) @ np.asarray(r_wc, np.float64)
     z = np.empty((h, w), np.float32)
     ids = np.empty((h, w), np.int32)
@@ -149,12 +160,19 @@ def _box(a, b, c):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _cast(cam, tris, x, y, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tri_prim, tri_normal,
+def _cast(cam, tris, xt, yt, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tri_prim, tri_normal,
           z, ids, prims, normals):  # pragma: no cover - compiled
-    h, w = x.shape
-    best = np.full((h, w), np.inf)
-    owner = np.full((h, w), -1, np.int64)
+    h, w = z.shape
     nty, ntx = tiles.shape[0], tiles.shape[1]
+    # nearest hit and its triangle per pixel, tile-major as xt, yt; -inf in the edge tiles'
+    # padding, so that a tile's farthest hit ignores it
+    best = np.full((nty, ntx, TILE * TILE), -np.inf)
+    owner = np.full((nty, ntx, TILE * TILE), -1, np.int32)
+    for ti in range(nty):
+        for tj in range(ntx):
+            for i in range(ti * TILE, min(h, ti * TILE + TILE)):
+                for j in range(tj * TILE, min(w, tj * TILE + TILE)):
+                    best[ti, tj, (i - ti * TILE) * TILE + (j - tj * TILE)] = np.inf
     far = np.full((nty, ntx), np.inf)  # each tile's farthest hit so far (inf: some pixel has none)
     zmin = np.empty(tris.shape[0])
     for k in range(tris.shape[0]):
@@ -198,8 +216,13 @@ def _cast(cam, tris, x, y, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tr
                                        + abs(e2x) + abs(e2y) + abs(e2z))
                 if m0 < -slack or m1 < -slack or m2 < -slack:
                     continue
-                i0, i1 = max(r0, ti * TILE), min(r1, ti * TILE + TILE)
-                j0, j1 = max(c0, tj * TILE), min(c1, tj * TILE + TILE)
+                # the box's rows and columns within the tile
+                i0, i1 = max(r0, ti * TILE) - ti * TILE, min(r1, ti * TILE + TILE) - ti * TILE
+                j0, j1 = max(c0, tj * TILE) - tj * TILE, min(c1, tj * TILE + TILE) - tj * TILE
+                bt = best[ti, tj]
+                ot = owner[ti, tj]
+                xs = xt[ti, tj]
+                ys = yt[ti, tj]
                 hit = False
                 # the smallest w of each edge over the box: all above 0 = every pixel inside
                 n0 = e0x * (tx0 if e0x > 0 else tx1) + e0y * (ty0 if e0y > 0 else ty1) + e0z
@@ -208,19 +231,21 @@ def _cast(cam, tris, x, y, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tr
                 if n0 > slack and n1 > slack and n2 > slack:
                     for i in range(i0, i1):
                         for j in range(j0, j1):
-                            px = np.float64(x[i, j])
-                            py = np.float64(y[i, j])
+                            p = i * TILE + j
+                            px = xs[p]
+                            py = ys[p]
                             s = det / ((e0x * px + e0y * py + e0z) + (e1x * px + e1y * py + e1z)
                                        + (e2x * px + e2y * py + e2z))
-                            if s < best[i, j]:
-                                best[i, j] = s
-                                owner[i, j] = k
+                            if s < bt[p]:
+                                bt[p] = s
+                                ot[p] = k
                                 hit = True
                     i0 = i1  # done: skip the tested loop below
                 for i in range(i0, i1):
                     for j in range(j0, j1):
-                        px = np.float64(x[i, j])
-                        py = np.float64(y[i, j])
+                        p = i * TILE + j
+                        px = xs[p]
+                        py = ys[p]
                         w0 = e0x * px + e0y * py + e0z
                         if w0 < 0.0:
                             continue
@@ -231,19 +256,22 @@ def _cast(cam, tris, x, y, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tr
                         if w2 < 0.0:
                             continue
                         s = det / (w0 + w1 + w2)
-                        if s < best[i, j]:
-                            best[i, j] = s
-                            owner[i, j] = k
+                        if s < bt[p]:
+                            bt[p] = s
+                            ot[p] = k
                             hit = True
                 if hit:
                     top = 0.0
-                    for i in range(ti * TILE, min(h, ti * TILE + TILE)):
-                        for j in range(tj * TILE, min(w, tj * TILE + TILE)):
-                            top = max(top, best[i, j])
+                    for p in range(TILE * TILE):
+                        top = max(top, bt[p])
                     far[ti, tj] = top
     for i in range(h):
+        ti = i // TILE
+        ii = (i - ti * TILE) * TILE
         for j in range(w):
-            k = owner[i, j]
+            tj = j // TILE
+            p = ii + (j - tj * TILE)
+            k = owner[ti, tj, p]
             if k < 0:
                 z[i, j] = np.inf
                 ids[i, j] = 0
@@ -252,7 +280,7 @@ def _cast(cam, tris, x, y, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tr
                 normals[i, j, 1] = 0.0
                 normals[i, j, 2] = 0.0
             else:
-                z[i, j] = best[i, j]
+                z[i, j] = best[ti, tj, p]
                 ids[i, j] = tri_object[k]
                 prims[i, j] = tri_prim[k]
                 normals[i, j, 0] = tri_normal[k, 0]
