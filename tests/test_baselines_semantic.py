@@ -273,6 +273,19 @@ def test_unary_without_prior_per_superpixel_equals_eq_4_2_per_pixel():
     assert np.array_equal(model.unary(parts), direct)
     labels, _ = model.predict(parts, None)
     assert labels.dtype == np.uint16 and np.array_equal(labels, np.argmin(direct, axis=2) + 1)
+    # a 3D prior: phi per (superpixel, bin) pair is exactly eq. 4.2 per pixel (bins -1 = no depth)
+    from nyud.baselines.semantic import priors
+
+    n_bins = int(np.prod(priors.Prior3DConfig().shape))
+    frames = [(dataclasses.replace(p, prior_bins=rng.integers(-1, n_bins, (60, 80))), y) for p, y in frames]
+    model = SemanticModel(ModelConfig(descriptor="rgb-sift", n_classes=3, atoms=8, inference="unary", prior="3d",
+                                      mlp=MLPConfig(hidden=8, max_iter=5))).fit(lambda: iter(frames))
+    parts = frames[0][0]
+    probs = model.appearance_.predict_proba(model.superpixel_features(parts).astype(np.float32))
+    direct = -np.log(np.maximum(probs[parts.superpixels] * priors.lookup_prior3d(model.prior_, parts.prior_bins),
+                                1e-12))
+    assert np.array_equal(model.unary(parts), direct)
+    assert np.array_equal(model.predict(parts, None)[0], np.argmin(direct, axis=2) + 1)
 
 
 def test_cache_computes_an_entry_once_while_others_wait(tmp_path):
@@ -316,7 +329,7 @@ def test_one_fit_serves_unary_crf_and_transition_variants(tmp_path):
 
     from nyud.baselines.interface import Sample
     from nyud.baselines.semantic import methods
-    from nyud.baselines.semantic.model import SemanticModel
+    from nyud.baselines.semantic.model import FrameParts, SemanticModel
     from nyud.camera import CameraParams
 
     scenes = _scenes(5)
@@ -330,14 +343,21 @@ def test_one_fit_serves_unary_crf_and_transition_variants(tmp_path):
         model.cache = cache if cached else None
         return model.train(train)
 
+    loads = []
+    train = dataclasses.replace(train, load=lambda fid, load=train.load: loads.append(fid) or load(fid))
     with mock.patch.object(SemanticModel, "superpixel_features", autospec=True,
-                           side_effect=SemanticModel.superpixel_features) as features:
+                           side_effect=SemanticModel.superpixel_features) as features, \
+            mock.patch.object(FrameParts, "descriptor_array", autospec=True,
+                              side_effect=FrameParts.descriptor_array) as descriptors:
         first = fitted(methods.SemanticRgbdSift3dPriorUnary)
         assert features.call_count == 4                     # pass 2: once per training frame
+        assert len(loads) == 4                              # each frame read from the dataset once
         crf = fitted(methods.SemanticRgbdSift3dPriorCrf)
         edges = fitted(methods.SemanticRgbdSift3dPriorCrfSpRgbEdges)
+        read = descriptors.call_count
         other_prior = fitted(methods.SemanticRgbdSift2dPriorCrf)
         assert features.call_count == 4                     # the later fits: cached model / network
+        assert len(loads) == 4 and descriptors.call_count == read  # ... read no frame, no descriptor
     assert len(list((tmp_path / "semantic" / "models").rglob("*.npz"))) == 2
     assert len(list((tmp_path / "semantic" / "appearance").rglob("*.npz"))) == 1
     plain = fitted(methods.SemanticRgbdSift3dPriorCrfSpRgbEdges, cached=False)

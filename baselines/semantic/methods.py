@@ -63,6 +63,7 @@ import numpy as np
 from nyud.baselines.geometry.normals import estimate_normals
 from nyud.baselines.geometry.pointcloud import backproject, frame_depth
 from nyud.baselines.interface import Baseline, BaselineConfig, FramePrediction, TrainingSet
+from nyud.baselines.semantic import priors
 from nyud.baselines.semantic.appearance import MLPConfig
 from nyud.baselines.semantic.descriptors import KINDS, DescriptorConfig
 from nyud.baselines.semantic.model import (
@@ -87,6 +88,8 @@ CODEBOOK_VERSION = 1
 APPEARANCE_VERSION = 1
 #: bump when the fit's order of computation or its state changes (invalidates cached models)
 MODEL_VERSION = 1
+#: bump when a training frame's reference record (``frames/``) changes
+FRAME_REF_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -219,11 +222,23 @@ class NpzFrameCache:
         except Exception:  # noqa: BLE001 - any unreadable entry (missing, truncated, foreign) is recomputed
             return None
 
+    def _path(self, key: str) -> Path:
+        return self.directory / key[:2] / f"{key}.npz"
+
+    def get(self, key: str) -> dict[str, np.ndarray] | None:
+        """The arrays under ``key`` if cached (None without a cache or entry)."""
+        return None if self.directory is None else self._read(self._path(key))
+
+    def put(self, key: str, arrays: dict[str, np.ndarray]) -> None:
+        """Store ``arrays`` under ``key`` (atomically; no-op without a cache)."""
+        if self.directory is not None:
+            atomic_write_bytes(self._path(key), npz_bytes({k: np.asarray(v) for k, v in arrays.items()}))
+
     def fetch_arrays(self, key: str, compute) -> dict[str, np.ndarray]:
         """The dict of named arrays under ``key``, computed by ``compute()`` if missing."""
         if self.directory is None:
             return compute()
-        path = self.directory / key[:2] / f"{key}.npz"
+        path = self._path(key)
         value = self._read(path)
         if value is not None:
             return value
@@ -274,6 +289,60 @@ def fit_settings(config: ModelConfig) -> dict:
     return settings
 
 
+#: every per-frame cache entry a semantic model may read (one reference record lists them all)
+FRAME_ENTRIES = ("part:rgb_sift", "part:depth_sift", "part:spin", "superpixels:rgb", "superpixels:rgbd",
+                 "prior-bins:3d", "prior-bins:3d-abs")
+
+
+def entry_key(config: ModelConfig, entry: str, frame_key: tuple) -> str:
+    """Content key of one per-frame entry (:data:`FRAME_ENTRIES`) of the frame ``frame_key``
+    (its images, camera, levelling and :data:`FEATURE_VERSION`) under ``config``'s settings."""
+    kind, _, name = entry.partition(":")
+    if kind == "part":
+        return _digest("part", name, dataclasses.asdict(config.descriptors), *frame_key)
+    if kind == "superpixels":
+        return _digest("superpixels", name, dataclasses.asdict(config.segmentation), *frame_key)
+    if kind == "prior-bins":
+        return _digest("prior-bins", dataclasses.asdict(priors.Prior3DConfig(relative=name == "3d")), *frame_key)
+    raise ValueError(f"unknown per-frame entry {entry!r}")
+
+
+class _DeferredInputs:
+    """:class:`LazyFrameInputs` read from the dataset on first use (an entry missing from the
+    cache); a frame whose entries are all cached is never read."""
+
+    def __init__(self, load) -> None:
+        self._load, self._inputs = load, None
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if self._inputs is None:
+            self._inputs = self._load()
+        return getattr(self._inputs, name)
+
+
+class CodebookSource:
+    """Dictionaries under ``<cache>/semantic/codebooks`` (:meth:`SemanticModel.fit`'s
+    ``codebook_source``): keyed on the exact descriptor sample and the learning ``settings``, and
+    (with a stored training set) also under ``identity_key``, what the sample is drawn from (the
+    training frames, descriptor kind and settings, sample size, seed). :meth:`cached` serves the
+    latter without the sample, so a fit on a cached dictionary reads no descriptors."""
+
+    def __init__(self, books: NpzFrameCache, identity_key: str | None, settings: tuple) -> None:
+        self.books, self.identity_key, self.settings = books, identity_key, settings
+
+    def cached(self) -> np.ndarray | None:
+        got = None if self.identity_key is None else self.books.get(self.identity_key)
+        return None if got is None else got["value"]
+
+    def __call__(self, sample: np.ndarray, compute) -> np.ndarray:
+        atoms = self.books.fetch(_digest("codebook", self.settings[0], sample, *self.settings[1:]), compute)
+        if self.identity_key is not None:
+            self.books.put(self.identity_key, {"value": atoms})
+        return atoms
+
+
 class SemanticBaseline(Baseline):
     """The chapter-4 model behind the Baseline interface (module docstring)."""
 
@@ -298,34 +367,67 @@ class SemanticBaseline(Baseline):
         directory = getattr(self.cache, "directory", None)
         return NpzFrameCache(None if directory is None else Path(directory) / "semantic")
 
+    def _parts(self, key_of, x, *, shape=None, lazy: bool = False) -> FrameParts:
+        """The frame's :class:`FrameParts` from the cache, each entry under ``key_of(entry)``
+        (:data:`FRAME_ENTRIES` names) and computed from ``x`` when missing; ``lazy``: the
+        descriptors are read only if asked for (a cached P(y | f_s) or dictionary never needs them)."""
+        cfg, store = self.model_config, self._store()
+        parts = frame_parts(
+            x, cfg, shape=shape, lazy_descriptors=lazy,
+            part_source=lambda name, compute: store.fetch(key_of(f"part:{name}"), compute),
+            superpixel_source=lambda which, compute: store.fetch(key_of(f"superpixels:{which}"), compute),
+            bins_source=lambda compute: store.fetch(key_of(f"prior-bins:{cfg.prior}"), compute))
+        # what the appearance model reads: the descriptor kind's parts and the pooling superpixels
+        read = [key_of(f"part:{name}") for name in KINDS[cfg.descriptor]] + [key_of(f"superpixels:{cfg.superpixels}")]
+        return dataclasses.replace(parts, key=_digest("frame-parts", cfg.descriptor, [str(k) for k in read]))
+
+    def _content_keys(self, x: LazyFrameInputs, camera: CameraParams):
+        """``entry -> key`` of a frame in hand: keyed on its images, camera and levelling."""
+        frame_key = (x.rgb, np.nan_to_num(x.depth, nan=-1.0), camera.to_dict(), np.round(x.alignment, 9),
+                     FEATURE_VERSION)
+        return functools.cache(lambda entry: entry_key(self.model_config, entry, frame_key))
+
     def features(self, frame: Frame, camera: CameraParams, regions=None) -> FrameParts:
         """The frame's :class:`FrameParts` (cached per part; ``regions`` is ignored: the dask
         prefetch of :mod:`nyud.baselines.parallel` calls it this way)."""
+        x = LazyFrameInputs(frame, camera, normals="spin" in KINDS[self.model_config.descriptor])
+        return self._parts(self._content_keys(x, camera), x)
+
+    def _frame_ref(self, train: TrainingSet, identity: dict, frame_id: str) -> dict[str, np.ndarray]:
+        """A training frame's reference record under ``<cache>/semantic/frames``, keyed on the
+        stored version's content hash (immutable), the frame id, the class set and the feature
+        settings: its :data:`FRAME_ENTRIES` keys, size and labels in the class set
+        (``annotated`` False: no annotation). A fit reads this instead of the frame, so a cached
+        frame is never read from the dataset again (the keys are the content keys a prediction
+        computes from the frame in hand, so both share the entries). On a miss the frame is read
+        once and this config's entries are computed too (while it is in memory)."""
+        from nyud.annotations.vocab import TABLE_VERSION
+
         cfg = self.model_config
-        x = LazyFrameInputs(frame, camera, normals="spin" in KINDS[cfg.descriptor])
-        store = self._store()
-        frame_key = (x.rgb, np.nan_to_num(x.depth, nan=-1.0), camera.to_dict(), np.round(x.alignment, 9),
-                     FEATURE_VERSION)
+        key = _digest("frame-ref", FRAME_REF_VERSION, FEATURE_VERSION, identity["content_hash"], frame_id,
+                      self.classes, TABLE_VERSION, dataclasses.asdict(cfg.descriptors),
+                      dataclasses.asdict(cfg.segmentation),
+                      [dataclasses.asdict(priors.Prior3DConfig(relative=r)) for r in (True, False)])
 
-        keys = {}
+        def compute() -> dict:
+            sample = train.load(frame_id)
+            x = LazyFrameInputs(sample.frame, train.camera, normals=True)
+            key_of = self._content_keys(x, train.camera)
+            annotated = sample.annotation is not None
+            if annotated:  # this config's features now, while the frame is in memory
+                self._parts(key_of, x)
+            labels = frame_labels(sample.annotation, self.classes) if annotated else np.zeros((0, 0), np.uint16)
+            return {"entries": np.array(FRAME_ENTRIES), "keys": np.array([key_of(e) for e in FRAME_ENTRIES]),
+                    "shape": np.array(x.rgb.shape[:2]), "labels": labels, "annotated": np.array(annotated)}
 
-        def part(name, compute):
-            settings = dataclasses.asdict(cfg.descriptors)
-            keys[name] = _digest("part", name, settings, *frame_key)
-            return store.fetch(keys[name], compute)
+        return NpzFrameCache(self._store().directory / "frames").fetch_arrays(key, compute)
 
-        def superpixels(which, compute):
-            keys[f"superpixels-{which}"] = _digest("superpixels", which, dataclasses.asdict(cfg.segmentation),
-                                                   *frame_key)
-            return store.fetch(keys[f"superpixels-{which}"], compute)
-
-        def bins(compute):
-            return store.fetch(_digest("prior-bins", dataclasses.asdict(cfg.prior3d), *frame_key), compute)
-
-        parts = frame_parts(x, cfg, part_source=part, superpixel_source=superpixels, bins_source=bins)
-        # what the appearance model reads: the descriptor kind's parts and the pooling superpixels
-        read = [keys[name] for name in KINDS[cfg.descriptor]] + [keys[f"superpixels-{cfg.superpixels}"]]
-        return dataclasses.replace(parts, key=_digest("frame-parts", cfg.descriptor, read))
+    def _referenced_parts(self, train: TrainingSet, ref: dict, frame_id: str) -> FrameParts:
+        """:meth:`_parts` of a training frame through its reference record (the frame is read
+        from the dataset only if an entry is missing)."""
+        keys = {str(e): str(k) for e, k in zip(ref["entries"], ref["keys"])}
+        x = _DeferredInputs(lambda: LazyFrameInputs(train.load(frame_id).frame, train.camera, normals=True))
+        return self._parts(keys.__getitem__, x, shape=tuple(int(v) for v in ref["shape"]), lazy=True)
 
     # -- Baseline ---------------------------------------------------------------------------------
     def fit(self, train: TrainingSet) -> None:
@@ -345,6 +447,8 @@ class SemanticBaseline(Baseline):
         self._model_key = None
 
     def _fit_model(self, train: TrainingSet, identity: dict | None) -> SemanticModel:
+        if identity is not None and self._store().directory is not None:
+            return self._fit_referenced(train, identity)
         # with a feature cache every training pass streams the frames' features from disk; without
         # one they are kept in memory (a few MB per 640x480 frame: use --cache for large sets)
         cached = self._store().directory is not None
@@ -371,22 +475,41 @@ class SemanticBaseline(Baseline):
                                                     codebook_source=self._codebook_source(),
                                                     appearance_source=self._appearance_source(identity))
 
-    def _codebook_source(self):
+    def _fit_referenced(self, train: TrainingSet, identity: dict) -> SemanticModel:
+        """The fit on a stored training set with a cache: every pass streams the frames' cached
+        entries through their reference records (:meth:`_frame_ref`), so a frame is read from the
+        dataset once per cache, not once per pass of every job; a pass reads only the entries it
+        uses (the labels, the prior's bins; descriptors only for a dictionary or network not
+        cached yet)."""
+        annotated = [fid for fid in track(train.frame_ids, total=len(train), desc=f"{self.name}: frames")
+                     if bool(self._frame_ref(train, identity, fid)["annotated"])]
+        if not annotated:
+            raise UserError("no annotated frames to train on", field="train", expected=">= 1 annotated frame",
+                            got=f"{len(train)} frames")
+
+        def frames():
+            for frame_id in annotated:
+                ref = self._frame_ref(train, identity, frame_id)
+                yield self._referenced_parts(train, ref, frame_id), ref["labels"]
+
+        return SemanticModel(self.model_config).fit(frames, n_frames=len(annotated),
+                                                    codebook_source=self._codebook_source(identity),
+                                                    appearance_source=self._appearance_source(identity))
+
+    def _codebook_source(self, identity: dict | None = None):
         """Dictionaries cached under ``<cache>/semantic/codebooks`` keyed on the exact descriptor
         sample and every learning setting (the Table 4.1-4.3 models of one descriptor kind and
         split learn the same dictionary once); no cache without ``--cache``."""
         store = self._store()
         if store.directory is None:
             return None
-        books = NpzFrameCache(store.directory / "codebooks")
         cfg = self.model_config
-
-        def source(sample, compute):
-            key = _digest("codebook", CODEBOOK_VERSION, sample, cfg.atoms, cfg.nonzero, cfg.dictionary_samples,
-                          cfg.dictionary_algorithm, cfg.seed)
-            return books.fetch(key, compute)
-
-        return source
+        of = None if identity is None else _digest(
+            "codebook-of", CODEBOOK_VERSION, FEATURE_VERSION, identity, cfg.descriptor,
+            dataclasses.asdict(cfg.descriptors), cfg.atoms, cfg.nonzero, cfg.dictionary_samples,
+            cfg.dictionary_algorithm, cfg.seed)
+        return CodebookSource(NpzFrameCache(store.directory / "codebooks"), of, (
+            CODEBOOK_VERSION, cfg.atoms, cfg.nonzero, cfg.dictionary_samples, cfg.dictionary_algorithm, cfg.seed))
 
     def _appearance_source(self, identity: dict | None = None):
         """Appearance networks cached under ``<cache>/semantic/appearance``: the models of one
@@ -426,8 +549,9 @@ class SemanticBaseline(Baseline):
     def predict(self, frame: Frame, *, camera: CameraParams, regions=None) -> FramePrediction:
         if not hasattr(self, "model_"):
             raise UserError(f"{self.name} is not trained", field="model", expected="fit() first", got="untrained")
-        parts = self.features(frame, camera)
-        x = LazyFrameInputs(frame, camera, normals=False)  # the CRF's edges need rgb and depth only
+        x = LazyFrameInputs(frame, camera, normals="spin" in KINDS[self.model_config.descriptor])
+        # descriptors read only if P(y | f_s) is not cached; the CRF's edges read rgb and depth
+        parts = self._parts(self._content_keys(x, camera), x, lazy=True)
         probabilities = None
         store = self._store()
         if store.directory is not None and parts.key:

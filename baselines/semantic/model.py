@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -103,7 +103,8 @@ class FrameParts:
     """Per-frame features a model needs (cacheable: arrays only)."""
 
     grid: np.ndarray
-    descriptors: np.ndarray
+    #: ``(N, D)`` float32 at the grid points; None when read on demand from ``descriptor_source``
+    descriptors: np.ndarray | None
     superpixels: np.ndarray
     #: S_RGBD for the superpixel-edge variants (None when the model uses neither them nor S_RGBD)
     edge_superpixels: np.ndarray | None
@@ -111,20 +112,39 @@ class FrameParts:
     #: content key of ``descriptors`` + ``superpixels`` (what the appearance model reads), set by
     #: a caching caller; "" = unknown (nothing derived from them is cached)
     key: str = ""
+    #: reads (or computes) the descriptors when ``descriptors`` is None: a caller whose model
+    #: finds P(y | f_s) or the dictionary cached never reads them
+    descriptor_source: Callable[[], np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    def descriptor_array(self) -> np.ndarray:
+        """The descriptors (read through ``descriptor_source`` if not held)."""
+        if self.descriptors is not None:
+            return self.descriptors
+        if self.descriptor_source is None:
+            raise ValueError("FrameParts has neither descriptors nor a descriptor source")
+        return self.descriptor_source()
 
 
 def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superpixel_source=None,
-                bins_source=None) -> FrameParts:
+                bins_source=None, shape: tuple[int, int] | None = None, lazy_descriptors: bool = False) -> FrameParts:
     """The features of one frame. ``part_source(name, compute)`` / ``superpixel_source(which,
     compute)`` / ``bins_source(compute)`` (3D prior bins) may serve cached arrays (default:
-    compute)."""
+    compute). ``shape``: the frame's ``(H, W)`` if known (then ``x`` is read only by a
+    ``compute``); ``lazy_descriptors``: the descriptors are read when first asked for
+    (:meth:`FrameParts.descriptor_array`), not now."""
     part_source = part_source or (lambda name, compute: compute())
     superpixel_source = superpixel_source or (lambda which, compute: compute())
     bins_source = bins_source or (lambda compute: compute())
-    grid = grid_points(x.rgb.shape[:2], stride=config.descriptors.stride, patch=config.descriptors.patch)
-    parts = {name: part_source(name, lambda name=name: part_descriptors(
-        name, rgb=x.rgb, depth=x.depth, points3d=x.points3d, normals=x.normals, grid=grid,
-        config=config.descriptors)) for name in KINDS[config.descriptor]}
+    shape = x.rgb.shape[:2] if shape is None else tuple(shape)
+    grid = grid_points(shape, stride=config.descriptors.stride, patch=config.descriptors.patch)
+
+    def descriptors() -> np.ndarray:
+        parts = {name: part_source(name, lambda name=name: part_descriptors(
+            name, rgb=x.rgb, depth=x.depth, points3d=x.points3d, normals=x.normals, grid=grid,
+            config=config.descriptors)) for name in KINDS[config.descriptor]}
+        return combine(config.descriptor, parts)
+
+    held = None if lazy_descriptors else descriptors()
     # S_RGBD: the descriptors' pooling regions, or the boundary mask of the superpixel-edge
     # variants; neither for RGB-SIFT on S_RGB without them (not computed: 0.5 s per frame)
     needs_rgbd = config.superpixels == "rgbd" or (config.inference == "crf" and config.transitions.startswith("sp"))
@@ -136,8 +156,8 @@ def frame_parts(x: FrameInputs, config: ModelConfig, *, part_source=None, superp
     if config.prior in ("3d", "3d-abs"):
         bins = bins_source(lambda: priors.bin_index(priors.room_coordinates(x.points3d, x.alignment),
                                                     config.prior3d))
-    return FrameParts(grid=grid, descriptors=combine(config.descriptor, parts), superpixels=sp,
-                      edge_superpixels=rgbd, prior_bins=bins)
+    return FrameParts(grid=grid, descriptors=held, superpixels=sp, edge_superpixels=rgbd, prior_bins=bins,
+                      descriptor_source=descriptors if lazy_descriptors else None)
 
 
 def superpixel_targets(superpixels: np.ndarray, labels: np.ndarray, n_classes: int) -> np.ndarray:
@@ -184,21 +204,28 @@ class SemanticModel:
         rng = np.random.default_rng(cfg.seed)
         per_frame = max(50, cfg.dictionary_samples // n_frames)
         sample = []
+        # a source keyed on the training frames may hold the dictionary already: then pass 1 reads
+        # no descriptors (only what the prior needs)
+        atoms = None if codebook_source is None or not hasattr(codebook_source, "cached") else \
+            codebook_source.cached()
 
         def first_pass():  # the dictionary sample, while the prior reads the same frames' labels
             for parts, labels in frames():
-                d = parts.descriptors
-                sample.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
+                if atoms is None:
+                    d = parts.descriptor_array()
+                    sample.append(d if len(d) <= per_frame else d[rng.choice(len(d), per_frame, replace=False)])
                 yield parts, labels
 
         self.prior_ = self._fit_prior(first_pass)
-        sample = np.vstack(sample)
+        if atoms is None:
+            sample = np.vstack(sample)
 
-        def learn() -> np.ndarray:
-            return SiftCodebook.learn(sample, atoms=cfg.atoms, nonzero=cfg.nonzero, max_samples=cfg.dictionary_samples,
-                                      seed=cfg.seed, fit_algorithm=cfg.dictionary_algorithm).atoms
+            def learn() -> np.ndarray:
+                return SiftCodebook.learn(sample, atoms=cfg.atoms, nonzero=cfg.nonzero,
+                                          max_samples=cfg.dictionary_samples, seed=cfg.seed,
+                                          fit_algorithm=cfg.dictionary_algorithm).atoms
 
-        atoms = learn() if codebook_source is None else codebook_source(sample, learn)
+            atoms = learn() if codebook_source is None else codebook_source(sample, learn)
         self.codebook_ = SiftCodebook(atoms=np.asarray(atoms, np.float32), nonzero=cfg.nonzero)
         sample = None  # free the descriptor sample before the next pass
 
@@ -232,7 +259,7 @@ class SemanticModel:
         return np.zeros(0)
 
     def superpixel_features(self, parts: FrameParts) -> np.ndarray:
-        codes = self.codebook_.encode(parts.descriptors)
+        codes = self.codebook_.encode(parts.descriptor_array())
         return superpixel_descriptors(codes, parts.grid, parts.superpixels)
 
     def _check(self) -> None:
@@ -263,10 +290,30 @@ class SemanticModel:
 
     def unary(self, parts: FrameParts, probabilities: np.ndarray | None = None) -> np.ndarray:
         """``(H, W, C)`` phi = -log(P_app P_loc) (eq. 4.2)."""
+        if self.config.prior in ("3d", "3d-abs"):
+            rows, inverse = self._pair_unary(parts, probabilities)
+            return rows[inverse].reshape(parts.superpixels.shape + (rows.shape[1],))
         loc = self.location(parts)
         if loc is None:  # constant per superpixel: the log of each superpixel's row, spread (same values)
             return self.superpixel_unary(parts, probabilities)[parts.superpixels]
         return -np.log(np.maximum(self.appearance(parts, probabilities) * loc, _EPS))
+
+    def _pair_unary(self, parts: FrameParts, probabilities: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """phi of a 3D-prior model per distinct (superpixel, prior bin) pair: ``(U, C)`` rows and
+        each pixel's row ``(H W,)``. A pixel's phi depends only on its superpixel's P(y | f_s) and
+        its bin's P(y, i), so this is eq. 4.2 on far fewer elements, with the same products and
+        logs as per pixel (bit-identical to :func:`priors.lookup_prior3d` times the spread P)."""
+        self._check()
+        probs = self.superpixel_probabilities(parts) if probabilities is None else probabilities
+        flat = self.prior_.reshape(self.prior_.shape[0], -1)
+        n_bins = flat.shape[1] + 1                                  # bin -1 (no depth) -> 0
+        pair = parts.superpixels.ravel().astype(np.int64) * n_bins + (parts.prior_bins.ravel() + 1)
+        unique, inverse = np.unique(pair, return_inverse=True)
+        sp, bins = unique // n_bins, unique % n_bins - 1
+        loc = flat[:, np.maximum(bins, 0)].T
+        loc[bins < 0] = 1.0 / flat.size
+        return -np.log(np.maximum(probs[sp] * loc, _EPS)), inverse.reshape(-1)
 
     def superpixel_unary(self, parts: FrameParts, probabilities: np.ndarray | None = None) -> np.ndarray:
         """``(S, C)`` phi = -log P_app of each superpixel (the unary of a model without a prior)."""
@@ -281,6 +328,10 @@ class SemanticModel:
         if cfg.inference == "unary" and cfg.prior == "none":  # the per-pixel argmin is its superpixel's
             best = np.argmin(self.superpixel_unary(parts, probabilities), axis=1) + 1
             return best.astype(np.uint16)[parts.superpixels], {}
+        if cfg.inference == "unary" and cfg.prior in ("3d", "3d-abs"):  # the argmin of each pixel's pair row
+            rows, inverse = self._pair_unary(parts, probabilities)
+            best = (np.argmin(rows, axis=1) + 1).astype(np.uint16)
+            return best[inverse].reshape(parts.superpixels.shape), {}
         phi = self.unary(parts, probabilities)
         if cfg.inference == "unary":
             return (np.argmin(phi, axis=2) + 1).astype(np.uint16), {}
