@@ -433,12 +433,13 @@ def _pixel_blocks(rgb_flat: np.ndarray, labels_flat: np.ndarray, n: int, geos: l
 
 
 def _depth_block(out: np.ndarray, idx: np.ndarray, rg: RegionGeometry, scene: SceneGeometry,
-                 flat_points: np.ndarray) -> None:
-    """A3, A5, N1 and N3 of one region into its row ``out`` (NaN without depth)."""
+                 flat_points: np.ndarray, points: np.ndarray | None = None) -> None:
+    """A3, A5, N1 and N3 of one region into its row ``out`` (NaN without depth); ``points``: the
+    region's rows of ``flat_points`` (``idx``), when already gathered."""
     if not rg.has_depth:
         out[DEPTH_ENTRIES] = np.nan
         return
-    _extent_planarity_and_wall(out, rg, np.take(flat_points, idx, axis=0), scene)
+    _extent_planarity_and_wall(out, rg, np.take(flat_points, idx, axis=0) if points is None else points, scene)
     out[126] = rg.bottom
     out[127] = rg.top
 
@@ -472,8 +473,11 @@ def structure_features(rgb: np.ndarray, regions: np.ndarray, scene: SceneGeometr
     out = _pixel_blocks(rgb.reshape(-1, 3), regions.ravel(), n, geos, regions.shape, bins_flat,
                         scene.relative_depth.ravel(), spherical)
     flat_points = scene.points.reshape(-1, 3)
+    # every region's camera points in one gather (the same rows, sliced per region)
+    bounds = np.cumsum([0] + [len(idx) for idx in index])
+    gathered = np.take(flat_points, np.concatenate(index), axis=0)
     for r, (idx, g) in enumerate(zip(index, geos)):
-        _depth_block(out[r], idx, g, scene, flat_points)
+        _depth_block(out[r], idx, g, scene, flat_points, gathered[bounds[r]:bounds[r + 1]])
         if g.n_pixels == 0:
             out[r, 30:36] = np.nan             # as the per-region form: no pixels, no colour statistics
     return out.astype(np.float32)

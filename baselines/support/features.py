@@ -105,13 +105,14 @@ def below_regions(regions: np.ndarray, n: int) -> np.ndarray:
     is found in one upward sweep; a region's bottom-boundary pixels vote for the region that
     comes next below them, and the majority wins.
     """
-    h, _ = regions.shape
-    next_below = np.zeros_like(regions)
-    current = np.zeros(regions.shape[1], dtype=regions.dtype)
-    for r in range(h - 1, -1, -1):
-        next_below[r] = current
-        row = regions[r]
-        current = np.where(row > 0, row, current)
+    h, w = regions.shape
+    # the nearest labelled row strictly below each pixel: a reversed running minimum of the
+    # labelled rows' indices (h = none), shifted by one row
+    rows = np.where(regions > 0, np.arange(h)[:, None], h)
+    nearest = np.minimum.accumulate(rows[::-1], axis=0)[::-1]
+    below_row = np.vstack([nearest[1:], np.full((1, w), h)])
+    padded = np.vstack([regions, np.zeros((1, w), regions.dtype)])
+    next_below = padded[below_row, np.arange(w)[None, :]]
     boundary = (regions > 0) & (next_below != regions) & (next_below > 0)
     votes = np.zeros((n + 1, n + 1), np.int64)
     np.add.at(votes, (regions[boundary], next_below[boundary]), 1)
