@@ -429,20 +429,19 @@ def _map_in_processes(fn: Callable, items: Sequence, workers: int) -> list:
         return pool.map(fn, items, chunksize=1)
 
 
-def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submissions_root=None,
-                   per_image_of=None, workers: int = 1):
-    """Draw every applicable drawer for every method's result on its fixed test frames.
+def plan_drawings(results: Sequence, folder: Path, *, datasets_root=None, submissions_root=None,
+                  per_image_of=None) -> list:
+    """Which drawer is drawn on which frame of which result, in the order the page lists them.
 
-    Returns ``(plots, skipped)``: :class:`nyud.leaderboard.plots.Plot` objects (``method`` set)
-    and ``(name, reason)`` pairs for what was not drawn. ``workers > 1`` draws in that many
-    forked processes (same files, same order).
+    Returns a list of items, each a job (for :func:`render_drawing`) or a ``(name, reason)`` pair
+    for what will not be drawn. The frames read while planning are kept (see :data:`_READS`) for
+    the drawing, here or in forked workers, until :func:`release_drawings`.
     """
     from nyud.leaderboard.tables import region_source
 
     results = list(results)
     if not results:
-        return [], []
-    skipped: list[tuple[str, str]] = []
+        return []
     try:
         from nyud.cli.common import default_store_root
 
@@ -450,9 +449,8 @@ def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submi
         root = str(datasets_root or default_store_root())
         dataset = _open_version(root, first.dataset_name, first.dataset_version)
     except Exception as exc:  # noqa: BLE001 - any failure only means "no drawings"
-        return [], [("drawings", f"dataset {results[0].dataset} not readable, so nothing is drawn: {exc}")]
-    # the plan (which drawer on which frame) is made here; the drawing may happen in workers
-    order: list = []   # a job, or a (name, reason) pair, in the order the page lists them
+        return [("drawings", f"dataset {results[0].dataset} not readable, so nothing is drawn: {exc}")]
+    order: list = []
     with dataset:
         for result in _drawn_results(results):
             applicable = [d for d in drawers(result.task) if d.applies(result)]
@@ -471,13 +469,29 @@ def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submi
                     order.append(_DrawingJob(result, drawer.name, frame_id, path, f"drawings/{tag}/{drawer.name}",
                                              regions, per_image.get(frame_id, {}), root,
                                              str(submissions_root) if submissions_root else None))
-    jobs = [item for item in order if isinstance(item, _DrawingJob)]
-    try:
-        done = iter(_map_in_processes(_render, jobs, workers))
-    finally:
-        _close_opened()
-        _READS.clear()
+    return order
+
+
+def is_drawing_job(item) -> bool:
+    return isinstance(item, _DrawingJob)
+
+
+#: one drawing job, drawn and written: ``(Plot, None)`` or ``(None, (name, reason))``
+render_drawing = _render
+
+
+def release_drawings() -> None:
+    """Close what the drawings opened in this process and forget the kept frame reads."""
+    _close_opened()
+    _READS.clear()
+
+
+def collect_drawings(order: Sequence, rendered: Sequence) -> tuple[list, list]:
+    """``(plots, skipped)`` of a :func:`plan_drawings` plan, given :func:`render_drawing`'s
+    outcomes of its jobs (in plan order)."""
+    done = iter(rendered)
     plots: list = []
+    skipped: list[tuple[str, str]] = []
     for item in order:
         if not isinstance(item, _DrawingJob):
             skipped.append(item)
@@ -488,6 +502,25 @@ def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submi
         else:
             skipped.append(why)
     return plots, skipped
+
+
+def write_drawings(results: Sequence, folder: Path, *, datasets_root=None, submissions_root=None,
+                   per_image_of=None, workers: int = 1):
+    """Draw every applicable drawer for every method's result on its fixed test frames.
+
+    Returns ``(plots, skipped)``: :class:`nyud.leaderboard.plots.Plot` objects (``method`` set)
+    and ``(name, reason)`` pairs for what was not drawn. ``workers > 1`` draws in that many
+    forked processes (same files, same order). (:func:`nyud.leaderboard.plots.write_plots`
+    draws the same plan in one pool with the plots.)
+    """
+    order = plan_drawings(results, folder, datasets_root=datasets_root, submissions_root=submissions_root,
+                          per_image_of=per_image_of)
+    jobs = [item for item in order if isinstance(item, _DrawingJob)]
+    try:
+        rendered = _map_in_processes(_render, jobs, workers)
+    finally:
+        release_drawings()
+    return collect_drawings(order, rendered)
 
 
 # -- kept for callers of the earlier module: ground-truth support drawings --------------------

@@ -605,78 +605,115 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
     ``real_frame`` (a folder with the real sample's ``images.png`` and ``depth.png``) into
     ``OUT/real-frame/completion-real-frame.{png,svg}`` (:func:`plot_real_frame`).
     Returns a report with the plots written and, for each plot that was not drawn, why.
-    ``workers > 1``: the method drawings are drawn in that many forked processes (same files).
+    ``workers > 1``: the plots are written, the real frame run and the method drawings drawn
+    in that many forked processes (same files, same report).
     """
     from nyud.leaderboard import drawings
 
     out_dir = Path(out_dir)
     report = PlotsReport(dataset=dataset)
-    # each figure is laid out here and rendered (PNG + SVG, most of a plot's time) at the end,
-    # in `workers` forked processes, one file pair per figure: the same files whatever `workers`
-    pending: list[tuple[Plot, Any, Path]] = []
+    # Planned here, done in one map over `workers` forked processes (see _run_all): each plot
+    # written (PNG + SVG), the real frame run, drawn and written, each method drawing drawn.
+    # Every item writes its own files and the outcomes come back in plan order, so the files and
+    # the report are the same whatever `workers` is.
+    tasks: list[Callable[[], Any]] = []
+    # what the report lists, in order: ("skipped", name, reason), ("plot", task, name, caption),
+    # or ("drawings", name_version, plan, first task)
+    layout: list[tuple] = []
 
-    def later(plot: Plot, figure, stem: Path) -> None:
-        report.plots.append(plot)
-        pending.append((plot, figure, stem))
+    def task(run: Callable[[], Any]) -> int:
+        tasks.append(run)
+        return len(tasks) - 1
 
     if figure_8_4 is None:
-        report.skipped.append(("shapes/shapes-benchmark", "no figure-8.4.json given (`nyud leaderboard "
-                               "html --figure-8.4 PATH`; written by `nyud shapes-benchmark`)"))
+        layout.append(("skipped", "shapes/shapes-benchmark", "no figure-8.4.json given (`nyud leaderboard "
+                       "html --figure-8.4 PATH`; written by `nyud shapes-benchmark`)"))
     else:
-        payload = read_figure_84(figure_8_4)
-        figure = plot_shapes_benchmark(payload)
+        payload = read_figure_84(figure_8_4)   # a malformed report is refused here, before any work
         caption = FIGURE_84_CAPTION + f" Protocol: {payload.get('protocol', 'not stated')}."
-        later(Plot("shapes/shapes-benchmark", figure.axes[0].get_title(), caption), figure,
-              out_dir / "shapes" / "shapes-benchmark")
+        figure = plot_shapes_benchmark(payload)
+        layout.append(("plot", task(lambda f=figure: _save(f, out_dir / "shapes" / "shapes-benchmark")),
+                       "shapes/shapes-benchmark", caption))
     if real_frame is None:
-        report.skipped.append(("real-frame/completion-real-frame", "no real frame given (`nyud leaderboard "
-                               "html --real-frame DIR`, e.g. ../shared/anchors/nyu/rcnn-depth-demo-data)"))
+        layout.append(("skipped", "real-frame/completion-real-frame", "no real frame given (`nyud leaderboard "
+                       "html --real-frame DIR`, e.g. ../shared/anchors/nyu/rcnn-depth-demo-data)"))
     else:
-        figure = plot_real_frame(real_frame)
-        later(Plot("real-frame/completion-real-frame", figure.texts[0].get_text() if figure.texts
-                   else "real frame", REAL_FRAME_CAPTION), figure,
-              out_dir / "real-frame" / "completion-real-frame")
+        # the longest item (chapter 8's pipeline on the frame, then the drawing): run in a
+        # worker, first, while the others draw the rest
+        layout.append(("plot", task(lambda: _save(plot_real_frame(real_frame),
+                                                  out_dir / "real-frame" / "completion-real-frame",
+                                                  suptitle=True)),
+                       "real-frame/completion-real-frame", REAL_FRAME_CAPTION))
     versions = dataset_versions(store, dataset=dataset, split=split)
     if not versions:
-        report.skipped.append(("all plots", "the results store holds no results"
-                               + (f" for {dataset}" if dataset else "") + f" on split {split!r}"))
+        layout.append(("skipped", "all plots", "the results store holds no results"
+                       + (f" for {dataset}" if dataset else "") + f" on split {split!r}"))
     for name_version, _hash in versions:
         results = store.results(dataset=name_version, split=split)
         folder = out_dir / name_version
         for name, caption, draw in _plans(results, store.per_image):
+            # drawn here (some read the results store, whose connection is not for forked
+            # processes), written in the workers
             try:
                 figure = draw()
             except NoData as reason:
-                report.skipped.append((f"{name_version}/{name}", str(reason)))
+                layout.append(("skipped", f"{name_version}/{name}", str(reason)))
                 continue
-            later(Plot(f"{name_version}/{name}", figure.axes[0].get_title(), caption), figure, folder / name)
-        drawn, skipped = drawings.write_drawings(results, folder, datasets_root=datasets_root,
-                                                 submissions_root=submissions_root,
-                                                 per_image_of=store.per_image, workers=workers)
-        report.plots.extend(drawn)
-        report.skipped.extend((f"{name_version}/{n}", why) for n, why in skipped)
-    for (plot, _figure, _stem), files in zip(pending, _save_all([(f, stem) for _, f, stem in pending], workers)):
-        plot.files = files
+            layout.append(("plot", task(lambda f=figure, stem=folder / name: _save(f, stem)),
+                           f"{name_version}/{name}", caption))
+        plan = drawings.plan_drawings(results, folder, datasets_root=datasets_root,
+                                      submissions_root=submissions_root, per_image_of=store.per_image)
+        first = len(tasks)
+        for item in plan:
+            if drawings.is_drawing_job(item):
+                task(lambda job=item: drawings.render_drawing(job))
+        layout.append(("drawings", name_version, plan, first))
+    try:
+        outcomes = _run_all(tasks, workers)
+    finally:
+        drawings.release_drawings()
+    for entry in layout:
+        if entry[0] == "skipped":
+            report.skipped.append(entry[1:])
+        elif entry[0] == "plot":
+            _, index, name, caption = entry
+            title, files = outcomes[index]
+            report.plots.append(Plot(name, title, caption, files))
+        else:
+            _, name_version, plan, first = entry
+            jobs = sum(1 for item in plan if drawings.is_drawing_job(item))
+            drawn, skipped = drawings.collect_drawings(plan, outcomes[first:first + jobs])
+            report.plots.extend(drawn)
+            report.skipped.extend((f"{name_version}/{n}", why) for n, why in skipped)
     return report
 
 
-#: the figures :func:`_save_all` hands to its forked workers (by index: a figure is not sent
+def _save(figure, stem: Path, *, suptitle: bool = False) -> tuple[str, list[Path]]:
+    """``(title, files)`` of one figure saved (:func:`save_figure`); the title is its first axes'
+    or, with ``suptitle`` (the real frame's), its figure-level title."""
+    if suptitle:
+        title = figure.texts[0].get_text() if figure.texts else "real frame"
+    else:
+        title = figure.axes[0].get_title() if figure.axes else ""
+    return title, save_figure(figure, stem)
+
+
+#: the work :func:`_run_all` hands to its forked workers (by index: a closure is not sent
 #: through a pipe, the fork gives each worker the parent's copy)
-_PENDING_SAVES: list = []
+_TASKS: list = []
 
 
-def _save_pending(index: int) -> list[Path]:
-    figure, stem = _PENDING_SAVES[index]
-    return save_figure(figure, stem)
+def _run_task(index: int):
+    return _TASKS[index]()
 
 
-def _save_all(items: Sequence[tuple[Any, Path]], workers: int) -> list[list[Path]]:
-    """:func:`save_figure` of every ``(figure, stem)``, in ``workers`` forked processes."""
-    global _PENDING_SAVES
+def _run_all(tasks: Sequence[Callable[[], Any]], workers: int) -> list:
+    """``[task() for task in tasks]``, in ``workers`` forked processes, outcomes in task order."""
+    global _TASKS
     from nyud.leaderboard.drawings import _map_in_processes
 
-    _PENDING_SAVES = list(items)
+    _TASKS = list(tasks)
     try:
-        return _map_in_processes(_save_pending, range(len(_PENDING_SAVES)), workers)
+        return _map_in_processes(_run_task, range(len(_TASKS)), workers)
     finally:
-        _PENDING_SAVES = []
+        _TASKS = []
