@@ -291,7 +291,8 @@ class State:
     """``DIR/reproduce-state.json``: the finished steps, and every invocation that ran here.
 
     ``runs`` has one entry per ``nyud reproduce`` on this ``DIR`` (``started`` UTC, ``wall_s``,
-    ``cpu_s`` with the finished dask workers, ``steps_run``), updated at each finished step, so
+    ``cpu_s`` with the finished dask workers, ``steps_cpu_s`` the sum of its finished steps' own
+    CPU time, ``steps_run``), updated at each finished step, so
     an invocation that was stopped counts up to its last finished step (work lost with the
     stop is redone by the next invocation and counted there). A run done in several pieces
     took the sum of its invocations (:meth:`totals`), the pauses between them not included.
@@ -320,7 +321,7 @@ class State:
         from datetime import UTC, datetime
 
         self._run = {"started": datetime.now(UTC).isoformat(timespec="seconds"),
-                     "wall_s": 0.0, "cpu_s": 0.0, "steps_run": 0, **about}
+                     "wall_s": 0.0, "cpu_s": 0.0, "steps_cpu_s": 0.0, "steps_run": 0, **about}
         self._clock = (time.perf_counter(), cpu_seconds())
         self.runs.append(self._run)
 
@@ -337,6 +338,9 @@ class State:
         self.steps[name] = asdict(record)
         if self._run is not None:
             self._run["steps_run"] += 1
+            # the finished steps' own CPU (a baseline job's as its dask worker measured it): unlike
+            # `cpu_s`, it counts the workers that are still running, so it holds for a stopped run
+            self._run["steps_cpu_s"] = round(self._run.get("steps_cpu_s", 0.0) + (record.cpu_seconds or 0.0), 1)
         self._touch()
         self._write()
 
@@ -457,6 +461,8 @@ def build_preset(run: Reproduction, state: State, preset: Preset) -> str:
         _rmtree(annotations)
         _cli(["labelme", "import", str(synth / "labelme"), "--support", str(synth / "support"),
               "-o", str(annotations)])
+        report = annotations / "import-report.json"   # where the warnings above are kept
+        return f"every warning and error is listed in {report}" if report.is_file() else None
     run.step(state, "labelme-import", import_key, lambda: hash_tree(annotations), do_import)
 
     ref = f"{preset.dataset}@{preset.version}"

@@ -219,6 +219,8 @@ def test_reproduce_an_imported_dataset_and_resume(official_layout_store, tmp_pat
     assert [r["steps_run"] for r in state.runs] == [5, 0, 1]
     redone = state.steps["baseline constant-structure"]["seconds"]
     assert state.runs[2]["wall_s"] >= redone - 0.1 and all(r["cpu_s"] > 0 for r in state.runs)
+    assert state.runs[2]["steps_cpu_s"] == pytest.approx(state.steps["baseline constant-structure"]["cpu_seconds"], abs=0.06)
+    assert state.runs[1]["steps_cpu_s"] == 0
     assert state.totals() == (pytest.approx(sum(r["wall_s"] for r in state.runs)),
                               pytest.approx(sum(r["cpu_s"] for r in state.runs)), 3)
     assert json.loads((out / "results" / "constant-structure.json").read_text())["method"] == "constant-structure"
