@@ -76,8 +76,9 @@ def grid_tables(rays_cam: np.ndarray) -> tuple:
     """Per-grid tables (cached): the rays' ``x``, ``y`` in float64, tile-major ``(TY, TX, TILE *
     TILE)`` (a tile's pixels row by row, contiguous: the caster visits pixels tile by tile, and
     row-major images put a tile's rows a whole image row apart), the monotone per-row ``y`` and
-    per-column ``x`` extremes the row and column ranges are searched in, and the tiles' boxes;
-    None for rays without z = 1 (not a camera grid this caster handles)."""
+    per-column ``x`` extremes the row and column ranges are searched in, the tiles' boxes and
+    the caster's initial nearest hits (inf, -inf in the edge tiles' padding so that a tile's
+    farthest hit ignores it); None for rays without z = 1 (not a camera grid this caster handles)."""
     key = id(rays_cam)
     hit = _GRIDS.get(key)
     if hit is None or hit[0] is not rays_cam:
@@ -97,19 +98,19 @@ def grid_tables(rays_cam: np.ndarray) -> tuple:
         tables = (_tile_major(x64), _tile_major(y64),
                   np.maximum.accumulate(y64.max(axis=1)), np.minimum.accumulate(y64.min(axis=1)[::-1])[::-1].copy(),
                   np.maximum.accumulate(x64.max(axis=0)), np.minimum.accumulate(x64.min(axis=0)[::-1])[::-1].copy(),
-                  tiles)
+                  tiles, _tile_major(np.full((h, w), np.inf), pad=-np.inf))
         if len(_GRIDS) > 8:
             _GRIDS.clear()
         _GRIDS[key] = hit = (rays_cam, tables)
     return hit[1]
 
 
-def _tile_major(image: np.ndarray) -> np.ndarray:
+def _tile_major(image: np.ndarray, pad: float = 0.0) -> np.ndarray:
     """``(H, W)`` as ``(TY, TX, TILE * TILE)``: tile ``(ti, tj)``'s pixel ``(i, j)`` at ``[ti, tj,
-    (i % TILE) * TILE + j % TILE]`` (the edge tiles padded with zeros, never read)."""
+    (i % TILE) * TILE + j % TILE]``, the edge tiles padded with ``pad``."""
     h, w = image.shape
     ty, tx = -(-h // TILE), -(-w // TILE)
-    padded = np.zeros((ty * TILE, tx * TILE), image.dtype)
+    padded = np.full((ty * TILE, tx * TILE), pad, image.dtype)
     padded[:h, :w] = image
     return np.ascontiguousarray(padded.reshape(ty, TILE, tx, TILE).transpose(0, 2, 1, 3).reshape(ty, tx, TILE * TILE))
 
@@ -124,15 +125,26 @@ def cast_grid(soup: TriangleSoup, rays_cam: np.ndarray, r_wc: np.ndarray, centre
     tables = grid_tables(rays_cam)
     if tables is None:
         return None
-    x, y, row_hi, row_lo, col_hi, col_lo, tiles = tables
+    x, y, row_hi, row_lo, col_hi, col_lo, tiles, start = tables
     h, w = rays_cam.shape[:2]
     cam = (soup.vertices - np.asarray(centre, np.float64)) @ np.asarray(r_wc, np.float64)
     z = np.empty((h, w), np.float32)
     ids = np.empty((h, w), np.int32)
     prims = np.empty((h, w), np.int64)
     normals = np.empty((h, w, 3), np.float32)
-    _cast(np.ascontiguousarray(cam), soup.triangles, x, y, row_hi, row_lo, col_hi, col_lo, tiles,
-          soup.object_ids, soup.primitive_ids, soup.normals, z, ids, prims, normals)
+    # each triangle's nearest corner depth, and the triangles front to back (far tiles are then
+    # skipped sooner); a stable sort, so ties keep the triangles' order (NumPy here: a sort
+    # inside the kernel would double its compile time in every fresh worker)
+    zmin = cam[:, 2][soup.triangles].min(axis=1)
+    order = np.argsort(zmin, kind="stable")
+    # the kernel's state (allocated here: np.full inside numba adds seconds to each fresh
+    # worker's compile): nearest hit and its triangle per pixel, tile-major as x and y; each
+    # tile's farthest hit so far (inf: some pixel has none)
+    best = start.copy()
+    owner = np.full(start.shape, -1, np.int32)
+    far = np.full(tiles.shape[:2], np.inf)
+    _cast(np.ascontiguousarray(cam), soup.triangles, zmin, order, x, y, row_hi, row_lo, col_hi, col_lo, tiles,
+          soup.object_ids, soup.primitive_ids, soup.normals, best, owner, far, z, ids, prims, normals)
     return z, ids, prims, normals
 
 
@@ -159,34 +171,46 @@ def _box(a, b, c):  # pragma: no cover - compiled
     return xmin - _BOX_MARGIN, xmax + _BOX_MARGIN, ymin - _BOX_MARGIN, ymax + _BOX_MARGIN
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _search_left(a, v):  # pragma: no cover - compiled
+    """``np.searchsorted(a, v, "left")`` for sorted ``a``: the first index with ``a[i] >= v``
+    (a plain bisection compiles in a fraction of numba's generic searchsorted)."""
+    lo, hi = 0, a.size
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _search_right(a, v):  # pragma: no cover - compiled
+    """``np.searchsorted(a, v, "right")`` for sorted ``a``: the first index with ``a[i] > v``."""
+    lo, hi = 0, a.size
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] <= v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _cast(cam, tris, xt, yt, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tri_prim, tri_normal,
-          z, ids, prims, normals):  # pragma: no cover - compiled
+def _cast(cam, tris, zmin, order, xt, yt, row_hi, row_lo, col_hi, col_lo, tiles, tri_object, tri_prim, tri_normal,
+          best, owner, far, z, ids, prims, normals):  # pragma: no cover - compiled
     h, w = z.shape
-    nty, ntx = tiles.shape[0], tiles.shape[1]
-    # nearest hit and its triangle per pixel, tile-major as xt, yt; -inf in the edge tiles'
-    # padding, so that a tile's farthest hit ignores it
-    best = np.full((nty, ntx, TILE * TILE), -np.inf)
-    owner = np.full((nty, ntx, TILE * TILE), -1, np.int32)
-    for ti in range(nty):
-        for tj in range(ntx):
-            for i in range(ti * TILE, min(h, ti * TILE + TILE)):
-                for j in range(tj * TILE, min(w, tj * TILE + TILE)):
-                    best[ti, tj, (i - ti * TILE) * TILE + (j - tj * TILE)] = np.inf
-    far = np.full((nty, ntx), np.inf)  # each tile's farthest hit so far (inf: some pixel has none)
-    zmin = np.empty(tris.shape[0])
-    for k in range(tris.shape[0]):
-        zmin[k] = min(cam[tris[k, 0], 2], min(cam[tris[k, 1], 2], cam[tris[k, 2], 2]))
-    order = np.argsort(zmin, kind="mergesort")  # front to back: far tiles are skipped sooner
     for k in order:
         a, b, c = cam[tris[k, 0]], cam[tris[k, 1]], cam[tris[k, 2]]
         xmin, xmax, ymin, ymax = _box(a, b, c)
         if xmin > xmax:
             continue
-        r0 = np.searchsorted(row_hi, ymin, "left")
-        r1 = np.searchsorted(row_lo, ymax, "right")
-        c0 = np.searchsorted(col_hi, xmin, "left")
-        c1 = np.searchsorted(col_lo, xmax, "right")
+        r0 = _search_left(row_hi, ymin)
+        r1 = _search_right(row_lo, ymax)
+        c0 = _search_left(col_hi, xmin)
+        c1 = _search_right(col_lo, xmax)
         if r0 >= r1 or c0 >= c1:
             continue
         # edge planes through the camera centre: w = d . (p x q)
