@@ -28,8 +28,12 @@ entry                               key                                         
 ==================================  ======================================================  ===========================
 descriptor parts, superpixels,      the frame's images, camera, accelerometer + settings    every split set and variant
 3D prior bins (per frame)
-``codebooks/`` dictionary           the exact descriptor sample + learning settings         a descriptor kind's models
-                                                                                            of one split set
+``frames/`` reference record        the stored version's content hash + frame id + class    every fit of every split set
+(per training frame: the entries'   set + feature settings                                  (a cached frame is never read
+keys above, size, labels)                                                                   from the dataset again)
+``codebooks/`` dictionary           the exact descriptor sample + learning settings; also   a descriptor kind's models
+                                    the training frames + descriptor kind + sample size     of one split set (a cached
+                                                                                            one: no descriptor read)
 ``appearance/`` network             the dictionary atoms + training frames (dataset         the models that differ only
                                     content hash, frame ids, class set) + features and      in prior, inference or
                                     MLP settings                                            transitions
@@ -44,6 +48,11 @@ models. An entry is computed by one process while concurrent jobs wanting it wai
 advisory ``flock`` on a lock file next to it): two benchmark workers starting Unary Only and CRF
 of one model at once train its network once. Without a cache (inline training sets, no
 ``--cache``) everything is computed in place, with the same results.
+
+A fit on a stored dataset with a cache reads each training frame through its reference record
+and, per pass, only the entries that pass uses: a model on a cached network and dictionary (the
+prior variants) reads labels and 3D bins only; a prediction whose P(y | f_s) is cached reads no
+descriptors.
 """
 
 from __future__ import annotations
