@@ -38,6 +38,34 @@ def tune_malloc() -> None:
         pass
 
 
+def release_free_memory() -> bool:
+    """Give the heap's free pages back to the system (glibc ``malloc_trim(0)``).
+
+    :func:`tune_malloc` keeps arrays up to 64 MiB on the heap, so a long job that makes and drops
+    many per-frame arrays leaves its worker holding the high-water mark: a chapter-5 fit on 228
+    benchmark frames left its worker at 11 GB RSS with ~0.7 GB in use, and two such workers ran
+    the machine out of memory. Called after each job (:func:`run_jobs`, ``map_frames``,
+    ``nyud reproduce``'s baseline jobs); it costs milliseconds. Returns whether glibc released
+    anything; ``False`` (and no error) where glibc is not the allocator.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.malloc_trim(0))
+    except (OSError, AttributeError):
+        return False
+
+
+def call_and_release(fn: Callable, *args) -> Any:
+    """``fn(*args)``, then :func:`release_free_memory` (the worker-side wrapper of :func:`run_jobs`)."""
+    try:
+        return fn(*args)
+    finally:
+        release_free_memory()
+
+
 @contextmanager
 def dask_client(workers: int = 1, scheduler: str | None = None, *, processes: bool = True) -> Iterator:
     """A dask client: on the running scheduler at ``scheduler``, else on a local cluster."""
@@ -104,7 +132,8 @@ def run_jobs(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, scheduler
 
     with dask_client(workers, scheduler, processes=processes) as client:
         jobs = _scatter_shared(client, jobs)
-        futures = [client.submit(fn, *args, pure=False, key=f"{key}-{i}") for i, args in enumerate(jobs)]
+        futures = [client.submit(call_and_release, fn, *args, pure=False, key=f"{key}-{i}")
+                   for i, args in enumerate(jobs)]
         done = {}
         index = {f.key: i for i, f in enumerate(futures)}
         for future in progress.track(as_completed(futures), total=len(futures), desc=desc):

@@ -64,6 +64,7 @@ from typing import Any
 from nyud import __version__
 from nyud.errors import UserError, ValidationError
 from nyud.io import atomic_write_text
+from nyud.parallel import release_free_memory
 
 STATE_FILE = "reproduce-state.json"
 
@@ -713,6 +714,8 @@ def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
         outcome = _run_job(job, ref, datasets, out, db)
     except Exception as exc:  # noqa: BLE001 - reported per job, the reproduction goes on
         outcome = {"error": f"{type(exc).__name__}: {exc}", "seconds": time.perf_counter() - t0}
+    finally:
+        release_free_memory()  # a worker runs job after job: don't carry one job's high-water mark
     return {**outcome, "cpu_seconds": time.process_time() - c0}
 
 

@@ -79,9 +79,10 @@ def map_frames(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, schedul
                desc: str = "") -> list:
     """``[fn(*job) for job in jobs]``: sequential, or frame-parallel on dask (same results)."""
     if workers <= 1 and not scheduler:
+        from nyud.parallel import call_and_release
         from nyud.progress import track
 
-        return [fn(*job) for job in track(jobs, total=len(jobs), desc=desc)]
+        return [call_and_release(fn, *job) for job in track(jobs, total=len(jobs), desc=desc)]
     from nyud.parallel import run_jobs
 
     return run_jobs(fn, jobs, workers=workers, scheduler=scheduler or None, desc=desc, key="frame")
