@@ -8,15 +8,18 @@ regions, 20 classes), with the obvious implementation beside it in the same run:
   reduction of ``dominated_regions``, then CP-SAT); beside it: CP-SAT on the whole program
   (no reduction), and HiGHS on the reduced one.
 - ``test_target_loss_augmented_median_2s``: loss-augmented inference with the coverage loss
-  (eqs. 5.17-5.21), median <= 2 s. Ours: the reduction, then HiGHS with the epigraph rows of
-  the loss (``cut_program.epigraph_applies``); beside it: HiGHS with the o variables of eqs.
-  5.18-5.20, and CP-SAT on the whole program (the thesis's formulation as written).
+  (eqs. 5.17-5.21), median <= 2 s. Ours: the reduction, then the exact branch and bound over
+  the LP with warm-started GLOP (``cut_branch_and_bound``, solver ``"glop-bb"``) on the epigraph
+  rows of the loss (``cut_program.epigraph_applies``); beside it: HiGHS's branch and bound on the
+  same rows (ours before), HiGHS with the o variables of eqs. 5.18-5.20, and CP-SAT on the whole
+  program (the thesis's formulation as written).
 - ``test_target_loss_augmented_full_resolution_after_training_2s``: the loss-augmented oracle
   on a full-resolution learned tree after training, every stored case <= 2 s: real BCFW
   oracle problems (``bench/data/tree_cut_oracles.npz``, ``bench/make_tree_cut_oracles.py``:
-  the benchmark dataset, w after 1-3 passes, 720-1,173 nodes). Ours: as above, with the path
-  rows of the negative pairwise terms (``cut_program.path_pair_rows``); beside it: HiGHS
-  without them (the formulation before; 4-59 CPU s on these during training) and CP-SAT.
+  the benchmark dataset, w after 1-3 passes, 720-1,173 nodes). Ours: as above (with the path
+  rows of the negative pairwise terms, ``cut_program.path_pair_rows``); beside it: HiGHS on the
+  same rows (ours before; 4-59 CPU s on these during training with the formulation before the
+  path rows) and CP-SAT.
 - ``test_target_a3_dp_10ms``: the A.3 DP without pairwise terms, every case <= 10 ms; beside
   it HiGHS on the same problem.
 
@@ -255,8 +258,12 @@ def test_target_loss_augmented_median_2s(benchmark):
         return solve_tree_cut(replace(problem, loss=loss), solver="cp-sat", reduce_regions=False,
                               **LIMITS)
 
+    def highs(problem, loss):
+        return solve_tree_cut(replace(problem, loss=loss), solver="highs", **LIMITS)
+
     _sweep(benchmark, "loss-augmented inference", 2.0, "median <=", ours,
-           [("HiGHS with o variables", highs_o_variables), ("unreduced CP-SAT", unreduced_cp_sat)])
+           [("HiGHS", highs), ("HiGHS with o variables", highs_o_variables),
+            ("unreduced CP-SAT", unreduced_cp_sat)])
 
 
 @pytest.mark.benchmark(timer=time.process_time)
@@ -290,11 +297,9 @@ def replace_pairs(problem):
 def test_target_loss_augmented_full_resolution_after_training_2s(benchmark):
     """Loss-augmented oracle on a full-resolution learned tree after training: the BCFW oracle
     problems of ``bench/data/tree_cut_oracles.npz`` (benchmark dataset, 720-1,173 nodes, w after
-    1-3 passes), each <= 2 s. Ours: ``solve_tree_cut(solver="auto")`` (HiGHS, epigraph rows and
-    ``cut_program.path_pair_rows``); beside it: the same without the path rows (the formulation
-    before, which took 4-59 s on these in training) and CP-SAT."""
-    import nyud.metrics.cut_program as cut_program
-
+    1-3 passes), each <= 2 s. Ours: ``solve_tree_cut(solver="auto")`` (the GLOP branch and bound,
+    epigraph rows and ``cut_program.path_pair_rows``); beside it: HiGHS on the same rows (ours
+    before) and CP-SAT."""
     cases = trained_oracle_cases()
     if not cases:
         pytest.skip(f"{ORACLES_FILE} is missing (bench/make_tree_cut_oracles.py writes it)")
@@ -303,12 +308,8 @@ def test_target_loss_augmented_full_resolution_after_training_2s(benchmark):
     def ours(problem):
         return solve_tree_cut(problem, solver="auto", **LIMITS)
 
-    def without_path_rows(problem):
-        cut_program.PATH_PAIR_ROWS = False
-        try:
-            return solve_tree_cut(problem, solver="highs", **LIMITS)
-        finally:
-            cut_program.PATH_PAIR_ROWS = True
+    def highs(problem):
+        return solve_tree_cut(problem, solver="highs", **LIMITS)
 
     def cp_sat(problem):
         return solve_tree_cut(problem, solver="cp-sat", **LIMITS)
@@ -323,7 +324,7 @@ def test_target_loss_augmented_full_resolution_after_training_2s(benchmark):
     times = []
     for (name, problem, in_training), (_, _, t, result) in zip(cases, rows):
         parts = [f"ours {t:.3f} CPU s ({result.status})", f"in training {in_training:.2f} CPU s"]
-        for other_name, other in (("without path rows", without_path_rows), ("CP-SAT", cp_sat)):
+        for other_name, other in (("HiGHS", highs), ("CP-SAT", cp_sat)):
             t_o, r_o = cpu_timed(lambda p=problem, f=other: f(p), 1)
             if r_o.status == result.status == "optimal":
                 assert r_o.energy == pytest.approx(result.energy, abs=1e-6)  # the same optimum
