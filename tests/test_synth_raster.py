@@ -96,3 +96,16 @@ def test_grid_caster_matches_embree_on_full_camera_grids(stype, seed):
         assert tri.mean() > 0.98
         assert np.abs(ours.raw_normals[tri] - ref.raw_normals[tri]).max() <= 5e-4
         assert (ours.sign[tri] != ref.sign[tri]).mean() < 1e-4
+
+
+def test_kernel_warm_up_rotates_the_groups_once_per_process(monkeypatch):
+    """Each worker starts with another kernel group (then the rest, each once): what lets fresh
+    workers share the compile through numba's cache (nyud.synth.kernels)."""
+    from nyud.synth import kernels
+
+    done = []
+    monkeypatch.setattr(kernels, "_run_group", done.append)
+    monkeypatch.setattr(kernels, "_WARM", set())
+    kernels.warm(4)
+    kernels.warm(0)
+    assert done == ["depth", "colour", "cast"]

@@ -22,7 +22,7 @@ from nyud.io import atomic_write_bytes, atomic_write_text
 from nyud.parallel import tune_malloc
 from nyud.rawdump import RawDumpWriter, parse_filename, read_rgb_ppm
 from nyud.records import AccelSample
-from nyud.synth import annotate, rig
+from nyud.synth import annotate, kernels, rig
 from nyud.synth.render import SceneRenderer, shade
 from nyud.synth.scene import Scene, build_scene
 from nyud.synth.sensor import DepthModel, RgbModel, raw_depth, rgb_image
@@ -205,6 +205,10 @@ class _Capture:
 def generate_scene(spec: SceneSpec, out: str | Path, config: SynthConfig) -> dict:
     """Generate one scene: dump, labelled frames, truth. Returns its ``scenes.json`` entry."""
     tune_malloc()
+    # the render kernels, compiled in this worker or loaded from numba's cache, each worker
+    # starting with another group (nyud.synth.kernels): a fresh clone's workers then share the
+    # compile instead of each compiling everything; a no-op after a process's first scene
+    kernels.warm(spec.index)
     out = Path(out)
     camera = CameraParams.nyu_v2()
     scene = build_scene(spec.scene_id, spec.scene_type, spec.seed)
