@@ -101,6 +101,11 @@ def dataset_page_html(data: dict, figures: Sequence[str]) -> str:
     return "\n".join(parts)
 
 
+def statistics_folder(root: str | Path, ref: str) -> Path:
+    """Where the site keeps a version's ``stats.json`` and figures."""
+    return Path(root) / "datasets" / ref.replace("/", "_")
+
+
 def write_dataset_pages(root: str | Path, refs: Sequence[str], datasets_root: str | Path | None,
                         page: Callable[[str, str], str], *, reference: str | Path | None = None) -> dict[str, list[Path]]:
     """Write the Dataset page of every version in ``refs`` the store holds.
@@ -115,7 +120,7 @@ def write_dataset_pages(root: str | Path, refs: Sequence[str], datasets_root: st
     if datasets_root is None:
         return out
     for ref in dict.fromkeys(refs):
-        folder = root / "datasets" / ref.replace("/", "_")
+        folder = statistics_folder(root, ref)
         data = dataset_statistics_cached(datasets_root, ref, folder, reference=reference)
         if data is None:
             continue

@@ -597,7 +597,7 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
                 datasets_root: str | Path | None = None,
                 submissions_root: str | Path | None = None,
                 figure_8_4: str | Path | None = None, real_frame: str | Path | None = None,
-                workers: int = 1) -> PlotsReport:
+                workers: int = 1, side_tasks: Sequence[Callable[[], Any]] = ()) -> PlotsReport:
     """Draw every plot that has data into ``OUT/<name>@<version>/<plot>.{png,svg}``.
 
     ``figure_8_4`` (``figure-8.4.json`` of ``nyud shapes-benchmark``) is drawn into
@@ -606,7 +606,9 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
     ``OUT/real-frame/completion-real-frame.{png,svg}`` (:func:`plot_real_frame`).
     Returns a report with the plots written and, for each plot that was not drawn, why.
     ``workers > 1``: the plots are written, the real frame run and the method drawings drawn
-    in that many forked processes (same files, same report).
+    in that many forked processes (same files, same report). ``side_tasks``: the caller's own
+    work (zero-argument callables writing their own files, e.g. the site's dataset statistics),
+    run in the same map, after the real frame and before the plots; their outcomes are dropped.
     """
     from nyud.leaderboard import drawings
 
@@ -644,6 +646,8 @@ def write_plots(store, out_dir: str | Path, *, dataset: str | None = None, split
                                                   out_dir / "real-frame" / "completion-real-frame",
                                                   suptitle=True)),
                        "real-frame/completion-real-frame", REAL_FRAME_CAPTION))
+    for side_task in side_tasks:
+        task(side_task)
     versions = dataset_versions(store, dataset=dataset, split=split)
     if not versions:
         layout.append(("skipped", "all plots", "the results store holds no results"

@@ -574,9 +574,22 @@ def write_site(store, out_dir: str | Path, *, dataset: str | None = None, split:
         atomic_write_bytes(root / "static" / name, static.joinpath(name).read_bytes())
         written.append(root / "static" / name)
     tables_report = write_tables(store, root / "tables", dataset=dataset, split=split)
+    # the dataset pages' statistics (frame by frame, then figures) are computed and cached in the
+    # plots' worker pool, beside the drawings; the pages below read them from the cache
+    side_tasks = []
+    if datasets_root is not None:
+        try:
+            from nyud.leaderboard.dataset_page import dataset_statistics_cached, statistics_folder
+        except ImportError:
+            pass
+        else:
+            refs = dict.fromkeys(r.dataset for r in store.results(dataset=dataset, split=split))
+            side_tasks = [lambda ref=ref: dataset_statistics_cached(datasets_root, ref, statistics_folder(root, ref))
+                          for ref in refs]
     plots_report = write_plots(store, root / "plots", dataset=dataset, split=split,
                                datasets_root=datasets_root, submissions_root=submissions_root,
-                               figure_8_4=figure_8_4, real_frame=real_frame, workers=workers)
+                               figure_8_4=figure_8_4, real_frame=real_frame, workers=workers,
+                               side_tasks=side_tasks)
     # the tables' notes (e.g. "no results yet"), one per line, as `nyud leaderboard tables` prints them
     write(root / "tables" / "notes.txt", "".join(f"{note}\n" for note in tables_report.notes))
     skipped_file = root / "plots" / "skipped.txt"  # what was not drawn, and why (one per line)

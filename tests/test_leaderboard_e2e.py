@@ -39,6 +39,10 @@ def test_score_record_then_tables_and_page(tiny_dataset, tmp_path, capsys):
     capsys.readouterr()
     assert main(["--quiet", "leaderboard", "html", "--db", str(db), "-o", str(tmp_path / "site"),
                  "--store", str(tiny_dataset)]) == 0
+    # the dataset page, its statistics computed in the plots' map and read back from their cache
+    assert "tiny@1.0.0" in (tmp_path / "site" / "dataset-tiny@1.0.0.html").read_text()
+    stats = json.loads((tmp_path / "site" / "datasets" / "tiny@1.0.0" / "stats.json").read_text())
+    assert stats["dataset"] == "tiny@1.0.0"
     table = (tmp_path / "site" / "tables" / "tiny@1.0.0" / "table-7.3.md").read_text()
     lp = recorded["lp"]
     rules = recorded["rules"]
