@@ -138,6 +138,9 @@ def run_jobs(fn: Callable, jobs: Sequence[tuple], *, workers: int = 1, scheduler
         index = {f.key: i for i, f in enumerate(futures)}
         for future in progress.track(as_completed(futures), total=len(futures), desc=desc):
             done[future.key] = future.result()
+            # a gathered result must not stay wanted on its worker: if that worker later dies
+            # (out of memory, killed), dask would otherwise run the finished job again
+            future.release()
             if on_result is not None:
                 on_result(index[future.key], done[future.key])
         return [done[f.key] for f in futures]

@@ -37,3 +37,27 @@ def test_freed_heap_pages_are_returned_after_a_job():
     assert float(held) > 150, "the freed arrays should still be resident before the trim"
     assert released == "True"
     assert float(after) < float(held) - 150
+
+
+def _count_and_maybe_die(marker_dir: str, name: str, die_once: bool) -> str:
+    import os
+    from pathlib import Path
+
+    runs = Path(marker_dir) / f"{name}.runs"
+    with open(runs, "a") as handle:
+        handle.write("x")
+    if die_once and runs.stat().st_size == 1:
+        import time
+
+        time.sleep(3)  # after the client has gathered the first job's result
+        os._exit(1)  # the worker process dies mid-job, as under the OOM killer
+    return name
+
+
+def test_a_finished_job_is_not_run_again_when_its_worker_dies_later(tmp_path):
+    from nyud.parallel import run_jobs
+
+    jobs = [(str(tmp_path), "first", False), (str(tmp_path), "second", True)]
+    assert run_jobs(_count_and_maybe_die, jobs, workers=1) == ["first", "second"]
+    assert (tmp_path / "first.runs").read_text() == "x"  # gathered before the worker died: kept
+    assert (tmp_path / "second.runs").read_text() == "xx"  # retried on the restarted worker
