@@ -55,8 +55,8 @@ class SynthConfig:
         (bathrooms 2: :func:`labelled_count`). ``False`` (the ``benchmark`` and ``nyu-v2`` presets):
         every scene gets ``labelled_per_scene``, so 464 scenes give 464 x 3 = 1,392 frames, the most
         NYU's "at most 3 per scene" allows and the closest to the real 1,449 (with the cap: 1,306),
-        and the benchmark's 150 scenes ask the issue's 450 (:func:`choose_labelled` finds 402
-        distinct viewpoints at seed 0; with the cap: 380).
+        and the benchmark's 150 scenes ask the issue's 450 (:func:`choose_labelled` finds 448
+        distinct viewpoints at seed 0, and 1,386 of nyu-v2's 1,392; with the cap: 380).
     blurred_views
         When a fast pan blurs every pair of a capture over 4 px: ``True`` (the ``benchmark`` and
         ``nyu-v2`` presets) labels up to ``labelled_per_scene`` distinct viewpoints among the
