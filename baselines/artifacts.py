@@ -56,6 +56,9 @@ def save(model: Baseline, path: str | Path) -> None:
         "versions": versions(),
         "created_at": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
     }
+    cuts = [str(c) for c in getattr(model, "protocol_cuts", ())]
+    if cuts:  # e.g. `fit --frames N`: part of the model's reduced protocol (interface.protocol_note)
+        meta["protocol_cuts"] = cuts
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("artifact.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
@@ -165,6 +168,11 @@ def load(path: str | Path, expected: type[Baseline] | None = None) -> Baseline:
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
         raise InputFormatError(f"state.npz does not hold a {cls.name} state ({type(exc).__name__}: {exc})",
                                path=path, field=STATE_MEMBER) from None
+    cuts = meta.get("protocol_cuts", [])
+    if not isinstance(cuts, list) or not all(isinstance(c, str) for c in cuts):
+        raise InputFormatError("artifact.json protocol_cuts must be a list of strings", path=path,
+                               field="protocol_cuts", expected="list of strings", got=type(cuts).__name__)
+    model.protocol_cuts = list(cuts)
     try:
         model.trained_on = DatasetInfo.from_dict(meta["dataset"])
     except TypeError as exc:

@@ -137,6 +137,12 @@ class Baseline(ABC):
     Config: ClassVar[type] = BaselineConfig
     #: bump when the trained state's layout changes; artifacts with another version are refused
     state_version: ClassVar[int] = 1
+    #: config fields that choose how a method runs, not what it computes (the methods document
+    #: identical results for any value: dask workers, a scheduler address, progress output).
+    #: Every other field changed from ``Config()``'s default is a reduced or changed protocol
+    #: (:func:`protocol_changes`). A method whose other fields are result-independent too
+    #: extends this tuple.
+    execution_keys: ClassVar[tuple[str, ...]] = ("workers", "scheduler", "verbose")
 
     def __init__(self, config: Any = None) -> None:
         self.config = config if config is not None else self.Config()
@@ -167,6 +173,43 @@ class Baseline(ABC):
 
     def config_dict(self) -> dict:
         return dataclasses.asdict(self.config)
+
+
+#: the prefix of ``config.protocol`` in a submission manifest and a result record that marks a
+#: reduced or changed protocol (the same key the table drivers write, docs/leaderboard.md)
+REDUCED_PREFIX = "reduced/changed: "
+
+
+def protocol_changes(cls: type, config: Any) -> list[str]:
+    """What ``config`` changes from the method's protocol: ``["work_scale=0.25 (protocol 1.0)"]``.
+
+    The protocol is ``cls.Config()``, the registered defaults. Fields in ``cls.execution_keys``
+    (``workers``, ``scheduler``, ``verbose``: result-independent) are not changes.
+    """
+    defaults = cls.Config()
+    skip = set(getattr(cls, "execution_keys", ()))
+    out = []
+    for f in dataclasses.fields(config):
+        if f.name in skip or not hasattr(defaults, f.name):
+            continue
+        value, default = getattr(config, f.name), getattr(defaults, f.name)
+        if value != default:
+            out.append(f"{f.name}={value!r} (protocol {default!r})")
+    return out
+
+
+def protocol_note(model: Baseline) -> str | None:
+    """``"reduced/changed: ..."`` for a model trained or run off its protocol, else ``None``.
+
+    One mechanism for every departure from the protocol: the config changes
+    (:func:`protocol_changes`, e.g. ``nyud baseline fit --set work_scale=0.25`` or ``nyud
+    reproduce --set``) and the frame cuts of ``nyud baseline fit/predict --frames N`` (kept in
+    ``model.protocol_cuts``, saved in the artifact). The submission's manifest carries it as
+    ``config.protocol``, ``nyud score`` copies it into the result, and the tables and page show
+    such results as a reduced/changed protocol (:func:`nyud.leaderboard.tables.reduced_protocol`).
+    """
+    parts = protocol_changes(type(model), model.config) + list(getattr(model, "protocol_cuts", ()))
+    return REDUCED_PREFIX + "; ".join(parts) if parts else None
 
 
 def parse_config(config_type: type, overrides: dict[str, str] | Sequence[str] | None) -> Any:

@@ -85,6 +85,11 @@ def submission_files(model: Baseline, split: TrainingSet, predictions: dict[str,
 
     manifest = {"method": model.name, "task": model.task, "dataset": split.info.ref, "split": split.info.split,
                 "split_set": split.info.split_set, "config": dataclasses.asdict(model.config)}
+    from nyud.baselines.interface import protocol_note
+
+    if (note := protocol_note(model)) is not None:
+        # the one mark of a reduced/changed protocol: `nyud score` copies config into the result
+        manifest["config"]["protocol"] = note
     if model.classes:
         manifest["classes"] = model.classes
     segmented = segments is not None and get_task(model.task).region_task

@@ -90,8 +90,13 @@ class PlotsReport:
 
 # -- selecting values --------------------------------------------------------------------------
 def _chosen(results: Sequence, method: str, task: str, config: dict | None = None) -> list:
-    return _latest_per_split_set(r for r in results if r.method == method and r.task == task
-                                 and _result_matches(r, config or {"regions": "ground_truth"}))
+    from nyud.leaderboard.tables import reduced_protocol
+
+    matching = [r for r in results if r.method == method and r.task == task
+                and _result_matches(r, config or {"regions": "ground_truth"})]
+    # as the tables: the full-protocol results when there are any, never mixed with reduced ones
+    full = [r for r in matching if reduced_protocol(r) is None]
+    return _latest_per_split_set(full or matching)
 
 
 def _scalar(results: Sequence, method: str, task: str, metric: str) -> float | None:
@@ -377,7 +382,12 @@ def plot_task_summary(results: Sequence, task: str):
             if not any(n for _, _, n in stats.values()):
                 continue
             n = max(n for _, _, n in stats.values())
-            labels.append(f"{method}{suffix}\n(n = {n})")
+            from nyud.leaderboard.tables import protocol_split_sets_of, reduced_protocol
+
+            full = protocol_split_sets_of(method)
+            reduced = any(reduced_protocol(r) is not None for r in _chosen(results, method, task, config))
+            labels.append(f"{method}{suffix}\n(n = {n}" + (f" of {full}" if full > 1 else "") + ")"
+                          + ("\nreduced/changed protocol" if reduced else ""))
             for label, _ in metrics:
                 mean, std, _n = stats[label]
                 series_values[label].append(mean * 100)

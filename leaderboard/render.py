@@ -11,7 +11,7 @@ from __future__ import annotations
 import io
 from collections.abc import Sequence
 
-from nyud.leaderboard.tables import Cell, ColumnSpec, Table
+from nyud.leaderboard.tables import REDUCED_MARK, Cell, ColumnSpec, Table
 
 MISSING = "—"
 
@@ -38,13 +38,18 @@ def split_set_note(table: Table) -> str | None:
     per_image = any(column.per_image for column in table.spec.columns)
     images = " (per-image columns: ± over the images)" if per_image else ""
     k = uniform_split_sets(table)
+    full = table.spec.protocol_split_sets
+    # a partial protocol is said in the same sentence: "n = 1 of the protocol's 10"
+    of = "" if full <= 1 else (f" of the protocol's {full}" + (" (PARTIAL PROTOCOL)" if k is not None and k < full
+                                                                else ""))
     if k == 1:
-        return f"Every cell is one split set (n = 1): no spread over split sets{images}."
+        return f"Every cell is one split set (n = 1{of}): no spread over split sets{images}."
     if k is not None:
-        return (f"Every cell is the mean over n = {k} split sets; ± is the sample standard "
+        return (f"Every cell is the mean over n = {k}{of} split sets; ± is the sample standard "
                 f"deviation over them{images}.")
-    return (f"Cells average different numbers of split sets, given as (n = ...) in each cell; "
-            f"± is the sample standard deviation over them{images}.")
+    return ("Cells average different numbers of split sets, given as (n = ...) in each cell"
+            + (f", of the protocol's {full}" if full > 1 else "")
+            + f"; ± is the sample standard deviation over them{images}.")
 
 
 def format_cell(table: Table, column: ColumnSpec, cell: Cell | None, *, pm: str = " ± ") -> str:
@@ -57,6 +62,8 @@ def format_cell(table: Table, column: ColumnSpec, cell: Cell | None, *, pm: str 
         text += f"{pm}{cell.std:.1f}"
     if uniform_split_sets(table) is None:
         text += f" (n = {split_set_count(cell)})"
+    if cell.reduced:   # a reduced/changed protocol: said in the table's notes
+        text += f" {REDUCED_MARK}"
     return text
 
 
@@ -215,6 +222,9 @@ def dataframe(table: Table):
             if _has_spread(table, column):
                 record[f"{column.title} std"] = None if cell is None or cell.std is None else round(cell.std, 6)
                 record[f"{column.title} n"] = None if cell is None else cell.n
+        changes = dict.fromkeys(note for cell in row.cells if cell is not None for note in cell.reduced)
+        # "full", or what the row's results changed from the protocol (their config.protocol)
+        record["protocol"] = " | ".join(changes) if changes else "full"
         record["methods"] = " ".join(dict.fromkeys(row.methods))
         records.append(record)
     for labels, values in table.thesis_rows():
@@ -225,6 +235,7 @@ def dataframe(table: Table):
             if _has_spread(table, column):
                 record[f"{column.title} std"] = None if value is None else value.std
                 record[f"{column.title} n"] = None
+        record["protocol"] = None
         record["methods"] = ""
         records.append(record)
     columns = ["source", *spec.label_headers]
@@ -232,7 +243,7 @@ def dataframe(table: Table):
         columns += [column.title, f"{column.title} split sets"]
         if _has_spread(table, column):
             columns += [f"{column.title} std", f"{column.title} n"]
-    columns.append("methods")
+    columns += ["protocol", "methods"]
     frame = pd.DataFrame.from_records(records, columns=columns)
     for column in frame.columns:
         if column.endswith((" n", " split sets")):

@@ -32,7 +32,13 @@ import numpy as np
 from nyud import __version__
 from nyud.io import atomic_write_bytes, atomic_write_text
 from nyud.leaderboard.schema import TASKS
-from nyud.leaderboard.tables import _latest_per_split_set, explicit_region_source, region_source
+from nyud.leaderboard.tables import (
+    _latest_per_split_set,
+    explicit_region_source,
+    protocol_split_sets_of,
+    reduced_protocol,
+    region_source,
+)
 
 
 def _primary() -> dict[str, tuple[str, bool]]:
@@ -275,6 +281,10 @@ def leaderboard_table(entries: Sequence[Entry], task: str, *, table_id: str | No
         if any(getattr(r, "provenance", "reported") != "scored" for r in entry.results):
             label += (' <span class="muted" title="added by hand, not re-scored here">'
                       "(reported)</span>")
+        changes = dict.fromkeys(c for r in entry.results if (c := reduced_protocol(r)) is not None)
+        if changes:   # never shown as the protocol's result (nyud.leaderboard.tables.reduced_protocol)
+            label += (f' <span class="reduced" title="{_e(scrub_paths(" | ".join(changes)))}">'
+                      "(reduced/changed protocol)</span>")
         cells = [f'<td class="num" data-value="{entry.rank if entry.rank is not None else ""}">'
                  f'{entry.rank if entry.rank is not None else "—"}</td>',
                  f'<td class="method" data-value="{_e(entry.method)}"><a href="{method_slug(entry.method)}{anchor}">'
@@ -313,10 +323,17 @@ def entry_groups(results: Sequence, task: str) -> list[tuple[tuple[str, str, str
     for (dataset, split, regions, extras), members in groups.items():
         by_sets: dict[tuple, list] = {}
         for entry in leaderboard_entries(members, task):
-            by_sets.setdefault(tuple(r.split_set for r in entry.results), []).append(entry)
-        for sets, entries in by_sets.items():
+            # a reduced/changed protocol is ranked only among such results, never with the protocol's
+            reduced = any(reduced_protocol(r) is not None for r in entry.results)
+            by_sets.setdefault((tuple(r.split_set for r in entry.results), reduced), []).append(entry)
+        many_sets = len({sets for sets, _ in by_sets}) > 1
+        for (sets, reduced), entries in by_sets.items():
+            full = max(protocol_split_sets_of(e.method) for e in entries)
+            # a multi-split protocol run on part of its split sets says so wherever it is shown
+            partial = [f"PARTIAL PROTOCOL: {len(sets)} of its {full} split sets"] if len(sets) < full else []
             label = ", ".join([p for p in (regions, *extras) if p]
-                              + ([f"split sets {'+'.join(sets)}"] if len(by_sets) > 1 else [])) or "all results"
+                              + ([f"split sets {'+'.join(sets)}"] if many_sets else []) + partial
+                              + (["REDUCED/CHANGED PROTOCOL"] if reduced else [])) or "all results"
             out.append(((dataset, split, label), _rerank(entries, task)))
     return out
 
@@ -459,7 +476,8 @@ def _method_page(method: str, results: Sequence, store, drawings: Sequence, root
         provenance = [("result id", result.id), ("task", result.task), ("dataset", result.dataset),
                       ("dataset content hash", result.dataset_hash), ("split", result.split),
                       ("split set", result.split_set), ("nyud version", result.nyud_version),
-                      ("scored at", result.scored_at), ("recorded at", result.recorded_at)]
+                      ("scored at", result.scored_at), ("recorded at", result.recorded_at),
+                      ("protocol", scrub_paths(reduced_protocol(result)) or "full")]
         provenance += [(key, json.dumps(value, ensure_ascii=False)) for key, value in sorted(extra.items())]
         parts.append(f'<h2 id="result-{result.id}">Result {result.id}: {_e(result.task)} on '
                      f'{_e(result.dataset)} ({_e(result.split)}, {_e(result.split_set)})</h2>')

@@ -20,6 +20,17 @@ per-image values instead. Fractions are shown in per cent, as in the thesis.
 
 A row with no result at all is left out and named in the table's notes; a row with some cells
 missing shows "—" there. Nothing is ever filled in.
+
+Reduced or changed protocols
+----------------------------
+A result whose ``config.protocol`` says it departs from the protocol (:func:`reduced_protocol`:
+anything but ``"full"``; ``nyud baseline fit --set``/``--frames`` and ``nyud reproduce --set``
+write ``"reduced/changed: ..."``, the table drivers ``"reduced: ..."``) is used in a cell only
+when the method has no full-protocol result for that column; such a cell is marked
+:data:`REDUCED_MARK`, is bold only among cells reduced the same way (never beside full-protocol
+cells), and the table's notes say what was changed. A table whose
+protocol averages several split sets (``TableSpec.protocol_split_sets``: ten for Tables
+4.1-4.3) says how many of them each cell averages, so a partial run is never shown as the full one.
 """
 
 from __future__ import annotations
@@ -114,6 +125,9 @@ class TableSpec:
     #: comparable fields this table does NOT split on, because its rows read keys that compare
     #: across them (Table 8.1: ``occupancy``, its score-map row reads the matched-FPR keys)
     joins: tuple[str, ...] = ()
+    #: how many split sets the table's protocol averages (Tables 4.1-4.3: the ten random 60/40
+    #: splits of thesis section 4.6); a cell over fewer is a partial protocol and is said to be
+    protocol_split_sets: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "columns", tuple(resolve_column(self, c) for c in self.columns))
@@ -184,7 +198,8 @@ TABLES: tuple[TableSpec, ...] = (
          _unary_crf("RGB-SIFT/D-SPIN", "semantic-rgb-sift-depth-spin")),
         show_std=True,
         caption="Mean per-pixel class accuracy (mean diagonal of the confusion matrix, %), mean ± std "
-                "over split sets. All rows use S_RGBD super-pixels apart from the first." + _NYUV1),
+                "over split sets. All rows use S_RGBD super-pixels apart from the first." + _NYUV1,
+        protocol_split_sets=10),
     TableSpec(
         "4.2", "A comparison of location priors", "4.6", "semantic", ("Descriptor",), _UNARY_CRF,
         (_unary_crf("RGB-SIFT", "semantic-rgb-sift-srgb"),
@@ -195,7 +210,8 @@ TABLES: tuple[TableSpec, ...] = (
          _unary_crf("RGBD-SIFT+3D Priors (abs)", "semantic-rgbd-sift-3d-prior-abs")),
         show_std=True,
         caption="Mean per-pixel class accuracy (%), mean ± std over split sets; no spatial "
-                "transition potential." + _NYUV1),
+                "transition potential." + _NYUV1,
+        protocol_split_sets=10),
     TableSpec(
         "4.3", "A comparison of spatial transition potentials", "4.6", "semantic", ("Type",),
         (ColumnSpec("CRF", _CLASS_ACC),),
@@ -209,7 +225,8 @@ TABLES: tuple[TableSpec, ...] = (
             ("Super-Pixel + Depth Edges", "semantic-rgbd-sift-3d-prior-crf-sp-depth-edges"))),
         show_std=True,
         caption="Mean per-pixel class accuracy (%), mean ± std over split sets; RGBD-SIFT + 3D "
-                "prior unaries on S_RGBD super-pixels." + _NYUV1),
+                "prior unaries on S_RGBD super-pixels." + _NYUV1,
+        protocol_split_sets=10),
     TableSpec(
         "5.2", "Segmentation results on the testing set (coverage upper bound of region proposals)",
         "5.9.2", "tree", ("Input", "Algorithm"),
@@ -350,6 +367,11 @@ TABLES: tuple[TableSpec, ...] = (
 TABLES_BY_ID = {spec.id: spec for spec in TABLES}
 
 
+def protocol_split_sets_of(method: str) -> int:
+    """How many split sets the protocol of ``method``'s table averages (1 outside Tables 4.1-4.3)."""
+    return max([spec.protocol_split_sets for spec in TABLES if method in spec.methods], default=1)
+
+
 @dataclass
 class Cell:
     """One computed value (in display units: per cent for fractions)."""
@@ -363,6 +385,8 @@ class Cell:
     best: bool = False
     #: the split sets averaged (a column's best is marked only among cells over the same sets)
     split_sets: tuple[str, ...] = ()
+    #: what its results change from the protocol (their ``config.protocol``); empty: full protocol
+    reduced: tuple[str, ...] = ()
 
 
 @dataclass
@@ -467,6 +491,20 @@ def _result_matches(result, wanted: dict) -> bool:
                for key, value in wanted.items())
 
 
+#: the mark after a cell whose results ran a reduced or changed protocol
+REDUCED_MARK = "†"
+
+
+def reduced_protocol(result) -> str | None:
+    """What a result changes from its protocol (its ``config.protocol``), or ``None`` when it ran
+    the full protocol (no ``protocol`` key, or ``"full"``)."""
+    _, config = _parts(result)
+    value = config.get("protocol")
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "full")):
+        return None
+    return str(value)
+
+
 def _latest_per_split_set(results: Iterable) -> list:
     latest: dict[str, Any] = {}
     for result in results:  # results come oldest first: later ones replace earlier ones
@@ -483,7 +521,9 @@ def mean_std(values: Sequence[float]) -> tuple[float, float | None]:
 
 
 def _cell(column: ColumnSpec, method: str, metric: str, candidates: list, per_image_of) -> Cell | None:
-    chosen = _latest_per_split_set(candidates)
+    full = [r for r in candidates if reduced_protocol(r) is None]
+    # a cell never mixes protocols: full-protocol results when there are any, else the reduced ones
+    chosen = _latest_per_split_set(full or candidates)
     if not chosen:
         return None
     if column.per_image:
@@ -500,8 +540,9 @@ def _cell(column: ColumnSpec, method: str, metric: str, candidates: list, per_im
         return None
     scale = 100.0 if column.percent else 1.0
     mean, std = mean_std([v * scale for v in values])
+    reduced = tuple(dict.fromkeys(note for r in chosen if (note := reduced_protocol(r)) is not None))
     return Cell(mean, std, len(values), method, metric, tuple(r.id for r in chosen),
-                split_sets=tuple(sorted(r.split_set for r in chosen)))
+                split_sets=tuple(sorted(r.split_set for r in chosen)), reduced=reduced)
 
 
 def comparable_groups(spec: TableSpec, results: Sequence) -> list[tuple[tuple, list]]:
@@ -580,6 +621,19 @@ def compute_table(spec: TableSpec, results: Sequence, *, dataset: str | None = N
               if cell is not None and not column.per_image}
     if counts and counts != {1}:
         notes.append(f"Values are means over {', '.join(map(str, sorted(counts)))} split sets.")
+    partial = sorted(n for n in counts if n < spec.protocol_split_sets)
+    if partial:
+        notes.append(f"PARTIAL PROTOCOL: the protocol averages {spec.protocol_split_sets} split sets; "
+                     f"cells here average {', '.join(map(str, partial))} of them (not the full protocol).")
+    reduced = {}
+    for row in rows:
+        for cell in row.cells:
+            if cell is not None and cell.reduced:
+                reduced.setdefault(cell.method, dict.fromkeys(cell.reduced))
+    if reduced:
+        said = "; ".join(f"{method}: {' | '.join(changes)}" for method, changes in reduced.items())
+        notes.append(f"{REDUCED_MARK} REDUCED/CHANGED PROTOCOL (not comparable with the protocol's results, never "
+                     f"marked best beside them): {said}.")
     from nyud.leaderboard.thesis import thesis_table
 
     if group:
@@ -596,6 +650,10 @@ def _mark_best(spec: TableSpec, rows: list[TableRow]) -> list[str]:
     for index, column in enumerate(spec.columns):
         cells = [row.cells[index] for row in rows
                  if row.cells[index] is not None and row.labels not in oracles]
+        # like with like: the full-protocol cells when there are any; reduced ones only among
+        # cells reduced the same way
+        full = [cell for cell in cells if not cell.reduced]
+        cells = full or (cells if len({cell.reduced for cell in cells}) == 1 else [])
         if column.best is None or len(cells) < 2:
             continue
         if len({cell.split_sets for cell in cells if not column.per_image}) > 1:

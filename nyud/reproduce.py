@@ -2,6 +2,7 @@
 
     nyud reproduce --preset demo|benchmark [--workers N | --scheduler ADDRESS] [-o DIR]
     nyud reproduce --dataset NAME@VERSION [--store ROOT] [-o DIR]
+        [--methods NAME ...] [--skip PATTERN ...] [--split-sets PATTERN ...] [--set METHOD:KEY=VALUE ...]
 
 With a preset: synthesise the rooms (``nyud synth --preset NAME``: the capture sizes are
 :data:`nyud.synth.generator.PRESETS`), write their scene-completion truth (``nyud
@@ -46,7 +47,17 @@ Parallelism
 Synthesis, extraction and filling run scene- and frame-parallel on dask (``--workers`` local
 processes or ``--scheduler ADDRESS``); the baseline jobs (method × split set) run in parallel on
 the same cluster, each one ``nyud baseline fit`` + ``predict`` + ``nyud score --record`` (the
-results store takes concurrent writers).
+results store takes concurrent writers). A lone local job runs in this process, and a method
+whose config has a ``workers`` field gets ``--workers`` (:func:`lone_job_workers`).
+
+Parts and stated reduced protocols
+----------------------------------
+``--split-sets PATTERN ...`` runs only the matching split sets of the multi-split protocol
+(:func:`plan_jobs`; the log, summary and page say how many of its split sets ran).
+``--set METHOD:KEY=VALUE`` passes ``--set KEY=VALUE`` to the matching methods' ``nyud baseline
+fit`` (:func:`parse_overrides`, checked before any work); a result-changing key is in the job's
+resume key (:func:`job_key`) and marks its result as a reduced/changed protocol
+(:func:`nyud.baselines.interface.protocol_note`, the mark ``fit --frames`` uses too).
 """
 
 from __future__ import annotations
@@ -278,6 +289,9 @@ class StepRecord:
     #: user + system CPU seconds of this process and its finished children (dask workers are
     #: reaped when a step's cluster closes); for a baseline job, the worker's process time
     cpu_seconds: float | None = None
+    #: a baseline job's ``--set`` overrides (``{KEY: VALUE}``) and what they change from the
+    #: protocol (``reduced``, the note its result carries as ``config.protocol``; empty: none)
+    settings: dict = field(default_factory=dict)
 
 
 def cpu_seconds() -> float:
@@ -370,6 +384,12 @@ class Reproduction:
     methods: tuple[str, ...] | None = None
     log: Callable[[str], None] = print
     skip: tuple[str, ...] = ()
+    #: ``--set``: ``(METHOD glob, KEY, VALUE)`` in the order given (a later one wins)
+    overrides: tuple[tuple[str, str, str], ...] = ()
+    #: ``--split-sets``: glob patterns of the multi-split protocols' split sets to run (None: all)
+    split_set_patterns: tuple[str, ...] | None = None
+    #: per multi-split protocol: the split sets run and how many the protocol has here
+    split_sets_run: dict[str, dict] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     cpu: dict[str, float] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
@@ -387,6 +407,17 @@ class Reproduction:
 
     def parallel_args(self) -> list[str]:
         return ["--scheduler", self.scheduler] if self.scheduler else ["--workers", str(self.workers)]
+
+    def overrides_for(self, method: str) -> tuple[tuple[str, str], ...]:
+        """The ``--set`` overrides whose METHOD pattern matches ``method``: ``((KEY, VALUE), ...)``,
+        one per key (the last given wins), in the order the keys were first given."""
+        from fnmatch import fnmatchcase
+
+        chosen: dict[str, str] = {}
+        for pattern, key, value in self.overrides:
+            if fnmatchcase(method, pattern):
+                chosen[key] = value
+        return tuple(chosen.items())
 
     def step(self, state: State, name: str, key: str, outputs: Callable[[], str], run: Callable[[], str | None]) -> None:
         """Run ``run`` unless ``name`` is done with ``key``; record it."""
@@ -663,6 +694,9 @@ class Job:
     split_set: str
     protocol: str
     segmentation: str | None = None
+    #: ``--set METHOD:KEY=VALUE`` overrides of this method, as ``((KEY, VALUE), ...)`` (given to
+    #: ``nyud baseline fit --set``; the slug is unchanged, the job's resume key is not)
+    overrides: tuple[tuple[str, str], ...] = ()
 
     @property
     def model_slug(self) -> str:
@@ -673,8 +707,17 @@ class Job:
         return self.model_slug + (".segmentation" if self.segmentation else "")
 
 
-def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict) -> tuple[list[Job], list[str]]:
-    """Every (method, split set) job of the registered methods, and the fallback notes."""
+def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict, *, split_set_patterns: Sequence[str] | None = None,
+              overrides: Callable[[str], tuple[tuple[str, str], ...]] | None = None,
+              ran: dict[str, dict] | None = None) -> tuple[list[Job], list[str]]:
+    """Every (method, split set) job of the registered methods, and the fallback notes.
+
+    ``split_set_patterns`` (``--split-sets``): only the matching split sets of the multi-split
+    protocols (``random_*``); ``overrides(method)``: the job's ``--set`` overrides; ``ran``
+    (filled in): per multi-split protocol, the split sets run and the protocol's count here.
+    """
+    from fnmatch import fnmatchcase
+
     ranked, notes = [], []
     for method, task in methods:
         protocol = protocol_for(method)
@@ -682,8 +725,16 @@ def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict) -> tuple[list[Jo
         if note:
             notes.append(f"{method}: {note}")
         chosen = [s for s in chosen if "test" in splits.get(s, {})]
+        multi = len(chosen) > 1
+        if protocol.split_sets.endswith("*") and not note:
+            every = list(chosen)
+            if split_set_patterns is not None:
+                chosen = [s for s in chosen if any(fnmatchcase(s, p) for p in split_set_patterns)]
+            if ran is not None:
+                ran.setdefault(protocol.name, {"split_sets": chosen, "of": len(every), "methods": 0})["methods"] += 1
         order = job_order(method)
-        ranked += [((len(chosen) > 1, rank, order), Job(method, task, s, protocol.name))
+        settings = overrides(method) if overrides else ()
+        ranked += [((multi, rank, order), Job(method, task, s, protocol.name, overrides=settings))
                    for rank, s in enumerate(chosen)]
     # single-split protocols first, then the multi-split ones one split set at a time (every method
     # on random_00, then on random_01, ...): a stopped run has whole tables on the first split sets;
@@ -704,14 +755,16 @@ def job_order(method: str) -> int:
         return 0
 
 
-def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
+def run_job(job: Job, ref: str, datasets: str, out: str, db: str, method_workers: int = 1) -> dict:
     """``nyud baseline fit`` + ``predict`` + ``nyud score --record`` of one job (in a worker).
 
+    ``method_workers > 1``: the job runs alone in this process; a method whose config has a
+    ``workers`` field (and no ``--set`` of it) is fitted with that many (:func:`lone_job_workers`).
     A failing job returns ``{"error": message}``: one broken baseline never stops the others.
     """
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        outcome = _run_job(job, ref, datasets, out, db)
+        outcome = _run_job(job, ref, datasets, out, db, method_workers)
     except Exception as exc:  # noqa: BLE001 - reported per job, the reproduction goes on
         outcome = {"error": f"{type(exc).__name__}: {exc}", "seconds": time.perf_counter() - t0}
     finally:
@@ -719,7 +772,23 @@ def run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
     return {**outcome, "cpu_seconds": time.process_time() - c0}
 
 
-def _run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
+def lone_job_workers(job: Job, method_workers: int) -> int | None:
+    """The ``workers`` a lone job's method is fitted with, or ``None`` (one worker; the method's
+    config has no ``workers`` field; or the user's ``--set`` gives it)."""
+    import dataclasses
+
+    from nyud.baselines import registry
+
+    if method_workers <= 1 or any(key == "workers" for key, _ in job.overrides):
+        return None
+    try:
+        fields = {f.name for f in dataclasses.fields(registry.get(job.method).Config)}
+    except (UserError, TypeError):
+        return None
+    return method_workers if "workers" in fields else None
+
+
+def _run_job(job: Job, ref: str, datasets: str, out: str, db: str, method_workers: int = 1) -> dict:
     root = Path(out)
     model = root / "models" / f"{job.slug}.zip"
     submission = root / "submissions" / job.slug
@@ -733,15 +802,20 @@ def _run_job(job: Job, ref: str, datasets: str, out: str, db: str) -> dict:
     with open(log, "w", encoding="utf-8") as handle, contextlib.redirect_stdout(handle), \
             contextlib.redirect_stderr(handle):
         try:
-            _fit_predict_score(job, ref, datasets, root, db, model, submission, result, cache)
+            _fit_predict_score(job, ref, datasets, root, db, model, submission, result, cache, method_workers)
         except UserError as exc:
             raise UserError(f"{exc} (details: {log})") from None
     return {"result": str(result), "seconds": time.perf_counter() - t0}
 
 
 def _fit_predict_score(job: Job, ref: str, datasets: str, root: Path, db: str, model: Path,
-                       submission: Path, result: Path, cache: Path) -> None:
+                       submission: Path, result: Path, cache: Path, method_workers: int = 1) -> None:
     common = ["--dataset", ref, "--split-set", job.split_set, "--store", datasets, "--cache", str(cache)]
+    # `predict` takes the config from the model artifact, so the overrides reach it through `fit`
+    settings = [f"{key}={value}" for key, value in job.overrides]
+    if (workers := lone_job_workers(job, method_workers)) is not None:
+        settings.append(f"workers={workers}")
+    settings = [arg for item in settings for arg in ("--set", item)]
     regions, train_regions = [], []
     if job.segmentation:
         from nyud.baselines import registry
@@ -749,7 +823,7 @@ def _fit_predict_score(job: Job, ref: str, datasets: str, root: Path, db: str, m
         regions = ["--segmentation", str(root / "submissions" / job.segmentation)]
         if hasattr(registry.get(job.method), "train_segments"):   # the support family trains on segments
             train_regions = ["--segmentation", str(root / "submissions" / f"{job.segmentation}.train")]
-    _cli(["baseline", "fit", job.method, *common, *train_regions, "-o", str(model)])
+    _cli(["baseline", "fit", job.method, *common, *train_regions, *settings, "-o", str(model)])
     _cli(["baseline", "predict", job.method, "--model", str(model), *common, "--split", "test", *regions,
           "--diagnostics", str(root / "results" / f"{job.slug}.diagnostics.json"), "-o", str(submission)])
     _cli(["score", str(submission), "--split", "test", "--split-set", job.split_set, "--store", datasets,
@@ -772,6 +846,73 @@ def matched_fpr_args(job: Job, root: Path) -> list[str]:
     except (OSError, ValueError, KeyError, TypeError):
         return []
     return [] if fpr is None else ["--completion-fpr", repr(float(fpr))]
+
+
+def parse_overrides(specs: Sequence[str], names: Sequence[str]) -> tuple[tuple[str, str, str], ...]:
+    """``--set METHOD:KEY=VALUE`` arguments as ``(METHOD glob, KEY, VALUE)``, each checked against
+    the config of every registered method the glob matches (as ``nyud baseline fit --set`` would
+    check it), so a bad one fails before any work starts."""
+    from fnmatch import fnmatchcase
+
+    from nyud.baselines import registry
+    from nyud.baselines.interface import parse_config
+
+    out = []
+    for spec in specs:
+        pattern, colon, rest = str(spec).partition(":")
+        key, eq, value = rest.partition("=")
+        pattern, key = pattern.strip(), key.strip()
+        if not (colon and eq and pattern and key):
+            raise UserError("an override is METHOD:KEY=VALUE (METHOD may be a glob)", field="--set",
+                            expected="METHOD:KEY=VALUE, e.g. instance-exemplar-pixels*:work_scale=0.25", got=spec)
+        matched = [n for n in names if fnmatchcase(n, pattern)]
+        if not matched:
+            raise UserError(f"--set {spec}: no registered baseline matches '{pattern}'", field="--set",
+                            expected=f"a name or glob of {list(names)}", got=pattern)
+        for name in matched:
+            try:
+                parse_config(registry.get(name).Config, {key: value.strip()})
+            except UserError as exc:
+                raise UserError(f"--set {spec}: {name}: {exc.message}", field=exc.field or "--set",
+                                expected=exc.expected, got=exc.got) from None
+        out.append((pattern, key, value.strip()))
+    return tuple(out)
+
+
+def result_changing(method: str, overrides: Sequence[tuple[str, str]]) -> dict[str, str]:
+    """The overrides that change a method's results: all but its config's execution-only keys
+    (``Baseline.execution_keys``: ``workers``, ``scheduler``, ``verbose``)."""
+    from nyud.baselines import registry
+
+    skip = set(getattr(registry.get(method), "execution_keys", ()))
+    return {key: value for key, value in overrides if key not in skip}
+
+
+def override_note(method: str, overrides: Sequence[tuple[str, str]]) -> str:
+    """What a job's overrides change from its protocol: its result's ``config.protocol``
+    (:func:`nyud.baselines.interface.protocol_note`), or "" when they change nothing."""
+    from nyud.baselines import registry
+    from nyud.baselines.interface import REDUCED_PREFIX, parse_config, protocol_changes
+
+    cls = registry.get(method)
+    changes = protocol_changes(cls, parse_config(cls.Config, dict(overrides)))
+    return REDUCED_PREFIX + "; ".join(changes) if changes else ""
+
+
+def multi_split_names(random_splits: int = 10) -> list[str]:
+    """The split-set names of the multi-split protocol (``random_00`` ..)."""
+    return [f"random_{i:02d}" for i in range(max(1, random_splits))]
+
+
+def check_split_set_patterns(patterns: Sequence[str], names: Sequence[str]) -> tuple[str, ...]:
+    """``--split-sets`` patterns, each matching at least one of the multi-split protocols' split sets."""
+    from fnmatch import fnmatchcase
+
+    for pattern in patterns:
+        if not any(fnmatchcase(n, pattern) for n in names):
+            raise UserError(f"--split-sets {pattern}: matches none of the multi-split protocols' split sets",
+                            field="--split-sets", expected=f"a name or glob of {list(names)}", got=pattern)
+    return tuple(patterns)
 
 
 def selected(run: Reproduction, names: Sequence[str], extra: Sequence[str] = ()) -> tuple[list[str], list[str]]:
@@ -817,15 +958,17 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
                              f"{', '.join(lacking)}")
             run.log(f"reproduce: {run.notes[-1]}")
         methods = [(n, t) for n, t in methods if t != task]
-    jobs, notes = plan_jobs(methods, splits)
+    jobs, notes = plan_jobs(methods, splits, split_set_patterns=run.split_set_patterns,
+                            overrides=run.overrides_for, ran=run.split_sets_run)
     for note in notes:
         run.log(f"reproduce: reduced protocol: {note}")
     run.notes += notes
+    say_split_sets(run)
+    say_overrides(run, [name for name, _ in methods])
     todo = []
     for job in jobs:
-        key = hash_json({"step": "baseline", "method": job.method, "split_set": job.split_set,
-                         "dataset": content_hash, "nyud": __version__})
-        todo.append((job, key))
+        todo.append((job, job_key({"step": "baseline", "method": job.method, "split_set": job.split_set,
+                                   "dataset": content_hash, "nyud": __version__}, job)))
     t0 = time.perf_counter()
     # a score-map method compared at another method's FPR runs after that method (matched_fpr_args)
     matched = [(job, key) for job, key in todo if getattr(registry.get(job.method), "matched_fpr_of", None)]
@@ -837,6 +980,44 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
     _run_jobs(run, state, ref, segmentation_jobs(run, state, methods, splits, content_hash, ref),
               what=f"jobs on {SEGMENTATION_METHOD}'s regions (Segmentation columns of Tables 7.3/7.4)")
     run.timings["baselines (wall)"] = time.perf_counter() - t0
+
+
+def job_key(parts: dict, job: Job) -> str:
+    """A baseline job's resume key: ``parts`` plus its result-changing ``--set`` overrides.
+
+    Execution-only overrides (``workers``, ...; :func:`result_changing`) are left out, as are the
+    workers a lone job is given, so they never make a finished job run again; a job without
+    result-changing overrides has the key it had before ``--set`` existed (a run resumes)."""
+    changing = result_changing(job.method, job.overrides)
+    return hash_json({**parts, "set": changing} if changing else parts)
+
+
+def say_split_sets(run: Reproduction) -> None:
+    """Log and note how many of each multi-split protocol's split sets run (``--split-sets``)."""
+    for name, ran in run.split_sets_run.items():
+        k, of = len(ran["split_sets"]), ran["of"]
+        protocol = PROTOCOLS[name]
+        line = (f"protocol {name} ({protocol.reference}): {k} of the dataset's {of} split sets run"
+                + (f" ({', '.join(ran['split_sets'])})" if k < of else "")
+                + f" for {ran['methods']} methods; their tables' cells average {k} split sets")
+        if k < of:
+            line += f" (a PARTIAL protocol, --split-sets {' '.join(run.split_set_patterns or ())}; said on the page)"
+            run.notes.append(line)
+        run.log(f"reproduce: {line}")
+
+
+def say_overrides(run: Reproduction, names: Sequence[str]) -> None:
+    """Log and note each selected method's ``--set`` overrides and whether they change the protocol."""
+    for name in names:
+        overrides = run.overrides_for(name)
+        if not overrides:
+            continue
+        note = override_note(name, overrides)
+        said = " ".join(f"{k}={v}" for k, v in overrides)
+        line = (f"--set {name}: {said}: " + (f"a REDUCED/CHANGED protocol ({note}), marked in its results"
+                                             if note else "execution only (results unchanged)"))
+        run.notes.append(line)
+        run.log(f"reproduce: {line}")
 
 
 def segmentation_jobs(run: Reproduction, state: State, methods: Sequence[tuple[str, str]], splits: dict,
@@ -877,10 +1058,11 @@ def segmentation_jobs(run: Reproduction, state: State, methods: Sequence[tuple[s
         return []
     todo = []
     for method in region_methods:
-        job = Job(method, dict(methods)[method], "default", "default", segmentation=SEGMENTATION_METHOD)
-        key = hash_json({"step": "baseline-on-segmentation", "method": method, "dataset": content_hash,
-                         "segmentation": made["outputs"], "train_segmentation": hash_tree(train_segments),
-                         "nyud": __version__})
+        job = Job(method, dict(methods)[method], "default", "default", segmentation=SEGMENTATION_METHOD,
+                  overrides=run.overrides_for(method))
+        key = job_key({"step": "baseline-on-segmentation", "method": method, "dataset": content_hash,
+                       "segmentation": made["outputs"], "train_segmentation": hash_tree(train_segments),
+                       "nyud": __version__}, job)
         todo.append((job, key))
     return todo
 
@@ -902,7 +1084,14 @@ def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Jo
         return
     for folder in ("models", "submissions", "results"):
         (run.out / folder).mkdir(parents=True, exist_ok=True)
-    args = [(job, ref, str(run.datasets), str(run.out), str(run.db)) for job, _key, _name in todo]
+    # one local job runs in this process (below): give its method the workers (config `workers`,
+    # result-independent by the methods' promise), so a lone job still uses the cores
+    lone = not run.scheduler and run.workers > 1 and len(todo) == 1
+    method_workers = run.workers if lone else 1
+    args = [(job, ref, str(run.datasets), str(run.out), str(run.db), method_workers) for job, _key, _name in todo]
+    if lone and (given := lone_job_workers(todo[0][0], method_workers)):
+        run.log(f"reproduce: {todo[0][0].slug}: the only job to run: fitted with --set workers={given} "
+                "(its method's own dask workers; identical results for any number)")
 
     def record(i: int, outcome: dict) -> None:
         # recorded as each job finishes, so a stopped reproduction resumes after its last finished job
@@ -912,8 +1101,11 @@ def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Jo
             run.log(f"reproduce: FAILED {job.slug}: {outcome['error']}")
             return
         result = run.out / "results" / f"{job.slug}.json"
+        settings = {}
+        if job.overrides:
+            settings = {"set": dict(job.overrides), "reduced": override_note(job.method, job.overrides)}
         state.record(name, StepRecord(key, hash_tree(result), round(outcome["seconds"], 2), job.protocol,
-                                      round(outcome["cpu_seconds"], 2)))
+                                      round(outcome["cpu_seconds"], 2), settings))
         run.timings[name] = outcome["seconds"]
         run.cpu[name] = outcome["cpu_seconds"]
         run.log(f"reproduce: {name}: done in {outcome['seconds']:.1f} s (CPU {outcome['cpu_seconds']:.1f} s)")
@@ -958,24 +1150,37 @@ def regenerate(run: Reproduction) -> Path | None:
 def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | None = None, workers: int = 1,
               scheduler: str | None = None, store_root: Path | None = None,
               methods: Sequence[str] | None = None, log: Callable[[str], None] = print,
-              page: bool = True, skip: Sequence[str] = ()) -> Reproduction:
-    """Run (or resume) a reproduction; returns what ran, what was skipped and the timings."""
+              page: bool = True, skip: Sequence[str] = (), overrides: Sequence[str] = (),
+              split_sets: Sequence[str] | None = None) -> Reproduction:
+    """Run (or resume) a reproduction; returns what ran, what was skipped and the timings.
+
+    ``overrides``: ``--set METHOD:KEY=VALUE`` (METHOD a glob; :func:`parse_overrides`), given to
+    the matching methods' ``nyud baseline fit --set KEY=VALUE``; ``split_sets``: ``--split-sets``
+    glob patterns, the multi-split protocols' split sets to run (the others are not run). Both
+    are checked before any work starts (:class:`~nyud.errors.UserError`, exit 2).
+    """
     if (preset is None) == (dataset is None):
         raise UserError("give exactly one of --preset and --dataset", field="--preset/--dataset")
     if isinstance(preset, str):
         if preset not in PRESETS:
             raise UserError("no such preset", field="--preset", expected=sorted(PRESETS), got=preset)
         preset = PRESETS[preset]
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log,
-                       skip=tuple(skip))
-    state = State(out / STATE_FILE)
-    state.begin_run(preset=None if preset is None else preset.name, dataset=dataset, workers=workers,
-                    scheduler=scheduler, nyud=__version__)
     from nyud.baselines import registry
 
+    # bad --set / --split-sets fail here, before any folder is made or any work starts
+    parsed_overrides = parse_overrides(overrides, registry.available())
+    patterns = None if split_sets is None else check_split_set_patterns(
+        split_sets, multi_split_names(preset.random_splits if preset is not None else 10))
+    out = Path(out)
+    run = Reproduction(out, workers, scheduler, store_root, tuple(methods) if methods else None, log,
+                       skip=tuple(skip), overrides=parsed_overrides, split_set_patterns=patterns)
     selected(run, registry.available(), extra=(SHAPES_STEP,))   # an unknown --methods name fails now, not later
+    out.mkdir(parents=True, exist_ok=True)
+    state = State(out / STATE_FILE)
+    state.begin_run(preset=None if preset is None else preset.name, dataset=dataset, workers=workers,
+                    scheduler=scheduler, nyud=__version__,
+                    **({"set": [f"{m}:{k}={v}" for m, k, v in parsed_overrides]} if parsed_overrides else {}),
+                    **({"split_sets": list(patterns)} if patterns is not None else {}))
     t0, c0 = time.perf_counter(), cpu_seconds()
     if preset is not None:
         if preset.reduced:
@@ -1010,6 +1215,11 @@ def reproduce(out: Path, *, preset: str | Preset | None = None, dataset: str | N
                "cpu_s": {k: round(v, 1) for k, v in run.cpu.items()},
                "skipped_unchanged": run.skipped, "notes": run.notes, "failed": run.failed,
                "left_out": run.left_out,
+               # --set, per job that had overrides: what was given and what it changes
+               "overrides": {name: record["settings"] for name, record in sorted(state.steps.items())
+                             if name.startswith("baseline ") and record.get("settings")},
+               # per multi-split protocol: the split sets run, of how many (cells average these)
+               "split_sets": run.split_sets_run,
                "page": None if index is None else str(index), "nyud": __version__,
                "python": sys.version.split()[0]}
     atomic_write_text(out / "reproduce-summary.json", json.dumps(summary, indent=1) + "\n")

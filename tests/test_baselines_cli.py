@@ -140,6 +140,9 @@ def test_cli_fit_predict_score_for_every_builtin_method(toy_store, tmp_path, cap
         assert main(["--quiet", "score", str(sub), "--store", str(toy_store), "-o", str(result_path)]) == 0
         result = json.loads(result_path.read_text())
         assert result["method"] == name and result["task"] == task
+        # off the protocol's defaults: marked in the result (one mechanism: config.protocol)
+        assert "sift_atoms=8 (protocol " in result["config"]["protocol"]
+        assert result["config"]["protocol"].startswith("reduced/changed: ")
         keys = ("support_type_agnostic", "support_type_aware") if task == "support" else \
             ("structure_accuracy", "structure_mean_class_accuracy")
         for key in keys:
@@ -398,3 +401,31 @@ def test_frames_option_cuts_the_split_to_its_first_frames(toy_store, tmp_path, c
     assert written and all(first.split("/")[-1] in str(p) or p.suffix == ".json" for p in written)
     assert main(["--quiet", "baseline", "fit", "structure-classifier", "--dataset", "toy@1.0.0", "--frames", "0",
                  "-o", str(tmp_path / "x.zip"), *common]) == 2
+
+
+def test_frames_and_set_mark_a_reduced_protocol_and_execution_keys_do_not(toy_store, tmp_path, monkeypatch, capsys):
+    """`fit --frames N` and a result-changing `--set` are carried from the model artifact into
+    the submission's config.protocol (and so the result's); `--set workers=2` is not a change."""
+    from tests.baseline_fixtures import ConstantStructure
+
+    class Entry:
+        def load(self):
+            return ConstantStructure
+
+    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": Entry()})
+    common = ["--dataset", "toy@1.0.0", "--store", str(toy_store)]
+
+    def run(*fit_args):
+        model, sub = tmp_path / "m.zip", tmp_path / "sub"
+        assert main(["--quiet", "baseline", "fit", "constant-structure", *common, *fit_args, "-o", str(model)]) == 0
+        assert main(["--quiet", "baseline", "predict", "constant-structure", "--model", str(model), *common,
+                     "-o", str(sub)]) == 0
+        return json.loads((sub / "manifest.json").read_text())["config"]
+
+    assert run() == {"k": 1}                                       # the protocol: no mark
+    config = run("--frames", "2", "--set", "k=3")
+    assert config["k"] == 3 and config["protocol"] == ("reduced/changed: k=3 (protocol 1); trained on the first "
+                                                       "2 of 5 frames of default/train")
+    assert "reduced/changed: k=3" in capsys.readouterr().err
+    meta = artifacts.read_meta(tmp_path / "m.zip")
+    assert meta["protocol_cuts"] == ["trained on the first 2 of 5 frames of default/train"]

@@ -161,7 +161,8 @@ def test_empty_table_has_no_rows_and_says_so():
             in render.markdown(table))
     frame = pd.read_csv(io.StringIO(render.csv(table)))
     assert list(frame.columns) == ["source", "Algorithm", "Accuracy", "Accuracy split sets", "FPR",
-                                   "FPR split sets", "TPR", "TPR split sets", "methods"]
+                                   "FPR split sets", "TPR", "TPR split sets", "protocol",
+                                   "methods"]
     # no result of ours: only the thesis's two printed rows, marked as such
     assert list(frame["source"]) == ["reported in the thesis (NYU Depth V2, Table 8.1)"] * 2
     assert list(frame["Accuracy"]) == [60.6, 62.6]
@@ -422,3 +423,38 @@ def test_a_yes_no_comparable_field_reads_as_words_not_true(store):
     assert (table.slug, table.group_label) == ("table-5.2-complete-cuts", "complete cuts")
     assert describe_field("cub_complete", False) == "incomplete cuts"
     assert describe_field("class_set", None) == "class set not stated"
+
+
+def test_a_reduced_protocol_and_a_partial_split_set_run_are_never_shown_as_the_full_protocol(store):
+    """Results carrying config.protocol (nyud baseline fit --set/--frames, nyud reproduce --set)
+    are marked, kept out of the full-protocol cells and their best marks; a multi-split table
+    run on some of its protocol's split sets says "n of 10"."""
+    from nyud.leaderboard.site import entry_groups
+
+    note = "reduced/changed: work_scale=0.25 (protocol 1.0)"
+    store.add(semantic("semantic-rgb-sift-srgb-unary", 0.40, "random_00"))
+    store.add(semantic("semantic-rgb-sift-srgb-unary", 0.90, "random_01", config={"protocol": note},
+                       scored_at="2026-02-01T00:00:00Z"))          # newer, but reduced: not mixed in
+    store.add(semantic("semantic-rgb-sift-srgb-crf", 0.95, "random_00", config={"protocol": note}))
+    store.add(semantic("semantic-rgb-sift-unary", 0.30, "random_00"))
+    table = compute_table(TABLES_BY_ID["4.1"], store.results(), dataset="fixture@1.0.0")
+    first, second = table.rows
+    unary, crf = first.cells
+    assert (unary.mean, unary.n, unary.reduced) == (pytest.approx(40.0), 1, ())
+    assert crf.reduced == (note,) and crf.mean == pytest.approx(95.0)
+    # the reduced 95.0 is the only CRF cell; the best unary is 40.0 among full-protocol cells
+    assert unary.best and not second.cells[0].best
+    text = render.markdown(table)
+    assert "| RGB-SIFT (S_RGB) | **40.0** | 95.0 † |" in text
+    assert "REDUCED/CHANGED PROTOCOL" in text and note in text
+    assert "n = 1 of the protocol's 10 (PARTIAL PROTOCOL)" in text and "PARTIAL PROTOCOL: the protocol averages 10" in text
+    frame = render.dataframe(table)
+    assert frame.loc[0, "protocol"] == note and frame.loc[1, "protocol"] == "full"
+    # the page ranks a reduced protocol apart and names it; a partial split-set run says so
+    labels = [label for (_, _, label), _ in entry_groups(store.results(), "semantic")]
+    assert any("REDUCED/CHANGED PROTOCOL" in label for label in labels)
+    assert all("PARTIAL PROTOCOL: 1 of its 10 split sets" in label for label in labels)
+    # a table outside the multi-split protocols never says "of the protocol's"
+    store.add(make_result("support-lp", "support"))
+    (t73,) = [t for t in compute_tables(store) if t.spec.id == "7.3"]
+    assert "of the protocol's" not in render.markdown(t73) and "PARTIAL" not in render.markdown(t73)

@@ -340,3 +340,128 @@ def test_run_jobs_sends_an_argument_every_job_shares_once():
     jobs = _scatter_shared(Client(), [(shared, holder.scatter, i, "x") for i in range(3)])
     assert Client.sent == [shared, holder.scatter]             # the object and the equal bound methods, once
     assert jobs == [("future-1", "future-2", i, "x") for i in range(3)]
+
+
+# -- --set, --split-sets and a lone job's workers -------------------------------------------------
+from dataclasses import dataclass as _dataclass  # noqa: E402
+
+
+@_dataclass(frozen=True)
+class WorkersConfig:
+    k: int = 1
+    workers: int = 1
+
+
+class WorkersStructure(ConstantStructure):
+    """Like ConstantStructure, with a result-independent ``workers`` field; records the workers
+    it was fitted with, so the test sees what reproduce gave it."""
+
+    name = "workers-structure"
+    Config = WorkersConfig
+
+    def fit(self, train):
+        self.value = 4
+        self.fitted_with = self.config.workers
+
+    def state(self):
+        return {"value": self.value, "fitted_with": self.fitted_with}
+
+    def set_state(self, state):
+        self.value, self.fitted_with = state["value"], state["fitted_with"]
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["--set", "nope-*:k=1"], "no registered baseline matches"),
+    (["--set", "constant-structure:nokey=1"], "unknown config key"),
+    (["--set", "constant-structure:k=abc"], "wrong type"),
+    (["--set", "k=2"], "METHOD:KEY=VALUE"),
+    (["--set", "constant-structure:k"], "METHOD:KEY=VALUE"),
+    (["--split-sets", "rnd_*"], "matches none of the multi-split"),
+])
+def test_bad_set_or_split_sets_fail_before_any_work(tmp_path, monkeypatch, capsys, argv, said):
+    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": _Entry(ConstantStructure)})
+    out = tmp_path / "out"
+    code = main(["reproduce", "--preset", "demo", "-o", str(out), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and said in err and err.count("\n") == 1
+    assert not out.exists()            # nothing made: no synthesis started
+
+
+def test_overrides_split_sets_and_the_protocol_count_are_planned_and_said(monkeypatch):
+    import nyud.reproduce as rp
+
+    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": _Entry(ConstantStructure),
+                                                       "workers-structure": _Entry(WorkersStructure)})
+    parsed = rp.parse_overrides(["*-structure:k=3", "constant-structure:k=2", "workers-structure:workers=2"],
+                                registry.available())
+    run = rp.Reproduction(Path("unused"), overrides=parsed, split_set_patterns=("random_0[01]",), log=lambda s: None)
+    assert run.overrides_for("constant-structure") == (("k", "2"),)              # the last one given wins
+    assert run.overrides_for("workers-structure") == (("k", "3"), ("workers", "2"))
+    # execution-only keys are not protocol changes and stay out of the resume key
+    assert rp.result_changing("workers-structure", (("k", "3"), ("workers", "2"))) == {"k": "3"}
+    assert rp.override_note("workers-structure", (("workers", "2"),)) == ""
+    assert rp.override_note("constant-structure", (("k", "2"),)) == "reduced/changed: k=2 (protocol 1)"
+    plain = Job("constant-structure", "structure", "default", "default")
+    parts = {"step": "baseline", "method": plain.method}
+    assert rp.job_key(parts, plain) == rp.hash_json(parts)                        # unchanged without --set
+    assert rp.job_key(parts, Job("workers-structure", "structure", "default", "default",
+                                 overrides=(("workers", "2"),))) == rp.hash_json(parts)
+    assert rp.job_key(parts, Job("constant-structure", "structure", "default", "default",
+                                 overrides=(("k", "2"),))) != rp.hash_json(parts)
+    # --split-sets narrows the multi-split protocol only, and the count of its split sets is kept
+    half = {"train": [], "test": ["a"]}
+    splits = {"default": half, **{f"random_{i:02d}": half for i in range(10)}}
+    jobs, _ = plan_jobs([("semantic-rgbd-sift-crf", "semantic"), ("support-lp", "support")], splits,
+                        split_set_patterns=run.split_set_patterns, overrides=run.overrides_for,
+                        ran=run.split_sets_run)
+    assert [(j.method, j.split_set) for j in jobs] == [("support-lp", "default"), ("semantic-rgbd-sift-crf", "random_00"),
+                                                       ("semantic-rgbd-sift-crf", "random_01")]
+    assert run.split_sets_run == {"random-60-40": {"split_sets": ["random_00", "random_01"], "of": 10, "methods": 1}}
+    rp.say_split_sets(run)
+    assert "2 of the dataset's 10 split sets run (random_00, random_01)" in run.notes[-1]
+    assert "PARTIAL" in run.notes[-1]
+
+
+def test_reproduce_set_marks_a_changed_protocol_and_a_lone_job_gets_the_workers(official_layout_store, tmp_path,
+                                                                               monkeypatch):
+    from nyud.baselines import artifacts
+
+    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": _Entry(ConstantStructure),
+                                                       "workers-structure": _Entry(WorkersStructure)})
+    out, lines = tmp_path / "out", []
+    common = dict(dataset="nyu@1.0.0", store_root=official_layout_store, skip=("shapes-benchmark",), page=False)
+    # a lone local job with --workers 2: its method is fitted with workers=2, the result is the
+    # protocol's (workers is execution-only) and unchanged from one worker's
+    run = reproduce(out, workers=2, methods=["workers-structure"], log=lines.append, **common)
+    assert run.failed == [] and any("--set workers=2" in line for line in lines)
+    assert artifacts.load(out / "models" / "workers-structure.zip", expected=WorkersStructure).fitted_with == 2
+    two = json.loads((out / "results" / "workers-structure.json").read_text())
+    assert "protocol" not in two["config"] and two["config"]["workers"] == 2
+    one_out = tmp_path / "one"
+    reproduce(one_out, workers=1, methods=["workers-structure"], log=lambda s: None, **common)
+    one = json.loads((one_out / "results" / "workers-structure.json").read_text())
+    assert one["config"]["workers"] == 1 and one["metrics"] == two["metrics"]
+    # ... and a rerun with other workers does not run it again (not in the resume key)
+    again = reproduce(out, workers=1, methods=["workers-structure"], log=lambda s: None, **common)
+    assert "baseline workers-structure" in again.skipped
+
+    # --set of a result-changing key: run again, marked as a reduced/changed protocol everywhere
+    lines.clear()
+    changed = reproduce(out, workers=1, methods=["constant-structure"], log=lines.append,
+                        overrides=["constant-*:k=2"], **common)
+    assert changed.failed == []
+    result = json.loads((out / "results" / "constant-structure.json").read_text())
+    assert result["config"]["k"] == 2 and result["config"]["protocol"] == "reduced/changed: k=2 (protocol 1)"
+    state = json.loads((out / "reproduce-state.json").read_text())
+    assert state["steps"]["baseline constant-structure"]["settings"] == {
+        "set": {"k": "2"}, "reduced": "reduced/changed: k=2 (protocol 1)"}
+    assert state["runs"][-1]["set"] == ["constant-*:k=2"]
+    summary = json.loads((out / "reproduce-summary.json").read_text())
+    assert summary["overrides"]["baseline constant-structure"]["set"] == {"k": "2"}
+    assert any("REDUCED/CHANGED protocol" in line for line in lines)
+    same = reproduce(out, workers=1, methods=["constant-structure"], log=lambda s: None,
+                     overrides=["constant-structure:k=2"], **common)
+    assert "baseline constant-structure" in same.skipped                 # same override: resumed
+    plain = reproduce(out, workers=1, methods=["constant-structure"], log=lambda s: None, **common)
+    assert "baseline constant-structure" not in plain.skipped            # back to the protocol: rerun
+    assert "protocol" not in json.loads((out / "results" / "constant-structure.json").read_text())["config"]

@@ -44,14 +44,17 @@ def register(subparsers) -> None:
     p.add_argument("--split", default="train", help="split part to train on (default: train)")
     p.add_argument("--split-set", default="default", help="named split set (default: default)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config field (repeatable)")
+                   help="override a config field (repeatable); a field other than the method's "
+                        "execution-only ones (workers, scheduler, verbose) is a reduced/changed "
+                        "protocol, recorded in the model and its results (config.protocol)")
     p.add_argument("-o", "--output", type=Path, required=True, help="model artifact to write (.zip)")
     p.add_argument("--segmentation", type=Path, default=None, metavar="SUBMISSION",
                    help="support/structure: train on this instance submission's segments of the "
                         "training frames, the ground truth transferred onto them (the Segmentation "
                         "columns of Tables 7.3/7.4, as the ECCV'12 code trains them)")
     p.add_argument("--frames", type=int, default=None, metavar="N",
-                   help="use only the first N frames of the split (a reduced protocol; said in the output)")
+                   help="use only the first N frames of the split (a reduced protocol; said in the output "
+                        "and recorded in the model and its results, config.protocol)")
     _common(p)
     p.set_defaults(func=run_fit)
 
@@ -121,8 +124,10 @@ def _prefetch(model, split, args, segments=None, transfer: bool = False) -> None
                             transfer=transfer)
 
 
-def _first_frames(split, args):
-    """The split, cut to its first ``--frames N`` frames (a reduced protocol) when given."""
+def _first_frames(split, args, model=None, what: str = "training"):
+    """The split, cut to its first ``--frames N`` frames (a reduced protocol) when given; the cut
+    is added to ``model.protocol_cuts`` (saved in the artifact, carried into the submission's
+    ``config.protocol``: :func:`nyud.baselines.interface.protocol_note`)."""
     n = getattr(args, "frames", None)
     if n is None:
         return split
@@ -135,6 +140,10 @@ def _first_frames(split, args):
 
     print(f"nyud baseline: REDUCED: the first {min(n, len(split))} of {len(split)} frames of the split",
           file=sys.stderr)
+    if model is not None and n < len(split):
+        model.protocol_cuts = [*getattr(model, "protocol_cuts", ()),
+                               f"{what} on the first {n} of {len(split)} frames of "
+                               f"{split.info.split_set}/{split.info.split}"]
     return dataclasses.replace(split, frame_ids=list(split.frame_ids)[:n])
 
 
@@ -148,8 +157,10 @@ def run_fit(args) -> int:
 
     cls = registry.get(args.name)
     ref = parse_dataset_ref(args.dataset)
-    train = _first_frames(open_split(store_root(args), ref.name, ref.version, args.split, args.split_set), args)
     model = cls(parse_config(cls.Config, args.overrides))
+    model.protocol_cuts = []
+    train = _first_frames(open_split(store_root(args), ref.name, ref.version, args.split, args.split_set), args,
+                          model, "trained")
     _attach_cache(model, args)
     t0 = time.perf_counter()
     if args.segmentation is not None:
@@ -170,6 +181,10 @@ def run_fit(args) -> int:
         model.training_report_path = Path(args.output).with_suffix(".training.json")
     model.train(train)
     artifacts.save(model, args.output)
+    from nyud.baselines.interface import protocol_note
+
+    if (note := protocol_note(model)) is not None:
+        print(f"nyud baseline: {cls.name}: {note} (recorded in the model and in its results)", file=sys.stderr)
     print(f"nyud baseline: trained {cls.name} on {train.info.ref} {args.split_set}/{args.split} "
           f"({len(train)} frames, {time.perf_counter() - t0:.1f} s) -> {args.output}", file=sys.stderr)
     return 0
@@ -187,7 +202,8 @@ def run_predict(args) -> int:
     model = artifacts.load(args.model, expected=cls)
     _attach_cache(model, args)
     ref = parse_dataset_ref(args.dataset)
-    split = _first_frames(open_split(store_root(args), ref.name, ref.version, args.split, args.split_set), args)
+    split = _first_frames(open_split(store_root(args), ref.name, ref.version, args.split, args.split_set), args,
+                          model, "predicted")
     t0 = time.perf_counter()
     segments = None
     if args.segmentation is not None:

@@ -2,6 +2,7 @@
 
     nyud reproduce --preset demo|benchmark [--workers N | --scheduler ADDRESS] [-o DIR]
     nyud reproduce --dataset NAME@VERSION [--store ROOT] [-o DIR]
+        [--set METHOD:KEY=VALUE ...] [--split-sets PATTERN ...]
 
 See :mod:`nyud.reproduce` and docs/leaderboard.md ("One command to reproduce").
 """
@@ -46,6 +47,14 @@ def register(subparsers) -> None:
     parser.add_argument("--skip", nargs="+", default=(), metavar="PATTERN",
                         help="leave out the baselines matching these glob patterns, and `shapes-benchmark` "
                              "for Figure 8.4 (said in the log)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="METHOD:KEY=VALUE",
+                        help="give the baselines matching METHOD (a glob) `nyud baseline fit --set KEY=VALUE` "
+                             "(repeatable; the last one of a key wins). A key other than an execution-only "
+                             "one (workers, scheduler, verbose) makes a reduced/changed protocol: marked in "
+                             "the results, tables and page; in the job's resume key, state and summary")
+    parser.add_argument("--split-sets", nargs="+", default=None, metavar="PATTERN",
+                        help="run only the matching split sets of the multi-split protocols (e.g. random_00 "
+                             "of Tables 4.1-4.3); the log, summary and page say how many of them were run")
     parser.add_argument("--no-page", action="store_true",
                         help="do not regenerate tables, plots and page at the end (`nyud leaderboard html` does)")
     add_store_argument(parser)
@@ -60,5 +69,6 @@ def run(args) -> int:
         store = default_store_root()
     done = reproduce(args.output, preset=args.preset, dataset=args.dataset, workers=max(1, args.workers),
                      scheduler=args.scheduler, store_root=store, methods=args.methods,
-                     page=not args.no_page, skip=args.skip)
+                     page=not args.no_page, skip=args.skip, overrides=args.overrides,
+                     split_sets=args.split_sets)
     return 1 if done.failed else 0
