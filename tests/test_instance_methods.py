@@ -201,3 +201,21 @@ def test_demo_driver_shares_parts_into_loadable_models(trained, tmp_path):
     assert type(again.config).__name__ == "ExemplarConfig"
     np.testing.assert_array_equal(again.predict(samples[4].frame, camera=intr).labels,
                                   sub.predict(samples[4].frame, camera=intr).labels)
+
+
+def test_training_with_two_workers_is_training_with_one():
+    """The config's ``workers`` (``nyud reproduce`` gives a lone job its ``--workers``; an
+    execution-only key, not a protocol change) leaves the trained model and its predictions as
+    they are with one worker."""
+    samples, intr = _samples(4)
+    cfg = dataclasses.replace(CFG, tau_grid="1", bcfw_passes=2, assignment_passes=2, validation_fraction=0.0)
+    one = ExemplarTwoStage(cfg).train(TrainingSet.from_samples(samples[:3], intr))
+    two = ExemplarTwoStage(dataclasses.replace(cfg, workers=2)).train(TrainingSet.from_samples(samples[:3], intr))
+    regions, _ = region_map(samples[3].annotation.labels, samples[3].annotation.instances)
+    a = one.predict(samples[3].frame, camera=intr, regions=regions)
+    b = two.predict(samples[3].frame, camera=intr, regions=regions)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    assert a.region_classes == b.region_classes
+    for key in ("w", "mean", "std", "w_assign"):    # the trained weights, bit for bit
+        np.testing.assert_array_equal(one.state()[key], two.state()[key])
+    assert one.tau_ == two.tau_
