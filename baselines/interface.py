@@ -194,8 +194,16 @@ def protocol_changes(cls: type, config: Any) -> list[str]:
             continue
         value, default = getattr(config, f.name), getattr(defaults, f.name)
         if value != default:
-            out.append(f"{f.name}={value!r} (protocol {default!r})")
+            out.append(f"{f.name}={_short(value)!r} (protocol {_short(default)!r})")
     return out
+
+
+def _short(value: Any) -> Any:
+    """A local absolute path as ``…/<last part>`` (the note is published on the page; the
+    config itself keeps the whole value)."""
+    if isinstance(value, str) and value.startswith(("/", "~/")):
+        return "…/" + value.rstrip("/").rsplit("/", 1)[-1]
+    return value
 
 
 def protocol_note(model: Baseline) -> str | None:

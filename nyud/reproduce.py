@@ -868,12 +868,13 @@ def parse_overrides(specs: Sequence[str], names: Sequence[str]) -> tuple[tuple[s
         matched = [n for n in names if fnmatchcase(n, pattern)]
         if not matched:
             raise UserError(f"--set {spec}: no registered baseline matches '{pattern}'", field="--set",
-                            expected=f"a name or glob of {list(names)}", got=pattern)
+                            expected="a name or glob of a registered baseline (`nyud baseline list`)",
+                            got=pattern)
         for name in matched:
             try:
                 parse_config(registry.get(name).Config, {key: value.strip()})
             except UserError as exc:
-                raise UserError(f"--set {spec}: {name}: {exc.message}", field=exc.field or "--set",
+                raise UserError(f"--set {spec}: {name}: {exc.message}", field="--set",
                                 expected=exc.expected, got=exc.got) from None
         out.append((pattern, key, value.strip()))
     return tuple(out)
