@@ -35,7 +35,7 @@ def _decode(data: bytes, where: str) -> np.ndarray:
 
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None or image.ndim != 2:
-        raise InputFormatError("not a single-channel PNG of segment ids", file=where, field="png",
+        raise InputFormatError("not a single-channel PNG of segment ids", path=where, field="png",
                                expected="(H, W) 8- or 16-bit PNG", got=None if image is None else image.shape)
     return image
 
@@ -58,7 +58,7 @@ def read_segments(path: str | Path, frame_ids, shapes: dict[str, tuple[int, int]
         try:
             archive = zipfile.ZipFile(path)
         except zipfile.BadZipFile:
-            raise InputFormatError("the segmentation is neither a folder nor a zip", file=str(path),
+            raise InputFormatError("the segmentation is neither a folder nor a zip", path=str(path),
                                    field="segmentation", expected="an instance submission", got="unreadable") from None
         names = set(archive.namelist())
 
@@ -72,14 +72,54 @@ def read_segments(path: str | Path, frame_ids, shapes: dict[str, tuple[int, int]
             name = f"{fid}.png"
             data = read(name)
             if data is None:
-                raise UserError("the segmentation has no map for a frame of the split", file=str(path),
+                raise UserError("the segmentation has no map for a frame of the split", path=str(path),
                                 field=name, expected="one PNG per frame", got="missing")
             seg = _decode(data, f"{path}/{name}")
             if shapes is not None and fid in shapes and seg.shape != tuple(shapes[fid]):
-                raise InputFormatError("segmentation and frame differ in size", file=f"{path}/{name}",
+                raise InputFormatError("segmentation and frame differ in size", path=f"{path}/{name}",
                                        field="png", expected=tuple(shapes[fid]), got=seg.shape)
             out[fid] = renumber(seg)
     finally:
         if archive is not None:
             archive.close()
     return out
+
+
+def segmentation_protocol(path: str | Path) -> tuple[str, str] | None:
+    """``(method, note)`` when the segmentation submission at ``path`` was made off its method's
+    protocol (its manifest's ``config.protocol``, :func:`nyud.baselines.interface.protocol_note`),
+    else ``None`` (a protocol segmentation, or a hand-made one without a manifest).
+
+    A region-task model trained or run on such regions is itself a reduced/changed protocol
+    (``nyud baseline fit/predict --segmentation`` add it to the model's ``protocol_cuts``).
+    Raises ``InputFormatError`` (naming ``manifest.json``) for a manifest that is not a JSON object.
+    """
+    import json
+
+    from nyud.baselines.interface import REDUCED_PREFIX
+
+    path = Path(path)
+    where = f"{path}/manifest.json"
+    if path.is_dir():
+        file = path / "manifest.json"
+        data = file.read_bytes() if file.is_file() else None
+    elif zipfile.is_zipfile(path):
+        with zipfile.ZipFile(path) as archive:
+            data = archive.read("manifest.json") if "manifest.json" in archive.namelist() else None
+    else:
+        return None   # read_segments says what is wrong with it
+    if data is None:
+        return None
+    try:
+        manifest = json.loads(data)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InputFormatError("the segmentation's manifest is not JSON", path=where, field="manifest.json",
+                               expected="a JSON object", got=str(exc)) from None
+    if not isinstance(manifest, dict):
+        raise InputFormatError("the segmentation's manifest is not a JSON object", path=where,
+                               field="manifest.json", expected="a JSON object", got=type(manifest).__name__)
+    config = manifest.get("config")
+    note = config.get("protocol") if isinstance(config, dict) else None
+    if not (isinstance(note, str) and note.startswith(REDUCED_PREFIX)):
+        return None
+    return str(manifest.get("method") or path.name), note

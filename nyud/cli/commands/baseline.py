@@ -147,6 +147,22 @@ def _first_frames(split, args, model=None, what: str = "training"):
     return dataclasses.replace(split, frame_ids=list(split.frame_ids)[:n])
 
 
+def _segmentation_cut(model, segmentation) -> None:
+    """A region-task model on the regions of a reduced/changed segmentation (e.g. ``nyud
+    reproduce --set instance-greedy-rgbd:...``) is off its protocol too: the segmentation's note
+    becomes one of the model's ``protocol_cuts`` (once: fit's cut is in the artifact predict loads)."""
+    from nyud.baselines.interface import REDUCED_PREFIX
+    from nyud.baselines.segments import segmentation_protocol
+
+    found = segmentation_protocol(segmentation)
+    if found is None:
+        return
+    method, note = found
+    cut = f"regions of {method} [{note.removeprefix(REDUCED_PREFIX)}]"
+    if cut not in getattr(model, "protocol_cuts", ()):
+        model.protocol_cuts = [*getattr(model, "protocol_cuts", ()), cut]
+
+
 def run_fit(args) -> int:
     import sys
     import time
@@ -172,6 +188,7 @@ def run_fit(args) -> int:
                             expected="a support or structure baseline", got=cls.name)
         model.train_segments = read_segments(args.segmentation, train.frame_ids)
         model.region_source = "segmentation"
+        _segmentation_cut(model, args.segmentation)
         _prefetch(model, train, args, segments=model.train_segments, transfer=True)
     else:
         _prefetch(model, train, args)
@@ -210,6 +227,10 @@ def run_predict(args) -> int:
         from nyud.baselines.segments import read_segments
 
         segments = read_segments(args.segmentation, split.frame_ids)
+        from nyud.metrics.tasks import get_task
+
+        if get_task(model.task).region_task:   # its predictions are on these regions
+            _segmentation_cut(model, args.segmentation)
         if hasattr(model, "region_source"):
             model.region_source = "segmentation"
             _prefetch(model, split, args, segments=segments)
