@@ -56,8 +56,11 @@ Parts and stated reduced protocols
 (:func:`plan_jobs`; the log, summary and page say how many of its split sets ran).
 ``--set METHOD:KEY=VALUE`` passes ``--set KEY=VALUE`` to the matching methods' ``nyud baseline
 fit`` (:func:`parse_overrides`, checked before any work); a result-changing key is in the job's
-resume key (:func:`job_key`) and marks its result as a reduced/changed protocol
-(:func:`nyud.baselines.interface.protocol_note`, the mark ``fit --frames`` uses too).
+resume key (:func:`job_key`), marks its result as a reduced/changed protocol
+(:func:`nyud.baselines.interface.protocol_note`, the mark ``fit --frames`` uses too) and gives
+the job its own file names, ``<slug>.set-<6 hex>`` (:attr:`Job.suffix`), so the protocol's files
+are never replaced. A changed :data:`SEGMENTATION_METHOD` gives the Segmentation columns their
+own segmentation and their own (marked) jobs (:func:`segmentation_jobs`).
 """
 
 from __future__ import annotations
@@ -218,6 +221,8 @@ FIGURE_8_4_DIR = "results/figure-8.4"
 #: the regions of chapter 5's final segmentation), and the tasks predicted on them
 SEGMENTATION_METHOD = "instance-greedy-rgbd"
 REGION_TASKS = ("support", "structure")
+#: the file names of a job run off its protocol by ``--set``: ``<slug>.set-<6 hex digits>`` (Job.suffix)
+SET_SUFFIX = ".set-"
 
 
 def table_of(method: str) -> str | None:
@@ -695,16 +700,54 @@ class Job:
     protocol: str
     segmentation: str | None = None
     #: ``--set METHOD:KEY=VALUE`` overrides of this method, as ``((KEY, VALUE), ...)`` (given to
-    #: ``nyud baseline fit --set``; the slug is unchanged, the job's resume key is not)
+    #: ``nyud baseline fit --set``; result-changing ones give the job its own file names, :attr:`slug`)
     overrides: tuple[tuple[str, str], ...] = ()
+    #: a job on ``segmentation``'s regions: that method's ``--set`` overrides (its segmentation is
+    #: the one its own job made with them, :attr:`segmentation_slug`)
+    segmentation_overrides: tuple[tuple[str, str], ...] = ()
+    #: a score-map job compared at its ``matched_fpr_of`` reference's FPR: the reference's overrides
+    reference_overrides: tuple[tuple[str, str], ...] = ()
 
     @property
     def model_slug(self) -> str:
         return self.method if self.split_set == "default" else f"{self.method}@{self.split_set}"
 
     @property
+    def changes(self) -> dict[str, dict]:
+        """What this job runs off its protocol, normalised (:func:`normalised_changes`):
+        ``{"set": {KEY: value}, "segmentation": {...}, "reference": {...}}``, empty parts left out;
+        ``{}`` for a job of the protocol (no overrides, or execution-only ones such as ``workers``)."""
+        out = {}
+        if own := normalised_changes(self.method, self.overrides):
+            out["set"] = own
+        if self.segmentation and (seg := normalised_changes(self.segmentation, self.segmentation_overrides)):
+            out["segmentation"] = seg
+        if self.reference_overrides and (reference := _matched_fpr_reference(self.method)):
+            if ref := normalised_changes(reference, self.reference_overrides):
+                out["reference"] = ref
+        return out
+
+    @property
+    def suffix(self) -> str:
+        """``""`` for a job of the protocol; else ``.set-`` + 6 hex digits of :attr:`changes`'
+        hash: the job's own file names, so a reduced/changed run never replaces the protocol's
+        model, submission and result (both sit side by side and each one resumes)."""
+        changes = self.changes
+        return f"{SET_SUFFIX}{hash_json(changes)[:6]}" if changes else ""
+
+    @property
     def slug(self) -> str:
-        return self.model_slug + (".segmentation" if self.segmentation else "")
+        """The job's file names (``models/<slug>.zip``, ``submissions/<slug>``,
+        ``results/<slug>.json``, ``logs/<slug>.log``) and its step ``baseline <slug>``; a job of
+        the protocol has the names it had before ``--set`` existed."""
+        return self.model_slug + (".segmentation" if self.segmentation else "") + self.suffix
+
+    @property
+    def segmentation_slug(self) -> str | None:
+        """The slug of the segmentation job whose submission this job's regions come from."""
+        if not self.segmentation:
+            return None
+        return Job(self.segmentation, "instance", "default", "default", overrides=self.segmentation_overrides).slug
 
 
 def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict, *, split_set_patterns: Sequence[str] | None = None,
@@ -734,7 +777,10 @@ def plan_jobs(methods: Sequence[tuple[str, str]], splits: dict, *, split_set_pat
                 ran.setdefault(protocol.name, {"split_sets": chosen, "of": len(every), "methods": 0})["methods"] += 1
         order = job_order(method)
         settings = overrides(method) if overrides else ()
-        ranked += [((multi, rank, order), Job(method, task, s, protocol.name, overrides=settings))
+        reference = _matched_fpr_reference(method)
+        reference_settings = overrides(reference) if overrides and reference else ()
+        ranked += [((multi, rank, order), Job(method, task, s, protocol.name, overrides=settings,
+                                              reference_overrides=reference_settings))
                    for rank, s in enumerate(chosen)]
     # single-split protocols first, then the multi-split ones one split set at a time (every method
     # on random_00, then on random_01, ...): a stopped run has whole tables on the first split sets;
@@ -820,9 +866,9 @@ def _fit_predict_score(job: Job, ref: str, datasets: str, root: Path, db: str, m
     if job.segmentation:
         from nyud.baselines import registry
 
-        regions = ["--segmentation", str(root / "submissions" / job.segmentation)]
+        regions = ["--segmentation", str(root / "submissions" / job.segmentation_slug)]
         if hasattr(registry.get(job.method), "train_segments"):   # the support family trains on segments
-            train_regions = ["--segmentation", str(root / "submissions" / f"{job.segmentation}.train")]
+            train_regions = ["--segmentation", str(root / "submissions" / f"{job.segmentation_slug}.train")]
     _cli(["baseline", "fit", job.method, *common, *train_regions, *settings, "-o", str(model)])
     _cli(["baseline", "predict", job.method, "--model", str(model), *common, "--split", "test", *regions,
           "--diagnostics", str(root / "results" / f"{job.slug}.diagnostics.json"), "-o", str(submission)])
@@ -840,7 +886,9 @@ def matched_fpr_args(job: Job, root: Path) -> list[str]:
     reference = getattr(registry.get(job.method), "matched_fpr_of", None)
     if not reference:
         return []
-    ref_result = root / "results" / f"{Job(reference, job.task, job.split_set, job.protocol).slug}.json"
+    # the reference as this run made it: with its own --set overrides, from its own files
+    reference_job = Job(reference, job.task, job.split_set, job.protocol, overrides=job.reference_overrides)
+    ref_result = root / "results" / f"{reference_job.slug}.json"
     try:
         fpr = json.loads(ref_result.read_text(encoding="utf-8"))["metrics"]["completion_fpr"]
     except (OSError, ValueError, KeyError, TypeError):
@@ -887,6 +935,31 @@ def result_changing(method: str, overrides: Sequence[tuple[str, str]]) -> dict[s
 
     skip = set(getattr(registry.get(method), "execution_keys", ()))
     return {key: value for key, value in overrides if key not in skip}
+
+
+def normalised_changes(method: str, overrides: Sequence[tuple[str, str]]) -> dict[str, Any]:
+    """The overrides that change a method's protocol, as config values: :func:`result_changing`'s
+    keys whose value differs from ``Config()``'s (what :func:`override_note` names), so
+    ``work_scale=.25`` and ``=0.25`` are one change (one resume key, one set of file names) and
+    an override that restates the protocol's value is none; ``{}`` without overrides."""
+    if not overrides or not (changing := result_changing(method, overrides)):
+        return {}
+    from nyud.baselines import registry
+    from nyud.baselines.interface import parse_config
+
+    cls = registry.get(method)
+    config, defaults = parse_config(cls.Config, changing), cls.Config()
+    return {key: getattr(config, key) for key in sorted(changing)
+            if getattr(config, key) != getattr(defaults, key, object())}
+
+
+def _matched_fpr_reference(method: str) -> str | None:
+    from nyud.baselines import registry
+
+    try:
+        return getattr(registry.get(method), "matched_fpr_of", None)
+    except UserError:  # not registered here
+        return None
 
 
 def override_note(method: str, overrides: Sequence[tuple[str, str]]) -> str:
@@ -988,9 +1061,28 @@ def job_key(parts: dict, job: Job) -> str:
 
     Execution-only overrides (``workers``, ...; :func:`result_changing`) are left out, as are the
     workers a lone job is given, so they never make a finished job run again; a job without
-    result-changing overrides has the key it had before ``--set`` existed (a run resumes)."""
-    changing = result_changing(job.method, job.overrides)
-    return hash_json({**parts, "set": changing} if changing else parts)
+    result-changing overrides has the key it had before ``--set`` existed (a run resumes). With
+    them, its :attr:`Job.changes` (its own, its segmentation's, its FPR reference's) are added."""
+    changes = job.changes
+    return hash_json({**parts, **changes} if changes else parts)
+
+
+def job_settings(job: Job) -> dict:
+    """A job's record of its overrides (``StepRecord.settings``, the summary's ``overrides``):
+    ``set`` and ``reduced`` (:func:`override_note`), the segmentation's and FPR reference's
+    ``--set`` when they change its result, and ``files``, the names it wrote, when it has its own."""
+    settings: dict = {}
+    if job.overrides:
+        settings = {"set": dict(job.overrides), "reduced": override_note(job.method, job.overrides)}
+    changes = job.changes
+    if "segmentation" in changes:
+        settings["segmentation_set"] = {job.segmentation: dict(job.segmentation_overrides)}
+    if "reference" in changes:
+        settings["reference_set"] = {_matched_fpr_reference(job.method): dict(job.reference_overrides)}
+    if job.suffix:
+        settings["files"] = [f"models/{job.slug}.zip", f"submissions/{job.slug}", f"results/{job.slug}.json",
+                             f"logs/{job.slug}.log"]
+    return settings
 
 
 def say_split_sets(run: Reproduction) -> None:
@@ -1014,9 +1106,14 @@ def say_overrides(run: Reproduction, names: Sequence[str]) -> None:
         if not overrides:
             continue
         note = override_note(name, overrides)
-        said = " ".join(f"{k}={v}" for k, v in overrides)
-        line = (f"--set {name}: {said}: " + (f"a REDUCED/CHANGED protocol ({note}), marked in its results"
-                                             if note else "execution only (results unchanged)"))
+        suffix = Job(name, "", "default", "default", overrides=overrides).suffix
+        line = (f"--set {name}: {_said(overrides)}: "
+                + (f"a REDUCED/CHANGED protocol ({note}), marked in its results and written under its own "
+                   f"names {name}[@SPLIT_SET]{suffix}.* (the protocol's files are kept)"
+                   if note else "no change of the protocol (results unchanged, the protocol's file names)"))
+        if note and name == SEGMENTATION_METHOD:
+            line += (f"; the Segmentation columns of Tables 7.3/7.4 run on this segmentation "
+                     f"(submissions/{name}{suffix}), their results marked and named on their own too")
         run.notes.append(line)
         run.log(f"reproduce: {line}")
 
@@ -1025,47 +1122,64 @@ def segmentation_jobs(run: Reproduction, state: State, methods: Sequence[tuple[s
                       content_hash: str, ref: str) -> list[tuple[Job, str]]:
     """The support/structure methods again on the regions of :data:`SEGMENTATION_METHOD`
     (default split): its model segments the training frames once (``submissions/<method>.train``),
-    then each method is trained on those segments and run on the test submission's (:class:`Job`)."""
+    then each method is trained on those segments and run on the test submission's (:class:`Job`).
+
+    With ``--set`` of the segmentation method, all of it is that changed job's: its model and
+    test submission (``<method>.set-XXXXXX``), its segmentation of the training frames
+    (``<method>.set-XXXXXX.train``, its own step) and the region jobs, named on their own
+    (:attr:`Job.changes` has ``"segmentation"``) and marked by ``fit/predict --segmentation``
+    (the segmentation's ``config.protocol`` becomes a protocol cut of their models)."""
     region_methods = [n for n, t in methods if t in REGION_TASKS]
     if not region_methods or "test" not in splits.get("default", {}):
         return []
-    segments = run.out / "submissions" / SEGMENTATION_METHOD
-    made = state.steps.get(f"baseline {SEGMENTATION_METHOD}")
+    # --set of the segmentation method: its own job made its own segmentation (own file names),
+    # and the region jobs run on that one, under their own names (a reduced/changed protocol)
+    seg_overrides = run.overrides_for(SEGMENTATION_METHOD)
+    seg = Job(SEGMENTATION_METHOD, "instance", "default", "default", overrides=seg_overrides).slug
+    changed = f" ({SEGMENTATION_METHOD} with --set {_said(seg_overrides)})" if seg != SEGMENTATION_METHOD else ""
+    segments = run.out / "submissions" / seg
+    made = state.steps.get(f"baseline {seg}")
     if not made or not segments.is_dir():
-        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {SEGMENTATION_METHOD} "
-                         "submission on the default split in this reproduction")
+        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {seg} submission{changed} "
+                         "on the default split in this reproduction")
         run.log(f"reproduce: {run.notes[-1]}")
         return []
-    seg_model = run.out / "models" / f"{SEGMENTATION_METHOD}.zip"
-    train_segments = run.out / "submissions" / f"{SEGMENTATION_METHOD}.train"
+    seg_model = run.out / "models" / f"{seg}.zip"
+    train_segments = run.out / "submissions" / f"{seg}.train"
     if not seg_model.is_file():
-        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {SEGMENTATION_METHOD} model")
+        run.notes.append(f"Segmentation columns of Tables 7.3/7.4 not run: no {seg} model{changed}")
         run.log(f"reproduce: {run.notes[-1]}")
         return []
 
     def segment_training_frames() -> str:
+        # `predict` takes the config from the model, so the segmentation's overrides reach it
         _cli(["--quiet", "baseline", "predict", SEGMENTATION_METHOD, "--model", str(seg_model), "--dataset",
               ref, "--split", "train", "--store", str(run.datasets), *run.parallel_args(),
               "-o", str(train_segments)])
-        return "training frames segmented for the Segmentation columns"
+        return "training frames segmented for the Segmentation columns" + (
+            f"{changed}: {train_segments.name}" if changed else "")
 
     try:
-        run.step(state, f"segment training frames ({SEGMENTATION_METHOD})",
+        run.step(state, f"segment training frames ({seg})",
                  hash_json({"step": "segment-train", "model": hash_tree(seg_model), "dataset": content_hash,
                             "nyud": __version__}), lambda: hash_tree(train_segments), segment_training_frames)
     except UserError as exc:           # like a failed baseline job: reported, the reproduction goes on
-        run.failed.append(f"segmenting the training frames with {SEGMENTATION_METHOD}: {exc}")
+        run.failed.append(f"segmenting the training frames with {seg}: {exc}")
         run.log(f"reproduce: FAILED {run.failed[-1]}")
         return []
     todo = []
     for method in region_methods:
         job = Job(method, dict(methods)[method], "default", "default", segmentation=SEGMENTATION_METHOD,
-                  overrides=run.overrides_for(method))
+                  overrides=run.overrides_for(method), segmentation_overrides=seg_overrides)
         key = job_key({"step": "baseline-on-segmentation", "method": method, "dataset": content_hash,
                        "segmentation": made["outputs"], "train_segmentation": hash_tree(train_segments),
                        "nyud": __version__}, job)
         todo.append((job, key))
     return todo
+
+
+def _said(overrides: Sequence[tuple[str, str]]) -> str:
+    return " ".join(f"{k}={v}" for k, v in overrides)
 
 
 def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Job, str]], *, what: str) -> None:
@@ -1102,14 +1216,15 @@ def _run_jobs(run: Reproduction, state: State, ref: str, jobs: Sequence[tuple[Jo
             run.log(f"reproduce: FAILED {job.slug}: {outcome['error']}")
             return
         result = run.out / "results" / f"{job.slug}.json"
-        settings = {}
-        if job.overrides:
-            settings = {"set": dict(job.overrides), "reduced": override_note(job.method, job.overrides)}
+        settings = job_settings(job)
         state.record(name, StepRecord(key, hash_tree(result), round(outcome["seconds"], 2), job.protocol,
                                       round(outcome["cpu_seconds"], 2), settings))
         run.timings[name] = outcome["seconds"]
         run.cpu[name] = outcome["cpu_seconds"]
         run.log(f"reproduce: {name}: done in {outcome['seconds']:.1f} s (CPU {outcome['cpu_seconds']:.1f} s)")
+        if job.suffix:
+            run.log(f"reproduce: {name}: off the protocol, so under its own names: {' '.join(settings['files'])} "
+                    f"(the protocol's {job.slug.removesuffix(job.suffix)} files are kept)")
 
     # one local job gains nothing from a cluster (whose start costs seconds)
     if run.scheduler or (run.workers > 1 and len(todo) > 1):

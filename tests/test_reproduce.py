@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -408,6 +409,19 @@ def test_overrides_split_sets_and_the_protocol_count_are_planned_and_said(monkey
                                  overrides=(("workers", "2"),))) == rp.hash_json(parts)
     assert rp.job_key(parts, Job("constant-structure", "structure", "default", "default",
                                  overrides=(("k", "2"),))) != rp.hash_json(parts)
+    # file names: a job of the protocol keeps its slug; a changed one gets <slug>.set-<6 hex>,
+    # the same for the same change however spelled, and for every split set of the method
+    assert plain.slug == "constant-structure"
+    assert Job("workers-structure", "structure", "default", "default", overrides=(("workers", "2"),)).slug \
+        == "workers-structure"
+    restated = Job("constant-structure", "structure", "default", "default", overrides=(("k", "1"),))
+    assert restated.slug == "constant-structure" and rp.job_key(parts, restated) == rp.hash_json(parts)
+    changed = Job("constant-structure", "structure", "default", "default", overrides=(("k", "2"),))
+    assert re.fullmatch(r"constant-structure\.set-[0-9a-f]{6}", changed.slug)
+    assert Job("constant-structure", "structure", "default", "default", overrides=(("k", "02"),)).slug == changed.slug
+    assert Job("constant-structure", "structure", "default", "default", overrides=(("k", "3"),)).slug != changed.slug
+    assert Job("constant-structure", "structure", "random_01", "random-60-40", overrides=(("k", "2"),)).slug \
+        == f"constant-structure@random_01{changed.suffix}"
     # --split-sets narrows the multi-split protocol only, and the count of its split sets is kept
     half = {"train": [], "test": ["a"]}
     splits = {"default": half, **{f"random_{i:02d}": half for i in range(10)}}
@@ -445,23 +459,122 @@ def test_reproduce_set_marks_a_changed_protocol_and_a_lone_job_gets_the_workers(
     again = reproduce(out, workers=1, methods=["workers-structure"], log=lambda s: None, **common)
     assert "baseline workers-structure" in again.skipped
 
-    # --set of a result-changing key: run again, marked as a reduced/changed protocol everywhere
+    # --set of a result-changing key: marked as a reduced/changed protocol everywhere, and under
+    # its own file names: the protocol's model, submission and result are kept beside it
+    protocol = reproduce(out, workers=1, methods=["constant-structure"], log=lambda s: None, **common)
+    assert protocol.failed == []
+    kept = {f: hash_tree(out / f) for f in ("models/constant-structure.zip", "submissions/constant-structure",
+                                           "results/constant-structure.json")}
     lines.clear()
     changed = reproduce(out, workers=1, methods=["constant-structure"], log=lines.append,
                         overrides=["constant-*:k=2"], **common)
     assert changed.failed == []
-    result = json.loads((out / "results" / "constant-structure.json").read_text())
+    slug = Job("constant-structure", "structure", "default", "default", overrides=(("k", "2"),)).slug
+    assert slug.startswith("constant-structure.set-")
+    result = json.loads((out / "results" / f"{slug}.json").read_text())
     assert result["config"]["k"] == 2 and result["config"]["protocol"] == "reduced/changed: k=2 (protocol 1)"
+    assert (out / "models" / f"{slug}.zip").is_file() and (out / "submissions" / slug / "manifest.json").is_file()
+    assert {f: hash_tree(out / f) for f in kept} == kept                  # nothing of the protocol's replaced
+    from nyud.leaderboard.store import ResultsStore
+
+    with ResultsStore(out / "leaderboard.sqlite") as db:                 # both results are in the store
+        configs = [r.config for r in db.results(method="constant-structure")]
+    assert sorted(c.get("protocol", "") for c in configs) == ["", "reduced/changed: k=2 (protocol 1)"]
     state = json.loads((out / "reproduce-state.json").read_text())
-    assert state["steps"]["baseline constant-structure"]["settings"] == {
-        "set": {"k": "2"}, "reduced": "reduced/changed: k=2 (protocol 1)"}
+    files = [f"models/{slug}.zip", f"submissions/{slug}", f"results/{slug}.json", f"logs/{slug}.log"]
+    assert state["steps"][f"baseline {slug}"]["settings"] == {
+        "set": {"k": "2"}, "reduced": "reduced/changed: k=2 (protocol 1)", "files": files}
+    assert "settings" not in state["steps"]["baseline constant-structure"] or \
+        not state["steps"]["baseline constant-structure"]["settings"]
     assert state["runs"][-1]["set"] == ["constant-*:k=2"]
     summary = json.loads((out / "reproduce-summary.json").read_text())
-    assert summary["overrides"]["baseline constant-structure"]["set"] == {"k": "2"}
-    assert any("REDUCED/CHANGED protocol" in line for line in lines)
+    assert summary["overrides"][f"baseline {slug}"]["set"] == {"k": "2"}
+    assert any("REDUCED/CHANGED protocol" in line and f"{slug.removeprefix('constant-structure')}.*" in line
+               for line in lines)
+    assert any(f"own names: models/{slug}.zip" in line for line in lines)   # the log names what it wrote
     same = reproduce(out, workers=1, methods=["constant-structure"], log=lambda s: None,
                      overrides=["constant-structure:k=2"], **common)
-    assert "baseline constant-structure" in same.skipped                 # same override: resumed
+    assert f"baseline {slug}" in same.skipped                             # same override: resumed
     plain = reproduce(out, workers=1, methods=["constant-structure"], log=lambda s: None, **common)
-    assert "baseline constant-structure" not in plain.skipped            # back to the protocol: rerun
+    assert "baseline constant-structure" in plain.skipped                 # the protocol's run: resumed too
     assert "protocol" not in json.loads((out / "results" / "constant-structure.json").read_text())["config"]
+
+
+@_dataclass(frozen=True)
+class CutConfig:
+    cut: float = 0.5
+
+
+class CutSegmentation(HalvesSegmentation):
+    """The segmentation stand-in with a result-changing field: the column where the two regions meet."""
+
+    Config = CutConfig
+
+    def predict(self, frame, *, camera, regions=None):
+        labels = np.ones(frame.depth.shape, np.uint16)
+        labels[:, int(labels.shape[1] * self.config.cut):] = 2
+        return FramePrediction(labels=labels)
+
+
+def test_set_of_the_segmentation_method_gives_its_own_segmentation_columns(official_layout_store, tmp_path,
+                                                                          monkeypatch):
+    from nyud.baselines.segments import read_segments
+
+    monkeypatch.setattr(registry, "_targets", lambda: {"constant-structure": _Entry(ConstantStructure),
+                                                       SEGMENTATION_METHOD: _Entry(CutSegmentation)})
+    out, lines = tmp_path / "out", []
+    common = dict(dataset="nyu@1.0.0", store_root=official_layout_store, skip=("shapes-benchmark",), page=False)
+    assert reproduce(out, log=lambda s: None, **common).failed == []
+    kept = {f: hash_tree(out / f) for f in (f"submissions/{SEGMENTATION_METHOD}", f"submissions/{SEGMENTATION_METHOD}.train",
+                                           "results/constant-structure.segmentation.json")}
+    changed = reproduce(out, log=lines.append, overrides=[f"{SEGMENTATION_METHOD}:cut=0.25"], **common)
+    assert changed.failed == []
+    seg = Job(SEGMENTATION_METHOD, "instance", "default", "default", overrides=(("cut", "0.25"),)).slug
+    on = Job("constant-structure", "structure", "default", "default", segmentation=SEGMENTATION_METHOD,
+             segmentation_overrides=(("cut", "0.25"),))
+    assert seg.startswith(f"{SEGMENTATION_METHOD}.set-") and on.segmentation_slug == seg
+    assert on.slug.startswith("constant-structure.segmentation.set-") and on.suffix != seg[len(SEGMENTATION_METHOD):]
+    # its own segmentation of the test and the training frames, with the override's regions
+    for part in (seg, f"{seg}.train"):
+        manifest = json.loads((out / "submissions" / part / "manifest.json").read_text())
+        assert manifest["config"]["protocol"] == "reduced/changed: cut=0.25 (protocol 0.5)"
+        first = read_segments(out / "submissions" / part, [manifest_frame(out / "submissions" / part)])
+        (regions,) = first.values()
+        assert (regions[:, : regions.shape[1] // 4] == 1).all() and (regions[:, regions.shape[1] // 4:] == 2).all()
+    assert f"segment training frames ({seg})" in changed.timings
+    # its own Segmentation-column result, marked: the structure method itself is the protocol's
+    result = json.loads((out / "results" / f"{on.slug}.json").read_text())
+    assert result["regions"] == "segmentation" and result["config"]["k"] == 1
+    assert result["config"]["protocol"] == (f"reduced/changed: regions of {SEGMENTATION_METHOD} "
+                                            "[cut=0.25 (protocol 0.5)]")
+    assert {f: hash_tree(out / f) for f in kept} == kept              # the protocol's segmentation columns kept
+    assert "baseline constant-structure" in changed.skipped            # on ground truth: not touched by the override
+    state = json.loads((out / "reproduce-state.json").read_text())
+    assert state["steps"][f"baseline {on.slug}"]["settings"]["segmentation_set"] == {SEGMENTATION_METHOD: {"cut": "0.25"}}
+    assert any("Segmentation columns of Tables 7.3/7.4 run on this segmentation" in line for line in lines)
+    again = reproduce(out, log=lambda s: None, overrides=[f"{SEGMENTATION_METHOD}:cut=.25"], **common)
+    assert {f"baseline {seg}", f"segment training frames ({seg})", f"baseline {on.slug}"} <= set(again.skipped)
+
+
+def manifest_frame(submission: Path) -> str:
+    """One frame id of a submission folder (its first region map)."""
+    return sorted(p.relative_to(submission).with_suffix("").as_posix() for p in submission.rglob("*.png"))[0]
+
+
+def test_a_segmentation_manifest_that_is_not_json_is_named(tmp_path):
+    from nyud.baselines.segments import segmentation_protocol
+    from nyud.errors import InputFormatError
+
+    (tmp_path / "seg").mkdir()
+    assert segmentation_protocol(tmp_path / "seg") is None               # hand-made: no manifest, no mark
+    (tmp_path / "seg" / "manifest.json").write_text("{not json")
+    with pytest.raises(InputFormatError) as caught:
+        segmentation_protocol(tmp_path / "seg")
+    assert "manifest.json" in str(caught.value)
+    # a frame without a map: one message naming the submission and the file (was a TypeError)
+    from nyud.baselines.segments import read_segments
+    from nyud.errors import UserError
+
+    with pytest.raises(UserError) as missing:
+        read_segments(tmp_path / "seg", ["bedroom_0001/1"])
+    assert str(tmp_path / "seg") in str(missing.value) and "bedroom_0001/1.png" in str(missing.value)

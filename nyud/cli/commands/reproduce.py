@@ -51,7 +51,9 @@ def register(subparsers) -> None:
                         help="give the baselines matching METHOD (a glob) `nyud baseline fit --set KEY=VALUE` "
                              "(repeatable; the last one of a key wins). A key other than an execution-only "
                              "one (workers, scheduler, verbose) makes a reduced/changed protocol: marked in "
-                             "the results, tables and page; in the job's resume key, state and summary")
+                             "the results, tables and page; in the job's resume key, state and summary; written under "
+                             "its own names <slug>.set-XXXXXX beside the protocol's files (of the segmentation "
+                             "method: the Segmentation columns' own segmentation and jobs too)")
     parser.add_argument("--split-sets", nargs="+", default=None, metavar="PATTERN",
                         help="run only the matching split sets of the multi-split protocols (e.g. random_00 "
                              "of Tables 4.1-4.3); the log, summary and page say how many of them were run")
