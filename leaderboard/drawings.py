@@ -30,7 +30,8 @@ entry-point group. A drawer
   refused, since colours that are not explained are not a result.
 
 The submission is found from the result's ``submission.path`` (written by ``nyud score``) or,
-when that is gone or was relative to another folder, under ``submissions_root/<method>``.
+when that is gone or was relative to another folder, under ``submissions_root/<its last part>``
+(``submissions_root/<method>`` for a result without a recorded path).
 """
 
 from __future__ import annotations
@@ -231,10 +232,14 @@ def _submission(result, submissions_root: Path | None):
 
     candidates = []
     recorded = (result.extra.get("submission") or {}).get("path")
+    names = [result.method, f"{result.method}.zip"]
     if recorded:
         candidates.append(Path(recorded))
+        # by the recorded name only: `<method>.segmentation` or `<method>.set-XXXXXX` (nyud
+        # reproduce) must not fall back to the method's own (ground-truth, protocol) submission
+        names = [Path(recorded).name]
     if submissions_root is not None:
-        candidates += [Path(submissions_root) / result.method, Path(submissions_root) / f"{result.method}.zip"]
+        candidates += [Path(submissions_root) / name for name in names]
     for path in candidates:
         if path.exists():
             try:
@@ -246,14 +251,17 @@ def _submission(result, submissions_root: Path | None):
 
 def _drawn_results(results: Sequence) -> list:
     """One result per method, task and region source: the latest on split set ``default`` if there
-    is one, else the latest of the first split set by name."""
-    from nyud.leaderboard.tables import region_source
+    is one, else the latest of the first split set by name; among the full-protocol results when
+    there are any (as the tables: a reduced/changed one, e.g. ``nyud reproduce --set``, beside
+    them is not the method's picture)."""
+    from nyud.leaderboard.tables import reduced_protocol, region_source
 
     groups: dict[tuple, list] = {}
     for r in results:
         groups.setdefault((r.method, r.task, region_source(r)), []).append(r)
     chosen = []
     for _key, members in sorted(groups.items()):
+        members = [r for r in members if reduced_protocol(r) is None] or members
         default = [r for r in members if r.split_set == "default"]
         pool = default or [r for r in members if r.split_set == min(m.split_set for m in members)]
         chosen.append(pool[-1])

@@ -4,6 +4,7 @@ drawers, on a real tiny dataset store and hand-written submissions."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -277,3 +278,26 @@ def test_instance_image_equals_painting_region_by_region():
         if r > 0:
             expected = paint(expected, regions == r, PALETTE[int(r) % len(PALETTE)], alpha=0.7)
     assert np.array_equal(instance_image(background, regions), expected)
+
+
+def test_a_reduced_result_is_drawn_only_without_a_full_one_and_from_its_own_submission(tmp_path):
+    """`nyud reproduce --set` keeps a changed job's submission beside the protocol's
+    (`<method>.set-XXXXXX`): the picture is the protocol's result's; a changed result whose
+    recorded path moved is found by that name, never by the protocol's."""
+    from types import SimpleNamespace
+
+    def result(protocol, path, scored):
+        config = {"protocol": protocol} if protocol else {}
+        return SimpleNamespace(method="support-x", task="support", split_set="default", config=config,
+                               extra={"submission": {"path": path}, "regions": "ground_truth"}, scored=scored)
+
+    full = result(None, "/gone/support-x", 1)
+    changed = result("reduced/changed: k=2 (protocol 1)", "/gone/support-x.set-abc123", 2)
+    assert drawings._drawn_results([full, changed]) == [full]
+    assert drawings._drawn_results([changed]) == [changed]
+    _submission(tmp_path / "subs" / "support-x", "support", {"support.json": b"{}"})
+    assert drawings._submission(changed, tmp_path / "subs") is None        # not the protocol's submission
+    _submission(tmp_path / "subs" / "support-x.set-abc123", "support", {"support.json": b"{}"})
+    found = drawings._submission(changed, tmp_path / "subs")
+    assert found is not None and Path(found.path).name == "support-x.set-abc123"
+    assert Path(drawings._submission(full, tmp_path / "subs").path).name == "support-x"
