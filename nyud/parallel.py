@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import Any
 
 from nyud import progress
@@ -66,37 +66,59 @@ def call_and_release(fn: Callable, *args) -> Any:
         release_free_memory()
 
 
+#: comm timeouts of a local cluster (dask's defaults: connect 30 s, tcp 30 s, worker TTL
+#: 5 minutes). On a starved machine (a nice-10 ``nyud synth`` at load 15) the local scheduler
+#: and its workers missed the 30 s windows and the run died with "scheduler-connection-lost";
+#: the same run with these values finished. A value the user set (config file or DASK_*
+#: environment variable) is kept.
+PATIENT_LOCAL_TIMEOUTS = {"distributed.comm.timeouts.connect": "300s",
+                          "distributed.comm.timeouts.tcp": "600s",
+                          "distributed.scheduler.worker-ttl": "30 minutes"}
+
+
+def _patient_local_config() -> dict:
+    """:data:`PATIENT_LOCAL_TIMEOUTS` minus the keys the user configured themselves."""
+    import dask
+    import distributed  # noqa: F401  - registers distributed's defaults in dask.config
+
+    defaults = {"distributed.comm.timeouts.connect": "30s", "distributed.comm.timeouts.tcp": "30s",
+                "distributed.scheduler.worker-ttl": "5 minutes"}
+    return {key: value for key, value in PATIENT_LOCAL_TIMEOUTS.items()
+            if str(dask.config.get(key, None)) == defaults[key]}
+
+
 @contextmanager
 def dask_client(workers: int = 1, scheduler: str | None = None, *, processes: bool = True) -> Iterator:
-    """A dask client: on the running scheduler at ``scheduler``, else on a local cluster."""
+    """A dask client: on the running scheduler at ``scheduler``, else on a local cluster (with
+    :data:`PATIENT_LOCAL_TIMEOUTS`, so a starved machine slows the run instead of killing it)."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if workers < 1 and not scheduler:
         raise UserError("--workers must be at least 1", field="workers", expected=">= 1", got=workers)
-    cluster = None
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except OSError as exc:
-            raise UserError(f"cannot reach the dask scheduler ({exc})", field="scheduler",
-                            expected="the address of a running dask scheduler", got=scheduler) from None
-    else:
-        import warnings
+    with ExitStack() as stack:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except OSError as exc:
+                raise UserError(f"cannot reach the dask scheduler ({exc})", field="scheduler",
+                                expected="the address of a running dask scheduler", got=scheduler) from None
+        else:
+            import warnings
 
-        with warnings.catch_warnings():
-            # with no dashboard the scheduler still binds an HTTP port (8787 first) and warns
-            # "Port 8787 is already in use" when another cluster has it: chatter, not a problem
-            warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
-        client = Client(cluster)
-    try:
+            # the nanny hands the parent's dask config to each worker process
+            stack.enter_context(dask.config.set(_patient_local_config()))
+            with warnings.catch_warnings():
+                # with no dashboard the scheduler still binds an HTTP port (8787 first) and warns
+                # "Port 8787 is already in use" when another cluster has it: chatter, not a problem
+                warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+            stack.callback(cluster.close)
+            client = Client(cluster)
+        stack.callback(client.close)   # callbacks run last-in first-out: the client, then the cluster
         client.run(tune_malloc)
         yield client
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _scatter_shared(client, jobs: Sequence[tuple]) -> list[tuple]:
