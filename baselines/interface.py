@@ -187,15 +187,18 @@ def protocol_changes(cls: type, config: Any) -> list[str]:
     (``workers``, ``scheduler``, ``verbose``: result-independent) are not changes.
     """
     defaults = cls.Config()
+    return [f"{name}={_short(value)!r} (protocol {_short(getattr(defaults, name))!r})"
+            for name, value in changed_fields(cls, config).items()]
+
+
+def changed_fields(cls: type, config: Any) -> dict[str, Any]:
+    """The fields of ``config`` that differ from the protocol's ``cls.Config()``, in field order,
+    leaving out ``cls.execution_keys`` (result-independent): ``{"work_scale": 0.25}``."""
+    defaults = cls.Config()
     skip = set(getattr(cls, "execution_keys", ()))
-    out = []
-    for f in dataclasses.fields(config):
-        if f.name in skip or not hasattr(defaults, f.name):
-            continue
-        value, default = getattr(config, f.name), getattr(defaults, f.name)
-        if value != default:
-            out.append(f"{f.name}={_short(value)!r} (protocol {_short(default)!r})")
-    return out
+    return {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
+            if f.name not in skip and hasattr(defaults, f.name)
+            and getattr(config, f.name) != getattr(defaults, f.name)}
 
 
 def _short(value: Any) -> Any:

@@ -77,14 +77,14 @@ PATIENT_LOCAL_TIMEOUTS = {"distributed.comm.timeouts.connect": "300s",
 
 
 def _patient_local_config() -> dict:
-    """:data:`PATIENT_LOCAL_TIMEOUTS` minus the keys the user configured themselves."""
+    """:data:`PATIENT_LOCAL_TIMEOUTS` minus the keys the user configured themselves (those whose
+    value is not the one dask and distributed ship as their default)."""
     import dask
     import distributed  # noqa: F401  - registers distributed's defaults in dask.config
 
-    defaults = {"distributed.comm.timeouts.connect": "30s", "distributed.comm.timeouts.tcp": "30s",
-                "distributed.scheduler.worker-ttl": "5 minutes"}
+    shipped = dask.config.merge(*dask.config.defaults)
     return {key: value for key, value in PATIENT_LOCAL_TIMEOUTS.items()
-            if str(dask.config.get(key, None)) == defaults[key]}
+            if dask.config.get(key, None) == dask.config.get(key, None, config=shipped)}
 
 
 @contextmanager

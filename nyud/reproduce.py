@@ -881,9 +881,8 @@ def matched_fpr_args(job: Job, root: Path) -> list[str]:
     false-positive rate its reference method's result (same split set) reached — thesis 8.5.2
     compares Ruiqi & Hoiem's heat map with the binary pipeline at the pipeline's FPR. No
     reference result: no argument (the score map is then reported at threshold 0.5 only)."""
-    from nyud.baselines import registry
 
-    reference = getattr(registry.get(job.method), "matched_fpr_of", None)
+    reference = _matched_fpr_reference(job.method)
     if not reference:
         return []
     # the reference as this run made it: with its own --set overrides, from its own files
@@ -928,29 +927,19 @@ def parse_overrides(specs: Sequence[str], names: Sequence[str]) -> tuple[tuple[s
     return tuple(out)
 
 
-def result_changing(method: str, overrides: Sequence[tuple[str, str]]) -> dict[str, str]:
-    """The overrides that change a method's results: all but its config's execution-only keys
-    (``Baseline.execution_keys``: ``workers``, ``scheduler``, ``verbose``)."""
-    from nyud.baselines import registry
-
-    skip = set(getattr(registry.get(method), "execution_keys", ()))
-    return {key: value for key, value in overrides if key not in skip}
-
-
 def normalised_changes(method: str, overrides: Sequence[tuple[str, str]]) -> dict[str, Any]:
-    """The overrides that change a method's protocol, as config values: :func:`result_changing`'s
-    keys whose value differs from ``Config()``'s (what :func:`override_note` names), so
-    ``work_scale=.25`` and ``=0.25`` are one change (one resume key, one set of file names) and
-    an override that restates the protocol's value is none; ``{}`` without overrides."""
-    if not overrides or not (changing := result_changing(method, overrides)):
+    """The overrides that change a method's protocol, as config values
+    (:func:`nyud.baselines.interface.changed_fields`: not the execution-only keys, not a value
+    equal to ``Config()``'s), so ``work_scale=.25`` and ``=0.25`` are one change (one resume key,
+    one set of file names) and an override that restates the protocol's value is none; ``{}``
+    without overrides."""
+    if not overrides:
         return {}
     from nyud.baselines import registry
-    from nyud.baselines.interface import parse_config
+    from nyud.baselines.interface import changed_fields, parse_config
 
     cls = registry.get(method)
-    config, defaults = parse_config(cls.Config, changing), cls.Config()
-    return {key: getattr(config, key) for key in sorted(changing)
-            if getattr(config, key) != getattr(defaults, key, object())}
+    return dict(sorted(changed_fields(cls, parse_config(cls.Config, dict(overrides))).items()))
 
 
 def _matched_fpr_reference(method: str) -> str | None:
@@ -1059,7 +1048,7 @@ def run_baselines(run: Reproduction, state: State, ref: str) -> None:
 def job_key(parts: dict, job: Job) -> str:
     """A baseline job's resume key: ``parts`` plus its result-changing ``--set`` overrides.
 
-    Execution-only overrides (``workers``, ...; :func:`result_changing`) are left out, as are the
+    Execution-only overrides (``workers``, ...; :func:`normalised_changes`) are left out, as are the
     workers a lone job is given, so they never make a finished job run again; a job without
     result-changing overrides has the key it had before ``--set`` existed (a run resumes). With
     them, its :attr:`Job.changes` (its own, its segmentation's, its FPR reference's) are added."""

@@ -399,7 +399,7 @@ def test_overrides_split_sets_and_the_protocol_count_are_planned_and_said(monkey
     assert run.overrides_for("constant-structure") == (("k", "2"),)              # the last one given wins
     assert run.overrides_for("workers-structure") == (("k", "3"), ("workers", "2"))
     # execution-only keys are not protocol changes and stay out of the resume key
-    assert rp.result_changing("workers-structure", (("k", "3"), ("workers", "2"))) == {"k": "3"}
+    assert rp.normalised_changes("workers-structure", (("k", "3"), ("workers", "2"))) == {"k": 3}
     assert rp.override_note("workers-structure", (("workers", "2"),)) == ""
     assert rp.override_note("constant-structure", (("k", "2"),)) == "reduced/changed: k=2 (protocol 1)"
     plain = Job("constant-structure", "structure", "default", "default")
