@@ -180,3 +180,52 @@ def test_pass_records_count_oracle_cpu_and_each_finished_pass():
     assert result.oracle_cpu_seconds >= sum(r.oracle_cpu_seconds for r in finished)
     report = result.report()
     assert report["trace"][0]["oracle_calls"] == 10 and report["warm_start"] is False
+
+
+def test_resume_from_a_checkpoint_file_continues_exactly(tmp_path):
+    """A run stopped after pass j and resumed from its checkpoint file (npz, no pickles) ends
+    with the same iterates, averages, dual point, trace and counts as the run never stopped."""
+    from nyud.baselines.learning.bcfw import load_checkpoint, save_checkpoint
+
+    rng = np.random.default_rng(3)
+    X, Y = list(rng.standard_normal((15, 3))), list(rng.integers(0, 3, 15))
+    model = Multiclass(3, 3)
+    cfg = BCFWConfig(slack_weight=5.0, max_passes=6, gap_tolerance=0.0, batch_size=2, seed=4)
+    saved = []
+    whole = fit_bcfw(model, X, Y, cfg, checkpoint=saved.append)
+    assert [c.epoch for c in saved] == list(range(1, 7)) and saved[-1].k == whole.block_updates
+    path = tmp_path / "pass-2.npz"
+    save_checkpoint(path, saved[1])
+    back = load_checkpoint(path)
+    assert back.epoch == 2 and back.rng_state == saved[1].rng_state and back.trace == saved[1].trace
+    resumed = fit_bcfw(model, X, Y, cfg, resume=back)
+    np.testing.assert_array_equal(resumed.w, whole.w)
+    np.testing.assert_array_equal(resumed.w_last, whole.w_last)
+    np.testing.assert_array_equal(resumed.state.psi, whole.state.psi)
+    np.testing.assert_array_equal(resumed.state.loss, whole.state.loss)
+    assert [(r.epoch, r.primal, r.dual, r.gap) for r in resumed.trace] == \
+        [(r.epoch, r.primal, r.dual, r.gap) for r in whole.trace]
+    assert (resumed.passes, resumed.block_updates, resumed.oracle_calls, resumed.gap) == \
+        (whole.passes, whole.block_updates, whole.oracle_calls, whole.gap)
+    assert resumed.seconds >= back.seconds  # the stopped segment's time is counted
+    # a checkpoint of another problem is refused
+    with pytest.raises(ValueError, match="slack weight"):
+        fit_bcfw(model, X, Y, BCFWConfig(**{**vars(cfg), "slack_weight": 1.0}), resume=back)
+    with pytest.raises(ValueError, match="blocks"):
+        fit_bcfw(model, X[:5], Y[:5], cfg, resume=back)
+
+
+def test_a_corrupt_checkpoint_names_its_file(tmp_path):
+    from nyud.baselines.learning.bcfw import load_checkpoint
+    from nyud.errors import UserError
+
+    bad = tmp_path / "pass-1.npz"
+    bad.write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(UserError) as err:
+        load_checkpoint(bad)
+    assert "pass-1.npz" in str(err.value)
+    other = tmp_path / "other.npz"
+    np.savez(other, meta=np.array('{"schema": "something-else"}'), w=np.zeros(2), w_avg=np.zeros(2),
+             w_blocks=np.zeros((1, 2)), ell_blocks=np.zeros(1))
+    with pytest.raises(UserError, match="schema"):
+        load_checkpoint(other)

@@ -179,3 +179,56 @@ def test_two_dask_workers_train_the_same_model_and_the_report_is_written(tmp_pat
     trace = report["bcfw"]["trace"]
     assert [r["epoch"] for r in trace] == list(range(len(trace))) and len(trace) >= 2
     assert all(r["gap"] >= -1e-9 and r["oracle_cpu_seconds"] >= 0 for r in trace)
+
+
+@pytest.mark.slow
+def test_a_stopped_training_continues_from_its_checkpoints_to_the_same_model(tmp_path, monkeypatch):
+    """A fit stopped in the middle of its BCFW runs (here: after the 4th pass checkpoint, in the
+    validation grid's second run) and started again with the same inputs continues from the
+    saved passes and ends with the very weights and slack weight of a fit never stopped;
+    checkpoints of other inputs are removed, not resumed."""
+    import json
+
+    from nyud.baselines.learning import bcfw
+    from nyud.baselines.segmentation import global_methods
+
+    rng = np.random.default_rng(6)
+    samples, intr = _toy_samples(rng, count=4)
+    train = TrainingSet.from_samples(samples, intr)
+    cfg = GlobalCutConfig(slack_weights="1,10", validation_fraction=0.5, max_passes=3, gap_tolerance=0.0,
+                          boundary_rounds=4, boundary_pixels=300, ucm_thresholds="0.3,0.6", sift_atoms=8)
+    whole = SegTreesSift(cfg)
+    whole.train(train)
+
+    folder = tmp_path / "model.checkpoint"
+    folder.mkdir()
+    (folder / "key.json").write_text(json.dumps({"key": "another training"}))
+    (folder / "bcfw-final-C10.npz").write_bytes(b"not this training's")
+    saved = []
+
+    def stop_after_four(path, checkpoint):
+        bcfw.save_checkpoint(path, checkpoint)
+        saved.append(path.name)
+        if len(saved) == 4:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(global_methods, "save_checkpoint", stop_after_four)
+    stopped = SegTreesSift(cfg)
+    stopped.checkpoint_dir = folder
+    with pytest.raises(KeyboardInterrupt):
+        stopped.train(train)
+    assert saved == ["bcfw-validation-C1.npz"] * 3 + ["bcfw-validation-C10.npz"]
+    assert not (folder / "bcfw-final-C10.npz").exists()  # the other training's file is gone
+    monkeypatch.setattr(global_methods, "save_checkpoint", bcfw.save_checkpoint)
+    again = SegTreesSift(cfg)
+    again.checkpoint_dir = folder
+    again.training_report_path = tmp_path / "again.training.json"
+    again.train(train)
+    np.testing.assert_array_equal(again.w_, whole.w_)
+    assert again.c_ == whole.c_
+    report = json.loads((tmp_path / "again.training.json").read_text())
+    # C = 1 had finished its 3 passes (only its last sweeps again), C = 10 had done one
+    assert [(r["stage"], r["slack_weight"], r["at_pass"]) for r in report["resumed"]] == [
+        ("validation", 1.0, 3), ("validation", 10.0, 1)]
+    runs = report["validation"]["runs"]
+    assert [r["weighted_coverage"] for r in runs] == [r["weighted_coverage"] for r in whole.report_["validation"]["runs"]]

@@ -45,6 +45,14 @@ the previous slack weight of a grid, or the blocks of a validation run within th
 training set (new blocks start at ``α_i`` = the ground-truth corner, ``Ψ_i = 0``, ``L_i = 0``).
 The problem, the stopping rule and the optimum are unchanged; only the starting point moves.
 
+Checkpoints. After every pass ``fit_bcfw`` can hand its whole loop state to ``checkpoint``
+(a :class:`BCFWCheckpoint`: the block points, ``w`` and ``ℓ`` as updated, the averages, the step
+count, the trace, the counters and the block order's random state); ``resume`` continues from
+one. The continued run does exactly what the uninterrupted run would have done from that pass
+on (same orders, same iterates, bit for bit given the same oracles), so a training stopped after
+hours loses at most one pass. :func:`save_checkpoint` / :func:`load_checkpoint` keep it in one
+``.npz`` (arrays, and the scalars as a JSON string; loading runs no code).
+
 Exactness. BCFW's guarantees need exact oracles. An oracle whose :class:`SolveResult` status is
 not exact (e.g. a solver's time limit) is counted per pass (``inexact_oracles``); the gap of such
 a pass is then only an estimate, and the result says so.
@@ -217,6 +225,85 @@ class PassRecord:
 
 
 @dataclass(frozen=True)
+class BCFWCheckpoint:
+    """:func:`fit_bcfw`'s loop state after a finished pass (module docstring, "Checkpoints").
+
+    ``epoch`` is the next pass; ``seconds`` the wall time spent so far (over every earlier
+    segment of the run); ``rng_state`` the block order generator's ``bit_generator.state``.
+    """
+
+    epoch: int
+    w_blocks: np.ndarray
+    ell_blocks: np.ndarray
+    w: np.ndarray
+    ell: float
+    w_avg: np.ndarray
+    ell_avg: float
+    k: int
+    trace: tuple[PassRecord, ...]
+    oracle_calls: int
+    inexact_oracles: int
+    oracle_cpu_seconds: float
+    seconds: float
+    rng_state: dict
+    warm_start: bool
+    slack_weight: float
+
+
+#: the arrays of a checkpoint file; everything else is in its ``meta`` JSON string
+_CHECKPOINT_ARRAYS = ("w_blocks", "ell_blocks", "w", "w_avg")
+_CHECKPOINT_SCHEMA = "nyud.bcfw-checkpoint/1"
+
+
+def save_checkpoint(path, checkpoint: BCFWCheckpoint) -> None:
+    """Write ``checkpoint`` to ``path`` (``.npz``) atomically."""
+    import io
+    import json
+
+    from nyud.io import atomic_write_bytes
+
+    meta = {"schema": _CHECKPOINT_SCHEMA, "epoch": checkpoint.epoch, "ell": checkpoint.ell,
+            "ell_avg": checkpoint.ell_avg, "k": checkpoint.k,
+            "trace": [vars(r) for r in checkpoint.trace], "oracle_calls": checkpoint.oracle_calls,
+            "inexact_oracles": checkpoint.inexact_oracles,
+            "oracle_cpu_seconds": checkpoint.oracle_cpu_seconds, "seconds": checkpoint.seconds,
+            "rng_state": checkpoint.rng_state, "warm_start": checkpoint.warm_start,
+            "slack_weight": checkpoint.slack_weight}
+    buffer = io.BytesIO()
+    np.savez(buffer, meta=np.array(json.dumps(meta, default=float)),
+             **{name: np.asarray(getattr(checkpoint, name), dtype=np.float64) for name in _CHECKPOINT_ARRAYS})
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_checkpoint(path) -> BCFWCheckpoint:
+    """Read a :func:`save_checkpoint` file (no pickles). A file that is not one raises
+    :class:`~nyud.errors.UserError` naming the file and the field."""
+    import json
+    import zipfile
+
+    from nyud.errors import UserError
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: np.array(data[name], dtype=np.float64) for name in _CHECKPOINT_ARRAYS}
+            meta = json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+        raise UserError(f"not a BCFW checkpoint ({exc})", path=path, field="meta") from None
+    if not isinstance(meta, dict) or meta.get("schema") != _CHECKPOINT_SCHEMA:
+        raise UserError("not a BCFW checkpoint", path=path, field="meta.schema",
+                        expected=_CHECKPOINT_SCHEMA, got=meta.get("schema") if isinstance(meta, dict) else meta)
+    try:
+        return BCFWCheckpoint(int(meta["epoch"]), arrays["w_blocks"], arrays["ell_blocks"], arrays["w"],
+                              float(meta["ell"]), arrays["w_avg"], float(meta["ell_avg"]), int(meta["k"]),
+                              tuple(PassRecord(**r) for r in meta["trace"]), int(meta["oracle_calls"]),
+                              int(meta["inexact_oracles"]), float(meta["oracle_cpu_seconds"]),
+                              float(meta["seconds"]), dict(meta["rng_state"]), bool(meta["warm_start"]),
+                              float(meta["slack_weight"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"incomplete BCFW checkpoint ({exc!r})", path=path, field="meta") from None
+
+
+@dataclass(frozen=True)
 class BCFWResult:
     """A trained structured SVM.
 
@@ -291,7 +378,9 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
              callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
              progress: Callable[[PassRecord], None] | None = None,
              on_pass: Callable[[PassRecord], None] | None = None,
-             start: DualState | None = None) -> BCFWResult:
+             start: DualState | None = None,
+             checkpoint: Callable[[BCFWCheckpoint], None] | None = None,
+             resume: BCFWCheckpoint | None = None) -> BCFWResult:
     """Train ``w`` on ``(X[i], Y[i])`` with BCFW (module docstring).
 
     Parameters
@@ -314,6 +403,11 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
         seconds then include the pass's own oracles).
     start
         A :class:`DualState` of ``n`` blocks to start from (module docstring, "Warm start").
+    checkpoint
+        Called with the loop state after every finished pass (module docstring, "Checkpoints").
+    resume
+        A checkpoint of this same problem (``n`` blocks of this size, this slack weight) to
+        continue from; ``start`` is then ignored (the checkpoint says whether the run was warm).
     """
     cfg = config or BCFWConfig()
     n = len(X)
@@ -341,6 +435,19 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
     t_start = time.perf_counter()
     batch = min(cfg.batch_size, n)
     epoch = 0
+    warm = start is not None
+    if resume is not None:
+        if np.shape(resume.w_blocks) != (n, dim) or np.shape(resume.ell_blocks) != (n,):
+            raise ValueError(f"resume must have {n} blocks of size {dim}, got {np.shape(resume.w_blocks)}")
+        if resume.slack_weight != cfg.slack_weight:
+            raise ValueError(f"resume is of slack weight {resume.slack_weight}, not {cfg.slack_weight}")
+        w_blocks, ell_blocks = np.array(resume.w_blocks), np.array(resume.ell_blocks)
+        w, ell, w_avg, ell_avg = np.array(resume.w), float(resume.ell), np.array(resume.w_avg), float(resume.ell_avg)
+        k, epoch, trace = int(resume.k), int(resume.epoch), list(resume.trace)
+        calls, inexact, oracle_cpu = int(resume.oracle_calls), int(resume.inexact_oracles), float(resume.oracle_cpu_seconds)
+        rng.bit_generator.state = resume.rng_state
+        t_start -= float(resume.seconds)  # seconds count every segment of the run
+        warm = bool(resume.warm_start)
     while True:
         t_pass = time.perf_counter()
         sweep = None
@@ -407,6 +514,11 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
             if on_pass is not None:
                 on_pass(trace[-1])
         epoch += 1
+        if checkpoint is not None:
+            checkpoint(BCFWCheckpoint(epoch, w_blocks.copy(), ell_blocks.copy(), w.copy(), ell, w_avg.copy(),
+                                      ell_avg, k, tuple(trace), calls, inexact, oracle_cpu,
+                                      time.perf_counter() - t_start, rng.bit_generator.state, warm,
+                                      cfg.slack_weight))
     final_primal, final_gap = trace[-1].primal, trace[-1].gap
     w_out = w
     if cfg.averaging and k > 0:
@@ -418,4 +530,4 @@ def fit_bcfw(model: StructuredModel, X: Sequence, Y: Sequence, config: BCFWConfi
         final_primal, _, final_gap = _objectives(sweep, w_avg, None, ell_avg, lam, n)
     state = DualState(w_blocks * (lam * n), ell_blocks * n)
     return BCFWResult(w_out, w, lam, tuple(trace), final_gap, final_primal, status, epoch, k, calls,
-                      inexact, time.perf_counter() - t_start, cfg, oracle_cpu, state, start is not None)
+                      inexact, time.perf_counter() - t_start, cfg, oracle_cpu, state, warm)

@@ -22,6 +22,13 @@ Training (:meth:`GlobalTreeCut.fit`):
    from ``slack_weights`` by weighted coverage on a validation part of the training frames
    (``validation_fraction``, never the test split), then BCFW on all training frames with it.
 
+Checkpoints: with ``checkpoint_dir`` set (``nyud baseline fit`` sets it), every BCFW run saves
+its state after each pass (:func:`~nyud.baselines.learning.bcfw.save_checkpoint`), under a key
+of the BCFW inputs (the standardised examples, the targets, the result-changing settings). A fit
+stopped during BCFW and started again with the same inputs recomputes the features (steps 1-4,
+deterministic), then continues each run from its last finished pass, exactly where it stopped: a
+finished run costs only its final sweeps again. Checkpoints of other inputs are discarded.
+
 Losses: ``coverage`` — the surrogate coverage loss (eq. 5.22); ``hamming`` — node
 disagreements with ``z`` (Table 5.5). SEG + GT trees: coverage loss on the SEG trees, Hamming
 loss on the GT trees (section 5.9.4).
@@ -43,7 +50,13 @@ from nyud.annotations.vocab import class_names
 from nyud.baselines.features.windows import WindowConfig, region_box, region_windows
 from nyud.baselines.geometry.work_scale import scaled_sample
 from nyud.baselines.interface import Baseline, FramePrediction, TrainingSet
-from nyud.baselines.learning.bcfw import BCFWConfig, DaskOracles, fit_bcfw
+from nyud.baselines.learning.bcfw import (
+    BCFWConfig,
+    DaskOracles,
+    fit_bcfw,
+    load_checkpoint,
+    save_checkpoint,
+)
 from nyud.baselines.learning.region_targets import region_classes
 from nyud.baselines.segmentation import region_potentials as rp
 from nyud.baselines.segmentation.global_cut import CutExample, CutTarget, TreeCutModel
@@ -538,6 +551,7 @@ class GlobalTreeCut(Baseline):
                              "train_cub_mean": float(np.nanmean(cubs)),
                              "train_nodes_mean": float(np.mean([e.num_nodes for e in examples])),
                              "phi_scale": self.phi_scale_})
+        self._open_checkpoints(examples, targets)
         t1, c1 = time.perf_counter(), time.process_time()
         self.c_, self.validation_, start = self._choose_c(examples, targets, owners, kinds_of, truths,
                                                           len(ids), client)
@@ -559,6 +573,38 @@ class GlobalTreeCut(Baseline):
     #: where :meth:`fit` writes its training report as it goes (``nyud baseline fit`` sets it to
     #: the model's path with the suffix ``.training.json``); None: not written
     training_report_path = None
+    #: where :meth:`fit` keeps its BCFW checkpoints (module docstring; ``nyud baseline fit`` sets
+    #: it to the model's path with the suffix ``.checkpoint`` and removes it once the model is
+    #: saved); None: no checkpoints
+    checkpoint_dir = None
+    _checkpoint_folder = None
+
+    def _open_checkpoints(self, examples, targets) -> None:
+        """Point the BCFW runs at ``checkpoint_dir`` for these inputs: its ``key.json`` holds
+        their digest, and the checkpoints of other inputs are removed first."""
+        self._checkpoint_folder = None
+        if self.checkpoint_dir is None:
+            return
+        from dataclasses import asdict
+        from pathlib import Path
+
+        from nyud.io import atomic_write_text
+
+        settings = {k: v for k, v in asdict(self.config).items() if k not in self.execution_keys}
+        key = bcfw_inputs_key(self.name, settings, self.phi_scale_, examples, targets)
+        folder = Path(self.checkpoint_dir)
+        marker = folder / "key.json"
+        try:
+            known = json.loads(marker.read_text()).get("key") if marker.is_file() else None
+        except (OSError, ValueError, AttributeError):
+            known = None
+        if known != key and folder.is_dir():
+            for old in folder.glob("bcfw-*.npz"):  # another training's state: never resumed
+                old.unlink()
+        folder.mkdir(parents=True, exist_ok=True)
+        if known != key:
+            atomic_write_text(marker, json.dumps({"method": self.name, "key": key}) + "\n")
+        self._checkpoint_folder = folder
 
     def _phase(self, name: str, t0: float, c0: float, **extra) -> None:
         self._report["phases"][name] = {"wall_seconds": time.perf_counter() - t0,
@@ -607,8 +653,20 @@ class GlobalTreeCut(Baseline):
             self._write_report()
 
         oracles = DaskOracles(model, examples, targets, client) if client is not None else None
+        save, resume = None, None
+        if self._checkpoint_folder is not None:
+            path = self._checkpoint_folder / f"bcfw-{stage}-C{c:g}.npz"
+            save = partial(save_checkpoint, path)
+            if path.is_file():
+                resume = load_checkpoint(path)
+                running["resumed"] = {"at_pass": resume.epoch, "seconds_before": resume.seconds}
+                self._report.setdefault("resumed", []).append({"stage": stage, "slack_weight": c,
+                                                               **running["resumed"]})
+                print(f"{self.name}: BCFW {stage} C={c:g} continues at pass {resume.epoch} "
+                      f"({resume.seconds:.0f} s of it done before) from {path}", file=sys.stderr, flush=True)
         result = fit_bcfw(model, examples, targets, bcfw_cfg, progress=progress, on_pass=on_pass,
-                          oracles=oracles, start=start if isinstance(start, DualState) else None)
+                          oracles=oracles, start=start if isinstance(start, DualState) else None,
+                          checkpoint=save, resume=resume)
         self._report.pop("bcfw_running", None)
         return result
 
@@ -736,6 +794,23 @@ class GlobalTreeCut(Baseline):
 #: CNN training windows per large-enough region: the box at scale 1 and each training scale, each
 #: also mirrored (:func:`nyud.baselines.features.windows.region_windows` with ``train=True``)
 _TRAIN_WINDOWS = 2 * (1 + len(WindowConfig().train_scales))
+
+
+def bcfw_inputs_key(name: str, settings: dict, phi_scale: float, examples, targets) -> str:
+    """SHA-256 of everything a BCFW run of :meth:`GlobalTreeCut.fit` depends on: the method,
+    its result-changing settings, the feature scale, and every example's and target's arrays."""
+    from nyud.baselines.cache import array_digest, cache_key
+
+    arrays = []
+    for x, y in zip(examples, targets):
+        arrays += [x.parent, x.f_reg, x.f_sem, x.edges, x.f_pair, np.array([x.complete]), y.labels,
+                   np.array([y.offset])]
+        block = y.coverage
+        arrays += [None] if block is None else [block.iou, block.theta, block.theta_none, *block.candidates]
+    return cache_key("bcfw-inputs", code_version=1, config={"method": name, "settings": settings,
+                                                          "phi_scale": phi_scale,
+                                                          "losses": [y.loss for y in targets]},
+                     inputs=[array_digest(arrays)])
 
 
 def _window_regions(truth: np.ndarray, truth_class: np.ndarray) -> list[int]:

@@ -196,8 +196,16 @@ def run_fit(args) -> int:
         from pathlib import Path
 
         model.training_report_path = Path(args.output).with_suffix(".training.json")
+    if hasattr(model, "checkpoint_dir"):  # a method that can continue a stopped training
+        from pathlib import Path
+
+        model.checkpoint_dir = Path(args.output).with_suffix(".checkpoint")
     model.train(train)
     artifacts.save(model, args.output)
+    if getattr(model, "checkpoint_dir", None) is not None:  # the model holds what they were for
+        import shutil
+
+        shutil.rmtree(model.checkpoint_dir, ignore_errors=True)
     from nyud.baselines.interface import protocol_note
 
     if (note := protocol_note(model)) is not None:
