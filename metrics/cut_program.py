@@ -238,19 +238,20 @@ def solve_cut_program(program: CutProgram, *, solver: str = "cp-sat", time_limit
     t0 = time.perf_counter()
     objective_of = program
     program = without_fixed(program)
+    used = solver  # the glop-bb branch and bound may hand over to CP-SAT
     if solver == "cp-sat":
         selected, classes, bound, status = _solve_cp_sat(program, time_limit, workers, deterministic_time)
     elif solver == "highs-lp":
         selected, classes, bound, status = _solve_lp_first(program, time_limit, node_limit,
                                                            deterministic_time)
     elif solver == "glop-bb":
-        selected, classes, bound, status = _solve_branch_and_bound(program, time_limit, node_limit,
-                                                                   deterministic_time)
+        selected, classes, bound, status, used = _solve_branch_and_bound(program, time_limit, node_limit,
+                                                                         deterministic_time)
     else:
         selected, classes, bound, status = _solve_mip(program, solver, time_limit, node_limit=node_limit,
                                                       deterministic_time=deterministic_time)
     objective = objective_of.objective(selected, classes if program.class_score is not None else None)
-    return CutSolution(selected, classes, objective, bound, status, solver, time.perf_counter() - t0)
+    return CutSolution(selected, classes, objective, bound, status, used, time.perf_counter() - t0)
 
 
 def _coefficients(program: CutProgram) -> list[np.ndarray]:
@@ -771,22 +772,44 @@ def _solve_lp_first(program: CutProgram, time_limit, node_limit=None, determinis
                       deterministic_time=deterministic_time)
 
 
+#: LPs the GLOP branch and bound solves before it hands a program to CP-SAT. Why: on the
+#: benchmark's loss-augmented oracles in training (trees of ~1,700 nodes, ~5,600 edges, small
+#: ``w``) the branch and bound solves ~99 % of them in under 3 s (median 0.12 s, ≈ 22 ms per LP),
+#: but a few per pass run into thousands of LPs (5,000 LPs, 112 CPU s, still open), where CP-SAT,
+#: started from the branch and bound's incumbent, proves the optimum in 7-9 CPU s
+#: (docs/global-tree-cut.md, "Hard oracles")
+BB_HANDOVER_NODES = 200
+
+
 def _solve_branch_and_bound(program: CutProgram, time_limit, node_limit=None, deterministic_time=None):
-    """:func:`nyud.metrics.cut_branch_and_bound.branch_and_bound` (GLOP, warm-started LPs); with
-    class variables, or if GLOP fails, HiGHS's branch and bound on the same rows."""
+    """:func:`nyud.metrics.cut_branch_and_bound.branch_and_bound` (GLOP, warm-started LPs) for up
+    to :data:`BB_HANDOVER_NODES` LPs (or ``node_limit`` if lower), then, if the optimum is not
+    proven yet, CP-SAT on the same program from the best cut found (its work limited by
+    ``deterministic_time``); with class variables, or if GLOP fails, HiGHS's branch and bound
+    on the same rows. Returns ``(selected, classes, bound, status, solver)``."""
     from nyud.metrics.cut_branch_and_bound import branch_and_bound
 
+    t0 = time.perf_counter()
     form = sparse_form(program)
+    no_classes = np.full(program.num_nodes, -1, dtype=np.int64)
     if form.num_classes == 0:
+        budget = BB_HANDOVER_NODES if node_limit is None else min(int(node_limit), BB_HANDOVER_NODES)
         try:
-            selected, bound, status, _ = branch_and_bound(program, form, node_limit=node_limit,
+            selected, bound, status, _ = branch_and_bound(program, form, node_limit=budget,
                                                           time_limit=time_limit)
         except RuntimeError:  # GLOP stopped without an LP optimum: the same rows in HiGHS
             pass
         else:
-            return selected, np.full(program.num_nodes, -1, dtype=np.int64), bound, status
-    return _solve_mip(program, "highs", time_limit, form=form, node_limit=node_limit,
-                      deterministic_time=deterministic_time)
+            if status == "optimal" or (node_limit is not None and int(node_limit) <= budget):
+                return selected, no_classes, bound, status, "glop-bb"
+            left = None if not time_limit else max(float(time_limit) - (time.perf_counter() - t0), 1e-3)
+            cp_selected, _, cp_bound, cp_status = _solve_cp_sat(replace(program, hint=selected), left, 1,
+                                                                deterministic_time)
+            if program.objective(cp_selected) < program.objective(selected):
+                cp_selected = selected  # CP-SAT stopped below the incumbent it was given
+            return cp_selected, no_classes, min(bound, cp_bound), cp_status, "glop-bb+cp-sat"
+    return (*_solve_mip(program, "highs", time_limit, form=form, node_limit=node_limit,
+                        deterministic_time=deterministic_time), "highs")
 
 
 def _values(solver, nvar: int) -> np.ndarray:

@@ -333,3 +333,51 @@ def test_path_pair_rows_hold_at_every_cut_and_cut_off_the_half_point():
     assert all(a[path].sum() == 1 for path in paths)
     p = np.maximum(0.0, a[edges[:, 0]] + a[edges[:, 1]] - 1)  # the least p eq. 5.12 allows
     assert (matrix @ np.concatenate([a, p])).max() == pytest.approx(1.5)  # a_0 + a_1 - p_01 + a_4
+
+
+@SETTINGS
+@given(tree=pixel_trees(), data=st.data(), complete=st.booleans())
+def test_branch_and_bound_handing_over_to_cp_sat_is_still_exact(tree, data, complete):
+    """With a budget of one LP the GLOP branch and bound hands every program it has not proven
+    to CP-SAT (from its incumbent): the result is still brute force's optimum, proven."""
+    import nyud.metrics.cut_program as cut_program
+
+    k = data.draw(st.integers(1, 2))
+    arrays = random_problem(tree, data.draw, k, with_pairs=True)
+    gt, (gt_ids, gt_sizes, _, inter, iou) = drawn_ground_truth(tree, data.draw)
+    if gt_ids.size == 0:
+        return
+    block = coverage_loss_block(inter, iou, gt_sizes, total=int(gt_sizes.sum()))
+    problem = TreeCutProblem(tree.parent, arrays[0], arrays[1], arrays[2], arrays[3],
+                             complete=complete, loss=block)
+    oracle = brute_force(tree, arrays, complete, k, gt, int(gt_sizes.sum()))
+    budget = cut_program.BB_HANDOVER_NODES
+    cut_program.BB_HANDOVER_NODES = 1
+    try:
+        result = solve_tree_cut(problem, solver="glop-bb", reduce_regions=False)
+    finally:
+        cut_program.BB_HANDOVER_NODES = budget
+    assert result.status == "optimal" and result.info["solver"] in ("glop-bb", "glop-bb+cp-sat")
+    assert result.energy == pytest.approx(oracle, abs=1e-9)
+    assert result.bound >= oracle - 1e-6
+
+
+def test_a_program_the_branch_and_bound_leaves_open_is_proven_by_cp_sat(monkeypatch):
+    """A frustrated quadratic program whose root LP is fractional: with a one-LP budget the
+    branch and bound hands it over ("glop-bb+cp-sat"), which reaches HiGHS's proven optimum."""
+    import nyud.metrics.cut_program as cut_program
+
+    rng = np.random.default_rng(1)
+    n = 30
+    parent = np.array([n] * n + [-1])
+    pairs = np.array([(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.5])
+    problem = TreeCutProblem(parent, rng.normal(size=n + 1), np.zeros((n + 1, 1)), pairs,
+                             rng.normal(size=len(pairs)), complete=False)
+    exact = solve_tree_cut(problem, solver="highs", reduce_regions=False)
+    monkeypatch.setattr(cut_program, "BB_HANDOVER_NODES", 1)
+    handed = solve_tree_cut(problem, solver="glop-bb", reduce_regions=False)
+    assert handed.info["solver"] == "glop-bb+cp-sat" and handed.status == "optimal"
+    assert handed.energy == pytest.approx(exact.energy, abs=1e-9)
+    # a node limit within the budget is the caller's work limit: no hand-over, not proven
+    limited = solve_tree_cut(problem, solver="glop-bb", reduce_regions=False, node_limit=1)
+    assert limited.info["solver"] == "glop-bb" and limited.status == "time_limit"

@@ -402,6 +402,7 @@ def solve_tree_cut(problem: TreeCutProblem, *, solver: str = "auto", reduce_clas
             labels = np.where(sol.selected, sol.classes + 1, 0)
         bound = sol.bound
         status = "optimal" if sol.status == "optimal" else "time_limit"
+        solver = sol.solver  # "glop-bb+cp-sat" when the branch and bound handed over
     labels = labels.astype(np.int64)
     info = {"solver": solver}
     if solver != "dp":
