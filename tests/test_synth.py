@@ -216,6 +216,20 @@ def _bottom_contact(obj, sup):
     return False
 
 
+def _hangs_over(pts, tub) -> bool:
+    """Whether points lie above the tub's rim and within its footprint (3 cm slack)."""
+    from nyud.synth.geometry import oriented_box
+
+    box = oriented_box(tub.parts, tub.yaw)
+    c, (w, h, d) = np.asarray(box["center"]), box["size"]
+    rel = pts - c
+    yaw = tub.yaw
+    local_x = rel[:, 0] * np.cos(yaw) - rel[:, 2] * np.sin(yaw)
+    local_z = rel[:, 0] * np.sin(yaw) + rel[:, 2] * np.cos(yaw)
+    return bool(np.all(pts[:, 1] >= c[1] + h / 2) and np.all(np.abs(local_x) <= w / 2 + 0.03)
+                and np.all(np.abs(local_z) <= d / 2 + 0.03))
+
+
 def test_support_relations_hold_in_3d():
     """Every object rests on (type 1) or hangs against (type 2) its supporter in 3-D, for every
     scene type's furniture, props and wall items, curved (open3d mesh) parts included."""
@@ -242,7 +256,9 @@ def test_support_relations_hold_in_3d():
                 n, d = np.asarray(plane["normal"]), plane["offset"]
                 dist = pts @ n - d
                 assert np.min(np.abs(dist)) < 2e-3, (obj.name, sup.name)  # touches the wall plane
-                if obj.name != "ceiling":  # wall items hang flat on the wall
+                if obj.name == "shower curtain":  # on a rod from the side wall, over a bathtub's front edge
+                    assert any(_hangs_over(pts, tub) for tub in scene.objects if tub.name == "bathtub"), stype
+                elif obj.name != "ceiling":  # wall items hang flat on the wall
                     assert np.all(np.abs(dist) < 0.3), (obj.name, sup.name)
     # every class of the vocabulary occurs in these rooms, so every object kind was checked
     assert seen == set(STRUCTURE_CLASS), set(STRUCTURE_CLASS) - seen

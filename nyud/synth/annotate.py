@@ -234,7 +234,7 @@ class AnnotatorModel:
 #: hard-to-name clutter annotators often leave out
 CLUTTER_CLASSES = frozenset({"papers", "magazine", "remote control", "mouse", "toy", "bag", "shoe", "box", "basket",
                              "bottle of soap", "toilet paper", "candle", "speaker", "towel", "tissue box", "blanket",
-                             "jar", "plate", "bowl", "cup"})
+                             "jar", "plate", "bowl", "cup", "calendar", "backpack"})
 
 
 def skip_probability(name: str, pixels: int, mean_width: float, at_border: bool, model: AnnotatorModel) -> float:

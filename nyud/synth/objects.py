@@ -315,6 +315,26 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
         neck = Box((0, 0.07, -0.03), (0.05, 0.1, 0.03))
         screen = Box((0, 0.1 + sh / 2, -0.03), (w, sh, 0.05))
         return PropShape([stand, neck, screen], 0.5 * float(np.hypot(w, 0.2)))
+    if name == "coffee machine":  # a base with the drip tray, a tower at the back, the head over the tray
+        w = _u(rng, 0.2, 0.28)
+        return PropShape([Box((0, 0.025, 0.02), (w, 0.05, 0.3)), Box((0, 0.2, -0.09), (w, 0.4, 0.12)),
+                          Box((0, 0.36, 0.04), (w, 0.08, 0.22)), Cylinder((0, 0.11, 0.06), 0.045, 0.12)],
+                         0.18)  # placed facing the room, as a microwave
+    if name == "toaster":
+        w, h, d = _u(rng, 0.26, 0.34), _u(rng, 0.17, 0.21), _u(rng, 0.15, 0.2)
+        return PropShape([Box((0, h / 2, 0), (w, h, d)), Box((w / 2 + 0.01, h * 0.6, 0), (0.02, 0.03, 0.03))],
+                         0.5 * float(np.hypot(w + 0.04, d)))
+    if name == "dish rack":  # a tray with plates standing in a row and a cup holder
+        w, d = _u(rng, 0.4, 0.5), _u(rng, 0.3, 0.36)
+        parts = [Box((0, 0.02, 0), (w, 0.04, d))]
+        for k in range(int(rng.integers(3, 8))):
+            r = _u(rng, 0.1, 0.13)
+            parts.append(Box((-w / 2 + 0.05 + k * 0.045, 0.04 + r, 0), (0.012, 2 * r, 2 * r)))
+        parts.append(shapes.frustum((w / 2 - 0.07, 0.04, 0), 0.05, 0.06, 0.12))
+        # placed square to the counter's edge (yaw within 0.25 rad, like a microwave): about its half depth
+        return PropShape(parts, d / 2 + 0.02)
+    if name == "paper towel holder":  # a roll on a stand
+        return PropShape([Cylinder((0, 0.005, 0), 0.08, 0.01), Cylinder((0, 0.01 + 0.14, 0), 0.06, 0.28)], 0.08)
     if name == "laptop":
         return PropShape([Box((0, 0.01, 0), (0.33, 0.02, 0.23)), Box((0, 0.02 + 0.11, -0.11), (0.33, 0.22, 0.01))], 0.2)
     if name == "lamp":  # a table lamp: round base, thin stem, conical shade
@@ -357,6 +377,18 @@ def build_prop(name: str, rng: np.random.Generator, clearance: float) -> PropSha
         w, h, d = _u(rng, 0.35, 0.6), _u(rng, 0.3, 0.5), _u(rng, 0.18, 0.3)
         return PropShape([shapes.ellipsoid((0, h / 2, 0), (w / 2, h / 2, d / 2)),
                           shapes.torus((0, h, 0), w * 0.22, 0.012, vertical=True)], 0.5 * float(np.hypot(w, d)))
+    if name == "laundry basket":  # a tall open hamper
+        r, h = _u(rng, 0.2, 0.28), _u(rng, 0.4, 0.6)
+        return PropShape([shapes.frustum((0, 0, 0), r * 0.85, r, h)], r)
+    if name == "suitcase":  # standing on its end, a handle on top
+        w, h, d = _u(rng, 0.4, 0.5), _u(rng, 0.55, 0.75), _u(rng, 0.2, 0.28)
+        return PropShape([Box((0, h / 2, 0), (w, h, d)), Box((0, h + 0.015, 0), (0.15, 0.03, 0.03))],
+                         0.5 * float(np.hypot(w, d)))
+    if name == "backpack":  # the body and a front pocket
+        w, h, d = _u(rng, 0.3, 0.38), _u(rng, 0.4, 0.5), _u(rng, 0.16, 0.22)
+        return PropShape([shapes.ellipsoid((0, h / 2, 0), (w / 2, h / 2, d / 2)),
+                          shapes.ellipsoid((0, h * 0.3, d / 2 - 0.02), (w * 0.35, h * 0.18, 0.05))],
+                         0.5 * float(np.hypot(w, d + 0.06)))
     if name == "shoe":  # a pair of shoes
         parts = []
         for sx in (-1, 1):

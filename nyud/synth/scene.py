@@ -21,7 +21,7 @@ import numpy as np
 from nyud.synth import meshes as shapes
 from nyud.synth.geometry import Box, Cylinder, Mesh, Primitive, Quad, oriented_box, yaw_matrix
 from nyud.synth.objects import Piece, book_row, build_furniture, build_prop
-from nyud.synth.scenetypes import template
+from nyud.synth.scenetypes import TEMPLATE_OF, template
 from nyud.synth.vocabulary import STRUCTURE_CLASS
 
 #: gap left between furniture backs and the wall they stand against (m)
@@ -267,7 +267,7 @@ def _material_for(name: str, rng: np.random.Generator) -> Material:
         return Material(_colour(rng, (0.9, 0.9, 0.88), 0.03), specular=0.1)
     if name == "blinds":
         return Material(_colour(rng, _pick(rng, [(0.9, 0.9, 0.86), (0.8, 0.75, 0.65), (0.6, 0.45, 0.3)]), 0.03))
-    if name in ("curtain", "towel", "bag", "shoe", "clothes"):
+    if name in ("curtain", "towel", "bag", "shoe", "clothes", "shower curtain", "jacket", "backpack", "suitcase"):
         return Material(_colour(rng, _pick(rng, _FABRICS + _BRIGHT[:5])), _colour(rng, _pick(rng, _FABRICS)),
                         _pick(rng, ["fabric", "stripes"]), 0.04)
     if name in ("refridgerator", "toilet", "bathtub", "sink"):
@@ -276,6 +276,9 @@ def _material_for(name: str, rng: np.random.Generator) -> Material:
                         specular=0.75 if steel else 0.5)
     if name == "stove":
         return Material(_colour(rng, (0.25, 0.25, 0.26), 0.05), specular=0.5)
+    if name in ("range hood", "toaster", "coffee machine"):
+        dark = rng.random() < 0.4
+        return Material(_colour(rng, (0.15, 0.15, 0.16) if dark else (0.72, 0.73, 0.74), 0.03), specular=0.6)
     if name in ("mouse", "speaker"):
         return Material(_colour(rng, (0.1, 0.1, 0.11), 0.03), specular=0.3, dark=rng.random() < 0.5)
     if name in ("garbage bin", "toy", "toilet paper", "bottle of soap"):
@@ -349,7 +352,8 @@ _PROPS = {
     "wardrobe": ["box", "basket", "bag"],
     "cabinet": ["books", "box", "television", "box", "plant", "lamp", "vase", "books", "basket", "speaker", "bottle", "papers"],
     "counter": ["microwave", "pot", "bowl", "bottle", "jar", "plate", "cup", "box", "basket", "bottle of soap",
-                "bottle", "jar", "bowl"],
+                "bottle", "jar", "bowl", "coffee machine", "toaster", "dish rack", "paper towel holder", "microwave",
+                "dish rack"],
     "bookshelf": ["books", "books", "books", "box", "box", "basket", "vase", "plant", "book", "clock", "toy", "box", "bag"],
     "shelves": ["books", "vase", "candle", "box", "plant", "basket", "bottle", "toy", "box", "box", "basket"],
     "refridgerator": ["box", "basket", "bottle"],
@@ -366,7 +370,15 @@ _PROPS = {
 }
 
 #: prop classes too big for shelf boards and small surfaces
-_NEEDS_ROOM = {"television", "microwave", "laptop", "monitor", "keyboard"}
+_NEEDS_ROOM = {"television", "microwave", "laptop", "monitor", "keyboard", "dish rack", "coffee machine"}
+
+#: props of a bathroom's counter (a vanity), cabinets and shelves
+_BATHROOM_PROPS = {
+    "counter": ["bottle of soap", "bottle", "cup", "tissue box", "towel", "basket", "bottle", "box", "toilet paper",
+                "bottle of soap", "vase", "jar"],
+    "cabinet": ["towel", "toilet paper", "bottle", "basket", "box", "bottle of soap", "tissue box"],
+    "shelves": ["towel", "toilet paper", "bottle", "basket", "bottle of soap", "jar", "box", "towel"],
+}
 
 
 @dataclass
@@ -383,6 +395,9 @@ class _Builder:
     behind: int | None = None  # the wall behind the operator
     windowed: set[int] = field(default_factory=set)  # walls with a window
     facing: int | None = None  # the wall the operator's view direction meets
+    scene_type: str = ""
+    #: floor pieces standing against a wall: (object, wall index, span start, span end along the wall)
+    against: list = field(default_factory=list)
 
     def add(self, name: str, parts: list[Primitive], yaw: float, supporter: int | None,
             support_type: int | None) -> SceneObject:
@@ -426,7 +441,7 @@ def build_scene(scene_id: str, scene_type: str, seed: int) -> Scene:
     rng = np.random.default_rng(seed)
     plan = template(scene_type)
     room = _room(rng, plan.size)
-    b = _Builder(rng, room)
+    b = _Builder(rng, room, scene_type=TEMPLATE_OF.get(scene_type, scene_type))
     h = room.height
 
     floor = b.add("floor", [Quad(((x0, 0, z0), (x1, 0, z0), (x1, 0, z1), (x0, 0, z1)))
@@ -449,6 +464,12 @@ def build_scene(scene_id: str, scene_type: str, seed: int) -> Scene:
     _hang_wall_items(b, [n for n in wall_items if n not in ("door", "window")], walls)
     _put_props(b)
     _floor_clutter(b, plan, floor.object_id, walls)
+    # the built-in fixtures and the extra wall clutter come from a stream of their own, so that
+    # adding them leaves the rest of the room (layout, viewpoint, props) as it was drawn
+    main, b.rng = b.rng, np.random.default_rng([seed, 7])
+    _fixtures(b, walls)
+    _hang_wall_items(b, [name for name, p in plan.wall_clutter if b.rng.random() < p], walls)
+    b.rng = main
     light = Light(position=(float(np.mean([p[0] for p in room.outline])), h - 0.05,
                             float(np.mean([p[1] for p in room.outline]))),
                   colour=_colour(rng, (1.0, 0.93, 0.82), 0.04), intensity=_u(rng, 0.5, 1.1), ambient=_u(rng, 0.06, 0.14))
@@ -577,6 +598,7 @@ def _fill_walls(b: _Builder, plan, floor_id: int, walls, anchors) -> None:
             anchors.setdefault(name, []).append(obj)
             s0, s1 = _wall_span(walls[wall_index], rect)
             b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
+            b.against.append((obj, wall_index, s0, s1))
             _add_surfaces(b, obj, piece, origin, yaw)
 
 
@@ -680,6 +702,7 @@ def _commit_piece(b: _Builder, name: str, piece: Piece, pose, floor_id: int, wal
     if wall_index is not None:
         s0, s1 = _wall_span(walls[wall_index], rect)
         b.wall_spans.setdefault(wall_index, []).append((s0, s1, 0.0, piece.size[1]))
+        b.against.append((obj, wall_index, s0, s1))
     _add_surfaces(b, obj, piece, origin, yaw)
 
 
@@ -750,6 +773,8 @@ def _against_wall(b: _Builder, piece: Piece, walls, wall_index: int, rng, at: fl
     choices = [w / 2 + 0.02, length - w / 2 - 0.02] + [p1 + w / 2 + 0.01 for _p0, p1, _q0, _q1 in spans] + \
               [p0 - w / 2 - 0.01 for p0, _p1, _q0, _q1 in spans]
     s = float(_pick(rng, choices)) if rng.random() < 0.6 else _u(rng, w / 2 + 0.02, length - w / 2 - 0.02)
+    if piece.name == "bathtub":  # tubs stand in a corner (an alcove), the shower curtain's rod on the side wall
+        s = choices[0] if s < length / 2 else choices[1]
     if at is not None:
         s = at
     if not w / 2 <= s <= length - w / 2:
@@ -782,8 +807,16 @@ def _wall_item_size(name: str, rng) -> tuple[float, float, float, float]:
         return w, w * 0.58, 0.06, _u(rng, 1.2, 1.5)
     if name == "cabinet":  # a wall cabinet (kitchens, bathrooms)
         return _u(rng, 0.6, 1.2), _u(rng, 0.6, 0.75), _u(rng, 0.24, 0.27), _u(rng, 1.75, 1.95)
+    if name == "jacket":  # a coat on a hook
+        return _u(rng, 0.4, 0.55), _u(rng, 0.6, 0.9), _u(rng, 0.08, 0.12), _u(rng, 1.25, 1.45)
+    if name == "air conditioner":  # a wall-mounted split unit, high up
+        return _u(rng, 0.75, 0.95), _u(rng, 0.26, 0.3), _u(rng, 0.2, 0.24), _u(rng, 2.0, 2.2)
+    if name == "cork board":
+        return _u(rng, 0.6, 1.2), _u(rng, 0.45, 0.9), 0.02, _u(rng, 1.3, 1.6)
+    if name == "calendar":
+        return _u(rng, 0.28, 0.4), _u(rng, 0.4, 0.6), 0.01, _u(rng, 1.3, 1.7)
     if name == "towel":
-        return _u(rng, 0.3, 0.55), _u(rng, 0.45, 0.7), 0.04, _u(rng, 0.9, 1.3)
+        return _u(rng, 0.35, 0.7), _u(rng, 0.5, 0.9), 0.04, _u(rng, 0.9, 1.3)  # bath towels folded over a rod
     return _u(rng, 0.25, 1.1), _u(rng, 0.2, 0.8), 0.025, _u(rng, 1.2, 1.9)  # picture
 
 
@@ -807,6 +840,13 @@ def _wall_item_parts(name: str, w: float, ht: float, depth: float, rng) -> list[
             parts.extend(shapes.capsule((x + (0.3 if k % 2 else -0.3) * w / doors, -ht / 2 + 0.1, depth / 2 + 0.012),
                                         0.008, 0.08, axis="y"))
         return parts
+    if name == "jacket":  # the body and two sleeves hanging beside it, backs on the wall
+        sleeve = 0.15 * w
+        return [Box((0, 0, 0), (w - 2 * sleeve, ht, depth)),
+                *[Box((sx * (w / 2 - sleeve / 2), -0.05 * ht, -depth / 2 + 0.3 * depth), (sleeve, 0.85 * ht, 0.6 * depth))
+                  for sx in (-1, 1)]]
+    if name == "air conditioner":  # the casing and the louvre strip along its underside
+        return [Box((0, 0.02, 0), (w, ht - 0.04, depth)), Box((0, -ht / 2 + 0.02, -0.02), (w * 0.9, 0.04, depth - 0.04))]
     if name == "picture":  # a frame and the canvas set a little back in it
         return [Box((0, 0, 0), (w, ht, depth))]
     return [Box((0, 0, 0), (w, ht, depth))]
@@ -861,6 +901,93 @@ def _hang_wall_items(b: _Builder, items: list[str], walls) -> None:
                 b.windowed.add(wi)
                 _dress_window(b, wi, centre, yaw, w, ht, depth)
             break
+
+
+def _wall_frame(walls, wall_index: int, s: float) -> tuple[np.ndarray, float, float]:
+    """The wall point at ``s`` along wall ``wall_index`` (x, 0, z), the yaw of the wall items' local
+    frame there (local +z = the wall's inward normal) and the sign of local +x along the wall."""
+    a, e, n = walls[wall_index]
+    along = (e - a) / np.linalg.norm(e - a)
+    yaw = float(np.arctan2(n[0], n[1]))
+    p = a + along * s
+    sign = float(np.sign(np.array([n[1], -n[0]]) @ along))  # local x = (cos yaw, -sin yaw) = (n_z, -n_x)
+    return np.array([p[0], 0.0, p[1]]), yaw, sign
+
+
+def _free_span(b: _Builder, wall_index: int, s0: float, s1: float, y0: float, y1: float) -> bool:
+    """Whether the wall's span ``s0..s1`` along it, ``y0..y1`` up, is clear of everything on it."""
+    return not any(s1 > p0 and s0 < p1 and y1 > q0 and y0 < q1 for p0, p1, q0, q1 in b.wall_spans.get(wall_index, []))
+
+
+def _fixtures(b: _Builder, walls) -> None:
+    """What is built in above and around the pieces against the walls (their wall index known):
+    upper cabinets above kitchen counters (a run of units 1.40-1.55 m up, as in fitted kitchens),
+    a range hood above a stove, and a shower curtain on a rod along a bathtub's front edge when
+    the tub stands in a corner (the rod fixed to the side wall)."""
+    rng, h = b.rng, b.room.height
+    for obj, wi, s0, s1 in list(b.against):
+        if obj.name == "counter" and b.scene_type == "kitchen" and rng.random() < 0.85:
+            y0 = _u(rng, 1.40, 1.55)
+            ht = min(_u(rng, 0.65, 0.85), h - 0.05 - y0)
+            depth = _u(rng, 0.25, 0.27)  # as the wall cabinets: handles within 0.3 m of the wall
+            x = s0
+            while ht > 0.3 and x < s1 - 0.35:
+                w = min(_u(rng, 0.6, 1.0), s1 - x)
+                if w >= 0.35 and _free_span(b, wi, x, x + w, y0, y0 + ht):
+                    origin, yaw, _sign = _wall_frame(walls, wi, x + w / 2)
+                    centre = origin + np.array([0.0, y0 + ht / 2, 0.0]) + yaw_matrix(yaw) @ np.array([0, 0, depth / 2])
+                    b.add("cabinet", _place(_wall_item_parts("cabinet", w, ht, depth, rng), centre, yaw), yaw,
+                          b.wall_ids[wi], 2)
+                    b.wall_spans.setdefault(wi, []).append((x, x + w, y0, y0 + ht))
+                x += w + 0.005
+        elif obj.name == "stove" and rng.random() < 0.8:
+            w = s1 - s0
+            y0 = _u(rng, 1.55, 1.7)
+            top = min(h - 0.02, y0 + 1.2)
+            if top - y0 < 0.3 or not _free_span(b, wi, s0, s1, y0, top):
+                continue
+            origin, yaw, _sign = _wall_frame(walls, wi, (s0 + s1) / 2)
+            depth = 0.28  # hoods are 0.3-0.5 m deep; within the 0.3 m of a wall item
+            parts = [Box((0.0, y0 + 0.07, depth / 2), (w, 0.14, depth)),  # the hood
+                     Box((0.0, (y0 + 0.14 + top) / 2, 0.12), (0.28, top - y0 - 0.14, 0.24))]  # the chimney
+            b.add("range hood", _place(parts, origin, yaw), yaw, b.wall_ids[wi], 2)
+            b.wall_spans.setdefault(wi, []).append((s0, s1, y0, top))
+        elif obj.name == "bathtub":
+            _shower_curtain(b, walls, obj, wi, s0, s1)
+
+
+def _shower_curtain(b: _Builder, walls, tub: SceneObject, wi: int, s0: float, s1: float) -> None:
+    """A shower curtain hanging from a rod along the tub's front edge, drawn over 40-100 % of its
+    length from the side wall the rod is fixed to (the tub must touch that wall)."""
+    rng, h = b.rng, b.room.height
+    a, e, n = walls[wi]
+    length = float(np.linalg.norm(e - a))
+    if s0 < 0.05:
+        side, start, direction = (wi - 1) % len(walls), 0.0, 1.0
+    elif s1 > length - 0.05:
+        side, start, direction = (wi + 1) % len(walls), length, -1.0
+    else:
+        return
+    sa, se, sn = walls[side]
+    if abs(float(sn @ ((e - a) / length))) < 0.99:  # the side wall is not across the tub's end
+        return
+    box = oriented_box(tub.parts, tub.yaw)
+    front = WALL_GAP + box["size"][2]  # the tub's front edge, off the back wall
+    rim = box["size"][1]
+    rod_y = min(h - 0.1, _u(rng, 1.9, 2.05))
+    drawn = (s1 - s0) * _u(rng, 0.4, 1.0)
+    origin, yaw, sign = _wall_frame(walls, wi, start)
+    # local x from the side wall into the room along the tub: sign * direction
+    dx = sign * direction
+    # the rod's end on the side wall's plane: where the tub's end is (the corner point, 0.00 m)
+    parts: list[Primitive] = [Box((dx * (s1 - s0) / 2, rod_y, front), (s1 - s0, 0.02, 0.02))]
+    folds = int(max(2, drawn // 0.18))
+    fw = drawn / folds
+    for k in range(folds):  # the curtain in folds, alternately 2 cm before and behind the rod
+        parts.append(Box((dx * (k + 0.5) * fw, (rod_y - 0.03 + rim + 0.05) / 2, front + (0.02 if k % 2 else -0.02)),
+                         (fw, rod_y - 0.03 - rim - 0.05, 0.015)))
+    b.add("shower curtain", _place(parts, origin, yaw), yaw, b.wall_ids[side], 2)
+    b.wall_spans.setdefault(wi, []).append((s0, s1, rim, rod_y))  # nothing hung behind the curtain
 
 
 def _facing_wall(walls, stand, view_yaw: float) -> int | None:
@@ -921,14 +1048,14 @@ def _put_props(b: _Builder) -> None:
         owner = b.objects[surf.owner - 1]
         if owner.name in ("bed", "sofa"):
             _pillows(b, surf, owner)
-        options = _PROPS.get(owner.name)
+        options = (_BATHROOM_PROPS if b.scene_type == "bathroom" else {}).get(owner.name) or _PROPS.get(owner.name)
         if not options:
             continue
         area = surf.size[0] * surf.size[1]
         if owner.structure_class == 4:
             count = 1 if rng.random() < 0.8 else 0  # a chain continues mostly
         elif owner.name in ("bookshelf", "shelves"):
-            count = int(rng.integers(2, 6))
+            count = int(rng.integers(3, 8))  # boards of lived-in shelves are full
         elif owner.name in ("bed", "sofa"):
             count = int(rng.integers(1, 4))
         else:
@@ -973,7 +1100,7 @@ def _try_prop(b: _Builder, surf: Surface, owner: SceneObject, name: str) -> list
     else:
         return None
     surf.occupied.append((lx, lz, radius))
-    facing = name in ("television", "monitor", "laptop", "keyboard", "speaker", "microwave")
+    facing = name in ("television", "monitor", "laptop", "keyboard", "speaker", "microwave", "dish rack", "coffee machine")
     yaw_local = _u(rng, -0.25, 0.25) if facing else _u(rng, -np.pi, np.pi)
     origin = _local_to_world(surf, np.array([lx, lz]), float(surf.center[1]))
     yaw = surf.yaw + yaw_local
@@ -1029,20 +1156,32 @@ def _floor_clutter(b: _Builder, plan, floor_id: int, walls) -> None:
     """Bags, boxes (some stacked), baskets, shoes, bins and toys on the floor, by walls and furniture."""
     rng = b.rng
     lo, hi = (int(round(v * FLOOR_CLUTTER_SCALE)) for v in plan.floor_props)
+    fronts = [f for f in b.against if f[1] != b.behind and f[0].name not in ("bed", "sofa", "toilet", "bathtub")]
     for _ in range(int(rng.integers(lo, hi + 1))):
         name = _pick(rng, list(plan.floor_kinds))
         if name == "garbage bin":
-            shape_parts = build_furniture(name, rng).parts
-            stack = None
+            piece = build_furniture(name, rng)
+            shape_parts, stack, radius = piece.parts, None, piece.size[0] / 2
         else:
             shape = build_prop(name, rng, 1.0 if name != "box" else 0.62)
-            shape_parts, stack = shape.parts, shape.stack
+            shape_parts, stack, radius = shape.parts, shape.stack, shape.radius
         for _attempt in range(15):
-            wi = int(rng.integers(len(walls)))
-            a, e, n = walls[wi]
-            length = float(np.linalg.norm(e - a))
-            along = (e - a) / length
-            p = a + along * _u(rng, 0.3, length - 0.3) + n * _u(rng, 0.2, 0.9)
+            # most floor clutter stands against a wall or in front of the furniture lining it (the
+            # strip below and between the furniture), the rest a little out in the room
+            r = rng.random()
+            if r < 0.4 and fronts:
+                obj, wi, s0, s1 = fronts[int(rng.integers(len(fronts)))]
+                a, e, n = walls[wi]
+                along = (e - a) / float(np.linalg.norm(e - a))
+                depth = WALL_GAP + oriented_box(obj.parts, obj.yaw)["size"][2]
+                p = a + along * _u(rng, s0 + radius, max(s0 + radius, s1 - radius)) + n * (depth + radius + _u(rng, 0.01, 0.05))
+            else:
+                wi = int(rng.integers(len(walls)))
+                a, e, n = walls[wi]
+                length = float(np.linalg.norm(e - a))
+                along = (e - a) / length
+                off = radius + _u(rng, 0.01, 0.05) if r < 0.75 else _u(rng, 0.2, 0.9)
+                p = a + along * _u(rng, 0.3, length - 0.3) + n * off
             yaw = _u(rng, -np.pi, np.pi)
             world = _place(shape_parts, np.array([p[0], 0.0, p[1]]), yaw)
             rect = _aabb(world)

@@ -35,7 +35,9 @@ class Template:
     items on the walls (several entries of a name = several chances); ``floor_props``: (min,
     max) small objects on the floor (bags, boxes, bins, shoes, stacked boxes); ``floor_kinds``:
     which ones; ``size``: (min, max) room side (m); ``fillers``: furniture lining the walls in view
-    up to ``wall_cover`` of their length, after one ``tall`` piece on most of them.
+    up to ``wall_cover`` of their length, after one ``tall`` piece on most of them; ``wall_clutter``:
+    (name, probability) wall items hung last (coats on hooks, calendars, cork boards, air
+    conditioners), drawn from the room's second random stream.
     """
 
     furniture: tuple[tuple[str, int, int], ...]
@@ -46,6 +48,8 @@ class Template:
     fillers: tuple[str, ...] = ("bookshelf", "shelves", "wardrobe", "cabinet", "dresser", "bookshelf")
     wall_cover: tuple[float, float] = (0.65, 0.9)
     tall: tuple[str, ...] = ("bookshelf", "wardrobe", "bookshelf", "wardrobe", "shelves")
+    wall_clutter: tuple[tuple[str, float], ...] = (("jacket", 0.35), ("jacket", 0.2), ("calendar", 0.25),
+                                                   ("air conditioner", 0.2))
 
 
 _COMMON_WALL = (("picture", 0.95), ("picture", 0.9), ("picture", 0.8), ("picture", 0.7), ("picture", 0.6),
@@ -58,7 +62,8 @@ TEMPLATES: dict[str, Template] = {
         (("bed", 1, 1), ("night stand", 1, 2), ("dresser", 0, 1), ("cabinet", 0, 1), ("desk", 0, 1),
          ("bookshelf", 0, 1), ("chair", 0, 2), ("sofa", 0, 1), ("lamp", 0, 1), ("plant", 0, 1)),
         _COMMON_WALL + (("picture", 0.4), ("mirror", 0.3), ("shelves", 0.35), ("television", 0.6), ("window", 0.3)),
-        (6, 14), ("box", "bag", "shoe", "basket", "garbage bin", "toy", "clothes"), (3.0, 5.0),
+        (6, 14), ("box", "bag", "shoe", "basket", "garbage bin", "toy", "clothes", "laundry basket", "suitcase",
+                  "backpack"), (3.0, 5.0),
         ("dresser", "cabinet", "bookshelf", "wardrobe", "desk", "shelves", "wardrobe")),
     "kitchen": Template(
         (("counter", 2, 3), ("refridgerator", 1, 1), ("stove", 0, 1), ("table", 0, 1), ("chair", 0, 3),
@@ -66,7 +71,7 @@ TEMPLATES: dict[str, Template] = {
         (("cabinet", 0.9), ("cabinet", 0.7), ("cabinet", 0.5), ("window", 0.7), ("clock", 0.4), ("picture", 0.3),
          ("door", 0.6), ("shelves", 0.3)),
         (3, 8), ("box", "bag", "basket"), (2.8, 5.0), ("counter", "counter", "cabinet", "shelves"), (0.6, 0.9),
-        ("refridgerator", "shelves", "bookshelf")),
+        ("refridgerator", "shelves", "bookshelf"), wall_clutter=(("calendar", 0.3), ("jacket", 0.15))),
     "living_room": Template(
         (("sofa", 1, 2), ("coffee table", 1, 1), ("cabinet", 1, 2), ("bookshelf", 0, 2), ("table", 0, 1),
          ("chair", 1, 3), ("lamp", 0, 1), ("plant", 0, 2)),
@@ -78,12 +83,14 @@ TEMPLATES: dict[str, Template] = {
          ("garbage bin", 0, 1)),
         (("mirror", 0.95), ("towel", 0.9), ("towel", 0.6), ("towel", 0.3), ("cabinet", 0.7), ("shelves", 0.6),
          ("shelves", 0.4), ("picture", 0.4), ("door", 0.6), ("window", 0.4)),
-        (1, 5), ("basket", "box", "bag"), (2.0, 3.4), ("cabinet", "shelves", "counter"), (0.4, 0.7), ("shelves",)),
+        (1, 5), ("basket", "box", "laundry basket"), (2.0, 3.4), ("cabinet", "shelves", "counter"), (0.4, 0.7), ("shelves",),
+        wall_clutter=(("towel", 0.5), ("jacket", 0.15))),
     "office": Template(
         (("desk", 2, 4), ("chair", 2, 4), ("bookshelf", 0, 2), ("cabinet", 1, 2), ("table", 0, 1), ("sofa", 0, 1),
          ("plant", 0, 1), ("garbage bin", 0, 2)),
         (("whiteboard", 0.7), ("picture", 0.5), ("window", 0.8), ("clock", 0.4), ("door", 0.6), ("shelves", 0.3)),
-        (5, 12), ("box", "bag", "garbage bin"), (3.5, 6.5), ("cabinet", "bookshelf", "desk", "shelves", "cabinet")),
+        (5, 12), ("box", "bag", "garbage bin", "backpack"), (3.5, 6.5), ("cabinet", "bookshelf", "desk", "shelves", "cabinet"),
+        wall_clutter=(("cork board", 0.5), ("calendar", 0.4), ("jacket", 0.3), ("air conditioner", 0.3))),
     "dining_room": Template(
         (("table", 1, 1), ("chair", 3, 6), ("cabinet", 0, 2), ("dresser", 0, 1), ("plant", 0, 1), ("lamp", 0, 1)),
         _COMMON_WALL + (("picture", 0.5), ("mirror", 0.3), ("window", 0.4)),
@@ -101,7 +108,7 @@ TEMPLATES: dict[str, Template] = {
         (("desk", 3, 7), ("chair", 3, 7), ("cabinet", 0, 1), ("bookshelf", 0, 1), ("table", 0, 1)),
         (("whiteboard", 0.9), ("window", 0.9), ("window", 0.5), ("clock", 0.5), ("picture", 0.5), ("door", 0.6)),
         (3, 10), ("bag", "box", "garbage bin"), (5.0, 8.0), ("cabinet", "bookshelf", "desk", "table"),
-        (0.3, 0.6)),
+        (0.3, 0.6), wall_clutter=(("cork board", 0.6), ("calendar", 0.3), ("air conditioner", 0.3))),
     "bookstore": Template(
         (("bookshelf", 3, 6), ("table", 0, 1), ("chair", 0, 1), ("shelves", 0, 2)),
         (("picture", 0.5), ("window", 0.5), ("door", 0.5)),

@@ -77,6 +77,19 @@ STRUCTURE_CLASS: dict[str, int] = {
     "toy": 4,
     "wardrobe": 3,
     "clothes": 4,
+    "range hood": 2,
+    "shower curtain": 2,
+    "coffee machine": 4,
+    "toaster": 4,
+    "dish rack": 4,
+    "paper towel holder": 4,
+    "jacket": 4,
+    "air conditioner": 2,
+    "cork board": 4,
+    "calendar": 4,
+    "laundry basket": 4,
+    "suitcase": 4,
+    "backpack": 4,
 }
 
 #: the class-name vocabulary of the truth files (``labels`` are 1-based indices into it)
