@@ -10,7 +10,7 @@ top), and accumulates :mod:`nyud.datastats` statistics, so a 150- or 464-scene p
 statistics take minutes instead of hours. ``--check OUT`` compares the annotations with a real
 ``nyud synth`` output of the same preset and seed (they must be identical).
 
-    python scripts/synth_label_stats.py --preset benchmark --compare nyuv2_test_class13.tgz [-o DIR]
+    python scripts/synth_label_stats.py --preset benchmark --compare nyuv2_test_class13.tgz [-o DIR] [--by-type]
 """
 
 from __future__ import annotations
@@ -113,6 +113,19 @@ def _print_split(args, shows: dict, class_names) -> None:
               f"classes missing: {', '.join(missing) or 'none'}")
 
 
+def _print_by_type(by_type: dict, reference) -> None:
+    """One line per scene type (most frames first): scenes, frames, TV to the reference (a type's
+    rooms are not expected to match the whole real set: this shows where a preset's pixels come
+    from) and every class's labelled-pixel share."""
+    from nyud.datastats.report import comparison
+
+    for name, st in sorted(by_type.items(), key=lambda kv: (-kv[1].frames, kv[0])):
+        shares = st.class_pixels[1:] / max(1, int(st.class_pixels[1:].sum()))
+        tv = f" TV {comparison(st, reference)['total_variation']:.3f}" if reference is not None else ""
+        print(f"type {name}: {len(st.scene_types)} scenes, {st.frames} frames{tv}; "
+              + " ".join(f"{c} {100 * v:.1f}" for c, v in zip(st.class_names, shares)))
+
+
 def main(argv=None) -> int:
     from nyud.datastats import DatasetStatistics
     from nyud.datastats.report import comparison, format_text, write_report
@@ -128,6 +141,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--check", type=Path, default=None, help="a nyud synth output of the same preset and seed")
     ap.add_argument("-o", "--output", type=Path, default=None)
+    ap.add_argument("--by-type", action="store_true",
+                    help="also print each scene type's labelled-pixel shares (and TV to --compare)")
     ap.add_argument("--split", default=None,
                     help="print the classes each part of this split set of `nyud reproduce --preset PRESET`'s "
                          "build shows (e.g. default)")
@@ -153,13 +168,18 @@ def main(argv=None) -> int:
     else:
         states = [_scene_state(*job) for job in jobs]
     acc = DatasetStatistics(class_set_names(args.classes))
-    shows = {}
-    for state, frame_classes in states:
-        acc.merge(DatasetStatistics.from_state(state))
+    shows, by_type = {}, {}
+    for spec, (state, frame_classes) in zip(specs, states):
+        scene_stats = DatasetStatistics.from_state(state)
+        acc.merge(scene_stats)
+        by_type.setdefault(spec.scene_type, DatasetStatistics(class_set_names(args.classes))).merge(scene_stats)
         shows.update(frame_classes)
     if args.split:
         _print_split(args, shows, class_set_names(args.classes))
-    cmp = comparison(acc, label_map_statistics(args.compare, classes=args.classes)) if args.compare else None
+    reference = label_map_statistics(args.compare, classes=args.classes) if args.compare else None
+    if args.by_type:
+        _print_by_type(by_type, reference)
+    cmp = comparison(acc, reference) if reference is not None else None
     summary = acc.compute()
     print(format_text(summary, cmp, title=f"synth --preset {args.preset} --seed {args.seed} "
                                           f"({config.scenes} scenes; annotations replayed without rendering)"))
