@@ -20,6 +20,15 @@ regions, 20 classes), with the obvious implementation beside it in the same run:
   rows of the negative pairwise terms, ``cut_program.path_pair_rows``); beside it: HiGHS on the
   same rows (ours before; 4-59 CPU s on these during training with the formulation before the
   path rows) and CP-SAT.
+- ``test_hard_training_oracles``: the slowest loss-augmented oracles of a benchmark training
+  (``bench/data/tree_cut_hard_oracles.npz``: two of the five oracles over 15 CPU s in the first
+  two passes of the validation run C = 1 of ``instance-global-seg-cnn`` on the session-8
+  benchmark build, trees of 1,422 and 1,690 nodes; 100 and 113 CPU s in that run, stopped
+  unproven at 5,000 LPs). Ours: the branch and bound for 200 LPs, then CP-SAT from its incumbent
+  (``cut_program.BB_HANDOVER_NODES``); beside it: the branch and bound alone (capped at 1,000 LPs
+  here to keep the bench short) and CP-SAT alone. No target of the issue applies to single
+  cases (its target is the sweep's median); the figure is the time of the slowest oracles,
+  which hold up a whole batch of BCFW's pass.
 - ``test_target_a3_dp_10ms``: the A.3 DP without pairwise terms, every case <= 10 ms; beside
   it HiGHS on the same problem.
 
@@ -138,16 +147,17 @@ def learned_cases() -> list[tuple[str, TreeCutProblem, object]]:
 
 
 ORACLES_FILE = Path(__file__).parent / "data" / "tree_cut_oracles.npz"
+HARD_ORACLES_FILE = Path(__file__).parent / "data" / "tree_cut_hard_oracles.npz"
 
 
-def trained_oracle_cases() -> list[tuple[str, TreeCutProblem, float]]:
+def trained_oracle_cases(path: Path = ORACLES_FILE) -> list[tuple[str, TreeCutProblem, float]]:
     """The stored oracle problems of a BCFW run (``make_tree_cut_oracles.py``): each as the
     loss-augmented problem (coverage loss with its constant) and the CPU s it took in training."""
     from nyud.metrics.cut_program import OverlapBlock
 
-    if not ORACLES_FILE.exists():
+    if not path.exists():
         return []
-    data = np.load(ORACLES_FILE, allow_pickle=False)
+    data = np.load(path, allow_pickle=False)
     out = []
     for name in sorted({k.split("/")[0] for k in data.files}):
         def get(key, name=name):
@@ -337,3 +347,47 @@ def test_target_loss_augmented_full_resolution_after_training_2s(benchmark):
                                  "max": worst, "target": 2.0})
     print(f"\n[oracle after training] max over {len(times)} cases {worst:.3f} CPU s; target every "
           f"case <= 2 s: {'MET' if worst <= 2.0 else 'NOT MET'}")
+
+
+@pytest.mark.benchmark(timer=time.process_time)
+def test_hard_training_oracles(benchmark):
+    """The slowest oracles of a benchmark training (module docstring): ours (branch and bound,
+    then CP-SAT) against the branch and bound alone and CP-SAT alone; all proven optima agree."""
+    import nyud.metrics.cut_program as cut_program
+
+    cases = trained_oracle_cases(HARD_ORACLES_FILE)
+    if not cases:
+        pytest.skip(f"{HARD_ORACLES_FILE} is missing")
+    _warm_up()
+    rows = []
+
+    def run_ours():
+        for _name, problem, _ in cases:
+            rows.append(cpu_timed(lambda p=problem: solve_tree_cut(p, solver="auto", **LIMITS), 1))
+
+    benchmark.pedantic(run_ours, rounds=1, iterations=1)
+
+    def branch_and_bound_alone(problem):
+        budget = cut_program.BB_HANDOVER_NODES
+        cut_program.BB_HANDOVER_NODES = 1000
+        try:
+            return solve_tree_cut(problem, solver="glop-bb", **{**LIMITS, "node_limit": 1000})
+        finally:
+            cut_program.BB_HANDOVER_NODES = budget
+
+    times = []
+    for (name, problem, in_training), (t, result) in zip(cases, rows):
+        parts = [f"ours {t:.2f} CPU s ({result.status}, {result.info['solver']})",
+                 f"in training {in_training:.1f} CPU s (5,000 LPs, not proven)"]
+        for other_name, other in (("branch and bound alone, 1,000 LPs", branch_and_bound_alone),
+                                  ("CP-SAT alone", lambda p: solve_tree_cut(p, solver="cp-sat", **LIMITS))):
+            t_o, r_o = cpu_timed(lambda p=problem, f=other: f(p), 1)
+            if r_o.status == result.status == "optimal":
+                assert r_o.energy == pytest.approx(result.energy, abs=1e-6)
+            parts.append(f"{other_name} {t_o:.2f} CPU s ({r_o.status})")
+        times.append(t)
+        print(f"\n[hard training oracle] {name}, R={problem.num_nodes}, E={len(problem.edges)}: "
+              + "; ".join(parts))
+    benchmark.extra_info.update({"per_case_cpu_s": dict(zip([c[0] for c in cases], times))})
+    print(f"\n[hard training oracle] max over {len(times)} cases {max(times):.2f} CPU s "
+          f"(in training: {max(c[2] for c in cases):.1f} CPU s, unproven)")
