@@ -774,7 +774,7 @@ def _solve_lp_first(program: CutProgram, time_limit, node_limit=None, determinis
 
 #: LPs the GLOP branch and bound solves before it hands a program to CP-SAT. Why: on the
 #: benchmark's loss-augmented oracles in training (trees of ~1,700 nodes, ~5,600 edges, small
-#: ``w``) the branch and bound solves ~99 % of them in under 3 s (median 0.12 s, ≈ 22 ms per LP),
+#: ``w``) the branch and bound solved 99.1 % of 1,056 of them in under 3 s (median 0.31 s, ≈ 22 ms per LP),
 #: but a few per pass run into thousands of LPs (5,000 LPs, 112 CPU s, still open), where CP-SAT,
 #: started from the branch and bound's incumbent, proves the optimum in 7-9 CPU s
 #: (docs/global-tree-cut.md, "Hard oracles")

@@ -881,7 +881,6 @@ def matched_fpr_args(job: Job, root: Path) -> list[str]:
     false-positive rate its reference method's result (same split set) reached — thesis 8.5.2
     compares Ruiqi & Hoiem's heat map with the binary pipeline at the pipeline's FPR. No
     reference result: no argument (the score map is then reported at threshold 0.5 only)."""
-
     reference = _matched_fpr_reference(job.method)
     if not reference:
         return []

@@ -470,16 +470,12 @@ class GlobalTreeCut(Baseline):
     def fit(self, train: TrainingSet) -> None:
         cfg = self.config
         if cfg.workers > 1 or cfg.scheduler:
-            import dask
-
             from nyud.parallel import dask_client
 
-            # a training runs for hours on a shared machine: a starved process may not read its
-            # socket for longer than dask's 30 s TCP timeout (seen: the client's connection to
-            # the scheduler dropped, "Connection timed out", at load 28)
-            with dask.config.set({"distributed.comm.timeouts.tcp": "900s",
-                                  "distributed.comm.timeouts.connect": "300s"}), \
-                    dask_client(cfg.workers, cfg.scheduler or None) as client:
+            # a training runs for hours on a shared machine: dask_client gives a local cluster
+            # patient timeouts (nyud.parallel.PATIENT_LOCAL_TIMEOUTS; seen before them: the
+            # client's connection to the scheduler dropped, "Connection timed out", at load 28)
+            with dask_client(cfg.workers, cfg.scheduler or None) as client:
                 self._fit(train, client)
         else:
             self._fit(train, None)
@@ -598,11 +594,10 @@ class GlobalTreeCut(Baseline):
             known = json.loads(marker.read_text()).get("key") if marker.is_file() else None
         except (OSError, ValueError, AttributeError):
             known = None
-        if known != key and folder.is_dir():
+        if known != key:
             for old in folder.glob("bcfw-*.npz"):  # another training's state: never resumed
                 old.unlink()
-        folder.mkdir(parents=True, exist_ok=True)
-        if known != key:
+            folder.mkdir(parents=True, exist_ok=True)
             atomic_write_text(marker, json.dumps({"method": self.name, "key": key}) + "\n")
         self._checkpoint_folder = folder
 

@@ -879,8 +879,7 @@ def _hang_wall_items(b: _Builder, items: list[str], walls) -> None:
             extra = {"shelves": 0.45, "window": 0.0}.get(name, 0.0)
             y0, y1 = yc - ht / 2, yc + ht / 2 + extra
             side = 0.3 if name == "window" else 0.05  # curtains beside windows
-            spans = b.wall_spans.get(wi, [])
-            if any(s + w / 2 + side > p0 and s - w / 2 - side < p1 and y1 > q0 and y0 < q1 for p0, p1, q0, q1 in spans):
+            if not _free_span(b, wi, s - w / 2 - side, s + w / 2 + side, y0, y1):
                 continue
             if name == "door" and not _door_clear(b, walls[wi], s, w):
                 continue

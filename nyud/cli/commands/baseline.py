@@ -193,12 +193,8 @@ def run_fit(args) -> int:
     else:
         _prefetch(model, train, args)
     if hasattr(model, "training_report_path"):  # a method that reports its training as it goes
-        from pathlib import Path
-
         model.training_report_path = Path(args.output).with_suffix(".training.json")
     if hasattr(model, "checkpoint_dir"):  # a method that can continue a stopped training
-        from pathlib import Path
-
         model.checkpoint_dir = Path(args.output).with_suffix(".checkpoint")
     model.train(train)
     artifacts.save(model, args.output)
