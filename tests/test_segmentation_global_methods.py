@@ -232,3 +232,75 @@ def test_a_stopped_training_continues_from_its_checkpoints_to_the_same_model(tmp
         ("validation", 1.0, 3), ("validation", 10.0, 1)]
     runs = report["validation"]["runs"]
     assert [r["weighted_coverage"] for r in runs] == [r["weighted_coverage"] for r in whole.report_["validation"]["runs"]]
+
+
+@pytest.mark.slow
+def test_the_fit_cache_serves_the_per_frame_work_and_changes_nothing(tmp_path, monkeypatch):
+    """With a cache (``nyud baseline fit --cache``) a second fit on the same dataset version reads
+    the learned parts and every frame's trees, features and targets back instead of computing them,
+    and ends with the very weights of a fit without the cache; a method with the other loss shares
+    the learned parts but not the frames (their targets differ); a lost learned entry makes every
+    frame entry miss (they are keyed by the learned parts they were computed with)."""
+    import dataclasses
+    import json
+
+    from nyud.baselines.cache import FeatureCache
+    from nyud.baselines.segmentation import global_methods
+    from nyud.baselines.segmentation.global_methods import SegTreesCNN, SegTreesCNNHamming
+
+    rng = np.random.default_rng(5)
+    samples, intr = _toy_samples(rng, count=3)
+    inline = TrainingSet.from_samples(samples, intr)
+    train = dataclasses.replace(inline, info=dataclasses.replace(inline.info, content_hash="cd" * 32))
+    cfg = GlobalCutConfig(slack_weights="10", max_passes=2, boundary_rounds=6, boundary_pixels=600,
+                          ucm_thresholds="0.3,0.6", cnn_epochs=1, cnn_hidden=8, cnn_max_windows=64)
+    plain = SegTreesCNN(cfg)
+    plain.train(train)
+
+    calls = {"trees": 0, "inputs": 0}
+    real_trees, real_inputs = global_methods._training_trees, global_methods._training_inputs
+
+    def counted_trees(*args):
+        calls["trees"] += 1
+        return real_trees(*args)
+
+    def counted_inputs(*args):
+        calls["inputs"] += 1
+        return real_inputs(*args)
+
+    monkeypatch.setattr(global_methods, "_training_trees", counted_trees)
+    monkeypatch.setattr(global_methods, "_training_inputs", counted_inputs)
+
+    def fit(cls, report):
+        model = cls(cfg)
+        model.cache = FeatureCache(tmp_path / "cache")
+        model.training_report_path = tmp_path / report
+        model.train(train)
+        return model, json.loads((tmp_path / report).read_text())["phases"]
+
+    first, phases = fit(SegTreesCNN, "first.json")
+    assert calls == {"trees": 3, "inputs": 3} and phases["trees_features_targets"]["cached_frames"] == 0
+    np.testing.assert_array_equal(first.w_, plain.w_)
+    entries = sorted(tmp_path.joinpath("cache").rglob("*.npz"))
+    assert len(entries) == 4  # the learned parts + 3 frames
+
+    second, phases = fit(SegTreesCNN, "second.json")
+    assert calls == {"trees": 3, "inputs": 3}  # nothing computed again
+    assert phases["frame_inputs"]["cached"] and phases["trees_features_targets"]["cached_frames"] == 3
+    np.testing.assert_array_equal(second.w_, plain.w_)
+    assert second.phi_scale_ == plain.phi_scale_ and second.c_ == plain.c_
+    test = samples[0].frame
+    np.testing.assert_array_equal(second.predict(test, camera=intr).labels, plain.predict(test, camera=intr).labels)
+
+    _, phases = fit(SegTreesCNNHamming, "hamming.json")  # same learned parts, other targets
+    assert calls == {"trees": 6, "inputs": 3} and phases["frame_inputs"]["cached"]
+
+    for path in tmp_path.joinpath("cache").rglob("*.npz"):  # lose the learned entry (the others stay)
+        from nyud.baselines.serialization import unpack
+
+        value, _ = unpack(path.read_bytes())
+        if "token" in value:
+            path.write_bytes(b"damaged")
+    third, phases = fit(SegTreesCNN, "third.json")
+    assert calls == {"trees": 9, "inputs": 6} and phases["trees_features_targets"]["cached_frames"] == 0
+    np.testing.assert_array_equal(third.w_, plain.w_)

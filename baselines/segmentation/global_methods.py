@@ -27,7 +27,9 @@ its state after each pass (:func:`~nyud.baselines.learning.bcfw.save_checkpoint`
 of the BCFW inputs (the standardised examples, the targets, the result-changing settings). A fit
 stopped during BCFW and started again with the same inputs recomputes the features (steps 1-4,
 deterministic), then continues each run from its last finished pass, exactly where it stopped: a
-finished run costs only its final sweeps again. Checkpoints of other inputs are discarded.
+finished run costs only its final sweeps again. Checkpoints of other inputs are discarded. With
+a cache (``cache``, ``nyud baseline fit --cache``) steps 1-3 are read back instead of recomputed
+(:mod:`.fit_cache`): the continuation starts BCFW at once.
 
 Losses: ``coverage`` — the surrogate coverage loss (eq. 5.22); ``hamming`` — node
 disagreements with ``z`` (Table 5.5). SEG + GT trees: coverage loss on the SEG trees, Hamming
@@ -319,6 +321,9 @@ class GlobalTreeCut(Baseline):
 
     #: a :class:`SharedWork` memo shared with other models (None: compute everything here)
     shared: SharedWork | None = None
+    #: a :class:`nyud.baselines.cache.FeatureCache` for the fit's per-frame work (``nyud baseline
+    #: fit --cache``; :mod:`.fit_cache`); None: nothing kept on disk
+    cache = None
 
     # -- features ----------------------------------------------------------------------------
     def _semantic_extra(self, base: FrameBase, tree: SegmentationTree) -> np.ndarray:
@@ -435,6 +440,8 @@ class GlobalTreeCut(Baseline):
         here; in job order either way, so the result does not depend on the workers."""
         import sys
 
+        if not jobs:  # (e.g. every frame served by the fit cache)
+            return []
         t0 = time.perf_counter()
 
         def log(done: int) -> None:  # every tenth of the frames: the report and (verbose) stderr
@@ -489,34 +496,53 @@ class GlobalTreeCut(Baseline):
         self._report = {"method": self.name, "workers": cfg.workers, "scheduler": cfg.scheduler or None,
                         "status": "running", "phases": {}, "validation": {"runs": []}}
         camera = train.camera
-        # 1. per frame, the CNN windows there are (no geometry), then the training inputs of the
-        # boundary classifier and of the semantic features; the frames' geometry is not kept
-        counts = self._map_frames(client, _window_count, [(train.load, fid, camera) for fid in ids],
-                                  "window count")
-        annotated = [i for i, c in enumerate(counts) if c is not None]
-        ids = [ids[i] for i in annotated]
-        counts = [counts[i] for i in annotated]
-        if len(ids) < 2:
-            raise UserError("global tree cutting needs at least 2 annotated training frames",
-                            field="train", expected=">= 2", got=len(ids))
-        picks = self._window_pick(counts)
-        inputs = self._map_frames(client, _training_inputs,
-                                  [(train.load, fid, camera, i, pick) for i, (fid, pick) in enumerate(zip(ids, picks))],
-                                  "boundary / semantic inputs")
-        self._phase("frame_inputs", t0, c0, frames=len(ids))
-        t1, c1 = time.perf_counter(), time.process_time()
-        self._fit_boundary(inputs)
-        self._fit_semantic(inputs, int(sum(counts)))
-        del inputs
-        self._phase("boundary_and_semantic_training", t1, c1)
+        disk = self._fit_cache(train, camera)
+        learned = None if disk is None else disk.get_learned(ids)
+        if learned is not None:  # steps 1-2 of an earlier fit on the same frames (fit_cache)
+            ids = list(learned["ids"])
+            self._set_learned(learned)
+            self._phase("frame_inputs", t0, c0, frames=len(ids), cached=True)
+            self._phase("boundary_and_semantic_training", time.perf_counter(), time.process_time(), cached=True)
+        else:
+            requested = ids
+            # 1. per frame, the CNN windows there are (no geometry), then the training inputs of
+            # the boundary classifier and of the semantic features; the frames' geometry is not kept
+            counts = self._map_frames(client, _window_count, [(train.load, fid, camera) for fid in ids],
+                                      "window count")
+            annotated = [i for i, c in enumerate(counts) if c is not None]
+            ids = [ids[i] for i in annotated]
+            counts = [counts[i] for i in annotated]
+            if len(ids) < 2:
+                raise UserError("global tree cutting needs at least 2 annotated training frames",
+                                field="train", expected=">= 2", got=len(ids))
+            picks = self._window_pick(counts)
+            inputs = self._map_frames(client, _training_inputs,
+                                      [(train.load, fid, camera, i, pick)
+                                       for i, (fid, pick) in enumerate(zip(ids, picks))],
+                                      "boundary / semantic inputs")
+            self._phase("frame_inputs", t0, c0, frames=len(ids))
+            t1, c1 = time.perf_counter(), time.process_time()
+            self._fit_boundary(inputs)
+            self._fit_semantic(inputs, int(sum(counts)))
+            del inputs
+            self._phase("boundary_and_semantic_training", t1, c1)
+            if disk is not None:
+                disk.put_learned(requested, ids, self._learned_state())
         # 2. per frame (in parallel): its trees with their features and surrogate targets
         t1, c1 = time.perf_counter(), time.process_time()
         kinds = ["gtseg"] if self.trees == "gtseg" else ["seg"]
         if self.trees == "seg+gt":
             kinds.append("gt")
-        frames = self._map_frames(client, _training_trees, [(train.load, fid, camera, tuple(kinds)) for fid in ids],
-                                  "trees, features, surrogate labels")
-        self._phase("trees_features_targets", t1, c1)
+        frames = [None] * len(ids) if disk is None else [disk.get_frame(fid, kinds, self.loss) for fid in ids]
+        todo = [i for i, f in enumerate(frames) if f is None]
+        computed = self._map_frames(client, _training_trees, [(train.load, ids[i], camera, tuple(kinds)) for i in todo],
+                                    "trees, features, surrogate labels")
+        for i, frame in zip(todo, computed):
+            frames[i] = frame
+            if disk is not None:
+                disk.put_frame(ids[i], kinds, self.loss, frame)
+        del computed
+        self._phase("trees_features_targets", t1, c1, cached_frames=len(ids) - len(todo))
         raws, targets, owners, kinds_of, cubs, truths = [], [], [], [], [], []
         for fi, frame in enumerate(frames):
             for kind, tree, raw, target, cub in frame["items"]:
@@ -600,6 +626,17 @@ class GlobalTreeCut(Baseline):
             folder.mkdir(parents=True, exist_ok=True)
             atomic_write_text(marker, json.dumps({"method": self.name, "key": key}) + "\n")
         self._checkpoint_folder = folder
+
+    def _fit_cache(self, train: TrainingSet, camera):
+        """The fit's disk entries (:class:`.fit_cache.FitCache`), or None: no cache, or a training
+        set without a content hash to name its frames by."""
+        from nyud.baselines.segmentation.fit_cache import FitCache, feature_settings
+
+        content = getattr(train.info, "content_hash", "")
+        if self.cache is None or getattr(self.cache, "directory", None) is None or not content:
+            return None
+        return FitCache(self.cache, content, _camera_key(camera), self.features,
+                        feature_settings(self.config, self.execution_keys))
 
     def _phase(self, name: str, t0: float, c0: float, **extra) -> None:
         self._report["phases"][name] = {"wall_seconds": time.perf_counter() - t0,
@@ -746,33 +783,23 @@ class GlobalTreeCut(Baseline):
         return pred
 
     # -- state: arrays and plain values only (no pickled objects) ------------------------------
-    def state(self) -> dict:
-        out = {"w": self.w_, "c": self.c_, "d_sem": self.d_sem_,
-               "boundary": estimator_bytes(self.boundary_.model_),
-               "std_reg": [self.std_reg_.mean, self.std_reg_.std],
-               "std_sem": [self.std_sem_.mean, self.std_sem_.std],
-               "std_pair": [self.std_pair_.mean, self.std_pair_.std], "phi_scale": self.phi_scale_,
-               "report": json.dumps(self.report_, default=float)}
+    def _learned_state(self) -> dict:
+        """The learned parts of the features (fit steps 1-2) as arrays: the boundary classifier
+        (skops bytes) and the SIFT codebook or the small CNN (none for a user's ONNX model)."""
+        out = {"boundary": estimator_bytes(self.boundary_.model_)}
         if self.features == "sift":
             out["codebook"] = self.codebook_.atoms
         elif not self.config.cnn_model:
             out["cnn"] = self.cnn_.to_arrays()
         return out
 
-    def set_state(self, state: dict) -> None:
+    def _set_learned(self, state: dict) -> None:
+        """Restore what :meth:`_learned_state` gives (from a saved model or the fit cache)."""
         from nyud.baselines.features.boundaries import BoundaryClassifier, BoundaryClassifierConfig
 
-        self.w_ = np.asarray(state["w"], np.float64)
-        self.c_ = float(state["c"])
-        self.d_sem_ = int(state["d_sem"])
         self.boundary_ = BoundaryClassifier(BoundaryClassifierConfig(rounds=self.config.boundary_rounds))
         self.boundary_.model_ = load_estimator(np.asarray(state["boundary"], np.uint8).tobytes(),
                                               field="state.boundary")
-        self.std_reg_ = Standardiser(*map(np.asarray, state["std_reg"]))
-        self.std_sem_ = Standardiser(*map(np.asarray, state["std_sem"]))
-        self.std_pair_ = Standardiser(*map(np.asarray, state["std_pair"]))
-        self.phi_scale_ = float(state.get("phi_scale", 1.0))  # (models saved before it: unscaled)
-        self.report_ = json.loads(state["report"])
         if self.features == "sift":
             from nyud.baselines.features.sift import SiftCodebook
 
@@ -781,6 +808,24 @@ class GlobalTreeCut(Baseline):
             from nyud.baselines.features.cnn import SmallCNN, SmallCNNConfig
 
             self.cnn_ = SmallCNN.from_arrays(state["cnn"], SmallCNNConfig(hidden=self.config.cnn_hidden))
+
+    def state(self) -> dict:
+        return {"w": self.w_, "c": self.c_, "d_sem": self.d_sem_, **self._learned_state(),
+                "std_reg": [self.std_reg_.mean, self.std_reg_.std],
+                "std_sem": [self.std_sem_.mean, self.std_sem_.std],
+                "std_pair": [self.std_pair_.mean, self.std_pair_.std], "phi_scale": self.phi_scale_,
+                "report": json.dumps(self.report_, default=float)}
+
+    def set_state(self, state: dict) -> None:
+        self.w_ = np.asarray(state["w"], np.float64)
+        self.c_ = float(state["c"])
+        self.d_sem_ = int(state["d_sem"])
+        self._set_learned(state)
+        self.std_reg_ = Standardiser(*map(np.asarray, state["std_reg"]))
+        self.std_sem_ = Standardiser(*map(np.asarray, state["std_sem"]))
+        self.std_pair_ = Standardiser(*map(np.asarray, state["std_pair"]))
+        self.phi_scale_ = float(state.get("phi_scale", 1.0))  # (models saved before it: unscaled)
+        self.report_ = json.loads(state["report"])
         expected = self._model().size
         if self.w_.size != expected:
             raise ValueError(f"weights have {self.w_.size} entries, the model needs {expected}")

@@ -117,7 +117,7 @@ def _attach_cache(model, args) -> None:
 
 def _prefetch(model, split, args, segments=None, transfer: bool = False) -> None:
     # only feature-cached (support-family) models extract features ahead; the others predict in parallel
-    if (args.workers > 1 or args.scheduler) and hasattr(model, "features") and hasattr(model, "cache"):
+    if (args.workers > 1 or args.scheduler) and callable(getattr(model, "features", None)) and hasattr(model, "cache"):
         from nyud.baselines.parallel import precompute_features
 
         precompute_features(model, split, workers=args.workers, scheduler=args.scheduler, segments=segments,
