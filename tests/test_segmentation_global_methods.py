@@ -304,3 +304,29 @@ def test_the_fit_cache_serves_the_per_frame_work_and_changes_nothing(tmp_path, m
     third, phases = fit(SegTreesCNN, "third.json")
     assert calls == {"trees": 9, "inputs": 6} and phases["trees_features_targets"]["cached_frames"] == 0
     np.testing.assert_array_equal(third.w_, plain.w_)
+
+
+def test_fit_cache_keys_name_the_settings_the_features_read(tmp_path):
+    """The fit cache's keys change with a setting of the per-frame work and with a user's ONNX
+    model's content, not with a BCFW-only setting; an unreadable model file does not raise here
+    (its loader reports it, naming the file)."""
+    from nyud.baselines.segmentation.fit_cache import feature_settings, frame_key, learned_key
+
+    keys = ("workers", "scheduler", "verbose")
+
+    def key(cfg):
+        return learned_key("ab" * 32, ["f1", "f2"], "cam", "cnn", feature_settings(cfg, keys))
+
+    base = key(GlobalCutConfig())
+    assert key(GlobalCutConfig(max_passes=3, slack_weights="1", workers=4)) == base
+    assert key(GlobalCutConfig(boundary_rounds=7)) != base
+    model = tmp_path / "m.onnx"
+    model.write_bytes(b"one")
+    first = key(GlobalCutConfig(cnn_model=str(model)))
+    model.write_bytes(b"two")
+    assert key(GlobalCutConfig(cnn_model=str(model))) != first
+    assert feature_settings(GlobalCutConfig(cnn_model=str(tmp_path / "missing.onnx")), keys)["cnn_model_sha256"] is None
+    settings = feature_settings(GlobalCutConfig(), keys)
+    one = frame_key("ab" * 32, "f1", "cam", ["seg"], "coverage", "cnn", settings, "t1")
+    assert one != frame_key("ab" * 32, "f1", "cam", ["seg"], "hamming", "cnn", settings, "t1")
+    assert one != frame_key("ab" * 32, "f1", "cam", ["seg"], "coverage", "cnn", settings, "t2")

@@ -41,11 +41,16 @@ TRAINING_ONLY = ("slack_weights", "validation_fraction", "max_passes", "gap_tole
 
 def feature_settings(config, execution_keys) -> dict:
     """The settings steps 1-3 may read: all but the execution-only and :data:`TRAINING_ONLY` ones;
-    a user's ONNX model (``cnn_model``) is named by its content's SHA-256 as well as its path."""
+    a user's ONNX model (``cnn_model``) is named by its content's SHA-256 as well as its path (an
+    unreadable one by its path alone: the fit then stops where it loads the model, with the
+    loader's message naming the file)."""
     skip = set(execution_keys) | set(TRAINING_ONLY)
     settings = {k: v for k, v in asdict(config).items() if k not in skip}
     if settings.get("cnn_model"):
-        settings["cnn_model_sha256"] = hashlib.sha256(Path(settings["cnn_model"]).read_bytes()).hexdigest()
+        try:
+            settings["cnn_model_sha256"] = hashlib.sha256(Path(settings["cnn_model"]).read_bytes()).hexdigest()
+        except OSError:
+            settings["cnn_model_sha256"] = None
     return settings
 
 
