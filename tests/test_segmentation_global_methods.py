@@ -247,6 +247,7 @@ def test_the_fit_cache_serves_the_per_frame_work_and_changes_nothing(tmp_path, m
     from nyud.baselines.cache import FeatureCache
     from nyud.baselines.segmentation import global_methods
     from nyud.baselines.segmentation.global_methods import SegTreesCNN, SegTreesCNNHamming
+    from nyud.baselines.serialization import unpack
 
     rng = np.random.default_rng(5)
     samples, intr = _toy_samples(rng, count=3)
@@ -296,8 +297,6 @@ def test_the_fit_cache_serves_the_per_frame_work_and_changes_nothing(tmp_path, m
     assert calls == {"trees": 6, "inputs": 3} and phases["frame_inputs"]["cached"]
 
     for path in tmp_path.joinpath("cache").rglob("*.npz"):  # lose the learned entry (the others stay)
-        from nyud.baselines.serialization import unpack
-
         value, _ = unpack(path.read_bytes())
         if "token" in value:
             path.write_bytes(b"damaged")
