@@ -6,6 +6,7 @@ over the target, so a reader sees either the old file or the complete new one, n
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import shutil
@@ -138,6 +139,28 @@ def ensure_free_space(folder: str | Path, needed: int, *, what: str) -> None:
     if free < want:
         raise UserError(f"not enough free disk space to {what}", path=folder, field="disk",
                         expected=f">= {want / 1e6:.1f} MB free", got=f"{free / 1e6:.1f} MB")
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | Path):
+    """Hold an exclusive advisory ``flock`` on the file ``path`` (created if missing, kept after
+    release), waiting for it. Where the platform or file system has no ``flock`` it yields unlocked:
+    the callers' work is then merely unserialised, never wrong on one machine."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with open(path, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        except OSError:  # e.g. a network file system without locks
+            yield
+            return
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

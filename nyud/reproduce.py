@@ -77,7 +77,7 @@ from typing import Any
 
 from nyud import __version__
 from nyud.errors import UserError, ValidationError
-from nyud.io import atomic_write_text
+from nyud.io import atomic_write_text, exclusive_lock
 from nyud.parallel import release_free_memory
 
 STATE_FILE = "reproduce-state.json"
@@ -316,21 +316,30 @@ class State:
     an invocation that was stopped counts up to its last finished step (work lost with the
     stop is redone by the next invocation and counted there). A run done in several pieces
     took the sum of its invocations (:meth:`totals`), the pauses between them not included.
+
+    Invocations may run at the same time on one ``DIR`` (e.g. ``--methods`` split over two
+    machines of one cluster): every write re-reads the file under an exclusive lock
+    (``reproduce-state.json.lock``) and merges into it the steps this invocation finished and its
+    own ``runs`` entry (``id``), so one never drops what another recorded.
     """
 
     def __init__(self, path: Path):
         self.path = path
-        self.steps: dict[str, dict] = {}
-        self.runs: list[dict] = []
         self._run: dict | None = None
-        if path.is_file():
-            try:
-                stored = json.loads(path.read_text(encoding="utf-8"))
-                self.steps = stored.get("steps", {})
-                runs = stored.get("runs", [])
-                self.runs = [r for r in runs if isinstance(r, dict)] if isinstance(runs, list) else []
-            except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-                self.steps, self.runs = {}, []  # an unreadable state only means "run everything again"
+        self._finished: set[str] = set()   # the steps this invocation recorded
+        self.steps, self.runs = self._read()
+
+    def _read(self) -> tuple[dict[str, dict], list[dict]]:
+        if not self.path.is_file():
+            return {}, []
+        try:
+            stored = json.loads(self.path.read_text(encoding="utf-8"))
+            steps = stored.get("steps", {})
+            runs = stored.get("runs", [])
+        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+            return {}, []  # an unreadable state only means "run everything again"
+        steps = {k: v for k, v in steps.items() if isinstance(v, dict)} if isinstance(steps, dict) else {}
+        return steps, [r for r in runs if isinstance(r, dict)] if isinstance(runs, list) else []
 
     def done(self, name: str, key: str, outputs: Callable[[], str]) -> bool:
         record = self.steps.get(name)
@@ -338,9 +347,10 @@ class State:
 
     def begin_run(self, **about) -> None:
         """Start this invocation's entry of ``runs`` (written with the first finished step)."""
+        import uuid
         from datetime import UTC, datetime
 
-        self._run = {"started": datetime.now(UTC).isoformat(timespec="seconds"),
+        self._run = {"id": uuid.uuid4().hex[:12], "started": datetime.now(UTC).isoformat(timespec="seconds"),
                      "wall_s": 0.0, "cpu_s": 0.0, "steps_cpu_s": 0.0, "steps_run": 0, **about}
         self._clock = (time.perf_counter(), cpu_seconds())
         self.runs.append(self._run)
@@ -351,11 +361,23 @@ class State:
             self._run["cpu_s"] = round(cpu_seconds() - self._clock[1], 1)
 
     def _write(self) -> None:
-        atomic_write_text(self.path, json.dumps({"schema": "nyud.reproduce-state/1", "steps": self.steps,
-                                                 "runs": self.runs}, indent=1, sort_keys=True) + "\n")
+        """Merge this invocation's finished steps and ``runs`` entry into the file (see above)."""
+        with exclusive_lock(self.path.with_name(self.path.name + ".lock")):
+            steps, runs = self._read()
+            steps.update({name: self.steps[name] for name in self._finished})
+            if self._run is not None:   # this invocation's entry, in its place (appended at first)
+                at = next((i for i, r in enumerate(runs) if r.get("id") == self._run["id"]), None)
+                if at is None:
+                    runs.append(self._run)
+                else:
+                    runs[at] = self._run
+            atomic_write_text(self.path, json.dumps({"schema": "nyud.reproduce-state/1", "steps": steps,
+                                                     "runs": runs}, indent=1, sort_keys=True) + "\n")
+        self.steps, self.runs = steps, runs
 
     def record(self, name: str, record: StepRecord) -> None:
         self.steps[name] = asdict(record)
+        self._finished.add(name)
         if self._run is not None:
             self._run["steps_run"] += 1
             # the finished steps' own CPU (a baseline job's as its dask worker measured it): unlike

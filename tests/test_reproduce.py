@@ -292,6 +292,49 @@ def test_run_jobs_reports_each_job_as_it_finishes():
     assert sorted(seen) == [(i, i * i) for i in range(5)]
 
 
+def _record_steps(path: str, who: str, count: int) -> None:
+    import nyud.reproduce as rp
+
+    state = rp.State(Path(path))
+    state.begin_run(workers=1)
+    for i in range(count):
+        state.record(f"{who} {i}", rp.StepRecord(f"key-{who}-{i}", "out", 0.0, ""))
+    state.end_run()
+
+
+def test_concurrent_invocations_on_one_folder_keep_every_recorded_step(tmp_path):
+    # e.g. `--methods` split over two machines of a cluster, one DIR: each write merges under a
+    # lock, so neither drops the other's steps (before, the last writer's whole file won)
+    import multiprocessing
+
+    import nyud.reproduce as rp
+
+    path = tmp_path / rp.STATE_FILE
+    first = rp.State(path)                       # interleaved in one process: a stale in-memory copy
+    first.begin_run(workers=1)
+    first.record("a", rp.StepRecord("ka", "oa", 1.0, ""))
+    second = rp.State(path)
+    second.begin_run(workers=1)
+    second.record("b", rp.StepRecord("kb", "ob", 2.0, ""))
+    first.record("c", rp.StepRecord("kc", "oc", 3.0, ""))   # `first` never read "b"
+    first.end_run()
+    second.end_run()
+    merged = rp.State(path)
+    assert sorted(merged.steps) == ["a", "b", "c"] and merged.steps["b"]["key"] == "kb"
+    assert [r["steps_run"] for r in merged.runs] == [2, 1] and len({r["id"] for r in merged.runs}) == 2
+
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_record_steps, args=(str(path), f"p{k}", 15)) for k in range(4)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+    assert [p.exitcode for p in procs] == [0] * 4
+    final = rp.State(path)
+    assert len(final.steps) == 3 + 4 * 15 and len(final.runs) == 2 + 4
+    assert sorted(r["steps_run"] for r in final.runs) == [1, 2, 15, 15, 15, 15]
+
+
 def test_a_version_with_every_protocol_split_set_is_used_as_it_is(tmp_path):
     # a version `nyud reproduce --preset` built already has random_00..09 and thirds: no new patch
     import nyud.reproduce as rp

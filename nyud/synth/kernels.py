@@ -19,7 +19,6 @@ specialisation each). The lock files hold nothing (no code is read from them).
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import os
 import tempfile
@@ -27,6 +26,8 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+
+from nyud.io import exclusive_lock
 
 #: the kernel groups, in the order one process compiles them (:func:`warm` rotates it)
 GROUPS = ("cast", "depth", "colour")
@@ -67,23 +68,12 @@ def _run_group(name: str) -> None:
         rgb_image(shade(embree, hits), rng, blur=(3.0, 1.0))
 
 
-@contextlib.contextmanager
 def _locked(name: str):
     """An exclusive ``flock`` on ``<tmp>/nyud-kernels-<uid>/<name>.lock`` (waits for it; no lock
     where the platform has none)."""
-    try:
-        import fcntl
-    except ImportError:  # not POSIX: no sharing, every process compiles
-        yield
-        return
     folder = Path(tempfile.gettempdir()) / f"nyud-kernels-{os.getuid()}"
     folder.mkdir(mode=0o700, exist_ok=True)
-    with open(folder / f"{name}.lock", "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+    return exclusive_lock(folder / f"{name}.lock")
 
 
 _WARM: set[str] = set()
