@@ -892,8 +892,11 @@ def _fit_predict_score(job: Job, ref: str, datasets: str, root: Path, db: str, m
         if hasattr(registry.get(job.method), "train_segments"):   # the support family trains on segments
             train_regions = ["--segmentation", str(root / "submissions" / f"{job.segmentation_slug}.train")]
     _cli(["baseline", "fit", job.method, *common, *train_regions, *settings, "-o", str(model)])
+    # a lone job predicts frame-parallel on the same workers (identical predictions, in frame order)
+    predict_workers = ["--workers", str(method_workers)] if method_workers > 1 else []
     _cli(["baseline", "predict", job.method, "--model", str(model), *common, "--split", "test", *regions,
-          "--diagnostics", str(root / "results" / f"{job.slug}.diagnostics.json"), "-o", str(submission)])
+          *predict_workers, "--diagnostics", str(root / "results" / f"{job.slug}.diagnostics.json"),
+          "-o", str(submission)])
     _cli(["score", str(submission), "--split", "test", "--split-set", job.split_set, "--store", datasets,
           "-o", str(result), "--record", "--db", db, *matched_fpr_args(job, root)])
 

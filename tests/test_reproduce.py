@@ -489,15 +489,25 @@ def test_reproduce_set_marks_a_changed_protocol_and_a_lone_job_gets_the_workers(
     common = dict(dataset="nyu@1.0.0", store_root=official_layout_store, skip=("shapes-benchmark",), page=False)
     # a lone local job with --workers 2: its method is fitted with workers=2, the result is the
     # protocol's (workers is execution-only) and unchanged from one worker's
+    from nyud.baselines import submission
+
+    predicted_with, predict_split = [], submission.predict_split
+
+    def recording_predict_split(model, split, *, workers=1, **kwargs):
+        predicted_with.append(workers)   # the fixture's classes live here, not in spawned workers
+        return predict_split(model, split, workers=1, **kwargs)
+
+    monkeypatch.setattr(submission, "predict_split", recording_predict_split)
     run = reproduce(out, workers=2, methods=["workers-structure"], log=lines.append, **common)
     assert run.failed == [] and any("--set workers=2" in line for line in lines)
+    assert predicted_with == [2]                                          # ... and predicted on them
     assert artifacts.load(out / "models" / "workers-structure.zip", expected=WorkersStructure).fitted_with == 2
     two = json.loads((out / "results" / "workers-structure.json").read_text())
     assert "protocol" not in two["config"] and two["config"]["workers"] == 2
     one_out = tmp_path / "one"
     reproduce(one_out, workers=1, methods=["workers-structure"], log=lambda s: None, **common)
     one = json.loads((one_out / "results" / "workers-structure.json").read_text())
-    assert one["config"]["workers"] == 1 and one["metrics"] == two["metrics"]
+    assert one["config"]["workers"] == 1 and one["metrics"] == two["metrics"] and predicted_with == [2, 1]
     # ... and a rerun with other workers does not run it again (not in the resume key)
     again = reproduce(out, workers=1, methods=["workers-structure"], log=lambda s: None, **common)
     assert "baseline workers-structure" in again.skipped
