@@ -168,6 +168,15 @@ def test_two_dask_workers_train_the_same_model_and_the_report_is_written(tmp_pat
     parallel.train(train)
     np.testing.assert_array_equal(serial.w_, parallel.w_)
     assert serial.c_ == parallel.c_
+    # frame-parallel prediction (what `nyud reproduce` runs for a lone job) gives the serial one
+    from nyud.baselines.submission import predict_split
+
+    test = TrainingSet.from_samples(samples[:2], intr)
+    one, two = predict_split(parallel, test), predict_split(parallel, test, workers=2)
+    assert list(one) == list(two)
+    for fid in one:
+        np.testing.assert_array_equal(one[fid].labels, two[fid].labels)
+        assert one[fid].region_classes == two[fid].region_classes
     report = json.loads((tmp_path / "serial.training.json").read_text())
     assert report["status"] == "done" and report["train_frames"] == 5
     assert set(report["phases"]) == {"frame_inputs", "boundary_and_semantic_training",
